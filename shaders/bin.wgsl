@@ -1,0 +1,129 @@
+// Cell-list binning by counting sort (integer atomics only), and the three-kernel exclusive prefix
+// scan shared with the neighbour build. CPU twin: the counting sort at the top of
+// `CpuEngine::rebuild` (src/engine/cpu.rs); the tests compare the pairs that come out of it.
+
+// floor(h · m / 2^32) exactly, for m < 2^16: the cell of a fixed-point coordinate along one axis.
+fn cell_axis(h: u32, m: u32) -> u32 {
+    let a = h >> 16u;
+    let b = h & 0xffffu;
+    return (a * m + ((b * m) >> 16u)) >> 16u;
+}
+
+fn cell_of(hi: vec4<u32>) -> vec3<u32> {
+    return vec3<u32>(cell_axis(hi.x, P.nc.x), cell_axis(hi.y, P.nc.y), cell_axis(hi.z, P.nc.z));
+}
+
+fn flat_cell(c: vec3<u32>) -> u32 {
+    return (c.x * P.nc.y + c.y) * P.nc.z + c.z;
+}
+
+@compute @workgroup_size(64)
+fn bin_clear(@builtin(global_invocation_id) gid: vec3<u32>) {
+    let c = gid.x;
+    if c <= P.ncell_cap {
+        atomicStore(&cnt[P.c_cell_count + c], 0u);
+    }
+    if c < P.ncell_cap {
+        atomicStore(&cnt[P.c_cell_fill + c], 0u);
+    }
+}
+
+@compute @workgroup_size(64)
+fn bin_count(@builtin(global_invocation_id) gid: vec3<u32>) {
+    let i = gid.x;
+    if i >= P.n {
+        return;
+    }
+    let c = flat_cell(cell_of(body[i].hi));
+    body[i].hi.w = c;
+    atomicAdd(&cnt[P.c_cell_count + c], 1u);
+}
+
+// The order within a cell depends on atomic scheduling; the neighbour build sorts what it finds, so
+// the resulting list does not.
+@compute @workgroup_size(64)
+fn bin_scatter(@builtin(global_invocation_id) gid: vec3<u32>) {
+    let i = gid.x;
+    if i >= P.n {
+        return;
+    }
+    let c = body[i].hi.w;
+    let slot = idx[P.off_cell_start + c] + atomicAdd(&cnt[P.c_cell_fill + c], 1u);
+    idx[P.off_sorted + slot] = i;
+}
+
+// ---- exclusive scan of cnt[in_off ..][..len] into idx[out ..], in blocks of 256 ----
+
+var<workgroup> sh: array<u32, 256>;
+var<workgroup> wg_flag: u32;
+
+fn scan_out() -> u32 {
+    return SC.out_off + (1u - S.parity) * SC.parity_stride;
+}
+
+// Inclusive Hillis–Steele scan of sh; every invocation of the workgroup must call it.
+fn scan_shared(lid: u32) {
+    for (var o = 1u; o < 256u; o <<= 1u) {
+        var t = 0u;
+        if lid >= o {
+            t = sh[lid - o];
+        }
+        workgroupBarrier();
+        sh[lid] += t;
+        workgroupBarrier();
+    }
+}
+
+@compute @workgroup_size(256)
+fn scan_local(@builtin(local_invocation_id) lid: vec3<u32>, @builtin(workgroup_id) wid: vec3<u32>) {
+    let g = wid.x * 256u + lid.x;
+    var v = 0u;
+    if g < SC.len {
+        v = atomicLoad(&cnt[SC.in_off + g]);
+    }
+    sh[lid.x] = v;
+    workgroupBarrier();
+    scan_shared(lid.x);
+    if g < SC.len {
+        idx[scan_out() + g] = sh[lid.x] - v;
+    }
+    if lid.x == 255u {
+        idx[P.off_blocks + wid.x] = sh[255];
+    }
+}
+
+// One workgroup scans the block totals with a running carry, so any length works.
+@compute @workgroup_size(256)
+fn scan_blocks(@builtin(local_invocation_id) lid: vec3<u32>) {
+    if lid.x == 0u {
+        wg_flag = S.building;
+    }
+    if workgroupUniformLoad(&wg_flag) == 0u {
+        return;
+    }
+    let nb = (SC.len + 255u) / 256u;
+    var carry = 0u;
+    for (var base = 0u; base < nb; base += 256u) {
+        let k = base + lid.x;
+        var v = 0u;
+        if k < nb {
+            v = idx[P.off_blocks + k];
+        }
+        sh[lid.x] = v;
+        workgroupBarrier();
+        scan_shared(lid.x);
+        if k < nb {
+            idx[P.off_blocks + k] = carry + sh[lid.x] - v;
+        }
+        carry += sh[255];
+        workgroupBarrier();
+    }
+}
+
+@compute @workgroup_size(256)
+fn scan_add(@builtin(local_invocation_id) lid: vec3<u32>, @builtin(workgroup_id) wid: vec3<u32>) {
+    let g = wid.x * 256u + lid.x;
+    if g < SC.len {
+        idx[scan_out() + g] += idx[P.off_blocks + wid.x];
+    }
+}

@@ -1,0 +1,215 @@
+// Layouts shared by every kernel. `src/engine/gpu/buffers.rs` holds the bytemuck twins of these
+// structs; a field added here must be added there in the same place.
+//
+// Positions are 64-bit fixed-point reduced coordinates: `hi` holds the top 32 bits of s ∈ [0,1), `lo`
+// the next 32. The wrapping difference of two `hi:lo` words is the minimum image, and a per-step
+// displacement of 1e-9 m in a 0.07 m cell (≈ 60 units of `hi`) keeps ~32 further bits in `lo`, so
+// neither the affine field (which lives in the cell length only) nor the fluctuations are rounded away.
+
+struct Step {
+    // Cell length at the start of the step as a double-float (hi + lo).
+    l_hi: vec4<f32>,
+    l_lo: vec4<f32>,
+    rate: vec4<f32>,
+    // 2^32 / L at mid-step: metres → units of `hi`.
+    drift: vec4<f32>,
+    // Cells per axis for binning; w = their product (≤ ncell_cap).
+    nc: vec4<u32>,
+    n: u32,
+    cap: u32,
+    count_step: u32,
+    ncell_cap: u32,
+    dt: f32,
+    kn: f32,
+    kt: f32,
+    mu: f32,
+    skin_hi: f32,
+    skin_lo: f32,
+    cutoff: f32,
+    skin: f32,
+    wg_n: u32,
+    wg_cells: u32,
+    wg_scan_cells: u32,
+    wg_scan_n: u32,
+    off_own: u32,
+    off_rev_start: u32,
+    off_sorted: u32,
+    off_cell_start: u32,
+    off_blocks: u32,
+    off_rev: u32,
+    c_cell_count: u32,
+    c_cell_fill: u32,
+    c_ncount: u32,
+    c_rev_count: u32,
+    c_rev_fill: u32,
+    red_strong: u32,
+    red_part: u32,
+    red_tot: u32,
+    _pad0: u32,
+    _pad1: u32,
+}
+
+struct Status {
+    halt: u32,
+    // Pair count that did not fit, when a build overflowed.
+    overflow: u32,
+    // Which half of `pairs` and of the `own` CSR holds the current list.
+    parity: u32,
+    npairs: u32,
+    steps_done: u32,
+    rebuilds: u32,
+    force_rebuild: u32,
+    // Largest |displacement|² since the last build, as f32 bits: non-negative floats order like
+    // their bits, so an integer atomicMax is an exact, order-independent float max.
+    maxd2: atomic<u32>,
+    lb_hi: vec4<f32>,
+    lb_lo: vec4<f32>,
+    // Whether the current step rebuilds the list (set by nb_decide, cleared on overflow).
+    building: u32,
+    _pad0: u32,
+    _pad1: u32,
+    _pad2: u32,
+}
+
+struct Body {
+    hi: vec4<u32>,
+    lo: vec4<u32>,
+    v: vec4<f32>,
+    w: vec4<f32>,
+    // Displacement since the last build (m).
+    disp: vec4<f32>,
+}
+
+struct Props {
+    r_hi: f32,
+    r_lo: f32,
+    inv_m: f32,
+    h: f32,
+    inv_i: f32,
+    hr: f32,
+    m: f32,
+    inertia: f32,
+}
+
+// Per-contact force slot, written by `forces` and gathered by `integrate`.
+struct PairForce {
+    f: vec3<f32>,
+    i: u32,
+    t: vec3<f32>,
+    _pad: u32,
+}
+
+struct PartOut {
+    f: vec4<f32>,
+    t: vec4<f32>,
+}
+
+struct ScanSel {
+    in_off: u32,
+    out_off: u32,
+    len: u32,
+    parity_stride: u32,
+}
+
+// Pair record (vec4<u32>): xyz = bits of the tangential force on i, w = j | flags.
+const JMASK: u32 = 0x3fffffffu;
+const CONTACT: u32 = 0x80000000u;
+const SLIDING: u32 = 0x40000000u;
+
+@group(0) @binding(0) var<uniform> P: Step;
+@group(0) @binding(1) var<storage, read_write> S: Status;
+@group(0) @binding(2) var<storage, read_write> body: array<Body>;
+@group(0) @binding(3) var<storage, read> props: array<Props>;
+@group(0) @binding(4) var<storage, read_write> pairs: array<vec4<u32>>;
+@group(0) @binding(5) var<storage, read_write> pforce: array<PairForce>;
+@group(0) @binding(6) var<storage, read_write> idx: array<u32>;
+@group(0) @binding(7) var<storage, read_write> cnt: array<atomic<u32>>;
+@group(0) @binding(8) var<storage, read_write> pout: array<PartOut>;
+@group(0) @binding(9) var<storage, read_write> red: array<f32>;
+@group(1) @binding(0) var<uniform> SC: ScanSel;
+
+// ---- double-float arithmetic (value = x + y, |y| ≤ ulp(x)/2) ----
+// The split masks mantissa bits instead of Dekker's 4097·a trick, so that a driver contracting a·b+c
+// into an fma cannot change it; every product of split halves is exact, so contraction is harmless.
+
+fn df_split(a: f32) -> vec2<f32> {
+    let h = bitcast<f32>(bitcast<u32>(a) & 0xfffff000u);
+    return vec2<f32>(h, a - h);
+}
+
+fn two_sum(a: f32, b: f32) -> vec2<f32> {
+    let s = a + b;
+    let bb = s - a;
+    return vec2<f32>(s, (a - (s - bb)) + (b - bb));
+}
+
+fn quick_two_sum(a: f32, b: f32) -> vec2<f32> {
+    let s = a + b;
+    return vec2<f32>(s, b - (s - a));
+}
+
+fn two_prod(a: f32, b: f32) -> vec2<f32> {
+    let p = a * b;
+    let x = df_split(a);
+    let y = df_split(b);
+    return vec2<f32>(p, ((x.x * y.x - p) + x.x * y.y + x.y * y.x) + x.y * y.y);
+}
+
+fn df_add(a: vec2<f32>, b: vec2<f32>) -> vec2<f32> {
+    let s = two_sum(a.x, b.x);
+    let t = two_sum(a.y, b.y);
+    let u = quick_two_sum(s.x, s.y + t.x);
+    return quick_two_sum(u.x, t.y + u.y);
+}
+
+fn df_sub(a: vec2<f32>, b: vec2<f32>) -> vec2<f32> {
+    return df_add(a, -b);
+}
+
+fn df_mul(a: vec2<f32>, b: vec2<f32>) -> vec2<f32> {
+    let p = two_prod(a.x, b.x);
+    return quick_two_sum(p.x, p.y + (a.x * b.y + a.y * b.x));
+}
+
+fn radius_df(i: u32) -> vec2<f32> {
+    return vec2<f32>(props[i].r_hi, props[i].r_lo);
+}
+
+// Geometry of the pair (i, j) at the current positions: the minimum-image branch from i to j, its
+// reduced counterpart (for the affine velocity), and |branch|² as a double-float so that overlaps of
+// 1e-6 m are not lost in the cancellation of 4e-3 m distances.
+struct Geom {
+    x: vec3<f32>,
+    ds: vec3<f32>,
+    d2: vec2<f32>,
+}
+
+fn geom(i: u32, j: u32) -> Geom {
+    let bi = body[i];
+    let bj = body[j];
+    var g: Geom;
+    g.d2 = vec2<f32>(0.0, 0.0);
+    for (var k = 0u; k < 3u; k++) {
+        let lo = bj.lo[k] - bi.lo[k];
+        let borrow = select(0u, 1u, bj.lo[k] < bi.lo[k]);
+        let hi = bitcast<i32>(bj.hi[k] - bi.hi[k] - borrow);
+        // hi = a·2^16 + b with both halves exact in f32, so the sum is exact as a double-float.
+        let a = hi >> 16u;
+        let b = bitcast<u32>(hi) & 0xffffu;
+        var d = two_sum(f32(a) * 65536.0, f32(b));
+        d = df_add(d, vec2<f32>(f32(lo) * 2.3283064365386963e-10, 0.0));
+        let lk = vec2<f32>(P.l_hi[k], P.l_lo[k]) * 2.3283064365386963e-10;
+        let x = df_mul(d, lk);
+        g.d2 = df_add(g.d2, df_mul(x, x));
+        g.x[k] = x.x + x.y;
+        g.ds[k] = (d.x + d.y) * 2.3283064365386963e-10;
+    }
+    return g;
+}
+
+// R² − d² for a sum of radii R as a double-float, rounded to f32 once at the end: positive when the
+// spheres are closer than R.
+fn gap2(r: vec2<f32>, g: Geom) -> f32 {
+    let e = df_sub(df_mul(r, r), g.d2);
+    return e.x + e.y;
+}

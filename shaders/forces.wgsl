@@ -1,0 +1,57 @@
+// Contact force and torque of every listed pair into its own slot. Mirrors `ContactLaw::evaluate`
+// (src/contact.rs) operation for operation, and `CpuEngine::force_pass` around it.
+
+@compute @workgroup_size(64)
+fn forces(@builtin(global_invocation_id) gid: vec3<u32>) {
+    let k = gid.x;
+    if k >= S.npairs {
+        return;
+    }
+    let rec = S.parity * P.cap + k;
+    let i = pforce[k].i;
+    let j = pairs[rec].w & JMASK;
+    let g = geom(i, j);
+    let rs = df_add(radius_df(i), radius_df(j));
+    let e = gap2(rs, g);
+    var slot: PairForce;
+    slot.i = i;
+    if e <= 0.0 {
+        // A contact that opens forgets its tangential spring.
+        pairs[rec] = vec4<u32>(0u, 0u, 0u, j);
+        pforce[k] = slot;
+        return;
+    }
+    let d = sqrt(g.d2.x);
+    let n = g.x / d;
+    let rsum = rs.x + rs.y;
+    let overlap = e / (rsum + d);
+    let fn_mag = P.kn * overlap;
+
+    let bi = body[i];
+    let bj = body[j];
+    let ri = props[i].r_hi;
+    let rj = props[j].r_hi;
+    let dv = bj.v.xyz - bi.v.xyz + P.rate.xyz * g.ds;
+    let wsum = bi.w.xyz * ri + bj.w.xyz * rj;
+    let vrel = dv - cross(wsum, n);
+    let vt = vrel - n * dot(vrel, n);
+
+    let ft = bitcast<vec3<f32>>(pairs[rec].xyz);
+    let old_mag2 = dot(ft, ft);
+    var f = ft - n * dot(ft, n);
+    let proj_mag2 = dot(f, f);
+    if proj_mag2 > 0.0 {
+        f = f * sqrt(old_mag2 / proj_mag2);
+    }
+    f = f + vt * (P.kt * P.dt);
+    let cap = P.mu * fn_mag;
+    let mag2 = dot(f, f);
+    let sliding = mag2 > cap * cap;
+    if sliding && mag2 > 0.0 {
+        f = f * (cap / sqrt(mag2));
+    }
+    pairs[rec] = vec4<u32>(bitcast<vec3<u32>>(f), j | CONTACT | select(0u, SLIDING, sliding));
+    slot.f = n * -fn_mag + f;
+    slot.t = cross(n, f);
+    pforce[k] = slot;
+}

@@ -1,0 +1,219 @@
+// The Sums, reduced in a fixed order: per-workgroup tree partials in a fixed layout, then one
+// workgroup sums the partials with a fixed stride and tree. Counts are summed as integers, the
+// largest overlap with max; no float atomics anywhere. CPU twin: `CpuEngine::sums`
+// (src/engine/cpu.rs). The strong fabric needs the mean normal force first, so it is a second pass
+// over the contacts after the first totals (the same two passes as the CPU).
+//
+// Layout of one contact partial (NQ words, stride 32): 0..9 Σ f_a l_b, 9..18 Σ n_a n_b, 18..21
+// stiffness, 21 Σ fn, 22 elastic energy, 23 max overlap ratio, 24 contacts, 25 sliding (u32 bits).
+// Totals at P.red_tot: 0..26 as above, 26..35 strong fabric (fn > mean), 35..44 weak fabric, 44
+// kinetic energy, 45 Σ|F|.
+
+const NQ: u32 = 26u;
+const Q_FN: u32 = 21u;
+const Q_MAX: u32 = 23u;
+const Q_CONTACTS: u32 = 24u;
+const Q_SLIDING: u32 = 25u;
+const T_STRONG: u32 = 26u;
+const T_KE: u32 = 44u;
+
+var<workgroup> acc: array<f32, 1664>;
+var<workgroup> fin: array<f32, 256>;
+
+fn combine(q: u32, a: f32, b: f32) -> f32 {
+    if q == Q_MAX {
+        return max(a, b);
+    }
+    if q == Q_CONTACTS || q == Q_SLIDING {
+        return bitcast<f32>(bitcast<u32>(a) + bitcast<u32>(b));
+    }
+    return a + b;
+}
+
+// Tree over the 64 lanes of `acc` for quantities 0..nq (fixed pairing order); `counted` says the
+// quantities follow the contact-partial layout (counts and max), otherwise all are plain sums.
+fn tree64(lid: u32, nq: u32, counted: bool) {
+    for (var s = 32u; s > 0u; s >>= 1u) {
+        workgroupBarrier();
+        if lid < s {
+            for (var q = 0u; q < nq; q++) {
+                let qq = select(0u, q, counted);
+                acc[q * 64u + lid] = combine(qq, acc[q * 64u + lid], acc[q * 64u + lid + s]);
+            }
+        }
+    }
+    workgroupBarrier();
+}
+
+struct ContactView {
+    on: bool,
+    sliding: bool,
+    x: vec3<f32>,
+    n: vec3<f32>,
+    f: vec3<f32>,
+    fn_mag: f32,
+    overlap: f32,
+    ratio: f32,
+    ft: vec3<f32>,
+}
+
+fn contact_view(k: u32) -> ContactView {
+    var c: ContactView;
+    c.on = false;
+    if k >= S.npairs {
+        return c;
+    }
+    let rec = pairs[S.parity * P.cap + k];
+    if (rec.w & CONTACT) == 0u {
+        return c;
+    }
+    let i = pforce[k].i;
+    let j = rec.w & JMASK;
+    let g = geom(i, j);
+    let rs = df_add(radius_df(i), radius_df(j));
+    let d = sqrt(g.d2.x);
+    c.on = true;
+    c.sliding = (rec.w & SLIDING) != 0u;
+    c.x = g.x;
+    c.n = g.x / d;
+    c.f = -pforce[k].f;
+    c.fn_mag = dot(c.f, c.n);
+    c.overlap = gap2(rs, g) / (rs.x + rs.y + d);
+    c.ratio = c.overlap / min(props[i].r_hi, props[j].r_hi);
+    c.ft = bitcast<vec3<f32>>(rec.xyz);
+    return c;
+}
+
+@compute @workgroup_size(64)
+fn reduce_contacts(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(local_invocation_id) lid: vec3<u32>, @builtin(workgroup_id) wid: vec3<u32>) {
+    let c = contact_view(gid.x);
+    let l = lid.x;
+    for (var q = 0u; q < NQ; q++) {
+        acc[q * 64u + l] = 0.0;
+    }
+    if c.on {
+        for (var a = 0u; a < 3u; a++) {
+            for (var b = 0u; b < 3u; b++) {
+                acc[(a * 3u + b) * 64u + l] = c.f[a] * c.x[b];
+                acc[(9u + a * 3u + b) * 64u + l] = c.n[a] * c.n[b];
+            }
+            let s = c.x[a] * c.n[a];
+            acc[(18u + a) * 64u + l] = P.kn * s * s;
+        }
+        acc[Q_FN * 64u + l] = c.fn_mag;
+        acc[22u * 64u + l] = 0.5 * P.kn * c.overlap * c.overlap + 0.5 * dot(c.ft, c.ft) / P.kt;
+        acc[Q_MAX * 64u + l] = max(c.ratio, 0.0);
+        acc[Q_CONTACTS * 64u + l] = bitcast<f32>(1u);
+        acc[Q_SLIDING * 64u + l] = bitcast<f32>(select(0u, 1u, c.sliding));
+    } else {
+        acc[Q_CONTACTS * 64u + l] = bitcast<f32>(0u);
+        acc[Q_SLIDING * 64u + l] = bitcast<f32>(0u);
+    }
+    tree64(l, NQ, true);
+    if l == 0u {
+        for (var q = 0u; q < NQ; q++) {
+            red[wid.x * 32u + q] = acc[q * 64u];
+        }
+    }
+}
+
+@compute @workgroup_size(64)
+fn reduce_particles(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(local_invocation_id) lid: vec3<u32>, @builtin(workgroup_id) wid: vec3<u32>) {
+    let i = gid.x;
+    let l = lid.x;
+    acc[l] = 0.0;
+    acc[64u + l] = 0.0;
+    if i < P.n {
+        let b = body[i];
+        let pr = props[i];
+        acc[l] = 0.5 * pr.m * dot(b.v.xyz, b.v.xyz) + 0.5 * pr.inertia * dot(b.w.xyz, b.w.xyz);
+        acc[64u + l] = length(pout[i].f.xyz);
+    }
+    tree64(l, 2u, false);
+    if l == 0u {
+        red[P.red_part + wid.x * 2u] = acc[0];
+        red[P.red_part + wid.x * 2u + 1u] = acc[64];
+    }
+}
+
+// Sum `nparts` partials of quantity q (stride words apart, starting at src) in a fixed order.
+fn final_sum(lid: u32, src: u32, stride: u32, nparts: u32, q: u32) -> f32 {
+    // 0.0 is the identity of all three combinations (its bits are integer zero; ratios are ≥ 0).
+    var v = 0.0;
+    for (var p = lid; p < nparts; p += 256u) {
+        v = combine(q, v, red[src + p * stride]);
+    }
+    fin[lid] = v;
+    for (var s = 128u; s > 0u; s >>= 1u) {
+        workgroupBarrier();
+        if lid < s {
+            fin[lid] = combine(q, fin[lid], fin[lid + s]);
+        }
+    }
+    workgroupBarrier();
+    let r = fin[0];
+    workgroupBarrier();
+    return r;
+}
+
+var<workgroup> wg_npairs: u32;
+
+@compute @workgroup_size(256)
+fn reduce_final(@builtin(local_invocation_id) lid: vec3<u32>) {
+    if lid.x == 0u {
+        wg_npairs = S.npairs;
+    }
+    let nc = (workgroupUniformLoad(&wg_npairs) + 63u) / 64u;
+    for (var q = 0u; q < NQ; q++) {
+        let r = final_sum(lid.x, q, 32u, nc, q);
+        if lid.x == 0u {
+            red[P.red_tot + q] = r;
+        }
+    }
+    for (var q = 0u; q < 2u; q++) {
+        // Quantity index 0 stands for "plain sum" in `combine`.
+        let r = final_sum(lid.x, P.red_part + q, 2u, P.wg_n, 0u);
+        if lid.x == 0u {
+            red[P.red_tot + T_KE + q] = r;
+        }
+    }
+}
+
+@compute @workgroup_size(64)
+fn reduce_strong(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(local_invocation_id) lid: vec3<u32>, @builtin(workgroup_id) wid: vec3<u32>) {
+    let c = contact_view(gid.x);
+    let l = lid.x;
+    let count = bitcast<u32>(red[P.red_tot + Q_CONTACTS]);
+    let mean = red[P.red_tot + Q_FN] / f32(max(count, 1u));
+    for (var q = 0u; q < 18u; q++) {
+        acc[q * 64u + l] = 0.0;
+    }
+    if c.on {
+        let o = select(9u, 0u, c.fn_mag > mean);
+        for (var a = 0u; a < 3u; a++) {
+            for (var b = 0u; b < 3u; b++) {
+                acc[(o + a * 3u + b) * 64u + l] = c.n[a] * c.n[b];
+            }
+        }
+    }
+    tree64(l, 18u, false);
+    if l == 0u {
+        for (var q = 0u; q < 18u; q++) {
+            red[P.red_strong + wid.x * 18u + q] = acc[q * 64u];
+        }
+    }
+}
+
+@compute @workgroup_size(256)
+fn reduce_final_strong(@builtin(local_invocation_id) lid: vec3<u32>) {
+    if lid.x == 0u {
+        wg_npairs = S.npairs;
+    }
+    let nc = (workgroupUniformLoad(&wg_npairs) + 63u) / 64u;
+    for (var q = 0u; q < 18u; q++) {
+        let r = final_sum(lid.x, P.red_strong + q, 18u, nc, 0u);
+        if lid.x == 0u {
+            red[P.red_tot + T_STRONG + q] = r;
+        }
+    }
+}

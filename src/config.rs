@@ -1,0 +1,334 @@
+//! Run configuration: the schema, its defaults (the paper's values, each with its source), `--set`
+//! overrides by dotted TOML path, and validation. `configs/paper.toml` spells out the same defaults.
+
+use anyhow::{anyhow, bail, Context, Result};
+use serde::{Deserialize, Serialize};
+use std::path::Path;
+
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct Config {
+    pub sample: SampleConfig,
+    pub material: MaterialConfig,
+    pub run: RunConfig,
+    pub prepare: PrepareConfig,
+    pub shear: ShearConfig,
+}
+
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct SampleConfig {
+    /// Number of spheres (–). Paper §3: 8000.
+    pub particles: usize,
+    /// Seed of the size draw (–). Same seed → bit-identical sample.
+    pub seed: u64,
+    /// Smallest and largest diameter (m). Paper §3: 3.0 and 4.5 mm.
+    pub d_min: f64,
+    pub d_max: f64,
+    /// Number of evenly spaced diameter classes (–). Paper §3: 16.
+    pub classes: usize,
+    /// Grid spacing of the initial sparse sample, in units of d_max (–): > 1 so nothing touches.
+    pub grid_spacing: f64,
+}
+
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct MaterialConfig {
+    /// Normal contact stiffness kn (N/m). Paper Table 1: 1e6.
+    pub kn: f64,
+    /// Tangential contact stiffness kt (N/m). Paper Table 1: 1e6.
+    pub kt: f64,
+    /// Particle density (kg/m³). Paper Table 1: 2650.
+    pub density: f64,
+    /// Interparticle friction during shear (–). Paper Table 1: 0.5.
+    pub friction: f64,
+    /// Viscous body damping, fraction of critical, translation and rotation (–). Paper Table 1: 0.05.
+    pub damping: f64,
+}
+
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct RunConfig {
+    /// Time step (s). Paper Table 1: 1e-6.
+    pub dt: f64,
+    /// Verlet skin as a fraction of d_min (–). Not in the paper; affects speed only.
+    pub skin: f64,
+    /// Steps between two servo updates (–). Not in the paper (OVAL updates every step).
+    pub servo_interval: u32,
+}
+
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct PrepareConfig {
+    /// Final isotropic pressure (Pa). Paper §3: 100 kPa.
+    pub pressure: f64,
+    /// Intermediate stages as fractions of `pressure` (–). Paper §3: "in different stages".
+    pub stages: Vec<f64>,
+    /// A stage is done when every stress is within this fraction of its target (–).
+    pub stress_tolerance: f64,
+    /// ... and the unbalanced-force ratio is below this (–).
+    pub unbalanced_tolerance: f64,
+    /// Largest compressive strain per step while the sample is loose (–).
+    pub max_strain_per_step: f64,
+    /// Give up after this many steps (–).
+    pub max_steps: u64,
+}
+
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct ShearConfig {
+    /// Lateral stress held by the servo (Pa). Paper §4: 100 kPa.
+    pub confining_pressure: f64,
+    /// Stop at this axial strain (–). Paper Figs. 2–11: 10 %.
+    pub max_axial_strain: f64,
+    /// Axial strain increment per step (–). Paper §4: 0.00002 % = 2e-7.
+    pub strain_per_step: f64,
+    /// Axial strain between two rows of series.csv (–).
+    pub output_interval: f64,
+    /// Half-width of the centred difference for the dilatancy index, in axial strain (–).
+    pub di_half_window: f64,
+}
+
+impl Default for SampleConfig {
+    fn default() -> Self {
+        SampleConfig {
+            particles: 8000,
+            seed: 1,
+            d_min: 3.0e-3,
+            d_max: 4.5e-3,
+            classes: 16,
+            grid_spacing: 1.05,
+        }
+    }
+}
+impl Default for MaterialConfig {
+    fn default() -> Self {
+        MaterialConfig {
+            kn: 1.0e6,
+            kt: 1.0e6,
+            density: 2650.0,
+            friction: 0.5,
+            damping: 0.05,
+        }
+    }
+}
+impl Default for RunConfig {
+    fn default() -> Self {
+        RunConfig {
+            dt: 1.0e-6,
+            skin: 0.05,
+            servo_interval: 10,
+        }
+    }
+}
+impl Default for PrepareConfig {
+    fn default() -> Self {
+        PrepareConfig {
+            pressure: 100.0e3,
+            stages: vec![0.25, 0.5, 1.0],
+            stress_tolerance: 0.005,
+            unbalanced_tolerance: 1.0e-3,
+            max_strain_per_step: 1.0e-5,
+            max_steps: 5_000_000,
+        }
+    }
+}
+impl Default for ShearConfig {
+    fn default() -> Self {
+        ShearConfig {
+            confining_pressure: 100.0e3,
+            max_axial_strain: 0.10,
+            strain_per_step: 2.0e-7,
+            output_interval: 1.0e-4,
+            di_half_window: 1.0e-3,
+        }
+    }
+}
+impl Default for Config {
+    fn default() -> Self {
+        Config {
+            sample: Default::default(),
+            material: Default::default(),
+            run: Default::default(),
+            prepare: Default::default(),
+            shear: Default::default(),
+        }
+    }
+}
+
+impl Config {
+    /// Load a TOML file (or the built-in paper defaults when `path` is None) and apply `--set`
+    /// overrides, then validate.
+    pub fn load(path: Option<&Path>, sets: &[String]) -> Result<Config> {
+        let text = match path {
+            Some(p) => std::fs::read_to_string(p)
+                .with_context(|| format!("cannot read config file {}", p.display()))?,
+            None => String::new(),
+        };
+        Self::from_toml(&text, sets).with_context(|| match path {
+            Some(p) => format!("invalid config {}", p.display()),
+            None => "invalid built-in config".to_string(),
+        })
+    }
+
+    pub fn from_toml(text: &str, sets: &[String]) -> Result<Config> {
+        let mut doc: toml::Table = toml::from_str(text).map_err(|e| anyhow!("{e}"))?;
+        let defaults = toml::Table::try_from(Config::default())?;
+        for set in sets {
+            apply_set(&mut doc, &defaults, set)?;
+        }
+        let cfg: Config = toml::Value::Table(doc)
+            .try_into()
+            .map_err(|e: toml::de::Error| anyhow!("{}", e.message()))?;
+        cfg.validate()?;
+        Ok(cfg)
+    }
+
+    pub fn to_toml(&self) -> String {
+        toml::to_string(self).expect("config serialises")
+    }
+
+    /// Largest stable time step estimate: √(m_min/kn), i.e. 2/ω for a sphere held by springs of
+    /// total stiffness 4kn — a densely packed sphere's. Leapfrog diverges near 2/ω of the stiffest mode.
+    pub fn critical_dt(&self) -> f64 {
+        let r = 0.5 * self.sample.d_min;
+        let m = self.material.density * 4.0 / 3.0 * std::f64::consts::PI * r.powi(3);
+        (m / self.material.kn.max(self.material.kt)).sqrt()
+    }
+
+    pub fn validate(&self) -> Result<()> {
+        let positive = [
+            ("material.kn", self.material.kn),
+            ("material.kt", self.material.kt),
+            ("material.density", self.material.density),
+            ("run.dt", self.run.dt),
+            ("sample.d_min", self.sample.d_min),
+            ("sample.d_max", self.sample.d_max),
+            ("prepare.pressure", self.prepare.pressure),
+            ("prepare.stress_tolerance", self.prepare.stress_tolerance),
+            (
+                "prepare.unbalanced_tolerance",
+                self.prepare.unbalanced_tolerance,
+            ),
+            (
+                "prepare.max_strain_per_step",
+                self.prepare.max_strain_per_step,
+            ),
+            ("shear.confining_pressure", self.shear.confining_pressure),
+            ("shear.max_axial_strain", self.shear.max_axial_strain),
+            ("shear.strain_per_step", self.shear.strain_per_step),
+            ("shear.output_interval", self.shear.output_interval),
+            ("shear.di_half_window", self.shear.di_half_window),
+        ];
+        for (key, v) in positive {
+            if !(v.is_finite() && v > 0.0) {
+                bail!("{key} must be a positive number, got {v}");
+            }
+        }
+        let nonneg = [
+            ("material.friction", self.material.friction),
+            ("material.damping", self.material.damping),
+            ("run.skin", self.run.skin),
+        ];
+        for (key, v) in nonneg {
+            if !(v.is_finite() && v >= 0.0) {
+                bail!("{key} must be zero or positive, got {v}");
+            }
+        }
+        if self.material.damping >= 1.0 {
+            bail!(
+                "material.damping is a fraction of critical and must be below 1, got {}",
+                self.material.damping
+            );
+        }
+        if self.sample.particles < 2 {
+            bail!(
+                "sample.particles must be at least 2, got {}",
+                self.sample.particles
+            );
+        }
+        if self.sample.classes < 1 {
+            bail!("sample.classes must be at least 1");
+        }
+        if self.sample.d_max < self.sample.d_min {
+            bail!(
+                "sample.d_max ({}) is smaller than sample.d_min ({})",
+                self.sample.d_max,
+                self.sample.d_min
+            );
+        }
+        if self.sample.grid_spacing <= 1.0 {
+            bail!("sample.grid_spacing must exceed 1 (in units of d_max) so that no spheres touch initially");
+        }
+        if self.run.skin * self.sample.d_min > 0.1 * self.sample.d_max {
+            bail!(
+                "run.skin is too large: skin·d_min must stay below 0.1·d_max for the minimum image"
+            );
+        }
+        if self.run.servo_interval == 0 {
+            bail!("run.servo_interval must be at least 1 step");
+        }
+        let dtc = self.critical_dt();
+        if self.run.dt > dtc {
+            bail!(
+                "run.dt = {:.3e} s is past the stable limit √(m_min/kn) = {:.3e} s for these spheres and stiffness",
+                self.run.dt,
+                dtc
+            );
+        }
+        if self.prepare.stages.is_empty()
+            || self.prepare.stages.iter().any(|&s| !(s > 0.0 && s <= 1.0))
+            || self.prepare.stages.last() != Some(&1.0)
+        {
+            bail!("prepare.stages must be fractions in (0, 1] of prepare.pressure ending with 1.0");
+        }
+        if self.shear.max_axial_strain >= 0.5 {
+            bail!("shear.max_axial_strain must be below 0.5");
+        }
+        Ok(())
+    }
+}
+
+/// Apply one `key=value` override to `doc`. The key must exist in the schema (`defaults`); the value is
+/// parsed as a TOML value (bare words become strings) and integers become floats where a float is due.
+fn apply_set(doc: &mut toml::Table, defaults: &toml::Table, set: &str) -> Result<()> {
+    let (key, raw) = set
+        .split_once('=')
+        .ok_or_else(|| anyhow!("--set expects key=value, got '{set}'"))?;
+    let key = key.trim();
+    let parts: Vec<&str> = key.split('.').collect();
+    let mut def = defaults;
+    let mut table = doc;
+    for (n, part) in parts.iter().enumerate() {
+        let last = n + 1 == parts.len();
+        let Some(d) = def.get(*part) else {
+            bail!("unknown config key '{key}'");
+        };
+        if last {
+            let mut value: toml::Value = toml::from_str::<toml::Table>(&format!("v = {raw}"))
+                .ok()
+                .and_then(|mut t| t.remove("v"))
+                .unwrap_or_else(|| toml::Value::String(raw.to_string()));
+            if let (toml::Value::Float(_), toml::Value::Integer(i)) = (d, &value) {
+                value = toml::Value::Float(*i as f64);
+            }
+            if std::mem::discriminant(d) != std::mem::discriminant(&value) {
+                bail!("config key '{key}' expects a {}, got '{raw}'", d.type_str());
+            }
+            table.insert(part.to_string(), value);
+        } else {
+            let toml::Value::Table(dt) = d else {
+                bail!("unknown config key '{key}'");
+            };
+            def = dt;
+            let entry = table
+                .entry(part.to_string())
+                .or_insert_with(|| toml::Value::Table(toml::Table::new()));
+            let toml::Value::Table(t) = entry else {
+                bail!("config key '{}' is not a table", parts[..=n].join("."));
+            };
+            table = t;
+        }
+    }
+    Ok(())
+}

@@ -1,0 +1,539 @@
+//! The f64 CPU reference engine: cell-list binning, a half neighbour list with Verlet skin and
+//! tangential history, per-contact forces, a per-particle gather in a fixed order, and leapfrog
+//! (velocity-Verlet with half-step velocities) integration with viscous body damping.
+//!
+//! Determinism: every contact's force is computed once into its own slot, and every particle sums its
+//! contacts in list order (own pairs, then the pairs where it is the second particle, by pair index).
+//! No result depends on how work is split between threads, so `--threads 1` and `--threads N` are
+//! bit-identical, and forces are equal and opposite by construction.
+
+use super::{BodyConstants, ContactHistory, Engine, EngineInfo, Kick, Physics, State, Sums};
+use crate::cell::Cell;
+use crate::contact::{ContactLaw, PairKinematics};
+use crate::vec3::*;
+use anyhow::{bail, Result};
+use rayon::prelude::*;
+
+/// Mutable per-particle state, laid out so one particle is one cache-friendly record.
+#[derive(Clone, Copy, Default)]
+struct Body {
+    s: [f64; 3],
+    v: [f64; 3],
+    w: [f64; 3],
+    /// Displacement since the last neighbour-list build (m), for the rebuild criterion.
+    disp: [f64; 3],
+    force: [f64; 3],
+    torque: [f64; 3],
+}
+
+/// Per-pair state written by the force pass.
+#[derive(Clone, Copy, Default)]
+struct PairSlot {
+    ft: [f64; 3],
+    force: [f64; 3],
+    n_cross_ft: [f64; 3],
+    /// bit 0: in contact at the last step; bit 1: sliding.
+    flags: u8,
+}
+
+const IN_CONTACT: u8 = 1;
+const SLIDING: u8 = 2;
+/// Work items per rayon task: large enough to amortise scheduling, small enough to balance 2–16 cores.
+const CHUNK: usize = 512;
+
+pub struct CpuEngine {
+    phys: Physics,
+    law: ContactLaw,
+    cell: Cell,
+    radius: Vec<f64>,
+    consts: Vec<BodyConstants>,
+    /// Translational and rotational kick coefficients per particle.
+    kicks: Vec<[Kick; 2]>,
+    bodies: Vec<Body>,
+    /// Neighbour pairs (i < j), sorted by (i, j).
+    pairs: Vec<[u32; 2]>,
+    slots: Vec<PairSlot>,
+    /// CSR over pairs by first particle: pairs own_start[i]..own_start[i+1] have `i` first.
+    own_start: Vec<u32>,
+    /// CSR of pair indices where the particle is second, each segment in increasing pair index.
+    rev_start: Vec<u32>,
+    rev_pairs: Vec<u32>,
+    /// Cell lengths at the last build, for the affine part of the rebuild criterion.
+    build_length: [f64; 3],
+    max_radius: f64,
+    rebuilds: u64,
+    /// Largest squared displacement since the last build (m²), from the last particle pass.
+    max_disp2: f64,
+    pool: rayon::ThreadPool,
+    threads: usize,
+}
+
+impl CpuEngine {
+    pub fn new(state: &State, phys: Physics, threads: usize) -> Result<Self> {
+        let threads = if threads == 0 {
+            std::thread::available_parallelism()
+                .map(|n| n.get())
+                .unwrap_or(1)
+        } else {
+            threads
+        };
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()?;
+        let n = state.len();
+        let bodies = (0..n)
+            .map(|i| Body {
+                s: state.pos[i],
+                v: state.vel[i],
+                w: state.omega[i],
+                ..Default::default()
+            })
+            .collect();
+        let mut e = CpuEngine {
+            phys,
+            law: phys.law,
+            cell: state.cell,
+            radius: state.radius.clone(),
+            consts: state.radius.iter().map(|&r| phys.body(r)).collect(),
+            kicks: state
+                .radius
+                .iter()
+                .map(|&r| {
+                    let c = phys.body(r);
+                    [
+                        Kick::new(c.mass, c.c_trans, phys.dt),
+                        Kick::new(c.inertia, c.c_rot, phys.dt),
+                    ]
+                })
+                .collect(),
+            bodies,
+            pairs: Vec::new(),
+            slots: Vec::new(),
+            own_start: Vec::new(),
+            rev_start: Vec::new(),
+            rev_pairs: Vec::new(),
+            build_length: state.cell.length,
+            max_radius: state.max_radius(),
+            rebuilds: 0,
+            max_disp2: 0.0,
+            pool,
+            threads,
+        };
+        e.check_cell()?;
+        e.rebuild(&state.contacts);
+        Ok(e)
+    }
+
+    /// Neighbour-list rebuilds so far.
+    pub fn rebuilds(&self) -> u64 {
+        self.rebuilds
+    }
+
+    fn check_cell(&self) -> Result<()> {
+        let dmax = 2.0 * self.max_radius;
+        for k in 0..3 {
+            if self.cell.length[k] < crate::cell::MIN_CELL_OVER_DMAX * dmax {
+                bail!(
+                    "cell length along x{} is {:.4e} m, shorter than {} × the largest diameter \
+                     ({:.4e} m): the periodic images would interact; use more particles",
+                    k + 1,
+                    self.cell.length[k],
+                    crate::cell::MIN_CELL_OVER_DMAX,
+                    dmax
+                );
+            }
+        }
+        Ok(())
+    }
+
+    fn history(&self) -> Vec<ContactHistory> {
+        self.pairs
+            .iter()
+            .zip(&self.slots)
+            .filter(|(_, s)| s.flags & IN_CONTACT != 0)
+            .map(|(p, s)| ContactHistory {
+                i: p[0],
+                j: p[1],
+                ft: s.ft,
+            })
+            .collect()
+    }
+
+    /// Rebuild the neighbour list by cell-list binning (O(N)), carrying the tangential history of
+    /// `old` (sorted by (i, j)) into the new list.
+    fn rebuild(&mut self, old: &[ContactHistory]) {
+        let n = self.bodies.len();
+        let skin = self.phys.skin;
+        let cutoff = 2.0 * self.max_radius + skin;
+        let len = self.cell.length;
+        let nc: [usize; 3] = std::array::from_fn(|k| ((len[k] / cutoff).floor() as usize).max(1));
+        let cell_of = |s: &[f64; 3]| -> [usize; 3] {
+            std::array::from_fn(|k| ((s[k] * nc[k] as f64) as usize).min(nc[k] - 1))
+        };
+        let flat = |c: [usize; 3]| (c[0] * nc[1] + c[1]) * nc[2] + c[2];
+        // Counting sort of particles into cells.
+        let ncell = nc[0] * nc[1] * nc[2];
+        let mut start = vec![0u32; ncell + 1];
+        let cells: Vec<usize> = self.bodies.iter().map(|b| flat(cell_of(&b.s))).collect();
+        for &c in &cells {
+            start[c + 1] += 1;
+        }
+        for c in 0..ncell {
+            start[c + 1] += start[c];
+        }
+        let mut fill = start.clone();
+        let mut sorted = vec![0u32; n];
+        for (i, &c) in cells.iter().enumerate() {
+            sorted[fill[c] as usize] = i as u32;
+            fill[c] += 1;
+        }
+        // Distinct neighbouring cells along each axis (fewer than 3 cells: no duplicates).
+        let neigh = |c: usize, m: usize| -> Vec<usize> {
+            let mut v = vec![(c + m - 1) % m, c, (c + 1) % m];
+            v.sort_unstable();
+            v.dedup();
+            v
+        };
+        let bodies = &self.bodies;
+        let radius = &self.radius;
+        let cell = self.cell;
+        let lists: Vec<Vec<u32>> = self.pool.install(|| {
+            (0..n)
+                .into_par_iter()
+                .with_min_len(CHUNK)
+                .map(|i| {
+                    let si = &bodies[i].s;
+                    let ci = cell_of(si);
+                    let mut out = Vec::new();
+                    for a in neigh(ci[0], nc[0]) {
+                        for b in neigh(ci[1], nc[1]) {
+                            for c in neigh(ci[2], nc[2]) {
+                                let cf = flat([a, b, c]);
+                                for &j in &sorted[start[cf] as usize..start[cf + 1] as usize] {
+                                    if (j as usize) <= i {
+                                        continue;
+                                    }
+                                    let (_, dx) = cell.branch(si, &bodies[j as usize].s);
+                                    let rc = radius[i] + radius[j as usize] + skin;
+                                    if dot(dx, dx) < rc * rc {
+                                        out.push(j);
+                                    }
+                                }
+                            }
+                        }
+                    }
+                    out.sort_unstable();
+                    out
+                })
+                .collect()
+        });
+        self.own_start.clear();
+        self.own_start.reserve(n + 1);
+        self.own_start.push(0);
+        let total: usize = lists.iter().map(|l| l.len()).sum();
+        let mut pairs = Vec::with_capacity(total);
+        for (i, l) in lists.iter().enumerate() {
+            pairs.extend(l.iter().map(|&j| [i as u32, j]));
+            self.own_start.push(pairs.len() as u32);
+        }
+        drop(lists);
+        // Carry the history: both lists are sorted by (i, j), so one merge finds every old contact.
+        let mut slots = vec![PairSlot::default(); pairs.len()];
+        let mut k = 0;
+        for h in old {
+            while k < pairs.len() && (pairs[k][0], pairs[k][1]) < (h.i, h.j) {
+                k += 1;
+            }
+            if k < pairs.len() && pairs[k] == [h.i, h.j] {
+                slots[k].ft = h.ft;
+                slots[k].flags = IN_CONTACT;
+            }
+            // An old contact missing from the new list is farther apart than r_i + r_j + skin, so
+            // it has opened and its spring is rightly forgotten.
+        }
+        // Reverse CSR: for each particle, the pairs where it is second, by increasing pair index.
+        let mut rev_start = vec![0u32; n + 1];
+        for p in &pairs {
+            rev_start[p[1] as usize + 1] += 1;
+        }
+        for i in 0..n {
+            rev_start[i + 1] += rev_start[i];
+        }
+        let mut fill = rev_start.clone();
+        let mut rev_pairs = vec![0u32; pairs.len()];
+        for (k, p) in pairs.iter().enumerate() {
+            let j = p[1] as usize;
+            rev_pairs[fill[j] as usize] = k as u32;
+            fill[j] += 1;
+        }
+        self.pairs = pairs;
+        self.slots = slots;
+        self.rev_start = rev_start;
+        self.rev_pairs = rev_pairs;
+        for b in &mut self.bodies {
+            b.disp = [0.0; 3];
+        }
+        self.max_disp2 = 0.0;
+        self.build_length = self.cell.length;
+        self.rebuilds += 1;
+    }
+
+    /// Whether a pair not in the list could have come into contact: twice the largest displacement
+    /// plus the affine change of the largest cutoff distance must stay within the skin.
+    fn needs_rebuild(&self) -> bool {
+        let max_d2 = self.max_disp2;
+        let strain = (0..3)
+            .map(|k| (self.cell.length[k] / self.build_length[k] - 1.0).abs())
+            .fold(0.0, f64::max);
+        let cutoff = 2.0 * self.max_radius + self.phys.skin;
+        2.0 * max_d2.sqrt() + strain * cutoff >= self.phys.skin
+    }
+
+    /// Contact forces for every listed pair at the current positions.
+    fn force_pass(&mut self, length_rate: [f64; 3]) {
+        let bodies = &self.bodies;
+        let radius = &self.radius;
+        let cell = self.cell;
+        let law = self.law;
+        let dt = self.phys.dt;
+        let pairs = &self.pairs;
+        let slots = &mut self.slots;
+        self.pool.install(|| {
+            slots
+                .par_iter_mut()
+                .zip(pairs.par_iter())
+                .with_min_len(CHUNK)
+                .for_each(|(slot, p)| {
+                    let (i, j) = (p[0] as usize, p[1] as usize);
+                    let (bi, bj) = (&bodies[i], &bodies[j]);
+                    let (ds, branch) = cell.branch(&bi.s, &bj.s);
+                    let mut dv = sub(bj.v, bi.v);
+                    for k in 0..3 {
+                        dv[k] += length_rate[k] * ds[k];
+                    }
+                    let kin = PairKinematics {
+                        branch,
+                        dv,
+                        omega_i: bi.w,
+                        omega_j: bj.w,
+                        ri: radius[i],
+                        rj: radius[j],
+                    };
+                    match law.evaluate(&kin, dt, &mut slot.ft) {
+                        Some(c) => {
+                            slot.force = c.force;
+                            slot.n_cross_ft = c.n_cross_ft;
+                            slot.flags = IN_CONTACT | if c.sliding { SLIDING } else { 0 };
+                        }
+                        None => {
+                            slot.force = [0.0; 3];
+                            slot.n_cross_ft = [0.0; 3];
+                            slot.flags = 0;
+                        }
+                    }
+                });
+        });
+    }
+
+    /// Gather each particle's contacts in fixed order, then kick and drift; returns the largest
+    /// squared displacement since the last build (max is order-independent, so still deterministic).
+    fn particle_pass(&mut self, length_rate: [f64; 3]) -> f64 {
+        let dt = self.phys.dt;
+        let slots = &self.slots;
+        let own = &self.own_start;
+        let rev_start = &self.rev_start;
+        let rev = &self.rev_pairs;
+        let kicks = &self.kicks;
+        let radius = &self.radius;
+        // Positions advance with the cell length at mid-step, so ṡ = v / L is centred in time.
+        let inv_lmid: [f64; 3] =
+            std::array::from_fn(|k| 1.0 / (self.cell.length[k] + 0.5 * dt * length_rate[k]));
+        self.pool.install(|| {
+            self.bodies
+                .par_iter_mut()
+                .enumerate()
+                .with_min_len(CHUNK)
+                .map(|(i, b)| {
+                    let mut f = [0.0; 3];
+                    let mut t = [0.0; 3];
+                    for s in &slots[own[i] as usize..own[i + 1] as usize] {
+                        f = add(f, s.force);
+                        t = add(t, s.n_cross_ft);
+                    }
+                    for &p in &rev[rev_start[i] as usize..rev_start[i + 1] as usize] {
+                        let s = &slots[p as usize];
+                        f = sub(f, s.force);
+                        t = add(t, s.n_cross_ft);
+                    }
+                    let t = scale(t, radius[i]);
+                    b.force = f;
+                    b.torque = t;
+                    let [kt, kr] = kicks[i];
+                    for k in 0..3 {
+                        b.v[k] = kt.apply(b.v[k], f[k]);
+                        b.w[k] = kr.apply(b.w[k], t[k]);
+                        let dx = b.v[k] * dt;
+                        b.disp[k] += dx;
+                        b.s[k] = Cell::wrap(b.s[k] + dx * inv_lmid[k]);
+                    }
+                    dot(b.disp, b.disp)
+                })
+                .reduce(|| 0.0, f64::max)
+        })
+    }
+
+    fn step(&mut self, length_rate: [f64; 3]) -> Result<()> {
+        if self.needs_rebuild() {
+            self.check_cell()?;
+            let old = self.history();
+            self.rebuild(&old);
+        }
+        self.force_pass(length_rate);
+        self.max_disp2 = self.particle_pass(length_rate);
+        for k in 0..3 {
+            self.cell.length[k] += self.phys.dt * length_rate[k];
+        }
+        Ok(())
+    }
+}
+
+/// Per-contact quantities the sums need, from the stored force and the current branch vector.
+struct ContactView {
+    branch: [f64; 3],
+    n: [f64; 3],
+    /// Force on j (N).
+    f: [f64; 3],
+    fn_mag: f64,
+    overlap_ratio: f64,
+}
+
+impl CpuEngine {
+    fn contact_view(&self, k: usize) -> ContactView {
+        let [i, j] = self.pairs[k];
+        let (_, branch) = self
+            .cell
+            .branch(&self.bodies[i as usize].s, &self.bodies[j as usize].s);
+        let d = norm(branch);
+        let n = scale(branch, 1.0 / d);
+        let f = scale(self.slots[k].force, -1.0);
+        let (ri, rj) = (self.radius[i as usize], self.radius[j as usize]);
+        ContactView {
+            branch,
+            n,
+            f,
+            fn_mag: dot(f, n),
+            overlap_ratio: (ri + rj - d) / ri.min(rj),
+        }
+    }
+}
+
+impl Engine for CpuEngine {
+    fn info(&self) -> EngineInfo {
+        EngineInfo {
+            backend: "cpu".into(),
+            device: format!("CPU f64 reference, {} thread(s)", self.threads),
+            threads: self.threads,
+        }
+    }
+
+    fn cell(&self) -> Cell {
+        self.cell
+    }
+
+    fn set_friction(&mut self, friction: f64) {
+        self.law.friction = friction;
+    }
+
+    fn advance(&mut self, steps: u32, length_rate: [f64; 3]) -> Result<()> {
+        for _ in 0..steps {
+            self.step(length_rate)?;
+        }
+        Ok(())
+    }
+
+    fn sums(&mut self) -> Result<Sums> {
+        let mut s = Sums::default();
+        let contacts: Vec<usize> = (0..self.pairs.len())
+            .filter(|&k| self.slots[k].flags & IN_CONTACT != 0)
+            .collect();
+        let kn = self.law.kn;
+        for &k in &contacts {
+            let c = self.contact_view(k);
+            for a in 0..3 {
+                for b in 0..3 {
+                    s.force_branch[a][b] += c.f[a] * c.branch[b];
+                    s.fabric[a][b] += c.n[a] * c.n[b];
+                }
+                s.stiffness[a] += kn * (c.branch[a] * c.n[a]).powi(2);
+            }
+            s.sum_normal_force += c.fn_mag;
+            if self.slots[k].flags & SLIDING != 0 {
+                s.n_sliding += 1;
+            }
+            let overlap = c.overlap_ratio
+                * self.radius[self.pairs[k][0] as usize]
+                    .min(self.radius[self.pairs[k][1] as usize]);
+            let ft = self.slots[k].ft;
+            s.elastic_energy += 0.5 * kn * overlap * overlap + 0.5 * dot(ft, ft) / self.law.kt;
+            s.max_overlap_ratio = s.max_overlap_ratio.max(c.overlap_ratio);
+        }
+        s.n_contacts = contacts.len() as u64;
+        // Strong contacts need the mean normal force first: a second pass.
+        if s.n_contacts > 0 {
+            let mean = s.sum_normal_force / s.n_contacts as f64;
+            for &k in &contacts {
+                let c = self.contact_view(k);
+                let target = if c.fn_mag > mean {
+                    &mut s.fabric_strong
+                } else {
+                    &mut s.fabric_weak
+                };
+                for a in 0..3 {
+                    for b in 0..3 {
+                        target[a][b] += c.n[a] * c.n[b];
+                    }
+                }
+            }
+        }
+        for (b, c) in self.bodies.iter().zip(&self.consts) {
+            s.sum_net_force += norm(b.force);
+            s.kinetic_energy += 0.5 * c.mass * dot(b.v, b.v) + 0.5 * c.inertia * dot(b.w, b.w);
+        }
+        if !s.kinetic_energy.is_finite() || !s.sum_normal_force.is_finite() {
+            bail!("the run blew up: non-finite energy or force (time step too large or overlap runaway)");
+        }
+        Ok(s)
+    }
+
+    fn state(&mut self) -> Result<State> {
+        Ok(State {
+            cell: self.cell,
+            radius: self.radius.clone(),
+            pos: self.bodies.iter().map(|b| b.s).collect(),
+            vel: self.bodies.iter().map(|b| b.v).collect(),
+            omega: self.bodies.iter().map(|b| b.w).collect(),
+            contacts: self.history(),
+        })
+    }
+
+    fn forces(&mut self) -> Result<(Vec<[f64; 3]>, Vec<[f64; 3]>)> {
+        Ok((
+            self.bodies.iter().map(|b| b.force).collect(),
+            self.bodies.iter().map(|b| b.torque).collect(),
+        ))
+    }
+
+    fn bytes_per_particle(&self) -> f64 {
+        use std::mem::size_of;
+        let n = self.bodies.len().max(1) as f64;
+        let bytes = self.bodies.capacity() * size_of::<Body>()
+            + self.radius.capacity() * 8
+            + self.consts.capacity() * size_of::<BodyConstants>()
+            + self.kicks.capacity() * size_of::<[Kick; 2]>()
+            + self.pairs.capacity() * 8
+            + self.slots.capacity() * size_of::<PairSlot>()
+            + (self.own_start.capacity() + self.rev_start.capacity() + self.rev_pairs.capacity())
+                * 4;
+        bytes as f64 / n
+    }
+}

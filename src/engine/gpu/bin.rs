@@ -1,0 +1,32 @@
+//! shaders/bin.wgsl: cell-list binning by counting sort and the prefix scan. CPU twin: the counting
+//! sort in `CpuEngine::rebuild`; tests/gpu.rs compares the pair lists built on top of it.
+
+use super::buffers::{ARGS_CELLS, ARGS_N, SCAN_CELLS};
+use super::record::Recorder;
+
+pub const SOURCE: &str = include_str!("../../../shaders/bin.wgsl");
+pub const ENTRIES: &[&str] = &[
+    "bin_clear",
+    "bin_count",
+    "bin_scatter",
+    "scan_local",
+    "scan_blocks",
+    "scan_add",
+];
+
+/// Exclusive scan selected by `sel`, dispatched over argument class `class` (0 workgroups when the
+/// step does not rebuild; the block pass checks the same flag itself).
+pub fn record_scan(r: &mut Recorder, sel: usize, class: u64) {
+    r.scan_sel(sel);
+    r.indirect("scan_local", class);
+    r.direct("scan_blocks", 1);
+    r.indirect("scan_add", class);
+    r.scan_sel(0);
+}
+
+pub fn record_binning(r: &mut Recorder) {
+    r.indirect("bin_clear", ARGS_CELLS);
+    r.indirect("bin_count", ARGS_N);
+    record_scan(r, SCAN_CELLS, super::buffers::ARGS_SCAN_CELLS);
+    r.indirect("bin_scatter", ARGS_N);
+}

@@ -1,0 +1,566 @@
+//! GPU buffers: the bytemuck twins of the structs in shaders/common.wgsl, the layout of the index
+//! buffers, upload of a `State` and the conversions between f64 and the GPU's representations.
+
+use super::device::Context;
+use crate::cell::Cell;
+use crate::engine::{Physics, State};
+use anyhow::{bail, Result};
+use bytemuck::{Pod, Zeroable};
+use wgpu::util::DeviceExt;
+
+pub const FIX: f64 = 4294967296.0;
+
+/// Indirect-argument classes (three words each) written by nb_decide / nb_finish.
+pub const ARGS_N: u64 = 0;
+pub const ARGS_CELLS: u64 = 1;
+pub const ARGS_SCAN_CELLS: u64 = 2;
+pub const ARGS_SCAN_N: u64 = 3;
+pub const ARGS_PAIRS: u64 = 4;
+pub const ARGS_INTEGRATE: u64 = 5;
+const N_ARGS: usize = 6;
+
+/// Steps recorded into one submit; the parameter buffer holds one block per step plus one for the
+/// reductions and builds done between steps.
+pub const MAX_STEPS: usize = 128;
+pub const AUX_SLOT: usize = MAX_STEPS;
+
+/// Words of reduced totals read back by `sums()` (see shaders/reduce.wgsl).
+pub const N_TOTALS: usize = 48;
+
+/// Scan selectors (group 1 dynamic offsets): cell counts, pair counts, reverse counts.
+pub const SCAN_CELLS: usize = 0;
+pub const SCAN_OWN: usize = 1;
+pub const SCAN_REV: usize = 2;
+
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, Pod, Zeroable)]
+pub struct StepParams {
+    pub l_hi: [f32; 4],
+    pub l_lo: [f32; 4],
+    pub rate: [f32; 4],
+    pub drift: [f32; 4],
+    pub nc: [u32; 4],
+    pub n: u32,
+    pub cap: u32,
+    pub count_step: u32,
+    pub ncell_cap: u32,
+    pub dt: f32,
+    pub kn: f32,
+    pub kt: f32,
+    pub mu: f32,
+    pub skin_hi: f32,
+    pub skin_lo: f32,
+    pub cutoff: f32,
+    pub skin: f32,
+    pub wg_n: u32,
+    pub wg_cells: u32,
+    pub wg_scan_cells: u32,
+    pub wg_scan_n: u32,
+    pub off_own: u32,
+    pub off_rev_start: u32,
+    pub off_sorted: u32,
+    pub off_cell_start: u32,
+    pub off_blocks: u32,
+    pub off_rev: u32,
+    pub c_cell_count: u32,
+    pub c_cell_fill: u32,
+    pub c_ncount: u32,
+    pub c_rev_count: u32,
+    pub c_rev_fill: u32,
+    pub red_strong: u32,
+    pub red_part: u32,
+    pub red_tot: u32,
+    pub _pad: [u32; 2],
+}
+
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, Pod, Zeroable)]
+pub struct Status {
+    pub halt: u32,
+    pub overflow: u32,
+    pub parity: u32,
+    pub npairs: u32,
+    pub steps_done: u32,
+    pub rebuilds: u32,
+    pub force_rebuild: u32,
+    pub maxd2: u32,
+    pub lb_hi: [f32; 4],
+    pub lb_lo: [f32; 4],
+    pub building: u32,
+    pub _pad: [u32; 3],
+}
+
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, Pod, Zeroable)]
+pub struct Body {
+    pub hi: [u32; 4],
+    pub lo: [u32; 4],
+    pub v: [f32; 4],
+    pub w: [f32; 4],
+    pub disp: [f32; 4],
+}
+
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, Pod, Zeroable)]
+pub struct Props {
+    pub r_hi: f32,
+    pub r_lo: f32,
+    pub inv_m: f32,
+    pub h: f32,
+    pub inv_i: f32,
+    pub hr: f32,
+    pub m: f32,
+    pub inertia: f32,
+}
+
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, Pod, Zeroable)]
+pub struct PartOut {
+    pub f: [f32; 4],
+    pub t: [f32; 4],
+}
+
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, Pod, Zeroable)]
+pub struct ScanSel {
+    pub in_off: u32,
+    pub out_off: u32,
+    pub len: u32,
+    pub parity_stride: u32,
+}
+
+pub const JMASK: u32 = 0x3fff_ffff;
+pub const CONTACT: u32 = 0x8000_0000;
+const PAIR_BYTES: u64 = 16;
+const PAIR_FORCE_BYTES: u64 = 32;
+
+/// An f64 split into a double-float (hi + lo).
+pub fn df(x: f64) -> (f32, f32) {
+    let hi = x as f32;
+    (hi, (x - hi as f64) as f32)
+}
+
+/// Reduced coordinate → 64-bit fixed point (hi, lo); exact for every f64 in [2^-11, 1).
+pub fn to_fixed(s: f64) -> (u32, u32) {
+    let x = Cell::wrap(s) * FIX;
+    let hi = x.floor();
+    let lo = ((x - hi) * FIX).floor();
+    (hi as u32, lo as u32)
+}
+
+pub fn from_fixed(hi: u32, lo: u32) -> f64 {
+    Cell::wrap((hi as f64 + lo as f64 / FIX) / FIX)
+}
+
+/// Where things live in the index buffers (in u32 words) and the fixed sizes behind them.
+#[derive(Clone, Copy, Debug)]
+pub struct Layout {
+    pub n: u32,
+    pub cap: u32,
+    pub ncell_cap: u32,
+    pub off_own: u32,
+    pub off_rev_start: u32,
+    pub off_sorted: u32,
+    pub off_cell_start: u32,
+    pub off_blocks: u32,
+    pub off_rev: u32,
+    pub idx_len: u32,
+    pub c_cell_count: u32,
+    pub c_cell_fill: u32,
+    pub c_ncount: u32,
+    pub c_rev_count: u32,
+    pub c_rev_fill: u32,
+    pub cnt_len: u32,
+    pub red_strong: u32,
+    pub red_part: u32,
+    pub red_tot: u32,
+    pub red_len: u32,
+}
+
+fn groups(n: u32, size: u32) -> u32 {
+    n.div_ceil(size)
+}
+
+impl Layout {
+    pub fn new(n: u32, cap: u32, ncell_cap: u32) -> Self {
+        let n1 = n + 1;
+        let nblocks = groups(n1.max(ncell_cap + 1), 256);
+        let off_own = 0;
+        let off_rev_start = off_own + 2 * n1;
+        let off_sorted = off_rev_start + n1;
+        let off_cell_start = off_sorted + n;
+        let off_blocks = off_cell_start + ncell_cap + 1;
+        let off_rev = off_blocks + nblocks;
+        let c_cell_count = 0;
+        let c_cell_fill = ncell_cap + 1;
+        let c_ncount = c_cell_fill + ncell_cap;
+        let c_rev_count = c_ncount + n1;
+        let c_rev_fill = c_rev_count + n1;
+        let wg_pairs = groups(cap, 64);
+        let red_strong = wg_pairs * 32;
+        let red_part = red_strong + wg_pairs * 18;
+        let red_tot = red_part + groups(n, 64) * 2;
+        Layout {
+            n,
+            cap,
+            ncell_cap,
+            off_own,
+            off_rev_start,
+            off_sorted,
+            off_cell_start,
+            off_blocks,
+            off_rev,
+            idx_len: off_rev + cap,
+            c_cell_count,
+            c_cell_fill,
+            c_ncount,
+            c_rev_count,
+            c_rev_fill,
+            cnt_len: c_rev_fill + n,
+            red_strong,
+            red_part,
+            red_tot,
+            red_len: red_tot + N_TOTALS as u32,
+        }
+    }
+
+    /// Largest buffer binding this layout needs (bytes).
+    pub fn largest_binding(&self) -> u64 {
+        [
+            2 * self.cap as u64 * PAIR_BYTES,
+            self.cap as u64 * PAIR_FORCE_BYTES,
+            self.idx_len as u64 * 4,
+            self.cnt_len as u64 * 4,
+            self.red_len as u64 * 4,
+            self.n as u64 * std::mem::size_of::<Body>() as u64,
+        ]
+        .into_iter()
+        .max()
+        .unwrap_or(0)
+    }
+
+    /// Fill the fields of a parameter block that depend only on the layout.
+    pub fn fill(&self, p: &mut StepParams) {
+        p.n = self.n;
+        p.cap = self.cap;
+        p.ncell_cap = self.ncell_cap;
+        p.wg_n = groups(self.n, 64);
+        p.wg_cells = groups(self.ncell_cap + 1, 64);
+        p.wg_scan_cells = groups(self.ncell_cap + 1, 256);
+        p.wg_scan_n = groups(self.n + 1, 256);
+        p.off_own = self.off_own;
+        p.off_rev_start = self.off_rev_start;
+        p.off_sorted = self.off_sorted;
+        p.off_cell_start = self.off_cell_start;
+        p.off_blocks = self.off_blocks;
+        p.off_rev = self.off_rev;
+        p.c_cell_count = self.c_cell_count;
+        p.c_cell_fill = self.c_cell_fill;
+        p.c_ncount = self.c_ncount;
+        p.c_rev_count = self.c_rev_count;
+        p.c_rev_fill = self.c_rev_fill;
+        p.red_strong = self.red_strong;
+        p.red_part = self.red_part;
+        p.red_tot = self.red_tot;
+    }
+}
+
+pub struct Buffers {
+    pub lay: Layout,
+    pub step: wgpu::Buffer,
+    pub status: wgpu::Buffer,
+    pub args: wgpu::Buffer,
+    pub body: wgpu::Buffer,
+    pub pairs: wgpu::Buffer,
+    pub idx: wgpu::Buffer,
+    pub pout: wgpu::Buffer,
+    pub red: wgpu::Buffer,
+    pub readback: wgpu::Buffer,
+    pub g_main: wgpu::BindGroup,
+    pub g_scan: wgpu::BindGroup,
+    pub g_args: wgpu::BindGroup,
+    /// Bytes of every GPU buffer of this engine.
+    pub total_bytes: u64,
+}
+
+/// Bytes read back by `sums()`: the status block followed by the totals.
+pub const READBACK_BYTES: u64 = std::mem::size_of::<Status>() as u64 + 4 * N_TOTALS as u64;
+
+impl Buffers {
+    /// Upload `state` with room for `cap` pairs. The contacts of the state become the current list
+    /// (parity 0) and the first build, forced by the status block, carries their springs over.
+    pub fn new(
+        ctx: &Context,
+        state: &State,
+        phys: &Physics,
+        cap: u32,
+        ncell_cap: u32,
+    ) -> Result<Self> {
+        let n = state.len() as u32;
+        let lay = Layout::new(n, cap, ncell_cap);
+        let limits = &ctx.limits;
+        if lay.largest_binding()
+            > limits
+                .max_storage_buffer_binding_size
+                .min(limits.max_buffer_size)
+        {
+            bail!(
+                "{} spheres with room for {} pairs need a {} MiB GPU buffer; the adapter allows {} MiB",
+                n,
+                cap,
+                lay.largest_binding() >> 20,
+                limits.max_storage_buffer_binding_size.min(limits.max_buffer_size) >> 20
+            );
+        }
+        if groups(cap, 64) > limits.max_compute_workgroups_per_dimension {
+            bail!(
+                "{} pair slots exceed one dispatch dimension of {} workgroups of 64",
+                cap,
+                limits.max_compute_workgroups_per_dimension
+            );
+        }
+        let dev = &ctx.device;
+        let storage = wgpu::BufferUsages::STORAGE
+            | wgpu::BufferUsages::COPY_SRC
+            | wgpu::BufferUsages::COPY_DST;
+        let init = |label: &str, contents: &[u8], usage: wgpu::BufferUsages| {
+            dev.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+                label: Some(label),
+                contents,
+                usage,
+            })
+        };
+        let zeroed = |label: &str, size: u64, usage: wgpu::BufferUsages| {
+            dev.create_buffer(&wgpu::BufferDescriptor {
+                label: Some(label),
+                size: size.max(16),
+                usage,
+                mapped_at_creation: false,
+            })
+        };
+
+        let bodies: Vec<Body> = (0..state.len())
+            .map(|i| {
+                let mut b = Body::default();
+                for k in 0..3 {
+                    let (hi, lo) = to_fixed(state.pos[i][k]);
+                    b.hi[k] = hi;
+                    b.lo[k] = lo;
+                    b.v[k] = state.vel[i][k] as f32;
+                    b.w[k] = state.omega[i][k] as f32;
+                }
+                b
+            })
+            .collect();
+        let props: Vec<Props> = state
+            .radius
+            .iter()
+            .map(|&r| {
+                let c = phys.body(r);
+                let (r_hi, r_lo) = df(r);
+                Props {
+                    r_hi,
+                    r_lo,
+                    inv_m: (1.0 / c.mass) as f32,
+                    h: (c.c_trans * phys.dt / (2.0 * c.mass)) as f32,
+                    inv_i: (1.0 / c.inertia) as f32,
+                    hr: (c.c_rot * phys.dt / (2.0 * c.inertia)) as f32,
+                    m: c.mass as f32,
+                    inertia: c.inertia as f32,
+                }
+            })
+            .collect();
+
+        // The state's contacts as the current list: a CSR by first particle, sorted by (i, j).
+        let mut contacts = state.contacts.clone();
+        contacts.sort_by_key(|c| (c.i, c.j));
+        contacts.dedup_by_key(|c| (c.i, c.j));
+        if contacts.len() > cap as usize {
+            bail!(
+                "{} contacts in the state exceed the {} pair slots",
+                contacts.len(),
+                cap
+            );
+        }
+        let mut idx = vec![0u32; lay.idx_len as usize];
+        let mut pairs = vec![[0u32; 4]; 2 * cap as usize];
+        for (k, c) in contacts.iter().enumerate() {
+            if c.i >= c.j || c.j >= n {
+                bail!("contact ({}, {}) is not a pair i < j < {}", c.i, c.j, n);
+            }
+            idx[(lay.off_own + c.i + 1) as usize] += 1;
+            let ft = c.ft.map(|x| (x as f32).to_bits());
+            pairs[k] = [ft[0], ft[1], ft[2], c.j | CONTACT];
+        }
+        for i in 0..n as usize {
+            idx[lay.off_own as usize + i + 1] += idx[lay.off_own as usize + i];
+        }
+        let (lb_hi, lb_lo) = df4(state.cell.length);
+        let status = Status {
+            npairs: contacts.len() as u32,
+            force_rebuild: 1,
+            lb_hi,
+            lb_lo,
+            ..Default::default()
+        };
+
+        let stride = ctx.uniform_stride();
+        let step = zeroed(
+            "step",
+            stride * (MAX_STEPS as u64 + 1),
+            wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
+        );
+        let mut scan_bytes = vec![0u8; 3 * stride as usize];
+        let sels = [
+            ScanSel {
+                in_off: lay.c_cell_count,
+                out_off: lay.off_cell_start,
+                len: lay.ncell_cap + 1,
+                parity_stride: 0,
+            },
+            ScanSel {
+                in_off: lay.c_ncount,
+                out_off: lay.off_own,
+                len: n + 1,
+                parity_stride: n + 1,
+            },
+            ScanSel {
+                in_off: lay.c_rev_count,
+                out_off: lay.off_rev_start,
+                len: n + 1,
+                parity_stride: 0,
+            },
+        ];
+        for (s, sel) in sels.iter().enumerate() {
+            let o = s * stride as usize;
+            scan_bytes[o..o + 16].copy_from_slice(bytemuck::bytes_of(sel));
+        }
+        let scan = init("scan", &scan_bytes, wgpu::BufferUsages::UNIFORM);
+        let status = init("status", bytemuck::bytes_of(&status), storage);
+        let args = init(
+            "args",
+            bytemuck::cast_slice(&[0u32; 3 * N_ARGS]),
+            wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::INDIRECT,
+        );
+        let body = init("body", bytemuck::cast_slice(&bodies), storage);
+        let props = init(
+            "props",
+            bytemuck::cast_slice(&props),
+            wgpu::BufferUsages::STORAGE,
+        );
+        let pairs = init("pairs", bytemuck::cast_slice(&pairs), storage);
+        let pforce = zeroed("pforce", cap as u64 * PAIR_FORCE_BYTES, storage);
+        let idx = init("idx", bytemuck::cast_slice(&idx), storage);
+        let cnt = zeroed("cnt", lay.cnt_len as u64 * 4, storage);
+        let pout = zeroed("pout", n as u64 * 32, storage);
+        let red = zeroed("red", lay.red_len as u64 * 4, storage);
+        let readback = zeroed(
+            "readback",
+            READBACK_BYTES,
+            wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
+        );
+
+        fn whole(b: &wgpu::Buffer, binding: u32) -> wgpu::BindGroupEntry<'_> {
+            wgpu::BindGroupEntry {
+                binding,
+                resource: b.as_entire_binding(),
+            }
+        }
+        fn block(b: &wgpu::Buffer, binding: u32, size: u64) -> wgpu::BindGroupEntry<'_> {
+            wgpu::BindGroupEntry {
+                binding,
+                resource: wgpu::BindingResource::Buffer(wgpu::BufferBinding {
+                    buffer: b,
+                    offset: 0,
+                    size: wgpu::BufferSize::new(size),
+                }),
+            }
+        }
+        let g_main = dev.create_bind_group(&wgpu::BindGroupDescriptor {
+            label: Some("main"),
+            layout: &ctx.bgl_main,
+            entries: &[
+                block(&step, 0, std::mem::size_of::<StepParams>() as u64),
+                whole(&status, 1),
+                whole(&body, 2),
+                whole(&props, 3),
+                whole(&pairs, 4),
+                whole(&pforce, 5),
+                whole(&idx, 6),
+                whole(&cnt, 7),
+                whole(&pout, 8),
+                whole(&red, 9),
+            ],
+        });
+        let g_scan = dev.create_bind_group(&wgpu::BindGroupDescriptor {
+            label: Some("scan"),
+            layout: &ctx.bgl_scan,
+            entries: &[block(&scan, 0, 16)],
+        });
+        let g_args = dev.create_bind_group(&wgpu::BindGroupDescriptor {
+            label: Some("args"),
+            layout: &ctx.bgl_args,
+            entries: &[whole(&args, 0)],
+        });
+        let total_bytes = [
+            &step, &scan, &status, &args, &body, &props, &pairs, &pforce, &idx, &cnt, &pout, &red,
+            &readback,
+        ]
+        .iter()
+        .map(|b| b.size())
+        .sum();
+        Ok(Buffers {
+            lay,
+            step,
+            status,
+            args,
+            body,
+            pairs,
+            idx,
+            pout,
+            red,
+            readback,
+            g_main,
+            g_scan,
+            g_args,
+            total_bytes,
+        })
+    }
+}
+
+pub fn df4(l: [f64; 3]) -> ([f32; 4], [f32; 4]) {
+    let mut hi = [0.0; 4];
+    let mut lo = [0.0; 4];
+    for k in 0..3 {
+        (hi[k], lo[k]) = df(l[k]);
+    }
+    (hi, lo)
+}
+
+/// Copy `size` bytes at `offset` of `src` to the host (blocking). For downloads outside the hot loop.
+pub fn download(ctx: &Context, src: &wgpu::Buffer, offset: u64, size: u64) -> Result<Vec<u8>> {
+    let size = size.max(4).div_ceil(4) * 4;
+    let staging = ctx.device.create_buffer(&wgpu::BufferDescriptor {
+        label: Some("download"),
+        size,
+        usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
+        mapped_at_creation: false,
+    });
+    let mut enc = ctx.device.create_command_encoder(&Default::default());
+    enc.copy_buffer_to_buffer(src, offset, &staging, 0, size);
+    ctx.queue.submit([enc.finish()]);
+    map_read(ctx, &staging, size)
+}
+
+/// Map a MAP_READ buffer after the queued work and return its first `size` bytes.
+pub fn map_read(ctx: &Context, buf: &wgpu::Buffer, size: u64) -> Result<Vec<u8>> {
+    let (tx, rx) = std::sync::mpsc::channel();
+    buf.slice(..size).map_async(wgpu::MapMode::Read, move |r| {
+        let _ = tx.send(r);
+    });
+    ctx.device.poll(wgpu::PollType::wait_indefinitely())?;
+    rx.recv()??;
+    let out = buf.slice(..size).get_mapped_range()?.to_vec();
+    buf.unmap();
+    Ok(out)
+}

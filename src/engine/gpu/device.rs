@@ -1,0 +1,264 @@
+//! Adapter choice, the wgpu device, and the compiled kernels. A device with its pipelines is built once
+//! per adapter and shared by every engine opened on it, so `open` is cheap to call repeatedly.
+
+use super::{bin, forces, integrate, neighbours, reduce};
+use anyhow::{anyhow, bail, Context as _, Result};
+use std::collections::HashMap;
+use std::sync::{Arc, Mutex, OnceLock};
+
+const COMMON: &str = include_str!("../../../shaders/common.wgsl");
+
+/// Storage buffers bound by the kernels that see the most (see shaders/common.wgsl, group 0 + args).
+const STORAGE_BINDINGS: u32 = 10;
+
+pub struct Context {
+    pub device: wgpu::Device,
+    pub queue: wgpu::Queue,
+    pub info: wgpu::AdapterInfo,
+    pub limits: wgpu::Limits,
+    pub bgl_main: wgpu::BindGroupLayout,
+    pub bgl_scan: wgpu::BindGroupLayout,
+    pub bgl_args: wgpu::BindGroupLayout,
+    pipelines: HashMap<&'static str, wgpu::ComputePipeline>,
+}
+
+impl Context {
+    pub fn pipeline(&self, name: &str) -> &wgpu::ComputePipeline {
+        &self.pipelines[name]
+    }
+
+    /// Byte stride between per-step parameter blocks bound with dynamic offsets.
+    pub fn uniform_stride(&self) -> u64 {
+        (self.limits.min_uniform_buffer_offset_alignment as u64).max(256)
+    }
+
+    pub fn describe(&self) -> String {
+        let i = &self.info;
+        let mut s = format!(
+            "{} ({:?}, {:?}, driver {}",
+            i.name, i.backend, i.device_type, i.driver
+        );
+        if !i.driver_info.is_empty() {
+            s += &format!(" {}", i.driver_info);
+        }
+        s + ")"
+    }
+}
+
+fn instance() -> &'static wgpu::Instance {
+    static INSTANCE: OnceLock<wgpu::Instance> = OnceLock::new();
+    INSTANCE.get_or_init(|| {
+        wgpu::Instance::new(wgpu::InstanceDescriptor::new_without_display_handle_from_env())
+    })
+}
+
+pub fn adapters() -> Vec<wgpu::Adapter> {
+    pollster::block_on(instance().enumerate_adapters(wgpu::Backends::PRIMARY))
+}
+
+pub fn describe_adapter(a: &wgpu::Adapter) -> String {
+    let i = a.get_info();
+    format!(
+        "{} ({:?}, {:?}, driver {} {})",
+        i.name, i.backend, i.device_type, i.driver, i.driver_info
+    )
+}
+
+pub fn is_real(a: &wgpu::Adapter) -> bool {
+    !matches!(a.get_info().device_type, wgpu::DeviceType::Cpu)
+}
+
+/// The adapter whose name contains `filter` (case-insensitive), or without a filter the first real GPU
+/// (discrete before integrated before virtual): a software rasteriser is used only when asked by name.
+fn choose(filter: Option<&str>) -> Result<wgpu::Adapter> {
+    let all = adapters();
+    let seen = || {
+        if all.is_empty() {
+            "none".to_string()
+        } else {
+            all.iter()
+                .map(describe_adapter)
+                .collect::<Vec<_>>()
+                .join("; ")
+        }
+    };
+    match filter {
+        Some(f) => {
+            let f = f.to_lowercase();
+            all.iter()
+                .find(|a| a.get_info().name.to_lowercase().contains(&f))
+                .cloned()
+                .ok_or_else(|| {
+                    anyhow!("no GPU adapter named like {f:?}; adapters seen: {}", seen())
+                })
+        }
+        None => {
+            let rank = |a: &wgpu::Adapter| match a.get_info().device_type {
+                wgpu::DeviceType::DiscreteGpu => 0,
+                wgpu::DeviceType::IntegratedGpu => 1,
+                wgpu::DeviceType::VirtualGpu => 2,
+                _ => 3,
+            };
+            all.iter()
+                .filter(|a| is_real(a))
+                .min_by_key(|a| rank(a))
+                .cloned()
+                .ok_or_else(|| {
+                    anyhow!(
+                        "no hardware GPU adapter found (adapters seen: {}); use --backend cpu, or name a \
+                         software adapter with TRIAX_ADAPTER=llvmpipe",
+                        seen()
+                    )
+                })
+        }
+    }
+}
+
+/// The shared device for the adapter `filter` selects.
+pub fn context(filter: Option<&str>) -> Result<Arc<Context>> {
+    static CACHE: Mutex<Vec<(String, Arc<Context>)>> = Mutex::new(Vec::new());
+    let key = filter.map(str::to_lowercase).unwrap_or_default();
+    let mut cache = CACHE.lock().unwrap_or_else(|e| e.into_inner());
+    if let Some((_, c)) = cache.iter().find(|(k, _)| *k == key) {
+        return Ok(c.clone());
+    }
+    let ctx = Arc::new(build(choose(filter)?)?);
+    cache.push((key, ctx.clone()));
+    Ok(ctx)
+}
+
+fn build(adapter: wgpu::Adapter) -> Result<Context> {
+    let info = adapter.get_info();
+    let have = adapter.limits();
+    if have.max_storage_buffers_per_shader_stage < STORAGE_BINDINGS {
+        bail!(
+            "adapter {} offers {} storage buffers per shader stage; the GPU engine needs {}",
+            info.name,
+            have.max_storage_buffers_per_shader_stage,
+            STORAGE_BINDINGS
+        );
+    }
+    let limits = wgpu::Limits {
+        max_storage_buffers_per_shader_stage: STORAGE_BINDINGS,
+        max_storage_buffer_binding_size: have.max_storage_buffer_binding_size,
+        max_buffer_size: have.max_buffer_size,
+        ..wgpu::Limits::default()
+    };
+    let (device, queue) = pollster::block_on(adapter.request_device(&wgpu::DeviceDescriptor {
+        label: Some("triax"),
+        required_features: wgpu::Features::empty(),
+        required_limits: limits.clone(),
+        experimental_features: Default::default(),
+        memory_hints: wgpu::MemoryHints::Performance,
+        trace: Default::default(),
+    }))
+    .with_context(|| format!("could not open a device on {}", info.name))?;
+
+    let scope = device.push_error_scope(wgpu::ErrorFilter::Validation);
+    let storage = |binding: u32| wgpu::BindGroupLayoutEntry {
+        binding,
+        visibility: wgpu::ShaderStages::COMPUTE,
+        ty: wgpu::BindingType::Buffer {
+            ty: wgpu::BufferBindingType::Storage {
+                read_only: binding == 3,
+            },
+            has_dynamic_offset: false,
+            min_binding_size: None,
+        },
+        count: None,
+    };
+    let uniform = |binding: u32| wgpu::BindGroupLayoutEntry {
+        binding,
+        visibility: wgpu::ShaderStages::COMPUTE,
+        ty: wgpu::BindingType::Buffer {
+            ty: wgpu::BufferBindingType::Uniform,
+            has_dynamic_offset: true,
+            min_binding_size: None,
+        },
+        count: None,
+    };
+    let mut main_entries = vec![uniform(0)];
+    main_entries.extend((1..10).map(storage));
+    let bgl_main = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
+        label: Some("main"),
+        entries: &main_entries,
+    });
+    let bgl_scan = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
+        label: Some("scan"),
+        entries: &[uniform(0)],
+    });
+    let bgl_args = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
+        label: Some("args"),
+        entries: &[storage(0)],
+    });
+    let layout_main = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
+        label: Some("main"),
+        bind_group_layouts: &[Some(&bgl_main), Some(&bgl_scan)],
+        immediate_size: 0,
+    });
+    let layout_args = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
+        label: Some("args"),
+        bind_group_layouts: &[Some(&bgl_main), Some(&bgl_scan), Some(&bgl_args)],
+        immediate_size: 0,
+    });
+
+    let modules: [(&str, String, &[&'static str]); 5] = [
+        ("bin", format!("{COMMON}\n{}", bin::SOURCE), bin::ENTRIES),
+        (
+            "neighbours",
+            format!("{COMMON}\n{}\n{}", bin::SOURCE, neighbours::SOURCE),
+            neighbours::ENTRIES,
+        ),
+        (
+            "forces",
+            format!("{COMMON}\n{}", forces::SOURCE),
+            forces::ENTRIES,
+        ),
+        (
+            "integrate",
+            format!("{COMMON}\n{}", integrate::SOURCE),
+            integrate::ENTRIES,
+        ),
+        (
+            "reduce",
+            format!("{COMMON}\n{}", reduce::SOURCE),
+            reduce::ENTRIES,
+        ),
+    ];
+    let mut pipelines = HashMap::new();
+    for (name, src, entries) in modules {
+        let module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
+            label: Some(name),
+            source: wgpu::ShaderSource::Wgsl(src.into()),
+        });
+        for &entry in entries {
+            let layout = if neighbours::USES_ARGS.contains(&entry) {
+                &layout_args
+            } else {
+                &layout_main
+            };
+            let p = device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
+                label: Some(entry),
+                layout: Some(layout),
+                module: &module,
+                entry_point: Some(entry),
+                compilation_options: Default::default(),
+                cache: None,
+            });
+            pipelines.insert(entry, p);
+        }
+    }
+    if let Some(e) = pollster::block_on(scope.pop()) {
+        bail!("building the GPU kernels failed on {}: {e}", info.name);
+    }
+    Ok(Context {
+        device,
+        queue,
+        info,
+        limits,
+        bgl_main,
+        bgl_scan,
+        bgl_args,
+        pipelines,
+    })
+}

@@ -1,0 +1,456 @@
+//! GPU engine (wgpu + WGSL): the same dynamics as the f64 CPU reference with the data kept on the GPU.
+//!
+//! One `advance` records all its steps into one submit (up to `buffers::MAX_STEPS` per submit); each
+//! step is: decide whether to rebuild (on the GPU, from the largest displacement and the affine strain
+//! since the last build), rebuild through indirect dispatches whose workgroup counts the GPU sets (zero
+//! when not rebuilding), contact forces, and the gather + kick + drift. Per step the host reads nothing;
+//! `sums()` reduces on the GPU and reads back a few hundred bytes.
+//!
+//! A neighbour-list overflow is detected on the GPU: the build halts the engine at the start of that
+//! step with the old list intact, and the next readback downloads the state, reopens with larger
+//! buffers and replays the remaining steps, so no contact is ever dropped.
+
+mod bin;
+mod buffers;
+mod device;
+mod forces;
+mod integrate;
+mod neighbours;
+mod record;
+mod reduce;
+
+use super::{ContactHistory, Engine, EngineInfo, Physics, State, Sums};
+use crate::cell::Cell;
+use anyhow::{bail, Result};
+use buffers::{
+    df, df4, download, from_fixed, map_read, Body, Buffers, PartOut, Status, StepParams, AUX_SLOT,
+    CONTACT, FIX, JMASK, MAX_STEPS, N_TOTALS, READBACK_BYTES,
+};
+use device::Context;
+use record::Recorder;
+use std::sync::Arc;
+
+/// Pair slots per sphere at open: a dense packing lists about 5–7 neighbours (i < j) within the skin.
+const SLOTS_PER_SPHERE: u32 = 8;
+
+/// Names of the adapters wgpu sees.
+pub fn list_adapters() -> Result<Vec<String>> {
+    Ok(device::adapters()
+        .iter()
+        .map(device::describe_adapter)
+        .collect())
+}
+
+/// Open the GPU engine on the adapter whose name contains `adapter` (case-insensitive), else the one
+/// named by env TRIAX_ADAPTER, else the first hardware GPU.
+pub fn open(state: &State, phys: Physics, adapter: Option<&str>) -> Result<Box<dyn Engine>> {
+    Ok(Box::new(GpuEngine::new(state, phys, adapter)?))
+}
+
+/// Whether a real (hardware) GPU adapter exists, for `--backend auto`.
+pub fn real_gpu_available() -> bool {
+    device::adapters().iter().any(device::is_real)
+}
+
+pub struct GpuEngine {
+    ctx: Arc<Context>,
+    b: Buffers,
+    phys: Physics,
+    friction: f64,
+    cell: Cell,
+    radius: Vec<f64>,
+    max_radius: f64,
+    /// Steps submitted since the last readback, by (count, length rate), for replay after a halt.
+    pending: Vec<(u32, [f64; 3])>,
+    sync_cell: Cell,
+    sync_steps: u32,
+    /// Rebuilds done by buffers replaced after an overflow.
+    rebuilds_before: u64,
+}
+
+impl GpuEngine {
+    pub fn new(state: &State, phys: Physics, adapter: Option<&str>) -> Result<Self> {
+        let filter = adapter.map(String::from).or_else(|| {
+            std::env::var("TRIAX_ADAPTER")
+                .ok()
+                .filter(|s| !s.is_empty())
+        });
+        let ctx = device::context(filter.as_deref())?;
+        let n = state.len() as u32;
+        if n == 0 || n > JMASK {
+            bail!("the GPU engine takes 1 to {} spheres, not {}", JMASK, n);
+        }
+        let max_radius = state.max_radius();
+        check_cell(&state.cell, max_radius)?;
+        let cap = (SLOTS_PER_SPHERE * n)
+            .max(2 * state.contacts.len() as u32)
+            .max(64);
+        let ncell_cap =
+            (2 * cell_counts(state.cell.length, 2.0 * max_radius + phys.skin, u32::MAX)[3]).max(64);
+        let b = Buffers::new(&ctx, state, &phys, cap, ncell_cap)?;
+        let mut e = GpuEngine {
+            ctx,
+            b,
+            phys,
+            friction: phys.law.friction,
+            cell: state.cell,
+            radius: state.radius.clone(),
+            max_radius,
+            pending: Vec::new(),
+            sync_cell: state.cell,
+            sync_steps: 0,
+            rebuilds_before: 0,
+        };
+        e.build_now();
+        e.sync(false)?;
+        Ok(e)
+    }
+
+    /// Current neighbour pairs (i < j), sorted: what the GPU's binning and listing found.
+    pub fn pairs(&mut self) -> Result<Vec<[u32; 2]>> {
+        let st = self.sync(false)?.0;
+        let (own, recs) = self.current_list(&st)?;
+        let mut out = Vec::with_capacity(recs.len());
+        for i in 0..self.b.lay.n as usize {
+            for r in &recs[own[i] as usize..own[i + 1] as usize] {
+                out.push([i as u32, r[3] & JMASK]);
+            }
+        }
+        Ok(out)
+    }
+
+    /// Neighbour-list builds so far (the one at open included).
+    pub fn rebuilds(&mut self) -> Result<u64> {
+        Ok(self.rebuilds_before + self.sync(false)?.0.rebuilds as u64)
+    }
+
+    /// Rebuild the neighbour list now, between steps (the history carry alone, for tests).
+    pub fn rebuild_now(&mut self) -> Result<()> {
+        self.ctx
+            .queue
+            .write_buffer(&self.b.status, 24, bytemuck::bytes_of(&1u32));
+        self.build_now();
+        self.sync(false).map(|_| ())
+    }
+
+    /// Pair slots currently allocated.
+    pub fn capacity(&self) -> u32 {
+        self.b.lay.cap
+    }
+
+    fn params(&self, l: [f64; 3], rate: [f64; 3], count_step: bool) -> StepParams {
+        let mut p = StepParams::default();
+        self.b.lay.fill(&mut p);
+        (p.l_hi, p.l_lo) = df4(l);
+        let dt = self.phys.dt;
+        for k in 0..3 {
+            p.rate[k] = rate[k] as f32;
+            p.drift[k] = (FIX / (l[k] + 0.5 * dt * rate[k])) as f32;
+        }
+        let cutoff = 2.0 * self.max_radius + self.phys.skin;
+        p.nc = cell_counts(l, cutoff, self.b.lay.ncell_cap);
+        p.count_step = count_step as u32;
+        p.dt = dt as f32;
+        p.kn = self.phys.law.kn as f32;
+        p.kt = self.phys.law.kt as f32;
+        p.mu = self.friction as f32;
+        (p.skin_hi, p.skin_lo) = df(self.phys.skin);
+        p.cutoff = cutoff as f32;
+        p.skin = self.phys.skin as f32;
+        p
+    }
+
+    fn write_params(&self, slot: usize, p: &StepParams) {
+        let off = slot as u64 * self.ctx.uniform_stride();
+        self.ctx
+            .queue
+            .write_buffer(&self.b.step, off, bytemuck::bytes_of(p));
+    }
+
+    /// Record and submit a build between steps (at open, after an overflow, or on request).
+    fn build_now(&mut self) {
+        self.write_params(AUX_SLOT, &self.params(self.cell.length, [0.0; 3], false));
+        let mut enc = self.ctx.device.create_command_encoder(&Default::default());
+        {
+            let mut pass = enc.begin_compute_pass(&Default::default());
+            let mut r = Recorder {
+                pass: &mut pass,
+                ctx: &self.ctx,
+                b: &self.b,
+            };
+            r.params(AUX_SLOT);
+            neighbours::record_build(&mut r);
+        }
+        self.ctx.queue.submit([enc.finish()]);
+    }
+
+    fn submit_steps(&mut self, steps: u32, rate: [f64; 3]) -> Result<()> {
+        let dt = self.phys.dt;
+        let end: [f64; 3] =
+            std::array::from_fn(|k| self.cell.length[k] + steps as f64 * dt * rate[k]);
+        check_cell(&Cell { length: end }, self.max_radius)?;
+        let stride = self.ctx.uniform_stride() as usize;
+        let mut left = steps as usize;
+        while left > 0 {
+            let m = left.min(MAX_STEPS);
+            let mut bytes = vec![0u8; m * stride];
+            for s in 0..m {
+                let p = self.params(self.cell.length, rate, true);
+                bytes[s * stride..s * stride + std::mem::size_of::<StepParams>()]
+                    .copy_from_slice(bytemuck::bytes_of(&p));
+                for k in 0..3 {
+                    self.cell.length[k] += dt * rate[k];
+                }
+            }
+            self.ctx.queue.write_buffer(&self.b.step, 0, &bytes);
+            let mut enc = self.ctx.device.create_command_encoder(&Default::default());
+            {
+                let mut pass = enc.begin_compute_pass(&Default::default());
+                let mut r = Recorder {
+                    pass: &mut pass,
+                    ctx: &self.ctx,
+                    b: &self.b,
+                };
+                for s in 0..m {
+                    r.params(s);
+                    neighbours::record_build(&mut r);
+                    forces::record(&mut r);
+                    integrate::record(&mut r);
+                }
+            }
+            self.ctx.queue.submit([enc.finish()]);
+            left -= m;
+        }
+        self.pending.push((steps, rate));
+        Ok(())
+    }
+
+    /// Read the status (and with `reduce` the reduced totals) after all submitted work, recovering
+    /// from a neighbour-list overflow first if one halted the engine.
+    fn sync(&mut self, reduce: bool) -> Result<(Status, [f32; N_TOTALS])> {
+        loop {
+            self.write_params(AUX_SLOT, &self.params(self.cell.length, [0.0; 3], false));
+            let mut enc = self.ctx.device.create_command_encoder(&Default::default());
+            if reduce {
+                let mut pass = enc.begin_compute_pass(&Default::default());
+                let mut r = Recorder {
+                    pass: &mut pass,
+                    ctx: &self.ctx,
+                    b: &self.b,
+                };
+                r.params(AUX_SLOT);
+                reduce::record(&mut r, self.b.lay.n.div_ceil(64));
+            }
+            let status_bytes = std::mem::size_of::<Status>() as u64;
+            enc.copy_buffer_to_buffer(&self.b.status, 0, &self.b.readback, 0, status_bytes);
+            enc.copy_buffer_to_buffer(
+                &self.b.red,
+                self.b.lay.red_tot as u64 * 4,
+                &self.b.readback,
+                status_bytes,
+                4 * N_TOTALS as u64,
+            );
+            self.ctx.queue.submit([enc.finish()]);
+            let bytes = map_read(&self.ctx, &self.b.readback, READBACK_BYTES)?;
+            let st: Status = bytemuck::pod_read_unaligned(&bytes[..status_bytes as usize]);
+            if st.halt != 0 {
+                self.recover(&st)?;
+                continue;
+            }
+            let mut totals = [0f32; N_TOTALS];
+            bytemuck::cast_slice_mut(&mut totals).copy_from_slice(&bytes[status_bytes as usize..]);
+            self.pending.clear();
+            self.sync_cell = self.cell;
+            self.sync_steps = st.steps_done;
+            return Ok((st, totals));
+        }
+    }
+
+    /// After an overflow halted the engine at the start of some step: download that state, reopen with
+    /// more pair slots, and replay the steps that did not run.
+    fn recover(&mut self, st: &Status) -> Result<()> {
+        let mut todo = st.steps_done - self.sync_steps;
+        let mut cell = self.sync_cell;
+        let mut remaining = Vec::new();
+        for &(n, rate) in &self.pending {
+            let done = n.min(todo);
+            for _ in 0..done {
+                for k in 0..3 {
+                    cell.length[k] += self.phys.dt * rate[k];
+                }
+            }
+            todo -= done;
+            if n > done {
+                remaining.push((n - done, rate));
+            }
+        }
+        let state = self.download_state(st, cell)?;
+        let limits = &self.ctx.limits;
+        let max_cap = (limits
+            .max_storage_buffer_binding_size
+            .min(limits.max_buffer_size)
+            / 32)
+            .min(limits.max_compute_workgroups_per_dimension as u64 * 64)
+            as u32;
+        let old = self.b.lay.cap;
+        let cap = (st.overflow + st.overflow / 4)
+            .max(old + old / 2)
+            .min(max_cap);
+        if cap < st.overflow {
+            bail!(
+                "the neighbour list needs {} pairs but this adapter's buffers hold at most {}",
+                st.overflow,
+                max_cap
+            );
+        }
+        self.rebuilds_before += st.rebuilds as u64 - 1;
+        self.b = Buffers::new(&self.ctx, &state, &self.phys, cap, self.b.lay.ncell_cap)?;
+        self.cell = cell;
+        self.sync_cell = cell;
+        self.sync_steps = 0;
+        self.pending.clear();
+        self.build_now();
+        for (n, rate) in remaining {
+            self.submit_steps(n, rate)?;
+        }
+        Ok(())
+    }
+
+    /// The current list: the `own` CSR (n + 1 offsets) and the pair records.
+    fn current_list(&self, st: &Status) -> Result<(Vec<u32>, Vec<[u32; 4]>)> {
+        let lay = &self.b.lay;
+        let n1 = lay.n as u64 + 1;
+        let own_off = (lay.off_own as u64 + st.parity as u64 * n1) * 4;
+        let own: Vec<u32> =
+            bytemuck::pod_collect_to_vec(&download(&self.ctx, &self.b.idx, own_off, n1 * 4)?);
+        let recs: Vec<[u32; 4]> = if st.npairs == 0 {
+            Vec::new()
+        } else {
+            let off = st.parity as u64 * lay.cap as u64 * 16;
+            bytemuck::pod_collect_to_vec(&download(
+                &self.ctx,
+                &self.b.pairs,
+                off,
+                st.npairs as u64 * 16,
+            )?)
+        };
+        Ok((own, recs))
+    }
+
+    fn download_state(&self, st: &Status, cell: Cell) -> Result<State> {
+        let n = self.b.lay.n as usize;
+        let bytes = download(
+            &self.ctx,
+            &self.b.body,
+            0,
+            (n * std::mem::size_of::<Body>()) as u64,
+        )?;
+        let bodies: Vec<Body> =
+            bytemuck::pod_collect_to_vec(&bytes[..n * std::mem::size_of::<Body>()]);
+        let (own, recs) = self.current_list(st)?;
+        let mut contacts = Vec::new();
+        for i in 0..n {
+            for r in &recs[own[i] as usize..own[i + 1] as usize] {
+                if r[3] & CONTACT != 0 {
+                    contacts.push(ContactHistory {
+                        i: i as u32,
+                        j: r[3] & JMASK,
+                        ft: std::array::from_fn(|k| f32::from_bits(r[k]) as f64),
+                    });
+                }
+            }
+        }
+        let v3 = |a: [f32; 4]| -> [f64; 3] { std::array::from_fn(|k| a[k] as f64) };
+        Ok(State {
+            cell,
+            radius: self.radius.clone(),
+            pos: bodies
+                .iter()
+                .map(|b| std::array::from_fn(|k| from_fixed(b.hi[k], b.lo[k])))
+                .collect(),
+            vel: bodies.iter().map(|b| v3(b.v)).collect(),
+            omega: bodies.iter().map(|b| v3(b.w)).collect(),
+            contacts,
+        })
+    }
+}
+
+/// Cells per axis (at least 1, each at least `cutoff` long), the coarsest axes first coarsened further
+/// until their product fits `max_cells`; w = the product.
+fn cell_counts(l: [f64; 3], cutoff: f64, max_cells: u32) -> [u32; 4] {
+    let mut nc: [u32; 3] =
+        std::array::from_fn(|k| ((l[k] / cutoff).floor() as u32).clamp(1, 65535));
+    while nc.iter().map(|&c| c as u64).product::<u64>() > max_cells as u64 {
+        let k = (0..3).max_by_key(|&k| nc[k]).unwrap_or(0);
+        nc[k] -= 1;
+    }
+    [nc[0], nc[1], nc[2], nc[0] * nc[1] * nc[2]]
+}
+
+fn check_cell(cell: &Cell, max_radius: f64) -> Result<()> {
+    let dmax = 2.0 * max_radius;
+    for k in 0..3 {
+        if cell.length[k] < crate::cell::MIN_CELL_OVER_DMAX * dmax {
+            bail!(
+                "cell length along x{} is {:.4e} m, shorter than {} × the largest diameter ({:.4e} m): \
+                 the periodic images would interact; use more particles",
+                k + 1,
+                cell.length[k],
+                crate::cell::MIN_CELL_OVER_DMAX,
+                dmax
+            );
+        }
+    }
+    Ok(())
+}
+
+impl Engine for GpuEngine {
+    fn info(&self) -> EngineInfo {
+        EngineInfo {
+            backend: "gpu".into(),
+            device: self.ctx.describe(),
+            threads: 1,
+        }
+    }
+
+    fn cell(&self) -> Cell {
+        self.cell
+    }
+
+    fn set_friction(&mut self, friction: f64) {
+        self.friction = friction;
+    }
+
+    fn advance(&mut self, steps: u32, length_rate: [f64; 3]) -> Result<()> {
+        self.submit_steps(steps, length_rate)
+    }
+
+    fn sums(&mut self) -> Result<Sums> {
+        let s = reduce::decode(&self.sync(true)?.1);
+        if !s.kinetic_energy.is_finite() || !s.sum_normal_force.is_finite() {
+            bail!("the run blew up: non-finite energy or force (time step too large or overlap runaway)");
+        }
+        Ok(s)
+    }
+
+    fn state(&mut self) -> Result<State> {
+        let st = self.sync(false)?.0;
+        self.download_state(&st, self.cell)
+    }
+
+    fn forces(&mut self) -> Result<(Vec<[f64; 3]>, Vec<[f64; 3]>)> {
+        self.sync(false)?;
+        let n = self.b.lay.n as usize;
+        let out: Vec<PartOut> =
+            bytemuck::pod_collect_to_vec(&download(&self.ctx, &self.b.pout, 0, n as u64 * 32)?);
+        let v3 = |a: [f32; 4]| -> [f64; 3] { std::array::from_fn(|k| a[k] as f64) };
+        Ok((
+            out.iter().map(|o| v3(o.f)).collect(),
+            out.iter().map(|o| v3(o.t)).collect(),
+        ))
+    }
+
+    fn bytes_per_particle(&self) -> f64 {
+        self.b.total_bytes as f64 / self.b.lay.n as f64
+    }
+}

@@ -1,0 +1,34 @@
+//! shaders/neighbours.wgsl: the rebuild decision and the neighbour list with history carry and
+//! reverse CSR. CPU twin: `CpuEngine::needs_rebuild` and `CpuEngine::rebuild`.
+
+use super::bin::{record_binning, record_scan};
+use super::buffers::{ARGS_N, ARGS_SCAN_N, SCAN_OWN, SCAN_REV};
+use super::record::Recorder;
+
+pub const SOURCE: &str = include_str!("../../../shaders/neighbours.wgsl");
+pub const ENTRIES: &[&str] = &[
+    "nb_decide",
+    "nb_count",
+    "nb_finish",
+    "nb_fill",
+    "nb_rev_fill",
+    "nb_rev_sort",
+    "nb_flip",
+];
+/// Kernels that write the indirect arguments (and so bind them as storage, in group 2).
+pub const USES_ARGS: &[&str] = &["nb_decide", "nb_finish"];
+
+/// The start of a step: decide, and rebuild when decided (every kernel below runs with zero
+/// workgroups, or returns at once, when not).
+pub fn record_build(r: &mut Recorder) {
+    r.direct("nb_decide", 1);
+    record_binning(r);
+    r.indirect("nb_count", ARGS_N);
+    record_scan(r, SCAN_OWN, ARGS_SCAN_N);
+    r.direct("nb_finish", 1);
+    r.indirect("nb_fill", ARGS_N);
+    record_scan(r, SCAN_REV, ARGS_SCAN_N);
+    r.indirect("nb_rev_fill", ARGS_N);
+    r.indirect("nb_rev_sort", ARGS_N);
+    r.direct("nb_flip", 1);
+}

@@ -1,0 +1,41 @@
+//! Recording kernels into a compute pass: one parameter block per step (dynamic offset), direct
+//! dispatches for the single-workgroup control kernels and indirect ones for everything whose size the
+//! GPU decides.
+
+use super::buffers::Buffers;
+use super::device::Context;
+
+pub struct Recorder<'a, 'p> {
+    pub pass: &'a mut wgpu::ComputePass<'p>,
+    pub ctx: &'a Context,
+    pub b: &'a Buffers,
+}
+
+impl Recorder<'_, '_> {
+    /// Bind the parameter block `slot` for the kernels that follow.
+    pub fn params(&mut self, slot: usize) {
+        let stride = self.ctx.uniform_stride();
+        self.pass
+            .set_bind_group(0, &self.b.g_main, &[(slot as u64 * stride) as u32]);
+        self.scan_sel(0);
+        self.pass.set_bind_group(2, &self.b.g_args, &[]);
+    }
+
+    pub fn scan_sel(&mut self, sel: usize) {
+        let stride = self.ctx.uniform_stride();
+        self.pass
+            .set_bind_group(1, &self.b.g_scan, &[(sel as u64 * stride) as u32]);
+    }
+
+    pub fn direct(&mut self, name: &str, groups: u32) {
+        self.pass.set_pipeline(self.ctx.pipeline(name));
+        self.pass.dispatch_workgroups(groups, 1, 1);
+    }
+
+    /// Dispatch with the workgroup count in argument class `class` (see `buffers::ARGS_*`).
+    pub fn indirect(&mut self, name: &str, class: u64) {
+        self.pass.set_pipeline(self.ctx.pipeline(name));
+        self.pass
+            .dispatch_workgroups_indirect(&self.b.args, class * 12);
+    }
+}

@@ -1,0 +1,15 @@
+//! triax: DEM element tests (isotropic compression, CTC, PSC) on periodic sphere packings, after
+//! Sazzad & Suzuki's comparison of conventional triaxial and plane-strain compression.
+
+pub mod bench;
+pub mod cell;
+pub mod config;
+pub mod contact;
+pub mod engine;
+pub mod measure;
+pub mod output;
+pub mod protocol;
+pub mod report;
+pub mod sample;
+pub mod servo;
+pub mod vec3;

@@ -1,0 +1,380 @@
+//! The triax command line.
+
+use anyhow::{Context, Result};
+use clap::{Args, Parser, Subcommand};
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+use triax::config::Config;
+use triax::engine::{Backend, EngineSpec};
+use triax::protocol::{self, PrepareInfo};
+use triax::{bench, output, sample};
+
+#[derive(Parser)]
+#[command(
+    name = "triax",
+    version,
+    about = "DEM element tests (CTC, PSC) on periodic sphere packings"
+)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Args, Clone)]
+struct Common {
+    /// Engine: cpu (f64 reference), gpu (wgpu), auto (a real GPU if there is one, else cpu).
+    #[arg(long, value_enum, default_value = "auto")]
+    backend: Backend,
+    /// CPU threads (0 = all cores). Results do not depend on it.
+    #[arg(long, default_value_t = 0)]
+    threads: usize,
+    /// GPU adapter whose name contains this text (also TRIAX_ADAPTER), e.g. llvmpipe.
+    #[arg(long)]
+    adapter: Option<String>,
+    /// Override a config key by its dotted TOML path, e.g. --set sample.particles=1000 (repeatable).
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    sets: Vec<String>,
+}
+
+impl Common {
+    fn spec(&self) -> EngineSpec {
+        EngineSpec {
+            backend: self.backend,
+            threads: self.threads,
+            adapter: self.adapter.clone(),
+        }
+    }
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// The paper: prepare the sample, then CTC and PSC from that same sample, with all outputs.
+    Paper {
+        /// Run file (default: the built-in paper config, equal to configs/paper.toml).
+        #[arg(long)]
+        config: Option<PathBuf>,
+        #[arg(long, default_value = "out/paper")]
+        out: PathBuf,
+        #[command(flatten)]
+        common: Common,
+    },
+    /// Build and isotropically compress a sample, and save it.
+    Prepare {
+        config: PathBuf,
+        #[arg(long)]
+        out: PathBuf,
+        #[command(flatten)]
+        common: Common,
+    },
+    /// Shear a saved sample along a stress path.
+    Shear {
+        config: PathBuf,
+        #[arg(long)]
+        sample: PathBuf,
+        #[arg(long, value_enum)]
+        path: protocol::Path,
+        #[arg(long)]
+        out: PathBuf,
+        #[command(flatten)]
+        common: Common,
+    },
+    /// Throughput of the shear phase on a dense frictional packing.
+    Bench {
+        /// Spheres; a multiple k³ of the base sample is used (tiling), the nearest at or above N.
+        #[arg(long, default_value_t = 8000)]
+        particles: usize,
+        #[arg(long, default_value_t = 2000)]
+        steps: u32,
+        /// Dense sample file to start from (default: prepare one, quickly).
+        #[arg(long)]
+        sample: Option<PathBuf>,
+        /// Start from a LAMMPS sphere data file instead (as in the side-by-side deck).
+        #[arg(long)]
+        lammps_data: Option<PathBuf>,
+        /// Also write the result as JSON here.
+        #[arg(long)]
+        json: Option<PathBuf>,
+        #[command(flatten)]
+        common: Common,
+    },
+    /// Figures 2–12 and report.md from existing CTC and PSC run directories.
+    Report {
+        /// Run directories (one CTC, one PSC).
+        #[arg(required = true)]
+        runs: Vec<PathBuf>,
+        /// Where to write the figures and report (default: the parent of the first run directory).
+        #[arg(long)]
+        out: Option<PathBuf>,
+    },
+    /// List the GPU adapters wgpu sees.
+    Devices,
+}
+
+fn log(msg: &str) {
+    eprintln!("[triax] {msg}");
+}
+
+fn describe_backend(spec: &EngineSpec) {
+    if spec.backend == Backend::Auto
+        && spec.adapter.is_none()
+        && std::env::var("TRIAX_ADAPTER").is_err()
+    {
+        if triax::engine::gpu::real_gpu_available() {
+            log("backend auto: a GPU adapter was found, using the GPU engine");
+        } else {
+            log("backend auto: no GPU adapter found, using the CPU engine");
+        }
+    }
+}
+
+fn progress_bar(label: &str) -> indicatif::ProgressBar {
+    let pb = indicatif::ProgressBar::new(1000);
+    pb.set_style(
+        indicatif::ProgressStyle::with_template("{prefix} [{bar:40}] {percent}% eta {eta}")
+            .unwrap()
+            .progress_chars("=> "),
+    );
+    pb.set_prefix(label.to_string());
+    pb
+}
+
+fn prepare_to(
+    cfg: &Config,
+    spec: &EngineSpec,
+    out: &Path,
+) -> Result<(sample::SampleFile, PrepareInfo)> {
+    let initial = sample::generate(cfg);
+    let (state, info) = protocol::prepare(cfg, spec, &initial, &log)?;
+    if let Some(dir) = out.parent().filter(|p| !p.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir)?;
+    }
+    sample::save(out, &state, cfg)?;
+    output::write_json(&sidecar(out), &info)?;
+    log(&format!(
+        "prepared: e0 = {:.4}, cn0 = {:.3}, σ = {:.2?} kPa, {} steps, {:.1} s -> {}",
+        info.e0,
+        info.cn0,
+        info.stress.map(|s| s / 1e3),
+        info.steps,
+        info.wall_seconds,
+        out.display()
+    ));
+    Ok((
+        sample::SampleFile {
+            state,
+            config: cfg.clone(),
+        },
+        info,
+    ))
+}
+
+fn sidecar(sample: &Path) -> PathBuf {
+    let mut s = sample.as_os_str().to_owned();
+    s.push(".json");
+    PathBuf::from(s)
+}
+
+fn shear_to(
+    cfg: &Config,
+    spec: &EngineSpec,
+    state: &triax::engine::State,
+    path: protocol::Path,
+    out: &Path,
+) -> Result<protocol::Summary> {
+    std::fs::create_dir_all(out).with_context(|| format!("cannot create {}", out.display()))?;
+    let pb = progress_bar(path.name());
+    let result = protocol::shear(cfg, spec, state, path, &log, &|f| {
+        pb.set_position((f * 1000.0) as u64)
+    });
+    pb.finish_and_clear();
+    let result = result?;
+    output::write_atomic(&out.join("series.csv"), &output::series_csv(&result.rows)?)?;
+    output::write_atomic(&out.join("config.toml"), cfg.to_toml().as_bytes())?;
+    output::write_json(&out.join("summary.json"), &result.summary)?;
+    let s = &result.summary;
+    log(&format!(
+        "{}: peak σ1/σ3 = {:.3} at ε1 = {:.2} %, b(peak) = {:.3}, end σ1/σ3 = {:.3}, b(end) = {:.3}, servo mean/max dev {:.0}/{:.0} Pa, {:.1} s ({:.2e} particle-steps/s)",
+        path.name(),
+        s.peak_ratio,
+        100.0 * s.eps1_at_peak,
+        s.b_at_peak,
+        s.ratio_at_end,
+        s.b_at_end,
+        s.servo_mean_dev_pa,
+        s.servo_max_dev_pa,
+        s.wall_seconds,
+        s.particle_steps_per_second
+    ));
+    Ok(result.summary)
+}
+
+fn main() {
+    if let Err(e) = run() {
+        eprintln!("triax: error: {e:#}");
+        std::process::exit(1);
+    }
+}
+
+fn run() -> Result<()> {
+    let cli = Cli::parse();
+    match cli.command {
+        Command::Paper {
+            config,
+            out,
+            common,
+        } => {
+            let cfg = Config::load(config.as_deref(), &common.sets)?;
+            let spec = common.spec();
+            describe_backend(&spec);
+            let start = Instant::now();
+            std::fs::create_dir_all(&out)?;
+            let (sample, info) = prepare_to(&cfg, &spec, &out.join("sample.bin"))?;
+            let mut summaries = Vec::new();
+            for path in [protocol::Path::Ctc, protocol::Path::Psc] {
+                summaries.push(shear_to(
+                    &cfg,
+                    &spec,
+                    &sample.state,
+                    path,
+                    &out.join(path.name()),
+                )?);
+            }
+            println!(
+                "triax paper: {} spheres, {} backend ({})",
+                cfg.sample.particles, summaries[0].backend, summaries[0].device
+            );
+            println!(
+                "  after isotropic compression: e0 = {:.4} (paper 0.57), cn0 = {:.3} (paper 5.94)",
+                info.e0, info.cn0
+            );
+            for s in &summaries {
+                println!(
+                    "  {}: peak σ1/σ3 {:.3} at ε1 {:.2} %, b at peak {:.3}, at end σ1/σ3 {:.3} b {:.3}; servo dev mean {:.0} Pa max {:.0} Pa",
+                    s.path.name(), s.peak_ratio, 100.0 * s.eps1_at_peak, s.b_at_peak, s.ratio_at_end, s.b_at_end, s.servo_mean_dev_pa, s.servo_max_dev_pa
+                );
+            }
+            println!("  paper: PSC b 0.396 at peak, 0.314 at 10 %; PSC peak above CTC");
+            let report = triax::report::write_report(&[out.join("ctc"), out.join("psc")], &out)?;
+            let holds = report.checks.iter().filter(|c| c.holds).count();
+            println!(
+                "  report: {} figures, {}/{} conclusion checks hold -> {}",
+                report.figures.len(),
+                holds,
+                report.checks.len(),
+                out.join("report.md").display()
+            );
+            println!(
+                "  total wall time {:.1} s; outputs in {}",
+                start.elapsed().as_secs_f64(),
+                out.display()
+            );
+        }
+        Command::Prepare {
+            config,
+            out,
+            common,
+        } => {
+            let cfg = Config::load(Some(&config), &common.sets)?;
+            let spec = common.spec();
+            describe_backend(&spec);
+            prepare_to(&cfg, &spec, &out)?;
+        }
+        Command::Shear {
+            config,
+            sample: sample_path,
+            path,
+            out,
+            common,
+        } => {
+            let cfg = Config::load(Some(&config), &common.sets)?;
+            let loaded = sample::load(&sample_path)?;
+            if loaded.config.sample != cfg.sample {
+                log("note: the [sample] section of the config differs from the one the sample was prepared with; the sample file wins");
+            }
+            let spec = common.spec();
+            describe_backend(&spec);
+            shear_to(&cfg, &spec, &loaded.state, path, &out)?;
+        }
+        Command::Bench {
+            particles,
+            steps,
+            sample: sample_path,
+            lammps_data,
+            json,
+            common,
+        } => {
+            let mut cfg = Config::load(None, &common.sets)?;
+            let spec = common.spec();
+            describe_backend(&spec);
+            let base = if let Some(p) = lammps_data {
+                bench::read_lammps_data(&p)?
+            } else if let Some(p) = sample_path {
+                sample::load(&p)?.state
+            } else {
+                cfg.sample.particles = particles.min(8000);
+                cfg.prepare.stages = vec![1.0];
+                cfg.prepare.stress_tolerance = 0.05;
+                cfg.prepare.unbalanced_tolerance = 0.02;
+                log(&format!(
+                    "bench: preparing a dense {}-sphere sample (loose tolerances)",
+                    cfg.sample.particles
+                ));
+                protocol::prepare(
+                    &cfg,
+                    &EngineSpec::cpu(common.threads),
+                    &sample::generate(&cfg),
+                    &log,
+                )?
+                .0
+            };
+            let k = ((particles as f64 / base.len() as f64).cbrt().ceil() as usize).max(1);
+            let state = bench::tile(&base, k);
+            if state.len() != particles {
+                log(&format!(
+                    "bench: {} spheres ({}³ tiles of {})",
+                    state.len(),
+                    k,
+                    base.len()
+                ));
+            }
+            let phys = protocol::physics(&cfg, cfg.material.friction);
+            let r = bench::run(&spec, &state, phys, cfg.shear.strain_per_step, 200, steps)?;
+            println!(
+                "bench: {} ({}), {} threads, {} spheres, {} steps in {:.3} s: {:.3e} particle-steps/s, {:.1} steps/s, {:.0} engine bytes/particle, peak RSS {:.0} bytes/particle, {:.2} contacts/particle",
+                r.backend, r.device, r.threads, r.particles, r.steps, r.seconds, r.particle_steps_per_second, r.steps_per_second,
+                r.engine_bytes_per_particle, r.peak_rss_bytes as f64 / r.particles as f64, r.contacts_per_particle
+            );
+            if let Some(j) = json {
+                output::write_json(&j, &r)?;
+            }
+        }
+        Command::Report { runs, out } => {
+            let out =
+                out.unwrap_or_else(|| runs[0].parent().map(Path::to_path_buf).unwrap_or_default());
+            let report = triax::report::write_report(&runs, &out)?;
+            for c in &report.checks {
+                println!(
+                    "{}: {} ({})",
+                    if c.holds { "HOLDS" } else { "DOES NOT HOLD" },
+                    c.name,
+                    c.detail
+                );
+            }
+            println!(
+                "wrote {} figures and report.md to {}",
+                report.figures.len(),
+                out.display()
+            );
+        }
+        Command::Devices => {
+            let adapters = triax::engine::gpu::list_adapters()?;
+            if adapters.is_empty() {
+                println!("no GPU adapters found");
+            }
+            for a in adapters {
+                println!("{a}");
+            }
+        }
+    }
+    Ok(())
+}

@@ -1,0 +1,361 @@
+//! The test protocol, engine-agnostic: isotropic compression of the sparse sample in stages with zero
+//! friction (paper §3), then CTC or PSC shear from the saved sample (paper §4). The protocol chooses
+//! the cell's length rates (through the servo), the stop criteria and the outputs; the engine only
+//! integrates.
+
+use crate::config::Config;
+use crate::contact::ContactLaw;
+use crate::engine::{EngineInfo, EngineSpec, Physics, State, Sums};
+use crate::measure::{self, Reference, Row};
+use crate::servo::{Axis, Gains, Servo};
+use anyhow::{bail, Result};
+use std::time::Instant;
+
+/// Largest overlap, relative to the smaller radius, before a run is declared blown up.
+const BLOW_UP_OVERLAP: f64 = 0.25;
+
+/// Servo gains of the shear phase (see `servo::Gains`).
+pub const SHEAR_GAINS: Gains = Gains {
+    tau: 200.0,
+    integral: 800.0,
+    max_strain_per_step: 1.0e-5,
+};
+
+pub fn physics(cfg: &Config, friction: f64) -> Physics {
+    Physics {
+        law: ContactLaw {
+            kn: cfg.material.kn,
+            kt: cfg.material.kt,
+            friction,
+        },
+        density: cfg.material.density,
+        damping: cfg.material.damping,
+        dt: cfg.run.dt,
+        skin: cfg.run.skin * cfg.sample.d_min,
+    }
+}
+
+/// Stress path of the shear phase.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum, serde::Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Path {
+    /// Conventional triaxial compression: σ2 = σ3 = confining pressure.
+    Ctc,
+    /// Plane-strain compression: ε2 = 0, σ3 = confining pressure.
+    Psc,
+}
+
+impl Path {
+    pub fn name(self) -> &'static str {
+        match self {
+            Path::Ctc => "ctc",
+            Path::Psc => "psc",
+        }
+    }
+}
+
+/// Stop a run that has gone unphysical, with a message that names the cause.
+fn check_sane(s: &Sums) -> Result<()> {
+    if !s.max_overlap_ratio.is_finite() || s.max_overlap_ratio > BLOW_UP_OVERLAP {
+        bail!(
+            "the run blew up: an overlap reached {:.3} of a radius (limit {BLOW_UP_OVERLAP}); \
+             the time step is too large for the stiffness or the servo is too aggressive",
+            s.max_overlap_ratio
+        );
+    }
+    Ok(())
+}
+
+/// Proportional time constant of the isotropic servo (steps): no steady drive to follow, so a
+/// proportional servo settles exactly; faster than the shear servo since frictionless packings are
+/// softer than their affine stiffness suggests.
+const PREPARE_TAU: f64 = 30.0;
+
+/// Steps between two progress lines of the isotropic compression.
+const PREPARE_LOG_EVERY: u64 = 50_000;
+
+/// What isotropic compression produced.
+#[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
+pub struct PrepareInfo {
+    pub e0: f64,
+    pub cn0: f64,
+    pub stress: [f64; 3],
+    pub unbalanced: f64,
+    pub steps: u64,
+    pub wall_seconds: f64,
+    pub backend: String,
+    pub device: String,
+}
+
+/// Isotropic compression to `prepare.pressure` in stages, friction 0 (paper §3).
+pub fn prepare(
+    cfg: &Config,
+    spec: &EngineSpec,
+    initial: &State,
+    log: &dyn Fn(&str),
+) -> Result<(State, PrepareInfo)> {
+    let p = &cfg.prepare;
+    let mut engine = spec.create(initial, physics(cfg, 0.0))?;
+    let info = engine.info();
+    log(&format!(
+        "prepare: {} spheres on {} ({})",
+        initial.len(),
+        info.backend,
+        info.device
+    ));
+    let gains = Gains {
+        tau: PREPARE_TAU,
+        integral: 0.0,
+        max_strain_per_step: p.max_strain_per_step,
+    };
+    let interval = cfg.run.servo_interval;
+    let start = Instant::now();
+    let mut steps = 0u64;
+    let n = initial.len();
+    let mut last = engine.sums()?;
+    for &fraction in &p.stages {
+        let target = fraction * p.pressure;
+        let mut servo = Servo::new([Axis::Stress(target); 3], gains, engine.cell().length);
+        loop {
+            let cell = engine.cell();
+            let sig = measure::diag(&measure::stress(&last, &cell));
+            let within = sig
+                .iter()
+                .all(|s| ((s - target) / target).abs() <= p.stress_tolerance);
+            // Intermediate stages only need their stress: equilibrium is demanded of the final one.
+            let last_stage = fraction == *p.stages.last().unwrap();
+            let settled = !last_stage || measure::unbalanced(&last, n) <= p.unbalanced_tolerance;
+            if within && settled {
+                log(&format!(
+                    "prepare: stage {:.0} kPa reached after {} steps (e = {:.4}, cn = {:.3})",
+                    target / 1e3,
+                    steps,
+                    cell.volume() / initial.solid_volume() - 1.0,
+                    2.0 * last.n_contacts as f64 / n as f64
+                ));
+                break;
+            }
+            if steps >= p.max_steps {
+                bail!(
+                    "prepare did not converge within prepare.max_steps = {} (stresses {:.1?} kPa, target {:.1} kPa, unbalanced {:.2e})",
+                    p.max_steps,
+                    sig.map(|s| s / 1e3),
+                    target / 1e3,
+                    measure::unbalanced(&last, n)
+                );
+            }
+            if steps % PREPARE_LOG_EVERY == 0 && steps > 0 {
+                log(&format!(
+                    "prepare: step {steps}: σ = {:.2?} kPa (target {:.0}), unbalanced {:.2e}, e = {:.4}, cn = {:.3}",
+                    sig.map(|s| s / 1e3),
+                    target / 1e3,
+                    measure::unbalanced(&last, n),
+                    cell.volume() / initial.solid_volume() - 1.0,
+                    2.0 * last.n_contacts as f64 / n as f64
+                ));
+            }
+            let rate = servo.update(
+                sig,
+                measure::stiffness(&last, &cell),
+                cell.length,
+                interval,
+                cfg.run.dt,
+            );
+            engine.advance(interval, rate)?;
+            steps += interval as u64;
+            last = engine.sums()?;
+            check_sane(&last)?;
+        }
+    }
+    let state = engine.state()?;
+    let cell = engine.cell();
+    let info = PrepareInfo {
+        e0: cell.volume() / state.solid_volume() - 1.0,
+        cn0: 2.0 * last.n_contacts as f64 / n as f64,
+        stress: measure::diag(&measure::stress(&last, &cell)),
+        unbalanced: measure::unbalanced(&last, n),
+        steps,
+        wall_seconds: start.elapsed().as_secs_f64(),
+        backend: info.backend,
+        device: info.device,
+    };
+    Ok((state, info))
+}
+
+/// The outcome of one shear run.
+pub struct ShearResult {
+    pub rows: Vec<Row>,
+    pub summary: Summary,
+}
+
+/// summary.json.
+#[derive(Clone, Debug, serde::Serialize)]
+pub struct Summary {
+    pub path: Path,
+    pub backend: String,
+    pub device: String,
+    pub threads: usize,
+    pub particles: usize,
+    pub steps: u64,
+    pub wall_seconds: f64,
+    pub particle_steps_per_second: f64,
+    pub e0: f64,
+    pub cn0: f64,
+    pub peak_ratio: f64,
+    pub eps1_at_peak: f64,
+    pub b_at_peak: f64,
+    pub ratio_at_end: f64,
+    pub b_at_end: f64,
+    pub eps1_end: f64,
+    /// Mean and largest |σ_k − target| over the servo-held axes, from ε1 = 0.5 % on (Pa).
+    pub servo_mean_dev_pa: f64,
+    pub servo_max_dev_pa: f64,
+    /// Largest |σ_ij|, i ≠ j, relative to the mean stress: the cell stays principal-aligned.
+    pub max_offdiag_stress_ratio: f64,
+    pub servo_interval: u32,
+    pub bytes_per_particle: f64,
+}
+
+/// Axial strain from which the servo deviation is measured: the start-up transient is excluded.
+pub const SERVO_MEASURED_FROM: f64 = 0.005;
+
+/// Shear a prepared sample along `path` to `shear.max_axial_strain` (paper §4).
+pub fn shear(
+    cfg: &Config,
+    spec: &EngineSpec,
+    sample: &State,
+    path: Path,
+    log: &dyn Fn(&str),
+    progress: &dyn Fn(f64),
+) -> Result<ShearResult> {
+    let sh = &cfg.shear;
+    let mut engine = spec.create(sample, physics(cfg, cfg.material.friction))?;
+    let info: EngineInfo = engine.info();
+    log(&format!(
+        "shear {}: {} spheres on {} ({})",
+        path.name(),
+        sample.len(),
+        info.backend,
+        info.device
+    ));
+    let n = sample.len();
+    let pc = sh.confining_pressure;
+    let axes = match path {
+        Path::Ctc => [
+            Axis::Strain(sh.strain_per_step),
+            Axis::Stress(pc),
+            Axis::Stress(pc),
+        ],
+        Path::Psc => [
+            Axis::Strain(sh.strain_per_step),
+            Axis::Strain(0.0),
+            Axis::Stress(pc),
+        ],
+    };
+    let length0 = sample.cell.length;
+    let mut servo = Servo::new(axes, SHEAR_GAINS, length0);
+    let reference = Reference {
+        length0,
+        solid_volume: sample.solid_volume(),
+        particles: n,
+    };
+    let interval = cfg.run.servo_interval;
+    let total_steps = (sh.max_axial_strain / sh.strain_per_step).round() as u64;
+    let per_output = ((sh.output_interval / sh.strain_per_step).round() as u64).max(1);
+    let dt = cfg.run.dt;
+
+    let mut rows = Vec::new();
+    let mut dev_sum = 0.0;
+    let mut dev_max: f64 = 0.0;
+    let mut dev_count = 0u64;
+    let mut offdiag: f64 = 0.0;
+    let mut step = 0u64;
+    let mut sums = engine.sums()?;
+    let e0 = sample.cell.volume() / sample.solid_volume() - 1.0;
+    let cn0 = 2.0 * sums.n_contacts as f64 / n as f64;
+    rows.push(reference.row(0, 0.0, &sums, &engine.cell()));
+    let start = Instant::now();
+    while step < total_steps {
+        let cell = engine.cell();
+        let sig_t = measure::stress(&sums, &cell);
+        let sig = measure::diag(&sig_t);
+        let eps1 = (length0[0] - cell.length[0]) / length0[0];
+        if eps1 >= SERVO_MEASURED_FROM {
+            for (k, a) in servo.axes().iter().enumerate() {
+                if let Axis::Stress(target) = a {
+                    let d = (sig[k] - target).abs();
+                    dev_sum += d;
+                    dev_max = dev_max.max(d);
+                    dev_count += 1;
+                }
+            }
+        }
+        let p_mean = (sig[0] + sig[1] + sig[2]) / 3.0;
+        offdiag = offdiag.max(
+            sig_t[0][1]
+                .abs()
+                .max(sig_t[0][2].abs())
+                .max(sig_t[1][2].abs())
+                / p_mean,
+        );
+        let rate = servo.update(
+            sig,
+            measure::stiffness(&sums, &cell),
+            cell.length,
+            interval,
+            dt,
+        );
+        // Never step past an output row: the batch ends on the next multiple of `per_output`.
+        let next_out = (step / per_output + 1) * per_output;
+        let batch = (interval as u64)
+            .min(next_out - step)
+            .min(total_steps - step) as u32;
+        engine.advance(batch, rate)?;
+        step += batch as u64;
+        sums = engine.sums()?;
+        check_sane(&sums)?;
+        if step % per_output == 0 || step == total_steps {
+            rows.push(reference.row(step, step as f64 * dt, &sums, &engine.cell()));
+            progress(step as f64 / total_steps as f64);
+        }
+    }
+    let wall = start.elapsed().as_secs_f64();
+    let half = (sh.di_half_window / sh.output_interval).round() as usize;
+    measure::fill_dilatancy(&mut rows, half);
+
+    let peak = rows
+        .iter()
+        .filter(|r| r.ratio.is_finite())
+        .max_by(|a, b| a.ratio.total_cmp(&b.ratio))
+        .cloned()
+        .unwrap_or_else(|| rows[0].clone());
+    let end = rows.last().unwrap();
+    let summary = Summary {
+        path,
+        backend: info.backend,
+        device: info.device,
+        threads: info.threads,
+        particles: n,
+        steps: step,
+        wall_seconds: wall,
+        particle_steps_per_second: (n as f64 * step as f64) / wall,
+        e0,
+        cn0,
+        peak_ratio: peak.ratio,
+        eps1_at_peak: peak.eps1,
+        b_at_peak: peak.b,
+        ratio_at_end: end.ratio,
+        b_at_end: end.b,
+        eps1_end: end.eps1,
+        servo_mean_dev_pa: if dev_count > 0 {
+            dev_sum / dev_count as f64
+        } else {
+            f64::NAN
+        },
+        servo_max_dev_pa: if dev_count > 0 { dev_max } else { f64::NAN },
+        max_offdiag_stress_ratio: offdiag,
+        servo_interval: interval,
+        bytes_per_particle: engine.bytes_per_particle(),
+    };
+    Ok(ShearResult { rows, summary })
+}

@@ -1,0 +1,495 @@
+//! The paper's five conclusions (section 7), each turned into a number computed
+//! from the two series and compared with a stated threshold.
+
+use super::series::Series;
+use super::stats;
+use serde::Serialize;
+
+/// Points of the common ε1 grid used to compare the two paths; finer than any
+/// feature of the curves at the paper's scale, coarse enough to be cheap.
+pub const GRID_POINTS: usize = 200;
+/// Correlations at or above this count as "resembles" / "similar shape".
+pub const CORRELATION_MIN: f64 = 0.8;
+/// b is 0/0 at the isotropic start, so its correlation is taken beyond this ε1.
+pub const B_CORRELATION_FROM_EPS1: f64 = 0.001;
+pub const CN_DIFFERENCE_MAX: f64 = 0.3;
+pub const SLIDING_DIFFERENCE_MAX: f64 = 0.03;
+/// Fabric starts isotropic on both paths, so differences are judged beyond this ε1.
+pub const FABRIC_FROM_EPS1: f64 = 0.01;
+/// Fig. 12 shows the macro–micro relation only up to this ε1.
+pub const UNIQUE_FIT_TO_EPS1: f64 = 0.01;
+pub const UNIQUE_FIT_DEGREE: usize = 2;
+pub const UNIQUE_FIT_RELATIVE_RMS_MAX: f64 = 0.10;
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize)]
+pub enum Comparison {
+    #[serde(rename = ">=")]
+    AtLeast,
+    #[serde(rename = "<=")]
+    AtMost,
+    #[serde(rename = ">")]
+    Above,
+}
+
+impl Comparison {
+    /// A NaN value (not computable from the data) never holds.
+    pub fn holds(self, value: f64, threshold: f64) -> bool {
+        match self {
+            Comparison::AtLeast => value >= threshold,
+            Comparison::AtMost => value <= threshold,
+            Comparison::Above => value > threshold,
+        }
+    }
+
+    pub fn symbol(self) -> &'static str {
+        match self {
+            Comparison::AtLeast => "≥",
+            Comparison::AtMost => "≤",
+            Comparison::Above => ">",
+        }
+    }
+}
+
+/// One measurable check. `value` is NaN (JSON null) when the runs do not
+/// contain what it needs, e.g. a run that stops before ε1 = 1 %.
+#[derive(Clone, Debug, Serialize)]
+pub struct Check {
+    /// Roman numeral of the paper's conclusion plus a short key, e.g. "iii-strong".
+    pub name: String,
+    pub conclusion: String,
+    pub measure: String,
+    pub value: f64,
+    pub comparison: Comparison,
+    pub threshold: f64,
+    pub holds: bool,
+    /// Secondary numbers behind the verdict.
+    pub detail: String,
+    pub why_threshold: String,
+}
+
+struct CheckSpec<'a> {
+    name: &'a str,
+    conclusion: &'a str,
+    measure: String,
+    comparison: Comparison,
+    threshold: f64,
+    why_threshold: &'a str,
+}
+
+impl CheckSpec<'_> {
+    fn evaluate(self, value: Option<f64>, detail: String) -> Check {
+        let value = value.unwrap_or(f64::NAN);
+        Check {
+            name: self.name.to_string(),
+            conclusion: self.conclusion.to_string(),
+            measure: self.measure,
+            value,
+            comparison: self.comparison,
+            threshold: self.threshold,
+            holds: self.comparison.holds(value, self.threshold),
+            detail,
+            why_threshold: self.why_threshold.to_string(),
+        }
+    }
+}
+
+const CONCLUSION_I: &str =
+    "The b value–axial strain curve resembles the stress ratio–axial strain curve for PSC.";
+const CONCLUSION_II: &str =
+    "The evolution of the coordination number and the sliding contact fraction is independent of the stress path.";
+const CONCLUSION_III: &str =
+    "The fabric ratio that develops during PSC is larger than during CTC, regardless of the type of contact.";
+const CONCLUSION_IV: &str =
+    "The fabric ratio–axial strain curve has the shape of the stress ratio–axial strain curve when strong contacts are used.";
+const CONCLUSION_V: &str =
+    "A unique relationship between stress ratio and (strong-contact) fabric ratio exists regardless of the stress path.";
+
+/// All checks, in the order of the paper's conclusions.
+pub fn conclusion_checks(ctc: &Series, psc: &Series) -> Vec<Check> {
+    let mut checks = vec![b_resembles_ratio(psc)];
+    checks.extend(path_independent_micro(ctc, psc));
+    checks.extend(psc_fabric_larger(ctc, psc));
+    checks.extend(strong_fabric_tracks_ratio(ctc, psc));
+    checks.push(unique_macro_micro(ctc, psc));
+    checks
+}
+
+fn fmt_opt(v: Option<f64>, digits: usize) -> String {
+    v.map_or_else(|| "n/a".to_string(), |v| format!("{v:.digits$}"))
+}
+
+/// (i) Pearson correlation of b(ε1) with σ1/σ3(ε1) on the PSC run.
+pub fn b_resembles_ratio(psc: &Series) -> Check {
+    let keep = |e: f64| e > B_CORRELATION_FROM_EPS1;
+    let b = stats::select_by(&psc.eps1, &psc.b, keep);
+    let ratio = stats::select_by(&psc.eps1, &psc.ratio, keep);
+    let r = stats::pearson(&b, &ratio);
+    CheckSpec {
+        name: "i-b-resembles-ratio",
+        conclusion: CONCLUSION_I,
+        measure: format!(
+            "Pearson r of b with σ1/σ3 (PSC, ε1 > {} %)",
+            B_CORRELATION_FROM_EPS1 * 100.0
+        ),
+        comparison: Comparison::AtLeast,
+        threshold: CORRELATION_MIN,
+        why_threshold: "r ≥ 0.8 means b explains most (≥ 64 %) of the variance of σ1/σ3 along the test, \
+                        which is what 'close similarity' of two curves claims; the start is left out \
+                        because b is 0/0 there.",
+    }
+    .evaluate(r, format!("{} paired samples", b.len()))
+}
+
+/// (ii) CN and sliding fraction nearly equal on both paths at equal ε1.
+pub fn path_independent_micro(ctc: &Series, psc: &Series) -> Vec<Check> {
+    let dcn = stats::max_abs_difference(&ctc.eps1, &ctc.cn, &psc.eps1, &psc.cn, GRID_POINTS);
+    let cn_drop = cn_decrease(ctc).max(cn_decrease(psc));
+    let cn_detail = format!(
+        "largest CN decrease during shear {}; ΔCN/decrease = {}",
+        fmt_opt(Some(cn_drop), 3),
+        fmt_opt(dcn.map(|d| d / cn_drop).filter(|v| v.is_finite()), 2)
+    );
+    let dslide = stats::max_abs_difference(
+        &ctc.eps1,
+        &ctc.sliding_fraction,
+        &psc.eps1,
+        &psc.sliding_fraction,
+        GRID_POINTS,
+    );
+    let slide_max = stats::finite_range(&ctc.sliding_fraction)
+        .into_iter()
+        .chain(stats::finite_range(&psc.sliding_fraction))
+        .map(|r| r.1)
+        .reduce(f64::max);
+    vec![
+        CheckSpec {
+            name: "ii-coordination-number",
+            conclusion: CONCLUSION_II,
+            measure: "max |CN_PSC − CN_CTC| on a common ε1 grid".to_string(),
+            comparison: Comparison::AtMost,
+            threshold: CN_DIFFERENCE_MAX,
+            why_threshold: "0.3 is 5 % of the paper's initial CN 5.94, so curves this close overlap on \
+                            a Fig. 7 scale; the detail gives it relative to the measured CN decrease \
+                            during shear.",
+        }
+        .evaluate(dcn, cn_detail),
+        CheckSpec {
+            name: "ii-sliding-fraction",
+            conclusion: CONCLUSION_II,
+            measure: "max |sliding_PSC − sliding_CTC| on a common ε1 grid (fraction)".to_string(),
+            comparison: Comparison::AtMost,
+            threshold: SLIDING_DIFFERENCE_MAX,
+            why_threshold: "3 percentage points is well above the sampling noise of a fraction counted \
+                            over ~10⁴ contacts (≈ 0.3 points), so only a real path effect exceeds it, \
+                            yet small enough that curves within it overlap on a Fig. 8 scale.",
+        }
+        .evaluate(
+            dslide,
+            format!("largest sliding fraction in either run {}", fmt_opt(slide_max, 3)),
+        ),
+    ]
+}
+
+/// Decrease of CN from the start of shear to its minimum.
+fn cn_decrease(s: &Series) -> f64 {
+    let start = s.cn.iter().copied().find(|v| v.is_finite());
+    match (start, stats::finite_range(&s.cn)) {
+        (Some(start), Some((min, _))) => start - min,
+        _ => f64::NAN,
+    }
+}
+
+/// (iii) PSC fabric ratio ≥ CTC's for all, strong and weak contacts.
+pub fn psc_fabric_larger(ctc: &Series, psc: &Series) -> Vec<Check> {
+    let kinds = [
+        ("iii-all", "H11/H33", ctc.fabric_ratio(), psc.fabric_ratio()),
+        (
+            "iii-strong",
+            "Hs11/Hs33",
+            ctc.strong_fabric_ratio(),
+            psc.strong_fabric_ratio(),
+        ),
+        (
+            "iii-weak",
+            "Hw11/Hw33",
+            ctc.weak_fabric_ratio(),
+            psc.weak_fabric_ratio(),
+        ),
+    ];
+    kinds
+        .into_iter()
+        .map(|(name, label, c, p)| {
+            let result = stats::mean_difference_above(
+                &psc.eps1,
+                &p,
+                &ctc.eps1,
+                &c,
+                FABRIC_FROM_EPS1,
+                GRID_POINTS,
+            );
+            let detail = match result {
+                Some((_, fraction)) => format!(
+                    "PSC ≥ CTC at {:.0} % of grid points with ε1 ≥ {} %",
+                    fraction * 100.0,
+                    FABRIC_FROM_EPS1 * 100.0
+                ),
+                None => format!(
+                    "the runs do not both reach ε1 = {} %",
+                    FABRIC_FROM_EPS1 * 100.0
+                ),
+            };
+            CheckSpec {
+                name,
+                conclusion: CONCLUSION_III,
+                measure: format!(
+                    "mean of {label}(PSC) − {label}(CTC) over ε1 ≥ {} %",
+                    FABRIC_FROM_EPS1 * 100.0
+                ),
+                comparison: Comparison::Above,
+                threshold: 0.0,
+                why_threshold:
+                    "'larger' is a sign claim, so any positive mean difference satisfies it; \
+                                the first 1 % is left out because both paths start from the same \
+                                isotropic fabric, where the difference is zero by construction.",
+            }
+            .evaluate(result.map(|r| r.0), detail)
+        })
+        .collect()
+}
+
+/// (iv) Strong-contact fabric ratio correlates with the stress ratio on each path;
+/// the all-contact correlation is reported beside it as the paper's contrast.
+pub fn strong_fabric_tracks_ratio(ctc: &Series, psc: &Series) -> Vec<Check> {
+    [("iv-ctc", "CTC", ctc), ("iv-psc", "PSC", psc)]
+        .into_iter()
+        .map(|(name, label, s)| {
+            let strong = stats::pearson(&s.strong_fabric_ratio(), &s.ratio);
+            let all = stats::pearson(&s.fabric_ratio(), &s.ratio);
+            let contrast = match (strong, all) {
+                (Some(st), Some(al)) if al < st => "lower, as the paper expects",
+                (Some(_), Some(_)) => "not lower, unlike the paper",
+                _ => "not comparable",
+            };
+            CheckSpec {
+                name,
+                conclusion: CONCLUSION_IV,
+                measure: format!("Pearson r of Hs11/Hs33 with σ1/σ3 ({label}, whole run)"),
+                comparison: Comparison::AtLeast,
+                threshold: CORRELATION_MIN,
+                why_threshold:
+                    "the same 0.8 as for (i): the fabric ratio must explain most of the \
+                                variance of the stress ratio for the shapes to count as similar.",
+            }
+            .evaluate(
+                strong,
+                format!(
+                    "all-contact H11/H33 gives r = {} ({contrast})",
+                    fmt_opt(all, 3)
+                ),
+            )
+        })
+        .collect()
+}
+
+/// The points (Hs11/Hs33, σ1/σ3) with ε1 ≤ 1 %, as plotted in Fig. 12.
+pub fn macro_micro_points(s: &Series) -> (Vec<f64>, Vec<f64>) {
+    let keep = |e: f64| e <= UNIQUE_FIT_TO_EPS1;
+    (
+        stats::select_by(&s.eps1, &s.strong_fabric_ratio(), keep),
+        stats::select_by(&s.eps1, &s.ratio, keep),
+    )
+}
+
+/// The common fit of σ1/σ3 against Hs11/Hs33 through both paths' points, with
+/// the degree lowered when a short run has too few points for a quadratic.
+pub fn pooled_macro_micro_fit(ctc: &Series, psc: &Series) -> Option<Vec<f64>> {
+    let (mut x, mut y) = macro_micro_points(ctc);
+    let (px, py) = macro_micro_points(psc);
+    x.extend(px);
+    y.extend(py);
+    (0..=UNIQUE_FIT_DEGREE)
+        .rev()
+        .find_map(|degree| stats::polyfit(&x, &y, degree))
+}
+
+/// (v) Both paths lie close to one pooled fit of σ1/σ3 vs Hs11/Hs33 (ε1 ≤ 1 %).
+pub fn unique_macro_micro(ctc: &Series, psc: &Series) -> Check {
+    let (cx, cy) = macro_micro_points(ctc);
+    let (px, py) = macro_micro_points(psc);
+    let span = stats::finite_range(&[cy.as_slice(), py.as_slice()].concat())
+        .map(|(lo, hi)| hi - lo)
+        .filter(|s| *s > 0.0);
+    let fit = pooled_macro_micro_fit(ctc, psc);
+    let relative = |x: &[f64], y: &[f64]| -> Option<f64> {
+        Some(stats::rms_residual(x, y, fit.as_ref()?)? / span?)
+    };
+    let (rc, rp) = (relative(&cx, &cy), relative(&px, &py));
+    let worst = match (rc, rp) {
+        (Some(a), Some(b)) => Some(a.max(b)),
+        _ => None,
+    };
+    CheckSpec {
+        name: "v-unique-relation",
+        conclusion: CONCLUSION_V,
+        measure: format!(
+            "worst path's RMS residual from one pooled degree-≤{UNIQUE_FIT_DEGREE} fit of σ1/σ3 vs \
+             Hs11/Hs33 (ε1 ≤ {} %), relative to the σ1/σ3 range",
+            UNIQUE_FIT_TO_EPS1 * 100.0
+        ),
+        comparison: Comparison::AtMost,
+        threshold: UNIQUE_FIT_RELATIVE_RMS_MAX,
+        why_threshold:
+            "two curves whose scatter about a shared curve is under a tenth of the plotted \
+                        stress-ratio range read as one curve on Fig. 12, while a systematic offset \
+                        between paths of that size would be visible.",
+    }
+    .evaluate(
+        worst,
+        format!(
+            "CTC {} , PSC {} ; σ1/σ3 range {}",
+            fmt_opt(rc, 3),
+            fmt_opt(rp, 3),
+            fmt_opt(span, 3)
+        ),
+    )
+}
+
+#[cfg(test)]
+pub(crate) mod tests {
+    use super::*;
+
+    /// A synthetic run: stress ratio and strong fabric peaking near ε1 = peak,
+    /// all-contact fabric rising monotonically, CN dropping by about 1.
+    /// `psc_like` raises the peak and the anisotropy like the paper's PSC.
+    pub(crate) fn synthetic(n: usize, eps1_end: f64, psc_like: bool) -> Series {
+        let gain = if psc_like { 1.2 } else { 1.0 };
+        let mut s = Series::default();
+        for i in 0..n {
+            let e = eps1_end * i as f64 / (n.max(2) - 1) as f64;
+            let hump = (e / 0.02) * (-(e / 0.02 - 1.0)).exp(); // peak 1 at ε1 = 2 %
+            let ratio = 1.0 + gain * 3.0 * hump;
+            s.eps1.push(e);
+            s.eps2.push(if psc_like { 0.0 } else { -0.3 * e });
+            s.eps3.push(if psc_like { -0.8 * e } else { -0.3 * e });
+            s.epsv.push(0.002 * hump - 0.3 * e);
+            s.ratio.push(ratio);
+            s.b.push(if i == 0 {
+                f64::NAN
+            } else if psc_like {
+                0.1 + 0.3 * hump
+            } else {
+                0.0
+            });
+            s.di.push(if i == 0 { f64::NAN } else { 0.3 * hump });
+            s.void_ratio.push(0.57 + 0.3 * e);
+            s.cn.push(4.9 + (-e / 0.005).exp());
+            s.sliding_fraction.push(0.1 * hump);
+            s.h33.push(0.33);
+            s.h11.push(0.33 * (1.0 + gain * 10.0 * e));
+            s.hs33.push(0.15);
+            s.hs11.push(0.15 * (1.0 + gain * 0.5 * hump));
+            s.hw33.push(0.18);
+            s.hw11.push(0.18 * (1.0 + gain * 5.0 * e));
+        }
+        s
+    }
+
+    fn find<'a>(checks: &'a [Check], name: &str) -> &'a Check {
+        checks.iter().find(|c| c.name == name).expect(name)
+    }
+
+    #[test]
+    fn b_check_holds_for_tracking_b_and_fails_for_unrelated_b() {
+        let mut psc = synthetic(500, 0.1, true);
+        let c = b_resembles_ratio(&psc);
+        assert!(c.holds && c.value > 0.99, "{c:?}");
+        // b rising steadily while the ratio peaks at 2 % and softens.
+        psc.b = psc.eps1.iter().map(|e| 0.1 + 3.0 * e).collect();
+        let c = b_resembles_ratio(&psc);
+        assert!(!c.holds && c.value < 0.8, "{c:?}");
+    }
+
+    #[test]
+    fn cn_offset_is_measured_and_judged() {
+        let ctc = synthetic(300, 0.1, false);
+        let mut psc = synthetic(400, 0.1, true);
+        psc.cn.iter_mut().for_each(|v| *v += 0.1);
+        let checks = path_independent_micro(&ctc, &psc);
+        let cn = find(&checks, "ii-coordination-number");
+        assert!((cn.value - 0.1).abs() < 1e-4 && cn.holds, "{cn:?}");
+        psc.cn.iter_mut().for_each(|v| *v += 0.4);
+        let cn = &path_independent_micro(&ctc, &psc)[0];
+        assert!((cn.value - 0.5).abs() < 1e-4 && !cn.holds, "{cn:?}");
+    }
+
+    #[test]
+    fn sliding_difference_is_judged_against_threshold() {
+        let ctc = synthetic(300, 0.1, false);
+        let mut psc = synthetic(300, 0.1, false);
+        psc.sliding_fraction.iter_mut().for_each(|v| *v += 0.05);
+        let s = find(&path_independent_micro(&ctc, &psc), "ii-sliding-fraction").clone();
+        assert!((s.value - 0.05).abs() < 1e-9 && !s.holds, "{s:?}");
+    }
+
+    #[test]
+    fn fabric_larger_holds_for_psc_like_and_fails_when_swapped() {
+        let ctc = synthetic(300, 0.1, false);
+        let psc = synthetic(300, 0.1, true);
+        let checks = psc_fabric_larger(&ctc, &psc);
+        assert_eq!(checks.len(), 3);
+        assert!(
+            checks.iter().all(|c| c.holds && c.value > 0.0),
+            "{checks:?}"
+        );
+        let swapped = psc_fabric_larger(&psc, &ctc);
+        assert!(
+            swapped.iter().all(|c| !c.holds && c.value < 0.0),
+            "{swapped:?}"
+        );
+    }
+
+    #[test]
+    fn fabric_check_is_not_computable_for_a_short_run() {
+        let ctc = synthetic(3, 0.005, false);
+        let psc = synthetic(3, 0.005, true);
+        let c = &psc_fabric_larger(&ctc, &psc)[0];
+        assert!(c.value.is_nan() && !c.holds);
+    }
+
+    #[test]
+    fn strong_fabric_correlates_and_all_contact_does_less() {
+        let ctc = synthetic(500, 0.1, false);
+        let psc = synthetic(500, 0.1, true);
+        for c in strong_fabric_tracks_ratio(&ctc, &psc) {
+            assert!(c.holds && c.value > 0.99, "{c:?}");
+            assert!(c.detail.contains("lower, as the paper expects"), "{c:?}");
+        }
+    }
+
+    #[test]
+    fn unique_relation_holds_for_same_curve_and_fails_for_offset() {
+        let ctc = synthetic(400, 0.1, false);
+        let psc = synthetic(400, 0.1, true);
+        // Both follow σ1/σ3 = 1 + 6 (Hs ratio − 1) exactly, so one fit serves both.
+        let c = unique_macro_micro(&ctc, &psc);
+        assert!(c.holds && c.value < 1e-6, "{c:?}");
+        let mut shifted = psc.clone();
+        shifted.ratio.iter_mut().for_each(|r| *r += 2.0);
+        let c = unique_macro_micro(&ctc, &shifted);
+        assert!(!c.holds && c.value > 0.1, "{c:?}");
+    }
+
+    #[test]
+    fn all_checks_survive_tiny_and_nan_runs() {
+        let ctc = synthetic(3, 0.005, false);
+        let mut psc = synthetic(3, 0.005, true);
+        psc.ratio[1] = f64::NAN;
+        let checks = conclusion_checks(&ctc, &psc);
+        assert_eq!(checks.len(), 9);
+        assert!(checks
+            .iter()
+            .all(|c| c.holds == c.comparison.holds(c.value, c.threshold)));
+        let empty = conclusion_checks(&Series::default(), &Series::default());
+        assert!(empty.iter().all(|c| !c.holds));
+    }
+}

@@ -1,0 +1,243 @@
+//! The paper's sample (§3): spheres of `classes` evenly spaced diameters, each drawn at random, on the
+//! points of a cubic grid sparse enough that nothing touches; and the versioned sample file.
+//!
+//! ## Sample file, version 1 (all little-endian)
+//! ```text
+//! magic     8 bytes  "TRIAXSMP"
+//! version   u32      1
+//! n         u64      spheres
+//! nc        u64      contacts with tangential history
+//! ncfg      u64      bytes of the embedded config (UTF-8 TOML)
+//! cell      3 × f64  cell lengths L1 L2 L3 (m)
+//! radius    n × f64  (m)
+//! pos       n × 3 × f64  reduced coordinates in [0,1)
+//! vel       n × 3 × f64  velocity relative to the affine field (m/s)
+//! omega     n × 3 × f64  angular velocity (rad/s)
+//! contacts  nc × (u32 i, u32 j, 3 × f64 ft)  sorted by (i, j), i < j; ft = tangential force on i (N)
+//! config    ncfg bytes   the config the sample was prepared with
+//! checksum  u64      FNV-1a 64 of every byte before it
+//! ```
+
+use crate::cell::Cell;
+use crate::config::Config;
+use crate::engine::{ContactHistory, State};
+use anyhow::{bail, Context, Result};
+use std::path::Path;
+
+const MAGIC: &[u8; 8] = b"TRIAXSMP";
+pub const VERSION: u32 = 1;
+
+/// SplitMix64: a tiny, portable, seedable generator, so a seed means the same sample everywhere.
+pub struct SplitMix64(u64);
+
+impl SplitMix64 {
+    pub fn new(seed: u64) -> Self {
+        SplitMix64(seed)
+    }
+    pub fn next_u64(&mut self) -> u64 {
+        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
+        let mut z = self.0;
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        z ^ (z >> 31)
+    }
+    /// Uniform in [0, 1).
+    pub fn next_f64(&mut self) -> f64 {
+        (self.next_u64() >> 11) as f64 * (1.0 / (1u64 << 53) as f64)
+    }
+    /// Uniform integer in [0, n).
+    pub fn below(&mut self, n: u64) -> u64 {
+        ((self.next_u64() as u128 * n as u128) >> 64) as u64
+    }
+}
+
+/// The initial sparse sample: grid points of a cubic frame, random diameter class per sphere, at rest.
+pub fn generate(cfg: &Config) -> State {
+    let s = &cfg.sample;
+    let n = s.particles;
+    let side = (n as f64).cbrt().ceil() as usize;
+    let side = if side.pow(3) < n { side + 1 } else { side };
+    let spacing = s.grid_spacing * s.d_max;
+    let length = side as f64 * spacing;
+    let mut rng = SplitMix64::new(s.seed);
+    let diameter = |class: u64| {
+        if s.classes == 1 {
+            s.d_max
+        } else {
+            s.d_min + (s.d_max - s.d_min) * class as f64 / (s.classes - 1) as f64
+        }
+    };
+    let radius: Vec<f64> = (0..n)
+        .map(|_| 0.5 * diameter(rng.below(s.classes as u64)))
+        .collect();
+    let pos = (0..n)
+        .map(|p| {
+            let (a, b, c) = (p / (side * side), (p / side) % side, p % side);
+            [a, b, c].map(|g| (g as f64 + 0.5) / side as f64)
+        })
+        .collect();
+    State {
+        cell: Cell {
+            length: [length; 3],
+        },
+        radius,
+        pos,
+        vel: vec![[0.0; 3]; n],
+        omega: vec![[0.0; 3]; n],
+        contacts: Vec::new(),
+    }
+}
+
+fn fnv1a(bytes: &[u8]) -> u64 {
+    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+    for &b in bytes {
+        h ^= b as u64;
+        h = h.wrapping_mul(0x0000_0100_0000_01b3);
+    }
+    h
+}
+
+/// Serialise a state (and the config it came from) into the version-1 format.
+pub fn encode(state: &State, cfg: &Config) -> Vec<u8> {
+    let cfg_text = cfg.to_toml();
+    let n = state.len();
+    let mut b = Vec::with_capacity(64 + n * 80 + state.contacts.len() * 32 + cfg_text.len());
+    b.extend_from_slice(MAGIC);
+    b.extend_from_slice(&VERSION.to_le_bytes());
+    b.extend_from_slice(&(n as u64).to_le_bytes());
+    b.extend_from_slice(&(state.contacts.len() as u64).to_le_bytes());
+    b.extend_from_slice(&(cfg_text.len() as u64).to_le_bytes());
+    let f = |b: &mut Vec<u8>, x: f64| b.extend_from_slice(&x.to_le_bytes());
+    state.cell.length.iter().for_each(|&x| f(&mut b, x));
+    state.radius.iter().for_each(|&x| f(&mut b, x));
+    for arr in [&state.pos, &state.vel, &state.omega] {
+        arr.iter().flatten().for_each(|&x| f(&mut b, x));
+    }
+    for c in &state.contacts {
+        b.extend_from_slice(&c.i.to_le_bytes());
+        b.extend_from_slice(&c.j.to_le_bytes());
+        c.ft.iter().for_each(|&x| f(&mut b, x));
+    }
+    b.extend_from_slice(cfg_text.as_bytes());
+    let sum = fnv1a(&b);
+    b.extend_from_slice(&sum.to_le_bytes());
+    b
+}
+
+/// Read cursor that turns running off the end into an error instead of a panic.
+struct Reader<'a> {
+    bytes: &'a [u8],
+    at: usize,
+}
+
+impl<'a> Reader<'a> {
+    fn take(&mut self, n: usize) -> Result<&'a [u8]> {
+        let end = self.at.checked_add(n).filter(|&e| e <= self.bytes.len());
+        let Some(end) = end else {
+            bail!(
+                "sample file is truncated (needed {} more bytes at offset {})",
+                n,
+                self.at
+            );
+        };
+        let s = &self.bytes[self.at..end];
+        self.at = end;
+        Ok(s)
+    }
+    fn u32(&mut self) -> Result<u32> {
+        Ok(u32::from_le_bytes(self.take(4)?.try_into().unwrap()))
+    }
+    fn u64(&mut self) -> Result<u64> {
+        Ok(u64::from_le_bytes(self.take(8)?.try_into().unwrap()))
+    }
+    fn f64(&mut self) -> Result<f64> {
+        Ok(f64::from_le_bytes(self.take(8)?.try_into().unwrap()))
+    }
+    fn vec3s(&mut self, n: usize) -> Result<Vec<[f64; 3]>> {
+        (0..n)
+            .map(|_| Ok([self.f64()?, self.f64()?, self.f64()?]))
+            .collect()
+    }
+}
+
+/// Parse a version-1 sample file; any damage is an error that says what is wrong.
+pub fn decode(bytes: &[u8]) -> Result<(State, Config)> {
+    if bytes.len() < MAGIC.len() + 4 || &bytes[..8] != MAGIC {
+        bail!("not a triax sample file (bad magic)");
+    }
+    let mut r = Reader { bytes, at: 8 };
+    let version = r.u32()?;
+    if version != VERSION {
+        bail!(
+            "sample file version {version} is not supported (this triax reads version {VERSION})"
+        );
+    }
+    if bytes.len() < 20 + 8 {
+        bail!("sample file is truncated");
+    }
+    let (body, tail) = bytes.split_at(bytes.len() - 8);
+    let stored = u64::from_le_bytes(tail.try_into().unwrap());
+    let n = r.u64()? as usize;
+    let nc = r.u64()? as usize;
+    let ncfg = r.u64()? as usize;
+    let expected = (n as u128) * 80 + (nc as u128) * 32 + ncfg as u128 + 36 + 24 + 8;
+    if expected != bytes.len() as u128 {
+        bail!(
+            "sample file size {} does not match its header ({} spheres, {} contacts): truncated or corrupt",
+            bytes.len(),
+            n,
+            nc
+        );
+    }
+    if fnv1a(body) != stored {
+        bail!("sample file checksum mismatch: the file is corrupt");
+    }
+    let cell = Cell {
+        length: [r.f64()?, r.f64()?, r.f64()?],
+    };
+    let radius = (0..n).map(|_| r.f64()).collect::<Result<Vec<_>>>()?;
+    let pos = r.vec3s(n)?;
+    let vel = r.vec3s(n)?;
+    let omega = r.vec3s(n)?;
+    let contacts = (0..nc)
+        .map(|_| {
+            Ok(ContactHistory {
+                i: r.u32()?,
+                j: r.u32()?,
+                ft: [r.f64()?, r.f64()?, r.f64()?],
+            })
+        })
+        .collect::<Result<Vec<_>>>()?;
+    let cfg_text = std::str::from_utf8(r.take(ncfg)?).context("embedded config is not UTF-8")?;
+    let cfg = Config::from_toml(cfg_text, &[]).context("embedded config of the sample file")?;
+    Ok((
+        State {
+            cell,
+            radius,
+            pos,
+            vel,
+            omega,
+            contacts,
+        },
+        cfg,
+    ))
+}
+
+/// Write atomically: a crash never leaves a half-written file under the final name.
+pub fn save(path: &Path, state: &State, cfg: &Config) -> Result<()> {
+    crate::output::write_atomic(path, &encode(state, cfg))
+}
+
+/// A loaded sample and the config it was prepared with.
+pub struct SampleFile {
+    pub state: State,
+    pub config: Config,
+}
+
+pub fn load(path: &Path) -> Result<SampleFile> {
+    let bytes =
+        std::fs::read(path).with_context(|| format!("cannot read sample {}", path.display()))?;
+    let (state, config) =
+        decode(&bytes).with_context(|| format!("cannot load sample {}", path.display()))?;
+    Ok(SampleFile { state, config })
+}

@@ -1,0 +1,86 @@
+//! Helpers shared by the integration tests: hand-built states and engines.
+#![allow(dead_code)]
+
+use triax::cell::Cell;
+use triax::contact::ContactLaw;
+use triax::engine::cpu::CpuEngine;
+use triax::engine::{Physics, State};
+use triax::sample::SplitMix64;
+
+pub fn physics(friction: f64, damping: f64, dt: f64) -> Physics {
+    Physics {
+        law: ContactLaw {
+            kn: 1.0e6,
+            kt: 1.0e6,
+            friction,
+        },
+        density: 2650.0,
+        damping,
+        dt,
+        skin: 1.0e-4,
+    }
+}
+
+/// A state from real positions (m) in a cubic cell of side `l`.
+pub fn state(l: f64, x: &[[f64; 3]], v: &[[f64; 3]], r: &[f64]) -> State {
+    State {
+        cell: Cell { length: [l; 3] },
+        radius: r.to_vec(),
+        pos: x.iter().map(|p| p.map(|c| Cell::wrap(c / l))).collect(),
+        vel: v.to_vec(),
+        omega: vec![[0.0; 3]; x.len()],
+        contacts: Vec::new(),
+    }
+}
+
+/// A random polydisperse gas: `n` spheres of radius 1.5–2.25 mm at random places in a cube of side
+/// `l` (overlaps allowed, so `l` sets how dense), with random velocities up to `vmax`.
+pub fn random_state(n: usize, l: f64, vmax: f64, seed: u64) -> State {
+    let mut rng = SplitMix64::new(seed);
+    let mut u = || rng.next_f64();
+    let mut x = Vec::new();
+    let mut v = Vec::new();
+    let mut r = Vec::new();
+    for _ in 0..n {
+        x.push([u() * l, u() * l, u() * l]);
+        v.push([
+            (2.0 * u() - 1.0) * vmax,
+            (2.0 * u() - 1.0) * vmax,
+            (2.0 * u() - 1.0) * vmax,
+        ]);
+        r.push(1.5e-3 + 0.75e-3 * u());
+    }
+    state(l, &x, &v, &r)
+}
+
+/// Random non-overlapping spheres (rejection sampling): a granular gas that only collides later.
+pub fn random_gas(n: usize, l: f64, vmax: f64, seed: u64) -> State {
+    let mut rng = SplitMix64::new(seed);
+    let mut x: Vec<[f64; 3]> = Vec::new();
+    let mut v = Vec::new();
+    let mut r: Vec<f64> = Vec::new();
+    let cell = Cell { length: [l; 3] };
+    while x.len() < n {
+        let p = [rng.next_f64() * l, rng.next_f64() * l, rng.next_f64() * l];
+        let rad = 1.5e-3 + 0.75e-3 * rng.next_f64();
+        let s = p.map(|c| c / l);
+        let free = x.iter().zip(&r).all(|(q, &rq)| {
+            let (_, d) = cell.branch(&q.map(|c| c / l), &s);
+            (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt() > rad + rq
+        });
+        if free {
+            x.push(p);
+            r.push(rad);
+            v.push([0.0; 3].map(|_: f64| (2.0 * rng.next_f64() - 1.0) * vmax));
+        }
+    }
+    state(l, &x, &v, &r)
+}
+
+pub fn cpu(state: &State, phys: Physics) -> CpuEngine {
+    CpuEngine::new(state, phys, 1).expect("engine")
+}
+
+pub fn mass(phys: &Physics, r: f64) -> f64 {
+    phys.body(r).mass
+}

@@ -1,0 +1,471 @@
+//! GPU engine against the f64 CPU reference on the same `State`. The adapter is TRIAX_ADAPTER
+//! (default "llvmpipe"); without it the tests skip with a printed reason, except under CI (env CI set),
+//! which installs lavapipe, where a missing adapter fails.
+#![cfg(feature = "gpu")]
+
+use triax::cell::Cell;
+use triax::contact::ContactLaw;
+use triax::engine::cpu::CpuEngine;
+use triax::engine::gpu::{list_adapters, GpuEngine};
+use triax::engine::{ContactHistory, Engine, Physics, State, Sums};
+use triax::sample::SplitMix64;
+
+fn adapter_name() -> String {
+    std::env::var("TRIAX_ADAPTER")
+        .ok()
+        .filter(|s| !s.is_empty())
+        .unwrap_or_else(|| "llvmpipe".into())
+}
+
+/// The GPU engine on the test adapter, or None (with the reason printed) when there is none.
+fn gpu(state: &State, phys: Physics) -> Option<GpuEngine> {
+    let name = adapter_name();
+    let seen = list_adapters().unwrap_or_default();
+    if !seen
+        .iter()
+        .any(|a| a.to_lowercase().contains(&name.to_lowercase()))
+    {
+        let why = format!("no GPU adapter named like {name:?} (adapters seen: {seen:?})");
+        if std::env::var_os("CI").is_some() {
+            panic!("{why}; CI must provide one (install mesa-vulkan-drivers for lavapipe)");
+        }
+        eprintln!("skipping GPU test: {why}");
+        return None;
+    }
+    Some(GpuEngine::new(state, phys, Some(&name)).expect("opening the GPU engine"))
+}
+
+fn physics(friction: f64) -> Physics {
+    Physics {
+        law: ContactLaw {
+            kn: 1.0e6,
+            kt: 1.0e6,
+            friction,
+        },
+        density: 2650.0,
+        damping: 0.05,
+        dt: 1.0e-6,
+        skin: 1.5e-4,
+    }
+}
+
+/// A jittered simple-cubic packing with polydisperse radii: `side`³ spheres `spacing` apart.
+fn lattice(side: usize, spacing: f64, radii: (f64, f64), jitter: f64, seed: u64) -> State {
+    let mut rng = SplitMix64::new(seed);
+    let n = side * side * side;
+    let length = side as f64 * spacing;
+    let mut pos = Vec::with_capacity(n);
+    for p in 0..n {
+        let g = [p / (side * side), (p / side) % side, p % side];
+        pos.push(
+            g.map(|g| Cell::wrap((g as f64 + 0.5 + jitter * (rng.next_f64() - 0.5)) / side as f64)),
+        );
+    }
+    State {
+        cell: Cell {
+            length: [length; 3],
+        },
+        radius: (0..n)
+            .map(|_| radii.0 + (radii.1 - radii.0) * rng.next_f64())
+            .collect(),
+        pos,
+        vel: vec![[0.0; 3]; n],
+        omega: vec![[0.0; 3]; n],
+        contacts: Vec::new(),
+    }
+}
+
+/// Every pair i < j closer than r_i + r_j + `extra`, by brute force in f64 with the CPU engine's
+/// expression (what its cell list finds).
+fn brute_pairs(s: &State, extra: f64) -> Vec<[u32; 2]> {
+    let mut out = Vec::new();
+    for i in 0..s.len() {
+        for j in i + 1..s.len() {
+            let (_, dx) = s.cell.branch(&s.pos[i], &s.pos[j]);
+            let rc = s.radius[i] + s.radius[j] + extra;
+            if dx[0] * dx[0] + dx[1] * dx[1] + dx[2] * dx[2] < rc * rc {
+                out.push([i as u32, j as u32]);
+            }
+        }
+    }
+    out
+}
+
+fn randomise_motion(s: &mut State, v: f64, w: f64, seed: u64) {
+    let mut rng = SplitMix64::new(seed);
+    let mut r = |a: f64| a * (2.0 * rng.next_f64() - 1.0);
+    for p in 0..s.len() {
+        s.vel[p] = [r(v), r(v), r(v)];
+        s.omega[p] = [r(w), r(w), r(w)];
+    }
+}
+
+/// Open contacts for every overlapping pair, with tangential springs of random direction and up to
+/// `frac` of μ·kn·δ in magnitude (above 1 some start past the Coulomb cap).
+fn with_history(s: &mut State, kn: f64, mu: f64, frac: f64, seed: u64) {
+    let mut rng = SplitMix64::new(seed);
+    s.contacts = brute_pairs(s, 0.0)
+        .into_iter()
+        .map(|[i, j]| {
+            let (_, dx) = s.cell.branch(&s.pos[i as usize], &s.pos[j as usize]);
+            let d = (dx[0] * dx[0] + dx[1] * dx[1] + dx[2] * dx[2]).sqrt();
+            let n = dx.map(|x| x / d);
+            let fn_mag = kn * (s.radius[i as usize] + s.radius[j as usize] - d);
+            let mut t = [
+                rng.next_f64() - 0.5,
+                rng.next_f64() - 0.5,
+                rng.next_f64() - 0.5,
+            ];
+            let tn = t[0] * n[0] + t[1] * n[1] + t[2] * n[2];
+            t = [t[0] - tn * n[0], t[1] - tn * n[1], t[2] - tn * n[2]];
+            let tm = (t[0] * t[0] + t[1] * t[1] + t[2] * t[2]).sqrt();
+            let mag = frac * rng.next_f64() * mu * fn_mag;
+            ContactHistory {
+                i,
+                j,
+                ft: t.map(|x| x / tm * mag),
+            }
+        })
+        .collect();
+}
+
+fn max_abs_diff(a: &[[f64; 3]], b: &[[f64; 3]]) -> f64 {
+    a.iter()
+        .zip(b)
+        .flat_map(|(x, y)| (0..3).map(move |k| (x[k] - y[k]).abs()))
+        .fold(0.0, f64::max)
+}
+
+fn rel(a: f64, b: f64) -> f64 {
+    (a - b).abs() / b.abs().max(1e-300)
+}
+
+#[test]
+fn gpu_finds_exactly_the_cpu_pairs() {
+    let phys = physics(0.5);
+    let mut cases = vec![
+        lattice(10, 4.0e-3, (1.5e-3, 2.25e-3), 0.3, 1),
+        // Three cells per axis at most, two along some: neighbouring cells must not be visited twice.
+        lattice(3, 4.4e-3, (1.5e-3, 2.25e-3), 0.4, 2),
+    ];
+    // A random gas: arbitrary positions, many pairs near the cutoff in every direction.
+    let mut gas = lattice(8, 5.0e-3, (1.5e-3, 2.25e-3), 0.0, 3);
+    let mut rng = SplitMix64::new(4);
+    for p in gas.pos.iter_mut() {
+        *p = [rng.next_f64(), rng.next_f64(), rng.next_f64()];
+    }
+    cases.push(gas);
+    for (c, s) in cases.iter().enumerate() {
+        let Some(mut g) = gpu(s, phys) else { return };
+        let want = brute_pairs(s, phys.skin);
+        let got = g.pairs().unwrap();
+        assert!(!want.is_empty());
+        assert_eq!(
+            got, want,
+            "case {c}: GPU neighbour pairs differ from the f64 reference"
+        );
+        // The contacts the CPU engine reports after one step are the same set too.
+        let mut cpu = CpuEngine::new(s, phys, 1).unwrap();
+        cpu.advance(1, [0.0; 3]).unwrap();
+        g.advance(1, [0.0; 3]).unwrap();
+        let key = |st: State| st.contacts.iter().map(|c| (c.i, c.j)).collect::<Vec<_>>();
+        assert_eq!(
+            key(g.state().unwrap()),
+            key(cpu.state().unwrap()),
+            "case {c}: contacts"
+        );
+    }
+}
+
+#[test]
+fn gpu_forces_match_cpu() {
+    let phys = physics(0.5);
+    let mut s = lattice(10, 4.0e-3, (1.7e-3, 2.2e-3), 0.2, 11);
+    randomise_motion(&mut s, 0.02, 20.0, 12);
+    with_history(&mut s, phys.law.kn, phys.law.friction, 1.3, 13);
+    assert!(s.contacts.len() > 500, "{} contacts", s.contacts.len());
+    let Some(mut g) = gpu(&s, phys) else { return };
+    let mut cpu = CpuEngine::new(&s, phys, 1).unwrap();
+    let rate = [-0.01, 0.004, 0.0];
+    g.advance(1, rate).unwrap();
+    cpu.advance(1, rate).unwrap();
+    let (fg, tg) = g.forces().unwrap();
+    let (fc, tc) = cpu.forces().unwrap();
+    let sc = cpu.sums().unwrap();
+    let mean_fn = sc.sum_normal_force / sc.n_contacts as f64;
+    let mean_r = s.radius.iter().sum::<f64>() / s.len() as f64;
+    let ef = max_abs_diff(&fg, &fc) / mean_fn;
+    let et = max_abs_diff(&tg, &tc) / (mean_fn * mean_r);
+    println!(
+        "force error {ef:.2e}, torque error {et:.2e} of the mean contact force ({mean_fn:.3e} N)"
+    );
+    assert!(ef <= 1e-4, "force error {ef:.3e} of the mean contact force");
+    assert!(
+        et <= 1e-4,
+        "torque error {et:.3e} of mean contact force × mean radius"
+    );
+    // Newton's third law holds by construction: the net contact force vanishes to rounding.
+    let net: [f64; 3] = std::array::from_fn(|k| fg.iter().map(|f| f[k]).sum::<f64>());
+    assert!(
+        net.iter()
+            .all(|x| x.abs() < 1e-5 * mean_fn * s.len() as f64),
+        "net {net:?}"
+    );
+    // The springs after the step agree too, sliding ones included.
+    let (hg, hc) = (g.state().unwrap().contacts, cpu.state().unwrap().contacts);
+    assert_eq!(hg.len(), hc.len());
+    let eh = hg.iter().zip(&hc).map(|(a, b)| {
+        (0..3)
+            .map(|k| (a.ft[k] - b.ft[k]).abs())
+            .fold(0.0, f64::max)
+    });
+    let eh = eh.fold(0.0, f64::max) / mean_fn;
+    assert!(eh <= 1e-4, "tangential spring error {eh:.3e}");
+    let sg = g.sums().unwrap();
+    assert_eq!(sg.n_contacts, sc.n_contacts);
+    assert_eq!(sg.n_sliding, sc.n_sliding);
+}
+
+#[test]
+fn gpu_history_survives_rebuild() {
+    let phys = physics(0.5);
+    let mut s = lattice(6, 4.0e-3, (1.8e-3, 2.2e-3), 0.2, 21);
+    with_history(&mut s, phys.law.kn, phys.law.friction, 0.9, 22);
+    let Some(mut g) = gpu(&s, phys) else { return };
+    // The build at open carried every spring of the state over (to f32).
+    let opened = g.state().unwrap().contacts;
+    assert_eq!(opened.len(), s.contacts.len());
+    for (a, b) in opened.iter().zip(&s.contacts) {
+        assert_eq!((a.i, a.j), (b.i, b.j));
+        assert_eq!(a.ft, b.ft.map(|x| x as f32 as f64));
+    }
+    let before = g.rebuilds().unwrap();
+    g.rebuild_now().unwrap();
+    assert_eq!(g.rebuilds().unwrap(), before + 1);
+    assert_eq!(
+        g.state().unwrap().contacts,
+        opened,
+        "a rebuild changed the springs"
+    );
+    // Rebuilds the GPU decides itself, mid-run, keep the springs the CPU keeps.
+    randomise_motion(&mut s, 0.3, 0.0, 23);
+    let mut g = gpu(&s, phys).unwrap();
+    let mut cpu = CpuEngine::new(&s, phys, 1).unwrap();
+    g.advance(300, [0.0; 3]).unwrap();
+    cpu.advance(300, [0.0; 3]).unwrap();
+    assert!(
+        g.rebuilds().unwrap() >= 3,
+        "{} rebuilds",
+        g.rebuilds().unwrap()
+    );
+    assert_eq!(g.rebuilds().unwrap(), cpu.rebuilds());
+    let (hg, hc) = (g.state().unwrap().contacts, cpu.state().unwrap().contacts);
+    let key = |h: &[ContactHistory]| h.iter().map(|c| (c.i, c.j)).collect::<Vec<_>>();
+    assert_eq!(key(&hg), key(&hc));
+    // 300 steps of collisions at 0.3 m/s amplify f32 rounding: agreement to a few per mille of the
+    // largest spring, where a lost history would be off by the whole spring.
+    let scale = hc
+        .iter()
+        .map(|c| c.ft.iter().map(|x| x.abs()).fold(0.0, f64::max))
+        .fold(0.0, f64::max);
+    let worst = hg
+        .iter()
+        .zip(&hc)
+        .flat_map(|(a, b)| (0..3).map(move |k| (a.ft[k] - b.ft[k]).abs()))
+        .fold(0.0, f64::max);
+    println!(
+        "springs after 300 steps and {} rebuilds: worst deviation {:.2e} of the largest",
+        cpu.rebuilds(),
+        worst / scale
+    );
+    assert!(
+        worst <= 2e-2 * scale,
+        "spring deviation {:.3e} of the largest",
+        worst / scale
+    );
+}
+
+#[test]
+fn gpu_affine_deformation_keeps_every_increment() {
+    // 1e5 steps of a strain increment 2e-7 per step (the paper's rate) on a few free spheres with
+    // undamped peculiar velocities: the positions must follow the f64 map exactly, to the position
+    // resolution, although each step's increments are far below f32 resolution of a position.
+    let mut phys = physics(0.0);
+    phys.damping = 0.0;
+    let mut s = lattice(2, 0.035, (1.0e-3, 1.0e-3), 0.5, 31);
+    let mut rng = SplitMix64::new(32);
+    for v in s.vel.iter_mut() {
+        // Dyadic speeds are exact in f32 and f64 alike, so both engines move by the same amounts.
+        *v = [0; 3].map(|_| ((rng.below(64) as f64) - 32.0) / 32768.0);
+    }
+    let Some(mut g) = gpu(&s, phys) else { return };
+    let mut cpu = CpuEngine::new(&s, phys, 1).unwrap();
+    let l = s.cell.length[0];
+    let rate = [
+        -2.0e-7 * l / phys.dt,
+        1.0e-7 * l / phys.dt,
+        0.5e-7 * l / phys.dt,
+    ];
+    let steps = 100_000;
+    for _ in 0..steps / 1000 {
+        g.advance(1000, rate).unwrap();
+    }
+    cpu.advance(steps, rate).unwrap();
+    assert_eq!(g.cell(), cpu.cell());
+    let (sg, sc) = (g.state().unwrap(), cpu.state().unwrap());
+    let mut worst = 0.0f64;
+    for p in 0..s.len() {
+        let (ds, _) = sc.cell.branch(&sc.pos[p], &sg.pos[p]);
+        let moved = Cell::min_image(sc.pos[p][0] - s.pos[p][0]) * sc.cell.length[0];
+        assert!(moved.abs() > 0.0 || s.vel[p][0] == 0.0);
+        for k in 0..3 {
+            worst = worst.max((ds[k] * sc.cell.length[k]).abs());
+        }
+    }
+    let resolution = sc.cell.length[0] / 4294967296.0;
+    println!("largest deviation from the f64 map after {steps} steps: {worst:.2e} m (hi-word unit {resolution:.1e} m)");
+    assert!(worst <= resolution, "deviation {worst:.3e} m");
+}
+
+fn run_sums(e: &mut dyn Engine, intervals: u32, rate: [f64; 3]) -> Vec<Sums> {
+    (0..intervals)
+        .map(|_| {
+            e.advance(10, rate).unwrap();
+            e.sums().unwrap()
+        })
+        .collect()
+}
+
+#[test]
+fn gpu_runs_are_bit_identical() {
+    let phys = physics(0.5);
+    let mut s = lattice(8, 4.0e-3, (1.6e-3, 2.2e-3), 0.2, 41);
+    randomise_motion(&mut s, 0.05, 10.0, 42);
+    let rate = [-0.3, -0.3, -0.3];
+    let Some(mut a) = gpu(&s, phys) else { return };
+    let mut b = gpu(&s, phys).unwrap();
+    let (ra, rb) = (run_sums(&mut a, 20, rate), run_sums(&mut b, 20, rate));
+    assert!(ra.last().unwrap().n_contacts > 0);
+    assert_eq!(ra, rb);
+    assert_eq!(a.state().unwrap(), b.state().unwrap());
+    assert_eq!(a.forces().unwrap(), b.forces().unwrap());
+}
+
+fn stress_trace(s: &Sums) -> f64 {
+    s.force_branch[0][0] + s.force_branch[1][1] + s.force_branch[2][2]
+}
+
+#[test]
+fn gpu_compression_run_agrees_with_cpu() {
+    let phys = physics(0.5);
+    let mut s = lattice(10, 4.0e-3, (1.75e-3, 2.2e-3), 0.2, 51);
+    randomise_motion(&mut s, 0.01, 0.0, 52);
+    let l = s.cell.length[0];
+    // 2000 steps shortening every axis by 3 %.
+    let rate = [-0.03 * l / 2.0e-3; 3];
+    let Some(mut g) = gpu(&s, phys) else { return };
+    let mut cpu = CpuEngine::new(&s, phys, 0).unwrap();
+    let t = std::time::Instant::now();
+    let sg = run_sums(&mut g, 200, rate);
+    let tg = t.elapsed();
+    let t = std::time::Instant::now();
+    let sc = run_sums(&mut cpu, 200, rate);
+    let tc = t.elapsed();
+    let (a, b) = (sg.last().unwrap(), sc.last().unwrap());
+    println!(
+        "after 2000 steps: contacts {} / {}, stress trace {:.4e} / {:.4e}, KE {:.4e} / {:.4e} (GPU / CPU; {:.1?} / {:.1?})",
+        a.n_contacts,
+        b.n_contacts,
+        stress_trace(a),
+        stress_trace(b),
+        a.kinetic_energy,
+        b.kinetic_energy,
+        tg,
+        tc
+    );
+    assert!(
+        b.n_contacts > 1500,
+        "{} contacts: not dense enough",
+        b.n_contacts
+    );
+    assert!(rel(a.n_contacts as f64, b.n_contacts as f64) < 0.03);
+    assert!(rel(stress_trace(a), stress_trace(b)) < 0.03);
+    assert!(rel(a.kinetic_energy, b.kinetic_energy) < 0.05);
+    assert!(rel(a.elastic_energy, b.elastic_energy) < 0.03);
+    for k in 0..3 {
+        assert!(rel(a.fabric[k][k], b.fabric[k][k]) < 0.03);
+        assert!(rel(a.stiffness[k], b.stiffness[k]) < 0.03);
+    }
+    assert!(
+        g.bytes_per_particle() <= 1024.0,
+        "{} bytes per sphere",
+        g.bytes_per_particle()
+    );
+}
+
+#[test]
+fn gpu_neighbour_overflow_grows_the_list() {
+    // Soft springs, so the spheres follow the affine compression: from no neighbours at all to 9
+    // listed pairs per sphere, beyond the slots allocated at open. The GPU halts at the overflowing
+    // build, and the engine grows its buffers and replays the steps.
+    let mut phys = physics(0.0);
+    phys.law.kn = 1.0;
+    phys.law.kt = 1.0;
+    let s = lattice(6, 3.0e-3, (1.0e-3, 1.0e-3), 0.0, 61);
+    let Some(mut g) = gpu(&s, phys) else { return };
+    let cap0 = g.capacity();
+    let l = s.cell.length[0];
+    let steps = 500;
+    let rate = [-(1.0 - 1.35 / 3.0) * l / (steps as f64 * phys.dt); 3];
+    for _ in 0..steps / 10 {
+        g.advance(10, rate).unwrap();
+        g.sums().unwrap();
+    }
+    assert!(
+        g.capacity() > cap0,
+        "capacity {} did not grow",
+        g.capacity()
+    );
+    // The list of the last build is within the skin of some earlier positions: list now to compare.
+    g.rebuild_now().unwrap();
+    let st = g.state().unwrap();
+    let want = brute_pairs(&st, phys.skin);
+    assert!(want.len() > cap0 as usize);
+    assert_eq!(g.pairs().unwrap(), want);
+    let mut cpu = CpuEngine::new(&s, phys, 1).unwrap();
+    cpu.advance(steps, rate).unwrap();
+    assert_eq!(g.sums().unwrap().n_contacts, cpu.sums().unwrap().n_contacts);
+}
+
+/// Throughput on a dense 8000-sphere packing, next to the CPU engine on the same state:
+/// `cargo test --release --test gpu -- --ignored --nocapture gpu_benchmark`.
+#[test]
+#[ignore]
+fn gpu_benchmark() {
+    let phys = physics(0.5);
+    let mut s = lattice(20, 4.0e-3, (1.9e-3, 2.2e-3), 0.2, 71);
+    randomise_motion(&mut s, 0.01, 0.0, 72);
+    let Some(mut g) = gpu(&s, phys) else { return };
+    let mut cpu = CpuEngine::new(&s, phys, 0).unwrap();
+    let rate = [-0.5, -0.5, -0.5];
+    let intervals = 50;
+    let n = s.len() as f64 * 10.0 * intervals as f64;
+    run_sums(&mut g, 2, rate);
+    let t = std::time::Instant::now();
+    let last = run_sums(&mut g, intervals, rate).pop().unwrap();
+    let gps = n / t.elapsed().as_secs_f64();
+    let t = std::time::Instant::now();
+    run_sums(&mut cpu, intervals, rate);
+    let cps = n / t.elapsed().as_secs_f64();
+    println!(
+        "{} spheres, {} contacts: GPU {:.3e} particle-steps/s on {}, CPU {:.3e} particle-steps/s with {} \
+         threads; GPU memory {:.0} bytes per sphere",
+        s.len(),
+        last.n_contacts,
+        gps,
+        g.info().device,
+        cps,
+        cpu.info().threads,
+        g.bytes_per_particle()
+    );
+}

@@ -1,0 +1,238 @@
+//! Physics of the CPU reference engine against closed forms and invariants.
+
+mod common;
+
+use common::*;
+use triax::contact::{ContactLaw, PairKinematics};
+use triax::engine::Engine;
+
+/// Run a head-on two-sphere collision and return (contact duration, restitution).
+fn impact(damping: f64, dt: f64) -> (f64, f64) {
+    let r = 2.0e-3;
+    let v = 0.01;
+    let phys = physics(0.0, damping, dt);
+    // Touching exactly at t = 0, approaching at 2v.
+    let s = state(
+        0.02,
+        &[[0.008, 0.01, 0.01], [0.012, 0.01, 0.01]],
+        &[[v, 0.0, 0.0], [-v, 0.0, 0.0]],
+        &[r, r],
+    );
+    let mut e = cpu(&s, phys);
+    let mut steps_in_contact = 0u64;
+    let mut started = false;
+    let mut v_in = 0.0;
+    loop {
+        let before = e.state().unwrap();
+        e.advance(1, [0.0; 3]).unwrap();
+        let in_contact = e.sums().unwrap().n_contacts > 0;
+        if in_contact && !started {
+            started = true;
+            v_in = before.vel[1][0] - before.vel[0][0];
+        }
+        if started && !in_contact {
+            let after = e.state().unwrap();
+            let v_out = after.vel[1][0] - after.vel[0][0];
+            return (steps_in_contact as f64 * dt, -v_out / v_in);
+        }
+        if started {
+            steps_in_contact += 1;
+        }
+        assert!(steps_in_contact < 1_000_000, "the contact never ended");
+    }
+}
+
+#[test]
+fn normal_impact_matches_closed_form() {
+    let dt = 1.0e-8;
+    let phys = physics(0.0, 0.0, dt);
+    let m_star = 0.5 * mass(&phys, 2.0e-3);
+    let omega0 = (1.0e6 / m_star).sqrt();
+    for alpha in [0.0, 0.05, 0.3] {
+        // Body damping on both spheres acts on the relative motion with ζ = α/√2.
+        let zeta = alpha / 2f64.sqrt();
+        let omega_d = omega0 * (1.0 - zeta * zeta).sqrt();
+        let tc = std::f64::consts::PI / omega_d;
+        let e_expected = (-zeta * std::f64::consts::PI / (1.0 - zeta * zeta).sqrt()).exp();
+        let (t, e) = impact(alpha, dt);
+        assert!(
+            (t - tc).abs() / tc < 2e-3,
+            "α = {alpha}: contact time {t:e} vs closed form {tc:e}"
+        );
+        assert!(
+            (e - e_expected).abs() < 2e-3,
+            "α = {alpha}: restitution {e} vs closed form {e_expected}"
+        );
+    }
+}
+
+#[test]
+fn tangential_spring_sticks_then_slips_at_the_coulomb_cap() {
+    let law = ContactLaw {
+        kn: 1.0e6,
+        kt: 1.0e6,
+        friction: 0.5,
+    };
+    let (ri, rj) = (2.0e-3, 1.5e-3);
+    let overlap = 1.0e-5;
+    let k = PairKinematics {
+        branch: [ri + rj - overlap, 0.0, 0.0],
+        dv: [0.0, 1.0e-3, 0.0],
+        omega_i: [0.0; 3],
+        omega_j: [0.0; 3],
+        ri,
+        rj,
+    };
+    let dt = 1.0e-6;
+    let cap = 0.5 * 1.0e6 * overlap;
+    let mut ft = [0.0; 3];
+    let mut slipped_at = None;
+    for n in 1..=10_000 {
+        let c = law.evaluate(&k, dt, &mut ft).expect("in contact");
+        let stick = 1.0e6 * 1.0e-3 * dt * n as f64;
+        if stick <= cap {
+            // Stick: the spring grows linearly with the tangential displacement.
+            assert!(
+                (ft[1] - stick).abs() < 1e-12 * cap.max(stick),
+                "step {n}: ft {} vs {stick}",
+                ft[1]
+            );
+            assert!(!c.sliding);
+        } else {
+            // Slip: held on the cap, pointing along the relative motion.
+            assert!(
+                (ft[1] - cap).abs() < 1e-12 * cap,
+                "step {n}: ft {} vs cap {cap}",
+                ft[1]
+            );
+            assert!(c.sliding);
+            slipped_at.get_or_insert(n);
+        }
+        assert!((c.force[0] + 1.0e6 * overlap).abs() < 1e-9, "normal force");
+        // Torque direction: n × ft = x × y = +z.
+        assert!(c.n_cross_ft[2] > 0.0);
+    }
+    assert_eq!(slipped_at, Some(5001)); // cap 5 N reached after 5000 steps of 1 mN
+}
+
+#[test]
+fn momentum_is_conserved_without_damping() {
+    let s = random_state(300, 0.03, 0.05, 7);
+    let phys = physics(0.5, 0.0, 1.0e-6);
+    let mut e = cpu(&s, phys);
+    let p = |st: &triax::engine::State| {
+        let mut p = [0.0; 3];
+        let mut scale = 0.0;
+        for (v, &r) in st.vel.iter().zip(&st.radius) {
+            let m = phys.body(r).mass;
+            for k in 0..3 {
+                p[k] += m * v[k];
+                scale += m * v[k].abs();
+            }
+        }
+        (p, scale)
+    };
+    let (p0, scale) = p(&s);
+    e.advance(1, [0.0; 3]).unwrap();
+    assert!(e.sums().unwrap().n_contacts > 50, "the test needs contacts");
+    e.advance(2000, [0.0; 3]).unwrap();
+    let (p1, _) = p(&e.state().unwrap());
+    for k in 0..3 {
+        assert!(
+            (p1[k] - p0[k]).abs() / scale < 1e-12,
+            "momentum drift {:e}",
+            (p1[k] - p0[k]) / scale
+        );
+    }
+}
+
+#[test]
+fn energy_is_conserved_without_damping_or_friction() {
+    let s = random_gas(150, 0.03, 2.0, 3);
+    let phys = physics(0.0, 0.0, 1.0e-7);
+    let mut e = cpu(&s, phys);
+    let energy = |e: &mut triax::engine::cpu::CpuEngine| {
+        let s = e.sums().unwrap();
+        (s.kinetic_energy + s.elastic_energy, s.n_contacts)
+    };
+    let (e0, _) = energy(&mut e);
+    let mut contacts_seen = 0;
+    for _ in 0..100 {
+        e.advance(100, [0.0; 3]).unwrap();
+        contacts_seen += energy(&mut e).1;
+    }
+    let (e1, _) = energy(&mut e);
+    assert!(contacts_seen > 0, "the test needs collisions");
+    assert!(
+        (e1 - e0).abs() / e0 < 1e-4,
+        "energy drift {:e}",
+        (e1 - e0) / e0
+    );
+}
+
+#[test]
+fn contacts_act_across_every_periodic_face() {
+    let l = 0.02;
+    let r = 2.0e-3;
+    let overlap = 1.0e-5;
+    for axis in 0..3 {
+        let mut a = [0.01; 3];
+        let mut b = [0.01; 3];
+        // Sphere 0 just inside the low face, sphere 1 just inside the high face: they touch only
+        // through the face.
+        a[axis] = 0.5 * (2.0 * r - overlap);
+        b[axis] = l - 0.5 * (2.0 * r - overlap);
+        let s = state(l, &[a, b], &[[0.0; 3]; 2], &[r, r]);
+        let mut e = cpu(&s, physics(0.5, 0.05, 1.0e-6));
+        e.advance(1, [0.0; 3]).unwrap();
+        assert_eq!(e.sums().unwrap().n_contacts, 1, "axis {axis}");
+        let (f, _) = e.forces().unwrap();
+        // Sphere 0 is pushed away from its neighbour's image below it: along +axis.
+        assert!(
+            (f[0][axis] - 1.0e6 * overlap).abs() < 1e-6 * 1.0e6 * overlap,
+            "axis {axis}: {:?}",
+            f[0]
+        );
+        assert_eq!(f[1][axis], -f[0][axis]);
+    }
+}
+
+#[test]
+fn affine_deformation_without_contacts_is_exact() {
+    // Sparse spheres, no contacts: every particle must stay exactly on the affine map.
+    let s = random_gas(50, 0.05, 0.0, 11);
+    let phys = physics(0.5, 0.05, 1.0e-6);
+    let mut e = cpu(&s, phys);
+    let rate = [
+        -2.0e-7 * 0.05 / 1.0e-6,
+        1.0e-7 * 0.05 / 1.0e-6,
+        0.5e-7 * 0.05 / 1.0e-6,
+    ];
+    for _ in 0..100 {
+        e.advance(1000, rate).unwrap();
+    }
+    let after = e.state().unwrap();
+    assert_eq!(after.pos, s.pos, "reduced coordinates moved");
+    for k in 0..3 {
+        let expected = 0.05 + 1.0e5 * 1.0e-6 * rate[k];
+        // The cell length accumulates 1e5 f64 increments: a few ulp per thousand steps.
+        assert!(
+            (after.cell.length[k] - expected).abs() < 1e-11 * expected,
+            "L{k} = {} vs {expected}",
+            after.cell.length[k]
+        );
+    }
+}
+
+#[test]
+fn threads_do_not_change_results() {
+    let s = random_state(2000, 0.06, 0.05, 5);
+    let phys = physics(0.5, 0.05, 1.0e-6);
+    let mut one = triax::engine::cpu::CpuEngine::new(&s, phys, 1).unwrap();
+    let mut two = triax::engine::cpu::CpuEngine::new(&s, phys, 2).unwrap();
+    let rate = [-0.01, 0.0, 0.0];
+    one.advance(300, rate).unwrap();
+    two.advance(300, rate).unwrap();
+    assert_eq!(one.state().unwrap(), two.state().unwrap());
+    assert_eq!(one.sums().unwrap(), two.sums().unwrap());
+}
