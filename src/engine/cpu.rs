@@ -121,6 +121,10 @@ impl CpuEngine {
         };
         e.check_cell()?;
         e.rebuild(&state.contacts);
+        // Evaluate the contacts of the given state with a zero-length step, which leaves the springs
+        // as they are: the sums of a fresh engine then describe its state (the first series row and
+        // the first servo update need the real stresses).
+        e.force_pass([0.0; 3], 0.0);
         Ok(e)
     }
 
@@ -290,12 +294,11 @@ impl CpuEngine {
     }
 
     /// Contact forces for every listed pair at the current positions.
-    fn force_pass(&mut self, length_rate: [f64; 3]) {
+    fn force_pass(&mut self, length_rate: [f64; 3], dt: f64) {
         let bodies = &self.bodies;
         let radius = &self.radius;
         let cell = self.cell;
         let law = self.law;
-        let dt = self.phys.dt;
         let pairs = &self.pairs;
         let slots = &mut self.slots;
         self.pool.install(|| {
@@ -388,7 +391,7 @@ impl CpuEngine {
             let old = self.history();
             self.rebuild(&old);
         }
-        self.force_pass(length_rate);
+        self.force_pass(length_rate, self.phys.dt);
         self.max_disp2 = self.particle_pass(length_rate);
         for k in 0..3 {
             self.cell.length[k] += self.phys.dt * length_rate[k];

@@ -102,8 +102,29 @@ impl GpuEngine {
             rebuilds_before: 0,
         };
         e.build_now();
+        e.evaluate_now();
         e.sync(false)?;
         Ok(e)
+    }
+
+    /// Evaluate the contacts of the current state with a zero-length step, which leaves the springs
+    /// as they are, so that a fresh engine's sums describe its state (as `CpuEngine::new` does).
+    fn evaluate_now(&mut self) {
+        let mut p = self.params(self.cell.length, [0.0; 3], false);
+        p.dt = 0.0;
+        self.write_params(AUX_SLOT, &p);
+        let mut enc = self.ctx.device.create_command_encoder(&Default::default());
+        {
+            let mut pass = enc.begin_compute_pass(&Default::default());
+            let mut r = Recorder {
+                pass: &mut pass,
+                ctx: &self.ctx,
+                b: &self.b,
+            };
+            r.params(AUX_SLOT);
+            forces::record(&mut r);
+        }
+        self.ctx.queue.submit([enc.finish()]);
     }
 
     /// Current neighbour pairs (i < j), sorted: what the GPU's binning and listing found.
