@@ -162,7 +162,10 @@ impl<'a> Reader<'a> {
 
 /// Parse a version-1 sample file; any damage is an error that says what is wrong.
 pub fn decode(bytes: &[u8]) -> Result<(State, Config)> {
-    if bytes.len() < MAGIC.len() + 4 || &bytes[..8] != MAGIC {
+    if bytes.len() < MAGIC.len() {
+        bail!("sample file is truncated ({} bytes)", bytes.len());
+    }
+    if &bytes[..8] != MAGIC {
         bail!("not a triax sample file (bad magic)");
     }
     let mut r = Reader { bytes, at: 8 };

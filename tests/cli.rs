@@ -1,0 +1,121 @@
+//! The command line: bad input is a clear error with a non-zero exit and no result files.
+
+use std::process::Command;
+
+fn triax(args: &[&str]) -> (bool, String, String) {
+    let out = Command::new(env!("CARGO_BIN_EXE_triax"))
+        .args(args)
+        .env_remove("TRIAX_ADAPTER")
+        .output()
+        .unwrap();
+    (
+        out.status.success(),
+        String::from_utf8_lossy(&out.stdout).into_owned(),
+        String::from_utf8_lossy(&out.stderr).into_owned(),
+    )
+}
+
+fn tmp(name: &str) -> std::path::PathBuf {
+    let d = std::env::temp_dir().join(format!("triax-cli-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+fn config(dir: &std::path::Path, text: &str) -> String {
+    let p = dir.join("run.toml");
+    std::fs::write(&p, text).unwrap();
+    p.to_string_lossy().into_owned()
+}
+
+#[test]
+fn negative_stiffness_is_rejected() {
+    let d = tmp("kn");
+    let cfg = config(&d, "[material]\nkn = -1.0e6\n");
+    let out = d.join("s.bin");
+    let (ok, _, err) = triax(&["prepare", &cfg, "--out", out.to_str().unwrap(), "--backend", "cpu"]);
+    assert!(!ok);
+    assert!(err.contains("material.kn"), "{err}");
+    assert!(!out.exists());
+}
+
+#[test]
+fn unknown_keys_are_rejected_by_name() {
+    let d = tmp("key");
+    let cfg = config(&d, "[material]\nstiffness = 1.0\n");
+    let (ok, _, err) = triax(&["prepare", &cfg, "--out", d.join("s.bin").to_str().unwrap()]);
+    assert!(!ok);
+    assert!(err.contains("stiffness"), "{err}");
+    let (ok, _, err) = triax(&["paper", "--out", d.to_str().unwrap(), "--set", "shear.max_strain=0.1"]);
+    assert!(!ok);
+    assert!(err.contains("shear.max_strain"), "{err}");
+}
+
+#[test]
+fn time_step_past_the_stable_limit_is_rejected() {
+    let d = tmp("dt");
+    let (ok, _, err) = triax(&["paper", "--out", d.to_str().unwrap(), "--set", "run.dt=1e-5"]);
+    assert!(!ok);
+    assert!(err.contains("run.dt") && err.contains("stable"), "{err}");
+    assert!(!d.join("sample.bin").exists());
+}
+
+#[test]
+fn corrupt_sample_is_rejected_and_writes_no_result() {
+    let d = tmp("corrupt");
+    let src = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/data/sample1000.bin");
+    let mut bytes = std::fs::read(src).unwrap();
+    bytes[5000] ^= 1;
+    let bad = d.join("bad.bin");
+    std::fs::write(&bad, &bytes).unwrap();
+    let cfg = concat!(env!("CARGO_MANIFEST_DIR"), "/configs/paper.toml");
+    let out = d.join("run");
+    let (ok, _, err) = triax(&[
+        "shear", cfg, "--sample", bad.to_str().unwrap(), "--path", "ctc", "--out", out.to_str().unwrap(), "--backend", "cpu",
+    ]);
+    assert!(!ok);
+    assert!(err.contains("corrupt"), "{err}");
+    assert!(!out.join("series.csv").exists());
+}
+
+#[test]
+fn a_run_that_blows_up_stops_with_a_clear_error() {
+    // Springs far too soft for 100 kPa: overlaps run away during compression.
+    let d = tmp("blowup");
+    let out = d.join("s.bin");
+    let cfg = config(&d, "[sample]\nparticles = 300\n[material]\nkn = 1.0e3\nkt = 1.0e3\n");
+    let (ok, _, err) = triax(&["prepare", &cfg, "--out", out.to_str().unwrap(), "--backend", "cpu"]);
+    assert!(!ok);
+    assert!(err.contains("blew up"), "{err}");
+    assert!(!out.exists());
+}
+
+#[test]
+fn reduced_paper_run_writes_every_output() {
+    let d = tmp("paper");
+    let (ok, stdout, err) = triax(&[
+        "paper", "--out", d.to_str().unwrap(), "--backend", "cpu",
+        "--set", "sample.particles=300", "--set", "shear.max_axial_strain=0.003",
+    ]);
+    assert!(ok, "{err}");
+    assert!(stdout.contains("e0 ="), "{stdout}");
+    for f in ["sample.bin", "sample.bin.json", "ctc/series.csv", "ctc/summary.json", "ctc/config.toml", "psc/series.csv", "report.md", "report.json"] {
+        assert!(d.join(f).exists(), "missing {f}");
+    }
+    for n in 2..=12 {
+        let pngs: Vec<_> = std::fs::read_dir(&d)
+            .unwrap()
+            .filter_map(|e| e.ok())
+            .filter(|e| e.file_name().to_string_lossy().starts_with(&format!("fig{n:02}_")))
+            .collect();
+        assert_eq!(pngs.len(), 2, "figure {n}: a PNG and an SVG");
+    }
+    let series = std::fs::read_to_string(d.join("psc/series.csv")).unwrap();
+    let header = series.lines().next().unwrap();
+    assert_eq!(header, "step,time,eps1,eps2,eps3,epsv,s1,s2,s3,ratio,b,di,void_ratio,cn,n_contacts,sliding_fraction,h11,h22,h33,hs11,hs22,hs33,hw11,hw22,hw33,kinetic_energy,unbalanced");
+    assert_eq!(series.lines().count(), 1 + 31);
+    let summary: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(d.join("psc/summary.json")).unwrap()).unwrap();
+    for key in ["backend", "device", "threads", "particles", "steps", "wall_seconds", "particle_steps_per_second", "e0", "cn0", "peak_ratio", "eps1_at_peak", "b_at_peak", "ratio_at_end", "b_at_end", "eps1_end", "servo_mean_dev_pa", "servo_max_dev_pa", "max_offdiag_stress_ratio"] {
+        assert!(summary.get(key).is_some(), "summary.json lacks {key}");
+    }
+}

@@ -1,0 +1,157 @@
+//! The test protocol end to end on small samples: isotropic compression, the servo, CTC and PSC
+//! invariants, measurements, sample files and determinism. `tests/data/sample1000.bin` is a
+//! 1000-sphere sample made by `triax prepare` with the paper's config (sample.particles = 1000).
+
+use std::path::Path;
+use std::sync::OnceLock;
+use triax::config::Config;
+use triax::engine::{EngineSpec, State};
+use triax::measure::Row;
+use triax::protocol::{self, Path as StressPath, PrepareInfo};
+use triax::sample;
+
+fn quiet(_: &str) {}
+
+fn small_config(particles: usize) -> Config {
+    Config::from_toml("", &[format!("sample.particles={particles}")]).unwrap()
+}
+
+/// A 300-sphere sample prepared once per test binary.
+fn prepared() -> &'static (State, PrepareInfo) {
+    static P: OnceLock<(State, PrepareInfo)> = OnceLock::new();
+    P.get_or_init(|| {
+        let cfg = small_config(300);
+        protocol::prepare(&cfg, &EngineSpec::cpu(2), &sample::generate(&cfg), &quiet).unwrap()
+    })
+}
+
+fn sample1000() -> sample::SampleFile {
+    sample::load(Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/tests/data/sample1000.bin"))).unwrap()
+}
+
+fn shear(state: &State, path: StressPath, strain: f64, threads: usize) -> protocol::ShearResult {
+    let cfg = Config::from_toml("", &[format!("shear.max_axial_strain={strain}")]).unwrap();
+    protocol::shear(&cfg, &EngineSpec::cpu(threads), state, path, &quiet, &|_| {}).unwrap()
+}
+
+#[test]
+fn isotropic_compression_reaches_its_target_in_equilibrium() {
+    let (state, info) = prepared();
+    let cfg = small_config(300);
+    for s in info.stress {
+        assert!((s - 100e3).abs() / 100e3 <= cfg.prepare.stress_tolerance, "stress {s}");
+    }
+    assert!(info.unbalanced <= cfg.prepare.unbalanced_tolerance);
+    // A frictionless random packing is dense: near random close packing.
+    assert!((0.5..0.65).contains(&info.e0), "e0 = {}", info.e0);
+    assert!((5.6..6.6).contains(&info.cn0), "cn0 = {}", info.cn0);
+    assert_eq!(state.len(), 300);
+}
+
+#[test]
+fn same_seed_same_sample_and_other_seed_another() {
+    let cfg = small_config(500);
+    assert_eq!(sample::generate(&cfg), sample::generate(&cfg));
+    let mut other = cfg.clone();
+    other.sample.seed = 2;
+    assert_ne!(sample::generate(&cfg).radius, sample::generate(&other).radius);
+    // 16 classes evenly spaced over 3.0–4.5 mm, all drawn.
+    let s = sample::generate(&cfg);
+    let mut d: Vec<u64> = s.radius.iter().map(|r| (2e7 * r).round() as u64).collect();
+    d.sort_unstable();
+    d.dedup();
+    assert_eq!(d.len(), 16);
+    assert_eq!((d[0], d[15]), (30_000, 45_000));
+}
+
+#[test]
+fn servo_holds_the_confining_stress_in_ctc() {
+    let s = sample1000();
+    let r = shear(&s.state, StressPath::Ctc, 0.01, 2);
+    let sm = &r.summary;
+    assert!(sm.servo_mean_dev_pa <= 1000.0, "mean deviation {} Pa", sm.servo_mean_dev_pa);
+    assert!(sm.servo_max_dev_pa <= 5000.0, "max deviation {} Pa", sm.servo_max_dev_pa);
+    // CTC: b = 0 once the deviator is large enough for b to be meaningful.
+    let mut checked = 0;
+    for row in r.rows.iter().filter(|row| row.s1 - row.s3 > 20e3) {
+        assert!(row.b.abs() < 0.02, "b = {} at ε1 = {}", row.b, row.eps1);
+        checked += 1;
+    }
+    assert!(checked > 50);
+    assert!(sm.peak_ratio > 2.0, "a dense sample must be strong: peak σ1/σ3 = {}", sm.peak_ratio);
+    assert!(sm.max_offdiag_stress_ratio < 0.05);
+}
+
+#[test]
+fn psc_keeps_eps2_exactly_zero_and_holds_sigma3() {
+    let s = sample1000();
+    let r = shear(&s.state, StressPath::Psc, 0.01, 2);
+    assert!(r.rows.iter().all(|row| row.eps2 == 0.0), "ε2 must be exactly zero");
+    assert!(r.summary.servo_mean_dev_pa <= 1000.0 && r.summary.servo_max_dev_pa <= 5000.0);
+    // Plane strain builds up σ2 between σ3 and σ1.
+    assert!((0.2..0.6).contains(&r.summary.b_at_peak), "b at peak {}", r.summary.b_at_peak);
+    // Axial strain is the imposed one, up to the f64 rounding of 5e4 length increments.
+    let last = r.rows.last().unwrap();
+    assert!((last.eps1 - 0.01).abs() < 1e-10, "ε1 = {}", last.eps1);
+    assert_eq!(last.step, 50_000);
+}
+
+fn assert_fabric(rows: &[Row]) {
+    for r in rows {
+        let trace = r.h11 + r.h22 + r.h33;
+        assert!((trace - 1.0).abs() < 1e-12, "trace of H = {trace}");
+        for (h, s, w) in [(r.h11, r.hs11, r.hw11), (r.h22, r.hs22, r.hw22), (r.h33, r.hs33, r.hw33)] {
+            assert!((s + w - h).abs() < 1e-12, "Hs + Hw = {} vs H = {h}", s + w);
+            assert!(s > 0.0 && w > 0.0);
+        }
+        assert!((0.0..=1.0).contains(&r.sliding_fraction));
+        assert!((r.cn - 2.0 * r.n_contacts as f64 / 1000.0).abs() < 1e-12);
+    }
+}
+
+#[test]
+fn fabric_is_normalised_and_splits_into_strong_and_weak() {
+    let s = sample1000();
+    let r = shear(&s.state, StressPath::Ctc, 0.002, 2);
+    assert_fabric(&r.rows);
+    // The first row is the prepared, isotropic state at the confining pressure.
+    let first = &r.rows[0];
+    assert!((first.s1 - 100e3).abs() < 1e3 && (first.s3 - 100e3).abs() < 1e3, "{first:?}");
+    assert!((first.h11 / first.h33 - 1.0).abs() < 0.1);
+}
+
+#[test]
+fn threads_and_reruns_give_the_same_series() {
+    let (state, _) = prepared();
+    let a = triax::output::series_csv(&shear(state, StressPath::Psc, 0.002, 1).rows).unwrap();
+    let b = triax::output::series_csv(&shear(state, StressPath::Psc, 0.002, 2).rows).unwrap();
+    let c = triax::output::series_csv(&shear(state, StressPath::Psc, 0.002, 2).rows).unwrap();
+    assert_eq!(a, b, "--threads 1 and --threads 2 differ");
+    assert_eq!(b, c, "two identical runs differ");
+}
+
+#[test]
+fn sample_file_round_trips_and_rejects_damage() {
+    let (state, _) = prepared();
+    let cfg = small_config(300);
+    let bytes = sample::encode(state, &cfg);
+    let (back, back_cfg) = sample::decode(&bytes).unwrap();
+    assert_eq!(&back, state);
+    assert_eq!(back_cfg, cfg);
+    assert_eq!(sample::encode(&back, &back_cfg), bytes, "re-encoding is bit-identical");
+
+    let err = |b: &[u8]| format!("{:#}", sample::decode(b).unwrap_err());
+    // A flipped bit anywhere is caught.
+    for at in [20, 100, bytes.len() / 2, bytes.len() - 20, bytes.len() - 1] {
+        let mut bad = bytes.clone();
+        bad[at] ^= 0x10;
+        let e = err(&bad);
+        assert!(e.contains("corrupt") || e.contains("version") || e.contains("magic") || e.contains("truncated"), "{e}");
+    }
+    assert!(err(&bytes[..bytes.len() - 100]).contains("truncated"));
+    assert!(err(&bytes[..10]).contains("truncated"));
+    let mut v2 = bytes.clone();
+    v2[8] = 2;
+    assert!(err(&v2).contains("version 2"));
+    assert!(err(b"hello world, not a sample").contains("magic"));
+}
