@@ -14,26 +14,36 @@ use crate::vec3::*;
 use anyhow::{bail, Result};
 use rayon::prelude::*;
 
-/// Mutable per-particle state, laid out so one particle is one cache-friendly record.
+/// The per-particle state the force pass reads (hot), apart from what only the particle pass and
+/// the sums touch (`Motion`), so that the pair loop's random accesses pull in no unused bytes.
 #[derive(Clone, Copy, Default)]
 struct Body {
     s: [f64; 3],
     v: [f64; 3],
     w: [f64; 3],
+}
+
+#[derive(Clone, Copy, Default)]
+struct Motion {
     /// Displacement since the last neighbour-list build (m), for the rebuild criterion.
     disp: [f64; 3],
     force: [f64; 3],
     torque: [f64; 3],
 }
 
-/// Per-pair state written by the force pass.
+/// A pair's persistent state: its tangential spring and flags.
 #[derive(Clone, Copy, Default)]
-struct PairSlot {
+struct Spring {
     ft: [f64; 3],
-    force: [f64; 3],
-    n_cross_ft: [f64; 3],
     /// bit 0: in contact at the last step; bit 1: sliding.
     flags: u8,
+}
+
+/// What the force pass leaves for the gather.
+#[derive(Clone, Copy, Default)]
+struct PairOut {
+    force: [f64; 3],
+    n_cross_ft: [f64; 3],
 }
 
 const IN_CONTACT: u8 = 1;
@@ -50,9 +60,11 @@ pub struct CpuEngine {
     /// Translational and rotational kick coefficients per particle.
     kicks: Vec<[Kick; 2]>,
     bodies: Vec<Body>,
+    motion: Vec<Motion>,
     /// Neighbour pairs (i < j), sorted by (i, j).
     pairs: Vec<[u32; 2]>,
-    slots: Vec<PairSlot>,
+    springs: Vec<Spring>,
+    outs: Vec<PairOut>,
     /// CSR over pairs by first particle: pairs own_start[i]..own_start[i+1] have `i` first.
     own_start: Vec<u32>,
     /// CSR of pair indices where the particle is second, each segment in increasing pair index.
@@ -86,7 +98,6 @@ impl CpuEngine {
                 s: state.pos[i],
                 v: state.vel[i],
                 w: state.omega[i],
-                ..Default::default()
             })
             .collect();
         let mut e = CpuEngine {
@@ -107,8 +118,10 @@ impl CpuEngine {
                 })
                 .collect(),
             bodies,
+            motion: vec![Motion::default(); n],
             pairs: Vec::new(),
-            slots: Vec::new(),
+            springs: Vec::new(),
+            outs: Vec::new(),
             own_start: Vec::new(),
             rev_start: Vec::new(),
             rev_pairs: Vec::new(),
@@ -153,7 +166,7 @@ impl CpuEngine {
     fn history(&self) -> Vec<ContactHistory> {
         self.pairs
             .iter()
-            .zip(&self.slots)
+            .zip(&self.springs)
             .filter(|(_, s)| s.flags & IN_CONTACT != 0)
             .map(|(p, s)| ContactHistory {
                 i: p[0],
@@ -242,15 +255,15 @@ impl CpuEngine {
         }
         drop(lists);
         // Carry the history: both lists are sorted by (i, j), so one merge finds every old contact.
-        let mut slots = vec![PairSlot::default(); pairs.len()];
+        let mut springs = vec![Spring::default(); pairs.len()];
         let mut k = 0;
         for h in old {
             while k < pairs.len() && (pairs[k][0], pairs[k][1]) < (h.i, h.j) {
                 k += 1;
             }
             if k < pairs.len() && pairs[k] == [h.i, h.j] {
-                slots[k].ft = h.ft;
-                slots[k].flags = IN_CONTACT;
+                springs[k].ft = h.ft;
+                springs[k].flags = IN_CONTACT;
             }
             // An old contact missing from the new list is farther apart than r_i + r_j + skin, so
             // it has opened and its spring is rightly forgotten.
@@ -270,12 +283,13 @@ impl CpuEngine {
             rev_pairs[fill[j] as usize] = k as u32;
             fill[j] += 1;
         }
+        self.outs = vec![PairOut::default(); pairs.len()];
         self.pairs = pairs;
-        self.slots = slots;
+        self.springs = springs;
         self.rev_start = rev_start;
         self.rev_pairs = rev_pairs;
-        for b in &mut self.bodies {
-            b.disp = [0.0; 3];
+        for m in &mut self.motion {
+            m.disp = [0.0; 3];
         }
         self.max_disp2 = 0.0;
         self.build_length = self.cell.length;
@@ -300,13 +314,15 @@ impl CpuEngine {
         let cell = self.cell;
         let law = self.law;
         let pairs = &self.pairs;
-        let slots = &mut self.slots;
+        let springs = &mut self.springs;
+        let outs = &mut self.outs;
         self.pool.install(|| {
-            slots
+            springs
                 .par_iter_mut()
+                .zip(outs.par_iter_mut())
                 .zip(pairs.par_iter())
                 .with_min_len(CHUNK)
-                .for_each(|(slot, p)| {
+                .for_each(|((spring, out), p)| {
                     let (i, j) = (p[0] as usize, p[1] as usize);
                     let (bi, bj) = (&bodies[i], &bodies[j]);
                     let (ds, branch) = cell.branch(&bi.s, &bj.s);
@@ -322,16 +338,15 @@ impl CpuEngine {
                         ri: radius[i],
                         rj: radius[j],
                     };
-                    match law.evaluate(&kin, dt, &mut slot.ft) {
+                    match law.evaluate(&kin, dt, &mut spring.ft) {
                         Some(c) => {
-                            slot.force = c.force;
-                            slot.n_cross_ft = c.n_cross_ft;
-                            slot.flags = IN_CONTACT | if c.sliding { SLIDING } else { 0 };
+                            out.force = c.force;
+                            out.n_cross_ft = c.n_cross_ft;
+                            spring.flags = IN_CONTACT | if c.sliding { SLIDING } else { 0 };
                         }
                         None => {
-                            slot.force = [0.0; 3];
-                            slot.n_cross_ft = [0.0; 3];
-                            slot.flags = 0;
+                            *out = PairOut::default();
+                            spring.flags = 0;
                         }
                     }
                 });
@@ -342,7 +357,7 @@ impl CpuEngine {
     /// squared displacement since the last build (max is order-independent, so still deterministic).
     fn particle_pass(&mut self, length_rate: [f64; 3]) -> f64 {
         let dt = self.phys.dt;
-        let slots = &self.slots;
+        let outs = &self.outs;
         let own = &self.own_start;
         let rev_start = &self.rev_start;
         let rev = &self.rev_pairs;
@@ -354,32 +369,33 @@ impl CpuEngine {
         self.pool.install(|| {
             self.bodies
                 .par_iter_mut()
+                .zip(self.motion.par_iter_mut())
                 .enumerate()
                 .with_min_len(CHUNK)
-                .map(|(i, b)| {
+                .map(|(i, (b, m))| {
                     let mut f = [0.0; 3];
                     let mut t = [0.0; 3];
-                    for s in &slots[own[i] as usize..own[i + 1] as usize] {
+                    for s in &outs[own[i] as usize..own[i + 1] as usize] {
                         f = add(f, s.force);
                         t = add(t, s.n_cross_ft);
                     }
                     for &p in &rev[rev_start[i] as usize..rev_start[i + 1] as usize] {
-                        let s = &slots[p as usize];
+                        let s = &outs[p as usize];
                         f = sub(f, s.force);
                         t = add(t, s.n_cross_ft);
                     }
                     let t = scale(t, radius[i]);
-                    b.force = f;
-                    b.torque = t;
+                    m.force = f;
+                    m.torque = t;
                     let [kt, kr] = kicks[i];
                     for k in 0..3 {
                         b.v[k] = kt.apply(b.v[k], f[k]);
                         b.w[k] = kr.apply(b.w[k], t[k]);
                         let dx = b.v[k] * dt;
-                        b.disp[k] += dx;
+                        m.disp[k] += dx;
                         b.s[k] = Cell::wrap(b.s[k] + dx * inv_lmid[k]);
                     }
-                    dot(b.disp, b.disp)
+                    dot(m.disp, m.disp)
                 })
                 .reduce(|| 0.0, f64::max)
         })
@@ -418,7 +434,7 @@ impl CpuEngine {
             .branch(&self.bodies[i as usize].s, &self.bodies[j as usize].s);
         let d = norm(branch);
         let n = scale(branch, 1.0 / d);
-        let f = scale(self.slots[k].force, -1.0);
+        let f = scale(self.outs[k].force, -1.0);
         let (ri, rj) = (self.radius[i as usize], self.radius[j as usize]);
         ContactView {
             branch,
@@ -457,7 +473,7 @@ impl Engine for CpuEngine {
     fn sums(&mut self) -> Result<Sums> {
         let mut s = Sums::default();
         let contacts: Vec<usize> = (0..self.pairs.len())
-            .filter(|&k| self.slots[k].flags & IN_CONTACT != 0)
+            .filter(|&k| self.springs[k].flags & IN_CONTACT != 0)
             .collect();
         let kn = self.law.kn;
         for &k in &contacts {
@@ -470,13 +486,13 @@ impl Engine for CpuEngine {
                 s.stiffness[a] += kn * (c.branch[a] * c.n[a]).powi(2);
             }
             s.sum_normal_force += c.fn_mag;
-            if self.slots[k].flags & SLIDING != 0 {
+            if self.springs[k].flags & SLIDING != 0 {
                 s.n_sliding += 1;
             }
             let overlap = c.overlap_ratio
                 * self.radius[self.pairs[k][0] as usize]
                     .min(self.radius[self.pairs[k][1] as usize]);
-            let ft = self.slots[k].ft;
+            let ft = self.springs[k].ft;
             s.elastic_energy += 0.5 * kn * overlap * overlap + 0.5 * dot(ft, ft) / self.law.kt;
             s.max_overlap_ratio = s.max_overlap_ratio.max(c.overlap_ratio);
         }
@@ -498,8 +514,8 @@ impl Engine for CpuEngine {
                 }
             }
         }
-        for (b, c) in self.bodies.iter().zip(&self.consts) {
-            s.sum_net_force += norm(b.force);
+        for ((b, m), c) in self.bodies.iter().zip(&self.motion).zip(&self.consts) {
+            s.sum_net_force += norm(m.force);
             s.kinetic_energy += 0.5 * c.mass * dot(b.v, b.v) + 0.5 * c.inertia * dot(b.w, b.w);
         }
         if !s.kinetic_energy.is_finite() || !s.sum_normal_force.is_finite() {
@@ -521,8 +537,8 @@ impl Engine for CpuEngine {
 
     fn forces(&mut self) -> Result<(Vec<[f64; 3]>, Vec<[f64; 3]>)> {
         Ok((
-            self.bodies.iter().map(|b| b.force).collect(),
-            self.bodies.iter().map(|b| b.torque).collect(),
+            self.motion.iter().map(|m| m.force).collect(),
+            self.motion.iter().map(|m| m.torque).collect(),
         ))
     }
 
@@ -530,11 +546,13 @@ impl Engine for CpuEngine {
         use std::mem::size_of;
         let n = self.bodies.len().max(1) as f64;
         let bytes = self.bodies.capacity() * size_of::<Body>()
+            + self.motion.capacity() * size_of::<Motion>()
             + self.radius.capacity() * 8
             + self.consts.capacity() * size_of::<BodyConstants>()
             + self.kicks.capacity() * size_of::<[Kick; 2]>()
             + self.pairs.capacity() * 8
-            + self.slots.capacity() * size_of::<PairSlot>()
+            + self.springs.capacity() * size_of::<Spring>()
+            + self.outs.capacity() * size_of::<PairOut>()
             + (self.own_start.capacity() + self.rev_start.capacity() + self.rev_pairs.capacity())
                 * 4;
         bytes as f64 / n
