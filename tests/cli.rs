@@ -33,7 +33,14 @@ fn negative_stiffness_is_rejected() {
     let d = tmp("kn");
     let cfg = config(&d, "[material]\nkn = -1.0e6\n");
     let out = d.join("s.bin");
-    let (ok, _, err) = triax(&["prepare", &cfg, "--out", out.to_str().unwrap(), "--backend", "cpu"]);
+    let (ok, _, err) = triax(&[
+        "prepare",
+        &cfg,
+        "--out",
+        out.to_str().unwrap(),
+        "--backend",
+        "cpu",
+    ]);
     assert!(!ok);
     assert!(err.contains("material.kn"), "{err}");
     assert!(!out.exists());
@@ -46,7 +53,13 @@ fn unknown_keys_are_rejected_by_name() {
     let (ok, _, err) = triax(&["prepare", &cfg, "--out", d.join("s.bin").to_str().unwrap()]);
     assert!(!ok);
     assert!(err.contains("stiffness"), "{err}");
-    let (ok, _, err) = triax(&["paper", "--out", d.to_str().unwrap(), "--set", "shear.max_strain=0.1"]);
+    let (ok, _, err) = triax(&[
+        "paper",
+        "--out",
+        d.to_str().unwrap(),
+        "--set",
+        "shear.max_strain=0.1",
+    ]);
     assert!(!ok);
     assert!(err.contains("shear.max_strain"), "{err}");
 }
@@ -54,7 +67,13 @@ fn unknown_keys_are_rejected_by_name() {
 #[test]
 fn time_step_past_the_stable_limit_is_rejected() {
     let d = tmp("dt");
-    let (ok, _, err) = triax(&["paper", "--out", d.to_str().unwrap(), "--set", "run.dt=1e-5"]);
+    let (ok, _, err) = triax(&[
+        "paper",
+        "--out",
+        d.to_str().unwrap(),
+        "--set",
+        "run.dt=1e-5",
+    ]);
     assert!(!ok);
     assert!(err.contains("run.dt") && err.contains("stable"), "{err}");
     assert!(!d.join("sample.bin").exists());
@@ -71,7 +90,16 @@ fn corrupt_sample_is_rejected_and_writes_no_result() {
     let cfg = concat!(env!("CARGO_MANIFEST_DIR"), "/configs/paper.toml");
     let out = d.join("run");
     let (ok, _, err) = triax(&[
-        "shear", cfg, "--sample", bad.to_str().unwrap(), "--path", "ctc", "--out", out.to_str().unwrap(), "--backend", "cpu",
+        "shear",
+        cfg,
+        "--sample",
+        bad.to_str().unwrap(),
+        "--path",
+        "ctc",
+        "--out",
+        out.to_str().unwrap(),
+        "--backend",
+        "cpu",
     ]);
     assert!(!ok);
     assert!(err.contains("corrupt"), "{err}");
@@ -83,8 +111,18 @@ fn a_run_that_blows_up_stops_with_a_clear_error() {
     // Springs far too soft for 100 kPa: overlaps run away during compression.
     let d = tmp("blowup");
     let out = d.join("s.bin");
-    let cfg = config(&d, "[sample]\nparticles = 300\n[material]\nkn = 1.0e3\nkt = 1.0e3\n");
-    let (ok, _, err) = triax(&["prepare", &cfg, "--out", out.to_str().unwrap(), "--backend", "cpu"]);
+    let cfg = config(
+        &d,
+        "[sample]\nparticles = 300\n[material]\nkn = 1.0e3\nkt = 1.0e3\n",
+    );
+    let (ok, _, err) = triax(&[
+        "prepare",
+        &cfg,
+        "--out",
+        out.to_str().unwrap(),
+        "--backend",
+        "cpu",
+    ]);
     assert!(!ok);
     assert!(err.contains("blew up"), "{err}");
     assert!(!out.exists());
@@ -94,19 +132,39 @@ fn a_run_that_blows_up_stops_with_a_clear_error() {
 fn reduced_paper_run_writes_every_output() {
     let d = tmp("paper");
     let (ok, stdout, err) = triax(&[
-        "paper", "--out", d.to_str().unwrap(), "--backend", "cpu",
-        "--set", "sample.particles=300", "--set", "shear.max_axial_strain=0.003",
+        "paper",
+        "--out",
+        d.to_str().unwrap(),
+        "--backend",
+        "cpu",
+        "--set",
+        "sample.particles=300",
+        "--set",
+        "shear.max_axial_strain=0.003",
     ]);
     assert!(ok, "{err}");
     assert!(stdout.contains("e0 ="), "{stdout}");
-    for f in ["sample.bin", "sample.bin.json", "ctc/series.csv", "ctc/summary.json", "ctc/config.toml", "psc/series.csv", "report.md", "report.json"] {
+    for f in [
+        "sample.bin",
+        "sample.bin.json",
+        "ctc/series.csv",
+        "ctc/summary.json",
+        "ctc/config.toml",
+        "psc/series.csv",
+        "report.md",
+        "report.json",
+    ] {
         assert!(d.join(f).exists(), "missing {f}");
     }
     for n in 2..=12 {
         let pngs: Vec<_> = std::fs::read_dir(&d)
             .unwrap()
             .filter_map(|e| e.ok())
-            .filter(|e| e.file_name().to_string_lossy().starts_with(&format!("fig{n:02}_")))
+            .filter(|e| {
+                e.file_name()
+                    .to_string_lossy()
+                    .starts_with(&format!("fig{n:02}_"))
+            })
             .collect();
         assert_eq!(pngs.len(), 2, "figure {n}: a PNG and an SVG");
     }
@@ -114,8 +172,29 @@ fn reduced_paper_run_writes_every_output() {
     let header = series.lines().next().unwrap();
     assert_eq!(header, "step,time,eps1,eps2,eps3,epsv,s1,s2,s3,ratio,b,di,void_ratio,cn,n_contacts,sliding_fraction,h11,h22,h33,hs11,hs22,hs33,hw11,hw22,hw33,kinetic_energy,unbalanced");
     assert_eq!(series.lines().count(), 1 + 31);
-    let summary: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(d.join("psc/summary.json")).unwrap()).unwrap();
-    for key in ["backend", "device", "threads", "particles", "steps", "wall_seconds", "particle_steps_per_second", "e0", "cn0", "peak_ratio", "eps1_at_peak", "b_at_peak", "ratio_at_end", "b_at_end", "eps1_end", "servo_mean_dev_pa", "servo_max_dev_pa", "max_offdiag_stress_ratio"] {
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(d.join("psc/summary.json")).unwrap())
+            .unwrap();
+    for key in [
+        "backend",
+        "device",
+        "threads",
+        "particles",
+        "steps",
+        "wall_seconds",
+        "particle_steps_per_second",
+        "e0",
+        "cn0",
+        "peak_ratio",
+        "eps1_at_peak",
+        "b_at_peak",
+        "ratio_at_end",
+        "b_at_end",
+        "eps1_end",
+        "servo_mean_dev_pa",
+        "servo_max_dev_pa",
+        "max_offdiag_stress_ratio",
+    ] {
         assert!(summary.get(key).is_some(), "summary.json lacks {key}");
     }
 }

@@ -9,9 +9,15 @@ use triax::engine::{Backend, EngineSpec};
 use triax::protocol::{self, Path as StressPath};
 
 fn adapter() -> Option<String> {
-    let name = std::env::var("TRIAX_ADAPTER").ok().filter(|s| !s.is_empty()).unwrap_or_else(|| "llvmpipe".into());
+    let name = std::env::var("TRIAX_ADAPTER")
+        .ok()
+        .filter(|s| !s.is_empty())
+        .unwrap_or_else(|| "llvmpipe".into());
     let seen = triax::engine::gpu::list_adapters().unwrap_or_default();
-    if seen.iter().any(|a| a.to_lowercase().contains(&name.to_lowercase())) {
+    if seen
+        .iter()
+        .any(|a| a.to_lowercase().contains(&name.to_lowercase()))
+    {
         return Some(name);
     }
     let why = format!("no GPU adapter named like {name:?} (adapters seen: {seen:?})");
@@ -29,8 +35,19 @@ fn rms(a: &[f64]) -> f64 {
 #[test]
 fn gpu_and_cpu_agree_on_ctc_and_psc() {
     let Some(name) = adapter() else { return };
-    let sample = triax::sample::load(Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/tests/data/sample1000.bin"))).unwrap();
-    let cfg = Config::from_toml("", &["shear.max_axial_strain=0.005".into(), "shear.output_interval=0.0002".into()]).unwrap();
+    let sample = triax::sample::load(Path::new(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/tests/data/sample1000.bin"
+    )))
+    .unwrap();
+    let cfg = Config::from_toml(
+        "",
+        &[
+            "shear.max_axial_strain=0.005".into(),
+            "shear.output_interval=0.0002".into(),
+        ],
+    )
+    .unwrap();
     let gpu = EngineSpec {
         backend: Backend::Gpu,
         threads: 0,
@@ -38,25 +55,58 @@ fn gpu_and_cpu_agree_on_ctc_and_psc() {
     };
     for path in [StressPath::Ctc, StressPath::Psc] {
         let g = protocol::shear(&cfg, &gpu, &sample.state, path, &|_| {}, &|_| {}).unwrap();
-        let c = protocol::shear(&cfg, &EngineSpec::cpu(0), &sample.state, path, &|_| {}, &|_| {}).unwrap();
+        let c = protocol::shear(
+            &cfg,
+            &EngineSpec::cpu(0),
+            &sample.state,
+            path,
+            &|_| {},
+            &|_| {},
+        )
+        .unwrap();
         assert_eq!(g.rows.len(), c.rows.len());
         assert!(g.summary.backend == "gpu");
-        let rel: Vec<f64> = g.rows.iter().zip(&c.rows).skip(1).map(|(g, c)| g.ratio / c.ratio - 1.0).collect();
-        let ev: Vec<f64> = g.rows.iter().zip(&c.rows).map(|(g, c)| g.epsv - c.epsv).collect();
-        let ev_range = c.rows.iter().map(|r| r.epsv).fold(f64::MIN, f64::max) - c.rows.iter().map(|r| r.epsv).fold(f64::MAX, f64::min);
+        let rel: Vec<f64> = g
+            .rows
+            .iter()
+            .zip(&c.rows)
+            .skip(1)
+            .map(|(g, c)| g.ratio / c.ratio - 1.0)
+            .collect();
+        let ev: Vec<f64> = g
+            .rows
+            .iter()
+            .zip(&c.rows)
+            .map(|(g, c)| g.epsv - c.epsv)
+            .collect();
+        let ev_range = c.rows.iter().map(|r| r.epsv).fold(f64::MIN, f64::max)
+            - c.rows.iter().map(|r| r.epsv).fold(f64::MAX, f64::min);
         eprintln!(
             "{}: σ1/σ3 RMS rel. difference {:.4}, εv RMS difference {:.3} of its range; peak ratio GPU {:.3} CPU {:.3}",
             path.name(), rms(&rel), rms(&ev) / ev_range, g.summary.peak_ratio, c.summary.peak_ratio
         );
-        assert!(rms(&rel) <= 0.02, "{}: σ1/σ3 differs by {:.4} RMS", path.name(), rms(&rel));
-        assert!(rms(&ev) <= 0.1 * ev_range, "{}: εv differs by {:.3} of its range", path.name(), rms(&ev) / ev_range);
+        assert!(
+            rms(&rel) <= 0.02,
+            "{}: σ1/σ3 differs by {:.4} RMS",
+            path.name(),
+            rms(&rel)
+        );
+        assert!(
+            rms(&ev) <= 0.1 * ev_range,
+            "{}: εv differs by {:.3} of its range",
+            path.name(),
+            rms(&ev) / ev_range
+        );
         match path {
             StressPath::Ctc => {
                 for r in g.rows.iter().filter(|r| r.s1 - r.s3 > 20e3) {
                     assert!(r.b.abs() < 0.02, "GPU CTC b = {}", r.b);
                 }
             }
-            StressPath::Psc => assert!(g.rows.iter().all(|r| r.eps2 == 0.0), "GPU PSC ε2 must be exactly 0"),
+            StressPath::Psc => assert!(
+                g.rows.iter().all(|r| r.eps2 == 0.0),
+                "GPU PSC ε2 must be exactly 0"
+            ),
         }
     }
 }

@@ -26,12 +26,24 @@ fn prepared() -> &'static (State, PrepareInfo) {
 }
 
 fn sample1000() -> sample::SampleFile {
-    sample::load(Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/tests/data/sample1000.bin"))).unwrap()
+    sample::load(Path::new(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/tests/data/sample1000.bin"
+    )))
+    .unwrap()
 }
 
 fn shear(state: &State, path: StressPath, strain: f64, threads: usize) -> protocol::ShearResult {
     let cfg = Config::from_toml("", &[format!("shear.max_axial_strain={strain}")]).unwrap();
-    protocol::shear(&cfg, &EngineSpec::cpu(threads), state, path, &quiet, &|_| {}).unwrap()
+    protocol::shear(
+        &cfg,
+        &EngineSpec::cpu(threads),
+        state,
+        path,
+        &quiet,
+        &|_| {},
+    )
+    .unwrap()
 }
 
 #[test]
@@ -39,7 +51,10 @@ fn isotropic_compression_reaches_its_target_in_equilibrium() {
     let (state, info) = prepared();
     let cfg = small_config(300);
     for s in info.stress {
-        assert!((s - 100e3).abs() / 100e3 <= cfg.prepare.stress_tolerance, "stress {s}");
+        assert!(
+            (s - 100e3).abs() / 100e3 <= cfg.prepare.stress_tolerance,
+            "stress {s}"
+        );
     }
     assert!(info.unbalanced <= cfg.prepare.unbalanced_tolerance);
     // A frictionless random packing is dense: near random close packing.
@@ -54,7 +69,10 @@ fn same_seed_same_sample_and_other_seed_another() {
     assert_eq!(sample::generate(&cfg), sample::generate(&cfg));
     let mut other = cfg.clone();
     other.sample.seed = 2;
-    assert_ne!(sample::generate(&cfg).radius, sample::generate(&other).radius);
+    assert_ne!(
+        sample::generate(&cfg).radius,
+        sample::generate(&other).radius
+    );
     // 16 classes evenly spaced over 3.0–4.5 mm, all drawn.
     let s = sample::generate(&cfg);
     let mut d: Vec<u64> = s.radius.iter().map(|r| (2e7 * r).round() as u64).collect();
@@ -69,8 +87,16 @@ fn servo_holds_the_confining_stress_in_ctc() {
     let s = sample1000();
     let r = shear(&s.state, StressPath::Ctc, 0.01, 2);
     let sm = &r.summary;
-    assert!(sm.servo_mean_dev_pa <= 1000.0, "mean deviation {} Pa", sm.servo_mean_dev_pa);
-    assert!(sm.servo_max_dev_pa <= 5000.0, "max deviation {} Pa", sm.servo_max_dev_pa);
+    assert!(
+        sm.servo_mean_dev_pa <= 1000.0,
+        "mean deviation {} Pa",
+        sm.servo_mean_dev_pa
+    );
+    assert!(
+        sm.servo_max_dev_pa <= 5000.0,
+        "max deviation {} Pa",
+        sm.servo_max_dev_pa
+    );
     // CTC: b = 0 once the deviator is large enough for b to be meaningful.
     let mut checked = 0;
     for row in r.rows.iter().filter(|row| row.s1 - row.s3 > 20e3) {
@@ -78,7 +104,11 @@ fn servo_holds_the_confining_stress_in_ctc() {
         checked += 1;
     }
     assert!(checked > 50);
-    assert!(sm.peak_ratio > 2.0, "a dense sample must be strong: peak σ1/σ3 = {}", sm.peak_ratio);
+    assert!(
+        sm.peak_ratio > 2.0,
+        "a dense sample must be strong: peak σ1/σ3 = {}",
+        sm.peak_ratio
+    );
     assert!(sm.max_offdiag_stress_ratio < 0.05);
 }
 
@@ -86,10 +116,17 @@ fn servo_holds_the_confining_stress_in_ctc() {
 fn psc_keeps_eps2_exactly_zero_and_holds_sigma3() {
     let s = sample1000();
     let r = shear(&s.state, StressPath::Psc, 0.01, 2);
-    assert!(r.rows.iter().all(|row| row.eps2 == 0.0), "ε2 must be exactly zero");
+    assert!(
+        r.rows.iter().all(|row| row.eps2 == 0.0),
+        "ε2 must be exactly zero"
+    );
     assert!(r.summary.servo_mean_dev_pa <= 1000.0 && r.summary.servo_max_dev_pa <= 5000.0);
     // Plane strain builds up σ2 between σ3 and σ1.
-    assert!((0.2..0.6).contains(&r.summary.b_at_peak), "b at peak {}", r.summary.b_at_peak);
+    assert!(
+        (0.2..0.6).contains(&r.summary.b_at_peak),
+        "b at peak {}",
+        r.summary.b_at_peak
+    );
     // Axial strain is the imposed one, up to the f64 rounding of 5e4 length increments.
     let last = r.rows.last().unwrap();
     assert!((last.eps1 - 0.01).abs() < 1e-10, "ε1 = {}", last.eps1);
@@ -100,7 +137,11 @@ fn assert_fabric(rows: &[Row]) {
     for r in rows {
         let trace = r.h11 + r.h22 + r.h33;
         assert!((trace - 1.0).abs() < 1e-12, "trace of H = {trace}");
-        for (h, s, w) in [(r.h11, r.hs11, r.hw11), (r.h22, r.hs22, r.hw22), (r.h33, r.hs33, r.hw33)] {
+        for (h, s, w) in [
+            (r.h11, r.hs11, r.hw11),
+            (r.h22, r.hs22, r.hw22),
+            (r.h33, r.hs33, r.hw33),
+        ] {
             assert!((s + w - h).abs() < 1e-12, "Hs + Hw = {} vs H = {h}", s + w);
             assert!(s > 0.0 && w > 0.0);
         }
@@ -116,7 +157,10 @@ fn fabric_is_normalised_and_splits_into_strong_and_weak() {
     assert_fabric(&r.rows);
     // The first row is the prepared, isotropic state at the confining pressure.
     let first = &r.rows[0];
-    assert!((first.s1 - 100e3).abs() < 1e3 && (first.s3 - 100e3).abs() < 1e3, "{first:?}");
+    assert!(
+        (first.s1 - 100e3).abs() < 1e3 && (first.s3 - 100e3).abs() < 1e3,
+        "{first:?}"
+    );
     assert!((first.h11 / first.h33 - 1.0).abs() < 0.1);
 }
 
@@ -138,7 +182,11 @@ fn sample_file_round_trips_and_rejects_damage() {
     let (back, back_cfg) = sample::decode(&bytes).unwrap();
     assert_eq!(&back, state);
     assert_eq!(back_cfg, cfg);
-    assert_eq!(sample::encode(&back, &back_cfg), bytes, "re-encoding is bit-identical");
+    assert_eq!(
+        sample::encode(&back, &back_cfg),
+        bytes,
+        "re-encoding is bit-identical"
+    );
 
     let err = |b: &[u8]| format!("{:#}", sample::decode(b).unwrap_err());
     // A flipped bit anywhere is caught.
@@ -146,7 +194,13 @@ fn sample_file_round_trips_and_rejects_damage() {
         let mut bad = bytes.clone();
         bad[at] ^= 0x10;
         let e = err(&bad);
-        assert!(e.contains("corrupt") || e.contains("version") || e.contains("magic") || e.contains("truncated"), "{e}");
+        assert!(
+            e.contains("corrupt")
+                || e.contains("version")
+                || e.contains("magic")
+                || e.contains("truncated"),
+            "{e}"
+        );
     }
     assert!(err(&bytes[..bytes.len() - 100]).contains("truncated"));
     assert!(err(&bytes[..10]).contains("truncated"));

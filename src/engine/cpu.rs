@@ -21,6 +21,8 @@ struct Body {
     s: [f64; 3],
     v: [f64; 3],
     w: [f64; 3],
+    /// Radius (m), here too so that a pair needs no third random access.
+    r: f64,
 }
 
 #[derive(Clone, Copy, Default)]
@@ -98,6 +100,7 @@ impl CpuEngine {
                 s: state.pos[i],
                 v: state.vel[i],
                 w: state.omega[i],
+                r: state.radius[i],
             })
             .collect();
         let mut e = CpuEngine {
@@ -310,7 +313,6 @@ impl CpuEngine {
     /// Contact forces for every listed pair at the current positions.
     fn force_pass(&mut self, length_rate: [f64; 3], dt: f64) {
         let bodies = &self.bodies;
-        let radius = &self.radius;
         let cell = self.cell;
         let law = self.law;
         let pairs = &self.pairs;
@@ -335,8 +337,8 @@ impl CpuEngine {
                         dv,
                         omega_i: bi.w,
                         omega_j: bj.w,
-                        ri: radius[i],
-                        rj: radius[j],
+                        ri: bi.r,
+                        rj: bj.r,
                     };
                     match law.evaluate(&kin, dt, &mut spring.ft) {
                         Some(c) => {
@@ -344,6 +346,8 @@ impl CpuEngine {
                             out.n_cross_ft = c.n_cross_ft;
                             spring.flags = IN_CONTACT | if c.sliding { SLIDING } else { 0 };
                         }
+                        // An open pair stays open most steps: skip the stores when nothing changes.
+                        None if spring.flags == 0 => {}
                         None => {
                             *out = PairOut::default();
                             spring.flags = 0;
