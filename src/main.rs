@@ -55,6 +55,9 @@ enum Command {
         config: Option<PathBuf>,
         #[arg(long, default_value = "out/paper")]
         out: PathBuf,
+        /// Reuse a sample saved by `triax prepare` (or an earlier `paper`) instead of preparing one.
+        #[arg(long)]
+        sample: Option<PathBuf>,
         #[command(flatten)]
         common: Common,
     },
@@ -110,8 +113,14 @@ enum Command {
     Devices,
 }
 
+/// All progress bars share one terminal area, so CTC and PSC running side by side do not fight.
+fn bars() -> &'static indicatif::MultiProgress {
+    static BARS: std::sync::OnceLock<indicatif::MultiProgress> = std::sync::OnceLock::new();
+    BARS.get_or_init(indicatif::MultiProgress::new)
+}
+
 fn log(msg: &str) {
-    eprintln!("[triax] {msg}");
+    bars().suspend(|| eprintln!("[triax] {msg}"));
 }
 
 fn describe_backend(spec: &EngineSpec) {
@@ -135,7 +144,7 @@ fn progress_bar(label: &str) -> indicatif::ProgressBar {
             .progress_chars("=> "),
     );
     pb.set_prefix(label.to_string());
-    pb
+    bars().add(pb)
 }
 
 fn prepare_to(
@@ -208,6 +217,39 @@ fn shear_to(
     Ok(result.summary)
 }
 
+/// CTC and PSC from the same sample. On the CPU the two run side by side, each on half the
+/// threads: two independent runs scale better than one run on twice the threads. Results do not
+/// depend on the thread count, so this changes only the wall time.
+fn shear_both(
+    cfg: &Config,
+    spec: &EngineSpec,
+    state: &triax::engine::State,
+    out: &Path,
+) -> Result<Vec<protocol::Summary>> {
+    let paths = [protocol::Path::Ctc, protocol::Path::Psc];
+    let cpu = spec.backend == Backend::Cpu
+        || (spec.backend == Backend::Auto && !triax::engine::gpu::real_gpu_available() && spec.adapter.is_none());
+    if !cpu {
+        return paths.iter().map(|&p| shear_to(cfg, spec, state, p, &out.join(p.name()))).collect();
+    }
+    let total = if spec.threads == 0 {
+        std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1)
+    } else {
+        spec.threads
+    };
+    let half = EngineSpec { backend: Backend::Cpu, threads: (total / 2).max(1), adapter: None };
+    std::thread::scope(|s| {
+        let runs: Vec<_> = paths
+            .iter()
+            .map(|&p| {
+                let half = &half;
+                s.spawn(move || shear_to(cfg, half, state, p, &out.join(p.name())))
+            })
+            .collect();
+        runs.into_iter().map(|h| h.join().expect("shear thread panicked")).collect()
+    })
+}
+
 fn main() {
     if let Err(e) = run() {
         eprintln!("triax: error: {e:#}");
@@ -221,6 +263,7 @@ fn run() -> Result<()> {
         Command::Paper {
             config,
             out,
+            sample: reuse,
             common,
         } => {
             let cfg = Config::load(config.as_deref(), &common.sets)?;
@@ -228,17 +271,18 @@ fn run() -> Result<()> {
             describe_backend(&spec);
             let start = Instant::now();
             std::fs::create_dir_all(&out)?;
-            let (sample, info) = prepare_to(&cfg, &spec, &out.join("sample.bin"))?;
-            let mut summaries = Vec::new();
-            for path in [protocol::Path::Ctc, protocol::Path::Psc] {
-                summaries.push(shear_to(
-                    &cfg,
-                    &spec,
-                    &sample.state,
-                    path,
-                    &out.join(path.name()),
-                )?);
-            }
+            let (sample, info) = match reuse {
+                None => prepare_to(&cfg, &spec, &out.join("sample.bin"))?,
+                Some(p) => {
+                    let info: PrepareInfo = serde_json::from_str(
+                        &std::fs::read_to_string(sidecar(&p))
+                            .with_context(|| format!("cannot read {}", sidecar(&p).display()))?,
+                    )?;
+                    log(&format!("paper: reusing the sample {}", p.display()));
+                    (sample::load(&p)?, info)
+                }
+            };
+            let summaries = shear_both(&cfg, &spec, &sample.state, &out)?;
             println!(
                 "triax paper: {} spheres, {} backend ({})",
                 cfg.sample.particles, summaries[0].backend, summaries[0].device

@@ -50,9 +50,15 @@ pub fn stiffness(s: &Sums, cell: &Cell) -> [f64; 3] {
     s.stiffness.map(|k| k / cell.volume())
 }
 
-/// b = (σ2 − σ3)/(σ1 − σ3), NaN when σ1 = σ3 (eq. 3).
+/// Below this |σ1 − σ3|, relative to the mean stress, b is a ratio of two noise terms (the isotropic
+/// start of shear) and is reported as undefined.
+pub const B_UNDEFINED_BELOW: f64 = 0.01;
+
+/// b = (σ2 − σ3)/(σ1 − σ3) (eq. 3); NaN while σ1 − σ3 is within `B_UNDEFINED_BELOW` of the mean
+/// stress, which includes σ1 = σ3.
 pub fn b_value(s: [f64; 3]) -> f64 {
-    if s[0] == s[2] {
+    let p = (s[0] + s[1] + s[2]) / 3.0;
+    if (s[0] - s[2]).abs() <= B_UNDEFINED_BELOW * p.abs() || s[0] == s[2] {
         f64::NAN
     } else {
         (s[1] - s[2]) / (s[0] - s[2])

@@ -209,3 +209,22 @@ fn sample_file_round_trips_and_rejects_damage() {
     assert!(err(&v2).contains("version 2"));
     assert!(err(b"hello world, not a sample").contains("magic"));
 }
+
+#[test]
+fn tiling_a_periodic_sample_keeps_its_stress_and_contacts() {
+    use triax::engine::Engine;
+    let s = sample1000();
+    let phys = protocol::physics(&s.config, 0.5);
+    let tiled = triax::bench::tile(&s.state, 2);
+    assert_eq!(tiled.len(), 8000);
+    assert_eq!(tiled.contacts.len(), 8 * s.state.contacts.len());
+    let mut a = triax::engine::cpu::CpuEngine::new(&s.state, phys, 2).unwrap();
+    let mut b = triax::engine::cpu::CpuEngine::new(&tiled, phys, 2).unwrap();
+    let (sa, sb) = (a.sums().unwrap(), b.sums().unwrap());
+    assert_eq!(sb.n_contacts, 8 * sa.n_contacts);
+    let (ca, cb) = (a.cell(), b.cell());
+    let (ta, tb) = (triax::measure::stress(&sa, &ca), triax::measure::stress(&sb, &cb));
+    for k in 0..3 {
+        assert!((ta[k][k] - tb[k][k]).abs() < 1e-9 * ta[k][k], "σ{k}{k}: {} vs {}", ta[k][k], tb[k][k]);
+    }
+}

@@ -112,7 +112,12 @@ impl GpuEngine {
     fn evaluate_now(&mut self) {
         let mut p = self.params(self.cell.length, [0.0; 3], false);
         p.dt = 0.0;
-        self.write_params(AUX_SLOT, &p);
+        self.submit_aux(&p, forces::record);
+    }
+
+    /// Record and submit one pass of `record` between steps, with `p` in the auxiliary slot.
+    fn submit_aux(&self, p: &StepParams, record: impl FnOnce(&mut Recorder)) {
+        self.write_params(AUX_SLOT, p);
         let mut enc = self.ctx.device.create_command_encoder(&Default::default());
         {
             let mut pass = enc.begin_compute_pass(&Default::default());
@@ -122,7 +127,7 @@ impl GpuEngine {
                 b: &self.b,
             };
             r.params(AUX_SLOT);
-            forces::record(&mut r);
+            record(&mut r);
         }
         self.ctx.queue.submit([enc.finish()]);
     }
@@ -190,19 +195,8 @@ impl GpuEngine {
 
     /// Record and submit a build between steps (at open, after an overflow, or on request).
     fn build_now(&mut self) {
-        self.write_params(AUX_SLOT, &self.params(self.cell.length, [0.0; 3], false));
-        let mut enc = self.ctx.device.create_command_encoder(&Default::default());
-        {
-            let mut pass = enc.begin_compute_pass(&Default::default());
-            let mut r = Recorder {
-                pass: &mut pass,
-                ctx: &self.ctx,
-                b: &self.b,
-            };
-            r.params(AUX_SLOT);
-            neighbours::record_build(&mut r);
-        }
-        self.ctx.queue.submit([enc.finish()]);
+        let p = self.params(self.cell.length, [0.0; 3], false);
+        self.submit_aux(&p, neighbours::record_build);
     }
 
     fn submit_steps(&mut self, steps: u32, rate: [f64; 3]) -> Result<()> {
