@@ -228,16 +228,27 @@ fn shear_both(
 ) -> Result<Vec<protocol::Summary>> {
     let paths = [protocol::Path::Ctc, protocol::Path::Psc];
     let cpu = spec.backend == Backend::Cpu
-        || (spec.backend == Backend::Auto && !triax::engine::gpu::real_gpu_available() && spec.adapter.is_none());
+        || (spec.backend == Backend::Auto
+            && !triax::engine::gpu::real_gpu_available()
+            && spec.adapter.is_none());
     if !cpu {
-        return paths.iter().map(|&p| shear_to(cfg, spec, state, p, &out.join(p.name()))).collect();
+        return paths
+            .iter()
+            .map(|&p| shear_to(cfg, spec, state, p, &out.join(p.name())))
+            .collect();
     }
     let total = if spec.threads == 0 {
-        std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1)
+        std::thread::available_parallelism()
+            .map(|n| n.get())
+            .unwrap_or(1)
     } else {
         spec.threads
     };
-    let half = EngineSpec { backend: Backend::Cpu, threads: (total / 2).max(1), adapter: None };
+    let half = EngineSpec {
+        backend: Backend::Cpu,
+        threads: (total / 2).max(1),
+        adapter: None,
+    };
     std::thread::scope(|s| {
         let runs: Vec<_> = paths
             .iter()
@@ -246,7 +257,9 @@ fn shear_both(
                 s.spawn(move || shear_to(cfg, half, state, p, &out.join(p.name())))
             })
             .collect();
-        runs.into_iter().map(|h| h.join().expect("shear thread panicked")).collect()
+        runs.into_iter()
+            .map(|h| h.join().expect("shear thread panicked"))
+            .collect()
     })
 }
 

@@ -232,12 +232,25 @@ fn gpu_history_survives_rebuild() {
     let mut s = lattice(6, 4.0e-3, (1.8e-3, 2.2e-3), 0.2, 21);
     with_history(&mut s, phys.law.kn, phys.law.friction, 0.9, 22);
     let Some(mut g) = gpu(&s, phys) else { return };
-    // The build at open carried every spring of the state over (to f32).
+    // The build at open carried every spring of the state over (to f32); both engines then
+    // evaluate the state once with a zero-length step, which projects each spring into its tangent
+    // plane and caps it, so compare with the CPU engine after its own open.
     let opened = g.state().unwrap().contacts;
-    assert_eq!(opened.len(), s.contacts.len());
-    for (a, b) in opened.iter().zip(&s.contacts) {
+    let reference = CpuEngine::new(&s, phys, 1)
+        .unwrap()
+        .state()
+        .unwrap()
+        .contacts;
+    assert_eq!(opened.len(), reference.len());
+    for (a, b) in opened.iter().zip(&reference) {
         assert_eq!((a.i, a.j), (b.i, b.j));
-        assert_eq!(a.ft, b.ft.map(|x| x as f32 as f64));
+        for k in 0..3 {
+            assert!(
+                (a.ft[k] - b.ft[k]).abs()
+                    <= 1e-6 * b.ft.iter().map(|x| x.abs()).fold(0.0, f64::max),
+                "{a:?} vs {b:?}"
+            );
+        }
     }
     let before = g.rebuilds().unwrap();
     g.rebuild_now().unwrap();

@@ -223,8 +223,16 @@ fn tiling_a_periodic_sample_keeps_its_stress_and_contacts() {
     let (sa, sb) = (a.sums().unwrap(), b.sums().unwrap());
     assert_eq!(sb.n_contacts, 8 * sa.n_contacts);
     let (ca, cb) = (a.cell(), b.cell());
-    let (ta, tb) = (triax::measure::stress(&sa, &ca), triax::measure::stress(&sb, &cb));
+    let (ta, tb) = (
+        triax::measure::stress(&sa, &ca),
+        triax::measure::stress(&sb, &cb),
+    );
     for k in 0..3 {
-        assert!((ta[k][k] - tb[k][k]).abs() < 1e-9 * ta[k][k], "σ{k}{k}: {} vs {}", ta[k][k], tb[k][k]);
+        assert!(
+            (ta[k][k] - tb[k][k]).abs() < 1e-9 * ta[k][k],
+            "σ{k}{k}: {} vs {}",
+            ta[k][k],
+            tb[k][k]
+        );
     }
 }
