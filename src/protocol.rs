@@ -116,12 +116,22 @@ pub fn prepare(
     for &fraction in &p.stages {
         let target = fraction * p.pressure;
         let mut servo = Servo::new([Axis::Stress(target); 3], gains, engine.cell().length);
+        let mut holding = false;
         loop {
             let cell = engine.cell();
             let sig = measure::diag(&measure::stress(&last, &cell));
-            let within = sig
+            let off = sig
                 .iter()
-                .all(|s| ((s - target) / target).abs() <= p.stress_tolerance);
+                .map(|s| ((s - target) / target).abs())
+                .fold(0.0, f64::max);
+            let within = off <= p.stress_tolerance;
+            // Hold the cell still once the stresses are well inside the tolerance, so that damping
+            // can bring the packing to rest instead of the servo stirring it; resume when they leave.
+            holding = if holding {
+                within
+            } else {
+                off <= 0.5 * p.stress_tolerance
+            };
             // Intermediate stages only need their stress: equilibrium is demanded of the final one.
             let last_stage = fraction == *p.stages.last().unwrap();
             let settled = !last_stage || measure::unbalanced(&last, n) <= p.unbalanced_tolerance;
@@ -154,13 +164,17 @@ pub fn prepare(
                     2.0 * last.n_contacts as f64 / n as f64
                 ));
             }
-            let rate = servo.update(
-                sig,
-                measure::stiffness(&last, &cell),
-                cell.length,
-                interval,
-                cfg.run.dt,
-            );
+            let rate = if holding {
+                [0.0; 3]
+            } else {
+                servo.update(
+                    sig,
+                    measure::stiffness(&last, &cell),
+                    cell.length,
+                    interval,
+                    cfg.run.dt,
+                )
+            };
             engine.advance(interval, rate)?;
             steps += interval as u64;
             last = engine.sums()?;
