@@ -110,3 +110,57 @@ fn gpu_and_cpu_agree_on_ctc_and_psc() {
         }
     }
 }
+
+#[test]
+fn reduced_paper_run_on_the_gpu() {
+    let Some(name) = adapter() else { return };
+    let out = std::env::temp_dir().join(format!("triax-gpu-paper-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&out);
+    // Loose preparation tolerances keep this under a minute on a software adapter.
+    let status = std::process::Command::new(env!("CARGO_BIN_EXE_triax"))
+        .args([
+            "paper",
+            "--backend",
+            "gpu",
+            "--adapter",
+            &name,
+            "--out",
+            out.to_str().unwrap(),
+        ])
+        .args([
+            "--set",
+            "sample.particles=300",
+            "--set",
+            "prepare.stages=[1.0]",
+        ])
+        .args([
+            "--set",
+            "prepare.stress_tolerance=0.05",
+            "--set",
+            "prepare.unbalanced_tolerance=0.05",
+        ])
+        .args([
+            "--set",
+            "prepare.max_strain_per_step=2e-5",
+            "--set",
+            "shear.max_axial_strain=0.001",
+        ])
+        .status()
+        .unwrap();
+    assert!(status.success());
+    for path in ["ctc", "psc"] {
+        let summary: serde_json::Value = serde_json::from_str(
+            &std::fs::read_to_string(out.join(path).join("summary.json")).unwrap(),
+        )
+        .unwrap();
+        assert_eq!(summary["backend"], "gpu");
+        assert!(summary["peak_ratio"].as_f64().unwrap() > 1.5);
+    }
+    assert!(
+        out.join("report.md").exists() && out.join("fig12_ratio_vs_strong_fabric.png").exists()
+    );
+    let info: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("sample.bin.json")).unwrap())
+            .unwrap();
+    assert_eq!(info["backend"], "gpu");
+}
