@@ -83,10 +83,11 @@ struct Body {
 struct Props {
     r_hi: f32,
     r_lo: f32,
-    inv_m: f32,
-    h: f32,
-    inv_i: f32,
-    hr: f32,
+    // Leapfrog kick v⁺ = a·v⁻ + b·F for translation (kick_*) and rotation (spin_*): `engine::Kick`.
+    kick_a: f32,
+    kick_b: f32,
+    spin_a: f32,
+    spin_b: f32,
     m: f32,
     inertia: f32,
 }

@@ -1,9 +1,9 @@
 // Per-particle gather of the contact slots in a fixed order (own pairs, then the pairs where the
 // particle is second, by pair index), the damped leapfrog kick and the fixed-point drift. CPU twin:
-// `CpuEngine::particle_pass` with `damped_kick` (src/engine/mod.rs).
+// `CpuEngine::particle_pass` with `engine::Kick` (src/engine/mod.rs).
 
-fn kick(v: vec3<f32>, f: vec3<f32>, inv_m: f32, h: f32) -> vec3<f32> {
-    return (v * (1.0 - h) + P.dt * f * inv_m) / (1.0 + h);
+fn kick(v: vec3<f32>, f: vec3<f32>, a: f32, b: f32) -> vec3<f32> {
+    return a * v + b * f;
 }
 
 @compute @workgroup_size(64)
@@ -33,8 +33,8 @@ fn integrate(@builtin(global_invocation_id) gid: vec3<u32>) {
     pout[i] = PartOut(vec4<f32>(f, 0.0), vec4<f32>(t, 0.0));
 
     var b = body[i];
-    let v = kick(b.v.xyz, f, pr.inv_m, pr.h);
-    let w = kick(b.w.xyz, t, pr.inv_i, pr.hr);
+    let v = kick(b.v.xyz, f, pr.kick_a, pr.kick_b);
+    let w = kick(b.w.xyz, t, pr.spin_a, pr.spin_b);
     let dx = v * P.dt;
     let disp = b.disp.xyz + dx;
     // Displacement in units of the hi word: integer part into hi, the fraction into lo, with carry.

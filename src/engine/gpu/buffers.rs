@@ -3,7 +3,7 @@
 
 use super::device::Context;
 use crate::cell::Cell;
-use crate::engine::{Physics, State};
+use crate::engine::{Kick, Physics, State};
 use anyhow::{bail, Result};
 use bytemuck::{Pod, Zeroable};
 use wgpu::util::DeviceExt;
@@ -105,10 +105,11 @@ pub struct Body {
 pub struct Props {
     pub r_hi: f32,
     pub r_lo: f32,
-    pub inv_m: f32,
-    pub h: f32,
-    pub inv_i: f32,
-    pub hr: f32,
+    /// `engine::Kick` coefficients, translation then rotation.
+    pub kick_a: f32,
+    pub kick_b: f32,
+    pub spin_a: f32,
+    pub spin_b: f32,
     pub m: f32,
     pub inertia: f32,
 }
@@ -358,13 +359,15 @@ impl Buffers {
             .map(|&r| {
                 let c = phys.body(r);
                 let (r_hi, r_lo) = df(r);
+                let kick = Kick::new(c.mass, c.c_trans, phys.dt);
+                let spin = Kick::new(c.inertia, c.c_rot, phys.dt);
                 Props {
                     r_hi,
                     r_lo,
-                    inv_m: (1.0 / c.mass) as f32,
-                    h: (c.c_trans * phys.dt / (2.0 * c.mass)) as f32,
-                    inv_i: (1.0 / c.inertia) as f32,
-                    hr: (c.c_rot * phys.dt / (2.0 * c.inertia)) as f32,
+                    kick_a: kick.a as f32,
+                    kick_b: kick.b as f32,
+                    spin_a: spin.a as f32,
+                    spin_b: spin.b as f32,
                     m: c.mass as f32,
                     inertia: c.inertia as f32,
                 }

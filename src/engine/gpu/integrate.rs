@@ -1,5 +1,5 @@
 //! shaders/integrate.wgsl: fixed-order gather, damped leapfrog kick and fixed-point drift. CPU twin:
-//! `CpuEngine::particle_pass` with `engine::damped_kick`.
+//! `CpuEngine::particle_pass` with `engine::Kick`.
 
 use super::buffers::ARGS_INTEGRATE;
 use super::record::Recorder;
