@@ -42,6 +42,25 @@ impl Cell {
         (ds, dx)
     }
 
+    /// Refuse a cell shorter than `MIN_CELL_OVER_DMAX` largest diameters along any axis: a sphere
+    /// could then touch two images of one neighbour. Both engines call this.
+    pub fn check_images(&self, max_radius: f64) -> anyhow::Result<()> {
+        let dmax = 2.0 * max_radius;
+        for k in 0..3 {
+            if self.length[k] < MIN_CELL_OVER_DMAX * dmax {
+                anyhow::bail!(
+                    "cell length along x{} is {:.4e} m, shorter than {} × the largest diameter \
+                     ({:.4e} m): the periodic images would interact; use more particles",
+                    k + 1,
+                    self.length[k],
+                    MIN_CELL_OVER_DMAX,
+                    dmax
+                );
+            }
+        }
+        Ok(())
+    }
+
     /// Wrap a reduced coordinate that has moved by less than one cell back into [0,1).
     #[inline(always)]
     pub fn wrap(s: f64) -> f64 {

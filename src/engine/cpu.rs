@@ -150,20 +150,7 @@ impl CpuEngine {
     }
 
     fn check_cell(&self) -> Result<()> {
-        let dmax = 2.0 * self.max_radius;
-        for k in 0..3 {
-            if self.cell.length[k] < crate::cell::MIN_CELL_OVER_DMAX * dmax {
-                bail!(
-                    "cell length along x{} is {:.4e} m, shorter than {} × the largest diameter \
-                     ({:.4e} m): the periodic images would interact; use more particles",
-                    k + 1,
-                    self.cell.length[k],
-                    crate::cell::MIN_CELL_OVER_DMAX,
-                    dmax
-                );
-            }
-        }
-        Ok(())
+        self.cell.check_images(self.max_radius)
     }
 
     fn history(&self) -> Vec<ContactHistory> {

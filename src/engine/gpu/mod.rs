@@ -81,7 +81,7 @@ impl GpuEngine {
             bail!("the GPU engine takes 1 to {} spheres, not {}", JMASK, n);
         }
         let max_radius = state.max_radius();
-        check_cell(&state.cell, max_radius)?;
+        state.cell.check_images(max_radius)?;
         let cap = (SLOTS_PER_SPHERE * n)
             .max(2 * state.contacts.len() as u32)
             .max(64);
@@ -118,6 +118,14 @@ impl GpuEngine {
     /// Record and submit one pass of `record` between steps, with `p` in the auxiliary slot.
     fn submit_aux(&self, p: &StepParams, record: impl FnOnce(&mut Recorder)) {
         self.write_params(AUX_SLOT, p);
+        self.submit_pass(|r| {
+            r.params(AUX_SLOT);
+            record(r);
+        });
+    }
+
+    /// Record one compute pass with `record` and submit it.
+    fn submit_pass(&self, record: impl FnOnce(&mut Recorder)) {
         let mut enc = self.ctx.device.create_command_encoder(&Default::default());
         {
             let mut pass = enc.begin_compute_pass(&Default::default());
@@ -126,7 +134,6 @@ impl GpuEngine {
                 ctx: &self.ctx,
                 b: &self.b,
             };
-            r.params(AUX_SLOT);
             record(&mut r);
         }
         self.ctx.queue.submit([enc.finish()]);
@@ -203,7 +210,7 @@ impl GpuEngine {
         let dt = self.phys.dt;
         let end: [f64; 3] =
             std::array::from_fn(|k| self.cell.length[k] + steps as f64 * dt * rate[k]);
-        check_cell(&Cell { length: end }, self.max_radius)?;
+        Cell { length: end }.check_images(self.max_radius)?;
         let stride = self.ctx.uniform_stride() as usize;
         let mut left = steps as usize;
         while left > 0 {
@@ -218,22 +225,14 @@ impl GpuEngine {
                 }
             }
             self.ctx.queue.write_buffer(&self.b.step, 0, &bytes);
-            let mut enc = self.ctx.device.create_command_encoder(&Default::default());
-            {
-                let mut pass = enc.begin_compute_pass(&Default::default());
-                let mut r = Recorder {
-                    pass: &mut pass,
-                    ctx: &self.ctx,
-                    b: &self.b,
-                };
+            self.submit_pass(|r| {
                 for s in 0..m {
                     r.params(s);
-                    neighbours::record_build(&mut r);
-                    forces::record(&mut r);
-                    integrate::record(&mut r);
+                    neighbours::record_build(r);
+                    forces::record(r);
+                    integrate::record(r);
                 }
-            }
-            self.ctx.queue.submit([enc.finish()]);
+            });
             left -= m;
         }
         self.pending.push((steps, rate));
@@ -400,23 +399,6 @@ fn cell_counts(l: [f64; 3], cutoff: f64, max_cells: u32) -> [u32; 4] {
         nc[k] -= 1;
     }
     [nc[0], nc[1], nc[2], nc[0] * nc[1] * nc[2]]
-}
-
-fn check_cell(cell: &Cell, max_radius: f64) -> Result<()> {
-    let dmax = 2.0 * max_radius;
-    for k in 0..3 {
-        if cell.length[k] < crate::cell::MIN_CELL_OVER_DMAX * dmax {
-            bail!(
-                "cell length along x{} is {:.4e} m, shorter than {} × the largest diameter ({:.4e} m): \
-                 the periodic images would interact; use more particles",
-                k + 1,
-                cell.length[k],
-                crate::cell::MIN_CELL_OVER_DMAX,
-                dmax
-            );
-        }
-    }
-    Ok(())
 }
 
 impl Engine for GpuEngine {
