@@ -17,16 +17,15 @@ impl Cell {
     }
 
     /// Minimum-image reduced difference: for `ds = s_j − s_i` of two coordinates in [0,1), the
-    /// image difference in [−½, ½). Two compares instead of `floor`, which is a libm call on
-    /// baseline x86-64 and dominated the force loop.
+    /// image difference in [−½, ½). Two compares and selects instead of `floor` (a libm call on
+    /// baseline x86-64), so that the force pass vectorises it across pairs.
     #[inline(always)]
     pub fn min_image(ds: f64) -> f64 {
+        let up = if ds < -0.5 { ds + 1.0 } else { ds };
         if ds >= 0.5 {
             ds - 1.0
-        } else if ds < -0.5 {
-            ds + 1.0
         } else {
-            ds
+            up
         }
     }
 

@@ -38,18 +38,108 @@ pub struct PairKinematics {
     pub rj: f64,
 }
 
+/// Pairs evaluated side by side by [`ContactLaw::evaluate_lanes`]: four f64 lanes fill one AVX2
+/// register, and the CPU engine compiles its force pass for AVX2 where the CPU has it.
+pub const LANES: usize = 4;
+
+/// `LANES` candidate pairs in structure-of-arrays form (`[component][lane]`), so that each step of
+/// the law is one vector operation across the pairs.
+#[derive(Clone, Copy, Debug)]
+pub struct PairLanes {
+    /// Branch vector from i's centre to j's (m), minimum image.
+    pub branch: [[f64; LANES]; 3],
+    /// Velocity of j's centre relative to i's (m/s), affine part across images included.
+    pub dv: [[f64; LANES]; 3],
+    pub omega_i: [[f64; LANES]; 3],
+    pub omega_j: [[f64; LANES]; 3],
+    pub ri: [f64; LANES],
+    pub rj: [f64; LANES],
+    /// Tangential spring (force on i, N): read before the step, written after it.
+    pub ft: [[f64; LANES]; 3],
+    /// Out: force on i (N), zero for an open pair.
+    pub force: [[f64; LANES]; 3],
+    /// Out: `n × ft` (N).
+    pub n_cross_ft: [[f64; LANES]; 3],
+    /// Out: overlapping, and on the Coulomb cap.
+    pub touching: [bool; LANES],
+    pub sliding: [bool; LANES],
+}
+
+impl Default for PairLanes {
+    /// Every lane an open pair (unit branch, zero radii), so that unused lanes of the last block
+    /// compute finite values that nobody reads.
+    fn default() -> Self {
+        PairLanes {
+            branch: [[1.0; LANES]; 3],
+            dv: [[0.0; LANES]; 3],
+            omega_i: [[0.0; LANES]; 3],
+            omega_j: [[0.0; LANES]; 3],
+            ri: [0.0; LANES],
+            rj: [0.0; LANES],
+            ft: [[0.0; LANES]; 3],
+            force: [[0.0; LANES]; 3],
+            n_cross_ft: [[0.0; LANES]; 3],
+            touching: [false; LANES],
+            sliding: [false; LANES],
+        }
+    }
+}
+
+/// `if c { a } else { b }` on values: compiles to a blend, not a branch.
+#[inline(always)]
+fn select(c: bool, a: f64, b: f64) -> f64 {
+    if c {
+        a
+    } else {
+        b
+    }
+}
+
 impl ContactLaw {
     /// Evaluate the contact over one step of length `dt`, updating the tangential force history `ft`
     /// (the tangential force on `i`, N). Returns `None` and clears the history when the spheres do not
     /// overlap: a contact that opens forgets its tangential spring.
     #[inline(always)]
     pub fn evaluate(&self, k: &PairKinematics, dt: f64, ft: &mut [f64; 3]) -> Option<ContactForce> {
+        let (c, touching) = self.law(k, dt, ft);
+        touching.then_some(c)
+    }
+
+    /// [`evaluate`](Self::evaluate) on `LANES` pairs at once, bit for bit the same per lane.
+    #[inline(always)]
+    pub fn evaluate_lanes(&self, p: &mut PairLanes, dt: f64) {
+        for l in 0..LANES {
+            let get = |v: &[[f64; LANES]; 3]| [v[0][l], v[1][l], v[2][l]];
+            let k = PairKinematics {
+                branch: get(&p.branch),
+                dv: get(&p.dv),
+                omega_i: get(&p.omega_i),
+                omega_j: get(&p.omega_j),
+                ri: p.ri[l],
+                rj: p.rj[l],
+            };
+            let mut ft = get(&p.ft);
+            let (c, touching) = self.law(&k, dt, &mut ft);
+            for a in 0..3 {
+                p.ft[a][l] = ft[a];
+                p.force[a][l] = c.force[a];
+                p.n_cross_ft[a][l] = c.n_cross_ft[a];
+            }
+            p.touching[l] = touching;
+            p.sliding[l] = c.sliding;
+        }
+    }
+
+    /// The law itself, written without branches on the data: every candidate pair is computed as
+    /// if touching and the outcome selected at the end (zero force and spring for an open pair).
+    /// Open pairs (a fifth of the list) and sliding contacts come in no predictable order, so
+    /// branches would mispredict, and a branch-free body vectorises across pairs. A factor of
+    /// exactly 1.0 where a branch would skip the operation leaves every value as it was.
+    #[inline(always)]
+    fn law(&self, k: &PairKinematics, dt: f64, ft: &mut [f64; 3]) -> (ContactForce, bool) {
         let d2 = dot(k.branch, k.branch);
         let rsum = k.ri + k.rj;
-        if d2 >= rsum * rsum {
-            *ft = [0.0; 3];
-            return None;
-        }
+        let touching = d2 < rsum * rsum;
         let d = d2.sqrt();
         let n = scale(k.branch, 1.0 / d);
         let overlap = rsum - d;
@@ -61,30 +151,30 @@ impl ContactLaw {
         let vrel = sub(k.dv, cross(wsum, n));
         let vt = sub(vrel, scale(n, dot(vrel, n)));
 
-        // Rotate the old spring into the current tangent plane, keeping its magnitude.
+        // Rotate the old spring into the current tangent plane, keeping its magnitude (a spring
+        // with nothing left in the plane, proj = 0, is zero and stays so).
         let old_mag2 = dot(*ft, *ft);
         let mut f = sub(*ft, scale(n, dot(*ft, n)));
         let proj_mag2 = dot(f, f);
-        if proj_mag2 > 0.0 {
-            f = scale(f, (old_mag2 / proj_mag2).sqrt());
-        }
+        f = scale(f, select(proj_mag2 > 0.0, (old_mag2 / proj_mag2).sqrt(), 1.0));
         // Incremental spring: i is dragged along with j's surface.
         f = add(f, scale(vt, self.kt * dt));
         let cap = self.friction * fn_mag;
         let mag2 = dot(f, f);
-        let sliding = mag2 > cap * cap;
-        if sliding {
-            f = if mag2 > 0.0 {
-                scale(f, cap / mag2.sqrt())
-            } else {
-                f
-            };
-        }
+        // Sliding implies mag2 > cap² ≥ 0: the quotient is finite whenever it is selected.
+        let sliding = touching & (mag2 > cap * cap);
+        f = scale(f, select(sliding, cap / mag2.sqrt(), 1.0));
+        // An open pair forgets its spring.
+        let f: [f64; 3] = std::array::from_fn(|a| select(touching, f[a], 0.0));
         *ft = f;
-        Some(ContactForce {
-            force: add(scale(n, -fn_mag), f),
-            n_cross_ft: cross(n, f),
-            sliding,
-        })
+        let force = add(scale(n, -fn_mag), f);
+        (
+            ContactForce {
+                force: std::array::from_fn(|a| select(touching, force[a], 0.0)),
+                n_cross_ft: cross(n, f),
+                sliding,
+            },
+            touching,
+        )
     }
 }

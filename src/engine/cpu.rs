@@ -9,7 +9,7 @@
 
 use super::{BodyConstants, ContactHistory, Engine, EngineInfo, Kick, Physics, State, Sums};
 use crate::cell::Cell;
-use crate::contact::{ContactLaw, PairKinematics};
+use crate::contact::{ContactLaw, PairLanes, LANES};
 use crate::vec3::*;
 use anyhow::{bail, Result};
 use rayon::prelude::*;
@@ -33,19 +33,27 @@ struct Motion {
     torque: [f64; 3],
 }
 
-/// A pair's persistent state: its tangential spring and flags.
+/// The persistent state of `LANES` consecutive pairs (pair k is lane k % LANES of block
+/// k / LANES), laid out as the force pass's vector lanes so that it loads and stores them whole.
 #[derive(Clone, Copy, Default)]
-struct Spring {
-    ft: [f64; 3],
+struct SpringBlock {
+    /// Tangential spring, force on the first particle (N).
+    ft: [[f64; LANES]; 3],
     /// bit 0: in contact at the last step; bit 1: sliding.
-    flags: u8,
+    flags: [u8; LANES],
 }
 
-/// What the force pass leaves for the gather.
+/// What the force pass leaves for the gather, for `LANES` consecutive pairs.
 #[derive(Clone, Copy, Default)]
-struct PairOut {
-    force: [f64; 3],
-    n_cross_ft: [f64; 3],
+struct OutBlock {
+    /// Force on the first particle (N).
+    force: [[f64; LANES]; 3],
+    n_cross_ft: [[f64; LANES]; 3],
+}
+
+#[inline(always)]
+fn lane(v: &[[f64; LANES]; 3], l: usize) -> [f64; 3] {
+    [v[0][l], v[1][l], v[2][l]]
 }
 
 const IN_CONTACT: u8 = 1;
@@ -65,8 +73,9 @@ pub struct CpuEngine {
     motion: Vec<Motion>,
     /// Neighbour pairs (i < j), sorted by (i, j).
     pairs: Vec<[u32; 2]>,
-    springs: Vec<Spring>,
-    outs: Vec<PairOut>,
+    /// Per-pair state and force-pass output in blocks of `LANES` pairs.
+    springs: Vec<SpringBlock>,
+    outs: Vec<OutBlock>,
     /// CSR over pairs by first particle: pairs own_start[i]..own_start[i+1] have `i` first.
     own_start: Vec<u32>,
     /// CSR of pair indices where the particle is second, each segment in increasing pair index.
@@ -78,7 +87,8 @@ pub struct CpuEngine {
     rebuilds: u64,
     /// Largest squared displacement since the last build (m²), from the last particle pass.
     max_disp2: f64,
-    pool: rayon::ThreadPool,
+    /// Shared so that `advance` can enter it once for all its steps (see there).
+    pool: std::sync::Arc<rayon::ThreadPool>,
     threads: usize,
 }
 
@@ -91,9 +101,11 @@ impl CpuEngine {
         } else {
             threads
         };
-        let pool = rayon::ThreadPoolBuilder::new()
-            .num_threads(threads)
-            .build()?;
+        let pool = std::sync::Arc::new(
+            rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()?,
+        );
         let n = state.len();
         let bodies = (0..n)
             .map(|i| Body {
@@ -154,16 +166,22 @@ impl CpuEngine {
     }
 
     fn history(&self) -> Vec<ContactHistory> {
-        self.pairs
-            .iter()
-            .zip(&self.springs)
-            .filter(|(_, s)| s.flags & IN_CONTACT != 0)
-            .map(|(p, s)| ContactHistory {
-                i: p[0],
-                j: p[1],
-                ft: s.ft,
+        (0..self.pairs.len())
+            .filter(|&k| self.flags(k) & IN_CONTACT != 0)
+            .map(|k| ContactHistory {
+                i: self.pairs[k][0],
+                j: self.pairs[k][1],
+                ft: self.spring_ft(k),
             })
             .collect()
+    }
+
+    fn flags(&self, k: usize) -> u8 {
+        self.springs[k / LANES].flags[k % LANES]
+    }
+
+    fn spring_ft(&self, k: usize) -> [f64; 3] {
+        lane(&self.springs[k / LANES].ft, k % LANES)
     }
 
     /// Rebuild the neighbour list by cell-list binning (O(N)), carrying the tangential history of
@@ -245,15 +263,19 @@ impl CpuEngine {
         }
         drop(lists);
         // Carry the history: both lists are sorted by (i, j), so one merge finds every old contact.
-        let mut springs = vec![Spring::default(); pairs.len()];
+        let blocks = pairs.len().div_ceil(LANES);
+        let mut springs = vec![SpringBlock::default(); blocks];
         let mut k = 0;
         for h in old {
             while k < pairs.len() && (pairs[k][0], pairs[k][1]) < (h.i, h.j) {
                 k += 1;
             }
             if k < pairs.len() && pairs[k] == [h.i, h.j] {
-                springs[k].ft = h.ft;
-                springs[k].flags = IN_CONTACT;
+                let b = &mut springs[k / LANES];
+                for a in 0..3 {
+                    b.ft[a][k % LANES] = h.ft[a];
+                }
+                b.flags[k % LANES] = IN_CONTACT;
             }
             // An old contact missing from the new list is farther apart than r_i + r_j + skin, so
             // it has opened and its spring is rightly forgotten.
@@ -273,7 +295,7 @@ impl CpuEngine {
             rev_pairs[fill[j] as usize] = k as u32;
             fill[j] += 1;
         }
-        self.outs = vec![PairOut::default(); pairs.len()];
+        self.outs = vec![OutBlock::default(); blocks];
         self.pairs = pairs;
         self.springs = springs;
         self.rev_start = rev_start;
@@ -299,48 +321,22 @@ impl CpuEngine {
 
     /// Contact forces for every listed pair at the current positions.
     fn force_pass(&mut self, length_rate: [f64; 3], dt: f64) {
-        let bodies = &self.bodies;
-        let cell = self.cell;
-        let law = self.law;
+        let ctx = ForceContext {
+            bodies: &self.bodies,
+            cell: self.cell,
+            law: self.law,
+            length_rate,
+            dt,
+        };
         let pairs = &self.pairs;
         let springs = &mut self.springs;
         let outs = &mut self.outs;
         self.pool.install(|| {
             springs
-                .par_iter_mut()
-                .zip(outs.par_iter_mut())
-                .zip(pairs.par_iter())
-                .with_min_len(CHUNK)
-                .for_each(|((spring, out), p)| {
-                    let (i, j) = (p[0] as usize, p[1] as usize);
-                    let (bi, bj) = (&bodies[i], &bodies[j]);
-                    let (ds, branch) = cell.branch(&bi.s, &bj.s);
-                    let mut dv = sub(bj.v, bi.v);
-                    for k in 0..3 {
-                        dv[k] += length_rate[k] * ds[k];
-                    }
-                    let kin = PairKinematics {
-                        branch,
-                        dv,
-                        omega_i: bi.w,
-                        omega_j: bj.w,
-                        ri: bi.r,
-                        rj: bj.r,
-                    };
-                    match law.evaluate(&kin, dt, &mut spring.ft) {
-                        Some(c) => {
-                            out.force = c.force;
-                            out.n_cross_ft = c.n_cross_ft;
-                            spring.flags = IN_CONTACT | if c.sliding { SLIDING } else { 0 };
-                        }
-                        // An open pair stays open most steps: skip the stores when nothing changes.
-                        None if spring.flags == 0 => {}
-                        None => {
-                            *out = PairOut::default();
-                            spring.flags = 0;
-                        }
-                    }
-                });
+                .par_chunks_mut(CHUNK / LANES)
+                .zip(outs.par_chunks_mut(CHUNK / LANES))
+                .zip(pairs.par_chunks(CHUNK))
+                .for_each(|((springs, outs), pairs)| ctx.run(pairs, springs, outs));
         });
     }
 
@@ -366,14 +362,15 @@ impl CpuEngine {
                 .map(|(i, (b, m))| {
                     let mut f = [0.0; 3];
                     let mut t = [0.0; 3];
-                    for s in &outs[own[i] as usize..own[i + 1] as usize] {
-                        f = add(f, s.force);
-                        t = add(t, s.n_cross_ft);
+                    for k in own[i] as usize..own[i + 1] as usize {
+                        let (b, l) = (&outs[k / LANES], k % LANES);
+                        f = add(f, lane(&b.force, l));
+                        t = add(t, lane(&b.n_cross_ft, l));
                     }
-                    for &p in &rev[rev_start[i] as usize..rev_start[i + 1] as usize] {
-                        let s = &outs[p as usize];
-                        f = sub(f, s.force);
-                        t = add(t, s.n_cross_ft);
+                    for &k in &rev[rev_start[i] as usize..rev_start[i + 1] as usize] {
+                        let (b, l) = (&outs[k as usize / LANES], k as usize % LANES);
+                        f = sub(f, lane(&b.force, l));
+                        t = add(t, lane(&b.n_cross_ft, l));
                     }
                     let t = scale(t, radius[i]);
                     m.force = f;
@@ -407,6 +404,72 @@ impl CpuEngine {
     }
 }
 
+/// What the force pass reads, shared by all its chunks.
+struct ForceContext<'a> {
+    bodies: &'a [Body],
+    cell: Cell,
+    law: ContactLaw,
+    length_rate: [f64; 3],
+    dt: f64,
+}
+
+impl ForceContext<'_> {
+    /// One chunk of pairs, on the widest vector unit this CPU has (the arithmetic, and so every
+    /// result, is the same on all: no fused multiply-adds are formed either way).
+    fn run(&self, pairs: &[[u32; 2]], springs: &mut [SpringBlock], outs: &mut [OutBlock]) {
+        #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("avx2") {
+            // SAFETY: the CPU has AVX2, just checked.
+            return unsafe { self.run_avx2(pairs, springs, outs) };
+        }
+        self.run_any(pairs, springs, outs)
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    unsafe fn run_avx2(&self, pairs: &[[u32; 2]], springs: &mut [SpringBlock], outs: &mut [OutBlock]) {
+        self.run_any(pairs, springs, outs)
+    }
+
+    /// Gather `LANES` pairs into lanes, evaluate them side by side, store the block.
+    #[inline(always)]
+    fn run_any(&self, pairs: &[[u32; 2]], springs: &mut [SpringBlock], outs: &mut [OutBlock]) {
+        for ((pairs, spring), out) in pairs.chunks(LANES).zip(springs).zip(outs) {
+            // Unused lanes of the last block: a quarter cell apart with zero radii, an open pair.
+            let mut si = [[0.0; LANES]; 3];
+            let mut sj = [[0.25; LANES]; 3];
+            let mut p = PairLanes::default();
+            for (l, pair) in pairs.iter().enumerate() {
+                let (bi, bj) = (&self.bodies[pair[0] as usize], &self.bodies[pair[1] as usize]);
+                for a in 0..3 {
+                    si[a][l] = bi.s[a];
+                    sj[a][l] = bj.s[a];
+                    p.dv[a][l] = bj.v[a] - bi.v[a];
+                    p.omega_i[a][l] = bi.w[a];
+                    p.omega_j[a][l] = bj.w[a];
+                }
+                p.ri[l] = bi.r;
+                p.rj[l] = bj.r;
+            }
+            for a in 0..3 {
+                for l in 0..LANES {
+                    let ds = Cell::min_image(sj[a][l] - si[a][l]);
+                    p.branch[a][l] = ds * self.cell.length[a];
+                    p.dv[a][l] += self.length_rate[a] * ds;
+                }
+            }
+            p.ft = spring.ft;
+            self.law.evaluate_lanes(&mut p, self.dt);
+            spring.ft = p.ft;
+            out.force = p.force;
+            out.n_cross_ft = p.n_cross_ft;
+            for l in 0..LANES {
+                spring.flags[l] = p.touching[l] as u8 * IN_CONTACT + p.sliding[l] as u8 * SLIDING;
+            }
+        }
+    }
+}
+
 /// Per-contact quantities the sums need, from the stored force and the current branch vector.
 struct ContactView {
     branch: [f64; 3],
@@ -425,7 +488,7 @@ impl CpuEngine {
             .branch(&self.bodies[i as usize].s, &self.bodies[j as usize].s);
         let d = norm(branch);
         let n = scale(branch, 1.0 / d);
-        let f = scale(self.outs[k].force, -1.0);
+        let f = scale(lane(&self.outs[k / LANES].force, k % LANES), -1.0);
         let (ri, rj) = (self.radius[i as usize], self.radius[j as usize]);
         ContactView {
             branch,
@@ -455,16 +518,21 @@ impl Engine for CpuEngine {
     }
 
     fn advance(&mut self, steps: u32, length_rate: [f64; 3]) -> Result<()> {
-        for _ in 0..steps {
-            self.step(length_rate)?;
-        }
-        Ok(())
+        // Run every step from inside the pool: each pass's `install` is then a plain call on a
+        // worker, instead of a hand-over from this thread and a wake-up of the workers twice a step.
+        let pool = self.pool.clone();
+        pool.install(|| {
+            for _ in 0..steps {
+                self.step(length_rate)?;
+            }
+            Ok(())
+        })
     }
 
     fn sums(&mut self) -> Result<Sums> {
         let mut s = Sums::default();
         let contacts: Vec<usize> = (0..self.pairs.len())
-            .filter(|&k| self.springs[k].flags & IN_CONTACT != 0)
+            .filter(|&k| self.flags(k) & IN_CONTACT != 0)
             .collect();
         let kn = self.law.kn;
         for &k in &contacts {
@@ -477,13 +545,13 @@ impl Engine for CpuEngine {
                 s.stiffness[a] += kn * (c.branch[a] * c.n[a]).powi(2);
             }
             s.sum_normal_force += c.fn_mag;
-            if self.springs[k].flags & SLIDING != 0 {
+            if self.flags(k) & SLIDING != 0 {
                 s.n_sliding += 1;
             }
             let overlap = c.overlap_ratio
                 * self.radius[self.pairs[k][0] as usize]
                     .min(self.radius[self.pairs[k][1] as usize]);
-            let ft = self.springs[k].ft;
+            let ft = self.spring_ft(k);
             s.elastic_energy += 0.5 * kn * overlap * overlap + 0.5 * dot(ft, ft) / self.law.kt;
             s.max_overlap_ratio = s.max_overlap_ratio.max(c.overlap_ratio);
         }
@@ -542,8 +610,8 @@ impl Engine for CpuEngine {
             + self.consts.capacity() * size_of::<BodyConstants>()
             + self.kicks.capacity() * size_of::<[Kick; 2]>()
             + self.pairs.capacity() * 8
-            + self.springs.capacity() * size_of::<Spring>()
-            + self.outs.capacity() * size_of::<PairOut>()
+            + self.springs.capacity() * size_of::<SpringBlock>()
+            + self.outs.capacity() * size_of::<OutBlock>()
             + (self.own_start.capacity() + self.rev_start.capacity() + self.rev_pairs.capacity())
                 * 4;
         bytes as f64 / n
