@@ -113,12 +113,15 @@ pub fn prepare(
     let mut steps = 0u64;
     let n = initial.len();
     let mut last = engine.sums()?;
+    let mut last_cell = engine.cell();
+    // Readbacks in flight (at most one beyond the sums in hand: see `shear`).
+    let mut inflight = 0usize;
     for &fraction in &p.stages {
         let target = fraction * p.pressure;
         let mut servo = Servo::new([Axis::Stress(target); 3], gains, engine.cell().length);
         let mut holding = false;
         loop {
-            let cell = engine.cell();
+            let cell = last_cell;
             let sig = measure::diag(&measure::stress(&last, &cell));
             let off = sig
                 .iter()
@@ -135,6 +138,16 @@ pub fn prepare(
             // Intermediate stages only need their stress: equilibrium is demanded of the final one.
             let last_stage = fraction == *p.stages.last().unwrap();
             let settled = !last_stage || measure::unbalanced(&last, n) <= p.unbalanced_tolerance;
+            if within && settled && inflight > 0 {
+                // Decided on sums one interval old: confirm on the newest state, which is the one
+                // that gets saved.
+                while inflight > 0 {
+                    (last, last_cell) = engine.take_sums()?;
+                    inflight -= 1;
+                }
+                check_sane(&last)?;
+                continue;
+            }
             if within && settled {
                 log(&format!(
                     "prepare: stage {:.0} kPa reached after {} steps (e = {:.4}, cn = {:.3})",
@@ -176,9 +189,14 @@ pub fn prepare(
                 )
             };
             engine.advance(interval, rate)?;
+            engine.request_sums()?;
+            inflight += 1;
             steps += interval as u64;
-            last = engine.sums()?;
-            check_sane(&last)?;
+            if inflight > 1 {
+                (last, last_cell) = engine.take_sums()?;
+                inflight -= 1;
+                check_sane(&last)?;
+            }
         }
     }
     let state = engine.state()?;
@@ -283,14 +301,54 @@ pub fn shear(
     let mut dev_max: f64 = 0.0;
     let mut dev_count = 0u64;
     let mut offdiag: f64 = 0.0;
-    let mut step = 0u64;
-    let mut sums = engine.sums()?;
+    let sums = engine.sums()?;
     let e0 = sample.cell.volume() / sample.solid_volume() - 1.0;
     let cn0 = 2.0 * sums.n_contacts as f64 / n as f64;
     rows.push(reference.row(0, 0.0, &sums, &engine.cell()));
     let start = Instant::now();
-    while step < total_steps {
-        let cell = engine.cell();
+    // The servo sets interval k + 2 from the sums after interval k: interval k + 1 is already
+    // queued when those are read, so a GPU never idles while the host runs the servo. The delay,
+    // one servo interval (10 steps by default), is small against the servo's time constant
+    // (SHEAR_GAINS.tau = 200 steps); both engines run exactly this loop.
+    let mut cell = engine.cell();
+    let mut rate = servo.update(
+        measure::diag(&measure::stress(&sums, &cell)),
+        measure::stiffness(&sums, &cell),
+        cell.length,
+        interval,
+        dt,
+    );
+    let mut submitted = 0u64;
+    // Step counts of the readbacks in flight, oldest first.
+    let mut inflight = std::collections::VecDeque::new();
+    let mut step = 0u64;
+    loop {
+        // Queue the next interval, never past an output row: a batch ends on the next multiple of
+        // `per_output`.
+        if submitted < total_steps {
+            let next_out = (submitted / per_output + 1) * per_output;
+            let batch = (interval as u64)
+                .min(next_out - submitted)
+                .min(total_steps - submitted) as u32;
+            engine.advance(batch, rate)?;
+            engine.request_sums()?;
+            submitted += batch as u64;
+            inflight.push_back(submitted);
+            if inflight.len() < 2 && submitted < total_steps {
+                continue;
+            }
+        }
+        let Some(at) = inflight.pop_front() else {
+            break;
+        };
+        let sums;
+        (sums, cell) = engine.take_sums()?;
+        step = at;
+        check_sane(&sums)?;
+        if step % per_output == 0 || step == total_steps {
+            rows.push(reference.row(step, step as f64 * dt, &sums, &cell));
+            progress(step as f64 / total_steps as f64);
+        }
         let sig_t = measure::stress(&sums, &cell);
         let sig = measure::diag(&sig_t);
         let eps1 = (length0[0] - cell.length[0]) / length0[0];
@@ -312,26 +370,13 @@ pub fn shear(
                 .max(sig_t[1][2].abs())
                 / p_mean,
         );
-        let rate = servo.update(
+        rate = servo.update(
             sig,
             measure::stiffness(&sums, &cell),
             cell.length,
             interval,
             dt,
         );
-        // Never step past an output row: the batch ends on the next multiple of `per_output`.
-        let next_out = (step / per_output + 1) * per_output;
-        let batch = (interval as u64)
-            .min(next_out - step)
-            .min(total_steps - step) as u32;
-        engine.advance(batch, rate)?;
-        step += batch as u64;
-        sums = engine.sums()?;
-        check_sane(&sums)?;
-        if step % per_output == 0 || step == total_steps {
-            rows.push(reference.row(step, step as f64 * dt, &sums, &engine.cell()));
-            progress(step as f64 / total_steps as f64);
-        }
     }
     let wall = start.elapsed().as_secs_f64();
     let half = (sh.di_half_window / sh.output_interval).round() as usize;

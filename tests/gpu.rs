@@ -450,6 +450,44 @@ fn gpu_neighbour_overflow_grows_the_list() {
     assert_eq!(g.sums().unwrap().n_contacts, cpu.sums().unwrap().n_contacts);
 }
 
+#[test]
+fn gpu_pipelined_readbacks_keep_their_order_through_an_overflow() {
+    // The overflow scenario above, read back as the protocol does, with a second interval queued
+    // before the sums of the first are taken: each readback must come back for its own request (the
+    // cell it was asked in), also when an overflow halts the GPU with readbacks in flight and the
+    // engine replays them; a blocking `sums()` in between must leave the queue as it was.
+    let mut phys = physics(0.0);
+    phys.law.kn = 1.0;
+    phys.law.kt = 1.0;
+    let s = lattice(6, 3.0e-3, (1.0e-3, 1.0e-3), 0.0, 61);
+    let Some(mut g) = gpu(&s, phys) else { return };
+    let mut cpu = CpuEngine::new(&s, phys, 1).unwrap();
+    let cap0 = g.capacity();
+    let l = s.cell.length[0];
+    let steps = 500;
+    let rate = [-(1.0 - 1.35 / 3.0) * l / (steps as f64 * phys.dt); 3];
+    let mut asked = std::collections::VecDeque::new();
+    for k in 0..steps / 10 {
+        g.advance(10, rate).unwrap();
+        cpu.advance(10, rate).unwrap();
+        g.request_sums().unwrap();
+        asked.push_back(cpu.cell());
+        if k == 20 {
+            // Blocking sums of the newest state, with a request still outstanding.
+            assert_eq!(g.sums().unwrap().n_contacts, cpu.sums().unwrap().n_contacts);
+        }
+        if asked.len() > 1 {
+            let (_, cell) = g.take_sums().unwrap();
+            assert_eq!(cell, asked.pop_front().unwrap(), "readback {k} out of order");
+        }
+    }
+    let (last, cell) = g.take_sums().unwrap();
+    assert_eq!(cell, asked.pop_front().unwrap());
+    assert!(g.take_sums().is_err(), "a take without a request must be an error");
+    assert!(g.capacity() > cap0, "the scenario must overflow the list");
+    assert_eq!(last.n_contacts, cpu.sums().unwrap().n_contacts);
+}
+
 /// Throughput on a dense 8000-sphere packing, next to the CPU engine on the same state:
 /// `cargo test --release --test gpu -- --ignored --nocapture gpu_benchmark`.
 #[test]

@@ -90,6 +90,8 @@ pub struct CpuEngine {
     /// Shared so that `advance` can enter it once for all its steps (see there).
     pool: std::sync::Arc<rayon::ThreadPool>,
     threads: usize,
+    /// Sums asked for by `request_sums`, oldest first.
+    requested: std::collections::VecDeque<(Sums, Cell)>,
 }
 
 impl CpuEngine {
@@ -146,6 +148,7 @@ impl CpuEngine {
             max_disp2: 0.0,
             pool,
             threads,
+            requested: Default::default(),
         };
         e.check_cell()?;
         e.rebuild(&state.contacts);
@@ -581,6 +584,18 @@ impl Engine for CpuEngine {
             bail!("the run blew up: non-finite energy or force (time step too large or overlap runaway)");
         }
         Ok(s)
+    }
+
+    fn request_sums(&mut self) -> Result<()> {
+        let s = self.sums()?;
+        self.requested.push_back((s, self.cell));
+        Ok(())
+    }
+
+    fn take_sums(&mut self) -> Result<(Sums, Cell)> {
+        self.requested
+            .pop_front()
+            .ok_or_else(|| anyhow::anyhow!("take_sums without a pending request_sums"))
     }
 
     fn state(&mut self) -> Result<State> {

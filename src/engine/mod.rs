@@ -164,8 +164,16 @@ pub trait Engine {
     fn set_friction(&mut self, friction: f64);
     /// Advance `steps` time steps with the cell lengths changing at `length_rate` (m/s) throughout.
     fn advance(&mut self, steps: u32, length_rate: [f64; 3]) -> Result<()>;
-    /// Reduce the sums at the current state.
+    /// Reduce the sums at the current state (after every step advanced so far). Requests made with
+    /// `request_sums` and not yet taken stay queued for `take_sums`.
     fn sums(&mut self) -> Result<Sums>;
+    /// Ask for the sums at the current state without waiting for them: the GPU engine records the
+    /// reduction and its copy to the host behind the queued steps and returns at once, so the host
+    /// can queue the next interval while the device is still busy (the protocol keeps one interval
+    /// in flight). The CPU engine computes them on the spot.
+    fn request_sums(&mut self) -> Result<()>;
+    /// The oldest requested sums not yet taken, with the cell they were taken in (waits for them).
+    fn take_sums(&mut self) -> Result<(Sums, Cell)>;
     /// Download the full state.
     fn state(&mut self) -> Result<State>;
     /// Per-particle contact force and torque of the last step (for parity tests).

@@ -276,7 +276,6 @@ pub struct Buffers {
     pub idx: wgpu::Buffer,
     pub pout: wgpu::Buffer,
     pub red: wgpu::Buffer,
-    pub readback: wgpu::Buffer,
     pub g_main: wgpu::BindGroup,
     pub g_scan: wgpu::BindGroup,
     pub g_args: wgpu::BindGroup,
@@ -457,11 +456,6 @@ impl Buffers {
         let cnt = zeroed("cnt", lay.cnt_len as u64 * 4, storage);
         let pout = zeroed("pout", n as u64 * 32, storage);
         let red = zeroed("red", lay.red_len as u64 * 4, storage);
-        let readback = zeroed(
-            "readback",
-            READBACK_BYTES,
-            wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
-        );
 
         fn whole(b: &wgpu::Buffer, binding: u32) -> wgpu::BindGroupEntry<'_> {
             wgpu::BindGroupEntry {
@@ -507,7 +501,6 @@ impl Buffers {
         });
         let total_bytes = [
             &step, &scan, &status, &args, &body, &props, &pairs, &pforce, &idx, &cnt, &pout, &red,
-            &readback,
         ]
         .iter()
         .map(|b| b.size())
@@ -522,7 +515,6 @@ impl Buffers {
             idx,
             pout,
             red,
-            readback,
             g_main,
             g_scan,
             g_args,
@@ -538,6 +530,16 @@ pub fn df4(l: [f64; 3]) -> ([f32; 4], [f32; 4]) {
         (hi[k], lo[k]) = df(l[k]);
     }
     (hi, lo)
+}
+
+/// A host-mappable buffer for one readback of the status block and totals.
+pub fn readback_buffer(ctx: &Context) -> wgpu::Buffer {
+    ctx.device.create_buffer(&wgpu::BufferDescriptor {
+        label: Some("readback"),
+        size: READBACK_BYTES,
+        usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
+        mapped_at_creation: false,
+    })
 }
 
 /// Copy `size` bytes at `offset` of `src` to the host (blocking). For downloads outside the hot loop.

@@ -6,6 +6,11 @@
 //! when not rebuilding), contact forces, and the gather + kick + drift. Per step the host reads nothing;
 //! `sums()` reduces on the GPU and reads back a few hundred bytes.
 //!
+//! Readbacks are pipelined: `request_sums` records the reduction and the copy of its few hundred
+//! bytes into a host-mappable buffer from a small pool, submits, and returns; `take_sums` waits for
+//! that one submission only (not for steps queued after it). The protocol queues interval k + 1
+//! before it reads the sums of interval k, so the device never waits for the host's servo.
+//!
 //! A neighbour-list overflow is detected on the GPU: the build halts the engine at the start of that
 //! step with the old list intact, and the next readback downloads the state, reopens with larger
 //! buffers and replays the remaining steps, so no contact is ever dropped.
@@ -23,15 +28,35 @@ use super::{ContactHistory, Engine, EngineInfo, Physics, State, Sums};
 use crate::cell::Cell;
 use anyhow::{bail, Result};
 use buffers::{
-    df, df4, download, from_fixed, map_read, Body, Buffers, PartOut, Status, StepParams, AUX_SLOT,
-    CONTACT, FIX, JMASK, MAX_STEPS, N_TOTALS, READBACK_BYTES,
+    df, df4, download, from_fixed, readback_buffer, Body, Buffers, PartOut, Status, StepParams,
+    AUX_SLOT, CONTACT, FIX, JMASK, MAX_STEPS, N_TOTALS, READBACK_BYTES,
 };
+use std::collections::VecDeque;
+use std::sync::mpsc;
 use device::Context;
 use record::Recorder;
 use std::sync::Arc;
 
 /// Pair slots per sphere at open: a dense packing lists about 5–7 neighbours (i < j) within the skin.
 const SLOTS_PER_SPHERE: u32 = 8;
+
+/// One entry of the replay log.
+#[derive(Clone, Copy)]
+enum Op {
+    Steps(u32, [f64; 3]),
+    Request,
+}
+
+/// A readback on its way to the host.
+struct InFlight {
+    buf: wgpu::Buffer,
+    index: wgpu::SubmissionIndex,
+    mapped: mpsc::Receiver<Result<(), wgpu::BufferAsyncError>>,
+    cell: Cell,
+}
+
+/// A readback that arrived: the status block, the reduced totals and the cell they belong to.
+type Readback = (Status, [f32; N_TOTALS], Cell);
 
 /// Names of the adapters wgpu sees.
 pub fn list_adapters() -> Result<Vec<String>> {
@@ -60,10 +85,17 @@ pub struct GpuEngine {
     cell: Cell,
     radius: Vec<f64>,
     max_radius: f64,
-    /// Steps submitted since the last readback, by (count, length rate), for replay after a halt.
-    pending: Vec<(u32, [f64; 3])>,
+    /// What was submitted since the last good readback, in order, for replay after a halt.
+    log: Vec<Op>,
+    /// Cell and GPU step count at the last good readback.
     sync_cell: Cell,
     sync_steps: u32,
+    /// Readbacks submitted and not yet taken, oldest first.
+    inflight: VecDeque<InFlight>,
+    /// Readbacks already waited for (by `sums`, `state`, …) but not yet taken by `take_sums`.
+    done: VecDeque<Readback>,
+    /// Idle host-mappable readback buffers.
+    free: Vec<wgpu::Buffer>,
     /// Rebuilds done by buffers replaced after an overflow.
     rebuilds_before: u64,
 }
@@ -96,14 +128,17 @@ impl GpuEngine {
             cell: state.cell,
             radius: state.radius.clone(),
             max_radius,
-            pending: Vec::new(),
+            log: Vec::new(),
             sync_cell: state.cell,
             sync_steps: 0,
+            inflight: VecDeque::new(),
+            done: VecDeque::new(),
+            free: Vec::new(),
             rebuilds_before: 0,
         };
         e.build_now();
         e.evaluate_now();
-        e.sync(false)?;
+        e.sync()?;
         Ok(e)
     }
 
@@ -141,7 +176,7 @@ impl GpuEngine {
 
     /// Current neighbour pairs (i < j), sorted: what the GPU's binning and listing found.
     pub fn pairs(&mut self) -> Result<Vec<[u32; 2]>> {
-        let st = self.sync(false)?.0;
+        let st = self.sync()?.0;
         let (own, recs) = self.current_list(&st)?;
         let mut out = Vec::with_capacity(recs.len());
         for i in 0..self.b.lay.n as usize {
@@ -154,7 +189,7 @@ impl GpuEngine {
 
     /// Neighbour-list builds so far (the one at open included).
     pub fn rebuilds(&mut self) -> Result<u64> {
-        Ok(self.rebuilds_before + self.sync(false)?.0.rebuilds as u64)
+        Ok(self.rebuilds_before + self.sync()?.0.rebuilds as u64)
     }
 
     /// Rebuild the neighbour list now, between steps (the history carry alone, for tests).
@@ -163,7 +198,7 @@ impl GpuEngine {
             .queue
             .write_buffer(&self.b.status, 24, bytemuck::bytes_of(&1u32));
         self.build_now();
-        self.sync(false).map(|_| ())
+        self.sync().map(|_| ())
     }
 
     /// Pair slots currently allocated.
@@ -235,49 +270,111 @@ impl GpuEngine {
             });
             left -= m;
         }
-        self.pending.push((steps, rate));
         Ok(())
     }
 
-    /// Read the status (and with `reduce` the reduced totals) after all submitted work, recovering
-    /// from a neighbour-list overflow first if one halted the engine.
-    fn sync(&mut self, reduce: bool) -> Result<(Status, [f32; N_TOTALS])> {
+    /// Record the reduction of the current state and its copy to a readback buffer, submit, and
+    /// start mapping it; returns without waiting.
+    fn issue_request(&mut self) {
+        self.write_params(AUX_SLOT, &self.params(self.cell.length, [0.0; 3], false));
+        let buf = self.free.pop().unwrap_or_else(|| readback_buffer(&self.ctx));
+        let mut enc = self.ctx.device.create_command_encoder(&Default::default());
+        {
+            let mut pass = enc.begin_compute_pass(&Default::default());
+            let mut r = Recorder {
+                pass: &mut pass,
+                ctx: &self.ctx,
+                b: &self.b,
+            };
+            r.params(AUX_SLOT);
+            reduce::record(&mut r, self.b.lay.n.div_ceil(64));
+        }
+        let status_bytes = std::mem::size_of::<Status>() as u64;
+        enc.copy_buffer_to_buffer(&self.b.status, 0, &buf, 0, status_bytes);
+        enc.copy_buffer_to_buffer(
+            &self.b.red,
+            self.b.lay.red_tot as u64 * 4,
+            &buf,
+            status_bytes,
+            4 * N_TOTALS as u64,
+        );
+        let index = self.ctx.queue.submit([enc.finish()]);
+        let (tx, rx) = mpsc::channel();
+        buf.slice(..READBACK_BYTES)
+            .map_async(wgpu::MapMode::Read, move |r| {
+                let _ = tx.send(r);
+            });
+        self.inflight.push_back(InFlight {
+            buf,
+            index,
+            mapped: rx,
+            cell: self.cell,
+        });
+    }
+
+    /// Wait for the readback `f` alone and return its bytes, its buffer back in the pool.
+    fn wait(&mut self, f: InFlight) -> Result<Vec<u8>> {
+        self.ctx.device.poll(wgpu::PollType::Wait {
+            submission_index: Some(f.index),
+            timeout: None,
+        })?;
+        f.mapped.recv()??;
+        let bytes = f.buf.slice(..READBACK_BYTES).get_mapped_range()?.to_vec();
+        f.buf.unmap();
+        self.free.push(f.buf);
+        Ok(bytes)
+    }
+
+    /// Wait for the oldest readback in flight. After a neighbour-list overflow halted the engine,
+    /// recover (which replays the steps and readbacks since the last good one) and wait again.
+    fn take_one(&mut self) -> Result<Readback> {
         loop {
-            self.write_params(AUX_SLOT, &self.params(self.cell.length, [0.0; 3], false));
-            let mut enc = self.ctx.device.create_command_encoder(&Default::default());
-            if reduce {
-                let mut pass = enc.begin_compute_pass(&Default::default());
-                let mut r = Recorder {
-                    pass: &mut pass,
-                    ctx: &self.ctx,
-                    b: &self.b,
-                };
-                r.params(AUX_SLOT);
-                reduce::record(&mut r, self.b.lay.n.div_ceil(64));
-            }
-            let status_bytes = std::mem::size_of::<Status>() as u64;
-            enc.copy_buffer_to_buffer(&self.b.status, 0, &self.b.readback, 0, status_bytes);
-            enc.copy_buffer_to_buffer(
-                &self.b.red,
-                self.b.lay.red_tot as u64 * 4,
-                &self.b.readback,
-                status_bytes,
-                4 * N_TOTALS as u64,
-            );
-            self.ctx.queue.submit([enc.finish()]);
-            let bytes = map_read(&self.ctx, &self.b.readback, READBACK_BYTES)?;
-            let st: Status = bytemuck::pod_read_unaligned(&bytes[..status_bytes as usize]);
+            let f = self
+                .inflight
+                .pop_front()
+                .ok_or_else(|| anyhow::anyhow!("take_sums without a pending request_sums"))?;
+            let cell = f.cell;
+            let bytes = self.wait(f)?;
+            let status_bytes = std::mem::size_of::<Status>();
+            let st: Status = bytemuck::pod_read_unaligned(&bytes[..status_bytes]);
             if st.halt != 0 {
+                // Nothing submitted after the halt ran: those readbacks are void, and replayed.
+                while let Some(g) = self.inflight.pop_front() {
+                    self.wait(g)?;
+                }
                 self.recover(&st)?;
                 continue;
             }
             let mut totals = [0f32; N_TOTALS];
-            bytemuck::cast_slice_mut(&mut totals).copy_from_slice(&bytes[status_bytes as usize..]);
-            self.pending.clear();
-            self.sync_cell = self.cell;
+            bytemuck::cast_slice_mut(&mut totals).copy_from_slice(&bytes[status_bytes..]);
+            // The log now starts after this readback.
+            let first = self
+                .log
+                .iter()
+                .position(|o| matches!(o, Op::Request))
+                .expect("every readback in flight has its entry in the log");
+            self.log.drain(..=first);
+            self.sync_cell = cell;
             self.sync_steps = st.steps_done;
-            return Ok((st, totals));
+            return Ok((st, totals, cell));
         }
+    }
+
+    fn request(&mut self) {
+        self.log.push(Op::Request);
+        self.issue_request();
+    }
+
+    /// Wait for all submitted work and return the status and totals of the current state; the
+    /// readbacks requested before stay queued for `take_sums`.
+    fn sync(&mut self) -> Result<(Status, [f32; N_TOTALS])> {
+        while !self.inflight.is_empty() {
+            let r = self.take_one()?;
+            self.done.push_back(r);
+        }
+        self.request();
+        let (st, totals, _) = self.take_one()?;
+        Ok((st, totals))
     }
 
     /// After an overflow halted the engine at the start of some step: download that state, reopen with
@@ -286,16 +383,22 @@ impl GpuEngine {
         let mut todo = st.steps_done - self.sync_steps;
         let mut cell = self.sync_cell;
         let mut remaining = Vec::new();
-        for &(n, rate) in &self.pending {
-            let done = n.min(todo);
-            for _ in 0..done {
-                for k in 0..3 {
-                    cell.length[k] += self.phys.dt * rate[k];
+        for &op in &self.log {
+            match op {
+                Op::Steps(n, rate) => {
+                    let done = n.min(todo);
+                    for _ in 0..done {
+                        for k in 0..3 {
+                            cell.length[k] += self.phys.dt * rate[k];
+                        }
+                    }
+                    todo -= done;
+                    if n > done {
+                        remaining.push(Op::Steps(n - done, rate));
+                    }
                 }
-            }
-            todo -= done;
-            if n > done {
-                remaining.push((n - done, rate));
+                // Every readback not yet taken lies after the halt (the earlier ones came back good).
+                Op::Request => remaining.push(Op::Request),
             }
         }
         let state = self.download_state(st, cell)?;
@@ -322,11 +425,14 @@ impl GpuEngine {
         self.cell = cell;
         self.sync_cell = cell;
         self.sync_steps = 0;
-        self.pending.clear();
         self.build_now();
-        for (n, rate) in remaining {
-            self.submit_steps(n, rate)?;
+        for &op in &remaining {
+            match op {
+                Op::Steps(n, rate) => self.submit_steps(n, rate)?,
+                Op::Request => self.issue_request(),
+            }
         }
+        self.log = remaining;
         Ok(())
     }
 
@@ -401,6 +507,14 @@ fn cell_counts(l: [f64; 3], cutoff: f64, max_cells: u32) -> [u32; 4] {
     [nc[0], nc[1], nc[2], nc[0] * nc[1] * nc[2]]
 }
 
+fn decode_sane(totals: &[f32; N_TOTALS]) -> Result<Sums> {
+    let s = reduce::decode(totals);
+    if !s.kinetic_energy.is_finite() || !s.sum_normal_force.is_finite() {
+        bail!("the run blew up: non-finite energy or force (time step too large or overlap runaway)");
+    }
+    Ok(s)
+}
+
 impl Engine for GpuEngine {
     fn info(&self) -> EngineInfo {
         EngineInfo {
@@ -419,24 +533,35 @@ impl Engine for GpuEngine {
     }
 
     fn advance(&mut self, steps: u32, length_rate: [f64; 3]) -> Result<()> {
-        self.submit_steps(steps, length_rate)
+        self.submit_steps(steps, length_rate)?;
+        self.log.push(Op::Steps(steps, length_rate));
+        Ok(())
     }
 
     fn sums(&mut self) -> Result<Sums> {
-        let s = reduce::decode(&self.sync(true)?.1);
-        if !s.kinetic_energy.is_finite() || !s.sum_normal_force.is_finite() {
-            bail!("the run blew up: non-finite energy or force (time step too large or overlap runaway)");
-        }
-        Ok(s)
+        decode_sane(&self.sync()?.1)
+    }
+
+    fn request_sums(&mut self) -> Result<()> {
+        self.request();
+        Ok(())
+    }
+
+    fn take_sums(&mut self) -> Result<(Sums, Cell)> {
+        let (_, totals, cell) = match self.done.pop_front() {
+            Some(r) => r,
+            None => self.take_one()?,
+        };
+        Ok((decode_sane(&totals)?, cell))
     }
 
     fn state(&mut self) -> Result<State> {
-        let st = self.sync(false)?.0;
+        let st = self.sync()?.0;
         self.download_state(&st, self.cell)
     }
 
     fn forces(&mut self) -> Result<(Vec<[f64; 3]>, Vec<[f64; 3]>)> {
-        self.sync(false)?;
+        self.sync()?;
         let n = self.b.lay.n as usize;
         let out: Vec<PartOut> =
             bytemuck::pod_collect_to_vec(&download(&self.ctx, &self.b.pout, 0, n as u64 * 32)?);
