@@ -45,7 +45,8 @@ struct Step {
     red_strong: u32,
     red_part: u32,
     red_tot: u32,
-    _pad0: u32,
+    // Width of the 2-D pair grid in workgroups (see `pair_index`).
+    pair_x: u32,
     _pad1: u32,
 }
 
@@ -213,4 +214,15 @@ fn geom(i: u32, j: u32) -> Geom {
 fn gap2(r: vec2<f32>, g: Geom) -> f32 {
     let e = df_sub(df_mul(r, r), g.d2);
     return e.x + e.y;
+}
+
+// Pair kernels run on a 2-D grid of 64-wide workgroups, P.pair_x across, so that lists beyond
+// 65 535 workgroups (4.2 M pairs) fit one dispatch. Linear workgroup index, and
+// the pair a thread handles:
+fn pair_group(wid: vec3<u32>, nwg: vec3<u32>) -> u32 {
+    return wid.x + wid.y * nwg.x;
+}
+
+fn pair_index(wid: vec3<u32>, nwg: vec3<u32>, lid: vec3<u32>) -> u32 {
+    return pair_group(wid, nwg) * 64u + lid.x;
 }

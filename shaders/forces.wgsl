@@ -2,8 +2,8 @@
 // (src/contact.rs) operation for operation, and `CpuEngine::force_pass` around it.
 
 @compute @workgroup_size(64)
-fn forces(@builtin(global_invocation_id) gid: vec3<u32>) {
-    let k = gid.x;
+fn forces(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>, @builtin(local_invocation_id) lid: vec3<u32>) {
+    let k = pair_index(wid, nwg, lid);
     if k >= S.npairs {
         return;
     }

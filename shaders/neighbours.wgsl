@@ -16,6 +16,13 @@ fn set_args(a: u32, x: u32) {
     args[3u * a + 2u] = 1u;
 }
 
+// Arguments of a pair dispatch of `g` workgroups on the 2-D grid (see `pair_index`).
+fn set_pair_args(a: u32, g: u32) {
+    args[3u * a] = min(g, P.pair_x);
+    args[3u * a + 1u] = (g + P.pair_x - 1u) / P.pair_x;
+    args[3u * a + 2u] = 1u;
+}
+
 fn zero_all_args() {
     for (var a = 0u; a < 6u; a++) {
         set_args(a, 0u);
@@ -132,7 +139,7 @@ fn nb_finish() {
         return;
     }
     S.npairs = total;
-    set_args(4u, (total + 63u) / 64u);
+    set_pair_args(4u, (total + 63u) / 64u);
 }
 
 @compute @workgroup_size(64)

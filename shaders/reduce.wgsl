@@ -85,8 +85,8 @@ fn contact_view(k: u32) -> ContactView {
 }
 
 @compute @workgroup_size(64)
-fn reduce_contacts(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(local_invocation_id) lid: vec3<u32>, @builtin(workgroup_id) wid: vec3<u32>) {
-    let c = contact_view(gid.x);
+fn reduce_contacts(@builtin(local_invocation_id) lid: vec3<u32>, @builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>) {
+    let c = contact_view(pair_index(wid, nwg, lid));
     let l = lid.x;
     for (var q = 0u; q < NQ; q++) {
         acc[q * 64u + l] = 0.0;
@@ -112,7 +112,7 @@ fn reduce_contacts(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(local
     tree64(l, NQ, true);
     if l == 0u {
         for (var q = 0u; q < NQ; q++) {
-            red[wid.x * 32u + q] = acc[q * 64u];
+            red[pair_group(wid, nwg) * 32u + q] = acc[q * 64u];
         }
     }
 }
@@ -180,8 +180,8 @@ fn reduce_final(@builtin(local_invocation_id) lid: vec3<u32>) {
 }
 
 @compute @workgroup_size(64)
-fn reduce_strong(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(local_invocation_id) lid: vec3<u32>, @builtin(workgroup_id) wid: vec3<u32>) {
-    let c = contact_view(gid.x);
+fn reduce_strong(@builtin(local_invocation_id) lid: vec3<u32>, @builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>) {
+    let c = contact_view(pair_index(wid, nwg, lid));
     let l = lid.x;
     let count = bitcast<u32>(red[P.red_tot + Q_CONTACTS]);
     let mean = red[P.red_tot + Q_FN] / f32(max(count, 1u));
@@ -199,7 +199,7 @@ fn reduce_strong(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(local_i
     tree64(l, 18u, false);
     if l == 0u {
         for (var q = 0u; q < 18u; q++) {
-            red[P.red_strong + wid.x * 18u + q] = acc[q * 64u];
+            red[P.red_strong + pair_group(wid, nwg) * 18u + q] = acc[q * 64u];
         }
     }
 }

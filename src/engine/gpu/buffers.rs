@@ -70,7 +70,8 @@ pub struct StepParams {
     pub red_strong: u32,
     pub red_part: u32,
     pub red_tot: u32,
-    pub _pad: [u32; 2],
+    pub pair_x: u32,
+    pub _pad: u32,
 }
 
 #[repr(C)]
@@ -176,14 +177,30 @@ pub struct Layout {
     pub red_part: u32,
     pub red_tot: u32,
     pub red_len: u32,
+    /// Width of the 2-D pair grid in workgroups (see `PAIR_GROUPS_X`).
+    pub pair_x: u32,
 }
 
 fn groups(n: u32, size: u32) -> u32 {
     n.div_ceil(size)
 }
 
+/// Pair kernels run on a 2-D grid of 64-wide workgroups, this many across by default (`P.pair_x`
+/// in the kernels): one dimension allows only 65 535 workgroups, 4.2 M pairs, which is half a
+/// million spheres. Tests narrow it to run the 2-D path on small samples.
+pub const PAIR_GROUPS_X: u32 = 32768;
+
+/// Workgroups a 2-D pair dispatch of `g` groups, `x` across, launches (the last row is padded).
+fn pair_grid_groups(g: u32, x: u32) -> u32 {
+    if g <= x {
+        g
+    } else {
+        g.div_ceil(x) * x
+    }
+}
+
 impl Layout {
-    pub fn new(n: u32, cap: u32, ncell_cap: u32) -> Self {
+    pub fn new(n: u32, cap: u32, ncell_cap: u32, pair_x: u32) -> Self {
         let n1 = n + 1;
         let nblocks = groups(n1.max(ncell_cap + 1), 256);
         let off_own = 0;
@@ -197,7 +214,8 @@ impl Layout {
         let c_ncount = c_cell_fill + ncell_cap;
         let c_rev_count = c_ncount + n1;
         let c_rev_fill = c_rev_count + n1;
-        let wg_pairs = groups(cap, 64);
+        // One partial per launched workgroup, padding of the 2-D grid included.
+        let wg_pairs = pair_grid_groups(groups(cap, 64), pair_x);
         let red_strong = wg_pairs * 32;
         let red_part = red_strong + wg_pairs * 18;
         let red_tot = red_part + groups(n, 64) * 2;
@@ -222,6 +240,7 @@ impl Layout {
             red_part,
             red_tot,
             red_len: red_tot + N_TOTALS as u32,
+            pair_x,
         }
     }
 
@@ -260,6 +279,7 @@ impl Layout {
         p.c_ncount = self.c_ncount;
         p.c_rev_count = self.c_rev_count;
         p.c_rev_fill = self.c_rev_fill;
+        p.pair_x = self.pair_x;
         p.red_strong = self.red_strong;
         p.red_part = self.red_part;
         p.red_tot = self.red_tot;
@@ -295,9 +315,10 @@ impl Buffers {
         phys: &Physics,
         cap: u32,
         ncell_cap: u32,
+        pair_x: u32,
     ) -> Result<Self> {
         let n = state.len() as u32;
-        let lay = Layout::new(n, cap, ncell_cap);
+        let lay = Layout::new(n, cap, ncell_cap, pair_x);
         let limits = &ctx.limits;
         if lay.largest_binding()
             > limits
@@ -312,9 +333,12 @@ impl Buffers {
                 limits.max_storage_buffer_binding_size.min(limits.max_buffer_size) >> 20
             );
         }
-        if groups(cap, 64) > limits.max_compute_workgroups_per_dimension {
+        if pair_x == 0
+            || pair_x > limits.max_compute_workgroups_per_dimension
+            || groups(groups(cap, 64), pair_x) > limits.max_compute_workgroups_per_dimension
+        {
             bail!(
-                "{} pair slots exceed one dispatch dimension of {} workgroups of 64",
+                "{} pair slots exceed the dispatch grid of this adapter ({} workgroups per dimension)",
                 cap,
                 limits.max_compute_workgroups_per_dimension
             );

@@ -102,6 +102,17 @@ pub struct GpuEngine {
 
 impl GpuEngine {
     pub fn new(state: &State, phys: Physics, adapter: Option<&str>) -> Result<Self> {
+        Self::with_pair_grid(state, phys, adapter, buffers::PAIR_GROUPS_X)
+    }
+
+    /// As `new`, with the 2-D pair grid `pair_x` workgroups wide (tests narrow it so that a small
+    /// sample runs on several rows).
+    pub fn with_pair_grid(
+        state: &State,
+        phys: Physics,
+        adapter: Option<&str>,
+        pair_x: u32,
+    ) -> Result<Self> {
         let filter = adapter.map(String::from).or_else(|| {
             std::env::var("TRIAX_ADAPTER")
                 .ok()
@@ -119,7 +130,7 @@ impl GpuEngine {
             .max(64);
         let ncell_cap =
             (2 * cell_counts(state.cell.length, 2.0 * max_radius + phys.skin, u32::MAX)[3]).max(64);
-        let b = Buffers::new(&ctx, state, &phys, cap, ncell_cap)?;
+        let b = Buffers::new(&ctx, state, &phys, cap, ncell_cap, pair_x)?;
         let mut e = GpuEngine {
             ctx,
             b,
@@ -407,7 +418,11 @@ impl GpuEngine {
             .max_storage_buffer_binding_size
             .min(limits.max_buffer_size)
             / 32)
-            .min(limits.max_compute_workgroups_per_dimension as u64 * 64)
+            .min(
+                limits.max_compute_workgroups_per_dimension as u64
+                    * self.b.lay.pair_x as u64
+                    * 64,
+            )
             as u32;
         let old = self.b.lay.cap;
         let cap = (st.overflow + st.overflow / 4)
@@ -421,7 +436,14 @@ impl GpuEngine {
             );
         }
         self.rebuilds_before += st.rebuilds as u64 - 1;
-        self.b = Buffers::new(&self.ctx, &state, &self.phys, cap, self.b.lay.ncell_cap)?;
+        self.b = Buffers::new(
+            &self.ctx,
+            &state,
+            &self.phys,
+            cap,
+            self.b.lay.ncell_cap,
+            self.b.lay.pair_x,
+        )?;
         self.cell = cell;
         self.sync_cell = cell;
         self.sync_steps = 0;
