@@ -100,6 +100,26 @@ enum Command {
         #[command(flatten)]
         common: Common,
     },
+    /// Speed against accuracy: CTC of a saved sample at several time steps on each engine, against
+    /// the CPU at the finest, and the precision of stored positions under the affine increment.
+    Sweep {
+        /// Sample to shear (default: the committed 1000-sphere sample).
+        #[arg(long, default_value = "tests/data/sample1000.bin")]
+        sample: PathBuf,
+        /// Time steps (µs), comma-separated; the smallest is the reference.
+        #[arg(long, value_delimiter = ',', default_value = "0.25,0.5,1,2,4,8")]
+        dts: Vec<f64>,
+        /// Engines, comma-separated (the `--adapter` flag picks the GPU).
+        #[arg(long, value_delimiter = ',', value_enum, default_value = "cpu")]
+        backends: Vec<Backend>,
+        /// Axial strain of each run.
+        #[arg(long, default_value_t = 0.003)]
+        strain: f64,
+        #[arg(long, default_value = "out/sweep")]
+        out: PathBuf,
+        #[command(flatten)]
+        common: Common,
+    },
     /// Figures 2–12 and report.md from existing CTC and PSC run directories.
     Report {
         /// Run directories (one CTC, one PSC).
@@ -145,6 +165,121 @@ fn progress_bar(label: &str) -> indicatif::ProgressBar {
     );
     pb.set_prefix(label.to_string());
     bars().add(pb)
+}
+
+fn sweep_to(
+    sample_path: &Path,
+    dts_us: &[f64],
+    backends: &[Backend],
+    strain: f64,
+    out: &Path,
+    common: &Common,
+) -> Result<()> {
+    use std::fmt::Write;
+    let loaded = sample::load(sample_path)?;
+    let cfg = Config::from_toml(&loaded.config.to_toml(), &common.sets)?;
+    let specs: Vec<EngineSpec> = backends
+        .iter()
+        .map(|&backend| EngineSpec {
+            backend,
+            ..common.spec()
+        })
+        .collect();
+    let dts: Vec<f64> = dts_us.iter().map(|d| d * 1e-6).collect();
+    let runs = triax::sweep::run(&cfg, &loaded.state, &specs, &dts, strain, &log)?;
+    std::fs::create_dir_all(out)?;
+    let mut csv = csv::Writer::from_writer(Vec::new());
+    for r in &runs {
+        csv.serialize(r)?;
+    }
+    output::write_atomic(&out.join("sweep.csv"), &csv.into_inner()?)?;
+    let n = loaded.state.len();
+    let mut md = format!(
+        "# Speed against accuracy
+
+CTC of `{}` ({n} spheres) to ε1 = {:.2} % at each time step; \
+         errors are RMS differences from the CPU run at dt = {:.2} µs, relative to its range.
+
+         | engine | dt (µs) | steps | wall (s) | particle-steps/s | σ1/σ3 error | εv error | note |
+|---|---|---|---|---|---|---|---|
+",
+        sample_path.display(),
+        100.0 * strain,
+        dts_us.iter().cloned().fold(f64::INFINITY, f64::min)
+    );
+    for r in &runs {
+        writeln!(
+            md,
+            "| {} | {:.2} | {} | {:.1} | {:.3e} | {:.2e} | {:.2e} | {} |",
+            if r.device.is_empty() { &r.backend } else { &r.device },
+            r.dt * 1e6,
+            r.steps,
+            r.wall_seconds,
+            r.particle_steps_per_second,
+            r.ratio_error,
+            r.epsv_error,
+            r.failure.replace('|', "/")
+        )?;
+    }
+    // Precision of stored positions: a sphere at 0.9 of the cell from the origin.
+    let l0 = loaded.state.cell.length[0];
+    let steps_grid: Vec<u64> = (0..=20).map(|k| (10f64.powf(2.0 + k as f64 * 0.15)) as u64).collect();
+    let names = ["absolute f32", "absolute f64", "reduced (triax)"];
+    let mut prec: Vec<(String, Vec<(f64, f64)>)> =
+        names.iter().map(|s| (s.to_string(), Vec::new())).collect();
+    writeln!(
+        md,
+        "
+## Precision of stored positions
+
+A sphere at x = 0.9 L (L = {l0:.4} m) moved by the \
+         paper's increment (2e-7 of L per step): error of its affine displacement relative to the \
+         displacement.
+
+| steps | ε1 | absolute f32 | absolute f64 | reduced (triax) |
+|---|---|---|---|---|"
+    )?;
+    for &k in &steps_grid {
+        let e = triax::sweep::affine_precision(0.9 * l0, l0, 2e-7, k);
+        for (c, v) in prec.iter_mut().zip(e) {
+            c.1.push(((k as f64).log10(), v.max(1e-17).log10()));
+        }
+    }
+    for k in [100u64, 1000, 10_000, 50_000] {
+        let e = triax::sweep::affine_precision(0.9 * l0, l0, 2e-7, k);
+        writeln!(md, "| {k} | {:.4} % | {:.2e} | {:.2e} | {:.2e} |", 2e-5 * k as f64, e[0], e[1], e[2])?;
+    }
+    output::write_atomic(&out.join("sweep.md"), md.as_bytes())?;
+    let mut curves: Vec<(String, Vec<(f64, f64)>)> = Vec::new();
+    for spec in &specs {
+        let name = format!("{:?}", spec.backend).to_lowercase();
+        let pts: Vec<(f64, f64)> = runs
+            .iter()
+            .filter(|r| r.failure.is_empty() && r.ratio_error > 0.0)
+            .filter(|r| r.backend == name || (spec.backend != Backend::Cpu && r.backend == "gpu"))
+            .map(|r| (r.wall_seconds.log10(), r.ratio_error.log10()))
+            .collect();
+        curves.push((name, pts));
+    }
+    triax::report::write_xy(
+        out,
+        "speed_accuracy",
+        "CTC: error of σ1/σ3 against wall time, one point per time step",
+        "log10 wall time (s)",
+        "log10 RMS error of σ1/σ3 / range",
+        curves,
+    )?;
+    triax::report::write_xy(
+        out,
+        "precision",
+        "Affine displacement error of a stored position",
+        "log10 steps of 2e-7 strain",
+        "log10 relative error",
+        prec,
+    )?;
+    print!("{md}");
+    log(&format!("sweep: wrote sweep.csv, sweep.md, speed_accuracy.png, precision.png to {}", out.display()));
+    Ok(())
 }
 
 fn prepare_to(
@@ -405,6 +540,14 @@ fn run() -> Result<()> {
                 output::write_json(&j, &r)?;
             }
         }
+        Command::Sweep {
+            sample: sample_path,
+            dts,
+            backends,
+            strain,
+            out,
+            common,
+        } => sweep_to(&sample_path, &dts, &backends, strain, &out, &common)?,
         Command::Report { runs, out } => {
             let out =
                 out.unwrap_or_else(|| runs[0].parent().map(Path::to_path_buf).unwrap_or_default());

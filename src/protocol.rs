@@ -14,12 +14,22 @@ use std::time::Instant;
 /// Largest overlap, relative to the smaller radius, before a run is declared blown up.
 const BLOW_UP_OVERLAP: f64 = 0.25;
 
-/// Servo gains of the shear phase (see `servo::Gains`).
-pub const SHEAR_GAINS: Gains = Gains {
-    tau: 200.0,
-    integral: 800.0,
-    max_strain_per_step: 1.0e-5,
-};
+/// Servo gains of the shear phase in physical time (s), so that a run at another time step keeps
+/// the same servo dynamics: proportional time constant 200 µs (longer than the ~100 µs a stress
+/// wave needs to cross the cell), integral time 800 µs, largest lateral strain rate 10 /s. At the
+/// paper's dt = 1 µs these are 200 steps, 800 steps and 1e-5 per step.
+const SHEAR_TAU_S: f64 = 2.0e-4;
+const SHEAR_INTEGRAL_S: f64 = 8.0e-4;
+const SHEAR_MAX_STRAIN_RATE: f64 = 10.0;
+
+/// The shear servo's gains (see `servo::Gains`) in steps of `dt`.
+pub fn shear_gains(dt: f64) -> Gains {
+    Gains {
+        tau: SHEAR_TAU_S / dt,
+        integral: SHEAR_INTEGRAL_S / dt,
+        max_strain_per_step: SHEAR_MAX_STRAIN_RATE * dt,
+    }
+}
 
 pub fn physics(cfg: &Config, friction: f64) -> Physics {
     Physics {
@@ -285,7 +295,7 @@ pub fn shear(
         ],
     };
     let length0 = sample.cell.length;
-    let mut servo = Servo::new(axes, SHEAR_GAINS, length0);
+    let mut servo = Servo::new(axes, shear_gains(cfg.run.dt), length0);
     let reference = Reference {
         length0,
         solid_volume: sample.solid_volume(),
@@ -309,7 +319,7 @@ pub fn shear(
     // The servo sets interval k + 2 from the sums after interval k: interval k + 1 is already
     // queued when those are read, so a GPU never idles while the host runs the servo. The delay,
     // one servo interval (10 steps by default), is small against the servo's time constant
-    // (SHEAR_GAINS.tau = 200 steps); both engines run exactly this loop.
+    // (200 µs = 200 steps, see `shear_gains`); both engines run exactly this loop.
     let mut cell = engine.cell();
     let mut rate = servo.update(
         measure::diag(&measure::stress(&sums, &cell)),

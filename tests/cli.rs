@@ -198,3 +198,28 @@ fn reduced_paper_run_writes_every_output() {
         assert!(summary.get(key).is_some(), "summary.json lacks {key}");
     }
 }
+
+#[test]
+fn sweep_charts_time_step_against_accuracy_and_refuses_an_unstable_step() {
+    // Three time steps on the committed sample: the finest is the reference, 2 µs is close to it,
+    // and 8 µs is past the stable limit √(m_min/kn) ≈ 6.1 µs, so it is refused, by name.
+    let d = tmp("sweep");
+    let sample = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/data/sample1000.bin");
+    let (ok, md, err) = triax(&[
+        "sweep", "--sample", sample, "--dts", "1,2,8", "--strain", "0.0004", "--backends", "cpu",
+        "--out", d.to_str().unwrap(),
+    ]);
+    assert!(ok, "{err}");
+    let csv = std::fs::read_to_string(d.join("sweep.csv")).unwrap();
+    let rows: Vec<&str> = csv.lines().skip(1).collect();
+    assert_eq!(rows.len(), 3, "{csv}");
+    assert!(rows[2].contains("refused") && rows[2].contains("run.dt"), "{}", rows[2]);
+    // The 2 µs run is close to the 1 µs reference (RMS error of σ1/σ3 under 1 % of its range) but
+    // not identical to it.
+    let err2: f64 = rows[1].rsplit(',').nth(2).unwrap().parse().unwrap();
+    assert!(err2 > 0.0 && err2 < 0.01, "{}", rows[1]);
+    assert!(md.contains("absolute f32"));
+    for f in ["speed_accuracy.png", "precision.png", "sweep.md"] {
+        assert!(d.join(f).exists(), "{f}");
+    }
+}

@@ -73,6 +73,44 @@ pub fn write_figures(ctc: &Series, psc: &Series, out_dir: &Path) -> Result<Vec<S
     Ok(names)
 }
 
+/// One figure of labelled (x, y) curves, PNG + SVG in `out_dir`, in the style of the paper's
+/// figures (for `triax sweep`).
+pub fn write_xy(
+    out_dir: &Path,
+    stem: &'static str,
+    title: &'static str,
+    x_label: &'static str,
+    y_label: &'static str,
+    curves: Vec<(String, Vec<(f64, f64)>)>,
+) -> Result<()> {
+    register_font()?;
+    let colors = [CTC_COLOR, PSC_COLOR, FIT_COLOR];
+    let fig = Figure {
+        stem,
+        title,
+        x_label,
+        y_label,
+        curves: curves
+            .into_iter()
+            .enumerate()
+            .map(|(k, (label, points))| Curve {
+                label,
+                color: colors[k % colors.len()],
+                dashed: k % 2 == 1,
+                points,
+            })
+            .collect(),
+    };
+    let png = out_dir.join(format!("{stem}.png"));
+    let svg = out_dir.join(format!("{stem}.svg"));
+    write_within_budget(&fig, &png, |n| {
+        render(BitMapBackend::new(&png, (WIDTH, HEIGHT)), &fig, n)
+    })?;
+    write_within_budget(&fig, &svg, |n| {
+        render(SVGBackend::new(&svg, (WIDTH, HEIGHT)), &fig, n)
+    })
+}
+
 /// Renders with at most `MAX_POINTS_PER_CURVE` points per curve, halving that
 /// while the file exceeds the budget: noisy series compress poorly in PNG and
 /// every point costs bytes in SVG, and fewer points trims exactly that.

@@ -125,9 +125,12 @@ impl GpuEngine {
         }
         let max_radius = state.max_radius();
         state.cell.check_images(max_radius)?;
+        // Never more than the adapter can bind: a list that needs more overflows at its first build
+        // and fails there with the numbers.
         let cap = (SLOTS_PER_SPHERE * n)
             .max(2 * state.contacts.len() as u32)
-            .max(64);
+            .max(64)
+            .min(buffers::max_pair_slots(&ctx.limits, pair_x));
         let ncell_cap =
             (2 * cell_counts(state.cell.length, 2.0 * max_radius + phys.skin, u32::MAX)[3]).max(64);
         let b = Buffers::new(&ctx, state, &phys, cap, ncell_cap, pair_x)?;
@@ -413,17 +416,7 @@ impl GpuEngine {
             }
         }
         let state = self.download_state(st, cell)?;
-        let limits = &self.ctx.limits;
-        let max_cap = (limits
-            .max_storage_buffer_binding_size
-            .min(limits.max_buffer_size)
-            / 32)
-            .min(
-                limits.max_compute_workgroups_per_dimension as u64
-                    * self.b.lay.pair_x as u64
-                    * 64,
-            )
-            as u32;
+        let max_cap = buffers::max_pair_slots(&self.ctx.limits, self.b.lay.pair_x);
         let old = self.b.lay.cap;
         let cap = (st.overflow + st.overflow / 4)
             .max(old + old / 2)
