@@ -156,7 +156,10 @@ impl ContactLaw {
         let old_mag2 = dot(*ft, *ft);
         let mut f = sub(*ft, scale(n, dot(*ft, n)));
         let proj_mag2 = dot(f, f);
-        f = scale(f, select(proj_mag2 > 0.0, (old_mag2 / proj_mag2).sqrt(), 1.0));
+        f = scale(
+            f,
+            select(proj_mag2 > 0.0, (old_mag2 / proj_mag2).sqrt(), 1.0),
+        );
         // Incremental spring: i is dragged along with j's surface.
         f = add(f, scale(vt, self.kt * dt));
         let cap = self.friction * fn_mag;

@@ -11,6 +11,6 @@ pub mod output;
 pub mod protocol;
 pub mod report;
 pub mod sample;
-pub mod sweep;
 pub mod servo;
+pub mod sweep;
 pub mod vec3;

@@ -195,14 +195,10 @@ fn sweep_to(
     output::write_atomic(&out.join("sweep.csv"), &csv.into_inner()?)?;
     let n = loaded.state.len();
     let mut md = format!(
-        "# Speed against accuracy
-
-CTC of `{}` ({n} spheres) to ε1 = {:.2} % at each time step; \
-         errors are RMS differences from the CPU run at dt = {:.2} µs, relative to its range.
-
-         | engine | dt (µs) | steps | wall (s) | particle-steps/s | σ1/σ3 error | εv error | note |
-|---|---|---|---|---|---|---|---|
-",
+        "# Speed against accuracy\n\nCTC of `{}` ({n} spheres) to ε1 = {:.2} % at each time \
+         step; errors are RMS differences from the CPU run at dt = {:.2} µs, relative to its \
+         range.\n\n| engine | dt (µs) | steps | wall (s) | particle-steps/s | σ1/σ3 error | \
+         εv error | note |\n|---|---|---|---|---|---|---|---|\n",
         sample_path.display(),
         100.0 * strain,
         dts_us.iter().cloned().fold(f64::INFINITY, f64::min)
@@ -211,7 +207,11 @@ CTC of `{}` ({n} spheres) to ε1 = {:.2} % at each time step; \
         writeln!(
             md,
             "| {} | {:.2} | {} | {:.1} | {:.3e} | {:.2e} | {:.2e} | {} |",
-            if r.device.is_empty() { &r.backend } else { &r.device },
+            if r.device.is_empty() {
+                &r.backend
+            } else {
+                &r.device
+            },
             r.dt * 1e6,
             r.steps,
             r.wall_seconds,
@@ -223,21 +223,18 @@ CTC of `{}` ({n} spheres) to ε1 = {:.2} % at each time step; \
     }
     // Precision of stored positions: a sphere at 0.9 of the cell from the origin.
     let l0 = loaded.state.cell.length[0];
-    let steps_grid: Vec<u64> = (0..=20).map(|k| (10f64.powf(2.0 + k as f64 * 0.15)) as u64).collect();
+    let steps_grid: Vec<u64> = (0..=20)
+        .map(|k| (10f64.powf(2.0 + k as f64 * 0.15)) as u64)
+        .collect();
     let names = ["absolute f32", "absolute f64", "reduced (triax)"];
     let mut prec: Vec<(String, Vec<(f64, f64)>)> =
         names.iter().map(|s| (s.to_string(), Vec::new())).collect();
     writeln!(
         md,
-        "
-## Precision of stored positions
-
-A sphere at x = 0.9 L (L = {l0:.4} m) moved by the \
+        "\n## Precision of stored positions\n\nA sphere at x = 0.9 L (L = {l0:.4} m) moved by the \
          paper's increment (2e-7 of L per step): error of its affine displacement relative to the \
-         displacement.
-
-| steps | ε1 | absolute f32 | absolute f64 | reduced (triax) |
-|---|---|---|---|---|"
+         displacement.\n\n| steps | ε1 | absolute f32 | absolute f64 | reduced (triax) |\n\
+         |---|---|---|---|---|"
     )?;
     for &k in &steps_grid {
         let e = triax::sweep::affine_precision(0.9 * l0, l0, 2e-7, k);
@@ -247,7 +244,14 @@ A sphere at x = 0.9 L (L = {l0:.4} m) moved by the \
     }
     for k in [100u64, 1000, 10_000, 50_000] {
         let e = triax::sweep::affine_precision(0.9 * l0, l0, 2e-7, k);
-        writeln!(md, "| {k} | {:.4} % | {:.2e} | {:.2e} | {:.2e} |", 2e-5 * k as f64, e[0], e[1], e[2])?;
+        writeln!(
+            md,
+            "| {k} | {:.4} % | {:.2e} | {:.2e} | {:.2e} |",
+            2e-5 * k as f64,
+            e[0],
+            e[1],
+            e[2]
+        )?;
     }
     output::write_atomic(&out.join("sweep.md"), md.as_bytes())?;
     let mut curves: Vec<(String, Vec<(f64, f64)>)> = Vec::new();
@@ -278,7 +282,10 @@ A sphere at x = 0.9 L (L = {l0:.4} m) moved by the \
         prec,
     )?;
     print!("{md}");
-    log(&format!("sweep: wrote sweep.csv, sweep.md, speed_accuracy.png, precision.png to {}", out.display()));
+    log(&format!(
+        "sweep: wrote sweep.csv, sweep.md, speed_accuracy.png, precision.png to {}",
+        out.display()
+    ));
     Ok(())
 }
 

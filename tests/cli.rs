@@ -206,14 +206,27 @@ fn sweep_charts_time_step_against_accuracy_and_refuses_an_unstable_step() {
     let d = tmp("sweep");
     let sample = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/data/sample1000.bin");
     let (ok, md, err) = triax(&[
-        "sweep", "--sample", sample, "--dts", "1,2,8", "--strain", "0.0004", "--backends", "cpu",
-        "--out", d.to_str().unwrap(),
+        "sweep",
+        "--sample",
+        sample,
+        "--dts",
+        "1,2,8",
+        "--strain",
+        "0.0004",
+        "--backends",
+        "cpu",
+        "--out",
+        d.to_str().unwrap(),
     ]);
     assert!(ok, "{err}");
     let csv = std::fs::read_to_string(d.join("sweep.csv")).unwrap();
     let rows: Vec<&str> = csv.lines().skip(1).collect();
     assert_eq!(rows.len(), 3, "{csv}");
-    assert!(rows[2].contains("refused") && rows[2].contains("run.dt"), "{}", rows[2]);
+    assert!(
+        rows[2].contains("refused") && rows[2].contains("run.dt"),
+        "{}",
+        rows[2]
+    );
     // The 2 µs run is close to the 1 µs reference (RMS error of σ1/σ3 under 1 % of its range) but
     // not identical to it.
     let err2: f64 = rows[1].rsplit(',').nth(2).unwrap().parse().unwrap();

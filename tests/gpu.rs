@@ -499,12 +499,19 @@ fn gpu_pipelined_readbacks_keep_their_order_through_an_overflow() {
         }
         if asked.len() > 1 {
             let (_, cell) = g.take_sums().unwrap();
-            assert_eq!(cell, asked.pop_front().unwrap(), "readback {k} out of order");
+            assert_eq!(
+                cell,
+                asked.pop_front().unwrap(),
+                "readback {k} out of order"
+            );
         }
     }
     let (last, cell) = g.take_sums().unwrap();
     assert_eq!(cell, asked.pop_front().unwrap());
-    assert!(g.take_sums().is_err(), "a take without a request must be an error");
+    assert!(
+        g.take_sums().is_err(),
+        "a take without a request must be an error"
+    );
     assert!(g.capacity() > cap0, "the scenario must overflow the list");
     assert_eq!(last.n_contacts, cpu.sums().unwrap().n_contacts);
 }

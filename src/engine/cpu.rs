@@ -430,7 +430,12 @@ impl ForceContext<'_> {
 
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2")]
-    unsafe fn run_avx2(&self, pairs: &[[u32; 2]], springs: &mut [SpringBlock], outs: &mut [OutBlock]) {
+    unsafe fn run_avx2(
+        &self,
+        pairs: &[[u32; 2]],
+        springs: &mut [SpringBlock],
+        outs: &mut [OutBlock],
+    ) {
         self.run_any(pairs, springs, outs)
     }
 
@@ -443,7 +448,10 @@ impl ForceContext<'_> {
             let mut sj = [[0.25; LANES]; 3];
             let mut p = PairLanes::default();
             for (l, pair) in pairs.iter().enumerate() {
-                let (bi, bj) = (&self.bodies[pair[0] as usize], &self.bodies[pair[1] as usize]);
+                let (bi, bj) = (
+                    &self.bodies[pair[0] as usize],
+                    &self.bodies[pair[1] as usize],
+                );
                 for a in 0..3 {
                     si[a][l] = bi.s[a];
                     sj[a][l] = bj.s[a];

@@ -31,10 +31,10 @@ use buffers::{
     df, df4, download, from_fixed, readback_buffer, Body, Buffers, PartOut, Status, StepParams,
     AUX_SLOT, CONTACT, FIX, JMASK, MAX_STEPS, N_TOTALS, READBACK_BYTES,
 };
-use std::collections::VecDeque;
-use std::sync::mpsc;
 use device::Context;
 use record::Recorder;
+use std::collections::VecDeque;
+use std::sync::mpsc;
 use std::sync::Arc;
 
 /// Pair slots per sphere at open: a dense packing lists about 5–7 neighbours (i < j) within the skin.
@@ -291,7 +291,10 @@ impl GpuEngine {
     /// start mapping it; returns without waiting.
     fn issue_request(&mut self) {
         self.write_params(AUX_SLOT, &self.params(self.cell.length, [0.0; 3], false));
-        let buf = self.free.pop().unwrap_or_else(|| readback_buffer(&self.ctx));
+        let buf = self
+            .free
+            .pop()
+            .unwrap_or_else(|| readback_buffer(&self.ctx));
         let mut enc = self.ctx.device.create_command_encoder(&Default::default());
         {
             let mut pass = enc.begin_compute_pass(&Default::default());
@@ -525,7 +528,9 @@ fn cell_counts(l: [f64; 3], cutoff: f64, max_cells: u32) -> [u32; 4] {
 fn decode_sane(totals: &[f32; N_TOTALS]) -> Result<Sums> {
     let s = reduce::decode(totals);
     if !s.kinetic_energy.is_finite() || !s.sum_normal_force.is_finite() {
-        bail!("the run blew up: non-finite energy or force (time step too large or overlap runaway)");
+        bail!(
+            "the run blew up: non-finite energy or force (time step too large or overlap runaway)"
+        );
     }
     Ok(s)
 }
