@@ -72,6 +72,9 @@ pub struct PrepareConfig {
     pub max_strain_per_step: f64,
     /// Give up after this many steps (–).
     pub max_steps: u64,
+    /// Viscous body damping while compressing, fraction of critical (–). The paper gives one
+    /// damping (Table 1: 0.05) and does not say whether its preparation used another; default 0.05.
+    pub damping: f64,
 }
 
 #[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
@@ -108,7 +111,7 @@ impl Default for MaterialConfig {
             kt: 1.0e6,
             density: 2650.0,
             friction: 0.5,
-            damping: 0.05,
+            damping: PAPER_DAMPING,
         }
     }
 }
@@ -121,6 +124,9 @@ impl Default for RunConfig {
         }
     }
 }
+/// Viscous body damping of the paper's Table 1, fraction of critical.
+const PAPER_DAMPING: f64 = 0.05;
+
 impl Default for PrepareConfig {
     fn default() -> Self {
         PrepareConfig {
@@ -130,6 +136,7 @@ impl Default for PrepareConfig {
             unbalanced_tolerance: 1.0e-3,
             max_strain_per_step: 1.0e-5,
             max_steps: 5_000_000,
+            damping: PAPER_DAMPING,
         }
     }
 }
@@ -228,6 +235,7 @@ impl Config {
         let nonneg = [
             ("material.friction", self.material.friction),
             ("material.damping", self.material.damping),
+            ("prepare.damping", self.prepare.damping),
             ("run.skin", self.run.skin),
         ];
         for (key, v) in nonneg {
@@ -235,11 +243,13 @@ impl Config {
                 bail!("{key} must be zero or positive, got {v}");
             }
         }
-        if self.material.damping >= 1.0 {
-            bail!(
-                "material.damping is a fraction of critical and must be below 1, got {}",
-                self.material.damping
-            );
+        for (key, v) in [
+            ("material.damping", self.material.damping),
+            ("prepare.damping", self.prepare.damping),
+        ] {
+            if v >= 1.0 {
+                bail!("{key} is a fraction of critical and must be below 1, got {v}");
+            }
         }
         if self.sample.particles < 2 {
             bail!(

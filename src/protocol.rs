@@ -105,7 +105,11 @@ pub fn prepare(
     log: &dyn Fn(&str),
 ) -> Result<(State, PrepareInfo)> {
     let p = &cfg.prepare;
-    let mut engine = spec.create(initial, physics(cfg, 0.0))?;
+    let phys = Physics {
+        damping: p.damping,
+        ..physics(cfg, 0.0)
+    };
+    let mut engine = spec.create(initial, phys)?;
     let info = engine.info();
     log(&format!(
         "prepare: {} spheres on {} ({})",

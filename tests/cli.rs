@@ -236,3 +236,22 @@ fn sweep_charts_time_step_against_accuracy_and_refuses_an_unstable_step() {
         assert!(d.join(f).exists(), "{f}");
     }
 }
+
+#[test]
+fn preparation_damping_at_or_above_critical_is_rejected() {
+    let d = tmp("damp");
+    let out = d.join("s.bin");
+    let (ok, _, err) = triax(&[
+        "prepare",
+        concat!(env!("CARGO_MANIFEST_DIR"), "/configs/paper.toml"),
+        "--out",
+        out.to_str().unwrap(),
+        "--backend",
+        "cpu",
+        "--set",
+        "prepare.damping=1.5",
+    ]);
+    assert!(!ok);
+    assert!(err.contains("prepare.damping"), "{err}");
+    assert!(!out.exists());
+}
