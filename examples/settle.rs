@@ -11,13 +11,18 @@ use triax::{measure, protocol, sample};
 
 fn main() -> Result<()> {
     let args: Vec<String> = std::env::args().skip(1).collect();
-    let path = args.first().context("usage: settle SAMPLE [DAMPING] [STEPS]")?;
+    let path = args
+        .first()
+        .context("usage: settle SAMPLE [DAMPING] [STEPS]")?;
     let loaded = sample::load(std::path::Path::new(path))?;
     let mut cfg = loaded.config.clone();
     if let Some(d) = args.get(1) {
         cfg.material.damping = d.parse().context("DAMPING")?;
     }
-    let steps: u64 = args.get(2).map_or(Ok(200_000), |s| s.parse()).context("STEPS")?;
+    let steps: u64 = args
+        .get(2)
+        .map_or(Ok(200_000), |s| s.parse())
+        .context("STEPS")?;
     cfg.validate()?;
     // Friction 0, as in the preparation that made the sample.
     let mut e = EngineSpec::cpu(0).create(&loaded.state, protocol::physics(&cfg, 0.0))?;

@@ -173,18 +173,21 @@ impl GpuEngine {
         });
     }
 
+    /// Record one compute pass with `record` into `enc`.
+    fn record_pass(&self, enc: &mut wgpu::CommandEncoder, record: impl FnOnce(&mut Recorder)) {
+        let mut pass = enc.begin_compute_pass(&Default::default());
+        let mut r = Recorder {
+            pass: &mut pass,
+            ctx: &self.ctx,
+            b: &self.b,
+        };
+        record(&mut r);
+    }
+
     /// Record one compute pass with `record` and submit it.
     fn submit_pass(&self, record: impl FnOnce(&mut Recorder)) {
         let mut enc = self.ctx.device.create_command_encoder(&Default::default());
-        {
-            let mut pass = enc.begin_compute_pass(&Default::default());
-            let mut r = Recorder {
-                pass: &mut pass,
-                ctx: &self.ctx,
-                b: &self.b,
-            };
-            record(&mut r);
-        }
+        self.record_pass(&mut enc, record);
         self.ctx.queue.submit([enc.finish()]);
     }
 
@@ -296,16 +299,10 @@ impl GpuEngine {
             .pop()
             .unwrap_or_else(|| readback_buffer(&self.ctx));
         let mut enc = self.ctx.device.create_command_encoder(&Default::default());
-        {
-            let mut pass = enc.begin_compute_pass(&Default::default());
-            let mut r = Recorder {
-                pass: &mut pass,
-                ctx: &self.ctx,
-                b: &self.b,
-            };
+        self.record_pass(&mut enc, |r| {
             r.params(AUX_SLOT);
-            reduce::record(&mut r, self.b.lay.n.div_ceil(64));
-        }
+            reduce::record(r, self.b.lay.n.div_ceil(64));
+        });
         let status_bytes = std::mem::size_of::<Status>() as u64;
         enc.copy_buffer_to_buffer(&self.b.status, 0, &buf, 0, status_bytes);
         enc.copy_buffer_to_buffer(
