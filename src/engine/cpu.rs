@@ -11,7 +11,7 @@ use super::{BodyConstants, ContactHistory, Engine, EngineInfo, Kick, Physics, St
 use crate::cell::Cell;
 use crate::contact::{ContactLaw, PairLanes, LANES};
 use crate::vec3::*;
-use anyhow::{bail, Result};
+use anyhow::Result;
 use rayon::prelude::*;
 
 /// The per-particle state the force pass reads (hot), apart from what only the particle pass and
@@ -588,10 +588,7 @@ impl Engine for CpuEngine {
             s.sum_net_force += norm(m.force);
             s.kinetic_energy += 0.5 * c.mass * dot(b.v, b.v) + 0.5 * c.inertia * dot(b.w, b.w);
         }
-        if !s.kinetic_energy.is_finite() || !s.sum_normal_force.is_finite() {
-            bail!("the run blew up: non-finite energy or force (time step too large or overlap runaway)");
-        }
-        Ok(s)
+        s.check_finite()
     }
 
     fn request_sums(&mut self) -> Result<()> {

@@ -147,6 +147,18 @@ pub struct Sums {
     pub max_overlap_ratio: f64,
 }
 
+impl Sums {
+    /// The one blow-up check on the sums, for both engines: a non-finite energy or force.
+    pub fn check_finite(self) -> Result<Self> {
+        if !self.kinetic_energy.is_finite() || !self.sum_normal_force.is_finite() {
+            anyhow::bail!(
+                "the run blew up: non-finite energy or force (time step too large or overlap runaway)"
+            );
+        }
+        Ok(self)
+    }
+}
+
 /// Which engine runs, on what.
 #[derive(Clone, Debug, serde::Serialize)]
 pub struct EngineInfo {

@@ -523,13 +523,7 @@ fn cell_counts(l: [f64; 3], cutoff: f64, max_cells: u32) -> [u32; 4] {
 }
 
 fn decode_sane(totals: &[f32; N_TOTALS]) -> Result<Sums> {
-    let s = reduce::decode(totals);
-    if !s.kinetic_energy.is_finite() || !s.sum_normal_force.is_finite() {
-        bail!(
-            "the run blew up: non-finite energy or force (time step too large or overlap runaway)"
-        );
-    }
-    Ok(s)
+    reduce::decode(totals).check_finite()
 }
 
 impl Engine for GpuEngine {
