@@ -47,7 +47,13 @@ struct Step {
     red_tot: u32,
     // Width of the 2-D pair grid in workgroups (see `pair_index`).
     pair_x: u32,
-    _pad1: u32,
+    // FIRE (`engine::Fire`): offset in `red` of the per-workgroup partial sums (two step parities)
+    // and of the minimiser state after them; fire = 0 for plain damped dynamics.
+    red_fire: u32,
+    fire: u32,
+    fire_alpha0: f32,
+    fire_falpha: f32,
+    fire_nmin: u32,
 }
 
 struct Status {

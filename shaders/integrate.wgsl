@@ -1,56 +1,137 @@
 // Per-particle gather of the contact slots in a fixed order (own pairs, then the pairs where the
 // particle is second, by pair index), the damped leapfrog kick and the fixed-point drift. CPU twin:
-// `CpuEngine::particle_pass` with `engine::Kick` (src/engine/mod.rs).
+// `CpuEngine::particle_pass` with `engine::Kick` (src/engine/mod.rs). With P.fire set, the kick is
+// followed by FIRE's velocity mixing and restarts, mirroring `engine::FireState::next` and
+// `engine::FireSums`: every workgroup adds the previous step's per-workgroup partial sums in the
+// same fixed order (so all take the same decision), and leaves its own for the next step.
 
 fn kick(v: vec3<f32>, f: vec3<f32>, a: f32, b: f32) -> vec3<f32> {
     return a * v + b * f;
 }
 
-@compute @workgroup_size(64)
-fn integrate(@builtin(global_invocation_id) gid: vec3<u32>) {
-    let i = gid.x;
-    if i >= P.n {
-        return;
-    }
-    let ob = S.parity * (P.n + 1u);
-    var f = vec3<f32>(0.0);
-    var t = vec3<f32>(0.0);
-    let s = idx[P.off_own + ob + i];
-    let e = idx[P.off_own + ob + i + 1u];
-    for (var k = s; k < e; k++) {
-        f += pforce[k].f;
-        t += pforce[k].t;
-    }
-    let rs = idx[P.off_rev_start + i];
-    let re = idx[P.off_rev_start + i + 1u];
-    for (var r = rs; r < re; r++) {
-        let k = idx[P.off_rev + r];
-        f -= pforce[k].f;
-        t += pforce[k].t;
-    }
-    let pr = props[i];
-    t = t * pr.r_hi;
-    pout[i] = PartOut(vec4<f32>(f, 0.0), vec4<f32>(t, 0.0));
+var<workgroup> fsum: array<vec3<f32>, 64>;
 
-    var b = body[i];
-    let v = kick(b.v.xyz, f, pr.kick_a, pr.kick_b);
-    let w = kick(b.w.xyz, t, pr.spin_a, pr.spin_b);
-    let dx = v * P.dt;
-    let disp = b.disp.xyz + dx;
-    // Displacement in units of the hi word: integer part into hi, the fraction into lo, with carry.
-    let u = dx * P.drift.xyz;
-    for (var k = 0u; k < 3u; k++) {
-        let fl = floor(u[k]);
-        let frac = u[k] - fl;
-        let inc = u32(min(frac * 4294967296.0, 4294967040.0));
-        let lo = b.lo[k] + inc;
-        let carry = select(0u, 1u, lo < inc);
-        b.lo[k] = lo;
-        b.hi[k] = b.hi[k] + bitcast<u32>(i32(fl)) + carry;
+// Tree sum of `fsum` over the workgroup (fixed order); every invocation gets the total.
+fn workgroup_total(lid: u32) -> vec3<f32> {
+    for (var s = 32u; s > 0u; s >>= 1u) {
+        if lid < s {
+            fsum[lid] += fsum[lid + s];
+        }
+        workgroupBarrier();
     }
-    b.v = vec4<f32>(v, 0.0);
-    b.w = vec4<f32>(w, 0.0);
-    b.disp = vec4<f32>(disp, 0.0);
-    body[i] = b;
-    atomicMax(&S.maxd2, bitcast<u32>(dot(disp, disp)));
+    let t = fsum[0];
+    workgroupBarrier();
+    return t;
+}
+
+@compute @workgroup_size(64)
+fn integrate(
+    @builtin(global_invocation_id) gid: vec3<u32>,
+    @builtin(local_invocation_id) lidv: vec3<u32>,
+    @builtin(workgroup_id) wid: vec3<u32>,
+) {
+    let i = gid.x;
+    let lid = lidv.x;
+    let cur = S.steps_done & 1u;
+    let prev = 1u - cur;
+    let state_at = P.red_fire + 8u * P.wg_n;
+    var restart = false;
+    var alpha = 0.0;
+    var mix = 0.0;
+    if P.fire != 0u {
+        var acc = vec3<f32>(0.0);
+        for (var g = lid; g < P.wg_n; g += 64u) {
+            let o = P.red_fire + (prev * P.wg_n + g) * 4u;
+            acc += vec3<f32>(red[o], red[o + 1u], red[o + 2u]);
+        }
+        fsum[lid] = acc;
+        workgroupBarrier();
+        let last = workgroup_total(lid);
+        var a = red[state_at + prev * 4u];
+        var positive = red[state_at + prev * 4u + 1u];
+        if last.x > 0.0 {
+            positive += 1.0;
+            if positive > f32(P.fire_nmin) {
+                a *= P.fire_falpha;
+            }
+            alpha = a;
+            mix = select(0.0, a * sqrt(last.z / last.y), last.y > 0.0);
+        } else {
+            positive = 0.0;
+            a = P.fire_alpha0;
+            restart = true;
+        }
+        if wid.x == 0u && lid == 0u {
+            red[state_at + cur * 4u] = a;
+            red[state_at + cur * 4u + 1u] = positive;
+        }
+    }
+
+    var part = vec3<f32>(0.0);
+    if i < P.n {
+        let ob = S.parity * (P.n + 1u);
+        var f = vec3<f32>(0.0);
+        var t = vec3<f32>(0.0);
+        let s = idx[P.off_own + ob + i];
+        let e = idx[P.off_own + ob + i + 1u];
+        for (var k = s; k < e; k++) {
+            f += pforce[k].f;
+            t += pforce[k].t;
+        }
+        let rs = idx[P.off_rev_start + i];
+        let re = idx[P.off_rev_start + i + 1u];
+        for (var r = rs; r < re; r++) {
+            let k = idx[P.off_rev + r];
+            f -= pforce[k].f;
+            t += pforce[k].t;
+        }
+        let pr = props[i];
+        t = t * pr.r_hi;
+        pout[i] = PartOut(vec4<f32>(f, 0.0), vec4<f32>(t, 0.0));
+
+        var b = body[i];
+        var v0 = b.v.xyz;
+        var w0 = b.w.xyz;
+        if restart {
+            v0 = vec3<f32>(0.0);
+            w0 = vec3<f32>(0.0);
+        }
+        var v = kick(v0, f, pr.kick_a, pr.kick_b);
+        let w = kick(w0, t, pr.spin_a, pr.spin_b);
+        if P.fire != 0u {
+            // The velocity at the time of the force (see `engine::FireSums`).
+            let vs = 0.5 * (v0 + v);
+            part = vec3<f32>(dot(f, vs), dot(f, f), dot(vs, vs));
+            v = (1.0 - alpha) * v + mix * f;
+        }
+        let dx = v * P.dt;
+        let disp = b.disp.xyz + dx;
+        // Displacement in units of the hi word: integer part into hi, the fraction into lo, with carry.
+        let u = dx * P.drift.xyz;
+        for (var k = 0u; k < 3u; k++) {
+            let fl = floor(u[k]);
+            let frac = u[k] - fl;
+            let inc = u32(min(frac * 4294967296.0, 4294967040.0));
+            let lo = b.lo[k] + inc;
+            let carry = select(0u, 1u, lo < inc);
+            b.lo[k] = lo;
+            b.hi[k] = b.hi[k] + bitcast<u32>(i32(fl)) + carry;
+        }
+        b.v = vec4<f32>(v, 0.0);
+        b.w = vec4<f32>(w, 0.0);
+        b.disp = vec4<f32>(disp, 0.0);
+        body[i] = b;
+        atomicMax(&S.maxd2, bitcast<u32>(dot(disp, disp)));
+    }
+    if P.fire != 0u {
+        fsum[lid] = part;
+        workgroupBarrier();
+        let total = workgroup_total(lid);
+        if lid == 0u {
+            let o = P.red_fire + (cur * P.wg_n + wid.x) * 4u;
+            red[o] = total.x;
+            red[o + 1u] = total.y;
+            red[o + 2u] = total.z;
+        }
+    }
 }

@@ -75,6 +75,35 @@ pub struct PrepareConfig {
     /// Viscous body damping while compressing, fraction of critical (–). The paper gives one
     /// damping (Table 1: 0.05) and does not say whether its preparation used another; default 0.05.
     pub damping: f64,
+    /// How the packing is brought to rest (the paper does not say): `fire` (default) compresses the
+    /// grid at `compression_rate` (damped) until it is a connected packing, then brings it to rest
+    /// with the FIRE minimiser while the servo relaxes the cell, first at `overshoot` × `pressure`,
+    /// then at `pressure`; `damped` servoes through `stages` with damped dynamics only (slow: the
+    /// packing creeps at constant stress, see the README).
+    pub method: PrepareMethod,
+    /// Isotropic compressive strain per step of the quench from the sparse grid (–), `fire` only.
+    pub compression_rate: f64,
+    /// Void ratio the quench compresses the grid to (–), `fire` only: just past the jamming point
+    /// of a fast quench, so that the minimiser relaxes a jammed packing instead of compressing a
+    /// loose one slowly through jamming (which lets it densify).
+    pub quench_void_ratio: f64,
+    /// Pressure of the first rest, as a multiple of `pressure` (–), `fire` only; 1 for none. The
+    /// knob of the prepared state: the higher, the denser the packing (README table); near 1 the
+    /// preparation slows down, since a packing barely past jamming relaxes slowly.
+    pub overshoot: f64,
+    /// Steps the finished packing is held at a fixed cell with `material.damping`, to prove it is
+    /// at rest (–). 0 skips the proof.
+    pub hold_steps: u64,
+    /// Largest relative change of the mean stress over the hold before the preparation fails (–).
+    pub hold_tolerance: f64,
+}
+
+/// See [`PrepareConfig::method`].
+#[derive(Clone, Copy, Debug, Serialize, Deserialize, PartialEq, Eq)]
+#[serde(rename_all = "lowercase")]
+pub enum PrepareMethod {
+    Fire,
+    Damped,
 }
 
 #[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
@@ -137,6 +166,12 @@ impl Default for PrepareConfig {
             max_strain_per_step: 1.0e-5,
             max_steps: 5_000_000,
             damping: PAPER_DAMPING,
+            method: PrepareMethod::Fire,
+            compression_rate: 1.0e-4,
+            quench_void_ratio: 0.56,
+            overshoot: 1.0,
+            hold_steps: 20_000,
+            hold_tolerance: 0.02,
         }
     }
 }
@@ -221,6 +256,9 @@ impl Config {
                 "prepare.max_strain_per_step",
                 self.prepare.max_strain_per_step,
             ),
+            ("prepare.compression_rate", self.prepare.compression_rate),
+            ("prepare.quench_void_ratio", self.prepare.quench_void_ratio),
+            ("prepare.hold_tolerance", self.prepare.hold_tolerance),
             ("shear.confining_pressure", self.shear.confining_pressure),
             ("shear.max_axial_strain", self.shear.max_axial_strain),
             ("shear.strain_per_step", self.shear.strain_per_step),
@@ -291,6 +329,18 @@ impl Config {
             || self.prepare.stages.last() != Some(&1.0)
         {
             bail!("prepare.stages must be fractions in (0, 1] of prepare.pressure ending with 1.0");
+        }
+        if !(self.prepare.overshoot >= 1.0 && self.prepare.overshoot <= 100.0) {
+            bail!(
+                "prepare.overshoot must be between 1 and 100 (a multiple of prepare.pressure), got {}",
+                self.prepare.overshoot
+            );
+        }
+        if self.prepare.compression_rate > 1e-3 {
+            bail!(
+                "prepare.compression_rate = {} is above 1e-3 strain per step: the grid would be crushed, not compressed",
+                self.prepare.compression_rate
+            );
         }
         if self.shear.max_axial_strain >= 0.5 {
             bail!("shear.max_axial_strain must be below 0.5");

@@ -3,12 +3,14 @@
 //! the cell's length rates (through the servo), the stop criteria and the outputs; the engine only
 //! integrates.
 
-use crate::config::Config;
+use crate::cell::Cell;
+use crate::config::{Config, PrepareMethod};
 use crate::contact::ContactLaw;
-use crate::engine::{EngineInfo, EngineSpec, Physics, State, Sums};
+use crate::engine::{Engine, EngineInfo, EngineSpec, Fire, Physics, State, Sums};
 use crate::measure::{self, Reference, Row};
 use crate::servo::{Axis, Gains, Servo};
 use anyhow::{bail, Result};
+use std::collections::VecDeque;
 use std::time::Instant;
 
 /// Largest overlap, relative to the smaller radius, before a run is declared blown up.
@@ -42,6 +44,7 @@ pub fn physics(cfg: &Config, friction: f64) -> Physics {
         damping: cfg.material.damping,
         dt: cfg.run.dt,
         skin: cfg.run.skin * cfg.sample.d_min,
+        fire: None,
     }
 }
 
@@ -81,23 +84,150 @@ fn check_sane(s: &Sums) -> Result<()> {
 /// softer than their affine stiffness suggests.
 const PREPARE_TAU: f64 = 30.0;
 
+
 /// Steps between two progress lines of the isotropic compression.
 const PREPARE_LOG_EVERY: u64 = 50_000;
 
-/// What isotropic compression produced.
+/// A sums readback and the step count and cell it belongs to.
+pub struct Reading {
+    pub step: u64,
+    pub sums: Sums,
+    pub cell: Cell,
+}
+
+/// The one driver of an engine's pipelined readbacks, for every phase: interval k + 1 is queued
+/// before the sums of interval k are read, so a GPU never idles while the host runs the servo.
+/// The servo therefore acts one interval late (10 µs by default), on both engines alike.
+pub struct Pipeline {
+    pub engine: Box<dyn Engine>,
+    /// Step counts of the readbacks in flight, oldest first.
+    inflight: VecDeque<u64>,
+    submitted: u64,
+}
+
+impl Pipeline {
+    pub fn new(engine: Box<dyn Engine>) -> Self {
+        Pipeline {
+            engine,
+            inflight: VecDeque::new(),
+            submitted: 0,
+        }
+    }
+
+    /// Steps queued so far.
+    pub fn submitted(&self) -> u64 {
+        self.submitted
+    }
+
+    /// Queue `steps` at `rate` and a readback after them; once two readbacks are in flight, take
+    /// the oldest and return it.
+    pub fn push(&mut self, steps: u32, rate: [f64; 3]) -> Result<Option<Reading>> {
+        self.engine.advance(steps, rate)?;
+        self.engine.request_sums()?;
+        self.submitted += steps as u64;
+        self.inflight.push_back(self.submitted);
+        if self.inflight.len() < 2 {
+            return Ok(None);
+        }
+        self.pop()
+    }
+
+    /// The oldest readback in flight, if any.
+    pub fn pop(&mut self) -> Result<Option<Reading>> {
+        let Some(step) = self.inflight.pop_front() else {
+            return Ok(None);
+        };
+        let (sums, cell) = self.engine.take_sums()?;
+        check_sane(&sums)?;
+        Ok(Some(Reading { step, sums, cell }))
+    }
+
+    /// Every readback in flight; the newest, or None if none was in flight.
+    pub fn drain(&mut self) -> Result<Option<Reading>> {
+        let mut last = None;
+        while let Some(r) = self.pop()? {
+            last = Some(r);
+        }
+        Ok(last)
+    }
+}
+
+/// What isotropic compression produced (the sample's sidecar JSON).
 #[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
 pub struct PrepareInfo {
+    pub method: String,
+    /// Void ratio and coordination number 2Nc/N (all spheres) of the saved sample.
     pub e0: f64,
     pub cn0: f64,
+    /// Fraction of spheres that are rattlers: fewer than four contacts, removed repeatedly (a
+    /// removed rattler's contacts no longer count for its neighbours) until none is left.
+    #[serde(default)]
+    pub rattler_fraction: f64,
+    /// 2Nc/N over the spheres that are not rattlers (isostatic frictionless packings: 6).
+    #[serde(default)]
+    pub cn_force_carrying: f64,
     pub stress: [f64; 3],
+    /// Unbalanced-force ratio when the stop criterion was met, and at the end of the hold.
     pub unbalanced: f64,
+    #[serde(default)]
+    pub hold_unbalanced: f64,
+    /// Time steps (force evaluations) in all stages before the hold, of which in the quench.
     pub steps: u64,
+    #[serde(default)]
+    pub quench_steps: u64,
+    #[serde(default)]
+    pub hold_steps: u64,
+    /// (p_end − p_start)/p_start of the mean stress over the hold (–).
+    #[serde(default)]
+    pub hold_pressure_change: f64,
     pub wall_seconds: f64,
     pub backend: String,
     pub device: String,
 }
 
-/// Isotropic compression to `prepare.pressure` in stages, friction 0 (paper §3).
+/// Rattlers of a packing (see `PrepareInfo::rattler_fraction`): per sphere, whether it is one.
+pub fn rattlers(n: usize, contacts: &[crate::engine::ContactHistory]) -> Vec<bool> {
+    let mut count = vec![0u32; n];
+    for c in contacts {
+        count[c.i as usize] += 1;
+        count[c.j as usize] += 1;
+    }
+    let mut rattler = vec![false; n];
+    loop {
+        let mut changed = false;
+        for i in 0..n {
+            if !rattler[i] && count[i] < 4 {
+                rattler[i] = true;
+                changed = true;
+            }
+        }
+        if !changed {
+            return rattler;
+        }
+        count.iter_mut().for_each(|c| *c = 0);
+        for c in contacts {
+            let (i, j) = (c.i as usize, c.j as usize);
+            if !rattler[i] && !rattler[j] {
+                count[i] += 1;
+                count[j] += 1;
+            }
+        }
+    }
+}
+
+fn void_ratio(cell: &Cell, solid: f64) -> f64 {
+    cell.volume() / solid - 1.0
+}
+
+fn mean_stress(r: &Reading) -> f64 {
+    measure::diag(&measure::stress(&r.sums, &r.cell))
+        .iter()
+        .sum::<f64>()
+        / 3.0
+}
+
+/// Isotropic compression to `prepare.pressure` in stages, friction 0 (paper §3), then the proof
+/// that the packing is at rest (a hold at a fixed cell).
 pub fn prepare(
     cfg: &Config,
     spec: &EngineSpec,
@@ -105,90 +235,273 @@ pub fn prepare(
     log: &dyn Fn(&str),
 ) -> Result<(State, PrepareInfo)> {
     let p = &cfg.prepare;
-    let phys = Physics {
+    let damped = Physics {
         damping: p.damping,
         ..physics(cfg, 0.0)
     };
-    let mut engine = spec.create(initial, phys)?;
-    let info = engine.info();
-    log(&format!(
-        "prepare: {} spheres on {} ({})",
-        initial.len(),
-        info.backend,
-        info.device
-    ));
+    let start = Instant::now();
+    let n = initial.len();
+    let solid = initial.solid_volume();
+    let mut state;
+    let mut quench_steps = 0;
+    let method = match p.method {
+        PrepareMethod::Fire => "fire",
+        PrepareMethod::Damped => "damped",
+    };
+    let relax = match p.method {
+        PrepareMethod::Fire => Physics {
+            damping: 0.0,
+            fire: Some(Fire::default()),
+            ..damped
+        },
+        PrepareMethod::Damped => damped,
+    };
+    let (mut pipe, before) = if p.method == PrepareMethod::Fire {
+        let mut pipe = Pipeline::new(spec.create(initial, damped)?);
+        log_engine(log, "prepare", n, &pipe.engine.info());
+        // The quench: the loose grid is a gas, compressed at a fixed strain rate with damping
+        // (which takes out the heat of compression) until it is a connected packing, 2Nc/N ≥ 4.
+        // Its rate decides how loose the packing jams: the faster, the less time it has to find
+        // denser arrangements on the way (README: the prepared state against this knob).
+        compress(&mut pipe, cfg, p.compression_rate, &|r| {
+            void_ratio(&r.cell, solid) <= p.quench_void_ratio
+        })?;
+        quench_steps = pipe.submitted();
+        log(&format!(
+            "prepare: quench at {:.1e} strain/step reached e = {} in {} steps (e = {:.4})",
+            p.compression_rate,
+            p.quench_void_ratio,
+            quench_steps,
+            void_ratio(&pipe.engine.cell(), solid)
+        ));
+        let state = pipe.engine.state()?;
+        (
+            Pipeline::new(spec.create(&state, relax)?),
+            pipe.submitted(),
+        )
+    } else {
+        let pipe = Pipeline::new(spec.create(initial, relax)?);
+        log_engine(log, "prepare", n, &pipe.engine.info());
+        (pipe, 0)
+    };
+    let info = pipe.engine.info();
+    // FIRE finishes at the final pressure only: the quench has passed the intermediate stages.
+    // FIRE brings the packing to rest first at `overshoot` times the pressure, where the denser
+    // contact network relaxes fast, then at the pressure itself; the quench has passed the
+    // intermediate stages on its way.
+    let stages: Vec<(f64, bool)> = match p.method {
+        PrepareMethod::Fire if p.overshoot > 1.0 => vec![(p.overshoot, true), (1.0, true)],
+        PrepareMethod::Fire => vec![(1.0, true)],
+        PrepareMethod::Damped => p
+            .stages
+            .iter()
+            .enumerate()
+            .map(|(k, &f)| (f, k + 1 == p.stages.len()))
+            .collect(),
+    };
+    let mut last = servo_stages(&mut pipe, cfg, &stages, n, solid, log)?;
+    let steps = before + pipe.submitted();
+    let unbalanced = measure::unbalanced(&last.sums, n);
+    state = pipe.engine.state()?;
+    drop(pipe);
+
+    // The proof of rest: the paper's dynamics (its damping, no minimiser) at a fixed cell.
+    let (mut hold_change, mut hold_unbalanced) = (0.0, unbalanced);
+    if p.hold_steps > 0 {
+        let mut engine = spec.create(
+            &state,
+            Physics {
+                damping: cfg.material.damping,
+                ..physics(cfg, 0.0)
+            },
+        )?;
+        let before = Reading {
+            step: 0,
+            sums: engine.sums()?,
+            cell: engine.cell(),
+        };
+        let mut left = p.hold_steps;
+        while left > 0 {
+            let k = left.min(10_000) as u32;
+            engine.advance(k, [0.0; 3])?;
+            left -= k as u64;
+        }
+        let after = Reading {
+            step: p.hold_steps,
+            sums: engine.sums()?,
+            cell: engine.cell(),
+        };
+        let (p0, p1) = (mean_stress(&before), mean_stress(&after));
+        hold_change = (p1 - p0) / p0;
+        hold_unbalanced = measure::unbalanced(&after.sums, n);
+        log(&format!(
+            "prepare: held {} steps at a fixed cell: mean stress {:.2} → {:.2} kPa ({:+.2} %), unbalanced {:.2e}",
+            p.hold_steps,
+            p0 / 1e3,
+            p1 / 1e3,
+            100.0 * hold_change,
+            hold_unbalanced
+        ));
+        if hold_change.abs() > p.hold_tolerance {
+            bail!(
+                "prepare: the packing is not at rest: held at a fixed cell for prepare.hold_steps = {} steps its mean stress changed by {:+.2} % (prepare.hold_tolerance = {} %); tighten prepare.unbalanced_tolerance",
+                p.hold_steps,
+                100.0 * hold_change,
+                100.0 * p.hold_tolerance
+            );
+        }
+        state = engine.state()?;
+        last = after;
+    }
+    let rattler = rattlers(n, &state.contacts);
+    let n_rattlers = rattler.iter().filter(|&&r| r).count();
+    let carrying = state
+        .contacts
+        .iter()
+        .filter(|c| !rattler[c.i as usize] && !rattler[c.j as usize])
+        .count();
+    let engine_info = info;
+    let info = PrepareInfo {
+        method: method.into(),
+        e0: void_ratio(&state.cell, solid),
+        cn0: 2.0 * last.sums.n_contacts as f64 / n as f64,
+        rattler_fraction: n_rattlers as f64 / n as f64,
+        cn_force_carrying: 2.0 * carrying as f64 / (n - n_rattlers).max(1) as f64,
+        stress: measure::diag(&measure::stress(&last.sums, &last.cell)),
+        unbalanced,
+        hold_unbalanced,
+        steps,
+        quench_steps,
+        hold_steps: p.hold_steps,
+        hold_pressure_change: hold_change,
+        wall_seconds: start.elapsed().as_secs_f64(),
+        backend: engine_info.backend,
+        device: engine_info.device,
+    };
+    Ok((state, info))
+}
+
+/// Shorten every axis at `rate` (strain per step) until `done` holds for a readback; then take
+/// every readback in flight, so the engine's state is the one that goes on.
+fn compress(
+    pipe: &mut Pipeline,
+    cfg: &Config,
+    rate: f64,
+    done: &dyn Fn(&Reading) -> bool,
+) -> Result<()> {
+    loop {
+        let cell = pipe.engine.cell();
+        let rates = cell.length.map(|l| -rate * l / cfg.run.dt);
+        if let Some(r) = pipe.push(cfg.run.servo_interval, rates)? {
+            if done(&r) {
+                break;
+            }
+            if r.step >= cfg.prepare.max_steps {
+                bail!(
+                    "prepare: the compression at {rate:.1e} strain/step did not finish within prepare.max_steps = {} (mean stress {:.1} kPa, {} contacts)",
+                    cfg.prepare.max_steps,
+                    mean_stress(&r) / 1e3,
+                    r.sums.n_contacts
+                );
+            }
+        }
+    }
+    pipe.drain()?;
+    Ok(())
+}
+
+/// Stages of isotropic stress control: every axis servoed to each stage's target (a fraction of
+/// `prepare.pressure`); a stage marked `true` must also end at rest (unbalanced force within its
+/// tolerance). The cell is held still once the stresses are well inside the tolerance.
+fn servo_stages(
+    pipe: &mut Pipeline,
+    cfg: &Config,
+    stages: &[(f64, bool)],
+    n: usize,
+    solid: f64,
+    log: &dyn Fn(&str),
+) -> Result<Reading> {
+    let p = &cfg.prepare;
+    let minimiser = p.method == PrepareMethod::Fire;
     let gains = Gains {
         tau: PREPARE_TAU,
         integral: 0.0,
         max_strain_per_step: p.max_strain_per_step,
     };
     let interval = cfg.run.servo_interval;
-    let start = Instant::now();
-    let mut steps = 0u64;
-    let n = initial.len();
-    let mut last = engine.sums()?;
-    let mut last_cell = engine.cell();
-    // Readbacks in flight (at most one beyond the sums in hand: see `shear`).
-    let mut inflight = 0usize;
-    for &fraction in &p.stages {
+    let mut last = Reading {
+        step: 0,
+        sums: pipe.engine.sums()?,
+        cell: pipe.engine.cell(),
+    };
+    for &(fraction, at_rest) in stages {
         let target = fraction * p.pressure;
-        let mut servo = Servo::new([Axis::Stress(target); 3], gains, engine.cell().length);
+        let mut servo = Servo::new([Axis::Stress(target); 3], gains, last.cell.length);
         let mut holding = false;
         loop {
-            let cell = last_cell;
-            let sig = measure::diag(&measure::stress(&last, &cell));
+            let sig = measure::diag(&measure::stress(&last.sums, &last.cell));
             let off = sig
                 .iter()
                 .map(|s| ((s - target) / target).abs())
                 .fold(0.0, f64::max);
             let within = off <= p.stress_tolerance;
-            // Hold the cell still once the stresses are well inside the tolerance, so that damping
-            // can bring the packing to rest instead of the servo stirring it; resume when they leave.
+            // Hold the cell still once the stresses are well inside the tolerance, so that the
+            // packing can come to rest instead of the servo stirring it; resume when they leave.
             holding = if holding {
                 within
             } else {
                 off <= 0.5 * p.stress_tolerance
             };
-            // Intermediate stages only need their stress: equilibrium is demanded of the final one.
-            let last_stage = fraction == *p.stages.last().unwrap();
-            let settled = !last_stage || measure::unbalanced(&last, n) <= p.unbalanced_tolerance;
-            if within && settled && inflight > 0 {
-                // Decided on sums one interval old: confirm on the newest state, which is the one
-                // that gets saved.
-                while inflight > 0 {
-                    (last, last_cell) = engine.take_sums()?;
-                    inflight -= 1;
-                }
-                check_sane(&last)?;
-                continue;
-            }
+            let unbalanced = measure::unbalanced(&last.sums, n);
+            // FIRE polishes: once inside both tolerances the cell stays put while the minimiser
+            // takes the packing to the nearest minimum (a tenth of the tolerance), so the servo
+            // stops stirring a packing that is about to be at rest.
+            let (polish, stop) = if minimiser && at_rest {
+                (within && unbalanced <= p.unbalanced_tolerance, 0.1 * p.unbalanced_tolerance)
+            } else {
+                (false, p.unbalanced_tolerance)
+            };
+            holding |= polish;
+            let settled = !at_rest || unbalanced <= stop;
             if within && settled {
-                log(&format!(
-                    "prepare: stage {:.0} kPa reached after {} steps (e = {:.4}, cn = {:.3})",
-                    target / 1e3,
-                    steps,
-                    cell.volume() / initial.solid_volume() - 1.0,
-                    2.0 * last.n_contacts as f64 / n as f64
-                ));
-                break;
+                // Decided on sums one interval old: confirm on the newest state, which is the one
+                // that goes on.
+                match pipe.drain()? {
+                    Some(r) => {
+                        last = r;
+                        continue;
+                    }
+                    None => {
+                        log(&format!(
+                            "prepare: stage {:.0} kPa reached after {} steps (e = {:.4}, cn = {:.3}, unbalanced {:.2e})",
+                            target / 1e3,
+                            pipe.submitted(),
+                            void_ratio(&last.cell, solid),
+                            2.0 * last.sums.n_contacts as f64 / n as f64,
+                            unbalanced
+                        ));
+                        break;
+                    }
+                }
             }
-            if steps >= p.max_steps {
+            let total = pipe.submitted();
+            if total >= p.max_steps {
                 bail!(
                     "prepare did not converge within prepare.max_steps = {} (stresses {:.1?} kPa, target {:.1} kPa, unbalanced {:.2e})",
                     p.max_steps,
                     sig.map(|s| s / 1e3),
                     target / 1e3,
-                    measure::unbalanced(&last, n)
+                    unbalanced
                 );
             }
-            if steps % PREPARE_LOG_EVERY == 0 && steps > 0 {
+            if total % PREPARE_LOG_EVERY < interval as u64 && total >= PREPARE_LOG_EVERY {
                 log(&format!(
-                    "prepare: step {steps}: σ = {:.2?} kPa (target {:.0}), unbalanced {:.2e}, e = {:.4}, cn = {:.3}",
+                    "prepare: step {total}: σ = {:.2?} kPa (target {:.0}), unbalanced {:.2e}, e = {:.4}, cn = {:.3}",
                     sig.map(|s| s / 1e3),
                     target / 1e3,
-                    measure::unbalanced(&last, n),
-                    cell.volume() / initial.solid_volume() - 1.0,
-                    2.0 * last.n_contacts as f64 / n as f64
+                    unbalanced,
+                    void_ratio(&last.cell, solid),
+                    2.0 * last.sums.n_contacts as f64 / n as f64
                 ));
             }
             let rate = if holding {
@@ -196,36 +509,25 @@ pub fn prepare(
             } else {
                 servo.update(
                     sig,
-                    measure::stiffness(&last, &cell),
-                    cell.length,
+                    measure::stiffness(&last.sums, &last.cell),
+                    last.cell.length,
                     interval,
                     cfg.run.dt,
                 )
             };
-            engine.advance(interval, rate)?;
-            engine.request_sums()?;
-            inflight += 1;
-            steps += interval as u64;
-            if inflight > 1 {
-                (last, last_cell) = engine.take_sums()?;
-                inflight -= 1;
-                check_sane(&last)?;
+            if let Some(r) = pipe.push(interval, rate)? {
+                last = r;
             }
         }
     }
-    let state = engine.state()?;
-    let cell = engine.cell();
-    let info = PrepareInfo {
-        e0: cell.volume() / state.solid_volume() - 1.0,
-        cn0: 2.0 * last.n_contacts as f64 / n as f64,
-        stress: measure::diag(&measure::stress(&last, &cell)),
-        unbalanced: measure::unbalanced(&last, n),
-        steps,
-        wall_seconds: start.elapsed().as_secs_f64(),
-        backend: info.backend,
-        device: info.device,
-    };
-    Ok((state, info))
+    Ok(last)
+}
+
+fn log_engine(log: &dyn Fn(&str), what: &str, n: usize, info: &EngineInfo) {
+    log(&format!(
+        "{what}: {n} spheres on {} ({})",
+        info.backend, info.device
+    ));
 }
 
 /// The outcome of one shear run.
@@ -332,33 +634,34 @@ pub fn shear(
         interval,
         dt,
     );
-    let mut submitted = 0u64;
-    // Step counts of the readbacks in flight, oldest first.
-    let mut inflight = std::collections::VecDeque::new();
+    let mut pipe = Pipeline::new(engine);
     let mut step = 0u64;
     loop {
         // Queue the next interval, never past an output row: a batch ends on the next multiple of
         // `per_output`.
-        if submitted < total_steps {
+        let submitted = pipe.submitted();
+        let reading = if submitted < total_steps {
             let next_out = (submitted / per_output + 1) * per_output;
             let batch = (interval as u64)
                 .min(next_out - submitted)
                 .min(total_steps - submitted) as u32;
-            engine.advance(batch, rate)?;
-            engine.request_sums()?;
-            submitted += batch as u64;
-            inflight.push_back(submitted);
-            if inflight.len() < 2 && submitted < total_steps {
-                continue;
+            match pipe.push(batch, rate)? {
+                Some(r) => r,
+                None if pipe.submitted() < total_steps => continue,
+                None => match pipe.pop()? {
+                    Some(r) => r,
+                    None => break,
+                },
             }
-        }
-        let Some(at) = inflight.pop_front() else {
-            break;
+        } else {
+            match pipe.pop()? {
+                Some(r) => r,
+                None => break,
+            }
         };
-        let sums;
-        (sums, cell) = engine.take_sums()?;
-        step = at;
-        check_sane(&sums)?;
+        let sums = reading.sums;
+        cell = reading.cell;
+        step = reading.step;
         if step % per_output == 0 || step == total_steps {
             rows.push(reference.row(step, step as f64 * dt, &sums, &cell));
             progress(step as f64 / total_steps as f64);
@@ -428,7 +731,7 @@ pub fn shear(
         servo_max_dev_pa: if dev_count > 0 { dev_max } else { f64::NAN },
         max_offdiag_stress_ratio: offdiag,
         servo_interval: interval,
-        bytes_per_particle: engine.bytes_per_particle(),
+        bytes_per_particle: pipe.engine.bytes_per_particle(),
     };
     Ok(ShearResult { rows, summary })
 }

@@ -46,6 +46,7 @@ fn physics(friction: f64) -> Physics {
         damping: 0.05,
         dt: 1.0e-6,
         skin: 1.5e-4,
+        fire: None,
     }
 }
 

@@ -141,7 +141,7 @@ fn reduced_paper_run_on_the_gpu() {
         ])
         .args([
             "--set",
-            "prepare.max_strain_per_step=2e-5",
+            "prepare.hold_steps=1000",
             "--set",
             "shear.max_axial_strain=0.001",
         ])
@@ -163,4 +163,30 @@ fn reduced_paper_run_on_the_gpu() {
         serde_json::from_str(&std::fs::read_to_string(out.join("sample.bin.json")).unwrap())
             .unwrap();
     assert_eq!(info["backend"], "gpu");
+}
+
+#[test]
+fn gpu_and_cpu_prepare_alike() {
+    // The FIRE preparation on both engines from the same grid. FIRE's restarts make trajectories
+    // diverge (f32 against f64), so the bars are on the state they reach: e0 within 0.01, CN0
+    // within 0.25 (a 125-sphere packing; the scatter over seeds at this size is of that order),
+    // and both at rest (the hold passes on each engine).
+    let Some(name) = adapter() else { return };
+    let cfg = Config::from_toml("", &["sample.particles=125".into()]).unwrap();
+    let grid = triax::sample::generate(&cfg);
+    let gpu = EngineSpec {
+        backend: Backend::Gpu,
+        threads: 0,
+        adapter: Some(name),
+    };
+    let quiet = |_: &str| {};
+    let (_, g) = protocol::prepare(&cfg, &gpu, &grid, &quiet).unwrap();
+    let (_, c) = protocol::prepare(&cfg, &EngineSpec::cpu(1), &grid, &quiet).unwrap();
+    assert_eq!(g.backend, "gpu");
+    assert!((g.e0 - c.e0).abs() <= 0.01, "e0 gpu {} cpu {}", g.e0, c.e0);
+    assert!((g.cn0 - c.cn0).abs() <= 0.25, "cn0 gpu {} cpu {}", g.cn0, c.cn0);
+    for info in [&g, &c] {
+        assert!(info.hold_pressure_change.abs() <= cfg.prepare.hold_tolerance);
+        assert!(info.unbalanced <= cfg.prepare.unbalanced_tolerance);
+    }
 }

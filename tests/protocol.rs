@@ -236,3 +236,82 @@ fn tiling_a_periodic_sample_keeps_its_stress_and_contacts() {
         );
     }
 }
+
+#[test]
+fn prepared_sample_is_at_rest_and_records_the_proof() {
+    let (state, info) = prepared();
+    let cfg = small_config(300);
+    assert_eq!(info.method, "fire");
+    assert_eq!(info.hold_steps, cfg.prepare.hold_steps);
+    assert!(info.hold_steps >= 20_000);
+    assert!(
+        info.hold_pressure_change.abs() <= cfg.prepare.hold_tolerance,
+        "hold drift {}",
+        info.hold_pressure_change
+    );
+    assert!(info.hold_unbalanced <= cfg.prepare.unbalanced_tolerance);
+    assert!(info.quench_steps > 0 && info.quench_steps < info.steps);
+    // Rattlers carry no load: the rest is at least isostatic (z ≥ 6 for frictionless spheres).
+    let rattler = protocol::rattlers(state.len(), &state.contacts);
+    let n_r = rattler.iter().filter(|&&r| r).count();
+    assert!((info.rattler_fraction - n_r as f64 / 300.0).abs() < 1e-12);
+    assert!(info.rattler_fraction < 0.15, "{}", info.rattler_fraction);
+    assert!(info.cn_force_carrying >= 6.0, "{}", info.cn_force_carrying);
+}
+
+#[test]
+fn hold_rejects_a_packing_stopped_too_early() {
+    // A stop criterion a hundred times looser than the default ends the minimisation while the
+    // packing still moves; held at a fixed cell its pressure drifts and the preparation refuses it.
+    let cfg = Config::from_toml(
+        "",
+        &[
+            "sample.particles=300".into(),
+            "prepare.unbalanced_tolerance=0.5".into(),
+            "prepare.stress_tolerance=0.05".into(),
+            "prepare.hold_tolerance=0.001".into(),
+        ],
+    )
+    .unwrap();
+    let err = protocol::prepare(&cfg, &EngineSpec::cpu(1), &sample::generate(&cfg), &quiet)
+        .err()
+        .expect("an early stop must fail the hold");
+    let msg = format!("{err:#}");
+    assert!(msg.contains("not at rest"), "{msg}");
+    assert!(msg.contains("prepare.hold_tolerance"), "{msg}");
+}
+
+#[test]
+fn preparation_is_bit_identical_across_thread_counts() {
+    let cfg = small_config(300);
+    let (one, i1) =
+        protocol::prepare(&cfg, &EngineSpec::cpu(1), &sample::generate(&cfg), &quiet).unwrap();
+    let (two, i2) = prepared();
+    assert_eq!(&one, two);
+    assert_eq!(i1.steps, i2.steps);
+    assert_eq!(i1.e0.to_bits(), i2.e0.to_bits());
+}
+
+#[test]
+fn rattlers_are_removed_repeatedly() {
+    use triax::engine::ContactHistory;
+    let c = |i, j| ContactHistory { i, j, ft: [0.0; 3] };
+    // Spheres 0–4 form a complete graph (4 contacts each); 5 touches four of them, 6 touches only
+    // 5: 6 is a rattler, and without it 5 still has four contacts, so it stays.
+    let mut contacts = Vec::new();
+    for i in 0..5 {
+        for j in i + 1..5 {
+            contacts.push(c(i, j));
+        }
+    }
+    for i in 0..4 {
+        contacts.push(c(i, 5));
+    }
+    contacts.push(c(5, 6));
+    let r = protocol::rattlers(8, &contacts);
+    assert_eq!(r, vec![false, false, false, false, false, false, true, true]);
+    // Take one contact of 5 away: 5 drops to three and becomes a rattler, and then 6 too.
+    contacts.retain(|h| !(h.i == 3 && h.j == 5));
+    let r = protocol::rattlers(8, &contacts);
+    assert_eq!(r, vec![false, false, false, false, false, true, true, true]);
+}

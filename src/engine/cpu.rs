@@ -7,7 +7,10 @@
 //! No result depends on how work is split between threads, so `--threads 1` and `--threads N` are
 //! bit-identical, and forces are equal and opposite by construction.
 
-use super::{BodyConstants, ContactHistory, Engine, EngineInfo, Kick, Physics, State, Sums};
+use super::{
+    BodyConstants, ContactHistory, Engine, EngineInfo, FireState, FireStep, FireSums, Kick, Physics,
+    State, Sums, FIRE_GROUP,
+};
 use crate::cell::Cell;
 use crate::contact::{ContactLaw, PairLanes, LANES};
 use crate::vec3::*;
@@ -92,6 +95,9 @@ pub struct CpuEngine {
     threads: usize,
     /// Sums asked for by `request_sums`, oldest first.
     requested: std::collections::VecDeque<(Sums, Cell)>,
+    /// The minimiser's state and the sums of the last kick (`Physics::fire`).
+    fire: Option<FireState>,
+    fire_last: FireSums,
 }
 
 impl CpuEngine {
@@ -149,6 +155,8 @@ impl CpuEngine {
             pool,
             threads,
             requested: Default::default(),
+            fire: phys.fire.as_ref().map(FireState::new),
+            fire_last: FireSums::default(),
         };
         e.check_cell()?;
         e.rebuild(&state.contacts);
@@ -344,8 +352,9 @@ impl CpuEngine {
     }
 
     /// Gather each particle's contacts in fixed order, then kick and drift; returns the largest
-    /// squared displacement since the last build (max is order-independent, so still deterministic).
-    fn particle_pass(&mut self, length_rate: [f64; 3]) -> f64 {
+    /// squared displacement since the last build (max is order-independent, so still deterministic)
+    /// and the FIRE sums of the kick, added in groups of `FIRE_GROUP` particles in a fixed order.
+    fn particle_pass(&mut self, length_rate: [f64; 3], fire: Option<FireStep>) -> (f64, FireSums) {
         let dt = self.phys.dt;
         let outs = &self.outs;
         let own = &self.own_start;
@@ -356,40 +365,70 @@ impl CpuEngine {
         // Positions advance with the cell length at mid-step, so ṡ = v / L is centred in time.
         let inv_lmid: [f64; 3] =
             std::array::from_fn(|k| 1.0 / (self.cell.length[k] + 0.5 * dt * length_rate[k]));
-        self.pool.install(|| {
+        let groups: Vec<(f64, FireSums)> = self.pool.install(|| {
             self.bodies
-                .par_iter_mut()
-                .zip(self.motion.par_iter_mut())
+                .par_chunks_mut(FIRE_GROUP)
+                .zip(self.motion.par_chunks_mut(FIRE_GROUP))
                 .enumerate()
-                .with_min_len(CHUNK)
-                .map(|(i, (b, m))| {
-                    let mut f = [0.0; 3];
-                    let mut t = [0.0; 3];
-                    for k in own[i] as usize..own[i + 1] as usize {
-                        let (b, l) = (&outs[k / LANES], k % LANES);
-                        f = add(f, lane(&b.force, l));
-                        t = add(t, lane(&b.n_cross_ft, l));
+                .with_min_len(CHUNK / FIRE_GROUP)
+                .map(|(g, (bodies, motion))| {
+                    let mut max_d2: f64 = 0.0;
+                    let mut sums = FireSums::default();
+                    for (o, (b, m)) in bodies.iter_mut().zip(motion.iter_mut()).enumerate() {
+                        let i = g * FIRE_GROUP + o;
+                        let mut f = [0.0; 3];
+                        let mut t = [0.0; 3];
+                        for k in own[i] as usize..own[i + 1] as usize {
+                            let (b, l) = (&outs[k / LANES], k % LANES);
+                            f = add(f, lane(&b.force, l));
+                            t = add(t, lane(&b.n_cross_ft, l));
+                        }
+                        for &k in &rev[rev_start[i] as usize..rev_start[i + 1] as usize] {
+                            let (b, l) = (&outs[k as usize / LANES], k as usize % LANES);
+                            f = sub(f, lane(&b.force, l));
+                            t = add(t, lane(&b.n_cross_ft, l));
+                        }
+                        let t = scale(t, radius[i]);
+                        m.force = f;
+                        m.torque = t;
+                        let [kt, kr] = kicks[i];
+                        if let Some(fs) = fire {
+                            if fs.restart {
+                                b.v = [0.0; 3];
+                                b.w = [0.0; 3];
+                            }
+                        }
+                        let v_before = b.v;
+                        for k in 0..3 {
+                            b.v[k] = kt.apply(b.v[k], f[k]);
+                            b.w[k] = kr.apply(b.w[k], t[k]);
+                        }
+                        // The velocity at the time of the force (the kick's midpoint): the power
+                        // F·v_after would be biased upward by dt·F²/m and miss every restart in
+                        // a hot packing.
+                        let v_sync: [f64; 3] = std::array::from_fn(|k| 0.5 * (v_before[k] + b.v[k]));
+                        if let Some(fs) = fire {
+                            for k in 0..3 {
+                                b.v[k] = (1.0 - fs.alpha) * b.v[k] + fs.mix * f[k];
+                            }
+                        }
+                        for k in 0..3 {
+                            let dx = b.v[k] * dt;
+                            m.disp[k] += dx;
+                            b.s[k] = Cell::wrap(b.s[k] + dx * inv_lmid[k]);
+                        }
+                        sums = sums.add(FireSums::of(f, v_sync));
+                        max_d2 = max_d2.max(dot(m.disp, m.disp));
                     }
-                    for &k in &rev[rev_start[i] as usize..rev_start[i + 1] as usize] {
-                        let (b, l) = (&outs[k as usize / LANES], k as usize % LANES);
-                        f = sub(f, lane(&b.force, l));
-                        t = add(t, lane(&b.n_cross_ft, l));
-                    }
-                    let t = scale(t, radius[i]);
-                    m.force = f;
-                    m.torque = t;
-                    let [kt, kr] = kicks[i];
-                    for k in 0..3 {
-                        b.v[k] = kt.apply(b.v[k], f[k]);
-                        b.w[k] = kr.apply(b.w[k], t[k]);
-                        let dx = b.v[k] * dt;
-                        m.disp[k] += dx;
-                        b.s[k] = Cell::wrap(b.s[k] + dx * inv_lmid[k]);
-                    }
-                    dot(m.disp, m.disp)
+                    (max_d2, sums)
                 })
-                .reduce(|| 0.0, f64::max)
-        })
+                .collect()
+        });
+        groups
+            .iter()
+            .fold((0.0, FireSums::default()), |(d, s), &(gd, gs)| {
+                (f64::max(d, gd), s.add(gs))
+            })
     }
 
     fn step(&mut self, length_rate: [f64; 3]) -> Result<()> {
@@ -399,7 +438,11 @@ impl CpuEngine {
             self.rebuild(&old);
         }
         self.force_pass(length_rate, self.phys.dt);
-        self.max_disp2 = self.particle_pass(length_rate);
+        let fire = match (&mut self.fire, &self.phys.fire) {
+            (Some(state), Some(params)) => Some(state.next(params, self.fire_last)),
+            _ => None,
+        };
+        (self.max_disp2, self.fire_last) = self.particle_pass(length_rate, fire);
         for k in 0..3 {
             self.cell.length[k] += self.phys.dt * length_rate[k];
         }

@@ -18,6 +18,7 @@ pub fn physics(friction: f64, damping: f64, dt: f64) -> Physics {
         damping,
         dt,
         skin: 1.0e-4,
+        fire: None,
     }
 }
 

@@ -71,7 +71,11 @@ pub struct StepParams {
     pub red_part: u32,
     pub red_tot: u32,
     pub pair_x: u32,
-    pub _pad: u32,
+    pub red_fire: u32,
+    pub fire: u32,
+    pub fire_alpha0: f32,
+    pub fire_falpha: f32,
+    pub fire_nmin: u32,
 }
 
 #[repr(C)]
@@ -188,6 +192,8 @@ pub struct Layout {
     pub red_strong: u32,
     pub red_part: u32,
     pub red_tot: u32,
+    /// FIRE: two parities of one (P, F², v², –) partial per integrate workgroup, then two states.
+    pub red_fire: u32,
     pub red_len: u32,
     /// Width of the 2-D pair grid in workgroups (see `PAIR_GROUPS_X`).
     pub pair_x: u32,
@@ -231,6 +237,7 @@ impl Layout {
         let red_strong = wg_pairs * 32;
         let red_part = red_strong + wg_pairs * 18;
         let red_tot = red_part + groups(n, 64) * 2;
+        let red_fire = red_tot + N_TOTALS as u32;
         Layout {
             n,
             cap,
@@ -251,7 +258,8 @@ impl Layout {
             red_strong,
             red_part,
             red_tot,
-            red_len: red_tot + N_TOTALS as u32,
+            red_fire,
+            red_len: red_fire + 8 * groups(n, 64) + 8,
             pair_x,
         }
     }
@@ -295,6 +303,7 @@ impl Layout {
         p.red_strong = self.red_strong;
         p.red_part = self.red_part;
         p.red_tot = self.red_tot;
+        p.red_fire = self.red_fire;
     }
 }
 

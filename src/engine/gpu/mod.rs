@@ -242,6 +242,12 @@ impl GpuEngine {
         (p.skin_hi, p.skin_lo) = df(self.phys.skin);
         p.cutoff = cutoff as f32;
         p.skin = self.phys.skin as f32;
+        if let Some(f) = self.phys.fire {
+            p.fire = 1;
+            p.fire_alpha0 = f.alpha_start as f32;
+            p.fire_falpha = f.f_alpha as f32;
+            p.fire_nmin = f.n_min;
+        }
         p
     }
 
