@@ -169,7 +169,7 @@ impl Default for PrepareConfig {
             method: PrepareMethod::Fire,
             compression_rate: 1.0e-4,
             quench_void_ratio: 0.56,
-            overshoot: 1.0,
+            overshoot: 10.0,
             hold_steps: 20_000,
             hold_tolerance: 0.02,
         }
@@ -391,4 +391,31 @@ fn apply_set(doc: &mut toml::Table, defaults: &toml::Table, set: &str) -> Result
         }
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn paper_toml_spells_out_the_built_in_defaults() {
+        let path = Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/configs/paper.toml"));
+        assert_eq!(Config::load(Some(path), &[]).unwrap(), Config::default());
+    }
+
+    #[test]
+    fn preparation_keys_are_validated_by_name() {
+        for (set, key) in [
+            ("prepare.overshoot=0.5", "prepare.overshoot"),
+            ("prepare.compression_rate=0.01", "prepare.compression_rate"),
+            ("prepare.quench_void_ratio=-1", "prepare.quench_void_ratio"),
+            ("prepare.hold_tolerance=0", "prepare.hold_tolerance"),
+        ] {
+            let err = Config::from_toml("", &[set.into()])
+                .unwrap_err()
+                .to_string();
+            assert!(err.contains(key), "{set}: {err}");
+        }
+        assert!(Config::from_toml("", &["prepare.method=\"damped\"".into()]).is_ok());
+    }
 }

@@ -84,6 +84,8 @@ fn check_sane(s: &Sums) -> Result<()> {
 /// softer than their affine stiffness suggests.
 const PREPARE_TAU: f64 = 30.0;
 
+/// Most steps the FIRE polish at a fixed cell runs once both tolerances are met.
+const POLISH_STEPS: u64 = 10_000;
 
 /// Steps between two progress lines of the isotropic compression.
 const PREPARE_LOG_EVERY: u64 = 50_000;
@@ -275,10 +277,7 @@ pub fn prepare(
             void_ratio(&pipe.engine.cell(), solid)
         ));
         let state = pipe.engine.state()?;
-        (
-            Pipeline::new(spec.create(&state, relax)?),
-            pipe.submitted(),
-        )
+        (Pipeline::new(spec.create(&state, relax)?), pipe.submitted())
     } else {
         let pipe = Pipeline::new(spec.create(initial, relax)?);
         log_engine(log, "prepare", n, &pipe.engine.info());
@@ -438,6 +437,7 @@ fn servo_stages(
         let target = fraction * p.pressure;
         let mut servo = Servo::new([Axis::Stress(target); 3], gains, last.cell.length);
         let mut holding = false;
+        let mut polish_from: Option<u64> = None;
         loop {
             let sig = measure::diag(&measure::stress(&last.sums, &last.cell));
             let off = sig
@@ -457,12 +457,23 @@ fn servo_stages(
             // takes the packing to the nearest minimum (a tenth of the tolerance), so the servo
             // stops stirring a packing that is about to be at rest.
             let (polish, stop) = if minimiser && at_rest {
-                (within && unbalanced <= p.unbalanced_tolerance, 0.1 * p.unbalanced_tolerance)
+                (
+                    within && unbalanced <= p.unbalanced_tolerance,
+                    0.1 * p.unbalanced_tolerance,
+                )
             } else {
                 (false, p.unbalanced_tolerance)
             };
             holding |= polish;
-            let settled = !at_rest || unbalanced <= stop;
+            // The polish ends at a tenth of the tolerance, or after `POLISH_STEPS` inside it (f32
+            // force sums on the GPU bottom out near 3e-4 at 100 kPa).
+            polish_from = if polish {
+                polish_from.or(Some(pipe.submitted()))
+            } else {
+                None
+            };
+            let polished = polish_from.is_some_and(|s| pipe.submitted() - s >= POLISH_STEPS);
+            let settled = !at_rest || unbalanced <= stop || polished;
             if within && settled {
                 // Decided on sums one interval old: confirm on the newest state, which is the one
                 // that goes on.

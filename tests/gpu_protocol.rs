@@ -184,7 +184,12 @@ fn gpu_and_cpu_prepare_alike() {
     let (_, c) = protocol::prepare(&cfg, &EngineSpec::cpu(1), &grid, &quiet).unwrap();
     assert_eq!(g.backend, "gpu");
     assert!((g.e0 - c.e0).abs() <= 0.01, "e0 gpu {} cpu {}", g.e0, c.e0);
-    assert!((g.cn0 - c.cn0).abs() <= 0.25, "cn0 gpu {} cpu {}", g.cn0, c.cn0);
+    assert!(
+        (g.cn0 - c.cn0).abs() <= 0.25,
+        "cn0 gpu {} cpu {}",
+        g.cn0,
+        c.cn0
+    );
     for info in [&g, &c] {
         assert!(info.hold_pressure_change.abs() <= cfg.prepare.hold_tolerance);
         assert!(info.unbalanced <= cfg.prepare.unbalanced_tolerance);

@@ -309,7 +309,10 @@ fn rattlers_are_removed_repeatedly() {
     }
     contacts.push(c(5, 6));
     let r = protocol::rattlers(8, &contacts);
-    assert_eq!(r, vec![false, false, false, false, false, false, true, true]);
+    assert_eq!(
+        r,
+        vec![false, false, false, false, false, false, true, true]
+    );
     // Take one contact of 5 away: 5 drops to three and becomes a rattler, and then 6 too.
     contacts.retain(|h| !(h.i == 3 && h.j == 5));
     let r = protocol::rattlers(8, &contacts);

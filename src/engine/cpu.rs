@@ -8,8 +8,8 @@
 //! bit-identical, and forces are equal and opposite by construction.
 
 use super::{
-    BodyConstants, ContactHistory, Engine, EngineInfo, FireState, FireStep, FireSums, Kick, Physics,
-    State, Sums, FIRE_GROUP,
+    BodyConstants, ContactHistory, Engine, EngineInfo, FireState, FireStep, FireSums, Kick,
+    Physics, State, Sums, FIRE_GROUP,
 };
 use crate::cell::Cell;
 use crate::contact::{ContactLaw, PairLanes, LANES};
@@ -406,7 +406,8 @@ impl CpuEngine {
                         // The velocity at the time of the force (the kick's midpoint): the power
                         // F·v_after would be biased upward by dt·F²/m and miss every restart in
                         // a hot packing.
-                        let v_sync: [f64; 3] = std::array::from_fn(|k| 0.5 * (v_before[k] + b.v[k]));
+                        let v_sync: [f64; 3] =
+                            std::array::from_fn(|k| 0.5 * (v_before[k] + b.v[k]));
                         if let Some(fs) = fire {
                             for k in 0..3 {
                                 b.v[k] = (1.0 - fs.alpha) * b.v[k] + fs.mix * f[k];
