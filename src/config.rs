@@ -1,6 +1,7 @@
 //! Run configuration: the schema, its defaults (the paper's values, each with its source), `--set`
 //! overrides by dotted TOML path, and validation. `configs/paper.toml` spells out the same defaults.
 
+use crate::error::{Class, ResultExt};
 use anyhow::{anyhow, bail, Context, Result};
 use serde::{Deserialize, Serialize};
 use std::path::Path;
@@ -55,6 +56,9 @@ pub struct RunConfig {
     pub skin: f64,
     /// Steps between two servo updates (–). Not in the paper (OVAL updates every step).
     pub servo_interval: u32,
+    /// Wall time between two checkpoints of a running preparation (minutes); they are written at
+    /// restart boundaries (`protocol::RESTART_EVERY` steps apart) once this much time has passed.
+    pub checkpoint_minutes: f64,
 }
 
 #[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
@@ -150,6 +154,7 @@ impl Default for RunConfig {
             dt: 1.0e-6,
             skin: 0.05,
             servo_interval: 10,
+            checkpoint_minutes: 2.0,
         }
     }
 }
@@ -202,6 +207,10 @@ impl Config {
     /// Load a TOML file (or the built-in paper defaults when `path` is None) and apply `--set`
     /// overrides, then validate.
     pub fn load(path: Option<&Path>, sets: &[String]) -> Result<Config> {
+        Self::load_unclassified(path, sets).class(Class::BadInput)
+    }
+
+    fn load_unclassified(path: Option<&Path>, sets: &[String]) -> Result<Config> {
         let text = match path {
             Some(p) => std::fs::read_to_string(p)
                 .with_context(|| format!("cannot read config file {}", p.display()))?,
@@ -275,6 +284,7 @@ impl Config {
             ("material.damping", self.material.damping),
             ("prepare.damping", self.prepare.damping),
             ("run.skin", self.run.skin),
+            ("run.checkpoint_minutes", self.run.checkpoint_minutes),
         ];
         for (key, v) in nonneg {
             if !(v.is_finite() && v >= 0.0) {

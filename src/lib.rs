@@ -3,9 +3,11 @@
 
 pub mod bench;
 pub mod cell;
+pub mod checkpoint;
 pub mod config;
 pub mod contact;
 pub mod engine;
+pub mod error;
 pub mod measure;
 pub mod output;
 pub mod protocol;

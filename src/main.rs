@@ -37,12 +37,21 @@ struct Common {
 }
 
 impl Common {
+    /// The engine every phase of the command uses, decided once (`auto` resolved here, and said).
     fn spec(&self) -> EngineSpec {
-        EngineSpec {
+        let spec = EngineSpec {
             backend: self.backend,
             threads: self.threads,
             adapter: self.adapter.clone(),
+        };
+        let resolved = spec.resolve();
+        if spec.backend == Backend::Auto {
+            log(match resolved.backend {
+                Backend::Gpu => "backend auto: using the GPU engine",
+                _ => "backend auto: no GPU adapter found or named, using the CPU engine",
+            });
         }
+        resolved
     }
 }
 
@@ -58,14 +67,21 @@ enum Command {
         /// Reuse a sample saved by `triax prepare` (or an earlier `paper`) instead of preparing one.
         #[arg(long)]
         sample: Option<PathBuf>,
+        /// Continue a killed run in --out: reuse its finished sample, or resume its preparation
+        /// from OUT/sample.bin.checkpoint.
+        #[arg(long)]
+        resume: bool,
         #[command(flatten)]
         common: Common,
     },
-    /// Build and isotropically compress a sample, and save it.
+    /// Build and isotropically compress a sample, and save it (checkpoints to OUT.checkpoint).
     Prepare {
         config: PathBuf,
         #[arg(long)]
         out: PathBuf,
+        /// Continue a killed preparation from OUT.checkpoint.
+        #[arg(long)]
+        resume: bool,
         #[command(flatten)]
         common: Common,
     },
@@ -143,17 +159,16 @@ fn log(msg: &str) {
     bars().suspend(|| eprintln!("[triax] {msg}"));
 }
 
-fn describe_backend(spec: &EngineSpec) {
-    if spec.backend == Backend::Auto
-        && spec.adapter.is_none()
-        && std::env::var("TRIAX_ADAPTER").is_err()
-    {
-        if triax::engine::gpu::real_gpu_available() {
-            log("backend auto: a GPU adapter was found, using the GPU engine");
-        } else {
-            log("backend auto: no GPU adapter found, using the CPU engine");
-        }
-    }
+/// Create an output directory and check it can be written, before any work is done: an unwritable
+/// one is bad input (exit code 2), not a failure after an hour of computing.
+fn make_out_dir(dir: &Path) -> Result<()> {
+    use triax::error::{Class, ResultExt};
+    let probe = dir.join(".triax-write-test");
+    std::fs::create_dir_all(dir)
+        .and_then(|_| std::fs::write(&probe, b""))
+        .and_then(|_| std::fs::remove_file(&probe))
+        .with_context(|| format!("output directory {} cannot be written", dir.display()))
+        .class(Class::BadInput)
 }
 
 fn progress_bar(label: &str) -> indicatif::ProgressBar {
@@ -187,7 +202,7 @@ fn sweep_to(
         .collect();
     let dts: Vec<f64> = dts_us.iter().map(|d| d * 1e-6).collect();
     let runs = triax::sweep::run(&cfg, &loaded.state, &specs, &dts, strain, &log)?;
-    std::fs::create_dir_all(out)?;
+    make_out_dir(out)?;
     let mut csv = csv::Writer::from_writer(Vec::new());
     for r in &runs {
         csv.serialize(r)?;
@@ -293,14 +308,36 @@ fn prepare_to(
     cfg: &Config,
     spec: &EngineSpec,
     out: &Path,
+    resume: bool,
 ) -> Result<(sample::SampleFile, PrepareInfo)> {
-    let initial = sample::generate(cfg);
-    let (state, info) = protocol::prepare(cfg, spec, &initial, &log)?;
+    use triax::error::{Class, ResultExt};
     if let Some(dir) = out.parent().filter(|p| !p.as_os_str().is_empty()) {
-        std::fs::create_dir_all(dir)?;
+        make_out_dir(dir)?;
     }
+    let ckpt = triax::checkpoint::path_for(out);
+    let initial;
+    let start = if resume {
+        if !ckpt.exists() {
+            return Err(anyhow::anyhow!(
+                "--resume: there is no checkpoint {} to resume from",
+                ckpt.display()
+            ))
+            .class(Class::BadInput);
+        }
+        let c = triax::checkpoint::load(&ckpt, "prepare", cfg)?;
+        let progress = serde_json::from_str(&c.progress)
+            .with_context(|| format!("checkpoint {} has a bad progress block", ckpt.display()))
+            .class(Class::BadInput)?;
+        protocol::Start::Resume(c.state, progress)
+    } else {
+        initial = sample::generate(cfg);
+        protocol::Start::Fresh(&initial)
+    };
+    let (state, info) = protocol::prepare_with(cfg, spec, start, Some(&ckpt), &log)?;
     sample::save(out, &state, cfg)?;
     output::write_json(&sidecar(out), &info)?;
+    // The sample supersedes its checkpoint.
+    std::fs::remove_file(&ckpt).ok();
     log(&format!(
         "prepared: e0 = {:.4}, cn0 = {:.3}, σ = {:.2?} kPa, {} steps, {:.1} s -> {}",
         info.e0,
@@ -332,7 +369,7 @@ fn shear_to(
     path: protocol::Path,
     out: &Path,
 ) -> Result<protocol::Summary> {
-    std::fs::create_dir_all(out).with_context(|| format!("cannot create {}", out.display()))?;
+    make_out_dir(out)?;
     let pb = progress_bar(path.name());
     let result = protocol::shear(cfg, spec, state, path, &log, &|f| {
         pb.set_position((f * 1000.0) as u64)
@@ -369,11 +406,7 @@ fn shear_both(
     out: &Path,
 ) -> Result<Vec<protocol::Summary>> {
     let paths = [protocol::Path::Ctc, protocol::Path::Psc];
-    let cpu = spec.backend == Backend::Cpu
-        || (spec.backend == Backend::Auto
-            && !triax::engine::gpu::real_gpu_available()
-            && spec.adapter.is_none());
-    if !cpu {
+    if spec.backend != Backend::Cpu {
         return paths
             .iter()
             .map(|&p| shear_to(cfg, spec, state, p, &out.join(p.name())))
@@ -406,9 +439,17 @@ fn shear_both(
 }
 
 fn main() {
+    // Mesa's Vulkan drivers complain on stderr when probed without a runtime directory, although
+    // nothing is wrong; give them a private one.
+    if std::env::var_os("XDG_RUNTIME_DIR").is_none() {
+        let dir = std::env::temp_dir().join(format!("triax-runtime-{}", std::process::id()));
+        if std::fs::create_dir_all(&dir).is_ok() {
+            std::env::set_var("XDG_RUNTIME_DIR", &dir);
+        }
+    }
     if let Err(e) = run() {
         eprintln!("triax: error: {e:#}");
-        std::process::exit(1);
+        std::process::exit(triax::error::class_of(&e).exit_code());
     }
 }
 
@@ -419,15 +460,17 @@ fn run() -> Result<()> {
             config,
             out,
             sample: reuse,
+            resume,
             common,
         } => {
             let cfg = Config::load(config.as_deref(), &common.sets)?;
             let spec = common.spec();
-            describe_backend(&spec);
             let start = Instant::now();
-            std::fs::create_dir_all(&out)?;
+            make_out_dir(&out)?;
+            let done = out.join("sample.bin");
+            let reuse = reuse.or_else(|| (resume && sidecar(&done).exists()).then(|| done.clone()));
             let (sample, info) = match reuse {
-                None => prepare_to(&cfg, &spec, &out.join("sample.bin"))?,
+                None => prepare_to(&cfg, &spec, &done, resume)?,
                 Some(p) => {
                     let info: PrepareInfo = serde_json::from_str(
                         &std::fs::read_to_string(sidecar(&p))
@@ -471,12 +514,12 @@ fn run() -> Result<()> {
         Command::Prepare {
             config,
             out,
+            resume,
             common,
         } => {
             let cfg = Config::load(Some(&config), &common.sets)?;
             let spec = common.spec();
-            describe_backend(&spec);
-            prepare_to(&cfg, &spec, &out)?;
+            prepare_to(&cfg, &spec, &out, resume)?;
         }
         Command::Shear {
             config,
@@ -491,7 +534,6 @@ fn run() -> Result<()> {
                 log("note: the [sample] section of the config differs from the one the sample was prepared with; the sample file wins");
             }
             let spec = common.spec();
-            describe_backend(&spec);
             shear_to(&cfg, &spec, &loaded.state, path, &out)?;
         }
         Command::Bench {
@@ -504,7 +546,6 @@ fn run() -> Result<()> {
         } => {
             let mut cfg = Config::load(None, &common.sets)?;
             let spec = common.spec();
-            describe_backend(&spec);
             let base = if let Some(p) = lammps_data {
                 bench::read_lammps_data(&p)?
             } else if let Some(p) = sample_path {

@@ -9,9 +9,16 @@ use crate::contact::ContactLaw;
 use crate::engine::{Engine, EngineInfo, EngineSpec, Fire, Physics, State, Sums};
 use crate::measure::{self, Reference, Row};
 use crate::servo::{Axis, Gains, Servo};
-use anyhow::{bail, Result};
+use anyhow::Result;
 use std::collections::VecDeque;
 use std::time::Instant;
+
+/// `bail!` with the error tagged as a physical failure (exit code 4).
+macro_rules! physical {
+    ($($t:tt)*) => {
+        return Err(crate::error::tag(anyhow::anyhow!($($t)*), crate::error::Class::Physical))
+    };
+}
 
 /// Largest overlap, relative to the smaller radius, before a run is declared blown up.
 const BLOW_UP_OVERLAP: f64 = 0.25;
@@ -70,7 +77,7 @@ impl Path {
 /// Stop a run that has gone unphysical, with a message that names the cause.
 fn check_sane(s: &Sums) -> Result<()> {
     if !s.max_overlap_ratio.is_finite() || s.max_overlap_ratio > BLOW_UP_OVERLAP {
-        bail!(
+        physical!(
             "the run blew up: an overlap reached {:.3} of a radius (limit {BLOW_UP_OVERLAP}); \
              the time step is too large for the stiffness or the servo is too aggressive",
             s.max_overlap_ratio
@@ -109,10 +116,15 @@ pub struct Pipeline {
 
 impl Pipeline {
     pub fn new(engine: Box<dyn Engine>) -> Self {
+        Self::new_at(engine, 0)
+    }
+
+    /// A pipeline whose step count starts at `submitted` (a run reopened at a restart boundary).
+    pub fn new_at(engine: Box<dyn Engine>, submitted: u64) -> Self {
         Pipeline {
             engine,
             inflight: VecDeque::new(),
-            submitted: 0,
+            submitted,
         }
     }
 
@@ -228,6 +240,81 @@ fn mean_stress(r: &Reading) -> f64 {
         / 3.0
 }
 
+/// Where a preparation stands at a restart boundary: a checkpoint's progress block.
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct PrepareProgress {
+    /// Steps done before the hold, of which in the quench.
+    pub steps: u64,
+    pub quench_steps: u64,
+    /// Index of the current stage in `stage_list`; its length once the stages are done.
+    pub stage: usize,
+    /// The stage loop's state: cell held still, FIRE polish under way since this step.
+    pub holding: bool,
+    pub polish_from: Option<u64>,
+    /// The newest readback, which the next decision is made on.
+    pub sums: Sums,
+    pub cell: Cell,
+    pub wall_seconds: f64,
+}
+
+/// Where a preparation starts: the sparse grid, or a checkpoint.
+pub enum Start<'a> {
+    Fresh(&'a State),
+    Resume(State, PrepareProgress),
+}
+
+/// Steps between two restart boundaries of a stage. At a boundary the protocol takes every
+/// readback in flight, downloads the state and reopens the engine from it, whether or not a
+/// checkpoint is written there, so a run resumed from one continues bit for bit as if never
+/// stopped (FIRE's state restarts there in both).
+pub const RESTART_EVERY: u64 = 20_000;
+
+/// The stages of isotropic stress control as (fraction of `prepare.pressure`, must end at rest).
+/// FIRE brings the packing to rest first at `overshoot` times the pressure, where the denser
+/// contact network relaxes fast, then at the pressure itself; its quench has passed the paper's
+/// intermediate stages on its way. The damped method servoes through `stages`.
+pub fn stage_list(cfg: &Config) -> Vec<(f64, bool)> {
+    let p = &cfg.prepare;
+    match p.method {
+        PrepareMethod::Fire if p.overshoot > 1.0 => vec![(p.overshoot, true), (1.0, true)],
+        PrepareMethod::Fire => vec![(1.0, true)],
+        PrepareMethod::Damped => p
+            .stages
+            .iter()
+            .enumerate()
+            .map(|(k, &f)| (f, k + 1 == p.stages.len()))
+            .collect(),
+    }
+}
+
+/// Writes checkpoints at restart boundaries, at most every `run.checkpoint_minutes` of wall time
+/// (and always at the end of a phase).
+struct Checkpoints<'a> {
+    path: Option<&'a std::path::Path>,
+    every: f64,
+    last: Instant,
+}
+
+impl Checkpoints<'_> {
+    fn boundary(
+        &mut self,
+        cfg: &Config,
+        state: &State,
+        progress: &PrepareProgress,
+        phase_end: bool,
+    ) -> Result<()> {
+        let Some(path) = self.path else {
+            return Ok(());
+        };
+        if phase_end || self.last.elapsed().as_secs_f64() >= 60.0 * self.every {
+            let json = serde_json::to_string(progress)?;
+            crate::checkpoint::save(path, "prepare", &json, state, cfg)?;
+            self.last = Instant::now();
+        }
+        Ok(())
+    }
+}
+
 /// Isotropic compression to `prepare.pressure` in stages, friction 0 (paper §3), then the proof
 /// that the packing is at rest (a hold at a fixed cell).
 pub fn prepare(
@@ -236,19 +323,21 @@ pub fn prepare(
     initial: &State,
     log: &dyn Fn(&str),
 ) -> Result<(State, PrepareInfo)> {
+    prepare_with(cfg, spec, Start::Fresh(initial), None, log)
+}
+
+/// `prepare`, from the grid or a checkpoint, writing checkpoints to `checkpoint` if given.
+pub fn prepare_with(
+    cfg: &Config,
+    spec: &EngineSpec,
+    start: Start,
+    checkpoint: Option<&std::path::Path>,
+    log: &dyn Fn(&str),
+) -> Result<(State, PrepareInfo)> {
     let p = &cfg.prepare;
     let damped = Physics {
         damping: p.damping,
         ..physics(cfg, 0.0)
-    };
-    let start = Instant::now();
-    let n = initial.len();
-    let solid = initial.solid_volume();
-    let mut state;
-    let mut quench_steps = 0;
-    let method = match p.method {
-        PrepareMethod::Fire => "fire",
-        PrepareMethod::Damped => "damped",
     };
     let relax = match p.method {
         PrepareMethod::Fire => Physics {
@@ -258,51 +347,98 @@ pub fn prepare(
         },
         PrepareMethod::Damped => damped,
     };
-    let (mut pipe, before) = if p.method == PrepareMethod::Fire {
-        let mut pipe = Pipeline::new(spec.create(initial, damped)?);
-        log_engine(log, "prepare", n, &pipe.engine.info());
-        // The quench: the loose grid is a gas, compressed at a fixed strain rate with damping
-        // (which takes out the heat of compression) until it is a connected packing, 2Nc/N ≥ 4.
-        // Its rate decides how loose the packing jams: the faster, the less time it has to find
-        // denser arrangements on the way (README: the prepared state against this knob).
-        compress(&mut pipe, cfg, p.compression_rate, &|r| {
-            void_ratio(&r.cell, solid) <= p.quench_void_ratio
-        })?;
-        quench_steps = pipe.submitted();
-        log(&format!(
-            "prepare: quench at {:.1e} strain/step reached e = {} in {} steps (e = {:.4})",
-            p.compression_rate,
-            p.quench_void_ratio,
-            quench_steps,
-            void_ratio(&pipe.engine.cell(), solid)
-        ));
-        let state = pipe.engine.state()?;
-        (Pipeline::new(spec.create(&state, relax)?), pipe.submitted())
-    } else {
-        let pipe = Pipeline::new(spec.create(initial, relax)?);
-        log_engine(log, "prepare", n, &pipe.engine.info());
-        (pipe, 0)
+    let method = match p.method {
+        PrepareMethod::Fire => "fire",
+        PrepareMethod::Damped => "damped",
     };
-    let info = pipe.engine.info();
-    // FIRE finishes at the final pressure only: the quench has passed the intermediate stages.
-    // FIRE brings the packing to rest first at `overshoot` times the pressure, where the denser
-    // contact network relaxes fast, then at the pressure itself; the quench has passed the
-    // intermediate stages on its way.
-    let stages: Vec<(f64, bool)> = match p.method {
-        PrepareMethod::Fire if p.overshoot > 1.0 => vec![(p.overshoot, true), (1.0, true)],
-        PrepareMethod::Fire => vec![(1.0, true)],
-        PrepareMethod::Damped => p
-            .stages
-            .iter()
-            .enumerate()
-            .map(|(k, &f)| (f, k + 1 == p.stages.len()))
-            .collect(),
+    let started = Instant::now();
+    let mut ckpt = Checkpoints {
+        path: checkpoint,
+        every: cfg.run.checkpoint_minutes,
+        last: Instant::now(),
     };
-    let mut last = servo_stages(&mut pipe, cfg, &stages, n, solid, log)?;
-    let steps = before + pipe.submitted();
-    let unbalanced = measure::unbalanced(&last.sums, n);
-    state = pipe.engine.state()?;
-    drop(pipe);
+    let (mut state, mut prog) = match start {
+        Start::Resume(state, prog) => {
+            log(&format!(
+                "prepare: resuming at step {} (stage {} of {})",
+                prog.steps,
+                prog.stage + 1,
+                stage_list(cfg).len()
+            ));
+            (state, prog)
+        }
+        Start::Fresh(initial) => {
+            let solid = initial.solid_volume();
+            let (state, reading, quench_steps) = if p.method == PrepareMethod::Fire {
+                let mut pipe = Pipeline::new(spec.create(initial, damped)?);
+                log_engine(log, "prepare", initial.len(), &pipe.engine.info());
+                // The quench: the loose grid is a gas, compressed at a fixed strain rate with
+                // damping (which takes out the heat of compression) to just past jamming.
+                let r = compress(&mut pipe, cfg, p.compression_rate, &|r| {
+                    void_ratio(&r.cell, solid) <= p.quench_void_ratio
+                })?;
+                log(&format!(
+                    "prepare: quench at {:.1e} strain/step reached e = {} in {} steps (e = {:.4})",
+                    p.compression_rate,
+                    p.quench_void_ratio,
+                    pipe.submitted(),
+                    void_ratio(&r.cell, solid)
+                ));
+                (pipe.engine.state()?, r, pipe.submitted())
+            } else {
+                // No contacts yet: the servo closes the cell at its largest rate.
+                let r = Reading {
+                    step: 0,
+                    sums: Sums::default(),
+                    cell: initial.cell,
+                };
+                (initial.clone(), r, 0)
+            };
+            let prog = PrepareProgress {
+                steps: quench_steps,
+                quench_steps,
+                stage: 0,
+                holding: false,
+                polish_from: None,
+                sums: reading.sums,
+                cell: reading.cell,
+                wall_seconds: 0.0,
+            };
+            ckpt.boundary(cfg, &state, &prog, true)?;
+            (state, prog)
+        }
+    };
+    let wall_before = prog.wall_seconds;
+    let n = state.len();
+    let solid = state.solid_volume();
+    let stages = stage_list(cfg);
+    let mut info = None;
+    while prog.stage < stages.len() {
+        let mut pipe = Pipeline::new_at(spec.create(&state, relax)?, prog.steps);
+        if info.is_none() {
+            let i = pipe.engine.info();
+            if p.method == PrepareMethod::Damped && prog.steps == 0 {
+                log_engine(log, "prepare", n, &i);
+            }
+            info = Some(i);
+        }
+        let done = stage_segment(&mut pipe, cfg, stages[prog.stage], &mut prog, n, solid, log)?;
+        state = pipe.engine.state()?;
+        prog.wall_seconds = wall_before + started.elapsed().as_secs_f64();
+        if done {
+            prog.stage += 1;
+            prog.holding = false;
+            prog.polish_from = None;
+        }
+        ckpt.boundary(cfg, &state, &prog, done)?;
+    }
+    let steps = prog.steps;
+    let unbalanced = measure::unbalanced(&prog.sums, n);
+    let mut last = Reading {
+        step: steps,
+        sums: prog.sums.clone(),
+        cell: prog.cell,
+    };
 
     // The proof of rest: the paper's dynamics (its damping, no minimiser) at a fixed cell.
     let (mut hold_change, mut hold_unbalanced) = (0.0, unbalanced);
@@ -314,6 +450,9 @@ pub fn prepare(
                 ..physics(cfg, 0.0)
             },
         )?;
+        if info.is_none() {
+            info = Some(engine.info());
+        }
         let before = Reading {
             step: 0,
             sums: engine.sums()?,
@@ -342,7 +481,7 @@ pub fn prepare(
             hold_unbalanced
         ));
         if hold_change.abs() > p.hold_tolerance {
-            bail!(
+            physical!(
                 "prepare: the packing is not at rest: held at a fixed cell for prepare.hold_steps = {} steps its mean stress changed by {:+.2} % (prepare.hold_tolerance = {} %); tighten prepare.unbalanced_tolerance",
                 p.hold_steps,
                 100.0 * hold_change,
@@ -352,6 +491,10 @@ pub fn prepare(
         state = engine.state()?;
         last = after;
     }
+    let engine_info = match info {
+        Some(i) => i,
+        None => spec.create(&state, relax)?.info(),
+    };
     let rattler = rattlers(n, &state.contacts);
     let n_rattlers = rattler.iter().filter(|&&r| r).count();
     let carrying = state
@@ -359,7 +502,6 @@ pub fn prepare(
         .iter()
         .filter(|c| !rattler[c.i as usize] && !rattler[c.j as usize])
         .count();
-    let engine_info = info;
     let info = PrepareInfo {
         method: method.into(),
         e0: void_ratio(&state.cell, solid),
@@ -370,10 +512,10 @@ pub fn prepare(
         unbalanced,
         hold_unbalanced,
         steps,
-        quench_steps,
+        quench_steps: prog.quench_steps,
         hold_steps: p.hold_steps,
         hold_pressure_change: hold_change,
-        wall_seconds: start.elapsed().as_secs_f64(),
+        wall_seconds: wall_before + started.elapsed().as_secs_f64(),
         backend: engine_info.backend,
         device: engine_info.device,
     };
@@ -387,16 +529,16 @@ fn compress(
     cfg: &Config,
     rate: f64,
     done: &dyn Fn(&Reading) -> bool,
-) -> Result<()> {
+) -> Result<Reading> {
     loop {
         let cell = pipe.engine.cell();
         let rates = cell.length.map(|l| -rate * l / cfg.run.dt);
         if let Some(r) = pipe.push(cfg.run.servo_interval, rates)? {
             if done(&r) {
-                break;
+                return Ok(pipe.drain()?.unwrap_or(r));
             }
             if r.step >= cfg.prepare.max_steps {
-                bail!(
+                physical!(
                     "prepare: the compression at {rate:.1e} strain/step did not finish within prepare.max_steps = {} (mean stress {:.1} kPa, {} contacts)",
                     cfg.prepare.max_steps,
                     mean_stress(&r) / 1e3,
@@ -405,21 +547,21 @@ fn compress(
             }
         }
     }
-    pipe.drain()?;
-    Ok(())
 }
 
-/// Stages of isotropic stress control: every axis servoed to each stage's target (a fraction of
-/// `prepare.pressure`); a stage marked `true` must also end at rest (unbalanced force within its
-/// tolerance). The cell is held still once the stresses are well inside the tolerance.
-fn servo_stages(
+/// One segment of a stage of isotropic stress control (a fraction of `prepare.pressure`, and
+/// whether it must end at rest: unbalanced force within its tolerance), from `prog` until the stage
+/// is done (returns true) or the next restart boundary (false); `prog` is left where it stopped.
+/// The cell is held still once the stresses are well inside the tolerance.
+fn stage_segment(
     pipe: &mut Pipeline,
     cfg: &Config,
-    stages: &[(f64, bool)],
+    (fraction, at_rest): (f64, bool),
+    prog: &mut PrepareProgress,
     n: usize,
     solid: f64,
     log: &dyn Fn(&str),
-) -> Result<Reading> {
+) -> Result<bool> {
     let p = &cfg.prepare;
     let minimiser = p.method == PrepareMethod::Fire;
     let gains = Gains {
@@ -428,110 +570,121 @@ fn servo_stages(
         max_strain_per_step: p.max_strain_per_step,
     };
     let interval = cfg.run.servo_interval;
+    let target = fraction * p.pressure;
+    let boundary = pipe.submitted() + RESTART_EVERY;
+    // A proportional servo on stress axes keeps no state beyond its gains.
+    let mut servo = Servo::new([Axis::Stress(target); 3], gains, prog.cell.length);
     let mut last = Reading {
-        step: 0,
-        sums: pipe.engine.sums()?,
-        cell: pipe.engine.cell(),
+        step: prog.steps,
+        sums: prog.sums.clone(),
+        cell: prog.cell,
     };
-    for &(fraction, at_rest) in stages {
-        let target = fraction * p.pressure;
-        let mut servo = Servo::new([Axis::Stress(target); 3], gains, last.cell.length);
-        let mut holding = false;
-        let mut polish_from: Option<u64> = None;
-        loop {
-            let sig = measure::diag(&measure::stress(&last.sums, &last.cell));
-            let off = sig
-                .iter()
-                .map(|s| ((s - target) / target).abs())
-                .fold(0.0, f64::max);
-            let within = off <= p.stress_tolerance;
-            // Hold the cell still once the stresses are well inside the tolerance, so that the
-            // packing can come to rest instead of the servo stirring it; resume when they leave.
-            holding = if holding {
-                within
-            } else {
-                off <= 0.5 * p.stress_tolerance
-            };
-            let unbalanced = measure::unbalanced(&last.sums, n);
-            // FIRE polishes: once inside both tolerances the cell stays put while the minimiser
-            // takes the packing to the nearest minimum (a tenth of the tolerance), so the servo
-            // stops stirring a packing that is about to be at rest.
-            let (polish, stop) = if minimiser && at_rest {
-                (
-                    within && unbalanced <= p.unbalanced_tolerance,
-                    0.1 * p.unbalanced_tolerance,
-                )
-            } else {
-                (false, p.unbalanced_tolerance)
-            };
-            holding |= polish;
-            // The polish ends at a tenth of the tolerance, or after `POLISH_STEPS` inside it (f32
-            // force sums on the GPU bottom out near 3e-4 at 100 kPa).
-            polish_from = if polish {
-                polish_from.or(Some(pipe.submitted()))
-            } else {
-                None
-            };
-            let polished = polish_from.is_some_and(|s| pipe.submitted() - s >= POLISH_STEPS);
-            let settled = !at_rest || unbalanced <= stop || polished;
-            if within && settled {
-                // Decided on sums one interval old: confirm on the newest state, which is the one
-                // that goes on.
-                match pipe.drain()? {
-                    Some(r) => {
-                        last = r;
-                        continue;
-                    }
-                    None => {
-                        log(&format!(
-                            "prepare: stage {:.0} kPa reached after {} steps (e = {:.4}, cn = {:.3}, unbalanced {:.2e})",
-                            target / 1e3,
-                            pipe.submitted(),
-                            void_ratio(&last.cell, solid),
-                            2.0 * last.sums.n_contacts as f64 / n as f64,
-                            unbalanced
-                        ));
-                        break;
-                    }
-                }
-            }
-            let total = pipe.submitted();
-            if total >= p.max_steps {
-                bail!(
-                    "prepare did not converge within prepare.max_steps = {} (stresses {:.1?} kPa, target {:.1} kPa, unbalanced {:.2e})",
-                    p.max_steps,
-                    sig.map(|s| s / 1e3),
-                    target / 1e3,
-                    unbalanced
-                );
-            }
-            if total % PREPARE_LOG_EVERY < interval as u64 && total >= PREPARE_LOG_EVERY {
-                log(&format!(
-                    "prepare: step {total}: σ = {:.2?} kPa (target {:.0}), unbalanced {:.2e}, e = {:.4}, cn = {:.3}",
-                    sig.map(|s| s / 1e3),
-                    target / 1e3,
-                    unbalanced,
-                    void_ratio(&last.cell, solid),
-                    2.0 * last.sums.n_contacts as f64 / n as f64
-                ));
-            }
-            let rate = if holding {
-                [0.0; 3]
-            } else {
-                servo.update(
-                    sig,
-                    measure::stiffness(&last.sums, &last.cell),
-                    last.cell.length,
-                    interval,
-                    cfg.run.dt,
-                )
-            };
-            if let Some(r) = pipe.push(interval, rate)? {
+    let mut holding = prog.holding;
+    let mut polish_from = prog.polish_from;
+    let done = loop {
+        if pipe.submitted() >= boundary {
+            if let Some(r) = pipe.drain()? {
                 last = r;
             }
+            break false;
         }
-    }
-    Ok(last)
+        let sig = measure::diag(&measure::stress(&last.sums, &last.cell));
+        let off = sig
+            .iter()
+            .map(|s| ((s - target) / target).abs())
+            .fold(0.0, f64::max);
+        let within = off <= p.stress_tolerance;
+        // Hold the cell still once the stresses are well inside the tolerance, so that the
+        // packing can come to rest instead of the servo stirring it; resume when they leave.
+        holding = if holding {
+            within
+        } else {
+            off <= 0.5 * p.stress_tolerance
+        };
+        let unbalanced = measure::unbalanced(&last.sums, n);
+        // FIRE polishes: once inside both tolerances the cell stays put while the minimiser
+        // takes the packing to the nearest minimum (a tenth of the tolerance), so the servo
+        // stops stirring a packing that is about to be at rest.
+        let (polish, stop) = if minimiser && at_rest {
+            (
+                within && unbalanced <= p.unbalanced_tolerance,
+                0.1 * p.unbalanced_tolerance,
+            )
+        } else {
+            (false, p.unbalanced_tolerance)
+        };
+        holding |= polish;
+        // The polish ends at a tenth of the tolerance, or after `POLISH_STEPS` inside it (f32
+        // force sums on the GPU bottom out near 3e-4 at 100 kPa).
+        polish_from = if polish {
+            polish_from.or(Some(pipe.submitted()))
+        } else {
+            None
+        };
+        let polished = polish_from.is_some_and(|s| pipe.submitted() - s >= POLISH_STEPS);
+        let settled = !at_rest || unbalanced <= stop || polished;
+        if within && settled {
+            // Decided on sums one interval old: confirm on the newest state, which is the one
+            // that goes on.
+            match pipe.drain()? {
+                Some(r) => {
+                    last = r;
+                    continue;
+                }
+                None => {
+                    log(&format!(
+                        "prepare: stage {:.0} kPa reached after {} steps (e = {:.4}, cn = {:.3}, unbalanced {:.2e})",
+                        target / 1e3,
+                        pipe.submitted(),
+                        void_ratio(&last.cell, solid),
+                        2.0 * last.sums.n_contacts as f64 / n as f64,
+                        unbalanced
+                    ));
+                    break true;
+                }
+            }
+        }
+        let total = pipe.submitted();
+        if total >= p.max_steps {
+            physical!(
+                "prepare did not converge within prepare.max_steps = {} (stresses {:.1?} kPa, target {:.1} kPa, unbalanced {:.2e})",
+                p.max_steps,
+                sig.map(|s| s / 1e3),
+                target / 1e3,
+                unbalanced
+            );
+        }
+        if total % PREPARE_LOG_EVERY < interval as u64 && total >= PREPARE_LOG_EVERY {
+            log(&format!(
+                "prepare: step {total}: σ = {:.2?} kPa (target {:.0}), unbalanced {:.2e}, e = {:.4}, cn = {:.3}",
+                sig.map(|s| s / 1e3),
+                target / 1e3,
+                unbalanced,
+                void_ratio(&last.cell, solid),
+                2.0 * last.sums.n_contacts as f64 / n as f64
+            ));
+        }
+        let rate = if holding {
+            [0.0; 3]
+        } else {
+            servo.update(
+                sig,
+                measure::stiffness(&last.sums, &last.cell),
+                last.cell.length,
+                interval,
+                cfg.run.dt,
+            )
+        };
+        if let Some(r) = pipe.push(interval, rate)? {
+            last = r;
+        }
+    };
+    prog.steps = pipe.submitted();
+    prog.holding = holding;
+    prog.polish_from = polish_from;
+    prog.sums = last.sums;
+    prog.cell = last.cell;
+    Ok(done)
 }
 
 fn log_engine(log: &dyn Fn(&str), what: &str, n: usize, info: &EngineInfo) {

@@ -88,7 +88,7 @@ pub fn generate(cfg: &Config) -> State {
     }
 }
 
-fn fnv1a(bytes: &[u8]) -> u64 {
+pub(crate) fn fnv1a(bytes: &[u8]) -> u64 {
     let mut h: u64 = 0xcbf2_9ce4_8422_2325;
     for &b in bytes {
         h ^= b as u64;
@@ -238,9 +238,12 @@ pub struct SampleFile {
 }
 
 pub fn load(path: &Path) -> Result<SampleFile> {
-    let bytes =
-        std::fs::read(path).with_context(|| format!("cannot read sample {}", path.display()))?;
-    let (state, config) =
-        decode(&bytes).with_context(|| format!("cannot load sample {}", path.display()))?;
+    use crate::error::{Class, ResultExt};
+    let bytes = std::fs::read(path)
+        .with_context(|| format!("cannot read sample {}", path.display()))
+        .class(Class::BadInput)?;
+    let (state, config) = decode(&bytes)
+        .with_context(|| format!("cannot load sample {}", path.display()))
+        .class(Class::BadInput)?;
     Ok(SampleFile { state, config })
 }

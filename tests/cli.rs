@@ -255,3 +255,171 @@ fn preparation_damping_at_or_above_critical_is_rejected() {
     assert!(err.contains("prepare.damping"), "{err}");
     assert!(!out.exists());
 }
+
+/// Exit code and stderr of a run.
+fn triax_code(args: &[&str]) -> (i32, String) {
+    let out = Command::new(env!("CARGO_BIN_EXE_triax"))
+        .args(args)
+        .env_remove("TRIAX_ADAPTER")
+        .output()
+        .unwrap();
+    (
+        out.status.code().unwrap_or(-1),
+        String::from_utf8_lossy(&out.stderr).into_owned(),
+    )
+}
+
+#[test]
+fn exit_codes_tell_the_failure_classes_apart() {
+    let d = tmp("codes");
+    let paper = concat!(env!("CARGO_MANIFEST_DIR"), "/configs/paper.toml");
+    let out = d.join("s.bin");
+    let out = out.to_str().unwrap();
+    let (code, err) = triax_code(&[
+        "prepare",
+        paper,
+        "--out",
+        out,
+        "--set",
+        "prepare.overshot=2",
+    ]);
+    assert_eq!(code, 2, "{err}");
+    assert!(err.contains("prepare.overshot"), "{err}");
+    let (code, err) = triax_code(&[
+        "prepare",
+        paper,
+        "--out",
+        out,
+        "--backend",
+        "gpu",
+        "--adapter",
+        "no-such-card",
+        "--set",
+        "sample.particles=125",
+    ]);
+    assert_eq!(code, 3, "{err}");
+    assert!(err.contains("no-such-card"), "{err}");
+    // A preparation stopped far too early is not at rest: a physical failure.
+    let (code, err) = triax_code(&[
+        "prepare",
+        paper,
+        "--out",
+        out,
+        "--backend",
+        "cpu",
+        "--set",
+        "sample.particles=300",
+        "--set",
+        "prepare.unbalanced_tolerance=0.5",
+        "--set",
+        "prepare.stress_tolerance=0.05",
+        "--set",
+        "prepare.hold_tolerance=0.001",
+    ]);
+    assert_eq!(code, 4, "{err}");
+    assert!(err.contains("not at rest"), "{err}");
+    // An output directory that cannot be made is bad input, found before any work is done.
+    let (code, err) = triax_code(&[
+        "prepare",
+        paper,
+        "--out",
+        "/proc/triax/s.bin",
+        "--backend",
+        "cpu",
+    ]);
+    assert_eq!(code, 2, "{err}");
+    assert!(err.contains("cannot be written"), "{err}");
+    assert!(!std::path::Path::new(out).exists());
+}
+
+#[test]
+fn a_killed_preparation_resumes_bit_for_bit() {
+    use std::path::Path;
+    let d = tmp("resume");
+    let paper = concat!(env!("CARGO_MANIFEST_DIR"), "/configs/paper.toml");
+    let sets = ["sample.particles=1000", "run.checkpoint_minutes=0"];
+    let mut args: Vec<String> = vec![
+        "prepare".into(),
+        paper.into(),
+        "--backend".into(),
+        "cpu".into(),
+    ];
+    for s in sets {
+        args.push("--set".into());
+        args.push(s.into());
+    }
+    let out = d.join("k.bin");
+    let ckpt = triax::checkpoint::path_for(&out);
+    let mut child = Command::new(env!("CARGO_BIN_EXE_triax"))
+        .args(&args)
+        .args(["--out", out.to_str().unwrap()])
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    // Kill -9 once a checkpoint past the quench and the first restart boundary is on disk.
+    let mut killed_at = 0;
+    for _ in 0..6000 {
+        std::thread::sleep(std::time::Duration::from_millis(20));
+        let Ok(bytes) = std::fs::read(&ckpt) else {
+            continue;
+        };
+        let Ok(c) = triax::checkpoint::decode(&bytes) else {
+            continue;
+        };
+        let p: triax::protocol::PrepareProgress = serde_json::from_str(&c.progress).unwrap();
+        if p.steps >= triax::protocol::RESTART_EVERY {
+            child.kill().unwrap();
+            killed_at = p.steps;
+            break;
+        }
+    }
+    child.wait().unwrap();
+    assert!(killed_at > 0, "no checkpoint appeared");
+    assert!(
+        !out.exists(),
+        "killed before the end, the sample must not exist"
+    );
+    let (ok, _, err) = {
+        let mut a: Vec<&str> = args.iter().map(String::as_str).collect();
+        a.extend(["--out", out.to_str().unwrap(), "--resume"]);
+        triax(&a)
+    };
+    assert!(ok, "{err}");
+    assert!(
+        err.contains(&format!("resuming at step {killed_at}")),
+        "{err}"
+    );
+    assert!(
+        !ckpt.exists(),
+        "the finished sample supersedes its checkpoint"
+    );
+    // The same preparation, never interrupted, in this process.
+    let sets: Vec<String> = sets.iter().map(|s| s.to_string()).collect();
+    let cfg = triax::config::Config::load(Some(Path::new(paper)), &sets).unwrap();
+    let (state, _) = triax::protocol::prepare(
+        &cfg,
+        &triax::engine::EngineSpec::cpu(1),
+        &triax::sample::generate(&cfg),
+        &|_| {},
+    )
+    .unwrap();
+    assert!(
+        std::fs::read(&out).unwrap() == triax::sample::encode(&state, &cfg),
+        "the resumed sample differs from the uninterrupted one"
+    );
+    // A damaged checkpoint is refused as bad input.
+    let bad = d.join("b.bin");
+    std::fs::write(
+        triax::checkpoint::path_for(&bad),
+        b"TRIAXCKP\x01\x00\x00\x00garbage that is not a checkpoint",
+    )
+    .unwrap();
+    let mut a: Vec<&str> = args.iter().map(String::as_str).collect();
+    a.extend(["--out", bad.to_str().unwrap(), "--resume"]);
+    let (code, err) = triax_code(&a);
+    assert_eq!(code, 2, "{err}");
+    assert!(
+        err.contains("checksum") || err.contains("truncated"),
+        "{err}"
+    );
+}

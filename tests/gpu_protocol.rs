@@ -168,9 +168,10 @@ fn reduced_paper_run_on_the_gpu() {
 #[test]
 fn gpu_and_cpu_prepare_alike() {
     // The FIRE preparation on both engines from the same grid. FIRE's restarts make trajectories
-    // diverge (f32 against f64), so the bars are on the state they reach: e0 within 0.01, CN0
-    // within 0.25 (a 125-sphere packing; the scatter over seeds at this size is of that order),
-    // and both at rest (the hold passes on each engine).
+    // diverge (f32 against f64), so the bars are on the state they reach, against the scatter of
+    // that state over seeds at this size: the CPU engine's e0 over seeds 1–6 at 125 spheres spans
+    // 0.552–0.572 (standard deviation 0.0075) and CN0 5.98–6.14. So e0 within 0.025 (about three
+    // standard deviations), CN0 within 0.3, and both at rest (the hold passes on each engine).
     let Some(name) = adapter() else { return };
     let cfg = Config::from_toml("", &["sample.particles=125".into()]).unwrap();
     let grid = triax::sample::generate(&cfg);

@@ -237,7 +237,7 @@ impl State {
 
 /// Sums over contacts and particles, reduced by the engine in a fixed order. Everything the protocol
 /// and the measurements need comes from here; nothing else is read back during a run.
-#[derive(Clone, Debug, Default, PartialEq)]
+#[derive(Clone, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Sums {
     /// Σ_c f_i l_j over contacts (N·m): f the force on j, l the branch from i to j. Divide by V for
     /// the Love–Weber stress (compression positive).
@@ -268,9 +268,12 @@ impl Sums {
     /// The one blow-up check on the sums, for both engines: a non-finite energy or force.
     pub fn check_finite(self) -> Result<Self> {
         if !self.kinetic_energy.is_finite() || !self.sum_normal_force.is_finite() {
-            anyhow::bail!(
-                "the run blew up: non-finite energy or force (time step too large or overlap runaway)"
-            );
+            return Err(crate::error::tag(
+                anyhow::anyhow!(
+                    "the run blew up: non-finite energy or force (time step too large or overlap runaway)"
+                ),
+                crate::error::Class::Physical,
+            ));
         }
         Ok(self)
     }
@@ -344,6 +347,21 @@ impl EngineSpec {
                 .ok()
                 .filter(|s| !s.is_empty())
         })
+    }
+
+    /// `auto` decided: the GPU when an adapter is named (`--adapter`, `TRIAX_ADAPTER`) or a
+    /// hardware one exists, else the CPU. A command resolves once and uses the result for every
+    /// phase, so preparation and shear never end up on different engines.
+    pub fn resolve(&self) -> EngineSpec {
+        let mut s = self.clone();
+        if s.backend == Backend::Auto {
+            s.backend = if self.adapter().is_some() || gpu::real_gpu_available() {
+                Backend::Gpu
+            } else {
+                Backend::Cpu
+            };
+        }
+        s
     }
 
     pub fn create(&self, state: &State, phys: Physics) -> Result<Box<dyn Engine>> {

@@ -122,7 +122,8 @@ pub fn context(filter: Option<&str>) -> Result<Arc<Context>> {
     if let Some((_, c)) = cache.iter().find(|(k, _)| *k == key) {
         return Ok(c.clone());
     }
-    let ctx = Arc::new(build(choose(filter)?)?);
+    use crate::error::{Class, ResultExt};
+    let ctx = Arc::new(build(choose(filter).class(Class::NoDevice)?).class(Class::NoDevice)?);
     cache.push((key, ctx.clone()));
     Ok(ctx)
 }
