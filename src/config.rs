@@ -6,7 +6,7 @@ use anyhow::{anyhow, bail, Context, Result};
 use serde::{Deserialize, Serialize};
 use std::path::Path;
 
-#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+#[derive(Clone, Debug, Default, Serialize, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields, default)]
 pub struct Config {
     pub sample: SampleConfig,
@@ -188,17 +188,6 @@ impl Default for ShearConfig {
             strain_per_step: 2.0e-7,
             output_interval: 1.0e-4,
             di_half_window: 1.0e-3,
-        }
-    }
-}
-impl Default for Config {
-    fn default() -> Self {
-        Config {
-            sample: Default::default(),
-            material: Default::default(),
-            run: Default::default(),
-            prepare: Default::default(),
-            shear: Default::default(),
         }
     }
 }

@@ -1,6 +1,9 @@
 //! triax: DEM element tests (isotropic compression, CTC, PSC) on periodic sphere packings, after
 //! Sazzad & Suzuki's comparison of conventional triaxial and plane-strain compression.
 
+// Axis loops `for k in 0..3` index several 3-vectors at once; iterator chains would hide that.
+#![allow(clippy::needless_range_loop)]
+
 pub mod bench;
 pub mod cell;
 pub mod checkpoint;

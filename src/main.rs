@@ -328,7 +328,7 @@ fn prepare_to(
         let progress = serde_json::from_str(&c.progress)
             .with_context(|| format!("checkpoint {} has a bad progress block", ckpt.display()))
             .class(Class::BadInput)?;
-        protocol::Start::Resume(c.state, progress)
+        protocol::Start::Resume(Box::new((c.state, progress)))
     } else {
         initial = sample::generate(cfg);
         protocol::Start::Fresh(&initial)

@@ -260,7 +260,7 @@ pub struct PrepareProgress {
 /// Where a preparation starts: the sparse grid, or a checkpoint.
 pub enum Start<'a> {
     Fresh(&'a State),
-    Resume(State, PrepareProgress),
+    Resume(Box<(State, PrepareProgress)>),
 }
 
 /// Steps between two restart boundaries of a stage. At a boundary the protocol takes every
@@ -358,7 +358,8 @@ pub fn prepare_with(
         last: Instant::now(),
     };
     let (mut state, mut prog) = match start {
-        Start::Resume(state, prog) => {
+        Start::Resume(resumed) => {
+            let (state, prog) = *resumed;
             log(&format!(
                 "prepare: resuming at step {} (stage {} of {})",
                 prog.steps,
@@ -826,7 +827,7 @@ pub fn shear(
         let sums = reading.sums;
         cell = reading.cell;
         step = reading.step;
-        if step % per_output == 0 || step == total_steps {
+        if step.is_multiple_of(per_output) || step == total_steps {
             rows.push(reference.row(step, step as f64 * dt, &sums, &cell));
             progress(step as f64 / total_steps as f64);
         }

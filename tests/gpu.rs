@@ -1,6 +1,7 @@
 //! GPU engine against the f64 CPU reference on the same `State`. The adapter is TRIAX_ADAPTER
 //! (default "llvmpipe"); without it the tests skip with a printed reason, except under CI (env CI set),
 //! which installs lavapipe, where a missing adapter fails.
+#![allow(clippy::needless_range_loop)]
 #![cfg(feature = "gpu")]
 
 use triax::cell::Cell;

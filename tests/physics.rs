@@ -1,4 +1,5 @@
 //! Physics of the CPU reference engine against closed forms and invariants.
+#![allow(clippy::needless_range_loop)]
 
 mod common;
 

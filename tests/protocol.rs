@@ -273,9 +273,10 @@ fn hold_rejects_a_packing_stopped_too_early() {
         ],
     )
     .unwrap();
-    let err = protocol::prepare(&cfg, &EngineSpec::cpu(1), &sample::generate(&cfg), &quiet)
-        .err()
-        .expect("an early stop must fail the hold");
+    let Err(err) = protocol::prepare(&cfg, &EngineSpec::cpu(1), &sample::generate(&cfg), &quiet)
+    else {
+        panic!("an early stop must fail the hold");
+    };
     let msg = format!("{err:#}");
     assert!(msg.contains("not at rest"), "{msg}");
     assert!(msg.contains("prepare.hold_tolerance"), "{msg}");

@@ -418,7 +418,7 @@ impl CpuEngine {
                             m.disp[k] += dx;
                             b.s[k] = Cell::wrap(b.s[k] + dx * inv_lmid[k]);
                         }
-                        sums = sums.add(FireSums::of(f, v_sync));
+                        sums = sums.plus(FireSums::of(f, v_sync));
                         max_d2 = max_d2.max(dot(m.disp, m.disp));
                     }
                     (max_d2, sums)
@@ -428,7 +428,7 @@ impl CpuEngine {
         groups
             .iter()
             .fold((0.0, FireSums::default()), |(d, s), &(gd, gs)| {
-                (f64::max(d, gd), s.add(gs))
+                (f64::max(d, gd), s.plus(gs))
             })
     }
 
@@ -658,7 +658,7 @@ impl Engine for CpuEngine {
         })
     }
 
-    fn forces(&mut self) -> Result<(Vec<[f64; 3]>, Vec<[f64; 3]>)> {
+    fn forces(&mut self) -> Result<super::ForcesAndTorques> {
         Ok((
             self.motion.iter().map(|m| m.force).collect(),
             self.motion.iter().map(|m| m.torque).collect(),

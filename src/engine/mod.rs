@@ -81,7 +81,7 @@ impl FireSums {
             v2: d(v, v),
         }
     }
-    pub fn add(self, o: Self) -> Self {
+    pub fn plus(self, o: Self) -> Self {
         FireSums {
             power: self.power + o.power,
             f2: self.f2 + o.f2,
@@ -287,6 +287,9 @@ pub struct EngineInfo {
     pub threads: usize,
 }
 
+/// Per-particle contact force and torque (N, N·m).
+pub type ForcesAndTorques = (Vec<[f64; 3]>, Vec<[f64; 3]>);
+
 /// An engine advances the dynamics; the protocol owns everything else.
 pub trait Engine {
     fn info(&self) -> EngineInfo;
@@ -309,7 +312,7 @@ pub trait Engine {
     /// Download the full state.
     fn state(&mut self) -> Result<State>;
     /// Per-particle contact force and torque of the last step (for parity tests).
-    fn forces(&mut self) -> Result<(Vec<[f64; 3]>, Vec<[f64; 3]>)>;
+    fn forces(&mut self) -> Result<ForcesAndTorques>;
     /// Bytes of engine memory per particle (host RAM for the CPU engine, GPU buffers for the GPU one).
     fn bytes_per_particle(&self) -> f64;
 }
@@ -419,6 +422,6 @@ mod tests {
         assert_eq!(s.power, 4.0 - 10.0 + 18.0);
         assert_eq!(s.f2, 14.0);
         assert_eq!(s.v2, 77.0);
-        assert_eq!(s.add(s).power, 24.0);
+        assert_eq!(s.plus(s).power, 24.0);
     }
 }

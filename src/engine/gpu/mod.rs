@@ -577,7 +577,7 @@ impl Engine for GpuEngine {
         self.download_state(&st, self.cell)
     }
 
-    fn forces(&mut self) -> Result<(Vec<[f64; 3]>, Vec<[f64; 3]>)> {
+    fn forces(&mut self) -> Result<super::ForcesAndTorques> {
         self.sync()?;
         let n = self.b.lay.n as usize;
         let out: Vec<PartOut> =
