@@ -370,14 +370,36 @@ fn shear_to(
     out: &Path,
 ) -> Result<protocol::Summary> {
     make_out_dir(out)?;
-    let pb = progress_bar(path.name());
-    let result = protocol::shear(cfg, spec, state, path, &log, &|f| {
-        pb.set_position((f * 1000.0) as u64)
-    });
-    pb.finish_and_clear();
-    let result = result?;
-    output::write_atomic(&out.join("series.csv"), &output::series_csv(&result.rows)?)?;
     output::write_atomic(&out.join("config.toml"), cfg.to_toml().as_bytes())?;
+    // A summary left by an earlier run must not describe this one.
+    std::fs::remove_file(out.join("summary.json")).ok();
+    let pb = progress_bar(path.name());
+    let mut series = output::SeriesWriter::create(&out.join("series.csv"))?;
+    let result = protocol::shear_streaming(
+        cfg,
+        spec,
+        state,
+        path,
+        &log,
+        &|f| pb.set_position((f * 1000.0) as u64),
+        &mut |row| series.row(row),
+    );
+    pb.finish_and_clear();
+    let result = match result {
+        Ok(r) => r,
+        Err(e) => {
+            // The rows made so far stay in series.csv; the summary says why the run stopped.
+            let failed = serde_json::json!({
+                "status": "failed",
+                "error": format!("{e:#}"),
+                "exit_code": triax::error::class_of(&e).exit_code(),
+                "path": path.name(),
+                "rows_written": series.rows,
+            });
+            output::write_json(&out.join("summary.json"), &failed)?;
+            return Err(e);
+        }
+    };
     output::write_json(&out.join("summary.json"), &result.summary)?;
     let s = &result.summary;
     log(&format!(

@@ -23,6 +23,41 @@ pub fn series_csv(rows: &[Row]) -> Result<Vec<u8>> {
     Ok(w.into_inner()?)
 }
 
+/// series.csv written as the run goes: the header at open, then every row with one `write` and a
+/// flush, so a killed run leaves complete rows only (a single small write to a regular file is
+/// never cut short by a signal).
+pub struct SeriesWriter {
+    file: std::fs::File,
+    header_done: bool,
+    pub rows: usize,
+}
+
+impl SeriesWriter {
+    pub fn create(path: &Path) -> Result<Self> {
+        let file = std::fs::File::create(path)
+            .with_context(|| format!("cannot create {}", path.display()))?;
+        Ok(SeriesWriter {
+            file,
+            header_done: false,
+            rows: 0,
+        })
+    }
+
+    pub fn row(&mut self, row: &Row) -> Result<()> {
+        use std::io::Write;
+        let mut w = csv::WriterBuilder::new()
+            .has_headers(!self.header_done)
+            .from_writer(Vec::new());
+        w.serialize(row)?;
+        let bytes = w.into_inner()?;
+        self.file.write_all(&bytes)?;
+        self.file.flush()?;
+        self.header_done = true;
+        self.rows += 1;
+        Ok(())
+    }
+}
+
 pub fn write_json<T: serde::Serialize>(path: &Path, value: &T) -> Result<()> {
     let mut text = serde_json::to_string_pretty(value)?;
     text.push('\n');

@@ -704,6 +704,8 @@ pub struct ShearResult {
 /// summary.json.
 #[derive(Clone, Debug, serde::Serialize)]
 pub struct Summary {
+    /// "ok" for a finished run (a failed one leaves `{"status": "failed", "error": …}`).
+    pub status: String,
     pub path: Path,
     pub backend: String,
     pub device: String,
@@ -741,7 +743,39 @@ pub fn shear(
     log: &dyn Fn(&str),
     progress: &dyn Fn(f64),
 ) -> Result<ShearResult> {
+    shear_streaming(cfg, spec, sample, path, log, progress, &mut |_| Ok(()))
+}
+
+/// `shear`, handing every series row to `sink` as soon as it is final: a row's dilatancy index
+/// needs the rows `shear.di_half_window` ahead, so rows leave that many rows behind the run (the
+/// rest at the end). The rows `sink` sees are exactly `ShearResult::rows`, in order.
+pub fn shear_streaming(
+    cfg: &Config,
+    spec: &EngineSpec,
+    sample: &State,
+    path: Path,
+    log: &dyn Fn(&str),
+    progress: &dyn Fn(f64),
+    sink: &mut dyn FnMut(&Row) -> Result<()>,
+) -> Result<ShearResult> {
     let sh = &cfg.shear;
+    let half = (sh.di_half_window / sh.output_interval).round() as usize;
+    // Rows handed to `sink` so far; row k is final once row k + half exists.
+    let mut emitted = 0usize;
+    let mut emit = |rows: &mut [Row], upto: usize| -> Result<()> {
+        while emitted < upto {
+            let k = emitted;
+            if half > 0 && k >= half && k + half < rows.len() {
+                let (a, b) = (&rows[k - half], &rows[k + half]);
+                rows[k].di = -(b.epsv - a.epsv) / (b.eps1 - a.eps1);
+            } else {
+                rows[k].di = f64::NAN;
+            }
+            sink(&rows[k])?;
+            emitted += 1;
+        }
+        Ok(())
+    };
     let mut engine = spec.create(sample, physics(cfg, cfg.material.friction))?;
     let info: EngineInfo = engine.info();
     log(&format!(
@@ -829,6 +863,8 @@ pub fn shear(
         step = reading.step;
         if step.is_multiple_of(per_output) || step == total_steps {
             rows.push(reference.row(step, step as f64 * dt, &sums, &cell));
+            let ready = rows.len().saturating_sub(half);
+            emit(&mut rows, ready)?;
             progress(step as f64 / total_steps as f64);
         }
         let sig_t = measure::stress(&sums, &cell);
@@ -861,8 +897,8 @@ pub fn shear(
         );
     }
     let wall = start.elapsed().as_secs_f64();
-    let half = (sh.di_half_window / sh.output_interval).round() as usize;
-    measure::fill_dilatancy(&mut rows, half);
+    let all = rows.len();
+    emit(&mut rows, all)?;
 
     let peak = rows
         .iter()
@@ -872,6 +908,7 @@ pub fn shear(
         .unwrap_or_else(|| rows[0].clone());
     let end = rows.last().unwrap();
     let summary = Summary {
+        status: "ok".into(),
         path,
         backend: info.backend,
         device: info.device,

@@ -423,3 +423,55 @@ fn a_killed_preparation_resumes_bit_for_bit() {
         "{err}"
     );
 }
+
+#[test]
+fn a_killed_shear_leaves_complete_rows() {
+    let d = tmp("killshear");
+    let paper = concat!(env!("CARGO_MANIFEST_DIR"), "/configs/paper.toml");
+    let sample = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/data/sample1000.bin");
+    let out = d.join("ctc");
+    let mut child = Command::new(env!("CARGO_BIN_EXE_triax"))
+        .args([
+            "shear",
+            paper,
+            "--sample",
+            sample,
+            "--path",
+            "ctc",
+            "--backend",
+            "cpu",
+        ])
+        .args(["--threads", "1", "--out", out.to_str().unwrap()])
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    let series = out.join("series.csv");
+    let mut lines = 0;
+    for _ in 0..3000 {
+        std::thread::sleep(std::time::Duration::from_millis(20));
+        lines = std::fs::read_to_string(&series)
+            .map(|s| s.lines().count())
+            .unwrap_or(0);
+        if lines > 30 {
+            break;
+        }
+    }
+    child.kill().unwrap();
+    child.wait().unwrap();
+    assert!(lines > 30, "no rows appeared");
+    let text = std::fs::read_to_string(&series).unwrap();
+    assert!(text.ends_with('\n'), "a partial last line");
+    let mut r = csv::Reader::from_reader(text.as_bytes());
+    let width = r.headers().unwrap().len();
+    assert_eq!(width, 27);
+    let mut n = 0;
+    for rec in r.records() {
+        assert_eq!(rec.unwrap().len(), width);
+        n += 1;
+    }
+    assert!(n >= 30);
+    assert!(
+        !out.join("summary.json").exists(),
+        "a killed run has no summary"
+    );
+}

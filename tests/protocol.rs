@@ -319,3 +319,47 @@ fn rattlers_are_removed_repeatedly() {
     let r = protocol::rattlers(8, &contacts);
     assert_eq!(r, vec![false, false, false, false, false, true, true, true]);
 }
+
+#[test]
+fn streamed_rows_are_the_series_and_the_file_is_the_same_csv() {
+    let (state, _) = prepared();
+    let cfg = Config::from_toml("", &["shear.max_axial_strain=0.003".into()]).unwrap();
+    let dir = std::env::temp_dir().join(format!("triax-stream-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let file = dir.join("series.csv");
+    let mut w = triax::output::SeriesWriter::create(&file).unwrap();
+    let mut streamed = Vec::new();
+    let r = protocol::shear_streaming(
+        &cfg,
+        &EngineSpec::cpu(2),
+        state,
+        StressPath::Ctc,
+        &quiet,
+        &|_| {},
+        &mut |row| {
+            streamed.push(row.clone());
+            w.row(row)
+        },
+    )
+    .unwrap();
+    // Same rows, and the same dilatancy index as the centred difference over the whole series.
+    let same = |a: &[Row], b: &[Row]| {
+        a.len() == b.len()
+            && a.iter()
+                .zip(b)
+                .all(|(x, y)| x.step == y.step && x.s1 == y.s1 && x.di.to_bits() == y.di.to_bits())
+    };
+    assert!(same(&streamed, &r.rows));
+    let mut whole = r.rows.clone();
+    triax::measure::fill_dilatancy(
+        &mut whole,
+        (cfg.shear.di_half_window / cfg.shear.output_interval).round() as usize,
+    );
+    assert!(same(&whole, &r.rows));
+    assert!(r.rows.iter().filter(|x| x.di.is_finite()).count() > 0);
+    assert_eq!(
+        std::fs::read(&file).unwrap(),
+        triax::output::series_csv(&r.rows).unwrap()
+    );
+    std::fs::remove_dir_all(&dir).ok();
+}
