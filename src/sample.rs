@@ -213,17 +213,64 @@ pub fn decode(bytes: &[u8]) -> Result<(State, Config)> {
         .collect::<Result<Vec<_>>>()?;
     let cfg_text = std::str::from_utf8(r.take(ncfg)?).context("embedded config is not UTF-8")?;
     let cfg = Config::from_toml(cfg_text, &[]).context("embedded config of the sample file")?;
-    Ok((
-        State {
-            cell,
-            radius,
-            pos,
-            vel,
-            omega,
-            contacts,
-        },
-        cfg,
-    ))
+    let state = State {
+        cell,
+        radius,
+        pos,
+        vel,
+        omega,
+        contacts,
+    };
+    check_state(&state)?;
+    Ok((state, cfg))
+}
+
+/// A state an engine can start from: finite numbers, positive radii and cell lengths, reduced
+/// positions in [0, 1), contacts i < j < N. A checksum only proves the file is the one written;
+/// this catches a state that was wrong when it was written.
+pub fn check_state(s: &State) -> Result<()> {
+    for (k, &l) in s.cell.length.iter().enumerate() {
+        if !(l.is_finite() && l > 0.0) {
+            bail!(
+                "cell length along x{} is {l}: must be a positive number",
+                k + 1
+            );
+        }
+    }
+    for i in 0..s.len() {
+        let r = s.radius[i];
+        if !(r.is_finite() && r > 0.0) {
+            bail!("sphere {i}: radius {r} is not a positive number");
+        }
+        if s.pos[i]
+            .iter()
+            .any(|&x| !(x.is_finite() && (0.0..1.0).contains(&x)))
+        {
+            bail!(
+                "sphere {i}: reduced position {:?} is not within [0, 1)",
+                s.pos[i]
+            );
+        }
+        if s.vel[i].iter().any(|x| !x.is_finite()) {
+            bail!("sphere {i}: velocity {:?} is not finite", s.vel[i]);
+        }
+        if s.omega[i].iter().any(|x| !x.is_finite()) {
+            bail!(
+                "sphere {i}: angular velocity {:?} is not finite",
+                s.omega[i]
+            );
+        }
+    }
+    let n = s.len() as u32;
+    for c in &s.contacts {
+        if !(c.i < c.j && c.j < n) {
+            bail!("contact ({}, {}) is not a pair i < j < {n}", c.i, c.j);
+        }
+        if c.ft.iter().any(|x| !x.is_finite()) {
+            bail!("contact ({}, {}): tangential force is not finite", c.i, c.j);
+        }
+    }
+    Ok(())
 }
 
 /// Write atomically: a crash never leaves a half-written file under the final name.

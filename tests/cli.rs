@@ -475,3 +475,130 @@ fn a_killed_shear_leaves_complete_rows() {
         "a killed run has no summary"
     );
 }
+
+#[test]
+fn a_normal_paper_run_without_a_gpu_says_no_error() {
+    // Mesa's drivers print "error: XDG_RUNTIME_DIR is invalid…" when probed without a runtime
+    // directory; the probe of `--backend auto` must not let that through.
+    let d = tmp("quiet");
+    let out = Command::new(env!("CARGO_BIN_EXE_triax"))
+        .args(["paper", "--out", d.join("p").to_str().unwrap()])
+        .args([
+            "--set",
+            "sample.particles=300",
+            "--set",
+            "shear.max_axial_strain=0.0005",
+        ])
+        .args(["--set", "prepare.hold_steps=2000"])
+        .env_remove("TRIAX_ADAPTER")
+        .env_remove("XDG_RUNTIME_DIR")
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{err}");
+    assert!(
+        !err.lines()
+            .any(|l| l.trim_start().to_lowercase().starts_with("error")),
+        "{err}"
+    );
+}
+
+/// SplitMix64, for reproducible arbitrary inputs.
+fn mix(x: &mut u64) -> u64 {
+    *x = x.wrapping_add(0x9e37_79b9_7f4a_7c15);
+    let mut z = *x;
+    z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
+    z ^ (z >> 31)
+}
+
+#[test]
+fn arbitrary_bytes_and_values_give_errors_never_panics() {
+    use triax::config::Config;
+    let sample = std::fs::read(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/tests/data/sample1000.bin"
+    ))
+    .unwrap();
+    let mut seed = 7u64;
+    // Samples and checkpoints: random bytes, truncations and byte flips of a valid file.
+    let cfg = Config::default();
+    let st = triax::sample::decode(&sample).unwrap().0;
+    let ckpt = triax::checkpoint::encode("prepare", "{}", &st, &cfg);
+    for valid in [&sample, &ckpt] {
+        for _ in 0..300 {
+            let mut b = valid.to_vec();
+            match mix(&mut seed) % 3 {
+                0 => b.truncate((mix(&mut seed) as usize) % b.len()),
+                1 => {
+                    for _ in 0..1 + mix(&mut seed) % 4 {
+                        let at = (mix(&mut seed) as usize) % b.len();
+                        b[at] ^= 1 << (mix(&mut seed) % 8);
+                    }
+                }
+                _ => {
+                    b = (0..mix(&mut seed) % 200)
+                        .map(|_| mix(&mut seed) as u8)
+                        .collect()
+                }
+            }
+            if b == *valid {
+                continue;
+            }
+            assert!(triax::sample::decode(&b).is_err());
+            assert!(triax::checkpoint::decode(&b).is_err());
+        }
+    }
+    // Config values: every key of the schema set to values of every type and odd numbers.
+    let defaults = toml::Table::try_from(Config::default()).unwrap();
+    let mut keys = Vec::new();
+    for (section, t) in &defaults {
+        if let toml::Value::Table(t) = t {
+            keys.extend(t.keys().map(|k| format!("{section}.{k}")));
+        }
+    }
+    let values = [
+        "nan",
+        "inf",
+        "-inf",
+        "-1",
+        "0",
+        "1e308",
+        "-1e-300",
+        "\"text\"",
+        "true",
+        "[1, 2]",
+        "[]",
+        "{a = 1}",
+        "18446744073709551615",
+        "-9223372036854775808",
+        "0.5",
+        "1e-12",
+        "=",
+        "",
+    ];
+    for key in &keys {
+        for v in values {
+            let _ = Config::from_toml("", &[format!("{key}={v}")]);
+        }
+    }
+    for _ in 0..500 {
+        let text: String = (0..mix(&mut seed) % 80)
+            .map(|_| {
+                let alphabet = b"[]=.\"#\n azkn0123456789e-+_";
+                alphabet[(mix(&mut seed) % alphabet.len() as u64) as usize] as char
+            })
+            .collect();
+        let _ = Config::from_toml(&text, &[]);
+    }
+    // A NaN in a saved velocity is named.
+    let mut bad = st.clone();
+    bad.vel[17][1] = f64::NAN;
+    let err = triax::sample::decode(&triax::sample::encode(&bad, &cfg))
+        .err()
+        .unwrap();
+    assert!(
+        format!("{err:#}").contains("sphere 17: velocity"),
+        "{err:#}"
+    );
+}

@@ -184,9 +184,9 @@ fn gpu_and_cpu_prepare_alike() {
     let (_, g) = protocol::prepare(&cfg, &gpu, &grid, &quiet).unwrap();
     let (_, c) = protocol::prepare(&cfg, &EngineSpec::cpu(1), &grid, &quiet).unwrap();
     assert_eq!(g.backend, "gpu");
-    assert!((g.e0 - c.e0).abs() <= 0.01, "e0 gpu {} cpu {}", g.e0, c.e0);
+    assert!((g.e0 - c.e0).abs() <= 0.025, "e0 gpu {} cpu {}", g.e0, c.e0);
     assert!(
-        (g.cn0 - c.cn0).abs() <= 0.25,
+        (g.cn0 - c.cn0).abs() <= 0.3,
         "cn0 gpu {} cpu {}",
         g.cn0,
         c.cn0

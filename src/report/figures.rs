@@ -62,11 +62,11 @@ pub fn write_figures(ctc: &Series, psc: &Series, out_dir: &Path) -> Result<Vec<S
     for fig in figures(ctc, psc) {
         let png = out_dir.join(format!("{}.png", fig.stem));
         let svg = out_dir.join(format!("{}.svg", fig.stem));
-        write_within_budget(&fig, &png, |n| {
-            render(BitMapBackend::new(&png, (WIDTH, HEIGHT)), &fig, n)
+        write_within_budget(&fig, &png, |p, n| {
+            render(BitMapBackend::new(p, (WIDTH, HEIGHT)), &fig, n)
         })?;
-        write_within_budget(&fig, &svg, |n| {
-            render(SVGBackend::new(&svg, (WIDTH, HEIGHT)), &fig, n)
+        write_within_budget(&fig, &svg, |p, n| {
+            render(SVGBackend::new(p, (WIDTH, HEIGHT)), &fig, n)
         })?;
         names.push(format!("{}.png", fig.stem));
     }
@@ -103,30 +103,34 @@ pub fn write_xy(
     };
     let png = out_dir.join(format!("{stem}.png"));
     let svg = out_dir.join(format!("{stem}.svg"));
-    write_within_budget(&fig, &png, |n| {
-        render(BitMapBackend::new(&png, (WIDTH, HEIGHT)), &fig, n)
+    write_within_budget(&fig, &png, |p, n| {
+        render(BitMapBackend::new(p, (WIDTH, HEIGHT)), &fig, n)
     })?;
-    write_within_budget(&fig, &svg, |n| {
-        render(SVGBackend::new(&svg, (WIDTH, HEIGHT)), &fig, n)
+    write_within_budget(&fig, &svg, |p, n| {
+        render(SVGBackend::new(p, (WIDTH, HEIGHT)), &fig, n)
     })
 }
 
 /// Renders with at most `MAX_POINTS_PER_CURVE` points per curve, halving that
 /// while the file exceeds the budget: noisy series compress poorly in PNG and
-/// every point costs bytes in SVG, and fewer points trims exactly that.
+/// every point costs bytes in SVG, and fewer points trims exactly that. Rendered under a
+/// temporary name (same extension, which picks the format) and renamed when done.
 fn write_within_budget(
     fig: &Figure,
     path: &Path,
-    render_with: impl Fn(usize) -> Result<()>,
+    render_with: impl Fn(&Path, usize) -> Result<()>,
 ) -> Result<()> {
+    let ext = path.extension().and_then(|e| e.to_str()).unwrap_or("");
+    let tmp = path.with_extension(format!("partial.{ext}"));
     let mut max_points = MAX_POINTS_PER_CURVE;
     loop {
-        render_with(max_points)?;
-        let size = std::fs::metadata(path)
-            .with_context(|| format!("{}: {} was not written", fig.stem, path.display()))?
+        render_with(&tmp, max_points)?;
+        let size = std::fs::metadata(&tmp)
+            .with_context(|| format!("{}: {} was not written", fig.stem, tmp.display()))?
             .len();
         if size <= FILE_BUDGET_BYTES || max_points <= MIN_POINTS_PER_CURVE {
-            return Ok(());
+            return std::fs::rename(&tmp, path)
+                .with_context(|| format!("cannot rename to {}", path.display()));
         }
         max_points /= 2;
     }

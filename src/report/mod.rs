@@ -82,7 +82,7 @@ pub fn write_report(run_dirs: &[PathBuf], out_dir: &Path) -> Result<ReportSummar
 }
 
 fn write_file(path: &Path, text: &str) -> Result<()> {
-    std::fs::write(path, text).with_context(|| format!("writing {}", path.display()))
+    crate::output::write_atomic(path, text.as_bytes())
 }
 
 /// Exactly one CTC and one PSC run are needed: the whole report compares them.

@@ -354,6 +354,25 @@ impl Buffers {
                 limits.max_storage_buffer_binding_size.min(limits.max_buffer_size) >> 20
             );
         }
+        let per_dim = limits.max_compute_workgroups_per_dimension;
+        let widest = [
+            groups(n, 64),
+            groups(ncell_cap + 1, 64),
+            groups(n + 1, 256),
+            groups(ncell_cap + 1, 256),
+        ]
+        .into_iter()
+        .max()
+        .unwrap_or(0);
+        if widest > per_dim {
+            return Err(crate::error::tag(
+                anyhow::anyhow!(
+                    "{n} spheres need {widest} workgroups along one dimension for the per-particle                      kernels; this adapter allows {per_dim} (max_compute_workgroups_per_dimension),                      about {} spheres at most",
+                    per_dim as u64 * 64
+                ),
+                crate::error::Class::BadInput,
+            ));
+        }
         if pair_x == 0
             || pair_x > limits.max_compute_workgroups_per_dimension
             || groups(groups(cap, 64), pair_x) > limits.max_compute_workgroups_per_dimension

@@ -48,7 +48,17 @@ impl Context {
 fn instance() -> &'static wgpu::Instance {
     static INSTANCE: OnceLock<wgpu::Instance> = OnceLock::new();
     INSTANCE.get_or_init(|| {
-        wgpu::Instance::new(wgpu::InstanceDescriptor::new_without_display_handle_from_env())
+        let mut desc = wgpu::InstanceDescriptor::new_without_display_handle_from_env();
+        // wgpu validates every indirect dispatch with an extra dispatch and barriers, in release
+        // builds too. The engine's indirect arguments are bounded by construction (per-particle
+        // grids are fixed at open and checked against the adapter's limit in `Buffers::new`,
+        // pair grids are clamped to `P.pair_x` across), so that check buys nothing here.
+        // WGPU_VALIDATION_INDIRECT_CALL=1 turns it back on.
+        if std::env::var_os("WGPU_VALIDATION_INDIRECT_CALL").is_none() {
+            desc.flags
+                .remove(wgpu::InstanceFlags::VALIDATION_INDIRECT_CALL);
+        }
+        wgpu::Instance::new(desc)
     })
 }
 
