@@ -19,3 +19,4 @@ pub mod sample;
 pub mod servo;
 pub mod sweep;
 pub mod vec3;
+pub mod vtk;

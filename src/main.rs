@@ -71,6 +71,9 @@ enum Command {
         /// from OUT/sample.bin.checkpoint.
         #[arg(long)]
         resume: bool,
+        /// ParaView snapshots of each shear every N series rows into OUT/ctc/vtk and OUT/psc/vtk.
+        #[arg(long, value_name = "N")]
+        vtk_every: Option<u64>,
         #[command(flatten)]
         common: Common,
     },
@@ -94,6 +97,9 @@ enum Command {
         path: protocol::Path,
         #[arg(long)]
         out: PathBuf,
+        /// ParaView snapshots every N series rows into OUT/vtk (.vtu + .pvd).
+        #[arg(long, value_name = "N")]
+        vtk_every: Option<u64>,
         #[command(flatten)]
         common: Common,
     },
@@ -368,13 +374,34 @@ fn shear_to(
     state: &triax::engine::State,
     path: protocol::Path,
     out: &Path,
+    vtk_every: Option<u64>,
 ) -> Result<protocol::Summary> {
+    use triax::error::{Class, ResultExt};
+    if vtk_every == Some(0) {
+        return Err(anyhow::anyhow!(
+            "--vtk-every must be at least 1 (series rows)"
+        ))
+        .class(Class::BadInput);
+    }
     make_out_dir(out)?;
     output::write_atomic(&out.join("config.toml"), cfg.to_toml().as_bytes())?;
     // A summary left by an earlier run must not describe this one.
     std::fs::remove_file(out.join("summary.json")).ok();
     let pb = progress_bar(path.name());
     let mut series = output::SeriesWriter::create(&out.join("series.csv"))?;
+    let mut vtk = match vtk_every {
+        Some(_) => Some(triax::vtk::Collection::new(&out.join("vtk"), path.name())?),
+        None => None,
+    };
+    let mut take =
+        |step: u64, eps1: f64, s: &triax::engine::State, f: &[[f64; 3]]| match vtk.as_mut() {
+            Some(c) => c.add(step, eps1, s, f),
+            None => Ok(()),
+        };
+    let snapshots = vtk_every.map(|every_rows| protocol::Snapshots {
+        every_rows,
+        take: &mut take,
+    });
     let result = protocol::shear_streaming(
         cfg,
         spec,
@@ -383,6 +410,7 @@ fn shear_to(
         &log,
         &|f| pb.set_position((f * 1000.0) as u64),
         &mut |row| series.row(row),
+        snapshots,
     );
     pb.finish_and_clear();
     let result = match result {
@@ -426,12 +454,13 @@ fn shear_both(
     spec: &EngineSpec,
     state: &triax::engine::State,
     out: &Path,
+    vtk_every: Option<u64>,
 ) -> Result<Vec<protocol::Summary>> {
     let paths = [protocol::Path::Ctc, protocol::Path::Psc];
     if spec.backend != Backend::Cpu {
         return paths
             .iter()
-            .map(|&p| shear_to(cfg, spec, state, p, &out.join(p.name())))
+            .map(|&p| shear_to(cfg, spec, state, p, &out.join(p.name()), vtk_every))
             .collect();
     }
     let total = if spec.threads == 0 {
@@ -451,7 +480,7 @@ fn shear_both(
             .iter()
             .map(|&p| {
                 let half = &half;
-                s.spawn(move || shear_to(cfg, half, state, p, &out.join(p.name())))
+                s.spawn(move || shear_to(cfg, half, state, p, &out.join(p.name()), vtk_every))
             })
             .collect();
         runs.into_iter()
@@ -483,6 +512,7 @@ fn run() -> Result<()> {
             out,
             sample: reuse,
             resume,
+            vtk_every,
             common,
         } => {
             let cfg = Config::load(config.as_deref(), &common.sets)?;
@@ -502,7 +532,7 @@ fn run() -> Result<()> {
                     (sample::load(&p)?, info)
                 }
             };
-            let summaries = shear_both(&cfg, &spec, &sample.state, &out)?;
+            let summaries = shear_both(&cfg, &spec, &sample.state, &out, vtk_every)?;
             println!(
                 "triax paper: {} spheres, {} backend ({})",
                 cfg.sample.particles, summaries[0].backend, summaries[0].device
@@ -548,6 +578,7 @@ fn run() -> Result<()> {
             sample: sample_path,
             path,
             out,
+            vtk_every,
             common,
         } => {
             let cfg = Config::load(Some(&config), &common.sets)?;
@@ -556,7 +587,7 @@ fn run() -> Result<()> {
                 log("note: the [sample] section of the config differs from the one the sample was prepared with; the sample file wins");
             }
             let spec = common.spec();
-            shear_to(&cfg, &spec, &loaded.state, path, &out)?;
+            shear_to(&cfg, &spec, &loaded.state, path, &out, vtk_every)?;
         }
         Command::Bench {
             particles,

@@ -743,7 +743,23 @@ pub fn shear(
     log: &dyn Fn(&str),
     progress: &dyn Fn(f64),
 ) -> Result<ShearResult> {
-    shear_streaming(cfg, spec, sample, path, log, progress, &mut |_| Ok(()))
+    shear_streaming(
+        cfg,
+        spec,
+        sample,
+        path,
+        log,
+        progress,
+        &mut |_| Ok(()),
+        None,
+    )
+}
+
+/// Snapshots of a shear run: every `every_rows` output rows (and at the start), the state, the
+/// per-sphere contact forces and the axial strain are handed to `take` (e.g. `vtk::Collection`).
+pub struct Snapshots<'a> {
+    pub every_rows: u64,
+    pub take: &'a mut dyn FnMut(u64, f64, &State, &[[f64; 3]]) -> Result<()>,
 }
 
 /// `shear`, handing every series row to `sink` as soon as it is final: a row's dilatancy index
@@ -757,6 +773,7 @@ pub fn shear_streaming(
     log: &dyn Fn(&str),
     progress: &dyn Fn(f64),
     sink: &mut dyn FnMut(&Row) -> Result<()>,
+    mut snapshots: Option<Snapshots>,
 ) -> Result<ShearResult> {
     let sh = &cfg.shear;
     let half = (sh.di_half_window / sh.output_interval).round() as usize;
@@ -834,6 +851,21 @@ pub fn shear_streaming(
         dt,
     );
     let mut pipe = Pipeline::new(engine);
+    // The state right after the interval that ends on a snapshot row is that row's state: taking
+    // it there leaves the pipeline, and so the run, exactly as without snapshots.
+    let mut snapshot = |pipe: &mut Pipeline| -> Result<()> {
+        if let Some(s) = snapshots.as_mut() {
+            let at = pipe.submitted();
+            if at.is_multiple_of(per_output * s.every_rows.max(1)) {
+                let state = pipe.engine.state()?;
+                let (force, _) = pipe.engine.forces()?;
+                let eps1 = (length0[0] - state.cell.length[0]) / length0[0];
+                (s.take)(at, eps1, &state, &force)?;
+            }
+        }
+        Ok(())
+    };
+    snapshot(&mut pipe)?;
     let mut step = 0u64;
     loop {
         // Queue the next interval, never past an output row: a batch ends on the next multiple of
@@ -844,7 +876,9 @@ pub fn shear_streaming(
             let batch = (interval as u64)
                 .min(next_out - submitted)
                 .min(total_steps - submitted) as u32;
-            match pipe.push(batch, rate)? {
+            let pushed = pipe.push(batch, rate)?;
+            snapshot(&mut pipe)?;
+            match pushed {
                 Some(r) => r,
                 None if pipe.submitted() < total_steps => continue,
                 None => match pipe.pop()? {

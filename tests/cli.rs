@@ -602,3 +602,88 @@ fn arbitrary_bytes_and_values_give_errors_never_panics() {
         "{err:#}"
     );
 }
+
+/// Parse an XML file (well-formed, or the test fails) into (element name, attributes) in order.
+fn xml_elements(path: &std::path::Path) -> Vec<(String, Vec<(String, String)>)> {
+    let file = std::fs::File::open(path).unwrap();
+    let mut out = Vec::new();
+    for e in xml::reader::EventReader::new(std::io::BufReader::new(file)) {
+        if let xml::reader::XmlEvent::StartElement {
+            name, attributes, ..
+        } = e.unwrap()
+        {
+            out.push((
+                name.local_name,
+                attributes
+                    .into_iter()
+                    .map(|a| (a.name.local_name, a.value))
+                    .collect(),
+            ));
+        }
+    }
+    out
+}
+
+#[test]
+fn paraview_snapshots_hold_every_sphere_and_leave_the_run_unchanged() {
+    let d = tmp("vtk");
+    let paper = concat!(env!("CARGO_MANIFEST_DIR"), "/configs/paper.toml");
+    let sample = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/data/sample1000.bin");
+    let run = |out: &std::path::Path, vtk: bool| {
+        let mut a = vec![
+            "shear",
+            paper,
+            "--sample",
+            sample,
+            "--path",
+            "ctc",
+            "--backend",
+            "cpu",
+            "--set",
+            "shear.max_axial_strain=0.002",
+            "--out",
+            out.to_str().unwrap(),
+        ];
+        if vtk {
+            a.extend(["--vtk-every", "5"]);
+        }
+        let (ok, _, err) = triax(&a);
+        assert!(ok, "{err}");
+    };
+    run(&d.join("a"), true);
+    run(&d.join("b"), false);
+    assert_eq!(
+        std::fs::read(d.join("a/series.csv")).unwrap(),
+        std::fs::read(d.join("b/series.csv")).unwrap(),
+        "snapshots changed the run"
+    );
+    let vtk = d.join("a/vtk");
+    let pvd = xml_elements(&vtk.join("ctc.pvd"));
+    let sets: Vec<_> = pvd.iter().filter(|(n, _)| n == "DataSet").collect();
+    // 0.2 % at one row per 0.01 %: rows 0, 5, …, 20, particles and cell each.
+    assert_eq!(sets.len(), 2 * 5);
+    let attr = |a: &[(String, String)], k: &str| a.iter().find(|(n, _)| n == k).unwrap().1.clone();
+    for (_, a) in &sets {
+        let file = vtk.join(attr(a, "file"));
+        assert!(file.exists(), "{}", file.display());
+        let piece = xml_elements(&file)
+            .into_iter()
+            .find(|(n, _)| n == "Piece")
+            .unwrap()
+            .1;
+        let (points, cells) = (
+            attr(&piece, "NumberOfPoints"),
+            attr(&piece, "NumberOfCells"),
+        );
+        if attr(a, "part") == "0" {
+            assert_eq!((points.as_str(), cells.as_str()), ("1000", "1000"));
+        } else {
+            assert_eq!((points.as_str(), cells.as_str()), ("8", "1"));
+        }
+    }
+    let last: f64 = attr(&sets.last().unwrap().1, "timestep").parse().unwrap();
+    assert!(
+        (last - 0.002).abs() < 1e-9,
+        "time is the axial strain: {last}"
+    );
+}

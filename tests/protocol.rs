@@ -340,6 +340,7 @@ fn streamed_rows_are_the_series_and_the_file_is_the_same_csv() {
             streamed.push(row.clone());
             w.row(row)
         },
+        None,
     )
     .unwrap();
     // Same rows, and the same dilatancy index as the centred difference over the whole series.
