@@ -409,8 +409,10 @@ fn shear_to(
         path,
         &log,
         &|f| pb.set_position((f * 1000.0) as u64),
-        &mut |row| series.row(row),
-        snapshots,
+        protocol::ShearOutputs {
+            sink: &mut |row| series.row(row),
+            snapshots,
+        },
     );
     pb.finish_and_clear();
     let result = match result {

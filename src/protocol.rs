@@ -743,23 +743,28 @@ pub fn shear(
     log: &dyn Fn(&str),
     progress: &dyn Fn(f64),
 ) -> Result<ShearResult> {
-    shear_streaming(
-        cfg,
-        spec,
-        sample,
-        path,
-        log,
-        progress,
-        &mut |_| Ok(()),
-        None,
-    )
+    let outputs = ShearOutputs {
+        sink: &mut |_| Ok(()),
+        snapshots: None,
+    };
+    shear_streaming(cfg, spec, sample, path, log, progress, outputs)
+}
+
+/// Takes a snapshot: step, axial strain, state, per-sphere contact force.
+pub type SnapshotFn<'a> = dyn FnMut(u64, f64, &State, &[[f64; 3]]) -> Result<()> + 'a;
+
+/// Where a shear's outputs go while it runs (see `shear_streaming`).
+pub struct ShearOutputs<'a> {
+    /// Every series row, as soon as it is final.
+    pub sink: &'a mut dyn FnMut(&Row) -> Result<()>,
+    pub snapshots: Option<Snapshots<'a>>,
 }
 
 /// Snapshots of a shear run: every `every_rows` output rows (and at the start), the state, the
 /// per-sphere contact forces and the axial strain are handed to `take` (e.g. `vtk::Collection`).
 pub struct Snapshots<'a> {
     pub every_rows: u64,
-    pub take: &'a mut dyn FnMut(u64, f64, &State, &[[f64; 3]]) -> Result<()>,
+    pub take: &'a mut SnapshotFn<'a>,
 }
 
 /// `shear`, handing every series row to `sink` as soon as it is final: a row's dilatancy index
@@ -772,9 +777,12 @@ pub fn shear_streaming(
     path: Path,
     log: &dyn Fn(&str),
     progress: &dyn Fn(f64),
-    sink: &mut dyn FnMut(&Row) -> Result<()>,
-    mut snapshots: Option<Snapshots>,
+    outputs: ShearOutputs,
 ) -> Result<ShearResult> {
+    let ShearOutputs {
+        sink,
+        mut snapshots,
+    } = outputs;
     let sh = &cfg.shear;
     let half = (sh.di_half_window / sh.output_interval).round() as usize;
     // Rows handed to `sink` so far; row k is final once row k + half exists.

@@ -336,11 +336,13 @@ fn streamed_rows_are_the_series_and_the_file_is_the_same_csv() {
         StressPath::Ctc,
         &quiet,
         &|_| {},
-        &mut |row| {
-            streamed.push(row.clone());
-            w.row(row)
+        protocol::ShearOutputs {
+            sink: &mut |row| {
+                streamed.push(row.clone());
+                w.row(row)
+            },
+            snapshots: None,
         },
-        None,
     )
     .unwrap();
     // Same rows, and the same dilatancy index as the centred difference over the whole series.
