@@ -130,6 +130,11 @@ pub struct BenchResult {
     pub engine_bytes_per_particle: f64,
     pub peak_rss_bytes: u64,
     pub contacts_per_particle: f64,
+    /// Counted by the engine over the timed steps (and the one readback after them): kernel
+    /// dispatches, queue submissions and bytes read back, per step. Zero on the CPU engine.
+    pub dispatches_per_step: f64,
+    pub submits_per_step: f64,
+    pub readback_bytes_per_step: f64,
 }
 
 /// Peak resident memory of this process (Linux VmHWM), 0 where unknown.
@@ -161,10 +166,13 @@ pub fn run(
     let rate = [-strain_per_step * state.cell.length[0] / phys.dt, 0.0, 0.0];
     engine.advance(warmup, [0.0; 3])?;
     engine.sums()?;
+    let before = engine.counters();
     let start = Instant::now();
     engine.advance(steps, rate)?;
     let sums = engine.sums()?;
     let seconds = start.elapsed().as_secs_f64();
+    let after = engine.counters();
+    let per_step = |a: u64, b: u64| (a - b) as f64 / steps as f64;
     let info = engine.info();
     let n = state.len();
     Ok(BenchResult {
@@ -179,5 +187,8 @@ pub fn run(
         engine_bytes_per_particle: engine.bytes_per_particle(),
         peak_rss_bytes: peak_rss(),
         contacts_per_particle: sums.n_contacts as f64 / n as f64,
+        dispatches_per_step: per_step(after.dispatches, before.dispatches),
+        submits_per_step: per_step(after.submits, before.submits),
+        readback_bytes_per_step: per_step(after.readback_bytes, before.readback_bytes),
     })
 }

@@ -287,6 +287,16 @@ pub struct EngineInfo {
     pub threads: usize,
 }
 
+/// What an engine has issued so far, counted where it is recorded (the GPU engine's recorder),
+/// not estimated: kernel dispatches, queue submissions and bytes read back to the host. Zero for
+/// the CPU engine, which dispatches nothing.
+#[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize)]
+pub struct Counters {
+    pub dispatches: u64,
+    pub submits: u64,
+    pub readback_bytes: u64,
+}
+
 /// Per-particle contact force and torque (N, N·m).
 pub type ForcesAndTorques = (Vec<[f64; 3]>, Vec<[f64; 3]>);
 
@@ -315,6 +325,10 @@ pub trait Engine {
     fn forces(&mut self) -> Result<ForcesAndTorques>;
     /// Bytes of engine memory per particle (host RAM for the CPU engine, GPU buffers for the GPU one).
     fn bytes_per_particle(&self) -> f64;
+    /// Work issued so far (see `Counters`).
+    fn counters(&self) -> Counters {
+        Counters::default()
+    }
 }
 
 /// Which engine a command asked for.

@@ -34,6 +34,7 @@ use buffers::{
 use device::Context;
 use record::Recorder;
 use std::collections::VecDeque;
+use std::sync::atomic::Ordering::Relaxed;
 use std::sync::mpsc;
 use std::sync::Arc;
 
@@ -78,6 +79,10 @@ pub fn real_gpu_available() -> bool {
 }
 
 pub struct GpuEngine {
+    /// Dispatches, submits and readback bytes so far (`Engine::counters`).
+    dispatches: std::sync::atomic::AtomicU64,
+    submits: std::sync::atomic::AtomicU64,
+    readback_bytes: std::sync::atomic::AtomicU64,
     ctx: Arc<Context>,
     b: Buffers,
     phys: Physics,
@@ -149,6 +154,9 @@ impl GpuEngine {
             done: VecDeque::new(),
             free: Vec::new(),
             rebuilds_before: 0,
+            dispatches: Default::default(),
+            submits: Default::default(),
+            readback_bytes: Default::default(),
         };
         e.build_now();
         e.evaluate_now();
@@ -180,8 +188,10 @@ impl GpuEngine {
             pass: &mut pass,
             ctx: &self.ctx,
             b: &self.b,
+            dispatches: 0,
         };
         record(&mut r);
+        self.dispatches.fetch_add(r.dispatches, Relaxed);
     }
 
     /// Record one compute pass with `record` and submit it.
@@ -189,6 +199,7 @@ impl GpuEngine {
         let mut enc = self.ctx.device.create_command_encoder(&Default::default());
         self.record_pass(&mut enc, record);
         self.ctx.queue.submit([enc.finish()]);
+        self.submits.fetch_add(1, Relaxed);
     }
 
     /// Current neighbour pairs (i < j), sorted: what the GPU's binning and listing found.
@@ -319,6 +330,8 @@ impl GpuEngine {
             4 * N_TOTALS as u64,
         );
         let index = self.ctx.queue.submit([enc.finish()]);
+        self.submits.fetch_add(1, Relaxed);
+        self.readback_bytes.fetch_add(READBACK_BYTES, Relaxed);
         let (tx, rx) = mpsc::channel();
         buf.slice(..READBACK_BYTES)
             .map_async(wgpu::MapMode::Read, move |r| {
@@ -591,5 +604,13 @@ impl Engine for GpuEngine {
 
     fn bytes_per_particle(&self) -> f64 {
         self.b.total_bytes as f64 / self.b.lay.n as f64
+    }
+
+    fn counters(&self) -> super::Counters {
+        super::Counters {
+            dispatches: self.dispatches.load(Relaxed),
+            submits: self.submits.load(Relaxed),
+            readback_bytes: self.readback_bytes.load(Relaxed),
+        }
     }
 }

@@ -9,6 +9,8 @@ pub struct Recorder<'a, 'p> {
     pub pass: &'a mut wgpu::ComputePass<'p>,
     pub ctx: &'a Context,
     pub b: &'a Buffers,
+    /// Dispatches recorded (direct and indirect), for `Engine::counters`.
+    pub dispatches: u64,
 }
 
 impl Recorder<'_, '_> {
@@ -30,6 +32,7 @@ impl Recorder<'_, '_> {
     pub fn direct(&mut self, name: &str, groups: u32) {
         self.pass.set_pipeline(self.ctx.pipeline(name));
         self.pass.dispatch_workgroups(groups, 1, 1);
+        self.dispatches += 1;
     }
 
     /// Dispatch with the workgroup count in argument class `class` (see `buffers::ARGS_*`).
@@ -37,5 +40,6 @@ impl Recorder<'_, '_> {
         self.pass.set_pipeline(self.ctx.pipeline(name));
         self.pass
             .dispatch_workgroups_indirect(&self.b.args, class * 12);
+        self.dispatches += 1;
     }
 }
