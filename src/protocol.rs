@@ -169,6 +169,8 @@ impl Pipeline {
 /// What isotropic compression produced (the sample's sidecar JSON).
 #[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
 pub struct PrepareInfo {
+    /// Empty in sidecars written before the field existed.
+    #[serde(default)]
     pub method: String,
     /// Void ratio and coordination number 2Nc/N (all spheres) of the saved sample.
     pub e0: f64,
