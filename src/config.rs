@@ -70,9 +70,10 @@ pub struct PrepareConfig {
     pub stages: Vec<f64>,
     /// A stage is done when every stress is within this fraction of its target (–).
     pub stress_tolerance: f64,
-    /// ... and the unbalanced-force ratio is below this (–).
+    /// ... and, for a stage that must end at rest, the unbalanced-force ratio is below this (–);
+    /// `fire` polishes to a tenth of it.
     pub unbalanced_tolerance: f64,
-    /// Largest compressive strain per step while the sample is loose (–).
+    /// Largest strain per step the isotropic servo applies, either way (–).
     pub max_strain_per_step: f64,
     /// Give up after this many steps (–).
     pub max_steps: u64,

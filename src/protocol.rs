@@ -381,7 +381,7 @@ pub fn prepare_with(
                     void_ratio(&r.cell, solid) <= p.quench_void_ratio
                 })?;
                 log(&format!(
-                    "prepare: quench at {:.1e} strain/step reached e = {} in {} steps (e = {:.4})",
+                    "prepare: quench at {:.1e} strain/step to e ≤ {}: {} steps (e = {:.4})",
                     p.compression_rate,
                     p.quench_void_ratio,
                     pipe.submitted(),

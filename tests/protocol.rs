@@ -366,3 +366,45 @@ fn streamed_rows_are_the_series_and_the_file_is_the_same_csv() {
     );
     std::fs::remove_dir_all(&dir).ok();
 }
+
+#[test]
+fn checkpoint_progress_round_trips_bit_for_bit_and_stages_follow_the_method() {
+    use triax::protocol::{stage_list, PrepareProgress};
+    let (state, _) = prepared();
+    let cfg = small_config(300);
+    let mut engine = EngineSpec::cpu(1)
+        .create(state, protocol::physics(&cfg, 0.0))
+        .unwrap();
+    engine.advance(50, [1e-3, -2e-3, 0.0]).unwrap();
+    let p = PrepareProgress {
+        steps: 123_456,
+        quench_steps: 2_900,
+        stage: 1,
+        holding: true,
+        polish_from: Some(120_000),
+        sums: engine.sums().unwrap(),
+        cell: engine.cell(),
+        wall_seconds: 0.1 + 0.2,
+    };
+    let back: PrepareProgress = serde_json::from_str(&serde_json::to_string(&p).unwrap()).unwrap();
+    assert_eq!(
+        back, p,
+        "a resumed run must decide on exactly the same numbers"
+    );
+    assert_eq!(
+        back.cell.length.map(f64::to_bits),
+        p.cell.length.map(f64::to_bits)
+    );
+    // FIRE: a rest at the overshoot, then at the pressure; damped: the paper's stages, only the
+    // last at rest.
+    assert_eq!(stage_list(&cfg), vec![(10.0, true), (1.0, true)]);
+    let mut damped = cfg.clone();
+    damped.prepare.method = triax::config::PrepareMethod::Damped;
+    assert_eq!(
+        stage_list(&damped),
+        vec![(0.25, false), (0.5, false), (1.0, true)]
+    );
+    let mut none = cfg.clone();
+    none.prepare.overshoot = 1.0;
+    assert_eq!(stage_list(&none), vec![(1.0, true)]);
+}
