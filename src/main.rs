@@ -74,6 +74,9 @@ enum Command {
         /// ParaView snapshots of each shear every N series rows into OUT/ctc/vtk and OUT/psc/vtk.
         #[arg(long, value_name = "N")]
         vtk_every: Option<u64>,
+        /// With --vtk-every: the contact force network too (line cells).
+        #[arg(long)]
+        vtk_contacts: bool,
         #[command(flatten)]
         common: Common,
     },
@@ -100,6 +103,9 @@ enum Command {
         /// ParaView snapshots every N series rows into OUT/vtk (.vtu + .pvd).
         #[arg(long, value_name = "N")]
         vtk_every: Option<u64>,
+        /// With --vtk-every: the contact force network too (line cells).
+        #[arg(long)]
+        vtk_contacts: bool,
         #[command(flatten)]
         common: Common,
     },
@@ -368,16 +374,27 @@ fn sidecar(sample: &Path) -> PathBuf {
     PathBuf::from(s)
 }
 
+/// `--vtk-every N [--vtk-contacts]`.
+#[derive(Clone, Copy)]
+struct VtkArgs {
+    every: u64,
+    contacts: bool,
+}
+
+fn vtk_args(every: Option<u64>, contacts: bool) -> Option<VtkArgs> {
+    every.map(|every| VtkArgs { every, contacts })
+}
+
 fn shear_to(
     cfg: &Config,
     spec: &EngineSpec,
     state: &triax::engine::State,
     path: protocol::Path,
     out: &Path,
-    vtk_every: Option<u64>,
+    vtk: Option<VtkArgs>,
 ) -> Result<protocol::Summary> {
     use triax::error::{Class, ResultExt};
-    if vtk_every == Some(0) {
+    if vtk.is_some_and(|v| v.every == 0) {
         return Err(anyhow::anyhow!(
             "--vtk-every must be at least 1 (series rows)"
         ))
@@ -389,17 +406,23 @@ fn shear_to(
     std::fs::remove_file(out.join("summary.json")).ok();
     let pb = progress_bar(path.name());
     let mut series = output::SeriesWriter::create(&out.join("series.csv"))?;
-    let mut vtk = match vtk_every {
-        Some(_) => Some(triax::vtk::Collection::new(&out.join("vtk"), path.name())?),
+    let mut collection = match vtk {
+        Some(v) => Some(triax::vtk::Collection::new(
+            &out.join("vtk"),
+            path.name(),
+            v.contacts
+                .then_some((cfg.material.kn, cfg.material.friction)),
+        )?),
         None => None,
     };
-    let mut take =
-        |step: u64, eps1: f64, s: &triax::engine::State, f: &[[f64; 3]]| match vtk.as_mut() {
-            Some(c) => c.add(step, eps1, s, f),
-            None => Ok(()),
-        };
-    let snapshots = vtk_every.map(|every_rows| protocol::Snapshots {
-        every_rows,
+    let mut take = |step: u64, eps1: f64, s: &triax::engine::State, f: &[[f64; 3]]| match collection
+        .as_mut()
+    {
+        Some(c) => c.add(step, eps1, s, f),
+        None => Ok(()),
+    };
+    let snapshots = vtk.map(|v| protocol::Snapshots {
+        every_rows: v.every,
         take: &mut take,
     });
     let result = protocol::shear_streaming(
@@ -456,13 +479,13 @@ fn shear_both(
     spec: &EngineSpec,
     state: &triax::engine::State,
     out: &Path,
-    vtk_every: Option<u64>,
+    vtk: Option<VtkArgs>,
 ) -> Result<Vec<protocol::Summary>> {
     let paths = [protocol::Path::Ctc, protocol::Path::Psc];
     if spec.backend != Backend::Cpu {
         return paths
             .iter()
-            .map(|&p| shear_to(cfg, spec, state, p, &out.join(p.name()), vtk_every))
+            .map(|&p| shear_to(cfg, spec, state, p, &out.join(p.name()), vtk))
             .collect();
     }
     let total = if spec.threads == 0 {
@@ -482,7 +505,7 @@ fn shear_both(
             .iter()
             .map(|&p| {
                 let half = &half;
-                s.spawn(move || shear_to(cfg, half, state, p, &out.join(p.name()), vtk_every))
+                s.spawn(move || shear_to(cfg, half, state, p, &out.join(p.name()), vtk))
             })
             .collect();
         runs.into_iter()
@@ -515,6 +538,7 @@ fn run() -> Result<()> {
             sample: reuse,
             resume,
             vtk_every,
+            vtk_contacts,
             common,
         } => {
             let cfg = Config::load(config.as_deref(), &common.sets)?;
@@ -534,7 +558,13 @@ fn run() -> Result<()> {
                     (sample::load(&p)?, info)
                 }
             };
-            let summaries = shear_both(&cfg, &spec, &sample.state, &out, vtk_every)?;
+            let summaries = shear_both(
+                &cfg,
+                &spec,
+                &sample.state,
+                &out,
+                vtk_args(vtk_every, vtk_contacts),
+            )?;
             println!(
                 "triax paper: {} spheres, {} backend ({})",
                 cfg.sample.particles, summaries[0].backend, summaries[0].device
@@ -581,6 +611,7 @@ fn run() -> Result<()> {
             path,
             out,
             vtk_every,
+            vtk_contacts,
             common,
         } => {
             let cfg = Config::load(Some(&config), &common.sets)?;
@@ -589,7 +620,14 @@ fn run() -> Result<()> {
                 log("note: the [sample] section of the config differs from the one the sample was prepared with; the sample file wins");
             }
             let spec = common.spec();
-            shear_to(&cfg, &spec, &loaded.state, path, &out, vtk_every)?;
+            shear_to(
+                &cfg,
+                &spec,
+                &loaded.state,
+                path,
+                &out,
+                vtk_args(vtk_every, vtk_contacts),
+            )?;
         }
         Command::Bench {
             particles,

@@ -645,7 +645,7 @@ fn paraview_snapshots_hold_every_sphere_and_leave_the_run_unchanged() {
             out.to_str().unwrap(),
         ];
         if vtk {
-            a.extend(["--vtk-every", "5"]);
+            a.extend(["--vtk-every", "5", "--vtk-contacts"]);
         }
         let (ok, _, err) = triax(&a);
         assert!(ok, "{err}");
@@ -660,8 +660,8 @@ fn paraview_snapshots_hold_every_sphere_and_leave_the_run_unchanged() {
     let vtk = d.join("a/vtk");
     let pvd = xml_elements(&vtk.join("ctc.pvd"));
     let sets: Vec<_> = pvd.iter().filter(|(n, _)| n == "DataSet").collect();
-    // 0.2 % at one row per 0.01 %: rows 0, 5, …, 20, particles and cell each.
-    assert_eq!(sets.len(), 2 * 5);
+    // 0.2 % at one row per 0.01 %: rows 0, 5, …, 20, particles, cell and contacts each.
+    assert_eq!(sets.len(), 3 * 5);
     let attr = |a: &[(String, String)], k: &str| a.iter().find(|(n, _)| n == k).unwrap().1.clone();
     for (_, a) in &sets {
         let file = vtk.join(attr(a, "file"));
@@ -675,10 +675,15 @@ fn paraview_snapshots_hold_every_sphere_and_leave_the_run_unchanged() {
             attr(&piece, "NumberOfPoints"),
             attr(&piece, "NumberOfCells"),
         );
-        if attr(a, "part") == "0" {
-            assert_eq!((points.as_str(), cells.as_str()), ("1000", "1000"));
-        } else {
-            assert_eq!((points.as_str(), cells.as_str()), ("8", "1"));
+        match attr(a, "part").as_str() {
+            "0" => assert_eq!((points.as_str(), cells.as_str()), ("1000", "1000")),
+            "1" => assert_eq!((points.as_str(), cells.as_str()), ("8", "1")),
+            _ => {
+                // One line per contact, two points each; the sample holds about 3 per sphere.
+                let lines: usize = cells.parse().unwrap();
+                assert_eq!(points.parse::<usize>().unwrap(), 2 * lines);
+                assert!((2500..3500).contains(&lines), "{lines} contacts");
+            }
         }
     }
     let last: f64 = attr(&sets.last().unwrap().1, "timestep").parse().unwrap();
