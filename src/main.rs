@@ -72,7 +72,7 @@ enum Command {
         #[arg(long)]
         resume: bool,
         /// ParaView snapshots of each shear every N series rows into OUT/ctc/vtk and OUT/psc/vtk.
-        #[arg(long, value_name = "N")]
+        #[arg(long, value_name = "N", value_parser = clap::value_parser!(u64).range(1..))]
         vtk_every: Option<u64>,
         /// With --vtk-every: the contact force network too (line cells).
         #[arg(long)]
@@ -101,7 +101,7 @@ enum Command {
         #[arg(long)]
         out: PathBuf,
         /// ParaView snapshots every N series rows into OUT/vtk (.vtu + .pvd).
-        #[arg(long, value_name = "N")]
+        #[arg(long, value_name = "N", value_parser = clap::value_parser!(u64).range(1..))]
         vtk_every: Option<u64>,
         /// With --vtk-every: the contact force network too (line cells).
         #[arg(long)]
@@ -393,13 +393,6 @@ fn shear_to(
     out: &Path,
     vtk: Option<VtkArgs>,
 ) -> Result<protocol::Summary> {
-    use triax::error::{Class, ResultExt};
-    if vtk.is_some_and(|v| v.every == 0) {
-        return Err(anyhow::anyhow!(
-            "--vtk-every must be at least 1 (series rows)"
-        ))
-        .class(Class::BadInput);
-    }
     make_out_dir(out)?;
     output::write_atomic(&out.join("config.toml"), cfg.to_toml().as_bytes())?;
     // A summary left by an earlier run must not describe this one.
