@@ -41,7 +41,7 @@ fn main() -> Result<()> {
             sig[2] / 1e3,
             measure::unbalanced(&s, n),
             s.kinetic_energy,
-            2.0 * s.n_contacts as f64 / n as f64
+            measure::coordination(s.n_contacts, n)
         );
     }
     Ok(())

@@ -50,6 +50,21 @@ pub fn stiffness(s: &Sums, cell: &Cell) -> [f64; 3] {
     s.stiffness.map(|k| k / cell.volume())
 }
 
+/// Mean normal stress p = (σ1 + σ2 + σ3)/3.
+pub fn mean(s: [f64; 3]) -> f64 {
+    (s[0] + s[1] + s[2]) / 3.0
+}
+
+/// Void ratio e = V/V_solid − 1.
+pub fn void_ratio(cell: &Cell, solid_volume: f64) -> f64 {
+    cell.volume() / solid_volume - 1.0
+}
+
+/// Coordination number 2Nc/N over all particles (the paper's definition).
+pub fn coordination(n_contacts: u64, particles: usize) -> f64 {
+    2.0 * n_contacts as f64 / particles as f64
+}
+
 /// Below this |σ1 − σ3|, relative to the mean stress, b is a ratio of two noise terms (the isotropic
 /// start of shear) and is reported as undefined.
 pub const B_UNDEFINED_BELOW: f64 = 0.01;
@@ -57,7 +72,7 @@ pub const B_UNDEFINED_BELOW: f64 = 0.01;
 /// b = (σ2 − σ3)/(σ1 − σ3) (eq. 3); NaN while σ1 − σ3 is within `B_UNDEFINED_BELOW` of the mean
 /// stress, which includes σ1 = σ3.
 pub fn b_value(s: [f64; 3]) -> f64 {
-    let p = (s[0] + s[1] + s[2]) / 3.0;
+    let p = mean(s);
     if (s[0] - s[2]).abs() <= B_UNDEFINED_BELOW * p.abs() || s[0] == s[2] {
         f64::NAN
     } else {
@@ -109,8 +124,8 @@ impl Reference {
             ratio: sig[0] / sig[2],
             b: b_value(sig),
             di: f64::NAN,
-            void_ratio: cell.volume() / self.solid_volume - 1.0,
-            cn: 2.0 * nc / self.particles as f64,
+            void_ratio: void_ratio(cell, self.solid_volume),
+            cn: coordination(s.n_contacts, self.particles),
             n_contacts: s.n_contacts,
             sliding_fraction: if nc > 0.0 {
                 s.n_sliding as f64 / nc

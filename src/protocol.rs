@@ -231,15 +231,8 @@ pub fn rattlers(n: usize, contacts: &[crate::engine::ContactHistory]) -> Vec<boo
     }
 }
 
-fn void_ratio(cell: &Cell, solid: f64) -> f64 {
-    cell.volume() / solid - 1.0
-}
-
 fn mean_stress(r: &Reading) -> f64 {
-    measure::diag(&measure::stress(&r.sums, &r.cell))
-        .iter()
-        .sum::<f64>()
-        / 3.0
+    measure::mean(measure::diag(&measure::stress(&r.sums, &r.cell)))
 }
 
 /// Where a preparation stands at a restart boundary: a checkpoint's progress block.
@@ -378,14 +371,14 @@ pub fn prepare_with(
                 // The quench: the loose grid is a gas, compressed at a fixed strain rate with
                 // damping (which takes out the heat of compression) to just past jamming.
                 let r = compress(&mut pipe, cfg, p.compression_rate, &|r| {
-                    void_ratio(&r.cell, solid) <= p.quench_void_ratio
+                    measure::void_ratio(&r.cell, solid) <= p.quench_void_ratio
                 })?;
                 log(&format!(
                     "prepare: quench at {:.1e} strain/step to e ≤ {}: {} steps (e = {:.4})",
                     p.compression_rate,
                     p.quench_void_ratio,
                     pipe.submitted(),
-                    void_ratio(&r.cell, solid)
+                    measure::void_ratio(&r.cell, solid)
                 ));
                 (pipe.engine.state()?, r, pipe.submitted())
             } else {
@@ -507,8 +500,8 @@ pub fn prepare_with(
         .count();
     let info = PrepareInfo {
         method: method.into(),
-        e0: void_ratio(&state.cell, solid),
-        cn0: 2.0 * last.sums.n_contacts as f64 / n as f64,
+        e0: measure::void_ratio(&state.cell, solid),
+        cn0: measure::coordination(last.sums.n_contacts, n),
         rattler_fraction: n_rattlers as f64 / n as f64,
         cn_force_carrying: 2.0 * carrying as f64 / (n - n_rattlers).max(1) as f64,
         stress: measure::diag(&measure::stress(&last.sums, &last.cell)),
@@ -639,8 +632,8 @@ fn stage_segment(
                         "prepare: stage {:.0} kPa reached after {} steps (e = {:.4}, cn = {:.3}, unbalanced {:.2e})",
                         target / 1e3,
                         pipe.submitted(),
-                        void_ratio(&last.cell, solid),
-                        2.0 * last.sums.n_contacts as f64 / n as f64,
+                        measure::void_ratio(&last.cell, solid),
+                        measure::coordination(last.sums.n_contacts, n),
                         unbalanced
                     ));
                     break true;
@@ -663,8 +656,8 @@ fn stage_segment(
                 sig.map(|s| s / 1e3),
                 target / 1e3,
                 unbalanced,
-                void_ratio(&last.cell, solid),
-                2.0 * last.sums.n_contacts as f64 / n as f64
+                measure::void_ratio(&last.cell, solid),
+                measure::coordination(last.sums.n_contacts, n)
             ));
         }
         let rate = if holding {
@@ -844,8 +837,8 @@ pub fn shear_streaming(
     let mut dev_count = 0u64;
     let mut offdiag: f64 = 0.0;
     let sums = engine.sums()?;
-    let e0 = sample.cell.volume() / sample.solid_volume() - 1.0;
-    let cn0 = 2.0 * sums.n_contacts as f64 / n as f64;
+    let e0 = measure::void_ratio(&sample.cell, sample.solid_volume());
+    let cn0 = measure::coordination(sums.n_contacts, n);
     rows.push(reference.row(0, 0.0, &sums, &engine.cell()));
     let start = Instant::now();
     // The servo sets interval k + 2 from the sums after interval k: interval k + 1 is already
@@ -924,7 +917,7 @@ pub fn shear_streaming(
                 }
             }
         }
-        let p_mean = (sig[0] + sig[1] + sig[2]) / 3.0;
+        let p_mean = measure::mean(sig);
         offdiag = offdiag.max(
             sig_t[0][1]
                 .abs()
