@@ -403,12 +403,12 @@ impl CpuEngine {
                             b.v[k] = kt.apply(b.v[k], f[k]);
                             b.w[k] = kr.apply(b.w[k], t[k]);
                         }
-                        // The velocity at the time of the force (the kick's midpoint): the power
-                        // F·v_after would be biased upward by dt·F²/m and miss every restart in
-                        // a hot packing.
-                        let v_sync: [f64; 3] =
-                            std::array::from_fn(|k| 0.5 * (v_before[k] + b.v[k]));
                         if let Some(fs) = fire {
+                            // The velocity at the time of the force (the kick's midpoint): the
+                            // power F·v_after would be biased upward by dt·F²/m and miss every
+                            // restart in a hot packing.
+                            let v_sync = std::array::from_fn(|k| 0.5 * (v_before[k] + b.v[k]));
+                            sums = sums.plus(FireSums::of(f, v_sync));
                             for k in 0..3 {
                                 b.v[k] = (1.0 - fs.alpha) * b.v[k] + fs.mix * f[k];
                             }
@@ -418,7 +418,6 @@ impl CpuEngine {
                             m.disp[k] += dx;
                             b.s[k] = Cell::wrap(b.s[k] + dx * inv_lmid[k]);
                         }
-                        sums = sums.plus(FireSums::of(f, v_sync));
                         max_d2 = max_d2.max(dot(m.disp, m.disp));
                     }
                     (max_d2, sums)

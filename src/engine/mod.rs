@@ -74,11 +74,11 @@ pub struct FireSums {
 
 impl FireSums {
     pub fn of(f: [f64; 3], v: [f64; 3]) -> Self {
-        let d = |a: [f64; 3], b: [f64; 3]| a[0] * b[0] + a[1] * b[1] + a[2] * b[2];
+        use crate::vec3::dot;
         FireSums {
-            power: d(f, v),
-            f2: d(f, f),
-            v2: d(v, v),
+            power: dot(f, v),
+            f2: dot(f, f),
+            v2: dot(v, v),
         }
     }
     pub fn plus(self, o: Self) -> Self {
