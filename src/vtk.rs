@@ -8,82 +8,106 @@
 use crate::cell::Cell;
 use crate::engine::State;
 use crate::output::write_atomic;
+use crate::vec3::norm;
 use anyhow::Result;
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
-fn data_array(out: &mut String, name: &str, kind: &str, comps: usize, values: &[f64]) {
+/// One `<DataArray>` of `comps` components, its values written by `body`.
+fn array(out: &mut String, kind: &str, name: &str, comps: usize, body: impl FnOnce(&mut String)) {
     let _ = write!(
         out,
         "        <DataArray type=\"{kind}\" Name=\"{name}\" NumberOfComponents=\"{comps}\" format=\"ascii\">\n         "
     );
-    for v in values {
-        let _ = write!(out, " {v:e}");
-    }
+    body(out);
     out.push_str("\n        </DataArray>\n");
 }
 
-fn int_array(out: &mut String, name: &str, values: impl Iterator<Item = i64>) {
-    let _ = write!(
-        out,
-        "        <DataArray type=\"Int64\" Name=\"{name}\" format=\"ascii\">\n         "
-    );
-    for v in values {
-        let _ = write!(out, " {v}");
-    }
-    out.push_str("\n        </DataArray>\n");
+fn floats(out: &mut String, name: &str, comps: usize, values: &[f64]) {
+    array(out, "Float64", name, comps, |o| {
+        for v in values {
+            let _ = write!(o, " {v:e}");
+        }
+    });
 }
+
+fn ints(out: &mut String, kind: &str, name: &str, values: impl Iterator<Item = i64>) {
+    array(out, kind, name, 1, |o| {
+        for v in values {
+            let _ = write!(o, " {v}");
+        }
+    });
+}
+
+/// Where a grid's data arrays belong.
+enum Data {
+    Points,
+    Cells,
+}
+
+/// An UnstructuredGrid of `points` (x, y, z in metres, flat) in cells of `per_cell` consecutive
+/// points of VTK type `cell_type`, with the data arrays `data` writes (on points or cells).
+fn grid(
+    points: &[f64],
+    per_cell: usize,
+    cell_type: i64,
+    on: Data,
+    data: impl FnOnce(&mut String),
+) -> String {
+    let np = points.len() / 3;
+    let nc = np / per_cell;
+    let mut x = String::from("<?xml version=\"1.0\"?>\n<VTKFile type=\"UnstructuredGrid\" version=\"1.0\" byte_order=\"LittleEndian\" header_type=\"UInt64\">\n  <UnstructuredGrid>\n");
+    let _ = writeln!(
+        x,
+        "    <Piece NumberOfPoints=\"{np}\" NumberOfCells=\"{nc}\">"
+    );
+    let tag = match on {
+        Data::Points => "PointData",
+        Data::Cells => "CellData",
+    };
+    let _ = writeln!(x, "      <{tag}>");
+    data(&mut x);
+    let _ = writeln!(x, "      </{tag}>\n      <Points>");
+    floats(&mut x, "position", 3, points);
+    x.push_str("      </Points>\n      <Cells>\n");
+    ints(&mut x, "Int64", "connectivity", 0..np as i64);
+    ints(
+        &mut x,
+        "Int64",
+        "offsets",
+        (1..=nc as i64).map(|k| k * per_cell as i64),
+    );
+    ints(&mut x, "UInt8", "types", std::iter::repeat_n(cell_type, nc));
+    x.push_str("      </Cells>\n    </Piece>\n  </UnstructuredGrid>\n</VTKFile>\n");
+    x
+}
+
+/// VTK cell types.
+const VTK_VERTEX: i64 = 1;
+const VTK_LINE: i64 = 3;
+const VTK_HEXAHEDRON: i64 = 12;
 
 /// The spheres of `state` with their net contact forces `force` (N), one per sphere.
 pub fn particles_vtu(state: &State, force: &[[f64; 3]]) -> String {
-    let n = state.len();
     let l = state.cell.length;
-    let mut contacts = vec![0i64; n];
+    let mut contacts = vec![0i64; state.len()];
     for c in &state.contacts {
         contacts[c.i as usize] += 1;
         contacts[c.j as usize] += 1;
     }
-    let flat = |v: &[[f64; 3]]| v.iter().flatten().copied().collect::<Vec<f64>>();
+    let flat = |v: &[[f64; 3]]| v.concat();
     let points: Vec<f64> = state
         .pos
         .iter()
         .flat_map(|s| (0..3).map(move |k| s[k] * l[k]))
         .collect();
-    let mut x = String::new();
-    x.push_str("<?xml version=\"1.0\"?>\n<VTKFile type=\"UnstructuredGrid\" version=\"1.0\" byte_order=\"LittleEndian\" header_type=\"UInt64\">\n  <UnstructuredGrid>\n");
-    let _ = writeln!(
-        x,
-        "    <Piece NumberOfPoints=\"{n}\" NumberOfCells=\"{n}\">"
-    );
-    x.push_str("      <PointData Scalars=\"radius\" Vectors=\"velocity\">\n");
-    data_array(&mut x, "radius", "Float64", 1, &state.radius);
-    data_array(&mut x, "velocity", "Float64", 3, &flat(&state.vel));
-    data_array(
-        &mut x,
-        "angular_velocity",
-        "Float64",
-        3,
-        &flat(&state.omega),
-    );
-    int_array(&mut x, "contacts", contacts.into_iter());
-    data_array(&mut x, "contact_force", "Float64", 3, &flat(force));
-    x.push_str("      </PointData>\n      <Points>\n");
-    data_array(&mut x, "position", "Float64", 3, &points);
-    x.push_str("      </Points>\n      <Cells>\n");
-    int_array(&mut x, "connectivity", 0..n as i64);
-    int_array(&mut x, "offsets", 1..=n as i64);
-    // VTK_VERTEX = 1
-    let _ = write!(
-        x,
-        "        <DataArray type=\"UInt8\" Name=\"types\" format=\"ascii\">\n         "
-    );
-    for _ in 0..n {
-        x.push_str(" 1");
-    }
-    x.push_str(
-        "\n        </DataArray>\n      </Cells>\n    </Piece>\n  </UnstructuredGrid>\n</VTKFile>\n",
-    );
-    x
+    grid(&points, 1, VTK_VERTEX, Data::Points, |x| {
+        floats(x, "radius", 1, &state.radius);
+        floats(x, "velocity", 3, &flat(&state.vel));
+        floats(x, "angular_velocity", 3, &flat(&state.omega));
+        ints(x, "Int64", "contacts", contacts.into_iter());
+        floats(x, "contact_force", 3, &flat(force));
+    })
 }
 
 /// A contact counts as sliding in the snapshot when |ft| is within this fraction of μ fn, fn taken
@@ -94,8 +118,9 @@ const SLIDING_SLACK: f64 = 1e-3;
 
 /// The contact network of `state` as line cells, one per contact, from the centre of i to the
 /// centre of j's nearest image (so a contact across the periodic boundary sticks out of the box
-/// instead of spanning it). Cell data: `normal_force` = kn × overlap (N, the linear law's), and
-/// `sliding` = 1 where the tangential spring sits on the Coulomb cap (see `SLIDING_SLACK`).
+/// instead of spanning it). Cell data: `normal_force` = kn × overlap (N: the normal part of
+/// `contact::ContactLaw`, which has no normal damping), and `sliding` = 1 where the tangential
+/// spring sits on the Coulomb cap (see `SLIDING_SLACK`).
 pub fn contacts_vtu(state: &State, kn: f64, friction: f64) -> String {
     let l = state.cell.length;
     let nc = state.contacts.len();
@@ -108,36 +133,15 @@ pub fn contacts_vtu(state: &State, kn: f64, friction: f64) -> String {
         let (_, dx) = state.cell.branch(&state.pos[i], &state.pos[j]);
         points.extend_from_slice(&xi);
         points.extend((0..3).map(|k| xi[k] + dx[k]));
-        let d = (dx[0] * dx[0] + dx[1] * dx[1] + dx[2] * dx[2]).sqrt();
-        let f_n = kn * (state.radius[i] + state.radius[j] - d).max(0.0);
-        let ft = (c.ft[0] * c.ft[0] + c.ft[1] * c.ft[1] + c.ft[2] * c.ft[2]).sqrt();
+        let f_n = kn * (state.radius[i] + state.radius[j] - norm(dx)).max(0.0);
         normal.push(f_n);
-        sliding.push((friction > 0.0 && ft >= friction * f_n * (1.0 - SLIDING_SLACK)) as i64);
+        sliding
+            .push((friction > 0.0 && norm(c.ft) >= friction * f_n * (1.0 - SLIDING_SLACK)) as i64);
     }
-    let mut x = String::new();
-    x.push_str("<?xml version=\"1.0\"?>\n<VTKFile type=\"UnstructuredGrid\" version=\"1.0\" byte_order=\"LittleEndian\" header_type=\"UInt64\">\n  <UnstructuredGrid>\n");
-    let _ = writeln!(
-        x,
-        "    <Piece NumberOfPoints=\"{}\" NumberOfCells=\"{nc}\">",
-        2 * nc
-    );
-    x.push_str("      <CellData Scalars=\"normal_force\">\n");
-    data_array(&mut x, "normal_force", "Float64", 1, &normal);
-    int_array(&mut x, "sliding", sliding.into_iter());
-    x.push_str("      </CellData>\n      <Points>\n");
-    data_array(&mut x, "position", "Float64", 3, &points);
-    x.push_str("      </Points>\n      <Cells>\n");
-    int_array(&mut x, "connectivity", 0..2 * nc as i64);
-    int_array(&mut x, "offsets", (1..=nc as i64).map(|k| 2 * k));
-    // VTK_LINE = 3
-    x.push_str("        <DataArray type=\"UInt8\" Name=\"types\" format=\"ascii\">\n         ");
-    for _ in 0..nc {
-        x.push_str(" 3");
-    }
-    x.push_str(
-        "\n        </DataArray>\n      </Cells>\n    </Piece>\n  </UnstructuredGrid>\n</VTKFile>\n",
-    );
-    x
+    grid(&points, 2, VTK_LINE, Data::Cells, |x| {
+        floats(x, "normal_force", 1, &normal);
+        ints(x, "Int64", "sliding", sliding.into_iter());
+    })
 }
 
 /// The periodic cell [0, L1] × [0, L2] × [0, L3] as one hexahedron.
@@ -153,15 +157,7 @@ pub fn cell_vtu(cell: &Cell) -> String {
         [a, b, c],
         [0.0, b, c],
     ];
-    let mut x = String::new();
-    x.push_str("<?xml version=\"1.0\"?>\n<VTKFile type=\"UnstructuredGrid\" version=\"1.0\" byte_order=\"LittleEndian\" header_type=\"UInt64\">\n  <UnstructuredGrid>\n    <Piece NumberOfPoints=\"8\" NumberOfCells=\"1\">\n      <Points>\n");
-    data_array(&mut x, "position", "Float64", 3, &corners.concat());
-    x.push_str("      </Points>\n      <Cells>\n");
-    int_array(&mut x, "connectivity", 0..8);
-    int_array(&mut x, "offsets", std::iter::once(8));
-    // VTK_HEXAHEDRON = 12
-    x.push_str("        <DataArray type=\"UInt8\" Name=\"types\" format=\"ascii\">\n          12\n        </DataArray>\n      </Cells>\n    </Piece>\n  </UnstructuredGrid>\n</VTKFile>\n");
-    x
+    grid(&corners.concat(), 8, VTK_HEXAHEDRON, Data::Cells, |_| {})
 }
 
 /// A growing snapshot collection in `dir`: `<name>.pvd` rewritten (atomically) after each one.
