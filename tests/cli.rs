@@ -2,12 +2,16 @@
 
 use std::process::Command;
 
-fn triax(args: &[&str]) -> (bool, String, String) {
-    let out = Command::new(env!("CARGO_BIN_EXE_triax"))
+fn run(args: &[&str]) -> std::process::Output {
+    Command::new(env!("CARGO_BIN_EXE_triax"))
         .args(args)
         .env_remove("TRIAX_ADAPTER")
         .output()
-        .unwrap();
+        .unwrap()
+}
+
+fn triax(args: &[&str]) -> (bool, String, String) {
+    let out = run(args);
     (
         out.status.success(),
         String::from_utf8_lossy(&out.stdout).into_owned(),
@@ -258,11 +262,7 @@ fn preparation_damping_at_or_above_critical_is_rejected() {
 
 /// Exit code and stderr of a run.
 fn triax_code(args: &[&str]) -> (i32, String) {
-    let out = Command::new(env!("CARGO_BIN_EXE_triax"))
-        .args(args)
-        .env_remove("TRIAX_ADAPTER")
-        .output()
-        .unwrap();
+    let out = run(args);
     (
         out.status.code().unwrap_or(-1),
         String::from_utf8_lossy(&out.stderr).into_owned(),
@@ -275,58 +275,34 @@ fn exit_codes_tell_the_failure_classes_apart() {
     let paper = concat!(env!("CARGO_MANIFEST_DIR"), "/configs/paper.toml");
     let out = d.join("s.bin");
     let out = out.to_str().unwrap();
-    let (code, err) = triax_code(&[
-        "prepare",
-        paper,
-        "--out",
-        out,
-        "--set",
-        "prepare.overshot=2",
-    ]);
+    let prepare =
+        |to: &str, more: &[&str]| triax_code(&[&["prepare", paper, "--out", to], more].concat());
+    let (code, err) = prepare(out, &["--set", "prepare.overshot=2"]);
     assert_eq!(code, 2, "{err}");
     assert!(err.contains("prepare.overshot"), "{err}");
-    let (code, err) = triax_code(&[
-        "prepare",
-        paper,
-        "--out",
+    let gpu = ["--backend", "gpu", "--adapter", "no-such-card"];
+    let (code, err) = prepare(
         out,
-        "--backend",
-        "gpu",
-        "--adapter",
-        "no-such-card",
-        "--set",
-        "sample.particles=125",
-    ]);
+        &[&gpu[..], &["--set", "sample.particles=125"]].concat(),
+    );
     assert_eq!(code, 3, "{err}");
     assert!(err.contains("no-such-card"), "{err}");
     // A preparation stopped far too early is not at rest: a physical failure.
-    let (code, err) = triax_code(&[
-        "prepare",
-        paper,
-        "--out",
-        out,
-        "--backend",
-        "cpu",
-        "--set",
+    let sets = [
         "sample.particles=300",
-        "--set",
         "prepare.unbalanced_tolerance=0.5",
-        "--set",
         "prepare.stress_tolerance=0.05",
-        "--set",
         "prepare.hold_tolerance=0.001",
-    ]);
+    ];
+    let mut early = vec!["--backend", "cpu"];
+    for s in &sets {
+        early.extend(["--set", s]);
+    }
+    let (code, err) = prepare(out, &early);
     assert_eq!(code, 4, "{err}");
     assert!(err.contains("not at rest"), "{err}");
     // An output directory that cannot be made is bad input, found before any work is done.
-    let (code, err) = triax_code(&[
-        "prepare",
-        paper,
-        "--out",
-        "/proc/triax/s.bin",
-        "--backend",
-        "cpu",
-    ]);
+    let (code, err) = prepare("/proc/triax/s.bin", &["--backend", "cpu"]);
     assert_eq!(code, 2, "{err}");
     assert!(err.contains("cannot be written"), "{err}");
     assert!(!std::path::Path::new(out).exists());
