@@ -399,20 +399,18 @@ fn shear_to(
     std::fs::remove_file(out.join("summary.json")).ok();
     let pb = progress_bar(path.name());
     let mut series = output::SeriesWriter::create(&out.join("series.csv"))?;
-    let mut collection = match vtk {
-        Some(v) => Some(triax::vtk::Collection::new(
-            &out.join("vtk"),
-            path.name(),
-            v.contacts
-                .then_some((cfg.material.kn, cfg.material.friction)),
-        )?),
-        None => None,
-    };
-    let mut take = |step: u64, eps1: f64, s: &triax::engine::State, f: &[[f64; 3]]| match collection
-        .as_mut()
-    {
-        Some(c) => c.add(step, eps1, s, f),
-        None => Ok(()),
+    let mut collection = vtk
+        .map(|v| {
+            let network = v
+                .contacts
+                .then_some((cfg.material.kn, cfg.material.friction));
+            triax::vtk::Collection::new(&out.join("vtk"), path.name(), network)
+        })
+        .transpose()?;
+    let mut take = |step: u64, eps1: f64, s: &triax::engine::State, f: &[[f64; 3]]| {
+        collection
+            .as_mut()
+            .map_or(Ok(()), |c| c.add(step, eps1, s, f))
     };
     let snapshots = vtk.map(|v| protocol::Snapshots {
         every_rows: v.every,

@@ -367,7 +367,9 @@ impl Buffers {
         if widest > per_dim {
             return Err(crate::error::tag(
                 anyhow::anyhow!(
-                    "{n} spheres need {widest} workgroups along one dimension for the per-particle                      kernels; this adapter allows {per_dim} (max_compute_workgroups_per_dimension),                      about {} spheres at most",
+                    "{n} spheres need {widest} workgroups along one dimension for the per-particle \
+                     kernels; this adapter allows {per_dim} (max_compute_workgroups_per_dimension), \
+                     about {} spheres at most",
                     per_dim as u64 * 64
                 ),
                 crate::error::Class::BadInput,
