@@ -15,6 +15,7 @@ pub mod measure;
 pub mod output;
 pub mod protocol;
 pub mod report;
+pub mod run;
 pub mod sample;
 pub mod servo;
 pub mod sweep;

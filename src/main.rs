@@ -7,6 +7,7 @@ use std::time::Instant;
 use triax::config::Config;
 use triax::engine::{Backend, EngineSpec};
 use triax::protocol::{self, PrepareInfo};
+use triax::run::{log, make_out_dir, prepare_to, shear_both, shear_to, sidecar, Resume, VtkArgs};
 use triax::{bench, output, sample};
 
 #[derive(Parser)]
@@ -68,7 +69,7 @@ enum Command {
         #[arg(long)]
         sample: Option<PathBuf>,
         /// Continue a killed run in --out: reuse its finished sample, or resume its preparation
-        /// from OUT/sample.bin.checkpoint.
+        /// from OUT/sample.bin.checkpoint; then keep finished shears and resume checkpointed ones.
         #[arg(long)]
         resume: bool,
         /// ParaView snapshots of each shear every N series rows into OUT/ctc/vtk and OUT/psc/vtk.
@@ -106,6 +107,9 @@ enum Command {
         /// With --vtk-every: the contact force network too (line cells).
         #[arg(long)]
         vtk_contacts: bool,
+        /// Continue a killed shear from OUT/shear.checkpoint (a finished one is kept).
+        #[arg(long)]
+        resume: bool,
         #[command(flatten)]
         common: Common,
     },
@@ -159,39 +163,6 @@ enum Command {
     },
     /// List the GPU adapters wgpu sees.
     Devices,
-}
-
-/// All progress bars share one terminal area, so CTC and PSC running side by side do not fight.
-fn bars() -> &'static indicatif::MultiProgress {
-    static BARS: std::sync::OnceLock<indicatif::MultiProgress> = std::sync::OnceLock::new();
-    BARS.get_or_init(indicatif::MultiProgress::new)
-}
-
-fn log(msg: &str) {
-    bars().suspend(|| eprintln!("[triax] {msg}"));
-}
-
-/// Create an output directory and check it can be written, before any work is done: an unwritable
-/// one is bad input (exit code 2), not a failure after an hour of computing.
-fn make_out_dir(dir: &Path) -> Result<()> {
-    use triax::error::{Class, ResultExt};
-    let probe = dir.join(".triax-write-test");
-    std::fs::create_dir_all(dir)
-        .and_then(|_| std::fs::write(&probe, b""))
-        .and_then(|_| std::fs::remove_file(&probe))
-        .with_context(|| format!("output directory {} cannot be written", dir.display()))
-        .class(Class::BadInput)
-}
-
-fn progress_bar(label: &str) -> indicatif::ProgressBar {
-    let pb = indicatif::ProgressBar::new(1000);
-    pb.set_style(
-        indicatif::ProgressStyle::with_template("{prefix} [{bar:40}] {percent}% eta {eta}")
-            .unwrap()
-            .progress_chars("=> "),
-    );
-    pb.set_prefix(label.to_string());
-    bars().add(pb)
 }
 
 fn sweep_to(
@@ -316,195 +287,6 @@ fn sweep_to(
     Ok(())
 }
 
-fn prepare_to(
-    cfg: &Config,
-    spec: &EngineSpec,
-    out: &Path,
-    resume: bool,
-) -> Result<(sample::SampleFile, PrepareInfo)> {
-    use triax::error::{Class, ResultExt};
-    if let Some(dir) = out.parent().filter(|p| !p.as_os_str().is_empty()) {
-        make_out_dir(dir)?;
-    }
-    let ckpt = triax::checkpoint::path_for(out);
-    let initial;
-    let start = if resume {
-        if !ckpt.exists() {
-            return Err(anyhow::anyhow!(
-                "--resume: there is no checkpoint {} to resume from",
-                ckpt.display()
-            ))
-            .class(Class::BadInput);
-        }
-        let c = triax::checkpoint::load(&ckpt, "prepare", cfg)?;
-        let progress = serde_json::from_str(&c.progress)
-            .with_context(|| format!("checkpoint {} has a bad progress block", ckpt.display()))
-            .class(Class::BadInput)?;
-        protocol::Start::Resume(Box::new((c.state, progress)))
-    } else {
-        initial = sample::generate(cfg);
-        protocol::Start::Fresh(&initial)
-    };
-    let (state, info) = protocol::prepare_with(cfg, spec, start, Some(&ckpt), &log)?;
-    sample::save(out, &state, cfg)?;
-    output::write_json(&sidecar(out), &info)?;
-    // The sample supersedes its checkpoint.
-    std::fs::remove_file(&ckpt).ok();
-    log(&format!(
-        "prepared: e0 = {:.4}, cn0 = {:.3}, σ = {:.2?} kPa, {} steps, {:.1} s -> {}",
-        info.e0,
-        info.cn0,
-        info.stress.map(|s| s / 1e3),
-        info.steps,
-        info.wall_seconds,
-        out.display()
-    ));
-    Ok((
-        sample::SampleFile {
-            state,
-            config: cfg.clone(),
-        },
-        info,
-    ))
-}
-
-fn sidecar(sample: &Path) -> PathBuf {
-    let mut s = sample.as_os_str().to_owned();
-    s.push(".json");
-    PathBuf::from(s)
-}
-
-/// `--vtk-every N [--vtk-contacts]`.
-#[derive(Clone, Copy)]
-struct VtkArgs {
-    every: u64,
-    contacts: bool,
-}
-
-fn vtk_args(every: Option<u64>, contacts: bool) -> Option<VtkArgs> {
-    every.map(|every| VtkArgs { every, contacts })
-}
-
-fn shear_to(
-    cfg: &Config,
-    spec: &EngineSpec,
-    state: &triax::engine::State,
-    path: protocol::Path,
-    out: &Path,
-    vtk: Option<VtkArgs>,
-) -> Result<protocol::Summary> {
-    make_out_dir(out)?;
-    output::write_atomic(&out.join("config.toml"), cfg.to_toml().as_bytes())?;
-    // A summary left by an earlier run must not describe this one.
-    std::fs::remove_file(out.join("summary.json")).ok();
-    let pb = progress_bar(path.name());
-    let mut series = output::SeriesWriter::create(&out.join("series.csv"))?;
-    let mut collection = vtk
-        .map(|v| {
-            let network = v
-                .contacts
-                .then_some((cfg.material.kn, cfg.material.friction));
-            triax::vtk::Collection::new(&out.join("vtk"), path.name(), network)
-        })
-        .transpose()?;
-    let mut take = |step: u64, eps1: f64, s: &triax::engine::State, f: &[[f64; 3]]| {
-        collection
-            .as_mut()
-            .map_or(Ok(()), |c| c.add(step, eps1, s, f))
-    };
-    let snapshots = vtk.map(|v| protocol::Snapshots {
-        every_rows: v.every,
-        take: &mut take,
-    });
-    let result = protocol::shear_streaming(
-        cfg,
-        spec,
-        state,
-        path,
-        &log,
-        &|f| pb.set_position((f * 1000.0) as u64),
-        protocol::ShearOutputs {
-            sink: &mut |row| series.row(row),
-            snapshots,
-        },
-    );
-    pb.finish_and_clear();
-    let result = match result {
-        Ok(r) => r,
-        Err(e) => {
-            // The rows made so far stay in series.csv; the summary says why the run stopped.
-            let failed = serde_json::json!({
-                "status": "failed",
-                "error": format!("{e:#}"),
-                "exit_code": triax::error::class_of(&e).exit_code(),
-                "path": path.name(),
-                "rows_written": series.rows,
-            });
-            output::write_json(&out.join("summary.json"), &failed)?;
-            return Err(e);
-        }
-    };
-    output::write_json(&out.join("summary.json"), &result.summary)?;
-    let s = &result.summary;
-    log(&format!(
-        "{}: peak σ1/σ3 = {:.3} at ε1 = {:.2} %, b(peak) = {:.3}, end σ1/σ3 = {:.3}, b(end) = {:.3}, servo mean/max dev {:.0}/{:.0} Pa, {:.1} s ({:.2e} particle-steps/s)",
-        path.name(),
-        s.peak_ratio,
-        100.0 * s.eps1_at_peak,
-        s.b_at_peak,
-        s.ratio_at_end,
-        s.b_at_end,
-        s.servo_mean_dev_pa,
-        s.servo_max_dev_pa,
-        s.wall_seconds,
-        s.particle_steps_per_second
-    ));
-    Ok(result.summary)
-}
-
-/// CTC and PSC from the same sample. On the CPU the two run side by side, each on half the
-/// threads: two independent runs scale better than one run on twice the threads. Results do not
-/// depend on the thread count, so this changes only the wall time.
-fn shear_both(
-    cfg: &Config,
-    spec: &EngineSpec,
-    state: &triax::engine::State,
-    out: &Path,
-    vtk: Option<VtkArgs>,
-) -> Result<Vec<protocol::Summary>> {
-    let paths = [protocol::Path::Ctc, protocol::Path::Psc];
-    if spec.backend != Backend::Cpu {
-        return paths
-            .iter()
-            .map(|&p| shear_to(cfg, spec, state, p, &out.join(p.name()), vtk))
-            .collect();
-    }
-    let total = if spec.threads == 0 {
-        std::thread::available_parallelism()
-            .map(|n| n.get())
-            .unwrap_or(1)
-    } else {
-        spec.threads
-    };
-    let half = EngineSpec {
-        backend: Backend::Cpu,
-        threads: (total / 2).max(1),
-        adapter: None,
-    };
-    std::thread::scope(|s| {
-        let runs: Vec<_> = paths
-            .iter()
-            .map(|&p| {
-                let half = &half;
-                s.spawn(move || shear_to(cfg, half, state, p, &out.join(p.name()), vtk))
-            })
-            .collect();
-        runs.into_iter()
-            .map(|h| h.join().expect("shear thread panicked"))
-            .collect()
-    })
-}
-
 fn main() {
     // Mesa's Vulkan drivers complain on stderr when probed without a runtime directory, although
     // nothing is wrong; give them a private one.
@@ -554,7 +336,8 @@ fn run() -> Result<()> {
                 &spec,
                 &sample.state,
                 &out,
-                vtk_args(vtk_every, vtk_contacts),
+                VtkArgs::new(vtk_every, vtk_contacts),
+                if resume { Resume::IfAny } else { Resume::No },
             )?;
             println!(
                 "triax paper: {} spheres, {} backend ({})",
@@ -603,6 +386,7 @@ fn run() -> Result<()> {
             out,
             vtk_every,
             vtk_contacts,
+            resume,
             common,
         } => {
             let cfg = Config::load(Some(&config), &common.sets)?;
@@ -617,7 +401,8 @@ fn run() -> Result<()> {
                 &loaded.state,
                 path,
                 &out,
-                vtk_args(vtk_every, vtk_contacts),
+                VtkArgs::new(vtk_every, vtk_contacts),
+                if resume { Resume::Required } else { Resume::No },
             )?;
         }
         Command::Bench {

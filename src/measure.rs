@@ -4,7 +4,7 @@ use crate::cell::Cell;
 use crate::engine::Sums;
 
 /// One row of series.csv (SI units, compression positive, engineering strains from the start of shear).
-#[derive(Clone, Debug, serde::Serialize, PartialEq)]
+#[derive(Clone, Debug, serde::Serialize, serde::Deserialize, PartialEq)]
 pub struct Row {
     pub step: u64,
     pub time: f64,

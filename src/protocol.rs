@@ -56,7 +56,7 @@ pub fn physics(cfg: &Config, friction: f64) -> Physics {
 }
 
 /// Stress path of the shear phase.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum, serde::Serialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum Path {
     /// Conventional triaxial compression: σ2 = σ3 = confining pressure.
@@ -264,20 +264,54 @@ pub enum Start<'a> {
 /// stopped (FIRE's state restarts there in both).
 pub const RESTART_EVERY: u64 = 20_000;
 
-/// The stages of isotropic stress control as (fraction of `prepare.pressure`, must end at rest).
-/// FIRE brings the packing to rest first at `overshoot` times the pressure, where the denser
-/// contact network relaxes fast, then at the pressure itself; its quench has passed the paper's
-/// intermediate stages on its way. The damped method servoes through `stages`.
-pub fn stage_list(cfg: &Config) -> Vec<(f64, bool)> {
+/// One stage of the preparation after the quench.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Stage {
+    /// Target mean stress as a fraction of `prepare.pressure`.
+    pub fraction: f64,
+    /// The stage must end at rest (unbalanced force within its tolerance).
+    pub at_rest: bool,
+    /// The cell stays where the quench left it: the minimiser relaxes the packing at a fixed
+    /// volume, and the stage ends at rest or once the mean stress has fallen below half the target
+    /// (the quench stopped short of jamming; the next stage's servo closes the cell).
+    pub fixed_cell: bool,
+}
+
+impl Stage {
+    const fn stress(fraction: f64, at_rest: bool) -> Self {
+        Stage {
+            fraction,
+            at_rest,
+            fixed_cell: false,
+        }
+    }
+}
+
+/// The stages of the preparation. FIRE first relaxes the quenched packing at the quench's cell,
+/// so that the packing keeps the loose structure the quench gave it (a servo holding the pressure
+/// while the packing relaxes compacts it: the relaxed structure carries less stress at the same
+/// volume); then, optionally, rest at `overshoot` times the pressure; then rest at the pressure.
+/// The damped method servoes through `stages`.
+pub fn stage_list(cfg: &Config) -> Vec<Stage> {
     let p = &cfg.prepare;
     match p.method {
-        PrepareMethod::Fire if p.overshoot > 1.0 => vec![(p.overshoot, true), (1.0, true)],
-        PrepareMethod::Fire => vec![(1.0, true)],
+        PrepareMethod::Fire => {
+            let mut v = vec![Stage {
+                fraction: 1.0,
+                at_rest: true,
+                fixed_cell: true,
+            }];
+            if p.overshoot > 1.0 {
+                v.push(Stage::stress(p.overshoot, true));
+            }
+            v.push(Stage::stress(1.0, true));
+            v
+        }
         PrepareMethod::Damped => p
             .stages
             .iter()
             .enumerate()
-            .map(|(k, &f)| (f, k + 1 == p.stages.len()))
+            .map(|(k, &f)| Stage::stress(f, k + 1 == p.stages.len()))
             .collect(),
     }
 }
@@ -291,6 +325,27 @@ struct Checkpoints<'a> {
 }
 
 impl Checkpoints<'_> {
+    /// Whether a checkpoint is due at this boundary.
+    fn due(&self) -> bool {
+        self.path.is_some() && self.last.elapsed().as_secs_f64() >= 60.0 * self.every
+    }
+
+    fn save<T: serde::Serialize>(
+        &mut self,
+        cfg: &Config,
+        kind: &str,
+        progress: &T,
+        state: &State,
+    ) -> Result<()> {
+        if let Some(path) = self.path {
+            let json = serde_json::to_string(progress)?;
+            crate::checkpoint::save(path, kind, &json, state, cfg)?;
+            self.last = Instant::now();
+        }
+        Ok(())
+    }
+
+    /// A preparation's boundary: a checkpoint when due, and always at the end of a phase.
     fn boundary(
         &mut self,
         cfg: &Config,
@@ -298,13 +353,8 @@ impl Checkpoints<'_> {
         progress: &PrepareProgress,
         phase_end: bool,
     ) -> Result<()> {
-        let Some(path) = self.path else {
-            return Ok(());
-        };
-        if phase_end || self.last.elapsed().as_secs_f64() >= 60.0 * self.every {
-            let json = serde_json::to_string(progress)?;
-            crate::checkpoint::save(path, "prepare", &json, state, cfg)?;
-            self.last = Instant::now();
+        if phase_end || self.due() {
+            self.save(cfg, "prepare", progress, state)?;
         }
         Ok(())
     }
@@ -370,11 +420,9 @@ pub fn prepare_with(
                 log_engine(log, "prepare", initial.len(), &pipe.engine.info());
                 // The quench: the loose grid is a gas, compressed at a fixed strain rate with
                 // damping (which takes out the heat of compression) to just past jamming.
-                let r = compress(&mut pipe, cfg, p.compression_rate, &|r| {
-                    measure::void_ratio(&r.cell, solid) <= p.quench_void_ratio
-                })?;
+                let r = compress(&mut pipe, cfg, p.compression_rate, p.quench_void_ratio, solid)?;
                 log(&format!(
-                    "prepare: quench at {:.1e} strain/step to e ≤ {}: {} steps (e = {:.4})",
+                    "prepare: quench at {:.1e} strain/step to e = {}: {} steps (e = {:.4})",
                     p.compression_rate,
                     p.quench_void_ratio,
                     pipe.submitted(),
@@ -518,21 +566,29 @@ pub fn prepare_with(
     Ok((state, info))
 }
 
-/// Shorten every axis at `rate` (strain per step) until `done` holds for a readback; then take
-/// every readback in flight, so the engine's state is the one that goes on.
-fn compress(
-    pipe: &mut Pipeline,
-    cfg: &Config,
-    rate: f64,
-    done: &dyn Fn(&Reading) -> bool,
-) -> Result<Reading> {
+/// Shorten every axis at `rate` (strain per step) until the void ratio is `target`, then take
+/// every readback in flight, so the engine's state is the one that goes on. The cell is the
+/// host's, so the last batch is cut (and its rate lowered) to land on `target` exactly: at the
+/// quench's rate one servo interval moves e by about 0.005, which would otherwise make the knob
+/// coarse.
+fn compress(pipe: &mut Pipeline, cfg: &Config, rate: f64, target: f64, solid: f64) -> Result<Reading> {
+    let mut last = None;
     loop {
         let cell = pipe.engine.cell();
-        let rates = cell.length.map(|l| -rate * l / cfg.run.dt);
-        if let Some(r) = pipe.push(cfg.run.servo_interval, rates)? {
-            if done(&r) {
-                return Ok(pipe.drain()?.unwrap_or(r));
-            }
+        let e = measure::void_ratio(&cell, solid);
+        // Per-axis length ratio that brings the volume to the target.
+        let shrink = 1.0 - ((1.0 + target) / (1.0 + e)).cbrt();
+        if shrink <= 1e-12 {
+            return Ok(pipe.drain()?.or(last).unwrap_or(Reading {
+                step: pipe.submitted(),
+                sums: pipe.engine.sums()?,
+                cell,
+            }));
+        }
+        let steps = (shrink / rate).ceil().clamp(1.0, cfg.run.servo_interval as f64);
+        let per_step = rate.min(shrink / steps);
+        let rates = cell.length.map(|l| -per_step * l / cfg.run.dt);
+        if let Some(r) = pipe.push(steps as u32, rates)? {
             if r.step >= cfg.prepare.max_steps {
                 physical!(
                     "prepare: the compression at {rate:.1e} strain/step did not finish within prepare.max_steps = {} (mean stress {:.1} kPa, {} contacts)",
@@ -541,6 +597,7 @@ fn compress(
                     r.sums.n_contacts
                 );
             }
+            last = Some(r);
         }
     }
 }
@@ -552,13 +609,18 @@ fn compress(
 fn stage_segment(
     pipe: &mut Pipeline,
     cfg: &Config,
-    (fraction, at_rest): (f64, bool),
+    stage: Stage,
     prog: &mut PrepareProgress,
     n: usize,
     solid: f64,
     log: &dyn Fn(&str),
 ) -> Result<bool> {
     let p = &cfg.prepare;
+    let Stage {
+        fraction,
+        at_rest,
+        fixed_cell,
+    } = stage;
     let minimiser = p.method == PrepareMethod::Fire;
     let gains = Gains {
         tau: PREPARE_TAU,
@@ -609,7 +671,7 @@ fn stage_segment(
         } else {
             (false, p.unbalanced_tolerance)
         };
-        holding |= polish;
+        holding |= polish || fixed_cell;
         // The polish ends at a tenth of the tolerance, or after `POLISH_STEPS` inside it (f32
         // force sums on the GPU bottom out near 3e-4 at 100 kPa).
         polish_from = if polish {
@@ -619,7 +681,12 @@ fn stage_segment(
         };
         let polished = polish_from.is_some_and(|s| pipe.submitted() - s >= POLISH_STEPS);
         let settled = !at_rest || unbalanced <= stop || polished;
-        if within && settled {
+        let finished = if fixed_cell {
+            unbalanced <= p.unbalanced_tolerance || measure::mean(sig) < 0.5 * target
+        } else {
+            within && settled
+        };
+        if finished {
             // Decided on sums one interval old: confirm on the newest state, which is the one
             // that goes on.
             match pipe.drain()? {
@@ -628,9 +695,13 @@ fn stage_segment(
                     continue;
                 }
                 None => {
+                    let what = if fixed_cell {
+                        format!("relaxed at the quench's cell ({:.1} kPa)", measure::mean(sig) / 1e3)
+                    } else {
+                        format!("stage {:.0} kPa reached", target / 1e3)
+                    };
                     log(&format!(
-                        "prepare: stage {:.0} kPa reached after {} steps (e = {:.4}, cn = {:.3}, unbalanced {:.2e})",
-                        target / 1e3,
+                        "prepare: {what} after {} steps (e = {:.4}, cn = {:.3}, unbalanced {:.2e})",
                         pipe.submitted(),
                         measure::void_ratio(&last.cell, solid),
                         measure::coordination(last.sums.n_contacts, n),
@@ -696,8 +767,14 @@ pub struct ShearResult {
     pub summary: Summary,
 }
 
+/// Reads `null` (how JSON writes NaN) back as NaN.
+fn nan_if_null<'de, D: serde::Deserializer<'de>>(d: D) -> std::result::Result<f64, D::Error> {
+    use serde::Deserialize;
+    Ok(Option::<f64>::deserialize(d)?.unwrap_or(f64::NAN))
+}
+
 /// summary.json.
-#[derive(Clone, Debug, serde::Serialize)]
+#[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
 pub struct Summary {
     /// "ok" for a finished run (a failed one leaves `{"status": "failed", "error": …}`).
     pub status: String,
@@ -707,22 +784,36 @@ pub struct Summary {
     pub threads: usize,
     pub particles: usize,
     pub steps: u64,
+    #[serde(deserialize_with = "nan_if_null")]
     pub wall_seconds: f64,
+    #[serde(deserialize_with = "nan_if_null")]
     pub particle_steps_per_second: f64,
+    #[serde(deserialize_with = "nan_if_null")]
     pub e0: f64,
+    #[serde(deserialize_with = "nan_if_null")]
     pub cn0: f64,
+    #[serde(deserialize_with = "nan_if_null")]
     pub peak_ratio: f64,
+    #[serde(deserialize_with = "nan_if_null")]
     pub eps1_at_peak: f64,
+    #[serde(deserialize_with = "nan_if_null")]
     pub b_at_peak: f64,
+    #[serde(deserialize_with = "nan_if_null")]
     pub ratio_at_end: f64,
+    #[serde(deserialize_with = "nan_if_null")]
     pub b_at_end: f64,
+    #[serde(deserialize_with = "nan_if_null")]
     pub eps1_end: f64,
     /// Mean and largest |σ_k − target| over the servo-held axes, from ε1 = 0.5 % on (Pa).
+    #[serde(deserialize_with = "nan_if_null")]
     pub servo_mean_dev_pa: f64,
+    #[serde(deserialize_with = "nan_if_null")]
     pub servo_max_dev_pa: f64,
     /// Largest |σ_ij|, i ≠ j, relative to the mean stress: the cell stays principal-aligned.
+    #[serde(deserialize_with = "nan_if_null")]
     pub max_offdiag_stress_ratio: f64,
     pub servo_interval: u32,
+    #[serde(deserialize_with = "nan_if_null")]
     pub bytes_per_particle: f64,
 }
 
@@ -741,8 +832,9 @@ pub fn shear(
     let outputs = ShearOutputs {
         sink: &mut |_| Ok(()),
         snapshots: None,
+        checkpoint: None,
     };
-    shear_streaming(cfg, spec, sample, path, log, progress, outputs)
+    shear_streaming(cfg, spec, ShearStart::Fresh(sample), path, log, progress, outputs)
 }
 
 /// Takes a snapshot: step, axial strain, state, per-sphere contact force.
@@ -753,6 +845,8 @@ pub struct ShearOutputs<'a> {
     /// Every series row, as soon as it is final.
     pub sink: &'a mut dyn FnMut(&Row) -> Result<()>,
     pub snapshots: Option<Snapshots<'a>>,
+    /// Where to write checkpoints (every `run.checkpoint_minutes`, at restart boundaries).
+    pub checkpoint: Option<&'a std::path::Path>,
 }
 
 /// Snapshots of a shear run: every `every_rows` output rows (and at the start), the state, the
@@ -762,13 +856,61 @@ pub struct Snapshots<'a> {
     pub take: &'a mut SnapshotFn<'a>,
 }
 
+/// Where a shear starts: a prepared sample, or the checkpoint of a killed shear.
+pub enum ShearStart<'a> {
+    Fresh(&'a State),
+    Resume(Box<(State, ShearProgress)>),
+}
+
+/// What a shear has done when it reaches a restart boundary: the progress block of its
+/// checkpoint. With the engine state it is everything the run needs to go on exactly.
+#[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
+pub struct ShearProgress {
+    pub path: Path,
+    /// Steps done.
+    pub step: u64,
+    /// Cell lengths (m), solid volume (m³), void ratio and coordination at the start of shear.
+    pub length0: [f64; 3],
+    pub solid_volume: f64,
+    pub e0: f64,
+    pub cn0: f64,
+    /// Cell-length rates of the next interval (m/s) and the servo's integral terms.
+    pub rate: [f64; 3],
+    pub integral: [f64; 3],
+    /// Every row so far as series.csv text (its numbers round-trip exactly, NaN included); the
+    /// first `emitted` of them are in series.csv already.
+    pub rows_csv: String,
+    pub emitted: usize,
+    /// Running servo-deviation and off-diagonal-stress statistics (see `Summary`).
+    pub dev_sum: f64,
+    pub dev_max: f64,
+    pub dev_count: u64,
+    pub offdiag: f64,
+    /// Wall time of the shear so far (s).
+    pub wall_seconds: f64,
+}
+
+impl ShearProgress {
+    /// The rows of `rows_csv`.
+    pub fn rows(&self) -> Result<Vec<Row>> {
+        let mut r = csv::Reader::from_reader(self.rows_csv.as_bytes());
+        Ok(r.deserialize().collect::<std::result::Result<_, _>>()?)
+    }
+}
+
 /// `shear`, handing every series row to `sink` as soon as it is final: a row's dilatancy index
 /// needs the rows `shear.di_half_window` ahead, so rows leave that many rows behind the run (the
-/// rest at the end). The rows `sink` sees are exactly `ShearResult::rows`, in order.
+/// rest at the end). From a fresh start the rows `sink` sees are exactly `ShearResult::rows`, in
+/// order; a resumed run hands on the rows after the checkpoint's `emitted`.
+///
+/// Every `RESTART_EVERY` steps the run passes a restart boundary: every readback in flight is
+/// taken, the state downloaded and the engine reopened from it (and a checkpoint written there
+/// when `run.checkpoint_minutes` have passed), so a run resumed from a checkpoint goes on bit for
+/// bit as the run that was never stopped.
 pub fn shear_streaming(
     cfg: &Config,
     spec: &EngineSpec,
-    sample: &State,
+    start: ShearStart,
     path: Path,
     log: &dyn Fn(&str),
     progress: &dyn Fn(f64),
@@ -777,35 +919,11 @@ pub fn shear_streaming(
     let ShearOutputs {
         sink,
         mut snapshots,
+        checkpoint,
     } = outputs;
     let sh = &cfg.shear;
     let half = (sh.di_half_window / sh.output_interval).round() as usize;
-    // Rows handed to `sink` so far; row k is final once row k + half exists.
-    let mut emitted = 0usize;
-    let mut emit = |rows: &mut [Row], upto: usize| -> Result<()> {
-        while emitted < upto {
-            let k = emitted;
-            if half > 0 && k >= half && k + half < rows.len() {
-                let (a, b) = (&rows[k - half], &rows[k + half]);
-                rows[k].di = -(b.epsv - a.epsv) / (b.eps1 - a.eps1);
-            } else {
-                rows[k].di = f64::NAN;
-            }
-            sink(&rows[k])?;
-            emitted += 1;
-        }
-        Ok(())
-    };
-    let mut engine = spec.create(sample, physics(cfg, cfg.material.friction))?;
-    let info: EngineInfo = engine.info();
-    log(&format!(
-        "shear {}: {} spheres on {} ({})",
-        path.name(),
-        sample.len(),
-        info.backend,
-        info.device
-    ));
-    let n = sample.len();
+    let phys = physics(cfg, cfg.material.friction);
     let pc = sh.confining_pressure;
     let axes = match path {
         Path::Ctc => [
@@ -819,41 +937,99 @@ pub fn shear_streaming(
             Axis::Stress(pc),
         ],
     };
-    let length0 = sample.cell.length;
-    let mut servo = Servo::new(axes, shear_gains(cfg.run.dt), length0);
-    let reference = Reference {
-        length0,
-        solid_volume: sample.solid_volume(),
-        particles: n,
-    };
     let interval = cfg.run.servo_interval;
     let total_steps = (sh.max_axial_strain / sh.strain_per_step).round() as u64;
     let per_output = ((sh.output_interval / sh.strain_per_step).round() as u64).max(1);
     let dt = cfg.run.dt;
-
-    let mut rows = Vec::new();
-    let mut dev_sum = 0.0;
-    let mut dev_max: f64 = 0.0;
-    let mut dev_count = 0u64;
-    let mut offdiag: f64 = 0.0;
-    let sums = engine.sums()?;
-    let e0 = measure::void_ratio(&sample.cell, sample.solid_volume());
-    let cn0 = measure::coordination(sums.n_contacts, n);
-    rows.push(reference.row(0, 0.0, &sums, &engine.cell()));
-    let start = Instant::now();
-    // The servo sets interval k + 2 from the sums after interval k: interval k + 1 is already
-    // queued when those are read, so a GPU never idles while the host runs the servo. The delay,
-    // one servo interval (10 steps by default), is small against the servo's time constant
-    // (200 µs = 200 steps, see `shear_gains`); both engines run exactly this loop.
-    let mut cell = engine.cell();
-    let mut rate = servo.update(
-        measure::diag(&measure::stress(&sums, &cell)),
-        measure::stiffness(&sums, &cell),
-        cell.length,
-        interval,
-        dt,
-    );
-    let mut pipe = Pipeline::new(engine);
+    let (state, mut st, mut rows) = match start {
+        ShearStart::Fresh(sample) => {
+            let n = sample.len();
+            let mut engine = spec.create(sample, phys)?;
+            let sums = engine.sums()?;
+            let cell = engine.cell();
+            let reference = Reference {
+                length0: sample.cell.length,
+                solid_volume: sample.solid_volume(),
+                particles: n,
+            };
+            let mut servo = Servo::new(axes, shear_gains(dt), sample.cell.length);
+            let rate = servo.update(
+                measure::diag(&measure::stress(&sums, &cell)),
+                measure::stiffness(&sums, &cell),
+                cell.length,
+                interval,
+                dt,
+            );
+            let st = ShearProgress {
+                path,
+                step: 0,
+                length0: sample.cell.length,
+                solid_volume: reference.solid_volume,
+                e0: measure::void_ratio(&sample.cell, reference.solid_volume),
+                cn0: measure::coordination(sums.n_contacts, n),
+                rate,
+                integral: servo.integral(),
+                rows_csv: String::new(),
+                emitted: 0,
+                dev_sum: 0.0,
+                dev_max: 0.0,
+                dev_count: 0,
+                offdiag: 0.0,
+                wall_seconds: 0.0,
+            };
+            let rows = vec![reference.row(0, 0.0, &sums, &cell)];
+            (sample.clone(), st, rows)
+        }
+        ShearStart::Resume(resumed) => {
+            let (state, st) = *resumed;
+            if st.path != path {
+                return Err(crate::error::tag(
+                    anyhow::anyhow!(
+                        "the checkpoint is of a {} shear, not {}",
+                        st.path.name(),
+                        path.name()
+                    ),
+                    crate::error::Class::BadInput,
+                ));
+            }
+            log(&format!(
+                "shear {}: resuming at step {} of {total_steps}",
+                path.name(),
+                st.step
+            ));
+            let rows = st.rows()?;
+            (state, st, rows)
+        }
+    };
+    let n = state.len();
+    let reference = Reference {
+        length0: st.length0,
+        solid_volume: st.solid_volume,
+        particles: n,
+    };
+    let mut servo = Servo::new(axes, shear_gains(dt), st.length0).with_integral(st.integral);
+    let mut emitted = st.emitted;
+    // Row k is final once row k + half exists.
+    let mut emit = |rows: &mut [Row], upto: usize, emitted: &mut usize| -> Result<()> {
+        while *emitted < upto {
+            let k = *emitted;
+            if half > 0 && k >= half && k + half < rows.len() {
+                let (a, b) = (&rows[k - half], &rows[k + half]);
+                rows[k].di = -(b.epsv - a.epsv) / (b.eps1 - a.eps1);
+            } else {
+                rows[k].di = f64::NAN;
+            }
+            sink(&rows[k])?;
+            *emitted += 1;
+        }
+        Ok(())
+    };
+    let mut ckpt = Checkpoints {
+        path: checkpoint,
+        every: cfg.run.checkpoint_minutes,
+        last: Instant::now(),
+    };
+    let length0 = st.length0;
     // The state right after the interval that ends on a snapshot row is that row's state: taking
     // it there leaves the pipeline, and so the run, exactly as without snapshots.
     let mut snapshot = |pipe: &mut Pipeline| -> Result<()> {
@@ -868,74 +1044,114 @@ pub fn shear_streaming(
         }
         Ok(())
     };
-    snapshot(&mut pipe)?;
-    let mut step = 0u64;
+    let start = Instant::now();
+    let wall_before = st.wall_seconds;
+    let mut engine = spec.create(&state, phys)?;
+    let info: EngineInfo = engine.info();
+    log(&format!(
+        "shear {}: {} spheres on {} ({})",
+        path.name(),
+        n,
+        info.backend,
+        info.device
+    ));
+    if st.step == 0 {
+        // A fresh run's first snapshot is of the sample (a resumed run has taken it).
+        let mut pipe = Pipeline::new(engine);
+        snapshot(&mut pipe)?;
+        engine = pipe.engine;
+    }
+    let mut rate = st.rate;
+    let mut step = st.step;
+    let bytes_per_particle;
     loop {
-        // Queue the next interval, never past an output row: a batch ends on the next multiple of
-        // `per_output`.
-        let submitted = pipe.submitted();
-        let reading = if submitted < total_steps {
-            let next_out = (submitted / per_output + 1) * per_output;
-            let batch = (interval as u64)
-                .min(next_out - submitted)
-                .min(total_steps - submitted) as u32;
-            let pushed = pipe.push(batch, rate)?;
-            snapshot(&mut pipe)?;
-            match pushed {
-                Some(r) => r,
-                None if pipe.submitted() < total_steps => continue,
-                None => match pipe.pop()? {
+        // The servo sets interval k + 2 from the sums after interval k: interval k + 1 is already
+        // queued when those are read, so a GPU never idles while the host runs the servo. The
+        // delay, one servo interval (10 steps by default), is small against the servo's time
+        // constant (200 µs = 200 steps, see `shear_gains`); both engines run exactly this loop.
+        let mut pipe = Pipeline::new_at(engine, step);
+        let segment_end = ((step / RESTART_EVERY + 1) * RESTART_EVERY).min(total_steps);
+        loop {
+            // Queue the next interval, never past an output row or the segment's end.
+            let submitted = pipe.submitted();
+            let reading = if submitted < segment_end {
+                let next_out = (submitted / per_output + 1) * per_output;
+                let batch = (interval as u64)
+                    .min(next_out - submitted)
+                    .min(segment_end - submitted) as u32;
+                let pushed = pipe.push(batch, rate)?;
+                snapshot(&mut pipe)?;
+                match pushed {
+                    Some(r) => r,
+                    None => continue,
+                }
+            } else {
+                match pipe.pop()? {
                     Some(r) => r,
                     None => break,
-                },
+                }
+            };
+            let sums = reading.sums;
+            let cell = reading.cell;
+            step = reading.step;
+            if step.is_multiple_of(per_output) || step == total_steps {
+                rows.push(reference.row(step, step as f64 * dt, &sums, &cell));
+                let ready = rows.len().saturating_sub(half);
+                emit(&mut rows, ready, &mut emitted)?;
+                progress(step as f64 / total_steps as f64);
             }
-        } else {
-            match pipe.pop()? {
-                Some(r) => r,
-                None => break,
-            }
-        };
-        let sums = reading.sums;
-        cell = reading.cell;
-        step = reading.step;
-        if step.is_multiple_of(per_output) || step == total_steps {
-            rows.push(reference.row(step, step as f64 * dt, &sums, &cell));
-            let ready = rows.len().saturating_sub(half);
-            emit(&mut rows, ready)?;
-            progress(step as f64 / total_steps as f64);
-        }
-        let sig_t = measure::stress(&sums, &cell);
-        let sig = measure::diag(&sig_t);
-        let eps1 = (length0[0] - cell.length[0]) / length0[0];
-        if eps1 >= SERVO_MEASURED_FROM {
-            for (k, a) in servo.axes().iter().enumerate() {
-                if let Axis::Stress(target) = a {
-                    let d = (sig[k] - target).abs();
-                    dev_sum += d;
-                    dev_max = dev_max.max(d);
-                    dev_count += 1;
+            let sig_t = measure::stress(&sums, &cell);
+            let sig = measure::diag(&sig_t);
+            let eps1 = (length0[0] - cell.length[0]) / length0[0];
+            if eps1 >= SERVO_MEASURED_FROM {
+                for (k, a) in servo.axes().iter().enumerate() {
+                    if let Axis::Stress(target) = a {
+                        let d = (sig[k] - target).abs();
+                        st.dev_sum += d;
+                        st.dev_max = st.dev_max.max(d);
+                        st.dev_count += 1;
+                    }
                 }
             }
+            let p_mean = measure::mean(sig);
+            st.offdiag = st.offdiag.max(
+                sig_t[0][1]
+                    .abs()
+                    .max(sig_t[0][2].abs())
+                    .max(sig_t[1][2].abs())
+                    / p_mean,
+            );
+            rate = servo.update(
+                sig,
+                measure::stiffness(&sums, &cell),
+                cell.length,
+                interval,
+                dt,
+            );
         }
-        let p_mean = measure::mean(sig);
-        offdiag = offdiag.max(
-            sig_t[0][1]
-                .abs()
-                .max(sig_t[0][2].abs())
-                .max(sig_t[1][2].abs())
-                / p_mean,
-        );
-        rate = servo.update(
-            sig,
-            measure::stiffness(&sums, &cell),
-            cell.length,
-            interval,
-            dt,
-        );
+        if step >= total_steps {
+            bytes_per_particle = pipe.engine.bytes_per_particle();
+            break;
+        }
+        // A restart boundary.
+        let state = pipe.engine.state()?;
+        if ckpt.due() {
+            let saved = ShearProgress {
+                step,
+                rate,
+                integral: servo.integral(),
+                rows_csv: String::from_utf8(crate::output::series_csv(&rows)?)?,
+                emitted,
+                wall_seconds: wall_before + start.elapsed().as_secs_f64(),
+                ..st.clone()
+            };
+            ckpt.save(cfg, "shear", &saved, &state)?;
+        }
+        engine = spec.create(&state, phys)?;
     }
-    let wall = start.elapsed().as_secs_f64();
+    let wall = wall_before + start.elapsed().as_secs_f64();
     let all = rows.len();
-    emit(&mut rows, all)?;
+    emit(&mut rows, all, &mut emitted)?;
 
     let peak = rows
         .iter()
@@ -954,23 +1170,27 @@ pub fn shear_streaming(
         steps: step,
         wall_seconds: wall,
         particle_steps_per_second: (n as f64 * step as f64) / wall,
-        e0,
-        cn0,
+        e0: st.e0,
+        cn0: st.cn0,
         peak_ratio: peak.ratio,
         eps1_at_peak: peak.eps1,
         b_at_peak: peak.b,
         ratio_at_end: end.ratio,
         b_at_end: end.b,
         eps1_end: end.eps1,
-        servo_mean_dev_pa: if dev_count > 0 {
-            dev_sum / dev_count as f64
+        servo_mean_dev_pa: if st.dev_count > 0 {
+            st.dev_sum / st.dev_count as f64
         } else {
             f64::NAN
         },
-        servo_max_dev_pa: if dev_count > 0 { dev_max } else { f64::NAN },
-        max_offdiag_stress_ratio: offdiag,
+        servo_max_dev_pa: if st.dev_count > 0 {
+            st.dev_max
+        } else {
+            f64::NAN
+        },
+        max_offdiag_stress_ratio: st.offdiag,
         servo_interval: interval,
-        bytes_per_particle: pipe.engine.bytes_per_particle(),
+        bytes_per_particle,
     };
     Ok(ShearResult { rows, summary })
 }

@@ -45,6 +45,17 @@ impl Servo {
         }
     }
 
+    /// The same servo with its integral terms set (a run resumed from a checkpoint).
+    pub fn with_integral(mut self, integral: [f64; 3]) -> Self {
+        self.integral = integral;
+        self
+    }
+
+    /// Accumulated integral terms (strain per step), for checkpoints.
+    pub fn integral(&self) -> [f64; 3] {
+        self.integral
+    }
+
     pub fn axes(&self) -> [Axis; 3] {
         self.axes
     }

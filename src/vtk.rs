@@ -182,6 +182,43 @@ impl Collection {
         })
     }
 
+    /// The collection in `dir` as a run resumed at `step` left it: the snapshots listed in its
+    /// .pvd up to that step (a killed run may have written later ones, which the resumed run
+    /// writes again).
+    pub fn resume(dir: &Path, name: &str, network: Option<(f64, f64)>, step: u64) -> Result<Self> {
+        let mut c = Self::new(dir, name, network)?;
+        let text = std::fs::read_to_string(c.pvd_path()).unwrap_or_default();
+        let attr = |line: &str, key: &str| -> Option<String> {
+            let at = line.find(&format!("{key}=\""))? + key.len() + 2;
+            Some(line[at..].split('"').next()?.to_string())
+        };
+        for line in text.lines().filter(|l| l.contains("<DataSet")) {
+            let (Some(t), Some(part), Some(file)) =
+                (attr(line, "timestep"), attr(line, "part"), attr(line, "file"))
+            else {
+                continue;
+            };
+            // File names end in _{step:09}.vtu.
+            let at: Option<u64> = file
+                .strip_suffix(".vtu")
+                .and_then(|f| f.rsplit('_').next())
+                .and_then(|s| s.parse().ok());
+            let (Ok(t), Some(at)) = (t.parse::<f64>(), at) else {
+                continue;
+            };
+            if at > step {
+                continue;
+            }
+            if part == "0" {
+                c.entries.push((t, Vec::new()));
+            }
+            if let Some(last) = c.entries.last_mut() {
+                last.1.push(file);
+            }
+        }
+        Ok(c)
+    }
+
     pub fn pvd_path(&self) -> PathBuf {
         self.dir.join(format!("{}.pvd", self.name))
     }

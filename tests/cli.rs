@@ -401,13 +401,13 @@ fn a_killed_preparation_resumes_bit_for_bit() {
 }
 
 #[test]
-fn a_killed_shear_leaves_complete_rows() {
+fn a_killed_shear_leaves_complete_rows_and_resumes_bit_for_bit() {
     let d = tmp("killshear");
     let paper = concat!(env!("CARGO_MANIFEST_DIR"), "/configs/paper.toml");
     let sample = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/data/sample1000.bin");
-    let out = d.join("ctc");
-    let mut child = Command::new(env!("CARGO_BIN_EXE_triax"))
-        .args([
+    // 40 000 steps: one restart boundary (checkpoint) at 20 000, past which the run is killed.
+    let args = |out: &std::path::Path| -> Vec<String> {
+        [
             "shear",
             paper,
             "--sample",
@@ -416,25 +416,41 @@ fn a_killed_shear_leaves_complete_rows() {
             "ctc",
             "--backend",
             "cpu",
-        ])
-        .args(["--threads", "1", "--out", out.to_str().unwrap()])
+            "--threads",
+            "1",
+            "--set",
+            "shear.max_axial_strain=0.008",
+            "--set",
+            "run.checkpoint_minutes=0",
+            "--out",
+            out.to_str().unwrap(),
+        ]
+        .map(String::from)
+        .to_vec()
+    };
+    let out = d.join("ctc");
+    let ckpt = triax::run::shear_checkpoint(&out);
+    let mut child = Command::new(env!("CARGO_BIN_EXE_triax"))
+        .args(args(&out))
         .stderr(std::process::Stdio::null())
         .spawn()
         .unwrap();
-    let series = out.join("series.csv");
-    let mut lines = 0;
-    for _ in 0..3000 {
+    let mut killed = false;
+    for _ in 0..6000 {
         std::thread::sleep(std::time::Duration::from_millis(20));
-        lines = std::fs::read_to_string(&series)
-            .map(|s| s.lines().count())
-            .unwrap_or(0);
-        if lines > 30 {
+        if std::fs::read(&ckpt).is_ok_and(|b| triax::checkpoint::decode(&b).is_ok()) {
+            child.kill().unwrap();
+            killed = true;
             break;
         }
     }
-    child.kill().unwrap();
     child.wait().unwrap();
-    assert!(lines > 30, "no rows appeared");
+    assert!(killed, "no checkpoint appeared");
+    assert!(
+        !out.join("summary.json").exists(),
+        "a killed run has no summary"
+    );
+    let series = out.join("series.csv");
     let text = std::fs::read_to_string(&series).unwrap();
     assert!(text.ends_with('\n'), "a partial last line");
     let mut r = csv::Reader::from_reader(text.as_bytes());
@@ -445,11 +461,27 @@ fn a_killed_shear_leaves_complete_rows() {
         assert_eq!(rec.unwrap().len(), width);
         n += 1;
     }
-    assert!(n >= 30);
+    assert!(n >= 30, "{n} rows before the kill");
+
+    let mut resumed = args(&out);
+    resumed.push("--resume".into());
+    let resumed: Vec<&str> = resumed.iter().map(String::as_str).collect();
+    let (ok, _, err) = triax(&resumed);
+    assert!(ok, "{err}");
+    assert!(err.contains("resuming at step 20000"), "{err}");
+    assert!(!ckpt.exists(), "the finished run supersedes its checkpoint");
+    let whole = d.join("whole");
+    let plain = args(&whole);
+    let plain: Vec<&str> = plain.iter().map(String::as_str).collect();
+    let (ok, _, err) = triax(&plain);
+    assert!(ok, "{err}");
     assert!(
-        !out.join("summary.json").exists(),
-        "a killed run has no summary"
+        std::fs::read(&series).unwrap() == std::fs::read(whole.join("series.csv")).unwrap(),
+        "the resumed series.csv differs from the uninterrupted one"
     );
+    // Resuming a finished run keeps it.
+    let (ok, _, err) = triax(&resumed);
+    assert!(ok && err.contains("finished already"), "{err}");
 }
 
 #[test]

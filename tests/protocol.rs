@@ -332,7 +332,7 @@ fn streamed_rows_are_the_series_and_the_file_is_the_same_csv() {
     let r = protocol::shear_streaming(
         &cfg,
         &EngineSpec::cpu(2),
-        state,
+        protocol::ShearStart::Fresh(state),
         StressPath::Ctc,
         &quiet,
         &|_| {},
@@ -342,6 +342,7 @@ fn streamed_rows_are_the_series_and_the_file_is_the_same_csv() {
                 w.row(row)
             },
             snapshots: None,
+            checkpoint: None,
         },
     )
     .unwrap();
@@ -395,16 +396,75 @@ fn checkpoint_progress_round_trips_bit_for_bit_and_stages_follow_the_method() {
         back.cell.length.map(f64::to_bits),
         p.cell.length.map(f64::to_bits)
     );
-    // FIRE: a rest at the overshoot, then at the pressure; damped: the paper's stages, only the
-    // last at rest.
-    assert_eq!(stage_list(&cfg), vec![(10.0, true), (1.0, true)]);
+    // FIRE: a relaxation at the quench's cell, a rest at the overshoot if any, then at the
+    // pressure; damped: the paper's stages, only the last at rest.
+    let stages = |c: &triax::config::Config| -> Vec<(f64, bool, bool)> {
+        stage_list(c)
+            .iter()
+            .map(|s| (s.fraction, s.at_rest, s.fixed_cell))
+            .collect()
+    };
+    let mut over = cfg.clone();
+    over.prepare.overshoot = 10.0;
+    assert_eq!(
+        stages(&over),
+        vec![(1.0, true, true), (10.0, true, false), (1.0, true, false)]
+    );
     let mut damped = cfg.clone();
     damped.prepare.method = triax::config::PrepareMethod::Damped;
     assert_eq!(
-        stage_list(&damped),
-        vec![(0.25, false), (0.5, false), (1.0, true)]
+        stages(&damped),
+        vec![(0.25, false, false), (0.5, false, false), (1.0, true, false)]
     );
     let mut none = cfg.clone();
     none.prepare.overshoot = 1.0;
-    assert_eq!(stage_list(&none), vec![(1.0, true)]);
+    assert_eq!(stages(&none), vec![(1.0, true, true), (1.0, true, false)]);
+}
+
+#[test]
+fn shear_progress_keeps_its_rows_bit_for_bit() {
+    // A resumed shear rebuilds series.csv and its dilatancy windows from these rows: NaN (the
+    // dilatancy index of the first and last rows) and every last bit must survive.
+    let (state, _) = prepared();
+    let cfg = small_config(300);
+    let mut engine = EngineSpec::cpu(1)
+        .create(state, protocol::physics(&cfg, 0.5))
+        .unwrap();
+    engine.advance(30, [-1e-3, 2e-4, 3e-4]).unwrap();
+    let reference = triax::measure::Reference {
+        length0: state.cell.length,
+        solid_volume: state.solid_volume(),
+        particles: state.len(),
+    };
+    let mut rows = vec![reference.row(30, 3e-5, &engine.sums().unwrap(), &engine.cell())];
+    rows[0].di = f64::NAN;
+    let mut second = rows[0].clone();
+    second.di = 0.1 + 0.2;
+    rows.push(second);
+    let p = protocol::ShearProgress {
+        path: protocol::Path::Psc,
+        step: 30,
+        length0: state.cell.length,
+        solid_volume: state.solid_volume(),
+        e0: 0.55,
+        cn0: 6.0,
+        rate: [1.0 / 3.0; 3],
+        integral: [1e-9, -2e-9, 0.0],
+        rows_csv: String::from_utf8(triax::output::series_csv(&rows).unwrap()).unwrap(),
+        emitted: 1,
+        dev_sum: 0.1,
+        dev_max: 0.2,
+        dev_count: 3,
+        offdiag: 1e-3,
+        wall_seconds: 1.5,
+    };
+    let back: protocol::ShearProgress =
+        serde_json::from_str(&serde_json::to_string(&p).unwrap()).unwrap();
+    let got = back.rows().unwrap();
+    assert_eq!(got.len(), 2);
+    assert!(got[0].di.is_nan());
+    assert_eq!(got[1].di.to_bits(), (0.1f64 + 0.2).to_bits());
+    assert_eq!(got[1].s1.to_bits(), rows[1].s1.to_bits());
+    assert_eq!(back.rate.map(f64::to_bits), p.rate.map(f64::to_bits));
+    assert_eq!(back.path, protocol::Path::Psc);
 }

@@ -1,0 +1,315 @@
+//! The work of the commands on files: the console (log lines and progress bars), output
+//! directories, a preparation into a sample file and a shear into a run directory, each with its
+//! checkpoints and `--resume`. `main.rs` only parses and dispatches to these (and the study runner
+//! reuses them).
+
+use crate::config::Config;
+use crate::engine::{Backend, EngineSpec, State};
+use crate::error::{Class, ResultExt};
+use crate::protocol::{self, PrepareInfo, ShearProgress, ShearStart, Summary};
+use crate::{checkpoint, output, sample, vtk};
+use anyhow::{anyhow, Context, Result};
+use std::path::{Path, PathBuf};
+
+/// All progress bars share one terminal area, so CTC and PSC running side by side do not fight.
+fn bars() -> &'static indicatif::MultiProgress {
+    static BARS: std::sync::OnceLock<indicatif::MultiProgress> = std::sync::OnceLock::new();
+    BARS.get_or_init(indicatif::MultiProgress::new)
+}
+
+/// A progress line on stderr, `[triax] ...`, above any progress bars.
+pub fn log(msg: &str) {
+    bars().suspend(|| eprintln!("[triax] {msg}"));
+}
+
+fn progress_bar(label: &str) -> indicatif::ProgressBar {
+    let pb = indicatif::ProgressBar::new(1000);
+    pb.set_style(
+        indicatif::ProgressStyle::with_template("{prefix} [{bar:40}] {percent}% eta {eta}")
+            .unwrap()
+            .progress_chars("=> "),
+    );
+    pb.set_prefix(label.to_string());
+    bars().add(pb)
+}
+
+/// Create an output directory and check it can be written, before any work is done: an unwritable
+/// one is bad input (exit code 2), not a failure after an hour of computing.
+pub fn make_out_dir(dir: &Path) -> Result<()> {
+    let probe = dir.join(".triax-write-test");
+    std::fs::create_dir_all(dir)
+        .and_then(|_| std::fs::write(&probe, b""))
+        .and_then(|_| std::fs::remove_file(&probe))
+        .with_context(|| format!("output directory {} cannot be written", dir.display()))
+        .class(Class::BadInput)
+}
+
+/// The sidecar JSON (`PrepareInfo`) of a sample file.
+pub fn sidecar(sample: &Path) -> PathBuf {
+    let mut s = sample.as_os_str().to_owned();
+    s.push(".json");
+    PathBuf::from(s)
+}
+
+/// Prepare a sample into `out` (and its sidecar), checkpointing to `OUT.checkpoint`; with
+/// `resume`, continue from that checkpoint (bad input if there is none).
+pub fn prepare_to(
+    cfg: &Config,
+    spec: &EngineSpec,
+    out: &Path,
+    resume: bool,
+) -> Result<(sample::SampleFile, PrepareInfo)> {
+    if let Some(dir) = out.parent().filter(|p| !p.as_os_str().is_empty()) {
+        make_out_dir(dir)?;
+    }
+    let ckpt = checkpoint::path_for(out);
+    let initial;
+    let start = if resume {
+        if !ckpt.exists() {
+            return Err(anyhow!(
+                "--resume: there is no checkpoint {} to resume from",
+                ckpt.display()
+            ))
+            .class(Class::BadInput);
+        }
+        let c = checkpoint::load(&ckpt, "prepare", cfg)?;
+        let progress = serde_json::from_str(&c.progress)
+            .with_context(|| format!("checkpoint {} has a bad progress block", ckpt.display()))
+            .class(Class::BadInput)?;
+        protocol::Start::Resume(Box::new((c.state, progress)))
+    } else {
+        initial = sample::generate(cfg);
+        protocol::Start::Fresh(&initial)
+    };
+    let (state, info) = protocol::prepare_with(cfg, spec, start, Some(&ckpt), &log)?;
+    sample::save(out, &state, cfg)?;
+    output::write_json(&sidecar(out), &info)?;
+    // The sample supersedes its checkpoint.
+    std::fs::remove_file(&ckpt).ok();
+    log(&format!(
+        "prepared: e0 = {:.4}, cn0 = {:.3}, σ = {:.2?} kPa, {} steps, {:.1} s -> {}",
+        info.e0,
+        info.cn0,
+        info.stress.map(|s| s / 1e3),
+        info.steps,
+        info.wall_seconds,
+        out.display()
+    ));
+    Ok((
+        sample::SampleFile {
+            state,
+            config: cfg.clone(),
+        },
+        info,
+    ))
+}
+
+/// `--vtk-every N [--vtk-contacts]`.
+#[derive(Clone, Copy, Debug)]
+pub struct VtkArgs {
+    pub every: u64,
+    pub contacts: bool,
+}
+
+impl VtkArgs {
+    pub fn new(every: Option<u64>, contacts: bool) -> Option<Self> {
+        every.map(|every| VtkArgs { every, contacts })
+    }
+}
+
+/// What to do with an earlier run in a shear's directory.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Resume {
+    /// Start afresh (whatever is there is replaced).
+    No,
+    /// Keep a finished run, continue a checkpointed one, else start afresh (`triax paper --resume`).
+    IfAny,
+    /// Keep a finished run or continue a checkpointed one; bad input if there is neither
+    /// (`triax shear --resume`).
+    Required,
+}
+
+/// The checkpoint of the shear run in `dir`.
+pub fn shear_checkpoint(dir: &Path) -> PathBuf {
+    dir.join("shear.checkpoint")
+}
+
+/// Shear `sample` along `path` into the run directory `out` (config.toml, series.csv as it goes,
+/// summary.json, optional ParaView snapshots), checkpointing to OUT/shear.checkpoint.
+pub fn shear_to(
+    cfg: &Config,
+    spec: &EngineSpec,
+    sample: &State,
+    path: protocol::Path,
+    out: &Path,
+    vtk: Option<VtkArgs>,
+    resume: Resume,
+) -> Result<Summary> {
+    make_out_dir(out)?;
+    let ckpt = shear_checkpoint(out);
+    let summary_path = out.join("summary.json");
+    if resume != Resume::No {
+        if let Some(s) = finished_summary(&summary_path) {
+            log(&format!(
+                "{}: finished already, keeping {}",
+                path.name(),
+                out.display()
+            ));
+            return Ok(s);
+        }
+    }
+    let resumed = match resume {
+        Resume::No => None,
+        Resume::IfAny if !ckpt.exists() => None,
+        Resume::Required if !ckpt.exists() => {
+            return Err(anyhow!(
+                "--resume: there is neither a finished run nor a checkpoint {} to resume from",
+                ckpt.display()
+            ))
+            .class(Class::BadInput);
+        }
+        _ => {
+            let c = checkpoint::load(&ckpt, "shear", cfg)?;
+            let progress: ShearProgress = serde_json::from_str(&c.progress)
+                .with_context(|| format!("checkpoint {} has a bad progress block", ckpt.display()))
+                .class(Class::BadInput)?;
+            Some((c.state, progress))
+        }
+    };
+    output::write_atomic(&out.join("config.toml"), cfg.to_toml().as_bytes())?;
+    // A summary left by an earlier run must not describe this one.
+    std::fs::remove_file(&summary_path).ok();
+    let pb = progress_bar(path.name());
+    let mut series = output::SeriesWriter::create(&out.join("series.csv"))?;
+    let network = |v: VtkArgs| {
+        v.contacts
+            .then_some((cfg.material.kn, cfg.material.friction))
+    };
+    let vtk_dir = out.join("vtk");
+    let (start, mut collection) = match resumed {
+        Some((state, progress)) => {
+            // series.csv again as it was at the checkpoint: the rows it had handed on.
+            for row in progress.rows()?.iter().take(progress.emitted) {
+                series.row(row)?;
+            }
+            let collection = vtk
+                .map(|v| vtk::Collection::resume(&vtk_dir, path.name(), network(v), progress.step))
+                .transpose()?;
+            (ShearStart::Resume(Box::new((state, progress))), collection)
+        }
+        None => {
+            std::fs::remove_file(&ckpt).ok();
+            let collection = vtk
+                .map(|v| vtk::Collection::new(&vtk_dir, path.name(), network(v)))
+                .transpose()?;
+            (ShearStart::Fresh(sample), collection)
+        }
+    };
+    let mut take = |step: u64, eps1: f64, s: &State, f: &[[f64; 3]]| {
+        collection
+            .as_mut()
+            .map_or(Ok(()), |c| c.add(step, eps1, s, f))
+    };
+    let snapshots = vtk.map(|v| protocol::Snapshots {
+        every_rows: v.every,
+        take: &mut take,
+    });
+    let result = protocol::shear_streaming(
+        cfg,
+        spec,
+        start,
+        path,
+        &log,
+        &|f| pb.set_position((f * 1000.0) as u64),
+        protocol::ShearOutputs {
+            sink: &mut |row| series.row(row),
+            snapshots,
+            checkpoint: Some(&ckpt),
+        },
+    );
+    pb.finish_and_clear();
+    let result = match result {
+        Ok(r) => r,
+        Err(e) => {
+            // The rows made so far stay in series.csv; the summary says why the run stopped.
+            let failed = serde_json::json!({
+                "status": "failed",
+                "error": format!("{e:#}"),
+                "exit_code": crate::error::class_of(&e).exit_code(),
+                "path": path.name(),
+                "rows_written": series.rows,
+            });
+            output::write_json(&summary_path, &failed)?;
+            return Err(e);
+        }
+    };
+    output::write_json(&summary_path, &result.summary)?;
+    // The finished run supersedes its checkpoint.
+    std::fs::remove_file(&ckpt).ok();
+    let s = &result.summary;
+    log(&format!(
+        "{}: peak σ1/σ3 = {:.3} at ε1 = {:.2} %, b(peak) = {:.3}, end σ1/σ3 = {:.3}, b(end) = {:.3}, servo mean/max dev {:.0}/{:.0} Pa, {:.1} s ({:.2e} particle-steps/s)",
+        path.name(),
+        s.peak_ratio,
+        100.0 * s.eps1_at_peak,
+        s.b_at_peak,
+        s.ratio_at_end,
+        s.b_at_end,
+        s.servo_mean_dev_pa,
+        s.servo_max_dev_pa,
+        s.wall_seconds,
+        s.particle_steps_per_second
+    ));
+    Ok(result.summary)
+}
+
+/// The summary of a finished run (status ok), if `path` holds one.
+fn finished_summary(path: &Path) -> Option<Summary> {
+    let text = std::fs::read_to_string(path).ok()?;
+    let s: Summary = serde_json::from_str(&text).ok()?;
+    (s.status == "ok").then_some(s)
+}
+
+/// CTC and PSC from the same sample into OUT/ctc and OUT/psc. On the CPU the two run side by
+/// side, each on half the threads: two independent runs scale better than one run on twice the
+/// threads. Results do not depend on the thread count, so this changes only the wall time.
+pub fn shear_both(
+    cfg: &Config,
+    spec: &EngineSpec,
+    state: &State,
+    out: &Path,
+    vtk: Option<VtkArgs>,
+    resume: Resume,
+) -> Result<Vec<Summary>> {
+    let paths = [protocol::Path::Ctc, protocol::Path::Psc];
+    if spec.backend != Backend::Cpu {
+        return paths
+            .iter()
+            .map(|&p| shear_to(cfg, spec, state, p, &out.join(p.name()), vtk, resume))
+            .collect();
+    }
+    let total = if spec.threads == 0 {
+        std::thread::available_parallelism()
+            .map(|n| n.get())
+            .unwrap_or(1)
+    } else {
+        spec.threads
+    };
+    let half = EngineSpec {
+        backend: Backend::Cpu,
+        threads: (total / 2).max(1),
+        adapter: None,
+    };
+    std::thread::scope(|s| {
+        let runs: Vec<_> = paths
+            .iter()
+            .map(|&p| {
+                let half = &half;
+                s.spawn(move || shear_to(cfg, half, state, p, &out.join(p.name()), vtk, resume))
+            })
+            .collect();
+        runs.into_iter()
+            .map(|h| h.join().expect("shear thread panicked"))
+            .collect()
+    })
+}
