@@ -81,20 +81,21 @@ pub struct PrepareConfig {
     /// damping (Table 1: 0.05) and does not say whether its preparation used another; default 0.05.
     pub damping: f64,
     /// How the packing is brought to rest (the paper does not say): `fire` (default) compresses the
-    /// grid at `compression_rate` (damped) until it is a connected packing, then brings it to rest
-    /// with the FIRE minimiser while the servo relaxes the cell, first at `overshoot` × `pressure`,
-    /// then at `pressure`; `damped` servoes through `stages` with damped dynamics only (slow: the
-    /// packing creeps at constant stress, see the README).
+    /// grid at `compression_rate` (damped) to `quench_void_ratio`, relaxes it there with the FIRE
+    /// minimiser at a fixed cell, then brings it to rest with FIRE while the servo relaxes the
+    /// cell (at `overshoot` × `pressure` first if `overshoot` > 1), at `pressure`; `damped` servoes
+    /// through `stages` with damped dynamics only (slow: the packing creeps at constant stress, see
+    /// the README).
     pub method: PrepareMethod,
     /// Isotropic compressive strain per step of the quench from the sparse grid (–), `fire` only.
     pub compression_rate: f64,
-    /// Void ratio the quench compresses the grid to (–), `fire` only: just past the jamming point
-    /// of a fast quench, so that the minimiser relaxes a jammed packing instead of compressing a
-    /// loose one slowly through jamming (which lets it densify).
+    /// Void ratio the quench compresses the grid to (–), `fire` only: the knob of the prepared
+    /// state. At or just past the jamming point of the quench the relaxed packing keeps about this
+    /// void ratio; looser than that it unjams and the servo closes it onto the jamming point
+    /// (README table: 8000 spheres end near 0.553 from any quench looser than 0.555).
     pub quench_void_ratio: f64,
-    /// Pressure of the first rest, as a multiple of `pressure` (–), `fire` only; 1 for none. The
-    /// knob of the prepared state: the higher, the denser the packing (README table); near 1 the
-    /// preparation slows down, since a packing barely past jamming relaxes slowly.
+    /// Pressure of a first rest, as a multiple of `pressure` (–), `fire` only; 1 (default) for
+    /// none. Above 1 it makes the packing denser (README table).
     pub overshoot: f64,
     /// Steps the finished packing is held at a fixed cell with `material.damping`, to prove it is
     /// at rest (–). 0 skips the proof.
@@ -174,8 +175,8 @@ impl Default for PrepareConfig {
             damping: PAPER_DAMPING,
             method: PrepareMethod::Fire,
             compression_rate: 1.0e-4,
-            quench_void_ratio: 0.56,
-            overshoot: 10.0,
+            quench_void_ratio: 0.555,
+            overshoot: 1.0,
             hold_steps: 20_000,
             hold_tolerance: 0.02,
         }

@@ -18,6 +18,7 @@ pub mod report;
 pub mod run;
 pub mod sample;
 pub mod servo;
+pub mod study;
 pub mod sweep;
 pub mod vec3;
 pub mod vtk;

@@ -163,6 +163,58 @@ enum Command {
     },
     /// List the GPU adapters wgpu sees.
     Devices,
+    /// A study: the element tests of a study file (configs/studies/), run here or on Slurm.
+    /// Re-running it skips finished tasks and resumes unfinished ones.
+    #[command(args_conflicts_with_subcommands = true)]
+    Study {
+        #[command(subcommand)]
+        action: Option<StudyAction>,
+        /// Study file (TOML).
+        file: Option<PathBuf>,
+        /// Study directory (plan, samples, runs, study.csv).
+        #[arg(long)]
+        out: Option<PathBuf>,
+        #[arg(long, value_enum, default_value = "local")]
+        runner: Runner,
+        /// Jobs at once (local runner; default: one per core on the CPU, one on a GPU).
+        #[arg(long)]
+        jobs: Option<usize>,
+        /// Write the plan (and the sbatch files) and say what would run, without running it.
+        #[arg(long)]
+        dry_run: bool,
+        #[command(flatten)]
+        common: Common,
+    },
+}
+
+#[derive(Subcommand)]
+enum StudyAction {
+    /// Merge every task's summary.json into DIR/study.csv and draw the study's figure.
+    Collect { dir: PathBuf },
+    /// Run one preparation of a study directory (what the runners start).
+    #[command(hide = true)]
+    Prep {
+        dir: PathBuf,
+        index: usize,
+        #[command(flatten)]
+        common: Common,
+    },
+    /// Run one task of a study directory (what the runners start).
+    #[command(hide = true)]
+    Task {
+        dir: PathBuf,
+        index: usize,
+        #[command(flatten)]
+        common: Common,
+    },
+}
+
+#[derive(Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+enum Runner {
+    /// Child processes on this machine.
+    Local,
+    /// Job arrays submitted with sbatch.
+    Slurm,
 }
 
 fn sweep_to(
@@ -284,6 +336,127 @@ fn sweep_to(
         "sweep: wrote sweep.csv, sweep.md, speed_accuracy.png, precision.png to {}",
         out.display()
     ));
+    Ok(())
+}
+
+fn usage(msg: &str) -> anyhow::Error {
+    use triax::error::{Class, ResultExt};
+    Err::<(), _>(anyhow::anyhow!("{msg}"))
+        .class(Class::BadInput)
+        .unwrap_err()
+}
+
+/// `triax study FILE --out DIR`: write the plan, then run it here or submit it to Slurm.
+fn study(
+    file: Option<PathBuf>,
+    out: Option<PathBuf>,
+    runner: Runner,
+    jobs: Option<usize>,
+    dry_run: bool,
+    common: &Common,
+) -> Result<()> {
+    use triax::study;
+    let file = file.ok_or_else(|| usage("triax study needs a study file (or `collect DIR`)"))?;
+    let out = out.ok_or_else(|| usage("triax study needs --out DIR"))?;
+    let (sf, plan) = study::load(&file, &common.sets)?;
+    let text = std::fs::read_to_string(&file)?;
+    study::write_plan(&out, &text, &plan)?;
+    let (preps, tasks) = study::pending(&out, &plan);
+    log(&format!(
+        "study {}: {} tasks from {} preparations in {}; to do: {} preparations, {} tasks",
+        plan.name,
+        plan.tasks.len(),
+        plan.preps.len(),
+        out.display(),
+        preps.len(),
+        tasks.len()
+    ));
+    let exe = std::env::current_exe()?;
+    let dir = std::path::absolute(&out)?;
+    match runner {
+        Runner::Slurm => {
+            let (prep_sh, task_sh) = study::sbatch_scripts(&exe, &dir, &plan, &sf.slurm);
+            output::write_atomic(&out.join("prep.sbatch"), prep_sh.as_bytes())?;
+            output::write_atomic(&out.join("study.sbatch"), task_sh.as_bytes())?;
+            std::fs::create_dir_all(out.join("logs"))?;
+            let (prep_cmd, task_cmd) = study::sbatch_commands(&dir);
+            if dry_run {
+                println!("{}", prep_cmd.join(" "));
+                println!("{}", task_cmd.join(" "));
+                return Ok(());
+            }
+            let submit = |args: &[String]| -> Result<String> {
+                let o = std::process::Command::new(&args[0])
+                    .args(&args[1..])
+                    .output()
+                    .with_context(|| format!("cannot run {} (is Slurm installed?)", args[0]))?;
+                if !o.status.success() {
+                    anyhow::bail!(
+                        "{} failed: {}",
+                        args.join(" "),
+                        String::from_utf8_lossy(&o.stderr).trim()
+                    );
+                }
+                // --parsable prints "jobid" or "jobid;cluster".
+                Ok(String::from_utf8_lossy(&o.stdout)
+                    .trim()
+                    .split(';')
+                    .next()
+                    .unwrap_or("")
+                    .to_string())
+            };
+            let prep_id = submit(&prep_cmd)?;
+            let task_cmd: Vec<String> = task_cmd
+                .iter()
+                .map(|a| a.replace("PREP_JOB_ID", &prep_id))
+                .collect();
+            let task_id = submit(&task_cmd)?;
+            println!(
+                "study: submitted preparations as job {prep_id} and tasks as job {task_id}; \
+                 when they are done: triax study collect {}",
+                out.display()
+            );
+        }
+        Runner::Local => {
+            let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+            let gpu = common.spec().backend == Backend::Gpu;
+            let jobs = jobs.unwrap_or(if gpu { 1 } else { cores }).max(1);
+            let threads = if common.threads > 0 {
+                common.threads
+            } else {
+                (cores / jobs).max(1)
+            };
+            if dry_run {
+                for j in preps.iter().chain(&tasks) {
+                    println!("triax {}", j.args(&out).join(" "));
+                }
+                return Ok(());
+            }
+            let mut extra = vec![
+                "--backend".to_string(),
+                format!("{:?}", common.backend).to_lowercase(),
+            ];
+            if let Some(a) = &common.adapter {
+                extra.extend(["--adapter".to_string(), a.clone()]);
+            }
+            let failed = study::run_local(&exe, &out, &plan, jobs, threads, &extra)?;
+            let rows = study::collect(&out)?;
+            let done = rows.iter().filter(|r| r.status == "ok").count();
+            println!(
+                "study {}: {done} of {} tasks finished -> {}",
+                plan.name,
+                rows.len(),
+                out.join("study.csv").display()
+            );
+            if !failed.is_empty() {
+                anyhow::bail!(
+                    "{} of the study's jobs failed (logs in {}); run the study again to retry them",
+                    failed.len(),
+                    out.join("logs").display()
+                );
+            }
+        }
+    }
     Ok(())
 }
 
@@ -484,6 +657,32 @@ fn run() -> Result<()> {
                 out.display()
             );
         }
+        Command::Study {
+            action,
+            file,
+            out,
+            runner,
+            jobs,
+            dry_run,
+            common,
+        } => match action {
+            Some(StudyAction::Collect { dir }) => {
+                let rows = triax::study::collect(&dir)?;
+                let done = rows.iter().filter(|r| r.status == "ok").count();
+                println!(
+                    "study: {done} of {} tasks finished -> {}",
+                    rows.len(),
+                    dir.join("study.csv").display()
+                );
+            }
+            Some(StudyAction::Prep { dir, index, common }) => {
+                triax::study::run_prep(&dir, index, &common.spec())?
+            }
+            Some(StudyAction::Task { dir, index, common }) => {
+                triax::study::run_task(&dir, index, &common.spec())?;
+            }
+            None => study(file, out, runner, jobs, dry_run, &common)?,
+        },
         Command::Devices => {
             let adapters = triax::engine::gpu::list_adapters()?;
             if adapters.is_empty() {

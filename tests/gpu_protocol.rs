@@ -196,3 +196,83 @@ fn gpu_and_cpu_prepare_alike() {
         assert!(info.unbalanced <= cfg.prepare.unbalanced_tolerance);
     }
 }
+
+#[test]
+fn a_gpu_shear_resumes_from_its_checkpoint() {
+    // 25 000 steps: a restart boundary, and with checkpoint_minutes = 0 a checkpoint, at 20 000.
+    // The resumed rows must agree with the uninterrupted run's within the GPU parity bars (on a
+    // device whose reductions run in a fixed order they are identical).
+    let Some(name) = adapter() else { return };
+    let sample = triax::sample::load(Path::new(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/tests/data/sample1000.bin"
+    )))
+    .unwrap();
+    let cfg = Config::from_toml(
+        "",
+        &[
+            "shear.max_axial_strain=0.005".into(),
+            "run.checkpoint_minutes=0".into(),
+        ],
+    )
+    .unwrap();
+    let gpu = EngineSpec {
+        backend: Backend::Gpu,
+        threads: 0,
+        adapter: Some(name),
+    };
+    let dir = std::env::temp_dir().join(format!("triax-gpu-resume-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let ckpt = dir.join("shear.checkpoint");
+    let whole = protocol::shear_streaming(
+        &cfg,
+        &gpu,
+        protocol::ShearStart::Fresh(&sample.state),
+        StressPath::Ctc,
+        &|_| {},
+        &|_| {},
+        protocol::ShearOutputs {
+            sink: &mut |_| Ok(()),
+            snapshots: None,
+            checkpoint: Some(&ckpt),
+        },
+    )
+    .unwrap();
+    let c = triax::checkpoint::load(&ckpt, "shear", &cfg).unwrap();
+    let progress: protocol::ShearProgress = serde_json::from_str(&c.progress).unwrap();
+    assert_eq!(progress.step, protocol::RESTART_EVERY);
+    let emitted = progress.emitted;
+    let mut tail = Vec::new();
+    let resumed = protocol::shear_streaming(
+        &cfg,
+        &gpu,
+        protocol::ShearStart::Resume(Box::new((c.state, progress))),
+        StressPath::Ctc,
+        &|_| {},
+        &|_| {},
+        protocol::ShearOutputs {
+            sink: &mut |r| {
+                tail.push(r.clone());
+                Ok(())
+            },
+            snapshots: None,
+            checkpoint: None,
+        },
+    )
+    .unwrap();
+    assert_eq!(resumed.rows.len(), whole.rows.len());
+    assert_eq!(emitted + tail.len(), whole.rows.len());
+    let rel: Vec<f64> = tail
+        .iter()
+        .zip(&whole.rows[emitted..])
+        .map(|(a, b)| a.ratio / b.ratio - 1.0)
+        .collect();
+    let identical = tail == whole.rows[emitted..];
+    eprintln!(
+        "GPU resume: σ1/σ3 RMS rel. difference {:.2e} over {} rows (identical: {identical})",
+        rms(&rel),
+        rel.len()
+    );
+    assert!(rms(&rel) <= 0.02, "σ1/σ3 differs by {:.4} RMS", rms(&rel));
+    std::fs::remove_dir_all(&dir).ok();
+}

@@ -36,11 +36,11 @@ struct Curve {
     points: Vec<(f64, f64)>,
 }
 
-struct Figure {
-    stem: &'static str,
-    title: &'static str,
-    x_label: &'static str,
-    y_label: &'static str,
+struct Figure<'a> {
+    stem: &'a str,
+    title: &'a str,
+    x_label: &'a str,
+    y_label: &'a str,
     curves: Vec<Curve>,
 }
 
@@ -111,6 +111,56 @@ pub fn write_xy(
     })
 }
 
+/// Points with error bars: per series, the means joined by a line and a vertical bar of ± one
+/// standard deviation at each point ((x, mean, sd) triples), PNG + SVG in `out_dir` (for studies).
+pub fn write_errorbars(
+    out_dir: &Path,
+    stem: &str,
+    title: &str,
+    x_label: &str,
+    y_label: &str,
+    series: Vec<(String, Vec<(f64, f64, f64)>)>,
+) -> Result<()> {
+    register_font()?;
+    let colors = [CTC_COLOR, PSC_COLOR, FIT_COLOR];
+    let mut curves = Vec::new();
+    for (k, (label, pts)) in series.into_iter().enumerate() {
+        let color = colors[k % colors.len()];
+        let mut bars = Vec::new();
+        for &(x, m, sd) in &pts {
+            // Each bar is its own segment: NaN separates them.
+            bars.extend([(x, m - sd), (x, m + sd), (f64::NAN, f64::NAN)]);
+        }
+        curves.push(Curve {
+            label,
+            color,
+            dashed: false,
+            points: pts.iter().map(|&(x, m, _)| (x, m)).collect(),
+        });
+        curves.push(Curve {
+            label: String::new(),
+            color,
+            dashed: false,
+            points: bars,
+        });
+    }
+    let fig = Figure {
+        stem,
+        title,
+        x_label,
+        y_label,
+        curves,
+    };
+    let png = out_dir.join(format!("{stem}.png"));
+    let svg = out_dir.join(format!("{stem}.svg"));
+    write_within_budget(&fig, &png, |p, n| {
+        render(BitMapBackend::new(p, (WIDTH, HEIGHT)), &fig, n)
+    })?;
+    write_within_budget(&fig, &svg, |p, n| {
+        render(SVGBackend::new(p, (WIDTH, HEIGHT)), &fig, n)
+    })
+}
+
 /// Renders with at most `MAX_POINTS_PER_CURVE` points per curve, halving that
 /// while the file exceeds the budget: noisy series compress poorly in PNG and
 /// every point costs bytes in SVG, and fewer points trims exactly that. Rendered under a
@@ -148,7 +198,7 @@ fn per_path_figure(
     ctc: &Series,
     psc: &Series,
     quantity: impl Fn(&Series) -> Vec<f64>,
-) -> Figure {
+) -> Figure<'static> {
     let curve = |path: StressPath, s: &Series| Curve {
         label: path.label().to_string(),
         color: path_color(path),
@@ -175,7 +225,7 @@ fn zip_points(x: &[f64], y: &[f64]) -> Vec<(f64, f64)> {
     x.iter().zip(y).map(|(&a, &b)| (a, b)).collect()
 }
 
-fn figures(ctc: &Series, psc: &Series) -> Vec<Figure> {
+fn figures(ctc: &Series, psc: &Series) -> Vec<Figure<'static>> {
     vec![
         per_path_figure(
             "fig02_stress_ratio",
@@ -256,7 +306,7 @@ fn figures(ctc: &Series, psc: &Series) -> Vec<Figure> {
 
 /// Fig. 3: the three principal strains up to ε1 = 5 %, colour by component,
 /// solid CTC and dashed PSC as on the other figures.
-fn strains_figure(ctc: &Series, psc: &Series) -> Figure {
+fn strains_figure(ctc: &Series, psc: &Series) -> Figure<'static> {
     const LIMIT: f64 = 0.05;
     let component_colors = [
         RGBColor(30, 30, 30),
@@ -288,7 +338,7 @@ fn strains_figure(ctc: &Series, psc: &Series) -> Figure {
 
 /// Fig. 12: σ1/σ3 against Hs11/Hs33 up to ε1 = 1 %, with the pooled fit that
 /// check (v) measures both paths against.
-fn macro_micro_figure(ctc: &Series, psc: &Series) -> Figure {
+fn macro_micro_figure(ctc: &Series, psc: &Series) -> Figure<'static> {
     let mut curves: Vec<Curve> = [(StressPath::Ctc, ctc), (StressPath::Psc, psc)]
         .into_iter()
         .map(|(path, s)| {
@@ -488,7 +538,8 @@ fn draw_curve<'a, DB: DrawingBackend + 'a>(
         } else {
             chart.draw_series(LineSeries::new(segment, style))?
         };
-        if i == 0 {
+        // A curve without a label (error bars beside their curve) has no legend entry.
+        if i == 0 && !curve.label.is_empty() {
             let dashed = curve.dashed;
             anno.label(curve.label.clone()).legend(move |(x, y)| {
                 let ends = vec![(x, y), (x + 24, y)];

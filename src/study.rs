@@ -1,0 +1,1022 @@
+//! Studies: grids of element tests. A study file names a base config and the overrides to vary;
+//! `expand` turns it into tasks (one shear each) and preparations (one per distinct sample, shared
+//! by every shear that starts from it); a study directory holds the plan as plain files, so that
+//! the local runner, a Slurm array task and `collect` all read the same thing:
+//!
+//! ```text
+//! DIR/study.toml      the study file as given
+//! DIR/base.toml       the base config with the command line's --set values applied
+//! DIR/preps.csv       prep, sample, overrides
+//! DIR/tasks.csv       task, prep, path, backend, dir, overrides
+//! DIR/samples/pK.bin  the preparations' samples (+ .json sidecars, checkpoints while running)
+//! DIR/runs/tNNNN/     each task's run directory (config.toml, series.csv, summary.json)
+//! DIR/study.csv       one row per task (`collect`), and the study's figures
+//! ```
+//!
+//! Overrides are `key=value;key=value` with TOML values, exactly as `--set` takes them.
+
+use crate::config::Config;
+use crate::engine::{Backend, EngineSpec};
+use crate::error::{Class, ResultExt};
+use crate::protocol::{Path as StressPath, Summary};
+use crate::run::{self, Resume};
+use anyhow::{anyhow, bail, Context, Result};
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+/// A study file (TOML).
+#[derive(Clone, Debug, Default, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct StudyFile {
+    /// Name of the study (job names, figure titles); default: the file's stem.
+    #[serde(default)]
+    pub name: Option<String>,
+    /// Base config, relative to the study file; default: the built-in paper config.
+    #[serde(default)]
+    pub base: Option<String>,
+    /// Every combination of these values is a task: `"key" = [v1, v2, ...]`. Keys are config keys,
+    /// `path` (`"ctc"` / `"psc"`) or `backend` (`"cpu"` / `"gpu"` / `"auto"`).
+    #[serde(default)]
+    pub grid: toml::Table,
+    /// Override sets, each crossed with the grid (e.g. a pressure with its matching preparation
+    /// pressure); none means one empty set.
+    #[serde(default)]
+    pub list: Vec<toml::Table>,
+    #[serde(default)]
+    pub slurm: SlurmConfig,
+}
+
+/// Resources of each Slurm array task.
+#[derive(Clone, Debug, serde::Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SlurmConfig {
+    /// CPUs per task (default 2); also the task's `--threads`.
+    pub cpus_per_task: u32,
+    /// GPUs per task (default 0): with 1 or more, `--gres=gpu:N` and the GPU backend.
+    pub gpus_per_task: u32,
+    /// Time limit per task, Slurm's format (default "04:00:00").
+    pub time: String,
+    /// Partition (default: the cluster's default).
+    pub partition: Option<String>,
+    /// Most array tasks running at once (default 16): `--array=0-K%M`.
+    pub max_parallel: u32,
+}
+
+impl Default for SlurmConfig {
+    fn default() -> Self {
+        SlurmConfig {
+            cpus_per_task: 2,
+            gpus_per_task: 0,
+            time: "04:00:00".into(),
+            partition: None,
+            max_parallel: 16,
+        }
+    }
+}
+
+/// One override, `key=value` with a TOML value.
+pub type Override = (String, String);
+
+/// One shear of a study.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Task {
+    pub id: usize,
+    pub prep: usize,
+    pub path: StressPath,
+    /// `None`: the backend the runner was started with.
+    pub backend: Option<Backend>,
+    pub overrides: Vec<Override>,
+}
+
+/// One preparation of a study: the overrides that make its sample.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Prep {
+    pub id: usize,
+    pub overrides: Vec<Override>,
+}
+
+/// A study expanded: what to prepare and what to shear.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Plan {
+    pub name: String,
+    /// The base config (study base + command-line `--set`), as TOML.
+    pub base: String,
+    pub preps: Vec<Prep>,
+    pub tasks: Vec<Task>,
+}
+
+/// Keys of a config that do not change the prepared sample: the shear's and the friction
+/// (preparation is frictionless, paper §3).
+fn shear_only(key: &str) -> bool {
+    key.starts_with("shear.") || key == "material.friction"
+}
+
+fn sets(o: &[Override]) -> Vec<String> {
+    o.iter().map(|(k, v)| format!("{k}={v}")).collect()
+}
+
+pub fn overrides_text(o: &[Override]) -> String {
+    sets(o).join(";")
+}
+
+pub fn parse_overrides(s: &str) -> Result<Vec<Override>> {
+    s.split(';')
+        .filter(|p| !p.trim().is_empty())
+        .map(|p| {
+            p.split_once('=')
+                .map(|(k, v)| (k.trim().to_string(), v.trim().to_string()))
+                .ok_or_else(|| anyhow!("override '{p}' is not key=value"))
+        })
+        .collect()
+}
+
+/// The config of a set of overrides on the base.
+pub fn config_of(base: &str, o: &[Override]) -> Result<Config> {
+    Config::from_toml(base, &sets(o))
+}
+
+fn value_text(v: &toml::Value) -> String {
+    match v {
+        toml::Value::String(s) => format!("{s:?}"),
+        other => other.to_string(),
+    }
+}
+
+/// Expand a study file: the grid's product crossed with the list. Every task's config is built
+/// (and so validated) here, before anything runs; a bad key or value names the task's overrides.
+pub fn expand(file: &StudyFile, name: &str, base: &str) -> Result<Plan> {
+    let mut combos: Vec<Vec<Override>> = vec![Vec::new()];
+    for (key, values) in &file.grid {
+        let toml::Value::Array(values) = values else {
+            bail!("study grid: '{key}' must be an array of values");
+        };
+        if values.is_empty() {
+            bail!("study grid: '{key}' has no values");
+        }
+        combos = combos
+            .iter()
+            .flat_map(|c| {
+                values.iter().map(move |v| {
+                    let mut c = c.clone();
+                    c.push((key.clone(), value_text(v)));
+                    c
+                })
+            })
+            .collect();
+    }
+    let lists: Vec<Vec<Override>> = if file.list.is_empty() {
+        vec![Vec::new()]
+    } else {
+        file.list
+            .iter()
+            .map(|t| t.iter().map(|(k, v)| (k.clone(), value_text(v))).collect())
+            .collect()
+    };
+    let mut preps: Vec<Prep> = Vec::new();
+    let mut prep_keys: Vec<String> = Vec::new();
+    let mut tasks = Vec::new();
+    for l in &lists {
+        for g in &combos {
+            let mut path = StressPath::Ctc;
+            let mut backend = None;
+            let mut cfg_over = Vec::new();
+            for (k, v) in g.iter().chain(l) {
+                let bare = v.trim_matches('"');
+                match k.as_str() {
+                    "path" => {
+                        path = match bare {
+                            "ctc" => StressPath::Ctc,
+                            "psc" => StressPath::Psc,
+                            _ => bail!("study: path must be \"ctc\" or \"psc\", got {v}"),
+                        }
+                    }
+                    "backend" => {
+                        backend = Some(match bare {
+                            "cpu" => Backend::Cpu,
+                            "gpu" => Backend::Gpu,
+                            "auto" => Backend::Auto,
+                            _ => bail!("study: backend must be \"cpu\", \"gpu\" or \"auto\", got {v}"),
+                        })
+                    }
+                    _ => cfg_over.push((k.clone(), v.clone())),
+                }
+            }
+            let cfg = config_of(base, &cfg_over)
+                .with_context(|| format!("study task {}: {}", tasks.len(), overrides_text(&cfg_over)))?;
+            // Two tasks share a preparation when their configs agree outside the shear's keys.
+            let prep_over: Vec<Override> = cfg_over
+                .iter()
+                .filter(|(k, _)| !shear_only(k))
+                .cloned()
+                .collect();
+            let mut key_cfg = cfg.clone();
+            key_cfg.shear = Default::default();
+            key_cfg.material.friction = 0.0;
+            let key = key_cfg.to_toml();
+            let prep = match prep_keys.iter().position(|k| *k == key) {
+                Some(p) => p,
+                None => {
+                    prep_keys.push(key);
+                    preps.push(Prep {
+                        id: preps.len(),
+                        overrides: prep_over,
+                    });
+                    preps.len() - 1
+                }
+            };
+            tasks.push(Task {
+                id: tasks.len(),
+                prep,
+                path,
+                backend,
+                overrides: cfg_over,
+            });
+        }
+    }
+    Ok(Plan {
+        name: name.to_string(),
+        base: base.to_string(),
+        preps,
+        tasks,
+    })
+}
+
+/// Read a study file and expand it with the command line's `--set` values applied to its base.
+pub fn load(path: &Path, cli_sets: &[String]) -> Result<(StudyFile, Plan)> {
+    (|| -> Result<(StudyFile, Plan)> {
+        let text = std::fs::read_to_string(path).context("cannot read it")?;
+        let file: StudyFile = toml::from_str(&text).map_err(|e| anyhow!("{}", e.message()))?;
+        let base_path = file
+            .base
+            .as_ref()
+            .map(|b| path.parent().unwrap_or(Path::new(".")).join(b));
+        let base = Config::load(base_path.as_deref(), cli_sets)?;
+        let name = file.name.clone().unwrap_or_else(|| {
+            path.file_stem()
+                .map(|s| s.to_string_lossy().into_owned())
+                .unwrap_or_else(|| "study".into())
+        });
+        let plan = expand(&file, &name, &base.to_toml())?;
+        Ok((file, plan))
+    })()
+    .with_context(|| format!("study {}", path.display()))
+    .class(Class::BadInput)
+}
+
+pub fn sample_path(dir: &Path, prep: usize) -> PathBuf {
+    dir.join("samples").join(format!("p{prep}.bin"))
+}
+
+pub fn task_dir(dir: &Path, task: usize) -> PathBuf {
+    dir.join("runs").join(format!("t{task:04}"))
+}
+
+fn backend_name(b: Option<Backend>) -> &'static str {
+    match b {
+        None => "",
+        Some(Backend::Cpu) => "cpu",
+        Some(Backend::Gpu) => "gpu",
+        Some(Backend::Auto) => "auto",
+    }
+}
+
+/// Write the plan into `dir` (study.toml, base.toml, preps.csv, tasks.csv). A directory that
+/// holds another study's plan is refused, so a re-run never mixes two studies' tasks.
+pub fn write_plan(dir: &Path, study_text: &str, plan: &Plan) -> Result<()> {
+    run::make_out_dir(dir)?;
+    let mut preps = csv::Writer::from_writer(Vec::new());
+    preps.write_record(["prep", "sample", "overrides"])?;
+    for p in &plan.preps {
+        preps.write_record([
+            p.id.to_string(),
+            format!("samples/p{}.bin", p.id),
+            overrides_text(&p.overrides),
+        ])?;
+    }
+    let mut tasks = csv::Writer::from_writer(Vec::new());
+    tasks.write_record(["task", "prep", "path", "backend", "dir", "overrides"])?;
+    for t in &plan.tasks {
+        tasks.write_record([
+            t.id.to_string(),
+            t.prep.to_string(),
+            t.path.name().to_string(),
+            backend_name(t.backend).to_string(),
+            format!("runs/t{:04}", t.id),
+            overrides_text(&t.overrides),
+        ])?;
+    }
+    let files = [
+        ("base.toml", plan.base.clone().into_bytes()),
+        ("preps.csv", preps.into_inner()?),
+        ("tasks.csv", tasks.into_inner()?),
+    ];
+    for (name, bytes) in &files {
+        if let Ok(old) = std::fs::read(dir.join(name)) {
+            if old != *bytes {
+                return Err(anyhow!(
+                    "{} holds another study (its {name} differs); use another --out or remove it",
+                    dir.display()
+                ))
+                .class(Class::BadInput);
+            }
+        }
+    }
+    crate::output::write_atomic(&dir.join("study.toml"), study_text.as_bytes())?;
+    for (name, bytes) in &files {
+        crate::output::write_atomic(&dir.join(name), bytes)?;
+    }
+    std::fs::create_dir_all(dir.join("samples"))?;
+    std::fs::create_dir_all(dir.join("runs"))?;
+    Ok(())
+}
+
+/// Read the plan back from a study directory (what a Slurm array task or `collect` sees).
+pub fn read_plan(dir: &Path) -> Result<Plan> {
+    (|| -> Result<Plan> {
+        let base = std::fs::read_to_string(dir.join("base.toml")).context("no base.toml")?;
+        let mut preps = Vec::new();
+        let mut r = csv::Reader::from_path(dir.join("preps.csv")).context("no preps.csv")?;
+        for rec in r.records() {
+            let rec = rec?;
+            preps.push(Prep {
+                id: rec[0].parse()?,
+                overrides: parse_overrides(&rec[2])?,
+            });
+        }
+        let mut tasks = Vec::new();
+        let mut r = csv::Reader::from_path(dir.join("tasks.csv")).context("no tasks.csv")?;
+        for rec in r.records() {
+            let rec = rec?;
+            tasks.push(Task {
+                id: rec[0].parse()?,
+                prep: rec[1].parse()?,
+                path: match &rec[2] {
+                    "psc" => StressPath::Psc,
+                    _ => StressPath::Ctc,
+                },
+                backend: match &rec[3] {
+                    "cpu" => Some(Backend::Cpu),
+                    "gpu" => Some(Backend::Gpu),
+                    "auto" => Some(Backend::Auto),
+                    _ => None,
+                },
+                overrides: parse_overrides(&rec[5])?,
+            });
+        }
+        let name = dir
+            .file_name()
+            .map(|s| s.to_string_lossy().into_owned())
+            .unwrap_or_default();
+        Ok(Plan {
+            name,
+            base,
+            preps,
+            tasks,
+        })
+    })()
+    .with_context(|| format!("{} is not a study directory", dir.display()))
+    .class(Class::BadInput)
+}
+
+/// Whether a task's run has finished (its summary says ok).
+pub fn task_done(dir: &Path, task: usize) -> bool {
+    std::fs::read_to_string(task_dir(dir, task).join("summary.json"))
+        .ok()
+        .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok())
+        .is_some_and(|v| v["status"] == "ok")
+}
+
+/// Whether a preparation's sample exists.
+pub fn prep_done(dir: &Path, prep: usize) -> bool {
+    run::sidecar(&sample_path(dir, prep)).exists()
+}
+
+/// Run preparation `prep` of the study in `dir` (resuming its checkpoint if there is one).
+pub fn run_prep(dir: &Path, prep: usize, spec: &EngineSpec) -> Result<()> {
+    let plan = read_plan(dir)?;
+    let p = plan
+        .preps
+        .get(prep)
+        .ok_or_else(|| anyhow!("the study in {} has no preparation {prep}", dir.display()))
+        .class(Class::BadInput)?;
+    if prep_done(dir, prep) {
+        run::log(&format!("study: preparation {prep} is done"));
+        return Ok(());
+    }
+    let cfg = config_of(&plan.base, &p.overrides)?;
+    let out = sample_path(dir, prep);
+    let resume = crate::checkpoint::path_for(&out).exists();
+    run::prepare_to(&cfg, spec, &out, resume)?;
+    Ok(())
+}
+
+/// Run task `task` of the study in `dir`: its shear from its preparation's sample (keeping a
+/// finished run, resuming a checkpointed one).
+pub fn run_task(dir: &Path, task: usize, spec: &EngineSpec) -> Result<Summary> {
+    let plan = read_plan(dir)?;
+    let t = plan
+        .tasks
+        .get(task)
+        .ok_or_else(|| anyhow!("the study in {} has no task {task}", dir.display()))
+        .class(Class::BadInput)?;
+    let cfg = config_of(&plan.base, &t.overrides)?;
+    let sample_file = sample_path(dir, t.prep);
+    if !prep_done(dir, t.prep) {
+        return Err(anyhow!(
+            "task {task}: its sample {} is not prepared yet (run preparation {} first)",
+            sample_file.display(),
+            t.prep
+        ))
+        .class(Class::BadInput);
+    }
+    let sample = crate::sample::load(&sample_file)?;
+    let spec = match t.backend {
+        Some(b) if b != spec.backend => EngineSpec {
+            backend: b,
+            ..spec.clone()
+        }
+        .resolve(),
+        _ => spec.clone(),
+    };
+    run::shear_to(
+        &cfg,
+        &spec,
+        &sample.state,
+        t.path,
+        &task_dir(dir, task),
+        None,
+        Resume::IfAny,
+    )
+}
+
+/// A study job for a runner: a preparation or a task.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Job {
+    Prep(usize),
+    Task(usize),
+}
+
+impl Job {
+    /// The `triax study` arguments that run it.
+    pub fn args(self, dir: &Path) -> Vec<String> {
+        let (what, k) = match self {
+            Job::Prep(k) => ("prep", k),
+            Job::Task(k) => ("task", k),
+        };
+        vec![
+            "study".into(),
+            what.into(),
+            dir.to_string_lossy().into_owned(),
+            k.to_string(),
+        ]
+    }
+
+    fn label(self) -> String {
+        match self {
+            Job::Prep(k) => format!("preparation p{k}"),
+            Job::Task(k) => format!("task t{k:04}"),
+        }
+    }
+}
+
+/// What is left to do: preparations without a sample, then tasks without a finished run.
+pub fn pending(dir: &Path, plan: &Plan) -> (Vec<Job>, Vec<Job>) {
+    let preps = plan
+        .preps
+        .iter()
+        .filter(|p| !prep_done(dir, p.id))
+        .map(|p| Job::Prep(p.id))
+        .collect();
+    let tasks = plan
+        .tasks
+        .iter()
+        .filter(|t| !task_done(dir, t.id))
+        .map(|t| Job::Task(t.id))
+        .collect();
+    (preps, tasks)
+}
+
+/// The local runner: every pending preparation, then every pending task, as child processes of
+/// `exe` (this triax), `jobs` at a time, each with `threads` CPU threads and `extra` arguments
+/// (backend, adapter). A failed job is reported and the others go on; a task whose preparation
+/// failed is not started. Returns the failed jobs.
+pub fn run_local(
+    exe: &Path,
+    dir: &Path,
+    plan: &Plan,
+    jobs: usize,
+    threads: usize,
+    extra: &[String],
+) -> Result<Vec<Job>> {
+    let (preps, tasks) = pending(dir, plan);
+    let skipped = plan.preps.len() + plan.tasks.len() - preps.len() - tasks.len();
+    if skipped > 0 {
+        run::log(&format!("study: {skipped} jobs done already, skipped"));
+    }
+    let logs = dir.join("logs");
+    std::fs::create_dir_all(&logs)?;
+    let mut failed = run_batch(exe, dir, &preps, jobs, threads, extra, &logs)?;
+    let bad_preps: Vec<usize> = failed
+        .iter()
+        .filter_map(|j| match j {
+            Job::Prep(k) => Some(*k),
+            _ => None,
+        })
+        .collect();
+    let (runnable, blocked): (Vec<Job>, Vec<Job>) = tasks.iter().partition(|j| match j {
+        Job::Task(t) => !bad_preps.contains(&plan.tasks[*t].prep),
+        _ => true,
+    });
+    for j in &blocked {
+        run::log(&format!("study: {} not started: its preparation failed", j.label()));
+    }
+    failed.extend(blocked);
+    failed.extend(run_batch(exe, dir, &runnable, jobs, threads, extra, &logs)?);
+    Ok(failed)
+}
+
+fn run_batch(
+    exe: &Path,
+    dir: &Path,
+    queue: &[Job],
+    jobs: usize,
+    threads: usize,
+    extra: &[String],
+    logs: &Path,
+) -> Result<Vec<Job>> {
+    use std::process::{Child, Command, Stdio};
+    use std::time::Instant;
+    let start = Instant::now();
+    let mut next = 0;
+    let mut running: Vec<(Job, Child, Instant)> = Vec::new();
+    let mut failed = Vec::new();
+    let mut finished = 0usize;
+    while next < queue.len() || !running.is_empty() {
+        while running.len() < jobs.max(1) && next < queue.len() {
+            let job = queue[next];
+            next += 1;
+            let name = match job {
+                Job::Prep(k) => format!("prep-{k}.log"),
+                Job::Task(k) => format!("task-{k:04}.log"),
+            };
+            let log = std::fs::File::create(logs.join(name))?;
+            let child = Command::new(exe)
+                .args(job.args(dir))
+                .args(["--threads", &threads.to_string()])
+                .args(extra)
+                .stdin(Stdio::null())
+                .stdout(log.try_clone()?)
+                .stderr(log)
+                .spawn()
+                .with_context(|| format!("cannot start {}", exe.display()))?;
+            run::log(&format!("study: started {}", job.label()));
+            running.push((job, child, Instant::now()));
+        }
+        std::thread::sleep(std::time::Duration::from_millis(200));
+        let mut k = 0;
+        while k < running.len() {
+            if let Some(status) = running[k].1.try_wait()? {
+                let (job, _, t0) = running.remove(k);
+                finished += 1;
+                let left = queue.len() - finished;
+                let eta = start.elapsed().as_secs_f64() / finished as f64 * left as f64
+                    / jobs.max(1) as f64;
+                if status.success() {
+                    run::log(&format!(
+                        "study: {} done in {:.0} s ({finished}/{}, about {:.0} s left)",
+                        job.label(),
+                        t0.elapsed().as_secs_f64(),
+                        queue.len(),
+                        eta
+                    ));
+                } else {
+                    run::log(&format!(
+                        "study: {} FAILED (exit code {}), see its log in {}",
+                        job.label(),
+                        status.code().unwrap_or(-1),
+                        logs.display()
+                    ));
+                    failed.push(job);
+                }
+            } else {
+                k += 1;
+            }
+        }
+    }
+    Ok(failed)
+}
+
+/// The Slurm runner's two batch scripts: an array over the pending preparations, and an array
+/// over the tasks that runs after it (`--dependency=afterok`, added at submission). Each array
+/// task runs `triax study prep|task DIR $SLURM_ARRAY_TASK_ID`, which finds its parameters in
+/// DIR/preps.csv or DIR/tasks.csv (finished ones return at once).
+pub fn sbatch_scripts(exe: &Path, dir: &Path, plan: &Plan, slurm: &SlurmConfig) -> (String, String) {
+    let script = |what: &str, count: usize| {
+        let mut s = String::from("#!/bin/bash\n");
+        s += &format!("#SBATCH --job-name=triax-{}-{what}\n", plan.name);
+        s += &format!(
+            "#SBATCH --array=0-{}%{}\n",
+            count.saturating_sub(1),
+            slurm.max_parallel.max(1)
+        );
+        s += &format!("#SBATCH --cpus-per-task={}\n", slurm.cpus_per_task.max(1));
+        if slurm.gpus_per_task > 0 {
+            s += &format!("#SBATCH --gres=gpu:{}\n", slurm.gpus_per_task);
+        }
+        s += &format!("#SBATCH --time={}\n", slurm.time);
+        if let Some(p) = &slurm.partition {
+            s += &format!("#SBATCH --partition={p}\n");
+        }
+        s += &format!(
+            "#SBATCH --output={}/logs/{what}-%a.log\n",
+            dir.display()
+        );
+        let backend = if slurm.gpus_per_task > 0 { "gpu" } else { "cpu" };
+        s += &format!(
+            "exec {} study {what} {} \"$SLURM_ARRAY_TASK_ID\" --threads {} --backend {backend}\n",
+            exe.display(),
+            dir.display(),
+            slurm.cpus_per_task.max(1)
+        );
+        s
+    };
+    (
+        script("prep", plan.preps.len()),
+        script("task", plan.tasks.len()),
+    )
+}
+
+/// The commands that submit a study to Slurm: the preparation array, then the task array after it.
+pub fn sbatch_commands(dir: &Path) -> (Vec<String>, Vec<String>) {
+    let prep = vec![
+        "sbatch".into(),
+        "--parsable".into(),
+        dir.join("prep.sbatch").to_string_lossy().into_owned(),
+    ];
+    let task = vec![
+        "sbatch".into(),
+        "--parsable".into(),
+        "--dependency=afterok:PREP_JOB_ID".into(),
+        dir.join("study.sbatch").to_string_lossy().into_owned(),
+    ];
+    (prep, task)
+}
+
+/// One row of study.csv.
+#[derive(Clone, Debug, serde::Serialize)]
+pub struct StudyRow {
+    pub task: usize,
+    pub prep: usize,
+    pub path: String,
+    pub overrides: String,
+    pub status: String,
+    pub particles: usize,
+    pub e0: f64,
+    pub cn0: f64,
+    pub peak_ratio: f64,
+    pub eps1_at_peak: f64,
+    /// Mobilised friction angle at the peak and at the end: sin φ = (σ1 − σ3)/(σ1 + σ3) (degrees).
+    pub phi_peak_deg: f64,
+    pub phi_end_deg: f64,
+    pub ratio_at_end: f64,
+    pub b_at_peak: f64,
+    pub b_at_end: f64,
+    pub servo_mean_dev_pa: f64,
+    pub wall_seconds: f64,
+    pub particle_steps_per_second: f64,
+}
+
+/// φ from σ1/σ3: sin φ = (R − 1)/(R + 1).
+pub fn friction_angle_deg(ratio: f64) -> f64 {
+    ((ratio - 1.0) / (ratio + 1.0)).asin().to_degrees()
+}
+
+/// Merge every task's summary into DIR/study.csv (unfinished tasks as rows with their status) and
+/// draw the study's figure: peak friction angle against the first numeric key the tasks vary
+/// (other than the seed), one line per path, mean ± standard deviation over the rest.
+pub fn collect(dir: &Path) -> Result<Vec<StudyRow>> {
+    let plan = read_plan(dir)?;
+    let mut rows = Vec::new();
+    for t in &plan.tasks {
+        let summary_path = task_dir(dir, t.id).join("summary.json");
+        let text = std::fs::read_to_string(&summary_path).ok();
+        let value: Option<serde_json::Value> =
+            text.as_deref().and_then(|s| serde_json::from_str(s).ok());
+        let status = value
+            .as_ref()
+            .and_then(|v| v["status"].as_str().map(String::from))
+            .unwrap_or_else(|| "pending".into());
+        let s: Option<Summary> = (status == "ok")
+            .then(|| text.as_deref().and_then(|s| serde_json::from_str(s).ok()))
+            .flatten();
+        let nan = f64::NAN;
+        rows.push(match s {
+            Some(s) => StudyRow {
+                task: t.id,
+                prep: t.prep,
+                path: t.path.name().into(),
+                overrides: overrides_text(&t.overrides),
+                status,
+                particles: s.particles,
+                e0: s.e0,
+                cn0: s.cn0,
+                peak_ratio: s.peak_ratio,
+                eps1_at_peak: s.eps1_at_peak,
+                phi_peak_deg: friction_angle_deg(s.peak_ratio),
+                phi_end_deg: friction_angle_deg(s.ratio_at_end),
+                ratio_at_end: s.ratio_at_end,
+                b_at_peak: s.b_at_peak,
+                b_at_end: s.b_at_end,
+                servo_mean_dev_pa: s.servo_mean_dev_pa,
+                wall_seconds: s.wall_seconds,
+                particle_steps_per_second: s.particle_steps_per_second,
+            },
+            None => StudyRow {
+                task: t.id,
+                prep: t.prep,
+                path: t.path.name().into(),
+                overrides: overrides_text(&t.overrides),
+                status,
+                particles: 0,
+                e0: nan,
+                cn0: nan,
+                peak_ratio: nan,
+                eps1_at_peak: nan,
+                phi_peak_deg: nan,
+                phi_end_deg: nan,
+                ratio_at_end: nan,
+                b_at_peak: nan,
+                b_at_end: nan,
+                servo_mean_dev_pa: nan,
+                wall_seconds: nan,
+                particle_steps_per_second: nan,
+            },
+        });
+    }
+    let mut w = csv::Writer::from_writer(Vec::new());
+    for r in &rows {
+        w.serialize(r)?;
+    }
+    crate::output::write_atomic(&dir.join("study.csv"), &w.into_inner()?)?;
+    if let Some(key) = varied_key(&plan) {
+        let curves = angle_curves(&plan, &rows, &key);
+        if curves.iter().any(|c| !c.1.is_empty()) {
+            crate::report::write_errorbars(
+                dir,
+                "study_friction_angle",
+                &format!("{}: peak friction angle, mean ± sd", plan.name),
+                &key,
+                "peak φ (degrees)",
+                curves,
+            )?;
+        }
+    }
+    Ok(rows)
+}
+
+/// The first key the tasks vary with numeric values, other than the seed.
+fn varied_key(plan: &Plan) -> Option<String> {
+    let mut values: BTreeMap<&str, Vec<&str>> = BTreeMap::new();
+    let mut order = Vec::new();
+    for t in &plan.tasks {
+        for (k, v) in &t.overrides {
+            if !values.contains_key(k.as_str()) {
+                order.push(k.as_str());
+            }
+            let e = values.entry(k.as_str()).or_default();
+            if !e.contains(&v.as_str()) {
+                e.push(v.as_str());
+            }
+        }
+    }
+    order
+        .into_iter()
+        .filter(|k| *k != "sample.seed")
+        .find(|k| {
+            let v = &values[k];
+            v.len() > 1 && v.iter().all(|x| x.parse::<f64>().is_ok())
+        })
+        .map(String::from)
+}
+
+/// Per path: (x, mean, sd) of the peak friction angle over the tasks at each value of `key`.
+fn angle_curves(
+    plan: &Plan,
+    rows: &[StudyRow],
+    key: &str,
+) -> Vec<(String, Vec<(f64, f64, f64)>)> {
+    let mut out = Vec::new();
+    for path in [StressPath::Ctc, StressPath::Psc] {
+        let mut at: BTreeMap<u64, (f64, Vec<f64>)> = BTreeMap::new();
+        for (t, r) in plan.tasks.iter().zip(rows) {
+            if t.path != path || !r.phi_peak_deg.is_finite() {
+                continue;
+            }
+            let Some(x) = t
+                .overrides
+                .iter()
+                .find(|(k, _)| k == key)
+                .and_then(|(_, v)| v.parse::<f64>().ok())
+            else {
+                continue;
+            };
+            at.entry(x.to_bits()).or_insert((x, Vec::new())).1.push(r.phi_peak_deg);
+        }
+        let mut pts: Vec<(f64, f64, f64)> = at
+            .values()
+            .map(|(x, v)| {
+                let m = v.iter().sum::<f64>() / v.len() as f64;
+                let sd = if v.len() > 1 {
+                    (v.iter().map(|y| (y - m).powi(2)).sum::<f64>() / (v.len() - 1) as f64).sqrt()
+                } else {
+                    0.0
+                };
+                (*x, m, sd)
+            })
+            .collect();
+        pts.sort_by(|a, b| a.0.total_cmp(&b.0));
+        if !pts.is_empty() {
+            out.push((path.name().to_uppercase(), pts));
+        }
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn study(text: &str) -> Plan {
+        let file: StudyFile = toml::from_str(text).unwrap();
+        expand(&file, "t", "").unwrap()
+    }
+
+    #[test]
+    fn grid_times_list_with_shared_preparations() {
+        let plan = study(
+            r#"
+            [grid]
+            path = ["ctc", "psc"]
+            "sample.seed" = [1, 2]
+            [[list]]
+            "prepare.pressure" = 50e3
+            "shear.confining_pressure" = 50e3
+            [[list]]
+            "prepare.pressure" = 100e3
+            "shear.confining_pressure" = 100e3
+            "#,
+        );
+        // 2 paths × 2 seeds × 2 pressures; a preparation per (seed, pressure), shared by paths.
+        assert_eq!(plan.tasks.len(), 8);
+        assert_eq!(plan.preps.len(), 4);
+        for p in 0..4 {
+            let users: Vec<&Task> = plan.tasks.iter().filter(|t| t.prep == p).collect();
+            assert_eq!(users.len(), 2);
+            assert_ne!(users[0].path, users[1].path);
+            assert_eq!(users[0].overrides, users[1].overrides);
+        }
+        // The preparation's overrides leave out the shear's keys.
+        assert!(plan
+            .preps
+            .iter()
+            .all(|p| p.overrides.iter().all(|(k, _)| !k.starts_with("shear."))));
+        // Ids are positions.
+        assert!(plan.tasks.iter().enumerate().all(|(k, t)| t.id == k));
+    }
+
+    #[test]
+    fn shear_keys_and_friction_share_the_sample() {
+        let plan = study(
+            r#"
+            [grid]
+            "shear.strain_per_step" = [2e-7, 4e-7, 1e-6]
+            "material.friction" = [0.3, 0.5]
+            "#,
+        );
+        assert_eq!(plan.tasks.len(), 6);
+        assert_eq!(plan.preps.len(), 1);
+    }
+
+    #[test]
+    fn bad_keys_and_values_name_the_task() {
+        let file: StudyFile = toml::from_str("[grid]\n\"material.kn\" = [1e6, -1.0]\n").unwrap();
+        let e = format!("{:#}", expand(&file, "t", "").unwrap_err());
+        assert!(e.contains("task 1") && e.contains("material.kn"), "{e}");
+        let file: StudyFile = toml::from_str("[grid]\npath = [\"triaxial\"]\n").unwrap();
+        assert!(format!("{:#}", expand(&file, "t", "").unwrap_err()).contains("ctc"));
+        let file: StudyFile = toml::from_str("[grid]\n\"shear.nope\" = [1]\n").unwrap();
+        assert!(format!("{:#}", expand(&file, "t", "").unwrap_err()).contains("shear.nope"));
+        assert!(toml::from_str::<StudyFile>("[grids]\n").is_err());
+    }
+
+    #[test]
+    fn overrides_round_trip_through_the_csv_text() {
+        let o = vec![
+            ("prepare.method".to_string(), "\"damped\"".to_string()),
+            ("prepare.stages".to_string(), "[0.5, 1.0]".to_string()),
+            ("shear.max_axial_strain".to_string(), "0.01".to_string()),
+        ];
+        assert_eq!(parse_overrides(&overrides_text(&o)).unwrap(), o);
+        let cfg = config_of("", &o).unwrap();
+        assert_eq!(cfg.prepare.stages, vec![0.5, 1.0]);
+        assert_eq!(cfg.shear.max_axial_strain, 0.01);
+    }
+
+    #[test]
+    fn plan_files_round_trip_and_refuse_another_study() {
+        let dir = std::env::temp_dir().join(format!("triax-study-unit-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        let plan = study("[grid]\npath = [\"ctc\", \"psc\"]\n\"sample.seed\" = [1, 2, 3]\nbackend = [\"cpu\"]\n");
+        write_plan(&dir, "", &plan).unwrap();
+        let back = read_plan(&dir).unwrap();
+        assert_eq!(back.tasks, plan.tasks);
+        assert_eq!(back.preps, plan.preps);
+        // The same plan again is fine (a re-run); another one is refused.
+        write_plan(&dir, "", &plan).unwrap();
+        let other = study("[grid]\n\"sample.seed\" = [7]\n");
+        let e = write_plan(&dir, "", &other).unwrap_err();
+        assert_eq!(crate::error::class_of(&e), Class::BadInput);
+        std::fs::remove_dir_all(&dir).ok();
+    }
+
+    #[test]
+    fn pending_skips_finished_tasks_and_prepared_samples() {
+        let dir = std::env::temp_dir().join(format!("triax-study-pend-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        let plan = study("[grid]\npath = [\"ctc\", \"psc\"]\n\"sample.seed\" = [1, 2]\n");
+        write_plan(&dir, "", &plan).unwrap();
+        let (p, t) = pending(&dir, &plan);
+        assert_eq!((p.len(), t.len()), (2, 4));
+        std::fs::write(run::sidecar(&sample_path(&dir, 1)), "{}").unwrap();
+        for (task, status) in [(0, "ok"), (1, "failed")] {
+            std::fs::create_dir_all(task_dir(&dir, task)).unwrap();
+            std::fs::write(
+                task_dir(&dir, task).join("summary.json"),
+                format!("{{\"status\": \"{status}\"}}"),
+            )
+            .unwrap();
+        }
+        let (p, t) = pending(&dir, &plan);
+        assert_eq!(p, vec![Job::Prep(0)]);
+        // A failed task is tried again; a finished one is not.
+        assert_eq!(t, vec![Job::Task(1), Job::Task(2), Job::Task(3)]);
+        std::fs::remove_dir_all(&dir).ok();
+    }
+
+    #[test]
+    fn sbatch_scripts_hold_the_array_and_the_dependency() {
+        let plan = study("[grid]\npath = [\"ctc\", \"psc\"]\n\"sample.seed\" = [1, 2, 3]\n");
+        let slurm = SlurmConfig {
+            max_parallel: 4,
+            partition: Some("short".into()),
+            ..Default::default()
+        };
+        let (prep, task) = sbatch_scripts(Path::new("/opt/triax"), Path::new("out/s"), &plan, &slurm);
+        assert!(prep.contains("#SBATCH --array=0-2%4\n"), "{prep}");
+        assert!(task.contains("#SBATCH --array=0-5%4\n"), "{task}");
+        assert!(task.contains("#SBATCH --partition=short\n"));
+        assert!(task.contains("#SBATCH --cpus-per-task=2\n"));
+        assert!(task.contains("study task out/s \"$SLURM_ARRAY_TASK_ID\""), "{task}");
+        assert!(!task.contains("--gres"));
+        let (_, sub) = sbatch_commands(Path::new("out/s"));
+        assert!(sub.iter().any(|a| a == "--dependency=afterok:PREP_JOB_ID"));
+    }
+
+    #[test]
+    fn collect_merges_summaries_and_draws_the_envelope() {
+        let dir = std::env::temp_dir().join(format!("triax-study-coll-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        let plan = study(
+            "[grid]\npath = [\"ctc\", \"psc\"]\n\"shear.confining_pressure\" = [50e3, 100e3]\n\"sample.seed\" = [1, 2]\n",
+        );
+        write_plan(&dir, "", &plan).unwrap();
+        // Synthetic summaries: PSC stronger than CTC, and one task left unfinished.
+        for t in &plan.tasks[..plan.tasks.len() - 1] {
+            let ratio = match t.path {
+                StressPath::Ctc => 3.0,
+                StressPath::Psc => 4.0,
+            } + 0.01 * t.id as f64;
+            let s = serde_json::json!({
+                "status": "ok", "path": t.path.name(), "backend": "cpu", "device": "", "threads": 1,
+                "particles": 1000, "steps": 10, "wall_seconds": 1.0, "particle_steps_per_second": 1e4,
+                "e0": 0.55, "cn0": 6.0, "peak_ratio": ratio, "eps1_at_peak": 0.02, "b_at_peak": null,
+                "ratio_at_end": ratio - 0.5, "b_at_end": 0.3, "eps1_end": 0.1, "servo_mean_dev_pa": 50.0,
+                "servo_max_dev_pa": 300.0, "max_offdiag_stress_ratio": 0.0, "servo_interval": 10,
+                "bytes_per_particle": 100.0
+            });
+            std::fs::create_dir_all(task_dir(&dir, t.id)).unwrap();
+            std::fs::write(task_dir(&dir, t.id).join("summary.json"), s.to_string()).unwrap();
+        }
+        let rows = collect(&dir).unwrap();
+        assert_eq!(rows.len(), plan.tasks.len());
+        assert_eq!(rows.last().unwrap().status, "pending");
+        let r0 = &rows[0];
+        assert!((r0.phi_peak_deg - 30.0).abs() < 1e-9, "σ1/σ3 = 3 is φ = 30°");
+        assert!(r0.b_at_peak.is_nan());
+        let text = std::fs::read_to_string(dir.join("study.csv")).unwrap();
+        assert_eq!(text.lines().count(), plan.tasks.len() + 1);
+        assert!(dir.join("study_friction_angle.png").exists());
+        assert_eq!(varied_key(&plan).as_deref(), Some("shear.confining_pressure"));
+        std::fs::remove_dir_all(&dir).ok();
+    }
+}

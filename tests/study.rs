@@ -1,0 +1,112 @@
+//! `triax study` end to end on a tiny study: the local runner, skip on re-run, collect, and the
+//! Slurm runner's dry run.
+
+use std::process::Command;
+
+fn triax(args: &[&str]) -> (bool, String, String) {
+    let out = Command::new(env!("CARGO_BIN_EXE_triax"))
+        .args(args)
+        .env_remove("TRIAX_ADAPTER")
+        .output()
+        .unwrap();
+    (
+        out.status.success(),
+        String::from_utf8_lossy(&out.stdout).into_owned(),
+        String::from_utf8_lossy(&out.stderr).into_owned(),
+    )
+}
+
+/// A small, quick base: 125 spheres, a loose preparation, 0.1 % of shear.
+const SETS: [&str; 10] = [
+    "--set",
+    "sample.particles=125",
+    "--set",
+    "prepare.hold_steps=2000",
+    "--set",
+    "prepare.unbalanced_tolerance=0.01",
+    "--set",
+    "shear.max_axial_strain=0.001",
+    "--set",
+    "shear.output_interval=0.0002",
+];
+
+#[test]
+fn a_local_study_runs_skips_what_is_done_and_collects() {
+    let d = std::env::temp_dir().join(format!("triax-study-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    let file = d.join("tiny.toml");
+    std::fs::write(
+        &file,
+        "name = \"tiny\"\n[grid]\npath = [\"ctc\", \"psc\"]\n\"shear.strain_per_step\" = [2e-7, 4e-7]\n",
+    )
+    .unwrap();
+    let out = d.join("s");
+    let mut args = vec![
+        "study",
+        file.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+        "--backend",
+        "cpu",
+    ];
+    args.extend(SETS);
+    let (ok, stdout, err) = triax(&args);
+    assert!(ok, "{err}");
+    assert!(stdout.contains("4 of 4 tasks finished"), "{stdout}");
+    // One preparation shared by the four shears (the strain rate is a shear key).
+    assert!(err.contains("4 tasks from 1 preparations"), "{err}");
+    let csv_text = std::fs::read_to_string(out.join("study.csv")).unwrap();
+    let mut r = csv::Reader::from_reader(csv_text.as_bytes());
+    let h = r.headers().unwrap().clone();
+    let status = h.iter().position(|c| c == "status").unwrap();
+    let phi = h.iter().position(|c| c == "phi_peak_deg").unwrap();
+    let rows: Vec<csv::StringRecord> = r.records().map(|x| x.unwrap()).collect();
+    assert_eq!(rows.len(), 4);
+    for row in &rows {
+        assert_eq!(&row[status], "ok");
+        let p: f64 = row[phi].parse().unwrap();
+        assert!(p > 5.0 && p < 45.0, "peak friction angle {p}");
+    }
+    assert!(out.join("study_friction_angle.png").exists());
+
+    // Re-running skips everything finished; a task whose run is gone is run again alone.
+    let series = out.join("runs/t0000/series.csv");
+    let before = std::fs::metadata(&series).unwrap().modified().unwrap();
+    std::fs::remove_dir_all(out.join("runs/t0003")).unwrap();
+    let (ok, stdout, err) = triax(&args);
+    assert!(ok, "{err}");
+    assert!(err.contains("to do: 0 preparations, 1 tasks"), "{err}");
+    assert!(err.contains("started task t0003") && !err.contains("started task t0000"), "{err}");
+    assert!(stdout.contains("4 of 4 tasks finished"), "{stdout}");
+    assert_eq!(std::fs::metadata(&series).unwrap().modified().unwrap(), before);
+
+    // Another plan in the same directory is refused (exit 2); collect works on its own.
+    let mut other = args.clone();
+    other.extend(["--set", "sample.seed=9"]);
+    let o = Command::new(env!("CARGO_BIN_EXE_triax")).args(&other).output().unwrap();
+    assert_eq!(o.status.code(), Some(2));
+    let (ok, stdout, _) = triax(&["study", "collect", out.to_str().unwrap()]);
+    assert!(ok && stdout.contains("4 of 4"), "{stdout}");
+
+    // The Slurm runner's dry run writes the scripts and prints the two submissions.
+    let slurm = d.join("slurm");
+    let mut a = vec![
+        "study",
+        file.to_str().unwrap(),
+        "--out",
+        slurm.to_str().unwrap(),
+        "--runner",
+        "slurm",
+        "--dry-run",
+    ];
+    a.extend(SETS);
+    let (ok, stdout, err) = triax(&a);
+    assert!(ok, "{err}");
+    assert!(stdout.contains("sbatch --parsable") && stdout.contains("--dependency=afterok:"));
+    let script = std::fs::read_to_string(slurm.join("study.sbatch")).unwrap();
+    assert!(script.contains("#SBATCH --array=0-3%16"), "{script}");
+    assert!(slurm.join("prep.sbatch").exists() && slurm.join("tasks.csv").exists());
+    assert!(!slurm.join("runs/t0000/summary.json").exists(), "a dry run runs nothing");
+    std::fs::remove_dir_all(&d).ok();
+}
