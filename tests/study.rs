@@ -110,3 +110,78 @@ fn a_local_study_runs_skips_what_is_done_and_collects() {
     assert!(!slurm.join("runs/t0000/summary.json").exists(), "a dry run runs nothing");
     std::fs::remove_dir_all(&d).ok();
 }
+
+/// Whether a Slurm cluster answers here (CI starts one with scripts/slurm-single-node.sh).
+fn slurm_up() -> bool {
+    Command::new("sinfo")
+        .args(["-h", "-o", "%T"])
+        .output()
+        .is_ok_and(|o| {
+            o.status.success()
+                && String::from_utf8_lossy(&o.stdout)
+                    .lines()
+                    .any(|l| ["idle", "mixed", "allocated"].contains(&l.trim()))
+        })
+}
+
+#[test]
+fn a_slurm_study_runs_as_two_dependent_job_arrays() {
+    if !slurm_up() {
+        if std::env::var_os("CI").is_some() {
+            panic!("no Slurm: CI must start one (scripts/slurm-single-node.sh)");
+        }
+        eprintln!("skipping the Slurm study: no cluster answers sinfo");
+        return;
+    }
+    let d = std::env::temp_dir().join(format!("triax-slurm-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    let file = d.join("tiny.toml");
+    std::fs::write(
+        &file,
+        "name = \"ci\"\n[grid]\npath = [\"ctc\", \"psc\"]\n\"sample.seed\" = [1, 2]\n[slurm]\ncpus_per_task = 1\n",
+    )
+    .unwrap();
+    let out = d.join("s");
+    let mut args = vec![
+        "study",
+        file.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+        "--runner",
+        "slurm",
+    ];
+    args.extend(SETS);
+    let (ok, stdout, err) = triax(&args);
+    assert!(ok, "{err}");
+    // "... as job 9 and tasks as job 10; ..."
+    let words: Vec<&str> = stdout.split_whitespace().collect();
+    let jobs: Vec<String> = words
+        .windows(2)
+        .filter(|w| w[0] == "job")
+        .map(|w| w[1].trim_end_matches(';').to_string())
+        .collect();
+    assert_eq!(jobs.len(), 2, "{stdout}");
+    // Wait for both arrays to leave the queue (at most three minutes).
+    for _ in 0..360 {
+        let q = Command::new("squeue")
+            .args(["-h", "-j", &jobs.join(",")])
+            .output()
+            .unwrap();
+        if String::from_utf8_lossy(&q.stdout).trim().is_empty() {
+            break;
+        }
+        std::thread::sleep(std::time::Duration::from_millis(500));
+    }
+    let (ok, stdout, _) = triax(&["study", "collect", out.to_str().unwrap()]);
+    assert!(ok && stdout.contains("4 of 4 tasks finished"), "{stdout}");
+    assert_eq!(
+        std::fs::read_to_string(out.join("study.csv"))
+            .unwrap()
+            .lines()
+            .filter(|l| l.contains(",ok,"))
+            .count(),
+        4
+    );
+    std::fs::remove_dir_all(&d).ok();
+}
