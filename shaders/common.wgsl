@@ -54,6 +54,12 @@ struct Step {
     fire_alpha0: f32,
     fire_falpha: f32,
     fire_nmin: u32,
+    // 1 on the steps that decide on a rebuild (`engine::ListRule`), with the horizon of the
+    // decision (s) and the cell's affine strain over it.
+    decide: u32,
+    horizon: f32,
+    strain_ahead: f32,
+    _pad_step: u32,
 }
 
 struct Status {
@@ -73,9 +79,10 @@ struct Status {
     lb_lo: vec4<f32>,
     // Whether the current step rebuilds the list (set by nb_decide, cleared on overflow).
     building: u32,
+    // Largest |v|² and |a|² since the last decision, as f32 bits (see maxd2).
+    vmax2: atomic<u32>,
+    amax2: atomic<u32>,
     _pad0: u32,
-    _pad1: u32,
-    _pad2: u32,
 }
 
 struct Body {

@@ -122,6 +122,10 @@ fn integrate(
         b.disp = vec4<f32>(disp, 0.0);
         body[i] = b;
         atomicMax(&S.maxd2, bitcast<u32>(dot(disp, disp)));
+        // Speed and acceleration for the next rebuild decision (`engine::ListRule`).
+        let dv = (v - v0) / P.dt;
+        atomicMax(&S.vmax2, bitcast<u32>(dot(v, v)));
+        atomicMax(&S.amax2, bitcast<u32>(dot(dv, dv)));
     }
     if P.fire != 0u {
         fsum[lid] = part;

@@ -29,8 +29,11 @@ fn zero_all_args() {
     }
 }
 
-// Start of every step: whether to rebuild (twice the largest displacement plus the affine change of
-// the largest cutoff reaching the skin), and the workgroup counts that follow from it.
+// Start of every step, mirroring `engine::ListRule` and `CpuEngine::needs_rebuild`. On a decision
+// step (P.decide): rebuild if the list could go stale before the next decision, and set the
+// workgroup counts that follow from it (the host records the rebuild chain on these steps only).
+// Between decisions: the exact guard; a stale list halts the engine at the start of this step, and
+// the host replays from here with a fresh list.
 @compute @workgroup_size(1)
 fn nb_decide() {
     if S.halt != 0u {
@@ -45,7 +48,20 @@ fn nb_decide() {
         let dl = df_sub(vec2<f32>(P.l_hi[k], P.l_lo[k]), vec2<f32>(S.lb_hi[k], S.lb_lo[k]));
         strain = max(strain, abs((dl.x + dl.y) / S.lb_hi[k]));
     }
-    let rebuild = S.force_rebuild != 0u || 2.0 * maxd + strain * P.cutoff >= P.skin;
+    if P.decide == 0u {
+        if 2.0 * maxd + strain * P.cutoff >= P.skin {
+            S.halt = 2u;
+            S.building = 0u;
+            S.steps_done -= P.count_step;
+            zero_all_args();
+        }
+        return;
+    }
+    let vmax = sqrt(bitcast<f32>(atomicExchange(&S.vmax2, 0u)));
+    let amax = sqrt(bitcast<f32>(atomicExchange(&S.amax2, 0u)));
+    let reach = vmax * P.horizon + 0.5 * amax * P.horizon * P.horizon;
+    let rebuild = S.force_rebuild != 0u
+        || 2.0 * (maxd + reach) + (strain + P.strain_ahead) * P.cutoff >= P.skin;
     S.force_rebuild = 0u;
     let on = select(0u, 1u, rebuild);
     S.building = on;

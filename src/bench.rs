@@ -135,6 +135,10 @@ pub struct BenchResult {
     pub dispatches_per_step: f64,
     pub submits_per_step: f64,
     pub readback_bytes_per_step: f64,
+    /// Neighbour-list guards that fired between decisions over the timed steps (`ListRule`).
+    pub list_replays: u64,
+    /// Steps between rebuild decisions (`run.rebuild_check_every`).
+    pub check_every: u32,
 }
 
 /// Peak resident memory of this process (Linux VmHWM), 0 where unknown.
@@ -190,5 +194,7 @@ pub fn run(
         dispatches_per_step: per_step(after.dispatches, before.dispatches),
         submits_per_step: per_step(after.submits, before.submits),
         readback_bytes_per_step: per_step(after.readback_bytes, before.readback_bytes),
+        list_replays: after.replays - before.replays,
+        check_every: phys.check_every,
     })
 }

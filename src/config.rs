@@ -56,6 +56,9 @@ pub struct RunConfig {
     pub skin: f64,
     /// Steps between two servo updates (–). Not in the paper (OVAL updates every step).
     pub servo_interval: u32,
+    /// Steps between two decisions whether to rebuild the neighbour list (–); speed only, no
+    /// contact is missed at any value (`engine::ListRule`). Default 20, from `triax bench`.
+    pub rebuild_check_every: u32,
     /// Wall time between two checkpoints of a running preparation (minutes); they are written at
     /// restart boundaries (`protocol::RESTART_EVERY` steps apart) once this much time has passed.
     pub checkpoint_minutes: f64,
@@ -156,6 +159,7 @@ impl Default for RunConfig {
             dt: 1.0e-6,
             skin: 0.05,
             servo_interval: 10,
+            rebuild_check_every: 20,
             checkpoint_minutes: 2.0,
         }
     }
@@ -316,6 +320,12 @@ impl Config {
         }
         if self.run.servo_interval == 0 {
             bail!("run.servo_interval must be at least 1 step");
+        }
+        if !(1..=1000).contains(&self.run.rebuild_check_every) {
+            bail!(
+                "run.rebuild_check_every must be between 1 and 1000 steps, got {}",
+                self.run.rebuild_check_every
+            );
         }
         let dtc = self.critical_dt();
         if self.run.dt > dtc {

@@ -622,10 +622,10 @@ fn run() -> Result<()> {
             let phys = protocol::physics(&cfg, cfg.material.friction);
             let r = bench::run(&spec, &state, phys, cfg.shear.strain_per_step, 200, steps)?;
             println!(
-                "bench: {} ({}), {} threads, {} spheres, {} steps in {:.3} s: {:.3e} particle-steps/s, {:.1} steps/s, {:.0} engine bytes/particle, peak RSS {:.0} bytes/particle, {:.2} contacts/particle, {:.2} dispatches/step, {:.3} submits/step, {:.1} readback bytes/step",
+                "bench: {} ({}), {} threads, {} spheres, {} steps in {:.3} s: {:.3e} particle-steps/s, {:.1} steps/s, {:.0} engine bytes/particle, peak RSS {:.0} bytes/particle, {:.2} contacts/particle, {:.2} dispatches/step, {:.3} submits/step, {:.1} readback bytes/step, list checked every {} steps, {} replays",
                 r.backend, r.device, r.threads, r.particles, r.steps, r.seconds, r.particle_steps_per_second, r.steps_per_second,
                 r.engine_bytes_per_particle, r.peak_rss_bytes as f64 / r.particles as f64, r.contacts_per_particle,
-                r.dispatches_per_step, r.submits_per_step, r.readback_bytes_per_step
+                r.dispatches_per_step, r.submits_per_step, r.readback_bytes_per_step, r.check_every, r.list_replays
             );
             if let Some(j) = json {
                 output::write_json(&j, &r)?;

@@ -52,11 +52,14 @@ pub fn physics(cfg: &Config, friction: f64) -> Physics {
         dt: cfg.run.dt,
         skin: cfg.run.skin * cfg.sample.d_min,
         fire: None,
+        check_every: cfg.run.rebuild_check_every,
     }
 }
 
 /// Stress path of the shear phase.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum, serde::Serialize, serde::Deserialize)]
+#[derive(
+    Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum, serde::Serialize, serde::Deserialize,
+)]
 #[serde(rename_all = "lowercase")]
 pub enum Path {
     /// Conventional triaxial compression: σ2 = σ3 = confining pressure.
@@ -420,7 +423,13 @@ pub fn prepare_with(
                 log_engine(log, "prepare", initial.len(), &pipe.engine.info());
                 // The quench: the loose grid is a gas, compressed at a fixed strain rate with
                 // damping (which takes out the heat of compression) to just past jamming.
-                let r = compress(&mut pipe, cfg, p.compression_rate, p.quench_void_ratio, solid)?;
+                let r = compress(
+                    &mut pipe,
+                    cfg,
+                    p.compression_rate,
+                    p.quench_void_ratio,
+                    solid,
+                )?;
                 log(&format!(
                     "prepare: quench at {:.1e} strain/step to e = {}: {} steps (e = {:.4})",
                     p.compression_rate,
@@ -571,7 +580,13 @@ pub fn prepare_with(
 /// host's, so the last batch is cut (and its rate lowered) to land on `target` exactly: at the
 /// quench's rate one servo interval moves e by about 0.005, which would otherwise make the knob
 /// coarse.
-fn compress(pipe: &mut Pipeline, cfg: &Config, rate: f64, target: f64, solid: f64) -> Result<Reading> {
+fn compress(
+    pipe: &mut Pipeline,
+    cfg: &Config,
+    rate: f64,
+    target: f64,
+    solid: f64,
+) -> Result<Reading> {
     let mut last = None;
     loop {
         let cell = pipe.engine.cell();
@@ -585,7 +600,9 @@ fn compress(pipe: &mut Pipeline, cfg: &Config, rate: f64, target: f64, solid: f6
                 cell,
             }));
         }
-        let steps = (shrink / rate).ceil().clamp(1.0, cfg.run.servo_interval as f64);
+        let steps = (shrink / rate)
+            .ceil()
+            .clamp(1.0, cfg.run.servo_interval as f64);
         let per_step = rate.min(shrink / steps);
         let rates = cell.length.map(|l| -per_step * l / cfg.run.dt);
         if let Some(r) = pipe.push(steps as u32, rates)? {
@@ -696,7 +713,10 @@ fn stage_segment(
                 }
                 None => {
                     let what = if fixed_cell {
-                        format!("relaxed at the quench's cell ({:.1} kPa)", measure::mean(sig) / 1e3)
+                        format!(
+                            "relaxed at the quench's cell ({:.1} kPa)",
+                            measure::mean(sig) / 1e3
+                        )
                     } else {
                         format!("stage {:.0} kPa reached", target / 1e3)
                     };
@@ -834,7 +854,15 @@ pub fn shear(
         snapshots: None,
         checkpoint: None,
     };
-    shear_streaming(cfg, spec, ShearStart::Fresh(sample), path, log, progress, outputs)
+    shear_streaming(
+        cfg,
+        spec,
+        ShearStart::Fresh(sample),
+        path,
+        log,
+        progress,
+        outputs,
+    )
 }
 
 /// Takes a snapshot: step, axial strain, state, per-sphere contact force.

@@ -195,14 +195,17 @@ pub fn expand(file: &StudyFile, name: &str, base: &str) -> Result<Plan> {
                             "cpu" => Backend::Cpu,
                             "gpu" => Backend::Gpu,
                             "auto" => Backend::Auto,
-                            _ => bail!("study: backend must be \"cpu\", \"gpu\" or \"auto\", got {v}"),
+                            _ => bail!(
+                                "study: backend must be \"cpu\", \"gpu\" or \"auto\", got {v}"
+                            ),
                         })
                     }
                     _ => cfg_over.push((k.clone(), v.clone())),
                 }
             }
-            let cfg = config_of(base, &cfg_over)
-                .with_context(|| format!("study task {}: {}", tasks.len(), overrides_text(&cfg_over)))?;
+            let cfg = config_of(base, &cfg_over).with_context(|| {
+                format!("study task {}: {}", tasks.len(), overrides_text(&cfg_over))
+            })?;
             // Two tasks share a preparation when their configs agree outside the shear's keys.
             let prep_over: Vec<Override> = cfg_over
                 .iter()
@@ -528,7 +531,10 @@ pub fn run_local(
         _ => true,
     });
     for j in &blocked {
-        run::log(&format!("study: {} not started: its preparation failed", j.label()));
+        run::log(&format!(
+            "study: {} not started: its preparation failed",
+            j.label()
+        ));
     }
     failed.extend(blocked);
     failed.extend(run_batch(exe, dir, &runnable, jobs, threads, extra, &logs)?);
@@ -610,7 +616,12 @@ fn run_batch(
 /// over the tasks that runs after it (`--dependency=afterok`, added at submission). Each array
 /// task runs `triax study prep|task DIR $SLURM_ARRAY_TASK_ID`, which finds its parameters in
 /// DIR/preps.csv or DIR/tasks.csv (finished ones return at once).
-pub fn sbatch_scripts(exe: &Path, dir: &Path, plan: &Plan, slurm: &SlurmConfig) -> (String, String) {
+pub fn sbatch_scripts(
+    exe: &Path,
+    dir: &Path,
+    plan: &Plan,
+    slurm: &SlurmConfig,
+) -> (String, String) {
     let script = |what: &str, count: usize| {
         let mut s = String::from("#!/bin/bash\n");
         s += &format!("#SBATCH --job-name=triax-{}-{what}\n", plan.name);
@@ -627,11 +638,12 @@ pub fn sbatch_scripts(exe: &Path, dir: &Path, plan: &Plan, slurm: &SlurmConfig) 
         if let Some(p) = &slurm.partition {
             s += &format!("#SBATCH --partition={p}\n");
         }
-        s += &format!(
-            "#SBATCH --output={}/logs/{what}-%a.log\n",
-            dir.display()
-        );
-        let backend = if slurm.gpus_per_task > 0 { "gpu" } else { "cpu" };
+        s += &format!("#SBATCH --output={}/logs/{what}-%a.log\n", dir.display());
+        let backend = if slurm.gpus_per_task > 0 {
+            "gpu"
+        } else {
+            "cpu"
+        };
         s += &format!(
             "exec {} study {what} {} \"$SLURM_ARRAY_TASK_ID\" --threads {} --backend {backend}\n",
             exe.display(),
@@ -800,11 +812,7 @@ fn varied_key(plan: &Plan) -> Option<String> {
 }
 
 /// Per path: (x, mean, sd) of the peak friction angle over the tasks at each value of `key`.
-fn angle_curves(
-    plan: &Plan,
-    rows: &[StudyRow],
-    key: &str,
-) -> Vec<(String, Vec<(f64, f64, f64)>)> {
+fn angle_curves(plan: &Plan, rows: &[StudyRow], key: &str) -> Vec<crate::report::ErrorSeries> {
     let mut out = Vec::new();
     for path in [StressPath::Ctc, StressPath::Psc] {
         let mut at: BTreeMap<u64, (f64, Vec<f64>)> = BTreeMap::new();
@@ -820,7 +828,10 @@ fn angle_curves(
             else {
                 continue;
             };
-            at.entry(x.to_bits()).or_insert((x, Vec::new())).1.push(r.phi_peak_deg);
+            at.entry(x.to_bits())
+                .or_insert((x, Vec::new()))
+                .1
+                .push(r.phi_peak_deg);
         }
         let mut pts: Vec<(f64, f64, f64)> = at
             .values()
@@ -926,7 +937,9 @@ mod tests {
     fn plan_files_round_trip_and_refuse_another_study() {
         let dir = std::env::temp_dir().join(format!("triax-study-unit-{}", std::process::id()));
         let _ = std::fs::remove_dir_all(&dir);
-        let plan = study("[grid]\npath = [\"ctc\", \"psc\"]\n\"sample.seed\" = [1, 2, 3]\nbackend = [\"cpu\"]\n");
+        let plan = study(
+            "[grid]\npath = [\"ctc\", \"psc\"]\n\"sample.seed\" = [1, 2, 3]\nbackend = [\"cpu\"]\n",
+        );
         write_plan(&dir, "", &plan).unwrap();
         let back = read_plan(&dir).unwrap();
         assert_eq!(back.tasks, plan.tasks);
@@ -971,12 +984,16 @@ mod tests {
             partition: Some("short".into()),
             ..Default::default()
         };
-        let (prep, task) = sbatch_scripts(Path::new("/opt/triax"), Path::new("out/s"), &plan, &slurm);
+        let (prep, task) =
+            sbatch_scripts(Path::new("/opt/triax"), Path::new("out/s"), &plan, &slurm);
         assert!(prep.contains("#SBATCH --array=0-2%4\n"), "{prep}");
         assert!(task.contains("#SBATCH --array=0-5%4\n"), "{task}");
         assert!(task.contains("#SBATCH --partition=short\n"));
         assert!(task.contains("#SBATCH --cpus-per-task=2\n"));
-        assert!(task.contains("study task out/s \"$SLURM_ARRAY_TASK_ID\""), "{task}");
+        assert!(
+            task.contains("study task out/s \"$SLURM_ARRAY_TASK_ID\""),
+            "{task}"
+        );
         assert!(!task.contains("--gres"));
         let (_, sub) = sbatch_commands(Path::new("out/s"));
         assert!(sub.iter().any(|a| a == "--dependency=afterok:PREP_JOB_ID"));
@@ -1011,12 +1028,18 @@ mod tests {
         assert_eq!(rows.len(), plan.tasks.len());
         assert_eq!(rows.last().unwrap().status, "pending");
         let r0 = &rows[0];
-        assert!((r0.phi_peak_deg - 30.0).abs() < 1e-9, "σ1/σ3 = 3 is φ = 30°");
+        assert!(
+            (r0.phi_peak_deg - 30.0).abs() < 1e-9,
+            "σ1/σ3 = 3 is φ = 30°"
+        );
         assert!(r0.b_at_peak.is_nan());
         let text = std::fs::read_to_string(dir.join("study.csv")).unwrap();
         assert_eq!(text.lines().count(), plan.tasks.len() + 1);
         assert!(dir.join("study_friction_angle.png").exists());
-        assert_eq!(varied_key(&plan).as_deref(), Some("shear.confining_pressure"));
+        assert_eq!(
+            varied_key(&plan).as_deref(),
+            Some("shear.confining_pressure")
+        );
         std::fs::remove_dir_all(&dir).ok();
     }
 }

@@ -193,9 +193,11 @@ impl Collection {
             Some(line[at..].split('"').next()?.to_string())
         };
         for line in text.lines().filter(|l| l.contains("<DataSet")) {
-            let (Some(t), Some(part), Some(file)) =
-                (attr(line, "timestep"), attr(line, "part"), attr(line, "file"))
-            else {
+            let (Some(t), Some(part), Some(file)) = (
+                attr(line, "timestep"),
+                attr(line, "part"),
+                attr(line, "file"),
+            ) else {
                 continue;
             };
             // File names end in _{step:09}.vtu.

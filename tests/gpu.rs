@@ -48,6 +48,7 @@ fn physics(friction: f64) -> Physics {
         dt: 1.0e-6,
         skin: 1.5e-4,
         fire: None,
+        check_every: 20,
     }
 }
 
@@ -274,6 +275,11 @@ fn gpu_history_survives_rebuild() {
         g.rebuilds().unwrap()
     );
     assert_eq!(g.rebuilds().unwrap(), cpu.rebuilds());
+    // Collisions at up to 0.3 m/s outrun a 20-step decision interval: the guards fire, the
+    // schedule shortens the interval, and both engines replay at the same steps.
+    let (rg, rc) = (g.counters().replays, cpu.counters().replays);
+    assert_eq!(rg, rc, "replays gpu {rg} cpu {rc}");
+    assert!(rc > 0 && rc <= 10, "{rc} replays");
     let (hg, hc) = (g.state().unwrap().contacts, cpu.state().unwrap().contacts);
     let key = |h: &[ContactHistory]| h.iter().map(|c| (c.i, c.j)).collect::<Vec<_>>();
     assert_eq!(key(&hg), key(&hc));
@@ -549,4 +555,71 @@ fn gpu_benchmark() {
         cpu.info().threads,
         g.bytes_per_particle()
     );
+}
+
+#[test]
+fn gpu_rebuild_interval_changes_nothing_but_the_work() {
+    // As on the CPU (tests/physics.rs): deciding every step or every 20 steps, guards and replays
+    // included, gives the same run bit for bit.
+    let mut s = lattice(6, 4.0e-3, (1.8e-3, 2.2e-3), 0.2, 31);
+    randomise_motion(&mut s, 0.3, 0.0, 32);
+    let run = |every: u32| {
+        let phys = Physics {
+            check_every: every,
+            ..physics(0.5)
+        };
+        let mut g = gpu(&s, phys)?;
+        for _ in 0..6 {
+            g.advance(50, [-1e-3, 0.0, 0.0]).unwrap();
+            g.request_sums().unwrap();
+        }
+        for _ in 0..6 {
+            g.take_sums().unwrap();
+        }
+        Some((g.state().unwrap(), g.counters().replays))
+    };
+    let Some((s1, r1)) = run(1) else { return };
+    let (s20, r20) = run(20).unwrap();
+    assert_eq!(r1, 0);
+    assert!(
+        r20 > 0,
+        "the start is violent enough to make the guards fire"
+    );
+    assert!(
+        s20.pos == s1.pos && s20.vel == s1.vel,
+        "the interval changed the run"
+    );
+}
+
+#[test]
+fn gpu_steady_shear_records_at_most_four_dispatches_a_step() {
+    // The dispatch economy (issue bar: ≤ 4 per step over 2000 steps of a CTC-like bench): the
+    // rebuild chain only on decision steps, forces and integrate on every step.
+    let sample = triax::sample::load(std::path::Path::new(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/tests/data/sample1000.bin"
+    )))
+    .unwrap();
+    let cfg = triax::config::Config::default();
+    let phys = triax::protocol::physics(&cfg, cfg.material.friction);
+    let Some(name) = Some(adapter_name()).filter(|n| {
+        list_adapters()
+            .unwrap_or_default()
+            .iter()
+            .any(|a| a.to_lowercase().contains(&n.to_lowercase()))
+    }) else {
+        return;
+    };
+    let spec = triax::engine::EngineSpec {
+        backend: triax::engine::Backend::Gpu,
+        threads: 0,
+        adapter: Some(name),
+    };
+    let r = triax::bench::run(&spec, &sample.state, phys, 2e-7, 200, 2000).unwrap();
+    eprintln!(
+        "{:.2} dispatches/step, {} replays, {:.0} steps/s",
+        r.dispatches_per_step, r.list_replays, r.steps_per_second
+    );
+    assert!(r.dispatches_per_step <= 4.0, "{}", r.dispatches_per_step);
+    assert_eq!(r.list_replays, 0);
 }

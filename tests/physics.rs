@@ -237,3 +237,51 @@ fn threads_do_not_change_results() {
     assert_eq!(one.state().unwrap(), two.state().unwrap());
     assert_eq!(one.sums().unwrap(), two.sums().unwrap());
 }
+
+#[test]
+fn the_rebuild_interval_changes_nothing_but_the_work() {
+    // A list rebuilt earlier or later holds the same contacts (pairs beyond contact add exactly
+    // zero force), so runs that decide every step, every 7 or every 20 steps are bit-identical,
+    // through a violent start (overlaps, 0.5 m/s) that makes the guards fire.
+    let s = random_state(300, 0.03, 0.5, 41);
+    let run = |every: u32| {
+        let phys = triax::engine::Physics {
+            check_every: every,
+            ..physics(0.5, 0.05, 1e-6)
+        };
+        let mut e = cpu(&s, phys);
+        e.advance(1500, [-2e-3, 1e-3, 0.0]).unwrap();
+        (e.state().unwrap(), e.rebuilds(), e.counters().replays)
+    };
+    let (s1, b1, r1) = run(1);
+    assert_eq!(r1, 0, "deciding every step leaves nothing to guard");
+    for every in [7, 20] {
+        let (sk, bk, rk) = run(every);
+        assert!(sk.pos == s1.pos && sk.vel == s1.vel && sk.contacts == s1.contacts);
+        eprintln!("every {every}: {bk} rebuilds, {rk} replays (every step: {b1} rebuilds)");
+        assert!(bk <= b1 + rk, "{bk} rebuilds against {b1}");
+    }
+}
+
+#[test]
+fn the_rebuild_schedule_shortens_after_a_guard_and_recovers() {
+    use triax::engine::ListSchedule;
+    let mut s = ListSchedule::new(8);
+    let decided: Vec<bool> = (0..24).map(|_| s.step().is_some()).collect();
+    assert!(decided.iter().enumerate().all(|(k, &d)| d == (k % 8 == 0)));
+    // A guard at step 26 (not a decision): the interval halves and that step counts as one.
+    s.step();
+    s.step();
+    s.guard();
+    assert_eq!(s.interval(), 4);
+    let next: Vec<bool> = (0..8).map(|_| s.step().is_some()).collect();
+    assert_eq!(next, [false, false, false, true, false, false, false, true]);
+    // Calm decisions double it back, never past `every`.
+    for _ in 0..2000 {
+        s.step();
+    }
+    assert_eq!(s.interval(), 8);
+    let mut one = ListSchedule::new(1);
+    one.guard();
+    assert!((0..5).all(|_| one.step() == Some(1)));
+}

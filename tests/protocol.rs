@@ -414,7 +414,11 @@ fn checkpoint_progress_round_trips_bit_for_bit_and_stages_follow_the_method() {
     damped.prepare.method = triax::config::PrepareMethod::Damped;
     assert_eq!(
         stages(&damped),
-        vec![(0.25, false, false), (0.5, false, false), (1.0, true, false)]
+        vec![
+            (0.25, false, false),
+            (0.5, false, false),
+            (1.0, true, false)
+        ]
     );
     let mut none = cfg.clone();
     none.prepare.overshoot = 1.0;

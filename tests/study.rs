@@ -77,14 +77,23 @@ fn a_local_study_runs_skips_what_is_done_and_collects() {
     let (ok, stdout, err) = triax(&args);
     assert!(ok, "{err}");
     assert!(err.contains("to do: 0 preparations, 1 tasks"), "{err}");
-    assert!(err.contains("started task t0003") && !err.contains("started task t0000"), "{err}");
+    assert!(
+        err.contains("started task t0003") && !err.contains("started task t0000"),
+        "{err}"
+    );
     assert!(stdout.contains("4 of 4 tasks finished"), "{stdout}");
-    assert_eq!(std::fs::metadata(&series).unwrap().modified().unwrap(), before);
+    assert_eq!(
+        std::fs::metadata(&series).unwrap().modified().unwrap(),
+        before
+    );
 
     // Another plan in the same directory is refused (exit 2); collect works on its own.
     let mut other = args.clone();
     other.extend(["--set", "sample.seed=9"]);
-    let o = Command::new(env!("CARGO_BIN_EXE_triax")).args(&other).output().unwrap();
+    let o = Command::new(env!("CARGO_BIN_EXE_triax"))
+        .args(&other)
+        .output()
+        .unwrap();
     assert_eq!(o.status.code(), Some(2));
     let (ok, stdout, _) = triax(&["study", "collect", out.to_str().unwrap()]);
     assert!(ok && stdout.contains("4 of 4"), "{stdout}");
@@ -107,7 +116,10 @@ fn a_local_study_runs_skips_what_is_done_and_collects() {
     let script = std::fs::read_to_string(slurm.join("study.sbatch")).unwrap();
     assert!(script.contains("#SBATCH --array=0-3%16"), "{script}");
     assert!(slurm.join("prep.sbatch").exists() && slurm.join("tasks.csv").exists());
-    assert!(!slurm.join("runs/t0000/summary.json").exists(), "a dry run runs nothing");
+    assert!(
+        !slurm.join("runs/t0000/summary.json").exists(),
+        "a dry run runs nothing"
+    );
     std::fs::remove_dir_all(&d).ok();
 }
 

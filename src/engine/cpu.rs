@@ -8,8 +8,8 @@
 //! bit-identical, and forces are equal and opposite by construction.
 
 use super::{
-    BodyConstants, ContactHistory, Engine, EngineInfo, FireState, FireStep, FireSums, Kick,
-    Physics, State, Sums, FIRE_GROUP,
+    strain_ahead, BodyConstants, ContactHistory, Counters, Engine, EngineInfo, FireState, FireStep,
+    FireSums, Kick, ListRule, ListSchedule, Physics, State, Sums, FIRE_GROUP,
 };
 use crate::cell::Cell;
 use crate::contact::{ContactLaw, PairLanes, LANES};
@@ -59,6 +59,16 @@ fn lane(v: &[[f64; LANES]; 3], l: usize) -> [f64; 3] {
     [v[0][l], v[1][l], v[2][l]]
 }
 
+/// What a particle pass leaves for the list rule and FIRE.
+#[derive(Clone, Copy, Default)]
+struct PassOut {
+    /// Largest squared displacement since the build (m²), speed (m²/s²), acceleration (m²/s⁴).
+    max_d2: f64,
+    max_v2: f64,
+    max_a2: f64,
+    fire: FireSums,
+}
+
 const IN_CONTACT: u8 = 1;
 const SLIDING: u8 = 2;
 /// Work items per rayon task: large enough to amortise scheduling, small enough to balance 2–16 cores.
@@ -90,6 +100,13 @@ pub struct CpuEngine {
     rebuilds: u64,
     /// Largest squared displacement since the last build (m²), from the last particle pass.
     max_disp2: f64,
+    /// Largest squared speed (m²/s²) and acceleration (m²/s⁴) since the last list decision.
+    max_v2: f64,
+    max_a2: f64,
+    /// Which steps decide on a rebuild.
+    schedule: ListSchedule,
+    /// Guards that fired between decisions (see `ListRule`).
+    replays: u64,
     /// Shared so that `advance` can enter it once for all its steps (see there).
     pool: std::sync::Arc<rayon::ThreadPool>,
     threads: usize,
@@ -152,6 +169,10 @@ impl CpuEngine {
             max_radius: state.max_radius(),
             rebuilds: 0,
             max_disp2: 0.0,
+            max_v2: 0.0,
+            max_a2: 0.0,
+            schedule: ListSchedule::new(phys.check_every),
+            replays: 0,
             pool,
             threads,
             requested: Default::default(),
@@ -321,13 +342,41 @@ impl CpuEngine {
 
     /// Whether a pair not in the list could have come into contact: twice the largest displacement
     /// plus the affine change of the largest cutoff distance must stay within the skin.
-    fn needs_rebuild(&self) -> bool {
-        let max_d2 = self.max_disp2;
+    /// At a decision step (every `check_every`), whether the list could go stale before the next;
+    /// between decisions, whether it is stale now (the guard). See `ListRule`.
+    fn needs_rebuild(&mut self, length_rate: [f64; 3]) -> bool {
+        let rule = ListRule {
+            skin: self.phys.skin,
+            cutoff: 2.0 * self.max_radius + self.phys.skin,
+        };
         let strain = (0..3)
             .map(|k| (self.cell.length[k] / self.build_length[k] - 1.0).abs())
             .fold(0.0, f64::max);
-        let cutoff = 2.0 * self.max_radius + self.phys.skin;
-        2.0 * max_d2.sqrt() + strain * cutoff >= self.phys.skin
+        let max_disp = self.max_disp2.sqrt();
+        match self.schedule.step() {
+            Some(horizon) => {
+                let (vmax, amax) = (self.max_v2.sqrt(), self.max_a2.sqrt());
+                (self.max_v2, self.max_a2) = (0.0, 0.0);
+                rule.stale_within(
+                    max_disp,
+                    strain,
+                    vmax,
+                    amax,
+                    horizon as f64 * self.phys.dt,
+                    strain_ahead(length_rate, self.cell.length, horizon, self.phys.dt),
+                )
+            }
+            None => {
+                let stale = rule.stale(max_disp, strain);
+                if stale {
+                    // The guard's rebuild counts as a decision (as the GPU's replay build).
+                    self.schedule.guard();
+                    (self.max_v2, self.max_a2) = (0.0, 0.0);
+                    self.replays += 1;
+                }
+                stale
+            }
+        }
     }
 
     /// Contact forces for every listed pair at the current positions.
@@ -352,9 +401,10 @@ impl CpuEngine {
     }
 
     /// Gather each particle's contacts in fixed order, then kick and drift; returns the largest
-    /// squared displacement since the last build (max is order-independent, so still deterministic)
-    /// and the FIRE sums of the kick, added in groups of `FIRE_GROUP` particles in a fixed order.
-    fn particle_pass(&mut self, length_rate: [f64; 3], fire: Option<FireStep>) -> (f64, FireSums) {
+    /// squared displacement since the last build, speed and acceleration (maxima are
+    /// order-independent, so still deterministic) and the FIRE sums of the kick, added in groups
+    /// of `FIRE_GROUP` particles in a fixed order.
+    fn particle_pass(&mut self, length_rate: [f64; 3], fire: Option<FireStep>) -> PassOut {
         let dt = self.phys.dt;
         let outs = &self.outs;
         let own = &self.own_start;
@@ -365,14 +415,14 @@ impl CpuEngine {
         // Positions advance with the cell length at mid-step, so ṡ = v / L is centred in time.
         let inv_lmid: [f64; 3] =
             std::array::from_fn(|k| 1.0 / (self.cell.length[k] + 0.5 * dt * length_rate[k]));
-        let groups: Vec<(f64, FireSums)> = self.pool.install(|| {
+        let groups: Vec<PassOut> = self.pool.install(|| {
             self.bodies
                 .par_chunks_mut(FIRE_GROUP)
                 .zip(self.motion.par_chunks_mut(FIRE_GROUP))
                 .enumerate()
                 .with_min_len(CHUNK / FIRE_GROUP)
                 .map(|(g, (bodies, motion))| {
-                    let mut max_d2: f64 = 0.0;
+                    let mut out = PassOut::default();
                     let mut sums = FireSums::default();
                     for (o, (b, m)) in bodies.iter_mut().zip(motion.iter_mut()).enumerate() {
                         let i = g * FIRE_GROUP + o;
@@ -418,21 +468,26 @@ impl CpuEngine {
                             m.disp[k] += dx;
                             b.s[k] = Cell::wrap(b.s[k] + dx * inv_lmid[k]);
                         }
-                        max_d2 = max_d2.max(dot(m.disp, m.disp));
+                        let dv = sub(b.v, v_before);
+                        out.max_d2 = out.max_d2.max(dot(m.disp, m.disp));
+                        out.max_v2 = out.max_v2.max(dot(b.v, b.v));
+                        out.max_a2 = out.max_a2.max(dot(dv, dv) / (dt * dt));
                     }
-                    (max_d2, sums)
+                    out.fire = sums;
+                    out
                 })
                 .collect()
         });
-        groups
-            .iter()
-            .fold((0.0, FireSums::default()), |(d, s), &(gd, gs)| {
-                (f64::max(d, gd), s.plus(gs))
-            })
+        groups.iter().fold(PassOut::default(), |a, g| PassOut {
+            max_d2: a.max_d2.max(g.max_d2),
+            max_v2: a.max_v2.max(g.max_v2),
+            max_a2: a.max_a2.max(g.max_a2),
+            fire: a.fire.plus(g.fire),
+        })
     }
 
     fn step(&mut self, length_rate: [f64; 3]) -> Result<()> {
-        if self.needs_rebuild() {
+        if self.needs_rebuild(length_rate) {
             self.check_cell()?;
             let old = self.history();
             self.rebuild(&old);
@@ -442,7 +497,11 @@ impl CpuEngine {
             (Some(state), Some(params)) => Some(state.next(params, self.fire_last)),
             _ => None,
         };
-        (self.max_disp2, self.fire_last) = self.particle_pass(length_rate, fire);
+        let pass = self.particle_pass(length_rate, fire);
+        self.max_disp2 = pass.max_d2;
+        self.max_v2 = self.max_v2.max(pass.max_v2);
+        self.max_a2 = self.max_a2.max(pass.max_a2);
+        self.fire_last = pass.fire;
         for k in 0..3 {
             self.cell.length[k] += self.phys.dt * length_rate[k];
         }
@@ -662,6 +721,13 @@ impl Engine for CpuEngine {
             self.motion.iter().map(|m| m.force).collect(),
             self.motion.iter().map(|m| m.torque).collect(),
         ))
+    }
+
+    fn counters(&self) -> Counters {
+        Counters {
+            replays: self.replays,
+            ..Counters::default()
+        }
     }
 
     fn bytes_per_particle(&self) -> f64 {

@@ -111,6 +111,9 @@ pub fn write_xy(
     })
 }
 
+/// A labelled series of (x, mean, standard deviation) points.
+pub type ErrorSeries = (String, Vec<(f64, f64, f64)>);
+
 /// Points with error bars: per series, the means joined by a line and a vertical bar of ± one
 /// standard deviation at each point ((x, mean, sd) triples), PNG + SVG in `out_dir` (for studies).
 pub fn write_errorbars(
@@ -119,7 +122,7 @@ pub fn write_errorbars(
     title: &str,
     x_label: &str,
     y_label: &str,
-    series: Vec<(String, Vec<(f64, f64, f64)>)>,
+    series: Vec<ErrorSeries>,
 ) -> Result<()> {
     register_font()?;
     let colors = [CTC_COLOR, PSC_COLOR, FIT_COLOR];

@@ -9,7 +9,7 @@
 mod checks;
 mod compare;
 mod figures;
-pub use figures::{write_errorbars, write_xy};
+pub use figures::{write_errorbars, write_xy, ErrorSeries};
 mod markdown;
 mod series;
 mod stats;

@@ -19,6 +19,7 @@ pub fn physics(friction: f64, damping: f64, dt: f64) -> Physics {
         dt,
         skin: 1.0e-4,
         fire: None,
+        check_every: 20,
     }
 }
 

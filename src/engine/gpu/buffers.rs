@@ -76,6 +76,12 @@ pub struct StepParams {
     pub fire_alpha0: f32,
     pub fire_falpha: f32,
     pub fire_nmin: u32,
+    /// 1 on the steps that decide on a rebuild (`engine::ListRule`), with the horizon of the
+    /// decision (s) and the cell's affine strain over it.
+    pub decide: u32,
+    pub horizon: f32,
+    pub strain_ahead: f32,
+    pub _pad: u32,
 }
 
 #[repr(C)]
@@ -92,7 +98,10 @@ pub struct Status {
     pub lb_hi: [f32; 4],
     pub lb_lo: [f32; 4],
     pub building: u32,
-    pub _pad: [u32; 3],
+    /// Largest |v|² and |a|² since the last decision, as f32 bits (see `maxd2`).
+    pub vmax2: u32,
+    pub amax2: u32,
+    pub _pad: u32,
 }
 
 #[repr(C)]

@@ -24,7 +24,7 @@ mod neighbours;
 mod record;
 mod reduce;
 
-use super::{ContactHistory, Engine, EngineInfo, Physics, State, Sums};
+use super::{ContactHistory, Engine, EngineInfo, ListSchedule, Physics, State, Sums};
 use crate::cell::Cell;
 use anyhow::{bail, Result};
 use buffers::{
@@ -45,7 +45,8 @@ const SLOTS_PER_SPHERE: u32 = 8;
 #[derive(Clone, Copy)]
 enum Op {
     Steps(u32, [f64; 3]),
-    Request,
+    /// A readback, with the rebuild schedule as it stood there.
+    Request(ListSchedule),
 }
 
 /// A readback on its way to the host.
@@ -103,6 +104,16 @@ pub struct GpuEngine {
     free: Vec<wgpu::Buffer>,
     /// Rebuilds done by buffers replaced after an overflow.
     rebuilds_before: u64,
+    /// Which recorded steps decide on a rebuild, at the end of what is recorded, and at the last
+    /// good readback (a replay restarts from there).
+    schedule: ListSchedule,
+    sync_schedule: ListSchedule,
+    /// The next recorded step is the halted step of a replay: the build at reopen decided it.
+    replaying: bool,
+    /// The first step after the last good readback was such a step.
+    sync_skip: bool,
+    /// Guards that halted the engine between decisions (`engine::ListRule`), replayed.
+    replays: u64,
 }
 
 impl GpuEngine {
@@ -154,6 +165,11 @@ impl GpuEngine {
             done: VecDeque::new(),
             free: Vec::new(),
             rebuilds_before: 0,
+            schedule: ListSchedule::new(phys.check_every),
+            sync_schedule: ListSchedule::new(phys.check_every),
+            replaying: false,
+            sync_skip: false,
+            replays: 0,
             dispatches: Default::default(),
             submits: Default::default(),
             readback_bytes: Default::default(),
@@ -217,7 +233,9 @@ impl GpuEngine {
 
     /// Neighbour-list builds so far (the one at open included).
     pub fn rebuilds(&mut self) -> Result<u64> {
-        Ok(self.rebuilds_before + self.sync()?.0.rebuilds as u64)
+        // sync first: a replay inside it moves rebuilds_before.
+        let st = self.sync()?.0;
+        Ok(self.rebuilds_before + st.rebuilds as u64)
     }
 
     /// Rebuild the neighbour list now, between steps (the history carry alone, for tests).
@@ -259,7 +277,17 @@ impl GpuEngine {
             p.fire_falpha = f.f_alpha as f32;
             p.fire_nmin = f.n_min;
         }
+        // A decision unless a step says otherwise (`submit_steps`): builds between steps decide.
+        self.set_decision(&mut p, Some(self.schedule.interval()), l, rate);
         p
+    }
+
+    fn set_decision(&self, p: &mut StepParams, horizon: Option<u32>, l: [f64; 3], rate: [f64; 3]) {
+        let dt = self.phys.dt;
+        let h = horizon.unwrap_or(1);
+        p.decide = horizon.is_some() as u32;
+        p.horizon = (h as f64 * dt) as f32;
+        p.strain_ahead = super::strain_ahead(rate, l, h, dt) as f32;
     }
 
     fn write_params(&self, slot: usize, p: &StepParams) {
@@ -285,8 +313,16 @@ impl GpuEngine {
         while left > 0 {
             let m = left.min(MAX_STEPS);
             let mut bytes = vec![0u8; m * stride];
-            for s in 0..m {
-                let p = self.params(self.cell.length, rate, true);
+            let mut decide = vec![false; m];
+            for (s, d) in decide.iter_mut().enumerate() {
+                let mut p = self.params(self.cell.length, rate, true);
+                let horizon = if std::mem::take(&mut self.replaying) {
+                    None
+                } else {
+                    self.schedule.step()
+                };
+                *d = horizon.is_some();
+                self.set_decision(&mut p, horizon, self.cell.length, rate);
                 bytes[s * stride..s * stride + std::mem::size_of::<StepParams>()]
                     .copy_from_slice(bytemuck::bytes_of(&p));
                 for k in 0..3 {
@@ -295,9 +331,15 @@ impl GpuEngine {
             }
             self.ctx.queue.write_buffer(&self.b.step, 0, &bytes);
             self.submit_pass(|r| {
-                for s in 0..m {
+                for (s, &d) in decide.iter().enumerate() {
                     r.params(s);
-                    neighbours::record_build(r);
+                    // Only a decision step can rebuild, so only there is the chain recorded;
+                    // between decisions nb_decide is the guard.
+                    if d {
+                        neighbours::record_build(r);
+                    } else {
+                        neighbours::record_guard(r);
+                    }
                     forces::record(r);
                     integrate::record(r);
                 }
@@ -384,8 +426,12 @@ impl GpuEngine {
             let first = self
                 .log
                 .iter()
-                .position(|o| matches!(o, Op::Request))
+                .position(|o| matches!(o, Op::Request(_)))
                 .expect("every readback in flight has its entry in the log");
+            if let Op::Request(sched) = self.log[first] {
+                self.sync_schedule = sched;
+                self.sync_skip = false;
+            }
             self.log.drain(..=first);
             self.sync_cell = cell;
             self.sync_steps = st.steps_done;
@@ -394,7 +440,7 @@ impl GpuEngine {
     }
 
     fn request(&mut self) {
-        self.log.push(Op::Request);
+        self.log.push(Op::Request(self.schedule));
         self.issue_request();
     }
 
@@ -410,8 +456,9 @@ impl GpuEngine {
         Ok((st, totals))
     }
 
-    /// After an overflow halted the engine at the start of some step: download that state, reopen with
-    /// more pair slots, and replay the steps that did not run.
+    /// After a halt at the start of some step, replay the steps that did not run: after a list
+    /// guard (`engine::ListRule`) with a fresh list in the same buffers; after an overflow from
+    /// the downloaded state in buffers with more pair slots.
     fn recover(&mut self, st: &Status) -> Result<()> {
         let mut todo = st.steps_done - self.sync_steps;
         let mut cell = self.sync_cell;
@@ -431,42 +478,81 @@ impl GpuEngine {
                     }
                 }
                 // Every readback not yet taken lies after the halt (the earlier ones came back good).
-                Op::Request => remaining.push(Op::Request),
+                Op::Request(_) => remaining.push(op),
             }
         }
-        let state = self.download_state(st, cell)?;
-        let max_cap = buffers::max_pair_slots(&self.ctx.limits, self.b.lay.pair_x);
-        let old = self.b.lay.cap;
-        let cap = (st.overflow + st.overflow / 4)
-            .max(old + old / 2)
-            .min(max_cap);
-        if cap < st.overflow {
-            bail!(
-                "the neighbour list needs {} pairs but this adapter's buffers hold at most {}",
-                st.overflow,
-                max_cap
-            );
+        // halt 2: the list guard (`engine::ListRule`); else an overflow.
+        let guard = st.halt == 2;
+        self.replays += guard as u64;
+        // The schedule at the halted step, as the CPU engine has it: advanced over the steps that
+        // ran and the halted one; a guard halves its interval. (The first step after a replay
+        // does not advance it: the build before it decided that step.)
+        let mut sched = self.sync_schedule;
+        for k in 0..=(st.steps_done - self.sync_steps) {
+            if !(k == 0 && self.sync_skip) {
+                sched.step();
+            }
         }
-        self.rebuilds_before += st.rebuilds as u64 - 1;
-        self.b = Buffers::new(
-            &self.ctx,
-            &state,
-            &self.phys,
-            cap,
-            self.b.lay.ncell_cap,
-            self.b.lay.pair_x,
-        )?;
+        if guard {
+            sched.guard();
+        }
+        self.schedule = sched;
+        self.sync_schedule = sched;
+        self.sync_skip = true;
+        self.replaying = true;
         self.cell = cell;
         self.sync_cell = cell;
-        self.sync_steps = 0;
+        if guard {
+            // The buffers hold the state at the halted step exactly (fixed-point positions that
+            // a round trip through f64 would round): clear the halt and rebuild in place.
+            self.sync_steps = st.steps_done;
+            self.ctx
+                .queue
+                .write_buffer(&self.b.status, 0, bytemuck::bytes_of(&0u32));
+            self.ctx
+                .queue
+                .write_buffer(&self.b.status, 24, bytemuck::bytes_of(&1u32));
+        } else {
+            let state = self.download_state(st, cell)?;
+            let max_cap = buffers::max_pair_slots(&self.ctx.limits, self.b.lay.pair_x);
+            let old = self.b.lay.cap;
+            let cap = (st.overflow + st.overflow / 4)
+                .max(old + old / 2)
+                .min(max_cap);
+            if cap < st.overflow {
+                bail!(
+                    "the neighbour list needs {} pairs but this adapter's buffers hold at most {}",
+                    st.overflow,
+                    max_cap
+                );
+            }
+            // The overflowed build is done again at reopen: count it once.
+            self.rebuilds_before += st.rebuilds as u64 - 1;
+            self.b = Buffers::new(
+                &self.ctx,
+                &state,
+                &self.phys,
+                cap,
+                self.b.lay.ncell_cap,
+                self.b.lay.pair_x,
+            )?;
+            self.sync_steps = 0;
+        }
         self.build_now();
+        let mut log = Vec::with_capacity(remaining.len());
         for &op in &remaining {
             match op {
-                Op::Steps(n, rate) => self.submit_steps(n, rate)?,
-                Op::Request => self.issue_request(),
+                Op::Steps(n, rate) => {
+                    self.submit_steps(n, rate)?;
+                    log.push(op);
+                }
+                Op::Request(_) => {
+                    log.push(Op::Request(self.schedule));
+                    self.issue_request();
+                }
             }
         }
-        self.log = remaining;
+        self.log = log;
         Ok(())
     }
 
@@ -609,6 +695,7 @@ impl Engine for GpuEngine {
     fn counters(&self) -> super::Counters {
         super::Counters {
             dispatches: self.dispatches.load(Relaxed),
+            replays: self.replays,
             submits: self.submits.load(Relaxed),
             readback_bytes: self.readback_bytes.load(Relaxed),
         }

@@ -18,7 +18,12 @@ pub const ENTRIES: &[&str] = &[
 /// Kernels that write the indirect arguments (and so bind them as storage, in group 2).
 pub const USES_ARGS: &[&str] = &["nb_decide", "nb_finish"];
 
-/// The start of a step: decide, and rebuild when decided (every kernel below runs with zero
+/// The start of a step between decisions: the guard alone (nb_decide with P.decide = 0).
+pub fn record_guard(r: &mut Recorder) {
+    r.direct("nb_decide", 1);
+}
+
+/// The start of a decision step: decide, and rebuild when decided (every kernel below runs with zero
 /// workgroups, or returns at once, when not).
 pub fn record_build(r: &mut Recorder) {
     r.direct("nb_decide", 1);
