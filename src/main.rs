@@ -182,6 +182,10 @@ enum Command {
         /// Write the plan (and the sbatch files) and say what would run, without running it.
         #[arg(long)]
         dry_run: bool,
+        /// Run only these tasks (ids as in tasks.csv, e.g. 0-5,9) and the preparations they need
+        /// (local runner).
+        #[arg(long)]
+        tasks: Option<String>,
         #[command(flatten)]
         common: Common,
     },
@@ -353,15 +357,21 @@ fn study(
     runner: Runner,
     jobs: Option<usize>,
     dry_run: bool,
+    only: Option<&str>,
     common: &Common,
 ) -> Result<()> {
+    use triax::error::{Class, ResultExt};
     use triax::study;
     let file = file.ok_or_else(|| usage("triax study needs a study file (or `collect DIR`)"))?;
     let out = out.ok_or_else(|| usage("triax study needs --out DIR"))?;
     let (sf, plan) = study::load(&file, &common.sets)?;
     let text = std::fs::read_to_string(&file)?;
     study::write_plan(&out, &text, &plan)?;
-    let (preps, tasks) = study::pending(&out, &plan);
+    let only = only
+        .map(|s| study::parse_task_list(s, plan.tasks.len()))
+        .transpose()
+        .class(Class::BadInput)?;
+    let (preps, tasks) = study::pending_of(&out, &plan, only.as_deref());
     log(&format!(
         "study {}: {} tasks from {} preparations in {}; to do: {} preparations, {} tasks",
         plan.name,
@@ -439,7 +449,8 @@ fn study(
             if let Some(a) = &common.adapter {
                 extra.extend(["--adapter".to_string(), a.clone()]);
             }
-            let failed = study::run_local(&exe, &out, &plan, jobs, threads, &extra)?;
+            let failed =
+                study::run_local(&exe, &out, &plan, (preps, tasks), jobs, threads, &extra)?;
             let rows = study::collect(&out)?;
             let done = rows.iter().filter(|r| r.status == "ok").count();
             println!(
@@ -664,6 +675,7 @@ fn run() -> Result<()> {
             runner,
             jobs,
             dry_run,
+            tasks,
             common,
         } => match action {
             Some(StudyAction::Collect { dir }) => {
@@ -681,7 +693,7 @@ fn run() -> Result<()> {
             Some(StudyAction::Task { dir, index, common }) => {
                 triax::study::run_task(&dir, index, &common.spec())?;
             }
-            None => study(file, out, runner, jobs, dry_run, &common)?,
+            None => study(file, out, runner, jobs, dry_run, tasks.as_deref(), &common)?,
         },
         Command::Devices => {
             let adapters = triax::engine::gpu::list_adapters()?;

@@ -44,6 +44,15 @@ pub struct StudyFile {
     pub list: Vec<toml::Table>,
     #[serde(default)]
     pub slurm: SlurmConfig,
+    /// Config keys that, in this study, change the shear only: tasks that differ in them share a
+    /// sample, prepared with the base value (e.g. `run.dt` to compare time steps from one sample).
+    /// `shear.*` and `material.friction` always do.
+    #[serde(default)]
+    pub shear_only_keys: Vec<String>,
+    /// The task every other is measured against (`collect` adds the errors to study.csv and
+    /// draws the speed–accuracy charts); none for a study without one.
+    #[serde(default)]
+    pub reference_task: Option<usize>,
 }
 
 /// Resources of each Slurm array task.
@@ -203,16 +212,16 @@ pub fn expand(file: &StudyFile, name: &str, base: &str) -> Result<Plan> {
                     _ => cfg_over.push((k.clone(), v.clone())),
                 }
             }
-            let cfg = config_of(base, &cfg_over).with_context(|| {
+            config_of(base, &cfg_over).with_context(|| {
                 format!("study task {}: {}", tasks.len(), overrides_text(&cfg_over))
             })?;
             // Two tasks share a preparation when their configs agree outside the shear's keys.
             let prep_over: Vec<Override> = cfg_over
                 .iter()
-                .filter(|(k, _)| !shear_only(k))
+                .filter(|(k, _)| !shear_only(k) && !file.shear_only_keys.contains(k))
                 .cloned()
                 .collect();
-            let mut key_cfg = cfg.clone();
+            let mut key_cfg = config_of(base, &prep_over)?;
             key_cfg.shear = Default::default();
             key_cfg.material.friction = 0.0;
             let key = key_cfg.to_toml();
@@ -484,19 +493,51 @@ impl Job {
 
 /// What is left to do: preparations without a sample, then tasks without a finished run.
 pub fn pending(dir: &Path, plan: &Plan) -> (Vec<Job>, Vec<Job>) {
+    pending_of(dir, plan, None)
+}
+
+/// `pending`, for the tasks in `only` (and the preparations they need) if given.
+pub fn pending_of(dir: &Path, plan: &Plan, only: Option<&[usize]>) -> (Vec<Job>, Vec<Job>) {
+    let chosen = |t: &&Task| only.is_none_or(|o| o.contains(&t.id));
+    let needed: Vec<usize> = plan.tasks.iter().filter(chosen).map(|t| t.prep).collect();
     let preps = plan
         .preps
         .iter()
-        .filter(|p| !prep_done(dir, p.id))
+        .filter(|p| needed.contains(&p.id) && !prep_done(dir, p.id))
         .map(|p| Job::Prep(p.id))
         .collect();
     let tasks = plan
         .tasks
         .iter()
+        .filter(chosen)
         .filter(|t| !task_done(dir, t.id))
         .map(|t| Job::Task(t.id))
         .collect();
     (preps, tasks)
+}
+
+/// A task list like `0-5,9,12-13` (task ids, ranges inclusive).
+pub fn parse_task_list(s: &str, tasks: usize) -> Result<Vec<usize>> {
+    let mut out = Vec::new();
+    for part in s.split(',').map(str::trim).filter(|p| !p.is_empty()) {
+        let (a, b) = part.split_once('-').unwrap_or((part, part));
+        let (a, b): (usize, usize) = (
+            a.trim()
+                .parse()
+                .with_context(|| format!("--tasks: '{part}'"))?,
+            b.trim()
+                .parse()
+                .with_context(|| format!("--tasks: '{part}'"))?,
+        );
+        if a > b || b >= tasks {
+            bail!(
+                "--tasks: '{part}' is not a range of task ids 0–{}",
+                tasks.saturating_sub(1)
+            );
+        }
+        out.extend(a..=b);
+    }
+    Ok(out)
 }
 
 /// The local runner: every pending preparation, then every pending task, as child processes of
@@ -507,15 +548,11 @@ pub fn run_local(
     exe: &Path,
     dir: &Path,
     plan: &Plan,
+    (preps, tasks): (Vec<Job>, Vec<Job>),
     jobs: usize,
     threads: usize,
     extra: &[String],
 ) -> Result<Vec<Job>> {
-    let (preps, tasks) = pending(dir, plan);
-    let skipped = plan.preps.len() + plan.tasks.len() - preps.len() - tasks.len();
-    if skipped > 0 {
-        run::log(&format!("study: {skipped} jobs done already, skipped"));
-    }
     let logs = dir.join("logs");
     std::fs::create_dir_all(&logs)?;
     let mut failed = run_batch(exe, dir, &preps, jobs, threads, extra, &logs)?;
@@ -696,6 +733,17 @@ pub struct StudyRow {
     pub servo_mean_dev_pa: f64,
     pub wall_seconds: f64,
     pub particle_steps_per_second: f64,
+    /// Inertial number I = ε̇ d √(ρ/p) of the shear (ε̇ the axial strain rate, d the mean
+    /// diameter, p the confining pressure).
+    pub inertial_number: f64,
+    /// Against the study's reference task (NaN without one): |peak/peak_ref − 1|, and the RMS
+    /// differences of σ1/σ3 and εv over ε1 ≤ 3 % relative to the reference's range there.
+    pub peak_error: f64,
+    pub ratio_rms_error: f64,
+    pub epsv_rms_error: f64,
+    /// Largest kinetic energy over ε1 ≤ 3 %, relative to p·V of the sample (a quasi-static test
+    /// keeps it far below 1e-4).
+    pub kinetic_energy_max: f64,
 }
 
 /// φ from σ1/σ3: sin φ = (R − 1)/(R + 1).
@@ -742,6 +790,11 @@ pub fn collect(dir: &Path) -> Result<Vec<StudyRow>> {
                 servo_mean_dev_pa: s.servo_mean_dev_pa,
                 wall_seconds: s.wall_seconds,
                 particle_steps_per_second: s.particle_steps_per_second,
+                inertial_number: nan,
+                peak_error: nan,
+                ratio_rms_error: nan,
+                epsv_rms_error: nan,
+                kinetic_energy_max: nan,
             },
             None => StudyRow {
                 task: t.id,
@@ -762,14 +815,27 @@ pub fn collect(dir: &Path) -> Result<Vec<StudyRow>> {
                 servo_mean_dev_pa: nan,
                 wall_seconds: nan,
                 particle_steps_per_second: nan,
+                inertial_number: nan,
+                peak_error: nan,
+                ratio_rms_error: nan,
+                epsv_rms_error: nan,
+                kinetic_energy_max: nan,
             },
         });
     }
+    let reference = std::fs::read_to_string(dir.join("study.toml"))
+        .ok()
+        .and_then(|t| toml::from_str::<StudyFile>(&t).ok())
+        .and_then(|f| f.reference_task);
+    accuracy(dir, &plan, &mut rows, reference)?;
     let mut w = csv::Writer::from_writer(Vec::new());
     for r in &rows {
         w.serialize(r)?;
     }
     crate::output::write_atomic(&dir.join("study.csv"), &w.into_inner()?)?;
+    if reference.is_some() {
+        speed_accuracy_charts(dir, &plan, &rows)?;
+    }
     if let Some(key) = varied_key(&plan) {
         let curves = angle_curves(&plan, &rows, &key);
         if curves.iter().any(|c| !c.1.is_empty()) {
@@ -784,6 +850,162 @@ pub fn collect(dir: &Path) -> Result<Vec<StudyRow>> {
         }
     }
     Ok(rows)
+}
+
+/// ε1 up to which the series are compared with the reference.
+const COMPARE_TO: f64 = 0.03;
+
+fn read_rows(dir: &Path) -> Option<Vec<crate::measure::Row>> {
+    let mut r = csv::Reader::from_path(dir.join("series.csv")).ok()?;
+    r.deserialize().collect::<std::result::Result<_, _>>().ok()
+}
+
+/// `y` of the series (eps1, y) at `x`, linearly interpolated (NaN outside).
+fn interpolate(xs: &[f64], ys: &[f64], x: f64) -> f64 {
+    let k = xs.partition_point(|&v| v < x);
+    if k == 0 {
+        return if xs.first() == Some(&x) {
+            ys[0]
+        } else {
+            f64::NAN
+        };
+    }
+    if k >= xs.len() {
+        return f64::NAN;
+    }
+    let t = (x - xs[k - 1]) / (xs[k] - xs[k - 1]);
+    ys[k - 1] + t * (ys[k] - ys[k - 1])
+}
+
+/// RMS of (a − b) over the finite pairs, relative to the range of b.
+fn rms_rel(a: &[f64], b: &[f64]) -> f64 {
+    let pairs: Vec<(f64, f64)> = a
+        .iter()
+        .zip(b)
+        .filter(|(x, y)| x.is_finite() && y.is_finite())
+        .map(|(x, y)| (*x, *y))
+        .collect();
+    let (lo, hi) = pairs
+        .iter()
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), p| {
+            (l.min(p.1), h.max(p.1))
+        });
+    if pairs.is_empty() || hi <= lo {
+        return f64::NAN;
+    }
+    (pairs.iter().map(|(x, y)| (x - y).powi(2)).sum::<f64>() / pairs.len() as f64).sqrt()
+        / (hi - lo)
+}
+
+/// The inertial number, the kinetic energy, and with a reference the errors of every task.
+fn accuracy(
+    dir: &Path,
+    plan: &Plan,
+    rows: &mut [StudyRow],
+    reference: Option<usize>,
+) -> Result<()> {
+    let series: Vec<Option<Vec<crate::measure::Row>>> = plan
+        .tasks
+        .iter()
+        .zip(rows.iter())
+        .map(|(t, r)| {
+            (r.status == "ok")
+                .then(|| read_rows(&task_dir(dir, t.id)))
+                .flatten()
+        })
+        .collect();
+    for (k, t) in plan.tasks.iter().enumerate() {
+        let cfg = config_of(&plan.base, &t.overrides)?;
+        let d = 0.5 * (cfg.sample.d_min + cfg.sample.d_max);
+        let p = cfg.shear.confining_pressure;
+        let rate = cfg.shear.strain_per_step / cfg.run.dt;
+        rows[k].inertial_number = rate * d * (cfg.material.density / p).sqrt();
+        if let Some(s) = &series[k] {
+            // p·V of the sample from its first row: V = solid volume (1 + e).
+            let solid = cfg.sample.particles as f64 * std::f64::consts::PI / 6.0 * d.powi(3);
+            let pv = p * solid * (1.0 + s[0].void_ratio);
+            rows[k].kinetic_energy_max = s
+                .iter()
+                .filter(|r| r.eps1 <= COMPARE_TO)
+                .map(|r| r.kinetic_energy)
+                .fold(0.0, f64::max)
+                / pv;
+        }
+    }
+    let Some(reference) = reference else {
+        return Ok(());
+    };
+    let Some(Some(ref_rows)) = series.get(reference) else {
+        return Ok(());
+    };
+    let within: Vec<&crate::measure::Row> =
+        ref_rows.iter().filter(|r| r.eps1 <= COMPARE_TO).collect();
+    let x: Vec<f64> = within.iter().map(|r| r.eps1).collect();
+    let ref_ratio: Vec<f64> = within.iter().map(|r| r.ratio).collect();
+    let ref_epsv: Vec<f64> = within.iter().map(|r| r.epsv).collect();
+    let ref_peak = rows[reference].peak_ratio;
+    for (k, s) in series.iter().enumerate() {
+        let Some(s) = s else { continue };
+        let xs: Vec<f64> = s.iter().map(|r| r.eps1).collect();
+        let at = |f: fn(&crate::measure::Row) -> f64| -> Vec<f64> {
+            let ys: Vec<f64> = s.iter().map(f).collect();
+            x.iter().map(|&e| interpolate(&xs, &ys, e)).collect()
+        };
+        rows[k].ratio_rms_error = rms_rel(&at(|r| r.ratio), &ref_ratio);
+        rows[k].epsv_rms_error = rms_rel(&at(|r| r.epsv), &ref_epsv);
+        rows[k].peak_error = (rows[k].peak_ratio / ref_peak - 1.0).abs();
+    }
+    Ok(())
+}
+
+/// What a task varies, for chart labels: its first override other than the seed.
+fn lever(t: &Task) -> String {
+    t.overrides
+        .iter()
+        .find(|(k, _)| k != "sample.seed")
+        .map(|(k, _)| k.rsplit('.').next().unwrap_or(k).to_string())
+        .unwrap_or_else(|| "reference".into())
+}
+
+/// speed_accuracy.png (peak error against wall time, one line per lever, the points its settings)
+/// and error_vs_inertial_number.png.
+fn speed_accuracy_charts(dir: &Path, plan: &Plan, rows: &[StudyRow]) -> Result<()> {
+    let mut by_lever: BTreeMap<String, Vec<(f64, f64, f64)>> = BTreeMap::new();
+    for (t, r) in plan.tasks.iter().zip(rows) {
+        // A perfect match (the reference itself) has no place on a log axis.
+        if r.peak_error.is_finite() && r.peak_error > 0.0 && r.wall_seconds > 0.0 {
+            by_lever.entry(lever(t)).or_default().push((
+                r.wall_seconds.log10(),
+                r.peak_error.log10(),
+                r.inertial_number.log10(),
+            ));
+        }
+    }
+    let mut pareto = Vec::new();
+    let mut vs_i = Vec::new();
+    for (name, mut pts) in by_lever {
+        pts.sort_by(|a, b| a.0.total_cmp(&b.0));
+        pareto.push((name.clone(), pts.iter().map(|p| (p.0, p.1)).collect()));
+        let mut by_i: Vec<(f64, f64)> = pts.iter().map(|p| (p.2, p.1)).collect();
+        by_i.sort_by(|a, b| a.0.total_cmp(&b.0));
+        vs_i.push((name, by_i));
+    }
+    crate::report::write_xy(
+        dir,
+        "speed_accuracy",
+        "Peak σ1/σ3 error against wall time, per lever",
+        "log10 wall time (s)",
+        "log10 |peak/peak_ref − 1|",
+        pareto,
+    )?;
+    crate::report::write_xy(
+        dir,
+        "error_vs_inertial_number",
+        "Peak σ1/σ3 error against the inertial number",
+        "log10 I",
+        "log10 |peak/peak_ref − 1|",
+        vs_i,
+    )
 }
 
 /// The first key the tasks vary with numeric values, other than the seed.
@@ -909,6 +1131,20 @@ mod tests {
     }
 
     #[test]
+    fn shear_only_keys_share_the_sample() {
+        let plan = study(
+            "shear_only_keys = [\"run.dt\"]\n[[list]]\n[[list]]\n\"run.dt\" = 5e-7\n[[list]]\n\"run.servo_interval\" = 20\n",
+        );
+        assert_eq!(plan.tasks.len(), 3);
+        // The dt task shares the base sample; the servo interval still makes its own.
+        assert_eq!(
+            plan.tasks.iter().map(|t| t.prep).collect::<Vec<_>>(),
+            [0, 0, 1]
+        );
+        assert!(plan.preps[0].overrides.is_empty());
+    }
+
+    #[test]
     fn bad_keys_and_values_name_the_task() {
         let file: StudyFile = toml::from_str("[grid]\n\"material.kn\" = [1e6, -1.0]\n").unwrap();
         let e = format!("{:#}", expand(&file, "t", "").unwrap_err());
@@ -973,6 +1209,25 @@ mod tests {
         assert_eq!(p, vec![Job::Prep(0)]);
         // A failed task is tried again; a finished one is not.
         assert_eq!(t, vec![Job::Task(1), Job::Task(2), Job::Task(3)]);
+        std::fs::remove_dir_all(&dir).ok();
+    }
+
+    #[test]
+    fn task_lists_and_their_preparations() {
+        assert_eq!(
+            parse_task_list("0-2, 5,7-7", 8).unwrap(),
+            vec![0, 1, 2, 5, 7]
+        );
+        assert!(parse_task_list("3-9", 8).is_err());
+        assert!(parse_task_list("x", 8).is_err());
+        let dir = std::env::temp_dir().join(format!("triax-study-only-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        let plan = study("[grid]\npath = [\"ctc\", \"psc\"]\n\"sample.seed\" = [1, 2]\n");
+        write_plan(&dir, "", &plan).unwrap();
+        // Tasks 0 and 2 are CTC and PSC of seed 1: one preparation.
+        let (p, t) = pending_of(&dir, &plan, Some(&[0, 2]));
+        assert_eq!(p, vec![Job::Prep(0)]);
+        assert_eq!(t, vec![Job::Task(0), Job::Task(2)]);
         std::fs::remove_dir_all(&dir).ok();
     }
 
