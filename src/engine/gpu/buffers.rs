@@ -644,3 +644,111 @@ pub fn map_read(ctx: &Context, buf: &wgpu::Buffer, size: u64) -> Result<Vec<u8>>
     buf.unmap();
     Ok(out)
 }
+
+#[cfg(test)]
+mod layout_tests {
+    //! The WGSL structs of shaders/common.wgsl, reflected with naga, against their bytemuck twins
+    //! here: every member's name, offset and size, and the struct's size. A field added, moved or
+    //! retyped on one side only fails this test instead of silently corrupting the physics.
+    use super::*;
+    use std::mem::{offset_of, size_of};
+
+    /// (name, offset, size) of each field of a Rust struct, in declaration order.
+    macro_rules! fields {
+        ($t:ty; $($f:ident: $ft:ty),* $(,)?) => {
+            vec![$((stringify!($f), offset_of!($t, $f), size_of::<$ft>())),*]
+        };
+    }
+
+    fn wgsl_members(module: &naga::Module, name: &str) -> (Vec<(String, usize, usize)>, usize) {
+        let ctx = module.to_ctx();
+        let (_, ty) = module
+            .types
+            .iter()
+            .find(|(_, t)| t.name.as_deref() == Some(name))
+            .unwrap_or_else(|| panic!("no struct {name} in common.wgsl"));
+        let naga::TypeInner::Struct { members, span } = &ty.inner else {
+            panic!("{name} is not a struct");
+        };
+        let m = members
+            .iter()
+            .map(|m| {
+                (
+                    m.name.clone().unwrap_or_default(),
+                    m.offset as usize,
+                    module.types[m.ty].inner.size(ctx) as usize,
+                )
+            })
+            .collect();
+        (m, *span as usize)
+    }
+
+    fn check(module: &naga::Module, name: &str, rust: Vec<(&str, usize, usize)>, size: usize) {
+        let (wgsl, span) = wgsl_members(module, name);
+        assert_eq!(wgsl.len(), rust.len(), "{name}: member count");
+        for ((wn, wo, ws), (rn, ro, rs)) in wgsl.iter().zip(&rust) {
+            // Padding may be named differently on the two sides.
+            let same_name = wn == rn || (wn.starts_with('_') && rn.starts_with('_'));
+            assert!(same_name, "{name}: WGSL member {wn} where Rust has {rn}");
+            assert_eq!((wo, ws), (ro, rs), "{name}.{wn}: offset and size");
+        }
+        // WGSL rounds a struct up to its alignment (16 for these).
+        assert_eq!(span, size.div_ceil(16) * 16, "{name}: size");
+    }
+
+    #[test]
+    fn wgsl_structs_match_their_rust_twins() {
+        let src = include_str!("../../../shaders/common.wgsl");
+        let module = naga::front::wgsl::parse_str(src).expect("common.wgsl parses");
+        check(
+            &module,
+            "Step",
+            fields!(StepParams;
+                l_hi: [f32; 4], l_lo: [f32; 4], rate: [f32; 4], drift: [f32; 4], nc: [u32; 4],
+                n: u32, cap: u32, count_step: u32, ncell_cap: u32, dt: f32, kn: f32, kt: f32,
+                mu: f32, skin_hi: f32, skin_lo: f32, cutoff: f32, skin: f32, wg_n: u32,
+                wg_cells: u32, wg_scan_cells: u32, wg_scan_n: u32, off_own: u32,
+                off_rev_start: u32, off_sorted: u32, off_cell_start: u32, off_blocks: u32,
+                off_rev: u32, c_cell_count: u32, c_cell_fill: u32, c_ncount: u32,
+                c_rev_count: u32, c_rev_fill: u32, red_strong: u32, red_part: u32,
+                red_tot: u32, pair_x: u32, red_fire: u32, fire: u32, fire_alpha0: f32,
+                fire_falpha: f32, fire_nmin: u32, decide: u32, horizon: f32,
+                strain_ahead: f32, _pad: u32),
+            size_of::<StepParams>(),
+        );
+        check(
+            &module,
+            "Status",
+            fields!(Status;
+                halt: u32, overflow: u32, parity: u32, npairs: u32, steps_done: u32,
+                rebuilds: u32, force_rebuild: u32, maxd2: u32, lb_hi: [f32; 4],
+                lb_lo: [f32; 4], building: u32, vmax2: u32, amax2: u32, _pad: u32),
+            size_of::<Status>(),
+        );
+        check(
+            &module,
+            "Body",
+            fields!(Body; hi: [u32; 4], lo: [u32; 4], v: [f32; 4], w: [f32; 4], disp: [f32; 4]),
+            size_of::<Body>(),
+        );
+        check(
+            &module,
+            "Props",
+            fields!(Props; r_hi: f32, r_lo: f32, kick_a: f32, kick_b: f32, spin_a: f32,
+                spin_b: f32, m: f32, inertia: f32),
+            size_of::<Props>(),
+        );
+        check(
+            &module,
+            "PartOut",
+            fields!(PartOut; f: [f32; 4], t: [f32; 4]),
+            size_of::<PartOut>(),
+        );
+        check(
+            &module,
+            "ScanSel",
+            fields!(ScanSel; in_off: u32, out_off: u32, len: u32, parity_stride: u32),
+            size_of::<ScanSel>(),
+        );
+    }
+}
