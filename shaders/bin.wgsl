@@ -18,8 +18,8 @@ fn flat_cell(c: vec3<u32>) -> u32 {
 }
 
 @compute @workgroup_size(64)
-fn bin_clear(@builtin(global_invocation_id) gid: vec3<u32>) {
-    let c = gid.x;
+fn bin_clear(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>, @builtin(local_invocation_id) lid: vec3<u32>) {
+    let c = pair_index(wid, nwg, lid);
     if c <= P.ncell_cap {
         atomicStore(&cnt[P.c_cell_count + c], 0u);
     }
@@ -29,8 +29,8 @@ fn bin_clear(@builtin(global_invocation_id) gid: vec3<u32>) {
 }
 
 @compute @workgroup_size(64)
-fn bin_count(@builtin(global_invocation_id) gid: vec3<u32>) {
-    let i = gid.x;
+fn bin_count(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>, @builtin(local_invocation_id) lid: vec3<u32>) {
+    let i = pair_index(wid, nwg, lid);
     if i >= P.n {
         return;
     }
@@ -42,8 +42,8 @@ fn bin_count(@builtin(global_invocation_id) gid: vec3<u32>) {
 // The order within a cell depends on atomic scheduling; the neighbour build sorts what it finds, so
 // the resulting list does not.
 @compute @workgroup_size(64)
-fn bin_scatter(@builtin(global_invocation_id) gid: vec3<u32>) {
-    let i = gid.x;
+fn bin_scatter(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>, @builtin(local_invocation_id) lid: vec3<u32>) {
+    let i = pair_index(wid, nwg, lid);
     if i >= P.n {
         return;
     }

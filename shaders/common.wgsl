@@ -1,5 +1,6 @@
 // Layouts shared by every kernel. `src/engine/gpu/buffers.rs` holds the bytemuck twins of these
-// structs; a field added here must be added there in the same place.
+// structs; a field added here must be added there in the same place (its layout test reflects
+// this file with naga and compares every member's offset and size).
 //
 // Positions are 64-bit fixed-point reduced coordinates: `hi` holds the top 32 bits of s ∈ [0,1), `lo`
 // the next 32. The wrapping difference of two `hi:lo` words is the minimum image, and a per-step
@@ -229,9 +230,9 @@ fn gap2(r: vec2<f32>, g: Geom) -> f32 {
     return e.x + e.y;
 }
 
-// Pair kernels run on a 2-D grid of 64-wide workgroups, P.pair_x across, so that lists beyond
-// 65 535 workgroups (4.2 M pairs) fit one dispatch. Linear workgroup index, and
-// the pair a thread handles:
+// Pair, particle and cell kernels run on a 2-D grid of 64-wide workgroups, P.pair_x across, so
+// that lists and samples beyond 65 535 workgroups (4.2 M pairs or spheres) fit one dispatch.
+// Linear workgroup index, and the pair (particle, cell) a thread handles:
 fn pair_group(wid: vec3<u32>, nwg: vec3<u32>) -> u32 {
     return wid.x + wid.y * nwg.x;
 }

@@ -26,11 +26,13 @@ fn workgroup_total(lid: u32) -> vec3<f32> {
 
 @compute @workgroup_size(64)
 fn integrate(
-    @builtin(global_invocation_id) gid: vec3<u32>,
     @builtin(local_invocation_id) lidv: vec3<u32>,
     @builtin(workgroup_id) wid: vec3<u32>,
+    @builtin(num_workgroups) nwg: vec3<u32>,
 ) {
-    let i = gid.x;
+    // Particles on the 2-D grid of `pair_index`; `group` numbers the workgroups in that order.
+    let i = pair_index(wid, nwg, lidv);
+    let group = pair_group(wid, nwg);
     let lid = lidv.x;
     let cur = S.steps_done & 1u;
     let prev = 1u - cur;
@@ -61,7 +63,7 @@ fn integrate(
             a = P.fire_alpha0;
             restart = true;
         }
-        if wid.x == 0u && lid == 0u {
+        if group == 0u && lid == 0u {
             red[state_at + cur * 4u] = a;
             red[state_at + cur * 4u + 1u] = positive;
         }
@@ -132,7 +134,7 @@ fn integrate(
         workgroupBarrier();
         let total = workgroup_total(lid);
         if lid == 0u {
-            let o = P.red_fire + (cur * P.wg_n + wid.x) * 4u;
+            let o = P.red_fire + (cur * P.wg_n + group) * 4u;
             red[o] = total.x;
             red[o + 1u] = total.y;
             red[o + 2u] = total.z;

@@ -66,11 +66,11 @@ fn nb_decide() {
     let on = select(0u, 1u, rebuild);
     S.building = on;
     S.rebuilds += on;
-    set_args(0u, P.wg_n * on);
-    set_args(1u, P.wg_cells * on);
+    set_pair_args(0u, P.wg_n * on);
+    set_pair_args(1u, P.wg_cells * on);
     set_args(2u, P.wg_scan_cells * on);
     set_args(3u, P.wg_scan_n * on);
-    set_args(5u, P.wg_n);
+    set_pair_args(5u, P.wg_n);
 }
 
 // Whether the pair (i, j) is within the listing cutoff r_i + r_j + skin (f64 order of the CPU).
@@ -123,8 +123,8 @@ fn visit(i: u32, out: u32, write: bool) -> u32 {
 }
 
 @compute @workgroup_size(64)
-fn nb_count(@builtin(global_invocation_id) gid: vec3<u32>) {
-    let i = gid.x;
+fn nb_count(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>, @builtin(local_invocation_id) lid: vec3<u32>) {
+    let i = pair_index(wid, nwg, lid);
     if i >= P.n {
         return;
     }
@@ -159,8 +159,8 @@ fn nb_finish() {
 }
 
 @compute @workgroup_size(64)
-fn nb_fill(@builtin(global_invocation_id) gid: vec3<u32>) {
-    let i = gid.x;
+fn nb_fill(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>, @builtin(local_invocation_id) lid: vec3<u32>) {
+    let i = pair_index(wid, nwg, lid);
     if i >= P.n {
         return;
     }
@@ -199,8 +199,8 @@ fn nb_fill(@builtin(global_invocation_id) gid: vec3<u32>) {
 }
 
 @compute @workgroup_size(64)
-fn nb_rev_fill(@builtin(global_invocation_id) gid: vec3<u32>) {
-    let i = gid.x;
+fn nb_rev_fill(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>, @builtin(local_invocation_id) lid: vec3<u32>) {
+    let i = pair_index(wid, nwg, lid);
     if i >= P.n {
         return;
     }
@@ -217,8 +217,8 @@ fn nb_rev_fill(@builtin(global_invocation_id) gid: vec3<u32>) {
 // Sort each reverse segment by pair index (the atomics above filled it in any order), and restart
 // the displacement since the last build.
 @compute @workgroup_size(64)
-fn nb_rev_sort(@builtin(global_invocation_id) gid: vec3<u32>) {
-    let j = gid.x;
+fn nb_rev_sort(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>, @builtin(local_invocation_id) lid: vec3<u32>) {
+    let j = pair_index(wid, nwg, lid);
     if j >= P.n {
         return;
     }

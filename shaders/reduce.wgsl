@@ -118,8 +118,8 @@ fn reduce_contacts(@builtin(local_invocation_id) lid: vec3<u32>, @builtin(workgr
 }
 
 @compute @workgroup_size(64)
-fn reduce_particles(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(local_invocation_id) lid: vec3<u32>, @builtin(workgroup_id) wid: vec3<u32>) {
-    let i = gid.x;
+fn reduce_particles(@builtin(local_invocation_id) lid: vec3<u32>, @builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>) {
+    let i = pair_index(wid, nwg, lid);
     let l = lid.x;
     acc[l] = 0.0;
     acc[64u + l] = 0.0;
@@ -131,8 +131,8 @@ fn reduce_particles(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(loca
     }
     tree64(l, 2u, false);
     if l == 0u {
-        red[P.red_part + wid.x * 2u] = acc[0];
-        red[P.red_part + wid.x * 2u + 1u] = acc[64];
+        red[P.red_part + pair_group(wid, nwg) * 2u] = acc[0];
+        red[P.red_part + pair_group(wid, nwg) * 2u + 1u] = acc[64];
     }
 }
 

@@ -374,10 +374,12 @@ fn gpu_runs_are_bit_identical() {
 
 #[test]
 fn gpu_pair_kernels_on_a_2d_grid_give_the_same_run() {
-    // The pair kernels (forces, both contact reductions) run on a 2-D grid of workgroups so that
-    // lists beyond 65 535 workgroups fit one dispatch. With the grid narrowed to 2 workgroups across,
-    // this small packing runs on several rows: every pair must still be computed exactly once and
-    // every partial land in its place, so the run is bit-identical to the one on a single row.
+    // The pair, particle and cell kernels (binning, list build, forces, integrate with FIRE's
+    // per-workgroup partial sums, the reductions) run on a 2-D grid of workgroups so that lists and
+    // samples beyond 65 535 workgroups fit one dispatch. With the grid narrowed to 2 workgroups
+    // across, this small packing runs on several rows: every pair and particle must still be
+    // handled exactly once and every partial land in its place, so the run is bit-identical to the
+    // one on a single row, in damped dynamics and under FIRE.
     let phys = physics(0.5);
     let mut s = lattice(10, 4.0e-3, (1.7e-3, 2.2e-3), 0.2, 11);
     randomise_motion(&mut s, 0.02, 20.0, 12);
@@ -387,10 +389,23 @@ fn gpu_pair_kernels_on_a_2d_grid_give_the_same_run() {
     let mut b = GpuEngine::with_pair_grid(&s, phys, Some(&adapter_name()), 2).unwrap();
     let rows = b.pairs().unwrap().len().div_ceil(64 * 2);
     assert!(rows >= 4, "{rows} rows of pair workgroups: too few to test");
+    assert!(
+        s.len().div_ceil(64 * 2) >= 4,
+        "too few rows of particle workgroups"
+    );
     let (ra, rb) = (run_sums(&mut a, 20, rate), run_sums(&mut b, 20, rate));
     assert!(ra.last().unwrap().n_contacts > 100);
     assert_eq!(ra, rb);
     assert_eq!(a.forces().unwrap(), b.forces().unwrap());
+    let fire = Physics {
+        damping: 0.0,
+        fire: Some(triax::engine::Fire::default()),
+        ..phys
+    };
+    let mut a = gpu(&s, fire).unwrap();
+    let mut b = GpuEngine::with_pair_grid(&s, fire, Some(&adapter_name()), 2).unwrap();
+    assert_eq!(run_sums(&mut a, 20, rate), run_sums(&mut b, 20, rate));
+    assert_eq!(a.state().unwrap().vel, b.state().unwrap().vel);
 }
 
 fn stress_trace(s: &Sums) -> f64 {

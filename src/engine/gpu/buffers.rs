@@ -363,10 +363,12 @@ impl Buffers {
                 limits.max_storage_buffer_binding_size.min(limits.max_buffer_size) >> 20
             );
         }
+        // Per-particle and per-cell kernels run on the pair kernels' 2-D grid; the prefix scans
+        // (256 elements a workgroup) on one dimension, which sets the largest N: 16.7 M at 65 535.
         let per_dim = limits.max_compute_workgroups_per_dimension;
         let widest = [
-            groups(n, 64),
-            groups(ncell_cap + 1, 64),
+            groups(groups(n, 64), pair_x),
+            groups(groups(ncell_cap + 1, 64), pair_x),
             groups(n + 1, 256),
             groups(ncell_cap + 1, 256),
         ]
@@ -376,10 +378,10 @@ impl Buffers {
         if widest > per_dim {
             return Err(crate::error::tag(
                 anyhow::anyhow!(
-                    "{n} spheres need {widest} workgroups along one dimension for the per-particle \
-                     kernels; this adapter allows {per_dim} (max_compute_workgroups_per_dimension), \
-                     about {} spheres at most",
-                    per_dim as u64 * 64
+                    "{n} spheres need {widest} workgroups along one dimension for the prefix scans; \
+                     this adapter allows {per_dim} (max_compute_workgroups_per_dimension), about {} \
+                     spheres at most",
+                    per_dim as u64 * 256 - 1
                 ),
                 crate::error::Class::BadInput,
             ));

@@ -35,6 +35,16 @@ impl Recorder<'_, '_> {
         self.dispatches += 1;
     }
 
+    /// Dispatch `groups` workgroups of a per-particle kernel on the 2-D grid of the pair kernels
+    /// (`pair_x` across; see `pair_index` in shaders/common.wgsl).
+    pub fn direct_grid(&mut self, name: &str, groups: u32) {
+        let x = self.b.lay.pair_x;
+        self.pass.set_pipeline(self.ctx.pipeline(name));
+        self.pass
+            .dispatch_workgroups(groups.min(x), groups.div_ceil(x), 1);
+        self.dispatches += 1;
+    }
+
     /// Dispatch with the workgroup count in argument class `class` (see `buffers::ARGS_*`).
     pub fn indirect(&mut self, name: &str, class: u64) {
         self.pass.set_pipeline(self.ctx.pipeline(name));

@@ -15,7 +15,7 @@ pub const ENTRIES: &[&str] = &[
 
 pub fn record(r: &mut Recorder, wg_n: u32) {
     r.indirect("reduce_contacts", ARGS_PAIRS);
-    r.direct("reduce_particles", wg_n);
+    r.direct_grid("reduce_particles", wg_n);
     r.direct("reduce_final", 1);
     r.indirect("reduce_strong", ARGS_PAIRS);
     r.direct("reduce_final_strong", 1);
