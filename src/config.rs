@@ -310,6 +310,22 @@ impl Config {
                 self.sample.d_min
             );
         }
+        // A dense sample (e ≈ 0.6) must leave the cell at least `cell::MIN_CELL_OVER_DMAX`
+        // largest diameters wide, or periodic images would interact (checked again on every cell).
+        let d_mean = 0.5 * (self.sample.d_min + self.sample.d_max);
+        let dense_cell = |n: f64| (n * std::f64::consts::PI / 6.0 * d_mean.powi(3) * 1.6).cbrt();
+        let needed = crate::cell::MIN_CELL_OVER_DMAX * self.sample.d_max;
+        if self.sample.particles >= 2 && dense_cell(self.sample.particles as f64) < needed {
+            let least = (needed.powi(3) / (std::f64::consts::PI / 6.0 * d_mean.powi(3) * 1.6)).ceil();
+            bail!(
+                "sample.particles = {} makes a cell about {:.2e} m wide once dense, less than {} largest diameters ({:.2e} m): periodic images would interact; use at least {} particles",
+                self.sample.particles,
+                dense_cell(self.sample.particles as f64),
+                crate::cell::MIN_CELL_OVER_DMAX,
+                needed,
+                least
+            );
+        }
         if self.sample.grid_spacing <= 1.0 {
             bail!("sample.grid_spacing must exceed 1 (in units of d_max) so that no spheres touch initially");
         }
@@ -421,6 +437,9 @@ mod tests {
             ("prepare.compression_rate=0.01", "prepare.compression_rate"),
             ("prepare.quench_void_ratio=-1", "prepare.quench_void_ratio"),
             ("prepare.hold_tolerance=0", "prepare.hold_tolerance"),
+            ("run.rebuild_check_every=0", "run.rebuild_check_every"),
+            // A cell that would be narrower than 2.2 largest diameters once dense.
+            ("sample.particles=8", "sample.particles"),
         ] {
             let err = Config::from_toml("", &[set.into()])
                 .unwrap_err()
