@@ -622,8 +622,8 @@ fn run_batch(
                 let (job, _, t0) = running.remove(k);
                 finished += 1;
                 let left = queue.len() - finished;
-                let eta = start.elapsed().as_secs_f64() / finished as f64 * left as f64
-                    / jobs.max(1) as f64;
+                // Jobs finish `jobs` at a time, so the elapsed time per finished job is the pace.
+                let eta = start.elapsed().as_secs_f64() / finished as f64 * left as f64;
                 if status.success() {
                     run::log(&format!(
                         "study: {} done in {:.0} s ({finished}/{}, about {:.0} s left)",
