@@ -316,7 +316,8 @@ impl Config {
         let dense_cell = |n: f64| (n * std::f64::consts::PI / 6.0 * d_mean.powi(3) * 1.6).cbrt();
         let needed = crate::cell::MIN_CELL_OVER_DMAX * self.sample.d_max;
         if self.sample.particles >= 2 && dense_cell(self.sample.particles as f64) < needed {
-            let least = (needed.powi(3) / (std::f64::consts::PI / 6.0 * d_mean.powi(3) * 1.6)).ceil();
+            let least =
+                (needed.powi(3) / (std::f64::consts::PI / 6.0 * d_mean.powi(3) * 1.6)).ceil();
             bail!(
                 "sample.particles = {} makes a cell about {:.2e} m wide once dense, less than {} largest diameters ({:.2e} m): periodic images would interact; use at least {} particles",
                 self.sample.particles,
