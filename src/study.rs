@@ -375,9 +375,12 @@ pub fn read_plan(dir: &Path) -> Result<Plan> {
                 overrides: parse_overrides(&rec[5])?,
             });
         }
-        let name = dir
-            .file_name()
-            .map(|s| s.to_string_lossy().into_owned())
+        // The study file's name, else the directory's.
+        let name = std::fs::read_to_string(dir.join("study.toml"))
+            .ok()
+            .and_then(|t| toml::from_str::<StudyFile>(&t).ok())
+            .and_then(|f| f.name)
+            .or_else(|| dir.file_name().map(|s| s.to_string_lossy().into_owned()))
             .unwrap_or_default();
         Ok(Plan {
             name,
