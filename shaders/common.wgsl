@@ -80,9 +80,9 @@ struct Status {
     lb_lo: vec4<f32>,
     // Whether the current step rebuilds the list (set by nb_decide, cleared on overflow).
     building: u32,
-    // Largest |v|² and |a|² since the last decision, as f32 bits (see maxd2).
+    // Largest |v|² and per-step |Δv|² since the last decision, as f32 bits (see maxd2).
     vmax2: atomic<u32>,
-    amax2: atomic<u32>,
+    dvmax2: atomic<u32>,
     _pad0: u32,
 }
 

@@ -10,6 +10,9 @@ fn kick(v: vec3<f32>, f: vec3<f32>, a: f32, b: f32) -> vec3<f32> {
 }
 
 var<workgroup> fsum: array<vec3<f32>, 64>;
+// Per-thread |displacement since the build|², |v|², |Δv|² for the list rule, maxed over the
+// workgroup so that one invocation per workgroup does the global atomics.
+var<workgroup> wmax: array<vec3<f32>, 64>;
 
 // Tree sum of `fsum` over the workgroup (fixed order); every invocation gets the total.
 fn workgroup_total(lid: u32) -> vec3<f32> {
@@ -70,6 +73,7 @@ fn integrate(
     }
 
     var part = vec3<f32>(0.0);
+    var mx = vec3<f32>(0.0);
     if i < P.n {
         let ob = S.parity * (P.n + 1u);
         var f = vec3<f32>(0.0);
@@ -123,11 +127,22 @@ fn integrate(
         b.w = vec4<f32>(w, 0.0);
         b.disp = vec4<f32>(disp, 0.0);
         body[i] = b;
-        atomicMax(&S.maxd2, bitcast<u32>(dot(disp, disp)));
-        // Speed and acceleration for the next rebuild decision (`engine::ListRule`).
-        let dv = (v - v0) / P.dt;
-        atomicMax(&S.vmax2, bitcast<u32>(dot(v, v)));
-        atomicMax(&S.amax2, bitcast<u32>(dot(dv, dv)));
+        // Displacement, speed and velocity change for the rebuild decision (`engine::ListRule`).
+        let dv = v - v0;
+        mx = vec3<f32>(dot(disp, disp), dot(v, v), dot(dv, dv));
+    }
+    wmax[lid] = mx;
+    workgroupBarrier();
+    for (var s = 32u; s > 0u; s >>= 1u) {
+        if lid < s {
+            wmax[lid] = max(wmax[lid], wmax[lid + s]);
+        }
+        workgroupBarrier();
+    }
+    if lid == 0u {
+        atomicMax(&S.maxd2, bitcast<u32>(wmax[0].x));
+        atomicMax(&S.vmax2, bitcast<u32>(wmax[0].y));
+        atomicMax(&S.dvmax2, bitcast<u32>(wmax[0].z));
     }
     if P.fire != 0u {
         fsum[lid] = part;

@@ -58,7 +58,7 @@ fn nb_decide() {
         return;
     }
     let vmax = sqrt(bitcast<f32>(atomicExchange(&S.vmax2, 0u)));
-    let amax = sqrt(bitcast<f32>(atomicExchange(&S.amax2, 0u)));
+    let amax = sqrt(bitcast<f32>(atomicExchange(&S.dvmax2, 0u))) / P.dt;
     let reach = vmax * P.horizon + 0.5 * amax * P.horizon * P.horizon;
     let rebuild = S.force_rebuild != 0u
         || 2.0 * (maxd + reach) + (strain + P.strain_ahead) * P.cutoff >= P.skin;

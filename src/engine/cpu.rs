@@ -62,10 +62,10 @@ fn lane(v: &[[f64; LANES]; 3], l: usize) -> [f64; 3] {
 /// What a particle pass leaves for the list rule and FIRE.
 #[derive(Clone, Copy, Default)]
 struct PassOut {
-    /// Largest squared displacement since the build (m²), speed (m²/s²), acceleration (m²/s⁴).
+    /// Largest squared displacement since the build (m²), speed and per-step velocity change (m²/s²).
     max_d2: f64,
     max_v2: f64,
-    max_a2: f64,
+    max_dv2: f64,
     fire: FireSums,
 }
 
@@ -100,9 +100,10 @@ pub struct CpuEngine {
     rebuilds: u64,
     /// Largest squared displacement since the last build (m²), from the last particle pass.
     max_disp2: f64,
-    /// Largest squared speed (m²/s²) and acceleration (m²/s⁴) since the last list decision.
+    /// Largest squared speed (m²/s²) and per-step velocity change (m²/s²) since the last list
+    /// decision.
     max_v2: f64,
-    max_a2: f64,
+    max_dv2: f64,
     /// Which steps decide on a rebuild.
     schedule: ListSchedule,
     /// Guards that fired between decisions (see `ListRule`).
@@ -170,7 +171,7 @@ impl CpuEngine {
             rebuilds: 0,
             max_disp2: 0.0,
             max_v2: 0.0,
-            max_a2: 0.0,
+            max_dv2: 0.0,
             schedule: ListSchedule::new(phys.check_every),
             replays: 0,
             pool,
@@ -355,8 +356,8 @@ impl CpuEngine {
         let max_disp = self.max_disp2.sqrt();
         match self.schedule.step() {
             Some(horizon) => {
-                let (vmax, amax) = (self.max_v2.sqrt(), self.max_a2.sqrt());
-                (self.max_v2, self.max_a2) = (0.0, 0.0);
+                let (vmax, amax) = (self.max_v2.sqrt(), self.max_dv2.sqrt() / self.phys.dt);
+                (self.max_v2, self.max_dv2) = (0.0, 0.0);
                 rule.stale_within(
                     max_disp,
                     strain,
@@ -371,7 +372,7 @@ impl CpuEngine {
                 if stale {
                     // The guard's rebuild counts as a decision (as the GPU's replay build).
                     self.schedule.guard();
-                    (self.max_v2, self.max_a2) = (0.0, 0.0);
+                    (self.max_v2, self.max_dv2) = (0.0, 0.0);
                     self.replays += 1;
                 }
                 stale
@@ -471,7 +472,7 @@ impl CpuEngine {
                         let dv = sub(b.v, v_before);
                         out.max_d2 = out.max_d2.max(dot(m.disp, m.disp));
                         out.max_v2 = out.max_v2.max(dot(b.v, b.v));
-                        out.max_a2 = out.max_a2.max(dot(dv, dv) / (dt * dt));
+                        out.max_dv2 = out.max_dv2.max(dot(dv, dv));
                     }
                     out.fire = sums;
                     out
@@ -481,7 +482,7 @@ impl CpuEngine {
         groups.iter().fold(PassOut::default(), |a, g| PassOut {
             max_d2: a.max_d2.max(g.max_d2),
             max_v2: a.max_v2.max(g.max_v2),
-            max_a2: a.max_a2.max(g.max_a2),
+            max_dv2: a.max_dv2.max(g.max_dv2),
             fire: a.fire.plus(g.fire),
         })
     }
@@ -500,7 +501,7 @@ impl CpuEngine {
         let pass = self.particle_pass(length_rate, fire);
         self.max_disp2 = pass.max_d2;
         self.max_v2 = self.max_v2.max(pass.max_v2);
-        self.max_a2 = self.max_a2.max(pass.max_a2);
+        self.max_dv2 = self.max_dv2.max(pass.max_dv2);
         self.fire_last = pass.fire;
         for k in 0..3 {
             self.cell.length[k] += self.phys.dt * length_rate[k];

@@ -98,9 +98,9 @@ pub struct Status {
     pub lb_hi: [f32; 4],
     pub lb_lo: [f32; 4],
     pub building: u32,
-    /// Largest |v|² and |a|² since the last decision, as f32 bits (see `maxd2`).
+    /// Largest |v|² and per-step |Δv|² since the last decision, as f32 bits (see `maxd2`).
     pub vmax2: u32,
-    pub amax2: u32,
+    pub dvmax2: u32,
     pub _pad: u32,
 }
 
@@ -724,7 +724,7 @@ mod layout_tests {
             fields!(Status;
                 halt: u32, overflow: u32, parity: u32, npairs: u32, steps_done: u32,
                 rebuilds: u32, force_rebuild: u32, maxd2: u32, lb_hi: [f32; 4],
-                lb_lo: [f32; 4], building: u32, vmax2: u32, amax2: u32, _pad: u32),
+                lb_lo: [f32; 4], building: u32, vmax2: u32, dvmax2: u32, _pad: u32),
             size_of::<Status>(),
         );
         check(
