@@ -108,6 +108,8 @@ pub struct Prep {
 #[derive(Clone, Debug, PartialEq)]
 pub struct Plan {
     pub name: String,
+    /// The study file's `reference_task`.
+    pub reference: Option<usize>,
     /// The base config (study base + command-line `--set`), as TOML.
     pub base: String,
     pub preps: Vec<Prep>,
@@ -247,6 +249,7 @@ pub fn expand(file: &StudyFile, name: &str, base: &str) -> Result<Plan> {
     }
     Ok(Plan {
         name: name.to_string(),
+        reference: file.reference_task,
         base: base.to_string(),
         preps,
         tasks,
@@ -375,15 +378,18 @@ pub fn read_plan(dir: &Path) -> Result<Plan> {
                 overrides: parse_overrides(&rec[5])?,
             });
         }
-        // The study file's name, else the directory's.
-        let name = std::fs::read_to_string(dir.join("study.toml"))
+        // The study file's name (else the directory's) and reference task.
+        let file = std::fs::read_to_string(dir.join("study.toml"))
             .ok()
             .and_then(|t| toml::from_str::<StudyFile>(&t).ok())
-            .and_then(|f| f.name)
+            .unwrap_or_default();
+        let name = file
+            .name
             .or_else(|| dir.file_name().map(|s| s.to_string_lossy().into_owned()))
             .unwrap_or_default();
         Ok(Plan {
             name,
+            reference: file.reference_task,
             base,
             preps,
             tasks,
@@ -749,6 +755,38 @@ pub struct StudyRow {
     pub kinetic_energy_max: f64,
 }
 
+impl StudyRow {
+    /// A task's row before anything is known of its run (every measurement NaN).
+    fn pending(t: &Task, status: String) -> Self {
+        let nan = f64::NAN;
+        StudyRow {
+            task: t.id,
+            prep: t.prep,
+            path: t.path.name().into(),
+            overrides: overrides_text(&t.overrides),
+            status,
+            particles: 0,
+            e0: nan,
+            cn0: nan,
+            peak_ratio: nan,
+            eps1_at_peak: nan,
+            phi_peak_deg: nan,
+            phi_end_deg: nan,
+            ratio_at_end: nan,
+            b_at_peak: nan,
+            b_at_end: nan,
+            servo_mean_dev_pa: nan,
+            wall_seconds: nan,
+            particle_steps_per_second: nan,
+            inertial_number: nan,
+            peak_error: nan,
+            ratio_rms_error: nan,
+            epsv_rms_error: nan,
+            kinetic_energy_max: nan,
+        }
+    }
+}
+
 /// φ from σ1/σ3: sin φ = (R − 1)/(R + 1).
 pub fn friction_angle_deg(ratio: f64) -> f64 {
     ((ratio - 1.0) / (ratio + 1.0)).asin().to_degrees()
@@ -772,71 +810,31 @@ pub fn collect(dir: &Path) -> Result<Vec<StudyRow>> {
         let s: Option<Summary> = (status == "ok")
             .then(|| text.as_deref().and_then(|s| serde_json::from_str(s).ok()))
             .flatten();
-        let nan = f64::NAN;
-        rows.push(match s {
-            Some(s) => StudyRow {
-                task: t.id,
-                prep: t.prep,
-                path: t.path.name().into(),
-                overrides: overrides_text(&t.overrides),
-                status,
-                particles: s.particles,
-                e0: s.e0,
-                cn0: s.cn0,
-                peak_ratio: s.peak_ratio,
-                eps1_at_peak: s.eps1_at_peak,
-                phi_peak_deg: friction_angle_deg(s.peak_ratio),
-                phi_end_deg: friction_angle_deg(s.ratio_at_end),
-                ratio_at_end: s.ratio_at_end,
-                b_at_peak: s.b_at_peak,
-                b_at_end: s.b_at_end,
-                servo_mean_dev_pa: s.servo_mean_dev_pa,
-                wall_seconds: s.wall_seconds,
-                particle_steps_per_second: s.particle_steps_per_second,
-                inertial_number: nan,
-                peak_error: nan,
-                ratio_rms_error: nan,
-                epsv_rms_error: nan,
-                kinetic_energy_max: nan,
-            },
-            None => StudyRow {
-                task: t.id,
-                prep: t.prep,
-                path: t.path.name().into(),
-                overrides: overrides_text(&t.overrides),
-                status,
-                particles: 0,
-                e0: nan,
-                cn0: nan,
-                peak_ratio: nan,
-                eps1_at_peak: nan,
-                phi_peak_deg: nan,
-                phi_end_deg: nan,
-                ratio_at_end: nan,
-                b_at_peak: nan,
-                b_at_end: nan,
-                servo_mean_dev_pa: nan,
-                wall_seconds: nan,
-                particle_steps_per_second: nan,
-                inertial_number: nan,
-                peak_error: nan,
-                ratio_rms_error: nan,
-                epsv_rms_error: nan,
-                kinetic_energy_max: nan,
-            },
-        });
+        let mut row = StudyRow::pending(t, status);
+        if let Some(s) = s {
+            row.particles = s.particles;
+            row.e0 = s.e0;
+            row.cn0 = s.cn0;
+            row.peak_ratio = s.peak_ratio;
+            row.eps1_at_peak = s.eps1_at_peak;
+            row.phi_peak_deg = friction_angle_deg(s.peak_ratio);
+            row.phi_end_deg = friction_angle_deg(s.ratio_at_end);
+            row.ratio_at_end = s.ratio_at_end;
+            row.b_at_peak = s.b_at_peak;
+            row.b_at_end = s.b_at_end;
+            row.servo_mean_dev_pa = s.servo_mean_dev_pa;
+            row.wall_seconds = s.wall_seconds;
+            row.particle_steps_per_second = s.particle_steps_per_second;
+        }
+        rows.push(row);
     }
-    let reference = std::fs::read_to_string(dir.join("study.toml"))
-        .ok()
-        .and_then(|t| toml::from_str::<StudyFile>(&t).ok())
-        .and_then(|f| f.reference_task);
-    accuracy(dir, &plan, &mut rows, reference)?;
+    accuracy(dir, &plan, &mut rows)?;
     let mut w = csv::Writer::from_writer(Vec::new());
     for r in &rows {
         w.serialize(r)?;
     }
     crate::output::write_atomic(&dir.join("study.csv"), &w.into_inner()?)?;
-    if reference.is_some() {
+    if plan.reference.is_some() {
         speed_accuracy_charts(dir, &plan, &rows)?;
     }
     if let Some(key) = varied_key(&plan) {
@@ -901,12 +899,7 @@ fn rms_rel(a: &[f64], b: &[f64]) -> f64 {
 }
 
 /// The inertial number, the kinetic energy, and with a reference the errors of every task.
-fn accuracy(
-    dir: &Path,
-    plan: &Plan,
-    rows: &mut [StudyRow],
-    reference: Option<usize>,
-) -> Result<()> {
+fn accuracy(dir: &Path, plan: &Plan, rows: &mut [StudyRow]) -> Result<()> {
     let series: Vec<Option<Vec<crate::measure::Row>>> = plan
         .tasks
         .iter()
@@ -935,7 +928,7 @@ fn accuracy(
                 / pv;
         }
     }
-    let Some(reference) = reference else {
+    let Some(reference) = plan.reference else {
         return Ok(());
     };
     let Some(Some(ref_rows)) = series.get(reference) else {
