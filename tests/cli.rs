@@ -26,6 +26,26 @@ fn tmp(name: &str) -> std::path::PathBuf {
     d
 }
 
+/// `triax shear configs/paper.toml --sample tests/data/sample1000.bin --path ctc --backend cpu
+/// EXTRA… --out OUT`.
+fn ctc_of_sample1000(out: &std::path::Path, extra: &[&str]) -> Vec<String> {
+    let mut a: Vec<String> = [
+        "shear",
+        concat!(env!("CARGO_MANIFEST_DIR"), "/configs/paper.toml"),
+        "--sample",
+        concat!(env!("CARGO_MANIFEST_DIR"), "/tests/data/sample1000.bin"),
+        "--path",
+        "ctc",
+        "--backend",
+        "cpu",
+    ]
+    .map(String::from)
+    .to_vec();
+    a.extend(extra.iter().map(|s| s.to_string()));
+    a.extend(["--out".to_string(), out.to_string_lossy().into_owned()]);
+    a
+}
+
 fn config(dir: &std::path::Path, text: &str) -> String {
     let p = dir.join("run.toml");
     std::fs::write(&p, text).unwrap();
@@ -403,30 +423,19 @@ fn a_killed_preparation_resumes_bit_for_bit() {
 #[test]
 fn a_killed_shear_leaves_complete_rows_and_resumes_bit_for_bit() {
     let d = tmp("killshear");
-    let paper = concat!(env!("CARGO_MANIFEST_DIR"), "/configs/paper.toml");
-    let sample = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/data/sample1000.bin");
     // 40 000 steps: one restart boundary (checkpoint) at 20 000, past which the run is killed.
     let args = |out: &std::path::Path| -> Vec<String> {
-        [
-            "shear",
-            paper,
-            "--sample",
-            sample,
-            "--path",
-            "ctc",
-            "--backend",
-            "cpu",
-            "--threads",
-            "1",
-            "--set",
-            "shear.max_axial_strain=0.008",
-            "--set",
-            "run.checkpoint_minutes=0",
-            "--out",
-            out.to_str().unwrap(),
-        ]
-        .map(String::from)
-        .to_vec()
+        ctc_of_sample1000(
+            out,
+            &[
+                "--threads",
+                "1",
+                "--set",
+                "shear.max_axial_strain=0.008",
+                "--set",
+                "run.checkpoint_minutes=0",
+            ],
+        )
     };
     let out = d.join("ctc");
     let ckpt = triax::run::shear_checkpoint(&out);
@@ -635,26 +644,13 @@ fn xml_elements(path: &std::path::Path) -> Vec<(String, Vec<(String, String)>)> 
 #[test]
 fn paraview_snapshots_hold_every_sphere_and_leave_the_run_unchanged() {
     let d = tmp("vtk");
-    let paper = concat!(env!("CARGO_MANIFEST_DIR"), "/configs/paper.toml");
-    let sample = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/data/sample1000.bin");
     let run = |out: &std::path::Path, vtk: bool| {
-        let mut a = vec![
-            "shear",
-            paper,
-            "--sample",
-            sample,
-            "--path",
-            "ctc",
-            "--backend",
-            "cpu",
-            "--set",
-            "shear.max_axial_strain=0.002",
-            "--out",
-            out.to_str().unwrap(),
-        ];
+        let mut extra = vec!["--set", "shear.max_axial_strain=0.002"];
         if vtk {
-            a.extend(["--vtk-every", "5", "--vtk-contacts"]);
+            extra.extend(["--vtk-every", "5", "--vtk-contacts"]);
         }
+        let a = ctc_of_sample1000(out, &extra);
+        let a: Vec<&str> = a.iter().map(String::as_str).collect();
         let (ok, _, err) = triax(&a);
         assert!(ok, "{err}");
     };

@@ -28,6 +28,22 @@ fn adapter() -> Option<String> {
     None
 }
 
+fn sample1000() -> triax::sample::SampleFile {
+    triax::sample::load(Path::new(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/tests/data/sample1000.bin"
+    )))
+    .unwrap()
+}
+
+fn gpu_spec(adapter: String) -> EngineSpec {
+    EngineSpec {
+        backend: Backend::Gpu,
+        threads: 0,
+        adapter: Some(adapter),
+    }
+}
+
 fn rms(a: &[f64]) -> f64 {
     (a.iter().map(|x| x * x).sum::<f64>() / a.len() as f64).sqrt()
 }
@@ -35,11 +51,7 @@ fn rms(a: &[f64]) -> f64 {
 #[test]
 fn gpu_and_cpu_agree_on_ctc_and_psc() {
     let Some(name) = adapter() else { return };
-    let sample = triax::sample::load(Path::new(concat!(
-        env!("CARGO_MANIFEST_DIR"),
-        "/tests/data/sample1000.bin"
-    )))
-    .unwrap();
+    let sample = sample1000();
     let cfg = Config::from_toml(
         "",
         &[
@@ -48,11 +60,7 @@ fn gpu_and_cpu_agree_on_ctc_and_psc() {
         ],
     )
     .unwrap();
-    let gpu = EngineSpec {
-        backend: Backend::Gpu,
-        threads: 0,
-        adapter: Some(name),
-    };
+    let gpu = gpu_spec(name);
     for path in [StressPath::Ctc, StressPath::Psc] {
         let g = protocol::shear(&cfg, &gpu, &sample.state, path, &|_| {}, &|_| {}).unwrap();
         let c = protocol::shear(
@@ -175,11 +183,7 @@ fn gpu_and_cpu_prepare_alike() {
     let Some(name) = adapter() else { return };
     let cfg = Config::from_toml("", &["sample.particles=125".into()]).unwrap();
     let grid = triax::sample::generate(&cfg);
-    let gpu = EngineSpec {
-        backend: Backend::Gpu,
-        threads: 0,
-        adapter: Some(name),
-    };
+    let gpu = gpu_spec(name);
     let quiet = |_: &str| {};
     let (_, g) = protocol::prepare(&cfg, &gpu, &grid, &quiet).unwrap();
     let (_, c) = protocol::prepare(&cfg, &EngineSpec::cpu(1), &grid, &quiet).unwrap();
@@ -203,11 +207,7 @@ fn a_gpu_shear_resumes_from_its_checkpoint() {
     // The resumed rows must agree with the uninterrupted run's within the GPU parity bars (on a
     // device whose reductions run in a fixed order they are identical).
     let Some(name) = adapter() else { return };
-    let sample = triax::sample::load(Path::new(concat!(
-        env!("CARGO_MANIFEST_DIR"),
-        "/tests/data/sample1000.bin"
-    )))
-    .unwrap();
+    let sample = sample1000();
     let cfg = Config::from_toml(
         "",
         &[
@@ -216,11 +216,7 @@ fn a_gpu_shear_resumes_from_its_checkpoint() {
         ],
     )
     .unwrap();
-    let gpu = EngineSpec {
-        backend: Backend::Gpu,
-        threads: 0,
-        adapter: Some(name),
-    };
+    let gpu = gpu_spec(name);
     let dir = std::env::temp_dir().join(format!("triax-gpu-resume-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let ckpt = dir.join("shear.checkpoint");

@@ -1,6 +1,7 @@
 //! `triax study` end to end on a tiny study: the local runner, skip on re-run, collect, and the
 //! Slurm runner's dry run.
 
+use std::path::PathBuf;
 use std::process::Command;
 
 fn triax(args: &[&str]) -> (bool, String, String) {
@@ -30,27 +31,33 @@ const SETS: [&str; 10] = [
     "shear.output_interval=0.0002",
 ];
 
-#[test]
-fn a_local_study_runs_skips_what_is_done_and_collects() {
-    let d = std::env::temp_dir().join(format!("triax-study-{}", std::process::id()));
+/// A fresh directory holding the study file `text`: (directory, study file, output directory).
+fn study_dir(name: &str, text: &str) -> (PathBuf, String, String) {
+    let d = std::env::temp_dir().join(format!("triax-{name}-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&d);
     std::fs::create_dir_all(&d).unwrap();
-    let file = d.join("tiny.toml");
-    std::fs::write(
-        &file,
-        "name = \"tiny\"\n[grid]\npath = [\"ctc\", \"psc\"]\n\"shear.strain_per_step\" = [2e-7, 4e-7]\n",
-    )
-    .unwrap();
-    let out = d.join("s");
-    let mut args = vec![
+    let file = d.join("study.toml");
+    std::fs::write(&file, text).unwrap();
+    let out = d.join("s").to_string_lossy().into_owned();
+    (d, file.to_string_lossy().into_owned(), out)
+}
+
+/// `triax study FILE --out OUT EXTRA… SETS…`.
+fn study_args<'a>(file: &'a str, out: &'a str, extra: &[&'a str]) -> Vec<&'a str> {
+    let mut a = vec!["study", file, "--out", out];
+    a.extend(extra);
+    a.extend(SETS);
+    a
+}
+
+#[test]
+fn a_local_study_runs_skips_what_is_done_and_collects() {
+    let (d, file, out_s) = study_dir(
         "study",
-        file.to_str().unwrap(),
-        "--out",
-        out.to_str().unwrap(),
-        "--backend",
-        "cpu",
-    ];
-    args.extend(SETS);
+        "name = \"tiny\"\n[grid]\npath = [\"ctc\", \"psc\"]\n\"shear.strain_per_step\" = [2e-7, 4e-7]\n",
+    );
+    let out = PathBuf::from(&out_s);
+    let args = study_args(&file, &out_s, &["--backend", "cpu"]);
     let (ok, stdout, err) = triax(&args);
     assert!(ok, "{err}");
     assert!(stdout.contains("4 of 4 tasks finished"), "{stdout}");
@@ -100,16 +107,8 @@ fn a_local_study_runs_skips_what_is_done_and_collects() {
 
     // The Slurm runner's dry run writes the scripts and prints the two submissions.
     let slurm = d.join("slurm");
-    let mut a = vec![
-        "study",
-        file.to_str().unwrap(),
-        "--out",
-        slurm.to_str().unwrap(),
-        "--runner",
-        "slurm",
-        "--dry-run",
-    ];
-    a.extend(SETS);
+    let slurm_s = slurm.to_string_lossy().into_owned();
+    let a = study_args(&file, &slurm_s, &["--runner", "slurm", "--dry-run"]);
     let (ok, stdout, err) = triax(&a);
     assert!(ok, "{err}");
     assert!(stdout.contains("sbatch --parsable") && stdout.contains("--dependency=afterok:"));
@@ -145,25 +144,12 @@ fn a_slurm_study_runs_as_two_dependent_job_arrays() {
         eprintln!("skipping the Slurm study: no cluster answers sinfo");
         return;
     }
-    let d = std::env::temp_dir().join(format!("triax-slurm-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    let file = d.join("tiny.toml");
-    std::fs::write(
-        &file,
-        "name = \"ci\"\n[grid]\npath = [\"ctc\", \"psc\"]\n\"sample.seed\" = [1, 2]\n[slurm]\ncpus_per_task = 1\n",
-    )
-    .unwrap();
-    let out = d.join("s");
-    let mut args = vec![
-        "study",
-        file.to_str().unwrap(),
-        "--out",
-        out.to_str().unwrap(),
-        "--runner",
+    let (d, file, out_s) = study_dir(
         "slurm",
-    ];
-    args.extend(SETS);
+        "name = \"ci\"\n[grid]\npath = [\"ctc\", \"psc\"]\n\"sample.seed\" = [1, 2]\n[slurm]\ncpus_per_task = 1\n",
+    );
+    let out = PathBuf::from(&out_s);
+    let args = study_args(&file, &out_s, &["--runner", "slurm"]);
     let (ok, stdout, err) = triax(&args);
     assert!(ok, "{err}");
     // "... as job 9 and tasks as job 10; ..."
