@@ -969,7 +969,8 @@ pub fn shear_streaming(
     let total_steps = (sh.max_axial_strain / sh.strain_per_step).round() as u64;
     let per_output = ((sh.output_interval / sh.strain_per_step).round() as u64).max(1);
     let dt = cfg.run.dt;
-    let (state, mut st, mut rows) = match start {
+    // One engine for the run (reopened only at restart boundaries).
+    let (mut engine, n, mut st, mut rows) = match start {
         ShearStart::Fresh(sample) => {
             let n = sample.len();
             let mut engine = spec.create(sample, phys)?;
@@ -1006,7 +1007,7 @@ pub fn shear_streaming(
                 wall_seconds: 0.0,
             };
             let rows = vec![reference.row(0, 0.0, &sums, &cell)];
-            (sample.clone(), st, rows)
+            (engine, n, st, rows)
         }
         ShearStart::Resume(resumed) => {
             let (state, st) = *resumed;
@@ -1026,10 +1027,9 @@ pub fn shear_streaming(
                 st.step
             ));
             let rows = st.rows()?;
-            (state, st, rows)
+            (spec.create(&state, phys)?, state.len(), st, rows)
         }
     };
-    let n = state.len();
     let reference = Reference {
         length0: st.length0,
         solid_volume: st.solid_volume,
@@ -1074,7 +1074,6 @@ pub fn shear_streaming(
     };
     let start = Instant::now();
     let wall_before = st.wall_seconds;
-    let mut engine = spec.create(&state, phys)?;
     let info: EngineInfo = engine.info();
     log(&format!(
         "shear {}: {} spheres on {} ({})",

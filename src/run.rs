@@ -149,7 +149,7 @@ pub fn shear_to(
     let ckpt = shear_checkpoint(out);
     let summary_path = out.join("summary.json");
     if resume != Resume::No {
-        if let Some(s) = finished_summary(&summary_path) {
+        if let (_, Some(s)) = run_summary(out) {
             log(&format!(
                 "{}: finished already, keeping {}",
                 path.name(),
@@ -263,11 +263,19 @@ pub fn shear_to(
     Ok(result.summary)
 }
 
-/// The summary of a finished run (status ok), if `path` holds one.
-fn finished_summary(path: &Path) -> Option<Summary> {
-    let text = std::fs::read_to_string(path).ok()?;
-    let s: Summary = serde_json::from_str(&text).ok()?;
-    (s.status == "ok").then_some(s)
+/// What the summary.json of the run directory `dir` says: its status ("ok", "failed"; None
+/// without a readable one) and, for a finished run, the summary itself.
+pub fn run_summary(dir: &Path) -> (Option<String>, Option<Summary>) {
+    let Some(text) = std::fs::read_to_string(dir.join("summary.json")).ok() else {
+        return (None, None);
+    };
+    let status = serde_json::from_str::<serde_json::Value>(&text)
+        .ok()
+        .and_then(|v| v["status"].as_str().map(String::from));
+    let summary = (status.as_deref() == Some("ok"))
+        .then(|| serde_json::from_str(&text).ok())
+        .flatten();
+    (status, summary)
 }
 
 /// CTC and PSC from the same sample into OUT/ctc and OUT/psc. On the CPU the two run side by

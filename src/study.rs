@@ -401,10 +401,7 @@ pub fn read_plan(dir: &Path) -> Result<Plan> {
 
 /// Whether a task's run has finished (its summary says ok).
 pub fn task_done(dir: &Path, task: usize) -> bool {
-    std::fs::read_to_string(task_dir(dir, task).join("summary.json"))
-        .ok()
-        .and_then(|t| serde_json::from_str::<serde_json::Value>(&t).ok())
-        .is_some_and(|v| v["status"] == "ok")
+    run::run_summary(&task_dir(dir, task)).0.as_deref() == Some("ok")
 }
 
 /// Whether a preparation's sample exists.
@@ -799,18 +796,8 @@ pub fn collect(dir: &Path) -> Result<Vec<StudyRow>> {
     let plan = read_plan(dir)?;
     let mut rows = Vec::new();
     for t in &plan.tasks {
-        let summary_path = task_dir(dir, t.id).join("summary.json");
-        let text = std::fs::read_to_string(&summary_path).ok();
-        let value: Option<serde_json::Value> =
-            text.as_deref().and_then(|s| serde_json::from_str(s).ok());
-        let status = value
-            .as_ref()
-            .and_then(|v| v["status"].as_str().map(String::from))
-            .unwrap_or_else(|| "pending".into());
-        let s: Option<Summary> = (status == "ok")
-            .then(|| text.as_deref().and_then(|s| serde_json::from_str(s).ok()))
-            .flatten();
-        let mut row = StudyRow::pending(t, status);
+        let (status, s) = run::run_summary(&task_dir(dir, t.id));
+        let mut row = StudyRow::pending(t, status.unwrap_or_else(|| "pending".into()));
         if let Some(s) = s {
             row.particles = s.particles;
             row.e0 = s.e0;
