@@ -385,42 +385,13 @@ fn study(
     let dir = std::path::absolute(&out)?;
     match runner {
         Runner::Slurm => {
-            let (prep_sh, task_sh) = study::sbatch_scripts(&exe, &dir, &plan, &sf.slurm);
-            output::write_atomic(&out.join("prep.sbatch"), prep_sh.as_bytes())?;
-            output::write_atomic(&out.join("study.sbatch"), task_sh.as_bytes())?;
-            std::fs::create_dir_all(out.join("logs"))?;
-            let (prep_cmd, task_cmd) = study::sbatch_commands(&dir);
+            let (prep_cmd, task_cmd) = study::write_sbatch(&exe, &out, &dir, &plan, &sf.slurm)?;
             if dry_run {
                 println!("{}", prep_cmd.join(" "));
                 println!("{}", task_cmd.join(" "));
                 return Ok(());
             }
-            let submit = |args: &[String]| -> Result<String> {
-                let o = std::process::Command::new(&args[0])
-                    .args(&args[1..])
-                    .output()
-                    .with_context(|| format!("cannot run {} (is Slurm installed?)", args[0]))?;
-                if !o.status.success() {
-                    anyhow::bail!(
-                        "{} failed: {}",
-                        args.join(" "),
-                        String::from_utf8_lossy(&o.stderr).trim()
-                    );
-                }
-                // --parsable prints "jobid" or "jobid;cluster".
-                Ok(String::from_utf8_lossy(&o.stdout)
-                    .trim()
-                    .split(';')
-                    .next()
-                    .unwrap_or("")
-                    .to_string())
-            };
-            let prep_id = submit(&prep_cmd)?;
-            let task_cmd: Vec<String> = task_cmd
-                .iter()
-                .map(|a| a.replace("PREP_JOB_ID", &prep_id))
-                .collect();
-            let task_id = submit(&task_cmd)?;
+            let (prep_id, task_id) = study::submit(&prep_cmd, &task_cmd)?;
             println!(
                 "study: submitted preparations as job {prep_id} and tasks as job {task_id}; \
                  when they are done: triax study collect {}",

@@ -717,6 +717,53 @@ pub fn sbatch_commands(dir: &Path) -> (Vec<String>, Vec<String>) {
     (prep, task)
 }
 
+/// Write DIR/prep.sbatch and DIR/study.sbatch (and DIR/logs) for the study in `out` (`dir`, its
+/// absolute path, is what the scripts name); returns the two submit commands.
+pub fn write_sbatch(
+    exe: &Path,
+    out: &Path,
+    dir: &Path,
+    plan: &Plan,
+    slurm: &SlurmConfig,
+) -> Result<(Vec<String>, Vec<String>)> {
+    let (prep_sh, task_sh) = sbatch_scripts(exe, dir, plan, slurm);
+    crate::output::write_atomic(&out.join("prep.sbatch"), prep_sh.as_bytes())?;
+    crate::output::write_atomic(&out.join("study.sbatch"), task_sh.as_bytes())?;
+    std::fs::create_dir_all(out.join("logs"))?;
+    Ok(sbatch_commands(dir))
+}
+
+/// Submit the preparation array, then the task array depending on it; their job ids.
+pub fn submit(prep_cmd: &[String], task_cmd: &[String]) -> Result<(String, String)> {
+    let sbatch = |args: &[String]| -> Result<String> {
+        let o = std::process::Command::new(&args[0])
+            .args(&args[1..])
+            .output()
+            .with_context(|| format!("cannot run {} (is Slurm installed?)", args[0]))?;
+        if !o.status.success() {
+            bail!(
+                "{} failed: {}",
+                args.join(" "),
+                String::from_utf8_lossy(&o.stderr).trim()
+            );
+        }
+        // --parsable prints "jobid" or "jobid;cluster".
+        Ok(String::from_utf8_lossy(&o.stdout)
+            .trim()
+            .split(';')
+            .next()
+            .unwrap_or("")
+            .to_string())
+    };
+    let prep_id = sbatch(prep_cmd)?;
+    let task_cmd: Vec<String> = task_cmd
+        .iter()
+        .map(|a| a.replace("PREP_JOB_ID", &prep_id))
+        .collect();
+    let task_id = sbatch(&task_cmd)?;
+    Ok((prep_id, task_id))
+}
+
 /// One row of study.csv.
 #[derive(Clone, Debug, serde::Serialize)]
 pub struct StudyRow {
