@@ -100,6 +100,10 @@ pub struct PrepareConfig {
     /// Pressure of a first rest, as a multiple of `pressure` (–), `fire` only; 1 (default) for
     /// none. Above 1 it makes the packing denser (README table).
     pub overshoot: f64,
+    /// Time step of the FIRE stages (s), `fire` only. A minimiser's path does not matter, only
+    /// where it ends, so it may step longer than the dynamics' `run.dt` up to the stable limit
+    /// (`Config::critical_dt`); the quench and the hold use `run.dt`.
+    pub fire_time_step: f64,
     /// Steps the finished packing is held at a fixed cell with `material.damping`, to prove it is
     /// at rest (–). 0 skips the proof.
     pub hold_steps: u64,
@@ -181,6 +185,7 @@ impl Default for PrepareConfig {
             compression_rate: 1.0e-4,
             quench_void_ratio: 0.555,
             overshoot: 1.0,
+            fire_time_step: 1.0e-6,
             hold_steps: 20_000,
             hold_tolerance: 0.02,
         }
@@ -248,6 +253,7 @@ impl Config {
             ("material.kt", self.material.kt),
             ("material.density", self.material.density),
             ("run.dt", self.run.dt),
+            ("prepare.fire_time_step", self.prepare.fire_time_step),
             ("sample.d_min", self.sample.d_min),
             ("sample.d_max", self.sample.d_max),
             ("prepare.pressure", self.prepare.pressure),
@@ -349,6 +355,13 @@ impl Config {
             bail!(
                 "run.dt = {:.3e} s is past the stable limit √(m_min/kn) = {:.3e} s for these spheres and stiffness",
                 self.run.dt,
+                dtc
+            );
+        }
+        if self.prepare.fire_time_step > dtc {
+            bail!(
+                "prepare.fire_time_step = {:.3e} s is past the stable limit √(m_min/kn) = {:.3e} s for these spheres and stiffness",
+                self.prepare.fire_time_step,
                 dtc
             );
         }

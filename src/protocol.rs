@@ -390,6 +390,7 @@ pub fn prepare_with(
     let relax = match p.method {
         PrepareMethod::Fire => Physics {
             damping: 0.0,
+            dt: p.fire_time_step,
             fire: Some(Fire::default()),
             ..damped
         },
@@ -475,7 +476,16 @@ pub fn prepare_with(
             }
             info = Some(i);
         }
-        let done = stage_segment(&mut pipe, cfg, stages[prog.stage], &mut prog, n, solid, log)?;
+        let done = stage_segment(
+            &mut pipe,
+            cfg,
+            stages[prog.stage],
+            relax.dt,
+            &mut prog,
+            n,
+            solid,
+            log,
+        )?;
         state = pipe.engine.state()?;
         prog.wall_seconds = wall_before + started.elapsed().as_secs_f64();
         if done {
@@ -620,13 +630,16 @@ fn compress(
 }
 
 /// One segment of a stage of isotropic stress control (a fraction of `prepare.pressure`, and
-/// whether it must end at rest: unbalanced force within its tolerance), from `prog` until the stage
+/// whether it must end at rest: unbalanced force within its tolerance), the engine stepping `dt`
+/// (the servo's rates are per second), from `prog` until the stage
 /// is done (returns true) or the next restart boundary (false); `prog` is left where it stopped.
 /// The cell is held still once the stresses are well inside the tolerance.
+#[allow(clippy::too_many_arguments)]
 fn stage_segment(
     pipe: &mut Pipeline,
     cfg: &Config,
     stage: Stage,
+    dt: f64,
     prog: &mut PrepareProgress,
     n: usize,
     solid: f64,
@@ -759,7 +772,7 @@ fn stage_segment(
                 measure::stiffness(&last.sums, &last.cell),
                 last.cell.length,
                 interval,
-                cfg.run.dt,
+                dt,
             )
         };
         if let Some(r) = pipe.push(interval, rate)? {

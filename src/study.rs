@@ -584,6 +584,33 @@ pub fn run_local(
     Ok(failed)
 }
 
+/// A task outlives a killed runner only to compete with the re-run that resumes it (two writers of
+/// one run directory): on Linux the kernel sends each child SIGTERM when the runner dies, however
+/// it dies. The child then stops where it is; its checkpoint (`run.checkpoint_minutes`) is what the
+/// re-run resumes from.
+fn die_with_parent(cmd: &mut std::process::Command) {
+    #[cfg(target_os = "linux")]
+    {
+        use std::os::unix::process::CommandExt;
+        let parent = std::process::id() as libc::pid_t;
+        // SAFETY: between fork and exec only async-signal-safe calls (prctl, getppid, _exit).
+        unsafe {
+            cmd.pre_exec(move || {
+                if libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGTERM) != 0 {
+                    return Err(std::io::Error::last_os_error());
+                }
+                // The runner died before the prctl took hold.
+                if libc::getppid() != parent {
+                    libc::_exit(1);
+                }
+                Ok(())
+            });
+        }
+    }
+    #[cfg(not(target_os = "linux"))]
+    let _ = cmd;
+}
+
 fn run_batch(
     exe: &Path,
     dir: &Path,
@@ -609,13 +636,15 @@ fn run_batch(
                 Job::Task(k) => format!("task-{k:04}.log"),
             };
             let log = std::fs::File::create(logs.join(name))?;
-            let child = Command::new(exe)
-                .args(job.args(dir))
+            let mut cmd = Command::new(exe);
+            cmd.args(job.args(dir))
                 .args(["--threads", &threads.to_string()])
                 .args(extra)
                 .stdin(Stdio::null())
                 .stdout(log.try_clone()?)
-                .stderr(log)
+                .stderr(log);
+            die_with_parent(&mut cmd);
+            let child = cmd
                 .spawn()
                 .with_context(|| format!("cannot start {}", exe.display()))?;
             run::log(&format!("study: started {}", job.label()));

@@ -183,3 +183,69 @@ fn a_slurm_study_runs_as_two_dependent_job_arrays() {
     );
     std::fs::remove_dir_all(&d).ok();
 }
+
+/// Pids of the live children of `parent` (from /proc).
+#[cfg(target_os = "linux")]
+fn children_of(parent: u32) -> Vec<u32> {
+    let mut v = vec![];
+    for e in std::fs::read_dir("/proc").unwrap().flatten() {
+        let Ok(pid) = e.file_name().to_string_lossy().parse::<u32>() else {
+            continue;
+        };
+        if let Ok(stat) = std::fs::read_to_string(format!("/proc/{pid}/stat")) {
+            // pid (comm) state ppid …: comm may hold spaces, so split after the last ')'.
+            let rest = &stat[stat.rfind(')').unwrap() + 2..];
+            let f: Vec<&str> = rest.split(' ').collect();
+            if f[1].parse::<u32>() == Ok(parent) && f[0] != "Z" {
+                v.push(pid);
+            }
+        }
+    }
+    v
+}
+
+#[cfg(target_os = "linux")]
+#[test]
+fn a_killed_local_study_takes_its_tasks_with_it_and_the_rerun_finishes_the_rest() {
+    let (d, file, out_s) = study_dir(
+        "kill",
+        "name = \"kill\"\n[[list]]\n\"shear.max_axial_strain\" = 0.002\n[[list]]\n\"shear.max_axial_strain\" = 0.1\n[[list]]\n\"shear.max_axial_strain\" = 0.1\n",
+    );
+    let out = PathBuf::from(&out_s);
+    // The first task is short, the others take seconds (5e5 steps), so the second is under way
+    // when the runner is killed and would outlive it by seconds if it could.
+    let args = study_args(&file, &out_s, &["--backend", "cpu", "--jobs", "1"]);
+    let mut runner = Command::new(env!("CARGO_BIN_EXE_triax"))
+        .args(&args)
+        .env_remove("TRIAX_ADAPTER")
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    let t0 = std::time::Instant::now();
+    // Wait for the first task to finish and the next to be running.
+    let child = loop {
+        assert!(t0.elapsed().as_secs() < 300, "the study never got going");
+        std::thread::sleep(std::time::Duration::from_millis(50));
+        if out.join("runs/t0000/summary.json").exists() {
+            if let Some(&c) = children_of(runner.id()).first() {
+                break c;
+            }
+        }
+    };
+    runner.kill().unwrap();
+    runner.wait().unwrap();
+    let gone = (0..20).any(|_| {
+        std::thread::sleep(std::time::Duration::from_millis(50));
+        !std::path::Path::new(&format!("/proc/{child}")).exists()
+            || std::fs::read_to_string(format!("/proc/{child}/stat"))
+                .map(|s| s[s.rfind(')').unwrap() + 2..].starts_with('Z'))
+                .unwrap_or(true)
+    });
+    assert!(gone, "task process {child} outlived its killed runner");
+    let (ok, stdout, err) = triax(&args);
+    assert!(ok, "{err}");
+    assert!(!err.contains("started task t0000"), "{err}");
+    assert!(stdout.contains("3 of 3 tasks finished"), "{stdout}");
+    std::fs::remove_dir_all(&d).ok();
+}
