@@ -185,7 +185,7 @@ impl Default for PrepareConfig {
             compression_rate: 1.0e-4,
             quench_void_ratio: 0.555,
             overshoot: 1.0,
-            fire_time_step: 1.0e-6,
+            fire_time_step: 2.5e-6,
             hold_steps: 20_000,
             hold_tolerance: 0.02,
         }

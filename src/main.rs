@@ -229,116 +229,39 @@ fn sweep_to(
     out: &Path,
     common: &Common,
 ) -> Result<()> {
-    use std::fmt::Write;
-    let loaded = sample::load(sample_path)?;
-    let cfg = Config::from_toml(&loaded.config.to_toml(), &common.sets)?;
-    let specs: Vec<EngineSpec> = backends
-        .iter()
-        .map(|&backend| EngineSpec {
-            backend,
-            ..common.spec()
-        })
-        .collect();
     let dts: Vec<f64> = dts_us.iter().map(|d| d * 1e-6).collect();
-    let runs = triax::sweep::run(&cfg, &loaded.state, &specs, &dts, strain, &log)?;
-    make_out_dir(out)?;
-    let mut csv = csv::Writer::from_writer(Vec::new());
-    for r in &runs {
-        csv.serialize(r)?;
-    }
-    output::write_atomic(&out.join("sweep.csv"), &csv.into_inner()?)?;
-    let n = loaded.state.len();
-    let mut md = format!(
-        "# Speed against accuracy\n\nCTC of `{}` ({n} spheres) to ε1 = {:.2} % at each time \
-         step; errors are RMS differences from the CPU run at dt = {:.2} µs, relative to its \
-         range.\n\n| engine | dt (µs) | steps | wall (s) | particle-steps/s | σ1/σ3 error | \
-         εv error | note |\n|---|---|---|---|---|---|---|---|\n",
-        sample_path.display(),
-        100.0 * strain,
-        dts_us.iter().cloned().fold(f64::INFINITY, f64::min)
+    // One run at a time, so that the wall times compare.
+    let local = triax::study::Local::new(
+        Some(1),
+        common.threads,
+        common.backend,
+        true,
+        common.adapter.as_deref(),
     );
-    for r in &runs {
-        writeln!(
-            md,
-            "| {} | {:.2} | {} | {:.1} | {:.3e} | {:.2e} | {:.2e} | {} |",
-            if r.device.is_empty() {
-                &r.backend
-            } else {
-                &r.device
-            },
-            r.dt * 1e6,
-            r.steps,
-            r.wall_seconds,
-            r.particle_steps_per_second,
-            r.ratio_error,
-            r.epsv_error,
-            r.failure.replace('|', "/")
-        )?;
-    }
-    // Precision of stored positions: a sphere at 0.9 of the cell from the origin.
-    let l0 = loaded.state.cell.length[0];
-    let steps_grid: Vec<u64> = (0..=20)
-        .map(|k| (10f64.powf(2.0 + k as f64 * 0.15)) as u64)
-        .collect();
-    let names = ["absolute f32", "absolute f64", "reduced (triax)"];
-    let mut prec: Vec<(String, Vec<(f64, f64)>)> =
-        names.iter().map(|s| (s.to_string(), Vec::new())).collect();
-    writeln!(
-        md,
-        "\n## Precision of stored positions\n\nA sphere at x = 0.9 L (L = {l0:.4} m) moved by the \
-         paper's increment (2e-7 of L per step): error of its affine displacement relative to the \
-         displacement.\n\n| steps | ε1 | absolute f32 | absolute f64 | reduced (triax) |\n\
-         |---|---|---|---|---|"
-    )?;
-    for &k in &steps_grid {
-        let e = triax::sweep::affine_precision(0.9 * l0, l0, 2e-7, k);
-        for (c, v) in prec.iter_mut().zip(e) {
-            c.1.push(((k as f64).log10(), v.max(1e-17).log10()));
-        }
-    }
-    for k in [100u64, 1000, 10_000, 50_000] {
-        let e = triax::sweep::affine_precision(0.9 * l0, l0, 2e-7, k);
-        writeln!(
-            md,
-            "| {k} | {:.4} % | {:.2e} | {:.2e} | {:.2e} |",
-            2e-5 * k as f64,
-            e[0],
-            e[1],
-            e[2]
-        )?;
-    }
-    output::write_atomic(&out.join("sweep.md"), md.as_bytes())?;
-    let mut curves: Vec<(String, Vec<(f64, f64)>)> = Vec::new();
-    for spec in &specs {
-        let name = format!("{:?}", spec.backend).to_lowercase();
-        let pts: Vec<(f64, f64)> = runs
-            .iter()
-            .filter(|r| r.failure.is_empty() && r.ratio_error > 0.0)
-            .filter(|r| r.backend == name || (spec.backend != Backend::Cpu && r.backend == "gpu"))
-            .map(|r| (r.wall_seconds.log10(), r.ratio_error.log10()))
-            .collect();
-        curves.push((name, pts));
-    }
-    triax::report::write_xy(
+    let exe = std::env::current_exe()?;
+    let runs = triax::sweep::run(
+        sample_path,
+        &common.sets,
+        &dts,
+        backends,
+        strain,
         out,
-        "speed_accuracy",
-        "CTC: error of σ1/σ3 against wall time, one point per time step",
-        "log10 wall time (s)",
-        "log10 RMS error of σ1/σ3 / range",
-        curves,
+        &local,
+        &exe,
     )?;
-    triax::report::write_xy(
+    let loaded = sample::load(sample_path)?;
+    let md = triax::sweep::write_outputs(
         out,
-        "precision",
-        "Affine displacement error of a stored position",
-        "log10 steps of 2e-7 strain",
-        "log10 relative error",
-        prec,
+        &sample_path.display().to_string(),
+        &loaded.state,
+        &runs,
+        strain,
     )?;
     print!("{md}");
     log(&format!(
-        "sweep: wrote sweep.csv, sweep.md, speed_accuracy.png, precision.png to {}",
-        out.display()
+        "sweep: wrote sweep.csv, sweep.md, speed_accuracy.png, precision.png to {} (the runs: {})",
+        out.display(),
+        out.join("study").display()
     ));
     Ok(())
 }
@@ -399,29 +322,20 @@ fn study(
             );
         }
         Runner::Local => {
-            let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
-            let gpu = common.spec().backend == Backend::Gpu;
-            let jobs = jobs.unwrap_or(if gpu { 1 } else { cores }).max(1);
-            let threads = if common.threads > 0 {
-                common.threads
-            } else {
-                (cores / jobs).max(1)
-            };
             if dry_run {
                 for j in preps.iter().chain(&tasks) {
                     println!("triax {}", j.args(&out).join(" "));
                 }
                 return Ok(());
             }
-            let mut extra = vec![
-                "--backend".to_string(),
-                format!("{:?}", common.backend).to_lowercase(),
-            ];
-            if let Some(a) = &common.adapter {
-                extra.extend(["--adapter".to_string(), a.clone()]);
-            }
-            let failed =
-                study::run_local(&exe, &out, &plan, (preps, tasks), jobs, threads, &extra)?;
+            let local = study::Local::new(
+                jobs,
+                common.threads,
+                common.backend,
+                common.spec().backend == Backend::Gpu,
+                common.adapter.as_deref(),
+            );
+            let failed = local.run(&exe, &out, &plan, only.as_deref())?;
             let rows = study::collect(&out)?;
             let done = rows.iter().filter(|r| r.status == "ok").count();
             println!(

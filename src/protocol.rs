@@ -94,8 +94,9 @@ fn check_sane(s: &Sums) -> Result<()> {
 /// softer than their affine stiffness suggests.
 const PREPARE_TAU: f64 = 30.0;
 
-/// Most steps the FIRE polish at a fixed cell runs once both tolerances are met.
-const POLISH_STEPS: u64 = 10_000;
+/// Steps the FIRE polish at a fixed cell runs at least before it may end above a tenth of the
+/// unbalanced tolerance.
+const POLISH_STEPS: u64 = 5_000;
 
 /// Steps between two progress lines of the isotropic compression.
 const PREPARE_LOG_EVERY: u64 = 50_000;
@@ -690,26 +691,26 @@ fn stage_segment(
             off <= 0.5 * p.stress_tolerance
         };
         let unbalanced = measure::unbalanced(&last.sums, n);
-        // FIRE polishes: once inside both tolerances the cell stays put while the minimiser
-        // takes the packing to the nearest minimum (a tenth of the tolerance), so the servo
-        // stops stirring a packing that is about to be at rest.
-        let (polish, stop) = if minimiser && at_rest {
-            (
-                within && unbalanced <= p.unbalanced_tolerance,
-                0.1 * p.unbalanced_tolerance,
-            )
+        // FIRE polishes: once inside both tolerances the cell stays put (while the stresses stay
+        // inside theirs) and the minimiser takes the packing toward the nearest minimum, so the
+        // servo stops stirring a packing that is about to be at rest. The polish ends at a tenth
+        // of the tolerance, or at the first reading within it after `POLISH_STEPS` (a packing
+        // this near jamming rearranges now and then on its way down, and f32 force sums on the
+        // GPU bottom out near 3e-4 at 100 kPa).
+        let polishing = minimiser && at_rest && within;
+        let stop = if minimiser && at_rest {
+            0.1 * p.unbalanced_tolerance
         } else {
-            (false, p.unbalanced_tolerance)
+            p.unbalanced_tolerance
         };
-        holding |= polish || fixed_cell;
-        // The polish ends at a tenth of the tolerance, or after `POLISH_STEPS` inside it (f32
-        // force sums on the GPU bottom out near 3e-4 at 100 kPa).
-        polish_from = if polish {
-            polish_from.or(Some(pipe.submitted()))
+        polish_from = if polishing {
+            polish_from.or((unbalanced <= p.unbalanced_tolerance).then(|| pipe.submitted()))
         } else {
             None
         };
-        let polished = polish_from.is_some_and(|s| pipe.submitted() - s >= POLISH_STEPS);
+        holding |= polish_from.is_some() || fixed_cell;
+        let polished = polish_from.is_some_and(|s| pipe.submitted() - s >= POLISH_STEPS)
+            && unbalanced <= p.unbalanced_tolerance;
         let settled = !at_rest || unbalanced <= stop || polished;
         let finished = if fixed_cell {
             unbalanced <= p.unbalanced_tolerance || measure::mean(sig) < 0.5 * target

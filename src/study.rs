@@ -34,6 +34,11 @@ pub struct StudyFile {
     /// Base config, relative to the study file; default: the built-in paper config.
     #[serde(default)]
     pub base: Option<String>,
+    /// A saved sample, relative to the study file, that every task shears instead of preparing
+    /// one: its own config (with `--set`) is then the base, `base` must be absent and every key is
+    /// a shear key (e.g. `triax sweep`'s time steps on one sample).
+    #[serde(default)]
+    pub sample: Option<String>,
     /// Every combination of these values is a task: `"key" = [v1, v2, ...]`. Keys are config keys,
     /// `path` (`"ctc"` / `"psc"`) or `backend` (`"cpu"` / `"gpu"` / `"auto"`).
     #[serde(default)]
@@ -114,6 +119,8 @@ pub struct Plan {
     pub base: String,
     pub preps: Vec<Prep>,
     pub tasks: Vec<Task>,
+    /// The study file's `sample`: `write_plan` copies it in as preparation 0 (None once written).
+    pub source: Option<PathBuf>,
 }
 
 /// Keys of a config that do not change the prepared sample: the shear's and the friction
@@ -220,7 +227,9 @@ pub fn expand(file: &StudyFile, name: &str, base: &str) -> Result<Plan> {
             // Two tasks share a preparation when their configs agree outside the shear's keys.
             let prep_over: Vec<Override> = cfg_over
                 .iter()
-                .filter(|(k, _)| !shear_only(k) && !file.shear_only_keys.contains(k))
+                .filter(|(k, _)| {
+                    file.sample.is_none() && !shear_only(k) && !file.shear_only_keys.contains(k)
+                })
                 .cloned()
                 .collect();
             let mut key_cfg = config_of(base, &prep_over)?;
@@ -253,6 +262,7 @@ pub fn expand(file: &StudyFile, name: &str, base: &str) -> Result<Plan> {
         base: base.to_string(),
         preps,
         tasks,
+        source: None,
     })
 }
 
@@ -261,17 +271,30 @@ pub fn load(path: &Path, cli_sets: &[String]) -> Result<(StudyFile, Plan)> {
     (|| -> Result<(StudyFile, Plan)> {
         let text = std::fs::read_to_string(path).context("cannot read it")?;
         let file: StudyFile = toml::from_str(&text).map_err(|e| anyhow!("{}", e.message()))?;
-        let base_path = file
-            .base
-            .as_ref()
-            .map(|b| path.parent().unwrap_or(Path::new(".")).join(b));
-        let base = Config::load(base_path.as_deref(), cli_sets)?;
+        let dir = path.parent().unwrap_or(Path::new("."));
+        let (base, source) = match &file.sample {
+            Some(sample) => {
+                if file.base.is_some() {
+                    bail!("a study names a base config or a sample, not both");
+                }
+                let source = dir.join(sample);
+                let loaded = crate::sample::load(&source)
+                    .with_context(|| format!("its sample {}", source.display()))?;
+                let base = Config::from_toml(&loaded.config.to_toml(), cli_sets)?;
+                (base, Some(source))
+            }
+            None => {
+                let base_path = file.base.as_ref().map(|b| dir.join(b));
+                (Config::load(base_path.as_deref(), cli_sets)?, None)
+            }
+        };
         let name = file.name.clone().unwrap_or_else(|| {
             path.file_stem()
                 .map(|s| s.to_string_lossy().into_owned())
                 .unwrap_or_else(|| "study".into())
         });
-        let plan = expand(&file, &name, &base.to_toml())?;
+        let mut plan = expand(&file, &name, &base.to_toml())?;
+        plan.source = source;
         Ok((file, plan))
     })()
     .with_context(|| format!("study {}", path.display()))
@@ -342,6 +365,14 @@ pub fn write_plan(dir: &Path, study_text: &str, plan: &Plan) -> Result<()> {
     }
     std::fs::create_dir_all(dir.join("samples"))?;
     std::fs::create_dir_all(dir.join("runs"))?;
+    if let Some(src) = &plan.source {
+        if !prep_done(dir, 0) {
+            let to = sample_path(dir, 0);
+            crate::output::write_atomic(&to, &std::fs::read(src)?)?;
+            // The sidecar last: it is what marks the preparation done.
+            crate::output::write_atomic(&run::sidecar(&to), &std::fs::read(run::sidecar(src))?)?;
+        }
+    }
     Ok(())
 }
 
@@ -393,6 +424,7 @@ pub fn read_plan(dir: &Path) -> Result<Plan> {
             base,
             preps,
             tasks,
+            source: None,
         })
     })()
     .with_context(|| format!("{} is not a study directory", dir.display()))
@@ -582,6 +614,68 @@ pub fn run_local(
     failed.extend(blocked);
     failed.extend(run_batch(exe, dir, &runnable, jobs, threads, extra, &logs)?);
     Ok(failed)
+}
+
+/// How the local runner runs a study's jobs: `jobs` at a time, `threads` each, with `extra`
+/// arguments (the backend and adapter the runner was started with) on every child.
+#[derive(Clone, Debug)]
+pub struct Local {
+    pub jobs: usize,
+    pub threads: usize,
+    pub extra: Vec<String>,
+}
+
+impl Local {
+    /// Default jobs: one per core on the CPU, one when the children run on a GPU (`on_gpu`: the
+    /// card is shared); threads: the cores shared out between the jobs unless `threads` (> 0)
+    /// says. The children get `backend` and `adapter` as given.
+    pub fn new(
+        jobs: Option<usize>,
+        threads: usize,
+        backend: Backend,
+        on_gpu: bool,
+        adapter: Option<&str>,
+    ) -> Self {
+        let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+        let jobs = jobs.unwrap_or(if on_gpu { 1 } else { cores }).max(1);
+        let threads = if threads > 0 {
+            threads
+        } else {
+            (cores / jobs).max(1)
+        };
+        let mut extra = vec![
+            "--backend".to_string(),
+            format!("{backend:?}").to_lowercase(),
+        ];
+        if let Some(a) = adapter {
+            extra.extend(["--adapter".to_string(), a.to_string()]);
+        }
+        Local {
+            jobs,
+            threads,
+            extra,
+        }
+    }
+
+    /// Run what is pending of `plan` in `dir` with the binary `exe`; the jobs that failed.
+    pub fn run(
+        &self,
+        exe: &Path,
+        dir: &Path,
+        plan: &Plan,
+        only: Option<&[usize]>,
+    ) -> Result<Vec<Job>> {
+        let pending = pending_of(dir, plan, only);
+        run_local(
+            exe,
+            dir,
+            plan,
+            pending,
+            self.jobs,
+            self.threads,
+            &self.extra,
+        )
+    }
 }
 
 /// A task outlives a killed runner only to compete with the re-run that resumes it (two writers of

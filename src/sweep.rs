@@ -8,9 +8,7 @@
 //! A time step past the stable limit is refused by the config check, which the table reports.
 
 use crate::config::Config;
-use crate::engine::{EngineSpec, State};
-use crate::measure::Row;
-use crate::protocol::{self, Path};
+use crate::engine::{Backend, State};
 use anyhow::{bail, Result};
 
 /// One run of the sweep.
@@ -42,106 +40,242 @@ pub fn config_at(cfg: &Config, dt: f64, max_axial_strain: f64) -> Config {
     c
 }
 
-/// RMS difference of `f` between two runs on the same strain grid, relative to the reference's
-/// range.
-fn rms_error(run: &[Row], reference: &[Row], f: impl Fn(&Row) -> f64) -> f64 {
-    let n = run.len().min(reference.len());
-    let (lo, hi) = reference[..n]
+/// The study file of a sweep: one task per accepted time step (finest first) and engine (the CPU
+/// first), each shearing `sample` (CTC, kept in physical time by [`config_at`]); task 0, the CPU
+/// at the finest step, is the reference.
+pub fn study_text(
+    sample: &std::path::Path,
+    cfg: &Config,
+    dts: &[f64],
+    backends: &[Backend],
+    strain: f64,
+) -> String {
+    use std::fmt::Write;
+    let names: Vec<String> = backends
         .iter()
-        .map(&f)
-        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| {
-            (a.min(v), b.max(v))
-        });
-    let sq: f64 = run[..n]
-        .iter()
-        .zip(&reference[..n])
-        .map(|(a, b)| (f(a) - f(b)).powi(2))
-        .sum();
-    (sq / n as f64).sqrt() / (hi - lo)
+        .map(|b| format!("\"{}\"", format!("{b:?}").to_lowercase()))
+        .collect();
+    let mut t = format!(
+        "# Written by `triax sweep`: the time steps of one sample, run by the study machinery.\n\
+         name = \"sweep\"\nsample = {:?}\nreference_task = 0\n\n[grid]\nbackend = [{}]\n",
+        sample.display().to_string(),
+        names.join(", ")
+    );
+    for &dt in dts {
+        let c = config_at(cfg, dt, strain);
+        let _ = write!(
+            t,
+            "\n[[list]]\n\"run.dt\" = {:e}\n\"shear.strain_per_step\" = {:e}\n\"run.servo_interval\" = {}\n\"shear.max_axial_strain\" = {:e}\n",
+            c.run.dt, c.shear.strain_per_step, c.run.servo_interval, strain
+        );
+    }
+    t
 }
 
-/// CTC from `sample` to `max_axial_strain` at each of `dts` on each of `specs`, against the CPU
-/// run at the smallest time step.
+/// CTC from the sample at `sample_path` to `max_axial_strain` at each of `dts` (s) on each of
+/// `backends`, against the CPU run at the smallest time step, run as a study in `out/study` by
+/// `local` (`exe` is the triax binary). A time step past the stable limit is refused here, with
+/// the config check's reason, and not run; a run that fails is a row that says so.
+#[allow(clippy::too_many_arguments)]
 pub fn run(
-    cfg: &Config,
-    sample: &State,
-    specs: &[EngineSpec],
+    sample_path: &std::path::Path,
+    sets: &[String],
     dts: &[f64],
+    backends: &[Backend],
     max_axial_strain: f64,
-    log: &dyn Fn(&str),
+    out: &std::path::Path,
+    local: &crate::study::Local,
+    exe: &std::path::Path,
 ) -> Result<Vec<SweepRun>> {
-    let Some(&finest) = dts.iter().min_by(|a, b| a.total_cmp(b)) else {
-        bail!("sweep: no time steps given");
+    use crate::study;
+    let loaded = crate::sample::load(sample_path)?;
+    let cfg = Config::from_toml(&loaded.config.to_toml(), sets)?;
+    let mut dts = dts.to_vec();
+    dts.sort_by(f64::total_cmp);
+    dts.dedup();
+    // The reference is the CPU's, whatever else is asked for.
+    let mut engines = vec![Backend::Cpu];
+    engines.extend(backends.iter().filter(|&&b| b != Backend::Cpu));
+    let name = |b: Backend| format!("{b:?}").to_lowercase();
+    let blank = |backend: String, dt: f64, failure: String| SweepRun {
+        backend,
+        device: String::new(),
+        dt,
+        steps: 0,
+        wall_seconds: f64::NAN,
+        particle_steps_per_second: f64::NAN,
+        ratio_error: f64::NAN,
+        epsv_error: f64::NAN,
+        failure,
     };
-    let reference_cfg = config_at(cfg, finest, max_axial_strain);
-    reference_cfg.validate()?;
-    log(&format!("sweep: reference, CPU at dt = {finest:.3e} s"));
-    let reference_run = protocol::shear(
-        &reference_cfg,
-        &EngineSpec::cpu(specs.first().map_or(0, |s| s.threads)),
-        sample,
-        Path::Ctc,
-        log,
-        &|_| {},
-    )?;
-    let reference = reference_run.rows.clone();
-    let mut reference_run = Some(reference_run);
-    let mut out = Vec::new();
-    for spec in specs {
-        for &dt in dts {
-            let c = config_at(cfg, dt, max_axial_strain);
-            let mut r = SweepRun {
-                backend: format!("{:?}", spec.backend).to_lowercase(),
-                device: String::new(),
-                dt,
-                steps: 0,
-                wall_seconds: f64::NAN,
-                particle_steps_per_second: f64::NAN,
-                ratio_error: f64::NAN,
-                epsv_error: f64::NAN,
-                failure: String::new(),
-            };
-            if let Err(e) = c.validate() {
-                r.failure = format!("refused: {e}");
-                log(&format!("sweep: dt = {dt:.3e} s {}", r.failure));
-                out.push(r);
-                continue;
-            }
-            // The reference is the CPU run at the finest step: not run twice.
-            let result = match reference_run.take() {
-                Some(res) if spec.backend == crate::engine::Backend::Cpu && dt == finest => Ok(res),
-                other => {
-                    reference_run = other;
-                    log(&format!("sweep: {} at dt = {dt:.3e} s", r.backend));
-                    protocol::shear(&c, spec, sample, Path::Ctc, log, &|_| {})
+    let mut refused = Vec::new();
+    let mut accepted = Vec::new();
+    for &dt in &dts {
+        match config_at(&cfg, dt, max_axial_strain).validate() {
+            Ok(()) => accepted.push(dt),
+            Err(e) => {
+                crate::run::log(&format!("sweep: dt = {dt:.3e} s refused: {e}"));
+                for &b in &engines {
+                    refused.push(blank(name(b), dt, format!("refused: {e}")));
                 }
-            };
-            match result {
-                Ok(res) => {
-                    let s = &res.summary;
-                    r.backend = s.backend.clone();
-                    r.device = s.device.clone();
-                    r.steps = s.steps;
-                    r.wall_seconds = s.wall_seconds;
-                    r.particle_steps_per_second = s.particle_steps_per_second;
-                    if res.rows.len() != reference.len()
-                        || res
-                            .rows
-                            .iter()
-                            .zip(&reference)
-                            .any(|(a, b)| (a.eps1 - b.eps1).abs() > 1e-9)
-                    {
-                        bail!("sweep: the run at dt = {dt:.3e} s has another strain grid than the reference");
-                    }
-                    r.ratio_error = rms_error(&res.rows, &reference, |w| w.ratio);
-                    r.epsv_error = rms_error(&res.rows, &reference, |w| w.epsv);
-                }
-                Err(e) => r.failure = format!("failed: {e}"),
             }
-            out.push(r);
         }
     }
-    Ok(out)
+    if accepted.is_empty() {
+        bail!("sweep: every time step was refused");
+    }
+    crate::run::make_out_dir(out)?;
+    let abs = std::path::absolute(sample_path)?;
+    let text = study_text(&abs, &cfg, &accepted, &engines, max_axial_strain);
+    let file = out.join("sweep.toml");
+    crate::output::write_atomic(&file, text.as_bytes())?;
+    let (_, plan) = study::load(&file, sets)?;
+    let dir = out.join("study");
+    study::write_plan(&dir, &text, &plan)?;
+    local.run(exe, &dir, &plan, None)?;
+    let rows = study::collect(&dir)?;
+    let mut runs = refused;
+    for (t, row) in plan.tasks.iter().zip(&rows) {
+        let dt = study::config_of(&plan.base, &t.overrides)?.run.dt;
+        let backend = name(t.backend.unwrap_or(Backend::Cpu));
+        let mut r = blank(backend, dt, String::new());
+        match crate::run::run_summary(&study::task_dir(&dir, t.id)) {
+            (Some(ok), Some(s)) if ok == "ok" => {
+                r.backend = s.backend;
+                r.device = s.device;
+                r.steps = s.steps;
+                r.wall_seconds = s.wall_seconds;
+                r.particle_steps_per_second = s.particle_steps_per_second;
+                r.ratio_error = row.ratio_rms_error;
+                r.epsv_error = row.epsv_rms_error;
+            }
+            (status, _) => {
+                r.failure = format!(
+                    "failed ({}): see study/logs/task-{:04}.log",
+                    status.unwrap_or_else(|| "no summary".into()),
+                    t.id
+                )
+            }
+        }
+        runs.push(r);
+    }
+    let order = |b: &str| engines.iter().position(|&e| name(e) == b);
+    runs.sort_by(|a, b| {
+        order(&a.backend)
+            .cmp(&order(&b.backend))
+            .then(a.dt.total_cmp(&b.dt))
+    });
+    Ok(runs)
+}
+
+/// sweep.csv, sweep.md (the runs and the precision table), speed_accuracy.png and precision.png
+/// in `out`; returns sweep.md's text.
+pub fn write_outputs(
+    out: &std::path::Path,
+    sample_name: &str,
+    sample: &State,
+    runs: &[SweepRun],
+    strain: f64,
+) -> Result<String> {
+    use std::fmt::Write;
+    let mut csv = csv::Writer::from_writer(Vec::new());
+    for r in runs {
+        csv.serialize(r)?;
+    }
+    crate::output::write_atomic(&out.join("sweep.csv"), &csv.into_inner()?)?;
+    let finest = runs
+        .iter()
+        .filter(|r| r.failure.is_empty())
+        .map(|r| r.dt)
+        .fold(f64::INFINITY, f64::min);
+    let n = sample.len();
+    let mut md = format!(
+        "# Speed against accuracy\n\nCTC of `{sample_name}` ({n} spheres) to ε1 = {:.2} % at each time \
+         step; errors are RMS differences from the CPU run at dt = {:.2} µs, relative to its \
+         range.\n\n| engine | dt (µs) | steps | wall (s) | particle-steps/s | σ1/σ3 error | \
+         εv error | note |\n|---|---|---|---|---|---|---|---|\n",
+        100.0 * strain,
+        finest * 1e6
+    );
+    for r in runs {
+        writeln!(
+            md,
+            "| {} | {:.2} | {} | {:.1} | {:.3e} | {:.2e} | {:.2e} | {} |",
+            if r.device.is_empty() {
+                &r.backend
+            } else {
+                &r.device
+            },
+            r.dt * 1e6,
+            r.steps,
+            r.wall_seconds,
+            r.particle_steps_per_second,
+            r.ratio_error,
+            r.epsv_error,
+            r.failure.replace('|', "/")
+        )?;
+    }
+    // Precision of stored positions: a sphere at 0.9 of the cell from the origin.
+    let l0 = sample.cell.length[0];
+    let steps_grid: Vec<u64> = (0..=20)
+        .map(|k| (10f64.powf(2.0 + k as f64 * 0.15)) as u64)
+        .collect();
+    let names = ["absolute f32", "absolute f64", "reduced (triax)"];
+    let mut prec: Vec<(String, Vec<(f64, f64)>)> =
+        names.iter().map(|s| (s.to_string(), Vec::new())).collect();
+    writeln!(
+        md,
+        "\n## Precision of stored positions\n\nA sphere at x = 0.9 L (L = {l0:.4} m) moved by the \
+         paper's increment (2e-7 of L per step): error of its affine displacement relative to the \
+         displacement.\n\n| steps | ε1 | absolute f32 | absolute f64 | reduced (triax) |\n\
+         |---|---|---|---|---|"
+    )?;
+    for &k in &steps_grid {
+        let e = affine_precision(0.9 * l0, l0, 2e-7, k);
+        for (c, v) in prec.iter_mut().zip(e) {
+            c.1.push(((k as f64).log10(), v.max(1e-17).log10()));
+        }
+    }
+    for k in [100u64, 1000, 10_000, 50_000] {
+        let e = affine_precision(0.9 * l0, l0, 2e-7, k);
+        writeln!(
+            md,
+            "| {k} | {:.4} % | {:.2e} | {:.2e} | {:.2e} |",
+            2e-5 * k as f64,
+            e[0],
+            e[1],
+            e[2]
+        )?;
+    }
+    crate::output::write_atomic(&out.join("sweep.md"), md.as_bytes())?;
+    let mut curves: Vec<(String, Vec<(f64, f64)>)> = Vec::new();
+    let mut backends: Vec<&str> = runs.iter().map(|r| r.backend.as_str()).collect();
+    backends.dedup();
+    for b in backends {
+        let pts: Vec<(f64, f64)> = runs
+            .iter()
+            .filter(|r| r.backend == b && r.failure.is_empty() && r.ratio_error > 0.0)
+            .map(|r| (r.wall_seconds.log10(), r.ratio_error.log10()))
+            .collect();
+        curves.push((b.to_string(), pts));
+    }
+    crate::report::write_xy(
+        out,
+        "speed_accuracy",
+        "CTC: error of σ1/σ3 against wall time, one point per time step",
+        "log10 wall time (s)",
+        "log10 RMS error of σ1/σ3 / range",
+        curves,
+    )?;
+    crate::report::write_xy(
+        out,
+        "precision",
+        "Affine displacement error of a stored position",
+        "log10 steps of 2e-7 strain",
+        "log10 relative error",
+        prec,
+    )?;
+    Ok(md)
 }
 
 /// What becomes of a particle's share of the affine motion after `steps` steps of the paper's

@@ -259,6 +259,29 @@ fn sweep_charts_time_step_against_accuracy_and_refuses_an_unstable_step() {
     for f in ["speed_accuracy.png", "precision.png", "sweep.md"] {
         assert!(d.join(f).exists(), "{f}");
     }
+    // The sweep is a study: its two accepted runs are the study's tasks (the refused step is
+    // not one), and a second sweep finds them done instead of running them again.
+    let tasks = std::fs::read_to_string(d.join("study/tasks.csv")).unwrap();
+    assert_eq!(tasks.lines().count(), 3, "{tasks}");
+    let (ok, md2, err) = triax(&[
+        "sweep",
+        "--sample",
+        sample,
+        "--dts",
+        "1,2,8",
+        "--strain",
+        "0.0004",
+        "--backends",
+        "cpu",
+        "--out",
+        d.to_str().unwrap(),
+    ]);
+    assert!(ok, "{err}");
+    assert!(
+        err.contains("to do: 0 preparations, 0 tasks") || !err.contains("started task"),
+        "{err}"
+    );
+    assert_eq!(md2, md, "the same runs, the same table");
 }
 
 #[test]
@@ -333,7 +356,12 @@ fn a_killed_preparation_resumes_bit_for_bit() {
     use std::path::Path;
     let d = tmp("resume");
     let paper = concat!(env!("CARGO_MANIFEST_DIR"), "/configs/paper.toml");
-    let sets = ["sample.particles=1000", "run.checkpoint_minutes=0"];
+    // At the MD time step the FIRE stages take ~1e5 steps, several restart boundaries.
+    let sets = [
+        "sample.particles=1000",
+        "run.checkpoint_minutes=0",
+        "prepare.fire_time_step=1e-6",
+    ];
     let mut args: Vec<String> = vec![
         "prepare".into(),
         paper.into(),
