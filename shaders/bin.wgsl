@@ -17,7 +17,7 @@ fn flat_cell(c: vec3<u32>) -> u32 {
     return (c.x * P.nc.y + c.y) * P.nc.z + c.z;
 }
 
-@compute @workgroup_size(64)
+@compute @workgroup_size(WG)
 fn bin_clear(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>, @builtin(local_invocation_id) lid: vec3<u32>) {
     let c = pair_index(wid, nwg, lid);
     if c <= P.ncell_cap {
@@ -28,7 +28,7 @@ fn bin_clear(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg
     }
 }
 
-@compute @workgroup_size(64)
+@compute @workgroup_size(WG)
 fn bin_count(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>, @builtin(local_invocation_id) lid: vec3<u32>) {
     let i = pair_index(wid, nwg, lid);
     if i >= P.n {
@@ -41,7 +41,7 @@ fn bin_count(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg
 
 // The order within a cell depends on atomic scheduling; the neighbour build sorts what it finds, so
 // the resulting list does not.
-@compute @workgroup_size(64)
+@compute @workgroup_size(WG)
 fn bin_scatter(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>, @builtin(local_invocation_id) lid: vec3<u32>) {
     let i = pair_index(wid, nwg, lid);
     if i >= P.n {
@@ -63,7 +63,7 @@ fn scan_out() -> u32 {
 
 // Inclusive Hillis–Steele scan of sh; every invocation of the workgroup must call it.
 fn scan_shared(lid: u32) {
-    for (var o = 1u; o < 256u; o <<= 1u) {
+    for (var o = 1u; o < WG_SCAN; o <<= 1u) {
         var t = 0u;
         if lid >= o {
             t = sh[lid - o];
@@ -74,9 +74,9 @@ fn scan_shared(lid: u32) {
     }
 }
 
-@compute @workgroup_size(256)
+@compute @workgroup_size(WG_SCAN)
 fn scan_local(@builtin(local_invocation_id) lid: vec3<u32>, @builtin(workgroup_id) wid: vec3<u32>) {
-    let g = wid.x * 256u + lid.x;
+    let g = wid.x * WG_SCAN + lid.x;
     var v = 0u;
     if g < SC.len {
         v = atomicLoad(&cnt[SC.in_off + g]);
@@ -87,13 +87,13 @@ fn scan_local(@builtin(local_invocation_id) lid: vec3<u32>, @builtin(workgroup_i
     if g < SC.len {
         idx[scan_out() + g] = sh[lid.x] - v;
     }
-    if lid.x == 255u {
+    if lid.x == WG_SCAN - 1u {
         idx[P.off_blocks + wid.x] = sh[255];
     }
 }
 
 // One workgroup scans the block totals with a running carry, so any length works.
-@compute @workgroup_size(256)
+@compute @workgroup_size(WG_SCAN)
 fn scan_blocks(@builtin(local_invocation_id) lid: vec3<u32>) {
     if lid.x == 0u {
         wg_flag = S.building;
@@ -101,9 +101,9 @@ fn scan_blocks(@builtin(local_invocation_id) lid: vec3<u32>) {
     if workgroupUniformLoad(&wg_flag) == 0u {
         return;
     }
-    let nb = (SC.len + 255u) / 256u;
+    let nb = (SC.len + WG_SCAN - 1u) / WG_SCAN;
     var carry = 0u;
-    for (var base = 0u; base < nb; base += 256u) {
+    for (var base = 0u; base < nb; base += WG_SCAN) {
         let k = base + lid.x;
         var v = 0u;
         if k < nb {
@@ -120,9 +120,9 @@ fn scan_blocks(@builtin(local_invocation_id) lid: vec3<u32>) {
     }
 }
 
-@compute @workgroup_size(256)
+@compute @workgroup_size(WG_SCAN)
 fn scan_add(@builtin(local_invocation_id) lid: vec3<u32>, @builtin(workgroup_id) wid: vec3<u32>) {
-    let g = wid.x * 256u + lid.x;
+    let g = wid.x * WG_SCAN + lid.x;
     if g < SC.len {
         idx[scan_out() + g] += idx[P.off_blocks + wid.x];
     }

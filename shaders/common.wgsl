@@ -127,10 +127,10 @@ struct ScanSel {
     parity_stride: u32,
 }
 
-// Pair record (vec4<u32>): xyz = bits of the tangential force on i, w = j | flags.
-const JMASK: u32 = 0x3fffffffu;
-const CONTACT: u32 = 0x80000000u;
-const SLIDING: u32 = 0x40000000u;
+// Pair record (vec4<u32>): xyz = bits of the tangential force on i, w = j | flags (JMASK,
+// CONTACT, SLIDING). These, the argument slots (ARGS_*), the workgroup sizes (WG, WG_SCAN), the
+// halt reasons (HALT_*) and the totals layout (T_*, NQ) come from the generated prelude
+// (src/engine/gpu/shared.rs).
 
 @group(0) @binding(0) var<uniform> P: Step;
 @group(0) @binding(1) var<storage, read_write> S: Status;
@@ -238,5 +238,5 @@ fn pair_group(wid: vec3<u32>, nwg: vec3<u32>) -> u32 {
 }
 
 fn pair_index(wid: vec3<u32>, nwg: vec3<u32>, lid: vec3<u32>) -> u32 {
-    return pair_group(wid, nwg) * 64u + lid.x;
+    return pair_group(wid, nwg) * WG + lid.x;
 }

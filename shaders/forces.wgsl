@@ -1,7 +1,7 @@
 // Contact force and torque of every listed pair into its own slot. Mirrors `ContactLaw::evaluate`
 // (src/contact.rs) operation for operation, and `CpuEngine::force_pass` around it.
 
-@compute @workgroup_size(64)
+@compute @workgroup_size(WG)
 fn forces(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>, @builtin(local_invocation_id) lid: vec3<u32>) {
     let k = pair_index(wid, nwg, lid);
     if k >= S.npairs {

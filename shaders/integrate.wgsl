@@ -27,7 +27,7 @@ fn workgroup_total(lid: u32) -> vec3<f32> {
     return t;
 }
 
-@compute @workgroup_size(64)
+@compute @workgroup_size(WG)
 fn integrate(
     @builtin(local_invocation_id) lidv: vec3<u32>,
     @builtin(workgroup_id) wid: vec3<u32>,
@@ -45,7 +45,7 @@ fn integrate(
     var mix = 0.0;
     if P.fire != 0u {
         var acc = vec3<f32>(0.0);
-        for (var g = lid; g < P.wg_n; g += 64u) {
+        for (var g = lid; g < P.wg_n; g += WG) {
             let o = P.red_fire + (prev * P.wg_n + g) * 4u;
             acc += vec3<f32>(red[o], red[o + 1u], red[o + 2u]);
         }

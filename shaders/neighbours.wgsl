@@ -7,7 +7,7 @@
 // one, so the old list stays intact until the new one is complete and an overflow leaves a
 // consistent state behind.
 
-// Indirect dispatch arguments, three words per kernel class (see `buffers::ARGS_*`).
+// Indirect dispatch arguments, three words per kernel class (ARGS_*, src/engine/gpu/shared.rs).
 @group(2) @binding(0) var<storage, read_write> args: array<u32>;
 
 fn set_args(a: u32, x: u32) {
@@ -24,7 +24,7 @@ fn set_pair_args(a: u32, g: u32) {
 }
 
 fn zero_all_args() {
-    for (var a = 0u; a < 6u; a++) {
+    for (var a = 0u; a < ARGS_SLOTS; a++) {
         set_args(a, 0u);
     }
 }
@@ -50,7 +50,7 @@ fn nb_decide() {
     }
     if P.decide == 0u {
         if 2.0 * maxd + strain * P.cutoff >= P.skin {
-            S.halt = 2u;
+            S.halt = HALT_STALE;
             S.building = 0u;
             S.steps_done -= P.count_step;
             zero_all_args();
@@ -66,11 +66,11 @@ fn nb_decide() {
     let on = select(0u, 1u, rebuild);
     S.building = on;
     S.rebuilds += on;
-    set_pair_args(0u, P.wg_n * on);
-    set_pair_args(1u, P.wg_cells * on);
-    set_args(2u, P.wg_scan_cells * on);
-    set_args(3u, P.wg_scan_n * on);
-    set_pair_args(5u, P.wg_n);
+    set_pair_args(ARGS_N, P.wg_n * on);
+    set_pair_args(ARGS_CELLS, P.wg_cells * on);
+    set_args(ARGS_SCAN_CELLS, P.wg_scan_cells * on);
+    set_args(ARGS_SCAN_N, P.wg_scan_n * on);
+    set_pair_args(ARGS_INTEGRATE, P.wg_n);
 }
 
 // Whether the pair (i, j) is within the listing cutoff r_i + r_j + skin (f64 order of the CPU).
@@ -122,7 +122,7 @@ fn visit(i: u32, out: u32, write: bool) -> u32 {
     return count;
 }
 
-@compute @workgroup_size(64)
+@compute @workgroup_size(WG)
 fn nb_count(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>, @builtin(local_invocation_id) lid: vec3<u32>) {
     let i = pair_index(wid, nwg, lid);
     if i >= P.n {
@@ -147,7 +147,7 @@ fn nb_finish() {
     let q = 1u - S.parity;
     let total = idx[P.off_own + q * (P.n + 1u) + P.n];
     if total > P.cap {
-        S.halt = 1u;
+        S.halt = HALT_OVERFLOW;
         S.overflow = total;
         S.building = 0u;
         S.steps_done -= P.count_step;
@@ -155,10 +155,10 @@ fn nb_finish() {
         return;
     }
     S.npairs = total;
-    set_pair_args(4u, (total + 63u) / 64u);
+    set_pair_args(ARGS_PAIRS, (total + WG - 1u) / WG);
 }
 
-@compute @workgroup_size(64)
+@compute @workgroup_size(WG)
 fn nb_fill(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>, @builtin(local_invocation_id) lid: vec3<u32>) {
     let i = pair_index(wid, nwg, lid);
     if i >= P.n {
@@ -198,7 +198,7 @@ fn nb_fill(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: 
     }
 }
 
-@compute @workgroup_size(64)
+@compute @workgroup_size(WG)
 fn nb_rev_fill(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>, @builtin(local_invocation_id) lid: vec3<u32>) {
     let i = pair_index(wid, nwg, lid);
     if i >= P.n {
@@ -216,7 +216,7 @@ fn nb_rev_fill(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) n
 
 // Sort each reverse segment by pair index (the atomics above filled it in any order), and restart
 // the displacement since the last build.
-@compute @workgroup_size(64)
+@compute @workgroup_size(WG)
 fn nb_rev_sort(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>, @builtin(local_invocation_id) lid: vec3<u32>) {
     let j = pair_index(wid, nwg, lid);
     if j >= P.n {

@@ -4,27 +4,19 @@
 // (src/engine/cpu.rs). The strong fabric needs the mean normal force first, so it is a second pass
 // over the contacts after the first totals (the same two passes as the CPU).
 //
-// Layout of one contact partial (NQ words, stride 32): 0..9 Σ f_a l_b, 9..18 Σ n_a n_b, 18..21
+// Layout of one contact partial (NQ words, stride 32; indices T_* in the prelude): 0..9 Σ f_a l_b, 9..18 Σ n_a n_b, 18..21
 // stiffness, 21 Σ fn, 22 elastic energy, 23 max overlap ratio, 24 contacts, 25 sliding (u32 bits).
 // Totals at P.red_tot: 0..26 as above, 26..35 strong fabric (fn > mean), 35..44 weak fabric, 44
 // kinetic energy, 45 Σ|F|.
 
-const NQ: u32 = 26u;
-const Q_FN: u32 = 21u;
-const Q_MAX: u32 = 23u;
-const Q_CONTACTS: u32 = 24u;
-const Q_SLIDING: u32 = 25u;
-const T_STRONG: u32 = 26u;
-const T_KE: u32 = 44u;
-
-var<workgroup> acc: array<f32, 1664>;
-var<workgroup> fin: array<f32, 256>;
+var<workgroup> acc: array<f32, NQ * WG>;
+var<workgroup> fin: array<f32, WG_SCAN>;
 
 fn combine(q: u32, a: f32, b: f32) -> f32 {
-    if q == Q_MAX {
+    if q == T_MAX_OVERLAP {
         return max(a, b);
     }
-    if q == Q_CONTACTS || q == Q_SLIDING {
+    if q == T_CONTACTS || q == T_SLIDING {
         return bitcast<f32>(bitcast<u32>(a) + bitcast<u32>(b));
     }
     return a + b;
@@ -38,7 +30,7 @@ fn tree64(lid: u32, nq: u32, counted: bool) {
         if lid < s {
             for (var q = 0u; q < nq; q++) {
                 let qq = select(0u, q, counted);
-                acc[q * 64u + lid] = combine(qq, acc[q * 64u + lid], acc[q * 64u + lid + s]);
+                acc[q * WG + lid] = combine(qq, acc[q * WG + lid], acc[q * WG + lid + s]);
             }
         }
     }
@@ -84,50 +76,50 @@ fn contact_view(k: u32) -> ContactView {
     return c;
 }
 
-@compute @workgroup_size(64)
+@compute @workgroup_size(WG)
 fn reduce_contacts(@builtin(local_invocation_id) lid: vec3<u32>, @builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>) {
     let c = contact_view(pair_index(wid, nwg, lid));
     let l = lid.x;
     for (var q = 0u; q < NQ; q++) {
-        acc[q * 64u + l] = 0.0;
+        acc[q * WG + l] = 0.0;
     }
     if c.on {
         for (var a = 0u; a < 3u; a++) {
             for (var b = 0u; b < 3u; b++) {
-                acc[(a * 3u + b) * 64u + l] = c.f[a] * c.x[b];
-                acc[(9u + a * 3u + b) * 64u + l] = c.n[a] * c.n[b];
+                acc[(a * 3u + b) * WG + l] = c.f[a] * c.x[b];
+                acc[(T_FABRIC + a * 3u + b) * WG + l] = c.n[a] * c.n[b];
             }
             let s = c.x[a] * c.n[a];
-            acc[(18u + a) * 64u + l] = P.kn * s * s;
+            acc[(T_STIFFNESS + a) * WG + l] = P.kn * s * s;
         }
-        acc[Q_FN * 64u + l] = c.fn_mag;
-        acc[22u * 64u + l] = 0.5 * P.kn * c.overlap * c.overlap + 0.5 * dot(c.ft, c.ft) / P.kt;
-        acc[Q_MAX * 64u + l] = max(c.ratio, 0.0);
-        acc[Q_CONTACTS * 64u + l] = bitcast<f32>(1u);
-        acc[Q_SLIDING * 64u + l] = bitcast<f32>(select(0u, 1u, c.sliding));
+        acc[T_FN * WG + l] = c.fn_mag;
+        acc[T_ENERGY * WG + l] = 0.5 * P.kn * c.overlap * c.overlap + 0.5 * dot(c.ft, c.ft) / P.kt;
+        acc[T_MAX_OVERLAP * WG + l] = max(c.ratio, 0.0);
+        acc[T_CONTACTS * WG + l] = bitcast<f32>(1u);
+        acc[T_SLIDING * WG + l] = bitcast<f32>(select(0u, 1u, c.sliding));
     } else {
-        acc[Q_CONTACTS * 64u + l] = bitcast<f32>(0u);
-        acc[Q_SLIDING * 64u + l] = bitcast<f32>(0u);
+        acc[T_CONTACTS * WG + l] = bitcast<f32>(0u);
+        acc[T_SLIDING * WG + l] = bitcast<f32>(0u);
     }
     tree64(l, NQ, true);
     if l == 0u {
         for (var q = 0u; q < NQ; q++) {
-            red[pair_group(wid, nwg) * 32u + q] = acc[q * 64u];
+            red[pair_group(wid, nwg) * 32u + q] = acc[q * WG];
         }
     }
 }
 
-@compute @workgroup_size(64)
+@compute @workgroup_size(WG)
 fn reduce_particles(@builtin(local_invocation_id) lid: vec3<u32>, @builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>) {
     let i = pair_index(wid, nwg, lid);
     let l = lid.x;
     acc[l] = 0.0;
-    acc[64u + l] = 0.0;
+    acc[WG + l] = 0.0;
     if i < P.n {
         let b = body[i];
         let pr = props[i];
         acc[l] = 0.5 * pr.m * dot(b.v.xyz, b.v.xyz) + 0.5 * pr.inertia * dot(b.w.xyz, b.w.xyz);
-        acc[64u + l] = length(pout[i].f.xyz);
+        acc[WG + l] = length(pout[i].f.xyz);
     }
     tree64(l, 2u, false);
     if l == 0u {
@@ -140,7 +132,7 @@ fn reduce_particles(@builtin(local_invocation_id) lid: vec3<u32>, @builtin(workg
 fn final_sum(lid: u32, src: u32, stride: u32, nparts: u32, q: u32) -> f32 {
     // 0.0 is the identity of all three combinations (its bits are integer zero; ratios are ≥ 0).
     var v = 0.0;
-    for (var p = lid; p < nparts; p += 256u) {
+    for (var p = lid; p < nparts; p += WG_SCAN) {
         v = combine(q, v, red[src + p * stride]);
     }
     fin[lid] = v;
@@ -158,12 +150,12 @@ fn final_sum(lid: u32, src: u32, stride: u32, nparts: u32, q: u32) -> f32 {
 
 var<workgroup> wg_npairs: u32;
 
-@compute @workgroup_size(256)
+@compute @workgroup_size(WG_SCAN)
 fn reduce_final(@builtin(local_invocation_id) lid: vec3<u32>) {
     if lid.x == 0u {
         wg_npairs = S.npairs;
     }
-    let nc = (workgroupUniformLoad(&wg_npairs) + 63u) / 64u;
+    let nc = (workgroupUniformLoad(&wg_npairs) + WG - 1u) / WG;
     for (var q = 0u; q < NQ; q++) {
         let r = final_sum(lid.x, q, 32u, nc, q);
         if lid.x == 0u {
@@ -179,37 +171,37 @@ fn reduce_final(@builtin(local_invocation_id) lid: vec3<u32>) {
     }
 }
 
-@compute @workgroup_size(64)
+@compute @workgroup_size(WG)
 fn reduce_strong(@builtin(local_invocation_id) lid: vec3<u32>, @builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>) {
     let c = contact_view(pair_index(wid, nwg, lid));
     let l = lid.x;
-    let count = bitcast<u32>(red[P.red_tot + Q_CONTACTS]);
-    let mean = red[P.red_tot + Q_FN] / f32(max(count, 1u));
+    let count = bitcast<u32>(red[P.red_tot + T_CONTACTS]);
+    let mean = red[P.red_tot + T_FN] / f32(max(count, 1u));
     for (var q = 0u; q < 18u; q++) {
-        acc[q * 64u + l] = 0.0;
+        acc[q * WG + l] = 0.0;
     }
     if c.on {
         let o = select(9u, 0u, c.fn_mag > mean);
         for (var a = 0u; a < 3u; a++) {
             for (var b = 0u; b < 3u; b++) {
-                acc[(o + a * 3u + b) * 64u + l] = c.n[a] * c.n[b];
+                acc[(o + a * 3u + b) * WG + l] = c.n[a] * c.n[b];
             }
         }
     }
     tree64(l, 18u, false);
     if l == 0u {
         for (var q = 0u; q < 18u; q++) {
-            red[P.red_strong + pair_group(wid, nwg) * 18u + q] = acc[q * 64u];
+            red[P.red_strong + pair_group(wid, nwg) * 18u + q] = acc[q * WG];
         }
     }
 }
 
-@compute @workgroup_size(256)
+@compute @workgroup_size(WG_SCAN)
 fn reduce_final_strong(@builtin(local_invocation_id) lid: vec3<u32>) {
     if lid.x == 0u {
         wg_npairs = S.npairs;
     }
-    let nc = (workgroupUniformLoad(&wg_npairs) + 63u) / 64u;
+    let nc = (workgroupUniformLoad(&wg_npairs) + WG - 1u) / WG;
     for (var q = 0u; q < 18u; q++) {
         let r = final_sum(lid.x, P.red_strong + q, 18u, nc, 0u);
         if lid.x == 0u {

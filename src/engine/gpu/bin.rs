@@ -16,7 +16,7 @@ pub const ENTRIES: &[&str] = &[
 
 /// Exclusive scan selected by `sel`, dispatched over argument class `class` (0 workgroups when the
 /// step does not rebuild; the block pass checks the same flag itself).
-pub fn record_scan(r: &mut Recorder, sel: usize, class: u64) {
+pub fn record_scan(r: &mut Recorder, sel: usize, class: u32) {
     r.scan_sel(sel);
     r.indirect("scan_local", class);
     r.direct("scan_blocks", 1);

@@ -10,22 +10,18 @@ use wgpu::util::DeviceExt;
 
 pub const FIX: f64 = 4294967296.0;
 
-/// Indirect-argument classes (three words each) written by nb_decide / nb_finish.
-pub const ARGS_N: u64 = 0;
-pub const ARGS_CELLS: u64 = 1;
-pub const ARGS_SCAN_CELLS: u64 = 2;
-pub const ARGS_SCAN_N: u64 = 3;
-pub const ARGS_PAIRS: u64 = 4;
-pub const ARGS_INTEGRATE: u64 = 5;
-const N_ARGS: usize = 6;
+pub use super::shared::{
+    ARGS_CELLS, ARGS_INTEGRATE, ARGS_N, ARGS_PAIRS, ARGS_SCAN_CELLS, ARGS_SCAN_N, CONTACT, JMASK,
+};
+use super::shared::{ARGS_SLOTS, WG, WG_SCAN};
 
 /// Steps recorded into one submit; the parameter buffer holds one block per step plus one for the
 /// reductions and builds done between steps.
 pub const MAX_STEPS: usize = 128;
 pub const AUX_SLOT: usize = MAX_STEPS;
 
-/// Words of reduced totals read back by `sums()` (see shaders/reduce.wgsl).
-pub const N_TOTALS: usize = 48;
+/// Words of reduced totals read back by `sums()` (see `shared::N_TOTALS`).
+pub const N_TOTALS: usize = super::shared::N_TOTALS as usize;
 
 /// Scan selectors (group 1 dynamic offsets): cell counts, pair counts, reverse counts.
 pub const SCAN_CELLS: usize = 0;
@@ -144,8 +140,6 @@ pub struct ScanSel {
     pub parity_stride: u32,
 }
 
-pub const JMASK: u32 = 0x3fff_ffff;
-pub const CONTACT: u32 = 0x8000_0000;
 const PAIR_BYTES: u64 = 16;
 const PAIR_FORCE_BYTES: u64 = 32;
 
@@ -157,7 +151,7 @@ pub fn max_pair_slots(limits: &wgpu::Limits, pair_x: u32) -> u32 {
         .max_storage_buffer_binding_size
         .min(limits.max_buffer_size)
         / per_pair)
-        .min(limits.max_compute_workgroups_per_dimension as u64 * pair_x as u64 * 64)
+        .min(limits.max_compute_workgroups_per_dimension as u64 * pair_x as u64 * WG as u64)
         .min(u32::MAX as u64) as u32
 }
 
@@ -229,7 +223,7 @@ fn pair_grid_groups(g: u32, x: u32) -> u32 {
 impl Layout {
     pub fn new(n: u32, cap: u32, ncell_cap: u32, pair_x: u32) -> Self {
         let n1 = n + 1;
-        let nblocks = groups(n1.max(ncell_cap + 1), 256);
+        let nblocks = groups(n1.max(ncell_cap + 1), WG_SCAN);
         let off_own = 0;
         let off_rev_start = off_own + 2 * n1;
         let off_sorted = off_rev_start + n1;
@@ -242,10 +236,10 @@ impl Layout {
         let c_rev_count = c_ncount + n1;
         let c_rev_fill = c_rev_count + n1;
         // One partial per launched workgroup, padding of the 2-D grid included.
-        let wg_pairs = pair_grid_groups(groups(cap, 64), pair_x);
+        let wg_pairs = pair_grid_groups(groups(cap, WG), pair_x);
         let red_strong = wg_pairs * 32;
         let red_part = red_strong + wg_pairs * 18;
-        let red_tot = red_part + groups(n, 64) * 2;
+        let red_tot = red_part + groups(n, WG) * 2;
         let red_fire = red_tot + N_TOTALS as u32;
         Layout {
             n,
@@ -268,7 +262,7 @@ impl Layout {
             red_part,
             red_tot,
             red_fire,
-            red_len: red_fire + 8 * groups(n, 64) + 8,
+            red_len: red_fire + 8 * groups(n, WG) + 8,
             pair_x,
         }
     }
@@ -293,10 +287,10 @@ impl Layout {
         p.n = self.n;
         p.cap = self.cap;
         p.ncell_cap = self.ncell_cap;
-        p.wg_n = groups(self.n, 64);
-        p.wg_cells = groups(self.ncell_cap + 1, 64);
-        p.wg_scan_cells = groups(self.ncell_cap + 1, 256);
-        p.wg_scan_n = groups(self.n + 1, 256);
+        p.wg_n = groups(self.n, WG);
+        p.wg_cells = groups(self.ncell_cap + 1, WG);
+        p.wg_scan_cells = groups(self.ncell_cap + 1, WG_SCAN);
+        p.wg_scan_n = groups(self.n + 1, WG_SCAN);
         p.off_own = self.off_own;
         p.off_rev_start = self.off_rev_start;
         p.off_sorted = self.off_sorted;
@@ -367,10 +361,10 @@ impl Buffers {
         // (256 elements a workgroup) on one dimension, which sets the largest N: 16.7 M at 65 535.
         let per_dim = limits.max_compute_workgroups_per_dimension;
         let widest = [
-            groups(groups(n, 64), pair_x),
-            groups(groups(ncell_cap + 1, 64), pair_x),
-            groups(n + 1, 256),
-            groups(ncell_cap + 1, 256),
+            groups(groups(n, WG), pair_x),
+            groups(groups(ncell_cap + 1, WG), pair_x),
+            groups(n + 1, WG_SCAN),
+            groups(ncell_cap + 1, WG_SCAN),
         ]
         .into_iter()
         .max()
@@ -381,14 +375,14 @@ impl Buffers {
                     "{n} spheres need {widest} workgroups along one dimension for the prefix scans; \
                      this adapter allows {per_dim} (max_compute_workgroups_per_dimension), about {} \
                      spheres at most",
-                    per_dim as u64 * 256 - 1
+                    per_dim as u64 * WG_SCAN as u64 - 1
                 ),
                 crate::error::Class::BadInput,
             ));
         }
         if pair_x == 0
             || pair_x > limits.max_compute_workgroups_per_dimension
-            || groups(groups(cap, 64), pair_x) > limits.max_compute_workgroups_per_dimension
+            || groups(groups(cap, WG), pair_x) > limits.max_compute_workgroups_per_dimension
         {
             bail!(
                 "{} pair slots exceed the dispatch grid of this adapter ({} workgroups per dimension)",
@@ -518,7 +512,7 @@ impl Buffers {
         let status = init("status", bytemuck::bytes_of(&status), storage);
         let args = init(
             "args",
-            bytemuck::cast_slice(&[0u32; 3 * N_ARGS]),
+            bytemuck::cast_slice(&[0u32; 3 * ARGS_SLOTS as usize]),
             wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::INDIRECT,
         );
         let body = init("body", bytemuck::cast_slice(&bodies), storage);

@@ -213,31 +213,8 @@ fn build(adapter: wgpu::Adapter) -> Result<Context> {
         immediate_size: 0,
     });
 
-    let modules: [(&str, String, &[&'static str]); 5] = [
-        ("bin", format!("{COMMON}\n{}", bin::SOURCE), bin::ENTRIES),
-        (
-            "neighbours",
-            format!("{COMMON}\n{}\n{}", bin::SOURCE, neighbours::SOURCE),
-            neighbours::ENTRIES,
-        ),
-        (
-            "forces",
-            format!("{COMMON}\n{}", forces::SOURCE),
-            forces::ENTRIES,
-        ),
-        (
-            "integrate",
-            format!("{COMMON}\n{}", integrate::SOURCE),
-            integrate::ENTRIES,
-        ),
-        (
-            "reduce",
-            format!("{COMMON}\n{}", reduce::SOURCE),
-            reduce::ENTRIES,
-        ),
-    ];
     let mut pipelines = HashMap::new();
-    for (name, src, entries) in modules {
+    for (name, src, entries) in module_sources() {
         let module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
             label: Some(name),
             source: wgpu::ShaderSource::Wgsl(src.into()),
@@ -272,4 +249,33 @@ fn build(adapter: wgpu::Adapter) -> Result<Context> {
         bgl_args,
         pipelines,
     })
+}
+
+/// Each kernel module's name, full WGSL source (the generated prelude, shaders/common.wgsl, its
+/// own files) and entry points.
+pub(super) fn module_sources() -> [(&'static str, String, &'static [&'static str]); 5] {
+    let head = format!("{}\n{COMMON}", super::shared::prelude());
+    [
+        ("bin", format!("{head}\n{}", bin::SOURCE), bin::ENTRIES),
+        (
+            "neighbours",
+            format!("{head}\n{}\n{}", bin::SOURCE, neighbours::SOURCE),
+            neighbours::ENTRIES,
+        ),
+        (
+            "forces",
+            format!("{head}\n{}", forces::SOURCE),
+            forces::ENTRIES,
+        ),
+        (
+            "integrate",
+            format!("{head}\n{}", integrate::SOURCE),
+            integrate::ENTRIES,
+        ),
+        (
+            "reduce",
+            format!("{head}\n{}", reduce::SOURCE),
+            reduce::ENTRIES,
+        ),
+    ]
 }

@@ -23,6 +23,7 @@ mod integrate;
 mod neighbours;
 mod record;
 mod reduce;
+mod shared;
 
 use super::{ContactHistory, Engine, EngineInfo, ListSchedule, Physics, State, Sums};
 use crate::cell::Cell;
@@ -482,7 +483,7 @@ impl GpuEngine {
             }
         }
         // halt 2: the list guard (`engine::ListRule`); else an overflow.
-        let guard = st.halt == 2;
+        let guard = st.halt == shared::HALT_STALE;
         self.replays += guard as u64;
         // The schedule at the halted step, as the CPU engine has it: advanced over the steps that
         // ran and the halted one; a guard halves its interval. (The first step after a replay

@@ -46,10 +46,10 @@ impl Recorder<'_, '_> {
     }
 
     /// Dispatch with the workgroup count in argument class `class` (see `buffers::ARGS_*`).
-    pub fn indirect(&mut self, name: &str, class: u64) {
+    pub fn indirect(&mut self, name: &str, class: u32) {
         self.pass.set_pipeline(self.ctx.pipeline(name));
         self.pass
-            .dispatch_workgroups_indirect(&self.b.args, class * 12);
+            .dispatch_workgroups_indirect(&self.b.args, class as u64 * 12);
         self.dispatches += 1;
     }
 }

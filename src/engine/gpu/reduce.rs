@@ -23,21 +23,23 @@ pub fn record(r: &mut Recorder, wg_n: u32) {
 
 /// The totals block (layout in shaders/reduce.wgsl) as `Sums`.
 pub fn decode(t: &[f32; N_TOTALS]) -> Sums {
-    let m3 = |o: usize| -> [[f64; 3]; 3] {
-        std::array::from_fn(|a| std::array::from_fn(|b| t[o + 3 * a + b] as f64))
+    use super::shared::*;
+    let at = |o: u32| t[o as usize];
+    let m3 = |o: u32| -> [[f64; 3]; 3] {
+        std::array::from_fn(|a| std::array::from_fn(|b| at(o + 3 * a as u32 + b as u32) as f64))
     };
     Sums {
-        force_branch: m3(0),
-        fabric: m3(9),
-        stiffness: std::array::from_fn(|a| t[18 + a] as f64),
-        sum_normal_force: t[21] as f64,
-        elastic_energy: t[22] as f64,
-        max_overlap_ratio: t[23] as f64,
-        n_contacts: t[24].to_bits() as u64,
-        n_sliding: t[25].to_bits() as u64,
-        fabric_strong: m3(26),
-        fabric_weak: m3(35),
-        kinetic_energy: t[44] as f64,
-        sum_net_force: t[45] as f64,
+        force_branch: m3(T_FORCE_BRANCH),
+        fabric: m3(T_FABRIC),
+        stiffness: std::array::from_fn(|a| at(T_STIFFNESS + a as u32) as f64),
+        sum_normal_force: at(T_FN) as f64,
+        elastic_energy: at(T_ENERGY) as f64,
+        max_overlap_ratio: at(T_MAX_OVERLAP) as f64,
+        n_contacts: at(T_CONTACTS).to_bits() as u64,
+        n_sliding: at(T_SLIDING).to_bits() as u64,
+        fabric_strong: m3(T_STRONG),
+        fabric_weak: m3(T_WEAK),
+        kinetic_energy: at(T_KE) as f64,
+        sum_net_force: at(T_NET_FORCE) as f64,
     }
 }
