@@ -9,14 +9,14 @@ fn kick(v: vec3<f32>, f: vec3<f32>, a: f32, b: f32) -> vec3<f32> {
     return a * v + b * f;
 }
 
-var<workgroup> fsum: array<vec3<f32>, 64>;
+var<workgroup> fsum: array<vec3<f32>, WG>;
 // Per-thread |displacement since the build|², |v|², |Δv|² for the list rule, maxed over the
 // workgroup so that one invocation per workgroup does the global atomics.
-var<workgroup> wmax: array<vec3<f32>, 64>;
+var<workgroup> wmax: array<vec3<f32>, WG>;
 
 // Tree sum of `fsum` over the workgroup (fixed order); every invocation gets the total.
 fn workgroup_total(lid: u32) -> vec3<f32> {
-    for (var s = 32u; s > 0u; s >>= 1u) {
+    for (var s = WG / 2u; s > 0u; s >>= 1u) {
         if lid < s {
             fsum[lid] += fsum[lid + s];
         }
@@ -133,7 +133,7 @@ fn integrate(
     }
     wmax[lid] = mx;
     workgroupBarrier();
-    for (var s = 32u; s > 0u; s >>= 1u) {
+    for (var s = WG / 2u; s > 0u; s >>= 1u) {
         if lid < s {
             wmax[lid] = max(wmax[lid], wmax[lid + s]);
         }

@@ -25,7 +25,7 @@ fn combine(q: u32, a: f32, b: f32) -> f32 {
 // Tree over the 64 lanes of `acc` for quantities 0..nq (fixed pairing order); `counted` says the
 // quantities follow the contact-partial layout (counts and max), otherwise all are plain sums.
 fn tree64(lid: u32, nq: u32, counted: bool) {
-    for (var s = 32u; s > 0u; s >>= 1u) {
+    for (var s = WG / 2u; s > 0u; s >>= 1u) {
         workgroupBarrier();
         if lid < s {
             for (var q = 0u; q < nq; q++) {

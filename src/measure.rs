@@ -2,6 +2,7 @@
 
 use crate::cell::Cell;
 use crate::engine::Sums;
+use glam::{DMat3, DVec3};
 
 /// One row of series.csv (SI units, compression positive, engineering strains from the start of shear).
 #[derive(Clone, Debug, serde::Serialize, serde::Deserialize, PartialEq)]
@@ -35,14 +36,25 @@ pub struct Row {
     pub unbalanced: f64,
 }
 
-/// Love–Weber stress σ_ij = (1/V) Σ_c f_i l_j (Pa).
-pub fn stress(s: &Sums, cell: &Cell) -> [[f64; 3]; 3] {
-    let v = cell.volume();
-    s.force_branch.map(|r| r.map(|x| x / v))
+/// A 3×3 tensor from the engines' row-major sums (`m[a][b]`, row a).
+pub fn tensor(m: &[[f64; 3]; 3]) -> DMat3 {
+    DMat3::from_cols_array_2d(m).transpose()
 }
 
-pub fn diag(m: &[[f64; 3]; 3]) -> [f64; 3] {
-    [m[0][0], m[1][1], m[2][2]]
+/// Love–Weber stress σ_ij = (1/V) Σ_c f_i l_j (Pa); `stress(..).row(i)[j]` is σ_ij.
+pub fn stress(s: &Sums, cell: &Cell) -> DMat3 {
+    tensor(&s.force_branch) / cell.volume()
+}
+
+pub fn diag(m: &DMat3) -> [f64; 3] {
+    [m.x_axis.x, m.y_axis.y, m.z_axis.z]
+}
+
+/// The largest of |σ12|, |σ13|, |σ23| (the upper triangle).
+pub fn max_off_diagonal(m: &DMat3) -> f64 {
+    DVec3::new(m.y_axis.x, m.z_axis.x, m.z_axis.y)
+        .abs()
+        .max_element()
 }
 
 /// Affine stiffness along each axis (Pa per unit strain).
@@ -89,9 +101,8 @@ pub fn unbalanced(s: &Sums, particles: usize) -> f64 {
 }
 
 /// Fabric tensor normalised by the total contact count (eqs. 4, 6, 7).
-pub fn fabric(f: &[[f64; 3]; 3], n_contacts: u64) -> [[f64; 3]; 3] {
-    let nc = n_contacts.max(1) as f64;
-    f.map(|r| r.map(|x| x / nc))
+pub fn fabric(f: &[[f64; 3]; 3], n_contacts: u64) -> DMat3 {
+    tensor(f) / n_contacts.max(1) as f64
 }
 
 /// Everything known about the reference state of the phase.
@@ -158,5 +169,22 @@ pub fn fill_dilatancy(rows: &mut [Row], half: usize) {
             let (a, b) = (&rows[k - half], &rows[k + half]);
             -(b.epsv - a.epsv) / (b.eps1 - a.eps1)
         };
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn tensors_keep_the_engines_row_major_order() {
+        // m[a][b] = Σ f_a l_b: row a. σ12 = 2 must stay σ12, not become σ21 = 4.
+        let m = [[1.0, 2.0, 3.0], [4.0, 5.0, 6.0], [7.0, 8.0, 9.0]];
+        let t = tensor(&m);
+        assert_eq!(t.row(0).y, 2.0);
+        assert_eq!(t.col(0).y, 4.0);
+        assert_eq!(diag(&t), [1.0, 5.0, 9.0]);
+        assert_eq!(max_off_diagonal(&t), 6.0, "upper triangle: σ12, σ13, σ23");
+        assert_eq!(diag(&fabric(&m, 2)), [0.5, 2.5, 4.5]);
     }
 }

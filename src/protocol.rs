@@ -1155,13 +1155,7 @@ pub fn shear_streaming(
                 }
             }
             let p_mean = measure::mean(sig);
-            st.offdiag = st.offdiag.max(
-                sig_t[0][1]
-                    .abs()
-                    .max(sig_t[0][2].abs())
-                    .max(sig_t[1][2].abs())
-                    / p_mean,
-            );
+            st.offdiag = st.offdiag.max(measure::max_off_diagonal(&sig_t) / p_mean);
             rate = servo.update(
                 sig,
                 measure::stiffness(&sums, &cell),

@@ -1,4 +1,5 @@
-//! Small f64 vector helpers for the CPU engine (plain arrays keep the data layout obvious).
+//! Small f64 vector helpers for the CPU engine's hot path and the contact law it shares with the
+//! GPU's twin (plain arrays keep the SIMD lanes' data layout obvious); host-side code uses glam.
 
 #[inline(always)]
 pub fn add(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {

@@ -8,8 +8,8 @@
 use crate::cell::Cell;
 use crate::engine::State;
 use crate::output::write_atomic;
-use crate::vec3::norm;
 use anyhow::Result;
+use glam::DVec3;
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
@@ -133,10 +133,12 @@ pub fn contacts_vtu(state: &State, kn: f64, friction: f64) -> String {
         let (_, dx) = state.cell.branch(&state.pos[i], &state.pos[j]);
         points.extend_from_slice(&xi);
         points.extend((0..3).map(|k| xi[k] + dx[k]));
-        let f_n = kn * (state.radius[i] + state.radius[j] - norm(dx)).max(0.0);
+        let f_n = kn * (state.radius[i] + state.radius[j] - DVec3::from(dx).length()).max(0.0);
         normal.push(f_n);
-        sliding
-            .push((friction > 0.0 && norm(c.ft) >= friction * f_n * (1.0 - SLIDING_SLACK)) as i64);
+        sliding.push(
+            (friction > 0.0 && DVec3::from(c.ft).length() >= friction * f_n * (1.0 - SLIDING_SLACK))
+                as i64,
+        );
     }
     grid(&points, 2, VTK_LINE, Data::Cells, |x| {
         floats(x, "normal_force", 1, &normal);

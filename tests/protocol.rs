@@ -234,15 +234,15 @@ fn tiling_a_periodic_sample_keeps_its_stress_and_contacts() {
     assert_eq!(sb.n_contacts, 8 * sa.n_contacts);
     let (ca, cb) = (a.cell(), b.cell());
     let (ta, tb) = (
-        triax::measure::stress(&sa, &ca),
-        triax::measure::stress(&sb, &cb),
+        triax::measure::diag(&triax::measure::stress(&sa, &ca)),
+        triax::measure::diag(&triax::measure::stress(&sb, &cb)),
     );
     for k in 0..3 {
         assert!(
-            (ta[k][k] - tb[k][k]).abs() < 1e-9 * ta[k][k],
+            (ta[k] - tb[k]).abs() < 1e-9 * ta[k],
             "σ{k}{k}: {} vs {}",
-            ta[k][k],
-            tb[k][k]
+            ta[k],
+            tb[k]
         );
     }
 }

@@ -181,6 +181,7 @@ pub struct FireSums {
 
 impl FireSums {
     pub fn of(f: [f64; 3], v: [f64; 3]) -> Self {
+        // Per particle, in the CPU engine's hot path: the plain-array helpers.
         use crate::vec3::dot;
         FireSums {
             power: dot(f, v),

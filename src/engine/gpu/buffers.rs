@@ -694,8 +694,12 @@ mod layout_tests {
 
     #[test]
     fn wgsl_structs_match_their_rust_twins() {
-        let src = include_str!("../../../shaders/common.wgsl");
-        let module = naga::front::wgsl::parse_str(src).expect("common.wgsl parses");
+        let src = format!(
+            "{}\n{}",
+            super::super::shared::prelude(),
+            include_str!("../../../shaders/common.wgsl")
+        );
+        let module = naga::front::wgsl::parse_str(&src).expect("common.wgsl parses");
         check(
             &module,
             "Step",

@@ -19,14 +19,16 @@ mod tests {
     #[test]
     fn fire_partial_sums_group_as_many_particles_as_the_cpu_twin() {
         // FIRE's sums are added per workgroup on the GPU and per FIRE_GROUP particles on the CPU:
-        // the two must be the same groups for the engines to take the same decisions.
+        // the two must be the same groups for the engines to take the same decisions. The kernel
+        // sizes its workgroup, its partial-sum array, its stride and its tree by WG.
+        assert_eq!(super::super::shared::WG as usize, FIRE_GROUP);
         for needle in [
-            format!("@workgroup_size({FIRE_GROUP})\nfn integrate"),
-            format!("var<workgroup> fsum: array<vec3<f32>, {FIRE_GROUP}>"),
-            format!("g += {FIRE_GROUP}u"),
-            format!("s = {}u", FIRE_GROUP / 2),
+            "@workgroup_size(WG)\nfn integrate",
+            "var<workgroup> fsum: array<vec3<f32>, WG>",
+            "g += WG",
+            "s = WG / 2u",
         ] {
-            assert!(SOURCE.contains(&needle), "integrate.wgsl lacks {needle:?}");
+            assert!(SOURCE.contains(needle), "integrate.wgsl lacks {needle:?}");
         }
     }
 }

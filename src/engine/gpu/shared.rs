@@ -102,7 +102,7 @@ mod tests {
             "the readback holds the totals"
         );
         assert_eq!(WG as usize, crate::engine::FIRE_GROUP);
-        assert!(T_NET_FORCE < N_TOTALS && T_STRONG == NQ && T_WEAK == T_STRONG + 9);
+        const { assert!(T_NET_FORCE < N_TOTALS && T_STRONG == NQ && T_WEAK == T_STRONG + 9) };
     }
 
     #[test]
