@@ -124,7 +124,7 @@ fn reduce_particles(@builtin(local_invocation_id) lid: vec3<u32>, @builtin(workg
     tree64(l, 2u, false);
     if l == 0u {
         red[P.red_part + pair_group(wid, nwg) * 2u] = acc[0];
-        red[P.red_part + pair_group(wid, nwg) * 2u + 1u] = acc[64];
+        red[P.red_part + pair_group(wid, nwg) * 2u + 1u] = acc[WG];
     }
 }
 
@@ -136,7 +136,7 @@ fn final_sum(lid: u32, src: u32, stride: u32, nparts: u32, q: u32) -> f32 {
         v = combine(q, v, red[src + p * stride]);
     }
     fin[lid] = v;
-    for (var s = 128u; s > 0u; s >>= 1u) {
+    for (var s = WG_SCAN / 2u; s > 0u; s >>= 1u) {
         workgroupBarrier();
         if lid < s {
             fin[lid] = combine(q, fin[lid], fin[lid + s]);
@@ -150,24 +150,25 @@ fn final_sum(lid: u32, src: u32, stride: u32, nparts: u32, q: u32) -> f32 {
 
 var<workgroup> wg_npairs: u32;
 
+// One workgroup per total (FINAL_GROUPS of them, in parallel): the NQ contact quantities, then
+// the kinetic energy and Σ|F| from the particle partials. Each total is the same fixed-order sum
+// whichever workgroup computes it.
 @compute @workgroup_size(WG_SCAN)
-fn reduce_final(@builtin(local_invocation_id) lid: vec3<u32>) {
+fn reduce_final(@builtin(local_invocation_id) lid: vec3<u32>, @builtin(workgroup_id) wid: vec3<u32>) {
     if lid.x == 0u {
         wg_npairs = S.npairs;
     }
     let nc = (workgroupUniformLoad(&wg_npairs) + WG - 1u) / WG;
-    for (var q = 0u; q < NQ; q++) {
-        let r = final_sum(lid.x, q, 32u, nc, q);
-        if lid.x == 0u {
-            red[P.red_tot + q] = r;
-        }
-    }
-    for (var q = 0u; q < 2u; q++) {
+    let q = wid.x;
+    var r = 0.0;
+    if q < NQ {
+        r = final_sum(lid.x, q, 32u, nc, q);
+    } else {
         // Quantity index 0 stands for "plain sum" in `combine`.
-        let r = final_sum(lid.x, P.red_part + q, 2u, P.wg_n, 0u);
-        if lid.x == 0u {
-            red[P.red_tot + T_KE + q] = r;
-        }
+        r = final_sum(lid.x, P.red_part + q - NQ, 2u, P.wg_n, 0u);
+    }
+    if lid.x == 0u {
+        red[P.red_tot + select(q, T_KE + q - NQ, q >= NQ)] = r;
     }
 }
 
@@ -196,16 +197,16 @@ fn reduce_strong(@builtin(local_invocation_id) lid: vec3<u32>, @builtin(workgrou
     }
 }
 
+// One workgroup per component of the strong and weak fabric (FINAL_STRONG_GROUPS).
 @compute @workgroup_size(WG_SCAN)
-fn reduce_final_strong(@builtin(local_invocation_id) lid: vec3<u32>) {
+fn reduce_final_strong(@builtin(local_invocation_id) lid: vec3<u32>, @builtin(workgroup_id) wid: vec3<u32>) {
     if lid.x == 0u {
         wg_npairs = S.npairs;
     }
     let nc = (workgroupUniformLoad(&wg_npairs) + WG - 1u) / WG;
-    for (var q = 0u; q < 18u; q++) {
-        let r = final_sum(lid.x, P.red_strong + q, 18u, nc, 0u);
-        if lid.x == 0u {
-            red[P.red_tot + T_STRONG + q] = r;
-        }
+    let q = wid.x;
+    let r = final_sum(lid.x, P.red_strong + q, 18u, nc, 0u);
+    if lid.x == 0u {
+        red[P.red_tot + T_STRONG + q] = r;
     }
 }

@@ -137,11 +137,16 @@ impl Pipeline {
         self.submitted
     }
 
-    /// Queue `steps` at `rate` and a readback after them; once two readbacks are in flight, take
-    /// the oldest and return it.
-    pub fn push(&mut self, steps: u32, rate: [f64; 3]) -> Result<Option<Reading>> {
+    /// Queue `steps` at `rate` and a readback after them, `full` for a series row (else the
+    /// servo's: `Engine::request_servo_sums`); once two readbacks are in flight, take the oldest
+    /// and return it.
+    pub fn push(&mut self, steps: u32, rate: [f64; 3], full: bool) -> Result<Option<Reading>> {
         self.engine.advance(steps, rate)?;
-        self.engine.request_sums()?;
+        if full {
+            self.engine.request_sums()?;
+        } else {
+            self.engine.request_servo_sums()?;
+        }
         self.submitted += steps as u64;
         self.inflight.push_back(self.submitted);
         if self.inflight.len() < 2 {
@@ -616,7 +621,7 @@ fn compress(
             .clamp(1.0, cfg.run.servo_interval as f64);
         let per_step = rate.min(shrink / steps);
         let rates = cell.length.map(|l| -per_step * l / cfg.run.dt);
-        if let Some(r) = pipe.push(steps as u32, rates)? {
+        if let Some(r) = pipe.push(steps as u32, rates, false)? {
             if r.step >= cfg.prepare.max_steps {
                 physical!(
                     "prepare: the compression at {rate:.1e} strain/step did not finish within prepare.max_steps = {} (mean stress {:.1} kPa, {} contacts)",
@@ -776,7 +781,7 @@ fn stage_segment(
                 dt,
             )
         };
-        if let Some(r) = pipe.push(interval, rate)? {
+        if let Some(r) = pipe.push(interval, rate, false)? {
             last = r;
         }
     };
@@ -1120,7 +1125,10 @@ pub fn shear_streaming(
                 let batch = (interval as u64)
                     .min(next_out - submitted)
                     .min(segment_end - submitted) as u32;
-                let pushed = pipe.push(batch, rate)?;
+                // A full reduction where a row is taken, the servo's elsewhere.
+                let end = submitted + batch as u64;
+                let row = end.is_multiple_of(per_output) || end == total_steps;
+                let pushed = pipe.push(batch, rate, row)?;
                 snapshot(&mut pipe)?;
                 match pushed {
                     Some(r) => r,

@@ -638,3 +638,34 @@ fn gpu_steady_shear_records_at_most_four_dispatches_a_step() {
     assert!(r.dispatches_per_step <= 4.0, "{}", r.dispatches_per_step);
     assert_eq!(r.list_replays, 0);
 }
+
+#[test]
+fn gpu_servo_readbacks_skip_only_the_split_fabric() {
+    // A servo reading (`request_servo_sums`) reduces everything the servo and the stop criteria
+    // use, bit for bit as a full reading of the same state does, leaves the strong/weak fabric
+    // NaN (the buffer still holds an older full one), and costs two dispatches fewer.
+    let phys = physics(0.5);
+    let mut s = lattice(8, 3.0e-3, (1.45e-3, 1.55e-3), 0.2, 7);
+    randomise_motion(&mut s, 1e-3, 1.0, 3);
+    let Some(mut g) = gpu(&s, phys) else { return };
+    g.advance(30, [0.0; 3]).unwrap();
+    let d0 = g.counters().dispatches;
+    g.request_sums().unwrap();
+    let d1 = g.counters().dispatches;
+    g.request_servo_sums().unwrap();
+    let d2 = g.counters().dispatches;
+    let (full, _) = g.take_sums().unwrap();
+    let (servo, _) = g.take_sums().unwrap();
+    assert_eq!(
+        d1 - d0,
+        d2 - d1 + 2,
+        "the split fabric's two dispatches are left out"
+    );
+    assert!(full.n_contacts > 0 && full.fabric_strong[0][0].is_finite());
+    assert!(servo.fabric_strong.iter().flatten().all(|x| x.is_nan()));
+    assert!(servo.fabric_weak.iter().flatten().all(|x| x.is_nan()));
+    let mut same = servo.clone();
+    same.fabric_strong = full.fabric_strong;
+    same.fabric_weak = full.fabric_weak;
+    assert_eq!(same, full);
+}

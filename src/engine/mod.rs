@@ -360,7 +360,10 @@ pub struct Sums {
     /// Σ_c n_i n_j over all, strong (fn > mean fn) and weak (fn ≤ mean fn) contacts (unnormalised).
     /// Strong and weak are summed separately, so that their sum equalling `fabric` is a check.
     pub fabric: [[f64; 3]; 3],
+    /// NaN in a servo reading (`Engine::request_servo_sums`), `null` in JSON.
+    #[serde(deserialize_with = "nan_if_null_3x3")]
     pub fabric_strong: [[f64; 3]; 3],
+    #[serde(deserialize_with = "nan_if_null_3x3")]
     pub fabric_weak: [[f64; 3]; 3],
     /// Σ_p |Σ_c f| over particles (N): the out-of-balance contact force.
     pub sum_net_force: f64,
@@ -370,6 +373,14 @@ pub struct Sums {
     pub elastic_energy: f64,
     /// Largest overlap relative to the smaller radius of its pair (–): a blow-up detector.
     pub max_overlap_ratio: f64,
+}
+
+/// A 3×3 tensor whose components may be `null` (NaN in JSON, as serde_json writes it).
+fn nan_if_null_3x3<'de, D: serde::Deserializer<'de>>(
+    d: D,
+) -> std::result::Result<[[f64; 3]; 3], D::Error> {
+    let m: [[Option<f64>; 3]; 3] = serde::Deserialize::deserialize(d)?;
+    Ok(m.map(|r| r.map(|x| x.unwrap_or(f64::NAN))))
 }
 
 impl Sums {
@@ -427,6 +438,12 @@ pub trait Engine {
     /// can queue the next interval while the device is still busy (the protocol keeps one interval
     /// in flight). The CPU engine computes them on the spot.
     fn request_sums(&mut self) -> Result<()>;
+    /// `request_sums` for a reading that only the servo and the stop criteria use: every sum but
+    /// the fabric split by force (`fabric_strong`, `fabric_weak`), which an engine may leave NaN
+    /// (the GPU skips their second pass over the contacts); the CPU engine computes everything.
+    fn request_servo_sums(&mut self) -> Result<()> {
+        self.request_sums()
+    }
     /// The oldest requested sums not yet taken, with the cell they were taken in (waits for them).
     fn take_sums(&mut self) -> Result<(Sums, Cell)>;
     /// Download the full state.

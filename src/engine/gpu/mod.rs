@@ -46,8 +46,8 @@ const SLOTS_PER_SPHERE: u32 = 8;
 #[derive(Clone, Copy)]
 enum Op {
     Steps(u32, [f64; 3]),
-    /// A readback, with the rebuild schedule as it stood there.
-    Request(ListSchedule),
+    /// A readback, with the rebuild schedule as it stood there, full or for the servo only.
+    Request(ListSchedule, bool),
 }
 
 /// A readback on its way to the host.
@@ -56,10 +56,12 @@ struct InFlight {
     index: wgpu::SubmissionIndex,
     mapped: mpsc::Receiver<Result<(), wgpu::BufferAsyncError>>,
     cell: Cell,
+    full: bool,
 }
 
-/// A readback that arrived: the status block, the reduced totals and the cell they belong to.
-type Readback = (Status, [f32; N_TOTALS], Cell);
+/// A readback that arrived: the status block, the reduced totals, the cell they belong to and
+/// whether the reduction was full (else the strong and weak fabric were not reduced).
+type Readback = (Status, [f32; N_TOTALS], Cell, bool);
 
 /// Names of the adapters wgpu sees.
 pub fn list_adapters() -> Result<Vec<String>> {
@@ -352,7 +354,7 @@ impl GpuEngine {
 
     /// Record the reduction of the current state and its copy to a readback buffer, submit, and
     /// start mapping it; returns without waiting.
-    fn issue_request(&mut self) {
+    fn issue_request(&mut self, full: bool) {
         self.write_params(AUX_SLOT, &self.params(self.cell.length, [0.0; 3], false));
         let buf = self
             .free
@@ -361,7 +363,7 @@ impl GpuEngine {
         let mut enc = self.ctx.device.create_command_encoder(&Default::default());
         self.record_pass(&mut enc, |r| {
             r.params(AUX_SLOT);
-            reduce::record(r, self.b.lay.n.div_ceil(64));
+            reduce::record(r, self.b.lay.n.div_ceil(shared::WG), full);
         });
         let status_bytes = std::mem::size_of::<Status>() as u64;
         enc.copy_buffer_to_buffer(&self.b.status, 0, &buf, 0, status_bytes);
@@ -385,6 +387,7 @@ impl GpuEngine {
             index,
             mapped: rx,
             cell: self.cell,
+            full,
         });
     }
 
@@ -409,7 +412,7 @@ impl GpuEngine {
                 .inflight
                 .pop_front()
                 .ok_or_else(|| anyhow::anyhow!("take_sums without a pending request_sums"))?;
-            let cell = f.cell;
+            let (cell, full) = (f.cell, f.full);
             let bytes = self.wait(f)?;
             let status_bytes = std::mem::size_of::<Status>();
             let st: Status = bytemuck::pod_read_unaligned(&bytes[..status_bytes]);
@@ -427,22 +430,22 @@ impl GpuEngine {
             let first = self
                 .log
                 .iter()
-                .position(|o| matches!(o, Op::Request(_)))
+                .position(|o| matches!(o, Op::Request(..)))
                 .expect("every readback in flight has its entry in the log");
-            if let Op::Request(sched) = self.log[first] {
+            if let Op::Request(sched, _) = self.log[first] {
                 self.sync_schedule = sched;
                 self.sync_skip = false;
             }
             self.log.drain(..=first);
             self.sync_cell = cell;
             self.sync_steps = st.steps_done;
-            return Ok((st, totals, cell));
+            return Ok((st, totals, cell, full));
         }
     }
 
-    fn request(&mut self) {
-        self.log.push(Op::Request(self.schedule));
-        self.issue_request();
+    fn request(&mut self, full: bool) {
+        self.log.push(Op::Request(self.schedule, full));
+        self.issue_request(full);
     }
 
     /// Wait for all submitted work and return the status and totals of the current state; the
@@ -452,8 +455,8 @@ impl GpuEngine {
             let r = self.take_one()?;
             self.done.push_back(r);
         }
-        self.request();
-        let (st, totals, _) = self.take_one()?;
+        self.request(true);
+        let (st, totals, _, _) = self.take_one()?;
         Ok((st, totals))
     }
 
@@ -479,7 +482,7 @@ impl GpuEngine {
                     }
                 }
                 // Every readback not yet taken lies after the halt (the earlier ones came back good).
-                Op::Request(_) => remaining.push(op),
+                Op::Request(..) => remaining.push(op),
             }
         }
         // halt 2: the list guard (`engine::ListRule`); else an overflow.
@@ -547,9 +550,9 @@ impl GpuEngine {
                     self.submit_steps(n, rate)?;
                     log.push(op);
                 }
-                Op::Request(_) => {
-                    log.push(Op::Request(self.schedule));
-                    self.issue_request();
+                Op::Request(_, full) => {
+                    log.push(Op::Request(self.schedule, full));
+                    self.issue_request(full);
                 }
             }
         }
@@ -660,16 +663,27 @@ impl Engine for GpuEngine {
     }
 
     fn request_sums(&mut self) -> Result<()> {
-        self.request();
+        self.request(true);
+        Ok(())
+    }
+
+    fn request_servo_sums(&mut self) -> Result<()> {
+        self.request(false);
         Ok(())
     }
 
     fn take_sums(&mut self) -> Result<(Sums, Cell)> {
-        let (_, totals, cell) = match self.done.pop_front() {
+        let (_, totals, cell, full) = match self.done.pop_front() {
             Some(r) => r,
             None => self.take_one()?,
         };
-        Ok((decode_sane(&totals)?, cell))
+        let mut sums = decode_sane(&totals)?;
+        if !full {
+            // The totals buffer still holds an older full reduction's split fabric.
+            sums.fabric_strong = [[f64::NAN; 3]; 3];
+            sums.fabric_weak = [[f64::NAN; 3]; 3];
+        }
+        Ok((sums, cell))
     }
 
     fn state(&mut self) -> Result<State> {

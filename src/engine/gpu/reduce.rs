@@ -2,6 +2,7 @@
 
 use super::buffers::{ARGS_PAIRS, N_TOTALS};
 use super::record::Recorder;
+use super::shared::{FINAL_GROUPS, FINAL_STRONG_GROUPS};
 use crate::engine::Sums;
 
 pub const SOURCE: &str = include_str!("../../../shaders/reduce.wgsl");
@@ -13,12 +14,16 @@ pub const ENTRIES: &[&str] = &[
     "reduce_final_strong",
 ];
 
-pub fn record(r: &mut Recorder, wg_n: u32) {
+/// The reduction of the sums; without `full`, for the servo only: the strong and weak fabric's
+/// second pass over the contacts is left out.
+pub fn record(r: &mut Recorder, wg_n: u32, full: bool) {
     r.indirect("reduce_contacts", ARGS_PAIRS);
     r.direct_grid("reduce_particles", wg_n);
-    r.direct("reduce_final", 1);
-    r.indirect("reduce_strong", ARGS_PAIRS);
-    r.direct("reduce_final_strong", 1);
+    r.direct("reduce_final", FINAL_GROUPS);
+    if full {
+        r.indirect("reduce_strong", ARGS_PAIRS);
+        r.direct("reduce_final_strong", FINAL_STRONG_GROUPS);
+    }
 }
 
 /// The totals block (layout in shaders/reduce.wgsl) as `Sums`.

@@ -52,6 +52,10 @@ shared! {
     T_KE = 44;
     T_NET_FORCE = 45;
     N_TOTALS = 48;
+    /// Workgroups of the final reductions, one per total: the NQ contact quantities and the two
+    /// particle sums; the 18 components of the strong and weak fabric.
+    FINAL_GROUPS = 28;
+    FINAL_STRONG_GROUPS = 18;
 }
 
 /// The WGSL prelude: one `const NAME: u32 = …u;` per entry of [`TABLE`].
@@ -102,7 +106,10 @@ mod tests {
             "the readback holds the totals"
         );
         assert_eq!(WG as usize, crate::engine::FIRE_GROUP);
-        const { assert!(T_NET_FORCE < N_TOTALS && T_STRONG == NQ && T_WEAK == T_STRONG + 9) };
+        const {
+            assert!(T_NET_FORCE < N_TOTALS && T_STRONG == NQ && T_WEAK == T_STRONG + 9);
+            assert!(FINAL_GROUPS == NQ + 2 && T_NET_FORCE == T_KE + 1 && FINAL_STRONG_GROUPS == 18);
+        };
     }
 
     #[test]
