@@ -38,7 +38,7 @@ pack() {
     else
         "$DEV/bin/triax" prepare configs/paper.toml --out "$DEV/sample.bin" --backend cpu || exit 1
     fi
-    cp tests/data/sample1000.bin "$DEV/sample1000.bin"
+    cp tests/data/sample1000.bin tests/data/sample1000.bin.json "$DEV/"
     if [ -z "${DEVICE_DRY:-}" ] && ! ls "$DEV"/gl/*.deb >/dev/null 2>&1; then
         mkdir -p /tmp/amd64/partial
         o='-oAPT::Architecture=amd64 -oAPT::Architectures=amd64 -oDir::State::Lists=/tmp/amd64'

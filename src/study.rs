@@ -369,8 +369,10 @@ pub fn write_plan(dir: &Path, study_text: &str, plan: &Plan) -> Result<()> {
         if !prep_done(dir, 0) {
             let to = sample_path(dir, 0);
             crate::output::write_atomic(&to, &std::fs::read(src)?)?;
-            // The sidecar last: it is what marks the preparation done.
-            crate::output::write_atomic(&run::sidecar(&to), &std::fs::read(run::sidecar(src))?)?;
+            // The sidecar last: it is what marks the preparation done. A sample saved without
+            // one (a copied .bin) gets an empty one: nothing here reads it.
+            let info = std::fs::read(run::sidecar(src)).unwrap_or_else(|_| b"{}".to_vec());
+            crate::output::write_atomic(&run::sidecar(&to), &info)?;
         }
     }
     Ok(())

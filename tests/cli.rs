@@ -228,7 +228,14 @@ fn sweep_charts_time_step_against_accuracy_and_refuses_an_unstable_step() {
     // Three time steps on the committed sample: the finest is the reference, 2 µs is close to it,
     // and 8 µs is past the stable limit √(m_min/kn) ≈ 6.1 µs, so it is refused, by name.
     let d = tmp("sweep");
-    let sample = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/data/sample1000.bin");
+    // The sample alone, without its sidecar (as a user may copy it): the sweep's study copies it in.
+    let copy = d.with_extension("bin");
+    std::fs::copy(
+        concat!(env!("CARGO_MANIFEST_DIR"), "/tests/data/sample1000.bin"),
+        &copy,
+    )
+    .unwrap();
+    let sample = copy.to_str().unwrap();
     let (ok, md, err) = triax(&[
         "sweep",
         "--sample",
