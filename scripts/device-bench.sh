@@ -118,7 +118,7 @@ run() {
         --set shear.max_axial_strain=$strain
     step 40 sweep "$T" sweep --sample "$DEV/sample1000.bin" --backends cpu,gpu --dts $dts \
         --strain "$sweep_strain" --out "$RES/sweep"
-    rm -f "$RES/paper/sample.bin" "$RES"/paper/*.svg "$RES"/sweep/*.svg
+    rm -rf "$RES/paper/sample.bin" "$RES"/paper/*.svg "$RES"/sweep/*.svg "$RES/sweep/study/samples"
     tar czf "$OUT/results.tar.gz" -C "$OUT" results && rm -rf "$RES"
     echo "device-bench: done in $SECONDS s, failed=$failed; $OUT/results.tar.gz"
     exit $failed
