@@ -54,7 +54,7 @@ fn bin_scatter(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) n
 
 // ---- exclusive scan of cnt[in_off ..][..len] into idx[out ..], in blocks of 256 ----
 
-var<workgroup> sh: array<u32, 256>;
+var<workgroup> sh: array<u32, WG_SCAN>;
 var<workgroup> wg_flag: u32;
 
 fn scan_out() -> u32 {
@@ -88,7 +88,7 @@ fn scan_local(@builtin(local_invocation_id) lid: vec3<u32>, @builtin(workgroup_i
         idx[scan_out() + g] = sh[lid.x] - v;
     }
     if lid.x == WG_SCAN - 1u {
-        idx[P.off_blocks + wid.x] = sh[255];
+        idx[P.off_blocks + wid.x] = sh[WG_SCAN - 1u];
     }
 }
 

@@ -39,21 +39,21 @@ fn integrate(
     let lid = lidv.x;
     let cur = S.steps_done & 1u;
     let prev = 1u - cur;
-    let state_at = P.red_fire + 8u * P.wg_n;
+    let state_at = P.red_fire + 2u * FIRE_WORDS * P.wg_n;
     var restart = false;
     var alpha = 0.0;
     var mix = 0.0;
     if P.fire != 0u {
         var acc = vec3<f32>(0.0);
         for (var g = lid; g < P.wg_n; g += WG) {
-            let o = P.red_fire + (prev * P.wg_n + g) * 4u;
+            let o = P.red_fire + (prev * P.wg_n + g) * FIRE_WORDS;
             acc += vec3<f32>(red[o], red[o + 1u], red[o + 2u]);
         }
         fsum[lid] = acc;
         workgroupBarrier();
         let last = workgroup_total(lid);
-        var a = red[state_at + prev * 4u];
-        var positive = red[state_at + prev * 4u + 1u];
+        var a = red[state_at + prev * FIRE_WORDS];
+        var positive = red[state_at + prev * FIRE_WORDS + 1u];
         if last.x > 0.0 {
             positive += 1.0;
             if positive > f32(P.fire_nmin) {
@@ -67,8 +67,8 @@ fn integrate(
             restart = true;
         }
         if group == 0u && lid == 0u {
-            red[state_at + cur * 4u] = a;
-            red[state_at + cur * 4u + 1u] = positive;
+            red[state_at + cur * FIRE_WORDS] = a;
+            red[state_at + cur * FIRE_WORDS + 1u] = positive;
         }
     }
 
@@ -149,7 +149,7 @@ fn integrate(
         workgroupBarrier();
         let total = workgroup_total(lid);
         if lid == 0u {
-            let o = P.red_fire + (cur * P.wg_n + group) * 4u;
+            let o = P.red_fire + (cur * P.wg_n + group) * FIRE_WORDS;
             red[o] = total.x;
             red[o + 1u] = total.y;
             red[o + 2u] = total.z;

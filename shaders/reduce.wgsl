@@ -4,7 +4,7 @@
 // (src/engine/cpu.rs). The strong fabric needs the mean normal force first, so it is a second pass
 // over the contacts after the first totals (the same two passes as the CPU).
 //
-// Layout of one contact partial (NQ words, stride 32; indices T_* in the prelude): 0..9 Σ f_a l_b, 9..18 Σ n_a n_b, 18..21
+// Layout of one contact partial (NQ words, stride PARTIAL_STRIDE; indices T_* in the prelude): 0..9 Σ f_a l_b, 9..18 Σ n_a n_b, 18..21
 // stiffness, 21 Σ fn, 22 elastic energy, 23 max overlap ratio, 24 contacts, 25 sliding (u32 bits).
 // Totals at P.red_tot: 0..26 as above, 26..35 strong fabric (fn > mean), 35..44 weak fabric, 44
 // kinetic energy, 45 Σ|F|.
@@ -104,7 +104,7 @@ fn reduce_contacts(@builtin(local_invocation_id) lid: vec3<u32>, @builtin(workgr
     tree64(l, NQ, true);
     if l == 0u {
         for (var q = 0u; q < NQ; q++) {
-            red[pair_group(wid, nwg) * 32u + q] = acc[q * WG];
+            red[pair_group(wid, nwg) * PARTIAL_STRIDE + q] = acc[q * WG];
         }
     }
 }
@@ -121,10 +121,10 @@ fn reduce_particles(@builtin(local_invocation_id) lid: vec3<u32>, @builtin(workg
         acc[l] = 0.5 * pr.m * dot(b.v.xyz, b.v.xyz) + 0.5 * pr.inertia * dot(b.w.xyz, b.w.xyz);
         acc[WG + l] = length(pout[i].f.xyz);
     }
-    tree64(l, 2u, false);
+    tree64(l, N_PARTICLE_SUMS, false);
     if l == 0u {
-        red[P.red_part + pair_group(wid, nwg) * 2u] = acc[0];
-        red[P.red_part + pair_group(wid, nwg) * 2u + 1u] = acc[WG];
+        red[P.red_part + pair_group(wid, nwg) * N_PARTICLE_SUMS] = acc[0];
+        red[P.red_part + pair_group(wid, nwg) * N_PARTICLE_SUMS + 1u] = acc[WG];
     }
 }
 
@@ -162,10 +162,10 @@ fn reduce_final(@builtin(local_invocation_id) lid: vec3<u32>, @builtin(workgroup
     let q = wid.x;
     var r = 0.0;
     if q < NQ {
-        r = final_sum(lid.x, q, 32u, nc, q);
+        r = final_sum(lid.x, q, PARTIAL_STRIDE, nc, q);
     } else {
         // Quantity index 0 stands for "plain sum" in `combine`.
-        r = final_sum(lid.x, P.red_part + q - NQ, 2u, P.wg_n, 0u);
+        r = final_sum(lid.x, P.red_part + q - NQ, N_PARTICLE_SUMS, P.wg_n, 0u);
     }
     if lid.x == 0u {
         red[P.red_tot + select(q, T_KE + q - NQ, q >= NQ)] = r;
@@ -178,7 +178,7 @@ fn reduce_strong(@builtin(local_invocation_id) lid: vec3<u32>, @builtin(workgrou
     let l = lid.x;
     let count = bitcast<u32>(red[P.red_tot + T_CONTACTS]);
     let mean = red[P.red_tot + T_FN] / f32(max(count, 1u));
-    for (var q = 0u; q < 18u; q++) {
+    for (var q = 0u; q < N_SPLIT; q++) {
         acc[q * WG + l] = 0.0;
     }
     if c.on {
@@ -189,15 +189,15 @@ fn reduce_strong(@builtin(local_invocation_id) lid: vec3<u32>, @builtin(workgrou
             }
         }
     }
-    tree64(l, 18u, false);
+    tree64(l, N_SPLIT, false);
     if l == 0u {
-        for (var q = 0u; q < 18u; q++) {
-            red[P.red_strong + pair_group(wid, nwg) * 18u + q] = acc[q * WG];
+        for (var q = 0u; q < N_SPLIT; q++) {
+            red[P.red_strong + pair_group(wid, nwg) * N_SPLIT + q] = acc[q * WG];
         }
     }
 }
 
-// One workgroup per component of the strong and weak fabric (FINAL_STRONG_GROUPS).
+// One workgroup per component of the strong and weak fabric (N_SPLIT).
 @compute @workgroup_size(WG_SCAN)
 fn reduce_final_strong(@builtin(local_invocation_id) lid: vec3<u32>, @builtin(workgroup_id) wid: vec3<u32>) {
     if lid.x == 0u {
@@ -205,7 +205,7 @@ fn reduce_final_strong(@builtin(local_invocation_id) lid: vec3<u32>, @builtin(wo
     }
     let nc = (workgroupUniformLoad(&wg_npairs) + WG - 1u) / WG;
     let q = wid.x;
-    let r = final_sum(lid.x, P.red_strong + q, 18u, nc, 0u);
+    let r = final_sum(lid.x, P.red_strong + q, N_SPLIT, nc, 0u);
     if lid.x == 0u {
         red[P.red_tot + T_STRONG + q] = r;
     }

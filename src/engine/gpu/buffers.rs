@@ -13,7 +13,9 @@ pub const FIX: f64 = 4294967296.0;
 pub use super::shared::{
     ARGS_CELLS, ARGS_INTEGRATE, ARGS_N, ARGS_PAIRS, ARGS_SCAN_CELLS, ARGS_SCAN_N, CONTACT, JMASK,
 };
-use super::shared::{ARGS_SLOTS, WG, WG_SCAN};
+use super::shared::{
+    ARGS_SLOTS, FIRE_WORDS, N_PARTICLE_SUMS, N_SPLIT, PARTIAL_STRIDE, WG, WG_SCAN,
+};
 
 /// Steps recorded into one submit; the parameter buffer holds one block per step plus one for the
 /// reductions and builds done between steps.
@@ -237,9 +239,9 @@ impl Layout {
         let c_rev_fill = c_rev_count + n1;
         // One partial per launched workgroup, padding of the 2-D grid included.
         let wg_pairs = pair_grid_groups(groups(cap, WG), pair_x);
-        let red_strong = wg_pairs * 32;
-        let red_part = red_strong + wg_pairs * 18;
-        let red_tot = red_part + groups(n, WG) * 2;
+        let red_strong = wg_pairs * PARTIAL_STRIDE;
+        let red_part = red_strong + wg_pairs * N_SPLIT;
+        let red_tot = red_part + groups(n, WG) * N_PARTICLE_SUMS;
         let red_fire = red_tot + N_TOTALS as u32;
         Layout {
             n,
@@ -262,7 +264,7 @@ impl Layout {
             red_part,
             red_tot,
             red_fire,
-            red_len: red_fire + 8 * groups(n, WG) + 8,
+            red_len: red_fire + 2 * FIRE_WORDS * (groups(n, WG) + 1),
             pair_x,
         }
     }

@@ -2,7 +2,7 @@
 
 use super::buffers::{ARGS_PAIRS, N_TOTALS};
 use super::record::Recorder;
-use super::shared::{FINAL_GROUPS, FINAL_STRONG_GROUPS};
+use super::shared::{FINAL_GROUPS, N_SPLIT};
 use crate::engine::Sums;
 
 pub const SOURCE: &str = include_str!("../../../shaders/reduce.wgsl");
@@ -22,7 +22,7 @@ pub fn record(r: &mut Recorder, wg_n: u32, full: bool) {
     r.direct("reduce_final", FINAL_GROUPS);
     if full {
         r.indirect("reduce_strong", ARGS_PAIRS);
-        r.direct("reduce_final_strong", FINAL_STRONG_GROUPS);
+        r.direct("reduce_final_strong", N_SPLIT);
     }
 }
 

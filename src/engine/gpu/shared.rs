@@ -52,10 +52,17 @@ shared! {
     T_KE = 44;
     T_NET_FORCE = 45;
     N_TOTALS = 48;
-    /// Workgroups of the final reductions, one per total: the NQ contact quantities and the two
-    /// particle sums; the 18 components of the strong and weak fabric.
-    FINAL_GROUPS = 28;
-    FINAL_STRONG_GROUPS = 18;
+    /// The partials the totals are summed from (`buffers::Layout`): `PARTIAL_STRIDE` words per
+    /// contact workgroup (NQ used), `N_SPLIT` per contact workgroup in the second pass (the strong
+    /// and weak fabric), `N_PARTICLE_SUMS` per particle workgroup (kinetic energy, Σ|F|), and
+    /// `FIRE_WORDS` per particle workgroup and parity for FIRE's sums (and per parity for its
+    /// state).
+    PARTIAL_STRIDE = 32;
+    N_SPLIT = 18;
+    N_PARTICLE_SUMS = 2;
+    FIRE_WORDS = 4;
+    /// Workgroups of the first final reduction, one per total (the second has `N_SPLIT`).
+    FINAL_GROUPS = NQ + N_PARTICLE_SUMS;
 }
 
 /// The WGSL prelude: one `const NAME: u32 = …u;` per entry of [`TABLE`].
@@ -108,7 +115,8 @@ mod tests {
         assert_eq!(WG as usize, crate::engine::FIRE_GROUP);
         const {
             assert!(T_NET_FORCE < N_TOTALS && T_STRONG == NQ && T_WEAK == T_STRONG + 9);
-            assert!(FINAL_GROUPS == NQ + 2 && T_NET_FORCE == T_KE + 1 && FINAL_STRONG_GROUPS == 18);
+            assert!(PARTIAL_STRIDE >= NQ && T_NET_FORCE == T_KE + N_PARTICLE_SUMS - 1);
+            assert!(T_WEAK + 9 == T_STRONG + N_SPLIT && T_NET_FORCE < N_TOTALS);
         };
     }
 
