@@ -230,16 +230,16 @@ fn sweep_to(
     common: &Common,
 ) -> Result<()> {
     let dts: Vec<f64> = dts_us.iter().map(|d| d * 1e-6).collect();
-    // One run at a time, so that the wall times compare.
+    // One run at a time, so that the wall times compare (the jobs are given: no GPU check).
     let local = triax::study::Local::new(
         Some(1),
         common.threads,
         common.backend,
-        true,
+        false,
         common.adapter.as_deref(),
     );
     let exe = std::env::current_exe()?;
-    let runs = triax::sweep::run(
+    let sweep = triax::sweep::run(
         sample_path,
         &common.sets,
         &dts,
@@ -249,14 +249,7 @@ fn sweep_to(
         &local,
         &exe,
     )?;
-    let loaded = sample::load(sample_path)?;
-    let md = triax::sweep::write_outputs(
-        out,
-        &sample_path.display().to_string(),
-        &loaded.state,
-        &runs,
-        strain,
-    )?;
+    let md = triax::sweep::write_outputs(out, &sample_path.display().to_string(), &sweep, strain)?;
     print!("{md}");
     log(&format!(
         "sweep: wrote sweep.csv, sweep.md, speed_accuracy.png, precision.png to {} (the runs: {})",

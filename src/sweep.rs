@@ -72,6 +72,12 @@ pub fn study_text(
     t
 }
 
+/// A sweep's runs and the sample they sheared.
+pub struct Sweep {
+    pub runs: Vec<SweepRun>,
+    pub sample: State,
+}
+
 /// CTC from the sample at `sample_path` to `max_axial_strain` at each of `dts` (s) on each of
 /// `backends`, against the CPU run at the smallest time step, run as a study in `out/study` by
 /// `local` (`exe` is the triax binary). A time step past the stable limit is refused here, with
@@ -86,7 +92,7 @@ pub fn run(
     out: &std::path::Path,
     local: &crate::study::Local,
     exe: &std::path::Path,
-) -> Result<Vec<SweepRun>> {
+) -> Result<Sweep> {
     use crate::study;
     let loaded = crate::sample::load(sample_path)?;
     let cfg = Config::from_toml(&loaded.config.to_toml(), sets)?;
@@ -165,7 +171,10 @@ pub fn run(
             .cmp(&order(&b.backend))
             .then(a.dt.total_cmp(&b.dt))
     });
-    Ok(runs)
+    Ok(Sweep {
+        runs,
+        sample: loaded.state,
+    })
 }
 
 /// sweep.csv, sweep.md (the runs and the precision table), speed_accuracy.png and precision.png
@@ -173,13 +182,13 @@ pub fn run(
 pub fn write_outputs(
     out: &std::path::Path,
     sample_name: &str,
-    sample: &State,
-    runs: &[SweepRun],
+    sweep: &Sweep,
     strain: f64,
 ) -> Result<String> {
+    let (runs, sample) = (&sweep.runs, &sweep.sample);
     use std::fmt::Write;
     let mut csv = csv::Writer::from_writer(Vec::new());
-    for r in runs {
+    for r in runs.iter() {
         csv.serialize(r)?;
     }
     crate::output::write_atomic(&out.join("sweep.csv"), &csv.into_inner()?)?;

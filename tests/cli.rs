@@ -236,20 +236,25 @@ fn sweep_charts_time_step_against_accuracy_and_refuses_an_unstable_step() {
     )
     .unwrap();
     let sample = copy.to_str().unwrap();
-    let (ok, md, err) = triax(&[
-        "sweep",
-        "--sample",
-        sample,
-        "--dts",
-        "1,2,8",
-        "--strain",
-        "0.0004",
-        "--backends",
-        "cpu",
-        "--out",
-        d.to_str().unwrap(),
-    ]);
+    let out = d.to_str().unwrap();
+    let sweep = || {
+        triax(&[
+            "sweep",
+            "--sample",
+            sample,
+            "--dts",
+            "1,2,8",
+            "--strain",
+            "0.0004",
+            "--backends",
+            "cpu",
+            "--out",
+            out,
+        ])
+    };
+    let (ok, md, err) = sweep();
     assert!(ok, "{err}");
+    assert!(err.contains("started task"), "{err}");
     let csv = std::fs::read_to_string(d.join("sweep.csv")).unwrap();
     let rows: Vec<&str> = csv.lines().skip(1).collect();
     assert_eq!(rows.len(), 3, "{csv}");
@@ -270,24 +275,9 @@ fn sweep_charts_time_step_against_accuracy_and_refuses_an_unstable_step() {
     // not one), and a second sweep finds them done instead of running them again.
     let tasks = std::fs::read_to_string(d.join("study/tasks.csv")).unwrap();
     assert_eq!(tasks.lines().count(), 3, "{tasks}");
-    let (ok, md2, err) = triax(&[
-        "sweep",
-        "--sample",
-        sample,
-        "--dts",
-        "1,2,8",
-        "--strain",
-        "0.0004",
-        "--backends",
-        "cpu",
-        "--out",
-        d.to_str().unwrap(),
-    ]);
+    let (ok, md2, err) = sweep();
     assert!(ok, "{err}");
-    assert!(
-        err.contains("to do: 0 preparations, 0 tasks") || !err.contains("started task"),
-        "{err}"
-    );
+    assert!(!err.contains("started task"), "{err}");
     assert_eq!(md2, md, "the same runs, the same table");
 }
 

@@ -184,24 +184,24 @@ fn a_slurm_study_runs_as_two_dependent_job_arrays() {
     std::fs::remove_dir_all(&d).ok();
 }
 
-/// Pids of the live children of `parent` (from /proc).
+/// A live (not zombie) process's parent pid, from /proc; None once it is gone.
+#[cfg(target_os = "linux")]
+fn live_parent(pid: u32) -> Option<u32> {
+    let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).ok()?;
+    // pid (comm) state ppid …: comm may hold spaces, so split after the last ')'.
+    let f: Vec<&str> = stat[stat.rfind(')')? + 2..].split(' ').collect();
+    (f[0] != "Z").then(|| f[1].parse().ok()).flatten()
+}
+
+/// Pids of the live children of `parent`.
 #[cfg(target_os = "linux")]
 fn children_of(parent: u32) -> Vec<u32> {
-    let mut v = vec![];
-    for e in std::fs::read_dir("/proc").unwrap().flatten() {
-        let Ok(pid) = e.file_name().to_string_lossy().parse::<u32>() else {
-            continue;
-        };
-        if let Ok(stat) = std::fs::read_to_string(format!("/proc/{pid}/stat")) {
-            // pid (comm) state ppid …: comm may hold spaces, so split after the last ')'.
-            let rest = &stat[stat.rfind(')').unwrap() + 2..];
-            let f: Vec<&str> = rest.split(' ').collect();
-            if f[1].parse::<u32>() == Ok(parent) && f[0] != "Z" {
-                v.push(pid);
-            }
-        }
-    }
-    v
+    std::fs::read_dir("/proc")
+        .unwrap()
+        .flatten()
+        .filter_map(|e| e.file_name().to_string_lossy().parse::<u32>().ok())
+        .filter(|&pid| live_parent(pid) == Some(parent))
+        .collect()
 }
 
 #[cfg(target_os = "linux")]
@@ -237,10 +237,7 @@ fn a_killed_local_study_takes_its_tasks_with_it_and_the_rerun_finishes_the_rest(
     runner.wait().unwrap();
     let gone = (0..20).any(|_| {
         std::thread::sleep(std::time::Duration::from_millis(50));
-        !std::path::Path::new(&format!("/proc/{child}")).exists()
-            || std::fs::read_to_string(format!("/proc/{child}/stat"))
-                .map(|s| s[s.rfind(')').unwrap() + 2..].starts_with('Z'))
-                .unwrap_or(true)
+        live_parent(child).is_none()
     });
     assert!(gone, "task process {child} outlived its killed runner");
     let (ok, stdout, err) = triax(&args);
