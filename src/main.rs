@@ -328,7 +328,7 @@ fn study(
                 common.spec().backend == Backend::Gpu,
                 common.adapter.as_deref(),
             );
-            let failed = local.run(&exe, &out, &plan, only.as_deref())?;
+            let failed = local.run(&exe, &out, &plan, (preps, tasks))?;
             let rows = study::collect(&out)?;
             let done = rows.iter().filter(|r| r.status == "ok").count();
             println!(

@@ -987,6 +987,8 @@ pub fn shear_streaming(
     let interval = cfg.run.servo_interval;
     let total_steps = (sh.max_axial_strain / sh.strain_per_step).round() as u64;
     let per_output = ((sh.output_interval / sh.strain_per_step).round() as u64).max(1);
+    // The steps that give a series row (and so need a full reduction).
+    let is_row = |step: u64| step.is_multiple_of(per_output) || step == total_steps;
     let dt = cfg.run.dt;
     // One engine for the run (reopened only at restart boundaries).
     let (mut engine, n, mut st, mut rows) = match start {
@@ -1126,9 +1128,7 @@ pub fn shear_streaming(
                     .min(next_out - submitted)
                     .min(segment_end - submitted) as u32;
                 // A full reduction where a row is taken, the servo's elsewhere.
-                let end = submitted + batch as u64;
-                let row = end.is_multiple_of(per_output) || end == total_steps;
-                let pushed = pipe.push(batch, rate, row)?;
+                let pushed = pipe.push(batch, rate, is_row(submitted + batch as u64))?;
                 snapshot(&mut pipe)?;
                 match pushed {
                     Some(r) => r,
@@ -1143,7 +1143,7 @@ pub fn shear_streaming(
             let sums = reading.sums;
             let cell = reading.cell;
             step = reading.step;
-            if step.is_multiple_of(per_output) || step == total_steps {
+            if is_row(step) {
                 rows.push(reference.row(step, step as f64 * dt, &sums, &cell));
                 let ready = rows.len().saturating_sub(half);
                 emit(&mut rows, ready, &mut emitted)?;

@@ -580,44 +580,6 @@ pub fn parse_task_list(s: &str, tasks: usize) -> Result<Vec<usize>> {
     Ok(out)
 }
 
-/// The local runner: every pending preparation, then every pending task, as child processes of
-/// `exe` (this triax), `jobs` at a time, each with `threads` CPU threads and `extra` arguments
-/// (backend, adapter). A failed job is reported and the others go on; a task whose preparation
-/// failed is not started. Returns the failed jobs.
-pub fn run_local(
-    exe: &Path,
-    dir: &Path,
-    plan: &Plan,
-    (preps, tasks): (Vec<Job>, Vec<Job>),
-    jobs: usize,
-    threads: usize,
-    extra: &[String],
-) -> Result<Vec<Job>> {
-    let logs = dir.join("logs");
-    std::fs::create_dir_all(&logs)?;
-    let mut failed = run_batch(exe, dir, &preps, jobs, threads, extra, &logs)?;
-    let bad_preps: Vec<usize> = failed
-        .iter()
-        .filter_map(|j| match j {
-            Job::Prep(k) => Some(*k),
-            _ => None,
-        })
-        .collect();
-    let (runnable, blocked): (Vec<Job>, Vec<Job>) = tasks.iter().partition(|j| match j {
-        Job::Task(t) => !bad_preps.contains(&plan.tasks[*t].prep),
-        _ => true,
-    });
-    for j in &blocked {
-        run::log(&format!(
-            "study: {} not started: its preparation failed",
-            j.label()
-        ));
-    }
-    failed.extend(blocked);
-    failed.extend(run_batch(exe, dir, &runnable, jobs, threads, extra, &logs)?);
-    Ok(failed)
-}
-
 /// How the local runner runs a study's jobs: `jobs` at a time, `threads` each, with `extra`
 /// arguments (the backend and adapter the runner was started with) on every child.
 #[derive(Clone, Debug)]
@@ -659,24 +621,39 @@ impl Local {
         }
     }
 
-    /// Run what is pending of `plan` in `dir` with the binary `exe`; the jobs that failed.
+    /// Run `pending` (`pending_of`) of `plan` in `dir`: every preparation, then every task, as
+    /// child processes of `exe` (this triax). A failed job is reported and the others go on; a
+    /// task whose preparation failed is not started. Returns the failed jobs.
     pub fn run(
         &self,
         exe: &Path,
         dir: &Path,
         plan: &Plan,
-        only: Option<&[usize]>,
+        (preps, tasks): (Vec<Job>, Vec<Job>),
     ) -> Result<Vec<Job>> {
-        let pending = pending_of(dir, plan, only);
-        run_local(
-            exe,
-            dir,
-            plan,
-            pending,
-            self.jobs,
-            self.threads,
-            &self.extra,
-        )
+        let logs = dir.join("logs");
+        std::fs::create_dir_all(&logs)?;
+        let mut failed = self.batch(exe, dir, &preps, &logs)?;
+        let bad_preps: Vec<usize> = failed
+            .iter()
+            .filter_map(|j| match j {
+                Job::Prep(k) => Some(*k),
+                _ => None,
+            })
+            .collect();
+        let (runnable, blocked): (Vec<Job>, Vec<Job>) = tasks.iter().partition(|j| match j {
+            Job::Task(t) => !bad_preps.contains(&plan.tasks[*t].prep),
+            _ => true,
+        });
+        for j in &blocked {
+            run::log(&format!(
+                "study: {} not started: its preparation failed",
+                j.label()
+            ));
+        }
+        failed.extend(blocked);
+        failed.extend(self.batch(exe, dir, &runnable, &logs)?);
+        Ok(failed)
     }
 }
 
@@ -707,77 +684,77 @@ fn die_with_parent(cmd: &mut std::process::Command) {
     let _ = cmd;
 }
 
-fn run_batch(
-    exe: &Path,
-    dir: &Path,
-    queue: &[Job],
-    jobs: usize,
-    threads: usize,
-    extra: &[String],
-    logs: &Path,
-) -> Result<Vec<Job>> {
-    use std::process::{Child, Command, Stdio};
-    use std::time::Instant;
-    let start = Instant::now();
-    let mut next = 0;
-    let mut running: Vec<(Job, Child, Instant)> = Vec::new();
-    let mut failed = Vec::new();
-    let mut finished = 0usize;
-    while next < queue.len() || !running.is_empty() {
-        while running.len() < jobs.max(1) && next < queue.len() {
-            let job = queue[next];
-            next += 1;
-            let name = match job {
-                Job::Prep(k) => format!("prep-{k}.log"),
-                Job::Task(k) => format!("task-{k:04}.log"),
-            };
-            let log = std::fs::File::create(logs.join(name))?;
-            let mut cmd = Command::new(exe);
-            cmd.args(job.args(dir))
-                .args(["--threads", &threads.to_string()])
-                .args(extra)
-                .stdin(Stdio::null())
-                .stdout(log.try_clone()?)
-                .stderr(log);
-            die_with_parent(&mut cmd);
-            let child = cmd
-                .spawn()
-                .with_context(|| format!("cannot start {}", exe.display()))?;
-            run::log(&format!("study: started {}", job.label()));
-            running.push((job, child, Instant::now()));
-        }
-        std::thread::sleep(std::time::Duration::from_millis(200));
-        let mut k = 0;
-        while k < running.len() {
-            if let Some(status) = running[k].1.try_wait()? {
-                let (job, _, t0) = running.remove(k);
-                finished += 1;
-                let left = queue.len() - finished;
-                // Jobs finish `jobs` at a time, so the elapsed time per finished job is the pace.
-                let eta = start.elapsed().as_secs_f64() / finished as f64 * left as f64;
-                if status.success() {
-                    run::log(&format!(
-                        "study: {} done in {:.0} s ({finished}/{}, about {:.0} s left)",
-                        job.label(),
-                        t0.elapsed().as_secs_f64(),
-                        queue.len(),
-                        eta
-                    ));
+impl Local {
+    /// `queue`, `jobs` at a time; the jobs that failed.
+    fn batch(&self, exe: &Path, dir: &Path, queue: &[Job], logs: &Path) -> Result<Vec<Job>> {
+        let Local {
+            jobs,
+            threads,
+            ref extra,
+        } = *self;
+        use std::process::{Child, Command, Stdio};
+        use std::time::Instant;
+        let start = Instant::now();
+        let mut next = 0;
+        let mut running: Vec<(Job, Child, Instant)> = Vec::new();
+        let mut failed = Vec::new();
+        let mut finished = 0usize;
+        while next < queue.len() || !running.is_empty() {
+            while running.len() < jobs.max(1) && next < queue.len() {
+                let job = queue[next];
+                next += 1;
+                let name = match job {
+                    Job::Prep(k) => format!("prep-{k}.log"),
+                    Job::Task(k) => format!("task-{k:04}.log"),
+                };
+                let log = std::fs::File::create(logs.join(name))?;
+                let mut cmd = Command::new(exe);
+                cmd.args(job.args(dir))
+                    .args(["--threads", &threads.to_string()])
+                    .args(extra)
+                    .stdin(Stdio::null())
+                    .stdout(log.try_clone()?)
+                    .stderr(log);
+                die_with_parent(&mut cmd);
+                let child = cmd
+                    .spawn()
+                    .with_context(|| format!("cannot start {}", exe.display()))?;
+                run::log(&format!("study: started {}", job.label()));
+                running.push((job, child, Instant::now()));
+            }
+            std::thread::sleep(std::time::Duration::from_millis(200));
+            let mut k = 0;
+            while k < running.len() {
+                if let Some(status) = running[k].1.try_wait()? {
+                    let (job, _, t0) = running.remove(k);
+                    finished += 1;
+                    let left = queue.len() - finished;
+                    // Jobs finish `jobs` at a time, so the elapsed time per finished job is the pace.
+                    let eta = start.elapsed().as_secs_f64() / finished as f64 * left as f64;
+                    if status.success() {
+                        run::log(&format!(
+                            "study: {} done in {:.0} s ({finished}/{}, about {:.0} s left)",
+                            job.label(),
+                            t0.elapsed().as_secs_f64(),
+                            queue.len(),
+                            eta
+                        ));
+                    } else {
+                        run::log(&format!(
+                            "study: {} FAILED (exit code {}), see its log in {}",
+                            job.label(),
+                            status.code().unwrap_or(-1),
+                            logs.display()
+                        ));
+                        failed.push(job);
+                    }
                 } else {
-                    run::log(&format!(
-                        "study: {} FAILED (exit code {}), see its log in {}",
-                        job.label(),
-                        status.code().unwrap_or(-1),
-                        logs.display()
-                    ));
-                    failed.push(job);
+                    k += 1;
                 }
-            } else {
-                k += 1;
             }
         }
+        Ok(failed)
     }
-    Ok(failed)
 }
 
 /// The Slurm runner's two batch scripts: an array over the pending preparations, and an array

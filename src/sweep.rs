@@ -138,7 +138,7 @@ pub fn run(
     let (_, plan) = study::load(&file, sets)?;
     let dir = out.join("study");
     study::write_plan(&dir, &text, &plan)?;
-    local.run(exe, &dir, &plan, None)?;
+    local.run(exe, &dir, &plan, study::pending(&dir, &plan))?;
     let rows = study::collect(&dir)?;
     let mut runs = refused;
     for (t, row) in plan.tasks.iter().zip(&rows) {
