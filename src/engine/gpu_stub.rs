@@ -1,6 +1,6 @@
 //! Stand-in for the GPU engine when triax is built without the `gpu` feature.
 
-use super::{Engine, Physics, State};
+use super::{Batch, Engine, Physics, State};
 use anyhow::{anyhow, Result};
 
 pub fn list_adapters() -> Result<Vec<String>> {
@@ -18,4 +18,12 @@ pub fn open(_state: &State, _phys: Physics, _adapter: Option<&str>) -> Result<Bo
 
 pub fn real_gpu_available() -> bool {
     false
+}
+
+pub fn open_batch(
+    _states: &[&State],
+    _phys: Physics,
+    _adapter: Option<&str>,
+) -> Result<Option<Box<dyn Batch>>> {
+    open(_states[0], _phys, _adapter).map(|_| None)
 }

@@ -458,6 +458,150 @@ pub trait Engine {
     }
 }
 
+/// Several independent systems advanced together: each its own cell, rates, friction, contacts
+/// and readings; pairs never cross systems, and what one system does never depends on what else
+/// is in the batch (its results are bit for bit those of the system alone on the same engine).
+/// The GPU engine holds them in one set of buffers and advances all of them in the same
+/// dispatches ([`gpu::open_batch`]); [`Each`] is the plain batch of one engine per system (the
+/// CPU engine, and any batch the GPU engine cannot hold).
+///
+/// A stopped system (`set_active(s, false)`) costs no work: it is not advanced, its cell stays,
+/// and readings requested while it is stopped are `None`.
+pub trait Batch {
+    /// Systems in the batch.
+    fn systems(&self) -> usize;
+    fn info(&self) -> EngineInfo;
+    /// Current cell of system `s`.
+    fn cell(&self, s: usize) -> Cell;
+    /// Change the friction coefficient of every contact of system `s`.
+    fn set_friction(&mut self, s: usize, friction: f64);
+    /// Stop (false) or restart (true) stepping system `s`.
+    fn set_active(&mut self, s: usize, active: bool);
+    fn active(&self, s: usize) -> bool;
+    /// Advance every active system `steps` steps, system `s` with its cell lengths changing at
+    /// `rates[s]` (m/s; the entries of stopped systems are ignored).
+    fn advance(&mut self, steps: u32, rates: &[[f64; 3]]) -> Result<()>;
+    /// `Engine::request_sums` (`full`) or `Engine::request_servo_sums` for every active system.
+    fn request_sums(&mut self, full: bool) -> Result<()>;
+    /// The oldest requested readings, one per system (None for a system stopped at the request).
+    fn take_sums(&mut self) -> Result<Vec<Option<(Sums, Cell)>>>;
+    /// The sums of system `s` at its current state (waits; requests stay queued).
+    fn sums(&mut self, s: usize) -> Result<Sums>;
+    fn state(&mut self, s: usize) -> Result<State>;
+    fn forces(&mut self, s: usize) -> Result<ForcesAndTorques>;
+    fn bytes_per_particle(&self) -> f64;
+    /// Work issued so far for the whole batch.
+    fn counters(&self) -> Counters;
+}
+
+/// A batch of one engine per system, stepped one after the other.
+pub struct Each {
+    engines: Vec<Box<dyn Engine>>,
+    active: Vec<bool>,
+    /// Which systems were active at each request not yet taken, oldest first.
+    requested: std::collections::VecDeque<Vec<bool>>,
+}
+
+impl Each {
+    pub fn new(engines: Vec<Box<dyn Engine>>) -> Self {
+        let active = vec![true; engines.len()];
+        Each {
+            engines,
+            active,
+            requested: Default::default(),
+        }
+    }
+}
+
+impl Batch for Each {
+    fn systems(&self) -> usize {
+        self.engines.len()
+    }
+
+    fn info(&self) -> EngineInfo {
+        self.engines[0].info()
+    }
+
+    fn cell(&self, s: usize) -> Cell {
+        self.engines[s].cell()
+    }
+
+    fn set_friction(&mut self, s: usize, friction: f64) {
+        self.engines[s].set_friction(friction);
+    }
+
+    fn set_active(&mut self, s: usize, active: bool) {
+        self.active[s] = active;
+    }
+
+    fn active(&self, s: usize) -> bool {
+        self.active[s]
+    }
+
+    fn advance(&mut self, steps: u32, rates: &[[f64; 3]]) -> Result<()> {
+        for (s, e) in self.engines.iter_mut().enumerate() {
+            if self.active[s] {
+                e.advance(steps, rates[s])?;
+            }
+        }
+        Ok(())
+    }
+
+    fn request_sums(&mut self, full: bool) -> Result<()> {
+        for (s, e) in self.engines.iter_mut().enumerate() {
+            if self.active[s] {
+                if full {
+                    e.request_sums()?;
+                } else {
+                    e.request_servo_sums()?;
+                }
+            }
+        }
+        self.requested.push_back(self.active.clone());
+        Ok(())
+    }
+
+    fn take_sums(&mut self) -> Result<Vec<Option<(Sums, Cell)>>> {
+        let mask = self
+            .requested
+            .pop_front()
+            .ok_or_else(|| anyhow::anyhow!("take_sums without a pending request_sums"))?;
+        self.engines
+            .iter_mut()
+            .zip(mask)
+            .map(|(e, on)| if on { e.take_sums().map(Some) } else { Ok(None) })
+            .collect()
+    }
+
+    fn sums(&mut self, s: usize) -> Result<Sums> {
+        self.engines[s].sums()
+    }
+
+    fn state(&mut self, s: usize) -> Result<State> {
+        self.engines[s].state()
+    }
+
+    fn forces(&mut self, s: usize) -> Result<ForcesAndTorques> {
+        self.engines[s].forces()
+    }
+
+    fn bytes_per_particle(&self) -> f64 {
+        self.engines[0].bytes_per_particle()
+    }
+
+    fn counters(&self) -> Counters {
+        self.engines.iter().fold(Counters::default(), |a, e| {
+            let c = e.counters();
+            Counters {
+                dispatches: a.dispatches + c.dispatches,
+                submits: a.submits + c.submits,
+                readback_bytes: a.readback_bytes + c.readback_bytes,
+                replays: a.replays + c.replays,
+            }
+        })
+    }
+}
+
 /// Which engine a command asked for.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum, serde::Serialize)]
 pub enum Backend {
@@ -506,6 +650,26 @@ impl EngineSpec {
             };
         }
         s
+    }
+
+    /// One batch of the systems `states`, all with the physics `phys`: on the GPU one engine
+    /// holding them all when it can (`gpu::open_batch`), else one engine per system.
+    pub fn create_batch(&self, states: &[&State], phys: Physics) -> Result<Box<dyn Batch>> {
+        let gpu = match self.backend {
+            Backend::Cpu => false,
+            Backend::Gpu => true,
+            Backend::Auto => self.adapter().is_some() || gpu::real_gpu_available(),
+        };
+        if gpu {
+            if let Some(b) = gpu::open_batch(states, phys, self.adapter().as_deref())? {
+                return Ok(b);
+            }
+        }
+        let engines = states
+            .iter()
+            .map(|s| self.create(s, phys))
+            .collect::<Result<_>>()?;
+        Ok(Box::new(Each::new(engines)))
     }
 
     pub fn create(&self, state: &State, phys: Physics) -> Result<Box<dyn Engine>> {

@@ -77,6 +77,18 @@ pub fn open(state: &State, phys: Physics, adapter: Option<&str>) -> Result<Box<d
     Ok(Box::new(GpuEngine::new(state, phys, adapter)?))
 }
 
+/// One GPU engine holding every system of `states` (`engine::Batch`), or None when they cannot
+/// share one (different sizes, or more than the engine holds): the caller opens one per system.
+pub fn open_batch(
+    states: &[&State],
+    phys: Physics,
+    adapter: Option<&str>,
+) -> Result<Option<Box<dyn super::Batch>>> {
+    // Until the engine holds several systems: one engine per system.
+    let _ = (states, phys, adapter);
+    Ok(None)
+}
+
 /// Whether a real (hardware) GPU adapter exists, for `--backend auto`.
 pub fn real_gpu_available() -> bool {
     device::adapters().iter().any(device::is_real)
