@@ -10,46 +10,62 @@ fn cell_axis(h: u32, m: u32) -> u32 {
 }
 
 fn cell_of(hi: vec4<u32>) -> vec3<u32> {
-    return vec3<u32>(cell_axis(hi.x, P.nc.x), cell_axis(hi.y, P.nc.y), cell_axis(hi.z, P.nc.z));
+    return vec3<u32>(cell_axis(hi.x, P.sys[sy].nc.x), cell_axis(hi.y, P.sys[sy].nc.y), cell_axis(hi.z, P.sys[sy].nc.z));
 }
 
 fn flat_cell(c: vec3<u32>) -> u32 {
-    return (c.x * P.nc.y + c.y) * P.nc.z + c.z;
+    return (c.x * P.sys[sy].nc.y + c.y) * P.sys[sy].nc.z + c.z;
 }
 
 @compute @workgroup_size(WG)
 fn bin_clear(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>, @builtin(local_invocation_id) lid: vec3<u32>) {
+    if !building(wid.z) {
+        return;
+    }
     let c = pair_index(wid, nwg, lid);
     if c <= P.ncell_cap {
-        atomicStore(&cnt[P.c_cell_count + c], 0u);
+        atomicStore(&cnt[bc + P.c_cell_count + c], 0u);
     }
     if c < P.ncell_cap {
-        atomicStore(&cnt[P.c_cell_fill + c], 0u);
+        atomicStore(&cnt[bc + P.c_cell_fill + c], 0u);
     }
 }
 
 @compute @workgroup_size(WG)
 fn bin_count(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>, @builtin(local_invocation_id) lid: vec3<u32>) {
+    if !building(wid.z) {
+        return;
+    }
     let i = pair_index(wid, nwg, lid);
     if i >= P.n {
         return;
     }
-    let c = flat_cell(cell_of(body[i].hi));
-    body[i].hi.w = c;
-    atomicAdd(&cnt[P.c_cell_count + c], 1u);
+    let c = flat_cell(cell_of(body[bn + i].hi));
+    body[bn + i].hi.w = c;
+    atomicAdd(&cnt[bc + P.c_cell_count + c], 1u);
 }
 
 // The order within a cell depends on atomic scheduling; the neighbour build sorts what it finds, so
 // the resulting list does not.
 @compute @workgroup_size(WG)
 fn bin_scatter(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>, @builtin(local_invocation_id) lid: vec3<u32>) {
+    if !building(wid.z) {
+        return;
+    }
     let i = pair_index(wid, nwg, lid);
     if i >= P.n {
         return;
     }
-    let c = body[i].hi.w;
-    let slot = idx[P.off_cell_start + c] + atomicAdd(&cnt[P.c_cell_fill + c], 1u);
-    idx[P.off_sorted + slot] = i;
+    let c = body[bn + i].hi.w;
+    let slot = idx[bx + P.off_cell_start + c] + atomicAdd(&cnt[bc + P.c_cell_fill + c], 1u);
+    idx[bx + P.off_sorted + slot] = i;
+}
+
+// Enter system s's workgroup: whether it rebuilds its list at this step (the binning, the scans
+// and the list kernels do nothing for the others).
+fn building(s: u32) -> bool {
+    enter(s);
+    return P.sys[s].running != 0u && ST[s].building != 0u;
 }
 
 // ---- exclusive scan of cnt[in_off ..][..len] into idx[out ..], in blocks of 256 ----
@@ -58,7 +74,7 @@ var<workgroup> sh: array<u32, WG_SCAN>;
 var<workgroup> wg_flag: u32;
 
 fn scan_out() -> u32 {
-    return SC.out_off + (1u - S.parity) * SC.parity_stride;
+    return bx + SC.out_off + (1u - ST[sy].parity) * SC.parity_stride;
 }
 
 // Inclusive Hillis–Steele scan of sh; every invocation of the workgroup must call it.
@@ -76,10 +92,16 @@ fn scan_shared(lid: u32) {
 
 @compute @workgroup_size(WG_SCAN)
 fn scan_local(@builtin(local_invocation_id) lid: vec3<u32>, @builtin(workgroup_id) wid: vec3<u32>) {
+    if lid.x == 0u {
+        wg_flag = select(0u, 1u, building(wid.z));
+    }
+    if workgroupUniformLoad(&wg_flag) == 0u {
+        return;
+    }
     let g = wid.x * WG_SCAN + lid.x;
     var v = 0u;
     if g < SC.len {
-        v = atomicLoad(&cnt[SC.in_off + g]);
+        v = atomicLoad(&cnt[bc + SC.in_off + g]);
     }
     sh[lid.x] = v;
     workgroupBarrier();
@@ -88,15 +110,15 @@ fn scan_local(@builtin(local_invocation_id) lid: vec3<u32>, @builtin(workgroup_i
         idx[scan_out() + g] = sh[lid.x] - v;
     }
     if lid.x == WG_SCAN - 1u {
-        idx[P.off_blocks + wid.x] = sh[WG_SCAN - 1u];
+        idx[bx + P.off_blocks + wid.x] = sh[WG_SCAN - 1u];
     }
 }
 
 // One workgroup scans the block totals with a running carry, so any length works.
 @compute @workgroup_size(WG_SCAN)
-fn scan_blocks(@builtin(local_invocation_id) lid: vec3<u32>) {
+fn scan_blocks(@builtin(local_invocation_id) lid: vec3<u32>, @builtin(workgroup_id) wid: vec3<u32>) {
     if lid.x == 0u {
-        wg_flag = S.building;
+        wg_flag = select(0u, 1u, building(wid.z));
     }
     if workgroupUniformLoad(&wg_flag) == 0u {
         return;
@@ -107,13 +129,13 @@ fn scan_blocks(@builtin(local_invocation_id) lid: vec3<u32>) {
         let k = base + lid.x;
         var v = 0u;
         if k < nb {
-            v = idx[P.off_blocks + k];
+            v = idx[bx + P.off_blocks + k];
         }
         sh[lid.x] = v;
         workgroupBarrier();
         scan_shared(lid.x);
         if k < nb {
-            idx[P.off_blocks + k] = carry + sh[lid.x] - v;
+            idx[bx + P.off_blocks + k] = carry + sh[lid.x] - v;
         }
         carry += sh[255];
         workgroupBarrier();
@@ -122,8 +144,11 @@ fn scan_blocks(@builtin(local_invocation_id) lid: vec3<u32>) {
 
 @compute @workgroup_size(WG_SCAN)
 fn scan_add(@builtin(local_invocation_id) lid: vec3<u32>, @builtin(workgroup_id) wid: vec3<u32>) {
+    if !building(wid.z) {
+        return;
+    }
     let g = wid.x * WG_SCAN + lid.x;
     if g < SC.len {
-        idx[scan_out() + g] += idx[P.off_blocks + wid.x];
+        idx[scan_out() + g] += idx[bx + P.off_blocks + wid.x];
     }
 }

@@ -7,7 +7,9 @@
 // displacement of 1e-9 m in a 0.07 m cell (≈ 60 units of `hi`) keeps ~32 further bits in `lo`, so
 // neither the affine field (which lives in the cell length only) nor the fluctuations are rounded away.
 
-struct Step {
+// What differs between the systems of one engine at a step (`engine::Batch`): the cell and its
+// rates, the friction, the rebuild decision and whether the system runs at all.
+struct SysStep {
     // Cell length at the start of the step as a double-float (hi + lo).
     l_hi: vec4<f32>,
     l_lo: vec4<f32>,
@@ -16,6 +18,21 @@ struct Step {
     drift: vec4<f32>,
     // Cells per axis for binning; w = their product (≤ ncell_cap).
     nc: vec4<u32>,
+    mu: f32,
+    // MODE_GUARD, MODE_DECIDE or MODE_IDLE; on a decision (`engine::ListRule`) its horizon (s)
+    // and the cell's affine strain over it.
+    mode: u32,
+    horizon: f32,
+    strain_ahead: f32,
+    // 0 for a stopped system: its workgroups return at once.
+    running: u32,
+    // 2·(largest radius) + skin.
+    cutoff: f32,
+    _pad_a: u32,
+    _pad_b: u32,
+}
+
+struct Step {
     n: u32,
     cap: u32,
     count_step: u32,
@@ -23,10 +40,8 @@ struct Step {
     dt: f32,
     kn: f32,
     kt: f32,
-    mu: f32,
     skin_hi: f32,
     skin_lo: f32,
-    cutoff: f32,
     skin: f32,
     wg_n: u32,
     wg_cells: u32,
@@ -55,12 +70,15 @@ struct Step {
     fire_alpha0: f32,
     fire_falpha: f32,
     fire_nmin: u32,
-    // 1 on the steps that decide on a rebuild (`engine::ListRule`), with the horizon of the
-    // decision (s) and the cell's affine strain over it.
-    decide: u32,
-    horizon: f32,
-    strain_ahead: f32,
-    _pad_step: u32,
+    // Systems in the engine, and the words (elements) each one's share of a buffer takes: every
+    // system has the same layout, system s's at s times the stride.
+    nsys: u32,
+    s_pairs: u32,
+    s_pforce: u32,
+    s_idx: u32,
+    s_cnt: u32,
+    s_red: u32,
+    sys: array<SysStep, MAX_SYSTEMS>,
 }
 
 struct Status {
@@ -133,7 +151,7 @@ struct ScanSel {
 // (src/engine/gpu/shared.rs).
 
 @group(0) @binding(0) var<uniform> P: Step;
-@group(0) @binding(1) var<storage, read_write> S: Status;
+@group(0) @binding(1) var<storage, read_write> ST: array<Status>;
 @group(0) @binding(2) var<storage, read_write> body: array<Body>;
 @group(0) @binding(3) var<storage, read> props: array<Props>;
 @group(0) @binding(4) var<storage, read_write> pairs: array<vec4<u32>>;
@@ -143,6 +161,27 @@ struct ScanSel {
 @group(0) @binding(8) var<storage, read_write> pout: array<PartOut>;
 @group(0) @binding(9) var<storage, read_write> red: array<f32>;
 @group(1) @binding(0) var<uniform> SC: ScanSel;
+
+// The system a workgroup works for and where its share of each buffer starts (in elements):
+// bodies, properties and per-particle outputs (bn), pair records (bp), force slots (bf), index
+// words (bx), counters (bc) and reduction words (br). Every kernel calls `enter` first.
+var<private> sy: u32;
+var<private> bn: u32;
+var<private> bp: u32;
+var<private> bf: u32;
+var<private> bx: u32;
+var<private> bc: u32;
+var<private> br: u32;
+
+fn enter(s: u32) {
+    sy = s;
+    bn = s * P.n;
+    bp = s * P.s_pairs;
+    bf = s * P.s_pforce;
+    bx = s * P.s_idx;
+    bc = s * P.s_cnt;
+    br = s * P.s_red;
+}
 
 // ---- double-float arithmetic (value = x + y, |y| ≤ ulp(x)/2) ----
 // The split masks mantissa bits instead of Dekker's 4097·a trick, so that a driver contracting a·b+c
@@ -188,7 +227,7 @@ fn df_mul(a: vec2<f32>, b: vec2<f32>) -> vec2<f32> {
 }
 
 fn radius_df(i: u32) -> vec2<f32> {
-    return vec2<f32>(props[i].r_hi, props[i].r_lo);
+    return vec2<f32>(props[bn + i].r_hi, props[bn + i].r_lo);
 }
 
 // Geometry of the pair (i, j) at the current positions: the minimum-image branch from i to j, its
@@ -201,8 +240,8 @@ struct Geom {
 }
 
 fn geom(i: u32, j: u32) -> Geom {
-    let bi = body[i];
-    let bj = body[j];
+    let bi = body[bn + i];
+    let bj = body[bn + j];
     var g: Geom;
     g.d2 = vec2<f32>(0.0, 0.0);
     for (var k = 0u; k < 3u; k++) {
@@ -214,7 +253,7 @@ fn geom(i: u32, j: u32) -> Geom {
         let b = bitcast<u32>(hi) & 0xffffu;
         var d = two_sum(f32(a) * 65536.0, f32(b));
         d = df_add(d, vec2<f32>(f32(lo) * 2.3283064365386963e-10, 0.0));
-        let lk = vec2<f32>(P.l_hi[k], P.l_lo[k]) * 2.3283064365386963e-10;
+        let lk = vec2<f32>(P.sys[sy].l_hi[k], P.sys[sy].l_lo[k]) * 2.3283064365386963e-10;
         let x = df_mul(d, lk);
         g.d2 = df_add(g.d2, df_mul(x, x));
         g.x[k] = x.x + x.y;

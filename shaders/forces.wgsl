@@ -3,12 +3,13 @@
 
 @compute @workgroup_size(WG)
 fn forces(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>, @builtin(local_invocation_id) lid: vec3<u32>) {
+    enter(wid.z);
     let k = pair_index(wid, nwg, lid);
-    if k >= S.npairs {
+    if P.sys[sy].running == 0u || k >= ST[sy].npairs {
         return;
     }
-    let rec = S.parity * P.cap + k;
-    let i = pforce[k].i;
+    let rec = bp + ST[sy].parity * P.cap + k;
+    let i = pforce[bf + k].i;
     let j = pairs[rec].w & JMASK;
     let g = geom(i, j);
     let rs = df_add(radius_df(i), radius_df(j));
@@ -18,7 +19,7 @@ fn forces(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: v
     if e <= 0.0 {
         // A contact that opens forgets its tangential spring.
         pairs[rec] = vec4<u32>(0u, 0u, 0u, j);
-        pforce[k] = slot;
+        pforce[bf + k] = slot;
         return;
     }
     let d = sqrt(g.d2.x);
@@ -27,11 +28,11 @@ fn forces(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: v
     let overlap = e / (rsum + d);
     let fn_mag = P.kn * overlap;
 
-    let bi = body[i];
-    let bj = body[j];
-    let ri = props[i].r_hi;
-    let rj = props[j].r_hi;
-    let dv = bj.v.xyz - bi.v.xyz + P.rate.xyz * g.ds;
+    let bi = body[bn + i];
+    let bj = body[bn + j];
+    let ri = props[bn + i].r_hi;
+    let rj = props[bn + j].r_hi;
+    let dv = bj.v.xyz - bi.v.xyz + P.sys[sy].rate.xyz * g.ds;
     let wsum = bi.w.xyz * ri + bj.w.xyz * rj;
     let vrel = dv - cross(wsum, n);
     let vt = vrel - n * dot(vrel, n);
@@ -44,7 +45,7 @@ fn forces(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: v
         f = f * sqrt(old_mag2 / proj_mag2);
     }
     f = f + vt * (P.kt * P.dt);
-    let cap = P.mu * fn_mag;
+    let cap = P.sys[sy].mu * fn_mag;
     let mag2 = dot(f, f);
     let sliding = mag2 > cap * cap;
     if sliding && mag2 > 0.0 {
@@ -53,5 +54,5 @@ fn forces(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: v
     pairs[rec] = vec4<u32>(bitcast<vec3<u32>>(f), j | CONTACT | select(0u, SLIDING, sliding));
     slot.f = n * -fn_mag + f;
     slot.t = cross(n, f);
-    pforce[k] = slot;
+    pforce[bf + k] = slot;
 }

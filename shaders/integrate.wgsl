@@ -33,20 +33,25 @@ fn integrate(
     @builtin(workgroup_id) wid: vec3<u32>,
     @builtin(num_workgroups) nwg: vec3<u32>,
 ) {
+    // A stopped system's workgroups return at once (a uniform value: no barrier is skipped).
+    if P.sys[wid.z].running == 0u {
+        return;
+    }
+    enter(wid.z);
     // Particles on the 2-D grid of `pair_index`; `group` numbers the workgroups in that order.
     let i = pair_index(wid, nwg, lidv);
     let group = pair_group(wid, nwg);
     let lid = lidv.x;
-    let cur = S.steps_done & 1u;
+    let cur = ST[sy].steps_done & 1u;
     let prev = 1u - cur;
-    let state_at = P.red_fire + 2u * FIRE_WORDS * P.wg_n;
+    let state_at = br + P.red_fire + 2u * FIRE_WORDS * P.wg_n;
     var restart = false;
     var alpha = 0.0;
     var mix = 0.0;
     if P.fire != 0u {
         var acc = vec3<f32>(0.0);
         for (var g = lid; g < P.wg_n; g += WG) {
-            let o = P.red_fire + (prev * P.wg_n + g) * FIRE_WORDS;
+            let o = br + P.red_fire + (prev * P.wg_n + g) * FIRE_WORDS;
             acc += vec3<f32>(red[o], red[o + 1u], red[o + 2u]);
         }
         fsum[lid] = acc;
@@ -75,27 +80,27 @@ fn integrate(
     var part = vec3<f32>(0.0);
     var mx = vec3<f32>(0.0);
     if i < P.n {
-        let ob = S.parity * (P.n + 1u);
+        let ob = ST[sy].parity * (P.n + 1u);
         var f = vec3<f32>(0.0);
         var t = vec3<f32>(0.0);
-        let s = idx[P.off_own + ob + i];
-        let e = idx[P.off_own + ob + i + 1u];
+        let s = idx[bx + P.off_own + ob + i];
+        let e = idx[bx + P.off_own + ob + i + 1u];
         for (var k = s; k < e; k++) {
-            f += pforce[k].f;
-            t += pforce[k].t;
+            f += pforce[bf + k].f;
+            t += pforce[bf + k].t;
         }
-        let rs = idx[P.off_rev_start + i];
-        let re = idx[P.off_rev_start + i + 1u];
+        let rs = idx[bx + P.off_rev_start + i];
+        let re = idx[bx + P.off_rev_start + i + 1u];
         for (var r = rs; r < re; r++) {
-            let k = idx[P.off_rev + r];
-            f -= pforce[k].f;
-            t += pforce[k].t;
+            let k = idx[bx + P.off_rev + r];
+            f -= pforce[bf + k].f;
+            t += pforce[bf + k].t;
         }
-        let pr = props[i];
+        let pr = props[bn + i];
         t = t * pr.r_hi;
-        pout[i] = PartOut(vec4<f32>(f, 0.0), vec4<f32>(t, 0.0));
+        pout[bn + i] = PartOut(vec4<f32>(f, 0.0), vec4<f32>(t, 0.0));
 
-        var b = body[i];
+        var b = body[bn + i];
         var v0 = b.v.xyz;
         var w0 = b.w.xyz;
         if restart {
@@ -113,7 +118,7 @@ fn integrate(
         let dx = v * P.dt;
         let disp = b.disp.xyz + dx;
         // Displacement in units of the hi word: integer part into hi, the fraction into lo, with carry.
-        let u = dx * P.drift.xyz;
+        let u = dx * P.sys[sy].drift.xyz;
         for (var k = 0u; k < 3u; k++) {
             let fl = floor(u[k]);
             let frac = u[k] - fl;
@@ -126,7 +131,7 @@ fn integrate(
         b.v = vec4<f32>(v, 0.0);
         b.w = vec4<f32>(w, 0.0);
         b.disp = vec4<f32>(disp, 0.0);
-        body[i] = b;
+        body[bn + i] = b;
         // Displacement, speed and velocity change for the rebuild decision (`engine::ListRule`).
         let dv = v - v0;
         mx = vec3<f32>(dot(disp, disp), dot(v, v), dot(dv, dv));
@@ -140,16 +145,16 @@ fn integrate(
         workgroupBarrier();
     }
     if lid == 0u {
-        atomicMax(&S.maxd2, bitcast<u32>(wmax[0].x));
-        atomicMax(&S.vmax2, bitcast<u32>(wmax[0].y));
-        atomicMax(&S.dvmax2, bitcast<u32>(wmax[0].z));
+        atomicMax(&ST[sy].maxd2, bitcast<u32>(wmax[0].x));
+        atomicMax(&ST[sy].vmax2, bitcast<u32>(wmax[0].y));
+        atomicMax(&ST[sy].dvmax2, bitcast<u32>(wmax[0].z));
     }
     if P.fire != 0u {
         fsum[lid] = part;
         workgroupBarrier();
         let total = workgroup_total(lid);
         if lid == 0u {
-            let o = P.red_fire + (cur * P.wg_n + group) * FIRE_WORDS;
+            let o = br + P.red_fire + (cur * P.wg_n + group) * FIRE_WORDS;
             red[o] = total.x;
             red[o + 1u] = total.y;
             red[o + 2u] = total.z;

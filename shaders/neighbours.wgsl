@@ -3,24 +3,25 @@
 // a per-particle merge, and the reverse CSR (pairs where a particle is second, by pair index) that
 // the gather needs. CPU twin: `CpuEngine::needs_rebuild` and `CpuEngine::rebuild` (src/engine/cpu.rs).
 //
-// The two lists live in the two halves of `pairs` and of the `own` CSR; S.parity names the current
+// The two lists live in the two halves of `pairs` and of the `own` CSR; `Status.parity` names the current
 // one, so the old list stays intact until the new one is complete and an overflow leaves a
 // consistent state behind.
 
 // Indirect dispatch arguments, three words per kernel class (ARGS_*, src/engine/gpu/shared.rs).
 @group(2) @binding(0) var<storage, read_write> args: array<u32>;
 
+// Every dispatch spans the systems along z.
 fn set_args(a: u32, x: u32) {
     args[3u * a] = x;
     args[3u * a + 1u] = 1u;
-    args[3u * a + 2u] = 1u;
+    args[3u * a + 2u] = P.nsys;
 }
 
 // Arguments of a pair dispatch of `g` workgroups on the 2-D grid (see `pair_index`).
 fn set_pair_args(a: u32, g: u32) {
     args[3u * a] = min(g, P.pair_x);
     args[3u * a + 1u] = (g + P.pair_x - 1u) / P.pair_x;
-    args[3u * a + 2u] = 1u;
+    args[3u * a + 2u] = P.nsys;
 }
 
 fn zero_all_args() {
@@ -29,47 +30,78 @@ fn zero_all_args() {
     }
 }
 
-// Start of every step, mirroring `engine::ListRule` and `CpuEngine::needs_rebuild`. On a decision
-// step (P.decide): rebuild if the list could go stale before the next decision, and set the
-// workgroup counts that follow from it (the host records the rebuild chain on these steps only).
-// Between decisions: the exact guard; a stale list halts the engine at the start of this step, and
-// the host replays from here with a fresh list.
-@compute @workgroup_size(1)
-fn nb_decide() {
-    if S.halt != 0u {
-        zero_all_args();
-        S.building = 0u;
-        return;
-    }
-    S.steps_done += P.count_step;
-    let maxd = sqrt(bitcast<f32>(atomicExchange(&S.maxd2, 0u)));
+// Start of every step, mirroring `engine::ListRule` and `CpuEngine::needs_rebuild`, for every
+// system in turn (one invocation, so that one system's halt stops them all at the same step).
+// MODE_DECIDE: rebuild if the list could go stale before the next decision, and set the
+// workgroup counts that follow from it (the host records the rebuild chain on the steps where
+// some system decides). MODE_GUARD: the exact guard; a stale list halts the engine at the start
+// of this step before anything is changed, and the host replays from here with a fresh list for
+// that system. MODE_IDLE: untouched.
+// The largest affine strain of system s's cell since its last build.
+fn affine_strain(s: u32) -> f32 {
     var strain = 0.0;
     for (var k = 0u; k < 3u; k++) {
-        let dl = df_sub(vec2<f32>(P.l_hi[k], P.l_lo[k]), vec2<f32>(S.lb_hi[k], S.lb_lo[k]));
-        strain = max(strain, abs((dl.x + dl.y) / S.lb_hi[k]));
+        let dl = df_sub(vec2<f32>(P.sys[s].l_hi[k], P.sys[s].l_lo[k]), vec2<f32>(ST[s].lb_hi[k], ST[s].lb_lo[k]));
+        strain = max(strain, abs((dl.x + dl.y) / ST[s].lb_hi[k]));
     }
-    if P.decide == 0u {
-        if 2.0 * maxd + strain * P.cutoff >= P.skin {
-            S.halt = HALT_STALE;
-            S.building = 0u;
-            S.steps_done -= P.count_step;
-            zero_all_args();
+    return strain;
+}
+
+fn halt_all() {
+    for (var s = 0u; s < P.nsys; s++) {
+        ST[s].building = 0u;
+    }
+    zero_all_args();
+}
+
+@compute @workgroup_size(1)
+fn nb_decide() {
+    var halted = false;
+    for (var s = 0u; s < P.nsys; s++) {
+        halted = halted || ST[s].halt != 0u;
+    }
+    if !halted {
+        for (var s = 0u; s < P.nsys; s++) {
+            if P.sys[s].running != 0u && P.sys[s].mode == MODE_GUARD {
+                let maxd = sqrt(bitcast<f32>(atomicLoad(&ST[s].maxd2)));
+                if 2.0 * maxd + affine_strain(s) * P.sys[s].cutoff >= P.skin {
+                    ST[s].halt = HALT_STALE;
+                    halted = true;
+                }
+            }
         }
+    }
+    if halted {
+        halt_all();
         return;
     }
-    let vmax = sqrt(bitcast<f32>(atomicExchange(&S.vmax2, 0u)));
-    let amax = sqrt(bitcast<f32>(atomicExchange(&S.dvmax2, 0u))) / P.dt;
-    let reach = vmax * P.horizon + 0.5 * amax * P.horizon * P.horizon;
-    let rebuild = S.force_rebuild != 0u
-        || 2.0 * (maxd + reach) + (strain + P.strain_ahead) * P.cutoff >= P.skin;
-    S.force_rebuild = 0u;
-    let on = select(0u, 1u, rebuild);
-    S.building = on;
-    S.rebuilds += on;
-    set_pair_args(ARGS_N, P.wg_n * on);
-    set_pair_args(ARGS_CELLS, P.wg_cells * on);
-    set_args(ARGS_SCAN_CELLS, P.wg_scan_cells * on);
-    set_args(ARGS_SCAN_N, P.wg_scan_n * on);
+    var any = 0u;
+    for (var s = 0u; s < P.nsys; s++) {
+        ST[s].steps_done += P.count_step;
+        ST[s].building = 0u;
+        if P.sys[s].running == 0u || P.sys[s].mode == MODE_IDLE {
+            continue;
+        }
+        let maxd = sqrt(bitcast<f32>(atomicExchange(&ST[s].maxd2, 0u)));
+        if P.sys[s].mode != MODE_DECIDE {
+            continue;
+        }
+        let vmax = sqrt(bitcast<f32>(atomicExchange(&ST[s].vmax2, 0u)));
+        let amax = sqrt(bitcast<f32>(atomicExchange(&ST[s].dvmax2, 0u))) / P.dt;
+        let h = P.sys[s].horizon;
+        let reach = vmax * h + 0.5 * amax * h * h;
+        let rebuild = ST[s].force_rebuild != 0u
+            || 2.0 * (maxd + reach) + (affine_strain(s) + P.sys[s].strain_ahead) * P.sys[s].cutoff >= P.skin;
+        ST[s].force_rebuild = 0u;
+        let on = select(0u, 1u, rebuild);
+        ST[s].building = on;
+        ST[s].rebuilds += on;
+        any |= on;
+    }
+    set_pair_args(ARGS_N, P.wg_n * any);
+    set_pair_args(ARGS_CELLS, P.wg_cells * any);
+    set_args(ARGS_SCAN_CELLS, P.wg_scan_cells * any);
+    set_args(ARGS_SCAN_N, P.wg_scan_n * any);
     set_pair_args(ARGS_INTEGRATE, P.wg_n);
 }
 
@@ -87,31 +119,31 @@ fn axis_skip(d: u32, m: u32) -> bool {
 // Visit the candidates j > i of particle i in the 27 surrounding cells; with `write`, store them at
 // pairs[out ..] in visiting order. Returns how many there are.
 fn visit(i: u32, out: u32, write: bool) -> u32 {
-    let ci = cell_of(body[i].hi);
+    let ci = cell_of(body[bn + i].hi);
     var count = 0u;
     for (var dx = 0u; dx < 3u; dx++) {
-        if axis_skip(dx, P.nc.x) {
+        if axis_skip(dx, P.sys[sy].nc.x) {
             continue;
         }
-        let cx = (ci.x + P.nc.x + dx - 1u) % P.nc.x;
+        let cx = (ci.x + P.sys[sy].nc.x + dx - 1u) % P.sys[sy].nc.x;
         for (var dy = 0u; dy < 3u; dy++) {
-            if axis_skip(dy, P.nc.y) {
+            if axis_skip(dy, P.sys[sy].nc.y) {
                 continue;
             }
-            let cy = (ci.y + P.nc.y + dy - 1u) % P.nc.y;
+            let cy = (ci.y + P.sys[sy].nc.y + dy - 1u) % P.sys[sy].nc.y;
             for (var dz = 0u; dz < 3u; dz++) {
-                if axis_skip(dz, P.nc.z) {
+                if axis_skip(dz, P.sys[sy].nc.z) {
                     continue;
                 }
-                let cz = (ci.z + P.nc.z + dz - 1u) % P.nc.z;
-                let cf = (cx * P.nc.y + cy) * P.nc.z + cz;
-                let s = idx[P.off_cell_start + cf];
-                let e = idx[P.off_cell_start + cf + 1u];
+                let cz = (ci.z + P.sys[sy].nc.z + dz - 1u) % P.sys[sy].nc.z;
+                let cf = (cx * P.sys[sy].nc.y + cy) * P.sys[sy].nc.z + cz;
+                let s = idx[bx + P.off_cell_start + cf];
+                let e = idx[bx + P.off_cell_start + cf + 1u];
                 for (var p = s; p < e; p++) {
-                    let j = idx[P.off_sorted + p];
+                    let j = idx[bx + P.off_sorted + p];
                     if j > i && listed(i, j) {
                         if write {
-                            pairs[out + count] = vec4<u32>(0u, 0u, 0u, j);
+                            pairs[bp + out + count] = vec4<u32>(0u, 0u, 0u, j);
                         }
                         count++;
                     }
@@ -124,93 +156,129 @@ fn visit(i: u32, out: u32, write: bool) -> u32 {
 
 @compute @workgroup_size(WG)
 fn nb_count(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>, @builtin(local_invocation_id) lid: vec3<u32>) {
+    if !building(wid.z) {
+        return;
+    }
     let i = pair_index(wid, nwg, lid);
     if i >= P.n {
         return;
     }
-    atomicStore(&cnt[P.c_ncount + i], visit(i, 0u, false));
-    atomicStore(&cnt[P.c_rev_count + i], 0u);
-    atomicStore(&cnt[P.c_rev_fill + i], 0u);
+    atomicStore(&cnt[bc + P.c_ncount + i], visit(i, 0u, false));
+    atomicStore(&cnt[bc + P.c_rev_count + i], 0u);
+    atomicStore(&cnt[bc + P.c_rev_fill + i], 0u);
     if i == 0u {
-        atomicStore(&cnt[P.c_ncount + P.n], 0u);
-        atomicStore(&cnt[P.c_rev_count + P.n], 0u);
+        atomicStore(&cnt[bc + P.c_ncount + P.n], 0u);
+        atomicStore(&cnt[bc + P.c_rev_count + P.n], 0u);
     }
 }
 
-// After the scan of the counts: the new pair total, checked against the capacity. An overflow halts
-// the engine at the start of this step (nothing else runs until the host grows the buffers).
+// After the scan of the counts: every building system's new pair total, checked against the
+// capacity. An overflow in any system halts the engine at the start of this step (nothing else
+// runs until the host grows the buffers): the step is uncounted, and the systems that were
+// building rebuild again at the replay (force_rebuild), their build here uncounted too.
 @compute @workgroup_size(1)
 fn nb_finish() {
-    if S.building == 0u {
+    var over = false;
+    var any = false;
+    for (var s = 0u; s < P.nsys; s++) {
+        if ST[s].building == 0u {
+            continue;
+        }
+        any = true;
+        let q = 1u - ST[s].parity;
+        let total = idx[s * P.s_idx + P.off_own + q * (P.n + 1u) + P.n];
+        if total > P.cap {
+            ST[s].halt = HALT_OVERFLOW;
+            ST[s].overflow = total;
+            over = true;
+        }
+    }
+    if !any {
         return;
     }
-    let q = 1u - S.parity;
-    let total = idx[P.off_own + q * (P.n + 1u) + P.n];
-    if total > P.cap {
-        S.halt = HALT_OVERFLOW;
-        S.overflow = total;
-        S.building = 0u;
-        S.steps_done -= P.count_step;
-        zero_all_args();
+    if over {
+        for (var s = 0u; s < P.nsys; s++) {
+            ST[s].steps_done -= P.count_step;
+            if ST[s].building != 0u {
+                ST[s].rebuilds -= 1u;
+                ST[s].force_rebuild = 1u;
+            }
+        }
+        halt_all();
         return;
     }
-    S.npairs = total;
-    set_pair_args(ARGS_PAIRS, (total + WG - 1u) / WG);
+    var most = 0u;
+    for (var s = 0u; s < P.nsys; s++) {
+        if ST[s].building != 0u {
+            let q = 1u - ST[s].parity;
+            ST[s].npairs = idx[s * P.s_idx + P.off_own + q * (P.n + 1u) + P.n];
+        }
+        if P.sys[s].running != 0u {
+            most = max(most, ST[s].npairs);
+        }
+    }
+    set_pair_args(ARGS_PAIRS, (most + WG - 1u) / WG);
 }
 
 @compute @workgroup_size(WG)
 fn nb_fill(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>, @builtin(local_invocation_id) lid: vec3<u32>) {
+    if !building(wid.z) {
+        return;
+    }
     let i = pair_index(wid, nwg, lid);
     if i >= P.n {
         return;
     }
-    let p = S.parity;
+    let p = ST[sy].parity;
     let q = 1u - p;
-    let start = idx[P.off_own + q * (P.n + 1u) + i];
+    let start = idx[bx + P.off_own + q * (P.n + 1u) + i];
     let base = q * P.cap + start;
     let m = visit(i, base, true);
     for (var a = 1u; a < m; a++) {
-        let key = pairs[base + a];
+        let key = pairs[bp + base + a];
         var b = a;
-        while b > 0u && pairs[base + b - 1u].w > key.w {
-            pairs[base + b] = pairs[base + b - 1u];
+        while b > 0u && pairs[bp + base + b - 1u].w > key.w {
+            pairs[bp + base + b] = pairs[bp + base + b - 1u];
             b--;
         }
-        pairs[base + b] = key;
+        pairs[bp + base + b] = key;
     }
     // Both segments are sorted by j: one merge finds every old contact. An old pair missing from
     // the new list is farther apart than r_i + r_j + skin, so its spring is rightly forgotten.
-    let ob = p * P.cap;
-    var o = idx[P.off_own + p * (P.n + 1u) + i];
-    let oe = idx[P.off_own + p * (P.n + 1u) + i + 1u];
+    let ob = bp + p * P.cap;
+    var o = idx[bx + P.off_own + p * (P.n + 1u) + i];
+    let oe = idx[bx + P.off_own + p * (P.n + 1u) + i + 1u];
     for (var a = 0u; a < m; a++) {
-        let j = pairs[base + a].w;
+        let j = pairs[bp + base + a].w;
         while o < oe && (pairs[ob + o].w & JMASK) < j {
             o++;
         }
         if o < oe && (pairs[ob + o].w & JMASK) == j && (pairs[ob + o].w & CONTACT) != 0u {
-            pairs[base + a] = vec4<u32>(pairs[ob + o].xyz, j | CONTACT);
+            pairs[bp + base + a] = vec4<u32>(pairs[ob + o].xyz, j | CONTACT);
         }
         var slot: PairForce;
         slot.i = i;
-        pforce[start + a] = slot;
-        atomicAdd(&cnt[P.c_rev_count + j], 1u);
+        pforce[bf + start + a] = slot;
+        atomicAdd(&cnt[bc + P.c_rev_count + j], 1u);
     }
 }
 
 @compute @workgroup_size(WG)
 fn nb_rev_fill(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>, @builtin(local_invocation_id) lid: vec3<u32>) {
+    if !building(wid.z) {
+        return;
+    }
     let i = pair_index(wid, nwg, lid);
     if i >= P.n {
         return;
     }
-    let q = 1u - S.parity;
-    let s = idx[P.off_own + q * (P.n + 1u) + i];
-    let e = idx[P.off_own + q * (P.n + 1u) + i + 1u];
+    let q = 1u - ST[sy].parity;
+    let s = idx[bx + P.off_own + q * (P.n + 1u) + i];
+    let e = idx[bx + P.off_own + q * (P.n + 1u) + i + 1u];
     for (var k = s; k < e; k++) {
-        let j = pairs[q * P.cap + k].w & JMASK;
-        let r = idx[P.off_rev_start + j] + atomicAdd(&cnt[P.c_rev_fill + j], 1u);
-        idx[P.off_rev + r] = k;
+        let j = pairs[bp + q * P.cap + k].w & JMASK;
+        let r = idx[bx + P.off_rev_start + j] + atomicAdd(&cnt[bc + P.c_rev_fill + j], 1u);
+        idx[bx + P.off_rev + r] = k;
     }
 }
 
@@ -218,31 +286,34 @@ fn nb_rev_fill(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) n
 // the displacement since the last build.
 @compute @workgroup_size(WG)
 fn nb_rev_sort(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>, @builtin(local_invocation_id) lid: vec3<u32>) {
+    if !building(wid.z) {
+        return;
+    }
     let j = pair_index(wid, nwg, lid);
     if j >= P.n {
         return;
     }
-    let s = idx[P.off_rev_start + j];
-    let e = idx[P.off_rev_start + j + 1u];
+    let s = idx[bx + P.off_rev_start + j];
+    let e = idx[bx + P.off_rev_start + j + 1u];
     for (var a = s + 1u; a < e; a++) {
-        let key = idx[P.off_rev + a];
+        let key = idx[bx + P.off_rev + a];
         var b = a;
-        while b > s && idx[P.off_rev + b - 1u] > key {
-            idx[P.off_rev + b] = idx[P.off_rev + b - 1u];
+        while b > s && idx[bx + P.off_rev + b - 1u] > key {
+            idx[bx + P.off_rev + b] = idx[bx + P.off_rev + b - 1u];
             b--;
         }
-        idx[P.off_rev + b] = key;
+        idx[bx + P.off_rev + b] = key;
     }
-    body[j].disp = vec4<f32>(0.0);
+    body[bn + j].disp = vec4<f32>(0.0);
 }
 
 @compute @workgroup_size(1)
-fn nb_flip() {
-    if S.building == 0u {
+fn nb_flip(@builtin(workgroup_id) wid: vec3<u32>) {
+    if !building(wid.z) {
         return;
     }
-    S.parity = 1u - S.parity;
-    S.lb_hi = P.l_hi;
-    S.lb_lo = P.l_lo;
-    S.building = 0u;
+    ST[sy].parity = 1u - ST[sy].parity;
+    ST[sy].lb_hi = P.sys[sy].l_hi;
+    ST[sy].lb_lo = P.sys[sy].l_lo;
+    ST[sy].building = 0u;
 }

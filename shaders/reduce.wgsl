@@ -52,14 +52,14 @@ struct ContactView {
 fn contact_view(k: u32) -> ContactView {
     var c: ContactView;
     c.on = false;
-    if k >= S.npairs {
+    if k >= ST[sy].npairs {
         return c;
     }
-    let rec = pairs[S.parity * P.cap + k];
+    let rec = pairs[bp + ST[sy].parity * P.cap + k];
     if (rec.w & CONTACT) == 0u {
         return c;
     }
-    let i = pforce[k].i;
+    let i = pforce[bf + k].i;
     let j = rec.w & JMASK;
     let g = geom(i, j);
     let rs = df_add(radius_df(i), radius_df(j));
@@ -68,16 +68,20 @@ fn contact_view(k: u32) -> ContactView {
     c.sliding = (rec.w & SLIDING) != 0u;
     c.x = g.x;
     c.n = g.x / d;
-    c.f = -pforce[k].f;
+    c.f = -pforce[bf + k].f;
     c.fn_mag = dot(c.f, c.n);
     c.overlap = gap2(rs, g) / (rs.x + rs.y + d);
-    c.ratio = c.overlap / min(props[i].r_hi, props[j].r_hi);
+    c.ratio = c.overlap / min(props[bn + i].r_hi, props[bn + j].r_hi);
     c.ft = bitcast<vec3<f32>>(rec.xyz);
     return c;
 }
 
 @compute @workgroup_size(WG)
 fn reduce_contacts(@builtin(local_invocation_id) lid: vec3<u32>, @builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>) {
+    if P.sys[wid.z].running == 0u {
+        return;
+    }
+    enter(wid.z);
     let c = contact_view(pair_index(wid, nwg, lid));
     let l = lid.x;
     for (var q = 0u; q < NQ; q++) {
@@ -104,27 +108,31 @@ fn reduce_contacts(@builtin(local_invocation_id) lid: vec3<u32>, @builtin(workgr
     tree64(l, NQ, true);
     if l == 0u {
         for (var q = 0u; q < NQ; q++) {
-            red[pair_group(wid, nwg) * PARTIAL_STRIDE + q] = acc[q * WG];
+            red[br + pair_group(wid, nwg) * PARTIAL_STRIDE + q] = acc[q * WG];
         }
     }
 }
 
 @compute @workgroup_size(WG)
 fn reduce_particles(@builtin(local_invocation_id) lid: vec3<u32>, @builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>) {
+    if P.sys[wid.z].running == 0u {
+        return;
+    }
+    enter(wid.z);
     let i = pair_index(wid, nwg, lid);
     let l = lid.x;
     acc[l] = 0.0;
     acc[WG + l] = 0.0;
     if i < P.n {
-        let b = body[i];
-        let pr = props[i];
+        let b = body[bn + i];
+        let pr = props[bn + i];
         acc[l] = 0.5 * pr.m * dot(b.v.xyz, b.v.xyz) + 0.5 * pr.inertia * dot(b.w.xyz, b.w.xyz);
-        acc[WG + l] = length(pout[i].f.xyz);
+        acc[WG + l] = length(pout[bn + i].f.xyz);
     }
     tree64(l, N_PARTICLE_SUMS, false);
     if l == 0u {
-        red[P.red_part + pair_group(wid, nwg) * N_PARTICLE_SUMS] = acc[0];
-        red[P.red_part + pair_group(wid, nwg) * N_PARTICLE_SUMS + 1u] = acc[WG];
+        red[br + P.red_part + pair_group(wid, nwg) * N_PARTICLE_SUMS] = acc[0];
+        red[br + P.red_part + pair_group(wid, nwg) * N_PARTICLE_SUMS + 1u] = acc[WG];
     }
 }
 
@@ -133,7 +141,7 @@ fn final_sum(lid: u32, src: u32, stride: u32, nparts: u32, q: u32) -> f32 {
     // 0.0 is the identity of all three combinations (its bits are integer zero; ratios are ≥ 0).
     var v = 0.0;
     for (var p = lid; p < nparts; p += WG_SCAN) {
-        v = combine(q, v, red[src + p * stride]);
+        v = combine(q, v, red[br + src + p * stride]);
     }
     fin[lid] = v;
     for (var s = WG_SCAN / 2u; s > 0u; s >>= 1u) {
@@ -155,8 +163,12 @@ var<workgroup> wg_npairs: u32;
 // whichever workgroup computes it.
 @compute @workgroup_size(WG_SCAN)
 fn reduce_final(@builtin(local_invocation_id) lid: vec3<u32>, @builtin(workgroup_id) wid: vec3<u32>) {
+    if P.sys[wid.z].running == 0u {
+        return;
+    }
+    enter(wid.z);
     if lid.x == 0u {
-        wg_npairs = S.npairs;
+        wg_npairs = ST[sy].npairs;
     }
     let nc = (workgroupUniformLoad(&wg_npairs) + WG - 1u) / WG;
     let q = wid.x;
@@ -168,16 +180,20 @@ fn reduce_final(@builtin(local_invocation_id) lid: vec3<u32>, @builtin(workgroup
         r = final_sum(lid.x, P.red_part + q - NQ, N_PARTICLE_SUMS, P.wg_n, 0u);
     }
     if lid.x == 0u {
-        red[P.red_tot + select(q, T_KE + q - NQ, q >= NQ)] = r;
+        red[br + P.red_tot + select(q, T_KE + q - NQ, q >= NQ)] = r;
     }
 }
 
 @compute @workgroup_size(WG)
 fn reduce_strong(@builtin(local_invocation_id) lid: vec3<u32>, @builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>) {
+    if P.sys[wid.z].running == 0u {
+        return;
+    }
+    enter(wid.z);
     let c = contact_view(pair_index(wid, nwg, lid));
     let l = lid.x;
-    let count = bitcast<u32>(red[P.red_tot + T_CONTACTS]);
-    let mean = red[P.red_tot + T_FN] / f32(max(count, 1u));
+    let count = bitcast<u32>(red[br + P.red_tot + T_CONTACTS]);
+    let mean = red[br + P.red_tot + T_FN] / f32(max(count, 1u));
     for (var q = 0u; q < N_SPLIT; q++) {
         acc[q * WG + l] = 0.0;
     }
@@ -192,7 +208,7 @@ fn reduce_strong(@builtin(local_invocation_id) lid: vec3<u32>, @builtin(workgrou
     tree64(l, N_SPLIT, false);
     if l == 0u {
         for (var q = 0u; q < N_SPLIT; q++) {
-            red[P.red_strong + pair_group(wid, nwg) * N_SPLIT + q] = acc[q * WG];
+            red[br + P.red_strong + pair_group(wid, nwg) * N_SPLIT + q] = acc[q * WG];
         }
     }
 }
@@ -200,13 +216,17 @@ fn reduce_strong(@builtin(local_invocation_id) lid: vec3<u32>, @builtin(workgrou
 // One workgroup per component of the strong and weak fabric (N_SPLIT).
 @compute @workgroup_size(WG_SCAN)
 fn reduce_final_strong(@builtin(local_invocation_id) lid: vec3<u32>, @builtin(workgroup_id) wid: vec3<u32>) {
+    if P.sys[wid.z].running == 0u {
+        return;
+    }
+    enter(wid.z);
     if lid.x == 0u {
-        wg_npairs = S.npairs;
+        wg_npairs = ST[sy].npairs;
     }
     let nc = (workgroupUniformLoad(&wg_npairs) + WG - 1u) / WG;
     let q = wid.x;
     let r = final_sum(lid.x, P.red_strong + q, N_SPLIT, nc, 0u);
     if lid.x == 0u {
-        red[P.red_tot + T_STRONG + q] = r;
+        red[br + P.red_tot + T_STRONG + q] = r;
     }
 }

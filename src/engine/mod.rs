@@ -470,6 +470,10 @@ pub trait Engine {
 pub trait Batch {
     /// Systems in the batch.
     fn systems(&self) -> usize;
+    /// How many systems share one engine (1 for `Each`, where every system has its own).
+    fn systems_in_engine(&self) -> usize {
+        1
+    }
     fn info(&self) -> EngineInfo;
     /// Current cell of system `s`.
     fn cell(&self, s: usize) -> Cell;
@@ -569,7 +573,13 @@ impl Batch for Each {
         self.engines
             .iter_mut()
             .zip(mask)
-            .map(|(e, on)| if on { e.take_sums().map(Some) } else { Ok(None) })
+            .map(|(e, on)| {
+                if on {
+                    e.take_sums().map(Some)
+                } else {
+                    Ok(None)
+                }
+            })
             .collect()
     }
 

@@ -10,6 +10,7 @@ use wgpu::util::DeviceExt;
 
 pub const FIX: f64 = 4294967296.0;
 
+pub use super::shared::MAX_SYSTEMS;
 pub use super::shared::{
     ARGS_CELLS, ARGS_INTEGRATE, ARGS_N, ARGS_PAIRS, ARGS_SCAN_CELLS, ARGS_SCAN_N, CONTACT, JMASK,
 };
@@ -30,14 +31,36 @@ pub const SCAN_CELLS: usize = 0;
 pub const SCAN_OWN: usize = 1;
 pub const SCAN_REV: usize = 2;
 
+/// What differs between the systems of one engine at a step (`SysStep` in shaders/common.wgsl).
 #[repr(C)]
 #[derive(Clone, Copy, Debug, Default, Pod, Zeroable)]
-pub struct StepParams {
+pub struct SysStep {
+    /// Cell length at the start of the step as a double-float, its rate (m/s), and 2^32 / L at
+    /// mid-step.
     pub l_hi: [f32; 4],
     pub l_lo: [f32; 4],
     pub rate: [f32; 4],
     pub drift: [f32; 4],
+    /// Cells per axis for binning; w = their product.
     pub nc: [u32; 4],
+    pub mu: f32,
+    /// `shared::MODE_*`; on a decision (`engine::ListRule`) its horizon (s) and the cell's affine
+    /// strain over it.
+    pub mode: u32,
+    pub horizon: f32,
+    pub strain_ahead: f32,
+    /// 0 for a stopped system.
+    pub running: u32,
+    /// 2·(largest radius) + skin (m).
+    pub cutoff: f32,
+    pub _pad_a: u32,
+    pub _pad_b: u32,
+}
+
+/// One step's parameter block (`Step`): what all systems share, then one `SysStep` each.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, Pod, Zeroable)]
+pub struct StepParams {
     pub n: u32,
     pub cap: u32,
     pub count_step: u32,
@@ -45,10 +68,8 @@ pub struct StepParams {
     pub dt: f32,
     pub kn: f32,
     pub kt: f32,
-    pub mu: f32,
     pub skin_hi: f32,
     pub skin_lo: f32,
-    pub cutoff: f32,
     pub skin: f32,
     pub wg_n: u32,
     pub wg_cells: u32,
@@ -74,12 +95,15 @@ pub struct StepParams {
     pub fire_alpha0: f32,
     pub fire_falpha: f32,
     pub fire_nmin: u32,
-    /// 1 on the steps that decide on a rebuild (`engine::ListRule`), with the horizon of the
-    /// decision (s) and the cell's affine strain over it.
-    pub decide: u32,
-    pub horizon: f32,
-    pub strain_ahead: f32,
-    pub _pad: u32,
+    /// Systems in the engine and each one's stride (elements) in the pair records, force slots,
+    /// index words, counters and reduction words (bodies: `n`).
+    pub nsys: u32,
+    pub s_pairs: u32,
+    pub s_pforce: u32,
+    pub s_idx: u32,
+    pub s_cnt: u32,
+    pub s_red: u32,
+    pub sys: [SysStep; MAX_SYSTEMS as usize],
 }
 
 #[repr(C)]
@@ -269,19 +293,20 @@ impl Layout {
         }
     }
 
-    /// Largest buffer binding this layout needs (bytes).
-    pub fn largest_binding(&self) -> u64 {
-        [
-            2 * self.cap as u64 * PAIR_BYTES,
-            self.cap as u64 * PAIR_FORCE_BYTES,
-            self.idx_len as u64 * 4,
-            self.cnt_len as u64 * 4,
-            self.red_len as u64 * 4,
-            self.n as u64 * std::mem::size_of::<Body>() as u64,
-        ]
-        .into_iter()
-        .max()
-        .unwrap_or(0)
+    /// Largest buffer binding this layout needs for `nsys` systems (bytes).
+    pub fn largest_binding(&self, nsys: u32) -> u64 {
+        nsys as u64
+            * [
+                2 * self.cap as u64 * PAIR_BYTES,
+                self.cap as u64 * PAIR_FORCE_BYTES,
+                self.idx_len as u64 * 4,
+                self.cnt_len as u64 * 4,
+                self.red_len as u64 * 4,
+                self.n as u64 * std::mem::size_of::<Body>() as u64,
+            ]
+            .into_iter()
+            .max()
+            .unwrap_or(0)
     }
 
     /// Fill the fields of a parameter block that depend only on the layout.
@@ -309,17 +334,26 @@ impl Layout {
         p.red_part = self.red_part;
         p.red_tot = self.red_tot;
         p.red_fire = self.red_fire;
+        p.s_pairs = 2 * self.cap;
+        p.s_pforce = self.cap;
+        p.s_idx = self.idx_len;
+        p.s_cnt = self.cnt_len;
+        p.s_red = self.red_len;
     }
 }
 
 pub struct Buffers {
     pub lay: Layout,
+    /// Systems held, each with the layout `lay` at its stride.
+    pub nsys: u32,
     pub step: wgpu::Buffer,
     pub status: wgpu::Buffer,
     pub args: wgpu::Buffer,
     pub body: wgpu::Buffer,
     pub pairs: wgpu::Buffer,
+    pub pforce: wgpu::Buffer,
     pub idx: wgpu::Buffer,
+    pub cnt: wgpu::Buffer,
     pub pout: wgpu::Buffer,
     pub red: wgpu::Buffer,
     pub g_main: wgpu::BindGroup,
@@ -329,33 +363,44 @@ pub struct Buffers {
     pub total_bytes: u64,
 }
 
-/// Bytes read back by `sums()`: the status block followed by the totals.
-pub const READBACK_BYTES: u64 = std::mem::size_of::<Status>() as u64 + 4 * N_TOTALS as u64;
+/// Bytes read back by `sums()` for `nsys` systems: every status block, then every system's
+/// totals.
+pub fn readback_bytes(nsys: u32) -> u64 {
+    nsys as u64 * (std::mem::size_of::<Status>() as u64 + 4 * N_TOTALS as u64)
+}
 
 impl Buffers {
-    /// Upload `state` with room for `cap` pairs. The contacts of the state become the current list
-    /// (parity 0) and the first build, forced by the status block, carries their springs over.
+    /// Upload `states` (one system each, all of one size) with room for `cap` pairs each. A
+    /// state's contacts become its current list (parity 0) and the first build, forced by the
+    /// status block, carries their springs over.
     pub fn new(
         ctx: &Context,
-        state: &State,
+        states: &[&State],
         phys: &Physics,
         cap: u32,
         ncell_cap: u32,
         pair_x: u32,
     ) -> Result<Self> {
-        let n = state.len() as u32;
+        let n = states[0].len() as u32;
+        let nsys = states.len() as u32;
+        if nsys == 0 || nsys > MAX_SYSTEMS || states.iter().any(|s| s.len() as u32 != n) {
+            bail!(
+                "one GPU engine holds 1 to {MAX_SYSTEMS} systems of one size, not {:?} spheres",
+                states.iter().map(|s| s.len()).collect::<Vec<_>>()
+            );
+        }
         let lay = Layout::new(n, cap, ncell_cap, pair_x);
         let limits = &ctx.limits;
-        if lay.largest_binding()
+        if lay.largest_binding(nsys)
             > limits
                 .max_storage_buffer_binding_size
                 .min(limits.max_buffer_size)
         {
             bail!(
-                "{} spheres with room for {} pairs need a {} MiB GPU buffer; the adapter allows {} MiB",
+                "{nsys} × {} spheres with room for {} pairs need a {} MiB GPU buffer; the adapter allows {} MiB",
                 n,
                 cap,
-                lay.largest_binding() >> 20,
+                lay.largest_binding(nsys) >> 20,
                 limits.max_storage_buffer_binding_size.min(limits.max_buffer_size) >> 20
             );
         }
@@ -412,8 +457,13 @@ impl Buffers {
             })
         };
 
-        let bodies: Vec<Body> = (0..state.len())
-            .map(|i| {
+        let mut bodies = Vec::with_capacity((nsys * n) as usize);
+        let mut props = Vec::with_capacity((nsys * n) as usize);
+        let mut idx = vec![0u32; (nsys * lay.idx_len) as usize];
+        let mut pairs = vec![[0u32; 4]; (nsys * 2 * cap) as usize];
+        let mut status = Vec::with_capacity(nsys as usize);
+        for (s, state) in states.iter().enumerate() {
+            bodies.extend((0..state.len()).map(|i| {
                 let mut b = Body::default();
                 for k in 0..3 {
                     let (hi, lo) = to_fixed(state.pos[i][k]);
@@ -423,12 +473,8 @@ impl Buffers {
                     b.w[k] = state.omega[i][k] as f32;
                 }
                 b
-            })
-            .collect();
-        let props: Vec<Props> = state
-            .radius
-            .iter()
-            .map(|&r| {
+            }));
+            props.extend(state.radius.iter().map(|&r| {
                 let c = phys.body(r);
                 let (r_hi, r_lo) = df(r);
                 let kick = Kick::new(c.mass, c.c_trans, phys.dt);
@@ -443,41 +489,41 @@ impl Buffers {
                     m: c.mass as f32,
                     inertia: c.inertia as f32,
                 }
-            })
-            .collect();
+            }));
 
-        // The state's contacts as the current list: a CSR by first particle, sorted by (i, j).
-        let mut contacts = state.contacts.clone();
-        contacts.sort_by_key(|c| (c.i, c.j));
-        contacts.dedup_by_key(|c| (c.i, c.j));
-        if contacts.len() > cap as usize {
-            bail!(
-                "{} contacts in the state exceed the {} pair slots",
-                contacts.len(),
-                cap
-            );
-        }
-        let mut idx = vec![0u32; lay.idx_len as usize];
-        let mut pairs = vec![[0u32; 4]; 2 * cap as usize];
-        for (k, c) in contacts.iter().enumerate() {
-            if c.i >= c.j || c.j >= n {
-                bail!("contact ({}, {}) is not a pair i < j < {}", c.i, c.j, n);
+            // The state's contacts as the current list: a CSR by first particle, sorted by (i, j).
+            let mut contacts = state.contacts.clone();
+            contacts.sort_by_key(|c| (c.i, c.j));
+            contacts.dedup_by_key(|c| (c.i, c.j));
+            if contacts.len() > cap as usize {
+                bail!(
+                    "{} contacts in the state exceed the {} pair slots",
+                    contacts.len(),
+                    cap
+                );
             }
-            idx[(lay.off_own + c.i + 1) as usize] += 1;
-            let ft = c.ft.map(|x| (x as f32).to_bits());
-            pairs[k] = [ft[0], ft[1], ft[2], c.j | CONTACT];
+            let own = s * lay.idx_len as usize + lay.off_own as usize;
+            let recs = s * 2 * cap as usize;
+            for (k, c) in contacts.iter().enumerate() {
+                if c.i >= c.j || c.j >= n {
+                    bail!("contact ({}, {}) is not a pair i < j < {}", c.i, c.j, n);
+                }
+                idx[own + c.i as usize + 1] += 1;
+                let ft = c.ft.map(|x| (x as f32).to_bits());
+                pairs[recs + k] = [ft[0], ft[1], ft[2], c.j | CONTACT];
+            }
+            for i in 0..n as usize {
+                idx[own + i + 1] += idx[own + i];
+            }
+            let (lb_hi, lb_lo) = df4(state.cell.length);
+            status.push(Status {
+                npairs: contacts.len() as u32,
+                force_rebuild: 1,
+                lb_hi,
+                lb_lo,
+                ..Default::default()
+            });
         }
-        for i in 0..n as usize {
-            idx[lay.off_own as usize + i + 1] += idx[lay.off_own as usize + i];
-        }
-        let (lb_hi, lb_lo) = df4(state.cell.length);
-        let status = Status {
-            npairs: contacts.len() as u32,
-            force_rebuild: 1,
-            lb_hi,
-            lb_lo,
-            ..Default::default()
-        };
 
         let stride = ctx.uniform_stride();
         let step = zeroed(
@@ -511,7 +557,7 @@ impl Buffers {
             scan_bytes[o..o + 16].copy_from_slice(bytemuck::bytes_of(sel));
         }
         let scan = init("scan", &scan_bytes, wgpu::BufferUsages::UNIFORM);
-        let status = init("status", bytemuck::bytes_of(&status), storage);
+        let status = init("status", bytemuck::cast_slice(&status), storage);
         let args = init(
             "args",
             bytemuck::cast_slice(&[0u32; 3 * ARGS_SLOTS as usize]),
@@ -524,11 +570,12 @@ impl Buffers {
             wgpu::BufferUsages::STORAGE,
         );
         let pairs = init("pairs", bytemuck::cast_slice(&pairs), storage);
-        let pforce = zeroed("pforce", cap as u64 * PAIR_FORCE_BYTES, storage);
+        let ns = nsys as u64;
+        let pforce = zeroed("pforce", ns * cap as u64 * PAIR_FORCE_BYTES, storage);
         let idx = init("idx", bytemuck::cast_slice(&idx), storage);
-        let cnt = zeroed("cnt", lay.cnt_len as u64 * 4, storage);
-        let pout = zeroed("pout", n as u64 * 32, storage);
-        let red = zeroed("red", lay.red_len as u64 * 4, storage);
+        let cnt = zeroed("cnt", ns * lay.cnt_len as u64 * 4, storage);
+        let pout = zeroed("pout", ns * n as u64 * 32, storage);
+        let red = zeroed("red", ns * lay.red_len as u64 * 4, storage);
 
         fn whole(b: &wgpu::Buffer, binding: u32) -> wgpu::BindGroupEntry<'_> {
             wgpu::BindGroupEntry {
@@ -580,12 +627,15 @@ impl Buffers {
         .sum();
         Ok(Buffers {
             lay,
+            nsys,
             step,
             status,
             args,
             body,
             pairs,
+            pforce,
             idx,
+            cnt,
             pout,
             red,
             g_main,
@@ -605,11 +655,11 @@ pub fn df4(l: [f64; 3]) -> ([f32; 4], [f32; 4]) {
     (hi, lo)
 }
 
-/// A host-mappable buffer for one readback of the status block and totals.
-pub fn readback_buffer(ctx: &Context) -> wgpu::Buffer {
+/// A host-mappable buffer for one readback of `nsys` status blocks and totals.
+pub fn readback_buffer(ctx: &Context, nsys: u32) -> wgpu::Buffer {
     ctx.device.create_buffer(&wgpu::BufferDescriptor {
         label: Some("readback"),
-        size: READBACK_BYTES,
+        size: readback_bytes(nsys),
         usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
         mapped_at_creation: false,
     })
@@ -706,17 +756,26 @@ mod layout_tests {
             &module,
             "Step",
             fields!(StepParams;
-                l_hi: [f32; 4], l_lo: [f32; 4], rate: [f32; 4], drift: [f32; 4], nc: [u32; 4],
                 n: u32, cap: u32, count_step: u32, ncell_cap: u32, dt: f32, kn: f32, kt: f32,
-                mu: f32, skin_hi: f32, skin_lo: f32, cutoff: f32, skin: f32, wg_n: u32,
+                skin_hi: f32, skin_lo: f32, skin: f32, wg_n: u32,
                 wg_cells: u32, wg_scan_cells: u32, wg_scan_n: u32, off_own: u32,
                 off_rev_start: u32, off_sorted: u32, off_cell_start: u32, off_blocks: u32,
                 off_rev: u32, c_cell_count: u32, c_cell_fill: u32, c_ncount: u32,
                 c_rev_count: u32, c_rev_fill: u32, red_strong: u32, red_part: u32,
                 red_tot: u32, pair_x: u32, red_fire: u32, fire: u32, fire_alpha0: f32,
-                fire_falpha: f32, fire_nmin: u32, decide: u32, horizon: f32,
-                strain_ahead: f32, _pad: u32),
+                fire_falpha: f32, fire_nmin: u32, nsys: u32, s_pairs: u32, s_pforce: u32,
+                s_idx: u32, s_cnt: u32, s_red: u32,
+                sys: [SysStep; MAX_SYSTEMS as usize]),
             size_of::<StepParams>(),
+        );
+        check(
+            &module,
+            "SysStep",
+            fields!(SysStep;
+                l_hi: [f32; 4], l_lo: [f32; 4], rate: [f32; 4], drift: [f32; 4], nc: [u32; 4],
+                mu: f32, mode: u32, horizon: f32, strain_ahead: f32, running: u32, cutoff: f32,
+                _pad_a: u32, _pad_b: u32),
+            size_of::<SysStep>(),
         );
         check(
             &module,

@@ -28,8 +28,11 @@ impl Context {
     }
 
     /// Byte stride between per-step parameter blocks bound with dynamic offsets.
+    /// Bytes between two parameter blocks (dynamic offsets): a block, rounded up to the
+    /// adapter's offset alignment.
     pub fn uniform_stride(&self) -> u64 {
-        (self.limits.min_uniform_buffer_offset_alignment as u64).max(256)
+        let a = (self.limits.min_uniform_buffer_offset_alignment as u64).max(256);
+        (std::mem::size_of::<super::buffers::StepParams>() as u64).div_ceil(a) * a
     }
 
     pub fn describe(&self) -> String {

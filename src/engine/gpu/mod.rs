@@ -6,14 +6,20 @@
 //! when not rebuilding), contact forces, and the gather + kick + drift. Per step the host reads nothing;
 //! `sums()` reduces on the GPU and reads back a few hundred bytes.
 //!
+//! One engine holds up to `MAX_SYSTEMS` independent systems of one size (`engine::Batch`): each has
+//! its own share of every buffer, its own cell, rates, friction, list and rebuild decisions, and
+//! every dispatch covers all of them (the system is the z index of the grid). A system's work is
+//! laid out exactly as if it were alone, so its results are bit for bit those of the system alone.
+//!
 //! Readbacks are pipelined: `request_sums` records the reduction and the copy of its few hundred
 //! bytes into a host-mappable buffer from a small pool, submits, and returns; `take_sums` waits for
 //! that one submission only (not for steps queued after it). The protocol queues interval k + 1
 //! before it reads the sums of interval k, so the device never waits for the host's servo.
 //!
 //! A neighbour-list overflow is detected on the GPU: the build halts the engine at the start of that
-//! step with the old list intact, and the next readback downloads the state, reopens with larger
-//! buffers and replays the remaining steps, so no contact is ever dropped.
+//! step with the old lists intact, and the next readback copies everything on the GPU into buffers
+//! with more pair slots and replays the remaining steps, so no contact is ever dropped and nothing
+//! is rounded on the way.
 
 mod bin;
 mod buffers;
@@ -25,15 +31,16 @@ mod record;
 mod reduce;
 mod shared;
 
-use super::{ContactHistory, Engine, EngineInfo, ListSchedule, Physics, State, Sums};
+use super::{Batch, ContactHistory, Engine, EngineInfo, ListSchedule, Physics, State, Sums};
 use crate::cell::Cell;
 use anyhow::{bail, Result};
 use buffers::{
-    df, df4, download, from_fixed, readback_buffer, Body, Buffers, PartOut, Status, StepParams,
-    AUX_SLOT, CONTACT, FIX, JMASK, MAX_STEPS, N_TOTALS, READBACK_BYTES,
+    df, df4, download, from_fixed, readback_buffer, readback_bytes, Body, Buffers, PartOut, Status,
+    StepParams, SysStep, AUX_SLOT, CONTACT, FIX, JMASK, MAX_STEPS, MAX_SYSTEMS, N_TOTALS,
 };
 use device::Context;
 use record::Recorder;
+use shared::{MODE_DECIDE, MODE_GUARD, MODE_IDLE};
 use std::collections::VecDeque;
 use std::sync::atomic::Ordering::Relaxed;
 use std::sync::mpsc;
@@ -43,11 +50,13 @@ use std::sync::Arc;
 const SLOTS_PER_SPHERE: u32 = 8;
 
 /// One entry of the replay log.
-#[derive(Clone, Copy)]
+#[derive(Clone)]
 enum Op {
-    Steps(u32, [f64; 3]),
-    /// A readback, with the rebuild schedule as it stood there, full or for the servo only.
-    Request(ListSchedule, bool),
+    /// Steps, with each system's rates and whether it ran.
+    Steps(u32, Vec<[f64; 3]>, Vec<bool>),
+    /// A readback, with every system's rebuild schedule as it stood there, full or for the servo
+    /// only.
+    Request(Vec<ListSchedule>, bool),
 }
 
 /// A readback on its way to the host.
@@ -55,13 +64,40 @@ struct InFlight {
     buf: wgpu::Buffer,
     index: wgpu::SubmissionIndex,
     mapped: mpsc::Receiver<Result<(), wgpu::BufferAsyncError>>,
-    cell: Cell,
+    cells: Vec<Cell>,
+    active: Vec<bool>,
     full: bool,
 }
 
-/// A readback that arrived: the status block, the reduced totals, the cell they belong to and
-/// whether the reduction was full (else the strong and weak fabric were not reduced).
-type Readback = (Status, [f32; N_TOTALS], Cell, bool);
+/// A readback that arrived: every system's status block and reduced totals, the cells they
+/// belong to, which systems ran, and whether the reduction was full (else the strong and weak
+/// fabric were not reduced).
+struct Readback {
+    status: Vec<Status>,
+    totals: Vec<[f32; N_TOTALS]>,
+    cells: Vec<Cell>,
+    active: Vec<bool>,
+    full: bool,
+}
+
+/// What the host keeps per system.
+struct Sys {
+    cell: Cell,
+    friction: f64,
+    radius: Vec<f64>,
+    max_radius: f64,
+    active: bool,
+    /// Which recorded steps decide on a rebuild, at the end of what is recorded, and at the last
+    /// good readback (a replay restarts from there).
+    schedule: ListSchedule,
+    sync_schedule: ListSchedule,
+    /// The next recorded step is the halted step of a replay: the build at reopen decided it.
+    replaying: bool,
+    /// The first step after the last good readback was such a step.
+    sync_skip: bool,
+    /// Cell at the last good readback.
+    sync_cell: Cell,
+}
 
 /// Names of the adapters wgpu sees.
 pub fn list_adapters() -> Result<Vec<String>> {
@@ -78,15 +114,25 @@ pub fn open(state: &State, phys: Physics, adapter: Option<&str>) -> Result<Box<d
 }
 
 /// One GPU engine holding every system of `states` (`engine::Batch`), or None when they cannot
-/// share one (different sizes, or more than the engine holds): the caller opens one per system.
+/// share one (different sizes, or more than `MAX_SYSTEMS`): the caller opens one per system.
 pub fn open_batch(
     states: &[&State],
     phys: Physics,
     adapter: Option<&str>,
-) -> Result<Option<Box<dyn super::Batch>>> {
-    // Until the engine holds several systems: one engine per system.
-    let _ = (states, phys, adapter);
-    Ok(None)
+) -> Result<Option<Box<dyn Batch>>> {
+    let n = states.first().map_or(0, |s| s.len());
+    if states.is_empty()
+        || states.len() > MAX_SYSTEMS as usize
+        || states.iter().any(|s| s.len() != n)
+    {
+        return Ok(None);
+    }
+    Ok(Some(Box::new(GpuEngine::new_batch(
+        states,
+        phys,
+        adapter,
+        buffers::PAIR_GROUPS_X,
+    )?)))
 }
 
 /// Whether a real (hardware) GPU adapter exists, for `--backend auto`.
@@ -102,14 +148,10 @@ pub struct GpuEngine {
     ctx: Arc<Context>,
     b: Buffers,
     phys: Physics,
-    friction: f64,
-    cell: Cell,
-    radius: Vec<f64>,
-    max_radius: f64,
+    sys: Vec<Sys>,
     /// What was submitted since the last good readback, in order, for replay after a halt.
     log: Vec<Op>,
-    /// Cell and GPU step count at the last good readback.
-    sync_cell: Cell,
+    /// GPU step count at the last good readback (every system counts every step).
     sync_steps: u32,
     /// Readbacks submitted and not yet taken, oldest first.
     inflight: VecDeque<InFlight>,
@@ -117,16 +159,6 @@ pub struct GpuEngine {
     done: VecDeque<Readback>,
     /// Idle host-mappable readback buffers.
     free: Vec<wgpu::Buffer>,
-    /// Rebuilds done by buffers replaced after an overflow.
-    rebuilds_before: u64,
-    /// Which recorded steps decide on a rebuild, at the end of what is recorded, and at the last
-    /// good readback (a replay restarts from there).
-    schedule: ListSchedule,
-    sync_schedule: ListSchedule,
-    /// The next recorded step is the halted step of a replay: the build at reopen decided it.
-    replaying: bool,
-    /// The first step after the last good readback was such a step.
-    sync_skip: bool,
     /// Guards that halted the engine between decisions (`engine::ListRule`), replayed.
     replays: u64,
 }
@@ -144,63 +176,89 @@ impl GpuEngine {
         adapter: Option<&str>,
         pair_x: u32,
     ) -> Result<Self> {
+        Self::new_batch(&[state], phys, adapter, pair_x)
+    }
+
+    /// One engine for the systems `states` (1 to `MAX_SYSTEMS`, all of one size), all with the
+    /// physics `phys`.
+    pub fn new_batch(
+        states: &[&State],
+        phys: Physics,
+        adapter: Option<&str>,
+        pair_x: u32,
+    ) -> Result<Self> {
         let filter = adapter.map(String::from).or_else(|| {
             std::env::var("TRIAX_ADAPTER")
                 .ok()
                 .filter(|s| !s.is_empty())
         });
         let ctx = device::context(filter.as_deref())?;
-        let n = state.len() as u32;
+        let n = states[0].len() as u32;
         if n == 0 || n > JMASK {
             bail!("the GPU engine takes 1 to {} spheres, not {}", JMASK, n);
         }
-        let max_radius = state.max_radius();
-        state.cell.check_images(max_radius)?;
+        let mut sys = Vec::with_capacity(states.len());
+        let mut cap = (SLOTS_PER_SPHERE * n).max(64);
+        let mut ncell_cap = 64;
+        for state in states {
+            let max_radius = state.max_radius();
+            state.cell.check_images(max_radius)?;
+            cap = cap.max(2 * state.contacts.len() as u32);
+            ncell_cap = ncell_cap
+                .max(2 * cell_counts(state.cell.length, 2.0 * max_radius + phys.skin, u32::MAX)[3]);
+            sys.push(Sys {
+                cell: state.cell,
+                friction: phys.law.friction,
+                radius: state.radius.clone(),
+                max_radius,
+                active: true,
+                schedule: ListSchedule::new(phys.check_every),
+                sync_schedule: ListSchedule::new(phys.check_every),
+                replaying: false,
+                sync_skip: false,
+                sync_cell: state.cell,
+            });
+        }
         // Never more than the adapter can bind: a list that needs more overflows at its first build
         // and fails there with the numbers.
-        let cap = (SLOTS_PER_SPHERE * n)
-            .max(2 * state.contacts.len() as u32)
-            .max(64)
-            .min(buffers::max_pair_slots(&ctx.limits, pair_x));
-        let ncell_cap =
-            (2 * cell_counts(state.cell.length, 2.0 * max_radius + phys.skin, u32::MAX)[3]).max(64);
-        let b = Buffers::new(&ctx, state, &phys, cap, ncell_cap, pair_x)?;
+        let cap = cap.min(buffers::max_pair_slots(&ctx.limits, pair_x) / states.len() as u32);
+        let b = Buffers::new(&ctx, states, &phys, cap, ncell_cap, pair_x)?;
         let mut e = GpuEngine {
             ctx,
             b,
             phys,
-            friction: phys.law.friction,
-            cell: state.cell,
-            radius: state.radius.clone(),
-            max_radius,
+            sys,
             log: Vec::new(),
-            sync_cell: state.cell,
             sync_steps: 0,
             inflight: VecDeque::new(),
             done: VecDeque::new(),
             free: Vec::new(),
-            rebuilds_before: 0,
-            schedule: ListSchedule::new(phys.check_every),
-            sync_schedule: ListSchedule::new(phys.check_every),
-            replaying: false,
-            sync_skip: false,
             replays: 0,
             dispatches: Default::default(),
             submits: Default::default(),
             readback_bytes: Default::default(),
         };
-        e.build_now();
+        let all = vec![true; e.sys.len()];
+        e.build_now(&all);
         e.evaluate_now();
         e.sync()?;
         Ok(e)
     }
 
+    fn nsys(&self) -> usize {
+        self.sys.len()
+    }
+
     /// Evaluate the contacts of the current state with a zero-length step, which leaves the springs
     /// as they are, so that a fresh engine's sums describe its state (as `CpuEngine::new` does).
     fn evaluate_now(&mut self) {
-        let mut p = self.params(self.cell.length, [0.0; 3], false);
+        let mut p = self.params(&self.zero_rates(), false);
         p.dt = 0.0;
         self.submit_aux(&p, forces::record);
+    }
+
+    fn zero_rates(&self) -> Vec<[f64; 3]> {
+        vec![[0.0; 3]; self.nsys()]
     }
 
     /// Record and submit one pass of `record` between steps, with `p` in the auxiliary slot.
@@ -233,10 +291,11 @@ impl GpuEngine {
         self.submits.fetch_add(1, Relaxed);
     }
 
-    /// Current neighbour pairs (i < j), sorted: what the GPU's binning and listing found.
+    /// Current neighbour pairs (i < j) of system 0, sorted: what the GPU's binning and listing
+    /// found.
     pub fn pairs(&mut self) -> Result<Vec<[u32; 2]>> {
         let st = self.sync()?.0;
-        let (own, recs) = self.current_list(&st)?;
+        let (own, recs) = self.current_list(0, &st[0])?;
         let mut out = Vec::with_capacity(recs.len());
         for i in 0..self.b.lay.n as usize {
             for r in &recs[own[i] as usize..own[i + 1] as usize] {
@@ -246,45 +305,52 @@ impl GpuEngine {
         Ok(out)
     }
 
-    /// Neighbour-list builds so far (the one at open included).
+    /// Neighbour-list builds of system 0 so far (the one at open included).
     pub fn rebuilds(&mut self) -> Result<u64> {
-        // sync first: a replay inside it moves rebuilds_before.
-        let st = self.sync()?.0;
-        Ok(self.rebuilds_before + st.rebuilds as u64)
+        Ok(self.sync()?.0[0].rebuilds as u64)
     }
 
-    /// Rebuild the neighbour list now, between steps (the history carry alone, for tests).
+    /// Rebuild every system's neighbour list now, between steps (the history carry alone, for
+    /// tests).
     pub fn rebuild_now(&mut self) -> Result<()> {
-        self.ctx
-            .queue
-            .write_buffer(&self.b.status, 24, bytemuck::bytes_of(&1u32));
-        self.build_now();
+        let all = vec![true; self.nsys()];
+        self.force_rebuild(&all);
+        self.build_now(&all);
         self.sync().map(|_| ())
     }
 
-    /// Pair slots currently allocated.
+    /// Pair slots currently allocated (per system).
     pub fn capacity(&self) -> u32 {
         self.b.lay.cap
     }
 
-    fn params(&self, l: [f64; 3], rate: [f64; 3], count_step: bool) -> StepParams {
+    /// The parameter block of a step at the current cells: every system not stopped runs
+    /// (`mode` MODE_IDLE until `set_decision` says otherwise).
+    fn params(&self, rates: &[[f64; 3]], count_step: bool) -> StepParams {
         let mut p = StepParams::default();
         self.b.lay.fill(&mut p);
-        (p.l_hi, p.l_lo) = df4(l);
         let dt = self.phys.dt;
-        for k in 0..3 {
-            p.rate[k] = rate[k] as f32;
-            p.drift[k] = (FIX / (l[k] + 0.5 * dt * rate[k])) as f32;
+        p.nsys = self.nsys() as u32;
+        for (s, sy) in self.sys.iter().enumerate() {
+            let l = sy.cell.length;
+            let q = &mut p.sys[s];
+            (q.l_hi, q.l_lo) = df4(l);
+            for k in 0..3 {
+                q.rate[k] = rates[s][k] as f32;
+                q.drift[k] = (FIX / (l[k] + 0.5 * dt * rates[s][k])) as f32;
+            }
+            let cutoff = 2.0 * sy.max_radius + self.phys.skin;
+            q.nc = cell_counts(l, cutoff, self.b.lay.ncell_cap);
+            q.cutoff = cutoff as f32;
+            q.mu = sy.friction as f32;
+            q.running = sy.active as u32;
+            q.mode = MODE_IDLE;
         }
-        let cutoff = 2.0 * self.max_radius + self.phys.skin;
-        p.nc = cell_counts(l, cutoff, self.b.lay.ncell_cap);
         p.count_step = count_step as u32;
         p.dt = dt as f32;
         p.kn = self.phys.law.kn as f32;
         p.kt = self.phys.law.kt as f32;
-        p.mu = self.friction as f32;
         (p.skin_hi, p.skin_lo) = df(self.phys.skin);
-        p.cutoff = cutoff as f32;
         p.skin = self.phys.skin as f32;
         if let Some(f) = self.phys.fire {
             p.fire = 1;
@@ -292,17 +358,20 @@ impl GpuEngine {
             p.fire_falpha = f.f_alpha as f32;
             p.fire_nmin = f.n_min;
         }
-        // A decision unless a step says otherwise (`submit_steps`): builds between steps decide.
-        self.set_decision(&mut p, Some(self.schedule.interval()), l, rate);
         p
     }
 
-    fn set_decision(&self, p: &mut StepParams, horizon: Option<u32>, l: [f64; 3], rate: [f64; 3]) {
+    /// System s decides on a rebuild over `horizon` steps (else: the guard alone).
+    fn set_decision(&self, q: &mut SysStep, horizon: Option<u32>, l: [f64; 3], rate: [f64; 3]) {
         let dt = self.phys.dt;
         let h = horizon.unwrap_or(1);
-        p.decide = horizon.is_some() as u32;
-        p.horizon = (h as f64 * dt) as f32;
-        p.strain_ahead = super::strain_ahead(rate, l, h, dt) as f32;
+        q.mode = if horizon.is_some() {
+            MODE_DECIDE
+        } else {
+            MODE_GUARD
+        };
+        q.horizon = (h as f64 * dt) as f32;
+        q.strain_ahead = super::strain_ahead(rate, l, h, dt) as f32;
     }
 
     fn write_params(&self, slot: usize, p: &StepParams) {
@@ -312,42 +381,79 @@ impl GpuEngine {
             .write_buffer(&self.b.step, off, bytemuck::bytes_of(p));
     }
 
-    /// Record and submit a build between steps (at open, after an overflow, or on request).
-    fn build_now(&mut self) {
-        let p = self.params(self.cell.length, [0.0; 3], false);
+    /// Set the status word `force_rebuild` of the systems in `which`.
+    fn force_rebuild(&self, which: &[bool]) {
+        let size = std::mem::size_of::<Status>() as u64;
+        let at = std::mem::offset_of!(Status, force_rebuild) as u64;
+        for (s, &on) in which.iter().enumerate() {
+            if on {
+                self.ctx.queue.write_buffer(
+                    &self.b.status,
+                    s as u64 * size + at,
+                    bytemuck::bytes_of(&1u32),
+                );
+            }
+        }
+    }
+
+    /// Record and submit a build between steps of the systems in `which` (at open, after a
+    /// halt, or on request); it rebuilds those whose `force_rebuild` is set and leaves the
+    /// others untouched.
+    fn build_now(&mut self, which: &[bool]) {
+        let mut p = self.params(&self.zero_rates(), false);
+        for (s, &on) in which.iter().enumerate() {
+            let q = &mut p.sys[s];
+            q.running = on as u32;
+            if on {
+                let h = Some(self.sys[s].schedule.interval());
+                self.set_decision(q, h, self.sys[s].cell.length, [0.0; 3]);
+            }
+        }
         self.submit_aux(&p, neighbours::record_build);
     }
 
-    fn submit_steps(&mut self, steps: u32, rate: [f64; 3]) -> Result<()> {
+    fn submit_steps(&mut self, steps: u32, rates: &[[f64; 3]]) -> Result<()> {
         let dt = self.phys.dt;
-        let end: [f64; 3] =
-            std::array::from_fn(|k| self.cell.length[k] + steps as f64 * dt * rate[k]);
-        Cell { length: end }.check_images(self.max_radius)?;
+        for (sy, rate) in self.sys.iter().zip(rates).filter(|(s, _)| s.active) {
+            let end: [f64; 3] =
+                std::array::from_fn(|k| sy.cell.length[k] + steps as f64 * dt * rate[k]);
+            Cell { length: end }.check_images(sy.max_radius)?;
+        }
         let stride = self.ctx.uniform_stride() as usize;
         let mut left = steps as usize;
         while left > 0 {
             let m = left.min(MAX_STEPS);
             let mut bytes = vec![0u8; m * stride];
             let mut decide = vec![false; m];
-            for (s, d) in decide.iter_mut().enumerate() {
-                let mut p = self.params(self.cell.length, rate, true);
-                let horizon = if std::mem::take(&mut self.replaying) {
-                    None
-                } else {
-                    self.schedule.step()
-                };
-                *d = horizon.is_some();
-                self.set_decision(&mut p, horizon, self.cell.length, rate);
-                bytes[s * stride..s * stride + std::mem::size_of::<StepParams>()]
+            for (i, d) in decide.iter_mut().enumerate() {
+                let mut p = self.params(rates, true);
+                for s in 0..self.nsys() {
+                    if !self.sys[s].active {
+                        continue;
+                    }
+                    let horizon = if std::mem::take(&mut self.sys[s].replaying) {
+                        None
+                    } else {
+                        self.sys[s].schedule.step()
+                    };
+                    *d |= horizon.is_some();
+                    let l = self.sys[s].cell.length;
+                    self.set_decision(&mut p.sys[s], horizon, l, rates[s]);
+                }
+                bytes[i * stride..i * stride + std::mem::size_of::<StepParams>()]
                     .copy_from_slice(bytemuck::bytes_of(&p));
-                for k in 0..3 {
-                    self.cell.length[k] += dt * rate[k];
+                for (s, sy) in self.sys.iter_mut().enumerate() {
+                    if sy.active {
+                        for k in 0..3 {
+                            sy.cell.length[k] += dt * rates[s][k];
+                        }
+                    }
                 }
             }
             self.ctx.queue.write_buffer(&self.b.step, 0, &bytes);
             self.submit_pass(|r| {
-                for (s, &d) in decide.iter().enumerate() {
-                    r.params(s);
+                for (i, &d) in decide.iter().enumerate() {
+                    r.params(i);
                     // Only a decision step can rebuild, so only there is the chain recorded;
                     // between decisions nb_decide is the guard.
                     if d {
@@ -367,203 +473,242 @@ impl GpuEngine {
     /// Record the reduction of the current state and its copy to a readback buffer, submit, and
     /// start mapping it; returns without waiting.
     fn issue_request(&mut self, full: bool) {
-        self.write_params(AUX_SLOT, &self.params(self.cell.length, [0.0; 3], false));
+        self.write_params(AUX_SLOT, &self.params(&self.zero_rates(), false));
+        let ns = self.nsys() as u32;
         let buf = self
             .free
             .pop()
-            .unwrap_or_else(|| readback_buffer(&self.ctx));
+            .unwrap_or_else(|| readback_buffer(&self.ctx, ns));
         let mut enc = self.ctx.device.create_command_encoder(&Default::default());
         self.record_pass(&mut enc, |r| {
             r.params(AUX_SLOT);
             reduce::record(r, self.b.lay.n.div_ceil(shared::WG), full);
         });
-        let status_bytes = std::mem::size_of::<Status>() as u64;
+        let status_bytes = ns as u64 * std::mem::size_of::<Status>() as u64;
         enc.copy_buffer_to_buffer(&self.b.status, 0, &buf, 0, status_bytes);
-        enc.copy_buffer_to_buffer(
-            &self.b.red,
-            self.b.lay.red_tot as u64 * 4,
-            &buf,
-            status_bytes,
-            4 * N_TOTALS as u64,
-        );
+        let totals = 4 * N_TOTALS as u64;
+        for s in 0..ns as u64 {
+            enc.copy_buffer_to_buffer(
+                &self.b.red,
+                (s * self.b.lay.red_len as u64 + self.b.lay.red_tot as u64) * 4,
+                &buf,
+                status_bytes + s * totals,
+                totals,
+            );
+        }
         let index = self.ctx.queue.submit([enc.finish()]);
         self.submits.fetch_add(1, Relaxed);
-        self.readback_bytes.fetch_add(READBACK_BYTES, Relaxed);
+        let size = readback_bytes(ns);
+        self.readback_bytes.fetch_add(size, Relaxed);
         let (tx, rx) = mpsc::channel();
-        buf.slice(..READBACK_BYTES)
-            .map_async(wgpu::MapMode::Read, move |r| {
-                let _ = tx.send(r);
-            });
+        buf.slice(..size).map_async(wgpu::MapMode::Read, move |r| {
+            let _ = tx.send(r);
+        });
         self.inflight.push_back(InFlight {
             buf,
             index,
             mapped: rx,
-            cell: self.cell,
+            cells: self.sys.iter().map(|s| s.cell).collect(),
+            active: self.sys.iter().map(|s| s.active).collect(),
             full,
         });
     }
 
     /// Wait for the readback `f` alone and return its bytes, its buffer back in the pool.
-    fn wait(&mut self, f: InFlight) -> Result<Vec<u8>> {
+    fn wait(&mut self, f: InFlight) -> Result<(Vec<u8>, InFlight)> {
         self.ctx.device.poll(wgpu::PollType::Wait {
-            submission_index: Some(f.index),
+            submission_index: Some(f.index.clone()),
             timeout: None,
         })?;
         f.mapped.recv()??;
-        let bytes = f.buf.slice(..READBACK_BYTES).get_mapped_range()?.to_vec();
+        let size = readback_bytes(self.nsys() as u32);
+        let bytes = f.buf.slice(..size).get_mapped_range()?.to_vec();
         f.buf.unmap();
-        self.free.push(f.buf);
-        Ok(bytes)
+        self.free.push(f.buf.clone());
+        Ok((bytes, f))
     }
 
-    /// Wait for the oldest readback in flight. After a neighbour-list overflow halted the engine,
-    /// recover (which replays the steps and readbacks since the last good one) and wait again.
+    /// Wait for the oldest readback in flight. After a halt (a stale list, or a neighbour-list
+    /// overflow), recover (which replays the steps and readbacks since the last good one) and
+    /// wait again.
     fn take_one(&mut self) -> Result<Readback> {
         loop {
             let f = self
                 .inflight
                 .pop_front()
                 .ok_or_else(|| anyhow::anyhow!("take_sums without a pending request_sums"))?;
-            let (cell, full) = (f.cell, f.full);
-            let bytes = self.wait(f)?;
-            let status_bytes = std::mem::size_of::<Status>();
-            let st: Status = bytemuck::pod_read_unaligned(&bytes[..status_bytes]);
-            if st.halt != 0 {
+            let (bytes, f) = self.wait(f)?;
+            let ns = self.nsys();
+            let sb = std::mem::size_of::<Status>();
+            let status: Vec<Status> = (0..ns)
+                .map(|s| bytemuck::pod_read_unaligned(&bytes[s * sb..(s + 1) * sb]))
+                .collect();
+            if status.iter().any(|st| st.halt != 0) {
                 // Nothing submitted after the halt ran: those readbacks are void, and replayed.
                 while let Some(g) = self.inflight.pop_front() {
                     self.wait(g)?;
                 }
-                self.recover(&st)?;
+                self.recover(&status)?;
                 continue;
             }
-            let mut totals = [0f32; N_TOTALS];
-            bytemuck::cast_slice_mut(&mut totals).copy_from_slice(&bytes[status_bytes..]);
+            let totals: Vec<[f32; N_TOTALS]> = (0..ns)
+                .map(|s| {
+                    let o = ns * sb + s * 4 * N_TOTALS;
+                    let mut t = [0f32; N_TOTALS];
+                    bytemuck::cast_slice_mut(&mut t).copy_from_slice(&bytes[o..o + 4 * N_TOTALS]);
+                    t
+                })
+                .collect();
             // The log now starts after this readback.
             let first = self
                 .log
                 .iter()
                 .position(|o| matches!(o, Op::Request(..)))
                 .expect("every readback in flight has its entry in the log");
-            if let Op::Request(sched, _) = self.log[first] {
-                self.sync_schedule = sched;
-                self.sync_skip = false;
+            if let Op::Request(scheds, _) = &self.log[first] {
+                for (sy, sched) in self.sys.iter_mut().zip(scheds) {
+                    sy.sync_schedule = *sched;
+                    sy.sync_skip = false;
+                }
             }
             self.log.drain(..=first);
-            self.sync_cell = cell;
-            self.sync_steps = st.steps_done;
-            return Ok((st, totals, cell, full));
+            for (sy, cell) in self.sys.iter_mut().zip(&f.cells) {
+                sy.sync_cell = *cell;
+            }
+            self.sync_steps = status[0].steps_done;
+            return Ok(Readback {
+                status,
+                totals,
+                cells: f.cells,
+                active: f.active,
+                full: f.full,
+            });
         }
     }
 
     fn request(&mut self, full: bool) {
-        self.log.push(Op::Request(self.schedule, full));
+        self.log.push(Op::Request(
+            self.sys.iter().map(|s| s.schedule).collect(),
+            full,
+        ));
         self.issue_request(full);
     }
 
     /// Wait for all submitted work and return the status and totals of the current state; the
     /// readbacks requested before stay queued for `take_sums`.
-    fn sync(&mut self) -> Result<(Status, [f32; N_TOTALS])> {
+    fn sync(&mut self) -> Result<(Vec<Status>, Vec<[f32; N_TOTALS]>)> {
         while !self.inflight.is_empty() {
             let r = self.take_one()?;
             self.done.push_back(r);
         }
         self.request(true);
-        let (st, totals, _, _) = self.take_one()?;
-        Ok((st, totals))
+        let r = self.take_one()?;
+        Ok((r.status, r.totals))
     }
 
-    /// After a halt at the start of some step, replay the steps that did not run: after a list
-    /// guard (`engine::ListRule`) with a fresh list in the same buffers; after an overflow from
-    /// the downloaded state in buffers with more pair slots.
-    fn recover(&mut self, st: &Status) -> Result<()> {
-        let mut todo = st.steps_done - self.sync_steps;
-        let mut cell = self.sync_cell;
+    /// After a halt at the start of some step, replay the steps that did not run, from the state
+    /// at that step exactly (the buffers hold it: fixed-point positions that a round trip through
+    /// f64 would round), with a fresh list for the systems that halted: after a list guard
+    /// (`engine::ListRule`) in the same buffers, after an overflow in buffers with more pair
+    /// slots. The other systems go on as if nothing had happened.
+    fn recover(&mut self, sts: &[Status]) -> Result<()> {
+        let ns = self.nsys();
+        let ran = sts[0].steps_done - self.sync_steps;
+        let mut todo = ran;
+        let mut cells: Vec<Cell> = self.sys.iter().map(|s| s.sync_cell).collect();
         let mut remaining = Vec::new();
-        for &op in &self.log {
+        let dt = self.phys.dt;
+        for op in &self.log {
             match op {
-                Op::Steps(n, rate) => {
-                    let done = n.min(todo);
+                Op::Steps(n, rates, on) => {
+                    let done = (*n).min(todo);
                     for _ in 0..done {
-                        for k in 0..3 {
-                            cell.length[k] += self.phys.dt * rate[k];
+                        for s in (0..ns).filter(|&s| on[s]) {
+                            for k in 0..3 {
+                                cells[s].length[k] += dt * rates[s][k];
+                            }
                         }
                     }
                     todo -= done;
-                    if n > done {
-                        remaining.push(Op::Steps(n - done, rate));
+                    if *n > done {
+                        remaining.push(Op::Steps(n - done, rates.clone(), on.clone()));
                     }
                 }
                 // Every readback not yet taken lies after the halt (the earlier ones came back good).
-                Op::Request(..) => remaining.push(op),
+                Op::Request(..) => remaining.push(op.clone()),
             }
         }
-        // halt 2: the list guard (`engine::ListRule`); else an overflow.
-        let guard = st.halt == shared::HALT_STALE;
-        self.replays += guard as u64;
-        // The schedule at the halted step, as the CPU engine has it: advanced over the steps that
-        // ran and the halted one; a guard halves its interval. (The first step after a replay
-        // does not advance it: the build before it decided that step.)
-        let mut sched = self.sync_schedule;
-        for k in 0..=(st.steps_done - self.sync_steps) {
-            if !(k == 0 && self.sync_skip) {
-                sched.step();
+        let overflow = sts.iter().any(|st| st.halt == shared::HALT_OVERFLOW);
+        // The systems that rebuild before the halted step runs again: after a guard those that
+        // went stale; after an overflow those that were building (nb_finish marked them).
+        let again: Vec<bool> = sts
+            .iter()
+            .map(|st| {
+                if overflow {
+                    st.force_rebuild != 0
+                } else {
+                    st.halt == shared::HALT_STALE
+                }
+            })
+            .collect();
+        if !overflow {
+            self.replays += again.iter().filter(|&&a| a).count() as u64;
+        }
+        for (s, sy) in self.sys.iter_mut().enumerate() {
+            // The schedule at the halted step, as the CPU engine has it: advanced over the steps
+            // that ran, and for a system that rebuilds again over the halted one too (the build
+            // before it decides that step); a guard halves its interval. (The first step after a
+            // replay does not advance it: the build before it decided that step.)
+            let mut sched = sy.sync_schedule;
+            let upto = if again[s] { ran + 1 } else { ran };
+            for k in 0..upto {
+                if !(k == 0 && sy.sync_skip) {
+                    sched.step();
+                }
             }
+            if again[s] && !overflow {
+                sched.guard();
+            }
+            sy.schedule = sched;
+            sy.sync_schedule = sched;
+            let skip = again[s] || (ran == 0 && sy.sync_skip);
+            sy.sync_skip = skip;
+            sy.replaying = skip;
+            sy.cell = cells[s];
+            sy.sync_cell = cells[s];
         }
-        if guard {
-            sched.guard();
+        self.sync_steps = sts[0].steps_done;
+        if overflow {
+            self.grow(sts)?;
         }
-        self.schedule = sched;
-        self.sync_schedule = sched;
-        self.sync_skip = true;
-        self.replaying = true;
-        self.cell = cell;
-        self.sync_cell = cell;
-        if guard {
-            // The buffers hold the state at the halted step exactly (fixed-point positions that
-            // a round trip through f64 would round): clear the halt and rebuild in place.
-            self.sync_steps = st.steps_done;
+        // Clear the halt (the status block's first word) of every system.
+        let size = std::mem::size_of::<Status>() as u64;
+        for s in 0..ns as u64 {
             self.ctx
                 .queue
-                .write_buffer(&self.b.status, 0, bytemuck::bytes_of(&0u32));
-            self.ctx
-                .queue
-                .write_buffer(&self.b.status, 24, bytemuck::bytes_of(&1u32));
-        } else {
-            let state = self.download_state(st, cell)?;
-            let max_cap = buffers::max_pair_slots(&self.ctx.limits, self.b.lay.pair_x);
-            let old = self.b.lay.cap;
-            let cap = (st.overflow + st.overflow / 4)
-                .max(old + old / 2)
-                .min(max_cap);
-            if cap < st.overflow {
-                bail!(
-                    "the neighbour list needs {} pairs but this adapter's buffers hold at most {}",
-                    st.overflow,
-                    max_cap
-                );
-            }
-            // The overflowed build is done again at reopen: count it once.
-            self.rebuilds_before += st.rebuilds as u64 - 1;
-            self.b = Buffers::new(
-                &self.ctx,
-                &state,
-                &self.phys,
-                cap,
-                self.b.lay.ncell_cap,
-                self.b.lay.pair_x,
-            )?;
-            self.sync_steps = 0;
+                .write_buffer(&self.b.status, s * size, bytemuck::bytes_of(&0u32));
         }
-        self.build_now();
+        self.force_rebuild(&again);
+        self.build_now(&again);
         let mut log = Vec::with_capacity(remaining.len());
-        for &op in &remaining {
+        for op in remaining {
             match op {
-                Op::Steps(n, rate) => {
-                    self.submit_steps(n, rate)?;
+                Op::Steps(n, ref rates, ref on) => {
+                    let was: Vec<bool> = self.sys.iter().map(|s| s.active).collect();
+                    for (sy, &a) in self.sys.iter_mut().zip(on) {
+                        sy.active = a;
+                    }
+                    self.submit_steps(n, rates)?;
+                    for (sy, a) in self.sys.iter_mut().zip(was) {
+                        sy.active = a;
+                    }
                     log.push(op);
                 }
                 Op::Request(_, full) => {
-                    log.push(Op::Request(self.schedule, full));
+                    log.push(Op::Request(
+                        self.sys.iter().map(|s| s.schedule).collect(),
+                        full,
+                    ));
                     self.issue_request(full);
                 }
             }
@@ -572,17 +717,96 @@ impl GpuEngine {
         Ok(())
     }
 
-    /// The current list: the `own` CSR (n + 1 offsets) and the pair records.
-    fn current_list(&self, st: &Status) -> Result<(Vec<u32>, Vec<[u32; 4]>)> {
+    /// After an overflow: buffers with more pair slots, everything copied over on the GPU (each
+    /// system's current list, its reverse CSR and its force slots, the bodies, the counters and
+    /// FIRE's state), so that the run goes on exactly.
+    fn grow(&mut self, sts: &[Status]) -> Result<()> {
+        let need = sts.iter().map(|s| s.overflow).max().unwrap_or(0);
+        let ns = self.nsys() as u32;
+        let max_cap = buffers::max_pair_slots(&self.ctx.limits, self.b.lay.pair_x) / ns;
+        let old = self.b.lay;
+        let cap = (need + need / 4).max(old.cap + old.cap / 2).min(max_cap);
+        if cap < need {
+            bail!(
+                "the neighbour list needs {} pairs but this adapter's buffers hold at most {}",
+                need,
+                max_cap
+            );
+        }
+        // Buffers of the right shape (their contents are replaced below).
+        let states: Vec<State> = (0..ns as usize)
+            .map(|s| self.download_state(s, &sts[s], self.sys[s].cell))
+            .collect::<Result<_>>()?;
+        let refs: Vec<&State> = states.iter().collect();
+        let nb = Buffers::new(&self.ctx, &refs, &self.phys, cap, old.ncell_cap, old.pair_x)?;
+        let new = nb.lay;
+        let mut enc = self.ctx.device.create_command_encoder(&Default::default());
+        for (src, dst) in [
+            (&self.b.status, &nb.status),
+            (&self.b.body, &nb.body),
+            (&self.b.cnt, &nb.cnt),
+            (&self.b.pout, &nb.pout),
+        ] {
+            enc.copy_buffer_to_buffer(src, 0, dst, 0, src.size().min(dst.size()));
+        }
+        let w = 4u64;
+        for (s, st) in sts.iter().enumerate() {
+            let s = s as u64;
+            let np = st.npairs as u64;
+            let par = st.parity as u64;
+            // Index words up to the reverse list keep their offsets; the reverse list its length.
+            let (oi, ni) = (s * old.idx_len as u64, s * new.idx_len as u64);
+            enc.copy_buffer_to_buffer(
+                &self.b.idx,
+                oi * w,
+                &nb.idx,
+                ni * w,
+                (old.off_rev as u64 + np) * w,
+            );
+            let rec = 16u64;
+            let (op, npr) = (
+                s * 2 * old.cap as u64 + par * old.cap as u64,
+                s * 2 * new.cap as u64 + par * new.cap as u64,
+            );
+            if np > 0 {
+                enc.copy_buffer_to_buffer(&self.b.pairs, op * rec, &nb.pairs, npr * rec, np * rec);
+                let slot = 32u64;
+                enc.copy_buffer_to_buffer(
+                    &self.b.pforce,
+                    s * old.cap as u64 * slot,
+                    &nb.pforce,
+                    s * new.cap as u64 * slot,
+                    np * slot,
+                );
+            }
+            let fire = (old.red_len - old.red_fire) as u64;
+            enc.copy_buffer_to_buffer(
+                &self.b.red,
+                (s * old.red_len as u64 + old.red_fire as u64) * w,
+                &nb.red,
+                (s * new.red_len as u64 + new.red_fire as u64) * w,
+                fire * w,
+            );
+        }
+        self.ctx.queue.submit([enc.finish()]);
+        self.submits.fetch_add(1, Relaxed);
+        self.b = nb;
+        // Readback buffers of the old size still fit: the readback does not depend on the cap.
+        Ok(())
+    }
+
+    /// System s's current list: the `own` CSR (n + 1 offsets) and the pair records.
+    fn current_list(&self, s: usize, st: &Status) -> Result<(Vec<u32>, Vec<[u32; 4]>)> {
         let lay = &self.b.lay;
         let n1 = lay.n as u64 + 1;
-        let own_off = (lay.off_own as u64 + st.parity as u64 * n1) * 4;
+        let own_off =
+            (s as u64 * lay.idx_len as u64 + lay.off_own as u64 + st.parity as u64 * n1) * 4;
         let own: Vec<u32> =
             bytemuck::pod_collect_to_vec(&download(&self.ctx, &self.b.idx, own_off, n1 * 4)?);
         let recs: Vec<[u32; 4]> = if st.npairs == 0 {
             Vec::new()
         } else {
-            let off = st.parity as u64 * lay.cap as u64 * 16;
+            let off = (s as u64 * 2 + st.parity as u64) * lay.cap as u64 * 16;
             bytemuck::pod_collect_to_vec(&download(
                 &self.ctx,
                 &self.b.pairs,
@@ -593,17 +817,17 @@ impl GpuEngine {
         Ok((own, recs))
     }
 
-    fn download_state(&self, st: &Status, cell: Cell) -> Result<State> {
+    fn download_state(&self, s: usize, st: &Status, cell: Cell) -> Result<State> {
         let n = self.b.lay.n as usize;
+        let size = std::mem::size_of::<Body>();
         let bytes = download(
             &self.ctx,
             &self.b.body,
-            0,
-            (n * std::mem::size_of::<Body>()) as u64,
+            (s * n * size) as u64,
+            (n * size) as u64,
         )?;
-        let bodies: Vec<Body> =
-            bytemuck::pod_collect_to_vec(&bytes[..n * std::mem::size_of::<Body>()]);
-        let (own, recs) = self.current_list(st)?;
+        let bodies: Vec<Body> = bytemuck::pod_collect_to_vec(&bytes[..n * size]);
+        let (own, recs) = self.current_list(s, st)?;
         let mut contacts = Vec::new();
         for i in 0..n {
             for r in &recs[own[i] as usize..own[i + 1] as usize] {
@@ -619,7 +843,7 @@ impl GpuEngine {
         let v3 = |a: [f32; 4]| -> [f64; 3] { std::array::from_fn(|k| a[k] as f64) };
         Ok(State {
             cell,
-            radius: self.radius.clone(),
+            radius: self.sys[s].radius.clone(),
             pos: bodies
                 .iter()
                 .map(|b| std::array::from_fn(|k| from_fixed(b.hi[k], b.lo[k])))
@@ -628,6 +852,27 @@ impl GpuEngine {
             omega: bodies.iter().map(|b| v3(b.w)).collect(),
             contacts,
         })
+    }
+
+    /// Sums of a readback for system s (None if it was stopped).
+    fn decode(r: &Readback, s: usize) -> Result<Option<(Sums, Cell)>> {
+        if !r.active[s] {
+            return Ok(None);
+        }
+        let mut sums = decode_sane(&r.totals[s])?;
+        if !r.full {
+            // The totals buffer still holds an older full reduction's split fabric.
+            sums.fabric_strong = [[f64::NAN; 3]; 3];
+            sums.fabric_weak = [[f64::NAN; 3]; 3];
+        }
+        Ok(Some((sums, r.cells[s])))
+    }
+
+    fn take_readback(&mut self) -> Result<Readback> {
+        match self.done.pop_front() {
+            Some(r) => Ok(r),
+            None => self.take_one(),
+        }
     }
 }
 
@@ -647,7 +892,69 @@ fn decode_sane(totals: &[f32; N_TOTALS]) -> Result<Sums> {
     reduce::decode(totals).check_finite()
 }
 
+/// The engine as one system: system 0 of its batch.
 impl Engine for GpuEngine {
+    fn info(&self) -> EngineInfo {
+        Batch::info(self)
+    }
+
+    fn cell(&self) -> Cell {
+        self.sys[0].cell
+    }
+
+    fn set_friction(&mut self, friction: f64) {
+        Batch::set_friction(self, 0, friction);
+    }
+
+    fn advance(&mut self, steps: u32, length_rate: [f64; 3]) -> Result<()> {
+        let mut rates = self.zero_rates();
+        rates[0] = length_rate;
+        Batch::advance(self, steps, &rates)
+    }
+
+    fn sums(&mut self) -> Result<Sums> {
+        Batch::sums(self, 0)
+    }
+
+    fn request_sums(&mut self) -> Result<()> {
+        Batch::request_sums(self, true)
+    }
+
+    fn request_servo_sums(&mut self) -> Result<()> {
+        Batch::request_sums(self, false)
+    }
+
+    fn take_sums(&mut self) -> Result<(Sums, Cell)> {
+        let r = self.take_readback()?;
+        Self::decode(&r, 0)?.ok_or_else(|| anyhow::anyhow!("system 0 is stopped"))
+    }
+
+    fn state(&mut self) -> Result<State> {
+        Batch::state(self, 0)
+    }
+
+    fn forces(&mut self) -> Result<super::ForcesAndTorques> {
+        Batch::forces(self, 0)
+    }
+
+    fn bytes_per_particle(&self) -> f64 {
+        Batch::bytes_per_particle(self)
+    }
+
+    fn counters(&self) -> super::Counters {
+        Batch::counters(self)
+    }
+}
+
+impl Batch for GpuEngine {
+    fn systems(&self) -> usize {
+        self.nsys()
+    }
+
+    fn systems_in_engine(&self) -> usize {
+        self.nsys()
+    }
+
     fn info(&self) -> EngineInfo {
         EngineInfo {
             backend: "gpu".into(),
@@ -656,58 +963,60 @@ impl Engine for GpuEngine {
         }
     }
 
-    fn cell(&self) -> Cell {
-        self.cell
+    fn cell(&self, s: usize) -> Cell {
+        self.sys[s].cell
     }
 
-    fn set_friction(&mut self, friction: f64) {
-        self.friction = friction;
+    fn set_friction(&mut self, s: usize, friction: f64) {
+        self.sys[s].friction = friction;
     }
 
-    fn advance(&mut self, steps: u32, length_rate: [f64; 3]) -> Result<()> {
-        self.submit_steps(steps, length_rate)?;
-        self.log.push(Op::Steps(steps, length_rate));
+    fn set_active(&mut self, s: usize, active: bool) {
+        self.sys[s].active = active;
+    }
+
+    fn active(&self, s: usize) -> bool {
+        self.sys[s].active
+    }
+
+    fn advance(&mut self, steps: u32, rates: &[[f64; 3]]) -> Result<()> {
+        self.submit_steps(steps, rates)?;
+        self.log.push(Op::Steps(
+            steps,
+            rates.to_vec(),
+            self.sys.iter().map(|s| s.active).collect(),
+        ));
         Ok(())
     }
 
-    fn sums(&mut self) -> Result<Sums> {
-        decode_sane(&self.sync()?.1)
-    }
-
-    fn request_sums(&mut self) -> Result<()> {
-        self.request(true);
+    fn request_sums(&mut self, full: bool) -> Result<()> {
+        self.request(full);
         Ok(())
     }
 
-    fn request_servo_sums(&mut self) -> Result<()> {
-        self.request(false);
-        Ok(())
+    fn take_sums(&mut self) -> Result<Vec<Option<(Sums, Cell)>>> {
+        let r = self.take_readback()?;
+        (0..self.nsys()).map(|s| Self::decode(&r, s)).collect()
     }
 
-    fn take_sums(&mut self) -> Result<(Sums, Cell)> {
-        let (_, totals, cell, full) = match self.done.pop_front() {
-            Some(r) => r,
-            None => self.take_one()?,
-        };
-        let mut sums = decode_sane(&totals)?;
-        if !full {
-            // The totals buffer still holds an older full reduction's split fabric.
-            sums.fabric_strong = [[f64::NAN; 3]; 3];
-            sums.fabric_weak = [[f64::NAN; 3]; 3];
-        }
-        Ok((sums, cell))
+    fn sums(&mut self, s: usize) -> Result<Sums> {
+        decode_sane(&self.sync()?.1[s])
     }
 
-    fn state(&mut self) -> Result<State> {
+    fn state(&mut self, s: usize) -> Result<State> {
         let st = self.sync()?.0;
-        self.download_state(&st, self.cell)
+        self.download_state(s, &st[s], self.sys[s].cell)
     }
 
-    fn forces(&mut self) -> Result<super::ForcesAndTorques> {
+    fn forces(&mut self, s: usize) -> Result<super::ForcesAndTorques> {
         self.sync()?;
         let n = self.b.lay.n as usize;
-        let out: Vec<PartOut> =
-            bytemuck::pod_collect_to_vec(&download(&self.ctx, &self.b.pout, 0, n as u64 * 32)?);
+        let out: Vec<PartOut> = bytemuck::pod_collect_to_vec(&download(
+            &self.ctx,
+            &self.b.pout,
+            (s * n) as u64 * 32,
+            n as u64 * 32,
+        )?);
         let v3 = |a: [f32; 4]| -> [f64; 3] { std::array::from_fn(|k| a[k] as f64) };
         Ok((
             out.iter().map(|o| v3(o.f)).collect(),
@@ -716,7 +1025,7 @@ impl Engine for GpuEngine {
     }
 
     fn bytes_per_particle(&self) -> f64 {
-        self.b.total_bytes as f64 / self.b.lay.n as f64
+        self.b.total_bytes as f64 / (self.b.lay.n as f64 * self.nsys() as f64)
     }
 
     fn counters(&self) -> super::Counters {

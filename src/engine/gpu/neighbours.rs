@@ -18,19 +18,19 @@ pub const ENTRIES: &[&str] = &[
 /// Kernels that write the indirect arguments (and so bind them as storage, in group 2).
 pub const USES_ARGS: &[&str] = &["nb_decide", "nb_finish"];
 
-/// The start of a step between decisions: the guard alone (nb_decide with P.decide = 0).
+/// The start of a step between decisions: the guard alone (nb_decide with every system in MODE_GUARD or MODE_IDLE).
 pub fn record_guard(r: &mut Recorder) {
-    r.direct("nb_decide", 1);
+    r.control("nb_decide");
 }
 
 /// The start of a decision step: decide, and rebuild when decided (every kernel below runs with zero
 /// workgroups, or returns at once, when not).
 pub fn record_build(r: &mut Recorder) {
-    r.direct("nb_decide", 1);
+    r.control("nb_decide");
     record_binning(r);
     r.indirect("nb_count", ARGS_N);
     record_scan(r, SCAN_OWN, ARGS_SCAN_N);
-    r.direct("nb_finish", 1);
+    r.control("nb_finish");
     r.indirect("nb_fill", ARGS_N);
     record_scan(r, SCAN_REV, ARGS_SCAN_N);
     r.indirect("nb_rev_fill", ARGS_N);

@@ -29,9 +29,17 @@ impl Recorder<'_, '_> {
             .set_bind_group(1, &self.b.g_scan, &[(sel as u64 * stride) as u32]);
     }
 
+    /// One of the control kernels that loop over the systems themselves (nb_decide, nb_finish).
+    pub fn control(&mut self, name: &str) {
+        self.pass.set_pipeline(self.ctx.pipeline(name));
+        self.pass.dispatch_workgroups(1, 1, 1);
+        self.dispatches += 1;
+    }
+
+    /// `groups` workgroups for every system (the system is the z index).
     pub fn direct(&mut self, name: &str, groups: u32) {
         self.pass.set_pipeline(self.ctx.pipeline(name));
-        self.pass.dispatch_workgroups(groups, 1, 1);
+        self.pass.dispatch_workgroups(groups, 1, self.b.nsys);
         self.dispatches += 1;
     }
 
@@ -41,7 +49,7 @@ impl Recorder<'_, '_> {
         let x = self.b.lay.pair_x;
         self.pass.set_pipeline(self.ctx.pipeline(name));
         self.pass
-            .dispatch_workgroups(groups.min(x), groups.div_ceil(x), 1);
+            .dispatch_workgroups(groups.min(x), groups.div_ceil(x), self.b.nsys);
         self.dispatches += 1;
     }
 

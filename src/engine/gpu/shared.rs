@@ -63,6 +63,15 @@ shared! {
     FIRE_WORDS = 4;
     /// Workgroups of the first final reduction, one per total (the second has `N_SPLIT`).
     FINAL_GROUPS = NQ + N_PARTICLE_SUMS;
+    /// Systems one engine holds (`engine::Batch`): the per-system blocks of `Step` (`SysStep`).
+    /// Every kernel but the two control kernels (nb_decide, nb_finish, which loop over the
+    /// systems) runs on a grid whose z index is the system.
+    MAX_SYSTEMS = 8;
+    /// What a system does at the start of a step (`SysStep.mode`): the list guard alone, a
+    /// rebuild decision, or nothing (a build between steps that is not this system's).
+    MODE_GUARD = 0;
+    MODE_DECIDE = 1;
+    MODE_IDLE = 2;
 }
 
 /// The WGSL prelude: one `const NAME: u32 = …u;` per entry of [`TABLE`].
