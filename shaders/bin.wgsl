@@ -92,8 +92,10 @@ fn scan_shared(lid: u32) {
 
 @compute @workgroup_size(WG_SCAN)
 fn scan_local(@builtin(local_invocation_id) lid: vec3<u32>, @builtin(workgroup_id) wid: vec3<u32>) {
+    // Every invocation enters (the private bases are per invocation); one reads the flag.
+    let on = building(wid.z);
     if lid.x == 0u {
-        wg_flag = select(0u, 1u, building(wid.z));
+        wg_flag = select(0u, 1u, on);
     }
     if workgroupUniformLoad(&wg_flag) == 0u {
         return;
@@ -117,8 +119,10 @@ fn scan_local(@builtin(local_invocation_id) lid: vec3<u32>, @builtin(workgroup_i
 // One workgroup scans the block totals with a running carry, so any length works.
 @compute @workgroup_size(WG_SCAN)
 fn scan_blocks(@builtin(local_invocation_id) lid: vec3<u32>, @builtin(workgroup_id) wid: vec3<u32>) {
+    // Every invocation enters (the private bases are per invocation); one reads the flag.
+    let on = building(wid.z);
     if lid.x == 0u {
-        wg_flag = select(0u, 1u, building(wid.z));
+        wg_flag = select(0u, 1u, on);
     }
     if workgroupUniformLoad(&wg_flag) == 0u {
         return;

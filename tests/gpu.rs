@@ -669,3 +669,143 @@ fn gpu_servo_readbacks_skip_only_the_split_fabric() {
     same.fabric_weak = full.fabric_weak;
     assert_eq!(same, full);
 }
+
+/// The test adapter's name if there is one (else the test skips, as `gpu` does).
+fn have_adapter(state: &State, phys: Physics) -> bool {
+    gpu(state, phys).is_some()
+}
+
+/// Sums, bit for bit (Debug prints every f64 so that it reads back exactly).
+fn bits(s: &Sums) -> String {
+    format!("{s:?}")
+}
+
+/// Run `alone` as its own engine: per-interval full readings and the final state.
+fn alone_run(
+    state: &State,
+    phys: Physics,
+    friction: f64,
+    rates: &[[f64; 3]],
+) -> (Vec<String>, State) {
+    let mut e = GpuEngine::new(state, phys, Some(&adapter_name())).unwrap();
+    e.set_friction(friction);
+    let mut out = Vec::new();
+    for &r in rates {
+        e.advance(10, r).unwrap();
+        e.request_sums().unwrap();
+        out.push(bits(&e.take_sums().unwrap().0));
+    }
+    (out, e.state().unwrap())
+}
+
+#[test]
+fn gpu_batched_systems_run_bit_for_bit_as_alone() {
+    use triax::engine::Batch;
+    // Two systems with nothing in common but their size: one whose collisions outrun the
+    // decision interval (the list guards fire and it replays), one compressed with another
+    // friction, stopped halfway. In one engine each must give, reading for reading, the bits it
+    // gives alone, and the stopped one must cost no steps.
+    let phys = physics(0.5);
+    let base = lattice(6, 4.0e-3, (1.8e-3, 2.2e-3), 0.2, 21);
+    let mut a = base.clone();
+    randomise_motion(&mut a, 0.3, 0.0, 23);
+    let mut b = base.clone();
+    randomise_motion(&mut b, 0.01, 50.0, 5);
+    if !have_adapter(&a, phys) {
+        return;
+    }
+    let intervals = 30;
+    let stop_b = 15;
+    let ra: Vec<[f64; 3]> = vec![[0.0; 3]; intervals];
+    let rb: Vec<[f64; 3]> = (0..intervals)
+        .map(|k| [-0.02 - 0.001 * k as f64, -0.01, 0.005])
+        .collect();
+    let (want_a, end_a) = alone_run(&a, phys, 0.5, &ra);
+    let (want_b, end_b) = alone_run(&b, phys, 0.2, &rb[..stop_b]);
+
+    let mut g = GpuEngine::new_batch(&[&a, &b], phys, Some(&adapter_name()), 2).unwrap();
+    Batch::set_friction(&mut g, 1, 0.2);
+    assert_eq!(g.systems_in_engine(), 2);
+    for k in 0..intervals {
+        if k == stop_b {
+            g.set_active(1, false);
+        }
+        Batch::advance(&mut g, 10, &[ra[k], rb[k]]).unwrap();
+        Batch::request_sums(&mut g, true).unwrap();
+        let got = Batch::take_sums(&mut g).unwrap();
+        assert_eq!(
+            bits(&got[0].as_ref().unwrap().0),
+            want_a[k],
+            "system 0, interval {k}"
+        );
+        if k < stop_b {
+            assert_eq!(
+                bits(&got[1].as_ref().unwrap().0),
+                want_b[k],
+                "system 1, interval {k}"
+            );
+        } else {
+            assert!(got[1].is_none(), "a stopped system reads None");
+        }
+    }
+    assert!(
+        Batch::counters(&g).replays > 0,
+        "the guards must fire in system 0"
+    );
+    let (ga, gb) = (
+        Batch::state(&mut g, 0).unwrap(),
+        Batch::state(&mut g, 1).unwrap(),
+    );
+    assert_eq!(ga.pos, end_a.pos);
+    assert_eq!(ga.vel, end_a.vel);
+    assert_eq!(ga.contacts, end_a.contacts);
+    assert_eq!(
+        gb.pos, end_b.pos,
+        "the stopped system stays where it stopped"
+    );
+    assert_eq!(gb.cell, end_b.cell);
+    assert_eq!(gb.contacts, end_b.contacts);
+}
+
+#[test]
+fn gpu_an_overflow_in_one_system_leaves_the_other_exact() {
+    use triax::engine::Batch;
+    // The overflow scenario of `gpu_neighbour_overflow_grows_the_list` in system 1, beside a
+    // system held still: the engine grows its buffers for both and replays; both go on bit for
+    // bit as alone (where only one of them overflows).
+    let mut phys = physics(0.0);
+    phys.law.kn = 1.0;
+    phys.law.kt = 1.0;
+    let squeezed = lattice(6, 3.0e-3, (1.0e-3, 1.0e-3), 0.0, 61);
+    let mut still = lattice(6, 3.0e-3, (1.2e-3, 1.4e-3), 0.1, 62);
+    randomise_motion(&mut still, 1e-3, 0.0, 63);
+    if !have_adapter(&still, phys) {
+        return;
+    }
+    let l = squeezed.cell.length[0];
+    let steps = 500;
+    let rate = [-(1.0 - 1.35 / 3.0) * l / (steps as f64 * phys.dt); 3];
+    let rs = vec![rate; steps / 10];
+    let r0 = vec![[0.0; 3]; steps / 10];
+    let (want_still, _) = alone_run(&still, phys, 0.0, &r0);
+    let (want_sq, end_sq) = alone_run(&squeezed, phys, 0.0, &rs);
+    let mut g = GpuEngine::new_batch(&[&still, &squeezed], phys, Some(&adapter_name()), 2).unwrap();
+    let cap0 = g.capacity();
+    for k in 0..steps / 10 {
+        Batch::advance(&mut g, 10, &[r0[k], rs[k]]).unwrap();
+        Batch::request_sums(&mut g, true).unwrap();
+        let got = Batch::take_sums(&mut g).unwrap();
+        assert_eq!(
+            bits(&got[0].as_ref().unwrap().0),
+            want_still[k],
+            "still, interval {k}"
+        );
+        assert_eq!(
+            bits(&got[1].as_ref().unwrap().0),
+            want_sq[k],
+            "squeezed, interval {k}"
+        );
+    }
+    assert!(g.capacity() > cap0, "the scenario must overflow the list");
+    assert_eq!(Batch::state(&mut g, 1).unwrap().pos, end_sq.pos);
+}
