@@ -122,9 +122,15 @@ pub struct BenchResult {
     pub backend: String,
     pub device: String,
     pub threads: usize,
+    /// Spheres per system.
     pub particles: usize,
+    /// Systems stepped together (`engine::Batch`), each a copy of the sample, and how many
+    /// shared one engine (all on the GPU, up to its limit; 1 on the CPU).
+    pub systems: usize,
+    pub systems_in_engine: usize,
     pub steps: u64,
     pub seconds: f64,
+    /// Over all systems.
     pub particle_steps_per_second: f64,
     pub steps_per_second: f64,
     pub engine_bytes_per_particle: f64,
@@ -157,7 +163,8 @@ pub fn peak_rss() -> u64 {
 }
 
 /// Time `steps` steps of axial compression at `strain_per_step` (the other axes fixed) after
-/// `warmup` steps, like the LAMMPS deck's `fix deform`.
+/// `warmup` steps, like the LAMMPS deck's `fix deform`, of `systems` copies of `state` stepped
+/// together (`EngineSpec::create_batch`).
 pub fn run(
     spec: &EngineSpec,
     state: &State,
@@ -165,15 +172,17 @@ pub fn run(
     strain_per_step: f64,
     warmup: u32,
     steps: u32,
+    systems: usize,
 ) -> Result<BenchResult> {
-    let mut engine = spec.create(state, phys)?;
+    let copies = vec![state; systems.max(1)];
+    let mut engine = spec.create_batch(&copies, phys)?;
     let rate = [-strain_per_step * state.cell.length[0] / phys.dt, 0.0, 0.0];
-    engine.advance(warmup, [0.0; 3])?;
-    engine.sums()?;
+    engine.advance(warmup, &vec![[0.0; 3]; copies.len()])?;
+    engine.sums(0)?;
     let before = engine.counters();
     let start = Instant::now();
-    engine.advance(steps, rate)?;
-    let sums = engine.sums()?;
+    engine.advance(steps, &vec![rate; copies.len()])?;
+    let sums = engine.sums(0)?;
     let seconds = start.elapsed().as_secs_f64();
     let after = engine.counters();
     let per_step = |a: u64, b: u64| (a - b) as f64 / steps as f64;
@@ -184,9 +193,11 @@ pub fn run(
         device: info.device,
         threads: info.threads,
         particles: n,
+        systems: copies.len(),
+        systems_in_engine: engine.systems_in_engine(),
         steps: steps as u64,
         seconds,
-        particle_steps_per_second: n as f64 * steps as f64 / seconds,
+        particle_steps_per_second: (copies.len() * n) as f64 * steps as f64 / seconds,
         steps_per_second: steps as f64 / seconds,
         engine_bytes_per_particle: engine.bytes_per_particle(),
         peak_rss_bytes: peak_rss(),

@@ -129,6 +129,10 @@ enum Command {
         /// Also write the result as JSON here.
         #[arg(long)]
         json: Option<PathBuf>,
+        /// Copies of the sample stepped together: on the GPU in one engine (up to 8), in the
+        /// same dispatches.
+        #[arg(long, default_value_t = 1)]
+        systems: usize,
         #[command(flatten)]
         common: Common,
     },
@@ -473,6 +477,7 @@ fn run() -> Result<()> {
             sample: sample_path,
             lammps_data,
             json,
+            systems,
             common,
         } => {
             let mut cfg = Config::load(None, &common.sets)?;
@@ -509,10 +514,18 @@ fn run() -> Result<()> {
                 ));
             }
             let phys = protocol::physics(&cfg, cfg.material.friction);
-            let r = bench::run(&spec, &state, phys, cfg.shear.strain_per_step, 200, steps)?;
+            let r = bench::run(
+                &spec,
+                &state,
+                phys,
+                cfg.shear.strain_per_step,
+                200,
+                steps,
+                systems,
+            )?;
             println!(
-                "bench: {} ({}), {} threads, {} spheres, {} steps in {:.3} s: {:.3e} particle-steps/s, {:.1} steps/s, {:.0} engine bytes/particle, peak RSS {:.0} bytes/particle, {:.2} contacts/particle, {:.2} dispatches/step, {:.3} submits/step, {:.1} readback bytes/step, list checked every {} steps, {} replays",
-                r.backend, r.device, r.threads, r.particles, r.steps, r.seconds, r.particle_steps_per_second, r.steps_per_second,
+                "bench: {} ({}), {} threads, {} systems ({} in one engine) of {} spheres, {} steps in {:.3} s: {:.3e} particle-steps/s, {:.1} steps/s, {:.0} engine bytes/particle, peak RSS {:.0} bytes/particle, {:.2} contacts/particle, {:.2} dispatches/step, {:.3} submits/step, {:.1} readback bytes/step, list checked every {} steps, {} replays",
+                r.backend, r.device, r.threads, r.systems, r.systems_in_engine, r.particles, r.steps, r.seconds, r.particle_steps_per_second, r.steps_per_second,
                 r.engine_bytes_per_particle, r.peak_rss_bytes as f64 / r.particles as f64, r.contacts_per_particle,
                 r.dispatches_per_step, r.submits_per_step, r.readback_bytes_per_step, r.check_every, r.list_replays
             );

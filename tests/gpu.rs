@@ -630,13 +630,18 @@ fn gpu_steady_shear_records_at_most_four_dispatches_a_step() {
         threads: 0,
         adapter: Some(name),
     };
-    let r = triax::bench::run(&spec, &sample.state, phys, 2e-7, 200, 2000).unwrap();
+    let r = triax::bench::run(&spec, &sample.state, phys, 2e-7, 200, 2000, 1).unwrap();
     eprintln!(
         "{:.2} dispatches/step, {} replays, {:.0} steps/s",
         r.dispatches_per_step, r.list_replays, r.steps_per_second
     );
     assert!(r.dispatches_per_step <= 4.0, "{}", r.dispatches_per_step);
     assert_eq!(r.list_replays, 0);
+    // Two systems in one engine share every dispatch: the same count per step as one.
+    let two = triax::bench::run(&spec, &sample.state, phys, 2e-7, 200, 2000, 2).unwrap();
+    assert_eq!(two.systems_in_engine, 2);
+    assert_eq!(two.dispatches_per_step, r.dispatches_per_step);
+    assert_eq!(two.submits_per_step, r.submits_per_step);
 }
 
 #[test]
