@@ -28,8 +28,9 @@ struct SysStep {
     running: u32,
     // 2·(largest radius) + skin.
     cutoff: f32,
+    // Time step (s): 0 for the zero-length step that evaluates the contacts at open.
+    dt: f32,
     _pad_a: u32,
-    _pad_b: u32,
 }
 
 struct Step {
@@ -37,7 +38,6 @@ struct Step {
     cap: u32,
     count_step: u32,
     ncell_cap: u32,
-    dt: f32,
     kn: f32,
     kt: f32,
     skin_hi: f32,
@@ -70,6 +70,7 @@ struct Step {
     fire_alpha0: f32,
     fire_falpha: f32,
     fire_nmin: u32,
+    _pad_step: u32,
     // Systems in the engine, and the words (elements) each one's share of a buffer takes: every
     // system has the same layout, system s's at s times the stride.
     nsys: u32,

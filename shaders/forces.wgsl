@@ -44,7 +44,7 @@ fn forces(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: v
     if proj_mag2 > 0.0 {
         f = f * sqrt(old_mag2 / proj_mag2);
     }
-    f = f + vt * (P.kt * P.dt);
+    f = f + vt * (P.kt * P.sys[sy].dt);
     let cap = P.sys[sy].mu * fn_mag;
     let mag2 = dot(f, f);
     let sliding = mag2 > cap * cap;

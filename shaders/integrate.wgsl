@@ -115,7 +115,7 @@ fn integrate(
             part = vec3<f32>(dot(f, vs), dot(f, f), dot(vs, vs));
             v = (1.0 - alpha) * v + mix * f;
         }
-        let dx = v * P.dt;
+        let dx = v * P.sys[sy].dt;
         let disp = b.disp.xyz + dx;
         // Displacement in units of the hi word: integer part into hi, the fraction into lo, with carry.
         let u = dx * P.sys[sy].drift.xyz;

@@ -87,7 +87,7 @@ fn nb_decide() {
             continue;
         }
         let vmax = sqrt(bitcast<f32>(atomicExchange(&ST[s].vmax2, 0u)));
-        let amax = sqrt(bitcast<f32>(atomicExchange(&ST[s].dvmax2, 0u))) / P.dt;
+        let amax = sqrt(bitcast<f32>(atomicExchange(&ST[s].dvmax2, 0u))) / P.sys[s].dt;
         let h = P.sys[s].horizon;
         let reach = vmax * h + 0.5 * amax * h * h;
         let rebuild = ST[s].force_rebuild != 0u

@@ -708,9 +708,14 @@ fn gpu_batched_systems_run_bit_for_bit_as_alone() {
     use triax::engine::Batch;
     // Two systems with nothing in common but their size: one whose collisions outrun the
     // decision interval (the list guards fire and it replays), one compressed with another
-    // friction, stopped halfway. In one engine each must give, reading for reading, the bits it
-    // gives alone, and the stopped one must cost no steps.
+    // friction, time step and damping, stopped halfway. In one engine each must give, reading
+    // for reading, the bits it gives alone, and the stopped one must cost no steps.
     let phys = physics(0.5);
+    let phys_b = Physics {
+        dt: 0.6e-6,
+        damping: 0.1,
+        ..phys
+    };
     let base = lattice(6, 4.0e-3, (1.8e-3, 2.2e-3), 0.2, 21);
     let mut a = base.clone();
     randomise_motion(&mut a, 0.3, 0.0, 23);
@@ -726,9 +731,9 @@ fn gpu_batched_systems_run_bit_for_bit_as_alone() {
         .map(|k| [-0.02 - 0.001 * k as f64, -0.01, 0.005])
         .collect();
     let (want_a, end_a) = alone_run(&a, phys, 0.5, &ra);
-    let (want_b, end_b) = alone_run(&b, phys, 0.2, &rb[..stop_b]);
+    let (want_b, end_b) = alone_run(&b, phys_b, 0.2, &rb[..stop_b]);
 
-    let mut g = GpuEngine::new_batch(&[&a, &b], phys, Some(&adapter_name()), 2).unwrap();
+    let mut g = GpuEngine::new_batch(&[&a, &b], &[phys, phys_b], Some(&adapter_name()), 2).unwrap();
     Batch::set_friction(&mut g, 1, 0.2);
     assert_eq!(g.systems_in_engine(), 2);
     for k in 0..intervals {
@@ -794,7 +799,8 @@ fn gpu_an_overflow_in_one_system_leaves_the_other_exact() {
     let r0 = vec![[0.0; 3]; steps / 10];
     let (want_still, _) = alone_run(&still, phys, 0.0, &r0);
     let (want_sq, end_sq) = alone_run(&squeezed, phys, 0.0, &rs);
-    let mut g = GpuEngine::new_batch(&[&still, &squeezed], phys, Some(&adapter_name()), 2).unwrap();
+    let mut g =
+        GpuEngine::new_batch(&[&still, &squeezed], &[phys; 2], Some(&adapter_name()), 2).unwrap();
     let cap0 = g.capacity();
     for k in 0..steps / 10 {
         Batch::advance(&mut g, 10, &[r0[k], rs[k]]).unwrap();

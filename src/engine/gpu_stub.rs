@@ -21,9 +21,9 @@ pub fn real_gpu_available() -> bool {
 }
 
 pub fn open_batch(
-    _states: &[&State],
-    _phys: Physics,
-    _adapter: Option<&str>,
+    states: &[&State],
+    phys: &[Physics],
+    adapter: Option<&str>,
 ) -> Result<Option<Box<dyn Batch>>> {
-    open(_states[0], _phys, _adapter).map(|_| None)
+    open(states[0], phys[0], adapter).map(|_| None)
 }

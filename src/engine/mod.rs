@@ -665,6 +665,12 @@ impl EngineSpec {
     /// One batch of the systems `states`, all with the physics `phys`: on the GPU one engine
     /// holding them all when it can (`gpu::open_batch`), else one engine per system.
     pub fn create_batch(&self, states: &[&State], phys: Physics) -> Result<Box<dyn Batch>> {
+        self.create_batch_with(states, &vec![phys; states.len()])
+    }
+
+    /// `create_batch`, system s with the physics `phys[s]` (one GPU engine holds systems whose
+    /// time steps, damping and density differ: `gpu::compatible`).
+    pub fn create_batch_with(&self, states: &[&State], phys: &[Physics]) -> Result<Box<dyn Batch>> {
         let gpu = match self.backend {
             Backend::Cpu => false,
             Backend::Gpu => true,
@@ -677,7 +683,8 @@ impl EngineSpec {
         }
         let engines = states
             .iter()
-            .map(|s| self.create(s, phys))
+            .zip(phys)
+            .map(|(s, &p)| self.create(s, p))
             .collect::<Result<_>>()?;
         Ok(Box::new(Each::new(engines)))
     }

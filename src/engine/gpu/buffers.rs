@@ -53,8 +53,9 @@ pub struct SysStep {
     pub running: u32,
     /// 2·(largest radius) + skin (m).
     pub cutoff: f32,
+    /// Time step (s): 0 for the zero-length step that evaluates the contacts at open.
+    pub dt: f32,
     pub _pad_a: u32,
-    pub _pad_b: u32,
 }
 
 /// One step's parameter block (`Step`): what all systems share, then one `SysStep` each.
@@ -65,7 +66,6 @@ pub struct StepParams {
     pub cap: u32,
     pub count_step: u32,
     pub ncell_cap: u32,
-    pub dt: f32,
     pub kn: f32,
     pub kt: f32,
     pub skin_hi: f32,
@@ -95,6 +95,7 @@ pub struct StepParams {
     pub fire_alpha0: f32,
     pub fire_falpha: f32,
     pub fire_nmin: u32,
+    pub _pad_step: u32,
     /// Systems in the engine and each one's stride (elements) in the pair records, force slots,
     /// index words, counters and reduction words (bodies: `n`).
     pub nsys: u32,
@@ -370,13 +371,13 @@ pub fn readback_bytes(nsys: u32) -> u64 {
 }
 
 impl Buffers {
-    /// Upload `states` (one system each, all of one size) with room for `cap` pairs each. A
-    /// state's contacts become its current list (parity 0) and the first build, forced by the
-    /// status block, carries their springs over.
+    /// Upload `states` (one system each, all of one size, system s with the physics `phys[s]`)
+    /// with room for `cap` pairs each. A state's contacts become its current list (parity 0) and
+    /// the first build, forced by the status block, carries their springs over.
     pub fn new(
         ctx: &Context,
         states: &[&State],
-        phys: &Physics,
+        phys: &[Physics],
         cap: u32,
         ncell_cap: u32,
         pair_x: u32,
@@ -463,6 +464,7 @@ impl Buffers {
         let mut pairs = vec![[0u32; 4]; (nsys * 2 * cap) as usize];
         let mut status = Vec::with_capacity(nsys as usize);
         for (s, state) in states.iter().enumerate() {
+            let phys = &phys[s];
             bodies.extend((0..state.len()).map(|i| {
                 let mut b = Body::default();
                 for k in 0..3 {
@@ -756,14 +758,14 @@ mod layout_tests {
             &module,
             "Step",
             fields!(StepParams;
-                n: u32, cap: u32, count_step: u32, ncell_cap: u32, dt: f32, kn: f32, kt: f32,
+                n: u32, cap: u32, count_step: u32, ncell_cap: u32, kn: f32, kt: f32,
                 skin_hi: f32, skin_lo: f32, skin: f32, wg_n: u32,
                 wg_cells: u32, wg_scan_cells: u32, wg_scan_n: u32, off_own: u32,
                 off_rev_start: u32, off_sorted: u32, off_cell_start: u32, off_blocks: u32,
                 off_rev: u32, c_cell_count: u32, c_cell_fill: u32, c_ncount: u32,
                 c_rev_count: u32, c_rev_fill: u32, red_strong: u32, red_part: u32,
                 red_tot: u32, pair_x: u32, red_fire: u32, fire: u32, fire_alpha0: f32,
-                fire_falpha: f32, fire_nmin: u32, nsys: u32, s_pairs: u32, s_pforce: u32,
+                fire_falpha: f32, fire_nmin: u32, _pad_step: u32, nsys: u32, s_pairs: u32, s_pforce: u32,
                 s_idx: u32, s_cnt: u32, s_red: u32,
                 sys: [SysStep; MAX_SYSTEMS as usize]),
             size_of::<StepParams>(),
@@ -774,7 +776,7 @@ mod layout_tests {
             fields!(SysStep;
                 l_hi: [f32; 4], l_lo: [f32; 4], rate: [f32; 4], drift: [f32; 4], nc: [u32; 4],
                 mu: f32, mode: u32, horizon: f32, strain_ahead: f32, running: u32, cutoff: f32,
-                _pad_a: u32, _pad_b: u32),
+                dt: f32, _pad_a: u32),
             size_of::<SysStep>(),
         );
         check(

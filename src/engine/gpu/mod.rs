@@ -82,6 +82,10 @@ struct Readback {
 
 /// What the host keeps per system.
 struct Sys {
+    /// Its physics: the time step, damping and density may differ between the systems of one
+    /// engine; the contact stiffnesses, skin, decision interval and minimiser may not
+    /// (`compatible`).
+    phys: Physics,
     cell: Cell,
     friction: f64,
     radius: Vec<f64>,
@@ -113,17 +117,32 @@ pub fn open(state: &State, phys: Physics, adapter: Option<&str>) -> Result<Box<d
     Ok(Box::new(GpuEngine::new(state, phys, adapter)?))
 }
 
-/// One GPU engine holding every system of `states` (`engine::Batch`), or None when they cannot
-/// share one (different sizes, or more than `MAX_SYSTEMS`): the caller opens one per system.
+/// Whether systems with the physics `a` and `b` can share one engine: the kernels take the
+/// contact stiffnesses, the skin and the minimiser from the shared block, and the host records one
+/// decision cadence.
+pub fn compatible(a: &Physics, b: &Physics) -> bool {
+    a.law.kn == b.law.kn
+        && a.law.kt == b.law.kt
+        && a.skin == b.skin
+        && a.check_every == b.check_every
+        && a.fire.map(|f| (f.alpha_start, f.f_alpha, f.n_min))
+            == b.fire.map(|f| (f.alpha_start, f.f_alpha, f.n_min))
+}
+
+/// One GPU engine holding every system of `states` (`engine::Batch`), system s with the physics
+/// `phys[s]`, or None when they cannot share one (different sizes, physics that are not
+/// `compatible`, or more than `MAX_SYSTEMS`): the caller opens one per system.
 pub fn open_batch(
     states: &[&State],
-    phys: Physics,
+    phys: &[Physics],
     adapter: Option<&str>,
 ) -> Result<Option<Box<dyn Batch>>> {
     let n = states.first().map_or(0, |s| s.len());
     if states.is_empty()
         || states.len() > MAX_SYSTEMS as usize
+        || phys.len() != states.len()
         || states.iter().any(|s| s.len() != n)
+        || phys.iter().any(|p| !compatible(p, &phys[0]))
     {
         return Ok(None);
     }
@@ -147,6 +166,7 @@ pub struct GpuEngine {
     readback_bytes: std::sync::atomic::AtomicU64,
     ctx: Arc<Context>,
     b: Buffers,
+    /// The physics every system shares (system 0's; see `compatible`).
     phys: Physics,
     sys: Vec<Sys>,
     /// What was submitted since the last good readback, in order, for replay after a halt.
@@ -176,17 +196,20 @@ impl GpuEngine {
         adapter: Option<&str>,
         pair_x: u32,
     ) -> Result<Self> {
-        Self::new_batch(&[state], phys, adapter, pair_x)
+        Self::new_batch(&[state], &[phys], adapter, pair_x)
     }
 
-    /// One engine for the systems `states` (1 to `MAX_SYSTEMS`, all of one size), all with the
-    /// physics `phys`.
+    /// One engine for the systems `states` (1 to `MAX_SYSTEMS`, all of one size), system s with
+    /// the physics `phys[s]` (all `compatible`).
     pub fn new_batch(
         states: &[&State],
-        phys: Physics,
+        phys: &[Physics],
         adapter: Option<&str>,
         pair_x: u32,
     ) -> Result<Self> {
+        if phys.len() != states.len() || phys.iter().any(|p| !compatible(p, &phys[0])) {
+            bail!("the systems of one GPU engine must share kn, kt, the skin, run.rebuild_check_every and the minimiser");
+        }
         let filter = adapter.map(String::from).or_else(|| {
             std::env::var("TRIAX_ADAPTER")
                 .ok()
@@ -200,13 +223,14 @@ impl GpuEngine {
         let mut sys = Vec::with_capacity(states.len());
         let mut cap = (SLOTS_PER_SPHERE * n).max(64);
         let mut ncell_cap = 64;
-        for state in states {
+        for (state, &phys) in states.iter().zip(phys) {
             let max_radius = state.max_radius();
             state.cell.check_images(max_radius)?;
             cap = cap.max(2 * state.contacts.len() as u32);
             ncell_cap = ncell_cap
                 .max(2 * cell_counts(state.cell.length, 2.0 * max_radius + phys.skin, u32::MAX)[3]);
             sys.push(Sys {
+                phys,
                 cell: state.cell,
                 friction: phys.law.friction,
                 radius: state.radius.clone(),
@@ -222,11 +246,11 @@ impl GpuEngine {
         // Never more than the adapter can bind: a list that needs more overflows at its first build
         // and fails there with the numbers.
         let cap = cap.min(buffers::max_pair_slots(&ctx.limits, pair_x) / states.len() as u32);
-        let b = Buffers::new(&ctx, states, &phys, cap, ncell_cap, pair_x)?;
+        let b = Buffers::new(&ctx, states, phys, cap, ncell_cap, pair_x)?;
         let mut e = GpuEngine {
             ctx,
             b,
-            phys,
+            phys: phys[0],
             sys,
             log: Vec::new(),
             sync_steps: 0,
@@ -253,7 +277,9 @@ impl GpuEngine {
     /// as they are, so that a fresh engine's sums describe its state (as `CpuEngine::new` does).
     fn evaluate_now(&mut self) {
         let mut p = self.params(&self.zero_rates(), false);
-        p.dt = 0.0;
+        for q in &mut p.sys {
+            q.dt = 0.0;
+        }
         self.submit_aux(&p, forces::record);
     }
 
@@ -329,9 +355,9 @@ impl GpuEngine {
     fn params(&self, rates: &[[f64; 3]], count_step: bool) -> StepParams {
         let mut p = StepParams::default();
         self.b.lay.fill(&mut p);
-        let dt = self.phys.dt;
         p.nsys = self.nsys() as u32;
         for (s, sy) in self.sys.iter().enumerate() {
+            let dt = sy.phys.dt;
             let l = sy.cell.length;
             let q = &mut p.sys[s];
             (q.l_hi, q.l_lo) = df4(l);
@@ -345,9 +371,9 @@ impl GpuEngine {
             q.mu = sy.friction as f32;
             q.running = sy.active as u32;
             q.mode = MODE_IDLE;
+            q.dt = dt as f32;
         }
         p.count_step = count_step as u32;
-        p.dt = dt as f32;
         p.kn = self.phys.law.kn as f32;
         p.kt = self.phys.law.kt as f32;
         (p.skin_hi, p.skin_lo) = df(self.phys.skin);
@@ -361,9 +387,9 @@ impl GpuEngine {
         p
     }
 
-    /// System s decides on a rebuild over `horizon` steps (else: the guard alone).
-    fn set_decision(&self, q: &mut SysStep, horizon: Option<u32>, l: [f64; 3], rate: [f64; 3]) {
-        let dt = self.phys.dt;
+    /// A system with the time step `dt` decides on a rebuild over `horizon` steps (else: the
+    /// guard alone).
+    fn set_decision(q: &mut SysStep, dt: f64, horizon: Option<u32>, l: [f64; 3], rate: [f64; 3]) {
         let h = horizon.unwrap_or(1);
         q.mode = if horizon.is_some() {
             MODE_DECIDE
@@ -405,16 +431,17 @@ impl GpuEngine {
             let q = &mut p.sys[s];
             q.running = on as u32;
             if on {
-                let h = Some(self.sys[s].schedule.interval());
-                self.set_decision(q, h, self.sys[s].cell.length, [0.0; 3]);
+                let sy = &self.sys[s];
+                let h = Some(sy.schedule.interval());
+                Self::set_decision(q, sy.phys.dt, h, sy.cell.length, [0.0; 3]);
             }
         }
         self.submit_aux(&p, neighbours::record_build);
     }
 
     fn submit_steps(&mut self, steps: u32, rates: &[[f64; 3]]) -> Result<()> {
-        let dt = self.phys.dt;
         for (sy, rate) in self.sys.iter().zip(rates).filter(|(s, _)| s.active) {
+            let dt = sy.phys.dt;
             let end: [f64; 3] =
                 std::array::from_fn(|k| sy.cell.length[k] + steps as f64 * dt * rate[k]);
             Cell { length: end }.check_images(sy.max_radius)?;
@@ -437,15 +464,15 @@ impl GpuEngine {
                         self.sys[s].schedule.step()
                     };
                     *d |= horizon.is_some();
-                    let l = self.sys[s].cell.length;
-                    self.set_decision(&mut p.sys[s], horizon, l, rates[s]);
+                    let (l, dt) = (self.sys[s].cell.length, self.sys[s].phys.dt);
+                    Self::set_decision(&mut p.sys[s], dt, horizon, l, rates[s]);
                 }
                 bytes[i * stride..i * stride + std::mem::size_of::<StepParams>()]
                     .copy_from_slice(bytemuck::bytes_of(&p));
                 for (s, sy) in self.sys.iter_mut().enumerate() {
                     if sy.active {
                         for k in 0..3 {
-                            sy.cell.length[k] += dt * rates[s][k];
+                            sy.cell.length[k] += sy.phys.dt * rates[s][k];
                         }
                     }
                 }
@@ -617,7 +644,6 @@ impl GpuEngine {
         let mut todo = ran;
         let mut cells: Vec<Cell> = self.sys.iter().map(|s| s.sync_cell).collect();
         let mut remaining = Vec::new();
-        let dt = self.phys.dt;
         for op in &self.log {
             match op {
                 Op::Steps(n, rates, on) => {
@@ -625,7 +651,7 @@ impl GpuEngine {
                     for _ in 0..done {
                         for s in (0..ns).filter(|&s| on[s]) {
                             for k in 0..3 {
-                                cells[s].length[k] += dt * rates[s][k];
+                                cells[s].length[k] += self.sys[s].phys.dt * rates[s][k];
                             }
                         }
                     }
@@ -738,7 +764,8 @@ impl GpuEngine {
             .map(|s| self.download_state(s, &sts[s], self.sys[s].cell))
             .collect::<Result<_>>()?;
         let refs: Vec<&State> = states.iter().collect();
-        let nb = Buffers::new(&self.ctx, &refs, &self.phys, cap, old.ncell_cap, old.pair_x)?;
+        let phys: Vec<Physics> = self.sys.iter().map(|s| s.phys).collect();
+        let nb = Buffers::new(&self.ctx, &refs, &phys, cap, old.ncell_cap, old.pair_x)?;
         let new = nb.lay;
         let mut enc = self.ctx.device.create_command_encoder(&Default::default());
         for (src, dst) in [
