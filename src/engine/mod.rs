@@ -492,6 +492,9 @@ pub trait Batch {
     fn bytes_per_particle(&self) -> f64;
     /// Work issued so far for the whole batch.
     fn counters(&self) -> Counters;
+    /// How many systems share one engine: all of them when one engine holds the batch, 1 when
+    /// each system has its own ([`Each`]).
+    fn systems_in_engine(&self) -> usize;
 }
 
 /// A batch of one engine per system, stepped one after the other.
@@ -569,7 +572,13 @@ impl Batch for Each {
         self.engines
             .iter_mut()
             .zip(mask)
-            .map(|(e, on)| if on { e.take_sums().map(Some) } else { Ok(None) })
+            .map(|(e, on)| {
+                if on {
+                    e.take_sums().map(Some)
+                } else {
+                    Ok(None)
+                }
+            })
             .collect()
     }
 
@@ -599,6 +608,10 @@ impl Batch for Each {
                 replays: a.replays + c.replays,
             }
         })
+    }
+
+    fn systems_in_engine(&self) -> usize {
+        1
     }
 }
 
