@@ -6,7 +6,7 @@
 use crate::cell::Cell;
 use crate::config::{Config, PrepareMethod};
 use crate::contact::ContactLaw;
-use crate::engine::{Engine, EngineInfo, EngineSpec, Fire, Physics, State, Sums};
+use crate::engine::{Batch, Each, Engine, EngineInfo, EngineSpec, Fire, Physics, State, Sums};
 use crate::measure::{self, Reference, Row};
 use crate::servo::{Axis, Gains, Servo};
 use anyhow::Result;
@@ -108,28 +108,43 @@ pub struct Reading {
     pub cell: Cell,
 }
 
-/// The one driver of an engine's pipelined readbacks, for every phase: interval k + 1 is queued
+/// The one driver of a batch's pipelined readbacks, for every phase: interval k + 1 is queued
 /// before the sums of interval k are read, so a GPU never idles while the host runs the servo.
-/// The servo therefore acts one interval late (10 µs by default), on both engines alike.
+/// The servo therefore acts one interval late (10 µs by default), on both engines alike. Every
+/// system of the batch advances by the same steps; a reading holds one entry per system (None for
+/// a system stopped when it was requested).
 pub struct Pipeline {
-    pub engine: Box<dyn Engine>,
+    pub batch: Box<dyn Batch>,
     /// Step counts of the readbacks in flight, oldest first.
     inflight: VecDeque<u64>,
     submitted: u64,
 }
 
+/// One reading per system of a batch (None for a stopped system).
+pub type Readings = Vec<Option<Reading>>;
+
 impl Pipeline {
-    pub fn new(engine: Box<dyn Engine>) -> Self {
-        Self::new_at(engine, 0)
+    pub fn new(batch: Box<dyn Batch>) -> Self {
+        Self::new_at(batch, 0)
     }
 
     /// A pipeline whose step count starts at `submitted` (a run reopened at a restart boundary).
-    pub fn new_at(engine: Box<dyn Engine>, submitted: u64) -> Self {
+    pub fn new_at(batch: Box<dyn Batch>, submitted: u64) -> Self {
         Pipeline {
-            engine,
+            batch,
             inflight: VecDeque::new(),
             submitted,
         }
+    }
+
+    /// A pipeline over the one system of `engine` (read with the `_one` methods).
+    pub fn single(engine: Box<dyn Engine>) -> Self {
+        Self::single_at(engine, 0)
+    }
+
+    /// `single`, its step count starting at `submitted`.
+    pub fn single_at(engine: Box<dyn Engine>, submitted: u64) -> Self {
+        Self::new_at(Box::new(Each::new(vec![engine])), submitted)
     }
 
     /// Steps queued so far.
@@ -137,16 +152,12 @@ impl Pipeline {
         self.submitted
     }
 
-    /// Queue `steps` at `rate` and a readback after them, `full` for a series row (else the
-    /// servo's: `Engine::request_servo_sums`); once two readbacks are in flight, take the oldest
-    /// and return it.
-    pub fn push(&mut self, steps: u32, rate: [f64; 3], full: bool) -> Result<Option<Reading>> {
-        self.engine.advance(steps, rate)?;
-        if full {
-            self.engine.request_sums()?;
-        } else {
-            self.engine.request_servo_sums()?;
-        }
+    /// Queue `steps` with system `s` at `rates[s]` and a readback after them, `full` for a series
+    /// row (else the servo's: `Engine::request_servo_sums`); once two readbacks are in flight,
+    /// take the oldest and return it.
+    pub fn push(&mut self, steps: u32, rates: &[[f64; 3]], full: bool) -> Result<Option<Readings>> {
+        self.batch.advance(steps, rates)?;
+        self.batch.request_sums(full)?;
         self.submitted += steps as u64;
         self.inflight.push_back(self.submitted);
         if self.inflight.len() < 2 {
@@ -156,22 +167,61 @@ impl Pipeline {
     }
 
     /// The oldest readback in flight, if any.
-    pub fn pop(&mut self) -> Result<Option<Reading>> {
+    pub fn pop(&mut self) -> Result<Option<Readings>> {
         let Some(step) = self.inflight.pop_front() else {
             return Ok(None);
         };
-        let (sums, cell) = self.engine.take_sums()?;
-        check_sane(&sums)?;
-        Ok(Some(Reading { step, sums, cell }))
+        let taken = self.batch.take_sums()?;
+        let mut readings = Vec::with_capacity(taken.len());
+        for t in taken {
+            readings.push(match t {
+                Some((sums, cell)) => {
+                    check_sane(&sums)?;
+                    Some(Reading { step, sums, cell })
+                }
+                None => None,
+            });
+        }
+        Ok(Some(readings))
     }
 
     /// Every readback in flight; the newest, or None if none was in flight.
-    pub fn drain(&mut self) -> Result<Option<Reading>> {
+    pub fn drain(&mut self) -> Result<Option<Readings>> {
         let mut last = None;
         while let Some(r) = self.pop()? {
             last = Some(r);
         }
         Ok(last)
+    }
+
+    /// `push` on a pipeline of one system.
+    pub fn push_one(&mut self, steps: u32, rate: [f64; 3], full: bool) -> Result<Option<Reading>> {
+        let r = self.push(steps, &[rate], full)?;
+        Self::one(r)
+    }
+
+    /// `pop` on a pipeline of one system.
+    pub fn pop_one(&mut self) -> Result<Option<Reading>> {
+        let r = self.pop()?;
+        Self::one(r)
+    }
+
+    /// `drain` on a pipeline of one system.
+    pub fn drain_one(&mut self) -> Result<Option<Reading>> {
+        let r = self.drain()?;
+        Self::one(r)
+    }
+
+    fn one(r: Option<Readings>) -> Result<Option<Reading>> {
+        match r {
+            None => Ok(None),
+            Some(v) => match <[Option<Reading>; 1]>::try_from(v) {
+                Ok([Some(r)]) => Ok(Some(r)),
+                _ => Err(anyhow::anyhow!(
+                    "a one-system reading from a batch of several systems or a stopped one"
+                )),
+            },
+        }
     }
 }
 
@@ -426,8 +476,8 @@ pub fn prepare_with(
         Start::Fresh(initial) => {
             let solid = initial.solid_volume();
             let (state, reading, quench_steps) = if p.method == PrepareMethod::Fire {
-                let mut pipe = Pipeline::new(spec.create(initial, damped)?);
-                log_engine(log, "prepare", initial.len(), &pipe.engine.info());
+                let mut pipe = Pipeline::single(spec.create(initial, damped)?);
+                log_engine(log, "prepare", initial.len(), &pipe.batch.info());
                 // The quench: the loose grid is a gas, compressed at a fixed strain rate with
                 // damping (which takes out the heat of compression) to just past jamming.
                 let r = compress(
@@ -444,7 +494,7 @@ pub fn prepare_with(
                     pipe.submitted(),
                     measure::void_ratio(&r.cell, solid)
                 ));
-                (pipe.engine.state()?, r, pipe.submitted())
+                (pipe.batch.state(0)?, r, pipe.submitted())
             } else {
                 // No contacts yet: the servo closes the cell at its largest rate.
                 let r = Reading {
@@ -474,9 +524,9 @@ pub fn prepare_with(
     let stages = stage_list(cfg);
     let mut info = None;
     while prog.stage < stages.len() {
-        let mut pipe = Pipeline::new_at(spec.create(&state, relax)?, prog.steps);
+        let mut pipe = Pipeline::single_at(spec.create(&state, relax)?, prog.steps);
         if info.is_none() {
-            let i = pipe.engine.info();
+            let i = pipe.batch.info();
             if p.method == PrepareMethod::Damped && prog.steps == 0 {
                 log_engine(log, "prepare", n, &i);
             }
@@ -492,7 +542,7 @@ pub fn prepare_with(
             solid,
             log,
         )?;
-        state = pipe.engine.state()?;
+        state = pipe.batch.state(0)?;
         prog.wall_seconds = wall_before + started.elapsed().as_secs_f64();
         if done {
             prog.stage += 1;
@@ -605,14 +655,14 @@ fn compress(
 ) -> Result<Reading> {
     let mut last = None;
     loop {
-        let cell = pipe.engine.cell();
+        let cell = pipe.batch.cell(0);
         let e = measure::void_ratio(&cell, solid);
         // Per-axis length ratio that brings the volume to the target.
         let shrink = 1.0 - ((1.0 + target) / (1.0 + e)).cbrt();
         if shrink <= 1e-12 {
-            return Ok(pipe.drain()?.or(last).unwrap_or(Reading {
+            return Ok(pipe.drain_one()?.or(last).unwrap_or(Reading {
                 step: pipe.submitted(),
-                sums: pipe.engine.sums()?,
+                sums: pipe.batch.sums(0)?,
                 cell,
             }));
         }
@@ -621,7 +671,7 @@ fn compress(
             .clamp(1.0, cfg.run.servo_interval as f64);
         let per_step = rate.min(shrink / steps);
         let rates = cell.length.map(|l| -per_step * l / cfg.run.dt);
-        if let Some(r) = pipe.push(steps as u32, rates, false)? {
+        if let Some(r) = pipe.push_one(steps as u32, rates, false)? {
             if r.step >= cfg.prepare.max_steps {
                 physical!(
                     "prepare: the compression at {rate:.1e} strain/step did not finish within prepare.max_steps = {} (mean stress {:.1} kPa, {} contacts)",
@@ -677,7 +727,7 @@ fn stage_segment(
     let mut polish_from = prog.polish_from;
     let done = loop {
         if pipe.submitted() >= boundary {
-            if let Some(r) = pipe.drain()? {
+            if let Some(r) = pipe.drain_one()? {
                 last = r;
             }
             break false;
@@ -725,7 +775,7 @@ fn stage_segment(
         if finished {
             // Decided on sums one interval old: confirm on the newest state, which is the one
             // that goes on.
-            match pipe.drain()? {
+            match pipe.drain_one()? {
                 Some(r) => {
                     last = r;
                     continue;
@@ -781,7 +831,7 @@ fn stage_segment(
                 dt,
             )
         };
-        if let Some(r) = pipe.push(interval, rate, false)? {
+        if let Some(r) = pipe.push_one(interval, rate, false)? {
             last = r;
         }
     };
@@ -854,6 +904,15 @@ pub struct Summary {
     pub servo_interval: u32,
     #[serde(deserialize_with = "nan_if_null")]
     pub bytes_per_particle: f64,
+    /// How many systems shared the engine during the run (`Batch::systems_in_engine`): 1 for a
+    /// run alone or in a batch of one engine per system, 2 for CTC and PSC in one GPU engine.
+    /// Summaries written before the field existed read as 1.
+    #[serde(default = "one")]
+    pub systems_in_engine: usize,
+}
+
+fn one() -> usize {
+    1
 }
 
 /// Axial strain from which the servo deviation is measured: the start-up transient is excluded.
@@ -953,287 +1012,572 @@ impl ShearProgress {
 /// Every `RESTART_EVERY` steps the run passes a restart boundary: every readback in flight is
 /// taken, the state downloaded and the engine reopened from it (and a checkpoint written there
 /// when `run.checkpoint_minutes` have passed), so a run resumed from a checkpoint goes on bit for
-/// bit as the run that was never stopped.
-pub fn shear_streaming(
-    cfg: &Config,
+/// bit as the run that was never stopped. This is `shear_batch` with one run.
+pub fn shear_streaming<'a>(
+    cfg: &'a Config,
     spec: &EngineSpec,
-    start: ShearStart,
+    start: ShearStart<'a>,
     path: Path,
     log: &dyn Fn(&str),
-    progress: &dyn Fn(f64),
-    outputs: ShearOutputs,
+    progress: &'a dyn Fn(f64),
+    outputs: ShearOutputs<'a>,
 ) -> Result<ShearResult> {
-    let ShearOutputs {
-        sink,
-        mut snapshots,
-        checkpoint,
-    } = outputs;
-    let sh = &cfg.shear;
-    let half = (sh.di_half_window / sh.output_interval).round() as usize;
-    let phys = physics(cfg, cfg.material.friction);
-    let pc = sh.confining_pressure;
-    let axes = match path {
-        Path::Ctc => [
-            Axis::Strain(sh.strain_per_step),
-            Axis::Stress(pc),
-            Axis::Stress(pc),
-        ],
-        Path::Psc => [
-            Axis::Strain(sh.strain_per_step),
-            Axis::Strain(0.0),
-            Axis::Stress(pc),
-        ],
+    let run = ShearRun {
+        cfg,
+        start,
+        path,
+        progress,
+        outputs,
     };
-    let interval = cfg.run.servo_interval;
-    let total_steps = (sh.max_axial_strain / sh.strain_per_step).round() as u64;
-    let per_output = ((sh.output_interval / sh.strain_per_step).round() as u64).max(1);
-    // The steps that give a series row (and so need a full reduction).
-    let is_row = |step: u64| step.is_multiple_of(per_output) || step == total_steps;
-    let dt = cfg.run.dt;
-    // One engine for the run (reopened only at restart boundaries).
-    let (mut engine, n, mut st, mut rows) = match start {
-        ShearStart::Fresh(sample) => {
-            let n = sample.len();
-            let mut engine = spec.create(sample, phys)?;
-            let sums = engine.sums()?;
-            let cell = engine.cell();
-            let reference = Reference {
-                length0: sample.cell.length,
-                solid_volume: sample.solid_volume(),
-                particles: n,
-            };
-            let mut servo = Servo::new(axes, shear_gains(dt), sample.cell.length);
-            let rate = servo.update(
-                measure::diag(&measure::stress(&sums, &cell)),
-                measure::stiffness(&sums, &cell),
-                cell.length,
-                interval,
-                dt,
-            );
-            let st = ShearProgress {
-                path,
-                step: 0,
-                length0: sample.cell.length,
-                solid_volume: reference.solid_volume,
-                e0: measure::void_ratio(&sample.cell, reference.solid_volume),
-                cn0: measure::coordination(sums.n_contacts, n),
-                rate,
-                integral: servo.integral(),
-                rows_csv: String::new(),
-                emitted: 0,
-                dev_sum: 0.0,
-                dev_max: 0.0,
-                dev_count: 0,
-                offdiag: 0.0,
-                wall_seconds: 0.0,
-            };
-            let rows = vec![reference.row(0, 0.0, &sums, &cell)];
-            (engine, n, st, rows)
+    let mut results = shear_batch(spec, vec![run], log)?;
+    Ok(results.remove(0))
+}
+
+/// One shear run of a batch (see `shear_batch`).
+pub struct ShearRun<'a> {
+    /// The runs of one batch differ at most in their `shear` section.
+    pub cfg: &'a Config,
+    pub start: ShearStart<'a>,
+    pub path: Path,
+    /// Told the fraction of the run done at every series row.
+    pub progress: &'a dyn Fn(f64),
+    pub outputs: ShearOutputs<'a>,
+}
+
+/// The step a shear starts from (0 for a fresh one): the runs of one batch must share it.
+pub fn start_step(start: &ShearStart) -> u64 {
+    match start {
+        ShearStart::Fresh(_) => 0,
+        ShearStart::Resume(r) => r.1.step,
+    }
+}
+
+/// `shear_streaming` for several runs at once, each a system of one batch
+/// (`EngineSpec::create_batch`): every servo interval the rates of all runs are computed, the
+/// batch advances them together and each run takes its own reading; each run's rows, outputs,
+/// checkpoints and result are those of the run alone. The runs share the step count, so they
+/// must start at the same step (fresh, or resumed from checkpoints of the same step), and they
+/// share the physics and the servo interval, so their configs may differ only in `shear`.
+///
+/// An interval never crosses any run's output row or end, so a run is bit for bit the run alone
+/// when the other runs' rows and ends fall on its own intervals (the same `shear.output_interval`
+/// and ends on output rows, e.g. CTC and PSC of one config). A run that has reached its end stops
+/// costing work (`Batch::set_active`) and leaves the batch at the next restart boundary, where
+/// the batch is reopened from the runs still going; a run's result is final (and its rows
+/// emitted) as soon as its last reading is in.
+pub fn shear_batch(
+    spec: &EngineSpec,
+    runs: Vec<ShearRun<'_>>,
+    log: &dyn Fn(&str),
+) -> Result<Vec<ShearResult>> {
+    let Some(cfg0) = runs.first().map(|r| r.cfg) else {
+        return Ok(Vec::new());
+    };
+    let bad = |msg: String| crate::error::tag(anyhow::anyhow!(msg), crate::error::Class::BadInput);
+    for r in &runs {
+        let mut c = r.cfg.clone();
+        c.shear = cfg0.shear.clone();
+        if &c != cfg0 {
+            return Err(bad(
+                "the shear runs of one batch must share every setting but those of [shear]".into(),
+            ));
         }
-        ShearStart::Resume(resumed) => {
-            let (state, st) = *resumed;
-            if st.path != path {
-                return Err(crate::error::tag(
-                    anyhow::anyhow!(
+    }
+    let step0 = start_step(&runs[0].start);
+    if runs.iter().any(|r| start_step(&r.start) != step0) {
+        return Err(bad(
+            "the shear runs of one batch must start at the same step; run them separately".into(),
+        ));
+    }
+    let phys = physics(cfg0, cfg0.material.friction);
+    let interval = cfg0.run.servo_interval;
+    let dt = cfg0.run.dt;
+
+    // The systems' states, and what each run resumes from.
+    enum Source<'s> {
+        Fresh(&'s State),
+        Resumed(State),
+    }
+    let mut sources = Vec::with_capacity(runs.len());
+    let mut pending = Vec::with_capacity(runs.len());
+    for run in runs {
+        let ShearRun {
+            cfg,
+            start,
+            path,
+            progress,
+            outputs,
+        } = run;
+        let total_steps = total_steps(cfg);
+        let (source, resumed) = match start {
+            ShearStart::Fresh(sample) => (Source::Fresh(sample), None),
+            ShearStart::Resume(resumed) => {
+                let (state, st) = *resumed;
+                if st.path != path {
+                    return Err(bad(format!(
                         "the checkpoint is of a {} shear, not {}",
                         st.path.name(),
                         path.name()
-                    ),
-                    crate::error::Class::BadInput,
+                    )));
+                }
+                log(&format!(
+                    "shear {}: resuming at step {} of {total_steps}",
+                    path.name(),
+                    st.step
                 ));
+                (Source::Resumed(state), Some(st))
             }
-            log(&format!(
-                "shear {}: resuming at step {} of {total_steps}",
-                path.name(),
-                st.step
-            ));
-            let rows = st.rows()?;
-            (spec.create(&state, phys)?, state.len(), st, rows)
-        }
-    };
-    let reference = Reference {
-        length0: st.length0,
-        solid_volume: st.solid_volume,
-        particles: n,
-    };
-    let mut servo = Servo::new(axes, shear_gains(dt), st.length0).with_integral(st.integral);
-    let mut emitted = st.emitted;
-    // Row k is final once row k + half exists.
-    let mut emit = |rows: &mut [Row], upto: usize, emitted: &mut usize| -> Result<()> {
-        while *emitted < upto {
-            let k = *emitted;
-            if half > 0 && k >= half && k + half < rows.len() {
-                let (a, b) = (&rows[k - half], &rows[k + half]);
-                rows[k].di = -(b.epsv - a.epsv) / (b.eps1 - a.eps1);
-            } else {
-                rows[k].di = f64::NAN;
-            }
-            sink(&rows[k])?;
-            *emitted += 1;
-        }
-        Ok(())
-    };
-    let mut ckpt = Checkpoints {
-        path: checkpoint,
-        every: cfg.run.checkpoint_minutes,
-        last: Instant::now(),
-    };
-    let length0 = st.length0;
-    // The state right after the interval that ends on a snapshot row is that row's state: taking
-    // it there leaves the pipeline, and so the run, exactly as without snapshots.
-    let mut snapshot = |pipe: &mut Pipeline| -> Result<()> {
-        if let Some(s) = snapshots.as_mut() {
-            let at = pipe.submitted();
-            if at.is_multiple_of(per_output * s.every_rows.max(1)) {
-                let state = pipe.engine.state()?;
-                let (force, _) = pipe.engine.forces()?;
-                let eps1 = (length0[0] - state.cell.length[0]) / length0[0];
-                (s.take)(at, eps1, &state, &force)?;
-            }
-        }
-        Ok(())
-    };
-    let start = Instant::now();
-    let wall_before = st.wall_seconds;
-    let info: EngineInfo = engine.info();
-    log(&format!(
-        "shear {}: {} spheres on {} ({})",
-        path.name(),
-        n,
-        info.backend,
-        info.device
-    ));
-    if st.step == 0 {
-        // A fresh run's first snapshot is of the sample (a resumed run has taken it).
-        let mut pipe = Pipeline::new(engine);
-        snapshot(&mut pipe)?;
-        engine = pipe.engine;
+        };
+        sources.push(source);
+        pending.push((cfg, path, progress, outputs, resumed));
     }
-    let mut rate = st.rate;
-    let mut step = st.step;
-    let bytes_per_particle;
+    let states: Vec<&State> = sources
+        .iter()
+        .map(|s| match s {
+            Source::Fresh(s) => *s,
+            Source::Resumed(s) => s,
+        })
+        .collect();
+    let mut batch = spec.create_batch(&states, phys)?;
+    let info = batch.info();
+    let mut runners = Vec::with_capacity(pending.len());
+    for (s, (cfg, path, progress, outputs, resumed)) in pending.into_iter().enumerate() {
+        let r = Runner::new(
+            cfg,
+            path,
+            progress,
+            outputs,
+            states[s],
+            resumed,
+            batch.as_mut(),
+            s,
+        )?;
+        let shared = match batch.systems_in_engine() {
+            1 => String::new(),
+            k => format!(", one engine for {k} systems"),
+        };
+        log(&format!(
+            "shear {}: {} spheres on {} ({}){shared}",
+            path.name(),
+            r.reference.particles,
+            info.backend,
+            info.device
+        ));
+        runners.push(r);
+    }
+    drop(states);
+    drop(sources);
+    if step0 == 0 {
+        // A fresh run's first snapshot is of the sample (a resumed run has taken it).
+        for (s, r) in runners.iter_mut().enumerate() {
+            r.snapshot(batch.as_mut(), s, 0)?;
+        }
+    }
+    let started = Instant::now();
+    // The run of each system of the current batch.
+    let mut live: Vec<usize> = (0..runners.len()).collect();
+    let mut step = step0;
     loop {
         // The servo sets interval k + 2 from the sums after interval k: interval k + 1 is already
         // queued when those are read, so a GPU never idles while the host runs the servo. The
         // delay, one servo interval (10 steps by default), is small against the servo's time
         // constant (200 µs = 200 steps, see `shear_gains`); both engines run exactly this loop.
-        let mut pipe = Pipeline::new_at(engine, step);
-        let segment_end = ((step / RESTART_EVERY + 1) * RESTART_EVERY).min(total_steps);
+        let mut pipe = Pipeline::new_at(batch, step);
+        for &r in &live {
+            let run = &mut runners[r];
+            run.systems_in_engine = run.systems_in_engine.max(pipe.batch.systems_in_engine());
+        }
+        let boundary = (step / RESTART_EVERY + 1) * RESTART_EVERY;
         loop {
-            // Queue the next interval, never past an output row or the segment's end.
             let submitted = pipe.submitted();
-            let reading = if submitted < segment_end {
-                let next_out = (submitted / per_output + 1) * per_output;
-                let batch = (interval as u64)
-                    .min(next_out - submitted)
-                    .min(segment_end - submitted) as u32;
-                // A full reduction where a row is taken, the servo's elsewhere.
-                let pushed = pipe.push(batch, rate, is_row(submitted + batch as u64))?;
-                snapshot(&mut pipe)?;
-                match pushed {
-                    Some(r) => r,
-                    None => continue,
+            // A run whose last interval is queued stops; its readings in flight still come.
+            for (s, &r) in live.iter().enumerate() {
+                if pipe.batch.active(s) && submitted >= runners[r].total_steps {
+                    pipe.batch.set_active(s, false);
                 }
-            } else {
-                match pipe.pop()? {
-                    Some(r) => r,
-                    None => break,
-                }
-            };
-            let sums = reading.sums;
-            let cell = reading.cell;
-            step = reading.step;
-            if is_row(step) {
-                rows.push(reference.row(step, step as f64 * dt, &sums, &cell));
-                let ready = rows.len().saturating_sub(half);
-                emit(&mut rows, ready, &mut emitted)?;
-                progress(step as f64 / total_steps as f64);
             }
-            let sig_t = measure::stress(&sums, &cell);
-            let sig = measure::diag(&sig_t);
-            let eps1 = (length0[0] - cell.length[0]) / length0[0];
-            if eps1 >= SERVO_MEASURED_FROM {
-                for (k, a) in servo.axes().iter().enumerate() {
-                    if let Axis::Stress(target) = a {
-                        let d = (sig[k] - target).abs();
-                        st.dev_sum += d;
-                        st.dev_max = st.dev_max.max(d);
-                        st.dev_count += 1;
+            // Queue the next interval, never past a run's output row or its segment's end.
+            let steps = live
+                .iter()
+                .enumerate()
+                .filter(|&(s, _)| pipe.batch.active(s))
+                .filter_map(|(_, &r)| runners[r].interval_from(submitted, boundary, interval))
+                .min();
+            let readings = match steps {
+                Some(k) => {
+                    let at = submitted + k;
+                    // A full reduction where any run takes a row, the servo's elsewhere.
+                    let full = live
+                        .iter()
+                        .enumerate()
+                        .any(|(s, &r)| pipe.batch.active(s) && runners[r].is_row(at));
+                    let rates: Vec<[f64; 3]> = live.iter().map(|&r| runners[r].rate).collect();
+                    let pushed = pipe.push(k as u32, &rates, full)?;
+                    for (s, &r) in live.iter().enumerate() {
+                        if pipe.batch.active(s) {
+                            runners[r].snapshot(pipe.batch.as_mut(), s, at)?;
+                        }
+                    }
+                    match pushed {
+                        Some(v) => v,
+                        None => continue,
+                    }
+                }
+                None => match pipe.pop()? {
+                    Some(v) => v,
+                    None => break,
+                },
+            };
+            for (s, reading) in readings.into_iter().enumerate() {
+                if let Some(reading) = reading {
+                    let run = &mut runners[live[s]];
+                    run.take(reading, interval, dt)?;
+                    if run.step >= run.total_steps {
+                        let wall = run.wall_before + started.elapsed().as_secs_f64();
+                        run.finish(&info, pipe.batch.bytes_per_particle(), wall)?;
                     }
                 }
             }
-            let p_mean = measure::mean(sig);
-            st.offdiag = st.offdiag.max(measure::max_off_diagonal(&sig_t) / p_mean);
-            rate = servo.update(
-                sig,
-                measure::stiffness(&sums, &cell),
-                cell.length,
-                interval,
-                dt,
-            );
         }
-        if step >= total_steps {
-            bytes_per_particle = pipe.engine.bytes_per_particle();
+        step = pipe.submitted();
+        for &r in &live {
+            let run = &mut runners[r];
+            if run.result.is_none() && run.step >= run.total_steps {
+                let wall = run.wall_before + started.elapsed().as_secs_f64();
+                run.finish(&info, pipe.batch.bytes_per_particle(), wall)?;
+            }
+        }
+        // A restart boundary: the runs still going are downloaded, checkpointed when due, and
+        // reopened in a new batch.
+        let going: Vec<(usize, usize)> = live
+            .iter()
+            .copied()
+            .enumerate()
+            .filter(|&(_, r)| runners[r].result.is_none())
+            .collect();
+        if going.is_empty() {
             break;
         }
-        // A restart boundary.
-        let state = pipe.engine.state()?;
-        if ckpt.due() {
-            let saved = ShearProgress {
-                step,
-                rate,
-                integral: servo.integral(),
-                rows_csv: String::from_utf8(crate::output::series_csv(&rows)?)?,
-                emitted,
-                wall_seconds: wall_before + start.elapsed().as_secs_f64(),
-                ..st.clone()
-            };
-            ckpt.save(cfg, "shear", &saved, &state)?;
+        let mut states = Vec::with_capacity(going.len());
+        for &(s, r) in &going {
+            let state = pipe.batch.state(s)?;
+            let run = &mut runners[r];
+            let wall = run.wall_before + started.elapsed().as_secs_f64();
+            run.boundary(&state, wall)?;
+            states.push(state);
         }
-        engine = spec.create(&state, phys)?;
+        live = going.iter().map(|&(_, r)| r).collect();
+        drop(pipe);
+        batch = spec.create_batch(&states.iter().collect::<Vec<_>>(), phys)?;
     }
-    let wall = wall_before + start.elapsed().as_secs_f64();
-    let all = rows.len();
-    emit(&mut rows, all, &mut emitted)?;
+    runners
+        .into_iter()
+        .map(|r| {
+            r.result
+                .ok_or_else(|| anyhow::anyhow!("shear {}: the run did not finish", r.path.name()))
+        })
+        .collect()
+}
 
-    let peak = rows
-        .iter()
-        .filter(|r| r.ratio.is_finite())
-        .max_by(|a, b| a.ratio.total_cmp(&b.ratio))
-        .cloned()
-        .unwrap_or_else(|| rows[0].clone());
-    let end = rows.last().unwrap();
-    let summary = Summary {
-        status: "ok".into(),
-        path,
-        backend: info.backend,
-        device: info.device,
-        threads: info.threads,
-        particles: n,
-        steps: step,
-        wall_seconds: wall,
-        particle_steps_per_second: (n as f64 * step as f64) / wall,
-        e0: st.e0,
-        cn0: st.cn0,
-        peak_ratio: peak.ratio,
-        eps1_at_peak: peak.eps1,
-        b_at_peak: peak.b,
-        ratio_at_end: end.ratio,
-        b_at_end: end.b,
-        eps1_end: end.eps1,
-        servo_mean_dev_pa: if st.dev_count > 0 {
-            st.dev_sum / st.dev_count as f64
-        } else {
-            f64::NAN
-        },
-        servo_max_dev_pa: if st.dev_count > 0 {
-            st.dev_max
-        } else {
-            f64::NAN
-        },
-        max_offdiag_stress_ratio: st.offdiag,
-        servo_interval: interval,
-        bytes_per_particle,
-    };
-    Ok(ShearResult { rows, summary })
+/// Steps of a shear to `shear.max_axial_strain`.
+fn total_steps(cfg: &Config) -> u64 {
+    (cfg.shear.max_axial_strain / cfg.shear.strain_per_step).round() as u64
+}
+
+/// One run of `shear_batch`: its servo, rows, statistics and outputs.
+struct Runner<'a> {
+    cfg: &'a Config,
+    path: Path,
+    progress: &'a dyn Fn(f64),
+    sink: &'a mut dyn FnMut(&Row) -> Result<()>,
+    snapshots: Option<Snapshots<'a>>,
+    ckpt: Checkpoints<'a>,
+    /// Rows on either side of the dilatancy window.
+    half: usize,
+    total_steps: u64,
+    /// Steps between two series rows.
+    per_output: u64,
+    reference: Reference,
+    servo: Servo,
+    /// The run's constants and running statistics (its step, rate, integral, rows and
+    /// `emitted` live in the fields below while it runs).
+    st: ShearProgress,
+    rows: Vec<Row>,
+    emitted: usize,
+    /// Rates of the next interval (m/s).
+    rate: [f64; 3],
+    /// Step of the newest reading taken.
+    step: u64,
+    wall_before: f64,
+    systems_in_engine: usize,
+    result: Option<ShearResult>,
+}
+
+impl<'a> Runner<'a> {
+    /// A run on system `s` of `batch`, made from `state`: fresh (its first reading taken here)
+    /// or `resumed` from a checkpoint's progress.
+    #[allow(clippy::too_many_arguments)]
+    fn new(
+        cfg: &'a Config,
+        path: Path,
+        progress: &'a dyn Fn(f64),
+        outputs: ShearOutputs<'a>,
+        state: &State,
+        resumed: Option<ShearProgress>,
+        batch: &mut dyn Batch,
+        s: usize,
+    ) -> Result<Self> {
+        let sh = &cfg.shear;
+        let pc = sh.confining_pressure;
+        let axes = match path {
+            Path::Ctc => [
+                Axis::Strain(sh.strain_per_step),
+                Axis::Stress(pc),
+                Axis::Stress(pc),
+            ],
+            Path::Psc => [
+                Axis::Strain(sh.strain_per_step),
+                Axis::Strain(0.0),
+                Axis::Stress(pc),
+            ],
+        };
+        let interval = cfg.run.servo_interval;
+        let dt = cfg.run.dt;
+        let n = state.len();
+        let (st, rows) = match resumed {
+            Some(st) => {
+                let rows = st.rows()?;
+                (st, rows)
+            }
+            None => {
+                let sums = batch.sums(s)?;
+                let cell = batch.cell(s);
+                let reference = Reference {
+                    length0: state.cell.length,
+                    solid_volume: state.solid_volume(),
+                    particles: n,
+                };
+                let mut servo = Servo::new(axes, shear_gains(dt), state.cell.length);
+                let rate = servo.update(
+                    measure::diag(&measure::stress(&sums, &cell)),
+                    measure::stiffness(&sums, &cell),
+                    cell.length,
+                    interval,
+                    dt,
+                );
+                let st = ShearProgress {
+                    path,
+                    step: 0,
+                    length0: state.cell.length,
+                    solid_volume: reference.solid_volume,
+                    e0: measure::void_ratio(&state.cell, reference.solid_volume),
+                    cn0: measure::coordination(sums.n_contacts, n),
+                    rate,
+                    integral: servo.integral(),
+                    rows_csv: String::new(),
+                    emitted: 0,
+                    dev_sum: 0.0,
+                    dev_max: 0.0,
+                    dev_count: 0,
+                    offdiag: 0.0,
+                    wall_seconds: 0.0,
+                };
+                let rows = vec![reference.row(0, 0.0, &sums, &cell)];
+                (st, rows)
+            }
+        };
+        let ShearOutputs {
+            sink,
+            snapshots,
+            checkpoint,
+        } = outputs;
+        Ok(Runner {
+            cfg,
+            path,
+            progress,
+            sink,
+            snapshots,
+            ckpt: Checkpoints {
+                path: checkpoint,
+                every: cfg.run.checkpoint_minutes,
+                last: Instant::now(),
+            },
+            half: (sh.di_half_window / sh.output_interval).round() as usize,
+            total_steps: total_steps(cfg),
+            per_output: ((sh.output_interval / sh.strain_per_step).round() as u64).max(1),
+            reference: Reference {
+                length0: st.length0,
+                solid_volume: st.solid_volume,
+                particles: n,
+            },
+            servo: Servo::new(axes, shear_gains(dt), st.length0).with_integral(st.integral),
+            rows,
+            emitted: st.emitted,
+            rate: st.rate,
+            step: st.step,
+            wall_before: st.wall_seconds,
+            systems_in_engine: 1,
+            result: None,
+            st,
+        })
+    }
+
+    /// Whether `step` gives a series row (and so needs a full reduction).
+    fn is_row(&self, step: u64) -> bool {
+        step.is_multiple_of(self.per_output) || step == self.total_steps
+    }
+
+    /// The longest interval from `submitted` this run allows: at most `interval` steps, never
+    /// past its next output row, the restart `boundary` or its end (None once at either).
+    fn interval_from(&self, submitted: u64, boundary: u64, interval: u32) -> Option<u64> {
+        let end = boundary.min(self.total_steps);
+        (submitted < end).then(|| {
+            let next_out = (submitted / self.per_output + 1) * self.per_output;
+            (interval as u64)
+                .min(next_out - submitted)
+                .min(end - submitted)
+        })
+    }
+
+    /// Hand on the rows before `upto`; row k is final once row k + half exists.
+    fn emit(&mut self, upto: usize) -> Result<()> {
+        let half = self.half;
+        while self.emitted < upto {
+            let k = self.emitted;
+            if half > 0 && k >= half && k + half < self.rows.len() {
+                let (a, b) = (&self.rows[k - half], &self.rows[k + half]);
+                self.rows[k].di = -(b.epsv - a.epsv) / (b.eps1 - a.eps1);
+            } else {
+                self.rows[k].di = f64::NAN;
+            }
+            (self.sink)(&self.rows[k])?;
+            self.emitted += 1;
+        }
+        Ok(())
+    }
+
+    /// The state right after the interval that ends on a snapshot row is that row's state:
+    /// taking it there (system `s` at step `at`) leaves the pipeline, and so the run, exactly as
+    /// without snapshots.
+    fn snapshot(&mut self, batch: &mut dyn Batch, s: usize, at: u64) -> Result<()> {
+        if let Some(snap) = self.snapshots.as_mut() {
+            if at.is_multiple_of(self.per_output * snap.every_rows.max(1)) {
+                let state = batch.state(s)?;
+                let (force, _) = batch.forces(s)?;
+                let length0 = self.st.length0;
+                let eps1 = (length0[0] - state.cell.length[0]) / length0[0];
+                (snap.take)(at, eps1, &state, &force)?;
+            }
+        }
+        Ok(())
+    }
+
+    /// Take the reading after an interval: a series row where one is due, the statistics, and
+    /// the servo's rates for the next interval.
+    fn take(&mut self, reading: Reading, interval: u32, dt: f64) -> Result<()> {
+        let sums = reading.sums;
+        let cell = reading.cell;
+        let step = reading.step;
+        self.step = step;
+        if self.is_row(step) {
+            self.rows
+                .push(self.reference.row(step, step as f64 * dt, &sums, &cell));
+            let ready = self.rows.len().saturating_sub(self.half);
+            self.emit(ready)?;
+            (self.progress)(step as f64 / self.total_steps as f64);
+        }
+        let sig_t = measure::stress(&sums, &cell);
+        let sig = measure::diag(&sig_t);
+        let length0 = self.st.length0;
+        let eps1 = (length0[0] - cell.length[0]) / length0[0];
+        let st = &mut self.st;
+        if eps1 >= SERVO_MEASURED_FROM {
+            for (k, a) in self.servo.axes().iter().enumerate() {
+                if let Axis::Stress(target) = a {
+                    let d = (sig[k] - target).abs();
+                    st.dev_sum += d;
+                    st.dev_max = st.dev_max.max(d);
+                    st.dev_count += 1;
+                }
+            }
+        }
+        let p_mean = measure::mean(sig);
+        st.offdiag = st.offdiag.max(measure::max_off_diagonal(&sig_t) / p_mean);
+        self.rate = self.servo.update(
+            sig,
+            measure::stiffness(&sums, &cell),
+            cell.length,
+            interval,
+            dt,
+        );
+        Ok(())
+    }
+
+    /// At a restart boundary: a checkpoint of the run at `state` when one is due.
+    fn boundary(&mut self, state: &State, wall: f64) -> Result<()> {
+        if self.ckpt.due() {
+            let saved = ShearProgress {
+                step: self.step,
+                rate: self.rate,
+                integral: self.servo.integral(),
+                rows_csv: String::from_utf8(crate::output::series_csv(&self.rows)?)?,
+                emitted: self.emitted,
+                wall_seconds: wall,
+                ..self.st.clone()
+            };
+            self.ckpt.save(self.cfg, "shear", &saved, state)?;
+        }
+        Ok(())
+    }
+
+    /// The run is done: the rest of its rows are handed on and its result made.
+    fn finish(&mut self, info: &EngineInfo, bytes_per_particle: f64, wall: f64) -> Result<()> {
+        let all = self.rows.len();
+        self.emit(all)?;
+        let rows = std::mem::take(&mut self.rows);
+        let peak = rows
+            .iter()
+            .filter(|r| r.ratio.is_finite())
+            .max_by(|a, b| a.ratio.total_cmp(&b.ratio))
+            .cloned()
+            .unwrap_or_else(|| rows[0].clone());
+        let end = rows.last().unwrap();
+        let st = &self.st;
+        let n = self.reference.particles;
+        let summary = Summary {
+            status: "ok".into(),
+            path: self.path,
+            backend: info.backend.clone(),
+            device: info.device.clone(),
+            threads: info.threads,
+            particles: n,
+            steps: self.step,
+            wall_seconds: wall,
+            particle_steps_per_second: (n as f64 * self.step as f64) / wall,
+            e0: st.e0,
+            cn0: st.cn0,
+            peak_ratio: peak.ratio,
+            eps1_at_peak: peak.eps1,
+            b_at_peak: peak.b,
+            ratio_at_end: end.ratio,
+            b_at_end: end.b,
+            eps1_end: end.eps1,
+            servo_mean_dev_pa: if st.dev_count > 0 {
+                st.dev_sum / st.dev_count as f64
+            } else {
+                f64::NAN
+            },
+            servo_max_dev_pa: if st.dev_count > 0 {
+                st.dev_max
+            } else {
+                f64::NAN
+            },
+            max_offdiag_stress_ratio: st.offdiag,
+            servo_interval: self.cfg.run.servo_interval,
+            bytes_per_particle,
+            systems_in_engine: self.systems_in_engine,
+        };
+        self.result = Some(ShearResult { rows, summary });
+        Ok(())
+    }
 }
