@@ -145,6 +145,72 @@ pub fn shear_to(
     vtk: Option<VtkArgs>,
     resume: Resume,
 ) -> Result<Summary> {
+    let mut s = shear_batch_to(cfg, spec, sample, &[(path, out.to_path_buf())], vtk, resume)?;
+    Ok(s.remove(0))
+}
+
+/// `shear_to` for several runs of `sample`, each (path, run directory), in one batch of the
+/// engine (`protocol::shear_batch`): each run directory is written exactly as `shear_to` writes
+/// it. With `resume`, a finished run is kept and a checkpointed one continues; the runs left
+/// share one batch when they start at the same step, else they run one after the other. When
+/// the batch fails, every run of it gets the failure summary.
+pub fn shear_batch_to(
+    cfg: &Config,
+    spec: &EngineSpec,
+    sample: &State,
+    runs: &[(protocol::Path, PathBuf)],
+    vtk: Option<VtkArgs>,
+    resume: Resume,
+) -> Result<Vec<Summary>> {
+    let mut summaries: Vec<Option<Summary>> = vec![None; runs.len()];
+    let mut going = Vec::new();
+    for (k, (path, out)) in runs.iter().enumerate() {
+        match open_run(cfg, *path, out, vtk, resume)? {
+            RunDir::Finished(s) => summaries[k] = Some(*s),
+            RunDir::Going(o) => going.push((k, o)),
+        }
+    }
+    let step = |o: &Opened| o.resumed.as_ref().map_or(0, |r| r.1.step);
+    let groups: Vec<Vec<(usize, Box<Opened>)>> =
+        if going.windows(2).all(|w| step(&w[0].1) == step(&w[1].1)) {
+            vec![going]
+        } else {
+            going.into_iter().map(|g| vec![g]).collect()
+        };
+    for group in groups {
+        for (k, s) in run_group(cfg, spec, sample, group, vtk)? {
+            summaries[k] = Some(s);
+        }
+    }
+    Ok(summaries.into_iter().flatten().collect())
+}
+
+/// A run directory ready for its shear (config.toml written, an earlier summary removed,
+/// series.csv as it was at the checkpoint when resumed).
+struct Opened {
+    path: protocol::Path,
+    ckpt: PathBuf,
+    summary_path: PathBuf,
+    resumed: Option<(State, ShearProgress)>,
+    series: output::SeriesWriter,
+    collection: Option<vtk::Collection>,
+    pb: indicatif::ProgressBar,
+}
+
+enum RunDir {
+    /// A finished run that `resume` keeps.
+    Finished(Box<Summary>),
+    Going(Box<Opened>),
+}
+
+/// Set up the run directory `out` of a shear along `path` (see `shear_to`).
+fn open_run(
+    cfg: &Config,
+    path: protocol::Path,
+    out: &Path,
+    vtk: Option<VtkArgs>,
+    resume: Resume,
+) -> Result<RunDir> {
     make_out_dir(out)?;
     let ckpt = shear_checkpoint(out);
     let summary_path = out.join("summary.json");
@@ -155,7 +221,7 @@ pub fn shear_to(
                 path.name(),
                 out.display()
             ));
-            return Ok(s);
+            return Ok(RunDir::Finished(Box::new(s)));
         }
     }
     let resumed = match resume {
@@ -186,81 +252,134 @@ pub fn shear_to(
             .then_some((cfg.material.kn, cfg.material.friction))
     };
     let vtk_dir = out.join("vtk");
-    let (start, mut collection) = match resumed {
-        Some((state, progress)) => {
+    let collection = match &resumed {
+        Some((_, progress)) => {
             // series.csv again as it was at the checkpoint: the rows it had handed on.
             for row in progress.rows()?.iter().take(progress.emitted) {
                 series.row(row)?;
             }
-            let collection = vtk
-                .map(|v| vtk::Collection::resume(&vtk_dir, path.name(), network(v), progress.step))
-                .transpose()?;
-            (ShearStart::Resume(Box::new((state, progress))), collection)
+            vtk.map(|v| vtk::Collection::resume(&vtk_dir, path.name(), network(v), progress.step))
+                .transpose()?
         }
         None => {
             std::fs::remove_file(&ckpt).ok();
-            let collection = vtk
-                .map(|v| vtk::Collection::new(&vtk_dir, path.name(), network(v)))
-                .transpose()?;
-            (ShearStart::Fresh(sample), collection)
+            vtk.map(|v| vtk::Collection::new(&vtk_dir, path.name(), network(v)))
+                .transpose()?
         }
     };
-    let mut take = |step: u64, eps1: f64, s: &State, f: &[[f64; 3]]| {
-        collection
-            .as_mut()
-            .map_or(Ok(()), |c| c.add(step, eps1, s, f))
-    };
-    let snapshots = vtk.map(|v| protocol::Snapshots {
-        every_rows: v.every,
-        take: &mut take,
-    });
-    let result = protocol::shear_streaming(
-        cfg,
-        spec,
-        start,
+    Ok(RunDir::Going(Box::new(Opened {
         path,
-        &log,
-        &|f| pb.set_position((f * 1000.0) as u64),
-        protocol::ShearOutputs {
-            sink: &mut |row| series.row(row),
-            snapshots,
-            checkpoint: Some(&ckpt),
-        },
-    );
-    pb.finish_and_clear();
-    let result = match result {
+        ckpt,
+        summary_path,
+        resumed,
+        series,
+        collection,
+        pb,
+    })))
+}
+
+/// The runs of `group` (run index, directory) in one batch; each run's summary with its index.
+fn run_group(
+    cfg: &Config,
+    spec: &EngineSpec,
+    sample: &State,
+    mut group: Vec<(usize, Box<Opened>)>,
+    vtk: Option<VtkArgs>,
+) -> Result<Vec<(usize, Summary)>> {
+    let starts: Vec<ShearStart> = group
+        .iter_mut()
+        .map(|(_, o)| match o.resumed.take() {
+            Some(r) => ShearStart::Resume(Box::new(r)),
+            None => ShearStart::Fresh(sample),
+        })
+        .collect();
+    let result = {
+        let mut parts: Vec<_> = group
+            .iter_mut()
+            .map(|(_, o)| {
+                let Opened {
+                    path,
+                    ckpt,
+                    series,
+                    collection,
+                    pb,
+                    ..
+                } = &mut **o;
+                let sink = move |row: &crate::measure::Row| series.row(row);
+                let take = move |step: u64, eps1: f64, s: &State, f: &[[f64; 3]]| {
+                    collection
+                        .as_mut()
+                        .map_or(Ok(()), |c| c.add(step, eps1, s, f))
+                };
+                let pb = &*pb;
+                let progress = move |f: f64| pb.set_position((f * 1000.0) as u64);
+                (*path, &**ckpt, sink, take, progress)
+            })
+            .collect();
+        let runs = parts
+            .iter_mut()
+            .zip(starts)
+            .map(
+                |((path, ckpt, sink, take, progress), start)| protocol::ShearRun {
+                    cfg,
+                    start,
+                    path: *path,
+                    progress: &*progress,
+                    outputs: protocol::ShearOutputs {
+                        sink,
+                        snapshots: vtk.map(|v| protocol::Snapshots {
+                            every_rows: v.every,
+                            take,
+                        }),
+                        checkpoint: Some(*ckpt),
+                    },
+                },
+            )
+            .collect();
+        protocol::shear_batch(spec, runs, &log)
+    };
+    for (_, o) in &group {
+        o.pb.finish_and_clear();
+    }
+    let results = match result {
         Ok(r) => r,
         Err(e) => {
             // The rows made so far stay in series.csv; the summary says why the run stopped.
-            let failed = serde_json::json!({
-                "status": "failed",
-                "error": format!("{e:#}"),
-                "exit_code": crate::error::class_of(&e).exit_code(),
-                "path": path.name(),
-                "rows_written": series.rows,
-            });
-            output::write_json(&summary_path, &failed)?;
+            for (_, o) in &group {
+                let failed = serde_json::json!({
+                    "status": "failed",
+                    "error": format!("{e:#}"),
+                    "exit_code": crate::error::class_of(&e).exit_code(),
+                    "path": o.path.name(),
+                    "rows_written": o.series.rows,
+                });
+                output::write_json(&o.summary_path, &failed)?;
+            }
             return Err(e);
         }
     };
-    output::write_json(&summary_path, &result.summary)?;
-    // The finished run supersedes its checkpoint.
-    std::fs::remove_file(&ckpt).ok();
-    let s = &result.summary;
-    log(&format!(
-        "{}: peak σ1/σ3 = {:.3} at ε1 = {:.2} %, b(peak) = {:.3}, end σ1/σ3 = {:.3}, b(end) = {:.3}, servo mean/max dev {:.0}/{:.0} Pa, {:.1} s ({:.2e} particle-steps/s)",
-        path.name(),
-        s.peak_ratio,
-        100.0 * s.eps1_at_peak,
-        s.b_at_peak,
-        s.ratio_at_end,
-        s.b_at_end,
-        s.servo_mean_dev_pa,
-        s.servo_max_dev_pa,
-        s.wall_seconds,
-        s.particle_steps_per_second
-    ));
-    Ok(result.summary)
+    let mut done = Vec::with_capacity(group.len());
+    for ((k, o), result) in group.into_iter().zip(results) {
+        output::write_json(&o.summary_path, &result.summary)?;
+        // The finished run supersedes its checkpoint.
+        std::fs::remove_file(&o.ckpt).ok();
+        let s = result.summary;
+        log(&format!(
+            "{}: peak σ1/σ3 = {:.3} at ε1 = {:.2} %, b(peak) = {:.3}, end σ1/σ3 = {:.3}, b(end) = {:.3}, servo mean/max dev {:.0}/{:.0} Pa, {:.1} s ({:.2e} particle-steps/s)",
+            o.path.name(),
+            s.peak_ratio,
+            100.0 * s.eps1_at_peak,
+            s.b_at_peak,
+            s.ratio_at_end,
+            s.b_at_end,
+            s.servo_mean_dev_pa,
+            s.servo_max_dev_pa,
+            s.wall_seconds,
+            s.particle_steps_per_second
+        ));
+        done.push((k, s));
+    }
+    Ok(done)
 }
 
 /// What the summary.json of the run directory `dir` says: its status ("ok", "failed"; None
@@ -278,9 +397,10 @@ pub fn run_summary(dir: &Path) -> (Option<String>, Option<Summary>) {
     (status, summary)
 }
 
-/// CTC and PSC from the same sample into OUT/ctc and OUT/psc. On the CPU the two run side by
-/// side, each on half the threads: two independent runs scale better than one run on twice the
-/// threads. Results do not depend on the thread count, so this changes only the wall time.
+/// CTC and PSC from the same sample into OUT/ctc and OUT/psc. On the GPU the two run as one
+/// batch of the engine (`shear_batch_to`). On the CPU they run side by side, each on half the
+/// threads: two independent runs scale better than one run on twice the threads. Results do not
+/// depend on either, so this changes only the wall time.
 pub fn shear_both(
     cfg: &Config,
     spec: &EngineSpec,
@@ -291,10 +411,8 @@ pub fn shear_both(
 ) -> Result<Vec<Summary>> {
     let paths = [protocol::Path::Ctc, protocol::Path::Psc];
     if spec.backend != Backend::Cpu {
-        return paths
-            .iter()
-            .map(|&p| shear_to(cfg, spec, state, p, &out.join(p.name()), vtk, resume))
-            .collect();
+        let runs: Vec<_> = paths.iter().map(|&p| (p, out.join(p.name()))).collect();
+        return shear_batch_to(cfg, spec, state, &runs, vtk, resume);
     }
     let total = if spec.threads == 0 {
         std::thread::available_parallelism()
