@@ -482,3 +482,232 @@ fn shear_progress_keeps_its_rows_bit_for_bit() {
     assert_eq!(back.rate.map(f64::to_bits), p.rate.map(f64::to_bits));
     assert_eq!(back.path, protocol::Path::Psc);
 }
+
+/// One run of `shear_batch`: `cfg` along `path` from `state`, its streamed rows into `sink`.
+fn batch_run<'a>(
+    cfg: &'a Config,
+    state: &'a State,
+    path: StressPath,
+    sink: &'a mut dyn FnMut(&Row) -> anyhow::Result<()>,
+) -> protocol::ShearRun<'a> {
+    protocol::ShearRun {
+        cfg,
+        start: protocol::ShearStart::Fresh(state),
+        path,
+        progress: &|_| {},
+        outputs: protocol::ShearOutputs {
+            sink,
+            snapshots: None,
+            checkpoint: None,
+        },
+    }
+}
+
+fn strain_config(strain: f64) -> Config {
+    Config::from_toml("", &[format!("shear.max_axial_strain={strain}")]).unwrap()
+}
+
+/// series.csv of `path` to `strain` from the 300-sphere sample, the run alone (one per test binary).
+fn alone(path: StressPath, strain: f64) -> (Vec<u8>, protocol::Summary) {
+    type Run = ((StressPath, u64), (Vec<u8>, protocol::Summary));
+    static RUNS: OnceLock<std::sync::Mutex<Vec<Run>>> = OnceLock::new();
+    let runs = RUNS.get_or_init(Default::default);
+    let key = (path, strain.to_bits());
+    if let Some((_, r)) = runs.lock().unwrap().iter().find(|(k, _)| *k == key) {
+        return r.clone();
+    }
+    let (state, _) = prepared();
+    let r = shear(state, path, strain, 1);
+    let out = (triax::output::series_csv(&r.rows).unwrap(), r.summary);
+    runs.lock().unwrap().push((key, out.clone()));
+    out
+}
+
+/// Shear the 300-sphere sample along each (path, strain) in one batch on the CPU (one engine per
+/// system); each run's streamed series.csv text and result.
+fn batched(runs: &[(StressPath, f64)]) -> Vec<(Vec<u8>, protocol::ShearResult)> {
+    let (state, _) = prepared();
+    let cfgs: Vec<Config> = runs.iter().map(|&(_, e)| strain_config(e)).collect();
+    let mut streamed: Vec<Vec<Row>> = vec![Vec::new(); runs.len()];
+    let mut sinks: Vec<_> = streamed
+        .iter_mut()
+        .map(|v| {
+            move |row: &Row| {
+                v.push(row.clone());
+                Ok(())
+            }
+        })
+        .collect();
+    let batch = runs
+        .iter()
+        .zip(&cfgs)
+        .zip(sinks.iter_mut())
+        .map(|((&(path, _), cfg), sink)| batch_run(cfg, state, path, sink))
+        .collect();
+    let results = protocol::shear_batch(&EngineSpec::cpu(1), batch, &quiet).unwrap();
+    drop(sinks);
+    streamed
+        .iter()
+        .map(|rows| triax::output::series_csv(rows).unwrap())
+        .zip(results)
+        .collect()
+}
+
+#[test]
+fn ctc_and_psc_in_one_batch_are_each_the_run_alone() {
+    // Past a restart boundary (every 20 000 steps), where the batch is reopened.
+    let strain = 0.0045;
+    let both = batched(&[(StressPath::Ctc, strain), (StressPath::Psc, strain)]);
+    for ((csv, r), path) in both.iter().zip([StressPath::Ctc, StressPath::Psc]) {
+        let (want, summary) = alone(path, strain);
+        assert!(
+            *csv == want,
+            "{}: the batched series differs from the run alone",
+            path.name()
+        );
+        assert_eq!(triax::output::series_csv(&r.rows).unwrap(), want);
+        assert_eq!(r.summary.path, path);
+        assert_eq!(r.summary.steps, summary.steps);
+        assert_eq!(r.summary.steps, protocol::RESTART_EVERY + 2_500);
+        assert_eq!(
+            r.summary.servo_mean_dev_pa.to_bits(),
+            summary.servo_mean_dev_pa.to_bits()
+        );
+        // One CPU engine per system.
+        assert_eq!(r.summary.systems_in_engine, 1);
+    }
+}
+
+#[test]
+fn a_shorter_run_stops_at_its_end_and_the_longer_one_goes_on_as_alone() {
+    let (short, long) = (0.002, 0.0045);
+    let both = batched(&[(StressPath::Ctc, short), (StressPath::Psc, long)]);
+    let cfg = strain_config(short);
+    let short_steps = (short / cfg.shear.strain_per_step).round() as u64;
+    let (csv, r) = &both[0];
+    assert_eq!(r.rows.last().unwrap().step, short_steps);
+    assert_eq!(r.summary.steps, short_steps);
+    assert!((r.rows.last().unwrap().eps1 - short).abs() < 1e-10);
+    assert!(
+        *csv == alone(StressPath::Ctc, short).0,
+        "the short run differs from alone"
+    );
+    let (csv, r) = &both[1];
+    assert!(r.summary.steps > protocol::RESTART_EVERY);
+    assert!(
+        *csv == alone(StressPath::Psc, long).0,
+        "the long run differs from alone"
+    );
+}
+
+#[test]
+fn a_stopped_system_reads_none_and_stays_while_the_others_go_on() {
+    let (state, _) = prepared();
+    let phys = protocol::physics(&small_config(300), 0.5);
+    let spec = EngineSpec::cpu(1);
+    let mut pipe = protocol::Pipeline::new(spec.create_batch(&[state, state], phys).unwrap());
+    let mut alone = protocol::Pipeline::single(spec.create(state, phys).unwrap());
+    let rate = [-1e-3, 2e-4, 2e-4];
+    let rates = [rate, [1e-3, 0.0, 0.0]];
+    // Nothing comes back until two readbacks are in flight.
+    assert!(pipe.push(10, &rates, false).unwrap().is_none());
+    assert!(alone.push_one(10, rate, false).unwrap().is_none());
+    // Stopped after its first request: that reading still comes, the later ones are None.
+    pipe.batch.set_active(1, false);
+    let held = pipe.batch.cell(1);
+    let r = pipe.push(10, &rates, true).unwrap().unwrap();
+    assert_eq!(r.len(), 2);
+    let (a, b) = (r[0].as_ref().unwrap(), r[1].as_ref().unwrap());
+    assert_eq!((a.step, b.step), (10, 10));
+    assert_eq!(b.cell, held);
+    assert_eq!(
+        a.sums,
+        alone.push_one(10, rate, true).unwrap().unwrap().sums
+    );
+    let last = pipe.drain().unwrap().unwrap();
+    assert!(last[1].is_none(), "a stopped system has no reading");
+    let a = last[0].as_ref().unwrap();
+    assert_eq!(a.step, 20);
+    assert_eq!(a.sums, alone.drain_one().unwrap().unwrap().sums);
+    assert!(pipe.pop().unwrap().is_none());
+    assert_eq!(
+        pipe.batch.cell(1),
+        held,
+        "a stopped system does not advance"
+    );
+    assert!(pipe.batch.cell(0) != held);
+    // The one-system readers refuse a reading of several systems.
+    pipe.push(10, &rates, false).unwrap();
+    assert!(pipe.pop_one().is_err());
+}
+
+#[test]
+fn a_batch_refuses_runs_that_cannot_share_it() {
+    let (state, _) = prepared();
+    let cfg = strain_config(0.001);
+    let mut other = cfg.clone();
+    other.run.servo_interval += 1;
+    let (mut s1, mut s2) = (|_: &Row| Ok(()), |_: &Row| Ok(()));
+    let runs = vec![
+        batch_run(&cfg, state, StressPath::Ctc, &mut s1),
+        batch_run(&other, state, StressPath::Psc, &mut s2),
+    ];
+    let Err(e) = protocol::shear_batch(&EngineSpec::cpu(1), runs, &quiet) else {
+        panic!("runs of different servo intervals cannot share a batch");
+    };
+    assert_eq!(
+        triax::error::class_of(&e),
+        triax::error::Class::BadInput,
+        "{e:#}"
+    );
+}
+
+#[test]
+fn a_batch_writes_each_run_directory_as_the_run_alone() {
+    use triax::run::{self, Resume};
+    let (state, _) = prepared();
+    let strain = 0.0045;
+    let cfg = strain_config(strain);
+    let dir = std::env::temp_dir().join(format!("triax-batch-dirs-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let runs: Vec<_> = [StressPath::Ctc, StressPath::Psc]
+        .iter()
+        .map(|&p| (p, dir.join(p.name())))
+        .collect();
+    let spec = EngineSpec::cpu(1);
+    let summaries = run::shear_batch_to(&cfg, &spec, state, &runs, None, Resume::No).unwrap();
+    for ((path, out), s) in runs.iter().zip(&summaries) {
+        assert_eq!(s.path, *path);
+        assert!(
+            std::fs::read(out.join("series.csv")).unwrap() == alone(*path, strain).0,
+            "{}: series.csv differs from the run alone",
+            path.name()
+        );
+        let (status, written) = run::run_summary(out);
+        assert_eq!(status.as_deref(), Some("ok"));
+        assert_eq!(written.unwrap().systems_in_engine, 1);
+        assert!(out.join("config.toml").exists());
+        assert!(!run::shear_checkpoint(out).exists());
+    }
+    // Finished runs are kept.
+    let kept = run::shear_batch_to(&cfg, &spec, state, &runs, None, Resume::IfAny).unwrap();
+    assert_eq!(
+        kept.iter().map(|s| s.wall_seconds).collect::<Vec<_>>(),
+        summaries.iter().map(|s| s.wall_seconds).collect::<Vec<_>>()
+    );
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
+fn a_summary_without_systems_in_engine_reads_as_one_system() {
+    let s = serde_json::json!({
+        "status": "ok", "path": "ctc", "backend": "cpu", "device": "", "threads": 1,
+        "particles": 300, "steps": 10, "wall_seconds": 1.0, "particle_steps_per_second": 3e3,
+        "e0": 0.55, "cn0": 6.0, "peak_ratio": 3.0, "eps1_at_peak": 0.02, "b_at_peak": null,
+        "ratio_at_end": 2.5, "b_at_end": 0.0, "eps1_end": 0.1, "servo_mean_dev_pa": 50.0,
+        "servo_max_dev_pa": 300.0, "max_offdiag_stress_ratio": 0.0, "servo_interval": 10,
+        "bytes_per_particle": 100.0
+    });
+    let s: protocol::Summary = serde_json::from_value(s).unwrap();
+    assert_eq!(s.systems_in_engine, 1);
+}
