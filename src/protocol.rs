@@ -873,6 +873,8 @@ pub struct Summary {
     pub threads: usize,
     pub particles: usize,
     pub steps: u64,
+    /// Wall time from the start of the run to its end. A run of a batch (`shear_batch`) shares it
+    /// with the batch's other runs: its particle-steps per second count its own steps only.
     #[serde(deserialize_with = "nan_if_null")]
     pub wall_seconds: f64,
     #[serde(deserialize_with = "nan_if_null")]

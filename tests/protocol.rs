@@ -711,3 +711,95 @@ fn a_summary_without_systems_in_engine_reads_as_one_system() {
     let s: protocol::Summary = serde_json::from_value(s).unwrap();
     assert_eq!(s.systems_in_engine, 1);
 }
+
+#[test]
+fn a_batch_resumes_from_its_runs_checkpoints_bit_for_bit() {
+    // 22 500 steps: with checkpoint_minutes = 0 each run checkpoints at the boundary at 20 000.
+    let (state, _) = prepared();
+    let strain = 0.0045;
+    let mut cfg = strain_config(strain);
+    cfg.run.checkpoint_minutes = 0.0;
+    let dir = std::env::temp_dir().join(format!("triax-batch-resume-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let paths = [StressPath::Ctc, StressPath::Psc];
+    let ckpts: Vec<_> = paths
+        .iter()
+        .map(|p| dir.join(format!("{}.checkpoint", p.name())))
+        .collect();
+    let run = |path, start, ckpt, sink| protocol::ShearRun {
+        cfg: &cfg,
+        start,
+        path,
+        progress: &|_| {},
+        outputs: protocol::ShearOutputs {
+            sink,
+            snapshots: None,
+            checkpoint: ckpt,
+        },
+    };
+    let (mut s1, mut s2) = (|_: &Row| Ok(()), |_: &Row| Ok(()));
+    let whole = protocol::shear_batch(
+        &EngineSpec::cpu(1),
+        vec![
+            run(
+                paths[0],
+                protocol::ShearStart::Fresh(state),
+                Some(&ckpts[0]),
+                &mut s1,
+            ),
+            run(
+                paths[1],
+                protocol::ShearStart::Fresh(state),
+                Some(&ckpts[1]),
+                &mut s2,
+            ),
+        ],
+        &quiet,
+    )
+    .unwrap();
+    let mut tails: Vec<Vec<Row>> = vec![Vec::new(); 2];
+    let mut emitted = Vec::new();
+    let mut starts = Vec::new();
+    for c in &ckpts {
+        let c = triax::checkpoint::load(c, "shear", &cfg).unwrap();
+        let progress: protocol::ShearProgress = serde_json::from_str(&c.progress).unwrap();
+        assert_eq!(progress.step, protocol::RESTART_EVERY);
+        emitted.push(progress.emitted);
+        starts.push(protocol::ShearStart::Resume(Box::new((c.state, progress))));
+    }
+    let mut sinks: Vec<_> = tails
+        .iter_mut()
+        .map(|t| {
+            move |r: &Row| {
+                t.push(r.clone());
+                Ok(())
+            }
+        })
+        .collect();
+    let runs = paths
+        .iter()
+        .zip(starts)
+        .zip(sinks.iter_mut())
+        .map(|((&p, start), sink)| run(p, start, None, sink))
+        .collect();
+    let resumed = protocol::shear_batch(&EngineSpec::cpu(1), runs, &quiet).unwrap();
+    drop(sinks);
+    // As CSV text: the rows hold NaN (the dilatancy index at the ends), which never equals itself.
+    let csv = |rows: &[Row]| triax::output::series_csv(rows).unwrap();
+    for k in 0..2 {
+        let want = &whole[k].rows;
+        assert!(
+            csv(&resumed[k].rows) == csv(want),
+            "{}: resumed rows differ",
+            paths[k].name()
+        );
+        assert_eq!(emitted[k] + tails[k].len(), want.len());
+        assert!(csv(&tails[k]) == csv(&want[emitted[k]..]));
+        assert!(
+            csv(want) == alone(paths[k], strain).0,
+            "{}: the batch differs from the run alone",
+            paths[k].name()
+        );
+    }
+    std::fs::remove_dir_all(&dir).ok();
+}
