@@ -1167,6 +1167,7 @@ pub fn shear_batch(
         ));
         runners.push(r);
     }
+    // The engines hold the states now: the resumed copies can go.
     drop(states);
     drop(sources);
     if step0 == 0 {
