@@ -171,6 +171,33 @@ fn reduced_paper_run_on_the_gpu() {
         serde_json::from_str(&std::fs::read_to_string(out.join("sample.bin.json")).unwrap())
             .unwrap();
     assert_eq!(info["backend"], "gpu");
+    // CTC and PSC ran as two systems of one GPU engine; each series is byte for byte the same
+    // path sheared alone on the GPU from the same sample.
+    for path in ["ctc", "psc"] {
+        let alone = out.join(format!("alone-{path}"));
+        let status = std::process::Command::new(env!("CARGO_BIN_EXE_triax"))
+            .args([
+                "shear",
+                out.join(path).join("config.toml").to_str().unwrap(),
+            ])
+            .args(["--sample", out.join("sample.bin").to_str().unwrap()])
+            .args(["--path", path, "--backend", "gpu", "--adapter", &name])
+            .args(["--out", alone.to_str().unwrap()])
+            .status()
+            .unwrap();
+        assert!(status.success());
+        let summary = |d: &std::path::Path| -> serde_json::Value {
+            serde_json::from_str(&std::fs::read_to_string(d.join("summary.json")).unwrap()).unwrap()
+        };
+        assert_eq!(summary(&out.join(path))["systems_in_engine"], 2);
+        assert_eq!(summary(&alone)["systems_in_engine"], 1);
+        let series = |d: &std::path::Path| std::fs::read(d.join("series.csv")).unwrap();
+        assert!(
+            series(&out.join(path)) == series(&alone),
+            "{path}: the batched series differs from the run alone"
+        );
+    }
+    let _ = std::fs::remove_dir_all(&out);
 }
 
 #[test]

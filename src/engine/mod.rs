@@ -470,10 +470,6 @@ pub trait Engine {
 pub trait Batch {
     /// Systems in the batch.
     fn systems(&self) -> usize;
-    /// How many systems share one engine (1 for `Each`, where every system has its own).
-    fn systems_in_engine(&self) -> usize {
-        1
-    }
     fn info(&self) -> EngineInfo;
     /// Current cell of system `s`.
     fn cell(&self, s: usize) -> Cell;
