@@ -215,6 +215,15 @@ enum StudyAction {
         #[command(flatten)]
         common: Common,
     },
+    /// Run several tasks of a study directory in one engine (what the local runner starts on a
+    /// GPU), e.g. 0,3,4.
+    #[command(hide = true)]
+    Tasks {
+        dir: PathBuf,
+        list: String,
+        #[command(flatten)]
+        common: Common,
+    },
 }
 
 #[derive(Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
@@ -583,6 +592,11 @@ fn run() -> Result<()> {
             }
             Some(StudyAction::Task { dir, index, common }) => {
                 triax::study::run_task(&dir, index, &common.spec())?;
+            }
+            Some(StudyAction::Tasks { dir, list, common }) => {
+                let plan = triax::study::read_plan(&dir)?;
+                let tasks = triax::study::parse_task_list(&list, plan.tasks.len())?;
+                triax::study::run_tasks(&dir, &tasks, &common.spec())?;
             }
             None => study(file, out, runner, jobs, dry_run, tasks.as_deref(), &common)?,
         },

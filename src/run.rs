@@ -162,23 +162,59 @@ pub fn shear_batch_to(
     vtk: Option<VtkArgs>,
     resume: Resume,
 ) -> Result<Vec<Summary>> {
-    let mut summaries: Vec<Option<Summary>> = vec![None; runs.len()];
-    let mut going = Vec::new();
-    for (k, (path, out)) in runs.iter().enumerate() {
-        match open_run(cfg, *path, out, vtk, resume)? {
+    let targets: Vec<RunTarget> = runs
+        .iter()
+        .map(|(path, out)| RunTarget {
+            cfg,
+            sample,
+            path: *path,
+            out: out.clone(),
+        })
+        .collect();
+    shear_runs_to(spec, &targets, vtk, resume)
+}
+
+/// One shear run for `shear_runs_to`: its config, sample, path and run directory.
+pub struct RunTarget<'a> {
+    pub cfg: &'a Config,
+    pub sample: &'a State,
+    pub path: protocol::Path,
+    pub out: PathBuf,
+}
+
+/// `shear_batch_to` for runs that may differ in their config's `[shear]` section and in their
+/// sample: the runs left after `resume` share one batch where they can (the same settings outside
+/// `[shear]`, samples of one size, the same start step; in the order given), and the others run
+/// in batches of their own. Summaries in the order of `targets` (finished runs included).
+pub fn shear_runs_to(
+    spec: &EngineSpec,
+    targets: &[RunTarget],
+    vtk: Option<VtkArgs>,
+    resume: Resume,
+) -> Result<Vec<Summary>> {
+    let mut summaries: Vec<Option<Summary>> = vec![None; targets.len()];
+    let step = |o: &Opened| o.resumed.as_ref().map_or(0, |r| r.1.step);
+    // Runs that can share a batch have the same key.
+    let key = |t: &RunTarget, o: &Opened| {
+        let mut c = t.cfg.clone();
+        c.shear = Default::default();
+        (c.to_toml(), t.sample.len(), step(o))
+    };
+    let mut groups: Vec<(_, Vec<(usize, Box<Opened>)>)> = Vec::new();
+    for (k, t) in targets.iter().enumerate() {
+        match open_run(t.cfg, t.path, &t.out, vtk, resume)? {
             RunDir::Finished(s) => summaries[k] = Some(*s),
-            RunDir::Going(o) => going.push((k, o)),
+            RunDir::Going(o) => {
+                let kk = key(t, &o);
+                match groups.iter_mut().find(|(g, _)| *g == kk) {
+                    Some((_, g)) => g.push((k, o)),
+                    None => groups.push((kk, vec![(k, o)])),
+                }
+            }
         }
     }
-    let step = |o: &Opened| o.resumed.as_ref().map_or(0, |r| r.1.step);
-    let groups: Vec<Vec<(usize, Box<Opened>)>> =
-        if going.windows(2).all(|w| step(&w[0].1) == step(&w[1].1)) {
-            vec![going]
-        } else {
-            going.into_iter().map(|g| vec![g]).collect()
-        };
-    for group in groups {
-        for (k, s) in run_group(cfg, spec, sample, group, vtk)? {
+    for (_, group) in groups {
+        for (k, s) in run_group(spec, targets, group, vtk)? {
             summaries[k] = Some(s);
         }
     }
@@ -278,21 +314,22 @@ fn open_run(
     })))
 }
 
-/// The runs of `group` (run index, directory) in one batch; each run's summary with its index.
+/// The runs of `group` (index into `targets`, directory) in one batch; each run's summary with
+/// its index.
 fn run_group(
-    cfg: &Config,
     spec: &EngineSpec,
-    sample: &State,
+    targets: &[RunTarget],
     mut group: Vec<(usize, Box<Opened>)>,
     vtk: Option<VtkArgs>,
 ) -> Result<Vec<(usize, Summary)>> {
     let starts: Vec<ShearStart> = group
         .iter_mut()
-        .map(|(_, o)| match o.resumed.take() {
+        .map(|(k, o)| match o.resumed.take() {
             Some(r) => ShearStart::Resume(Box::new(r)),
-            None => ShearStart::Fresh(sample),
+            None => ShearStart::Fresh(targets[*k].sample),
         })
         .collect();
+    let cfgs: Vec<&Config> = group.iter().map(|(k, _)| targets[*k].cfg).collect();
     let result = {
         let mut parts: Vec<_> = group
             .iter_mut()
@@ -319,8 +356,9 @@ fn run_group(
         let runs = parts
             .iter_mut()
             .zip(starts)
+            .zip(cfgs)
             .map(
-                |((path, ckpt, sink, take, progress), start)| protocol::ShearRun {
+                |(((path, ckpt, sink, take, progress), start), cfg)| protocol::ShearRun {
                     cfg,
                     start,
                     path: *path,

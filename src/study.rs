@@ -501,34 +501,155 @@ pub fn run_task(dir: &Path, task: usize, spec: &EngineSpec) -> Result<Summary> {
     )
 }
 
-/// A study job for a runner: a preparation or a task.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+/// A study job for a runner: a preparation, a task, or several tasks sheared together as the
+/// systems of one engine (`group_tasks`).
+#[derive(Clone, Debug, PartialEq, Eq)]
 pub enum Job {
     Prep(usize),
     Task(usize),
+    Tasks(Vec<usize>),
 }
 
 impl Job {
     /// The `triax study` arguments that run it.
-    pub fn args(self, dir: &Path) -> Vec<String> {
+    pub fn args(&self, dir: &Path) -> Vec<String> {
         let (what, k) = match self {
-            Job::Prep(k) => ("prep", k),
-            Job::Task(k) => ("task", k),
+            Job::Prep(k) => ("prep", k.to_string()),
+            Job::Task(k) => ("task", k.to_string()),
+            Job::Tasks(ks) => (
+                "tasks",
+                ks.iter()
+                    .map(|k| k.to_string())
+                    .collect::<Vec<_>>()
+                    .join(","),
+            ),
         };
         vec![
             "study".into(),
             what.into(),
             dir.to_string_lossy().into_owned(),
-            k.to_string(),
+            k,
         ]
     }
 
-    fn label(self) -> String {
+    fn label(&self) -> String {
         match self {
             Job::Prep(k) => format!("preparation p{k}"),
             Job::Task(k) => format!("task t{k:04}"),
+            Job::Tasks(ks) => format!(
+                "tasks {} (one engine)",
+                ks.iter()
+                    .map(|k| format!("t{k:04}"))
+                    .collect::<Vec<_>>()
+                    .join("+")
+            ),
         }
     }
+
+    fn log_name(&self) -> String {
+        match self {
+            Job::Prep(k) => format!("prep-{k}.log"),
+            Job::Task(k) => format!("task-{k:04}.log"),
+            Job::Tasks(ks) => format!("tasks-{:04}-{}.log", ks[0], ks.len()),
+        }
+    }
+}
+
+/// The task jobs of `tasks`, those that can share an engine grouped into `Job::Tasks` of at most
+/// `engine::MAX_SYSTEMS_PER_ENGINE`: the same settings outside `[shear]`, samples of one size, the
+/// same backend (what `run::shear_runs_to` batches). Pressures, stress paths and seeds of one
+/// study group; points at different time steps (the time-step sweep) do not.
+pub fn group_tasks(plan: &Plan, tasks: &[Job]) -> Result<Vec<Job>> {
+    let mut groups: Vec<(String, Vec<usize>)> = Vec::new();
+    let mut out = Vec::new();
+    for j in tasks {
+        let Job::Task(k) = j else {
+            out.push(j.clone());
+            continue;
+        };
+        let t = &plan.tasks[*k];
+        let mut cfg = config_of(&plan.base, &t.overrides)?;
+        cfg.shear = Default::default();
+        let prep = plan.preps.iter().find(|p| p.id == t.prep);
+        let particles = match prep {
+            Some(p) => config_of(&plan.base, &p.overrides)?.sample.particles,
+            None => cfg.sample.particles,
+        };
+        let key = format!("{:?}|{particles}|{}", t.backend, cfg.to_toml());
+        match groups
+            .iter_mut()
+            .find(|(g, ks)| *g == key && ks.len() < crate::engine::MAX_SYSTEMS_PER_ENGINE)
+        {
+            Some((_, ks)) => ks.push(*k),
+            None => groups.push((key, vec![*k])),
+        }
+    }
+    out.extend(groups.into_iter().map(|(_, ks)| {
+        if ks.len() == 1 {
+            Job::Task(ks[0])
+        } else {
+            Job::Tasks(ks)
+        }
+    }));
+    Ok(out)
+}
+
+/// Run the tasks `tasks` of the study in `dir` together (`run::shear_runs_to`: one engine for
+/// those that can share one), keeping finished runs and resuming checkpointed ones.
+pub fn run_tasks(dir: &Path, tasks: &[usize], spec: &EngineSpec) -> Result<Vec<Summary>> {
+    let plan = read_plan(dir)?;
+    let mut cfgs = Vec::with_capacity(tasks.len());
+    let mut samples: Vec<(usize, crate::engine::State)> = Vec::new();
+    let mut backend = None;
+    for &task in tasks {
+        let t = plan
+            .tasks
+            .get(task)
+            .ok_or_else(|| anyhow!("the study in {} has no task {task}", dir.display()))
+            .class(Class::BadInput)?;
+        if backend.is_some() && backend != Some(t.backend) {
+            return Err(anyhow!("tasks {tasks:?} ask for different backends"))
+                .class(Class::BadInput);
+        }
+        backend = Some(t.backend);
+        cfgs.push(config_of(&plan.base, &t.overrides)?);
+        if !samples.iter().any(|(p, _)| *p == t.prep) {
+            if !prep_done(dir, t.prep) {
+                return Err(anyhow!(
+                    "task {task}: its sample {} is not prepared yet (run preparation {} first)",
+                    sample_path(dir, t.prep).display(),
+                    t.prep
+                ))
+                .class(Class::BadInput);
+            }
+            samples.push((
+                t.prep,
+                crate::sample::load(&sample_path(dir, t.prep))?.state,
+            ));
+        }
+    }
+    let spec = match backend.flatten() {
+        Some(b) if b != spec.backend => EngineSpec {
+            backend: b,
+            ..spec.clone()
+        }
+        .resolve(),
+        _ => spec.clone(),
+    };
+    let targets: Vec<run::RunTarget> = tasks
+        .iter()
+        .zip(&cfgs)
+        .map(|(&task, cfg)| {
+            let t = &plan.tasks[task];
+            run::RunTarget {
+                cfg,
+                sample: &samples.iter().find(|(p, _)| *p == t.prep).unwrap().1,
+                path: t.path,
+                out: task_dir(dir, task),
+            }
+        })
+        .collect();
+    run::shear_runs_to(&spec, &targets, None, Resume::IfAny)
 }
 
 /// What is left to do: preparations without a sample, then tasks without a finished run.
@@ -587,6 +708,9 @@ pub struct Local {
     pub jobs: usize,
     pub threads: usize,
     pub extra: Vec<String>,
+    /// Tasks that can share an engine run as one job (`group_tasks`): on a GPU, where one engine
+    /// advances them all in the same dispatches.
+    pub share_engine: bool,
 }
 
 impl Local {
@@ -618,6 +742,7 @@ impl Local {
             jobs,
             threads,
             extra,
+            share_engine: on_gpu,
         }
     }
 
@@ -641,10 +766,11 @@ impl Local {
                 _ => None,
             })
             .collect();
-        let (runnable, blocked): (Vec<Job>, Vec<Job>) = tasks.iter().partition(|j| match j {
-            Job::Task(t) => !bad_preps.contains(&plan.tasks[*t].prep),
-            _ => true,
-        });
+        let (runnable, blocked): (Vec<Job>, Vec<Job>) =
+            tasks.iter().cloned().partition(|j| match j {
+                Job::Task(t) => !bad_preps.contains(&plan.tasks[*t].prep),
+                _ => true,
+            });
         for j in &blocked {
             run::log(&format!(
                 "study: {} not started: its preparation failed",
@@ -652,6 +778,11 @@ impl Local {
             ));
         }
         failed.extend(blocked);
+        let runnable = if self.share_engine {
+            group_tasks(plan, &runnable)?
+        } else {
+            runnable
+        };
         failed.extend(self.batch(exe, dir, &runnable, &logs)?);
         Ok(failed)
     }
@@ -691,6 +822,7 @@ impl Local {
             jobs,
             threads,
             ref extra,
+            ..
         } = *self;
         use std::process::{Child, Command, Stdio};
         use std::time::Instant;
@@ -701,13 +833,9 @@ impl Local {
         let mut finished = 0usize;
         while next < queue.len() || !running.is_empty() {
             while running.len() < jobs.max(1) && next < queue.len() {
-                let job = queue[next];
+                let job = queue[next].clone();
                 next += 1;
-                let name = match job {
-                    Job::Prep(k) => format!("prep-{k}.log"),
-                    Job::Task(k) => format!("task-{k:04}.log"),
-                };
-                let log = std::fs::File::create(logs.join(name))?;
+                let log = std::fs::File::create(logs.join(job.log_name()))?;
                 let mut cmd = Command::new(exe);
                 cmd.args(job.args(dir))
                     .args(["--threads", &threads.to_string()])

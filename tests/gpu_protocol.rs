@@ -299,3 +299,75 @@ fn a_gpu_shear_resumes_from_its_checkpoint() {
     assert!(rms(&rel) <= 0.02, "σ1/σ3 differs by {:.4} RMS", rms(&rel));
     std::fs::remove_dir_all(&dir).ok();
 }
+
+#[test]
+fn a_gpu_study_shears_its_tasks_in_one_engine_as_each_alone() {
+    // Two paths at two pressures from one saved sample: on a GPU the local runner starts the four
+    // tasks as one job, one engine holding them; each run is byte for byte the task run alone.
+    let Some(name) = adapter() else { return };
+    let d = std::env::temp_dir().join(format!("triax-gpu-study-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    let sample = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/data/sample1000.bin");
+    let file = d.join("study.toml");
+    std::fs::write(
+        &file,
+        format!(
+            "name = \"batched\"\nsample = {sample:?}\n[grid]\npath = [\"ctc\", \"psc\"]\n\
+             \"shear.confining_pressure\" = [1e5, 2e5]\n"
+        ),
+    )
+    .unwrap();
+    let run = |args: &[&str]| {
+        let o = std::process::Command::new(env!("CARGO_BIN_EXE_triax"))
+            .args(args)
+            .args(["--backend", "gpu", "--adapter", &name])
+            .args(["--set", "shear.max_axial_strain=0.0005"])
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        String::from_utf8_lossy(&o.stderr).into_owned()
+    };
+    let (a, b) = (d.join("a"), d.join("b"));
+    let err = run(&[
+        "study",
+        file.to_str().unwrap(),
+        "--out",
+        a.to_str().unwrap(),
+    ]);
+    assert!(
+        err.contains("started tasks t0000+t0001+t0002+t0003 (one engine)"),
+        "{err}"
+    );
+    // The same plan, each task on its own.
+    run(&[
+        "study",
+        file.to_str().unwrap(),
+        "--out",
+        b.to_str().unwrap(),
+        "--dry-run",
+    ]);
+    for k in 0..4 {
+        let o = std::process::Command::new(env!("CARGO_BIN_EXE_triax"))
+            .args(["study", "task", b.to_str().unwrap(), &k.to_string()])
+            .args(["--backend", "gpu", "--adapter", &name])
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    }
+    for k in 0..4 {
+        let dir = |s: &std::path::Path| s.join(format!("runs/t{k:04}"));
+        let summary = |s: &std::path::Path| -> serde_json::Value {
+            serde_json::from_str(&std::fs::read_to_string(dir(s).join("summary.json")).unwrap())
+                .unwrap()
+        };
+        assert_eq!(summary(&a)["systems_in_engine"], 4);
+        assert_eq!(summary(&b)["systems_in_engine"], 1);
+        assert!(
+            std::fs::read(dir(&a).join("series.csv")).unwrap()
+                == std::fs::read(dir(&b).join("series.csv")).unwrap(),
+            "task {k}: the batched series differs from the task alone"
+        );
+    }
+    let _ = std::fs::remove_dir_all(&d);
+}

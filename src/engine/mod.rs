@@ -458,6 +458,10 @@ pub trait Engine {
     }
 }
 
+/// Most systems one GPU engine holds (`gpu::open_batch`; more are split into engines of this
+/// many by the study runner).
+pub const MAX_SYSTEMS_PER_ENGINE: usize = 8;
+
 /// Several independent systems advanced together: each its own cell, rates, friction, contacts
 /// and readings; pairs never cross systems, and what one system does never depends on what else
 /// is in the batch (its results are bit for bit those of the system alone on the same engine).

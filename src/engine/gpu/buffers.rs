@@ -11,6 +11,7 @@ use wgpu::util::DeviceExt;
 pub const FIX: f64 = 4294967296.0;
 
 pub use super::shared::MAX_SYSTEMS;
+const _: () = assert!(MAX_SYSTEMS as usize == crate::engine::MAX_SYSTEMS_PER_ENGINE);
 pub use super::shared::{
     ARGS_CELLS, ARGS_INTEGRATE, ARGS_N, ARGS_PAIRS, ARGS_SCAN_CELLS, ARGS_SCAN_N, CONTACT, JMASK,
 };
