@@ -200,7 +200,7 @@ pub fn shear_runs_to(
         c.shear = Default::default();
         (c.to_toml(), t.sample.len(), step(o))
     };
-    let mut groups: Vec<(_, Vec<(usize, Box<Opened>)>)> = Vec::new();
+    let mut groups: Vec<(_, Group)> = Vec::new();
     for (k, t) in targets.iter().enumerate() {
         match open_run(t.cfg, t.path, &t.out, vtk, resume)? {
             RunDir::Finished(s) => summaries[k] = Some(*s),
@@ -220,6 +220,9 @@ pub fn shear_runs_to(
     }
     Ok(summaries.into_iter().flatten().collect())
 }
+
+/// Runs of one batch: (index into the targets, its opened directory).
+type Group = Vec<(usize, Box<Opened>)>;
 
 /// A run directory ready for its shear (config.toml written, an earlier summary removed,
 /// series.csv as it was at the checkpoint when resumed).
@@ -319,7 +322,7 @@ fn open_run(
 fn run_group(
     spec: &EngineSpec,
     targets: &[RunTarget],
-    mut group: Vec<(usize, Box<Opened>)>,
+    mut group: Group,
     vtk: Option<VtkArgs>,
 ) -> Result<Vec<(usize, Summary)>> {
     let starts: Vec<ShearStart> = group
