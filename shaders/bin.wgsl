@@ -10,11 +10,11 @@ fn cell_axis(h: u32, m: u32) -> u32 {
 }
 
 fn cell_of(hi: vec4<u32>) -> vec3<u32> {
-    return vec3<u32>(cell_axis(hi.x, P.sys[sy].nc.x), cell_axis(hi.y, P.sys[sy].nc.y), cell_axis(hi.z, P.sys[sy].nc.z));
+    return vec3<u32>(cell_axis(hi.x, ncell.x), cell_axis(hi.y, ncell.y), cell_axis(hi.z, ncell.z));
 }
 
 fn flat_cell(c: vec3<u32>) -> u32 {
-    return (c.x * P.sys[sy].nc.y + c.y) * P.sys[sy].nc.z + c.z;
+    return (c.x * ncell.y + c.y) * ncell.z + c.z;
 }
 
 @compute @workgroup_size(WG)

@@ -173,6 +173,11 @@ var<private> bf: u32;
 var<private> bx: u32;
 var<private> bc: u32;
 var<private> br: u32;
+// The system's cell length (double-float) and cell counts, loaded once: the pair geometry and the
+// neighbour search read them for every candidate.
+var<private> cell_hi: vec4<f32>;
+var<private> cell_lo: vec4<f32>;
+var<private> ncell: vec4<u32>;
 
 fn enter(s: u32) {
     sy = s;
@@ -182,6 +187,9 @@ fn enter(s: u32) {
     bx = s * P.s_idx;
     bc = s * P.s_cnt;
     br = s * P.s_red;
+    cell_hi = P.sys[s].l_hi;
+    cell_lo = P.sys[s].l_lo;
+    ncell = P.sys[s].nc;
 }
 
 // ---- double-float arithmetic (value = x + y, |y| ≤ ulp(x)/2) ----
@@ -254,7 +262,7 @@ fn geom(i: u32, j: u32) -> Geom {
         let b = bitcast<u32>(hi) & 0xffffu;
         var d = two_sum(f32(a) * 65536.0, f32(b));
         d = df_add(d, vec2<f32>(f32(lo) * 2.3283064365386963e-10, 0.0));
-        let lk = vec2<f32>(P.sys[sy].l_hi[k], P.sys[sy].l_lo[k]) * 2.3283064365386963e-10;
+        let lk = vec2<f32>(cell_hi[k], cell_lo[k]) * 2.3283064365386963e-10;
         let x = df_mul(d, lk);
         g.d2 = df_add(g.d2, df_mul(x, x));
         g.x[k] = x.x + x.y;

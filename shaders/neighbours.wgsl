@@ -122,21 +122,21 @@ fn visit(i: u32, out: u32, write: bool) -> u32 {
     let ci = cell_of(body[bn + i].hi);
     var count = 0u;
     for (var dx = 0u; dx < 3u; dx++) {
-        if axis_skip(dx, P.sys[sy].nc.x) {
+        if axis_skip(dx, ncell.x) {
             continue;
         }
-        let cx = (ci.x + P.sys[sy].nc.x + dx - 1u) % P.sys[sy].nc.x;
+        let cx = (ci.x + ncell.x + dx - 1u) % ncell.x;
         for (var dy = 0u; dy < 3u; dy++) {
-            if axis_skip(dy, P.sys[sy].nc.y) {
+            if axis_skip(dy, ncell.y) {
                 continue;
             }
-            let cy = (ci.y + P.sys[sy].nc.y + dy - 1u) % P.sys[sy].nc.y;
+            let cy = (ci.y + ncell.y + dy - 1u) % ncell.y;
             for (var dz = 0u; dz < 3u; dz++) {
-                if axis_skip(dz, P.sys[sy].nc.z) {
+                if axis_skip(dz, ncell.z) {
                     continue;
                 }
-                let cz = (ci.z + P.sys[sy].nc.z + dz - 1u) % P.sys[sy].nc.z;
-                let cf = (cx * P.sys[sy].nc.y + cy) * P.sys[sy].nc.z + cz;
+                let cz = (ci.z + ncell.z + dz - 1u) % ncell.z;
+                let cf = (cx * ncell.y + cy) * ncell.z + cz;
                 let s = idx[bx + P.off_cell_start + cf];
                 let e = idx[bx + P.off_cell_start + cf + 1u];
                 for (var p = s; p < e; p++) {
