@@ -19,12 +19,23 @@ pub struct Context {
     pub bgl_main: wgpu::BindGroupLayout,
     pub bgl_scan: wgpu::BindGroupLayout,
     pub bgl_args: wgpu::BindGroupLayout,
+    /// Every kernel compiled for engines of one system (`SINGLE`: every system base is the
+    /// constant 0, folded away), and, when first asked for, for engines of several.
     pipelines: HashMap<&'static str, wgpu::ComputePipeline>,
+    batch_pipelines: OnceLock<HashMap<&'static str, wgpu::ComputePipeline>>,
+    layouts: [wgpu::PipelineLayout; 2],
 }
 
 impl Context {
-    pub fn pipeline(&self, name: &str) -> &wgpu::ComputePipeline {
-        &self.pipelines[name]
+    /// The kernel `name` for an engine of one system, or (`batch`) of several.
+    pub fn pipeline(&self, name: &str, batch: bool) -> &wgpu::ComputePipeline {
+        if batch {
+            &self
+                .batch_pipelines
+                .get_or_init(|| pipelines(&self.device, &self.layouts, false))[name]
+        } else {
+            &self.pipelines[name]
+        }
     }
 
     /// Byte stride between per-step parameter blocks bound with dynamic offsets.
@@ -216,29 +227,8 @@ fn build(adapter: wgpu::Adapter) -> Result<Context> {
         immediate_size: 0,
     });
 
-    let mut pipelines = HashMap::new();
-    for (name, src, entries) in module_sources() {
-        let module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
-            label: Some(name),
-            source: wgpu::ShaderSource::Wgsl(src.into()),
-        });
-        for &entry in entries {
-            let layout = if neighbours::USES_ARGS.contains(&entry) {
-                &layout_args
-            } else {
-                &layout_main
-            };
-            let p = device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
-                label: Some(entry),
-                layout: Some(layout),
-                module: &module,
-                entry_point: Some(entry),
-                compilation_options: Default::default(),
-                cache: None,
-            });
-            pipelines.insert(entry, p);
-        }
-    }
+    let layouts = [layout_main, layout_args];
+    let pipelines = pipelines(&device, &layouts, true);
     if let Some(e) = pollster::block_on(scope.pop()) {
         bail!("building the GPU kernels failed on {}: {e}", info.name);
     }
@@ -251,7 +241,45 @@ fn build(adapter: wgpu::Adapter) -> Result<Context> {
         bgl_scan,
         bgl_args,
         pipelines,
+        batch_pipelines: OnceLock::new(),
+        layouts,
     })
+}
+
+/// Every kernel, with the override `SINGLE` (shaders/common.wgsl) set for engines of one system.
+fn pipelines(
+    device: &wgpu::Device,
+    [layout_main, layout_args]: &[wgpu::PipelineLayout; 2],
+    single: bool,
+) -> HashMap<&'static str, wgpu::ComputePipeline> {
+    let constants = [("SINGLE", if single { 1.0 } else { 0.0 })];
+    let mut pipelines = HashMap::new();
+    for (name, src, entries) in module_sources() {
+        let module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
+            label: Some(name),
+            source: wgpu::ShaderSource::Wgsl(src.into()),
+        });
+        for &entry in entries {
+            let layout = if neighbours::USES_ARGS.contains(&entry) {
+                layout_args
+            } else {
+                layout_main
+            };
+            let p = device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
+                label: Some(entry),
+                layout: Some(layout),
+                module: &module,
+                entry_point: Some(entry),
+                compilation_options: wgpu::PipelineCompilationOptions {
+                    constants: &constants,
+                    ..Default::default()
+                },
+                cache: None,
+            });
+            pipelines.insert(entry, p);
+        }
+    }
+    pipelines
 }
 
 /// Each kernel module's name, full WGSL source (the generated prelude, shaders/common.wgsl, its

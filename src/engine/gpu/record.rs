@@ -31,14 +31,16 @@ impl Recorder<'_, '_> {
 
     /// One of the control kernels that loop over the systems themselves (nb_decide, nb_finish).
     pub fn control(&mut self, name: &str) {
-        self.pass.set_pipeline(self.ctx.pipeline(name));
+        self.pass
+            .set_pipeline(self.ctx.pipeline(name, self.b.nsys > 1));
         self.pass.dispatch_workgroups(1, 1, 1);
         self.dispatches += 1;
     }
 
     /// `groups` workgroups for every system (the system is the z index).
     pub fn direct(&mut self, name: &str, groups: u32) {
-        self.pass.set_pipeline(self.ctx.pipeline(name));
+        self.pass
+            .set_pipeline(self.ctx.pipeline(name, self.b.nsys > 1));
         self.pass.dispatch_workgroups(groups, 1, self.b.nsys);
         self.dispatches += 1;
     }
@@ -47,7 +49,8 @@ impl Recorder<'_, '_> {
     /// (`pair_x` across; see `pair_index` in shaders/common.wgsl).
     pub fn direct_grid(&mut self, name: &str, groups: u32) {
         let x = self.b.lay.pair_x;
-        self.pass.set_pipeline(self.ctx.pipeline(name));
+        self.pass
+            .set_pipeline(self.ctx.pipeline(name, self.b.nsys > 1));
         self.pass
             .dispatch_workgroups(groups.min(x), groups.div_ceil(x), self.b.nsys);
         self.dispatches += 1;
@@ -55,7 +58,8 @@ impl Recorder<'_, '_> {
 
     /// Dispatch with the workgroup count in argument class `class` (see `buffers::ARGS_*`).
     pub fn indirect(&mut self, name: &str, class: u32) {
-        self.pass.set_pipeline(self.ctx.pipeline(name));
+        self.pass
+            .set_pipeline(self.ctx.pipeline(name, self.b.nsys > 1));
         self.pass
             .dispatch_workgroups_indirect(&self.b.args, class as u64 * 12);
         self.dispatches += 1;
