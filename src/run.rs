@@ -185,7 +185,8 @@ pub struct RunTarget<'a> {
 /// `shear_batch_to` for runs that may differ in their config's `[shear]` section and in their
 /// sample: the runs left after `resume` share one batch where they can (the same settings outside
 /// `[shear]`, samples of one size, the same start step; in the order given), and the others run
-/// in batches of their own. Summaries in the order of `targets` (finished runs included).
+/// in batches of their own. Summaries in the order of `targets` (finished runs included); when
+/// a run fails, the others still finish and the first failure is returned.
 pub fn shear_runs_to(
     spec: &EngineSpec,
     targets: &[RunTarget],
@@ -213,12 +214,41 @@ pub fn shear_runs_to(
             }
         }
     }
+    let mut first_error = None;
     for (_, group) in groups {
-        for (k, s) in run_group(spec, targets, group, vtk)? {
-            summaries[k] = Some(s);
+        let ks: Vec<usize> = group.iter().map(|(k, _)| *k).collect();
+        match run_group(spec, targets, group, vtk) {
+            Ok(done) => {
+                for (k, s) in done {
+                    summaries[k] = Some(s);
+                }
+            }
+            // One run that fails (a blow-up, a full disk) stops its whole batch: run the batch's
+            // runs again one by one, each from its last checkpoint, so that the others finish
+            // (bit for bit as in the batch) and the failure is the failing run's alone.
+            Err(e) if ks.len() > 1 => {
+                log(&format!(
+                    "a batch of {} shears failed ({e:#}); running them one by one",
+                    ks.len()
+                ));
+                for k in ks {
+                    match shear_runs_to(spec, &targets[k..k + 1], vtk, Resume::IfAny) {
+                        Ok(mut s) => summaries[k] = s.pop(),
+                        Err(e) => {
+                            first_error.get_or_insert(e);
+                        }
+                    }
+                }
+            }
+            Err(e) => {
+                first_error.get_or_insert(e);
+            }
         }
     }
-    Ok(summaries.into_iter().flatten().collect())
+    match first_error {
+        Some(e) => Err(e),
+        None => Ok(summaries.into_iter().flatten().collect()),
+    }
 }
 
 /// Runs of one batch: (index into the targets, its opened directory).

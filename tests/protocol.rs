@@ -803,3 +803,52 @@ fn a_batch_resumes_from_its_runs_checkpoints_bit_for_bit() {
     }
     std::fs::remove_dir_all(&dir).ok();
 }
+
+#[test]
+fn a_run_that_blows_up_fails_alone_and_its_batch_mates_finish() {
+    // One of two runs in a batch is driven so hard (0.1 % strain a step) that it blows up: the
+    // batch stops, its runs are run again one by one, so the good one finishes (bit for bit as
+    // alone) and only the bad one is failed, with the cause named.
+    use triax::run::{self, Resume, RunTarget};
+    let (state, _) = prepared();
+    let good = strain_config(0.0045);
+    let bad = Config::from_toml(
+        "",
+        &[
+            "shear.max_axial_strain=0.3".to_string(),
+            "shear.strain_per_step=1e-3".to_string(),
+        ],
+    )
+    .unwrap();
+    let dir = std::env::temp_dir().join(format!("triax-batch-blowup-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let targets = [
+        RunTarget {
+            cfg: &good,
+            sample: state,
+            path: StressPath::Ctc,
+            out: dir.join("good"),
+        },
+        RunTarget {
+            cfg: &bad,
+            sample: state,
+            path: StressPath::Ctc,
+            out: dir.join("bad"),
+        },
+    ];
+    let err = run::shear_runs_to(&EngineSpec::cpu(1), &targets, None, Resume::No).unwrap_err();
+    assert!(format!("{err:#}").contains("blew up"), "{err:#}");
+    assert_eq!(
+        triax::error::class_of(&err).exit_code(),
+        triax::error::Class::Physical.exit_code()
+    );
+    let (status, _) = run::run_summary(&dir.join("good"));
+    assert_eq!(status.as_deref(), Some("ok"));
+    assert!(
+        std::fs::read(dir.join("good/series.csv")).unwrap() == alone(StressPath::Ctc, 0.0045).0,
+        "the good run differs from the run alone"
+    );
+    let (status, _) = run::run_summary(&dir.join("bad"));
+    assert_eq!(status.as_deref(), Some("failed"));
+    std::fs::remove_dir_all(&dir).ok();
+}
