@@ -328,12 +328,6 @@ fn study(
             );
         }
         Runner::Local => {
-            if dry_run {
-                for j in preps.iter().chain(&tasks) {
-                    println!("triax {}", j.args(&out).join(" "));
-                }
-                return Ok(());
-            }
             let local = study::Local::new(
                 jobs,
                 common.threads,
@@ -341,6 +335,18 @@ fn study(
                 common.spec().backend == Backend::Gpu,
                 common.adapter.as_deref(),
             );
+            if dry_run {
+                // As the runner would start them (tasks that share a GPU engine as one job).
+                let tasks = if local.share_engine {
+                    study::group_tasks(&plan, &tasks)?
+                } else {
+                    tasks
+                };
+                for j in preps.iter().chain(&tasks) {
+                    println!("triax {}", j.args(&out).join(" "));
+                }
+                return Ok(());
+            }
             let failed = local.run(&exe, &out, &plan, (preps, tasks))?;
             let rows = study::collect(&out)?;
             let done = rows.iter().filter(|r| r.status == "ok").count();
