@@ -215,6 +215,15 @@ enum StudyAction {
         #[command(flatten)]
         common: Common,
     },
+    /// Run group K of the tasks that share one engine (what a Slurm array index on a GPU node
+    /// starts).
+    #[command(hide = true)]
+    Group {
+        dir: PathBuf,
+        index: usize,
+        #[command(flatten)]
+        common: Common,
+    },
     /// Run several tasks of a study directory in one engine (what the local runner starts on a
     /// GPU), e.g. 0,3,4.
     #[command(hide = true)]
@@ -598,6 +607,9 @@ fn run() -> Result<()> {
             }
             Some(StudyAction::Task { dir, index, common }) => {
                 triax::study::run_task(&dir, index, &common.spec())?;
+            }
+            Some(StudyAction::Group { dir, index, common }) => {
+                triax::study::run_task_group(&dir, index, &common.spec())?;
             }
             Some(StudyAction::Tasks { dir, list, common }) => {
                 let plan = triax::study::read_plan(&dir)?;

@@ -1035,6 +1035,17 @@ pub fn shear_streaming<'a>(
     Ok(results.remove(0))
 }
 
+/// The settings a shear depends on besides its own `[shear]` section (the preparation's and the
+/// seed made the sample, which the run is given): shear runs whose keys are equal can share one
+/// batch (`shear_batch`, `run::shear_runs_to`, `study::group_tasks`).
+pub fn batch_key(cfg: &Config) -> String {
+    let mut c = cfg.clone();
+    c.shear = Default::default();
+    c.prepare = Default::default();
+    c.sample.seed = Default::default();
+    c.to_toml()
+}
+
 /// One shear run of a batch (see `shear_batch`).
 pub struct ShearRun<'a> {
     /// The runs of one batch differ at most in their `shear` section.
@@ -1077,11 +1088,11 @@ pub fn shear_batch(
     };
     let bad = |msg: String| crate::error::tag(anyhow::anyhow!(msg), crate::error::Class::BadInput);
     for r in &runs {
-        let mut c = r.cfg.clone();
-        c.shear = cfg0.shear.clone();
-        if &c != cfg0 {
+        if batch_key(r.cfg) != batch_key(cfg0) {
             return Err(bad(
-                "the shear runs of one batch must share every setting but those of [shear]".into(),
+                "the shear runs of one batch must share every setting but those of [shear], \
+                 [prepare] and sample.seed"
+                    .into(),
             ));
         }
     }

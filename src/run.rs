@@ -183,8 +183,8 @@ pub struct RunTarget<'a> {
 }
 
 /// `shear_batch_to` for runs that may differ in their config's `[shear]` section and in their
-/// sample: the runs left after `resume` share one batch where they can (the same settings outside
-/// `[shear]`, samples of one size, the same start step; in the order given), and the others run
+/// sample: the runs left after `resume` share one batch where they can (the same
+/// `protocol::batch_key`, samples of one size, the same start step; in the order given), and the others run
 /// in batches of their own. Summaries in the order of `targets` (finished runs included); when
 /// a run fails, the others still finish and the first failure is returned.
 pub fn shear_runs_to(
@@ -196,11 +196,7 @@ pub fn shear_runs_to(
     let mut summaries: Vec<Option<Summary>> = vec![None; targets.len()];
     let step = |o: &Opened| o.resumed.as_ref().map_or(0, |r| r.1.step);
     // Runs that can share a batch have the same key.
-    let key = |t: &RunTarget, o: &Opened| {
-        let mut c = t.cfg.clone();
-        c.shear = Default::default();
-        (c.to_toml(), t.sample.len(), step(o))
-    };
+    let key = |t: &RunTarget, o: &Opened| (protocol::batch_key(t.cfg), t.sample.len(), step(o));
     let mut groups: Vec<(_, Group)> = Vec::new();
     for (k, t) in targets.iter().enumerate() {
         match open_run(t.cfg, t.path, &t.out, vtk, resume)? {

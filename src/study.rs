@@ -556,9 +556,9 @@ impl Job {
 }
 
 /// The task jobs of `tasks`, those that can share an engine grouped into `Job::Tasks` of at most
-/// `engine::MAX_SYSTEMS_PER_ENGINE`: the same settings outside `[shear]`, samples of one size, the
-/// same backend (what `run::shear_runs_to` batches). Pressures, stress paths and seeds of one
-/// study group; points at different time steps (the time-step sweep) do not.
+/// `engine::MAX_SYSTEMS_PER_ENGINE`: the same `protocol::batch_key`, samples of one size, the same
+/// backend (what `run::shear_runs_to` batches). Pressures, stress paths and seeds of one study
+/// group; points at different time steps (the time-step sweep) do not.
 pub fn group_tasks(plan: &Plan, tasks: &[Job]) -> Result<Vec<Job>> {
     let mut groups: Vec<(String, Vec<usize>)> = Vec::new();
     let mut out = Vec::new();
@@ -568,14 +568,17 @@ pub fn group_tasks(plan: &Plan, tasks: &[Job]) -> Result<Vec<Job>> {
             continue;
         };
         let t = &plan.tasks[*k];
-        let mut cfg = config_of(&plan.base, &t.overrides)?;
-        cfg.shear = Default::default();
+        let cfg = config_of(&plan.base, &t.overrides)?;
         let prep = plan.preps.iter().find(|p| p.id == t.prep);
         let particles = match prep {
             Some(p) => config_of(&plan.base, &p.overrides)?.sample.particles,
             None => cfg.sample.particles,
         };
-        let key = format!("{:?}|{particles}|{}", t.backend, cfg.to_toml());
+        let key = format!(
+            "{:?}|{particles}|{}",
+            t.backend,
+            crate::protocol::batch_key(&cfg)
+        );
         match groups
             .iter_mut()
             .find(|(g, ks)| *g == key && ks.len() < crate::engine::MAX_SYSTEMS_PER_ENGINE)
@@ -895,6 +898,10 @@ pub fn sbatch_scripts(
     plan: &Plan,
     slurm: &SlurmConfig,
 ) -> (String, String) {
+    // With GPUs, one array index per group of tasks that share an engine (`task_groups`).
+    let groups = (slurm.gpus_per_task > 0)
+        .then(|| task_groups(plan).ok())
+        .flatten();
     let script = |what: &str, count: usize| {
         let mut s = String::from("#!/bin/bash\n");
         s += &format!("#SBATCH --job-name=triax-{}-{what}\n", plan.name);
@@ -925,10 +932,36 @@ pub fn sbatch_scripts(
         );
         s
     };
-    (
-        script("prep", plan.preps.len()),
-        script("task", plan.tasks.len()),
-    )
+    let tasks = match &groups {
+        Some(g) => script("group", g.len()),
+        None => script("task", plan.tasks.len()),
+    };
+    (script("prep", plan.preps.len()), tasks)
+}
+
+/// Every task of `plan` in the groups that share one engine (`group_tasks`), in a fixed order:
+/// a Slurm array index on a GPU node runs one group (`triax study group DIR K`).
+pub fn task_groups(plan: &Plan) -> Result<Vec<Vec<usize>>> {
+    let all: Vec<Job> = plan.tasks.iter().map(|t| Job::Task(t.id)).collect();
+    Ok(group_tasks(plan, &all)?
+        .into_iter()
+        .map(|j| match j {
+            Job::Tasks(ks) => ks,
+            Job::Task(k) => vec![k],
+            Job::Prep(_) => unreachable!("group_tasks keeps the jobs it is given"),
+        })
+        .collect())
+}
+
+/// Run group `group` of `task_groups` of the study in `dir` (`run_tasks`).
+pub fn run_task_group(dir: &Path, group: usize, spec: &EngineSpec) -> Result<Vec<Summary>> {
+    let plan = read_plan(dir)?;
+    let groups = task_groups(&plan)?;
+    let tasks = groups
+        .get(group)
+        .ok_or_else(|| anyhow!("the study in {} has no task group {group}", dir.display()))
+        .class(Class::BadInput)?;
+    run_tasks(dir, tasks, spec)
 }
 
 /// The commands that submit a study to Slurm: the preparation array, then the task array after it.
@@ -1512,6 +1545,21 @@ mod tests {
         assert!(!task.contains("--gres"));
         let (_, sub) = sbatch_commands(Path::new("out/s"));
         assert!(sub.iter().any(|a| a == "--dependency=afterok:PREP_JOB_ID"));
+        // On GPU nodes an array index runs a group of tasks that share one engine: here the six
+        // tasks (two paths, three seeds of one size) are one group.
+        let gpu = SlurmConfig {
+            gpus_per_task: 1,
+            ..slurm
+        };
+        assert_eq!(task_groups(&plan).unwrap(), vec![vec![0, 1, 2, 3, 4, 5]]);
+        let (_, task) = sbatch_scripts(Path::new("/opt/triax"), Path::new("out/s"), &plan, &gpu);
+        assert!(task.contains("#SBATCH --array=0-0%4\n"), "{task}");
+        assert!(task.contains("#SBATCH --gres=gpu:1\n"), "{task}");
+        assert!(
+            task.contains("study group out/s \"$SLURM_ARRAY_TASK_ID\"")
+                && task.contains("--backend gpu"),
+            "{task}"
+        );
     }
 
     #[test]

@@ -852,3 +852,37 @@ fn a_run_that_blows_up_fails_alone_and_its_batch_mates_finish() {
     assert_eq!(status.as_deref(), Some("failed"));
     std::fs::remove_dir_all(&dir).ok();
 }
+
+#[test]
+fn runs_whose_configs_differ_in_seed_and_preparation_share_a_batch() {
+    // The seed and the [prepare] section made the sample; the shear does not read them, so runs
+    // of a seed study share one batch (`protocol::batch_key`), each still the run alone.
+    use triax::run::{self, Resume, RunTarget};
+    let (state, _) = prepared();
+    let a = strain_config(0.0045);
+    let mut b = a.clone();
+    b.sample.seed += 1;
+    b.prepare.pressure *= 2.0;
+    assert_eq!(protocol::batch_key(&a), protocol::batch_key(&b));
+    let mut c = a.clone();
+    c.run.servo_interval *= 2;
+    assert_ne!(protocol::batch_key(&a), protocol::batch_key(&c));
+    let dir = std::env::temp_dir().join(format!("triax-batch-seeds-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let targets = [&a, &b].map(|cfg| RunTarget {
+        cfg,
+        sample: state,
+        path: StressPath::Psc,
+        out: dir.join(format!("seed{}", cfg.sample.seed)),
+    });
+    let summaries = run::shear_runs_to(&EngineSpec::cpu(1), &targets, None, Resume::No).unwrap();
+    assert_eq!(summaries.len(), 2);
+    for t in &targets {
+        assert!(
+            std::fs::read(t.out.join("series.csv")).unwrap() == alone(StressPath::Psc, 0.0045).0,
+            "{}: differs from the run alone",
+            t.out.display()
+        );
+    }
+    std::fs::remove_dir_all(&dir).ok();
+}
