@@ -465,40 +465,8 @@ pub fn run_prep(dir: &Path, prep: usize, spec: &EngineSpec) -> Result<()> {
 /// Run task `task` of the study in `dir`: its shear from its preparation's sample (keeping a
 /// finished run, resuming a checkpointed one).
 pub fn run_task(dir: &Path, task: usize, spec: &EngineSpec) -> Result<Summary> {
-    let plan = read_plan(dir)?;
-    let t = plan
-        .tasks
-        .get(task)
-        .ok_or_else(|| anyhow!("the study in {} has no task {task}", dir.display()))
-        .class(Class::BadInput)?;
-    let cfg = config_of(&plan.base, &t.overrides)?;
-    let sample_file = sample_path(dir, t.prep);
-    if !prep_done(dir, t.prep) {
-        return Err(anyhow!(
-            "task {task}: its sample {} is not prepared yet (run preparation {} first)",
-            sample_file.display(),
-            t.prep
-        ))
-        .class(Class::BadInput);
-    }
-    let sample = crate::sample::load(&sample_file)?;
-    let spec = match t.backend {
-        Some(b) if b != spec.backend => EngineSpec {
-            backend: b,
-            ..spec.clone()
-        }
-        .resolve(),
-        _ => spec.clone(),
-    };
-    run::shear_to(
-        &cfg,
-        &spec,
-        &sample.state,
-        t.path,
-        &task_dir(dir, task),
-        None,
-        Resume::IfAny,
-    )
+    let mut s = run_tasks(dir, &[task], spec)?;
+    Ok(s.remove(0))
 }
 
 /// A study job for a runner: a preparation, a task, or several tasks sheared together as the
