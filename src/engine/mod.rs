@@ -458,8 +458,8 @@ pub trait Engine {
     }
 }
 
-/// Most systems one GPU engine holds (`gpu::open_batch`; more are split into engines of this
-/// many by the study runner).
+/// Most systems one GPU engine holds (`gpu::open_batch`; the kernels' `MAX_SYSTEMS`; more are
+/// split into engines of this many by the study runner).
 pub const MAX_SYSTEMS_PER_ENGINE: usize = 8;
 
 /// Several independent systems advanced together: each its own cell, rates, friction, contacts
@@ -672,26 +672,20 @@ impl EngineSpec {
     /// One batch of the systems `states`, all with the physics `phys`: on the GPU one engine
     /// holding them all when it can (`gpu::open_batch`), else one engine per system.
     pub fn create_batch(&self, states: &[&State], phys: Physics) -> Result<Box<dyn Batch>> {
-        self.create_batch_with(states, &vec![phys; states.len()])
-    }
-
-    /// `create_batch`, system s with the physics `phys[s]` (one GPU engine holds systems whose
-    /// time steps, damping and density differ: `gpu::compatible`).
-    pub fn create_batch_with(&self, states: &[&State], phys: &[Physics]) -> Result<Box<dyn Batch>> {
         let gpu = match self.backend {
             Backend::Cpu => false,
             Backend::Gpu => true,
             Backend::Auto => self.adapter().is_some() || gpu::real_gpu_available(),
         };
         if gpu {
-            if let Some(b) = gpu::open_batch(states, phys, self.adapter().as_deref())? {
+            let each = vec![phys; states.len()];
+            if let Some(b) = gpu::open_batch(states, &each, self.adapter().as_deref())? {
                 return Ok(b);
             }
         }
         let engines = states
             .iter()
-            .zip(phys)
-            .map(|(s, &p)| self.create(s, p))
+            .map(|s| self.create(s, phys))
             .collect::<Result<_>>()?;
         Ok(Box::new(Each::new(engines)))
     }

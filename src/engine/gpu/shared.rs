@@ -66,7 +66,7 @@ shared! {
     /// Systems one engine holds (`engine::Batch`): the per-system blocks of `Step` (`SysStep`).
     /// Every kernel but the two control kernels (nb_decide, nb_finish, which loop over the
     /// systems) runs on a grid whose z index is the system.
-    MAX_SYSTEMS = 8;
+    MAX_SYSTEMS = crate::engine::MAX_SYSTEMS_PER_ENGINE as u32;
     /// What a system does at the start of a step (`SysStep.mode`): the list guard alone, a
     /// rebuild decision, or nothing (a build between steps that is not this system's).
     MODE_GUARD = 0;
