@@ -11,7 +11,6 @@ use wgpu::util::DeviceExt;
 pub const FIX: f64 = 4294967296.0;
 
 pub use super::shared::MAX_SYSTEMS;
-const _: () = assert!(MAX_SYSTEMS as usize == crate::engine::MAX_SYSTEMS_PER_ENGINE);
 pub use super::shared::{
     ARGS_CELLS, ARGS_INTEGRATE, ARGS_N, ARGS_PAIRS, ARGS_SCAN_CELLS, ARGS_SCAN_N, CONTACT, JMASK,
 };
@@ -383,14 +382,9 @@ impl Buffers {
         ncell_cap: u32,
         pair_x: u32,
     ) -> Result<Self> {
+        // `GpuEngine::new_batch` has checked that the systems fit one engine (`shareable`).
         let n = states[0].len() as u32;
         let nsys = states.len() as u32;
-        if nsys == 0 || nsys > MAX_SYSTEMS || states.iter().any(|s| s.len() as u32 != n) {
-            bail!(
-                "one GPU engine holds 1 to {MAX_SYSTEMS} systems of one size, not {:?} spheres",
-                states.iter().map(|s| s.len()).collect::<Vec<_>>()
-            );
-        }
         let lay = Layout::new(n, cap, ncell_cap, pair_x);
         let limits = &ctx.limits;
         if lay.largest_binding(nsys)

@@ -129,6 +129,17 @@ pub fn compatible(a: &Physics, b: &Physics) -> bool {
             == b.fire.map(|f| (f.alpha_start, f.f_alpha, f.n_min))
 }
 
+/// Whether the systems `states`, system s with the physics `phys[s]`, fit one engine: 1 to
+/// `MAX_SYSTEMS` of them, all of one size, with `compatible` physics.
+fn shareable(states: &[&State], phys: &[Physics]) -> bool {
+    let n = states.first().map_or(0, |s| s.len());
+    !states.is_empty()
+        && states.len() <= MAX_SYSTEMS as usize
+        && phys.len() == states.len()
+        && states.iter().all(|s| s.len() == n)
+        && phys.iter().all(|p| compatible(p, &phys[0]))
+}
+
 /// One GPU engine holding every system of `states` (`engine::Batch`), system s with the physics
 /// `phys[s]`, or None when they cannot share one (different sizes, physics that are not
 /// `compatible`, or more than `MAX_SYSTEMS`): the caller opens one per system.
@@ -137,13 +148,7 @@ pub fn open_batch(
     phys: &[Physics],
     adapter: Option<&str>,
 ) -> Result<Option<Box<dyn Batch>>> {
-    let n = states.first().map_or(0, |s| s.len());
-    if states.is_empty()
-        || states.len() > MAX_SYSTEMS as usize
-        || phys.len() != states.len()
-        || states.iter().any(|s| s.len() != n)
-        || phys.iter().any(|p| !compatible(p, &phys[0]))
-    {
+    if !shareable(states, phys) {
         return Ok(None);
     }
     Ok(Some(Box::new(GpuEngine::new_batch(
@@ -207,8 +212,11 @@ impl GpuEngine {
         adapter: Option<&str>,
         pair_x: u32,
     ) -> Result<Self> {
-        if phys.len() != states.len() || phys.iter().any(|p| !compatible(p, &phys[0])) {
-            bail!("the systems of one GPU engine must share kn, kt, the skin, run.rebuild_check_every and the minimiser");
+        if !shareable(states, phys) {
+            bail!(
+                "one GPU engine holds 1 to {MAX_SYSTEMS} systems of one size that share kn, kt, \
+                 the skin, run.rebuild_check_every and the minimiser"
+            );
         }
         let filter = adapter.map(String::from).or_else(|| {
             std::env::var("TRIAX_ADAPTER")
@@ -759,10 +767,21 @@ impl GpuEngine {
                 max_cap
             );
         }
-        // Buffers of the right shape (their contents are replaced below).
-        let states: Vec<State> = (0..ns as usize)
-            .map(|s| self.download_state(s, &sts[s], self.sys[s].cell))
-            .collect::<Result<_>>()?;
+        // Buffers of the new shape, uploaded from what the host knows (the radii, for the
+        // properties); everything else is copied over below.
+        let n = old.n as usize;
+        let states: Vec<State> = self
+            .sys
+            .iter()
+            .map(|sy| State {
+                cell: sy.cell,
+                radius: sy.radius.clone(),
+                pos: vec![[0.5; 3]; n],
+                vel: vec![[0.0; 3]; n],
+                omega: vec![[0.0; 3]; n],
+                contacts: Vec::new(),
+            })
+            .collect();
         let refs: Vec<&State> = states.iter().collect();
         let phys: Vec<Physics> = self.sys.iter().map(|s| s.phys).collect();
         let nb = Buffers::new(&self.ctx, &refs, &phys, cap, old.ncell_cap, old.pair_x)?;
