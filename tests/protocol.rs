@@ -523,21 +523,25 @@ fn alone(path: StressPath, strain: f64) -> (Vec<u8>, protocol::Summary) {
     out
 }
 
-/// Shear the 300-sphere sample along each (path, strain) in one batch on the CPU (one engine per
-/// system); each run's streamed series.csv text and result.
-fn batched(runs: &[(StressPath, f64)]) -> Vec<(Vec<u8>, protocol::ShearResult)> {
-    let (state, _) = prepared();
-    let cfgs: Vec<Config> = runs.iter().map(|&(_, e)| strain_config(e)).collect();
-    let mut streamed: Vec<Vec<Row>> = vec![Vec::new(); runs.len()];
-    let mut sinks: Vec<_> = streamed
-        .iter_mut()
+/// One series sink per run, each collecting its rows into its own vector.
+fn row_sinks(rows: &mut [Vec<Row>]) -> Vec<impl FnMut(&Row) -> anyhow::Result<()> + '_> {
+    rows.iter_mut()
         .map(|v| {
             move |row: &Row| {
                 v.push(row.clone());
                 Ok(())
             }
         })
-        .collect();
+        .collect()
+}
+
+/// Shear the 300-sphere sample along each (path, strain) in one batch on the CPU (one engine per
+/// system); each run's streamed series.csv text and result.
+fn batched(runs: &[(StressPath, f64)]) -> Vec<(Vec<u8>, protocol::ShearResult)> {
+    let (state, _) = prepared();
+    let cfgs: Vec<Config> = runs.iter().map(|&(_, e)| strain_config(e)).collect();
+    let mut streamed: Vec<Vec<Row>> = vec![Vec::new(); runs.len()];
+    let mut sinks = row_sinks(&mut streamed);
     let batch = runs
         .iter()
         .zip(&cfgs)
@@ -767,15 +771,7 @@ fn a_batch_resumes_from_its_runs_checkpoints_bit_for_bit() {
         emitted.push(progress.emitted);
         starts.push(protocol::ShearStart::Resume(Box::new((c.state, progress))));
     }
-    let mut sinks: Vec<_> = tails
-        .iter_mut()
-        .map(|t| {
-            move |r: &Row| {
-                t.push(r.clone());
-                Ok(())
-            }
-        })
-        .collect();
+    let mut sinks = row_sinks(&mut tails);
     let runs = paths
         .iter()
         .zip(starts)
