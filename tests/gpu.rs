@@ -18,8 +18,8 @@ fn adapter_name() -> String {
         .unwrap_or_else(|| "llvmpipe".into())
 }
 
-/// The GPU engine on the test adapter, or None (with the reason printed) when there is none.
-fn gpu(state: &State, phys: Physics) -> Option<GpuEngine> {
+/// The test adapter's name, or None (with the reason printed) when there is none.
+fn test_adapter() -> Option<String> {
     let name = adapter_name();
     let seen = list_adapters().unwrap_or_default();
     if !seen
@@ -33,6 +33,12 @@ fn gpu(state: &State, phys: Physics) -> Option<GpuEngine> {
         eprintln!("skipping GPU test: {why}");
         return None;
     }
+    Some(name)
+}
+
+/// The GPU engine on the test adapter, or None (with the reason printed) when there is none.
+fn gpu(state: &State, phys: Physics) -> Option<GpuEngine> {
+    let name = test_adapter()?;
     Some(GpuEngine::new(state, phys, Some(&name)).expect("opening the GPU engine"))
 }
 
@@ -617,14 +623,7 @@ fn gpu_steady_shear_records_at_most_four_dispatches_a_step() {
     .unwrap();
     let cfg = triax::config::Config::default();
     let phys = triax::protocol::physics(&cfg, cfg.material.friction);
-    let Some(name) = Some(adapter_name()).filter(|n| {
-        list_adapters()
-            .unwrap_or_default()
-            .iter()
-            .any(|a| a.to_lowercase().contains(&n.to_lowercase()))
-    }) else {
-        return;
-    };
+    let Some(name) = test_adapter() else { return };
     let spec = triax::engine::EngineSpec {
         backend: triax::engine::Backend::Gpu,
         threads: 0,
@@ -675,11 +674,6 @@ fn gpu_servo_readbacks_skip_only_the_split_fabric() {
     assert_eq!(same, full);
 }
 
-/// The test adapter's name if there is one (else the test skips, as `gpu` does).
-fn have_adapter(state: &State, phys: Physics) -> bool {
-    gpu(state, phys).is_some()
-}
-
 /// Sums, bit for bit (Debug prints every f64 so that it reads back exactly).
 fn bits(s: &Sums) -> String {
     format!("{s:?}")
@@ -721,7 +715,7 @@ fn gpu_batched_systems_run_bit_for_bit_as_alone() {
     randomise_motion(&mut a, 0.3, 0.0, 23);
     let mut b = base.clone();
     randomise_motion(&mut b, 0.01, 50.0, 5);
-    if !have_adapter(&a, phys) {
+    if test_adapter().is_none() {
         return;
     }
     let intervals = 30;
@@ -789,7 +783,7 @@ fn gpu_an_overflow_in_one_system_leaves_the_other_exact() {
     let squeezed = lattice(6, 3.0e-3, (1.0e-3, 1.0e-3), 0.0, 61);
     let mut still = lattice(6, 3.0e-3, (1.2e-3, 1.4e-3), 0.1, 62);
     randomise_motion(&mut still, 1e-3, 0.0, 63);
-    if !have_adapter(&still, phys) {
+    if test_adapter().is_none() {
         return;
     }
     let l = squeezed.cell.length[0];
