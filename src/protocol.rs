@@ -1104,7 +1104,6 @@ pub fn shear_batch(
     }
     let phys = physics(cfg0, cfg0.material.friction);
     let interval = cfg0.run.servo_interval;
-    let dt = cfg0.run.dt;
 
     // The systems' states, and what each run resumes from.
     enum Source<'s> {
@@ -1245,7 +1244,7 @@ pub fn shear_batch(
             for (s, reading) in readings.into_iter().enumerate() {
                 if let Some(reading) = reading {
                     let run = &mut runners[live[s]];
-                    run.take(reading, interval, dt)?;
+                    run.take(reading)?;
                     if run.step >= run.total_steps {
                         let wall = run.wall_before + started.elapsed().as_secs_f64();
                         run.finish(&info, pipe.batch.bytes_per_particle(), wall)?;
@@ -1488,7 +1487,8 @@ impl<'a> Runner<'a> {
 
     /// Take the reading after an interval: a series row where one is due, the statistics, and
     /// the servo's rates for the next interval.
-    fn take(&mut self, reading: Reading, interval: u32, dt: f64) -> Result<()> {
+    fn take(&mut self, reading: Reading) -> Result<()> {
+        let (interval, dt) = (self.cfg.run.servo_interval, self.cfg.run.dt);
         let sums = reading.sums;
         let cell = reading.cell;
         let step = reading.step;
