@@ -111,12 +111,12 @@ pub struct PrepareConfig {
     pub hold_tolerance: f64,
 }
 
-/// See [`PrepareConfig::method`].
-#[derive(Clone, Copy, Debug, Serialize, Deserialize, PartialEq, Eq)]
-#[serde(rename_all = "lowercase")]
-pub enum PrepareMethod {
-    Fire,
-    Damped,
+crate::named! {
+    /// See [`PrepareConfig::method`].
+    pub enum PrepareMethod("preparation method") {
+        Fire = "fire",
+        Damped = "damped",
+    }
 }
 
 #[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]

@@ -64,10 +64,16 @@ pub fn tag(e: anyhow::Error, class: Class) -> anyhow::Error {
     })
 }
 
-/// The class of an error: its outermost tag, else `Other`.
+/// The class of an error: its outermost tag, else `BadInput` for an unknown name anywhere in
+/// the chain (a stress path, backend, … read from any file or argument), else `Other`.
 pub fn class_of(e: &anyhow::Error) -> Class {
     e.chain()
         .find_map(|c| c.downcast_ref::<Tagged>().map(|t| t.class))
+        .or_else(|| {
+            e.chain()
+                .any(|c| c.is::<crate::names::UnknownName>())
+                .then_some(Class::BadInput)
+        })
         .unwrap_or(Class::Other)
 }
 

@@ -12,6 +12,7 @@ pub mod contact;
 pub mod engine;
 pub mod error;
 pub mod measure;
+pub mod names;
 pub mod output;
 pub mod protocol;
 pub mod report;

@@ -235,12 +235,14 @@ enum StudyAction {
     },
 }
 
-#[derive(Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
-enum Runner {
-    /// Child processes on this machine.
-    Local,
-    /// Job arrays submitted with sbatch.
-    Slurm,
+triax::named! {
+    /// Where a study's tasks run.
+    enum Runner("runner") {
+        /// Child processes on this machine.
+        Local = "local",
+        /// Job arrays submitted with sbatch.
+        Slurm = "slurm",
+    }
 }
 
 fn sweep_to(

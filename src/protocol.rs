@@ -56,23 +56,22 @@ pub fn physics(cfg: &Config, friction: f64) -> Physics {
     }
 }
 
-/// Stress path of the shear phase.
-#[derive(
-    Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum, serde::Serialize, serde::Deserialize,
-)]
-#[serde(rename_all = "lowercase")]
-pub enum Path {
-    /// Conventional triaxial compression: σ2 = σ3 = confining pressure.
-    Ctc,
-    /// Plane-strain compression: ε2 = 0, σ3 = confining pressure.
-    Psc,
+crate::named! {
+    /// Stress path of the shear phase.
+    pub enum Path("stress path") {
+        /// Conventional triaxial compression: σ2 = σ3 = confining pressure.
+        Ctc = "ctc",
+        /// Plane-strain compression: ε2 = 0, σ3 = confining pressure.
+        Psc = "psc",
+    }
 }
 
 impl Path {
-    pub fn name(self) -> &'static str {
+    /// How figures and reports write it.
+    pub fn label(self) -> &'static str {
         match self {
-            Path::Ctc => "ctc",
-            Path::Psc => "psc",
+            Path::Ctc => "CTC",
+            Path::Psc => "PSC",
         }
     }
 }

@@ -201,23 +201,8 @@ pub fn expand(file: &StudyFile, name: &str, base: &str) -> Result<Plan> {
             for (k, v) in g.iter().chain(l) {
                 let bare = v.trim_matches('"');
                 match k.as_str() {
-                    "path" => {
-                        path = match bare {
-                            "ctc" => StressPath::Ctc,
-                            "psc" => StressPath::Psc,
-                            _ => bail!("study: path must be \"ctc\" or \"psc\", got {v}"),
-                        }
-                    }
-                    "backend" => {
-                        backend = Some(match bare {
-                            "cpu" => Backend::Cpu,
-                            "gpu" => Backend::Gpu,
-                            "auto" => Backend::Auto,
-                            _ => bail!(
-                                "study: backend must be \"cpu\", \"gpu\" or \"auto\", got {v}"
-                            ),
-                        })
-                    }
+                    "path" => path = bare.parse().context("study")?,
+                    "backend" => backend = Some(bare.parse().context("study")?),
                     _ => cfg_over.push((k.clone(), v.clone())),
                 }
             }
@@ -310,12 +295,7 @@ pub fn task_dir(dir: &Path, task: usize) -> PathBuf {
 }
 
 fn backend_name(b: Option<Backend>) -> &'static str {
-    match b {
-        None => "",
-        Some(Backend::Cpu) => "cpu",
-        Some(Backend::Gpu) => "gpu",
-        Some(Backend::Auto) => "auto",
-    }
+    b.map_or("", Backend::name)
 }
 
 /// Write the plan into `dir` (study.toml, base.toml, preps.csv, tasks.csv). A directory that
@@ -398,15 +378,10 @@ pub fn read_plan(dir: &Path) -> Result<Plan> {
             tasks.push(Task {
                 id: rec[0].parse()?,
                 prep: rec[1].parse()?,
-                path: match &rec[2] {
-                    "psc" => StressPath::Psc,
-                    _ => StressPath::Ctc,
-                },
+                path: rec[2].parse().context("tasks.csv")?,
                 backend: match &rec[3] {
-                    "cpu" => Some(Backend::Cpu),
-                    "gpu" => Some(Backend::Gpu),
-                    "auto" => Some(Backend::Auto),
-                    _ => None,
+                    "" => None,
+                    name => Some(name.parse().context("tasks.csv")?),
                 },
                 overrides: parse_overrides(&rec[5])?,
             });
@@ -702,10 +677,7 @@ impl Local {
         } else {
             (cores / jobs).max(1)
         };
-        let mut extra = vec![
-            "--backend".to_string(),
-            format!("{backend:?}").to_lowercase(),
-        ];
+        let mut extra = vec!["--backend".to_string(), backend.to_string()];
         if let Some(a) = adapter {
             extra.extend(["--adapter".to_string(), a.to_string()]);
         }

@@ -51,10 +51,7 @@ pub fn study_text(
     strain: f64,
 ) -> String {
     use std::fmt::Write;
-    let names: Vec<String> = backends
-        .iter()
-        .map(|b| format!("\"{}\"", format!("{b:?}").to_lowercase()))
-        .collect();
+    let names: Vec<String> = backends.iter().map(|b| format!("\"{b}\"")).collect();
     let mut t = format!(
         "# Written by `triax sweep`: the time steps of one sample, run by the study machinery.\n\
          name = \"sweep\"\nsample = {:?}\nreference_task = 0\n\n[grid]\nbackend = [{}]\n",
@@ -102,7 +99,7 @@ pub fn run(
     // The reference is the CPU's, whatever else is asked for.
     let mut engines = vec![Backend::Cpu];
     engines.extend(backends.iter().filter(|&&b| b != Backend::Cpu));
-    let name = |b: Backend| format!("{b:?}").to_lowercase();
+    let name = |b: Backend| b.to_string();
     let blank = |backend: String, dt: f64, failure: String| SweepRun {
         backend,
         device: String::new(),

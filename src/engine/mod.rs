@@ -619,13 +619,14 @@ impl Batch for Each {
     }
 }
 
-/// Which engine a command asked for.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum, serde::Serialize)]
-pub enum Backend {
-    Cpu,
-    Gpu,
-    /// A real GPU adapter when one exists, else the CPU engine.
-    Auto,
+crate::named! {
+    /// Which engine a command asked for.
+    pub enum Backend("backend") {
+        Cpu = "cpu",
+        Gpu = "gpu",
+        /// A real GPU adapter when one exists, else the CPU engine.
+        Auto = "auto",
+    }
 }
 
 /// How to build an engine: backend, CPU threads (0 = all cores), GPU adapter name filter.

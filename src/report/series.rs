@@ -3,39 +3,23 @@
 use anyhow::{bail, Context, Result};
 use serde_json::Value;
 use std::collections::HashMap;
-use std::fmt;
 use std::path::{Path, PathBuf};
 
-/// Which stress path a run followed.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum StressPath {
-    Ctc,
-    Psc,
+pub use crate::protocol::Path as StressPath;
+
+/// For a run without a summary: the stress path its directory's name mentions ("runs/PSC_dense").
+fn path_in_dir_name(dir: &Path) -> Option<StressPath> {
+    path_named(&dir.to_string_lossy())
 }
 
-impl StressPath {
-    pub fn label(self) -> &'static str {
-        match self {
-            StressPath::Ctc => "CTC",
-            StressPath::Psc => "PSC",
-        }
-    }
-
-    fn parse(text: &str) -> Option<Self> {
-        let lower = text.to_ascii_lowercase();
-        if lower.contains("psc") {
-            Some(StressPath::Psc)
-        } else if lower.contains("ctc") {
-            Some(StressPath::Ctc)
-        } else {
-            None
-        }
-    }
-}
-
-impl fmt::Display for StressPath {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        f.write_str(self.label())
+fn path_named(text: &str) -> Option<StressPath> {
+    let lower = text.to_ascii_lowercase();
+    if lower.contains("psc") {
+        Some(StressPath::Psc)
+    } else if lower.contains("ctc") {
+        Some(StressPath::Ctc)
+    } else {
+        None
     }
 }
 
@@ -123,12 +107,13 @@ impl Run {
 /// summary's `"path"` and falls back to the directory name.
 pub fn load_run(dir: &Path) -> Result<Run> {
     let summary = read_summary(&dir.join("summary.json"))?;
-    let path = summary
-        .get("path")
-        .and_then(Value::as_str)
-        .and_then(StressPath::parse)
-        .or_else(|| StressPath::parse(&dir.to_string_lossy()))
-        .with_context(|| format!("cannot tell whether {} is CTC or PSC", dir.display()))?;
+    let path = match summary.get("path").and_then(Value::as_str) {
+        Some(name) => name
+            .parse::<StressPath>()
+            .with_context(|| format!("{}/summary.json", dir.display()))?,
+        None => path_in_dir_name(dir)
+            .with_context(|| format!("cannot tell whether {} is CTC or PSC", dir.display()))?,
+    };
     let csv_path = dir.join("series.csv");
     let file = std::fs::File::open(&csv_path)
         .with_context(|| format!("opening {}", csv_path.display()))?;
@@ -260,9 +245,9 @@ mod tests {
 
     #[test]
     fn path_from_text() {
-        assert_eq!(StressPath::parse("runs/PSC_dense"), Some(StressPath::Psc));
-        assert_eq!(StressPath::parse("ctc"), Some(StressPath::Ctc));
-        assert_eq!(StressPath::parse("iso"), None);
+        assert_eq!(path_named("runs/PSC_dense"), Some(StressPath::Psc));
+        assert_eq!(path_named("ctc"), Some(StressPath::Ctc));
+        assert_eq!(path_named("iso"), None);
     }
 
     #[test]
