@@ -42,19 +42,23 @@ impl Cell {
     }
 
     /// Refuse a cell shorter than `MIN_CELL_OVER_DMAX` largest diameters along any axis: a sphere
-    /// could then touch two images of one neighbour. Both engines call this.
+    /// could then touch two images of one neighbour. Both engines call this. A cell that gets
+    /// there is a run that failed physically (exit 4); a config that starts there is refused
+    /// earlier, by `Config::validate`.
     pub fn check_images(&self, max_radius: f64) -> anyhow::Result<()> {
+        use crate::error::{Class, ResultExt};
         let dmax = 2.0 * max_radius;
         for k in 0..3 {
             if self.length[k] < MIN_CELL_OVER_DMAX * dmax {
-                anyhow::bail!(
+                return Err(anyhow::anyhow!(
                     "cell length along x{} is {:.4e} m, shorter than {} × the largest diameter \
                      ({:.4e} m): the periodic images would interact; use more particles",
                     k + 1,
                     self.length[k],
                     MIN_CELL_OVER_DMAX,
                     dmax
-                );
+                ))
+                .class(Class::Physical);
             }
         }
         Ok(())
