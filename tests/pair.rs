@@ -1,0 +1,105 @@
+//! The hard parts of the contact law, on a ring of four touching spheres: tangential springs that
+//! store energy, spin that loads them through the ω × n term, and branch vectors that turn so that
+//! the springs must be rotated into the new tangent plane. Without damping and below the Coulomb
+//! cap the ring is a conservative system: its energy (translation, rotation, normal and
+//! tangential springs) must hold to the integrator's accuracy.
+
+mod common;
+use common::{cpu, physics, state};
+use triax::engine::Engine;
+
+const R: f64 = 2.0e-3;
+
+/// Four spheres of radius `R` on a ring along x (each touches its two neighbours, the last the
+/// first through the periodic face) with overlap `delta`; alternate spheres move ±`v` along y
+/// and all spin about z at `w` (as gears they would roll; spinning alike they rub), so every
+/// contact's tangential spring is loaded by both.
+fn ring(delta: f64, v: f64, w: f64) -> triax::engine::State {
+    let d = 2.0 * R - delta;
+    let l = 4.0 * d;
+    let x: Vec<[f64; 3]> = (0..4)
+        .map(|i| [(i as f64 + 0.5) * d, 0.5 * l, 0.5 * l])
+        .collect();
+    let sign = |i: usize| if i % 2 == 0 { 1.0 } else { -1.0 };
+    let vel: Vec<[f64; 3]> = (0..4).map(|i| [0.0, sign(i) * v, 0.0]).collect();
+    let mut s = state(l, &x, &vel, &[R; 4]);
+    s.omega = vec![[0.0, 0.0, w]; 4];
+    s
+}
+
+/// Per reading (every 50 steps): total energy, kinetic energy, contacts, sliding contacts.
+fn readings(friction: f64, count: usize) -> Vec<(f64, f64, u64, u64)> {
+    let s = ring(2.0e-7, 2.0e-3, 2.0);
+    let mut e = cpu(&s, physics(friction, 0.0, 2.0e-8));
+    (0..count)
+        .map(|_| {
+            e.advance(50, [0.0; 3]).unwrap();
+            let s = e.sums().unwrap();
+            let total = s.kinetic_energy + s.elastic_energy;
+            (total, s.kinetic_energy, s.n_contacts, s.n_sliding)
+        })
+        .collect()
+}
+
+#[test]
+fn a_sticking_spinning_ring_conserves_energy_through_its_tangential_springs() {
+    let r = readings(0.5, 400);
+    assert!(
+        r.iter().all(|&(_, _, c, sl)| c == 4 && sl == 0),
+        "the ring must stay closed and stick"
+    );
+    let (e0, kinetic0) = (r[0].0, r[0].1);
+    let drift = r.iter().map(|&(e, ..)| (e - e0).abs()).fold(0.0, f64::max);
+    // The kinetic energy (translation and spin) is what the tangential springs exchange. Measured:
+    // the largest change is 4.9e-3 of it (leapfrog at 2e-8 s); the bar is twice that.
+    eprintln!("energy {e0:e} J, kinetic {kinetic0:e} J, largest change {drift:e} J");
+    assert!(
+        drift < 1e-2 * kinetic0,
+        "energy drift {:e} of the kinetic energy",
+        drift / kinetic0
+    );
+}
+
+#[test]
+fn spin_alone_loads_the_spring_through_omega_cross_n_and_is_braked() {
+    // Sphere 0 spins about z against sphere 1 at rest along x: the relative surface velocity at
+    // the contact is −r ω × n = −r ω ŷ, so after one step the spring on 0 is exactly kt dt (−r ω ŷ)
+    // and its torque r n × ft slows the spin.
+    let (w, delta, dt) = (10.0, 1.0e-6, 1.0e-7);
+    let d = 2.0 * R - delta;
+    let mut s = state(
+        0.05,
+        &[[0.02, 0.02, 0.02], [0.02 + d, 0.02, 0.02]],
+        &[[0.0; 3]; 2],
+        &[R; 2],
+    );
+    s.omega[0] = [0.0, 0.0, w];
+    let phys = physics(0.5, 0.0, dt);
+    let mut e = cpu(&s, phys);
+    e.advance(1, [0.0; 3]).unwrap();
+    let after = e.state().unwrap();
+    let ft = after
+        .contacts
+        .iter()
+        .find(|c| (c.i, c.j) == (0, 1))
+        .expect("one contact")
+        .ft;
+    let expect = -phys.law.kt * dt * R * w;
+    assert!(
+        (ft[1] - expect).abs() < 1e-9 * expect.abs(),
+        "ft {ft:?}, expected y {expect:e}"
+    );
+    assert!(
+        ft[0].abs() < 1e-12 * expect.abs() && ft[2] == 0.0,
+        "ft {ft:?}"
+    );
+    assert!(
+        after.omega[0][2] < w,
+        "the spring must brake the spin: {:?}",
+        after.omega[0]
+    );
+    assert!(
+        after.omega[1][2] < 0.0,
+        "and turn the other sphere the other way (as a gear)"
+    );
+}
