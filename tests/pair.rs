@@ -20,7 +20,7 @@ fn ring(delta: f64, v: f64, w: f64) -> triax::engine::State {
     let x: Vec<[f64; 3]> = (0..4)
         .map(|i| [(i as f64 + 0.5) * d, 0.5 * l, 0.5 * l])
         .collect();
-    let sign = |i: usize| if i % 2 == 0 { 1.0 } else { -1.0 };
+    let sign = |i: usize| if i.is_multiple_of(2) { 1.0 } else { -1.0 };
     let vel: Vec<[f64; 3]> = (0..4).map(|i| [0.0, sign(i) * v, 0.0]).collect();
     let mut s = state(l, &x, &vel, &[R; 4]);
     s.omega = vec![[0.0, 0.0, w]; 4];
