@@ -85,9 +85,53 @@ fn golden_json(csv_text: &str) -> serde_json::Value {
     })
 }
 
+/// The servo's deviations recomputed from the rows (every 0.01 %) agree with the summary's (every
+/// servo interval, from ε1 = 0.5 %) and hold the confining stress to 0.3 %.
+fn servo_deviations_agree(path: &str, csv_text: &str, summary: &serde_json::Value) {
+    let axes: &[&str] = if path == "ctc" {
+        &["s2", "s3"]
+    } else {
+        &["s3"]
+    };
+    let mut r = csv::Reader::from_reader(csv_text.as_bytes());
+    let head = r.headers().unwrap().clone();
+    let col = |name: &str| head.iter().position(|h| h == name).unwrap();
+    let mut devs = Vec::new();
+    for rec in r.records() {
+        let rec = rec.unwrap();
+        let at = |name: &str| rec[col(name)].parse::<f64>().unwrap();
+        if at("eps1") >= 0.005 {
+            devs.extend(axes.iter().map(|a| (at(a) - 1.0e5).abs()));
+        }
+    }
+    let mean = devs.iter().sum::<f64>() / devs.len() as f64;
+    let max = devs.iter().copied().fold(0.0, f64::max);
+    let (s_mean, s_max) = (
+        summary["servo_mean_dev_pa"].as_f64().unwrap(),
+        summary["servo_max_dev_pa"].as_f64().unwrap(),
+    );
+    // Measured: the rows' mean within 0.7 % of the summary's (a sample of the same readings).
+    assert!(
+        (mean / s_mean - 1.0).abs() < 0.03,
+        "{path}: rows {mean} Pa, summary {s_mean} Pa"
+    );
+    assert!(
+        max <= s_max,
+        "{path}: a row deviates {max} Pa, past the summary's largest {s_max}"
+    );
+    // Measured 147-150 Pa mean (0.15 % of 100 kPa).
+    assert!(
+        s_mean < 300.0,
+        "{path}: the servo holds σ to {s_mean} Pa on average"
+    );
+}
+
 fn check(path: &str) {
     let dir = shear(path);
     let text = std::fs::read_to_string(dir.join("series.csv")).unwrap();
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap();
+    servo_deviations_agree(path, &text, &summary);
     let now = golden_json(&text);
     let file = golden_file(path);
     if std::env::var_os("TRIAX_BLESS").is_some() {
