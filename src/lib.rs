@@ -15,6 +15,7 @@ pub mod measure;
 pub mod names;
 pub mod output;
 pub mod protocol;
+pub mod records;
 pub mod report;
 pub mod run;
 pub mod sample;

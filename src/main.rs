@@ -1,12 +1,12 @@
 //! The triax command line.
 
-use anyhow::{Context, Result};
+use anyhow::Result;
 use clap::{Args, Parser, Subcommand};
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 use triax::config::Config;
 use triax::engine::{Backend, EngineSpec};
-use triax::protocol::{self, PrepareInfo};
+use triax::protocol;
 use triax::run::{log, make_out_dir, prepare_to, shear_both, shear_to, sidecar, Resume, VtkArgs};
 use triax::{bench, output, sample};
 
@@ -415,10 +415,7 @@ fn run() -> Result<()> {
             let (sample, info) = match reuse {
                 None => prepare_to(&cfg, &spec, &done, resume)?,
                 Some(p) => {
-                    let info: PrepareInfo = serde_json::from_str(
-                        &std::fs::read_to_string(sidecar(&p))
-                            .with_context(|| format!("cannot read {}", sidecar(&p).display()))?,
-                    )?;
+                    let info = triax::records::read_prepare_info(&p)?;
                     log(&format!("paper: reusing the sample {}", p.display()));
                     (sample::load(&p)?, info)
                 }

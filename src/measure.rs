@@ -4,37 +4,8 @@ use crate::cell::Cell;
 use crate::engine::Sums;
 use glam::{DMat3, DVec3};
 
-/// One row of series.csv (SI units, compression positive, engineering strains from the start of shear).
-#[derive(Clone, Debug, serde::Serialize, serde::Deserialize, PartialEq)]
-pub struct Row {
-    pub step: u64,
-    pub time: f64,
-    pub eps1: f64,
-    pub eps2: f64,
-    pub eps3: f64,
-    pub epsv: f64,
-    pub s1: f64,
-    pub s2: f64,
-    pub s3: f64,
-    pub ratio: f64,
-    pub b: f64,
-    pub di: f64,
-    pub void_ratio: f64,
-    pub cn: f64,
-    pub n_contacts: u64,
-    pub sliding_fraction: f64,
-    pub h11: f64,
-    pub h22: f64,
-    pub h33: f64,
-    pub hs11: f64,
-    pub hs22: f64,
-    pub hs33: f64,
-    pub hw11: f64,
-    pub hw22: f64,
-    pub hw33: f64,
-    pub kinetic_energy: f64,
-    pub unbalanced: f64,
-}
+/// Transitional: the series row lives in `records`; study.rs still names it here.
+pub use crate::records::Row;
 
 /// A 3×3 tensor from the engines' row-major sums (`m[a][b]`, row a).
 pub fn tensor(m: &[[f64; 3]; 3]) -> DMat3 {
@@ -112,64 +83,19 @@ pub struct Reference {
     pub particles: usize,
 }
 
-impl Reference {
-    pub fn row(&self, step: u64, time: f64, s: &Sums, cell: &Cell) -> Row {
-        let eps: [f64; 3] =
-            std::array::from_fn(|k| (self.length0[k] - cell.length[k]) / self.length0[k]);
-        let v0 = self.length0.iter().product::<f64>();
-        let sig = diag(&stress(s, cell));
-        let h = diag(&fabric(&s.fabric, s.n_contacts));
-        let hs = diag(&fabric(&s.fabric_strong, s.n_contacts));
-        let hw = diag(&fabric(&s.fabric_weak, s.n_contacts));
-        let nc = s.n_contacts as f64;
-        Row {
-            step,
-            time,
-            eps1: eps[0],
-            eps2: eps[1],
-            eps3: eps[2],
-            epsv: (v0 - cell.volume()) / v0,
-            s1: sig[0],
-            s2: sig[1],
-            s3: sig[2],
-            ratio: sig[0] / sig[2],
-            b: b_value(sig),
-            di: f64::NAN,
-            void_ratio: void_ratio(cell, self.solid_volume),
-            cn: coordination(s.n_contacts, self.particles),
-            n_contacts: s.n_contacts,
-            sliding_fraction: if nc > 0.0 {
-                s.n_sliding as f64 / nc
-            } else {
-                0.0
-            },
-            h11: h[0],
-            h22: h[1],
-            h33: h[2],
-            hs11: hs[0],
-            hs22: hs[1],
-            hs33: hs[2],
-            hw11: hw[0],
-            hw22: hw[1],
-            hw33: hw[2],
-            kinetic_energy: s.kinetic_energy,
-            unbalanced: unbalanced(s, self.particles),
-        }
+/// Fraction of the contacts that slide (0 without contacts).
+pub fn sliding_fraction(s: &Sums) -> f64 {
+    let nc = s.n_contacts as f64;
+    if nc > 0.0 {
+        s.n_sliding as f64 / nc
+    } else {
+        0.0
     }
 }
 
-/// Dilatancy index DI = −dεv/dε1 by a centred difference over ±`half` rows (NaN where the window
-/// leaves the series).
-pub fn fill_dilatancy(rows: &mut [Row], half: usize) {
-    let n = rows.len();
-    for k in 0..n {
-        rows[k].di = if half == 0 || k < half || k + half >= n {
-            f64::NAN
-        } else {
-            let (a, b) = (&rows[k - half], &rows[k + half]);
-            -(b.epsv - a.epsv) / (b.eps1 - a.eps1)
-        };
-    }
+/// Dilatancy index DI = −dεv/dε1 between two states, each given as (before, after).
+pub fn dilatancy_index(epsv: [f64; 2], eps1: [f64; 2]) -> f64 {
+    -(epsv[1] - epsv[0]) / (eps1[1] - eps1[0])
 }
 
 #[cfg(test)]

@@ -7,7 +7,9 @@ use crate::cell::Cell;
 use crate::config::{Config, PrepareMethod};
 use crate::contact::ContactLaw;
 use crate::engine::{Batch, Each, Engine, EngineInfo, EngineSpec, Fire, Physics, State, Sums};
-use crate::measure::{self, Reference, Row};
+use crate::measure::{self, Reference};
+use crate::records::{self, Row};
+pub use crate::records::{Path, PrepareInfo, PrepareProgress, ShearProgress, Summary};
 use crate::servo::{Axis, Gains, Servo};
 use anyhow::Result;
 use std::collections::VecDeque;
@@ -53,26 +55,6 @@ pub fn physics(cfg: &Config, friction: f64) -> Physics {
         skin: cfg.run.skin * cfg.sample.d_min,
         fire: None,
         check_every: cfg.run.rebuild_check_every,
-    }
-}
-
-crate::named! {
-    /// Stress path of the shear phase.
-    pub enum Path("stress path") {
-        /// Conventional triaxial compression: σ2 = σ3 = confining pressure.
-        Ctc = "ctc",
-        /// Plane-strain compression: ε2 = 0, σ3 = confining pressure.
-        Psc = "psc",
-    }
-}
-
-impl Path {
-    /// How figures and reports write it.
-    pub fn label(self) -> &'static str {
-        match self {
-            Path::Ctc => "CTC",
-            Path::Psc => "PSC",
-        }
     }
 }
 
@@ -224,41 +206,6 @@ impl Pipeline {
     }
 }
 
-/// What isotropic compression produced (the sample's sidecar JSON).
-#[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
-pub struct PrepareInfo {
-    /// Empty in sidecars written before the field existed.
-    #[serde(default)]
-    pub method: String,
-    /// Void ratio and coordination number 2Nc/N (all spheres) of the saved sample.
-    pub e0: f64,
-    pub cn0: f64,
-    /// Fraction of spheres that are rattlers: fewer than four contacts, removed repeatedly (a
-    /// removed rattler's contacts no longer count for its neighbours) until none is left.
-    #[serde(default)]
-    pub rattler_fraction: f64,
-    /// 2Nc/N over the spheres that are not rattlers (isostatic frictionless packings: 6).
-    #[serde(default)]
-    pub cn_force_carrying: f64,
-    pub stress: [f64; 3],
-    /// Unbalanced-force ratio when the stop criterion was met, and at the end of the hold.
-    pub unbalanced: f64,
-    #[serde(default)]
-    pub hold_unbalanced: f64,
-    /// Time steps (force evaluations) in all stages before the hold, of which in the quench.
-    pub steps: u64,
-    #[serde(default)]
-    pub quench_steps: u64,
-    #[serde(default)]
-    pub hold_steps: u64,
-    /// (p_end − p_start)/p_start of the mean stress over the hold (–).
-    #[serde(default)]
-    pub hold_pressure_change: f64,
-    pub wall_seconds: f64,
-    pub backend: String,
-    pub device: String,
-}
-
 /// Rattlers of a packing (see `PrepareInfo::rattler_fraction`): per sphere, whether it is one.
 pub fn rattlers(n: usize, contacts: &[crate::engine::ContactHistory]) -> Vec<bool> {
     let mut count = vec![0u32; n];
@@ -291,23 +238,6 @@ pub fn rattlers(n: usize, contacts: &[crate::engine::ContactHistory]) -> Vec<boo
 
 fn mean_stress(r: &Reading) -> f64 {
     measure::mean(measure::diag(&measure::stress(&r.sums, &r.cell)))
-}
-
-/// Where a preparation stands at a restart boundary: a checkpoint's progress block.
-#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
-pub struct PrepareProgress {
-    /// Steps done before the hold, of which in the quench.
-    pub steps: u64,
-    pub quench_steps: u64,
-    /// Index of the current stage in `stage_list`; its length once the stages are done.
-    pub stage: usize,
-    /// The stage loop's state: cell held still, FIRE polish under way since this step.
-    pub holding: bool,
-    pub polish_from: Option<u64>,
-    /// The newest readback, which the next decision is made on.
-    pub sums: Sums,
-    pub cell: Cell,
-    pub wall_seconds: f64,
 }
 
 /// Where a preparation starts: the sparse grid, or a checkpoint.
@@ -855,67 +785,6 @@ pub struct ShearResult {
     pub summary: Summary,
 }
 
-/// Reads `null` (how JSON writes NaN) back as NaN.
-fn nan_if_null<'de, D: serde::Deserializer<'de>>(d: D) -> std::result::Result<f64, D::Error> {
-    use serde::Deserialize;
-    Ok(Option::<f64>::deserialize(d)?.unwrap_or(f64::NAN))
-}
-
-/// summary.json.
-#[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
-pub struct Summary {
-    /// "ok" for a finished run (a failed one leaves `{"status": "failed", "error": …}`).
-    pub status: String,
-    pub path: Path,
-    pub backend: String,
-    pub device: String,
-    pub threads: usize,
-    pub particles: usize,
-    pub steps: u64,
-    /// Wall time from the start of the run to its end. A run of a batch (`shear_batch`) shares it
-    /// with the batch's other runs: its particle-steps per second count its own steps only.
-    #[serde(deserialize_with = "nan_if_null")]
-    pub wall_seconds: f64,
-    #[serde(deserialize_with = "nan_if_null")]
-    pub particle_steps_per_second: f64,
-    #[serde(deserialize_with = "nan_if_null")]
-    pub e0: f64,
-    #[serde(deserialize_with = "nan_if_null")]
-    pub cn0: f64,
-    #[serde(deserialize_with = "nan_if_null")]
-    pub peak_ratio: f64,
-    #[serde(deserialize_with = "nan_if_null")]
-    pub eps1_at_peak: f64,
-    #[serde(deserialize_with = "nan_if_null")]
-    pub b_at_peak: f64,
-    #[serde(deserialize_with = "nan_if_null")]
-    pub ratio_at_end: f64,
-    #[serde(deserialize_with = "nan_if_null")]
-    pub b_at_end: f64,
-    #[serde(deserialize_with = "nan_if_null")]
-    pub eps1_end: f64,
-    /// Mean and largest |σ_k − target| over the servo-held axes, from ε1 = 0.5 % on (Pa).
-    #[serde(deserialize_with = "nan_if_null")]
-    pub servo_mean_dev_pa: f64,
-    #[serde(deserialize_with = "nan_if_null")]
-    pub servo_max_dev_pa: f64,
-    /// Largest |σ_ij|, i ≠ j, relative to the mean stress: the cell stays principal-aligned.
-    #[serde(deserialize_with = "nan_if_null")]
-    pub max_offdiag_stress_ratio: f64,
-    pub servo_interval: u32,
-    #[serde(deserialize_with = "nan_if_null")]
-    pub bytes_per_particle: f64,
-    /// How many systems shared the engine during the run (`Batch::systems_in_engine`): 1 for a
-    /// run alone or in a batch of one engine per system, 2 for CTC and PSC in one GPU engine.
-    /// Summaries written before the field existed read as 1.
-    #[serde(default = "one")]
-    pub systems_in_engine: usize,
-}
-
-fn one() -> usize {
-    1
-}
-
 /// Axial strain from which the servo deviation is measured: the start-up transient is excluded.
 pub const SERVO_MEASURED_FROM: f64 = 0.005;
 
@@ -967,42 +836,6 @@ pub struct Snapshots<'a> {
 pub enum ShearStart<'a> {
     Fresh(&'a State),
     Resume(Box<(State, ShearProgress)>),
-}
-
-/// What a shear has done when it reaches a restart boundary: the progress block of its
-/// checkpoint. With the engine state it is everything the run needs to go on exactly.
-#[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
-pub struct ShearProgress {
-    pub path: Path,
-    /// Steps done.
-    pub step: u64,
-    /// Cell lengths (m), solid volume (m³), void ratio and coordination at the start of shear.
-    pub length0: [f64; 3],
-    pub solid_volume: f64,
-    pub e0: f64,
-    pub cn0: f64,
-    /// Cell-length rates of the next interval (m/s) and the servo's integral terms.
-    pub rate: [f64; 3],
-    pub integral: [f64; 3],
-    /// Every row so far as series.csv text (its numbers round-trip exactly, NaN included); the
-    /// first `emitted` of them are in series.csv already.
-    pub rows_csv: String,
-    pub emitted: usize,
-    /// Running servo-deviation and off-diagonal-stress statistics (see `Summary`).
-    pub dev_sum: f64,
-    pub dev_max: f64,
-    pub dev_count: u64,
-    pub offdiag: f64,
-    /// Wall time of the shear so far (s).
-    pub wall_seconds: f64,
-}
-
-impl ShearProgress {
-    /// The rows of `rows_csv`.
-    pub fn rows(&self) -> Result<Vec<Row>> {
-        let mut r = csv::Reader::from_reader(self.rows_csv.as_bytes());
-        Ok(r.deserialize().collect::<std::result::Result<_, _>>()?)
-    }
 }
 
 /// `shear`, handing every series row to `sink` as soon as it is final: a row's dilatancy index
@@ -1394,7 +1227,7 @@ impl<'a> Runner<'a> {
                     offdiag: 0.0,
                     wall_seconds: 0.0,
                 };
-                let rows = vec![reference.row(0, 0.0, &sums, &cell)];
+                let rows = vec![Row::new(&reference, 0, 0.0, &sums, &cell)];
                 (st, rows)
             }
         };
@@ -1456,12 +1289,7 @@ impl<'a> Runner<'a> {
         let half = self.half;
         while self.emitted < upto {
             let k = self.emitted;
-            if half > 0 && k >= half && k + half < self.rows.len() {
-                let (a, b) = (&self.rows[k - half], &self.rows[k + half]);
-                self.rows[k].di = -(b.epsv - a.epsv) / (b.eps1 - a.eps1);
-            } else {
-                self.rows[k].di = f64::NAN;
-            }
+            self.rows[k].di = records::dilatancy_at(&self.rows, k, half);
             (self.sink)(&self.rows[k])?;
             self.emitted += 1;
         }
@@ -1493,8 +1321,13 @@ impl<'a> Runner<'a> {
         let step = reading.step;
         self.step = step;
         if self.is_row(step) {
-            self.rows
-                .push(self.reference.row(step, step as f64 * dt, &sums, &cell));
+            self.rows.push(Row::new(
+                &self.reference,
+                step,
+                step as f64 * dt,
+                &sums,
+                &cell,
+            ));
             let ready = self.rows.len().saturating_sub(self.half);
             self.emit(ready)?;
             (self.progress)(step as f64 / self.total_steps as f64);
@@ -1533,7 +1366,7 @@ impl<'a> Runner<'a> {
                 step: self.step,
                 rate: self.rate,
                 integral: self.servo.integral(),
-                rows_csv: String::from_utf8(crate::output::series_csv(&self.rows)?)?,
+                rows_csv: String::from_utf8(records::series_csv(&self.rows)?)?,
                 emitted: self.emitted,
                 wall_seconds: wall,
                 ..self.st.clone()
@@ -1558,7 +1391,6 @@ impl<'a> Runner<'a> {
         let st = &self.st;
         let n = self.reference.particles;
         let summary = Summary {
-            status: "ok".into(),
             path: self.path,
             backend: info.backend.clone(),
             device: info.device.clone(),

@@ -7,7 +7,7 @@ use crate::config::Config;
 use crate::engine::{Backend, EngineSpec, State};
 use crate::error::{Class, ResultExt};
 use crate::protocol::{self, PrepareInfo, ShearProgress, ShearStart, Summary};
-use crate::{checkpoint, output, sample, vtk};
+use crate::{checkpoint, output, records, sample, vtk};
 use anyhow::{anyhow, Context, Result};
 use std::path::{Path, PathBuf};
 
@@ -44,12 +44,7 @@ pub fn make_out_dir(dir: &Path) -> Result<()> {
         .class(Class::BadInput)
 }
 
-/// The sidecar JSON (`PrepareInfo`) of a sample file.
-pub fn sidecar(sample: &Path) -> PathBuf {
-    let mut s = sample.as_os_str().to_owned();
-    s.push(".json");
-    PathBuf::from(s)
-}
+pub use crate::records::sidecar;
 
 /// Prepare a sample into `out` (and its sidecar), checkpointing to `OUT.checkpoint`; with
 /// `resume`, continue from that checkpoint (bad input if there is none).
@@ -83,7 +78,7 @@ pub fn prepare_to(
     };
     let (state, info) = protocol::prepare_with(cfg, spec, start, Some(&ckpt), &log)?;
     sample::save(out, &state, cfg)?;
-    output::write_json(&sidecar(out), &info)?;
+    records::write_prepare_info(out, &info)?;
     // The sample supersedes its checkpoint.
     std::fs::remove_file(&ckpt).ok();
     log(&format!(
@@ -131,7 +126,7 @@ pub enum Resume {
 
 /// The checkpoint of the shear run in `dir`.
 pub fn shear_checkpoint(dir: &Path) -> PathBuf {
-    dir.join("shear.checkpoint")
+    dir.join(records::CHECKPOINT_FILE)
 }
 
 /// Shear `sample` along `path` into the run directory `out` (config.toml, series.csv as it goes,
@@ -255,9 +250,10 @@ type Group = Vec<(usize, Box<Opened>)>;
 struct Opened {
     path: protocol::Path,
     ckpt: PathBuf,
-    summary_path: PathBuf,
+    /// The run directory.
+    out: PathBuf,
     resumed: Option<(State, ShearProgress)>,
-    series: output::SeriesWriter,
+    series: records::SeriesWriter,
     collection: Option<vtk::Collection>,
     pb: indicatif::ProgressBar,
 }
@@ -278,15 +274,14 @@ fn open_run(
 ) -> Result<RunDir> {
     make_out_dir(out)?;
     let ckpt = shear_checkpoint(out);
-    let summary_path = out.join("summary.json");
     if resume != Resume::No {
-        if let (_, Some(s)) = run_summary(out) {
+        if let Ok(Some(records::Outcome::Ok(s))) = records::read_outcome(out) {
             log(&format!(
                 "{}: finished already, keeping {}",
                 path.name(),
                 out.display()
             ));
-            return Ok(RunDir::Finished(Box::new(s)));
+            return Ok(RunDir::Finished(s));
         }
     }
     let resumed = match resume {
@@ -307,11 +302,11 @@ fn open_run(
             Some((c.state, progress))
         }
     };
-    output::write_atomic(&out.join("config.toml"), cfg.to_toml().as_bytes())?;
+    output::write_atomic(&out.join(records::CONFIG_FILE), cfg.to_toml().as_bytes())?;
     // A summary left by an earlier run must not describe this one.
-    std::fs::remove_file(&summary_path).ok();
+    std::fs::remove_file(out.join(records::SUMMARY_FILE)).ok();
     let pb = progress_bar(path.name());
-    let mut series = output::SeriesWriter::create(&out.join("series.csv"))?;
+    let mut series = records::SeriesWriter::create(&out.join(records::SERIES_FILE))?;
     let network = |v: VtkArgs| {
         v.contacts
             .then_some((cfg.material.kn, cfg.material.friction))
@@ -335,7 +330,7 @@ fn open_run(
     Ok(RunDir::Going(Box::new(Opened {
         path,
         ckpt,
-        summary_path,
+        out: out.to_path_buf(),
         resumed,
         series,
         collection,
@@ -371,7 +366,7 @@ fn run_group(
                     pb,
                     ..
                 } = &mut **o;
-                let sink = move |row: &crate::measure::Row| series.row(row);
+                let sink = move |row: &crate::records::Row| series.row(row);
                 let take = move |step: u64, eps1: f64, s: &State, f: &[[f64; 3]]| {
                     collection
                         .as_mut()
@@ -413,21 +408,18 @@ fn run_group(
         Err(e) => {
             // The rows made so far stay in series.csv; the summary says why the run stopped.
             for (_, o) in &group {
-                let failed = serde_json::json!({
-                    "status": "failed",
-                    "error": format!("{e:#}"),
-                    "exit_code": crate::error::class_of(&e).exit_code(),
-                    "path": o.path.name(),
-                    "rows_written": o.series.rows,
-                });
-                output::write_json(&o.summary_path, &failed)?;
+                let failed = records::Failure::of(&e, o.path, o.series.rows);
+                records::write_outcome(&o.out, &records::Outcome::Failed(failed))?;
             }
             return Err(e);
         }
     };
     let mut done = Vec::with_capacity(group.len());
     for ((k, o), result) in group.into_iter().zip(results) {
-        output::write_json(&o.summary_path, &result.summary)?;
+        records::write_outcome(
+            &o.out,
+            &records::Outcome::Ok(Box::new(result.summary.clone())),
+        )?;
         // The finished run supersedes its checkpoint.
         std::fs::remove_file(&o.ckpt).ok();
         let s = result.summary;
@@ -451,17 +443,14 @@ fn run_group(
 
 /// What the summary.json of the run directory `dir` says: its status ("ok", "failed"; None
 /// without a readable one) and, for a finished run, the summary itself.
+// Transitional for the studies, which move to `records::read_status`/`read_outcome`.
 pub fn run_summary(dir: &Path) -> (Option<String>, Option<Summary>) {
-    let Some(text) = std::fs::read_to_string(dir.join("summary.json")).ok() else {
-        return (None, None);
+    let status = records::read_status(dir).ok().flatten();
+    let summary = match records::read_outcome(dir) {
+        Ok(Some(records::Outcome::Ok(s))) => Some(*s),
+        _ => None,
     };
-    let status = serde_json::from_str::<serde_json::Value>(&text)
-        .ok()
-        .and_then(|v| v["status"].as_str().map(String::from));
-    let summary = (status.as_deref() == Some("ok"))
-        .then(|| serde_json::from_str(&text).ok())
-        .flatten();
-    (status, summary)
+    (status.map(|s| s.name().to_string()), summary)
 }
 
 /// CTC and PSC from the same sample into OUT/ctc and OUT/psc. On the GPU the two run as one

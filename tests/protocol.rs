@@ -6,8 +6,8 @@ use std::path::Path;
 use std::sync::OnceLock;
 use triax::config::Config;
 use triax::engine::{EngineSpec, State};
-use triax::measure::Row;
 use triax::protocol::{self, Path as StressPath, PrepareInfo};
+use triax::records::Row;
 use triax::sample;
 
 fn quiet(_: &str) {}
@@ -177,9 +177,9 @@ fn fabric_is_normalised_and_splits_into_strong_and_weak() {
 #[test]
 fn threads_and_reruns_give_the_same_series() {
     let (state, _) = prepared();
-    let a = triax::output::series_csv(&shear(state, StressPath::Psc, 0.002, 1).rows).unwrap();
-    let b = triax::output::series_csv(&shear(state, StressPath::Psc, 0.002, 2).rows).unwrap();
-    let c = triax::output::series_csv(&shear(state, StressPath::Psc, 0.002, 2).rows).unwrap();
+    let a = triax::records::series_csv(&shear(state, StressPath::Psc, 0.002, 1).rows).unwrap();
+    let b = triax::records::series_csv(&shear(state, StressPath::Psc, 0.002, 2).rows).unwrap();
+    let c = triax::records::series_csv(&shear(state, StressPath::Psc, 0.002, 2).rows).unwrap();
     assert_eq!(a, b, "--threads 1 and --threads 2 differ");
     assert_eq!(b, c, "two identical runs differ");
 }
@@ -337,7 +337,7 @@ fn streamed_rows_are_the_series_and_the_file_is_the_same_csv() {
     let dir = std::env::temp_dir().join(format!("triax-stream-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let file = dir.join("series.csv");
-    let mut w = triax::output::SeriesWriter::create(&file).unwrap();
+    let mut w = triax::records::SeriesWriter::create(&file).unwrap();
     let mut streamed = Vec::new();
     let r = protocol::shear_streaming(
         &cfg,
@@ -365,15 +365,15 @@ fn streamed_rows_are_the_series_and_the_file_is_the_same_csv() {
     };
     assert!(same(&streamed, &r.rows));
     let mut whole = r.rows.clone();
-    triax::measure::fill_dilatancy(
-        &mut whole,
-        (cfg.shear.di_half_window / cfg.shear.output_interval).round() as usize,
-    );
+    let half = (cfg.shear.di_half_window / cfg.shear.output_interval).round() as usize;
+    for k in 0..whole.len() {
+        whole[k].di = triax::records::dilatancy_at(&r.rows, k, half);
+    }
     assert!(same(&whole, &r.rows));
     assert!(r.rows.iter().filter(|x| x.di.is_finite()).count() > 0);
     assert_eq!(
         std::fs::read(&file).unwrap(),
-        triax::output::series_csv(&r.rows).unwrap()
+        triax::records::series_csv(&r.rows).unwrap()
     );
     std::fs::remove_dir_all(&dir).ok();
 }
@@ -450,7 +450,13 @@ fn shear_progress_keeps_its_rows_bit_for_bit() {
         solid_volume: state.solid_volume(),
         particles: state.len(),
     };
-    let mut rows = vec![reference.row(30, 3e-5, &engine.sums().unwrap(), &engine.cell())];
+    let mut rows = vec![Row::new(
+        &reference,
+        30,
+        3e-5,
+        &engine.sums().unwrap(),
+        &engine.cell(),
+    )];
     rows[0].di = f64::NAN;
     let mut second = rows[0].clone();
     second.di = 0.1 + 0.2;
@@ -464,7 +470,7 @@ fn shear_progress_keeps_its_rows_bit_for_bit() {
         cn0: 6.0,
         rate: [1.0 / 3.0; 3],
         integral: [1e-9, -2e-9, 0.0],
-        rows_csv: String::from_utf8(triax::output::series_csv(&rows).unwrap()).unwrap(),
+        rows_csv: String::from_utf8(triax::records::series_csv(&rows).unwrap()).unwrap(),
         emitted: 1,
         dev_sum: 0.1,
         dev_max: 0.2,
@@ -518,7 +524,7 @@ fn alone(path: StressPath, strain: f64) -> (Vec<u8>, protocol::Summary) {
     }
     let (state, _) = prepared();
     let r = shear(state, path, strain, 1);
-    let out = (triax::output::series_csv(&r.rows).unwrap(), r.summary);
+    let out = (triax::records::series_csv(&r.rows).unwrap(), r.summary);
     runs.lock().unwrap().push((key, out.clone()));
     out
 }
@@ -552,7 +558,7 @@ fn batched(runs: &[(StressPath, f64)]) -> Vec<(Vec<u8>, protocol::ShearResult)> 
     drop(sinks);
     streamed
         .iter()
-        .map(|rows| triax::output::series_csv(rows).unwrap())
+        .map(|rows| triax::records::series_csv(rows).unwrap())
         .zip(results)
         .collect()
 }
@@ -569,7 +575,7 @@ fn ctc_and_psc_in_one_batch_are_each_the_run_alone() {
             "{}: the batched series differs from the run alone",
             path.name()
         );
-        assert_eq!(triax::output::series_csv(&r.rows).unwrap(), want);
+        assert_eq!(triax::records::series_csv(&r.rows).unwrap(), want);
         assert_eq!(r.summary.path, path);
         assert_eq!(r.summary.steps, summary.steps);
         assert_eq!(r.summary.steps, protocol::RESTART_EVERY + 2_500);
@@ -781,7 +787,7 @@ fn a_batch_resumes_from_its_runs_checkpoints_bit_for_bit() {
     let resumed = protocol::shear_batch(&EngineSpec::cpu(1), runs, &quiet).unwrap();
     drop(sinks);
     // As CSV text: the rows hold NaN (the dilatancy index at the ends), which never equals itself.
-    let csv = |rows: &[Row]| triax::output::series_csv(rows).unwrap();
+    let csv = |rows: &[Row]| triax::records::series_csv(rows).unwrap();
     for k in 0..2 {
         let want = &whole[k].rows;
         assert!(

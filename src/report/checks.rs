@@ -1,8 +1,8 @@
 //! The paper's five conclusions (section 7), each turned into a number computed
 //! from the two series and compared with a stated threshold.
 
-use super::series::Series;
 use super::stats;
+use crate::records::Series;
 use serde::Serialize;
 
 /// Points of the common ε1 grid used to compare the two paths; finer than any

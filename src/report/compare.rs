@@ -4,6 +4,7 @@
 use super::checks::Check;
 use super::series::Run;
 use super::stats;
+use crate::records::Summary;
 use serde::Serialize;
 
 pub const PAPER_E0: f64 = 0.57;
@@ -80,17 +81,26 @@ pub fn peak(run: &Run) -> Peak {
             .filter(|v| v.is_finite())
     };
     Peak {
-        ratio: run.summary_f64("peak_ratio").or_else(|| pick(&s.ratio)),
-        eps1: run.summary_f64("eps1_at_peak").or_else(|| pick(&s.eps1)),
-        b: run.summary_f64("b_at_peak").or_else(|| pick(&s.b)),
+        ratio: run
+            .summary_value(|s| s.peak_ratio)
+            .or_else(|| pick(&s.ratio)),
+        eps1: run
+            .summary_value(|s| s.eps1_at_peak)
+            .or_else(|| pick(&s.eps1)),
+        b: run.summary_value(|s| s.b_at_peak).or_else(|| pick(&s.b)),
     }
 }
 
 /// A value after isotropic compression: from either summary, else the first
 /// finite sample of the series (the start of shear is the end of compression).
-fn initial_value(ctc: &Run, psc: &Run, key: &str, column: fn(&Run) -> &[f64]) -> Option<f64> {
-    ctc.summary_f64(key)
-        .or_else(|| psc.summary_f64(key))
+fn initial_value(
+    ctc: &Run,
+    psc: &Run,
+    value: fn(&Summary) -> f64,
+    column: fn(&Run) -> &[f64],
+) -> Option<f64> {
+    ctc.summary_value(value)
+        .or_else(|| psc.summary_value(value))
         .or_else(|| {
             [ctc, psc]
                 .into_iter()
@@ -116,8 +126,8 @@ fn max_eps1(run: &Run) -> Option<f64> {
 }
 
 pub fn table(ctc: &Run, psc: &Run) -> Vec<TableRow> {
-    let e0 = initial_value(ctc, psc, "e0", |r| &r.series.void_ratio);
-    let cn0 = initial_value(ctc, psc, "cn0", |r| &r.series.cn);
+    let e0 = initial_value(ctc, psc, |s| s.e0, |r| &r.series.void_ratio);
+    let cn0 = initial_value(ctc, psc, |s| s.cn0, |r| &r.series.cn);
     let (pc, pp) = (peak(ctc), peak(psc));
     let short = format!(
         "n/a (PSC run ends at ε1 = {} %)",
@@ -295,23 +305,30 @@ fn failed_check_sentence(c: &Check, ctc: &Run, psc: &Run) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::records;
     use crate::report::checks::tests::synthetic;
-    use crate::report::series::StressPath;
-    use serde_json::json;
 
-    fn run(path: StressPath, rows: usize, end: f64, summary: serde_json::Value) -> Run {
+    /// A synthetic run whose summary knows only what `known` sets.
+    fn run(path: records::Path, rows: usize, end: f64, known: fn(&mut Summary)) -> Run {
+        let mut summary = Summary::unknown(path);
+        known(&mut summary);
         Run {
             path,
             dir: std::path::PathBuf::from("x"),
-            series: synthetic(rows, end, path == StressPath::Psc),
-            summary,
+            series: synthetic(rows, end, path == records::Path::Psc),
+            summary: Some(summary),
         }
     }
 
     #[test]
     fn table_uses_summary_then_falls_back_to_series() {
-        let ctc = run(StressPath::Ctc, 200, 0.1, json!({"e0": 0.60, "cn0": 5.5}));
-        let psc = run(StressPath::Psc, 200, 0.1, json!({"b_at_peak": 0.35}));
+        let ctc = run(records::Path::Ctc, 200, 0.1, |s| {
+            s.e0 = 0.60;
+            s.cn0 = 5.5;
+        });
+        let psc = run(records::Path::Psc, 200, 0.1, |s| {
+            s.b_at_peak = 0.35;
+        });
         let rows = table(&ctc, &psc);
         assert!((rows[0].difference.unwrap() - 0.03).abs() < 1e-12);
         assert!((rows[1].ours.unwrap() - 5.5).abs() < 1e-12);
@@ -325,8 +342,8 @@ mod tests {
 
     #[test]
     fn short_run_has_no_b_at_10_percent_and_no_panic() {
-        let ctc = run(StressPath::Ctc, 3, 0.005, json!({}));
-        let psc = run(StressPath::Psc, 3, 0.005, json!({}));
+        let ctc = run(records::Path::Ctc, 3, 0.005, |_| {});
+        let psc = run(records::Path::Psc, 3, 0.005, |_| {});
         let rows = table(&ctc, &psc);
         assert!(rows[3].ours.is_none());
         assert!(
@@ -340,13 +357,14 @@ mod tests {
 
     #[test]
     fn differences_name_density_and_peak_order() {
-        let ctc = run(
-            StressPath::Ctc,
-            200,
-            0.1,
-            json!({"e0": 0.65, "cn0": 5.0, "peak_ratio": 5.0}),
-        );
-        let psc = run(StressPath::Psc, 200, 0.1, json!({"peak_ratio": 4.0}));
+        let ctc = run(records::Path::Ctc, 200, 0.1, |s| {
+            s.e0 = 0.65;
+            s.cn0 = 5.0;
+            s.peak_ratio = 5.0;
+        });
+        let psc = run(records::Path::Psc, 200, 0.1, |s| {
+            s.peak_ratio = 4.0;
+        });
         let rows = table(&ctc, &psc);
         let text = differences(&ctc, &psc, &rows, &[]).join(" ");
         assert!(text.contains("looser"), "{text}");

@@ -1,8 +1,8 @@
 //! The paper's figures 2–12 as PNG + SVG, both stress paths on each.
 
 use super::checks;
-use super::series::{Series, StressPath};
 use super::stats;
+use crate::records::{self, Series};
 use anyhow::{anyhow, Context, Result};
 use plotters::coord::types::RangedCoordf64;
 use plotters::coord::Shift;
@@ -202,10 +202,10 @@ fn per_path_figure(
     psc: &Series,
     quantity: impl Fn(&Series) -> Vec<f64>,
 ) -> Figure<'static> {
-    let curve = |path: StressPath, s: &Series| Curve {
+    let curve = |path: records::Path, s: &Series| Curve {
         label: path.label().to_string(),
         color: path_color(path),
-        dashed: path == StressPath::Psc,
+        dashed: path == records::Path::Psc,
         points: zip_points(&percent(&s.eps1), &quantity(s)),
     };
     Figure {
@@ -213,14 +213,17 @@ fn per_path_figure(
         title,
         x_label: "Axial strain ε₁ (%)",
         y_label,
-        curves: vec![curve(StressPath::Ctc, ctc), curve(StressPath::Psc, psc)],
+        curves: vec![
+            curve(records::Path::Ctc, ctc),
+            curve(records::Path::Psc, psc),
+        ],
     }
 }
 
-fn path_color(path: StressPath) -> RGBColor {
+fn path_color(path: records::Path) -> RGBColor {
     match path {
-        StressPath::Ctc => CTC_COLOR,
-        StressPath::Psc => PSC_COLOR,
+        records::Path::Ctc => CTC_COLOR,
+        records::Path::Psc => PSC_COLOR,
     }
 }
 
@@ -317,7 +320,7 @@ fn strains_figure(ctc: &Series, psc: &Series) -> Figure<'static> {
         RGBColor(170, 60, 170),
     ];
     let mut curves = Vec::new();
-    for (path, s) in [(StressPath::Ctc, ctc), (StressPath::Psc, psc)] {
+    for (path, s) in [(records::Path::Ctc, ctc), (records::Path::Psc, psc)] {
         let x = stats::select_by(&s.eps1, &s.eps1, |e| e <= LIMIT);
         let components = [("ε₁", &s.eps1), ("ε₂", &s.eps2), ("ε₃", &s.eps3)];
         for ((name, values), color) in components.into_iter().zip(component_colors) {
@@ -325,7 +328,7 @@ fn strains_figure(ctc: &Series, psc: &Series) -> Figure<'static> {
             curves.push(Curve {
                 label: format!("{path} {name}"),
                 color,
-                dashed: path == StressPath::Psc,
+                dashed: path == records::Path::Psc,
                 points: zip_points(&percent(&x), &percent(&y)),
             });
         }
@@ -342,14 +345,14 @@ fn strains_figure(ctc: &Series, psc: &Series) -> Figure<'static> {
 /// Fig. 12: σ1/σ3 against Hs11/Hs33 up to ε1 = 1 %, with the pooled fit that
 /// check (v) measures both paths against.
 fn macro_micro_figure(ctc: &Series, psc: &Series) -> Figure<'static> {
-    let mut curves: Vec<Curve> = [(StressPath::Ctc, ctc), (StressPath::Psc, psc)]
+    let mut curves: Vec<Curve> = [(records::Path::Ctc, ctc), (records::Path::Psc, psc)]
         .into_iter()
         .map(|(path, s)| {
             let (x, y) = checks::macro_micro_points(s);
             Curve {
                 label: path.label().to_string(),
                 color: path_color(path),
-                dashed: path == StressPath::Psc,
+                dashed: path == records::Path::Psc,
                 points: zip_points(&x, &y),
             }
         })

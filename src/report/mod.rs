@@ -14,9 +14,10 @@ mod markdown;
 mod series;
 mod stats;
 
+pub use crate::records::Series;
 pub use checks::{Check, Comparison};
 pub use compare::TableRow;
-pub use series::{load_run, Run, Series, StressPath};
+pub use series::{load_run, Run};
 
 use anyhow::{bail, Context, Result};
 use serde::Serialize;
@@ -51,8 +52,8 @@ impl RunInfo {
             dir: run.dir.display().to_string(),
             rows: run.series.len(),
             eps1_max: stats::finite_range(&run.series.eps1).map(|r| r.1),
-            backend: run.summary_str("backend").map(str::to_string),
-            wall_seconds: run.summary_f64("wall_seconds"),
+            backend: run.summary.as_ref().map(|s| s.backend.clone()),
+            wall_seconds: run.summary_value(|s| s.wall_seconds),
         }
     }
 }
@@ -92,8 +93,8 @@ fn pick_runs(run_dirs: &[PathBuf]) -> Result<(Run, Run)> {
     for dir in run_dirs {
         let run = load_run(dir)?;
         let slot = match run.path {
-            StressPath::Ctc => &mut ctc,
-            StressPath::Psc => &mut psc,
+            crate::records::Path::Ctc => &mut ctc,
+            crate::records::Path::Psc => &mut psc,
         };
         if let Some(previous) = slot.replace(run) {
             bail!(
@@ -120,7 +121,7 @@ mod tests {
     const HEADER: &str = "step,time,eps1,eps2,eps3,epsv,s1,s2,s3,ratio,b,di,void_ratio,cn,n_contacts,sliding_fraction,h11,h22,h33,hs11,hs22,hs33,hw11,hw22,hw33,kinetic_energy,unbalanced";
 
     /// Writes a synthetic series as the simulator would, NaN included.
-    fn write_run(dir: &Path, s: &Series, summary: &str) {
+    fn write_run(dir: &Path, s: &Series, summary: Option<crate::records::Summary>) {
         std::fs::create_dir_all(dir).unwrap();
         let mut csv = format!("{HEADER}\n");
         for i in 0..s.len() {
@@ -136,7 +137,10 @@ mod tests {
             .unwrap();
         }
         std::fs::write(dir.join("series.csv"), csv).unwrap();
-        std::fs::write(dir.join("summary.json"), summary).unwrap();
+        if let Some(summary) = summary {
+            let outcome = crate::records::Outcome::Ok(Box::new(summary));
+            crate::records::write_outcome(dir, &outcome).unwrap();
+        }
     }
 
     #[test]
@@ -146,13 +150,18 @@ mod tests {
         write_run(
             &a,
             &synthetic(400, 0.12, false),
-            r#"{"path": "ctc", "e0": 0.58}"#,
+            Some(crate::records::Summary {
+                e0: 0.58,
+                backend: "cpu".into(),
+                ..crate::records::Summary::unknown(crate::records::Path::Ctc)
+            }),
         );
-        // No "path" key: identified by the directory name.
-        write_run(&b, &synthetic(300, 0.12, true), r#"{"backend": "cpu"}"#);
+        // No summary: identified by the directory name.
+        write_run(&b, &synthetic(300, 0.12, true), None);
         let summary = write_report(&[b.clone(), a.clone()], &out).unwrap();
         assert_eq!(summary.runs[0].path, "CTC");
-        assert_eq!(summary.runs[1].backend.as_deref(), Some("cpu"));
+        assert_eq!(summary.runs[0].backend.as_deref(), Some("cpu"));
+        assert_eq!(summary.runs[1].backend, None);
         assert!((summary.table[0].ours.unwrap() - 0.58).abs() < 1e-12);
         assert_eq!(summary.checks.len(), 9);
         let md = std::fs::read_to_string(out.join("report.md")).unwrap();
@@ -170,8 +179,8 @@ mod tests {
         let base = std::env::temp_dir().join(format!("triax-report-pick-{}", std::process::id()));
         let a = base.join("ctc1");
         let b = base.join("ctc2");
-        write_run(&a, &synthetic(3, 0.01, false), "{}");
-        write_run(&b, &synthetic(3, 0.01, false), "{}");
+        write_run(&a, &synthetic(3, 0.01, false), None);
+        write_run(&b, &synthetic(3, 0.01, false), None);
         assert!(pick_runs(std::slice::from_ref(&a)).is_err());
         assert!(pick_runs(&[a, b]).is_err());
         std::fs::remove_dir_all(&base).unwrap();

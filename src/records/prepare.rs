@@ -1,0 +1,89 @@
+//! The sidecar of a sample file (`SAMPLE.json`): what isotropic compression produced.
+
+use anyhow::{Context, Result};
+use std::path::{Path, PathBuf};
+
+/// What isotropic compression produced (the sample's sidecar JSON).
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct PrepareInfo {
+    /// Empty in sidecars written before the field existed.
+    #[serde(default)]
+    pub method: String,
+    /// Void ratio and coordination number 2Nc/N (all spheres) of the saved sample.
+    pub e0: f64,
+    pub cn0: f64,
+    /// Fraction of spheres that are rattlers: fewer than four contacts, removed repeatedly (a
+    /// removed rattler's contacts no longer count for its neighbours) until none is left.
+    #[serde(default)]
+    pub rattler_fraction: f64,
+    /// 2Nc/N over the spheres that are not rattlers (isostatic frictionless packings: 6).
+    #[serde(default)]
+    pub cn_force_carrying: f64,
+    pub stress: [f64; 3],
+    /// Unbalanced-force ratio when the stop criterion was met, and at the end of the hold.
+    pub unbalanced: f64,
+    #[serde(default)]
+    pub hold_unbalanced: f64,
+    /// Time steps (force evaluations) in all stages before the hold, of which in the quench.
+    pub steps: u64,
+    #[serde(default)]
+    pub quench_steps: u64,
+    #[serde(default)]
+    pub hold_steps: u64,
+    /// (p_end − p_start)/p_start of the mean stress over the hold (–).
+    #[serde(default)]
+    pub hold_pressure_change: f64,
+    pub wall_seconds: f64,
+    pub backend: String,
+    pub device: String,
+}
+
+/// The sidecar JSON (`PrepareInfo`) of a sample file.
+pub fn sidecar(sample: &Path) -> PathBuf {
+    let mut s = sample.as_os_str().to_owned();
+    s.push(".json");
+    PathBuf::from(s)
+}
+
+pub fn write_prepare_info(sample: &Path, info: &PrepareInfo) -> Result<()> {
+    crate::output::write_json(&sidecar(sample), info)
+}
+
+pub fn read_prepare_info(sample: &Path) -> Result<PrepareInfo> {
+    let path = sidecar(sample);
+    let text = std::fs::read_to_string(&path)
+        .with_context(|| format!("cannot read {}", path.display()))?;
+    serde_json::from_str(&text).with_context(|| format!("parsing {}", path.display()))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_sidecar_reads_back_equal() {
+        let info = PrepareInfo {
+            method: "fire".into(),
+            e0: 0.1 + 0.2,
+            cn0: 6.07,
+            rattler_fraction: 0.03,
+            cn_force_carrying: 6.2,
+            stress: [1e5, 1.0 / 3.0, 99e3],
+            unbalanced: 1e-4,
+            hold_unbalanced: 2e-4,
+            steps: 19186,
+            quench_steps: 900,
+            hold_steps: 2000,
+            hold_pressure_change: -1e-3,
+            wall_seconds: 5.5,
+            backend: "cpu".into(),
+            device: "CPU f64 reference".into(),
+        };
+        let dir = std::env::temp_dir().join(format!("triax-sidecar-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let sample = dir.join("s.bin");
+        write_prepare_info(&sample, &info).unwrap();
+        assert_eq!(read_prepare_info(&sample).unwrap(), info);
+        std::fs::remove_dir_all(&dir).ok();
+    }
+}

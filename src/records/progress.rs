@@ -1,0 +1,87 @@
+//! The progress blocks of checkpoints: with the engine state, everything a killed run needs to
+//! go on exactly where it was.
+
+use super::{read_rows, Path, Row};
+use crate::cell::Cell;
+use crate::engine::Sums;
+use anyhow::Result;
+
+/// Where a preparation stands at a restart boundary: a checkpoint's progress block.
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct PrepareProgress {
+    /// Steps done before the hold, of which in the quench.
+    pub steps: u64,
+    pub quench_steps: u64,
+    /// Index of the current stage in `stage_list`; its length once the stages are done.
+    pub stage: usize,
+    /// The stage loop's state: cell held still, FIRE polish under way since this step.
+    pub holding: bool,
+    pub polish_from: Option<u64>,
+    /// The newest readback, which the next decision is made on.
+    pub sums: Sums,
+    pub cell: Cell,
+    pub wall_seconds: f64,
+}
+
+/// What a shear has done when it reaches a restart boundary: the progress block of its
+/// checkpoint. With the engine state it is everything the run needs to go on exactly.
+#[derive(Clone, Debug, serde::Serialize, serde::Deserialize)]
+pub struct ShearProgress {
+    pub path: Path,
+    /// Steps done.
+    pub step: u64,
+    /// Cell lengths (m), solid volume (m³), void ratio and coordination at the start of shear.
+    pub length0: [f64; 3],
+    pub solid_volume: f64,
+    pub e0: f64,
+    pub cn0: f64,
+    /// Cell-length rates of the next interval (m/s) and the servo's integral terms.
+    pub rate: [f64; 3],
+    pub integral: [f64; 3],
+    /// Every row so far as series.csv text (its numbers round-trip exactly, NaN included); the
+    /// first `emitted` of them are in series.csv already.
+    pub rows_csv: String,
+    pub emitted: usize,
+    /// Running servo-deviation and off-diagonal-stress statistics (see `Summary`).
+    pub dev_sum: f64,
+    pub dev_max: f64,
+    pub dev_count: u64,
+    pub offdiag: f64,
+    /// Wall time of the shear so far (s).
+    pub wall_seconds: f64,
+}
+
+impl ShearProgress {
+    /// The rows of `rows_csv`.
+    pub fn rows(&self) -> Result<Vec<Row>> {
+        read_rows(self.rows_csv.as_bytes())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_prepare_progress_reads_back_equal() {
+        let p = PrepareProgress {
+            steps: 20_000,
+            quench_steps: 900,
+            stage: 1,
+            holding: true,
+            polish_from: Some(19_000),
+            sums: Sums {
+                n_contacts: 3000,
+                kinetic_energy: 1.0 / 3.0,
+                ..Sums::default()
+            },
+            cell: Cell {
+                length: [1.0, 2.0, 0.1 + 0.2],
+            },
+            wall_seconds: 2.5,
+        };
+        let back: PrepareProgress =
+            serde_json::from_str(&serde_json::to_string(&p).unwrap()).unwrap();
+        assert_eq!(back, p);
+    }
+}

@@ -1,0 +1,319 @@
+//! series.csv: the one series schema. `schema!` below lists the columns once; the row a run
+//! writes (`Row`), the columns a report reads (`Series`) and the column names all come from it,
+//! and the csv crate writes and reads it by those names.
+
+use crate::cell::Cell;
+use crate::engine::Sums;
+use crate::measure::{self, Reference};
+use anyhow::{Context, Result};
+use std::path::Path;
+
+/// Declares `Row` (one series row) and `Series` (the same columns as vectors) from one list.
+macro_rules! schema {
+    ($( $(#[$doc:meta])* $name:ident: $ty:ty ),+ $(,)?) => {
+        /// One row of series.csv (SI units, compression positive, engineering strains from the
+        /// start of shear).
+        #[derive(Clone, Debug, serde::Serialize, serde::Deserialize, PartialEq)]
+        pub struct Row {
+            $( $(#[$doc])* pub $name: $ty, )+
+        }
+
+        /// The rows of a series as one vector per column (what figures and checks read).
+        #[derive(Clone, Debug, Default, PartialEq)]
+        pub struct Series {
+            $( pub $name: Vec<$ty>, )+
+        }
+
+        impl Row {
+            /// The column names, in file order.
+            pub const COLUMNS: &'static [&'static str] = &[$(stringify!($name)),+];
+        }
+
+        impl Series {
+            pub fn push(&mut self, r: &Row) {
+                $( self.$name.push(r.$name); )+
+            }
+        }
+    };
+}
+
+schema! {
+    step: u64,
+    time: f64,
+    eps1: f64,
+    eps2: f64,
+    eps3: f64,
+    /// Volumetric strain (V0 − V)/V0.
+    epsv: f64,
+    s1: f64,
+    s2: f64,
+    s3: f64,
+    /// σ1/σ3.
+    ratio: f64,
+    b: f64,
+    /// Dilatancy index (see `dilatancy_at`).
+    di: f64,
+    void_ratio: f64,
+    cn: f64,
+    n_contacts: u64,
+    sliding_fraction: f64,
+    h11: f64,
+    h22: f64,
+    h33: f64,
+    hs11: f64,
+    hs22: f64,
+    hs33: f64,
+    hw11: f64,
+    hw22: f64,
+    hw33: f64,
+    kinetic_energy: f64,
+    unbalanced: f64,
+}
+
+impl Row {
+    /// The row of a reading after `step` steps (`time` s) from the start of shear; its
+    /// dilatancy index is NaN until the rows around it exist (`dilatancy_at`).
+    pub fn new(reference: &Reference, step: u64, time: f64, s: &Sums, cell: &Cell) -> Row {
+        let length0 = reference.length0;
+        let eps: [f64; 3] = std::array::from_fn(|k| (length0[k] - cell.length[k]) / length0[k]);
+        let v0 = length0.iter().product::<f64>();
+        let sig = measure::diag(&measure::stress(s, cell));
+        let h = measure::diag(&measure::fabric(&s.fabric, s.n_contacts));
+        let hs = measure::diag(&measure::fabric(&s.fabric_strong, s.n_contacts));
+        let hw = measure::diag(&measure::fabric(&s.fabric_weak, s.n_contacts));
+        Row {
+            step,
+            time,
+            eps1: eps[0],
+            eps2: eps[1],
+            eps3: eps[2],
+            epsv: (v0 - cell.volume()) / v0,
+            s1: sig[0],
+            s2: sig[1],
+            s3: sig[2],
+            ratio: sig[0] / sig[2],
+            b: measure::b_value(sig),
+            di: f64::NAN,
+            void_ratio: measure::void_ratio(cell, reference.solid_volume),
+            cn: measure::coordination(s.n_contacts, reference.particles),
+            n_contacts: s.n_contacts,
+            sliding_fraction: measure::sliding_fraction(s),
+            h11: h[0],
+            h22: h[1],
+            h33: h[2],
+            hs11: hs[0],
+            hs22: hs[1],
+            hs33: hs[2],
+            hw11: hw[0],
+            hw22: hw[1],
+            hw33: hw[2],
+            kinetic_energy: s.kinetic_energy,
+            unbalanced: measure::unbalanced(s, reference.particles),
+        }
+    }
+}
+
+/// The dilatancy index of row `k` over ±`half` rows (`measure::dilatancy_index`); NaN where the
+/// window leaves the rows.
+pub fn dilatancy_at(rows: &[Row], k: usize, half: usize) -> f64 {
+    if half == 0 || k < half || k + half >= rows.len() {
+        return f64::NAN;
+    }
+    let (a, b) = (&rows[k - half], &rows[k + half]);
+    measure::dilatancy_index([a.epsv, b.epsv], [a.eps1, b.eps1])
+}
+
+/// series.csv text of `rows`, header first.
+pub fn series_csv(rows: &[Row]) -> Result<Vec<u8>> {
+    let mut w = csv::Writer::from_writer(Vec::new());
+    for r in rows {
+        w.serialize(r)?;
+    }
+    Ok(w.into_inner()?)
+}
+
+/// Rows of series.csv text, by column name (order and extra columns do not matter); an empty
+/// cell reads as NaN, like the writer's explicit `NaN`.
+pub fn read_rows<R: std::io::Read>(reader: R) -> Result<Vec<Row>> {
+    let mut csv = csv::ReaderBuilder::new()
+        .trim(csv::Trim::All)
+        .from_reader(reader);
+    let headers = csv.headers()?.clone();
+    let mut rows = Vec::new();
+    for (k, record) in csv.records().enumerate() {
+        let record: csv::StringRecord = record?
+            .iter()
+            .map(|c| if c.is_empty() { "NaN" } else { c })
+            .collect();
+        rows.push(
+            record
+                .deserialize(Some(&headers))
+                .with_context(|| format!("row {}", k + 1))?,
+        );
+    }
+    Ok(rows)
+}
+
+/// The series of the run directory `dir` as columns.
+pub fn read_series(dir: &Path) -> Result<Series> {
+    let path = dir.join(super::SERIES_FILE);
+    let file = std::fs::File::open(&path).with_context(|| format!("opening {}", path.display()))?;
+    let rows = read_rows(file).with_context(|| format!("reading {}", path.display()))?;
+    Ok(Series::from_rows(&rows))
+}
+
+impl Series {
+    pub fn from_rows(rows: &[Row]) -> Series {
+        let mut s = Series::default();
+        rows.iter().for_each(|r| s.push(r));
+        s
+    }
+
+    pub fn len(&self) -> usize {
+        self.eps1.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.eps1.is_empty()
+    }
+}
+
+/// series.csv written as the run goes: the header at open, then every row with one `write` and a
+/// flush, so a killed run leaves complete rows only (a single small write to a regular file is
+/// never cut short by a signal).
+pub struct SeriesWriter {
+    file: std::fs::File,
+    header_done: bool,
+    pub rows: usize,
+}
+
+impl SeriesWriter {
+    pub fn create(path: &Path) -> Result<Self> {
+        let file = std::fs::File::create(path)
+            .with_context(|| format!("cannot create {}", path.display()))?;
+        Ok(SeriesWriter {
+            file,
+            header_done: false,
+            rows: 0,
+        })
+    }
+
+    pub fn row(&mut self, row: &Row) -> Result<()> {
+        use std::io::Write;
+        let mut w = csv::WriterBuilder::new()
+            .has_headers(!self.header_done)
+            .from_writer(Vec::new());
+        w.serialize(row)?;
+        let bytes = w.into_inner()?;
+        self.file.write_all(&bytes)?;
+        self.file.flush()?;
+        self.header_done = true;
+        self.rows += 1;
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn row(k: u64) -> Row {
+        let f = k as f64;
+        Row {
+            step: k,
+            time: f * 1e-6,
+            eps1: f * 1e-3,
+            eps2: -f * 0.4e-3,
+            eps3: -f * 0.5e-3,
+            epsv: 0.1 + 0.2,
+            s1: 1e5 + f,
+            s2: 1e5 / 3.0,
+            s3: 1e5,
+            ratio: 1.0 + f,
+            b: f64::NAN,
+            di: f64::NAN,
+            void_ratio: 0.57,
+            cn: 5.9,
+            n_contacts: 3000 + k,
+            sliding_fraction: 0.1,
+            h11: 0.34,
+            h22: 0.33,
+            h33: 0.33,
+            hs11: 0.2,
+            hs22: 0.15,
+            hs33: 0.15,
+            hw11: 0.18,
+            hw22: 0.18,
+            hw33: 0.18,
+            kinetic_energy: 1e-9,
+            unbalanced: f64::INFINITY,
+        }
+    }
+
+    fn same(a: &Row, b: &Row) -> bool {
+        series_csv(std::slice::from_ref(a)).unwrap() == series_csv(std::slice::from_ref(b)).unwrap()
+    }
+
+    #[test]
+    fn rows_read_back_bit_for_bit_nan_included() {
+        let rows: Vec<Row> = (0..3).map(row).collect();
+        let back = read_rows(&series_csv(&rows).unwrap()[..]).unwrap();
+        assert_eq!(back.len(), 3);
+        for (a, b) in rows.iter().zip(&back) {
+            assert!(same(a, b), "{a:?} != {b:?}");
+            assert_eq!(a.epsv.to_bits(), b.epsv.to_bits());
+        }
+    }
+
+    #[test]
+    fn the_header_is_the_column_list() {
+        let text = String::from_utf8(series_csv(&[row(0)]).unwrap()).unwrap();
+        assert_eq!(text.lines().next().unwrap(), Row::COLUMNS.join(","));
+    }
+
+    #[test]
+    fn columns_by_name_empty_cells_as_nan_extra_columns_ignored() {
+        let mut cols: Vec<&str> = Row::COLUMNS.to_vec();
+        cols.reverse();
+        cols.push("extra");
+        let values: Vec<String> = cols
+            .iter()
+            .map(|c| match *c {
+                "b" => String::new(),
+                "eps1" => "0.01".into(),
+                _ => "1".into(),
+            })
+            .collect();
+        let text = format!("{}\n{}\n", cols.join(","), values.join(","));
+        let rows = read_rows(text.as_bytes()).unwrap();
+        assert!(rows[0].b.is_nan());
+        assert_eq!(rows[0].eps1, 0.01);
+        assert_eq!(rows[0].n_contacts, 1);
+    }
+
+    #[test]
+    fn a_missing_column_is_an_error() {
+        assert!(read_rows("eps1,ratio\n0,1\n".as_bytes()).is_err());
+    }
+
+    #[test]
+    fn series_holds_the_rows_as_columns() {
+        let rows: Vec<Row> = (0..4).map(row).collect();
+        let s = Series::from_rows(&rows);
+        assert_eq!(s.len(), 4);
+        assert_eq!(s.step, vec![0, 1, 2, 3]);
+        assert_eq!(s.ratio[2], rows[2].ratio);
+    }
+
+    #[test]
+    fn dilatancy_is_a_centred_difference_inside_the_rows() {
+        let mut rows: Vec<Row> = (0..5).map(row).collect();
+        for (k, r) in rows.iter_mut().enumerate() {
+            r.epsv = -0.5 * r.eps1 + k as f64 * 1e-9;
+        }
+        assert!(dilatancy_at(&rows, 0, 1).is_nan());
+        assert!(dilatancy_at(&rows, 4, 1).is_nan());
+        assert!(dilatancy_at(&rows, 2, 0).is_nan());
+        assert!((dilatancy_at(&rows, 2, 1) - 0.5).abs() < 1e-5);
+    }
+}

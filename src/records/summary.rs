@@ -1,0 +1,297 @@
+//! summary.json: how a shear ended. A finished run leaves `{"status": "ok", …}` with its
+//! `Summary`; a failed one `{"status": "failed", …}` with its `Failure`. `Outcome` is the one
+//! type of the file, `Status` its tag.
+
+use super::Path;
+use anyhow::{Context, Result};
+
+crate::named! {
+    /// How a run ended: summary.json's `status`.
+    pub enum Status("run status") {
+        Ok = "ok",
+        Failed = "failed",
+    }
+}
+
+/// Reads `null` (how JSON writes NaN) back as NaN.
+fn nan_if_null<'de, D: serde::Deserializer<'de>>(d: D) -> std::result::Result<f64, D::Error> {
+    use serde::Deserialize;
+    Ok(Option::<f64>::deserialize(d)?.unwrap_or(f64::NAN))
+}
+
+fn one() -> usize {
+    1
+}
+
+/// The summary of a finished shear.
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct Summary {
+    pub path: Path,
+    pub backend: String,
+    pub device: String,
+    pub threads: usize,
+    pub particles: usize,
+    pub steps: u64,
+    /// Wall time from the start of the run to its end. A run of a batch shares it with the
+    /// batch's other runs: its particle-steps per second count its own steps only.
+    #[serde(deserialize_with = "nan_if_null")]
+    pub wall_seconds: f64,
+    #[serde(deserialize_with = "nan_if_null")]
+    pub particle_steps_per_second: f64,
+    #[serde(deserialize_with = "nan_if_null")]
+    pub e0: f64,
+    #[serde(deserialize_with = "nan_if_null")]
+    pub cn0: f64,
+    #[serde(deserialize_with = "nan_if_null")]
+    pub peak_ratio: f64,
+    #[serde(deserialize_with = "nan_if_null")]
+    pub eps1_at_peak: f64,
+    #[serde(deserialize_with = "nan_if_null")]
+    pub b_at_peak: f64,
+    #[serde(deserialize_with = "nan_if_null")]
+    pub ratio_at_end: f64,
+    #[serde(deserialize_with = "nan_if_null")]
+    pub b_at_end: f64,
+    #[serde(deserialize_with = "nan_if_null")]
+    pub eps1_end: f64,
+    /// Mean and largest |σ_k − target| over the servo-held axes, from ε1 = 0.5 % on (Pa).
+    #[serde(deserialize_with = "nan_if_null")]
+    pub servo_mean_dev_pa: f64,
+    #[serde(deserialize_with = "nan_if_null")]
+    pub servo_max_dev_pa: f64,
+    /// Largest |σ_ij|, i ≠ j, relative to the mean stress: the cell stays principal-aligned.
+    #[serde(deserialize_with = "nan_if_null")]
+    pub max_offdiag_stress_ratio: f64,
+    pub servo_interval: u32,
+    #[serde(deserialize_with = "nan_if_null")]
+    pub bytes_per_particle: f64,
+    /// How many systems shared the engine during the run (`Batch::systems_in_engine`): 1 for a
+    /// run alone or in a batch of one engine per system, 2 for CTC and PSC in one GPU engine.
+    /// Summaries written before the field existed read as 1.
+    #[serde(default = "one")]
+    pub systems_in_engine: usize,
+}
+
+impl Summary {
+    /// A summary that knows nothing but its path (every number NaN): what a report falls back
+    /// from to the series.
+    pub fn unknown(path: Path) -> Summary {
+        let nan = f64::NAN;
+        Summary {
+            path,
+            backend: String::new(),
+            device: String::new(),
+            threads: 0,
+            particles: 0,
+            steps: 0,
+            wall_seconds: nan,
+            particle_steps_per_second: nan,
+            e0: nan,
+            cn0: nan,
+            peak_ratio: nan,
+            eps1_at_peak: nan,
+            b_at_peak: nan,
+            ratio_at_end: nan,
+            b_at_end: nan,
+            eps1_end: nan,
+            servo_mean_dev_pa: nan,
+            servo_max_dev_pa: nan,
+            max_offdiag_stress_ratio: nan,
+            servo_interval: 0,
+            bytes_per_particle: nan,
+            systems_in_engine: 1,
+        }
+    }
+}
+
+/// Why a shear stopped: its error, the exit code of its class (`error::Class`), and how many
+/// rows it left in series.csv. Each field reads as empty where a summary lacks it.
+#[derive(Clone, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct Failure {
+    #[serde(default)]
+    pub error: String,
+    #[serde(default)]
+    pub exit_code: i32,
+    #[serde(default)]
+    pub path: Option<Path>,
+    #[serde(default)]
+    pub rows_written: usize,
+}
+
+impl Failure {
+    /// The failure of a run along `path` that had written `rows_written` rows.
+    pub fn of(e: &anyhow::Error, path: Path, rows_written: usize) -> Failure {
+        Failure {
+            error: format!("{e:#}"),
+            exit_code: crate::error::class_of(e).exit_code(),
+            path: Some(path),
+            rows_written,
+        }
+    }
+}
+
+/// What summary.json says.
+#[derive(Clone, Debug, PartialEq)]
+pub enum Outcome {
+    Ok(Box<Summary>),
+    Failed(Failure),
+}
+
+impl Outcome {
+    pub fn status(&self) -> Status {
+        match self {
+            Outcome::Ok(_) => Status::Ok,
+            Outcome::Failed(_) => Status::Failed,
+        }
+    }
+
+    /// The summary of a finished run.
+    pub fn summary(&self) -> Option<&Summary> {
+        match self {
+            Outcome::Ok(s) => Some(s),
+            Outcome::Failed(_) => None,
+        }
+    }
+
+    pub fn path(&self) -> Option<Path> {
+        match self {
+            Outcome::Ok(s) => Some(s.path),
+            Outcome::Failed(f) => f.path,
+        }
+    }
+}
+
+/// The file's tag, read before its body; `status` first when written.
+#[derive(serde::Serialize, serde::Deserialize)]
+struct Tagged<T> {
+    status: Status,
+    #[serde(flatten)]
+    body: T,
+}
+
+/// Write the summary.json of the run directory `dir`.
+pub fn write_outcome(dir: &std::path::Path, outcome: &Outcome) -> Result<()> {
+    let path = dir.join(super::SUMMARY_FILE);
+    let status = outcome.status();
+    match outcome {
+        Outcome::Ok(s) => crate::output::write_json(&path, &Tagged { status, body: s }),
+        Outcome::Failed(f) => crate::output::write_json(&path, &Tagged { status, body: f }),
+    }
+}
+
+fn summary_text(dir: &std::path::Path) -> Result<Option<String>> {
+    let path = dir.join(super::SUMMARY_FILE);
+    match std::fs::read_to_string(&path) {
+        Ok(text) => Ok(Some(text)),
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(None),
+        Err(e) => Err(e).with_context(|| format!("reading {}", path.display())),
+    }
+}
+
+/// The status of the run in `dir`, from its summary.json alone (None without one).
+pub fn read_status(dir: &std::path::Path) -> Result<Option<Status>> {
+    let Some(text) = summary_text(dir)? else {
+        return Ok(None);
+    };
+    let tag: Tagged<serde::de::IgnoredAny> = serde_json::from_str(&text)
+        .with_context(|| format!("parsing {}", dir.join(super::SUMMARY_FILE).display()))?;
+    Ok(Some(tag.status))
+}
+
+/// The summary.json of the run in `dir` (None without one).
+pub fn read_outcome(dir: &std::path::Path) -> Result<Option<Outcome>> {
+    let Some(text) = summary_text(dir)? else {
+        return Ok(None);
+    };
+    let file = dir.join(super::SUMMARY_FILE);
+    let parse = || -> Result<Outcome> {
+        let tag: Tagged<serde::de::IgnoredAny> = serde_json::from_str(&text)?;
+        Ok(match tag.status {
+            Status::Ok => Outcome::Ok(Box::new(serde_json::from_str(&text)?)),
+            Status::Failed => Outcome::Failed(serde_json::from_str(&text)?),
+        })
+    };
+    parse()
+        .with_context(|| format!("parsing {}", file.display()))
+        .map(Some)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn dir(name: &str) -> std::path::PathBuf {
+        let d = std::env::temp_dir().join(format!("triax-summary-{name}-{}", std::process::id()));
+        std::fs::create_dir_all(&d).unwrap();
+        d
+    }
+
+    fn finished() -> Summary {
+        Summary {
+            backend: "cpu".into(),
+            device: "CPU f64 reference".into(),
+            threads: 2,
+            particles: 1000,
+            steps: 100_000,
+            wall_seconds: 17.5,
+            e0: 0.1 + 0.2,
+            peak_ratio: 3.85,
+            servo_interval: 10,
+            ..Summary::unknown(Path::Psc)
+        }
+    }
+
+    /// NaN is written as null, so compare the text.
+    fn text(o: &Outcome) -> String {
+        match o {
+            Outcome::Ok(s) => serde_json::to_string(s).unwrap(),
+            Outcome::Failed(f) => serde_json::to_string(f).unwrap(),
+        }
+    }
+
+    #[test]
+    fn outcomes_read_back_equal() {
+        let d = dir("rt");
+        let failure = Failure {
+            error: "the run blew up".into(),
+            exit_code: 4,
+            path: Some(Path::Ctc),
+            rows_written: 12,
+        };
+        for o in [Outcome::Ok(Box::new(finished())), Outcome::Failed(failure)] {
+            write_outcome(&d, &o).unwrap();
+            let back = read_outcome(&d).unwrap().unwrap();
+            assert_eq!(text(&back), text(&o));
+            assert_eq!(read_status(&d).unwrap(), Some(o.status()));
+        }
+        std::fs::remove_dir_all(&d).ok();
+    }
+
+    #[test]
+    fn status_is_written_first_and_the_fields_in_order() {
+        let d = dir("order");
+        write_outcome(&d, &Outcome::Ok(Box::new(finished()))).unwrap();
+        let got = std::fs::read_to_string(d.join(super::super::SUMMARY_FILE)).unwrap();
+        let lines: Vec<&str> = got.lines().collect();
+        assert_eq!(lines[1], "  \"status\": \"ok\",");
+        assert_eq!(lines[2], "  \"path\": \"psc\",");
+        assert!(got.contains("\"cn0\": null,"), "{got}");
+        std::fs::remove_dir_all(&d).ok();
+    }
+
+    #[test]
+    fn a_bare_status_and_an_unknown_one() {
+        let d = dir("bare");
+        let file = d.join(super::super::SUMMARY_FILE);
+        std::fs::write(&file, r#"{"status": "failed"}"#).unwrap();
+        assert_eq!(
+            read_outcome(&d).unwrap(),
+            Some(Outcome::Failed(Failure::default()))
+        );
+        std::fs::write(&file, r#"{"status": "done"}"#).unwrap();
+        let e = format!("{:#}", read_status(&d).unwrap_err());
+        assert!(e.contains("ok, failed"), "{e}");
+        std::fs::remove_dir_all(&d).ok();
+        assert_eq!(read_status(&d).unwrap(), None);
+    }
+}
