@@ -7,7 +7,10 @@ use std::time::Instant;
 use triax::config::Config;
 use triax::engine::{Backend, EngineSpec};
 use triax::protocol;
-use triax::run::{log, make_out_dir, prepare_to, shear_both, shear_to, sidecar, Resume, VtkArgs};
+use triax::records;
+use triax::run::{
+    log, make_out_dir, prepare_to, shear_both, shear_runs_to, Resume, RunTarget, VtkArgs,
+};
 use triax::{bench, output, sample};
 
 #[derive(Parser)]
@@ -98,7 +101,7 @@ enum Command {
         #[arg(long)]
         sample: PathBuf,
         #[arg(long, value_enum)]
-        path: protocol::Path,
+        path: records::Path,
         #[arg(long)]
         out: PathBuf,
         /// ParaView snapshots every N series rows into OUT/vtk (.vtu + .pvd).
@@ -179,7 +182,7 @@ enum Command {
         #[arg(long)]
         out: Option<PathBuf>,
         #[arg(long, value_enum, default_value = "local")]
-        runner: Runner,
+        runner: StudyRunner,
         /// Jobs at once (local runner; default: one per core on the CPU, one on a GPU).
         #[arg(long)]
         jobs: Option<usize>,
@@ -237,7 +240,7 @@ enum StudyAction {
 
 triax::named! {
     /// Where a study's tasks run.
-    enum Runner("runner") {
+    enum StudyRunner("runner") {
         /// Child processes on this machine.
         Local = "local",
         /// Job arrays submitted with sbatch.
@@ -294,7 +297,7 @@ fn usage(msg: &str) -> anyhow::Error {
 fn study(
     file: Option<PathBuf>,
     out: Option<PathBuf>,
-    runner: Runner,
+    runner: StudyRunner,
     jobs: Option<usize>,
     dry_run: bool,
     only: Option<&str>,
@@ -324,7 +327,7 @@ fn study(
     let exe = std::env::current_exe()?;
     let dir = std::path::absolute(&out)?;
     match runner {
-        Runner::Slurm => {
+        StudyRunner::Slurm => {
             let (prep_cmd, task_cmd) = study::write_sbatch(&exe, &out, &dir, &plan, &sf.slurm)?;
             if dry_run {
                 println!("{}", prep_cmd.join(" "));
@@ -338,7 +341,7 @@ fn study(
                 out.display()
             );
         }
-        Runner::Local => {
+        StudyRunner::Local => {
             let local = study::Local::new(
                 jobs,
                 common.threads,
@@ -395,68 +398,19 @@ fn main() {
 }
 
 fn run() -> Result<()> {
-    let cli = Cli::parse();
-    match cli.command {
+    match Cli::parse().command {
         Command::Paper {
             config,
             out,
-            sample: reuse,
+            sample,
             resume,
             vtk_every,
             vtk_contacts,
             common,
         } => {
             let cfg = Config::load(config.as_deref(), &common.sets)?;
-            let spec = common.spec();
-            let start = Instant::now();
-            make_out_dir(&out)?;
-            let done = out.join("sample.bin");
-            let reuse = reuse.or_else(|| (resume && sidecar(&done).exists()).then(|| done.clone()));
-            let (sample, info) = match reuse {
-                None => prepare_to(&cfg, &spec, &done, resume)?,
-                Some(p) => {
-                    let info = triax::records::read_prepare_info(&p)?;
-                    log(&format!("paper: reusing the sample {}", p.display()));
-                    (sample::load(&p)?, info)
-                }
-            };
-            let summaries = shear_both(
-                &cfg,
-                &spec,
-                &sample.state,
-                &out,
-                VtkArgs::new(vtk_every, vtk_contacts),
-                if resume { Resume::IfAny } else { Resume::No },
-            )?;
-            println!(
-                "triax paper: {} spheres, {} backend ({})",
-                cfg.sample.particles, summaries[0].backend, summaries[0].device
-            );
-            println!(
-                "  after isotropic compression: e0 = {:.4} (paper 0.57), cn0 = {:.3} (paper 5.94)",
-                info.e0, info.cn0
-            );
-            for s in &summaries {
-                println!(
-                    "  {}: peak σ1/σ3 {:.3} at ε1 {:.2} %, b at peak {:.3}, at end σ1/σ3 {:.3} b {:.3}; servo dev mean {:.0} Pa max {:.0} Pa",
-                    s.path.name(), s.peak_ratio, 100.0 * s.eps1_at_peak, s.b_at_peak, s.ratio_at_end, s.b_at_end, s.servo_mean_dev_pa, s.servo_max_dev_pa
-                );
-            }
-            println!("  paper: PSC b 0.396 at peak, 0.314 at 10 %; PSC peak above CTC");
-            let report = triax::report::write_report(&[out.join("ctc"), out.join("psc")], &out)?;
-            let holds = report.checks.iter().filter(|c| c.holds).count();
-            println!(
-                "  report: {} figures, {}/{} conclusion checks hold -> {}",
-                report.figures.len(),
-                holds,
-                report.checks.len(),
-                out.join("report.md").display()
-            );
-            println!(
-                "  total wall time {:.1} s; outputs in {}",
-                start.elapsed().as_secs_f64(),
-                out.display()
-            );
+            let vtk = VtkArgs::new(vtk_every, vtk_contacts);
+            paper(&cfg, &common.spec(), &out, sample, resume, vtk)
         }
         Command::Prepare {
             config,
@@ -465,12 +419,11 @@ fn run() -> Result<()> {
             common,
         } => {
             let cfg = Config::load(Some(&config), &common.sets)?;
-            let spec = common.spec();
-            prepare_to(&cfg, &spec, &out, resume)?;
+            prepare_to(&cfg, &common.spec(), &out, resume).map(|_| ())
         }
         Command::Shear {
             config,
-            sample: sample_path,
+            sample,
             path,
             out,
             vtk_every,
@@ -479,109 +432,34 @@ fn run() -> Result<()> {
             common,
         } => {
             let cfg = Config::load(Some(&config), &common.sets)?;
-            let loaded = sample::load(&sample_path)?;
-            if loaded.config.sample != cfg.sample {
-                log("note: the [sample] section of the config differs from the one the sample was prepared with; the sample file wins");
-            }
-            let spec = common.spec();
-            shear_to(
-                &cfg,
-                &spec,
-                &loaded.state,
-                path,
-                &out,
-                VtkArgs::new(vtk_every, vtk_contacts),
-                if resume { Resume::Required } else { Resume::No },
-            )?;
+            let vtk = VtkArgs::new(vtk_every, vtk_contacts);
+            shear(&cfg, &common, &sample, path, out, vtk, resume)
         }
         Command::Bench {
             particles,
             steps,
-            sample: sample_path,
+            sample,
             lammps_data,
             json,
             systems,
             common,
         } => {
-            let mut cfg = Config::load(None, &common.sets)?;
-            let spec = common.spec();
-            let base = if let Some(p) = lammps_data {
-                bench::read_lammps_data(&p)?
-            } else if let Some(p) = sample_path {
-                sample::load(&p)?.state
-            } else {
-                cfg.sample.particles = particles.min(8000);
-                cfg.prepare.stages = vec![1.0];
-                cfg.prepare.stress_tolerance = 0.05;
-                cfg.prepare.unbalanced_tolerance = 0.02;
-                log(&format!(
-                    "bench: preparing a dense {}-sphere sample (loose tolerances)",
-                    cfg.sample.particles
-                ));
-                protocol::prepare(
-                    &cfg,
-                    &EngineSpec::cpu(common.threads),
-                    &sample::generate(&cfg),
-                    &log,
-                )?
-                .0
+            let base = BenchBase {
+                particles,
+                sample,
+                lammps_data,
             };
-            let k = ((particles as f64 / base.len() as f64).cbrt().ceil() as usize).max(1);
-            let state = bench::tile(&base, k);
-            if state.len() != particles {
-                log(&format!(
-                    "bench: {} spheres ({}³ tiles of {})",
-                    state.len(),
-                    k,
-                    base.len()
-                ));
-            }
-            let phys = protocol::physics(&cfg, cfg.material.friction);
-            let r = bench::run(
-                &spec,
-                &state,
-                phys,
-                cfg.shear.strain_per_step,
-                200,
-                steps,
-                systems,
-            )?;
-            println!(
-                "bench: {} ({}), {} threads, {} systems ({} in one engine) of {} spheres, {} steps in {:.3} s: {:.3e} particle-steps/s, {:.1} steps/s, {:.0} engine bytes/particle, peak RSS {:.0} bytes/particle, {:.2} contacts/particle, {:.2} dispatches/step, {:.3} submits/step, {:.1} readback bytes/step, list checked every {} steps, {} replays",
-                r.backend, r.device, r.threads, r.systems, r.systems_in_engine, r.particles, r.steps, r.seconds, r.particle_steps_per_second, r.steps_per_second,
-                r.engine_bytes_per_particle, r.peak_rss_bytes as f64 / r.particles as f64, r.contacts_per_particle,
-                r.dispatches_per_step, r.submits_per_step, r.readback_bytes_per_step, r.check_every, r.list_replays
-            );
-            if let Some(j) = json {
-                output::write_json(&j, &r)?;
-            }
+            bench(&common, base, steps, systems, json.as_deref())
         }
         Command::Sweep {
-            sample: sample_path,
+            sample,
             dts,
             backends,
             strain,
             out,
             common,
-        } => sweep_to(&sample_path, &dts, &backends, strain, &out, &common)?,
-        Command::Report { runs, out } => {
-            let out =
-                out.unwrap_or_else(|| runs[0].parent().map(Path::to_path_buf).unwrap_or_default());
-            let report = triax::report::write_report(&runs, &out)?;
-            for c in &report.checks {
-                println!(
-                    "{}: {} ({})",
-                    if c.holds { "HOLDS" } else { "DOES NOT HOLD" },
-                    c.name,
-                    c.detail
-                );
-            }
-            println!(
-                "wrote {} figures and report.md to {}",
-                report.figures.len(),
-                out.display()
-            );
-        }
+        } => sweep_to(&sample, &dts, &backends, strain, &out, &common),
+        Command::Report { runs, out } => report(&runs, out),
         Command::Study {
             action,
             file,
@@ -592,40 +470,223 @@ fn run() -> Result<()> {
             tasks,
             common,
         } => match action {
-            Some(StudyAction::Collect { dir }) => {
-                let rows = triax::study::collect(&dir)?;
-                let done = rows.iter().filter(|r| r.status == "ok").count();
-                println!(
-                    "study: {done} of {} tasks finished -> {}",
-                    rows.len(),
-                    dir.join("study.csv").display()
-                );
-            }
-            Some(StudyAction::Prep { dir, index, common }) => {
-                triax::study::run_prep(&dir, index, &common.spec())?
-            }
-            Some(StudyAction::Task { dir, index, common }) => {
-                triax::study::run_task(&dir, index, &common.spec())?;
-            }
-            Some(StudyAction::Group { dir, index, common }) => {
-                triax::study::run_task_group(&dir, index, &common.spec())?;
-            }
-            Some(StudyAction::Tasks { dir, list, common }) => {
-                let plan = triax::study::read_plan(&dir)?;
-                let tasks = triax::study::parse_task_list(&list, plan.tasks.len())?;
-                triax::study::run_tasks(&dir, &tasks, &common.spec())?;
-            }
-            None => study(file, out, runner, jobs, dry_run, tasks.as_deref(), &common)?,
+            Some(action) => study_action(action),
+            None => study(file, out, runner, jobs, dry_run, tasks.as_deref(), &common),
         },
-        Command::Devices => {
-            let adapters = triax::engine::gpu::list_adapters()?;
-            if adapters.is_empty() {
-                println!("no GPU adapters found");
-            }
-            for a in adapters {
-                println!("{a}");
-            }
+        Command::Devices => devices(),
+    }
+}
+
+/// `triax paper`: prepare the sample (or reuse one), CTC and PSC from it, the report.
+fn paper(
+    cfg: &Config,
+    spec: &EngineSpec,
+    out: &Path,
+    reuse: Option<PathBuf>,
+    resume: bool,
+    vtk: Option<VtkArgs>,
+) -> Result<()> {
+    let start = Instant::now();
+    make_out_dir(out)?;
+    let done = out.join("sample.bin");
+    let reuse =
+        reuse.or_else(|| (resume && records::sidecar(&done).exists()).then(|| done.clone()));
+    let (sample, info) = match reuse {
+        None => prepare_to(cfg, spec, &done, resume)?,
+        Some(p) => {
+            let info = records::read_prepare_info(&p)?;
+            log(&format!("paper: reusing the sample {}", p.display()));
+            (sample::load(&p)?, info)
         }
+    };
+    let resume = if resume { Resume::IfAny } else { Resume::No };
+    let summaries = shear_both(cfg, spec, &sample.state, out, vtk, resume)?;
+    print_paper(cfg, &info, &summaries);
+    let report = triax::report::write_report(&[out.join("ctc"), out.join("psc")], out)?;
+    let holds = report.checks.iter().filter(|c| c.holds).count();
+    println!(
+        "  report: {} figures, {}/{} conclusion checks hold -> {}",
+        report.figures.len(),
+        holds,
+        report.checks.len(),
+        out.join("report.md").display()
+    );
+    println!(
+        "  total wall time {:.1} s; outputs in {}",
+        start.elapsed().as_secs_f64(),
+        out.display()
+    );
+    Ok(())
+}
+
+fn print_paper(cfg: &Config, info: &records::PrepareInfo, summaries: &[records::Summary]) {
+    println!(
+        "triax paper: {} spheres, {} backend ({})",
+        cfg.sample.particles, summaries[0].backend, summaries[0].device
+    );
+    println!(
+        "  after isotropic compression: e0 = {:.4} (paper 0.57), cn0 = {:.3} (paper 5.94)",
+        info.e0, info.cn0
+    );
+    for s in summaries {
+        println!(
+            "  {}: peak σ1/σ3 {:.3} at ε1 {:.2} %, b at peak {:.3}, at end σ1/σ3 {:.3} b {:.3}; servo dev mean {:.0} Pa max {:.0} Pa",
+            s.path.name(), s.peak_ratio, 100.0 * s.eps1_at_peak, s.b_at_peak, s.ratio_at_end, s.b_at_end, s.servo_mean_dev_pa, s.servo_max_dev_pa
+        );
+    }
+    println!("  paper: PSC b 0.396 at peak, 0.314 at 10 %; PSC peak above CTC");
+}
+
+/// `triax shear`: one run of a saved sample.
+fn shear(
+    cfg: &Config,
+    common: &Common,
+    sample_path: &Path,
+    path: records::Path,
+    out: PathBuf,
+    vtk: Option<VtkArgs>,
+    resume: bool,
+) -> Result<()> {
+    let loaded = sample::load(sample_path)?;
+    if loaded.config.sample != cfg.sample {
+        log("note: the [sample] section of the config differs from the one the sample was prepared with; the sample file wins");
+    }
+    let target = RunTarget {
+        cfg,
+        sample: &loaded.state,
+        path,
+        out,
+    };
+    let resume = if resume { Resume::Required } else { Resume::No };
+    shear_runs_to(&common.spec(), &[target], vtk, resume).map(|_| ())
+}
+
+/// Where `triax bench` takes its sample from.
+struct BenchBase {
+    particles: usize,
+    sample: Option<PathBuf>,
+    lammps_data: Option<PathBuf>,
+}
+
+impl BenchBase {
+    /// The sample, tiled to at least `particles` spheres.
+    fn state(&self, cfg: &Config, threads: usize) -> Result<triax::engine::State> {
+        let base = if let Some(p) = &self.lammps_data {
+            bench::read_lammps_data(p)?
+        } else if let Some(p) = &self.sample {
+            sample::load(p)?.state
+        } else {
+            let mut cfg = cfg.clone();
+            cfg.sample.particles = self.particles.min(8000);
+            cfg.prepare.stages = vec![1.0];
+            cfg.prepare.stress_tolerance = 0.05;
+            cfg.prepare.unbalanced_tolerance = 0.02;
+            log(&format!(
+                "bench: preparing a dense {}-sphere sample (loose tolerances)",
+                cfg.sample.particles
+            ));
+            let grid = sample::generate(&cfg);
+            let start = protocol::Start::Fresh(&grid);
+            protocol::prepare(&cfg, &EngineSpec::cpu(threads), start, None, &log)?.0
+        };
+        let k = ((self.particles as f64 / base.len() as f64).cbrt().ceil() as usize).max(1);
+        let state = bench::tile(&base, k);
+        if state.len() != self.particles {
+            log(&format!(
+                "bench: {} spheres ({}³ tiles of {})",
+                state.len(),
+                k,
+                base.len()
+            ));
+        }
+        Ok(state)
+    }
+}
+
+/// `triax bench`: throughput of the shear phase.
+fn bench(
+    common: &Common,
+    base: BenchBase,
+    steps: u32,
+    systems: usize,
+    json: Option<&Path>,
+) -> Result<()> {
+    let cfg = Config::load(None, &common.sets)?;
+    let spec = common.spec();
+    let state = base.state(&cfg, common.threads)?;
+    let phys = protocol::physics(&cfg, cfg.material.friction);
+    let strain = cfg.shear.strain_per_step;
+    let r = bench::run(&spec, &state, phys, strain, 200, steps, systems)?;
+    println!(
+        "bench: {} ({}), {} threads, {} systems ({} in one engine) of {} spheres, {} steps in {:.3} s: {:.3e} particle-steps/s, {:.1} steps/s, {:.0} engine bytes/particle, peak RSS {:.0} bytes/particle, {:.2} contacts/particle, {:.2} dispatches/step, {:.3} submits/step, {:.1} readback bytes/step, list checked every {} steps, {} replays",
+        r.backend, r.device, r.threads, r.systems, r.systems_in_engine, r.particles, r.steps, r.seconds, r.particle_steps_per_second, r.steps_per_second,
+        r.engine_bytes_per_particle, r.peak_rss_bytes as f64 / r.particles as f64, r.contacts_per_particle,
+        r.dispatches_per_step, r.submits_per_step, r.readback_bytes_per_step, r.check_every, r.list_replays
+    );
+    if let Some(j) = json {
+        output::write_json(j, &r)?;
+    }
+    Ok(())
+}
+
+/// `triax report`: figures and report.md from run directories.
+fn report(runs: &[PathBuf], out: Option<PathBuf>) -> Result<()> {
+    let out = out.unwrap_or_else(|| runs[0].parent().map(Path::to_path_buf).unwrap_or_default());
+    let report = triax::report::write_report(runs, &out)?;
+    for c in &report.checks {
+        println!(
+            "{}: {} ({})",
+            if c.holds { "HOLDS" } else { "DOES NOT HOLD" },
+            c.name,
+            c.detail
+        );
+    }
+    println!(
+        "wrote {} figures and report.md to {}",
+        report.figures.len(),
+        out.display()
+    );
+    Ok(())
+}
+
+/// `triax study collect|prep|task|group|tasks`.
+fn study_action(action: StudyAction) -> Result<()> {
+    match action {
+        StudyAction::Collect { dir } => {
+            let rows = triax::study::collect(&dir)?;
+            let done = rows.iter().filter(|r| r.status == "ok").count();
+            println!(
+                "study: {done} of {} tasks finished -> {}",
+                rows.len(),
+                dir.join("study.csv").display()
+            );
+        }
+        StudyAction::Prep { dir, index, common } => {
+            triax::study::run_prep(&dir, index, &common.spec())?
+        }
+        StudyAction::Task { dir, index, common } => {
+            triax::study::run_task(&dir, index, &common.spec())?;
+        }
+        StudyAction::Group { dir, index, common } => {
+            triax::study::run_task_group(&dir, index, &common.spec())?;
+        }
+        StudyAction::Tasks { dir, list, common } => {
+            let plan = triax::study::read_plan(&dir)?;
+            let tasks = triax::study::parse_task_list(&list, plan.tasks.len())?;
+            triax::study::run_tasks(&dir, &tasks, &common.spec())?;
+        }
+    }
+    Ok(())
+}
+
+/// `triax devices`.
+fn devices() -> Result<()> {
+    let adapters = triax::engine::gpu::list_adapters()?;
+    if adapters.is_empty() {
+        println!("no GPU adapters found");
+    }
+    for a in adapters {
+        println!("{a}");
     }
     Ok(())
 }

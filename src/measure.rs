@@ -98,6 +98,36 @@ pub fn dilatancy_index(epsv: [f64; 2], eps1: [f64; 2]) -> f64 {
     -(epsv[1] - epsv[0]) / (eps1[1] - eps1[0])
 }
 
+/// Rattlers of a packing (see `PrepareInfo::rattler_fraction`): per sphere, whether it is one.
+pub fn rattlers(n: usize, contacts: &[crate::engine::ContactHistory]) -> Vec<bool> {
+    let mut count = vec![0u32; n];
+    for c in contacts {
+        count[c.i as usize] += 1;
+        count[c.j as usize] += 1;
+    }
+    let mut rattler = vec![false; n];
+    loop {
+        let mut changed = false;
+        for i in 0..n {
+            if !rattler[i] && count[i] < 4 {
+                rattler[i] = true;
+                changed = true;
+            }
+        }
+        if !changed {
+            return rattler;
+        }
+        count.iter_mut().for_each(|c| *c = 0);
+        for c in contacts {
+            let (i, j) = (c.i as usize, c.j as usize);
+            if !rattler[i] && !rattler[j] {
+                count[i] += 1;
+                count[j] += 1;
+            }
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

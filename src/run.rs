@@ -76,7 +76,7 @@ pub fn prepare_to(
         initial = sample::generate(cfg);
         protocol::Start::Fresh(&initial)
     };
-    let (state, info) = protocol::prepare_with(cfg, spec, start, Some(&ckpt), &log)?;
+    let (state, info) = protocol::prepare(cfg, spec, start, Some(&ckpt), &log)?;
     sample::save(out, &state, cfg)?;
     records::write_prepare_info(out, &info)?;
     // The sample supersedes its checkpoint.
@@ -129,59 +129,22 @@ pub fn shear_checkpoint(dir: &Path) -> PathBuf {
     dir.join(records::CHECKPOINT_FILE)
 }
 
-/// Shear `sample` along `path` into the run directory `out` (config.toml, series.csv as it goes,
-/// summary.json, optional ParaView snapshots), checkpointing to OUT/shear.checkpoint.
-pub fn shear_to(
-    cfg: &Config,
-    spec: &EngineSpec,
-    sample: &State,
-    path: protocol::Path,
-    out: &Path,
-    vtk: Option<VtkArgs>,
-    resume: Resume,
-) -> Result<Summary> {
-    let mut s = shear_batch_to(cfg, spec, sample, &[(path, out.to_path_buf())], vtk, resume)?;
-    Ok(s.remove(0))
-}
-
-/// `shear_to` for several runs of `sample`, each (path, run directory), in one batch of the
-/// engine (`protocol::shear_batch`): each run directory is written exactly as `shear_to` writes
-/// it. With `resume`, a finished run is kept and a checkpointed one continues; the runs left
-/// share one batch when they start at the same step, else they run one after the other. When
-/// the batch fails, every run of it gets the failure summary.
-pub fn shear_batch_to(
-    cfg: &Config,
-    spec: &EngineSpec,
-    sample: &State,
-    runs: &[(protocol::Path, PathBuf)],
-    vtk: Option<VtkArgs>,
-    resume: Resume,
-) -> Result<Vec<Summary>> {
-    let targets: Vec<RunTarget> = runs
-        .iter()
-        .map(|(path, out)| RunTarget {
-            cfg,
-            sample,
-            path: *path,
-            out: out.clone(),
-        })
-        .collect();
-    shear_runs_to(spec, &targets, vtk, resume)
-}
-
 /// One shear run for `shear_runs_to`: its config, sample, path and run directory.
 pub struct RunTarget<'a> {
     pub cfg: &'a Config,
     pub sample: &'a State,
-    pub path: protocol::Path,
+    pub path: records::Path,
     pub out: PathBuf,
 }
 
-/// `shear_batch_to` for runs that may differ in their config's `[shear]` section and in their
-/// sample: the runs left after `resume` share one batch where they can (the same
-/// `protocol::batch_key`, samples of one size, the same start step; in the order given), and the others run
-/// in batches of their own. Summaries in the order of `targets` (finished runs included); when
-/// a run fails, the others still finish and the first failure is returned.
+/// Shear each target's sample along its path into its run directory (config.toml, series.csv as
+/// it goes, summary.json, optional ParaView snapshots), checkpointing to OUT/shear.checkpoint.
+/// The runs may differ in their config's `[shear]` section and in their sample. With `resume`, a
+/// finished run is kept and a checkpointed one continues; the runs left share one batch of the
+/// engine (`protocol::shear`) where they can (`protocol::ShareKey`, in the order given), the
+/// others run in batches of their own. Summaries in the order of `targets` (finished runs
+/// included); when a run fails, the others still finish, its summary says why, and the first
+/// failure is returned.
 pub fn shear_runs_to(
     spec: &EngineSpec,
     targets: &[RunTarget],
@@ -189,9 +152,10 @@ pub fn shear_runs_to(
     resume: Resume,
 ) -> Result<Vec<Summary>> {
     let mut summaries: Vec<Option<Summary>> = vec![None; targets.len()];
-    let step = |o: &Opened| o.resumed.as_ref().map_or(0, |r| r.1.step);
-    // Runs that can share a batch have the same key.
-    let key = |t: &RunTarget, o: &Opened| (protocol::batch_key(t.cfg), t.sample.len(), step(o));
+    let key = |t: &RunTarget, o: &Opened| {
+        let step = o.resumed.as_ref().map_or(0, |r| r.1.step);
+        protocol::ShareKey::new(t.cfg, t.sample.len(), step)
+    };
     let mut groups: Vec<(_, Group)> = Vec::new();
     for (k, t) in targets.iter().enumerate() {
         match open_run(t.cfg, t.path, &t.out, vtk, resume)? {
@@ -248,7 +212,7 @@ type Group = Vec<(usize, Box<Opened>)>;
 /// A run directory ready for its shear (config.toml written, an earlier summary removed,
 /// series.csv as it was at the checkpoint when resumed).
 struct Opened {
-    path: protocol::Path,
+    path: records::Path,
     ckpt: PathBuf,
     /// The run directory.
     out: PathBuf,
@@ -267,7 +231,7 @@ enum RunDir {
 /// Set up the run directory `out` of a shear along `path` (see `shear_to`).
 fn open_run(
     cfg: &Config,
-    path: protocol::Path,
+    path: records::Path,
     out: &Path,
     vtk: Option<VtkArgs>,
     resume: Resume,
@@ -339,67 +303,14 @@ fn open_run(
 }
 
 /// The runs of `group` (index into `targets`, directory) in one batch; each run's summary with
-/// its index.
+/// its index. When the batch fails, every run of it gets the failure summary.
 fn run_group(
     spec: &EngineSpec,
     targets: &[RunTarget],
     mut group: Group,
     vtk: Option<VtkArgs>,
 ) -> Result<Vec<(usize, Summary)>> {
-    let starts: Vec<ShearStart> = group
-        .iter_mut()
-        .map(|(k, o)| match o.resumed.take() {
-            Some(r) => ShearStart::Resume(Box::new(r)),
-            None => ShearStart::Fresh(targets[*k].sample),
-        })
-        .collect();
-    let cfgs: Vec<&Config> = group.iter().map(|(k, _)| targets[*k].cfg).collect();
-    let result = {
-        let mut parts: Vec<_> = group
-            .iter_mut()
-            .map(|(_, o)| {
-                let Opened {
-                    path,
-                    ckpt,
-                    series,
-                    collection,
-                    pb,
-                    ..
-                } = &mut **o;
-                let sink = move |row: &crate::records::Row| series.row(row);
-                let take = move |step: u64, eps1: f64, s: &State, f: &[[f64; 3]]| {
-                    collection
-                        .as_mut()
-                        .map_or(Ok(()), |c| c.add(step, eps1, s, f))
-                };
-                let pb = &*pb;
-                let progress = move |f: f64| pb.set_position((f * 1000.0) as u64);
-                (*path, &**ckpt, sink, take, progress)
-            })
-            .collect();
-        let runs = parts
-            .iter_mut()
-            .zip(starts)
-            .zip(cfgs)
-            .map(
-                |(((path, ckpt, sink, take, progress), start), cfg)| protocol::ShearRun {
-                    cfg,
-                    start,
-                    path: *path,
-                    progress: &*progress,
-                    outputs: protocol::ShearOutputs {
-                        sink,
-                        snapshots: vtk.map(|v| protocol::Snapshots {
-                            every_rows: v.every,
-                            take,
-                        }),
-                        checkpoint: Some(*ckpt),
-                    },
-                },
-            )
-            .collect();
-        protocol::shear_batch(spec, runs, &log)
-    };
+    let result = shear_group(spec, targets, &mut group, vtk);
     for (_, o) in &group {
         o.pb.finish_and_clear();
     }
@@ -416,29 +327,91 @@ fn run_group(
     };
     let mut done = Vec::with_capacity(group.len());
     for ((k, o), result) in group.into_iter().zip(results) {
-        records::write_outcome(
-            &o.out,
-            &records::Outcome::Ok(Box::new(result.summary.clone())),
-        )?;
+        let s = result.summary;
+        records::write_outcome(&o.out, &records::Outcome::Ok(Box::new(s.clone())))?;
         // The finished run supersedes its checkpoint.
         std::fs::remove_file(&o.ckpt).ok();
-        let s = result.summary;
-        log(&format!(
-            "{}: peak σ1/σ3 = {:.3} at ε1 = {:.2} %, b(peak) = {:.3}, end σ1/σ3 = {:.3}, b(end) = {:.3}, servo mean/max dev {:.0}/{:.0} Pa, {:.1} s ({:.2e} particle-steps/s)",
-            o.path.name(),
-            s.peak_ratio,
-            100.0 * s.eps1_at_peak,
-            s.b_at_peak,
-            s.ratio_at_end,
-            s.b_at_end,
-            s.servo_mean_dev_pa,
-            s.servo_max_dev_pa,
-            s.wall_seconds,
-            s.particle_steps_per_second
-        ));
+        log_finished(&s);
         done.push((k, s));
     }
     Ok(done)
+}
+
+/// The shears of `group`, each streaming into its run directory.
+fn shear_group(
+    spec: &EngineSpec,
+    targets: &[RunTarget],
+    group: &mut Group,
+    vtk: Option<VtkArgs>,
+) -> Result<Vec<protocol::ShearResult>> {
+    let starts: Vec<ShearStart> = group
+        .iter_mut()
+        .map(|(k, o)| match o.resumed.take() {
+            Some(r) => ShearStart::Resume(Box::new(r)),
+            None => ShearStart::Fresh(targets[*k].sample),
+        })
+        .collect();
+    let cfgs: Vec<&Config> = group.iter().map(|(k, _)| targets[*k].cfg).collect();
+    let mut parts: Vec<_> = group
+        .iter_mut()
+        .map(|(_, o)| {
+            let Opened {
+                path,
+                ckpt,
+                series,
+                collection,
+                pb,
+                ..
+            } = &mut **o;
+            let sink = move |row: &records::Row| series.row(row);
+            let take = move |step: u64, eps1: f64, s: &State, f: &[[f64; 3]]| {
+                collection
+                    .as_mut()
+                    .map_or(Ok(()), |c| c.add(step, eps1, s, f))
+            };
+            let pb = &*pb;
+            let progress = move |f: f64| pb.set_position((f * 1000.0) as u64);
+            (*path, &**ckpt, sink, take, progress)
+        })
+        .collect();
+    let runs = parts
+        .iter_mut()
+        .zip(starts)
+        .zip(cfgs)
+        .map(
+            |(((path, ckpt, sink, take, progress), start), cfg)| protocol::ShearRun {
+                cfg,
+                start,
+                path: *path,
+                progress: &*progress,
+                outputs: protocol::ShearOutputs {
+                    sink,
+                    snapshots: vtk.map(|v| protocol::Snapshots {
+                        every_rows: v.every,
+                        take,
+                    }),
+                    checkpoint: Some(*ckpt),
+                },
+            },
+        )
+        .collect();
+    protocol::shear(spec, runs, &log)
+}
+
+fn log_finished(s: &Summary) {
+    log(&format!(
+        "{}: peak σ1/σ3 = {:.3} at ε1 = {:.2} %, b(peak) = {:.3}, end σ1/σ3 = {:.3}, b(end) = {:.3}, servo mean/max dev {:.0}/{:.0} Pa, {:.1} s ({:.2e} particle-steps/s)",
+        s.path.name(),
+        s.peak_ratio,
+        100.0 * s.eps1_at_peak,
+        s.b_at_peak,
+        s.ratio_at_end,
+        s.b_at_end,
+        s.servo_mean_dev_pa,
+        s.servo_max_dev_pa,
+        s.wall_seconds,
+        s.particle_steps_per_second
+    ));
 }
 
 /// What the summary.json of the run directory `dir` says: its status ("ok", "failed"; None
@@ -454,7 +427,7 @@ pub fn run_summary(dir: &Path) -> (Option<String>, Option<Summary>) {
 }
 
 /// CTC and PSC from the same sample into OUT/ctc and OUT/psc. On the GPU the two run as one
-/// batch of the engine (`shear_batch_to`). On the CPU they run side by side, each on half the
+/// batch of the engine (`shear_runs_to`). On the CPU they run side by side, each on half the
 /// threads: two independent runs scale better than one run on twice the threads. Results do not
 /// depend on either, so this changes only the wall time.
 pub fn shear_both(
@@ -465,10 +438,16 @@ pub fn shear_both(
     vtk: Option<VtkArgs>,
     resume: Resume,
 ) -> Result<Vec<Summary>> {
-    let paths = [protocol::Path::Ctc, protocol::Path::Psc];
+    let paths = [records::Path::Ctc, records::Path::Psc];
+    let target = |path: records::Path| RunTarget {
+        cfg,
+        sample: state,
+        path,
+        out: out.join(path.name()),
+    };
     if spec.backend != Backend::Cpu {
-        let runs: Vec<_> = paths.iter().map(|&p| (p, out.join(p.name()))).collect();
-        return shear_batch_to(cfg, spec, state, &runs, vtk, resume);
+        let targets: Vec<_> = paths.iter().map(|&p| target(p)).collect();
+        return shear_runs_to(spec, &targets, vtk, resume);
     }
     let total = if spec.threads == 0 {
         std::thread::available_parallelism()
@@ -487,11 +466,14 @@ pub fn shear_both(
             .iter()
             .map(|&p| {
                 let half = &half;
-                s.spawn(move || shear_to(cfg, half, state, p, &out.join(p.name()), vtk, resume))
+                let t = target(p);
+                s.spawn(move || shear_runs_to(half, std::slice::from_ref(&t), vtk, resume))
             })
             .collect();
-        runs.into_iter()
-            .map(|h| h.join().expect("shear thread panicked"))
-            .collect()
+        let mut summaries = Vec::new();
+        for h in runs {
+            summaries.extend(h.join().expect("shear thread panicked")?);
+        }
+        Ok(summaries)
     })
 }

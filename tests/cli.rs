@@ -417,10 +417,12 @@ fn a_killed_preparation_resumes_bit_for_bit() {
     // The same preparation, never interrupted, in this process.
     let sets: Vec<String> = sets.iter().map(|s| s.to_string()).collect();
     let cfg = triax::config::Config::load(Some(Path::new(paper)), &sets).unwrap();
+    let grid = triax::sample::generate(&cfg);
     let (state, _) = triax::protocol::prepare(
         &cfg,
         &triax::engine::EngineSpec::cpu(1),
-        &triax::sample::generate(&cfg),
+        triax::protocol::Start::Fresh(&grid),
+        None,
         &|_| {},
     )
     .unwrap();

@@ -8,6 +8,8 @@ use triax::config::Config;
 use triax::engine::{Backend, EngineSpec};
 use triax::protocol::{self, Path as StressPath};
 
+mod common;
+
 fn adapter() -> Option<String> {
     let name = std::env::var("TRIAX_ADAPTER")
         .ok()
@@ -62,16 +64,10 @@ fn gpu_and_cpu_agree_on_ctc_and_psc() {
     .unwrap();
     let gpu = gpu_spec(name);
     for path in [StressPath::Ctc, StressPath::Psc] {
-        let g = protocol::shear(&cfg, &gpu, &sample.state, path, &|_| {}, &|_| {}).unwrap();
-        let c = protocol::shear(
-            &cfg,
-            &EngineSpec::cpu(0),
-            &sample.state,
-            path,
-            &|_| {},
-            &|_| {},
-        )
-        .unwrap();
+        let fresh = || protocol::ShearStart::Fresh(&sample.state);
+        let g = common::shear_one(&cfg, &gpu, fresh(), path, common::no_outputs()).unwrap();
+        let cpu = EngineSpec::cpu(0);
+        let c = common::shear_one(&cfg, &cpu, fresh(), path, common::no_outputs()).unwrap();
         assert_eq!(g.rows.len(), c.rows.len());
         assert!(g.summary.backend == "gpu");
         let rel: Vec<f64> = g
@@ -211,9 +207,8 @@ fn gpu_and_cpu_prepare_alike() {
     let cfg = Config::from_toml("", &["sample.particles=125".into()]).unwrap();
     let grid = triax::sample::generate(&cfg);
     let gpu = gpu_spec(name);
-    let quiet = |_: &str| {};
-    let (_, g) = protocol::prepare(&cfg, &gpu, &grid, &quiet).unwrap();
-    let (_, c) = protocol::prepare(&cfg, &EngineSpec::cpu(1), &grid, &quiet).unwrap();
+    let (_, g) = common::prepare_fresh(&cfg, &gpu, &grid).unwrap();
+    let (_, c) = common::prepare_fresh(&cfg, &EngineSpec::cpu(1), &grid).unwrap();
     assert_eq!(g.backend, "gpu");
     assert!((g.e0 - c.e0).abs() <= 0.025, "e0 gpu {} cpu {}", g.e0, c.e0);
     assert!(
@@ -247,13 +242,11 @@ fn a_gpu_shear_resumes_from_its_checkpoint() {
     let dir = std::env::temp_dir().join(format!("triax-gpu-resume-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let ckpt = dir.join("shear.checkpoint");
-    let whole = protocol::shear_streaming(
+    let whole = common::shear_one(
         &cfg,
         &gpu,
         protocol::ShearStart::Fresh(&sample.state),
         StressPath::Ctc,
-        &|_| {},
-        &|_| {},
         protocol::ShearOutputs {
             sink: &mut |_| Ok(()),
             snapshots: None,
@@ -266,13 +259,11 @@ fn a_gpu_shear_resumes_from_its_checkpoint() {
     assert_eq!(progress.step, protocol::RESTART_EVERY);
     let emitted = progress.emitted;
     let mut tail = Vec::new();
-    let resumed = protocol::shear_streaming(
+    let resumed = common::shear_one(
         &cfg,
         &gpu,
         protocol::ShearStart::Resume(Box::new((c.state, progress))),
         StressPath::Ctc,
-        &|_| {},
-        &|_| {},
         protocol::ShearOutputs {
             sink: &mut |r| {
                 tail.push(r.clone());

@@ -10,6 +10,8 @@ use triax::protocol::{self, Path as StressPath, PrepareInfo};
 use triax::records::Row;
 use triax::sample;
 
+mod common;
+
 fn quiet(_: &str) {}
 
 fn small_config(particles: usize) -> Config {
@@ -21,7 +23,7 @@ fn prepared() -> &'static (State, PrepareInfo) {
     static P: OnceLock<(State, PrepareInfo)> = OnceLock::new();
     P.get_or_init(|| {
         let cfg = small_config(300);
-        protocol::prepare(&cfg, &EngineSpec::cpu(2), &sample::generate(&cfg), &quiet).unwrap()
+        common::prepare_fresh(&cfg, &EngineSpec::cpu(2), &sample::generate(&cfg)).unwrap()
     })
 }
 
@@ -35,13 +37,13 @@ fn sample1000() -> sample::SampleFile {
 
 fn shear(state: &State, path: StressPath, strain: f64, threads: usize) -> protocol::ShearResult {
     let cfg = Config::from_toml("", &[format!("shear.max_axial_strain={strain}")]).unwrap();
-    protocol::shear(
+    let start = protocol::ShearStart::Fresh(state);
+    common::shear_one(
         &cfg,
         &EngineSpec::cpu(threads),
-        state,
+        start,
         path,
-        &quiet,
-        &|_| {},
+        common::no_outputs(),
     )
     .unwrap()
 }
@@ -262,7 +264,7 @@ fn prepared_sample_is_at_rest_and_records_the_proof() {
     assert!(info.hold_unbalanced <= cfg.prepare.unbalanced_tolerance);
     assert!(info.quench_steps > 0 && info.quench_steps < info.steps);
     // Rattlers carry no load: the rest is at least isostatic (z ≥ 6 for frictionless spheres).
-    let rattler = protocol::rattlers(state.len(), &state.contacts);
+    let rattler = triax::measure::rattlers(state.len(), &state.contacts);
     let n_r = rattler.iter().filter(|&&r| r).count();
     assert!((info.rattler_fraction - n_r as f64 / 300.0).abs() < 1e-12);
     assert!(info.rattler_fraction < 0.15, "{}", info.rattler_fraction);
@@ -283,8 +285,7 @@ fn hold_rejects_a_packing_stopped_too_early() {
         ],
     )
     .unwrap();
-    let Err(err) = protocol::prepare(&cfg, &EngineSpec::cpu(1), &sample::generate(&cfg), &quiet)
-    else {
+    let Err(err) = common::prepare_fresh(&cfg, &EngineSpec::cpu(1), &sample::generate(&cfg)) else {
         panic!("an early stop must fail the hold");
     };
     let msg = format!("{err:#}");
@@ -296,7 +297,7 @@ fn hold_rejects_a_packing_stopped_too_early() {
 fn preparation_is_bit_identical_across_thread_counts() {
     let cfg = small_config(300);
     let (one, i1) =
-        protocol::prepare(&cfg, &EngineSpec::cpu(1), &sample::generate(&cfg), &quiet).unwrap();
+        common::prepare_fresh(&cfg, &EngineSpec::cpu(1), &sample::generate(&cfg)).unwrap();
     let (two, i2) = prepared();
     assert_eq!(&one, two);
     assert_eq!(i1.steps, i2.steps);
@@ -319,14 +320,14 @@ fn rattlers_are_removed_repeatedly() {
         contacts.push(c(i, 5));
     }
     contacts.push(c(5, 6));
-    let r = protocol::rattlers(8, &contacts);
+    let r = triax::measure::rattlers(8, &contacts);
     assert_eq!(
         r,
         vec![false, false, false, false, false, false, true, true]
     );
     // Take one contact of 5 away: 5 drops to three and becomes a rattler, and then 6 too.
     contacts.retain(|h| !(h.i == 3 && h.j == 5));
-    let r = protocol::rattlers(8, &contacts);
+    let r = triax::measure::rattlers(8, &contacts);
     assert_eq!(r, vec![false, false, false, false, false, true, true, true]);
 }
 
@@ -339,13 +340,11 @@ fn streamed_rows_are_the_series_and_the_file_is_the_same_csv() {
     let file = dir.join("series.csv");
     let mut w = triax::records::SeriesWriter::create(&file).unwrap();
     let mut streamed = Vec::new();
-    let r = protocol::shear_streaming(
+    let r = common::shear_one(
         &cfg,
         &EngineSpec::cpu(2),
         protocol::ShearStart::Fresh(state),
         StressPath::Ctc,
-        &quiet,
-        &|_| {},
         protocol::ShearOutputs {
             sink: &mut |row| {
                 streamed.push(row.clone());
@@ -489,7 +488,7 @@ fn shear_progress_keeps_its_rows_bit_for_bit() {
     assert_eq!(back.path, protocol::Path::Psc);
 }
 
-/// One run of `shear_batch`: `cfg` along `path` from `state`, its streamed rows into `sink`.
+/// One run of `protocol::shear`: `cfg` along `path` from `state`, its streamed rows into `sink`.
 fn batch_run<'a>(
     cfg: &'a Config,
     state: &'a State,
@@ -554,7 +553,7 @@ fn batched(runs: &[(StressPath, f64)]) -> Vec<(Vec<u8>, protocol::ShearResult)> 
         .zip(sinks.iter_mut())
         .map(|((&(path, _), cfg), sink)| batch_run(cfg, state, path, sink))
         .collect();
-    let results = protocol::shear_batch(&EngineSpec::cpu(1), batch, &quiet).unwrap();
+    let results = protocol::shear(&EngineSpec::cpu(1), batch, &quiet).unwrap();
     drop(sinks);
     streamed
         .iter()
@@ -615,13 +614,15 @@ fn a_stopped_system_reads_none_and_stays_while_the_others_go_on() {
     let (state, _) = prepared();
     let phys = protocol::physics(&small_config(300), 0.5);
     let spec = EngineSpec::cpu(1);
-    let mut pipe = protocol::Pipeline::new(spec.create_batch(&[state, state], phys).unwrap());
-    let mut alone = protocol::Pipeline::single(spec.create(state, phys).unwrap());
+    let mut pipe = protocol::Pipeline::new(spec.create_batch(&[state, state], phys).unwrap(), 0);
+    let mut alone = protocol::Pipeline::new(spec.create_batch(&[state], phys).unwrap(), 0);
     let rate = [-1e-3, 2e-4, 2e-4];
     let rates = [rate, [1e-3, 0.0, 0.0]];
     // Nothing comes back until two readbacks are in flight.
     assert!(pipe.push(10, &rates, false).unwrap().is_none());
-    assert!(alone.push_one(10, rate, false).unwrap().is_none());
+    assert!(protocol::one(alone.push(10, &[rate], false).unwrap())
+        .unwrap()
+        .is_none());
     // Stopped after its first request: that reading still comes, the later ones are None.
     pipe.batch.set_active(1, false);
     let held = pipe.batch.cell(1);
@@ -632,13 +633,19 @@ fn a_stopped_system_reads_none_and_stays_while_the_others_go_on() {
     assert_eq!(b.cell, held);
     assert_eq!(
         a.sums,
-        alone.push_one(10, rate, true).unwrap().unwrap().sums
+        protocol::one(alone.push(10, &[rate], true).unwrap())
+            .unwrap()
+            .unwrap()
+            .sums
     );
     let last = pipe.drain().unwrap().unwrap();
     assert!(last[1].is_none(), "a stopped system has no reading");
     let a = last[0].as_ref().unwrap();
     assert_eq!(a.step, 20);
-    assert_eq!(a.sums, alone.drain_one().unwrap().unwrap().sums);
+    assert_eq!(
+        a.sums,
+        protocol::one(alone.drain().unwrap()).unwrap().unwrap().sums
+    );
     assert!(pipe.pop().unwrap().is_none());
     assert_eq!(
         pipe.batch.cell(1),
@@ -648,7 +655,7 @@ fn a_stopped_system_reads_none_and_stays_while_the_others_go_on() {
     assert!(pipe.batch.cell(0) != held);
     // The one-system readers refuse a reading of several systems.
     pipe.push(10, &rates, false).unwrap();
-    assert!(pipe.pop_one().is_err());
+    assert!(pipe.pop().and_then(protocol::one).is_err());
 }
 
 #[test]
@@ -662,7 +669,7 @@ fn a_batch_refuses_runs_that_cannot_share_it() {
         batch_run(&cfg, state, StressPath::Ctc, &mut s1),
         batch_run(&other, state, StressPath::Psc, &mut s2),
     ];
-    let Err(e) = protocol::shear_batch(&EngineSpec::cpu(1), runs, &quiet) else {
+    let Err(e) = protocol::shear(&EngineSpec::cpu(1), runs, &quiet) else {
         panic!("runs of different servo intervals cannot share a batch");
     };
     assert_eq!(
@@ -685,7 +692,16 @@ fn a_batch_writes_each_run_directory_as_the_run_alone() {
         .map(|&p| (p, dir.join(p.name())))
         .collect();
     let spec = EngineSpec::cpu(1);
-    let summaries = run::shear_batch_to(&cfg, &spec, state, &runs, None, Resume::No).unwrap();
+    let targets: Vec<run::RunTarget> = runs
+        .iter()
+        .map(|(path, out)| run::RunTarget {
+            cfg: &cfg,
+            sample: state,
+            path: *path,
+            out: out.clone(),
+        })
+        .collect();
+    let summaries = run::shear_runs_to(&spec, &targets, None, Resume::No).unwrap();
     for ((path, out), s) in runs.iter().zip(&summaries) {
         assert_eq!(s.path, *path);
         assert!(
@@ -700,7 +716,7 @@ fn a_batch_writes_each_run_directory_as_the_run_alone() {
         assert!(!run::shear_checkpoint(out).exists());
     }
     // Finished runs are kept.
-    let kept = run::shear_batch_to(&cfg, &spec, state, &runs, None, Resume::IfAny).unwrap();
+    let kept = run::shear_runs_to(&spec, &targets, None, Resume::IfAny).unwrap();
     assert_eq!(
         kept.iter().map(|s| s.wall_seconds).collect::<Vec<_>>(),
         summaries.iter().map(|s| s.wall_seconds).collect::<Vec<_>>()
@@ -748,7 +764,7 @@ fn a_batch_resumes_from_its_runs_checkpoints_bit_for_bit() {
         },
     };
     let (mut s1, mut s2) = (|_: &Row| Ok(()), |_: &Row| Ok(()));
-    let whole = protocol::shear_batch(
+    let whole = protocol::shear(
         &EngineSpec::cpu(1),
         vec![
             run(
@@ -784,7 +800,7 @@ fn a_batch_resumes_from_its_runs_checkpoints_bit_for_bit() {
         .zip(sinks.iter_mut())
         .map(|((&p, start), sink)| run(p, start, None, sink))
         .collect();
-    let resumed = protocol::shear_batch(&EngineSpec::cpu(1), runs, &quiet).unwrap();
+    let resumed = protocol::shear(&EngineSpec::cpu(1), runs, &quiet).unwrap();
     drop(sinks);
     // As CSV text: the rows hold NaN (the dilatancy index at the ends), which never equals itself.
     let csv = |rows: &[Row]| triax::records::series_csv(rows).unwrap();

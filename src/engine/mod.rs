@@ -655,30 +655,35 @@ impl EngineSpec {
         })
     }
 
-    /// `auto` decided: the GPU when an adapter is named (`--adapter`, `TRIAX_ADAPTER`) or a
-    /// hardware one exists, else the CPU. A command resolves once and uses the result for every
-    /// phase, so preparation and shear never end up on different engines.
+    /// Whether this spec runs on the GPU: the one place `auto` is decided (the GPU when an
+    /// adapter is named, `--adapter` or `TRIAX_ADAPTER`, or a hardware one exists).
+    fn on_gpu(&self) -> bool {
+        match self.backend {
+            Backend::Cpu => false,
+            Backend::Gpu => true,
+            Backend::Auto => self.adapter().is_some() || gpu::real_gpu_available(),
+        }
+    }
+
+    /// The decision taken: `cpu` or `gpu` with its adapter filter. A command resolves once and
+    /// passes the result to every phase, so preparation and shear never end up on different
+    /// engines.
     pub fn resolve(&self) -> EngineSpec {
-        let mut s = self.clone();
-        if s.backend == Backend::Auto {
-            s.backend = if self.adapter().is_some() || gpu::real_gpu_available() {
+        EngineSpec {
+            backend: if self.on_gpu() {
                 Backend::Gpu
             } else {
                 Backend::Cpu
-            };
+            },
+            threads: self.threads,
+            adapter: self.adapter(),
         }
-        s
     }
 
     /// One batch of the systems `states`, all with the physics `phys`: on the GPU one engine
     /// holding them all when it can (`gpu::open_batch`), else one engine per system.
     pub fn create_batch(&self, states: &[&State], phys: Physics) -> Result<Box<dyn Batch>> {
-        let gpu = match self.backend {
-            Backend::Cpu => false,
-            Backend::Gpu => true,
-            Backend::Auto => self.adapter().is_some() || gpu::real_gpu_available(),
-        };
-        if gpu {
+        if self.on_gpu() {
             let each = vec![phys; states.len()];
             if let Some(b) = gpu::open_batch(states, &each, self.adapter().as_deref())? {
                 return Ok(b);
@@ -692,16 +697,10 @@ impl EngineSpec {
     }
 
     pub fn create(&self, state: &State, phys: Physics) -> Result<Box<dyn Engine>> {
-        match self.backend {
-            Backend::Cpu => Ok(Box::new(cpu::CpuEngine::new(state, phys, self.threads)?)),
-            Backend::Gpu => gpu::open(state, phys, self.adapter().as_deref()),
-            Backend::Auto => {
-                if self.adapter().is_some() || gpu::real_gpu_available() {
-                    gpu::open(state, phys, self.adapter().as_deref())
-                } else {
-                    Ok(Box::new(cpu::CpuEngine::new(state, phys, self.threads)?))
-                }
-            }
+        if self.on_gpu() {
+            gpu::open(state, phys, self.adapter().as_deref())
+        } else {
+            Ok(Box::new(cpu::CpuEngine::new(state, phys, self.threads)?))
         }
     }
 }

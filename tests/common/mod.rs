@@ -86,3 +86,40 @@ pub fn cpu(state: &State, phys: Physics) -> CpuEngine {
 pub fn mass(phys: &Physics, r: f64) -> f64 {
     phys.body(r).mass
 }
+
+/// One shear run alone: `protocol::shear` with a batch of one.
+pub fn shear_one<'a>(
+    cfg: &'a triax::config::Config,
+    spec: &triax::engine::EngineSpec,
+    start: triax::protocol::ShearStart<'a>,
+    path: triax::records::Path,
+    outputs: triax::protocol::ShearOutputs<'a>,
+) -> anyhow::Result<triax::protocol::ShearResult> {
+    let run = triax::protocol::ShearRun {
+        cfg,
+        start,
+        path,
+        progress: &|_| {},
+        outputs,
+    };
+    Ok(triax::protocol::shear(spec, vec![run], &|_| {})?.remove(0))
+}
+
+/// Outputs that go nowhere.
+pub fn no_outputs<'a>() -> triax::protocol::ShearOutputs<'a> {
+    triax::protocol::ShearOutputs {
+        sink: Box::leak(Box::new(|_: &triax::records::Row| Ok(()))),
+        snapshots: None,
+        checkpoint: None,
+    }
+}
+
+/// A preparation from the sparse grid, without checkpoints.
+pub fn prepare_fresh(
+    cfg: &triax::config::Config,
+    spec: &triax::engine::EngineSpec,
+    grid: &State,
+) -> anyhow::Result<(State, triax::records::PrepareInfo)> {
+    let start = triax::protocol::Start::Fresh(grid);
+    triax::protocol::prepare(cfg, spec, start, None, &|_| {})
+}

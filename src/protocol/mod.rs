@@ -1,0 +1,105 @@
+//! The test protocol, engine-agnostic: isotropic compression of the sparse sample in stages with zero
+//! friction (paper §3), then CTC or PSC shear from the saved sample (paper §4). The protocol chooses
+//! the cell's length rates (through the servo), the stop criteria and the outputs; the engine only
+//! integrates. Its rooms: `pipeline` (the readback driver every phase uses), `prepare`, `paths`
+//! (the stress paths as data) and `shear`.
+
+use crate::config::Config;
+use crate::contact::ContactLaw;
+use crate::engine::{EngineInfo, Physics, State};
+use anyhow::Result;
+use std::time::Instant;
+
+/// `bail!` with the error tagged as a physical failure (exit code 4).
+macro_rules! physical {
+    ($($t:tt)*) => {
+        return Err(crate::error::tag(anyhow::anyhow!($($t)*), crate::error::Class::Physical))
+    };
+}
+
+mod paths;
+mod pipeline;
+mod prepare;
+mod shear;
+
+pub use crate::records::{Path, PrepareInfo, PrepareProgress, ShearProgress, Summary};
+pub use paths::{definition, Control, PathDefinition};
+pub use pipeline::{one, Pipeline, Reading, Readings};
+pub use prepare::{prepare, stage_list, Stage, Start};
+pub use shear::{
+    batch_key, shear, shear_gains, start_step, ShareKey, ShearOutputs, ShearResult, ShearRun,
+    ShearStart, SnapshotFn, Snapshots, SERVO_MEASURED_FROM,
+};
+
+pub fn physics(cfg: &Config, friction: f64) -> Physics {
+    Physics {
+        law: ContactLaw {
+            kn: cfg.material.kn,
+            kt: cfg.material.kt,
+            friction,
+        },
+        density: cfg.material.density,
+        damping: cfg.material.damping,
+        dt: cfg.run.dt,
+        skin: cfg.run.skin * cfg.sample.d_min,
+        fire: None,
+        check_every: cfg.run.rebuild_check_every,
+    }
+}
+
+/// Steps between two restart boundaries of a stage. At a boundary the protocol takes every
+/// readback in flight, downloads the state and reopens the engine from it, whether or not a
+/// checkpoint is written there, so a run resumed from one continues bit for bit as if never
+/// stopped (FIRE's state restarts there in both).
+pub const RESTART_EVERY: u64 = 20_000;
+
+/// Writes checkpoints at restart boundaries, at most every `run.checkpoint_minutes` of wall time
+/// (and always at the end of a phase).
+struct Checkpoints<'a> {
+    path: Option<&'a std::path::Path>,
+    every: f64,
+    last: Instant,
+}
+
+impl Checkpoints<'_> {
+    /// Whether a checkpoint is due at this boundary.
+    fn due(&self) -> bool {
+        self.path.is_some() && self.last.elapsed().as_secs_f64() >= 60.0 * self.every
+    }
+
+    fn save<T: serde::Serialize>(
+        &mut self,
+        cfg: &Config,
+        kind: &str,
+        progress: &T,
+        state: &State,
+    ) -> Result<()> {
+        if let Some(path) = self.path {
+            let json = serde_json::to_string(progress)?;
+            crate::checkpoint::save(path, kind, &json, state, cfg)?;
+            self.last = Instant::now();
+        }
+        Ok(())
+    }
+
+    /// A preparation's boundary: a checkpoint when due, and always at the end of a phase.
+    fn boundary(
+        &mut self,
+        cfg: &Config,
+        state: &State,
+        progress: &PrepareProgress,
+        phase_end: bool,
+    ) -> Result<()> {
+        if phase_end || self.due() {
+            self.save(cfg, "prepare", progress, state)?;
+        }
+        Ok(())
+    }
+}
+
+fn log_engine(log: &dyn Fn(&str), what: &str, n: usize, info: &EngineInfo) {
+    log(&format!(
+        "{what}: {n} spheres on {} ({})",
+        info.backend, info.device
+    ));
+}

@@ -1,0 +1,115 @@
+//! The readback pipeline: the one driver of a batch's readbacks, for every phase.
+
+use crate::cell::Cell;
+use crate::engine::{Batch, Sums};
+use anyhow::Result;
+use std::collections::VecDeque;
+
+/// Largest overlap, relative to the smaller radius, before a run is declared blown up.
+const BLOW_UP_OVERLAP: f64 = 0.25;
+
+/// Stop a run that has gone unphysical, with a message that names the cause.
+fn check_sane(s: &Sums) -> Result<()> {
+    if !s.max_overlap_ratio.is_finite() || s.max_overlap_ratio > BLOW_UP_OVERLAP {
+        physical!(
+            "the run blew up: an overlap reached {:.3} of a radius (limit {BLOW_UP_OVERLAP}); \
+             the time step is too large for the stiffness or the servo is too aggressive",
+            s.max_overlap_ratio
+        );
+    }
+    Ok(())
+}
+
+/// A sums readback and the step count and cell it belongs to.
+pub struct Reading {
+    pub step: u64,
+    pub sums: Sums,
+    pub cell: Cell,
+}
+
+/// The one driver of a batch's pipelined readbacks, for every phase: interval k + 1 is queued
+/// before the sums of interval k are read, so a GPU never idles while the host runs the servo.
+/// The servo therefore acts one interval late (10 µs by default), on both engines alike. Every
+/// system of the batch advances by the same steps; a reading holds one entry per system (None for
+/// a system stopped when it was requested).
+pub struct Pipeline {
+    pub batch: Box<dyn Batch>,
+    /// Step counts of the readbacks in flight, oldest first.
+    inflight: VecDeque<u64>,
+    submitted: u64,
+}
+
+/// One reading per system of a batch (None for a stopped system).
+pub type Readings = Vec<Option<Reading>>;
+
+impl Pipeline {
+    /// A pipeline over `batch` whose step count starts at `submitted` (0, or the step of a run
+    /// reopened at a restart boundary). A one-system batch is read through [`one`].
+    pub fn new(batch: Box<dyn Batch>, submitted: u64) -> Self {
+        Pipeline {
+            batch,
+            inflight: VecDeque::new(),
+            submitted,
+        }
+    }
+
+    /// Steps queued so far.
+    pub fn submitted(&self) -> u64 {
+        self.submitted
+    }
+
+    /// Queue `steps` with system `s` at `rates[s]` and a readback after them, `full` for a series
+    /// row (else the servo's: `Engine::request_servo_sums`); once two readbacks are in flight,
+    /// take the oldest and return it.
+    pub fn push(&mut self, steps: u32, rates: &[[f64; 3]], full: bool) -> Result<Option<Readings>> {
+        self.batch.advance(steps, rates)?;
+        self.batch.request_sums(full)?;
+        self.submitted += steps as u64;
+        self.inflight.push_back(self.submitted);
+        if self.inflight.len() < 2 {
+            return Ok(None);
+        }
+        self.pop()
+    }
+
+    /// The oldest readback in flight, if any.
+    pub fn pop(&mut self) -> Result<Option<Readings>> {
+        let Some(step) = self.inflight.pop_front() else {
+            return Ok(None);
+        };
+        let taken = self.batch.take_sums()?;
+        let mut readings = Vec::with_capacity(taken.len());
+        for t in taken {
+            readings.push(match t {
+                Some((sums, cell)) => {
+                    check_sane(&sums)?;
+                    Some(Reading { step, sums, cell })
+                }
+                None => None,
+            });
+        }
+        Ok(Some(readings))
+    }
+
+    /// Every readback in flight; the newest, or None if none was in flight.
+    pub fn drain(&mut self) -> Result<Option<Readings>> {
+        let mut last = None;
+        while let Some(r) = self.pop()? {
+            last = Some(r);
+        }
+        Ok(last)
+    }
+}
+
+/// The reading of a one-system batch from `push`, `pop` or `drain`: `one(pipe.pop()?)?`.
+pub fn one(r: Option<Readings>) -> Result<Option<Reading>> {
+    match r {
+        None => Ok(None),
+        Some(v) => match <[Option<Reading>; 1]>::try_from(v) {
+            Ok([Some(r)]) => Ok(Some(r)),
+            _ => Err(anyhow::anyhow!(
+                "a one-system reading from a batch of several systems or a stopped one"
+            )),
+        },
+    }
+}

@@ -1,0 +1,575 @@
+//! The preparation: isotropic compression of the sparse sample in stages with zero friction
+//! (paper §3), then the proof that the packing is at rest.
+
+use super::{log_engine, one, physics, Checkpoints, Pipeline, Reading, RESTART_EVERY};
+use crate::config::{Config, PrepareMethod};
+use crate::engine::{Each, EngineInfo, EngineSpec, Fire, Physics, State, Sums};
+use crate::measure;
+use crate::records::{PrepareInfo, PrepareProgress};
+use crate::servo::{Axis, Gains, Servo};
+use anyhow::Result;
+use std::time::Instant;
+
+/// Proportional time constant of the isotropic servo (steps): no steady drive to follow, so a
+/// proportional servo settles exactly; faster than the shear servo since frictionless packings are
+/// softer than their affine stiffness suggests.
+const PREPARE_TAU: f64 = 30.0;
+
+/// Steps the FIRE polish at a fixed cell runs at least before it may end above a tenth of the
+/// unbalanced tolerance.
+const POLISH_STEPS: u64 = 5_000;
+
+/// Steps between two progress lines of the isotropic compression.
+const PREPARE_LOG_EVERY: u64 = 50_000;
+
+fn mean_stress(r: &Reading) -> f64 {
+    measure::mean(measure::diag(&measure::stress(&r.sums, &r.cell)))
+}
+
+/// Where a preparation starts: the sparse grid, or a checkpoint.
+pub enum Start<'a> {
+    Fresh(&'a State),
+    Resume(Box<(State, PrepareProgress)>),
+}
+
+/// One stage of the preparation after the quench.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Stage {
+    /// Target mean stress as a fraction of `prepare.pressure`.
+    pub fraction: f64,
+    /// The stage must end at rest (unbalanced force within its tolerance).
+    pub at_rest: bool,
+    /// The cell stays where the quench left it: the minimiser relaxes the packing at a fixed
+    /// volume, and the stage ends at rest or once the mean stress has fallen below half the target
+    /// (the quench stopped short of jamming; the next stage's servo closes the cell).
+    pub fixed_cell: bool,
+}
+
+impl Stage {
+    const fn stress(fraction: f64, at_rest: bool) -> Self {
+        Stage {
+            fraction,
+            at_rest,
+            fixed_cell: false,
+        }
+    }
+}
+
+/// The stages of the preparation. FIRE first relaxes the quenched packing at the quench's cell,
+/// so that the packing keeps the loose structure the quench gave it (a servo holding the pressure
+/// while the packing relaxes compacts it: the relaxed structure carries less stress at the same
+/// volume); then, optionally, rest at `overshoot` times the pressure; then rest at the pressure.
+/// The damped method servoes through `stages`.
+pub fn stage_list(cfg: &Config) -> Vec<Stage> {
+    let p = &cfg.prepare;
+    match p.method {
+        PrepareMethod::Fire => {
+            let mut v = vec![Stage {
+                fraction: 1.0,
+                at_rest: true,
+                fixed_cell: true,
+            }];
+            if p.overshoot > 1.0 {
+                v.push(Stage::stress(p.overshoot, true));
+            }
+            v.push(Stage::stress(1.0, true));
+            v
+        }
+        PrepareMethod::Damped => p
+            .stages
+            .iter()
+            .enumerate()
+            .map(|(k, &f)| Stage::stress(f, k + 1 == p.stages.len()))
+            .collect(),
+    }
+}
+
+/// Isotropic compression to `prepare.pressure` in stages, friction 0 (paper §3), from the sparse
+/// grid or a checkpoint (writing checkpoints to `checkpoint` if given), then the proof that the
+/// packing is at rest (a hold at a fixed cell).
+pub fn prepare(
+    cfg: &Config,
+    spec: &EngineSpec,
+    start: Start,
+    checkpoint: Option<&std::path::Path>,
+    log: &dyn Fn(&str),
+) -> Result<(State, PrepareInfo)> {
+    let started = Instant::now();
+    let mut ckpt = Checkpoints {
+        path: checkpoint,
+        every: cfg.run.checkpoint_minutes,
+        last: Instant::now(),
+    };
+    let (state, mut prog) = begin(cfg, spec, start, &mut ckpt, log)?;
+    let wall_before = prog.wall_seconds;
+    let wall = || wall_before + started.elapsed().as_secs_f64();
+    let n = state.len();
+    let solid = state.solid_volume();
+    let (state, info) = run_stages(cfg, spec, state, &mut prog, &mut ckpt, &wall, log)?;
+    let unbalanced = measure::unbalanced(&prog.sums, n);
+    let before_hold = Reading {
+        step: prog.steps,
+        sums: prog.sums.clone(),
+        cell: prog.cell,
+    };
+    let (state, hold) = hold(cfg, spec, state, before_hold, log)?;
+    let engine_info = match info.or(hold.info) {
+        Some(i) => i,
+        None => spec.create(&state, relax_physics(cfg))?.info(),
+    };
+    let last = hold.last;
+    let (rattler_fraction, cn_force_carrying) = rattlers_and_carrying(&state);
+    let info = PrepareInfo {
+        method: cfg.prepare.method.name().into(),
+        e0: measure::void_ratio(&state.cell, solid),
+        cn0: measure::coordination(last.sums.n_contacts, n),
+        rattler_fraction,
+        cn_force_carrying,
+        stress: measure::diag(&measure::stress(&last.sums, &last.cell)),
+        unbalanced,
+        hold_unbalanced: hold.unbalanced.unwrap_or(unbalanced),
+        steps: prog.steps,
+        quench_steps: prog.quench_steps,
+        hold_steps: cfg.prepare.hold_steps,
+        hold_pressure_change: hold.change,
+        wall_seconds: wall(),
+        backend: engine_info.backend,
+        device: engine_info.device,
+    };
+    Ok((state, info))
+}
+
+/// The physics of the damped stages and the quench: the preparation's damping, no friction.
+fn damped_physics(cfg: &Config) -> Physics {
+    Physics {
+        damping: cfg.prepare.damping,
+        ..physics(cfg, 0.0)
+    }
+}
+
+/// The physics of the stages: FIRE at its own time step, or the damped dynamics.
+fn relax_physics(cfg: &Config) -> Physics {
+    let damped = damped_physics(cfg);
+    match cfg.prepare.method {
+        PrepareMethod::Fire => Physics {
+            damping: 0.0,
+            dt: cfg.prepare.fire_time_step,
+            fire: Some(Fire::default()),
+            ..damped
+        },
+        PrepareMethod::Damped => damped,
+    }
+}
+
+/// Where the stages start: the checkpoint's state and progress, or the grid after the quench
+/// (FIRE) or as it is (damped: no contacts yet, the servo closes the cell at its largest rate).
+fn begin(
+    cfg: &Config,
+    spec: &EngineSpec,
+    start: Start,
+    ckpt: &mut Checkpoints,
+    log: &dyn Fn(&str),
+) -> Result<(State, PrepareProgress)> {
+    let initial = match start {
+        Start::Resume(resumed) => {
+            let (state, prog) = *resumed;
+            log(&format!(
+                "prepare: resuming at step {} (stage {} of {})",
+                prog.steps,
+                prog.stage + 1,
+                stage_list(cfg).len()
+            ));
+            return Ok((state, prog));
+        }
+        Start::Fresh(initial) => initial,
+    };
+    let (state, reading, quench_steps) = if cfg.prepare.method == PrepareMethod::Fire {
+        quench(cfg, spec, initial, log)?
+    } else {
+        let r = Reading {
+            step: 0,
+            sums: Sums::default(),
+            cell: initial.cell,
+        };
+        (initial.clone(), r, 0)
+    };
+    let prog = PrepareProgress {
+        steps: quench_steps,
+        quench_steps,
+        stage: 0,
+        holding: false,
+        polish_from: None,
+        sums: reading.sums,
+        cell: reading.cell,
+        wall_seconds: 0.0,
+    };
+    ckpt.boundary(cfg, &state, &prog, true)?;
+    Ok((state, prog))
+}
+
+/// The quench: the loose grid is a gas, compressed at a fixed strain rate with damping (which
+/// takes out the heat of compression) to just past jamming. The state, its reading and the steps.
+fn quench(
+    cfg: &Config,
+    spec: &EngineSpec,
+    initial: &State,
+    log: &dyn Fn(&str),
+) -> Result<(State, Reading, u64)> {
+    let p = &cfg.prepare;
+    let solid = initial.solid_volume();
+    let engine = spec.create(initial, damped_physics(cfg))?;
+    let mut pipe = Pipeline::new(Box::new(Each::new(vec![engine])), 0);
+    log_engine(log, "prepare", initial.len(), &pipe.batch.info());
+    let r = compress(
+        &mut pipe,
+        cfg,
+        p.compression_rate,
+        p.quench_void_ratio,
+        solid,
+    )?;
+    log(&format!(
+        "prepare: quench at {:.1e} strain/step to e = {}: {} steps (e = {:.4})",
+        p.compression_rate,
+        p.quench_void_ratio,
+        pipe.submitted(),
+        measure::void_ratio(&r.cell, solid)
+    ));
+    Ok((pipe.batch.state(0)?, r, pipe.submitted()))
+}
+
+/// The stages from `prog` on, each segment on an engine opened at a restart boundary; the
+/// state after the last and the engine's description (None if no stage was left).
+fn run_stages(
+    cfg: &Config,
+    spec: &EngineSpec,
+    mut state: State,
+    prog: &mut PrepareProgress,
+    ckpt: &mut Checkpoints,
+    wall: &dyn Fn() -> f64,
+    log: &dyn Fn(&str),
+) -> Result<(State, Option<EngineInfo>)> {
+    let relax = relax_physics(cfg);
+    let n = state.len();
+    let solid = state.solid_volume();
+    let stages = stage_list(cfg);
+    let mut info = None;
+    while prog.stage < stages.len() {
+        let engine = spec.create(&state, relax)?;
+        let mut pipe = Pipeline::new(Box::new(Each::new(vec![engine])), prog.steps);
+        if info.is_none() {
+            let i = pipe.batch.info();
+            if cfg.prepare.method == PrepareMethod::Damped && prog.steps == 0 {
+                log_engine(log, "prepare", n, &i);
+            }
+            info = Some(i);
+        }
+        let stage = stages[prog.stage];
+        let done = stage_segment(&mut pipe, cfg, stage, relax.dt, prog, n, solid, log)?;
+        state = pipe.batch.state(0)?;
+        prog.wall_seconds = wall();
+        if done {
+            prog.stage += 1;
+            prog.holding = false;
+            prog.polish_from = None;
+        }
+        ckpt.boundary(cfg, &state, prog, done)?;
+    }
+    Ok((state, info))
+}
+
+/// What the hold found: the newest reading, the relative change of the mean stress and the
+/// unbalanced force at its end (0 and None without a hold), and the engine's description.
+struct Hold {
+    last: Reading,
+    change: f64,
+    unbalanced: Option<f64>,
+    info: Option<EngineInfo>,
+}
+
+/// The proof of rest: the paper's dynamics (its damping, no minimiser) at a fixed cell for
+/// `prepare.hold_steps`; a physical failure if the mean stress moves by more than the tolerance.
+fn hold(
+    cfg: &Config,
+    spec: &EngineSpec,
+    state: State,
+    last: Reading,
+    log: &dyn Fn(&str),
+) -> Result<(State, Hold)> {
+    let p = &cfg.prepare;
+    if p.hold_steps == 0 {
+        let none = Hold {
+            last,
+            change: 0.0,
+            unbalanced: None,
+            info: None,
+        };
+        return Ok((state, none));
+    }
+    let n = state.len();
+    let phys = Physics {
+        damping: cfg.material.damping,
+        ..physics(cfg, 0.0)
+    };
+    let mut engine = spec.create(&state, phys)?;
+    let info = engine.info();
+    let before = Reading {
+        step: 0,
+        sums: engine.sums()?,
+        cell: engine.cell(),
+    };
+    let mut left = p.hold_steps;
+    while left > 0 {
+        let k = left.min(10_000) as u32;
+        engine.advance(k, [0.0; 3])?;
+        left -= k as u64;
+    }
+    let after = Reading {
+        step: p.hold_steps,
+        sums: engine.sums()?,
+        cell: engine.cell(),
+    };
+    let (p0, p1) = (mean_stress(&before), mean_stress(&after));
+    let change = (p1 - p0) / p0;
+    let unbalanced = measure::unbalanced(&after.sums, n);
+    log(&format!(
+        "prepare: held {} steps at a fixed cell: mean stress {:.2} → {:.2} kPa ({:+.2} %), unbalanced {:.2e}",
+        p.hold_steps,
+        p0 / 1e3,
+        p1 / 1e3,
+        100.0 * change,
+        unbalanced
+    ));
+    if change.abs() > p.hold_tolerance {
+        physical!(
+            "prepare: the packing is not at rest: held at a fixed cell for prepare.hold_steps = {} steps its mean stress changed by {:+.2} % (prepare.hold_tolerance = {} %); tighten prepare.unbalanced_tolerance",
+            p.hold_steps,
+            100.0 * change,
+            100.0 * p.hold_tolerance
+        );
+    }
+    let hold = Hold {
+        last: after,
+        change,
+        unbalanced: Some(unbalanced),
+        info: Some(info),
+    };
+    Ok((engine.state()?, hold))
+}
+
+/// The rattler fraction of a packing and 2Nc/N over the spheres that are not rattlers.
+fn rattlers_and_carrying(state: &State) -> (f64, f64) {
+    let n = state.len();
+    let rattler = measure::rattlers(n, &state.contacts);
+    let n_rattlers = rattler.iter().filter(|&&r| r).count();
+    let carrying = state
+        .contacts
+        .iter()
+        .filter(|c| !rattler[c.i as usize] && !rattler[c.j as usize])
+        .count();
+    (
+        n_rattlers as f64 / n as f64,
+        2.0 * carrying as f64 / (n - n_rattlers).max(1) as f64,
+    )
+}
+
+/// Shorten every axis at `rate` (strain per step) until the void ratio is `target`, then take
+/// every readback in flight, so the engine's state is the one that goes on. The cell is the
+/// host's, so the last batch is cut (and its rate lowered) to land on `target` exactly: at the
+/// quench's rate one servo interval moves e by about 0.005, which would otherwise make the knob
+/// coarse.
+fn compress(
+    pipe: &mut Pipeline,
+    cfg: &Config,
+    rate: f64,
+    target: f64,
+    solid: f64,
+) -> Result<Reading> {
+    let mut last = None;
+    loop {
+        let cell = pipe.batch.cell(0);
+        let e = measure::void_ratio(&cell, solid);
+        // Per-axis length ratio that brings the volume to the target.
+        let shrink = 1.0 - ((1.0 + target) / (1.0 + e)).cbrt();
+        if shrink <= 1e-12 {
+            return Ok(one(pipe.drain()?)?.or(last).unwrap_or(Reading {
+                step: pipe.submitted(),
+                sums: pipe.batch.sums(0)?,
+                cell,
+            }));
+        }
+        let steps = (shrink / rate)
+            .ceil()
+            .clamp(1.0, cfg.run.servo_interval as f64);
+        let per_step = rate.min(shrink / steps);
+        let rates = cell.length.map(|l| -per_step * l / cfg.run.dt);
+        if let Some(r) = one(pipe.push(steps as u32, &[rates], false)?)? {
+            if r.step >= cfg.prepare.max_steps {
+                physical!(
+                    "prepare: the compression at {rate:.1e} strain/step did not finish within prepare.max_steps = {} (mean stress {:.1} kPa, {} contacts)",
+                    cfg.prepare.max_steps,
+                    mean_stress(&r) / 1e3,
+                    r.sums.n_contacts
+                );
+            }
+            last = Some(r);
+        }
+    }
+}
+
+/// One segment of a stage of isotropic stress control (a fraction of `prepare.pressure`, and
+/// whether it must end at rest: unbalanced force within its tolerance), the engine stepping `dt`
+/// (the servo's rates are per second), from `prog` until the stage
+/// is done (returns true) or the next restart boundary (false); `prog` is left where it stopped.
+/// The cell is held still once the stresses are well inside the tolerance.
+#[allow(clippy::too_many_arguments)]
+fn stage_segment(
+    pipe: &mut Pipeline,
+    cfg: &Config,
+    stage: Stage,
+    dt: f64,
+    prog: &mut PrepareProgress,
+    n: usize,
+    solid: f64,
+    log: &dyn Fn(&str),
+) -> Result<bool> {
+    let p = &cfg.prepare;
+    let Stage {
+        fraction,
+        at_rest,
+        fixed_cell,
+    } = stage;
+    let minimiser = p.method == PrepareMethod::Fire;
+    let gains = Gains {
+        tau: PREPARE_TAU,
+        integral: 0.0,
+        max_strain_per_step: p.max_strain_per_step,
+    };
+    let interval = cfg.run.servo_interval;
+    let target = fraction * p.pressure;
+    let boundary = pipe.submitted() + RESTART_EVERY;
+    // A proportional servo on stress axes keeps no state beyond its gains.
+    let mut servo = Servo::new([Axis::Stress(target); 3], gains, prog.cell.length);
+    let mut last = Reading {
+        step: prog.steps,
+        sums: prog.sums.clone(),
+        cell: prog.cell,
+    };
+    let mut holding = prog.holding;
+    let mut polish_from = prog.polish_from;
+    let done = loop {
+        if pipe.submitted() >= boundary {
+            if let Some(r) = one(pipe.drain()?)? {
+                last = r;
+            }
+            break false;
+        }
+        let sig = measure::diag(&measure::stress(&last.sums, &last.cell));
+        let off = sig
+            .iter()
+            .map(|s| ((s - target) / target).abs())
+            .fold(0.0, f64::max);
+        let within = off <= p.stress_tolerance;
+        // Hold the cell still once the stresses are well inside the tolerance, so that the
+        // packing can come to rest instead of the servo stirring it; resume when they leave.
+        holding = if holding {
+            within
+        } else {
+            off <= 0.5 * p.stress_tolerance
+        };
+        let unbalanced = measure::unbalanced(&last.sums, n);
+        // FIRE polishes: once inside both tolerances the cell stays put (while the stresses stay
+        // inside theirs) and the minimiser takes the packing toward the nearest minimum, so the
+        // servo stops stirring a packing that is about to be at rest. The polish ends at a tenth
+        // of the tolerance, or at the first reading within it after `POLISH_STEPS` (a packing
+        // this near jamming rearranges now and then on its way down, and f32 force sums on the
+        // GPU bottom out near 3e-4 at 100 kPa).
+        let polishing = minimiser && at_rest && within;
+        let stop = if minimiser && at_rest {
+            0.1 * p.unbalanced_tolerance
+        } else {
+            p.unbalanced_tolerance
+        };
+        polish_from = if polishing {
+            polish_from.or((unbalanced <= p.unbalanced_tolerance).then(|| pipe.submitted()))
+        } else {
+            None
+        };
+        holding |= polish_from.is_some() || fixed_cell;
+        let polished = polish_from.is_some_and(|s| pipe.submitted() - s >= POLISH_STEPS)
+            && unbalanced <= p.unbalanced_tolerance;
+        let settled = !at_rest || unbalanced <= stop || polished;
+        let finished = if fixed_cell {
+            unbalanced <= p.unbalanced_tolerance || measure::mean(sig) < 0.5 * target
+        } else {
+            within && settled
+        };
+        if finished {
+            // Decided on sums one interval old: confirm on the newest state, which is the one
+            // that goes on.
+            match one(pipe.drain()?)? {
+                Some(r) => {
+                    last = r;
+                    continue;
+                }
+                None => {
+                    let what = if fixed_cell {
+                        format!(
+                            "relaxed at the quench's cell ({:.1} kPa)",
+                            measure::mean(sig) / 1e3
+                        )
+                    } else {
+                        format!("stage {:.0} kPa reached", target / 1e3)
+                    };
+                    log(&format!(
+                        "prepare: {what} after {} steps (e = {:.4}, cn = {:.3}, unbalanced {:.2e})",
+                        pipe.submitted(),
+                        measure::void_ratio(&last.cell, solid),
+                        measure::coordination(last.sums.n_contacts, n),
+                        unbalanced
+                    ));
+                    break true;
+                }
+            }
+        }
+        let total = pipe.submitted();
+        if total >= p.max_steps {
+            physical!(
+                "prepare did not converge within prepare.max_steps = {} (stresses {:.1?} kPa, target {:.1} kPa, unbalanced {:.2e})",
+                p.max_steps,
+                sig.map(|s| s / 1e3),
+                target / 1e3,
+                unbalanced
+            );
+        }
+        if total % PREPARE_LOG_EVERY < interval as u64 && total >= PREPARE_LOG_EVERY {
+            log(&format!(
+                "prepare: step {total}: σ = {:.2?} kPa (target {:.0}), unbalanced {:.2e}, e = {:.4}, cn = {:.3}",
+                sig.map(|s| s / 1e3),
+                target / 1e3,
+                unbalanced,
+                measure::void_ratio(&last.cell, solid),
+                measure::coordination(last.sums.n_contacts, n)
+            ));
+        }
+        let rate = if holding {
+            [0.0; 3]
+        } else {
+            servo.update(
+                sig,
+                measure::stiffness(&last.sums, &last.cell),
+                last.cell.length,
+                interval,
+                dt,
+            )
+        };
+        if let Some(r) = one(pipe.push(interval, &[rate], false)?)? {
+            last = r;
+        }
+    };
+    prog.steps = pipe.submitted();
+    prog.holding = holding;
+    prog.polish_from = polish_from;
+    prog.sums = last.sums;
+    prog.cell = last.cell;
+    Ok(done)
+}
