@@ -248,6 +248,15 @@ impl Config {
     }
 
     pub fn validate(&self) -> Result<()> {
+        self.validate_signs()?;
+        self.validate_sample()?;
+        self.validate_run()?;
+        self.validate_prepare()?;
+        self.validate_shear()
+    }
+
+    /// Every number that must be positive, or zero or positive, or a fraction below 1.
+    fn validate_signs(&self) -> Result<()> {
         let positive = [
             ("material.kn", self.material.kn),
             ("material.kt", self.material.kt),
@@ -300,6 +309,11 @@ impl Config {
                 bail!("{key} is a fraction of critical and must be below 1, got {v}");
             }
         }
+        Ok(())
+    }
+
+    /// The sample's sizes: enough spheres for the periodic cell, a grid that leaves them apart.
+    fn validate_sample(&self) -> Result<()> {
         if self.sample.particles < 2 {
             bail!(
                 "sample.particles must be at least 2, got {}",
@@ -336,6 +350,11 @@ impl Config {
         if self.sample.grid_spacing <= 1.0 {
             bail!("sample.grid_spacing must exceed 1 (in units of d_max) so that no spheres touch initially");
         }
+        Ok(())
+    }
+
+    /// The run's skin, intervals and time step (against the stable limit).
+    fn validate_run(&self) -> Result<()> {
         if self.run.skin * self.sample.d_min > 0.1 * self.sample.d_max {
             bail!(
                 "run.skin is too large: skin·d_min must stay below 0.1·d_max for the minimum image"
@@ -365,6 +384,11 @@ impl Config {
                 dtc
             );
         }
+        Ok(())
+    }
+
+    /// The preparation's stages, overshoot and quench rate.
+    fn validate_prepare(&self) -> Result<()> {
         if self.prepare.stages.is_empty()
             || self.prepare.stages.iter().any(|&s| !(s > 0.0 && s <= 1.0))
             || self.prepare.stages.last() != Some(&1.0)
@@ -383,6 +407,10 @@ impl Config {
                 self.prepare.compression_rate
             );
         }
+        Ok(())
+    }
+
+    fn validate_shear(&self) -> Result<()> {
         if self.shear.max_axial_strain >= 0.5 {
             bail!("shear.max_axial_strain must be below 0.5");
         }

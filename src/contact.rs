@@ -96,6 +96,18 @@ fn select(c: bool, a: f64, b: f64) -> f64 {
 }
 
 impl ContactLaw {
+    /// The normal force (N) of spheres of radii `ri`, `rj` whose centres are `distance` apart:
+    /// kn × overlap (no normal damping), zero apart. What `evaluate` applies along the normal.
+    pub fn normal_force(&self, ri: f64, rj: f64, distance: f64) -> f64 {
+        self.kn * (ri + rj - distance).max(0.0)
+    }
+
+    /// Whether a tangential spring of magnitude `ft` sits on the Coulomb cap μ·`f_n`, within the
+    /// relative `slack` (a frictionless law never slides).
+    pub fn on_cap(&self, ft: f64, f_n: f64, slack: f64) -> bool {
+        self.friction > 0.0 && ft >= self.friction * f_n * (1.0 - slack)
+    }
+
     /// Evaluate the contact over one step of length `dt`, updating the tangential force history `ft`
     /// (the tangential force on `i`, N). Returns `None` and clears the history when the spheres do not
     /// overlap: a contact that opens forgets its tangential spring.

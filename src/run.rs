@@ -273,7 +273,7 @@ fn open_run(
     let mut series = records::SeriesWriter::create(&out.join(records::SERIES_FILE))?;
     let network = |v: VtkArgs| {
         v.contacts
-            .then_some((cfg.material.kn, cfg.material.friction))
+            .then_some(protocol::physics(cfg, cfg.material.friction).law)
     };
     let vtk_dir = out.join("vtk");
     let collection = match &resumed {

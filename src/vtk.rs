@@ -6,6 +6,7 @@
 //! `radius`, scale factor 2) to the particles part.
 
 use crate::cell::Cell;
+use crate::contact::ContactLaw;
 use crate::engine::State;
 use crate::output::write_atomic;
 use anyhow::Result;
@@ -118,10 +119,10 @@ const SLIDING_SLACK: f64 = 1e-3;
 
 /// The contact network of `state` as line cells, one per contact, from the centre of i to the
 /// centre of j's nearest image (so a contact across the periodic boundary sticks out of the box
-/// instead of spanning it). Cell data: `normal_force` = kn × overlap (N: the normal part of
-/// `contact::ContactLaw`, which has no normal damping), and `sliding` = 1 where the tangential
-/// spring sits on the Coulomb cap (see `SLIDING_SLACK`).
-pub fn contacts_vtu(state: &State, kn: f64, friction: f64) -> String {
+/// instead of spanning it). Cell data: `normal_force` (`ContactLaw::normal_force`, N), and
+/// `sliding` = 1 where the tangential spring sits on the Coulomb cap (`ContactLaw::on_cap`, with
+/// `SLIDING_SLACK`).
+pub fn contacts_vtu(state: &State, law: &ContactLaw) -> String {
     let l = state.cell.length;
     let nc = state.contacts.len();
     let mut points = Vec::with_capacity(6 * nc);
@@ -133,12 +134,9 @@ pub fn contacts_vtu(state: &State, kn: f64, friction: f64) -> String {
         let (_, dx) = state.cell.branch(&state.pos[i], &state.pos[j]);
         points.extend_from_slice(&xi);
         points.extend((0..3).map(|k| xi[k] + dx[k]));
-        let f_n = kn * (state.radius[i] + state.radius[j] - DVec3::from(dx).length()).max(0.0);
+        let f_n = law.normal_force(state.radius[i], state.radius[j], DVec3::from(dx).length());
         normal.push(f_n);
-        sliding.push(
-            (friction > 0.0 && DVec3::from(c.ft).length() >= friction * f_n * (1.0 - SLIDING_SLACK))
-                as i64,
-        );
+        sliding.push(law.on_cap(DVec3::from(c.ft).length(), f_n, SLIDING_SLACK) as i64);
     }
     grid(&points, 2, VTK_LINE, Data::Cells, |x| {
         floats(x, "normal_force", 1, &normal);
@@ -166,15 +164,15 @@ pub fn cell_vtu(cell: &Cell) -> String {
 pub struct Collection {
     dir: PathBuf,
     name: String,
-    /// The contact network too, with (kn, μ) for its forces and sliding flags.
-    network: Option<(f64, f64)>,
+    /// The contact network too, with the contact law of its forces and sliding flags.
+    network: Option<ContactLaw>,
     /// (time, files of the parts)
     entries: Vec<(f64, Vec<String>)>,
 }
 
 impl Collection {
-    /// `network`: also write the contact network, with the contact law's (kn, μ).
-    pub fn new(dir: &Path, name: &str, network: Option<(f64, f64)>) -> Result<Self> {
+    /// `network`: also write the contact network, with this contact law.
+    pub fn new(dir: &Path, name: &str, network: Option<ContactLaw>) -> Result<Self> {
         std::fs::create_dir_all(dir)?;
         Ok(Collection {
             dir: dir.to_path_buf(),
@@ -187,7 +185,7 @@ impl Collection {
     /// The collection in `dir` as a run resumed at `step` left it: the snapshots listed in its
     /// .pvd up to that step (a killed run may have written later ones, which the resumed run
     /// writes again).
-    pub fn resume(dir: &Path, name: &str, network: Option<(f64, f64)>, step: u64) -> Result<Self> {
+    pub fn resume(dir: &Path, name: &str, network: Option<ContactLaw>, step: u64) -> Result<Self> {
         let mut c = Self::new(dir, name, network)?;
         let text = std::fs::read_to_string(c.pvd_path()).unwrap_or_default();
         let attr = |line: &str, key: &str| -> Option<String> {
@@ -234,8 +232,8 @@ impl Collection {
             (file("particles"), particles_vtu(state, force)),
             (file("cell"), cell_vtu(&state.cell)),
         ];
-        if let Some((kn, mu)) = self.network {
-            parts.push((file("contacts"), contacts_vtu(state, kn, mu)));
+        if let Some(law) = &self.network {
+            parts.push((file("contacts"), contacts_vtu(state, law)));
         }
         for (name, text) in &parts {
             write_atomic(&self.dir.join(name), text.as_bytes())?;

@@ -418,9 +418,8 @@ fn compress(
 
 /// One segment of a stage of isotropic stress control (a fraction of `prepare.pressure`, and
 /// whether it must end at rest: unbalanced force within its tolerance), the engine stepping `dt`
-/// (the servo's rates are per second), from `prog` until the stage
-/// is done (returns true) or the next restart boundary (false); `prog` is left where it stopped.
-/// The cell is held still once the stresses are well inside the tolerance.
+/// (the servo's rates are per second), from `prog` until the stage is done (returns true) or the
+/// next restart boundary (false); `prog` is left where it stopped.
 #[allow(clippy::too_many_arguments)]
 fn stage_segment(
     pipe: &mut Pipeline,
@@ -433,29 +432,28 @@ fn stage_segment(
     log: &dyn Fn(&str),
 ) -> Result<bool> {
     let p = &cfg.prepare;
-    let Stage {
-        fraction,
-        at_rest,
-        fixed_cell,
-    } = stage;
-    let minimiser = p.method == PrepareMethod::Fire;
     let gains = Gains {
         tau: PREPARE_TAU,
         integral: 0.0,
         max_strain_per_step: p.max_strain_per_step,
     };
     let interval = cfg.run.servo_interval;
-    let target = fraction * p.pressure;
+    let mut ctl = StageControl {
+        p,
+        stage,
+        target: stage.fraction * p.pressure,
+        n,
+        holding: prog.holding,
+        polish_from: prog.polish_from,
+    };
     let boundary = pipe.submitted() + RESTART_EVERY;
     // A proportional servo on stress axes keeps no state beyond its gains.
-    let mut servo = Servo::new([Axis::Stress(target); 3], gains, prog.cell.length);
+    let mut servo = Servo::new([Axis::Stress(ctl.target); 3], gains, prog.cell.length);
     let mut last = Reading {
         step: prog.steps,
         sums: prog.sums.clone(),
         cell: prog.cell,
     };
-    let mut holding = prog.holding;
-    let mut polish_from = prog.polish_from;
     let done = loop {
         if pipe.submitted() >= boundary {
             if let Some(r) = one(pipe.drain()?)? {
@@ -463,6 +461,70 @@ fn stage_segment(
             }
             break false;
         }
+        let v = ctl.judge(&last, pipe.submitted());
+        if v.finished {
+            // Decided on sums one interval old: confirm on the newest state, which is the one
+            // that goes on.
+            match one(pipe.drain()?)? {
+                Some(r) => {
+                    last = r;
+                    continue;
+                }
+                None => {
+                    ctl.log_done(pipe.submitted(), &v, &last, solid, log);
+                    break true;
+                }
+            }
+        }
+        ctl.check_progress(pipe.submitted(), interval, &v, &last, solid, log)?;
+        let rate = if ctl.holding {
+            [0.0; 3]
+        } else {
+            let k = measure::stiffness(&last.sums, &last.cell);
+            servo.update(v.sig, k, last.cell.length, interval, dt)
+        };
+        if let Some(r) = one(pipe.push(interval, &[rate], false)?)? {
+            last = r;
+        }
+    };
+    prog.steps = pipe.submitted();
+    prog.holding = ctl.holding;
+    prog.polish_from = ctl.polish_from;
+    prog.sums = last.sums;
+    prog.cell = last.cell;
+    Ok(done)
+}
+
+/// A stage's decisions on each reading: whether the cell is held still, whether the FIRE polish
+/// is under way, whether the stage is finished.
+struct StageControl<'a> {
+    p: &'a crate::config::PrepareConfig,
+    stage: Stage,
+    /// The stage's mean stress (Pa).
+    target: f64,
+    n: usize,
+    holding: bool,
+    polish_from: Option<u64>,
+}
+
+/// What a reading says: the principal stresses, the unbalanced force, and whether the stage is
+/// finished on it.
+struct Verdict {
+    sig: [f64; 3],
+    unbalanced: f64,
+    finished: bool,
+}
+
+impl StageControl<'_> {
+    /// Judge the reading `last`, `submitted` steps into the preparation.
+    fn judge(&mut self, last: &Reading, submitted: u64) -> Verdict {
+        let (p, target) = (self.p, self.target);
+        let Stage {
+            at_rest,
+            fixed_cell,
+            ..
+        } = self.stage;
+        let minimiser = p.method == PrepareMethod::Fire;
         let sig = measure::diag(&measure::stress(&last.sums, &last.cell));
         let off = sig
             .iter()
@@ -471,12 +533,12 @@ fn stage_segment(
         let within = off <= p.stress_tolerance;
         // Hold the cell still once the stresses are well inside the tolerance, so that the
         // packing can come to rest instead of the servo stirring it; resume when they leave.
-        holding = if holding {
+        self.holding = if self.holding {
             within
         } else {
             off <= 0.5 * p.stress_tolerance
         };
-        let unbalanced = measure::unbalanced(&last.sums, n);
+        let unbalanced = measure::unbalanced(&last.sums, self.n);
         // FIRE polishes: once inside both tolerances the cell stays put (while the stresses stay
         // inside theirs) and the minimiser takes the packing toward the nearest minimum, so the
         // servo stops stirring a packing that is about to be at rest. The polish ends at a tenth
@@ -489,13 +551,16 @@ fn stage_segment(
         } else {
             p.unbalanced_tolerance
         };
-        polish_from = if polishing {
-            polish_from.or((unbalanced <= p.unbalanced_tolerance).then(|| pipe.submitted()))
+        self.polish_from = if polishing {
+            self.polish_from
+                .or((unbalanced <= p.unbalanced_tolerance).then_some(submitted))
         } else {
             None
         };
-        holding |= polish_from.is_some() || fixed_cell;
-        let polished = polish_from.is_some_and(|s| pipe.submitted() - s >= POLISH_STEPS)
+        self.holding |= self.polish_from.is_some() || fixed_cell;
+        let polished = self
+            .polish_from
+            .is_some_and(|s| submitted - s >= POLISH_STEPS)
             && unbalanced <= p.unbalanced_tolerance;
         let settled = !at_rest || unbalanced <= stop || polished;
         let finished = if fixed_cell {
@@ -503,73 +568,60 @@ fn stage_segment(
         } else {
             within && settled
         };
-        if finished {
-            // Decided on sums one interval old: confirm on the newest state, which is the one
-            // that goes on.
-            match one(pipe.drain()?)? {
-                Some(r) => {
-                    last = r;
-                    continue;
-                }
-                None => {
-                    let what = if fixed_cell {
-                        format!(
-                            "relaxed at the quench's cell ({:.1} kPa)",
-                            measure::mean(sig) / 1e3
-                        )
-                    } else {
-                        format!("stage {:.0} kPa reached", target / 1e3)
-                    };
-                    log(&format!(
-                        "prepare: {what} after {} steps (e = {:.4}, cn = {:.3}, unbalanced {:.2e})",
-                        pipe.submitted(),
-                        measure::void_ratio(&last.cell, solid),
-                        measure::coordination(last.sums.n_contacts, n),
-                        unbalanced
-                    ));
-                    break true;
-                }
-            }
+        Verdict {
+            sig,
+            unbalanced,
+            finished,
         }
-        let total = pipe.submitted();
+    }
+
+    fn log_done(&self, steps: u64, v: &Verdict, last: &Reading, solid: f64, log: &dyn Fn(&str)) {
+        let what = if self.stage.fixed_cell {
+            format!(
+                "relaxed at the quench's cell ({:.1} kPa)",
+                measure::mean(v.sig) / 1e3
+            )
+        } else {
+            format!("stage {:.0} kPa reached", self.target / 1e3)
+        };
+        log(&format!(
+            "prepare: {what} after {steps} steps (e = {:.4}, cn = {:.3}, unbalanced {:.2e})",
+            measure::void_ratio(&last.cell, solid),
+            measure::coordination(last.sums.n_contacts, self.n),
+            v.unbalanced
+        ));
+    }
+
+    /// A physical failure past `prepare.max_steps`; a progress line every `PREPARE_LOG_EVERY`.
+    fn check_progress(
+        &self,
+        total: u64,
+        interval: u32,
+        v: &Verdict,
+        last: &Reading,
+        solid: f64,
+        log: &dyn Fn(&str),
+    ) -> Result<()> {
+        let (p, target) = (self.p, self.target);
         if total >= p.max_steps {
             physical!(
                 "prepare did not converge within prepare.max_steps = {} (stresses {:.1?} kPa, target {:.1} kPa, unbalanced {:.2e})",
                 p.max_steps,
-                sig.map(|s| s / 1e3),
+                v.sig.map(|s| s / 1e3),
                 target / 1e3,
-                unbalanced
+                v.unbalanced
             );
         }
         if total % PREPARE_LOG_EVERY < interval as u64 && total >= PREPARE_LOG_EVERY {
             log(&format!(
                 "prepare: step {total}: σ = {:.2?} kPa (target {:.0}), unbalanced {:.2e}, e = {:.4}, cn = {:.3}",
-                sig.map(|s| s / 1e3),
+                v.sig.map(|s| s / 1e3),
                 target / 1e3,
-                unbalanced,
+                v.unbalanced,
                 measure::void_ratio(&last.cell, solid),
-                measure::coordination(last.sums.n_contacts, n)
+                measure::coordination(last.sums.n_contacts, self.n)
             ));
         }
-        let rate = if holding {
-            [0.0; 3]
-        } else {
-            servo.update(
-                sig,
-                measure::stiffness(&last.sums, &last.cell),
-                last.cell.length,
-                interval,
-                dt,
-            )
-        };
-        if let Some(r) = one(pipe.push(interval, &[rate], false)?)? {
-            last = r;
-        }
-    };
-    prog.steps = pipe.submitted();
-    prog.holding = holding;
-    prog.polish_from = polish_from;
-    prog.sums = last.sums;
-    prog.cell = last.cell;
-    Ok(done)
+        Ok(())
+    }
 }
