@@ -193,3 +193,93 @@ impl ContactLaw {
         )
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const LAW: ContactLaw = ContactLaw {
+        kn: 1e6,
+        kt: 1e6,
+        friction: 0.5,
+    };
+
+    /// Two spheres of radius 1 mm along x1, `gap` apart (negative: overlapping), j sliding by `v`.
+    fn pair(gap: f64, v: [f64; 3]) -> PairKinematics {
+        PairKinematics {
+            branch: [2e-3 + gap, 0.0, 0.0],
+            dv: v,
+            omega_i: [0.0; 3],
+            omega_j: [0.0; 3],
+            ri: 1e-3,
+            rj: 1e-3,
+        }
+    }
+
+    #[test]
+    fn the_normal_force_is_kn_times_the_overlap() {
+        let mut ft = [0.0; 3];
+        let c = LAW.evaluate(&pair(-1e-6, [0.0; 3]), 1e-6, &mut ft).unwrap();
+        assert!((c.force[0] + 1.0).abs() < 1e-9, "{:?}", c.force);
+        assert!((LAW.normal_force(1e-3, 1e-3, 2e-3 - 1e-6) - 1.0).abs() < 1e-9);
+        assert_eq!(LAW.normal_force(1e-3, 1e-3, 2.1e-3), 0.0);
+    }
+
+    #[test]
+    fn an_open_pair_has_no_force_and_forgets_its_spring() {
+        let mut ft = [0.0, 0.3, 0.0];
+        assert!(LAW.evaluate(&pair(1e-6, [0.0; 3]), 1e-6, &mut ft).is_none());
+        assert_eq!(ft, [0.0; 3]);
+    }
+
+    #[test]
+    fn the_tangential_spring_grows_by_kt_dt_and_slides_at_the_cap() {
+        let mut ft = [0.0; 3];
+        let c = LAW
+            .evaluate(&pair(-1e-6, [0.0, 1.0, 0.0]), 1e-7, &mut ft)
+            .unwrap();
+        assert!((ft[1] - 0.1).abs() < 1e-12 && !c.sliding, "{ft:?}");
+        let c = LAW
+            .evaluate(&pair(-1e-6, [0.0, 100.0, 0.0]), 1e-7, &mut ft)
+            .unwrap();
+        assert!(c.sliding);
+        assert!((ft[1] - 0.5).abs() < 1e-9, "capped at μ fn = 0.5 N: {ft:?}");
+        assert!(LAW.on_cap(ft[1], 1.0, 1e-3));
+        let frictionless = ContactLaw {
+            friction: 0.0,
+            ..LAW
+        };
+        assert!(!frictionless.on_cap(0.0, 1.0, 1e-3));
+    }
+
+    #[test]
+    fn lanes_are_the_law_bit_for_bit() {
+        let pairs = [
+            pair(-1e-6, [0.0, 1.0, 0.0]),
+            pair(1e-6, [0.0; 3]),
+            pair(-2e-6, [0.3, 0.0, 100.0]),
+            pair(-5e-7, [0.0, -2.0, 1.0]),
+        ];
+        let mut lanes = PairLanes::default();
+        for (l, p) in pairs.iter().enumerate() {
+            for a in 0..3 {
+                lanes.branch[a][l] = p.branch[a];
+                lanes.dv[a][l] = p.dv[a];
+                lanes.ft[a][l] = 0.01 * a as f64;
+            }
+            lanes.ri[l] = p.ri;
+            lanes.rj[l] = p.rj;
+        }
+        LAW.evaluate_lanes(&mut lanes, 1e-7);
+        for (l, p) in pairs.iter().enumerate() {
+            let mut ft = [0.0, 0.01, 0.02];
+            let c = LAW.evaluate(p, 1e-7, &mut ft);
+            assert_eq!(lanes.touching[l], c.is_some());
+            let force = c.map_or([0.0; 3], |c| c.force);
+            for a in 0..3 {
+                assert_eq!(lanes.force[a][l].to_bits(), force[a].to_bits());
+                assert_eq!(lanes.ft[a][l].to_bits(), ft[a].to_bits());
+            }
+        }
+    }
+}

@@ -294,3 +294,42 @@ pub fn load(path: &Path) -> Result<SampleFile> {
         .class(Class::BadInput)?;
     Ok(SampleFile { state, config })
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn small() -> (State, Config) {
+        let cfg = Config::from_toml("", &["sample.particles=64".into()]).unwrap();
+        let mut s = generate(&cfg);
+        s.vel[3] = [1.0 / 3.0, -2.0, 1e-300];
+        s.contacts.push(crate::engine::ContactHistory {
+            i: 1,
+            j: 5,
+            ft: [0.1 + 0.2, 0.0, -1e-9],
+        });
+        (s, cfg)
+    }
+
+    #[test]
+    fn a_sample_reads_back_bit_for_bit() {
+        let (s, cfg) = small();
+        let bytes = encode(&s, &cfg);
+        let (back, back_cfg) = decode(&bytes).unwrap();
+        assert_eq!(encode(&back, &back_cfg), bytes);
+        assert_eq!(back.vel[3][0].to_bits(), (1.0f64 / 3.0).to_bits());
+        assert_eq!(back.contacts.len(), 1);
+        assert_eq!(back_cfg.to_toml(), cfg.to_toml());
+    }
+
+    #[test]
+    fn damage_is_refused() {
+        let (s, cfg) = small();
+        let bytes = encode(&s, &cfg);
+        let mut flipped = bytes.clone();
+        flipped[100] ^= 1;
+        assert!(decode(&flipped).is_err());
+        assert!(decode(&bytes[..bytes.len() - 1]).is_err());
+        assert!(decode(b"NOTATRIAX").is_err());
+    }
+}

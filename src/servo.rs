@@ -97,3 +97,48 @@ impl Servo {
         })
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const GAINS: Gains = Gains {
+        tau: 10.0,
+        integral: 4.0,
+        max_strain_per_step: 1e-4,
+    };
+
+    #[test]
+    fn a_strain_axis_moves_at_its_rate_of_the_initial_length() {
+        let mut s = Servo::new([Axis::Strain(2e-7); 3], GAINS, [2.0, 1.0, 1.0]);
+        let r = s.update([0.0; 3], [1e6; 3], [1.5, 1.0, 1.0], 10, 1e-6);
+        assert_eq!(r[0], -2e-7 * 2.0 / 1e-6);
+        assert_eq!(s.integral(), [0.0; 3]);
+    }
+
+    #[test]
+    fn a_stress_axis_closes_on_its_target_and_integrates() {
+        let mut s = Servo::new([Axis::Stress(100.0); 3], GAINS, [1.0; 3]);
+        // 10 Pa short at 1e6 Pa per unit strain: 1e-5 strain in tau = 10 steps, compressing.
+        let r = s.update([90.0, 100.0, 110.0], [1e6; 3], [1.0; 3], 10, 1.0);
+        assert!((r[0] + 1e-6).abs() < 1e-18, "{r:?}");
+        assert_eq!(r[1], 0.0);
+        assert!((r[2] - 1e-6).abs() < 1e-18);
+        // unit × interval / (tau × integral) = 1e-5 × 10 / 40.
+        assert!((s.integral()[0] - 2.5e-6).abs() < 1e-18);
+    }
+
+    #[test]
+    fn saturation_stops_the_integral_and_no_contacts_close_at_the_largest_rate() {
+        let mut s = Servo::new([Axis::Stress(1e5); 3], GAINS, [1.0; 3]);
+        let r = s.update([0.0, 0.0, 2e5], [1e6, 0.0, 1e6], [1.0; 3], 10, 1.0);
+        assert_eq!(r, [-1e-4, -1e-4, 1e-4]);
+        assert_eq!(
+            s.integral(),
+            [0.0; 3],
+            "anti-windup: saturated axes do not integrate"
+        );
+        let back = Servo::new(s.axes(), GAINS, [1.0; 3]).with_integral([1.0, 2.0, 3.0]);
+        assert_eq!(back.integral(), [1.0, 2.0, 3.0]);
+    }
+}

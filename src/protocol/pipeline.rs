@@ -113,3 +113,51 @@ pub fn one(r: Option<Readings>) -> Result<Option<Reading>> {
         },
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::config::Config;
+    use crate::engine::EngineSpec;
+
+    /// A batch of `systems` copies of a small sample on the CPU.
+    fn pipeline(systems: usize) -> Pipeline {
+        let cfg = Config::from_toml("", &["sample.particles=64".into()]).unwrap();
+        let s = crate::sample::generate(&cfg);
+        let phys = super::super::physics(&cfg, 0.0);
+        let states = vec![&s; systems];
+        Pipeline::new(EngineSpec::cpu(1).create_batch(&states, phys).unwrap(), 0)
+    }
+
+    #[test]
+    fn readings_come_one_interval_late_with_their_step() {
+        let mut pipe = pipeline(1);
+        assert!(pipe.push(10, &[[0.0; 3]], false).unwrap().is_none());
+        let r = one(pipe.push(5, &[[0.0; 3]], true).unwrap())
+            .unwrap()
+            .unwrap();
+        assert_eq!((r.step, pipe.submitted()), (10, 15));
+        let last = one(pipe.drain().unwrap()).unwrap().unwrap();
+        assert_eq!(last.step, 15);
+        assert!(pipe.pop().unwrap().is_none() && pipe.drain().unwrap().is_none());
+    }
+
+    #[test]
+    fn a_step_count_can_start_at_a_restart_boundary() {
+        let mut pipe = pipeline(1);
+        pipe = Pipeline::new(pipe.batch, 20_000);
+        pipe.push(10, &[[0.0; 3]], false).unwrap();
+        assert_eq!(one(pipe.drain().unwrap()).unwrap().unwrap().step, 20_010);
+    }
+
+    #[test]
+    fn the_one_system_view_refuses_a_batch_of_two() {
+        let mut pipe = pipeline(2);
+        let rates = [[0.0; 3]; 2];
+        pipe.push(10, &rates, false).unwrap();
+        let both = pipe.push(10, &rates, false).unwrap().unwrap();
+        assert_eq!(both.len(), 2);
+        assert!(one(Some(both)).is_err());
+        assert!(one(None).unwrap().is_none());
+    }
+}

@@ -625,3 +625,37 @@ impl StageControl<'_> {
         Ok(())
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn stages(sets: &[&str]) -> Vec<Stage> {
+        let sets: Vec<String> = sets.iter().map(|s| s.to_string()).collect();
+        stage_list(&Config::from_toml("", &sets).unwrap())
+    }
+
+    #[test]
+    fn fire_relaxes_at_the_quench_cell_then_rests_at_the_pressure() {
+        let s = stages(&["prepare.method=\"fire\"", "prepare.overshoot=1.0"]);
+        assert_eq!(s.len(), 2);
+        assert!(s[0].fixed_cell && s[0].at_rest);
+        assert_eq!(s[1], Stage::stress(1.0, true));
+        let s = stages(&["prepare.method=\"fire\"", "prepare.overshoot=1.5"]);
+        assert_eq!(s[1..], [Stage::stress(1.5, true), Stage::stress(1.0, true)]);
+    }
+
+    #[test]
+    fn damped_servoes_through_its_stages_and_rests_at_the_last() {
+        let s = stages(&[
+            "prepare.method=\"damped\"",
+            "prepare.stages=[0.25, 0.5, 1.0]",
+        ]);
+        let want = [
+            Stage::stress(0.25, false),
+            Stage::stress(0.5, false),
+            Stage::stress(1.0, true),
+        ];
+        assert_eq!(s, want);
+    }
+}
