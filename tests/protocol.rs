@@ -365,8 +365,8 @@ fn streamed_rows_are_the_series_and_the_file_is_the_same_csv() {
     assert!(same(&streamed, &r.rows));
     let mut whole = r.rows.clone();
     let half = (cfg.shear.di_half_window / cfg.shear.output_interval).round() as usize;
-    for k in 0..whole.len() {
-        whole[k].di = triax::records::dilatancy_at(&r.rows, k, half);
+    for (k, row) in whole.iter_mut().enumerate() {
+        row.di = triax::records::dilatancy_at(&r.rows, k, half);
     }
     assert!(same(&whole, &r.rows));
     assert!(r.rows.iter().filter(|x| x.di.is_finite()).count() > 0);
