@@ -102,6 +102,12 @@ impl ContactLaw {
         self.kn * (ri + rj - distance).max(0.0)
     }
 
+    /// Elastic energy (J) stored in a contact of normal `overlap` (m) and tangential spring `ft`
+    /// (N): ½ kn δ² + ½ |ft|²/kt.
+    pub fn elastic_energy(&self, overlap: f64, ft: [f64; 3]) -> f64 {
+        0.5 * self.kn * overlap * overlap + 0.5 * dot(ft, ft) / self.kt
+    }
+
     /// Whether a tangential spring of magnitude `ft` sits on the Coulomb cap μ·`f_n`, within the
     /// relative `slack` (a frictionless law never slides).
     pub fn on_cap(&self, ft: f64, f_n: f64, slack: f64) -> bool {
@@ -223,6 +229,13 @@ mod tests {
         assert!((c.force[0] + 1.0).abs() < 1e-9, "{:?}", c.force);
         assert!((LAW.normal_force(1e-3, 1e-3, 2e-3 - 1e-6) - 1.0).abs() < 1e-9);
         assert_eq!(LAW.normal_force(1e-3, 1e-3, 2.1e-3), 0.0);
+    }
+
+    #[test]
+    fn the_elastic_energy_is_that_of_both_springs() {
+        // ½·1e6·(1e-6)² + ½·0.5²/1e6
+        let e = LAW.elastic_energy(1e-6, [0.0, 0.3, 0.4]);
+        assert!((e - (0.5e-6 + 0.125e-6)).abs() < 1e-18, "{e}");
     }
 
     #[test]

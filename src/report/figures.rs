@@ -202,10 +202,10 @@ fn per_path_figure(
     psc: &Series,
     quantity: impl Fn(&Series) -> Vec<f64>,
 ) -> Figure<'static> {
-    let curve = |path: records::Path, s: &Series| Curve {
-        label: path.label().to_string(),
-        color: path_color(path),
-        dashed: path == records::Path::Psc,
+    let curve = |side: Side, s: &Series| Curve {
+        label: side.path.label().to_string(),
+        color: side.color,
+        dashed: side.dashed,
         points: zip_points(&percent(&s.eps1), &quantity(s)),
     };
     Figure {
@@ -213,19 +213,29 @@ fn per_path_figure(
         title,
         x_label: "Axial strain ε₁ (%)",
         y_label,
-        curves: vec![
-            curve(records::Path::Ctc, ctc),
-            curve(records::Path::Psc, psc),
-        ],
+        curves: vec![curve(CTC, ctc), curve(PSC, psc)],
     }
 }
 
-fn path_color(path: records::Path) -> RGBColor {
-    match path {
-        records::Path::Ctc => CTC_COLOR,
-        records::Path::Psc => PSC_COLOR,
-    }
+/// How the report draws each of its two runs.
+#[derive(Clone, Copy)]
+struct Side {
+    path: records::Path,
+    color: RGBColor,
+    dashed: bool,
 }
+
+const CTC: Side = Side {
+    path: records::Path::Ctc,
+    color: CTC_COLOR,
+    dashed: false,
+};
+
+const PSC: Side = Side {
+    path: records::Path::Psc,
+    color: PSC_COLOR,
+    dashed: true,
+};
 
 fn zip_points(x: &[f64], y: &[f64]) -> Vec<(f64, f64)> {
     x.iter().zip(y).map(|(&a, &b)| (a, b)).collect()
@@ -320,15 +330,15 @@ fn strains_figure(ctc: &Series, psc: &Series) -> Figure<'static> {
         RGBColor(170, 60, 170),
     ];
     let mut curves = Vec::new();
-    for (path, s) in [(records::Path::Ctc, ctc), (records::Path::Psc, psc)] {
+    for (side, s) in [(CTC, ctc), (PSC, psc)] {
         let x = stats::select_by(&s.eps1, &s.eps1, |e| e <= LIMIT);
         let components = [("ε₁", &s.eps1), ("ε₂", &s.eps2), ("ε₃", &s.eps3)];
         for ((name, values), color) in components.into_iter().zip(component_colors) {
             let y = stats::select_by(&s.eps1, values, |e| e <= LIMIT);
             curves.push(Curve {
-                label: format!("{path} {name}"),
+                label: format!("{} {name}", side.path.label()),
                 color,
-                dashed: path == records::Path::Psc,
+                dashed: side.dashed,
                 points: zip_points(&percent(&x), &percent(&y)),
             });
         }
@@ -345,14 +355,14 @@ fn strains_figure(ctc: &Series, psc: &Series) -> Figure<'static> {
 /// Fig. 12: σ1/σ3 against Hs11/Hs33 up to ε1 = 1 %, with the pooled fit that
 /// check (v) measures both paths against.
 fn macro_micro_figure(ctc: &Series, psc: &Series) -> Figure<'static> {
-    let mut curves: Vec<Curve> = [(records::Path::Ctc, ctc), (records::Path::Psc, psc)]
+    let mut curves: Vec<Curve> = [(CTC, ctc), (PSC, psc)]
         .into_iter()
-        .map(|(path, s)| {
+        .map(|(side, s)| {
             let (x, y) = checks::macro_micro_points(s);
             Curve {
-                label: path.label().to_string(),
-                color: path_color(path),
-                dashed: path == records::Path::Psc,
+                label: side.path.label().to_string(),
+                color: side.color,
+                dashed: side.dashed,
                 points: zip_points(&x, &y),
             }
         })

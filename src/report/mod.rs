@@ -92,9 +92,16 @@ fn pick_runs(run_dirs: &[PathBuf]) -> Result<(Run, Run)> {
     let mut psc = None;
     for dir in run_dirs {
         let run = load_run(dir)?;
-        let slot = match run.path {
-            crate::records::Path::Ctc => &mut ctc,
-            crate::records::Path::Psc => &mut psc,
+        let slot = if run.path == crate::records::Path::Ctc {
+            &mut ctc
+        } else if run.path == crate::records::Path::Psc {
+            &mut psc
+        } else {
+            bail!(
+                "the report compares CTC and PSC; {} is a {} run",
+                dir.display(),
+                run.path.label()
+            );
         };
         if let Some(previous) = slot.replace(run) {
             bail!(
