@@ -472,8 +472,6 @@ pub const MAX_SYSTEMS_PER_ENGINE: usize = 8;
 /// A stopped system (`set_active(s, false)`) costs no work: it is not advanced, its cell stays,
 /// and readings requested while it is stopped are `None`.
 pub trait Batch {
-    /// Systems in the batch.
-    fn systems(&self) -> usize;
     fn info(&self) -> EngineInfo;
     /// Current cell of system `s`.
     fn cell(&self, s: usize) -> Cell;
@@ -521,10 +519,6 @@ impl Each {
 }
 
 impl Batch for Each {
-    fn systems(&self) -> usize {
-        self.engines.len()
-    }
-
     fn info(&self) -> EngineInfo {
         self.engines[0].info()
     }

@@ -993,10 +993,6 @@ impl Engine for GpuEngine {
 }
 
 impl Batch for GpuEngine {
-    fn systems(&self) -> usize {
-        self.nsys()
-    }
-
     fn systems_in_engine(&self) -> usize {
         self.nsys()
     }
