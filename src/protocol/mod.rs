@@ -22,6 +22,7 @@ mod pipeline;
 mod prepare;
 mod shear;
 
+// Transitional: their home is `records`; study.rs still names them here.
 pub use crate::records::{Path, PrepareInfo, PrepareProgress, ShearProgress, Summary};
 pub use paths::{definition, Control, PathDefinition};
 pub use pipeline::{one, Pipeline, Reading, Readings};
@@ -31,6 +32,8 @@ pub use shear::{
     ShearStart, SnapshotFn, Snapshots, SERVO_MEASURED_FROM,
 };
 
+/// The engine physics of `cfg` at interparticle friction `friction`: the one place the config's
+/// material and run settings (the contact law among them) become an engine's.
 pub fn physics(cfg: &Config, friction: f64) -> Physics {
     Physics {
         law: ContactLaw {
