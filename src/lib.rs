@@ -17,6 +17,7 @@ pub mod memory;
 pub mod names;
 pub mod output;
 pub mod protocol;
+pub mod records;
 pub mod report;
 pub mod run;
 pub mod sample;

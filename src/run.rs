@@ -7,7 +7,7 @@ use crate::config::Config;
 use crate::engine::{Backend, EngineSpec, State};
 use crate::error::{Class, ResultExt};
 use crate::protocol::{self, PrepareInfo, ShearProgress, ShearStart, Summary};
-use crate::{checkpoint, output, sample, vtk};
+use crate::{checkpoint, output, records, sample, vtk};
 use anyhow::{anyhow, Context, Result};
 use std::path::{Path, PathBuf};
 
@@ -44,12 +44,7 @@ pub fn make_out_dir(dir: &Path) -> Result<()> {
         .class(Class::BadInput)
 }
 
-/// The sidecar JSON (`PrepareInfo`) of a sample file.
-pub fn sidecar(sample: &Path) -> PathBuf {
-    let mut s = sample.as_os_str().to_owned();
-    s.push(".json");
-    PathBuf::from(s)
-}
+pub use crate::records::sidecar;
 
 /// Prepare a sample into `out` (and its sidecar), checkpointing to `OUT.checkpoint`; with
 /// `resume`, continue from that checkpoint (bad input if there is none).
@@ -81,9 +76,9 @@ pub fn prepare_to(
         initial = sample::generate(cfg);
         protocol::Start::Fresh(&initial)
     };
-    let (state, info) = protocol::prepare_with(cfg, spec, start, Some(&ckpt), &log)?;
+    let (state, info) = protocol::prepare(cfg, spec, start, Some(&ckpt), &log)?;
     sample::save(out, &state, cfg)?;
-    output::write_json(&sidecar(out), &info)?;
+    records::write_prepare_info(out, &info)?;
     // The sample supersedes its checkpoint.
     std::fs::remove_file(&ckpt).ok();
     log(&format!(
@@ -131,62 +126,25 @@ pub enum Resume {
 
 /// The checkpoint of the shear run in `dir`.
 pub fn shear_checkpoint(dir: &Path) -> PathBuf {
-    dir.join("shear.checkpoint")
-}
-
-/// Shear `sample` along `path` into the run directory `out` (config.toml, series.csv as it goes,
-/// summary.json, optional ParaView snapshots), checkpointing to OUT/shear.checkpoint.
-pub fn shear_to(
-    cfg: &Config,
-    spec: &EngineSpec,
-    sample: &State,
-    path: protocol::Path,
-    out: &Path,
-    vtk: Option<VtkArgs>,
-    resume: Resume,
-) -> Result<Summary> {
-    let mut s = shear_batch_to(cfg, spec, sample, &[(path, out.to_path_buf())], vtk, resume)?;
-    Ok(s.remove(0))
-}
-
-/// `shear_to` for several runs of `sample`, each (path, run directory), in one batch of the
-/// engine (`protocol::shear_batch`): each run directory is written exactly as `shear_to` writes
-/// it. With `resume`, a finished run is kept and a checkpointed one continues; the runs left
-/// share one batch when they start at the same step, else they run one after the other. When
-/// the batch fails, every run of it gets the failure summary.
-pub fn shear_batch_to(
-    cfg: &Config,
-    spec: &EngineSpec,
-    sample: &State,
-    runs: &[(protocol::Path, PathBuf)],
-    vtk: Option<VtkArgs>,
-    resume: Resume,
-) -> Result<Vec<Summary>> {
-    let targets: Vec<RunTarget> = runs
-        .iter()
-        .map(|(path, out)| RunTarget {
-            cfg,
-            sample,
-            path: *path,
-            out: out.clone(),
-        })
-        .collect();
-    shear_runs_to(spec, &targets, vtk, resume)
+    dir.join(records::CHECKPOINT_FILE)
 }
 
 /// One shear run for `shear_runs_to`: its config, sample, path and run directory.
 pub struct RunTarget<'a> {
     pub cfg: &'a Config,
     pub sample: &'a State,
-    pub path: protocol::Path,
+    pub path: records::Path,
     pub out: PathBuf,
 }
 
-/// `shear_batch_to` for runs that may differ in their config's `[shear]` section and in their
-/// sample: the runs left after `resume` share one batch where they can (the same
-/// `protocol::batch_key`, samples of one size, the same start step; in the order given), and the others run
-/// in batches of their own. Summaries in the order of `targets` (finished runs included); when
-/// a run fails, the others still finish and the first failure is returned.
+/// Shear each target's sample along its path into its run directory (config.toml, series.csv as
+/// it goes, summary.json, optional ParaView snapshots), checkpointing to OUT/shear.checkpoint.
+/// The runs may differ in their config's `[shear]` section and in their sample. With `resume`, a
+/// finished run is kept and a checkpointed one continues; the runs left share one batch of the
+/// engine (`protocol::shear`) where they can (`protocol::ShareKey`, in the order given), the
+/// others run in batches of their own. Summaries in the order of `targets` (finished runs
+/// included); when a run fails, the others still finish, its summary says why, and the first
+/// failure is returned.
 pub fn shear_runs_to(
     spec: &EngineSpec,
     targets: &[RunTarget],
@@ -194,9 +152,10 @@ pub fn shear_runs_to(
     resume: Resume,
 ) -> Result<Vec<Summary>> {
     let mut summaries: Vec<Option<Summary>> = vec![None; targets.len()];
-    let step = |o: &Opened| o.resumed.as_ref().map_or(0, |r| r.1.step);
-    // Runs that can share a batch have the same key.
-    let key = |t: &RunTarget, o: &Opened| (protocol::batch_key(t.cfg), t.sample.len(), step(o));
+    let key = |t: &RunTarget, o: &Opened| {
+        let step = o.resumed.as_ref().map_or(0, |r| r.1.step);
+        protocol::ShareKey::new(t.cfg, t.sample.len(), step)
+    };
     let mut groups: Vec<(_, Group)> = Vec::new();
     for (k, t) in targets.iter().enumerate() {
         match open_run(t.cfg, t.path, &t.out, vtk, resume)? {
@@ -253,11 +212,12 @@ type Group = Vec<(usize, Box<Opened>)>;
 /// A run directory ready for its shear (config.toml written, an earlier summary removed,
 /// series.csv as it was at the checkpoint when resumed).
 struct Opened {
-    path: protocol::Path,
+    path: records::Path,
     ckpt: PathBuf,
-    summary_path: PathBuf,
+    /// The run directory.
+    out: PathBuf,
     resumed: Option<(State, ShearProgress)>,
-    series: output::SeriesWriter,
+    series: records::SeriesWriter,
     collection: Option<vtk::Collection>,
     pb: indicatif::ProgressBar,
 }
@@ -271,22 +231,21 @@ enum RunDir {
 /// Set up the run directory `out` of a shear along `path` (see `shear_to`).
 fn open_run(
     cfg: &Config,
-    path: protocol::Path,
+    path: records::Path,
     out: &Path,
     vtk: Option<VtkArgs>,
     resume: Resume,
 ) -> Result<RunDir> {
     make_out_dir(out)?;
     let ckpt = shear_checkpoint(out);
-    let summary_path = out.join("summary.json");
     if resume != Resume::No {
-        if let (_, Some(s)) = run_summary(out) {
+        if let Ok(Some(records::Outcome::Ok(s))) = records::read_outcome(out) {
             log(&format!(
                 "{}: finished already, keeping {}",
                 path.name(),
                 out.display()
             ));
-            return Ok(RunDir::Finished(Box::new(s)));
+            return Ok(RunDir::Finished(s));
         }
     }
     let resumed = match resume {
@@ -307,14 +266,14 @@ fn open_run(
             Some((c.state, progress))
         }
     };
-    output::write_atomic(&out.join("config.toml"), cfg.to_toml().as_bytes())?;
+    output::write_atomic(&out.join(records::CONFIG_FILE), cfg.to_toml().as_bytes())?;
     // A summary left by an earlier run must not describe this one.
-    std::fs::remove_file(&summary_path).ok();
+    std::fs::remove_file(out.join(records::SUMMARY_FILE)).ok();
     let pb = progress_bar(path.name());
-    let mut series = output::SeriesWriter::create(&out.join("series.csv"))?;
+    let mut series = records::SeriesWriter::create(&out.join(records::SERIES_FILE))?;
     let network = |v: VtkArgs| {
         v.contacts
-            .then_some((cfg.material.kn, cfg.material.friction))
+            .then_some(protocol::physics(cfg, cfg.material.friction).law)
     };
     let vtk_dir = out.join("vtk");
     let collection = match &resumed {
@@ -335,7 +294,7 @@ fn open_run(
     Ok(RunDir::Going(Box::new(Opened {
         path,
         ckpt,
-        summary_path,
+        out: out.to_path_buf(),
         resumed,
         series,
         collection,
@@ -344,67 +303,14 @@ fn open_run(
 }
 
 /// The runs of `group` (index into `targets`, directory) in one batch; each run's summary with
-/// its index.
+/// its index. When the batch fails, every run of it gets the failure summary.
 fn run_group(
     spec: &EngineSpec,
     targets: &[RunTarget],
     mut group: Group,
     vtk: Option<VtkArgs>,
 ) -> Result<Vec<(usize, Summary)>> {
-    let starts: Vec<ShearStart> = group
-        .iter_mut()
-        .map(|(k, o)| match o.resumed.take() {
-            Some(r) => ShearStart::Resume(Box::new(r)),
-            None => ShearStart::Fresh(targets[*k].sample),
-        })
-        .collect();
-    let cfgs: Vec<&Config> = group.iter().map(|(k, _)| targets[*k].cfg).collect();
-    let result = {
-        let mut parts: Vec<_> = group
-            .iter_mut()
-            .map(|(_, o)| {
-                let Opened {
-                    path,
-                    ckpt,
-                    series,
-                    collection,
-                    pb,
-                    ..
-                } = &mut **o;
-                let sink = move |row: &crate::measure::Row| series.row(row);
-                let take = move |step: u64, eps1: f64, s: &State, f: &[[f64; 3]]| {
-                    collection
-                        .as_mut()
-                        .map_or(Ok(()), |c| c.add(step, eps1, s, f))
-                };
-                let pb = &*pb;
-                let progress = move |f: f64| pb.set_position((f * 1000.0) as u64);
-                (*path, &**ckpt, sink, take, progress)
-            })
-            .collect();
-        let runs = parts
-            .iter_mut()
-            .zip(starts)
-            .zip(cfgs)
-            .map(
-                |(((path, ckpt, sink, take, progress), start), cfg)| protocol::ShearRun {
-                    cfg,
-                    start,
-                    path: *path,
-                    progress: &*progress,
-                    outputs: protocol::ShearOutputs {
-                        sink,
-                        snapshots: vtk.map(|v| protocol::Snapshots {
-                            every_rows: v.every,
-                            take,
-                        }),
-                        checkpoint: Some(*ckpt),
-                    },
-                },
-            )
-            .collect();
-        protocol::shear_batch(spec, runs, &log)
-    };
+    let result = shear_group(spec, targets, &mut group, vtk);
     for (_, o) in &group {
         o.pb.finish_and_clear();
     }
@@ -413,59 +319,115 @@ fn run_group(
         Err(e) => {
             // The rows made so far stay in series.csv; the summary says why the run stopped.
             for (_, o) in &group {
-                let failed = serde_json::json!({
-                    "status": "failed",
-                    "error": format!("{e:#}"),
-                    "exit_code": crate::error::class_of(&e).exit_code(),
-                    "path": o.path.name(),
-                    "rows_written": o.series.rows,
-                });
-                output::write_json(&o.summary_path, &failed)?;
+                let failed = records::Failure::of(&e, o.path, o.series.rows);
+                records::write_outcome(&o.out, &records::Outcome::Failed(failed))?;
             }
             return Err(e);
         }
     };
     let mut done = Vec::with_capacity(group.len());
     for ((k, o), result) in group.into_iter().zip(results) {
-        output::write_json(&o.summary_path, &result.summary)?;
+        let s = result.summary;
+        records::write_outcome(&o.out, &records::Outcome::Ok(Box::new(s.clone())))?;
         // The finished run supersedes its checkpoint.
         std::fs::remove_file(&o.ckpt).ok();
-        let s = result.summary;
-        log(&format!(
-            "{}: peak σ1/σ3 = {:.3} at ε1 = {:.2} %, b(peak) = {:.3}, end σ1/σ3 = {:.3}, b(end) = {:.3}, servo mean/max dev {:.0}/{:.0} Pa, {:.1} s ({:.2e} particle-steps/s)",
-            o.path.name(),
-            s.peak_ratio,
-            100.0 * s.eps1_at_peak,
-            s.b_at_peak,
-            s.ratio_at_end,
-            s.b_at_end,
-            s.servo_mean_dev_pa,
-            s.servo_max_dev_pa,
-            s.wall_seconds,
-            s.particle_steps_per_second
-        ));
+        log_finished(&s);
         done.push((k, s));
     }
     Ok(done)
 }
 
+/// The shears of `group`, each streaming into its run directory.
+fn shear_group(
+    spec: &EngineSpec,
+    targets: &[RunTarget],
+    group: &mut Group,
+    vtk: Option<VtkArgs>,
+) -> Result<Vec<protocol::ShearResult>> {
+    let starts: Vec<ShearStart> = group
+        .iter_mut()
+        .map(|(k, o)| match o.resumed.take() {
+            Some(r) => ShearStart::Resume(Box::new(r)),
+            None => ShearStart::Fresh(targets[*k].sample),
+        })
+        .collect();
+    let cfgs: Vec<&Config> = group.iter().map(|(k, _)| targets[*k].cfg).collect();
+    let mut parts: Vec<_> = group
+        .iter_mut()
+        .map(|(_, o)| {
+            let Opened {
+                path,
+                ckpt,
+                series,
+                collection,
+                pb,
+                ..
+            } = &mut **o;
+            let sink = move |row: &records::Row| series.row(row);
+            let take = move |step: u64, eps1: f64, s: &State, f: &[[f64; 3]]| {
+                collection
+                    .as_mut()
+                    .map_or(Ok(()), |c| c.add(step, eps1, s, f))
+            };
+            let pb = &*pb;
+            let progress = move |f: f64| pb.set_position((f * 1000.0) as u64);
+            (*path, &**ckpt, sink, take, progress)
+        })
+        .collect();
+    let runs = parts
+        .iter_mut()
+        .zip(starts)
+        .zip(cfgs)
+        .map(
+            |(((path, ckpt, sink, take, progress), start), cfg)| protocol::ShearRun {
+                cfg,
+                start,
+                path: *path,
+                progress: &*progress,
+                outputs: protocol::ShearOutputs {
+                    sink,
+                    snapshots: vtk.map(|v| protocol::Snapshots {
+                        every_rows: v.every,
+                        take,
+                    }),
+                    checkpoint: Some(*ckpt),
+                },
+            },
+        )
+        .collect();
+    protocol::shear(spec, runs, &log)
+}
+
+fn log_finished(s: &Summary) {
+    log(&format!(
+        "{}: peak σ1/σ3 = {:.3} at ε1 = {:.2} %, b(peak) = {:.3}, end σ1/σ3 = {:.3}, b(end) = {:.3}, servo mean/max dev {:.0}/{:.0} Pa, {:.1} s ({:.2e} particle-steps/s)",
+        s.path.name(),
+        s.peak_ratio,
+        100.0 * s.eps1_at_peak,
+        s.b_at_peak,
+        s.ratio_at_end,
+        s.b_at_end,
+        s.servo_mean_dev_pa,
+        s.servo_max_dev_pa,
+        s.wall_seconds,
+        s.particle_steps_per_second
+    ));
+}
+
 /// What the summary.json of the run directory `dir` says: its status ("ok", "failed"; None
 /// without a readable one) and, for a finished run, the summary itself.
+// Transitional for the studies, which move to `records::read_status`/`read_outcome`.
 pub fn run_summary(dir: &Path) -> (Option<String>, Option<Summary>) {
-    let Some(text) = std::fs::read_to_string(dir.join("summary.json")).ok() else {
-        return (None, None);
+    let status = records::read_status(dir).ok().flatten();
+    let summary = match records::read_outcome(dir) {
+        Ok(Some(records::Outcome::Ok(s))) => Some(*s),
+        _ => None,
     };
-    let status = serde_json::from_str::<serde_json::Value>(&text)
-        .ok()
-        .and_then(|v| v["status"].as_str().map(String::from));
-    let summary = (status.as_deref() == Some("ok"))
-        .then(|| serde_json::from_str(&text).ok())
-        .flatten();
-    (status, summary)
+    (status.map(|s| s.name().to_string()), summary)
 }
 
 /// CTC and PSC from the same sample into OUT/ctc and OUT/psc. On the GPU the two run as one
-/// batch of the engine (`shear_batch_to`). On the CPU they run side by side, each on half the
+/// batch of the engine (`shear_runs_to`). On the CPU they run side by side, each on half the
 /// threads: two independent runs scale better than one run on twice the threads. Results do not
 /// depend on either, so this changes only the wall time.
 pub fn shear_both(
@@ -476,10 +438,16 @@ pub fn shear_both(
     vtk: Option<VtkArgs>,
     resume: Resume,
 ) -> Result<Vec<Summary>> {
-    let paths = [protocol::Path::Ctc, protocol::Path::Psc];
+    let paths = [records::Path::Ctc, records::Path::Psc];
+    let target = |path: records::Path| RunTarget {
+        cfg,
+        sample: state,
+        path,
+        out: out.join(path.name()),
+    };
     if spec.backend != Backend::Cpu {
-        let runs: Vec<_> = paths.iter().map(|&p| (p, out.join(p.name()))).collect();
-        return shear_batch_to(cfg, spec, state, &runs, vtk, resume);
+        let targets: Vec<_> = paths.iter().map(|&p| target(p)).collect();
+        return shear_runs_to(spec, &targets, vtk, resume);
     }
     let total = if spec.threads == 0 {
         std::thread::available_parallelism()
@@ -498,11 +466,14 @@ pub fn shear_both(
             .iter()
             .map(|&p| {
                 let half = &half;
-                s.spawn(move || shear_to(cfg, half, state, p, &out.join(p.name()), vtk, resume))
+                let t = target(p);
+                s.spawn(move || shear_runs_to(half, std::slice::from_ref(&t), vtk, resume))
             })
             .collect();
-        runs.into_iter()
-            .map(|h| h.join().expect("shear thread panicked"))
-            .collect()
+        let mut summaries = Vec::new();
+        for h in runs {
+            summaries.extend(h.join().expect("shear thread panicked")?);
+        }
+        Ok(summaries)
     })
 }

@@ -6,9 +6,11 @@ use std::path::Path;
 use std::sync::OnceLock;
 use triax::config::Config;
 use triax::engine::{EngineSpec, State};
-use triax::measure::Row;
 use triax::protocol::{self, Path as StressPath, PrepareInfo};
+use triax::records::Row;
 use triax::sample;
+
+mod common;
 
 fn quiet(_: &str) {}
 
@@ -21,7 +23,7 @@ fn prepared() -> &'static (State, PrepareInfo) {
     static P: OnceLock<(State, PrepareInfo)> = OnceLock::new();
     P.get_or_init(|| {
         let cfg = small_config(300);
-        protocol::prepare(&cfg, &EngineSpec::cpu(2), &sample::generate(&cfg), &quiet).unwrap()
+        common::prepare_fresh(&cfg, &EngineSpec::cpu(2), &sample::generate(&cfg)).unwrap()
     })
 }
 
@@ -35,13 +37,13 @@ fn sample1000() -> sample::SampleFile {
 
 fn shear(state: &State, path: StressPath, strain: f64, threads: usize) -> protocol::ShearResult {
     let cfg = Config::from_toml("", &[format!("shear.max_axial_strain={strain}")]).unwrap();
-    protocol::shear(
+    let start = protocol::ShearStart::Fresh(state);
+    common::shear_one(
         &cfg,
         &EngineSpec::cpu(threads),
-        state,
+        start,
         path,
-        &quiet,
-        &|_| {},
+        common::no_outputs(),
     )
     .unwrap()
 }
@@ -177,9 +179,9 @@ fn fabric_is_normalised_and_splits_into_strong_and_weak() {
 #[test]
 fn threads_and_reruns_give_the_same_series() {
     let (state, _) = prepared();
-    let a = triax::output::series_csv(&shear(state, StressPath::Psc, 0.002, 1).rows).unwrap();
-    let b = triax::output::series_csv(&shear(state, StressPath::Psc, 0.002, 2).rows).unwrap();
-    let c = triax::output::series_csv(&shear(state, StressPath::Psc, 0.002, 2).rows).unwrap();
+    let a = triax::records::series_csv(&shear(state, StressPath::Psc, 0.002, 1).rows).unwrap();
+    let b = triax::records::series_csv(&shear(state, StressPath::Psc, 0.002, 2).rows).unwrap();
+    let c = triax::records::series_csv(&shear(state, StressPath::Psc, 0.002, 2).rows).unwrap();
     assert_eq!(a, b, "--threads 1 and --threads 2 differ");
     assert_eq!(b, c, "two identical runs differ");
 }
@@ -262,7 +264,7 @@ fn prepared_sample_is_at_rest_and_records_the_proof() {
     assert!(info.hold_unbalanced <= cfg.prepare.unbalanced_tolerance);
     assert!(info.quench_steps > 0 && info.quench_steps < info.steps);
     // Rattlers carry no load: the rest is at least isostatic (z ≥ 6 for frictionless spheres).
-    let rattler = protocol::rattlers(state.len(), &state.contacts);
+    let rattler = triax::measure::rattlers(state.len(), &state.contacts);
     let n_r = rattler.iter().filter(|&&r| r).count();
     assert!((info.rattler_fraction - n_r as f64 / 300.0).abs() < 1e-12);
     assert!(info.rattler_fraction < 0.15, "{}", info.rattler_fraction);
@@ -283,8 +285,7 @@ fn hold_rejects_a_packing_stopped_too_early() {
         ],
     )
     .unwrap();
-    let Err(err) = protocol::prepare(&cfg, &EngineSpec::cpu(1), &sample::generate(&cfg), &quiet)
-    else {
+    let Err(err) = common::prepare_fresh(&cfg, &EngineSpec::cpu(1), &sample::generate(&cfg)) else {
         panic!("an early stop must fail the hold");
     };
     let msg = format!("{err:#}");
@@ -296,7 +297,7 @@ fn hold_rejects_a_packing_stopped_too_early() {
 fn preparation_is_bit_identical_across_thread_counts() {
     let cfg = small_config(300);
     let (one, i1) =
-        protocol::prepare(&cfg, &EngineSpec::cpu(1), &sample::generate(&cfg), &quiet).unwrap();
+        common::prepare_fresh(&cfg, &EngineSpec::cpu(1), &sample::generate(&cfg)).unwrap();
     let (two, i2) = prepared();
     assert_eq!(&one, two);
     assert_eq!(i1.steps, i2.steps);
@@ -319,14 +320,14 @@ fn rattlers_are_removed_repeatedly() {
         contacts.push(c(i, 5));
     }
     contacts.push(c(5, 6));
-    let r = protocol::rattlers(8, &contacts);
+    let r = triax::measure::rattlers(8, &contacts);
     assert_eq!(
         r,
         vec![false, false, false, false, false, false, true, true]
     );
     // Take one contact of 5 away: 5 drops to three and becomes a rattler, and then 6 too.
     contacts.retain(|h| !(h.i == 3 && h.j == 5));
-    let r = protocol::rattlers(8, &contacts);
+    let r = triax::measure::rattlers(8, &contacts);
     assert_eq!(r, vec![false, false, false, false, false, true, true, true]);
 }
 
@@ -337,15 +338,13 @@ fn streamed_rows_are_the_series_and_the_file_is_the_same_csv() {
     let dir = std::env::temp_dir().join(format!("triax-stream-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let file = dir.join("series.csv");
-    let mut w = triax::output::SeriesWriter::create(&file).unwrap();
+    let mut w = triax::records::SeriesWriter::create(&file).unwrap();
     let mut streamed = Vec::new();
-    let r = protocol::shear_streaming(
+    let r = common::shear_one(
         &cfg,
         &EngineSpec::cpu(2),
         protocol::ShearStart::Fresh(state),
         StressPath::Ctc,
-        &quiet,
-        &|_| {},
         protocol::ShearOutputs {
             sink: &mut |row| {
                 streamed.push(row.clone());
@@ -365,15 +364,15 @@ fn streamed_rows_are_the_series_and_the_file_is_the_same_csv() {
     };
     assert!(same(&streamed, &r.rows));
     let mut whole = r.rows.clone();
-    triax::measure::fill_dilatancy(
-        &mut whole,
-        (cfg.shear.di_half_window / cfg.shear.output_interval).round() as usize,
-    );
+    let half = (cfg.shear.di_half_window / cfg.shear.output_interval).round() as usize;
+    for (k, row) in whole.iter_mut().enumerate() {
+        row.di = triax::records::dilatancy_at(&r.rows, k, half);
+    }
     assert!(same(&whole, &r.rows));
     assert!(r.rows.iter().filter(|x| x.di.is_finite()).count() > 0);
     assert_eq!(
         std::fs::read(&file).unwrap(),
-        triax::output::series_csv(&r.rows).unwrap()
+        triax::records::series_csv(&r.rows).unwrap()
     );
     std::fs::remove_dir_all(&dir).ok();
 }
@@ -450,7 +449,13 @@ fn shear_progress_keeps_its_rows_bit_for_bit() {
         solid_volume: state.solid_volume(),
         particles: state.len(),
     };
-    let mut rows = vec![reference.row(30, 3e-5, &engine.sums().unwrap(), &engine.cell())];
+    let mut rows = vec![Row::new(
+        &reference,
+        30,
+        3e-5,
+        &engine.sums().unwrap(),
+        &engine.cell(),
+    )];
     rows[0].di = f64::NAN;
     let mut second = rows[0].clone();
     second.di = 0.1 + 0.2;
@@ -464,7 +469,7 @@ fn shear_progress_keeps_its_rows_bit_for_bit() {
         cn0: 6.0,
         rate: [1.0 / 3.0; 3],
         integral: [1e-9, -2e-9, 0.0],
-        rows_csv: String::from_utf8(triax::output::series_csv(&rows).unwrap()).unwrap(),
+        rows_csv: String::from_utf8(triax::records::series_csv(&rows).unwrap()).unwrap(),
         emitted: 1,
         dev_sum: 0.1,
         dev_max: 0.2,
@@ -483,7 +488,7 @@ fn shear_progress_keeps_its_rows_bit_for_bit() {
     assert_eq!(back.path, protocol::Path::Psc);
 }
 
-/// One run of `shear_batch`: `cfg` along `path` from `state`, its streamed rows into `sink`.
+/// One run of `protocol::shear`: `cfg` along `path` from `state`, its streamed rows into `sink`.
 fn batch_run<'a>(
     cfg: &'a Config,
     state: &'a State,
@@ -518,7 +523,7 @@ fn alone(path: StressPath, strain: f64) -> (Vec<u8>, protocol::Summary) {
     }
     let (state, _) = prepared();
     let r = shear(state, path, strain, 1);
-    let out = (triax::output::series_csv(&r.rows).unwrap(), r.summary);
+    let out = (triax::records::series_csv(&r.rows).unwrap(), r.summary);
     runs.lock().unwrap().push((key, out.clone()));
     out
 }
@@ -548,11 +553,11 @@ fn batched(runs: &[(StressPath, f64)]) -> Vec<(Vec<u8>, protocol::ShearResult)> 
         .zip(sinks.iter_mut())
         .map(|((&(path, _), cfg), sink)| batch_run(cfg, state, path, sink))
         .collect();
-    let results = protocol::shear_batch(&EngineSpec::cpu(1), batch, &quiet).unwrap();
+    let results = protocol::shear(&EngineSpec::cpu(1), batch, &quiet).unwrap();
     drop(sinks);
     streamed
         .iter()
-        .map(|rows| triax::output::series_csv(rows).unwrap())
+        .map(|rows| triax::records::series_csv(rows).unwrap())
         .zip(results)
         .collect()
 }
@@ -569,7 +574,7 @@ fn ctc_and_psc_in_one_batch_are_each_the_run_alone() {
             "{}: the batched series differs from the run alone",
             path.name()
         );
-        assert_eq!(triax::output::series_csv(&r.rows).unwrap(), want);
+        assert_eq!(triax::records::series_csv(&r.rows).unwrap(), want);
         assert_eq!(r.summary.path, path);
         assert_eq!(r.summary.steps, summary.steps);
         assert_eq!(r.summary.steps, protocol::RESTART_EVERY + 2_500);
@@ -609,13 +614,15 @@ fn a_stopped_system_reads_none_and_stays_while_the_others_go_on() {
     let (state, _) = prepared();
     let phys = protocol::physics(&small_config(300), 0.5);
     let spec = EngineSpec::cpu(1);
-    let mut pipe = protocol::Pipeline::new(spec.create_batch(&[state, state], phys).unwrap());
-    let mut alone = protocol::Pipeline::single(spec.create(state, phys).unwrap());
+    let mut pipe = protocol::Pipeline::new(spec.create_batch(&[state, state], phys).unwrap(), 0);
+    let mut alone = protocol::Pipeline::new(spec.create_batch(&[state], phys).unwrap(), 0);
     let rate = [-1e-3, 2e-4, 2e-4];
     let rates = [rate, [1e-3, 0.0, 0.0]];
     // Nothing comes back until two readbacks are in flight.
     assert!(pipe.push(10, &rates, false).unwrap().is_none());
-    assert!(alone.push_one(10, rate, false).unwrap().is_none());
+    assert!(protocol::one(alone.push(10, &[rate], false).unwrap())
+        .unwrap()
+        .is_none());
     // Stopped after its first request: that reading still comes, the later ones are None.
     pipe.batch.set_active(1, false);
     let held = pipe.batch.cell(1);
@@ -626,13 +633,19 @@ fn a_stopped_system_reads_none_and_stays_while_the_others_go_on() {
     assert_eq!(b.cell, held);
     assert_eq!(
         a.sums,
-        alone.push_one(10, rate, true).unwrap().unwrap().sums
+        protocol::one(alone.push(10, &[rate], true).unwrap())
+            .unwrap()
+            .unwrap()
+            .sums
     );
     let last = pipe.drain().unwrap().unwrap();
     assert!(last[1].is_none(), "a stopped system has no reading");
     let a = last[0].as_ref().unwrap();
     assert_eq!(a.step, 20);
-    assert_eq!(a.sums, alone.drain_one().unwrap().unwrap().sums);
+    assert_eq!(
+        a.sums,
+        protocol::one(alone.drain().unwrap()).unwrap().unwrap().sums
+    );
     assert!(pipe.pop().unwrap().is_none());
     assert_eq!(
         pipe.batch.cell(1),
@@ -642,7 +655,7 @@ fn a_stopped_system_reads_none_and_stays_while_the_others_go_on() {
     assert!(pipe.batch.cell(0) != held);
     // The one-system readers refuse a reading of several systems.
     pipe.push(10, &rates, false).unwrap();
-    assert!(pipe.pop_one().is_err());
+    assert!(pipe.pop().and_then(protocol::one).is_err());
 }
 
 #[test]
@@ -656,7 +669,7 @@ fn a_batch_refuses_runs_that_cannot_share_it() {
         batch_run(&cfg, state, StressPath::Ctc, &mut s1),
         batch_run(&other, state, StressPath::Psc, &mut s2),
     ];
-    let Err(e) = protocol::shear_batch(&EngineSpec::cpu(1), runs, &quiet) else {
+    let Err(e) = protocol::shear(&EngineSpec::cpu(1), runs, &quiet) else {
         panic!("runs of different servo intervals cannot share a batch");
     };
     assert_eq!(
@@ -679,7 +692,16 @@ fn a_batch_writes_each_run_directory_as_the_run_alone() {
         .map(|&p| (p, dir.join(p.name())))
         .collect();
     let spec = EngineSpec::cpu(1);
-    let summaries = run::shear_batch_to(&cfg, &spec, state, &runs, None, Resume::No).unwrap();
+    let targets: Vec<run::RunTarget> = runs
+        .iter()
+        .map(|(path, out)| run::RunTarget {
+            cfg: &cfg,
+            sample: state,
+            path: *path,
+            out: out.clone(),
+        })
+        .collect();
+    let summaries = run::shear_runs_to(&spec, &targets, None, Resume::No).unwrap();
     for ((path, out), s) in runs.iter().zip(&summaries) {
         assert_eq!(s.path, *path);
         assert!(
@@ -694,7 +716,7 @@ fn a_batch_writes_each_run_directory_as_the_run_alone() {
         assert!(!run::shear_checkpoint(out).exists());
     }
     // Finished runs are kept.
-    let kept = run::shear_batch_to(&cfg, &spec, state, &runs, None, Resume::IfAny).unwrap();
+    let kept = run::shear_runs_to(&spec, &targets, None, Resume::IfAny).unwrap();
     assert_eq!(
         kept.iter().map(|s| s.wall_seconds).collect::<Vec<_>>(),
         summaries.iter().map(|s| s.wall_seconds).collect::<Vec<_>>()
@@ -742,7 +764,7 @@ fn a_batch_resumes_from_its_runs_checkpoints_bit_for_bit() {
         },
     };
     let (mut s1, mut s2) = (|_: &Row| Ok(()), |_: &Row| Ok(()));
-    let whole = protocol::shear_batch(
+    let whole = protocol::shear(
         &EngineSpec::cpu(1),
         vec![
             run(
@@ -778,10 +800,10 @@ fn a_batch_resumes_from_its_runs_checkpoints_bit_for_bit() {
         .zip(sinks.iter_mut())
         .map(|((&p, start), sink)| run(p, start, None, sink))
         .collect();
-    let resumed = protocol::shear_batch(&EngineSpec::cpu(1), runs, &quiet).unwrap();
+    let resumed = protocol::shear(&EngineSpec::cpu(1), runs, &quiet).unwrap();
     drop(sinks);
     // As CSV text: the rows hold NaN (the dilatancy index at the ends), which never equals itself.
-    let csv = |rows: &[Row]| triax::output::series_csv(rows).unwrap();
+    let csv = |rows: &[Row]| triax::records::series_csv(rows).unwrap();
     for k in 0..2 {
         let want = &whole[k].rows;
         assert!(
