@@ -188,3 +188,74 @@ mod tests {
         assert_eq!(diag(&fabric(&m, 2)), [0.5, 2.5, 4.5]);
     }
 }
+
+// The numbers of an element test that follow from its config and its series, beside the series'
+// own columns (a study's `collect` reports them per task).
+
+/// Mobilised friction angle (degrees) from R = σ1/σ3: sin φ = (σ1 − σ3)/(σ1 + σ3) = (R − 1)/(R + 1).
+pub fn friction_angle_deg(ratio: f64) -> f64 {
+    ((ratio - 1.0) / (ratio + 1.0)).asin().to_degrees()
+}
+
+/// The mean sphere diameter of a config's sample, (d_min + d_max)/2 (m).
+pub fn mean_diameter(cfg: &crate::config::Config) -> f64 {
+    0.5 * (cfg.sample.d_min + cfg.sample.d_max)
+}
+
+/// Inertial number I = ε̇ d √(ρ/p) of a config's shear: ε̇ the axial strain rate, d the mean
+/// diameter, p the confining pressure.
+pub fn inertial_number(cfg: &crate::config::Config) -> f64 {
+    let rate = cfg.shear.strain_per_step / cfg.run.dt;
+    rate * mean_diameter(cfg) * (cfg.material.density / cfg.shear.confining_pressure).sqrt()
+}
+
+/// Solid volume of a config's sample taken as N spheres of the mean diameter, N π d³/6 (m³).
+pub fn solid_volume_of_mean(cfg: &crate::config::Config) -> f64 {
+    cfg.sample.particles as f64 * std::f64::consts::PI / 6.0 * mean_diameter(cfg).powi(3)
+}
+
+/// p·V of a config's sample at void ratio `e` (J): the confining pressure times V = V_s (1 + e),
+/// V_s from the mean diameter. The scale a shear's kinetic energy is measured against.
+pub fn pressure_volume(cfg: &crate::config::Config, e: f64) -> f64 {
+    cfg.shear.confining_pressure * solid_volume_of_mean(cfg) * (1.0 + e)
+}
+
+#[cfg(test)]
+mod element_test_numbers {
+    use super::*;
+    use crate::config::Config;
+
+    #[test]
+    fn friction_angle_of_known_ratios() {
+        assert!(
+            (friction_angle_deg(3.0) - 30.0).abs() < 1e-12,
+            "σ1/σ3 = 3 is 30°"
+        );
+        assert_eq!(friction_angle_deg(1.0), 0.0);
+        let s45 = std::f64::consts::FRAC_1_SQRT_2;
+        assert!((friction_angle_deg((1.0 + s45) / (1.0 - s45)) - 45.0).abs() < 1e-9);
+    }
+
+    #[test]
+    fn inertial_number_and_the_sample_volume_of_the_paper_config() {
+        let c = Config::default();
+        let d = 0.5 * (c.sample.d_min + c.sample.d_max);
+        assert_eq!(mean_diameter(&c), d);
+        // Doubling the strain per step doubles I; quadrupling the pressure halves it.
+        let mut fast = c.clone();
+        fast.shear.strain_per_step *= 2.0;
+        fast.shear.confining_pressure *= 4.0;
+        assert!((inertial_number(&fast) / inertial_number(&c) - 1.0).abs() < 1e-12);
+        let one = Config {
+            sample: crate::config::SampleConfig {
+                particles: 1,
+                ..c.sample.clone()
+            },
+            ..c.clone()
+        };
+        let sphere = std::f64::consts::PI / 6.0 * d.powi(3);
+        assert!((solid_volume_of_mean(&one) / sphere - 1.0).abs() < 1e-12);
+        let pv = pressure_volume(&one, 0.5);
+        assert!((pv / (c.shear.confining_pressure * 1.5 * sphere) - 1.0).abs() < 1e-12);
+    }
+}

@@ -9,6 +9,7 @@
 
 use crate::config::Config;
 use crate::engine::{Backend, State};
+use crate::study::{self, Plan, StudyFile};
 use anyhow::{bail, Result};
 
 /// One run of the sweep.
@@ -40,39 +41,149 @@ pub fn config_at(cfg: &Config, dt: f64, max_axial_strain: f64) -> Config {
     c
 }
 
-/// The study file of a sweep: one task per accepted time step (finest first) and engine (the CPU
+/// The study of a sweep: one task per accepted time step (finest first) and engine (the CPU
 /// first), each shearing `sample` (CTC, kept in physical time by [`config_at`]); task 0, the CPU
 /// at the finest step, is the reference.
-pub fn study_text(
+pub fn study_file(
     sample: &std::path::Path,
     cfg: &Config,
     dts: &[f64],
     backends: &[Backend],
     strain: f64,
-) -> String {
-    use std::fmt::Write;
-    let names: Vec<String> = backends.iter().map(|b| format!("\"{b}\"")).collect();
-    let mut t = format!(
-        "# Written by `triax sweep`: the time steps of one sample, run by the study machinery.\n\
-         name = \"sweep\"\nsample = {:?}\nreference_task = 0\n\n[grid]\nbackend = [{}]\n",
-        sample.display().to_string(),
-        names.join(", ")
-    );
-    for &dt in dts {
-        let c = config_at(cfg, dt, strain);
-        let _ = write!(
-            t,
-            "\n[[list]]\n\"run.dt\" = {:e}\n\"shear.strain_per_step\" = {:e}\n\"run.servo_interval\" = {}\n\"shear.max_axial_strain\" = {:e}\n",
-            c.run.dt, c.shear.strain_per_step, c.run.servo_interval, strain
-        );
-    }
-    t
+) -> Result<StudyFile> {
+    let names = backends
+        .iter()
+        .map(toml::Value::try_from)
+        .collect::<Result<Vec<_>, _>>()?;
+    let list = dts
+        .iter()
+        .map(|&dt| {
+            let c = config_at(cfg, dt, strain);
+            let mut t = toml::Table::new();
+            t.insert("run.dt".into(), c.run.dt.into());
+            t.insert(
+                "shear.strain_per_step".into(),
+                c.shear.strain_per_step.into(),
+            );
+            t.insert(
+                "run.servo_interval".into(),
+                i64::from(c.run.servo_interval).into(),
+            );
+            t.insert("shear.max_axial_strain".into(), strain.into());
+            t
+        })
+        .collect();
+    Ok(StudyFile {
+        name: Some("sweep".into()),
+        sample: Some(sample.display().to_string()),
+        reference_task: Some(0),
+        grid: toml::Table::from_iter([("backend".to_string(), toml::Value::Array(names))]),
+        list,
+        ..Default::default()
+    })
 }
 
 /// A sweep's runs and the sample they sheared.
 pub struct Sweep {
     pub runs: Vec<SweepRun>,
     pub sample: State,
+}
+
+impl SweepRun {
+    /// A run on `backend` at `dt` before anything is known of it.
+    fn blank(backend: String, dt: f64, failure: String) -> Self {
+        SweepRun {
+            backend,
+            device: String::new(),
+            dt,
+            steps: 0,
+            wall_seconds: f64::NAN,
+            particle_steps_per_second: f64::NAN,
+            ratio_error: f64::NAN,
+            epsv_error: f64::NAN,
+            failure,
+        }
+    }
+}
+
+/// The time steps of `dts` (sorted, once each) that the config check accepts, and a row for each
+/// engine at each one it refuses, with the reason.
+fn check_steps(
+    cfg: &Config,
+    dts: &[f64],
+    max_axial_strain: f64,
+    engines: &[Backend],
+) -> (Vec<f64>, Vec<SweepRun>) {
+    let mut dts = dts.to_vec();
+    dts.sort_by(f64::total_cmp);
+    dts.dedup();
+    let mut refused = Vec::new();
+    let mut accepted = Vec::new();
+    for &dt in &dts {
+        match config_at(cfg, dt, max_axial_strain).validate() {
+            Ok(()) => accepted.push(dt),
+            Err(e) => {
+                crate::run::log(&format!("sweep: dt = {dt:.3e} s refused: {e}"));
+                for &b in engines {
+                    refused.push(SweepRun::blank(b.to_string(), dt, format!("refused: {e}")));
+                }
+            }
+        }
+    }
+    (accepted, refused)
+}
+
+/// Write the sweep's study: OUT/sweep.toml (its study file, for the user) and the plan in `dir`.
+fn write_study(
+    out: &std::path::Path,
+    dir: &std::path::Path,
+    file: &StudyFile,
+    cfg: &Config,
+) -> Result<Plan> {
+    let text = format!(
+        "# Written by `triax sweep`: the time steps of one sample, run by the study machinery.\n{}",
+        toml::to_string(file)?
+    );
+    crate::output::write_atomic(&out.join("sweep.toml"), text.as_bytes())?;
+    let mut plan = study::expand(file, "sweep", &cfg.to_toml())?;
+    plan.source = file.sample.as_ref().map(Into::into);
+    study::write_plan(dir, &text, &plan)?;
+    Ok(plan)
+}
+
+/// The row of task `t` of the sweep's study in `dir`: its run's summary and its errors from
+/// study.csv's `row`, or why it has none.
+fn task_run(
+    dir: &std::path::Path,
+    plan: &Plan,
+    t: &study::Task,
+    row: &study::StudyRow,
+) -> Result<SweepRun> {
+    let dt = study::config_of(&plan.base, &t.overrides)?.run.dt;
+    let mut r = SweepRun::blank(
+        t.backend.unwrap_or(Backend::Cpu).to_string(),
+        dt,
+        String::new(),
+    );
+    match crate::run::run_summary(&study::task_dir(dir, t.id)) {
+        (Some(ok), Some(s)) if ok == "ok" => {
+            r.backend = s.backend;
+            r.device = s.device;
+            r.steps = s.steps;
+            r.wall_seconds = s.wall_seconds;
+            r.particle_steps_per_second = s.particle_steps_per_second;
+            r.ratio_error = row.ratio_rms_error;
+            r.epsv_error = row.epsv_rms_error;
+        }
+        (status, _) => {
+            r.failure = format!(
+                "failed ({}): see study/logs/task-{:04}.log",
+                status.unwrap_or_else(|| "no summary".into()),
+                t.id
+            )
+        }
+    }
+    Ok(r)
 }
 
 /// CTC from the sample at `sample_path` to `max_axial_strain` at each of `dts` (s) on each of
@@ -87,82 +198,29 @@ pub fn run(
     backends: &[Backend],
     max_axial_strain: f64,
     out: &std::path::Path,
-    local: &crate::study::Local,
+    local: &study::Local,
     exe: &std::path::Path,
 ) -> Result<Sweep> {
-    use crate::study;
     let loaded = crate::sample::load(sample_path)?;
     let cfg = Config::from_toml(&loaded.config.to_toml(), sets)?;
-    let mut dts = dts.to_vec();
-    dts.sort_by(f64::total_cmp);
-    dts.dedup();
     // The reference is the CPU's, whatever else is asked for.
     let mut engines = vec![Backend::Cpu];
     engines.extend(backends.iter().filter(|&&b| b != Backend::Cpu));
-    let name = |b: Backend| b.to_string();
-    let blank = |backend: String, dt: f64, failure: String| SweepRun {
-        backend,
-        device: String::new(),
-        dt,
-        steps: 0,
-        wall_seconds: f64::NAN,
-        particle_steps_per_second: f64::NAN,
-        ratio_error: f64::NAN,
-        epsv_error: f64::NAN,
-        failure,
-    };
-    let mut refused = Vec::new();
-    let mut accepted = Vec::new();
-    for &dt in &dts {
-        match config_at(&cfg, dt, max_axial_strain).validate() {
-            Ok(()) => accepted.push(dt),
-            Err(e) => {
-                crate::run::log(&format!("sweep: dt = {dt:.3e} s refused: {e}"));
-                for &b in &engines {
-                    refused.push(blank(name(b), dt, format!("refused: {e}")));
-                }
-            }
-        }
-    }
+    let (accepted, mut runs) = check_steps(&cfg, dts, max_axial_strain, &engines);
     if accepted.is_empty() {
         bail!("sweep: every time step was refused");
     }
     crate::run::make_out_dir(out)?;
     let abs = std::path::absolute(sample_path)?;
-    let text = study_text(&abs, &cfg, &accepted, &engines, max_axial_strain);
-    let file = out.join("sweep.toml");
-    crate::output::write_atomic(&file, text.as_bytes())?;
-    let (_, plan) = study::load(&file, sets)?;
+    let file = study_file(&abs, &cfg, &accepted, &engines, max_axial_strain)?;
     let dir = out.join("study");
-    study::write_plan(&dir, &text, &plan)?;
+    let plan = write_study(out, &dir, &file, &cfg)?;
     local.run(exe, &dir, &plan, study::pending(&dir, &plan))?;
     let rows = study::collect(&dir)?;
-    let mut runs = refused;
     for (t, row) in plan.tasks.iter().zip(&rows) {
-        let dt = study::config_of(&plan.base, &t.overrides)?.run.dt;
-        let backend = name(t.backend.unwrap_or(Backend::Cpu));
-        let mut r = blank(backend, dt, String::new());
-        match crate::run::run_summary(&study::task_dir(&dir, t.id)) {
-            (Some(ok), Some(s)) if ok == "ok" => {
-                r.backend = s.backend;
-                r.device = s.device;
-                r.steps = s.steps;
-                r.wall_seconds = s.wall_seconds;
-                r.particle_steps_per_second = s.particle_steps_per_second;
-                r.ratio_error = row.ratio_rms_error;
-                r.epsv_error = row.epsv_rms_error;
-            }
-            (status, _) => {
-                r.failure = format!(
-                    "failed ({}): see study/logs/task-{:04}.log",
-                    status.unwrap_or_else(|| "no summary".into()),
-                    t.id
-                )
-            }
-        }
-        runs.push(r);
+        runs.push(task_run(&dir, &plan, t, row)?);
     }
-    let order = |b: &str| engines.iter().position(|&e| name(e) == b);
+    let order = |b: &str| engines.iter().position(|&e| e.name() == b);
     runs.sort_by(|a, b| {
         order(&a.backend)
             .cmp(&order(&b.backend))
@@ -182,19 +240,37 @@ pub fn write_outputs(
     sweep: &Sweep,
     strain: f64,
 ) -> Result<String> {
-    let (runs, sample) = (&sweep.runs, &sweep.sample);
-    use std::fmt::Write;
     let mut csv = csv::Writer::from_writer(Vec::new());
-    for r in runs.iter() {
+    for r in &sweep.runs {
         csv.serialize(r)?;
     }
     crate::output::write_atomic(&out.join("sweep.csv"), &csv.into_inner()?)?;
+    let mut md = runs_table(sample_name, sweep, strain)?;
+    let (table, curves) = precision(sweep.sample.cell.length[0])?;
+    md += &table;
+    crate::output::write_atomic(&out.join("sweep.md"), md.as_bytes())?;
+    speed_accuracy_chart(out, &sweep.runs)?;
+    crate::report::write_xy(
+        out,
+        "precision",
+        "Affine displacement error of a stored position",
+        "log10 steps of 2e-7 strain",
+        "log10 relative error",
+        curves,
+    )?;
+    Ok(md)
+}
+
+/// sweep.md's heading and its table of the runs.
+fn runs_table(sample_name: &str, sweep: &Sweep, strain: f64) -> Result<String> {
+    use std::fmt::Write;
+    let runs = &sweep.runs;
     let finest = runs
         .iter()
         .filter(|r| r.failure.is_empty())
         .map(|r| r.dt)
         .fold(f64::INFINITY, f64::min);
-    let n = sample.len();
+    let n = sweep.sample.len();
     let mut md = format!(
         "# Speed against accuracy\n\nCTC of `{sample_name}` ({n} spheres) to ε1 = {:.2} % at each time \
          step; errors are RMS differences from the CPU run at dt = {:.2} µs, relative to its \
@@ -221,14 +297,24 @@ pub fn write_outputs(
             r.failure.replace('|', "/")
         )?;
     }
-    // Precision of stored positions: a sphere at 0.9 of the cell from the origin.
-    let l0 = sample.cell.length[0];
-    let steps_grid: Vec<u64> = (0..=20)
-        .map(|k| (10f64.powf(2.0 + k as f64 * 0.15)) as u64)
-        .collect();
+    Ok(md)
+}
+
+/// Precision of stored positions, a sphere at 0.9 of the cell (length `l0`) from the origin:
+/// sweep.md's section on it and precision.png's curves.
+fn precision(l0: f64) -> Result<(String, Vec<(String, Vec<(f64, f64)>)>)> {
+    use std::fmt::Write;
     let names = ["absolute f32", "absolute f64", "reduced (triax)"];
-    let mut prec: Vec<(String, Vec<(f64, f64)>)> =
+    let mut curves: Vec<(String, Vec<(f64, f64)>)> =
         names.iter().map(|s| (s.to_string(), Vec::new())).collect();
+    for k in 0..=20 {
+        let steps = (10f64.powf(2.0 + k as f64 * 0.15)) as u64;
+        let e = affine_precision(0.9 * l0, l0, 2e-7, steps);
+        for (c, v) in curves.iter_mut().zip(e) {
+            c.1.push(((steps as f64).log10(), v.max(1e-17).log10()));
+        }
+    }
+    let mut md = String::new();
     writeln!(
         md,
         "\n## Precision of stored positions\n\nA sphere at x = 0.9 L (L = {l0:.4} m) moved by the \
@@ -236,12 +322,6 @@ pub fn write_outputs(
          displacement.\n\n| steps | ε1 | absolute f32 | absolute f64 | reduced (triax) |\n\
          |---|---|---|---|---|"
     )?;
-    for &k in &steps_grid {
-        let e = affine_precision(0.9 * l0, l0, 2e-7, k);
-        for (c, v) in prec.iter_mut().zip(e) {
-            c.1.push(((k as f64).log10(), v.max(1e-17).log10()));
-        }
-    }
     for k in [100u64, 1000, 10_000, 50_000] {
         let e = affine_precision(0.9 * l0, l0, 2e-7, k);
         writeln!(
@@ -253,7 +333,11 @@ pub fn write_outputs(
             e[2]
         )?;
     }
-    crate::output::write_atomic(&out.join("sweep.md"), md.as_bytes())?;
+    Ok((md, curves))
+}
+
+/// speed_accuracy.png: the error of σ1/σ3 against wall time, one line per engine.
+fn speed_accuracy_chart(out: &std::path::Path, runs: &[SweepRun]) -> Result<()> {
     let mut curves: Vec<(String, Vec<(f64, f64)>)> = Vec::new();
     let mut backends: Vec<&str> = runs.iter().map(|r| r.backend.as_str()).collect();
     backends.dedup();
@@ -272,16 +356,7 @@ pub fn write_outputs(
         "log10 wall time (s)",
         "log10 RMS error of σ1/σ3 / range",
         curves,
-    )?;
-    crate::report::write_xy(
-        out,
-        "precision",
-        "Affine displacement error of a stored position",
-        "log10 steps of 2e-7 strain",
-        "log10 relative error",
-        prec,
-    )?;
-    Ok(md)
+    )
 }
 
 /// What becomes of a particle's share of the affine motion after `steps` steps of the paper's

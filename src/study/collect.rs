@@ -1,0 +1,392 @@
+//! `collect`: every task's summary merged into DIR/study.csv, the errors against the study's
+//! reference task, and the study's figures.
+
+use super::files::{read_plan, task_dir};
+use super::plan::{config_of, overrides_text, Plan, Task};
+use crate::measure;
+use crate::protocol::Path as StressPath;
+use crate::run;
+use anyhow::Result;
+use std::collections::BTreeMap;
+use std::path::Path;
+
+/// One row of study.csv.
+#[derive(Clone, Debug, serde::Serialize)]
+pub struct StudyRow {
+    pub task: usize,
+    pub prep: usize,
+    pub path: StressPath,
+    pub overrides: String,
+    pub status: String,
+    pub particles: usize,
+    pub e0: f64,
+    pub cn0: f64,
+    pub peak_ratio: f64,
+    pub eps1_at_peak: f64,
+    /// Mobilised friction angle at the peak and at the end: sin φ = (σ1 − σ3)/(σ1 + σ3) (degrees).
+    pub phi_peak_deg: f64,
+    pub phi_end_deg: f64,
+    pub ratio_at_end: f64,
+    pub b_at_peak: f64,
+    pub b_at_end: f64,
+    pub servo_mean_dev_pa: f64,
+    pub wall_seconds: f64,
+    pub particle_steps_per_second: f64,
+    /// Inertial number I = ε̇ d √(ρ/p) of the shear (ε̇ the axial strain rate, d the mean
+    /// diameter, p the confining pressure).
+    pub inertial_number: f64,
+    /// Against the study's reference task (NaN without one): |peak/peak_ref − 1|, and the RMS
+    /// differences of σ1/σ3 and εv over ε1 ≤ 3 % relative to the reference's range there.
+    pub peak_error: f64,
+    pub ratio_rms_error: f64,
+    pub epsv_rms_error: f64,
+    /// Largest kinetic energy over ε1 ≤ 3 %, relative to p·V of the sample (a quasi-static test
+    /// keeps it far below 1e-4).
+    pub kinetic_energy_max: f64,
+}
+
+impl StudyRow {
+    /// A task's row before anything is known of its run (every measurement NaN).
+    fn pending(t: &Task, status: String) -> Self {
+        let nan = f64::NAN;
+        StudyRow {
+            task: t.id,
+            prep: t.prep,
+            path: t.path,
+            overrides: overrides_text(&t.overrides),
+            status,
+            particles: 0,
+            e0: nan,
+            cn0: nan,
+            peak_ratio: nan,
+            eps1_at_peak: nan,
+            phi_peak_deg: nan,
+            phi_end_deg: nan,
+            ratio_at_end: nan,
+            b_at_peak: nan,
+            b_at_end: nan,
+            servo_mean_dev_pa: nan,
+            wall_seconds: nan,
+            particle_steps_per_second: nan,
+            inertial_number: nan,
+            peak_error: nan,
+            ratio_rms_error: nan,
+            epsv_rms_error: nan,
+            kinetic_energy_max: nan,
+        }
+    }
+}
+
+/// Merge every task's summary into DIR/study.csv (unfinished tasks as rows with their status) and
+/// draw the study's figure: peak friction angle against the first numeric key the tasks vary
+/// (other than the seed), one line per path, mean ± standard deviation over the rest.
+pub fn collect(dir: &Path) -> Result<Vec<StudyRow>> {
+    let plan = read_plan(dir)?;
+    let mut rows = Vec::new();
+    for t in &plan.tasks {
+        let (status, s) = run::run_summary(&task_dir(dir, t.id));
+        let mut row = StudyRow::pending(t, status.unwrap_or_else(|| "pending".into()));
+        if let Some(s) = s {
+            row.particles = s.particles;
+            row.e0 = s.e0;
+            row.cn0 = s.cn0;
+            row.peak_ratio = s.peak_ratio;
+            row.eps1_at_peak = s.eps1_at_peak;
+            row.phi_peak_deg = measure::friction_angle_deg(s.peak_ratio);
+            row.phi_end_deg = measure::friction_angle_deg(s.ratio_at_end);
+            row.ratio_at_end = s.ratio_at_end;
+            row.b_at_peak = s.b_at_peak;
+            row.b_at_end = s.b_at_end;
+            row.servo_mean_dev_pa = s.servo_mean_dev_pa;
+            row.wall_seconds = s.wall_seconds;
+            row.particle_steps_per_second = s.particle_steps_per_second;
+        }
+        rows.push(row);
+    }
+    accuracy(dir, &plan, &mut rows)?;
+    let mut w = csv::Writer::from_writer(Vec::new());
+    for r in &rows {
+        w.serialize(r)?;
+    }
+    crate::output::write_atomic(&dir.join("study.csv"), &w.into_inner()?)?;
+    if plan.reference.is_some() {
+        speed_accuracy_charts(dir, &plan, &rows)?;
+    }
+    if let Some(key) = varied_key(&plan) {
+        let curves = angle_curves(&plan, &rows, &key);
+        if curves.iter().any(|c| !c.1.is_empty()) {
+            crate::report::write_errorbars(
+                dir,
+                "study_friction_angle",
+                &format!("{}: peak friction angle, mean ± sd", plan.name),
+                &key,
+                "peak φ (degrees)",
+                curves,
+            )?;
+        }
+    }
+    Ok(rows)
+}
+
+/// ε1 up to which the series are compared with the reference.
+const COMPARE_TO: f64 = 0.03;
+
+fn read_rows(dir: &Path) -> Option<Vec<measure::Row>> {
+    let mut r = csv::Reader::from_path(dir.join("series.csv")).ok()?;
+    r.deserialize().collect::<std::result::Result<_, _>>().ok()
+}
+
+/// `y` of the series (eps1, y) at `x`, linearly interpolated (NaN outside).
+fn interpolate(xs: &[f64], ys: &[f64], x: f64) -> f64 {
+    let k = xs.partition_point(|&v| v < x);
+    if k == 0 {
+        return if xs.first() == Some(&x) {
+            ys[0]
+        } else {
+            f64::NAN
+        };
+    }
+    if k >= xs.len() {
+        return f64::NAN;
+    }
+    let t = (x - xs[k - 1]) / (xs[k] - xs[k - 1]);
+    ys[k - 1] + t * (ys[k] - ys[k - 1])
+}
+
+/// RMS of (a − b) over the finite pairs, relative to the range of b.
+fn rms_rel(a: &[f64], b: &[f64]) -> f64 {
+    let pairs: Vec<(f64, f64)> = a
+        .iter()
+        .zip(b)
+        .filter(|(x, y)| x.is_finite() && y.is_finite())
+        .map(|(x, y)| (*x, *y))
+        .collect();
+    let (lo, hi) = pairs
+        .iter()
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), p| {
+            (l.min(p.1), h.max(p.1))
+        });
+    if pairs.is_empty() || hi <= lo {
+        return f64::NAN;
+    }
+    (pairs.iter().map(|(x, y)| (x - y).powi(2)).sum::<f64>() / pairs.len() as f64).sqrt()
+        / (hi - lo)
+}
+
+/// The inertial number, the kinetic energy, and with a reference the errors of every task.
+fn accuracy(dir: &Path, plan: &Plan, rows: &mut [StudyRow]) -> Result<()> {
+    let series: Vec<Option<Vec<measure::Row>>> = plan
+        .tasks
+        .iter()
+        .zip(rows.iter())
+        .map(|(t, r)| {
+            (r.status == "ok")
+                .then(|| read_rows(&task_dir(dir, t.id)))
+                .flatten()
+        })
+        .collect();
+    for (k, t) in plan.tasks.iter().enumerate() {
+        let cfg = config_of(&plan.base, &t.overrides)?;
+        rows[k].inertial_number = measure::inertial_number(&cfg);
+        if let Some(s) = &series[k] {
+            // p·V of the sample at its first row.
+            let pv = measure::pressure_volume(&cfg, s[0].void_ratio);
+            rows[k].kinetic_energy_max = s
+                .iter()
+                .filter(|r| r.eps1 <= COMPARE_TO)
+                .map(|r| r.kinetic_energy)
+                .fold(0.0, f64::max)
+                / pv;
+        }
+    }
+    let Some(reference) = plan.reference else {
+        return Ok(());
+    };
+    let Some(Some(ref_rows)) = series.get(reference) else {
+        return Ok(());
+    };
+    let within: Vec<&measure::Row> = ref_rows.iter().filter(|r| r.eps1 <= COMPARE_TO).collect();
+    let x: Vec<f64> = within.iter().map(|r| r.eps1).collect();
+    let ref_ratio: Vec<f64> = within.iter().map(|r| r.ratio).collect();
+    let ref_epsv: Vec<f64> = within.iter().map(|r| r.epsv).collect();
+    let ref_peak = rows[reference].peak_ratio;
+    for (k, s) in series.iter().enumerate() {
+        let Some(s) = s else { continue };
+        let xs: Vec<f64> = s.iter().map(|r| r.eps1).collect();
+        let at = |f: fn(&measure::Row) -> f64| -> Vec<f64> {
+            let ys: Vec<f64> = s.iter().map(f).collect();
+            x.iter().map(|&e| interpolate(&xs, &ys, e)).collect()
+        };
+        rows[k].ratio_rms_error = rms_rel(&at(|r| r.ratio), &ref_ratio);
+        rows[k].epsv_rms_error = rms_rel(&at(|r| r.epsv), &ref_epsv);
+        rows[k].peak_error = (rows[k].peak_ratio / ref_peak - 1.0).abs();
+    }
+    Ok(())
+}
+
+/// What a task varies, for chart labels: its first override other than the seed.
+fn lever(t: &Task) -> String {
+    t.overrides
+        .iter()
+        .find(|(k, _)| k != "sample.seed")
+        .map(|(k, _)| k.rsplit('.').next().unwrap_or(k).to_string())
+        .unwrap_or_else(|| "reference".into())
+}
+
+/// speed_accuracy.png (peak error against wall time, one line per lever, the points its settings)
+/// and error_vs_inertial_number.png.
+fn speed_accuracy_charts(dir: &Path, plan: &Plan, rows: &[StudyRow]) -> Result<()> {
+    let mut by_lever: BTreeMap<String, Vec<(f64, f64, f64)>> = BTreeMap::new();
+    for (t, r) in plan.tasks.iter().zip(rows) {
+        // A perfect match (the reference itself) has no place on a log axis.
+        if r.peak_error.is_finite() && r.peak_error > 0.0 && r.wall_seconds > 0.0 {
+            by_lever.entry(lever(t)).or_default().push((
+                r.wall_seconds.log10(),
+                r.peak_error.log10(),
+                r.inertial_number.log10(),
+            ));
+        }
+    }
+    let mut pareto = Vec::new();
+    let mut vs_i = Vec::new();
+    for (name, mut pts) in by_lever {
+        pts.sort_by(|a, b| a.0.total_cmp(&b.0));
+        pareto.push((name.clone(), pts.iter().map(|p| (p.0, p.1)).collect()));
+        let mut by_i: Vec<(f64, f64)> = pts.iter().map(|p| (p.2, p.1)).collect();
+        by_i.sort_by(|a, b| a.0.total_cmp(&b.0));
+        vs_i.push((name, by_i));
+    }
+    crate::report::write_xy(
+        dir,
+        "speed_accuracy",
+        "Peak σ1/σ3 error against wall time, per lever",
+        "log10 wall time (s)",
+        "log10 |peak/peak_ref − 1|",
+        pareto,
+    )?;
+    crate::report::write_xy(
+        dir,
+        "error_vs_inertial_number",
+        "Peak σ1/σ3 error against the inertial number",
+        "log10 I",
+        "log10 |peak/peak_ref − 1|",
+        vs_i,
+    )
+}
+
+/// The first key the tasks vary with numeric values, other than the seed.
+fn varied_key(plan: &Plan) -> Option<String> {
+    let mut values: BTreeMap<&str, Vec<&str>> = BTreeMap::new();
+    let mut order = Vec::new();
+    for t in &plan.tasks {
+        for (k, v) in &t.overrides {
+            if !values.contains_key(k.as_str()) {
+                order.push(k.as_str());
+            }
+            let e = values.entry(k.as_str()).or_default();
+            if !e.contains(&v.as_str()) {
+                e.push(v.as_str());
+            }
+        }
+    }
+    order
+        .into_iter()
+        .filter(|k| *k != "sample.seed")
+        .find(|k| {
+            let v = &values[k];
+            v.len() > 1 && v.iter().all(|x| x.parse::<f64>().is_ok())
+        })
+        .map(String::from)
+}
+
+/// Per path: (x, mean, sd) of the peak friction angle over the tasks at each value of `key`.
+fn angle_curves(plan: &Plan, rows: &[StudyRow], key: &str) -> Vec<crate::report::ErrorSeries> {
+    let mut out = Vec::new();
+    for &path in StressPath::ALL {
+        let mut at: BTreeMap<u64, (f64, Vec<f64>)> = BTreeMap::new();
+        for (t, r) in plan.tasks.iter().zip(rows) {
+            if t.path != path || !r.phi_peak_deg.is_finite() {
+                continue;
+            }
+            let Some(x) = t
+                .overrides
+                .iter()
+                .find(|(k, _)| k == key)
+                .and_then(|(_, v)| v.parse::<f64>().ok())
+            else {
+                continue;
+            };
+            at.entry(x.to_bits())
+                .or_insert((x, Vec::new()))
+                .1
+                .push(r.phi_peak_deg);
+        }
+        let mut pts: Vec<(f64, f64, f64)> = at
+            .values()
+            .map(|(x, v)| {
+                let m = v.iter().sum::<f64>() / v.len() as f64;
+                let sd = if v.len() > 1 {
+                    (v.iter().map(|y| (y - m).powi(2)).sum::<f64>() / (v.len() - 1) as f64).sqrt()
+                } else {
+                    0.0
+                };
+                (*x, m, sd)
+            })
+            .collect();
+        pts.sort_by(|a, b| a.0.total_cmp(&b.0));
+        if !pts.is_empty() {
+            out.push((path.name().to_uppercase(), pts));
+        }
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::super::files::write_plan;
+    use super::super::testing::{plan as study, Scratch};
+    use super::*;
+
+    #[test]
+    fn collect_merges_summaries_and_draws_the_envelope() {
+        let scratch = Scratch::new("study-coll");
+        let dir = &scratch.0;
+        let plan = study(
+            "[grid]\npath = [\"ctc\", \"psc\"]\n\"shear.confining_pressure\" = [50e3, 100e3]\n\"sample.seed\" = [1, 2]\n",
+        );
+        write_plan(&dir, "", &plan).unwrap();
+        // Synthetic summaries: PSC stronger than CTC, and one task left unfinished.
+        for t in &plan.tasks[..plan.tasks.len() - 1] {
+            let ratio = match t.path {
+                StressPath::Ctc => 3.0,
+                StressPath::Psc => 4.0,
+            } + 0.01 * t.id as f64;
+            let s = serde_json::json!({
+                "status": "ok", "path": t.path.name(), "backend": "cpu", "device": "", "threads": 1,
+                "particles": 1000, "steps": 10, "wall_seconds": 1.0, "particle_steps_per_second": 1e4,
+                "e0": 0.55, "cn0": 6.0, "peak_ratio": ratio, "eps1_at_peak": 0.02, "b_at_peak": null,
+                "ratio_at_end": ratio - 0.5, "b_at_end": 0.3, "eps1_end": 0.1, "servo_mean_dev_pa": 50.0,
+                "servo_max_dev_pa": 300.0, "max_offdiag_stress_ratio": 0.0, "servo_interval": 10,
+                "bytes_per_particle": 100.0
+            });
+            std::fs::create_dir_all(task_dir(&dir, t.id)).unwrap();
+            std::fs::write(task_dir(&dir, t.id).join("summary.json"), s.to_string()).unwrap();
+        }
+        let rows = collect(&dir).unwrap();
+        assert_eq!(rows.len(), plan.tasks.len());
+        assert_eq!(rows.last().unwrap().status, "pending");
+        let r0 = &rows[0];
+        assert!(
+            (r0.phi_peak_deg - 30.0).abs() < 1e-9,
+            "σ1/σ3 = 3 is φ = 30°"
+        );
+        assert!(r0.b_at_peak.is_nan());
+        let text = std::fs::read_to_string(dir.join("study.csv")).unwrap();
+        assert_eq!(text.lines().count(), plan.tasks.len() + 1);
+        assert!(dir.join("study_friction_angle.png").exists());
+        assert_eq!(
+            varied_key(&plan).as_deref(),
+            Some("shear.confining_pressure")
+        );
+    }
+}

@@ -1,0 +1,242 @@
+//! The study directory: the plan as plain files, where each sample and run lies, and what is done.
+//!
+//! ```text
+//! DIR/study.toml      the study file as given
+//! DIR/base.toml       the base config with the command line's --set values applied
+//! DIR/preps.csv       prep, sample, overrides
+//! DIR/tasks.csv       task, prep, path, backend, dir, overrides
+//! DIR/samples/pK.bin  the preparations' samples (+ .json sidecars, checkpoints while running)
+//! DIR/runs/tNNNN/     each task's run directory (config.toml, series.csv, summary.json)
+//! DIR/study.csv       one row per task (`collect`), and the study's figures
+//! ```
+
+use super::plan::{overrides_text, parse_overrides, Plan, Prep, StudyFile, Task};
+use crate::engine::Backend;
+use crate::error::{Class, ResultExt};
+use crate::protocol::Path as StressPath;
+use crate::run;
+use anyhow::{anyhow, Context, Result};
+use std::path::{Path, PathBuf};
+
+/// Preparation `prep`'s sample, relative to the study directory.
+fn sample_name(prep: usize) -> String {
+    format!("samples/p{prep}.bin")
+}
+
+/// Task `task`'s run directory, relative to the study directory.
+fn task_name(task: usize) -> String {
+    format!("runs/t{task:04}")
+}
+
+pub fn sample_path(dir: &Path, prep: usize) -> PathBuf {
+    dir.join(sample_name(prep))
+}
+
+pub fn task_dir(dir: &Path, task: usize) -> PathBuf {
+    dir.join(task_name(task))
+}
+
+/// One row of preps.csv.
+#[derive(serde::Serialize, serde::Deserialize)]
+struct PrepRecord {
+    prep: usize,
+    sample: String,
+    overrides: String,
+}
+
+/// One row of tasks.csv: the path and backend by their names (an empty backend: the runner's).
+#[derive(serde::Serialize, serde::Deserialize)]
+struct TaskRecord {
+    task: usize,
+    prep: usize,
+    path: StressPath,
+    backend: Option<Backend>,
+    dir: String,
+    overrides: String,
+}
+
+fn csv_bytes<T: serde::Serialize>(rows: impl Iterator<Item = T>) -> Result<Vec<u8>> {
+    let mut w = csv::Writer::from_writer(Vec::new());
+    for r in rows {
+        w.serialize(r)?;
+    }
+    Ok(w.into_inner()?)
+}
+
+/// preps.csv and tasks.csv of a plan.
+fn plan_tables(plan: &Plan) -> Result<(Vec<u8>, Vec<u8>)> {
+    let preps = csv_bytes(plan.preps.iter().map(|p| PrepRecord {
+        prep: p.id,
+        sample: sample_name(p.id),
+        overrides: overrides_text(&p.overrides),
+    }))?;
+    let tasks = csv_bytes(plan.tasks.iter().map(|t| TaskRecord {
+        task: t.id,
+        prep: t.prep,
+        path: t.path,
+        backend: t.backend,
+        dir: task_name(t.id),
+        overrides: overrides_text(&t.overrides),
+    }))?;
+    Ok((preps, tasks))
+}
+
+/// Write the plan into `dir` (study.toml, base.toml, preps.csv, tasks.csv). A directory that
+/// holds another study's plan is refused, so a re-run never mixes two studies' tasks.
+pub fn write_plan(dir: &Path, study_text: &str, plan: &Plan) -> Result<()> {
+    run::make_out_dir(dir)?;
+    let (preps, tasks) = plan_tables(plan)?;
+    let files = [
+        ("base.toml", plan.base.clone().into_bytes()),
+        ("preps.csv", preps),
+        ("tasks.csv", tasks),
+    ];
+    for (name, bytes) in &files {
+        if let Ok(old) = std::fs::read(dir.join(name)) {
+            if old != *bytes {
+                return Err(anyhow!(
+                    "{} holds another study (its {name} differs); use another --out or remove it",
+                    dir.display()
+                ))
+                .class(Class::BadInput);
+            }
+        }
+    }
+    crate::output::write_atomic(&dir.join("study.toml"), study_text.as_bytes())?;
+    for (name, bytes) in &files {
+        crate::output::write_atomic(&dir.join(name), bytes)?;
+    }
+    std::fs::create_dir_all(dir.join("samples"))?;
+    std::fs::create_dir_all(dir.join("runs"))?;
+    if let Some(src) = &plan.source {
+        copy_source(dir, src)?;
+    }
+    Ok(())
+}
+
+/// The study's own sample, copied in as preparation 0.
+fn copy_source(dir: &Path, src: &Path) -> Result<()> {
+    if prep_done(dir, 0) {
+        return Ok(());
+    }
+    let to = sample_path(dir, 0);
+    crate::output::write_atomic(&to, &std::fs::read(src)?)?;
+    // The sidecar last: it is what marks the preparation done. A sample saved without one (a
+    // copied .bin) gets an empty one: nothing here reads it.
+    let info = std::fs::read(run::sidecar(src)).unwrap_or_else(|_| b"{}".to_vec());
+    crate::output::write_atomic(&run::sidecar(&to), &info)?;
+    Ok(())
+}
+
+fn read_csv<T: serde::de::DeserializeOwned>(path: &Path) -> Result<Vec<T>> {
+    let name = path.file_name().unwrap_or_default().to_string_lossy();
+    let mut r = csv::Reader::from_path(path).with_context(|| format!("no {name}"))?;
+    r.deserialize()
+        .collect::<std::result::Result<_, _>>()
+        .with_context(|| name.into_owned())
+}
+
+/// Read the plan back from a study directory (what a Slurm array task or `collect` sees).
+pub fn read_plan(dir: &Path) -> Result<Plan> {
+    (|| -> Result<Plan> {
+        let base = std::fs::read_to_string(dir.join("base.toml")).context("no base.toml")?;
+        let preps = read_csv::<PrepRecord>(&dir.join("preps.csv"))?
+            .into_iter()
+            .map(|p| {
+                Ok(Prep {
+                    id: p.prep,
+                    overrides: parse_overrides(&p.overrides)?,
+                })
+            })
+            .collect::<Result<_>>()?;
+        let tasks = read_csv::<TaskRecord>(&dir.join("tasks.csv"))?
+            .into_iter()
+            .map(|t| {
+                Ok(Task {
+                    id: t.task,
+                    prep: t.prep,
+                    path: t.path,
+                    backend: t.backend,
+                    overrides: parse_overrides(&t.overrides)?,
+                })
+            })
+            .collect::<Result<_>>()?;
+        // The study file's name (else the directory's) and reference task.
+        let file = std::fs::read_to_string(dir.join("study.toml"))
+            .ok()
+            .and_then(|t| toml::from_str::<StudyFile>(&t).ok())
+            .unwrap_or_default();
+        let name = file
+            .name
+            .or_else(|| dir.file_name().map(|s| s.to_string_lossy().into_owned()))
+            .unwrap_or_default();
+        Ok(Plan {
+            name,
+            reference: file.reference_task,
+            base,
+            preps,
+            tasks,
+            source: None,
+        })
+    })()
+    .with_context(|| format!("{} is not a study directory", dir.display()))
+    .class(Class::BadInput)
+}
+
+/// Whether a task's run has finished (its summary says ok).
+pub fn task_done(dir: &Path, task: usize) -> bool {
+    run::run_summary(&task_dir(dir, task)).0.as_deref() == Some("ok")
+}
+
+/// Whether a preparation's sample exists.
+pub fn prep_done(dir: &Path, prep: usize) -> bool {
+    run::sidecar(&sample_path(dir, prep)).exists()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::super::testing::{plan as study, Scratch};
+    use super::*;
+
+    #[test]
+    fn plan_files_round_trip_and_refuse_another_study() {
+        let dir = Scratch::new("study-unit");
+        let plan = study(
+            "[grid]\npath = [\"ctc\", \"psc\"]\n\"sample.seed\" = [1, 2, 3]\nbackend = [\"cpu\"]\n",
+        );
+        write_plan(&dir.0, "", &plan).unwrap();
+        let back = read_plan(&dir.0).unwrap();
+        assert_eq!(back.tasks, plan.tasks);
+        assert_eq!(back.preps, plan.preps);
+        // The same plan again is fine (a re-run); another one is refused.
+        write_plan(&dir.0, "", &plan).unwrap();
+        let other = study("[grid]\n\"sample.seed\" = [7]\n");
+        let e = write_plan(&dir.0, "", &other).unwrap_err();
+        assert_eq!(crate::error::class_of(&e), Class::BadInput);
+    }
+
+    #[test]
+    fn a_task_list_naming_an_unknown_path_or_backend_is_refused_with_the_choices() {
+        let dir = Scratch::new("study-names");
+        write_plan(&dir.0, "", &study("[grid]\n\"sample.seed\" = [1]\n")).unwrap();
+        let tasks = dir.0.join("tasks.csv");
+        let good = std::fs::read_to_string(&tasks).unwrap();
+        assert!(
+            good.ends_with("0,0,ctc,,runs/t0000,sample.seed=1\n"),
+            "{good}"
+        );
+        for (bad, choices) in [
+            ("0,0,foo,,runs/t0000,sample.seed=1", "choices: ctc, psc"),
+            (
+                "0,0,ctc,tpu,runs/t0000,sample.seed=1",
+                "choices: cpu, gpu, auto",
+            ),
+        ] {
+            let header = good.lines().next().unwrap();
+            std::fs::write(&tasks, format!("{header}\n{bad}\n")).unwrap();
+            let e = read_plan(&dir.0).unwrap_err();
+            assert!(format!("{e:#}").contains(choices), "{e:#}");
+            assert_eq!(crate::error::class_of(&e), Class::BadInput);
+        }
+    }
+}

@@ -1,0 +1,53 @@
+//! Studies: grids of element tests. A study file names a base config and the overrides to vary;
+//! `plan` expands it into tasks (one shear each) and preparations (one per distinct sample, shared
+//! by every shear that starts from it); a study directory holds the plan as plain files (`files`),
+//! so that the local runner (`local`), a Slurm array task (`slurm`) and `collect` all read the
+//! same thing; a runner's child runs its job in process (`tasks`).
+//!
+//! Overrides are `key=value;key=value` with TOML values, exactly as `--set` takes them.
+
+mod collect;
+mod files;
+mod jobs;
+mod local;
+mod plan;
+mod slurm;
+mod tasks;
+
+pub use collect::{collect, StudyRow};
+pub use files::{prep_done, read_plan, sample_path, task_dir, task_done, write_plan};
+pub use jobs::{group_tasks, parse_task_list, pending, pending_of, task_groups, Job};
+pub use local::Local;
+pub use plan::{
+    config_of, expand, load, overrides_text, parse_overrides, Override, Plan, Prep, StudyFile, Task,
+};
+pub use slurm::{sbatch_commands, sbatch_scripts, submit, write_sbatch, SlurmConfig};
+pub use tasks::{run_prep, run_task, run_task_group, run_tasks};
+
+/// What the rooms' unit tests share: a plan from a study file's text, and a scratch directory.
+#[cfg(test)]
+mod testing {
+    use super::*;
+
+    pub fn plan(text: &str) -> Plan {
+        let file: StudyFile = toml::from_str(text).unwrap();
+        expand(&file, "t", "").unwrap()
+    }
+
+    /// A fresh directory under the system's temporary one, removed when dropped.
+    pub struct Scratch(pub std::path::PathBuf);
+
+    impl Scratch {
+        pub fn new(name: &str) -> Self {
+            let dir = std::env::temp_dir().join(format!("triax-{name}-{}", std::process::id()));
+            let _ = std::fs::remove_dir_all(&dir);
+            Scratch(dir)
+        }
+    }
+
+    impl Drop for Scratch {
+        fn drop(&mut self) {
+            let _ = std::fs::remove_dir_all(&self.0);
+        }
+    }
+}

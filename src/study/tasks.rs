@@ -1,0 +1,107 @@
+//! A runner's child at work: one preparation, one task, or tasks sheared together as the systems
+//! of one engine, run in this process from the plan files (`triax study prep|task|tasks|group`).
+
+use super::files::{prep_done, read_plan, sample_path, task_dir};
+use super::jobs::task_groups;
+use super::plan::config_of;
+use crate::engine::EngineSpec;
+use crate::error::{Class, ResultExt};
+use crate::protocol::Summary;
+use crate::run::{self, Resume};
+use anyhow::{anyhow, Result};
+use std::path::Path;
+
+/// Run preparation `prep` of the study in `dir` (resuming its checkpoint if there is one).
+pub fn run_prep(dir: &Path, prep: usize, spec: &EngineSpec) -> Result<()> {
+    let plan = read_plan(dir)?;
+    let p = plan
+        .preps
+        .get(prep)
+        .ok_or_else(|| anyhow!("the study in {} has no preparation {prep}", dir.display()))
+        .class(Class::BadInput)?;
+    if prep_done(dir, prep) {
+        run::log(&format!("study: preparation {prep} is done"));
+        return Ok(());
+    }
+    let cfg = config_of(&plan.base, &p.overrides)?;
+    let out = sample_path(dir, prep);
+    let resume = crate::checkpoint::path_for(&out).exists();
+    run::prepare_to(&cfg, spec, &out, resume)?;
+    Ok(())
+}
+
+/// Run task `task` of the study in `dir`: its shear from its preparation's sample (keeping a
+/// finished run, resuming a checkpointed one).
+pub fn run_task(dir: &Path, task: usize, spec: &EngineSpec) -> Result<Summary> {
+    let mut s = run_tasks(dir, &[task], spec)?;
+    Ok(s.remove(0))
+}
+
+/// Run the tasks `tasks` of the study in `dir` together (`run::shear_runs_to`: one engine for
+/// those that can share one), keeping finished runs and resuming checkpointed ones.
+pub fn run_tasks(dir: &Path, tasks: &[usize], spec: &EngineSpec) -> Result<Vec<Summary>> {
+    let plan = read_plan(dir)?;
+    let mut cfgs = Vec::with_capacity(tasks.len());
+    let mut samples: Vec<(usize, crate::engine::State)> = Vec::new();
+    let mut backend = None;
+    for &task in tasks {
+        let t = plan
+            .tasks
+            .get(task)
+            .ok_or_else(|| anyhow!("the study in {} has no task {task}", dir.display()))
+            .class(Class::BadInput)?;
+        if backend.is_some() && backend != Some(t.backend) {
+            return Err(anyhow!("tasks {tasks:?} ask for different backends"))
+                .class(Class::BadInput);
+        }
+        backend = Some(t.backend);
+        cfgs.push(config_of(&plan.base, &t.overrides)?);
+        if !samples.iter().any(|(p, _)| *p == t.prep) {
+            if !prep_done(dir, t.prep) {
+                return Err(anyhow!(
+                    "task {task}: its sample {} is not prepared yet (run preparation {} first)",
+                    sample_path(dir, t.prep).display(),
+                    t.prep
+                ))
+                .class(Class::BadInput);
+            }
+            samples.push((
+                t.prep,
+                crate::sample::load(&sample_path(dir, t.prep))?.state,
+            ));
+        }
+    }
+    let spec = match backend.flatten() {
+        Some(b) if b != spec.backend => EngineSpec {
+            backend: b,
+            ..spec.clone()
+        }
+        .resolve(),
+        _ => spec.clone(),
+    };
+    let targets: Vec<run::RunTarget> = tasks
+        .iter()
+        .zip(&cfgs)
+        .map(|(&task, cfg)| {
+            let t = &plan.tasks[task];
+            run::RunTarget {
+                cfg,
+                sample: &samples.iter().find(|(p, _)| *p == t.prep).unwrap().1,
+                path: t.path,
+                out: task_dir(dir, task),
+            }
+        })
+        .collect();
+    run::shear_runs_to(&spec, &targets, None, Resume::IfAny)
+}
+
+/// Run group `group` of `task_groups` of the study in `dir` (`run_tasks`).
+pub fn run_task_group(dir: &Path, group: usize, spec: &EngineSpec) -> Result<Vec<Summary>> {
+    let plan = read_plan(dir)?;
+    let groups = task_groups(&plan)?;
+    let tasks = groups
+        .get(group)
+        .ok_or_else(|| anyhow!("the study in {} has no task group {group}", dir.display()))
+        .class(Class::BadInput)?;
+    run_tasks(dir, tasks, spec)
+}
