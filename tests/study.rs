@@ -122,6 +122,53 @@ fn a_local_study_runs_skips_what_is_done_and_collects() {
     std::fs::remove_dir_all(&d).ok();
 }
 
+/// `triax ARGS`: its exit code and stderr.
+fn triax_code(args: &[&str]) -> (Option<i32>, String) {
+    let o = Command::new(env!("CARGO_BIN_EXE_triax"))
+        .args(args)
+        .output()
+        .unwrap();
+    (
+        o.status.code(),
+        String::from_utf8_lossy(&o.stderr).into_owned(),
+    )
+}
+
+#[test]
+fn an_unknown_path_or_backend_is_refused_with_the_choices() {
+    let choices = [
+        ("path", "choices: ctc, psc"),
+        ("backend", "choices: cpu, gpu, auto"),
+    ];
+    // In a study file.
+    for ((key, listed), bad) in choices.iter().zip(["foo", "tpu"]) {
+        let (d, file, out) = study_dir(
+            &format!("names-{key}"),
+            &format!("[grid]\n{key} = [\"{bad}\"]\n"),
+        );
+        let (code, err) = triax_code(&study_args(&file, &out, &["--dry-run"]));
+        assert_eq!(code, Some(2), "{err}");
+        assert!(err.contains(listed) && err.contains(bad), "{err}");
+        std::fs::remove_dir_all(&d).ok();
+    }
+    // In tasks.csv, as a runner's child reads it.
+    let (d, file, out) = study_dir("names-csv", "[grid]\n\"sample.seed\" = [1]\n");
+    let (code, err) = triax_code(&study_args(&file, &out, &["--dry-run"]));
+    assert_eq!(code, Some(0), "{err}");
+    let tasks = PathBuf::from(&out).join("tasks.csv");
+    let good = std::fs::read_to_string(&tasks).unwrap();
+    for ((from, to), (_, listed)) in [(",ctc,,", ",foo,,"), (",ctc,,", ",ctc,tpu,")]
+        .iter()
+        .zip(choices)
+    {
+        std::fs::write(&tasks, good.replace(from, to)).unwrap();
+        let (code, err) = triax_code(&["study", "task", &out, "0"]);
+        assert_eq!(code, Some(2), "{err}");
+        assert!(err.contains(listed), "{err}");
+    }
+    std::fs::remove_dir_all(&d).ok();
+}
+
 /// Whether a Slurm cluster answers here (CI starts one with scripts/slurm-single-node.sh).
 fn slurm_up() -> bool {
     Command::new("sinfo")
