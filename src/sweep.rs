@@ -9,6 +9,7 @@
 
 use crate::config::Config;
 use crate::engine::{Backend, State};
+use crate::records::Outcome;
 use crate::study::{self, Plan, StudyFile};
 use anyhow::{bail, Result};
 
@@ -165,8 +166,8 @@ fn task_run(
         dt,
         String::new(),
     );
-    match crate::run::run_summary(&study::task_dir(dir, t.id)) {
-        (Some(ok), Some(s)) if ok == "ok" => {
+    match study::task_outcome(dir, t.id) {
+        Some(Outcome::Ok(s)) => {
             r.backend = s.backend;
             r.device = s.device;
             r.steps = s.steps;
@@ -175,10 +176,10 @@ fn task_run(
             r.ratio_error = row.ratio_rms_error;
             r.epsv_error = row.epsv_rms_error;
         }
-        (status, _) => {
+        other => {
             r.failure = format!(
                 "failed ({}): see study/logs/task-{:04}.log",
-                status.unwrap_or_else(|| "no summary".into()),
+                other.map_or("no summary".into(), |o| o.status().to_string()),
                 t.id
             )
         }

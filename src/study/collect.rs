@@ -1,11 +1,10 @@
 //! `collect`: every task's summary merged into DIR/study.csv, the errors against the study's
 //! reference task, and the study's figures.
 
-use super::files::{read_plan, task_dir};
+use super::files::{read_plan, task_dir, task_outcome};
 use super::plan::{config_of, overrides_text, Plan, Task};
 use crate::measure;
-use crate::protocol::Path as StressPath;
-use crate::run;
+use crate::records::{self, Path as StressPath, Row};
 use anyhow::Result;
 use std::collections::BTreeMap;
 use std::path::Path;
@@ -84,9 +83,10 @@ pub fn collect(dir: &Path) -> Result<Vec<StudyRow>> {
     let plan = read_plan(dir)?;
     let mut rows = Vec::new();
     for t in &plan.tasks {
-        let (status, s) = run::run_summary(&task_dir(dir, t.id));
+        let outcome = task_outcome(dir, t.id);
+        let status = outcome.as_ref().map(|o| o.status().to_string());
         let mut row = StudyRow::pending(t, status.unwrap_or_else(|| "pending".into()));
-        if let Some(s) = s {
+        if let Some(s) = outcome.as_ref().and_then(|o| o.summary()) {
             row.particles = s.particles;
             row.e0 = s.e0;
             row.cn0 = s.cn0;
@@ -131,9 +131,10 @@ pub fn collect(dir: &Path) -> Result<Vec<StudyRow>> {
 /// ε1 up to which the series are compared with the reference.
 const COMPARE_TO: f64 = 0.03;
 
-fn read_rows(dir: &Path) -> Option<Vec<measure::Row>> {
-    let mut r = csv::Reader::from_path(dir.join("series.csv")).ok()?;
-    r.deserialize().collect::<std::result::Result<_, _>>().ok()
+/// The rows of the run in `dir`; None if its series cannot be read (the task has no errors then).
+fn read_rows(dir: &Path) -> Option<Vec<Row>> {
+    let file = std::fs::File::open(dir.join(records::SERIES_FILE)).ok()?;
+    records::read_rows(file).ok()
 }
 
 /// `y` of the series (eps1, y) at `x`, linearly interpolated (NaN outside).
@@ -175,7 +176,7 @@ fn rms_rel(a: &[f64], b: &[f64]) -> f64 {
 
 /// The inertial number, the kinetic energy, and with a reference the errors of every task.
 fn accuracy(dir: &Path, plan: &Plan, rows: &mut [StudyRow]) -> Result<()> {
-    let series: Vec<Option<Vec<measure::Row>>> = plan
+    let series: Vec<Option<Vec<Row>>> = plan
         .tasks
         .iter()
         .zip(rows.iter())
@@ -205,7 +206,7 @@ fn accuracy(dir: &Path, plan: &Plan, rows: &mut [StudyRow]) -> Result<()> {
     let Some(Some(ref_rows)) = series.get(reference) else {
         return Ok(());
     };
-    let within: Vec<&measure::Row> = ref_rows.iter().filter(|r| r.eps1 <= COMPARE_TO).collect();
+    let within: Vec<&Row> = ref_rows.iter().filter(|r| r.eps1 <= COMPARE_TO).collect();
     let x: Vec<f64> = within.iter().map(|r| r.eps1).collect();
     let ref_ratio: Vec<f64> = within.iter().map(|r| r.ratio).collect();
     let ref_epsv: Vec<f64> = within.iter().map(|r| r.epsv).collect();
@@ -213,7 +214,7 @@ fn accuracy(dir: &Path, plan: &Plan, rows: &mut [StudyRow]) -> Result<()> {
     for (k, s) in series.iter().enumerate() {
         let Some(s) = s else { continue };
         let xs: Vec<f64> = s.iter().map(|r| r.eps1).collect();
-        let at = |f: fn(&measure::Row) -> f64| -> Vec<f64> {
+        let at = |f: fn(&Row) -> f64| -> Vec<f64> {
             let ys: Vec<f64> = s.iter().map(f).collect();
             x.iter().map(|&e| interpolate(&xs, &ys, e)).collect()
         };
@@ -344,7 +345,7 @@ fn angle_curves(plan: &Plan, rows: &[StudyRow], key: &str) -> Vec<crate::report:
 #[cfg(test)]
 mod tests {
     use super::super::files::write_plan;
-    use super::super::testing::{plan as study, Scratch};
+    use super::super::testing::{leave, plan as study, Scratch};
     use super::*;
 
     #[test]
@@ -354,25 +355,25 @@ mod tests {
         let plan = study(
             "[grid]\npath = [\"ctc\", \"psc\"]\n\"shear.confining_pressure\" = [50e3, 100e3]\n\"sample.seed\" = [1, 2]\n",
         );
-        write_plan(&dir, "", &plan).unwrap();
+        write_plan(dir, "", &plan).unwrap();
         // Synthetic summaries: PSC stronger than CTC, and one task left unfinished.
         for t in &plan.tasks[..plan.tasks.len() - 1] {
             let ratio = match t.path {
                 StressPath::Ctc => 3.0,
                 StressPath::Psc => 4.0,
             } + 0.01 * t.id as f64;
-            let s = serde_json::json!({
-                "status": "ok", "path": t.path.name(), "backend": "cpu", "device": "", "threads": 1,
-                "particles": 1000, "steps": 10, "wall_seconds": 1.0, "particle_steps_per_second": 1e4,
-                "e0": 0.55, "cn0": 6.0, "peak_ratio": ratio, "eps1_at_peak": 0.02, "b_at_peak": null,
-                "ratio_at_end": ratio - 0.5, "b_at_end": 0.3, "eps1_end": 0.1, "servo_mean_dev_pa": 50.0,
-                "servo_max_dev_pa": 300.0, "max_offdiag_stress_ratio": 0.0, "servo_interval": 10,
-                "bytes_per_particle": 100.0
-            });
-            std::fs::create_dir_all(task_dir(&dir, t.id)).unwrap();
-            std::fs::write(task_dir(&dir, t.id).join("summary.json"), s.to_string()).unwrap();
+            let s = records::Summary {
+                particles: 1000,
+                wall_seconds: 1.0,
+                e0: 0.55,
+                peak_ratio: ratio,
+                ratio_at_end: ratio - 0.5,
+                b_at_end: 0.3,
+                ..records::Summary::unknown(t.path)
+            };
+            leave(dir, t.id, records::Outcome::Ok(Box::new(s)));
         }
-        let rows = collect(&dir).unwrap();
+        let rows = collect(dir).unwrap();
         assert_eq!(rows.len(), plan.tasks.len());
         assert_eq!(rows.last().unwrap().status, "pending");
         let r0 = &rows[0];

@@ -13,7 +13,7 @@
 use super::plan::{overrides_text, parse_overrides, Plan, Prep, StudyFile, Task};
 use crate::engine::Backend;
 use crate::error::{Class, ResultExt};
-use crate::protocol::Path as StressPath;
+use crate::records::{self, Outcome, Path as StressPath};
 use crate::run;
 use anyhow::{anyhow, Context, Result};
 use std::path::{Path, PathBuf};
@@ -123,8 +123,8 @@ fn copy_source(dir: &Path, src: &Path) -> Result<()> {
     crate::output::write_atomic(&to, &std::fs::read(src)?)?;
     // The sidecar last: it is what marks the preparation done. A sample saved without one (a
     // copied .bin) gets an empty one: nothing here reads it.
-    let info = std::fs::read(run::sidecar(src)).unwrap_or_else(|_| b"{}".to_vec());
-    crate::output::write_atomic(&run::sidecar(&to), &info)?;
+    let info = std::fs::read(records::sidecar(src)).unwrap_or_else(|_| b"{}".to_vec());
+    crate::output::write_atomic(&records::sidecar(&to), &info)?;
     Ok(())
 }
 
@@ -183,14 +183,20 @@ pub fn read_plan(dir: &Path) -> Result<Plan> {
     .class(Class::BadInput)
 }
 
-/// Whether a task's run has finished (its summary says ok).
-pub fn task_done(dir: &Path, task: usize) -> bool {
-    run::run_summary(&task_dir(dir, task)).0.as_deref() == Some("ok")
+/// What task `task`'s summary.json says; None without one, or with one that cannot be read (a
+/// run cut off while writing it): the task is then run again.
+pub fn task_outcome(dir: &Path, task: usize) -> Option<Outcome> {
+    records::read_outcome(&task_dir(dir, task)).ok().flatten()
 }
 
-/// Whether a preparation's sample exists.
+/// Whether a task's run has finished.
+pub fn task_done(dir: &Path, task: usize) -> bool {
+    matches!(task_outcome(dir, task), Some(Outcome::Ok(_)))
+}
+
+/// Whether a preparation's sample exists (its sidecar is written last).
 pub fn prep_done(dir: &Path, prep: usize) -> bool {
-    run::sidecar(&sample_path(dir, prep)).exists()
+    records::sidecar(&sample_path(dir, prep)).exists()
 }
 
 #[cfg(test)]

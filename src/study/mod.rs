@@ -15,7 +15,7 @@ mod slurm;
 mod tasks;
 
 pub use collect::{collect, StudyRow};
-pub use files::{prep_done, read_plan, sample_path, task_dir, task_done, write_plan};
+pub use files::{prep_done, read_plan, sample_path, task_dir, task_done, task_outcome, write_plan};
 pub use jobs::{group_tasks, parse_task_list, pending, pending_of, task_groups, Job};
 pub use local::Local;
 pub use plan::{
@@ -32,6 +32,13 @@ mod testing {
     pub fn plan(text: &str) -> Plan {
         let file: StudyFile = toml::from_str(text).unwrap();
         expand(&file, "t", "").unwrap()
+    }
+
+    /// Leave `outcome` as task `task`'s summary.json in the study directory `dir`.
+    pub fn leave(dir: &std::path::Path, task: usize, outcome: crate::records::Outcome) {
+        let run = task_dir(dir, task);
+        std::fs::create_dir_all(&run).unwrap();
+        crate::records::write_outcome(&run, &outcome).unwrap();
     }
 
     /// A fresh directory under the system's temporary one, removed when dropped.

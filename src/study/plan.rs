@@ -5,7 +5,7 @@ use super::slurm::SlurmConfig;
 use crate::config::Config;
 use crate::engine::Backend;
 use crate::error::{Class, ResultExt};
-use crate::protocol::Path as StressPath;
+use crate::records::Path as StressPath;
 use anyhow::{anyhow, bail, Context, Result};
 use std::path::{Path, PathBuf};
 

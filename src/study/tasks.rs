@@ -6,7 +6,7 @@ use super::jobs::task_groups;
 use super::plan::config_of;
 use crate::engine::EngineSpec;
 use crate::error::{Class, ResultExt};
-use crate::protocol::Summary;
+use crate::records::Summary;
 use crate::run::{self, Resume};
 use anyhow::{anyhow, Result};
 use std::path::Path;
