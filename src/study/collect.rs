@@ -344,18 +344,16 @@ fn angle_curves(plan: &Plan, rows: &[StudyRow], key: &str) -> Vec<crate::report:
 
 #[cfg(test)]
 mod tests {
-    use super::super::files::write_plan;
-    use super::super::testing::{leave, plan as study, Scratch};
+    use super::super::testing::{leave, written};
     use super::*;
 
     #[test]
     fn collect_merges_summaries_and_draws_the_envelope() {
-        let scratch = Scratch::new("study-coll");
-        let dir = &scratch.0;
-        let plan = study(
+        let w = written(
+            "study-coll",
             "[grid]\npath = [\"ctc\", \"psc\"]\n\"shear.confining_pressure\" = [50e3, 100e3]\n\"sample.seed\" = [1, 2]\n",
         );
-        write_plan(dir, "", &plan).unwrap();
+        let (dir, plan) = (&w.dir, &w.plan);
         // Synthetic summaries: PSC stronger than CTC, and one task left unfinished.
         for t in &plan.tasks[..plan.tasks.len() - 1] {
             let ratio = match t.path {
@@ -386,7 +384,7 @@ mod tests {
         assert_eq!(text.lines().count(), plan.tasks.len() + 1);
         assert!(dir.join("study_friction_angle.png").exists());
         assert_eq!(
-            varied_key(&plan).as_deref(),
+            varied_key(plan).as_deref(),
             Some("shear.confining_pressure")
         );
     }

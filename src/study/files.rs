@@ -201,31 +201,30 @@ pub fn prep_done(dir: &Path, prep: usize) -> bool {
 
 #[cfg(test)]
 mod tests {
-    use super::super::testing::{plan as study, Scratch};
+    use super::super::testing::{plan as study, written};
     use super::*;
 
     #[test]
     fn plan_files_round_trip_and_refuse_another_study() {
-        let dir = Scratch::new("study-unit");
-        let plan = study(
+        let w = written(
+            "study-unit",
             "[grid]\npath = [\"ctc\", \"psc\"]\n\"sample.seed\" = [1, 2, 3]\nbackend = [\"cpu\"]\n",
         );
-        write_plan(&dir.0, "", &plan).unwrap();
-        let back = read_plan(&dir.0).unwrap();
+        let (dir, plan) = (&w.dir, &w.plan);
+        let back = read_plan(dir).unwrap();
         assert_eq!(back.tasks, plan.tasks);
         assert_eq!(back.preps, plan.preps);
         // The same plan again is fine (a re-run); another one is refused.
-        write_plan(&dir.0, "", &plan).unwrap();
+        write_plan(dir, "", plan).unwrap();
         let other = study("[grid]\n\"sample.seed\" = [7]\n");
-        let e = write_plan(&dir.0, "", &other).unwrap_err();
+        let e = write_plan(dir, "", &other).unwrap_err();
         assert_eq!(crate::error::class_of(&e), Class::BadInput);
     }
 
     #[test]
     fn a_task_list_naming_an_unknown_path_or_backend_is_refused_with_the_choices() {
-        let dir = Scratch::new("study-names");
-        write_plan(&dir.0, "", &study("[grid]\n\"sample.seed\" = [1]\n")).unwrap();
-        let tasks = dir.0.join("tasks.csv");
+        let w = written("study-names", "[grid]\n\"sample.seed\" = [1]\n");
+        let tasks = w.dir.join("tasks.csv");
         let good = std::fs::read_to_string(&tasks).unwrap();
         assert!(
             good.ends_with("0,0,ctc,,runs/t0000,sample.seed=1\n"),
@@ -240,7 +239,7 @@ mod tests {
         ] {
             let header = good.lines().next().unwrap();
             std::fs::write(&tasks, format!("{header}\n{bad}\n")).unwrap();
-            let e = read_plan(&dir.0).unwrap_err();
+            let e = read_plan(&w.dir).unwrap_err();
             assert!(format!("{e:#}").contains(choices), "{e:#}");
             assert_eq!(crate::error::class_of(&e), Class::BadInput);
         }

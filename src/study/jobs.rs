@@ -168,24 +168,25 @@ pub fn task_groups(plan: &Plan) -> Result<Vec<Vec<usize>>> {
 
 #[cfg(test)]
 mod tests {
-    use super::super::files::{sample_path, write_plan};
-    use super::super::testing::{leave, plan as study, Scratch};
+    use super::super::files::sample_path;
+    use super::super::testing::{leave, written};
     use super::*;
     use crate::records::{Outcome, Summary};
 
     #[test]
     fn pending_skips_finished_tasks_and_prepared_samples() {
-        let scratch = Scratch::new("study-pend");
-        let dir = &scratch.0;
-        let plan = study("[grid]\npath = [\"ctc\", \"psc\"]\n\"sample.seed\" = [1, 2]\n");
-        write_plan(dir, "", &plan).unwrap();
-        let (p, t) = pending(dir, &plan);
+        let w = written(
+            "study-pend",
+            "[grid]\npath = [\"ctc\", \"psc\"]\n\"sample.seed\" = [1, 2]\n",
+        );
+        let (dir, plan) = (&w.dir, &w.plan);
+        let (p, t) = pending(dir, plan);
         assert_eq!((p.len(), t.len()), (2, 4));
         std::fs::write(crate::records::sidecar(&sample_path(dir, 1)), "{}").unwrap();
         let ok = Summary::unknown(plan.tasks[0].path);
         leave(dir, 0, Outcome::Ok(Box::new(ok)));
         leave(dir, 1, Outcome::Failed(Default::default()));
-        let (p, t) = pending(dir, &plan);
+        let (p, t) = pending(dir, plan);
         assert_eq!(p, vec![Job::Prep(0)]);
         // A failed task is tried again; a finished one is not.
         assert_eq!(t, vec![Job::Task(1), Job::Task(2), Job::Task(3)]);
@@ -199,12 +200,13 @@ mod tests {
         );
         assert!(parse_task_list("3-9", 8).is_err());
         assert!(parse_task_list("x", 8).is_err());
-        let scratch = Scratch::new("study-only");
-        let dir = &scratch.0;
-        let plan = study("[grid]\npath = [\"ctc\", \"psc\"]\n\"sample.seed\" = [1, 2]\n");
-        write_plan(dir, "", &plan).unwrap();
+        let w = written(
+            "study-only",
+            "[grid]\npath = [\"ctc\", \"psc\"]\n\"sample.seed\" = [1, 2]\n",
+        );
+        let (dir, plan) = (&w.dir, &w.plan);
         // Tasks 0 and 2 are CTC and PSC of seed 1: one preparation.
-        let (p, t) = pending_of(dir, &plan, Some(&[0, 2]));
+        let (p, t) = pending_of(dir, plan, Some(&[0, 2]));
         assert_eq!(p, vec![Job::Prep(0)]);
         assert_eq!(t, vec![Job::Task(0), Job::Task(2)]);
     }

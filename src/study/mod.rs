@@ -41,20 +41,24 @@ mod testing {
         crate::records::write_outcome(&run, &outcome).unwrap();
     }
 
-    /// A fresh directory under the system's temporary one, removed when dropped.
-    pub struct Scratch(pub std::path::PathBuf);
-
-    impl Scratch {
-        pub fn new(name: &str) -> Self {
-            let dir = std::env::temp_dir().join(format!("triax-{name}-{}", std::process::id()));
-            let _ = std::fs::remove_dir_all(&dir);
-            Scratch(dir)
-        }
+    /// A study's plan, written into a fresh directory under the system's temporary one
+    /// (removed when dropped).
+    pub struct Written {
+        pub dir: std::path::PathBuf,
+        pub plan: Plan,
     }
 
-    impl Drop for Scratch {
+    pub fn written(name: &str, text: &str) -> Written {
+        let dir = std::env::temp_dir().join(format!("triax-{name}-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        let plan = plan(text);
+        write_plan(&dir, "", &plan).unwrap();
+        Written { dir, plan }
+    }
+
+    impl Drop for Written {
         fn drop(&mut self) {
-            let _ = std::fs::remove_dir_all(&self.0);
+            let _ = std::fs::remove_dir_all(&self.dir);
         }
     }
 }
