@@ -353,9 +353,8 @@ mod tests {
             "study-coll",
             "[grid]\npath = [\"ctc\", \"psc\"]\n\"shear.confining_pressure\" = [50e3, 100e3]\n\"sample.seed\" = [1, 2]\n",
         );
-        let (dir, plan) = (&w.dir, &w.plan);
         // Synthetic summaries: PSC stronger than CTC, and one task left unfinished.
-        for t in &plan.tasks[..plan.tasks.len() - 1] {
+        for t in &w.plan.tasks[..w.plan.tasks.len() - 1] {
             let ratio = match t.path {
                 StressPath::Ctc => 3.0,
                 StressPath::Psc => 4.0,
@@ -369,10 +368,10 @@ mod tests {
                 b_at_end: 0.3,
                 ..records::Summary::unknown(t.path)
             };
-            leave(dir, t.id, records::Outcome::Ok(Box::new(s)));
+            leave(&w.dir, t.id, records::Outcome::Ok(Box::new(s)));
         }
-        let rows = collect(dir).unwrap();
-        assert_eq!(rows.len(), plan.tasks.len());
+        let rows = collect(&w.dir).unwrap();
+        assert_eq!(rows.len(), w.plan.tasks.len());
         assert_eq!(rows.last().unwrap().status, "pending");
         let r0 = &rows[0];
         assert!(
@@ -380,11 +379,11 @@ mod tests {
             "σ1/σ3 = 3 is φ = 30°"
         );
         assert!(r0.b_at_peak.is_nan());
-        let text = std::fs::read_to_string(dir.join("study.csv")).unwrap();
-        assert_eq!(text.lines().count(), plan.tasks.len() + 1);
-        assert!(dir.join("study_friction_angle.png").exists());
+        let text = std::fs::read_to_string(w.dir.join("study.csv")).unwrap();
+        assert_eq!(text.lines().count(), w.plan.tasks.len() + 1);
+        assert!(w.dir.join("study_friction_angle.png").exists());
         assert_eq!(
-            varied_key(plan).as_deref(),
+            varied_key(&w.plan).as_deref(),
             Some("shear.confining_pressure")
         );
     }

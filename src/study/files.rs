@@ -210,14 +210,13 @@ mod tests {
             "study-unit",
             "[grid]\npath = [\"ctc\", \"psc\"]\n\"sample.seed\" = [1, 2, 3]\nbackend = [\"cpu\"]\n",
         );
-        let (dir, plan) = (&w.dir, &w.plan);
-        let back = read_plan(dir).unwrap();
-        assert_eq!(back.tasks, plan.tasks);
-        assert_eq!(back.preps, plan.preps);
+        let back = read_plan(&w.dir).unwrap();
+        assert_eq!(back.tasks, w.plan.tasks);
+        assert_eq!(back.preps, w.plan.preps);
         // The same plan again is fine (a re-run); another one is refused.
-        write_plan(dir, "", plan).unwrap();
+        write_plan(&w.dir, "", &w.plan).unwrap();
         let other = study("[grid]\n\"sample.seed\" = [7]\n");
-        let e = write_plan(dir, "", &other).unwrap_err();
+        let e = write_plan(&w.dir, "", &other).unwrap_err();
         assert_eq!(crate::error::class_of(&e), Class::BadInput);
     }
 

@@ -179,14 +179,13 @@ mod tests {
             "study-pend",
             "[grid]\npath = [\"ctc\", \"psc\"]\n\"sample.seed\" = [1, 2]\n",
         );
-        let (dir, plan) = (&w.dir, &w.plan);
-        let (p, t) = pending(dir, plan);
+        let (p, t) = pending(&w.dir, &w.plan);
         assert_eq!((p.len(), t.len()), (2, 4));
-        std::fs::write(crate::records::sidecar(&sample_path(dir, 1)), "{}").unwrap();
-        let ok = Summary::unknown(plan.tasks[0].path);
-        leave(dir, 0, Outcome::Ok(Box::new(ok)));
-        leave(dir, 1, Outcome::Failed(Default::default()));
-        let (p, t) = pending(dir, plan);
+        std::fs::write(crate::records::sidecar(&sample_path(&w.dir, 1)), "{}").unwrap();
+        let ok = Summary::unknown(w.plan.tasks[0].path);
+        leave(&w.dir, 0, Outcome::Ok(Box::new(ok)));
+        leave(&w.dir, 1, Outcome::Failed(Default::default()));
+        let (p, t) = pending(&w.dir, &w.plan);
         assert_eq!(p, vec![Job::Prep(0)]);
         // A failed task is tried again; a finished one is not.
         assert_eq!(t, vec![Job::Task(1), Job::Task(2), Job::Task(3)]);
@@ -204,9 +203,8 @@ mod tests {
             "study-only",
             "[grid]\npath = [\"ctc\", \"psc\"]\n\"sample.seed\" = [1, 2]\n",
         );
-        let (dir, plan) = (&w.dir, &w.plan);
         // Tasks 0 and 2 are CTC and PSC of seed 1: one preparation.
-        let (p, t) = pending_of(dir, plan, Some(&[0, 2]));
+        let (p, t) = pending_of(&w.dir, &w.plan, Some(&[0, 2]));
         assert_eq!(p, vec![Job::Prep(0)]);
         assert_eq!(t, vec![Job::Task(0), Job::Task(2)]);
     }
