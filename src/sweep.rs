@@ -301,13 +301,15 @@ fn runs_table(sample_name: &str, sweep: &Sweep, strain: f64) -> Result<String> {
     Ok(md)
 }
 
+/// A labelled (x, y) curve of a figure.
+type Curve = (String, Vec<(f64, f64)>);
+
 /// Precision of stored positions, a sphere at 0.9 of the cell (length `l0`) from the origin:
 /// sweep.md's section on it and precision.png's curves.
-fn precision(l0: f64) -> Result<(String, Vec<(String, Vec<(f64, f64)>)>)> {
+fn precision(l0: f64) -> Result<(String, Vec<Curve>)> {
     use std::fmt::Write;
     let names = ["absolute f32", "absolute f64", "reduced (triax)"];
-    let mut curves: Vec<(String, Vec<(f64, f64)>)> =
-        names.iter().map(|s| (s.to_string(), Vec::new())).collect();
+    let mut curves: Vec<Curve> = names.iter().map(|s| (s.to_string(), Vec::new())).collect();
     for k in 0..=20 {
         let steps = (10f64.powf(2.0 + k as f64 * 0.15)) as u64;
         let e = affine_precision(0.9 * l0, l0, 2e-7, steps);
@@ -339,7 +341,7 @@ fn precision(l0: f64) -> Result<(String, Vec<(String, Vec<(f64, f64)>)>)> {
 
 /// speed_accuracy.png: the error of σ1/σ3 against wall time, one line per engine.
 fn speed_accuracy_chart(out: &std::path::Path, runs: &[SweepRun]) -> Result<()> {
-    let mut curves: Vec<(String, Vec<(f64, f64)>)> = Vec::new();
+    let mut curves: Vec<Curve> = Vec::new();
     let mut backends: Vec<&str> = runs.iter().map(|r| r.backend.as_str()).collect();
     backends.dedup();
     for b in backends {

@@ -157,8 +157,6 @@ pub fn submit(prep_cmd: &[String], task_cmd: &[String]) -> Result<(String, Strin
     Ok((prep_id, task_id))
 }
 
-/// One row of study.csv.
-
 #[cfg(test)]
 mod tests {
     use super::super::testing::plan as study;
