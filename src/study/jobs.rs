@@ -4,6 +4,7 @@
 use super::files::{prep_done, task_done};
 use super::plan::{config_of, Plan, Task};
 use crate::engine::Backend;
+use crate::protocol::ShareKey;
 use anyhow::{bail, Context, Result};
 use std::path::Path;
 
@@ -61,12 +62,13 @@ impl Job {
     }
 }
 
-/// Tasks that can share an engine have the same backend, sample size and batch key.
-type GroupKey = (Option<Backend>, usize, String);
+/// Tasks that can share an engine ask for the same backend and have the same
+/// `protocol::ShareKey`.
+type GroupKey = (Option<Backend>, ShareKey);
 
 /// The task jobs of `tasks`, those that can share an engine grouped into `Job::Tasks` of at most
-/// `engine::MAX_SYSTEMS_PER_ENGINE`: the same `protocol::batch_key`, samples of one size, the same
-/// backend (what `run::shear_runs_to` batches). Pressures, stress paths and seeds of one study
+/// `engine::MAX_SYSTEMS_PER_ENGINE`: the same backend and `protocol::ShareKey` (the rule
+/// `run::shear_runs_to` batches by; planned from the start, a resumed run's step is its to match). Pressures, stress paths and seeds of one study
 /// group; points at different time steps (the time-step sweep) do not.
 pub fn group_tasks(plan: &Plan, tasks: &[Job]) -> Result<Vec<Job>> {
     let mut groups: Vec<(GroupKey, Vec<usize>)> = Vec::new();
@@ -83,7 +85,7 @@ pub fn group_tasks(plan: &Plan, tasks: &[Job]) -> Result<Vec<Job>> {
             Some(p) => config_of(&plan.base, &p.overrides)?.sample.particles,
             None => cfg.sample.particles,
         };
-        let key = (t.backend, particles, crate::protocol::batch_key(&cfg));
+        let key = (t.backend, ShareKey::new(&cfg, particles, 0));
         match groups
             .iter_mut()
             .find(|(g, ks)| *g == key && ks.len() < crate::engine::MAX_SYSTEMS_PER_ENGINE)
