@@ -4,7 +4,7 @@
 use super::files::{read_plan, task_dir, task_outcome};
 use super::plan::{config_of, overrides_text, Plan, Task};
 use crate::measure;
-use crate::records::{self, Path as StressPath, Row};
+use crate::records::{self, Path as StressPath, Row, Status};
 use anyhow::Result;
 use std::collections::BTreeMap;
 use std::path::Path;
@@ -181,7 +181,7 @@ fn accuracy(dir: &Path, plan: &Plan, rows: &mut [StudyRow]) -> Result<()> {
         .iter()
         .zip(rows.iter())
         .map(|(t, r)| {
-            (r.status == "ok")
+            (r.status == Status::Ok.name())
                 .then(|| read_rows(&task_dir(dir, t.id)))
                 .flatten()
         })
@@ -336,7 +336,7 @@ fn angle_curves(plan: &Plan, rows: &[StudyRow], key: &str) -> Vec<crate::report:
             .collect();
         pts.sort_by(|a, b| a.0.total_cmp(&b.0));
         if !pts.is_empty() {
-            out.push((path.name().to_uppercase(), pts));
+            out.push((path.label().to_string(), pts));
         }
     }
     out
