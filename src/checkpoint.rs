@@ -106,7 +106,8 @@ pub fn load(path: &Path, kind: &str, cfg: &Config) -> Result<Checkpoint> {
             bail!("it is a checkpoint of a {} run, not of a {kind} run", c.kind);
         }
         if &c.config != cfg {
-            bail!("it was made with another config (resume with the config and --set values the run started with)");
+            let (key, was, now) = first_difference(&c.config, cfg);
+            bail!("it was made with another config: {key} = {was} there, {now} now (resume with the config and --set values the run started with)");
         }
         Ok(c)
     })()
@@ -114,9 +115,63 @@ pub fn load(path: &Path, kind: &str, cfg: &Config) -> Result<Checkpoint> {
     .class(Class::BadInput)
 }
 
+/// The first key (dotted, in the config's order) whose value differs between `a` and `b`, with
+/// both values as TOML writes them.
+fn first_difference(a: &Config, b: &Config) -> (String, String, String) {
+    fn flat(prefix: &str, v: &toml::Value, out: &mut Vec<(String, String)>) {
+        match v {
+            toml::Value::Table(t) => {
+                for (k, v) in t {
+                    let key = if prefix.is_empty() {
+                        k.clone()
+                    } else {
+                        format!("{prefix}.{k}")
+                    };
+                    flat(&key, v, out);
+                }
+            }
+            v => out.push((prefix.to_string(), v.to_string())),
+        }
+    }
+    let keys = |c: &Config| {
+        let mut out = Vec::new();
+        let v: toml::Value = toml::from_str(&c.to_toml()).expect("a config's own TOML parses");
+        flat("", &v, &mut out);
+        out
+    };
+    let (ka, kb) = (keys(a), keys(b));
+    for (k, va) in &ka {
+        let vb = kb.iter().find(|(kk, _)| kk == k).map(|(_, v)| v.clone());
+        if vb.as_deref() != Some(va.as_str()) {
+            return (
+                k.clone(),
+                va.clone(),
+                vb.unwrap_or_else(|| "(absent)".into()),
+            );
+        }
+    }
+    ("(a key)".into(), "(one value)".into(), "(another)".into())
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_first_differing_key_is_named_with_both_values() {
+        let a = Config::from_toml("", &["sample.particles=27".into()]).unwrap();
+        let b = Config::from_toml(
+            "",
+            &[
+                "sample.particles=27".into(),
+                "shear.strain_per_step=4e-7".into(),
+            ],
+        )
+        .unwrap();
+        let (k, was, now) = first_difference(&a, &b);
+        assert_eq!(k, "shear.strain_per_step");
+        assert_eq!((was.as_str(), now.as_str()), ("2e-7", "4e-7"));
+    }
 
     fn tiny() -> (State, Config) {
         let cfg = Config::from_toml("", &["sample.particles=27".into()]).unwrap();

@@ -16,6 +16,9 @@ pub enum Class {
     /// The run failed physically: a blow-up, a preparation that does not converge or is not at
     /// rest, a neighbour list that cannot be recovered: exit code 4.
     Physical,
+    /// Stopped by SIGTERM, SIGINT or SIGUSR1 after writing its checkpoint: `--resume` continues
+    /// it. Exit code 5.
+    Interrupted,
     /// Anything else: exit code 1.
     Other,
 }
@@ -26,6 +29,7 @@ impl Class {
             Class::BadInput => 2,
             Class::NoDevice => 3,
             Class::Physical => 4,
+            Class::Interrupted => 5,
             Class::Other => 1,
         }
     }
@@ -51,6 +55,7 @@ impl fmt::Display for Tagged {
             Class::BadInput => "bad input",
             Class::NoDevice => "no usable GPU device",
             Class::Physical => "the run failed physically",
+            Class::Interrupted => "interrupted",
             Class::Other => "error",
         })
     }
@@ -102,5 +107,6 @@ mod tests {
         let e = tag(e.context("shear ctc"), Class::BadInput);
         assert_eq!(class_of(&e).exit_code(), 2);
         assert_eq!(Class::NoDevice.exit_code(), 3);
+        assert_eq!(Class::Interrupted.exit_code(), 5);
     }
 }

@@ -24,7 +24,13 @@ pub struct DirLock {
 impl DirLock {
     /// Lock `dir`, which must exist. `what` names the holder in a refusal ("shear", "study").
     pub fn acquire(dir: &Path, what: &str) -> Result<DirLock> {
-        let path = dir.join(LOCK_FILE);
+        Self::file(&dir.join(LOCK_FILE), what)
+    }
+
+    /// Lock through the lock file `path` (created if need be), for an output that is a file (a
+    /// preparation's sample) rather than a directory.
+    pub fn file(path: &Path, what: &str) -> Result<DirLock> {
+        let path = path.to_path_buf();
         let mut file = std::fs::OpenOptions::new()
             .read(true)
             .write(true)
@@ -39,8 +45,8 @@ impl DirLock {
             if err.raw_os_error() == Some(libc::EWOULDBLOCK) {
                 let holder = holder_of(&mut file);
                 return Err(anyhow!(
-                    "{} is in use by another triax run (pid {holder}); one directory takes one run at a time",
-                    dir.display()
+                    "{} is held by another triax run (pid {holder}); one output takes one run at a time",
+                    path.display()
                 ))
                 .class(Class::BadInput);
             }

@@ -398,7 +398,11 @@ fn main() {
 }
 
 fn run() -> Result<()> {
-    match Cli::parse().command {
+    let cli = Cli::parse();
+    if checkpoints(&cli.command) {
+        triax::stop::install();
+    }
+    match cli.command {
         Command::Paper {
             config,
             out,
@@ -474,6 +478,17 @@ fn run() -> Result<()> {
             None => study(file, out, runner, jobs, dry_run, tasks.as_deref(), &common),
         },
         Command::Devices => devices(),
+    }
+}
+
+/// Whether the command runs work that a signal should stop at a checkpoint (`triax::stop`),
+/// rather than at once.
+fn checkpoints(command: &Command) -> bool {
+    match command {
+        Command::Paper { .. } | Command::Prepare { .. } | Command::Shear { .. } => true,
+        Command::Sweep { .. } => true,
+        Command::Study { action, .. } => !matches!(action, Some(StudyAction::Collect { .. })),
+        Command::Bench { .. } | Command::Report { .. } | Command::Devices => false,
     }
 }
 

@@ -5,10 +5,11 @@
 
 use crate::config::Config;
 use crate::engine::{Backend, EngineSpec, State};
-use crate::error::{Class, ResultExt};
+use crate::error::{class_of, Class, ResultExt};
+use crate::lock::DirLock;
 use crate::protocol::{self, PrepareInfo, ShearProgress, ShearStart, Summary};
 use crate::{checkpoint, output, records, sample, vtk};
-use anyhow::{anyhow, Context, Result};
+use anyhow::{Context, Result};
 use std::path::{Path, PathBuf};
 
 /// All progress bars share one terminal area, so CTC and PSC running side by side do not fight.
@@ -46,8 +47,16 @@ pub fn make_out_dir(dir: &Path) -> Result<()> {
 
 pub use crate::records::sidecar;
 
-/// Prepare a sample into `out` (and its sidecar), checkpointing to `OUT.checkpoint`; with
-/// `resume`, continue from that checkpoint (bad input if there is none).
+/// The lock file of a preparation into the sample file `out`: `OUT.lock`.
+fn lock_path_for(out: &Path) -> PathBuf {
+    let mut s = out.as_os_str().to_owned();
+    s.push(".lock");
+    PathBuf::from(s)
+}
+
+/// Prepare a sample into `out` (and its sidecar), checkpointing to `OUT.checkpoint`, holding
+/// the lock `OUT.lock` throughout; with `resume`, continue from that checkpoint (or start afresh
+/// where there is none, so that a requeued job can always pass `--resume`).
 pub fn prepare_to(
     cfg: &Config,
     spec: &EngineSpec,
@@ -57,22 +66,23 @@ pub fn prepare_to(
     if let Some(dir) = out.parent().filter(|p| !p.as_os_str().is_empty()) {
         make_out_dir(dir)?;
     }
+    let _lock = DirLock::file(&lock_path_for(out), "prepare")?;
+    crate::memory::check_here(cfg.sample.particles as u64)?;
     let ckpt = checkpoint::path_for(out);
     let initial;
-    let start = if resume {
-        if !ckpt.exists() {
-            return Err(anyhow!(
-                "--resume: there is no checkpoint {} to resume from",
-                ckpt.display()
-            ))
-            .class(Class::BadInput);
-        }
+    let start = if resume && ckpt.exists() {
         let c = checkpoint::load(&ckpt, "prepare", cfg)?;
         let progress = serde_json::from_str(&c.progress)
             .with_context(|| format!("checkpoint {} has a bad progress block", ckpt.display()))
             .class(Class::BadInput)?;
         protocol::Start::Resume(Box::new((c.state, progress)))
     } else {
+        if resume {
+            log(&format!(
+                "--resume: no checkpoint {} to resume from; starting afresh",
+                ckpt.display()
+            ));
+        }
         initial = sample::generate(cfg);
         protocol::Start::Fresh(&initial)
     };
@@ -119,8 +129,8 @@ pub enum Resume {
     No,
     /// Keep a finished run, continue a checkpointed one, else start afresh (`triax paper --resume`).
     IfAny,
-    /// Keep a finished run or continue a checkpointed one; bad input if there is neither
-    /// (`triax shear --resume`).
+    /// Keep a finished run or continue a checkpointed one; where there is neither, start afresh
+    /// and say so (`triax shear --resume`: a requeued job can always pass it).
     Required,
 }
 
@@ -151,6 +161,7 @@ pub fn shear_runs_to(
     vtk: Option<VtkArgs>,
     resume: Resume,
 ) -> Result<Vec<Summary>> {
+    spec.preflight()?;
     let mut summaries: Vec<Option<Summary>> = vec![None; targets.len()];
     let key = |t: &RunTarget, o: &Opened| {
         let step = o.resumed.as_ref().map_or(0, |r| r.1.step);
@@ -181,7 +192,7 @@ pub fn shear_runs_to(
             // One run that fails (a blow-up, a full disk) stops its whole batch: run the batch's
             // runs again one by one, each from its last checkpoint, so that the others finish
             // (bit for bit as in the batch) and the failure is the failing run's alone.
-            Err(e) if ks.len() > 1 => {
+            Err(e) if ks.len() > 1 && class_of(&e) != Class::Interrupted => {
                 log(&format!(
                     "a batch of {} shears failed ({e:#}); running them one by one",
                     ks.len()
@@ -212,6 +223,8 @@ type Group = Vec<(usize, Box<Opened>)>;
 /// A run directory ready for its shear (config.toml written, an earlier summary removed,
 /// series.csv as it was at the checkpoint when resumed).
 struct Opened {
+    /// This process is the directory's one writer until the run ends.
+    _lock: DirLock,
     path: records::Path,
     ckpt: PathBuf,
     /// The run directory.
@@ -237,6 +250,7 @@ fn open_run(
     resume: Resume,
 ) -> Result<RunDir> {
     make_out_dir(out)?;
+    let lock = DirLock::acquire(out, "shear")?;
     let ckpt = shear_checkpoint(out);
     if resume != Resume::No {
         if let Ok(Some(records::Outcome::Ok(s))) = records::read_outcome(out) {
@@ -252,17 +266,20 @@ fn open_run(
         Resume::No => None,
         Resume::IfAny if !ckpt.exists() => None,
         Resume::Required if !ckpt.exists() => {
-            return Err(anyhow!(
-                "--resume: there is neither a finished run nor a checkpoint {} to resume from",
-                ckpt.display()
-            ))
-            .class(Class::BadInput);
+            log(&format!(
+                "{}: --resume: neither a finished run nor a checkpoint in {}; starting afresh",
+                path.name(),
+                out.display()
+            ));
+            None
         }
         _ => {
             let c = checkpoint::load(&ckpt, "shear", cfg)?;
             let progress: ShearProgress = serde_json::from_str(&c.progress)
                 .with_context(|| format!("checkpoint {} has a bad progress block", ckpt.display()))
                 .class(Class::BadInput)?;
+            // Before series.csv is cut back to the checkpoint's rows.
+            protocol::check_resumed_path(&progress, path)?;
             Some((c.state, progress))
         }
     };
@@ -292,6 +309,7 @@ fn open_run(
         }
     };
     Ok(RunDir::Going(Box::new(Opened {
+        _lock: lock,
         path,
         ckpt,
         out: out.to_path_buf(),
@@ -317,10 +335,14 @@ fn run_group(
     let results = match result {
         Ok(r) => r,
         Err(e) => {
-            // The rows made so far stay in series.csv; the summary says why the run stopped.
+            // The rows made so far stay in series.csv; the summary says why the run stopped. The
+            // run's own error is the one reported: a summary that cannot be written (a full
+            // disk) is only logged.
             for (_, o) in &group {
-                let failed = records::Failure::of(&e, o.path, o.series.rows);
-                records::write_outcome(&o.out, &records::Outcome::Failed(failed))?;
+                let outcome = records::Outcome::of_error(&e, o.path, o.series.rows);
+                if let Err(w) = records::write_outcome(&o.out, &outcome) {
+                    log(&format!("{}: no summary written: {w:#}", o.path.name()));
+                }
             }
             return Err(e);
         }

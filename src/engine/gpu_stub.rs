@@ -8,12 +8,20 @@ pub fn list_adapters() -> Result<Vec<String>> {
 }
 
 pub fn open(_state: &State, _phys: Physics, _adapter: Option<&str>) -> Result<Box<dyn Engine>> {
+    open_error()
+}
+
+fn open_error<T>() -> Result<T> {
     Err(crate::error::tag(
         anyhow!(
             "this triax was built without the GPU engine (cargo feature `gpu`): use --backend cpu"
         ),
         crate::error::Class::NoDevice,
     ))
+}
+
+pub fn check_adapter(_filter: Option<&str>) -> Result<()> {
+    open_error()
 }
 
 pub fn real_gpu_available() -> bool {

@@ -665,6 +665,15 @@ impl EngineSpec {
         }
     }
 
+    /// Refuse (exit 3) a GPU run without a usable adapter, before a command changes anything in
+    /// its output directory.
+    pub fn preflight(&self) -> Result<()> {
+        if self.on_gpu() {
+            gpu::check_adapter(self.adapter().as_deref())?;
+        }
+        Ok(())
+    }
+
     /// The decision taken: `cpu` or `gpu` with its adapter filter. A command resolves once and
     /// passes the result to every phase, so preparation and shear never end up on different
     /// engines.

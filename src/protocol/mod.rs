@@ -25,10 +25,10 @@ mod shear;
 pub use crate::records::{Path, PrepareInfo, PrepareProgress, ShearProgress, Summary};
 pub use paths::{definition, Control, PathDefinition};
 pub use pipeline::{one, Pipeline, Reading, Readings};
-pub use prepare::{prepare, stage_list, Stage, Start};
+pub use prepare::{prepare, stage_list, Stage, Start, HOLDS_AT_MOST};
 pub use shear::{
-    batch_key, shear, shear_gains, start_step, ShareKey, ShearOutputs, ShearResult, ShearRun,
-    ShearStart, SnapshotFn, Snapshots, SERVO_MEASURED_FROM,
+    batch_key, check_resumed_path, shear, shear_gains, start_step, ShareKey, ShearOutputs,
+    ShearResult, ShearRun, ShearStart, SnapshotFn, Snapshots, SERVO_MEASURED_FROM,
 };
 
 pub fn physics(cfg: &Config, friction: f64) -> Physics {
@@ -62,9 +62,11 @@ struct Checkpoints<'a> {
 }
 
 impl Checkpoints<'_> {
-    /// Whether a checkpoint is due at this boundary.
+    /// Whether a checkpoint is due at this boundary: its interval has passed, or a signal asked
+    /// the run to stop (`crate::stop`), which it does right after this boundary.
     fn due(&self) -> bool {
-        self.path.is_some() && self.last.elapsed().as_secs_f64() >= 60.0 * self.every
+        let interval_passed = self.last.elapsed().as_secs_f64() >= 60.0 * self.every;
+        self.path.is_some() && (interval_passed || crate::stop::requested().is_some())
     }
 
     fn save<T: serde::Serialize>(
@@ -94,6 +96,22 @@ impl Checkpoints<'_> {
             self.save(cfg, "prepare", progress, state)?;
         }
         Ok(())
+    }
+}
+
+/// Stop here, after a restart boundary (whose checkpoint is written), if a signal asked for it:
+/// an `Interrupted` error (exit 5) that `--resume` answers. Between boundaries a run does not
+/// stop: resuming from anywhere else would not continue bit for bit (the servo's readback
+/// pipeline and the engine's reopening are tied to the boundaries).
+fn stop_if_asked(what: &str, step: u64) -> Result<()> {
+    use crate::error::{Class, ResultExt};
+    match crate::stop::requested() {
+        None => Ok(()),
+        Some(sig) => Err(anyhow::anyhow!(
+            "{what} stopped by {} at step {step}, its checkpoint written: run it again with --resume",
+            crate::stop::signal_name(sig)
+        ))
+        .class(Class::Interrupted),
     }
 }
 

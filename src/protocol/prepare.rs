@@ -105,14 +105,38 @@ pub fn prepare(
     let wall = || wall_before + started.elapsed().as_secs_f64();
     let n = state.len();
     let solid = state.solid_volume();
-    let (state, info) = run_stages(cfg, spec, state, &mut prog, &mut ckpt, &wall, log)?;
-    let unbalanced = measure::unbalanced(&prog.sums, n);
-    let before_hold = Reading {
-        step: prog.steps,
-        sums: prog.sums.clone(),
-        cell: prog.cell,
+    let (mut state, mut info) = run_stages(cfg, spec, state, &mut prog, &mut ckpt, &wall, log)?;
+    let (state, hold) = loop {
+        let before_hold = Reading {
+            step: prog.steps,
+            sums: prog.sums.clone(),
+            cell: prog.cell,
+        };
+        let (held, h) = hold(cfg, spec, state, before_hold, log)?;
+        if !h.moving {
+            break (held, h);
+        }
+        prog.holds_failed += 1;
+        if prog.holds_failed >= HOLDS_AT_MOST {
+            not_at_rest(cfg, h.change, prog.holds_failed)?;
+        }
+        // The minimiser can end on an unstable equilibrium that the damped hold falls off:
+        // minimise again from where the hold left the packing (the last stage: cell relaxed).
+        log(&format!(
+            "prepare: hold {} of at most {HOLDS_AT_MOST} found the packing moving; minimising again from the held state",
+            prog.holds_failed
+        ));
+        prog.stage = stage_list(cfg).len() - 1;
+        prog.holding = false;
+        prog.polish_from = None;
+        // The stage judges the held packing, not the reading the hold started from.
+        prog.sums = h.last.sums.clone();
+        prog.cell = h.last.cell;
+        let again = run_stages(cfg, spec, held, &mut prog, &mut ckpt, &wall, log)?;
+        state = again.0;
+        info = info.or(again.1);
     };
-    let (state, hold) = hold(cfg, spec, state, before_hold, log)?;
+    let unbalanced = measure::unbalanced(&prog.sums, n);
     let engine_info = match info.or(hold.info) {
         Some(i) => i,
         None => spec.create(&state, relax_physics(cfg))?.info(),
@@ -132,6 +156,7 @@ pub fn prepare(
         quench_steps: prog.quench_steps,
         hold_steps: cfg.prepare.hold_steps,
         hold_pressure_change: hold.change,
+        holds: prog.holds_failed + 1,
         wall_seconds: wall(),
         backend: engine_info.backend,
         device: engine_info.device,
@@ -173,12 +198,15 @@ fn begin(
     let initial = match start {
         Start::Resume(resumed) => {
             let (state, prog) = *resumed;
-            log(&format!(
-                "prepare: resuming at step {} (stage {} of {})",
-                prog.steps,
-                prog.stage + 1,
-                stage_list(cfg).len()
-            ));
+            let stages = stage_list(cfg).len();
+            log(&match prog.stage < stages {
+                true => format!(
+                    "prepare: resuming at step {} (stage {} of {stages})",
+                    prog.steps,
+                    prog.stage + 1
+                ),
+                false => format!("prepare: resuming at step {}, at the hold", prog.steps),
+            });
             return Ok((state, prog));
         }
         Start::Fresh(initial) => initial,
@@ -202,8 +230,10 @@ fn begin(
         sums: reading.sums,
         cell: reading.cell,
         wall_seconds: 0.0,
+        holds_failed: 0,
     };
     ckpt.boundary(cfg, &state, &prog, true)?;
+    super::stop_if_asked("prepare", prog.steps)?;
     Ok((state, prog))
 }
 
@@ -273,17 +303,36 @@ fn run_stages(
             prog.polish_from = None;
         }
         ckpt.boundary(cfg, &state, prog, done)?;
+        super::stop_if_asked("prepare", prog.steps)?;
     }
     Ok((state, info))
 }
 
+/// Holds a preparation may take: a hold that finds the packing moving (its mean stress changes
+/// by more than `prepare.hold_tolerance`) is followed by a new minimisation from the held state,
+/// and the preparation fails only at the `HOLDS_AT_MOST`-th such hold.
+pub const HOLDS_AT_MOST: u32 = 4;
+
 /// What the hold found: the newest reading, the relative change of the mean stress and the
-/// unbalanced force at its end (0 and None without a hold), and the engine's description.
+/// unbalanced force at its end (0 and None without a hold), whether the packing moved, and the
+/// engine's description.
 struct Hold {
     last: Reading,
     change: f64,
     unbalanced: Option<f64>,
+    moving: bool,
     info: Option<EngineInfo>,
+}
+
+/// The preparation's failure after `holds` holds that found the packing moving.
+fn not_at_rest(cfg: &Config, change: f64, holds: u32) -> Result<()> {
+    let p = &cfg.prepare;
+    physical!(
+        "prepare: the packing is not at rest: held at a fixed cell for prepare.hold_steps = {} steps its mean stress changed by {:+.2} % (prepare.hold_tolerance = {} %), in each of {holds} holds (each after minimising again); tighten prepare.unbalanced_tolerance",
+        p.hold_steps,
+        100.0 * change,
+        100.0 * p.hold_tolerance
+    );
 }
 
 /// The proof of rest: the paper's dynamics (its damping, no minimiser) at a fixed cell for
@@ -301,6 +350,7 @@ fn hold(
             last,
             change: 0.0,
             unbalanced: None,
+            moving: false,
             info: None,
         };
         return Ok((state, none));
@@ -322,6 +372,8 @@ fn hold(
         let k = left.min(10_000) as u32;
         engine.advance(k, [0.0; 3])?;
         left -= k as u64;
+        // A stopped hold starts again from the checkpoint at the end of the stages.
+        super::stop_if_asked("prepare (hold)", p.hold_steps - left)?;
     }
     let after = Reading {
         step: p.hold_steps,
@@ -339,18 +391,11 @@ fn hold(
         100.0 * change,
         unbalanced
     ));
-    if change.abs() > p.hold_tolerance {
-        physical!(
-            "prepare: the packing is not at rest: held at a fixed cell for prepare.hold_steps = {} steps its mean stress changed by {:+.2} % (prepare.hold_tolerance = {} %); tighten prepare.unbalanced_tolerance",
-            p.hold_steps,
-            100.0 * change,
-            100.0 * p.hold_tolerance
-        );
-    }
     let hold = Hold {
         last: after,
         change,
         unbalanced: Some(unbalanced),
+        moving: change.abs() > p.hold_tolerance,
         info: Some(info),
     };
     Ok((engine.state()?, hold))

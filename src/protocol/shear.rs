@@ -172,6 +172,7 @@ pub fn shear(
         if going.is_empty() {
             break;
         }
+        super::stop_if_asked("shear", step)?;
         live = going;
         drop(pipe);
         batch = spec.create_batch(&states.iter().collect::<Vec<_>>(), phys)?;
@@ -286,8 +287,8 @@ fn open_batch<'a>(
     Ok((batch, out))
 }
 
-/// A checkpoint resumes the path it was written for.
-fn check_resumed(st: &ShearProgress, path: Path, cfg: &Config, log: &dyn Fn(&str)) -> Result<()> {
+/// A checkpoint resumes the path it was written for (bad input otherwise).
+pub fn check_resumed_path(st: &ShearProgress, path: Path) -> Result<()> {
     if st.path != path {
         return Err(crate::error::tag(
             anyhow::anyhow!(
@@ -298,6 +299,11 @@ fn check_resumed(st: &ShearProgress, path: Path, cfg: &Config, log: &dyn Fn(&str
             crate::error::Class::BadInput,
         ));
     }
+    Ok(())
+}
+
+fn check_resumed(st: &ShearProgress, path: Path, cfg: &Config, log: &dyn Fn(&str)) -> Result<()> {
+    check_resumed_path(st, path)?;
     log(&format!(
         "shear {}: resuming at step {} of {}",
         path.name(),

@@ -33,6 +33,10 @@ pub struct PrepareInfo {
     /// (p_end − p_start)/p_start of the mean stress over the hold (–).
     #[serde(default)]
     pub hold_pressure_change: f64,
+    /// Holds it took to find the packing at rest: 1, or more where a hold found it moving and
+    /// the minimiser started again from the held state (at most `protocol::HOLDS_AT_MOST`).
+    #[serde(default)]
+    pub holds: u32,
     pub wall_seconds: f64,
     pub backend: String,
     pub device: String,
@@ -75,6 +79,7 @@ mod tests {
             quench_steps: 900,
             hold_steps: 2000,
             hold_pressure_change: -1e-3,
+            holds: 2,
             wall_seconds: 5.5,
             backend: "cpu".into(),
             device: "CPU f64 reference".into(),

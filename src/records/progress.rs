@@ -21,6 +21,9 @@ pub struct PrepareProgress {
     pub sums: Sums,
     pub cell: Cell,
     pub wall_seconds: f64,
+    /// Holds that found the packing moving so far (each followed by a new minimisation).
+    #[serde(default)]
+    pub holds_failed: u32,
 }
 
 /// What a shear has done when it reaches a restart boundary: the progress block of its
@@ -79,6 +82,7 @@ mod tests {
                 length: [1.0, 2.0, 0.1 + 0.2],
             },
             wall_seconds: 2.5,
+            holds_failed: 1,
         };
         let back: PrepareProgress =
             serde_json::from_str(&serde_json::to_string(&p).unwrap()).unwrap();

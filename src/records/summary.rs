@@ -10,6 +10,8 @@ crate::named! {
     pub enum Status("run status") {
         Ok = "ok",
         Failed = "failed",
+        /// Stopped by a signal with a checkpoint written: `--resume` continues it.
+        Interrupted = "interrupted",
     }
 }
 
@@ -130,11 +132,24 @@ impl Failure {
     }
 }
 
+impl Outcome {
+    /// The summary of a run that stopped with `e`: interrupted (exit 5) or failed.
+    pub fn of_error(e: &anyhow::Error, path: Path, rows_written: usize) -> Outcome {
+        let f = Failure::of(e, path, rows_written);
+        match crate::error::class_of(e) {
+            crate::error::Class::Interrupted => Outcome::Interrupted(f),
+            _ => Outcome::Failed(f),
+        }
+    }
+}
+
 /// What summary.json says.
 #[derive(Clone, Debug, PartialEq)]
 pub enum Outcome {
     Ok(Box<Summary>),
     Failed(Failure),
+    /// Why and where it stopped, in a failure's fields (exit code 5).
+    Interrupted(Failure),
 }
 
 impl Outcome {
@@ -142,6 +157,7 @@ impl Outcome {
         match self {
             Outcome::Ok(_) => Status::Ok,
             Outcome::Failed(_) => Status::Failed,
+            Outcome::Interrupted(_) => Status::Interrupted,
         }
     }
 
@@ -149,14 +165,14 @@ impl Outcome {
     pub fn summary(&self) -> Option<&Summary> {
         match self {
             Outcome::Ok(s) => Some(s),
-            Outcome::Failed(_) => None,
+            Outcome::Failed(_) | Outcome::Interrupted(_) => None,
         }
     }
 
     pub fn path(&self) -> Option<Path> {
         match self {
             Outcome::Ok(s) => Some(s.path),
-            Outcome::Failed(f) => f.path,
+            Outcome::Failed(f) | Outcome::Interrupted(f) => f.path,
         }
     }
 }
@@ -175,7 +191,9 @@ pub fn write_outcome(dir: &std::path::Path, outcome: &Outcome) -> Result<()> {
     let status = outcome.status();
     match outcome {
         Outcome::Ok(s) => crate::output::write_json(&path, &Tagged { status, body: s }),
-        Outcome::Failed(f) => crate::output::write_json(&path, &Tagged { status, body: f }),
+        Outcome::Failed(f) | Outcome::Interrupted(f) => {
+            crate::output::write_json(&path, &Tagged { status, body: f })
+        }
     }
 }
 
@@ -209,6 +227,7 @@ pub fn read_outcome(dir: &std::path::Path) -> Result<Option<Outcome>> {
         Ok(match tag.status {
             Status::Ok => Outcome::Ok(Box::new(serde_json::from_str(&text)?)),
             Status::Failed => Outcome::Failed(serde_json::from_str(&text)?),
+            Status::Interrupted => Outcome::Interrupted(serde_json::from_str(&text)?),
         })
     };
     parse()
@@ -245,7 +264,7 @@ mod tests {
     fn text(o: &Outcome) -> String {
         match o {
             Outcome::Ok(s) => serde_json::to_string(s).unwrap(),
-            Outcome::Failed(f) => serde_json::to_string(f).unwrap(),
+            Outcome::Failed(f) | Outcome::Interrupted(f) => serde_json::to_string(f).unwrap(),
         }
     }
 
@@ -258,7 +277,15 @@ mod tests {
             path: Some(Path::Ctc),
             rows_written: 12,
         };
-        for o in [Outcome::Ok(Box::new(finished())), Outcome::Failed(failure)] {
+        let stopped = Failure {
+            exit_code: 5,
+            ..failure.clone()
+        };
+        for o in [
+            Outcome::Ok(Box::new(finished())),
+            Outcome::Failed(failure),
+            Outcome::Interrupted(stopped),
+        ] {
             write_outcome(&d, &o).unwrap();
             let back = read_outcome(&d).unwrap().unwrap();
             assert_eq!(text(&back), text(&o));
@@ -290,7 +317,7 @@ mod tests {
         );
         std::fs::write(&file, r#"{"status": "done"}"#).unwrap();
         let e = format!("{:#}", read_status(&d).unwrap_err());
-        assert!(e.contains("ok, failed"), "{e}");
+        assert!(e.contains("ok, failed, interrupted"), "{e}");
         std::fs::remove_dir_all(&d).ok();
         assert_eq!(read_status(&d).unwrap(), None);
     }

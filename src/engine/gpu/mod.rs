@@ -103,6 +103,12 @@ struct Sys {
     sync_cell: Cell,
 }
 
+/// Whether the adapter `filter` names (or the first hardware GPU) can be opened: exit 3 if not.
+/// The context is cached, so the engine opened later reuses it.
+pub fn check_adapter(filter: Option<&str>) -> Result<()> {
+    device::context(filter).map(|_| ())
+}
+
 /// Names of the adapters wgpu sees.
 pub fn list_adapters() -> Result<Vec<String>> {
     Ok(device::adapters()
