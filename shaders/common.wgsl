@@ -70,7 +70,9 @@ struct Step {
     fire_alpha0: f32,
     fire_falpha: f32,
     fire_nmin: u32,
-    _pad_step: u32,
+    // Always 0, but unknown to the compiler: `opaque` hides each error-free transform's result
+    // behind it.
+    zero: u32,
     // Systems in the engine, and the words (elements) each one's share of a buffer takes: every
     // system has the same layout, system s's at s times the stride.
     nsys: u32,
@@ -151,17 +153,8 @@ struct ScanSel {
 // halt reasons (HALT_*) and the totals layout (T_*, NQ) come from the generated prelude
 // (src/engine/gpu/shared.rs).
 
-@group(0) @binding(0) var<uniform> P: Step;
-@group(0) @binding(1) var<storage, read_write> ST: array<Status>;
-@group(0) @binding(2) var<storage, read_write> body: array<Body>;
-@group(0) @binding(3) var<storage, read> props: array<Props>;
-@group(0) @binding(4) var<storage, read_write> pairs: array<vec4<u32>>;
-@group(0) @binding(5) var<storage, read_write> pforce: array<PairForce>;
-@group(0) @binding(6) var<storage, read_write> idx: array<u32>;
-@group(0) @binding(7) var<storage, read_write> cnt: array<atomic<u32>>;
-@group(0) @binding(8) var<storage, read_write> pout: array<PartOut>;
-@group(0) @binding(9) var<storage, read_write> red: array<f32>;
-@group(1) @binding(0) var<uniform> SC: ScanSel;
+// The bindings (P, ST, body, …, SC, args) are declared by the generated prelude too
+// (src/engine/gpu/bindings.rs).
 
 // The system a workgroup works for and where its share of each buffer starts (in elements):
 // bodies, properties and per-particle outputs (bn), pair records (bp), force slots (bf), index
@@ -200,6 +193,16 @@ fn enter(z: u32) {
 // ---- double-float arithmetic (value = x + y, |y| ≤ ulp(x)/2) ----
 // The split masks mantissa bits instead of Dekker's 4097·a trick, so that a driver contracting a·b+c
 // into an fma cannot change it; every product of split halves is exact, so contraction is harmless.
+// What is not harmless: WGSL lets a compiler fuse a rounded product or sum into the expression
+// that uses it, or reassociate (gpuweb#2402), and naga marks nothing NoContraction; then
+// `x.x * y.x - p` becomes fma(-a, b, x.x * y.x) and two_sum's error folds to 0, and the
+// double-float silently collapses to f32. So each rounded result an error term is taken from
+// goes through `opaque`: a bit-XOR with P.zero, which the compiler cannot see is 0, so it must
+// round the result first and cannot look through it. (`df_canary` checks this on the device.)
+
+fn opaque(x: f32) -> f32 {
+    return bitcast<f32>(bitcast<u32>(x) ^ P.zero);
+}
 
 fn df_split(a: f32) -> vec2<f32> {
     let h = bitcast<f32>(bitcast<u32>(a) & 0xfffff000u);
@@ -207,18 +210,18 @@ fn df_split(a: f32) -> vec2<f32> {
 }
 
 fn two_sum(a: f32, b: f32) -> vec2<f32> {
-    let s = a + b;
-    let bb = s - a;
+    let s = opaque(a + b);
+    let bb = opaque(s - a);
     return vec2<f32>(s, (a - (s - bb)) + (b - bb));
 }
 
 fn quick_two_sum(a: f32, b: f32) -> vec2<f32> {
-    let s = a + b;
+    let s = opaque(a + b);
     return vec2<f32>(s, b - (s - a));
 }
 
 fn two_prod(a: f32, b: f32) -> vec2<f32> {
-    let p = a * b;
+    let p = opaque(a * b);
     let x = df_split(a);
     let y = df_split(b);
     return vec2<f32>(p, ((x.x * y.x - p) + x.x * y.y + x.y * y.x) + x.y * y.y);

@@ -144,7 +144,9 @@ fn integrate(
         }
         workgroupBarrier();
     }
-    if lid == 0u {
+    // The padding of the grid's last row (group ≥ wg_n) owns no particle and writes nothing.
+    let real = group < P.wg_n;
+    if lid == 0u && real {
         atomicMax(&ST[sy].maxd2, bitcast<u32>(wmax[0].x));
         atomicMax(&ST[sy].vmax2, bitcast<u32>(wmax[0].y));
         atomicMax(&ST[sy].dvmax2, bitcast<u32>(wmax[0].z));
@@ -153,7 +155,7 @@ fn integrate(
         fsum[lid] = part;
         workgroupBarrier();
         let total = workgroup_total(lid);
-        if lid == 0u {
+        if lid == 0u && real {
             let o = br + P.red_fire + (cur * P.wg_n + group) * FIRE_WORDS;
             red[o] = total.x;
             red[o + 1u] = total.y;

@@ -7,8 +7,8 @@
 // one, so the old list stays intact until the new one is complete and an overflow leaves a
 // consistent state behind.
 
-// Indirect dispatch arguments, three words per kernel class (ARGS_*, src/engine/gpu/shared.rs).
-@group(2) @binding(0) var<storage, read_write> args: array<u32>;
+// Indirect dispatch arguments (`args`): three words per kernel class (ARGS_*,
+// src/engine/gpu/shared.rs).
 
 // Every dispatch spans the systems along z.
 fn set_args(a: u32, x: u32) {

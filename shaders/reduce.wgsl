@@ -106,7 +106,8 @@ fn reduce_contacts(@builtin(local_invocation_id) lid: vec3<u32>, @builtin(workgr
         acc[T_SLIDING * WG + l] = bitcast<f32>(0u);
     }
     tree64(l, NQ, true);
-    if l == 0u {
+    // Only the workgroups reduce_final reads write a partial (not the padding of the last row).
+    if l == 0u && pair_group(wid, nwg) < pair_groups() {
         for (var q = 0u; q < NQ; q++) {
             red[br + pair_group(wid, nwg) * PARTIAL_STRIDE + q] = acc[q * WG];
         }
@@ -130,7 +131,7 @@ fn reduce_particles(@builtin(local_invocation_id) lid: vec3<u32>, @builtin(workg
         acc[WG + l] = length(pout[bn + i].f.xyz);
     }
     tree64(l, N_PARTICLE_SUMS, false);
-    if l == 0u {
+    if l == 0u && pair_group(wid, nwg) < P.wg_n {
         red[br + P.red_part + pair_group(wid, nwg) * N_PARTICLE_SUMS] = acc[0];
         red[br + P.red_part + pair_group(wid, nwg) * N_PARTICLE_SUMS + 1u] = acc[WG];
     }
@@ -157,6 +158,11 @@ fn final_sum(lid: u32, src: u32, stride: u32, nparts: u32, q: u32) -> f32 {
 }
 
 var<workgroup> wg_npairs: u32;
+
+// Contact partials of this system: one per 64 listed pairs (what reduce_final sums).
+fn pair_groups() -> u32 {
+    return (ST[sy].npairs + WG - 1u) / WG;
+}
 
 // One workgroup per total (FINAL_GROUPS of them, in parallel): the NQ contact quantities, then
 // the kinetic energy and Σ|F| from the particle partials. Each total is the same fixed-order sum
@@ -206,7 +212,7 @@ fn reduce_strong(@builtin(local_invocation_id) lid: vec3<u32>, @builtin(workgrou
         }
     }
     tree64(l, N_SPLIT, false);
-    if l == 0u {
+    if l == 0u && pair_group(wid, nwg) < pair_groups() {
         for (var q = 0u; q < N_SPLIT; q++) {
             red[br + P.red_strong + pair_group(wid, nwg) * N_SPLIT + q] = acc[q * WG];
         }

@@ -414,6 +414,36 @@ fn gpu_pair_kernels_on_a_2d_grid_give_the_same_run() {
     assert_eq!(a.state().unwrap().vel, b.state().unwrap().vel);
 }
 
+#[test]
+fn gpu_padded_grid_rows_leave_fire_exact() {
+    // A grid 3 workgroups across cannot hold 16 particle workgroups in full rows: the last row is
+    // padded with 2 workgroups that own no particle. They must write nothing that others read —
+    // FIRE's per-workgroup partials and its state, the reduction partials — so the run under FIRE
+    // is bit-identical to the one on a single row. (On 9cb5424 the padding workgroups wrote zero
+    // partials over the previous step's and over FIRE's state.)
+    let phys = Physics {
+        damping: 0.0,
+        fire: Some(triax::engine::Fire::default()),
+        ..physics(0.5)
+    };
+    let mut s = lattice(10, 4.0e-3, (1.7e-3, 2.2e-3), 0.2, 21);
+    randomise_motion(&mut s, 0.02, 20.0, 22);
+    with_history(&mut s, phys.law.kn, phys.law.friction, 1.3, 23);
+    let groups = s.len().div_ceil(64) as u32;
+    assert!(
+        groups > 3 && groups % 3 != 0,
+        "{groups} workgroups fill whole rows of 3"
+    );
+    let rate = [-0.3, -0.3, -0.3];
+    let Some(mut a) = gpu(&s, phys) else { return };
+    let mut b = GpuEngine::with_pair_grid(&s, phys, Some(&adapter_name()), 3).unwrap();
+    let (ra, rb) = (run_sums(&mut a, 20, rate), run_sums(&mut b, 20, rate));
+    assert!(ra.last().unwrap().n_contacts > 100);
+    assert!(ra.last().unwrap().kinetic_energy > 0.0);
+    assert_eq!(ra, rb);
+    assert_eq!(a.state().unwrap(), b.state().unwrap());
+}
+
 fn stress_trace(s: &Sums) -> f64 {
     s.force_branch[0][0] + s.force_branch[1][1] + s.force_branch[2][2]
 }

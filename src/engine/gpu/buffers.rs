@@ -1,6 +1,7 @@
 //! GPU buffers: the bytemuck twins of the structs in shaders/common.wgsl, the layout of the index
 //! buffers, upload of a `State` and the conversions between f64 and the GPU's representations.
 
+use super::bindings::{bind_group, Slot};
 use super::device::Context;
 use crate::cell::Cell;
 use crate::engine::{Kick, Physics, State};
@@ -95,7 +96,9 @@ pub struct StepParams {
     pub fire_alpha0: f32,
     pub fire_falpha: f32,
     pub fire_nmin: u32,
-    pub _pad_step: u32,
+    /// Always 0: the kernels' `opaque` (shaders/common.wgsl) XORs the error-free transforms'
+    /// results with it, which keeps the compiler from fusing or reassociating them.
+    pub zero: u32,
     /// Systems in the engine and each one's stride (elements) in the pair records, force slots,
     /// index words, counters and reduction words (bodies: `n`).
     pub nsys: u32,
@@ -151,6 +154,16 @@ pub struct Props {
     pub inertia: f32,
 }
 
+/// A contact's force slot (`PairForce`): written by `forces`, gathered by `integrate`.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, Pod, Zeroable)]
+pub struct PairForce {
+    pub f: [f32; 3],
+    pub i: u32,
+    pub t: [f32; 3],
+    pub _pad: u32,
+}
+
 #[repr(C)]
 #[derive(Clone, Copy, Debug, Default, Pod, Zeroable)]
 pub struct PartOut {
@@ -167,8 +180,10 @@ pub struct ScanSel {
     pub parity_stride: u32,
 }
 
-const PAIR_BYTES: u64 = 16;
-const PAIR_FORCE_BYTES: u64 = 32;
+/// Bytes of a pair record (vec4<u32>), of a force slot and of a particle's force and torque.
+pub const PAIR_BYTES: u64 = 16;
+pub const PAIR_FORCE_BYTES: u64 = std::mem::size_of::<PairForce>() as u64;
+pub const PART_OUT_BYTES: u64 = std::mem::size_of::<PartOut>() as u64;
 
 /// Most pair slots the adapter's limits allow: the largest per-pair binding (both parities of the
 /// pair records, or the force slots) within one binding, and the 2-D grid `pair_x` wide.
@@ -238,15 +253,6 @@ fn groups(n: u32, size: u32) -> u32 {
 /// million spheres. Tests narrow it to run the 2-D path on small samples.
 pub const PAIR_GROUPS_X: u32 = 32768;
 
-/// Workgroups a 2-D pair dispatch of `g` groups, `x` across, launches (the last row is padded).
-fn pair_grid_groups(g: u32, x: u32) -> u32 {
-    if g <= x {
-        g
-    } else {
-        g.div_ceil(x) * x
-    }
-}
-
 impl Layout {
     pub fn new(n: u32, cap: u32, ncell_cap: u32, pair_x: u32) -> Self {
         let n1 = n + 1;
@@ -262,8 +268,9 @@ impl Layout {
         let c_ncount = c_cell_fill + ncell_cap;
         let c_rev_count = c_ncount + n1;
         let c_rev_fill = c_rev_count + n1;
-        // One partial per launched workgroup, padding of the 2-D grid included.
-        let wg_pairs = pair_grid_groups(groups(cap, WG), pair_x);
+        // One partial per workgroup that owns pairs or particles: the padding of the 2-D grid's
+        // last row writes none (shaders/reduce.wgsl, integrate.wgsl).
+        let wg_pairs = groups(cap, WG);
         let red_strong = wg_pairs * PARTIAL_STRIDE;
         let red_part = red_strong + wg_pairs * N_SPLIT;
         let red_tot = red_part + groups(n, WG) * N_PARTICLE_SUMS;
@@ -571,51 +578,26 @@ impl Buffers {
         let pforce = zeroed("pforce", ns * cap as u64 * PAIR_FORCE_BYTES, storage);
         let idx = init("idx", bytemuck::cast_slice(&idx), storage);
         let cnt = zeroed("cnt", ns * lay.cnt_len as u64 * 4, storage);
-        let pout = zeroed("pout", ns * n as u64 * 32, storage);
+        let pout = zeroed("pout", ns * n as u64 * PART_OUT_BYTES, storage);
         let red = zeroed("red", ns * lay.red_len as u64 * 4, storage);
 
-        fn whole(b: &wgpu::Buffer, binding: u32) -> wgpu::BindGroupEntry<'_> {
-            wgpu::BindGroupEntry {
-                binding,
-                resource: b.as_entire_binding(),
-            }
-        }
-        fn block(b: &wgpu::Buffer, binding: u32, size: u64) -> wgpu::BindGroupEntry<'_> {
-            wgpu::BindGroupEntry {
-                binding,
-                resource: wgpu::BindingResource::Buffer(wgpu::BufferBinding {
-                    buffer: b,
-                    offset: 0,
-                    size: wgpu::BufferSize::new(size),
-                }),
-            }
-        }
-        let g_main = dev.create_bind_group(&wgpu::BindGroupDescriptor {
-            label: Some("main"),
-            layout: &ctx.bgl_main,
-            entries: &[
-                block(&step, 0, std::mem::size_of::<StepParams>() as u64),
-                whole(&status, 1),
-                whole(&body, 2),
-                whole(&props, 3),
-                whole(&pairs, 4),
-                whole(&pforce, 5),
-                whole(&idx, 6),
-                whole(&cnt, 7),
-                whole(&pout, 8),
-                whole(&red, 9),
-            ],
-        });
-        let g_scan = dev.create_bind_group(&wgpu::BindGroupDescriptor {
-            label: Some("scan"),
-            layout: &ctx.bgl_scan,
-            entries: &[block(&scan, 0, 16)],
-        });
-        let g_args = dev.create_bind_group(&wgpu::BindGroupDescriptor {
-            label: Some("args"),
-            layout: &ctx.bgl_args,
-            entries: &[whole(&args, 0)],
-        });
+        let buffer = |slot: Slot| match slot {
+            Slot::Step => &step,
+            Slot::Status => &status,
+            Slot::Body => &body,
+            Slot::Props => &props,
+            Slot::Pairs => &pairs,
+            Slot::PairForce => &pforce,
+            Slot::Idx => &idx,
+            Slot::Cnt => &cnt,
+            Slot::PartOut => &pout,
+            Slot::Red => &red,
+            Slot::Scan => &scan,
+            Slot::Args => &args,
+        };
+        let g_main = bind_group(dev, &ctx.bgl_main, 0, buffer);
+        let g_scan = bind_group(dev, &ctx.bgl_scan, 1, buffer);
+        let g_args = bind_group(dev, &ctx.bgl_args, 2, buffer);
         let total_bytes = [
             &step, &scan, &status, &args, &body, &props, &pairs, &pforce, &idx, &cnt, &pout, &red,
         ]
@@ -743,11 +725,7 @@ mod layout_tests {
 
     #[test]
     fn wgsl_structs_match_their_rust_twins() {
-        let src = format!(
-            "{}\n{}",
-            super::super::shared::prelude(),
-            include_str!("../../../shaders/common.wgsl")
-        );
+        let src = super::super::device::common_source();
         let module = naga::front::wgsl::parse_str(&src).expect("common.wgsl parses");
         check(
             &module,
@@ -760,7 +738,7 @@ mod layout_tests {
                 off_rev: u32, c_cell_count: u32, c_cell_fill: u32, c_ncount: u32,
                 c_rev_count: u32, c_rev_fill: u32, red_strong: u32, red_part: u32,
                 red_tot: u32, pair_x: u32, red_fire: u32, fire: u32, fire_alpha0: f32,
-                fire_falpha: f32, fire_nmin: u32, _pad_step: u32, nsys: u32, s_pairs: u32, s_pforce: u32,
+                fire_falpha: f32, fire_nmin: u32, zero: u32, nsys: u32, s_pairs: u32, s_pforce: u32,
                 s_idx: u32, s_cnt: u32, s_red: u32,
                 sys: [SysStep; MAX_SYSTEMS as usize]),
             size_of::<StepParams>(),
@@ -795,6 +773,12 @@ mod layout_tests {
             fields!(Props; r_hi: f32, r_lo: f32, kick_a: f32, kick_b: f32, spin_a: f32,
                 spin_b: f32, m: f32, inertia: f32),
             size_of::<Props>(),
+        );
+        check(
+            &module,
+            "PairForce",
+            fields!(PairForce; f: [f32; 3], i: u32, t: [f32; 3], _pad: u32),
+            size_of::<PairForce>(),
         );
         check(
             &module,

@@ -8,8 +8,7 @@ use std::sync::{Arc, Mutex, OnceLock};
 
 const COMMON: &str = include_str!("../../../shaders/common.wgsl");
 
-/// Storage buffers bound by the kernels that see the most (see shaders/common.wgsl, group 0 + args).
-const STORAGE_BINDINGS: u32 = 10;
+use super::bindings::{self, STORAGE_BINDINGS};
 
 pub struct Context {
     pub device: wgpu::Device,
@@ -180,52 +179,16 @@ fn build(adapter: wgpu::Adapter) -> Result<Context> {
     .with_context(|| format!("could not open a device on {}", info.name))?;
 
     let scope = device.push_error_scope(wgpu::ErrorFilter::Validation);
-    let storage = |binding: u32| wgpu::BindGroupLayoutEntry {
-        binding,
-        visibility: wgpu::ShaderStages::COMPUTE,
-        ty: wgpu::BindingType::Buffer {
-            ty: wgpu::BufferBindingType::Storage {
-                read_only: binding == 3,
-            },
-            has_dynamic_offset: false,
-            min_binding_size: None,
-        },
-        count: None,
+    let [bgl_main, bgl_scan, bgl_args] = bindings::layouts(&device);
+    let layout = |groups: &[Option<&wgpu::BindGroupLayout>]| {
+        device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
+            label: None,
+            bind_group_layouts: groups,
+            immediate_size: 0,
+        })
     };
-    let uniform = |binding: u32| wgpu::BindGroupLayoutEntry {
-        binding,
-        visibility: wgpu::ShaderStages::COMPUTE,
-        ty: wgpu::BindingType::Buffer {
-            ty: wgpu::BufferBindingType::Uniform,
-            has_dynamic_offset: true,
-            min_binding_size: None,
-        },
-        count: None,
-    };
-    let mut main_entries = vec![uniform(0)];
-    main_entries.extend((1..10).map(storage));
-    let bgl_main = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
-        label: Some("main"),
-        entries: &main_entries,
-    });
-    let bgl_scan = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
-        label: Some("scan"),
-        entries: &[uniform(0)],
-    });
-    let bgl_args = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
-        label: Some("args"),
-        entries: &[storage(0)],
-    });
-    let layout_main = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
-        label: Some("main"),
-        bind_group_layouts: &[Some(&bgl_main), Some(&bgl_scan)],
-        immediate_size: 0,
-    });
-    let layout_args = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
-        label: Some("args"),
-        bind_group_layouts: &[Some(&bgl_main), Some(&bgl_scan), Some(&bgl_args)],
-        immediate_size: 0,
-    });
+    let layout_main = layout(&[Some(&bgl_main), Some(&bgl_scan)]);
+    let layout_args = layout(&[Some(&bgl_main), Some(&bgl_scan), Some(&bgl_args)]);
 
     let layouts = [layout_main, layout_args];
     let pipelines = pipelines(&device, &layouts, true);
@@ -282,10 +245,20 @@ fn pipelines(
     pipelines
 }
 
-/// Each kernel module's name, full WGSL source (the generated prelude, shaders/common.wgsl, its
-/// own files) and entry points.
+/// What every kernel module starts with: the generated constants and bindings, then
+/// shaders/common.wgsl.
+pub(super) fn common_source() -> String {
+    format!(
+        "{}\n{}\n{COMMON}",
+        super::shared::prelude(),
+        bindings::wgsl()
+    )
+}
+
+/// Each kernel module's name, full WGSL source (the generated constants and bindings,
+/// shaders/common.wgsl, its own files) and entry points.
 pub(super) fn module_sources() -> [(&'static str, String, &'static [&'static str]); 5] {
-    let head = format!("{}\n{COMMON}", super::shared::prelude());
+    let head = common_source();
     [
         ("bin", format!("{head}\n{}", bin::SOURCE), bin::ENTRIES),
         (
@@ -308,5 +281,18 @@ pub(super) fn module_sources() -> [(&'static str, String, &'static [&'static str
             format!("{head}\n{}", reduce::SOURCE),
             reduce::ENTRIES,
         ),
+    ]
+}
+
+/// Every WGSL file as written (without the generated prelude), by name.
+#[cfg(test)]
+pub(super) fn kernel_files() -> [(&'static str, &'static str); 6] {
+    [
+        ("common.wgsl", COMMON),
+        ("bin.wgsl", bin::SOURCE),
+        ("neighbours.wgsl", neighbours::SOURCE),
+        ("forces.wgsl", forces::SOURCE),
+        ("integrate.wgsl", integrate::SOURCE),
+        ("reduce.wgsl", reduce::SOURCE),
     ]
 }

@@ -1,0 +1,68 @@
+//! Downloads outside the hot loop: a system's current neighbour list, its state and its forces.
+
+use super::buffers::{download, from_fixed, Body, Status, CONTACT, JMASK, PAIR_BYTES};
+use super::GpuEngine;
+use crate::cell::Cell;
+use crate::engine::{ContactHistory, State};
+use anyhow::Result;
+
+impl GpuEngine {
+    /// System s's current list: the `own` CSR (n + 1 offsets) and the pair records.
+    pub(super) fn current_list(&self, s: usize, st: &Status) -> Result<(Vec<u32>, Vec<[u32; 4]>)> {
+        let lay = &self.b.lay;
+        let n1 = lay.n as u64 + 1;
+        let own_off =
+            (s as u64 * lay.idx_len as u64 + lay.off_own as u64 + st.parity as u64 * n1) * 4;
+        let own: Vec<u32> =
+            bytemuck::pod_collect_to_vec(&download(&self.ctx, &self.b.idx, own_off, n1 * 4)?);
+        let recs: Vec<[u32; 4]> = if st.npairs == 0 {
+            Vec::new()
+        } else {
+            let off = (s as u64 * 2 + st.parity as u64) * lay.cap as u64 * PAIR_BYTES;
+            bytemuck::pod_collect_to_vec(&download(
+                &self.ctx,
+                &self.b.pairs,
+                off,
+                st.npairs as u64 * PAIR_BYTES,
+            )?)
+        };
+        Ok((own, recs))
+    }
+
+    pub(super) fn download_state(&self, s: usize, st: &Status, cell: Cell) -> Result<State> {
+        let n = self.b.lay.n as usize;
+        let size = std::mem::size_of::<Body>();
+        let bytes = download(
+            &self.ctx,
+            &self.b.body,
+            (s * n * size) as u64,
+            (n * size) as u64,
+        )?;
+        let bodies: Vec<Body> = bytemuck::pod_collect_to_vec(&bytes[..n * size]);
+        let (own, recs) = self.current_list(s, st)?;
+        let mut contacts = Vec::new();
+        for i in 0..n {
+            for r in &recs[own[i] as usize..own[i + 1] as usize] {
+                if r[3] & CONTACT != 0 {
+                    contacts.push(ContactHistory {
+                        i: i as u32,
+                        j: r[3] & JMASK,
+                        ft: std::array::from_fn(|k| f32::from_bits(r[k]) as f64),
+                    });
+                }
+            }
+        }
+        let v3 = |a: [f32; 4]| -> [f64; 3] { std::array::from_fn(|k| a[k] as f64) };
+        Ok(State {
+            cell,
+            radius: self.sys[s].radius.clone(),
+            pos: bodies
+                .iter()
+                .map(|b| std::array::from_fn(|k| from_fixed(b.hi[k], b.lo[k])))
+                .collect(),
+            vel: bodies.iter().map(|b| v3(b.v)).collect(),
+            omega: bodies.iter().map(|b| v3(b.w)).collect(),
+            contacts,
+        })
+    }
+}
