@@ -444,6 +444,79 @@ fn gpu_padded_grid_rows_leave_fire_exact() {
     assert_eq!(a.state().unwrap(), b.state().unwrap());
 }
 
+/// Adversarial cases (a, b, c, d) for the double-float canary: products and sums whose rounding
+/// error is a few ulps below the result (lost if a compiler fuses or reassociates), split-boundary
+/// mantissas, signs, and random ones; c, d are low parts below half an ulp of a, b.
+fn canary_cases() -> Vec<[f32; 4]> {
+    let e = f32::EPSILON;
+    let mut cases = vec![
+        [1.0 + e, 1.0 - e, 0.0, 0.0],
+        [1.0 + e, 1.0 + e, 0.3 * e, -0.2 * e],
+        [16777215.0 / 8388608.0, 16777213.0 / 8388608.0, 0.0, 0.0],
+        [-(1.0 + 3.0 * e), 1.0 + 5.0 * e, 0.0, 0.4 * e],
+        [1.0, e * e * 0.75, 0.0, 0.0],
+        [4096.0 + 1.0 / 2048.0, -(4096.0 - 1.0 / 4096.0), 0.0, 0.0],
+        [3.0e-3, -2.999_999_8e-3, 1.0e-11, -1.0e-11],
+    ];
+    let mut rng = SplitMix64::new(77);
+    for _ in 0..4000 {
+        let mut draw = || {
+            let m = 1.0 + (rng.next_f64() as f32) * (2.0 - e) * 0.5;
+            let x = m * 2f32.powi((rng.next_f64() * 24.0) as i32 - 12);
+            if rng.next_f64() < 0.5 {
+                -x
+            } else {
+                x
+            }
+        };
+        let (a, b) = (draw(), draw());
+        let lo = |x: f32, u: f64| (x as f64 * f32::EPSILON as f64 * 0.24 * (2.0 * u - 1.0)) as f32;
+        let (u, v) = (rng.next_f64(), rng.next_f64());
+        cases.push([a, b, lo(a, u), lo(b, v)]);
+    }
+    cases
+}
+
+#[test]
+fn gpu_double_float_transforms_are_exact_on_the_device() {
+    // The canary of the fusion guard (shaders/common.wgsl `opaque`): two_prod and two_sum are
+    // error-free — hi is the f32 rounding of the exact f64 result and hi + lo is that result
+    // exactly — and df_mul keeps ~44 bits. A compiler that fuses the product into its error term
+    // or folds the compensated sum gives lo = 0 or a wrong lo, an f32-sized error.
+    let Some(name) = test_adapter() else { return };
+    let cases = canary_cases();
+    let out = triax::engine::gpu::df_canary(Some(&name), &cases).unwrap();
+    assert_eq!(out.len(), cases.len());
+    let mut worst_mul = 0.0f64;
+    for (c, o) in cases.iter().zip(&out) {
+        let (a, b) = (c[0] as f64, c[1] as f64);
+        let [ph, pl, sh, sl, mh, ml] = o.map(|x| x as f64);
+        assert_eq!(ph, (a * b) as f32 as f64, "two_prod hi of {c:?}");
+        assert_eq!(
+            ph + pl,
+            a * b,
+            "two_prod({}, {}) is not exact: lo {pl:e}",
+            c[0],
+            c[1]
+        );
+        assert_eq!(sh, (a + b) as f32 as f64, "two_sum hi of {c:?}");
+        assert_eq!(
+            sh + sl,
+            a + b,
+            "two_sum({}, {}) is not exact: lo {sl:e}",
+            c[0],
+            c[1]
+        );
+        let exact = (a + c[2] as f64) * (b + c[3] as f64);
+        worst_mul = worst_mul.max(((mh + ml) - exact).abs() / exact.abs());
+    }
+    // f32 is 6e-8; a double-float product 2^-44 ≈ 6e-14 and better.
+    assert!(
+        worst_mul < 2f64.powi(-44),
+        "df_mul relative error {worst_mul:e}"
+    );
+}
+
 fn stress_trace(s: &Sums) -> f64 {
     s.force_branch[0][0] + s.force_branch[1][1] + s.force_branch[2][2]
 }

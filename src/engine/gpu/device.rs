@@ -22,7 +22,8 @@ pub struct Context {
     /// constant 0, folded away), and, when first asked for, for engines of several.
     pipelines: HashMap<&'static str, wgpu::ComputePipeline>,
     batch_pipelines: OnceLock<HashMap<&'static str, wgpu::ComputePipeline>>,
-    layouts: [wgpu::PipelineLayout; 2],
+    /// The pipeline layouts: groups 0 and 1, and groups 0 to 2 (`neighbours::USES_ARGS`).
+    pub layouts: [wgpu::PipelineLayout; 2],
 }
 
 impl Context {
@@ -286,8 +287,9 @@ pub(super) fn module_sources() -> [(&'static str, String, &'static [&'static str
 
 /// Every WGSL file as written (without the generated prelude), by name.
 #[cfg(test)]
-pub(super) fn kernel_files() -> [(&'static str, &'static str); 6] {
+pub(super) fn kernel_files() -> [(&'static str, &'static str); 7] {
     [
+        ("canary.wgsl", super::canary::SOURCE),
         ("common.wgsl", COMMON),
         ("bin.wgsl", bin::SOURCE),
         ("neighbours.wgsl", neighbours::SOURCE),

@@ -24,6 +24,7 @@
 mod bin;
 mod bindings;
 mod buffers;
+mod canary;
 mod device;
 mod download;
 mod forces;
@@ -71,6 +72,15 @@ struct Sys {
     sync_skip: bool,
     /// Cell at the last good readback.
     sync_cell: Cell,
+}
+
+/// The adapter asked for: `adapter`, else env TRIAX_ADAPTER.
+fn adapter_filter(adapter: Option<&str>) -> Option<String> {
+    adapter.map(String::from).or_else(|| {
+        std::env::var("TRIAX_ADAPTER")
+            .ok()
+            .filter(|s| !s.is_empty())
+    })
 }
 
 /// Names of the adapters wgpu sees.
@@ -127,6 +137,13 @@ pub fn open_batch(
         adapter,
         buffers::PAIR_GROUPS_X,
     )?)))
+}
+
+/// The double-float error-free transforms as the kernels compute them on the adapter `adapter`
+/// (else TRIAX_ADAPTER, else the first hardware GPU): for each case (a, b, c, d), two_prod(a, b),
+/// two_sum(a, b) and df_mul(a + c, b + d), each as (hi, lo), for a check against f64.
+pub fn df_canary(adapter: Option<&str>, cases: &[[f32; 4]]) -> Result<Vec<[f32; 6]>> {
+    canary::run(adapter_filter(adapter).as_deref(), cases)
 }
 
 /// Whether a real (hardware) GPU adapter exists, for `--backend auto`.
@@ -188,12 +205,7 @@ impl GpuEngine {
                  the skin, run.rebuild_check_every and the minimiser"
             );
         }
-        let filter = adapter.map(String::from).or_else(|| {
-            std::env::var("TRIAX_ADAPTER")
-                .ok()
-                .filter(|s| !s.is_empty())
-        });
-        let ctx = device::context(filter.as_deref())?;
+        let ctx = device::context(adapter_filter(adapter).as_deref())?;
         let n = states[0].len() as u32;
         if n == 0 || n > JMASK {
             bail!("the GPU engine takes 1 to {} spheres, not {}", JMASK, n);

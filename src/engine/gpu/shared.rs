@@ -72,6 +72,9 @@ shared! {
     MODE_GUARD = 0;
     MODE_DECIDE = 1;
     MODE_IDLE = 2;
+    /// Words per case of the double-float canary (shaders/canary.wgsl): a, b, c, d in, then
+    /// two_prod(a, b), two_sum(a, b) and df_mul(a + c, b + d) out.
+    CANARY_WORDS = 12;
 }
 
 /// The WGSL prelude: one `const NAME: u32 = …u;` per entry of [`TABLE`].
@@ -88,18 +91,9 @@ pub fn prelude() -> String {
 mod tests {
     use super::*;
 
-    const SOURCES: [(&str, &str); 6] = [
-        ("common", include_str!("../../../shaders/common.wgsl")),
-        ("bin", super::super::bin::SOURCE),
-        ("neighbours", super::super::neighbours::SOURCE),
-        ("forces", super::super::forces::SOURCE),
-        ("integrate", super::super::integrate::SOURCE),
-        ("reduce", super::super::reduce::SOURCE),
-    ];
-
     #[test]
     fn the_kernels_take_every_shared_constant_from_the_prelude() {
-        for (file, src) in SOURCES {
+        for (file, src) in super::super::device::kernel_files() {
             for (name, _) in TABLE {
                 assert!(
                     !src.contains(&format!("const {name}:")),
