@@ -2,7 +2,7 @@
 //! check against f64 (tests/gpu.rs), so that a compiler that fuses or reassociates them is caught
 //! by a test of its own, not by pair lists drifting from the CPU's.
 
-use super::bindings::{bind_group, Slot};
+use super::bindings::{bind_group, Slot, BINDINGS};
 use super::buffers::{map_read, StepParams};
 use super::device::{self, Context};
 use super::shared::{CANARY_WORDS, WG};
@@ -39,25 +39,27 @@ pub fn run(filter: Option<&str>, cases: &[[f32; 4]]) -> Result<Vec<[f32; 6]>> {
         contents: bytemuck::bytes_of(&params),
         usage: wgpu::BufferUsages::UNIFORM,
     });
-    // Every other binding of the layout, unused by the kernel.
-    let spare = dev.create_buffer(&wgpu::BufferDescriptor {
-        label: Some("canary spare"),
-        size: 256,
-        usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::UNIFORM,
-        mapped_at_creation: false,
-    });
+    // Every other binding of the layout, unused by the kernel: one buffer each (a buffer may not
+    // be bound twice with different access in one dispatch).
+    let spare: Vec<wgpu::Buffer> = BINDINGS
+        .iter()
+        .map(|_| {
+            dev.create_buffer(&wgpu::BufferDescriptor {
+                label: Some("canary spare"),
+                size: 256,
+                usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::UNIFORM,
+                mapped_at_creation: false,
+            })
+        })
+        .collect();
     let pick = |slot: Slot| match slot {
         Slot::Red => &red,
         Slot::Step => &step,
-        _ => &spare,
+        _ => &spare[BINDINGS.iter().position(|b| b.slot == slot).unwrap_or(0)],
     };
-    dispatch(
-        &ctx,
-        pick(Slot::Red),
-        &bind_group(dev, &ctx.bgl_main, 0, pick),
-        &bind_group(dev, &ctx.bgl_scan, 1, pick),
-        n,
-    )?;
+    let main = bind_group(dev, &ctx.bgl_main, 0, pick);
+    let scan = bind_group(dev, &ctx.bgl_scan, 1, pick);
+    dispatch(&ctx, &main, &scan, n)?;
     let size = words.len() as u64 * 4;
     let staging = dev.create_buffer(&wgpu::BufferDescriptor {
         label: Some("canary readback"),
@@ -78,7 +80,6 @@ pub fn run(filter: Option<&str>, cases: &[[f32; 4]]) -> Result<Vec<[f32; 6]>> {
 /// Compile the canary and run it over `n` cases.
 fn dispatch(
     ctx: &Context,
-    _red: &wgpu::Buffer,
     g_main: &wgpu::BindGroup,
     g_scan: &wgpu::BindGroup,
     n: u32,
