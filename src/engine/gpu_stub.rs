@@ -16,6 +16,10 @@ pub fn open(_state: &State, _phys: Physics, _adapter: Option<&str>) -> Result<Bo
     ))
 }
 
+pub fn describe_devices() -> Result<Vec<String>> {
+    Ok(Vec::new())
+}
+
 pub fn real_gpu_available() -> bool {
     false
 }

@@ -185,18 +185,6 @@ pub const PAIR_BYTES: u64 = 16;
 pub const PAIR_FORCE_BYTES: u64 = std::mem::size_of::<PairForce>() as u64;
 pub const PART_OUT_BYTES: u64 = std::mem::size_of::<PartOut>() as u64;
 
-/// Most pair slots the adapter's limits allow: the largest per-pair binding (both parities of the
-/// pair records, or the force slots) within one binding, and the 2-D grid `pair_x` wide.
-pub fn max_pair_slots(limits: &wgpu::Limits, pair_x: u32) -> u32 {
-    let per_pair = (2 * PAIR_BYTES).max(PAIR_FORCE_BYTES);
-    (limits
-        .max_storage_buffer_binding_size
-        .min(limits.max_buffer_size)
-        / per_pair)
-        .min(limits.max_compute_workgroups_per_dimension as u64 * pair_x as u64 * WG as u64)
-        .min(u32::MAX as u64) as u32
-}
-
 /// An f64 split into a double-float (hi + lo).
 pub fn df(x: f64) -> (f32, f32) {
     let hi = x as f32;

@@ -152,6 +152,17 @@ pub fn context(filter: Option<&str>) -> Result<Arc<Context>> {
     Ok(ctx)
 }
 
+/// The limits the engine asks of an adapter that offers `have`: its storage bindings, and the
+/// largest binding and buffer it offers; the defaults otherwise (65 535 workgroups per dimension).
+pub fn granted(have: &wgpu::Limits) -> wgpu::Limits {
+    wgpu::Limits {
+        max_storage_buffers_per_shader_stage: STORAGE_BINDINGS,
+        max_storage_buffer_binding_size: have.max_storage_buffer_binding_size,
+        max_buffer_size: have.max_buffer_size,
+        ..wgpu::Limits::default()
+    }
+}
+
 fn build(adapter: wgpu::Adapter) -> Result<Context> {
     let info = adapter.get_info();
     let have = adapter.limits();
@@ -163,12 +174,7 @@ fn build(adapter: wgpu::Adapter) -> Result<Context> {
             STORAGE_BINDINGS
         );
     }
-    let limits = wgpu::Limits {
-        max_storage_buffers_per_shader_stage: STORAGE_BINDINGS,
-        max_storage_buffer_binding_size: have.max_storage_buffer_binding_size,
-        max_buffer_size: have.max_buffer_size,
-        ..wgpu::Limits::default()
-    };
+    let limits = granted(&have);
     let (device, queue) = pollster::block_on(adapter.request_device(&wgpu::DeviceDescriptor {
         label: Some("triax"),
         required_features: wgpu::Features::empty(),

@@ -29,6 +29,7 @@ mod device;
 mod download;
 mod forces;
 mod integrate;
+mod limits;
 mod neighbours;
 mod readback;
 mod record;
@@ -48,8 +49,7 @@ use replay::Op;
 use std::collections::VecDeque;
 use std::sync::Arc;
 
-/// Pair slots per sphere at open: a dense packing lists about 5–7 neighbours (i < j) within the skin.
-const SLOTS_PER_SPHERE: u32 = 8;
+use limits::SLOTS_PER_SPHERE;
 
 /// What the host keeps per system.
 struct Sys {
@@ -146,6 +146,22 @@ pub fn df_canary(adapter: Option<&str>, cases: &[[f32; 4]]) -> Result<Vec<[f32; 
     canary::run(adapter_filter(adapter).as_deref(), cases)
 }
 
+/// Every adapter wgpu sees, each with the limits that size an engine on it and the largest
+/// sample they allow (`triax devices`).
+pub fn describe_devices() -> Result<Vec<String>> {
+    Ok(device::adapters()
+        .iter()
+        .map(|a| {
+            let granted = device::granted(&a.limits());
+            format!(
+                "{}\n  {}",
+                device::describe_adapter(a),
+                limits::describe(&granted, buffers::PAIR_GROUPS_X)
+            )
+        })
+        .collect())
+}
+
 /// Whether a real (hardware) GPU adapter exists, for `--backend auto`.
 pub fn real_gpu_available() -> bool {
     device::adapters().iter().any(device::is_real)
@@ -207,9 +223,11 @@ impl GpuEngine {
         }
         let ctx = device::context(adapter_filter(adapter).as_deref())?;
         let n = states[0].len() as u32;
-        if n == 0 || n > JMASK {
-            bail!("the GPU engine takes 1 to {} spheres, not {}", JMASK, n);
+        if n == 0 {
+            bail!("the GPU engine takes at least one sphere");
         }
+        let nsys = states.len() as u32;
+        limits::check_fits(&ctx.limits, &ctx.info.name, n, nsys, pair_x)?;
         let mut sys = Vec::with_capacity(states.len());
         let mut cap = (SLOTS_PER_SPHERE * n).max(64);
         let mut ncell_cap = 64;
@@ -233,9 +251,9 @@ impl GpuEngine {
                 sync_cell: state.cell,
             });
         }
-        // Never more than the adapter can bind: a list that needs more overflows at its first build
-        // and fails there with the numbers.
-        let cap = cap.min(buffers::max_pair_slots(&ctx.limits, pair_x) / states.len() as u32);
+        // Never more than the adapter can bind (a state with more contacts than 4 a sphere): a
+        // list that needs more overflows at its first build and fails there with the numbers.
+        let cap = cap.min(limits::max_pair_slots(&ctx.limits, pair_x) / nsys);
         let b = Buffers::new(&ctx, states, phys, cap, ncell_cap, pair_x)?;
         let mut e = GpuEngine {
             ctx,

@@ -2,7 +2,7 @@
 //! replay from the halted step, after a stale list in the same buffers, after an overflow in
 //! buffers with more pair slots (copied over on the GPU).
 
-use super::buffers::{self, Buffers, Status, PAIR_BYTES, PAIR_FORCE_BYTES};
+use super::buffers::{Buffers, Status, PAIR_BYTES, PAIR_FORCE_BYTES};
 use super::{shared, GpuEngine};
 use crate::cell::Cell;
 use crate::engine::{ListSchedule, Physics, State};
@@ -136,7 +136,7 @@ impl GpuEngine {
     pub(super) fn grow(&mut self, sts: &[Status]) -> Result<()> {
         let need = sts.iter().map(|s| s.overflow).max().unwrap_or(0);
         let ns = self.nsys() as u32;
-        let max_cap = buffers::max_pair_slots(&self.ctx.limits, self.b.lay.pair_x) / ns;
+        let max_cap = super::limits::max_pair_slots(&self.ctx.limits, self.b.lay.pair_x) / ns;
         let old = self.b.lay;
         let cap = (need + need / 4).max(old.cap + old.cap / 2).min(max_cap);
         if cap < need {
