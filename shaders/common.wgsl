@@ -172,12 +172,8 @@ var<private> cell_hi: vec4<f32>;
 var<private> cell_lo: vec4<f32>;
 var<private> ncell: vec4<u32>;
 
-// Set (by the host) for an engine of one system: every base below is then the constant 0, and the
-// kernels compile as if there were no other systems.
-override SINGLE: bool = false;
-
 fn enter(z: u32) {
-    let s = select(z, 0u, SINGLE);
+    let s = z;
     sy = s;
     bn = s * P.n;
     bp = s * P.s_pairs;

@@ -116,9 +116,9 @@ fn axis_skip(d: u32, m: u32) -> bool {
     return (m == 1u && d != 1u) || (m == 2u && d == 0u);
 }
 
-// Visit the candidates j > i of particle i in the 27 surrounding cells; with `write`, store them at
-// pairs[out ..] in visiting order. Returns how many there are.
-fn visit(i: u32, out: u32, write: bool) -> u32 {
+// Visit the candidates j > i of particle i in the 27 surrounding cells; store the first `room` of
+// them at pairs[out ..] in visiting order. Returns how many there are.
+fn visit(i: u32, out: u32, room: u32) -> u32 {
     let ci = cell_of(body[bn + i].hi);
     var count = 0u;
     for (var dx = 0u; dx < 3u; dx++) {
@@ -142,7 +142,7 @@ fn visit(i: u32, out: u32, write: bool) -> u32 {
                 for (var p = s; p < e; p++) {
                     let j = idx[bx + P.off_sorted + p];
                     if j > i && listed(i, j) {
-                        if write {
+                        if count < room {
                             pairs[bp + out + count] = vec4<u32>(0u, 0u, 0u, j);
                         }
                         count++;
@@ -163,7 +163,7 @@ fn nb_count(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg:
     if i >= P.n {
         return;
     }
-    atomicStore(&cnt[bc + P.c_ncount + i], visit(i, 0u, false));
+    atomicStore(&cnt[bc + P.c_ncount + i], visit(i, 0u, 0u));
     atomicStore(&cnt[bc + P.c_rev_count + i], 0u);
     atomicStore(&cnt[bc + P.c_rev_fill + i], 0u);
     if i == 0u {
@@ -233,7 +233,14 @@ fn nb_fill(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: 
     let q = 1u - p;
     let start = idx[bx + P.off_own + q * (P.n + 1u) + i];
     let base = q * P.cap + start;
-    let m = visit(i, base, true);
+    // The segment nb_count sized; a count that differs now (listed() deciding a pair twice
+    // differently) would write into the next particle's segment: clamp and halt instead.
+    let room = idx[bx + P.off_own + q * (P.n + 1u) + i + 1u] - start;
+    let found = visit(i, base, room);
+    if found != room {
+        ST[sy].halt = HALT_MISMATCH;
+    }
+    let m = min(found, room);
     for (var a = 1u; a < m; a++) {
         let key = pairs[bp + base + a];
         var b = a;

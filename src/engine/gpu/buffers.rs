@@ -381,53 +381,17 @@ impl Buffers {
         let n = states[0].len() as u32;
         let nsys = states.len() as u32;
         let lay = Layout::new(n, cap, ncell_cap, pair_x);
-        let limits = &ctx.limits;
-        if lay.largest_binding(nsys)
-            > limits
-                .max_storage_buffer_binding_size
-                .min(limits.max_buffer_size)
-        {
-            bail!(
-                "{nsys} × {} spheres with room for {} pairs need a {} MiB GPU buffer; the adapter allows {} MiB",
-                n,
-                cap,
-                lay.largest_binding(nsys) >> 20,
-                limits.max_storage_buffer_binding_size.min(limits.max_buffer_size) >> 20
-            );
+        check_grid(ctx, &lay, nsys)?;
+        let mut host = Host::default();
+        for (state, phys) in states.iter().zip(phys) {
+            host.push(state, phys, &lay)?;
         }
-        // Per-particle and per-cell kernels run on the pair kernels' 2-D grid; the prefix scans
-        // (256 elements a workgroup) on one dimension, which sets the largest N: 16.7 M at 65 535.
-        let per_dim = limits.max_compute_workgroups_per_dimension;
-        let widest = [
-            groups(groups(n, WG), pair_x),
-            groups(groups(ncell_cap + 1, WG), pair_x),
-            groups(n + 1, WG_SCAN),
-            groups(ncell_cap + 1, WG_SCAN),
-        ]
-        .into_iter()
-        .max()
-        .unwrap_or(0);
-        if widest > per_dim {
-            return Err(crate::error::tag(
-                anyhow::anyhow!(
-                    "{n} spheres need {widest} workgroups along one dimension for the prefix scans; \
-                     this adapter allows {per_dim} (max_compute_workgroups_per_dimension), about {} \
-                     spheres at most",
-                    per_dim as u64 * WG_SCAN as u64 - 1
-                ),
-                crate::error::Class::BadInput,
-            ));
-        }
-        if pair_x == 0
-            || pair_x > limits.max_compute_workgroups_per_dimension
-            || groups(groups(cap, WG), pair_x) > limits.max_compute_workgroups_per_dimension
-        {
-            bail!(
-                "{} pair slots exceed the dispatch grid of this adapter ({} workgroups per dimension)",
-                cap,
-                limits.max_compute_workgroups_per_dimension
-            );
-        }
+        Ok(Self::upload(ctx, lay, nsys, &host))
+    }
+
+    /// The GPU buffers of `nsys` systems of layout `lay` holding `host`, and their bind groups.
+    fn upload(ctx: &Context, lay: Layout, nsys: u32, host: &Host) -> Self {
+        let (n, cap) = (lay.n, lay.cap);
         let dev = &ctx.device;
         let storage = wgpu::BufferUsages::STORAGE
             | wgpu::BufferUsages::COPY_SRC
@@ -448,123 +412,33 @@ impl Buffers {
             })
         };
 
-        let mut bodies = Vec::with_capacity((nsys * n) as usize);
-        let mut props = Vec::with_capacity((nsys * n) as usize);
-        let mut idx = vec![0u32; (nsys * lay.idx_len) as usize];
-        let mut pairs = vec![[0u32; 4]; (nsys * 2 * cap) as usize];
-        let mut status = Vec::with_capacity(nsys as usize);
-        for (s, state) in states.iter().enumerate() {
-            let phys = &phys[s];
-            bodies.extend((0..state.len()).map(|i| {
-                let mut b = Body::default();
-                for k in 0..3 {
-                    let (hi, lo) = to_fixed(state.pos[i][k]);
-                    b.hi[k] = hi;
-                    b.lo[k] = lo;
-                    b.v[k] = state.vel[i][k] as f32;
-                    b.w[k] = state.omega[i][k] as f32;
-                }
-                b
-            }));
-            props.extend(state.radius.iter().map(|&r| {
-                let c = phys.body(r);
-                let (r_hi, r_lo) = df(r);
-                let kick = Kick::new(c.mass, c.c_trans, phys.dt);
-                let spin = Kick::new(c.inertia, c.c_rot, phys.dt);
-                Props {
-                    r_hi,
-                    r_lo,
-                    kick_a: kick.a as f32,
-                    kick_b: kick.b as f32,
-                    spin_a: spin.a as f32,
-                    spin_b: spin.b as f32,
-                    m: c.mass as f32,
-                    inertia: c.inertia as f32,
-                }
-            }));
-
-            // The state's contacts as the current list: a CSR by first particle, sorted by (i, j).
-            let mut contacts = state.contacts.clone();
-            contacts.sort_by_key(|c| (c.i, c.j));
-            contacts.dedup_by_key(|c| (c.i, c.j));
-            if contacts.len() > cap as usize {
-                bail!(
-                    "{} contacts in the state exceed the {} pair slots",
-                    contacts.len(),
-                    cap
-                );
-            }
-            let own = s * lay.idx_len as usize + lay.off_own as usize;
-            let recs = s * 2 * cap as usize;
-            for (k, c) in contacts.iter().enumerate() {
-                if c.i >= c.j || c.j >= n {
-                    bail!("contact ({}, {}) is not a pair i < j < {}", c.i, c.j, n);
-                }
-                idx[own + c.i as usize + 1] += 1;
-                let ft = c.ft.map(|x| (x as f32).to_bits());
-                pairs[recs + k] = [ft[0], ft[1], ft[2], c.j | CONTACT];
-            }
-            for i in 0..n as usize {
-                idx[own + i + 1] += idx[own + i];
-            }
-            let (lb_hi, lb_lo) = df4(state.cell.length);
-            status.push(Status {
-                npairs: contacts.len() as u32,
-                force_rebuild: 1,
-                lb_hi,
-                lb_lo,
-                ..Default::default()
-            });
-        }
-
         let stride = ctx.uniform_stride();
         let step = zeroed(
             "step",
             stride * (MAX_STEPS as u64 + 1),
             wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
         );
-        let mut scan_bytes = vec![0u8; 3 * stride as usize];
-        let sels = [
-            ScanSel {
-                in_off: lay.c_cell_count,
-                out_off: lay.off_cell_start,
-                len: lay.ncell_cap + 1,
-                parity_stride: 0,
-            },
-            ScanSel {
-                in_off: lay.c_ncount,
-                out_off: lay.off_own,
-                len: n + 1,
-                parity_stride: n + 1,
-            },
-            ScanSel {
-                in_off: lay.c_rev_count,
-                out_off: lay.off_rev_start,
-                len: n + 1,
-                parity_stride: 0,
-            },
-        ];
-        for (s, sel) in sels.iter().enumerate() {
-            let o = s * stride as usize;
-            scan_bytes[o..o + 16].copy_from_slice(bytemuck::bytes_of(sel));
-        }
-        let scan = init("scan", &scan_bytes, wgpu::BufferUsages::UNIFORM);
-        let status = init("status", bytemuck::cast_slice(&status), storage);
+        let scan = init(
+            "scan",
+            &scan_selectors(&lay, stride),
+            wgpu::BufferUsages::UNIFORM,
+        );
+        let status = init("status", bytemuck::cast_slice(&host.status), storage);
         let args = init(
             "args",
             bytemuck::cast_slice(&[0u32; 3 * ARGS_SLOTS as usize]),
             wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::INDIRECT,
         );
-        let body = init("body", bytemuck::cast_slice(&bodies), storage);
+        let body = init("body", bytemuck::cast_slice(&host.bodies), storage);
         let props = init(
             "props",
-            bytemuck::cast_slice(&props),
+            bytemuck::cast_slice(&host.props),
             wgpu::BufferUsages::STORAGE,
         );
-        let pairs = init("pairs", bytemuck::cast_slice(&pairs), storage);
+        let pairs = init("pairs", bytemuck::cast_slice(&host.pairs), storage);
         let ns = nsys as u64;
         let pforce = zeroed("pforce", ns * cap as u64 * PAIR_FORCE_BYTES, storage);
-        let idx = init("idx", bytemuck::cast_slice(&idx), storage);
+        let idx = init("idx", bytemuck::cast_slice(&host.idx), storage);
         let cnt = zeroed("cnt", ns * lay.cnt_len as u64 * 4, storage);
         let pout = zeroed("pout", ns * n as u64 * PART_OUT_BYTES, storage);
         let red = zeroed("red", ns * lay.red_len as u64 * 4, storage);
@@ -592,7 +466,7 @@ impl Buffers {
         .iter()
         .map(|b| b.size())
         .sum();
-        Ok(Buffers {
+        Buffers {
             lay,
             nsys,
             step,
@@ -609,7 +483,175 @@ impl Buffers {
             g_scan,
             g_args,
             total_bytes,
-        })
+        }
+    }
+}
+
+/// The three scan selectors (`SCAN_*`), one block of `stride` bytes each: cell counts, pair
+/// counts (into the `own` CSR of the list being built), reverse counts.
+fn scan_selectors(lay: &Layout, stride: u64) -> Vec<u8> {
+    use std::mem::size_of;
+    let mut scan_bytes = vec![0u8; 3 * stride as usize];
+    let sels = [
+        ScanSel {
+            in_off: lay.c_cell_count,
+            out_off: lay.off_cell_start,
+            len: lay.ncell_cap + 1,
+            parity_stride: 0,
+        },
+        ScanSel {
+            in_off: lay.c_ncount,
+            out_off: lay.off_own,
+            len: lay.n + 1,
+            parity_stride: lay.n + 1,
+        },
+        ScanSel {
+            in_off: lay.c_rev_count,
+            out_off: lay.off_rev_start,
+            len: lay.n + 1,
+            parity_stride: 0,
+        },
+    ];
+    for (s, sel) in sels.iter().enumerate() {
+        let o = s * stride as usize;
+        scan_bytes[o..o + size_of::<ScanSel>()].copy_from_slice(bytemuck::bytes_of(sel));
+    }
+    scan_bytes
+}
+
+/// Refuse a layout whose largest binding or dispatch grid exceeds the adapter's limits (the
+/// sample size is checked before, `limits::check_fits`; this holds the layout itself to them).
+fn check_grid(ctx: &Context, lay: &Layout, nsys: u32) -> Result<()> {
+    let (n, cap, ncell_cap, pair_x) = (lay.n, lay.cap, lay.ncell_cap, lay.pair_x);
+    let limits = &ctx.limits;
+    if lay.largest_binding(nsys)
+        > limits
+            .max_storage_buffer_binding_size
+            .min(limits.max_buffer_size)
+    {
+        bail!(
+                "{nsys} × {} spheres with room for {} pairs need a {} MiB GPU buffer; the adapter allows {} MiB",
+                n,
+                cap,
+                lay.largest_binding(nsys) >> 20,
+                limits.max_storage_buffer_binding_size.min(limits.max_buffer_size) >> 20
+            );
+    }
+    // Per-particle and per-cell kernels run on the pair kernels' 2-D grid; the prefix scans
+    // (256 elements a workgroup) on one dimension, which sets the largest N: 16.7 M at 65 535.
+    let per_dim = limits.max_compute_workgroups_per_dimension;
+    let widest = [
+        groups(groups(n, WG), pair_x),
+        groups(groups(ncell_cap + 1, WG), pair_x),
+        groups(n + 1, WG_SCAN),
+        groups(ncell_cap + 1, WG_SCAN),
+    ]
+    .into_iter()
+    .max()
+    .unwrap_or(0);
+    if widest > per_dim {
+        return Err(crate::error::tag(
+                anyhow::anyhow!(
+                    "{n} spheres need {widest} workgroups along one dimension for the prefix scans; \
+                     this adapter allows {per_dim} (max_compute_workgroups_per_dimension), about {} \
+                     spheres at most",
+                    per_dim as u64 * WG_SCAN as u64 - 1
+                ),
+                crate::error::Class::BadInput,
+            ));
+    }
+    if pair_x == 0
+        || pair_x > limits.max_compute_workgroups_per_dimension
+        || groups(groups(cap, WG), pair_x) > limits.max_compute_workgroups_per_dimension
+    {
+        bail!(
+            "{} pair slots exceed the dispatch grid of this adapter ({} workgroups per dimension)",
+            cap,
+            limits.max_compute_workgroups_per_dimension
+        );
+    }
+    Ok(())
+}
+
+/// What is uploaded, every system's after the one before.
+#[derive(Default)]
+struct Host {
+    bodies: Vec<Body>,
+    props: Vec<Props>,
+    idx: Vec<u32>,
+    pairs: Vec<[u32; 4]>,
+    status: Vec<Status>,
+}
+
+impl Host {
+    /// Append one system: its bodies, their properties under `phys`, and its contacts as its
+    /// current list.
+    fn push(&mut self, state: &State, phys: &Physics, lay: &Layout) -> Result<()> {
+        let (n, cap) = (lay.n, lay.cap);
+        let s = self.status.len();
+        self.idx.resize((s + 1) * lay.idx_len as usize, 0);
+        self.pairs.resize((s + 1) * 2 * cap as usize, [0; 4]);
+        self.bodies.extend((0..state.len()).map(|i| {
+            let mut b = Body::default();
+            for k in 0..3 {
+                let (hi, lo) = to_fixed(state.pos[i][k]);
+                b.hi[k] = hi;
+                b.lo[k] = lo;
+                b.v[k] = state.vel[i][k] as f32;
+                b.w[k] = state.omega[i][k] as f32;
+            }
+            b
+        }));
+        self.props.extend(state.radius.iter().map(|&r| {
+            let c = phys.body(r);
+            let (r_hi, r_lo) = df(r);
+            let kick = Kick::new(c.mass, c.c_trans, phys.dt);
+            let spin = Kick::new(c.inertia, c.c_rot, phys.dt);
+            Props {
+                r_hi,
+                r_lo,
+                kick_a: kick.a as f32,
+                kick_b: kick.b as f32,
+                spin_a: spin.a as f32,
+                spin_b: spin.b as f32,
+                m: c.mass as f32,
+                inertia: c.inertia as f32,
+            }
+        }));
+
+        // The state's contacts as the current list: a CSR by first particle, sorted by (i, j).
+        let mut contacts = state.contacts.clone();
+        contacts.sort_by_key(|c| (c.i, c.j));
+        contacts.dedup_by_key(|c| (c.i, c.j));
+        if contacts.len() > cap as usize {
+            bail!(
+                "{} contacts in the state exceed the {} pair slots",
+                contacts.len(),
+                cap
+            );
+        }
+        let own = s * lay.idx_len as usize + lay.off_own as usize;
+        let recs = s * 2 * cap as usize;
+        for (k, c) in contacts.iter().enumerate() {
+            if c.i >= c.j || c.j >= n {
+                bail!("contact ({}, {}) is not a pair i < j < {}", c.i, c.j, n);
+            }
+            self.idx[own + c.i as usize + 1] += 1;
+            let ft = c.ft.map(|x| (x as f32).to_bits());
+            self.pairs[recs + k] = [ft[0], ft[1], ft[2], c.j | CONTACT];
+        }
+        for i in 0..n as usize {
+            self.idx[own + i + 1] += self.idx[own + i];
+        }
+        let (lb_hi, lb_lo) = df4(state.cell.length);
+        self.status.push(Status {
+            npairs: contacts.len() as u32,
+            force_rebuild: 1,
+            lb_hi,
+            lb_lo,
+            ..Default::default()
+        });
+        Ok(())
     }
 }
 

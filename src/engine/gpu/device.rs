@@ -18,24 +18,17 @@ pub struct Context {
     pub bgl_main: wgpu::BindGroupLayout,
     pub bgl_scan: wgpu::BindGroupLayout,
     pub bgl_args: wgpu::BindGroupLayout,
-    /// Every kernel compiled for engines of one system (`SINGLE`: every system base is the
-    /// constant 0, folded away), and, when first asked for, for engines of several.
+    /// Every kernel, compiled once: an engine of one system runs the same code as one of several
+    /// (so that a system's bits cannot depend on two compilations agreeing).
     pipelines: HashMap<&'static str, wgpu::ComputePipeline>,
-    batch_pipelines: OnceLock<HashMap<&'static str, wgpu::ComputePipeline>>,
     /// The pipeline layouts: groups 0 and 1, and groups 0 to 2 (`neighbours::USES_ARGS`).
     pub layouts: [wgpu::PipelineLayout; 2],
 }
 
 impl Context {
-    /// The kernel `name` for an engine of one system, or (`batch`) of several.
-    pub fn pipeline(&self, name: &str, batch: bool) -> &wgpu::ComputePipeline {
-        if batch {
-            &self
-                .batch_pipelines
-                .get_or_init(|| pipelines(&self.device, &self.layouts, false))[name]
-        } else {
-            &self.pipelines[name]
-        }
+    /// The kernel `name`.
+    pub fn pipeline(&self, name: &str) -> &wgpu::ComputePipeline {
+        &self.pipelines[name]
     }
 
     /// Byte stride between per-step parameter blocks bound with dynamic offsets.
@@ -198,7 +191,7 @@ fn build(adapter: wgpu::Adapter) -> Result<Context> {
     let layout_args = layout(&[Some(&bgl_main), Some(&bgl_scan), Some(&bgl_args)]);
 
     let layouts = [layout_main, layout_args];
-    let pipelines = pipelines(&device, &layouts, true);
+    let pipelines = pipelines(&device, &layouts);
     if let Some(e) = pollster::block_on(scope.pop()) {
         bail!("building the GPU kernels failed on {}: {e}", info.name);
     }
@@ -211,18 +204,15 @@ fn build(adapter: wgpu::Adapter) -> Result<Context> {
         bgl_scan,
         bgl_args,
         pipelines,
-        batch_pipelines: OnceLock::new(),
         layouts,
     })
 }
 
-/// Every kernel, with the override `SINGLE` (shaders/common.wgsl) set for engines of one system.
+/// Every kernel, by entry point.
 fn pipelines(
     device: &wgpu::Device,
     [layout_main, layout_args]: &[wgpu::PipelineLayout; 2],
-    single: bool,
 ) -> HashMap<&'static str, wgpu::ComputePipeline> {
-    let constants = [("SINGLE", if single { 1.0 } else { 0.0 })];
     let mut pipelines = HashMap::new();
     for (name, src, entries) in module_sources() {
         let module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
@@ -240,10 +230,7 @@ fn pipelines(
                 layout: Some(layout),
                 module: &module,
                 entry_point: Some(entry),
-                compilation_options: wgpu::PipelineCompilationOptions {
-                    constants: &constants,
-                    ..Default::default()
-                },
+                compilation_options: Default::default(),
                 cache: None,
             });
             pipelines.insert(entry, p);

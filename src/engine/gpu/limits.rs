@@ -107,7 +107,10 @@ mod tests {
         assert!(check_fits(&limits, "test", (1 << 23) - 1, 1, x).is_ok());
         let e = check_fits(&limits, "test", 1 << 23, 1, x).unwrap_err();
         assert_eq!(crate::error::class_of(&e), Class::BadInput);
-        assert!(format!("{e:#}").contains("at most 8388607 spheres"), "{e:#}");
+        assert!(
+            format!("{e:#}").contains("at most 8388607 spheres"),
+            "{e:#}"
+        );
         // With unlimited bindings the scans' one-dimensional grid is what bounds N.
         let wide = wgpu::Limits {
             max_storage_buffer_binding_size: 1 << 40,

@@ -7,7 +7,7 @@ use super::replay::Op;
 use super::{decode_sane, reduce, shared, GpuEngine};
 use crate::cell::Cell;
 use crate::engine::Sums;
-use anyhow::Result;
+use anyhow::{bail, Result};
 use std::sync::atomic::Ordering::Relaxed;
 use std::sync::mpsc;
 
@@ -106,6 +106,15 @@ impl GpuEngine {
             let status: Vec<Status> = (0..ns)
                 .map(|s| bytemuck::pod_read_unaligned(&bytes[s * sb..(s + 1) * sb]))
                 .collect();
+            if let Some(s) = status
+                .iter()
+                .position(|st| st.halt == shared::HALT_MISMATCH)
+            {
+                bail!(
+                    "the GPU's neighbour build of system {s} found other pairs in its second pass                      than in its first (nb_fill against nb_count) on {}: a device or compiler                      fault; rerun with --backend cpu",
+                    self.ctx.info.name
+                );
+            }
             if status.iter().any(|st| st.halt != 0) {
                 // Nothing submitted after the halt ran: those readbacks are void, and replayed.
                 while let Some(g) = self.inflight.pop_front() {

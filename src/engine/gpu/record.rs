@@ -14,13 +14,18 @@ pub struct Recorder<'a, 'p> {
 }
 
 impl Recorder<'_, '_> {
-    /// Bind the parameter block `slot` for the kernels that follow.
+    /// Bind what stays bound through the pass: the first scan selector and the indirect
+    /// arguments (bind groups persist across pipelines, so a step rebinds group 0 alone).
+    pub fn begin(&mut self) {
+        self.scan_sel(0);
+        self.pass.set_bind_group(2, &self.b.g_args, &[]);
+    }
+
+    /// Bind the parameter block `slot` for the kernels that follow: one bind group a step.
     pub fn params(&mut self, slot: usize) {
         let stride = self.ctx.uniform_stride();
         self.pass
             .set_bind_group(0, &self.b.g_main, &[(slot as u64 * stride) as u32]);
-        self.scan_sel(0);
-        self.pass.set_bind_group(2, &self.b.g_args, &[]);
     }
 
     pub fn scan_sel(&mut self, sel: usize) {
@@ -31,16 +36,14 @@ impl Recorder<'_, '_> {
 
     /// One of the control kernels that loop over the systems themselves (nb_decide, nb_finish).
     pub fn control(&mut self, name: &str) {
-        self.pass
-            .set_pipeline(self.ctx.pipeline(name, self.b.nsys > 1));
+        self.pass.set_pipeline(self.ctx.pipeline(name));
         self.pass.dispatch_workgroups(1, 1, 1);
         self.dispatches += 1;
     }
 
     /// `groups` workgroups for every system (the system is the z index).
     pub fn direct(&mut self, name: &str, groups: u32) {
-        self.pass
-            .set_pipeline(self.ctx.pipeline(name, self.b.nsys > 1));
+        self.pass.set_pipeline(self.ctx.pipeline(name));
         self.pass.dispatch_workgroups(groups, 1, self.b.nsys);
         self.dispatches += 1;
     }
@@ -49,8 +52,7 @@ impl Recorder<'_, '_> {
     /// (`pair_x` across; see `pair_index` in shaders/common.wgsl).
     pub fn direct_grid(&mut self, name: &str, groups: u32) {
         let x = self.b.lay.pair_x;
-        self.pass
-            .set_pipeline(self.ctx.pipeline(name, self.b.nsys > 1));
+        self.pass.set_pipeline(self.ctx.pipeline(name));
         self.pass
             .dispatch_workgroups(groups.min(x), groups.div_ceil(x), self.b.nsys);
         self.dispatches += 1;
@@ -58,8 +60,7 @@ impl Recorder<'_, '_> {
 
     /// Dispatch with the workgroup count in argument class `class` (see `buffers::ARGS_*`).
     pub fn indirect(&mut self, name: &str, class: u32) {
-        self.pass
-            .set_pipeline(self.ctx.pipeline(name, self.b.nsys > 1));
+        self.pass.set_pipeline(self.ctx.pipeline(name));
         self.pass
             .dispatch_workgroups_indirect(&self.b.args, class as u64 * 12);
         self.dispatches += 1;

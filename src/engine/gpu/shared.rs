@@ -30,10 +30,14 @@ shared! {
     JMASK = 0x3fff_ffff;
     CONTACT = 0x8000_0000;
     SLIDING = 0x4000_0000;
-    /// Why `Status.halt` stopped the engine: the pair list overflowed its capacity, or the list
-    /// guard found a stale list between decisions (`engine::ListRule`).
+    /// Why `Status.halt` stopped the engine: the pair list overflowed its capacity, the list
+    /// guard found a stale list between decisions (`engine::ListRule`), or the build's two
+    /// passes disagreed.
     HALT_OVERFLOW = 1;
     HALT_STALE = 2;
+    /// nb_fill found another number of pairs for a particle than nb_count did: a fault of the
+    /// device or its compiler, which fails the run.
+    HALT_MISMATCH = 3;
     /// The reduced totals (words, f32 or u32 bits), shaders/reduce.wgsl: Σ f_a l_b (9), Σ n_a n_b
     /// (9), affine stiffness (3), Σ fn, elastic energy, max overlap ratio, contacts, sliding
     /// contacts; `NQ` words per contact partial; then the strong and weak fabric (9 each), the

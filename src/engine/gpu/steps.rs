@@ -47,6 +47,7 @@ impl GpuEngine {
             b: &self.b,
             dispatches: 0,
         };
+        r.begin();
         record(&mut r);
         self.dispatches.fetch_add(r.dispatches, Relaxed);
     }
