@@ -27,6 +27,133 @@ fn workgroup_total(lid: u32) -> vec3<f32> {
     return t;
 }
 
+// FIRE's decision for this step from the previous step's partial sums, the same in every
+// workgroup (`engine::FireState::next`); workgroup 0 stores the state for the next step.
+struct FireStep {
+    restart: bool,
+    alpha: f32,
+    mix: f32,
+}
+
+fn fire_step(lid: u32, group: u32, cur: u32) -> FireStep {
+    let prev = 1u - cur;
+    let state_at = br + P.red_fire + 2u * FIRE_WORDS * P.wg_n;
+    var acc = vec3<f32>(0.0);
+    for (var g = lid; g < P.wg_n; g += WG) {
+        let o = br + P.red_fire + (prev * P.wg_n + g) * FIRE_WORDS;
+        acc += vec3<f32>(red[o], red[o + 1u], red[o + 2u]);
+    }
+    fsum[lid] = acc;
+    workgroupBarrier();
+    let last = workgroup_total(lid);
+    var a = red[state_at + prev * FIRE_WORDS];
+    var positive = red[state_at + prev * FIRE_WORDS + 1u];
+    var fs = FireStep(false, 0.0, 0.0);
+    if last.x > 0.0 {
+        positive += 1.0;
+        if positive > f32(P.fire_nmin) {
+            a *= P.fire_falpha;
+        }
+        fs.alpha = a;
+        fs.mix = select(0.0, a * sqrt(last.z / last.y), last.y > 0.0);
+    } else {
+        positive = 0.0;
+        a = P.fire_alpha0;
+        fs.restart = true;
+    }
+    if group == 0u && lid == 0u {
+        red[state_at + cur * FIRE_WORDS] = a;
+        red[state_at + cur * FIRE_WORDS + 1u] = positive;
+    }
+    return fs;
+}
+
+// Force and torque on particle i: its own pairs, then those where it is second, in a fixed order.
+struct Gathered {
+    f: vec3<f32>,
+    t: vec3<f32>,
+}
+
+fn gather(i: u32) -> Gathered {
+    let ob = ST[sy].parity * (P.n + 1u);
+    var f = vec3<f32>(0.0);
+    var t = vec3<f32>(0.0);
+    let s = idx[bx + P.off_own + ob + i];
+    let e = idx[bx + P.off_own + ob + i + 1u];
+    for (var k = s; k < e; k++) {
+        f += pforce[bf + k].f;
+        t += pforce[bf + k].t;
+    }
+    let rs = idx[bx + P.off_rev_start + i];
+    let re = idx[bx + P.off_rev_start + i + 1u];
+    for (var r = rs; r < re; r++) {
+        let k = idx[bx + P.off_rev + r];
+        f -= pforce[bf + k].f;
+        t += pforce[bf + k].t;
+    }
+    return Gathered(f, t);
+}
+
+// The fixed-point position moved by `dx` (m): the integer part of dx in units of the hi word into
+// hi, the fraction into lo, with carry.
+fn drift(b: Body, dx: vec3<f32>) -> Body {
+    var m = b;
+    let u = dx * P.sys[sy].drift.xyz;
+    for (var k = 0u; k < 3u; k++) {
+        let fl = floor(u[k]);
+        let frac = u[k] - fl;
+        let inc = u32(min(frac * 4294967296.0, 4294967040.0));
+        let lo = m.lo[k] + inc;
+        let carry = select(0u, 1u, lo < inc);
+        m.lo[k] = lo;
+        m.hi[k] = m.hi[k] + bitcast<u32>(i32(fl)) + carry;
+    }
+    return m;
+}
+
+// What one particle's step leaves for the workgroup: FIRE's (P, F², v²) and the list rule's
+// (|displacement|², |v|², |Δv|²).
+struct Moved {
+    part: vec3<f32>,
+    mx: vec3<f32>,
+}
+
+fn move_particle(i: u32, fs: FireStep) -> Moved {
+    let g = gather(i);
+    let f = g.f;
+    let pr = props[bn + i];
+    let t = g.t * pr.r_hi;
+    pout[bn + i] = PartOut(vec4<f32>(f, 0.0), vec4<f32>(t, 0.0));
+
+    var b = body[bn + i];
+    var v0 = b.v.xyz;
+    var w0 = b.w.xyz;
+    if fs.restart {
+        v0 = vec3<f32>(0.0);
+        w0 = vec3<f32>(0.0);
+    }
+    var v = kick(v0, f, pr.kick_a, pr.kick_b);
+    let w = kick(w0, t, pr.spin_a, pr.spin_b);
+    var out = Moved(vec3<f32>(0.0), vec3<f32>(0.0));
+    if P.fire != 0u {
+        // The velocity at the time of the force (see `engine::FireSums`).
+        let vs = 0.5 * (v0 + v);
+        out.part = vec3<f32>(dot(f, vs), dot(f, f), dot(vs, vs));
+        v = (1.0 - fs.alpha) * v + fs.mix * f;
+    }
+    let dx = v * P.sys[sy].dt;
+    let disp = b.disp.xyz + dx;
+    b = drift(b, dx);
+    b.v = vec4<f32>(v, 0.0);
+    b.w = vec4<f32>(w, 0.0);
+    b.disp = vec4<f32>(disp, 0.0);
+    body[bn + i] = b;
+    // Displacement, speed and velocity change for the rebuild decision (`engine::ListRule`).
+    let dv = v - v0;
+    out.mx = vec3<f32>(dot(disp, disp), dot(v, v), dot(dv, dv));
+    return out;
+}
+
 @compute @workgroup_size(WG)
 fn integrate(
     @builtin(local_invocation_id) lidv: vec3<u32>,
@@ -43,100 +170,15 @@ fn integrate(
     let group = pair_group(wid, nwg);
     let lid = lidv.x;
     let cur = ST[sy].steps_done & 1u;
-    let prev = 1u - cur;
-    let state_at = br + P.red_fire + 2u * FIRE_WORDS * P.wg_n;
-    var restart = false;
-    var alpha = 0.0;
-    var mix = 0.0;
+    var fs = FireStep(false, 0.0, 0.0);
     if P.fire != 0u {
-        var acc = vec3<f32>(0.0);
-        for (var g = lid; g < P.wg_n; g += WG) {
-            let o = br + P.red_fire + (prev * P.wg_n + g) * FIRE_WORDS;
-            acc += vec3<f32>(red[o], red[o + 1u], red[o + 2u]);
-        }
-        fsum[lid] = acc;
-        workgroupBarrier();
-        let last = workgroup_total(lid);
-        var a = red[state_at + prev * FIRE_WORDS];
-        var positive = red[state_at + prev * FIRE_WORDS + 1u];
-        if last.x > 0.0 {
-            positive += 1.0;
-            if positive > f32(P.fire_nmin) {
-                a *= P.fire_falpha;
-            }
-            alpha = a;
-            mix = select(0.0, a * sqrt(last.z / last.y), last.y > 0.0);
-        } else {
-            positive = 0.0;
-            a = P.fire_alpha0;
-            restart = true;
-        }
-        if group == 0u && lid == 0u {
-            red[state_at + cur * FIRE_WORDS] = a;
-            red[state_at + cur * FIRE_WORDS + 1u] = positive;
-        }
+        fs = fire_step(lid, group, cur);
     }
-
-    var part = vec3<f32>(0.0);
-    var mx = vec3<f32>(0.0);
+    var moved = Moved(vec3<f32>(0.0), vec3<f32>(0.0));
     if i < P.n {
-        let ob = ST[sy].parity * (P.n + 1u);
-        var f = vec3<f32>(0.0);
-        var t = vec3<f32>(0.0);
-        let s = idx[bx + P.off_own + ob + i];
-        let e = idx[bx + P.off_own + ob + i + 1u];
-        for (var k = s; k < e; k++) {
-            f += pforce[bf + k].f;
-            t += pforce[bf + k].t;
-        }
-        let rs = idx[bx + P.off_rev_start + i];
-        let re = idx[bx + P.off_rev_start + i + 1u];
-        for (var r = rs; r < re; r++) {
-            let k = idx[bx + P.off_rev + r];
-            f -= pforce[bf + k].f;
-            t += pforce[bf + k].t;
-        }
-        let pr = props[bn + i];
-        t = t * pr.r_hi;
-        pout[bn + i] = PartOut(vec4<f32>(f, 0.0), vec4<f32>(t, 0.0));
-
-        var b = body[bn + i];
-        var v0 = b.v.xyz;
-        var w0 = b.w.xyz;
-        if restart {
-            v0 = vec3<f32>(0.0);
-            w0 = vec3<f32>(0.0);
-        }
-        var v = kick(v0, f, pr.kick_a, pr.kick_b);
-        let w = kick(w0, t, pr.spin_a, pr.spin_b);
-        if P.fire != 0u {
-            // The velocity at the time of the force (see `engine::FireSums`).
-            let vs = 0.5 * (v0 + v);
-            part = vec3<f32>(dot(f, vs), dot(f, f), dot(vs, vs));
-            v = (1.0 - alpha) * v + mix * f;
-        }
-        let dx = v * P.sys[sy].dt;
-        let disp = b.disp.xyz + dx;
-        // Displacement in units of the hi word: integer part into hi, the fraction into lo, with carry.
-        let u = dx * P.sys[sy].drift.xyz;
-        for (var k = 0u; k < 3u; k++) {
-            let fl = floor(u[k]);
-            let frac = u[k] - fl;
-            let inc = u32(min(frac * 4294967296.0, 4294967040.0));
-            let lo = b.lo[k] + inc;
-            let carry = select(0u, 1u, lo < inc);
-            b.lo[k] = lo;
-            b.hi[k] = b.hi[k] + bitcast<u32>(i32(fl)) + carry;
-        }
-        b.v = vec4<f32>(v, 0.0);
-        b.w = vec4<f32>(w, 0.0);
-        b.disp = vec4<f32>(disp, 0.0);
-        body[bn + i] = b;
-        // Displacement, speed and velocity change for the rebuild decision (`engine::ListRule`).
-        let dv = v - v0;
-        mx = vec3<f32>(dot(disp, disp), dot(v, v), dot(dv, dv));
+        moved = move_particle(i, fs);
     }
-    wmax[lid] = mx;
+    wmax[lid] = moved.mx;
     workgroupBarrier();
     for (var s = WG / 2u; s > 0u; s >>= 1u) {
         if lid < s {
@@ -152,7 +194,7 @@ fn integrate(
         atomicMax(&ST[sy].dvmax2, bitcast<u32>(wmax[0].z));
     }
     if P.fire != 0u {
-        fsum[lid] = part;
+        fsum[lid] = moved.part;
         workgroupBarrier();
         let total = workgroup_total(lid);
         if lid == 0u && real {

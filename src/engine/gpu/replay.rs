@@ -26,31 +26,8 @@ impl GpuEngine {
     /// (`engine::ListRule`) in the same buffers, after an overflow in buffers with more pair
     /// slots. The other systems go on as if nothing had happened.
     pub(super) fn recover(&mut self, sts: &[Status]) -> Result<()> {
-        let ns = self.nsys();
         let ran = sts[0].steps_done - self.sync_steps;
-        let mut todo = ran;
-        let mut cells: Vec<Cell> = self.sys.iter().map(|s| s.sync_cell).collect();
-        let mut remaining = Vec::new();
-        for op in &self.log {
-            match op {
-                Op::Steps(n, rates, on) => {
-                    let done = (*n).min(todo);
-                    for _ in 0..done {
-                        for s in (0..ns).filter(|&s| on[s]) {
-                            for k in 0..3 {
-                                cells[s].length[k] += self.sys[s].phys.dt * rates[s][k];
-                            }
-                        }
-                    }
-                    todo -= done;
-                    if *n > done {
-                        remaining.push(Op::Steps(n - done, rates.clone(), on.clone()));
-                    }
-                }
-                // Every readback not yet taken lies after the halt (the earlier ones came back good).
-                Op::Request(..) => remaining.push(op.clone()),
-            }
-        }
+        let (cells, remaining) = self.split_log(ran);
         let overflow = sts.iter().any(|st| st.halt == shared::HALT_OVERFLOW);
         // The systems that rebuild before the halted step runs again: after a guard those that
         // went stale; after an overflow those that were building (nb_finish marked them).
@@ -67,6 +44,55 @@ impl GpuEngine {
         if !overflow {
             self.replays += again.iter().filter(|&&a| a).count() as u64;
         }
+        self.restart_at_halt(ran, &again, overflow, &cells);
+        self.sync_steps = sts[0].steps_done;
+        if overflow {
+            self.grow(sts)?;
+        }
+        // Clear the halt (the status block's first word) of every system.
+        let size = std::mem::size_of::<Status>() as u64;
+        for s in 0..self.nsys() as u64 {
+            self.ctx
+                .queue
+                .write_buffer(&self.b.status, s * size, bytemuck::bytes_of(&0u32));
+        }
+        self.force_rebuild(&again);
+        self.build_now(&again);
+        self.replay(remaining)
+    }
+
+    /// Every system's cell at the halt, `ran` steps after the last good readback, and what of the
+    /// log lies after the halt.
+    fn split_log(&self, ran: u32) -> (Vec<Cell>, Vec<Op>) {
+        let mut todo = ran;
+        let mut cells: Vec<Cell> = self.sys.iter().map(|s| s.sync_cell).collect();
+        let mut remaining = Vec::new();
+        for op in &self.log {
+            match op {
+                Op::Steps(n, rates, on) => {
+                    let done = (*n).min(todo);
+                    for _ in 0..done {
+                        for s in (0..self.nsys()).filter(|&s| on[s]) {
+                            for k in 0..3 {
+                                cells[s].length[k] += self.sys[s].phys.dt * rates[s][k];
+                            }
+                        }
+                    }
+                    todo -= done;
+                    if *n > done {
+                        remaining.push(Op::Steps(n - done, rates.clone(), on.clone()));
+                    }
+                }
+                // Every readback not yet taken lies after the halt (the earlier ones came back good).
+                Op::Request(..) => remaining.push(op.clone()),
+            }
+        }
+        (cells, remaining)
+    }
+
+    /// Every system's schedule and cell at the halted step, `ran` steps after the last good
+    /// readback; the systems `again` rebuild before it runs again.
+    fn restart_at_halt(&mut self, ran: u32, again: &[bool], overflow: bool, cells: &[Cell]) {
         for (s, sy) in self.sys.iter_mut().enumerate() {
             // The schedule at the halted step, as the CPU engine has it: advanced over the steps
             // that ran, and for a system that rebuilds again over the halted one too (the build
@@ -90,19 +116,10 @@ impl GpuEngine {
             sy.cell = cells[s];
             sy.sync_cell = cells[s];
         }
-        self.sync_steps = sts[0].steps_done;
-        if overflow {
-            self.grow(sts)?;
-        }
-        // Clear the halt (the status block's first word) of every system.
-        let size = std::mem::size_of::<Status>() as u64;
-        for s in 0..ns as u64 {
-            self.ctx
-                .queue
-                .write_buffer(&self.b.status, s * size, bytemuck::bytes_of(&0u32));
-        }
-        self.force_rebuild(&again);
-        self.build_now(&again);
+    }
+
+    /// Submit again what lay after the halt, in order; it becomes the log.
+    fn replay(&mut self, remaining: Vec<Op>) -> Result<()> {
         let mut log = Vec::with_capacity(remaining.len());
         for op in remaining {
             match op {
