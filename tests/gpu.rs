@@ -517,6 +517,29 @@ fn gpu_double_float_transforms_are_exact_on_the_device() {
     );
 }
 
+#[test]
+fn gpu_the_test_adapter_holds_eight_paper_systems() {
+    // The limits the engine is sized by, as `triax devices` prints them (the device run prints
+    // them first): the test adapter must hold the paper's 8000 spheres eight times over in one
+    // engine. (A sample over the limit is refused at open: `engine::gpu::limits` unit tests and
+    // the CLI.)
+    let Some(name) = test_adapter() else { return };
+    let lines = triax::engine::gpu::describe_devices().unwrap();
+    eprintln!("{}", lines.join("\n"));
+    let ours = lines
+        .iter()
+        .find(|l| l.to_lowercase().contains(&name.to_lowercase()))
+        .expect("the test adapter is described");
+    let tail = ours.split("at most ").nth(1).expect("the largest sample");
+    let most: Vec<u64> = tail
+        .split(|c: char| !c.is_ascii_digit())
+        .filter(|w| !w.is_empty())
+        .map(|w| w.parse().unwrap())
+        .collect();
+    // One system, then each of MAX_SYSTEMS.
+    assert!(most[0] >= 64_000 && most[1] >= 8000, "{ours}");
+}
+
 fn stress_trace(s: &Sums) -> f64 {
     s.force_branch[0][0] + s.force_branch[1][1] + s.force_branch[2][2]
 }
