@@ -431,7 +431,7 @@ fn gpu_padded_grid_rows_leave_fire_exact() {
     with_history(&mut s, phys.law.kn, phys.law.friction, 1.3, 23);
     let groups = s.len().div_ceil(64) as u32;
     assert!(
-        groups > 3 && groups % 3 != 0,
+        groups > 3 && !groups.is_multiple_of(3),
         "{groups} workgroups fill whole rows of 3"
     );
     let rate = [-0.3, -0.3, -0.3];
