@@ -2,8 +2,8 @@
 // particle is second, by pair index), the damped leapfrog kick and the fixed-point drift. CPU twin:
 // `CpuEngine::particle_pass` with `engine::Kick` (src/engine/mod.rs). With P.fire set, the kick is
 // followed by FIRE's velocity mixing and restarts, mirroring `engine::FireState::next` and
-// `engine::FireSums`: every workgroup adds the previous step's per-workgroup partial sums in the
-// same fixed order (so all take the same decision), and leaves its own for the next step.
+// `engine::FireSums`: `fire_decide` adds the previous step's per-workgroup partial sums in a fixed
+// order once, every workgroup reads its decision, and leaves its own partial for the next step.
 
 fn kick(v: vec3<f32>, f: vec3<f32>, a: f32, b: f32) -> vec3<f32> {
     return a * v + b * f;
@@ -27,17 +27,37 @@ fn workgroup_total(lid: u32) -> vec3<f32> {
     return t;
 }
 
-// FIRE's decision for this step from the previous step's partial sums, the same in every
-// workgroup (`engine::FireState::next`); workgroup 0 stores the state for the next step.
+// FIRE's decision for this step from the previous step's partial sums
+// (`engine::FireState::next`), taken once a step by `fire_decide` and read by every integrate
+// workgroup: the state after it is (α, steps of positive power, the mixing factor), and a restart
+// is 0 steps of positive power (α is then 0 for the step).
 struct FireStep {
     restart: bool,
     alpha: f32,
     mix: f32,
 }
 
-fn fire_step(lid: u32, group: u32, cur: u32) -> FireStep {
+fn fire_state_at(parity: u32) -> u32 {
+    return br + P.red_fire + 2u * FIRE_WORDS * P.wg_n + parity * FIRE_WORDS;
+}
+
+fn fire_read(cur: u32) -> FireStep {
+    let o = fire_state_at(cur);
+    let restart = red[o + 1u] == 0.0;
+    return FireStep(restart, select(red[o], 0.0, restart), red[o + 2u]);
+}
+
+// One workgroup a system, before integrate: the previous step's partials in a fixed order (each
+// invocation a strided share, then the tree), the decision, and the state for this step.
+@compute @workgroup_size(WG)
+fn fire_decide(@builtin(local_invocation_id) lidv: vec3<u32>, @builtin(workgroup_id) wid: vec3<u32>) {
+    if P.sys[wid.z].running == 0u {
+        return;
+    }
+    enter(wid.z);
+    let lid = lidv.x;
+    let cur = ST[sy].steps_done & 1u;
     let prev = 1u - cur;
-    let state_at = br + P.red_fire + 2u * FIRE_WORDS * P.wg_n;
     var acc = vec3<f32>(0.0);
     for (var g = lid; g < P.wg_n; g += WG) {
         let o = br + P.red_fire + (prev * P.wg_n + g) * FIRE_WORDS;
@@ -46,26 +66,24 @@ fn fire_step(lid: u32, group: u32, cur: u32) -> FireStep {
     fsum[lid] = acc;
     workgroupBarrier();
     let last = workgroup_total(lid);
-    var a = red[state_at + prev * FIRE_WORDS];
-    var positive = red[state_at + prev * FIRE_WORDS + 1u];
-    var fs = FireStep(false, 0.0, 0.0);
+    var a = red[fire_state_at(prev)];
+    var positive = red[fire_state_at(prev) + 1u];
+    var mix = 0.0;
     if last.x > 0.0 {
         positive += 1.0;
         if positive > f32(P.fire_nmin) {
             a *= P.fire_falpha;
         }
-        fs.alpha = a;
-        fs.mix = select(0.0, a * sqrt(last.z / last.y), last.y > 0.0);
+        mix = select(0.0, a * sqrt(last.z / last.y), last.y > 0.0);
     } else {
         positive = 0.0;
         a = P.fire_alpha0;
-        fs.restart = true;
     }
-    if group == 0u && lid == 0u {
-        red[state_at + cur * FIRE_WORDS] = a;
-        red[state_at + cur * FIRE_WORDS + 1u] = positive;
+    if lid == 0u {
+        red[fire_state_at(cur)] = a;
+        red[fire_state_at(cur) + 1u] = positive;
+        red[fire_state_at(cur) + 2u] = mix;
     }
-    return fs;
 }
 
 // Force and torque on particle i: its own pairs, then those where it is second, in a fixed order.
@@ -172,7 +190,7 @@ fn integrate(
     let cur = ST[sy].steps_done & 1u;
     var fs = FireStep(false, 0.0, 0.0);
     if P.fire != 0u {
-        fs = fire_step(lid, group, cur);
+        fs = fire_read(cur);
     }
     var moved = Moved(vec3<f32>(0.0), vec3<f32>(0.0));
     if i < P.n {

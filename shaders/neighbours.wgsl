@@ -103,6 +103,7 @@ fn nb_decide() {
     set_args(ARGS_SCAN_CELLS, P.wg_scan_cells * any);
     set_args(ARGS_SCAN_N, P.wg_scan_n * any);
     set_pair_args(ARGS_INTEGRATE, P.wg_n);
+    set_args(ARGS_FIRE, P.fire);
 }
 
 // Whether the pair (i, j) is within the listing cutoff r_i + r_j + skin (f64 order of the CPU).

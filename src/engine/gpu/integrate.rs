@@ -1,13 +1,17 @@
 //! shaders/integrate.wgsl: fixed-order gather, damped leapfrog kick and fixed-point drift. CPU twin:
 //! `CpuEngine::particle_pass` with `engine::Kick`.
 
-use super::buffers::ARGS_INTEGRATE;
+use super::buffers::{ARGS_FIRE, ARGS_INTEGRATE};
 use super::record::Recorder;
 
 pub const SOURCE: &str = include_str!("../../../shaders/integrate.wgsl");
-pub const ENTRIES: &[&str] = &["integrate"];
+pub const ENTRIES: &[&str] = &["fire_decide", "integrate"];
 
+/// A step's gather, kick and drift; under FIRE after its decision, taken once.
 pub fn record(r: &mut Recorder) {
+    if r.fire {
+        r.indirect("fire_decide", ARGS_FIRE);
+    }
     r.indirect("integrate", ARGS_INTEGRATE);
 }
 
@@ -20,10 +24,12 @@ mod tests {
     fn fire_partial_sums_group_as_many_particles_as_the_cpu_twin() {
         // FIRE's sums are added per workgroup on the GPU and per FIRE_GROUP particles on the CPU:
         // the two must be the same groups for the engines to take the same decisions. The kernel
-        // sizes its workgroup, its partial-sum array, its stride and its tree by WG.
+        // sizes its workgroup, its partial-sum array, its stride and its tree by WG (the sum of
+        // the partials in fire_decide too).
         assert_eq!(super::super::shared::WG as usize, FIRE_GROUP);
         for needle in [
             "@workgroup_size(WG)\nfn integrate",
+            "@workgroup_size(WG)\nfn fire_decide",
             "var<workgroup> fsum: array<vec3<f32>, WG>",
             "g += WG",
             "s = WG / 2u",

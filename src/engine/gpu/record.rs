@@ -11,6 +11,8 @@ pub struct Recorder<'a, 'p> {
     pub b: &'a Buffers,
     /// Dispatches recorded (direct and indirect), for `Engine::counters`.
     pub dispatches: u64,
+    /// The engine runs FIRE (its decision is a dispatch of its own).
+    pub fire: bool,
 }
 
 impl Recorder<'_, '_> {

@@ -14,14 +14,15 @@ macro_rules! shared {
 shared! {
     /// Indirect-dispatch argument slots (three words each), written by nb_decide / nb_finish:
     /// per-particle kernels, cell kernels, the cell scan, the pair-count scans, pair kernels,
-    /// the integrate kernel; `ARGS_SLOTS` of them.
+    /// the integrate kernel, FIRE's decision (one workgroup a system); `ARGS_SLOTS` of them.
     ARGS_N = 0;
     ARGS_CELLS = 1;
     ARGS_SCAN_CELLS = 2;
     ARGS_SCAN_N = 3;
     ARGS_PAIRS = 4;
     ARGS_INTEGRATE = 5;
-    ARGS_SLOTS = 6;
+    ARGS_FIRE = 6;
+    ARGS_SLOTS = 7;
     /// Workgroup size of the per-particle, per-cell and per-pair kernels (also the FIRE and
     /// reduction partial groups: `engine::FIRE_GROUP`), and of the scans.
     WG = 64;

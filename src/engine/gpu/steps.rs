@@ -46,6 +46,7 @@ impl GpuEngine {
             ctx: &self.ctx,
             b: &self.b,
             dispatches: 0,
+            fire: self.phys.fire.is_some(),
         };
         r.begin();
         record(&mut r);
