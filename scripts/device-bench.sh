@@ -23,7 +23,8 @@ DEV=dev
 pack() {
     cargo build --release || exit 1
     mkdir -p "$DEV/bin" "$DEV/gl"
-    grep -qx '/dev/' .git/info/exclude 2>/dev/null || echo '/dev/' >>.git/info/exclude
+    # The folder ignores itself (in a git worktree .git is a file, with no info/exclude of its own).
+    echo '*' >"$DEV/.gitignore"
     strip -o "$DEV/bin/triax" target/release/triax
     # The GPU test binaries, found by cargo's own report of what it built.
     cargo test --release --no-run --test gpu --test gpu_protocol --message-format=json 2>/dev/null |
