@@ -696,7 +696,7 @@ fn study_action(action: StudyAction) -> Result<()> {
 
 /// `triax devices`.
 fn devices() -> Result<()> {
-    let adapters = triax::engine::gpu::list_adapters()?;
+    let adapters = triax::engine::gpu::describe_devices()?;
     if adapters.is_empty() {
         println!("no GPU adapters found");
     }

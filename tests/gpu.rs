@@ -414,6 +414,132 @@ fn gpu_pair_kernels_on_a_2d_grid_give_the_same_run() {
     assert_eq!(a.state().unwrap().vel, b.state().unwrap().vel);
 }
 
+#[test]
+fn gpu_padded_grid_rows_leave_fire_exact() {
+    // A grid 3 workgroups across cannot hold 16 particle workgroups in full rows: the last row is
+    // padded with 2 workgroups that own no particle. They must write nothing that others read —
+    // FIRE's per-workgroup partials and its state, the reduction partials — so the run under FIRE
+    // is bit-identical to the one on a single row. (On 9cb5424 the padding workgroups wrote zero
+    // partials over the previous step's and over FIRE's state.)
+    let phys = Physics {
+        damping: 0.0,
+        fire: Some(triax::engine::Fire::default()),
+        ..physics(0.5)
+    };
+    let mut s = lattice(10, 4.0e-3, (1.7e-3, 2.2e-3), 0.2, 21);
+    randomise_motion(&mut s, 0.02, 20.0, 22);
+    with_history(&mut s, phys.law.kn, phys.law.friction, 1.3, 23);
+    let groups = s.len().div_ceil(64) as u32;
+    assert!(
+        groups > 3 && !groups.is_multiple_of(3),
+        "{groups} workgroups fill whole rows of 3"
+    );
+    let rate = [-0.3, -0.3, -0.3];
+    let Some(mut a) = gpu(&s, phys) else { return };
+    let mut b = GpuEngine::with_pair_grid(&s, phys, Some(&adapter_name()), 3).unwrap();
+    let (ra, rb) = (run_sums(&mut a, 20, rate), run_sums(&mut b, 20, rate));
+    assert!(ra.last().unwrap().n_contacts > 100);
+    assert!(ra.last().unwrap().kinetic_energy > 0.0);
+    assert_eq!(ra, rb);
+    assert_eq!(a.state().unwrap(), b.state().unwrap());
+}
+
+/// Adversarial cases (a, b, c, d) for the double-float canary: products and sums whose rounding
+/// error is a few ulps below the result (lost if a compiler fuses or reassociates), split-boundary
+/// mantissas, signs, and random ones; c, d are low parts below half an ulp of a, b.
+fn canary_cases() -> Vec<[f32; 4]> {
+    let e = f32::EPSILON;
+    let mut cases = vec![
+        [1.0 + e, 1.0 - e, 0.0, 0.0],
+        [1.0 + e, 1.0 + e, 0.3 * e, -0.2 * e],
+        [16777215.0 / 8388608.0, 16777213.0 / 8388608.0, 0.0, 0.0],
+        [-(1.0 + 3.0 * e), 1.0 + 5.0 * e, 0.0, 0.4 * e],
+        [1.0, e * e * 0.75, 0.0, 0.0],
+        [4096.0 + 1.0 / 2048.0, -(4096.0 - 1.0 / 4096.0), 0.0, 0.0],
+        [3.0e-3, -2.999_999_8e-3, 1.0e-11, -1.0e-11],
+    ];
+    let mut rng = SplitMix64::new(77);
+    for _ in 0..4000 {
+        let mut draw = || {
+            let m = 1.0 + (rng.next_f64() as f32) * (2.0 - e) * 0.5;
+            let x = m * 2f32.powi((rng.next_f64() * 24.0) as i32 - 12);
+            if rng.next_f64() < 0.5 {
+                -x
+            } else {
+                x
+            }
+        };
+        let (a, b) = (draw(), draw());
+        let lo = |x: f32, u: f64| (x as f64 * f32::EPSILON as f64 * 0.24 * (2.0 * u - 1.0)) as f32;
+        let (u, v) = (rng.next_f64(), rng.next_f64());
+        cases.push([a, b, lo(a, u), lo(b, v)]);
+    }
+    cases
+}
+
+#[test]
+fn gpu_double_float_transforms_are_exact_on_the_device() {
+    // The canary of the fusion guard (shaders/common.wgsl `opaque`): two_prod and two_sum are
+    // error-free — hi is the f32 rounding of the exact f64 result and hi + lo is that result
+    // exactly — and df_mul keeps ~44 bits. A compiler that fuses the product into its error term
+    // or folds the compensated sum gives lo = 0 or a wrong lo, an f32-sized error.
+    let Some(name) = test_adapter() else { return };
+    let cases = canary_cases();
+    let out = triax::engine::gpu::df_canary(Some(&name), &cases).unwrap();
+    assert_eq!(out.len(), cases.len());
+    let mut worst_mul = 0.0f64;
+    for (c, o) in cases.iter().zip(&out) {
+        let (a, b) = (c[0] as f64, c[1] as f64);
+        let [ph, pl, sh, sl, mh, ml] = o.map(|x| x as f64);
+        assert_eq!(ph, (a * b) as f32 as f64, "two_prod hi of {c:?}");
+        assert_eq!(
+            ph + pl,
+            a * b,
+            "two_prod({}, {}) is not exact: lo {pl:e}",
+            c[0],
+            c[1]
+        );
+        assert_eq!(sh, (a + b) as f32 as f64, "two_sum hi of {c:?}");
+        assert_eq!(
+            sh + sl,
+            a + b,
+            "two_sum({}, {}) is not exact: lo {sl:e}",
+            c[0],
+            c[1]
+        );
+        let exact = (a + c[2] as f64) * (b + c[3] as f64);
+        worst_mul = worst_mul.max(((mh + ml) - exact).abs() / exact.abs());
+    }
+    // f32 is 6e-8; a double-float product 2^-44 ≈ 6e-14 and better.
+    assert!(
+        worst_mul < 2f64.powi(-44),
+        "df_mul relative error {worst_mul:e}"
+    );
+}
+
+#[test]
+fn gpu_the_test_adapter_holds_eight_paper_systems() {
+    // The limits the engine is sized by, as `triax devices` prints them (the device run prints
+    // them first): the test adapter must hold the paper's 8000 spheres eight times over in one
+    // engine. (A sample over the limit is refused at open: `engine::gpu::limits` unit tests and
+    // the CLI.)
+    let Some(name) = test_adapter() else { return };
+    let lines = triax::engine::gpu::describe_devices().unwrap();
+    eprintln!("{}", lines.join("\n"));
+    let ours = lines
+        .iter()
+        .find(|l| l.to_lowercase().contains(&name.to_lowercase()))
+        .expect("the test adapter is described");
+    let tail = ours.split("at most ").nth(1).expect("the largest sample");
+    let most: Vec<u64> = tail
+        .split(|c: char| !c.is_ascii_digit())
+        .filter(|w| !w.is_empty())
+        .map(|w| w.parse().unwrap())
+        .collect();
+    // One system, then each of MAX_SYSTEMS.
+    assert!(most[0] >= 64_000 && most[1] >= 8000, "{ours}");
+}
+
 fn stress_trace(s: &Sums) -> f64 {
     s.force_branch[0][0] + s.force_branch[1][1] + s.force_branch[2][2]
 }

@@ -24,6 +24,10 @@ pub fn check_adapter(_filter: Option<&str>) -> Result<()> {
     open_error()
 }
 
+pub fn describe_devices() -> Result<Vec<String>> {
+    Ok(Vec::new())
+}
+
 pub fn real_gpu_available() -> bool {
     false
 }

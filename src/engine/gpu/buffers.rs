@@ -1,6 +1,7 @@
 //! GPU buffers: the bytemuck twins of the structs in shaders/common.wgsl, the layout of the index
 //! buffers, upload of a `State` and the conversions between f64 and the GPU's representations.
 
+use super::bindings::{bind_group, Slot};
 use super::device::Context;
 use crate::cell::Cell;
 use crate::engine::{Kick, Physics, State};
@@ -12,7 +13,8 @@ pub const FIX: f64 = 4294967296.0;
 
 pub use super::shared::MAX_SYSTEMS;
 pub use super::shared::{
-    ARGS_CELLS, ARGS_INTEGRATE, ARGS_N, ARGS_PAIRS, ARGS_SCAN_CELLS, ARGS_SCAN_N, CONTACT, JMASK,
+    ARGS_CELLS, ARGS_FIRE, ARGS_INTEGRATE, ARGS_N, ARGS_PAIRS, ARGS_SCAN_CELLS, ARGS_SCAN_N,
+    CONTACT, JMASK,
 };
 use super::shared::{
     ARGS_SLOTS, FIRE_WORDS, N_PARTICLE_SUMS, N_SPLIT, PARTIAL_STRIDE, WG, WG_SCAN,
@@ -95,7 +97,9 @@ pub struct StepParams {
     pub fire_alpha0: f32,
     pub fire_falpha: f32,
     pub fire_nmin: u32,
-    pub _pad_step: u32,
+    /// Always 0: the kernels' `opaque` (shaders/common.wgsl) XORs the error-free transforms'
+    /// results with it, which keeps the compiler from fusing or reassociating them.
+    pub zero: u32,
     /// Systems in the engine and each one's stride (elements) in the pair records, force slots,
     /// index words, counters and reduction words (bodies: `n`).
     pub nsys: u32,
@@ -151,6 +155,16 @@ pub struct Props {
     pub inertia: f32,
 }
 
+/// A contact's force slot (`PairForce`): written by `forces`, gathered by `integrate`.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, Pod, Zeroable)]
+pub struct PairForce {
+    pub f: [f32; 3],
+    pub i: u32,
+    pub t: [f32; 3],
+    pub _pad: u32,
+}
+
 #[repr(C)]
 #[derive(Clone, Copy, Debug, Default, Pod, Zeroable)]
 pub struct PartOut {
@@ -167,20 +181,10 @@ pub struct ScanSel {
     pub parity_stride: u32,
 }
 
-const PAIR_BYTES: u64 = 16;
-const PAIR_FORCE_BYTES: u64 = 32;
-
-/// Most pair slots the adapter's limits allow: the largest per-pair binding (both parities of the
-/// pair records, or the force slots) within one binding, and the 2-D grid `pair_x` wide.
-pub fn max_pair_slots(limits: &wgpu::Limits, pair_x: u32) -> u32 {
-    let per_pair = (2 * PAIR_BYTES).max(PAIR_FORCE_BYTES);
-    (limits
-        .max_storage_buffer_binding_size
-        .min(limits.max_buffer_size)
-        / per_pair)
-        .min(limits.max_compute_workgroups_per_dimension as u64 * pair_x as u64 * WG as u64)
-        .min(u32::MAX as u64) as u32
-}
+/// Bytes of a pair record (vec4<u32>), of a force slot and of a particle's force and torque.
+pub const PAIR_BYTES: u64 = 16;
+pub const PAIR_FORCE_BYTES: u64 = std::mem::size_of::<PairForce>() as u64;
+pub const PART_OUT_BYTES: u64 = std::mem::size_of::<PartOut>() as u64;
 
 /// An f64 split into a double-float (hi + lo).
 pub fn df(x: f64) -> (f32, f32) {
@@ -238,15 +242,6 @@ fn groups(n: u32, size: u32) -> u32 {
 /// million spheres. Tests narrow it to run the 2-D path on small samples.
 pub const PAIR_GROUPS_X: u32 = 32768;
 
-/// Workgroups a 2-D pair dispatch of `g` groups, `x` across, launches (the last row is padded).
-fn pair_grid_groups(g: u32, x: u32) -> u32 {
-    if g <= x {
-        g
-    } else {
-        g.div_ceil(x) * x
-    }
-}
-
 impl Layout {
     pub fn new(n: u32, cap: u32, ncell_cap: u32, pair_x: u32) -> Self {
         let n1 = n + 1;
@@ -262,8 +257,9 @@ impl Layout {
         let c_ncount = c_cell_fill + ncell_cap;
         let c_rev_count = c_ncount + n1;
         let c_rev_fill = c_rev_count + n1;
-        // One partial per launched workgroup, padding of the 2-D grid included.
-        let wg_pairs = pair_grid_groups(groups(cap, WG), pair_x);
+        // One partial per workgroup that owns pairs or particles: the padding of the 2-D grid's
+        // last row writes none (shaders/reduce.wgsl, integrate.wgsl).
+        let wg_pairs = groups(cap, WG);
         let red_strong = wg_pairs * PARTIAL_STRIDE;
         let red_part = red_strong + wg_pairs * N_SPLIT;
         let red_tot = red_part + groups(n, WG) * N_PARTICLE_SUMS;
@@ -386,53 +382,17 @@ impl Buffers {
         let n = states[0].len() as u32;
         let nsys = states.len() as u32;
         let lay = Layout::new(n, cap, ncell_cap, pair_x);
-        let limits = &ctx.limits;
-        if lay.largest_binding(nsys)
-            > limits
-                .max_storage_buffer_binding_size
-                .min(limits.max_buffer_size)
-        {
-            bail!(
-                "{nsys} × {} spheres with room for {} pairs need a {} MiB GPU buffer; the adapter allows {} MiB",
-                n,
-                cap,
-                lay.largest_binding(nsys) >> 20,
-                limits.max_storage_buffer_binding_size.min(limits.max_buffer_size) >> 20
-            );
+        check_grid(ctx, &lay, nsys)?;
+        let mut host = Host::default();
+        for (state, phys) in states.iter().zip(phys) {
+            host.push(state, phys, &lay)?;
         }
-        // Per-particle and per-cell kernels run on the pair kernels' 2-D grid; the prefix scans
-        // (256 elements a workgroup) on one dimension, which sets the largest N: 16.7 M at 65 535.
-        let per_dim = limits.max_compute_workgroups_per_dimension;
-        let widest = [
-            groups(groups(n, WG), pair_x),
-            groups(groups(ncell_cap + 1, WG), pair_x),
-            groups(n + 1, WG_SCAN),
-            groups(ncell_cap + 1, WG_SCAN),
-        ]
-        .into_iter()
-        .max()
-        .unwrap_or(0);
-        if widest > per_dim {
-            return Err(crate::error::tag(
-                anyhow::anyhow!(
-                    "{n} spheres need {widest} workgroups along one dimension for the prefix scans; \
-                     this adapter allows {per_dim} (max_compute_workgroups_per_dimension), about {} \
-                     spheres at most",
-                    per_dim as u64 * WG_SCAN as u64 - 1
-                ),
-                crate::error::Class::BadInput,
-            ));
-        }
-        if pair_x == 0
-            || pair_x > limits.max_compute_workgroups_per_dimension
-            || groups(groups(cap, WG), pair_x) > limits.max_compute_workgroups_per_dimension
-        {
-            bail!(
-                "{} pair slots exceed the dispatch grid of this adapter ({} workgroups per dimension)",
-                cap,
-                limits.max_compute_workgroups_per_dimension
-            );
-        }
+        Ok(Self::upload(ctx, lay, nsys, &host))
+    }
+
+    /// The GPU buffers of `nsys` systems of layout `lay` holding `host`, and their bind groups.
+    fn upload(ctx: &Context, lay: Layout, nsys: u32, host: &Host) -> Self {
+        let (n, cap) = (lay.n, lay.cap);
         let dev = &ctx.device;
         let storage = wgpu::BufferUsages::STORAGE
             | wgpu::BufferUsages::COPY_SRC
@@ -453,176 +413,61 @@ impl Buffers {
             })
         };
 
-        let mut bodies = Vec::with_capacity((nsys * n) as usize);
-        let mut props = Vec::with_capacity((nsys * n) as usize);
-        let mut idx = vec![0u32; (nsys * lay.idx_len) as usize];
-        let mut pairs = vec![[0u32; 4]; (nsys * 2 * cap) as usize];
-        let mut status = Vec::with_capacity(nsys as usize);
-        for (s, state) in states.iter().enumerate() {
-            let phys = &phys[s];
-            bodies.extend((0..state.len()).map(|i| {
-                let mut b = Body::default();
-                for k in 0..3 {
-                    let (hi, lo) = to_fixed(state.pos[i][k]);
-                    b.hi[k] = hi;
-                    b.lo[k] = lo;
-                    b.v[k] = state.vel[i][k] as f32;
-                    b.w[k] = state.omega[i][k] as f32;
-                }
-                b
-            }));
-            props.extend(state.radius.iter().map(|&r| {
-                let c = phys.body(r);
-                let (r_hi, r_lo) = df(r);
-                let kick = Kick::new(c.mass, c.c_trans, phys.dt);
-                let spin = Kick::new(c.inertia, c.c_rot, phys.dt);
-                Props {
-                    r_hi,
-                    r_lo,
-                    kick_a: kick.a as f32,
-                    kick_b: kick.b as f32,
-                    spin_a: spin.a as f32,
-                    spin_b: spin.b as f32,
-                    m: c.mass as f32,
-                    inertia: c.inertia as f32,
-                }
-            }));
-
-            // The state's contacts as the current list: a CSR by first particle, sorted by (i, j).
-            let mut contacts = state.contacts.clone();
-            contacts.sort_by_key(|c| (c.i, c.j));
-            contacts.dedup_by_key(|c| (c.i, c.j));
-            if contacts.len() > cap as usize {
-                bail!(
-                    "{} contacts in the state exceed the {} pair slots",
-                    contacts.len(),
-                    cap
-                );
-            }
-            let own = s * lay.idx_len as usize + lay.off_own as usize;
-            let recs = s * 2 * cap as usize;
-            for (k, c) in contacts.iter().enumerate() {
-                if c.i >= c.j || c.j >= n {
-                    bail!("contact ({}, {}) is not a pair i < j < {}", c.i, c.j, n);
-                }
-                idx[own + c.i as usize + 1] += 1;
-                let ft = c.ft.map(|x| (x as f32).to_bits());
-                pairs[recs + k] = [ft[0], ft[1], ft[2], c.j | CONTACT];
-            }
-            for i in 0..n as usize {
-                idx[own + i + 1] += idx[own + i];
-            }
-            let (lb_hi, lb_lo) = df4(state.cell.length);
-            status.push(Status {
-                npairs: contacts.len() as u32,
-                force_rebuild: 1,
-                lb_hi,
-                lb_lo,
-                ..Default::default()
-            });
-        }
-
         let stride = ctx.uniform_stride();
         let step = zeroed(
             "step",
             stride * (MAX_STEPS as u64 + 1),
             wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
         );
-        let mut scan_bytes = vec![0u8; 3 * stride as usize];
-        let sels = [
-            ScanSel {
-                in_off: lay.c_cell_count,
-                out_off: lay.off_cell_start,
-                len: lay.ncell_cap + 1,
-                parity_stride: 0,
-            },
-            ScanSel {
-                in_off: lay.c_ncount,
-                out_off: lay.off_own,
-                len: n + 1,
-                parity_stride: n + 1,
-            },
-            ScanSel {
-                in_off: lay.c_rev_count,
-                out_off: lay.off_rev_start,
-                len: n + 1,
-                parity_stride: 0,
-            },
-        ];
-        for (s, sel) in sels.iter().enumerate() {
-            let o = s * stride as usize;
-            scan_bytes[o..o + 16].copy_from_slice(bytemuck::bytes_of(sel));
-        }
-        let scan = init("scan", &scan_bytes, wgpu::BufferUsages::UNIFORM);
-        let status = init("status", bytemuck::cast_slice(&status), storage);
+        let scan = init(
+            "scan",
+            &scan_selectors(&lay, stride),
+            wgpu::BufferUsages::UNIFORM,
+        );
+        let status = init("status", bytemuck::cast_slice(&host.status), storage);
         let args = init(
             "args",
             bytemuck::cast_slice(&[0u32; 3 * ARGS_SLOTS as usize]),
             wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::INDIRECT,
         );
-        let body = init("body", bytemuck::cast_slice(&bodies), storage);
+        let body = init("body", bytemuck::cast_slice(&host.bodies), storage);
         let props = init(
             "props",
-            bytemuck::cast_slice(&props),
+            bytemuck::cast_slice(&host.props),
             wgpu::BufferUsages::STORAGE,
         );
-        let pairs = init("pairs", bytemuck::cast_slice(&pairs), storage);
+        let pairs = init("pairs", bytemuck::cast_slice(&host.pairs), storage);
         let ns = nsys as u64;
         let pforce = zeroed("pforce", ns * cap as u64 * PAIR_FORCE_BYTES, storage);
-        let idx = init("idx", bytemuck::cast_slice(&idx), storage);
+        let idx = init("idx", bytemuck::cast_slice(&host.idx), storage);
         let cnt = zeroed("cnt", ns * lay.cnt_len as u64 * 4, storage);
-        let pout = zeroed("pout", ns * n as u64 * 32, storage);
+        let pout = zeroed("pout", ns * n as u64 * PART_OUT_BYTES, storage);
         let red = zeroed("red", ns * lay.red_len as u64 * 4, storage);
 
-        fn whole(b: &wgpu::Buffer, binding: u32) -> wgpu::BindGroupEntry<'_> {
-            wgpu::BindGroupEntry {
-                binding,
-                resource: b.as_entire_binding(),
-            }
-        }
-        fn block(b: &wgpu::Buffer, binding: u32, size: u64) -> wgpu::BindGroupEntry<'_> {
-            wgpu::BindGroupEntry {
-                binding,
-                resource: wgpu::BindingResource::Buffer(wgpu::BufferBinding {
-                    buffer: b,
-                    offset: 0,
-                    size: wgpu::BufferSize::new(size),
-                }),
-            }
-        }
-        let g_main = dev.create_bind_group(&wgpu::BindGroupDescriptor {
-            label: Some("main"),
-            layout: &ctx.bgl_main,
-            entries: &[
-                block(&step, 0, std::mem::size_of::<StepParams>() as u64),
-                whole(&status, 1),
-                whole(&body, 2),
-                whole(&props, 3),
-                whole(&pairs, 4),
-                whole(&pforce, 5),
-                whole(&idx, 6),
-                whole(&cnt, 7),
-                whole(&pout, 8),
-                whole(&red, 9),
-            ],
-        });
-        let g_scan = dev.create_bind_group(&wgpu::BindGroupDescriptor {
-            label: Some("scan"),
-            layout: &ctx.bgl_scan,
-            entries: &[block(&scan, 0, 16)],
-        });
-        let g_args = dev.create_bind_group(&wgpu::BindGroupDescriptor {
-            label: Some("args"),
-            layout: &ctx.bgl_args,
-            entries: &[whole(&args, 0)],
-        });
+        let buffer = |slot: Slot| match slot {
+            Slot::Step => &step,
+            Slot::Status => &status,
+            Slot::Body => &body,
+            Slot::Props => &props,
+            Slot::Pairs => &pairs,
+            Slot::PairForce => &pforce,
+            Slot::Idx => &idx,
+            Slot::Cnt => &cnt,
+            Slot::PartOut => &pout,
+            Slot::Red => &red,
+            Slot::Scan => &scan,
+            Slot::Args => &args,
+        };
+        let g_main = bind_group(dev, &ctx.bgl_main, 0, buffer);
+        let g_scan = bind_group(dev, &ctx.bgl_scan, 1, buffer);
+        let g_args = bind_group(dev, &ctx.bgl_args, 2, buffer);
         let total_bytes = [
             &step, &scan, &status, &args, &body, &props, &pairs, &pforce, &idx, &cnt, &pout, &red,
         ]
         .iter()
         .map(|b| b.size())
         .sum();
-        Ok(Buffers {
+        Buffers {
             lay,
             nsys,
             step,
@@ -639,7 +484,175 @@ impl Buffers {
             g_scan,
             g_args,
             total_bytes,
-        })
+        }
+    }
+}
+
+/// The three scan selectors (`SCAN_*`), one block of `stride` bytes each: cell counts, pair
+/// counts (into the `own` CSR of the list being built), reverse counts.
+fn scan_selectors(lay: &Layout, stride: u64) -> Vec<u8> {
+    use std::mem::size_of;
+    let mut scan_bytes = vec![0u8; 3 * stride as usize];
+    let sels = [
+        ScanSel {
+            in_off: lay.c_cell_count,
+            out_off: lay.off_cell_start,
+            len: lay.ncell_cap + 1,
+            parity_stride: 0,
+        },
+        ScanSel {
+            in_off: lay.c_ncount,
+            out_off: lay.off_own,
+            len: lay.n + 1,
+            parity_stride: lay.n + 1,
+        },
+        ScanSel {
+            in_off: lay.c_rev_count,
+            out_off: lay.off_rev_start,
+            len: lay.n + 1,
+            parity_stride: 0,
+        },
+    ];
+    for (s, sel) in sels.iter().enumerate() {
+        let o = s * stride as usize;
+        scan_bytes[o..o + size_of::<ScanSel>()].copy_from_slice(bytemuck::bytes_of(sel));
+    }
+    scan_bytes
+}
+
+/// Refuse a layout whose largest binding or dispatch grid exceeds the adapter's limits (the
+/// sample size is checked before, `limits::check_fits`; this holds the layout itself to them).
+fn check_grid(ctx: &Context, lay: &Layout, nsys: u32) -> Result<()> {
+    let (n, cap, ncell_cap, pair_x) = (lay.n, lay.cap, lay.ncell_cap, lay.pair_x);
+    let limits = &ctx.limits;
+    if lay.largest_binding(nsys)
+        > limits
+            .max_storage_buffer_binding_size
+            .min(limits.max_buffer_size)
+    {
+        bail!(
+                "{nsys} × {} spheres with room for {} pairs need a {} MiB GPU buffer; the adapter allows {} MiB",
+                n,
+                cap,
+                lay.largest_binding(nsys) >> 20,
+                limits.max_storage_buffer_binding_size.min(limits.max_buffer_size) >> 20
+            );
+    }
+    // Per-particle and per-cell kernels run on the pair kernels' 2-D grid; the prefix scans
+    // (256 elements a workgroup) on one dimension, which sets the largest N: 16.7 M at 65 535.
+    let per_dim = limits.max_compute_workgroups_per_dimension;
+    let widest = [
+        groups(groups(n, WG), pair_x),
+        groups(groups(ncell_cap + 1, WG), pair_x),
+        groups(n + 1, WG_SCAN),
+        groups(ncell_cap + 1, WG_SCAN),
+    ]
+    .into_iter()
+    .max()
+    .unwrap_or(0);
+    if widest > per_dim {
+        return Err(crate::error::tag(
+                anyhow::anyhow!(
+                    "{n} spheres need {widest} workgroups along one dimension for the prefix scans; \
+                     this adapter allows {per_dim} (max_compute_workgroups_per_dimension), about {} \
+                     spheres at most",
+                    per_dim as u64 * WG_SCAN as u64 - 1
+                ),
+                crate::error::Class::BadInput,
+            ));
+    }
+    if pair_x == 0
+        || pair_x > limits.max_compute_workgroups_per_dimension
+        || groups(groups(cap, WG), pair_x) > limits.max_compute_workgroups_per_dimension
+    {
+        bail!(
+            "{} pair slots exceed the dispatch grid of this adapter ({} workgroups per dimension)",
+            cap,
+            limits.max_compute_workgroups_per_dimension
+        );
+    }
+    Ok(())
+}
+
+/// What is uploaded, every system's after the one before.
+#[derive(Default)]
+struct Host {
+    bodies: Vec<Body>,
+    props: Vec<Props>,
+    idx: Vec<u32>,
+    pairs: Vec<[u32; 4]>,
+    status: Vec<Status>,
+}
+
+impl Host {
+    /// Append one system: its bodies, their properties under `phys`, and its contacts as its
+    /// current list.
+    fn push(&mut self, state: &State, phys: &Physics, lay: &Layout) -> Result<()> {
+        let (n, cap) = (lay.n, lay.cap);
+        let s = self.status.len();
+        self.idx.resize((s + 1) * lay.idx_len as usize, 0);
+        self.pairs.resize((s + 1) * 2 * cap as usize, [0; 4]);
+        self.bodies.extend((0..state.len()).map(|i| {
+            let mut b = Body::default();
+            for k in 0..3 {
+                let (hi, lo) = to_fixed(state.pos[i][k]);
+                b.hi[k] = hi;
+                b.lo[k] = lo;
+                b.v[k] = state.vel[i][k] as f32;
+                b.w[k] = state.omega[i][k] as f32;
+            }
+            b
+        }));
+        self.props.extend(state.radius.iter().map(|&r| {
+            let c = phys.body(r);
+            let (r_hi, r_lo) = df(r);
+            let kick = Kick::new(c.mass, c.c_trans, phys.dt);
+            let spin = Kick::new(c.inertia, c.c_rot, phys.dt);
+            Props {
+                r_hi,
+                r_lo,
+                kick_a: kick.a as f32,
+                kick_b: kick.b as f32,
+                spin_a: spin.a as f32,
+                spin_b: spin.b as f32,
+                m: c.mass as f32,
+                inertia: c.inertia as f32,
+            }
+        }));
+
+        // The state's contacts as the current list: a CSR by first particle, sorted by (i, j).
+        let mut contacts = state.contacts.clone();
+        contacts.sort_by_key(|c| (c.i, c.j));
+        contacts.dedup_by_key(|c| (c.i, c.j));
+        if contacts.len() > cap as usize {
+            bail!(
+                "{} contacts in the state exceed the {} pair slots",
+                contacts.len(),
+                cap
+            );
+        }
+        let own = s * lay.idx_len as usize + lay.off_own as usize;
+        let recs = s * 2 * cap as usize;
+        for (k, c) in contacts.iter().enumerate() {
+            if c.i >= c.j || c.j >= n {
+                bail!("contact ({}, {}) is not a pair i < j < {}", c.i, c.j, n);
+            }
+            self.idx[own + c.i as usize + 1] += 1;
+            let ft = c.ft.map(|x| (x as f32).to_bits());
+            self.pairs[recs + k] = [ft[0], ft[1], ft[2], c.j | CONTACT];
+        }
+        for i in 0..n as usize {
+            self.idx[own + i + 1] += self.idx[own + i];
+        }
+        let (lb_hi, lb_lo) = df4(state.cell.length);
+        self.status.push(Status {
+            npairs: contacts.len() as u32,
+            force_rebuild: 1,
+            lb_hi,
+            lb_lo,
+            ..Default::default()
+        });
+        Ok(())
     }
 }
 
@@ -743,11 +756,7 @@ mod layout_tests {
 
     #[test]
     fn wgsl_structs_match_their_rust_twins() {
-        let src = format!(
-            "{}\n{}",
-            super::super::shared::prelude(),
-            include_str!("../../../shaders/common.wgsl")
-        );
+        let src = super::super::device::common_source();
         let module = naga::front::wgsl::parse_str(&src).expect("common.wgsl parses");
         check(
             &module,
@@ -760,7 +769,7 @@ mod layout_tests {
                 off_rev: u32, c_cell_count: u32, c_cell_fill: u32, c_ncount: u32,
                 c_rev_count: u32, c_rev_fill: u32, red_strong: u32, red_part: u32,
                 red_tot: u32, pair_x: u32, red_fire: u32, fire: u32, fire_alpha0: f32,
-                fire_falpha: f32, fire_nmin: u32, _pad_step: u32, nsys: u32, s_pairs: u32, s_pforce: u32,
+                fire_falpha: f32, fire_nmin: u32, zero: u32, nsys: u32, s_pairs: u32, s_pforce: u32,
                 s_idx: u32, s_cnt: u32, s_red: u32,
                 sys: [SysStep; MAX_SYSTEMS as usize]),
             size_of::<StepParams>(),
@@ -795,6 +804,12 @@ mod layout_tests {
             fields!(Props; r_hi: f32, r_lo: f32, kick_a: f32, kick_b: f32, spin_a: f32,
                 spin_b: f32, m: f32, inertia: f32),
             size_of::<Props>(),
+        );
+        check(
+            &module,
+            "PairForce",
+            fields!(PairForce; f: [f32; 3], i: u32, t: [f32; 3], _pad: u32),
+            size_of::<PairForce>(),
         );
         check(
             &module,

@@ -8,8 +8,7 @@ use std::sync::{Arc, Mutex, OnceLock};
 
 const COMMON: &str = include_str!("../../../shaders/common.wgsl");
 
-/// Storage buffers bound by the kernels that see the most (see shaders/common.wgsl, group 0 + args).
-const STORAGE_BINDINGS: u32 = 10;
+use super::bindings::{self, STORAGE_BINDINGS};
 
 pub struct Context {
     pub device: wgpu::Device,
@@ -19,23 +18,17 @@ pub struct Context {
     pub bgl_main: wgpu::BindGroupLayout,
     pub bgl_scan: wgpu::BindGroupLayout,
     pub bgl_args: wgpu::BindGroupLayout,
-    /// Every kernel compiled for engines of one system (`SINGLE`: every system base is the
-    /// constant 0, folded away), and, when first asked for, for engines of several.
+    /// Every kernel, compiled once: an engine of one system runs the same code as one of several
+    /// (so that a system's bits cannot depend on two compilations agreeing).
     pipelines: HashMap<&'static str, wgpu::ComputePipeline>,
-    batch_pipelines: OnceLock<HashMap<&'static str, wgpu::ComputePipeline>>,
-    layouts: [wgpu::PipelineLayout; 2],
+    /// The pipeline layouts: groups 0 and 1, and groups 0 to 2 (`neighbours::USES_ARGS`).
+    pub layouts: [wgpu::PipelineLayout; 2],
 }
 
 impl Context {
-    /// The kernel `name` for an engine of one system, or (`batch`) of several.
-    pub fn pipeline(&self, name: &str, batch: bool) -> &wgpu::ComputePipeline {
-        if batch {
-            &self
-                .batch_pipelines
-                .get_or_init(|| pipelines(&self.device, &self.layouts, false))[name]
-        } else {
-            &self.pipelines[name]
-        }
+    /// The kernel `name`.
+    pub fn pipeline(&self, name: &str) -> &wgpu::ComputePipeline {
+        &self.pipelines[name]
     }
 
     /// Byte stride between per-step parameter blocks bound with dynamic offsets.
@@ -152,6 +145,17 @@ pub fn context(filter: Option<&str>) -> Result<Arc<Context>> {
     Ok(ctx)
 }
 
+/// The limits the engine asks of an adapter that offers `have`: its storage bindings, and the
+/// largest binding and buffer it offers; the defaults otherwise (65 535 workgroups per dimension).
+pub fn granted(have: &wgpu::Limits) -> wgpu::Limits {
+    wgpu::Limits {
+        max_storage_buffers_per_shader_stage: STORAGE_BINDINGS,
+        max_storage_buffer_binding_size: have.max_storage_buffer_binding_size,
+        max_buffer_size: have.max_buffer_size,
+        ..wgpu::Limits::default()
+    }
+}
+
 fn build(adapter: wgpu::Adapter) -> Result<Context> {
     let info = adapter.get_info();
     let have = adapter.limits();
@@ -163,12 +167,7 @@ fn build(adapter: wgpu::Adapter) -> Result<Context> {
             STORAGE_BINDINGS
         );
     }
-    let limits = wgpu::Limits {
-        max_storage_buffers_per_shader_stage: STORAGE_BINDINGS,
-        max_storage_buffer_binding_size: have.max_storage_buffer_binding_size,
-        max_buffer_size: have.max_buffer_size,
-        ..wgpu::Limits::default()
-    };
+    let limits = granted(&have);
     let (device, queue) = pollster::block_on(adapter.request_device(&wgpu::DeviceDescriptor {
         label: Some("triax"),
         required_features: wgpu::Features::empty(),
@@ -180,55 +179,19 @@ fn build(adapter: wgpu::Adapter) -> Result<Context> {
     .with_context(|| format!("could not open a device on {}", info.name))?;
 
     let scope = device.push_error_scope(wgpu::ErrorFilter::Validation);
-    let storage = |binding: u32| wgpu::BindGroupLayoutEntry {
-        binding,
-        visibility: wgpu::ShaderStages::COMPUTE,
-        ty: wgpu::BindingType::Buffer {
-            ty: wgpu::BufferBindingType::Storage {
-                read_only: binding == 3,
-            },
-            has_dynamic_offset: false,
-            min_binding_size: None,
-        },
-        count: None,
+    let [bgl_main, bgl_scan, bgl_args] = bindings::layouts(&device);
+    let layout = |groups: &[Option<&wgpu::BindGroupLayout>]| {
+        device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
+            label: None,
+            bind_group_layouts: groups,
+            immediate_size: 0,
+        })
     };
-    let uniform = |binding: u32| wgpu::BindGroupLayoutEntry {
-        binding,
-        visibility: wgpu::ShaderStages::COMPUTE,
-        ty: wgpu::BindingType::Buffer {
-            ty: wgpu::BufferBindingType::Uniform,
-            has_dynamic_offset: true,
-            min_binding_size: None,
-        },
-        count: None,
-    };
-    let mut main_entries = vec![uniform(0)];
-    main_entries.extend((1..10).map(storage));
-    let bgl_main = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
-        label: Some("main"),
-        entries: &main_entries,
-    });
-    let bgl_scan = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
-        label: Some("scan"),
-        entries: &[uniform(0)],
-    });
-    let bgl_args = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
-        label: Some("args"),
-        entries: &[storage(0)],
-    });
-    let layout_main = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
-        label: Some("main"),
-        bind_group_layouts: &[Some(&bgl_main), Some(&bgl_scan)],
-        immediate_size: 0,
-    });
-    let layout_args = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
-        label: Some("args"),
-        bind_group_layouts: &[Some(&bgl_main), Some(&bgl_scan), Some(&bgl_args)],
-        immediate_size: 0,
-    });
+    let layout_main = layout(&[Some(&bgl_main), Some(&bgl_scan)]);
+    let layout_args = layout(&[Some(&bgl_main), Some(&bgl_scan), Some(&bgl_args)]);
 
     let layouts = [layout_main, layout_args];
-    let pipelines = pipelines(&device, &layouts, true);
+    let pipelines = pipelines(&device, &layouts);
     if let Some(e) = pollster::block_on(scope.pop()) {
         bail!("building the GPU kernels failed on {}: {e}", info.name);
     }
@@ -241,18 +204,15 @@ fn build(adapter: wgpu::Adapter) -> Result<Context> {
         bgl_scan,
         bgl_args,
         pipelines,
-        batch_pipelines: OnceLock::new(),
         layouts,
     })
 }
 
-/// Every kernel, with the override `SINGLE` (shaders/common.wgsl) set for engines of one system.
+/// Every kernel, by entry point.
 fn pipelines(
     device: &wgpu::Device,
     [layout_main, layout_args]: &[wgpu::PipelineLayout; 2],
-    single: bool,
 ) -> HashMap<&'static str, wgpu::ComputePipeline> {
-    let constants = [("SINGLE", if single { 1.0 } else { 0.0 })];
     let mut pipelines = HashMap::new();
     for (name, src, entries) in module_sources() {
         let module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
@@ -270,10 +230,7 @@ fn pipelines(
                 layout: Some(layout),
                 module: &module,
                 entry_point: Some(entry),
-                compilation_options: wgpu::PipelineCompilationOptions {
-                    constants: &constants,
-                    ..Default::default()
-                },
+                compilation_options: Default::default(),
                 cache: None,
             });
             pipelines.insert(entry, p);
@@ -282,10 +239,20 @@ fn pipelines(
     pipelines
 }
 
-/// Each kernel module's name, full WGSL source (the generated prelude, shaders/common.wgsl, its
-/// own files) and entry points.
+/// What every kernel module starts with: the generated constants and bindings, then
+/// shaders/common.wgsl.
+pub(super) fn common_source() -> String {
+    format!(
+        "{}\n{}\n{COMMON}",
+        super::shared::prelude(),
+        bindings::wgsl()
+    )
+}
+
+/// Each kernel module's name, full WGSL source (the generated constants and bindings,
+/// shaders/common.wgsl, its own files) and entry points.
 pub(super) fn module_sources() -> [(&'static str, String, &'static [&'static str]); 5] {
-    let head = format!("{}\n{COMMON}", super::shared::prelude());
+    let head = common_source();
     [
         ("bin", format!("{head}\n{}", bin::SOURCE), bin::ENTRIES),
         (
@@ -308,5 +275,19 @@ pub(super) fn module_sources() -> [(&'static str, String, &'static [&'static str
             format!("{head}\n{}", reduce::SOURCE),
             reduce::ENTRIES,
         ),
+    ]
+}
+
+/// Every WGSL file as written (without the generated prelude), by name.
+#[cfg(test)]
+pub(super) fn kernel_files() -> [(&'static str, &'static str); 7] {
+    [
+        ("canary.wgsl", super::canary::SOURCE),
+        ("common.wgsl", COMMON),
+        ("bin.wgsl", bin::SOURCE),
+        ("neighbours.wgsl", neighbours::SOURCE),
+        ("forces.wgsl", forces::SOURCE),
+        ("integrate.wgsl", integrate::SOURCE),
+        ("reduce.wgsl", reduce::SOURCE),
     ]
 }

@@ -14,14 +14,15 @@ macro_rules! shared {
 shared! {
     /// Indirect-dispatch argument slots (three words each), written by nb_decide / nb_finish:
     /// per-particle kernels, cell kernels, the cell scan, the pair-count scans, pair kernels,
-    /// the integrate kernel; `ARGS_SLOTS` of them.
+    /// the integrate kernel, FIRE's decision (one workgroup a system); `ARGS_SLOTS` of them.
     ARGS_N = 0;
     ARGS_CELLS = 1;
     ARGS_SCAN_CELLS = 2;
     ARGS_SCAN_N = 3;
     ARGS_PAIRS = 4;
     ARGS_INTEGRATE = 5;
-    ARGS_SLOTS = 6;
+    ARGS_FIRE = 6;
+    ARGS_SLOTS = 7;
     /// Workgroup size of the per-particle, per-cell and per-pair kernels (also the FIRE and
     /// reduction partial groups: `engine::FIRE_GROUP`), and of the scans.
     WG = 64;
@@ -30,10 +31,14 @@ shared! {
     JMASK = 0x3fff_ffff;
     CONTACT = 0x8000_0000;
     SLIDING = 0x4000_0000;
-    /// Why `Status.halt` stopped the engine: the pair list overflowed its capacity, or the list
-    /// guard found a stale list between decisions (`engine::ListRule`).
+    /// Why `Status.halt` stopped the engine: the pair list overflowed its capacity, the list
+    /// guard found a stale list between decisions (`engine::ListRule`), or the build's two
+    /// passes disagreed.
     HALT_OVERFLOW = 1;
     HALT_STALE = 2;
+    /// nb_fill found another number of pairs for a particle than nb_count did: a fault of the
+    /// device or its compiler, which fails the run.
+    HALT_MISMATCH = 3;
     /// The reduced totals (words, f32 or u32 bits), shaders/reduce.wgsl: Σ f_a l_b (9), Σ n_a n_b
     /// (9), affine stiffness (3), Σ fn, elastic energy, max overlap ratio, contacts, sliding
     /// contacts; `NQ` words per contact partial; then the strong and weak fabric (9 each), the
@@ -72,6 +77,9 @@ shared! {
     MODE_GUARD = 0;
     MODE_DECIDE = 1;
     MODE_IDLE = 2;
+    /// Words per case of the double-float canary (shaders/canary.wgsl): a, b, c, d in, then
+    /// two_prod(a, b), two_sum(a, b) and df_mul(a + c, b + d) out.
+    CANARY_WORDS = 12;
 }
 
 /// The WGSL prelude: one `const NAME: u32 = …u;` per entry of [`TABLE`].
@@ -88,18 +96,9 @@ pub fn prelude() -> String {
 mod tests {
     use super::*;
 
-    const SOURCES: [(&str, &str); 6] = [
-        ("common", include_str!("../../../shaders/common.wgsl")),
-        ("bin", super::super::bin::SOURCE),
-        ("neighbours", super::super::neighbours::SOURCE),
-        ("forces", super::super::forces::SOURCE),
-        ("integrate", super::super::integrate::SOURCE),
-        ("reduce", super::super::reduce::SOURCE),
-    ];
-
     #[test]
     fn the_kernels_take_every_shared_constant_from_the_prelude() {
-        for (file, src) in SOURCES {
+        for (file, src) in super::super::device::kernel_files() {
             for (name, _) in TABLE {
                 assert!(
                     !src.contains(&format!("const {name}:")),
