@@ -309,6 +309,9 @@ fn study(
     let out = out.ok_or_else(|| usage("triax study needs --out DIR"))?;
     let (sf, plan) = study::load(&file, &common.sets)?;
     let text = std::fs::read_to_string(&file)?;
+    make_out_dir(&out)?;
+    // One runner per study directory (its tasks lock their own directories).
+    let _lock = triax::lock::DirLock::acquire(&out, "study")?;
     study::write_plan(&out, &text, &plan)?;
     let only = only
         .map(|s| study::parse_task_list(s, plan.tasks.len()))
@@ -675,6 +678,17 @@ fn study_action(action: StudyAction) -> Result<()> {
                 rows.len(),
                 dir.join("study.csv").display()
             );
+            let corrupt: Vec<String> = rows
+                .iter()
+                .filter(|r| r.status == triax::study::CORRUPT)
+                .map(|r| r.task.to_string())
+                .collect();
+            if !corrupt.is_empty() {
+                anyhow::bail!(
+                    "study collect: the summary.json of task(s) {} cannot be read (marked corrupt in study.csv); running the study again redoes them",
+                    corrupt.join(", ")
+                );
+            }
         }
         StudyAction::Prep { dir, index, common } => {
             triax::study::run_prep(&dir, index, &common.spec())?

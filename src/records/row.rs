@@ -183,6 +183,9 @@ impl Series {
 /// never cut short by a signal).
 pub struct SeriesWriter {
     file: std::fs::File,
+    path: std::path::PathBuf,
+    /// Bytes of whole rows (and the header) written.
+    len: u64,
     header_done: bool,
     pub rows: usize,
 }
@@ -193,6 +196,8 @@ impl SeriesWriter {
             .with_context(|| format!("cannot create {}", path.display()))?;
         Ok(SeriesWriter {
             file,
+            path: path.to_path_buf(),
+            len: 0,
             header_done: false,
             rows: 0,
         })
@@ -205,8 +210,15 @@ impl SeriesWriter {
             .from_writer(Vec::new());
         w.serialize(row)?;
         let bytes = w.into_inner()?;
-        self.file.write_all(&bytes)?;
-        self.file.flush()?;
+        let whole = self.len;
+        let written = self.file.write_all(&bytes).and_then(|_| self.file.flush());
+        if let Err(e) = written {
+            // A full disk can take part of a row: cut the file back to its last whole row.
+            self.file.set_len(whole).ok();
+            return Err(e)
+                .with_context(|| format!("cannot write a row to {}", self.path.display()));
+        }
+        self.len += bytes.len() as u64;
         self.header_done = true;
         self.rows += 1;
         Ok(())

@@ -1,7 +1,7 @@
 //! `collect`: every task's summary merged into DIR/study.csv, the errors against the study's
 //! reference task, and the study's figures.
 
-use super::files::{read_plan, task_dir, task_outcome};
+use super::files::{read_plan, task_dir};
 use super::plan::{config_of, overrides_text, Plan, Task};
 use crate::measure;
 use crate::records::{self, Path as StressPath, Row, Status};
@@ -83,9 +83,19 @@ pub fn collect(dir: &Path) -> Result<Vec<StudyRow>> {
     let plan = read_plan(dir)?;
     let mut rows = Vec::new();
     for t in &plan.tasks {
-        let outcome = task_outcome(dir, t.id);
-        let status = outcome.as_ref().map(|o| o.status().to_string());
-        let mut row = StudyRow::pending(t, status.unwrap_or_else(|| "pending".into()));
+        // A summary cut off while it was written is `corrupt` (the study runs the task again).
+        let (outcome, status) = match records::read_outcome(&task_dir(dir, t.id)) {
+            Ok(Some(o)) => {
+                let status = o.status().to_string();
+                (Some(o), status)
+            }
+            Ok(None) => (None, "pending".to_string()),
+            Err(e) => {
+                crate::run::log(&format!("study collect: task {}: {e:#}", t.id));
+                (None, CORRUPT.to_string())
+            }
+        };
+        let mut row = StudyRow::pending(t, status);
         if let Some(s) = outcome.as_ref().and_then(|o| o.summary()) {
             row.particles = s.particles;
             row.e0 = s.e0;
@@ -127,6 +137,9 @@ pub fn collect(dir: &Path) -> Result<Vec<StudyRow>> {
     }
     Ok(rows)
 }
+
+/// study.csv's status of a task whose summary.json cannot be read.
+pub const CORRUPT: &str = "corrupt";
 
 /// ε1 up to which the series are compared with the reference.
 const COMPARE_TO: f64 = 0.03;

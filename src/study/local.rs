@@ -4,6 +4,7 @@
 use super::jobs::{group_tasks, Job};
 use super::plan::Plan;
 use crate::engine::Backend;
+use crate::error::ResultExt;
 use crate::run;
 use anyhow::{Context, Result};
 use std::path::Path;
@@ -132,8 +133,18 @@ impl Local {
         let mut next = 0;
         let mut running: Vec<Running> = Vec::new();
         let mut failed = Vec::new();
-        while next < queue.len() || !running.is_empty() {
-            while running.len() < self.jobs.max(1) && next < queue.len() {
+        let mut stopping = false;
+        while (next < queue.len() && !stopping) || !running.is_empty() {
+            if !stopping && crate::stop::requested().is_some() {
+                // Each child stops at its next restart boundary with a checkpoint; wait for them.
+                stopping = true;
+                run::log("study: stopping: every running task writes its checkpoint, then the study exits (resume it by running it again)");
+                for r in &running {
+                    // SAFETY: kill(2) on a child of ours that has not been reaped yet.
+                    unsafe { libc::kill(r.child.id() as libc::pid_t, libc::SIGTERM) };
+                }
+            }
+            while running.len() < self.jobs.max(1) && next < queue.len() && !stopping {
                 running.push(self.start(exe, dir, &queue[next], logs)?);
                 next += 1;
             }
@@ -149,6 +160,13 @@ impl Local {
                     failed.push(r.job);
                 }
             }
+        }
+        if let Some(sig) = crate::stop::requested() {
+            return Err(anyhow::anyhow!(
+                "study stopped by {}: its running tasks wrote their checkpoints; run the study again to go on",
+                crate::stop::signal_name(sig)
+            ))
+            .class(crate::error::Class::Interrupted);
         }
         Ok(failed)
     }

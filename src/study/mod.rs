@@ -14,7 +14,7 @@ mod plan;
 mod slurm;
 mod tasks;
 
-pub use collect::{collect, StudyRow};
+pub use collect::{collect, StudyRow, CORRUPT};
 pub use files::{prep_done, read_plan, sample_path, task_dir, task_done, task_outcome, write_plan};
 pub use jobs::{group_tasks, parse_task_list, pending, pending_of, task_groups, Job};
 pub use local::Local;

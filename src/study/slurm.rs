@@ -74,17 +74,22 @@ pub fn sbatch_scripts(
             s += &format!("#SBATCH --partition={p}\n");
         }
         s += &format!("#SBATCH --output={}/logs/{what}-%a.log\n", dir.display());
+        // Ahead of the time limit (and on preemption, SIGTERM) the task writes its checkpoint
+        // and exits 5; the script requeues it, and the requeued task resumes (`--resume` is
+        // implied: finished runs are kept, checkpointed ones go on).
+        s += "#SBATCH --signal=B:USR1@120\n#SBATCH --requeue\n";
         let backend = if slurm.gpus_per_task > 0 {
             Backend::Gpu
         } else {
             Backend::Cpu
         };
         s += &format!(
-            "exec {} study {what} {} \"$SLURM_ARRAY_TASK_ID\" --threads {} --backend {backend}\n",
+            "{} study {what} {} \"$SLURM_ARRAY_TASK_ID\" --threads {} --backend {backend} &\n",
             exe.display(),
             dir.display(),
             slurm.cpus_per_task.max(1)
         );
+        s += REQUEUE_ON_STOP;
         s
     };
     let tasks = match &groups {
@@ -93,6 +98,20 @@ pub fn sbatch_scripts(
     };
     (script("prep", plan.preps.len()), tasks)
 }
+
+/// The batch script's tail: pass USR1/TERM on to the task (bash runs traps only between commands,
+/// so the task runs in the background and is waited for), and requeue the array task when it
+/// stopped at a checkpoint (exit 5).
+const REQUEUE_ON_STOP: &str = r#"pid=$!
+trap 'kill -USR1 "$pid" 2>/dev/null' USR1
+trap 'kill -TERM "$pid" 2>/dev/null' TERM
+wait "$pid"; rc=$?
+while kill -0 "$pid" 2>/dev/null; do wait "$pid"; rc=$?; done
+if [ "$rc" -eq 5 ]; then
+    scontrol requeue "${SLURM_ARRAY_JOB_ID}_${SLURM_ARRAY_TASK_ID}"
+fi
+exit "$rc"
+"#;
 
 /// The commands that submit a study to Slurm: the preparation array, then the task array after it.
 pub fn sbatch_commands(dir: &Path) -> (Vec<String>, Vec<String>) {
@@ -181,6 +200,15 @@ mod tests {
             "{task}"
         );
         assert!(!task.contains("--gres"));
+        // Stopped ahead of the limit, the task checkpoints (exit 5) and is requeued.
+        assert!(
+            task.contains("#SBATCH --signal=B:USR1@120\n#SBATCH --requeue\n"),
+            "{task}"
+        );
+        assert!(
+            task.contains("if [ \"$rc\" -eq 5 ]; then\n    scontrol requeue"),
+            "{task}"
+        );
         let (_, sub) = sbatch_commands(Path::new("out/s"));
         assert!(sub.iter().any(|a| a == "--dependency=afterok:PREP_JOB_ID"));
         // On GPU nodes an array index runs a group of tasks that share one engine: here the six

@@ -1,0 +1,250 @@
+//! Runs that survive their scheduler and their neighbours, through the real binary: SIGTERM,
+//! SIGINT and SIGUSR1 stop a run at its next restart boundary with a checkpoint, a summary
+//! `interrupted` and exit 5, and `--resume` continues it byte-identically; a second signal ends
+//! it at once; a second run into a locked directory is refused at once.
+
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+const ROOT: &str = env!("CARGO_MANIFEST_DIR");
+
+fn tmp(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("triax-signals-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+fn triax(args: &[String]) -> Command {
+    let mut c = Command::new(env!("CARGO_BIN_EXE_triax"));
+    c.args(args)
+        .env_remove("TRIAX_ADAPTER")
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped());
+    c
+}
+
+/// `triax shear` CTC of the committed sample to 2 % on the CPU, as tests/golden.rs runs it.
+fn ctc_args(out: &Path, extra: &[&str]) -> Vec<String> {
+    let mut a: Vec<String> = vec![
+        "shear".into(),
+        format!("{ROOT}/configs/paper.toml"),
+        "--sample".into(),
+        format!("{ROOT}/tests/data/sample1000.bin"),
+        "--path".into(),
+        "ctc".into(),
+        "--backend".into(),
+        "cpu".into(),
+        "--threads".into(),
+        "1".into(),
+        "--set".into(),
+        "shear.max_axial_strain=0.02".into(),
+    ];
+    a.extend(extra.iter().map(|s| s.to_string()));
+    a.extend(["--out".into(), out.to_string_lossy().into_owned()]);
+    a
+}
+
+fn signal(child: &Child, sig: i32) {
+    // SAFETY: kill(2) on our own child's pid.
+    assert_eq!(unsafe { libc::kill(child.id() as i32, sig) }, 0);
+}
+
+/// Wait for `child`; (exit code, stderr).
+fn finish(child: Child) -> (i32, String) {
+    let out = child.wait_with_output().unwrap();
+    let code = out
+        .status
+        .code()
+        .unwrap_or_else(|| 128 + signal_of(&out.status));
+    (code, String::from_utf8_lossy(&out.stderr).into_owned())
+}
+
+fn signal_of(s: &std::process::ExitStatus) -> i32 {
+    use std::os::unix::process::ExitStatusExt;
+    s.signal().unwrap_or(0)
+}
+
+/// The digest tests/golden.rs holds for this CTC run: the uninterrupted series.
+fn golden_digest() -> String {
+    let text = std::fs::read_to_string(format!("{ROOT}/tests/data/golden/ctc.json")).unwrap();
+    let v: serde_json::Value = serde_json::from_str(&text).unwrap();
+    v["series_fnv1a64"].as_str().unwrap().to_string()
+}
+
+fn digest(path: &Path) -> String {
+    let bytes = std::fs::read(path).unwrap();
+    let h = bytes.iter().fold(0xcbf2_9ce4_8422_2325u64, |h, &b| {
+        (h ^ b as u64).wrapping_mul(0x0100_0000_01b3)
+    });
+    format!("{h:016x}")
+}
+
+fn status_of(dir: &Path) -> String {
+    let text = std::fs::read_to_string(dir.join("summary.json")).unwrap();
+    let v: serde_json::Value = serde_json::from_str(&text).unwrap();
+    v["status"].as_str().unwrap().to_string()
+}
+
+#[test]
+fn sigterm_three_seconds_into_a_shear_checkpoints_and_resumes_byte_identically() {
+    let d = tmp("term");
+    let out = d.join("ctc");
+    let child = triax(&ctc_args(&out, &[])).spawn().unwrap();
+    std::thread::sleep(Duration::from_secs(3));
+    signal(&child, libc::SIGTERM);
+    let (code, err) = finish(child);
+    assert_eq!(code, 5, "an interrupted run exits 5: {err}");
+    assert_eq!(status_of(&out), "interrupted");
+    assert!(out.join("shear.checkpoint").exists(), "{err}");
+    let (code, err) = finish(triax(&ctc_args(&out, &["--resume"])).spawn().unwrap());
+    assert_eq!(code, 0, "{err}");
+    assert_eq!(status_of(&out), "ok");
+    assert_eq!(digest(&out.join("series.csv")), golden_digest());
+    std::fs::remove_dir_all(d).unwrap();
+}
+
+#[test]
+fn a_second_signal_ends_the_run_at_once() {
+    let d = tmp("twice");
+    let out = d.join("ctc");
+    let child = triax(&ctc_args(&out, &[])).spawn().unwrap();
+    std::thread::sleep(Duration::from_millis(1500));
+    signal(&child, libc::SIGINT);
+    std::thread::sleep(Duration::from_millis(100));
+    let t = Instant::now();
+    signal(&child, libc::SIGINT);
+    let (code, _) = finish(child);
+    assert_eq!(code, 128 + libc::SIGINT);
+    assert!(
+        t.elapsed() < Duration::from_secs(1),
+        "took {:?}",
+        t.elapsed()
+    );
+    std::fs::remove_dir_all(d).unwrap();
+}
+
+#[test]
+fn a_second_run_into_a_locked_directory_is_refused_and_the_first_is_untouched() {
+    let d = tmp("lock");
+    let out = d.join("ctc");
+    let first = triax(&ctc_args(&out, &[])).spawn().unwrap();
+    std::thread::sleep(Duration::from_millis(1500));
+    let t = Instant::now();
+    let mut psc = ctc_args(&out, &[]);
+    let at = psc.iter().position(|a| a == "ctc").unwrap();
+    psc[at] = "psc".into();
+    let (code, err) = finish(triax(&psc).spawn().unwrap());
+    assert_eq!(code, 2, "{err}");
+    assert!(err.contains(&format!("pid {}", first.id())), "{err}");
+    assert!(
+        t.elapsed() < Duration::from_secs(1),
+        "refused after {:?}",
+        t.elapsed()
+    );
+    let (code, err) = finish(first);
+    assert_eq!(code, 0, "{err}");
+    assert_eq!(digest(&out.join("series.csv")), golden_digest());
+    std::fs::remove_dir_all(d).unwrap();
+}
+
+#[test]
+fn resume_on_an_empty_directory_starts_afresh() {
+    // What a requeued Slurm task does when its first attempt was stopped before any checkpoint.
+    let d = tmp("fresh");
+    let out = d.join("ctc");
+    let args = ctc_args(&out, &["--resume", "--set", "shear.max_axial_strain=0.001"]);
+    let (code, err) = finish(triax(&args).spawn().unwrap());
+    assert_eq!(code, 0, "{err}");
+    assert_eq!(status_of(&out), "ok");
+    std::fs::remove_dir_all(d).unwrap();
+}
+
+fn golden_digest_of(path: &str) -> String {
+    let text = std::fs::read_to_string(format!("{ROOT}/tests/data/golden/{path}.json")).unwrap();
+    let v: serde_json::Value = serde_json::from_str(&text).unwrap();
+    v["series_fnv1a64"].as_str().unwrap().to_string()
+}
+
+#[test]
+fn sigterm_into_a_preparation_checkpoints_and_resumes_to_the_same_sample() {
+    let d = tmp("prep");
+    let args = |out: &Path, extra: &[&str]| -> Vec<String> {
+        let mut a: Vec<String> = ["prepare", &format!("{ROOT}/configs/paper.toml")]
+            .iter()
+            .map(|s| s.to_string())
+            .collect();
+        a.extend(
+            [
+                "--set",
+                "sample.particles=1000",
+                "--backend",
+                "cpu",
+                "--out",
+            ]
+            .map(String::from),
+        );
+        a.push(out.to_string_lossy().into_owned());
+        a.extend(extra.iter().map(|s| s.to_string()));
+        a
+    };
+    let (whole, cut) = (d.join("whole.bin"), d.join("cut.bin"));
+    let (code, err) = finish(triax(&args(&whole, &[])).spawn().unwrap());
+    assert_eq!(code, 0, "{err}");
+    let child = triax(&args(&cut, &[])).spawn().unwrap();
+    std::thread::sleep(Duration::from_secs(3));
+    signal(&child, libc::SIGTERM);
+    let (code, err) = finish(child);
+    assert_eq!(code, 5, "{err}");
+    assert!(
+        !cut.exists() && d.join("cut.bin.checkpoint").exists(),
+        "{err}"
+    );
+    let (code, err) = finish(triax(&args(&cut, &["--resume"])).spawn().unwrap());
+    assert_eq!(code, 0, "{err}");
+    assert!(
+        std::fs::read(&cut).unwrap() == std::fs::read(&whole).unwrap(),
+        "the samples differ"
+    );
+    std::fs::remove_dir_all(d).unwrap();
+}
+
+#[test]
+fn sigterm_into_the_paper_stops_both_shears_and_resume_finishes_them_identically() {
+    let d = tmp("paper");
+    let out = d.join("paper");
+    let args = |extra: &[&str]| -> Vec<String> {
+        let mut a: Vec<String> = vec![
+            "paper".into(),
+            "--sample".into(),
+            format!("{ROOT}/tests/data/sample1000.bin"),
+            "--backend".into(),
+            "cpu".into(),
+            "--set".into(),
+            "shear.max_axial_strain=0.02".into(),
+            "--out".into(),
+            out.to_string_lossy().into_owned(),
+        ];
+        a.extend(extra.iter().map(|s| s.to_string()));
+        a
+    };
+    let child = triax(&args(&[])).spawn().unwrap();
+    std::thread::sleep(Duration::from_secs(3));
+    signal(&child, libc::SIGTERM);
+    let (code, err) = finish(child);
+    assert_eq!(code, 5, "{err}");
+    for p in ["ctc", "psc"] {
+        assert_eq!(status_of(&out.join(p)), "interrupted", "{p}: {err}");
+    }
+    let (code, err) = finish(triax(&args(&["--resume"])).spawn().unwrap());
+    assert_eq!(code, 0, "{err}");
+    for p in ["ctc", "psc"] {
+        assert_eq!(
+            digest(&out.join(p).join("series.csv")),
+            golden_digest_of(p),
+            "{p}"
+        );
+    }
+    std::fs::remove_dir_all(d).unwrap();
+}
