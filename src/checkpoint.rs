@@ -170,7 +170,7 @@ mod tests {
         .unwrap();
         let (k, was, now) = first_difference(&a, &b);
         assert_eq!(k, "shear.strain_per_step");
-        assert_eq!((was.as_str(), now.as_str()), ("2e-7", "4e-7"));
+        assert_eq!((was.as_str(), now.as_str()), ("0.0000002", "0.0000004"));
     }
 
     fn tiny() -> (State, Config) {
