@@ -55,7 +55,8 @@ fn isotropic_compression_reaches_its_target_in_equilibrium() {
     // The stresses were within their tolerance when the stop criterion was met; the saved
     // stresses are those after the hold, which moved the mean stress by the recorded change and
     // may shift load between the axes a little (a packing this small has few contacts per axis).
-    assert!(info.hold_pressure_change.abs() <= cfg.prepare.hold_tolerance);
+    // (The hold change and the unbalanced ratio are not asserted: `prepare` itself refuses a
+    // packing past their tolerances.)
     let mean = info.stress.iter().sum::<f64>() / 3.0;
     assert!(
         (mean - 100e3).abs() / 100e3
@@ -68,10 +69,11 @@ fn isotropic_compression_reaches_its_target_in_equilibrium() {
             "stress {s}"
         );
     }
-    assert!(info.unbalanced <= cfg.prepare.unbalanced_tolerance);
-    // A frictionless random packing is dense: near random close packing.
-    assert!((0.5..0.65).contains(&info.e0), "e0 = {}", info.e0);
-    assert!((5.6..6.6).contains(&info.cn0), "cn0 = {}", info.cn0);
+    // A frictionless random packing at rest is dense and isostatic. Measured at 300 spheres: e0
+    // 0.5617, CN0 6.033; the bands are ±0.015 and ±0.12, about 4× the seed scatter at 1000
+    // spheres (README: e0 0.557–0.562) scaled to 300 by 1/√N.
+    assert!((info.e0 - 0.5617).abs() < 0.015, "e0 = {}", info.e0);
+    assert!((info.cn0 - 6.033).abs() < 0.12, "cn0 = {}", info.cn0);
     assert_eq!(state.len(), 300);
 }
 
@@ -99,13 +101,14 @@ fn servo_holds_the_confining_stress_in_ctc() {
     let s = sample1000();
     let r = shear(&s.state, StressPath::Ctc, 0.01, 2);
     let sm = &r.summary;
+    // Measured on the committed sample: 159 Pa mean, 747 Pa largest; bars about 3×.
     assert!(
-        sm.servo_mean_dev_pa <= 1000.0,
+        sm.servo_mean_dev_pa <= 500.0,
         "mean deviation {} Pa",
         sm.servo_mean_dev_pa
     );
     assert!(
-        sm.servo_max_dev_pa <= 5000.0,
+        sm.servo_max_dev_pa <= 2500.0,
         "max deviation {} Pa",
         sm.servo_max_dev_pa
     );
@@ -116,11 +119,14 @@ fn servo_holds_the_confining_stress_in_ctc() {
         checked += 1;
     }
     assert!(checked > 50);
+    // Measured 2.925 to ε1 = 1 %; ±3.1 %, the seed scatter of the peak at 1000 spheres (README),
+    // so that a change of the law's strength (half the friction, say) fails here.
     assert!(
-        sm.peak_ratio > 2.0,
-        "a dense sample must be strong: peak σ1/σ3 = {}",
+        (sm.peak_ratio / 2.925 - 1.0).abs() < 0.031,
+        "peak σ1/σ3 = {}",
         sm.peak_ratio
     );
+    // Measured 0.031: the cell stays principal-aligned.
     assert!(sm.max_offdiag_stress_ratio < 0.05);
 }
 
@@ -128,16 +134,24 @@ fn servo_holds_the_confining_stress_in_ctc() {
 fn psc_keeps_eps2_exactly_zero_and_holds_sigma3() {
     let s = sample1000();
     let r = shear(&s.state, StressPath::Psc, 0.01, 2);
+
     assert!(
         r.rows.iter().all(|row| row.eps2 == 0.0),
         "ε2 must be exactly zero"
     );
-    assert!(r.summary.servo_mean_dev_pa <= 1000.0 && r.summary.servo_max_dev_pa <= 5000.0);
-    // Plane strain builds up σ2 between σ3 and σ1.
+    // Measured: 154 Pa mean, 465 Pa largest; bars about 3×.
+    assert!(r.summary.servo_mean_dev_pa <= 500.0 && r.summary.servo_max_dev_pa <= 1500.0);
+    // Plane strain builds up σ2 between σ3 and σ1: measured b = 0.333 and σ1/σ3 = 3.794 at the
+    // peak to ε1 = 1 %; ±0.04 in b and ±3.1 % (the seed scatter of a 1000-sphere peak) in σ1/σ3.
     assert!(
-        (0.2..0.6).contains(&r.summary.b_at_peak),
+        (r.summary.b_at_peak - 0.333).abs() < 0.04,
         "b at peak {}",
         r.summary.b_at_peak
+    );
+    assert!(
+        (r.summary.peak_ratio / 3.794 - 1.0).abs() < 0.031,
+        "peak σ1/σ3 {}",
+        r.summary.peak_ratio
     );
     // Axial strain is the imposed one, up to the f64 rounding of 5e4 length increments.
     let last = r.rows.last().unwrap();
