@@ -3,7 +3,7 @@
 //! which are themselves valid dense periodic packings (contacts and all).
 
 use crate::cell::Cell;
-use crate::engine::{ContactHistory, EngineSpec, Physics, State};
+use crate::engine::{ContactHistory, EngineSpec, PhaseTimes, Physics, State};
 use anyhow::{bail, Context, Result};
 use std::path::Path;
 use std::time::Instant;
@@ -145,6 +145,49 @@ pub struct BenchResult {
     pub list_replays: u64,
     /// Steps between rebuild decisions (`run.rebuild_check_every`).
     pub check_every: u32,
+    /// Where the timed steps went, from an engine that times its phases (the CPU engine).
+    pub phases: Option<PhaseSplit>,
+}
+
+/// A step's time split by phase (µs a step, over all systems), as the engine timed it.
+#[derive(Debug, serde::Serialize)]
+pub struct PhaseSplit {
+    pub force_us: f64,
+    pub particle_us: f64,
+    pub sums_us: f64,
+    pub rebuild_us: f64,
+}
+
+impl PhaseSplit {
+    fn per_step(t: PhaseTimes, steps: u32) -> Self {
+        let us = |s: f64| 1e6 * s / steps as f64;
+        PhaseSplit {
+            force_us: us(t.force),
+            particle_us: us(t.particle),
+            sums_us: us(t.sums),
+            rebuild_us: us(t.rebuild),
+        }
+    }
+
+    /// One line for the bench's report: µs a step and share of the timed phases.
+    pub fn line(&self) -> String {
+        let parts = [
+            ("force pass", self.force_us),
+            ("particle pass", self.particle_us),
+            ("sums", self.sums_us),
+            ("rebuilds", self.rebuild_us),
+        ];
+        let total: f64 = parts
+            .iter()
+            .map(|p| p.1)
+            .sum::<f64>()
+            .max(f64::MIN_POSITIVE);
+        let each: Vec<String> = parts
+            .iter()
+            .map(|(name, us)| format!("{name} {us:.1} µs ({:.1} %)", 100.0 * us / total))
+            .collect();
+        format!("step split: {}", each.join(", "))
+    }
 }
 
 /// Peak resident memory of this process (Linux VmHWM), 0 where unknown.
@@ -180,11 +223,16 @@ pub fn run(
     engine.advance(warmup, &vec![[0.0; 3]; copies.len()])?;
     engine.sums(0)?;
     let before = engine.counters();
+    let times_before = engine.phase_times();
     let start = Instant::now();
     engine.advance(steps, &vec![rate; copies.len()])?;
     let sums = engine.sums(0)?;
     let seconds = start.elapsed().as_secs_f64();
     let after = engine.counters();
+    let phases = engine
+        .phase_times()
+        .zip(times_before)
+        .map(|(a, b)| PhaseSplit::per_step(a.since(b), steps));
     let per_step = |a: u64, b: u64| (a - b) as f64 / steps as f64;
     let info = engine.info();
     let n = state.len();
@@ -207,5 +255,6 @@ pub fn run(
         readback_bytes_per_step: per_step(after.readback_bytes, before.readback_bytes),
         list_replays: after.replays - before.replays,
         check_every: phys.check_every,
+        phases,
     })
 }

@@ -418,6 +418,45 @@ pub struct Counters {
     pub replays: u64,
 }
 
+/// Where an engine's work went (s, summed since it was made): `triax bench`'s split of a step.
+/// Kept by the CPU engine, whose passes run one after the other on the host.
+#[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize)]
+pub struct PhaseTimes {
+    /// Pair forces (`cpu` force pass).
+    pub force: f64,
+    /// The per-particle gather, kick and drift.
+    pub particle: f64,
+    /// The readings (`Engine::sums` and the requests).
+    pub sums: f64,
+    /// Neighbour-list decisions and rebuilds.
+    pub rebuild: f64,
+    /// Steps taken.
+    pub steps: u64,
+}
+
+impl PhaseTimes {
+    pub fn plus(self, o: Self) -> Self {
+        PhaseTimes {
+            force: self.force + o.force,
+            particle: self.particle + o.particle,
+            sums: self.sums + o.sums,
+            rebuild: self.rebuild + o.rebuild,
+            steps: self.steps + o.steps,
+        }
+    }
+
+    /// The time spent since `before`.
+    pub fn since(self, before: Self) -> Self {
+        PhaseTimes {
+            force: self.force - before.force,
+            particle: self.particle - before.particle,
+            sums: self.sums - before.sums,
+            rebuild: self.rebuild - before.rebuild,
+            steps: self.steps - before.steps,
+        }
+    }
+}
+
 /// Per-particle contact force and torque (N, N·m).
 pub type ForcesAndTorques = (Vec<[f64; 3]>, Vec<[f64; 3]>);
 
@@ -455,6 +494,10 @@ pub trait Engine {
     /// Work issued so far (see `Counters`).
     fn counters(&self) -> Counters {
         Counters::default()
+    }
+    /// Where the work went, for an engine that times its phases (see `PhaseTimes`).
+    fn phase_times(&self) -> Option<PhaseTimes> {
+        None
     }
 }
 
@@ -499,6 +542,10 @@ pub trait Batch {
     /// How many systems share one engine: all of them when one engine holds the batch, 1 when
     /// each system has its own ([`Each`]).
     fn systems_in_engine(&self) -> usize;
+    /// `Engine::phase_times` over the batch.
+    fn phase_times(&self) -> Option<PhaseTimes> {
+        None
+    }
 }
 
 /// A batch of one engine per system, stepped one after the other.
@@ -616,6 +663,13 @@ impl Batch for Each {
 
     fn systems_in_engine(&self) -> usize {
         1
+    }
+
+    fn phase_times(&self) -> Option<PhaseTimes> {
+        self.engines
+            .iter()
+            .map(|e| e.phase_times())
+            .try_fold(PhaseTimes::default(), |a, t| Some(a.plus(t?)))
     }
 }
 

@@ -1,0 +1,210 @@
+//! The neighbour list: cell-list binning (O(N)), the half list of pairs (i < j) sorted by (i, j),
+//! the tangential history carried from the old list, and the reverse CSR the gather reads.
+
+use super::{CpuEngine, SpringBlock, CHUNK, IN_CONTACT};
+use crate::cell::Cell;
+use crate::contact::LANES;
+use crate::engine::ContactHistory;
+use crate::vec3::dot;
+use rayon::prelude::*;
+
+/// Particles binned into cells at least one listing distance wide, as a counting sort.
+struct Bins {
+    /// Cells along each axis.
+    nc: [usize; 3],
+    /// CSR over cells: particles `order[start[c]..start[c + 1]]` lie in cell `c`.
+    start: Vec<u32>,
+    order: Vec<u32>,
+    /// Positions in `order`'s order, so that scanning a cell reads contiguous memory.
+    pos: Vec<[f64; 3]>,
+}
+
+impl Bins {
+    fn new(s: &[[f64; 3]], length: [f64; 3], cutoff: f64) -> Self {
+        let nc: [usize; 3] =
+            std::array::from_fn(|k| ((length[k] / cutoff).floor() as usize).max(1));
+        let mut bins = Bins {
+            nc,
+            start: vec![0; nc[0] * nc[1] * nc[2] + 1],
+            order: vec![0; s.len()],
+            pos: vec![[0.0; 3]; s.len()],
+        };
+        let cells: Vec<usize> = s.iter().map(|s| bins.flat(bins.cell_of(s))).collect();
+        for &c in &cells {
+            bins.start[c + 1] += 1;
+        }
+        for c in 0..bins.start.len() - 1 {
+            bins.start[c + 1] += bins.start[c];
+        }
+        let mut fill = bins.start.clone();
+        for (i, &c) in cells.iter().enumerate() {
+            let at = fill[c] as usize;
+            bins.order[at] = i as u32;
+            bins.pos[at] = s[i];
+            fill[c] += 1;
+        }
+        bins
+    }
+
+    fn cell_of(&self, s: &[f64; 3]) -> [usize; 3] {
+        let nc = self.nc;
+        std::array::from_fn(|k| ((s[k] * nc[k] as f64) as usize).min(nc[k] - 1))
+    }
+
+    fn flat(&self, c: [usize; 3]) -> usize {
+        (c[0] * self.nc[1] + c[1]) * self.nc[2] + c[2]
+    }
+
+    /// Distinct neighbouring cells of `c` along an axis of `m` cells (fewer than 3: no
+    /// duplicates), in increasing order, and how many there are.
+    fn neighbours(c: usize, m: usize) -> ([usize; 3], usize) {
+        let mut v = [(c + m - 1) % m, c, (c + 1) % m];
+        v.sort_unstable();
+        let mut len = 1;
+        for k in 1..3 {
+            if v[k] != v[len - 1] {
+                v[len] = v[k];
+                len += 1;
+            }
+        }
+        (v, len)
+    }
+
+    /// Push every j > i within `rc(j)` of particle i (at `si`) onto `out`, in no order.
+    fn candidates(
+        &self,
+        i: usize,
+        si: &[f64; 3],
+        cell: &Cell,
+        rc: impl Fn(usize) -> f64,
+        out: &mut Vec<u32>,
+    ) {
+        let ci = self.cell_of(si);
+        let (xa, na) = Self::neighbours(ci[0], self.nc[0]);
+        let (xb, nb) = Self::neighbours(ci[1], self.nc[1]);
+        let (xc, ncc) = Self::neighbours(ci[2], self.nc[2]);
+        for &a in &xa[..na] {
+            for &b in &xb[..nb] {
+                for &c in &xc[..ncc] {
+                    let cf = self.flat([a, b, c]);
+                    let (lo, hi) = (self.start[cf] as usize, self.start[cf + 1] as usize);
+                    for (&j, sj) in self.order[lo..hi].iter().zip(&self.pos[lo..hi]) {
+                        if (j as usize) <= i {
+                            continue;
+                        }
+                        let (_, dx) = cell.branch(si, sj);
+                        let r = rc(j as usize);
+                        if dot(dx, dx) < r * r {
+                            out.push(j);
+                        }
+                    }
+                }
+            }
+        }
+    }
+}
+
+impl CpuEngine {
+    /// Rebuild the neighbour list, carrying the tangential history of `old` (sorted by (i, j))
+    /// into the new list.
+    pub(super) fn rebuild(&mut self, old: &[ContactHistory]) {
+        self.list_pairs();
+        self.springs = carry_history(&self.pairs, old);
+        self.outs.clear();
+        self.outs.resize(self.springs.len(), Default::default());
+        self.reverse_csr();
+        for m in &mut self.motion {
+            m.disp = [0.0; 3];
+        }
+        self.max_disp2 = 0.0;
+        self.build_length = self.cell.length;
+        self.rebuilds += 1;
+    }
+
+    /// Every pair (i < j) closer than r_i + r_j + skin, sorted by (i, j), and its CSR by i.
+    fn list_pairs(&mut self) {
+        let n = self.bodies.len();
+        let skin = self.phys.skin;
+        let s: Vec<[f64; 3]> = self.bodies.iter().map(|b| b.s).collect();
+        let bins = Bins::new(&s, self.cell.length, 2.0 * self.max_radius + skin);
+        let (radius, cell) = (&self.radius, self.cell);
+        // One list per chunk of particles, each particle's partners sorted, and where each
+        // particle's partners end in it.
+        let lists: Vec<(Vec<u32>, Vec<u32>)> = self.pool.install(|| {
+            s.par_chunks(CHUNK)
+                .enumerate()
+                .map(|(c, chunk)| {
+                    let (mut js, mut ends) = (Vec::new(), Vec::with_capacity(chunk.len()));
+                    for (o, si) in chunk.iter().enumerate() {
+                        let i = c * CHUNK + o;
+                        let from = js.len();
+                        bins.candidates(i, si, &cell, |j| radius[i] + radius[j] + skin, &mut js);
+                        js[from..].sort_unstable();
+                        ends.push(js.len() as u32);
+                    }
+                    (js, ends)
+                })
+                .collect()
+        });
+        let total: usize = lists.iter().map(|l| l.0.len()).sum();
+        self.pairs.clear();
+        self.pairs.reserve(total);
+        self.own_start.clear();
+        self.own_start.reserve(n + 1);
+        self.own_start.push(0);
+        let mut i = 0u32;
+        for (js, ends) in &lists {
+            let mut from = 0;
+            for &end in ends {
+                let end = end as usize;
+                self.pairs.extend(js[from..end].iter().map(|&j| [i, j]));
+                self.own_start.push(self.pairs.len() as u32);
+                from = end;
+                i += 1;
+            }
+        }
+    }
+
+    /// For each particle, the pairs where it is second, by increasing pair index.
+    fn reverse_csr(&mut self) {
+        let n = self.bodies.len();
+        self.rev_start.clear();
+        self.rev_start.resize(n + 1, 0);
+        for p in &self.pairs {
+            self.rev_start[p[1] as usize + 1] += 1;
+        }
+        for i in 0..n {
+            self.rev_start[i + 1] += self.rev_start[i];
+        }
+        let mut fill = self.rev_start.clone();
+        self.rev_pairs.clear();
+        self.rev_pairs.resize(self.pairs.len(), 0);
+        for (k, p) in self.pairs.iter().enumerate() {
+            let j = p[1] as usize;
+            self.rev_pairs[fill[j] as usize] = k as u32;
+            fill[j] += 1;
+        }
+    }
+}
+
+/// The springs of the new list `pairs`: both lists are sorted by (i, j), so one merge finds every
+/// old contact.
+fn carry_history(pairs: &[[u32; 2]], old: &[ContactHistory]) -> Vec<SpringBlock> {
+    let mut springs = vec![SpringBlock::default(); pairs.len().div_ceil(LANES)];
+    let mut k = 0;
+    for h in old {
+        while k < pairs.len() && (pairs[k][0], pairs[k][1]) < (h.i, h.j) {
+            k += 1;
+        }
+        if k < pairs.len() && pairs[k] == [h.i, h.j] {
+            let b = &mut springs[k / LANES];
+            for a in 0..3 {
+                b.ft[a][k % LANES] = h.ft[a];
+            }
+            b.flags[k % LANES] = IN_CONTACT;
+        }
+        // An old contact missing from the new list is farther apart than r_i + r_j + skin, so
+        // it has opened and its spring is rightly forgotten.
+    }
+    springs
+}

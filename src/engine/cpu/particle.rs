@@ -1,0 +1,148 @@
+//! The particle pass: each particle's contacts gathered in a fixed order, then the kick (FIRE's
+//! mixing in a minimisation) and the drift.
+
+use super::{lane, Body, CpuEngine, Motion, OutBlock, PassOut, CHUNK};
+use crate::cell::Cell;
+use crate::contact::LANES;
+use crate::engine::{FireStep, FireSums, Kick, FIRE_GROUP};
+use crate::vec3::*;
+use rayon::prelude::*;
+
+/// What the gather reads, shared by all its groups.
+struct Gather<'a> {
+    outs: &'a [OutBlock],
+    own: &'a [u32],
+    rev_start: &'a [u32],
+    rev: &'a [u32],
+    kicks: &'a [[Kick; 2]],
+    radius: &'a [f64],
+    fire: Option<FireStep>,
+    dt: f64,
+    /// 1 / L at mid-step: positions advance with the cell length at mid-step, so ṡ = v / L is
+    /// centred in time.
+    inv_lmid: [f64; 3],
+}
+
+impl Gather<'_> {
+    /// Contact force and torque on particle `i`: its own pairs, then those where it is second.
+    #[inline(always)]
+    fn contacts(&self, i: usize) -> ([f64; 3], [f64; 3]) {
+        let mut f = [0.0; 3];
+        let mut t = [0.0; 3];
+        for k in self.own[i] as usize..self.own[i + 1] as usize {
+            let (b, l) = (&self.outs[k / LANES], k % LANES);
+            f = add(f, lane(&b.force, l));
+            t = add(t, lane(&b.n_cross_ft, l));
+        }
+        for &k in &self.rev[self.rev_start[i] as usize..self.rev_start[i + 1] as usize] {
+            let (b, l) = (&self.outs[k as usize / LANES], k as usize % LANES);
+            f = sub(f, lane(&b.force, l));
+            t = add(t, lane(&b.n_cross_ft, l));
+        }
+        (f, scale(t, self.radius[i]))
+    }
+
+    /// One group of `FIRE_GROUP` particles from particle `first`: gather, kick, drift.
+    fn group(&self, first: usize, bodies: &mut [Body], motion: &mut [Motion]) -> PassOut {
+        let mut out = PassOut::default();
+        for (o, (b, m)) in bodies.iter_mut().zip(motion.iter_mut()).enumerate() {
+            let i = first + o;
+            let (f, t) = self.contacts(i);
+            m.force = f;
+            m.torque = t;
+            let v_before = self.kick(i, b, f, t, &mut out.fire);
+            for k in 0..3 {
+                let dx = b.v[k] * self.dt;
+                m.disp[k] += dx;
+                b.s[k] = Cell::wrap(b.s[k] + dx * self.inv_lmid[k]);
+            }
+            let dv = sub(b.v, v_before);
+            out.max_d2 = out.max_d2.max(dot(m.disp, m.disp));
+            out.max_v2 = out.max_v2.max(dot(b.v, b.v));
+            out.max_dv2 = out.max_dv2.max(dot(dv, dv));
+        }
+        out
+    }
+
+    /// The kick of particle `i` by force `f` and torque `t`, with FIRE's restart and mixing in a
+    /// minimisation (its sums added to `sums`); returns the velocity before the kick (after a
+    /// restart).
+    #[inline(always)]
+    fn kick(
+        &self,
+        i: usize,
+        b: &mut Body,
+        f: [f64; 3],
+        t: [f64; 3],
+        sums: &mut FireSums,
+    ) -> [f64; 3] {
+        let [kt, kr] = self.kicks[i];
+        if let Some(fs) = self.fire {
+            if fs.restart {
+                b.v = [0.0; 3];
+                b.w = [0.0; 3];
+            }
+        }
+        let v_before = b.v;
+        for k in 0..3 {
+            b.v[k] = kt.apply(b.v[k], f[k]);
+            b.w[k] = kr.apply(b.w[k], t[k]);
+        }
+        if let Some(fs) = self.fire {
+            // The velocity at the time of the force (the kick's midpoint): the power F·v_after
+            // would be biased upward by dt·F²/m and miss every restart in a hot packing.
+            let v_sync = std::array::from_fn(|k| 0.5 * (v_before[k] + b.v[k]));
+            *sums = sums.plus(FireSums::of(f, v_sync));
+            for k in 0..3 {
+                b.v[k] = (1.0 - fs.alpha) * b.v[k] + fs.mix * f[k];
+            }
+        }
+        v_before
+    }
+}
+
+impl CpuEngine {
+    /// Gather each particle's contacts in fixed order, then kick and drift; returns the largest
+    /// squared displacement since the last build, speed and acceleration (maxima are
+    /// order-independent, so still deterministic) and the FIRE sums of the kick, added in groups
+    /// of `FIRE_GROUP` particles in a fixed order.
+    pub(super) fn particle_pass(
+        &mut self,
+        length_rate: [f64; 3],
+        fire: Option<FireStep>,
+    ) -> PassOut {
+        let dt = self.phys.dt;
+        let gather = Gather {
+            outs: &self.outs,
+            own: &self.own_start,
+            rev_start: &self.rev_start,
+            rev: &self.rev_pairs,
+            kicks: &self.kicks,
+            radius: &self.radius,
+            fire,
+            dt,
+            inv_lmid: std::array::from_fn(|k| {
+                1.0 / (self.cell.length[k] + 0.5 * dt * length_rate[k])
+            }),
+        };
+        let groups = &mut self.groups;
+        groups.resize(self.bodies.len().div_ceil(FIRE_GROUP), PassOut::default());
+        self.pool.install(|| {
+            self.bodies
+                .par_chunks_mut(FIRE_GROUP)
+                .zip(self.motion.par_chunks_mut(FIRE_GROUP))
+                .zip(groups.par_iter_mut())
+                .enumerate()
+                .with_min_len(CHUNK / FIRE_GROUP)
+                .for_each(|(g, ((bodies, motion), out))| {
+                    *out = gather.group(g * FIRE_GROUP, bodies, motion)
+                });
+        });
+        groups.iter().fold(PassOut::default(), |a, g| PassOut {
+            max_d2: a.max_d2.max(g.max_d2),
+            max_v2: a.max_v2.max(g.max_v2),
+            max_dv2: a.max_dv2.max(g.max_dv2),
+            fire: a.fire.plus(g.fire),
+        })
+    }
+}
