@@ -402,3 +402,6 @@ impl Engine for CpuEngine {
         bytes as f64 / n
     }
 }
+
+#[cfg(test)]
+mod tests;

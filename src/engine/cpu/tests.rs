@@ -1,0 +1,117 @@
+//! The engine's contracts: no result depends on the thread count, and the servo's reading is the
+//! full reading's bits but for the fabric split by force.
+
+use super::CpuEngine;
+use crate::engine::{Engine, Fire, Physics, State, Sums};
+
+fn sample() -> (State, Physics) {
+    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/data/sample1000.bin");
+    let s = crate::sample::load(std::path::Path::new(path)).unwrap();
+    let phys = crate::protocol::physics(&s.config, 0.5);
+    (s.state, phys)
+}
+
+/// The sample shaken, so that the lists are rebuilt and FIRE restarts.
+fn shaken(s: &State) -> State {
+    let mut s = s.clone();
+    for (i, v) in s.vel.iter_mut().enumerate() {
+        let x = (i as f64 * 0.618_033_988_75).fract() - 0.5;
+        *v = [4.0 * x, -3.0 * x, 4.0 * (0.5 - x.abs())];
+    }
+    s
+}
+
+/// What a run leaves: the final state, forces, full sums, every reading and the list builds.
+type Outcome = (State, Vec<[f64; 3]>, Sums, Vec<Sums>, u64);
+
+/// 300 steps at `rate` in intervals of 10, each with a servo reading (as a run takes them), on
+/// `threads` threads.
+fn run(s: &State, phys: Physics, threads: usize, rate: [f64; 3]) -> Outcome {
+    let mut e = CpuEngine::new(s, phys, threads).unwrap();
+    let mut readings = Vec::new();
+    for _ in 0..30 {
+        e.advance(10, rate).unwrap();
+        e.request_servo_sums().unwrap();
+        readings.push(e.take_sums().unwrap().0);
+    }
+    let f = e.forces().unwrap().0;
+    let rebuilds = e.rebuilds();
+    (e.state().unwrap(), f, e.sums().unwrap(), readings, rebuilds)
+}
+
+/// NaN-aware bitwise equality of two readings.
+fn same_bits(a: &Sums, b: &Sums) -> bool {
+    serde_json::to_string(a).unwrap() == serde_json::to_string(b).unwrap()
+        && a.force_branch.map(|r| r.map(f64::to_bits))
+            == b.force_branch.map(|r| r.map(f64::to_bits))
+}
+
+#[test]
+fn one_two_and_three_threads_give_the_same_bits() {
+    let (s, shear) = sample();
+    // The shear's spheres move enough to go past the skin; FIRE's are stopped at its first
+    // restart, so its cell is quenched (0.015 % a step) past it.
+    let shear_rate = [-0.5 * s.cell.length[0], 0.0, 0.0];
+    let quench = s.cell.length.map(|l| -150.0 * l);
+    let fire = Physics {
+        law: crate::contact::ContactLaw {
+            friction: 0.0,
+            ..shear.law
+        },
+        damping: 0.0,
+        fire: Some(Fire::default()),
+        ..shear
+    };
+    let shaken = shaken(&s);
+    for (what, phys, rate) in [("shear", shear, shear_rate), ("fire", fire, quench)] {
+        let one = run(&shaken, phys, 1, rate);
+        assert!(one.4 > 1, "{what}: the lists are rebuilt on the way");
+        for threads in [2, 3] {
+            let other = run(&shaken, phys, threads, rate);
+            assert_eq!(one.0, other.0, "{what}: state, {threads} threads");
+            assert_eq!(one.1, other.1, "{what}: forces, {threads} threads");
+            assert!(
+                same_bits(&one.2, &other.2),
+                "{what}: sums, {threads} threads"
+            );
+            assert!(
+                one.3.iter().zip(&other.3).all(|(a, b)| same_bits(a, b)),
+                "{what}: readings, {threads} threads"
+            );
+        }
+    }
+}
+
+#[test]
+fn the_servo_reading_is_the_full_reading_but_the_force_split_fabric() {
+    let (s, phys) = sample();
+    let mut e = CpuEngine::new(&s, phys, 2).unwrap();
+    e.advance(200, [-0.5 * s.cell.length[0], 0.0, 0.0]).unwrap();
+    e.request_servo_sums().unwrap();
+    e.request_sums().unwrap();
+    let servo = e.take_sums().unwrap().0;
+    let full = e.take_sums().unwrap().0;
+    assert!(full.n_contacts > 1000, "a dense sample");
+    assert!(servo.fabric_strong.iter().flatten().all(|x| x.is_nan()));
+    assert!(servo.fabric_weak.iter().flatten().all(|x| x.is_nan()));
+    for a in 0..3 {
+        for b in 0..3 {
+            assert_eq!(
+                servo.force_branch[a][b].to_bits(),
+                full.force_branch[a][b].to_bits(),
+                "stress ({a}, {b})"
+            );
+            let split = full.fabric_strong[a][b] + full.fabric_weak[a][b];
+            assert!((split - full.fabric[a][b]).abs() <= 1e-9 * full.n_contacts as f64);
+        }
+    }
+    let unsplit = Sums {
+        fabric_strong: servo.fabric_strong,
+        fabric_weak: servo.fabric_weak,
+        ..full.clone()
+    };
+    assert!(
+        same_bits(&servo, &unsplit),
+        "every other sum is the full reading's"
+    );
+}
