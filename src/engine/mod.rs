@@ -479,7 +479,8 @@ pub trait Engine {
     fn request_sums(&mut self) -> Result<()>;
     /// `request_sums` for a reading that only the servo and the stop criteria use: every sum but
     /// the fabric split by force (`fabric_strong`, `fabric_weak`), which an engine may leave NaN
-    /// (the GPU skips their second pass over the contacts); the CPU engine computes everything.
+    /// (both engines skip their second pass over the contacts); every other sum is the full
+    /// reading's, bit for bit.
     fn request_servo_sums(&mut self) -> Result<()> {
         self.request_sums()
     }
