@@ -1,7 +1,7 @@
 //! The neighbour list: cell-list binning (O(N)), the half list of pairs (i < j) sorted by (i, j),
-//! the tangential history carried from the old list, and the reverse CSR the gather reads.
+//! the tangential history carried from the old list, and each particle's pairs for the gather.
 
-use super::{CpuEngine, SpringBlock, CHUNK, IN_CONTACT};
+use super::{CpuEngine, SpringBlock, CHUNK, IN_CONTACT, SECOND};
 use crate::cell::Cell;
 use crate::contact::LANES;
 use crate::engine::ContactHistory;
@@ -112,7 +112,7 @@ impl CpuEngine {
         self.springs = carry_history(&self.pairs, old);
         self.outs.clear();
         self.outs.resize(self.springs.len(), Default::default());
-        self.reverse_csr();
+        self.adjacency();
         for m in &mut self.motion {
             m.disp = [0.0; 3];
         }
@@ -165,24 +165,32 @@ impl CpuEngine {
         }
     }
 
-    /// For each particle, the pairs where it is second, by increasing pair index.
-    fn reverse_csr(&mut self) {
+    /// Each particle's pairs as its gather adds them (see `CpuEngine::adj`).
+    fn adjacency(&mut self) {
         let n = self.bodies.len();
-        self.rev_start.clear();
-        self.rev_start.resize(n + 1, 0);
+        let mut second = vec![0u32; n];
         for p in &self.pairs {
-            self.rev_start[p[1] as usize + 1] += 1;
+            second[p[1] as usize] += 1;
         }
+        self.adj_start.clear();
+        self.adj_start.push(0);
         for i in 0..n {
-            self.rev_start[i + 1] += self.rev_start[i];
+            let own = self.own_start[i + 1] - self.own_start[i];
+            self.adj_start.push(self.adj_start[i] + own + second[i]);
         }
-        let mut fill = self.rev_start.clone();
-        self.rev_pairs.clear();
-        self.rev_pairs.resize(self.pairs.len(), 0);
+        // Where the next first-particle and second-particle entry of each particle goes.
+        let mut first_at: Vec<u32> = self.adj_start[..n].to_vec();
+        for (i, at) in second.iter_mut().enumerate() {
+            *at = self.adj_start[i] + self.own_start[i + 1] - self.own_start[i];
+        }
+        self.adj.clear();
+        self.adj.resize(2 * self.pairs.len(), 0);
         for (k, p) in self.pairs.iter().enumerate() {
-            let j = p[1] as usize;
-            self.rev_pairs[fill[j] as usize] = k as u32;
-            fill[j] += 1;
+            let (i, j) = (p[0] as usize, p[1] as usize);
+            self.adj[first_at[i] as usize] = k as u32;
+            first_at[i] += 1;
+            self.adj[second[j] as usize] = k as u32 | SECOND;
+            second[j] += 1;
         }
     }
 }

@@ -73,6 +73,8 @@ struct PassOut {
     fire: FireSums,
 }
 
+/// In `CpuEngine::adj`: the particle is the pair's second.
+const SECOND: u32 = 1 << 31;
 const IN_CONTACT: u8 = 1;
 const SLIDING: u8 = 2;
 /// Work items per rayon task: large enough to amortise scheduling, small enough to balance 2–16 cores.
@@ -95,9 +97,11 @@ pub struct CpuEngine {
     outs: Vec<OutBlock>,
     /// CSR over pairs by first particle: pairs own_start[i]..own_start[i+1] have `i` first.
     own_start: Vec<u32>,
-    /// CSR of pair indices where the particle is second, each segment in increasing pair index.
-    rev_start: Vec<u32>,
-    rev_pairs: Vec<u32>,
+    /// Each particle's pairs in the order its gather adds them: those where it is first, then
+    /// those where it is second (flagged `SECOND`), each by increasing pair index; one CSR, so
+    /// that the gather is one loop.
+    adj_start: Vec<u32>,
+    adj: Vec<u32>,
     /// Cell lengths at the last build, for the affine part of the rebuild criterion.
     build_length: [f64; 3],
     max_radius: f64,
@@ -172,8 +176,8 @@ impl CpuEngine {
             springs: Vec::new(),
             outs: Vec::new(),
             own_start: Vec::new(),
-            rev_start: Vec::new(),
-            rev_pairs: Vec::new(),
+            adj_start: Vec::new(),
+            adj: Vec::new(),
             build_length: state.cell.length,
             max_radius: state.max_radius(),
             rebuilds: 0,
@@ -397,8 +401,7 @@ impl Engine for CpuEngine {
             + self.pairs.capacity() * 8
             + self.springs.capacity() * size_of::<SpringBlock>()
             + self.outs.capacity() * size_of::<OutBlock>()
-            + (self.own_start.capacity() + self.rev_start.capacity() + self.rev_pairs.capacity())
-                * 4;
+            + (self.own_start.capacity() + self.adj_start.capacity() + self.adj.capacity()) * 4;
         bytes as f64 / n
     }
 }

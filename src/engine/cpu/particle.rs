@@ -1,7 +1,7 @@
 //! The particle pass: each particle's contacts gathered in a fixed order, then the kick (FIRE's
 //! mixing in a minimisation) and the drift.
 
-use super::{lane, Body, CpuEngine, Motion, OutBlock, PassOut, CHUNK};
+use super::{lane, Body, CpuEngine, Motion, OutBlock, PassOut, CHUNK, SECOND};
 use crate::cell::Cell;
 use crate::contact::LANES;
 use crate::engine::{FireStep, FireSums, Kick, FIRE_GROUP};
@@ -11,9 +11,8 @@ use rayon::prelude::*;
 /// What the gather reads, shared by all its groups.
 struct Gather<'a> {
     outs: &'a [OutBlock],
-    own: &'a [u32],
-    rev_start: &'a [u32],
-    rev: &'a [u32],
+    adj_start: &'a [u32],
+    adj: &'a [u32],
     kicks: &'a [[Kick; 2]],
     radius: &'a [f64],
     fire: Option<FireStep>,
@@ -24,19 +23,18 @@ struct Gather<'a> {
 }
 
 impl Gather<'_> {
-    /// Contact force and torque on particle `i`: its own pairs, then those where it is second.
+    /// Contact force and torque on particle `i`: its pairs in `adj` order, the force on the first
+    /// particle negated for the second (a sign flip, exact: f + (−x) is f − x to the bit).
     #[inline(always)]
     fn contacts(&self, i: usize) -> ([f64; 3], [f64; 3]) {
         let mut f = [0.0; 3];
         let mut t = [0.0; 3];
-        for k in self.own[i] as usize..self.own[i + 1] as usize {
+        for &e in &self.adj[self.adj_start[i] as usize..self.adj_start[i + 1] as usize] {
+            let k = (e & !SECOND) as usize;
             let (b, l) = (&self.outs[k / LANES], k % LANES);
-            f = add(f, lane(&b.force, l));
-            t = add(t, lane(&b.n_cross_ft, l));
-        }
-        for &k in &self.rev[self.rev_start[i] as usize..self.rev_start[i + 1] as usize] {
-            let (b, l) = (&self.outs[k as usize / LANES], k as usize % LANES);
-            f = sub(f, lane(&b.force, l));
+            let sign = ((e & SECOND) as u64) << 32;
+            let fk = lane(&b.force, l).map(|x| f64::from_bits(x.to_bits() ^ sign));
+            f = add(f, fk);
             t = add(t, lane(&b.n_cross_ft, l));
         }
         (f, scale(t, self.radius[i]))
@@ -114,9 +112,8 @@ impl CpuEngine {
         let dt = self.phys.dt;
         let gather = Gather {
             outs: &self.outs,
-            own: &self.own_start,
-            rev_start: &self.rev_start,
-            rev: &self.rev_pairs,
+            adj_start: &self.adj_start,
+            adj: &self.adj,
             kicks: &self.kicks,
             radius: &self.radius,
             fire,
