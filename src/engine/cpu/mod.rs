@@ -390,18 +390,20 @@ impl Engine for CpuEngine {
         }
     }
 
+    /// What the current state and list occupy: the buffers a rebuild reuses keep the capacity
+    /// of the largest list so far, which is not counted.
     fn bytes_per_particle(&self) -> f64 {
         use std::mem::size_of;
         let n = self.bodies.len().max(1) as f64;
-        let bytes = self.bodies.capacity() * size_of::<Body>()
-            + self.motion.capacity() * size_of::<Motion>()
-            + self.radius.capacity() * 8
-            + self.consts.capacity() * size_of::<BodyConstants>()
-            + self.kicks.capacity() * size_of::<[Kick; 2]>()
-            + self.pairs.capacity() * 8
-            + self.springs.capacity() * size_of::<SpringBlock>()
-            + self.outs.capacity() * size_of::<OutBlock>()
-            + (self.own_start.capacity() + self.adj_start.capacity() + self.adj.capacity()) * 4;
+        let bytes = self.bodies.len() * size_of::<Body>()
+            + self.motion.len() * size_of::<Motion>()
+            + self.radius.len() * 8
+            + self.consts.len() * size_of::<BodyConstants>()
+            + self.kicks.len() * size_of::<[Kick; 2]>()
+            + self.pairs.len() * 8
+            + self.springs.len() * size_of::<SpringBlock>()
+            + self.outs.len() * size_of::<OutBlock>()
+            + (self.own_start.len() + self.adj_start.len() + self.adj.len()) * 4;
         bytes as f64 / n
     }
 }
