@@ -418,6 +418,45 @@ pub struct Counters {
     pub replays: u64,
 }
 
+/// Where an engine's work went (s, summed since it was made): `triax bench`'s split of a step.
+/// Kept by the CPU engine, whose passes run one after the other on the host.
+#[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize)]
+pub struct PhaseTimes {
+    /// Pair forces (`cpu` force pass).
+    pub force: f64,
+    /// The per-particle gather, kick and drift.
+    pub particle: f64,
+    /// The readings (`Engine::sums` and the requests).
+    pub sums: f64,
+    /// Neighbour-list decisions and rebuilds.
+    pub rebuild: f64,
+    /// Steps taken.
+    pub steps: u64,
+}
+
+impl PhaseTimes {
+    pub fn plus(self, o: Self) -> Self {
+        PhaseTimes {
+            force: self.force + o.force,
+            particle: self.particle + o.particle,
+            sums: self.sums + o.sums,
+            rebuild: self.rebuild + o.rebuild,
+            steps: self.steps + o.steps,
+        }
+    }
+
+    /// The time spent since `before`.
+    pub fn since(self, before: Self) -> Self {
+        PhaseTimes {
+            force: self.force - before.force,
+            particle: self.particle - before.particle,
+            sums: self.sums - before.sums,
+            rebuild: self.rebuild - before.rebuild,
+            steps: self.steps - before.steps,
+        }
+    }
+}
+
 /// Per-particle contact force and torque (N, N·m).
 pub type ForcesAndTorques = (Vec<[f64; 3]>, Vec<[f64; 3]>);
 
@@ -440,7 +479,8 @@ pub trait Engine {
     fn request_sums(&mut self) -> Result<()>;
     /// `request_sums` for a reading that only the servo and the stop criteria use: every sum but
     /// the fabric split by force (`fabric_strong`, `fabric_weak`), which an engine may leave NaN
-    /// (the GPU skips their second pass over the contacts); the CPU engine computes everything.
+    /// (both engines skip their second pass over the contacts); every other sum is the full
+    /// reading's, bit for bit.
     fn request_servo_sums(&mut self) -> Result<()> {
         self.request_sums()
     }
@@ -455,6 +495,10 @@ pub trait Engine {
     /// Work issued so far (see `Counters`).
     fn counters(&self) -> Counters {
         Counters::default()
+    }
+    /// Where the work went, for an engine that times its phases (see `PhaseTimes`).
+    fn phase_times(&self) -> Option<PhaseTimes> {
+        None
     }
 }
 
@@ -497,6 +541,10 @@ pub trait Batch {
     /// How many systems share one engine: all of them when one engine holds the batch, 1 when
     /// each system has its own ([`Each`]).
     fn systems_in_engine(&self) -> usize;
+    /// `Engine::phase_times` over the batch.
+    fn phase_times(&self) -> Option<PhaseTimes> {
+        None
+    }
 }
 
 /// A batch of one engine per system, stepped one after the other.
@@ -610,6 +658,13 @@ impl Batch for Each {
 
     fn systems_in_engine(&self) -> usize {
         1
+    }
+
+    fn phase_times(&self) -> Option<PhaseTimes> {
+        self.engines
+            .iter()
+            .map(|e| e.phase_times())
+            .try_fold(PhaseTimes::default(), |a, t| Some(a.plus(t?)))
     }
 }
 

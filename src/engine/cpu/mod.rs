@@ -1,0 +1,412 @@
+//! The f64 CPU reference engine: cell-list binning, a half neighbour list with Verlet skin and
+//! tangential history, per-contact forces, a per-particle gather in a fixed order, and leapfrog
+//! (velocity-Verlet with half-step velocities) integration with viscous body damping.
+//!
+//! Determinism: every contact's force is computed once into its own slot, and every particle sums its
+//! contacts in list order (own pairs, then the pairs where it is the second particle, by pair index).
+//! No result depends on how work is split between threads, so `--threads 1` and `--threads N` are
+//! bit-identical, and forces are equal and opposite by construction.
+
+mod force;
+mod list;
+mod particle;
+mod sums;
+
+use super::{
+    strain_ahead, BodyConstants, ContactHistory, Counters, Engine, EngineInfo, FireState, FireSums,
+    Kick, ListRule, ListSchedule, PhaseTimes, Physics, State, Sums,
+};
+use crate::cell::Cell;
+use crate::contact::{ContactLaw, LANES};
+use anyhow::Result;
+use std::time::Instant;
+
+/// The per-particle state the force pass reads (hot), apart from what only the particle pass and
+/// the sums touch (`Motion`), so that the pair loop's random accesses pull in no unused bytes.
+#[derive(Clone, Copy, Default)]
+struct Body {
+    s: [f64; 3],
+    v: [f64; 3],
+    w: [f64; 3],
+    /// Radius (m), here too so that a pair needs no third random access.
+    r: f64,
+}
+
+#[derive(Clone, Copy, Default)]
+struct Motion {
+    /// Displacement since the last neighbour-list build (m), for the rebuild criterion.
+    disp: [f64; 3],
+    force: [f64; 3],
+    torque: [f64; 3],
+}
+
+/// The persistent state of `LANES` consecutive pairs (pair k is lane k % LANES of block
+/// k / LANES), laid out as the force pass's vector lanes so that it loads and stores them whole.
+#[derive(Clone, Copy, Default)]
+struct SpringBlock {
+    /// Tangential spring, force on the first particle (N).
+    ft: [[f64; LANES]; 3],
+    /// bit 0: in contact at the last step; bit 1: sliding.
+    flags: [u8; LANES],
+}
+
+/// What the force pass leaves for the gather, for `LANES` consecutive pairs.
+#[derive(Clone, Copy, Default)]
+struct OutBlock {
+    /// Force on the first particle (N).
+    force: [[f64; LANES]; 3],
+    n_cross_ft: [[f64; LANES]; 3],
+}
+
+#[inline(always)]
+fn lane(v: &[[f64; LANES]; 3], l: usize) -> [f64; 3] {
+    [v[0][l], v[1][l], v[2][l]]
+}
+
+/// What a particle pass leaves for the list rule and FIRE.
+#[derive(Clone, Copy, Default)]
+struct PassOut {
+    /// Largest squared displacement since the build (m²), speed and per-step velocity change (m²/s²).
+    max_d2: f64,
+    max_v2: f64,
+    max_dv2: f64,
+    fire: FireSums,
+}
+
+/// In `CpuEngine::adj`: the particle is the pair's second.
+const SECOND: u32 = 1 << 31;
+const IN_CONTACT: u8 = 1;
+const SLIDING: u8 = 2;
+/// Work items per rayon task: large enough to amortise scheduling, small enough to balance 2–16 cores.
+const CHUNK: usize = 512;
+
+pub struct CpuEngine {
+    phys: Physics,
+    law: ContactLaw,
+    cell: Cell,
+    radius: Vec<f64>,
+    consts: Vec<BodyConstants>,
+    /// Translational and rotational kick coefficients per particle.
+    kicks: Vec<[Kick; 2]>,
+    bodies: Vec<Body>,
+    motion: Vec<Motion>,
+    /// Neighbour pairs (i < j), sorted by (i, j).
+    pairs: Vec<[u32; 2]>,
+    /// Per-pair state and force-pass output in blocks of `LANES` pairs.
+    springs: Vec<SpringBlock>,
+    outs: Vec<OutBlock>,
+    /// CSR over pairs by first particle: pairs own_start[i]..own_start[i+1] have `i` first.
+    own_start: Vec<u32>,
+    /// Each particle's pairs in the order its gather adds them: those where it is first, then
+    /// those where it is second (flagged `SECOND`), each by increasing pair index; one CSR, so
+    /// that the gather is one loop.
+    adj_start: Vec<u32>,
+    adj: Vec<u32>,
+    /// Cell lengths at the last build, for the affine part of the rebuild criterion.
+    build_length: [f64; 3],
+    max_radius: f64,
+    rebuilds: u64,
+    /// Largest squared displacement since the last build (m²), from the last particle pass.
+    max_disp2: f64,
+    /// Largest squared speed (m²/s²) and per-step velocity change (m²/s²) since the last list
+    /// decision.
+    max_v2: f64,
+    max_dv2: f64,
+    /// Which steps decide on a rebuild.
+    schedule: ListSchedule,
+    /// Guards that fired between decisions (see `ListRule`).
+    replays: u64,
+    /// Shared so that `advance` can enter it once for all its steps (see there).
+    pool: std::sync::Arc<rayon::ThreadPool>,
+    threads: usize,
+    /// Sums asked for by `request_sums`, oldest first.
+    requested: std::collections::VecDeque<(Sums, Cell)>,
+    /// The minimiser's state and the sums of the last kick (`Physics::fire`).
+    fire: Option<FireState>,
+    fire_last: FireSums,
+    /// The particle pass's output per group of `FIRE_GROUP` particles (kept: no allocation a step).
+    groups: Vec<PassOut>,
+    /// Where the steps and readings spent their time.
+    times: PhaseTimes,
+}
+
+impl CpuEngine {
+    pub fn new(state: &State, phys: Physics, threads: usize) -> Result<Self> {
+        let threads = if threads == 0 {
+            std::thread::available_parallelism()
+                .map(|n| n.get())
+                .unwrap_or(1)
+        } else {
+            threads
+        };
+        let pool = std::sync::Arc::new(
+            rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()?,
+        );
+        let n = state.len();
+        let bodies = (0..n)
+            .map(|i| Body {
+                s: state.pos[i],
+                v: state.vel[i],
+                w: state.omega[i],
+                r: state.radius[i],
+            })
+            .collect();
+        let mut e = CpuEngine {
+            phys,
+            law: phys.law,
+            cell: state.cell,
+            radius: state.radius.clone(),
+            consts: state.radius.iter().map(|&r| phys.body(r)).collect(),
+            kicks: state
+                .radius
+                .iter()
+                .map(|&r| {
+                    let c = phys.body(r);
+                    [
+                        Kick::new(c.mass, c.c_trans, phys.dt),
+                        Kick::new(c.inertia, c.c_rot, phys.dt),
+                    ]
+                })
+                .collect(),
+            bodies,
+            motion: vec![Motion::default(); n],
+            pairs: Vec::new(),
+            springs: Vec::new(),
+            outs: Vec::new(),
+            own_start: Vec::new(),
+            adj_start: Vec::new(),
+            adj: Vec::new(),
+            build_length: state.cell.length,
+            max_radius: state.max_radius(),
+            rebuilds: 0,
+            max_disp2: 0.0,
+            max_v2: 0.0,
+            max_dv2: 0.0,
+            schedule: ListSchedule::new(phys.check_every),
+            replays: 0,
+            pool,
+            threads,
+            requested: Default::default(),
+            fire: phys.fire.as_ref().map(FireState::new),
+            fire_last: FireSums::default(),
+            groups: Vec::new(),
+            times: PhaseTimes::default(),
+        };
+        e.check_cell()?;
+        e.rebuild(&state.contacts);
+        // Evaluate the contacts of the given state with a zero-length step, which leaves the springs
+        // as they are: the sums of a fresh engine then describe its state (the first series row and
+        // the first servo update need the real stresses).
+        e.force_pass([0.0; 3], 0.0);
+        Ok(e)
+    }
+
+    /// Neighbour-list rebuilds so far.
+    pub fn rebuilds(&self) -> u64 {
+        self.rebuilds
+    }
+
+    fn check_cell(&self) -> Result<()> {
+        self.cell.check_images(self.max_radius)
+    }
+
+    fn history(&self) -> Vec<ContactHistory> {
+        (0..self.pairs.len())
+            .filter(|&k| self.flags(k) & IN_CONTACT != 0)
+            .map(|k| ContactHistory {
+                i: self.pairs[k][0],
+                j: self.pairs[k][1],
+                ft: self.spring_ft(k),
+            })
+            .collect()
+    }
+
+    fn flags(&self, k: usize) -> u8 {
+        self.springs[k / LANES].flags[k % LANES]
+    }
+
+    fn spring_ft(&self, k: usize) -> [f64; 3] {
+        lane(&self.springs[k / LANES].ft, k % LANES)
+    }
+
+    /// Whether a pair not in the list could have come into contact: twice the largest displacement
+    /// plus the affine change of the largest cutoff distance must stay within the skin.
+    /// At a decision step (every `check_every`), whether the list could go stale before the next;
+    /// between decisions, whether it is stale now (the guard). See `ListRule`.
+    fn needs_rebuild(&mut self, length_rate: [f64; 3]) -> bool {
+        let rule = ListRule {
+            skin: self.phys.skin,
+            cutoff: 2.0 * self.max_radius + self.phys.skin,
+        };
+        let strain = (0..3)
+            .map(|k| (self.cell.length[k] / self.build_length[k] - 1.0).abs())
+            .fold(0.0, f64::max);
+        let max_disp = self.max_disp2.sqrt();
+        match self.schedule.step() {
+            Some(horizon) => {
+                let (vmax, amax) = (self.max_v2.sqrt(), self.max_dv2.sqrt() / self.phys.dt);
+                (self.max_v2, self.max_dv2) = (0.0, 0.0);
+                rule.stale_within(
+                    max_disp,
+                    strain,
+                    vmax,
+                    amax,
+                    horizon as f64 * self.phys.dt,
+                    strain_ahead(length_rate, self.cell.length, horizon, self.phys.dt),
+                )
+            }
+            None => {
+                let stale = rule.stale(max_disp, strain);
+                if stale {
+                    // The guard's rebuild counts as a decision (as the GPU's replay build).
+                    self.schedule.guard();
+                    (self.max_v2, self.max_dv2) = (0.0, 0.0);
+                    self.replays += 1;
+                }
+                stale
+            }
+        }
+    }
+
+    fn step(&mut self, length_rate: [f64; 3]) -> Result<()> {
+        let t0 = Instant::now();
+        if self.needs_rebuild(length_rate) {
+            self.check_cell()?;
+            let old = self.history();
+            self.rebuild(&old);
+        }
+        let t1 = Instant::now();
+        self.force_pass(length_rate, self.phys.dt);
+        let t2 = Instant::now();
+        let fire = match (&mut self.fire, &self.phys.fire) {
+            (Some(state), Some(params)) => Some(state.next(params, self.fire_last)),
+            _ => None,
+        };
+        let pass = self.particle_pass(length_rate, fire);
+        self.max_disp2 = pass.max_d2;
+        self.max_v2 = self.max_v2.max(pass.max_v2);
+        self.max_dv2 = self.max_dv2.max(pass.max_dv2);
+        self.fire_last = pass.fire;
+        for k in 0..3 {
+            self.cell.length[k] += self.phys.dt * length_rate[k];
+        }
+        let t3 = Instant::now();
+        self.times.rebuild += (t1 - t0).as_secs_f64();
+        self.times.force += (t2 - t1).as_secs_f64();
+        self.times.particle += (t3 - t2).as_secs_f64();
+        self.times.steps += 1;
+        Ok(())
+    }
+
+    fn timed_sums(&mut self, full: bool) -> Result<Sums> {
+        let t0 = Instant::now();
+        let s = self.all_sums(full);
+        self.times.sums += t0.elapsed().as_secs_f64();
+        s
+    }
+}
+
+impl Engine for CpuEngine {
+    fn info(&self) -> EngineInfo {
+        EngineInfo {
+            backend: "cpu".into(),
+            device: format!("CPU f64 reference, {} thread(s)", self.threads),
+            threads: self.threads,
+        }
+    }
+
+    fn cell(&self) -> Cell {
+        self.cell
+    }
+
+    fn set_friction(&mut self, friction: f64) {
+        self.law.friction = friction;
+    }
+
+    fn advance(&mut self, steps: u32, length_rate: [f64; 3]) -> Result<()> {
+        // Run every step from inside the pool: each pass's `install` is then a plain call on a
+        // worker, instead of a hand-over from this thread and a wake-up of the workers twice a step.
+        let pool = self.pool.clone();
+        pool.install(|| {
+            for _ in 0..steps {
+                self.step(length_rate)?;
+            }
+            Ok(())
+        })
+    }
+
+    fn sums(&mut self) -> Result<Sums> {
+        self.timed_sums(true)
+    }
+
+    fn request_sums(&mut self) -> Result<()> {
+        let s = self.timed_sums(true)?;
+        self.requested.push_back((s, self.cell));
+        Ok(())
+    }
+
+    /// The servo's reading leaves out the strong and weak fabric (NaN), as the GPU's does: their
+    /// second pass over the contacts is needed on series rows only.
+    fn request_servo_sums(&mut self) -> Result<()> {
+        let s = self.timed_sums(false)?;
+        self.requested.push_back((s, self.cell));
+        Ok(())
+    }
+
+    fn take_sums(&mut self) -> Result<(Sums, Cell)> {
+        self.requested
+            .pop_front()
+            .ok_or_else(|| anyhow::anyhow!("take_sums without a pending request_sums"))
+    }
+
+    fn state(&mut self) -> Result<State> {
+        Ok(State {
+            cell: self.cell,
+            radius: self.radius.clone(),
+            pos: self.bodies.iter().map(|b| b.s).collect(),
+            vel: self.bodies.iter().map(|b| b.v).collect(),
+            omega: self.bodies.iter().map(|b| b.w).collect(),
+            contacts: self.history(),
+        })
+    }
+
+    fn forces(&mut self) -> Result<super::ForcesAndTorques> {
+        Ok((
+            self.motion.iter().map(|m| m.force).collect(),
+            self.motion.iter().map(|m| m.torque).collect(),
+        ))
+    }
+
+    fn phase_times(&self) -> Option<PhaseTimes> {
+        Some(self.times)
+    }
+
+    fn counters(&self) -> Counters {
+        Counters {
+            replays: self.replays,
+            ..Counters::default()
+        }
+    }
+
+    /// What the current state and list occupy: the buffers a rebuild reuses keep the capacity
+    /// of the largest list so far, which is not counted.
+    fn bytes_per_particle(&self) -> f64 {
+        use std::mem::size_of;
+        let n = self.bodies.len().max(1) as f64;
+        let bytes = self.bodies.len() * size_of::<Body>()
+            + self.motion.len() * size_of::<Motion>()
+            + self.radius.len() * 8
+            + self.consts.len() * size_of::<BodyConstants>()
+            + self.kicks.len() * size_of::<[Kick; 2]>()
+            + self.pairs.len() * 8
+            + self.springs.len() * size_of::<SpringBlock>()
+            + self.outs.len() * size_of::<OutBlock>()
+            + (self.own_start.len() + self.adj_start.len() + self.adj.len()) * 4;
+        bytes as f64 / n
+    }
+}
+
+#[cfg(test)]
+mod tests;
