@@ -1,6 +1,6 @@
 // Cell-list binning by counting sort (integer atomics only), and the three-kernel exclusive prefix
 // scan shared with the neighbour build. CPU twin: the counting sort at the top of
-// `CpuEngine::rebuild` (src/engine/cpu.rs); the tests compare the pairs that come out of it.
+// `Bins::new` (src/engine/cpu/list.rs); the tests compare the pairs that come out of it.
 
 // floor(h · m / 2^32) exactly, for m < 2^16: the cell of a fixed-point coordinate along one axis.
 fn cell_axis(h: u32, m: u32) -> u32 {

@@ -1,7 +1,7 @@
 // Neighbour-list build on the GPU, decided on the GPU: a half list (i < j) of pairs closer than
 // r_i + r_j + skin, sorted by (i, j), with the tangential springs carried over from the old list by
 // a per-particle merge, and the reverse CSR (pairs where a particle is second, by pair index) that
-// the gather needs. CPU twin: `CpuEngine::needs_rebuild` and `CpuEngine::rebuild` (src/engine/cpu.rs).
+// the gather needs. CPU twin: `CpuEngine::needs_rebuild` and `CpuEngine::rebuild` (src/engine/cpu/list.rs).
 //
 // The two lists live in the two halves of `pairs` and of the `own` CSR; `Status.parity` names the current
 // one, so the old list stays intact until the new one is complete and an overflow leaves a

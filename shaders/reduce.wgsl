@@ -1,7 +1,7 @@
 // The Sums, reduced in a fixed order: per-workgroup tree partials in a fixed layout, then one
 // workgroup sums the partials with a fixed stride and tree. Counts are summed as integers, the
-// largest overlap with max; no float atomics anywhere. CPU twin: `CpuEngine::sums`
-// (src/engine/cpu.rs). The strong fabric needs the mean normal force first, so it is a second pass
+// largest overlap with max; no float atomics anywhere. CPU twin: `CpuEngine::all_sums`
+// (src/engine/cpu/sums.rs). The strong fabric needs the mean normal force first, so it is a second pass
 // over the contacts after the first totals (the same two passes as the CPU).
 //
 // Layout of one contact partial (NQ words, stride PARTIAL_STRIDE; indices T_* in the prelude): 0..9 Σ f_a l_b, 9..18 Σ n_a n_b, 18..21

@@ -631,6 +631,7 @@ fn bench(
 ) -> Result<()> {
     let cfg = Config::load(None, &common.sets)?;
     let spec = common.spec();
+    triax::memory::check_here(base.particles as u64 * systems.max(1) as u64)?;
     let state = base.state(&cfg, common.threads)?;
     let phys = protocol::physics(&cfg, cfg.material.friction);
     let strain = cfg.shear.strain_per_step;
@@ -641,6 +642,9 @@ fn bench(
         r.engine_bytes_per_particle, r.peak_rss_bytes as f64 / r.particles as f64, r.contacts_per_particle,
         r.dispatches_per_step, r.submits_per_step, r.readback_bytes_per_step, r.check_every, r.list_replays
     );
+    if let Some(p) = &r.phases {
+        println!("bench: {}", p.line());
+    }
     if let Some(j) = json {
         output::write_json(j, &r)?;
     }

@@ -66,8 +66,8 @@ pub fn prepare_to(
     if let Some(dir) = out.parent().filter(|p| !p.as_os_str().is_empty()) {
         make_out_dir(dir)?;
     }
-    let _lock = DirLock::file(&lock_path_for(out), "prepare")?;
     crate::memory::check_here(cfg.sample.particles as u64)?;
+    let _lock = DirLock::file(&lock_path_for(out), "prepare")?;
     let ckpt = checkpoint::path_for(out);
     let initial;
     let start = if resume && ckpt.exists() {

@@ -122,6 +122,26 @@ fn bad_input_is_exit_2() {
 }
 
 #[test]
+fn a_sample_too_large_for_memory_is_refused_before_it_is_allocated() {
+    let d = tmp("huge");
+    let s = d.join("s.bin");
+    expect(
+        &[
+            "prepare",
+            &paper(),
+            "--set",
+            "sample.particles=2000000000",
+            "--out",
+            s.to_str().unwrap(),
+        ],
+        2,
+        "at most about",
+    );
+    assert_eq!(std::fs::read_dir(&d).unwrap().count(), 0, "nothing written");
+    std::fs::remove_dir_all(d).unwrap();
+}
+
+#[test]
 fn an_unknown_path_is_refused_listing_the_choices() {
     let d = tmp("path");
     let out = d.join("run");

@@ -1,5 +1,5 @@
 //! shaders/bin.wgsl: cell-list binning by counting sort and the prefix scan. CPU twin: the counting
-//! sort in `CpuEngine::rebuild`; tests/gpu.rs compares the pair lists built on top of it.
+//! sort in `Bins::new` (src/engine/cpu/list.rs); tests/gpu.rs compares the pair lists built on top of it.
 
 use super::buffers::{ARGS_CELLS, ARGS_N, SCAN_CELLS};
 use super::record::Recorder;

@@ -1,4 +1,4 @@
-//! shaders/reduce.wgsl: the Sums in a fixed order. CPU twin: `CpuEngine::sums`.
+//! shaders/reduce.wgsl: the Sums in a fixed order. CPU twin: `CpuEngine::all_sums` (src/engine/cpu/sums.rs).
 
 use super::buffers::{ARGS_PAIRS, N_TOTALS};
 use super::record::Recorder;
