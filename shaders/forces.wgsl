@@ -56,3 +56,14 @@ fn forces(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: v
     slot.t = cross(n, f);
     pforce[bf + k] = slot;
 }
+
+// The law's consequences that the reductions sum, beside the law so that a change of the law is
+// one file here. Twin of `ContactLaw::affine_stiffness` (src/contact.rs): kn (l_a n_a)².
+fn contact_stiffness(ln: f32) -> f32 {
+    return P.kn * ln * ln;
+}
+
+// Twin of `ContactLaw::elastic_energy` (src/contact.rs): ½ kn δ² + ½ |ft|²/kt.
+fn contact_elastic_energy(overlap: f32, ft: vec3<f32>) -> f32 {
+    return 0.5 * P.kn * overlap * overlap + 0.5 * dot(ft, ft) / P.kt;
+}

@@ -94,10 +94,10 @@ fn reduce_contacts(@builtin(local_invocation_id) lid: vec3<u32>, @builtin(workgr
                 acc[(T_FABRIC + a * 3u + b) * WG + l] = c.n[a] * c.n[b];
             }
             let s = c.x[a] * c.n[a];
-            acc[(T_STIFFNESS + a) * WG + l] = P.kn * s * s;
+            acc[(T_STIFFNESS + a) * WG + l] = contact_stiffness(s);
         }
         acc[T_FN * WG + l] = c.fn_mag;
-        acc[T_ENERGY * WG + l] = 0.5 * P.kn * c.overlap * c.overlap + 0.5 * dot(c.ft, c.ft) / P.kt;
+        acc[T_ENERGY * WG + l] = contact_elastic_energy(c.overlap, c.ft);
         acc[T_MAX_OVERLAP * WG + l] = max(c.ratio, 0.0);
         acc[T_CONTACTS * WG + l] = bitcast<f32>(1u);
         acc[T_SLIDING * WG + l] = bitcast<f32>(select(0u, 1u, c.sliding));

@@ -103,9 +103,16 @@ impl ContactLaw {
     }
 
     /// Elastic energy (J) stored in a contact of normal `overlap` (m) and tangential spring `ft`
-    /// (N): ½ kn δ² + ½ |ft|²/kt.
+    /// (N): ½ kn δ² + ½ |ft|²/kt. Mirrored by `contact_elastic_energy` in shaders/forces.wgsl.
     pub fn elastic_energy(&self, overlap: f64, ft: [f64; 3]) -> f64 {
         0.5 * self.kn * overlap * overlap + 0.5 * dot(ft, ft) / self.kt
+    }
+
+    /// A contact's share of the cell's affine stiffness along an axis (N/m), for the servo:
+    /// kn (l_a n_a)², with `ln` the branch component times the normal component along that axis.
+    /// Mirrored by `contact_stiffness` in shaders/forces.wgsl.
+    pub fn affine_stiffness(&self, ln: f64) -> f64 {
+        self.kn * ln.powi(2)
     }
 
     /// Whether a tangential spring of magnitude `ft` sits on the Coulomb cap μ·`f_n`, within the

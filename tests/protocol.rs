@@ -646,20 +646,27 @@ fn a_stopped_system_reads_none_and_stays_while_the_others_go_on() {
     let (a, b) = (r[0].as_ref().unwrap(), r[1].as_ref().unwrap());
     assert_eq!((a.step, b.step), (10, 10));
     assert_eq!(b.cell, held);
+    // Servo readings leave the strong/weak fabric NaN: compare the text, which is the bits.
     assert_eq!(
-        a.sums,
-        protocol::one(alone.push(10, &[rate], true).unwrap())
-            .unwrap()
-            .unwrap()
-            .sums
+        format!("{:?}", a.sums),
+        format!(
+            "{:?}",
+            protocol::one(alone.push(10, &[rate], true).unwrap())
+                .unwrap()
+                .unwrap()
+                .sums
+        )
     );
     let last = pipe.drain().unwrap().unwrap();
     assert!(last[1].is_none(), "a stopped system has no reading");
     let a = last[0].as_ref().unwrap();
     assert_eq!(a.step, 20);
     assert_eq!(
-        a.sums,
-        protocol::one(alone.drain().unwrap()).unwrap().unwrap().sums
+        format!("{:?}", a.sums),
+        format!(
+            "{:?}",
+            protocol::one(alone.drain().unwrap()).unwrap().unwrap().sums
+        )
     );
     assert!(pipe.pop().unwrap().is_none());
     assert_eq!(

@@ -68,7 +68,6 @@ impl CpuEngine {
     /// The sums over contacts but the strong and weak fabric.
     fn contact_sums(&self) -> Sums {
         let mut s = Sums::default();
-        let (kn, kt) = (self.law.kn, self.law.kt);
         for k in self.contacts() {
             let c = self.contact_view(k);
             for a in 0..3 {
@@ -76,7 +75,7 @@ impl CpuEngine {
                     s.force_branch[a][b] += c.f[a] * c.branch[b];
                     s.fabric[a][b] += c.n[a] * c.n[b];
                 }
-                s.stiffness[a] += kn * (c.branch[a] * c.n[a]).powi(2);
+                s.stiffness[a] += self.law.affine_stiffness(c.branch[a] * c.n[a]);
             }
             s.sum_normal_force += c.fn_mag;
             let block = &self.springs[k / LANES];
@@ -85,7 +84,7 @@ impl CpuEngine {
             }
             let overlap = c.overlap_ratio * c.r_min;
             let ft = lane(&block.ft, k % LANES);
-            s.elastic_energy += 0.5 * kn * overlap * overlap + 0.5 * dot(ft, ft) / kt;
+            s.elastic_energy += self.law.elastic_energy(overlap, ft);
             s.max_overlap_ratio = s.max_overlap_ratio.max(c.overlap_ratio);
             s.n_contacts += 1;
         }

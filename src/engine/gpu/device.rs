@@ -270,9 +270,10 @@ pub(super) fn module_sources() -> [(&'static str, String, &'static [&'static str
             format!("{head}\n{}", integrate::SOURCE),
             integrate::ENTRIES,
         ),
+        // The reductions call the law's energy and stiffness, defined beside it in forces.wgsl.
         (
             "reduce",
-            format!("{head}\n{}", reduce::SOURCE),
+            format!("{head}\n{}\n{}", forces::SOURCE, reduce::SOURCE),
             reduce::ENTRIES,
         ),
     ]
