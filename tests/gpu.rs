@@ -208,16 +208,22 @@ fn gpu_forces_match_cpu() {
     println!(
         "force error {ef:.2e}, torque error {et:.2e} of the mean contact force ({mean_fn:.3e} N)"
     );
-    assert!(ef <= 1e-4, "force error {ef:.3e} of the mean contact force");
+    // Measured 5.5e-7 on lavapipe (f32 forces from double-float geometry): 4.6× margin.
     assert!(
-        et <= 1e-4,
+        ef <= 2.5e-6,
+        "force error {ef:.3e} of the mean contact force"
+    );
+    // Measured 3.4e-7 on lavapipe: 4.4× margin.
+    assert!(
+        et <= 1.5e-6,
         "torque error {et:.3e} of mean contact force × mean radius"
     );
     // Newton's third law holds by construction: the net contact force vanishes to rounding.
     let net: [f64; 3] = std::array::from_fn(|k| fg.iter().map(|f| f[k]).sum::<f64>());
+    // Measured 1.1e-9 of mean force × spheres (the f32 sums' rounding): 4.5× margin.
     assert!(
         net.iter()
-            .all(|x| x.abs() < 1e-5 * mean_fn * s.len() as f64),
+            .all(|x| x.abs() < 5e-9 * mean_fn * s.len() as f64),
         "net {net:?}"
     );
     // The springs after the step agree too, sliding ones included.
@@ -229,7 +235,12 @@ fn gpu_forces_match_cpu() {
             .fold(0.0, f64::max)
     });
     let eh = eh.fold(0.0, f64::max) / mean_fn;
-    assert!(eh <= 1e-4, "tangential spring error {eh:.3e}");
+    println!(
+        "tangential spring error {eh:.2e}, net force {:.2e} of mean_fn × n",
+        net.iter().map(|x| x.abs()).fold(0.0, f64::max) / (mean_fn * s.len() as f64)
+    );
+    // Measured 1.8e-7 of the mean normal force on lavapipe: 4.3× margin.
+    assert!(eh <= 8e-7, "tangential spring error {eh:.3e}");
     let sg = g.sums().unwrap();
     assert_eq!(sg.n_contacts, sc.n_contacts);
     assert_eq!(sg.n_sliding, sc.n_sliding);
@@ -251,12 +262,24 @@ fn gpu_history_survives_rebuild() {
         .unwrap()
         .contacts;
     assert_eq!(opened.len(), reference.len());
+    let open_err = opened
+        .iter()
+        .zip(&reference)
+        .map(|(a, b)| {
+            let m = b.ft.iter().map(|x| x.abs()).fold(0.0, f64::max);
+            (0..3)
+                .map(|k| (a.ft[k] - b.ft[k]).abs() / m)
+                .fold(0.0, f64::max)
+        })
+        .fold(0.0, f64::max);
+    println!("springs at open: worst deviation {open_err:.2e} of each spring's largest component");
     for (a, b) in opened.iter().zip(&reference) {
         assert_eq!((a.i, a.j), (b.i, b.j));
         for k in 0..3 {
+            // Measured 5.7e-8 (half an f32 ulp, the spring's storage): 4.4× margin.
             assert!(
                 (a.ft[k] - b.ft[k]).abs()
-                    <= 1e-6 * b.ft.iter().map(|x| x.abs()).fold(0.0, f64::max),
+                    <= 2.5e-7 * b.ft.iter().map(|x| x.abs()).fold(0.0, f64::max),
                 "{a:?} vs {b:?}"
             );
         }
@@ -289,7 +312,7 @@ fn gpu_history_survives_rebuild() {
     let (hg, hc) = (g.state().unwrap().contacts, cpu.state().unwrap().contacts);
     let key = |h: &[ContactHistory]| h.iter().map(|c| (c.i, c.j)).collect::<Vec<_>>();
     assert_eq!(key(&hg), key(&hc));
-    // 300 steps of collisions at 0.3 m/s amplify f32 rounding: agreement to a few per mille of the
+    // 300 steps of collisions at 0.3 m/s amplify f32 rounding: agreement to about 5e-4 of the
     // largest spring, where a lost history would be off by the whole spring.
     let scale = hc
         .iter()
@@ -305,8 +328,9 @@ fn gpu_history_survives_rebuild() {
         cpu.rebuilds(),
         worst / scale
     );
+    // Measured 4.8e-4 of the largest spring on lavapipe: 4.2× margin.
     assert!(
-        worst <= 2e-2 * scale,
+        worst <= 2e-3 * scale,
         "spring deviation {:.3e} of the largest",
         worst / scale
     );
@@ -351,7 +375,8 @@ fn gpu_affine_deformation_keeps_every_increment() {
     }
     let resolution = sc.cell.length[0] / 4294967296.0;
     println!("largest deviation from the f64 map after {steps} steps: {worst:.2e} m (hi-word unit {resolution:.1e} m)");
-    assert!(worst <= resolution, "deviation {worst:.3e} m");
+    // Measured 2.6e-12 m, a sixth of the hi-word unit: half the unit is a 3.1× margin.
+    assert!(worst <= resolution / 2.0, "deviation {worst:.3e} m");
 }
 
 fn run_sums(e: &mut dyn Engine, intervals: u32, rate: [f64; 3]) -> Vec<Sums> {
@@ -510,9 +535,14 @@ fn gpu_double_float_transforms_are_exact_on_the_device() {
         let exact = (a + c[2] as f64) * (b + c[3] as f64);
         worst_mul = worst_mul.max(((mh + ml) - exact).abs() / exact.abs());
     }
-    // f32 is 6e-8; a double-float product 2^-44 ≈ 6e-14 and better.
+    println!(
+        "df_mul worst relative error {worst_mul:.2e} (2^-44 = {:.2e})",
+        2f64.powi(-44)
+    );
+    // f32 is 6e-8; a double-float product 2^-44 ≈ 6e-14 and better. Measured 7.7e-15 on
+    // lavapipe: 2^-45 ≈ 2.8e-14 is a 3.7× margin.
     assert!(
-        worst_mul < 2f64.powi(-44),
+        worst_mul < 2f64.powi(-45),
         "df_mul relative error {worst_mul:e}"
     );
 }
@@ -577,14 +607,28 @@ fn gpu_compression_run_agrees_with_cpu() {
         "{} contacts: not dense enough",
         b.n_contacts
     );
-    assert!(rel(a.n_contacts as f64, b.n_contacts as f64) < 0.03);
-    assert!(rel(stress_trace(a), stress_trace(b)) < 0.03);
-    assert!(rel(a.kinetic_energy, b.kinetic_energy) < 0.05);
-    assert!(rel(a.elastic_energy, b.elastic_energy) < 0.03);
-    for k in 0..3 {
-        assert!(rel(a.fabric[k][k], b.fabric[k][k]) < 0.03);
-        assert!(rel(a.stiffness[k], b.stiffness[k]) < 0.03);
-    }
+    let fab = (0..3)
+        .map(|k| rel(a.fabric[k][k], b.fabric[k][k]))
+        .fold(0.0, f64::max);
+    let stiff = (0..3)
+        .map(|k| rel(a.stiffness[k], b.stiffness[k]))
+        .fold(0.0, f64::max);
+    println!(
+        "relative differences: contacts {:.2e}, stress trace {:.2e}, KE {:.2e}, elastic {:.2e}, fabric {fab:.2e}, stiffness {stiff:.2e}",
+        rel(a.n_contacts as f64, b.n_contacts as f64),
+        rel(stress_trace(a), stress_trace(b)),
+        rel(a.kinetic_energy, b.kinetic_energy),
+        rel(a.elastic_energy, b.elastic_energy)
+    );
+    // Measured on lavapipe after 2000 steps (f32 trajectories drift from f64): contacts 1.0e-3
+    // (2 of 1954), stress trace 9.6e-4, KE 2.7e-3, elastic energy 2.0e-3, fabric 4.5e-3, stiffness
+    // 5.2e-3 (worst axis); each bar below is 4–5× its measured value.
+    assert!(rel(a.n_contacts as f64, b.n_contacts as f64) < 5e-3);
+    assert!(rel(stress_trace(a), stress_trace(b)) < 4e-3);
+    assert!(rel(a.kinetic_energy, b.kinetic_energy) < 1.2e-2);
+    assert!(rel(a.elastic_energy, b.elastic_energy) < 8e-3);
+    assert!(fab < 2e-2, "fabric {fab:.3e}");
+    assert!(stiff < 2.5e-2, "stiffness {stiff:.3e}");
     assert!(
         g.bytes_per_particle() <= 1024.0,
         "{} bytes per sphere",

@@ -1,6 +1,7 @@
 //! The GPU engine under the real protocol: CTC and PSC from the same 1000-sphere sample on GPU and
 //! CPU. Trajectories of a granular packing diverge chaotically, so the bars are on the macroscopic
-//! response (σ1/σ3 within 2 % RMS, εv within 10 % of its range), plus the path invariants.
+//! response (σ1/σ3 and εv RMS differences within 5× those measured on lavapipe), plus the path
+//! invariants.
 #![cfg(feature = "gpu")]
 
 use std::path::Path;
@@ -86,25 +87,43 @@ fn gpu_and_cpu_agree_on_ctc_and_psc() {
         let ev_range = c.rows.iter().map(|r| r.epsv).fold(f64::MIN, f64::max)
             - c.rows.iter().map(|r| r.epsv).fold(f64::MAX, f64::min);
         eprintln!(
-            "{}: σ1/σ3 RMS rel. difference {:.4}, εv RMS difference {:.3} of its range; peak ratio GPU {:.3} CPU {:.3}",
+            "{}: σ1/σ3 RMS rel. difference {:.3e}, εv RMS difference {:.3e} of its range; peak ratio GPU {:.5} CPU {:.5}",
             path.name(), rms(&rel), rms(&ev) / ev_range, g.summary.peak_ratio, c.summary.peak_ratio
         );
+        // Measured on lavapipe (after the fusion guard): CTC σ1/σ3 2.7e-4, εv 2.4e-4 of its range;
+        // PSC 1.4e-5 and 8.1e-6. Bars: CTC 1.2e-3 and 1.0e-3, PSC 6e-5 and 3.5e-5 (4.1–4.4×).
+        let (ratio_bar, ev_bar) = match path {
+            StressPath::Ctc => (1.2e-3, 1.0e-3),
+            StressPath::Psc => (6e-5, 3.5e-5),
+        };
         assert!(
-            rms(&rel) <= 0.02,
-            "{}: σ1/σ3 differs by {:.4} RMS",
+            rms(&rel) <= ratio_bar,
+            "{}: σ1/σ3 differs by {:.3e} RMS",
             path.name(),
             rms(&rel)
         );
         assert!(
-            rms(&ev) <= 0.1 * ev_range,
-            "{}: εv differs by {:.3} of its range",
+            rms(&ev) <= ev_bar * ev_range,
+            "{}: εv differs by {:.3e} of its range",
             path.name(),
             rms(&ev) / ev_range
         );
         match path {
             StressPath::Ctc => {
+                let worst_b = |rows: &[triax::records::Row]| {
+                    rows.iter()
+                        .filter(|r| r.s1 - r.s3 > 20e3)
+                        .map(|r| r.b.abs())
+                        .fold(0.0, f64::max)
+                };
+                eprintln!(
+                    "ctc: largest |b| GPU {:.2e} CPU {:.2e}",
+                    worst_b(&g.rows),
+                    worst_b(&c.rows)
+                );
+                // The servo holds σ2 = σ3: |b| measured 2.2e-3 on the GPU (2.0e-3 on the CPU): 4.5×.
                 for r in g.rows.iter().filter(|r| r.s1 - r.s3 > 20e3) {
-                    assert!(r.b.abs() < 0.02, "GPU CTC b = {}", r.b);
+                    assert!(r.b.abs() < 1e-2, "GPU CTC b = {}", r.b);
                 }
             }
             StressPath::Psc => assert!(
