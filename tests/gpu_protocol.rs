@@ -245,8 +245,8 @@ fn gpu_and_cpu_prepare_alike() {
 #[test]
 fn a_gpu_shear_resumes_from_its_checkpoint() {
     // 25 000 steps: a restart boundary, and with checkpoint_minutes = 0 a checkpoint, at 20 000.
-    // The resumed rows must agree with the uninterrupted run's within the GPU parity bars (on a
-    // device whose reductions run in a fixed order they are identical).
+    // The resumed rows must be the uninterrupted run's bit for bit: the GPU engine's reductions run
+    // in a fixed order and the checkpoint holds its full state.
     let Some(name) = adapter() else { return };
     let sample = sample1000();
     let cfg = Config::from_toml(
@@ -295,18 +295,31 @@ fn a_gpu_shear_resumes_from_its_checkpoint() {
     .unwrap();
     assert_eq!(resumed.rows.len(), whole.rows.len());
     assert_eq!(emitted + tail.len(), whole.rows.len());
+    // As CSV text: the rows hold NaN (the dilatancy index at the ends), which never equals itself,
+    // so `==` on the rows is false even when every bit agrees.
+    let csv = |rows: &[triax::records::Row]| triax::records::series_csv(rows).unwrap();
     let rel: Vec<f64> = tail
         .iter()
         .zip(&whole.rows[emitted..])
         .map(|(a, b)| a.ratio / b.ratio - 1.0)
         .collect();
-    let identical = tail == whole.rows[emitted..];
     eprintln!(
-        "GPU resume: σ1/σ3 RMS rel. difference {:.2e} over {} rows (identical: {identical})",
+        "GPU resume: σ1/σ3 RMS rel. difference {:.2e} over {} rows (series identical: {}, tail identical: {})",
         rms(&rel),
-        rel.len()
+        rel.len(),
+        csv(&resumed.rows) == csv(&whole.rows),
+        csv(&tail) == csv(&whole.rows[emitted..])
     );
-    assert!(rms(&rel) <= 0.02, "σ1/σ3 differs by {:.4} RMS", rms(&rel));
+    // The GPU engine is deterministic (fixed-order reductions, a checkpoint holds the full state):
+    // the resumed run is the uninterrupted one bit for bit.
+    assert!(
+        csv(&resumed.rows) == csv(&whole.rows),
+        "the resumed GPU series differs from the uninterrupted one"
+    );
+    assert!(
+        csv(&tail) == csv(&whole.rows[emitted..]),
+        "the rows emitted after the resume differ from the uninterrupted run's"
+    );
     std::fs::remove_dir_all(&dir).ok();
 }
 
