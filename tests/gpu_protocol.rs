@@ -221,14 +221,40 @@ fn gpu_and_cpu_prepare_alike() {
     // diverge (f32 against f64), so the bars are on the state they reach, against the scatter of
     // that state over seeds at this size: the CPU engine's e0 over seeds 1–6 at 125 spheres spans
     // 0.552–0.572 (standard deviation 0.0075) and CN0 5.98–6.14. So e0 within 0.025 (about three
-    // standard deviations), CN0 within 0.3, and both at rest (the hold passes on each engine).
+    // standard deviations; measured 0.0051 on lavapipe) and CN0 within 0.3 (measured 0.22: one
+    // contact more or less is 0.016 at 125 spheres, and the two reach different packings).
     let Some(name) = adapter() else { return };
     let cfg = Config::from_toml("", &["sample.particles=125".into()]).unwrap();
     let grid = triax::sample::generate(&cfg);
     let gpu = gpu_spec(name);
-    let (_, g) = common::prepare_fresh(&cfg, &gpu, &grid).unwrap();
+    let (gs, g) = common::prepare_fresh(&cfg, &gpu, &grid).unwrap();
     let (_, c) = common::prepare_fresh(&cfg, &EngineSpec::cpu(1), &grid).unwrap();
     assert_eq!(g.backend, "gpu");
+    // The GPU's sample as the f64 engine sees it: its stress, contacts and balance, against what
+    // the GPU reported of the same state at the end of its hold.
+    let n = gs.len();
+    let mut reference = EngineSpec::cpu(1)
+        .create(&gs, protocol::physics(&cfg, 0.0))
+        .unwrap();
+    // One step at a fixed cell: the engine sums the net force on each sphere as it steps.
+    reference.advance(1, [0.0; 3]).unwrap();
+    let rs = reference.sums().unwrap();
+    let mean = |s: [f64; 3]| (s[0] + s[1] + s[2]) / 3.0;
+    let cpu_stress = triax::measure::diag(&triax::measure::stress(&rs, &gs.cell));
+    let stress_err = (mean(cpu_stress) / mean(g.stress) - 1.0).abs();
+    let cpu_cn = triax::measure::coordination(rs.n_contacts, n);
+    let cpu_unbalanced = triax::measure::unbalanced(&rs, n);
+    eprintln!(
+        "preparation: e0 gpu {:.5} cpu {:.5}, CN0 gpu {:.4} cpu {:.4}; the GPU sample in f64: mean \
+         stress {stress_err:.2e} from the GPU's, CN0 {cpu_cn:.4}, unbalanced {cpu_unbalanced:.2e} \
+         (GPU {:.2e}, tolerance {:.0e})",
+        g.e0,
+        c.e0,
+        g.cn0,
+        c.cn0,
+        g.hold_unbalanced,
+        cfg.prepare.unbalanced_tolerance
+    );
     assert!((g.e0 - c.e0).abs() <= 0.025, "e0 gpu {} cpu {}", g.e0, c.e0);
     assert!(
         (g.cn0 - c.cn0).abs() <= 0.3,
@@ -236,10 +262,24 @@ fn gpu_and_cpu_prepare_alike() {
         g.cn0,
         c.cn0
     );
-    for info in [&g, &c] {
-        assert!(info.hold_pressure_change.abs() <= cfg.prepare.hold_tolerance);
-        assert!(info.unbalanced <= cfg.prepare.unbalanced_tolerance);
-    }
+    // (The hold change and unbalanced ratio of each preparation are within their tolerances by
+    // construction: `prepare` fails otherwise, so asserting them here could not fail.)
+    // The GPU's reported state is the state it returns, evaluated in f64: the same contacts
+    // (measured: exactly), the same mean stress (measured 3.8e-8, f32 forces: bar 1.5e-7, 3.9×)
+    // and at rest in f64 as the GPU found it (unbalanced measured 2.5e-7 against the GPU's 2.0e-7:
+    // a bar at 4× the GPU's is a 3.2× margin; the preparation's tolerance is 1e-3).
+    assert_eq!(
+        cpu_cn, g.cn0,
+        "the GPU counted other contacts than its state holds"
+    );
+    assert!(
+        stress_err <= 1.5e-7,
+        "mean stress {stress_err:.3e} from the GPU's"
+    );
+    assert!(
+        cpu_unbalanced <= 4.0 * g.hold_unbalanced,
+        "the GPU's sample is not at rest in f64: unbalanced {cpu_unbalanced:.3e}"
+    );
 }
 
 #[test]
