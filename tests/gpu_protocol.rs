@@ -1,6 +1,7 @@
 //! The GPU engine under the real protocol: CTC and PSC from the same 1000-sphere sample on GPU and
 //! CPU. Trajectories of a granular packing diverge chaotically, so the bars are on the macroscopic
-//! response (σ1/σ3 within 2 % RMS, εv within 10 % of its range), plus the path invariants.
+//! response (σ1/σ3 and εv RMS differences within 5× those measured on lavapipe), plus the path
+//! invariants.
 #![cfg(feature = "gpu")]
 
 use std::path::Path;
@@ -86,25 +87,43 @@ fn gpu_and_cpu_agree_on_ctc_and_psc() {
         let ev_range = c.rows.iter().map(|r| r.epsv).fold(f64::MIN, f64::max)
             - c.rows.iter().map(|r| r.epsv).fold(f64::MAX, f64::min);
         eprintln!(
-            "{}: σ1/σ3 RMS rel. difference {:.4}, εv RMS difference {:.3} of its range; peak ratio GPU {:.3} CPU {:.3}",
+            "{}: σ1/σ3 RMS rel. difference {:.3e}, εv RMS difference {:.3e} of its range; peak ratio GPU {:.5} CPU {:.5}",
             path.name(), rms(&rel), rms(&ev) / ev_range, g.summary.peak_ratio, c.summary.peak_ratio
         );
+        // Measured on lavapipe (after the fusion guard): CTC σ1/σ3 2.7e-4, εv 2.4e-4 of its range;
+        // PSC 1.4e-5 and 8.1e-6. Bars: CTC 1.2e-3 and 1.0e-3, PSC 6e-5 and 3.5e-5 (4.1–4.4×).
+        let (ratio_bar, ev_bar) = match path {
+            StressPath::Ctc => (1.2e-3, 1.0e-3),
+            StressPath::Psc => (6e-5, 3.5e-5),
+        };
         assert!(
-            rms(&rel) <= 0.02,
-            "{}: σ1/σ3 differs by {:.4} RMS",
+            rms(&rel) <= ratio_bar,
+            "{}: σ1/σ3 differs by {:.3e} RMS",
             path.name(),
             rms(&rel)
         );
         assert!(
-            rms(&ev) <= 0.1 * ev_range,
-            "{}: εv differs by {:.3} of its range",
+            rms(&ev) <= ev_bar * ev_range,
+            "{}: εv differs by {:.3e} of its range",
             path.name(),
             rms(&ev) / ev_range
         );
         match path {
             StressPath::Ctc => {
+                let worst_b = |rows: &[triax::records::Row]| {
+                    rows.iter()
+                        .filter(|r| r.s1 - r.s3 > 20e3)
+                        .map(|r| r.b.abs())
+                        .fold(0.0, f64::max)
+                };
+                eprintln!(
+                    "ctc: largest |b| GPU {:.2e} CPU {:.2e}",
+                    worst_b(&g.rows),
+                    worst_b(&c.rows)
+                );
+                // The servo holds σ2 = σ3: |b| measured 2.2e-3 on the GPU (2.0e-3 on the CPU): 4.5×.
                 for r in g.rows.iter().filter(|r| r.s1 - r.s3 > 20e3) {
-                    assert!(r.b.abs() < 0.02, "GPU CTC b = {}", r.b);
+                    assert!(r.b.abs() < 1e-2, "GPU CTC b = {}", r.b);
                 }
             }
             StressPath::Psc => assert!(
@@ -202,14 +221,40 @@ fn gpu_and_cpu_prepare_alike() {
     // diverge (f32 against f64), so the bars are on the state they reach, against the scatter of
     // that state over seeds at this size: the CPU engine's e0 over seeds 1–6 at 125 spheres spans
     // 0.552–0.572 (standard deviation 0.0075) and CN0 5.98–6.14. So e0 within 0.025 (about three
-    // standard deviations), CN0 within 0.3, and both at rest (the hold passes on each engine).
+    // standard deviations; measured 0.0051 on lavapipe) and CN0 within 0.3 (measured 0.22: one
+    // contact more or less is 0.016 at 125 spheres, and the two reach different packings).
     let Some(name) = adapter() else { return };
     let cfg = Config::from_toml("", &["sample.particles=125".into()]).unwrap();
     let grid = triax::sample::generate(&cfg);
     let gpu = gpu_spec(name);
-    let (_, g) = common::prepare_fresh(&cfg, &gpu, &grid).unwrap();
+    let (gs, g) = common::prepare_fresh(&cfg, &gpu, &grid).unwrap();
     let (_, c) = common::prepare_fresh(&cfg, &EngineSpec::cpu(1), &grid).unwrap();
     assert_eq!(g.backend, "gpu");
+    // The GPU's sample as the f64 engine sees it: its stress, contacts and balance, against what
+    // the GPU reported of the same state at the end of its hold.
+    let n = gs.len();
+    let mut reference = EngineSpec::cpu(1)
+        .create(&gs, protocol::physics(&cfg, 0.0))
+        .unwrap();
+    // One step at a fixed cell: the engine sums the net force on each sphere as it steps.
+    reference.advance(1, [0.0; 3]).unwrap();
+    let rs = reference.sums().unwrap();
+    let mean = |s: [f64; 3]| (s[0] + s[1] + s[2]) / 3.0;
+    let cpu_stress = triax::measure::diag(&triax::measure::stress(&rs, &gs.cell));
+    let stress_err = (mean(cpu_stress) / mean(g.stress) - 1.0).abs();
+    let cpu_cn = triax::measure::coordination(rs.n_contacts, n);
+    let cpu_unbalanced = triax::measure::unbalanced(&rs, n);
+    eprintln!(
+        "preparation: e0 gpu {:.5} cpu {:.5}, CN0 gpu {:.4} cpu {:.4}; the GPU sample in f64: mean \
+         stress {stress_err:.2e} from the GPU's, CN0 {cpu_cn:.4}, unbalanced {cpu_unbalanced:.2e} \
+         (GPU {:.2e}, tolerance {:.0e})",
+        g.e0,
+        c.e0,
+        g.cn0,
+        c.cn0,
+        g.hold_unbalanced,
+        cfg.prepare.unbalanced_tolerance
+    );
     assert!((g.e0 - c.e0).abs() <= 0.025, "e0 gpu {} cpu {}", g.e0, c.e0);
     assert!(
         (g.cn0 - c.cn0).abs() <= 0.3,
@@ -217,17 +262,31 @@ fn gpu_and_cpu_prepare_alike() {
         g.cn0,
         c.cn0
     );
-    for info in [&g, &c] {
-        assert!(info.hold_pressure_change.abs() <= cfg.prepare.hold_tolerance);
-        assert!(info.unbalanced <= cfg.prepare.unbalanced_tolerance);
-    }
+    // (The hold change and unbalanced ratio of each preparation are within their tolerances by
+    // construction: `prepare` fails otherwise, so asserting them here could not fail.)
+    // The GPU's reported state is the state it returns, evaluated in f64: the same contacts
+    // (measured: exactly), the same mean stress (measured 3.8e-8, f32 forces: bar 1.5e-7, 3.9×)
+    // and at rest in f64 as the GPU found it (unbalanced measured 2.5e-7 against the GPU's 2.0e-7:
+    // a bar at 4× the GPU's is a 3.2× margin; the preparation's tolerance is 1e-3).
+    assert_eq!(
+        cpu_cn, g.cn0,
+        "the GPU counted other contacts than its state holds"
+    );
+    assert!(
+        stress_err <= 1.5e-7,
+        "mean stress {stress_err:.3e} from the GPU's"
+    );
+    assert!(
+        cpu_unbalanced <= 4.0 * g.hold_unbalanced,
+        "the GPU's sample is not at rest in f64: unbalanced {cpu_unbalanced:.3e}"
+    );
 }
 
 #[test]
 fn a_gpu_shear_resumes_from_its_checkpoint() {
     // 25 000 steps: a restart boundary, and with checkpoint_minutes = 0 a checkpoint, at 20 000.
-    // The resumed rows must agree with the uninterrupted run's within the GPU parity bars (on a
-    // device whose reductions run in a fixed order they are identical).
+    // The resumed rows must be the uninterrupted run's bit for bit: the GPU engine's reductions run
+    // in a fixed order and the checkpoint holds its full state.
     let Some(name) = adapter() else { return };
     let sample = sample1000();
     let cfg = Config::from_toml(
@@ -276,18 +335,31 @@ fn a_gpu_shear_resumes_from_its_checkpoint() {
     .unwrap();
     assert_eq!(resumed.rows.len(), whole.rows.len());
     assert_eq!(emitted + tail.len(), whole.rows.len());
+    // As CSV text: the rows hold NaN (the dilatancy index at the ends), which never equals itself,
+    // so `==` on the rows is false even when every bit agrees.
+    let csv = |rows: &[triax::records::Row]| triax::records::series_csv(rows).unwrap();
     let rel: Vec<f64> = tail
         .iter()
         .zip(&whole.rows[emitted..])
         .map(|(a, b)| a.ratio / b.ratio - 1.0)
         .collect();
-    let identical = tail == whole.rows[emitted..];
     eprintln!(
-        "GPU resume: σ1/σ3 RMS rel. difference {:.2e} over {} rows (identical: {identical})",
+        "GPU resume: σ1/σ3 RMS rel. difference {:.2e} over {} rows (series identical: {}, tail identical: {})",
         rms(&rel),
-        rel.len()
+        rel.len(),
+        csv(&resumed.rows) == csv(&whole.rows),
+        csv(&tail) == csv(&whole.rows[emitted..])
     );
-    assert!(rms(&rel) <= 0.02, "σ1/σ3 differs by {:.4} RMS", rms(&rel));
+    // The GPU engine is deterministic (fixed-order reductions, a checkpoint holds the full state):
+    // the resumed run is the uninterrupted one bit for bit.
+    assert!(
+        csv(&resumed.rows) == csv(&whole.rows),
+        "the resumed GPU series differs from the uninterrupted one"
+    );
+    assert!(
+        csv(&tail) == csv(&whole.rows[emitted..]),
+        "the rows emitted after the resume differ from the uninterrupted run's"
+    );
     std::fs::remove_dir_all(&dir).ok();
 }
 
