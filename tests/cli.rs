@@ -263,10 +263,10 @@ fn sweep_charts_time_step_against_accuracy_and_refuses_an_unstable_step() {
         "{}",
         rows[2]
     );
-    // The 2 µs run is close to the 1 µs reference (RMS error of σ1/σ3 under 1 % of its range) but
-    // not identical to it.
+    // The 2 µs run is close to the 1 µs reference but not identical to it: measured RMS error of
+    // σ1/σ3 3.3e-4 of its range; the bar is 4× that.
     let err2: f64 = rows[1].rsplit(',').nth(2).unwrap().parse().unwrap();
-    assert!(err2 > 0.0 && err2 < 0.01, "{}", rows[1]);
+    assert!(err2 > 0.0 && err2 < 1.3e-3, "{}", rows[1]);
     assert!(md.contains("absolute f32"));
     for f in ["speed_accuracy.png", "precision.png", "sweep.md"] {
         assert!(d.join(f).exists(), "{f}");

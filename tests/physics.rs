@@ -260,6 +260,11 @@ fn the_rebuild_interval_changes_nothing_but_the_work() {
         assert!(sk.pos == s1.pos && sk.vel == s1.vel && sk.contacts == s1.contacts);
         eprintln!("every {every}: {bk} rebuilds, {rk} replays (every step: {b1} rebuilds)");
         assert!(bk <= b1 + rk, "{bk} rebuilds against {b1}");
+        // Measured 12 and 14 replays: the identity above held through guards that fired.
+        assert!(
+            rk > 0,
+            "every {every}: the violent start must make the guards fire"
+        );
     }
 }
 

@@ -68,12 +68,19 @@ fn a_local_study_runs_skips_what_is_done_and_collects() {
     let h = r.headers().unwrap().clone();
     let status = h.iter().position(|c| c == "status").unwrap();
     let phi = h.iter().position(|c| c == "phi_peak_deg").unwrap();
+    let peak = h.iter().position(|c| c == "peak_ratio").unwrap();
     let rows: Vec<csv::StringRecord> = r.records().map(|x| x.unwrap()).collect();
     assert_eq!(rows.len(), 4);
     for row in &rows {
         assert_eq!(&row[status], "ok");
-        let p: f64 = row[phi].parse().unwrap();
-        assert!(p > 5.0 && p < 45.0, "peak friction angle {p}");
+        // The mobilised friction angle of the row's own peak: sin φ = (R − 1)/(R + 1).
+        let (p, ratio): (f64, f64) = (row[phi].parse().unwrap(), row[peak].parse().unwrap());
+        assert!(
+            ratio > 1.0,
+            "a sheared sample's peak σ1/σ3 is above 1: {ratio}"
+        );
+        let expect = ((ratio - 1.0) / (ratio + 1.0)).asin().to_degrees();
+        assert!((p - expect).abs() < 1e-9, "φ {p} for σ1/σ3 {ratio}");
     }
     assert!(out.join("study_friction_angle.png").exists());
 
