@@ -1,0 +1,194 @@
+//! Fault injection through the real binary: a shear killed at random moments and resumed, a full
+//! disk, and a run that fails its checks before it may touch a finished run's directory.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Stdio};
+use std::time::Duration;
+
+const ROOT: &str = env!("CARGO_MANIFEST_DIR");
+
+fn tmp(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("triax-faults-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+fn triax(args: &[String]) -> Command {
+    let mut c = Command::new(env!("CARGO_BIN_EXE_triax"));
+    c.args(args)
+        .env_remove("TRIAX_ADAPTER")
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped());
+    c
+}
+
+fn strings(a: &[&str]) -> Vec<String> {
+    a.iter().map(|s| s.to_string()).collect()
+}
+
+/// (exit code, stderr) of a finished command.
+fn run(args: &[String]) -> (i32, String) {
+    let out = triax(args).output().unwrap();
+    (
+        out.status.code().unwrap_or(-1),
+        String::from_utf8_lossy(&out.stderr).into_owned(),
+    )
+}
+
+/// CTC to 0.8 % (40 000 steps, a restart boundary halfway) with a checkpoint at every boundary,
+/// from `sample`.
+fn short_ctc(sample: &Path, out: &Path, extra: &[&str]) -> Vec<String> {
+    let mut a = strings(&["shear", &format!("{ROOT}/configs/paper.toml"), "--sample"]);
+    a.push(sample.to_string_lossy().into_owned());
+    a.extend(strings(&[
+        "--path",
+        "ctc",
+        "--backend",
+        "cpu",
+        "--threads",
+        "1",
+    ]));
+    a.extend(strings(&["--set", "shear.max_axial_strain=0.008"]));
+    a.extend(strings(&["--set", "run.checkpoint_minutes=0", "--out"]));
+    a.push(out.to_string_lossy().into_owned());
+    a.extend(strings(extra));
+    a
+}
+
+fn prepare_125(dir: &Path) -> PathBuf {
+    let s = dir.join("s125.bin");
+    let mut a = strings(&["prepare", &format!("{ROOT}/configs/paper.toml")]);
+    a.extend(strings(&[
+        "--set",
+        "sample.particles=125",
+        "--backend",
+        "cpu",
+        "--out",
+    ]));
+    a.push(s.to_string_lossy().into_owned());
+    let (code, err) = run(&a);
+    assert_eq!(code, 0, "{err}");
+    s
+}
+
+#[test]
+fn a_shear_killed_at_twenty_random_moments_resumes_to_the_same_series() {
+    let d = tmp("kills");
+    let sample = prepare_125(&d);
+    let whole = d.join("whole");
+    let t0 = std::time::Instant::now();
+    let (code, err) = run(&short_ctc(&sample, &whole, &[]));
+    assert_eq!(code, 0, "{err}");
+    let span = t0.elapsed().as_secs_f64();
+    let reference = std::fs::read(whole.join("series.csv")).unwrap();
+    let mut rng = triax::sample::SplitMix64::new(20);
+    let mut killed_after_a_checkpoint = 0;
+    for seed in 0..20 {
+        let out = d.join(format!("k{seed}"));
+        let mut child = triax(&short_ctc(&sample, &out, &[])).spawn().unwrap();
+        // SIGKILL at a random moment of the run, or SIGTERM for every fourth seed.
+        std::thread::sleep(Duration::from_secs_f64(
+            span * (0.05 + 0.9 * rng.next_f64()),
+        ));
+        let sig = if seed % 4 == 3 {
+            libc::SIGTERM
+        } else {
+            libc::SIGKILL
+        };
+        // SAFETY: kill(2) on our own child's pid, not yet reaped.
+        unsafe { libc::kill(child.id() as i32, sig) };
+        child.wait().unwrap();
+        if out.join("shear.checkpoint").exists() {
+            killed_after_a_checkpoint += 1;
+        }
+        let (code, err) = run(&short_ctc(&sample, &out, &["--resume"]));
+        assert_eq!(code, 0, "seed {seed}: {err}");
+        let got = std::fs::read(out.join("series.csv")).unwrap();
+        assert!(got == reference, "seed {seed}: the resumed series differs");
+    }
+    eprintln!("{killed_after_a_checkpoint} of 20 kills came after a checkpoint");
+    assert!(
+        killed_after_a_checkpoint > 0,
+        "no kill tested a resume from a checkpoint"
+    );
+    std::fs::remove_dir_all(d).unwrap();
+}
+
+#[test]
+fn a_full_disk_is_reported_by_its_first_failed_write_and_leaves_nothing_torn() {
+    let d = tmp("disk");
+    let mount = d.join("small");
+    std::fs::create_dir_all(&mount).unwrap();
+    let mounted = Command::new("mount")
+        .args(["-t", "tmpfs", "-o", "size=300k", "tmpfs"])
+        .arg(&mount)
+        .stderr(Stdio::null())
+        .status()
+        .map(|s| s.success())
+        .unwrap_or(false);
+    if !mounted {
+        eprintln!("skipped: cannot mount a 300 kB tmpfs here (needs root)");
+        return;
+    }
+    let out = mount.join("run");
+    let sample = PathBuf::from(format!("{ROOT}/tests/data/sample1000.bin"));
+    let mut args = short_ctc(&sample, &out, &[]);
+    let at = args
+        .iter()
+        .position(|a| a == "shear.max_axial_strain=0.008")
+        .unwrap();
+    args[at] = "shear.max_axial_strain=0.02".into();
+    let (code, err) = run(&args);
+    let listing: Vec<String> = std::fs::read_dir(&out)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
+    let series = std::fs::read_to_string(out.join("series.csv")).unwrap_or_default();
+    let summary = std::fs::read_to_string(out.join("summary.json")).unwrap_or_default();
+    Command::new("umount").arg(&mount).status().unwrap();
+    assert_eq!(code, 1, "{err}");
+    assert!(err.contains("No space left on device"), "{err}");
+    assert!(
+        !listing.iter().any(|f| f.ends_with(".partial")),
+        "{listing:?}"
+    );
+    // Every line of series.csv is a whole row, and the summary says why the run stopped.
+    let fields = series.lines().next().unwrap().split(',').count();
+    assert!(series.ends_with('\n') && series.lines().all(|l| l.split(',').count() == fields));
+    assert!(
+        summary.contains("\"failed\"") && summary.contains("No space left"),
+        "{summary}"
+    );
+    std::fs::remove_dir_all(d).unwrap();
+}
+
+#[test]
+fn a_run_that_fails_its_checks_leaves_a_finished_run_as_it_was() {
+    let d = tmp("start");
+    let out = d.join("run");
+    let sample = PathBuf::from(format!("{ROOT}/tests/data/sample1000.bin"));
+    let mut args = short_ctc(&sample, &out, &[]);
+    let at = args
+        .iter()
+        .position(|a| a == "shear.max_axial_strain=0.008")
+        .unwrap();
+    args[at] = "shear.max_axial_strain=0.001".into();
+    let (code, err) = run(&args);
+    assert_eq!(code, 0, "{err}");
+    let before: Vec<Vec<u8>> = ["series.csv", "summary.json", "config.toml"]
+        .iter()
+        .map(|f| std::fs::read(out.join(f)).unwrap())
+        .collect();
+    let backend = args.iter().position(|a| a == "--backend").unwrap() + 1;
+    args[backend] = "gpu".into();
+    args.extend(strings(&["--adapter", "no-such-card"]));
+    let (code, err) = run(&args);
+    assert_eq!(code, 3, "{err}");
+    let after: Vec<Vec<u8>> = ["series.csv", "summary.json", "config.toml"]
+        .iter()
+        .map(|f| std::fs::read(out.join(f)).unwrap())
+        .collect();
+    assert!(before == after, "the finished run was changed");
+    std::fs::remove_dir_all(d).unwrap();
+}
