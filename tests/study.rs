@@ -112,6 +112,22 @@ fn a_local_study_runs_skips_what_is_done_and_collects() {
     let (ok, stdout, _) = triax(&["study", "collect", out.to_str().unwrap()]);
     assert!(ok && stdout.contains("4 of 4"), "{stdout}");
 
+    // A summary cut in half is named, marked corrupt, and collect exits 1; the study redoes it.
+    let summary = out.join("runs/t0002/summary.json");
+    let text = std::fs::read_to_string(&summary).unwrap();
+    std::fs::write(&summary, &text[..text.len() / 2]).unwrap();
+    let o = Command::new(env!("CARGO_BIN_EXE_triax"))
+        .args(["study", "collect", out.to_str().unwrap()])
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(1), "{err}");
+    assert!(err.contains("task 2") && err.contains("corrupt"), "{err}");
+    let csv_text = std::fs::read_to_string(out.join("study.csv")).unwrap();
+    assert!(csv_text.contains(",corrupt,"), "{csv_text}");
+    let (ok, _, err) = triax(&args);
+    assert!(ok && err.contains("started task t0002"), "{err}");
+
     // The Slurm runner's dry run writes the scripts and prints the two submissions.
     let slurm = d.join("slurm");
     let slurm_s = slurm.to_string_lossy().into_owned();
