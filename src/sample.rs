@@ -88,7 +88,8 @@ pub fn generate(cfg: &Config) -> State {
     }
 }
 
-pub(crate) fn fnv1a(bytes: &[u8]) -> u64 {
+/// FNV-1a 64 of `bytes`: the sample and checkpoint files' checksum (and the golden data's digest).
+pub fn fnv1a(bytes: &[u8]) -> u64 {
     let mut h: u64 = 0xcbf2_9ce4_8422_2325;
     for &b in bytes {
         h ^= b as u64;

@@ -56,6 +56,16 @@ fn short_ctc(sample: &Path, out: &Path, extra: &[&str]) -> Vec<String> {
     a
 }
 
+/// `args` (of `short_ctc`) sheared to `strain` instead.
+fn with_strain(mut args: Vec<String>, strain: f64) -> Vec<String> {
+    let at = args
+        .iter()
+        .position(|a| a.starts_with("shear.max_axial_strain="))
+        .unwrap();
+    args[at] = format!("shear.max_axial_strain={strain}");
+    args
+}
+
 fn prepare_125(dir: &Path) -> PathBuf {
     let s = dir.join("s125.bin");
     let mut a = strings(&["prepare", &format!("{ROOT}/configs/paper.toml")]);
@@ -133,12 +143,7 @@ fn a_full_disk_is_reported_by_its_first_failed_write_and_leaves_nothing_torn() {
     }
     let out = mount.join("run");
     let sample = PathBuf::from(format!("{ROOT}/tests/data/sample1000.bin"));
-    let mut args = short_ctc(&sample, &out, &[]);
-    let at = args
-        .iter()
-        .position(|a| a == "shear.max_axial_strain=0.008")
-        .unwrap();
-    args[at] = "shear.max_axial_strain=0.02".into();
+    let args = with_strain(short_ctc(&sample, &out, &[]), 0.02);
     let (code, err) = run(&args);
     let listing: Vec<String> = std::fs::read_dir(&out)
         .unwrap()
@@ -168,12 +173,7 @@ fn a_run_that_fails_its_checks_leaves_a_finished_run_as_it_was() {
     let d = tmp("start");
     let out = d.join("run");
     let sample = PathBuf::from(format!("{ROOT}/tests/data/sample1000.bin"));
-    let mut args = short_ctc(&sample, &out, &[]);
-    let at = args
-        .iter()
-        .position(|a| a == "shear.max_axial_strain=0.008")
-        .unwrap();
-    args[at] = "shear.max_axial_strain=0.001".into();
+    let mut args = with_strain(short_ctc(&sample, &out, &[]), 0.001);
     let (code, err) = run(&args);
     assert_eq!(code, 0, "{err}");
     let before: Vec<Vec<u8>> = ["series.csv", "summary.json", "config.toml"]

@@ -33,13 +33,6 @@ fn shear(path: &str) -> PathBuf {
     out
 }
 
-/// FNV-1a 64 of the bytes, as the sample file's checksum.
-fn fnv1a(bytes: &[u8]) -> u64 {
-    bytes.iter().fold(0xcbf2_9ce4_8422_2325, |h, &b| {
-        (h ^ b as u64).wrapping_mul(0x0100_0000_01b3)
-    })
-}
-
 /// The key scalars of a series: the peak of σ1/σ3 and, at each of [`AT_STRAINS`], ratio, b, εv
 /// and the coordination number (the row nearest that strain).
 fn scalars(csv_text: &str) -> Vec<(String, f64)> {
@@ -79,7 +72,7 @@ fn golden_json(csv_text: &str) -> serde_json::Value {
         .map(|(k, v)| (k, serde_json::json!(v)))
         .collect();
     serde_json::json!({
-        "series_fnv1a64": format!("{:016x}", fnv1a(csv_text.as_bytes())),
+        "series_fnv1a64": format!("{:016x}", triax::sample::fnv1a(csv_text.as_bytes())),
         "rows": rows,
         "scalars": s,
     })

@@ -66,19 +66,11 @@ fn signal_of(s: &std::process::ExitStatus) -> i32 {
     s.signal().unwrap_or(0)
 }
 
-/// The digest tests/golden.rs holds for this CTC run: the uninterrupted series.
-fn golden_digest() -> String {
-    let text = std::fs::read_to_string(format!("{ROOT}/tests/data/golden/ctc.json")).unwrap();
-    let v: serde_json::Value = serde_json::from_str(&text).unwrap();
-    v["series_fnv1a64"].as_str().unwrap().to_string()
-}
-
 fn digest(path: &Path) -> String {
-    let bytes = std::fs::read(path).unwrap();
-    let h = bytes.iter().fold(0xcbf2_9ce4_8422_2325u64, |h, &b| {
-        (h ^ b as u64).wrapping_mul(0x0100_0000_01b3)
-    });
-    format!("{h:016x}")
+    format!(
+        "{:016x}",
+        triax::sample::fnv1a(&std::fs::read(path).unwrap())
+    )
 }
 
 fn status_of(dir: &Path) -> String {
@@ -101,7 +93,7 @@ fn sigterm_three_seconds_into_a_shear_checkpoints_and_resumes_byte_identically()
     let (code, err) = finish(triax(&ctc_args(&out, &["--resume"])).spawn().unwrap());
     assert_eq!(code, 0, "{err}");
     assert_eq!(status_of(&out), "ok");
-    assert_eq!(digest(&out.join("series.csv")), golden_digest());
+    assert_eq!(digest(&out.join("series.csv")), golden_digest_of("ctc"));
     std::fs::remove_dir_all(d).unwrap();
 }
 
@@ -145,7 +137,7 @@ fn a_second_run_into_a_locked_directory_is_refused_and_the_first_is_untouched() 
     );
     let (code, err) = finish(first);
     assert_eq!(code, 0, "{err}");
-    assert_eq!(digest(&out.join("series.csv")), golden_digest());
+    assert_eq!(digest(&out.join("series.csv")), golden_digest_of("ctc"));
     std::fs::remove_dir_all(d).unwrap();
 }
 
@@ -161,6 +153,7 @@ fn resume_on_an_empty_directory_starts_afresh() {
     std::fs::remove_dir_all(d).unwrap();
 }
 
+/// The digest tests/golden.rs holds for the uninterrupted `path` run of the committed sample.
 fn golden_digest_of(path: &str) -> String {
     let text = std::fs::read_to_string(format!("{ROOT}/tests/data/golden/{path}.json")).unwrap();
     let v: serde_json::Value = serde_json::from_str(&text).unwrap();
