@@ -132,6 +132,13 @@ pub struct ShearConfig {
     pub output_interval: f64,
     /// Half-width of the centred difference for the dilatancy index, in axial strain (–).
     pub di_half_window: f64,
+    /// Intermediate stress ratio b = (σ2 − σ3)/(σ1 − σ3) held by a path's `b` axis (`tt`,
+    /// a custom path), in [0, 1] (–). Default 0.5; other paths ignore it.
+    pub b: f64,
+    /// The axes of path `custom` (`[shear.path]`: x1, x2, x3 = "compress", "confined", …; see
+    /// `protocol::paths::Control`); other paths ignore it.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub path: Option<crate::protocol::paths::PathDefinition>,
 }
 
 impl Default for SampleConfig {
@@ -199,6 +206,8 @@ impl Default for ShearConfig {
             strain_per_step: 2.0e-7,
             output_interval: 1.0e-4,
             di_half_window: 1.0e-3,
+            b: 0.5,
+            path: None,
         }
     }
 }
@@ -413,6 +422,9 @@ impl Config {
     fn validate_shear(&self) -> Result<()> {
         if self.shear.max_axial_strain >= 0.5 {
             bail!("shear.max_axial_strain must be below 0.5");
+        }
+        if self.shear.path.is_some() {
+            crate::protocol::paths::Path::Custom.definition(&self.shear)?;
         }
         Ok(())
     }

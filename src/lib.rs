@@ -11,6 +11,7 @@ pub mod config;
 pub mod contact;
 pub mod engine;
 pub mod error;
+pub mod failure;
 pub mod lock;
 pub mod measure;
 pub mod memory;

@@ -153,6 +153,88 @@ pub fn friction_angle_deg(ratio: f64) -> f64 {
     ((ratio - 1.0) / (ratio + 1.0)).asin().to_degrees()
 }
 
+/// A state's stress and strain invariants, from the principal values whatever the axis order
+/// (compression positive; any stress path's report reads these).
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct Invariants {
+    /// Mean stress p = (σ1 + σ2 + σ3)/3 (Pa).
+    #[serde(deserialize_with = "crate::records::nan_if_null")]
+    pub p: f64,
+    /// Deviator stress q = √(½[(σ1 − σ2)² + (σ2 − σ3)² + (σ3 − σ1)²]) (Pa).
+    #[serde(deserialize_with = "crate::records::nan_if_null")]
+    pub q: f64,
+    /// b = (σII − σIII)/(σI − σIII) of the sorted principal stresses σI ≥ σII ≥ σIII (–); NaN
+    /// near isotropy (`B_UNDEFINED_BELOW`).
+    #[serde(deserialize_with = "crate::records::nan_if_null")]
+    pub b: f64,
+    /// Lode angle θ (degrees): 0 in triaxial compression (b = 0), 60 in extension (b = 1);
+    /// tan θ = √3 b/(2 − b).
+    #[serde(deserialize_with = "crate::records::nan_if_null")]
+    pub lode_deg: f64,
+    /// Principal stress ratio σI/σIII (–).
+    #[serde(deserialize_with = "crate::records::nan_if_null")]
+    pub ratio: f64,
+    /// Mobilised friction angle, sin φ = (σI − σIII)/(σI + σIII) (degrees).
+    #[serde(deserialize_with = "crate::records::nan_if_null")]
+    pub phi_deg: f64,
+    /// Axial strain ε1 and volumetric strain εv of the row (–).
+    #[serde(deserialize_with = "crate::records::nan_if_null")]
+    pub eps1: f64,
+    #[serde(deserialize_with = "crate::records::nan_if_null")]
+    pub epsv: f64,
+    /// Deviatoric strain εq = (√2/3)√((ε1 − ε2)² + (ε2 − ε3)² + (ε3 − ε1)²) (–), 2(ε1 − ε3)/3
+    /// in a triaxial test.
+    #[serde(deserialize_with = "crate::records::nan_if_null")]
+    pub eps_q: f64,
+}
+
+impl Default for Invariants {
+    /// Nothing known: every value NaN.
+    fn default() -> Self {
+        let nan = f64::NAN;
+        Invariants {
+            p: nan,
+            q: nan,
+            b: nan,
+            lode_deg: nan,
+            ratio: nan,
+            phi_deg: nan,
+            eps1: nan,
+            epsv: nan,
+            eps_q: nan,
+        }
+    }
+}
+
+impl Invariants {
+    /// The invariants of principal stresses `sig` (Pa) and strains `eps` (–), with the row's εv.
+    pub fn of(sig: [f64; 3], eps: [f64; 3], epsv: f64) -> Self {
+        let mut s = sig;
+        s.sort_by(|a, b| b.total_cmp(a));
+        let [hi, mid, lo] = s;
+        let b = b_value([hi, mid, lo]);
+        let d = |a: [f64; 3]| {
+            ((a[0] - a[1]).powi(2) + (a[1] - a[2]).powi(2) + (a[2] - a[0]).powi(2)).sqrt()
+        };
+        Invariants {
+            p: mean(sig),
+            q: d(sig) / std::f64::consts::SQRT_2,
+            b,
+            lode_deg: (3f64.sqrt() * b).atan2(2.0 - b).to_degrees(),
+            ratio: hi / lo,
+            phi_deg: friction_angle_deg(hi / lo),
+            eps1: eps[0],
+            epsv,
+            eps_q: std::f64::consts::SQRT_2 / 3.0 * d(eps),
+        }
+    }
+
+    /// The invariants of a series row.
+    pub fn of_row(r: &Row) -> Self {
+        Self::of([r.s1, r.s2, r.s3], [r.eps1, r.eps2, r.eps3], r.epsv)
+    }
+}
+
 /// The mean sphere diameter of a config's sample, (d_min + d_max)/2 (m).
 pub fn mean_diameter(cfg: &crate::config::Config) -> f64 {
     0.5 * (cfg.sample.d_min + cfg.sample.d_max)
@@ -180,6 +262,30 @@ pub fn pressure_volume(cfg: &crate::config::Config, e: f64) -> f64 {
 mod element_test_numbers {
     use super::*;
     use crate::config::Config;
+
+    #[test]
+    fn invariants_of_compression_extension_and_a_true_triaxial_state() {
+        // Triaxial compression 300/100/100 kPa: q = 200 kPa, b = 0, θ = 0, φ = 30°.
+        let c = Invariants::of([3e5, 1e5, 1e5], [0.02, -0.005, -0.005], 0.01);
+        assert!(
+            (c.q - 2e5).abs() < 1e-6 && c.b == 0.0 && c.lode_deg == 0.0,
+            "{c:?}"
+        );
+        assert!((c.phi_deg - 30.0).abs() < 1e-12 && (c.p - 5e5 / 3.0).abs() < 1e-6);
+        assert!((c.eps_q - 2.0 / 3.0 * 0.025).abs() < 1e-15);
+        // Extension: σ1 the least, whatever the axis: b = 1, θ = 60°.
+        let e = Invariants::of([1e5, 3e5, 3e5], [-0.02, 0.01, 0.01], 0.0);
+        assert!(
+            (e.b - 1.0).abs() < 1e-15 && (e.lode_deg - 60.0).abs() < 1e-12,
+            "{e:?}"
+        );
+        assert!((e.ratio - 3.0).abs() < 1e-15);
+        // b = 0.5 is θ = 30°, and q is the same for any axis order.
+        let t = Invariants::of([3e5, 2e5, 1e5], [0.0; 3], 0.0);
+        let u = Invariants::of([2e5, 1e5, 3e5], [0.0; 3], 0.0);
+        assert!((t.lode_deg - 30.0).abs() < 1e-12 && t.q == u.q && t.b == u.b);
+        assert!(Invariants::of([1e5; 3], [0.0; 3], 0.0).b.is_nan());
+    }
 
     #[test]
     fn friction_angle_of_known_ratios() {

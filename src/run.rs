@@ -162,6 +162,9 @@ pub fn shear_runs_to(
     resume: Resume,
 ) -> Result<Vec<Summary>> {
     spec.preflight()?;
+    for t in targets {
+        t.path.definition(&t.cfg.shear)?;
+    }
     let mut summaries: Vec<Option<Summary>> = vec![None; targets.len()];
     let key = |t: &RunTarget, o: &Opened| {
         let step = o.resumed.as_ref().map_or(0, |r| r.1.step);

@@ -1,7 +1,9 @@
-//! Host-side stress servo. Each axis of the cell is either strain-driven (a fixed engineering strain
-//! per step, e.g. x1 in CTC and PSC, or x2 = 0 in PSC) or stress-driven toward a target. A stress-driven
-//! axis turns its stress error into a strain increment through the packing's own affine stiffness
-//! (from the engine's sums), so one set of gains works from 25 kPa to 100 kPa and for any sample size.
+//! Host-side stress servo. Each axis of the cell is strain-driven (a fixed engineering strain
+//! per step, e.g. x1 in CTC and PSC, or x2 = 0 in PSC), stress-driven toward a target, or strained
+//! to keep the cell's volume. A stress-driven axis turns its stress error into a strain increment
+//! through the packing's own affine stiffness (from the engine's sums), so one set of gains works
+//! from 25 kPa to 100 kPa and for any sample size. The targets come from the stress path each
+//! interval (`protocol::paths`), so a target tied to the measured stresses is held the same way.
 
 /// How one axis of the cell is controlled.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -10,6 +12,9 @@ pub enum Axis {
     Strain(f64),
     /// Target stress (Pa, compression positive).
     Stress(f64),
+    /// Target cell volume (m³): the `Volume` axes share the strain that keeps it, given the
+    /// others' rates, and close any drift in the proportional time `Gains::tau`.
+    Volume(f64),
 }
 
 /// Servo gains. Defaults were chosen so that a dense 100 kPa packing holds its lateral stresses within
@@ -27,7 +32,6 @@ pub struct Gains {
 }
 
 pub struct Servo {
-    axes: [Axis; 3],
     gains: Gains,
     /// Cell lengths at the start of the phase (m).
     length0: [f64; 3],
@@ -36,9 +40,8 @@ pub struct Servo {
 }
 
 impl Servo {
-    pub fn new(axes: [Axis; 3], gains: Gains, length0: [f64; 3]) -> Self {
+    pub fn new(gains: Gains, length0: [f64; 3]) -> Self {
         Servo {
-            axes,
             gains,
             length0,
             integral: [0.0; 3],
@@ -56,14 +59,11 @@ impl Servo {
         self.integral
     }
 
-    pub fn axes(&self) -> [Axis; 3] {
-        self.axes
-    }
-
-    /// Cell length rates (m/s) to hold for the next `interval` steps, from the current stresses and
-    /// affine stiffnesses (Pa per unit strain).
+    /// Cell length rates (m/s) to hold `axes` for the next `interval` steps, from the current
+    /// stresses and affine stiffnesses (Pa per unit strain).
     pub fn update(
         &mut self,
+        axes: [Axis; 3],
         stress: [f64; 3],
         stiffness: [f64; 3],
         length: [f64; 3],
@@ -71,8 +71,9 @@ impl Servo {
         dt: f64,
     ) -> [f64; 3] {
         let g = self.gains;
-        std::array::from_fn(|k| {
-            let strain_per_step = match self.axes[k] {
+        let mut rate: [f64; 3] = std::array::from_fn(|k| {
+            let strain_per_step = match axes[k] {
+                Axis::Volume(_) => return 0.0,
                 // Rate relative to the initial length: the engineering strain grows exactly linearly.
                 Axis::Strain(rate) => return -rate * self.length0[k] / dt,
                 Axis::Stress(target) => {
@@ -94,7 +95,33 @@ impl Servo {
                 }
             };
             -strain_per_step * length[k] / dt
+        });
+        hold_volume(&mut rate, axes, length, g.tau * dt);
+        rate
+    }
+}
+
+/// Set the rates of the `Volume` axes of `axes` so that the volume's rate, d ln V/dt = Σ ṙ/L, is
+/// the relaxation ln(V_target/V)/`relax` of its drift, the axes sharing it equally.
+fn hold_volume(rate: &mut [f64; 3], axes: [Axis; 3], length: [f64; 3], relax: f64) {
+    let volume_axes = || {
+        (0..3).filter_map(|k| match axes[k] {
+            Axis::Volume(v) => Some((k, v)),
+            _ => None,
         })
+    };
+    let Some((_, target)) = volume_axes().next() else {
+        return;
+    };
+    let n = volume_axes().count() as f64;
+    let others: f64 = (0..3)
+        .filter(|&k| !matches!(axes[k], Axis::Volume(_)))
+        .map(|k| rate[k] / length[k])
+        .sum();
+    let volume = length.iter().product::<f64>();
+    let each = ((target / volume).ln() / relax - others) / n;
+    for (k, _) in volume_axes() {
+        rate[k] = each * length[k];
     }
 }
 
@@ -110,17 +137,31 @@ mod tests {
 
     #[test]
     fn a_strain_axis_moves_at_its_rate_of_the_initial_length() {
-        let mut s = Servo::new([Axis::Strain(2e-7); 3], GAINS, [2.0, 1.0, 1.0]);
-        let r = s.update([0.0; 3], [1e6; 3], [1.5, 1.0, 1.0], 10, 1e-6);
+        let mut s = Servo::new(GAINS, [2.0, 1.0, 1.0]);
+        let r = s.update(
+            [Axis::Strain(2e-7); 3],
+            [0.0; 3],
+            [1e6; 3],
+            [1.5, 1.0, 1.0],
+            10,
+            1e-6,
+        );
         assert_eq!(r[0], -2e-7 * 2.0 / 1e-6);
         assert_eq!(s.integral(), [0.0; 3]);
     }
 
     #[test]
     fn a_stress_axis_closes_on_its_target_and_integrates() {
-        let mut s = Servo::new([Axis::Stress(100.0); 3], GAINS, [1.0; 3]);
+        let mut s = Servo::new(GAINS, [1.0; 3]);
         // 10 Pa short at 1e6 Pa per unit strain: 1e-5 strain in tau = 10 steps, compressing.
-        let r = s.update([90.0, 100.0, 110.0], [1e6; 3], [1.0; 3], 10, 1.0);
+        let r = s.update(
+            [Axis::Stress(100.0); 3],
+            [90.0, 100.0, 110.0],
+            [1e6; 3],
+            [1.0; 3],
+            10,
+            1.0,
+        );
         assert!((r[0] + 1e-6).abs() < 1e-18, "{r:?}");
         assert_eq!(r[1], 0.0);
         assert!((r[2] - 1e-6).abs() < 1e-18);
@@ -130,15 +171,43 @@ mod tests {
 
     #[test]
     fn saturation_stops_the_integral_and_no_contacts_close_at_the_largest_rate() {
-        let mut s = Servo::new([Axis::Stress(1e5); 3], GAINS, [1.0; 3]);
-        let r = s.update([0.0, 0.0, 2e5], [1e6, 0.0, 1e6], [1.0; 3], 10, 1.0);
+        let mut s = Servo::new(GAINS, [1.0; 3]);
+        let r = s.update(
+            [Axis::Stress(1e5); 3],
+            [0.0, 0.0, 2e5],
+            [1e6, 0.0, 1e6],
+            [1.0; 3],
+            10,
+            1.0,
+        );
         assert_eq!(r, [-1e-4, -1e-4, 1e-4]);
         assert_eq!(
             s.integral(),
             [0.0; 3],
             "anti-windup: saturated axes do not integrate"
         );
-        let back = Servo::new(s.axes(), GAINS, [1.0; 3]).with_integral([1.0, 2.0, 3.0]);
+        let back = Servo::new(GAINS, [1.0; 3]).with_integral([1.0, 2.0, 3.0]);
         assert_eq!(back.integral(), [1.0, 2.0, 3.0]);
+    }
+
+    #[test]
+    fn volume_axes_cancel_the_driven_strain_and_close_a_drift() {
+        let mut s = Servo::new(GAINS, [1.0; 3]);
+        let axes = [Axis::Strain(1e-6), Axis::Volume(1.0), Axis::Volume(1.0)];
+        let (dt, length) = (1e-3, [0.9, 1.0 / 0.9f64.sqrt(), 1.0 / 0.9f64.sqrt()]);
+        let r = s.update(axes, [0.0; 3], [1e6; 3], length, 10, dt);
+        let dlnv: f64 = (0..3).map(|k| r[k] / length[k]).sum();
+        // Zero to the rounding of V = L1·L2·L3 (~1e-16) over tau·dt = 0.01 s.
+        assert!(
+            dlnv.abs() < 1e-12,
+            "at V = V0 the volume rate is zero: {dlnv}"
+        );
+        assert_eq!(r[1], r[2]);
+        // 1e-6 too small: the volume grows back in tau.
+        let small = length.map(|l| l * (1.0 - 1e-6f64).cbrt());
+        let r = s.update(axes, [0.0; 3], [1e6; 3], small, 10, dt);
+        let dlnv: f64 = (0..3).map(|k| r[k] / small[k]).sum();
+        let want = 1e-6 / (GAINS.tau * dt);
+        assert!((dlnv - want).abs() < 1e-6 * want, "{dlnv} vs {want}");
     }
 }

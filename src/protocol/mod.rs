@@ -17,14 +17,14 @@ macro_rules! physical {
     };
 }
 
-mod paths;
+pub mod paths;
 mod pipeline;
 mod prepare;
 mod shear;
 
 // Transitional: their home is `records`; study.rs still names them here.
 pub use crate::records::{Path, PrepareInfo, PrepareProgress, ShearProgress, Summary};
-pub use paths::{definition, Control, PathDefinition};
+pub use paths::{Control, PathDefinition};
 pub use pipeline::{one, Pipeline, Reading, Readings};
 pub use prepare::{prepare, stage_list, Stage, Start, HOLDS_AT_MOST};
 pub use shear::{

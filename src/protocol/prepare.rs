@@ -493,7 +493,7 @@ fn stage_segment(
     };
     let boundary = pipe.submitted() + RESTART_EVERY;
     // A proportional servo on stress axes keeps no state beyond its gains.
-    let mut servo = Servo::new([Axis::Stress(ctl.target); 3], gains, prog.cell.length);
+    let mut servo = Servo::new(gains, prog.cell.length);
     let mut last = Reading {
         step: prog.steps,
         sums: prog.sums.clone(),
@@ -526,7 +526,14 @@ fn stage_segment(
             [0.0; 3]
         } else {
             let k = measure::stiffness(&last.sums, &last.cell);
-            servo.update(v.sig, k, last.cell.length, interval, dt)
+            servo.update(
+                [Axis::Stress(ctl.target); 3],
+                v.sig,
+                k,
+                last.cell.length,
+                interval,
+                dt,
+            )
         };
         if let Some(r) = one(pipe.push(interval, &[rate], false)?)? {
             last = r;

@@ -1,11 +1,13 @@
 //! The shear: CTC or PSC from a prepared sample to `shear.max_axial_strain` (paper §4), several
 //! runs at once as the systems of one batch.
 
-use super::{paths, physics, Checkpoints, Pipeline, Reading, RESTART_EVERY};
+use super::paths::PathDefinition;
+use super::{physics, Checkpoints, Pipeline, Reading, RESTART_EVERY};
 use crate::config::Config;
 use crate::engine::{Batch, EngineInfo, EngineSpec, State};
+use crate::measure::Invariants;
 use crate::measure::{self, Reference};
-use crate::records::{self, Path, Row, ShearProgress, Summary};
+use crate::records::{self, Held, Path, Row, ShearProgress, Summary};
 use crate::servo::{Axis, Gains, Servo};
 use anyhow::Result;
 use std::time::Instant;
@@ -438,6 +440,9 @@ struct RunState<'a> {
     /// Steps between two series rows.
     per_output: u64,
     reference: Reference,
+    /// The path's axes, and the cell's volume at the start of shear (m³) its `volume` axes hold.
+    def: PathDefinition,
+    v0: f64,
     servo: Servo,
     /// The run's constants and running statistics (its step, rate, integral, rows and
     /// `emitted` live in the fields below while it runs).
@@ -468,7 +473,7 @@ impl<'a> RunState<'a> {
         s: usize,
     ) -> Result<Self> {
         let sh = &cfg.shear;
-        let axes = paths::definition(path).servo_axes(sh);
+        let def = path.definition(sh)?;
         let dt = cfg.run.dt;
         let n = state.len();
         let (st, rows) = match resumed {
@@ -476,7 +481,7 @@ impl<'a> RunState<'a> {
                 let rows = st.rows()?;
                 (st, rows)
             }
-            None => fresh(cfg, path, axes, state, batch, s)?,
+            None => fresh(cfg, path, &def, state, batch, s)?,
         };
         let ShearOutputs {
             sink,
@@ -502,7 +507,9 @@ impl<'a> RunState<'a> {
                 solid_volume: st.solid_volume,
                 particles: n,
             },
-            servo: Servo::new(axes, shear_gains(dt), st.length0).with_integral(st.integral),
+            def,
+            v0: st.length0.iter().product(),
+            servo: Servo::new(shear_gains(dt), st.length0).with_integral(st.integral),
             rows,
             emitted: st.emitted,
             rate: st.rate,
@@ -581,22 +588,17 @@ impl<'a> RunState<'a> {
         }
         let sig_t = measure::stress(&sums, &cell);
         let sig = measure::diag(&sig_t);
+        let targets = self.def.targets(&self.cfg.shear, sig, self.v0);
         let length0 = self.st.length0;
         let eps1 = (length0[0] - cell.length[0]) / length0[0];
-        let st = &mut self.st;
-        if eps1 >= SERVO_MEASURED_FROM {
-            for (k, a) in self.servo.axes().iter().enumerate() {
-                if let Axis::Stress(target) = a {
-                    let d = (sig[k] - target).abs();
-                    st.dev_sum += d;
-                    st.dev_max = st.dev_max.max(d);
-                    st.dev_count += 1;
-                }
-            }
+        if eps1.abs() >= SERVO_MEASURED_FROM {
+            self.measure_held(sig, targets, cell.volume());
         }
         let p_mean = measure::mean(sig);
+        let st = &mut self.st;
         st.offdiag = st.offdiag.max(measure::max_off_diagonal(&sig_t) / p_mean);
         self.rate = self.servo.update(
+            targets,
             sig,
             measure::stiffness(&sums, &cell),
             cell.length,
@@ -604,6 +606,28 @@ impl<'a> RunState<'a> {
             dt,
         );
         Ok(())
+    }
+
+    /// The servo's deviations from its stress targets and the path's constraint errors, at a
+    /// reading of principal stresses `sig` and cell volume `volume`.
+    fn measure_held(&mut self, sig: [f64; 3], targets: [Axis; 3], volume: f64) {
+        let st = &mut self.st;
+        for (k, a) in targets.iter().enumerate() {
+            if let Axis::Stress(target) = a {
+                let d = (sig[k] - target).abs();
+                st.dev_sum += d;
+                st.dev_max = st.dev_max.max(d);
+                st.dev_count += 1;
+            }
+        }
+        let sh = &self.cfg.shear;
+        let def = &self.def;
+        st.held.add(
+            def.measured_b(sig).map(|b| b - sh.b),
+            def.holds_mean()
+                .then(|| measure::mean(sig) / sh.confining_pressure - 1.0),
+            def.holds_volume().then(|| (self.v0 - volume) / self.v0),
+        );
     }
 
     /// At a restart boundary: a checkpoint of the run at `state` when one is due.
@@ -635,7 +659,14 @@ impl<'a> RunState<'a> {
             .cloned()
             .unwrap_or_else(|| rows[0].clone());
         let end = rows.last().unwrap();
+        let principal_peak = rows
+            .iter()
+            .map(Invariants::of_row)
+            .filter(|v| v.ratio.is_finite())
+            .max_by(|a, b| a.ratio.total_cmp(&b.ratio))
+            .unwrap_or_default();
         let st = &self.st;
+        let def = &self.def;
         let n = self.reference.particles;
         let summary = Summary {
             path: self.path,
@@ -668,6 +699,14 @@ impl<'a> RunState<'a> {
             servo_interval: self.cfg.run.servo_interval,
             bytes_per_particle,
             systems_in_engine: self.systems_in_engine,
+            peak: principal_peak,
+            end: Invariants::of_row(end),
+            held: Held::of(
+                &st.held,
+                def.holds_b().then_some(self.cfg.shear.b),
+                def.holds_mean(),
+                def.holds_volume(),
+            ),
         };
         self.result = Some(ShearResult { rows, summary });
         Ok(())
@@ -679,7 +718,7 @@ impl<'a> RunState<'a> {
 fn fresh(
     cfg: &Config,
     path: Path,
-    axes: [Axis; 3],
+    def: &PathDefinition,
     state: &State,
     batch: &mut dyn Batch,
     s: usize,
@@ -693,9 +732,12 @@ fn fresh(
         solid_volume: state.solid_volume(),
         particles: n,
     };
-    let mut servo = Servo::new(axes, shear_gains(dt), state.cell.length);
+    let mut servo = Servo::new(shear_gains(dt), state.cell.length);
+    let sig = measure::diag(&measure::stress(&sums, &cell));
+    let v0 = state.cell.length.iter().product();
     let rate = servo.update(
-        measure::diag(&measure::stress(&sums, &cell)),
+        def.targets(&cfg.shear, sig, v0),
+        sig,
         measure::stiffness(&sums, &cell),
         cell.length,
         interval,
@@ -717,6 +759,7 @@ fn fresh(
         dev_count: 0,
         offdiag: 0.0,
         wall_seconds: 0.0,
+        held: Default::default(),
     };
     Ok((st, vec![Row::new(&reference, 0, 0.0, &sums, &cell)]))
 }

@@ -10,29 +10,15 @@ mod row;
 mod summary;
 
 pub use prepare::{read_prepare_info, sidecar, write_prepare_info, PrepareInfo};
-pub use progress::{PrepareProgress, ShearProgress};
+pub use progress::{HeldSums, PrepareProgress, ShearProgress};
 pub use row::{dilatancy_at, read_rows, read_series, series_csv, Row, Series, SeriesWriter};
-pub use summary::{read_outcome, read_status, write_outcome, Failure, Outcome, Status, Summary};
+pub(crate) use summary::nan_if_null;
+pub use summary::{
+    read_outcome, read_status, write_outcome, Failure, Held, Outcome, Status, Summary,
+};
 
-crate::named! {
-    /// Stress path of the shear phase (its control, axis by axis, is `protocol::paths`).
-    pub enum Path("stress path") {
-        /// Conventional triaxial compression: σ2 = σ3 = confining pressure.
-        Ctc = "ctc",
-        /// Plane-strain compression: ε2 = 0, σ3 = confining pressure.
-        Psc = "psc",
-    }
-}
-
-impl Path {
-    /// How figures and reports write it.
-    pub fn label(self) -> &'static str {
-        match self {
-            Path::Ctc => "CTC",
-            Path::Psc => "PSC",
-        }
-    }
-}
+/// Stress path of the shear phase: its names, labels and axes are `protocol::paths`.
+pub use crate::protocol::paths::Path;
 
 /// The files of a run directory.
 pub const CONFIG_FILE: &str = "config.toml";

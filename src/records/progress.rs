@@ -52,6 +52,41 @@ pub struct ShearProgress {
     pub offdiag: f64,
     /// Wall time of the shear so far (s).
     pub wall_seconds: f64,
+    /// How closely the path's own constraints are held so far (see `Held`).
+    #[serde(default)]
+    pub held: HeldSums,
+}
+
+/// Running sums of a path's constraint errors from |ε1| = `SERVO_MEASURED_FROM` on: |b − b_target|
+/// where the path holds b, |p/p_target − 1| where it holds the mean stress, |εv| where it holds
+/// the volume.
+#[derive(Clone, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct HeldSums {
+    pub b_error_sum: f64,
+    pub b_count: u64,
+    pub p_error_sum: f64,
+    pub p_error_max: f64,
+    pub p_count: u64,
+    pub epsv_max: f64,
+}
+
+impl HeldSums {
+    /// Add one reading's errors (None where the path does not hold that quantity or b is
+    /// undefined).
+    pub fn add(&mut self, b_error: Option<f64>, p_error: Option<f64>, epsv: Option<f64>) {
+        if let Some(e) = b_error.filter(|e| e.is_finite()) {
+            self.b_error_sum += e.abs();
+            self.b_count += 1;
+        }
+        if let Some(e) = p_error {
+            self.p_error_sum += e.abs();
+            self.p_error_max = self.p_error_max.max(e.abs());
+            self.p_count += 1;
+        }
+        if let Some(e) = epsv {
+            self.epsv_max = self.epsv_max.max(e.abs());
+        }
+    }
 }
 
 impl ShearProgress {

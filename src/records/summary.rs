@@ -2,7 +2,9 @@
 //! `Summary`; a failed one `{"status": "failed", …}` with its `Failure`. `Outcome` is the one
 //! type of the file, `Status` its tag.
 
+use super::progress::HeldSums;
 use super::Path;
+use crate::measure::Invariants;
 use anyhow::{Context, Result};
 
 crate::named! {
@@ -16,7 +18,9 @@ crate::named! {
 }
 
 /// Reads `null` (how JSON writes NaN) back as NaN.
-fn nan_if_null<'de, D: serde::Deserializer<'de>>(d: D) -> std::result::Result<f64, D::Error> {
+pub(crate) fn nan_if_null<'de, D: serde::Deserializer<'de>>(
+    d: D,
+) -> std::result::Result<f64, D::Error> {
     use serde::Deserialize;
     Ok(Option::<f64>::deserialize(d)?.unwrap_or(f64::NAN))
 }
@@ -72,6 +76,75 @@ pub struct Summary {
     /// Summaries written before the field existed read as 1.
     #[serde(default = "one")]
     pub systems_in_engine: usize,
+    /// The principal state at the peak of σI/σIII and at the end, for any path (a summary
+    /// written before these existed reads them as NaN).
+    #[serde(default)]
+    pub peak: Invariants,
+    #[serde(default)]
+    pub end: Invariants,
+    /// How closely the path's own constraints were held.
+    #[serde(default)]
+    pub held: Held,
+}
+
+/// How closely a run held its path's constraints, from |ε1| = 0.5 % on; NaN where the path does
+/// not hold that quantity.
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct Held {
+    /// The b the path holds, and the mean |b − b_target| (–).
+    #[serde(deserialize_with = "nan_if_null")]
+    pub b_target: f64,
+    #[serde(deserialize_with = "nan_if_null")]
+    pub b_mean_error: f64,
+    /// Mean and largest |p/p_target − 1| (–).
+    #[serde(deserialize_with = "nan_if_null")]
+    pub p_mean_error: f64,
+    #[serde(deserialize_with = "nan_if_null")]
+    pub p_max_error: f64,
+    /// Largest |εv| where the volume is held (–).
+    #[serde(deserialize_with = "nan_if_null")]
+    pub epsv_max: f64,
+}
+
+impl Default for Held {
+    fn default() -> Self {
+        let nan = f64::NAN;
+        Held {
+            b_target: nan,
+            b_mean_error: nan,
+            p_mean_error: nan,
+            p_max_error: nan,
+            epsv_max: nan,
+        }
+    }
+}
+
+impl Held {
+    /// The statistics of `sums` for a path that holds b at `b_target` (if Some), the mean
+    /// stress and the volume as it says.
+    pub fn of(sums: &HeldSums, b_target: Option<f64>, mean: bool, volume: bool) -> Held {
+        let ratio = |s: f64, n: u64| if n > 0 { s / n as f64 } else { f64::NAN };
+        let nan = f64::NAN;
+        Held {
+            b_target: b_target.unwrap_or(nan),
+            b_mean_error: if b_target.is_some() {
+                ratio(sums.b_error_sum, sums.b_count)
+            } else {
+                nan
+            },
+            p_mean_error: if mean {
+                ratio(sums.p_error_sum, sums.p_count)
+            } else {
+                nan
+            },
+            p_max_error: if mean && sums.p_count > 0 {
+                sums.p_error_max
+            } else {
+                nan
+            },
+            epsv_max: if volume { sums.epsv_max } else { nan },
+        }
+    }
 }
 
 impl Summary {
@@ -102,6 +175,9 @@ impl Summary {
             servo_interval: 0,
             bytes_per_particle: nan,
             systems_in_engine: 1,
+            peak: Invariants::default(),
+            end: Invariants::default(),
+            held: Held::default(),
         }
     }
 }

@@ -369,8 +369,8 @@ mod tests {
         // Synthetic summaries: PSC stronger than CTC, and one task left unfinished.
         for t in &w.plan.tasks[..w.plan.tasks.len() - 1] {
             let ratio = match t.path {
-                StressPath::Ctc => 3.0,
                 StressPath::Psc => 4.0,
+                _ => 3.0,
             } + 0.01 * t.id as f64;
             let s = records::Summary {
                 particles: 1000,

@@ -225,9 +225,9 @@ pub fn expand(file: &StudyFile, name: &str, base: &str) -> Result<Plan> {
     for l in &list_sets(&file.list) {
         for g in &combos {
             let (path, backend, overrides) = split_settings(g.iter().chain(l))?;
-            config_of(base, &overrides).with_context(|| {
-                format!("study task {}: {}", tasks.len(), overrides_text(&overrides))
-            })?;
+            let what = || format!("study task {}: {}", tasks.len(), overrides_text(&overrides));
+            let cfg = config_of(base, &overrides).with_context(what)?;
+            path.definition(&cfg.shear).with_context(what)?;
             tasks.push(Task {
                 id: tasks.len(),
                 prep: preps.of(&overrides)?,
