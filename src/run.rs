@@ -37,7 +37,11 @@ fn progress_bar(label: &str) -> indicatif::ProgressBar {
 /// Create an output directory and check it can be written, before any work is done: an unwritable
 /// one is bad input (exit code 2), not a failure after an hour of computing.
 pub fn make_out_dir(dir: &Path) -> Result<()> {
-    let probe = dir.join(".triax-write-test");
+    use std::sync::atomic::{AtomicU64, Ordering};
+    // A probe of its own: neighbours (a study's preparations) check one directory at once.
+    static PROBES: AtomicU64 = AtomicU64::new(0);
+    let n = PROBES.fetch_add(1, Ordering::Relaxed);
+    let probe = dir.join(format!(".triax-write-test.{}.{n}", std::process::id()));
     std::fs::create_dir_all(dir)
         .and_then(|_| std::fs::write(&probe, b""))
         .and_then(|_| std::fs::remove_file(&probe))
@@ -424,14 +428,26 @@ fn shear_group(
 }
 
 fn log_finished(s: &Summary) {
+    let (pk, h) = (&s.peak, &s.held);
+    let mut held = String::new();
+    for (name, v) in [
+        ("|b − b_target|", h.b_mean_error),
+        ("|p/p_target − 1|", h.p_mean_error),
+        ("max |εv|", h.epsv_max),
+    ] {
+        if v.is_finite() {
+            held += &format!(", {name} {v:.2e}");
+        }
+    }
     log(&format!(
-        "{}: peak σ1/σ3 = {:.3} at ε1 = {:.2} %, b(peak) = {:.3}, end σ1/σ3 = {:.3}, b(end) = {:.3}, servo mean/max dev {:.0}/{:.0} Pa, {:.1} s ({:.2e} particle-steps/s)",
+        "{}: peak σI/σIII = {:.3} (φ {:.1}°) at ε1 = {:.2} %, b(peak) = {:.3}, end σI/σIII = {:.3}, b(end) = {:.3}, servo mean/max dev {:.0}/{:.0} Pa{held}, {:.1} s ({:.2e} particle-steps/s)",
         s.path.name(),
-        s.peak_ratio,
-        100.0 * s.eps1_at_peak,
-        s.b_at_peak,
-        s.ratio_at_end,
-        s.b_at_end,
+        pk.ratio,
+        pk.phi_deg,
+        100.0 * pk.eps1,
+        pk.b,
+        s.end.ratio,
+        s.end.b,
         s.servo_mean_dev_pa,
         s.servo_max_dev_pa,
         s.wall_seconds,
@@ -501,4 +517,24 @@ pub fn shear_both(
         }
         Ok(summaries)
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn neighbours_check_one_output_directory_at_once() {
+        let dir = std::env::temp_dir().join(format!("triax-outdir-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        let ok = std::thread::scope(|s| {
+            let hs: Vec<_> = (0..8)
+                .map(|_| s.spawn(|| (0..50).all(|_| make_out_dir(&dir).is_ok())))
+                .collect();
+            hs.into_iter().all(|h| h.join().unwrap())
+        });
+        assert!(ok, "a shared probe file made a neighbour's check fail");
+        assert_eq!(std::fs::read_dir(&dir).unwrap().count(), 0, "no probe left");
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
 }

@@ -73,14 +73,19 @@ fn a_local_study_runs_skips_what_is_done_and_collects() {
     assert_eq!(rows.len(), 4);
     for row in &rows {
         assert_eq!(&row[status], "ok");
-        // The mobilised friction angle of the row's own peak: sin φ = (R − 1)/(R + 1).
+        // The mobilised friction angle of the row's own principal peak, sin φ = (R − 1)/(R + 1)
+        // with R = σI/σIII: at least that of the σ1/σ3 peak (σI ≥ σ1, σIII ≤ σ3 in every row)
+        // and within what the lateral servo error (≤ 1 kPa of 100, so R within 1 %: 0.25°) allows.
         let (p, ratio): (f64, f64) = (row[phi].parse().unwrap(), row[peak].parse().unwrap());
         assert!(
             ratio > 1.0,
             "a sheared sample's peak σ1/σ3 is above 1: {ratio}"
         );
         let expect = ((ratio - 1.0) / (ratio + 1.0)).asin().to_degrees();
-        assert!((p - expect).abs() < 1e-9, "φ {p} for σ1/σ3 {ratio}");
+        assert!(
+            p >= expect - 1e-9 && p < expect + 0.5,
+            "φ {p} for σ1/σ3 {ratio}"
+        );
     }
     assert!(out.join("study_friction_angle.png").exists());
 

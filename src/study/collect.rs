@@ -28,7 +28,17 @@ pub struct StudyRow {
     pub ratio_at_end: f64,
     pub b_at_peak: f64,
     pub b_at_end: f64,
+    /// The b a constant-b path holds (`shear.b`; NaN for a path without a `b` axis).
+    pub b_target: f64,
+    /// At the peak of σI/σIII: the Lode angle (degrees) and q/p.
+    pub lode_at_peak_deg: f64,
+    pub q_over_p_at_peak: f64,
     pub servo_mean_dev_pa: f64,
+    /// The path's own constraint errors (`records::Held`): mean |b − b_target|, mean
+    /// |p/p_target − 1|, largest |εv| (NaN where the path does not hold them).
+    pub b_error: f64,
+    pub p_error: f64,
+    pub epsv_held: f64,
     pub wall_seconds: f64,
     pub particle_steps_per_second: f64,
     /// Inertial number I = ε̇ d √(ρ/p) of the shear (ε̇ the axial strain rate, d the mean
@@ -64,7 +74,13 @@ impl StudyRow {
             ratio_at_end: nan,
             b_at_peak: nan,
             b_at_end: nan,
+            b_target: nan,
+            lode_at_peak_deg: nan,
+            q_over_p_at_peak: nan,
             servo_mean_dev_pa: nan,
+            b_error: nan,
+            p_error: nan,
+            epsv_held: nan,
             wall_seconds: nan,
             particle_steps_per_second: nan,
             inertial_number: nan,
@@ -102,12 +118,20 @@ pub fn collect(dir: &Path) -> Result<Vec<StudyRow>> {
             row.cn0 = s.cn0;
             row.peak_ratio = s.peak_ratio;
             row.eps1_at_peak = s.eps1_at_peak;
-            row.phi_peak_deg = measure::friction_angle_deg(s.peak_ratio);
-            row.phi_end_deg = measure::friction_angle_deg(s.ratio_at_end);
+            // The principal state where the summary has it (any path), else σ1/σ3.
+            let or = |v: f64, old: f64| if v.is_finite() { v } else { old };
+            row.phi_peak_deg = or(s.peak.phi_deg, measure::friction_angle_deg(s.peak_ratio));
+            row.phi_end_deg = or(s.end.phi_deg, measure::friction_angle_deg(s.ratio_at_end));
             row.ratio_at_end = s.ratio_at_end;
             row.b_at_peak = s.b_at_peak;
             row.b_at_end = s.b_at_end;
+            row.b_target = s.held.b_target;
+            row.lode_at_peak_deg = s.peak.lode_deg;
+            row.q_over_p_at_peak = s.peak.q / s.peak.p;
             row.servo_mean_dev_pa = s.servo_mean_dev_pa;
+            row.b_error = s.held.b_mean_error;
+            row.p_error = s.held.p_mean_error;
+            row.epsv_held = s.held.epsv_max;
             row.wall_seconds = s.wall_seconds;
             row.particle_steps_per_second = s.particle_steps_per_second;
         }
@@ -122,6 +146,7 @@ pub fn collect(dir: &Path) -> Result<Vec<StudyRow>> {
     if plan.reference.is_some() {
         speed_accuracy_charts(dir, &plan, &rows)?;
     }
+    super::pi_plane::write(dir, &plan, &rows)?;
     if let Some(key) = varied_key(&plan) {
         let curves = angle_curves(&plan, &rows, &key);
         if curves.iter().any(|c| !c.1.is_empty()) {

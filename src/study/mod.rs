@@ -10,6 +10,7 @@ mod collect;
 mod files;
 mod jobs;
 mod local;
+mod pi_plane;
 mod plan;
 mod slurm;
 mod tasks;

@@ -1,0 +1,366 @@
+//! The failure-surface reading of a study (`configs/studies/pi_plane.toml`): where a study runs
+//! the true-triaxial path `tt` at several b, `collect` adds the friction angle against b, the peak
+//! states in the π-plane with Mohr–Coulomb, Matsuoka–Nakai and Lade–Duncan fitted through the
+//! b = 0 point, and where PSC (and CTC) fall against that surface: pi_plane.md, pi_plane.json,
+//! pi_plane_phi_b.png and pi_plane.png.
+
+use super::collect::StudyRow;
+use super::plan::Plan;
+use crate::failure::{self, Criterion};
+use crate::records::{Path as StressPath, Status};
+use anyhow::Result;
+use std::path::Path;
+
+/// Mean and sample standard deviation (0 for one value, NaN for none).
+fn mean_sd(v: &[f64]) -> (f64, f64) {
+    let n = v.len() as f64;
+    let m = v.iter().sum::<f64>() / n;
+    let sd = if v.len() > 1 {
+        (v.iter().map(|x| (x - m).powi(2)).sum::<f64>() / (n - 1.0)).sqrt()
+    } else if v.len() == 1 {
+        0.0
+    } else {
+        f64::NAN
+    };
+    (m, sd)
+}
+
+/// The rows of the finished tasks of one stress path.
+fn finished<'a>(
+    plan: &'a Plan,
+    rows: &'a [StudyRow],
+    path: StressPath,
+) -> impl Iterator<Item = &'a StudyRow> + 'a {
+    plan.tasks
+        .iter()
+        .zip(rows)
+        .filter(move |(t, r)| t.path == path && r.status == Status::Ok.name())
+        .map(|(_, r)| r)
+}
+
+/// The seeds' statistics of one set of runs: a constant-b level, or CTC, or PSC.
+#[derive(Clone, Debug, serde::Serialize)]
+pub struct Level {
+    pub label: String,
+    pub runs: usize,
+    /// b held (the target for `tt`, the mean b at the peak for the others).
+    pub b: f64,
+    pub b_sd: f64,
+    pub phi_peak_deg: f64,
+    pub phi_peak_sd: f64,
+    pub phi_end_deg: f64,
+    pub phi_end_sd: f64,
+    pub lode_at_peak_deg: f64,
+    pub q_over_p_at_peak: f64,
+}
+
+impl Level {
+    fn of(label: String, b_held: Option<f64>, rs: &[&StudyRow]) -> Level {
+        let col = |f: fn(&StudyRow) -> f64| -> Vec<f64> {
+            rs.iter().map(|r| f(r)).filter(|v| v.is_finite()).collect()
+        };
+        let (b, b_sd) = match b_held {
+            Some(b) => (b, 0.0),
+            None => mean_sd(&col(|r| r.b_at_peak)),
+        };
+        let (phi_peak_deg, phi_peak_sd) = mean_sd(&col(|r| r.phi_peak_deg));
+        let (phi_end_deg, phi_end_sd) = mean_sd(&col(|r| r.phi_end_deg));
+        Level {
+            label,
+            runs: rs.len(),
+            b,
+            b_sd,
+            phi_peak_deg,
+            phi_peak_sd,
+            phi_end_deg,
+            phi_end_sd,
+            lode_at_peak_deg: mean_sd(&col(|r| r.lode_at_peak_deg)).0,
+            q_over_p_at_peak: mean_sd(&col(|r| r.q_over_p_at_peak)).0,
+        }
+    }
+}
+
+/// A criterion fitted through the b = 0 level: its φ at each level's b and the RMS misfit.
+#[derive(Clone, Debug, serde::Serialize)]
+pub struct Fit {
+    pub criterion: Criterion,
+    pub phi_at_levels_deg: Vec<f64>,
+    pub rms_misfit_deg: f64,
+    /// φ it gives at PSC's peak b (NaN without PSC runs).
+    pub phi_at_psc_b_deg: f64,
+}
+
+/// What pi_plane.json holds.
+#[derive(Clone, Debug, serde::Serialize)]
+pub struct PiPlane {
+    /// The constant-b levels, b ascending.
+    pub levels: Vec<Level>,
+    pub ctc: Option<Level>,
+    pub psc: Option<Level>,
+    /// Empty without a b = 0 level to fit through.
+    pub fits: Vec<Fit>,
+    /// The surface the constant-b peaks trace (their means joined linearly) at PSC's peak b,
+    /// PSC's peak φ minus it, and the seed sd to compare with (PSC's and the nearest level's,
+    /// in quadrature).
+    pub surface_phi_at_psc_b_deg: f64,
+    pub psc_minus_surface_deg: f64,
+    pub psc_vs_surface_sd_deg: f64,
+}
+
+/// `y` at `x` on the polyline through `pts` (x ascending); NaN outside.
+fn on_polyline(pts: &[(f64, f64)], x: f64) -> f64 {
+    pts.windows(2)
+        .find(|w| w[0].0 <= x && x <= w[1].0)
+        .map(|w| w[0].1 + (x - w[0].0) / (w[1].0 - w[0].0) * (w[1].1 - w[0].1))
+        .unwrap_or(f64::NAN)
+}
+
+/// Read the study's failure surface; None where it runs `tt` at fewer than two b values.
+pub fn reading(plan: &Plan, rows: &[StudyRow]) -> Option<PiPlane> {
+    let mut by_b: Vec<(f64, Vec<&StudyRow>)> = Vec::new();
+    for r in finished(plan, rows, StressPath::Tt) {
+        match by_b.iter_mut().find(|(b, _)| *b == r.b_target) {
+            Some((_, v)) => v.push(r),
+            None => by_b.push((r.b_target, vec![r])),
+        }
+    }
+    if by_b.len() < 2 {
+        return None;
+    }
+    by_b.sort_by(|a, b| a.0.total_cmp(&b.0));
+    let levels: Vec<Level> = by_b
+        .iter()
+        .map(|(b, rs)| Level::of(format!("TT b = {b}"), Some(*b), rs))
+        .collect();
+    let other = |path: StressPath| {
+        let rs: Vec<&StudyRow> = finished(plan, rows, path).collect();
+        (!rs.is_empty()).then(|| Level::of(path.label().to_string(), None, &rs))
+    };
+    let (ctc, psc) = (other(StressPath::Ctc), other(StressPath::Psc));
+    let psc_b = psc.as_ref().map_or(f64::NAN, |p| p.b);
+    let fits = fits(&levels, psc_b);
+    let traced: Vec<(f64, f64)> = levels.iter().map(|l| (l.b, l.phi_peak_deg)).collect();
+    let surface = on_polyline(&traced, psc_b);
+    let (diff, sd) = match &psc {
+        Some(p) => {
+            let near = levels
+                .iter()
+                .min_by(|a, b| (a.b - psc_b).abs().total_cmp(&(b.b - psc_b).abs()))
+                .unwrap();
+            (
+                p.phi_peak_deg - surface,
+                p.phi_peak_sd.hypot(near.phi_peak_sd),
+            )
+        }
+        None => (f64::NAN, f64::NAN),
+    };
+    Some(PiPlane {
+        levels,
+        ctc,
+        psc,
+        fits,
+        surface_phi_at_psc_b_deg: surface,
+        psc_minus_surface_deg: diff,
+        psc_vs_surface_sd_deg: sd,
+    })
+}
+
+/// Each criterion through the b = 0 level's peak φ (none without that level).
+fn fits(levels: &[Level], psc_b: f64) -> Vec<Fit> {
+    let Some(anchor) = levels.iter().find(|l| l.b == 0.0) else {
+        return Vec::new();
+    };
+    Criterion::ALL
+        .iter()
+        .map(|&criterion| {
+            let at = |b: f64| criterion.phi_at(anchor.phi_peak_deg, b);
+            let phi: Vec<f64> = levels.iter().map(|l| at(l.b)).collect();
+            let sq: f64 = levels
+                .iter()
+                .zip(&phi)
+                .map(|(l, p)| (l.phi_peak_deg - p).powi(2))
+                .sum();
+            Fit {
+                criterion,
+                rms_misfit_deg: (sq / levels.len() as f64).sqrt(),
+                phi_at_psc_b_deg: if psc_b.is_finite() {
+                    at(psc_b)
+                } else {
+                    f64::NAN
+                },
+                phi_at_levels_deg: phi,
+            }
+        })
+        .collect()
+}
+
+/// Write the reading's table and figures into `dir` (nothing where the study has no surface).
+pub fn write(dir: &Path, plan: &Plan, rows: &[StudyRow]) -> Result<()> {
+    let Some(pi) = reading(plan, rows) else {
+        return Ok(());
+    };
+    crate::output::write_atomic(
+        &dir.join("pi_plane.json"),
+        serde_json::to_string_pretty(&pi)?.as_bytes(),
+    )?;
+    crate::output::write_atomic(&dir.join("pi_plane.md"), markdown(&pi).as_bytes())?;
+    phi_against_b(dir, &pi)?;
+    pi_plane_figure(dir, &pi)
+}
+
+fn markdown(pi: &PiPlane) -> String {
+    let mut s = String::from(
+        "| run | n | b | peak φ (°) | φ at end (°) | Lode θ at peak (°) | q/p at peak |\n\
+         |---|---|---|---|---|---|---|\n",
+    );
+    for l in pi.levels.iter().chain(&pi.ctc).chain(&pi.psc) {
+        s += &format!(
+            "| {} | {} | {:.3} ± {:.3} | {:.2} ± {:.2} | {:.2} ± {:.2} | {:.1} | {:.3} |\n",
+            l.label,
+            l.runs,
+            l.b,
+            l.b_sd,
+            l.phi_peak_deg,
+            l.phi_peak_sd,
+            l.phi_end_deg,
+            l.phi_end_sd,
+            l.lode_at_peak_deg,
+            l.q_over_p_at_peak
+        );
+    }
+    if !pi.fits.is_empty() {
+        s += "\n| criterion (through b = 0) | RMS misfit (°) | φ at PSC's b (°) |\n|---|---|---|\n";
+        for f in &pi.fits {
+            s += &format!(
+                "| {} | {:.2} | {:.2} |\n",
+                f.criterion.label(),
+                f.rms_misfit_deg,
+                f.phi_at_psc_b_deg
+            );
+        }
+    }
+    if let Some(p) = &pi.psc {
+        s += &format!(
+            "\nPSC peak φ {:.2}° at b = {:.3}; the constant-b surface there {:.2}°: PSC − surface = {:+.2}° \
+             against a seed sd of {:.2}°.\n",
+            p.phi_peak_deg,
+            p.b,
+            pi.surface_phi_at_psc_b_deg,
+            pi.psc_minus_surface_deg,
+            pi.psc_vs_surface_sd_deg
+        );
+    }
+    s
+}
+
+/// pi_plane_phi_b.png: peak and end φ against b (seed mean ± sd), each criterion's curve, and
+/// CTC and PSC at their b.
+fn phi_against_b(dir: &Path, pi: &PiPlane) -> Result<()> {
+    let pts = |f: fn(&Level) -> (f64, f64, f64)| pi.levels.iter().map(f).collect::<Vec<_>>();
+    let mut series = vec![
+        (
+            "TT peak".to_string(),
+            pts(|l| (l.b, l.phi_peak_deg, l.phi_peak_sd)),
+        ),
+        (
+            "TT end".to_string(),
+            pts(|l| (l.b, l.phi_end_deg, l.phi_end_sd)),
+        ),
+    ];
+    for f in &pi.fits {
+        let curve = (0..=20)
+            .map(|k| {
+                let b = k as f64 / 20.0;
+                let anchor = pi.levels[0].phi_peak_deg;
+                (b, f.criterion.phi_at(anchor, b), 0.0)
+            })
+            .collect();
+        series.push((f.criterion.label().to_string(), curve));
+    }
+    for l in pi.ctc.iter().chain(&pi.psc) {
+        series.push((
+            format!("{} peak", l.label),
+            vec![(l.b, l.phi_peak_deg, l.phi_peak_sd)],
+        ));
+    }
+    crate::report::write_errorbars(
+        dir,
+        "pi_plane_phi_b",
+        "Peak friction angle against b at constant p, mean ± sd over seeds",
+        "b = (σ2 − σ3)/(σ1 − σ3) (–)",
+        "mobilised friction angle φ (°)",
+        series,
+    )
+}
+
+/// pi_plane.png: the peak states in the π-plane (radius q/p at the Lode angle from the σ1 axis),
+/// each criterion's whole surface, and CTC and PSC.
+fn pi_plane_figure(dir: &Path, pi: &PiPlane) -> Result<()> {
+    let point = |l: &Level| failure::pi_point(l.q_over_p_at_peak, l.lode_at_peak_deg);
+    let mut curves: Vec<(String, Vec<(f64, f64)>)> = vec![(
+        "TT peaks".to_string(),
+        pi.levels.iter().map(point).collect(),
+    )];
+    let anchor = pi.levels[0].phi_peak_deg;
+    for f in &pi.fits {
+        curves.push((
+            f.criterion.label().to_string(),
+            surface(f.criterion, anchor),
+        ));
+    }
+    for l in pi.ctc.iter().chain(&pi.psc) {
+        curves.push((format!("{} peak", l.label), vec![point(l)]));
+    }
+    crate::report::write_xy(
+        dir,
+        "pi_plane",
+        "Peak states in the π-plane (q/p at the Lode angle from σ1)",
+        "(q/p) sin θ",
+        "(q/p) cos θ",
+        curves,
+    )
+}
+
+/// A criterion's whole failure surface in the π-plane through `phi_c_deg` in compression: the
+/// sextant θ = 0–60° mirrored about each principal axis.
+fn surface(c: Criterion, phi_c_deg: f64) -> Vec<(f64, f64)> {
+    (0..=360)
+        .map(|deg| {
+            let a = (deg % 120) as f64;
+            let theta = if a > 60.0 { 120.0 - a } else { a };
+            let s = c.failure_state(phi_c_deg, failure::b_of_lode(theta));
+            let inv = crate::measure::Invariants::of(s, [0.0; 3], 0.0);
+            let t = (deg as f64).to_radians();
+            (inv.q / inv.p * t.sin(), inv.q / inv.p * t.cos())
+        })
+        .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_polyline_is_read_between_its_points_only() {
+        let pts = [(0.0, 30.0), (0.5, 35.0), (1.0, 33.0)];
+        assert_eq!(on_polyline(&pts, 0.25), 32.5);
+        assert_eq!(on_polyline(&pts, 1.0), 33.0);
+        assert!(on_polyline(&pts, 1.5).is_nan());
+        assert_eq!(mean_sd(&[1.0, 3.0]), (2.0, 2f64.sqrt()));
+    }
+
+    #[test]
+    fn a_surface_closes_and_meets_the_compression_point() {
+        for &c in Criterion::ALL {
+            let s = surface(c, 35.0);
+            let (first, last) = (s[0], s[360]);
+            assert!((first.0 - last.0).abs() < 1e-9 && (first.1 - last.1).abs() < 1e-9);
+            // θ = 0 is on the σ1 axis at q/p = 6 sin φ/(3 − sin φ).
+            let sin = 35f64.to_radians().sin();
+            assert!(
+                (first.1 - 6.0 * sin / (3.0 - sin)).abs() < 1e-9,
+                "{c}: {first:?}"
+            );
+        }
+    }
+}
