@@ -95,6 +95,7 @@ fn gpu_and_cpu_agree_on_ctc_and_psc() {
         let (ratio_bar, ev_bar) = match path {
             StressPath::Ctc => (1.2e-3, 1.0e-3),
             StressPath::Psc => (6e-5, 3.5e-5),
+            other => unreachable!("{other}: CTC and PSC only"),
         };
         assert!(
             rms(&rel) <= ratio_bar,
@@ -130,8 +131,40 @@ fn gpu_and_cpu_agree_on_ctc_and_psc() {
                 g.rows.iter().all(|r| r.eps2 == 0.0),
                 "GPU PSC ε2 must be exactly 0"
             ),
+            other => unreachable!("{other}: CTC and PSC only"),
         }
     }
+}
+
+/// A tied path on the GPU: the host servo sets its targets from the GPU's stresses each interval.
+#[test]
+fn true_triaxial_on_the_gpu_holds_b_and_p() {
+    let Some(name) = adapter() else { return };
+    let sample = sample1000();
+    let cfg = Config::from_toml(
+        "",
+        &["shear.max_axial_strain=0.007".into(), "shear.b=0.4".into()],
+    )
+    .unwrap();
+    let fresh = protocol::ShearStart::Fresh(&sample.state);
+    let g = common::shear_one(
+        &cfg,
+        &gpu_spec(name),
+        fresh,
+        StressPath::Tt,
+        common::no_outputs(),
+    )
+    .unwrap();
+    let h = &g.summary.held;
+    eprintln!(
+        "tt on the GPU: mean |b − 0.4| {:.2e}, mean |p/p0 − 1| {:.2e}",
+        h.b_mean_error, h.p_mean_error
+    );
+    // The bars, over ε1 = 0.5–0.7 %: measured on lavapipe 1.1e-3 and 6.3e-4 (the CPU
+    // engine holds 1.7e-3 and 7e-4 to 2 %).
+    assert!(h.b_mean_error <= 0.01, "{h:?}");
+    assert!(h.p_mean_error <= 0.005, "{h:?}");
+    assert_eq!(h.b_target, 0.4);
 }
 
 #[test]

@@ -491,6 +491,11 @@ fn shear_progress_keeps_its_rows_bit_for_bit() {
         dev_count: 3,
         offdiag: 1e-3,
         wall_seconds: 1.5,
+        held: triax::records::HeldSums {
+            b_error_sum: 0.1 + 0.2,
+            b_count: 7,
+            ..Default::default()
+        },
     };
     let back: protocol::ShearProgress =
         serde_json::from_str(&serde_json::to_string(&p).unwrap()).unwrap();
@@ -501,6 +506,7 @@ fn shear_progress_keeps_its_rows_bit_for_bit() {
     assert_eq!(got[1].s1.to_bits(), rows[1].s1.to_bits());
     assert_eq!(back.rate.map(f64::to_bits), p.rate.map(f64::to_bits));
     assert_eq!(back.path, protocol::Path::Psc);
+    assert_eq!(back.held, p.held);
 }
 
 /// One run of `protocol::shear`: `cfg` along `path` from `state`, its streamed rows into `sink`.
