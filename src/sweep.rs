@@ -10,6 +10,7 @@
 use crate::config::Config;
 use crate::engine::{Backend, State};
 use crate::records::Outcome;
+use crate::report::{Axis, Style, XyCurve};
 use crate::study::{self, Plan, StudyFile};
 use anyhow::{bail, Result};
 
@@ -255,8 +256,8 @@ pub fn write_outputs(
         out,
         "precision",
         "Affine displacement error of a stored position",
-        "log10 steps of 2e-7 strain",
-        "log10 relative error",
+        &Axis::log("steps of 2×10⁻⁷ strain (count)"),
+        &Axis::log("error / displacement (–)"),
         curves,
     )?;
     Ok(md)
@@ -301,20 +302,26 @@ fn runs_table(sample_name: &str, sweep: &Sweep, strain: f64) -> Result<String> {
     Ok(md)
 }
 
-/// A labelled (x, y) curve of a figure.
-type Curve = (String, Vec<(f64, f64)>);
-
 /// Precision of stored positions, a sphere at 0.9 of the cell (length `l0`) from the origin:
 /// sweep.md's section on it and precision.png's curves.
-fn precision(l0: f64) -> Result<(String, Vec<Curve>)> {
+fn precision(l0: f64) -> Result<(String, Vec<XyCurve>)> {
     use std::fmt::Write;
     let names = ["absolute f32", "absolute f64", "reduced (triax)"];
-    let mut curves: Vec<Curve> = names.iter().map(|s| (s.to_string(), Vec::new())).collect();
+    let mut curves: Vec<XyCurve> = names
+        .iter()
+        .map(|s| XyCurve {
+            label: s.to_string(),
+            style: Style::Line,
+            points: Vec::new(),
+            tags: Vec::new(),
+        })
+        .collect();
     for k in 0..=20 {
         let steps = (10f64.powf(2.0 + k as f64 * 0.15)) as u64;
         let e = affine_precision(0.9 * l0, l0, 2e-7, steps);
         for (c, v) in curves.iter_mut().zip(e) {
-            c.1.push(((steps as f64).log10(), v.max(1e-17).log10()));
+            // An exact result (0) would leave the log axis: drawn at 1e-17, below f64's reach.
+            c.points.push((steps as f64, v.max(1e-17)));
         }
     }
     let mut md = String::new();
@@ -339,25 +346,38 @@ fn precision(l0: f64) -> Result<(String, Vec<Curve>)> {
     Ok((md, curves))
 }
 
-/// speed_accuracy.png: the error of σ1/σ3 against wall time, one line per engine.
+/// speed_accuracy.png: the error of σ1/σ3 against wall time on log axes, one curve per engine, a
+/// marker on every run, each tagged with its time step.
 fn speed_accuracy_chart(out: &std::path::Path, runs: &[SweepRun]) -> Result<()> {
-    let mut curves: Vec<Curve> = Vec::new();
+    let dt = study::unit_of("run.dt");
+    let mut curves = Vec::new();
     let mut backends: Vec<&str> = runs.iter().map(|r| r.backend.as_str()).collect();
     backends.dedup();
     for b in backends {
-        let pts: Vec<(f64, f64)> = runs
+        // The reference matches itself (error 0): a log axis has no place for it.
+        let measured: Vec<&SweepRun> = runs
             .iter()
             .filter(|r| r.backend == b && r.failure.is_empty() && r.ratio_error > 0.0)
-            .map(|r| (r.wall_seconds.log10(), r.ratio_error.log10()))
             .collect();
-        curves.push((b.to_string(), pts));
+        curves.push(XyCurve {
+            label: b.to_string(),
+            style: Style::MarkedLine,
+            points: measured
+                .iter()
+                .map(|r| (r.wall_seconds, r.ratio_error))
+                .collect(),
+            tags: measured
+                .iter()
+                .map(|r| format!("{} {}", dt.value(&r.dt.to_string()), dt.symbol))
+                .collect(),
+        });
     }
     crate::report::write_xy(
         out,
         "speed_accuracy",
         "CTC: error of σ1/σ3 against wall time, one point per time step",
-        "log10 wall time (s)",
-        "log10 RMS error of σ1/σ3 / range",
+        &Axis::log("wall time (s)"),
+        &Axis::log("RMS error of σ1/σ3 / range (–)"),
         curves,
     )
 }

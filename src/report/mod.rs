@@ -9,7 +9,9 @@
 mod checks;
 mod compare;
 mod figures;
-pub use figures::{write_errorbars, write_xy, ErrorSeries};
+pub use figures::{
+    format_number, write_errorbars, write_xy, Axis, ErrorSeries, Scale, Style, XyCurve,
+};
 mod markdown;
 mod series;
 mod stats;

@@ -3,8 +3,10 @@
 
 use super::files::{read_plan, task_dir};
 use super::plan::{config_of, overrides_text, Plan, Task};
+use super::units::unit_of;
 use crate::measure;
 use crate::records::{self, Path as StressPath, Row, Status};
+use crate::report::{Axis, Style, XyCurve};
 use anyhow::Result;
 use std::collections::BTreeMap;
 use std::path::Path;
@@ -77,8 +79,7 @@ impl StudyRow {
 }
 
 /// Merge every task's summary into DIR/study.csv (unfinished tasks as rows with their status) and
-/// draw the study's figure: peak friction angle against the first numeric key the tasks vary
-/// (other than the seed), one line per path, mean ± standard deviation over the rest.
+/// draw the study's figures (`envelope_chart`, and with a reference `speed_accuracy_charts`).
 pub fn collect(dir: &Path) -> Result<Vec<StudyRow>> {
     let plan = read_plan(dir)?;
     let mut rows = Vec::new();
@@ -122,19 +123,7 @@ pub fn collect(dir: &Path) -> Result<Vec<StudyRow>> {
     if plan.reference.is_some() {
         speed_accuracy_charts(dir, &plan, &rows)?;
     }
-    if let Some(key) = varied_key(&plan) {
-        let curves = angle_curves(&plan, &rows, &key);
-        if curves.iter().any(|c| !c.1.is_empty()) {
-            crate::report::write_errorbars(
-                dir,
-                "study_friction_angle",
-                &format!("{}: peak friction angle, mean ± sd", plan.name),
-                &key,
-                "peak φ (degrees)",
-                curves,
-            )?;
-        }
-    }
+    envelope_chart(dir, &plan, &rows)?;
     Ok(rows)
 }
 
@@ -238,57 +227,105 @@ fn accuracy(dir: &Path, plan: &Plan, rows: &mut [StudyRow]) -> Result<()> {
     Ok(())
 }
 
-/// What a task varies, for chart labels: its first override other than the seed.
-fn lever(t: &Task) -> String {
-    t.overrides
-        .iter()
-        .find(|(k, _)| k != "sample.seed")
-        .map(|(k, _)| k.rsplit('.').next().unwrap_or(k).to_string())
-        .unwrap_or_else(|| "reference".into())
+/// What a task varies, for chart legends: its first override other than the seed, else its
+/// engine, else the seed, else `reference` (nothing varied).
+fn lever(t: &Task) -> (String, String) {
+    let first = t.overrides.iter().find(|(k, _)| k != "sample.seed");
+    if let Some((k, v)) = first {
+        return (k.clone(), v.clone());
+    }
+    if let Some(b) = t.backend {
+        return ("backend".into(), b.name().to_string());
+    }
+    match t.overrides.first() {
+        Some((k, v)) => (k.clone(), v.clone()),
+        None => ("reference".into(), String::new()),
+    }
 }
 
-/// speed_accuracy.png (peak error against wall time, one line per lever, the points its settings)
-/// and error_vs_inertial_number.png.
+/// One measured point of the speed–accuracy charts: wall time (s), |peak/peak_ref − 1| (–), the
+/// inertial number (–), and the lever's value as the legend's unit reads it.
+type Measured = (f64, f64, f64, String);
+
+/// speed_accuracy.png (peak error against wall time) and error_vs_inertial_number.png, on log
+/// axes: one curve per lever, a marker on every task, each tagged with its lever's value.
 fn speed_accuracy_charts(dir: &Path, plan: &Plan, rows: &[StudyRow]) -> Result<()> {
-    let mut by_lever: BTreeMap<String, Vec<(f64, f64, f64)>> = BTreeMap::new();
+    let mut by_lever: BTreeMap<String, Vec<Measured>> = BTreeMap::new();
     for (t, r) in plan.tasks.iter().zip(rows) {
-        // A perfect match (the reference itself) has no place on a log axis.
+        // A perfect match (the reference itself) has no place on a log axis: left out, not drawn
+        // as a legend entry without points.
         if r.peak_error.is_finite() && r.peak_error > 0.0 && r.wall_seconds > 0.0 {
-            by_lever.entry(lever(t)).or_default().push((
-                r.wall_seconds.log10(),
-                r.peak_error.log10(),
-                r.inertial_number.log10(),
-            ));
+            let (key, value) = lever(t);
+            let tag = unit_of(&key).value(&value);
+            let point = (r.wall_seconds, r.peak_error, r.inertial_number, tag);
+            by_lever.entry(key).or_default().push(point);
         }
     }
     let mut pareto = Vec::new();
     let mut vs_i = Vec::new();
-    for (name, mut pts) in by_lever {
+    for (key, mut pts) in by_lever {
+        let label = unit_of(&key).label();
         pts.sort_by(|a, b| a.0.total_cmp(&b.0));
-        pareto.push((name.clone(), pts.iter().map(|p| (p.0, p.1)).collect()));
-        let mut by_i: Vec<(f64, f64)> = pts.iter().map(|p| (p.2, p.1)).collect();
-        by_i.sort_by(|a, b| a.0.total_cmp(&b.0));
-        vs_i.push((name, by_i));
+        let tags: Vec<String> = pts.iter().map(|p| p.3.clone()).collect();
+        pareto.push(XyCurve {
+            label: label.clone(),
+            style: Style::MarkedLine,
+            points: pts.iter().map(|p| (p.0, p.1)).collect(),
+            tags: tags.clone(),
+        });
+        // Many levers share the reference's I: markers alone (a line would run straight up), and
+        // tags only where the lever moves I (stacked, they would cover each other).
+        let moves_i = pts.iter().any(|p| p.2 != pts[0].2);
+        vs_i.push(XyCurve {
+            label,
+            style: Style::Markers,
+            points: pts.iter().map(|p| (p.2, p.1)).collect(),
+            tags: if moves_i { tags } else { Vec::new() },
+        });
     }
+    let error = Axis::log("|peak/peak_ref − 1| (–)");
     crate::report::write_xy(
         dir,
         "speed_accuracy",
         "Peak σ1/σ3 error against wall time, per lever",
-        "log10 wall time (s)",
-        "log10 |peak/peak_ref − 1|",
+        &Axis::log("wall time (s)"),
+        &error,
         pareto,
     )?;
     crate::report::write_xy(
         dir,
         "error_vs_inertial_number",
         "Peak σ1/σ3 error against the inertial number",
-        "log10 I",
-        "log10 |peak/peak_ref − 1|",
+        &Axis::log("inertial number I (–)"),
+        &error,
         vs_i,
     )
 }
 
-/// The first key the tasks vary with numeric values, other than the seed.
+/// study_friction_angle.png: the peak friction angle against the key the study varies
+/// (`varied_key`) in its unit, one line per path, mean ± standard deviation over the rest.
+fn envelope_chart(dir: &Path, plan: &Plan, rows: &[StudyRow]) -> Result<()> {
+    let Some(key) = varied_key(plan) else {
+        return Ok(());
+    };
+    let unit = unit_of(&key);
+    let curves = angle_curves(plan, rows, &key, unit.factor);
+    if curves.iter().all(|c| c.1.is_empty()) {
+        return Ok(());
+    }
+    crate::report::write_errorbars(
+        dir,
+        "study_friction_angle",
+        &format!("{}: peak friction angle, mean ± sd", plan.name),
+        &unit.axis(),
+        &Axis::linear("peak φ (degrees)"),
+        curves,
+    )
+}
+
+/// The key the tasks vary with numeric values, other than the seed: the shear's confining
+/// pressure where it is one (an envelope is drawn against σ3, whatever the preparation followed it
+/// with), else the first.
 fn varied_key(plan: &Plan) -> Option<String> {
     let mut values: BTreeMap<&str, Vec<&str>> = BTreeMap::new();
     let mut order = Vec::new();
@@ -303,18 +340,26 @@ fn varied_key(plan: &Plan) -> Option<String> {
             }
         }
     }
-    order
+    let varied: Vec<&str> = order
         .into_iter()
         .filter(|k| *k != "sample.seed")
-        .find(|k| {
+        .filter(|k| {
             let v = &values[k];
             v.len() > 1 && v.iter().all(|x| x.parse::<f64>().is_ok())
         })
-        .map(String::from)
+        .collect();
+    let preferred = varied.iter().find(|k| **k == "shear.confining_pressure");
+    preferred.or(varied.first()).map(|k| k.to_string())
 }
 
-/// Per path: (x, mean, sd) of the peak friction angle over the tasks at each value of `key`.
-fn angle_curves(plan: &Plan, rows: &[StudyRow], key: &str) -> Vec<crate::report::ErrorSeries> {
+/// Per path: (x, mean, sd) of the peak friction angle (degrees) over the tasks at each value of
+/// `key`, x that value times `factor` (the axis' unit per config unit).
+fn angle_curves(
+    plan: &Plan,
+    rows: &[StudyRow],
+    key: &str,
+    factor: f64,
+) -> Vec<crate::report::ErrorSeries> {
     let mut out = Vec::new();
     for &path in StressPath::ALL {
         let mut at: BTreeMap<u64, (f64, Vec<f64>)> = BTreeMap::new();
@@ -344,7 +389,7 @@ fn angle_curves(plan: &Plan, rows: &[StudyRow], key: &str) -> Vec<crate::report:
                 } else {
                     0.0
                 };
-                (*x, m, sd)
+                (x * factor, m, sd)
             })
             .collect();
         pts.sort_by(|a, b| a.0.total_cmp(&b.0));
@@ -399,5 +444,102 @@ mod tests {
             varied_key(&w.plan).as_deref(),
             Some("shear.confining_pressure")
         );
+    }
+
+    #[test]
+    fn an_envelope_is_drawn_against_the_confining_pressure() {
+        let p = super::super::testing::plan(
+            "[[list]]\n\"prepare.pressure\" = 50e3\n\"shear.confining_pressure\" = 50e3\n\
+             [[list]]\n\"prepare.pressure\" = 1e5\n\"shear.confining_pressure\" = 1e5\n",
+        );
+        assert_eq!(varied_key(&p).as_deref(), Some("shear.confining_pressure"));
+        let p = super::super::testing::plan(
+            "[[list]]\n\"material.friction\" = 0.3\n[[list]]\n\"material.friction\" = 0.5\n",
+        );
+        assert_eq!(varied_key(&p).as_deref(), Some("material.friction"));
+    }
+
+    /// series.csv of a run whose σ1/σ3 rises to `peak` over 5 rows (every other column 0, the
+    /// void ratio 0.55).
+    fn leave_series(dir: &Path, task: usize, peak: f64) {
+        let mut text = Row::COLUMNS.join(",") + "\n";
+        for i in 0..5 {
+            let value = |c: &&str| match *c {
+                "eps1" => format!("{}", 0.005 * i as f64),
+                "ratio" => format!("{}", 1.0 + (peak - 1.0) * i as f64 / 4.0),
+                "void_ratio" => "0.55".into(),
+                _ => "0".into(),
+            };
+            text += &(Row::COLUMNS.iter().map(value).collect::<Vec<_>>().join(",") + "\n");
+        }
+        std::fs::write(task_dir(dir, task).join(records::SERIES_FILE), text).unwrap();
+    }
+
+    #[test]
+    fn speed_accuracy_charts_draw_every_lever() {
+        // The shape of docs/studies/speed_accuracy: (settings, wall time s, peak error).
+        let tasks: [(&str, f64, f64); 14] = [
+            ("", 260.0, 0.0),
+            ("\"shear.strain_per_step\" = 4e-7", 133.0, 0.0072),
+            ("\"shear.strain_per_step\" = 1e-6", 54.0, 0.027),
+            ("\"shear.strain_per_step\" = 6e-6", 9.1, 0.117),
+            ("\"shear.strain_per_step\" = 2e-5", 3.2, 0.158),
+            (
+                "\"sample.particles\" = 1000\n\"sample.seed\" = 1",
+                29.0,
+                0.009,
+            ),
+            (
+                "\"sample.particles\" = 1000\n\"sample.seed\" = 2",
+                24.0,
+                0.021,
+            ),
+            ("\"sample.seed\" = 2", 250.0, 0.004),
+            (
+                "\"run.dt\" = 5e-7\n\"shear.strain_per_step\" = 1e-7",
+                410.0,
+                0.0025,
+            ),
+            (
+                "\"run.dt\" = 2e-6\n\"shear.strain_per_step\" = 4e-7",
+                100.0,
+                0.001,
+            ),
+            ("\"run.servo_interval\" = 1", 360.0, 0.00056),
+            ("\"run.servo_interval\" = 20", 117.0, 0.0014),
+            ("\"run.servo_interval\" = 50", 118.0, 0.0013),
+            ("backend = \"gpu\"", 20.0, 0.002),
+        ];
+        let lists: String = tasks
+            .iter()
+            .map(|t| format!("[[list]]\n{}\n", t.0))
+            .collect();
+        let text = format!("name = \"speed_accuracy\"\nreference_task = 0\n{lists}");
+        let w = written("study-sa", &text);
+        // `written` leaves study.toml empty; collect reads the reference task there.
+        std::fs::write(w.dir.join("study.toml"), &text).unwrap();
+        for (t, &(_, wall, error)) in w.plan.tasks.iter().zip(&tasks) {
+            let s = records::Summary {
+                particles: 1000,
+                wall_seconds: wall,
+                peak_ratio: 3.0 * (1.0 + error),
+                ..records::Summary::unknown(t.path)
+            };
+            leave(&w.dir, t.id, records::Outcome::Ok(Box::new(s)));
+            leave_series(&w.dir, t.id, 3.0 * (1.0 + error));
+        }
+        let rows = collect(&w.dir).unwrap();
+        for (r, t) in rows.iter().zip(&tasks) {
+            assert!((r.peak_error - t.2).abs() < 1e-12, "task {}: {r:?}", r.task);
+        }
+        assert_eq!(lever(&w.plan.tasks[8]).0, "run.dt");
+        assert_eq!(lever(&w.plan.tasks[7]).0, "sample.seed");
+        assert_eq!(lever(&w.plan.tasks[13]), ("backend".into(), "gpu".into()));
+        assert_eq!(lever(&w.plan.tasks[0]).0, "reference");
+        for f in ["speed_accuracy", "error_vs_inertial_number"] {
+            for ext in ["png", "svg"] {
+                assert!(w.dir.join(format!("{f}.{ext}")).exists(), "{f}.{ext}");
+            }
+        }
     }
 }

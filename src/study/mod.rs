@@ -13,6 +13,7 @@ mod local;
 mod plan;
 mod slurm;
 mod tasks;
+mod units;
 
 pub use collect::{collect, StudyRow, CORRUPT};
 pub use files::{prep_done, read_plan, sample_path, task_dir, task_done, task_outcome, write_plan};
@@ -23,6 +24,7 @@ pub use plan::{
 };
 pub use slurm::{sbatch_commands, sbatch_scripts, submit, write_sbatch, SlurmConfig};
 pub use tasks::{run_prep, run_task, run_task_group, run_tasks};
+pub use units::{unit_of, Unit};
 
 /// What the rooms' unit tests share: a plan from a study file's text, and a scratch directory.
 #[cfg(test)]
