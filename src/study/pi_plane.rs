@@ -8,6 +8,7 @@ use super::collect::StudyRow;
 use super::plan::Plan;
 use crate::failure::{self, Criterion};
 use crate::records::{Path as StressPath, Status};
+use crate::report::{Axis, Style, XyCurve};
 use anyhow::Result;
 use std::path::Path;
 
@@ -253,8 +254,8 @@ fn markdown(pi: &PiPlane) -> String {
     s
 }
 
-/// pi_plane_phi_b.png: peak and end φ against b (seed mean ± sd), each criterion's curve, and
-/// CTC and PSC at their b.
+/// pi_plane_phi_b.png: peak and end φ against b (seed mean ± sd), CTC and PSC at their b, and
+/// each criterion's curve.
 fn phi_against_b(dir: &Path, pi: &PiPlane) -> Result<()> {
     let pts = |f: fn(&Level) -> (f64, f64, f64)| pi.levels.iter().map(f).collect::<Vec<_>>();
     let mut series = vec![
@@ -267,56 +268,71 @@ fn phi_against_b(dir: &Path, pi: &PiPlane) -> Result<()> {
             pts(|l| (l.b, l.phi_end_deg, l.phi_end_sd)),
         ),
     ];
-    for f in &pi.fits {
-        let curve = (0..=20)
-            .map(|k| {
-                let b = k as f64 / 20.0;
-                let anchor = pi.levels[0].phi_peak_deg;
-                (b, f.criterion.phi_at(anchor, b), 0.0)
-            })
-            .collect();
-        series.push((f.criterion.label().to_string(), curve));
-    }
     for l in pi.ctc.iter().chain(&pi.psc) {
         series.push((
             format!("{} peak", l.label),
             vec![(l.b, l.phi_peak_deg, l.phi_peak_sd)],
         ));
     }
+    let lines = pi
+        .fits
+        .iter()
+        .map(|f| XyCurve {
+            label: format!("{} through b = 0", f.criterion.label()),
+            style: Style::Line,
+            points: (0..=40)
+                .map(|k| {
+                    let b = k as f64 / 40.0;
+                    (b, f.criterion.phi_at(pi.levels[0].phi_peak_deg, b))
+                })
+                .collect(),
+            tags: Vec::new(),
+        })
+        .collect();
     crate::report::write_errorbars(
         dir,
         "pi_plane_phi_b",
-        "Peak friction angle against b at constant p, mean ± sd over seeds",
-        "b = (σ2 − σ3)/(σ1 − σ3) (–)",
-        "mobilised friction angle φ (°)",
+        "Friction angle against b at constant p, mean ± sd over seeds",
+        &Axis::linear("b = (σ2 − σ3)/(σ1 − σ3) (–)"),
+        &Axis::linear("mobilised friction angle φ (°)"),
         series,
+        lines,
     )
 }
 
 /// pi_plane.png: the peak states in the π-plane (radius q/p at the Lode angle from the σ1 axis),
-/// each criterion's whole surface, and CTC and PSC.
+/// CTC and PSC, and each criterion's whole surface.
 fn pi_plane_figure(dir: &Path, pi: &PiPlane) -> Result<()> {
     let point = |l: &Level| failure::pi_point(l.q_over_p_at_peak, l.lode_at_peak_deg);
-    let mut curves: Vec<(String, Vec<(f64, f64)>)> = vec![(
-        "TT peaks".to_string(),
+    let marked = |label: String, style, points| XyCurve {
+        label,
+        style,
+        points,
+        tags: Vec::new(),
+    };
+    let mut curves = vec![marked(
+        "TT peaks, b = 0 … 1".to_string(),
+        Style::MarkedLine,
         pi.levels.iter().map(point).collect(),
     )];
-    let anchor = pi.levels[0].phi_peak_deg;
-    for f in &pi.fits {
-        curves.push((
-            f.criterion.label().to_string(),
-            surface(f.criterion, anchor),
+    for l in pi.ctc.iter().chain(&pi.psc) {
+        curves.push(marked(
+            format!("{} peak", l.label),
+            Style::Markers,
+            vec![point(l)],
         ));
     }
-    for l in pi.ctc.iter().chain(&pi.psc) {
-        curves.push((format!("{} peak", l.label), vec![point(l)]));
+    let anchor = pi.levels[0].phi_peak_deg;
+    for f in &pi.fits {
+        let label = f.criterion.label().to_string();
+        curves.push(marked(label, Style::Line, surface(f.criterion, anchor)));
     }
     crate::report::write_xy(
         dir,
         "pi_plane",
-        "Peak states in the π-plane (q/p at the Lode angle from σ1)",
-        "(q/p) sin θ",
-        "(q/p) cos θ",
+        "Peak states in the π-plane (q/p at the Lode angle θ from σ1)",
+        &Axis::linear("(q/p) sin θ"),
+        &Axis::linear("(q/p) cos θ"),
         curves,
     )
 }
