@@ -159,9 +159,10 @@ enum Command {
         #[command(flatten)]
         common: Common,
     },
-    /// Figures 2–12 and report.md from existing CTC and PSC run directories.
+    /// report.md and figures from run directories: figures 2–12 and the paper's checks for one
+    /// CTC and one PSC run; the states along each path and four figures for any other set.
     Report {
-        /// Run directories (one CTC, one PSC).
+        /// Run directories (one CTC and one PSC for the paper's report; any runs otherwise).
         #[arg(required = true)]
         runs: Vec<PathBuf>,
         /// Where to write the figures and report (default: the parent of the first run directory).

@@ -20,6 +20,16 @@ pub fn render(summary: &ReportSummary) -> String {
     md
 }
 
+/// report.md of a set of runs along any paths: the runs, `states` (the states table) and the
+/// figures.
+pub fn render_paths(summary: &ReportSummary, states: &str) -> String {
+    let mut md = String::from("# Element tests along their stress paths\n\n");
+    runs_section(&mut md, &summary.runs);
+    md.push_str(states);
+    figures_section(&mut md, &summary.figures);
+    md
+}
+
 /// Table cells may contain `|` (as in |Δ|), which would end the cell.
 fn cell(text: &str) -> String {
     text.replace('|', "\\|")
@@ -151,6 +161,7 @@ mod tests {
             checks: vec![check("a", 0.1, true), check("b", f64::NAN, false)],
             differences: vec!["x".to_string()],
             figures: vec!["fig02_stress_ratio.png".to_string()],
+            states: Vec::new(),
         };
         let md = render(&summary);
         assert!(md.contains("max \\|Δ\\|"), "{md}");

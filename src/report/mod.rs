@@ -13,15 +13,17 @@ pub use figures::{
     format_number, write_errorbars, write_xy, Axis, ErrorSeries, Scale, Style, XyCurve,
 };
 mod markdown;
+mod paths;
 mod series;
 mod stats;
 
 pub use crate::records::Series;
 pub use checks::{Check, Comparison};
 pub use compare::TableRow;
+pub use paths::PathState;
 pub use series::{load_run, Run};
 
-use anyhow::{bail, Context, Result};
+use anyhow::{Context, Result};
 use serde::Serialize;
 use std::path::{Path, PathBuf};
 
@@ -35,6 +37,10 @@ pub struct ReportSummary {
     pub differences: Vec<String>,
     /// PNG file names in `out_dir`; each has an `.svg` twin.
     pub figures: Vec<String>,
+    /// Each run's principal state at peak and end and the path's held errors: the report of
+    /// any set of runs other than the paper's pair (empty for the pair).
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub states: Vec<PathState>,
 }
 
 #[derive(Clone, Debug, Serialize)]
@@ -53,30 +59,45 @@ impl RunInfo {
             path: run.path.label().to_string(),
             dir: run.dir.display().to_string(),
             rows: run.series.len(),
-            eps1_max: stats::finite_range(&run.series.eps1).map(|r| r.1),
+            // The strain reached, extension (negative ε1) included.
+            eps1_max: stats::finite_range(&run.series.eps1)
+                .map(|(lo, hi)| if -lo > hi { lo } else { hi }),
             backend: run.summary.as_ref().map(|s| s.backend.clone()),
             wall_seconds: run.summary_value(|s| s.wall_seconds),
         }
     }
 }
 
-/// Reads the CTC and PSC run directories among `run_dirs` and writes the
-/// figures (PNG + SVG), `report.md` and `report.json` into `out_dir`.
+/// The report of `run_dirs` into `out_dir` (figures as PNG + SVG, `report.md`, `report.json`):
+/// for one CTC and one PSC run, the paper's (figures 2–12, the table, the nine checks); for any
+/// other set of runs, the states along each path and its four figures (`paths`).
 pub fn write_report(run_dirs: &[PathBuf], out_dir: &Path) -> Result<ReportSummary> {
-    let (ctc, psc) = pick_runs(run_dirs)?;
+    let runs: Vec<Run> = run_dirs
+        .iter()
+        .map(|d| load_run(d))
+        .collect::<Result<_>>()?;
     std::fs::create_dir_all(out_dir).with_context(|| format!("creating {}", out_dir.display()))?;
-    let figures = figures::write_figures(&ctc.series, &psc.series, out_dir)?;
-    let table = compare::table(&ctc, &psc);
-    let checks = checks::conclusion_checks(&ctc.series, &psc.series);
-    let differences = compare::differences(&ctc, &psc, &table, &checks);
-    let summary = ReportSummary {
-        runs: vec![RunInfo::of(&ctc), RunInfo::of(&psc)],
-        table,
-        checks,
-        differences,
-        figures,
+    let (summary, md) = match paper_pair(&runs) {
+        Some((ctc, psc)) => {
+            let summary = paper_report(ctc, psc, out_dir)?;
+            let md = markdown::render(&summary);
+            (summary, md)
+        }
+        None => {
+            let states: Vec<PathState> = runs.iter().map(PathState::of).collect();
+            let summary = ReportSummary {
+                runs: runs.iter().map(RunInfo::of).collect(),
+                table: Vec::new(),
+                checks: Vec::new(),
+                differences: Vec::new(),
+                figures: paths::write_figures(&runs, out_dir)?,
+                states,
+            };
+            let md = markdown::render_paths(&summary, &paths::markdown(&summary.states));
+            (summary, md)
+        }
     };
-    write_file(&out_dir.join("report.md"), &markdown::render(&summary))?;
+    write_file(&out_dir.join("report.md"), &md)?;
     write_file(
         &out_dir.join("report.json"),
         &serde_json::to_string_pretty(&summary)?,
@@ -84,40 +105,32 @@ pub fn write_report(run_dirs: &[PathBuf], out_dir: &Path) -> Result<ReportSummar
     Ok(summary)
 }
 
+fn paper_report(ctc: &Run, psc: &Run, out_dir: &Path) -> Result<ReportSummary> {
+    let figures = figures::write_figures(&ctc.series, &psc.series, out_dir)?;
+    let table = compare::table(ctc, psc);
+    let checks = checks::conclusion_checks(&ctc.series, &psc.series);
+    let differences = compare::differences(ctc, psc, &table, &checks);
+    Ok(ReportSummary {
+        runs: vec![RunInfo::of(ctc), RunInfo::of(psc)],
+        table,
+        checks,
+        differences,
+        figures,
+        states: Vec::new(),
+    })
+}
+
 fn write_file(path: &Path, text: &str) -> Result<()> {
     crate::output::write_atomic(path, text.as_bytes())
 }
 
-/// Exactly one CTC and one PSC run are needed: the whole report compares them.
-fn pick_runs(run_dirs: &[PathBuf]) -> Result<(Run, Run)> {
-    let mut ctc = None;
-    let mut psc = None;
-    for dir in run_dirs {
-        let run = load_run(dir)?;
-        let slot = if run.path == crate::records::Path::Ctc {
-            &mut ctc
-        } else if run.path == crate::records::Path::Psc {
-            &mut psc
-        } else {
-            bail!(
-                "the report compares CTC and PSC; {} is a {} run",
-                dir.display(),
-                run.path.label()
-            );
-        };
-        if let Some(previous) = slot.replace(run) {
-            bail!(
-                "two {} runs given ({} and {})",
-                previous.path,
-                previous.dir.display(),
-                dir.display()
-            );
-        }
-    }
-    match (ctc, psc) {
-        (Some(c), Some(p)) => Ok((c, p)),
-        (None, _) => bail!("no CTC run among the given directories"),
-        (_, None) => bail!("no PSC run among the given directories"),
+/// The paper's pair: exactly one CTC and one PSC run (in either order).
+fn paper_pair(runs: &[Run]) -> Option<(&Run, &Run)> {
+    use crate::records::Path::{Ctc, Psc};
+    match runs {
+        [a, b] if a.path == Ctc && b.path == Psc => Some((a, b)),
+        [a, b] if a.path == Psc && b.path == Ctc => Some((b, a)),
+        _ => None,
     }
 }
 
@@ -184,14 +197,25 @@ mod tests {
     }
 
     #[test]
-    fn needs_one_run_of_each_path() {
-        let base = std::env::temp_dir().join(format!("triax-report-pick-{}", std::process::id()));
-        let a = base.join("ctc1");
-        let b = base.join("ctc2");
-        write_run(&a, &synthetic(3, 0.01, false), None);
-        write_run(&b, &synthetic(3, 0.01, false), None);
-        assert!(pick_runs(std::slice::from_ref(&a)).is_err());
-        assert!(pick_runs(&[a, b]).is_err());
+    fn any_other_set_of_runs_gets_the_paths_report() {
+        let base = std::env::temp_dir().join(format!("triax-report-paths-{}", std::process::id()));
+        let (a, b, out) = (base.join("ctc1"), base.join("ctc2"), base.join("out"));
+        write_run(&a, &synthetic(50, 0.05, false), None);
+        write_run(&b, &synthetic(50, 0.05, false), None);
+        let one = write_report(std::slice::from_ref(&a), &out).unwrap();
+        assert!(one.checks.is_empty() && one.states.len() == 1);
+        let two = write_report(&[a, b], &out).unwrap();
+        assert_eq!(two.states.len(), 2);
+        assert!(two.figures.contains(&"paths_pq.png".to_string()));
+        // The synthetic series peaks where its σ1/σ3 does: the state read from the rows.
+        let peak = synthetic(50, 0.05, false)
+            .ratio
+            .iter()
+            .cloned()
+            .fold(0.0, f64::max);
+        assert!((two.states[0].peak.ratio - peak).abs() < 1e-9);
+        let md = std::fs::read_to_string(out.join("report.md")).unwrap();
+        assert!(md.contains("States along each path") && md.contains("](paths_b.png)"));
         std::fs::remove_dir_all(&base).unwrap();
     }
 }

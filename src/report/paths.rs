@@ -1,0 +1,158 @@
+//! The report of runs along any stress paths (`triax report` given anything but one CTC and
+//! one PSC run): each run's principal state at its peak and end, how closely it held its path,
+//! and four figures in invariants that read the same for every path — σI/σIII and εv against
+//! the deviatoric strain εq, the stress path in q–p, and b against εq.
+
+use super::figures::{write_xy, Axis, Style, XyCurve};
+use super::series::Run;
+use crate::measure::Invariants;
+use crate::records::Held;
+use anyhow::Result;
+use std::fmt::Write as _;
+use std::path::Path;
+
+/// One run's line of the report (also in report.json).
+#[derive(Clone, Debug, serde::Serialize)]
+pub struct PathState {
+    pub path: String,
+    pub dir: String,
+    pub peak: Invariants,
+    pub end: Invariants,
+    pub held: Held,
+    pub servo_mean_dev_pa: f64,
+}
+
+impl PathState {
+    /// From the summary where there is one, else from the series' own rows.
+    pub fn of(run: &Run) -> Self {
+        let rows: Vec<Invariants> = invariants(run);
+        let from_rows_peak = rows
+            .iter()
+            .filter(|v| v.ratio.is_finite())
+            .max_by(|a, b| a.ratio.total_cmp(&b.ratio))
+            .copied()
+            .unwrap_or_default();
+        let s = run.summary.as_ref();
+        let pick = |v: Option<Invariants>, fallback: Invariants| {
+            v.filter(|v| v.ratio.is_finite()).unwrap_or(fallback)
+        };
+        PathState {
+            path: run.path.label().to_string(),
+            dir: run.dir.display().to_string(),
+            peak: pick(s.map(|s| s.peak), from_rows_peak),
+            end: pick(s.map(|s| s.end), rows.last().copied().unwrap_or_default()),
+            held: s.map(|s| s.held.clone()).unwrap_or_default(),
+            servo_mean_dev_pa: s.map_or(f64::NAN, |s| s.servo_mean_dev_pa),
+        }
+    }
+}
+
+/// The invariants of every row of a run.
+fn invariants(run: &Run) -> Vec<Invariants> {
+    let s = &run.series;
+    (0..s.eps1.len())
+        .map(|k| {
+            Invariants::of(
+                [s.s1[k], s.s2[k], s.s3[k]],
+                [s.eps1[k], s.eps2[k], s.eps3[k]],
+                s.epsv[k],
+            )
+        })
+        .collect()
+}
+
+/// The states table (markdown), any path.
+pub fn markdown(states: &[PathState]) -> String {
+    let mut md = String::from(
+        "## States along each path\n\n\
+         | path | peak σI/σIII | peak φ (°) | ε1 at peak (%) | b | Lode θ (°) | p (kPa) | q (kPa) \
+         | end φ (°) | end εv (%) | end εq (%) | held: \\|b − b_t\\| | \\|p/p_t − 1\\| | max \\|εv\\| |\n\
+         |---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n",
+    );
+    let g = |v: f64| {
+        if v.is_finite() {
+            format!("{v:.2e}")
+        } else {
+            "–".into()
+        }
+    };
+    for s in states {
+        let (p, e) = (&s.peak, &s.end);
+        let _ = writeln!(
+            md,
+            "| {} | {:.3} | {:.2} | {:.2} | {:.3} | {:.1} | {:.1} | {:.1} | {:.2} | {:.2} | {:.2} | {} | {} | {} |",
+            s.path,
+            p.ratio,
+            p.phi_deg,
+            100.0 * p.eps1,
+            p.b,
+            p.lode_deg,
+            p.p / 1e3,
+            p.q / 1e3,
+            e.phi_deg,
+            100.0 * e.epsv,
+            100.0 * e.eps_q,
+            g(s.held.b_mean_error),
+            g(s.held.p_mean_error),
+            g(s.held.epsv_max),
+        );
+    }
+    md.push('\n');
+    md
+}
+
+/// The four any-path figures of `runs` into `out_dir`; their PNG names.
+pub fn write_figures(runs: &[Run], out_dir: &Path) -> Result<Vec<String>> {
+    let all: Vec<(String, Vec<Invariants>)> = runs
+        .iter()
+        .map(|r| (r.path.label().to_string(), invariants(r)))
+        .collect();
+    let curves = |f: fn(&Invariants) -> (f64, f64)| -> Vec<XyCurve> {
+        all.iter()
+            .map(|(label, v)| XyCurve {
+                label: label.clone(),
+                style: Style::Line,
+                points: v.iter().map(f).collect(),
+                tags: Vec::new(),
+            })
+            .collect()
+    };
+    let eq = Axis::linear("deviatoric strain εq (%)");
+    let figures: [(&str, &str, Axis, Vec<XyCurve>); 4] = [
+        (
+            "paths_ratio",
+            "Principal stress ratio against deviatoric strain",
+            Axis::linear("σI/σIII (–)"),
+            curves(|v| (100.0 * v.eps_q, v.ratio)),
+        ),
+        (
+            "paths_volume",
+            "Volumetric strain against deviatoric strain (compression positive)",
+            Axis::linear("εv (%)"),
+            curves(|v| (100.0 * v.eps_q, 100.0 * v.epsv)),
+        ),
+        (
+            "paths_b",
+            "Intermediate stress ratio b of the principal stresses",
+            Axis::linear("b (–)"),
+            curves(|v| (100.0 * v.eps_q, v.b)),
+        ),
+        (
+            "paths_pq",
+            "Stress paths in the q–p plane",
+            Axis::linear("deviator stress q (kPa)"),
+            curves(|v| (v.p / 1e3, v.q / 1e3)),
+        ),
+    ];
+    let mut names = Vec::new();
+    for (stem, title, y, c) in figures {
+        let x = if stem == "paths_pq" {
+            Axis::linear("mean stress p (kPa)")
+        } else {
+            eq.clone()
+        };
+        write_xy(out_dir, stem, title, &x, &y, c)?;
+        names.push(format!("{stem}.png"));
+    }
+    Ok(names)
+}
