@@ -136,9 +136,9 @@ pub struct ShearConfig {
     /// a custom path), in [0, 1] (–). Default 0.5; other paths ignore it.
     pub b: f64,
     /// The axes of path `custom` (`[shear.path]`: x1, x2, x3 = "compress", "confined", …; see
-    /// `protocol::paths::Control`); other paths ignore it.
+    /// `stress_path::Control`); other paths ignore it.
     #[serde(skip_serializing_if = "Option::is_none")]
-    pub path: Option<crate::protocol::paths::PathDefinition>,
+    pub path: Option<crate::stress_path::PathDefinition>,
 }
 
 impl Default for SampleConfig {
@@ -424,7 +424,7 @@ impl Config {
             bail!("shear.max_axial_strain must be below 0.5");
         }
         if self.shear.path.is_some() {
-            crate::protocol::paths::Path::Custom.definition(&self.shear)?;
+            crate::stress_path::Path::Custom.definition(self.shear.path, self.shear.b)?;
         }
         Ok(())
     }

@@ -24,6 +24,7 @@ pub mod run;
 pub mod sample;
 pub mod servo;
 pub mod stop;
+pub mod stress_path;
 pub mod study;
 pub mod sweep;
 pub mod vec3;

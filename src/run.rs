@@ -167,7 +167,7 @@ pub fn shear_runs_to(
 ) -> Result<Vec<Summary>> {
     spec.preflight()?;
     for t in targets {
-        t.path.definition(&t.cfg.shear)?;
+        t.path.definition(t.cfg.shear.path, t.cfg.shear.b)?;
     }
     let mut summaries: Vec<Option<Summary>> = vec![None; targets.len()];
     let key = |t: &RunTarget, o: &Opened| {

@@ -24,7 +24,7 @@ mod shear;
 
 // Transitional: their home is `records`; study.rs still names them here.
 pub use crate::records::{Path, PrepareInfo, PrepareProgress, ShearProgress, Summary};
-pub use paths::{Control, PathDefinition};
+pub use crate::stress_path::{Control, PathDefinition};
 pub use pipeline::{one, Pipeline, Reading, Readings};
 pub use prepare::{prepare, stage_list, Stage, Start, HOLDS_AT_MOST};
 pub use shear::{

@@ -1,149 +1,13 @@
-//! The stress paths as data: per cell axis, what holds it during shear. A preset is a `Path`
-//! name and its `preset` entry below (label and axes); a run may state its own axes in
-//! `[shear.path]` (path `custom`). Every path drives x1 at `shear.strain_per_step`; the other two
-//! axes are held at zero strain, at a stress (fixed, or tied to the others: constant b, constant
-//! mean stress) or at constant volume. `PathDefinition::targets` turns the measured stresses into
-//! the servo's targets of the next interval; the servo (`servo.rs`) holds them.
+//! What the servo holds along a stress path (`stress_path`: the paths' names and axes): each
+//! interval, `PathDefinition::targets` turns the measured principal stresses into the servo's
+//! targets — a fixed stress, a stress tied to the others (constant b, constant mean stress), zero
+//! strain or the volume — and `measured_b` reads back the b a path holds.
 
 use crate::config::ShearConfig as Shear;
-use crate::error::{Class, ResultExt};
 use crate::servo::Axis;
-use anyhow::{bail, Result};
-
-crate::named! {
-    /// Stress path of the shear phase (its axes: `preset`).
-    pub enum Path("stress path") {
-        /// Conventional triaxial compression: σ2 = σ3 = confining pressure.
-        Ctc = "ctc",
-        /// Plane-strain compression: ε2 = 0, σ3 = confining pressure.
-        Psc = "psc",
-        /// Conventional triaxial extension: x1 extended, σ2 = σ3 = confining pressure.
-        Cte = "cte",
-        /// Triaxial compression at constant mean stress: σ2 = σ3, p = confining pressure.
-        TcP = "tc-p",
-        /// True triaxial: constant b = `shear.b` (σ2 = σ3 + b(σ1 − σ3)) at constant mean stress.
-        Tt = "tt",
-        /// Constant volume (the dry twin of an undrained test): ε2 = ε3, V = V0.
-        Cv = "cv",
-        /// The axes of the config's `[shear.path]` table.
-        Custom = "custom",
-    }
-}
-
-crate::named! {
-    /// What holds one axis of the cell during shear (`[shear.path]`'s values).
-    pub enum Control("axis control") {
-        /// Shortened at `shear.strain_per_step` (x1 only).
-        Compress = "compress",
-        /// Lengthened at `shear.strain_per_step` (x1 only).
-        Extend = "extend",
-        /// Held at zero strain.
-        NoStrain = "zero-strain",
-        /// Held by the servo at `shear.confining_pressure`.
-        Confined = "confined",
-        /// Held by the servo so that the mean stress is `shear.confining_pressure`; two `mean`
-        /// axes are held equal.
-        Mean = "mean",
-        /// Held at σ = σm + b(σ1 − σm), b = `shear.b`, σm the stress of the third axis.
-        B = "b",
-        /// Strained so that the cell keeps its volume at the start of shear; two `volume` axes
-        /// are strained alike.
-        Volume = "volume",
-    }
-}
-
-/// A stress path: the control of each cell axis, x1 first.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct PathDefinition {
-    pub x1: Control,
-    pub x2: Control,
-    pub x3: Control,
-}
-
-/// A preset's label (figures, reports) and axes.
-pub struct Preset {
-    pub label: &'static str,
-    /// None for `custom`: the axes are the config's.
-    pub axes: Option<PathDefinition>,
-}
-
-const fn axes(x1: Control, x2: Control, x3: Control) -> Option<PathDefinition> {
-    Some(PathDefinition { x1, x2, x3 })
-}
-
-/// Every preset: a new path is a `Path` name above and an entry here.
-pub fn preset(path: Path) -> Preset {
-    use Control::*;
-    let (label, axes) = match path {
-        Path::Ctc => ("CTC", axes(Compress, Confined, Confined)),
-        Path::Psc => ("PSC", axes(Compress, NoStrain, Confined)),
-        Path::Cte => ("CTE", axes(Extend, Confined, Confined)),
-        Path::TcP => ("TC-p", axes(Compress, Mean, Mean)),
-        Path::Tt => ("TT", axes(Compress, B, Mean)),
-        Path::Cv => ("CV", axes(Compress, Volume, Volume)),
-        Path::Custom => ("custom", None),
-    };
-    Preset { label, axes }
-}
-
-impl Path {
-    /// How figures and reports write it.
-    pub fn label(self) -> &'static str {
-        preset(self).label
-    }
-
-    /// The axes of this path under the `[shear]` settings `sh`, checked (exit 2 with the reason
-    /// when they cannot be held).
-    pub fn definition(self, sh: &Shear) -> Result<PathDefinition> {
-        let def = match (preset(self).axes, sh.path) {
-            (Some(d), _) => d,
-            (None, Some(d)) => d,
-            (None, None) => {
-                return Err(anyhow::anyhow!(
-                    "path custom needs a [shear.path] table (x1, x2, x3)"
-                ))
-                .class(Class::BadInput)
-            }
-        };
-        def.check(self, sh).class(Class::BadInput)?;
-        Ok(def)
-    }
-}
+pub use crate::stress_path::{Control, Path, PathDefinition};
 
 impl PathDefinition {
-    pub fn controls(&self) -> [Control; 3] {
-        [self.x1, self.x2, self.x3]
-    }
-
-    fn uses(&self, c: Control) -> bool {
-        self.controls().contains(&c)
-    }
-
-    /// Sign of x1's strain: +1 compressed, −1 extended.
-    pub fn drive(&self) -> f64 {
-        if self.x1 == Control::Extend {
-            -1.0
-        } else {
-            1.0
-        }
-    }
-
-    /// Whether the servo holds the mean stress (a `mean` axis).
-    pub fn holds_mean(&self) -> bool {
-        self.uses(Control::Mean)
-    }
-
-    /// Whether the servo holds b (a `b` axis).
-    pub fn holds_b(&self) -> bool {
-        self.uses(Control::B)
-    }
-
-    /// Whether the cell's volume is held (a `volume` axis).
-    pub fn holds_volume(&self) -> bool {
-        self.uses(Control::Volume)
-    }
-
     /// The b its `b` axis holds, as measured from `sigma`: (σB − σm)/(σ1 − σm), m the third
     /// axis (NaN near isotropy, see `measure::b_value`); None without a `b` axis.
     pub fn measured_b(&self, sigma: [f64; 3]) -> Option<f64> {
@@ -153,29 +17,6 @@ impl PathDefinition {
             _ => return None,
         };
         Some(crate::measure::b_value([sigma[0], sigma[k], sigma[3 - k]]))
-    }
-
-    /// Refuse axes that do not determine a path.
-    pub(crate) fn check(&self, path: Path, sh: &Shear) -> Result<()> {
-        use Control::*;
-        if !matches!(self.x1, Compress | Extend) {
-            bail!(
-                "{path}: x1 is {}, but x1 is the driven axis (compress or extend): ε1 is the run's strain",
-                self.x1
-            );
-        }
-        for (k, c) in [(2, self.x2), (3, self.x3)] {
-            if matches!(c, Compress | Extend) {
-                bail!("{path}: x{k} is {c}, but only x1 is driven");
-            }
-        }
-        if self.x2 == B && self.x3 == B {
-            bail!("{path}: x2 and x3 are both b: b ties one axis to the other two");
-        }
-        if self.holds_b() && !(0.0..=1.0).contains(&sh.b) {
-            bail!("{path}: shear.b = {} is outside [0, 1]", sh.b);
-        }
-        Ok(())
     }
 
     /// The servo's targets for the next interval, from the measured principal stresses `sigma`
@@ -237,7 +78,7 @@ mod tests {
         let sh = Shear::default();
         let (e, p) = (sh.strain_per_step, sh.confining_pressure);
         let t = |path: Path| {
-            path.definition(&sh)
+            path.definition(sh.path, sh.b)
                 .unwrap()
                 .targets(&sh, [3e5, 1e5, 1e5], 1.0)
         };
@@ -261,7 +102,7 @@ mod tests {
         for b in [0.0, 0.3, 0.4, 1.0] {
             sh.b = b;
             let t = Path::Tt
-                .definition(&sh)
+                .definition(sh.path, sh.b)
                 .unwrap()
                 .targets(&sh, [s1, 0.0, 0.0], 1.0);
             let (s2, s3) = (stress(t[1]), stress(t[2]));
@@ -269,7 +110,7 @@ mod tests {
             assert!(((s2 - s3) / (s1 - s3) - b).abs() < 1e-12, "b = {b}");
         }
         let t = Path::TcP
-            .definition(&sh)
+            .definition(sh.path, sh.b)
             .unwrap()
             .targets(&sh, [s1, 0.0, 0.0], 1.0);
         assert_eq!(stress(t[1]), stress(t[2]));
@@ -282,46 +123,9 @@ mod tests {
         });
         sh.b = 0.5;
         let t = Path::Custom
-            .definition(&sh)
+            .definition(sh.path, sh.b)
             .unwrap()
             .targets(&sh, [s1, 0.0, 0.0], 1.0);
         assert_eq!(stress(t[1]), p + 0.5 * (s1 - p));
-    }
-
-    #[test]
-    fn paths_that_cannot_be_held_are_refused_with_the_reason() {
-        use Control::*;
-        let mut sh = Shear::default();
-        let refused = |sh: &Shear, path: Path, says: &str| {
-            let e = path.definition(sh).unwrap_err();
-            assert_eq!(crate::error::class_of(&e), Class::BadInput);
-            assert!(format!("{e:#}").contains(says), "{e:#}");
-        };
-        refused(&sh, Path::Custom, "needs a [shear.path] table");
-        for (x, says) in [
-            ([Confined, Compress, Confined], "x1 is confined"),
-            ([Compress, Extend, Confined], "only x1 is driven"),
-            ([Compress, B, B], "both b"),
-        ] {
-            sh.path = Some(PathDefinition {
-                x1: x[0],
-                x2: x[1],
-                x3: x[2],
-            });
-            refused(&sh, Path::Custom, says);
-        }
-        sh.b = 1.5;
-        refused(&sh, Path::Tt, "outside [0, 1]");
-        // b does not matter to a path without a b axis.
-        assert!(Path::Ctc.definition(&sh).is_ok());
-    }
-
-    #[test]
-    fn every_preset_but_custom_has_axes_and_a_label() {
-        for &path in Path::ALL {
-            let p = preset(path);
-            assert_eq!(p.axes.is_none(), path == Path::Custom, "{path}");
-            assert!(!p.label.is_empty());
-        }
     }
 }

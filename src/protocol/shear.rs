@@ -473,7 +473,7 @@ impl<'a> RunState<'a> {
         s: usize,
     ) -> Result<Self> {
         let sh = &cfg.shear;
-        let def = path.definition(sh)?;
+        let def = path.definition(sh.path, sh.b)?;
         let dt = cfg.run.dt;
         let n = state.len();
         let (st, rows) = match resumed {

@@ -17,8 +17,8 @@ pub use summary::{
     read_outcome, read_status, write_outcome, Failure, Held, Outcome, Status, Summary,
 };
 
-/// Stress path of the shear phase: its names, labels and axes are `protocol::paths`.
-pub use crate::protocol::paths::Path;
+/// Stress path of the shear phase: its names, labels and axes are `stress_path`.
+pub use crate::stress_path::Path;
 
 /// The files of a run directory.
 pub const CONFIG_FILE: &str = "config.toml";

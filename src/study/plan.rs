@@ -227,7 +227,8 @@ pub fn expand(file: &StudyFile, name: &str, base: &str) -> Result<Plan> {
             let (path, backend, overrides) = split_settings(g.iter().chain(l))?;
             let what = || format!("study task {}: {}", tasks.len(), overrides_text(&overrides));
             let cfg = config_of(base, &overrides).with_context(what)?;
-            path.definition(&cfg.shear).with_context(what)?;
+            path.definition(cfg.shear.path, cfg.shear.b)
+                .with_context(what)?;
             tasks.push(Task {
                 id: tasks.len(),
                 prep: preps.of(&overrides)?,
