@@ -13,7 +13,7 @@ macro_rules! schema {
     ($( $(#[$doc:meta])* $name:ident: $ty:ty ),+ $(,)?) => {
         /// One row of series.csv (SI units, compression positive, engineering strains from the
         /// start of shear).
-        #[derive(Clone, Debug, serde::Serialize, serde::Deserialize, PartialEq)]
+        #[derive(Clone, Debug, Default, serde::Serialize, serde::Deserialize, PartialEq)]
         pub struct Row {
             $( $(#[$doc])* pub $name: $ty, )+
         }

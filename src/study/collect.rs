@@ -148,6 +148,7 @@ pub fn collect(dir: &Path) -> Result<Vec<StudyRow>> {
         speed_accuracy_charts(dir, &plan, &rows)?;
     }
     super::pi_plane::write(dir, &plan, &rows)?;
+    super::critical_state::write(dir, &plan, &rows)?;
     envelope_chart(dir, &plan, &rows)?;
     Ok(rows)
 }

@@ -7,6 +7,7 @@
 //! Overrides are `key=value;key=value` with TOML values, exactly as `--set` takes them.
 
 mod collect;
+mod critical_state;
 mod files;
 mod jobs;
 mod local;

@@ -1,0 +1,414 @@
+//! The critical-state reading of a study (`configs/studies/critical_state.toml`): where a study
+//! shears drained CTC runs to a large strain (|ε1| ≥ `LARGE_STRAIN`), `collect` takes each run's
+//! critical state (the mean of e, p and q over its last `WINDOW` of ε1, with how much e and q/p
+//! still drift there), fits the critical state line — e = Γ − λ ln(p/1 kPa) and q = M p, each with
+//! its standard error — compares dense and loose samples at each pressure, and draws e–log p and
+//! q–p with the constant-volume paths heading to the line: critical_state.md/.json,
+//! critical_state_e_logp.png and critical_state_q_p.png.
+
+use super::collect::StudyRow;
+use super::files::task_dir;
+use super::plan::{config_of, Plan};
+use crate::measure::Invariants;
+use crate::records::{self, Path as StressPath, Row, Status};
+use crate::report::{Axis, Style, XyCurve};
+use anyhow::Result;
+use std::path::Path;
+
+/// Runs that reach this |ε1| are read for their critical state.
+pub const LARGE_STRAIN: f64 = 0.25;
+/// The last stretch of ε1 whose mean state is the run's critical state.
+pub const WINDOW: f64 = 0.05;
+
+/// One drained run's critical state.
+#[derive(Clone, Debug, serde::Serialize)]
+pub struct CriticalRun {
+    pub task: usize,
+    /// The sample's preparation friction (its density label) and seed.
+    pub prepare_friction: f64,
+    pub seed: u64,
+    pub confining_pressure_kpa: f64,
+    pub e0: f64,
+    /// Means over the window (kPa for p and q).
+    pub e: f64,
+    pub p_kpa: f64,
+    pub q_kpa: f64,
+    /// Change over the window of the linear fits of e and of q/p against ε1: a run at its
+    /// critical state has both near zero.
+    pub e_drift: f64,
+    pub ratio_drift: f64,
+}
+
+/// A straight-line fit y = a + b x with the standard errors of a and b.
+#[derive(Clone, Copy, Debug, serde::Serialize)]
+pub struct Line {
+    pub intercept: f64,
+    pub slope: f64,
+    pub intercept_se: f64,
+    pub slope_se: f64,
+}
+
+/// Least squares through `pts` (at least three for the errors; NaN below).
+pub fn fit_line(pts: &[(f64, f64)]) -> Line {
+    let n = pts.len() as f64;
+    let (mx, my) = (
+        pts.iter().map(|p| p.0).sum::<f64>() / n,
+        pts.iter().map(|p| p.1).sum::<f64>() / n,
+    );
+    let sxx: f64 = pts.iter().map(|p| (p.0 - mx).powi(2)).sum();
+    let sxy: f64 = pts.iter().map(|p| (p.0 - mx) * (p.1 - my)).sum();
+    let slope = sxy / sxx;
+    let intercept = my - slope * mx;
+    let s2 = pts
+        .iter()
+        .map(|p| (p.1 - intercept - slope * p.0).powi(2))
+        .sum::<f64>()
+        / (n - 2.0);
+    Line {
+        intercept,
+        slope,
+        intercept_se: (s2 * (1.0 / n + mx * mx / sxx)).sqrt(),
+        slope_se: (s2 / sxx).sqrt(),
+    }
+}
+
+/// What critical_state.json holds.
+#[derive(Clone, Debug, serde::Serialize)]
+pub struct CriticalState {
+    pub runs: Vec<CriticalRun>,
+    /// e = Γ − λ ln(p/1 kPa): Γ, λ and their standard errors.
+    pub gamma: f64,
+    pub gamma_se: f64,
+    pub lambda: f64,
+    pub lambda_se: f64,
+    /// q = M p through the origin, its standard error, and φ_cs = asin(3M/(6 + M)) (degrees).
+    pub m: f64,
+    pub m_se: f64,
+    pub phi_cs_deg: f64,
+    /// Per pressure with both densities: the pressure (kPa) and e_loose − e_dense at the end.
+    pub dense_loose_gap: Vec<(f64, f64)>,
+    /// The largest |e| difference between two seeds of one density and pressure (NaN without
+    /// such pairs): the seed scatter the gap is compared with.
+    pub seed_scatter_e: f64,
+}
+
+/// The critical state of a run's rows; None if it does not reach `LARGE_STRAIN`.
+pub fn critical_of(rows: &[Row]) -> Option<(f64, f64, f64, f64, f64)> {
+    let end = rows.last()?.eps1.abs();
+    if end < LARGE_STRAIN {
+        return None;
+    }
+    let tail: Vec<(&Row, Invariants)> = rows
+        .iter()
+        .filter(|r| r.eps1.abs() >= end - WINDOW)
+        .map(|r| (r, Invariants::of_row(r)))
+        .collect();
+    let n = tail.len() as f64;
+    let mean = |f: &dyn Fn(&(&Row, Invariants)) -> f64| tail.iter().map(f).sum::<f64>() / n;
+    let drift = |f: &dyn Fn(&(&Row, Invariants)) -> f64| {
+        let pts: Vec<(f64, f64)> = tail.iter().map(|t| (t.0.eps1.abs(), f(t))).collect();
+        fit_line(&pts).slope * WINDOW
+    };
+    Some((
+        mean(&|t| t.0.void_ratio),
+        mean(&|t| t.1.p),
+        mean(&|t| t.1.q),
+        drift(&|t| t.0.void_ratio),
+        drift(&|t| t.1.q / t.1.p),
+    ))
+}
+
+/// The rows of every finished task of `path`, with its task id.
+fn finished_rows(
+    dir: &Path,
+    plan: &Plan,
+    rows: &[StudyRow],
+    path: StressPath,
+) -> Vec<(usize, Vec<Row>)> {
+    plan.tasks
+        .iter()
+        .zip(rows)
+        .filter(|(t, r)| t.path == path && r.status == Status::Ok.name())
+        .filter_map(|(t, _)| {
+            let f = std::fs::File::open(task_dir(dir, t.id).join(records::SERIES_FILE)).ok()?;
+            Some((t.id, records::read_rows(f).ok()?))
+        })
+        .collect()
+}
+
+/// Read the study's critical state; None where fewer than three CTC runs reach `LARGE_STRAIN`.
+pub fn reading(dir: &Path, plan: &Plan, rows: &[StudyRow]) -> Result<Option<CriticalState>> {
+    let mut runs = Vec::new();
+    for (id, series) in finished_rows(dir, plan, rows, StressPath::Ctc) {
+        let Some((e, p, q, e_drift, ratio_drift)) = critical_of(&series) else {
+            continue;
+        };
+        let cfg = config_of(&plan.base, &plan.tasks[id].overrides)?;
+        runs.push(CriticalRun {
+            task: id,
+            prepare_friction: cfg.prepare.friction,
+            seed: cfg.sample.seed,
+            confining_pressure_kpa: cfg.shear.confining_pressure / 1e3,
+            e0: series[0].void_ratio,
+            e,
+            p_kpa: p / 1e3,
+            q_kpa: q / 1e3,
+            e_drift,
+            ratio_drift,
+        });
+    }
+    if runs.len() < 3 {
+        return Ok(None);
+    }
+    let csl = fit_line(&runs.iter().map(|r| (r.p_kpa.ln(), r.e)).collect::<Vec<_>>());
+    let (m, m_se) = through_origin(&runs.iter().map(|r| (r.p_kpa, r.q_kpa)).collect::<Vec<_>>());
+    Ok(Some(CriticalState {
+        gamma: csl.intercept,
+        gamma_se: csl.intercept_se,
+        lambda: -csl.slope,
+        lambda_se: csl.slope_se,
+        m,
+        m_se,
+        phi_cs_deg: (3.0 * m / (6.0 + m)).asin().to_degrees(),
+        dense_loose_gap: gaps(&runs),
+        seed_scatter_e: seed_scatter(&runs),
+        runs,
+    }))
+}
+
+/// y = M x through the origin: M and its standard error.
+fn through_origin(pts: &[(f64, f64)]) -> (f64, f64) {
+    let sxx: f64 = pts.iter().map(|p| p.0 * p.0).sum();
+    let m = pts.iter().map(|p| p.0 * p.1).sum::<f64>() / sxx;
+    let s2 = pts.iter().map(|p| (p.1 - m * p.0).powi(2)).sum::<f64>() / (pts.len() as f64 - 1.0);
+    (m, (s2 / sxx).sqrt())
+}
+
+/// Seed 1's e of the loosest minus the densest sample at each pressure that has both.
+fn gaps(runs: &[CriticalRun]) -> Vec<(f64, f64)> {
+    let mut pressures: Vec<f64> = runs.iter().map(|r| r.confining_pressure_kpa).collect();
+    pressures.sort_by(f64::total_cmp);
+    pressures.dedup();
+    pressures
+        .into_iter()
+        .filter_map(|p| {
+            let at: Vec<&CriticalRun> = runs
+                .iter()
+                .filter(|r| r.confining_pressure_kpa == p && r.seed == runs[0].seed)
+                .collect();
+            let dense = at
+                .iter()
+                .min_by(|a, b| a.prepare_friction.total_cmp(&b.prepare_friction))?;
+            let loose = at
+                .iter()
+                .max_by(|a, b| a.prepare_friction.total_cmp(&b.prepare_friction))?;
+            (loose.prepare_friction > dense.prepare_friction).then(|| (p, loose.e - dense.e))
+        })
+        .collect()
+}
+
+/// The largest e difference between two seeds of one density and pressure.
+fn seed_scatter(runs: &[CriticalRun]) -> f64 {
+    let mut worst = f64::NAN;
+    for (i, a) in runs.iter().enumerate() {
+        for b in &runs[i + 1..] {
+            let same = a.prepare_friction == b.prepare_friction
+                && a.confining_pressure_kpa == b.confining_pressure_kpa
+                && a.seed != b.seed;
+            if same {
+                worst = (a.e - b.e)
+                    .abs()
+                    .max(if worst.is_nan() { 0.0 } else { worst });
+            }
+        }
+    }
+    worst
+}
+
+/// Write the reading's table and figures into `dir` (nothing where the study has none).
+pub fn write(dir: &Path, plan: &Plan, rows: &[StudyRow]) -> Result<()> {
+    let Some(cs) = reading(dir, plan, rows)? else {
+        return Ok(());
+    };
+    crate::output::write_atomic(
+        &dir.join("critical_state.json"),
+        serde_json::to_string_pretty(&cs)?.as_bytes(),
+    )?;
+    crate::output::write_atomic(&dir.join("critical_state.md"), markdown(&cs).as_bytes())?;
+    figures(dir, plan, rows, &cs)
+}
+
+fn markdown(cs: &CriticalState) -> String {
+    let mut s = String::from(
+        "| task | μ_prep | seed | σ3 (kPa) | e0 | e_cs | p_cs (kPa) | q_cs (kPa) | q/p | Δe over the window | Δ(q/p) over the window |\n\
+         |---|---|---|---|---|---|---|---|---|---|---|\n",
+    );
+    for r in &cs.runs {
+        s += &format!(
+            "| {} | {} | {} | {} | {:.4} | {:.4} | {:.1} | {:.1} | {:.3} | {:+.4} | {:+.3} |\n",
+            r.task,
+            r.prepare_friction,
+            r.seed,
+            r.confining_pressure_kpa,
+            r.e0,
+            r.e,
+            r.p_kpa,
+            r.q_kpa,
+            r.q_kpa / r.p_kpa,
+            r.e_drift,
+            r.ratio_drift
+        );
+    }
+    s += &format!(
+        "\nCritical state line: e = Γ − λ ln(p/1 kPa), Γ = {:.4} ± {:.4}, λ = {:.4} ± {:.4}; \
+         q = M p, M = {:.3} ± {:.3} (φ_cs = {:.1}°).\n",
+        cs.gamma, cs.gamma_se, cs.lambda, cs.lambda_se, cs.m, cs.m_se, cs.phi_cs_deg
+    );
+    for (p, gap) in &cs.dense_loose_gap {
+        s += &format!("\nAt σ3 = {p} kPa: e_loose − e_dense at the critical state = {gap:+.4}");
+    }
+    s += &format!(
+        "\n\nSeed scatter of e_cs (largest difference of two seeds): {:.4}\n",
+        cs.seed_scatter_e
+    );
+    s
+}
+
+/// critical_state_e_logp.png (e against p on a log axis: each drained run's path, its critical
+/// state, the line) and critical_state_q_p.png (q against p: the drained and constant-volume
+/// paths, the critical states, q = M p).
+fn figures(dir: &Path, plan: &Plan, rows: &[StudyRow], cs: &CriticalState) -> Result<()> {
+    let path_of = |rows: &[Row], f: fn(&Invariants, &Row) -> (f64, f64)| -> Vec<(f64, f64)> {
+        rows.iter()
+            .filter(|r| r.eps1 > 0.0)
+            .map(|r| f(&Invariants::of_row(r), r))
+            .collect()
+    };
+    let line = |label: String, style, points| XyCurve {
+        label,
+        style,
+        points,
+        tags: Vec::new(),
+    };
+    let (p_lo, p_hi) = cs.runs.iter().fold((f64::INFINITY, 0.0f64), |(lo, hi), r| {
+        (lo.min(r.p_kpa), hi.max(r.p_kpa))
+    });
+    let ps: Vec<f64> = (0..=20)
+        .map(|k| p_lo * 0.7 * (p_hi * 1.4 / (p_lo * 0.7)).powf(k as f64 / 20.0))
+        .collect();
+    let mut e_p = vec![line(
+        "critical states".into(),
+        Style::Markers,
+        cs.runs.iter().map(|r| (r.p_kpa, r.e)).collect(),
+    )];
+    e_p.push(line(
+        format!("e = {:.3} − {:.4} ln p", cs.gamma, cs.lambda),
+        Style::Line,
+        ps.iter()
+            .map(|&p| (p, cs.gamma - cs.lambda * p.ln()))
+            .collect(),
+    ));
+    let mut q_p = vec![line(
+        "critical states".into(),
+        Style::Markers,
+        cs.runs.iter().map(|r| (r.p_kpa, r.q_kpa)).collect(),
+    )];
+    q_p.push(line(
+        format!("q = {:.3} p", cs.m),
+        Style::Line,
+        vec![(0.0, 0.0), (p_hi * 1.4, cs.m * p_hi * 1.4)],
+    ));
+    let label = |id: usize, kind: &str| {
+        let o = &plan.tasks[id].overrides;
+        let text: Vec<String> = o
+            .iter()
+            .filter(|(k, _)| k == "prepare.friction" || k == "shear.confining_pressure")
+            .map(|(k, v)| format!("{}={v}", k.rsplit('.').next().unwrap_or(k)))
+            .collect();
+        format!("{kind} {}", text.join(" "))
+    };
+    for (id, series) in finished_rows(dir, plan, rows, StressPath::Ctc) {
+        if cs.runs.iter().any(|r| r.task == id) {
+            e_p.push(line(
+                label(id, "CTC"),
+                Style::Line,
+                path_of(&series, |v, r| (v.p / 1e3, r.void_ratio)),
+            ));
+            q_p.push(line(
+                label(id, "CTC"),
+                Style::Line,
+                path_of(&series, |v, _| (v.p / 1e3, v.q / 1e3)),
+            ));
+        }
+    }
+    for (id, series) in finished_rows(dir, plan, rows, StressPath::Cv) {
+        q_p.push(line(
+            label(id, "CV"),
+            Style::Line,
+            path_of(&series, |v, _| (v.p / 1e3, v.q / 1e3)),
+        ));
+    }
+    crate::report::write_xy(
+        dir,
+        "critical_state_e_logp",
+        "Void ratio against mean stress: drained CTC paths and the critical state line",
+        &Axis::log("mean stress p (kPa)"),
+        &Axis::linear("void ratio e (–)"),
+        e_p,
+    )?;
+    crate::report::write_xy(
+        dir,
+        "critical_state_q_p",
+        "Stress paths in q–p: drained CTC, constant volume, and q = M p",
+        &Axis::linear("mean stress p (kPa)"),
+        &Axis::linear("deviator stress q (kPa)"),
+        q_p,
+    )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_line_and_its_errors() {
+        let exact = fit_line(&[(0.0, 1.0), (1.0, 3.0), (2.0, 5.0)]);
+        assert!((exact.slope - 2.0).abs() < 1e-12 && (exact.intercept - 1.0).abs() < 1e-12);
+        assert!(exact.slope_se < 1e-12);
+        // Residuals ±0.1 about y = x: the slope's error is √(s²/Sxx) = √(0.04/2)/… > 0.
+        let noisy = fit_line(&[(0.0, 0.1), (1.0, 0.9), (2.0, 2.1), (3.0, 2.9)]);
+        assert!(
+            (noisy.slope - 0.96).abs() < 1e-9 && noisy.slope_se > 0.01,
+            "{noisy:?}"
+        );
+        let (m, se) = through_origin(&[(1.0, 1.2), (2.0, 2.4), (4.0, 4.8)]);
+        assert!((m - 1.2).abs() < 1e-12 && se < 1e-12);
+    }
+
+    #[test]
+    fn the_critical_state_is_the_mean_of_the_last_window_and_its_drift() {
+        // e falling linearly by 0.01 per unit ε1, q/p steady at 1.2 (σ1 = 2.2, σ3 = 1 … p = 1.4,
+        // q = 1.2: ratio 6/7): the window's mean and drift are exact.
+        let rows: Vec<Row> = (0..=300)
+            .map(|k| {
+                let eps1 = k as f64 * 1e-3;
+                Row {
+                    eps1,
+                    void_ratio: 0.6 - 0.01 * eps1,
+                    s1: 2.2e5,
+                    s2: 1e5,
+                    s3: 1e5,
+                    ..Row::default()
+                }
+            })
+            .collect();
+        let (e, p, q, e_drift, ratio_drift) = critical_of(&rows).unwrap();
+        assert!((e - (0.6 - 0.01 * 0.275)).abs() < 1e-12, "{e}");
+        assert!((p - 1.4e5).abs() < 1e-6 && (q - 1.2e5).abs() < 1e-6);
+        assert!((e_drift + 0.01 * WINDOW).abs() < 1e-12 && ratio_drift.abs() < 1e-12);
+        assert!(
+            critical_of(&rows[..200]).is_none(),
+            "20 % is not large enough"
+        );
+    }
+}
