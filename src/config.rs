@@ -133,8 +133,10 @@ pub struct ShearConfig {
     /// Half-width of the centred difference for the dilatancy index, in axial strain (–).
     pub di_half_window: f64,
     /// Intermediate stress ratio b = (σ2 − σ3)/(σ1 − σ3) held by a path's `b` axis (`tt`,
-    /// a custom path), in [0, 1] (–). Default 0.5; other paths ignore it.
-    pub b: f64,
+    /// a custom path), in [0, 1] (–). No default: a path with a `b` axis needs it, the others
+    /// ignore it (and a config without it writes the text it did before the key existed).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub b: Option<f64>,
     /// The axes of path `custom` (`[shear.path]`: x1, x2, x3 = "compress", "confined", …; see
     /// `stress_path::Control`); other paths ignore it.
     #[serde(skip_serializing_if = "Option::is_none")]
@@ -206,7 +208,7 @@ impl Default for ShearConfig {
             strain_per_step: 2.0e-7,
             output_interval: 1.0e-4,
             di_half_window: 1.0e-3,
-            b: 0.5,
+            b: None,
             path: None,
         }
     }

@@ -93,7 +93,7 @@ impl Path {
 
     /// The axes of this path, checked (exit 2 with the reason when they cannot be held): a
     /// preset's, or for `custom` the config's `[shear.path]`; `b` is `shear.b`.
-    pub fn definition(self, custom: Option<PathDefinition>, b: f64) -> Result<PathDefinition> {
+    pub fn definition(self, custom: Option<PathDefinition>, b: Option<f64>) -> Result<PathDefinition> {
         let def = match (preset(self).axes, custom) {
             (Some(d), _) => d,
             (None, Some(d)) => d,
@@ -143,7 +143,7 @@ impl PathDefinition {
     }
 
     /// Refuse axes that do not determine a path.
-    fn check(&self, path: Path, b: f64) -> Result<()> {
+    fn check(&self, path: Path, b: Option<f64>) -> Result<()> {
         use Control::*;
         if !matches!(self.x1, Compress | Extend) {
             bail!(
@@ -159,8 +159,13 @@ impl PathDefinition {
         if self.x2 == B && self.x3 == B {
             bail!("{path}: x2 and x3 are both b: b ties one axis to the other two");
         }
-        if self.holds_b() && !(0.0..=1.0).contains(&b) {
-            bail!("{path}: shear.b = {b} is outside [0, 1]");
+        match b {
+            _ if !self.holds_b() => {}
+            None => bail!("{path} holds b: set shear.b, in [0, 1]"),
+            Some(b) if !(0.0..=1.0).contains(&b) => {
+                bail!("{path}: shear.b = {b} is outside [0, 1]")
+            }
+            Some(_) => {}
         }
         Ok(())
     }
@@ -178,7 +183,7 @@ mod tests {
             assert_eq!(crate::error::class_of(&e), Class::BadInput);
             assert!(format!("{e:#}").contains(says), "{e:#}");
         };
-        refused(None, 0.5, Path::Custom, "needs a [shear.path] table");
+        refused(None, Some(0.5), Path::Custom, "needs a [shear.path] table");
         for (x, says) in [
             ([Confined, Compress, Confined], "x1 is confined"),
             ([Compress, Extend, Confined], "only x1 is driven"),
@@ -189,12 +194,14 @@ mod tests {
                 x2: x[1],
                 x3: x[2],
             };
-            refused(Some(d), 0.5, Path::Custom, says);
+            refused(Some(d), Some(0.5), Path::Custom, says);
         }
-        refused(None, 1.5, Path::Tt, "outside [0, 1]");
-        refused(None, f64::NAN, Path::Tt, "outside [0, 1]");
+        refused(None, Some(1.5), Path::Tt, "outside [0, 1]");
+        refused(None, Some(f64::NAN), Path::Tt, "outside [0, 1]");
+        refused(None, None, Path::Tt, "set shear.b");
         // b does not matter to a path without a b axis.
-        assert!(Path::Ctc.definition(None, 1.5).is_ok());
+        assert!(Path::Ctc.definition(None, Some(1.5)).is_ok());
+        assert!(Path::Ctc.definition(None, None).is_ok());
     }
 
     #[test]
@@ -204,7 +211,7 @@ mod tests {
             assert_eq!(p.axes.is_none(), path == Path::Custom, "{path}");
             assert!(!p.label.is_empty());
             if let Some(d) = p.axes {
-                assert!(d.check(path, 0.5).is_ok(), "{path}");
+                assert!(d.check(path, Some(0.5)).is_ok(), "{path}");
             }
         }
     }

@@ -23,7 +23,8 @@ impl PathDefinition {
     /// (Pa) and the cell's volume at the start of shear `v0` (m³).
     pub fn targets(&self, sh: &Shear, sigma: [f64; 3], v0: f64) -> [Axis; 3] {
         use Control::*;
-        let (c, p, b) = (sh.confining_pressure, sh.confining_pressure, sh.b);
+        // b is there wherever a `b` axis is (checked by `Path::definition`).
+        let (c, p, b) = (sh.confining_pressure, sh.confining_pressure, sh.b.unwrap_or(f64::NAN));
         let lateral = [self.x2, self.x3];
         // The stress of each lateral axis that is not tied to the other: fixed or measured.
         let known = |k: usize| match lateral[k - 1] {
@@ -100,7 +101,7 @@ mod tests {
         let p = sh.confining_pressure;
         let s1 = 2.2e5;
         for b in [0.0, 0.3, 0.4, 1.0] {
-            sh.b = b;
+            sh.b = Some(b);
             let t = Path::Tt
                 .definition(sh.path, sh.b)
                 .unwrap()
@@ -121,7 +122,7 @@ mod tests {
             x2: Control::B,
             x3: Control::Confined,
         });
-        sh.b = 0.5;
+        sh.b = Some(0.5);
         let t = Path::Custom
             .definition(sh.path, sh.b)
             .unwrap()

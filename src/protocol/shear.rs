@@ -623,7 +623,7 @@ impl<'a> RunState<'a> {
         let sh = &self.cfg.shear;
         let def = &self.def;
         st.held.add(
-            def.measured_b(sig).map(|b| b - sh.b),
+            def.measured_b(sig).zip(sh.b).map(|(b, target)| b - target),
             def.holds_mean()
                 .then(|| measure::mean(sig) / sh.confining_pressure - 1.0),
             def.holds_volume().then(|| (self.v0 - volume) / self.v0),
@@ -703,7 +703,7 @@ impl<'a> RunState<'a> {
             end: Invariants::of_row(end),
             held: Held::of(
                 &st.held,
-                def.holds_b().then_some(self.cfg.shear.b),
+                self.cfg.shear.b.filter(|_| def.holds_b()),
                 def.holds_mean(),
                 def.holds_volume(),
             ),

@@ -9,7 +9,8 @@
 mod checks;
 mod compare;
 mod figures;
-pub use figures::{
+mod plot;
+pub use plot::{
     format_number, write_errorbars, write_xy, Axis, ErrorSeries, Scale, Style, XyCurve,
 };
 mod markdown;

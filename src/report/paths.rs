@@ -3,7 +3,7 @@
 //! and four figures in invariants that read the same for every path — σI/σIII and εv against
 //! the deviatoric strain εq, the stress path in q–p, and b against εq.
 
-use super::figures::{write_xy, Axis, Style, XyCurve};
+use super::plot::{write_xy, Axis, Style, XyCurve};
 use super::series::Run;
 use crate::measure::Invariants;
 use crate::records::Held;
