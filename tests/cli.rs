@@ -694,6 +694,8 @@ fn paraview_snapshots_hold_every_sphere_and_leave_the_run_unchanged() {
     // 0.2 % at one row per 0.01 %: rows 0, 5, …, 20, particles, cell and contacts each.
     assert_eq!(sets.len(), 3 * 5);
     let attr = |a: &[(String, String)], k: &str| a.iter().find(|(n, _)| n == k).unwrap().1.clone();
+    let rows =
+        triax::records::read_rows(std::fs::File::open(d.join("a/series.csv")).unwrap()).unwrap();
     for (_, a) in &sets {
         let file = vtk.join(attr(a, "file"));
         assert!(file.exists(), "{}", file.display());
@@ -710,16 +712,22 @@ fn paraview_snapshots_hold_every_sphere_and_leave_the_run_unchanged() {
             "0" => assert_eq!((points.as_str(), cells.as_str()), ("1000", "1000")),
             "1" => assert_eq!((points.as_str(), cells.as_str()), ("8", "1")),
             _ => {
-                // One line per contact, two points each; the sample holds about 3 per sphere.
-                let lines: usize = cells.parse().unwrap();
-                assert_eq!(points.parse::<usize>().unwrap(), 2 * lines);
-                assert!((2500..3500).contains(&lines), "{lines} contacts");
+                // One line per contact, two points each: the contacts of the row at that strain.
+                let lines: u64 = cells.parse().unwrap();
+                assert_eq!(points.parse::<u64>().unwrap(), 2 * lines);
+                let at: f64 = attr(a, "timestep").parse().unwrap();
+                let row = rows
+                    .iter()
+                    .find(|r| r.eps1 == at)
+                    .expect("a row at the snapshot");
+                assert_eq!(lines, row.n_contacts, "contacts at ε1 = {at}");
             }
         }
     }
     let last: f64 = attr(&sets.last().unwrap().1, "timestep").parse().unwrap();
+    // The f64 rounding of 1e4 length increments: measured 2.1e-13, bar 4.7×.
     assert!(
-        (last - 0.002).abs() < 1e-9,
+        (last - 0.002).abs() < 1e-12,
         "time is the axial strain: {last}"
     );
 }

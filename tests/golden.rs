@@ -103,16 +103,18 @@ fn servo_deviations_agree(path: &str, csv_text: &str, summary: &serde_json::Valu
         summary["servo_mean_dev_pa"].as_f64().unwrap(),
         summary["servo_max_dev_pa"].as_f64().unwrap(),
     );
-    // Measured: the rows' mean within 0.7 % of the summary's (a sample of the same readings).
+    // Measured: the rows' mean within 0.7 % of the summary's (a sample of the same readings):
+    // bar 4.3×.
     assert!(
         (mean / s_mean - 1.0).abs() < 0.03,
         "{path}: rows {mean} Pa, summary {s_mean} Pa"
     );
+    // A contract: the rows are a subset of the servo's readings.
     assert!(
         max <= s_max,
         "{path}: a row deviates {max} Pa, past the summary's largest {s_max}"
     );
-    // Measured 147-150 Pa mean (0.15 % of 100 kPa).
+    // Measured 147–150 Pa mean (0.15 % of 100 kPa): bar 2×.
     assert!(
         s_mean < 300.0,
         "{path}: the servo holds σ to {s_mean} Pa on average"

@@ -629,6 +629,7 @@ fn gpu_compression_run_agrees_with_cpu() {
     assert!(rel(a.elastic_energy, b.elastic_energy) < 8e-3);
     assert!(fab < 2e-2, "fabric {fab:.3e}");
     assert!(stiff < 2.5e-2, "stiffness {stiff:.3e}");
+    // A budget, not a measurement: 1 KiB a sphere (README: 751–756 bytes on lavapipe at 8000+).
     assert!(
         g.bytes_per_particle() <= 1024.0,
         "{} bytes per sphere",

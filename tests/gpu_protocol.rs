@@ -4,7 +4,8 @@
 //! invariants.
 #![cfg(feature = "gpu")]
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
+use std::sync::OnceLock;
 use triax::config::Config;
 use triax::engine::{Backend, EngineSpec};
 use triax::protocol::{self, Path as StressPath};
@@ -47,6 +48,45 @@ fn gpu_spec(adapter: String) -> EngineSpec {
     }
 }
 
+/// CTC and PSC of the committed sample to 0.5 %, a row every 0.02 %, and with
+/// checkpoint_minutes = 0 a checkpoint at the restart boundary (20 000 steps) where one is asked.
+fn shear_config() -> Config {
+    Config::from_toml(
+        "",
+        &[
+            "shear.max_axial_strain=0.005".into(),
+            "shear.output_interval=0.0002".into(),
+            "run.checkpoint_minutes=0".into(),
+        ],
+    )
+    .unwrap()
+}
+
+/// The GPU's CTC of [`shear_config`] with its checkpoint, run once per test binary: the CPU
+/// comparison and the resume test read the same run.
+fn gpu_ctc(name: &str) -> &'static (protocol::ShearResult, PathBuf) {
+    static RUN: OnceLock<(protocol::ShearResult, PathBuf)> = OnceLock::new();
+    RUN.get_or_init(|| {
+        let sample = sample1000();
+        let dir = std::env::temp_dir().join(format!("triax-gpu-ctc-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let ckpt = dir.join("shear.checkpoint");
+        let whole = common::shear_one(
+            &shear_config(),
+            &gpu_spec(name.to_string()),
+            protocol::ShearStart::Fresh(&sample.state),
+            StressPath::Ctc,
+            protocol::ShearOutputs {
+                sink: &mut |_| Ok(()),
+                snapshots: None,
+                checkpoint: Some(&ckpt),
+            },
+        )
+        .unwrap();
+        (whole, ckpt)
+    })
+}
+
 fn rms(a: &[f64]) -> f64 {
     (a.iter().map(|x| x * x).sum::<f64>() / a.len() as f64).sqrt()
 }
@@ -55,18 +95,18 @@ fn rms(a: &[f64]) -> f64 {
 fn gpu_and_cpu_agree_on_ctc_and_psc() {
     let Some(name) = adapter() else { return };
     let sample = sample1000();
-    let cfg = Config::from_toml(
-        "",
-        &[
-            "shear.max_axial_strain=0.005".into(),
-            "shear.output_interval=0.0002".into(),
-        ],
-    )
-    .unwrap();
-    let gpu = gpu_spec(name);
+    let cfg = shear_config();
+    let gpu = gpu_spec(name.clone());
     for path in [StressPath::Ctc, StressPath::Psc] {
         let fresh = || protocol::ShearStart::Fresh(&sample.state);
-        let g = common::shear_one(&cfg, &gpu, fresh(), path, common::no_outputs()).unwrap();
+        let own;
+        let g = match path {
+            StressPath::Ctc => &gpu_ctc(&name).0,
+            _ => {
+                own = common::shear_one(&cfg, &gpu, fresh(), path, common::no_outputs()).unwrap();
+                &own
+            }
+        };
         let cpu = EngineSpec::cpu(0);
         let c = common::shear_one(&cfg, &cpu, fresh(), path, common::no_outputs()).unwrap();
         assert_eq!(g.rows.len(), c.rows.len());
@@ -204,13 +244,20 @@ fn reduced_paper_run_on_the_gpu() {
         .status()
         .unwrap();
     assert!(status.success());
-    for path in ["ctc", "psc"] {
+    for (k, path) in ["ctc", "psc"].into_iter().enumerate() {
         let summary: serde_json::Value = serde_json::from_str(
             &std::fs::read_to_string(out.join(path).join("summary.json")).unwrap(),
         )
         .unwrap();
         assert_eq!(summary["backend"], "gpu");
-        assert!(summary["peak_ratio"].as_f64().unwrap() > 1.5);
+        // Measured on lavapipe: peak σ1/σ3 2.419 (CTC) and 2.724 (PSC) at 0.1 %. Chaotic (a GPU's
+        // FIRE goes its own way): 125-sphere samples of seeds 1–6 scatter by 3.9 % s.d. at 0.1 %
+        // (tests/study.rs), more than these 300 do; the band is ±12 %, 3 of those s.d.
+        let (peak, want) = (summary["peak_ratio"].as_f64().unwrap(), [2.419, 2.724][k]);
+        assert!(
+            (peak / want - 1.0).abs() < 0.12,
+            "{path}: peak σ1/σ3 {peak}, measured {want}"
+        );
     }
     assert!(
         out.join("report.md").exists() && out.join("fig12_ratio_vs_strong_fabric.png").exists()
@@ -319,34 +366,13 @@ fn gpu_and_cpu_prepare_alike() {
 fn a_gpu_shear_resumes_from_its_checkpoint() {
     // 25 000 steps: a restart boundary, and with checkpoint_minutes = 0 a checkpoint, at 20 000.
     // The resumed rows must be the uninterrupted run's bit for bit: the GPU engine's reductions run
-    // in a fixed order and the checkpoint holds its full state.
+    // in a fixed order and the checkpoint holds its full state. The uninterrupted run is the one
+    // the CPU comparison reads.
     let Some(name) = adapter() else { return };
-    let sample = sample1000();
-    let cfg = Config::from_toml(
-        "",
-        &[
-            "shear.max_axial_strain=0.005".into(),
-            "run.checkpoint_minutes=0".into(),
-        ],
-    )
-    .unwrap();
-    let gpu = gpu_spec(name);
-    let dir = std::env::temp_dir().join(format!("triax-gpu-resume-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
-    let ckpt = dir.join("shear.checkpoint");
-    let whole = common::shear_one(
-        &cfg,
-        &gpu,
-        protocol::ShearStart::Fresh(&sample.state),
-        StressPath::Ctc,
-        protocol::ShearOutputs {
-            sink: &mut |_| Ok(()),
-            snapshots: None,
-            checkpoint: Some(&ckpt),
-        },
-    )
-    .unwrap();
-    let c = triax::checkpoint::load(&ckpt, "shear", &cfg).unwrap();
+    let cfg = shear_config();
+    let gpu = gpu_spec(name.clone());
+    let (whole, ckpt) = gpu_ctc(&name);
+    let c = triax::checkpoint::load(ckpt, "shear", &cfg).unwrap();
     let progress: protocol::ShearProgress = serde_json::from_str(&c.progress).unwrap();
     assert_eq!(progress.step, protocol::RESTART_EVERY);
     let emitted = progress.emitted;
@@ -393,7 +419,7 @@ fn a_gpu_shear_resumes_from_its_checkpoint() {
         csv(&tail) == csv(&whole.rows[emitted..]),
         "the rows emitted after the resume differ from the uninterrupted run's"
     );
-    std::fs::remove_dir_all(&dir).ok();
+    std::fs::remove_dir_all(ckpt.parent().unwrap()).ok();
 }
 
 #[test]

@@ -65,8 +65,9 @@ fn true_triaxial_holds_b_and_the_mean_stress() {
     assert!(num(&s, &["held", "b_mean_error"]) <= 0.01, "{s}");
     assert!(num(&s, &["held", "p_mean_error"]) <= 0.005, "{s}");
     assert_eq!(num(&s, &["held", "b_target"]), 0.4);
-    // The summary's own reading of the peak is the principal one, at the b held.
-    assert!((num(&s, &["peak", "b"]) - 0.4).abs() < 0.02, "{s}");
+    // The summary's own reading of the peak is the principal one, at the b held: one row's b,
+    // measured 2.8e-4 off; the bar is 6× the rows' mean error (1.7e-3), as the row scatters.
+    assert!((num(&s, &["peak", "b"]) - 0.4).abs() < 0.01, "{s}");
 }
 
 #[test]
@@ -93,9 +94,15 @@ fn constant_volume_holds_the_volume() {
     // (the first interval's, before the servo's first rates): held to 1e-9 here.
     assert!(worst <= 1e-9, "largest |εv| on the rows {worst}");
     assert!(num(&s, &["held", "epsv_max"]) <= 1e-9, "{s}");
-    // A dense sample sheared at constant volume wants to dilate: its mean stress rises.
+    // A dense sample sheared at constant volume wants to dilate: its mean stress rises, measured
+    // to 436.5 kPa at 1 %. Chaotic: over seeds 1–3 at 1000 spheres p at 1 % is 414–429 kPa (s.d.
+    // 2.0 %), so the band is ±6 %, 3 s.d.
     let last = rows_from_half_percent(&dir).pop().unwrap();
-    assert!(mean_stress(&last) > 2e5, "p at 1 % {}", mean_stress(&last));
+    assert!(
+        (mean_stress(&last) / 436.5e3 - 1.0).abs() < 0.06,
+        "p at 1 % {}",
+        mean_stress(&last)
+    );
 }
 
 #[test]
@@ -103,15 +110,26 @@ fn extension_reaches_minus_five_percent_with_the_lateral_stresses_held() {
     let (dir, s) = shear("cte", 0.05, &[]);
     let rows = rows_from_half_percent(&dir);
     let end = rows.last().unwrap();
-    assert!((end.eps1 + 0.05).abs() < 1e-9, "ε1 at the end {}", end.eps1);
+    // The f64 rounding of 2.5e5 length increments: measured 5.3e-12, bar 4.7×.
+    assert!(
+        (end.eps1 + 0.05).abs() < 2.5e-11,
+        "ε1 at the end {}",
+        end.eps1
+    );
     let (mean, max) = (
         num(&s, &["servo_mean_dev_pa"]),
         num(&s, &["servo_max_dev_pa"]),
     );
-    // CTC's servo bars (mean ≤ 1 kPa, max ≤ 5 kPa), the issue's; measured 76 and 888 Pa.
-    assert!(mean <= 1e3 && max <= 5e3, "servo mean {mean} max {max} Pa");
+    // The bar, CTC's servo bars (tests/protocol.rs: mean ≤ 500 Pa, max ≤ 2500 Pa); measured
+    // 76 and 888 Pa (6.6× and 2.8×).
+    assert!(
+        mean <= 500.0 && max <= 2500.0,
+        "servo mean {mean} max {max} Pa"
+    );
     // Extension: σ1 is the minor stress, b = 1 and the Lode angle 60° at the peak.
     assert!(end.s1 < end.s2 && end.s1 < end.s3);
+    // One row's Lode angle: measured 0.03° off at the peak; the servo's σ2–σ3 error moves a row's
+    // by up to 0.2° (b at the end 0.996, and dθ/db = 50° at b = 1), so the bar is 5× that.
     assert!((num(&s, &["peak", "lode_deg"]) - 60.0).abs() < 1.0, "{s}");
 }
 

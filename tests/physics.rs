@@ -56,10 +56,18 @@ fn normal_impact_matches_closed_form() {
         let tc = std::f64::consts::PI / omega_d;
         let e_expected = (-zeta * std::f64::consts::PI / (1.0 - zeta * zeta).sqrt()).exp();
         let (t, e) = impact(alpha, dt);
+        eprintln!(
+            "α = {alpha}: contact time {:.2e} off, restitution {:.2e} off",
+            (t - tc).abs() / tc,
+            (e - e_expected).abs()
+        );
+        // Measured 3.0e-4, 1.5e-4, 4.1e-4 (α = 0, 0.05, 0.3; the contact ends on a whole step of
+        // 1e-8 s, 3e-4 of tc): bar 4.9× the worst.
         assert!(
             (t - tc).abs() / tc < 2e-3,
             "α = {alpha}: contact time {t:e} vs closed form {tc:e}"
         );
+        // Measured 2.6e-7, 1.3e-4, 6.0e-4: bar 3.3× the worst.
         assert!(
             (e - e_expected).abs() < 2e-3,
             "α = {alpha}: restitution {e} vs closed form {e_expected}"
@@ -88,31 +96,41 @@ fn tangential_spring_sticks_then_slips_at_the_coulomb_cap() {
     let cap = 0.5 * 1.0e6 * overlap;
     let mut ft = [0.0; 3];
     let mut slipped_at = None;
+    let (mut worst_stick, mut worst_slip, mut worst_fn) = (0.0f64, 0.0f64, 0.0f64);
     for n in 1..=10_000 {
         let c = law.evaluate(&k, dt, &mut ft).expect("in contact");
         let stick = 1.0e6 * 1.0e-3 * dt * n as f64;
+        worst_fn = worst_fn.max((c.force[0] + 1.0e6 * overlap).abs());
         if stick <= cap {
-            // Stick: the spring grows linearly with the tangential displacement.
+            worst_stick = worst_stick.max((ft[1] - stick).abs() / cap.max(stick));
+        } else {
+            worst_slip = worst_slip.max((ft[1] - cap).abs() / cap);
+        }
+        if stick <= cap {
+            // Stick: the spring grows linearly with the tangential displacement (measured 6.6e-14,
+            // the rounding of 5000 increments: bar 4.5×).
             assert!(
-                (ft[1] - stick).abs() < 1e-12 * cap.max(stick),
+                (ft[1] - stick).abs() < 3e-13 * cap.max(stick),
                 "step {n}: ft {} vs {stick}",
                 ft[1]
             );
             assert!(!c.sliding);
         } else {
-            // Slip: held on the cap, pointing along the relative motion.
+            // Slip: held on the cap, pointing along the relative motion (measured 2.7e-15: 3.8×).
             assert!(
-                (ft[1] - cap).abs() < 1e-12 * cap,
+                (ft[1] - cap).abs() < 1e-14 * cap,
                 "step {n}: ft {} vs cap {cap}",
                 ft[1]
             );
             assert!(c.sliding);
             slipped_at.get_or_insert(n);
         }
-        assert!((c.force[0] + 1.0e6 * overlap).abs() < 1e-9, "normal force");
+        // Measured 2.7e-14 N of 10 N: 3.8×.
+        assert!((c.force[0] + 1.0e6 * overlap).abs() < 1e-13, "normal force");
         // Torque direction: n × ft = x × y = +z.
         assert!(c.n_cross_ft[2] > 0.0);
     }
+    eprintln!("stick {worst_stick:.2e}, slip {worst_slip:.2e}, normal force {worst_fn:.2e} N");
     assert_eq!(slipped_at, Some(5001)); // cap 5 N reached after 5000 steps of 1 mN
 }
 
@@ -138,9 +156,16 @@ fn momentum_is_conserved_without_damping() {
     assert!(e.sums().unwrap().n_contacts > 50, "the test needs contacts");
     e.advance(2000, [0.0; 3]).unwrap();
     let (p1, _) = p(&e.state().unwrap());
+    eprintln!(
+        "momentum drift {:.2e}",
+        (0..3)
+            .map(|k| (p1[k] - p0[k]).abs() / scale)
+            .fold(0.0, f64::max)
+    );
+    // Measured 2.5e-14 of Σ m|v| after 2000 steps: 3.9×.
     for k in 0..3 {
         assert!(
-            (p1[k] - p0[k]).abs() / scale < 1e-12,
+            (p1[k] - p0[k]).abs() / scale < 1e-13,
             "momentum drift {:e}",
             (p1[k] - p0[k]) / scale
         );
@@ -163,9 +188,14 @@ fn energy_is_conserved_without_damping_or_friction() {
         contacts_seen += energy(&mut e).1;
     }
     let (e1, _) = energy(&mut e);
+    eprintln!(
+        "energy drift {:.2e}, contacts seen {contacts_seen}",
+        (e1 - e0) / e0
+    );
     assert!(contacts_seen > 0, "the test needs collisions");
+    // Measured 5.2e-6 after 1e4 steps of 1e-7 s (109 contact readings): 4.8×.
     assert!(
-        (e1 - e0).abs() / e0 < 1e-4,
+        (e1 - e0).abs() / e0 < 2.5e-5,
         "energy drift {:e}",
         (e1 - e0) / e0
     );
@@ -188,9 +218,14 @@ fn contacts_act_across_every_periodic_face() {
         e.advance(1, [0.0; 3]).unwrap();
         assert_eq!(e.sums().unwrap().n_contacts, 1, "axis {axis}");
         let (f, _) = e.forces().unwrap();
-        // Sphere 0 is pushed away from its neighbour's image below it: along +axis.
+        eprintln!(
+            "axis {axis}: force {:.2e} off",
+            (f[0][axis] - 1.0e6 * overlap).abs() / (1.0e6 * overlap)
+        );
+        // Sphere 0 is pushed away from its neighbour's image below it: along +axis (measured
+        // 4.1e-14 off kn δ, the image's branch vector in f64: 4.9×).
         assert!(
-            (f[0][axis] - 1.0e6 * overlap).abs() < 1e-6 * 1.0e6 * overlap,
+            (f[0][axis] - 1.0e6 * overlap).abs() < 2e-13 * 1.0e6 * overlap,
             "axis {axis}: {:?}",
             f[0]
         );
@@ -216,7 +251,12 @@ fn affine_deformation_without_contacts_is_exact() {
     assert_eq!(after.pos, s.pos, "reduced coordinates moved");
     for k in 0..3 {
         let expected = 0.05 + 1.0e5 * 1.0e-6 * rate[k];
-        // The cell length accumulates 1e5 f64 increments: a few ulp per thousand steps.
+        eprintln!(
+            "L{k}: {:.2e} off",
+            (after.cell.length[k] - expected).abs() / expected
+        );
+        // The cell length accumulates 1e5 f64 increments: a few ulp per thousand steps (measured
+        // 2.6e-12 to 5.2e-12: 1.9×).
         assert!(
             (after.cell.length[k] - expected).abs() < 1e-11 * expected,
             "L{k} = {} vs {expected}",

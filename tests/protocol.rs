@@ -58,11 +58,21 @@ fn isotropic_compression_reaches_its_target_in_equilibrium() {
     // (The hold change and the unbalanced ratio are not asserted: `prepare` itself refuses a
     // packing past their tolerances.)
     let mean = info.stress.iter().sum::<f64>() / 3.0;
+    eprintln!(
+        "mean stress {:.2e} off, axes {:.2e} {:.2e} {:.2e}",
+        (mean - 100e3).abs() / 100e3,
+        (info.stress[0] - 100e3).abs() / 100e3,
+        (info.stress[1] - 100e3).abs() / 100e3,
+        (info.stress[2] - 100e3).abs() / 100e3
+    );
+    // A contract (the stop criterion's tolerance), not a measurement: the mean here is 3.7e-5 off,
+    // on 1000-sphere preparations of seeds 1–3 up to 1.3e-3 (an axis's mean over seeds).
     assert!(
         (mean - 100e3).abs() / 100e3
             <= cfg.prepare.stress_tolerance + info.hold_pressure_change.abs(),
         "mean stress {mean}"
     );
+    // Measured 5.1e-3 on the worst axis after the hold (1.02× the tolerance): bar 2× the tolerance.
     for s in info.stress {
         assert!(
             (s - 100e3).abs() / 100e3 <= 2.0 * cfg.prepare.stress_tolerance,
@@ -96,10 +106,15 @@ fn same_seed_same_sample_and_other_seed_another() {
     assert_eq!((d[0], d[15]), (30_000, 45_000));
 }
 
+/// CTC of the committed sample to ε1 = 1 % on two threads, once per test binary.
+fn ctc1000() -> &'static protocol::ShearResult {
+    static R: OnceLock<protocol::ShearResult> = OnceLock::new();
+    R.get_or_init(|| shear(&sample1000().state, StressPath::Ctc, 0.01, 2))
+}
+
 #[test]
 fn servo_holds_the_confining_stress_in_ctc() {
-    let s = sample1000();
-    let r = shear(&s.state, StressPath::Ctc, 0.01, 2);
+    let r = ctc1000();
     let sm = &r.summary;
     // Measured on the committed sample: 159 Pa mean, 747 Pa largest; bars about 3×.
     assert!(
@@ -114,6 +129,16 @@ fn servo_holds_the_confining_stress_in_ctc() {
     );
     // CTC: b = 0 once the deviator is large enough for b to be meaningful.
     let mut checked = 0;
+    eprintln!(
+        "ctc: largest |b| {:.2e}, off-diagonal stress ratio {:.3}",
+        r.rows
+            .iter()
+            .filter(|row| row.s1 - row.s3 > 20e3)
+            .map(|row| row.b.abs())
+            .fold(0.0, f64::max),
+        sm.max_offdiag_stress_ratio
+    );
+    // Measured |b| ≤ 4.0e-3 (the servo's σ2–σ3 error over the deviator): bar 5×.
     for row in r.rows.iter().filter(|row| row.s1 - row.s3 > 20e3) {
         assert!(row.b.abs() < 0.02, "b = {} at ε1 = {}", row.b, row.eps1);
         checked += 1;
@@ -126,7 +151,7 @@ fn servo_holds_the_confining_stress_in_ctc() {
         "peak σ1/σ3 = {}",
         sm.peak_ratio
     );
-    // Measured 0.031: the cell stays principal-aligned.
+    // Measured 0.031: the cell stays principal-aligned (bar 1.6×).
     assert!(sm.max_offdiag_stress_ratio < 0.05);
 }
 
@@ -153,41 +178,62 @@ fn psc_keeps_eps2_exactly_zero_and_holds_sigma3() {
         "peak σ1/σ3 {}",
         r.summary.peak_ratio
     );
-    // Axial strain is the imposed one, up to the f64 rounding of 5e4 length increments.
+    // Axial strain is the imposed one, up to the f64 rounding of 5e4 length increments (measured
+    // 1.1e-12: bar 4.7×).
     let last = r.rows.last().unwrap();
-    assert!((last.eps1 - 0.01).abs() < 1e-10, "ε1 = {}", last.eps1);
+    assert!((last.eps1 - 0.01).abs() < 5e-12, "ε1 = {}", last.eps1);
     assert_eq!(last.step, 50_000);
 }
 
 fn assert_fabric(rows: &[Row]) {
+    let (mut t, mut sw, mut cn) = (0.0f64, 0.0f64, 0.0f64);
+    for r in rows {
+        t = t.max((r.h11 + r.h22 + r.h33 - 1.0).abs());
+        sw = sw.max(
+            (r.hs11 + r.hw11 - r.h11)
+                .abs()
+                .max((r.hs33 + r.hw33 - r.h33).abs()),
+        );
+        cn = cn.max((r.cn - 2.0 * r.n_contacts as f64 / 1000.0).abs());
+    }
+    eprintln!("fabric: trace {t:.2e}, split {sw:.2e}, cn {cn:.2e} off");
+    // Measured over 1 % of CTC: trace 2.6e-15 and split 1.9e-15 off (rounding of the sums: bars
+    // 3.9× and 4.2×); CN exactly 2 n / N (bar 4 ulp of 6).
     for r in rows {
         let trace = r.h11 + r.h22 + r.h33;
-        assert!((trace - 1.0).abs() < 1e-12, "trace of H = {trace}");
+        assert!((trace - 1.0).abs() < 1e-14, "trace of H = {trace}");
         for (h, s, w) in [
             (r.h11, r.hs11, r.hw11),
             (r.h22, r.hs22, r.hw22),
             (r.h33, r.hs33, r.hw33),
         ] {
-            assert!((s + w - h).abs() < 1e-12, "Hs + Hw = {} vs H = {h}", s + w);
+            assert!((s + w - h).abs() < 8e-15, "Hs + Hw = {} vs H = {h}", s + w);
             assert!(s > 0.0 && w > 0.0);
         }
         assert!((0.0..=1.0).contains(&r.sliding_fraction));
-        assert!((r.cn - 2.0 * r.n_contacts as f64 / 1000.0).abs() < 1e-12);
+        assert!((r.cn - 2.0 * r.n_contacts as f64 / 1000.0).abs() < 4e-15);
     }
 }
 
 #[test]
 fn fabric_is_normalised_and_splits_into_strong_and_weak() {
-    let s = sample1000();
-    let r = shear(&s.state, StressPath::Ctc, 0.002, 2);
+    let r = ctc1000();
     assert_fabric(&r.rows);
     // The first row is the prepared, isotropic state at the confining pressure.
     let first = &r.rows[0];
+    // At the confining pressure within the preparation's own tolerance (0.5 %, a contract):
+    // measured 14 and 34 Pa off.
     assert!(
-        (first.s1 - 100e3).abs() < 1e3 && (first.s3 - 100e3).abs() < 1e3,
+        (first.s1 - 100e3).abs() < 500.0 && (first.s3 - 100e3).abs() < 500.0,
         "{first:?}"
     );
-    assert!((first.h11 / first.h33 - 1.0).abs() < 0.1);
+    // Isotropic fabric, chaotic: h11/h33 − 1 is −7.4e-4 here, −0.003 to 0.026 on 1000-sphere
+    // preparations of seeds 1–3 (h22/h33 − 1: −0.022 to 0.010, s.d. about 0.013); bar about 4 s.d.
+    assert!(
+        (first.h11 / first.h33 - 1.0).abs() < 0.05,
+        "h11/h33 = {}",
+        first.h11 / first.h33
+    );
 }
 
 #[test]
@@ -253,9 +299,10 @@ fn tiling_a_periodic_sample_keeps_its_stress_and_contacts() {
         triax::measure::diag(&triax::measure::stress(&sa, &ca)),
         triax::measure::diag(&triax::measure::stress(&sb, &cb)),
     );
+    // Measured 1.9e-14 to 4.9e-14 (the eight copies' sums in another order): bar 4.1×.
     for k in 0..3 {
         assert!(
-            (ta[k] - tb[k]).abs() < 1e-9 * ta[k],
+            (ta[k] - tb[k]).abs() < 2e-13 * ta[k],
             "σ{k}{k}: {} vs {}",
             ta[k],
             tb[k]
@@ -280,7 +327,10 @@ fn prepared_sample_is_at_rest_and_records_the_proof() {
     // Rattlers carry no load: the rest is at least isostatic (z ≥ 6 for frictionless spheres).
     let rattler = triax::measure::rattlers(state.len(), &state.contacts);
     let n_r = rattler.iter().filter(|&&r| r).count();
-    assert!((info.rattler_fraction - n_r as f64 / 300.0).abs() < 1e-12);
+    // Measured 0 off (the same quotient): bar a few ulp of it.
+    assert!((info.rattler_fraction - n_r as f64 / 300.0).abs() < 1e-17);
+    // Measured 0.027 rattlers (bar 5.6×) and 6.19 force-carrying contacts per sphere: the bound 6
+    // is isostaticity's, a contract.
     assert!(info.rattler_fraction < 0.15, "{}", info.rattler_fraction);
     assert!(info.cn_force_carrying >= 6.0, "{}", info.cn_force_carrying);
 }
@@ -617,7 +667,8 @@ fn a_shorter_run_stops_at_its_end_and_the_longer_one_goes_on_as_alone() {
     let (csv, r) = &both[0];
     assert_eq!(r.rows.last().unwrap().step, short_steps);
     assert_eq!(r.summary.steps, short_steps);
-    assert!((r.rows.last().unwrap().eps1 - short).abs() < 1e-10);
+    // Measured 5.2e-13 (rounding of 1e4 length increments): bar 4.8×.
+    assert!((r.rows.last().unwrap().eps1 - short).abs() < 2.5e-12);
     assert!(
         *csv == alone(StressPath::Ctc, short).0,
         "the short run differs from alone"

@@ -80,20 +80,47 @@ fn status_of(dir: &Path) -> String {
 }
 
 #[test]
-fn sigterm_three_seconds_into_a_shear_checkpoints_and_resumes_byte_identically() {
+fn a_locked_shear_refuses_a_second_run_then_sigterm_checkpoints_and_resumes_byte_identically() {
+    // One CTC to 2 %: 1.5 s in, a second run into its directory is refused at once; 3 s in,
+    // SIGTERM stops it at its next restart boundary; resumed, it is the golden run byte for byte,
+    // and the rows it wrote before the stop, the refused run in between, are the golden's first.
     let d = tmp("term");
     let out = d.join("ctc");
+    let started = Instant::now();
     let child = triax(&ctc_args(&out, &[])).spawn().unwrap();
-    std::thread::sleep(Duration::from_secs(3));
+    std::thread::sleep(Duration::from_millis(1500));
+    let t = Instant::now();
+    let mut psc = ctc_args(&out, &[]);
+    let at = psc.iter().position(|a| a == "ctc").unwrap();
+    psc[at] = "psc".into();
+    let (code, err) = finish(triax(&psc).spawn().unwrap());
+    let refused = t.elapsed();
+    eprintln!("refused after {refused:?}");
+    assert_eq!(code, 2, "{err}");
+    assert!(err.contains(&format!("pid {}", child.id())), "{err}");
+    // Issue 18's bar (< 1 s), not a measurement: measured 10 ms, the rest is a loaded machine's
+    // process start.
+    assert!(
+        refused < Duration::from_secs(1),
+        "refused after {refused:?}"
+    );
+    std::thread::sleep(Duration::from_secs(3).saturating_sub(started.elapsed()));
     signal(&child, libc::SIGTERM);
     let (code, err) = finish(child);
     assert_eq!(code, 5, "an interrupted run exits 5: {err}");
     assert_eq!(status_of(&out), "interrupted");
     assert!(out.join("shear.checkpoint").exists(), "{err}");
+    let cut = std::fs::read(out.join("series.csv")).unwrap();
     let (code, err) = finish(triax(&ctc_args(&out, &["--resume"])).spawn().unwrap());
     assert_eq!(code, 0, "{err}");
     assert_eq!(status_of(&out), "ok");
+    let whole = std::fs::read(out.join("series.csv")).unwrap();
     assert_eq!(digest(&out.join("series.csv")), golden_digest_of("ctc"));
+    assert!(
+        cut.len() > 1000 && whole.starts_with(&cut),
+        "the rows written before the stop are not the golden run's first ({} bytes)",
+        cut.len()
+    );
     std::fs::remove_dir_all(d).unwrap();
 }
 
@@ -108,36 +135,14 @@ fn a_second_signal_ends_the_run_at_once() {
     let t = Instant::now();
     signal(&child, libc::SIGINT);
     let (code, _) = finish(child);
+    eprintln!("ended {:?} after the second signal", t.elapsed());
     assert_eq!(code, 128 + libc::SIGINT);
+    // Issue 18's bar ("at once": < 1 s), not a measurement: measured 0.8 ms.
     assert!(
         t.elapsed() < Duration::from_secs(1),
         "took {:?}",
         t.elapsed()
     );
-    std::fs::remove_dir_all(d).unwrap();
-}
-
-#[test]
-fn a_second_run_into_a_locked_directory_is_refused_and_the_first_is_untouched() {
-    let d = tmp("lock");
-    let out = d.join("ctc");
-    let first = triax(&ctc_args(&out, &[])).spawn().unwrap();
-    std::thread::sleep(Duration::from_millis(1500));
-    let t = Instant::now();
-    let mut psc = ctc_args(&out, &[]);
-    let at = psc.iter().position(|a| a == "ctc").unwrap();
-    psc[at] = "psc".into();
-    let (code, err) = finish(triax(&psc).spawn().unwrap());
-    assert_eq!(code, 2, "{err}");
-    assert!(err.contains(&format!("pid {}", first.id())), "{err}");
-    assert!(
-        t.elapsed() < Duration::from_secs(1),
-        "refused after {:?}",
-        t.elapsed()
-    );
-    let (code, err) = finish(first);
-    assert_eq!(code, 0, "{err}");
-    assert_eq!(digest(&out.join("series.csv")), golden_digest_of("ctc"));
     std::fs::remove_dir_all(d).unwrap();
 }
 

@@ -69,6 +69,7 @@ fn a_local_study_runs_skips_what_is_done_and_collects() {
     let status = h.iter().position(|c| c == "status").unwrap();
     let phi = h.iter().position(|c| c == "phi_peak_deg").unwrap();
     let peak = h.iter().position(|c| c == "peak_ratio").unwrap();
+    let path = h.iter().position(|c| c == "path").unwrap();
     let rows: Vec<csv::StringRecord> = r.records().map(|x| x.unwrap()).collect();
     assert_eq!(rows.len(), 4);
     for row in &rows {
@@ -77,9 +78,14 @@ fn a_local_study_runs_skips_what_is_done_and_collects() {
         // with R = σI/σIII: at least that of the σ1/σ3 peak (σI ≥ σ1, σIII ≤ σ3 in every row)
         // and within what the lateral servo error (≤ 1 kPa of 100, so R within 1 %: 0.25°) allows.
         let (p, ratio): (f64, f64) = (row[phi].parse().unwrap(), row[peak].parse().unwrap());
+        // Measured peaks σ1/σ3 2.440 and 2.454 (CTC at the two rates), 2.738 and 2.712 (PSC).
+        // Chaotic: over seeds 1–6 at this size they scatter by 3.9 % (CTC) and 3.4 % (PSC) s.d.,
+        // so the band is ±12 %, 3 s.d.
+        let want = if &row[path] == "ctc" { 2.447 } else { 2.725 };
         assert!(
-            ratio > 1.0,
-            "a sheared sample's peak σ1/σ3 is above 1: {ratio}"
+            (ratio / want - 1.0).abs() < 0.12,
+            "{}: peak σ1/σ3 {ratio}, measured {want}",
+            &row[path]
         );
         let expect = ((ratio - 1.0) / (ratio + 1.0)).asin().to_degrees();
         assert!(
