@@ -76,6 +76,17 @@ step() {
     sep=$',\n'
 }
 
+# One correctness test of a packed test binary: run on the device; in the dry run (CI, right after
+# `cargo test` ran every one of them on lavapipe) only checked to exist, the script's wiring.
+gputest() { # gputest LIMIT NAME BIN TEST
+    local limit=$1 name=$2 bin=$3 test=$4
+    if [ -n "${DEVICE_DRY:-}" ]; then
+        step "$limit" "$name" sh -c '"$1" --exact "$2" --list | grep -qx "$2: test"' - "$bin" "$test"
+    else
+        step "$limit" "$name" "$bin" --exact "$test"
+    fi
+}
+
 # Why no NVIDIA adapter would show: the Vulkan ICD files, the driver libraries, the device nodes.
 preflight() {
     echo "== ICD files"
@@ -137,12 +148,12 @@ run() {
     G="$DEV/bin/test-gpu"
     step 10 limits "$G" --exact gpu_the_test_adapter_holds_eight_paper_systems --nocapture
     # 2. Correctness, one test and one timeout each (105 s).
-    step 15 pairs "$G" --exact gpu_finds_exactly_the_cpu_pairs
-    step 15 forces "$G" --exact gpu_forces_match_cpu
-    step 10 canary "$G" --exact gpu_double_float_transforms_are_exact_on_the_device
-    step 15 padded-grid-fire "$G" --exact gpu_padded_grid_rows_leave_fire_exact
-    step 25 batched-vs-alone "$G" --exact gpu_batched_systems_run_bit_for_bit_as_alone
-    step 25 resume "$DEV/bin/test-gpu_protocol" --exact a_gpu_shear_resumes_from_its_checkpoint
+    gputest 15 pairs "$G" gpu_finds_exactly_the_cpu_pairs
+    gputest 15 forces "$G" gpu_forces_match_cpu
+    gputest 10 canary "$G" gpu_double_float_transforms_are_exact_on_the_device
+    gputest 15 padded-grid-fire "$G" gpu_padded_grid_rows_leave_fire_exact
+    gputest 25 batched-vs-alone "$G" gpu_batched_systems_run_bit_for_bit_as_alone
+    gputest 25 resume "$DEV/bin/test-gpu_protocol" a_gpu_shear_resumes_from_its_checkpoint
     # 3. CTC alone against the paper's batched CTC, same sample and strain (the paper is step 5).
     step 40 shear-ctc "$T" shear configs/paper.toml --sample "$S" --path ctc --backend gpu --out "$RES/shear-ctc" \
         --set shear.max_axial_strain=$strain
