@@ -140,14 +140,20 @@ fn first_difference(a: &Config, b: &Config) -> (String, String, String) {
         out
     };
     let (ka, kb) = (keys(a), keys(b));
+    let find = |keys: &[(String, String)], k: &str| {
+        keys.iter()
+            .find(|(kk, _)| kk == k)
+            .map_or_else(|| "(absent)".to_string(), |(_, v)| v.clone())
+    };
+    // Both ways: a key left out of one TOML at its default (`prepare.friction = 0`) is in the other.
     for (k, va) in &ka {
-        let vb = kb.iter().find(|(kk, _)| kk == k).map(|(_, v)| v.clone());
-        if vb.as_deref() != Some(va.as_str()) {
-            return (
-                k.clone(),
-                va.clone(),
-                vb.unwrap_or_else(|| "(absent)".into()),
-            );
+        if find(&kb, k) != *va {
+            return (k.clone(), va.clone(), find(&kb, k));
+        }
+    }
+    for (k, vb) in &kb {
+        if find(&ka, k) != *vb {
+            return (k.clone(), find(&ka, k), vb.clone());
         }
     }
     ("(a key)".into(), "(one value)".into(), "(another)".into())

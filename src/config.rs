@@ -83,6 +83,13 @@ pub struct PrepareConfig {
     /// Viscous body damping while compressing, fraction of critical (–). The paper gives one
     /// damping (Table 1: 0.05) and does not say whether its preparation used another; default 0.05.
     pub damping: f64,
+    /// Interparticle friction μ of every preparation stage (the quench, the FIRE or damped stages,
+    /// the hold), with tangential springs as in the shear (–). Default 0: the paper's frictionless
+    /// compression (§3). Above 0 the packing jams looser with fewer contacts (README: "Density as
+    /// a knob"); at most `material.friction`. Left out of the config's TOML when 0, so that a
+    /// frictionless sample or checkpoint embeds the text it did before the key existed.
+    #[serde(skip_serializing_if = "is_zero")]
+    pub friction: f64,
     /// How the packing is brought to rest (the paper does not say): `fire` (default) compresses the
     /// grid at `compression_rate` (damped) to `quench_void_ratio`, relaxes it there with the FIRE
     /// minimiser at a fixed cell, then brings it to rest with FIRE while the servo relaxes the
@@ -95,14 +102,16 @@ pub struct PrepareConfig {
     /// Void ratio the quench compresses the grid to (–), `fire` only: the knob of the prepared
     /// state. At or just past the jamming point of the quench the relaxed packing keeps about this
     /// void ratio; looser than that it unjams and the servo closes it onto the jamming point
-    /// (README table: 8000 spheres end near 0.553 from any quench looser than 0.555).
+    /// (README table: 8000 spheres end near 0.553 from any quench looser than 0.555). With
+    /// `friction` above 0 the quench also stops at its first reading that carries `pressure`.
     pub quench_void_ratio: f64,
     /// Pressure of a first rest, as a multiple of `pressure` (–), `fire` only; 1 (default) for
     /// none. Above 1 it makes the packing denser (README table).
     pub overshoot: f64,
-    /// Time step of the FIRE stages (s), `fire` only. A minimiser's path does not matter, only
-    /// where it ends, so it may step longer than the dynamics' `run.dt` up to the stable limit
-    /// (`Config::critical_dt`); the quench and the hold use `run.dt`.
+    /// Time step of the FIRE stages (s), `fire` only. A frictionless minimiser's path does not
+    /// matter, only where it ends, so it may step longer than the dynamics' `run.dt` up to the stable limit
+    /// (`Config::critical_dt`); the quench and the hold use `run.dt`. With `friction` above 0 the
+    /// stages step at most `Config::rotational_dt` (the tangential springs' rotations are stiffer).
     pub fire_time_step: f64,
     /// Steps the finished packing is held at a fixed cell with `material.damping`, to prove it is
     /// at rest (–). 0 skips the proof.
@@ -178,6 +187,11 @@ impl Default for RunConfig {
 /// Viscous body damping of the paper's Table 1, fraction of critical.
 const PAPER_DAMPING: f64 = 0.05;
 
+/// Serde's test for a key left out of the config's TOML at its default 0.
+fn is_zero(v: &f64) -> bool {
+    *v == 0.0
+}
+
 impl Default for PrepareConfig {
     fn default() -> Self {
         PrepareConfig {
@@ -188,6 +202,7 @@ impl Default for PrepareConfig {
             max_strain_per_step: 1.0e-5,
             max_steps: 5_000_000,
             damping: PAPER_DAMPING,
+            friction: 0.0,
             method: PrepareMethod::Fire,
             compression_rate: 1.0e-4,
             quench_void_ratio: 0.555,
@@ -233,7 +248,7 @@ impl Config {
 
     pub fn from_toml(text: &str, sets: &[String]) -> Result<Config> {
         let mut doc: toml::Table = toml::from_str(text).map_err(|e| anyhow!("{e}"))?;
-        let defaults = toml::Table::try_from(Config::default())?;
+        let defaults = schema()?;
         for set in sets {
             apply_set(&mut doc, &defaults, set)?;
         }
@@ -251,9 +266,22 @@ impl Config {
     /// Largest stable time step estimate: √(m_min/kn), i.e. 2/ω for a sphere held by springs of
     /// total stiffness 4kn — a densely packed sphere's. Leapfrog diverges near 2/ω of the stiffest mode.
     pub fn critical_dt(&self) -> f64 {
+        (self.smallest_mass() / self.material.kn.max(self.material.kt)).sqrt()
+    }
+
+    /// Largest stable time step of the rotations once tangential springs carry force (friction
+    /// above 0): 2/ω for the smallest sphere with 12 contacts (a close-packed sphere's), each
+    /// spring sheared by both spheres' rotations (up to 2 kt r² of torque per radian), × 2/3 over
+    /// an isotropic fan: 16 kt r² against I = 0.4 m r², ω² = 40 kt/m, 2/ω = √(m_min/(10 kt))
+    /// (1.93 µs for the paper's spheres). A crushed frictional packing's FIRE stage at 2.5 µs
+    /// never came to rest (README: "Density as a knob").
+    pub fn rotational_dt(&self) -> f64 {
+        (self.smallest_mass() / (10.0 * self.material.kt)).sqrt()
+    }
+
+    fn smallest_mass(&self) -> f64 {
         let r = 0.5 * self.sample.d_min;
-        let m = self.material.density * 4.0 / 3.0 * std::f64::consts::PI * r.powi(3);
-        (m / self.material.kn.max(self.material.kt)).sqrt()
+        self.material.density * 4.0 / 3.0 * std::f64::consts::PI * r.powi(3)
     }
 
     pub fn validate(&self) -> Result<()> {
@@ -302,6 +330,7 @@ impl Config {
             ("material.friction", self.material.friction),
             ("material.damping", self.material.damping),
             ("prepare.damping", self.prepare.damping),
+            ("prepare.friction", self.prepare.friction),
             ("run.skin", self.run.skin),
             ("run.checkpoint_minutes", self.run.checkpoint_minutes),
         ];
@@ -396,7 +425,7 @@ impl Config {
         Ok(())
     }
 
-    /// The preparation's stages, overshoot and quench rate.
+    /// The preparation's stages, overshoot, friction and quench rate.
     fn validate_prepare(&self) -> Result<()> {
         if self.prepare.stages.is_empty()
             || self.prepare.stages.iter().any(|&s| !(s > 0.0 && s <= 1.0))
@@ -408,6 +437,16 @@ impl Config {
             bail!(
                 "prepare.overshoot must be between 1 and 100 (a multiple of prepare.pressure), got {}",
                 self.prepare.overshoot
+            );
+        }
+        // A packing at rest under μ_prep is at rest under any larger μ (every tangential force
+        // inside μ_prep·fn is inside μ·fn), not under a smaller one: the shear would start by
+        // slipping, from a sample that is not at rest for its own contact law.
+        if self.prepare.friction > self.material.friction {
+            bail!(
+                "prepare.friction = {} is above material.friction = {}: a sample jammed with more friction than the shear's is not at rest once the shear starts",
+                self.prepare.friction,
+                self.material.friction
             );
         }
         if self.prepare.compression_rate > 1e-3 {
@@ -428,6 +467,16 @@ impl Config {
         }
         Ok(())
     }
+}
+
+/// Every key `--set` may name, each with its default (whose type a value must have): the defaults'
+/// TOML, and the keys that TOML leaves out at their default.
+fn schema() -> Result<toml::Table> {
+    let mut t = toml::Table::try_from(Config::default())?;
+    if let Some(toml::Value::Table(p)) = t.get_mut("prepare") {
+        p.insert("friction".into(), toml::Value::Float(0.0));
+    }
+    Ok(t)
 }
 
 /// Apply one `key=value` override to `doc`. The key must exist in the schema (`defaults`); the value is
@@ -485,6 +534,16 @@ mod tests {
     }
 
     #[test]
+    fn paper_loose_toml_is_the_paper_with_friction_while_preparing() {
+        let path = Path::new(concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/configs/paper_loose.toml"
+        ));
+        let want = Config::from_toml("", &["prepare.friction=0.01".into()]).unwrap();
+        assert_eq!(Config::load(Some(path), &[]).unwrap(), want);
+    }
+
+    #[test]
     fn preparation_keys_are_validated_by_name() {
         for (set, key) in [
             ("prepare.overshoot=0.5", "prepare.overshoot"),
@@ -492,6 +551,9 @@ mod tests {
             ("prepare.quench_void_ratio=-1", "prepare.quench_void_ratio"),
             ("prepare.hold_tolerance=0", "prepare.hold_tolerance"),
             ("run.rebuild_check_every=0", "run.rebuild_check_every"),
+            ("prepare.friction=-0.1", "prepare.friction"),
+            // More friction while jamming than in the shear.
+            ("prepare.friction=0.6", "material.friction"),
             // A cell that would be narrower than 2.2 largest diameters once dense.
             ("sample.particles=8", "sample.particles"),
         ] {
@@ -501,5 +563,22 @@ mod tests {
             assert!(err.contains(key), "{set}: {err}");
         }
         assert!(Config::from_toml("", &["prepare.method=\"damped\"".into()]).is_ok());
+        assert!(Config::from_toml("", &["prepare.friction=0.5".into()]).is_ok());
+    }
+
+    #[test]
+    fn preparation_friction_is_zero_by_default_and_left_out_of_the_toml_there() {
+        let d = Config::default();
+        assert_eq!(d.prepare.friction, 0.0);
+        // Samples and checkpoints embed the config's TOML: at 0 it is the text from before the key.
+        let t: toml::Table = toml::from_str(&d.to_toml()).unwrap();
+        assert!(!t["prepare"].as_table().unwrap().contains_key("friction"));
+        assert_eq!(
+            Config::from_toml("", &["prepare.friction=0".into()]).unwrap(),
+            d
+        );
+        let c = Config::from_toml("", &["prepare.friction=0.2".into()]).unwrap();
+        assert_eq!(c.prepare.friction, 0.2);
+        assert_eq!(Config::from_toml(&c.to_toml(), &[]).unwrap(), c);
     }
 }

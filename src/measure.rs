@@ -98,8 +98,13 @@ pub fn dilatancy_index(epsv: [f64; 2], eps1: [f64; 2]) -> f64 {
     -(epsv[1] - epsv[0]) / (eps1[1] - eps1[0])
 }
 
-/// Rattlers of a packing (see `PrepareInfo::rattler_fraction`): per sphere, whether it is one.
-pub fn rattlers(n: usize, contacts: &[crate::engine::ContactHistory]) -> Vec<bool> {
+/// Rattlers of a packing at interparticle friction `friction` (see
+/// `PrepareInfo::rattler_fraction`): per sphere, whether it is one. A sphere at rest carries force
+/// only on at least d + 1 = 4 contacts without friction, on at least 2 with it (two opposite forces
+/// inside their Coulomb cones; Thornton 2000's mechanical coordination number leaves out the
+/// spheres with 0 or 1). Removed repeatedly: a rattler's contacts carry nothing to its neighbours.
+pub fn rattlers(n: usize, contacts: &[crate::engine::ContactHistory], friction: f64) -> Vec<bool> {
+    let least = if friction > 0.0 { 2 } else { 4 };
     let mut count = vec![0u32; n];
     for c in contacts {
         count[c.i as usize] += 1;
@@ -109,7 +114,7 @@ pub fn rattlers(n: usize, contacts: &[crate::engine::ContactHistory]) -> Vec<boo
     loop {
         let mut changed = false;
         for i in 0..n {
-            if !rattler[i] && count[i] < 4 {
+            if !rattler[i] && count[i] < least {
                 rattler[i] = true;
                 changed = true;
             }

@@ -86,6 +86,10 @@ fn bad_input_is_exit_2() {
     };
     shear(&["--set", "material.kn=-1"], "material.kn");
     shear(&["--set", "run.dt=1e-5"], "stable limit");
+    shear(
+        &["--set", "prepare.friction=0.6"],
+        "prepare.friction = 0.6 is above",
+    );
     shear(&["--set", "no.such_key=1"], "no");
     shear(&["--backend", "tpu"], "tpu");
     let trunc = d.join("trunc.bin");

@@ -278,11 +278,34 @@ fn prepared_sample_is_at_rest_and_records_the_proof() {
     assert!(info.hold_unbalanced <= cfg.prepare.unbalanced_tolerance);
     assert!(info.quench_steps > 0 && info.quench_steps < info.steps);
     // Rattlers carry no load: the rest is at least isostatic (z ≥ 6 for frictionless spheres).
-    let rattler = triax::measure::rattlers(state.len(), &state.contacts);
+    let rattler = triax::measure::rattlers(state.len(), &state.contacts, 0.0);
     let n_r = rattler.iter().filter(|&&r| r).count();
     assert!((info.rattler_fraction - n_r as f64 / 300.0).abs() < 1e-12);
     assert!(info.rattler_fraction < 0.15, "{}", info.rattler_fraction);
     assert!(info.cn_force_carrying >= 6.0, "{}", info.cn_force_carrying);
+}
+
+#[test]
+fn friction_during_preparation_jams_looser_with_fewer_contacts() {
+    let sets = ["sample.particles=300".into(), "prepare.friction=0.3".into()];
+    let cfg = Config::from_toml("", &sets).unwrap();
+    let grid = sample::generate(&cfg);
+    let (state, info) = common::prepare_fresh(&cfg, &EngineSpec::cpu(2), &grid).unwrap();
+    let (_, dry) = prepared();
+    assert_eq!((info.friction, dry.friction), (0.3, 0.0));
+    // At rest by the same proof as the frictionless packing.
+    assert!(info.hold_pressure_change.abs() <= cfg.prepare.hold_tolerance);
+    assert!(info.hold_unbalanced <= cfg.prepare.unbalanced_tolerance);
+    // Measured at 300 spheres, seeds 1–4: e0 0.707–0.727 against 0.556–0.564 frictionless, CN0
+    // 4.17–4.40 against 6.03–6.08; the bars take 0.10 and 1.2, about 70 % of the smallest gap of
+    // the four seeds (0.143, 1.63).
+    assert!(info.e0 > dry.e0 + 0.10, "e0 {} vs {}", info.e0, dry.e0);
+    assert!(info.cn0 < dry.cn0 - 1.2, "cn0 {} vs {}", info.cn0, dry.cn0);
+    // A rigid frictional packing: 6 degrees of freedom per sphere against 3 force components per
+    // contact, each shared by two spheres, so 2Nc/N ≥ 4 over the force carriers; measured 4.71.
+    assert!(info.cn_force_carrying >= 4.0, "{}", info.cn_force_carrying);
+    // The tangential springs carried force into the saved sample.
+    assert!(state.contacts.iter().any(|c| c.ft != [0.0; 3]));
 }
 
 #[test]
@@ -334,15 +357,21 @@ fn rattlers_are_removed_repeatedly() {
         contacts.push(c(i, 5));
     }
     contacts.push(c(5, 6));
-    let r = triax::measure::rattlers(8, &contacts);
+    let r = triax::measure::rattlers(8, &contacts, 0.0);
     assert_eq!(
         r,
         vec![false, false, false, false, false, false, true, true]
     );
     // Take one contact of 5 away: 5 drops to three and becomes a rattler, and then 6 too.
     contacts.retain(|h| !(h.i == 3 && h.j == 5));
-    let r = triax::measure::rattlers(8, &contacts);
+    let r = triax::measure::rattlers(8, &contacts, 0.0);
     assert_eq!(r, vec![false, false, false, false, false, true, true, true]);
+    // With friction two contacts carry force: 5 (three) stays, 6 (one) and 7 (none) do not.
+    let r = triax::measure::rattlers(8, &contacts, 0.3);
+    assert_eq!(
+        r,
+        vec![false, false, false, false, false, false, true, true]
+    );
 }
 
 #[test]

@@ -1,5 +1,5 @@
-//! The test protocol, engine-agnostic: isotropic compression of the sparse sample in stages with zero
-//! friction (paper §3), then CTC or PSC shear from the saved sample (paper §4). The protocol chooses
+//! The test protocol, engine-agnostic: isotropic compression of the sparse sample in stages
+//! (frictionless as in the paper §3 unless `prepare.friction` says), then CTC or PSC shear from the saved sample (paper §4). The protocol chooses
 //! the cell's length rates (through the servo), the stop criteria and the outputs; the engine only
 //! integrates. Its rooms: `pipeline` (the readback driver every phase uses), `prepare`, `paths`
 //! (the stress paths as data) and `shear`.

@@ -1,5 +1,6 @@
-//! The preparation: isotropic compression of the sparse sample in stages with zero friction
-//! (paper §3), then the proof that the packing is at rest.
+//! The preparation: isotropic compression of the sparse sample in stages at `prepare.friction`
+//! (0, the paper's frictionless compression §3, unless set), then the proof that the packing is
+//! at rest.
 
 use super::{log_engine, one, physics, Checkpoints, Pipeline, Reading, RESTART_EVERY};
 use crate::config::{Config, PrepareMethod};
@@ -84,7 +85,7 @@ pub fn stage_list(cfg: &Config) -> Vec<Stage> {
     }
 }
 
-/// Isotropic compression to `prepare.pressure` in stages, friction 0 (paper §3), from the sparse
+/// Isotropic compression to `prepare.pressure` in stages at `prepare.friction`, from the sparse
 /// grid or a checkpoint (writing checkpoints to `checkpoint` if given), then the proof that the
 /// packing is at rest (a hold at a fixed cell).
 pub fn prepare(
@@ -142,9 +143,10 @@ pub fn prepare(
         None => spec.create(&state, relax_physics(cfg))?.info(),
     };
     let last = hold.last;
-    let (rattler_fraction, cn_force_carrying) = rattlers_and_carrying(&state);
+    let (rattler_fraction, cn_force_carrying) = rattlers_and_carrying(&state, cfg.prepare.friction);
     let info = PrepareInfo {
         method: cfg.prepare.method.name().into(),
+        friction: cfg.prepare.friction,
         e0: measure::void_ratio(&state.cell, solid),
         cn0: measure::coordination(last.sums.n_contacts, n),
         rattler_fraction,
@@ -164,11 +166,17 @@ pub fn prepare(
     Ok((state, info))
 }
 
-/// The physics of the damped stages and the quench: the preparation's damping, no friction.
+/// The physics of every preparation stage before its own damping and time step: the config's
+/// contact law at `prepare.friction`.
+fn preparation_physics(cfg: &Config) -> Physics {
+    physics(cfg, cfg.prepare.friction)
+}
+
+/// The physics of the damped stages and the quench: the preparation's damping.
 fn damped_physics(cfg: &Config) -> Physics {
     Physics {
         damping: cfg.prepare.damping,
-        ..physics(cfg, 0.0)
+        ..preparation_physics(cfg)
     }
 }
 
@@ -178,11 +186,22 @@ fn relax_physics(cfg: &Config) -> Physics {
     match cfg.prepare.method {
         PrepareMethod::Fire => Physics {
             damping: 0.0,
-            dt: cfg.prepare.fire_time_step,
+            dt: fire_dt(cfg),
             fire: Some(Fire::default()),
             ..damped
         },
         PrepareMethod::Damped => damped,
+    }
+}
+
+/// The FIRE stages' time step: `prepare.fire_time_step`, at most `Config::rotational_dt` once
+/// friction makes the tangential springs and rotations part of the minimisation (at 2.5 µs, past
+/// that limit, 1000 spheres at μ = 0.3 crushed to 8.8 MPa kept an unbalanced ratio near 0.33 for
+/// 5e5 steps; at 2 µs and below they came to rest within 1.1e4).
+fn fire_dt(cfg: &Config) -> f64 {
+    match cfg.prepare.friction > 0.0 {
+        true => cfg.prepare.fire_time_step.min(cfg.rotational_dt()),
+        false => cfg.prepare.fire_time_step,
     }
 }
 
@@ -250,15 +269,25 @@ fn quench(
     let engine = spec.create(initial, damped_physics(cfg))?;
     let mut pipe = Pipeline::new(Box::new(Each::new(vec![engine])), 0);
     log_engine(log, "prepare", initial.len(), &pipe.batch.info());
+    // With friction the packing jams far looser than the frictionless quench's void ratio
+    // (e0 0.72 at μ = 0.5 against 0.555), and compressing on to it crushes it (8000 spheres at
+    // μ = 0.5: overlaps past a quarter radius; a crushed packing unloaded to the pressure ends
+    // denser): the quench also stops at its first reading that carries the pressure (at this
+    // rate the gas's first collisions, e ≈ 1.0–1.2), and the servo stage loads it monotonically.
+    let stop_stress = (p.friction > 0.0).then_some(p.pressure);
     let r = compress(
         &mut pipe,
         cfg,
         p.compression_rate,
-        p.quench_void_ratio,
+        (p.quench_void_ratio, stop_stress),
         solid,
     )?;
+    let or_stress = match stop_stress {
+        Some(s) => format!(" or a mean stress of {:.0} kPa", s / 1e3),
+        None => String::new(),
+    };
     log(&format!(
-        "prepare: quench at {:.1e} strain/step to e = {}: {} steps (e = {:.4})",
+        "prepare: quench at {:.1e} strain/step to e = {}{or_stress}: {} steps (e = {:.4})",
         p.compression_rate,
         p.quench_void_ratio,
         pipe.submitted(),
@@ -335,8 +364,9 @@ fn not_at_rest(cfg: &Config, change: f64, holds: u32) -> Result<()> {
     );
 }
 
-/// The proof of rest: the paper's dynamics (its damping, no minimiser) at a fixed cell for
-/// `prepare.hold_steps`; a physical failure if the mean stress moves by more than the tolerance.
+/// The proof of rest: the paper's dynamics (its damping, no minimiser, the preparation's
+/// friction) at a fixed cell for `prepare.hold_steps`; a physical failure if the mean stress
+/// moves by more than the tolerance.
 fn hold(
     cfg: &Config,
     spec: &EngineSpec,
@@ -358,7 +388,7 @@ fn hold(
     let n = state.len();
     let phys = Physics {
         damping: cfg.material.damping,
-        ..physics(cfg, 0.0)
+        ..preparation_physics(cfg)
     };
     let mut engine = spec.create(&state, phys)?;
     let info = engine.info();
@@ -401,10 +431,11 @@ fn hold(
     Ok((engine.state()?, hold))
 }
 
-/// The rattler fraction of a packing and 2Nc/N over the spheres that are not rattlers.
-fn rattlers_and_carrying(state: &State) -> (f64, f64) {
+/// The rattler fraction of a packing at `friction` and 2Nc/N over the spheres that are not
+/// rattlers.
+fn rattlers_and_carrying(state: &State, friction: f64) -> (f64, f64) {
     let n = state.len();
-    let rattler = measure::rattlers(n, &state.contacts);
+    let rattler = measure::rattlers(n, &state.contacts, friction);
     let n_rattlers = rattler.iter().filter(|&&r| r).count();
     let carrying = state
         .contacts
@@ -417,25 +448,26 @@ fn rattlers_and_carrying(state: &State) -> (f64, f64) {
     )
 }
 
-/// Shorten every axis at `rate` (strain per step) until the void ratio is `target`, then take
-/// every readback in flight, so the engine's state is the one that goes on. The cell is the
-/// host's, so the last batch is cut (and its rate lowered) to land on `target` exactly: at the
-/// quench's rate one servo interval moves e by about 0.005, which would otherwise make the knob
-/// coarse.
+/// Shorten every axis at `rate` (strain per step) until the void ratio is `target.0` (or a
+/// reading's mean stress reaches `target.1`, if given), then take every readback in flight, so
+/// the engine's state is the one that goes on. The cell is the host's, so the last batch is cut
+/// (and its rate lowered) to land on the void ratio exactly: at the quench's rate one servo
+/// interval moves e by about 0.005, which would otherwise make the knob coarse.
 fn compress(
     pipe: &mut Pipeline,
     cfg: &Config,
     rate: f64,
-    target: f64,
+    (target, stop_stress): (f64, Option<f64>),
     solid: f64,
 ) -> Result<Reading> {
-    let mut last = None;
+    let mut last: Option<Reading> = None;
     loop {
         let cell = pipe.batch.cell(0);
         let e = measure::void_ratio(&cell, solid);
         // Per-axis length ratio that brings the volume to the target.
         let shrink = 1.0 - ((1.0 + target) / (1.0 + e)).cbrt();
-        if shrink <= 1e-12 {
+        let loaded = matches!((&last, stop_stress), (Some(r), Some(s)) if mean_stress(r) >= s);
+        if shrink <= 1e-12 || loaded {
             return Ok(one(pipe.drain()?)?.or(last).unwrap_or(Reading {
                 step: pipe.submitted(),
                 sums: pipe.batch.sums(0)?,

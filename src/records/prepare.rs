@@ -9,14 +9,20 @@ pub struct PrepareInfo {
     /// Empty in sidecars written before the field existed.
     #[serde(default)]
     pub method: String,
+    /// Interparticle friction of the preparation, `prepare.friction` (–); 0 (frictionless) in
+    /// sidecars written before the field existed.
+    #[serde(default)]
+    pub friction: f64,
     /// Void ratio and coordination number 2Nc/N (all spheres) of the saved sample.
     pub e0: f64,
     pub cn0: f64,
-    /// Fraction of spheres that are rattlers: fewer than four contacts, removed repeatedly (a
-    /// removed rattler's contacts no longer count for its neighbours) until none is left.
+    /// Fraction of spheres that are rattlers: fewer than four contacts (fewer than two with
+    /// friction, `measure::rattlers`), removed repeatedly (a removed rattler's contacts no longer
+    /// count for its neighbours) until none is left.
     #[serde(default)]
     pub rattler_fraction: f64,
-    /// 2Nc/N over the spheres that are not rattlers (isostatic frictionless packings: 6).
+    /// 2Nc/N over the spheres that are not rattlers (isostatic packings: 6 frictionless, 4 with
+    /// friction).
     #[serde(default)]
     pub cn_force_carrying: f64,
     pub stress: [f64; 3],
@@ -68,6 +74,7 @@ mod tests {
     fn a_sidecar_reads_back_equal() {
         let info = PrepareInfo {
             method: "fire".into(),
+            friction: 0.1,
             e0: 0.1 + 0.2,
             cn0: 6.07,
             rattler_fraction: 0.03,

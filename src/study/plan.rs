@@ -80,8 +80,8 @@ pub struct Plan {
     pub source: Option<PathBuf>,
 }
 
-/// Keys of a config that do not change the prepared sample: the shear's and the friction
-/// (preparation is frictionless, paper §3).
+/// Keys of a config that do not change the prepared sample: the shear's and its friction (the
+/// preparation's is `prepare.friction`, a key of the sample).
 fn shear_only(key: &str) -> bool {
     key.starts_with("shear.") || key == "material.friction"
 }
@@ -331,6 +331,13 @@ mod tests {
         );
         assert_eq!(plan.tasks.len(), 6);
         assert_eq!(plan.preps.len(), 1);
+    }
+
+    #[test]
+    fn preparation_friction_makes_its_own_sample() {
+        let plan = study("[grid]\n\"prepare.friction\" = [0.0, 0.02]\npath = [\"ctc\", \"psc\"]\n");
+        assert_eq!(plan.tasks.len(), 4);
+        assert_eq!(plan.preps.len(), 2);
     }
 
     #[test]
