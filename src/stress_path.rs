@@ -93,7 +93,11 @@ impl Path {
 
     /// The axes of this path, checked (exit 2 with the reason when they cannot be held): a
     /// preset's, or for `custom` the config's `[shear.path]`; `b` is `shear.b`.
-    pub fn definition(self, custom: Option<PathDefinition>, b: Option<f64>) -> Result<PathDefinition> {
+    pub fn definition(
+        self,
+        custom: Option<PathDefinition>,
+        b: Option<f64>,
+    ) -> Result<PathDefinition> {
         let def = match (preset(self).axes, custom) {
             (Some(d), _) => d,
             (None, Some(d)) => d,
@@ -178,7 +182,7 @@ mod tests {
     #[test]
     fn paths_that_cannot_be_held_are_refused_with_the_reason() {
         use Control::*;
-        let refused = |custom: Option<PathDefinition>, b: f64, path: Path, says: &str| {
+        let refused = |custom: Option<PathDefinition>, b: Option<f64>, path: Path, says: &str| {
             let e = path.definition(custom, b).unwrap_err();
             assert_eq!(crate::error::class_of(&e), Class::BadInput);
             assert!(format!("{e:#}").contains(says), "{e:#}");

@@ -24,7 +24,11 @@ impl PathDefinition {
     pub fn targets(&self, sh: &Shear, sigma: [f64; 3], v0: f64) -> [Axis; 3] {
         use Control::*;
         // b is there wherever a `b` axis is (checked by `Path::definition`).
-        let (c, p, b) = (sh.confining_pressure, sh.confining_pressure, sh.b.unwrap_or(f64::NAN));
+        let (c, p, b) = (
+            sh.confining_pressure,
+            sh.confining_pressure,
+            sh.b.unwrap_or(f64::NAN),
+        );
         let lateral = [self.x2, self.x3];
         // The stress of each lateral axis that is not tied to the other: fixed or measured.
         let known = |k: usize| match lateral[k - 1] {

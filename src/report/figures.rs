@@ -223,8 +223,6 @@ fn macro_micro_figure(ctc: &Series, psc: &Series) -> Figure<'static> {
     }
 }
 
-/// Splits a curve at non-finite points into drawable runs.
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -310,5 +308,4 @@ mod tests {
         assert_eq!(write_figures(&ctc, &psc, &dir).unwrap().len(), 11);
         std::fs::remove_dir_all(&dir).unwrap();
     }
-
 }

@@ -117,7 +117,12 @@ pub(super) struct Curve {
 
 impl Curve {
     /// A line in the paper's style: no markers, no tags.
-    pub(super) fn line(label: String, color: RGBColor, dashed: bool, points: Vec<(f64, f64)>) -> Self {
+    pub(super) fn line(
+        label: String,
+        color: RGBColor,
+        dashed: bool,
+        points: Vec<(f64, f64)>,
+    ) -> Self {
         Curve {
             label,
             color,
@@ -282,6 +287,7 @@ fn write_within_budget(
     }
 }
 
+/// Splits a curve at non-finite points into drawable runs.
 pub(super) fn finite_segments(points: &[(f64, f64)], max_points: usize) -> Vec<Vec<(f64, f64)>> {
     points
         .split(|p| !(p.0.is_finite() && p.1.is_finite()))
@@ -779,7 +785,6 @@ pub(super) mod tests {
         let be = |b: &[u8]| u32::from_be_bytes([b[0], b[1], b[2], b[3]]);
         Some((be(&bytes[16..20]), be(&bytes[20..24])))
     }
-
 
     #[test]
     fn numbers_read_at_a_glance() {

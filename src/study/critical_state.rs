@@ -202,7 +202,7 @@ fn gaps(runs: &[CriticalRun]) -> Vec<(f64, f64)> {
             let loose = at
                 .iter()
                 .max_by(|a, b| a.prepare_friction.total_cmp(&b.prepare_friction))?;
-            (loose.prepare_friction > dense.prepare_friction).then(|| (p, loose.e - dense.e))
+            (loose.prepare_friction > dense.prepare_friction).then_some((p, loose.e - dense.e))
         })
         .collect()
 }
@@ -316,26 +316,35 @@ fn figures(dir: &Path, plan: &Plan, rows: &[StudyRow], cs: &CriticalState) -> Re
     q_p.push(line(
         format!("q = {:.3} p", cs.m),
         Style::Line,
-        vec![(0.0, 0.0), (p_hi * 1.4, cs.m * p_hi * 1.4)],
-    ));
-    let label = |id: usize, kind: &str| {
-        let o = &plan.tasks[id].overrides;
-        let text: Vec<String> = o
+        // Across the constant-volume paths' decades too.
+        [p_lo / 100.0, p_hi * 10.0]
             .iter()
-            .filter(|(k, _)| k == "prepare.friction" || k == "shear.confining_pressure")
-            .map(|(k, v)| format!("{}={v}", k.rsplit('.').next().unwrap_or(k)))
-            .collect();
-        format!("{kind} {}", text.join(" "))
+            .map(|&p| (p, cs.m * p))
+            .collect(),
+    ));
+    let label = |id: usize, kind: &str| -> Result<String> {
+        let cfg = config_of(&plan.base, &plan.tasks[id].overrides)?;
+        let density = if cfg.prepare.friction > 0.0 {
+            "loose"
+        } else {
+            "dense"
+        };
+        let seed = match cfg.sample.seed {
+            1 => String::new(),
+            k => format!(", seed {k}"),
+        };
+        let kpa = cfg.shear.confining_pressure / 1e3;
+        Ok(format!("{kind} {density} {kpa} kPa{seed}"))
     };
     for (id, series) in finished_rows(dir, plan, rows, StressPath::Ctc) {
         if cs.runs.iter().any(|r| r.task == id) {
             e_p.push(line(
-                label(id, "CTC"),
+                label(id, "CTC")?,
                 Style::Line,
                 path_of(&series, |v, r| (v.p / 1e3, r.void_ratio)),
             ));
             q_p.push(line(
-                label(id, "CTC"),
+                label(id, "CTC")?,
                 Style::Line,
                 path_of(&series, |v, _| (v.p / 1e3, v.q / 1e3)),
             ));
@@ -343,7 +352,7 @@ fn figures(dir: &Path, plan: &Plan, rows: &[StudyRow], cs: &CriticalState) -> Re
     }
     for (id, series) in finished_rows(dir, plan, rows, StressPath::Cv) {
         q_p.push(line(
-            label(id, "CV"),
+            label(id, "CV")?,
             Style::Line,
             path_of(&series, |v, _| (v.p / 1e3, v.q / 1e3)),
         ));
@@ -351,7 +360,7 @@ fn figures(dir: &Path, plan: &Plan, rows: &[StudyRow], cs: &CriticalState) -> Re
     crate::report::write_xy(
         dir,
         "critical_state_e_logp",
-        "Void ratio against mean stress: drained CTC paths and the critical state line",
+        "e against p: drained CTC and the critical state line",
         &Axis::log("mean stress p (kPa)"),
         &Axis::linear("void ratio e (–)"),
         e_p,
@@ -359,9 +368,10 @@ fn figures(dir: &Path, plan: &Plan, rows: &[StudyRow], cs: &CriticalState) -> Re
     crate::report::write_xy(
         dir,
         "critical_state_q_p",
-        "Stress paths in q–p: drained CTC, constant volume, and q = M p",
-        &Axis::linear("mean stress p (kPa)"),
-        &Axis::linear("deviator stress q (kPa)"),
+        "q against p: drained CTC, constant volume (CV), q = M p",
+        // Constant-volume paths span decades: dense ones dilate to MPa, loose ones towards zero.
+        &Axis::log("mean stress p (kPa)"),
+        &Axis::log("deviator stress q (kPa)"),
         q_p,
     )
 }
