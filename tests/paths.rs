@@ -106,7 +106,8 @@ fn constant_volume_holds_the_volume() {
 }
 
 #[test]
-fn extension_reaches_minus_five_percent_with_the_lateral_stresses_held() {
+// Named to sort first: the longest of these runs starts first, so the two test threads end together.
+fn a_conventional_extension_reaches_minus_five_percent_with_the_lateral_stresses_held() {
     let (dir, s) = shear("cte", 0.05, &[]);
     let rows = rows_from_half_percent(&dir);
     let end = rows.last().unwrap();

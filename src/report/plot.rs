@@ -182,17 +182,7 @@ pub fn write_xy(
         .enumerate()
         .map(|(k, c)| Curve::nth(k, c))
         .collect();
-    let (x, y) = (x.clone(), y.clone());
-    write_png_svg(
-        out_dir,
-        &Figure {
-            stem,
-            title,
-            x,
-            y,
-            curves,
-        },
-    )
+    write_chart(out_dir, stem, title, x, y, curves)
 }
 
 impl Curve {
@@ -249,6 +239,18 @@ pub fn write_errorbars(
             .enumerate()
             .map(|(j, c)| Curve::nth(n + j, c)),
     );
+    write_chart(out_dir, stem, title, x, y, curves)
+}
+
+/// The chart of `curves` on axes `x`, `y` as STEM.png and STEM.svg in `out_dir`.
+fn write_chart(
+    out_dir: &Path,
+    stem: &str,
+    title: &str,
+    x: &Axis,
+    y: &Axis,
+    curves: Vec<Curve>,
+) -> Result<()> {
     let (x, y) = (x.clone(), y.clone());
     write_png_svg(
         out_dir,
