@@ -7,20 +7,14 @@ use std::time::Duration;
 
 const ROOT: &str = env!("CARGO_MANIFEST_DIR");
 
+mod common;
+
 fn tmp(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("triax-faults-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
+    common::fresh_dir(&format!("faults-{name}"))
 }
 
 fn triax(args: &[String]) -> Command {
-    let mut c = Command::new(env!("CARGO_BIN_EXE_triax"));
-    c.args(args)
-        .env_remove("TRIAX_ADAPTER")
-        .stdout(Stdio::null())
-        .stderr(Stdio::piped());
-    c
+    common::triax_quiet(env!("CARGO_BIN_EXE_triax"), args)
 }
 
 fn strings(a: &[&str]) -> Vec<String> {

@@ -4,25 +4,19 @@
 //! it at once; a second run into a locked directory is refused at once.
 
 use std::path::{Path, PathBuf};
-use std::process::{Child, Command, Stdio};
+use std::process::{Child, Command};
 use std::time::{Duration, Instant};
 
 const ROOT: &str = env!("CARGO_MANIFEST_DIR");
 
+mod common;
+
 fn tmp(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("triax-signals-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
+    common::fresh_dir(&format!("signals-{name}"))
 }
 
 fn triax(args: &[String]) -> Command {
-    let mut c = Command::new(env!("CARGO_BIN_EXE_triax"));
-    c.args(args)
-        .env_remove("TRIAX_ADAPTER")
-        .stdout(Stdio::null())
-        .stderr(Stdio::piped());
-    c
+    common::triax_quiet(env!("CARGO_BIN_EXE_triax"), args)
 }
 
 /// `triax shear` CTC of the committed sample to 2 % on the CPU, as tests/golden.rs runs it.

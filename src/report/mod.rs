@@ -16,7 +16,7 @@ pub use plot::{
 mod markdown;
 mod paths;
 mod series;
-mod stats;
+pub(crate) mod stats;
 
 pub use crate::records::Series;
 pub use checks::{Check, Comparison};

@@ -44,6 +44,18 @@ pub fn select_by(key: &[f64], values: &[f64], keep: impl Fn(f64) -> bool) -> Vec
         .collect()
 }
 
+/// Mean and sample standard deviation of `v` (sd 0 for one value; both NaN for none).
+pub fn mean_sd(v: &[f64]) -> (f64, f64) {
+    let n = v.len() as f64;
+    let m = v.iter().sum::<f64>() / n;
+    let sd = match v.len() {
+        0 => f64::NAN,
+        1 => 0.0,
+        _ => (v.iter().map(|x| (x - m).powi(2)).sum::<f64>() / (n - 1.0)).sqrt(),
+    };
+    (m, sd)
+}
+
 /// Linear interpolation in sorted pairs; `None` outside their x range.
 pub fn interpolate(pairs: &[(f64, f64)], x: f64) -> Option<f64> {
     let first = pairs.first()?;

@@ -6,6 +6,7 @@ use super::plan::{config_of, overrides_text, Plan, Task};
 use super::units::unit_of;
 use crate::measure;
 use crate::records::{self, Path as StressPath, Row, Status};
+use crate::report::stats;
 use crate::report::{Axis, Style, XyCurve};
 use anyhow::Result;
 use std::collections::BTreeMap;
@@ -165,23 +166,6 @@ fn read_rows(dir: &Path) -> Option<Vec<Row>> {
     records::read_rows(file).ok()
 }
 
-/// `y` of the series (eps1, y) at `x`, linearly interpolated (NaN outside).
-fn interpolate(xs: &[f64], ys: &[f64], x: f64) -> f64 {
-    let k = xs.partition_point(|&v| v < x);
-    if k == 0 {
-        return if xs.first() == Some(&x) {
-            ys[0]
-        } else {
-            f64::NAN
-        };
-    }
-    if k >= xs.len() {
-        return f64::NAN;
-    }
-    let t = (x - xs[k - 1]) / (xs[k] - xs[k - 1]);
-    ys[k - 1] + t * (ys[k] - ys[k - 1])
-}
-
 /// RMS of (a − b) over the finite pairs, relative to the range of b.
 fn rms_rel(a: &[f64], b: &[f64]) -> f64 {
     let pairs: Vec<(f64, f64)> = a
@@ -241,10 +225,11 @@ fn accuracy(dir: &Path, plan: &Plan, rows: &mut [StudyRow]) -> Result<()> {
     let ref_peak = rows[reference].peak_ratio;
     for (k, s) in series.iter().enumerate() {
         let Some(s) = s else { continue };
-        let xs: Vec<f64> = s.iter().map(|r| r.eps1).collect();
         let at = |f: fn(&Row) -> f64| -> Vec<f64> {
-            let ys: Vec<f64> = s.iter().map(f).collect();
-            x.iter().map(|&e| interpolate(&xs, &ys, e)).collect()
+            let pairs: Vec<(f64, f64)> = s.iter().map(|r| (r.eps1, f(r))).collect();
+            x.iter()
+                .map(|&e| stats::interpolate(&pairs, e).unwrap_or(f64::NAN))
+                .collect()
         };
         rows[k].ratio_rms_error = rms_rel(&at(|r| r.ratio), &ref_ratio);
         rows[k].epsv_rms_error = rms_rel(&at(|r| r.epsv), &ref_epsv);
@@ -410,12 +395,7 @@ fn angle_curves(
         let mut pts: Vec<(f64, f64, f64)> = at
             .values()
             .map(|(x, v)| {
-                let m = v.iter().sum::<f64>() / v.len() as f64;
-                let sd = if v.len() > 1 {
-                    (v.iter().map(|y| (y - m).powi(2)).sum::<f64>() / (v.len() - 1) as f64).sqrt()
-                } else {
-                    0.0
-                };
+                let (m, sd) = stats::mean_sd(v);
                 (x * factor, m, sd)
             })
             .collect();

@@ -8,23 +8,10 @@ use super::collect::StudyRow;
 use super::plan::Plan;
 use crate::failure::{self, Criterion};
 use crate::records::{Path as StressPath, Status};
+use crate::report::stats::{interpolate, mean_sd};
 use crate::report::{Axis, Style, XyCurve};
 use anyhow::Result;
 use std::path::Path;
-
-/// Mean and sample standard deviation (0 for one value, NaN for none).
-fn mean_sd(v: &[f64]) -> (f64, f64) {
-    let n = v.len() as f64;
-    let m = v.iter().sum::<f64>() / n;
-    let sd = if v.len() > 1 {
-        (v.iter().map(|x| (x - m).powi(2)).sum::<f64>() / (n - 1.0)).sqrt()
-    } else if v.len() == 1 {
-        0.0
-    } else {
-        f64::NAN
-    };
-    (m, sd)
-}
 
 /// The rows of the finished tasks of one stress path.
 fn finished<'a>(
@@ -108,14 +95,6 @@ pub struct PiPlane {
     pub psc_vs_surface_sd_deg: f64,
 }
 
-/// `y` at `x` on the polyline through `pts` (x ascending); NaN outside.
-fn on_polyline(pts: &[(f64, f64)], x: f64) -> f64 {
-    pts.windows(2)
-        .find(|w| w[0].0 <= x && x <= w[1].0)
-        .map(|w| w[0].1 + (x - w[0].0) / (w[1].0 - w[0].0) * (w[1].1 - w[0].1))
-        .unwrap_or(f64::NAN)
-}
-
 /// Read the study's failure surface; None where it runs `tt` at fewer than two b values.
 pub fn reading(plan: &Plan, rows: &[StudyRow]) -> Option<PiPlane> {
     let mut by_b: Vec<(f64, Vec<&StudyRow>)> = Vec::new();
@@ -141,7 +120,7 @@ pub fn reading(plan: &Plan, rows: &[StudyRow]) -> Option<PiPlane> {
     let psc_b = psc.as_ref().map_or(f64::NAN, |p| p.b);
     let fits = fits(&levels, psc_b);
     let traced: Vec<(f64, f64)> = levels.iter().map(|l| (l.b, l.phi_peak_deg)).collect();
-    let surface = on_polyline(&traced, psc_b);
+    let surface = interpolate(&traced, psc_b).unwrap_or(f64::NAN);
     let (diff, sd) = match &psc {
         Some(p) => {
             let near = levels
@@ -355,15 +334,6 @@ fn surface(c: Criterion, phi_c_deg: f64) -> Vec<(f64, f64)> {
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    #[test]
-    fn a_polyline_is_read_between_its_points_only() {
-        let pts = [(0.0, 30.0), (0.5, 35.0), (1.0, 33.0)];
-        assert_eq!(on_polyline(&pts, 0.25), 32.5);
-        assert_eq!(on_polyline(&pts, 1.0), 33.0);
-        assert!(on_polyline(&pts, 1.5).is_nan());
-        assert_eq!(mean_sd(&[1.0, 3.0]), (2.0, 2f64.sqrt()));
-    }
 
     #[test]
     fn a_surface_closes_and_meets_the_compression_point() {

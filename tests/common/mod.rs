@@ -7,6 +7,25 @@ use triax::engine::cpu::CpuEngine;
 use triax::engine::{Physics, State};
 use triax::sample::SplitMix64;
 
+/// An empty directory of its own under the temp dir: triax-NAME-PID.
+pub fn fresh_dir(name: &str) -> std::path::PathBuf {
+    let d = std::env::temp_dir().join(format!("triax-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+/// The triax binary `bin` (a test's `CARGO_BIN_EXE_triax`) with `args`, on the CPU unless told,
+/// stdout dropped and stderr kept for the test to read.
+pub fn triax_quiet(bin: &str, args: &[String]) -> std::process::Command {
+    let mut c = std::process::Command::new(bin);
+    c.args(args)
+        .env_remove("TRIAX_ADAPTER")
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::piped());
+    c
+}
+
 pub fn physics(friction: f64, damping: f64, dt: f64) -> Physics {
     Physics {
         law: ContactLaw {
