@@ -234,6 +234,16 @@ impl Invariants {
         }
     }
 
+    /// The state of the peak of σI/σIII among `states` (nothing known where none is finite):
+    /// the one rule for a run's principal peak, in its summary and in reports.
+    pub fn peak(states: impl IntoIterator<Item = Invariants>) -> Invariants {
+        states
+            .into_iter()
+            .filter(|v| v.ratio.is_finite())
+            .max_by(|a, b| a.ratio.total_cmp(&b.ratio))
+            .unwrap_or_default()
+    }
+
     /// The invariants of a series row.
     pub fn of_row(r: &Row) -> Self {
         Self::of([r.s1, r.s2, r.s3], [r.eps1, r.eps2, r.eps3], r.epsv)

@@ -659,12 +659,7 @@ impl<'a> RunState<'a> {
             .cloned()
             .unwrap_or_else(|| rows[0].clone());
         let end = rows.last().unwrap();
-        let principal_peak = rows
-            .iter()
-            .map(Invariants::of_row)
-            .filter(|v| v.ratio.is_finite())
-            .max_by(|a, b| a.ratio.total_cmp(&b.ratio))
-            .unwrap_or_default();
+        let principal_peak = Invariants::peak(rows.iter().map(Invariants::of_row));
         let st = &self.st;
         let def = &self.def;
         let n = self.reference.particles;

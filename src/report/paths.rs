@@ -26,12 +26,7 @@ impl PathState {
     /// From the summary where there is one, else from the series' own rows.
     pub fn of(run: &Run) -> Self {
         let rows: Vec<Invariants> = invariants(run);
-        let from_rows_peak = rows
-            .iter()
-            .filter(|v| v.ratio.is_finite())
-            .max_by(|a, b| a.ratio.total_cmp(&b.ratio))
-            .copied()
-            .unwrap_or_default();
+        let from_rows_peak = Invariants::peak(rows.iter().copied());
         let s = run.summary.as_ref();
         let pick = |v: Option<Invariants>, fallback: Invariants| {
             v.filter(|v| v.ratio.is_finite()).unwrap_or(fallback)

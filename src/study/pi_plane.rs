@@ -85,7 +85,9 @@ pub struct PiPlane {
     pub levels: Vec<Level>,
     pub ctc: Option<Level>,
     pub psc: Option<Level>,
-    /// Empty without a b = 0 level to fit through.
+    /// The b = 0 level's peak φ the criteria are fitted through (degrees), and the fits; NaN and
+    /// empty without a b = 0 level.
+    pub fit_through_deg: f64,
     pub fits: Vec<Fit>,
     /// The surface the constant-b peaks trace (their means joined linearly) at PSC's peak b,
     /// PSC's peak φ minus it, and the seed sd to compare with (PSC's and the nearest level's,
@@ -118,7 +120,11 @@ pub fn reading(plan: &Plan, rows: &[StudyRow]) -> Option<PiPlane> {
     };
     let (ctc, psc) = (other(StressPath::Ctc), other(StressPath::Psc));
     let psc_b = psc.as_ref().map_or(f64::NAN, |p| p.b);
-    let fits = fits(&levels, psc_b);
+    let fit_through_deg = levels
+        .iter()
+        .find(|l| l.b == 0.0)
+        .map_or(f64::NAN, |l| l.phi_peak_deg);
+    let fits = fits(&levels, fit_through_deg, psc_b);
     let traced: Vec<(f64, f64)> = levels.iter().map(|l| (l.b, l.phi_peak_deg)).collect();
     let surface = interpolate(&traced, psc_b).unwrap_or(f64::NAN);
     let (diff, sd) = match &psc {
@@ -138,6 +144,7 @@ pub fn reading(plan: &Plan, rows: &[StudyRow]) -> Option<PiPlane> {
         levels,
         ctc,
         psc,
+        fit_through_deg,
         fits,
         surface_phi_at_psc_b_deg: surface,
         psc_minus_surface_deg: diff,
@@ -145,15 +152,15 @@ pub fn reading(plan: &Plan, rows: &[StudyRow]) -> Option<PiPlane> {
     })
 }
 
-/// Each criterion through the b = 0 level's peak φ (none without that level).
-fn fits(levels: &[Level], psc_b: f64) -> Vec<Fit> {
-    let Some(anchor) = levels.iter().find(|l| l.b == 0.0) else {
+/// Each criterion through `through_deg`, the b = 0 level's peak φ (none where it is NaN).
+fn fits(levels: &[Level], through_deg: f64, psc_b: f64) -> Vec<Fit> {
+    if through_deg.is_nan() {
         return Vec::new();
-    };
+    }
     Criterion::ALL
         .iter()
         .map(|&criterion| {
-            let at = |b: f64| criterion.phi_at(anchor.phi_peak_deg, b);
+            let at = |b: f64| criterion.phi_at(through_deg, b);
             let phi: Vec<f64> = levels.iter().map(|l| at(l.b)).collect();
             let sq: f64 = levels
                 .iter()
@@ -262,7 +269,7 @@ fn phi_against_b(dir: &Path, pi: &PiPlane) -> Result<()> {
             points: (0..=40)
                 .map(|k| {
                     let b = k as f64 / 40.0;
-                    (b, f.criterion.phi_at(pi.levels[0].phi_peak_deg, b))
+                    (b, f.criterion.phi_at(pi.fit_through_deg, b))
                 })
                 .collect(),
             tags: Vec::new(),
@@ -301,10 +308,13 @@ fn pi_plane_figure(dir: &Path, pi: &PiPlane) -> Result<()> {
             vec![point(l)],
         ));
     }
-    let anchor = pi.levels[0].phi_peak_deg;
     for f in &pi.fits {
         let label = f.criterion.label().to_string();
-        curves.push(marked(label, Style::Line, surface(f.criterion, anchor)));
+        curves.push(marked(
+            label,
+            Style::Line,
+            surface(f.criterion, pi.fit_through_deg),
+        ));
     }
     crate::report::write_xy(
         dir,
