@@ -3,7 +3,7 @@
 //! which are themselves valid dense periodic packings (contacts and all).
 
 use crate::cell::Cell;
-use crate::engine::{ContactHistory, EngineSpec, PhaseTimes, Physics, State};
+use crate::engine::{ContactHistory, EngineSpec, PhaseSplit, Physics, State};
 use anyhow::{bail, Context, Result};
 use std::path::Path;
 use std::time::Instant;
@@ -149,47 +149,6 @@ pub struct BenchResult {
     pub phases: Option<PhaseSplit>,
 }
 
-/// A step's time split by phase (µs a step, over all systems), as the engine timed it.
-#[derive(Debug, serde::Serialize)]
-pub struct PhaseSplit {
-    pub force_us: f64,
-    pub particle_us: f64,
-    pub sums_us: f64,
-    pub rebuild_us: f64,
-}
-
-impl PhaseSplit {
-    fn per_step(t: PhaseTimes, steps: u32) -> Self {
-        let us = |s: f64| 1e6 * s / steps as f64;
-        PhaseSplit {
-            force_us: us(t.force),
-            particle_us: us(t.particle),
-            sums_us: us(t.sums),
-            rebuild_us: us(t.rebuild),
-        }
-    }
-
-    /// One line for the bench's report: µs a step and share of the timed phases.
-    pub fn line(&self) -> String {
-        let parts = [
-            ("force pass", self.force_us),
-            ("particle pass", self.particle_us),
-            ("sums", self.sums_us),
-            ("rebuilds", self.rebuild_us),
-        ];
-        let total: f64 = parts
-            .iter()
-            .map(|p| p.1)
-            .sum::<f64>()
-            .max(f64::MIN_POSITIVE);
-        let each: Vec<String> = parts
-            .iter()
-            .map(|(name, us)| format!("{name} {us:.1} µs ({:.1} %)", 100.0 * us / total))
-            .collect();
-        format!("step split: {}", each.join(", "))
-    }
-}
-
 /// Peak resident memory of this process (Linux VmHWM), 0 where unknown.
 pub fn peak_rss() -> u64 {
     std::fs::read_to_string("/proc/self/status")
@@ -232,7 +191,7 @@ pub fn run(
     let phases = engine
         .phase_times()
         .zip(times_before)
-        .map(|(a, b)| PhaseSplit::per_step(a.since(b), steps));
+        .map(|(a, b)| PhaseSplit::per_step(a.since(b), steps as u64));
     let per_step = |a: u64, b: u64| (a - b) as f64 / steps as f64;
     let info = engine.info();
     let n = state.len();

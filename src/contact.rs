@@ -126,13 +126,33 @@ impl ContactLaw {
     /// overlap: a contact that opens forgets its tangential spring.
     #[inline(always)]
     pub fn evaluate(&self, k: &PairKinematics, dt: f64, ft: &mut [f64; 3]) -> Option<ContactForce> {
-        let (c, touching) = self.law(k, dt, ft);
+        let rotate = ft.iter().any(|x| x.to_bits() << 1 != 0);
+        let (c, touching) = match (rotate, self.friction == 0.0) {
+            (true, false) => self.law::<true, false>(k, dt, ft),
+            (true, true) => self.law::<true, true>(k, dt, ft),
+            (false, false) => self.law::<false, false>(k, dt, ft),
+            (false, true) => self.law::<false, true>(k, dt, ft),
+        };
         touching.then_some(c)
     }
 
-    /// [`evaluate`](Self::evaluate) on `LANES` pairs at once, bit for bit the same per lane.
+    /// [`evaluate`](Self::evaluate) on `LANES` pairs at once, bit for bit the same per lane. The
+    /// law's costly factors are skipped where they are exactly 1.0 or the cap (see `law`): the
+    /// spring's rotation for a block in which no lane carries a spring (a frictionless packing:
+    /// every block), the slider's quotient for a frictionless law.
     #[inline(always)]
     pub fn evaluate_lanes(&self, p: &mut PairLanes, dt: f64) {
+        let springs = p.ft.iter().flatten().any(|x| x.to_bits() << 1 != 0);
+        match (springs, self.friction == 0.0) {
+            (true, false) => self.lanes::<true, false>(p, dt),
+            (true, true) => self.lanes::<true, true>(p, dt),
+            (false, false) => self.lanes::<false, false>(p, dt),
+            (false, true) => self.lanes::<false, true>(p, dt),
+        }
+    }
+
+    #[inline(always)]
+    fn lanes<const ROTATE: bool, const FRICTIONLESS: bool>(&self, p: &mut PairLanes, dt: f64) {
         for l in 0..LANES {
             let get = |v: &[[f64; LANES]; 3]| [v[0][l], v[1][l], v[2][l]];
             let k = PairKinematics {
@@ -144,7 +164,7 @@ impl ContactLaw {
                 rj: p.rj[l],
             };
             let mut ft = get(&p.ft);
-            let (c, touching) = self.law(&k, dt, &mut ft);
+            let (c, touching) = self.law::<ROTATE, FRICTIONLESS>(&k, dt, &mut ft);
             for a in 0..3 {
                 p.ft[a][l] = ft[a];
                 p.force[a][l] = c.force[a];
@@ -160,8 +180,17 @@ impl ContactLaw {
     /// Open pairs (a fifth of the list) and sliding contacts come in no predictable order, so
     /// branches would mispredict, and a branch-free body vectorises across pairs. A factor of
     /// exactly 1.0 where a branch would skip the operation leaves every value as it was.
+    ///
+    /// `ROTATE` false skips the spring's rotation, whose factor is exactly 1.0 for a spring of
+    /// ±0 components (its projection is ±0). `FRICTIONLESS` (μ = 0) takes the slider's factor
+    /// cap/|f| as the cap itself: 0·fn = ±0 over |f| > 0 is ±0 of the cap's sign.
     #[inline(always)]
-    fn law(&self, k: &PairKinematics, dt: f64, ft: &mut [f64; 3]) -> (ContactForce, bool) {
+    fn law<const ROTATE: bool, const FRICTIONLESS: bool>(
+        &self,
+        k: &PairKinematics,
+        dt: f64,
+        ft: &mut [f64; 3],
+    ) -> (ContactForce, bool) {
         let d2 = dot(k.branch, k.branch);
         let rsum = k.ri + k.rj;
         let touching = d2 < rsum * rsum;
@@ -178,20 +207,25 @@ impl ContactLaw {
 
         // Rotate the old spring into the current tangent plane, keeping its magnitude (a spring
         // with nothing left in the plane, proj = 0, is zero and stays so).
-        let old_mag2 = dot(*ft, *ft);
         let mut f = sub(*ft, scale(n, dot(*ft, n)));
-        let proj_mag2 = dot(f, f);
-        f = scale(
-            f,
-            select(proj_mag2 > 0.0, (old_mag2 / proj_mag2).sqrt(), 1.0),
-        );
+        if ROTATE {
+            let (old_mag2, proj_mag2) = (dot(*ft, *ft), dot(f, f));
+            f = scale(
+                f,
+                select(proj_mag2 > 0.0, (old_mag2 / proj_mag2).sqrt(), 1.0),
+            );
+        }
         // Incremental spring: i is dragged along with j's surface.
         f = add(f, scale(vt, self.kt * dt));
         let cap = self.friction * fn_mag;
         let mag2 = dot(f, f);
         // Sliding implies mag2 > cap² ≥ 0: the quotient is finite whenever it is selected.
         let sliding = touching & (mag2 > cap * cap);
-        f = scale(f, select(sliding, cap / mag2.sqrt(), 1.0));
+        let on_cap = match FRICTIONLESS {
+            true => cap,
+            false => cap / mag2.sqrt(),
+        };
+        f = scale(f, select(sliding, on_cap, 1.0));
         // An open pair forgets its spring.
         let f: [f64; 3] = std::array::from_fn(|a| select(touching, f[a], 0.0));
         *ft = f;

@@ -457,6 +457,48 @@ impl PhaseTimes {
     }
 }
 
+/// A step's time split by phase (µs a step, over all systems), as the engine timed it.
+#[derive(Debug, serde::Serialize)]
+pub struct PhaseSplit {
+    pub force_us: f64,
+    pub particle_us: f64,
+    pub sums_us: f64,
+    pub rebuild_us: f64,
+}
+
+impl PhaseSplit {
+    /// `t` over `steps` steps (of the whole batch: a batch's times add its systems').
+    pub fn per_step(t: PhaseTimes, steps: u64) -> Self {
+        let us = |s: f64| 1e6 * s / steps as f64;
+        PhaseSplit {
+            force_us: us(t.force),
+            particle_us: us(t.particle),
+            sums_us: us(t.sums),
+            rebuild_us: us(t.rebuild),
+        }
+    }
+
+    /// One line for a report: µs a step and share of the timed phases.
+    pub fn line(&self) -> String {
+        let parts = [
+            ("force pass", self.force_us),
+            ("particle pass", self.particle_us),
+            ("sums", self.sums_us),
+            ("rebuilds", self.rebuild_us),
+        ];
+        let total: f64 = parts
+            .iter()
+            .map(|p| p.1)
+            .sum::<f64>()
+            .max(f64::MIN_POSITIVE);
+        let each: Vec<String> = parts
+            .iter()
+            .map(|(name, us)| format!("{name} {us:.1} µs ({:.1} %)", 100.0 * us / total))
+            .collect();
+        format!("step split: {}", each.join(", "))
+    }
+}
+
 /// Per-particle contact force and torque (N, N·m).
 pub type ForcesAndTorques = (Vec<[f64; 3]>, Vec<[f64; 3]>);
 

@@ -4,7 +4,7 @@
 use super::paths::PathDefinition;
 use super::{physics, Checkpoints, Pipeline, Reading, RESTART_EVERY};
 use crate::config::Config;
-use crate::engine::{Batch, EngineInfo, EngineSpec, State};
+use crate::engine::{Batch, EngineInfo, EngineSpec, PhaseSplit, PhaseTimes, State};
 use crate::measure::Invariants;
 use crate::measure::{self, Reference};
 use crate::records::{self, Held, Path, Row, ShearProgress, Summary};
@@ -162,6 +162,8 @@ pub fn shear(
     // The run of each system of the current batch.
     let mut live: Vec<usize> = (0..runs.len()).collect();
     let mut step = step0;
+    // Where the engines' time went, over every batch of this call (engines that time it).
+    let mut times: Option<PhaseTimes> = None;
     loop {
         let mut pipe = Pipeline::new(batch, step);
         for &r in &live {
@@ -171,6 +173,9 @@ pub fn shear(
         segment(&mut pipe, &mut runs, &live, interval, &clock)?;
         step = pipe.submitted();
         let (going, states) = restart(&mut pipe, &mut runs, &live, &clock)?;
+        if let Some(t) = pipe.batch.phase_times() {
+            times = Some(times.map_or(t, |a| a.plus(t)));
+        }
         if going.is_empty() {
             break;
         }
@@ -178,6 +183,15 @@ pub fn shear(
         live = going;
         drop(pipe);
         batch = spec.create_batch(&states.iter().collect::<Vec<_>>(), phys)?;
+    }
+    if let Some(t) = times {
+        let names: Vec<&str> = runs.iter().map(|r| r.path.name()).collect();
+        log(&format!(
+            "shear {}: {} over {} steps",
+            names.join("+"),
+            PhaseSplit::per_step(t, step - step0).line(),
+            step - step0
+        ));
     }
     runs.into_iter()
         .map(|r| {

@@ -40,8 +40,31 @@ impl Gather<'_> {
         (f, scale(t, self.radius[i]))
     }
 
-    /// One group of `FIRE_GROUP` particles from particle `first`: gather, kick, drift.
+    /// One group on the widest vector unit this CPU has (the same arithmetic, so the same bits:
+    /// no fused multiply-adds are formed either way).
     fn group(&self, first: usize, bodies: &mut [Body], motion: &mut [Motion]) -> PassOut {
+        #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("avx2") {
+            // SAFETY: the CPU has AVX2, just checked.
+            return unsafe { self.group_avx2(first, bodies, motion) };
+        }
+        self.group_any(first, bodies, motion)
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    unsafe fn group_avx2(
+        &self,
+        first: usize,
+        bodies: &mut [Body],
+        motion: &mut [Motion],
+    ) -> PassOut {
+        self.group_any(first, bodies, motion)
+    }
+
+    /// One group of `FIRE_GROUP` particles from particle `first`: gather, kick, drift.
+    #[inline(always)]
+    fn group_any(&self, first: usize, bodies: &mut [Body], motion: &mut [Motion]) -> PassOut {
         let mut out = PassOut::default();
         for (o, (b, m)) in bodies.iter_mut().zip(motion.iter_mut()).enumerate() {
             let i = first + o;
