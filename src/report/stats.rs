@@ -225,6 +225,47 @@ pub fn finite_range(values: &[f64]) -> Option<(f64, f64)> {
         })
 }
 
+/// A straight-line fit y = a + b x with the standard errors of a and b.
+#[derive(Clone, Copy, Debug, serde::Serialize)]
+pub struct Line {
+    pub intercept: f64,
+    pub slope: f64,
+    pub intercept_se: f64,
+    pub slope_se: f64,
+}
+
+/// Least squares through `pts` (at least three for the errors; NaN below).
+pub fn fit_line(pts: &[(f64, f64)]) -> Line {
+    let n = pts.len() as f64;
+    let (mx, my) = (
+        pts.iter().map(|p| p.0).sum::<f64>() / n,
+        pts.iter().map(|p| p.1).sum::<f64>() / n,
+    );
+    let sxx: f64 = pts.iter().map(|p| (p.0 - mx).powi(2)).sum();
+    let sxy: f64 = pts.iter().map(|p| (p.0 - mx) * (p.1 - my)).sum();
+    let slope = sxy / sxx;
+    let intercept = my - slope * mx;
+    let s2 = pts
+        .iter()
+        .map(|p| (p.1 - intercept - slope * p.0).powi(2))
+        .sum::<f64>()
+        / (n - 2.0);
+    Line {
+        intercept,
+        slope,
+        intercept_se: (s2 * (1.0 / n + mx * mx / sxx)).sqrt(),
+        slope_se: (s2 / sxx).sqrt(),
+    }
+}
+
+/// y = M x through the origin: M and its standard error.
+pub fn through_origin(pts: &[(f64, f64)]) -> (f64, f64) {
+    let sxx: f64 = pts.iter().map(|p| p.0 * p.0).sum();
+    let m = pts.iter().map(|p| p.0 * p.1).sum::<f64>() / sxx;
+    let s2 = pts.iter().map(|p| (p.1 - m * p.0).powi(2)).sum::<f64>() / (pts.len() as f64 - 1.0);
+    (m, (s2 / sxx).sqrt())
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -316,5 +357,20 @@ mod tests {
         assert_eq!(argmax(&[1.0, f64::NAN, 3.0, 2.0]), Some(2));
         assert_eq!(argmax(&[f64::NAN]), None);
         assert_eq!(finite_range(&[2.0, f64::NAN, -1.0]), Some((-1.0, 2.0)));
+    }
+
+    #[test]
+    fn a_line_and_its_errors() {
+        let exact = fit_line(&[(0.0, 1.0), (1.0, 3.0), (2.0, 5.0)]);
+        assert!((exact.slope - 2.0).abs() < 1e-12 && (exact.intercept - 1.0).abs() < 1e-12);
+        assert!(exact.slope_se < 1e-12);
+        // Residuals ±0.1 about y = x: the slope's error is √(s²/Sxx) = √(0.04/2)/… > 0.
+        let noisy = fit_line(&[(0.0, 0.1), (1.0, 0.9), (2.0, 2.1), (3.0, 2.9)]);
+        assert!(
+            (noisy.slope - 0.96).abs() < 1e-9 && noisy.slope_se > 0.01,
+            "{noisy:?}"
+        );
+        let (m, se) = through_origin(&[(1.0, 1.2), (2.0, 2.4), (4.0, 4.8)]);
+        assert!((m - 1.2).abs() < 1e-12 && se < 1e-12);
     }
 }

@@ -11,6 +11,7 @@ use super::files::task_dir;
 use super::plan::{config_of, Plan};
 use crate::measure::Invariants;
 use crate::records::{self, Path as StressPath, Row, Status};
+use crate::report::stats::{fit_line, through_origin};
 use crate::report::{Axis, Style, XyCurve};
 use anyhow::Result;
 use std::path::Path;
@@ -39,39 +40,6 @@ pub struct CriticalRun {
     pub ratio_drift: f64,
 }
 
-/// A straight-line fit y = a + b x with the standard errors of a and b.
-#[derive(Clone, Copy, Debug, serde::Serialize)]
-pub struct Line {
-    pub intercept: f64,
-    pub slope: f64,
-    pub intercept_se: f64,
-    pub slope_se: f64,
-}
-
-/// Least squares through `pts` (at least three for the errors; NaN below).
-pub fn fit_line(pts: &[(f64, f64)]) -> Line {
-    let n = pts.len() as f64;
-    let (mx, my) = (
-        pts.iter().map(|p| p.0).sum::<f64>() / n,
-        pts.iter().map(|p| p.1).sum::<f64>() / n,
-    );
-    let sxx: f64 = pts.iter().map(|p| (p.0 - mx).powi(2)).sum();
-    let sxy: f64 = pts.iter().map(|p| (p.0 - mx) * (p.1 - my)).sum();
-    let slope = sxy / sxx;
-    let intercept = my - slope * mx;
-    let s2 = pts
-        .iter()
-        .map(|p| (p.1 - intercept - slope * p.0).powi(2))
-        .sum::<f64>()
-        / (n - 2.0);
-    Line {
-        intercept,
-        slope,
-        intercept_se: (s2 * (1.0 / n + mx * mx / sxx)).sqrt(),
-        slope_se: (s2 / sxx).sqrt(),
-    }
-}
-
 /// What critical_state.json holds.
 #[derive(Clone, Debug, serde::Serialize)]
 pub struct CriticalState {
@@ -92,8 +60,19 @@ pub struct CriticalState {
     pub seed_scatter_e: f64,
 }
 
+/// A run's mean state over its last `WINDOW` of ε1 (Pa for p and q), and the drifts of e and q/p
+/// there (the change of their linear fits against ε1 over the window).
+#[derive(Clone, Copy, Debug)]
+pub struct WindowState {
+    pub e: f64,
+    pub p: f64,
+    pub q: f64,
+    pub e_drift: f64,
+    pub ratio_drift: f64,
+}
+
 /// The critical state of a run's rows; None if it does not reach `LARGE_STRAIN`.
-pub fn critical_of(rows: &[Row]) -> Option<(f64, f64, f64, f64, f64)> {
+pub fn critical_of(rows: &[Row]) -> Option<WindowState> {
     let end = rows.last()?.eps1.abs();
     if end < LARGE_STRAIN {
         return None;
@@ -109,13 +88,13 @@ pub fn critical_of(rows: &[Row]) -> Option<(f64, f64, f64, f64, f64)> {
         let pts: Vec<(f64, f64)> = tail.iter().map(|t| (t.0.eps1.abs(), f(t))).collect();
         fit_line(&pts).slope * WINDOW
     };
-    Some((
-        mean(&|t| t.0.void_ratio),
-        mean(&|t| t.1.p),
-        mean(&|t| t.1.q),
-        drift(&|t| t.0.void_ratio),
-        drift(&|t| t.1.q / t.1.p),
-    ))
+    Some(WindowState {
+        e: mean(&|t| t.0.void_ratio),
+        p: mean(&|t| t.1.p),
+        q: mean(&|t| t.1.q),
+        e_drift: drift(&|t| t.0.void_ratio),
+        ratio_drift: drift(&|t| t.1.q / t.1.p),
+    })
 }
 
 /// The rows of every finished task of `path`, with its task id.
@@ -140,7 +119,7 @@ fn finished_rows(
 pub fn reading(dir: &Path, plan: &Plan, rows: &[StudyRow]) -> Result<Option<CriticalState>> {
     let mut runs = Vec::new();
     for (id, series) in finished_rows(dir, plan, rows, StressPath::Ctc) {
-        let Some((e, p, q, e_drift, ratio_drift)) = critical_of(&series) else {
+        let Some(w) = critical_of(&series) else {
             continue;
         };
         let cfg = config_of(&plan.base, &plan.tasks[id].overrides)?;
@@ -150,11 +129,11 @@ pub fn reading(dir: &Path, plan: &Plan, rows: &[StudyRow]) -> Result<Option<Crit
             seed: cfg.sample.seed,
             confining_pressure_kpa: cfg.shear.confining_pressure / 1e3,
             e0: series[0].void_ratio,
-            e,
-            p_kpa: p / 1e3,
-            q_kpa: q / 1e3,
-            e_drift,
-            ratio_drift,
+            e: w.e,
+            p_kpa: w.p / 1e3,
+            q_kpa: w.q / 1e3,
+            e_drift: w.e_drift,
+            ratio_drift: w.ratio_drift,
         });
     }
     if runs.len() < 3 {
@@ -174,14 +153,6 @@ pub fn reading(dir: &Path, plan: &Plan, rows: &[StudyRow]) -> Result<Option<Crit
         seed_scatter_e: seed_scatter(&runs),
         runs,
     }))
-}
-
-/// y = M x through the origin: M and its standard error.
-fn through_origin(pts: &[(f64, f64)]) -> (f64, f64) {
-    let sxx: f64 = pts.iter().map(|p| p.0 * p.0).sum();
-    let m = pts.iter().map(|p| p.0 * p.1).sum::<f64>() / sxx;
-    let s2 = pts.iter().map(|p| (p.1 - m * p.0).powi(2)).sum::<f64>() / (pts.len() as f64 - 1.0);
-    (m, (s2 / sxx).sqrt())
 }
 
 /// Seed 1's e of the loosest minus the densest sample at each pressure that has both.
@@ -381,21 +352,6 @@ mod tests {
     use super::*;
 
     #[test]
-    fn a_line_and_its_errors() {
-        let exact = fit_line(&[(0.0, 1.0), (1.0, 3.0), (2.0, 5.0)]);
-        assert!((exact.slope - 2.0).abs() < 1e-12 && (exact.intercept - 1.0).abs() < 1e-12);
-        assert!(exact.slope_se < 1e-12);
-        // Residuals ±0.1 about y = x: the slope's error is √(s²/Sxx) = √(0.04/2)/… > 0.
-        let noisy = fit_line(&[(0.0, 0.1), (1.0, 0.9), (2.0, 2.1), (3.0, 2.9)]);
-        assert!(
-            (noisy.slope - 0.96).abs() < 1e-9 && noisy.slope_se > 0.01,
-            "{noisy:?}"
-        );
-        let (m, se) = through_origin(&[(1.0, 1.2), (2.0, 2.4), (4.0, 4.8)]);
-        assert!((m - 1.2).abs() < 1e-12 && se < 1e-12);
-    }
-
-    #[test]
     fn the_critical_state_is_the_mean_of_the_last_window_and_its_drift() {
         // e falling linearly by 0.01 per unit ε1, q/p steady at 1.2 (σ1 = 2.2, σ3 = 1 … p = 1.4,
         // q = 1.2: ratio 6/7): the window's mean and drift are exact.
@@ -412,7 +368,13 @@ mod tests {
                 }
             })
             .collect();
-        let (e, p, q, e_drift, ratio_drift) = critical_of(&rows).unwrap();
+        let WindowState {
+            e,
+            p,
+            q,
+            e_drift,
+            ratio_drift,
+        } = critical_of(&rows).unwrap();
         assert!((e - (0.6 - 0.01 * 0.275)).abs() < 1e-12, "{e}");
         assert!((p - 1.4e5).abs() < 1e-6 && (q - 1.2e5).abs() < 1e-6);
         assert!((e_drift + 0.01 * WINDOW).abs() < 1e-12 && ratio_drift.abs() < 1e-12);
