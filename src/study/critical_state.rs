@@ -53,7 +53,8 @@ pub struct CriticalState {
     pub m: f64,
     pub m_se: f64,
     pub phi_cs_deg: f64,
-    /// Per pressure with both densities: the pressure (kPa) and e_loose − e_dense at the end.
+    /// Per pressure with both densities: the pressure (kPa) and e_loose − e_dense at the end
+    /// (each the mean over its seeds).
     pub dense_loose_gap: Vec<(f64, f64)>,
     /// The largest |e| difference between two seeds of one density and pressure (NaN without
     /// such pairs): the seed scatter the gap is compared with.
@@ -155,25 +156,27 @@ pub fn reading(dir: &Path, plan: &Plan, rows: &[StudyRow]) -> Result<Option<Crit
     }))
 }
 
-/// Seed 1's e of the loosest minus the densest sample at each pressure that has both.
+/// The e of the loosest minus the densest sample at each pressure that has both, each the mean
+/// over its seeds.
 fn gaps(runs: &[CriticalRun]) -> Vec<(f64, f64)> {
     let mut pressures: Vec<f64> = runs.iter().map(|r| r.confining_pressure_kpa).collect();
     pressures.sort_by(f64::total_cmp);
     pressures.dedup();
+    let mean_e = |p: f64, friction: f64| {
+        let e: Vec<f64> = runs
+            .iter()
+            .filter(|r| r.confining_pressure_kpa == p && r.prepare_friction == friction)
+            .map(|r| r.e)
+            .collect();
+        e.iter().sum::<f64>() / e.len() as f64
+    };
     pressures
         .into_iter()
         .filter_map(|p| {
-            let at: Vec<&CriticalRun> = runs
-                .iter()
-                .filter(|r| r.confining_pressure_kpa == p && r.seed == runs[0].seed)
-                .collect();
-            let dense = at
-                .iter()
-                .min_by(|a, b| a.prepare_friction.total_cmp(&b.prepare_friction))?;
-            let loose = at
-                .iter()
-                .max_by(|a, b| a.prepare_friction.total_cmp(&b.prepare_friction))?;
-            (loose.prepare_friction > dense.prepare_friction).then_some((p, loose.e - dense.e))
+            let at = runs.iter().filter(|r| r.confining_pressure_kpa == p);
+            let dense = at.clone().map(|r| r.prepare_friction).reduce(f64::min)?;
+            let loose = at.map(|r| r.prepare_friction).reduce(f64::max)?;
+            (loose > dense).then(|| (p, mean_e(p, loose) - mean_e(p, dense)))
         })
         .collect()
 }
@@ -236,7 +239,14 @@ fn markdown(cs: &CriticalState) -> String {
         cs.gamma, cs.gamma_se, cs.lambda, cs.lambda_se, cs.m, cs.m_se, cs.phi_cs_deg
     );
     for (p, gap) in &cs.dense_loose_gap {
-        s += &format!("\nAt σ3 = {p} kPa: e_loose − e_dense at the critical state = {gap:+.4}");
+        let verdict = match gap.abs() < cs.seed_scatter_e {
+            true => "within",
+            false => "outside",
+        };
+        s += &format!(
+            "\nAt σ3 = {p} kPa: e_loose − e_dense at the critical state = {gap:+.4} \
+             (means over the seeds; {verdict} the seed scatter)"
+        );
     }
     s += &format!(
         "\n\nSeed scatter of e_cs (largest difference of two seeds): {:.4}\n",

@@ -82,7 +82,9 @@ fn plan_tables(plan: &Plan) -> Result<(Vec<u8>, Vec<u8>)> {
 }
 
 /// Write the plan into `dir` (study.toml, base.toml, preps.csv, tasks.csv). A directory that
-/// holds another study's plan is refused, so a re-run never mixes two studies' tasks.
+/// holds another study's plan is refused, so a re-run never mixes two studies' tasks; a plan that
+/// extends the one there (the same base, its preparations and tasks followed by new ones: entries
+/// added at the end of the study file) is taken, and a re-run keeps the finished tasks.
 pub fn write_plan(dir: &Path, study_text: &str, plan: &Plan) -> Result<()> {
     run::make_out_dir(dir)?;
     let (preps, tasks) = plan_tables(plan)?;
@@ -93,7 +95,8 @@ pub fn write_plan(dir: &Path, study_text: &str, plan: &Plan) -> Result<()> {
     ];
     for (name, bytes) in &files {
         if let Ok(old) = std::fs::read(dir.join(name)) {
-            if old != *bytes {
+            let extends = *name != "base.toml" && old.ends_with(b"\n") && bytes.starts_with(&old);
+            if old != *bytes && !extends {
                 return Err(anyhow!(
                     "{} holds another study (its {name} differs); use another --out or remove it",
                     dir.display()
@@ -218,6 +221,23 @@ mod tests {
         let other = study("[grid]\n\"sample.seed\" = [7]\n");
         let e = write_plan(&w.dir, "", &other).unwrap_err();
         assert_eq!(crate::error::class_of(&e), Class::BadInput);
+    }
+
+    #[test]
+    fn a_plan_with_entries_added_at_the_end_extends_the_study() {
+        let one = "[[list]]\n\"sample.seed\" = 1\n";
+        let w = written("study-extend", one);
+        let two = study(&format!("{one}[[list]]\n\"sample.seed\" = 2\n"));
+        write_plan(&w.dir, "", &two).unwrap();
+        assert_eq!(read_plan(&w.dir).unwrap().tasks, two.tasks);
+        assert_eq!(two.tasks[..1], w.plan.tasks[..]);
+        // The old plan is not an extension of the new one, nor one with an entry put first.
+        let e = write_plan(&w.dir, "", &w.plan).unwrap_err();
+        assert_eq!(crate::error::class_of(&e), Class::BadInput);
+        let first = study(&format!(
+            "[[list]]\n\"sample.seed\" = 3\n{one}[[list]]\n\"sample.seed\" = 2\n"
+        ));
+        assert!(write_plan(&w.dir, "", &first).is_err());
     }
 
     #[test]
