@@ -49,8 +49,6 @@ pub fn make_out_dir(dir: &Path) -> Result<()> {
         .class(Class::BadInput)
 }
 
-pub use crate::records::sidecar;
-
 /// The lock file of a preparation into the sample file `out`: `OUT.lock`.
 fn lock_path_for(out: &Path) -> PathBuf {
     let mut s = out.as_os_str().to_owned();
@@ -453,18 +451,6 @@ fn log_finished(s: &Summary) {
         s.wall_seconds,
         s.particle_steps_per_second
     ));
-}
-
-/// What the summary.json of the run directory `dir` says: its status ("ok", "failed"; None
-/// without a readable one) and, for a finished run, the summary itself.
-// Transitional for the studies, which move to `records::read_status`/`read_outcome`.
-pub fn run_summary(dir: &Path) -> (Option<String>, Option<Summary>) {
-    let status = records::read_status(dir).ok().flatten();
-    let summary = match records::read_outcome(dir) {
-        Ok(Some(records::Outcome::Ok(s))) => Some(*s),
-        _ => None,
-    };
-    (status.map(|s| s.name().to_string()), summary)
 }
 
 /// CTC and PSC from the same sample into OUT/ctc and OUT/psc. On the GPU the two run as one

@@ -7,7 +7,7 @@ use std::sync::OnceLock;
 use triax::config::Config;
 use triax::engine::{EngineSpec, State};
 use triax::protocol::{self, Path as StressPath, PrepareInfo};
-use triax::records::Row;
+use triax::records::{self, Row};
 use triax::sample;
 
 mod common;
@@ -817,9 +817,10 @@ fn a_batch_writes_each_run_directory_as_the_run_alone() {
             "{}: series.csv differs from the run alone",
             path.name()
         );
-        let (status, written) = run::run_summary(out);
-        assert_eq!(status.as_deref(), Some("ok"));
-        assert_eq!(written.unwrap().systems_in_engine, 1);
+        let Some(records::Outcome::Ok(written)) = records::read_outcome(out).unwrap() else {
+            panic!("{}: no finished summary.json", path.name());
+        };
+        assert_eq!(written.systems_in_engine, 1);
         assert!(out.join("config.toml").exists());
         assert!(!run::shear_checkpoint(out).exists());
     }
@@ -968,14 +969,13 @@ fn a_run_that_blows_up_fails_alone_and_its_batch_mates_finish() {
         triax::error::class_of(&err).exit_code(),
         triax::error::Class::Physical.exit_code()
     );
-    let (status, _) = run::run_summary(&dir.join("good"));
-    assert_eq!(status.as_deref(), Some("ok"));
+    let status = |run: &str| records::read_status(&dir.join(run)).unwrap();
+    assert_eq!(status("good"), Some(records::Status::Ok));
     assert!(
         std::fs::read(dir.join("good/series.csv")).unwrap() == alone(StressPath::Ctc, 0.0045).0,
         "the good run differs from the run alone"
     );
-    let (status, _) = run::run_summary(&dir.join("bad"));
-    assert_eq!(status.as_deref(), Some("failed"));
+    assert_eq!(status("bad"), Some(records::Status::Failed));
     std::fs::remove_dir_all(&dir).ok();
 }
 
