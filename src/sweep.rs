@@ -309,12 +309,7 @@ fn precision(l0: f64) -> Result<(String, Vec<XyCurve>)> {
     let names = ["absolute f32", "absolute f64", "reduced (triax)"];
     let mut curves: Vec<XyCurve> = names
         .iter()
-        .map(|s| XyCurve {
-            label: s.to_string(),
-            style: Style::Line,
-            points: Vec::new(),
-            tags: Vec::new(),
-        })
+        .map(|s| XyCurve::new(s.to_string(), Style::Line, Vec::new()))
         .collect();
     for k in 0..=20 {
         let steps = (10f64.powf(2.0 + k as f64 * 0.15)) as u64;

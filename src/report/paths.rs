@@ -104,12 +104,7 @@ pub fn write_figures(runs: &[Run], out_dir: &Path) -> Result<Vec<String>> {
         .collect();
     let curves = |f: fn(&Invariants) -> (f64, f64)| -> Vec<XyCurve> {
         all.iter()
-            .map(|(label, v)| XyCurve {
-                label: label.clone(),
-                style: Style::Line,
-                points: v.iter().map(f).collect(),
-                tags: Vec::new(),
-            })
+            .map(|(label, v)| XyCurve::new(label.clone(), Style::Line, v.iter().map(f).collect()))
             .collect()
     };
     let eq = Axis::linear("deviatoric strain εq (%)");

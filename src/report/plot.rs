@@ -97,6 +97,18 @@ pub struct XyCurve {
     pub tags: Vec<String>,
 }
 
+impl XyCurve {
+    /// A curve without tags.
+    pub fn new(label: impl Into<String>, style: Style, points: Vec<(f64, f64)>) -> Self {
+        XyCurve {
+            label: label.into(),
+            style,
+            points,
+            tags: Vec::new(),
+        }
+    }
+}
+
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 enum Marker {
     Circle,

@@ -265,12 +265,7 @@ fn figures(dir: &Path, plan: &Plan, rows: &[StudyRow], cs: &CriticalState) -> Re
             .map(|r| f(&Invariants::of_row(r), r))
             .collect()
     };
-    let line = |label: String, style, points| XyCurve {
-        label,
-        style,
-        points,
-        tags: Vec::new(),
-    };
+    let line = XyCurve::new;
     let (p_lo, p_hi) = cs.runs.iter().fold((f64::INFINITY, 0.0f64), |(lo, hi), r| {
         (lo.min(r.p_kpa), hi.max(r.p_kpa))
     });

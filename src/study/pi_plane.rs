@@ -290,12 +290,7 @@ fn phi_against_b(dir: &Path, pi: &PiPlane) -> Result<()> {
 /// CTC and PSC, and each criterion's whole surface.
 fn pi_plane_figure(dir: &Path, pi: &PiPlane) -> Result<()> {
     let point = |l: &Level| failure::pi_point(l.q_over_p_at_peak, l.lode_at_peak_deg);
-    let marked = |label: String, style, points| XyCurve {
-        label,
-        style,
-        points,
-        tags: Vec::new(),
-    };
+    let marked = XyCurve::new;
     let mut curves = vec![marked(
         "TT peaks, b = 0 … 1".to_string(),
         Style::MarkedLine,
