@@ -11,7 +11,7 @@ use super::files::task_dir;
 use super::plan::{config_of, Plan};
 use crate::measure::Invariants;
 use crate::records::{self, Path as StressPath, Row, Status};
-use crate::report::stats::{fit_line, through_origin};
+use crate::report::stats::{fit_line, mean_sd, through_origin};
 use crate::report::{Axis, Style, XyCurve};
 use anyhow::Result;
 use std::path::Path;
@@ -59,6 +59,13 @@ pub struct CriticalState {
     /// The largest |e| difference between two seeds of one density and pressure (NaN without
     /// such pairs): the seed scatter the gap is compared with.
     pub seed_scatter_e: f64,
+    /// The pooled standard deviation of e over the seeds of one density and pressure (NaN
+    /// without repeats): each run's own scatter about its group's mean.
+    pub seed_sd_e: f64,
+    /// Mean and standard deviation over the drained runs of the drifts over the window (Δe and
+    /// Δ(q/p)): at a critical state both means are near zero against their spread.
+    pub e_drift_mean_sd: (f64, f64),
+    pub ratio_drift_mean_sd: (f64, f64),
 }
 
 /// A run's mean state over its last `WINDOW` of ε1 (Pa for p and q), and the drifts of e and q/p
@@ -152,6 +159,9 @@ pub fn reading(dir: &Path, plan: &Plan, rows: &[StudyRow]) -> Result<Option<Crit
         phi_cs_deg: (3.0 * m / (6.0 + m)).asin().to_degrees(),
         dense_loose_gap: gaps(&runs),
         seed_scatter_e: seed_scatter(&runs),
+        seed_sd_e: pooled_sd(&runs),
+        e_drift_mean_sd: mean_sd(&runs.iter().map(|r| r.e_drift).collect::<Vec<_>>()),
+        ratio_drift_mean_sd: mean_sd(&runs.iter().map(|r| r.ratio_drift).collect::<Vec<_>>()),
         runs,
     }))
 }
@@ -197,6 +207,30 @@ fn seed_scatter(runs: &[CriticalRun]) -> f64 {
         }
     }
     worst
+}
+
+/// The pooled standard deviation of e within the groups (one density, one pressure) of two or
+/// more seeds: √(Σ (e − ē_group)² / Σ (n_group − 1)).
+fn pooled_sd(runs: &[CriticalRun]) -> f64 {
+    let mut groups: Vec<Vec<f64>> = Vec::new();
+    let mut keys: Vec<(f64, f64)> = Vec::new();
+    for r in runs {
+        let key = (r.prepare_friction, r.confining_pressure_kpa);
+        match keys.iter().position(|k| *k == key) {
+            Some(g) => groups[g].push(r.e),
+            None => {
+                keys.push(key);
+                groups.push(vec![r.e]);
+            }
+        }
+    }
+    let (mut ss, mut dof) = (0.0, 0usize);
+    for g in groups.iter().filter(|g| g.len() > 1) {
+        let (m, _) = mean_sd(g);
+        ss += g.iter().map(|e| (e - m).powi(2)).sum::<f64>();
+        dof += g.len() - 1;
+    }
+    (ss / dof as f64).sqrt()
 }
 
 /// Write the reading's table and figures into `dir` (nothing where the study has none).
@@ -249,8 +283,15 @@ fn markdown(cs: &CriticalState) -> String {
         );
     }
     s += &format!(
-        "\n\nSeed scatter of e_cs (largest difference of two seeds): {:.4}\n",
-        cs.seed_scatter_e
+        "\n\nSeed scatter of e_cs (largest difference of two seeds): {:.4}; pooled standard \
+         deviation of one run's e_cs about its group's mean: {:.4}\n",
+        cs.seed_scatter_e, cs.seed_sd_e
+    );
+    let ((em, es), (rm, rs)) = (cs.e_drift_mean_sd, cs.ratio_drift_mean_sd);
+    s += &format!(
+        "\nDrift over the last {:.0} % of ε1, mean ± sd over the drained runs: Δe {em:+.4} ± \
+         {es:.4}, Δ(q/p) {rm:+.3} ± {rs:.3}\n",
+        100.0 * WINDOW
     );
     s
 }
@@ -278,7 +319,12 @@ fn figures(dir: &Path, plan: &Plan, rows: &[StudyRow], cs: &CriticalState) -> Re
         cs.runs.iter().map(|r| (r.p_kpa, r.e)).collect(),
     )];
     e_p.push(line(
-        format!("e = {:.3} − {:.4} ln p", cs.gamma, cs.lambda),
+        format!(
+            "e = {:.3} {} {:.4} ln p",
+            cs.gamma,
+            if cs.lambda < 0.0 { "+" } else { "−" },
+            cs.lambda.abs()
+        ),
         Style::Line,
         ps.iter()
             .map(|&p| (p, cs.gamma - cs.lambda * p.ln()))
@@ -387,5 +433,34 @@ mod tests {
             critical_of(&rows[..200]).is_none(),
             "20 % is not large enough"
         );
+    }
+
+    #[test]
+    fn seeds_pool_their_scatter_and_densities_compare_by_their_means() {
+        let run = |friction: f64, seed: u64, p: f64, e: f64| CriticalRun {
+            task: 0,
+            prepare_friction: friction,
+            seed,
+            confining_pressure_kpa: p,
+            e0: f64::NAN,
+            e,
+            p_kpa: p,
+            q_kpa: p,
+            e_drift: 0.0,
+            ratio_drift: 0.0,
+        };
+        let runs = [
+            run(0.0, 1, 100.0, 1.0),
+            run(0.0, 2, 100.0, 3.0),
+            run(0.5, 1, 100.0, 2.0),
+            run(0.5, 2, 100.0, 4.0),
+            run(0.5, 3, 100.0, 6.0),
+            run(0.0, 1, 400.0, 9.0),
+        ];
+        // Groups {1, 3} and {2, 4, 6}: squares 2 + 8 over 1 + 2 degrees of freedom.
+        assert!((pooled_sd(&runs) - (10.0f64 / 3.0).sqrt()).abs() < 1e-12);
+        // 100 kPa: loose mean 4 − dense mean 2; 400 kPa has one density only.
+        assert_eq!(gaps(&runs), vec![(100.0, 2.0)]);
+        assert_eq!(seed_scatter(&runs), 4.0);
     }
 }
