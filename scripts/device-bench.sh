@@ -118,11 +118,13 @@ run() {
     if [ -n "${DEVICE_DRY:-}" ]; then
         export TRIAX_ADAPTER=llvmpipe
         export XDG_RUNTIME_DIR="${XDG_RUNTIME_DIR:-$(mktemp -d)}"
-        # lavapipe on two shared cores: the same steps, longer limits.
+        # lavapipe on two shared cores: the same steps, longer limits, and runs only long enough to
+        # prove the wiring (every step's command, files and JSON; the CTC cmp over 3 rows): what
+        # the runs compute on lavapipe, batched against alone included, `cargo test` has asserted.
         scale=4
         small=1000 mid=8000 big=""
-        steps_small=200 steps_mid=100 steps_big=0
-        strain=0.001
+        steps_small=200 steps_mid=20 steps_big=0
+        strain=0.0002
     else
         for f in "$DEV"/gl/*.deb; do dpkg -x "$f" /; done
         ldconfig
