@@ -47,7 +47,7 @@ impl ForceContext<'_> {
             // SAFETY: the CPU has AVX2, just checked.
             return unsafe { self.run_avx2(pairs, springs, outs) };
         }
-        self.run_any(pairs, springs, outs)
+        self.run_any::<false>(pairs, springs, outs)
     }
 
     #[cfg(target_arch = "x86_64")]
@@ -58,31 +58,28 @@ impl ForceContext<'_> {
         springs: &mut [SpringBlock],
         outs: &mut [OutBlock],
     ) {
-        self.run_any(pairs, springs, outs)
+        self.run_any::<true>(pairs, springs, outs)
     }
 
-    /// Gather `LANES` pairs into lanes, evaluate them side by side, store the block.
+    /// Gather `LANES` pairs into lanes, evaluate them side by side, store the block. Full blocks
+    /// gather with AVX2 loads where `AVX2` (the caller has checked the CPU), the same values.
     #[inline(always)]
-    fn run_any(&self, pairs: &[[u32; 2]], springs: &mut [SpringBlock], outs: &mut [OutBlock]) {
+    fn run_any<const AVX2: bool>(
+        &self,
+        pairs: &[[u32; 2]],
+        springs: &mut [SpringBlock],
+        outs: &mut [OutBlock],
+    ) {
         for ((pairs, spring), out) in pairs.chunks(LANES).zip(springs).zip(outs) {
             // Unused lanes of the last block: a quarter cell apart with zero radii, an open pair.
             let mut si = [[0.0; LANES]; 3];
             let mut sj = [[0.25; LANES]; 3];
             let mut p = PairLanes::default();
-            for (l, pair) in pairs.iter().enumerate() {
-                let (bi, bj) = (
-                    &self.bodies[pair[0] as usize],
-                    &self.bodies[pair[1] as usize],
-                );
-                for a in 0..3 {
-                    si[a][l] = bi.s[a];
-                    sj[a][l] = bj.s[a];
-                    p.dv[a][l] = bj.v[a] - bi.v[a];
-                    p.omega_i[a][l] = bi.w[a];
-                    p.omega_j[a][l] = bj.w[a];
-                }
-                p.ri[l] = bi.r;
-                p.rj[l] = bj.r;
+            match <&[[u32; 2]; LANES]>::try_from(pairs) {
+                #[cfg(target_arch = "x86_64")]
+                // SAFETY: `AVX2` only where the CPU has it (see `run`).
+                Ok(full) if AVX2 => unsafe { self.gather_avx2(full, &mut si, &mut sj, &mut p) },
+                _ => self.gather_any(pairs, &mut si, &mut sj, &mut p),
             }
             for a in 0..3 {
                 for l in 0..LANES {
@@ -101,4 +98,93 @@ impl ForceContext<'_> {
             }
         }
     }
+
+    /// The positions, radii, velocity differences v_j − v_i and spins of up to `LANES` pairs,
+    /// lane by lane.
+    #[inline(always)]
+    fn gather_any(
+        &self,
+        pairs: &[[u32; 2]],
+        si: &mut [[f64; LANES]; 3],
+        sj: &mut [[f64; LANES]; 3],
+        p: &mut PairLanes,
+    ) {
+        for (l, pair) in pairs.iter().enumerate() {
+            let (bi, bj) = (
+                &self.bodies[pair[0] as usize],
+                &self.bodies[pair[1] as usize],
+            );
+            for a in 0..3 {
+                si[a][l] = bi.s[a];
+                sj[a][l] = bj.s[a];
+                p.dv[a][l] = bj.v[a] - bi.v[a];
+                p.omega_i[a][l] = bi.w[a];
+                p.omega_j[a][l] = bj.w[a];
+            }
+            p.ri[l] = bi.r;
+            p.rj[l] = bj.r;
+        }
+    }
+
+    /// `gather_any` of a full block: each body's three groups of four (`Body`) loaded whole and
+    /// transposed into lanes, instead of 20 scalar loads a pair.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    #[inline]
+    unsafe fn gather_avx2(
+        &self,
+        pairs: &[[u32; 2]; LANES],
+        si: &mut [[f64; LANES]; 3],
+        sj: &mut [[f64; LANES]; 3],
+        p: &mut PairLanes,
+    ) {
+        use std::arch::x86_64::*;
+        let body = |l: usize, side: usize| {
+            (&self.bodies[pairs[l][side] as usize] as *const Body).cast::<f64>()
+        };
+        let (bi, bj): ([*const f64; LANES], [*const f64; LANES]) = (
+            std::array::from_fn(|l| body(l, 0)),
+            std::array::from_fn(|l| body(l, 1)),
+        );
+        let store = |to: &mut [f64; LANES], v: __m256d| _mm256_storeu_pd(to.as_mut_ptr(), v);
+        // Body: s and r at 0, v at 4, w at 8.
+        let [x, y, z, r] = load_transposed(bi, 0);
+        (store(&mut si[0], x), store(&mut si[1], y), store(&mut si[2], z));
+        store(&mut p.ri, r);
+        let [x, y, z, r] = load_transposed(bj, 0);
+        (store(&mut sj[0], x), store(&mut sj[1], y), store(&mut sj[2], z));
+        store(&mut p.rj, r);
+        let (vi, vj) = (load_transposed(bi, 4), load_transposed(bj, 4));
+        for a in 0..3 {
+            store(&mut p.dv[a], _mm256_sub_pd(vj[a], vi[a]));
+        }
+        let (wi, wj) = (load_transposed(bi, 8), load_transposed(bj, 8));
+        for a in 0..3 {
+            store(&mut p.omega_i[a], wi[a]);
+            store(&mut p.omega_j[a], wj[a]);
+        }
+    }
+}
+
+/// Four f64 at `rows[l] + at` for each lane l, transposed: element e of every row in vector e.
+/// Half rows are loaded and paired across lanes 0/2 and 1/3, so that only four shuffles are left.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+#[inline]
+unsafe fn load_transposed(
+    rows: [*const f64; LANES],
+    at: usize,
+) -> [std::arch::x86_64::__m256d; 4] {
+    use std::arch::x86_64::*;
+    let half = |l: usize, o: usize| _mm_loadu_pd(rows[l].add(at + o));
+    let pair = |lo: __m128d, hi: __m128d| _mm256_insertf128_pd::<1>(_mm256_castpd128_pd256(lo), hi);
+    // [r0e0 r0e1 r2e0 r2e1], [r1e0 r1e1 r3e0 r3e1], and the same for elements 2 and 3.
+    let (t0, t1) = (pair(half(0, 0), half(2, 0)), pair(half(1, 0), half(3, 0)));
+    let (t2, t3) = (pair(half(0, 2), half(2, 2)), pair(half(1, 2), half(3, 2)));
+    [
+        _mm256_unpacklo_pd(t0, t1),
+        _mm256_unpackhi_pd(t0, t1),
+        _mm256_unpacklo_pd(t2, t3),
+        _mm256_unpackhi_pd(t2, t3),
+    ]
 }

@@ -23,13 +23,18 @@ use std::time::Instant;
 
 /// The per-particle state the force pass reads (hot), apart from what only the particle pass and
 /// the sums touch (`Motion`), so that the pair loop's random accesses pull in no unused bytes.
+/// Laid out as three aligned groups of four f64 (s and r, v and a zero, w and a zero), so that
+/// the vector force pass loads each group whole and transposes four bodies into lanes.
 #[derive(Clone, Copy, Default)]
+#[repr(C, align(32))]
 struct Body {
     s: [f64; 3],
-    v: [f64; 3],
-    w: [f64; 3],
     /// Radius (m), here too so that a pair needs no third random access.
     r: f64,
+    v: [f64; 3],
+    _pad_v: f64,
+    w: [f64; 3],
+    _pad_w: f64,
 }
 
 #[derive(Clone, Copy, Default)]
@@ -151,6 +156,7 @@ impl CpuEngine {
                 v: state.vel[i],
                 w: state.omega[i],
                 r: state.radius[i],
+                ..Body::default()
             })
             .collect();
         let mut e = CpuEngine {
