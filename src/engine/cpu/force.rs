@@ -1,7 +1,7 @@
 //! The force pass: every listed pair's contact force, computed once into its own slot, on the
 //! widest vector unit this CPU has.
 
-use super::{Body, CpuEngine, OutBlock, SpringBlock, CHUNK, IN_CONTACT, SLIDING};
+use super::{Body, CpuEngine, PairOut, SpringBlock, CHUNK, IN_CONTACT, SLIDING};
 use crate::cell::Cell;
 use crate::contact::{ContactLaw, PairLanes, LANES};
 use rayon::prelude::*;
@@ -11,6 +11,7 @@ impl CpuEngine {
     pub(super) fn force_pass(&mut self, length_rate: [f64; 3], dt: f64) {
         let ctx = ForceContext {
             bodies: &self.bodies,
+            base: 0,
             cell: self.cell,
             law: self.law,
             length_rate,
@@ -22,7 +23,7 @@ impl CpuEngine {
         self.pool.install(|| {
             springs
                 .par_chunks_mut(CHUNK / LANES)
-                .zip(outs.par_chunks_mut(CHUNK / LANES))
+                .zip(outs.par_chunks_mut(CHUNK))
                 .zip(pairs.par_chunks(CHUNK))
                 .for_each(|((springs, outs), pairs)| ctx.run(pairs, springs, outs));
         });
@@ -30,18 +31,25 @@ impl CpuEngine {
 }
 
 /// What the force pass reads, shared by all its chunks.
-struct ForceContext<'a> {
-    bodies: &'a [Body],
-    cell: Cell,
-    law: ContactLaw,
-    length_rate: [f64; 3],
-    dt: f64,
+pub(super) struct ForceContext<'a> {
+    /// The bodies from particle `base` on: every pair evaluated has both particles there.
+    pub bodies: &'a [Body],
+    pub base: usize,
+    pub cell: Cell,
+    pub law: ContactLaw,
+    pub length_rate: [f64; 3],
+    pub dt: f64,
 }
 
 impl ForceContext<'_> {
+    #[inline(always)]
+    fn body(&self, particle: u32) -> &Body {
+        &self.bodies[particle as usize - self.base]
+    }
+
     /// One chunk of pairs, on the widest vector unit this CPU has (the arithmetic, and so every
     /// result, is the same on all: no fused multiply-adds are formed either way).
-    fn run(&self, pairs: &[[u32; 2]], springs: &mut [SpringBlock], outs: &mut [OutBlock]) {
+    pub fn run(&self, pairs: &[[u32; 2]], springs: &mut [SpringBlock], outs: &mut [PairOut]) {
         #[cfg(target_arch = "x86_64")]
         if std::arch::is_x86_feature_detected!("avx2") {
             // SAFETY: the CPU has AVX2, just checked.
@@ -56,7 +64,7 @@ impl ForceContext<'_> {
         &self,
         pairs: &[[u32; 2]],
         springs: &mut [SpringBlock],
-        outs: &mut [OutBlock],
+        outs: &mut [PairOut],
     ) {
         self.run_any::<true>(pairs, springs, outs)
     }
@@ -68,17 +76,18 @@ impl ForceContext<'_> {
         &self,
         pairs: &[[u32; 2]],
         springs: &mut [SpringBlock],
-        outs: &mut [OutBlock],
+        outs: &mut [PairOut],
     ) {
-        for ((pairs, spring), out) in pairs.chunks(LANES).zip(springs).zip(outs) {
+        for ((pairs, spring), out) in pairs.chunks(LANES).zip(springs).zip(outs.chunks_mut(LANES)) {
             // Unused lanes of the last block: a quarter cell apart with zero radii, an open pair.
             let mut si = [[0.0; LANES]; 3];
             let mut sj = [[0.25; LANES]; 3];
             let mut p = PairLanes::default();
-            match <&[[u32; 2]; LANES]>::try_from(pairs) {
+            let full = <&[[u32; 2]; LANES]>::try_from(pairs).ok().filter(|_| AVX2);
+            match full {
                 #[cfg(target_arch = "x86_64")]
                 // SAFETY: `AVX2` only where the CPU has it (see `run`).
-                Ok(full) if AVX2 => unsafe { self.gather_avx2(full, &mut si, &mut sj, &mut p) },
+                Some(full) => unsafe { self.gather_avx2(full, &mut si, &mut sj, &mut p) },
                 _ => self.gather_any(pairs, &mut si, &mut sj, &mut p),
             }
             for a in 0..3 {
@@ -91,8 +100,12 @@ impl ForceContext<'_> {
             p.ft = spring.ft;
             self.law.evaluate_lanes(&mut p, self.dt);
             spring.ft = p.ft;
-            out.force = p.force;
-            out.n_cross_ft = p.n_cross_ft;
+            match full {
+                #[cfg(target_arch = "x86_64")]
+                // SAFETY: as above.
+                Some(_) => unsafe { store_avx2(&p, out) },
+                _ => store_any(&p, out),
+            }
             for l in 0..LANES {
                 spring.flags[l] = p.touching[l] as u8 * IN_CONTACT + p.sliding[l] as u8 * SLIDING;
             }
@@ -110,10 +123,7 @@ impl ForceContext<'_> {
         p: &mut PairLanes,
     ) {
         for (l, pair) in pairs.iter().enumerate() {
-            let (bi, bj) = (
-                &self.bodies[pair[0] as usize],
-                &self.bodies[pair[1] as usize],
-            );
+            let (bi, bj) = (self.body(pair[0]), self.body(pair[1]));
             for a in 0..3 {
                 si[a][l] = bi.s[a];
                 sj[a][l] = bj.s[a];
@@ -140,7 +150,7 @@ impl ForceContext<'_> {
     ) {
         use std::arch::x86_64::*;
         let body = |l: usize, side: usize| {
-            (&self.bodies[pairs[l][side] as usize] as *const Body).cast::<f64>()
+            (self.body(pairs[l][side]) as *const Body).cast::<f64>()
         };
         let (bi, bj): ([*const f64; LANES], [*const f64; LANES]) = (
             std::array::from_fn(|l| body(l, 0)),
@@ -163,6 +173,41 @@ impl ForceContext<'_> {
             store(&mut p.omega_i[a], wi[a]);
             store(&mut p.omega_j[a], wj[a]);
         }
+    }
+}
+
+/// Each lane's force and `n × ft` into its pair's output.
+#[inline(always)]
+fn store_any(p: &PairLanes, out: &mut [PairOut]) {
+    for (l, o) in out.iter_mut().enumerate() {
+        o.force = [p.force[0][l], p.force[1][l], p.force[2][l], 0.0];
+        o.n_cross_ft = [p.n_cross_ft[0][l], p.n_cross_ft[1][l], p.n_cross_ft[2][l], 0.0];
+    }
+}
+
+/// `store_any` of a full block, each vector transposed from lanes into rows in registers.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+#[inline]
+unsafe fn store_avx2(p: &PairLanes, out: &mut [PairOut]) {
+    use std::arch::x86_64::*;
+    let rows = |v: &[[f64; LANES]; 3]| {
+        let [x, y, z] = v.map(|c| _mm256_loadu_pd(c.as_ptr()));
+        let zero = _mm256_setzero_pd();
+        // [x0 y0 x2 y2], [x1 y1 x3 y3], [z0 0 z2 0], [z1 0 z3 0]
+        let (xy02, xy13) = (_mm256_unpacklo_pd(x, y), _mm256_unpackhi_pd(x, y));
+        let (z02, z13) = (_mm256_unpacklo_pd(z, zero), _mm256_unpackhi_pd(z, zero));
+        [
+            _mm256_permute2f128_pd::<0x20>(xy02, z02),
+            _mm256_permute2f128_pd::<0x20>(xy13, z13),
+            _mm256_permute2f128_pd::<0x31>(xy02, z02),
+            _mm256_permute2f128_pd::<0x31>(xy13, z13),
+        ]
+    };
+    let (force, torque) = (rows(&p.force), rows(&p.n_cross_ft));
+    for (l, o) in out.iter_mut().enumerate() {
+        _mm256_store_pd(o.force.as_mut_ptr(), force[l]);
+        _mm256_store_pd(o.n_cross_ft.as_mut_ptr(), torque[l]);
     }
 }
 

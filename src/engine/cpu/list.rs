@@ -111,7 +111,7 @@ impl CpuEngine {
         self.list_pairs();
         self.springs = carry_history(&self.pairs, old);
         self.outs.clear();
-        self.outs.resize(self.springs.len(), Default::default());
+        self.outs.resize(self.springs.len() * LANES, Default::default());
         self.adjacency();
         for m in &mut self.motion {
             m.disp = [0.0; 3];

@@ -8,6 +8,7 @@
 //! bit-identical, and forces are equal and opposite by construction.
 
 mod force;
+mod fused;
 mod list;
 mod particle;
 mod sums;
@@ -55,12 +56,14 @@ struct SpringBlock {
     flags: [u8; LANES],
 }
 
-/// What the force pass leaves for the gather, for `LANES` consecutive pairs.
+/// What the force pass leaves for the gather, for one pair: one cache line, each vector padded
+/// with a zero, so that the gather adds it with two vector loads.
 #[derive(Clone, Copy, Default)]
-struct OutBlock {
+#[repr(C, align(64))]
+struct PairOut {
     /// Force on the first particle (N).
-    force: [[f64; LANES]; 3],
-    n_cross_ft: [[f64; LANES]; 3],
+    force: [f64; 4],
+    n_cross_ft: [f64; 4],
 }
 
 #[inline(always)]
@@ -97,9 +100,10 @@ pub struct CpuEngine {
     motion: Vec<Motion>,
     /// Neighbour pairs (i < j), sorted by (i, j).
     pairs: Vec<[u32; 2]>,
-    /// Per-pair state and force-pass output in blocks of `LANES` pairs.
+    /// Per-pair state in blocks of `LANES` pairs, and the force pass's output a pair (as many:
+    /// the last block's unused lanes included).
     springs: Vec<SpringBlock>,
-    outs: Vec<OutBlock>,
+    outs: Vec<PairOut>,
     /// CSR over pairs by first particle: pairs own_start[i]..own_start[i+1] have `i` first.
     own_start: Vec<u32>,
     /// Each particle's pairs in the order its gather adds them: those where it is first, then
@@ -284,13 +288,18 @@ impl CpuEngine {
             self.rebuild(&old);
         }
         let t1 = Instant::now();
-        self.force_pass(length_rate, self.phys.dt);
-        let t2 = Instant::now();
+        // FIRE's step comes from the last kick's sums, so it is known before this step's forces.
         let fire = match (&mut self.fire, &self.phys.fire) {
             (Some(state), Some(params)) => Some(state.next(params, self.fire_last)),
             _ => None,
         };
-        let pass = self.particle_pass(length_rate, fire);
+        let (pass, force_seconds) = if self.threads == 1 {
+            self.fused_pass(length_rate, fire)
+        } else {
+            self.force_pass(length_rate, self.phys.dt);
+            let force_seconds = t1.elapsed().as_secs_f64();
+            (self.particle_pass(length_rate, fire), force_seconds)
+        };
         self.max_disp2 = pass.max_d2;
         self.max_v2 = self.max_v2.max(pass.max_v2);
         self.max_dv2 = self.max_dv2.max(pass.max_dv2);
@@ -300,8 +309,8 @@ impl CpuEngine {
         }
         let t3 = Instant::now();
         self.times.rebuild += (t1 - t0).as_secs_f64();
-        self.times.force += (t2 - t1).as_secs_f64();
-        self.times.particle += (t3 - t2).as_secs_f64();
+        self.times.force += force_seconds;
+        self.times.particle += (t3 - t1).as_secs_f64() - force_seconds;
         self.times.steps += 1;
         Ok(())
     }
@@ -408,7 +417,7 @@ impl Engine for CpuEngine {
             + self.kicks.len() * size_of::<[Kick; 2]>()
             + self.pairs.len() * 8
             + self.springs.len() * size_of::<SpringBlock>()
-            + self.outs.len() * size_of::<OutBlock>()
+            + self.outs.len() * size_of::<PairOut>()
             + (self.own_start.len() + self.adj_start.len() + self.adj.len()) * 4;
         bytes as f64 / n
     }

@@ -1,25 +1,25 @@
 //! The particle pass: each particle's contacts gathered in a fixed order, then the kick (FIRE's
 //! mixing in a minimisation) and the drift.
 
-use super::{lane, Body, CpuEngine, Motion, OutBlock, PassOut, CHUNK, SECOND};
+use super::{Body, CpuEngine, Motion, PairOut, PassOut, CHUNK, SECOND};
 use crate::cell::Cell;
-use crate::contact::LANES;
 use crate::engine::{FireStep, FireSums, Kick, FIRE_GROUP};
 use crate::vec3::*;
 use rayon::prelude::*;
 
 /// What the gather reads, shared by all its groups.
-struct Gather<'a> {
-    outs: &'a [OutBlock],
-    adj_start: &'a [u32],
-    adj: &'a [u32],
-    kicks: &'a [[Kick; 2]],
-    radius: &'a [f64],
-    fire: Option<FireStep>,
-    dt: f64,
+pub(super) struct Gather<'a> {
+    /// The force pass's output: every pair of the particles gathered must be there.
+    pub outs: &'a [PairOut],
+    pub adj_start: &'a [u32],
+    pub adj: &'a [u32],
+    pub kicks: &'a [[Kick; 2]],
+    pub radius: &'a [f64],
+    pub fire: Option<FireStep>,
+    pub dt: f64,
     /// 1 / L at mid-step: positions advance with the cell length at mid-step, so ṡ = v / L is
     /// centred in time.
-    inv_lmid: [f64; 3],
+    pub inv_lmid: [f64; 3],
 }
 
 impl Gather<'_> {
@@ -29,26 +29,51 @@ impl Gather<'_> {
     fn contacts(&self, i: usize) -> ([f64; 3], [f64; 3]) {
         let mut f = [0.0; 3];
         let mut t = [0.0; 3];
-        for &e in &self.adj[self.adj_start[i] as usize..self.adj_start[i + 1] as usize] {
-            let k = (e & !SECOND) as usize;
-            let (b, l) = (&self.outs[k / LANES], k % LANES);
+        for &e in self.entries(i) {
+            let o = &self.outs[(e & !SECOND) as usize];
             let sign = ((e & SECOND) as u64) << 32;
-            let fk = lane(&b.force, l).map(|x| f64::from_bits(x.to_bits() ^ sign));
-            f = add(f, fk);
-            t = add(t, lane(&b.n_cross_ft, l));
+            for a in 0..3 {
+                f[a] += f64::from_bits(o.force[a].to_bits() ^ sign);
+                t[a] += o.n_cross_ft[a];
+            }
         }
         (f, scale(t, self.radius[i]))
     }
 
+    /// `contacts` with each pair's output added as two vectors (its padding lanes add zeros).
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    #[inline]
+    unsafe fn contacts_avx2(&self, i: usize) -> ([f64; 3], [f64; 3]) {
+        use std::arch::x86_64::*;
+        let (mut f, mut t) = (_mm256_setzero_pd(), _mm256_setzero_pd());
+        for &e in self.entries(i) {
+            let o = &self.outs[(e & !SECOND) as usize];
+            let sign = _mm256_castsi256_pd(_mm256_set1_epi64x((((e & SECOND) as u64) << 32) as i64));
+            f = _mm256_add_pd(f, _mm256_xor_pd(_mm256_load_pd(o.force.as_ptr()), sign));
+            t = _mm256_add_pd(t, _mm256_load_pd(o.n_cross_ft.as_ptr()));
+        }
+        let (mut fa, mut ta) = ([0.0; 4], [0.0; 4]);
+        _mm256_storeu_pd(fa.as_mut_ptr(), f);
+        _mm256_storeu_pd(ta.as_mut_ptr(), t);
+        ([fa[0], fa[1], fa[2]], scale([ta[0], ta[1], ta[2]], self.radius[i]))
+    }
+
+    /// Particle `i`'s entries in `adj`.
+    #[inline(always)]
+    fn entries(&self, i: usize) -> &[u32] {
+        &self.adj[self.adj_start[i] as usize..self.adj_start[i + 1] as usize]
+    }
+
     /// One group on the widest vector unit this CPU has (the same arithmetic, so the same bits:
     /// no fused multiply-adds are formed either way).
-    fn group(&self, first: usize, bodies: &mut [Body], motion: &mut [Motion]) -> PassOut {
+    pub fn group(&self, first: usize, bodies: &mut [Body], motion: &mut [Motion]) -> PassOut {
         #[cfg(target_arch = "x86_64")]
         if std::arch::is_x86_feature_detected!("avx2") {
             // SAFETY: the CPU has AVX2, just checked.
             return unsafe { self.group_avx2(first, bodies, motion) };
         }
-        self.group_any(first, bodies, motion)
+        self.group_any::<false>(first, bodies, motion)
     }
 
     #[cfg(target_arch = "x86_64")]
@@ -59,16 +84,26 @@ impl Gather<'_> {
         bodies: &mut [Body],
         motion: &mut [Motion],
     ) -> PassOut {
-        self.group_any(first, bodies, motion)
+        self.group_any::<true>(first, bodies, motion)
     }
 
     /// One group of `FIRE_GROUP` particles from particle `first`: gather, kick, drift.
     #[inline(always)]
-    fn group_any(&self, first: usize, bodies: &mut [Body], motion: &mut [Motion]) -> PassOut {
+    fn group_any<const AVX2: bool>(
+        &self,
+        first: usize,
+        bodies: &mut [Body],
+        motion: &mut [Motion],
+    ) -> PassOut {
         let mut out = PassOut::default();
         for (o, (b, m)) in bodies.iter_mut().zip(motion.iter_mut()).enumerate() {
             let i = first + o;
-            let (f, t) = self.contacts(i);
+            let (f, t) = match AVX2 {
+                #[cfg(target_arch = "x86_64")]
+                // SAFETY: `AVX2` only where the CPU has it (see `group`).
+                true => unsafe { self.contacts_avx2(i) },
+                _ => self.contacts(i),
+            };
             m.force = f;
             m.torque = t;
             let v_before = self.kick(i, b, f, t, &mut out.fire);
@@ -141,9 +176,7 @@ impl CpuEngine {
             radius: &self.radius,
             fire,
             dt,
-            inv_lmid: std::array::from_fn(|k| {
-                1.0 / (self.cell.length[k] + 0.5 * dt * length_rate[k])
-            }),
+            inv_lmid: inv_lmid(self.cell.length, length_rate, dt),
         };
         let groups = &mut self.groups;
         groups.resize(self.bodies.len().div_ceil(FIRE_GROUP), PassOut::default());
@@ -158,6 +191,18 @@ impl CpuEngine {
                     *out = gather.group(g * FIRE_GROUP, bodies, motion)
                 });
         });
+        PassOut::combine(groups)
+    }
+}
+
+/// 1 / L at mid-step of a cell of lengths `length` (m) changing at `length_rate` (m/s).
+pub(super) fn inv_lmid(length: [f64; 3], length_rate: [f64; 3], dt: f64) -> [f64; 3] {
+    std::array::from_fn(|k| 1.0 / (length[k] + 0.5 * dt * length_rate[k]))
+}
+
+impl PassOut {
+    /// The groups' outputs in group order: maxima, and the FIRE sums added in that order.
+    pub(super) fn combine(groups: &[PassOut]) -> PassOut {
         groups.iter().fold(PassOut::default(), |a, g| PassOut {
             max_d2: a.max_d2.max(g.max_d2),
             max_v2: a.max_v2.max(g.max_v2),

@@ -26,7 +26,8 @@ impl CpuEngine {
         let (_, branch) = self.cell.branch(&bi.s, &bj.s);
         let d = norm(branch);
         let n = scale(branch, 1.0 / d);
-        let f = scale(lane(&self.outs[k / LANES].force, k % LANES), -1.0);
+        let o = self.outs[k].force;
+        let f = scale([o[0], o[1], o[2]], -1.0);
         let r_min = bi.r.min(bj.r);
         ContactView {
             branch,
