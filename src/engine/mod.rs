@@ -445,6 +445,14 @@ impl PhaseTimes {
         }
     }
 
+    /// `total` plus `more`, either of which may be missing (an engine that does not time itself).
+    pub fn add(total: Option<Self>, more: Option<Self>) -> Option<Self> {
+        match (total, more) {
+            (Some(a), Some(b)) => Some(a.plus(b)),
+            (a, b) => a.or(b),
+        }
+    }
+
     /// The time spent since `before`.
     pub fn since(self, before: Self) -> Self {
         PhaseTimes {

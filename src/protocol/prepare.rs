@@ -4,7 +4,7 @@
 
 use super::{log_engine, one, physics, Checkpoints, Pipeline, Reading, RESTART_EVERY};
 use crate::config::{Config, PrepareMethod};
-use crate::engine::{Each, EngineInfo, EngineSpec, Fire, Physics, State, Sums};
+use crate::engine::{Each, EngineInfo, EngineSpec, Fire, PhaseSplit, PhaseTimes, Physics, State, Sums};
 use crate::measure;
 use crate::records::{PrepareInfo, PrepareProgress};
 use crate::servo::{Axis, Gains, Servo};
@@ -293,6 +293,7 @@ fn quench(
         pipe.submitted(),
         measure::void_ratio(&r.cell, solid)
     ));
+    log_split(log, "quench", pipe.batch.phase_times(), pipe.submitted());
     Ok((pipe.batch.state(0)?, r, pipe.submitted()))
 }
 
@@ -312,6 +313,7 @@ fn run_stages(
     let solid = state.solid_volume();
     let stages = stage_list(cfg);
     let mut info = None;
+    let (steps_before, mut times) = (prog.steps, None);
     while prog.stage < stages.len() {
         let engine = spec.create(&state, relax)?;
         let mut pipe = Pipeline::new(Box::new(Each::new(vec![engine])), prog.steps);
@@ -325,6 +327,7 @@ fn run_stages(
         let stage = stages[prog.stage];
         let done = stage_segment(&mut pipe, cfg, stage, relax.dt, prog, n, solid, log)?;
         state = pipe.batch.state(0)?;
+        times = PhaseTimes::add(times, pipe.batch.phase_times());
         prog.wall_seconds = wall();
         if done {
             prog.stage += 1;
@@ -334,6 +337,7 @@ fn run_stages(
         ckpt.boundary(cfg, &state, prog, done)?;
         super::stop_if_asked("prepare", prog.steps)?;
     }
+    log_split(log, "stages", times, prog.steps - steps_before);
     Ok((state, info))
 }
 
@@ -410,6 +414,7 @@ fn hold(
         sums: engine.sums()?,
         cell: engine.cell(),
     };
+    log_split(log, "hold", engine.phase_times(), p.hold_steps);
     let (p0, p1) = (mean_stress(&before), mean_stress(&after));
     let change = (p1 - p0) / p0;
     let unbalanced = measure::unbalanced(&after.sums, n);
@@ -429,6 +434,16 @@ fn hold(
         info: Some(info),
     };
     Ok((engine.state()?, hold))
+}
+
+/// Where a phase's steps went, for an engine that times them (the CPU engine).
+fn log_split(log: &dyn Fn(&str), phase: &str, times: Option<PhaseTimes>, steps: u64) {
+    if let Some(t) = times.filter(|_| steps > 0) {
+        log(&format!(
+            "prepare {phase}: {} over {steps} steps",
+            PhaseSplit::per_step(t, steps).line()
+        ));
+    }
 }
 
 /// The rattler fraction of a packing at `friction` and 2Nc/N over the spheres that are not

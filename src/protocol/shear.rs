@@ -173,9 +173,7 @@ pub fn shear(
         segment(&mut pipe, &mut runs, &live, interval, &clock)?;
         step = pipe.submitted();
         let (going, states) = restart(&mut pipe, &mut runs, &live, &clock)?;
-        if let Some(t) = pipe.batch.phase_times() {
-            times = Some(times.map_or(t, |a| a.plus(t)));
-        }
+        times = PhaseTimes::add(times, pipe.batch.phase_times());
         if going.is_empty() {
             break;
         }
