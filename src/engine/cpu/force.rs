@@ -1,10 +1,9 @@
 //! The force pass: every listed pair's contact force, computed once into its own slot, on the
 //! widest vector unit this CPU has.
 
-use super::{Body, CpuEngine, PairOut, SpringBlock, CHUNK, IN_CONTACT, SLIDING};
+use super::{share, Body, CpuEngine, PairOut, SpringBlock, IN_CONTACT, SLIDING};
 use crate::cell::Cell;
 use crate::contact::{ContactLaw, PairLanes, LANES};
-use rayon::prelude::*;
 
 impl CpuEngine {
     /// Contact forces for every listed pair at the current positions.
@@ -17,16 +16,21 @@ impl CpuEngine {
             length_rate,
             dt,
         };
-        let pairs = &self.pairs;
-        let springs = &mut self.springs;
-        let outs = &mut self.outs;
-        self.pool.install(|| {
-            springs
-                .par_chunks_mut(CHUNK / LANES)
-                .zip(outs.par_chunks_mut(CHUNK))
-                .zip(pairs.par_chunks(CHUNK))
-                .for_each(|((springs, outs), pairs)| ctx.run(pairs, springs, outs));
-        });
+        // Each thread a contiguous share of the blocks.
+        let per = share(self.springs.len(), self.threads);
+        let to_pair = |block: usize| (block * LANES).min(self.pairs.len());
+        let mut parts: Vec<_> = self
+            .springs
+            .chunks_mut(per)
+            .zip(self.outs.chunks_mut(per * LANES))
+            .enumerate()
+            .map(|(t, (springs, outs))| {
+                let pairs = &self.pairs[to_pair(t * per)..to_pair(t * per + springs.len())];
+                (pairs, springs, outs)
+            })
+            .collect();
+        self.team
+            .each(&mut parts, |(pairs, springs, outs)| ctx.run(pairs, springs, outs));
     }
 }
 

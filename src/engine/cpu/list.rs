@@ -1,12 +1,11 @@
 //! The neighbour list: cell-list binning (O(N)), the half list of pairs (i < j) sorted by (i, j),
 //! the tangential history carried from the old list, and each particle's pairs for the gather.
 
-use super::{CpuEngine, SpringBlock, CHUNK, IN_CONTACT, SECOND};
+use super::{share, CpuEngine, SpringBlock, IN_CONTACT, SECOND};
 use crate::cell::Cell;
 use crate::contact::LANES;
 use crate::engine::ContactHistory;
 use crate::vec3::dot;
-use rayon::prelude::*;
 
 /// Particles binned into cells at least one listing distance wide, as a counting sort.
 struct Bins {
@@ -128,32 +127,29 @@ impl CpuEngine {
         let s: Vec<[f64; 3]> = self.bodies.iter().map(|b| b.s).collect();
         let bins = Bins::new(&s, self.cell.length, 2.0 * self.max_radius + skin);
         let (radius, cell) = (&self.radius, self.cell);
-        // One list per chunk of particles, each particle's partners sorted, and where each
-        // particle's partners end in it.
-        let lists: Vec<(Vec<u32>, Vec<u32>)> = self.pool.install(|| {
-            s.par_chunks(CHUNK)
-                .enumerate()
-                .map(|(c, chunk)| {
-                    let (mut js, mut ends) = (Vec::new(), Vec::with_capacity(chunk.len()));
-                    for (o, si) in chunk.iter().enumerate() {
-                        let i = c * CHUNK + o;
-                        let from = js.len();
-                        bins.candidates(i, si, &cell, |j| radius[i] + radius[j] + skin, &mut js);
-                        js[from..].sort_unstable();
-                        ends.push(js.len() as u32);
-                    }
-                    (js, ends)
-                })
-                .collect()
+        // One list per thread's share of the particles, each particle's partners sorted, and
+        // where each particle's partners end in it.
+        let per = share(n, self.threads);
+        let mut lists: Vec<(usize, Vec<u32>, Vec<u32>)> = (0..n.div_ceil(per))
+            .map(|t| (t * per, Vec::new(), Vec::new()))
+            .collect();
+        self.team.each(&mut lists, |(first, js, ends)| {
+            for (o, si) in s[*first..(*first + per).min(n)].iter().enumerate() {
+                let i = *first + o;
+                let from = js.len();
+                bins.candidates(i, si, &cell, |j| radius[i] + radius[j] + skin, js);
+                js[from..].sort_unstable();
+                ends.push(js.len() as u32);
+            }
         });
-        let total: usize = lists.iter().map(|l| l.0.len()).sum();
+        let total: usize = lists.iter().map(|l| l.1.len()).sum();
         self.pairs.clear();
         self.pairs.reserve(total);
         self.own_start.clear();
         self.own_start.reserve(n + 1);
         self.own_start.push(0);
         let mut i = 0u32;
-        for (js, ends) in &lists {
+        for (_, js, ends) in &lists {
             let mut from = 0;
             for &end in ends {
                 let end = end as usize;

@@ -12,6 +12,7 @@ mod fused;
 mod list;
 mod particle;
 mod sums;
+mod team;
 
 use super::{
     strain_ahead, BodyConstants, ContactHistory, Counters, Engine, EngineInfo, FireState, FireSums,
@@ -66,6 +67,11 @@ struct PairOut {
     n_cross_ft: [f64; 4],
 }
 
+/// Items a thread takes when `items` are shared out in contiguous runs among `threads`.
+fn share(items: usize, threads: usize) -> usize {
+    items.div_ceil(threads).max(1)
+}
+
 #[inline(always)]
 fn lane(v: &[[f64; LANES]; 3], l: usize) -> [f64; 3] {
     [v[0][l], v[1][l], v[2][l]]
@@ -85,8 +91,6 @@ struct PassOut {
 const SECOND: u32 = 1 << 31;
 const IN_CONTACT: u8 = 1;
 const SLIDING: u8 = 2;
-/// Work items per rayon task: large enough to amortise scheduling, small enough to balance 2–16 cores.
-const CHUNK: usize = 512;
 
 pub struct CpuEngine {
     phys: Physics,
@@ -125,8 +129,8 @@ pub struct CpuEngine {
     schedule: ListSchedule,
     /// Guards that fired between decisions (see `ListRule`).
     replays: u64,
-    /// Shared so that `advance` can enter it once for all its steps (see there).
-    pool: std::sync::Arc<rayon::ThreadPool>,
+    /// The threads of the passes: each takes a contiguous share of the pairs and particles.
+    team: team::Team,
     threads: usize,
     /// Sums asked for by `request_sums`, oldest first.
     requested: std::collections::VecDeque<(Sums, Cell)>,
@@ -148,11 +152,7 @@ impl CpuEngine {
         } else {
             threads
         };
-        let pool = std::sync::Arc::new(
-            rayon::ThreadPoolBuilder::new()
-                .num_threads(threads)
-                .build()?,
-        );
+        let team = team::Team::new(threads)?;
         let n = state.len();
         let bodies = (0..n)
             .map(|i| Body {
@@ -196,7 +196,7 @@ impl CpuEngine {
             max_dv2: 0.0,
             schedule: ListSchedule::new(phys.check_every),
             replays: 0,
-            pool,
+            team,
             threads,
             requested: Default::default(),
             fire: phys.fire.as_ref().map(FireState::new),
@@ -341,15 +341,10 @@ impl Engine for CpuEngine {
     }
 
     fn advance(&mut self, steps: u32, length_rate: [f64; 3]) -> Result<()> {
-        // Run every step from inside the pool: each pass's `install` is then a plain call on a
-        // worker, instead of a hand-over from this thread and a wake-up of the workers twice a step.
-        let pool = self.pool.clone();
-        pool.install(|| {
-            for _ in 0..steps {
-                self.step(length_rate)?;
-            }
-            Ok(())
-        })
+        for _ in 0..steps {
+            self.step(length_rate)?;
+        }
+        Ok(())
     }
 
     fn sums(&mut self) -> Result<Sums> {

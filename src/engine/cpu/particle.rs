@@ -1,11 +1,10 @@
 //! The particle pass: each particle's contacts gathered in a fixed order, then the kick (FIRE's
 //! mixing in a minimisation) and the drift.
 
-use super::{Body, CpuEngine, Motion, PairOut, PassOut, CHUNK, SECOND};
+use super::{share, Body, CpuEngine, Motion, PairOut, PassOut, SECOND};
 use crate::cell::Cell;
 use crate::engine::{FireStep, FireSums, Kick, FIRE_GROUP};
 use crate::vec3::*;
-use rayon::prelude::*;
 
 /// What the gather reads, shared by all its groups.
 pub(super) struct Gather<'a> {
@@ -180,16 +179,23 @@ impl CpuEngine {
         };
         let groups = &mut self.groups;
         groups.resize(self.bodies.len().div_ceil(FIRE_GROUP), PassOut::default());
-        self.pool.install(|| {
-            self.bodies
-                .par_chunks_mut(FIRE_GROUP)
-                .zip(self.motion.par_chunks_mut(FIRE_GROUP))
-                .zip(groups.par_iter_mut())
-                .enumerate()
-                .with_min_len(CHUNK / FIRE_GROUP)
-                .for_each(|(g, ((bodies, motion), out))| {
-                    *out = gather.group(g * FIRE_GROUP, bodies, motion)
-                });
+        // Each thread a contiguous share of the groups.
+        let per = share(groups.len(), self.threads);
+        let mut parts: Vec<_> = self
+            .bodies
+            .chunks_mut(per * FIRE_GROUP)
+            .zip(self.motion.chunks_mut(per * FIRE_GROUP))
+            .zip(groups.chunks_mut(per))
+            .enumerate()
+            .collect();
+        self.team.each(&mut parts, |(t, ((bodies, motion), outs))| {
+            let groups = bodies
+                .chunks_mut(FIRE_GROUP)
+                .zip(motion.chunks_mut(FIRE_GROUP))
+                .zip(outs.iter_mut());
+            for (g, ((bodies, motion), out)) in groups.enumerate() {
+                *out = gather.group((*t * per + g) * FIRE_GROUP, bodies, motion);
+            }
         });
         PassOut::combine(groups)
     }
