@@ -2,6 +2,7 @@
 //! particle order, so that they depend on nothing but the state. GPU twin: engine/gpu/reduce.rs.
 
 use super::{lane, CpuEngine, IN_CONTACT, LANES, SLIDING};
+use crate::cell::Cell;
 use crate::engine::Sums;
 use crate::vec3::*;
 use anyhow::Result;
@@ -18,35 +19,76 @@ struct ContactView {
     r_min: f64,
 }
 
-impl CpuEngine {
-    #[inline(always)]
-    fn contact_view(&self, k: usize) -> ContactView {
-        let [i, j] = self.pairs[k];
-        let (bi, bj) = (&self.bodies[i as usize], &self.bodies[j as usize]);
-        let (_, branch) = self.cell.branch(&bi.s, &bj.s);
-        let d = norm(branch);
-        let n = scale(branch, 1.0 / d);
-        let o = self.outs[k].force;
-        let f = scale([o[0], o[1], o[2]], -1.0);
-        let r_min = bi.r.min(bj.r);
+/// `ContactView`s of the `LANES` pairs of one block, computed side by side (the same arithmetic
+/// lane by lane as one at a time, so the same bits), for the sums to add in pair order.
+#[derive(Default)]
+struct ViewLanes {
+    branch: [[f64; LANES]; 3],
+    n: [[f64; LANES]; 3],
+    f: [[f64; LANES]; 3],
+    fn_mag: [f64; LANES],
+    overlap_ratio: [f64; LANES],
+    r_min: [f64; LANES],
+}
+
+impl ViewLanes {
+    fn lane(&self, l: usize) -> ContactView {
         ContactView {
-            branch,
-            n,
-            f,
-            fn_mag: dot(f, n),
-            overlap_ratio: (bi.r + bj.r - d) / r_min,
-            r_min,
+            branch: lane(&self.branch, l),
+            n: lane(&self.n, l),
+            f: lane(&self.f, l),
+            fn_mag: self.fn_mag[l],
+            overlap_ratio: self.overlap_ratio[l],
+            r_min: self.r_min[l],
         }
     }
+}
 
-    /// The pairs in contact, in pair order.
-    fn contacts(&self) -> impl Iterator<Item = usize> + '_ {
-        self.springs.iter().enumerate().flat_map(move |(b, block)| {
-            let len = LANES.min(self.pairs.len() - b * LANES);
-            (0..len)
-                .filter(move |&l| block.flags[l] & IN_CONTACT != 0)
-                .map(move |l| b * LANES + l)
-        })
+impl CpuEngine {
+    /// The views of block `b`'s pairs (lanes past the last pair: pair 0 again, never added, as
+    /// they are not in contact).
+    #[inline(always)]
+    fn view_lanes(&self, b: usize) -> ViewLanes {
+        let mut v = ViewLanes::default();
+        let (mut si, mut sj) = ([[0.0; LANES]; 3], [[0.0; LANES]; 3]);
+        let (mut ri, mut rj) = ([0.0; LANES], [0.0; LANES]);
+        for l in 0..LANES {
+            let k = if b * LANES + l < self.pairs.len() { b * LANES + l } else { 0 };
+            let [i, j] = self.pairs[k];
+            let (bi, bj) = (&self.bodies[i as usize], &self.bodies[j as usize]);
+            let o = &self.outs[k].force;
+            for a in 0..3 {
+                si[a][l] = bi.s[a];
+                sj[a][l] = bj.s[a];
+                v.f[a][l] = o[a];
+            }
+            (ri[l], rj[l]) = (bi.r, bj.r);
+        }
+        for l in 0..LANES {
+            for a in 0..3 {
+                v.branch[a][l] = Cell::min_image(sj[a][l] - si[a][l]) * self.cell.length[a];
+                v.f[a][l] *= -1.0;
+            }
+            let branch = lane(&v.branch, l);
+            let d = norm(branch);
+            let n = scale(branch, 1.0 / d);
+            for a in 0..3 {
+                v.n[a][l] = n[a];
+            }
+            v.r_min[l] = ri[l].min(rj[l]);
+            v.fn_mag[l] = dot(lane(&v.f, l), n);
+            v.overlap_ratio[l] = (ri[l] + rj[l] - d) / v.r_min[l];
+        }
+        v
+    }
+
+    /// Every block with a pair in contact, and its views.
+    fn contact_blocks(&self) -> impl Iterator<Item = (usize, ViewLanes)> + '_ {
+        self.springs
+            .iter()
+            .enumerate()
+            .filter(|(_, block)| block.flags.iter().any(|f| f & IN_CONTACT != 0))
+            .map(|(b, _)| (b, self.view_lanes(b)))
     }
 
     /// Every sum, or (`full` false) every sum but the strong and weak fabric, left NaN: the
@@ -66,28 +108,47 @@ impl CpuEngine {
         s.check_finite()
     }
 
-    /// The sums over contacts but the strong and weak fabric.
+    /// The sums over contacts but the strong and weak fabric, on the widest vector unit this
+    /// CPU has (the same arithmetic, so the same bits).
     fn contact_sums(&self) -> Sums {
+        #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("avx2") {
+            // SAFETY: the CPU has AVX2, just checked.
+            return unsafe { self.contact_sums_avx2() };
+        }
+        self.contact_sums_any()
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    unsafe fn contact_sums_avx2(&self) -> Sums {
+        self.contact_sums_any()
+    }
+
+    /// Each contact's terms added in pair order.
+    #[inline(always)]
+    fn contact_sums_any(&self) -> Sums {
         let mut s = Sums::default();
-        for k in self.contacts() {
-            let c = self.contact_view(k);
-            for a in 0..3 {
-                for b in 0..3 {
-                    s.force_branch[a][b] += c.f[a] * c.branch[b];
-                    s.fabric[a][b] += c.n[a] * c.n[b];
+        for (b, views) in self.contact_blocks() {
+            let block = &self.springs[b];
+            for l in (0..LANES).filter(|&l| block.flags[l] & IN_CONTACT != 0) {
+                let c = views.lane(l);
+                for a in 0..3 {
+                    for b in 0..3 {
+                        s.force_branch[a][b] += c.f[a] * c.branch[b];
+                        s.fabric[a][b] += c.n[a] * c.n[b];
+                    }
+                    s.stiffness[a] += self.law.affine_stiffness(c.branch[a] * c.n[a]);
                 }
-                s.stiffness[a] += self.law.affine_stiffness(c.branch[a] * c.n[a]);
+                s.sum_normal_force += c.fn_mag;
+                if block.flags[l] & SLIDING != 0 {
+                    s.n_sliding += 1;
+                }
+                let overlap = c.overlap_ratio * c.r_min;
+                s.elastic_energy += self.law.elastic_energy(overlap, lane(&block.ft, l));
+                s.max_overlap_ratio = s.max_overlap_ratio.max(c.overlap_ratio);
+                s.n_contacts += 1;
             }
-            s.sum_normal_force += c.fn_mag;
-            let block = &self.springs[k / LANES];
-            if block.flags[k % LANES] & SLIDING != 0 {
-                s.n_sliding += 1;
-            }
-            let overlap = c.overlap_ratio * c.r_min;
-            let ft = lane(&block.ft, k % LANES);
-            s.elastic_energy += self.law.elastic_energy(overlap, ft);
-            s.max_overlap_ratio = s.max_overlap_ratio.max(c.overlap_ratio);
-            s.n_contacts += 1;
         }
         s
     }
@@ -98,16 +159,19 @@ impl CpuEngine {
             return;
         }
         let mean = s.sum_normal_force / s.n_contacts as f64;
-        for k in self.contacts() {
-            let c = self.contact_view(k);
-            let target = if c.fn_mag > mean {
-                &mut s.fabric_strong
-            } else {
-                &mut s.fabric_weak
-            };
-            for a in 0..3 {
-                for b in 0..3 {
-                    target[a][b] += c.n[a] * c.n[b];
+        for (b, views) in self.contact_blocks() {
+            let block = &self.springs[b];
+            for l in (0..LANES).filter(|&l| block.flags[l] & IN_CONTACT != 0) {
+                let c = views.lane(l);
+                let target = if c.fn_mag > mean {
+                    &mut s.fabric_strong
+                } else {
+                    &mut s.fabric_weak
+                };
+                for a in 0..3 {
+                    for b in 0..3 {
+                        target[a][b] += c.n[a] * c.n[b];
+                    }
                 }
             }
         }
