@@ -69,7 +69,9 @@ impl Bins {
         (v, len)
     }
 
-    /// Push every j > i within `rc(j)` of particle i (at `si`) onto `out`, in no order.
+    /// Push every j > i within `rc(j)` of particle i (at `si`) onto `out`, in no order. Cells
+    /// along the last axis are adjacent in `order`, so each (x, y) neighbour row of up to three
+    /// cells is scanned as one run where it does not wrap.
     fn candidates(
         &self,
         i: usize,
@@ -82,11 +84,18 @@ impl Bins {
         let (xa, na) = Self::neighbours(ci[0], self.nc[0]);
         let (xb, nb) = Self::neighbours(ci[1], self.nc[1]);
         let (xc, ncc) = Self::neighbours(ci[2], self.nc[2]);
+        // The z cells as runs of consecutive cells: one run unless the row wraps (or is short).
+        let one_run = ncc == 3 && xc[2] == xc[0] + 2;
+        let runs: &[(usize, usize)] = &if one_run {
+            [(xc[0], xc[2]), (0, 0), (0, 0)]
+        } else {
+            [(xc[0], xc[0]), (xc[1], xc[1]), (xc[2], xc[2])]
+        }[..if one_run { 1 } else { ncc }];
         for &a in &xa[..na] {
             for &b in &xb[..nb] {
-                for &c in &xc[..ncc] {
-                    let cf = self.flat([a, b, c]);
-                    let (lo, hi) = (self.start[cf] as usize, self.start[cf + 1] as usize);
+                for &(c0, c1) in runs {
+                    let lo = self.start[self.flat([a, b, c0])] as usize;
+                    let hi = self.start[self.flat([a, b, c1]) + 1] as usize;
                     for (&j, sj) in self.order[lo..hi].iter().zip(&self.pos[lo..hi]) {
                         if (j as usize) <= i {
                             continue;
