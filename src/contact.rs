@@ -95,6 +95,19 @@ fn select(c: bool, a: f64, b: f64) -> f64 {
     }
 }
 
+/// `$law.$f::<ROTATE, FRICTIONLESS>($args)`, the variant chosen once for a pair or a block:
+/// `ROTATE` where a spring is carried, `FRICTIONLESS` where μ = 0 (see `ContactLaw::law`).
+macro_rules! with_variant {
+    ($law:expr, $springs:expr, $f:ident, $($arg:expr),*) => {
+        match ($springs, $law.friction == 0.0) {
+            (true, false) => $law.$f::<true, false>($($arg),*),
+            (true, true) => $law.$f::<true, true>($($arg),*),
+            (false, false) => $law.$f::<false, false>($($arg),*),
+            (false, true) => $law.$f::<false, true>($($arg),*),
+        }
+    };
+}
+
 impl ContactLaw {
     /// The normal force (N) of spheres of radii `ri`, `rj` whose centres are `distance` apart:
     /// kn × overlap (no normal damping), zero apart. What `evaluate` applies along the normal.
@@ -127,12 +140,7 @@ impl ContactLaw {
     #[inline(always)]
     pub fn evaluate(&self, k: &PairKinematics, dt: f64, ft: &mut [f64; 3]) -> Option<ContactForce> {
         let rotate = ft.iter().any(|x| x.to_bits() << 1 != 0);
-        let (c, touching) = match (rotate, self.friction == 0.0) {
-            (true, false) => self.law::<true, false>(k, dt, ft),
-            (true, true) => self.law::<true, true>(k, dt, ft),
-            (false, false) => self.law::<false, false>(k, dt, ft),
-            (false, true) => self.law::<false, true>(k, dt, ft),
-        };
+        let (c, touching) = with_variant!(self, rotate, law, k, dt, ft);
         touching.then_some(c)
     }
 
@@ -143,12 +151,7 @@ impl ContactLaw {
     #[inline(always)]
     pub fn evaluate_lanes(&self, p: &mut PairLanes, dt: f64) {
         let springs = p.ft.iter().flatten().any(|x| x.to_bits() << 1 != 0);
-        match (springs, self.friction == 0.0) {
-            (true, false) => self.lanes::<true, false>(p, dt),
-            (true, true) => self.lanes::<true, true>(p, dt),
-            (false, false) => self.lanes::<false, false>(p, dt),
-            (false, true) => self.lanes::<false, true>(p, dt),
-        }
+        with_variant!(self, springs, lanes, p, dt)
     }
 
     #[inline(always)]
