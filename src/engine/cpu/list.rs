@@ -1,7 +1,7 @@
 //! The neighbour list: cell-list binning (O(N)), the half list of pairs (i < j) sorted by (i, j),
 //! the tangential history carried from the old list, and each particle's pairs for the gather.
 
-use super::{share, CpuEngine, SpringBlock, IN_CONTACT, SECOND};
+use super::{lane, share, CpuEngine, SpringBlock, IN_CONTACT, SECOND};
 use crate::cell::Cell;
 use crate::contact::LANES;
 use crate::engine::ContactHistory;
@@ -116,9 +116,25 @@ impl CpuEngine {
     /// Rebuild the neighbour list, carrying the tangential history of `old` (sorted by (i, j))
     /// into the new list.
     pub(super) fn rebuild(&mut self, old: &[ContactHistory]) {
+        let old = old.iter().map(|h| ([h.i, h.j], h.ft));
+        self.rebuild_from(old);
+    }
+
+    /// Rebuild the neighbour list, carrying the current contacts' springs into it.
+    pub(super) fn rebuild_carrying(&mut self) {
+        let (pairs, springs) = (std::mem::take(&mut self.pairs), std::mem::take(&mut self.springs));
+        let old = pairs.iter().enumerate().filter_map(|(k, &pair)| {
+            let block = &springs[k / LANES];
+            (block.flags[k % LANES] & IN_CONTACT != 0).then(|| (pair, lane(&block.ft, k % LANES)))
+        });
+        self.rebuild_from(old);
+    }
+
+    /// Rebuild the neighbour list, carrying the springs `old` ((i, j) and ft, sorted by (i, j)).
+    fn rebuild_from(&mut self, old: impl Iterator<Item = ([u32; 2], [f64; 3])>) {
         self.list_pairs();
         self.springs = carry_history(&self.pairs, old);
-        self.outs.clear();
+        // Every output is written by the force pass before anything reads it.
         self.outs.resize(self.springs.len() * LANES, Default::default());
         self.adjacency();
         for m in &mut self.motion {
@@ -202,17 +218,20 @@ impl CpuEngine {
 
 /// The springs of the new list `pairs`: both lists are sorted by (i, j), so one merge finds every
 /// old contact.
-fn carry_history(pairs: &[[u32; 2]], old: &[ContactHistory]) -> Vec<SpringBlock> {
+fn carry_history(
+    pairs: &[[u32; 2]],
+    old: impl Iterator<Item = ([u32; 2], [f64; 3])>,
+) -> Vec<SpringBlock> {
     let mut springs = vec![SpringBlock::default(); pairs.len().div_ceil(LANES)];
     let mut k = 0;
-    for h in old {
-        while k < pairs.len() && (pairs[k][0], pairs[k][1]) < (h.i, h.j) {
+    for (pair, ft) in old {
+        while k < pairs.len() && pairs[k] < pair {
             k += 1;
         }
-        if k < pairs.len() && pairs[k] == [h.i, h.j] {
+        if k < pairs.len() && pairs[k] == pair {
             let b = &mut springs[k / LANES];
             for a in 0..3 {
-                b.ft[a][k % LANES] = h.ft[a];
+                b.ft[a][k % LANES] = ft[a];
             }
             b.flags[k % LANES] = IN_CONTACT;
         }

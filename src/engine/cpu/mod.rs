@@ -284,8 +284,7 @@ impl CpuEngine {
         let t0 = Instant::now();
         if self.needs_rebuild(length_rate) {
             self.check_cell()?;
-            let old = self.history();
-            self.rebuild(&old);
+            self.rebuild_carrying();
         }
         let t1 = Instant::now();
         // FIRE's step comes from the last kick's sums, so it is known before this step's forces.

@@ -121,13 +121,38 @@ impl Drop for Team {
 
 /// Spin on `done` for up to `SPIN`, then yield between checks.
 fn wait(done: impl Fn() -> bool) {
-    let start = Instant::now();
+    let mut spin = Spin::new();
     while !done() {
-        if start.elapsed() < SPIN {
-            std::hint::spin_loop();
-        } else {
+        if !spin.more() {
             std::thread::yield_now();
         }
+    }
+}
+
+/// A spin of up to `SPIN`, the clock read every 64 turns (a read costs as much as 20 turns).
+struct Spin {
+    start: Instant,
+    turns: u32,
+    over: bool,
+}
+
+impl Spin {
+    fn new() -> Self {
+        Spin {
+            start: Instant::now(),
+            turns: 0,
+            over: false,
+        }
+    }
+
+    /// One more turn: false once `SPIN` has passed.
+    fn more(&mut self) -> bool {
+        self.turns = self.turns.wrapping_add(1);
+        if !self.over && self.turns % 64 == 0 {
+            self.over = self.start.elapsed() >= SPIN;
+        }
+        std::hint::spin_loop();
+        !self.over
     }
 }
 
@@ -135,7 +160,7 @@ fn wait(done: impl Fn() -> bool) {
 fn work(s: &Shared, t: usize) {
     let mut seen = 0;
     loop {
-        let start = Instant::now();
+        let mut spin = Spin::new();
         loop {
             if s.stop.load(Ordering::SeqCst) {
                 return;
@@ -143,9 +168,7 @@ fn work(s: &Shared, t: usize) {
             if s.round.load(Ordering::Acquire) != seen {
                 break;
             }
-            if start.elapsed() < SPIN {
-                std::hint::spin_loop();
-            } else {
+            if !spin.more() {
                 // `run` unparks every worker after starting a round, so no round is missed.
                 std::thread::park_timeout(Duration::from_millis(50));
             }
