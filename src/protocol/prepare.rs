@@ -4,7 +4,9 @@
 
 use super::{log_engine, one, physics, Checkpoints, Pipeline, Reading, RESTART_EVERY};
 use crate::config::{Config, PrepareMethod};
-use crate::engine::{Each, EngineInfo, EngineSpec, Fire, PhaseSplit, PhaseTimes, Physics, State, Sums};
+use crate::engine::{
+    Each, EngineInfo, EngineSpec, Fire, PhaseSplit, PhaseTimes, Physics, State, Sums,
+};
 use crate::measure;
 use crate::records::{PrepareInfo, PrepareProgress};
 use crate::servo::{Axis, Gains, Servo};

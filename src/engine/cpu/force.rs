@@ -29,8 +29,9 @@ impl CpuEngine {
                 (pairs, springs, outs)
             })
             .collect();
-        self.team
-            .each(&mut parts, |(pairs, springs, outs)| ctx.run(pairs, springs, outs));
+        self.team.each(&mut parts, |(pairs, springs, outs)| {
+            ctx.run(pairs, springs, outs)
+        });
     }
 }
 
@@ -153,9 +154,7 @@ impl ForceContext<'_> {
         p: &mut PairLanes,
     ) {
         use std::arch::x86_64::*;
-        let body = |l: usize, side: usize| {
-            (self.body(pairs[l][side]) as *const Body).cast::<f64>()
-        };
+        let body = |l: usize, side: usize| (self.body(pairs[l][side]) as *const Body).cast::<f64>();
         let (bi, bj): ([*const f64; LANES], [*const f64; LANES]) = (
             std::array::from_fn(|l| body(l, 0)),
             std::array::from_fn(|l| body(l, 1)),
@@ -163,10 +162,14 @@ impl ForceContext<'_> {
         let store = |to: &mut [f64; LANES], v: __m256d| _mm256_storeu_pd(to.as_mut_ptr(), v);
         // Body: s and r at 0, v at 4, w at 8.
         let [x, y, z, r] = load_transposed(bi, 0);
-        (store(&mut si[0], x), store(&mut si[1], y), store(&mut si[2], z));
+        for (a, v) in [x, y, z].into_iter().enumerate() {
+            store(&mut si[a], v);
+        }
         store(&mut p.ri, r);
         let [x, y, z, r] = load_transposed(bj, 0);
-        (store(&mut sj[0], x), store(&mut sj[1], y), store(&mut sj[2], z));
+        for (a, v) in [x, y, z].into_iter().enumerate() {
+            store(&mut sj[a], v);
+        }
         store(&mut p.rj, r);
         let (vi, vj) = (load_transposed(bi, 4), load_transposed(bj, 4));
         for a in 0..3 {
@@ -185,7 +188,12 @@ impl ForceContext<'_> {
 fn store_any(p: &PairLanes, out: &mut [PairOut]) {
     for (l, o) in out.iter_mut().enumerate() {
         o.force = [p.force[0][l], p.force[1][l], p.force[2][l], 0.0];
-        o.n_cross_ft = [p.n_cross_ft[0][l], p.n_cross_ft[1][l], p.n_cross_ft[2][l], 0.0];
+        o.n_cross_ft = [
+            p.n_cross_ft[0][l],
+            p.n_cross_ft[1][l],
+            p.n_cross_ft[2][l],
+            0.0,
+        ];
     }
 }
 
@@ -220,10 +228,7 @@ unsafe fn store_avx2(p: &PairLanes, out: &mut [PairOut]) {
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
 #[inline]
-unsafe fn load_transposed(
-    rows: [*const f64; LANES],
-    at: usize,
-) -> [std::arch::x86_64::__m256d; 4] {
+unsafe fn load_transposed(rows: [*const f64; LANES], at: usize) -> [std::arch::x86_64::__m256d; 4] {
     use std::arch::x86_64::*;
     let half = |l: usize, o: usize| _mm_loadu_pd(rows[l].add(at + o));
     let pair = |lo: __m128d, hi: __m128d| _mm256_insertf128_pd::<1>(_mm256_castpd128_pd256(lo), hi);

@@ -122,7 +122,10 @@ impl CpuEngine {
 
     /// Rebuild the neighbour list, carrying the current contacts' springs into it.
     pub(super) fn rebuild_carrying(&mut self) {
-        let (pairs, springs) = (std::mem::take(&mut self.pairs), std::mem::take(&mut self.springs));
+        let (pairs, springs) = (
+            std::mem::take(&mut self.pairs),
+            std::mem::take(&mut self.springs),
+        );
         let old = pairs.iter().enumerate().filter_map(|(k, &pair)| {
             let block = &springs[k / LANES];
             (block.flags[k % LANES] & IN_CONTACT != 0).then(|| (pair, lane(&block.ft, k % LANES)))
@@ -135,7 +138,8 @@ impl CpuEngine {
         self.list_pairs();
         self.springs = carry_history(&self.pairs, old);
         // Every output is written by the force pass before anything reads it.
-        self.outs.resize(self.springs.len() * LANES, Default::default());
+        self.outs
+            .resize(self.springs.len() * LANES, Default::default());
         self.adjacency();
         for m in &mut self.motion {
             m.disp = [0.0; 3];

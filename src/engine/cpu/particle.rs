@@ -48,14 +48,18 @@ impl Gather<'_> {
         let (mut f, mut t) = (_mm256_setzero_pd(), _mm256_setzero_pd());
         for &e in self.entries(i) {
             let o = &self.outs[(e & !SECOND) as usize];
-            let sign = _mm256_castsi256_pd(_mm256_set1_epi64x((((e & SECOND) as u64) << 32) as i64));
+            let sign =
+                _mm256_castsi256_pd(_mm256_set1_epi64x((((e & SECOND) as u64) << 32) as i64));
             f = _mm256_add_pd(f, _mm256_xor_pd(_mm256_load_pd(o.force.as_ptr()), sign));
             t = _mm256_add_pd(t, _mm256_load_pd(o.n_cross_ft.as_ptr()));
         }
         let (mut fa, mut ta) = ([0.0; 4], [0.0; 4]);
         _mm256_storeu_pd(fa.as_mut_ptr(), f);
         _mm256_storeu_pd(ta.as_mut_ptr(), t);
-        ([fa[0], fa[1], fa[2]], scale([ta[0], ta[1], ta[2]], self.radius[i]))
+        (
+            [fa[0], fa[1], fa[2]],
+            scale([ta[0], ta[1], ta[2]], self.radius[i]),
+        )
     }
 
     /// Particle `i`'s entries in `adj`.

@@ -53,7 +53,11 @@ impl CpuEngine {
         let (mut si, mut sj) = ([[0.0; LANES]; 3], [[0.0; LANES]; 3]);
         let (mut ri, mut rj) = ([0.0; LANES], [0.0; LANES]);
         for l in 0..LANES {
-            let k = if b * LANES + l < self.pairs.len() { b * LANES + l } else { 0 };
+            let k = if b * LANES + l < self.pairs.len() {
+                b * LANES + l
+            } else {
+                0
+            };
             let [i, j] = self.pairs[k];
             let (bi, bj) = (&self.bodies[i as usize], &self.bodies[j as usize]);
             let o = &self.outs[k].force;

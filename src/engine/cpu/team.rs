@@ -148,7 +148,7 @@ impl Spin {
     /// One more turn: false once `SPIN` has passed.
     fn more(&mut self) -> bool {
         self.turns = self.turns.wrapping_add(1);
-        if !self.over && self.turns % 64 == 0 {
+        if !self.over && self.turns.is_multiple_of(64) {
             self.over = self.start.elapsed() >= SPIN;
         }
         std::hint::spin_loop();
