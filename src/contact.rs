@@ -309,33 +309,56 @@ mod tests {
         assert!(!frictionless.on_cap(0.0, 1.0, 1e-3));
     }
 
+    /// Every lane of a block is the pair evaluated alone, to the bit: open, sticking, sliding and spinning pairs, with and without
+    /// springs (the rotation skipped or not), with and without friction (the quotient or the cap).
     #[test]
     fn lanes_are_the_law_bit_for_bit() {
-        let pairs = [
+        let mut pairs = [
             pair(-1e-6, [0.0, 1.0, 0.0]),
             pair(1e-6, [0.0; 3]),
             pair(-2e-6, [0.3, 0.0, 100.0]),
             pair(-5e-7, [0.0, -2.0, 1.0]),
         ];
-        let mut lanes = PairLanes::default();
-        for (l, p) in pairs.iter().enumerate() {
-            for a in 0..3 {
-                lanes.branch[a][l] = p.branch[a];
-                lanes.dv[a][l] = p.dv[a];
-                lanes.ft[a][l] = 0.01 * a as f64;
-            }
-            lanes.ri[l] = p.ri;
-            lanes.rj[l] = p.rj;
-        }
-        LAW.evaluate_lanes(&mut lanes, 1e-7);
-        for (l, p) in pairs.iter().enumerate() {
-            let mut ft = [0.0, 0.01, 0.02];
-            let c = LAW.evaluate(p, 1e-7, &mut ft);
-            assert_eq!(lanes.touching[l], c.is_some());
-            let force = c.map_or([0.0; 3], |c| c.force);
-            for a in 0..3 {
-                assert_eq!(lanes.force[a][l].to_bits(), force[a].to_bits());
-                assert_eq!(lanes.ft[a][l].to_bits(), ft[a].to_bits());
+        pairs[3].omega_i = [30.0, -20.0, 5.0];
+        pairs[3].omega_j = [-4.0, 0.0, 70.0];
+        pairs[3].branch = [1.2e-3, -1.3e-3, 0.9e-3];
+        for friction in [0.5, 0.0] {
+            for spring in [[0.0, 0.01, 0.02], [0.0; 3]] {
+                let law = ContactLaw { friction, ..LAW };
+                let mut lanes = PairLanes::default();
+                for (l, p) in pairs.iter().enumerate() {
+                    for a in 0..3 {
+                        lanes.branch[a][l] = p.branch[a];
+                        lanes.dv[a][l] = p.dv[a];
+                        lanes.omega_i[a][l] = p.omega_i[a];
+                        lanes.omega_j[a][l] = p.omega_j[a];
+                        lanes.ft[a][l] = spring[a];
+                    }
+                    lanes.ri[l] = p.ri;
+                    lanes.rj[l] = p.rj;
+                }
+                law.evaluate_lanes(&mut lanes, 1e-7);
+                let block = &lanes;
+                for (l, p) in pairs.iter().enumerate() {
+                    let mut ft = spring;
+                    let c = law.evaluate(p, 1e-7, &mut ft);
+                    let what = format!("μ {friction}, spring {spring:?}, lane {l}");
+                    assert_eq!(block.touching[l], c.is_some(), "{what}");
+                    assert_eq!(block.sliding[l], c.is_some_and(|c| c.sliding), "{what}");
+                    let (force, torque) =
+                        c.map_or(([0.0; 3], [0.0; 3]), |c| (c.force, c.n_cross_ft));
+                    for a in 0..3 {
+                        assert_eq!(block.force[a][l].to_bits(), force[a].to_bits(), "{what}");
+                        assert_eq!(block.ft[a][l].to_bits(), ft[a].to_bits(), "{what}");
+                        if c.is_some() {
+                            assert_eq!(
+                                block.n_cross_ft[a][l].to_bits(),
+                                torque[a].to_bits(),
+                                "{what}"
+                            );
+                        }
+                    }
+                }
             }
         }
     }

@@ -39,6 +39,13 @@ struct Body {
     _pad_w: f64,
 }
 
+// The vector gather loads each group of four whole (force.rs, `gather_avx2`).
+const _: () = {
+    use std::mem::{align_of, offset_of, size_of};
+    assert!(offset_of!(Body, r) == 24 && offset_of!(Body, v) == 32 && offset_of!(Body, w) == 64);
+    assert!(size_of::<Body>() == 96 && align_of::<Body>() == 32);
+};
+
 #[derive(Clone, Copy, Default)]
 struct Motion {
     /// Displacement since the last neighbour-list build (m), for the rebuild criterion.

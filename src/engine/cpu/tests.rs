@@ -115,3 +115,35 @@ fn the_servo_reading_is_the_full_reading_but_the_force_split_fabric() {
         "every other sum is the full reading's"
     );
 }
+
+#[test]
+fn each_contact_adds_a_unit_normal_and_the_stress_of_a_packing_at_rest_is_symmetric() {
+    let (s, phys) = sample();
+    for threads in [1, 2] {
+        let e = CpuEngine::new(&s, phys, threads).unwrap();
+        let sums = e.all_sums(true).unwrap();
+        let n = sums.n_contacts as f64;
+        let trace = sums.fabric[0][0] + sums.fabric[1][1] + sums.fabric[2][2];
+        assert!(
+            n > 1000.0 && (trace - n).abs() < 1e-9 * n,
+            "Σ n·n = {trace}, {n} contacts"
+        );
+        let strong_weak: f64 = (0..3)
+            .map(|a| sums.fabric_strong[a][a] + sums.fabric_weak[a][a])
+            .sum();
+        assert!(
+            (strong_weak - n).abs() < 1e-9 * n,
+            "strong + weak: {strong_weak}"
+        );
+        let f = sums.force_branch;
+        let p = (f[0][0] + f[1][1] + f[2][2]) / 3.0;
+        assert!(p > 0.0, "compressive");
+        for (a, b) in [(0, 1), (0, 2), (1, 2)] {
+            assert!(
+                (f[a][b] - f[b][a]).abs() < 1e-3 * p,
+                "σ{a}{b} = σ{b}{a}: {f:?}"
+            );
+        }
+        assert!(sums.stiffness.iter().all(|&k| k > 0.0));
+    }
+}
