@@ -3,8 +3,8 @@
 //!
 //! A thread pool that puts its idle threads to sleep pays a wake-up at the start and the end of
 //! every pass: on the 2-core development VM, 17 µs and 44 µs of a 200 µs particle pass (rayon,
-//! measured). The team's threads spin between passes instead, for up to `SPIN` (a step is
-//! shorter), and only then park, so an engine that stops stepping costs no CPU.
+//! measured). The team's threads spin between passes instead, then yield, for up to `SPIN` (a step
+//! is shorter), and only then park, so an engine that stops stepping costs no CPU.
 
 use std::sync::atomic::{AtomicBool, AtomicU64, AtomicUsize, Ordering};
 use std::sync::{Arc, Mutex};
@@ -119,7 +119,7 @@ impl Drop for Team {
     }
 }
 
-/// Spin on `done` for up to `SPIN`, then yield between checks.
+/// Wait on `done`: spin (see `Spin`), then yield between checks.
 fn wait(done: impl Fn() -> bool) {
     let mut spin = Spin::new();
     while !done() {
@@ -129,30 +129,39 @@ fn wait(done: impl Fn() -> bool) {
     }
 }
 
-/// A spin of up to `SPIN`, the clock read every 64 turns (a read costs as much as 20 turns).
+/// A wait of up to `SPIN`: pure spinning for `SPIN_HOT`, the clock read every 64 turns (a read
+/// costs as much as 20 turns), then a yield a turn, so that a thread of an oversubscribed machine
+/// hands its core to one with work.
 struct Spin {
     start: Instant,
     turns: u32,
-    over: bool,
+    hot: bool,
 }
+
+/// How long a wait spins before it yields: a few gaps between passes.
+const SPIN_HOT: Duration = Duration::from_micros(50);
 
 impl Spin {
     fn new() -> Self {
         Spin {
             start: Instant::now(),
             turns: 0,
-            over: false,
+            hot: true,
         }
     }
 
     /// One more turn: false once `SPIN` has passed.
     fn more(&mut self) -> bool {
-        self.turns = self.turns.wrapping_add(1);
-        if !self.over && self.turns.is_multiple_of(64) {
-            self.over = self.start.elapsed() >= SPIN;
+        if self.hot {
+            self.turns = self.turns.wrapping_add(1);
+            if self.turns.is_multiple_of(64) {
+                self.hot = self.start.elapsed() < SPIN_HOT;
+            }
+            std::hint::spin_loop();
+            return true;
         }
-        std::hint::spin_loop();
-        !self.over
+        std::thread::yield_now();
+        self.start.elapsed() < SPIN
     }
 }
 
