@@ -120,17 +120,29 @@ fn a_locked_shear_refuses_a_second_run_then_sigterm_checkpoints_and_resumes_byte
 
 #[test]
 fn a_second_signal_ends_the_run_at_once() {
+    use std::io::{BufRead, Read};
     let d = tmp("twice");
     let out = d.join("ctc");
-    let child = triax(&ctc_args(&out, &[])).spawn().unwrap();
-    std::thread::sleep(Duration::from_millis(1500));
+    let mut child = triax(&ctc_args(&out, &[])).spawn().unwrap();
+    // Both signals once the shear is under way and long before its first restart boundary (step
+    // 20 000, 1.6 s of this run on the development machine), where the first signal alone would
+    // end the run (exit 5): the shear logs its engine as it starts stepping.
+    let mut err = std::io::BufReader::new(child.stderr.take().unwrap());
+    let mut log = String::new();
+    while !log.contains("spheres on cpu") {
+        assert!(
+            err.read_line(&mut log).unwrap() > 0,
+            "the shear never started: {log}"
+        );
+    }
     signal(&child, libc::SIGINT);
-    std::thread::sleep(Duration::from_millis(100));
+    std::thread::sleep(Duration::from_millis(10));
     let t = Instant::now();
     signal(&child, libc::SIGINT);
-    let (code, _) = finish(child);
+    err.read_to_string(&mut log).unwrap();
+    let status = child.wait().unwrap();
     eprintln!("ended {:?} after the second signal", t.elapsed());
-    assert_eq!(code, 128 + libc::SIGINT);
+    assert_eq!(status.code(), Some(128 + libc::SIGINT), "{log}");
     // Issue 18's bar ("at once": < 1 s), not a measurement: measured 0.8 ms.
     assert!(
         t.elapsed() < Duration::from_secs(1),
