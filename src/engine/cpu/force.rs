@@ -10,7 +10,6 @@ impl CpuEngine {
     pub(super) fn force_pass(&mut self, length_rate: [f64; 3], dt: f64) {
         let ctx = ForceContext {
             bodies: &self.bodies,
-            base: 0,
             cell: self.cell,
             law: self.law,
             length_rate,
@@ -36,25 +35,23 @@ impl CpuEngine {
 }
 
 /// What the force pass reads, shared by all its chunks.
-pub(super) struct ForceContext<'a> {
-    /// The bodies from particle `base` on: every pair evaluated has both particles there.
-    pub bodies: &'a [Body],
-    pub base: usize,
-    pub cell: Cell,
-    pub law: ContactLaw,
-    pub length_rate: [f64; 3],
-    pub dt: f64,
+struct ForceContext<'a> {
+    bodies: &'a [Body],
+    cell: Cell,
+    law: ContactLaw,
+    length_rate: [f64; 3],
+    dt: f64,
 }
 
 impl ForceContext<'_> {
     #[inline(always)]
     fn body(&self, particle: u32) -> &Body {
-        &self.bodies[particle as usize - self.base]
+        &self.bodies[particle as usize]
     }
 
     /// One chunk of pairs, on the widest vector unit this CPU has (the arithmetic, and so every
     /// result, is the same on all: no fused multiply-adds are formed either way).
-    pub fn run(&self, pairs: &[[u32; 2]], springs: &mut [SpringBlock], outs: &mut [PairOut]) {
+    fn run(&self, pairs: &[[u32; 2]], springs: &mut [SpringBlock], outs: &mut [PairOut]) {
         #[cfg(target_arch = "x86_64")]
         if std::arch::is_x86_feature_detected!("avx2") {
             // SAFETY: the CPU has AVX2, just checked.

@@ -8,7 +8,6 @@
 //! bit-identical, and forces are equal and opposite by construction.
 
 mod force;
-mod fused;
 mod list;
 mod particle;
 mod sums;
@@ -299,13 +298,9 @@ impl CpuEngine {
             (Some(state), Some(params)) => Some(state.next(params, self.fire_last)),
             _ => None,
         };
-        let (pass, force_seconds) = if self.threads == 1 {
-            self.fused_pass(length_rate, fire)
-        } else {
-            self.force_pass(length_rate, self.phys.dt);
-            let force_seconds = t1.elapsed().as_secs_f64();
-            (self.particle_pass(length_rate, fire), force_seconds)
-        };
+        self.force_pass(length_rate, self.phys.dt);
+        let t2 = Instant::now();
+        let pass = self.particle_pass(length_rate, fire);
         self.max_disp2 = pass.max_d2;
         self.max_v2 = self.max_v2.max(pass.max_v2);
         self.max_dv2 = self.max_dv2.max(pass.max_dv2);
@@ -315,8 +310,8 @@ impl CpuEngine {
         }
         let t3 = Instant::now();
         self.times.rebuild += (t1 - t0).as_secs_f64();
-        self.times.force += force_seconds;
-        self.times.particle += (t3 - t1).as_secs_f64() - force_seconds;
+        self.times.force += (t2 - t1).as_secs_f64();
+        self.times.particle += (t3 - t2).as_secs_f64();
         self.times.steps += 1;
         Ok(())
     }

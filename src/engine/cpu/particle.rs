@@ -7,18 +7,17 @@ use crate::engine::{FireStep, FireSums, Kick, FIRE_GROUP};
 use crate::vec3::*;
 
 /// What the gather reads, shared by all its groups.
-pub(super) struct Gather<'a> {
-    /// The force pass's output: every pair of the particles gathered must be there.
-    pub outs: &'a [PairOut],
-    pub adj_start: &'a [u32],
-    pub adj: &'a [u32],
-    pub kicks: &'a [[Kick; 2]],
-    pub radius: &'a [f64],
-    pub fire: Option<FireStep>,
-    pub dt: f64,
+struct Gather<'a> {
+    outs: &'a [PairOut],
+    adj_start: &'a [u32],
+    adj: &'a [u32],
+    kicks: &'a [[Kick; 2]],
+    radius: &'a [f64],
+    fire: Option<FireStep>,
+    dt: f64,
     /// 1 / L at mid-step: positions advance with the cell length at mid-step, so ṡ = v / L is
     /// centred in time.
-    pub inv_lmid: [f64; 3],
+    inv_lmid: [f64; 3],
 }
 
 impl Gather<'_> {
@@ -70,7 +69,7 @@ impl Gather<'_> {
 
     /// One group on the widest vector unit this CPU has (the same arithmetic, so the same bits:
     /// no fused multiply-adds are formed either way).
-    pub fn group(&self, first: usize, bodies: &mut [Body], motion: &mut [Motion]) -> PassOut {
+    fn group(&self, first: usize, bodies: &mut [Body], motion: &mut [Motion]) -> PassOut {
         #[cfg(target_arch = "x86_64")]
         if std::arch::is_x86_feature_detected!("avx2") {
             // SAFETY: the CPU has AVX2, just checked.
@@ -179,7 +178,9 @@ impl CpuEngine {
             radius: &self.radius,
             fire,
             dt,
-            inv_lmid: inv_lmid(self.cell.length, length_rate, dt),
+            inv_lmid: std::array::from_fn(|k| {
+                1.0 / (self.cell.length[k] + 0.5 * dt * length_rate[k])
+            }),
         };
         let groups = &mut self.groups;
         groups.resize(self.bodies.len().div_ceil(FIRE_GROUP), PassOut::default());
@@ -205,14 +206,9 @@ impl CpuEngine {
     }
 }
 
-/// 1 / L at mid-step of a cell of lengths `length` (m) changing at `length_rate` (m/s).
-pub(super) fn inv_lmid(length: [f64; 3], length_rate: [f64; 3], dt: f64) -> [f64; 3] {
-    std::array::from_fn(|k| 1.0 / (length[k] + 0.5 * dt * length_rate[k]))
-}
-
 impl PassOut {
     /// The groups' outputs in group order: maxima, and the FIRE sums added in that order.
-    pub(super) fn combine(groups: &[PassOut]) -> PassOut {
+    fn combine(groups: &[PassOut]) -> PassOut {
         groups.iter().fold(PassOut::default(), |a, g| PassOut {
             max_d2: a.max_d2.max(g.max_d2),
             max_v2: a.max_v2.max(g.max_v2),
