@@ -64,7 +64,7 @@ struct SpringBlock {
 }
 
 /// What the force pass leaves for the gather, for one pair: one cache line, each vector padded
-/// with a zero, so that the gather adds it with two vector loads.
+/// with a zero: the transposed store of a block writes whole vectors, and a gather reads one line.
 #[derive(Clone, Copy, Default)]
 #[repr(C, align(64))]
 struct PairOut {

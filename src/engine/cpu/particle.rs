@@ -38,29 +38,6 @@ impl Gather<'_> {
         (f, scale(t, self.radius[i]))
     }
 
-    /// `contacts` with each pair's output added as two vectors (its padding lanes add zeros).
-    #[cfg(target_arch = "x86_64")]
-    #[target_feature(enable = "avx2")]
-    #[inline]
-    unsafe fn contacts_avx2(&self, i: usize) -> ([f64; 3], [f64; 3]) {
-        use std::arch::x86_64::*;
-        let (mut f, mut t) = (_mm256_setzero_pd(), _mm256_setzero_pd());
-        for &e in self.entries(i) {
-            let o = &self.outs[(e & !SECOND) as usize];
-            let sign =
-                _mm256_castsi256_pd(_mm256_set1_epi64x((((e & SECOND) as u64) << 32) as i64));
-            f = _mm256_add_pd(f, _mm256_xor_pd(_mm256_load_pd(o.force.as_ptr()), sign));
-            t = _mm256_add_pd(t, _mm256_load_pd(o.n_cross_ft.as_ptr()));
-        }
-        let (mut fa, mut ta) = ([0.0; 4], [0.0; 4]);
-        _mm256_storeu_pd(fa.as_mut_ptr(), f);
-        _mm256_storeu_pd(ta.as_mut_ptr(), t);
-        (
-            [fa[0], fa[1], fa[2]],
-            scale([ta[0], ta[1], ta[2]], self.radius[i]),
-        )
-    }
-
     /// Particle `i`'s entries in `adj`.
     #[inline(always)]
     fn entries(&self, i: usize) -> &[u32] {
@@ -75,7 +52,7 @@ impl Gather<'_> {
             // SAFETY: the CPU has AVX2, just checked.
             return unsafe { self.group_avx2(first, bodies, motion) };
         }
-        self.group_any::<false>(first, bodies, motion)
+        self.group_any(first, bodies, motion)
     }
 
     #[cfg(target_arch = "x86_64")]
@@ -86,26 +63,16 @@ impl Gather<'_> {
         bodies: &mut [Body],
         motion: &mut [Motion],
     ) -> PassOut {
-        self.group_any::<true>(first, bodies, motion)
+        self.group_any(first, bodies, motion)
     }
 
     /// One group of `FIRE_GROUP` particles from particle `first`: gather, kick, drift.
     #[inline(always)]
-    fn group_any<const AVX2: bool>(
-        &self,
-        first: usize,
-        bodies: &mut [Body],
-        motion: &mut [Motion],
-    ) -> PassOut {
+    fn group_any(&self, first: usize, bodies: &mut [Body], motion: &mut [Motion]) -> PassOut {
         let mut out = PassOut::default();
         for (o, (b, m)) in bodies.iter_mut().zip(motion.iter_mut()).enumerate() {
             let i = first + o;
-            let (f, t) = match AVX2 {
-                #[cfg(target_arch = "x86_64")]
-                // SAFETY: `AVX2` only where the CPU has it (see `group`).
-                true => unsafe { self.contacts_avx2(i) },
-                _ => self.contacts(i),
-            };
+            let (f, t) = self.contacts(i);
             m.force = f;
             m.torque = t;
             let v_before = self.kick(i, b, f, t, &mut out.fire);
