@@ -68,6 +68,9 @@ impl CpuEngine {
             }
             (ri[l], rj[l]) = (bi.r, bj.r);
         }
+        // Loads first, then the arithmetic lane by lane (`Cell::branch` written out, as in the
+        // force pass), so that it vectorises: one `contact_view` a lane ran the servo reading
+        // 1.6x slower.
         for l in 0..LANES {
             for a in 0..3 {
                 v.branch[a][l] = Cell::min_image(sj[a][l] - si[a][l]) * self.cell.length[a];
