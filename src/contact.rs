@@ -309,8 +309,9 @@ mod tests {
         assert!(!frictionless.on_cap(0.0, 1.0, 1e-3));
     }
 
-    /// Every lane of a block is the pair evaluated alone, to the bit: open, sticking, sliding and spinning pairs, with and without
-    /// springs (the rotation skipped or not), with and without friction (the quotient or the cap).
+    /// Every lane of a block is the pair evaluated alone, to the bit: open, sticking, sliding and
+    /// spinning pairs, with and without springs (the rotation skipped or not), with and without
+    /// friction (the quotient or the cap).
     #[test]
     fn lanes_are_the_law_bit_for_bit() {
         let mut pairs = [
@@ -338,21 +339,20 @@ mod tests {
                     lanes.rj[l] = p.rj;
                 }
                 law.evaluate_lanes(&mut lanes, 1e-7);
-                let block = &lanes;
                 for (l, p) in pairs.iter().enumerate() {
                     let mut ft = spring;
                     let c = law.evaluate(p, 1e-7, &mut ft);
                     let what = format!("μ {friction}, spring {spring:?}, lane {l}");
-                    assert_eq!(block.touching[l], c.is_some(), "{what}");
-                    assert_eq!(block.sliding[l], c.is_some_and(|c| c.sliding), "{what}");
+                    assert_eq!(lanes.touching[l], c.is_some(), "{what}");
+                    assert_eq!(lanes.sliding[l], c.is_some_and(|c| c.sliding), "{what}");
                     let (force, torque) =
                         c.map_or(([0.0; 3], [0.0; 3]), |c| (c.force, c.n_cross_ft));
                     for a in 0..3 {
-                        assert_eq!(block.force[a][l].to_bits(), force[a].to_bits(), "{what}");
-                        assert_eq!(block.ft[a][l].to_bits(), ft[a].to_bits(), "{what}");
+                        assert_eq!(lanes.force[a][l].to_bits(), force[a].to_bits(), "{what}");
+                        assert_eq!(lanes.ft[a][l].to_bits(), ft[a].to_bits(), "{what}");
                         if c.is_some() {
                             assert_eq!(
-                                block.n_cross_ft[a][l].to_bits(),
+                                lanes.n_cross_ft[a][l].to_bits(),
                                 torque[a].to_bits(),
                                 "{what}"
                             );
