@@ -52,8 +52,13 @@ pub struct MaterialConfig {
 pub struct RunConfig {
     /// Time step (s). Paper Table 1: 1e-6.
     pub dt: f64,
-    /// Verlet skin as a fraction of d_min (–). Not in the paper; affects speed only.
+    /// Verlet skin of the preparation as a fraction of d_min (–). Not in the paper; affects speed
+    /// only. Default 0.05: the quench moves spheres fast, and a thinner skin rebuilds more.
     pub skin: f64,
+    /// Verlet skin of the shear as a fraction of d_min (–). Not in the paper; affects speed only.
+    /// Default 0.005: spheres move slowly in a shear, and a thinner skin lists fewer open pairs
+    /// (README, Performance: the real job, 8000 spheres, against 0.05).
+    pub shear_skin: f64,
     /// Steps between two servo updates (–). Not in the paper (OVAL updates every step).
     pub servo_interval: u32,
     /// Steps between two decisions whether to rebuild the neighbour list (–); speed only, no
@@ -180,6 +185,7 @@ impl Default for RunConfig {
         RunConfig {
             dt: 1.0e-6,
             skin: 0.05,
+            shear_skin: 0.005,
             servo_interval: 10,
             rebuild_check_every: 20,
             checkpoint_minutes: 2.0,
@@ -334,6 +340,7 @@ impl Config {
             ("prepare.damping", self.prepare.damping),
             ("prepare.friction", self.prepare.friction),
             ("run.skin", self.run.skin),
+            ("run.shear_skin", self.run.shear_skin),
             ("run.checkpoint_minutes", self.run.checkpoint_minutes),
         ];
         for (key, v) in nonneg {
@@ -395,10 +402,13 @@ impl Config {
 
     /// The run's skin, intervals and time step (against the stable limit).
     fn validate_run(&self) -> Result<()> {
-        if self.run.skin * self.sample.d_min > 0.1 * self.sample.d_max {
-            bail!(
-                "run.skin is too large: skin·d_min must stay below 0.1·d_max for the minimum image"
-            );
+        for (key, skin) in [
+            ("run.skin", self.run.skin),
+            ("run.shear_skin", self.run.shear_skin),
+        ] {
+            if skin * self.sample.d_min > 0.1 * self.sample.d_max {
+                bail!("{key} is too large: skin·d_min must stay below 0.1·d_max for the minimum image");
+            }
         }
         if self.run.servo_interval == 0 {
             bail!("run.servo_interval must be at least 1 step");

@@ -634,7 +634,7 @@ fn bench(
     let spec = common.spec();
     triax::memory::check_here(base.particles as u64 * systems.max(1) as u64)?;
     let state = base.state(&cfg, common.threads)?;
-    let phys = protocol::physics(&cfg, cfg.material.friction);
+    let phys = protocol::shear_physics(&cfg);
     let strain = cfg.shear.strain_per_step;
     let r = bench::run(&spec, &state, phys, strain, 200, steps, systems)?;
     println!(

@@ -293,10 +293,7 @@ fn open_run(
     std::fs::remove_file(out.join(records::SUMMARY_FILE)).ok();
     let pb = progress_bar(path.name());
     let mut series = records::SeriesWriter::create(&out.join(records::SERIES_FILE))?;
-    let network = |v: VtkArgs| {
-        v.contacts
-            .then_some(protocol::physics(cfg, cfg.material.friction).law)
-    };
+    let network = |v: VtkArgs| v.contacts.then_some(protocol::shear_physics(cfg).law);
     let vtk_dir = out.join("vtk");
     let collection = match &resumed {
         Some((_, progress)) => {

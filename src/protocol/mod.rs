@@ -32,8 +32,9 @@ pub use shear::{
     ShearResult, ShearRun, ShearStart, SnapshotFn, Snapshots, SERVO_MEASURED_FROM,
 };
 
-/// The engine physics of `cfg` at interparticle friction `friction`: the one place the config's
-/// material and run settings (the contact law among them) become an engine's.
+/// The engine physics of `cfg` at interparticle friction `friction`, with the preparation's skin:
+/// the one place the config's material and run settings (the contact law among them) become an
+/// engine's.
 pub fn physics(cfg: &Config, friction: f64) -> Physics {
     Physics {
         law: ContactLaw {
@@ -47,6 +48,14 @@ pub fn physics(cfg: &Config, friction: f64) -> Physics {
         skin: cfg.run.skin * cfg.sample.d_min,
         fire: None,
         check_every: cfg.run.rebuild_check_every,
+    }
+}
+
+/// The engine physics of a shear: the material's friction and the shear's skin.
+pub fn shear_physics(cfg: &Config) -> Physics {
+    Physics {
+        skin: cfg.run.shear_skin * cfg.sample.d_min,
+        ..physics(cfg, cfg.material.friction)
     }
 }
 

@@ -2,7 +2,7 @@
 //! runs at once as the systems of one batch.
 
 use super::paths::PathDefinition;
-use super::{physics, Checkpoints, Pipeline, Reading, RESTART_EVERY};
+use super::{shear_physics, Checkpoints, Pipeline, Reading, RESTART_EVERY};
 use crate::config::Config;
 use crate::engine::{Batch, EngineInfo, EngineSpec, PhaseSplit, PhaseTimes, State};
 use crate::measure::Invariants;
@@ -145,7 +145,7 @@ pub fn shear(
         return Ok(Vec::new());
     };
     let step0 = check_batch(&runs)?;
-    let phys = physics(cfg0, cfg0.material.friction);
+    let phys = shear_physics(cfg0);
     let interval = cfg0.run.servo_interval;
     let (mut batch, mut runs) = open_batch(spec, runs, phys, log)?;
     let info = batch.info();

@@ -71,6 +71,7 @@ pub fn unit_of(key: &str) -> Unit {
         "run.dt" => unit("dt", "µs", 1e6, Linear),
         "run.servo_interval" => unit("servo interval", "steps", 1.0, Log10),
         "run.skin" => unit("Verlet skin", "× d_min", 1.0, Linear),
+        "run.shear_skin" => unit("shear's Verlet skin", "× d_min", 1.0, Linear),
         "run.rebuild_check_every" => unit("rebuild check", "steps", 1.0, Linear),
         "prepare.pressure" => unit("preparation pressure p₀", "kPa", 1e-3, Linear),
         "prepare.compression_rate" => unit("compression rate", "per step", 1.0, Log10),

@@ -82,9 +82,9 @@ impl Gather<'_> {
                 b.s[k] = Cell::wrap(b.s[k] + dx * self.inv_lmid[k]);
             }
             let dv = sub(b.v, v_before);
-            out.max_d2 = out.max_d2.max(dot(m.disp, m.disp));
-            out.max_v2 = out.max_v2.max(dot(b.v, b.v));
-            out.max_dv2 = out.max_dv2.max(dot(dv, dv));
+            out.max_d2 = larger(out.max_d2, dot(m.disp, m.disp));
+            out.max_v2 = larger(out.max_v2, dot(b.v, b.v));
+            out.max_dv2 = larger(out.max_dv2, dot(dv, dv));
         }
         out
     }
@@ -123,6 +123,17 @@ impl Gather<'_> {
             }
         }
         v_before
+    }
+}
+
+/// The larger of two squares (never NaN: the sums check for that), one `maxsd`: `f64::max`'s
+/// NaN handling put two more instructions on each maximum's chain through the particles.
+#[inline(always)]
+fn larger(a: f64, b: f64) -> f64 {
+    if b > a {
+        b
+    } else {
+        a
     }
 }
 

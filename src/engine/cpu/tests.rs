@@ -82,6 +82,27 @@ fn one_two_and_three_threads_give_the_same_bits() {
     }
 }
 
+/// The skin decides which open pairs the list carries, never a contact: a run at the
+/// preparation's skin and one at a skin forty times thinner (rebuilt far more often) leave the
+/// same bits.
+#[test]
+fn the_skin_changes_no_bit_of_a_run() {
+    let (s, phys) = sample();
+    let shaken = shaken(&s);
+    let rate = [-0.5 * s.cell.length[0], 0.0, 0.0];
+    let wide = run(&shaken, phys, 1, rate);
+    let thin = Physics {
+        skin: phys.skin / 40.0,
+        ..phys
+    };
+    let thin = run(&shaken, thin, 2, rate);
+    assert!(thin.4 > 2 * wide.4, "rebuilds: {} against {}", thin.4, wide.4);
+    assert_eq!(wide.0, thin.0, "state");
+    assert_eq!(wide.1, thin.1, "forces");
+    assert!(same_bits(&wide.2, &thin.2), "sums");
+    assert!(wide.3.iter().zip(&thin.3).all(|(a, b)| same_bits(a, b)), "readings");
+}
+
 #[test]
 fn the_servo_reading_is_the_full_reading_but_the_force_split_fabric() {
     let (s, phys) = sample();
