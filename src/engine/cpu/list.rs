@@ -1,11 +1,49 @@
-//! The neighbour list: cell-list binning (O(N)), the half list of pairs (i < j) sorted by (i, j),
-//! the tangential history carried from the old list, and each particle's pairs for the gather.
+//! The neighbour list: cell-list binning (O(N)) into an outer list of a wider skin, the half list
+//! of pairs (i < j) sorted by (i, j) taken from it, the tangential history carried from the old
+//! list, and each particle's pairs for the gather.
+//!
+//! Two levels, because a thin skin lists few open pairs (a faster force pass) but goes stale
+//! often, and binning costs some 30 distance tests a particle where taking the list from the
+//! outer one costs its four pairs: most rebuilds are filters of the outer list, and the outer
+//! list is binned again only when it could miss a pair of the inner one.
 
 use super::{lane, share, CpuEngine, SpringBlock, IN_CONTACT, SECOND};
 use crate::cell::Cell;
 use crate::contact::LANES;
-use crate::engine::ContactHistory;
+use crate::engine::{ContactHistory, ListRule};
 use crate::vec3::dot;
+
+/// The outer skin in inner skins: the outer list is binned again about once for every
+/// `OUTER_SKINS` − 1 filters.
+const OUTER_SKINS: f64 = 10.0;
+
+/// The outer list: every pair (i < j) closer than r_i + r_j + `skin` at its build, sorted by
+/// (i, j), and what says whether it still holds every pair of the inner list.
+#[derive(Default)]
+pub(super) struct Outer {
+    /// Whether `pairs` is a build of this engine's (none at the start).
+    built: bool,
+    /// Outer builds so far.
+    pub(super) builds: u64,
+    pairs: Vec<[u32; 2]>,
+    /// The outer skin (m): `OUTER_SKINS` inner skins, at most what the minimum image allows.
+    skin: f64,
+    /// Each particle's displacement since the outer build (m), as the inner list's `disp`.
+    disp: Vec<[f64; 3]>,
+    /// Cell lengths at the outer build.
+    length: [f64; 3],
+}
+
+impl Outer {
+    /// An outer list of `OUTER_SKINS` × `skin`, capped at the config's largest skin (0.1 d_max:
+    /// a pair within the cutoff then has one image in a cell of 2.2 d_max).
+    pub(super) fn new(skin: f64, max_radius: f64) -> Self {
+        Outer {
+            skin: (OUTER_SKINS * skin).min(0.2 * max_radius).max(skin),
+            ..Outer::default()
+        }
+    }
+}
 
 /// Particles binned into cells at least one listing distance wide, as a counting sort.
 struct Bins {
@@ -149,10 +187,62 @@ impl CpuEngine {
         self.rebuilds += 1;
     }
 
-    /// Every pair (i < j) closer than r_i + r_j + skin, sorted by (i, j), and its CSR by i.
+    /// Every pair (i < j) closer than r_i + r_j + skin, sorted by (i, j), and its CSR by i: the
+    /// outer list's pairs that are, the outer list binned again first where it could miss one
+    /// (its displacements and strain against the skins' difference, as `ListRule` decides the
+    /// inner list), the same list as binning itself would give.
     fn list_pairs(&mut self) {
+        let outer = &mut self.outer;
+        let mut max_d2: f64 = 0.0;
+        outer.disp.resize(self.motion.len(), [0.0; 3]);
+        for (d, m) in outer.disp.iter_mut().zip(&self.motion) {
+            for k in 0..3 {
+                d[k] += m.disp[k];
+            }
+            max_d2 = max_d2.max(dot(*d, *d));
+        }
+        let rule = ListRule {
+            skin: outer.skin - self.phys.skin,
+            cutoff: 2.0 * self.max_radius + outer.skin,
+        };
+        let strain = (0..3)
+            .map(|k| (self.cell.length[k] / outer.length[k] - 1.0).abs())
+            .fold(0.0, f64::max);
+        if !outer.built || rule.stale(max_d2.sqrt(), strain) {
+            self.bin_outer();
+        }
+        self.filter_outer();
+    }
+
+    /// The inner list from the outer one: its pairs within r_i + r_j + skin now (the test
+    /// `Bins::candidates` makes), and their CSR by i.
+    fn filter_outer(&mut self) {
+        let (skin, cell) = (self.phys.skin, self.cell);
+        let (bodies, radius) = (&self.bodies, &self.radius);
+        self.pairs.clear();
+        self.own_start.clear();
+        self.own_start.push(0);
+        let mut i = 0;
+        for &[a, b] in &self.outer.pairs {
+            while i < a {
+                self.own_start.push(self.pairs.len() as u32);
+                i += 1;
+            }
+            let (_, dx) = cell.branch(&bodies[a as usize].s, &bodies[b as usize].s);
+            let r = radius[a as usize] + radius[b as usize] + skin;
+            if dot(dx, dx) < r * r {
+                self.pairs.push([a, b]);
+            }
+        }
+        while self.own_start.len() <= bodies.len() {
+            self.own_start.push(self.pairs.len() as u32);
+        }
+    }
+
+    /// Bin the particles and list the outer pairs afresh.
+    fn bin_outer(&mut self) {
         let n = self.bodies.len();
-        let skin = self.phys.skin;
+        let skin = self.outer.skin;
         let s: Vec<[f64; 3]> = self.bodies.iter().map(|b| b.s).collect();
         let bins = Bins::new(&s, self.cell.length, 2.0 * self.max_radius + skin);
         let (radius, cell) = (&self.radius, self.cell);
@@ -171,23 +261,23 @@ impl CpuEngine {
                 ends.push(js.len() as u32);
             }
         });
-        let total: usize = lists.iter().map(|l| l.1.len()).sum();
-        self.pairs.clear();
-        self.pairs.reserve(total);
-        self.own_start.clear();
-        self.own_start.reserve(n + 1);
-        self.own_start.push(0);
+        let outer = &mut self.outer;
+        outer.pairs.clear();
+        outer.pairs.reserve(lists.iter().map(|l| l.1.len()).sum());
         let mut i = 0u32;
         for (_, js, ends) in &lists {
             let mut from = 0;
             for &end in ends {
                 let end = end as usize;
-                self.pairs.extend(js[from..end].iter().map(|&j| [i, j]));
-                self.own_start.push(self.pairs.len() as u32);
+                outer.pairs.extend(js[from..end].iter().map(|&j| [i, j]));
                 from = end;
                 i += 1;
             }
         }
+        outer.built = true;
+        outer.builds += 1;
+        outer.disp.iter_mut().for_each(|d| *d = [0.0; 3]);
+        outer.length = self.cell.length;
     }
 
     /// Each particle's pairs as its gather adds them (see `CpuEngine::adj`).

@@ -121,6 +121,8 @@ pub struct CpuEngine {
     /// that the gather is one loop.
     adj_start: Vec<u32>,
     adj: Vec<u32>,
+    /// The outer list the rebuilds take their pairs from (list.rs).
+    outer: list::Outer,
     /// Cell lengths at the last build, for the affine part of the rebuild criterion.
     build_length: [f64; 3],
     max_radius: f64,
@@ -194,6 +196,7 @@ impl CpuEngine {
             own_start: Vec::new(),
             adj_start: Vec::new(),
             adj: Vec::new(),
+            outer: list::Outer::new(phys.skin, state.max_radius()),
             build_length: state.cell.length,
             max_radius: state.max_radius(),
             rebuilds: 0,

@@ -96,11 +96,49 @@ fn the_skin_changes_no_bit_of_a_run() {
         ..phys
     };
     let thin = run(&shaken, thin, 2, rate);
-    assert!(thin.4 > 2 * wide.4, "rebuilds: {} against {}", thin.4, wide.4);
+    assert!(
+        thin.4 > 2 * wide.4,
+        "rebuilds: {} against {}",
+        thin.4,
+        wide.4
+    );
     assert_eq!(wide.0, thin.0, "state");
     assert_eq!(wide.1, thin.1, "forces");
     assert!(same_bits(&wide.2, &thin.2), "sums");
-    assert!(wide.3.iter().zip(&thin.3).all(|(a, b)| same_bits(a, b)), "readings");
+    assert!(
+        wide.3.iter().zip(&thin.3).all(|(a, b)| same_bits(a, b)),
+        "readings"
+    );
+}
+
+/// A rebuild that filters the outer list lists exactly the pairs that binning the same state
+/// does, and so does one that bins the outer list first.
+#[test]
+fn a_list_taken_from_the_outer_one_is_the_binned_list() {
+    let (s, phys) = sample();
+    let rate = [-0.5 * s.cell.length[0], 0.0, 0.0];
+    // A thin skin, so that the outer list goes stale too.
+    let phys = Physics {
+        skin: phys.skin / 20.0,
+        ..phys
+    };
+    let mut e = CpuEngine::new(&shaken(&s), phys, 2).unwrap();
+    let mut filtered = 0;
+    for _ in 0..30 {
+        e.advance(40, rate).unwrap();
+        let builds = e.outer.builds;
+        e.rebuild_carrying();
+        filtered += (e.outer.builds == builds) as u32;
+        let binned = CpuEngine::new(&e.state().unwrap(), phys, 1).unwrap();
+        assert!(e.pairs.len() > 2000, "a dense sample: {}", e.pairs.len());
+        assert_eq!(e.pairs, binned.pairs);
+        assert_eq!(e.own_start, binned.own_start);
+    }
+    assert!(
+        filtered >= 10 && e.outer.builds >= 5,
+        "{filtered} filters, {} builds",
+        e.outer.builds
+    );
 }
 
 #[test]
