@@ -219,23 +219,25 @@ impl CpuEngine {
     fn filter_outer(&mut self) {
         let (skin, cell) = (self.phys.skin, self.cell);
         let (bodies, radius) = (&self.bodies, &self.radius);
-        self.pairs.clear();
-        self.own_start.clear();
-        self.own_start.push(0);
-        let mut i = 0;
+        // Every outer pair written, the next one over it where it is too far apart: a quarter
+        // of them are, in no order a branch could predict.
+        let pairs = &mut self.pairs;
+        pairs.resize(self.outer.pairs.len(), [0; 2]);
+        let mut len = 0;
         for &[a, b] in &self.outer.pairs {
-            while i < a {
-                self.own_start.push(self.pairs.len() as u32);
-                i += 1;
-            }
             let (_, dx) = cell.branch(&bodies[a as usize].s, &bodies[b as usize].s);
             let r = radius[a as usize] + radius[b as usize] + skin;
-            if dot(dx, dx) < r * r {
-                self.pairs.push([a, b]);
-            }
+            pairs[len] = [a, b];
+            len += (dot(dx, dx) < r * r) as usize;
         }
-        while self.own_start.len() <= bodies.len() {
-            self.own_start.push(self.pairs.len() as u32);
+        pairs.truncate(len);
+        self.own_start.clear();
+        self.own_start.resize(bodies.len() + 1, 0);
+        for p in pairs.iter() {
+            self.own_start[p[0] as usize + 1] += 1;
+        }
+        for i in 0..bodies.len() {
+            self.own_start[i + 1] += self.own_start[i];
         }
     }
 
@@ -317,12 +319,15 @@ fn carry_history(
     old: impl Iterator<Item = ([u32; 2], [f64; 3])>,
 ) -> Vec<SpringBlock> {
     let mut springs = vec![SpringBlock::default(); pairs.len().div_ceil(LANES)];
+    // (i, j) as one integer, in the same order.
+    let key = |p: [u32; 2]| (p[0] as u64) << 32 | p[1] as u64;
     let mut k = 0;
     for (pair, ft) in old {
-        while k < pairs.len() && pairs[k] < pair {
+        let pair = key(pair);
+        while k < pairs.len() && key(pairs[k]) < pair {
             k += 1;
         }
-        if k < pairs.len() && pairs[k] == pair {
+        if k < pairs.len() && key(pairs[k]) == pair {
             let b = &mut springs[k / LANES];
             for a in 0..3 {
                 b.ft[a][k % LANES] = ft[a];
