@@ -5,7 +5,7 @@
 # (2) correctness, one timeout each: pairs and forces against the CPU, the double-float canary,
 # the padded grid under FIRE, batched against alone, a resumed shear; (3) `triax shear` CTC alone
 # against `triax paper`'s batched CTC (cmp); (4) benches under /usr/bin/time (host time against
-# wall: host-bound?) at 1000, 8000 (rebuild_check_every 20 and 1), 8000 x 8 systems, 512 k,
+# wall: host-bound?) at 1000, 8000 (rebuild_check_every 20 and 1; a wide skin), 8000 x 8 systems, 512 k,
 # 4.096 M and the largest tiling that fits; (5) the paper to 2 % axial strain. Limits add up to
 # under 6 minutes. Everything it needs travels in one ignored folder, dev/ (stripped binaries, the
 # samples, the Vulkan loader packages); it returns results.tar.gz, summary.json (every step: rc,
@@ -169,6 +169,8 @@ run() {
     bench bench-$small 15 $small $steps_small
     bench bench-$mid 15 $mid $steps_mid
     bench bench-$mid-check1 15 $mid $steps_mid --set run.rebuild_check_every=1
+    # The shear's skin is the CPU's best (0.002 d_min); the preparation's (0.05) beside it.
+    bench bench-$mid-wide-skin 12 $mid $steps_mid --set run.shear_skin=0.05
     bench bench-$mid-x8 15 $mid $steps_mid --systems 8
     for n in $big; do bench bench-$n 20 "$n" $steps_big; done
     if [ -n "$big" ]; then

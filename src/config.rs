@@ -56,8 +56,8 @@ pub struct RunConfig {
     /// only. Default 0.05: the quench moves spheres fast, and a thinner skin rebuilds more.
     pub skin: f64,
     /// Verlet skin of the shear as a fraction of d_min (–). Not in the paper; affects speed only.
-    /// Default 0.005: spheres move slowly in a shear, and a thinner skin lists fewer open pairs
-    /// (README, Performance: the real job, 8000 spheres, against 0.05).
+    /// Default 0.002: spheres move slowly in a shear, and a thinner skin lists fewer open pairs
+    /// (README, Performance: the CPU's best for the paper's shears; the GPU's is not measured).
     pub shear_skin: f64,
     /// Steps between two servo updates (–). Not in the paper (OVAL updates every step).
     pub servo_interval: u32,
@@ -185,7 +185,7 @@ impl Default for RunConfig {
         RunConfig {
             dt: 1.0e-6,
             skin: 0.05,
-            shear_skin: 0.005,
+            shear_skin: 0.002,
             servo_interval: 10,
             rebuild_check_every: 20,
             checkpoint_minutes: 2.0,
