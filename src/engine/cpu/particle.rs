@@ -12,7 +12,6 @@ struct Gather<'a> {
     adj_start: &'a [u32],
     adj: &'a [u32],
     kicks: &'a [[Kick; 2]],
-    radius: &'a [f64],
     fire: Option<FireStep>,
     dt: f64,
     /// 1 / L at mid-step: positions advance with the cell length at mid-step, so ṡ = v / L is
@@ -21,10 +20,10 @@ struct Gather<'a> {
 }
 
 impl Gather<'_> {
-    /// Contact force and torque on particle `i`: its pairs in `adj` order, the force on the first
+    /// Contact force and torque on particle `i` of radius `radius`: its pairs in `adj` order, the force on the first
     /// particle negated for the second (a sign flip, exact: f + (−x) is f − x to the bit).
     #[inline(always)]
-    fn contacts(&self, i: usize) -> ([f64; 3], [f64; 3]) {
+    fn contacts(&self, i: usize, radius: f64) -> ([f64; 3], [f64; 3]) {
         let mut f = [0.0; 3];
         let mut t = [0.0; 3];
         for &e in self.entries(i) {
@@ -35,7 +34,7 @@ impl Gather<'_> {
                 t[a] += o.n_cross_ft[a];
             }
         }
-        (f, scale(t, self.radius[i]))
+        (f, scale(t, radius))
     }
 
     /// Particle `i`'s entries in `adj`.
@@ -72,7 +71,7 @@ impl Gather<'_> {
         let mut out = PassOut::default();
         for (o, (b, m)) in bodies.iter_mut().zip(motion.iter_mut()).enumerate() {
             let i = first + o;
-            let (f, t) = self.contacts(i);
+            let (f, t) = self.contacts(i, b.r);
             m.force = f;
             m.torque = t;
             let v_before = self.kick(i, b, f, t, &mut out.fire);
@@ -153,7 +152,6 @@ impl CpuEngine {
             adj_start: &self.adj_start,
             adj: &self.adj,
             kicks: &self.kicks,
-            radius: &self.radius,
             fire,
             dt,
             inv_lmid: std::array::from_fn(|k| {
