@@ -49,6 +49,13 @@ const _: () = {
 struct Motion {
     /// Displacement since the last neighbour-list build (m), for the rebuild criterion.
     disp: [f64; 3],
+}
+
+/// A particle's contact force and torque at the last step of an `advance`, the only ones that
+/// sums and `forces` read: kept apart from `Motion` and written on that step alone, so that the
+/// other steps' particle passes stream 48 bytes a particle less.
+#[derive(Clone, Copy, Default)]
+struct Net {
     force: [f64; 3],
     torque: [f64; 3],
 }
@@ -108,6 +115,7 @@ pub struct CpuEngine {
     kicks: Vec<[Kick; 2]>,
     bodies: Vec<Body>,
     motion: Vec<Motion>,
+    net: Vec<Net>,
     /// Neighbour pairs (i < j), sorted by (i, j).
     pairs: Vec<[u32; 2]>,
     /// Per-pair state in blocks of `LANES` pairs, and the force pass's output a pair (as many:
@@ -190,6 +198,7 @@ impl CpuEngine {
                 .collect(),
             bodies,
             motion: vec![Motion::default(); n],
+            net: vec![Net::default(); n],
             pairs: Vec::new(),
             springs: Vec::new(),
             outs: Vec::new(),
@@ -289,7 +298,8 @@ impl CpuEngine {
         }
     }
 
-    fn step(&mut self, length_rate: [f64; 3]) -> Result<()> {
+    /// One step; `last` (of an `advance`): keep its forces in `net`.
+    fn step(&mut self, length_rate: [f64; 3], last: bool) -> Result<()> {
         let t0 = Instant::now();
         if self.needs_rebuild(length_rate) {
             self.check_cell()?;
@@ -303,7 +313,7 @@ impl CpuEngine {
         };
         self.force_pass(length_rate, self.phys.dt);
         let t2 = Instant::now();
-        let pass = self.particle_pass(length_rate, fire);
+        let pass = self.particle_pass(length_rate, fire, last);
         self.max_disp2 = pass.max_d2;
         self.max_v2 = self.max_v2.max(pass.max_v2);
         self.max_dv2 = self.max_dv2.max(pass.max_dv2);
@@ -345,8 +355,8 @@ impl Engine for CpuEngine {
     }
 
     fn advance(&mut self, steps: u32, length_rate: [f64; 3]) -> Result<()> {
-        for _ in 0..steps {
-            self.step(length_rate)?;
+        for k in 0..steps {
+            self.step(length_rate, k + 1 == steps)?;
         }
         Ok(())
     }
@@ -388,8 +398,8 @@ impl Engine for CpuEngine {
 
     fn forces(&mut self) -> Result<super::ForcesAndTorques> {
         Ok((
-            self.motion.iter().map(|m| m.force).collect(),
-            self.motion.iter().map(|m| m.torque).collect(),
+            self.net.iter().map(|m| m.force).collect(),
+            self.net.iter().map(|m| m.torque).collect(),
         ))
     }
 
@@ -411,6 +421,7 @@ impl Engine for CpuEngine {
         let n = self.bodies.len().max(1) as f64;
         let bytes = self.bodies.len() * size_of::<Body>()
             + self.motion.len() * size_of::<Motion>()
+            + self.net.len() * size_of::<Net>()
             + self.radius.len() * 8
             + self.consts.len() * size_of::<BodyConstants>()
             + self.kicks.len() * size_of::<[Kick; 2]>()

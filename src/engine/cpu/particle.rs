@@ -1,7 +1,7 @@
 //! The particle pass: each particle's contacts gathered in a fixed order, then the kick (FIRE's
 //! mixing in a minimisation) and the drift.
 
-use super::{share, Body, CpuEngine, Motion, PairOut, PassOut, SECOND};
+use super::{share, Body, CpuEngine, Motion, Net, PairOut, PassOut, SECOND};
 use crate::cell::Cell;
 use crate::engine::{FireStep, FireSums, Kick, FIRE_GROUP};
 use crate::vec3::*;
@@ -13,6 +13,8 @@ struct Gather<'a> {
     adj: &'a [u32],
     kicks: &'a [[Kick; 2]],
     fire: Option<FireStep>,
+    /// Whether to keep the forces in `CpuEngine::net` (the last step of an `advance`).
+    keep: bool,
     dt: f64,
     /// 1 / L at mid-step: positions advance with the cell length at mid-step, so ṡ = v / L is
     /// centred in time.
@@ -45,13 +47,19 @@ impl Gather<'_> {
 
     /// One group on the widest vector unit this CPU has (the same arithmetic, so the same bits:
     /// no fused multiply-adds are formed either way).
-    fn group(&self, first: usize, bodies: &mut [Body], motion: &mut [Motion]) -> PassOut {
+    fn group(
+        &self,
+        first: usize,
+        bodies: &mut [Body],
+        motion: &mut [Motion],
+        net: &mut [Net],
+    ) -> PassOut {
         #[cfg(target_arch = "x86_64")]
         if std::arch::is_x86_feature_detected!("avx2") {
             // SAFETY: the CPU has AVX2, just checked.
-            return unsafe { self.group_avx2(first, bodies, motion) };
+            return unsafe { self.group_avx2(first, bodies, motion, net) };
         }
-        self.group_any(first, bodies, motion)
+        self.group_any(first, bodies, motion, net)
     }
 
     #[cfg(target_arch = "x86_64")]
@@ -61,19 +69,30 @@ impl Gather<'_> {
         first: usize,
         bodies: &mut [Body],
         motion: &mut [Motion],
+        net: &mut [Net],
     ) -> PassOut {
-        self.group_any(first, bodies, motion)
+        self.group_any(first, bodies, motion, net)
     }
 
     /// One group of `FIRE_GROUP` particles from particle `first`: gather, kick, drift.
     #[inline(always)]
-    fn group_any(&self, first: usize, bodies: &mut [Body], motion: &mut [Motion]) -> PassOut {
+    fn group_any(
+        &self,
+        first: usize,
+        bodies: &mut [Body],
+        motion: &mut [Motion],
+        net: &mut [Net],
+    ) -> PassOut {
         let mut out = PassOut::default();
         for (o, (b, m)) in bodies.iter_mut().zip(motion.iter_mut()).enumerate() {
             let i = first + o;
             let (f, t) = self.contacts(i, b.r);
-            m.force = f;
-            m.torque = t;
+            if self.keep {
+                net[o] = Net {
+                    force: f,
+                    torque: t,
+                };
+            }
             let v_before = self.kick(i, b, f, t, &mut out.fire);
             for k in 0..3 {
                 let dx = b.v[k] * self.dt;
@@ -145,6 +164,7 @@ impl CpuEngine {
         &mut self,
         length_rate: [f64; 3],
         fire: Option<FireStep>,
+        keep: bool,
     ) -> PassOut {
         let dt = self.phys.dt;
         let gather = Gather {
@@ -153,6 +173,7 @@ impl CpuEngine {
             adj: &self.adj,
             kicks: &self.kicks,
             fire,
+            keep,
             dt,
             inv_lmid: std::array::from_fn(|k| {
                 1.0 / (self.cell.length[k] + 0.5 * dt * length_rate[k])
@@ -166,18 +187,21 @@ impl CpuEngine {
             .bodies
             .chunks_mut(per * FIRE_GROUP)
             .zip(self.motion.chunks_mut(per * FIRE_GROUP))
+            .zip(self.net.chunks_mut(per * FIRE_GROUP))
             .zip(groups.chunks_mut(per))
             .enumerate()
             .collect();
-        self.team.each(&mut parts, |(t, ((bodies, motion), outs))| {
-            let groups = bodies
-                .chunks_mut(FIRE_GROUP)
-                .zip(motion.chunks_mut(FIRE_GROUP))
-                .zip(outs.iter_mut());
-            for (g, ((bodies, motion), out)) in groups.enumerate() {
-                *out = gather.group((*t * per + g) * FIRE_GROUP, bodies, motion);
-            }
-        });
+        self.team
+            .each(&mut parts, |(t, (((bodies, motion), net), outs))| {
+                let groups = bodies
+                    .chunks_mut(FIRE_GROUP)
+                    .zip(motion.chunks_mut(FIRE_GROUP))
+                    .zip(net.chunks_mut(FIRE_GROUP))
+                    .zip(outs.iter_mut());
+                for (g, (((bodies, motion), net), out)) in groups.enumerate() {
+                    *out = gather.group((*t * per + g) * FIRE_GROUP, bodies, motion, net);
+                }
+            });
         PassOut::combine(groups)
     }
 }

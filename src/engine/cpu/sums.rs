@@ -108,7 +108,7 @@ impl CpuEngine {
             s.fabric_strong = [[f64::NAN; 3]; 3];
             s.fabric_weak = [[f64::NAN; 3]; 3];
         }
-        for ((b, m), c) in self.bodies.iter().zip(&self.motion).zip(&self.consts) {
+        for ((b, m), c) in self.bodies.iter().zip(&self.net).zip(&self.consts) {
             s.sum_net_force += norm(m.force);
             s.kinetic_energy += 0.5 * c.mass * dot(b.v, b.v) + 0.5 * c.inertia * dot(b.w, b.w);
         }
