@@ -85,6 +85,18 @@ fn share(items: usize, threads: usize) -> usize {
     items.div_ceil(threads).max(1)
 }
 
+/// The larger of `a` and `b`, `a` where `b` is NaN (as `f64::max`), in one `maxsd`: `f64::max`'s
+/// handling of a NaN `a` put two more instructions on each running maximum's chain (the
+/// particle pass's, the sums'), and a running maximum starts at 0, never NaN.
+#[inline(always)]
+fn larger(a: f64, b: f64) -> f64 {
+    if b > a {
+        b
+    } else {
+        a
+    }
+}
+
 #[inline(always)]
 fn lane(v: &[[f64; LANES]; 3], l: usize) -> [f64; 3] {
     [v[0][l], v[1][l], v[2][l]]

@@ -1,7 +1,7 @@
 //! The particle pass: each particle's contacts gathered in a fixed order, then the kick (FIRE's
 //! mixing in a minimisation) and the drift.
 
-use super::{share, Body, CpuEngine, Motion, Net, PairOut, PassOut, SECOND};
+use super::{larger, share, Body, CpuEngine, Motion, Net, PairOut, PassOut, SECOND};
 use crate::cell::Cell;
 use crate::engine::{FireStep, FireSums, Kick, FIRE_GROUP};
 use crate::vec3::*;
@@ -141,17 +141,6 @@ impl Gather<'_> {
             }
         }
         v_before
-    }
-}
-
-/// The larger of two squares (never NaN: the sums check for that), one `maxsd`: `f64::max`'s
-/// NaN handling put two more instructions on each maximum's chain through the particles.
-#[inline(always)]
-fn larger(a: f64, b: f64) -> f64 {
-    if b > a {
-        b
-    } else {
-        a
     }
 }
 

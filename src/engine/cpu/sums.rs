@@ -1,7 +1,7 @@
 //! The sums over contacts and particles (`engine::Sums`), added one after the other in pair and
 //! particle order, so that they depend on nothing but the state. GPU twin: engine/gpu/reduce.rs.
 
-use super::{lane, CpuEngine, IN_CONTACT, LANES, SLIDING};
+use super::{lane, larger, CpuEngine, IN_CONTACT, LANES, SLIDING};
 use crate::cell::Cell;
 use crate::engine::Sums;
 use crate::vec3::*;
@@ -153,7 +153,7 @@ impl CpuEngine {
                 }
                 let overlap = c.overlap_ratio * c.r_min;
                 s.elastic_energy += self.law.elastic_energy(overlap, lane(&block.ft, l));
-                s.max_overlap_ratio = s.max_overlap_ratio.max(c.overlap_ratio);
+                s.max_overlap_ratio = larger(s.max_overlap_ratio, c.overlap_ratio);
                 s.n_contacts += 1;
             }
         }
