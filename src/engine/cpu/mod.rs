@@ -4,6 +4,7 @@
 //!
 //! Determinism: every contact's force is computed once into its own slot, and every particle sums its
 //! contacts in list order (own pairs, then the pairs where it is the second particle, by pair index).
+//! The list itself is taken from a wider outer list (list.rs), and is exactly the binned one.
 //! No result depends on how work is split between threads, so `--threads 1` and `--threads N` are
 //! bit-identical, and forces are equal and opposite by construction.
 
@@ -23,9 +24,9 @@ use anyhow::Result;
 use std::time::Instant;
 
 /// The per-particle state the force pass reads (hot), apart from what only the particle pass and
-/// the sums touch (`Motion`), so that the pair loop's random accesses pull in no unused bytes.
-/// Laid out as three aligned groups of four f64 (s and r, v and a zero, w and a zero), so that
-/// the vector force pass loads each group whole and transposes four bodies into lanes.
+/// the sums touch (`Motion`, `Net`), so that the pair loop's random accesses pull in no unused
+/// bytes. Laid out as three aligned groups of four f64 (s and r, v and a zero, w and a zero), so
+/// that the vector force pass loads each group whole and transposes four bodies into lanes.
 #[derive(Clone, Copy, Default)]
 #[repr(C, align(32))]
 struct Body {
