@@ -6,6 +6,14 @@ use crate::cell::Cell;
 use crate::engine::{FireStep, FireSums, Kick, FIRE_GROUP};
 use crate::vec3::*;
 
+/// One group's particles, from particle `first`: what the particle pass writes.
+struct Group<'g> {
+    first: usize,
+    bodies: &'g mut [Body],
+    motion: &'g mut [Motion],
+    net: &'g mut [Net],
+}
+
 /// What the gather reads, shared by all its groups.
 struct Gather<'a> {
     outs: &'a [PairOut],
@@ -47,42 +55,30 @@ impl Gather<'_> {
 
     /// One group on the widest vector unit this CPU has (the same arithmetic, so the same bits:
     /// no fused multiply-adds are formed either way).
-    fn group(
-        &self,
-        first: usize,
-        bodies: &mut [Body],
-        motion: &mut [Motion],
-        net: &mut [Net],
-    ) -> PassOut {
+    fn group(&self, g: Group) -> PassOut {
         #[cfg(target_arch = "x86_64")]
         if std::arch::is_x86_feature_detected!("avx2") {
             // SAFETY: the CPU has AVX2, just checked.
-            return unsafe { self.group_avx2(first, bodies, motion, net) };
+            return unsafe { self.group_avx2(g) };
         }
-        self.group_any(first, bodies, motion, net)
+        self.group_any(g)
     }
 
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2")]
-    unsafe fn group_avx2(
-        &self,
-        first: usize,
-        bodies: &mut [Body],
-        motion: &mut [Motion],
-        net: &mut [Net],
-    ) -> PassOut {
-        self.group_any(first, bodies, motion, net)
+    unsafe fn group_avx2(&self, g: Group) -> PassOut {
+        self.group_any(g)
     }
 
-    /// One group of `FIRE_GROUP` particles from particle `first`: gather, kick, drift.
+    /// One group of `FIRE_GROUP` particles: gather, kick, drift.
     #[inline(always)]
-    fn group_any(
-        &self,
-        first: usize,
-        bodies: &mut [Body],
-        motion: &mut [Motion],
-        net: &mut [Net],
-    ) -> PassOut {
+    fn group_any(&self, g: Group) -> PassOut {
+        let Group {
+            first,
+            bodies,
+            motion,
+            net,
+        } = g;
         let mut out = PassOut::default();
         for (o, (b, m)) in bodies.iter_mut().zip(motion.iter_mut()).enumerate() {
             let i = first + o;
@@ -188,7 +184,12 @@ impl CpuEngine {
                     .zip(net.chunks_mut(FIRE_GROUP))
                     .zip(outs.iter_mut());
                 for (g, (((bodies, motion), net), out)) in groups.enumerate() {
-                    *out = gather.group((*t * per + g) * FIRE_GROUP, bodies, motion, net);
+                    *out = gather.group(Group {
+                        first: (*t * per + g) * FIRE_GROUP,
+                        bodies,
+                        motion,
+                        net,
+                    });
                 }
             });
         PassOut::combine(groups)
