@@ -8,7 +8,7 @@ use triax::cell::Cell;
 use triax::contact::ContactLaw;
 use triax::engine::cpu::CpuEngine;
 use triax::engine::gpu::{list_adapters, GpuEngine};
-use triax::engine::{ContactHistory, Engine, Physics, State, Sums};
+use triax::engine::{ContactHistory, Engine, Physics, State, Sums, Want};
 use triax::sample::SplitMix64;
 
 fn adapter_name() -> String {
@@ -906,7 +906,7 @@ fn gpu_batched_systems_run_bit_for_bit_as_alone() {
             g.set_active(1, false);
         }
         Batch::advance(&mut g, 10, &[ra[k], rb[k]]).unwrap();
-        Batch::request_sums(&mut g, true).unwrap();
+        Batch::request_sums(&mut g, Want::Full).unwrap();
         let got = Batch::take_sums(&mut g).unwrap();
         assert_eq!(
             bits(&got[0].as_ref().unwrap().0),
@@ -969,7 +969,7 @@ fn gpu_an_overflow_in_one_system_leaves_the_other_exact() {
     let cap0 = g.capacity();
     for k in 0..steps / 10 {
         Batch::advance(&mut g, 10, &[r0[k], rs[k]]).unwrap();
-        Batch::request_sums(&mut g, true).unwrap();
+        Batch::request_sums(&mut g, Want::Full).unwrap();
         let got = Batch::take_sums(&mut g).unwrap();
         assert_eq!(
             bits(&got[0].as_ref().unwrap().0),

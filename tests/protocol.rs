@@ -5,7 +5,7 @@
 use std::path::Path;
 use std::sync::OnceLock;
 use triax::config::Config;
-use triax::engine::{EngineSpec, State};
+use triax::engine::{EngineSpec, State, Want};
 use triax::protocol::{self, Path as StressPath, PrepareInfo};
 use triax::records::{self, Row};
 use triax::sample;
@@ -720,14 +720,14 @@ fn a_stopped_system_reads_none_and_stays_while_the_others_go_on() {
     let rate = [-1e-3, 2e-4, 2e-4];
     let rates = [rate, [1e-3, 0.0, 0.0]];
     // Nothing comes back until two readbacks are in flight.
-    assert!(pipe.push(10, &rates, false).unwrap().is_none());
-    assert!(protocol::one(alone.push(10, &[rate], false).unwrap())
+    assert!(pipe.push(10, &rates, Want::Servo).unwrap().is_none());
+    assert!(protocol::one(alone.push(10, &[rate], Want::Servo).unwrap())
         .unwrap()
         .is_none());
     // Stopped after its first request: that reading still comes, the later ones are None.
     pipe.batch.set_active(1, false);
     let held = pipe.batch.cell(1);
-    let r = pipe.push(10, &rates, true).unwrap().unwrap();
+    let r = pipe.push(10, &rates, Want::Full).unwrap().unwrap();
     assert_eq!(r.len(), 2);
     let (a, b) = (r[0].as_ref().unwrap(), r[1].as_ref().unwrap());
     assert_eq!((a.step, b.step), (10, 10));
@@ -737,7 +737,7 @@ fn a_stopped_system_reads_none_and_stays_while_the_others_go_on() {
         format!("{:?}", a.sums),
         format!(
             "{:?}",
-            protocol::one(alone.push(10, &[rate], true).unwrap())
+            protocol::one(alone.push(10, &[rate], Want::Full).unwrap())
                 .unwrap()
                 .unwrap()
                 .sums
@@ -762,7 +762,7 @@ fn a_stopped_system_reads_none_and_stays_while_the_others_go_on() {
     );
     assert!(pipe.batch.cell(0) != held);
     // The one-system readers refuse a reading of several systems.
-    pipe.push(10, &rates, false).unwrap();
+    pipe.push(10, &rates, Want::Servo).unwrap();
     assert!(pipe.pop().and_then(protocol::one).is_err());
 }
 

@@ -383,6 +383,18 @@ fn nan_if_null_3x3<'de, D: serde::Deserializer<'de>>(
     Ok(m.map(|r| r.map(|x| x.unwrap_or(f64::NAN))))
 }
 
+/// Which reading the protocol asks for: the least that what reads it needs.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Want {
+    /// Every sum: a series row (`Engine::request_sums`).
+    Full,
+    /// All but the fabric split by force: the preparation's servo and stop
+    /// (`Engine::request_servo_sums`).
+    Servo,
+    /// The stress and the blow-up checks: a shear's servo (`Engine::request_stress_sums`).
+    Stress,
+}
+
 impl Sums {
     /// The one blow-up check on the sums, for both engines: a non-finite energy or force.
     pub fn check_finite(self) -> Result<Self> {
@@ -534,6 +546,13 @@ pub trait Engine {
     fn request_servo_sums(&mut self) -> Result<()> {
         self.request_sums()
     }
+    /// `request_servo_sums` for a reading that only a shear's servo uses: the stress, the affine
+    /// stiffness and what the blow-up checks read (contacts, Σ fn, the largest overlap, the kinetic
+    /// energy), each the full reading's bits; an engine may leave the fabric, the elastic energy
+    /// and the net force NaN and the sliding count 0 (the CPU engine does).
+    fn request_stress_sums(&mut self) -> Result<()> {
+        self.request_servo_sums()
+    }
     /// The oldest requested sums not yet taken, with the cell they were taken in (waits for them).
     fn take_sums(&mut self) -> Result<(Sums, Cell)>;
     /// Download the full state.
@@ -577,8 +596,8 @@ pub trait Batch {
     /// Advance every active system `steps` steps, system `s` with its cell lengths changing at
     /// `rates[s]` (m/s; the entries of stopped systems are ignored).
     fn advance(&mut self, steps: u32, rates: &[[f64; 3]]) -> Result<()>;
-    /// `Engine::request_sums` (`full`) or `Engine::request_servo_sums` for every active system.
-    fn request_sums(&mut self, full: bool) -> Result<()>;
+    /// The reading `want` (`Engine::request_sums` and its lighter kinds) for every active system.
+    fn request_sums(&mut self, want: Want) -> Result<()>;
     /// The oldest requested readings, one per system (None for a system stopped at the request).
     fn take_sums(&mut self) -> Result<Vec<Option<(Sums, Cell)>>>;
     /// The sums of system `s` at its current state (waits; requests stay queued).
@@ -646,13 +665,13 @@ impl Batch for Each {
         Ok(())
     }
 
-    fn request_sums(&mut self, full: bool) -> Result<()> {
+    fn request_sums(&mut self, want: Want) -> Result<()> {
         for (s, e) in self.engines.iter_mut().enumerate() {
             if self.active[s] {
-                if full {
-                    e.request_sums()?;
-                } else {
-                    e.request_servo_sums()?;
+                match want {
+                    Want::Full => e.request_sums()?,
+                    Want::Servo => e.request_servo_sums()?,
+                    Want::Stress => e.request_stress_sums()?,
                 }
             }
         }

@@ -1,7 +1,7 @@
 //! The readback pipeline: the one driver of a batch's readbacks, for every phase.
 
 use crate::cell::Cell;
-use crate::engine::{Batch, Sums};
+use crate::engine::{Batch, Sums, Want};
 use anyhow::Result;
 use std::collections::VecDeque;
 
@@ -58,12 +58,11 @@ impl Pipeline {
         self.submitted
     }
 
-    /// Queue `steps` with system `s` at `rates[s]` and a readback after them, `full` for a series
-    /// row (else the servo's: `Engine::request_servo_sums`); once two readbacks are in flight,
-    /// take the oldest and return it.
-    pub fn push(&mut self, steps: u32, rates: &[[f64; 3]], full: bool) -> Result<Option<Readings>> {
+    /// Queue `steps` with system `s` at `rates[s]` and the reading `want` after them; once two
+    /// readbacks are in flight, take the oldest and return it.
+    pub fn push(&mut self, steps: u32, rates: &[[f64; 3]], want: Want) -> Result<Option<Readings>> {
         self.batch.advance(steps, rates)?;
-        self.batch.request_sums(full)?;
+        self.batch.request_sums(want)?;
         self.submitted += steps as u64;
         self.inflight.push_back(self.submitted);
         if self.inflight.len() < 2 {
@@ -132,8 +131,8 @@ mod tests {
     #[test]
     fn readings_come_one_interval_late_with_their_step() {
         let mut pipe = pipeline(1);
-        assert!(pipe.push(10, &[[0.0; 3]], false).unwrap().is_none());
-        let r = one(pipe.push(5, &[[0.0; 3]], true).unwrap())
+        assert!(pipe.push(10, &[[0.0; 3]], Want::Servo).unwrap().is_none());
+        let r = one(pipe.push(5, &[[0.0; 3]], Want::Full).unwrap())
             .unwrap()
             .unwrap();
         assert_eq!((r.step, pipe.submitted()), (10, 15));
@@ -146,7 +145,7 @@ mod tests {
     fn a_step_count_can_start_at_a_restart_boundary() {
         let mut pipe = pipeline(1);
         pipe = Pipeline::new(pipe.batch, 20_000);
-        pipe.push(10, &[[0.0; 3]], false).unwrap();
+        pipe.push(10, &[[0.0; 3]], Want::Servo).unwrap();
         assert_eq!(one(pipe.drain().unwrap()).unwrap().unwrap().step, 20_010);
     }
 
@@ -154,8 +153,8 @@ mod tests {
     fn the_one_system_view_refuses_a_batch_of_two() {
         let mut pipe = pipeline(2);
         let rates = [[0.0; 3]; 2];
-        pipe.push(10, &rates, false).unwrap();
-        let both = pipe.push(10, &rates, false).unwrap().unwrap();
+        pipe.push(10, &rates, Want::Servo).unwrap();
+        let both = pipe.push(10, &rates, Want::Servo).unwrap().unwrap();
         assert_eq!(both.len(), 2);
         assert!(one(Some(both)).is_err());
         assert!(one(None).unwrap().is_none());

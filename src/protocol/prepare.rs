@@ -5,7 +5,7 @@
 use super::{log_engine, one, physics, Checkpoints, Pipeline, Reading, RESTART_EVERY};
 use crate::config::{Config, PrepareMethod};
 use crate::engine::{
-    Each, EngineInfo, EngineSpec, Fire, PhaseSplit, PhaseTimes, Physics, State, Sums,
+    Each, EngineInfo, EngineSpec, Fire, PhaseSplit, PhaseTimes, Physics, State, Sums, Want,
 };
 use crate::measure;
 use crate::records::{PrepareInfo, PrepareProgress};
@@ -496,7 +496,7 @@ fn compress(
             .clamp(1.0, cfg.run.servo_interval as f64);
         let per_step = rate.min(shrink / steps);
         let rates = cell.length.map(|l| -per_step * l / cfg.run.dt);
-        if let Some(r) = one(pipe.push(steps as u32, &[rates], false)?)? {
+        if let Some(r) = one(pipe.push(steps as u32, &[rates], Want::Servo)?)? {
             if r.step >= cfg.prepare.max_steps {
                 physical!(
                     "prepare: the compression at {rate:.1e} strain/step did not finish within prepare.max_steps = {} (mean stress {:.1} kPa, {} contacts)",
@@ -584,7 +584,7 @@ fn stage_segment(
                 dt,
             )
         };
-        if let Some(r) = one(pipe.push(interval, &[rate], false)?)? {
+        if let Some(r) = one(pipe.push(interval, &[rate], Want::Servo)?)? {
             last = r;
         }
     };

@@ -4,7 +4,7 @@
 use super::paths::PathDefinition;
 use super::{shear_physics, Checkpoints, Pipeline, Reading, RESTART_EVERY};
 use crate::config::Config;
-use crate::engine::{Batch, EngineInfo, EngineSpec, PhaseSplit, PhaseTimes, State};
+use crate::engine::{Batch, EngineInfo, EngineSpec, PhaseSplit, PhaseTimes, State, Want};
 use crate::measure::Invariants;
 use crate::measure::{self, Reference};
 use crate::records::{self, Held, Path, Row, ShearProgress, Summary};
@@ -389,13 +389,14 @@ fn queue_next(
         return Ok(None);
     };
     let at = submitted + k;
-    // A full reduction where any run takes a row, the servo's elsewhere.
-    let full = live
+    // A full reduction where any run takes a row, the servo's stress elsewhere.
+    let row = live
         .iter()
         .enumerate()
         .any(|(s, &r)| pipe.batch.active(s) && runs[r].is_row(at));
+    let want = if row { Want::Full } else { Want::Stress };
     let rates: Vec<[f64; 3]> = live.iter().map(|&r| runs[r].rate).collect();
-    let pushed = pipe.push(k as u32, &rates, full)?;
+    let pushed = pipe.push(k as u32, &rates, want)?;
     for (s, &r) in live.iter().enumerate() {
         if pipe.batch.active(s) {
             runs[r].snapshot(pipe.batch.as_mut(), s, at)?;

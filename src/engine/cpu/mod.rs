@@ -16,7 +16,7 @@ mod team;
 
 use super::{
     strain_ahead, BodyConstants, ContactHistory, Counters, Engine, EngineInfo, FireState, FireSums,
-    Kick, ListRule, ListSchedule, PhaseTimes, Physics, State, Sums,
+    Kick, ListRule, ListSchedule, PhaseTimes, Physics, State, Sums, Want,
 };
 use crate::cell::Cell;
 use crate::contact::{ContactLaw, LANES};
@@ -342,9 +342,9 @@ impl CpuEngine {
         Ok(())
     }
 
-    fn timed_sums(&mut self, full: bool) -> Result<Sums> {
+    fn timed_sums(&mut self, want: Want) -> Result<Sums> {
         let t0 = Instant::now();
-        let s = self.all_sums(full);
+        let s = self.all_sums(want);
         self.times.sums += t0.elapsed().as_secs_f64();
         s
     }
@@ -375,11 +375,11 @@ impl Engine for CpuEngine {
     }
 
     fn sums(&mut self) -> Result<Sums> {
-        self.timed_sums(true)
+        self.timed_sums(Want::Full)
     }
 
     fn request_sums(&mut self) -> Result<()> {
-        let s = self.timed_sums(true)?;
+        let s = self.timed_sums(Want::Full)?;
         self.requested.push_back((s, self.cell));
         Ok(())
     }
@@ -387,7 +387,15 @@ impl Engine for CpuEngine {
     /// The servo's reading leaves out the strong and weak fabric (NaN), as the GPU's does: their
     /// second pass over the contacts is needed on series rows only.
     fn request_servo_sums(&mut self) -> Result<()> {
-        let s = self.timed_sums(false)?;
+        let s = self.timed_sums(Want::Servo)?;
+        self.requested.push_back((s, self.cell));
+        Ok(())
+    }
+
+    /// The shear servo's reading leaves out the fabric, the elastic energy and the net force too
+    /// (NaN): a fifth of the reading's time.
+    fn request_stress_sums(&mut self) -> Result<()> {
+        let s = self.timed_sums(Want::Stress)?;
         self.requested.push_back((s, self.cell));
         Ok(())
     }

@@ -3,7 +3,7 @@
 
 use super::{lane, larger, CpuEngine, IN_CONTACT, LANES, SLIDING};
 use crate::cell::Cell;
-use crate::engine::Sums;
+use crate::engine::{Sums, Want};
 use crate::vec3::*;
 use anyhow::Result;
 
@@ -98,43 +98,60 @@ impl CpuEngine {
             .map(|(b, _)| (b, self.view_lanes(b)))
     }
 
-    /// Every sum, or (`full` false) every sum but the strong and weak fabric, left NaN: the
-    /// servo's reading, the same bits otherwise.
-    pub(super) fn all_sums(&self, full: bool) -> Result<Sums> {
-        let mut s = self.contact_sums();
-        if full {
+    /// The sums `want` holds (see `Want`; those it leaves out NaN, the sliding count 0), each the
+    /// full reading's bits.
+    pub(super) fn all_sums(&self, want: Want) -> Result<Sums> {
+        let stress = want == Want::Stress;
+        let mut s = self.contact_sums(!stress);
+        if want == Want::Full {
             self.strong_weak(&mut s);
         } else {
             s.fabric_strong = [[f64::NAN; 3]; 3];
             s.fabric_weak = [[f64::NAN; 3]; 3];
         }
+        if stress {
+            s.fabric = [[f64::NAN; 3]; 3];
+            s.elastic_energy = f64::NAN;
+            s.sum_net_force = f64::NAN;
+        }
         for ((b, m), c) in self.bodies.iter().zip(&self.net).zip(&self.consts) {
-            s.sum_net_force += norm(m.force);
+            if !stress {
+                s.sum_net_force += norm(m.force);
+            }
             s.kinetic_energy += 0.5 * c.mass * dot(b.v, b.v) + 0.5 * c.inertia * dot(b.w, b.w);
         }
         s.check_finite()
     }
 
-    /// The sums over contacts but the strong and weak fabric, on the widest vector unit this
-    /// CPU has (the same arithmetic, so the same bits).
-    fn contact_sums(&self) -> Sums {
+    /// The sums over contacts but the strong and weak fabric (and without `all`, but the fabric,
+    /// the sliding count and the elastic energy too), on the widest vector unit this CPU has
+    /// (the same arithmetic, so the same bits).
+    fn contact_sums(&self, all: bool) -> Sums {
         #[cfg(target_arch = "x86_64")]
         if std::arch::is_x86_feature_detected!("avx2") {
             // SAFETY: the CPU has AVX2, just checked.
-            return unsafe { self.contact_sums_avx2() };
+            return unsafe {
+                match all {
+                    true => self.contact_sums_avx2::<true>(),
+                    false => self.contact_sums_avx2::<false>(),
+                }
+            };
         }
-        self.contact_sums_any()
+        match all {
+            true => self.contact_sums_any::<true>(),
+            false => self.contact_sums_any::<false>(),
+        }
     }
 
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2")]
-    unsafe fn contact_sums_avx2(&self) -> Sums {
-        self.contact_sums_any()
+    unsafe fn contact_sums_avx2<const ALL: bool>(&self) -> Sums {
+        self.contact_sums_any::<ALL>()
     }
 
     /// Each contact's terms added in pair order.
     #[inline(always)]
-    fn contact_sums_any(&self) -> Sums {
+    fn contact_sums_any<const ALL: bool>(&self) -> Sums {
         let mut s = Sums::default();
         for (b, views) in self.contact_blocks() {
             let block = &self.springs[b];
@@ -143,16 +160,18 @@ impl CpuEngine {
                 for a in 0..3 {
                     for b in 0..3 {
                         s.force_branch[a][b] += c.f[a] * c.branch[b];
-                        s.fabric[a][b] += c.n[a] * c.n[b];
+                        if ALL {
+                            s.fabric[a][b] += c.n[a] * c.n[b];
+                        }
                     }
                     s.stiffness[a] += self.law.affine_stiffness(c.branch[a] * c.n[a]);
                 }
                 s.sum_normal_force += c.fn_mag;
-                if block.flags[l] & SLIDING != 0 {
-                    s.n_sliding += 1;
+                if ALL {
+                    s.n_sliding += (block.flags[l] & SLIDING != 0) as u64;
+                    let overlap = c.overlap_ratio * c.r_min;
+                    s.elastic_energy += self.law.elastic_energy(overlap, lane(&block.ft, l));
                 }
-                let overlap = c.overlap_ratio * c.r_min;
-                s.elastic_energy += self.law.elastic_energy(overlap, lane(&block.ft, l));
                 s.max_overlap_ratio = larger(s.max_overlap_ratio, c.overlap_ratio);
                 s.n_contacts += 1;
             }

@@ -2,7 +2,7 @@
 //! full reading's bits but for the fabric split by force.
 
 use super::CpuEngine;
-use crate::engine::{Engine, Fire, Physics, State, Sums};
+use crate::engine::{Engine, Fire, Physics, State, Sums, Want};
 
 fn sample() -> (State, Physics) {
     let path = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/data/sample1000.bin");
@@ -176,11 +176,40 @@ fn the_servo_reading_is_the_full_reading_but_the_force_split_fabric() {
 }
 
 #[test]
+fn the_stress_reading_is_the_full_reading_but_what_the_shear_servo_does_not_read() {
+    let (s, phys) = sample();
+    let mut e = CpuEngine::new(&s, phys, 2).unwrap();
+    e.advance(200, [-0.5 * s.cell.length[0], 0.0, 0.0]).unwrap();
+    e.request_stress_sums().unwrap();
+    e.request_sums().unwrap();
+    let stress = e.take_sums().unwrap().0;
+    let full = e.take_sums().unwrap().0;
+    assert!(
+        full.n_sliding > 0 && full.elastic_energy > 0.0,
+        "a sheared sample"
+    );
+    let nan = [[f64::NAN; 3]; 3];
+    let left_out = Sums {
+        fabric: nan,
+        fabric_strong: nan,
+        fabric_weak: nan,
+        elastic_energy: f64::NAN,
+        sum_net_force: f64::NAN,
+        n_sliding: 0,
+        ..full.clone()
+    };
+    assert!(
+        same_bits(&stress, &left_out),
+        "the stress, stiffness and checks are the full reading's bits: {stress:?}"
+    );
+}
+
+#[test]
 fn each_contact_adds_a_unit_normal_and_the_stress_of_a_packing_at_rest_is_symmetric() {
     let (s, phys) = sample();
     for threads in [1, 2] {
         let e = CpuEngine::new(&s, phys, threads).unwrap();
-        let sums = e.all_sums(true).unwrap();
+        let sums = e.all_sums(Want::Full).unwrap();
         let n = sums.n_contacts as f64;
         let trace = sums.fabric[0][0] + sums.fabric[1][1] + sums.fabric[2][2];
         assert!(

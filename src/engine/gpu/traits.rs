@@ -4,7 +4,7 @@ use super::buffers::{download, PartOut, PART_OUT_BYTES};
 use super::replay::Op;
 use super::{decode_sane, GpuEngine};
 use crate::cell::Cell;
-use crate::engine::{Batch, Engine, EngineInfo, State, Sums};
+use crate::engine::{Batch, Engine, EngineInfo, State, Sums, Want};
 use anyhow::Result;
 use std::sync::atomic::Ordering::Relaxed;
 
@@ -33,11 +33,11 @@ impl Engine for GpuEngine {
     }
 
     fn request_sums(&mut self) -> Result<()> {
-        Batch::request_sums(self, true)
+        Batch::request_sums(self, Want::Full)
     }
 
     fn request_servo_sums(&mut self) -> Result<()> {
-        Batch::request_sums(self, false)
+        Batch::request_sums(self, Want::Servo)
     }
 
     fn take_sums(&mut self) -> Result<(Sums, Cell)> {
@@ -101,8 +101,9 @@ impl Batch for GpuEngine {
         Ok(())
     }
 
-    fn request_sums(&mut self, full: bool) -> Result<()> {
-        self.request(full);
+    fn request_sums(&mut self, want: Want) -> Result<()> {
+        // The GPU's reduction is one pass for the servo's kinds; rows add the fabric split.
+        self.request(want == Want::Full);
         Ok(())
     }
 
