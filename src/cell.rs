@@ -86,3 +86,7 @@ impl Cell {
 /// Smallest cell length allowed, in units of the largest diameter: below it a sphere could touch two
 /// images of the same neighbour and the minimum-image convention (and the cell list) break down.
 pub const MIN_CELL_OVER_DMAX: f64 = 2.2;
+
+/// Largest Verlet skin, in units of the largest diameter: a pair within the listing distance
+/// d_max + skin then has a single image in a cell of `MIN_CELL_OVER_DMAX` diameters.
+pub const MAX_SKIN_OVER_DMAX: f64 = 0.1;

@@ -406,8 +406,11 @@ impl Config {
             ("run.skin", self.run.skin),
             ("run.shear_skin", self.run.shear_skin),
         ] {
-            if skin * self.sample.d_min > 0.1 * self.sample.d_max {
-                bail!("{key} is too large: skin·d_min must stay below 0.1·d_max for the minimum image");
+            if skin * self.sample.d_min > crate::cell::MAX_SKIN_OVER_DMAX * self.sample.d_max {
+                bail!(
+                    "{key} is too large: skin·d_min must stay below {}·d_max for the minimum image",
+                    crate::cell::MAX_SKIN_OVER_DMAX
+                );
             }
         }
         if self.run.servo_interval == 0 {

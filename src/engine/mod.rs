@@ -132,6 +132,13 @@ impl ListSchedule {
     }
 }
 
+/// The largest affine strain |L/L_build − 1| of cell lengths `l` since lengths `build`.
+pub fn strain_since(l: [f64; 3], build: [f64; 3]) -> f64 {
+    (0..3)
+        .map(|k| (l[k] / build[k] - 1.0).abs())
+        .fold(0.0, f64::max)
+}
+
 /// The affine strain of `steps` steps of `dt` at cell-length rates `rate` (m/s) on lengths `l`.
 pub fn strain_ahead(rate: [f64; 3], l: [f64; 3], steps: u32, dt: f64) -> f64 {
     (0..3)

@@ -10,7 +10,7 @@
 use super::{lane, share, CpuEngine, SpringBlock, IN_CONTACT, SECOND};
 use crate::cell::Cell;
 use crate::contact::LANES;
-use crate::engine::{ContactHistory, ListRule};
+use crate::engine::{strain_since, ContactHistory, ListRule};
 use crate::vec3::dot;
 
 /// The outer skin in inner skins: the outer list is binned again about once for every
@@ -35,11 +35,12 @@ pub(super) struct Outer {
 }
 
 impl Outer {
-    /// An outer list of `OUTER_SKINS` × `skin`, capped at the config's largest skin (0.1 d_max:
-    /// a pair within the cutoff then has one image in a cell of 2.2 d_max).
+    /// An outer list of `OUTER_SKINS` × `skin`, capped at the largest skin the minimum image
+    /// allows (`MAX_SKIN_OVER_DMAX`, the config's limit too).
     pub(super) fn new(skin: f64, max_radius: f64) -> Self {
+        let cap = crate::cell::MAX_SKIN_OVER_DMAX * 2.0 * max_radius;
         Outer {
-            skin: (OUTER_SKINS * skin).min(0.2 * max_radius).max(skin),
+            skin: (OUTER_SKINS * skin).min(cap).max(skin),
             ..Outer::default()
         }
     }
@@ -205,9 +206,7 @@ impl CpuEngine {
             skin: outer.skin - self.phys.skin,
             cutoff: 2.0 * self.max_radius + outer.skin,
         };
-        let strain = (0..3)
-            .map(|k| (self.cell.length[k] / outer.length[k] - 1.0).abs())
-            .fold(0.0, f64::max);
+        let strain = strain_since(self.cell.length, outer.length);
         if !outer.built || rule.stale(max_d2.sqrt(), strain) {
             self.bin_outer();
         }

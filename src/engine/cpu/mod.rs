@@ -15,8 +15,8 @@ mod sums;
 mod team;
 
 use super::{
-    strain_ahead, BodyConstants, ContactHistory, Counters, Engine, EngineInfo, FireState, FireSums,
-    Kick, ListRule, ListSchedule, PhaseTimes, Physics, State, Sums, Want,
+    strain_ahead, strain_since, BodyConstants, ContactHistory, Counters, Engine, EngineInfo,
+    FireState, FireSums, Kick, ListRule, ListSchedule, PhaseTimes, Physics, State, Sums, Want,
 };
 use crate::cell::Cell;
 use crate::contact::{ContactLaw, LANES};
@@ -281,9 +281,7 @@ impl CpuEngine {
             skin: self.phys.skin,
             cutoff: 2.0 * self.max_radius + self.phys.skin,
         };
-        let strain = (0..3)
-            .map(|k| (self.cell.length[k] / self.build_length[k] - 1.0).abs())
-            .fold(0.0, f64::max);
+        let strain = strain_since(self.cell.length, self.build_length);
         let max_disp = self.max_disp2.sqrt();
         match self.schedule.step() {
             Some(horizon) => {
@@ -342,6 +340,13 @@ impl CpuEngine {
         Ok(())
     }
 
+    /// The reading `want`, computed now and queued for `take_sums`.
+    fn request(&mut self, want: Want) -> Result<()> {
+        let s = self.timed_sums(want)?;
+        self.requested.push_back((s, self.cell));
+        Ok(())
+    }
+
     fn timed_sums(&mut self, want: Want) -> Result<Sums> {
         let t0 = Instant::now();
         let s = self.all_sums(want);
@@ -379,25 +384,19 @@ impl Engine for CpuEngine {
     }
 
     fn request_sums(&mut self) -> Result<()> {
-        let s = self.timed_sums(Want::Full)?;
-        self.requested.push_back((s, self.cell));
-        Ok(())
+        self.request(Want::Full)
     }
 
     /// The servo's reading leaves out the strong and weak fabric (NaN), as the GPU's does: their
     /// second pass over the contacts is needed on series rows only.
     fn request_servo_sums(&mut self) -> Result<()> {
-        let s = self.timed_sums(Want::Servo)?;
-        self.requested.push_back((s, self.cell));
-        Ok(())
+        self.request(Want::Servo)
     }
 
     /// The shear servo's reading leaves out the fabric, the elastic energy and the net force too
     /// (NaN): a fifth of the reading's time.
     fn request_stress_sums(&mut self) -> Result<()> {
-        let s = self.timed_sums(Want::Stress)?;
-        self.requested.push_back((s, self.cell));
-        Ok(())
+        self.request(Want::Stress)
     }
 
     fn take_sums(&mut self) -> Result<(Sums, Cell)> {

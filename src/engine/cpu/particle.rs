@@ -30,8 +30,9 @@ struct Gather<'a> {
 }
 
 impl Gather<'_> {
-    /// Contact force and torque on particle `i` of radius `radius`: its pairs in `adj` order, the force on the first
-    /// particle negated for the second (a sign flip, exact: f + (−x) is f − x to the bit).
+    /// Contact force and torque on particle `i` of radius `radius`: its pairs in `adj` order, the
+    /// force on the first particle negated for the second (a sign flip, exact: f + (−x) is f − x
+    /// to the bit).
     #[inline(always)]
     fn contacts(&self, i: usize, radius: f64) -> ([f64; 3], [f64; 3]) {
         let mut f = [0.0; 3];

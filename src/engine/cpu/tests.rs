@@ -141,15 +141,19 @@ fn a_list_taken_from_the_outer_one_is_the_binned_list() {
     );
 }
 
-#[test]
-fn the_servo_reading_is_the_full_reading_but_the_force_split_fabric() {
+/// A reading of kind `want` and the full reading at the same state, 200 steps into a shear.
+fn beside_full(want: Want) -> (Sums, Sums) {
     let (s, phys) = sample();
     let mut e = CpuEngine::new(&s, phys, 2).unwrap();
     e.advance(200, [-0.5 * s.cell.length[0], 0.0, 0.0]).unwrap();
-    e.request_servo_sums().unwrap();
+    e.request(want).unwrap();
     e.request_sums().unwrap();
-    let servo = e.take_sums().unwrap().0;
-    let full = e.take_sums().unwrap().0;
+    (e.take_sums().unwrap().0, e.take_sums().unwrap().0)
+}
+
+#[test]
+fn the_servo_reading_is_the_full_reading_but_the_force_split_fabric() {
+    let (servo, full) = beside_full(Want::Servo);
     assert!(full.n_contacts > 1000, "a dense sample");
     assert!(servo.fabric_strong.iter().flatten().all(|x| x.is_nan()));
     assert!(servo.fabric_weak.iter().flatten().all(|x| x.is_nan()));
@@ -177,13 +181,7 @@ fn the_servo_reading_is_the_full_reading_but_the_force_split_fabric() {
 
 #[test]
 fn the_stress_reading_is_the_full_reading_but_what_the_shear_servo_does_not_read() {
-    let (s, phys) = sample();
-    let mut e = CpuEngine::new(&s, phys, 2).unwrap();
-    e.advance(200, [-0.5 * s.cell.length[0], 0.0, 0.0]).unwrap();
-    e.request_stress_sums().unwrap();
-    e.request_sums().unwrap();
-    let stress = e.take_sums().unwrap().0;
-    let full = e.take_sums().unwrap().0;
+    let (stress, full) = beside_full(Want::Stress);
     assert!(
         full.n_sliding > 0 && full.elastic_energy > 0.0,
         "a sheared sample"
