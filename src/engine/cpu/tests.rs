@@ -46,6 +46,17 @@ fn same_bits(a: &Sums, b: &Sums) -> bool {
             == b.force_branch.map(|r| r.map(f64::to_bits))
 }
 
+/// Two runs left the same state, forces, sums and readings, to the bit.
+fn assert_same_run(a: &Outcome, b: &Outcome, what: &str) {
+    assert_eq!(a.0, b.0, "{what}: state");
+    assert_eq!(a.1, b.1, "{what}: forces");
+    assert!(same_bits(&a.2, &b.2), "{what}: sums");
+    assert!(
+        a.3.iter().zip(&b.3).all(|(x, y)| same_bits(x, y)),
+        "{what}: readings"
+    );
+}
+
 #[test]
 fn one_two_and_three_threads_give_the_same_bits() {
     let (s, shear) = sample();
@@ -68,16 +79,7 @@ fn one_two_and_three_threads_give_the_same_bits() {
         assert!(one.4 > 1, "{what}: the lists are rebuilt on the way");
         for threads in [2, 3] {
             let other = run(&shaken, phys, threads, rate);
-            assert_eq!(one.0, other.0, "{what}: state, {threads} threads");
-            assert_eq!(one.1, other.1, "{what}: forces, {threads} threads");
-            assert!(
-                same_bits(&one.2, &other.2),
-                "{what}: sums, {threads} threads"
-            );
-            assert!(
-                one.3.iter().zip(&other.3).all(|(a, b)| same_bits(a, b)),
-                "{what}: readings, {threads} threads"
-            );
+            assert_same_run(&one, &other, &format!("{what}, {threads} threads"));
         }
     }
 }
@@ -102,13 +104,7 @@ fn the_skin_changes_no_bit_of_a_run() {
         thin.4,
         wide.4
     );
-    assert_eq!(wide.0, thin.0, "state");
-    assert_eq!(wide.1, thin.1, "forces");
-    assert!(same_bits(&wide.2, &thin.2), "sums");
-    assert!(
-        wide.3.iter().zip(&thin.3).all(|(a, b)| same_bits(a, b)),
-        "readings"
-    );
+    assert_same_run(&wide, &thin, "a thin skin");
 }
 
 /// A rebuild that filters the outer list lists exactly the pairs that binning the same state
