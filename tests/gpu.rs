@@ -691,7 +691,7 @@ fn gpu_pipelined_readbacks_keep_their_order_through_an_overflow() {
     for k in 0..steps / 10 {
         g.advance(10, rate).unwrap();
         cpu.advance(10, rate).unwrap();
-        g.request_sums().unwrap();
+        g.request_sums(Want::Full).unwrap();
         asked.push_back(cpu.cell());
         if k == 20 {
             // Blocking sums of the newest state, with a request still outstanding.
@@ -763,7 +763,7 @@ fn gpu_rebuild_interval_changes_nothing_but_the_work() {
         let mut g = gpu(&s, phys)?;
         for _ in 0..6 {
             g.advance(50, [-1e-3, 0.0, 0.0]).unwrap();
-            g.request_sums().unwrap();
+            g.request_sums(Want::Full).unwrap();
         }
         for _ in 0..6 {
             g.take_sums().unwrap();
@@ -816,7 +816,7 @@ fn gpu_steady_shear_records_at_most_four_dispatches_a_step() {
 
 #[test]
 fn gpu_servo_readbacks_skip_only_the_split_fabric() {
-    // A servo reading (`request_servo_sums`) reduces everything the servo and the stop criteria
+    // A servo reading (`Want::Servo`) reduces everything the servo and the stop criteria
     // use, bit for bit as a full reading of the same state does, leaves the strong/weak fabric
     // NaN (the buffer still holds an older full one), and costs two dispatches fewer.
     let phys = physics(0.5);
@@ -825,9 +825,9 @@ fn gpu_servo_readbacks_skip_only_the_split_fabric() {
     let Some(mut g) = gpu(&s, phys) else { return };
     g.advance(30, [0.0; 3]).unwrap();
     let d0 = g.counters().dispatches;
-    g.request_sums().unwrap();
+    g.request_sums(Want::Full).unwrap();
     let d1 = g.counters().dispatches;
-    g.request_servo_sums().unwrap();
+    g.request_sums(Want::Servo).unwrap();
     let d2 = g.counters().dispatches;
     let (full, _) = g.take_sums().unwrap();
     let (servo, _) = g.take_sums().unwrap();
@@ -862,7 +862,7 @@ fn alone_run(
     let mut out = Vec::new();
     for &r in rates {
         e.advance(10, r).unwrap();
-        e.request_sums().unwrap();
+        e.request_sums(Want::Full).unwrap();
         out.push(bits(&e.take_sums().unwrap().0));
     }
     (out, e.state().unwrap())

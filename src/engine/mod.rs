@@ -367,7 +367,7 @@ pub struct Sums {
     /// Σ_c n_i n_j over all, strong (fn > mean fn) and weak (fn ≤ mean fn) contacts (unnormalised).
     /// Strong and weak are summed separately, so that their sum equalling `fabric` is a check.
     pub fabric: [[f64; 3]; 3],
-    /// NaN in a servo reading (`Engine::request_servo_sums`), `null` in JSON.
+    /// NaN in a servo reading (`Want::Servo`), `null` in JSON.
     #[serde(deserialize_with = "nan_if_null_3x3")]
     pub fabric_strong: [[f64; 3]; 3],
     #[serde(deserialize_with = "nan_if_null_3x3")]
@@ -390,15 +390,19 @@ fn nan_if_null_3x3<'de, D: serde::Deserializer<'de>>(
     Ok(m.map(|r| r.map(|x| x.unwrap_or(f64::NAN))))
 }
 
-/// Which reading the protocol asks for: the least that what reads it needs.
+/// Which reading the protocol asks for: the least that what reads it needs. Every field a lighter
+/// reading keeps holds the full reading's bits; what it may leave out is named at each kind.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Want {
-    /// Every sum: a series row (`Engine::request_sums`).
+    /// Every sum: a series row.
     Full,
-    /// All but the fabric split by force: the preparation's servo and stop
-    /// (`Engine::request_servo_sums`).
+    /// All but the fabric split by force (`fabric_strong`, `fabric_weak`), which an engine may
+    /// leave NaN (both engines skip their second pass over the contacts): the preparation's servo
+    /// and stop criteria.
     Servo,
-    /// The stress and the blow-up checks: a shear's servo (`Engine::request_stress_sums`).
+    /// The stress, the affine stiffness and what the blow-up checks read (contacts, Σ fn, the
+    /// largest overlap, the kinetic energy): a shear's servo. An engine may also leave the fabric,
+    /// the elastic energy and the net force NaN and the sliding count 0 (the CPU engine does).
     Stress,
 }
 
@@ -541,25 +545,11 @@ pub trait Engine {
     /// Reduce the sums at the current state (after every step advanced so far). Requests made with
     /// `request_sums` and not yet taken stay queued for `take_sums`.
     fn sums(&mut self) -> Result<Sums>;
-    /// Ask for the sums at the current state without waiting for them: the GPU engine records the
-    /// reduction and its copy to the host behind the queued steps and returns at once, so the host
-    /// can queue the next interval while the device is still busy (the protocol keeps one interval
-    /// in flight). The CPU engine computes them on the spot.
-    fn request_sums(&mut self) -> Result<()>;
-    /// `request_sums` for a reading that only the servo and the stop criteria use: every sum but
-    /// the fabric split by force (`fabric_strong`, `fabric_weak`), which an engine may leave NaN
-    /// (both engines skip their second pass over the contacts); every other sum is the full
-    /// reading's, bit for bit.
-    fn request_servo_sums(&mut self) -> Result<()> {
-        self.request_sums()
-    }
-    /// `request_servo_sums` for a reading that only a shear's servo uses: the stress, the affine
-    /// stiffness and what the blow-up checks read (contacts, Σ fn, the largest overlap, the kinetic
-    /// energy), each the full reading's bits; an engine may leave the fabric, the elastic energy
-    /// and the net force NaN and the sliding count 0 (the CPU engine does).
-    fn request_stress_sums(&mut self) -> Result<()> {
-        self.request_servo_sums()
-    }
+    /// Ask for the reading `want` at the current state without waiting for it: the GPU engine
+    /// records the reduction and its copy to the host behind the queued steps and returns at once,
+    /// so the host can queue the next interval while the device is still busy (the protocol keeps
+    /// one interval in flight). The CPU engine computes it on the spot.
+    fn request_sums(&mut self, want: Want) -> Result<()>;
     /// The oldest requested sums not yet taken, with the cell they were taken in (waits for them).
     fn take_sums(&mut self) -> Result<(Sums, Cell)>;
     /// Download the full state.
@@ -603,7 +593,7 @@ pub trait Batch {
     /// Advance every active system `steps` steps, system `s` with its cell lengths changing at
     /// `rates[s]` (m/s; the entries of stopped systems are ignored).
     fn advance(&mut self, steps: u32, rates: &[[f64; 3]]) -> Result<()>;
-    /// The reading `want` (`Engine::request_sums` and its lighter kinds) for every active system.
+    /// The reading `want` (`Engine::request_sums`) for every active system.
     fn request_sums(&mut self, want: Want) -> Result<()>;
     /// The oldest requested readings, one per system (None for a system stopped at the request).
     fn take_sums(&mut self) -> Result<Vec<Option<(Sums, Cell)>>>;
@@ -675,11 +665,7 @@ impl Batch for Each {
     fn request_sums(&mut self, want: Want) -> Result<()> {
         for (s, e) in self.engines.iter_mut().enumerate() {
             if self.active[s] {
-                match want {
-                    Want::Full => e.request_sums()?,
-                    Want::Servo => e.request_servo_sums()?,
-                    Want::Stress => e.request_stress_sums()?,
-                }
+                e.request_sums(want)?;
             }
         }
         self.requested.push_back(self.active.clone());

@@ -341,12 +341,6 @@ impl CpuEngine {
     }
 
     /// The reading `want`, computed now and queued for `take_sums`.
-    fn request(&mut self, want: Want) -> Result<()> {
-        let s = self.timed_sums(want)?;
-        self.requested.push_back((s, self.cell));
-        Ok(())
-    }
-
     fn timed_sums(&mut self, want: Want) -> Result<Sums> {
         let t0 = Instant::now();
         let s = self.all_sums(want);
@@ -383,20 +377,13 @@ impl Engine for CpuEngine {
         self.timed_sums(Want::Full)
     }
 
-    fn request_sums(&mut self) -> Result<()> {
-        self.request(Want::Full)
-    }
-
-    /// The servo's reading leaves out the strong and weak fabric (NaN), as the GPU's does: their
-    /// second pass over the contacts is needed on series rows only.
-    fn request_servo_sums(&mut self) -> Result<()> {
-        self.request(Want::Servo)
-    }
-
-    /// The shear servo's reading leaves out the fabric, the elastic energy and the net force too
-    /// (NaN): a fifth of the reading's time.
-    fn request_stress_sums(&mut self) -> Result<()> {
-        self.request(Want::Stress)
+    /// A servo's reading leaves out the strong and weak fabric (their second pass over the
+    /// contacts); a shear servo's the fabric, the elastic energy and the net force too (a fifth of
+    /// the reading's time): see `Want`.
+    fn request_sums(&mut self, want: Want) -> Result<()> {
+        let s = self.timed_sums(want)?;
+        self.requested.push_back((s, self.cell));
+        Ok(())
     }
 
     fn take_sums(&mut self) -> Result<(Sums, Cell)> {

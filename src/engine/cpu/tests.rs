@@ -31,7 +31,7 @@ fn run(s: &State, phys: Physics, threads: usize, rate: [f64; 3]) -> Outcome {
     let mut readings = Vec::new();
     for _ in 0..30 {
         e.advance(10, rate).unwrap();
-        e.request_servo_sums().unwrap();
+        e.request_sums(Want::Servo).unwrap();
         readings.push(e.take_sums().unwrap().0);
     }
     let f = e.forces().unwrap().0;
@@ -142,8 +142,8 @@ fn beside_full(want: Want) -> (Sums, Sums) {
     let (s, phys) = sample();
     let mut e = CpuEngine::new(&s, phys, 2).unwrap();
     e.advance(200, [-0.5 * s.cell.length[0], 0.0, 0.0]).unwrap();
-    e.request(want).unwrap();
-    e.request_sums().unwrap();
+    e.request_sums(want).unwrap();
+    e.request_sums(Want::Full).unwrap();
     (e.take_sums().unwrap().0, e.take_sums().unwrap().0)
 }
 

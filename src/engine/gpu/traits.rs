@@ -32,12 +32,9 @@ impl Engine for GpuEngine {
         Batch::sums(self, 0)
     }
 
-    fn request_sums(&mut self) -> Result<()> {
-        Batch::request_sums(self, Want::Full)
-    }
-
-    fn request_servo_sums(&mut self) -> Result<()> {
-        Batch::request_sums(self, Want::Servo)
+    /// The stress reading is computed as the servo's (the contract lets it hold more).
+    fn request_sums(&mut self, want: Want) -> Result<()> {
+        Batch::request_sums(self, want)
     }
 
     fn take_sums(&mut self) -> Result<(Sums, Cell)> {
