@@ -47,10 +47,12 @@ fn forces(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: v
     f = f + vt * (P.kt * P.sys[sy].dt);
     let cap = P.sys[sy].mu * fn_mag;
     let mag2 = dot(f, f);
-    let sliding = mag2 > cap * cap;
-    if sliding && mag2 > 0.0 {
+    let over = mag2 > cap * cap;
+    if over && mag2 > 0.0 {
         f = f * (cap / sqrt(mag2));
     }
+    // A frictionless contact never slides (its cap of zero only clears the spring).
+    let sliding = over && P.sys[sy].mu > 0.0;
     pairs[rec] = vec4<u32>(bitcast<vec3<u32>>(f), j | CONTACT | select(0u, SLIDING, sliding));
     slot.f = n * -fn_mag + f;
     slot.t = cross(n, f);

@@ -145,9 +145,9 @@ impl ContactLaw {
     }
 
     /// [`evaluate`](Self::evaluate) on `LANES` pairs at once, bit for bit the same per lane. The
-    /// law's costly factors are skipped where they are exactly 1.0 or the cap (see `law`): the
-    /// spring's rotation for a block in which no lane carries a spring (a frictionless packing:
-    /// every block), the slider's quotient for a frictionless law.
+    /// law's costly parts are skipped where they change nothing (see `law`): the spring's rotation
+    /// for a block in which no lane carries a spring, the whole tangential part for a
+    /// frictionless law (the preparation).
     #[inline(always)]
     pub fn evaluate_lanes(&self, p: &mut PairLanes, dt: f64) {
         let springs = p.ft.iter().flatten().any(|x| x.to_bits() << 1 != 0);
@@ -185,8 +185,9 @@ impl ContactLaw {
     /// exactly 1.0 where a branch would skip the operation leaves every value as it was.
     ///
     /// `ROTATE` false skips the spring's rotation, whose factor is exactly 1.0 for a spring of
-    /// ±0 components (its projection is ±0). `FRICTIONLESS` (μ = 0) takes the slider's factor
-    /// cap/|f| as the cap itself: 0·fn = ±0 over |f| > 0 is ±0 of the cap's sign.
+    /// ±0 components (its projection is ±0). `FRICTIONLESS` (μ = 0) skips the tangential part:
+    /// a cap of zero leaves no spring, so the force is the normal one to the bit (up to the sign
+    /// of a zero component) and the torque is zero.
     #[inline(always)]
     fn law<const ROTATE: bool, const FRICTIONLESS: bool>(
         &self,
@@ -201,6 +202,20 @@ impl ContactLaw {
         let n = scale(k.branch, 1.0 / d);
         let overlap = rsum - d;
         let fn_mag = self.kn * overlap;
+        if FRICTIONLESS {
+            // μ = 0: the slider's cap is zero, so no spring survives a step and the tangential
+            // part is skipped (a frictionless contact never slides, as `on_cap` says).
+            *ft = [0.0; 3];
+            let force = scale(n, -fn_mag);
+            return (
+                ContactForce {
+                    force: std::array::from_fn(|a| select(touching, force[a], 0.0)),
+                    n_cross_ft: [0.0; 3],
+                    sliding: false,
+                },
+                touching,
+            );
+        }
 
         // Relative velocity of j's surface point w.r.t. i's at the contact:
         // v_j − v_i − (r_i ω_i + r_j ω_j) × n.
@@ -224,11 +239,7 @@ impl ContactLaw {
         let mag2 = dot(f, f);
         // Sliding implies mag2 > cap² ≥ 0: the quotient is finite whenever it is selected.
         let sliding = touching & (mag2 > cap * cap);
-        let on_cap = match FRICTIONLESS {
-            true => cap,
-            false => cap / mag2.sqrt(),
-        };
-        f = scale(f, select(sliding, on_cap, 1.0));
+        f = scale(f, select(sliding, cap / mag2.sqrt(), 1.0));
         // An open pair forgets its spring.
         let f: [f64; 3] = std::array::from_fn(|a| select(touching, f[a], 0.0));
         *ft = f;
@@ -307,6 +318,23 @@ mod tests {
             ..LAW
         };
         assert!(!frictionless.on_cap(0.0, 1.0, 1e-3));
+    }
+
+    #[test]
+    fn a_frictionless_contact_pushes_along_its_normal_only_and_keeps_no_spring() {
+        let law = ContactLaw {
+            friction: 0.0,
+            ..LAW
+        };
+        let mut ft = [0.0, 0.2, 0.1];
+        let c = law
+            .evaluate(&pair(-1e-6, [0.0, 5.0, 1.0]), 1e-7, &mut ft)
+            .unwrap();
+        assert_eq!(ft, [0.0; 3]);
+        assert!(!c.sliding);
+        assert!((c.force[0] + 1.0).abs() < 1e-9, "{:?}", c.force);
+        assert_eq!((c.force[1], c.force[2]), (0.0, 0.0));
+        assert_eq!(c.n_cross_ft, [0.0; 3]);
     }
 
     /// Every lane of a block is the pair evaluated alone, to the bit: open, sticking, sliding and
