@@ -34,15 +34,16 @@ fn forces(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: v
     let rj = props[bn + j].r_hi;
     let dv = bj.v.xyz - bi.v.xyz + P.sys[sy].rate.xyz * g.ds;
     let wsum = bi.w.xyz * ri + bj.w.xyz * rj;
-    let vrel = dv - cross(wsum, n);
-    let vt = vrel - n * dot(vrel, n);
+    // Projections on n taken on the branch and divided by d, as the host law does.
+    let vt = dv - cross(wsum, n) - n * (dot(dv, g.x) / d);
 
     let ft = bitcast<vec3<f32>>(pairs[rec].xyz);
-    let old_mag2 = dot(ft, ft);
-    var f = ft - n * dot(ft, n);
-    let proj_mag2 = dot(f, f);
-    if proj_mag2 > 0.0 {
-        f = f * sqrt(old_mag2 / proj_mag2);
+    let fb = dot(ft, g.x);
+    var f = ft - n * (fb / d);
+    let num = dot(ft, ft) * g.d2.x;
+    let den = num - fb * fb;
+    if den > 0.0 {
+        f = f * sqrt(num / den);
     }
     f = f + vt * (P.kt * P.sys[sy].dt);
     let cap = P.sys[sy].mu * fn_mag;

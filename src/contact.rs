@@ -199,7 +199,8 @@ impl ContactLaw {
         let rsum = k.ri + k.rj;
         let touching = d2 < rsum * rsum;
         let d = d2.sqrt();
-        let n = scale(k.branch, 1.0 / d);
+        let inv_d = 1.0 / d;
+        let n = scale(k.branch, inv_d);
         let overlap = rsum - d;
         let fn_mag = self.kn * overlap;
         if FRICTIONLESS {
@@ -217,21 +218,25 @@ impl ContactLaw {
             );
         }
 
+        // Projections on n are taken on the branch b = d n and scaled by 1/d, so that they need
+        // not wait for n: the root and the quotient behind n are the start of the law's longest
+        // chain of dependent operations, which sets its pace.
+        let fb = dot(*ft, k.branch);
+
         // Relative velocity of j's surface point w.r.t. i's at the contact:
-        // v_j − v_i − (r_i ω_i + r_j ω_j) × n.
+        // v_j − v_i − (r_i ω_i + r_j ω_j) × n, whose normal part is (v_j − v_i)·n.
         let wsum = add(scale(k.omega_i, k.ri), scale(k.omega_j, k.rj));
-        let vrel = sub(k.dv, cross(wsum, n));
-        let vt = sub(vrel, scale(n, dot(vrel, n)));
+        let vn = dot(k.dv, k.branch) * inv_d;
+        let vt = sub(sub(k.dv, cross(wsum, n)), scale(n, vn));
 
         // Rotate the old spring into the current tangent plane, keeping its magnitude (a spring
-        // with nothing left in the plane, proj = 0, is zero and stays so).
-        let mut f = sub(*ft, scale(n, dot(*ft, n)));
+        // with nothing left in the plane, proj = 0, is zero and stays so): the factor
+        // |ft| / |ft − n (ft·n)| is sqrt(|ft|² d² / (|ft|² d² − (ft·b)²)), free of n too.
+        let mut f = sub(*ft, scale(n, fb * inv_d));
         if ROTATE {
-            let (old_mag2, proj_mag2) = (dot(*ft, *ft), dot(f, f));
-            f = scale(
-                f,
-                select(proj_mag2 > 0.0, (old_mag2 / proj_mag2).sqrt(), 1.0),
-            );
+            let num = dot(*ft, *ft) * d2;
+            let den = num - fb * fb;
+            f = scale(f, select(den > 0.0, (num / den).sqrt(), 1.0));
         }
         // Incremental spring: i is dragged along with j's surface.
         f = add(f, scale(vt, self.kt * dt));
