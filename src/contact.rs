@@ -325,6 +325,28 @@ mod tests {
         assert!(!frictionless.on_cap(0.0, 1.0, 1e-3));
     }
 
+    /// A spring carried into a turned contact lies in the new tangent plane with its old
+    /// magnitude, for small and large turns (no relative motion, so nothing is added to it).
+    #[test]
+    fn the_rotated_spring_keeps_its_magnitude_in_the_new_tangent_plane() {
+        let law = ContactLaw {
+            friction: 1e3,
+            ..LAW
+        };
+        for angle in [1e-7_f64, 1e-4, 0.1, 0.7] {
+            let d = 2e-3 - 1e-6;
+            let mut k = pair(0.0, [0.0; 3]);
+            k.branch = [d * angle.cos(), d * angle.sin(), 0.0];
+            let mut ft = [0.0, 0.3, 0.4];
+            let c = law.evaluate(&k, 1e-7, &mut ft).unwrap();
+            let n = scale(k.branch, 1.0 / d);
+            assert!(!c.sliding);
+            let (mag, along) = (dot(ft, ft).sqrt(), dot(ft, n));
+            assert!((mag - 0.5).abs() < 1e-15, "turn {angle}: |ft| {mag}");
+            assert!(along.abs() < 1e-15, "turn {angle}: ft·n {along}");
+        }
+    }
+
     #[test]
     fn a_frictionless_contact_pushes_along_its_normal_only_and_keeps_no_spring() {
         let law = ContactLaw {
