@@ -166,15 +166,18 @@ fn psc_keeps_eps2_exactly_zero_and_holds_sigma3() {
     );
     // Measured: 154 Pa mean, 465 Pa largest; bars about 3×.
     assert!(r.summary.servo_mean_dev_pa <= 500.0 && r.summary.servo_max_dev_pa <= 1500.0);
-    // Plane strain builds up σ2 between σ3 and σ1: measured b = 0.333 and σ1/σ3 = 3.794 at the
-    // peak to ε1 = 1 %; ±0.04 in b and ±3.1 % (the seed scatter of a 1000-sphere peak) in σ1/σ3.
+    // Plane strain builds up σ2 between σ3 and σ1: measured b = 0.373 and σ1/σ3 = 3.819 at the
+    // peak to ε1 = 1 % (the law of cfde06d; 0.333 and 3.794 before it). b at this peak scatters
+    // from sample to sample: 0.294–0.404 over six 1000-sphere seeds, mean 0.360, sd 0.036, so
+    // its bar is the seed mean ± 2.5 sd; σ1/σ3's is ±3.1 % (the seed scatter of a 1000-sphere
+    // CTC peak, README).
     assert!(
-        (r.summary.b_at_peak - 0.333).abs() < 0.04,
+        (r.summary.b_at_peak - 0.36).abs() < 0.09,
         "b at peak {}",
         r.summary.b_at_peak
     );
     assert!(
-        (r.summary.peak_ratio / 3.794 - 1.0).abs() < 0.031,
+        (r.summary.peak_ratio / 3.819 - 1.0).abs() < 0.031,
         "peak σ1/σ3 {}",
         r.summary.peak_ratio
     );
