@@ -340,7 +340,7 @@ impl CpuEngine {
         Ok(())
     }
 
-    /// The reading `want`, computed now and queued for `take_sums`.
+    /// The reading `want` now, its time added to the sums' phase.
     fn timed_sums(&mut self, want: Want) -> Result<Sums> {
         let t0 = Instant::now();
         let s = self.all_sums(want);
