@@ -288,7 +288,9 @@ impl Physics {
 /// Coefficients of one velocity-Verlet (leapfrog) kick with viscous damping, shared by both engines:
 /// the damping term is centred in time, v⁺ = (v⁻(1 − h) + dt·F/m)/(1 + h) with h = c·dt/(2m), which
 /// is second-order accurate and stable for any damping. The kick is v⁺ = a·v⁻ + b·F.
+/// `repr(C)`: the CPU particle pass loads a particle's two kicks as one row of four f64.
 #[derive(Clone, Copy, Debug, Default)]
+#[repr(C)]
 pub struct Kick {
     pub a: f64,
     pub b: f64,

@@ -1,6 +1,8 @@
 //! The force pass: every listed pair's contact force, computed once into its own slot, on the
 //! widest vector unit this CPU has.
 
+#[cfg(target_arch = "x86_64")]
+use super::lanes::{load_transposed, rows_of};
 use super::{share, Body, CpuEngine, PairOut, SpringBlock, IN_CONTACT, SLIDING};
 use crate::cell::Cell;
 use crate::contact::{ContactLaw, PairLanes, LANES};
@@ -202,40 +204,11 @@ unsafe fn store_avx2(p: &PairLanes, out: &mut [PairOut]) {
     use std::arch::x86_64::*;
     let rows = |v: &[[f64; LANES]; 3]| {
         let [x, y, z] = v.map(|c| _mm256_loadu_pd(c.as_ptr()));
-        let zero = _mm256_setzero_pd();
-        // [x0 y0 x2 y2], [x1 y1 x3 y3], [z0 0 z2 0], [z1 0 z3 0]
-        let (xy02, xy13) = (_mm256_unpacklo_pd(x, y), _mm256_unpackhi_pd(x, y));
-        let (z02, z13) = (_mm256_unpacklo_pd(z, zero), _mm256_unpackhi_pd(z, zero));
-        [
-            _mm256_permute2f128_pd::<0x20>(xy02, z02),
-            _mm256_permute2f128_pd::<0x20>(xy13, z13),
-            _mm256_permute2f128_pd::<0x31>(xy02, z02),
-            _mm256_permute2f128_pd::<0x31>(xy13, z13),
-        ]
+        rows_of([x, y, z, _mm256_setzero_pd()])
     };
     let (force, torque) = (rows(&p.force), rows(&p.n_cross_ft));
     for (l, o) in out.iter_mut().enumerate() {
         _mm256_store_pd(o.force.as_mut_ptr(), force[l]);
         _mm256_store_pd(o.n_cross_ft.as_mut_ptr(), torque[l]);
     }
-}
-
-/// Four f64 at `rows[l] + at` for each lane l, transposed: element e of every row in vector e.
-/// Half rows are loaded and paired across lanes 0/2 and 1/3, so that only four shuffles are left.
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2")]
-#[inline]
-unsafe fn load_transposed(rows: [*const f64; LANES], at: usize) -> [std::arch::x86_64::__m256d; 4] {
-    use std::arch::x86_64::*;
-    let half = |l: usize, o: usize| _mm_loadu_pd(rows[l].add(at + o));
-    let pair = |lo: __m128d, hi: __m128d| _mm256_insertf128_pd::<1>(_mm256_castpd128_pd256(lo), hi);
-    // [r0e0 r0e1 r2e0 r2e1], [r1e0 r1e1 r3e0 r3e1], and the same for elements 2 and 3.
-    let (t0, t1) = (pair(half(0, 0), half(2, 0)), pair(half(1, 0), half(3, 0)));
-    let (t2, t3) = (pair(half(0, 2), half(2, 2)), pair(half(1, 2), half(3, 2)));
-    [
-        _mm256_unpacklo_pd(t0, t1),
-        _mm256_unpackhi_pd(t0, t1),
-        _mm256_unpacklo_pd(t2, t3),
-        _mm256_unpackhi_pd(t2, t3),
-    ]
 }

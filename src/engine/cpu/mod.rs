@@ -9,6 +9,7 @@
 //! bit-identical, and forces are equal and opposite by construction.
 
 mod force;
+mod lanes;
 mod list;
 mod particle;
 mod sums;
@@ -46,10 +47,13 @@ const _: () = {
     assert!(size_of::<Body>() == 96 && align_of::<Body>() == 32);
 };
 
+/// Padded to four f64, so that the particle pass loads four particles' displacements whole.
 #[derive(Clone, Copy, Default)]
+#[repr(C, align(32))]
 struct Motion {
     /// Displacement since the last neighbour-list build (m), for the rebuild criterion.
     disp: [f64; 3],
+    _pad: f64,
 }
 
 /// A particle's contact force and torque at the last step of an `advance`, the only ones that
