@@ -358,7 +358,15 @@ mod tests {
 
     /// Eleven particles, each with up to three pairs of made-up forces, placed where the drift
     /// wraps them (past 1, below 0 and a tiny negative step that rounds to 1).
-    fn scene() -> (Vec<PairOut>, Vec<u32>, Vec<u32>, Vec<[Kick; 2]>, Vec<Body>) {
+    struct Scene {
+        outs: Vec<PairOut>,
+        adj_start: Vec<u32>,
+        adj: Vec<u32>,
+        kicks: Vec<[Kick; 2]>,
+        bodies: Vec<Body>,
+    }
+
+    fn scene() -> Scene {
         let x = |k: usize| ((k as f64 * 0.618_033_988_75).fract() - 0.5) * 1e-3;
         let outs: Vec<PairOut> = (0..20)
             .map(|k| PairOut {
@@ -369,7 +377,7 @@ mod tests {
         let (mut adj_start, mut adj) = (vec![0], Vec::new());
         for i in 0..11u32 {
             for e in 0..i % 4 {
-                adj.push((3 * i + e) % 20 | if e == 1 { SECOND } else { 0 });
+                adj.push(((3 * i + e) % 20) | if e == 1 { SECOND } else { 0 });
             }
             adj_start.push(adj.len() as u32);
         }
@@ -395,12 +403,24 @@ mod tests {
                 ..Body::default()
             })
             .collect();
-        (outs, adj_start, adj, kicks, bodies)
+        Scene {
+            outs,
+            adj_start,
+            adj,
+            kicks,
+            bodies,
+        }
     }
 
     #[test]
     fn four_particles_side_by_side_move_as_one_at_a_time() {
-        let (outs, adj_start, adj, kicks, bodies) = scene();
+        let Scene {
+            outs,
+            adj_start,
+            adj,
+            kicks,
+            bodies,
+        } = scene();
         let gather = Gather {
             outs: &outs,
             adj_start: &adj_start,
