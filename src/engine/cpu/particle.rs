@@ -62,17 +62,13 @@ impl Gather<'_> {
             // SAFETY: the CPU has AVX2, just checked.
             return unsafe { self.group_avx2(g) };
         }
-        self.group_any(g)
+        self.group_any(g, PassOut::default())
     }
 
-    /// Without FIRE, four particles at a time after their gathers (`quads_avx2`), the rest one
-    /// at a time; with FIRE, one at a time (its sums are added particle by particle).
+    /// Four particles at a time after their gathers (`quads_avx2`), the rest one at a time.
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2")]
     unsafe fn group_avx2(&self, g: Group) -> PassOut {
-        if self.fire.is_some() {
-            return self.group_any(g);
-        }
         let quads = g.bodies.len() / 4 * 4;
         let (bodies, bodies_rest) = g.bodies.split_at_mut(quads);
         let (motion, motion_rest) = g.motion.split_at_mut(quads);
@@ -83,120 +79,112 @@ impl Gather<'_> {
             motion,
             net,
         });
-        let rest = self.group_any(Group {
+        let rest = Group {
             first: g.first + quads,
             bodies: bodies_rest,
             motion: motion_rest,
             net: net_rest,
-        });
-        PassOut::combine(&[four, rest])
+        };
+        self.group_any(rest, four)
     }
 
-    /// `group_any` without FIRE for a multiple of four particles: each particle's gather as
-    /// there, then the kick and drift of four side by side, the same arithmetic lane by lane
-    /// (so the same bits; the running maxima are order-free).
+    /// `group_any` for a multiple of four particles: each particle's gather as there, then the
+    /// kick, FIRE's mixing and the drift of four side by side, the same arithmetic lane by lane
+    /// (so the same bits: the FIRE sums are added lane by lane in particle order, and the
+    /// running maxima are order-free).
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2")]
     unsafe fn quads_avx2(&self, g: Group) -> PassOut {
-        use super::lanes::{load_transposed, rows_of};
         use std::arch::x86_64::*;
-        let Group {
-            first,
-            bodies,
-            motion,
-            net,
-        } = g;
-        let dt = _mm256_set1_pd(self.dt);
+        let (dt, zero) = (_mm256_set1_pd(self.dt), _mm256_setzero_pd());
         let inv_lmid = self.inv_lmid.map(|x| _mm256_set1_pd(x));
-        let zero = _mm256_setzero_pd();
-        let (mut max_d2, mut max_v2, mut max_dv2) = (zero, zero, zero);
-        let lanes = |v: &[[f64; 4]; 3]| v.map(|c| _mm256_loadu_pd(c.as_ptr()));
-        for o in (0..bodies.len()).step_by(4) {
-            let (mut f, mut t) = ([[0.0; 4]; 3], [[0.0; 4]; 3]);
-            for l in 0..4 {
-                let (fl, tl) = self.contacts(first + o + l, bodies[o + l].r);
-                if self.keep {
-                    net[o + l] = Net {
-                        force: fl,
-                        torque: tl,
-                    };
-                }
+        let mut out = PassOut::default();
+        let mut max = [zero; 3];
+        for o in (0..g.bodies.len()).step_by(4) {
+            let (f, t) = self.gather_four(g.first + o, &g.bodies[o..o + 4], &mut g.net[o..o + 4]);
+            let mut q = Quad::load(&g.bodies[o..o + 4], &g.motion[o..o + 4]);
+            let [kta, ktb, kra, krb] =
+                super::lanes::load_transposed(Quad::rows(self.kicks[g.first + o..].as_ptr(), 4), 0);
+            if matches!(self.fire, Some(FireStep { restart: true, .. })) {
+                (q.v, q.w) = ([zero; 3], [zero; 3]);
+            }
+            let v_before = q.v;
+            for a in 0..3 {
+                // Kick::apply.
+                q.v[a] = _mm256_add_pd(_mm256_mul_pd(kta, q.v[a]), _mm256_mul_pd(ktb, f[a]));
+                q.w[a] = _mm256_add_pd(_mm256_mul_pd(kra, q.w[a]), _mm256_mul_pd(krb, t[a]));
+            }
+            if let Some(fs) = self.fire {
+                out.fire = fire_four(out.fire, f, v_before, q.v);
+                let (keep, mix) = (_mm256_set1_pd(1.0 - fs.alpha), _mm256_set1_pd(fs.mix));
                 for a in 0..3 {
-                    (f[a][l], t[a][l]) = (fl[a], tl[a]);
+                    q.v[a] = _mm256_add_pd(_mm256_mul_pd(keep, q.v[a]), _mm256_mul_pd(mix, f[a]));
                 }
             }
-            let (f, t) = (lanes(&f), lanes(&t));
-            let rows = |at: *const f64, stride: usize| -> [*const f64; 4] {
-                std::array::from_fn(|l| at.add(l * stride))
-            };
-            let b = rows(bodies.as_ptr().add(o).cast(), 12);
-            let m = rows(motion.as_ptr().add(o).cast(), 4);
-            let k = rows(self.kicks.as_ptr().add(first + o).cast(), 4);
-            let ([sx, sy, sz, r], v, w) = (
-                load_transposed(b, 0),
-                load_transposed(b, 4),
-                load_transposed(b, 8),
-            );
-            let [kta, ktb, kra, krb] = load_transposed(k, 0);
-            let disp = load_transposed(m, 0);
-            let s = [sx, sy, sz];
-            let (mut s_new, mut v_new, mut w_new, mut d_new, mut dv) =
-                ([zero; 3], [zero; 3], [zero; 3], [zero; 3], [zero; 3]);
+            let mut dv = [zero; 3];
             for a in 0..3 {
-                // Kick::apply, then the drift of `group_any`.
-                v_new[a] = _mm256_add_pd(_mm256_mul_pd(kta, v[a]), _mm256_mul_pd(ktb, f[a]));
-                w_new[a] = _mm256_add_pd(_mm256_mul_pd(kra, w[a]), _mm256_mul_pd(krb, t[a]));
-                let dx = _mm256_mul_pd(v_new[a], dt);
-                d_new[a] = _mm256_add_pd(disp[a], dx);
-                s_new[a] = wrap(_mm256_add_pd(s[a], _mm256_mul_pd(dx, inv_lmid[a])));
-                dv[a] = _mm256_sub_pd(v_new[a], v[a]);
+                let dx = _mm256_mul_pd(q.v[a], dt);
+                q.disp[a] = _mm256_add_pd(q.disp[a], dx);
+                q.s[a] = wrap(_mm256_add_pd(q.s[a], _mm256_mul_pd(dx, inv_lmid[a])));
+                dv[a] = _mm256_sub_pd(q.v[a], v_before[a]);
             }
             // `_mm256_max_pd(b, a)` is b > a ? b : a, as `larger(a, b)`.
-            max_d2 = _mm256_max_pd(square4(d_new), max_d2);
-            max_v2 = _mm256_max_pd(square4(v_new), max_v2);
-            max_dv2 = _mm256_max_pd(square4(dv), max_dv2);
-            let [sx, sy, sz] = s_new;
-            let store = |at: *mut f64, stride: usize, rows: [__m256d; 4]| {
-                for (l, row) in rows.into_iter().enumerate() {
-                    _mm256_store_pd(at.add(l * stride), row);
-                }
-            };
-            let b = bodies.as_mut_ptr().add(o).cast::<f64>();
-            store(b, 12, rows_of([sx, sy, sz, r]));
-            let [vx, vy, vz] = v_new;
-            store(b.add(4), 12, rows_of([vx, vy, vz, zero]));
-            let [wx, wy, wz] = w_new;
-            store(b.add(8), 12, rows_of([wx, wy, wz, zero]));
-            let [dx, dy, dz] = d_new;
-            store(
-                motion.as_mut_ptr().add(o).cast(),
-                4,
-                rows_of([dx, dy, dz, zero]),
-            );
+            for (m, x) in max.iter_mut().zip([q.disp, q.v, dv]) {
+                *m = _mm256_max_pd(square4(x), *m);
+            }
+            q.store(&mut g.bodies[o..o + 4], &mut g.motion[o..o + 4]);
         }
-        let most = |v: __m256d| {
-            let mut x = [0.0; 4];
-            _mm256_storeu_pd(x.as_mut_ptr(), v);
-            x.into_iter().fold(0.0, larger)
-        };
+        let [max_d2, max_v2, max_dv2] = max.map(|m| four(m).into_iter().fold(0.0, larger));
         PassOut {
-            max_d2: most(max_d2),
-            max_v2: most(max_v2),
-            max_dv2: most(max_dv2),
-            fire: FireSums::default(),
+            max_d2,
+            max_v2,
+            max_dv2,
+            ..out
         }
     }
 
-    /// One group of `FIRE_GROUP` particles: gather, kick, drift.
+    /// The contact forces and torques of the four particles `bodies`, from particle `first`, in
+    /// lanes (each kept in `net` where `keep`).
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    #[inline]
+    unsafe fn gather_four(
+        &self,
+        first: usize,
+        bodies: &[Body],
+        net: &mut [Net],
+    ) -> (
+        [std::arch::x86_64::__m256d; 3],
+        [std::arch::x86_64::__m256d; 3],
+    ) {
+        use std::arch::x86_64::*;
+        let (mut f, mut t) = ([[0.0; 4]; 3], [[0.0; 4]; 3]);
+        for (l, b) in bodies.iter().enumerate() {
+            let (fl, tl) = self.contacts(first + l, b.r);
+            if self.keep {
+                net[l] = Net {
+                    force: fl,
+                    torque: tl,
+                };
+            }
+            for a in 0..3 {
+                (f[a][l], t[a][l]) = (fl[a], tl[a]);
+            }
+        }
+        let lanes = |v: &[[f64; 4]; 3]| v.map(|c| _mm256_loadu_pd(c.as_ptr()));
+        (lanes(&f), lanes(&t))
+    }
+
+    /// Group `g`'s particles one at a time: gather, kick, drift; their maxima and FIRE sums
+    /// added to `out`'s (a whole group starts from `PassOut::default()`).
     #[inline(always)]
-    fn group_any(&self, g: Group) -> PassOut {
+    fn group_any(&self, g: Group, mut out: PassOut) -> PassOut {
         let Group {
             first,
             bodies,
             motion,
             net,
         } = g;
-        let mut out = PassOut::default();
         for (o, (b, m)) in bodies.iter_mut().zip(motion.iter_mut()).enumerate() {
             let i = first + o;
             let (f, t) = self.contacts(i, b.r);
@@ -325,6 +313,110 @@ impl PassOut {
     }
 }
 
+/// Four particles' state in lanes: positions, velocities, spins and displacements since the
+/// build (the radius rides along with the positions, unchanged).
+#[cfg(target_arch = "x86_64")]
+struct Quad {
+    s: [std::arch::x86_64::__m256d; 3],
+    r: std::arch::x86_64::__m256d,
+    v: [std::arch::x86_64::__m256d; 3],
+    w: [std::arch::x86_64::__m256d; 3],
+    disp: [std::arch::x86_64::__m256d; 3],
+}
+
+#[cfg(target_arch = "x86_64")]
+impl Quad {
+    /// The rows of four items `stride` f64 apart from `at`.
+    fn rows(at: *const impl Sized, stride: usize) -> [*const f64; 4] {
+        std::array::from_fn(|l| at.cast::<f64>().wrapping_add(l * stride))
+    }
+
+    /// # Safety
+    /// The CPU has AVX2; `bodies` and `motion` hold four items each.
+    #[target_feature(enable = "avx2")]
+    #[inline]
+    unsafe fn load(bodies: &[Body], motion: &[Motion]) -> Quad {
+        use super::lanes::load_transposed;
+        assert!(bodies.len() == 4 && motion.len() == 4);
+        let b = Self::rows(bodies.as_ptr(), 12);
+        let [sx, sy, sz, r] = load_transposed(b, 0);
+        let [vx, vy, vz, _] = load_transposed(b, 4);
+        let [wx, wy, wz, _] = load_transposed(b, 8);
+        let [dx, dy, dz, _] = load_transposed(Self::rows(motion.as_ptr(), 4), 0);
+        Quad {
+            s: [sx, sy, sz],
+            r,
+            v: [vx, vy, vz],
+            w: [wx, wy, wz],
+            disp: [dx, dy, dz],
+        }
+    }
+
+    /// # Safety
+    /// As `load`.
+    #[target_feature(enable = "avx2")]
+    #[inline]
+    unsafe fn store(&self, bodies: &mut [Body], motion: &mut [Motion]) {
+        use super::lanes::rows_of;
+        use std::arch::x86_64::*;
+        assert!(bodies.len() == 4 && motion.len() == 4);
+        let zero = _mm256_setzero_pd();
+        let with = |x: [__m256d; 3], e3: __m256d| rows_of([x[0], x[1], x[2], e3]);
+        let (s, v, w, d) = (
+            with(self.s, self.r),
+            with(self.v, zero),
+            with(self.w, zero),
+            with(self.disp, zero),
+        );
+        for l in 0..4 {
+            let b = (&mut bodies[l] as *mut Body).cast::<f64>();
+            _mm256_store_pd(b, s[l]);
+            _mm256_store_pd(b.add(4), v[l]);
+            _mm256_store_pd(b.add(8), w[l]);
+            _mm256_store_pd((&mut motion[l] as *mut Motion).cast(), d[l]);
+        }
+    }
+}
+
+/// `sums` plus the FIRE sums of four particles (`FireSums::of` of the force and the velocity at
+/// its time, the kick's midpoint, as `Gather::kick`), added in lane order.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+#[inline]
+unsafe fn fire_four(
+    sums: FireSums,
+    f: [std::arch::x86_64::__m256d; 3],
+    v_before: [std::arch::x86_64::__m256d; 3],
+    v_after: [std::arch::x86_64::__m256d; 3],
+) -> FireSums {
+    use std::arch::x86_64::*;
+    let half = _mm256_set1_pd(0.5);
+    let v: [__m256d; 3] =
+        std::array::from_fn(|a| _mm256_mul_pd(half, _mm256_add_pd(v_before[a], v_after[a])));
+    let dot = |x: [__m256d; 3], y: [__m256d; 3]| {
+        let m = |a: usize| _mm256_mul_pd(x[a], y[a]);
+        four(_mm256_add_pd(_mm256_add_pd(m(0), m(1)), m(2)))
+    };
+    let (power, f2, v2) = (dot(f, v), dot(f, f), dot(v, v));
+    (0..4).fold(sums, |s, l| {
+        s.plus(FireSums {
+            power: power[l],
+            f2: f2[l],
+            v2: v2[l],
+        })
+    })
+}
+
+/// The four lanes of `v`.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+#[inline]
+unsafe fn four(v: std::arch::x86_64::__m256d) -> [f64; 4] {
+    let mut x = [0.0; 4];
+    std::arch::x86_64::_mm256_storeu_pd(x.as_mut_ptr(), v);
+    x
+}
+
 /// `Cell::wrap` of four lanes, branch-free: the same value in each lane (a NaN stays itself, as
 /// there).
 #[cfg(target_arch = "x86_64")]
@@ -412,68 +504,66 @@ mod tests {
         }
     }
 
-    #[test]
-    fn four_particles_side_by_side_move_as_one_at_a_time() {
-        let Scene {
-            outs,
-            adj_start,
-            adj,
-            kicks,
-            bodies,
-        } = scene();
+    /// Group `g` of `scene` moved once, one particle at a time or (AVX2) four at a time: every
+    /// bit of the particles and of the pass's output.
+    fn moved(scene: &Scene, fire: Option<FireStep>, vector: bool) -> (Vec<u64>, Vec<u64>) {
         let gather = Gather {
-            outs: &outs,
-            adj_start: &adj_start,
-            adj: &adj,
-            kicks: &kicks,
-            fire: None,
+            outs: &scene.outs,
+            adj_start: &scene.adj_start,
+            adj: &scene.adj,
+            kicks: &scene.kicks,
+            fire,
             keep: true,
             dt: 1e-6,
             inv_lmid: [1.0 / 0.07, 1.0 / 0.069, 1.0 / 0.071],
         };
-        let pass = |vector: bool| {
-            let (mut b, mut m, mut n) = (
-                bodies.clone(),
-                vec![Motion::default(); 11],
-                vec![Net::default(); 11],
-            );
-            let g = Group {
-                first: 0,
-                bodies: &mut b,
-                motion: &mut m,
-                net: &mut n,
-            };
-            let out = if vector {
-                gather.group(g)
-            } else {
-                gather.group_any(g)
-            };
-            let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
-            let flat: Vec<f64> = b.iter().flat_map(|b| [b.s, b.v, b.w].concat()).collect();
-            let moved: Vec<f64> = m
-                .iter()
-                .flat_map(|m| m.disp)
-                .chain(n.iter().flat_map(|n| [n.force, n.torque].concat()))
-                .collect();
-            (
-                bits(&flat),
-                bits(&moved),
-                bits(&[out.max_d2, out.max_v2, out.max_dv2]),
-            )
+        let n = scene.bodies.len();
+        let (mut b, mut m) = (scene.bodies.clone(), vec![Motion::default(); n]);
+        let mut net = vec![Net::default(); n];
+        let g = Group {
+            first: 0,
+            bodies: &mut b,
+            motion: &mut m,
+            net: &mut net,
         };
-        let (one, four) = (pass(false), pass(true));
-        assert_eq!(one, four);
-        // The scene wraps both ways, and every coordinate is back in [0, 1).
-        let s = |b: &[u64]| -> Vec<f64> {
-            b.chunks(9)
+        let out = match vector {
+            true => gather.group(g),
+            false => gather.group_any(g, PassOut::default()),
+        };
+        let state = b.iter().flat_map(|b| [b.s, b.v, b.w].concat());
+        let rest = m.iter().flat_map(|m| m.disp);
+        let rest = rest.chain(net.iter().flat_map(|n| [n.force, n.torque].concat()));
+        let (fs, pass) = (out.fire, [out.max_d2, out.max_v2, out.max_dv2]);
+        let rest = rest.chain(pass).chain([fs.power, fs.f2, fs.v2]);
+        let bits = |v: &mut dyn Iterator<Item = f64>| v.map(f64::to_bits).collect();
+        (bits(&mut state.into_iter()), bits(&mut rest.into_iter()))
+    }
+
+    #[test]
+    fn four_particles_side_by_side_move_as_one_at_a_time() {
+        let scene = scene();
+        let fire = |restart| FireStep {
+            restart,
+            alpha: 0.1,
+            mix: 0.37,
+        };
+        // Eleven particles: two groups of four and three alone, FIRE's sums running through.
+        for step in [None, Some(fire(false)), Some(fire(true))] {
+            let one = moved(&scene, step, false);
+            assert_eq!(one, moved(&scene, step, true), "{step:?}");
+            // The scene wraps both ways (but after a restart), and every coordinate is back in
+            // [0, 1).
+            let after: Vec<f64> = one
+                .0
+                .chunks(9)
                 .flat_map(|c| c[..3].to_vec())
                 .map(f64::from_bits)
-                .collect()
-        };
-        let before: Vec<f64> = bodies.iter().flat_map(|b| b.s).collect();
-        let after = s(&one.0);
-        assert!(after.iter().all(|x| (0.0..1.0).contains(x)));
-        assert!(before.iter().zip(&after).any(|(b, a)| a - b > 0.5));
-        assert!(before.iter().zip(&after).any(|(b, a)| b - a > 0.5));
+                .collect();
+            let before: Vec<f64> = scene.bodies.iter().flat_map(|b| b.s).collect();
+            assert!(after.iter().all(|x| (0.0..1.0).contains(x)));
+            let wrapped = |up: f64| before.iter().zip(&after).any(|(b, a)| up * (a - b) > 0.5);
+            let restart = step.is_some_and(|s| s.restart);
+            assert!(restart || (wrapped(1.0) && wrapped(-1.0)));
+        }
     }
 }
