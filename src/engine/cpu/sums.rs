@@ -1,7 +1,7 @@
 //! The sums over contacts and particles (`engine::Sums`), added one after the other in pair and
 //! particle order, so that they depend on nothing but the state. GPU twin: engine/gpu/reduce.rs.
 
-use super::{lane, larger, CpuEngine, IN_CONTACT, LANES, SLIDING};
+use super::{lane, larger, CpuEngine, SpringBlock, IN_CONTACT, LANES, SLIDING};
 use crate::cell::Cell;
 use crate::engine::{Sums, Want};
 use crate::vec3::*;
@@ -102,7 +102,11 @@ impl CpuEngine {
     /// full reading's bits.
     pub(super) fn all_sums(&self, want: Want) -> Result<Sums> {
         let stress = want == Want::Stress;
-        let mut s = self.contact_sums(!stress);
+        let mut s = match stress {
+            true => self.contact_sums(false),
+            false if self.threads >= 2 => self.contact_sums_halves(),
+            false => self.contact_sums(true),
+        };
         if want == Want::Full {
             self.strong_weak(&mut s);
         } else {
@@ -121,6 +125,82 @@ impl CpuEngine {
             s.kinetic_energy += 0.5 * c.mass * dot(b.v, b.v) + 0.5 * c.inertia * dot(b.w, b.w);
         }
         s.check_finite()
+    }
+
+    /// `contact_sums(true)` on two threads: the shear servo's sums (`contact_sums(false)`) on
+    /// one, the fabric, the sliding count and the elastic energy on the other. Each field is
+    /// added in the same order as on one thread, so its bits do not depend on the thread count.
+    fn contact_sums_halves(&self) -> Sums {
+        let mut parts = [(false, Sums::default()), (true, Sums::default())];
+        self.team.each(&mut parts, |(rest, s)| {
+            *s = match rest {
+                false => self.contact_sums(false),
+                true => self.fabric_sums(),
+            }
+        });
+        let [(_, mut s), (_, rest)] = parts;
+        s.fabric = rest.fabric;
+        s.n_sliding = rest.n_sliding;
+        s.elastic_energy = rest.elastic_energy;
+        s
+    }
+
+    /// The fabric, the sliding count and the elastic energy alone, as `contact_sums(true)` adds
+    /// them (the widest vector unit, the same bits).
+    fn fabric_sums(&self) -> Sums {
+        #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("avx2") {
+            // SAFETY: the CPU has AVX2, just checked.
+            return unsafe { self.fabric_sums_avx2() };
+        }
+        self.fabric_sums_any()
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    unsafe fn fabric_sums_avx2(&self) -> Sums {
+        self.fabric_sums_any()
+    }
+
+    /// `contact_sums_any::<true>`'s fabric, sliding count and elastic energy.
+    #[inline(always)]
+    fn fabric_sums_any(&self) -> Sums {
+        let mut s = Sums::default();
+        for (b, views) in self.contact_blocks() {
+            let block = &self.springs[b];
+            for l in (0..LANES).filter(|&l| block.flags[l] & IN_CONTACT != 0) {
+                self.add_fabric(&mut s, &views.lane(l), block, l);
+            }
+        }
+        s
+    }
+
+    /// Contact `c`'s share of the shear servo's sums.
+    #[inline(always)]
+    fn add_stress(&self, s: &mut Sums, c: &ContactView) {
+        for a in 0..3 {
+            for b in 0..3 {
+                s.force_branch[a][b] += c.f[a] * c.branch[b];
+            }
+            s.stiffness[a] += self.law.affine_stiffness(c.branch[a] * c.n[a]);
+        }
+        s.sum_normal_force += c.fn_mag;
+        s.max_overlap_ratio = larger(s.max_overlap_ratio, c.overlap_ratio);
+        s.n_contacts += 1;
+    }
+
+    /// Contact `c`'s (lane `l` of `block`) share of the fabric, the sliding count and the
+    /// elastic energy.
+    #[inline(always)]
+    fn add_fabric(&self, s: &mut Sums, c: &ContactView, block: &SpringBlock, l: usize) {
+        for a in 0..3 {
+            for b in 0..3 {
+                s.fabric[a][b] += c.n[a] * c.n[b];
+            }
+        }
+        s.n_sliding += (block.flags[l] & SLIDING != 0) as u64;
+        let overlap = c.overlap_ratio * c.r_min;
+        s.elastic_energy += self.law.elastic_energy(overlap, lane(&block.ft, l));
     }
 
     /// The sums over contacts but the strong and weak fabric (and without `all`, but the fabric,
@@ -202,23 +282,10 @@ impl CpuEngine {
             let block = &self.springs[b];
             for l in (0..LANES).filter(|&l| block.flags[l] & IN_CONTACT != 0) {
                 let c = views.lane(l);
-                for a in 0..3 {
-                    for b in 0..3 {
-                        s.force_branch[a][b] += c.f[a] * c.branch[b];
-                        if ALL {
-                            s.fabric[a][b] += c.n[a] * c.n[b];
-                        }
-                    }
-                    s.stiffness[a] += self.law.affine_stiffness(c.branch[a] * c.n[a]);
-                }
-                s.sum_normal_force += c.fn_mag;
+                self.add_stress(&mut s, &c);
                 if ALL {
-                    s.n_sliding += (block.flags[l] & SLIDING != 0) as u64;
-                    let overlap = c.overlap_ratio * c.r_min;
-                    s.elastic_energy += self.law.elastic_energy(overlap, lane(&block.ft, l));
+                    self.add_fabric(&mut s, &c, block, l);
                 }
-                s.max_overlap_ratio = larger(s.max_overlap_ratio, c.overlap_ratio);
-                s.n_contacts += 1;
             }
         }
         s
