@@ -103,8 +103,9 @@ impl Gather<'_> {
         for o in (0..g.bodies.len()).step_by(4) {
             let (f, t) = self.gather_four(g.first + o, &g.bodies[o..o + 4], &mut g.net[o..o + 4]);
             let mut q = Quad::load(&g.bodies[o..o + 4], &g.motion[o..o + 4]);
+            let kicks = &self.kicks[g.first + o..g.first + o + 4];
             let [kta, ktb, kra, krb] =
-                super::lanes::load_transposed(Quad::rows(self.kicks[g.first + o..].as_ptr(), 4), 0);
+                super::lanes::load_transposed(Quad::rows(kicks.as_ptr(), 4), 0);
             if matches!(self.fire, Some(FireStep { restart: true, .. })) {
                 (q.v, q.w) = ([zero; 3], [zero; 3]);
             }
