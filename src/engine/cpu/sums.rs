@@ -231,7 +231,7 @@ impl CpuEngine {
 
     /// `contact_sums_any::<false>` (the shear servo's reading) with each contact's rows of the
     /// stress and the stiffness added as vectors: the same products added in the same order
-    /// element by element, so the same bits, in a third of the time.
+    /// element by element, so the same bits (the sums phase of a shear about a tenth shorter).
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2")]
     unsafe fn stress_sums_avx2(&self) -> Sums {
