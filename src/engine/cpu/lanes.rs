@@ -46,6 +46,29 @@ pub(super) unsafe fn rows_of(e: [__m256d; 4]) -> [__m256d; 4] {
     ]
 }
 
+/// The four lanes of `v`.
+///
+/// # Safety
+/// The CPU has AVX2.
+#[target_feature(enable = "avx2")]
+#[inline]
+pub(super) unsafe fn lanes_of(v: __m256d) -> [f64; 4] {
+    let mut x = [0.0; 4];
+    _mm256_storeu_pd(x.as_mut_ptr(), v);
+    x
+}
+
+/// `vec3::dot(x, y)` of four lanes, added in its order.
+///
+/// # Safety
+/// The CPU has AVX2.
+#[target_feature(enable = "avx2")]
+#[inline]
+pub(super) unsafe fn dot3(x: [__m256d; 3], y: [__m256d; 3]) -> __m256d {
+    let m = |a: usize| _mm256_mul_pd(x[a], y[a]);
+    _mm256_add_pd(_mm256_add_pd(m(0), m(1)), m(2))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -61,13 +84,11 @@ mod tests {
         unsafe {
             let lanes = load_transposed(rows.each_ref().map(|r| r.as_ptr()), 2);
             for (e, v) in lanes.iter().enumerate() {
-                let mut got = [0.0; 4];
-                _mm256_storeu_pd(got.as_mut_ptr(), *v);
+                let got = lanes_of(*v);
                 assert_eq!(got, std::array::from_fn(|l| rows[l][2 + e]));
             }
             for (l, v) in rows_of(lanes).iter().enumerate() {
-                let mut got = [0.0; 4];
-                _mm256_storeu_pd(got.as_mut_ptr(), *v);
+                let got = lanes_of(*v);
                 assert_eq!(got, <[f64; 4]>::try_from(&rows[l][2..6]).unwrap());
             }
         }

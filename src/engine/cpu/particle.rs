@@ -72,7 +72,7 @@ impl Gather<'_> {
         let quads = g.bodies.len() / 4 * 4;
         let (bodies, bodies_rest) = g.bodies.split_at_mut(quads);
         let (motion, motion_rest) = g.motion.split_at_mut(quads);
-        let (net, net_rest) = g.net.split_at_mut(quads.min(g.net.len()));
+        let (net, net_rest) = g.net.split_at_mut(quads);
         let four = self.quads_avx2(Group {
             first: g.first,
             bodies,
@@ -95,6 +95,7 @@ impl Gather<'_> {
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2")]
     unsafe fn quads_avx2(&self, g: Group) -> PassOut {
+        use super::lanes::{dot3, lanes_of};
         use std::arch::x86_64::*;
         let (dt, zero) = (_mm256_set1_pd(self.dt), _mm256_setzero_pd());
         let inv_lmid = self.inv_lmid.map(|x| _mm256_set1_pd(x));
@@ -131,11 +132,11 @@ impl Gather<'_> {
             }
             // `_mm256_max_pd(b, a)` is b > a ? b : a, as `larger(a, b)`.
             for (m, x) in max.iter_mut().zip([q.disp, q.v, dv]) {
-                *m = _mm256_max_pd(square4(x), *m);
+                *m = _mm256_max_pd(dot3(x, x), *m);
             }
             q.store(&mut g.bodies[o..o + 4], &mut g.motion[o..o + 4]);
         }
-        let [max_d2, max_v2, max_dv2] = max.map(|m| four(m).into_iter().fold(0.0, larger));
+        let [max_d2, max_v2, max_dv2] = max.map(|m| lanes_of(m).into_iter().fold(0.0, larger));
         PassOut {
             max_d2,
             max_v2,
@@ -390,14 +391,12 @@ unsafe fn fire_four(
     v_before: [std::arch::x86_64::__m256d; 3],
     v_after: [std::arch::x86_64::__m256d; 3],
 ) -> FireSums {
+    use super::lanes::{dot3, lanes_of};
     use std::arch::x86_64::*;
     let half = _mm256_set1_pd(0.5);
     let v: [__m256d; 3] =
         std::array::from_fn(|a| _mm256_mul_pd(half, _mm256_add_pd(v_before[a], v_after[a])));
-    let dot = |x: [__m256d; 3], y: [__m256d; 3]| {
-        let m = |a: usize| _mm256_mul_pd(x[a], y[a]);
-        four(_mm256_add_pd(_mm256_add_pd(m(0), m(1)), m(2)))
-    };
+    let dot = |x, y| lanes_of(dot3(x, y));
     let (power, f2, v2) = (dot(f, v), dot(f, f), dot(v, v));
     (0..4).fold(sums, |s, l| {
         s.plus(FireSums {
@@ -406,16 +405,6 @@ unsafe fn fire_four(
             v2: v2[l],
         })
     })
-}
-
-/// The four lanes of `v`.
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2")]
-#[inline]
-unsafe fn four(v: std::arch::x86_64::__m256d) -> [f64; 4] {
-    let mut x = [0.0; 4];
-    std::arch::x86_64::_mm256_storeu_pd(x.as_mut_ptr(), v);
-    x
 }
 
 /// `Cell::wrap` of four lanes, branch-free: the same value in each lane (a NaN stays itself, as
@@ -433,16 +422,6 @@ unsafe fn wrap(s: std::arch::x86_64::__m256d) -> std::arch::x86_64::__m256d {
     let up = _mm256_blendv_pd(up, zero, _mm256_cmp_pd::<_CMP_GE_OQ>(up, one));
     let w = _mm256_blendv_pd(s, _mm256_sub_pd(s, one), above);
     _mm256_blendv_pd(w, up, below)
-}
-
-/// `vec3::dot(x, x)` of four lanes, added in its order.
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2")]
-#[inline]
-unsafe fn square4(x: [std::arch::x86_64::__m256d; 3]) -> std::arch::x86_64::__m256d {
-    use std::arch::x86_64::*;
-    let sq = |v| _mm256_mul_pd(v, v);
-    _mm256_add_pd(_mm256_add_pd(sq(x[0]), sq(x[1])), sq(x[2]))
 }
 
 #[cfg(test)]

@@ -235,7 +235,7 @@ impl CpuEngine {
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2")]
     unsafe fn stress_sums_avx2(&self) -> Sums {
-        use super::lanes::rows_of;
+        use super::lanes::{lanes_of, rows_of};
         use std::arch::x86_64::*;
         let zero = _mm256_setzero_pd();
         let lanes = |v: &[[f64; LANES]; 3]| {
@@ -265,9 +265,8 @@ impl CpuEngine {
             }
         }
         let three = |v: __m256d| {
-            let mut x = [0.0; 4];
-            _mm256_storeu_pd(x.as_mut_ptr(), v);
-            [x[0], x[1], x[2]]
+            let [x, y, z, _] = lanes_of(v);
+            [x, y, z]
         };
         s.force_branch = force_branch.map(three);
         s.stiffness = three(stiffness);
