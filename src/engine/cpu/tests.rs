@@ -198,6 +198,66 @@ fn the_stress_reading_is_the_full_reading_but_what_the_shear_servo_does_not_read
     );
 }
 
+/// The stress reading of a fresh engine is the law's stress of the state's contacts, summed pair
+/// by pair here: Σ f_j ⊗ l, Σ kn (l_a n_a)², Σ fn and the contact count (a sign, a branch or
+/// a normal gone wrong in the reading fails it).
+#[test]
+fn the_stress_reading_is_the_stress_of_the_laws_contacts() {
+    let (s, phys) = sample();
+    let mut e = CpuEngine::new(&shaken(&s), phys, 2).unwrap();
+    // Springs and rebuilds behind the state read.
+    e.advance(60, [-0.5 * s.cell.length[0], 0.0, 0.0]).unwrap();
+    let at = e.state().unwrap();
+    let fresh = CpuEngine::new(&at, phys, 1).unwrap();
+    let sums = fresh.all_sums(Want::Stress).unwrap();
+    let law = phys.law;
+    let (mut fb, mut stiffness, mut fn_sum, mut contacts) = ([[0.0; 3]; 3], [0.0; 3], 0.0, 0);
+    for (k, &[i, j]) in fresh.pairs.iter().enumerate() {
+        let (i, j) = (i as usize, j as usize);
+        let (_, branch) = at.cell.branch(&at.pos[i], &at.pos[j]);
+        let kin = crate::contact::PairKinematics {
+            branch,
+            dv: [0.0; 3],
+            omega_i: [0.0; 3],
+            omega_j: [0.0; 3],
+            ri: at.radius[i],
+            rj: at.radius[j],
+        };
+        // A zero-length step: the fresh engine's spring, rotated into the tangent plane again.
+        let mut ft = fresh.spring_ft(k);
+        let Some(f) = law.evaluate(&kin, 0.0, &mut ft) else {
+            continue;
+        };
+        let d = crate::vec3::norm(branch);
+        for a in 0..3 {
+            for b in 0..3 {
+                fb[a][b] += -f.force[a] * branch[b];
+            }
+            stiffness[a] += law.affine_stiffness(branch[a] * branch[a] / d);
+        }
+        fn_sum += law.normal_force(kin.ri, kin.rj, d);
+        contacts += 1;
+    }
+    assert!(
+        contacts > 1000 && sums.n_contacts == contacts,
+        "{} contacts",
+        sums.n_contacts
+    );
+    let scale = fb[0][0].abs() + fb[1][1].abs() + fb[2][2].abs();
+    for a in 0..3 {
+        for b in 0..3 {
+            let got = sums.force_branch[a][b];
+            assert!(
+                (got - fb[a][b]).abs() < 1e-9 * scale,
+                "({a}, {b}): {got} vs {}",
+                fb[a][b]
+            );
+        }
+        assert!((sums.stiffness[a] - stiffness[a]).abs() < 1e-9 * stiffness[a]);
+    }
+    assert!((sums.sum_normal_force - fn_sum).abs() < 1e-9 * fn_sum);
+}
+
 #[test]
 fn each_contact_adds_a_unit_normal_and_the_stress_of_a_packing_at_rest_is_symmetric() {
     let (s, phys) = sample();
