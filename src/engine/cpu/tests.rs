@@ -207,7 +207,12 @@ fn the_stress_reading_is_the_stress_of_the_laws_contacts() {
     let mut e = CpuEngine::new(&shaken(&s), phys, 2).unwrap();
     // Springs and rebuilds behind the state read.
     e.advance(60, [-0.5 * s.cell.length[0], 0.0, 0.0]).unwrap();
+    assert!(e.rebuilds() > 1, "{} builds", e.rebuilds());
     let at = e.state().unwrap();
+    assert!(
+        at.contacts.iter().any(|c| c.ft != [0.0; 3]),
+        "springs carried"
+    );
     let fresh = CpuEngine::new(&at, phys, 1).unwrap();
     let sums = fresh.all_sums(Want::Stress).unwrap();
     let law = phys.law;
