@@ -102,11 +102,10 @@ impl CpuEngine {
     /// full reading's bits.
     pub(super) fn all_sums(&self, want: Want) -> Result<Sums> {
         let stress = want == Want::Stress;
-        let mut s = match stress {
-            true => self.contact_sums(false),
-            false if self.threads >= 2 => self.contact_sums_halves(),
-            false => self.contact_sums(true),
-        };
+        // On one thread: the reading split over two (the servo's sums on one, the fabric on the
+        // other) shortened the sums by a few per cent, yet the preparation ran 0.96× as long
+        // without it (4 alternating pairs), so it went.
+        let mut s = self.contact_sums(!stress);
         if want == Want::Full {
             self.strong_weak(&mut s);
         } else {
@@ -125,54 +124,6 @@ impl CpuEngine {
             s.kinetic_energy += 0.5 * c.mass * dot(b.v, b.v) + 0.5 * c.inertia * dot(b.w, b.w);
         }
         s.check_finite()
-    }
-
-    /// `contact_sums(true)` on two threads: the shear servo's sums (`contact_sums(false)`) on
-    /// one, the fabric, the sliding count and the elastic energy on the other. Each field is
-    /// added in the same order as on one thread, so its bits do not depend on the thread count.
-    fn contact_sums_halves(&self) -> Sums {
-        let mut parts = [(false, Sums::default()), (true, Sums::default())];
-        self.team.each(&mut parts, |(rest, s)| {
-            *s = match rest {
-                false => self.contact_sums(false),
-                true => self.fabric_sums(),
-            }
-        });
-        let [(_, mut s), (_, rest)] = parts;
-        s.fabric = rest.fabric;
-        s.n_sliding = rest.n_sliding;
-        s.elastic_energy = rest.elastic_energy;
-        s
-    }
-
-    /// The fabric, the sliding count and the elastic energy alone, as `contact_sums(true)` adds
-    /// them (the widest vector unit, the same bits).
-    fn fabric_sums(&self) -> Sums {
-        #[cfg(target_arch = "x86_64")]
-        if std::arch::is_x86_feature_detected!("avx2") {
-            // SAFETY: the CPU has AVX2, just checked.
-            return unsafe { self.fabric_sums_avx2() };
-        }
-        self.fabric_sums_any()
-    }
-
-    #[cfg(target_arch = "x86_64")]
-    #[target_feature(enable = "avx2")]
-    unsafe fn fabric_sums_avx2(&self) -> Sums {
-        self.fabric_sums_any()
-    }
-
-    /// `contact_sums_any::<true>`'s fabric, sliding count and elastic energy.
-    #[inline(always)]
-    fn fabric_sums_any(&self) -> Sums {
-        let mut s = Sums::default();
-        for (b, views) in self.contact_blocks() {
-            let block = &self.springs[b];
-            for l in (0..LANES).filter(|&l| block.flags[l] & IN_CONTACT != 0) {
-                self.add_fabric(&mut s, &views.lane(l), block, l);
-            }
-        }
-        s
     }
 
     /// Contact `c`'s share of the shear servo's sums.
