@@ -368,20 +368,30 @@ pub struct Sums {
     pub sum_normal_force: f64,
     /// Σ_c n_i n_j over all, strong (fn > mean fn) and weak (fn ≤ mean fn) contacts (unnormalised).
     /// Strong and weak are summed separately, so that their sum equalling `fabric` is a check.
+    /// These three, the net force and the elastic energy are NaN where a reading leaves them out
+    /// (`Want`), `null` in JSON.
+    #[serde(deserialize_with = "nan_if_null_3x3")]
     pub fabric: [[f64; 3]; 3],
-    /// NaN in a servo reading (`Want::Servo`), `null` in JSON.
     #[serde(deserialize_with = "nan_if_null_3x3")]
     pub fabric_strong: [[f64; 3]; 3],
     #[serde(deserialize_with = "nan_if_null_3x3")]
     pub fabric_weak: [[f64; 3]; 3],
     /// Σ_p |Σ_c f| over particles (N): the out-of-balance contact force.
+    #[serde(deserialize_with = "nan_if_null")]
     pub sum_net_force: f64,
     /// Peculiar kinetic energy, translation + rotation (J), at the half step.
     pub kinetic_energy: f64,
     /// Elastic energy stored in the springs, ½kn δ² + ½|ft|²/kt (J).
+    #[serde(deserialize_with = "nan_if_null")]
     pub elastic_energy: f64,
     /// Largest overlap relative to the smaller radius of its pair (–): a blow-up detector.
     pub max_overlap_ratio: f64,
+}
+
+/// A number that may be `null` (NaN in JSON, as serde_json writes it).
+fn nan_if_null<'de, D: serde::Deserializer<'de>>(d: D) -> std::result::Result<f64, D::Error> {
+    let x: Option<f64> = serde::Deserialize::deserialize(d)?;
+    Ok(x.unwrap_or(f64::NAN))
 }
 
 /// A 3×3 tensor whose components may be `null` (NaN in JSON, as serde_json writes it).
@@ -398,9 +408,10 @@ fn nan_if_null_3x3<'de, D: serde::Deserializer<'de>>(
 pub enum Want {
     /// Every sum: a series row.
     Full,
-    /// All but the fabric split by force (`fabric_strong`, `fabric_weak`), which an engine may
-    /// leave NaN (both engines skip their second pass over the contacts): the preparation's servo
-    /// and stop criteria.
+    /// What `Stress` holds and the net force (`sum_net_force`): the preparation's servo and stop
+    /// criteria. An engine may leave the fabric split by force NaN (both engines skip their second
+    /// pass over the contacts), and also the fabric and the elastic energy NaN and the sliding
+    /// count 0 (the CPU engine does, which shortens the preparation's sums by about a fifth).
     Servo,
     /// The stress, the affine stiffness and what the blow-up checks read (contacts, Σ fn, the
     /// largest overlap, the kinetic energy): a shear's servo. An engine may also leave the fabric,
@@ -830,6 +841,28 @@ impl EngineSpec {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_reading_with_sums_left_out_reads_back_from_json_as_it_was_written() {
+        let nan = [[f64::NAN; 3]; 3];
+        let s = Sums {
+            force_branch: [[1.5, -2.0, 0.25]; 3],
+            n_contacts: 7,
+            fabric: nan,
+            fabric_strong: nan,
+            fabric_weak: nan,
+            elastic_energy: f64::NAN,
+            sum_net_force: f64::NAN,
+            ..Sums::default()
+        };
+        let text = serde_json::to_string(&s).unwrap();
+        assert!(text.contains("null"), "NaN is written as null: {text}");
+        let back: Sums = serde_json::from_str(&text).unwrap();
+        assert_eq!(serde_json::to_string(&back).unwrap(), text);
+        assert!(back.elastic_energy.is_nan() && back.sum_net_force.is_nan());
+        assert!(back.fabric.iter().flatten().all(|x| x.is_nan()));
+        assert_eq!(back.force_branch, s.force_branch);
+    }
 
     #[test]
     fn fire_restarts_on_non_positive_power_and_shrinks_alpha_after_n_min() {

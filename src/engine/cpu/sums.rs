@@ -101,20 +101,19 @@ impl CpuEngine {
     /// The sums `want` holds (see `Want`; those it leaves out NaN, the sliding count 0), each the
     /// full reading's bits.
     pub(super) fn all_sums(&self, want: Want) -> Result<Sums> {
-        let stress = want == Want::Stress;
+        let (full, stress) = (want == Want::Full, want == Want::Stress);
         // On one thread: the reading split over two (the servo's sums on one, the fabric on the
         // other) shortened the sums by a few per cent, yet the preparation ran 0.96× as long
         // without it (4 alternating pairs), so it went.
-        let mut s = self.contact_sums(!stress);
-        if want == Want::Full {
+        let mut s = self.contact_sums(full);
+        if full {
             self.strong_weak(&mut s);
         } else {
-            s.fabric_strong = [[f64::NAN; 3]; 3];
-            s.fabric_weak = [[f64::NAN; 3]; 3];
+            let nan = [[f64::NAN; 3]; 3];
+            (s.fabric, s.fabric_strong, s.fabric_weak) = (nan, nan, nan);
+            s.elastic_energy = f64::NAN;
         }
         if stress {
-            s.fabric = [[f64::NAN; 3]; 3];
-            s.elastic_energy = f64::NAN;
             s.sum_net_force = f64::NAN;
         }
         for ((b, m), c) in self.bodies.iter().zip(&self.net).zip(&self.consts) {

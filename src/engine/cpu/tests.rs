@@ -148,30 +148,31 @@ fn beside_full(want: Want) -> (Sums, Sums) {
 }
 
 #[test]
-fn the_servo_reading_is_the_full_reading_but_the_force_split_fabric() {
+fn the_servo_reading_is_the_stress_reading_and_the_net_force() {
     let (servo, full) = beside_full(Want::Servo);
     assert!(full.n_contacts > 1000, "a dense sample");
-    assert!(servo.fabric_strong.iter().flatten().all(|x| x.is_nan()));
-    assert!(servo.fabric_weak.iter().flatten().all(|x| x.is_nan()));
+    assert!(
+        full.sum_net_force > 0.0,
+        "a sheared sample is out of balance"
+    );
     for a in 0..3 {
         for b in 0..3 {
-            assert_eq!(
-                servo.force_branch[a][b].to_bits(),
-                full.force_branch[a][b].to_bits(),
-                "stress ({a}, {b})"
-            );
             let split = full.fabric_strong[a][b] + full.fabric_weak[a][b];
             assert!((split - full.fabric[a][b]).abs() <= 1e-9 * full.n_contacts as f64);
         }
     }
-    let unsplit = Sums {
-        fabric_strong: servo.fabric_strong,
-        fabric_weak: servo.fabric_weak,
+    let nan = [[f64::NAN; 3]; 3];
+    let left_out = Sums {
+        fabric: nan,
+        fabric_strong: nan,
+        fabric_weak: nan,
+        elastic_energy: f64::NAN,
+        n_sliding: 0,
         ..full.clone()
     };
     assert!(
-        same_bits(&servo, &unsplit),
-        "every other sum is the full reading's"
+        same_bits(&servo, &left_out),
+        "the stress, stiffness, checks and net force are the full reading's bits: {servo:?}"
     );
 }
 
