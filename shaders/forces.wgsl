@@ -1,5 +1,8 @@
 // Contact force and torque of every listed pair into its own slot. Mirrors `ContactLaw::evaluate`
-// (src/contact.rs) operation for operation, and `CpuEngine::force_pass` around it.
+// (src/contact.rs) step for step, and `CpuEngine::force_pass` around it. Where the host reorders a
+// quotient to shorten a CPU core's chain of dependent roots and quotients (1/d as d·(1/d²), the
+// spring's rotation and the slider's factor as a root times a quotient), this keeps the direct
+// form: the same law to rounding, and a GPU hides that latency across its threads.
 
 @compute @workgroup_size(WG)
 fn forces(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>, @builtin(local_invocation_id) lid: vec3<u32>) {
@@ -34,7 +37,7 @@ fn forces(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: v
     let rj = props[bn + j].r_hi;
     let dv = bj.v.xyz - bi.v.xyz + P.sys[sy].rate.xyz * g.ds;
     let wsum = bi.w.xyz * ri + bj.w.xyz * rj;
-    // Projections on n taken on the branch and divided by d, as the host law does.
+    // Projections on n taken on the branch, as the host law does (here divided by d).
     let vt = dv - cross(wsum, n) - n * (dot(dv, g.x) / d);
 
     let ft = bitcast<vec3<f32>>(pairs[rec].xyz);

@@ -199,7 +199,11 @@ impl ContactLaw {
         let rsum = k.ri + k.rj;
         let touching = d2 < rsum * rsum;
         let d = d2.sqrt();
-        let inv_d = 1.0 / d;
+        // 1/d² is a quotient of d² alone, beside d's root; with friction 1/d is taken from it so
+        // that n waits for one of them, not both in turn (the frictionless law keeps 1/d, the
+        // preparation's bits).
+        let inv_d2 = 1.0 / d2;
+        let inv_d = if FRICTIONLESS { 1.0 / d } else { d * inv_d2 };
         let n = scale(k.branch, inv_d);
         let overlap = rsum - d;
         let fn_mag = self.kn * overlap;
@@ -218,25 +222,28 @@ impl ContactLaw {
             );
         }
 
-        // Projections on n are taken on the branch b = d n and scaled by 1/d, so that they need
-        // not wait for n: the root and the quotient behind n are the start of the law's longest
-        // chain of dependent operations, which sets its pace.
+        // The tangential part works on the branch b = d n and scales by 1/d and 1/d² late, so
+        // that little of it waits for n: the roots and quotients are the law's longest chain of
+        // dependent operations, which sets its pace.
         let fb = dot(*ft, k.branch);
 
         // Relative velocity of j's surface point w.r.t. i's at the contact:
-        // v_j − v_i − (r_i ω_i + r_j ω_j) × n, whose normal part is (v_j − v_i)·n.
+        // v_j − v_i − (r_i ω_i + r_j ω_j) × n − n ((v_j − v_i)·n), with n = b / d.
         let wsum = add(scale(k.omega_i, k.ri), scale(k.omega_j, k.rj));
-        let vn = dot(k.dv, k.branch) * inv_d;
-        let vt = sub(sub(k.dv, cross(wsum, n)), scale(n, vn));
+        let vt = sub(
+            sub(k.dv, scale(cross(wsum, k.branch), inv_d)),
+            scale(k.branch, dot(k.dv, k.branch) * inv_d2),
+        );
 
         // Rotate the old spring into the current tangent plane, keeping its magnitude (a spring
         // with nothing left in the plane, proj = 0, is zero and stays so): the factor
-        // |ft| / |ft − n (ft·n)| is sqrt(|ft|² d² / (|ft|² d² − (ft·b)²)), free of n too.
-        let mut f = sub(*ft, scale(n, fb * inv_d));
+        // |ft| / |ft − n (ft·n)| is sqrt(|ft|² d² / (|ft|² d² − (ft·b)²)), taken as
+        // sqrt(num·den) / den so that the root and the quotient run side by side.
+        let mut f = sub(*ft, scale(k.branch, fb * inv_d2));
         if ROTATE {
             let num = dot(*ft, *ft) * d2;
             let den = num - fb * fb;
-            f = scale(f, select(den > 0.0, (num / den).sqrt(), 1.0));
+            f = scale(f, select(den > 0.0, (num * den).sqrt() * (1.0 / den), 1.0));
         }
         // Incremental spring: i is dragged along with j's surface.
         f = add(f, scale(vt, self.kt * dt));
@@ -244,7 +251,7 @@ impl ContactLaw {
         let mag2 = dot(f, f);
         // Sliding implies mag2 > cap² ≥ 0: the quotient is finite whenever it is selected.
         let sliding = touching & (mag2 > cap * cap);
-        f = scale(f, select(sliding, cap / mag2.sqrt(), 1.0));
+        f = scale(f, select(sliding, mag2.sqrt() * (cap / mag2), 1.0));
         // An open pair forgets its spring.
         let f: [f64; 3] = std::array::from_fn(|a| select(touching, f[a], 0.0));
         *ft = f;
