@@ -238,7 +238,8 @@ impl ContactLaw {
         // Rotate the old spring into the current tangent plane, keeping its magnitude (a spring
         // with nothing left in the plane, proj = 0, is zero and stays so): the factor
         // |ft| / |ft − n (ft·n)| is sqrt(|ft|² d² / (|ft|² d² − (ft·b)²)), taken as
-        // sqrt(num·den) / den so that the root and the quotient run side by side.
+        // sqrt(num·den) / den so that the root and the quotient run side by side (num·den is
+        // (|ft| d)⁴ sin²: a normal f64 for any spring above 1e-70 N).
         let mut f = sub(*ft, scale(k.branch, fb * inv_d2));
         if ROTATE {
             let num = dot(*ft, *ft) * d2;
@@ -249,7 +250,8 @@ impl ContactLaw {
         f = add(f, scale(vt, self.kt * dt));
         let cap = self.friction * fn_mag;
         let mag2 = dot(f, f);
-        // Sliding implies mag2 > cap² ≥ 0: the quotient is finite whenever it is selected.
+        // Sliding implies mag2 > cap² ≥ 0: the quotient is finite whenever it is selected. The
+        // factor cap / |f| is taken as |f| · (cap / |f|²), the root beside the quotient again.
         let sliding = touching & (mag2 > cap * cap);
         f = scale(f, select(sliding, mag2.sqrt() * (cap / mag2), 1.0));
         // An open pair forgets its spring.
