@@ -147,6 +147,20 @@ fn beside_full(want: Want) -> (Sums, Sums) {
     (e.take_sums().unwrap().0, e.take_sums().unwrap().0)
 }
 
+/// `full` as a reading that leaves out the fabric, the sliding count and the elastic energy
+/// (`Want::Servo`) gives it.
+fn without_fabric(full: &Sums) -> Sums {
+    let nan = [[f64::NAN; 3]; 3];
+    Sums {
+        fabric: nan,
+        fabric_strong: nan,
+        fabric_weak: nan,
+        elastic_energy: f64::NAN,
+        n_sliding: 0,
+        ..full.clone()
+    }
+}
+
 #[test]
 fn the_servo_reading_is_the_stress_reading_and_the_net_force() {
     let (servo, full) = beside_full(Want::Servo);
@@ -161,17 +175,8 @@ fn the_servo_reading_is_the_stress_reading_and_the_net_force() {
             assert!((split - full.fabric[a][b]).abs() <= 1e-9 * full.n_contacts as f64);
         }
     }
-    let nan = [[f64::NAN; 3]; 3];
-    let left_out = Sums {
-        fabric: nan,
-        fabric_strong: nan,
-        fabric_weak: nan,
-        elastic_energy: f64::NAN,
-        n_sliding: 0,
-        ..full.clone()
-    };
     assert!(
-        same_bits(&servo, &left_out),
+        same_bits(&servo, &without_fabric(&full)),
         "the stress, stiffness, checks and net force are the full reading's bits: {servo:?}"
     );
 }
@@ -183,15 +188,9 @@ fn the_stress_reading_is_the_full_reading_but_what_the_shear_servo_does_not_read
         full.n_sliding > 0 && full.elastic_energy > 0.0,
         "a sheared sample"
     );
-    let nan = [[f64::NAN; 3]; 3];
     let left_out = Sums {
-        fabric: nan,
-        fabric_strong: nan,
-        fabric_weak: nan,
-        elastic_energy: f64::NAN,
         sum_net_force: f64::NAN,
-        n_sliding: 0,
-        ..full.clone()
+        ..without_fabric(&full)
     };
     assert!(
         same_bits(&stress, &left_out),
