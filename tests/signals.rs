@@ -3,8 +3,9 @@
 //! `interrupted` and exit 5, and `--resume` continues it byte-identically; a second signal ends
 //! it at once; a second run into a locked directory is refused at once.
 
+use std::io::{BufRead, BufReader, Read};
 use std::path::{Path, PathBuf};
-use std::process::{Child, Command};
+use std::process::{Child, ChildStderr, Command};
 use std::time::{Duration, Instant};
 
 const ROOT: &str = env!("CARGO_MANIFEST_DIR");
@@ -53,6 +54,33 @@ fn finish(child: Child) -> (i32, String) {
         .code()
         .unwrap_or_else(|| 128 + signal_of(&out.status));
     (code, String::from_utf8_lossy(&out.stderr).into_owned())
+}
+
+/// Read `child`'s stderr until a line holds `marker` (so that a signal lands at a known point of
+/// the run, however fast the machine is): the reader, for the rest, and the log so far.
+fn logged(child: &mut Child, marker: &str) -> (BufReader<ChildStderr>, String) {
+    let mut err = BufReader::new(child.stderr.take().unwrap());
+    let mut log = String::new();
+    while !log.lines().any(|l| l.contains(marker)) {
+        assert!(
+            err.read_line(&mut log).unwrap() > 0,
+            "the run ended before logging {marker:?}: {log}"
+        );
+    }
+    (err, log)
+}
+
+/// `finish` of a child whose stderr `logged` has begun to read.
+fn finish_logged(
+    mut child: Child,
+    (mut err, mut log): (BufReader<ChildStderr>, String),
+) -> (i32, String) {
+    err.read_to_string(&mut log).unwrap();
+    let status = child.wait().unwrap();
+    (
+        status.code().unwrap_or_else(|| 128 + signal_of(&status)),
+        log,
+    )
 }
 
 fn signal_of(s: &std::process::ExitStatus) -> i32 {
@@ -120,29 +148,20 @@ fn a_locked_shear_refuses_a_second_run_then_sigterm_checkpoints_and_resumes_byte
 
 #[test]
 fn a_second_signal_ends_the_run_at_once() {
-    use std::io::{BufRead, Read};
     let d = tmp("twice");
     let out = d.join("ctc");
     let mut child = triax(&ctc_args(&out, &[])).spawn().unwrap();
     // Both signals once the shear is under way and long before its first restart boundary (step
     // 20 000, 1.6 s of this run on the development machine), where the first signal alone would
     // end the run (exit 5): the shear logs its engine as it starts stepping.
-    let mut err = std::io::BufReader::new(child.stderr.take().unwrap());
-    let mut log = String::new();
-    while !log.contains("spheres on cpu") {
-        assert!(
-            err.read_line(&mut log).unwrap() > 0,
-            "the shear never started: {log}"
-        );
-    }
+    let started = logged(&mut child, "spheres on cpu");
     signal(&child, libc::SIGINT);
     std::thread::sleep(Duration::from_millis(10));
     let t = Instant::now();
     signal(&child, libc::SIGINT);
-    err.read_to_string(&mut log).unwrap();
-    let status = child.wait().unwrap();
+    let (code, log) = finish_logged(child, started);
     eprintln!("ended {:?} after the second signal", t.elapsed());
-    assert_eq!(status.code(), Some(128 + libc::SIGINT), "{log}");
+    assert_eq!(code, 128 + libc::SIGINT, "{log}");
     // Issue 18's bar ("at once": < 1 s), not a measurement: measured 0.8 ms.
     assert!(
         t.elapsed() < Duration::from_secs(1),
@@ -196,10 +215,12 @@ fn sigterm_into_a_preparation_checkpoints_and_resumes_to_the_same_sample() {
     let (whole, cut) = (d.join("whole.bin"), d.join("cut.bin"));
     let (code, err) = finish(triax(&args(&whole, &[])).spawn().unwrap());
     assert_eq!(code, 0, "{err}");
-    let child = triax(&args(&cut, &[])).spawn().unwrap();
-    std::thread::sleep(Duration::from_secs(3));
+    // Signalled once its stages are under way (at least 20 000 steps before it would finish: the
+    // rest of the stages and the hold), not after a fixed time, which a faster build outruns.
+    let mut child = triax(&args(&cut, &[])).spawn().unwrap();
+    let stages = logged(&mut child, "relaxed at the quench's cell");
     signal(&child, libc::SIGTERM);
-    let (code, err) = finish(child);
+    let (code, err) = finish_logged(child, stages);
     assert_eq!(code, 5, "{err}");
     assert!(
         !cut.exists() && d.join("cut.bin.checkpoint").exists(),
