@@ -49,11 +49,10 @@ fn signal(child: &Child, sig: i32) {
 /// Wait for `child`; (exit code, stderr).
 fn finish(child: Child) -> (i32, String) {
     let out = child.wait_with_output().unwrap();
-    let code = out
-        .status
-        .code()
-        .unwrap_or_else(|| 128 + signal_of(&out.status));
-    (code, String::from_utf8_lossy(&out.stderr).into_owned())
+    (
+        exit_code(&out.status),
+        String::from_utf8_lossy(&out.stderr).into_owned(),
+    )
 }
 
 /// Read `child`'s stderr until a line holds `marker` (so that a signal lands at a known point of
@@ -61,13 +60,16 @@ fn finish(child: Child) -> (i32, String) {
 fn logged(child: &mut Child, marker: &str) -> (BufReader<ChildStderr>, String) {
     let mut err = BufReader::new(child.stderr.take().unwrap());
     let mut log = String::new();
-    while !log.lines().any(|l| l.contains(marker)) {
+    loop {
+        let from = log.len();
         assert!(
             err.read_line(&mut log).unwrap() > 0,
             "the run ended before logging {marker:?}: {log}"
         );
+        if log[from..].contains(marker) {
+            return (err, log);
+        }
     }
-    (err, log)
 }
 
 /// `finish` of a child whose stderr `logged` has begun to read.
@@ -76,16 +78,13 @@ fn finish_logged(
     (mut err, mut log): (BufReader<ChildStderr>, String),
 ) -> (i32, String) {
     err.read_to_string(&mut log).unwrap();
-    let status = child.wait().unwrap();
-    (
-        status.code().unwrap_or_else(|| 128 + signal_of(&status)),
-        log,
-    )
+    (exit_code(&child.wait().unwrap()), log)
 }
 
-fn signal_of(s: &std::process::ExitStatus) -> i32 {
+/// The exit code, or 128 + the signal that ended the process, as a shell reports it.
+fn exit_code(s: &std::process::ExitStatus) -> i32 {
     use std::os::unix::process::ExitStatusExt;
-    s.signal().unwrap_or(0)
+    s.code().unwrap_or_else(|| 128 + s.signal().unwrap_or(0))
 }
 
 fn digest(path: &Path) -> String {
