@@ -61,8 +61,16 @@ impl fmt::Display for Tagged {
     }
 }
 
-/// Tag `e` with `class` (the outermost tag wins).
+/// Tag `e` with `class` (the outermost tag wins). An error whose outermost tag is `class` already
+/// is left as it is: a second tag would only repeat its name ("bad input: … bad input: …").
 pub fn tag(e: anyhow::Error, class: Class) -> anyhow::Error {
+    if e.chain()
+        .find_map(|c| c.downcast_ref::<Tagged>())
+        .map(|t| t.class)
+        == Some(class)
+    {
+        return e;
+    }
     anyhow::Error::new(Tagged {
         class,
         source: e.into(),
@@ -107,6 +115,12 @@ mod tests {
         let e = tag(e.context("shear ctc"), Class::BadInput);
         assert_eq!(class_of(&e).exit_code(), 2);
         assert_eq!(Class::NoDevice.exit_code(), 3);
+        // The same class again, above a context, is said once.
+        let e = tag(e.context("study s.toml"), Class::BadInput);
+        assert_eq!(
+            format!("{e:#}"),
+            "study s.toml: bad input: shear ctc: the run failed physically: overlap 0.3"
+        );
         assert_eq!(Class::Interrupted.exit_code(), 5);
     }
 }

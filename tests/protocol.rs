@@ -942,14 +942,10 @@ fn a_run_that_blows_up_fails_alone_and_its_batch_mates_finish() {
     use triax::run::{self, Resume, RunTarget};
     let (state, _) = prepared();
     let good = strain_config(0.0045);
-    let bad = Config::from_toml(
-        "",
-        &[
-            "shear.max_axial_strain=0.3".to_string(),
-            "shear.strain_per_step=1e-3".to_string(),
-        ],
-    )
-    .unwrap();
+    // Past the rate the config accepts (the lateral servo follows at most 1e-5 a step), so set
+    // by hand, as a caller that skipped validation would.
+    let mut bad = Config::from_toml("", &["shear.max_axial_strain=0.3".to_string()]).unwrap();
+    bad.shear.strain_per_step = 1e-3;
     let dir = std::env::temp_dir().join(format!("triax-batch-blowup-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
     let targets = [

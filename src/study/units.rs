@@ -1,5 +1,6 @@
 //! How a config key reads on a figure: its name, the unit its values are shown in, and the scale
-//! of its axis. The one table of them, for the study's charts and `triax sweep`'s.
+//! of its axis, all read from the config's key table (`config::keys`), for the study's charts and
+//! `triax sweep`'s.
 
 use crate::report::{format_number, Axis, Scale};
 
@@ -15,6 +16,8 @@ pub struct Unit {
     pub factor: f64,
     /// Log10 for what is varied by decades.
     pub scale: Scale,
+    /// What units a value of the key may be written in (`100kPa`), for a config key.
+    pub quantity: Option<crate::config::units::Quantity>,
 }
 
 impl Unit {
@@ -34,59 +37,53 @@ impl Unit {
         }
     }
 
-    /// A value of the key as written in a config (its TOML text), in `symbol`; text that is no
-    /// number ("gpu") as it is.
+    /// A value of the key as written in a config (its TOML text, with a unit or not), in
+    /// `symbol`; text that is no number ("gpu") as it is.
     pub fn value(&self, text: &str) -> String {
-        match text.parse::<f64>() {
-            Ok(v) => format_number(v * self.factor),
-            Err(_) => text.trim_matches('"').to_string(),
+        let text = text.trim_matches('"');
+        let number = match self.quantity {
+            Some(q) => crate::config::units::parse(q, text).ok(),
+            None => text.parse::<f64>().ok(),
+        };
+        match number {
+            Some(v) => format_number(v * self.factor),
+            None => text.to_string(),
         }
     }
 }
 
-fn unit(name: &str, symbol: &'static str, factor: f64, scale: Scale) -> Unit {
-    Unit {
-        name: name.to_string(),
-        symbol,
-        factor,
-        scale,
-    }
-}
-
-/// How `key` (a config key as overrides name it, or `backend`) reads on a figure; a key not in the
-/// table reads as itself, unscaled, on a linear axis.
+/// How `key` (a config key as overrides name it, or `backend`) reads on a figure: its label and
+/// unit from the config's key table; a key not in the table reads as itself, unscaled, on a
+/// linear axis.
 pub fn unit_of(key: &str) -> Unit {
-    use Scale::{Linear, Log10};
-    match key {
-        "sample.particles" => unit("particles", "count", 1.0, Log10),
-        "sample.seed" => unit("seed", "", 1.0, Linear),
-        "sample.d_min" => unit("smallest diameter", "mm", 1e3, Linear),
-        "sample.d_max" => unit("largest diameter", "mm", 1e3, Linear),
-        "sample.classes" => unit("size classes", "count", 1.0, Linear),
-        "material.kn" => unit("normal stiffness kₙ", "N/m", 1.0, Log10),
-        "material.kt" => unit("tangential stiffness kₜ", "N/m", 1.0, Log10),
-        "material.density" => unit("density ρ", "kg/m³", 1.0, Linear),
-        "material.friction" => unit("μ", "–", 1.0, Linear),
-        "material.damping" => unit("damping", "–", 1.0, Linear),
-        "run.dt" => unit("dt", "µs", 1e6, Linear),
-        "run.servo_interval" => unit("servo interval", "steps", 1.0, Log10),
-        "run.skin" => unit("Verlet skin", "× d_min", 1.0, Linear),
-        "run.shear_skin" => unit("shear's Verlet skin", "× d_min", 1.0, Linear),
-        "run.rebuild_check_every" => unit("rebuild check", "steps", 1.0, Linear),
-        "prepare.pressure" => unit("preparation pressure p₀", "kPa", 1e-3, Linear),
-        "prepare.compression_rate" => unit("compression rate", "per step", 1.0, Log10),
-        "prepare.quench_void_ratio" => unit("quench void ratio", "–", 1.0, Linear),
-        "prepare.overshoot" => unit("overshoot", "× p₀", 1.0, Linear),
-        "prepare.fire_time_step" => unit("FIRE time step", "µs", 1e6, Linear),
-        "prepare.damping" => unit("preparation damping", "–", 1.0, Linear),
-        "shear.confining_pressure" => unit("confining pressure σ₃", "kPa", 1e-3, Linear),
-        "shear.strain_per_step" => unit("strain rate", "per step", 1.0, Log10),
-        "shear.max_axial_strain" => unit("strain limit ε₁", "%", 100.0, Linear),
-        "shear.output_interval" => unit("output interval Δε₁", "%", 100.0, Linear),
-        "shear.di_half_window" => unit("DI half window Δε₁", "%", 100.0, Linear),
-        "shear.b" => unit("intermediate stress ratio b", "–", 1.0, Linear),
-        "backend" => unit("engine", "", 1.0, Linear),
-        _ => unit(key, "", 1.0, Linear),
+    if key == "backend" {
+        return Unit {
+            name: "engine".into(),
+            symbol: "",
+            factor: 1.0,
+            scale: Scale::Linear,
+            quantity: None,
+        };
+    }
+    match crate::config::keys::find(key) {
+        Some(k) => Unit {
+            name: k.label.to_string(),
+            symbol: k.shown.symbol,
+            factor: k.shown.factor,
+            scale: if k.shown.log {
+                Scale::Log10
+            } else {
+                Scale::Linear
+            },
+            quantity: Some(k.quantity),
+        },
+        None => Unit {
+            name: key.to_string(),
+            symbol: "",
+            factor: 1.0,
+            scale: Scale::Linear,
+            quantity: None,
+        },
     }
 }
 
@@ -115,6 +112,13 @@ mod tests {
         assert_eq!(unit_of("shear.max_axial_strain").value("0.1"), "10");
         assert_eq!(unit_of("backend").value("\"gpu\""), "gpu");
         assert_eq!(unit_of("sample.seed").label(), "seed");
+        // A value written with a unit reads as the same number.
+        assert_eq!(p.value("\"50kPa\""), "50");
+        assert_eq!(unit_of("shear.max_axial_strain").value("\"5%\""), "5");
+        assert_eq!(
+            unit_of("sample.grid_spacing").label(),
+            "grid spacing (× d_max)"
+        );
     }
 
     #[test]

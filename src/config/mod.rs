@@ -1,0 +1,780 @@
+//! Run configuration: the schema and its defaults (the paper's values), loading a file with
+//! `--set` overrides by dotted TOML path, and validation. Every key's unit, range, meaning and
+//! source is in the key table (`keys`); `configs/paper.toml` and docs/config.md are written from it.
+
+pub mod docs;
+pub mod keys;
+mod origin;
+pub mod units;
+mod validate;
+
+use crate::error::{Class, ResultExt};
+use anyhow::{anyhow, bail, Context, Result};
+use origin::Origins;
+use serde::{Deserialize, Serialize};
+use std::path::Path;
+pub use validate::{pressure_warning, warnings};
+
+#[derive(Clone, Debug, Default, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct Config {
+    pub sample: SampleConfig,
+    pub material: MaterialConfig,
+    pub run: RunConfig,
+    pub prepare: PrepareConfig,
+    pub shear: ShearConfig,
+}
+
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct SampleConfig {
+    /// Number of spheres (–). Paper §3: 8000.
+    pub particles: usize,
+    /// Seed of the size draw (–). Same seed → bit-identical sample.
+    pub seed: u64,
+    /// Smallest and largest diameter (m). Paper §3: 3.0 and 4.5 mm.
+    pub d_min: f64,
+    pub d_max: f64,
+    /// Number of evenly spaced diameter classes (–). Paper §3: 16.
+    pub classes: usize,
+    /// Grid spacing of the initial sparse sample, in units of d_max (–): > 1 so nothing touches.
+    pub grid_spacing: f64,
+}
+
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct MaterialConfig {
+    /// Normal contact stiffness kn (N/m). Paper Table 1: 1e6.
+    pub kn: f64,
+    /// Tangential contact stiffness kt (N/m). Paper Table 1: 1e6.
+    pub kt: f64,
+    /// Particle density (kg/m³). Paper Table 1: 2650.
+    pub density: f64,
+    /// Interparticle friction during shear (–). Paper Table 1: 0.5.
+    pub friction: f64,
+    /// Viscous body damping, fraction of critical, translation and rotation (–). Paper Table 1: 0.05.
+    pub damping: f64,
+}
+
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct RunConfig {
+    /// Time step (s). Paper Table 1: 1e-6.
+    pub dt: f64,
+    /// Verlet skin of the preparation as a fraction of d_min (–). Not in the paper; affects speed
+    /// only. Default 0.05: the quench moves spheres fast, and a thinner skin rebuilds more.
+    pub skin: f64,
+    /// Verlet skin of the shear as a fraction of d_min (–). Not in the paper; affects speed only.
+    /// Default 0.002: spheres move slowly in a shear, and a thinner skin lists fewer open pairs
+    /// (README, Performance: the CPU's best for the paper's shears; the GPU's is not measured).
+    pub shear_skin: f64,
+    /// Steps between two servo updates (–). Not in the paper (OVAL updates every step).
+    pub servo_interval: u32,
+    /// Steps between two decisions whether to rebuild the neighbour list (–); speed only, no
+    /// contact is missed at any value (`engine::ListRule`). Default 20, from `triax bench`.
+    pub rebuild_check_every: u32,
+    /// Wall time between two checkpoints of a running preparation (minutes); they are written at
+    /// restart boundaries (`protocol::RESTART_EVERY` steps apart) once this much time has passed.
+    pub checkpoint_minutes: f64,
+}
+
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct PrepareConfig {
+    /// Final isotropic pressure (Pa). Paper §3: 100 kPa.
+    pub pressure: f64,
+    /// Intermediate stages as fractions of `pressure` (–). Paper §3: "in different stages".
+    pub stages: Vec<f64>,
+    /// A stage is done when every stress is within this fraction of its target (–).
+    pub stress_tolerance: f64,
+    /// ... and, for a stage that must end at rest, the unbalanced-force ratio is below this (–);
+    /// `fire` polishes to a tenth of it.
+    pub unbalanced_tolerance: f64,
+    /// Largest strain per step the isotropic servo applies, either way (–).
+    pub max_strain_per_step: f64,
+    /// Give up after this many steps (–).
+    pub max_steps: u64,
+    /// Viscous body damping while compressing, fraction of critical (–). The paper gives one
+    /// damping (Table 1: 0.05) and does not say whether its preparation used another; default 0.05.
+    pub damping: f64,
+    /// Interparticle friction μ of every preparation stage (the quench, the FIRE or damped stages,
+    /// the hold), with tangential springs as in the shear (–). Default 0: the paper's frictionless
+    /// compression (§3). Above 0 the packing jams looser with fewer contacts (README: "Density as
+    /// a knob"); at most `material.friction`. Left out of the config's TOML when 0, so that a
+    /// frictionless sample or checkpoint embeds the text it did before the key existed.
+    #[serde(skip_serializing_if = "is_zero")]
+    pub friction: f64,
+    /// How the packing is brought to rest (the paper does not say): `fire` (default) compresses the
+    /// grid at `compression_rate` (damped) to `quench_void_ratio`, relaxes it there with the FIRE
+    /// minimiser at a fixed cell, then brings it to rest with FIRE while the servo relaxes the
+    /// cell (at `overshoot` × `pressure` first if `overshoot` > 1), at `pressure`; `damped` servoes
+    /// through `stages` with damped dynamics only (slow: the packing creeps at constant stress, see
+    /// the README).
+    pub method: PrepareMethod,
+    /// Isotropic compressive strain per step of the quench from the sparse grid (–), `fire` only.
+    pub compression_rate: f64,
+    /// Void ratio the quench compresses the grid to (–), `fire` only: the knob of the prepared
+    /// state. At or just past the jamming point of the quench the relaxed packing keeps about this
+    /// void ratio; looser than that it unjams and the servo closes it onto the jamming point
+    /// (README table: 8000 spheres end near 0.553 from any quench looser than 0.555). With
+    /// `friction` above 0 the quench also stops at its first reading that carries `pressure`.
+    pub quench_void_ratio: f64,
+    /// Pressure of a first rest, as a multiple of `pressure` (–), `fire` only; 1 (default) for
+    /// none. Above 1 it makes the packing denser (README table).
+    pub overshoot: f64,
+    /// Time step of the FIRE stages (s), `fire` only. A frictionless minimiser's path does not
+    /// matter, only where it ends, so it may step longer than the dynamics' `run.dt` up to the stable limit
+    /// (`Config::critical_dt`); the quench and the hold use `run.dt`. With `friction` above 0 the
+    /// stages step at most `Config::rotational_dt` (the tangential springs' rotations are stiffer).
+    pub fire_time_step: f64,
+    /// Steps the finished packing is held at a fixed cell with `material.damping`, to prove it is
+    /// at rest (–). 0 skips the proof.
+    pub hold_steps: u64,
+    /// Largest relative change of the mean stress over the hold before the preparation fails (–).
+    pub hold_tolerance: f64,
+}
+
+crate::named! {
+    /// See [`PrepareConfig::method`].
+    pub enum PrepareMethod("preparation method") {
+        Fire = "fire",
+        Damped = "damped",
+    }
+}
+
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct ShearConfig {
+    /// Lateral stress held by the servo (Pa). Paper §4: 100 kPa.
+    pub confining_pressure: f64,
+    /// Stop at this axial strain (–). Paper Figs. 2–11: 10 %.
+    pub max_axial_strain: f64,
+    /// Axial strain increment per step (–). Paper §4: 0.00002 % = 2e-7.
+    pub strain_per_step: f64,
+    /// Axial strain between two rows of series.csv (–).
+    pub output_interval: f64,
+    /// Half-width of the centred difference for the dilatancy index, in axial strain (–).
+    pub di_half_window: f64,
+    /// Intermediate stress ratio b = (σ2 − σ3)/(σ1 − σ3) held by a path's `b` axis (`tt`,
+    /// a custom path), in [0, 1] (–). No default: a path with a `b` axis needs it, the others
+    /// ignore it (and a config without it writes the text it did before the key existed).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub b: Option<f64>,
+    /// The axes of path `custom` (`[shear.path]`: x1, x2, x3 = "compress", "confined", …; see
+    /// `stress_path::Control`); other paths ignore it.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub path: Option<crate::stress_path::PathDefinition>,
+}
+
+impl Default for SampleConfig {
+    fn default() -> Self {
+        SampleConfig {
+            particles: 8000,
+            seed: 1,
+            d_min: 3.0e-3,
+            d_max: 4.5e-3,
+            classes: 16,
+            grid_spacing: 1.05,
+        }
+    }
+}
+impl Default for MaterialConfig {
+    fn default() -> Self {
+        MaterialConfig {
+            kn: 1.0e6,
+            kt: 1.0e6,
+            density: 2650.0,
+            friction: 0.5,
+            damping: PAPER_DAMPING,
+        }
+    }
+}
+impl Default for RunConfig {
+    fn default() -> Self {
+        RunConfig {
+            dt: 1.0e-6,
+            skin: 0.05,
+            shear_skin: 0.002,
+            servo_interval: 10,
+            rebuild_check_every: 20,
+            checkpoint_minutes: 2.0,
+        }
+    }
+}
+/// Viscous body damping of the paper's Table 1, fraction of critical.
+const PAPER_DAMPING: f64 = 0.05;
+
+/// Serde's test for a key left out of the config's TOML at its default 0.
+fn is_zero(v: &f64) -> bool {
+    *v == 0.0
+}
+
+impl Default for PrepareConfig {
+    fn default() -> Self {
+        PrepareConfig {
+            pressure: 100.0e3,
+            stages: vec![0.25, 0.5, 1.0],
+            stress_tolerance: 0.005,
+            unbalanced_tolerance: 1.0e-3,
+            max_strain_per_step: 1.0e-5,
+            max_steps: 5_000_000,
+            damping: PAPER_DAMPING,
+            friction: 0.0,
+            method: PrepareMethod::Fire,
+            compression_rate: 1.0e-4,
+            quench_void_ratio: 0.555,
+            overshoot: 1.0,
+            fire_time_step: 2.5e-6,
+            hold_steps: 20_000,
+            hold_tolerance: 0.02,
+        }
+    }
+}
+impl Default for ShearConfig {
+    fn default() -> Self {
+        ShearConfig {
+            confining_pressure: 100.0e3,
+            max_axial_strain: 0.10,
+            strain_per_step: 2.0e-7,
+            output_interval: 1.0e-4,
+            di_half_window: 1.0e-3,
+            b: None,
+            path: None,
+        }
+    }
+}
+
+impl Config {
+    /// Load a TOML file (or the built-in paper defaults when `path` is None) and apply the command
+    /// line's `--set` overrides, then validate. An error names where the value came from.
+    pub fn load(path: Option<&Path>, sets: &[String]) -> Result<Config> {
+        let text = match path {
+            Some(p) => std::fs::read_to_string(p)
+                .with_context(|| format!("cannot read config file {}", p.display()))
+                .class(Class::BadInput)?,
+            None => String::new(),
+        };
+        build(&text, path, sets, "--set ").class(Class::BadInput)
+    }
+
+    /// A sample's own config with the command line's `--set` overrides, validated.
+    pub fn with_sets(&self, sets: &[String]) -> Result<Config> {
+        build(&self.to_toml(), None, sets, "--set ").class(Class::BadInput)
+    }
+
+    /// A config from TOML text and overrides (`key=value`) whose origin the caller names.
+    pub fn from_toml(text: &str, sets: &[String]) -> Result<Config> {
+        build(text, None, sets, "")
+    }
+
+    pub fn to_toml(&self) -> String {
+        toml::to_string(self).expect("config serialises")
+    }
+
+    /// This config for a shear of a saved sample: the sample's own `[sample]` and `[prepare]`
+    /// sections (what made the sample: its N, seed, sizes and preparation), this config's
+    /// material, run and shear. Validated again (the preparation's friction against the shear's);
+    /// also says which of the two sections differed from this config's.
+    pub fn with_sample_of(&self, sample: &Config) -> Result<(Config, Vec<&'static str>)> {
+        let mut differ = Vec::new();
+        if self.sample != sample.sample {
+            differ.push("sample");
+        }
+        if self.prepare != sample.prepare {
+            differ.push("prepare");
+        }
+        let cfg = Config {
+            sample: sample.sample.clone(),
+            prepare: sample.prepare.clone(),
+            ..self.clone()
+        };
+        cfg.validate()
+            .context("the sample's [sample] and [prepare] with this config")
+            .class(Class::BadInput)?;
+        Ok((cfg, differ))
+    }
+
+    /// Largest stable time step estimate: √(m_min/kn), i.e. 2/ω for a sphere held by springs of
+    /// total stiffness 4kn — a densely packed sphere's. Leapfrog diverges near 2/ω of the stiffest mode.
+    pub fn critical_dt(&self) -> f64 {
+        (self.smallest_mass() / self.material.kn.max(self.material.kt)).sqrt()
+    }
+
+    /// Largest stable time step of the rotations once tangential springs carry force (friction
+    /// above 0): 2/ω for the smallest sphere with 12 contacts (a close-packed sphere's), each
+    /// spring sheared by both spheres' rotations (up to 2 kt r² of torque per radian), × 2/3 over
+    /// an isotropic fan: 16 kt r² against I = 0.4 m r², ω² = 40 kt/m, 2/ω = √(m_min/(10 kt))
+    /// (1.93 µs for the paper's spheres). A crushed frictional packing's FIRE stage at 2.5 µs
+    /// never came to rest (README: "Density as a knob").
+    pub fn rotational_dt(&self) -> f64 {
+        (self.smallest_mass() / (10.0 * self.material.kt)).sqrt()
+    }
+
+    fn smallest_mass(&self) -> f64 {
+        let r = 0.5 * self.sample.d_min;
+        self.material.density * 4.0 / 3.0 * std::f64::consts::PI * r.powi(3)
+    }
+
+    /// Every key in its range (the key table's), then what must hold between keys.
+    pub fn validate(&self) -> Result<()> {
+        let table = toml::Table::try_from(self).map_err(|e| anyhow!("{e}"))?;
+        validate::ranges(&table)?;
+        validate::between_keys(self)
+    }
+
+    /// Values that are legal but look like a mistake (to be logged by the caller).
+    pub fn warnings(&self) -> Vec<String> {
+        warnings(self)
+    }
+}
+
+/// The config of TOML `text` (from `file`, if any) with `sets` applied, each key read through the
+/// key table (units, range) and an error naming where its value came from; validated.
+fn build(
+    text: &str,
+    file: Option<&Path>,
+    sets: &[String],
+    set_label: &'static str,
+) -> Result<Config> {
+    let mut doc: toml::Table = toml::from_str(text).map_err(|e| {
+        let e = anyhow!("{e}");
+        match file {
+            Some(f) => e.context(format!("config file {}", f.display())),
+            None => e,
+        }
+    })?;
+    let mut origins = Origins::new(text, file, set_label);
+    for set in sets {
+        let (key, value) = parse_set(set)?;
+        origins.add_set(key, set);
+        insert(&mut doc, key, value).map_err(|e| origins.wrap(key, e))?;
+    }
+    read_keys(&mut doc, "", &origins)?;
+    let cfg: Config = toml::Value::Table(doc)
+        .try_into()
+        .map_err(|e: toml::de::Error| anyhow!("{}", e.message()))?;
+    cfg.validate()?;
+    Ok(cfg)
+}
+
+/// `key=value` of an override: the value as TOML, or as text where it is none (`100kPa`).
+fn parse_set(set: &str) -> Result<(&str, toml::Value)> {
+    let (key, raw) = set
+        .split_once('=')
+        .ok_or_else(|| anyhow!("--set expects key=value, got '{set}'"))?;
+    let value = toml::from_str::<toml::Table>(&format!("v = {raw}"))
+        .ok()
+        .and_then(|mut t| t.remove("v"))
+        .unwrap_or_else(|| toml::Value::String(raw.trim().to_string()));
+    Ok((key.trim(), value))
+}
+
+/// Set dotted `key` of `doc` to `value`, making its tables.
+fn insert(doc: &mut toml::Table, key: &str, value: toml::Value) -> Result<()> {
+    let (head, rest) = match key.split_once('.') {
+        Some((h, r)) => (h, Some(r)),
+        None => (key, None),
+    };
+    if head.is_empty() {
+        bail!("'{key}' is no config key (`triax config` lists them)");
+    }
+    match rest {
+        None => {
+            doc.insert(head.to_string(), value);
+        }
+        Some(rest) => {
+            let entry = doc
+                .entry(head.to_string())
+                .or_insert_with(|| toml::Value::Table(toml::Table::new()));
+            let toml::Value::Table(t) = entry else {
+                bail!("config key '{head}' is not a table");
+            };
+            insert(t, rest, value)?;
+        }
+    }
+    Ok(())
+}
+
+/// Read every entry of `doc` (under dotted `prefix`) through its key in the key table: units to
+/// the canonical value, the range checked; an entry that is no key is refused with the key it
+/// most likely meant.
+fn read_keys(doc: &mut toml::Table, prefix: &str, origins: &Origins) -> Result<()> {
+    for (k, v) in doc.iter_mut() {
+        let name = match prefix {
+            "" => k.clone(),
+            p => format!("{p}.{k}"),
+        };
+        if let Some(key) = keys::find(&name) {
+            *v = key.read(v).map_err(|e| origins.wrap(&name, anyhow!(e)))?;
+            continue;
+        }
+        let section = format!("{name}.");
+        let in_section = keys::KEYS.iter().any(|k| k.name.starts_with(&section));
+        match v {
+            toml::Value::Table(t) if in_section => read_keys(t, &name, origins)?,
+            _ => return Err(origins.wrap(&name, unknown_key(&name, in_section))),
+        }
+    }
+    Ok(())
+}
+
+/// Why `name` is no key, with the key it most likely meant.
+fn unknown_key(name: &str, is_section: bool) -> anyhow::Error {
+    if is_section {
+        return anyhow!(
+            "'{name}' is a section of the config, not a key (`triax config {name}` lists its keys)"
+        );
+    }
+    match keys::did_you_mean(name) {
+        Some(k) => anyhow!("unknown config key '{name}': did you mean {k}?"),
+        None => anyhow!("unknown config key '{name}' (`triax config` lists every key)"),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn paper_toml_spells_out_the_built_in_defaults() {
+        let path = Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/configs/paper.toml"));
+        assert_eq!(Config::load(Some(path), &[]).unwrap(), Config::default());
+    }
+
+    #[test]
+    fn paper_loose_toml_is_the_paper_with_friction_while_preparing() {
+        let path = Path::new(concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/configs/paper_loose.toml"
+        ));
+        let want = Config::from_toml("", &["prepare.friction=0.01".into()]).unwrap();
+        assert_eq!(Config::load(Some(path), &[]).unwrap(), want);
+    }
+
+    #[test]
+    fn preparation_keys_are_validated_by_name() {
+        for (set, key) in [
+            ("prepare.overshoot=0.5", "prepare.overshoot"),
+            ("prepare.compression_rate=0.01", "prepare.compression_rate"),
+            ("prepare.quench_void_ratio=-1", "prepare.quench_void_ratio"),
+            ("prepare.hold_tolerance=0", "prepare.hold_tolerance"),
+            ("run.rebuild_check_every=0", "run.rebuild_check_every"),
+            ("prepare.friction=-0.1", "prepare.friction"),
+            // More friction while jamming than in the shear.
+            ("prepare.friction=0.6", "material.friction"),
+            // A cell that would be narrower than 2.2 largest diameters once dense.
+            ("sample.particles=8", "sample.particles"),
+        ] {
+            let err = Config::from_toml("", &[set.into()])
+                .unwrap_err()
+                .to_string();
+            assert!(err.contains(key), "{set}: {err}");
+        }
+        assert!(Config::from_toml("", &["prepare.method=\"damped\"".into()]).is_ok());
+        assert!(Config::from_toml("", &["prepare.friction=0.5".into()]).is_ok());
+    }
+
+    #[test]
+    fn preparation_friction_is_zero_by_default_and_left_out_of_the_toml_there() {
+        let d = Config::default();
+        assert_eq!(d.prepare.friction, 0.0);
+        // Samples and checkpoints embed the config's TOML: at 0 it is the text from before the key.
+        let t: toml::Table = toml::from_str(&d.to_toml()).unwrap();
+        assert!(!t["prepare"].as_table().unwrap().contains_key("friction"));
+        assert_eq!(
+            Config::from_toml("", &["prepare.friction=0".into()]).unwrap(),
+            d
+        );
+        let c = Config::from_toml("", &["prepare.friction=0.2".into()]).unwrap();
+        assert_eq!(c.prepare.friction, 0.2);
+        assert_eq!(Config::from_toml(&c.to_toml(), &[]).unwrap(), c);
+    }
+
+    /// Every key's TOML as the config accepts it: the defaults and the keys without one.
+    fn schema() -> toml::Table {
+        let mut t = toml::Table::try_from(Config::default()).unwrap();
+        let section = |t: &mut toml::Table, s: &str| t[s].as_table_mut().unwrap().clone();
+        let mut prepare = section(&mut t, "prepare");
+        prepare.insert("friction".into(), 0.0.into());
+        t.insert("prepare".into(), prepare.into());
+        let mut shear = section(&mut t, "shear");
+        shear.insert("b".into(), 0.0.into());
+        let path: toml::Table =
+            toml::from_str("x1 = \"compress\"\nx2 = \"b\"\nx3 = \"confined\"").unwrap();
+        shear.insert("path".into(), path.into());
+        t.insert("shear".into(), shear.into());
+        t
+    }
+
+    #[test]
+    fn the_key_table_holds_every_config_key_and_no_other() {
+        let problems = validate::table_keys_are_config_keys(&schema());
+        assert!(problems.is_empty(), "{problems:#?}");
+        // And the schema is a config: every key deserialises.
+        let text = toml::to_string(&schema()).unwrap();
+        let c = Config::from_toml(&text, &["shear.b=0.5".into()]).unwrap();
+        assert!(c.shear.path.is_some() && c.shear.b == Some(0.5));
+    }
+
+    fn refusal(set: &str) -> String {
+        match Config::from_toml("", &[set.to_string()]) {
+            Ok(_) => panic!("{set} was accepted"),
+            Err(e) => format!("{e:#}"),
+        }
+    }
+
+    #[test]
+    fn every_number_out_of_its_range_is_refused_naming_the_key_and_the_range() {
+        let bad = [
+            "nan", "inf", "-inf", "1e300", "-1e300", "1e-300", "0", "-1", "\"text\"", "true",
+            "[1]", "{a = 1}", "1e19",
+        ];
+        for key in keys::KEYS {
+            let (keys::Kind::Float | keys::Kind::Int) = key.kind else {
+                continue;
+            };
+            for v in bad {
+                let set = format!("{}={v}", key.name);
+                let Ok(_) = Config::from_toml("", std::slice::from_ref(&set)) else {
+                    let err = refusal(&set);
+                    assert!(err.contains(key.name), "{set}: {err}");
+                    continue;
+                };
+                // Accepted: only a value inside the range (0 where 0 is allowed, a tiny
+                // positive where the lower end is open and ≥ 0…).
+                let x: f64 = toml::from_str::<toml::Table>(&format!("v = {v}")).unwrap()["v"]
+                    .as_float()
+                    .or_else(|| {
+                        toml::from_str::<toml::Table>(&format!("v = {v}")).unwrap()["v"]
+                            .as_integer()
+                            .map(|i| i as f64)
+                    })
+                    .unwrap();
+                assert!(
+                    key.range.contains(x),
+                    "{set} accepted outside {}",
+                    key.range
+                );
+            }
+            // Just past each end is refused with the range in the message.
+            for x in [key.range.lo.value, key.range.hi.value] {
+                let past = if x == key.range.lo.value {
+                    if key.range.lo.closed {
+                        x - x.abs().max(1.0) * 1e-6
+                    } else {
+                        x
+                    }
+                } else if key.range.hi.closed {
+                    x + x.abs().max(1.0) * 1e-6
+                } else {
+                    x
+                };
+                let set = format!("{}={past:?}", key.name);
+                let err = refusal(&set);
+                assert!(
+                    err.contains(key.name) && err.contains(&key.range.to_string()),
+                    "{set}: {err}"
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn the_issues_values_are_refused_by_name() {
+        for (set, says) in [
+            (
+                "sample.grid_spacing=inf",
+                "sample.grid_spacing = inf is outside (1, 10] × d_max",
+            ),
+            ("sample.grid_spacing=1e300", "(1, 10]"),
+            (
+                "sample.grid_spacing=nan",
+                "sample.grid_spacing = NaN is outside",
+            ),
+            ("shear.strain_per_step=1e300", "shear.strain_per_step"),
+            ("prepare.stress_tolerance=1e300", "(0, 0.1]"),
+            ("shear.confining_pressure=1e300", "[1, 1e9] Pa"),
+            ("material.kn=1e-300", "[1, 1e12] N/m"),
+            ("run.servo_interval=4000000000", "[1, 1000] steps"),
+            ("material.friction=30", "μ = tan 30° = 0.577"),
+            ("shear.max_axial_strain=10", "did you mean 10 % = 0.1?"),
+            ("shear.max_axial_strain=0.5", "(0, 0.5)"),
+            (
+                "shear.max_axial_strian=0.1",
+                "did you mean shear.max_axial_strain?",
+            ),
+            ("shear=1", "is a section"),
+            ("sample.particles=1000.5", "whole number"),
+        ] {
+            let err = refusal(set);
+            assert!(err.contains(says), "{set}: {err}");
+        }
+    }
+
+    #[test]
+    fn a_shear_of_no_step_or_faster_than_the_servo_is_refused() {
+        let err = refusal("shear.strain_per_step=1e-4");
+        assert!(err.contains("faster than the lateral servo"), "{err}");
+        assert!(err.contains("use at most 1e-5"), "{err}");
+        // At a smaller time step the bound is smaller (10 /s).
+        let err = format!(
+            "{:#}",
+            Config::from_toml(
+                "",
+                &["run.dt=1e-7".into(), "shear.strain_per_step=2e-6".into()]
+            )
+            .unwrap_err()
+        );
+        assert!(err.contains("1e-6"), "{err}");
+        let err = format!(
+            "{:#}",
+            Config::from_toml(
+                "",
+                &[
+                    "shear.max_axial_strain=1e-6".into(),
+                    "shear.strain_per_step=2e-6".into()
+                ]
+            )
+            .unwrap_err()
+        );
+        assert!(err.contains("no step"), "{err}");
+        let err = refusal("shear.output_interval=0.2");
+        assert!(err.contains("no row"), "{err}");
+        assert!(Config::from_toml("", &["shear.strain_per_step=1e-5".into()]).is_ok());
+    }
+
+    #[test]
+    fn a_value_with_a_unit_is_the_same_config_as_the_number() {
+        let same = |a: &[&str], b: &[&str]| {
+            let c = |s: &[&str]| {
+                Config::from_toml("", &s.iter().map(|s| s.to_string()).collect::<Vec<_>>()).unwrap()
+            };
+            assert_eq!(c(a).to_toml(), c(b).to_toml(), "{a:?} vs {b:?}");
+        };
+        same(
+            &["shear.confining_pressure=100kPa"],
+            &["shear.confining_pressure=100000"],
+        );
+        same(
+            &["shear.confining_pressure=\"200 kPa\""],
+            &["shear.confining_pressure=200e3"],
+        );
+        same(
+            &["shear.max_axial_strain=2%"],
+            &["shear.max_axial_strain=0.02"],
+        );
+        same(
+            &["run.dt=0.5us", "shear.strain_per_step=1e-7"],
+            &["run.dt=5e-7", "shear.strain_per_step=1e-7"],
+        );
+        same(&["run.dt=1µs"], &["run.dt=1e-6"]);
+        same(&["sample.d_min=3mm"], &[]);
+        same(
+            &["prepare.stages=[\"50%\", 1]"],
+            &["prepare.stages=[0.5, 1.0]"],
+        );
+        same(
+            &["run.checkpoint_minutes=90s"],
+            &["run.checkpoint_minutes=1.5"],
+        );
+        same(&["sample.particles=1e3"], &["sample.particles=1000"]);
+        // In a file, as a TOML string.
+        let file = Config::from_toml("[shear]\nconfining_pressure = \"50kPa\"\n", &[]).unwrap();
+        assert_eq!(file.shear.confining_pressure.to_bits(), 50e3f64.to_bits());
+        let err = refusal("shear.confining_pressure=100mm");
+        assert!(
+            err.contains("mm is a unit of length") && err.contains("a pressure in Pa"),
+            "{err}"
+        );
+        let err = refusal("sample.particles=10%");
+        assert!(err.contains("sample.particles"), "{err}");
+    }
+
+    #[test]
+    fn an_error_names_where_the_value_came_from() {
+        let dir = std::env::temp_dir().join(format!("triax-config-origin-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let file = dir.join("run.toml");
+        std::fs::write(
+            &file,
+            "[sample]\nparticles = 1000\n\n[shear]\nmax_axial_strain = 10\n",
+        )
+        .unwrap();
+        let err = format!("{:#}", Config::load(Some(&file), &[]).unwrap_err());
+        assert!(
+            err.contains("run.toml line 5: shear.max_axial_strain = 10 is outside"),
+            "{err}"
+        );
+        let err = format!(
+            "{:#}",
+            Config::load(
+                Some(&file),
+                &["shear.max_axial_strain=0.1".into(), "shear.x=1".into()]
+            )
+            .unwrap_err()
+        );
+        assert!(
+            err.contains("--set shear.x=1: unknown config key 'shear.x'"),
+            "{err}"
+        );
+        std::fs::write(&file, "[material]\nstiffness = 1.0\n").unwrap();
+        let err = format!("{:#}", Config::load(Some(&file), &[]).unwrap_err());
+        assert!(
+            err.contains("run.toml line 2: unknown config key 'material.stiffness'"),
+            "{err}"
+        );
+        let err = format!(
+            "{:#}",
+            Config::load(None, &["shear.max_axial_strian=0.1".into()]).unwrap_err()
+        );
+        assert!(
+            err.contains("--set shear.max_axial_strian=0.1: unknown config key 'shear.max_axial_strian': did you mean shear.max_axial_strain?"),
+            "{err}"
+        );
+        assert!(!err.contains("built-in"), "{err}");
+        assert_eq!(err.matches("bad input").count(), 1, "{err}");
+        std::fs::remove_dir_all(dir).unwrap();
+    }
+
+    #[test]
+    fn suspicious_values_warn() {
+        let c = |s: &str| Config::from_toml("", &[s.to_string()]).unwrap();
+        assert!(Config::default().warnings().is_empty());
+        let w = c("material.friction=2").warnings();
+        assert!(w.len() == 1 && w[0].contains("material.friction"), "{w:?}");
+        let w = c("shear.confining_pressure=100").warnings();
+        assert!(
+            w.len() == 1 && w[0].contains("did you mean 100kPa"),
+            "{w:?}"
+        );
+        let low = c("shear.confining_pressure=100");
+        let w = pressure_warning(&low, 100e3).unwrap();
+        assert!(w.contains("1000× below") && w.contains("100kPa"), "{w}");
+        assert!(pressure_warning(&c("shear.confining_pressure=2MPa"), 100e3)
+            .unwrap()
+            .contains("20× above"));
+        assert_eq!(
+            pressure_warning(&c("shear.confining_pressure=400kPa"), 100e3),
+            None
+        );
+        assert_eq!(pressure_warning(&Config::default(), 100e3), None);
+    }
+
+    #[test]
+    fn a_shear_of_a_sample_takes_the_samples_own_sample_and_preparation() {
+        let sample = Config::from_toml(
+            "",
+            &["sample.particles=1000".into(), "sample.seed=7".into()],
+        )
+        .unwrap();
+        let cfg = Config::from_toml("", &["shear.confining_pressure=50kPa".into()]).unwrap();
+        let (eff, differ) = cfg.with_sample_of(&sample).unwrap();
+        assert_eq!((eff.sample.particles, eff.sample.seed), (1000, 7));
+        assert_eq!(eff.shear.confining_pressure, 50e3);
+        assert_eq!(differ, ["sample"]);
+        // A sample jammed with more friction than this config's shear is refused.
+        let rough = Config::from_toml("", &["prepare.friction=0.3".into()]).unwrap();
+        let smooth = Config::from_toml("", &["material.friction=0.1".into()]).unwrap();
+        assert!(smooth.with_sample_of(&rough).is_err());
+    }
+}

@@ -1,0 +1,102 @@
+//! Where a config value came from, so that an error names it: a `--set`, a line of the config
+//! file, or (for overrides a caller names itself, a study's entries) nothing more.
+
+use std::path::Path;
+
+/// The sources of one config: its TOML text (from a file or not) and the overrides on it.
+pub(super) struct Origins<'a> {
+    text: &'a str,
+    file: Option<&'a Path>,
+    /// (key, the override as written), in order: the last one of a key is in effect.
+    sets: Vec<(String, &'a str)>,
+    /// How an override is named: "--set " on the command line, "" where the caller's context
+    /// already names it.
+    set_label: &'static str,
+}
+
+impl<'a> Origins<'a> {
+    pub fn new(text: &'a str, file: Option<&'a Path>, set_label: &'static str) -> Self {
+        Origins {
+            text,
+            file,
+            sets: Vec::new(),
+            set_label,
+        }
+    }
+
+    pub fn add_set(&mut self, key: &str, set: &'a str) {
+        self.sets.push((key.to_string(), set));
+    }
+
+    /// Where the value of `key` came from ("--set shear.x=1", "run.toml line 4"); None where the
+    /// caller's own context says it.
+    pub fn of(&self, key: &str) -> Option<String> {
+        if let Some((_, set)) = self.sets.iter().rev().find(|(k, _)| k == key) {
+            return (!self.set_label.is_empty()).then(|| format!("{}{set}", self.set_label));
+        }
+        let line = line_of(self.text, key);
+        match (self.file, line) {
+            (Some(f), Some(n)) => Some(format!("{} line {n}", f.display())),
+            (Some(f), None) => Some(f.display().to_string()),
+            (None, Some(n)) => Some(format!("config line {n}")),
+            (None, None) => None,
+        }
+    }
+
+    /// `e` with where `key`'s value came from as its context.
+    pub fn wrap(&self, key: &str, e: anyhow::Error) -> anyhow::Error {
+        match self.of(key) {
+            Some(o) => e.context(o),
+            None => e,
+        }
+    }
+}
+
+/// The line (from 1) of TOML `text` that sets dotted `key`, or opens it as a table.
+fn line_of(text: &str, key: &str) -> Option<usize> {
+    let bare = |s: &str| s.replace(['"', '\'', ' ', '\t'], "");
+    let mut section = String::new();
+    for (n, line) in text.lines().enumerate() {
+        let l = line.trim();
+        if l.starts_with('#') {
+            continue;
+        }
+        let name = if let Some(h) = l.strip_prefix('[') {
+            section = bare(h.trim_start_matches('[').split(']').next().unwrap_or(""));
+            section.clone()
+        } else if let Some((k, _)) = l.split_once('=') {
+            match section.as_str() {
+                "" => bare(k),
+                s => format!("{s}.{}", bare(k)),
+            }
+        } else {
+            continue;
+        };
+        if name == key {
+            return Some(n + 1);
+        }
+    }
+    None
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_value_is_traced_to_its_set_or_its_line() {
+        let text =
+            "# run\n[sample]\nparticles = 8\n\n[shear.path]\nx1 = \"b\"\n[\"run\"]\n\"dt\" = 1\n";
+        let mut o = Origins::new(text, Some(Path::new("run.toml")), "--set ");
+        o.add_set("shear.b", "shear.b=2");
+        assert_eq!(o.of("sample.particles").unwrap(), "run.toml line 3");
+        assert_eq!(o.of("shear.path.x1").unwrap(), "run.toml line 6");
+        assert_eq!(o.of("shear.path").unwrap(), "run.toml line 5");
+        assert_eq!(o.of("run.dt").unwrap(), "run.toml line 8");
+        assert_eq!(o.of("shear.b").unwrap(), "--set shear.b=2");
+        assert_eq!(o.of("material.kn").unwrap(), "run.toml");
+        let mut plain = Origins::new("", None, "");
+        plain.add_set("shear.b", "shear.b=2");
+        assert_eq!((plain.of("shear.b"), plain.of("run.dt")), (None, None));
+    }
+}

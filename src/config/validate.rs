@@ -1,0 +1,244 @@
+//! Validation: every key against its range in the key table, then what holds between keys (a
+//! stable time step, sizes that fit the cell, a shear the servo can follow, …); and warnings for
+//! values that are legal but look like a mistake.
+
+use super::keys::{number, KEYS};
+use super::Config;
+use anyhow::{bail, Result};
+
+/// Every key of a config (as its TOML) in its range.
+pub(super) fn ranges(table: &toml::Table) -> Result<()> {
+    for key in KEYS {
+        if let Some(v) = lookup(table, key.name) {
+            key.read(v).map_err(anyhow::Error::msg)?;
+        }
+    }
+    Ok(())
+}
+
+/// The value at dotted `name` in `table`.
+pub(super) fn lookup<'a>(table: &'a toml::Table, name: &str) -> Option<&'a toml::Value> {
+    let (head, rest) = match name.split_once('.') {
+        Some((h, r)) => (h, Some(r)),
+        None => (name, None),
+    };
+    match (table.get(head)?, rest) {
+        (v, None) => Some(v),
+        (toml::Value::Table(t), Some(r)) => lookup(t, r),
+        _ => None,
+    }
+}
+
+/// What must hold between keys.
+pub(super) fn between_keys(cfg: &Config) -> Result<()> {
+    sample(cfg)?;
+    run(cfg)?;
+    prepare(cfg)?;
+    shear(cfg)
+}
+
+/// The sample's sizes: enough spheres for the periodic cell.
+fn sample(cfg: &Config) -> Result<()> {
+    let s = &cfg.sample;
+    if s.d_max < s.d_min {
+        bail!(
+            "sample.d_max ({}) is smaller than sample.d_min ({})",
+            s.d_max,
+            s.d_min
+        );
+    }
+    // A dense sample (e ≈ 0.6) must leave the cell at least `cell::MIN_CELL_OVER_DMAX`
+    // largest diameters wide, or periodic images would interact (checked again on every cell).
+    let d_mean = 0.5 * (s.d_min + s.d_max);
+    let per_sphere = std::f64::consts::PI / 6.0 * d_mean.powi(3) * 1.6;
+    let dense_cell = (s.particles as f64 * per_sphere).cbrt();
+    let needed = crate::cell::MIN_CELL_OVER_DMAX * s.d_max;
+    if dense_cell < needed {
+        bail!(
+            "sample.particles = {} makes a cell about {:.2e} m wide once dense, less than {} largest diameters ({:.2e} m): periodic images would interact; use at least {} particles",
+            s.particles,
+            dense_cell,
+            crate::cell::MIN_CELL_OVER_DMAX,
+            needed,
+            (needed.powi(3) / per_sphere).ceil()
+        );
+    }
+    Ok(())
+}
+
+/// The skins (for the minimum image) and the time steps (against the stable limit).
+fn run(cfg: &Config) -> Result<()> {
+    for (key, skin) in [
+        ("run.skin", cfg.run.skin),
+        ("run.shear_skin", cfg.run.shear_skin),
+    ] {
+        if skin * cfg.sample.d_min > crate::cell::MAX_SKIN_OVER_DMAX * cfg.sample.d_max {
+            bail!(
+                "{key} = {skin} is too large: skin·d_min must stay below {}·d_max for the minimum image",
+                crate::cell::MAX_SKIN_OVER_DMAX
+            );
+        }
+    }
+    let dtc = cfg.critical_dt();
+    for (key, dt) in [
+        ("run.dt", cfg.run.dt),
+        ("prepare.fire_time_step", cfg.prepare.fire_time_step),
+    ] {
+        if dt > dtc {
+            bail!(
+                "{key} = {dt:.3e} s is past the stable limit √(m_min/kn) = {dtc:.3e} s for these spheres and stiffness"
+            );
+        }
+    }
+    Ok(())
+}
+
+/// The preparation's stages and friction.
+fn prepare(cfg: &Config) -> Result<()> {
+    let p = &cfg.prepare;
+    if p.stages.last() != Some(&1.0) {
+        bail!("prepare.stages must be fractions in (0, 1] of prepare.pressure ending with 1.0");
+    }
+    // A packing at rest under μ_prep is at rest under any larger μ (every tangential force
+    // inside μ_prep·fn is inside μ·fn), not under a smaller one: the shear would start by
+    // slipping, from a sample that is not at rest for its own contact law.
+    if p.friction > cfg.material.friction {
+        bail!(
+            "prepare.friction = {} is above material.friction = {}: a sample jammed with more friction than the shear's is not at rest once the shear starts",
+            p.friction,
+            cfg.material.friction
+        );
+    }
+    Ok(())
+}
+
+/// A shear of at least one step, at a rate the lateral servo follows, with rows to write.
+fn shear(cfg: &Config) -> Result<()> {
+    let sh = &cfg.shear;
+    if sh.max_axial_strain / sh.strain_per_step < 1.0 {
+        bail!(
+            "shear.strain_per_step = {} is larger than shear.max_axial_strain = {}: the shear would take no step",
+            number(sh.strain_per_step),
+            number(sh.max_axial_strain)
+        );
+    }
+    // The lateral axes must follow the dilatancy: in CTC their strain rate is (1 + DI)/2 of the
+    // axial one, DI up to about 1 for a dense sample, so the axial rate may not pass the servo's
+    // largest strain rate (`protocol::shear_gains`: 10 /s, 1e-5 a step at run.dt = 1 µs).
+    let most = crate::protocol::shear_gains(cfg.run.dt).max_strain_per_step;
+    if sh.strain_per_step > most * (1.0 + 1e-12) {
+        // 10 /s × dt in three digits (1e-5, not 9.999999999999999e-6).
+        let most: f64 = format!("{most:.2e}").parse().unwrap_or(most);
+        bail!(
+            "shear.strain_per_step = {} at run.dt = {} s is faster than the lateral servo can follow (its largest strain is {} a step at this time step, 10 /s): use at most {}",
+            number(sh.strain_per_step),
+            number(cfg.run.dt),
+            number(most),
+            number(most)
+        );
+    }
+    if sh.output_interval > sh.max_axial_strain {
+        bail!(
+            "shear.output_interval = {} is larger than shear.max_axial_strain = {}: the series would hold no row past the start",
+            number(sh.output_interval),
+            number(sh.max_axial_strain)
+        );
+    }
+    if sh.path.is_some() {
+        crate::stress_path::Path::Custom.definition(sh.path, sh.b)?;
+    }
+    Ok(())
+}
+
+/// Friction coefficients above this warn: tan 56°, more than any natural material's.
+const FRICTION_WARNS_ABOVE: f64 = 1.5;
+
+/// Pressures below this warn (a pressure written in kPa where Pa are due).
+const PRESSURE_WARNS_BELOW: f64 = 1e3;
+
+/// Values that are legal but look like a mistake, each a sentence for the log.
+pub fn warnings(cfg: &Config) -> Vec<String> {
+    let mut out = Vec::new();
+    for (key, mu) in [
+        ("material.friction", cfg.material.friction),
+        ("prepare.friction", cfg.prepare.friction),
+    ] {
+        if mu > FRICTION_WARNS_ABOVE {
+            out.push(format!(
+                "{key} = {} is a friction coefficient above {FRICTION_WARNS_ABOVE} (φμ = {:.0}°): μ is tan of the friction angle, not the angle",
+                number(mu),
+                mu.atan().to_degrees()
+            ));
+        }
+    }
+    for (key, p) in [
+        ("prepare.pressure", cfg.prepare.pressure),
+        ("shear.confining_pressure", cfg.shear.confining_pressure),
+    ] {
+        if p < PRESSURE_WARNS_BELOW {
+            out.push(format!(
+                "{key} = {} Pa is below 1 kPa: pressures are in Pa; did you mean {}kPa?",
+                number(p),
+                number(p)
+            ));
+        }
+    }
+    out
+}
+
+/// A warning where the shear's confining pressure is more than 10× away from the pressure the
+/// sample was prepared at (`sample_pressure`, Pa): the sample would first be crushed or unloaded.
+pub fn pressure_warning(cfg: &Config, sample_pressure: f64) -> Option<String> {
+    let p = cfg.shear.confining_pressure;
+    let ratio = p / sample_pressure;
+    if (0.1..=10.0).contains(&ratio) {
+        return None;
+    }
+    let hint = if (0.1..=10.0).contains(&(ratio * 1e3)) {
+        format!(
+            "; did you mean shear.confining_pressure = {}kPa?",
+            number(p)
+        )
+    } else {
+        String::new()
+    };
+    Some(format!(
+        "shear.confining_pressure = {} kPa is {}× {} the {} kPa the sample was prepared at{hint}",
+        number(p / 1e3),
+        number(if ratio > 1.0 { ratio } else { 1.0 / ratio }),
+        if ratio > 1.0 { "above" } else { "below" },
+        number(sample_pressure / 1e3),
+    ))
+}
+
+/// Every key of the table is a key of the config's TOML, and the other way round (a test's).
+#[cfg(test)]
+pub(super) fn table_keys_are_config_keys(schema: &toml::Table) -> Vec<String> {
+    let mut problems = Vec::new();
+    let mut leaves = Vec::new();
+    fn walk(t: &toml::Table, prefix: &str, out: &mut Vec<String>) {
+        for (k, v) in t {
+            let name = if prefix.is_empty() {
+                k.clone()
+            } else {
+                format!("{prefix}.{k}")
+            };
+            match v {
+                toml::Value::Table(sub) => walk(sub, &name, out),
+                _ => out.push(name),
+            }
+        }
+    }
+    walk(schema, "", &mut leaves);
+    for l in &leaves {
+        if super::keys::find(l).is_none() {
+            problems.push(format!("{l} is a config key missing from the key table"));
+        }
+    }
+    for k in KEYS {
+        if !leaves.iter().any(|l| l == k.name) {
+            problems.push(format!("{} is in the key table but no config key", k.name));
+        }
+    }
+    problems
+}
