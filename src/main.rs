@@ -62,13 +62,15 @@ impl Common {
 #[derive(Subcommand)]
 enum Command {
     /// The paper: prepare the sample, then CTC and PSC from that same sample, with all outputs.
+    #[command(after_help = PAPER_EXAMPLES)]
     Paper {
-        /// Run file (default: the built-in paper config, equal to configs/paper.toml).
+        /// Config file (default: the built-in paper config, equal to configs/paper.toml).
         #[arg(long)]
         config: Option<PathBuf>,
         #[arg(long, default_value = "out/paper")]
         out: PathBuf,
-        /// Reuse a sample saved by `triax prepare` (or an earlier `paper`) instead of preparing one.
+        /// Reuse a sample saved by `triax prepare` (or an earlier `paper`) instead of preparing
+        /// one; its own [sample] and [prepare] sections are the run's.
         #[arg(long)]
         sample: Option<PathBuf>,
         /// Continue a killed run in --out: reuse its finished sample, or resume its preparation
@@ -85,8 +87,15 @@ enum Command {
         common: Common,
     },
     /// Build and isotropically compress a sample, and save it (checkpoints to OUT.checkpoint).
+    #[command(after_help = PREPARE_EXAMPLES)]
     Prepare {
-        config: PathBuf,
+        /// Config file (default: the built-in paper config).
+        #[arg(long)]
+        config: Option<PathBuf>,
+        /// Deprecated: the config file as the first argument; use --config.
+        #[arg(value_name = "CONFIG", hide = true, conflicts_with = "config")]
+        config_arg: Option<PathBuf>,
+        /// The sample file to write (e.g. out/sample.bin).
         #[arg(long)]
         out: PathBuf,
         /// Continue a killed preparation from OUT.checkpoint.
@@ -96,8 +105,16 @@ enum Command {
         common: Common,
     },
     /// Shear a saved sample along a stress path.
+    #[command(after_help = SHEAR_EXAMPLES)]
     Shear {
-        config: PathBuf,
+        /// Config file for the material, run and shear (default: the config embedded in the
+        /// sample); the [sample] and [prepare] sections are always the sample's own.
+        #[arg(long)]
+        config: Option<PathBuf>,
+        /// Deprecated: the config file as the first argument; use --config.
+        #[arg(value_name = "CONFIG", hide = true, conflicts_with = "config")]
+        config_arg: Option<PathBuf>,
+        /// The sample to shear (written by `triax prepare` or `triax paper`).
         #[arg(long)]
         sample: PathBuf,
         #[arg(long, value_enum)]
@@ -117,6 +134,7 @@ enum Command {
         common: Common,
     },
     /// Throughput of the shear phase on a dense frictional packing.
+    #[command(after_help = BENCH_EXAMPLES)]
     Bench {
         /// Spheres; a multiple k³ of the base sample is used (tiling), the nearest at or above N.
         #[arg(long, default_value_t = 8000)]
@@ -141,6 +159,7 @@ enum Command {
     },
     /// Speed against accuracy: CTC of a saved sample at several time steps on each engine, against
     /// the CPU at the finest, and the precision of stored positions under the affine increment.
+    #[command(after_help = SWEEP_EXAMPLES)]
     Sweep {
         /// Sample to shear (default: the committed 1000-sphere sample).
         #[arg(long, default_value = "tests/data/sample1000.bin")]
@@ -161,6 +180,7 @@ enum Command {
     },
     /// report.md and figures from run directories: figures 2–12 and the paper's checks for one
     /// CTC and one PSC run; the states along each path and four figures for any other set.
+    #[command(after_help = REPORT_EXAMPLES)]
     Report {
         /// Run directories (one CTC and one PSC for the paper's report; any runs otherwise).
         #[arg(required = true)]
@@ -170,10 +190,24 @@ enum Command {
         out: Option<PathBuf>,
     },
     /// List the GPU adapters wgpu sees.
+    #[command(after_help = "Example:\n  triax devices")]
     Devices,
+    /// The config keys: every key with its default, unit, range and meaning; one key (or a
+    /// section) explained; or a commented default config file.
+    #[command(after_help = CONFIG_EXAMPLES)]
+    Config {
+        /// A key (shear.confining_pressure) or a section (shear) to explain.
+        key: Option<String>,
+        /// Write a commented default config file (configs/paper.toml) to stdout.
+        #[arg(long, conflicts_with_all = ["key", "markdown"])]
+        toml: bool,
+        /// Write the config reference (docs/config.md) to stdout.
+        #[arg(long, conflicts_with = "key")]
+        markdown: bool,
+    },
     /// A study: the element tests of a study file (configs/studies/), run here or on Slurm.
     /// Re-running it skips finished tasks and resumes unfinished ones.
-    #[command(args_conflicts_with_subcommands = true)]
+    #[command(args_conflicts_with_subcommands = true, after_help = STUDY_EXAMPLES)]
     Study {
         #[command(subcommand)]
         action: Option<StudyAction>,
@@ -202,6 +236,7 @@ enum Command {
 #[derive(Subcommand)]
 enum StudyAction {
     /// Merge every task's summary.json into DIR/study.csv and draw the study's figure.
+    #[command(after_help = "Example:\n  triax study collect out/envelope")]
     Collect { dir: PathBuf },
     /// Run one preparation of a study directory (what the runners start).
     #[command(hide = true)]
@@ -238,6 +273,50 @@ enum StudyAction {
         common: Common,
     },
 }
+
+const PAPER_EXAMPLES: &str = "Examples:
+  triax paper --out out/paper                 the paper: 8000 spheres, CTC and PSC to 10 %
+  triax paper --out out/quick --set sample.particles=1000 --set shear.max_axial_strain=2%
+  triax paper --sample out/paper/sample.bin --out out/p200 --set shear.confining_pressure=200kPa
+  triax paper --out out/paper --resume        continue a killed run
+Config keys, units and ranges: triax config";
+
+const PREPARE_EXAMPLES: &str = "Examples:
+  triax prepare --out out/sample1000.bin --set sample.particles=1000
+  triax prepare --config my.toml --out out/sample.bin
+  triax prepare --out out/sample1000.bin --set sample.particles=1000 --resume";
+
+const SHEAR_EXAMPLES: &str = "Examples:
+  triax shear --sample tests/data/sample1000.bin --path ctc --out out/ctc
+  triax shear --sample out/paper/sample.bin --path psc --out out/psc --set shear.max_axial_strain=5%
+  triax shear --sample tests/data/sample1000.bin --path tt --set shear.b=0.5 --out out/tt
+  triax shear --sample tests/data/sample1000.bin --path ctc --out out/ctc --resume";
+
+const BENCH_EXAMPLES: &str = "Examples:
+  triax bench --backend cpu --particles 8000 --steps 2000
+  triax bench --backend gpu --sample out/paper/sample.bin --json out/bench.json";
+
+const SWEEP_EXAMPLES: &str = "Examples:
+  triax sweep --out out/sweep
+  triax sweep --sample out/paper/sample.bin --dts 0.5,1,2 --backends cpu,gpu --out out/sweep";
+
+const REPORT_EXAMPLES: &str = "Examples:
+  triax report out/paper/ctc out/paper/psc
+  triax report out/runs/a out/runs/b --out out/compare";
+
+const STUDY_EXAMPLES: &str = "Examples:
+  triax study configs/studies/envelope.toml --out out/envelope --dry-run
+  triax study configs/studies/envelope.toml --out out/envelope --jobs 2
+  triax study configs/studies/envelope.toml --out out/envelope --runner slurm
+  triax study collect out/envelope";
+
+const CONFIG_EXAMPLES: &str = "Examples:
+  triax config                                every key: default, unit, range, meaning
+  triax config shear.confining_pressure       one key explained
+  triax config shear                          the keys of a section
+  triax config --toml > my.toml               a commented default config file
+Values may carry a unit wherever a number is due: --set shear.confining_pressure=100kPa,
+--set shear.max_axial_strain=10%, --set run.dt=1us, --set sample.d_min=3mm.";
 
 triax::named! {
     /// Where a study's tasks run.
@@ -416,21 +495,24 @@ fn run() -> Result<()> {
             vtk_contacts,
             common,
         } => {
-            let cfg = Config::load(config.as_deref(), &common.sets)?;
+            let cfg = load_config(config.as_deref(), &common.sets)?;
             let vtk = VtkArgs::new(vtk_every, vtk_contacts);
             paper(&cfg, &common.spec(), &out, sample, resume, vtk)
         }
         Command::Prepare {
             config,
+            config_arg,
             out,
             resume,
             common,
         } => {
-            let cfg = Config::load(Some(&config), &common.sets)?;
+            let config = config_file(config, config_arg);
+            let cfg = load_config(config.as_deref(), &common.sets)?;
             prepare_to(&cfg, &common.spec(), &out, resume).map(|_| ())
         }
         Command::Shear {
             config,
+            config_arg,
             sample,
             path,
             out,
@@ -439,9 +521,9 @@ fn run() -> Result<()> {
             resume,
             common,
         } => {
-            let cfg = Config::load(Some(&config), &common.sets)?;
+            let config = config_file(config, config_arg);
             let vtk = VtkArgs::new(vtk_every, vtk_contacts);
-            shear(&cfg, &common, &sample, path, out, vtk, resume)
+            shear(config.as_deref(), &common, &sample, path, out, vtk, resume)
         }
         Command::Bench {
             particles,
@@ -482,7 +564,57 @@ fn run() -> Result<()> {
             None => study(file, out, runner, jobs, dry_run, tasks.as_deref(), &common),
         },
         Command::Devices => devices(),
+        Command::Config {
+            key,
+            toml,
+            markdown,
+        } => config_command(key.as_deref(), toml, markdown),
     }
+}
+
+/// `--config F`, or the deprecated positional CONFIG (said so on stderr).
+fn config_file(flag: Option<PathBuf>, positional: Option<PathBuf>) -> Option<PathBuf> {
+    if let Some(p) = &positional {
+        log(&format!(
+            "note: a config file as the first argument is deprecated; write --config {} (the positional form goes in the next release)",
+            p.display()
+        ));
+    }
+    flag.or(positional)
+}
+
+/// A config file (or the built-in paper config) with `--set`, its warnings logged.
+fn load_config(path: Option<&Path>, sets: &[String]) -> Result<Config> {
+    let cfg = Config::load(path, sets)?;
+    log_warnings(&cfg);
+    Ok(cfg)
+}
+
+fn log_warnings(cfg: &Config) {
+    for w in cfg.warnings() {
+        log(&format!("warning: {w}"));
+    }
+}
+
+/// Warn where the shear's confining pressure is far from the pressure its sample was prepared at.
+fn warn_pressure(cfg: &Config, sample_pressure: f64) {
+    if let Some(w) = triax::config::pressure_warning(cfg, sample_pressure) {
+        log(&format!("warning: {w}"));
+    }
+}
+
+/// `triax config [KEY] [--toml | --markdown]`.
+fn config_command(key: Option<&str>, toml: bool, markdown: bool) -> Result<()> {
+    use triax::config::docs;
+    use triax::error::{Class, ResultExt};
+    let text = match (key, toml, markdown) {
+        (_, true, _) => docs::toml(),
+        (_, _, true) => docs::markdown(),
+        (Some(k), _, _) => docs::explain(k).class(Class::BadInput)?,
+        (None, _, _) => docs::list(),
+    };
+    print!("{text}");
+    Ok(())
 }
 
 /// Whether the command runs work that a signal should stop at a checkpoint (`triax::stop`),
@@ -493,6 +625,7 @@ fn checkpoints(command: &Command) -> bool {
         Command::Sweep { .. } => true,
         Command::Study { action, .. } => !matches!(action, Some(StudyAction::Collect { .. })),
         Command::Bench { .. } | Command::Report { .. } | Command::Devices => false,
+        Command::Config { .. } => false,
     }
 }
 
@@ -510,17 +643,35 @@ fn paper(
     let done = out.join("sample.bin");
     let reuse =
         reuse.or_else(|| (resume && records::sidecar(&done).exists()).then(|| done.clone()));
-    let (sample, info) = match reuse {
-        None => prepare_to(cfg, spec, &done, resume)?,
+    let (sample, info, cfg) = match reuse {
+        None => {
+            warn_pressure(cfg, cfg.prepare.pressure);
+            let (sample, info) = prepare_to(cfg, spec, &done, resume)?;
+            (sample, Some(info), cfg.clone())
+        }
         Some(p) => {
-            let info = records::read_prepare_info(&p)?;
+            let loaded = sample::load(&p)?;
             log(&format!("paper: reusing the sample {}", p.display()));
-            (sample::load(&p)?, info)
+            let cfg = of_sample(cfg, &loaded.config)?;
+            warn_pressure(&cfg, cfg.prepare.pressure);
+            // The sidecar only adds what the preparation reported; a sample is whole without it.
+            let sidecar = records::sidecar(&p);
+            let info = if sidecar.exists() {
+                Some(records::read_prepare_info(&p)?)
+            } else {
+                log(&format!(
+                    "paper: no {} beside the sample: its preparation's record is not reported",
+                    sidecar.display()
+                ));
+                None
+            };
+            (loaded, info, cfg)
         }
     };
+    let cfg = &cfg;
     let resume = if resume { Resume::IfAny } else { Resume::No };
     let summaries = shear_both(cfg, spec, &sample.state, out, vtk, resume)?;
-    print_paper(cfg, &info, &summaries);
+    print_paper(cfg, info.as_ref(), &sample.state, &summaries);
     let report = triax::report::write_report(&[out.join("ctc"), out.join("psc")], out)?;
     let holds = report.checks.iter().filter(|c| c.holds).count();
     println!(
@@ -538,15 +689,26 @@ fn paper(
     Ok(())
 }
 
-fn print_paper(cfg: &Config, info: &records::PrepareInfo, summaries: &[records::Summary]) {
+fn print_paper(
+    cfg: &Config,
+    info: Option<&records::PrepareInfo>,
+    state: &triax::engine::State,
+    summaries: &[records::Summary],
+) {
     println!(
         "triax paper: {} spheres, {} backend ({})",
         cfg.sample.particles, summaries[0].backend, summaries[0].device
     );
-    println!(
-        "  after isotropic compression: e0 = {:.4} (paper 0.57), cn0 = {:.3} (paper 5.94)",
-        info.e0, info.cn0
-    );
+    match info {
+        Some(info) => println!(
+            "  after isotropic compression: e0 = {:.4} (paper 0.57), cn0 = {:.3} (paper 5.94)",
+            info.e0, info.cn0
+        ),
+        None => println!(
+            "  the sample: e0 = {:.4} (paper 0.57); cn0 not known without its sidecar",
+            triax::measure::void_ratio(&state.cell, state.solid_volume())
+        ),
+    }
     for s in summaries {
         println!(
             "  {}: peak σ1/σ3 {:.3} at ε1 {:.2} %, b at peak {:.3}, at end σ1/σ3 {:.3} b {:.3}; servo dev mean {:.0} Pa max {:.0} Pa",
@@ -556,9 +718,22 @@ fn print_paper(cfg: &Config, info: &records::PrepareInfo, summaries: &[records::
     println!("  paper: PSC b 0.396 at peak, 0.314 at 10 %; PSC peak above CTC");
 }
 
-/// `triax shear`: one run of a saved sample.
+/// The config of a run of a saved sample: `cfg` with the sample's own [sample] and [prepare]
+/// (said where they differ from `cfg`'s).
+fn of_sample(cfg: &Config, sample: &Config) -> Result<Config> {
+    let (cfg, differ) = cfg.with_sample_of(sample)?;
+    if !differ.is_empty() {
+        log(&format!(
+            "note: the [{}] section of the config differs from the sample's; the run takes the sample's own (it made the sample)",
+            differ.join("] and [")
+        ));
+    }
+    Ok(cfg)
+}
+
+/// `triax shear`: one run of a saved sample, with `config` (default: the sample's own) and `--set`.
 fn shear(
-    cfg: &Config,
+    config: Option<&Path>,
     common: &Common,
     sample_path: &Path,
     path: records::Path,
@@ -567,9 +742,14 @@ fn shear(
     resume: bool,
 ) -> Result<()> {
     let loaded = sample::load(sample_path)?;
-    if loaded.config.sample != cfg.sample {
-        log("note: the [sample] section of the config differs from the one the sample was prepared with; the sample file wins");
-    }
+    let base = match config {
+        Some(_) => Config::load(config, &common.sets)?,
+        None => loaded.config.with_sets(&common.sets)?,
+    };
+    let cfg = of_sample(&base, &loaded.config)?;
+    log_warnings(&cfg);
+    warn_pressure(&cfg, loaded.config.prepare.pressure);
+    let cfg = &cfg;
     let target = RunTarget {
         cfg,
         sample: &loaded.state,
@@ -630,7 +810,7 @@ fn bench(
     systems: usize,
     json: Option<&Path>,
 ) -> Result<()> {
-    let cfg = Config::load(None, &common.sets)?;
+    let cfg = load_config(None, &common.sets)?;
     let spec = common.spec();
     triax::memory::check_here(base.particles as u64 * systems.max(1) as u64)?;
     let state = base.state(&cfg, common.threads)?;

@@ -731,3 +731,160 @@ fn paraview_snapshots_hold_every_sphere_and_leave_the_run_unchanged() {
         "time is the axial strain: {last}"
     );
 }
+
+const SAMPLE1000: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/data/sample1000.bin");
+
+#[test]
+fn triax_config_lists_explains_and_writes_every_key() {
+    let (ok, list, err) = triax(&["config"]);
+    assert!(ok, "{err}");
+    for k in triax::config::keys::KEYS {
+        let row = list.lines().find(|l| l.starts_with(k.name));
+        let row = row.unwrap_or_else(|| panic!("{} not listed", k.name));
+        assert!(row.contains(k.unit), "{row}");
+    }
+    let (ok, one, _) = triax(&["config", "shear.confining_pressure"]);
+    assert!(
+        ok && one.contains("[1, 1e9] Pa") && one.contains("100kPa"),
+        "{one}"
+    );
+    let (code, err) = triax_code(&["config", "shear.max_axial_strian"]);
+    assert_eq!(code, 2, "{err}");
+    assert!(err.contains("did you mean shear.max_axial_strain"), "{err}");
+    let (ok, toml, _) = triax(&["config", "--toml"]);
+    let paper = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/configs/paper.toml"));
+    assert!(
+        ok && toml == paper.unwrap(),
+        "`triax config --toml` is configs/paper.toml"
+    );
+    let (ok, md, _) = triax(&["config", "--markdown"]);
+    let docs = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/docs/config.md"));
+    assert!(
+        ok && md == docs.unwrap(),
+        "`triax config --markdown` is docs/config.md"
+    );
+}
+
+#[test]
+fn a_mistyped_set_key_is_refused_with_the_key_meant_and_nothing_is_written() {
+    let d = tmp("typo");
+    let out = d.join("p");
+    let (code, err) = triax_code(&[
+        "paper",
+        "--out",
+        out.to_str().unwrap(),
+        "--set",
+        "shear.max_axial_strian=0.1",
+    ]);
+    assert_eq!(code, 2, "{err}");
+    assert!(
+        err.contains("--set shear.max_axial_strian=0.1")
+            && err.contains("did you mean shear.max_axial_strain"),
+        "{err}"
+    );
+    assert!(!out.join("sample.bin").exists());
+    // A strain written as a percentage, and a pressure with a length's unit.
+    for (set, says) in [
+        ("shear.max_axial_strain=10", "did you mean 10 % = 0.1?"),
+        ("shear.confining_pressure=100mm", "mm is a unit of length"),
+        ("sample.grid_spacing=inf", "outside (1, 10]"),
+    ] {
+        let (code, err) = triax_code(&["paper", "--out", out.to_str().unwrap(), "--set", set]);
+        assert_eq!(code, 2, "{set}: {err}");
+        assert!(err.contains(says), "{set}: {err}");
+    }
+}
+
+#[test]
+fn a_pressure_with_a_unit_runs_the_same_bits_as_the_number() {
+    let d = tmp("units");
+    let run = |name: &str, value: &str| {
+        let out = d.join(name);
+        let set = format!("shear.confining_pressure={value}");
+        let (ok, _, err) = triax(&[
+            "shear",
+            "--sample",
+            SAMPLE1000,
+            "--path",
+            "ctc",
+            "--backend",
+            "cpu",
+            "--set",
+            "shear.max_axial_strain=0.0002",
+            "--set",
+            &set,
+            "--out",
+            out.to_str().unwrap(),
+        ]);
+        assert!(ok, "{err}");
+        (
+            std::fs::read(out.join("series.csv")).unwrap(),
+            std::fs::read_to_string(out.join("config.toml")).unwrap(),
+            err,
+        )
+    };
+    let (a, cfg_a, _) = run("kpa", "120kPa");
+    let (b, cfg_b, _) = run("pa", "120000");
+    assert!(a == b, "120kPa and 120000 gave different series");
+    assert_eq!(cfg_a, cfg_b);
+    assert!(cfg_a.contains("confining_pressure = 120000.0"), "{cfg_a}");
+    // The sample's own config is the default, its N the run's; 100 (meant as kPa) warns.
+    assert!(cfg_a.contains("particles = 1000"), "{cfg_a}");
+    let (_, _, err) = run("low", "100");
+    assert!(
+        err.contains("warning") && err.contains("did you mean"),
+        "{err}"
+    );
+}
+
+#[test]
+fn paper_of_a_sample_without_its_sidecar_takes_the_samples_size() {
+    let d = tmp("nosidecar");
+    let sample = d.join("s.bin");
+    std::fs::copy(SAMPLE1000, &sample).unwrap();
+    let out = d.join("p");
+    let (ok, stdout, err) = triax(&[
+        "paper",
+        "--sample",
+        sample.to_str().unwrap(),
+        "--backend",
+        "cpu",
+        "--set",
+        "shear.max_axial_strain=0.0005",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(ok, "{err}");
+    assert!(stdout.contains("1000 spheres"), "{stdout}");
+    let cfg = std::fs::read_to_string(out.join("ctc/config.toml")).unwrap();
+    assert!(cfg.contains("particles = 1000"), "{cfg}");
+    // A sample file that is no sample is bad input.
+    std::fs::write(&sample, b"not a sample").unwrap();
+    let (code, err) = triax_code(&[
+        "paper",
+        "--sample",
+        sample.to_str().unwrap(),
+        "--out",
+        d.join("q").to_str().unwrap(),
+    ]);
+    assert_eq!(code, 2, "{err}");
+}
+
+#[test]
+fn a_positional_config_still_works_and_is_said_to_be_deprecated() {
+    let d = tmp("positional");
+    let (code, err) = triax_code(&[
+        "prepare",
+        concat!(env!("CARGO_MANIFEST_DIR"), "/configs/paper.toml"),
+        "--out",
+        d.join("s.bin").to_str().unwrap(),
+        "--set",
+        "prepare.overshot=2",
+    ]);
+    assert_eq!(code, 2, "{err}");
+    assert!(
+        err.contains("deprecated") && err.contains("--config"),
+        "{err}"
+    );
+    assert!(err.contains("did you mean prepare.overshoot"), "{err}");
+}
