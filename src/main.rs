@@ -35,7 +35,8 @@ struct Common {
     /// GPU adapter whose name contains this text (also TRIAX_ADAPTER), e.g. llvmpipe.
     #[arg(long)]
     adapter: Option<String>,
-    /// Override a config key by its dotted TOML path, e.g. --set sample.particles=1000 (repeatable).
+    /// Override a config key by its dotted TOML path, e.g. --set sample.particles=1000 or
+    /// --set shear.confining_pressure=200kPa (repeatable; `triax config` lists the keys).
     #[arg(long = "set", value_name = "KEY=VALUE")]
     sets: Vec<String>,
 }
