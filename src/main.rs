@@ -96,7 +96,8 @@ enum Command {
         /// Deprecated: the config file as the first argument; use --config.
         #[arg(value_name = "CONFIG", hide = true, conflicts_with = "config")]
         config_arg: Option<PathBuf>,
-        /// The sample file to write (e.g. out/sample.bin).
+        /// Where to write the sample: a directory, which gets DIR/sample.bin (and its sidecar
+        /// sample.bin.json); or, ending in .bin, the sample file itself.
         #[arg(long)]
         out: PathBuf,
         /// Continue a killed preparation from OUT.checkpoint.
@@ -283,9 +284,9 @@ const PAPER_EXAMPLES: &str = "Examples:
 Config keys, units and ranges: triax config";
 
 const PREPARE_EXAMPLES: &str = "Examples:
-  triax prepare --out out/sample1000.bin --set sample.particles=1000
-  triax prepare --config my.toml --out out/sample.bin
-  triax prepare --out out/sample1000.bin --set sample.particles=1000 --resume";
+  triax prepare --out out/s1000 --set sample.particles=1000      writes out/s1000/sample.bin
+  triax prepare --config my.toml --out out/mine.bin
+  triax prepare --out out/s1000 --set sample.particles=1000 --resume";
 
 const SHEAR_EXAMPLES: &str = "Examples:
   triax shear --sample tests/data/sample1000.bin --path ctc --out out/ctc
@@ -509,7 +510,7 @@ fn run() -> Result<()> {
         } => {
             let config = config_file(config, config_arg);
             let cfg = load_config(config.as_deref(), &common.sets)?;
-            prepare_to(&cfg, &common.spec(), &out, resume).map(|_| ())
+            prepare_to(&cfg, &common.spec(), &sample_file(&out), resume).map(|_| ())
         }
         Command::Shear {
             config,
@@ -570,6 +571,15 @@ fn run() -> Result<()> {
             toml,
             markdown,
         } => config_command(key.as_deref(), toml, markdown),
+    }
+}
+
+/// The sample file of `prepare --out`: OUT itself where it ends in .bin, else OUT/sample.bin.
+fn sample_file(out: &Path) -> PathBuf {
+    if out.extension().is_some_and(|e| e == "bin") {
+        out.to_path_buf()
+    } else {
+        out.join("sample.bin")
     }
 }
 

@@ -888,3 +888,24 @@ fn a_positional_config_still_works_and_is_said_to_be_deprecated() {
     );
     assert!(err.contains("did you mean prepare.overshoot"), "{err}");
 }
+
+#[test]
+fn prepare_out_a_directory_writes_its_sample_bin() {
+    let d = tmp("prepdir");
+    let out = d.join("s300");
+    let (ok, _, err) = triax(&[
+        "prepare",
+        "--out",
+        out.to_str().unwrap(),
+        "--backend",
+        "cpu",
+        "--set",
+        "sample.particles=300",
+        "--set",
+        "prepare.hold_steps=2000",
+    ]);
+    assert!(ok, "{err}");
+    assert!(out.join("sample.bin").exists() && out.join("sample.bin.json").exists());
+    let loaded = triax::sample::load(&out.join("sample.bin")).unwrap();
+    assert_eq!(loaded.state.len(), 300);
+}
