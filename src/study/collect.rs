@@ -490,7 +490,7 @@ mod tests {
             ("\"shear.strain_per_step\" = 4e-7", 133.0, 0.0072),
             ("\"shear.strain_per_step\" = 1e-6", 54.0, 0.027),
             ("\"shear.strain_per_step\" = 6e-6", 9.1, 0.117),
-            ("\"shear.strain_per_step\" = 2e-5", 3.2, 0.158),
+            ("\"shear.strain_per_step\" = 1e-5", 3.2, 0.158),
             (
                 "\"sample.particles\" = 1000\n\"sample.seed\" = 1",
                 29.0,
