@@ -6,7 +6,8 @@
 //! (which carries the config the run was started with); then the checksum of everything before it.
 //!
 //! A damaged, truncated, other-version or foreign (other config, other kind) checkpoint is refused
-//! with a message that says which (exit code 2).
+//! with a message that says which (exit code 2). Which run a checkpoint continues (its sample, its
+//! engine) is the identity written beside it before it (`records::identity`).
 
 use crate::config::Config;
 use crate::engine::State;
@@ -92,8 +93,10 @@ pub fn decode(bytes: &[u8]) -> Result<Checkpoint> {
     })
 }
 
-/// Write atomically (temporary name, then rename).
+/// Write atomically (temporary name, then rename), while this run still holds its output's lock
+/// (`lock::check_held`): a run whose lock was deleted under it writes nothing more.
 pub fn save(path: &Path, kind: &str, progress: &str, state: &State, cfg: &Config) -> Result<()> {
+    crate::lock::check_held()?;
     crate::output::write_atomic(path, &encode(kind, progress, state, cfg))
 }
 
@@ -111,52 +114,30 @@ pub fn load(path: &Path, kind: &str, cfg: &Config) -> Result<Checkpoint> {
         }
         Ok(c)
     })()
-    .with_context(|| format!("cannot resume from checkpoint {}", path.display()))
+    .with_context(|| {
+        format!(
+            "cannot resume from checkpoint {} (delete it to start the run afresh)",
+            path.display()
+        )
+    })
     .class(Class::BadInput)
 }
 
-/// The first key (dotted, in the config's order) whose value differs between `a` and `b`, with
-/// both values as TOML writes them.
+/// The first key (dotted) whose value differs between `a` and `b`, with both values as TOML
+/// writes them.
 fn first_difference(a: &Config, b: &Config) -> (String, String, String) {
-    fn flat(prefix: &str, v: &toml::Value, out: &mut Vec<(String, String)>) {
-        match v {
-            toml::Value::Table(t) => {
-                for (k, v) in t {
-                    let key = if prefix.is_empty() {
-                        k.clone()
-                    } else {
-                        format!("{prefix}.{k}")
-                    };
-                    flat(&key, v, out);
-                }
-            }
-            v => out.push((prefix.to_string(), v.to_string())),
-        }
-    }
-    let keys = |c: &Config| {
-        let mut out = Vec::new();
-        let v: toml::Value = toml::from_str(&c.to_toml()).expect("a config's own TOML parses");
-        flat("", &v, &mut out);
-        out
+    let (a, b) = (
+        crate::records::identity::config_keys(a),
+        crate::records::identity::config_keys(b),
+    );
+    let value = |m: &std::collections::BTreeMap<String, String>, k: &str| {
+        m.get(k).cloned().unwrap_or_else(|| "(absent)".into())
     };
-    let (ka, kb) = (keys(a), keys(b));
-    let find = |keys: &[(String, String)], k: &str| {
-        keys.iter()
-            .find(|(kk, _)| kk == k)
-            .map_or_else(|| "(absent)".to_string(), |(_, v)| v.clone())
-    };
-    // Both ways: a key left out of one TOML at its default (`prepare.friction = 0`) is in the other.
-    for (k, va) in &ka {
-        if find(&kb, k) != *va {
-            return (k.clone(), va.clone(), find(&kb, k));
-        }
-    }
-    for (k, vb) in &kb {
-        if find(&ka, k) != *vb {
-            return (k.clone(), find(&ka, k), vb.clone());
-        }
-    }
-    ("(a key)".into(), "(one value)".into(), "(another)".into())
+    a.keys()
+        .chain(b.keys())
+        .find(|k| a.get(*k) != b.get(*k))
+        .map(|k| (k.clone(), value(&a, k), value(&b, k)))
+        .unwrap_or_else(|| ("(a key)".into(), "(one value)".into(), "(another)".into()))
 }
 
 #[cfg(test)]

@@ -9,6 +9,7 @@ pub mod cell;
 pub mod checkpoint;
 pub mod config;
 pub mod contact;
+pub mod earlier;
 pub mod engine;
 pub mod error;
 pub mod failure;

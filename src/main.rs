@@ -9,7 +9,7 @@ use triax::engine::{Backend, EngineSpec};
 use triax::protocol;
 use triax::records;
 use triax::run::{
-    log, make_out_dir, prepare_to, shear_both, shear_runs_to, Resume, RunTarget, VtkArgs,
+    log, make_out_dir, prepare_to, shear_both, shear_runs_to, Earlier, Resume, RunTarget, VtkArgs,
 };
 use triax::{bench, output, sample};
 
@@ -59,6 +59,29 @@ impl Common {
     }
 }
 
+/// What to do with a different run in the output (a run's identity: README).
+#[derive(Args, Clone, Copy)]
+struct Replace {
+    /// Replace the run the output holds, whatever it is (its files are removed first), instead of
+    /// refusing one of another identity.
+    #[arg(long, conflicts_with = "resume")]
+    overwrite: bool,
+    /// With --resume: keep or continue a run begun on another engine (its summary then names
+    /// both), instead of refusing it.
+    #[arg(long)]
+    allow_engine_change: bool,
+}
+
+impl Replace {
+    fn earlier(self, resume: Resume) -> Earlier {
+        Earlier {
+            resume,
+            overwrite: self.overwrite,
+            engine_change: self.allow_engine_change,
+        }
+    }
+}
+
 #[derive(Subcommand)]
 enum Command {
     /// The paper: prepare the sample, then CTC and PSC from that same sample, with all outputs.
@@ -72,9 +95,12 @@ enum Command {
         #[arg(long)]
         sample: Option<PathBuf>,
         /// Continue a killed run in --out: reuse its finished sample, or resume its preparation
-        /// from OUT/sample.bin.checkpoint; then keep finished shears and resume checkpointed ones.
+        /// from OUT/sample.bin.checkpoint; then keep finished shears and resume checkpointed ones
+        /// (each only where it is this run: the same identity).
         #[arg(long)]
         resume: bool,
+        #[command(flatten)]
+        replace: Replace,
         /// ParaView snapshots of each shear every N series rows into OUT/ctc/vtk and OUT/psc/vtk.
         #[arg(long, value_name = "N", value_parser = clap::value_parser!(u64).range(1..))]
         vtk_every: Option<u64>,
@@ -89,9 +115,12 @@ enum Command {
         config: PathBuf,
         #[arg(long)]
         out: PathBuf,
-        /// Continue a killed preparation from OUT.checkpoint.
+        /// Continue a killed preparation from OUT.checkpoint (a finished one of the same identity
+        /// is kept).
         #[arg(long)]
         resume: bool,
+        #[command(flatten)]
+        replace: Replace,
         #[command(flatten)]
         common: Common,
     },
@@ -110,9 +139,12 @@ enum Command {
         /// With --vtk-every: the contact force network too (line cells).
         #[arg(long)]
         vtk_contacts: bool,
-        /// Continue a killed shear from OUT/shear.checkpoint (a finished one is kept).
+        /// Continue a killed shear from OUT/shear.checkpoint (a finished one is kept), where it
+        /// is this run (the same identity).
         #[arg(long)]
         resume: bool,
+        #[command(flatten)]
+        replace: Replace,
         #[command(flatten)]
         common: Common,
     },
@@ -412,22 +444,27 @@ fn run() -> Result<()> {
             out,
             sample,
             resume,
+            replace,
             vtk_every,
             vtk_contacts,
             common,
         } => {
             let cfg = Config::load(config.as_deref(), &common.sets)?;
             let vtk = VtkArgs::new(vtk_every, vtk_contacts);
-            paper(&cfg, &common.spec(), &out, sample, resume, vtk)
+            let resume = if resume { Resume::IfAny } else { Resume::No };
+            let earlier = replace.earlier(resume);
+            paper(&cfg, &common.spec(), &out, sample.as_deref(), earlier, vtk)
         }
         Command::Prepare {
             config,
             out,
             resume,
+            replace,
             common,
         } => {
             let cfg = Config::load(Some(&config), &common.sets)?;
-            prepare_to(&cfg, &common.spec(), &out, resume).map(|_| ())
+            let resume = if resume { Resume::Required } else { Resume::No };
+            prepare_to(&cfg, &common.spec(), &out, replace.earlier(resume)).map(|_| ())
         }
         Command::Shear {
             config,
@@ -437,11 +474,14 @@ fn run() -> Result<()> {
             vtk_every,
             vtk_contacts,
             resume,
+            replace,
             common,
         } => {
             let cfg = Config::load(Some(&config), &common.sets)?;
             let vtk = VtkArgs::new(vtk_every, vtk_contacts);
-            shear(&cfg, &common, &sample, path, out, vtk, resume)
+            let resume = if resume { Resume::Required } else { Resume::No };
+            let earlier = replace.earlier(resume);
+            shear(&cfg, &common, &sample, path, out, vtk, earlier)
         }
         Command::Bench {
             particles,
@@ -501,26 +541,14 @@ fn paper(
     cfg: &Config,
     spec: &EngineSpec,
     out: &Path,
-    reuse: Option<PathBuf>,
-    resume: bool,
+    given: Option<&Path>,
+    earlier: Earlier,
     vtk: Option<VtkArgs>,
 ) -> Result<()> {
     let start = Instant::now();
-    make_out_dir(out)?;
-    let done = out.join("sample.bin");
-    let reuse =
-        reuse.or_else(|| (resume && records::sidecar(&done).exists()).then(|| done.clone()));
-    let (sample, info) = match reuse {
-        None => prepare_to(cfg, spec, &done, resume)?,
-        Some(p) => {
-            let info = records::read_prepare_info(&p)?;
-            log(&format!("paper: reusing the sample {}", p.display()));
-            (sample::load(&p)?, info)
-        }
-    };
-    let resume = if resume { Resume::IfAny } else { Resume::No };
-    let summaries = shear_both(cfg, spec, &sample.state, out, vtk, resume)?;
-    print_paper(cfg, &info, &summaries);
+    let (sample, info) = triax::run::paper_sample(cfg, spec, out, given, earlier)?;
+    let summaries = shear_both(cfg, spec, &sample, out, vtk, earlier)?;
+    print_paper(&info, &summaries);
     let report = triax::report::write_report(&[out.join("ctc"), out.join("psc")], out)?;
     let holds = report.checks.iter().filter(|c| c.holds).count();
     println!(
@@ -538,10 +566,10 @@ fn paper(
     Ok(())
 }
 
-fn print_paper(cfg: &Config, info: &records::PrepareInfo, summaries: &[records::Summary]) {
+fn print_paper(info: &records::PrepareInfo, summaries: &[records::Summary]) {
     println!(
         "triax paper: {} spheres, {} backend ({})",
-        cfg.sample.particles, summaries[0].backend, summaries[0].device
+        summaries[0].particles, summaries[0].backend, summaries[0].device
     );
     println!(
         "  after isotropic compression: e0 = {:.4} (paper 0.57), cn0 = {:.3} (paper 5.94)",
@@ -564,7 +592,7 @@ fn shear(
     path: records::Path,
     out: PathBuf,
     vtk: Option<VtkArgs>,
-    resume: bool,
+    earlier: Earlier,
 ) -> Result<()> {
     let loaded = sample::load(sample_path)?;
     if loaded.config.sample != cfg.sample {
@@ -572,12 +600,11 @@ fn shear(
     }
     let target = RunTarget {
         cfg,
-        sample: &loaded.state,
+        sample: &loaded,
         path,
         out,
     };
-    let resume = if resume { Resume::Required } else { Resume::No };
-    shear_runs_to(&common.spec(), &[target], vtk, resume).map(|_| ())
+    shear_runs_to(&common.spec(), &[target], vtk, earlier).map(|_| ())
 }
 
 /// Where `triax bench` takes its sample from.

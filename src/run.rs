@@ -4,10 +4,13 @@
 //! reuses them).
 
 use crate::config::Config;
+use crate::earlier::{self, Decision, Found};
+pub use crate::earlier::{Earlier, Resume};
 use crate::engine::{Backend, EngineSpec, State};
 use crate::error::{class_of, Class, ResultExt};
 use crate::lock::DirLock;
 use crate::protocol::{self, PrepareInfo, ShearProgress, ShearStart, Summary};
+use crate::records::Identity;
 use crate::{checkpoint, output, records, sample, vtk};
 use anyhow::{Context, Result};
 use std::path::{Path, PathBuf};
@@ -56,14 +59,42 @@ fn lock_path_for(out: &Path) -> PathBuf {
     PathBuf::from(s)
 }
 
+/// The engine `spec` runs on, as a run's identity records it.
+pub fn engine_of(spec: &EngineSpec) -> Result<records::Engine> {
+    Ok(records::Engine {
+        backend: spec.resolve().backend.to_string(),
+        device: spec.device()?,
+    })
+}
+
+/// The config a shear of `sample` runs with, and its config.toml and identity record: `cfg` with
+/// the `[sample]` and `[prepare]` sections of the sample itself (its sphere count its state's).
+pub fn effective_config(cfg: &Config, sample: &sample::SampleFile) -> Result<Config> {
+    let mut c = cfg.clone();
+    c.sample = sample.config.sample.clone();
+    c.sample.particles = sample.state.len();
+    c.prepare = sample.config.prepare.clone();
+    c.validate()
+        .context("the config with the sample's own [sample] and [prepare] sections")
+        .class(Class::BadInput)?;
+    Ok(c)
+}
+
+/// Whether a difference in `key` makes another preparation: the shear's keys do not.
+fn counts_for_a_preparation(key: &str) -> bool {
+    !records::identity::shear_only(key)
+}
+
 /// Prepare a sample into `out` (and its sidecar), checkpointing to `OUT.checkpoint`, holding
-/// the lock `OUT.lock` throughout; with `resume`, continue from that checkpoint (or start afresh
-/// where there is none, so that a requeued job can always pass `--resume`).
+/// the lock `OUT.lock` throughout, its identity (config and engine) in `OUT.identity.json`
+/// before it starts. With `earlier.resume`, keep a finished sample of this identity or continue
+/// its checkpoint (or start afresh where there is neither, so that a requeued job can always pass
+/// `--resume`); a sample of another identity is refused unless `earlier.overwrite`.
 pub fn prepare_to(
     cfg: &Config,
     spec: &EngineSpec,
     out: &Path,
-    resume: bool,
+    earlier: Earlier,
 ) -> Result<(sample::SampleFile, PrepareInfo)> {
     if let Some(dir) = out.parent().filter(|p| !p.as_os_str().is_empty()) {
         make_out_dir(dir)?;
@@ -71,15 +102,39 @@ pub fn prepare_to(
     crate::memory::check_here(cfg.sample.particles as u64)?;
     let _lock = DirLock::file(&lock_path_for(out), "prepare")?;
     let ckpt = checkpoint::path_for(out);
+    let id_file = earlier::sample_identity_file(out);
+    let new = Identity::preparation(cfg, engine_of(spec)?);
+    let found = Found::sample(out)?;
+    let identity = match earlier::decide(&found, &new, earlier, &counts_for_a_preparation)? {
+        Decision::Keep => {
+            log(&format!(
+                "prepare: finished already, keeping {}",
+                out.display()
+            ));
+            return Ok((sample::load(out)?, records::read_prepare_info(out)?));
+        }
+        Decision::Continue(id) => id,
+        Decision::Fresh { replace } => {
+            if replace {
+                if earlier.overwrite {
+                    log(&format!("prepare: replacing the sample {}", out.display()));
+                }
+                for f in [records::sidecar(out), ckpt.clone(), id_file.clone()] {
+                    std::fs::remove_file(f).ok();
+                }
+            }
+            new
+        }
+    };
     let initial;
-    let start = if resume && ckpt.exists() {
+    let start = if ckpt.exists() {
         let c = checkpoint::load(&ckpt, "prepare", cfg)?;
         let progress = serde_json::from_str(&c.progress)
             .with_context(|| format!("checkpoint {} has a bad progress block", ckpt.display()))
             .class(Class::BadInput)?;
         protocol::Start::Resume(Box::new((c.state, progress)))
     } else {
-        if resume {
+        if earlier.resume != Resume::No {
             log(&format!(
                 "--resume: no checkpoint {} to resume from; starting afresh",
                 ckpt.display()
@@ -88,7 +143,12 @@ pub fn prepare_to(
         initial = sample::generate(cfg);
         protocol::Start::Fresh(&initial)
     };
-    let (state, info) = protocol::prepare(cfg, spec, start, Some(&ckpt), &log)?;
+    records::write_identity(&id_file, &identity)?;
+    let (state, mut info) = protocol::prepare(cfg, spec, start, Some(&ckpt), &log)?;
+    if identity.engines.len() > 1 {
+        (info.backend, info.device) = identity.engines_text();
+    }
+    crate::lock::check_held()?;
     sample::save(out, &state, cfg)?;
     records::write_prepare_info(out, &info)?;
     // The sample supersedes its checkpoint.
@@ -124,18 +184,6 @@ impl VtkArgs {
     }
 }
 
-/// What to do with an earlier run in a shear's directory.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum Resume {
-    /// Start afresh (whatever is there is replaced).
-    No,
-    /// Keep a finished run, continue a checkpointed one, else start afresh (`triax paper --resume`).
-    IfAny,
-    /// Keep a finished run or continue a checkpointed one; where there is neither, start afresh
-    /// and say so (`triax shear --resume`: a requeued job can always pass it).
-    Required,
-}
-
 /// The checkpoint of the shear run in `dir`.
 pub fn shear_checkpoint(dir: &Path) -> PathBuf {
     dir.join(records::CHECKPOINT_FILE)
@@ -144,37 +192,59 @@ pub fn shear_checkpoint(dir: &Path) -> PathBuf {
 /// One shear run for `shear_runs_to`: its config, sample, path and run directory.
 pub struct RunTarget<'a> {
     pub cfg: &'a Config,
-    pub sample: &'a State,
+    pub sample: &'a sample::SampleFile,
     pub path: records::Path,
     pub out: PathBuf,
 }
 
-/// Shear each target's sample along its path into its run directory (config.toml, series.csv as
-/// it goes, summary.json, optional ParaView snapshots), checkpointing to OUT/shear.checkpoint.
-/// The runs may differ in their config's `[shear]` section and in their sample. With `resume`, a
-/// finished run is kept and a checkpointed one continues; the runs left share one batch of the
-/// engine (`protocol::shear`) where they can (`protocol::ShareKey`, in the order given), the
-/// others run in batches of their own. Summaries in the order of `targets` (finished runs
-/// included); when a run fails, the others still finish, its summary says why, and the first
-/// failure is returned.
+/// Shear each target's sample along its path into its run directory (identity.json first, then
+/// config.toml, series.csv as it goes, summary.json, optional ParaView snapshots), checkpointing
+/// to OUT/shear.checkpoint. Each run's config is its effective one (`effective_config`); the runs
+/// may differ in their `[shear]` section and in their sample. What a directory already holds is
+/// decided by `earlier` (`earlier::decide`): a finished run of the same identity kept, a
+/// checkpointed one continued, another run refused unless overwritten. The runs left share one
+/// batch of the engine (`protocol::shear`) where they can (`protocol::ShareKey`, in the order
+/// given), the others run in batches of their own. Summaries in the order of `targets` (finished
+/// runs included); when a run fails, the others still finish, its summary says why, and the
+/// first failure is returned.
 pub fn shear_runs_to(
     spec: &EngineSpec,
     targets: &[RunTarget],
     vtk: Option<VtkArgs>,
-    resume: Resume,
+    earlier: Earlier,
 ) -> Result<Vec<Summary>> {
     spec.preflight()?;
-    for t in targets {
+    let engine = engine_of(spec)?;
+    let cfgs = targets
+        .iter()
+        .map(|t| effective_config(t.cfg, t.sample))
+        .collect::<Result<Vec<_>>>()?;
+    let targets: Vec<RunTarget> = targets
+        .iter()
+        .zip(&cfgs)
+        .map(|(t, cfg)| RunTarget {
+            cfg,
+            sample: t.sample,
+            path: t.path,
+            out: t.out.clone(),
+        })
+        .collect();
+    for t in &targets {
         t.path.definition(t.cfg.shear.path, t.cfg.shear.b)?;
+    }
+    // Every directory is decided before any is changed.
+    let mut decided = Vec::with_capacity(targets.len());
+    for t in &targets {
+        decided.push(decide_run(t, &engine, earlier)?);
     }
     let mut summaries: Vec<Option<Summary>> = vec![None; targets.len()];
     let key = |t: &RunTarget, o: &Opened| {
         let step = o.resumed.as_ref().map_or(0, |r| r.1.step);
-        protocol::ShareKey::new(t.cfg, t.sample.len(), step)
+        protocol::ShareKey::new(t.cfg, t.sample.state.len(), step)
     };
     let mut groups: Vec<(_, Group)> = Vec::new();
-    for (k, t) in targets.iter().enumerate() {
-        match open_run(t.cfg, t.path, &t.out, vtk, resume)? {
+    for (k, (t, d)) in targets.iter().zip(decided).enumerate() {
+        match open_run(t, d, vtk, earlier)? {
             RunDir::Finished(s) => summaries[k] = Some(*s),
             RunDir::Going(o) => {
                 let kk = key(t, &o);
@@ -188,7 +258,7 @@ pub fn shear_runs_to(
     let mut first_error = None;
     for (_, group) in groups {
         let ks: Vec<usize> = group.iter().map(|(k, _)| *k).collect();
-        match run_group(spec, targets, group, vtk) {
+        match run_group(spec, &targets, group, vtk) {
             Ok(done) => {
                 for (k, s) in done {
                     summaries[k] = Some(s);
@@ -202,8 +272,13 @@ pub fn shear_runs_to(
                     "a batch of {} shears failed ({e:#}); running them one by one",
                     ks.len()
                 ));
+                let again = Earlier {
+                    resume: Resume::IfAny,
+                    overwrite: false,
+                    ..earlier
+                };
                 for k in ks {
-                    match shear_runs_to(spec, &targets[k..k + 1], vtk, Resume::IfAny) {
+                    match shear_runs_to(spec, &targets[k..k + 1], vtk, again) {
                         Ok(mut s) => summaries[k] = s.pop(),
                         Err(e) => {
                             first_error.get_or_insert(e);
@@ -225,12 +300,14 @@ pub fn shear_runs_to(
 /// Runs of one batch: (index into the targets, its opened directory).
 type Group = Vec<(usize, Box<Opened>)>;
 
-/// A run directory ready for its shear (config.toml written, an earlier summary removed,
-/// series.csv as it was at the checkpoint when resumed).
+/// A run directory ready for its shear (identity.json and config.toml written, an earlier
+/// summary removed, series.csv as it was at the checkpoint when resumed).
 struct Opened {
     /// This process is the directory's one writer until the run ends.
     _lock: DirLock,
     path: records::Path,
+    /// What the run is (its engines, which its summary names, included).
+    identity: Identity,
     ckpt: PathBuf,
     /// The run directory.
     out: PathBuf,
@@ -241,60 +318,89 @@ struct Opened {
 }
 
 enum RunDir {
-    /// A finished run that `resume` keeps.
+    /// A finished run of the same identity, kept.
     Finished(Box<Summary>),
     Going(Box<Opened>),
 }
 
-/// Set up the run directory `out` of a shear along `path` (see `shear_to`).
-fn open_run(
-    cfg: &Config,
-    path: records::Path,
-    out: &Path,
-    vtk: Option<VtkArgs>,
-    resume: Resume,
-) -> Result<RunDir> {
-    make_out_dir(out)?;
-    let lock = DirLock::acquire(out, "shear")?;
+/// A run directory locked, and what becomes of what it holds.
+struct Decided {
+    lock: DirLock,
+    new: Identity,
+    decision: Decision,
+}
+
+/// Lock the run directory of `t` and decide what becomes of what it holds (`earlier::decide`),
+/// changing nothing there.
+fn decide_run(t: &RunTarget, engine: &records::Engine, earlier: Earlier) -> Result<Decided> {
+    make_out_dir(&t.out)?;
+    let lock = DirLock::acquire(&t.out, "shear")?;
+    let new = Identity::shear(t.cfg, t.path, Some(&t.sample.state), engine.clone());
+    let decision = earlier::decide(&Found::run(&t.out)?, &new, earlier, &|_| true)?;
+    Ok(Decided {
+        lock,
+        new,
+        decision,
+    })
+}
+
+/// Set up the run directory of `t` as `d` decided (see `shear_runs_to`).
+fn open_run(t: &RunTarget, d: Decided, vtk: Option<VtkArgs>, earlier: Earlier) -> Result<RunDir> {
+    let (cfg, path, out) = (t.cfg, t.path, t.out.as_path());
     let ckpt = shear_checkpoint(out);
-    if resume != Resume::No {
-        if let Ok(Some(records::Outcome::Ok(s))) = records::read_outcome(out) {
+    let (identity, continues) = match d.decision {
+        Decision::Keep => {
             log(&format!(
                 "{}: finished already, keeping {}",
                 path.name(),
                 out.display()
             ));
+            let Ok(Some(records::Outcome::Ok(s))) = records::read_outcome(out) else {
+                return Err(anyhow::anyhow!("{}: its summary went", out.display()));
+            };
             return Ok(RunDir::Finished(s));
         }
-    }
-    let resumed = match resume {
-        Resume::No => None,
-        Resume::IfAny if !ckpt.exists() => None,
-        Resume::Required if !ckpt.exists() => {
-            log(&format!(
-                "{}: --resume: neither a finished run nor a checkpoint in {}; starting afresh",
-                path.name(),
-                out.display()
-            ));
-            None
-        }
-        _ => {
-            let c = checkpoint::load(&ckpt, "shear", cfg)?;
-            let progress: ShearProgress = serde_json::from_str(&c.progress)
-                .with_context(|| format!("checkpoint {} has a bad progress block", ckpt.display()))
-                .class(Class::BadInput)?;
-            // Before series.csv is cut back to the checkpoint's rows.
-            protocol::check_resumed_path(&progress, path)?;
-            Some((c.state, progress))
+        Decision::Continue(id) => (id, true),
+        Decision::Fresh { replace } => {
+            if replace {
+                if earlier.overwrite {
+                    log(&format!(
+                        "{}: replacing the run in {}",
+                        path.name(),
+                        out.display()
+                    ));
+                }
+                records::clear_run(out)?;
+            } else if earlier.resume == Resume::Required {
+                log(&format!(
+                    "{}: --resume: neither a finished run nor a checkpoint in {}; starting afresh",
+                    path.name(),
+                    out.display()
+                ));
+            }
+            (d.new, false)
         }
     };
+    let resumed = if continues {
+        let c = checkpoint::load(&ckpt, "shear", cfg)?;
+        let progress: ShearProgress = serde_json::from_str(&c.progress)
+            .with_context(|| format!("checkpoint {} has a bad progress block", ckpt.display()))
+            .class(Class::BadInput)?;
+        // Before series.csv is cut back to the checkpoint's rows.
+        protocol::check_resumed_path(&progress, path)?;
+        Some((c.state, progress))
+    } else {
+        None
+    };
+    // What the run is, before anything of it is written.
+    records::write_identity(&out.join(records::IDENTITY_FILE), &identity)?;
     output::write_atomic(&out.join(records::CONFIG_FILE), cfg.to_toml().as_bytes())?;
     // A summary left by an earlier run must not describe this one.
     std::fs::remove_file(out.join(records::SUMMARY_FILE)).ok();
     let pb = progress_bar(path.name());
     let mut series = records::SeriesWriter::create(&out.join(records::SERIES_FILE))?;
     let network = |v: VtkArgs| v.contacts.then_some(protocol::shear_physics(cfg).law);
-    let vtk_dir = out.join("vtk");
+    let vtk_dir = out.join(records::VTK_DIR);
     let collection = match &resumed {
         Some((_, progress)) => {
             // series.csv again as it was at the checkpoint: the rows it had handed on.
@@ -304,15 +410,14 @@ fn open_run(
             vtk.map(|v| vtk::Collection::resume(&vtk_dir, path.name(), network(v), progress.step))
                 .transpose()?
         }
-        None => {
-            std::fs::remove_file(&ckpt).ok();
-            vtk.map(|v| vtk::Collection::new(&vtk_dir, path.name(), network(v)))
-                .transpose()?
-        }
+        None => vtk
+            .map(|v| vtk::Collection::new(&vtk_dir, path.name(), network(v)))
+            .transpose()?,
     };
     Ok(RunDir::Going(Box::new(Opened {
-        _lock: lock,
+        _lock: d.lock,
         path,
+        identity,
         ckpt,
         out: out.to_path_buf(),
         resumed,
@@ -339,7 +444,10 @@ fn run_group(
         Err(e) => {
             // The rows made so far stay in series.csv; the summary says why the run stopped. The
             // run's own error is the one reported: a summary that cannot be written (a full
-            // disk) is only logged.
+            // disk) is only logged. A run whose lock went writes nothing more.
+            if crate::lock::check_held().is_err() {
+                return Err(e);
+            }
             for (_, o) in &group {
                 let outcome = records::Outcome::of_error(&e, o.path, o.series.rows);
                 if let Err(w) = records::write_outcome(&o.out, &outcome) {
@@ -349,9 +457,14 @@ fn run_group(
             return Err(e);
         }
     };
+    crate::lock::check_held()?;
     let mut done = Vec::with_capacity(group.len());
     for ((k, o), result) in group.into_iter().zip(results) {
-        let s = result.summary;
+        let mut s = result.summary;
+        if o.identity.engines.len() > 1 {
+            // Its rows are those of every engine it ran on.
+            (s.backend, s.device) = o.identity.engines_text();
+        }
         records::write_outcome(&o.out, &records::Outcome::Ok(Box::new(s.clone())))?;
         // The finished run supersedes its checkpoint.
         std::fs::remove_file(&o.ckpt).ok();
@@ -372,7 +485,7 @@ fn shear_group(
         .iter_mut()
         .map(|(k, o)| match o.resumed.take() {
             Some(r) => ShearStart::Resume(Box::new(r)),
-            None => ShearStart::Fresh(targets[*k].sample),
+            None => ShearStart::Fresh(&targets[*k].sample.state),
         })
         .collect();
     let cfgs: Vec<&Config> = group.iter().map(|(k, _)| targets[*k].cfg).collect();
@@ -457,21 +570,20 @@ fn log_finished(s: &Summary) {
 pub fn shear_both(
     cfg: &Config,
     spec: &EngineSpec,
-    state: &State,
+    sample: &sample::SampleFile,
     out: &Path,
     vtk: Option<VtkArgs>,
-    resume: Resume,
+    earlier: Earlier,
 ) -> Result<Vec<Summary>> {
-    let paths = [records::Path::Ctc, records::Path::Psc];
     let target = |path: records::Path| RunTarget {
         cfg,
-        sample: state,
+        sample,
         path,
         out: out.join(path.name()),
     };
     if spec.backend != Backend::Cpu {
-        let targets: Vec<_> = paths.iter().map(|&p| target(p)).collect();
-        return shear_runs_to(spec, &targets, vtk, resume);
+        let targets: Vec<_> = PAPER_PATHS.iter().map(|&p| target(p)).collect();
+        return shear_runs_to(spec, &targets, vtk, earlier);
     }
     let total = if spec.threads == 0 {
         std::thread::available_parallelism()
@@ -486,12 +598,12 @@ pub fn shear_both(
         adapter: None,
     };
     std::thread::scope(|s| {
-        let runs: Vec<_> = paths
+        let runs: Vec<_> = PAPER_PATHS
             .iter()
             .map(|&p| {
                 let half = &half;
                 let t = target(p);
-                s.spawn(move || shear_runs_to(half, std::slice::from_ref(&t), vtk, resume))
+                s.spawn(move || shear_runs_to(half, std::slice::from_ref(&t), vtk, earlier))
             })
             .collect();
         let mut summaries = Vec::new();
@@ -501,6 +613,59 @@ pub fn shear_both(
         Ok(summaries)
     })
 }
+
+/// The paper's shears, into OUT/ctc and OUT/psc.
+const PAPER_PATHS: [records::Path; 2] = [records::Path::Ctc, records::Path::Psc];
+
+/// The sample of `triax paper` into `out`: `given` (`--sample`), else OUT/sample.bin, prepared
+/// (or, with `earlier.resume`, kept or continued: `prepare_to`). Before anything is prepared, the
+/// shears in OUT/ctc and OUT/psc are held to `earlier` as far as they can be without their
+/// sample (`earlier::decide`, the digest aside), so that a paper that would be refused there is
+/// refused before it prepares.
+pub fn paper_sample(
+    cfg: &Config,
+    spec: &EngineSpec,
+    out: &Path,
+    given: Option<&Path>,
+    earlier: Earlier,
+) -> Result<(sample::SampleFile, PrepareInfo)> {
+    make_out_dir(out)?;
+    let given_path = given;
+    let given = given
+        .map(|p| Ok::<_, anyhow::Error>((sample::load(p)?, records::read_prepare_info(p)?)))
+        .transpose()?;
+    let shear_cfg = match &given {
+        Some((s, _)) => effective_config(cfg, s)?,
+        None => cfg.clone(),
+    };
+    let engine = engine_of(spec)?;
+    for path in PAPER_PATHS {
+        let dir = out.join(path.name());
+        if dir.is_dir() {
+            let new = Identity::shear(&shear_cfg, path, None, engine.clone());
+            earlier::decide(&Found::run(&dir)?, &new, earlier, &|_| true)?;
+        }
+    }
+    if let Some(s) = given {
+        log(&format!(
+            "paper: reusing the sample {}",
+            given_path.unwrap().display()
+        ));
+        return Ok(s);
+    }
+    let prep = Earlier {
+        // A preparation resumed says so where there is nothing to resume.
+        resume: match earlier.resume {
+            Resume::No => Resume::No,
+            _ => Resume::Required,
+        },
+        ..earlier
+    };
+    prepare_to(cfg, spec, &out.join(PAPER_SAMPLE), prep)
+}
+
+/// A paper's own sample, in its output directory.
+pub const PAPER_SAMPLE: &str = "sample.bin";
 
 #[cfg(test)]
 mod tests {

@@ -27,6 +27,15 @@ fn prepared() -> &'static (State, PrepareInfo) {
     })
 }
 
+/// The 300-sphere sample as a sample file made with `cfg` (so that a run of it with `cfg` runs
+/// with `cfg` itself: `run::effective_config`).
+fn prepared_file(cfg: &Config) -> sample::SampleFile {
+    sample::SampleFile {
+        state: prepared().0.clone(),
+        config: cfg.clone(),
+    }
+}
+
 fn sample1000() -> sample::SampleFile {
     sample::load(Path::new(concat!(
         env!("CARGO_MANIFEST_DIR"),
@@ -792,10 +801,10 @@ fn a_batch_refuses_runs_that_cannot_share_it() {
 
 #[test]
 fn a_batch_writes_each_run_directory_as_the_run_alone() {
-    use triax::run::{self, Resume};
-    let (state, _) = prepared();
+    use triax::run::{self, Earlier, Resume};
     let strain = 0.0045;
     let cfg = strain_config(strain);
+    let sample = prepared_file(&cfg);
     let dir = std::env::temp_dir().join(format!("triax-batch-dirs-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
     let runs: Vec<_> = [StressPath::Ctc, StressPath::Psc]
@@ -807,12 +816,12 @@ fn a_batch_writes_each_run_directory_as_the_run_alone() {
         .iter()
         .map(|(path, out)| run::RunTarget {
             cfg: &cfg,
-            sample: state,
+            sample: &sample,
             path: *path,
             out: out.clone(),
         })
         .collect();
-    let summaries = run::shear_runs_to(&spec, &targets, None, Resume::No).unwrap();
+    let summaries = run::shear_runs_to(&spec, &targets, None, Earlier::new(Resume::No)).unwrap();
     for ((path, out), s) in runs.iter().zip(&summaries) {
         assert_eq!(s.path, *path);
         assert!(
@@ -828,7 +837,7 @@ fn a_batch_writes_each_run_directory_as_the_run_alone() {
         assert!(!run::shear_checkpoint(out).exists());
     }
     // Finished runs are kept.
-    let kept = run::shear_runs_to(&spec, &targets, None, Resume::IfAny).unwrap();
+    let kept = run::shear_runs_to(&spec, &targets, None, Earlier::new(Resume::IfAny)).unwrap();
     assert_eq!(
         kept.iter().map(|s| s.wall_seconds).collect::<Vec<_>>(),
         summaries.iter().map(|s| s.wall_seconds).collect::<Vec<_>>()
@@ -939,9 +948,9 @@ fn a_run_that_blows_up_fails_alone_and_its_batch_mates_finish() {
     // One of two runs in a batch is driven so hard (0.1 % strain a step) that it blows up: the
     // batch stops, its runs are run again one by one, so the good one finishes (bit for bit as
     // alone) and only the bad one is failed, with the cause named.
-    use triax::run::{self, Resume, RunTarget};
-    let (state, _) = prepared();
+    use triax::run::{self, Earlier, Resume, RunTarget};
     let good = strain_config(0.0045);
+    let sample = prepared_file(&good);
     let bad = Config::from_toml(
         "",
         &[
@@ -955,18 +964,24 @@ fn a_run_that_blows_up_fails_alone_and_its_batch_mates_finish() {
     let targets = [
         RunTarget {
             cfg: &good,
-            sample: state,
+            sample: &sample,
             path: StressPath::Ctc,
             out: dir.join("good"),
         },
         RunTarget {
             cfg: &bad,
-            sample: state,
+            sample: &sample,
             path: StressPath::Ctc,
             out: dir.join("bad"),
         },
     ];
-    let err = run::shear_runs_to(&EngineSpec::cpu(1), &targets, None, Resume::No).unwrap_err();
+    let err = run::shear_runs_to(
+        &EngineSpec::cpu(1),
+        &targets,
+        None,
+        Earlier::new(Resume::No),
+    )
+    .unwrap_err();
     assert!(format!("{err:#}").contains("blew up"), "{err:#}");
     assert_eq!(
         triax::error::class_of(&err).exit_code(),
@@ -986,8 +1001,7 @@ fn a_run_that_blows_up_fails_alone_and_its_batch_mates_finish() {
 fn runs_whose_configs_differ_in_seed_and_preparation_share_a_batch() {
     // The seed and the [prepare] section made the sample; the shear does not read them, so runs
     // of a seed study share one batch (`protocol::batch_key`), each still the run alone.
-    use triax::run::{self, Resume, RunTarget};
-    let (state, _) = prepared();
+    use triax::run::{self, Earlier, Resume, RunTarget};
     let a = strain_config(0.0045);
     let mut b = a.clone();
     b.sample.seed += 1;
@@ -998,13 +1012,20 @@ fn runs_whose_configs_differ_in_seed_and_preparation_share_a_batch() {
     assert_ne!(protocol::batch_key(&a), protocol::batch_key(&c));
     let dir = std::env::temp_dir().join(format!("triax-batch-seeds-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
-    let targets = [&a, &b].map(|cfg| RunTarget {
+    let samples = [&a, &b].map(prepared_file);
+    let targets = [(&a, &samples[0]), (&b, &samples[1])].map(|(cfg, sample)| RunTarget {
         cfg,
-        sample: state,
+        sample,
         path: StressPath::Psc,
         out: dir.join(format!("seed{}", cfg.sample.seed)),
     });
-    let summaries = run::shear_runs_to(&EngineSpec::cpu(1), &targets, None, Resume::No).unwrap();
+    let summaries = run::shear_runs_to(
+        &EngineSpec::cpu(1),
+        &targets,
+        None,
+        Earlier::new(Resume::No),
+    )
+    .unwrap();
     assert_eq!(summaries.len(), 2);
     for t in &targets {
         assert!(

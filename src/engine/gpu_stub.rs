@@ -24,6 +24,10 @@ pub fn check_adapter(_filter: Option<&str>) -> Result<()> {
     open_error()
 }
 
+pub fn device_name(_filter: Option<&str>) -> Result<String> {
+    open_error()
+}
+
 pub fn describe_devices() -> Result<Vec<String>> {
     Ok(Vec::new())
 }

@@ -813,6 +813,16 @@ impl EngineSpec {
         }
     }
 
+    /// The device this spec runs on, as `EngineInfo` names it, the CPU's without its thread count
+    /// (which changes no result): what a run's identity records.
+    pub fn device(&self) -> Result<String> {
+        if self.on_gpu() {
+            gpu::device_name(self.adapter().as_deref())
+        } else {
+            Ok(cpu::DEVICE.to_string())
+        }
+    }
+
     /// One batch of the systems `states`, all with the physics `phys`: on the GPU one engine
     /// holding them all when it can (`gpu::open_batch`), else one engine per system.
     pub fn create_batch(&self, states: &[&State], phys: Physics) -> Result<Box<dyn Batch>> {

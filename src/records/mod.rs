@@ -1,14 +1,17 @@
 //! The run directory and the sample's sidecar: every file a run leaves for others to read, its
-//! type, its writer and its reader. A run directory holds `config.toml`, `series.csv` (`Row`),
-//! `summary.json` (`Outcome`: a `Summary` or a `Failure`) and, while a shear is under way,
-//! `shear.checkpoint` (whose progress block is `ShearProgress`); a sample file has its
-//! `PrepareInfo` beside it. report/, the studies and `triax paper` read runs only through here.
+//! type, its writer and its reader. A run directory holds `identity.json` (`Identity`: what the
+//! run is, written first), `config.toml`, `series.csv` (`Row`), `summary.json` (`Outcome`: a
+//! `Summary` or a `Failure`) and, while a shear is under way, `shear.checkpoint` (whose progress
+//! block is `ShearProgress`); a sample file has its `PrepareInfo` and its `Identity` beside it.
+//! report/, the studies and `triax paper` read runs only through here.
 
+pub mod identity;
 mod prepare;
 mod progress;
 mod row;
 mod summary;
 
+pub use identity::{read_identity, write_identity, Difference, Engine, Identity, IDENTITY_FILE};
 pub use prepare::{read_prepare_info, sidecar, write_prepare_info, PrepareInfo};
 pub use progress::{HeldSums, PrepareProgress, ShearProgress};
 pub use row::{dilatancy_at, read_rows, read_series, series_csv, Row, Series, SeriesWriter};
@@ -25,3 +28,38 @@ pub const CONFIG_FILE: &str = "config.toml";
 pub const SERIES_FILE: &str = "series.csv";
 pub const SUMMARY_FILE: &str = "summary.json";
 pub const CHECKPOINT_FILE: &str = "shear.checkpoint";
+pub const VTK_DIR: &str = "vtk";
+
+/// Whether `dir` holds (some of) a shear run's files.
+pub fn holds_run(dir: &std::path::Path) -> bool {
+    [
+        IDENTITY_FILE,
+        CONFIG_FILE,
+        SERIES_FILE,
+        SUMMARY_FILE,
+        CHECKPOINT_FILE,
+    ]
+    .iter()
+    .any(|f| dir.join(f).exists())
+}
+
+/// Remove the run in `dir`, in an order that a crash at any point leaves no mix of it and the run
+/// that replaces it: its finished mark (summary.json) and checkpoint first, its identity last.
+pub fn clear_run(dir: &std::path::Path) -> anyhow::Result<()> {
+    use anyhow::Context;
+    let gone = |p: std::path::PathBuf| match std::fs::remove_file(&p) {
+        Err(e) if e.kind() != std::io::ErrorKind::NotFound => {
+            Err(e).with_context(|| format!("cannot remove {}", p.display()))
+        }
+        _ => Ok(()),
+    };
+    for f in [SUMMARY_FILE, CHECKPOINT_FILE, SERIES_FILE, CONFIG_FILE] {
+        gone(dir.join(f))?;
+    }
+    let vtk = dir.join(VTK_DIR);
+    if vtk.exists() {
+        std::fs::remove_dir_all(&vtk)
+            .with_context(|| format!("cannot remove {}", vtk.display()))?;
+    }
+    gone(dir.join(IDENTITY_FILE))
+}

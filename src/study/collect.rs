@@ -99,6 +99,7 @@ impl StudyRow {
 /// draw the study's figures (`envelope_chart`, and with a reference `speed_accuracy_charts`).
 pub fn collect(dir: &Path) -> Result<Vec<StudyRow>> {
     let plan = read_plan(dir)?;
+    super::files::Runs::new(dir, &plan).check_all()?;
     let mut rows = Vec::new();
     for t in &plan.tasks {
         // A summary cut off while it was written is `corrupt` (the study runs the task again).

@@ -84,9 +84,13 @@ fn plan_tables(plan: &Plan) -> Result<(Vec<u8>, Vec<u8>)> {
 /// Write the plan into `dir` (study.toml, base.toml, preps.csv, tasks.csv). A directory that
 /// holds another study's plan is refused, so a re-run never mixes two studies' tasks; a plan that
 /// extends the one there (the same base, its preparations and tasks followed by new ones: entries
-/// added at the end of the study file) is taken, and a re-run keeps the finished tasks.
+/// added at the end of the study file) is taken, and a re-run keeps the finished tasks. Samples
+/// and runs there that are not this plan's are refused (`Runs::check`), so a plan file that was
+/// removed or edited relabels nothing.
 pub fn write_plan(dir: &Path, study_text: &str, plan: &Plan) -> Result<()> {
     run::make_out_dir(dir)?;
+    // The samples and runs there must be this plan's, whatever plan files are left.
+    Runs::new(dir, plan).check_all()?;
     let (preps, tasks) = plan_tables(plan)?;
     let files = [
         ("base.toml", plan.base.clone().into_bytes()),
@@ -192,14 +196,145 @@ pub fn task_outcome(dir: &Path, task: usize) -> Option<Outcome> {
     records::read_outcome(&task_dir(dir, task)).ok().flatten()
 }
 
-/// Whether a task's run has finished.
-pub fn task_done(dir: &Path, task: usize) -> bool {
-    matches!(task_outcome(dir, task), Some(Outcome::Ok(_)))
+/// Whether a task's run has finished, as that task: its summary says ok and its recorded
+/// identity is the task's (`Runs::differences`). A run left by another plan is not done.
+pub fn task_done(dir: &Path, plan: &Plan, task: usize) -> bool {
+    Runs::new(dir, plan).done(&plan.tasks[task])
 }
 
 /// Whether a preparation's sample exists (its sidecar is written last).
 pub fn prep_done(dir: &Path, prep: usize) -> bool {
     records::sidecar(&sample_path(dir, prep)).exists()
+}
+
+/// The samples and runs of a study directory held to a plan: a sample must be its preparation's
+/// and a run its task's, so that no removed or edited plan file relabels them.
+pub struct Runs<'a> {
+    dir: &'a Path,
+    plan: &'a Plan,
+    /// Whether preparation 0 is the study file's own sample (a copy, not prepared here).
+    given_sample: bool,
+    /// The prepared samples read so far.
+    samples: std::cell::RefCell<Vec<(usize, std::rc::Rc<crate::sample::SampleFile>)>>,
+}
+
+impl<'a> Runs<'a> {
+    pub fn new(dir: &'a Path, plan: &'a Plan) -> Runs<'a> {
+        let given_sample = plan.source.is_some()
+            || std::fs::read_to_string(dir.join("study.toml"))
+                .ok()
+                .and_then(|t| toml::from_str::<StudyFile>(&t).ok())
+                .is_some_and(|f| f.sample.is_some());
+        Runs {
+            dir,
+            plan,
+            given_sample,
+            samples: Default::default(),
+        }
+    }
+
+    /// Preparation `prep`'s sample, where it is prepared.
+    fn sample(&self, prep: usize) -> Result<Option<std::rc::Rc<crate::sample::SampleFile>>> {
+        if let Some((_, s)) = self.samples.borrow().iter().find(|(p, _)| *p == prep) {
+            return Ok(Some(s.clone()));
+        }
+        if !prep_done(self.dir, prep) {
+            return Ok(None);
+        }
+        let s = std::rc::Rc::new(crate::sample::load(&sample_path(self.dir, prep))?);
+        self.samples.borrow_mut().push((prep, s.clone()));
+        Ok(Some(s))
+    }
+
+    /// What the run of task `t` must be: its config with its sample's own sections, its path,
+    /// its sample's digest (where it is prepared). The engine is left to `differences`.
+    pub fn identity(&self, t: &Task) -> Result<records::Identity> {
+        let cfg = super::plan::config_of(&self.plan.base, &t.overrides)?;
+        let engine = records::Engine {
+            backend: String::new(),
+            device: String::new(),
+        };
+        Ok(match self.sample(t.prep)? {
+            Some(s) => {
+                let cfg = run::effective_config(&cfg, &s)?;
+                records::Identity::shear(&cfg, t.path, Some(&s.state), engine)
+            }
+            None => records::Identity::shear(&cfg, t.path, None, engine),
+        })
+    }
+
+    /// How the run in task `t`'s directory differs from the task (None: it records no identity):
+    /// in the identity's keys, and in its backend where the task names one.
+    pub fn differences(&self, t: &Task) -> Result<Option<Vec<records::Difference>>> {
+        let file = task_dir(self.dir, t.id).join(records::IDENTITY_FILE);
+        let Some(recorded) = records::read_identity(&file)? else {
+            return Ok(None);
+        };
+        let mut d = recorded.differences(&self.identity(t)?);
+        let ran = recorded
+            .engine()
+            .map(|e| e.backend.clone())
+            .unwrap_or_default();
+        if let Some(b) = t.backend.filter(|b| *b != Backend::Auto) {
+            if ran != b.to_string() {
+                d.push(records::Difference {
+                    key: "backend".into(),
+                    there: ran,
+                    here: b.to_string(),
+                });
+            }
+        }
+        Ok(Some(d))
+    }
+
+    /// `task_done`.
+    pub fn done(&self, t: &Task) -> bool {
+        matches!(task_outcome(self.dir, t.id), Some(Outcome::Ok(_)))
+            && self
+                .differences(t)
+                .is_ok_and(|d| d.is_some_and(|d| d.is_empty()))
+    }
+
+    /// Refuse (exit 2) a directory whose runs of `tasks` or samples they shear are not the
+    /// plan's, naming the preparation or task and the keys: they were made by another plan (a plan file removed or
+    /// edited), and counting or collecting them as this one's would relabel them.
+    pub fn check(&self, tasks: &[usize]) -> Result<()> {
+        let refuse = |what: String, d: &[records::Difference]| {
+            Err(anyhow!(
+                "{what} holds another run than the plan's: {} (were the study directory's plan                  files removed or edited?); use another --out, or remove it to run it again",
+                records::identity::describe(d)
+            ))
+            .class(Class::BadInput)
+        };
+        let used = |p: usize| tasks.iter().any(|&k| self.plan.tasks[k].prep == p);
+        for p in self.plan.preps.iter().filter(|p| used(p.id)) {
+            if self.given_sample && p.id == 0 {
+                continue;
+            }
+            let Some(s) = self.sample(p.id)? else {
+                continue;
+            };
+            let want = super::plan::config_of(&self.plan.base, &p.overrides)?;
+            let mut d = records::identity::differences_of(&s.config, &want);
+            d.retain(|d| !records::identity::shear_only(&d.key));
+            if !d.is_empty() {
+                let what = format!("preparation {} ({})", p.id, sample_name(p.id));
+                return refuse(what, &d);
+            }
+        }
+        for &k in tasks {
+            let t = &self.plan.tasks[k];
+            if let Some(d) = self.differences(t)?.filter(|d| !d.is_empty()) {
+                return refuse(format!("task {} ({})", t.id, task_name(t.id)), &d);
+            }
+        }
+        Ok(())
+    }
+
+    /// `check` of every task.
+    pub fn check_all(&self) -> Result<()> {
+        self.check(&(0..self.plan.tasks.len()).collect::<Vec<_>>())
+    }
 }
 
 #[cfg(test)]

@@ -1,7 +1,7 @@
 //! What a runner starts: the jobs of a study (a preparation, a task, or tasks that share one
 //! engine), what is left of them to do, and a task list as the command line gives it.
 
-use super::files::{prep_done, task_done};
+use super::files::{prep_done, Runs};
 use super::plan::{config_of, Plan, Task};
 use crate::engine::Backend;
 use crate::protocol::ShareKey;
@@ -119,11 +119,12 @@ pub fn pending_of(dir: &Path, plan: &Plan, only: Option<&[usize]>) -> (Vec<Job>,
         .filter(|p| needed.contains(&p.id) && !prep_done(dir, p.id))
         .map(|p| Job::Prep(p.id))
         .collect();
+    let runs = Runs::new(dir, plan);
     let tasks = plan
         .tasks
         .iter()
         .filter(chosen)
-        .filter(|t| !task_done(dir, t.id))
+        .filter(|t| !runs.done(t))
         .map(|t| Job::Task(t.id))
         .collect();
     (preps, tasks)
@@ -170,7 +171,7 @@ pub fn task_groups(plan: &Plan) -> Result<Vec<Vec<usize>>> {
 
 #[cfg(test)]
 mod tests {
-    use super::super::files::sample_path;
+    use super::super::files::{sample_path, task_dir};
     use super::super::testing::{leave, written};
     use super::*;
     use crate::records::{Outcome, Summary};
@@ -184,13 +185,33 @@ mod tests {
         let (p, t) = pending(&w.dir, &w.plan);
         assert_eq!((p.len(), t.len()), (2, 4));
         std::fs::write(crate::records::sidecar(&sample_path(&w.dir, 1)), "{}").unwrap();
-        let ok = Summary::unknown(w.plan.tasks[0].path);
-        leave(&w.dir, 0, Outcome::Ok(Box::new(ok)));
+        let runs = Runs::new(&w.dir, &w.plan);
+        let record = |task: usize, as_task: usize| {
+            let id = runs.identity(&w.plan.tasks[as_task]).unwrap();
+            let file = task_dir(&w.dir, task).join(crate::records::IDENTITY_FILE);
+            crate::records::write_identity(&file, &id).unwrap();
+        };
+        let ok = |task: usize| Outcome::Ok(Box::new(Summary::unknown(w.plan.tasks[task].path)));
+        leave(&w.dir, 0, ok(0));
+        // Finished, but not task 0's run until it records task 0's identity.
+        assert_eq!(pending(&w.dir, &w.plan).1.len(), 4);
+        record(0, 0);
         leave(&w.dir, 1, Outcome::Failed(Default::default()));
+        // A finished run of another task (a relabelled plan) is not this one's.
+        leave(&w.dir, 2, ok(2));
+        record(2, 0);
         let (p, t) = pending(&w.dir, &w.plan);
         assert_eq!(p, vec![Job::Prep(0)]);
         // A failed task is tried again; a finished one is not.
         assert_eq!(t, vec![Job::Task(1), Job::Task(2), Job::Task(3)]);
+        runs.check(&[0]).unwrap();
+        let e = runs.check(&[2]).unwrap_err();
+        let m = format!("{e:#}");
+        assert!(
+            m.contains("task 2") && m.contains("path = ctc there, psc here"),
+            "{m}"
+        );
+        assert_eq!(crate::error::class_of(&e), crate::error::Class::BadInput);
     }
 
     #[test]

@@ -18,7 +18,9 @@ mod tasks;
 mod units;
 
 pub use collect::{collect, StudyRow, CORRUPT};
-pub use files::{prep_done, read_plan, sample_path, task_dir, task_done, task_outcome, write_plan};
+pub use files::{
+    prep_done, read_plan, sample_path, task_dir, task_done, task_outcome, write_plan, Runs,
+};
 pub use jobs::{group_tasks, parse_task_list, pending, pending_of, task_groups, Job};
 pub use local::Local;
 pub use plan::{

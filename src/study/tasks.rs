@@ -1,13 +1,13 @@
 //! A runner's child at work: one preparation, one task, or tasks sheared together as the systems
 //! of one engine, run in this process from the plan files (`triax study prep|task|tasks|group`).
 
-use super::files::{prep_done, read_plan, sample_path, task_dir};
+use super::files::{prep_done, read_plan, sample_path, task_dir, Runs};
 use super::jobs::task_groups;
 use super::plan::config_of;
 use crate::engine::EngineSpec;
 use crate::error::{Class, ResultExt};
 use crate::records::Summary;
-use crate::run::{self, Resume};
+use crate::run::{self, Earlier, Resume};
 use anyhow::{anyhow, Result};
 use std::path::Path;
 
@@ -25,8 +25,7 @@ pub fn run_prep(dir: &Path, prep: usize, spec: &EngineSpec) -> Result<()> {
     }
     let cfg = config_of(&plan.base, &p.overrides)?;
     let out = sample_path(dir, prep);
-    let resume = crate::checkpoint::path_for(&out).exists();
-    run::prepare_to(&cfg, spec, &out, resume)?;
+    run::prepare_to(&cfg, spec, &out, Earlier::new(Resume::IfAny))?;
     Ok(())
 }
 
@@ -41,8 +40,14 @@ pub fn run_task(dir: &Path, task: usize, spec: &EngineSpec) -> Result<Summary> {
 /// those that can share one), keeping finished runs and resuming checkpointed ones.
 pub fn run_tasks(dir: &Path, tasks: &[usize], spec: &EngineSpec) -> Result<Vec<Summary>> {
     let plan = read_plan(dir)?;
+    if let Some(&bad) = tasks.iter().find(|&&k| k >= plan.tasks.len()) {
+        return Err(anyhow!("the study in {} has no task {bad}", dir.display()))
+            .class(Class::BadInput);
+    }
+    // A run left there by another plan (an edited tasks.csv) is not this task's to keep.
+    Runs::new(dir, &plan).check(tasks)?;
     let mut cfgs = Vec::with_capacity(tasks.len());
-    let mut samples: Vec<(usize, crate::engine::State)> = Vec::new();
+    let mut samples: Vec<(usize, crate::sample::SampleFile)> = Vec::new();
     let mut backend = None;
     for &task in tasks {
         let t = plan
@@ -65,10 +70,7 @@ pub fn run_tasks(dir: &Path, tasks: &[usize], spec: &EngineSpec) -> Result<Vec<S
                 ))
                 .class(Class::BadInput);
             }
-            samples.push((
-                t.prep,
-                crate::sample::load(&sample_path(dir, t.prep))?.state,
-            ));
+            samples.push((t.prep, crate::sample::load(&sample_path(dir, t.prep))?));
         }
     }
     let spec = match backend.flatten() {
@@ -92,7 +94,7 @@ pub fn run_tasks(dir: &Path, tasks: &[usize], spec: &EngineSpec) -> Result<Vec<S
             }
         })
         .collect();
-    run::shear_runs_to(&spec, &targets, None, Resume::IfAny)
+    run::shear_runs_to(&spec, &targets, None, Earlier::new(Resume::IfAny))
 }
 
 /// Run group `group` of `task_groups` of the study in `dir` (`run_tasks`).

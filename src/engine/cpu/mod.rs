@@ -353,11 +353,14 @@ impl CpuEngine {
     }
 }
 
+/// The CPU engine's device, as `EngineInfo` names it (with its thread count).
+pub const DEVICE: &str = "CPU f64 reference";
+
 impl Engine for CpuEngine {
     fn info(&self) -> EngineInfo {
         EngineInfo {
             backend: "cpu".into(),
-            device: format!("CPU f64 reference, {} thread(s)", self.threads),
+            device: format!("{DEVICE}, {} thread(s)", self.threads),
             threads: self.threads,
         }
     }

@@ -80,6 +80,11 @@ pub fn check_adapter(filter: Option<&str>) -> Result<()> {
     device::context(filter).map(|_| ())
 }
 
+/// The description of the adapter `filter` picks, as the engine's `EngineInfo` gives it.
+pub fn device_name(filter: Option<&str>) -> Result<String> {
+    Ok(device::context(filter)?.describe())
+}
+
 /// The adapter asked for: `adapter`, else env TRIAX_ADAPTER.
 fn adapter_filter(adapter: Option<&str>) -> Option<String> {
     adapter.map(String::from).or_else(|| {
