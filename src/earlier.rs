@@ -123,6 +123,11 @@ pub fn decide(
         });
     }
     let Some(r) = &found.identity else {
+        if earlier.resumes() && found.checkpoint && !found.finished {
+            // A checkpoint of an older triax: what it records of its run (its config, its path)
+            // is checked as it is loaded.
+            return Ok(Decision::Continue(new.clone()));
+        }
         if found.holds {
             return Err(refusal(
                 found,
@@ -287,6 +292,15 @@ mod tests {
             ..found(None, true, false)
         };
         let m = msg(decide(&old, &c, Earlier::new(Resume::IfAny), ALL));
+        assert!(m.contains("records no identity"), "{m}");
+        // Its checkpoint, though, goes on where the checkpoint's own config is this run's.
+        let old_ckpt = Found {
+            holds: true,
+            ..found(None, false, true)
+        };
+        let d = decide(&old_ckpt, &c, Earlier::new(Resume::IfAny), ALL).unwrap();
+        assert_eq!(d, Decision::Continue(c.clone()));
+        let m = msg(decide(&old_ckpt, &c, Earlier::new(Resume::No), ALL));
         assert!(m.contains("records no identity"), "{m}");
     }
 

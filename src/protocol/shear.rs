@@ -643,8 +643,10 @@ impl<'a> RunState<'a> {
         );
     }
 
-    /// At a restart boundary: a checkpoint of the run at `state` when one is due.
+    /// At a restart boundary: a checkpoint of the run at `state` when one is due. A run whose
+    /// output lock was deleted or replaced stops here (`lock::check_held`).
     fn boundary(&mut self, state: &State, wall: f64) -> Result<()> {
+        crate::lock::check_held()?;
         if self.ckpt.due() {
             let saved = ShearProgress {
                 step: self.step,
