@@ -96,6 +96,8 @@ pub fn prepare_to(
     out: &Path,
     earlier: Earlier,
 ) -> Result<(sample::SampleFile, PrepareInfo)> {
+    // The engine first: no output is made for a run that has none.
+    let new = Identity::preparation(cfg, engine_of(spec)?);
     if let Some(dir) = out.parent().filter(|p| !p.as_os_str().is_empty()) {
         make_out_dir(dir)?;
     }
@@ -103,7 +105,6 @@ pub fn prepare_to(
     let _lock = DirLock::file(&lock_path_for(out), "prepare")?;
     let ckpt = checkpoint::path_for(out);
     let id_file = earlier::sample_identity_file(out);
-    let new = Identity::preparation(cfg, engine_of(spec)?);
     let found = Found::sample(out)?;
     let identity = match earlier::decide(&found, &new, earlier, &counts_for_a_preparation)? {
         Decision::Keep => {
@@ -629,6 +630,7 @@ pub fn paper_sample(
     given: Option<&Path>,
     earlier: Earlier,
 ) -> Result<(sample::SampleFile, PrepareInfo)> {
+    let engine = engine_of(spec)?;
     make_out_dir(out)?;
     let given_path = given;
     let given = given
@@ -638,7 +640,6 @@ pub fn paper_sample(
         Some((s, _)) => effective_config(cfg, s)?,
         None => cfg.clone(),
     };
-    let engine = engine_of(spec)?;
     for path in PAPER_PATHS {
         let dir = out.join(path.name());
         if dir.is_dir() {

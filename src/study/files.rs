@@ -1,12 +1,16 @@
-//! The study directory: the plan as plain files, where each sample and run lies, and what is done.
+//! The study directory: the plan as plain files, where each sample and run lies, and what is done:
+//! a task whose run is the task's (its recorded identity), never one that a removed or edited plan
+//! file would relabel (`Runs`).
 //!
 //! ```text
 //! DIR/study.toml      the study file as given
 //! DIR/base.toml       the base config with the command line's --set values applied
 //! DIR/preps.csv       prep, sample, overrides
 //! DIR/tasks.csv       task, prep, path, backend, dir, overrides
-//! DIR/samples/pK.bin  the preparations' samples (+ .json sidecars, checkpoints while running)
-//! DIR/runs/tNNNN/     each task's run directory (config.toml, series.csv, summary.json)
+//! DIR/samples/pK.bin  the preparations' samples (+ .json sidecars and identities, checkpoints
+//!                     while running)
+//! DIR/runs/tNNNN/     each task's run directory (identity.json, config.toml, series.csv,
+//!                     summary.json)
 //! DIR/study.csv       one row per task (`collect`), and the study's figures
 //! ```
 
@@ -207,6 +211,16 @@ pub fn prep_done(dir: &Path, prep: usize) -> bool {
     records::sidecar(&sample_path(dir, prep)).exists()
 }
 
+/// A study directory's sample or run `what` that is not the plan's (exit 2).
+fn another(what: String, d: &[records::Difference]) -> anyhow::Error {
+    let msg = format!(
+        "{what} holds another run than the plan's: {} (were the study directory's plan files \
+         removed or edited?); use another --out, or remove it to run it again",
+        records::identity::describe(d)
+    );
+    crate::error::tag(anyhow!(msg), Class::BadInput)
+}
+
 /// The samples and runs of a study directory held to a plan: a sample must be its preparation's
 /// and a run its task's, so that no removed or edited plan file relabels them.
 pub struct Runs<'a> {
@@ -295,40 +309,40 @@ impl<'a> Runs<'a> {
                 .is_ok_and(|d| d.is_some_and(|d| d.is_empty()))
     }
 
-    /// Refuse (exit 2) a directory whose runs of `tasks` or samples they shear are not the
-    /// plan's, naming the preparation or task and the keys: they were made by another plan (a plan file removed or
-    /// edited), and counting or collecting them as this one's would relabel them.
+    /// Refuse (exit 2) a directory whose runs of `tasks` or the samples they shear are not the
+    /// plan's, naming the preparation or task and the keys: they were made by another plan (a
+    /// plan file removed or edited), and counting or collecting them as this one's would
+    /// relabel them.
     pub fn check(&self, tasks: &[usize]) -> Result<()> {
-        let refuse = |what: String, d: &[records::Difference]| {
-            Err(anyhow!(
-                "{what} holds another run than the plan's: {} (were the study directory's plan                  files removed or edited?); use another --out, or remove it to run it again",
-                records::identity::describe(d)
-            ))
-            .class(Class::BadInput)
-        };
         let used = |p: usize| tasks.iter().any(|&k| self.plan.tasks[k].prep == p);
         for p in self.plan.preps.iter().filter(|p| used(p.id)) {
-            if self.given_sample && p.id == 0 {
-                continue;
-            }
-            let Some(s) = self.sample(p.id)? else {
-                continue;
-            };
-            let want = super::plan::config_of(&self.plan.base, &p.overrides)?;
-            let mut d = records::identity::differences_of(&s.config, &want);
-            d.retain(|d| !records::identity::shear_only(&d.key));
-            if !d.is_empty() {
-                let what = format!("preparation {} ({})", p.id, sample_name(p.id));
-                return refuse(what, &d);
-            }
+            self.check_prep(p)?;
         }
         for &k in tasks {
             let t = &self.plan.tasks[k];
             if let Some(d) = self.differences(t)?.filter(|d| !d.is_empty()) {
-                return refuse(format!("task {} ({})", t.id, task_name(t.id)), &d);
+                return Err(another(format!("task {} ({})", t.id, task_name(t.id)), &d));
             }
         }
         Ok(())
+    }
+
+    /// Refuse (exit 2) the sample of `p` where it is not that preparation's (`check`).
+    pub fn check_prep(&self, p: &Prep) -> Result<()> {
+        if self.given_sample && p.id == 0 {
+            return Ok(());
+        }
+        let Some(s) = self.sample(p.id)? else {
+            return Ok(());
+        };
+        let want = super::plan::config_of(&self.plan.base, &p.overrides)?;
+        let mut d = records::identity::differences_of(&s.config, &want);
+        d.retain(|d| !records::identity::shear_only(&d.key));
+        if d.is_empty() {
+            return Ok(());
+        }
+        let what = format!("preparation {} ({})", p.id, sample_name(p.id));
+        Err(another(what, &d))
     }
 
     /// `check` of every task.

@@ -20,6 +20,8 @@ pub fn run_prep(dir: &Path, prep: usize, spec: &EngineSpec) -> Result<()> {
         .ok_or_else(|| anyhow!("the study in {} has no preparation {prep}", dir.display()))
         .class(Class::BadInput)?;
     if prep_done(dir, prep) {
+        // As this preparation: a sample left by another plan (an edited preps.csv) is refused.
+        Runs::new(dir, &plan).check_prep(p)?;
         run::log(&format!("study: preparation {prep} is done"));
         return Ok(());
     }
