@@ -394,3 +394,56 @@ fn collect_and_task_refuse_a_hand_edited_task_list() {
     );
     std::fs::remove_dir_all(&d).ok();
 }
+
+/// The GPU test adapter (TRIAX_ADAPTER, default llvmpipe) where there is one; without it the
+/// test is skipped with the reason printed, except under CI (env CI), which installs lavapipe.
+#[cfg(feature = "gpu")]
+fn test_adapter() -> Option<String> {
+    let name = std::env::var("TRIAX_ADAPTER")
+        .ok()
+        .filter(|s| !s.is_empty())
+        .unwrap_or_else(|| "llvmpipe".into());
+    let seen = triax::engine::gpu::list_adapters().unwrap_or_default();
+    if seen
+        .iter()
+        .any(|a| a.to_lowercase().contains(&name.to_lowercase()))
+    {
+        return Some(name);
+    }
+    let why = format!("no GPU adapter named like {name:?} (adapters seen: {seen:?})");
+    assert!(std::env::var_os("CI").is_none(), "{why}");
+    eprintln!("skipping: {why}");
+    None
+}
+
+#[cfg(feature = "gpu")]
+#[test]
+fn auto_that_lands_on_another_engine_after_a_requeue_is_an_engine_change() {
+    let Some(adapter) = test_adapter() else {
+        return;
+    };
+    let d = tmp("auto");
+    let out = d.join("D");
+    // 1000 steps: quick even on a software GPU.
+    let tiny = ["--set", "shear.max_axial_strain=0.0002"];
+    let mut args = shear("ctc", &out, &tiny);
+    let at = args.iter().position(|a| a == "--backend").unwrap();
+    args[at + 1] = "auto".into();
+    let on_gpu = Command::new(env!("CARGO_BIN_EXE_triax"))
+        .args(&args)
+        .env("TRIAX_ADAPTER", &adapter)
+        .output()
+        .unwrap();
+    assert!(on_gpu.status.success(), "{on_gpu:?}");
+    assert_eq!(summary(&out)["backend"], "gpu");
+    // Requeued where auto finds another engine (the CPU, or a real GPU rather than the test one).
+    args.push("--resume".into());
+    let (code, _, err) = triax(&args);
+    assert_eq!(code, 2, "kept as if made on this engine: {err}");
+    assert!(err.contains("--allow-engine-change"), "{err}");
+    args.push("--allow-engine-change".into());
+    let (code, _, err) = triax(&args);
+    assert_eq!(code, 0, "{err}");
+    assert!(err.contains("finished already"), "{err}");
+    std::fs::remove_dir_all(&d).ok();
+}
