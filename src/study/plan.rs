@@ -5,6 +5,7 @@ use super::slurm::SlurmConfig;
 use crate::config::Config;
 use crate::engine::Backend;
 use crate::error::{Class, ResultExt};
+use crate::records::identity::shear_only;
 use crate::records::Path as StressPath;
 use anyhow::{anyhow, bail, Context, Result};
 use std::path::{Path, PathBuf};
@@ -78,12 +79,6 @@ pub struct Plan {
     pub tasks: Vec<Task>,
     /// The study file's `sample`: `write_plan` copies it in as preparation 0 (None once written).
     pub source: Option<PathBuf>,
-}
-
-/// Keys of a config that do not change the prepared sample: the shear's and its friction (the
-/// preparation's is `prepare.friction`, a key of the sample).
-fn shear_only(key: &str) -> bool {
-    key.starts_with("shear.") || key == "material.friction"
 }
 
 fn sets(o: &[Override]) -> Vec<String> {
