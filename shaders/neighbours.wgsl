@@ -208,15 +208,16 @@ fn nb_finish() {
         halt_all();
         return;
     }
+    // The pair grid spans the largest list of the batch, running or not: a build between steps
+    // (open, the replay after a halt) runs only the systems it rebuilds, and the grid it leaves
+    // serves every system until the next build.
     var most = 0u;
     for (var s = 0u; s < P.nsys; s++) {
         if ST[s].building != 0u {
             let q = 1u - ST[s].parity;
             ST[s].npairs = idx[s * P.s_idx + P.off_own + q * (P.n + 1u) + P.n];
         }
-        if P.sys[s].running != 0u {
-            most = max(most, ST[s].npairs);
-        }
+        most = max(most, ST[s].npairs);
     }
     set_pair_args(ARGS_PAIRS, (most + WG - 1u) / WG);
 }

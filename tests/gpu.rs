@@ -850,13 +850,13 @@ fn bits(s: &Sums) -> String {
     format!("{s:?}")
 }
 
-/// Run `alone` as its own engine: per-interval full readings and the final state.
+/// Run `alone` as its own engine: per-interval full readings, the final state and the replays.
 fn alone_run(
     state: &State,
     phys: Physics,
     friction: f64,
     rates: &[[f64; 3]],
-) -> (Vec<String>, State) {
+) -> (Vec<String>, State, u64) {
     let mut e = GpuEngine::new(state, phys, Some(&adapter_name())).unwrap();
     e.set_friction(friction);
     let mut out = Vec::new();
@@ -865,7 +865,7 @@ fn alone_run(
         e.request_sums(Want::Full).unwrap();
         out.push(bits(&e.take_sums().unwrap().0));
     }
-    (out, e.state().unwrap())
+    (out, e.state().unwrap(), e.counters().replays)
 }
 
 #[test]
@@ -895,8 +895,8 @@ fn gpu_batched_systems_run_bit_for_bit_as_alone() {
     let rb: Vec<[f64; 3]> = (0..intervals)
         .map(|k| [-0.02 - 0.001 * k as f64, -0.01, 0.005])
         .collect();
-    let (want_a, end_a) = alone_run(&a, phys, 0.5, &ra);
-    let (want_b, end_b) = alone_run(&b, phys_b, 0.2, &rb[..stop_b]);
+    let (want_a, end_a, _) = alone_run(&a, phys, 0.5, &ra);
+    let (want_b, end_b, _) = alone_run(&b, phys_b, 0.2, &rb[..stop_b]);
 
     let mut g = GpuEngine::new_batch(&[&a, &b], &[phys, phys_b], Some(&adapter_name()), 2).unwrap();
     Batch::set_friction(&mut g, 1, 0.2);
@@ -962,8 +962,8 @@ fn gpu_an_overflow_in_one_system_leaves_the_other_exact() {
     let rate = [-(1.0 - 1.35 / 3.0) * l / (steps as f64 * phys.dt); 3];
     let rs = vec![rate; steps / 10];
     let r0 = vec![[0.0; 3]; steps / 10];
-    let (want_still, _) = alone_run(&still, phys, 0.0, &r0);
-    let (want_sq, end_sq) = alone_run(&squeezed, phys, 0.0, &rs);
+    let (want_still, _, _) = alone_run(&still, phys, 0.0, &r0);
+    let (want_sq, end_sq, _) = alone_run(&squeezed, phys, 0.0, &rs);
     let mut g =
         GpuEngine::new_batch(&[&still, &squeezed], &[phys; 2], Some(&adapter_name()), 2).unwrap();
     let cap0 = g.capacity();
@@ -984,4 +984,61 @@ fn gpu_an_overflow_in_one_system_leaves_the_other_exact() {
     }
     assert!(g.capacity() > cap0, "the scenario must overflow the list");
     assert_eq!(Batch::state(&mut g, 1).unwrap().pos, end_sq.pos);
+}
+
+#[test]
+fn gpu_a_replay_in_a_sparse_system_leaves_a_denser_one_exact() {
+    use triax::engine::Batch;
+    // A sparse system whose collisions outrun the decision interval (the guards fire and it
+    // replays) beside a dense, calm one with several times its pairs. The build before a replay
+    // rebuilds the sparse system only; the pair dispatch after it must still span the dense
+    // system's list (on 2dc1188 it was sized from the rebuilding system alone, and the dense
+    // system's last pairs went without forces or spring updates until it rebuilt itself).
+    let phys = physics(0.5);
+    let mut sparse = lattice(6, 4.0e-3, (1.5e-3, 1.8e-3), 0.3, 83);
+    randomise_motion(&mut sparse, 0.4, 0.0, 84);
+    // Nearly touching neighbours with little overlap: many listed pairs, no guard fires.
+    let mut dense = lattice(6, 4.0e-3, (1.9e-3, 1.98e-3), 0.02, 83);
+    randomise_motion(&mut dense, 1e-3, 0.0, 84);
+    let Some(name) = test_adapter() else { return };
+    let count = |s: &State| {
+        GpuEngine::new(s, phys, Some(&name))
+            .unwrap()
+            .pairs()
+            .unwrap()
+            .len()
+    };
+    let (ns, nd) = (count(&sparse), count(&dense));
+    println!("pairs at open: sparse {ns}, dense {nd}");
+    assert!(nd >= 3 * ns, "{nd} pairs are not many more than {ns}");
+    let intervals = 30;
+    let r0 = vec![[0.0; 3]; intervals];
+    let (want_s, end_s, replays_s) = alone_run(&sparse, phys, 0.5, &r0);
+    let (want_d, end_d, replays_d) = alone_run(&dense, phys, 0.5, &r0);
+    println!("replays alone: sparse {replays_s}, dense {replays_d}");
+    assert!(replays_s > 0, "the guards must fire in the sparse system");
+    assert_eq!(replays_d, 0, "the dense system must not replay itself");
+    let mut g = GpuEngine::new_batch(&[&sparse, &dense], &[phys; 2], Some(&name), 2).unwrap();
+    for k in 0..intervals {
+        Batch::advance(&mut g, 10, &[r0[k], r0[k]]).unwrap();
+        Batch::request_sums(&mut g, Want::Full).unwrap();
+        let got = Batch::take_sums(&mut g).unwrap();
+        assert_eq!(
+            bits(&got[0].as_ref().unwrap().0),
+            want_s[k],
+            "sparse system, interval {k}"
+        );
+        assert_eq!(
+            bits(&got[1].as_ref().unwrap().0),
+            want_d[k],
+            "dense system, interval {k}"
+        );
+    }
+    assert_eq!(Batch::counters(&g).replays, replays_s);
+    let (gs, gd) = (
+        Batch::state(&mut g, 0).unwrap(),
+        Batch::state(&mut g, 1).unwrap(),
+    );
+    assert_eq!(gs, end_s);
+    assert_eq!(gd, end_d);
 }
