@@ -188,13 +188,15 @@ fn enter(z: u32) {
 
 // ---- double-float arithmetic (value = x + y, |y| ≤ ulp(x)/2) ----
 // The split masks mantissa bits instead of Dekker's 4097·a trick, so that a driver contracting a·b+c
-// into an fma cannot change it; every product of split halves is exact, so contraction is harmless.
-// What is not harmless: WGSL lets a compiler fuse a rounded product or sum into the expression
-// that uses it, or reassociate (gpuweb#2402), and naga marks nothing NoContraction; then
-// `x.x * y.x - p` becomes fma(-a, b, x.x * y.x) and two_sum's error folds to 0, and the
-// double-float silently collapses to f32. So each rounded result an error term is taken from
-// goes through `opaque`: a bit-XOR with P.zero, which the compiler cannot see is 0, so it must
-// round the result first and cannot look through it. (`df_canary` checks this on the device.)
+// into an fma cannot change it; every product of split halves is exact.
+// WGSL lets a compiler fuse a rounded product into the sum that uses it and reassociate sums
+// (gpuweb#2402), and naga marks nothing NoContraction: `x.x * y.x - p` may become
+// fma(-a, b, x.x * y.x), and two_sum's `b - (s - a)` may become `(a + b) - s` = 0, so the
+// double-float silently collapses to f32 (NVIDIA's compiler folds an inlined compensated sum so:
+// shader-slang/slang#12285). So every rounded result of an error-free transform goes through
+// `opaque`, each intermediate included: a bit-XOR with P.zero, which the compiler cannot see is 0,
+// so it must round the operation there and cannot look through it to its operands. (`df_canary`
+// checks every transform on the device; `gpu::canary::opaque_pins` lists the pins.)
 
 fn opaque(x: f32) -> f32 {
     return bitcast<f32>(bitcast<u32>(x) ^ P.zero);
@@ -202,32 +204,47 @@ fn opaque(x: f32) -> f32 {
 
 fn df_split(a: f32) -> vec2<f32> {
     let h = bitcast<f32>(bitcast<u32>(a) & 0xfffff000u);
-    return vec2<f32>(h, a - h);
+    return vec2<f32>(h, opaque(a - h));
 }
 
+// Knuth's two_sum: s + e = a + b exactly.
 fn two_sum(a: f32, b: f32) -> vec2<f32> {
     let s = opaque(a + b);
     let bb = opaque(s - a);
-    return vec2<f32>(s, (a - (s - bb)) + (b - bb));
+    let aa = opaque(s - bb);
+    let ea = opaque(a - aa);
+    let eb = opaque(b - bb);
+    return vec2<f32>(s, opaque(ea + eb));
 }
 
+// Dekker's fast two_sum, for |a| ≥ |b|: s + e = a + b exactly.
 fn quick_two_sum(a: f32, b: f32) -> vec2<f32> {
     let s = opaque(a + b);
-    return vec2<f32>(s, b - (s - a));
+    let bb = opaque(s - a);
+    return vec2<f32>(s, opaque(b - bb));
 }
 
+// p + e = a·b exactly (the split halves' products are exact, each sum of them too).
 fn two_prod(a: f32, b: f32) -> vec2<f32> {
     let p = opaque(a * b);
     let x = df_split(a);
     let y = df_split(b);
-    return vec2<f32>(p, ((x.x * y.x - p) + x.x * y.y + x.y * y.x) + x.y * y.y);
+    let hh = opaque(x.x * y.x);
+    let hl = opaque(x.x * y.y);
+    let lh = opaque(x.y * y.x);
+    let ll = opaque(x.y * y.y);
+    let e1 = opaque(hh - p);
+    let e2 = opaque(e1 + hl);
+    let e3 = opaque(e2 + lh);
+    return vec2<f32>(p, opaque(e3 + ll));
 }
 
+// The accurate sum of two double-floats (both parts' errors kept).
 fn df_add(a: vec2<f32>, b: vec2<f32>) -> vec2<f32> {
     let s = two_sum(a.x, b.x);
     let t = two_sum(a.y, b.y);
-    let u = quick_two_sum(s.x, s.y + t.x);
-    return quick_two_sum(u.x, t.y + u.y);
+    let u = quick_two_sum(s.x, opaque(s.y + t.x));
+    return quick_two_sum(u.x, opaque(t.y + u.y));
 }
 
 fn df_sub(a: vec2<f32>, b: vec2<f32>) -> vec2<f32> {
@@ -236,7 +253,22 @@ fn df_sub(a: vec2<f32>, b: vec2<f32>) -> vec2<f32> {
 
 fn df_mul(a: vec2<f32>, b: vec2<f32>) -> vec2<f32> {
     let p = two_prod(a.x, b.x);
-    return quick_two_sum(p.x, p.y + (a.x * b.y + a.y * b.x));
+    let cross = opaque(opaque(a.x * b.y) + opaque(a.y * b.x));
+    return quick_two_sum(p.x, opaque(p.y + cross));
+}
+
+// The fixed-point coordinate hi:lo (see the top of this file) moved by dx·scale units of `hi`:
+// the integer part into hi, the fraction into lo, with carry. The product is rounded once and
+// pinned, so that the floor and the fraction are taken of the same value (a product fused into
+// `u - floor(u)` would give a fraction of another number, off by up to half an ulp of u).
+fn fixed_step(hi: u32, lo: u32, dx: f32, scale: f32) -> vec2<u32> {
+    let u = opaque(dx * scale);
+    let fl = floor(u);
+    let frac = opaque(u - fl);
+    let inc = u32(min(frac * 4294967296.0, 4294967040.0));
+    let l = lo + inc;
+    let carry = select(0u, 1u, l < inc);
+    return vec2<u32>(hi + bitcast<u32>(i32(fl)) + carry, l);
 }
 
 fn radius_df(i: u32) -> vec2<f32> {

@@ -112,19 +112,13 @@ fn gather(i: u32) -> Gathered {
     return Gathered(f, t);
 }
 
-// The fixed-point position moved by `dx` (m): the integer part of dx in units of the hi word into
-// hi, the fraction into lo, with carry.
+// The fixed-point position moved by `dx` (m): `fixed_step` (shaders/common.wgsl) on each axis.
 fn drift(b: Body, dx: vec3<f32>) -> Body {
     var m = b;
-    let u = dx * P.sys[sy].drift.xyz;
     for (var k = 0u; k < 3u; k++) {
-        let fl = floor(u[k]);
-        let frac = u[k] - fl;
-        let inc = u32(min(frac * 4294967296.0, 4294967040.0));
-        let lo = m.lo[k] + inc;
-        let carry = select(0u, 1u, lo < inc);
-        m.lo[k] = lo;
-        m.hi[k] = m.hi[k] + bitcast<u32>(i32(fl)) + carry;
+        let x = fixed_step(m.hi[k], m.lo[k], dx[k], P.sys[sy].drift[k]);
+        m.hi[k] = x.x;
+        m.lo[k] = x.y;
     }
     return m;
 }
@@ -159,7 +153,8 @@ fn move_particle(i: u32, fs: FireStep) -> Moved {
         out.part = vec3<f32>(dot(f, vs), dot(f, f), dot(vs, vs));
         v = (1.0 - fs.alpha) * v + fs.mix * f;
     }
-    let dx = v * P.sys[sy].dt;
+    // Pinned, so that the drift and the displacement the list rule watches move by the same dx.
+    let dx = vec3<f32>(opaque(v.x * P.sys[sy].dt), opaque(v.y * P.sys[sy].dt), opaque(v.z * P.sys[sy].dt));
     let disp = b.disp.xyz + dx;
     b = drift(b, dx);
     b.v = vec4<f32>(v, 0.0);

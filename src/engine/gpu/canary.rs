@@ -1,6 +1,8 @@
-//! shaders/canary.wgsl: the double-float error-free transforms run on the device for the host to
-//! check against f64 (tests/gpu.rs), so that a compiler that fuses or reassociates them is caught
-//! by a test of its own, not by pair lists drifting from the CPU's.
+//! shaders/canary.wgsl: the error-free transforms of shaders/common.wgsl run on the device for the
+//! host to check against f64 (tests/gpu.rs), so that a compiler that fuses or reassociates them is
+//! caught by a test of its own, not by pair lists drifting from the CPU's. The same kernel runs
+//! with any one `opaque` pin removed (`run_without_pin`), to show which pins this device's compiler
+//! needs.
 
 use super::bindings::{bind_group, Slot, BINDINGS};
 use super::buffers::{map_read, StepParams};
@@ -11,9 +13,71 @@ use wgpu::util::DeviceExt;
 
 pub const SOURCE: &str = include_str!("../../../shaders/canary.wgsl");
 
-/// For each case (a, b, c, d): two_prod(a, b), two_sum(a, b) and df_mul(a + c, b + d) as the
-/// kernels compute them on the adapter `filter` selects, each as (hi, lo).
-pub fn run(filter: Option<&str>, cases: &[[f32; 4]]) -> Result<Vec<[f32; 6]>> {
+/// What the canary computes for one case (a, b, c, d), each double-float as (hi, lo).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct CanaryOut {
+    pub two_prod: [f32; 2],
+    pub two_sum: [f32; 2],
+    /// quick_two_sum with the larger of a, b in magnitude first.
+    pub quick_two_sum: [f32; 2],
+    /// df_add(a + c, b + d).
+    pub df_add: [f32; 2],
+    /// df_mul(a + c, b + d).
+    pub df_mul: [f32; 2],
+    /// fixed_step from the fixed-point coordinate hi:lo = the bits of (c, d) by a·b units of hi.
+    pub fixed_step: [u32; 2],
+}
+
+/// The canary on the adapter `filter` selects, over `cases`.
+pub fn run(filter: Option<&str>, cases: &[[f32; 4]]) -> Result<Vec<CanaryOut>> {
+    run_with(filter, cases, device::COMMON)
+}
+
+/// Each `opaque` pin of shaders/common.wgsl (each call, not the definition), as the function it
+/// is in and its line.
+pub fn opaque_pins() -> Vec<String> {
+    let mut out = Vec::new();
+    let mut func = "";
+    for line in device::COMMON.lines() {
+        if let Some(rest) = line.strip_prefix("fn ") {
+            func = rest.split('(').next().unwrap_or("");
+        }
+        if func == "opaque" {
+            continue;
+        }
+        for _ in line.matches("opaque(") {
+            out.push(format!("{func}: {}", line.trim()));
+        }
+    }
+    out
+}
+
+/// shaders/common.wgsl with its `k`-th pin (`opaque_pins` order) removed, or None past the last.
+fn without_pin(k: usize) -> Option<String> {
+    let src = device::COMMON;
+    let def = src.find("fn opaque(")? + "fn ".len();
+    let at = src
+        .match_indices("opaque(")
+        .map(|(i, _)| i)
+        .filter(|&i| i != def)
+        .nth(k)?;
+    // `opaque(x)` becomes `(x)`: the parentheses still balance.
+    Some(format!("{}{}", &src[..at], &src[at + "opaque".len()..]))
+}
+
+/// The canary with the `k`-th pin removed, or None past the last pin.
+pub fn run_without_pin(
+    filter: Option<&str>,
+    cases: &[[f32; 4]],
+    k: usize,
+) -> Result<Option<Vec<CanaryOut>>> {
+    match without_pin(k) {
+        Some(src) => Ok(Some(run_with(filter, cases, &src)?)),
+        None => Ok(None),
+    }
+}
+
+fn run_with(filter: Option<&str>, cases: &[[f32; 4]], common: &str) -> Result<Vec<CanaryOut>> {
     let ctx = device::context(filter)?;
     let n = cases.len() as u32;
     if n == 0 || n.div_ceil(WG) > ctx.limits.max_compute_workgroups_per_dimension {
@@ -59,7 +123,8 @@ pub fn run(filter: Option<&str>, cases: &[[f32; 4]]) -> Result<Vec<[f32; 6]>> {
     };
     let main = bind_group(dev, &ctx.bgl_main, 0, pick);
     let scan = bind_group(dev, &ctx.bgl_scan, 1, pick);
-    dispatch(&ctx, &main, &scan, n)?;
+    let source = format!("{}\n{SOURCE}", device::common_source_with(common));
+    dispatch(&ctx, &main, &scan, n, source)?;
     let size = words.len() as u64 * 4;
     let staging = dev.create_buffer(&wgpu::BufferDescriptor {
         label: Some("canary readback"),
@@ -71,24 +136,36 @@ pub fn run(filter: Option<&str>, cases: &[[f32; 4]]) -> Result<Vec<[f32; 6]>> {
     enc.copy_buffer_to_buffer(&red, 0, &staging, 0, size);
     ctx.queue.submit([enc.finish()]);
     let out: Vec<f32> = bytemuck::pod_collect_to_vec(&map_read(&ctx, &staging, size)?);
-    Ok(out
-        .chunks(CANARY_WORDS as usize)
-        .map(|w| std::array::from_fn(|k| w[4 + k]))
-        .collect())
+    Ok(out.chunks(CANARY_WORDS as usize).map(decode).collect())
 }
 
-/// Compile the canary and run it over `n` cases.
+/// One case's words after its inputs (shaders/canary.wgsl's order).
+fn decode(w: &[f32]) -> CanaryOut {
+    let pair = |o: usize| [w[o], w[o + 1]];
+    let word = |o: usize| ((w[o] as u32) << 16) | w[o + 1] as u32;
+    CanaryOut {
+        two_prod: pair(4),
+        two_sum: pair(6),
+        quick_two_sum: pair(8),
+        df_add: pair(10),
+        df_mul: pair(12),
+        fixed_step: [word(14), word(16)],
+    }
+}
+
+/// Compile the canary `source` and run it over `n` cases.
 fn dispatch(
     ctx: &Context,
     g_main: &wgpu::BindGroup,
     g_scan: &wgpu::BindGroup,
     n: u32,
+    source: String,
 ) -> Result<()> {
     let dev = &ctx.device;
     let scope = dev.push_error_scope(wgpu::ErrorFilter::Validation);
     let module = dev.create_shader_module(wgpu::ShaderModuleDescriptor {
         label: Some("canary"),
-        source: wgpu::ShaderSource::Wgsl(format!("{}\n{SOURCE}", device::common_source()).into()),
+        source: wgpu::ShaderSource::Wgsl(source.into()),
     });
     let pipeline = dev.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
         label: Some("df_canary"),
@@ -111,4 +188,35 @@ fn dispatch(
         bail!("the double-float canary failed on {}: {e}", ctx.info.name);
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn each_pin_is_listed_and_removable_alone() {
+        let pins = opaque_pins();
+        // df_split 1, two_sum 6, quick_two_sum 3, two_prod 9, df_add 2, df_mul 4, fixed_step 2.
+        assert_eq!(pins.len(), 27, "{pins:#?}");
+        for f in [
+            "two_sum",
+            "quick_two_sum",
+            "two_prod",
+            "df_add",
+            "fixed_step",
+        ] {
+            assert!(pins.iter().any(|p| p.starts_with(&format!("{f}:"))), "{f}");
+        }
+        let calls = |s: &str| s.matches("opaque(").count();
+        for k in 0..pins.len() {
+            let src = without_pin(k).unwrap();
+            assert_eq!(calls(&src), calls(device::COMMON) - 1, "pin {k}");
+            assert!(
+                src.contains("fn opaque(x: f32)"),
+                "pin {k} took the definition"
+            );
+        }
+        assert!(without_pin(pins.len()).is_none());
+    }
 }

@@ -6,7 +6,8 @@ use anyhow::{anyhow, bail, Context as _, Result};
 use std::collections::HashMap;
 use std::sync::{Arc, Mutex, OnceLock};
 
-const COMMON: &str = include_str!("../../../shaders/common.wgsl");
+/// shaders/common.wgsl as written.
+pub(super) const COMMON: &str = include_str!("../../../shaders/common.wgsl");
 
 use super::bindings::{self, STORAGE_BINDINGS};
 
@@ -242,8 +243,13 @@ fn pipelines(
 /// What every kernel module starts with: the generated constants and bindings, then
 /// shaders/common.wgsl.
 pub(super) fn common_source() -> String {
+    common_source_with(COMMON)
+}
+
+/// `common_source` with `common` in place of shaders/common.wgsl (the canary's pin test).
+pub(super) fn common_source_with(common: &str) -> String {
     format!(
-        "{}\n{}\n{COMMON}",
+        "{}\n{}\n{common}",
         super::shared::prelude(),
         bindings::wgsl()
     )

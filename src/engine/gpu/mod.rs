@@ -39,6 +39,8 @@ mod shared;
 mod steps;
 mod traits;
 
+pub use canary::{opaque_pins, CanaryOut};
+
 use super::{Batch, Engine, ListSchedule, Physics, State, Sums};
 use crate::cell::Cell;
 use anyhow::{bail, Result};
@@ -145,11 +147,21 @@ pub fn open_batch(
     )?)))
 }
 
-/// The double-float error-free transforms as the kernels compute them on the adapter `adapter`
-/// (else TRIAX_ADAPTER, else the first hardware GPU): for each case (a, b, c, d), two_prod(a, b),
-/// two_sum(a, b) and df_mul(a + c, b + d), each as (hi, lo), for a check against f64.
-pub fn df_canary(adapter: Option<&str>, cases: &[[f32; 4]]) -> Result<Vec<[f32; 6]>> {
+/// The error-free transforms as the kernels compute them on the adapter `adapter` (else
+/// TRIAX_ADAPTER, else the first hardware GPU), for each case (a, b, c, d), for a check against
+/// f64 (`CanaryOut` says what each is).
+pub fn df_canary(adapter: Option<&str>, cases: &[[f32; 4]]) -> Result<Vec<CanaryOut>> {
     canary::run(adapter_filter(adapter).as_deref(), cases)
+}
+
+/// `df_canary` with the `k`-th `opaque` pin of shaders/common.wgsl removed (`opaque_pins`
+/// names them), or None past the last: which pins this adapter's compiler needs.
+pub fn df_canary_without_pin(
+    adapter: Option<&str>,
+    cases: &[[f32; 4]],
+    k: usize,
+) -> Result<Option<Vec<CanaryOut>>> {
+    canary::run_without_pin(adapter_filter(adapter).as_deref(), cases, k)
 }
 
 /// Every adapter wgpu sees, each with the limits that size an engine on it and the largest

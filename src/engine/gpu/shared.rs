@@ -78,8 +78,8 @@ shared! {
     MODE_DECIDE = 1;
     MODE_IDLE = 2;
     /// Words per case of the double-float canary (shaders/canary.wgsl): a, b, c, d in, then
-    /// two_prod(a, b), two_sum(a, b) and df_mul(a + c, b + d) out.
-    CANARY_WORDS = 12;
+    /// two_prod, two_sum, quick_two_sum, df_add, df_mul (two words each) and fixed_step (four).
+    CANARY_WORDS = 18;
 }
 
 /// The WGSL prelude: one `const NAME: u32 = …u;` per entry of [`TABLE`].
