@@ -138,13 +138,6 @@ fn with_history(s: &mut State, kn: f64, mu: f64, frac: f64, seed: u64) {
         .collect();
 }
 
-fn max_abs_diff(a: &[[f64; 3]], b: &[[f64; 3]]) -> f64 {
-    a.iter()
-        .zip(b)
-        .flat_map(|(x, y)| (0..3).map(move |k| (x[k] - y[k]).abs()))
-        .fold(0.0, f64::max)
-}
-
 fn rel(a: f64, b: f64) -> f64 {
     (a - b).abs() / b.abs().max(1e-300)
 }
@@ -186,11 +179,119 @@ fn gpu_finds_exactly_the_cpu_pairs() {
     }
 }
 
+// ---- The f32 arithmetic's error budget (the parity bars below are derived from it) ----
+// In units of U, the unit roundoff of f32 (2^-24): a correctly rounded +, -, × errs by at most
+// U relative. Vulkan (and WGSL) let a device round x/y within 2.5 ulp and inverseSqrt within 2 ulp,
+// sqrt inherited from 1/inverseSqrt; an ulp is at most 2U, so a quotient errs by 5U and a root by
+// 4U + 5U = 9U. Lavapipe rounds both correctly; NVIDIA's are approximate. Each budget below adds
+// the errors of the operations of shaders/forces.wgsl on its path (the double-float geometry from
+// exact fixed-point positions contributes ~2^-44: nothing at this scale).
+
+/// f32 unit roundoff.
+const U: f64 = 1.0 / 16777216.0;
+const DIV: f64 = 5.0;
+const SQRT: f64 = 9.0;
+/// The branch length d = sqrt(d2.x): d2's dropped low part U/2, the root's own SQRT.
+const D: f64 = 0.5 + SQRT;
+/// The normal force kn·e/(R + d): e rounded once (1), R + d (R's rounding 1, d, the sum 1), the
+/// quotient, the product with kn (1).
+const FN: f64 = 1.0 + (1.0 + D + 1.0) + DIV + 1.0;
+/// The normal n = x/d: x rounded once (1), d, the quotient.
+const NORMAL: f64 = 1.0 + D + DIV;
+/// A spring that sticks, relative to its magnitude: its f32 storage (1), the removal of its
+/// normal part (dot 3, x 1, the difference 1), the rescaling sqrt(num/den) (num 5, den 6, the
+/// quotient, the root halving them and adding its own, the product 1), the increment's sum (1).
+const STICK: f64 = 1.0 + 5.0 + ((5.0 + 6.0 + DIV) / 2.0 + SQRT + 1.0) + 1.0;
+/// A spring that slides, relative to μ·fn: its direction as a sticking one's, its magnitude
+/// μ·fn·(1/|f|)·|f| (cap FN + 1, |f| from f·f 3/2 and the root, the quotient, the product 1).
+const SLIDE: f64 = STICK + (FN + 1.0) + (1.5 + SQRT) + DIV + 1.0;
+/// The spring increment kt·dt·vt relative to kt·dt·(|v_i| + |v_j| + r_i|ω_i| + r_j|ω_j| + |ε̇ s|):
+/// the f32 velocities (1), their differences (1), ω × n (n, the cross 2), vt's normal part
+/// (dot 3, the quotient), the products with kt·dt (2).
+const INCREMENT: f64 = 1.0 + 1.0 + (NORMAL + 2.0) + (3.0 + DIV) + 2.0;
+
+/// What the budget allows each quantity of one force pass to differ from the f64 reference by:
+/// each particle's force and torque (per component) and each contact's spring after the pass,
+/// and the net contact force (per component).
+struct Budget {
+    force: Vec<f64>,
+    torque: Vec<f64>,
+    spring: Vec<f64>,
+    net: f64,
+}
+
+/// The budget of the force pass that took the state `s` (its positions and velocities) to the
+/// springs `after` (the reference engine's contacts after the step, in order), at the strain
+/// rate `rate`. Per contact c, with w_c the increment's velocity scale: the spring errs by
+/// e_s ≤ SLIDE·U·(|ft_c| + w_c) + INCREMENT·U·w_c, the force by (FN + NORMAL + 1)·U·fn_c + e_s,
+/// its torque cross(n, f_c)·r by (NORMAL + 2 + 1)·U·(|ft_c| + w_c) + e_s (n, the cross, the
+/// radius). The gather sums m contacts in f32: γ_(m-1) ≤ (m - 1)·U of Σ|f_c|, the same on
+/// every device (correctly rounded sums), which also bounds the net force: each slot is added to
+/// one sphere and subtracted from the other, so only the gathers' rounding remains.
+fn force_budget(s: &State, after: &[ContactHistory], phys: &Physics, rate: [f64; 3]) -> Budget {
+    let n = s.len();
+    let (mut mag, mut tmag, mut err, mut terr) =
+        (vec![0.0; n], vec![0.0; n], vec![0.0; n], vec![0.0; n]);
+    let mut m = vec![0usize; n];
+    let mut spring = Vec::with_capacity(after.len());
+    let norm = |v: [f64; 3]| (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt();
+    for c in after {
+        let (i, j) = (c.i as usize, c.j as usize);
+        let (ds, dx) = s.cell.branch(&s.pos[i], &s.pos[j]);
+        let fn_c = phys.law.kn * (s.radius[i] + s.radius[j] - norm(dx)).max(0.0);
+        let affine: [f64; 3] = std::array::from_fn(|k| rate[k] * ds[k]);
+        let w_c = phys.law.kt
+            * phys.dt
+            * (norm(s.vel[i])
+                + norm(s.vel[j])
+                + s.radius[i] * norm(s.omega[i])
+                + s.radius[j] * norm(s.omega[j])
+                + norm(affine));
+        // The old spring is at most the new one plus the increment.
+        let t_c = norm(c.ft) + w_c;
+        let e_s = SLIDE * U * t_c + INCREMENT * U * w_c;
+        spring.push(e_s);
+        let e_f = (FN + NORMAL + 1.0) * U * fn_c + e_s;
+        let e_t = (NORMAL + 2.0 + 1.0) * U * t_c + e_s;
+        for (p, r) in [(i, s.radius[i]), (j, s.radius[j])] {
+            m[p] += 1;
+            mag[p] += fn_c + t_c;
+            tmag[p] += r * t_c;
+            err[p] += e_f;
+            terr[p] += r * e_t;
+        }
+    }
+    let sum_err = |p: usize, x: f64| m[p].saturating_sub(1) as f64 * U * x;
+    Budget {
+        force: (0..n).map(|p| err[p] + sum_err(p, mag[p])).collect(),
+        torque: (0..n).map(|p| terr[p] + sum_err(p, tmag[p])).collect(),
+        spring,
+        net: (0..n).map(|p| sum_err(p, mag[p])).sum(),
+    }
+}
+
+/// The largest ratio of |a - b| (per component) to its bound, with the index it is at.
+fn worst_ratio(a: &[[f64; 3]], b: &[[f64; 3]], bound: &[f64]) -> (f64, usize) {
+    let mut worst = (0.0, 0);
+    for (p, ((x, y), &e)) in a.iter().zip(b).zip(bound).enumerate() {
+        let r = (0..3).map(|k| (x[k] - y[k]).abs()).fold(0.0, f64::max) / e;
+        if r > worst.0 {
+            worst = (r, p);
+        }
+    }
+    worst
+}
+
 #[test]
 fn gpu_forces_match_cpu() {
+    // One force pass on a dense state with springs, sliding ones included, against the f64
+    // engine: every sphere's force and torque and every contact's spring within the f32 budget
+    // above, which holds for any device Vulkan allows and still catches a law that is wrong by
+    // a few per cent of one step's spring increment (kt 3 % short) or drops ω × n. The speeds
+    // make the increment large enough for that (0.2 m/s, 200 rad/s: ~0.4 N on ~270 N forces).
     let phys = physics(0.5);
     let mut s = lattice(10, 4.0e-3, (1.7e-3, 2.2e-3), 0.2, 11);
-    randomise_motion(&mut s, 0.02, 20.0, 12);
+    randomise_motion(&mut s, 0.2, 200.0, 12);
     with_history(&mut s, phys.law.kn, phys.law.friction, 1.3, 13);
     assert!(s.contacts.len() > 500, "{} contacts", s.contacts.len());
     let Some(mut g) = gpu(&s, phys) else { return };
@@ -200,50 +301,43 @@ fn gpu_forces_match_cpu() {
     cpu.advance(1, rate).unwrap();
     let (fg, tg) = g.forces().unwrap();
     let (fc, tc) = cpu.forces().unwrap();
-    let sc = cpu.sums().unwrap();
-    let mean_fn = sc.sum_normal_force / sc.n_contacts as f64;
-    let mean_r = s.radius.iter().sum::<f64>() / s.len() as f64;
-    let ef = max_abs_diff(&fg, &fc) / mean_fn;
-    let et = max_abs_diff(&tg, &tc) / (mean_fn * mean_r);
-    println!(
-        "force error {ef:.2e}, torque error {et:.2e} of the mean contact force ({mean_fn:.3e} N)"
-    );
-    // Measured 5.5e-7 on lavapipe (f32 forces from double-float geometry): 4.6× margin.
-    assert!(
-        ef <= 2.5e-6,
-        "force error {ef:.3e} of the mean contact force"
-    );
-    // Measured 3.4e-7 on lavapipe: 4.4× margin.
-    assert!(
-        et <= 1.5e-6,
-        "torque error {et:.3e} of mean contact force × mean radius"
-    );
-    // Newton's third law holds by construction: the net contact force vanishes to rounding.
-    let net: [f64; 3] = std::array::from_fn(|k| fg.iter().map(|f| f[k]).sum::<f64>());
-    // Measured 1.1e-9 of mean force × spheres (the f32 sums' rounding): 4.5× margin.
-    assert!(
-        net.iter()
-            .all(|x| x.abs() < 5e-9 * mean_fn * s.len() as f64),
-        "net {net:?}"
-    );
-    // The springs after the step agree too, sliding ones included.
     let (hg, hc) = (g.state().unwrap().contacts, cpu.state().unwrap().contacts);
-    assert_eq!(hg.len(), hc.len());
-    let eh = hg.iter().zip(&hc).map(|(a, b)| {
-        (0..3)
-            .map(|k| (a.ft[k] - b.ft[k]).abs())
-            .fold(0.0, f64::max)
-    });
-    let eh = eh.fold(0.0, f64::max) / mean_fn;
+    let key = |h: &[ContactHistory]| h.iter().map(|c| (c.i, c.j)).collect::<Vec<_>>();
+    assert_eq!(key(&hg), key(&hc));
+    let b = force_budget(&s, &hc, &phys, rate);
+    let (rf, pf) = worst_ratio(&fg, &fc, &b.force);
+    let (rt, pt) = worst_ratio(&tg, &tc, &b.torque);
+    let ft = |h: &[ContactHistory]| h.iter().map(|c| c.ft).collect::<Vec<_>>();
+    let (rs, ps) = worst_ratio(&ft(&hg), &ft(&hc), &b.spring);
+    let net: [f64; 3] = std::array::from_fn(|k| fg.iter().map(|f| f[k]).sum::<f64>());
+    let rn = net.iter().map(|x| x.abs()).fold(0.0, f64::max) / b.net;
     println!(
-        "tangential spring error {eh:.2e}, net force {:.2e} of mean_fn × n",
-        net.iter().map(|x| x.abs()).fold(0.0, f64::max) / (mean_fn * s.len() as f64)
+        "of the f32 budget: force {rf:.3} (sphere {pf}), torque {rt:.3} (sphere {pt}), spring \
+         {rs:.3} (contact {ps}), net force {rn:.2e}"
     );
-    // Measured 1.8e-7 of the mean normal force on lavapipe: 4.3× margin.
-    assert!(eh <= 8e-7, "tangential spring error {eh:.3e}");
-    let sg = g.sums().unwrap();
+    assert!(rf <= 1.0, "sphere {pf}: force error {rf:.2} of its budget");
+    assert!(rt <= 1.0, "sphere {pt}: torque error {rt:.2} of its budget");
+    assert!(
+        rs <= 1.0,
+        "contact {ps}: spring error {rs:.2} of its budget"
+    );
+    assert!(rn <= 1.0, "net force {net:?}: {rn:.2} of its budget");
+    let (sg, sc) = (g.sums().unwrap(), cpu.sums().unwrap());
+    // Touching is decided in double-float from exact positions (2^-44 of R²): the same set.
     assert_eq!(sg.n_contacts, sc.n_contacts);
-    assert_eq!(sg.n_sliding, sc.n_sliding);
+    // Sliding is decided in f32 (|f|² against (μ fn)², within the budget SLIDE): a spring that
+    // sits on the cap may go either way, ±1.
+    assert!(
+        sg.n_sliding.abs_diff(sc.n_sliding) <= 1,
+        "sliding gpu {} cpu {}",
+        sg.n_sliding,
+        sc.n_sliding
+    );
+    assert!(
+        sc.n_sliding > 50,
+        "{} sliding: too few to test the cap",
+        sc.n_sliding
+    );
 }
 
 #[test]
@@ -275,13 +369,12 @@ fn gpu_history_survives_rebuild() {
     println!("springs at open: worst deviation {open_err:.2e} of each spring's largest component");
     for (a, b) in opened.iter().zip(&reference) {
         assert_eq!((a.i, a.j), (b.i, b.j));
+        // The f32 budget of a spring through one pass (`SLIDE`: storage, projection, cap), of
+        // its magnitude: ~6e-6. (Lavapipe, which rounds its roots and quotients correctly,
+        // measures 5.7e-8 of the largest component: the storage's half ulp.)
+        let m = b.ft.iter().map(|x| x * x).sum::<f64>().sqrt();
         for k in 0..3 {
-            // Measured 5.7e-8 (half an f32 ulp, the spring's storage): 4.4× margin.
-            assert!(
-                (a.ft[k] - b.ft[k]).abs()
-                    <= 2.5e-7 * b.ft.iter().map(|x| x.abs()).fold(0.0, f64::max),
-                "{a:?} vs {b:?}"
-            );
+            assert!((a.ft[k] - b.ft[k]).abs() <= SLIDE * U * m, "{a:?} vs {b:?}");
         }
     }
     let before = g.rebuilds().unwrap();
