@@ -715,13 +715,15 @@ fn gpu_canary_without_each_pin() {
     let Some(name) = test_adapter() else { return };
     let cases = canary_cases();
     let pins = triax::engine::gpu::opaque_pins();
-    let mut needed = 0;
+    let mut needed = Vec::new();
     for (k, pin) in pins.iter().enumerate() {
         let out = triax::engine::gpu::df_canary_without_pin(Some(&name), &cases, k)
             .unwrap()
             .expect("one run per listed pin");
         let (faults, _, _) = canary_faults(&cases, &out);
-        needed += !faults.is_empty() as usize;
+        if !faults.is_empty() {
+            needed.push(format!("{k} ({})", pin.split(':').next().unwrap_or("")));
+        }
         let verdict = if faults.is_empty() {
             "not needed here".to_string()
         } else {
@@ -729,7 +731,12 @@ fn gpu_canary_without_each_pin() {
         };
         println!("pin {k:2} {pin}\n        {verdict}");
     }
-    println!("{needed} of {} pins needed on {name}", pins.len());
+    println!(
+        "{} of {} pins needed on {name}: {}",
+        needed.len(),
+        pins.len(),
+        needed.join(", ")
+    );
     assert!(
         triax::engine::gpu::df_canary_without_pin(Some(&name), &cases, pins.len())
             .unwrap()

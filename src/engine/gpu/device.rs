@@ -82,6 +82,18 @@ pub fn describe_adapter(a: &wgpu::Adapter) -> String {
     )
 }
 
+/// The optional features the engine can use, as `triax devices` says them.
+pub fn describe_features(a: &wgpu::Adapter) -> String {
+    let f = a.features();
+    let yes = |x: wgpu::Features| if f.contains(x) { "yes" } else { "no" };
+    format!(
+        "features: shader f64 {}, timestamp queries {} (inside passes {})",
+        yes(wgpu::Features::SHADER_F64),
+        yes(wgpu::Features::TIMESTAMP_QUERY),
+        yes(wgpu::Features::TIMESTAMP_QUERY_INSIDE_PASSES)
+    )
+}
+
 pub fn is_real(a: &wgpu::Adapter) -> bool {
     !matches!(a.get_info().device_type, wgpu::DeviceType::Cpu)
 }

@@ -172,9 +172,10 @@ pub fn describe_devices() -> Result<Vec<String>> {
         .map(|a| {
             let granted = device::granted(&a.limits());
             format!(
-                "{}\n  {}",
+                "{}\n  {}\n  {}",
                 device::describe_adapter(a),
-                limits::describe(&granted, buffers::PAIR_GROUPS_X)
+                limits::describe(&granted, buffers::PAIR_GROUPS_X),
+                device::describe_features(a)
             )
         })
         .collect())
