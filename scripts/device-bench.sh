@@ -14,8 +14,9 @@
 #  (3) `triax shear` CTC alone against `triax paper`'s batched CTC (cmp of the series);
 #  (4) benches under /usr/bin/time (host time against wall: host-bound?) at 1000 spheres (the
 #      1000-sphere sample) and 8000 (the paper's; rebuild_check_every 20 and 1), 8000 x 8 systems,
-#      512 000 and the largest tiling under the NVIDIA adapter's limit, and the CPU engine at every
-#      thread of the machine on the same 8000;
+#      8000 with per-kernel timestamps (TRIAX_GPU_TIMESTAMPS=1: GPU time by phase), 512 000 and the
+#      largest tiling under the NVIDIA adapter's limit, and the CPU engine at every thread of the
+#      machine on the same 8000;
 #  (5) the paper to 2 % axial strain.
 # Limits add up to under 6 minutes. Everything it needs travels in one ignored folder, dev/ (stripped
 # binaries, the samples, the Vulkan loader packages, what was packed). It returns summary.json (the
@@ -127,10 +128,11 @@ bench_entry() { # bench_entry NAME
         "$host" "$(kernel_times "$j")"
 }
 
-# The bench's per-kernel GPU times ("kernels": [...] of its JSON), else null.
+# The bench's time a step by phase, µs ("phases" of its JSON: the GPU's from timestamp queries,
+# the CPU's from its clock), else null.
 kernel_times() {
     local k
-    k=$([ -f "$1" ] && tr -d '\n' <"$1" | grep -o '"kernels": *\[[^]]*\]' | head -n 1 | sed 's/^"kernels": *//')
+    k=$([ -f "$1" ] && tr -d '\n' <"$1" | grep -o '"phases": *{[^}]*}' | head -n 1 | sed 's/^"phases": *//')
     printf '%s' "${k:-null}"
 }
 
@@ -371,8 +373,8 @@ run() {
     preflight >"$RES/preflight.log" 2>&1
     timeout 30 "$T" devices >"$RES/devices.txt" 2>&1
     cat "$RES/devices.txt"
-    # The chosen adapter's line of `triax devices` and its limits line after it.
-    ADAPTER=$(grep -i -A 1 -m 1 "$TRIAX_ADAPTER" "$RES/devices.txt" | tr -s ' \n' ' ')
+    # The chosen adapter's line of `triax devices`, and its limits and features lines after it.
+    ADAPTER=$(grep -i -A 2 -m 1 "$TRIAX_ADAPTER" "$RES/devices.txt" | tr -s ' \n' ' ')
     if [ -z "$ADAPTER" ]; then
         echo "no adapter named like $TRIAX_ADAPTER: stopping before any GPU time is spent on runs"
         cat "$RES/preflight.log"
@@ -403,11 +405,12 @@ run() {
     # 3. CTC alone against the paper's batched CTC, same sample and strain (the paper is step 5).
     step 35 shear-ctc "$T" shear configs/paper.toml --sample "$S" --path ctc --backend gpu --out "$RES/shear-ctc" \
         --set shear.max_axial_strain=$STRAIN
-    # 4. Benches (111 s).
-    bench() { # bench NAME LIMIT SAMPLE N STEPS [ARGS...]
-        local name=$1 limit=$2 sample=$3 n=$4 k=$5
+    # 4. Benches (123 s).
+    bench() { # [STAMPS=1] bench NAME LIMIT SAMPLE N STEPS [ARGS...]
+        local name=$1 limit=$2 sample=$3 n=$4 k=$5 pre=(env)
         shift 5
-        step "$limit" "$name" "$T" bench --sample "$sample" --particles "$n" --steps "$k" \
+        [ -n "${STAMPS:-}" ] && pre+=(TRIAX_GPU_TIMESTAMPS=1)
+        step "$limit" "$name" "${pre[@]}" "$T" bench --sample "$sample" --particles "$n" --steps "$k" \
             --json "$RES/$name.json" "$@"
     }
     gpubench() { # gpubench NAME LIMIT SAMPLE N STEPS [ARGS...]
@@ -418,6 +421,9 @@ run() {
     gpubench bench-$mid 12 "$S" $mid $steps_mid
     gpubench bench-$mid-check1 12 "$S" $mid $steps_mid --set run.rebuild_check_every=1
     gpubench bench-$mid-x8 15 "$S" $mid $steps_mid --systems 8
+    # The same 8000 with a timestamp after every dispatch: the GPU time of each phase of a step
+    # (its steps/s is not the clean one: the stamps cost copies).
+    STAMPS=1 gpubench bench-$mid-kernels 12 "$S" $mid $steps_mid
     # The CPU engine on every thread of this machine, on the same sample.
     CPU_BENCH=bench-cpu-$mid
     bench "$CPU_BENCH" 20 "$S" $mid $steps_cpu --backend cpu --threads 0
@@ -425,7 +431,7 @@ run() {
     if [ -n "$big" ]; then
         # The largest k³ tiling of the 8000-sphere sample under the chosen adapter's one-system
         # limit (its line of `triax devices`, not the first adapter's).
-        most=$(grep -i -A 1 "$TRIAX_ADAPTER" "$RES/devices.txt" | grep -o 'at most [0-9]*' | head -n 1 | grep -o '[0-9]*$')
+        most=$(grep -i -A 2 "$TRIAX_ADAPTER" "$RES/devices.txt" | grep -o 'at most [0-9]*' | head -n 1 | grep -o '[0-9]*$')
         k=1
         while [ $((8000 * (k + 1) ** 3)) -le "${most:-0}" ]; do k=$((k + 1)); done
         [ $k -gt 4 ] && gpubench bench-largest 25 "$S" $((8000 * k ** 3)) 100

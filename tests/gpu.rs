@@ -913,6 +913,42 @@ fn gpu_pipelined_readbacks_keep_their_order_through_an_overflow() {
     assert_eq!(last.n_contacts, cpu.sums().unwrap().n_contacts);
 }
 
+#[test]
+fn gpu_kernel_timestamps_leave_the_run_exact() {
+    // Timing every kernel (`time_kernels`, TRIAX_GPU_TIMESTAMPS=1) writes timestamps between the
+    // dispatches and nothing else: the run is bit for bit the untimed one, every phase of a step
+    // gets time, and the phases' GPU time fits in the wall time the steps took.
+    let phys = physics(0.5);
+    let mut s = lattice(8, 4.0e-3, (1.6e-3, 2.2e-3), 0.2, 41);
+    randomise_motion(&mut s, 0.05, 10.0, 42);
+    let rate = [-0.3, -0.3, -0.3];
+    let Some(mut a) = gpu(&s, phys) else { return };
+    let mut b = gpu(&s, phys).unwrap();
+    if !b.time_kernels() {
+        eprintln!("skipping: the test adapter has no timestamp queries inside passes");
+        return;
+    }
+    let before = Engine::phase_times(&b).unwrap();
+    let t = std::time::Instant::now();
+    let rb = run_sums(&mut b, 20, rate);
+    let after = Engine::phase_times(&b).unwrap();
+    let wall = t.elapsed().as_secs_f64();
+    assert_eq!(run_sums(&mut a, 20, rate), rb);
+    assert_eq!(a.state().unwrap(), b.state().unwrap());
+    let d = after.since(before);
+    println!("GPU time of 200 steps: {d:?}, wall {wall:.3} s");
+    // Steps submitted: the 200, and those replayed after a guard fired (this start is violent).
+    assert!(d.steps >= 200, "{d:?}");
+    assert!(
+        d.force > 0.0 && d.particle > 0.0 && d.sums > 0.0 && d.rebuild > 0.0,
+        "{d:?}"
+    );
+    assert!(
+        d.force + d.particle + d.sums + d.rebuild <= wall,
+        "{d:?} in {wall} s"
+    );
+}
+
 /// Throughput on a dense 8000-sphere packing, next to the CPU engine on the same state:
 /// `cargo test --release --test gpu -- --ignored --nocapture gpu_benchmark`.
 #[test]

@@ -24,6 +24,8 @@ pub struct Context {
     pipelines: HashMap<&'static str, wgpu::ComputePipeline>,
     /// The pipeline layouts: groups 0 and 1, and groups 0 to 2 (`neighbours::USES_ARGS`).
     pub layouts: [wgpu::PipelineLayout; 2],
+    /// The device has timestamp queries inside passes (`timing`).
+    pub timestamps: bool,
 }
 
 impl Context {
@@ -181,9 +183,15 @@ fn build(adapter: wgpu::Adapter) -> Result<Context> {
         );
     }
     let limits = granted(&have);
+    let stamps = wgpu::Features::TIMESTAMP_QUERY | wgpu::Features::TIMESTAMP_QUERY_INSIDE_PASSES;
+    let timestamps = adapter.features().contains(stamps);
     let (device, queue) = pollster::block_on(adapter.request_device(&wgpu::DeviceDescriptor {
         label: Some("triax"),
-        required_features: wgpu::Features::empty(),
+        required_features: if timestamps {
+            stamps
+        } else {
+            wgpu::Features::empty()
+        },
         required_limits: limits.clone(),
         experimental_features: Default::default(),
         memory_hints: wgpu::MemoryHints::Performance,
@@ -218,6 +226,7 @@ fn build(adapter: wgpu::Adapter) -> Result<Context> {
         bgl_args,
         pipelines,
         layouts,
+        timestamps,
     })
 }
 

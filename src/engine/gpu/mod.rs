@@ -37,6 +37,7 @@ mod reduce;
 mod replay;
 mod shared;
 mod steps;
+mod timing;
 mod traits;
 
 pub use canary::{opaque_pins, CanaryOut};
@@ -208,6 +209,8 @@ pub struct GpuEngine {
     free: Vec<wgpu::Buffer>,
     /// Guards that halted the engine between decisions (`engine::ListRule`), replayed.
     replays: u64,
+    /// The kernels' GPU times, when asked for (`timing`).
+    timing: Option<timing::Timing>,
 }
 
 impl GpuEngine {
@@ -274,7 +277,11 @@ impl GpuEngine {
         // list that needs more overflows at its first build and fails there with the numbers.
         let cap = cap.min(limits::max_pair_slots(&ctx.limits, pair_x) / nsys);
         let b = Buffers::new(&ctx, states, phys, cap, ncell_cap, pair_x)?;
+        let timing = timing::Timing::asked()
+            .then(|| timing::Timing::open(&ctx))
+            .flatten();
         let mut e = GpuEngine {
+            timing,
             ctx,
             b,
             phys: phys[0],
@@ -294,6 +301,16 @@ impl GpuEngine {
         e.evaluate_now();
         e.sync()?;
         Ok(e)
+    }
+
+    /// Time every kernel from now on (as TRIAX_GPU_TIMESTAMPS=1 does from the open), where the
+    /// adapter has timestamp queries inside passes: `Engine::phase_times` then gives their GPU
+    /// time by phase. Returns whether it does.
+    pub fn time_kernels(&mut self) -> bool {
+        if self.timing.is_none() {
+            self.timing = timing::Timing::open(&self.ctx);
+        }
+        self.timing.is_some()
     }
 
     fn nsys(&self) -> usize {

@@ -4,8 +4,9 @@
 
 use super::buffers::Buffers;
 use super::device::Context;
+use super::timing::Stamps;
 
-pub struct Recorder<'a, 'p> {
+pub struct Recorder<'a, 'p, 't> {
     pub pass: &'a mut wgpu::ComputePass<'p>,
     pub ctx: &'a Context,
     pub b: &'a Buffers,
@@ -13,9 +14,11 @@ pub struct Recorder<'a, 'p> {
     pub dispatches: u64,
     /// The engine runs FIRE (its decision is a dispatch of its own).
     pub fire: bool,
+    /// Timestamps after each dispatch, when the engine times its kernels (`timing`).
+    pub stamps: Option<Stamps<'t>>,
 }
 
-impl Recorder<'_, '_> {
+impl Recorder<'_, '_, '_> {
     /// Bind what stays bound through the pass: the first scan selector and the indirect
     /// arguments (bind groups persist across pipelines, so a step rebinds group 0 alone).
     pub fn begin(&mut self) {
@@ -40,14 +43,14 @@ impl Recorder<'_, '_> {
     pub fn control(&mut self, name: &str) {
         self.pass.set_pipeline(self.ctx.pipeline(name));
         self.pass.dispatch_workgroups(1, 1, 1);
-        self.dispatches += 1;
+        self.done(name);
     }
 
     /// `groups` workgroups for every system (the system is the z index).
     pub fn direct(&mut self, name: &str, groups: u32) {
         self.pass.set_pipeline(self.ctx.pipeline(name));
         self.pass.dispatch_workgroups(groups, 1, self.b.nsys);
-        self.dispatches += 1;
+        self.done(name);
     }
 
     /// Dispatch `groups` workgroups of a per-particle kernel on the 2-D grid of the pair kernels
@@ -57,7 +60,7 @@ impl Recorder<'_, '_> {
         self.pass.set_pipeline(self.ctx.pipeline(name));
         self.pass
             .dispatch_workgroups(groups.min(x), groups.div_ceil(x), self.b.nsys);
-        self.dispatches += 1;
+        self.done(name);
     }
 
     /// Dispatch with the workgroup count in argument class `class` (see `buffers::ARGS_*`).
@@ -65,6 +68,14 @@ impl Recorder<'_, '_> {
         self.pass.set_pipeline(self.ctx.pipeline(name));
         self.pass
             .dispatch_workgroups_indirect(&self.b.args, class as u64 * 12);
+        self.done(name);
+    }
+
+    /// A dispatch of `name` was recorded: count it, and stamp it when timing.
+    fn done(&mut self, name: &str) {
         self.dispatches += 1;
+        if let Some(s) = &mut self.stamps {
+            s.stamp(self.pass, name);
+        }
     }
 }

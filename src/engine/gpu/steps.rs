@@ -40,17 +40,28 @@ impl GpuEngine {
         enc: &mut wgpu::CommandEncoder,
         record: impl FnOnce(&mut Recorder),
     ) {
+        if let Some(t) = &self.timing {
+            // Stamps that cannot be read are lost times, not a failed step.
+            let _ = t.before_pass(&self.ctx);
+        }
         let mut pass = enc.begin_compute_pass(&Default::default());
+        let stamps = self.timing.as_ref().map(|t| t.begin(&mut pass));
         let mut r = Recorder {
             pass: &mut pass,
             ctx: &self.ctx,
             b: &self.b,
             dispatches: 0,
             fire: self.phys.fire.is_some(),
+            stamps,
         };
         r.begin();
         record(&mut r);
         self.dispatches.fetch_add(r.dispatches, Relaxed);
+        let stamps = r.stamps.take();
+        drop(pass);
+        if let (Some(t), Some(s)) = (&self.timing, stamps) {
+            t.end(&self.ctx, enc, s);
+        }
     }
 
     /// Record one compute pass with `record` and submit it.
@@ -195,6 +206,9 @@ impl GpuEngine {
                 }
             }
             self.ctx.queue.write_buffer(&self.b.step, 0, &bytes);
+            if let Some(t) = &self.timing {
+                t.count_steps(m as u64);
+            }
             self.submit_pass(|r| {
                 for (i, &d) in decide.iter().enumerate() {
                     r.params(i);

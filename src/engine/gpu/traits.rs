@@ -57,6 +57,10 @@ impl Engine for GpuEngine {
     fn counters(&self) -> crate::engine::Counters {
         Batch::counters(self)
     }
+
+    fn phase_times(&self) -> Option<crate::engine::PhaseTimes> {
+        Batch::phase_times(self)
+    }
 }
 
 impl Batch for GpuEngine {
@@ -145,5 +149,11 @@ impl Batch for GpuEngine {
             submits: self.submits.load(Relaxed),
             readback_bytes: self.readback_bytes.load(Relaxed),
         }
+    }
+
+    /// The kernels' GPU time by phase, when the engine times them (`timing`); None otherwise,
+    /// and where the stamps could not be read.
+    fn phase_times(&self) -> Option<crate::engine::PhaseTimes> {
+        self.timing.as_ref()?.times(&self.ctx).ok()
     }
 }
