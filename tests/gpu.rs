@@ -138,13 +138,6 @@ fn with_history(s: &mut State, kn: f64, mu: f64, frac: f64, seed: u64) {
         .collect();
 }
 
-fn max_abs_diff(a: &[[f64; 3]], b: &[[f64; 3]]) -> f64 {
-    a.iter()
-        .zip(b)
-        .flat_map(|(x, y)| (0..3).map(move |k| (x[k] - y[k]).abs()))
-        .fold(0.0, f64::max)
-}
-
 fn rel(a: f64, b: f64) -> f64 {
     (a - b).abs() / b.abs().max(1e-300)
 }
@@ -186,11 +179,119 @@ fn gpu_finds_exactly_the_cpu_pairs() {
     }
 }
 
+// ---- The f32 arithmetic's error budget (the parity bars below are derived from it) ----
+// In units of U, the unit roundoff of f32 (2^-24): a correctly rounded +, -, × errs by at most
+// U relative. Vulkan (and WGSL) let a device round x/y within 2.5 ulp and inverseSqrt within 2 ulp,
+// sqrt inherited from 1/inverseSqrt; an ulp is at most 2U, so a quotient errs by 5U and a root by
+// 4U + 5U = 9U. Lavapipe rounds both correctly; NVIDIA's are approximate. Each budget below adds
+// the errors of the operations of shaders/forces.wgsl on its path (the double-float geometry from
+// exact fixed-point positions contributes ~2^-44: nothing at this scale).
+
+/// f32 unit roundoff.
+const U: f64 = 1.0 / 16777216.0;
+const DIV: f64 = 5.0;
+const SQRT: f64 = 9.0;
+/// The branch length d = sqrt(d2.x): d2's dropped low part U/2, the root's own SQRT.
+const D: f64 = 0.5 + SQRT;
+/// The normal force kn·e/(R + d): e rounded once (1), R + d (R's rounding 1, d, the sum 1), the
+/// quotient, the product with kn (1).
+const FN: f64 = 1.0 + (1.0 + D + 1.0) + DIV + 1.0;
+/// The normal n = x/d: x rounded once (1), d, the quotient.
+const NORMAL: f64 = 1.0 + D + DIV;
+/// A spring that sticks, relative to its magnitude: its f32 storage (1), the removal of its
+/// normal part (dot 3, x 1, the difference 1), the rescaling sqrt(num/den) (num 5, den 6, the
+/// quotient, the root halving them and adding its own, the product 1), the increment's sum (1).
+const STICK: f64 = 1.0 + 5.0 + ((5.0 + 6.0 + DIV) / 2.0 + SQRT + 1.0) + 1.0;
+/// A spring that slides, relative to μ·fn: its direction as a sticking one's, its magnitude
+/// μ·fn·(1/|f|)·|f| (cap FN + 1, |f| from f·f 3/2 and the root, the quotient, the product 1).
+const SLIDE: f64 = STICK + (FN + 1.0) + (1.5 + SQRT) + DIV + 1.0;
+/// The spring increment kt·dt·vt relative to kt·dt·(|v_i| + |v_j| + r_i|ω_i| + r_j|ω_j| + |ε̇ s|):
+/// the f32 velocities (1), their differences (1), ω × n (n, the cross 2), vt's normal part
+/// (dot 3, the quotient), the products with kt·dt (2).
+const INCREMENT: f64 = 1.0 + 1.0 + (NORMAL + 2.0) + (3.0 + DIV) + 2.0;
+
+/// What the budget allows each quantity of one force pass to differ from the f64 reference by:
+/// each particle's force and torque (per component) and each contact's spring after the pass,
+/// and the net contact force (per component).
+struct Budget {
+    force: Vec<f64>,
+    torque: Vec<f64>,
+    spring: Vec<f64>,
+    net: f64,
+}
+
+/// The budget of the force pass that took the state `s` (its positions and velocities) to the
+/// springs `after` (the reference engine's contacts after the step, in order), at the strain
+/// rate `rate`. Per contact c, with w_c the increment's velocity scale: the spring errs by
+/// e_s ≤ SLIDE·U·(|ft_c| + w_c) + INCREMENT·U·w_c, the force by (FN + NORMAL + 1)·U·fn_c + e_s,
+/// its torque cross(n, f_c)·r by (NORMAL + 2 + 1)·U·(|ft_c| + w_c) + e_s (n, the cross, the
+/// radius). The gather sums m contacts in f32: γ_(m-1) ≤ (m - 1)·U of Σ|f_c|, the same on
+/// every device (correctly rounded sums), which also bounds the net force: each slot is added to
+/// one sphere and subtracted from the other, so only the gathers' rounding remains.
+fn force_budget(s: &State, after: &[ContactHistory], phys: &Physics, rate: [f64; 3]) -> Budget {
+    let n = s.len();
+    let (mut mag, mut tmag, mut err, mut terr) =
+        (vec![0.0; n], vec![0.0; n], vec![0.0; n], vec![0.0; n]);
+    let mut m = vec![0usize; n];
+    let mut spring = Vec::with_capacity(after.len());
+    let norm = |v: [f64; 3]| (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt();
+    for c in after {
+        let (i, j) = (c.i as usize, c.j as usize);
+        let (ds, dx) = s.cell.branch(&s.pos[i], &s.pos[j]);
+        let fn_c = phys.law.kn * (s.radius[i] + s.radius[j] - norm(dx)).max(0.0);
+        let affine: [f64; 3] = std::array::from_fn(|k| rate[k] * ds[k]);
+        let w_c = phys.law.kt
+            * phys.dt
+            * (norm(s.vel[i])
+                + norm(s.vel[j])
+                + s.radius[i] * norm(s.omega[i])
+                + s.radius[j] * norm(s.omega[j])
+                + norm(affine));
+        // The old spring is at most the new one plus the increment.
+        let t_c = norm(c.ft) + w_c;
+        let e_s = SLIDE * U * t_c + INCREMENT * U * w_c;
+        spring.push(e_s);
+        let e_f = (FN + NORMAL + 1.0) * U * fn_c + e_s;
+        let e_t = (NORMAL + 2.0 + 1.0) * U * t_c + e_s;
+        for (p, r) in [(i, s.radius[i]), (j, s.radius[j])] {
+            m[p] += 1;
+            mag[p] += fn_c + t_c;
+            tmag[p] += r * t_c;
+            err[p] += e_f;
+            terr[p] += r * e_t;
+        }
+    }
+    let sum_err = |p: usize, x: f64| m[p].saturating_sub(1) as f64 * U * x;
+    Budget {
+        force: (0..n).map(|p| err[p] + sum_err(p, mag[p])).collect(),
+        torque: (0..n).map(|p| terr[p] + sum_err(p, tmag[p])).collect(),
+        spring,
+        net: (0..n).map(|p| sum_err(p, mag[p])).sum(),
+    }
+}
+
+/// The largest ratio of |a - b| (per component) to its bound, with the index it is at.
+fn worst_ratio(a: &[[f64; 3]], b: &[[f64; 3]], bound: &[f64]) -> (f64, usize) {
+    let mut worst = (0.0, 0);
+    for (p, ((x, y), &e)) in a.iter().zip(b).zip(bound).enumerate() {
+        let r = (0..3).map(|k| (x[k] - y[k]).abs()).fold(0.0, f64::max) / e;
+        if r > worst.0 {
+            worst = (r, p);
+        }
+    }
+    worst
+}
+
 #[test]
 fn gpu_forces_match_cpu() {
+    // One force pass on a dense state with springs, sliding ones included, against the f64
+    // engine: every sphere's force and torque and every contact's spring within the f32 budget
+    // above, which holds for any device Vulkan allows and still catches a law that is wrong by
+    // a few per cent of one step's spring increment (kt 3 % short) or drops ω × n. The speeds
+    // make the increment large enough for that (0.2 m/s, 200 rad/s: ~0.4 N on ~270 N forces).
     let phys = physics(0.5);
     let mut s = lattice(10, 4.0e-3, (1.7e-3, 2.2e-3), 0.2, 11);
-    randomise_motion(&mut s, 0.02, 20.0, 12);
+    randomise_motion(&mut s, 0.2, 200.0, 12);
     with_history(&mut s, phys.law.kn, phys.law.friction, 1.3, 13);
     assert!(s.contacts.len() > 500, "{} contacts", s.contacts.len());
     let Some(mut g) = gpu(&s, phys) else { return };
@@ -200,50 +301,43 @@ fn gpu_forces_match_cpu() {
     cpu.advance(1, rate).unwrap();
     let (fg, tg) = g.forces().unwrap();
     let (fc, tc) = cpu.forces().unwrap();
-    let sc = cpu.sums().unwrap();
-    let mean_fn = sc.sum_normal_force / sc.n_contacts as f64;
-    let mean_r = s.radius.iter().sum::<f64>() / s.len() as f64;
-    let ef = max_abs_diff(&fg, &fc) / mean_fn;
-    let et = max_abs_diff(&tg, &tc) / (mean_fn * mean_r);
-    println!(
-        "force error {ef:.2e}, torque error {et:.2e} of the mean contact force ({mean_fn:.3e} N)"
-    );
-    // Measured 5.5e-7 on lavapipe (f32 forces from double-float geometry): 4.6× margin.
-    assert!(
-        ef <= 2.5e-6,
-        "force error {ef:.3e} of the mean contact force"
-    );
-    // Measured 3.4e-7 on lavapipe: 4.4× margin.
-    assert!(
-        et <= 1.5e-6,
-        "torque error {et:.3e} of mean contact force × mean radius"
-    );
-    // Newton's third law holds by construction: the net contact force vanishes to rounding.
-    let net: [f64; 3] = std::array::from_fn(|k| fg.iter().map(|f| f[k]).sum::<f64>());
-    // Measured 1.1e-9 of mean force × spheres (the f32 sums' rounding): 4.5× margin.
-    assert!(
-        net.iter()
-            .all(|x| x.abs() < 5e-9 * mean_fn * s.len() as f64),
-        "net {net:?}"
-    );
-    // The springs after the step agree too, sliding ones included.
     let (hg, hc) = (g.state().unwrap().contacts, cpu.state().unwrap().contacts);
-    assert_eq!(hg.len(), hc.len());
-    let eh = hg.iter().zip(&hc).map(|(a, b)| {
-        (0..3)
-            .map(|k| (a.ft[k] - b.ft[k]).abs())
-            .fold(0.0, f64::max)
-    });
-    let eh = eh.fold(0.0, f64::max) / mean_fn;
+    let key = |h: &[ContactHistory]| h.iter().map(|c| (c.i, c.j)).collect::<Vec<_>>();
+    assert_eq!(key(&hg), key(&hc));
+    let b = force_budget(&s, &hc, &phys, rate);
+    let (rf, pf) = worst_ratio(&fg, &fc, &b.force);
+    let (rt, pt) = worst_ratio(&tg, &tc, &b.torque);
+    let ft = |h: &[ContactHistory]| h.iter().map(|c| c.ft).collect::<Vec<_>>();
+    let (rs, ps) = worst_ratio(&ft(&hg), &ft(&hc), &b.spring);
+    let net: [f64; 3] = std::array::from_fn(|k| fg.iter().map(|f| f[k]).sum::<f64>());
+    let rn = net.iter().map(|x| x.abs()).fold(0.0, f64::max) / b.net;
     println!(
-        "tangential spring error {eh:.2e}, net force {:.2e} of mean_fn × n",
-        net.iter().map(|x| x.abs()).fold(0.0, f64::max) / (mean_fn * s.len() as f64)
+        "of the f32 budget: force {rf:.3} (sphere {pf}), torque {rt:.3} (sphere {pt}), spring \
+         {rs:.3} (contact {ps}), net force {rn:.2e}"
     );
-    // Measured 1.8e-7 of the mean normal force on lavapipe: 4.3× margin.
-    assert!(eh <= 8e-7, "tangential spring error {eh:.3e}");
-    let sg = g.sums().unwrap();
+    assert!(rf <= 1.0, "sphere {pf}: force error {rf:.2} of its budget");
+    assert!(rt <= 1.0, "sphere {pt}: torque error {rt:.2} of its budget");
+    assert!(
+        rs <= 1.0,
+        "contact {ps}: spring error {rs:.2} of its budget"
+    );
+    assert!(rn <= 1.0, "net force {net:?}: {rn:.2} of its budget");
+    let (sg, sc) = (g.sums().unwrap(), cpu.sums().unwrap());
+    // Touching is decided in double-float from exact positions (2^-44 of R²): the same set.
     assert_eq!(sg.n_contacts, sc.n_contacts);
-    assert_eq!(sg.n_sliding, sc.n_sliding);
+    // Sliding is decided in f32 (|f|² against (μ fn)², within the budget SLIDE): a spring that
+    // sits on the cap may go either way, ±1.
+    assert!(
+        sg.n_sliding.abs_diff(sc.n_sliding) <= 1,
+        "sliding gpu {} cpu {}",
+        sg.n_sliding,
+        sc.n_sliding
+    );
+    assert!(
+        sc.n_sliding > 50,
+        "{} sliding: too few to test the cap",
+        sc.n_sliding
+    );
 }
 
 #[test]
@@ -275,13 +369,12 @@ fn gpu_history_survives_rebuild() {
     println!("springs at open: worst deviation {open_err:.2e} of each spring's largest component");
     for (a, b) in opened.iter().zip(&reference) {
         assert_eq!((a.i, a.j), (b.i, b.j));
+        // The f32 budget of a spring through one pass (`SLIDE`: storage, projection, cap), of
+        // its magnitude: ~6e-6. (Lavapipe, which rounds its roots and quotients correctly,
+        // measures 5.7e-8 of the largest component: the storage's half ulp.)
+        let m = b.ft.iter().map(|x| x * x).sum::<f64>().sqrt();
         for k in 0..3 {
-            // Measured 5.7e-8 (half an f32 ulp, the spring's storage): 4.4× margin.
-            assert!(
-                (a.ft[k] - b.ft[k]).abs()
-                    <= 2.5e-7 * b.ft.iter().map(|x| x.abs()).fold(0.0, f64::max),
-                "{a:?} vs {b:?}"
-            );
+            assert!((a.ft[k] - b.ft[k]).abs() <= SLIDE * U * m, "{a:?} vs {b:?}");
         }
     }
     let before = g.rebuilds().unwrap();
@@ -469,9 +562,10 @@ fn gpu_padded_grid_rows_leave_fire_exact() {
     assert_eq!(a.state().unwrap(), b.state().unwrap());
 }
 
-/// Adversarial cases (a, b, c, d) for the double-float canary: products and sums whose rounding
-/// error is a few ulps below the result (lost if a compiler fuses or reassociates), split-boundary
-/// mantissas, signs, and random ones; c, d are low parts below half an ulp of a, b.
+/// Adversarial cases (a, b, c, d) for the canary: products and sums whose rounding error is a few
+/// ulps below the result (lost if a compiler fuses or reassociates), split-boundary mantissas,
+/// signs, sums that cancel to their low parts, products that round across an integer (the
+/// fixed-point step's floor), and random ones; c, d are low parts below half an ulp of a, b.
 fn canary_cases() -> Vec<[f32; 4]> {
     let e = f32::EPSILON;
     let mut cases = vec![
@@ -482,9 +576,13 @@ fn canary_cases() -> Vec<[f32; 4]> {
         [1.0, e * e * 0.75, 0.0, 0.0],
         [4096.0 + 1.0 / 2048.0, -(4096.0 - 1.0 / 4096.0), 0.0, 0.0],
         [3.0e-3, -2.999_999_8e-3, 1.0e-11, -1.0e-11],
+        // a·b = 3·(1 + 2^-24)·2^20: rounds to an integer from above, and just below one.
+        [3.0 * 1048576.0, 1.0 + e, 0.0, 0.0],
+        [3.0 * 1048576.0, 1.0 - e / 2.0, 0.0, 0.0],
     ];
     let mut rng = SplitMix64::new(77);
-    for _ in 0..4000 {
+    let lo = |x: f32, u: f64| (x as f64 * f32::EPSILON as f64 * 0.24 * (2.0 * u - 1.0)) as f32;
+    for k in 0..4000 {
         let mut draw = || {
             let m = 1.0 + (rng.next_f64() as f32) * (2.0 - e) * 0.5;
             let x = m * 2f32.powi((rng.next_f64() * 24.0) as i32 - 12);
@@ -494,56 +592,155 @@ fn canary_cases() -> Vec<[f32; 4]> {
                 x
             }
         };
-        let (a, b) = (draw(), draw());
-        let lo = |x: f32, u: f64| (x as f64 * f32::EPSILON as f64 * 0.24 * (2.0 * u - 1.0)) as f32;
+        let (a, mut b) = (draw(), draw());
+        // Every fourth case cancels: b = -a(1 + 2^-t), t from 1 to 24, so that the sum is
+        // carried by the ulps of a and the low parts.
+        if k % 4 == 0 {
+            b = -a * (1.0 + 2f32.powi(-1 - (k / 4 % 24) as i32));
+        }
         let (u, v) = (rng.next_f64(), rng.next_f64());
         cases.push([a, b, lo(a, u), lo(b, v)]);
     }
     cases
 }
 
+/// The exact sum x + y of two f64s as (hi, lo) (Knuth's two_sum).
+fn two_sum64(x: f64, y: f64) -> (f64, f64) {
+    let s = x + y;
+    let bb = s - x;
+    (s, (x - (s - bb)) + (y - bb))
+}
+
+/// fixed_step (shaders/common.wgsl) on the host, each f32 operation rounded as the kernel's: the
+/// coordinate hi:lo moved by fl32(dx·scale) units.
+fn fixed_step64(hi: u32, lo: u32, dx: f32, scale: f32) -> [u32; 2] {
+    let u = (dx as f64 * scale as f64) as f32 as f64;
+    let fl = u.floor();
+    // The fraction in f32, as the kernel takes it (rounded for a negative u: 1 - 9e-6 is not an f32).
+    let frac = (u - fl) as f32 as f64;
+    let inc = (frac * 4294967296.0).min(4294967040.0) as u32;
+    let l = lo.wrapping_add(inc);
+    let carry = (l < inc) as u32;
+    [hi.wrapping_add(fl as i32 as u32).wrapping_add(carry), l]
+}
+
+/// Relative error bound of the accurate double-float sum (Joldes, Muller & Popescu 2017,
+/// AccurateDWPlusDW: 3u² + 13u³ with u = 2^-24), with a factor 2.5 for the f64 check's own rounding.
+const DF_ADD_BOUND: f64 = 2.5 * 3.0 / 281474976710656.0;
+/// The double-float product keeps ~44 bits (f32 alone: 2^-24 ≈ 6e-8).
+const DF_MUL_BOUND: f64 = 1.0 / 35184372088832.0;
+
+/// Every transform of `cases` that the canary's `out` gets wrong against f64, with the first case
+/// it fails on; and the worst relative errors of df_add and df_mul.
+fn canary_faults(
+    cases: &[[f32; 4]],
+    out: &[triax::engine::gpu::CanaryOut],
+) -> (Vec<String>, f64, f64) {
+    let mut faults: Vec<String> = Vec::new();
+    let mut fault = |what: &str, c: &[f32; 4], detail: String| {
+        if !faults.iter().any(|f| f.starts_with(what)) {
+            faults.push(format!("{what} of {c:?}: {detail}"));
+        }
+    };
+    let (mut worst_add, mut worst_mul) = (0.0f64, 0.0f64);
+    for (c, o) in cases.iter().zip(out) {
+        let (a, b) = (c[0] as f64, c[1] as f64);
+        let exact2 = |name: &str,
+                      [h, l]: [f32; 2],
+                      want: f64,
+                      fault: &mut dyn FnMut(&str, &[f32; 4], String)| {
+            if h as f64 != want as f32 as f64 || h as f64 + l as f64 != want {
+                fault(name, c, format!("({h:e}, {l:e}) is not {want:e} exactly"));
+            }
+        };
+        exact2("two_prod", o.two_prod, a * b, &mut fault);
+        exact2("two_sum", o.two_sum, a + b, &mut fault);
+        exact2("quick_two_sum", o.quick_two_sum, a + b, &mut fault);
+        // df_add against the exact (a + b) + (c + d): each bracket is exact in f64.
+        let (h, l) = two_sum64(a + b, c[2] as f64 + c[3] as f64);
+        let [dh, dl] = o.df_add.map(|x| x as f64);
+        if (dh + dl) as f32 as f64 != dh {
+            fault("df_add", c, format!("({dh:e}, {dl:e}) is not normalised"));
+        }
+        if h != 0.0 {
+            let err = ((dh + dl - h) - l).abs() / h.abs();
+            worst_add = worst_add.max(err);
+            if err > DF_ADD_BOUND {
+                fault("df_add", c, format!("relative error {err:e}"));
+            }
+        } else if dh + dl != 0.0 {
+            fault("df_add", c, format!("({dh:e}, {dl:e}) for an exact zero"));
+        }
+        let exact = (a + c[2] as f64) * (b + c[3] as f64);
+        let [mh, ml] = o.df_mul.map(|x| x as f64);
+        let err = ((mh + ml) - exact).abs() / exact.abs();
+        worst_mul = worst_mul.max(err);
+        if err > DF_MUL_BOUND {
+            fault("df_mul", c, format!("relative error {err:e}"));
+        }
+        let want = fixed_step64(c[2].to_bits(), c[3].to_bits(), c[0], c[1]);
+        if o.fixed_step != want {
+            fault("fixed_step", c, format!("{:?}, not {want:?}", o.fixed_step));
+        }
+    }
+    (faults, worst_add, worst_mul)
+}
+
 #[test]
 fn gpu_double_float_transforms_are_exact_on_the_device() {
-    // The canary of the fusion guard (shaders/common.wgsl `opaque`): two_prod and two_sum are
-    // error-free — hi is the f32 rounding of the exact f64 result and hi + lo is that result
-    // exactly — and df_mul keeps ~44 bits. A compiler that fuses the product into its error term
-    // or folds the compensated sum gives lo = 0 or a wrong lo, an f32-sized error.
+    // The canary of the fusion and reassociation guard (shaders/common.wgsl `opaque`): two_prod,
+    // two_sum and quick_two_sum are error-free — hi is the f32 rounding of the exact f64 result and
+    // hi + lo is that result exactly — df_add is within its proven bound, df_mul keeps ~44 bits,
+    // and the fixed-point step takes its floor and fraction of one rounded product. A compiler
+    // that fuses a product into its error term or folds a compensated sum gives lo = 0 or a wrong
+    // lo, an f32-sized error.
     let Some(name) = test_adapter() else { return };
     let cases = canary_cases();
     let out = triax::engine::gpu::df_canary(Some(&name), &cases).unwrap();
     assert_eq!(out.len(), cases.len());
-    let mut worst_mul = 0.0f64;
-    for (c, o) in cases.iter().zip(&out) {
-        let (a, b) = (c[0] as f64, c[1] as f64);
-        let [ph, pl, sh, sl, mh, ml] = o.map(|x| x as f64);
-        assert_eq!(ph, (a * b) as f32 as f64, "two_prod hi of {c:?}");
-        assert_eq!(
-            ph + pl,
-            a * b,
-            "two_prod({}, {}) is not exact: lo {pl:e}",
-            c[0],
-            c[1]
-        );
-        assert_eq!(sh, (a + b) as f32 as f64, "two_sum hi of {c:?}");
-        assert_eq!(
-            sh + sl,
-            a + b,
-            "two_sum({}, {}) is not exact: lo {sl:e}",
-            c[0],
-            c[1]
-        );
-        let exact = (a + c[2] as f64) * (b + c[3] as f64);
-        worst_mul = worst_mul.max(((mh + ml) - exact).abs() / exact.abs());
+    let (faults, worst_add, worst_mul) = canary_faults(&cases, &out);
+    println!(
+        "df_add worst relative error {worst_add:.2e} (bound {DF_ADD_BOUND:.2e}), df_mul \
+         {worst_mul:.2e} (bound {DF_MUL_BOUND:.2e})"
+    );
+    assert!(faults.is_empty(), "{faults:#?}");
+}
+
+/// Which `opaque` pins this adapter's compiler needs: the canary with each removed alone.
+/// `cargo test --release --test gpu -- --ignored --nocapture gpu_canary_without_each_pin`
+/// (the device run prints it; on lavapipe the result is in docs/gpu-device.md).
+#[test]
+#[ignore]
+fn gpu_canary_without_each_pin() {
+    let Some(name) = test_adapter() else { return };
+    let cases = canary_cases();
+    let pins = triax::engine::gpu::opaque_pins();
+    let mut needed = Vec::new();
+    for (k, pin) in pins.iter().enumerate() {
+        let out = triax::engine::gpu::df_canary_without_pin(Some(&name), &cases, k)
+            .unwrap()
+            .expect("one run per listed pin");
+        let (faults, _, _) = canary_faults(&cases, &out);
+        if !faults.is_empty() {
+            needed.push(format!("{k} ({})", pin.split(':').next().unwrap_or("")));
+        }
+        let verdict = if faults.is_empty() {
+            "not needed here".to_string()
+        } else {
+            format!("NEEDED: {}", faults.join("; "))
+        };
+        println!("pin {k:2} {pin}\n        {verdict}");
     }
     println!(
-        "df_mul worst relative error {worst_mul:.2e} (2^-44 = {:.2e})",
-        2f64.powi(-44)
+        "{} of {} pins needed on {name}: {}",
+        needed.len(),
+        pins.len(),
+        needed.join(", ")
     );
-    // f32 is 6e-8; a double-float product 2^-44 ≈ 6e-14 and better. Measured 7.7e-15 on
-    // lavapipe: 2^-45 ≈ 2.8e-14 is a 3.7× margin.
     assert!(
-        worst_mul < 2f64.powi(-45),
-        "df_mul relative error {worst_mul:e}"
+        triax::engine::gpu::df_canary_without_pin(Some(&name), &cases, pins.len())
+            .unwrap()
+            .is_none()
     );
 }
 
@@ -716,6 +913,42 @@ fn gpu_pipelined_readbacks_keep_their_order_through_an_overflow() {
     assert_eq!(last.n_contacts, cpu.sums().unwrap().n_contacts);
 }
 
+#[test]
+fn gpu_kernel_timestamps_leave_the_run_exact() {
+    // Timing every kernel (`time_kernels`, TRIAX_GPU_TIMESTAMPS=1) writes timestamps between the
+    // dispatches and nothing else: the run is bit for bit the untimed one, every phase of a step
+    // gets time, and the phases' GPU time fits in the wall time the steps took.
+    let phys = physics(0.5);
+    let mut s = lattice(8, 4.0e-3, (1.6e-3, 2.2e-3), 0.2, 41);
+    randomise_motion(&mut s, 0.05, 10.0, 42);
+    let rate = [-0.3, -0.3, -0.3];
+    let Some(mut a) = gpu(&s, phys) else { return };
+    let mut b = gpu(&s, phys).unwrap();
+    if !b.time_kernels() {
+        eprintln!("skipping: the test adapter has no timestamp queries inside passes");
+        return;
+    }
+    let before = Engine::phase_times(&b).unwrap();
+    let t = std::time::Instant::now();
+    let rb = run_sums(&mut b, 20, rate);
+    let after = Engine::phase_times(&b).unwrap();
+    let wall = t.elapsed().as_secs_f64();
+    assert_eq!(run_sums(&mut a, 20, rate), rb);
+    assert_eq!(a.state().unwrap(), b.state().unwrap());
+    let d = after.since(before);
+    println!("GPU time of 200 steps: {d:?}, wall {wall:.3} s");
+    // Steps submitted: the 200, and those replayed after a guard fired (this start is violent).
+    assert!(d.steps >= 200, "{d:?}");
+    assert!(
+        d.force > 0.0 && d.particle > 0.0 && d.sums > 0.0 && d.rebuild > 0.0,
+        "{d:?}"
+    );
+    assert!(
+        d.force + d.particle + d.sums + d.rebuild <= wall,
+        "{d:?} in {wall} s"
+    );
+}
+
 /// Throughput on a dense 8000-sphere packing, next to the CPU engine on the same state:
 /// `cargo test --release --test gpu -- --ignored --nocapture gpu_benchmark`.
 #[test]
@@ -850,13 +1083,13 @@ fn bits(s: &Sums) -> String {
     format!("{s:?}")
 }
 
-/// Run `alone` as its own engine: per-interval full readings and the final state.
+/// Run `alone` as its own engine: per-interval full readings, the final state and the replays.
 fn alone_run(
     state: &State,
     phys: Physics,
     friction: f64,
     rates: &[[f64; 3]],
-) -> (Vec<String>, State) {
+) -> (Vec<String>, State, u64) {
     let mut e = GpuEngine::new(state, phys, Some(&adapter_name())).unwrap();
     e.set_friction(friction);
     let mut out = Vec::new();
@@ -865,7 +1098,7 @@ fn alone_run(
         e.request_sums(Want::Full).unwrap();
         out.push(bits(&e.take_sums().unwrap().0));
     }
-    (out, e.state().unwrap())
+    (out, e.state().unwrap(), e.counters().replays)
 }
 
 #[test]
@@ -895,8 +1128,8 @@ fn gpu_batched_systems_run_bit_for_bit_as_alone() {
     let rb: Vec<[f64; 3]> = (0..intervals)
         .map(|k| [-0.02 - 0.001 * k as f64, -0.01, 0.005])
         .collect();
-    let (want_a, end_a) = alone_run(&a, phys, 0.5, &ra);
-    let (want_b, end_b) = alone_run(&b, phys_b, 0.2, &rb[..stop_b]);
+    let (want_a, end_a, _) = alone_run(&a, phys, 0.5, &ra);
+    let (want_b, end_b, _) = alone_run(&b, phys_b, 0.2, &rb[..stop_b]);
 
     let mut g = GpuEngine::new_batch(&[&a, &b], &[phys, phys_b], Some(&adapter_name()), 2).unwrap();
     Batch::set_friction(&mut g, 1, 0.2);
@@ -962,8 +1195,8 @@ fn gpu_an_overflow_in_one_system_leaves_the_other_exact() {
     let rate = [-(1.0 - 1.35 / 3.0) * l / (steps as f64 * phys.dt); 3];
     let rs = vec![rate; steps / 10];
     let r0 = vec![[0.0; 3]; steps / 10];
-    let (want_still, _) = alone_run(&still, phys, 0.0, &r0);
-    let (want_sq, end_sq) = alone_run(&squeezed, phys, 0.0, &rs);
+    let (want_still, _, _) = alone_run(&still, phys, 0.0, &r0);
+    let (want_sq, end_sq, _) = alone_run(&squeezed, phys, 0.0, &rs);
     let mut g =
         GpuEngine::new_batch(&[&still, &squeezed], &[phys; 2], Some(&adapter_name()), 2).unwrap();
     let cap0 = g.capacity();
@@ -984,4 +1217,61 @@ fn gpu_an_overflow_in_one_system_leaves_the_other_exact() {
     }
     assert!(g.capacity() > cap0, "the scenario must overflow the list");
     assert_eq!(Batch::state(&mut g, 1).unwrap().pos, end_sq.pos);
+}
+
+#[test]
+fn gpu_a_replay_in_a_sparse_system_leaves_a_denser_one_exact() {
+    use triax::engine::Batch;
+    // A sparse system whose collisions outrun the decision interval (the guards fire and it
+    // replays) beside a dense, calm one with several times its pairs. The build before a replay
+    // rebuilds the sparse system only; the pair dispatch after it must still span the dense
+    // system's list (on 2dc1188 it was sized from the rebuilding system alone, and the dense
+    // system's last pairs went without forces or spring updates until it rebuilt itself).
+    let phys = physics(0.5);
+    let mut sparse = lattice(6, 4.0e-3, (1.5e-3, 1.8e-3), 0.3, 83);
+    randomise_motion(&mut sparse, 0.4, 0.0, 84);
+    // Nearly touching neighbours with little overlap: many listed pairs, no guard fires.
+    let mut dense = lattice(6, 4.0e-3, (1.9e-3, 1.98e-3), 0.02, 83);
+    randomise_motion(&mut dense, 1e-3, 0.0, 84);
+    let Some(name) = test_adapter() else { return };
+    let count = |s: &State| {
+        GpuEngine::new(s, phys, Some(&name))
+            .unwrap()
+            .pairs()
+            .unwrap()
+            .len()
+    };
+    let (ns, nd) = (count(&sparse), count(&dense));
+    println!("pairs at open: sparse {ns}, dense {nd}");
+    assert!(nd >= 3 * ns, "{nd} pairs are not many more than {ns}");
+    let intervals = 30;
+    let r0 = vec![[0.0; 3]; intervals];
+    let (want_s, end_s, replays_s) = alone_run(&sparse, phys, 0.5, &r0);
+    let (want_d, end_d, replays_d) = alone_run(&dense, phys, 0.5, &r0);
+    println!("replays alone: sparse {replays_s}, dense {replays_d}");
+    assert!(replays_s > 0, "the guards must fire in the sparse system");
+    assert_eq!(replays_d, 0, "the dense system must not replay itself");
+    let mut g = GpuEngine::new_batch(&[&sparse, &dense], &[phys; 2], Some(&name), 2).unwrap();
+    for k in 0..intervals {
+        Batch::advance(&mut g, 10, &[r0[k], r0[k]]).unwrap();
+        Batch::request_sums(&mut g, Want::Full).unwrap();
+        let got = Batch::take_sums(&mut g).unwrap();
+        assert_eq!(
+            bits(&got[0].as_ref().unwrap().0),
+            want_s[k],
+            "sparse system, interval {k}"
+        );
+        assert_eq!(
+            bits(&got[1].as_ref().unwrap().0),
+            want_d[k],
+            "dense system, interval {k}"
+        );
+    }
+    assert_eq!(Batch::counters(&g).replays, replays_s);
+    let (gs, gd) = (
+        Batch::state(&mut g, 0).unwrap(),
+        Batch::state(&mut g, 1).unwrap(),
+    );
+    assert_eq!(gs, end_s);
+    assert_eq!(gd, end_d);
 }

@@ -6,7 +6,8 @@ use anyhow::{anyhow, bail, Context as _, Result};
 use std::collections::HashMap;
 use std::sync::{Arc, Mutex, OnceLock};
 
-const COMMON: &str = include_str!("../../../shaders/common.wgsl");
+/// shaders/common.wgsl as written.
+pub(super) const COMMON: &str = include_str!("../../../shaders/common.wgsl");
 
 use super::bindings::{self, STORAGE_BINDINGS};
 
@@ -23,6 +24,8 @@ pub struct Context {
     pipelines: HashMap<&'static str, wgpu::ComputePipeline>,
     /// The pipeline layouts: groups 0 and 1, and groups 0 to 2 (`neighbours::USES_ARGS`).
     pub layouts: [wgpu::PipelineLayout; 2],
+    /// The device has timestamp queries inside passes (`timing`).
+    pub timestamps: bool,
 }
 
 impl Context {
@@ -78,6 +81,18 @@ pub fn describe_adapter(a: &wgpu::Adapter) -> String {
     format!(
         "{} ({:?}, {:?}, driver {} {})",
         i.name, i.backend, i.device_type, i.driver, i.driver_info
+    )
+}
+
+/// The optional features the engine can use, as `triax devices` says them.
+pub fn describe_features(a: &wgpu::Adapter) -> String {
+    let f = a.features();
+    let yes = |x: wgpu::Features| if f.contains(x) { "yes" } else { "no" };
+    format!(
+        "features: shader f64 {}, timestamp queries {} (inside passes {})",
+        yes(wgpu::Features::SHADER_F64),
+        yes(wgpu::Features::TIMESTAMP_QUERY),
+        yes(wgpu::Features::TIMESTAMP_QUERY_INSIDE_PASSES)
     )
 }
 
@@ -168,9 +183,15 @@ fn build(adapter: wgpu::Adapter) -> Result<Context> {
         );
     }
     let limits = granted(&have);
+    let stamps = wgpu::Features::TIMESTAMP_QUERY | wgpu::Features::TIMESTAMP_QUERY_INSIDE_PASSES;
+    let timestamps = adapter.features().contains(stamps);
     let (device, queue) = pollster::block_on(adapter.request_device(&wgpu::DeviceDescriptor {
         label: Some("triax"),
-        required_features: wgpu::Features::empty(),
+        required_features: if timestamps {
+            stamps
+        } else {
+            wgpu::Features::empty()
+        },
         required_limits: limits.clone(),
         experimental_features: Default::default(),
         memory_hints: wgpu::MemoryHints::Performance,
@@ -205,6 +226,7 @@ fn build(adapter: wgpu::Adapter) -> Result<Context> {
         bgl_args,
         pipelines,
         layouts,
+        timestamps,
     })
 }
 
@@ -242,8 +264,13 @@ fn pipelines(
 /// What every kernel module starts with: the generated constants and bindings, then
 /// shaders/common.wgsl.
 pub(super) fn common_source() -> String {
+    common_source_with(COMMON)
+}
+
+/// `common_source` with `common` in place of shaders/common.wgsl (the canary's pin test).
+pub(super) fn common_source_with(common: &str) -> String {
     format!(
-        "{}\n{}\n{COMMON}",
+        "{}\n{}\n{common}",
         super::shared::prelude(),
         bindings::wgsl()
     )

@@ -37,7 +37,10 @@ mod reduce;
 mod replay;
 mod shared;
 mod steps;
+mod timing;
 mod traits;
+
+pub use canary::{opaque_pins, CanaryOut};
 
 use super::{Batch, Engine, ListSchedule, Physics, State, Sums};
 use crate::cell::Cell;
@@ -150,11 +153,21 @@ pub fn open_batch(
     )?)))
 }
 
-/// The double-float error-free transforms as the kernels compute them on the adapter `adapter`
-/// (else TRIAX_ADAPTER, else the first hardware GPU): for each case (a, b, c, d), two_prod(a, b),
-/// two_sum(a, b) and df_mul(a + c, b + d), each as (hi, lo), for a check against f64.
-pub fn df_canary(adapter: Option<&str>, cases: &[[f32; 4]]) -> Result<Vec<[f32; 6]>> {
+/// The error-free transforms as the kernels compute them on the adapter `adapter` (else
+/// TRIAX_ADAPTER, else the first hardware GPU), for each case (a, b, c, d), for a check against
+/// f64 (`CanaryOut` says what each is).
+pub fn df_canary(adapter: Option<&str>, cases: &[[f32; 4]]) -> Result<Vec<CanaryOut>> {
     canary::run(adapter_filter(adapter).as_deref(), cases)
+}
+
+/// `df_canary` with the `k`-th `opaque` pin of shaders/common.wgsl removed (`opaque_pins`
+/// names them), or None past the last: which pins this adapter's compiler needs.
+pub fn df_canary_without_pin(
+    adapter: Option<&str>,
+    cases: &[[f32; 4]],
+    k: usize,
+) -> Result<Option<Vec<CanaryOut>>> {
+    canary::run_without_pin(adapter_filter(adapter).as_deref(), cases, k)
 }
 
 /// Every adapter wgpu sees, each with the limits that size an engine on it and the largest
@@ -165,9 +178,10 @@ pub fn describe_devices() -> Result<Vec<String>> {
         .map(|a| {
             let granted = device::granted(&a.limits());
             format!(
-                "{}\n  {}",
+                "{}\n  {}\n  {}",
                 device::describe_adapter(a),
-                limits::describe(&granted, buffers::PAIR_GROUPS_X)
+                limits::describe(&granted, buffers::PAIR_GROUPS_X),
+                device::describe_features(a)
             )
         })
         .collect())
@@ -200,6 +214,8 @@ pub struct GpuEngine {
     free: Vec<wgpu::Buffer>,
     /// Guards that halted the engine between decisions (`engine::ListRule`), replayed.
     replays: u64,
+    /// The kernels' GPU times, when asked for (`timing`).
+    timing: Option<timing::Timing>,
 }
 
 impl GpuEngine {
@@ -266,7 +282,11 @@ impl GpuEngine {
         // list that needs more overflows at its first build and fails there with the numbers.
         let cap = cap.min(limits::max_pair_slots(&ctx.limits, pair_x) / nsys);
         let b = Buffers::new(&ctx, states, phys, cap, ncell_cap, pair_x)?;
+        let timing = timing::Timing::asked()
+            .then(|| timing::Timing::open(&ctx))
+            .flatten();
         let mut e = GpuEngine {
+            timing,
             ctx,
             b,
             phys: phys[0],
@@ -286,6 +306,16 @@ impl GpuEngine {
         e.evaluate_now();
         e.sync()?;
         Ok(e)
+    }
+
+    /// Time every kernel from now on (as TRIAX_GPU_TIMESTAMPS=1 does from the open), where the
+    /// adapter has timestamp queries inside passes: `Engine::phase_times` then gives their GPU
+    /// time by phase. Returns whether it does.
+    pub fn time_kernels(&mut self) -> bool {
+        if self.timing.is_none() {
+            self.timing = timing::Timing::open(&self.ctx);
+        }
+        self.timing.is_some()
     }
 
     fn nsys(&self) -> usize {
