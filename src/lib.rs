@@ -8,6 +8,7 @@ pub mod bench;
 pub mod cell;
 pub mod checkpoint;
 pub mod config;
+pub mod console;
 pub mod contact;
 pub mod engine;
 pub mod error;

@@ -22,6 +22,9 @@ use triax::{bench, output, sample};
 struct Cli {
     #[command(subcommand)]
     command: Command,
+    /// Also print the lines for developers (where each phase's step time went).
+    #[arg(long, global = true)]
+    verbose: bool,
 }
 
 #[derive(Args, Clone)]
@@ -403,6 +406,7 @@ fn main() {
 
 fn run() -> Result<()> {
     let cli = Cli::parse();
+    triax::console::set_verbose(cli.verbose);
     if checkpoints(&cli.command) {
         triax::stop::install();
     }

@@ -1,6 +1,6 @@
-//! The work of the commands on files: the console (log lines and progress bars), output
-//! directories, a preparation into a sample file and a shear into a run directory, each with its
-//! checkpoints and `--resume`. `main.rs` only parses and dispatches to these (and the study runner
+//! The work of the commands on files: output directories, a preparation into a sample file and
+//! a shear into a run directory, each with its checkpoints and `--resume` (the console they
+//! write to is `console`). `main.rs` only parses and dispatches to these (and the study runner
 //! reuses them).
 
 use crate::config::Config;
@@ -8,31 +8,11 @@ use crate::engine::{Backend, EngineSpec, State};
 use crate::error::{class_of, Class, ResultExt};
 use crate::lock::DirLock;
 use crate::protocol::{self, PrepareInfo, ShearProgress, ShearStart, Summary};
-use crate::{checkpoint, output, records, sample, vtk};
+use crate::{checkpoint, console, output, records, sample, vtk};
 use anyhow::{Context, Result};
 use std::path::{Path, PathBuf};
 
-/// All progress bars share one terminal area, so CTC and PSC running side by side do not fight.
-fn bars() -> &'static indicatif::MultiProgress {
-    static BARS: std::sync::OnceLock<indicatif::MultiProgress> = std::sync::OnceLock::new();
-    BARS.get_or_init(indicatif::MultiProgress::new)
-}
-
-/// A progress line on stderr, `[triax] ...`, above any progress bars.
-pub fn log(msg: &str) {
-    bars().suspend(|| eprintln!("[triax] {msg}"));
-}
-
-fn progress_bar(label: &str) -> indicatif::ProgressBar {
-    let pb = indicatif::ProgressBar::new(1000);
-    pb.set_style(
-        indicatif::ProgressStyle::with_template("{prefix} [{bar:40}] {percent}% eta {eta}")
-            .unwrap()
-            .progress_chars("=> "),
-    );
-    pb.set_prefix(label.to_string());
-    bars().add(pb)
-}
+pub use crate::console::log;
 
 /// Create an output directory and check it can be written, before any work is done: an unwritable
 /// one is bad input (exit code 2), not a failure after an hour of computing.
@@ -88,7 +68,11 @@ pub fn prepare_to(
         initial = sample::generate(cfg);
         protocol::Start::Fresh(&initial)
     };
-    let (state, info) = protocol::prepare(cfg, spec, start, Some(&ckpt), &log)?;
+    let bar = console::Progress::new();
+    let tick = |t: &console::Tick| bar.tick(t);
+    let prepared = protocol::prepare_with_progress(cfg, spec, start, Some(&ckpt), &log, &tick);
+    bar.finish();
+    let (state, info) = prepared?;
     sample::save(out, &state, cfg)?;
     records::write_prepare_info(out, &info)?;
     // The sample supersedes its checkpoint.
@@ -237,7 +221,7 @@ struct Opened {
     resumed: Option<(State, ShearProgress)>,
     series: records::SeriesWriter,
     collection: Option<vtk::Collection>,
-    pb: indicatif::ProgressBar,
+    pb: console::Progress,
 }
 
 enum RunDir {
@@ -291,7 +275,7 @@ fn open_run(
     output::write_atomic(&out.join(records::CONFIG_FILE), cfg.to_toml().as_bytes())?;
     // A summary left by an earlier run must not describe this one.
     std::fs::remove_file(out.join(records::SUMMARY_FILE)).ok();
-    let pb = progress_bar(path.name());
+    let pb = console::Progress::new();
     let mut series = records::SeriesWriter::create(&out.join(records::SERIES_FILE))?;
     let network = |v: VtkArgs| v.contacts.then_some(protocol::shear_physics(cfg).law);
     let vtk_dir = out.join("vtk");
@@ -332,7 +316,7 @@ fn run_group(
 ) -> Result<Vec<(usize, Summary)>> {
     let result = shear_group(spec, targets, &mut group, vtk);
     for (_, o) in &group {
-        o.pb.finish_and_clear();
+        o.pb.finish();
     }
     let results = match result {
         Ok(r) => r,
@@ -394,7 +378,7 @@ fn shear_group(
                     .map_or(Ok(()), |c| c.add(step, eps1, s, f))
             };
             let pb = &*pb;
-            let progress = move |f: f64| pb.set_position((f * 1000.0) as u64);
+            let progress = move |t: &console::Tick| pb.tick(t);
             (*path, &**ckpt, sink, take, progress)
         })
         .collect();

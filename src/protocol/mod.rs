@@ -26,7 +26,7 @@ mod shear;
 pub use crate::records::{Path, PrepareInfo, PrepareProgress, ShearProgress, Summary};
 pub use crate::stress_path::{Control, PathDefinition};
 pub use pipeline::{one, Pipeline, Reading, Readings};
-pub use prepare::{prepare, stage_list, Stage, Start, HOLDS_AT_MOST};
+pub use prepare::{prepare, prepare_with_progress, stage_list, Stage, Start, HOLDS_AT_MOST};
 pub use shear::{
     batch_key, check_resumed_path, shear, shear_gains, start_step, ShareKey, ShearOutputs,
     ShearResult, ShearRun, ShearStart, SnapshotFn, Snapshots, SERVO_MEASURED_FROM,

@@ -4,6 +4,7 @@
 
 use super::{log_engine, one, physics, Checkpoints, Pipeline, Reading, RESTART_EVERY};
 use crate::config::{Config, PrepareMethod};
+use crate::console::Tick;
 use crate::engine::{
     Each, EngineInfo, EngineSpec, Fire, PhaseSplit, PhaseTimes, Physics, State, Sums, Want,
 };
@@ -87,6 +88,38 @@ pub fn stage_list(cfg: &Config) -> Vec<Stage> {
     }
 }
 
+/// The name of stage `k` of `stages` for its progress bar, e.g. "prepare stage 2/2 (FIRE to rest
+/// at 100 kPa)".
+fn stage_phase(cfg: &Config, stages: &[Stage], k: usize) -> String {
+    let s = stages[k];
+    let kpa = s.fraction * cfg.prepare.pressure / 1e3;
+    let what = match (cfg.prepare.method, s.fixed_cell, s.at_rest) {
+        (_, true, _) => "FIRE at the quench's cell".to_string(),
+        (PrepareMethod::Fire, false, _) => format!("FIRE to rest at {kpa:.0} kPa"),
+        (PrepareMethod::Damped, false, true) => format!("damped to rest at {kpa:.0} kPa"),
+        (PrepareMethod::Damped, false, false) => format!("servo to {kpa:.0} kPa"),
+    };
+    format!("prepare stage {}/{} ({what})", k + 1, stages.len())
+}
+
+/// The quench's progress after `steps`: the share of the way from the void ratio `e.0` it started
+/// at to its target `e.2` (now `e.1`), or of the way to the stress it stops at, whichever is
+/// further.
+fn quench_tick(steps: u64, e: (f64, f64, f64), p: f64, stop_stress: Option<f64>) -> Tick {
+    let (start, now, target) = e;
+    let by_volume = ((start - now) / (start - target)).clamp(0.0, 1.0);
+    let by_stress = stop_stress.map_or(0.0, |s| (p / s).clamp(0.0, 1.0));
+    Tick {
+        phase: "prepare quench".into(),
+        fraction: Some(by_volume.max(by_stress)),
+        step: steps,
+        detail: format!("e {now:.4} (to {target}), p {:.1} kPa", p / 1e3),
+    }
+}
+
+/// Where a preparation's lines go: its log, and the progress of its phases.
+type Say<'a> = (&'a dyn Fn(&str), &'a dyn Fn(&Tick));
+
 /// Isotropic compression to `prepare.pressure` in stages at `prepare.friction`, from the sparse
 /// grid or a checkpoint (writing checkpoints to `checkpoint` if given), then the proof that the
 /// packing is at rest (a hold at a fixed cell).
@@ -97,25 +130,38 @@ pub fn prepare(
     checkpoint: Option<&std::path::Path>,
     log: &dyn Fn(&str),
 ) -> Result<(State, PrepareInfo)> {
+    prepare_with_progress(cfg, spec, start, checkpoint, log, &|_| {})
+}
+
+/// `prepare`, telling `progress` where each phase (the quench, each stage, the hold) stands.
+pub fn prepare_with_progress(
+    cfg: &Config,
+    spec: &EngineSpec,
+    start: Start,
+    checkpoint: Option<&std::path::Path>,
+    log: &dyn Fn(&str),
+    progress: &dyn Fn(&Tick),
+) -> Result<(State, PrepareInfo)> {
     let started = Instant::now();
     let mut ckpt = Checkpoints {
         path: checkpoint,
         every: cfg.run.checkpoint_minutes,
         last: Instant::now(),
     };
-    let (state, mut prog) = begin(cfg, spec, start, &mut ckpt, log)?;
+    let (state, mut prog) = begin(cfg, spec, start, &mut ckpt, (log, progress))?;
     let wall_before = prog.wall_seconds;
     let wall = || wall_before + started.elapsed().as_secs_f64();
     let n = state.len();
     let solid = state.solid_volume();
-    let (mut state, mut info) = run_stages(cfg, spec, state, &mut prog, &mut ckpt, &wall, log)?;
+    let say = (log, progress);
+    let (mut state, mut info) = run_stages(cfg, spec, state, &mut prog, &mut ckpt, &wall, say)?;
     let (state, hold) = loop {
         let before_hold = Reading {
             step: prog.steps,
             sums: prog.sums.clone(),
             cell: prog.cell,
         };
-        let (held, h) = hold(cfg, spec, state, before_hold, log)?;
+        let (held, h) = hold(cfg, spec, state, before_hold, say)?;
         if !h.moving {
             break (held, h);
         }
@@ -135,7 +181,7 @@ pub fn prepare(
         // The stage judges the held packing, not the reading the hold started from.
         prog.sums = h.last.sums.clone();
         prog.cell = h.last.cell;
-        let again = run_stages(cfg, spec, held, &mut prog, &mut ckpt, &wall, log)?;
+        let again = run_stages(cfg, spec, held, &mut prog, &mut ckpt, &wall, say)?;
         state = again.0;
         info = info.or(again.1);
     };
@@ -214,7 +260,7 @@ fn begin(
     spec: &EngineSpec,
     start: Start,
     ckpt: &mut Checkpoints,
-    log: &dyn Fn(&str),
+    (log, progress): Say,
 ) -> Result<(State, PrepareProgress)> {
     let initial = match start {
         Start::Resume(resumed) => {
@@ -233,7 +279,7 @@ fn begin(
         Start::Fresh(initial) => initial,
     };
     let (state, reading, quench_steps) = if cfg.prepare.method == PrepareMethod::Fire {
-        quench(cfg, spec, initial, log)?
+        quench(cfg, spec, initial, (log, progress))?
     } else {
         let r = Reading {
             step: 0,
@@ -264,7 +310,7 @@ fn quench(
     cfg: &Config,
     spec: &EngineSpec,
     initial: &State,
-    log: &dyn Fn(&str),
+    (log, progress): Say,
 ) -> Result<(State, Reading, u64)> {
     let p = &cfg.prepare;
     let solid = initial.solid_volume();
@@ -283,6 +329,7 @@ fn quench(
         p.compression_rate,
         (p.quench_void_ratio, stop_stress),
         solid,
+        progress,
     )?;
     let or_stress = match stop_stress {
         Some(s) => format!(" or a mean stress of {:.0} kPa", s / 1e3),
@@ -308,7 +355,7 @@ fn run_stages(
     prog: &mut PrepareProgress,
     ckpt: &mut Checkpoints,
     wall: &dyn Fn() -> f64,
-    log: &dyn Fn(&str),
+    (log, progress): Say,
 ) -> Result<(State, Option<EngineInfo>)> {
     let relax = relax_physics(cfg);
     let n = state.len();
@@ -327,7 +374,9 @@ fn run_stages(
             info = Some(i);
         }
         let stage = stages[prog.stage];
-        let done = stage_segment(&mut pipe, cfg, stage, relax.dt, prog, n, solid, log)?;
+        let phase = stage_phase(cfg, &stages, prog.stage);
+        let say = (log, progress);
+        let done = stage_segment(&mut pipe, cfg, stage, relax.dt, prog, n, solid, &phase, say)?;
         state = pipe.batch.state(0)?;
         times = PhaseTimes::add(times, pipe.batch.phase_times());
         prog.wall_seconds = wall();
@@ -378,7 +427,7 @@ fn hold(
     spec: &EngineSpec,
     state: State,
     last: Reading,
-    log: &dyn Fn(&str),
+    (log, progress): Say,
 ) -> Result<(State, Hold)> {
     let p = &cfg.prepare;
     if p.hold_steps == 0 {
@@ -404,10 +453,21 @@ fn hold(
         cell: engine.cell(),
     };
     let mut left = p.hold_steps;
+    let detail = format!(
+        "at a fixed cell from p {:.2} kPa",
+        mean_stress(&before) / 1e3
+    );
     while left > 0 {
         let k = left.min(10_000) as u32;
         engine.advance(k, [0.0; 3])?;
         left -= k as u64;
+        let step = p.hold_steps - left;
+        progress(&Tick {
+            phase: "prepare hold".into(),
+            fraction: Some(step as f64 / p.hold_steps as f64),
+            step,
+            detail: detail.clone(),
+        });
         // A stopped hold starts again from the checkpoint at the end of the stages.
         super::stop_if_asked("prepare (hold)", p.hold_steps - left)?;
     }
@@ -440,7 +500,7 @@ fn hold(
 
 /// Where a phase's steps went, for an engine that times them (the CPU engine).
 fn log_split(log: &dyn Fn(&str), phase: &str, times: Option<PhaseTimes>, steps: u64) {
-    if let Some(t) = times.filter(|_| steps > 0) {
+    if let Some(t) = times.filter(|_| steps > 0 && crate::console::verbose()) {
         log(&format!(
             "prepare {phase}: {} over {steps} steps",
             PhaseSplit::per_step(t, steps).line()
@@ -476,11 +536,20 @@ fn compress(
     rate: f64,
     (target, stop_stress): (f64, Option<f64>),
     solid: f64,
+    progress: &dyn Fn(&Tick),
 ) -> Result<Reading> {
     let mut last: Option<Reading> = None;
+    let e_start = measure::void_ratio(&pipe.batch.cell(0), solid);
     loop {
         let cell = pipe.batch.cell(0);
         let e = measure::void_ratio(&cell, solid);
+        let p_now = last.as_ref().map_or(0.0, mean_stress);
+        progress(&quench_tick(
+            pipe.submitted(),
+            (e_start, e, target),
+            p_now,
+            stop_stress,
+        ));
         // Per-axis length ratio that brings the volume to the target.
         let shrink = 1.0 - ((1.0 + target) / (1.0 + e)).cbrt();
         let loaded = matches!((&last, stop_stress), (Some(r), Some(s)) if mean_stress(r) >= s);
@@ -523,7 +592,8 @@ fn stage_segment(
     prog: &mut PrepareProgress,
     n: usize,
     solid: f64,
-    log: &dyn Fn(&str),
+    phase: &str,
+    (log, progress): Say,
 ) -> Result<bool> {
     let p = &cfg.prepare;
     let gains = Gains {
@@ -556,6 +626,7 @@ fn stage_segment(
             break false;
         }
         let v = ctl.judge(&last, pipe.submitted());
+        progress(&ctl.tick(phase, pipe.submitted(), &v));
         if v.finished {
             // Decided on sums one interval old: confirm on the newest state, which is the one
             // that goes on.
@@ -691,6 +762,22 @@ impl StageControl<'_> {
             measure::coordination(last.sums.n_contacts, self.n),
             v.unbalanced
         ));
+    }
+
+    /// Where the stage stands after `steps` steps of the preparation, at verdict `v`.
+    fn tick(&self, phase: &str, steps: u64, v: &Verdict) -> Tick {
+        Tick {
+            phase: phase.to_string(),
+            fraction: None,
+            step: steps,
+            detail: format!(
+                "p {:.1} kPa (target {:.1}), unbalanced {:.2e} (tolerance {:.1e})",
+                measure::mean(v.sig) / 1e3,
+                self.target / 1e3,
+                v.unbalanced,
+                self.p.unbalanced_tolerance
+            ),
+        }
     }
 
     /// A physical failure past `prepare.max_steps`; a progress line every `PREPARE_LOG_EVERY`.

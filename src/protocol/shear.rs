@@ -4,6 +4,7 @@
 use super::paths::PathDefinition;
 use super::{shear_physics, Checkpoints, Pipeline, Reading, RESTART_EVERY};
 use crate::config::Config;
+use crate::console::Tick;
 use crate::engine::{Batch, EngineInfo, EngineSpec, PhaseSplit, PhaseTimes, State, Want};
 use crate::measure::Invariants;
 use crate::measure::{self, Reference};
@@ -101,8 +102,8 @@ pub struct ShearRun<'a> {
     pub cfg: &'a Config,
     pub start: ShearStart<'a>,
     pub path: Path,
-    /// Told the fraction of the run done at every series row.
-    pub progress: &'a dyn Fn(f64),
+    /// Told where the run stands (the fraction done, ε1 and σ1/σ3) at every series row.
+    pub progress: &'a dyn Fn(&Tick),
     pub outputs: ShearOutputs<'a>,
 }
 
@@ -182,7 +183,7 @@ pub fn shear(
         drop(pipe);
         batch = spec.create_batch(&states.iter().collect::<Vec<_>>(), phys)?;
     }
-    if let Some(t) = times {
+    if let Some(t) = times.filter(|_| crate::console::verbose()) {
         let names: Vec<&str> = runs.iter().map(|r| r.path.name()).collect();
         log(&format!(
             "shear {}: {} over {} steps",
@@ -443,7 +444,7 @@ fn total_steps(cfg: &Config) -> u64 {
 struct RunState<'a> {
     cfg: &'a Config,
     path: Path,
-    progress: &'a dyn Fn(f64),
+    progress: &'a dyn Fn(&Tick),
     sink: &'a mut dyn FnMut(&Row) -> Result<()>,
     snapshots: Option<Snapshots<'a>>,
     ckpt: Checkpoints<'a>,
@@ -478,7 +479,7 @@ impl<'a> RunState<'a> {
     fn new(
         cfg: &'a Config,
         path: Path,
-        progress: &'a dyn Fn(f64),
+        progress: &'a dyn Fn(&Tick),
         outputs: ShearOutputs<'a>,
         state: &State,
         resumed: Option<ShearProgress>,
@@ -597,7 +598,7 @@ impl<'a> RunState<'a> {
             ));
             let ready = self.rows.len().saturating_sub(self.half);
             self.emit(ready)?;
-            (self.progress)(step as f64 / self.total_steps as f64);
+            self.tick(step);
         }
         let sig_t = measure::stress(&sums, &cell);
         let sig = measure::diag(&sig_t);
@@ -619,6 +620,17 @@ impl<'a> RunState<'a> {
             dt,
         );
         Ok(())
+    }
+
+    /// Tell the progress where the run stands at its newest row, `step`.
+    fn tick(&self, step: u64) {
+        let row = self.rows.last().expect("a row");
+        (self.progress)(&Tick {
+            phase: format!("shear {}", self.path.name()),
+            fraction: Some(step as f64 / self.total_steps as f64),
+            step,
+            detail: format!("ε1 {:.2} %, σ1/σ3 {:.3}", 100.0 * row.eps1, row.ratio),
+        });
     }
 
     /// The servo's deviations from its stress targets and the path's constraint errors, at a
