@@ -81,7 +81,11 @@ enum Command {
         /// ParaView snapshots of each shear every N series rows into OUT/ctc/vtk and OUT/psc/vtk.
         #[arg(long, value_name = "N", value_parser = clap::value_parser!(u64).range(1..))]
         vtk_every: Option<u64>,
-        /// With --vtk-every: the contact force network too (line cells).
+        /// ParaView snapshots every E of axial strain (a fraction: 0.01 is 1 %), instead of
+        /// --vtk-every.
+        #[arg(long, value_name = "E", conflicts_with = "vtk_every")]
+        vtk_every_strain: Option<f64>,
+        /// With --vtk-every or --vtk-every-strain: the contact force network too (line cells).
         #[arg(long)]
         vtk_contacts: bool,
         #[command(flatten)]
@@ -110,7 +114,11 @@ enum Command {
         /// ParaView snapshots every N series rows into OUT/vtk (.vtu + .pvd).
         #[arg(long, value_name = "N", value_parser = clap::value_parser!(u64).range(1..))]
         vtk_every: Option<u64>,
-        /// With --vtk-every: the contact force network too (line cells).
+        /// ParaView snapshots every E of axial strain (a fraction: 0.01 is 1 %), instead of
+        /// --vtk-every.
+        #[arg(long, value_name = "E", conflicts_with = "vtk_every")]
+        vtk_every_strain: Option<f64>,
+        /// With --vtk-every or --vtk-every-strain: the contact force network too (line cells).
         #[arg(long)]
         vtk_contacts: bool,
         /// Continue a killed shear from OUT/shear.checkpoint (a finished one is kept).
@@ -417,11 +425,13 @@ fn run() -> Result<()> {
             sample,
             resume,
             vtk_every,
+            vtk_every_strain,
             vtk_contacts,
             common,
         } => {
             let cfg = Config::load(config.as_deref(), &common.sets)?;
-            let vtk = VtkArgs::new(vtk_every, vtk_contacts);
+            let every = vtk_every_rows(vtk_every, vtk_every_strain, &cfg)?;
+            let vtk = VtkArgs::new(every, vtk_contacts);
             paper(&cfg, &common.spec(), &out, sample, resume, vtk)
         }
         Command::Prepare {
@@ -439,12 +449,14 @@ fn run() -> Result<()> {
             path,
             out,
             vtk_every,
+            vtk_every_strain,
             vtk_contacts,
             resume,
             common,
         } => {
             let cfg = Config::load(Some(&config), &common.sets)?;
-            let vtk = VtkArgs::new(vtk_every, vtk_contacts);
+            let every = vtk_every_rows(vtk_every, vtk_every_strain, &cfg)?;
+            let vtk = VtkArgs::new(every, vtk_contacts);
             shear(&cfg, &common, &sample, path, out, vtk, resume)
         }
         Command::Bench {
@@ -487,6 +499,11 @@ fn run() -> Result<()> {
         },
         Command::Devices => devices(),
     }
+}
+
+/// `--vtk-every N` or `--vtk-every-strain E` as series rows of `cfg`'s shear.
+fn vtk_every_rows(rows: Option<u64>, strain: Option<f64>, cfg: &Config) -> Result<Option<u64>> {
+    triax::vtk::every_rows(rows, strain, cfg.shear.output_interval)
 }
 
 /// Whether the command runs work that a signal should stop at a checkpoint (`triax::stop`),

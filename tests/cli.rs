@@ -647,11 +647,17 @@ fn arbitrary_bytes_and_values_give_errors_never_panics() {
     );
 }
 
-/// Parse an XML file (well-formed, or the test fails) into (element name, attributes) in order.
+/// Parse an XML file (well-formed, or the test fails) into (element name, attributes) in order;
+/// of a binary .vtu, the XML before its appended data.
 fn xml_elements(path: &std::path::Path) -> Vec<(String, Vec<(String, String)>)> {
-    let file = std::fs::File::open(path).unwrap();
+    let mut bytes = std::fs::read(path).unwrap();
+    let appended = b"<AppendedData";
+    if let Some(at) = bytes.windows(appended.len()).position(|w| w == appended) {
+        bytes.truncate(at);
+        bytes.extend_from_slice(b"</VTKFile>");
+    }
     let mut out = Vec::new();
-    for e in xml::reader::EventReader::new(std::io::BufReader::new(file)) {
+    for e in xml::reader::EventReader::new(bytes.as_slice()) {
         if let xml::reader::XmlEvent::StartElement {
             name, attributes, ..
         } = e.unwrap()
