@@ -570,8 +570,8 @@ fn print_paper(cfg: &Config, info: &records::PrepareInfo, summaries: &[records::
     );
     for s in summaries {
         println!(
-            "  {}: peak σ1/σ3 {:.3} at ε1 {:.2} %, b at peak {:.3}, at end σ1/σ3 {:.3} b {:.3}; servo dev mean {:.0} Pa max {:.0} Pa",
-            s.path.name(), s.peak_ratio, 100.0 * s.eps1_at_peak, s.b_at_peak, s.ratio_at_end, s.b_at_end, s.servo_mean_dev_pa, s.servo_max_dev_pa
+            "  {}: peak σI/σIII {:.3} at ε1 {:.2} %, b at peak {:.3}, at end σI/σIII {:.3} b {:.3}; servo dev mean {:.0} Pa max {:.0} Pa",
+            s.path.name(), s.peak.ratio, 100.0 * s.peak.eps1, s.peak.b, s.end.ratio, s.end.b, s.servo_mean_dev_pa, s.servo_max_dev_pa
         );
     }
     println!("  paper: PSC b 0.396 at peak, 0.314 at 10 %; PSC peak above CTC");

@@ -737,3 +737,62 @@ fn paraview_snapshots_hold_every_sphere_and_leave_the_run_unchanged() {
         "time is the axial strain: {last}"
     );
 }
+
+/// One peak: the console's shear line, the paper's summary on stdout, summary.json (its old names
+/// aliases of `peak`) and the report's table give one peak of σI/σIII, at one strain.
+#[test]
+fn one_peak_on_the_console_in_summary_json_and_in_the_report() {
+    let d = tmp("one-peak");
+    let out = run(&[
+        "paper",
+        "--sample",
+        concat!(env!("CARGO_MANIFEST_DIR"), "/tests/data/sample1000.bin"),
+        "--backend",
+        "cpu",
+        "--set",
+        "shear.max_axial_strain=0.002",
+        "--out",
+        d.to_str().unwrap(),
+    ]);
+    let (stdout, stderr) = (
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr),
+    );
+    assert!(out.status.success(), "{stderr}");
+    let report = std::fs::read_to_string(d.join("report.md")).unwrap();
+    for path in ["ctc", "psc"] {
+        let s: serde_json::Value = serde_json::from_str(
+            &std::fs::read_to_string(d.join(path).join("summary.json")).unwrap(),
+        )
+        .unwrap();
+        let (ratio, eps1) = (
+            s["peak"]["ratio"].as_f64().unwrap(),
+            s["peak"]["eps1"].as_f64().unwrap(),
+        );
+        assert_eq!(s["peak_ratio"].as_f64(), Some(ratio), "{path}: the alias");
+        assert_eq!(s["eps1_at_peak"].as_f64(), Some(eps1), "{path}: the alias");
+        assert_eq!(s["b_at_peak"], s["peak"]["b"], "{path}: the alias");
+        assert_eq!(s["ratio_at_end"], s["end"]["ratio"], "{path}: the alias");
+        let console = format!("{path}: peak σI/σIII = {ratio:.3} (φ");
+        assert!(stderr.contains(&console), "{console} in\n{stderr}");
+        let at = format!("at ε1 = {:.2} %", 100.0 * eps1);
+        assert!(
+            stderr
+                .lines()
+                .any(|l| l.contains(&console) && l.contains(&at)),
+            "{stderr}"
+        );
+        let printed = format!(
+            "{path}: peak σI/σIII {ratio:.3} at ε1 {:.2} %",
+            100.0 * eps1
+        );
+        assert!(stdout.contains(&printed), "{printed} in\n{stdout}");
+        let row = format!("| {} peak σI/σIII | not given", path.to_uppercase());
+        let line = report
+            .lines()
+            .find(|l| l.starts_with(&row))
+            .unwrap_or_else(|| panic!("{row} in\n{report}"));
+        assert!(line.contains(&format!("| {ratio:.3} |")), "{line}");
+    }
+    std::fs::remove_dir_all(&d).unwrap();
+}

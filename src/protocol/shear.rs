@@ -677,14 +677,9 @@ impl<'a> RunState<'a> {
         let all = self.rows.len();
         self.emit(all)?;
         let rows = std::mem::take(&mut self.rows);
-        let peak = rows
-            .iter()
-            .filter(|r| r.ratio.is_finite())
-            .max_by(|a, b| a.ratio.total_cmp(&b.ratio))
-            .cloned()
-            .unwrap_or_else(|| rows[0].clone());
-        let end = rows.last().unwrap();
-        let principal_peak = Invariants::peak(rows.iter().map(Invariants::of_row));
+        // The one peak: of the principal ratio σI/σIII over the rows (`Invariants::peak`).
+        let peak = Invariants::peak(rows.iter().map(Invariants::of_row));
+        let end = Invariants::of_row(rows.last().unwrap());
         let st = &self.st;
         let def = &self.def;
         let n = self.reference.particles;
@@ -719,8 +714,8 @@ impl<'a> RunState<'a> {
             servo_interval: self.cfg.run.servo_interval,
             bytes_per_particle,
             systems_in_engine: self.systems_in_engine,
-            peak: principal_peak,
-            end: Invariants::of_row(end),
+            peak,
+            end,
             held: Held::of(
                 &st.held,
                 self.cfg.shear.b.filter(|_| def.holds_b()),

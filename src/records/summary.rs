@@ -48,6 +48,11 @@ pub struct Summary {
     pub e0: f64,
     #[serde(deserialize_with = "nan_if_null")]
     pub cn0: f64,
+    /// Deprecated aliases, kept for one release for the scripts that read them, then removed:
+    /// a run writes `peak.ratio`, `peak.eps1` and `peak.b` here, and `end.ratio` and `end.b` in
+    /// `ratio_at_end` and `b_at_end`. (Summaries written before the one peak hold σ1/σ3 of
+    /// axes 1 and 3 here, a hair off σI/σIII where the lateral stresses differ, and its row's
+    /// strain.) Read `peak` and `end`.
     #[serde(deserialize_with = "nan_if_null")]
     pub peak_ratio: f64,
     #[serde(deserialize_with = "nan_if_null")]
@@ -77,7 +82,8 @@ pub struct Summary {
     #[serde(default = "one")]
     pub systems_in_engine: usize,
     /// The principal state at the peak of σI/σIII and at the end, for any path (a summary
-    /// written before these existed reads them as NaN).
+    /// written before these existed reads them as NaN). The peak is the run's one peak
+    /// (`Invariants::peak`): the console, summary.json and the reports all give this one.
     #[serde(default)]
     pub peak: Invariants,
     #[serde(default)]

@@ -373,13 +373,19 @@ pub(crate) mod tests {
             s.eps3.push(if psc_like { -0.8 * e } else { -0.3 * e });
             s.epsv.push(0.002 * hump - 0.3 * e);
             s.ratio.push(ratio);
-            s.b.push(if i == 0 {
+            let b = if i == 0 {
                 f64::NAN
             } else if psc_like {
                 0.1 + 0.3 * hump
             } else {
                 0.0
-            });
+            };
+            s.b.push(b);
+            // Principal stresses of that ratio and b at σ3 = 100 kPa.
+            let (s1, s3) = (ratio * 1e5, 1e5);
+            s.s1.push(s1);
+            s.s2.push(s3 + if b.is_finite() { b * (s1 - s3) } else { 0.0 });
+            s.s3.push(s3);
             s.di.push(if i == 0 { f64::NAN } else { 0.3 * hump });
             s.void_ratio.push(0.57 + 0.3 * e);
             s.cn.push(4.9 + (-e / 0.005).exp());

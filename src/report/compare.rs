@@ -4,6 +4,7 @@
 use super::checks::Check;
 use super::series::Run;
 use super::stats;
+use crate::measure::Invariants;
 use crate::records::Summary;
 use serde::Serialize;
 
@@ -64,8 +65,9 @@ impl TableRow {
     }
 }
 
-/// Peak σ1/σ3 and the ε1 and b there: the summary's values when present, else
-/// computed from the series so an incomplete summary still gives a table.
+/// The run's one peak, of σI/σIII (`Invariants::peak`), and the ε1 and b there: the
+/// summary's `peak` where present, else computed from the series so an incomplete summary
+/// (or one written before `peak` existed) still gives a table.
 #[derive(Clone, Copy, Debug, Default)]
 pub struct Peak {
     pub ratio: Option<f64>,
@@ -74,20 +76,18 @@ pub struct Peak {
 }
 
 pub fn peak(run: &Run) -> Peak {
-    let s = &run.series;
-    let at = stats::argmax(&s.ratio);
-    let pick = |col: &[f64]| {
-        at.and_then(|i| col.get(i).copied())
-            .filter(|v| v.is_finite())
+    let rows = Invariants::peak(super::paths::invariants(run));
+    let finite = |v: f64| Some(v).filter(|v| v.is_finite());
+    let summary = run.summary.as_ref().map(|s| s.peak);
+    let pick = |of: fn(&Invariants) -> f64| {
+        summary
+            .and_then(|p| finite(of(&p)))
+            .or_else(|| finite(of(&rows)))
     };
     Peak {
-        ratio: run
-            .summary_value(|s| s.peak_ratio)
-            .or_else(|| pick(&s.ratio)),
-        eps1: run
-            .summary_value(|s| s.eps1_at_peak)
-            .or_else(|| pick(&s.eps1)),
-        b: run.summary_value(|s| s.b_at_peak).or_else(|| pick(&s.b)),
+        ratio: pick(|p| p.ratio),
+        eps1: pick(|p| p.eps1),
+        b: pick(|p| p.b),
     }
 }
 
@@ -154,8 +154,8 @@ pub fn table(ctc: &Run, psc: &Run) -> Vec<TableRow> {
             &short,
         ),
         peak_order_row(pc.ratio, pp.ratio),
-        TableRow::unstated("CTC peak σ1/σ3", pc.ratio, 3),
-        TableRow::unstated("PSC peak σ1/σ3", pp.ratio, 3),
+        TableRow::unstated("CTC peak σI/σIII", pc.ratio, 3),
+        TableRow::unstated("PSC peak σI/σIII", pp.ratio, 3),
         TableRow::unstated("CTC ε1 at peak (%)", pc.eps1.map(|e| e * 100.0), 2),
         TableRow::unstated("PSC ε1 at peak (%)", pp.eps1.map(|e| e * 100.0), 2),
     ]
@@ -176,7 +176,7 @@ fn peak_order_row(ctc: Option<f64>, psc: Option<f64>) -> TableRow {
         _ => "n/a".to_string(),
     };
     TableRow {
-        quantity: "PSC peak σ1/σ3 above CTC's (PSC − CTC)".to_string(),
+        quantity: "PSC peak σI/σIII above CTC's (PSC − CTC)".to_string(),
         paper: None,
         ours,
         difference: None,
@@ -327,7 +327,7 @@ mod tests {
             s.cn0 = 5.5;
         });
         let psc = run(records::Path::Psc, 200, 0.1, |s| {
-            s.b_at_peak = 0.35;
+            s.peak.b = 0.35;
         });
         let rows = table(&ctc, &psc);
         assert!((rows[0].difference.unwrap() - 0.03).abs() < 1e-12);
@@ -360,10 +360,10 @@ mod tests {
         let ctc = run(records::Path::Ctc, 200, 0.1, |s| {
             s.e0 = 0.65;
             s.cn0 = 5.0;
-            s.peak_ratio = 5.0;
+            s.peak.ratio = 5.0;
         });
         let psc = run(records::Path::Psc, 200, 0.1, |s| {
-            s.peak_ratio = 4.0;
+            s.peak.ratio = 4.0;
         });
         let rows = table(&ctc, &psc);
         let text = differences(&ctc, &psc, &rows, &[]).join(" ");

@@ -43,7 +43,7 @@ impl PathState {
 }
 
 /// The invariants of every row of a run.
-fn invariants(run: &Run) -> Vec<Invariants> {
+pub(super) fn invariants(run: &Run) -> Vec<Invariants> {
     let s = &run.series;
     (0..s.eps1.len())
         .map(|k| {

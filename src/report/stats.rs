@@ -204,16 +204,6 @@ pub fn rms_residual(x: &[f64], y: &[f64], coefficients: &[f64]) -> Option<f64> {
     Some((sum / pairs.len() as f64).sqrt())
 }
 
-/// Index of the largest finite value.
-pub fn argmax(values: &[f64]) -> Option<usize> {
-    values
-        .iter()
-        .enumerate()
-        .filter(|(_, v)| v.is_finite())
-        .max_by(|a, b| a.1.total_cmp(b.1))
-        .map(|(i, _)| i)
-}
-
 /// (min, max) of the finite values.
 pub fn finite_range(values: &[f64]) -> Option<(f64, f64)> {
     values
@@ -353,9 +343,7 @@ mod tests {
     }
 
     #[test]
-    fn argmax_and_range_skip_nan() {
-        assert_eq!(argmax(&[1.0, f64::NAN, 3.0, 2.0]), Some(2));
-        assert_eq!(argmax(&[f64::NAN]), None);
+    fn range_skips_nan() {
         assert_eq!(finite_range(&[2.0, f64::NAN, -1.0]), Some((-1.0, 2.0)));
     }
 
