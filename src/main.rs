@@ -179,6 +179,13 @@ enum Command {
         /// Where to write the figures and report (default: the parent of the first run directory).
         #[arg(long)]
         out: Option<PathBuf>,
+        /// The curves' label of each run, in the runs' order (repeat it, once per run; default:
+        /// the path, with the directory's name where two runs share one).
+        #[arg(long = "label", value_name = "TEXT")]
+        labels: Vec<String>,
+        /// The PNGs' resolution in dots per inch of an 8 × 6 in figure (SVGs are vector).
+        #[arg(long, default_value_t = triax::report::DEFAULT_DPI)]
+        dpi: u32,
     },
     /// List the GPU adapters wgpu sees.
     Devices,
@@ -483,7 +490,18 @@ fn run() -> Result<()> {
             out,
             common,
         } => sweep_to(&sample, &dts, &backends, strain, &out, &common),
-        Command::Report { runs, out } => report(&runs, out),
+        Command::Report {
+            runs,
+            out,
+            labels,
+            dpi,
+        } => {
+            let options = triax::report::ReportOptions {
+                labels,
+                dpi: Some(dpi),
+            };
+            report(&runs, out, &options)
+        }
         Command::Study {
             action,
             file,
@@ -541,11 +559,15 @@ fn paper(
     };
     let resume = if resume { Resume::IfAny } else { Resume::No };
     let summaries = shear_both(cfg, spec, &sample.state, out, vtk, resume)?;
-    print_paper(cfg, &info, &summaries);
+    print_paper(&info, &summaries);
     let report = triax::report::write_report(&[out.join("ctc"), out.join("psc")], out)?;
     let holds = report.checks.iter().filter(|c| c.holds).count();
+    let caveat = match &report.reduced {
+        Some(why) => format!(" (reduced run: indicative, {why})"),
+        None => String::new(),
+    };
     println!(
-        "  report: {} figures, {}/{} conclusion checks hold -> {}",
+        "  report: {} figures, {}/{} conclusion checks hold{caveat} -> {}",
         report.figures.len(),
         holds,
         report.checks.len(),
@@ -559,10 +581,10 @@ fn paper(
     Ok(())
 }
 
-fn print_paper(cfg: &Config, info: &records::PrepareInfo, summaries: &[records::Summary]) {
+fn print_paper(info: &records::PrepareInfo, summaries: &[records::Summary]) {
     println!(
         "triax paper: {} spheres, {} backend ({})",
-        cfg.sample.particles, summaries[0].backend, summaries[0].device
+        summaries[0].particles, summaries[0].backend, summaries[0].device
     );
     println!(
         "  after isotropic compression: e0 = {:.4} (paper 0.57), cn0 = {:.3} (paper 5.94)",
@@ -674,9 +696,18 @@ fn bench(
 }
 
 /// `triax report`: figures and report.md from run directories.
-fn report(runs: &[PathBuf], out: Option<PathBuf>) -> Result<()> {
+fn report(
+    runs: &[PathBuf],
+    out: Option<PathBuf>,
+    options: &triax::report::ReportOptions,
+) -> Result<()> {
     let out = out.unwrap_or_else(|| runs[0].parent().map(Path::to_path_buf).unwrap_or_default());
-    let report = triax::report::write_report(runs, &out)?;
+    let report = triax::report::write_report_with(runs, &out, options)?;
+    if let Some(why) = &report.reduced {
+        println!(
+            "reduced run: indicative ({why}): the paper's checks are for 8000 spheres to 10 %"
+        );
+    }
     for c in &report.checks {
         println!(
             "{}: {} ({})",

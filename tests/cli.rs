@@ -796,3 +796,74 @@ fn one_peak_on_the_console_in_summary_json_and_in_the_report() {
     }
     std::fs::remove_dir_all(&d).unwrap();
 }
+
+/// `triax report` of two CTC runs: told apart by their directories unless `--label` names them,
+/// PNGs at `--dpi`, and the conditions of the runs in report.md.
+#[test]
+fn report_labels_two_runs_of_one_path_and_draws_at_the_dpi_asked() {
+    let d = tmp("report-labels");
+    let a = ctc_of_sample1000(&d.join("dense"), &["--set", "shear.max_axial_strain=0.001"]);
+    let a: Vec<&str> = a.iter().map(String::as_str).collect();
+    let (ok, _, err) = triax(&a);
+    assert!(ok, "{err}");
+    copy_dir(&d.join("dense"), &d.join("loose"));
+    let (dense, loose, out) = (d.join("dense"), d.join("loose"), d.join("out"));
+    let report = |extra: &[&str]| {
+        let mut args = vec!["report", dense.to_str().unwrap(), loose.to_str().unwrap()];
+        args.extend(["--out", out.to_str().unwrap()]);
+        args.extend(extra);
+        let (ok, _, err) = triax(&args);
+        assert!(ok, "{err}");
+        std::fs::read_to_string(out.join("report.md")).unwrap()
+    };
+    let md = report(&[]);
+    assert!(
+        md.contains("| CTC (dense) | CTC |") && md.contains("| CTC (loose) | CTC |"),
+        "{md}"
+    );
+    assert!(
+        md.contains("*What was run:* N = 1000 · σ3 = 100 kPa"),
+        "{md}"
+    );
+    assert!(md.contains("`shear.max_axial_strain=0.001`"), "{md}");
+    let png = std::fs::read(out.join("paths_ratio.png")).unwrap();
+    assert_eq!(
+        &png[16..24],
+        &[0, 0, 4, 176, 0, 0, 3, 132],
+        "1200 × 900 at 150 dpi"
+    );
+    let md = report(&["--label", "μ 0.5", "--label", "μ 0.3", "--dpi", "100"]);
+    assert!(
+        md.contains("| μ 0.5 | CTC |") && md.contains("| μ 0.3 | CTC |"),
+        "{md}"
+    );
+    let svg = std::fs::read_to_string(out.join("paths_ratio.svg")).unwrap();
+    assert!(svg.contains("μ 0.5") && svg.contains("μ 0.3"), "the legend");
+    let png = std::fs::read(out.join("paths_ratio.png")).unwrap();
+    assert_eq!(
+        &png[16..24],
+        &[0, 0, 3, 32, 0, 0, 2, 88],
+        "800 × 600 at 100 dpi"
+    );
+    let (code, err) = triax_code(&[
+        "report",
+        dense.to_str().unwrap(),
+        "--label",
+        "a",
+        "--label",
+        "b",
+    ]);
+    assert_eq!(code, 2, "{err}");
+    assert!(err.contains("--label given 2 times for 1 runs"), "{err}");
+    std::fs::remove_dir_all(&d).unwrap();
+}
+
+fn copy_dir(from: &std::path::Path, to: &std::path::Path) {
+    std::fs::create_dir_all(to).unwrap();
+    for e in std::fs::read_dir(from).unwrap() {
+        let e = e.unwrap();
+        if e.file_type().unwrap().is_file() {
+            std::fs::copy(e.path(), to.join(e.file_name())).unwrap();
+        }
+    }
+}

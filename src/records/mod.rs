@@ -25,3 +25,12 @@ pub const CONFIG_FILE: &str = "config.toml";
 pub const SERIES_FILE: &str = "series.csv";
 pub const SUMMARY_FILE: &str = "summary.json";
 pub const CHECKPOINT_FILE: &str = "shear.checkpoint";
+
+/// The config a run was made with (its config.toml); None where the directory has none (a run
+/// written by hand) or where it no longer reads (a run of an older triax whose keys have moved).
+pub fn read_config(dir: &std::path::Path) -> Option<crate::config::Config> {
+    let file = dir.join(CONFIG_FILE);
+    file.exists()
+        .then(|| crate::config::Config::load(Some(&file), &[]).ok())
+        .flatten()
+}

@@ -314,9 +314,11 @@ mod tests {
         known(&mut summary);
         Run {
             path,
+            label: path.label().to_string(),
             dir: std::path::PathBuf::from("x"),
             series: synthetic(rows, end, path == records::Path::Psc),
             summary: Some(summary),
+            config: None,
         }
     }
 

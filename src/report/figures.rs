@@ -3,19 +3,38 @@
 use super::checks;
 use super::plot::*;
 use super::stats;
-use crate::records::{self, Series};
+use crate::records::Series;
 use anyhow::Result;
 use plotters::prelude::*;
 use std::path::Path;
 
-/// Writes all figures into `out_dir`; returns the PNG file names in figure order.
-pub fn write_figures(ctc: &Series, psc: &Series, out_dir: &Path) -> Result<Vec<String>> {
+/// Writes all figures into `out_dir`, the runs' curves labelled `labels` (CTC's, PSC's), each
+/// with `decor`'s caption and resolution; returns the PNG file names in figure order.
+pub fn write_figures(
+    (ctc, psc): (&Series, &Series),
+    labels: [&str; 2],
+    decor: &Decor,
+    out_dir: &Path,
+) -> Result<Vec<String>> {
+    let sides = [CTC.labelled(labels[0]), PSC.labelled(labels[1])];
     let mut names = Vec::new();
-    for fig in figures(ctc, psc) {
+    for mut fig in figures(ctc, psc, &sides) {
+        fig.decor = decor.clone();
         write_png_svg(out_dir, &fig)?;
         names.push(format!("{}.png", fig.stem));
     }
     Ok(names)
+}
+
+/// "ε₁ ≤ 5 %" of a figure drawn to ε1 = `limit` (a fraction), or to the strain the runs
+/// reached where that is less.
+fn strain_window(limit: f64, ctc: &Series, psc: &Series) -> String {
+    let reached = [ctc, psc]
+        .iter()
+        .filter_map(|s| stats::finite_range(&s.eps1).map(|r| r.1))
+        .fold(f64::NAN, f64::max);
+    let shown = if reached < limit { reached } else { limit };
+    format!("ε₁ ≤ {} %", format_number(100.0 * shown))
 }
 
 fn percent(v: &[f64]) -> Vec<f64> {
@@ -24,47 +43,51 @@ fn percent(v: &[f64]) -> Vec<f64> {
 
 /// Figures whose x axis is ε1 (%) and that show one quantity per path.
 fn per_path_figure(
-    stem: &'static str,
-    title: &'static str,
-    y_label: &'static str,
-    ctc: &Series,
-    psc: &Series,
+    (stem, title, y_label): (&'static str, &'static str, &'static str),
+    (ctc, psc): (&Series, &Series),
+    sides: &[Side; 2],
     quantity: impl Fn(&Series) -> Vec<f64>,
 ) -> Figure<'static> {
-    let curve = |side: Side, s: &Series| {
+    let curve = |side: &Side, s: &Series| {
         let points = zip_points(&percent(&s.eps1), &quantity(s));
-        Curve::line(
-            side.path.label().to_string(),
-            side.color,
-            side.dashed,
-            points,
-        )
+        Curve::line(side.label.clone(), side.color, side.dashed, points)
     };
     Figure {
         stem,
-        title,
+        title: title.to_string(),
         x: Axis::linear("Axial strain ε₁ (%)"),
         y: Axis::linear(y_label),
-        curves: vec![curve(CTC, ctc), curve(PSC, psc)],
+        curves: vec![curve(&sides[0], ctc), curve(&sides[1], psc)],
+        decor: Decor::default(),
     }
 }
 
-/// How the report draws each of its two runs.
-#[derive(Clone, Copy)]
+/// How the report draws each of its two runs: the label of its curves (its path's unless
+/// `--label` says), colour and dash.
+#[derive(Clone)]
 struct Side {
-    path: records::Path,
+    label: String,
     color: RGBColor,
     dashed: bool,
 }
 
+impl Side {
+    fn labelled(&self, label: &str) -> Side {
+        Side {
+            label: label.to_string(),
+            ..self.clone()
+        }
+    }
+}
+
 const CTC: Side = Side {
-    path: records::Path::Ctc,
+    label: String::new(),
     color: CTC_COLOR,
     dashed: false,
 };
 
 const PSC: Side = Side {
-    path: records::Path::Psc,
+    label: String::new(),
     color: PSC_COLOR,
     dashed: true,
 };
@@ -73,88 +96,107 @@ fn zip_points(x: &[f64], y: &[f64]) -> Vec<(f64, f64)> {
     x.iter().zip(y).map(|(&a, &b)| (a, b)).collect()
 }
 
-fn figures(ctc: &Series, psc: &Series) -> Vec<Figure<'static>> {
+fn figures(ctc: &Series, psc: &Series, sides: &[Side; 2]) -> Vec<Figure<'static>> {
+    let runs = (ctc, psc);
     vec![
         per_path_figure(
-            "fig02_stress_ratio",
-            "Fig. 2  Stress ratio vs axial strain",
-            "Stress ratio σ₁/σ₃ (–)",
-            ctc,
-            psc,
+            (
+                "fig02_stress_ratio",
+                "Fig. 2  Stress ratio vs axial strain",
+                "Stress ratio σ₁/σ₃ (–)",
+            ),
+            runs,
+            sides,
             |s| s.ratio.clone(),
         ),
-        strains_figure(ctc, psc),
+        strains_figure(ctc, psc, sides),
         per_path_figure(
-            "fig04_volumetric_strain",
-            "Fig. 4  Volumetric strain (compression +)",
-            "Volumetric strain εᵥ (%)",
-            ctc,
-            psc,
+            (
+                "fig04_volumetric_strain",
+                "Fig. 4  Volumetric strain (compression +)",
+                "Volumetric strain εᵥ (%)",
+            ),
+            runs,
+            sides,
             |s| percent(&s.epsv),
         ),
         per_path_figure(
-            "fig05_dilatancy_index",
-            "Fig. 5  Dilatancy index DI = −dεᵥ/dε₁",
-            "Dilatancy index DI (–)",
-            ctc,
-            psc,
+            (
+                "fig05_dilatancy_index",
+                "Fig. 5  Dilatancy index DI = −dεᵥ/dε₁",
+                "Dilatancy index DI (–)",
+            ),
+            runs,
+            sides,
             |s| s.di.clone(),
         ),
         per_path_figure(
-            "fig06_b_value",
-            "Fig. 6  b = (σ₂ − σ₃)/(σ₁ − σ₃)",
-            "b value (–)",
-            ctc,
-            psc,
+            (
+                "fig06_b_value",
+                "Fig. 6  b = (σ₂ − σ₃)/(σ₁ − σ₃)",
+                "b value (–)",
+            ),
+            runs,
+            sides,
             |s| s.b.clone(),
         ),
         per_path_figure(
-            "fig07_coordination_number",
-            "Fig. 7  Coordination number",
-            "Coordination number CN (–)",
-            ctc,
-            psc,
+            (
+                "fig07_coordination_number",
+                "Fig. 7  Coordination number",
+                "Coordination number CN (–)",
+            ),
+            runs,
+            sides,
             |s| s.cn.clone(),
         ),
         per_path_figure(
-            "fig08_sliding_fraction",
-            "Fig. 8  Sliding contact fraction",
-            "Sliding contacts (%)",
-            ctc,
-            psc,
+            (
+                "fig08_sliding_fraction",
+                "Fig. 8  Sliding contact fraction",
+                "Sliding contacts (%)",
+            ),
+            runs,
+            sides,
             |s| percent(&s.sliding_fraction),
         ),
         per_path_figure(
-            "fig09_fabric_ratio_all",
-            "Fig. 9  Fabric ratio, all contacts",
-            "Fabric ratio H₁₁/H₃₃ (–)",
-            ctc,
-            psc,
+            (
+                "fig09_fabric_ratio_all",
+                "Fig. 9  Fabric ratio, all contacts",
+                "Fabric ratio H₁₁/H₃₃ (–)",
+            ),
+            runs,
+            sides,
             Series::fabric_ratio,
         ),
         per_path_figure(
-            "fig10_fabric_ratio_strong",
-            "Fig. 10  Fabric ratio, strong contacts",
-            "Strong-contact fabric ratio Hˢ₁₁/Hˢ₃₃ (–)",
-            ctc,
-            psc,
+            (
+                "fig10_fabric_ratio_strong",
+                "Fig. 10  Fabric ratio, strong contacts",
+                "Strong-contact fabric ratio Hˢ₁₁/Hˢ₃₃ (–)",
+            ),
+            runs,
+            sides,
             Series::strong_fabric_ratio,
         ),
         per_path_figure(
-            "fig11_fabric_ratio_weak",
-            "Fig. 11  Fabric ratio, weak contacts",
-            "Weak-contact fabric ratio Hʷ₁₁/Hʷ₃₃ (–)",
-            ctc,
-            psc,
+            (
+                "fig11_fabric_ratio_weak",
+                "Fig. 11  Fabric ratio, weak contacts",
+                "Weak-contact fabric ratio Hʷ₁₁/Hʷ₃₃ (–)",
+            ),
+            runs,
+            sides,
             Series::weak_fabric_ratio,
         ),
-        macro_micro_figure(ctc, psc),
+        macro_micro_figure(ctc, psc, sides),
     ]
 }
 
-/// Fig. 3: the three principal strains up to ε1 = 5 %, colour by component,
-/// solid CTC and dashed PSC as on the other figures.
-fn strains_figure(ctc: &Series, psc: &Series) -> Figure<'static> {
+/// Fig. 3: the three principal strains up to ε1 = 5 % (or the end of the runs), colour by
+/// component, solid CTC and dashed PSC as on the other figures.
+fn strains_figure(ctc: &Series, psc: &Series, sides: &[Side; 2]) -> Figure<'static> {
     const LIMIT: f64 = 0.05;
     let component_colors = [
         RGBColor(30, 30, 30),
@@ -162,13 +204,13 @@ fn strains_figure(ctc: &Series, psc: &Series) -> Figure<'static> {
         RGBColor(170, 60, 170),
     ];
     let mut curves = Vec::new();
-    for (side, s) in [(CTC, ctc), (PSC, psc)] {
+    for (side, s) in sides.iter().zip([ctc, psc]) {
         let x = stats::select_by(&s.eps1, &s.eps1, |e| e <= LIMIT);
         let components = [("ε₁", &s.eps1), ("ε₂", &s.eps2), ("ε₃", &s.eps3)];
         for ((name, values), color) in components.into_iter().zip(component_colors) {
             let y = stats::select_by(&s.eps1, values, |e| e <= LIMIT);
             curves.push(Curve::line(
-                format!("{} {name}", side.path.label()),
+                format!("{} {name}", side.label),
                 color,
                 side.dashed,
                 zip_points(&percent(&x), &percent(&y)),
@@ -177,21 +219,26 @@ fn strains_figure(ctc: &Series, psc: &Series) -> Figure<'static> {
     }
     Figure {
         stem: "fig03_strains",
-        title: "Fig. 3  Principal strains (ε₁ ≤ 5 %)",
+        title: format!(
+            "Fig. 3  Principal strains ({})",
+            strain_window(LIMIT, ctc, psc)
+        ),
         x: Axis::linear("Axial strain ε₁ (%)"),
         y: Axis::linear("Strain (%)"),
         curves,
+        decor: Decor::default(),
     }
 }
 
-/// Fig. 12: σ1/σ3 against Hs11/Hs33 up to ε1 = 1 %, with the pooled fit that
-/// check (v) measures both paths against.
-fn macro_micro_figure(ctc: &Series, psc: &Series) -> Figure<'static> {
-    let mut curves: Vec<Curve> = [(CTC, ctc), (PSC, psc)]
-        .into_iter()
+/// Fig. 12: σ1/σ3 against Hs11/Hs33 up to ε1 = 1 % (or the end of the runs), with the pooled
+/// fit that check (v) measures both paths against.
+fn macro_micro_figure(ctc: &Series, psc: &Series, sides: &[Side; 2]) -> Figure<'static> {
+    let mut curves: Vec<Curve> = sides
+        .iter()
+        .zip([ctc, psc])
         .map(|(side, s)| {
             let (x, y) = checks::macro_micro_points(s);
-            let label = side.path.label().to_string();
+            let label = side.label.clone();
             Curve::line(label, side.color, side.dashed, zip_points(&x, &y))
         })
         .collect();
@@ -216,10 +263,14 @@ fn macro_micro_figure(ctc: &Series, psc: &Series) -> Figure<'static> {
     }
     Figure {
         stem: "fig12_ratio_vs_strong_fabric",
-        title: "Fig. 12  Stress ratio vs strong-contact fabric (ε₁ ≤ 1 %)",
+        title: format!(
+            "Fig. 12  Stress ratio vs strong-contact fabric ({})",
+            strain_window(checks::UNIQUE_FIT_TO_EPS1, ctc, psc)
+        ),
         x: Axis::linear("Strong-contact fabric ratio Hˢ₁₁/Hˢ₃₃ (–)"),
         y: Axis::linear("Stress ratio σ₁/σ₃ (–)"),
         curves,
+        decor: Decor::default(),
     }
 }
 
@@ -237,12 +288,12 @@ mod tests {
         std::fs::create_dir_all(&dir).unwrap();
         let ctc = synthetic(rows, 0.1, false);
         let psc = synthetic(rows, 0.1, true);
-        let names = write_figures(&ctc, &psc, &dir).unwrap();
+        let names = write_figures((&ctc, &psc), ["CTC", "PSC"], &Decor::default(), &dir).unwrap();
         assert_eq!(names.len(), 11);
         assert!(names[0].starts_with("fig02_") && names[10].starts_with("fig12_"));
         for name in &names {
             let png = std::fs::read(dir.join(name)).unwrap();
-            assert_eq!(png_size(&png), Some((WIDTH, HEIGHT)), "{name}");
+            assert_eq!(png_size(&png), Some((1200, 900)), "{name}: at 150 dpi");
             assert!(png.len() <= 200 * 1024, "{name}: {} bytes", png.len());
             let svg = std::fs::read_to_string(dir.join(name.replace(".png", ".svg"))).unwrap();
             assert!(
@@ -288,11 +339,88 @@ mod tests {
                 col.iter_mut().for_each(|v| *v *= 1.0 + 0.2 * noise());
             }
         }
-        for name in write_figures(&runs[0], &runs[1], &dir).unwrap() {
+        let decor = Decor::default();
+        for name in write_figures((&runs[0], &runs[1]), ["CTC", "PSC"], &decor, &dir).unwrap() {
             for file in [name.clone(), name.replace(".png", ".svg")] {
                 let size = std::fs::metadata(dir.join(&file)).unwrap().len();
                 assert!(size <= FILE_BUDGET_BYTES, "{file}: {size} bytes");
             }
+        }
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    /// The texts of an SVG, in order.
+    pub(crate) fn svg_texts(svg: &str) -> Vec<String> {
+        svg.split("<text")
+            .skip(1)
+            .filter_map(|t| t.split_once('>'))
+            .filter_map(|(_, rest)| rest.split_once("</text>"))
+            .map(|(text, _)| text.trim().to_string())
+            .collect()
+    }
+
+    fn title(figs: &[Figure], stem: &str) -> String {
+        figs.iter().find(|f| f.stem == stem).unwrap().title.clone()
+    }
+
+    #[test]
+    fn titles_say_the_strain_the_runs_reached() {
+        let sides = [CTC.labelled("CTC"), PSC.labelled("PSC")];
+        let of = |end: f64| {
+            figures(
+                &synthetic(50, end, false),
+                &synthetic(50, end, true),
+                &sides,
+            )
+        };
+        let short = of(0.02);
+        assert_eq!(
+            title(&short, "fig03_strains"),
+            "Fig. 3  Principal strains (ε₁ ≤ 2 %)"
+        );
+        assert!(title(&short, "fig12_ratio_vs_strong_fabric").ends_with("(ε₁ ≤ 1 %)"));
+        let long = of(0.12);
+        assert_eq!(
+            title(&long, "fig03_strains"),
+            "Fig. 3  Principal strains (ε₁ ≤ 5 %)"
+        );
+        let tiny = of(0.002);
+        assert!(title(&tiny, "fig12_ratio_vs_strong_fabric").ends_with("(ε₁ ≤ 0.2 %)"));
+    }
+
+    #[test]
+    fn labels_caption_and_ticks_read_as_they_should() {
+        let dir = std::env::temp_dir().join(format!("triax-report-decor-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        // A short run: strains either side of zero, where a tick a hair below 0 read "-0.0".
+        let (ctc, psc) = (synthetic(21, 0.002, false), synthetic(21, 0.002, true));
+        let decor = Decor {
+            caption: vec!["N = 1000 · σ3 = 100 kPa".to_string()],
+            dpi: 100,
+        };
+        let names = write_figures((&ctc, &psc), ["dense", "loose"], &decor, &dir).unwrap();
+        for name in &names {
+            let png = std::fs::read(dir.join(name)).unwrap();
+            assert_eq!(png_size(&png), Some((WIDTH, HEIGHT)), "{name} at 100 dpi");
+            let svg = std::fs::read_to_string(dir.join(name.replace(".png", ".svg"))).unwrap();
+            let texts = svg_texts(&svg);
+            assert!(
+                texts.iter().any(|t| t == "N = 1000 · σ3 = 100 kPa"),
+                "{name}: {texts:?}"
+            );
+            assert!(
+                texts.iter().any(|t| t.starts_with("dense")),
+                "{name}: {texts:?}"
+            );
+            assert!(
+                !texts.iter().any(|t| t.starts_with("CTC")),
+                "{name}: {texts:?}"
+            );
+            let minus_zero = |t: &str| {
+                t.strip_prefix('-')
+                    .is_some_and(|r| r.chars().all(|c| c == '0' || c == '.'))
+            };
+            assert!(!texts.iter().any(|t| minus_zero(t)), "{name}: {texts:?}");
         }
         std::fs::remove_dir_all(&dir).unwrap();
     }
@@ -305,7 +433,9 @@ mod tests {
         ctc.b = vec![f64::NAN; 5];
         ctc.hs33 = vec![0.0; 5];
         let psc = synthetic(5, 0.004, true);
-        assert_eq!(write_figures(&ctc, &psc, &dir).unwrap().len(), 11);
+        let decor = Decor::default();
+        let n = write_figures((&ctc, &psc), ["CTC", "PSC"], &decor, &dir).unwrap();
+        assert_eq!(n.len(), 11);
         std::fs::remove_dir_all(&dir).unwrap();
     }
 }

@@ -2,15 +2,18 @@
 
 use super::checks::Check;
 use super::compare::TableRow;
+use super::conditions::{PAPER_PARTICLES, PAPER_STRAIN};
+use super::plot::format_number;
 use super::{ReportSummary, RunInfo};
 use std::fmt::Write as _;
 
 pub fn render(summary: &ReportSummary) -> String {
     let mut md = String::new();
     md.push_str("# CTC vs PSC: reproduction of Sazzad & Suzuki (3D DEM)\n\n");
+    conditions_line(&mut md, summary);
     runs_section(&mut md, &summary.runs);
     table_section(&mut md, &summary.table);
-    checks_section(&mut md, &summary.checks);
+    checks_section(&mut md, &summary.checks, summary.reduced.as_deref());
     md.push_str("## Where we differ and likeliest cause\n\n");
     for sentence in &summary.differences {
         let _ = writeln!(md, "- {sentence}");
@@ -24,6 +27,7 @@ pub fn render(summary: &ReportSummary) -> String {
 /// figures.
 pub fn render_paths(summary: &ReportSummary, states: &str) -> String {
     let mut md = String::from("# Element tests along their stress paths\n\n");
+    conditions_line(&mut md, summary);
     runs_section(&mut md, &summary.runs);
     md.push_str(states);
     figures_section(&mut md, &summary.figures);
@@ -39,21 +43,50 @@ fn opt(v: Option<f64>, digits: usize) -> String {
     v.map_or_else(|| "n/a".to_string(), |v| format!("{v:.digits$}"))
 }
 
+/// What was run, as the figures' captions say it.
+fn conditions_line(md: &mut String, summary: &ReportSummary) {
+    if !summary.conditions.is_empty() {
+        let _ = writeln!(md, "*What was run:* {}\n", summary.conditions.join("; "));
+    }
+}
+
 fn runs_section(md: &mut String, runs: &[RunInfo]) {
     md.push_str(
-        "## Runs\n\n| path | directory | rows | ε1 reached (%) | backend | wall time (s) |\n",
+        "## Runs\n\n| run | path | directory | N | σ3 (kPa) | ε̇1 (1/s) | dt (µs) | engine | rows \
+         | ε1 reached (%) | wall time (s) | set |\n",
     );
-    md.push_str("|---|---|---|---|---|---|\n");
+    md.push_str("|---|---|---|---|---|---|---|---|---|---|---|---|\n");
     for r in runs {
+        let c = &r.conditions;
+        let engine = match (&c.engine, &c.device) {
+            (Some(e), Some(d)) => format!("{e} ({d})"),
+            (Some(e), None) => e.clone(),
+            _ => "n/a".to_string(),
+        };
+        let set = if c.overrides.is_empty() {
+            "–".to_string()
+        } else {
+            c.overrides
+                .iter()
+                .map(|o| format!("`{o}`"))
+                .collect::<Vec<_>>()
+                .join(", ")
+        };
         let _ = writeln!(
             md,
-            "| {} | `{}` | {} | {} | {} | {} |",
+            "| {} | {} | `{}` | {} | {} | {} | {} | {} | {} | {} | {} | {} |",
+            cell(&r.label),
             r.path,
             r.dir,
+            c.particles.map_or("n/a".to_string(), |n| n.to_string()),
+            opt(c.confining_pa.map(|p| p / 1e3), 1),
+            c.strain_rate.map_or("n/a".to_string(), format_number),
+            c.dt.map_or("n/a".to_string(), |d| format_number(d * 1e6)),
+            cell(&engine),
             r.rows,
             opt(r.eps1_max.map(|e| e * 100.0), 2),
-            r.backend.as_deref().unwrap_or("n/a"),
-            opt(r.wall_seconds, 1)
+            opt(r.wall_seconds, 1),
+            cell(&set)
         );
     }
     md.push('\n');
@@ -90,8 +123,18 @@ fn verdict(c: &Check) -> &'static str {
     }
 }
 
-fn checks_section(md: &mut String, checks: &[Check]) {
+fn checks_section(md: &mut String, checks: &[Check], reduced: Option<&str>) {
     md.push_str("## The paper's conclusions as checks\n\n");
+    if let Some(why) = reduced {
+        let _ = writeln!(
+            md,
+            "> **Reduced run: indicative.** The paper's conclusions are drawn from {} spheres \
+             sheared to ε1 = {} %; these runs are smaller or shorter ({why}), so each verdict \
+             below is indicative, not a test of the paper.\n",
+            PAPER_PARTICLES,
+            format_number(100.0 * PAPER_STRAIN)
+        );
+    }
     md.push_str("| check | measure | value | threshold | verdict |\n|---|---|---|---|---|\n");
     for c in checks {
         let value = if c.value.is_finite() {
@@ -162,8 +205,22 @@ mod tests {
             differences: vec!["x".to_string()],
             figures: vec!["fig02_stress_ratio.png".to_string()],
             states: Vec::new(),
+            conditions: vec!["N = 1000 · σ3 = 100 kPa".to_string()],
+            reduced: None,
         };
         let md = render(&summary);
+        assert!(
+            md.contains("*What was run:* N = 1000 · σ3 = 100 kPa\n"),
+            "{md}"
+        );
+        assert!(!md.contains("Reduced run"), "{md}");
+        let reduced = render(&ReportSummary {
+            reduced: Some("N = 1000 < 8000".to_string()),
+            ..summary.clone()
+        });
+        let caveat = "> **Reduced run: indicative.** The paper's conclusions are drawn from 8000 \
+                      spheres sheared to ε1 = 10 %; these runs are smaller or shorter (N = 1000 < 8000)";
+        assert!(reduced.contains(caveat), "{reduced}");
         assert!(md.contains("max \\|Δ\\|"), "{md}");
         assert!(md.contains("**HOLDS**") && md.contains("**DOES NOT HOLD (not computable)**"));
         assert_eq!(md.matches("Threshold: because").count(), 1, "{md}");

@@ -8,10 +8,13 @@
 
 mod checks;
 mod compare;
+mod conditions;
 mod figures;
 mod plot;
+pub use conditions::Conditions;
 pub use plot::{
-    format_number, write_errorbars, write_xy, Axis, ErrorSeries, Scale, Style, XyCurve,
+    format_number, write_errorbars, write_xy, Axis, Decor, ErrorSeries, Scale, Style, XyCurve,
+    DEFAULT_DPI, DPI_RANGE,
 };
 mod markdown;
 mod paths;
@@ -42,45 +45,123 @@ pub struct ReportSummary {
     /// any set of runs other than the paper's pair (empty for the pair).
     #[serde(skip_serializing_if = "Vec::is_empty")]
     pub states: Vec<PathState>,
+    /// What was run, the caption under every figure (`conditions::caption`).
+    pub conditions: Vec<String>,
+    /// Why the paper's checks are only indicative ("N = 1000 < 8000, ε1 = 2 % < 10 %"), where
+    /// they are: fewer spheres than the paper's or a shear short of its 10 %.
+    pub reduced: Option<String>,
 }
 
 #[derive(Clone, Debug, Serialize)]
 pub struct RunInfo {
+    /// The label of its curves.
+    pub label: String,
     pub path: String,
     pub dir: String,
     pub rows: usize,
     pub eps1_max: Option<f64>,
     pub backend: Option<String>,
     pub wall_seconds: Option<f64>,
+    pub conditions: Conditions,
 }
 
 impl RunInfo {
     fn of(run: &Run) -> Self {
+        let conditions = Conditions::of(run);
         RunInfo {
+            label: run.label.clone(),
             path: run.path.label().to_string(),
             dir: run.dir.display().to_string(),
             rows: run.series.len(),
             // The strain reached, extension (negative ε1) included.
-            eps1_max: stats::finite_range(&run.series.eps1)
-                .map(|(lo, hi)| if -lo > hi { lo } else { hi }),
+            eps1_max: conditions.eps1_reached,
             backend: run.summary.as_ref().map(|s| s.backend.clone()),
             wall_seconds: run.summary_value(|s| s.wall_seconds),
+            conditions,
         }
     }
+}
+
+/// How `triax report` draws its runs.
+#[derive(Clone, Debug, Default)]
+pub struct ReportOptions {
+    /// The runs' curve labels in their order (`--label`); none: each run's path, with its
+    /// directory's name where two runs share a path.
+    pub labels: Vec<String>,
+    /// The PNGs' resolution (`--dpi`, within `DPI_RANGE`); None: `DEFAULT_DPI`.
+    pub dpi: Option<u32>,
+}
+
+/// Bad input (exit code 2) with `msg`.
+fn bad(msg: String) -> anyhow::Error {
+    crate::error::tag(anyhow::anyhow!(msg), crate::error::Class::BadInput)
+}
+
+/// Each run's label: `labels` in order where given (one per run), else its path's label, with
+/// its directory's name where another run has the same path.
+fn label_runs(runs: &mut [Run], labels: &[String]) -> Result<()> {
+    if !labels.is_empty() {
+        if labels.len() != runs.len() {
+            return Err(bad(format!(
+                "--label given {} times for {} runs: give one per run, in the runs' order",
+                labels.len(),
+                runs.len()
+            )));
+        }
+        for (r, l) in runs.iter_mut().zip(labels) {
+            r.label = l.clone();
+        }
+        return Ok(());
+    }
+    let paths: Vec<_> = runs.iter().map(|r| r.path).collect();
+    for r in runs.iter_mut() {
+        if paths.iter().filter(|&&p| p == r.path).count() > 1 {
+            let name = r.dir.file_name().map(|n| n.to_string_lossy().into_owned());
+            r.label = format!("{} ({})", r.path.label(), name.unwrap_or_default());
+        }
+    }
+    Ok(())
+}
+
+fn decor_of(runs: &[&Run], dpi: Option<u32>) -> Result<Decor> {
+    let dpi = dpi.unwrap_or(DEFAULT_DPI);
+    if !DPI_RANGE.contains(&dpi) {
+        return Err(bad(format!(
+            "--dpi {dpi}: must be within {}–{} (default {DEFAULT_DPI}: 1200 × 900 px)",
+            DPI_RANGE.start(),
+            DPI_RANGE.end()
+        )));
+    }
+    let labelled: Vec<(&Run, &str)> = runs.iter().map(|r| (*r, r.label.as_str())).collect();
+    Ok(Decor {
+        caption: conditions::caption(&labelled),
+        dpi,
+    })
 }
 
 /// The report of `run_dirs` into `out_dir` (figures as PNG + SVG, `report.md`, `report.json`):
 /// for one CTC and one PSC run, the paper's (figures 2–12, the table, the nine checks); for any
 /// other set of runs, the states along each path and its four figures (`paths`).
 pub fn write_report(run_dirs: &[PathBuf], out_dir: &Path) -> Result<ReportSummary> {
-    let runs: Vec<Run> = run_dirs
+    write_report_with(run_dirs, out_dir, &ReportOptions::default())
+}
+
+/// `write_report` with the runs' labels and the PNGs' resolution of `options`.
+pub fn write_report_with(
+    run_dirs: &[PathBuf],
+    out_dir: &Path,
+    options: &ReportOptions,
+) -> Result<ReportSummary> {
+    let mut runs: Vec<Run> = run_dirs
         .iter()
         .map(|d| load_run(d))
         .collect::<Result<_>>()?;
+    label_runs(&mut runs, &options.labels)?;
+    let decor = decor_of(&runs.iter().collect::<Vec<_>>(), options.dpi)?;
     std::fs::create_dir_all(out_dir).with_context(|| format!("creating {}", out_dir.display()))?;
     let (summary, md) = match paper_pair(&runs) {
         Some((ctc, psc)) => {
-            let summary = paper_report(ctc, psc, out_dir)?;
+            let summary = paper_report(ctc, psc, &decor, out_dir)?;
             let md = markdown::render(&summary);
             (summary, md)
         }
@@ -91,8 +172,10 @@ pub fn write_report(run_dirs: &[PathBuf], out_dir: &Path) -> Result<ReportSummar
                 table: Vec::new(),
                 checks: Vec::new(),
                 differences: Vec::new(),
-                figures: paths::write_figures(&runs, out_dir)?,
+                figures: paths::write_figures(&runs, &decor, out_dir)?,
                 states,
+                conditions: decor.caption.clone(),
+                reduced: None,
             };
             let md = markdown::render_paths(&summary, &paths::markdown(&summary.states));
             (summary, md)
@@ -106,8 +189,9 @@ pub fn write_report(run_dirs: &[PathBuf], out_dir: &Path) -> Result<ReportSummar
     Ok(summary)
 }
 
-fn paper_report(ctc: &Run, psc: &Run, out_dir: &Path) -> Result<ReportSummary> {
-    let figures = figures::write_figures(&ctc.series, &psc.series, out_dir)?;
+fn paper_report(ctc: &Run, psc: &Run, decor: &Decor, out_dir: &Path) -> Result<ReportSummary> {
+    let labels = [ctc.label.as_str(), psc.label.as_str()];
+    let figures = figures::write_figures((&ctc.series, &psc.series), labels, decor, out_dir)?;
     let table = compare::table(ctc, psc);
     let checks = checks::conclusion_checks(&ctc.series, &psc.series);
     let differences = compare::differences(ctc, psc, &table, &checks);
@@ -118,6 +202,8 @@ fn paper_report(ctc: &Run, psc: &Run, out_dir: &Path) -> Result<ReportSummary> {
         differences,
         figures,
         states: Vec::new(),
+        conditions: decor.caption.clone(),
+        reduced: conditions::reduced(&[ctc, psc]),
     })
 }
 
@@ -195,6 +281,41 @@ mod tests {
         assert_eq!(json["checks"].as_array().unwrap().len(), 9);
         assert!(out.join("fig12_ratio_vs_strong_fabric.svg").exists());
         std::fs::remove_dir_all(&base).unwrap();
+    }
+
+    #[test]
+    fn runs_of_one_path_are_told_apart_and_labels_count_once_per_run() {
+        let run = |dir: &str| Run {
+            path: crate::records::Path::Ctc,
+            label: "CTC".into(),
+            dir: PathBuf::from("study").join(dir),
+            series: synthetic(5, 0.01, false),
+            summary: None,
+            config: None,
+        };
+        let mut runs = vec![run("dense"), run("loose")];
+        label_runs(&mut runs, &[]).unwrap();
+        assert_eq!(
+            (runs[0].label.as_str(), runs[1].label.as_str()),
+            ("CTC (dense)", "CTC (loose)")
+        );
+        label_runs(&mut runs, &["a".into(), "b".into()]).unwrap();
+        assert_eq!(runs[1].label, "b");
+        let e = label_runs(&mut runs, &["a".into()]).unwrap_err();
+        assert_eq!(crate::error::class_of(&e), crate::error::Class::BadInput);
+        assert!(
+            format!("{e:#}").contains("--label given 1 times for 2 runs"),
+            "{e:#}"
+        );
+        let mut one = vec![run("x")];
+        label_runs(&mut one, &[]).unwrap();
+        assert_eq!(one[0].label, "CTC");
+        for dpi in [10, 5000] {
+            let e = decor_of(&[&one[0]], Some(dpi)).unwrap_err();
+            assert_eq!(crate::error::class_of(&e), crate::error::Class::BadInput);
+            assert!(format!("{e:#}").contains("--dpi"), "{e:#}");
+        }
+        assert_eq!(decor_of(&[&one[0]], None).unwrap().dpi, DEFAULT_DPI);
     }
 
     #[test]

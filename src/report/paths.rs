@@ -3,7 +3,7 @@
 //! and four figures in invariants that read the same for every path — σI/σIII and εv against
 //! the deviatoric strain εq, the stress path in q–p, and b against εq.
 
-use super::plot::{write_xy, Axis, Style, XyCurve};
+use super::plot::{write_xy_decorated, Axis, Decor, Style, XyCurve};
 use super::series::Run;
 use crate::measure::Invariants;
 use crate::records::Held;
@@ -14,6 +14,8 @@ use std::path::Path;
 /// One run's line of the report (also in report.json).
 #[derive(Clone, Debug, serde::Serialize)]
 pub struct PathState {
+    /// The run's label (its curves').
+    pub label: String,
     pub path: String,
     pub dir: String,
     pub peak: Invariants,
@@ -32,6 +34,7 @@ impl PathState {
             v.filter(|v| v.ratio.is_finite()).unwrap_or(fallback)
         };
         PathState {
+            label: run.label.clone(),
             path: run.path.label().to_string(),
             dir: run.dir.display().to_string(),
             peak: pick(s.map(|s| s.peak), from_rows_peak),
@@ -60,7 +63,7 @@ pub(super) fn invariants(run: &Run) -> Vec<Invariants> {
 pub fn markdown(states: &[PathState]) -> String {
     let mut md = String::from(
         "## States along each path\n\n\
-         | path | peak σI/σIII | peak φ (°) | ε1 at peak (%) | b | Lode θ (°) | p (kPa) | q (kPa) \
+         | run | peak σI/σIII | peak φ (°) | ε1 at peak (%) | b | Lode θ (°) | p (kPa) | q (kPa) \
          | end φ (°) | end εv (%) | end εq (%) | held: \\|b − b_t\\| | \\|p/p_t − 1\\| | max \\|εv\\| |\n\
          |---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n",
     );
@@ -76,7 +79,7 @@ pub fn markdown(states: &[PathState]) -> String {
         let _ = writeln!(
             md,
             "| {} | {:.3} | {:.2} | {:.2} | {:.3} | {:.1} | {:.1} | {:.1} | {:.2} | {:.2} | {:.2} | {} | {} | {} |",
-            s.path,
+            s.label,
             p.ratio,
             p.phi_deg,
             100.0 * p.eps1,
@@ -96,11 +99,12 @@ pub fn markdown(states: &[PathState]) -> String {
     md
 }
 
-/// The four any-path figures of `runs` into `out_dir`; their PNG names.
-pub fn write_figures(runs: &[Run], out_dir: &Path) -> Result<Vec<String>> {
+/// The four any-path figures of `runs` into `out_dir`, with `decor`'s caption and resolution;
+/// their PNG names.
+pub fn write_figures(runs: &[Run], decor: &Decor, out_dir: &Path) -> Result<Vec<String>> {
     let all: Vec<(String, Vec<Invariants>)> = runs
         .iter()
-        .map(|r| (r.path.label().to_string(), invariants(r)))
+        .map(|r| (r.label.clone(), invariants(r)))
         .collect();
     let curves = |f: fn(&Invariants) -> (f64, f64)| -> Vec<XyCurve> {
         all.iter()
@@ -141,7 +145,7 @@ pub fn write_figures(runs: &[Run], out_dir: &Path) -> Result<Vec<String>> {
         } else {
             eq.clone()
         };
-        write_xy(out_dir, stem, title, &x, &y, c)?;
+        write_xy_decorated(out_dir, (stem, title), (&x, &y), c, decor)?;
         names.push(format!("{stem}.png"));
     }
     Ok(names)

@@ -13,8 +13,15 @@ use std::ops::Range;
 use std::path::Path;
 use std::sync::Once;
 
+/// A figure's size in pixels at 100 dpi (8 × 6 in), and the SVG's size: a PNG at `dpi` is
+/// `WIDTH·dpi/100` × `HEIGHT·dpi/100`, fonts and lines scaled with it.
 pub const WIDTH: u32 = 800;
 pub const HEIGHT: u32 = 600;
+/// The PNGs' resolution unless told (`triax report --dpi`): 1200 × 900 px.
+pub const DEFAULT_DPI: u32 = 150;
+/// The resolutions a PNG may have (dpi): below, text is unreadable; above, a figure takes
+/// seconds and megabytes.
+pub const DPI_RANGE: std::ops::RangeInclusive<u32> = 50..=600;
 /// One point per horizontal pixel is all an 800 px figure can show; thinning
 /// to that keeps long runs' SVGs well under the 200 KB budget.
 const MAX_POINTS_PER_CURVE: usize = 700;
@@ -149,10 +156,37 @@ impl Curve {
 
 pub(super) struct Figure<'a> {
     pub(super) stem: &'a str,
-    pub(super) title: &'a str,
+    pub(super) title: String,
     pub(super) x: Axis,
     pub(super) y: Axis,
     pub(super) curves: Vec<Curve>,
+    pub(super) decor: Decor,
+}
+
+/// What a figure carries besides its curves: caption lines under the plot (what was run) and
+/// the PNG's resolution.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Decor {
+    pub caption: Vec<String>,
+    pub dpi: u32,
+}
+
+impl Default for Decor {
+    fn default() -> Self {
+        Decor {
+            caption: Vec::new(),
+            dpi: DEFAULT_DPI,
+        }
+    }
+}
+
+/// A length of the figure (px at 100 dpi) in pixels at scale `s` (dpi / 100).
+fn px(v: f64, s: f64) -> i32 {
+    (v * s).round() as i32
+}
+
+fn upx(v: f64, s: f64) -> u32 {
+    px(v, s).max(1) as u32
 }
 
 /// Registers the bundled font once per process; plotters' font table is global.
@@ -166,17 +200,45 @@ pub(super) fn register_font() -> Result<()> {
     result
 }
 
-/// `fig` as STEM.png and STEM.svg in `out_dir`, each within the file budget.
+/// `fig` as STEM.png (at its dpi) and STEM.svg in `out_dir`, each within the file budget.
 pub(super) fn write_png_svg(out_dir: &Path, fig: &Figure) -> Result<()> {
     register_font()?;
     let png = out_dir.join(format!("{}.png", fig.stem));
     let svg = out_dir.join(format!("{}.svg", fig.stem));
+    let s = fig.decor.dpi as f64 / 100.0;
+    let size = (upx(WIDTH as f64, s), upx(HEIGHT as f64, s));
     write_within_budget(fig, &png, |p, n| {
-        render(BitMapBackend::new(p, (WIDTH, HEIGHT)), fig, n)
+        render(BitMapBackend::new(p, size), fig, n, s)
     })?;
     write_within_budget(fig, &svg, |p, n| {
-        render(SVGBackend::new(p, (WIDTH, HEIGHT)), fig, n)
+        render(SVGBackend::new(p, (WIDTH, HEIGHT)), fig, n, 1.0)
     })
+}
+
+/// `write_xy` with a caption and a resolution.
+pub fn write_xy_decorated(
+    out_dir: &Path,
+    (stem, title): (&str, &str),
+    (x, y): (&Axis, &Axis),
+    curves: Vec<XyCurve>,
+    decor: &Decor,
+) -> Result<()> {
+    let curves = curves
+        .into_iter()
+        .enumerate()
+        .map(|(k, c)| Curve::nth(k, c))
+        .collect();
+    write_png_svg(
+        out_dir,
+        &Figure {
+            stem,
+            title: title.to_string(),
+            x: x.clone(),
+            y: y.clone(),
+            curves,
+            decor: decor.clone(),
+        },
+    )
 }
 
 /// One figure of labelled (x, y) curves, PNG + SVG in `out_dir` (for `triax sweep` and studies):
@@ -189,12 +251,7 @@ pub fn write_xy(
     y: &Axis,
     curves: Vec<XyCurve>,
 ) -> Result<()> {
-    let curves = curves
-        .into_iter()
-        .enumerate()
-        .map(|(k, c)| Curve::nth(k, c))
-        .collect();
-    write_chart(out_dir, stem, title, x, y, curves)
+    write_xy_decorated(out_dir, (stem, title), (x, y), curves, &Decor::default())
 }
 
 impl Curve {
@@ -268,10 +325,11 @@ fn write_chart(
         out_dir,
         &Figure {
             stem,
-            title,
+            title: title.to_string(),
             x,
             y,
             curves,
+            decor: Decor::default(),
         },
     )
 }
@@ -491,14 +549,23 @@ fn log_grid(range: Range<f64>) -> Vec<f64> {
         .collect()
 }
 
-/// Linear ticks as plotters writes them (so the paper's figures keep their look), log ticks by
-/// `format_number` (plotters would write 0.0001 and 1e-5 side by side).
+/// Linear ticks as plotters writes them (so the paper's figures keep their look) but for a zero
+/// that rounding left negative, log ticks by `format_number` (plotters would write 0.0001 and
+/// 1e-5 side by side).
 impl ValueFormatter<f64> for AxisCoord {
     fn format_ext(&self, value: &f64) -> String {
         match self {
-            AxisCoord::Linear(_) => RangedCoordf64::format(value),
+            AxisCoord::Linear(_) => clean_zero(RangedCoordf64::format(value)),
             AxisCoord::Log10(_) => format_number(*value),
         }
+    }
+}
+
+/// "-0.0" (a tick a hair below zero) as "0.0"; any other text as it is.
+fn clean_zero(text: String) -> String {
+    match text.strip_prefix('-') {
+        Some(rest) if rest.chars().all(|c| c == '0' || c == '.') => rest.to_string(),
+        _ => text,
     }
 }
 
@@ -557,22 +624,51 @@ fn along_lines(points: &[(f64, f64)]) -> Vec<(f64, f64)> {
     out
 }
 
-fn render<DB: DrawingBackend>(backend: DB, fig: &Figure, max_points: usize) -> Result<()>
+fn render<DB: DrawingBackend>(backend: DB, fig: &Figure, max_points: usize, s: f64) -> Result<()>
 where
     DB::ErrorType: 'static,
 {
     let root = backend.into_drawing_area();
-    draw(&root, fig, max_points).map_err(|e| anyhow!("drawing {}: {e}", fig.stem))?;
+    root.fill(&WHITE)
+        .map_err(|e| anyhow!("drawing {}: {e}", fig.stem))?;
+    let plot =
+        caption(&root, &fig.decor.caption, s).map_err(|e| anyhow!("drawing {}: {e}", fig.stem))?;
+    draw(&plot, fig, max_points, s).map_err(|e| anyhow!("drawing {}: {e}", fig.stem))?;
     root.present()
         .map_err(|e| anyhow!("writing {}: {e}", fig.stem))
+}
+
+/// Caption lines (px at 100 dpi) and their font size.
+const CAPTION_LINE: f64 = 17.0;
+const CAPTION_FONT: f64 = 13.0;
+
+/// The caption's lines at the foot of `root`, left-aligned in grey; the area above them, for
+/// the plot.
+fn caption<DB: DrawingBackend>(
+    root: &DrawingArea<DB, Shift>,
+    lines: &[String],
+    s: f64,
+) -> Result<DrawingArea<DB, Shift>, DrawingAreaErrorKind<DB::ErrorType>> {
+    if lines.is_empty() {
+        return Ok(root.clone());
+    }
+    let height = root.dim_in_pixel().1 as i32;
+    let foot = px(CAPTION_LINE * lines.len() as f64 + 8.0, s);
+    let (plot, below) = root.split_vertically(height - foot);
+    let font = TextStyle::from((FONT, CAPTION_FONT * s).into_font()).color(&RGBColor(90, 90, 90));
+    for (k, line) in lines.iter().enumerate() {
+        let y = px(2.0 + CAPTION_LINE * k as f64, s);
+        below.draw(&Text::new(line.clone(), (px(18.0, s), y), font.clone()))?;
+    }
+    Ok(plot)
 }
 
 fn draw<DB: DrawingBackend>(
     root: &DrawingArea<DB, Shift>,
     fig: &Figure,
     max_points: usize,
+    s: f64,
 ) -> Result<(), DrawingAreaErrorKind<DB::ErrorType>> {
-    root.fill(&WHITE)?;
     let (sx, sy) = (fig.x.scale, fig.y.scale);
     let points: Vec<Vec<(f64, f64)>> = fig
         .curves
@@ -585,22 +681,23 @@ fn draw<DB: DrawingBackend>(
     let x_range = sx.range(all().map(|p| p.0));
     let y_range = sy.range(all().filter(|p| p.0.is_finite()).map(|p| p.1));
     let mut chart = ChartBuilder::on(root)
-        .caption(fig.title, (FONT, 26))
-        .margin(18)
-        .x_label_area_size(55)
-        .y_label_area_size(80)
+        .caption(&fig.title, (FONT, 26.0 * s))
+        .margin(px(18.0, s))
+        .x_label_area_size(px(55.0, s))
+        .y_label_area_size(px(80.0, s))
         .build_cartesian_2d(sx.coord(x_range.clone()), sy.coord(y_range.clone()))?;
     chart
         .configure_mesh()
         .x_desc(&fig.x.label)
         .y_desc(&fig.y.label)
-        .label_style((FONT, 15))
-        .axis_desc_style((FONT, 19))
+        .label_style((FONT, 15.0 * s))
+        .axis_desc_style((FONT, 19.0 * s))
         .max_light_lines(2)
         .light_line_style(RGBColor(238, 238, 238))
+        .axis_style(BLACK.stroke_width(upx(1.0, s)))
         .draw()?;
     for (curve, points) in fig.curves.iter().zip(&points) {
-        draw_curve(&mut chart, curve, points, max_points)?;
+        draw_curve(&mut chart, curve, points, max_points, s)?;
     }
     let placed: Vec<Vec<(f64, f64)>> = points
         .iter()
@@ -611,7 +708,9 @@ fn draw<DB: DrawingBackend>(
     chart
         .configure_series_labels()
         .position(legend_corner(&placed, &x_placed, &y_placed))
-        .label_font((FONT, 16))
+        .label_font((FONT, 16.0 * s))
+        .legend_area_size(px(30.0, s))
+        .margin(px(5.0, s))
         .background_style(WHITE.mix(0.85))
         .border_style(BLACK)
         .draw()?;
@@ -629,30 +728,46 @@ fn draw_curve<'a, DB: DrawingBackend + 'a>(
     curve: &Curve,
     points: &[(f64, f64)],
     max_points: usize,
+    s: f64,
 ) -> DrawResult<(), DB> {
     let mut segments = finite_segments(points, max_points);
     if segments.is_empty() {
         segments.push(Vec::new());
     }
     for (i, segment) in segments.into_iter().enumerate() {
-        let anno = draw_segment(chart, curve, segment)?;
+        let anno = draw_segment(chart, curve, segment, s)?;
         // A curve without a label (error bars beside their curve) has no legend entry.
         if i == 0 && !curve.label.is_empty() {
-            let (style, dashed, marker, color) =
-                (curve.style, curve.dashed, curve.marker, curve.color);
+            let look = Look {
+                style: curve.style,
+                dashed: curve.dashed,
+                marker: curve.marker,
+                color: curve.color,
+                s,
+            };
             anno.label(curve.label.clone())
-                .legend(move |p| legend_mark(p, style, dashed, marker, color));
+                .legend(move |p| legend_mark(p, look));
         }
     }
-    draw_tags(chart, curve, points)
+    draw_tags(chart, curve, points, s)
 }
 
-/// The line's width (px): the paper's 2, thinner between markers so they stand out.
-fn line_width(style: Style) -> u32 {
+/// How a curve's line and marks are drawn, at scale `s` (dpi / 100).
+#[derive(Clone, Copy)]
+struct Look {
+    style: Style,
+    dashed: bool,
+    marker: Marker,
+    color: RGBColor,
+    s: f64,
+}
+
+/// The line's width (px at 100 dpi): the paper's 2, thinner between markers so they stand out.
+fn line_width(style: Style, s: f64) -> u32 {
     if style == Style::Line {
-        2
+        upx(2.0, s)
     } else {
-        1
+        upx(1.0, s)
     }
 }
 
@@ -661,11 +776,12 @@ fn draw_segment<'a, 'b, DB: DrawingBackend + 'a>(
     chart: &'b mut Chart<'a, DB>,
     curve: &Curve,
     segment: Vec<(f64, f64)>,
+    s: f64,
 ) -> DrawResult<&'b mut SeriesAnno<'a, DB>, DB> {
     match curve.style {
-        Style::Line => return draw_line(chart, curve, segment),
+        Style::Line => return draw_line(chart, curve, segment, s),
         Style::MarkedLine => {
-            draw_line(chart, curve, segment.clone())?;
+            draw_line(chart, curve, segment.clone(), s)?;
         }
         Style::Markers => {}
     }
@@ -673,7 +789,7 @@ fn draw_segment<'a, 'b, DB: DrawingBackend + 'a>(
     chart.draw_series(
         segment
             .into_iter()
-            .map(move |p| marker_at(p, marker, color)),
+            .map(move |p| marker_at(p, marker, color, s)),
     )
 }
 
@@ -681,25 +797,31 @@ fn draw_line<'a, 'b, DB: DrawingBackend + 'a>(
     chart: &'b mut Chart<'a, DB>,
     curve: &Curve,
     points: Vec<(f64, f64)>,
+    s: f64,
 ) -> DrawResult<&'b mut SeriesAnno<'a, DB>, DB> {
-    let line = curve.color.stroke_width(line_width(curve.style));
+    let line = curve.color.stroke_width(line_width(curve.style, s));
     if curve.dashed {
-        chart.draw_series(DashedLineSeries::new(points, 9, 5, line))
+        let (dash, gap) = (upx(9.0, s), upx(5.0, s));
+        chart.draw_series(DashedLineSeries::new(points, dash, gap, line))
     } else {
         chart.draw_series(LineSeries::new(points, line))
     }
 }
 
-/// A marker at `p` (data or pixel coordinates).
+/// A marker at `p` (data or pixel coordinates), at scale `s`.
 fn marker_at<DB: DrawingBackend, C: Clone + 'static>(
     p: C,
     marker: Marker,
     color: RGBColor,
+    s: f64,
 ) -> DynElement<'static, DB, C> {
+    let size = px(MARKER_SIZE as f64, s);
     match marker {
-        Marker::Circle => Circle::new(p, MARKER_SIZE, color.filled()).into_dyn(),
-        Marker::Cross => Cross::new(p, MARKER_SIZE, color.stroke_width(2)).into_dyn(),
-        Marker::Triangle => TriangleMarker::new(p, MARKER_SIZE + 1, color.filled()).into_dyn(),
+        Marker::Circle => Circle::new(p, size, color.filled()).into_dyn(),
+        Marker::Cross => Cross::new(p, size, color.stroke_width(upx(2.0, s))).into_dyn(),
+        Marker::Triangle => {
+            TriangleMarker::new(p, px(MARKER_SIZE as f64 + 1.0, s), color.filled()).into_dyn()
+        }
     }
 }
 
@@ -707,17 +829,17 @@ fn marker_at<DB: DrawingBackend, C: Clone + 'static>(
 /// (colour and shape tell the curves apart).
 fn legend_mark<DB: DrawingBackend>(
     (x, y): (i32, i32),
-    style: Style,
-    dashed: bool,
-    marker: Marker,
-    color: RGBColor,
+    l: Look,
 ) -> DynElement<'static, DB, (i32, i32)> {
-    let line = color.stroke_width(line_width(style));
-    let ends = vec![(x, y), (x + 24, y)];
-    match style {
-        Style::Line if dashed => DashedPathElement::new(ends, 7, 4, line).into_dyn(),
+    let s = l.s;
+    let line = l.color.stroke_width(line_width(l.style, s));
+    let ends = vec![(x, y), (x + px(24.0, s), y)];
+    match l.style {
+        Style::Line if l.dashed => {
+            DashedPathElement::new(ends, upx(7.0, s), upx(4.0, s), line).into_dyn()
+        }
         Style::Line => PathElement::new(ends, line).into_dyn(),
-        Style::MarkedLine | Style::Markers => marker_at((x + 12, y), marker, color),
+        Style::MarkedLine | Style::Markers => marker_at((x + px(12.0, s), y), l.marker, l.color, s),
     }
 }
 
@@ -726,18 +848,20 @@ fn draw_tags<'a, DB: DrawingBackend + 'a>(
     chart: &mut Chart<'a, DB>,
     curve: &Curve,
     points: &[(f64, f64)],
+    s: f64,
 ) -> DrawResult<(), DB> {
     if curve.tags.is_empty() {
         return Ok(());
     }
-    let font = TextStyle::from((FONT, 13).into_font()).color(&curve.color);
+    let font = TextStyle::from((FONT, 13.0 * s).into_font()).color(&curve.color);
     let tagged = points
         .iter()
         .zip(&curve.tags)
         .filter(|(p, _)| p.0.is_finite() && p.1.is_finite());
-    chart.draw_series(tagged.map(|(&p, tag)| {
-        EmptyElement::at(p) + Text::new(tag.clone(), (MARKER_SIZE + 2, -17), font.clone())
-    }))?;
+    let at = (px(MARKER_SIZE as f64 + 2.0, s), px(-17.0, s));
+    chart.draw_series(
+        tagged.map(|(&p, tag)| EmptyElement::at(p) + Text::new(tag.clone(), at, font.clone())),
+    )?;
     Ok(())
 }
 
@@ -848,6 +972,45 @@ pub(super) mod tests {
     }
 
     #[test]
+    fn a_zero_tick_has_no_sign() {
+        assert_eq!(clean_zero("-0.0".into()), "0.0");
+        assert_eq!(clean_zero("-0".into()), "0");
+        assert_eq!(clean_zero("-0.05".into()), "-0.05");
+        assert_eq!(clean_zero("-10".into()), "-10");
+        assert_eq!(clean_zero("0.0".into()), "0.0");
+    }
+
+    #[test]
+    fn a_png_has_the_pixels_of_its_dpi() {
+        let dir = std::env::temp_dir().join(format!("triax-report-dpi-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let curves = || {
+            vec![XyCurve::new(
+                "a",
+                Style::MarkedLine,
+                vec![(0.0, 1.0), (1.0, 2.0)],
+            )]
+        };
+        let (x, y) = (Axis::linear("x (–)"), Axis::linear("y (–)"));
+        for (dpi, size) in [(100, (800, 600)), (300, (2400, 1800))] {
+            let decor = Decor {
+                caption: vec!["what was run".into()],
+                dpi,
+            };
+            write_xy_decorated(&dir, ("dpi", "dpi"), (&x, &y), curves(), &decor).unwrap();
+            let png = std::fs::read(dir.join("dpi.png")).unwrap();
+            assert_eq!(png_size(&png), Some(size), "{dpi} dpi");
+            // The SVG is vector, at the figure's 800 × 600.
+            let svg = std::fs::read_to_string(dir.join("dpi.svg")).unwrap();
+            assert!(
+                svg.contains("width=\"800\"") && svg.contains("what was run"),
+                "{dpi} dpi"
+            );
+        }
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
     fn log_grid_lines_fill_each_decade() {
         let lines = log_grid(log_range([1.5, 50.0].into_iter()));
         assert_eq!(lines.len(), 19, "{lines:?}");
@@ -876,7 +1039,7 @@ pub(super) mod tests {
         let (x, y) = (Axis::log("wall time (s)"), Axis::log("error (–)"));
         write_xy(&dir, "log_axes", "log axes", &x, &y, curves).unwrap();
         let png = std::fs::read(dir.join("log_axes.png")).unwrap();
-        assert_eq!(png_size(&png), Some((WIDTH, HEIGHT)));
+        assert_eq!(png_size(&png), Some((1200, 900)), "at the default 150 dpi");
         assert!(dir.join("log_axes.svg").exists());
         std::fs::remove_dir_all(&dir).unwrap();
     }

@@ -47,14 +47,19 @@ pub fn elementwise_ratio(a: &[f64], b: &[f64]) -> Vec<f64> {
         .collect()
 }
 
-/// One loaded run: its stress path, the series and the summary of a finished run.
+/// One loaded run: its stress path, the label of its curves, the series, the summary of a
+/// finished run and its config.
 #[derive(Clone, Debug)]
 pub struct Run {
     pub path: records::Path,
+    /// Its curves' name in the figures: the path's label unless told (`triax report --label`).
+    pub label: String,
     pub dir: PathBuf,
     pub series: Series,
     /// None for a run without a summary or a failed one.
     pub summary: Option<Summary>,
+    /// None where the directory has no config.toml that reads (`records::read_config`).
+    pub config: Option<crate::config::Config>,
 }
 
 impl Run {
@@ -76,9 +81,11 @@ pub fn load_run(dir: &Path) -> Result<Run> {
     };
     Ok(Run {
         path,
+        label: path.label().to_string(),
         dir: dir.to_path_buf(),
         series: records::read_series(dir)?,
         summary: outcome.as_ref().and_then(Outcome::summary).cloned(),
+        config: records::read_config(dir),
     })
 }
 
