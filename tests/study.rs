@@ -327,3 +327,61 @@ fn a_killed_local_study_takes_its_tasks_with_it_and_the_rerun_finishes_the_rest(
     assert!(stdout.contains("3 of 3 tasks finished"), "{stdout}");
     std::fs::remove_dir_all(&d).ok();
 }
+
+/// `[slurm]`'s account, qos, memory, time and setup lines reach the batch scripts, and
+/// `--set slurm.KEY=VALUE` sets them from the command line (an unknown key lists the keys).
+#[test]
+fn slurm_options_come_from_the_study_file_and_the_command_line() {
+    let (d, file, out) = study_dir(
+        "study-slurm-keys",
+        "[grid]\npath = [\"ctc\"]\n[slurm]\nmem = \"4G\"\nsetup = [\"module load cuda/12\"]\n",
+    );
+    let (ok, stdout, err) = triax(&[
+        "study",
+        &file,
+        "--out",
+        &out,
+        "--runner",
+        "slurm",
+        "--dry-run",
+        "--set",
+        "slurm.account=geo",
+        "--set",
+        "slurm.qos=long",
+        "--set",
+        "slurm.time=08:00:00",
+        "--set",
+        "sample.particles=125",
+    ]);
+    assert!(ok, "{err}");
+    assert!(stdout.contains("sbatch"), "{stdout}");
+    for script in ["prep.sbatch", "study.sbatch"] {
+        let text = std::fs::read_to_string(PathBuf::from(&out).join(script)).unwrap();
+        for line in [
+            "#SBATCH --account=geo\n",
+            "#SBATCH --qos=long\n",
+            "#SBATCH --mem=4G\n",
+            "#SBATCH --time=08:00:00\n",
+            "module load cuda/12\n",
+        ] {
+            assert!(text.contains(line), "{script}: {line} in\n{text}");
+        }
+    }
+    let (ok, _, err) = triax(&[
+        "study",
+        &file,
+        "--out",
+        &out,
+        "--runner",
+        "slurm",
+        "--dry-run",
+        "--set",
+        "slurm.acount=geo",
+    ]);
+    assert!(!ok);
+    assert!(
+        err.contains("slurm.acount=geo") && err.contains("the [slurm] keys: cpus_per_task"),
+        "{err}"
+    );
+    std::fs::remove_dir_all(&d).ok();
+}

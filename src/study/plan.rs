@@ -252,7 +252,18 @@ pub fn expand(file: &StudyFile, name: &str, base: &str) -> Result<Plan> {
 pub fn load(path: &Path, cli_sets: &[String]) -> Result<(StudyFile, Plan)> {
     (|| -> Result<(StudyFile, Plan)> {
         let text = std::fs::read_to_string(path).context("cannot read it")?;
-        let file: StudyFile = toml::from_str(&text).map_err(|e| anyhow!("{}", e.message()))?;
+        let mut file: StudyFile = toml::from_str(&text).map_err(|e| anyhow!("{}", e.message()))?;
+        // `--set slurm.KEY=VALUE` sets the study file's [slurm]; the others, its configs.
+        let (slurm_sets, cli_sets): (Vec<&String>, Vec<&String>) = cli_sets
+            .iter()
+            .partition(|s| s.trim_start().starts_with("slurm."));
+        let slurm_sets: Vec<String> = slurm_sets
+            .iter()
+            .map(|s| s.trim_start()["slurm.".len()..].to_string())
+            .collect();
+        file.slurm = file.slurm.with_sets(&slurm_sets)?;
+        let cli_sets: Vec<String> = cli_sets.into_iter().cloned().collect();
+        let cli_sets = cli_sets.as_slice();
         let dir = path.parent().unwrap_or(Path::new("."));
         let (base, source) = match &file.sample {
             Some(sample) => {

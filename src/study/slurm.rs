@@ -7,7 +7,8 @@ use crate::engine::Backend;
 use anyhow::{bail, Context, Result};
 use std::path::Path;
 
-/// Resources of each Slurm array task.
+/// Resources of each Slurm array task: the study file's `[slurm]` section, each key also
+/// `--set slurm.KEY=VALUE` on the study's command line.
 #[derive(Clone, Debug, PartialEq, serde::Deserialize, serde::Serialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct SlurmConfig {
@@ -15,11 +16,24 @@ pub struct SlurmConfig {
     pub cpus_per_task: u32,
     /// GPUs per task (default 0): with 1 or more, `--gres=gpu:N` and the GPU backend.
     pub gpus_per_task: u32,
-    /// Time limit per task, Slurm's format (default "04:00:00").
+    /// Time limit per task, Slurm's format (default "04:00:00"): `--time`.
     pub time: String,
-    /// Partition (default: the cluster's default).
+    /// Partition (default: the cluster's default): `--partition`.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub partition: Option<String>,
+    /// Account charged (default: the user's default): `--account`.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub account: Option<String>,
+    /// Quality of service (default: the cluster's): `--qos`.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub qos: Option<String>,
+    /// Memory per node, Slurm's format, e.g. "8G" (default: the cluster's): `--mem`.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub mem: Option<String>,
+    /// Shell lines each batch script runs before triax, in order (default none), e.g.
+    /// `["module load cuda/12", "source ~/venv/bin/activate"]`.
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub setup: Vec<String>,
     /// Most array tasks running at once (default 16): `--array=0-K%M`.
     pub max_parallel: u32,
 }
@@ -31,15 +45,99 @@ impl Default for SlurmConfig {
             gpus_per_task: 0,
             time: "04:00:00".into(),
             partition: None,
+            account: None,
+            qos: None,
+            mem: None,
+            setup: Vec::new(),
             max_parallel: 16,
         }
     }
 }
 
+/// The keys of `[slurm]`, in the order of the struct.
+const KEYS: &str =
+    "cpus_per_task, gpus_per_task, time, partition, account, qos, mem, setup, max_parallel";
+
 impl SlurmConfig {
     /// Whether it is the default (a study file that names no `[slurm]`, as `triax sweep`'s).
     pub fn is_default(&self) -> bool {
         *self == SlurmConfig::default()
+    }
+
+    /// This with `--set slurm.KEY=VALUE` settings applied (`sets` without their `slurm.`
+    /// prefix). VALUE is TOML (`4`, `"gpu"`, `["module load cuda"]`); a bare word is taken as
+    /// text (`--set slurm.partition=gpu`).
+    pub fn with_sets(&self, sets: &[String]) -> Result<SlurmConfig> {
+        let toml::Value::Table(mut table) =
+            toml::Value::try_from(self).expect("the slurm section serialises")
+        else {
+            unreachable!("a struct serialises as a table")
+        };
+        for set in sets {
+            let Some((key, value)) = set.split_once('=') else {
+                bail!("--set slurm.{set}: not KEY=VALUE");
+            };
+            let key = key.trim();
+            let value = value.trim();
+            let typed = toml::from_str::<toml::Table>(&format!("v = {value}"))
+                .ok()
+                .and_then(|mut t| t.remove("v"));
+            let mut with = |v: toml::Value| {
+                let mut t = table.clone();
+                t.insert(key.to_string(), v);
+                toml::Value::Table(t.clone())
+                    .try_into::<SlurmConfig>()
+                    .map(|_| t)
+            };
+            table = match typed.map(&mut with) {
+                Some(Ok(t)) => t,
+                _ => with(toml::Value::String(value.to_string())).map_err(|e| {
+                    anyhow::anyhow!(
+                        "--set slurm.{key}={value}: {} (the [slurm] keys: {KEYS})",
+                        e.message()
+                    )
+                })?,
+            };
+        }
+        let cfg: SlurmConfig = toml::Value::Table(table)
+            .try_into()
+            .expect("every set was checked");
+        cfg.validate()?;
+        Ok(cfg)
+    }
+
+    /// Every value goes into a batch script on a line of its own: none may hold a line break.
+    pub fn validate(&self) -> Result<()> {
+        let texts = [
+            ("time", Some(&self.time)),
+            ("partition", self.partition.as_ref()),
+            ("account", self.account.as_ref()),
+            ("qos", self.qos.as_ref()),
+            ("mem", self.mem.as_ref()),
+        ];
+        let setup = self.setup.iter().map(|l| ("setup", Some(l)));
+        for (key, text) in texts.into_iter().chain(setup) {
+            if let Some(t) = text.filter(|t| t.contains(['\n', '\r'])) {
+                bail!("[slurm] {key} = {t:?}: a line break in a batch script's option; give one line (setup: one array entry a line)");
+            }
+        }
+        Ok(())
+    }
+
+    /// The `#SBATCH` lines of the options that are set.
+    fn options(&self) -> String {
+        let mut s = format!("#SBATCH --time={}\n", self.time);
+        for (flag, v) in [
+            ("partition", &self.partition),
+            ("account", &self.account),
+            ("qos", &self.qos),
+            ("mem", &self.mem),
+        ] {
+            if let Some(v) = v {
+                s += &format!("#SBATCH --{flag}={v}\n");
+            }
+        }
+        s
     }
 }
 
@@ -69,15 +167,16 @@ pub fn sbatch_scripts(
         if slurm.gpus_per_task > 0 {
             s += &format!("#SBATCH --gres=gpu:{}\n", slurm.gpus_per_task);
         }
-        s += &format!("#SBATCH --time={}\n", slurm.time);
-        if let Some(p) = &slurm.partition {
-            s += &format!("#SBATCH --partition={p}\n");
-        }
+        s += &slurm.options();
         s += &format!("#SBATCH --output={}/logs/{what}-%a.log\n", dir.display());
         // Ahead of the time limit (and on preemption, SIGTERM) the task writes its checkpoint
         // and exits 5; the script requeues it, and the requeued task resumes (`--resume` is
         // implied: finished runs are kept, checkpointed ones go on).
         s += "#SBATCH --signal=B:USR1@120\n#SBATCH --requeue\n";
+        for line in &slurm.setup {
+            s += line;
+            s.push('\n');
+        }
         let backend = if slurm.gpus_per_task > 0 {
             Backend::Gpu
         } else {
@@ -209,6 +308,7 @@ mod tests {
             task.contains("if [ \"$rc\" -eq 5 ]; then\n    scontrol requeue"),
             "{task}"
         );
+        assert!(!task.contains("--account") && !task.contains("--qos") && !task.contains("--mem"));
         let (_, sub) = sbatch_commands(Path::new("out/s"));
         assert!(sub.iter().any(|a| a == "--dependency=afterok:PREP_JOB_ID"));
         // On GPU nodes an array index runs a group of tasks that share one engine: here the six
@@ -226,5 +326,80 @@ mod tests {
                 && task.contains("--backend gpu"),
             "{task}"
         );
+    }
+
+    #[test]
+    fn account_qos_memory_time_and_setup_reach_every_batch_script() {
+        let plan = study("[grid]\npath = [\"ctc\", \"psc\"]\n");
+        let file: crate::study::plan::StudyFile = toml::from_str(
+            "[slurm]\naccount = \"geo\"\nqos = \"long\"\nmem = \"16G\"\ntime = \"12:00:00\"\n\
+             setup = [\"module load cuda/12\", \"source env/bin/activate\"]\n",
+        )
+        .unwrap();
+        for script in <[String; 2]>::from(sbatch_scripts(
+            Path::new("/opt/triax"),
+            Path::new("out/s"),
+            &plan,
+            &file.slurm,
+        )) {
+            for line in [
+                "#SBATCH --account=geo\n",
+                "#SBATCH --qos=long\n",
+                "#SBATCH --mem=16G\n",
+                "#SBATCH --time=12:00:00\n",
+            ] {
+                assert!(script.contains(line), "{line} in\n{script}");
+            }
+            // The setup, in order, after the options and before triax.
+            let at = |t: &str| script.find(t).unwrap_or_else(|| panic!("{t} in\n{script}"));
+            assert!(at("#SBATCH --requeue") < at("module load cuda/12\n"));
+            assert!(at("module load cuda/12\n") < at("source env/bin/activate\n"));
+            assert!(at("source env/bin/activate\n") < at("/opt/triax study "));
+        }
+    }
+
+    #[test]
+    fn slurm_keys_are_set_from_the_command_line_as_toml_or_bare_text() {
+        let sets = |s: &[&str]| s.iter().map(|s| s.to_string()).collect::<Vec<_>>();
+        let c = SlurmConfig::default()
+            .with_sets(&sets(&[
+                "partition=gpu",
+                "account=\"geo-7\"",
+                "cpus_per_task=8",
+                "time=1-00:00:00",
+                "setup=[\"module load cuda\"]",
+            ]))
+            .unwrap();
+        assert_eq!(c.partition.as_deref(), Some("gpu"));
+        assert_eq!(c.account.as_deref(), Some("geo-7"));
+        assert_eq!((c.cpus_per_task, c.time.as_str()), (8, "1-00:00:00"));
+        assert_eq!(c.setup, ["module load cuda"]);
+        // A number where text is wanted is the text.
+        assert_eq!(
+            SlurmConfig::default()
+                .with_sets(&sets(&["account=1234"]))
+                .unwrap()
+                .account
+                .as_deref(),
+            Some("1234")
+        );
+        let e = SlurmConfig::default()
+            .with_sets(&sets(&["acount=geo"]))
+            .unwrap_err();
+        assert!(
+            format!("{e:#}").contains("the [slurm] keys: cpus_per_task"),
+            "{e:#}"
+        );
+        let e = SlurmConfig::default()
+            .with_sets(&sets(&["cpus_per_task=many"]))
+            .unwrap_err();
+        assert!(
+            format!("{e:#}").contains("slurm.cpus_per_task=many"),
+            "{e:#}"
+        );
+        let e = SlurmConfig::default()
+            .with_sets(&sets(&["qos=\"a\\nb\""]))
+            .unwrap_err();
+        assert!(format!("{e:#}").contains("line break"), "{e:#}");
     }
 }
