@@ -130,8 +130,10 @@ fn grid(
 ) -> Vec<u8> {
     let np = points.len() / 3;
     let nc = np / per_cell;
-    let mut g = Grid::default();
-    g.xml = String::from("<?xml version=\"1.0\"?>\n<VTKFile type=\"UnstructuredGrid\" version=\"1.0\" byte_order=\"LittleEndian\" header_type=\"UInt64\" compressor=\"vtkZLibDataCompressor\">\n  <UnstructuredGrid>\n");
+    let mut g = Grid {
+        xml: String::from("<?xml version=\"1.0\"?>\n<VTKFile type=\"UnstructuredGrid\" version=\"1.0\" byte_order=\"LittleEndian\" header_type=\"UInt64\" compressor=\"vtkZLibDataCompressor\">\n  <UnstructuredGrid>\n"),
+        ..Grid::default()
+    };
     let _ = writeln!(
         g.xml,
         "    <Piece NumberOfPoints=\"{np}\" NumberOfCells=\"{nc}\">"
