@@ -22,6 +22,9 @@ use triax::{bench, output, sample};
 struct Cli {
     #[command(subcommand)]
     command: Command,
+    /// Also print the lines for developers (where each phase's step time went).
+    #[arg(long, global = true)]
+    verbose: bool,
 }
 
 #[derive(Args, Clone)]
@@ -107,7 +110,11 @@ enum Command {
         /// ParaView snapshots of each shear every N series rows into OUT/ctc/vtk and OUT/psc/vtk.
         #[arg(long, value_name = "N", value_parser = clap::value_parser!(u64).range(1..))]
         vtk_every: Option<u64>,
-        /// With --vtk-every: the contact force network too (line cells).
+        /// ParaView snapshots every E of axial strain (a fraction: 0.01 is 1 %), instead of
+        /// --vtk-every.
+        #[arg(long, value_name = "E", conflicts_with = "vtk_every")]
+        vtk_every_strain: Option<f64>,
+        /// With --vtk-every or --vtk-every-strain: the contact force network too (line cells).
         #[arg(long)]
         vtk_contacts: bool,
         #[command(flatten)]
@@ -155,7 +162,11 @@ enum Command {
         /// ParaView snapshots every N series rows into OUT/vtk (.vtu + .pvd).
         #[arg(long, value_name = "N", value_parser = clap::value_parser!(u64).range(1..))]
         vtk_every: Option<u64>,
-        /// With --vtk-every: the contact force network too (line cells).
+        /// ParaView snapshots every E of axial strain (a fraction: 0.01 is 1 %), instead of
+        /// --vtk-every.
+        #[arg(long, value_name = "E", conflicts_with = "vtk_every")]
+        vtk_every_strain: Option<f64>,
+        /// With --vtk-every or --vtk-every-strain: the contact force network too (line cells).
         #[arg(long)]
         vtk_contacts: bool,
         /// Continue a killed shear from OUT/shear.checkpoint (a finished one is kept), where it
@@ -222,6 +233,13 @@ enum Command {
         /// Where to write the figures and report (default: the parent of the first run directory).
         #[arg(long)]
         out: Option<PathBuf>,
+        /// The curves' label of each run, in the runs' order (repeat it, once per run; default:
+        /// the path, with the directory's name where two runs share one).
+        #[arg(long = "label", value_name = "TEXT")]
+        labels: Vec<String>,
+        /// The PNGs' resolution in dots per inch of an 8 × 6 in figure (SVGs are vector).
+        #[arg(long, default_value_t = triax::report::DEFAULT_DPI)]
+        dpi: u32,
     },
     /// List the GPU adapters wgpu sees.
     #[command(after_help = "Example:\n  triax devices")]
@@ -516,6 +534,7 @@ fn main() {
 
 fn run() -> Result<()> {
     let cli = Cli::parse();
+    triax::console::set_verbose(cli.verbose);
     if checkpoints(&cli.command) {
         triax::stop::install();
     }
@@ -527,11 +546,13 @@ fn run() -> Result<()> {
             resume,
             replace,
             vtk_every,
+            vtk_every_strain,
             vtk_contacts,
             common,
         } => {
             let cfg = load_config(config.as_deref(), &common.sets)?;
-            let vtk = VtkArgs::new(vtk_every, vtk_contacts);
+            let every = vtk_every_rows(vtk_every, vtk_every_strain, &cfg)?;
+            let vtk = VtkArgs::new(every, vtk_contacts);
             let resume = if resume { Resume::IfAny } else { Resume::No };
             let earlier = replace.earlier(resume);
             paper(&cfg, &common.spec(), &out, sample.as_deref(), earlier, vtk)
@@ -547,8 +568,13 @@ fn run() -> Result<()> {
             let config = config_file(config, config_arg);
             let cfg = load_config(config.as_deref(), &common.sets)?;
             let resume = if resume { Resume::Required } else { Resume::No };
-            prepare_to(&cfg, &common.spec(), &sample_file(&out), replace.earlier(resume))
-                .map(|_| ())
+            prepare_to(
+                &cfg,
+                &common.spec(),
+                &sample_file(&out),
+                replace.earlier(resume),
+            )
+            .map(|_| ())
         }
         Command::Shear {
             config,
@@ -557,13 +583,18 @@ fn run() -> Result<()> {
             path,
             out,
             vtk_every,
+            vtk_every_strain,
             vtk_contacts,
             resume,
             replace,
             common,
         } => {
             let config = config_file(config, config_arg);
-            let vtk = VtkArgs::new(vtk_every, vtk_contacts);
+            let vtk = VtkFlags {
+                every: vtk_every,
+                every_strain: vtk_every_strain,
+                contacts: vtk_contacts,
+            };
             let resume = if resume { Resume::Required } else { Resume::No };
             let earlier = replace.earlier(resume);
             shear(config.as_deref(), &common, &sample, path, out, vtk, earlier)
@@ -592,7 +623,18 @@ fn run() -> Result<()> {
             out,
             common,
         } => sweep_to(&sample, &dts, &backends, strain, &out, &common),
-        Command::Report { runs, out } => report(&runs, out),
+        Command::Report {
+            runs,
+            out,
+            labels,
+            dpi,
+        } => {
+            let options = triax::report::ReportOptions {
+                labels,
+                dpi: Some(dpi),
+            };
+            report(&runs, out, &options)
+        }
         Command::Study {
             action,
             file,
@@ -669,6 +711,26 @@ fn config_command(key: Option<&str>, toml: bool, markdown: bool) -> Result<()> {
     Ok(())
 }
 
+/// `--vtk-every N` or `--vtk-every-strain E` as series rows of `cfg`'s shear.
+fn vtk_every_rows(rows: Option<u64>, strain: Option<f64>, cfg: &Config) -> Result<Option<u64>> {
+    triax::vtk::every_rows(rows, strain, cfg.shear.output_interval)
+}
+
+/// `--vtk-every N | --vtk-every-strain E [--vtk-contacts]` of `shear`, whose config (and so its
+/// series rows) is known only once the sample is read.
+struct VtkFlags {
+    every: Option<u64>,
+    every_strain: Option<f64>,
+    contacts: bool,
+}
+
+impl VtkFlags {
+    fn args(&self, cfg: &Config) -> Result<Option<VtkArgs>> {
+        let every = vtk_every_rows(self.every, self.every_strain, cfg)?;
+        Ok(VtkArgs::new(every, self.contacts))
+    }
+}
+
 /// Whether the command runs work that a signal should stop at a checkpoint (`triax::stop`),
 /// rather than at once.
 fn checkpoints(command: &Command) -> bool {
@@ -703,8 +765,12 @@ fn paper(
     print_paper(info.as_ref(), &sample.state, &summaries);
     let report = triax::report::write_report(&[out.join("ctc"), out.join("psc")], out)?;
     let holds = report.checks.iter().filter(|c| c.holds).count();
+    let caveat = match &report.reduced {
+        Some(why) => format!(" (reduced run: indicative, {why})"),
+        None => String::new(),
+    };
     println!(
-        "  report: {} figures, {}/{} conclusion checks hold -> {}",
+        "  report: {} figures, {}/{} conclusion checks hold{caveat} -> {}",
         report.figures.len(),
         holds,
         report.checks.len(),
@@ -739,8 +805,8 @@ fn print_paper(
     }
     for s in summaries {
         println!(
-            "  {}: peak σ1/σ3 {:.3} at ε1 {:.2} %, b at peak {:.3}, at end σ1/σ3 {:.3} b {:.3}; servo dev mean {:.0} Pa max {:.0} Pa",
-            s.path.name(), s.peak_ratio, 100.0 * s.eps1_at_peak, s.b_at_peak, s.ratio_at_end, s.b_at_end, s.servo_mean_dev_pa, s.servo_max_dev_pa
+            "  {}: peak σI/σIII {:.3} at ε1 {:.2} %, b at peak {:.3}, at end σI/σIII {:.3} b {:.3}; servo dev mean {:.0} Pa max {:.0} Pa",
+            s.path.name(), s.peak.ratio, 100.0 * s.peak.eps1, s.peak.b, s.end.ratio, s.end.b, s.servo_mean_dev_pa, s.servo_max_dev_pa
         );
     }
     println!("  paper: PSC b 0.396 at peak, 0.314 at 10 %; PSC peak above CTC");
@@ -766,7 +832,7 @@ fn shear(
     sample_path: &Path,
     path: records::Path,
     out: PathBuf,
-    vtk: Option<VtkArgs>,
+    vtk: VtkFlags,
     earlier: Earlier,
 ) -> Result<()> {
     let loaded = sample::load(sample_path)?;
@@ -777,6 +843,7 @@ fn shear(
     let cfg = of_sample(&base, &loaded.config)?;
     log_warnings(&cfg);
     warn_pressure(&cfg, loaded.config.prepare.pressure);
+    let vtk = vtk.args(&cfg)?;
     let cfg = &cfg;
     let target = RunTarget {
         cfg,
@@ -860,9 +927,18 @@ fn bench(
 }
 
 /// `triax report`: figures and report.md from run directories.
-fn report(runs: &[PathBuf], out: Option<PathBuf>) -> Result<()> {
+fn report(
+    runs: &[PathBuf],
+    out: Option<PathBuf>,
+    options: &triax::report::ReportOptions,
+) -> Result<()> {
     let out = out.unwrap_or_else(|| runs[0].parent().map(Path::to_path_buf).unwrap_or_default());
-    let report = triax::report::write_report(runs, &out)?;
+    let report = triax::report::write_report_with(runs, &out, options)?;
+    if let Some(why) = &report.reduced {
+        println!(
+            "reduced run: indicative ({why}): the paper's checks are for 8000 spheres to 10 %"
+        );
+    }
     for c in &report.checks {
         println!(
             "{}: {} ({})",

@@ -647,11 +647,17 @@ fn arbitrary_bytes_and_values_give_errors_never_panics() {
     );
 }
 
-/// Parse an XML file (well-formed, or the test fails) into (element name, attributes) in order.
+/// Parse an XML file (well-formed, or the test fails) into (element name, attributes) in order;
+/// of a binary .vtu, the XML before its appended data.
 fn xml_elements(path: &std::path::Path) -> Vec<(String, Vec<(String, String)>)> {
-    let file = std::fs::File::open(path).unwrap();
+    let mut bytes = std::fs::read(path).unwrap();
+    let appended = b"<AppendedData";
+    if let Some(at) = bytes.windows(appended.len()).position(|w| w == appended) {
+        bytes.truncate(at);
+        bytes.extend_from_slice(b"</VTKFile>");
+    }
     let mut out = Vec::new();
-    for e in xml::reader::EventReader::new(std::io::BufReader::new(file)) {
+    for e in xml::reader::EventReader::new(bytes.as_slice()) {
         if let xml::reader::XmlEvent::StartElement {
             name, attributes, ..
         } = e.unwrap()
@@ -908,4 +914,134 @@ fn prepare_out_a_directory_writes_its_sample_bin() {
     assert!(out.join("sample.bin").exists() && out.join("sample.bin.json").exists());
     let loaded = triax::sample::load(&out.join("sample.bin")).unwrap();
     assert_eq!(loaded.state.len(), 300);
+}
+
+/// One peak: the console's shear line, the paper's summary on stdout, summary.json (its old names
+/// aliases of `peak`) and the report's table give one peak of σI/σIII, at one strain.
+#[test]
+fn one_peak_on_the_console_in_summary_json_and_in_the_report() {
+    let d = tmp("one-peak");
+    let out = run(&[
+        "paper",
+        "--sample",
+        concat!(env!("CARGO_MANIFEST_DIR"), "/tests/data/sample1000.bin"),
+        "--backend",
+        "cpu",
+        "--set",
+        "shear.max_axial_strain=0.002",
+        "--out",
+        d.to_str().unwrap(),
+    ]);
+    let (stdout, stderr) = (
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr),
+    );
+    assert!(out.status.success(), "{stderr}");
+    let report = std::fs::read_to_string(d.join("report.md")).unwrap();
+    for path in ["ctc", "psc"] {
+        let s: serde_json::Value = serde_json::from_str(
+            &std::fs::read_to_string(d.join(path).join("summary.json")).unwrap(),
+        )
+        .unwrap();
+        let (ratio, eps1) = (
+            s["peak"]["ratio"].as_f64().unwrap(),
+            s["peak"]["eps1"].as_f64().unwrap(),
+        );
+        assert_eq!(s["peak_ratio"].as_f64(), Some(ratio), "{path}: the alias");
+        assert_eq!(s["eps1_at_peak"].as_f64(), Some(eps1), "{path}: the alias");
+        assert_eq!(s["b_at_peak"], s["peak"]["b"], "{path}: the alias");
+        assert_eq!(s["ratio_at_end"], s["end"]["ratio"], "{path}: the alias");
+        let console = format!("{path}: peak σI/σIII = {ratio:.3} (φ");
+        assert!(stderr.contains(&console), "{console} in\n{stderr}");
+        let at = format!("at ε1 = {:.2} %", 100.0 * eps1);
+        assert!(
+            stderr
+                .lines()
+                .any(|l| l.contains(&console) && l.contains(&at)),
+            "{stderr}"
+        );
+        let printed = format!(
+            "{path}: peak σI/σIII {ratio:.3} at ε1 {:.2} %",
+            100.0 * eps1
+        );
+        assert!(stdout.contains(&printed), "{printed} in\n{stdout}");
+        let row = format!("| {} peak σI/σIII | not given", path.to_uppercase());
+        let line = report
+            .lines()
+            .find(|l| l.starts_with(&row))
+            .unwrap_or_else(|| panic!("{row} in\n{report}"));
+        assert!(line.contains(&format!("| {ratio:.3} |")), "{line}");
+    }
+    std::fs::remove_dir_all(&d).unwrap();
+}
+
+/// `triax report` of two CTC runs: told apart by their directories unless `--label` names them,
+/// PNGs at `--dpi`, and the conditions of the runs in report.md.
+#[test]
+fn report_labels_two_runs_of_one_path_and_draws_at_the_dpi_asked() {
+    let d = tmp("report-labels");
+    let a = ctc_of_sample1000(&d.join("dense"), &["--set", "shear.max_axial_strain=0.001"]);
+    let a: Vec<&str> = a.iter().map(String::as_str).collect();
+    let (ok, _, err) = triax(&a);
+    assert!(ok, "{err}");
+    copy_dir(&d.join("dense"), &d.join("loose"));
+    let (dense, loose, out) = (d.join("dense"), d.join("loose"), d.join("out"));
+    let report = |extra: &[&str]| {
+        let mut args = vec!["report", dense.to_str().unwrap(), loose.to_str().unwrap()];
+        args.extend(["--out", out.to_str().unwrap()]);
+        args.extend(extra);
+        let (ok, _, err) = triax(&args);
+        assert!(ok, "{err}");
+        std::fs::read_to_string(out.join("report.md")).unwrap()
+    };
+    let md = report(&[]);
+    assert!(
+        md.contains("| CTC (dense) | CTC |") && md.contains("| CTC (loose) | CTC |"),
+        "{md}"
+    );
+    assert!(
+        md.contains("*What was run:* N = 1000 · σ3 = 100 kPa"),
+        "{md}"
+    );
+    assert!(md.contains("`shear.max_axial_strain=0.001`"), "{md}");
+    let png = std::fs::read(out.join("paths_ratio.png")).unwrap();
+    assert_eq!(
+        &png[16..24],
+        &[0, 0, 4, 176, 0, 0, 3, 132],
+        "1200 × 900 at 150 dpi"
+    );
+    let md = report(&["--label", "μ 0.5", "--label", "μ 0.3", "--dpi", "100"]);
+    assert!(
+        md.contains("| μ 0.5 | CTC |") && md.contains("| μ 0.3 | CTC |"),
+        "{md}"
+    );
+    let svg = std::fs::read_to_string(out.join("paths_ratio.svg")).unwrap();
+    assert!(svg.contains("μ 0.5") && svg.contains("μ 0.3"), "the legend");
+    let png = std::fs::read(out.join("paths_ratio.png")).unwrap();
+    assert_eq!(
+        &png[16..24],
+        &[0, 0, 3, 32, 0, 0, 2, 88],
+        "800 × 600 at 100 dpi"
+    );
+    let (code, err) = triax_code(&[
+        "report",
+        dense.to_str().unwrap(),
+        "--label",
+        "a",
+        "--label",
+        "b",
+    ]);
+    assert_eq!(code, 2, "{err}");
+    assert!(err.contains("--label given 2 times for 1 runs"), "{err}");
+    std::fs::remove_dir_all(&d).unwrap();
+}
+
+fn copy_dir(from: &std::path::Path, to: &std::path::Path) {
+    std::fs::create_dir_all(to).unwrap();
+    for e in std::fs::read_dir(from).unwrap() {
+        let e = e.unwrap();
+        if e.file_type().unwrap().is_file() {
+            std::fs::copy(e.path(), to.join(e.file_name())).unwrap();
+        }
+    }
 }

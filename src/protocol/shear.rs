@@ -4,6 +4,7 @@
 use super::paths::PathDefinition;
 use super::{shear_physics, Checkpoints, Pipeline, Reading, RESTART_EVERY};
 use crate::config::Config;
+use crate::console::Tick;
 use crate::engine::{Batch, EngineInfo, EngineSpec, PhaseSplit, PhaseTimes, State, Want};
 use crate::measure::Invariants;
 use crate::measure::{self, Reference};
@@ -101,8 +102,8 @@ pub struct ShearRun<'a> {
     pub cfg: &'a Config,
     pub start: ShearStart<'a>,
     pub path: Path,
-    /// Told the fraction of the run done at every series row.
-    pub progress: &'a dyn Fn(f64),
+    /// Told where the run stands (the fraction done, ε1 and σ1/σ3) at every series row.
+    pub progress: &'a dyn Fn(&Tick),
     pub outputs: ShearOutputs<'a>,
 }
 
@@ -182,7 +183,7 @@ pub fn shear(
         drop(pipe);
         batch = spec.create_batch(&states.iter().collect::<Vec<_>>(), phys)?;
     }
-    if let Some(t) = times {
+    if let Some(t) = times.filter(|_| crate::console::verbose()) {
         let names: Vec<&str> = runs.iter().map(|r| r.path.name()).collect();
         log(&format!(
             "shear {}: {} over {} steps",
@@ -443,7 +444,7 @@ fn total_steps(cfg: &Config) -> u64 {
 struct RunState<'a> {
     cfg: &'a Config,
     path: Path,
-    progress: &'a dyn Fn(f64),
+    progress: &'a dyn Fn(&Tick),
     sink: &'a mut dyn FnMut(&Row) -> Result<()>,
     snapshots: Option<Snapshots<'a>>,
     ckpt: Checkpoints<'a>,
@@ -478,7 +479,7 @@ impl<'a> RunState<'a> {
     fn new(
         cfg: &'a Config,
         path: Path,
-        progress: &'a dyn Fn(f64),
+        progress: &'a dyn Fn(&Tick),
         outputs: ShearOutputs<'a>,
         state: &State,
         resumed: Option<ShearProgress>,
@@ -597,7 +598,7 @@ impl<'a> RunState<'a> {
             ));
             let ready = self.rows.len().saturating_sub(self.half);
             self.emit(ready)?;
-            (self.progress)(step as f64 / self.total_steps as f64);
+            self.tick(step);
         }
         let sig_t = measure::stress(&sums, &cell);
         let sig = measure::diag(&sig_t);
@@ -619,6 +620,17 @@ impl<'a> RunState<'a> {
             dt,
         );
         Ok(())
+    }
+
+    /// Tell the progress where the run stands at its newest row, `step`.
+    fn tick(&self, step: u64) {
+        let row = self.rows.last().expect("a row");
+        (self.progress)(&Tick {
+            phase: format!("shear {}", self.path.name()),
+            fraction: Some(step as f64 / self.total_steps as f64),
+            step,
+            detail: format!("ε1 {:.2} %, σ1/σ3 {:.3}", 100.0 * row.eps1, row.ratio),
+        });
     }
 
     /// The servo's deviations from its stress targets and the path's constraint errors, at a
@@ -667,14 +679,9 @@ impl<'a> RunState<'a> {
         let all = self.rows.len();
         self.emit(all)?;
         let rows = std::mem::take(&mut self.rows);
-        let peak = rows
-            .iter()
-            .filter(|r| r.ratio.is_finite())
-            .max_by(|a, b| a.ratio.total_cmp(&b.ratio))
-            .cloned()
-            .unwrap_or_else(|| rows[0].clone());
-        let end = rows.last().unwrap();
-        let principal_peak = Invariants::peak(rows.iter().map(Invariants::of_row));
+        // The one peak: of the principal ratio σI/σIII over the rows (`Invariants::peak`).
+        let peak = Invariants::peak(rows.iter().map(Invariants::of_row));
+        let end = Invariants::of_row(rows.last().unwrap());
         let st = &self.st;
         let def = &self.def;
         let n = self.reference.particles;
@@ -709,8 +716,8 @@ impl<'a> RunState<'a> {
             servo_interval: self.cfg.run.servo_interval,
             bytes_per_particle,
             systems_in_engine: self.systems_in_engine,
-            peak: principal_peak,
-            end: Invariants::of_row(end),
+            peak,
+            end,
             held: Held::of(
                 &st.held,
                 self.cfg.shear.b.filter(|_| def.holds_b()),

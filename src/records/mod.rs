@@ -63,3 +63,12 @@ pub fn clear_run(dir: &std::path::Path) -> anyhow::Result<()> {
     }
     gone(dir.join(IDENTITY_FILE))
 }
+
+/// The config a run was made with (its config.toml); None where the directory has none (a run
+/// written by hand) or where it no longer reads (a run of an older triax whose keys have moved).
+pub fn read_config(dir: &std::path::Path) -> Option<crate::config::Config> {
+    let file = dir.join(CONFIG_FILE);
+    file.exists()
+        .then(|| crate::config::Config::load(Some(&file), &[]).ok())
+        .flatten()
+}
