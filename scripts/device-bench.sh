@@ -18,7 +18,7 @@
 #      largest tiling under the NVIDIA adapter's limit, and the CPU engine at every thread of the
 #      machine on the same 8000;
 #  (5) the paper to 2 % axial strain.
-# Limits add up to under 6 minutes. Everything it needs travels in one ignored folder, dev/ (stripped
+# Limits add up to 358 s (under 6 minutes). Everything it needs travels in one ignored folder, dev/ (stripped
 # binaries, the samples, the Vulkan loader packages, what was packed). It returns summary.json (the
 # answers, rewritten after every step so that a cut run leaves a valid one; docs/gpu-device.md says
 # how to read it), device.log and, once a phase is done, results.tar.gz (every step's log, the bench
@@ -371,7 +371,7 @@ run() {
     export CI=1
     # 1. Preflight and the adapter (a few seconds).
     preflight >"$RES/preflight.log" 2>&1
-    timeout 30 "$T" devices >"$RES/devices.txt" 2>&1
+    timeout 20 "$T" devices >"$RES/devices.txt" 2>&1
     cat "$RES/devices.txt"
     # The chosen adapter's line of `triax devices`, and its limits and features lines after it.
     ADAPTER=$(grep -i -A 2 -m 1 "$TRIAX_ADAPTER" "$RES/devices.txt" | tr -s ' \n' ' ')

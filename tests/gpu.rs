@@ -596,7 +596,7 @@ fn canary_cases() -> Vec<[f32; 4]> {
         // Every fourth case cancels: b = -a(1 + 2^-t), t from 1 to 24, so that the sum is
         // carried by the ulps of a and the low parts.
         if k % 4 == 0 {
-            b = -a * (1.0 + 2f32.powi(-1 - (k / 4 % 24) as i32));
+            b = -a * (1.0 + 2f32.powi(-1 - k / 4 % 24));
         }
         let (u, v) = (rng.next_f64(), rng.next_f64());
         cases.push([a, b, lo(a, u), lo(b, v)]);
