@@ -52,7 +52,12 @@ pub fn engine_of(spec: &EngineSpec) -> Result<records::Engine> {
 pub fn effective_config(cfg: &Config, sample: &sample::SampleFile) -> Result<Config> {
     // A config that already has the sample's sections was validated with them (and a caller that
     // skipped validation, a test's hand-set rate, keeps its values).
-    let same = cfg.sample == sample.config.sample && cfg.prepare == sample.config.prepare;
+    let counted = crate::config::SampleConfig {
+        particles: sample.state.len(),
+        ..sample.config.sample.clone()
+    };
+    let same = (cfg.sample == sample.config.sample || cfg.sample == counted)
+        && cfg.prepare == sample.config.prepare;
     let mut c = if same {
         cfg.clone()
     } else {

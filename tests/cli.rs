@@ -1,5 +1,7 @@
 //! The command line: bad input is a clear error with a non-zero exit and no result files.
 
+mod common;
+
 use std::process::Command;
 
 fn run(args: &[&str]) -> std::process::Output {
@@ -24,26 +26,6 @@ fn tmp(name: &str) -> std::path::PathBuf {
     let _ = std::fs::remove_dir_all(&d);
     std::fs::create_dir_all(&d).unwrap();
     d
-}
-
-/// `triax shear configs/paper.toml --sample tests/data/sample1000.bin --path ctc --backend cpu
-/// EXTRA… --out OUT`.
-fn ctc_of_sample1000(out: &std::path::Path, extra: &[&str]) -> Vec<String> {
-    let mut a: Vec<String> = [
-        "shear",
-        concat!(env!("CARGO_MANIFEST_DIR"), "/configs/paper.toml"),
-        "--sample",
-        concat!(env!("CARGO_MANIFEST_DIR"), "/tests/data/sample1000.bin"),
-        "--path",
-        "ctc",
-        "--backend",
-        "cpu",
-    ]
-    .map(String::from)
-    .to_vec();
-    a.extend(extra.iter().map(|s| s.to_string()));
-    a.extend(["--out".to_string(), out.to_string_lossy().into_owned()]);
-    a
 }
 
 fn config(dir: &std::path::Path, text: &str) -> String {
@@ -452,7 +434,7 @@ fn a_killed_shear_leaves_complete_rows_and_resumes_bit_for_bit() {
     let d = tmp("killshear");
     // 40 000 steps: one restart boundary (checkpoint) at 20 000, past which the run is killed.
     let args = |out: &std::path::Path| -> Vec<String> {
-        ctc_of_sample1000(
+        common::ctc_of_sample1000(
             out,
             &[
                 "--threads",
@@ -682,7 +664,7 @@ fn paraview_snapshots_hold_every_sphere_and_leave_the_run_unchanged() {
         if vtk {
             extra.extend(["--vtk-every", "5", "--vtk-contacts"]);
         }
-        let a = ctc_of_sample1000(out, &extra);
+        let a = common::ctc_of_sample1000(out, &extra);
         let a: Vec<&str> = a.iter().map(String::as_str).collect();
         let (ok, _, err) = triax(&a);
         assert!(ok, "{err}");
@@ -980,7 +962,7 @@ fn one_peak_on_the_console_in_summary_json_and_in_the_report() {
 #[test]
 fn report_labels_two_runs_of_one_path_and_draws_at_the_dpi_asked() {
     let d = tmp("report-labels");
-    let a = ctc_of_sample1000(&d.join("dense"), &["--set", "shear.max_axial_strain=0.001"]);
+    let a = common::ctc_of_sample1000(&d.join("dense"), &["--set", "shear.max_axial_strain=0.001"]);
     let a: Vec<&str> = a.iter().map(String::as_str).collect();
     let (ok, _, err) = triax(&a);
     assert!(ok, "{err}");

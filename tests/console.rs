@@ -19,22 +19,9 @@ fn args(a: &[&str]) -> Vec<String> {
 
 /// A 0.2 % CTC of the committed sample into `out`, with `extra` flags.
 fn short_ctc(out: &std::path::Path, extra: &[&str]) -> Vec<String> {
-    let mut a = args(&[
-        "shear",
-        concat!(env!("CARGO_MANIFEST_DIR"), "/configs/paper.toml"),
-        "--sample",
-        concat!(env!("CARGO_MANIFEST_DIR"), "/tests/data/sample1000.bin"),
-        "--path",
-        "ctc",
-        "--backend",
-        "cpu",
-        "--set",
-        "shear.max_axial_strain=0.002",
-        "--out",
-    ]);
-    a.push(out.to_string_lossy().into_owned());
-    a.extend(args(extra));
-    a
+    let mut flags = vec!["--set", "shear.max_axial_strain=0.002"];
+    flags.extend(extra);
+    common::ctc_of_sample1000(out, &flags)
 }
 
 /// The percentages of the plain progress lines of `phase` ("[triax] PHASE: N % (...)").

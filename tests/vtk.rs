@@ -10,23 +10,9 @@ const BIN: &str = env!("CARGO_BIN_EXE_triax");
 
 /// A 0.2 % CTC of the committed sample into `out` with `extra` flags; it must succeed.
 fn short_ctc(out: &Path, extra: &[&str]) {
-    let mut a: Vec<String> = [
-        "shear",
-        concat!(env!("CARGO_MANIFEST_DIR"), "/configs/paper.toml"),
-        "--sample",
-        concat!(env!("CARGO_MANIFEST_DIR"), "/tests/data/sample1000.bin"),
-        "--path",
-        "ctc",
-        "--backend",
-        "cpu",
-        "--set",
-        "shear.max_axial_strain=0.002",
-        "--vtk-contacts",
-    ]
-    .map(String::from)
-    .to_vec();
-    a.extend(extra.iter().map(|s| s.to_string()));
-    a.extend(["--out".to_string(), out.to_string_lossy().into_owned()]);
+    let mut flags = vec!["--set", "shear.max_axial_strain=0.002", "--vtk-contacts"];
+    flags.extend(extra);
+    let a = common::ctc_of_sample1000(out, &flags);
     let o = common::triax_quiet(BIN, &a).output().unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
 }

@@ -26,6 +26,27 @@ pub fn triax_quiet(bin: &str, args: &[String]) -> std::process::Command {
     c
 }
 
+/// `triax shear --config configs/paper.toml --sample tests/data/sample1000.bin --path ctc
+/// --backend cpu EXTRA… --out OUT`: the tests' short CTC of the committed sample.
+pub fn ctc_of_sample1000(out: &std::path::Path, extra: &[&str]) -> Vec<String> {
+    let mut a: Vec<String> = [
+        "shear",
+        "--config",
+        concat!(env!("CARGO_MANIFEST_DIR"), "/configs/paper.toml"),
+        "--sample",
+        concat!(env!("CARGO_MANIFEST_DIR"), "/tests/data/sample1000.bin"),
+        "--path",
+        "ctc",
+        "--backend",
+        "cpu",
+    ]
+    .map(String::from)
+    .to_vec();
+    a.extend(extra.iter().map(|s| s.to_string()));
+    a.extend(["--out".to_string(), out.to_string_lossy().into_owned()]);
+    a
+}
+
 pub fn physics(friction: f64, damping: f64, dt: f64) -> Physics {
     Physics {
         law: ContactLaw {
