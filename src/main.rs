@@ -375,11 +375,7 @@ fn study(
                 out.join("study.csv").display()
             );
             if !failed.is_empty() {
-                anyhow::bail!(
-                    "{} of the study's jobs failed (logs in {}); run the study again to retry them",
-                    failed.len(),
-                    out.join("logs").display()
-                );
+                return Err(failed.error());
             }
         }
     }

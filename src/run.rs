@@ -50,7 +50,7 @@ pub fn make_out_dir(dir: &Path) -> Result<()> {
 }
 
 /// The lock file of a preparation into the sample file `out`: `OUT.lock`.
-fn lock_path_for(out: &Path) -> PathBuf {
+pub(crate) fn lock_path_for(out: &Path) -> PathBuf {
     let mut s = out.as_os_str().to_owned();
     s.push(".lock");
     PathBuf::from(s)

@@ -1,19 +1,73 @@
 //! A graceful stop. SIGTERM (a scheduler's time limit or preemption: Slurm sends it, then SIGKILL
 //! after KillWait), SIGINT (Ctrl-C) and SIGUSR1 (`sbatch --signal`, ahead of the limit) only raise
-//! a flag; the drivers read it between servo intervals, finish the step they are on, write a
-//! checkpoint of every run, a summary with status `interrupted`, and exit with code 5. A second
-//! signal ends the process at once.
+//! a flag; the drivers read it at their restart boundaries, write a checkpoint of every run, a
+//! summary with status `interrupted`, and exit with code 5. A second signal ends the process at
+//! once.
+//!
+//! A study task (a child of the local runner, which names itself in [`RUNNER_ENV`]) is told to
+//! stop by its runner, and may be told again by whoever signalled the runner: a Slurm step or a
+//! systemd unit signals every process of its cgroup. The runner's stop therefore never counts as
+//! the second signal, and a signal after it never counts as more than the first.
 
 use std::sync::atomic::{AtomicI32, Ordering};
 
 /// The first stop signal received (0: none).
 static SIGNAL: AtomicI32 = AtomicI32::new(0);
 
+/// Stop signals received from anyone but the runner.
+static OTHERS: AtomicI32 = AtomicI32::new(0);
+
+/// The pid of the study runner that started this process (0: none).
+static RUNNER: AtomicI32 = AtomicI32::new(0);
+
+/// The environment variable in which the local study runner gives its children its pid.
+pub const RUNNER_ENV: &str = "TRIAX_STUDY_RUNNER";
+
+/// Pids a runner ends at once (SIGKILL) on its own second signal: its running tasks (0: free).
+/// A runner with more jobs than slots leaves the rest to their parent-death signal.
+static TASKS: [AtomicI32; 256] = [const { AtomicI32::new(0) }; 256];
+
 const SIGNALS: [libc::c_int; 3] = [libc::SIGTERM, libc::SIGINT, libc::SIGUSR1];
 
-extern "C" fn on_signal(sig: libc::c_int) {
-    // Only async-signal-safe work here: an atomic swap, and _exit on the second signal.
-    if SIGNAL.swap(sig, Ordering::SeqCst) != 0 {
+/// Whether the signal described by `info` was sent by this process's runner.
+///
+/// # Safety
+/// `info` is the siginfo the kernel hands an `SA_SIGINFO` handler.
+unsafe fn from_runner(info: *const libc::siginfo_t) -> bool {
+    let runner = RUNNER.load(Ordering::SeqCst);
+    #[cfg(target_os = "linux")]
+    {
+        runner != 0
+            && !info.is_null()
+            && (*info).si_code == libc::SI_USER
+            && (*info).si_pid() == runner
+    }
+    #[cfg(not(target_os = "linux"))]
+    {
+        let _ = (runner, info);
+        false
+    }
+}
+
+extern "C" fn on_signal(sig: libc::c_int, info: *mut libc::siginfo_t, _: *mut libc::c_void) {
+    // Only async-signal-safe work here: atomics, kill(2) and _exit.
+    // SAFETY: the kernel's siginfo for this delivery.
+    let runner = unsafe { from_runner(info) };
+    let first = SIGNAL
+        .compare_exchange(0, sig, Ordering::SeqCst, Ordering::SeqCst)
+        .is_ok();
+    if runner {
+        return;
+    }
+    let others = OTHERS.fetch_add(1, Ordering::SeqCst);
+    if !first && others > 0 {
+        for t in &TASKS {
+            let pid = t.load(Ordering::SeqCst);
+            if pid > 0 {
+                // SAFETY: kill(2) is async-signal-safe; the pid is a running child of ours.
+                unsafe { libc::kill(pid, libc::SIGKILL) };
+            }
+        }
         // SAFETY: _exit is async-signal-safe and ends the process without unwinding.
         unsafe { libc::_exit(128 + sig) };
     }
@@ -21,17 +75,48 @@ extern "C" fn on_signal(sig: libc::c_int) {
 
 /// Route the stop signals to the flag. Called once by a command that can checkpoint.
 pub fn install() {
+    let runner = std::env::var(RUNNER_ENV)
+        .ok()
+        .and_then(|p| p.parse::<i32>().ok())
+        .unwrap_or(0);
+    RUNNER.store(runner, Ordering::SeqCst);
     for sig in SIGNALS {
-        // SAFETY: installs a handler that only touches an atomic (and _exit); the sigaction
+        // SAFETY: installs a handler that only touches atomics (and kill, _exit); the sigaction
         // struct is zeroed and filled before use.
         unsafe {
             let mut act: libc::sigaction = std::mem::zeroed();
-            act.sa_sigaction = on_signal as extern "C" fn(libc::c_int) as usize;
-            act.sa_flags = libc::SA_RESTART;
+            act.sa_sigaction = on_signal
+                as extern "C" fn(libc::c_int, *mut libc::siginfo_t, *mut libc::c_void)
+                as usize;
+            act.sa_flags = libc::SA_RESTART | libc::SA_SIGINFO;
             libc::sigemptyset(&mut act.sa_mask);
             libc::sigaction(sig, &act, std::ptr::null_mut());
         }
     }
+    let set = signal_set();
+    // SAFETY: sigprocmask with a filled set: a stop held back by `block` arrives now.
+    unsafe { libc::sigprocmask(libc::SIG_UNBLOCK, &set, std::ptr::null_mut()) };
+}
+
+/// The stop signals as a set.
+fn signal_set() -> libc::sigset_t {
+    // SAFETY: sigemptyset/sigaddset fill the zeroed set; both are async-signal-safe.
+    unsafe {
+        let mut set: libc::sigset_t = std::mem::zeroed();
+        libc::sigemptyset(&mut set);
+        for sig in SIGNALS {
+            libc::sigaddset(&mut set, sig);
+        }
+        set
+    }
+}
+
+/// Hold the stop signals back until `install` (a runner's child, between fork and exec: only
+/// async-signal-safe calls).
+pub fn block() {
+    let set = signal_set();
+    // SAFETY: sigprocmask with a filled set; async-signal-safe.
+    unsafe { libc::sigprocmask(libc::SIG_BLOCK, &set, std::ptr::null_mut()) };
 }
 
 /// The signal that asked this process to stop, if one has.
@@ -52,8 +137,7 @@ pub fn signal_name(sig: i32) -> &'static str {
     }
 }
 
-/// Ask for a stop as a signal would (tests; and the local study runner's own children never
-/// need it: they get the signal itself).
+/// Ask for a stop as a signal would (tests).
 pub fn request(sig: i32) {
     SIGNAL.store(sig, Ordering::SeqCst);
 }
@@ -61,15 +145,51 @@ pub fn request(sig: i32) {
 /// Forget a stop request (tests that request one must leave the flag as they found it).
 pub fn clear() {
     SIGNAL.store(0, Ordering::SeqCst);
+    OTHERS.store(0, Ordering::SeqCst);
+}
+
+/// Remember `pid`, a runner's task, to end at once on a second signal; false when every slot
+/// is taken.
+pub fn track(pid: u32) -> bool {
+    TASKS.iter().any(|t| {
+        t.compare_exchange(0, pid as i32, Ordering::SeqCst, Ordering::SeqCst)
+            .is_ok()
+    })
+}
+
+/// Forget `pid` (it has ended).
+pub fn untrack(pid: u32) {
+    for t in &TASKS {
+        let _ = t.compare_exchange(pid as i32, 0, Ordering::SeqCst, Ordering::SeqCst);
+    }
 }
 
 #[cfg(test)]
 mod tests {
-    // The handler itself is tested in tests/signals.rs, in processes of its own: the flag is
-    // global, and a test raising it here would stop the protocol tests running beside it.
+    // The handler itself is tested in tests/signals.rs and tests/study.rs, in processes of their
+    // own: the flag is global, and a test raising it here would stop the protocol tests running
+    // beside it.
     #[test]
     fn signals_are_named() {
         assert_eq!(super::signal_name(libc::SIGTERM), "SIGTERM");
         assert_eq!(super::signal_name(libc::SIGUSR1), "SIGUSR1");
+    }
+
+    #[test]
+    fn tracked_pids_take_a_slot_each_until_untracked() {
+        // Pids no test process has: the table is global, but nothing signals in unit tests.
+        let (a, b) = (u32::MAX / 2 - 7, u32::MAX / 2 - 8);
+        assert!(super::track(a) && super::track(b));
+        let held = |p: u32| {
+            super::TASKS
+                .iter()
+                .filter(|t| t.load(std::sync::atomic::Ordering::SeqCst) == p as i32)
+                .count()
+        };
+        assert_eq!((held(a), held(b)), (1, 1));
+        super::untrack(a);
+        assert_eq!((held(a), held(b)), (0, 1));
+        super::untrack(b);
+        assert_eq!(held(b), 0);
     }
 }

@@ -285,17 +285,42 @@ fn children_of(parent: u32) -> Vec<u32> {
         .collect()
 }
 
+/// Wait (polling every 20 ms, at most `secs`) until `ready` holds; false if it never did.
+fn wait_for(secs: u64, mut ready: impl FnMut() -> bool) -> bool {
+    let t0 = std::time::Instant::now();
+    while t0.elapsed().as_secs() < secs {
+        if ready() {
+            return true;
+        }
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+    false
+}
+
+/// Whether task `k`'s run in the study directory `out` is under way: a checkpoint and no summary.
+fn under_way(out: &std::path::Path, k: usize) -> bool {
+    let run = out.join(format!("runs/t{k:04}"));
+    run.join("shear.checkpoint").exists() && !run.join("summary.json").exists()
+}
+
+fn status_of(run: &std::path::Path) -> String {
+    let text = std::fs::read_to_string(run.join("summary.json")).unwrap();
+    let v: serde_json::Value = serde_json::from_str(&text).unwrap();
+    v["status"].as_str().unwrap().to_string()
+}
+
 #[cfg(target_os = "linux")]
 #[test]
 fn a_killed_local_study_takes_its_tasks_with_it_and_the_rerun_finishes_the_rest() {
     let (d, file, out_s) = study_dir(
         "kill",
-        "name = \"kill\"\n[[list]]\n\"shear.max_axial_strain\" = 0.002\n[[list]]\n\"shear.max_axial_strain\" = 0.1\n[[list]]\n\"shear.max_axial_strain\" = 0.1\n",
+        "name = \"kill\"\n[[list]]\n\"shear.max_axial_strain\" = 0.002\n[[list]]\n\"shear.max_axial_strain\" = 0.2\n",
     );
     let out = PathBuf::from(&out_s);
-    // The first task is short, the others take seconds (5e5 steps), so the second is under way
-    // when the runner is killed and would outlive it by seconds if it could.
-    let args = study_args(&file, &out_s, &["--backend", "cpu", "--jobs", "1"]);
+    // The first task is short, the second 1e6 steps with a checkpoint at every restart boundary
+    // (20 000 steps), so that it is under way, checkpointed, when the runner is killed.
+    let mut args = study_args(&file, &out_s, &["--backend", "cpu", "--jobs", "1"]);
+    args.extend(["--set", "run.checkpoint_minutes=0"]);
     let mut runner = Command::new(env!("CARGO_BIN_EXE_triax"))
         .args(&args)
         .env_remove("TRIAX_ADAPTER")
@@ -303,27 +328,145 @@ fn a_killed_local_study_takes_its_tasks_with_it_and_the_rerun_finishes_the_rest(
         .stderr(std::process::Stdio::null())
         .spawn()
         .unwrap();
-    let t0 = std::time::Instant::now();
-    // Wait for the first task to finish and the next to be running.
-    let child = loop {
-        assert!(t0.elapsed().as_secs() < 300, "the study never got going");
-        std::thread::sleep(std::time::Duration::from_millis(50));
-        if out.join("runs/t0000/summary.json").exists() {
-            if let Some(&c) = children_of(runner.id()).first() {
-                break c;
-            }
-        }
-    };
+    let mut task = None;
+    let going = wait_for(300, || {
+        task = children_of(runner.id()).first().copied();
+        under_way(&out, 1) && task.is_some()
+    });
+    let child = task.filter(|_| going).expect("the study never got going");
     runner.kill().unwrap();
     runner.wait().unwrap();
-    let gone = (0..20).any(|_| {
-        std::thread::sleep(std::time::Duration::from_millis(50));
-        live_parent(child).is_none()
-    });
-    assert!(gone, "task process {child} outlived its killed runner");
+    // Re-run at once: the killed runner's task, told to stop by the kernel, still holds its run
+    // until its next restart boundary; the re-run waits for it instead of failing.
     let (ok, stdout, err) = triax(&args);
     assert!(ok, "{err}");
     assert!(!err.contains("started task t0000"), "{err}");
-    assert!(stdout.contains("3 of 3 tasks finished"), "{stdout}");
+    assert!(stdout.contains("2 of 2 tasks finished"), "{stdout}");
+    assert!(
+        live_parent(child).is_none(),
+        "task process {child} outlived its killed runner"
+    );
+    // It stopped as a signalled run does: at a boundary, with its checkpoint (the re-run
+    // resumed it), its last words in its log above the re-run's.
+    let log = std::fs::read_to_string(out.join("logs/task-0001.log")).unwrap();
+    assert!(
+        log.contains("shear stopped by SIGTERM") && log.contains("resuming at step"),
+        "{log}"
+    );
+    std::fs::remove_dir_all(&d).ok();
+}
+
+#[cfg(target_os = "linux")]
+#[test]
+fn a_task_whose_run_is_locked_waits_for_it_instead_of_failing() {
+    let (d, file, out_s) = study_dir("locked", "name = \"locked\"\n[grid]\npath = [\"ctc\"]\n");
+    let out = PathBuf::from(&out_s);
+    let args = study_args(&file, &out_s, &["--backend", "cpu"]);
+    let (ok, _, err) = triax(&[&args[..], &["--dry-run"]].concat());
+    assert!(ok, "{err}");
+    // Another process's hold on the task's run (as a killed runner's stopping task has it).
+    let run = out.join("runs/t0000");
+    std::fs::create_dir_all(&run).unwrap();
+    let held = triax::lock::DirLock::acquire(&run, "shear").unwrap();
+    let mut runner = Command::new(env!("CARGO_BIN_EXE_triax"))
+        .args(&args)
+        .env_remove("TRIAX_ADAPTER")
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    use std::io::BufRead;
+    let mut lines = std::io::BufReader::new(runner.stderr.take().unwrap()).lines();
+    let waits = lines
+        .by_ref()
+        .map_while(Result::ok)
+        .find(|l| l.contains("task t0000 waits"));
+    assert!(waits.is_some(), "the runner did not wait for the lock");
+    drop(held);
+    let rest: Vec<String> = lines.map_while(Result::ok).collect();
+    let o = runner.wait_with_output().unwrap();
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    assert!(o.status.success(), "{}", rest.join("\n"));
+    assert!(stdout.contains("1 of 1 tasks finished"), "{stdout}");
+    std::fs::remove_dir_all(&d).ok();
+}
+
+fn refs(a: &[String]) -> Vec<&str> {
+    a.iter().map(String::as_str).collect()
+}
+
+/// Ctrl-C in a terminal: SIGINT to the runner's whole process group.
+#[cfg(target_os = "linux")]
+#[test]
+fn ctrl_c_stops_every_running_task_at_a_checkpoint_and_the_rerun_matches_an_uninterrupted_study() {
+    use std::os::unix::process::CommandExt;
+    let root = env!("CARGO_MANIFEST_DIR");
+    let text = format!(
+        "name = \"ctrl-c\"\nsample = \"{root}/tests/data/sample1000.bin\"\n[grid]\npath = [\"ctc\", \"psc\"]\n"
+    );
+    let (d, file, cut_s) = study_dir("ctrl-c", &text);
+    let whole_s = d.join("whole").to_string_lossy().into_owned();
+    // 1e5 steps of 1000 spheres each, a checkpoint at every restart boundary (20 000 steps).
+    let args = |out: &str| -> Vec<String> {
+        [
+            "study",
+            &file,
+            "--out",
+            out,
+            "--backend",
+            "cpu",
+            "--jobs",
+            "2",
+            "--threads",
+            "1",
+            "--set",
+            "shear.max_axial_strain=0.02",
+            "--set",
+            "run.checkpoint_minutes=0",
+        ]
+        .map(String::from)
+        .to_vec()
+    };
+    let (ok, _, err) = triax(&refs(&args(&whole_s)));
+    assert!(ok, "{err}");
+    let cut = PathBuf::from(&cut_s);
+    let runner = Command::new(env!("CARGO_BIN_EXE_triax"))
+        .args(args(&cut_s))
+        .env_remove("TRIAX_ADAPTER")
+        .process_group(0)
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    // Signalled once both are under way (each at or past its first boundary, four before its end).
+    assert!(
+        wait_for(300, || under_way(&cut, 0) && under_way(&cut, 1)),
+        "the tasks never got going"
+    );
+    // SAFETY: kill(2) on the process group the runner leads.
+    assert_eq!(
+        unsafe { libc::kill(-(runner.id() as i32), libc::SIGINT) },
+        0
+    );
+    let o = runner.wait_with_output().unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(5), "{err}");
+    assert_eq!(err.matches("interrupted (exit 5)").count(), 2, "{err}");
+    assert!(!err.contains("FAILED"), "{err}");
+    for k in 0..2 {
+        let run = cut.join(format!("runs/t{k:04}"));
+        assert_eq!(status_of(&run), "interrupted", "t{k}: {err}");
+        assert!(run.join("shear.checkpoint").exists(), "t{k}: {err}");
+    }
+    let (ok, stdout, err) = triax(&refs(&args(&cut_s)));
+    assert!(ok, "{err}");
+    assert!(stdout.contains("2 of 2 tasks finished"), "{stdout}");
+    for k in 0..2 {
+        let series = |dir: &str| std::fs::read(format!("{dir}/runs/t{k:04}/series.csv")).unwrap();
+        assert!(
+            series(&cut_s) == series(&whole_s),
+            "t{k}: the series differ"
+        );
+    }
     std::fs::remove_dir_all(&d).ok();
 }

@@ -1,13 +1,15 @@
 //! The local runner: a study's jobs as child processes of this triax, a few at a time, every
 //! preparation before the tasks; a failed job is reported and the others go on.
 
+use super::files::{sample_path, task_dir};
 use super::jobs::{group_tasks, Job};
 use super::plan::Plan;
 use crate::engine::Backend;
-use crate::error::ResultExt;
+use crate::error::{Class, ResultExt};
+use crate::lock::DirLock;
 use crate::run;
 use anyhow::{Context, Result};
-use std::path::Path;
+use std::path::{Path, PathBuf};
 use std::process::{Child, Command, ExitStatus, Stdio};
 use std::time::{Duration, Instant};
 
@@ -55,20 +57,26 @@ impl Local {
 
     /// Run `pending` (`pending_of`) of `plan` in `dir`: every preparation, then every task, as
     /// child processes of `exe` (this triax). A failed job is reported and the others go on; a
-    /// task whose preparation failed is not started. Returns the failed jobs.
+    /// task whose preparation failed is not started. Returns what was left unfinished; a stop
+    /// signal is an `Interrupted` error once every running job has stopped.
     pub fn run(
         &self,
         exe: &Path,
         dir: &Path,
         plan: &Plan,
         (preps, tasks): (Vec<Job>, Vec<Job>),
-    ) -> Result<Vec<Job>> {
+    ) -> Result<Unfinished> {
         let logs = dir.join("logs");
         std::fs::create_dir_all(&logs)?;
-        let mut failed = self.batch(exe, dir, &preps, &logs)?;
-        let bad_preps: Vec<usize> = failed
+        let mut left = Unfinished {
+            failed: self.batch(exe, dir, &preps, &logs)?,
+            not_started: Vec::new(),
+            logs: logs.clone(),
+        };
+        let bad_preps: Vec<usize> = left
+            .failed
             .iter()
-            .filter_map(|j| match j {
+            .filter_map(|(j, _)| match j {
                 Job::Prep(k) => Some(*k),
                 _ => None,
             })
@@ -84,29 +92,101 @@ impl Local {
                 j.label()
             ));
         }
-        failed.extend(blocked);
+        left.not_started = blocked;
         let runnable = if self.share_engine {
             group_tasks(plan, &runnable)?
         } else {
             runnable
         };
-        failed.extend(self.batch(exe, dir, &runnable, &logs)?);
-        Ok(failed)
+        left.failed.extend(self.batch(exe, dir, &runnable, &logs)?);
+        Ok(left)
+    }
+}
+
+/// What a local study left undone: the jobs that failed, each with its exit code (5: stopped by a
+/// signal of its own, resumable), and the tasks not started because their preparation failed.
+#[derive(Debug)]
+pub struct Unfinished {
+    pub failed: Vec<(Job, i32)>,
+    pub not_started: Vec<Job>,
+    /// Where the jobs' logs are.
+    pub logs: PathBuf,
+}
+
+impl Unfinished {
+    pub fn is_empty(&self) -> bool {
+        self.failed.is_empty() && self.not_started.is_empty()
+    }
+
+    /// The study's error: what failed and what was not started, the remedy, and the exit code
+    /// every failed job shares (1 where they differ).
+    pub fn error(&self) -> anyhow::Error {
+        let count =
+            |what: &dyn Fn(&Job) -> bool| self.failed.iter().filter(|(j, _)| what(j)).count();
+        let preps = count(&|j| matches!(j, Job::Prep(_)));
+        let codes: Vec<String> = self
+            .failed
+            .iter()
+            .map(|(j, c)| format!("{} exit {c}", j.label()))
+            .collect();
+        let mut parts = Vec::new();
+        if preps > 0 {
+            parts.push(format!("{preps} preparation(s) failed"));
+        }
+        if self.failed.len() > preps {
+            parts.push(format!("{} task job(s) failed", self.failed.len() - preps));
+        }
+        if !self.not_started.is_empty() {
+            parts.push(format!(
+                "{} task(s) were not started (their preparation failed)",
+                self.not_started.len()
+            ));
+        }
+        let first = self.failed.first().map(|(_, c)| *c);
+        let shared = first.filter(|c| self.failed.iter().all(|(_, k)| k == c));
+        let class = match shared {
+            Some(2) => Class::BadInput,
+            Some(3) => Class::NoDevice,
+            Some(4) => Class::Physical,
+            Some(5) => Class::Interrupted,
+            _ => Class::Other,
+        };
+        // Bad input and a missing GPU fail again the same way until their cause is fixed.
+        let remedy = match class {
+            Class::BadInput | Class::NoDevice => {
+                "fix what the logs name, then run the study again (finished tasks are kept)"
+            }
+            Class::Interrupted => "run the study again to resume them from their checkpoints",
+            _ => "run the study again to retry them (finished tasks are kept)",
+        };
+        crate::error::tag(
+            anyhow::anyhow!(
+                "{} ({}; logs in {}); {remedy}",
+                parts.join(", "),
+                codes.join(", "),
+                self.logs.display()
+            ),
+            class,
+        )
     }
 }
 
 /// A task outlives a killed runner only to compete with the re-run that resumes it (two writers of
 /// one run directory): on Linux the kernel sends each child SIGTERM when the runner dies, however
-/// it dies. The child then stops where it is; its checkpoint (`run.checkpoint_minutes`) is what the
-/// re-run resumes from.
+/// it dies. The child then stops at its next restart boundary with a checkpoint, which the re-run
+/// resumes from (the re-run's jobs wait for such a child's lock: `LOCK_WAIT`).
 fn die_with_parent(cmd: &mut Command) {
     #[cfg(target_os = "linux")]
     {
         use std::os::unix::process::CommandExt;
         let parent = std::process::id() as libc::pid_t;
-        // SAFETY: between fork and exec only async-signal-safe calls (prctl, getppid, _exit).
+        // SAFETY: between fork and exec only async-signal-safe calls (sigprocmask, prctl,
+        // getppid, _exit).
         unsafe {
             cmd.pre_exec(move || {
+                // A stop that comes before the child has its handlers waits for them
+                // (`stop::install` unblocks it) instead of killing the child.
+                crate::stop::block();
                 if libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGTERM) != 0 {
                     return Err(std::io::Error::last_os_error());
                 }
@@ -122,31 +202,40 @@ fn die_with_parent(cmd: &mut Command) {
     let _ = cmd;
 }
 
+/// How long a job waits for its outputs' lock, held by a process of an earlier runner (a task
+/// still stopping after its runner was killed: it answers within 30 s, `stop`), before it counts
+/// as failed.
+const LOCK_WAIT: Duration = Duration::from_secs(90);
+
 impl Local {
-    /// `queue`, `jobs` at a time; the jobs that failed.
-    fn batch(&self, exe: &Path, dir: &Path, queue: &[Job], logs: &Path) -> Result<Vec<Job>> {
+    /// `queue`, `jobs` at a time; the jobs that failed, with their exit codes.
+    fn batch(&self, exe: &Path, dir: &Path, queue: &[Job], logs: &Path) -> Result<Vec<(Job, i32)>> {
         let mut progress = Progress {
             start: Instant::now(),
             total: queue.len(),
             finished: 0,
+            interrupted: 0,
         };
-        let mut next = 0;
+        let mut waiting: Vec<Waiting> = queue
+            .iter()
+            .map(|j| Waiting {
+                job: j.clone(),
+                since: None,
+            })
+            .collect();
         let mut running: Vec<Running> = Vec::new();
         let mut failed = Vec::new();
         let mut stopping = false;
-        while (next < queue.len() && !stopping) || !running.is_empty() {
+        while (!waiting.is_empty() && !stopping) || !running.is_empty() {
             if !stopping && crate::stop::requested().is_some() {
-                // Each child stops at its next restart boundary with a checkpoint; wait for them.
                 stopping = true;
-                run::log("study: stopping: every running task writes its checkpoint, then the study exits (resume it by running it again)");
-                for r in &running {
-                    // SAFETY: kill(2) on a child of ours that has not been reaped yet.
-                    unsafe { libc::kill(r.child.id() as libc::pid_t, libc::SIGTERM) };
-                }
+                self.stop_all(&running);
             }
-            while running.len() < self.jobs.max(1) && next < queue.len() && !stopping {
-                running.push(self.start(exe, dir, &queue[next], logs)?);
-                next += 1;
+            if !stopping {
+                let free = self.jobs.max(1).saturating_sub(running.len());
+                let (started, stuck) = self.start_free(exe, dir, &mut waiting, free, logs)?;
+                running.extend(started);
+                failed.extend(stuck.into_iter().map(|j| (j, 2)));
             }
             std::thread::sleep(Duration::from_millis(200));
             let mut k = 0;
@@ -156,28 +245,94 @@ impl Local {
                     continue;
                 };
                 let r = running.remove(k);
-                if !progress.finish(&r, status, logs) {
-                    failed.push(r.job);
+                crate::stop::untrack(r.child.id());
+                if let Some(code) = progress.finish(&r, status, logs) {
+                    failed.push((r.job, code));
                 }
             }
         }
         if let Some(sig) = crate::stop::requested() {
             return Err(anyhow::anyhow!(
-                "study stopped by {}: its running tasks wrote their checkpoints; run the study again to go on",
-                crate::stop::signal_name(sig)
+                "study stopped by {}: {} running job(s) stopped with their checkpoints; run the study again to go on",
+                crate::stop::signal_name(sig),
+                progress.interrupted
             ))
-            .class(crate::error::Class::Interrupted);
+            .class(Class::Interrupted);
         }
         Ok(failed)
     }
 
-    /// Start `job` as a child of `exe`, its output to its log in `logs`.
+    /// Pass the stop on, once, to every running job: each stops at its next restart boundary
+    /// (within 30 s) with its checkpoint and summary `interrupted`.
+    fn stop_all(&self, running: &[Running]) {
+        run::log("study: stopping: every running task writes its checkpoint, then the study exits (resume it by running it again)");
+        for r in running {
+            // SAFETY: kill(2) on a child of ours that has not been reaped yet.
+            unsafe { libc::kill(r.child.id() as libc::pid_t, libc::SIGTERM) };
+        }
+    }
+
+    /// Start up to `free` of the `waiting` jobs whose outputs are not locked, in their order; a
+    /// job locked for longer than `LOCK_WAIT` leaves the queue as failed. (started, failed).
+    fn start_free(
+        &self,
+        exe: &Path,
+        dir: &Path,
+        waiting: &mut Vec<Waiting>,
+        mut free: usize,
+        logs: &Path,
+    ) -> Result<(Vec<Running>, Vec<Job>)> {
+        let (mut started, mut stuck) = (Vec::new(), Vec::new());
+        let mut k = 0;
+        while k < waiting.len() && free > 0 {
+            let w = &mut waiting[k];
+            let Some(why) = locked(dir, &w.job) else {
+                let w = waiting.remove(k);
+                started.push(self.start(exe, dir, &w.job, logs)?);
+                free -= 1;
+                continue;
+            };
+            match w.since {
+                None => {
+                    run::log(&format!(
+                        "study: {} waits (at most {} s) for its output, locked: {why}",
+                        w.job.label(),
+                        LOCK_WAIT.as_secs()
+                    ));
+                    w.since = Some(Instant::now());
+                }
+                Some(t) if t.elapsed() > LOCK_WAIT => {
+                    run::log(&format!(
+                        "study: {} FAILED: its output stayed locked for {} s ({why}); end that process, then run the study again",
+                        w.job.label(),
+                        LOCK_WAIT.as_secs()
+                    ));
+                    stuck.push(waiting.remove(k).job);
+                    continue;
+                }
+                Some(_) => {}
+            }
+            k += 1;
+        }
+        Ok((started, stuck))
+    }
+
+    /// Start `job` as a child of `exe` in a process group of its own (a Ctrl-C to the runner's
+    /// group reaches the job once, through the runner), its output to its log in `logs`.
     fn start(&self, exe: &Path, dir: &Path, job: &Job, logs: &Path) -> Result<Running> {
-        let log = std::fs::File::create(logs.join(job.log_name()))?;
+        use std::os::unix::process::CommandExt;
+        // Appended: a job's log keeps every attempt (a stopped one's last words included).
+        let log = std::fs::OpenOptions::new()
+            .create(true)
+            .append(true)
+            .open(logs.join(job.log_name()))?;
+        let log_from = log.metadata()?.len();
         let mut cmd = Command::new(exe);
         cmd.args(job.args(dir))
             .args(["--threads", &self.threads.to_string()])
             .args(&self.extra)
+            .env(crate::stop::RUNNER_ENV, std::process::id().to_string())
+            .process_group(0)
             .stdin(Stdio::null())
             .stdout(log.try_clone()?)
             .stderr(log);
@@ -185,13 +340,41 @@ impl Local {
         let child = cmd
             .spawn()
             .with_context(|| format!("cannot start {}", exe.display()))?;
+        crate::stop::track(child.id());
         run::log(&format!("study: started {}", job.label()));
         Ok(Running {
             job: job.clone(),
             child,
             started: Instant::now(),
+            log_from,
         })
     }
+}
+
+/// Why `job` cannot start now: a lock on one of its outputs is held (None: free). The probe takes
+/// the lock and lets it go at once.
+fn locked(dir: &Path, job: &Job) -> Option<String> {
+    let held = |l: Result<DirLock>| l.err().map(|e| e.root_cause().to_string());
+    let task = |k: usize| {
+        let d = task_dir(dir, k);
+        d.is_dir()
+            .then(|| held(DirLock::acquire(&d, "study")))
+            .flatten()
+    };
+    match job {
+        Job::Prep(k) => held(DirLock::file(
+            &run::lock_path_for(&sample_path(dir, *k)),
+            "study",
+        )),
+        Job::Task(k) => task(*k),
+        Job::Tasks(ks) => ks.iter().find_map(|&k| task(k)),
+    }
+}
+
+/// A job not started yet, and since when its outputs have been found locked.
+struct Waiting {
+    job: Job,
+    since: Option<Instant>,
 }
 
 /// A job's child process.
@@ -199,6 +382,8 @@ struct Running {
     job: Job,
     child: Child,
     started: Instant,
+    /// Where this attempt's lines begin in the job's log.
+    log_from: u64,
 }
 
 /// How far the runner is through one queue.
@@ -206,32 +391,57 @@ struct Progress {
     start: Instant,
     total: usize,
     finished: usize,
+    /// Jobs that ended interrupted (exit 5): stopped at a restart boundary, resumable.
+    interrupted: usize,
 }
 
 impl Progress {
-    /// Log how `r` ended (with the time left); whether it succeeded.
-    fn finish(&mut self, r: &Running, status: ExitStatus, logs: &Path) -> bool {
+    /// Log how `r` ended (with the time left); its exit code unless it succeeded (128 + the
+    /// signal that ended it, as a shell says).
+    fn finish(&mut self, r: &Running, status: ExitStatus, logs: &Path) -> Option<i32> {
+        use std::os::unix::process::ExitStatusExt;
         self.finished += 1;
         let finished = self.finished;
         let left = self.total - finished;
         // Jobs finish `jobs` at a time, so the elapsed time per finished job is the pace.
         let eta = self.start.elapsed().as_secs_f64() / finished as f64 * left as f64;
-        if status.success() {
-            run::log(&format!(
+        let code = status
+            .code()
+            .unwrap_or_else(|| 128 + status.signal().unwrap_or(0));
+        let log = logs.join(r.job.log_name());
+        let line = match code {
+            0 => format!(
                 "study: {} done in {:.0} s ({finished}/{}, about {:.0} s left)",
                 r.job.label(),
                 r.started.elapsed().as_secs_f64(),
                 self.total,
                 eta
-            ));
-        } else {
-            run::log(&format!(
-                "study: {} FAILED (exit code {}), see its log in {}",
+            ),
+            5 => {
+                self.interrupted += 1;
+                format!(
+                    "study: {} interrupted (exit 5): its checkpoint is kept; running the study again resumes it",
+                    r.job.label()
+                )
+            }
+            c => format!(
+                "study: {} FAILED (exit {c}{}), see {}",
                 r.job.label(),
-                status.code().unwrap_or(-1),
-                logs.display()
-            ));
-        }
-        status.success()
+                last_error(&log, r.log_from).map_or(String::new(), |e| format!(": {e}")),
+                log.display()
+            ),
+        };
+        run::log(&line);
+        (code != 0).then_some(code)
     }
+}
+
+/// The last error line a job wrote to its log from byte `from` on, without triax's prefix.
+fn last_error(log: &Path, from: u64) -> Option<String> {
+    let bytes = std::fs::read(log).ok()?;
+    let text = String::from_utf8_lossy(bytes.get(from as usize..)?);
+    text.lines()
+        .rev()
+        .find_map(|l| l.strip_prefix("triax: error: "))
+        .map(str::to_string)
 }

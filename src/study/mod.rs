@@ -20,7 +20,7 @@ mod units;
 pub use collect::{collect, StudyRow, CORRUPT};
 pub use files::{prep_done, read_plan, sample_path, task_dir, task_done, task_outcome, write_plan};
 pub use jobs::{group_tasks, parse_task_list, pending, pending_of, task_groups, Job};
-pub use local::Local;
+pub use local::{Local, Unfinished};
 pub use plan::{
     config_of, expand, load, overrides_text, parse_overrides, Override, Plan, Prep, StudyFile, Task,
 };
