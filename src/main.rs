@@ -43,9 +43,14 @@ struct Common {
 impl Common {
     /// The engine every phase of the command uses, decided once (`auto` resolved here, and said).
     fn spec(&self) -> EngineSpec {
+        let cores = triax::engine::cpu::cores();
+        let (threads, cut) = triax::engine::cpu::capped_threads(self.threads, cores);
+        if let Some(warning) = cut {
+            log(&format!("warning: {warning}"));
+        }
         let spec = EngineSpec {
             backend: self.backend,
-            threads: self.threads,
+            threads,
             adapter: self.adapter.clone(),
         };
         let resolved = spec.resolve();

@@ -1,8 +1,9 @@
 //! A graceful stop. SIGTERM (a scheduler's time limit or preemption: Slurm sends it, then SIGKILL
 //! after KillWait), SIGINT (Ctrl-C) and SIGUSR1 (`sbatch --signal`, ahead of the limit) only raise
 //! a flag; the drivers read it at their restart boundaries, write a checkpoint of every run, a
-//! summary with status `interrupted`, and exit with code 5. A second signal ends the process at
-//! once.
+//! summary with status `interrupted`, and exit with code 5; a run whose next boundary is more
+//! than [`GRACE`] away stops where it is, to resume from its last checkpoint. A second signal
+//! ends the process at once.
 //!
 //! A study task (a child of the local runner, which names itself in [`RUNNER_ENV`]) is told to
 //! stop by its runner, and may be told again by whoever signalled the runner: a Slurm step or a
@@ -10,6 +11,8 @@
 //! the second signal, and a signal after it never counts as more than the first.
 
 use std::sync::atomic::{AtomicI32, Ordering};
+use std::sync::Mutex;
+use std::time::{Duration, Instant};
 
 /// The first stop signal received (0: none).
 static SIGNAL: AtomicI32 = AtomicI32::new(0);
@@ -127,6 +130,24 @@ pub fn requested() -> Option<i32> {
     }
 }
 
+/// How long a run carries on to its next restart boundary after a stop was asked for, before it
+/// stops where it is (`protocol::RESTART_EVERY` says why boundaries are fixed in steps): within
+/// Slurm's default KillWait (30 s) with room for the checkpoint and the summary.
+pub const GRACE: Duration = Duration::from_secs(20);
+
+/// When the drivers first saw the stop (None: not yet, or no stop).
+static SEEN: Mutex<Option<Instant>> = Mutex::new(None);
+
+/// Whether a stop has waited longer than `GRACE` for a restart boundary (the drivers ask at every
+/// servo interval; the first to see the stop starts the clock).
+pub fn overdue() -> bool {
+    if requested().is_none() {
+        return false;
+    }
+    let mut seen = SEEN.lock().unwrap_or_else(|e| e.into_inner());
+    seen.get_or_insert_with(Instant::now).elapsed() > GRACE
+}
+
 /// The signal's name, for the log and the summary.
 pub fn signal_name(sig: i32) -> &'static str {
     match sig {
@@ -146,6 +167,7 @@ pub fn request(sig: i32) {
 pub fn clear() {
     SIGNAL.store(0, Ordering::SeqCst);
     OTHERS.store(0, Ordering::SeqCst);
+    *SEEN.lock().unwrap_or_else(|e| e.into_inner()) = None;
 }
 
 /// Remember `pid`, a runner's task, to end at once on a second signal; false when every slot

@@ -492,6 +492,7 @@ fn checkpoint_progress_round_trips_bit_for_bit_and_stages_follow_the_method() {
         cell: engine.cell(),
         wall_seconds: 0.1 + 0.2,
         holds_failed: 2,
+        quenching: false,
     };
     let back: PrepareProgress = serde_json::from_str(&serde_json::to_string(&p).unwrap()).unwrap();
     assert_eq!(

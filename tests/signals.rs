@@ -1,7 +1,8 @@
 //! Runs that survive their scheduler and their neighbours, through the real binary: SIGTERM,
-//! SIGINT and SIGUSR1 stop a run at its next restart boundary with a checkpoint, a summary
-//! `interrupted` and exit 5, and `--resume` continues it byte-identically; a second signal ends
-//! it at once; a second run into a locked directory is refused at once.
+//! SIGINT and SIGUSR1 stop a run at its next restart boundary (the quench's too) with a
+//! checkpoint, a summary `interrupted` and exit 5, within 30 s, and `--resume` continues it
+//! byte-identically; a second signal ends it at once; a second run into a locked directory is
+//! refused at once. Every signal is sent on a line of the run's log, never after a fixed time.
 
 use std::io::{BufRead, BufReader, Read};
 use std::path::{Path, PathBuf};
@@ -100,16 +101,33 @@ fn status_of(dir: &Path) -> String {
     v["status"].as_str().unwrap().to_string()
 }
 
+/// Signal `child` and wait for it: (exit code, log), and how long it took to answer.
+fn answer(
+    child: Child,
+    started: (BufReader<ChildStderr>, String),
+    sig: i32,
+) -> (i32, String, Duration) {
+    signal(&child, sig);
+    let t = Instant::now();
+    let (code, log) = finish_logged(child, started);
+    (code, log, t.elapsed())
+}
+
+/// Every phase answers a stop within this (Slurm's default KillWait): `stop::GRACE` and the
+/// checkpoint.
+const ANSWER: Duration = Duration::from_secs(30);
+
 #[test]
-fn a_locked_shear_refuses_a_second_run_then_sigterm_checkpoints_and_resumes_byte_identically() {
-    // One CTC to 2 %: 1.5 s in, a second run into its directory is refused at once; 3 s in,
-    // SIGTERM stops it at its next restart boundary; resumed, it is the golden run byte for byte,
-    // and the rows it wrote before the stop, the refused run in between, are the golden's first.
-    let d = tmp("term");
+fn a_locked_shear_refuses_a_second_run_at_once() {
+    // A CTC to 40 % (2e6 steps of 1000 spheres on one thread: far longer than a process start on
+    // any machine), under way, holds its directory: a second run into it is refused at once,
+    // naming the holder.
+    let d = tmp("lock");
     let out = d.join("ctc");
-    let started = Instant::now();
-    let child = triax(&ctc_args(&out, &[])).spawn().unwrap();
-    std::thread::sleep(Duration::from_millis(1500));
+    let mut child = triax(&ctc_args(&out, &["--set", "shear.max_axial_strain=0.4"]))
+        .spawn()
+        .unwrap();
+    let started = logged(&mut child, "spheres on cpu");
     let t = Instant::now();
     let mut psc = ctc_args(&out, &[]);
     let at = psc.iter().position(|a| a == "ctc").unwrap();
@@ -125,10 +143,23 @@ fn a_locked_shear_refuses_a_second_run_then_sigterm_checkpoints_and_resumes_byte
         refused < Duration::from_secs(1),
         "refused after {refused:?}"
     );
-    std::thread::sleep(Duration::from_secs(3).saturating_sub(started.elapsed()));
-    signal(&child, libc::SIGTERM);
-    let (code, err) = finish(child);
+    let (code, log, _) = answer(child, started, libc::SIGKILL);
+    assert_eq!(code, 128 + libc::SIGKILL, "{log}");
+    std::fs::remove_dir_all(d).unwrap();
+}
+
+#[test]
+fn sigterm_checkpoints_a_shear_and_resume_continues_it_byte_identically() {
+    // The golden CTC to 2 %, signalled as it starts stepping (five restart boundaries before its
+    // end, however fast the machine): it stops at its first boundary; resumed, it is the golden
+    // run byte for byte, and the rows it wrote before the stop are the golden's first.
+    let d = tmp("term");
+    let out = d.join("ctc");
+    let mut child = triax(&ctc_args(&out, &[])).spawn().unwrap();
+    let started = logged(&mut child, "spheres on cpu");
+    let (code, err, took) = answer(child, started, libc::SIGTERM);
     assert_eq!(code, 5, "an interrupted run exits 5: {err}");
+    assert!(took < ANSWER, "answered after {took:?}");
     assert_eq!(status_of(&out), "interrupted");
     assert!(out.join("shear.checkpoint").exists(), "{err}");
     let cut = std::fs::read(out.join("series.csv")).unwrap();
@@ -253,11 +284,18 @@ fn sigterm_into_the_paper_stops_both_shears_and_resume_finishes_them_identically
         a.extend(extra.iter().map(|s| s.to_string()));
         a
     };
-    let child = triax(&args(&[])).spawn().unwrap();
-    std::thread::sleep(Duration::from_secs(3));
-    signal(&child, libc::SIGTERM);
-    let (code, err) = finish(child);
+    // Signalled once both shears are stepping (each five restart boundaries before its end).
+    let mut child = triax(&args(&[])).spawn().unwrap();
+    let mut started = logged(&mut child, "spheres on cpu");
+    let mut line = String::new();
+    while !line.contains("spheres on cpu") {
+        line.clear();
+        assert!(started.0.read_line(&mut line).unwrap() > 0, "{}", started.1);
+        started.1.push_str(&line);
+    }
+    let (code, err, took) = answer(child, started, libc::SIGTERM);
     assert_eq!(code, 5, "{err}");
+    assert!(took < ANSWER, "answered after {took:?}");
     for p in ["ctc", "psc"] {
         assert_eq!(status_of(&out.join(p)), "interrupted", "{p}: {err}");
     }
@@ -270,5 +308,115 @@ fn sigterm_into_the_paper_stops_both_shears_and_resume_finishes_them_identically
             "{p}"
         );
     }
+    std::fs::remove_dir_all(d).unwrap();
+}
+
+#[test]
+fn sigterm_into_a_slow_quench_is_answered_at_its_boundary_and_resumes_to_the_same_sample() {
+    // At prepare.compression_rate = 2e-6 the quench alone is 1.5e5 steps (7 restart boundaries);
+    // before the quench had boundaries, a stop waited for its end.
+    let d = tmp("quench");
+    let args = |out: &Path, extra: &[&str]| -> Vec<String> {
+        let mut a: Vec<String> = ["prepare", &format!("{ROOT}/configs/paper.toml")]
+            .iter()
+            .map(|s| s.to_string())
+            .collect();
+        for s in [
+            "--set",
+            "sample.particles=1000",
+            "--set",
+            "prepare.compression_rate=2e-6",
+            "--backend",
+            "cpu",
+            "--threads",
+            "1",
+            "--out",
+        ] {
+            a.push(s.into());
+        }
+        a.push(out.to_string_lossy().into_owned());
+        a.extend(extra.iter().map(|s| s.to_string()));
+        a
+    };
+    let (whole, cut) = (d.join("whole.bin"), d.join("cut.bin"));
+    let (code, err) = finish(triax(&args(&whole, &[])).spawn().unwrap());
+    assert_eq!(code, 0, "{err}");
+    // The quench logs its engine as it starts.
+    let mut child = triax(&args(&cut, &[])).spawn().unwrap();
+    let started = logged(&mut child, "spheres on cpu");
+    let (code, err, took) = answer(child, started, libc::SIGTERM);
+    assert_eq!(code, 5, "{err}");
+    assert!(took < ANSWER, "answered after {took:?}");
+    assert!(err.contains("prepare (quench) stopped by SIGTERM"), "{err}");
+    assert!(!cut.exists() && d.join("cut.bin.checkpoint").exists());
+    let (code, err) = finish(triax(&args(&cut, &["--resume"])).spawn().unwrap());
+    assert_eq!(code, 0, "{err}");
+    assert!(err.contains("in the quench"), "{err}");
+    assert!(
+        std::fs::read(&cut).unwrap() == std::fs::read(&whole).unwrap(),
+        "the samples differ"
+    );
+    std::fs::remove_dir_all(d).unwrap();
+}
+
+/// In this process: the stop flag is the process's, and no other test of this file steps an
+/// engine here (they run the binary).
+#[test]
+fn a_stop_whose_next_boundary_is_too_far_ends_the_run_from_its_last_checkpoint() {
+    use std::cell::Cell;
+    use triax::protocol::{ShearOutputs, ShearStart};
+    // A series sink that takes 1.5 s a row stands for a machine too slow for its run: 20 rows a
+    // segment make 30 s between restart boundaries, more than a stop waits (stop::GRACE, 20 s).
+    let d = tmp("overdue");
+    let ckpt = d.join("shear.checkpoint");
+    let sample =
+        triax::sample::load(Path::new(&format!("{ROOT}/tests/data/sample1000.bin"))).unwrap();
+    let sets: Vec<String> = [
+        "shear.max_axial_strain=0.02",
+        "shear.output_interval=0.0002",
+        "run.checkpoint_minutes=1000",
+    ]
+    .map(String::from)
+    .to_vec();
+    let cfg = triax::config::Config::from_toml(&sample.config.to_toml(), &sets).unwrap();
+    let asked: Cell<Option<Instant>> = Cell::new(None);
+    let mut sink = |_: &triax::records::Row| -> anyhow::Result<()> {
+        // Asked to stop once the first boundary's checkpoint (due: that segment was slow) is on
+        // disk: the next boundary is about 30 s of rows away.
+        if asked.get().is_none() && ckpt.exists() {
+            triax::stop::request(libc::SIGTERM);
+            asked.set(Some(Instant::now()));
+        }
+        std::thread::sleep(Duration::from_millis(1500));
+        Ok(())
+    };
+    let outputs = ShearOutputs {
+        sink: &mut sink,
+        snapshots: None,
+        checkpoint: Some(&ckpt),
+    };
+    let spec = triax::engine::EngineSpec::cpu(1);
+    let start = ShearStart::Fresh(&sample.state);
+    let Err(e) = common::shear_one(&cfg, &spec, start, triax::records::Path::Ctc, outputs) else {
+        panic!("the run finished");
+    };
+    triax::stop::clear();
+    let took = asked.get().expect("no checkpoint came").elapsed();
+    let msg = format!("{e:#}");
+    assert_eq!(triax::error::class_of(&e).exit_code(), 5, "{msg}");
+    assert!(
+        msg.contains("next restart boundary was more than 20 s away"),
+        "{msg}"
+    );
+    assert!(
+        took >= triax::stop::GRACE && took < ANSWER,
+        "answered after {took:?}"
+    );
+    let c = triax::checkpoint::decode(&std::fs::read(&ckpt).unwrap()).unwrap();
+    let p: triax::records::ShearProgress = serde_json::from_str(&c.progress).unwrap();
+    assert_eq!(
+        p.step, 20_000,
+        "the checkpoint of the slow segment's boundary"
+    );
     std::fs::remove_dir_all(d).unwrap();
 }

@@ -59,26 +59,50 @@ pub fn shear_physics(cfg: &Config) -> Physics {
     }
 }
 
-/// Steps between two restart boundaries of a stage. At a boundary the protocol takes every
-/// readback in flight, downloads the state and reopens the engine from it, whether or not a
-/// checkpoint is written there, so a run resumed from one continues bit for bit as if never
-/// stopped (FIRE's state restarts there in both).
+/// Steps between two restart boundaries of a phase (the quench, a stage, the shear). At a
+/// boundary the protocol takes every readback in flight, downloads the state and reopens the
+/// engine from it, whether or not a checkpoint is written there, so a run resumed from one
+/// continues bit for bit as if never stopped (FIRE's state restarts there in both).
+///
+/// Boundaries are fixed in steps, never placed by the clock: a boundary perturbs the trajectory
+/// (the servo reads its newest sums there, the engine is reopened), so one placed by wall time
+/// would make a run's series depend on the machine's speed. Wall time decides only what happens
+/// at the boundaries and between them: a checkpoint at every boundary once segments are slow
+/// (`Checkpoints`), and a stop that has waited `crate::stop::GRACE` for the next boundary ends
+/// the run where it is (`Pipeline::push`), to resume from its last checkpoint, so that every
+/// phase answers a stop within 30 s whatever its size, engine or settings.
 pub const RESTART_EVERY: u64 = 20_000;
 
 /// Writes checkpoints at restart boundaries, at most every `run.checkpoint_minutes` of wall time
-/// (and always at the end of a phase).
+/// (and always at the end of a phase), and at every boundary once segments take longer than a
+/// stop waits for the next one (`crate::stop::GRACE`): a stop that cannot wait then loses one
+/// segment at most.
 struct Checkpoints<'a> {
     path: Option<&'a std::path::Path>,
     every: f64,
     last: Instant,
+    /// When the run passed its previous restart boundary (or started).
+    boundary: Instant,
 }
 
-impl Checkpoints<'_> {
-    /// Whether a checkpoint is due at this boundary: its interval has passed, or a signal asked
-    /// the run to stop (`crate::stop`), which it does right after this boundary.
-    fn due(&self) -> bool {
+impl<'a> Checkpoints<'a> {
+    fn new(path: Option<&'a std::path::Path>, every: f64) -> Self {
+        Checkpoints {
+            path,
+            every,
+            last: Instant::now(),
+            boundary: Instant::now(),
+        }
+    }
+
+    /// Whether a checkpoint is due at this boundary (called once at each): its interval has
+    /// passed, the segment that ends here was slow, or a signal asked the run to stop
+    /// (`crate::stop`), which it does right after this boundary.
+    fn due(&mut self) -> bool {
         let interval_passed = self.last.elapsed().as_secs_f64() >= 60.0 * self.every;
-        self.path.is_some() && (interval_passed || crate::stop::requested().is_some())
+        let slow = self.boundary.elapsed() >= crate::stop::GRACE;
+        self.boundary = Instant::now();
+        self.path.is_some() && (interval_passed || slow || crate::stop::requested().is_some())
     }
 
     fn save<T: serde::Serialize>(
@@ -104,7 +128,8 @@ impl Checkpoints<'_> {
         progress: &PrepareProgress,
         phase_end: bool,
     ) -> Result<()> {
-        if phase_end || self.due() {
+        let due = self.due();
+        if phase_end || due {
             self.save(cfg, "prepare", progress, state)?;
         }
         Ok(())

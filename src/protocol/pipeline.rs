@@ -20,7 +20,21 @@ fn check_sane(s: &Sums) -> Result<()> {
     Ok(())
 }
 
+/// The stop of a run `step` steps in, between restart boundaries (exit 5).
+fn overdue(step: u64) -> anyhow::Error {
+    let sig = crate::stop::requested().map_or("a signal", crate::stop::signal_name);
+    crate::error::tag(
+        anyhow::anyhow!(
+            "stopped by {sig} at step {step}: its next restart boundary was more than {} s away; \
+             run it again with --resume to go on from its last checkpoint",
+            crate::stop::GRACE.as_secs()
+        ),
+        crate::error::Class::Interrupted,
+    )
+}
+
 /// A sums readback and the step count and cell it belongs to.
+#[derive(Clone)]
 pub struct Reading {
     pub step: u64,
     pub sums: Sums,
@@ -59,8 +73,12 @@ impl Pipeline {
     }
 
     /// Queue `steps` with system `s` at `rates[s]` and the reading `want` after them; once two
-    /// readbacks are in flight, take the oldest and return it.
+    /// readbacks are in flight, take the oldest and return it. A stop that has waited too long
+    /// for the next restart boundary (`stop::overdue`) ends the run here, an `Interrupted` error.
     pub fn push(&mut self, steps: u32, rates: &[[f64; 3]], want: Want) -> Result<Option<Readings>> {
+        if crate::stop::overdue() {
+            return Err(overdue(self.submitted));
+        }
         self.batch.advance(steps, rates)?;
         self.batch.request_sums(want)?;
         self.submitted += steps as u64;

@@ -98,14 +98,13 @@ pub fn prepare(
     log: &dyn Fn(&str),
 ) -> Result<(State, PrepareInfo)> {
     let started = Instant::now();
-    let mut ckpt = Checkpoints {
-        path: checkpoint,
-        every: cfg.run.checkpoint_minutes,
-        last: Instant::now(),
+    let mut ckpt = Checkpoints::new(checkpoint, cfg.run.checkpoint_minutes);
+    let wall_before = match &start {
+        Start::Resume(r) => r.1.wall_seconds,
+        Start::Fresh(_) => 0.0,
     };
-    let (state, mut prog) = begin(cfg, spec, start, &mut ckpt, log)?;
-    let wall_before = prog.wall_seconds;
     let wall = || wall_before + started.elapsed().as_secs_f64();
+    let (state, mut prog) = begin(cfg, spec, start, &mut ckpt, &wall, log)?;
     let n = state.len();
     let solid = state.solid_volume();
     let (mut state, mut info) = run_stages(cfg, spec, state, &mut prog, &mut ckpt, &wall, log)?;
@@ -207,16 +206,31 @@ fn fire_dt(cfg: &Config) -> f64 {
     }
 }
 
-/// Where the stages start: the checkpoint's state and progress, or the grid after the quench
-/// (FIRE) or as it is (damped: no contacts yet, the servo closes the cell at its largest rate).
+/// Where the stages start: the checkpoint's state and progress (the quench's, if it stopped in
+/// the quench), or the grid after the quench (FIRE) or as it is (damped: no contacts yet, the
+/// servo closes the cell at its largest rate).
 fn begin(
     cfg: &Config,
     spec: &EngineSpec,
     start: Start,
     ckpt: &mut Checkpoints,
+    wall: &dyn Fn() -> f64,
     log: &dyn Fn(&str),
 ) -> Result<(State, PrepareProgress)> {
-    let initial = match start {
+    let (state, reading, quench_steps) = match start {
+        Start::Resume(resumed) if resumed.1.quenching => {
+            let (state, prog) = *resumed;
+            log(&format!(
+                "prepare: resuming at step {}, in the quench",
+                prog.steps
+            ));
+            let from = Reading {
+                step: prog.steps,
+                sums: prog.sums,
+                cell: prog.cell,
+            };
+            quench(cfg, spec, state, Some(from), ckpt, wall, log)?
+        }
         Start::Resume(resumed) => {
             let (state, prog) = *resumed;
             let stages = stage_list(cfg).len();
@@ -230,73 +244,103 @@ fn begin(
             });
             return Ok((state, prog));
         }
-        Start::Fresh(initial) => initial,
+        Start::Fresh(initial) if cfg.prepare.method == PrepareMethod::Fire => {
+            quench(cfg, spec, initial.clone(), None, ckpt, wall, log)?
+        }
+        Start::Fresh(initial) => {
+            let r = Reading {
+                step: 0,
+                sums: Sums::default(),
+                cell: initial.cell,
+            };
+            (initial.clone(), r, 0)
+        }
     };
-    let (state, reading, quench_steps) = if cfg.prepare.method == PrepareMethod::Fire {
-        quench(cfg, spec, initial, log)?
-    } else {
-        let r = Reading {
-            step: 0,
-            sums: Sums::default(),
-            cell: initial.cell,
-        };
-        (initial.clone(), r, 0)
-    };
-    let prog = PrepareProgress {
-        steps: quench_steps,
-        quench_steps,
-        stage: 0,
-        holding: false,
-        polish_from: None,
-        sums: reading.sums,
-        cell: reading.cell,
-        wall_seconds: 0.0,
-        holds_failed: 0,
-    };
+    let prog = quench_progress(quench_steps, reading, false, wall());
     ckpt.boundary(cfg, &state, &prog, true)?;
     super::stop_if_asked("prepare", prog.steps)?;
     Ok((state, prog))
 }
 
+/// The progress of a preparation `steps` into its quench (`quenching`: still in it, else just
+/// after it), at `reading`.
+fn quench_progress(steps: u64, reading: Reading, quenching: bool, wall: f64) -> PrepareProgress {
+    PrepareProgress {
+        steps,
+        quench_steps: steps,
+        stage: 0,
+        holding: false,
+        polish_from: None,
+        sums: reading.sums,
+        cell: reading.cell,
+        wall_seconds: wall,
+        holds_failed: 0,
+        quenching,
+    }
+}
+
 /// The quench: the loose grid is a gas, compressed at a fixed strain rate with damping (which
-/// takes out the heat of compression) to just past jamming. The state, its reading and the steps.
+/// takes out the heat of compression) to just past jamming, from `state` (the grid, or a quench
+/// checkpoint's state `from` its reading), through restart boundaries as every phase has them.
+/// The state, its reading and the steps.
 fn quench(
     cfg: &Config,
     spec: &EngineSpec,
-    initial: &State,
+    mut state: State,
+    mut from: Option<Reading>,
+    ckpt: &mut Checkpoints,
+    wall: &dyn Fn() -> f64,
     log: &dyn Fn(&str),
 ) -> Result<(State, Reading, u64)> {
     let p = &cfg.prepare;
-    let solid = initial.solid_volume();
-    let engine = spec.create(initial, damped_physics(cfg))?;
-    let mut pipe = Pipeline::new(Box::new(Each::new(vec![engine])), 0);
-    log_engine(log, "prepare", initial.len(), &pipe.batch.info());
+    let solid = state.solid_volume();
     // With friction the packing jams far looser than the frictionless quench's void ratio
     // (e0 0.72 at μ = 0.5 against 0.555), and compressing on to it crushes it (8000 spheres at
     // μ = 0.5: overlaps past a quarter radius; a crushed packing unloaded to the pressure ends
     // denser): the quench also stops at its first reading that carries the pressure (at this
     // rate the gas's first collisions, e ≈ 1.0–1.2), and the servo stage loads it monotonically.
     let stop_stress = (p.friction > 0.0).then_some(p.pressure);
-    let r = compress(
-        &mut pipe,
-        cfg,
-        p.compression_rate,
-        (p.quench_void_ratio, stop_stress),
-        solid,
-    )?;
+    let mut times = None;
+    let (reading, steps) = loop {
+        let step = from.as_ref().map_or(0, |r| r.step);
+        let engine = spec.create(&state, damped_physics(cfg))?;
+        let mut pipe = Pipeline::new(Box::new(Each::new(vec![engine])), step);
+        if step == 0 {
+            log_engine(log, "prepare", state.len(), &pipe.batch.info());
+        }
+        let boundary = (step / RESTART_EVERY + 1) * RESTART_EVERY;
+        let targets = (p.quench_void_ratio, stop_stress);
+        let (r, done) = compress(
+            &mut pipe,
+            cfg,
+            p.compression_rate,
+            targets,
+            solid,
+            (boundary, from),
+        )?;
+        state = pipe.batch.state(0)?;
+        times = PhaseTimes::add(times, pipe.batch.phase_times());
+        let steps = pipe.submitted();
+        if done {
+            break (r, steps);
+        }
+        let prog = quench_progress(steps, r.clone(), true, wall());
+        ckpt.boundary(cfg, &state, &prog, false)?;
+        super::stop_if_asked("prepare (quench)", steps)?;
+        from = Some(r);
+    };
     let or_stress = match stop_stress {
         Some(s) => format!(" or a mean stress of {:.0} kPa", s / 1e3),
         None => String::new(),
     };
     log(&format!(
-        "prepare: quench at {:.1e} strain/step to e = {}{or_stress}: {} steps (e = {:.4})",
+        "prepare: quench at {:.1e} strain/step to e = {}{or_stress}: {steps} steps (e = {:.4})",
         p.compression_rate,
         p.quench_void_ratio,
-        pipe.submitted(),
-        measure::void_ratio(&r.cell, solid)
+        measure::void_ratio(&reading.cell, solid)
     ));
-    log_split(log, "quench", pipe.batch.phase_times(), pipe.submitted());
-    Ok((pipe.batch.state(0)?, r, pipe.submitted()))
+    log_split(log, "quench", times, steps);
+    Ok((state, reading, steps))
 }
 
 /// The stages from `prog` on, each segment on an engine opened at a restart boundary; the
@@ -466,34 +510,44 @@ fn rattlers_and_carrying(state: &State, friction: f64) -> (f64, f64) {
 }
 
 /// Shorten every axis at `rate` (strain per step) until the void ratio is `target.0` (or a
-/// reading's mean stress reaches `target.1`, if given), then take every readback in flight, so
-/// the engine's state is the one that goes on. The cell is the host's, so the last batch is cut
-/// (and its rate lowered) to land on the void ratio exactly: at the quench's rate one servo
-/// interval moves e by about 0.005, which would otherwise make the knob coarse.
+/// reading's mean stress reaches `target.1`, if given), or until the restart boundary `at.0`,
+/// from the reading `at.1` (None at the start); then take every readback in flight, so the
+/// engine's state is the one that goes on: the newest reading and whether the target is reached.
+/// The cell is the host's, so the last batch is cut (and its rate lowered) to land on the void
+/// ratio exactly: at the quench's rate one servo interval moves e by about 0.005, which would
+/// otherwise make the knob coarse.
 fn compress(
     pipe: &mut Pipeline,
     cfg: &Config,
     rate: f64,
     (target, stop_stress): (f64, Option<f64>),
     solid: f64,
-) -> Result<Reading> {
-    let mut last: Option<Reading> = None;
+    (boundary, mut last): (u64, Option<Reading>),
+) -> Result<(Reading, bool)> {
     loop {
         let cell = pipe.batch.cell(0);
         let e = measure::void_ratio(&cell, solid);
         // Per-axis length ratio that brings the volume to the target.
         let shrink = 1.0 - ((1.0 + target) / (1.0 + e)).cbrt();
         let loaded = matches!((&last, stop_stress), (Some(r), Some(s)) if mean_stress(r) >= s);
-        if shrink <= 1e-12 || loaded {
-            return Ok(one(pipe.drain()?)?.or(last).unwrap_or(Reading {
-                step: pipe.submitted(),
-                sums: pipe.batch.sums(0)?,
-                cell,
-            }));
+        let done = shrink <= 1e-12 || loaded;
+        if done || pipe.submitted() >= boundary {
+            let newest = one(pipe.drain()?)?.or(last);
+            let r = match newest {
+                Some(r) => r,
+                None => Reading {
+                    step: pipe.submitted(),
+                    sums: pipe.batch.sums(0)?,
+                    cell,
+                },
+            };
+            return Ok((r, done));
         }
+        let longest = cfg.run.servo_interval.clamp(1, RESTART_EVERY as u32) as f64;
         let steps = (shrink / rate)
             .ceil()
-            .clamp(1.0, cfg.run.servo_interval as f64);
+            .clamp(1.0, longest)
+            .min((boundary - pipe.submitted()) as f64);
         let per_step = rate.min(shrink / steps);
         let rates = cell.length.map(|l| -per_step * l / cfg.run.dt);
         if let Some(r) = one(pipe.push(steps as u32, &[rates], Want::Servo)?)? {
@@ -584,7 +638,9 @@ fn stage_segment(
                 dt,
             )
         };
-        if let Some(r) = one(pipe.push(interval, &[rate], Want::Servo)?)? {
+        // Never past the boundary, whatever the servo interval.
+        let k = interval.min((boundary - pipe.submitted()) as u32);
+        if let Some(r) = one(pipe.push(k, &[rate], Want::Servo)?)? {
             last = r;
         }
     };

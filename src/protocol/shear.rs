@@ -507,11 +507,7 @@ impl<'a> RunState<'a> {
             progress,
             sink,
             snapshots,
-            ckpt: Checkpoints {
-                path: checkpoint,
-                every: cfg.run.checkpoint_minutes,
-                last: Instant::now(),
-            },
+            ckpt: Checkpoints::new(checkpoint, cfg.run.checkpoint_minutes),
             half: (sh.di_half_window / sh.output_interval).round() as usize,
             total_steps: total_steps(cfg),
             per_output: ((sh.output_interval / sh.strain_per_step).round() as u64).max(1),

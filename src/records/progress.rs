@@ -24,6 +24,9 @@ pub struct PrepareProgress {
     /// Holds that found the packing moving so far (each followed by a new minimisation).
     #[serde(default)]
     pub holds_failed: u32,
+    /// Stopped in the quench (at one of its restart boundaries), `steps` into it.
+    #[serde(default)]
+    pub quenching: bool,
 }
 
 /// What a shear has done when it reaches a restart boundary: the progress block of its
@@ -118,6 +121,7 @@ mod tests {
             },
             wall_seconds: 2.5,
             holds_failed: 1,
+            quenching: true,
         };
         let back: PrepareProgress =
             serde_json::from_str(&serde_json::to_string(&p).unwrap()).unwrap();

@@ -36,12 +36,18 @@ impl Local {
         on_gpu: bool,
         adapter: Option<&str>,
     ) -> Self {
-        let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+        let cores = crate::engine::cpu::cores();
         let jobs = jobs.unwrap_or(if on_gpu { 1 } else { cores }).max(1);
-        let threads = if threads > 0 {
-            threads
-        } else {
-            (cores / jobs).max(1)
+        let share = (cores / jobs).max(1);
+        let threads = match threads {
+            0 => share,
+            t if t > share && !on_gpu => {
+                run::log(&format!(
+                    "study: warning: --threads {t} for each of {jobs} jobs is more than the {cores} core(s) available: each runs {share}"
+                ));
+                share
+            }
+            t => t,
         };
         let mut extra = vec!["--backend".to_string(), backend.to_string()];
         if let Some(a) = adapter {

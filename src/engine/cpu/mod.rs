@@ -15,6 +15,8 @@ mod particle;
 mod sums;
 mod team;
 
+pub use team::{capped as capped_threads, cores};
+
 use super::{
     strain_ahead, strain_since, BodyConstants, ContactHistory, Counters, Engine, EngineInfo,
     FireState, FireSums, Kick, ListRule, ListSchedule, PhaseTimes, Physics, State, Sums, Want,

@@ -34,6 +34,27 @@ struct JobPtr(Job);
 // SAFETY: the pointee is `Sync`, and `Team::run` keeps it alive until every worker is done with it.
 unsafe impl Send for JobPtr {}
 
+/// The cores this process may run on (1 where unknown).
+pub fn cores() -> usize {
+    std::thread::available_parallelism().map_or(1, |n| n.get())
+}
+
+/// The threads to run for a request of `threads` (0: every core) where `cores` are available:
+/// at most the cores, since threads beyond them spin against each other between the passes
+/// (4 threads on 2 cores made a 0.1 % shear 7× slower; 1000 did not finish in 120 s). With the
+/// warning to give when the request was cut.
+pub fn capped(threads: usize, cores: usize) -> (usize, Option<String>) {
+    let cores = cores.max(1);
+    if threads <= cores {
+        return (threads, None);
+    }
+    let warning = format!(
+        "--threads {threads} is more than the {cores} core(s) available: running {cores} \
+         (threads beyond the cores only wait on each other)"
+    );
+    (cores, Some(warning))
+}
+
 pub struct Team {
     shared: Arc<Shared>,
     workers: Vec<JoinHandle<()>>,
@@ -196,6 +217,17 @@ fn work(s: &Shared, t: usize) {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn threads_are_capped_at_the_cores_with_a_warning() {
+        assert_eq!(capped(0, 2), (0, None), "0 is every core");
+        assert_eq!(capped(2, 2), (2, None));
+        let (n, w) = capped(1000, 2);
+        assert_eq!(n, 2);
+        let w = w.unwrap();
+        assert!(w.contains("--threads 1000") && w.contains("2 core"), "{w}");
+        assert_eq!(capped(3, 0).0, 1, "no cores known: one");
+    }
 
     #[test]
     fn every_thread_runs_each_round_once() {
