@@ -276,3 +276,50 @@ fn a_run_that_blows_up_is_exit_4() {
     no_result_in(&out);
     std::fs::remove_dir_all(d).unwrap();
 }
+
+#[test]
+fn a_report_into_a_directory_that_cannot_be_written_is_exit_2() {
+    let d = tmp("report");
+    let run = d.join("ctc");
+    let (code, err) = triax(&[
+        "shear",
+        &paper(),
+        "--sample",
+        &sample1000(),
+        "--path",
+        "ctc",
+        "--backend",
+        "cpu",
+        "--set",
+        "shear.max_axial_strain=0.0005",
+        "--out",
+        run.to_str().unwrap(),
+    ]);
+    assert_eq!(code, 0, "{err}");
+    // A file where the directory would go (a read-only mode stops no root), and, where this
+    // test is not root, a read-only directory.
+    let file = d.join("file");
+    std::fs::write(&file, "").unwrap();
+    let mut outs = vec![file.join("report")];
+    let ro = d.join("ro");
+    std::fs::create_dir_all(&ro).unwrap();
+    // SAFETY: geteuid has no preconditions.
+    if unsafe { libc::geteuid() } != 0 {
+        use std::os::unix::fs::PermissionsExt;
+        std::fs::set_permissions(&ro, std::fs::Permissions::from_mode(0o555)).unwrap();
+        outs.push(ro.clone());
+    }
+    for out in outs {
+        expect(
+            &[
+                "report",
+                run.to_str().unwrap(),
+                "--out",
+                out.to_str().unwrap(),
+            ],
+            2,
+            "cannot be written",
+        );
+    }
+    std::fs::remove_dir_all(d).unwrap();
+}

@@ -1,5 +1,6 @@
 //! Fault injection through the real binary: a shear killed at random moments and resumed, a full
-//! disk, and a run that fails its checks before it may touch a finished run's directory.
+//! disk (under a run, a report and a study's collect), concurrent collects, and a run that fails
+//! its checks before it may touch a finished run's directory.
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
@@ -184,5 +185,173 @@ fn a_run_that_fails_its_checks_leaves_a_finished_run_as_it_was() {
         .map(|f| std::fs::read(out.join(f)).unwrap())
         .collect();
     assert!(before == after, "the finished run was changed");
+    std::fs::remove_dir_all(d).unwrap();
+}
+
+/// A tmpfs of `size` mounted at `dir` (root only; None where it cannot be), unmounted on drop.
+struct Tmpfs(PathBuf);
+
+impl Tmpfs {
+    fn mount(dir: &Path, size: &str) -> Option<Tmpfs> {
+        std::fs::create_dir_all(dir).unwrap();
+        let ok = Command::new("mount")
+            .args(["-t", "tmpfs", "-o", &format!("size={size}"), "tmpfs"])
+            .arg(dir)
+            .stderr(Stdio::null())
+            .status()
+            .is_ok_and(|s| s.success());
+        ok.then(|| Tmpfs(dir.to_path_buf()))
+    }
+
+    /// Fill it up to `left` free bytes.
+    fn fill_to(&self, left: u64) {
+        // SAFETY: statvfs into a zeroed struct, on a NUL-terminated path.
+        let free = unsafe {
+            let mut st: libc::statvfs = std::mem::zeroed();
+            let path = std::ffi::CString::new(self.0.to_str().unwrap()).unwrap();
+            assert_eq!(libc::statvfs(path.as_ptr(), &mut st), 0);
+            st.f_bavail as u64 * st.f_frsize as u64
+        };
+        let filler = vec![0u8; free.saturating_sub(left) as usize];
+        std::fs::write(self.0.join("filler"), filler).unwrap();
+    }
+}
+
+impl Drop for Tmpfs {
+    fn drop(&mut self) {
+        Command::new("umount").arg(&self.0).status().ok();
+    }
+}
+
+/// Names in `dir` (and below) that hold "partial": a temporary file left behind.
+fn partial_files(dir: &Path) -> Vec<String> {
+    let mut out = Vec::new();
+    for e in std::fs::read_dir(dir).unwrap().flatten() {
+        let name = e.file_name().to_string_lossy().into_owned();
+        if e.path().is_dir() {
+            out.extend(partial_files(&e.path()));
+        } else if name.contains("partial") {
+            out.push(name);
+        }
+    }
+    out
+}
+
+/// A finished study of two CTCs of the committed sample at two strain rates (0.1 %), which
+/// `collect` draws a figure for: its directory.
+fn two_rate_study(d: &Path) -> PathBuf {
+    let file = d.join("rates.toml");
+    std::fs::write(
+        &file,
+        format!(
+            "name = \"rates\"\nsample = \"{ROOT}/tests/data/sample1000.bin\"\n[grid]\n\"shear.strain_per_step\" = [2e-7, 4e-7]\n"
+        ),
+    )
+    .unwrap();
+    let dir = d.join("study");
+    let mut a = strings(&[
+        "study",
+        file.to_str().unwrap(),
+        "--out",
+        dir.to_str().unwrap(),
+    ]);
+    a.extend(strings(&[
+        "--backend",
+        "cpu",
+        "--set",
+        "shear.max_axial_strain=0.001",
+    ]));
+    let (code, err) = run(&a);
+    assert_eq!(code, 0, "{err}");
+    assert!(dir.join("study_friction_angle.png").exists());
+    dir
+}
+
+#[test]
+fn a_full_disk_leaves_no_temporary_figure_after_a_report_or_a_collect() {
+    let d = tmp("disk-figures");
+    let sample = PathBuf::from(format!("{ROOT}/tests/data/sample1000.bin"));
+    let runs: Vec<PathBuf> = ["ctc", "psc"]
+        .iter()
+        .map(|p| {
+            let out = d.join(p);
+            let mut a = with_strain(short_ctc(&sample, &out, &[]), 0.001);
+            let at = a.iter().position(|x| x == "ctc").unwrap();
+            a[at] = p.to_string();
+            let (code, err) = run(&a);
+            assert_eq!(code, 0, "{err}");
+            out
+        })
+        .collect();
+    let study = two_rate_study(&d);
+    let Some(disk) = Tmpfs::mount(&d.join("small"), "2m") else {
+        eprintln!("skipped: cannot mount a tmpfs here (needs root)");
+        return;
+    };
+    // The report: its first figures fit, a later one does not.
+    disk.fill_to(120_000);
+    let rep = disk.0.join("report");
+    let mut a = strings(&["report"]);
+    a.extend(runs.iter().map(|r| r.to_string_lossy().into_owned()));
+    a.extend(["--out".into(), rep.to_string_lossy().into_owned()]);
+    let (code, err) = run(&a);
+    assert_eq!(code, 1, "{err}");
+    assert!(err.contains("No space left on device"), "{err}");
+    assert!(partial_files(&rep).is_empty(), "{:?}", partial_files(&rep));
+    std::fs::remove_dir_all(&rep).unwrap();
+    std::fs::remove_file(disk.0.join("filler")).unwrap();
+    // The collect: study.csv fits, the 50 kB figure does not.
+    let copy = disk.0.join("study");
+    let cp = Command::new("cp")
+        .arg("-r")
+        .arg(&study)
+        .arg(&copy)
+        .status()
+        .unwrap();
+    assert!(cp.success());
+    for f in ["study_friction_angle.png", "study_friction_angle.svg"] {
+        std::fs::remove_file(copy.join(f)).unwrap();
+    }
+    disk.fill_to(20_000);
+    let (code, err) = run(&strings(&["study", "collect", copy.to_str().unwrap()]));
+    assert_eq!(code, 1, "{err}");
+    assert!(err.contains("No space left on device"), "{err}");
+    assert!(
+        partial_files(&copy).is_empty(),
+        "{:?}",
+        partial_files(&copy)
+    );
+    drop(disk);
+    std::fs::remove_dir_all(d).unwrap();
+}
+
+#[test]
+fn concurrent_collects_of_one_study_all_succeed_and_tear_nothing() {
+    let d = tmp("collects");
+    let study = two_rate_study(&d);
+    let want = std::fs::read(study.join("study.csv")).unwrap();
+    let collect = || {
+        let study = study.clone();
+        std::thread::spawn(move || {
+            (0..12)
+                .map(|_| run(&strings(&["study", "collect", study.to_str().unwrap()])))
+                .filter(|(code, _)| *code != 0)
+                .collect::<Vec<_>>()
+        })
+    };
+    let (a, b) = (collect(), collect());
+    let failed: Vec<(i32, String)> = [a, b].into_iter().flat_map(|t| t.join().unwrap()).collect();
+    assert!(
+        failed.is_empty(),
+        "{} collects failed: {:?}",
+        failed.len(),
+        failed.first()
+    );
+    assert!(std::fs::read(study.join("study.csv")).unwrap() == want);
+    assert!(
+        partial_files(&study).is_empty(),
+        "{:?}",
+        partial_files(&study)
+    );
     std::fs::remove_dir_all(d).unwrap();
 }

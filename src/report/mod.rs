@@ -24,7 +24,7 @@ pub use compare::TableRow;
 pub use paths::PathState;
 pub use series::{load_run, Run};
 
-use anyhow::{Context, Result};
+use anyhow::Result;
 use serde::Serialize;
 use std::path::{Path, PathBuf};
 
@@ -77,7 +77,8 @@ pub fn write_report(run_dirs: &[PathBuf], out_dir: &Path) -> Result<ReportSummar
         .iter()
         .map(|d| load_run(d))
         .collect::<Result<_>>()?;
-    std::fs::create_dir_all(out_dir).with_context(|| format!("creating {}", out_dir.display()))?;
+    // An output directory that cannot be written is bad input, found before any figure.
+    crate::run::make_out_dir(out_dir)?;
     let (summary, md) = match paper_pair(&runs) {
         Some((ctc, psc)) => {
             let summary = paper_report(ctc, psc, out_dir)?;

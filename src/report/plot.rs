@@ -278,27 +278,26 @@ fn write_chart(
 
 /// Renders with at most `MAX_POINTS_PER_CURVE` points per curve, halving that
 /// while the file exceeds the budget: noisy series compress poorly in PNG and
-/// every point costs bytes in SVG, and fewer points trims exactly that. Rendered under a
-/// temporary name (same extension, which picks the format) and renamed when done.
+/// every point costs bytes in SVG, and fewer points trims exactly that. Rendered through the
+/// atomic writer (its temporary name keeps the extension, which picks the format).
 fn write_within_budget(
     fig: &Figure,
     path: &Path,
     render_with: impl Fn(&Path, usize) -> Result<()>,
 ) -> Result<()> {
-    let ext = path.extension().and_then(|e| e.to_str()).unwrap_or("");
-    let tmp = path.with_extension(format!("partial.{ext}"));
-    let mut max_points = MAX_POINTS_PER_CURVE;
-    loop {
-        render_with(&tmp, max_points)?;
-        let size = std::fs::metadata(&tmp)
-            .with_context(|| format!("{}: {} was not written", fig.stem, tmp.display()))?
-            .len();
-        if size <= FILE_BUDGET_BYTES || max_points <= MIN_POINTS_PER_CURVE {
-            return std::fs::rename(&tmp, path)
-                .with_context(|| format!("cannot rename to {}", path.display()));
+    crate::output::write_via(path, |tmp| {
+        let mut max_points = MAX_POINTS_PER_CURVE;
+        loop {
+            render_with(tmp, max_points)?;
+            let size = std::fs::metadata(tmp)
+                .with_context(|| format!("{}: {} was not written", fig.stem, tmp.display()))?
+                .len();
+            if size <= FILE_BUDGET_BYTES || max_points <= MIN_POINTS_PER_CURVE {
+                return Ok(());
+            }
+            max_points /= 2;
         }
-        max_points /= 2;
-    }
+    })
 }
 
 /// Splits a curve at non-finite points into drawable runs.
