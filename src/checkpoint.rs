@@ -100,10 +100,12 @@ pub fn save(path: &Path, kind: &str, progress: &str, state: &State, cfg: &Config
 /// Load a checkpoint of `kind` made with `cfg`; anything else is bad input.
 pub fn load(path: &Path, kind: &str, cfg: &Config) -> Result<Checkpoint> {
     (|| {
-        let bytes = std::fs::read(path).context("cannot read it")?;
-        let c = decode(&bytes)?;
+        // A requeued `--resume` meets the same file every time: the message says what ends that.
+        const DELETE: &str = "delete it to start the run afresh (its progress is lost)";
+        let bytes = std::fs::read(path).with_context(|| format!("cannot read it; {DELETE}"))?;
+        let c = decode(&bytes).with_context(|| format!("it cannot be decoded; {DELETE}"))?;
         if c.kind != kind {
-            bail!("it is a checkpoint of a {} run, not of a {kind} run", c.kind);
+            bail!("it is a checkpoint of a {} run, not of a {kind} run; {DELETE}", c.kind);
         }
         if &c.config != cfg {
             let (key, was, now) = first_difference(&c.config, cfg);
@@ -165,11 +167,11 @@ mod tests {
 
     #[test]
     fn the_first_differing_key_is_named_with_both_values() {
-        let a = Config::from_toml("", &["sample.particles=27".into()]).unwrap();
+        let a = Config::from_toml("", &["sample.particles=64".into()]).unwrap();
         let b = Config::from_toml(
             "",
             &[
-                "sample.particles=27".into(),
+                "sample.particles=64".into(),
                 "shear.strain_per_step=4e-7".into(),
             ],
         )
@@ -180,7 +182,7 @@ mod tests {
     }
 
     fn tiny() -> (State, Config) {
-        let cfg = Config::from_toml("", &["sample.particles=27".into()]).unwrap();
+        let cfg = Config::from_toml("", &["sample.particles=64".into()]).unwrap();
         (sample::generate(&cfg), cfg)
     }
 

@@ -377,21 +377,36 @@ impl Config {
                 self.sample.d_min
             );
         }
-        // A dense sample (e ≈ 0.6) must leave the cell at least `cell::MIN_CELL_OVER_DMAX`
-        // largest diameters wide, or periodic images would interact (checked again on every cell).
-        let d_mean = 0.5 * (self.sample.d_min + self.sample.d_max);
-        let dense_cell = |n: f64| (n * std::f64::consts::PI / 6.0 * d_mean.powi(3) * 1.6).cbrt();
-        let needed = crate::cell::MIN_CELL_OVER_DMAX * self.sample.d_max;
-        if self.sample.particles >= 2 && dense_cell(self.sample.particles as f64) < needed {
-            let least =
-                (needed.powi(3) / (std::f64::consts::PI / 6.0 * d_mean.powi(3) * 1.6)).ceil();
+        // A dense sample must leave the cell at least `cell::MIN_CELL_OVER_DMAX` largest
+        // diameters wide once the shear has shortened it by shear.max_axial_strain, or periodic
+        // images would interact (checked again on every cell: exit 4). Dense: e = 0.5, below
+        // every e0 prepared (0.50–0.59); the sphere volume is the mean of the classes' d³. At
+        // the defaults that is 31 spheres: 22 and 26 jammed at 2.2 d_max and failed at once, 30
+        // sheared to 10 % (measured).
+        let s = &self.sample;
+        let mean_d3 = match s.classes {
+            // One class is of d_max (`sample::generate`).
+            1 => s.d_max.powi(3),
+            c if c <= 1000 => {
+                let d = |k: usize| s.d_min + (s.d_max - s.d_min) * k as f64 / (c - 1) as f64;
+                (0..c).map(|k| d(k).powi(3)).sum::<f64>() / c as f64
+            }
+            // Many classes: the uniform distribution's.
+            _ => (s.d_max.powi(4) - s.d_min.powi(4)) / (4.0 * (s.d_max - s.d_min)),
+        };
+        let sphere = std::f64::consts::PI / 6.0 * mean_d3;
+        let dense_cell = |n: f64| (n * sphere * 1.5).cbrt();
+        let shortest = 1.0 - self.shear.max_axial_strain.clamp(0.0, 0.99);
+        let needed = crate::cell::MIN_CELL_OVER_DMAX * s.d_max / shortest;
+        if dense_cell(s.particles as f64) < needed {
+            let least = (needed.powi(3) / (sphere * 1.5)).ceil();
             bail!(
-                "sample.particles = {} makes a cell about {:.2e} m wide once dense, less than {} largest diameters ({:.2e} m): periodic images would interact; use at least {} particles",
-                self.sample.particles,
-                dense_cell(self.sample.particles as f64),
+                "sample.particles = {} makes a cell about {:.2e} m wide once dense and sheared by shear.max_axial_strain = {}, less than {} largest diameters ({:.2e} m): periodic images would interact; use at least {least:.0} particles",
+                s.particles,
+                dense_cell(s.particles as f64) * shortest,
+                self.shear.max_axial_strain,
                 crate::cell::MIN_CELL_OVER_DMAX,
-                needed,
-                least
+                crate::cell::MIN_CELL_OVER_DMAX * s.d_max,
             );
         }
         if self.sample.grid_spacing <= 1.0 {
@@ -574,12 +589,21 @@ mod tests {
             ("prepare.friction=0.6", "material.friction"),
             // A cell that would be narrower than 2.2 largest diameters once dense.
             ("sample.particles=8", "sample.particles"),
+            // 22 and 26 spheres passed the old estimate and failed every compressive shear at
+            // once (exit 4); 30 sheared to 10 %.
+            ("sample.particles=26", "use at least 31 particles"),
         ] {
             let err = Config::from_toml("", &[set.into()])
                 .unwrap_err()
                 .to_string();
             assert!(err.contains(key), "{set}: {err}");
         }
+        assert!(Config::from_toml("", &["sample.particles=31".into()]).is_ok());
+        let deeper = [
+            "sample.particles=31".into(),
+            "shear.max_axial_strain=0.3".into(),
+        ];
+        assert!(Config::from_toml("", &deeper).is_err(), "30 % needs more");
         assert!(Config::from_toml("", &["prepare.method=\"damped\"".into()]).is_ok());
         assert!(Config::from_toml("", &["prepare.friction=0.5".into()]).is_ok());
     }

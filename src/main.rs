@@ -315,6 +315,9 @@ fn study(
     let out = out.ok_or_else(|| usage("triax study needs --out DIR"))?;
     let (sf, plan) = study::load(&file, &common.sets)?;
     let text = std::fs::read_to_string(&file)?;
+    if runner == StudyRunner::Local && !dry_run {
+        common.spec().preflight()?;
+    }
     make_out_dir(&out)?;
     // One runner per study directory (its tasks lock their own directories).
     let _lock = triax::lock::DirLock::acquire(&out, "study")?;
@@ -507,6 +510,8 @@ fn paper(
     vtk: Option<VtkArgs>,
 ) -> Result<()> {
     let start = Instant::now();
+    // No GPU is exit 3 before anything is created (the directory, the sample's lock).
+    spec.preflight()?;
     make_out_dir(out)?;
     let done = out.join("sample.bin");
     let reuse =

@@ -65,6 +65,7 @@ pub fn prepare_to(
     out: &Path,
     resume: bool,
 ) -> Result<(sample::SampleFile, PrepareInfo)> {
+    spec.preflight()?;
     if let Some(dir) = out.parent().filter(|p| !p.as_os_str().is_empty()) {
         make_out_dir(dir)?;
     }
@@ -75,7 +76,12 @@ pub fn prepare_to(
     let start = if resume && ckpt.exists() {
         let c = checkpoint::load(&ckpt, "prepare", cfg)?;
         let progress = serde_json::from_str(&c.progress)
-            .with_context(|| format!("checkpoint {} has a bad progress block", ckpt.display()))
+            .with_context(|| {
+                format!(
+                    "checkpoint {} has a bad progress block; delete it to start the run afresh",
+                    ckpt.display()
+                )
+            })
             .class(Class::BadInput)?;
         protocol::Start::Resume(Box::new((c.state, progress)))
     } else {
@@ -281,7 +287,12 @@ fn open_run(
         _ => {
             let c = checkpoint::load(&ckpt, "shear", cfg)?;
             let progress: ShearProgress = serde_json::from_str(&c.progress)
-                .with_context(|| format!("checkpoint {} has a bad progress block", ckpt.display()))
+                .with_context(|| {
+                    format!(
+                        "checkpoint {} has a bad progress block; delete it to start the run afresh",
+                        ckpt.display()
+                    )
+                })
                 .class(Class::BadInput)?;
             // Before series.csv is cut back to the checkpoint's rows.
             protocol::check_resumed_path(&progress, path)?;

@@ -119,7 +119,7 @@ fn bad_input_is_exit_2() {
             small.to_str().unwrap(),
         ],
         2,
-        "use at least 22 particles",
+        "use at least 31 particles",
     );
     assert!(!small.exists());
     std::fs::remove_dir_all(d).unwrap();
@@ -215,15 +215,16 @@ fn a_preparation_out_of_steps_is_exit_4() {
 
 #[test]
 fn a_cell_that_shrinks_below_two_images_is_exit_4() {
-    // 27 spheres pass the config's check (≥ 22) but CTC shortens the cell past 2.2 d_max.
+    // 31 spheres pass the config's check (≥ 31 for the default 10 % of shear) but CTC to 30 %
+    // shortens the cell past 2.2 d_max.
     let d = tmp("cell");
-    let s = d.join("s27.bin");
+    let s = d.join("s31.bin");
     let s = s.to_str().unwrap();
     let (code, err) = triax(&[
         "prepare",
         &paper(),
         "--set",
-        "sample.particles=27",
+        "sample.particles=31",
         "--out",
         s,
     ]);
@@ -321,5 +322,85 @@ fn a_report_into_a_directory_that_cannot_be_written_is_exit_2() {
             "cannot be written",
         );
     }
+    std::fs::remove_dir_all(d).unwrap();
+}
+
+#[test]
+fn no_gpu_for_a_paper_run_is_exit_3_before_anything_is_created() {
+    let d = tmp("gpu-paper");
+    let out = d.join("paper");
+    expect(
+        &[
+            "paper",
+            "--backend",
+            "gpu",
+            "--adapter",
+            "no-such-card",
+            "--set",
+            "sample.particles=1000",
+            "--out",
+            out.to_str().unwrap(),
+        ],
+        3,
+        "no-such-card",
+    );
+    assert!(
+        !out.exists(),
+        "the directory (and its sample's lock) was created"
+    );
+    std::fs::remove_dir_all(d).unwrap();
+}
+
+#[test]
+fn a_damaged_checkpoint_is_exit_2_and_the_message_says_to_delete_it() {
+    // A requeued job passes --resume every time: the message must say what ends the loop.
+    let d = tmp("ckpt");
+    let out = d.join("run");
+    std::fs::create_dir_all(&out).unwrap();
+    std::fs::write(out.join("shear.checkpoint"), b"TRIAX-CKPT but cut short").unwrap();
+    expect(
+        &[
+            "shear",
+            &paper(),
+            "--sample",
+            &sample1000(),
+            "--path",
+            "ctc",
+            "--backend",
+            "cpu",
+            "--resume",
+            "--out",
+            out.to_str().unwrap(),
+        ],
+        2,
+        "delete it to start the run afresh",
+    );
+    std::fs::remove_dir_all(d).unwrap();
+}
+
+#[test]
+fn a_quench_too_fast_for_a_wide_size_ratio_names_the_compression_rate() {
+    // d_max = 10 d_min: the quench at the default rate blows up in its first thousand steps
+    // (measured: 0.258 of a radius); at a third of the rate it prepares.
+    let d = tmp("ratio");
+    let s = d.join("s.bin");
+    let (code, err) = triax(&[
+        "prepare",
+        &paper(),
+        "--set",
+        "sample.particles=1000",
+        "--set",
+        "sample.d_max=30e-3",
+        "--backend",
+        "cpu",
+        "--out",
+        s.to_str().unwrap(),
+    ]);
+    assert_eq!(code, 4, "{err}");
+    assert!(
+        err.contains("blew up") && err.contains("lower prepare.compression_rate"),
+        "{err}"
+    );
+    assert!(!s.exists());
     std::fs::remove_dir_all(d).unwrap();
 }

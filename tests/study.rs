@@ -470,3 +470,30 @@ fn ctrl_c_stops_every_running_task_at_a_checkpoint_and_the_rerun_matches_an_unin
     }
     std::fs::remove_dir_all(&d).ok();
 }
+
+#[test]
+fn preparations_refused_for_memory_are_counted_apart_from_the_tasks_they_block() {
+    // Two samples too large for any machine: each preparation is refused (exit 2: bad input, not
+    // worth a retry) and its task is never started.
+    let (d, file, out) = study_dir(
+        "memory",
+        "name = \"memory\"\n[grid]\n\"sample.seed\" = [1, 2]\n",
+    );
+    let mut args = study_args(&file, &out, &["--backend", "cpu", "--jobs", "1"]);
+    args.extend(["--set", "sample.particles=2000000000"]);
+    let (code, err) = triax_code(&args);
+    assert_eq!(code, Some(2), "{err}");
+    let last = err.lines().last().unwrap();
+    assert!(
+        last.contains("2 preparation(s) failed")
+            && last.contains("2 task(s) were not started")
+            && last.contains("fix what the logs name")
+            && !last.contains("retry"),
+        "{last}"
+    );
+    assert!(
+        err.contains("FAILED (exit 2: bad input: sample.particles"),
+        "{err}"
+    );
+    std::fs::remove_dir_all(&d).ok();
+}

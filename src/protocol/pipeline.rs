@@ -8,12 +8,15 @@ use std::collections::VecDeque;
 /// Largest overlap, relative to the smaller radius, before a run is declared blown up.
 const BLOW_UP_OVERLAP: f64 = 0.25;
 
-/// Stop a run that has gone unphysical, with a message that names the cause.
-fn check_sane(s: &Sums) -> Result<()> {
+/// What a blow-up's message names as its cure where the phase does not say better.
+const CURE: &str =
+    "the time step (run.dt) is too large for the stiffness or the servo is too aggressive";
+
+/// Stop a run that has gone unphysical, with a message that names the cause and `cure`.
+fn check_sane(s: &Sums, cure: &str) -> Result<()> {
     if !s.max_overlap_ratio.is_finite() || s.max_overlap_ratio > BLOW_UP_OVERLAP {
         physical!(
-            "the run blew up: an overlap reached {:.3} of a radius (limit {BLOW_UP_OVERLAP}); \
-             the time step is too large for the stiffness or the servo is too aggressive",
+            "the run blew up: an overlap reached {:.3} of a radius (limit {BLOW_UP_OVERLAP}); {cure}",
             s.max_overlap_ratio
         );
     }
@@ -51,6 +54,8 @@ pub struct Pipeline {
     /// Step counts of the readbacks in flight, oldest first.
     inflight: VecDeque<u64>,
     submitted: u64,
+    /// The cure a blow-up's message names (`with_cure`).
+    cure: String,
 }
 
 /// One reading per system of a batch (None for a stopped system).
@@ -64,7 +69,14 @@ impl Pipeline {
             batch,
             inflight: VecDeque::new(),
             submitted,
+            cure: CURE.to_string(),
         }
+    }
+
+    /// Name `cure` in the message of a blow-up (a phase whose usual cause is its own setting).
+    pub fn with_cure(mut self, cure: String) -> Self {
+        self.cure = cure;
+        self
     }
 
     /// Steps queued so far.
@@ -99,7 +111,7 @@ impl Pipeline {
         for t in taken {
             readings.push(match t {
                 Some((sums, cell)) => {
-                    check_sane(&sums)?;
+                    check_sane(&sums, &self.cure)?;
                     Some(Reading { step, sums, cell })
                 }
                 None => None,
@@ -165,6 +177,19 @@ mod tests {
         pipe = Pipeline::new(pipe.batch, 20_000);
         pipe.push(10, &[[0.0; 3]], Want::Servo).unwrap();
         assert_eq!(one(pipe.drain().unwrap()).unwrap().unwrap().step, 20_010);
+    }
+
+    #[test]
+    fn a_blow_up_names_the_phase_s_cure() {
+        let s = Sums {
+            max_overlap_ratio: 0.3,
+            ..Sums::default()
+        };
+        let e = check_sane(&s, "lower prepare.compression_rate").unwrap_err();
+        assert_eq!(crate::error::class_of(&e).exit_code(), 4);
+        assert!(format!("{e:#}")
+            .contains("0.300 of a radius (limit 0.25); lower prepare.compression_rate"));
+        assert!(check_sane(&Sums::default(), CURE).is_ok());
     }
 
     #[test]

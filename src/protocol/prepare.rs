@@ -304,7 +304,12 @@ fn quench(
     let (reading, steps) = loop {
         let step = from.as_ref().map_or(0, |r| r.step);
         let engine = spec.create(&state, damped_physics(cfg))?;
-        let mut pipe = Pipeline::new(Box::new(Each::new(vec![engine])), step);
+        let mut pipe = Pipeline::new(Box::new(Each::new(vec![engine])), step).with_cure(format!(
+            "the quench compresses the grid too fast for these spheres (sample.d_max/d_min = {:.1}): \
+             lower prepare.compression_rate (now {:.1e}; a third of it is a first try)",
+            cfg.sample.d_max / cfg.sample.d_min,
+            p.compression_rate
+        ));
         if step == 0 {
             log_engine(log, "prepare", state.len(), &pipe.batch.info());
         }
@@ -334,7 +339,7 @@ fn quench(
         None => String::new(),
     };
     log(&format!(
-        "prepare: quench at {:.1e} strain/step to e = {}{or_stress}: {steps} steps (e = {:.4})",
+        "prepare: quench at {:.1e} strain/step to e = {:.4}{or_stress}: {steps} steps (e = {:.4})",
         p.compression_rate,
         p.quench_void_ratio,
         measure::void_ratio(&reading.cell, solid)

@@ -10,7 +10,7 @@
 //! DIR/study.csv       one row per task (`collect`), and the study's figures
 //! ```
 
-use super::plan::{overrides_text, parse_overrides, Plan, Prep, StudyFile, Task};
+use super::plan::{config_of, overrides_text, parse_overrides, Plan, Prep, StudyFile, Task};
 use crate::engine::Backend;
 use crate::error::{Class, ResultExt};
 use crate::records::{self, Outcome, Path as StressPath};
@@ -146,21 +146,28 @@ pub fn read_plan(dir: &Path) -> Result<Plan> {
         let preps = read_csv::<PrepRecord>(&dir.join("preps.csv"))?
             .into_iter()
             .map(|p| {
+                let overrides = parse_overrides(&p.overrides)?;
+                // A hand-edited value is refused here, naming its file and row.
+                config_of(&base, &overrides)
+                    .with_context(|| format!("preps.csv: preparation {}", p.prep))?;
                 Ok(Prep {
                     id: p.prep,
-                    overrides: parse_overrides(&p.overrides)?,
+                    overrides,
                 })
             })
             .collect::<Result<_>>()?;
         let tasks = read_csv::<TaskRecord>(&dir.join("tasks.csv"))?
             .into_iter()
             .map(|t| {
+                let overrides = parse_overrides(&t.overrides)?;
+                config_of(&base, &overrides)
+                    .with_context(|| format!("tasks.csv: task {}", t.task))?;
                 Ok(Task {
                     id: t.task,
                     prep: t.prep,
                     path: t.path,
                     backend: t.backend,
-                    overrides: parse_overrides(&t.overrides)?,
+                    overrides,
                 })
             })
             .collect::<Result<_>>()?;
@@ -262,5 +269,20 @@ mod tests {
             assert!(format!("{e:#}").contains(choices), "{e:#}");
             assert_eq!(crate::error::class_of(&e), Class::BadInput);
         }
+    }
+
+    #[test]
+    fn a_task_list_with_a_value_no_config_takes_names_the_file_and_the_task() {
+        let w = written("study-value", "[grid]\n\"sample.seed\" = [1]\n");
+        let tasks = w.dir.join("tasks.csv");
+        let good = std::fs::read_to_string(&tasks).unwrap();
+        std::fs::write(&tasks, good.replace("sample.seed=1", "sample.seed=abc")).unwrap();
+        let e = read_plan(&w.dir).unwrap_err();
+        let msg = format!("{e:#}");
+        assert!(
+            msg.contains("tasks.csv: task 0") && msg.contains("sample.seed"),
+            "{msg}"
+        );
+        assert_eq!(crate::error::class_of(&e), Class::BadInput);
     }
 }

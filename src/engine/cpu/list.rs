@@ -59,8 +59,11 @@ struct Bins {
 
 impl Bins {
     fn new(s: &[[f64; 3]], length: [f64; 3], cutoff: f64) -> Self {
+        // Bins beyond 2·∛n a side hold nothing but memory: a cell far larger than its spheres
+        // (sample.grid_spacing = 1e300) is binned coarser, which the sorted list never sees.
+        let most = (2.0 * (s.len().max(1) as f64).cbrt()).ceil() as usize;
         let nc: [usize; 3] =
-            std::array::from_fn(|k| ((length[k] / cutoff).floor() as usize).max(1));
+            std::array::from_fn(|k| ((length[k] / cutoff).floor() as usize).clamp(1, most));
         let mut bins = Bins {
             nc,
             start: vec![0; nc[0] * nc[1] * nc[2] + 1],
