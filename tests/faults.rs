@@ -92,10 +92,20 @@ fn a_shear_killed_at_twenty_random_moments_resumes_to_the_same_series() {
     for seed in 0..20 {
         let out = d.join(format!("k{seed}"));
         let mut child = triax(&short_ctc(&sample, &out, &[])).spawn().unwrap();
-        // SIGKILL at a random moment of the run, or SIGTERM for every fourth seed.
-        std::thread::sleep(Duration::from_secs_f64(
-            span * (0.05 + 0.9 * rng.next_f64()),
-        ));
+        // SIGKILL at a random moment of the run, or SIGTERM for every fourth seed; every odd
+        // seed's moment counts from the first checkpoint's appearance (a fraction of the time
+        // from there to the end), so that kills after a checkpoint do not hang on the machine
+        // keeping the pace of the reference run.
+        let fraction = rng.next_f64();
+        if seed % 2 == 1 {
+            let ckpt = out.join("shear.checkpoint");
+            while !ckpt.exists() && child.try_wait().unwrap().is_none() {
+                std::thread::sleep(Duration::from_millis(1));
+            }
+            std::thread::sleep(Duration::from_secs_f64(span * 0.4 * fraction));
+        } else {
+            std::thread::sleep(Duration::from_secs_f64(span * (0.05 + 0.9 * fraction)));
+        }
         let sig = if seed % 4 == 3 {
             libc::SIGTERM
         } else {
