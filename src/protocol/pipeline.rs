@@ -29,7 +29,8 @@ fn overdue(step: u64) -> anyhow::Error {
     crate::error::tag(
         anyhow::anyhow!(
             "stopped by {sig} at step {step}: its next restart boundary was more than {} s away; \
-             run it again with --resume to go on from its last checkpoint",
+             run it again with --resume to go on from its last checkpoint (from the start where \
+             it has none)",
             crate::stop::GRACE.as_secs()
         ),
         crate::error::Class::Interrupted,
