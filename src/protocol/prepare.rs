@@ -300,7 +300,7 @@ fn quench(
     // denser): the quench also stops at its first reading that carries the pressure (at this
     // rate the gas's first collisions, e ≈ 1.0–1.2), and the servo stage loads it monotonically.
     let stop_stress = (p.friction > 0.0).then_some(p.pressure);
-    let mut times = None;
+    let (mut times, first) = (None, from.as_ref().map_or(0, |r| r.step));
     let (reading, steps) = loop {
         let step = from.as_ref().map_or(0, |r| r.step);
         let engine = spec.create(&state, damped_physics(cfg))?;
@@ -344,7 +344,7 @@ fn quench(
         p.quench_void_ratio,
         measure::void_ratio(&reading.cell, solid)
     ));
-    log_split(log, "quench", times, steps);
+    log_split(log, "quench", times, steps - first);
     Ok((state, reading, steps))
 }
 
