@@ -47,9 +47,14 @@ struct Common {
 impl Common {
     /// The engine every phase of the command uses, decided once (`auto` resolved here, and said).
     fn spec(&self) -> EngineSpec {
+        let cores = triax::engine::cpu::cores();
+        let (threads, cut) = triax::engine::cpu::capped_threads(self.threads, cores);
+        if let Some(warning) = cut {
+            log(&format!("warning: {warning}"));
+        }
         let spec = EngineSpec {
             backend: self.backend,
-            threads: self.threads,
+            threads,
             adapter: self.adapter.clone(),
         };
         let resolved = spec.resolve();
@@ -441,6 +446,9 @@ fn study(
     let out = out.ok_or_else(|| usage("triax study needs --out DIR"))?;
     let (sf, plan) = study::load(&file, &common.sets)?;
     let text = std::fs::read_to_string(&file)?;
+    if runner == StudyRunner::Local && !dry_run {
+        common.spec().preflight()?;
+    }
     make_out_dir(&out)?;
     // One runner per study directory (its tasks lock their own directories).
     let _lock = triax::lock::DirLock::acquire(&out, "study")?;
@@ -506,11 +514,7 @@ fn study(
                 out.join("study.csv").display()
             );
             if !failed.is_empty() {
-                anyhow::bail!(
-                    "{} of the study's jobs failed (logs in {}); run the study again to retry them",
-                    failed.len(),
-                    out.join("logs").display()
-                );
+                return Err(failed.error());
             }
         }
     }
@@ -753,6 +757,8 @@ fn paper(
     vtk: Option<VtkArgs>,
 ) -> Result<()> {
     let start = Instant::now();
+    // No GPU is exit 3 before anything is created (the directory, the sample's lock).
+    spec.preflight()?;
     if given.is_none() {
         warn_pressure(cfg, cfg.prepare.pressure);
     }

@@ -33,7 +33,7 @@ pub fn make_out_dir(dir: &Path) -> Result<()> {
 }
 
 /// The lock file of a preparation into the sample file `out`: `OUT.lock`.
-fn lock_path_for(out: &Path) -> PathBuf {
+pub(crate) fn lock_path_for(out: &Path) -> PathBuf {
     let mut s = out.as_os_str().to_owned();
     s.push(".lock");
     PathBuf::from(s)
@@ -84,6 +84,7 @@ pub fn prepare_to(
     out: &Path,
     earlier: Earlier,
 ) -> Result<(sample::SampleFile, PrepareInfo)> {
+    spec.preflight()?;
     // The engine first: no output is made for a run that has none.
     let new = Identity::preparation(cfg, engine_of(spec)?);
     if let Some(dir) = out.parent().filter(|p| !p.as_os_str().is_empty()) {
@@ -119,7 +120,12 @@ pub fn prepare_to(
     let start = if ckpt.exists() {
         let c = checkpoint::load(&ckpt, "prepare", cfg)?;
         let progress = serde_json::from_str(&c.progress)
-            .with_context(|| format!("checkpoint {} has a bad progress block", ckpt.display()))
+            .with_context(|| {
+                format!(
+                    "checkpoint {} has a bad progress block; delete it to start the run afresh",
+                    ckpt.display()
+                )
+            })
             .class(Class::BadInput)?;
         protocol::Start::Resume(Box::new((c.state, progress)))
     } else {

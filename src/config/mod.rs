@@ -464,12 +464,21 @@ mod tests {
             ("prepare.friction=0.6", "material.friction"),
             // A cell that would be narrower than 2.2 largest diameters once dense.
             ("sample.particles=8", "sample.particles"),
+            // 22 and 26 spheres passed the old estimate and failed every compressive shear at
+            // once (exit 4); 30 sheared to 10 %.
+            ("sample.particles=26", "use at least 31 particles"),
         ] {
             let err = Config::from_toml("", &[set.into()])
                 .unwrap_err()
                 .to_string();
             assert!(err.contains(key), "{set}: {err}");
         }
+        assert!(Config::from_toml("", &["sample.particles=31".into()]).is_ok());
+        let deeper = [
+            "sample.particles=31".into(),
+            "shear.max_axial_strain=0.3".into(),
+        ];
+        assert!(Config::from_toml("", &deeper).is_err(), "30 % needs more");
         assert!(Config::from_toml("", &["prepare.method=\"damped\"".into()]).is_ok());
         assert!(Config::from_toml("", &["prepare.friction=0.5".into()]).is_ok());
     }

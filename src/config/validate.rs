@@ -47,19 +47,33 @@ fn sample(cfg: &Config) -> Result<()> {
             s.d_min
         );
     }
-    // A dense sample (e ≈ 0.6) must leave the cell at least `cell::MIN_CELL_OVER_DMAX`
-    // largest diameters wide, or periodic images would interact (checked again on every cell).
-    let d_mean = 0.5 * (s.d_min + s.d_max);
-    let per_sphere = std::f64::consts::PI / 6.0 * d_mean.powi(3) * 1.6;
+    // A dense sample must leave the cell at least `cell::MIN_CELL_OVER_DMAX` largest diameters
+    // wide once the shear has shortened it by shear.max_axial_strain, or periodic images would
+    // interact (checked again on every cell: exit 4). Dense: e = 0.5, below every e0 prepared
+    // (0.50–0.59); the sphere volume is the mean of the classes' d³. At the defaults that is 31
+    // spheres: 22 and 26 jammed at 2.2 d_max and failed at once, 30 sheared to 10 % (measured).
+    let mean_d3 = match s.classes {
+        // One class is of d_max (`sample::generate`).
+        1 => s.d_max.powi(3),
+        c if c <= 1000 => {
+            let d = |k: usize| s.d_min + (s.d_max - s.d_min) * k as f64 / (c - 1) as f64;
+            (0..c).map(|k| d(k).powi(3)).sum::<f64>() / c as f64
+        }
+        // Many classes: the uniform distribution's.
+        _ => (s.d_max.powi(4) - s.d_min.powi(4)) / (4.0 * (s.d_max - s.d_min)),
+    };
+    let per_sphere = std::f64::consts::PI / 6.0 * mean_d3 * 1.5;
     let dense_cell = (s.particles as f64 * per_sphere).cbrt();
-    let needed = crate::cell::MIN_CELL_OVER_DMAX * s.d_max;
+    let shortest = 1.0 - cfg.shear.max_axial_strain.clamp(0.0, 0.99);
+    let needed = crate::cell::MIN_CELL_OVER_DMAX * s.d_max / shortest;
     if dense_cell < needed {
         bail!(
-            "sample.particles = {} makes a cell about {:.2e} m wide once dense, less than {} largest diameters ({:.2e} m): periodic images would interact; use at least {} particles",
+            "sample.particles = {} makes a cell about {:.2e} m wide once dense and sheared by shear.max_axial_strain = {}, less than {} largest diameters ({:.2e} m): periodic images would interact; use at least {} particles",
             s.particles,
-            dense_cell,
+            dense_cell * shortest,
+            cfg.shear.max_axial_strain,
             crate::cell::MIN_CELL_OVER_DMAX,
-            needed,
+            crate::cell::MIN_CELL_OVER_DMAX * s.d_max,
             (needed.powi(3) / per_sphere).ceil()
         );
     }

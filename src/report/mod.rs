@@ -27,7 +27,7 @@ pub use compare::TableRow;
 pub use paths::PathState;
 pub use series::{load_run, Run};
 
-use anyhow::{Context, Result};
+use anyhow::Result;
 use serde::Serialize;
 use std::path::{Path, PathBuf};
 
@@ -158,7 +158,8 @@ pub fn write_report_with(
         .collect::<Result<_>>()?;
     label_runs(&mut runs, &options.labels)?;
     let decor = decor_of(&runs.iter().collect::<Vec<_>>(), options.dpi)?;
-    std::fs::create_dir_all(out_dir).with_context(|| format!("creating {}", out_dir.display()))?;
+    // An output directory that cannot be written is bad input, found before any figure.
+    crate::run::make_out_dir(out_dir)?;
     let (summary, md) = match paper_pair(&runs) {
         Some((ctc, psc)) => {
             let summary = paper_report(ctc, psc, &decor, out_dir)?;
