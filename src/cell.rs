@@ -90,3 +90,27 @@ pub const MIN_CELL_OVER_DMAX: f64 = 2.2;
 /// Largest Verlet skin, in units of the largest diameter: a pair within the listing distance
 /// d_max + skin then has a single image in a cell of `MIN_CELL_OVER_DMAX` diameters.
 pub const MAX_SKIN_OVER_DMAX: f64 = 0.1;
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_cell_shorter_than_two_images_is_a_physical_failure() {
+        let r = 2.25e-3;
+        let edge = MIN_CELL_OVER_DMAX * 2.0 * r;
+        let fits = Cell {
+            length: [edge, edge, edge],
+        };
+        assert!(fits.check_images(r).is_ok());
+        let short = Cell {
+            length: [edge, edge * (1.0 - 1e-9), edge],
+        };
+        let err = short.check_images(r).unwrap_err();
+        assert!(format!("{err:#}").contains("along x2"), "{err:#}");
+        assert_eq!(
+            crate::error::class_of(&err).exit_code(),
+            crate::error::Class::Physical.exit_code()
+        );
+    }
+}

@@ -214,9 +214,10 @@ fn a_preparation_out_of_steps_is_exit_4() {
 }
 
 #[test]
-fn a_cell_that_shrinks_below_two_images_is_exit_4() {
-    // 31 spheres pass the config's check (≥ 31 for the default 10 % of shear) but CTC to 30 %
-    // shortens the cell past 2.2 d_max.
+fn a_shear_that_would_shorten_the_cell_below_two_images_is_refused_up_front() {
+    // 31 spheres pass the config's check for the default 10 % of shear, but a CTC to 30 % would
+    // shorten the cell past 2.2 d_max: refused before any step (exit 2, the count needed named),
+    // where it used to run into the cell's own guard (exit 4, `Cell::check_images`, unit-tested).
     let d = tmp("cell");
     let s = d.join("s31.bin");
     let s = s.to_str().unwrap();
@@ -245,8 +246,8 @@ fn a_cell_that_shrinks_below_two_images_is_exit_4() {
             "--out",
             out.to_str().unwrap(),
         ],
-        4,
-        "periodic images would interact",
+        2,
+        "use at least 66 particles",
     );
     no_result_in(&out);
     std::fs::remove_dir_all(d).unwrap();
