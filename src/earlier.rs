@@ -217,7 +217,7 @@ mod tests {
     }
 
     fn id(sets: &[&str], path: Path, backend: &str) -> Identity {
-        let mut all = vec!["sample.particles=27".to_string()];
+        let mut all = vec!["sample.particles=32".to_string()];
         all.extend(sets.iter().map(|s| s.to_string()));
         let cfg = Config::from_toml("", &all).unwrap();
         Identity::shear(

@@ -254,11 +254,11 @@ mod tests {
 
     #[test]
     fn the_keys_that_differ_are_named_with_both_values() {
-        let c = cfg(&["sample.particles=27"]);
+        let c = cfg(&["sample.particles=32"]);
         let s = crate::sample::generate(&c);
         let a = Identity::shear(&c, Path::Ctc, Some(&s), cpu());
         assert!(a.differences(&a.clone()).is_empty());
-        let other = cfg(&["sample.particles=27", "shear.confining_pressure=2e5"]);
+        let other = cfg(&["sample.particles=32", "shear.confining_pressure=2e5"]);
         let b = Identity::shear(&other, Path::Psc, Some(&s), gpu());
         let d = a.differences(&b);
         let keys: Vec<&str> = d.iter().map(|d| d.key.as_str()).collect();
@@ -273,7 +273,7 @@ mod tests {
 
     #[test]
     fn another_sample_of_the_same_size_is_told_by_its_digest() {
-        let c = cfg(&["sample.particles=27"]);
+        let c = cfg(&["sample.particles=32"]);
         let s = crate::sample::generate(&c);
         let mut moved = s.clone();
         moved.pos[3][1] = f64::from_bits(moved.pos[3][1].to_bits() + 1);
@@ -290,7 +290,7 @@ mod tests {
 
     #[test]
     fn an_engine_change_is_listed_in_order_and_said_once_where_it_is_not_one() {
-        let c = cfg(&["sample.particles=27"]);
+        let c = cfg(&["sample.particles=32"]);
         let id = Identity::preparation(&c, gpu());
         assert_eq!(id.clone().going_on(&gpu()).engines.len(), 1);
         let changed = id.going_on(&cpu());
@@ -307,7 +307,7 @@ mod tests {
         std::fs::create_dir_all(&dir).unwrap();
         let file = dir.join(IDENTITY_FILE);
         assert_eq!(read_identity(&file).unwrap(), None);
-        let c = cfg(&["sample.particles=27"]);
+        let c = cfg(&["sample.particles=32"]);
         let id = Identity::shear(&c, Path::Psc, Some(&crate::sample::generate(&c)), cpu());
         write_identity(&file, &id).unwrap();
         assert_eq!(read_identity(&file).unwrap(), Some(id));
