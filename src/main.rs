@@ -645,6 +645,9 @@ fn bench(
     );
     if let Some(p) = &r.phases {
         println!("bench: {}", p.line());
+        if r.threads > 1 {
+            println!("bench: {}", p.team_line());
+        }
     }
     if let Some(j) = json {
         output::write_json(j, &r)?;

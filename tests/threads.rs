@@ -1,7 +1,8 @@
 //! The CPU engine is the f64 reference: a preparation is bit-identical on 1, 2 and 3 threads. At
-//! 1100 spheres the particle pass (and FIRE's grouped sums in it) splits into three jobs of at
-//! least 512 spheres, so the sums really are taken in pieces; a quicker preparation than the
-//! paper's (faster quench, looser polish, short hold) keeps the test to seconds.
+//! 1100 spheres the passes (and FIRE's grouped sums in the particle pass) split into nine chunks
+//! of up to 128 spheres, three to a thread's share, any of which another thread may take over, so
+//! the sums really are taken in pieces; a quicker preparation than the paper's (faster quench,
+//! looser polish, short hold) keeps the test to seconds.
 
 use std::process::Command;
 

@@ -468,6 +468,40 @@ pub struct PhaseTimes {
     pub rebuild: f64,
     /// Steps taken.
     pub steps: u64,
+    /// Where the CPU engine's threads spent the two passes.
+    pub team: TeamTimes,
+}
+
+/// Where the threads of the CPU engine's team spent the step's passes (thread-seconds, summed
+/// over its threads): at work in each pass, waiting in each for the others to end its last
+/// chunks, and late to join (from the passes' start to a thread's joining them); and the chunks a
+/// thread took over from another's share, one that was late or slow (`engine::cpu::team`).
+#[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize)]
+pub struct TeamTimes {
+    pub work: [f64; 2],
+    pub wait: [f64; 2],
+    pub late: f64,
+    pub taken_over: u64,
+}
+
+impl TeamTimes {
+    pub fn plus(self, o: Self) -> Self {
+        TeamTimes {
+            work: [self.work[0] + o.work[0], self.work[1] + o.work[1]],
+            wait: [self.wait[0] + o.wait[0], self.wait[1] + o.wait[1]],
+            late: self.late + o.late,
+            taken_over: self.taken_over + o.taken_over,
+        }
+    }
+
+    fn minus(self, o: Self) -> Self {
+        TeamTimes {
+            work: [self.work[0] - o.work[0], self.work[1] - o.work[1]],
+            wait: [self.wait[0] - o.wait[0], self.wait[1] - o.wait[1]],
+            late: self.late - o.late,
+            taken_over: self.taken_over - o.taken_over,
+        }
+    }
 }
 
 impl PhaseTimes {
@@ -478,6 +512,7 @@ impl PhaseTimes {
             sums: self.sums + o.sums,
             rebuild: self.rebuild + o.rebuild,
             steps: self.steps + o.steps,
+            team: self.team.plus(o.team),
         }
     }
 
@@ -497,6 +532,7 @@ impl PhaseTimes {
             sums: self.sums - before.sums,
             rebuild: self.rebuild - before.rebuild,
             steps: self.steps - before.steps,
+            team: self.team.minus(before.team),
         }
     }
 }
@@ -508,6 +544,11 @@ pub struct PhaseSplit {
     pub particle_us: f64,
     pub sums_us: f64,
     pub rebuild_us: f64,
+    /// `TeamTimes` a step (µs, summed over threads; chunks).
+    pub team_work_us: [f64; 2],
+    pub team_wait_us: [f64; 2],
+    pub team_late_us: f64,
+    pub taken_over: f64,
 }
 
 impl PhaseSplit {
@@ -519,6 +560,10 @@ impl PhaseSplit {
             particle_us: us(t.particle),
             sums_us: us(t.sums),
             rebuild_us: us(t.rebuild),
+            team_work_us: t.team.work.map(us),
+            team_wait_us: t.team.wait.map(us),
+            team_late_us: us(t.team.late),
+            taken_over: t.team.taken_over as f64 / steps as f64,
         }
     }
 
@@ -540,6 +585,16 @@ impl PhaseSplit {
             .map(|(name, us)| format!("{name} {us:.1} µs ({:.1} %)", 100.0 * us / total))
             .collect();
         format!("step split: {}", each.join(", "))
+    }
+
+    /// Where the threads spent the passes, for an engine of several threads (µs a step, summed
+    /// over threads).
+    pub fn team_line(&self) -> String {
+        let (w, x) = (self.team_work_us, self.team_wait_us);
+        format!(
+            "threads in the passes: force pass work {:.1} µs, wait {:.1} µs; particle pass work {:.1} µs, wait {:.1} µs; late {:.1} µs; {:.1} chunks taken over a step",
+            w[0], x[0], w[1], x[1], self.team_late_us, self.taken_over
+        )
     }
 }
 

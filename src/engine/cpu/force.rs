@@ -3,46 +3,89 @@
 
 #[cfg(target_arch = "x86_64")]
 use super::lanes::{load_transposed, rows_of};
-use super::{share, Body, CpuEngine, PairOut, SpringBlock, IN_CONTACT, SLIDING};
+use super::team::Shards;
+use super::{Body, CpuEngine, PairOut, SpringBlock, IN_CONTACT, SLIDING};
 use crate::cell::Cell;
 use crate::contact::{ContactLaw, PairLanes, LANES};
 
 impl CpuEngine {
-    /// Contact forces for every listed pair at the current positions.
+    /// Contact forces for every listed pair at the current positions (a pass alone: the engine's
+    /// first evaluation).
     pub(super) fn force_pass(&mut self, length_rate: [f64; 3], dt: f64) {
+        let chunks = self.chunks();
+        let bodies = Shards::new(&mut self.bodies);
+        let outs = Shards::new(&mut self.outs);
+        let force = ForceChunks::new(
+            &self.pairs,
+            &self.force_chunks,
+            &mut self.springs,
+            ForceContext {
+                bodies: &[],
+                cell: self.cell,
+                law: self.law,
+                length_rate,
+                dt,
+            },
+        );
+        // SAFETY: a phase of force chunks alone (see `ForceChunks::run`).
+        self.team
+            .phases([chunks], &|_, c| unsafe { force.run(&bodies, &outs, c) });
+    }
+}
+
+/// The force pass in chunks: chunk c evaluates blocks `blocks[c]..blocks[c + 1]`, those of the
+/// pairs whose first particle is in chunk c of the particle pass (`CpuEngine::force_chunks`).
+pub(super) struct ForceChunks<'a> {
+    pairs: &'a [[u32; 2]],
+    blocks: &'a [u32],
+    springs: Shards<'a, SpringBlock>,
+    /// All but the bodies, which each chunk reads as it runs.
+    ctx: ForceContext<'a>,
+}
+
+impl<'a> ForceChunks<'a> {
+    pub(super) fn new(
+        pairs: &'a [[u32; 2]],
+        blocks: &'a [u32],
+        springs: &'a mut [SpringBlock],
+        ctx: ForceContext<'a>,
+    ) -> Self {
+        ForceChunks {
+            pairs,
+            blocks,
+            springs: Shards::new(springs),
+            ctx,
+        }
+    }
+
+    /// Chunk `c`: its blocks' springs and outputs.
+    ///
+    /// # Safety
+    /// In this phase no chunk writes `bodies`, no other chunk touches `outs`, and chunk `c`
+    /// runs once.
+    pub(super) unsafe fn run(&self, bodies: &Shards<Body>, outs: &Shards<PairOut>, c: usize) {
+        let (from, to) = (self.blocks[c] as usize, self.blocks[c + 1] as usize);
+        let pair = |block: usize| (block * LANES).min(self.pairs.len());
         let ctx = ForceContext {
-            bodies: &self.bodies,
-            cell: self.cell,
-            law: self.law,
-            length_rate,
-            dt,
+            bodies: bodies.all(),
+            ..self.ctx
         };
-        // Each thread a contiguous share of the blocks.
-        let per = share(self.springs.len(), self.threads);
-        let to_pair = |block: usize| (block * LANES).min(self.pairs.len());
-        let mut parts: Vec<_> = self
-            .springs
-            .chunks_mut(per)
-            .zip(self.outs.chunks_mut(per * LANES))
-            .enumerate()
-            .map(|(t, (springs, outs))| {
-                let pairs = &self.pairs[to_pair(t * per)..to_pair(t * per + springs.len())];
-                (pairs, springs, outs)
-            })
-            .collect();
-        self.team.each(&mut parts, |(pairs, springs, outs)| {
-            ctx.run(pairs, springs, outs)
-        });
+        ctx.run(
+            &self.pairs[pair(from)..pair(to)],
+            self.springs.part(from..to),
+            outs.part(from * LANES..to * LANES),
+        );
     }
 }
 
 /// What the force pass reads, shared by all its chunks.
-struct ForceContext<'a> {
-    bodies: &'a [Body],
-    cell: Cell,
-    law: ContactLaw,
-    length_rate: [f64; 3],
-    dt: f64,
+#[derive(Clone, Copy)]
+pub(super) struct ForceContext<'a> {
+    pub(super) bodies: &'a [Body],
+    pub(super) cell: Cell,
+    pub(super) law: ContactLaw,
+    pub(super) length_rate: [f64; 3],
+    pub(super) dt: f64,
 }
 
 impl ForceContext<'_> {

@@ -7,7 +7,7 @@
 //! outer one costs its four pairs: most rebuilds are filters of the outer list, and the outer
 //! list is binned again only when it could miss a pair of the inner one.
 
-use super::{lane, share, CpuEngine, SpringBlock, IN_CONTACT, SECOND};
+use super::{lane, share, CpuEngine, SpringBlock, CHUNK, IN_CONTACT, SECOND};
 use crate::cell::Cell;
 use crate::contact::LANES;
 use crate::engine::{strain_since, ContactHistory, ListRule};
@@ -180,6 +180,7 @@ impl CpuEngine {
         self.outs
             .resize(self.springs.len() * LANES, Default::default());
         self.adjacency();
+        self.chunk_blocks();
         for m in &mut self.motion {
             m.disp = [0.0; 3];
         }
@@ -279,6 +280,17 @@ impl CpuEngine {
         outer.builds += 1;
         outer.disp.iter_mut().for_each(|d| *d = [0.0; 3]);
         outer.length = self.cell.length;
+    }
+
+    /// Where each chunk's blocks begin (see `CpuEngine::force_chunks`): at the block of its first
+    /// particle's first pair (a block across two chunks goes to the first).
+    fn chunk_blocks(&mut self) {
+        let n = self.bodies.len();
+        let starts: Vec<u32> = (0..self.chunks())
+            .map(|c| self.own_start[(c * CHUNK).min(n)] / LANES as u32)
+            .chain([self.springs.len() as u32])
+            .collect();
+        self.force_chunks = starts;
     }
 
     /// Each particle's pairs as its gather adds them (see `CpuEngine::adj`).

@@ -17,7 +17,8 @@ mod team;
 
 use super::{
     strain_ahead, strain_since, BodyConstants, ContactHistory, Counters, Engine, EngineInfo,
-    FireState, FireSums, Kick, ListRule, ListSchedule, PhaseTimes, Physics, State, Sums, Want,
+    FireState, FireStep, FireSums, Kick, ListRule, ListSchedule, PhaseTimes, Physics, State, Sums,
+    Want, FIRE_GROUP,
 };
 use crate::cell::Cell;
 use crate::contact::{ContactLaw, LANES};
@@ -85,6 +86,11 @@ struct PairOut {
     n_cross_ft: [f64; 4],
 }
 
+/// Particles in a chunk of the passes (`team::Team::phases`): whole FIRE groups, whose sums the
+/// particle pass adds group by group; a few µs of work, so that a thread that finds its share
+/// done takes over the rest of a late one's in small pieces.
+const CHUNK: usize = 2 * FIRE_GROUP;
+
 /// Items a thread takes when `items` are shared out in contiguous runs among `threads`.
 fn share(items: usize, threads: usize) -> usize {
     items.div_ceil(threads).max(1)
@@ -146,6 +152,11 @@ pub struct CpuEngine {
     /// that the gather is one loop.
     adj_start: Vec<u32>,
     adj: Vec<u32>,
+    /// The blocks of each chunk of the force pass: chunk c evaluates blocks
+    /// `force_chunks[c]..force_chunks[c + 1]`, those of the pairs whose first particle is in
+    /// chunk c of the particle pass (so that one thread's share of both touches the same
+    /// particles).
+    force_chunks: Vec<u32>,
     /// The outer list the rebuilds take their pairs from (list.rs).
     outer: list::Outer,
     /// Cell lengths at the last build, for the affine part of the rebuild criterion.
@@ -162,7 +173,8 @@ pub struct CpuEngine {
     schedule: ListSchedule,
     /// Guards that fired between decisions (see `ListRule`).
     replays: u64,
-    /// The threads of the passes: each takes a contiguous share of the pairs and particles.
+    /// The threads of the passes: each takes the chunks of its contiguous share of the particles
+    /// (and their pairs) first, then what is left of the others'.
     team: team::Team,
     threads: usize,
     /// Sums asked for by `request_sums`, oldest first.
@@ -222,6 +234,7 @@ impl CpuEngine {
             own_start: Vec::new(),
             adj_start: Vec::new(),
             adj: Vec::new(),
+            force_chunks: Vec::new(),
             outer: list::Outer::new(phys.skin, state.max_radius()),
             build_length: state.cell.length,
             max_radius: state.max_radius(),
@@ -326,9 +339,8 @@ impl CpuEngine {
             (Some(state), Some(params)) => Some(state.next(params, self.fire_last)),
             _ => None,
         };
-        self.force_pass(length_rate, self.phys.dt);
-        let t2 = Instant::now();
-        let pass = self.particle_pass(length_rate, fire, last);
+        let [t2, _] = self.passes(length_rate, fire, last);
+        let pass = PassOut::combine(&self.groups);
         self.max_disp2 = pass.max_d2;
         self.max_v2 = self.max_v2.max(pass.max_v2);
         self.max_dv2 = self.max_dv2.max(pass.max_dv2);
@@ -342,6 +354,65 @@ impl CpuEngine {
         self.times.particle += (t3 - t2).as_secs_f64();
         self.times.steps += 1;
         Ok(())
+    }
+
+    /// Chunks of the passes.
+    fn chunks(&self) -> usize {
+        self.bodies.len().div_ceil(CHUNK)
+    }
+
+    /// The step's two passes, in one round of the team: every pair's force (its first phase),
+    /// then every particle's gather, kick and drift (FIRE's mixing in a minimisation). Returns
+    /// when each phase ended on this thread.
+    fn passes(
+        &mut self,
+        length_rate: [f64; 3],
+        fire: Option<FireStep>,
+        keep: bool,
+    ) -> [Instant; 2] {
+        let chunks = self.chunks();
+        let dt = self.phys.dt;
+        let outs = team::Shards::new(&mut self.outs);
+        let particles = particle::ParticleChunks::new(
+            particle::Moving {
+                bodies: team::Shards::new(&mut self.bodies),
+                motion: &mut self.motion,
+                net: &mut self.net,
+                groups: &mut self.groups,
+                adj_start: &self.adj_start,
+                adj: &self.adj,
+                kicks: &self.kicks,
+                cell: self.cell,
+                dt,
+            },
+            length_rate,
+            fire,
+            keep,
+        );
+        let force = force::ForceChunks::new(
+            &self.pairs,
+            &self.force_chunks,
+            &mut self.springs,
+            force::ForceContext {
+                bodies: &[],
+                cell: self.cell,
+                law: self.law,
+                length_rate,
+                dt,
+            },
+        );
+        let bodies = particles.bodies();
+        // SAFETY: phase 0 writes each chunk's springs and outputs and reads the bodies; phase 1
+        // writes each chunk's particles and reads the outputs (`ForceChunks::run`,
+        // `ParticleChunks::run`); a chunk runs once a phase.
+        let job = |p, c| unsafe {
+            match p {
+                0 => force.run(bodies, &outs, c),
+                _ => particles.run(&outs, c),
+            }
+        };
+        self.team
+            .phases_timed([chunks, chunks], &job, &mut self.times.team)
     }
 
     /// The reading `want` now, its time added to the sums' phase.

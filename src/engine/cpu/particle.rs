@@ -1,7 +1,8 @@
 //! The particle pass: each particle's contacts gathered in a fixed order, then the kick (FIRE's
 //! mixing in a minimisation) and the drift.
 
-use super::{larger, share, Body, CpuEngine, Motion, Net, PairOut, PassOut, SECOND};
+use super::team::Shards;
+use super::{larger, Body, Motion, Net, PairOut, PassOut, CHUNK, SECOND};
 use crate::cell::Cell;
 use crate::engine::{FireStep, FireSums, Kick, FIRE_GROUP};
 use crate::vec3::*;
@@ -15,6 +16,7 @@ struct Group<'g> {
 }
 
 /// What the gather reads, shared by all its groups.
+#[derive(Clone, Copy)]
 struct Gather<'a> {
     outs: &'a [PairOut],
     adj_start: &'a [u32],
@@ -247,65 +249,98 @@ impl Gather<'_> {
     }
 }
 
-impl CpuEngine {
-    /// Gather each particle's contacts in fixed order, then kick and drift; returns the largest
-    /// squared displacement since the last build, speed and acceleration (maxima are
-    /// order-independent, so still deterministic) and the FIRE sums of the kick, added in groups
-    /// of `FIRE_GROUP` particles in a fixed order.
-    pub(super) fn particle_pass(
-        &mut self,
+/// The particle pass in chunks: chunk c moves particles `c * CHUNK..(c + 1) * CHUNK` (whole
+/// FIRE groups, each group's output into its slot of `groups`).
+pub(super) struct ParticleChunks<'a> {
+    bodies: Shards<'a, Body>,
+    motion: Shards<'a, Motion>,
+    net: Shards<'a, Net>,
+    groups: Shards<'a, PassOut>,
+    /// All but the pair outputs, which each chunk reads as it runs.
+    gather: Gather<'a>,
+}
+
+impl<'a> ParticleChunks<'a> {
+    /// The pass at `length_rate` with the FIRE step `fire`, keeping the forces where `keep` (the
+    /// last step of an `advance`).
+    pub(super) fn new(
+        e: Moving<'a>,
         length_rate: [f64; 3],
         fire: Option<FireStep>,
         keep: bool,
-    ) -> PassOut {
-        let dt = self.phys.dt;
-        let gather = Gather {
-            outs: &self.outs,
-            adj_start: &self.adj_start,
-            adj: &self.adj,
-            kicks: &self.kicks,
-            fire,
-            keep,
-            dt,
-            inv_lmid: std::array::from_fn(|k| {
-                1.0 / (self.cell.length[k] + 0.5 * dt * length_rate[k])
-            }),
-        };
-        let groups = &mut self.groups;
-        groups.resize(self.bodies.len().div_ceil(FIRE_GROUP), PassOut::default());
-        // Each thread a contiguous share of the groups.
-        let per = share(groups.len(), self.threads);
-        let mut parts: Vec<_> = self
-            .bodies
-            .chunks_mut(per * FIRE_GROUP)
-            .zip(self.motion.chunks_mut(per * FIRE_GROUP))
-            .zip(self.net.chunks_mut(per * FIRE_GROUP))
-            .zip(groups.chunks_mut(per))
-            .enumerate()
-            .collect();
-        self.team
-            .each(&mut parts, |(t, (((bodies, motion), net), outs))| {
-                let groups = bodies
-                    .chunks_mut(FIRE_GROUP)
-                    .zip(motion.chunks_mut(FIRE_GROUP))
-                    .zip(net.chunks_mut(FIRE_GROUP))
-                    .zip(outs.iter_mut());
-                for (g, (((bodies, motion), net), out)) in groups.enumerate() {
-                    *out = gather.group(Group {
-                        first: (*t * per + g) * FIRE_GROUP,
-                        bodies,
-                        motion,
-                        net,
-                    });
-                }
-            });
-        PassOut::combine(groups)
+    ) -> Self {
+        let dt = e.dt;
+        e.groups
+            .resize(e.motion.len().div_ceil(FIRE_GROUP), PassOut::default());
+        ParticleChunks {
+            bodies: e.bodies,
+            motion: Shards::new(e.motion),
+            net: Shards::new(e.net),
+            groups: Shards::new(e.groups),
+            gather: Gather {
+                outs: &[],
+                adj_start: e.adj_start,
+                adj: e.adj,
+                kicks: e.kicks,
+                fire,
+                keep,
+                dt,
+                inv_lmid: std::array::from_fn(|k| {
+                    1.0 / (e.cell.length[k] + 0.5 * dt * length_rate[k])
+                }),
+            },
+        }
     }
+
+    /// The bodies, for the force chunks of the same round to read in their phase.
+    pub(super) fn bodies(&self) -> &Shards<'a, Body> {
+        &self.bodies
+    }
+
+    /// Chunk `c`: its particles gathered, kicked and moved.
+    ///
+    /// # Safety
+    /// In this phase no chunk writes `outs`, no other chunk touches chunk `c`'s particles, and
+    /// chunk `c` runs once.
+    pub(super) unsafe fn run(&self, outs: &Shards<PairOut>, c: usize) {
+        let n = self.motion.len();
+        let (from, to) = (c * CHUNK, ((c + 1) * CHUNK).min(n));
+        let gather = Gather {
+            outs: outs.all(),
+            ..self.gather
+        };
+        let groups = self.bodies.part(from..to).chunks_mut(FIRE_GROUP);
+        let groups = groups
+            .zip(self.motion.part(from..to).chunks_mut(FIRE_GROUP))
+            .zip(self.net.part(from..to).chunks_mut(FIRE_GROUP))
+            .zip(self.groups.part(from / FIRE_GROUP..to.div_ceil(FIRE_GROUP)));
+        for (g, (((bodies, motion), net), out)) in groups.enumerate() {
+            *out = gather.group(Group {
+                first: from + g * FIRE_GROUP,
+                bodies,
+                motion,
+                net,
+            });
+        }
+    }
+}
+
+/// The engine's buffers the particle pass moves, and what it reads besides the pair outputs.
+pub(super) struct Moving<'a> {
+    pub(super) bodies: Shards<'a, Body>,
+    pub(super) motion: &'a mut [Motion],
+    pub(super) net: &'a mut [Net],
+    pub(super) groups: &'a mut Vec<PassOut>,
+    pub(super) adj_start: &'a [u32],
+    pub(super) adj: &'a [u32],
+    pub(super) kicks: &'a [[Kick; 2]],
+    pub(super) cell: Cell,
+    pub(super) dt: f64,
 }
 
 impl PassOut {
     /// The groups' outputs in group order: maxima, and the FIRE sums added in that order.
-    fn combine(groups: &[PassOut]) -> PassOut {
+    pub(super) fn combine(groups: &[PassOut]) -> PassOut {
         groups.iter().fold(PassOut::default(), |a, g| PassOut {
             max_d2: a.max_d2.max(g.max_d2),
             max_v2: a.max_v2.max(g.max_v2),

@@ -1,51 +1,191 @@
-//! A team of threads for the step's two passes: each pass hands every thread one part of the work
-//! and waits for all of them, twice a step.
+//! A team of threads for the step's passes. A round is one or more phases, each a number of
+//! chunks; a phase begins for a thread once every chunk of the phase before has ended. Each thread
+//! claims the chunks of its own share of a phase first, in order (so that from step to step the
+//! same thread touches the same particles and pairs), then takes what is left of the others'
+//! shares. So no thread waits for one that has not started yet: a late thread (on a busy machine,
+//! one without a core at the moment) finds its share done by the others, and the round ends
+//! without it. Which thread ran a chunk changes no result, as every chunk writes its own outputs.
 //!
 //! A thread pool that puts its idle threads to sleep pays a wake-up at the start and the end of
 //! every pass: on the 2-core development VM, 17 µs and 44 µs of a 200 µs particle pass (rayon,
-//! measured). The team's threads spin between passes instead, then yield, for up to `SPIN` (a step
+//! measured). The team's threads spin between rounds instead, then yield, for up to `SPIN` (a step
 //! is shorter), and only then park, so an engine that stops stepping costs no CPU.
 
-use std::sync::atomic::{AtomicBool, AtomicU64, AtomicUsize, Ordering};
-use std::sync::{Arc, Mutex};
+use std::cell::UnsafeCell;
+use std::sync::atomic::{AtomicBool, AtomicU64, AtomicUsize, Ordering::*};
+use std::sync::Arc;
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
+
+pub use crate::engine::TeamTimes;
 
 /// How long an idle thread spins before it parks: longer than the gaps between passes (the
 /// serial work of a step and of a servo reading), short enough that a paused engine goes quiet.
 const SPIN: Duration = Duration::from_millis(2);
 
-/// The job of the current round: a type-erased `&(dyn Fn(usize) + Sync)`.
-type Job = *const (dyn Fn(usize) + Sync);
+/// How long a wait spins before it yields: a few gaps between passes.
+const SPIN_HOT: Duration = Duration::from_micros(50);
+
+/// Phases a round has at most.
+pub const PHASES: usize = 2;
+
+/// `Shared::open` between rounds.
+const CLOSED: u64 = 0;
+
+/// The job of a round: `f(phase, chunk)`, type-erased (see `Team::phases`).
+type Job = *const (dyn Fn(usize, usize) + Sync);
+
+/// A round's job and the chunks of each of its phases.
+#[derive(Clone, Copy)]
+struct Round {
+    job: Job,
+    chunks: [usize; PHASES],
+    phases: usize,
+}
+
+/// One thread's share of each phase: the next chunk to claim (claimed by its owner first, by the
+/// others when they have run out), on a cache line of its own.
+#[repr(align(64))]
+#[derive(Default)]
+struct Share {
+    next: [AtomicUsize; PHASES],
+    clock: Clock,
+}
+
+/// Where one thread's time went in the last round it joined (ns), written by that thread alone.
+#[derive(Default)]
+struct Clock {
+    /// The round.
+    round: AtomicU64,
+    late: AtomicU64,
+    work: [AtomicU64; PHASES],
+    wait: [AtomicU64; PHASES],
+    taken_over: AtomicU64,
+}
+
+/// Chunks of a phase that have ended, on a cache line of its own.
+#[repr(align(64))]
+#[derive(Default)]
+struct Done(AtomicUsize);
 
 struct Shared {
-    /// Rounds started; a worker runs the job once for each.
-    round: AtomicU64,
-    job: Mutex<Option<JobPtr>>,
-    /// Workers that have not finished the current round.
-    running: AtomicUsize,
-    /// A worker's job panicked in the current round.
+    /// The round workers may join (numbered from 1), or `CLOSED`.
+    open: AtomicU64,
+    /// Workers inside the open round (or checking whether they may join it): the caller ends a
+    /// round only when there are none, so the job outlives every use.
+    inside: AtomicUsize,
+    /// Written by the caller while the round is closed and no worker is inside; read by the
+    /// workers that joined.
+    round: UnsafeCell<Option<Round>>,
+    /// When the open round was published (ns since `epoch`).
+    published: AtomicU64,
+    epoch: Instant,
+    shares: Vec<Share>,
+    done: [Done; PHASES],
+    /// Workers parked or about to park: the caller unparks them only then.
+    sleeping: AtomicUsize,
+    /// A chunk panicked in the current round.
     panicked: AtomicBool,
     stop: AtomicBool,
 }
 
-#[derive(Clone, Copy)]
-struct JobPtr(Job);
-// SAFETY: the pointee is `Sync`, and `Team::run` keeps it alive until every worker is done with it.
-unsafe impl Send for JobPtr {}
+// SAFETY: `round` is written only while no worker can read it (see `Team::phases`), and the job it
+// points to is `Sync`.
+unsafe impl Sync for Shared {}
+unsafe impl Send for Shared {}
+
+impl Shared {
+    fn now(&self) -> u64 {
+        self.epoch.elapsed().as_nanos() as u64
+    }
+
+    /// Chunks `[lo, hi)` of phase `p` (of `chunks`) make thread `t`'s share.
+    fn share(&self, t: usize, chunks: usize) -> (usize, usize) {
+        let n = self.shares.len();
+        (t * chunks / n, (t + 1) * chunks / n)
+    }
+
+    /// Thread `t`'s part of round `r`: in each phase its own chunks, then the others' left
+    /// over, then a wait for the phase to end (its instant in `ends`, as far as it goes).
+    fn take_part(&self, t: usize, r: &Round, ends: &mut [Instant]) {
+        // SAFETY: see `Team::phases`: the job outlives the round.
+        let job = unsafe { &*r.job };
+        let clock = &self.shares[t].clock;
+        let mut at = self.now();
+        let mut taken_over = 0;
+        for p in 0..r.phases {
+            let mut ran = 0;
+            let n = self.shares.len();
+            for v in (t..n).chain(0..t) {
+                let (_, hi) = self.share(v, r.chunks[p]);
+                loop {
+                    let c = self.shares[v].next[p].fetch_add(1, Relaxed);
+                    if c >= hi {
+                        break;
+                    }
+                    let run = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| job(p, c)));
+                    if run.is_err() {
+                        self.panicked.store(true, SeqCst);
+                    }
+                    ran += 1;
+                    taken_over += (v != t) as u64;
+                }
+            }
+            let worked = self.now();
+            // Release: this thread's chunks' writes, for whoever sees the phase end.
+            self.done[p].0.fetch_add(ran, AcqRel);
+            wait(|| self.done[p].0.load(Acquire) == r.chunks[p]);
+            let waited = self.now();
+            clock.work[p].store(worked - at, Relaxed);
+            clock.wait[p].store(waited - worked, Relaxed);
+            if let Some(end) = ends.get_mut(p) {
+                *end = Instant::now();
+            }
+            at = waited;
+        }
+        clock.taken_over.store(taken_over, Relaxed);
+    }
+
+    /// Round `r`'s `TeamTimes` added to `times`, once it is closed with no worker inside; a
+    /// thread that did not join it counts as late for all of it.
+    fn add_times(&self, r: u64, phases: usize, closed: u64, times: &mut TeamTimes) {
+        let published = self.published.load(Relaxed);
+        let secs = |ns: u64| ns as f64 * 1e-9;
+        for share in &self.shares {
+            let c = &share.clock;
+            if c.round.load(Relaxed) != r {
+                times.late += secs(closed - published);
+                continue;
+            }
+            times.late += secs(c.late.load(Relaxed));
+            for p in 0..phases {
+                times.work[p] += secs(c.work[p].load(Relaxed));
+                times.wait[p] += secs(c.wait[p].load(Relaxed));
+            }
+            times.taken_over += c.taken_over.load(Relaxed);
+        }
+    }
+}
 
 pub struct Team {
     shared: Arc<Shared>,
     workers: Vec<JoinHandle<()>>,
+    /// Rounds published so far.
+    rounds: std::cell::Cell<u64>,
 }
 
 impl Team {
     /// A team of `threads` (the caller is the first; `threads - 1` are spawned).
     pub fn new(threads: usize) -> std::io::Result<Self> {
         let shared = Arc::new(Shared {
-            round: AtomicU64::new(0),
-            job: Mutex::new(None),
-            running: AtomicUsize::new(0),
+            open: AtomicU64::new(CLOSED),
+            inside: AtomicUsize::new(0),
+            round: UnsafeCell::new(None),
+            published: AtomicU64::new(0),
+            epoch: Instant::now(),
+            shares: (0..threads.max(1)).map(|_| Share::default()).collect(),
+            done: Default::default(),
+            sleeping: AtomicUsize::new(0),
             panicked: AtomicBool::new(false),
             stop: AtomicBool::new(false),
         });
@@ -57,51 +197,147 @@ impl Team {
                     .spawn(move || work(&shared, t))
             })
             .collect::<std::io::Result<_>>()?;
-        Ok(Team { shared, workers })
+        Ok(Team {
+            shared,
+            workers,
+            rounds: Default::default(),
+        })
     }
 
     pub fn threads(&self) -> usize {
         self.workers.len() + 1
     }
 
-    /// `f(t)` for every thread t (0 on the caller), returning when all have returned.
-    pub fn run(&self, f: &(dyn Fn(usize) + Sync)) {
-        if self.workers.is_empty() {
-            return f(0);
-        }
-        let s = &*self.shared;
-        // SAFETY (lifetime): the pointer is only dereferenced by workers in this round, and this
-        // call does not return before `running` is back to 0, after their last use of it.
-        let job: Job = unsafe { std::mem::transmute::<&(dyn Fn(usize) + Sync), Job>(f) };
-        *s.job.lock().unwrap() = Some(JobPtr(job));
-        s.running.store(self.workers.len(), Ordering::SeqCst);
-        s.round.fetch_add(1, Ordering::SeqCst);
-        for w in &self.workers {
-            w.thread().unpark();
-        }
-        let mine = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| f(0)));
-        wait(|| s.running.load(Ordering::Acquire) == 0);
-        *s.job.lock().unwrap() = None;
-        if let Err(e) = mine {
-            std::panic::resume_unwind(e);
-        }
-        if s.panicked.swap(false, Ordering::SeqCst) {
-            panic!("a CPU engine thread panicked");
-        }
+    /// `f(p, c)` for every chunk c < `chunks[p]` of every phase p, phase after phase (every chunk
+    /// of a phase has returned before any of the next begins), spread over the team; returns
+    /// when all have returned, with the instant each phase ended on this thread.
+    pub fn phases<const N: usize>(
+        &self,
+        chunks: [usize; N],
+        f: &(dyn Fn(usize, usize) + Sync),
+    ) -> [Instant; N] {
+        self.phases_timed(chunks, f, &mut TeamTimes::default())
     }
 
-    /// `f(part)` for each of `parts` (at most one per thread), each on its own thread.
+    /// `phases`, where the threads spent it added to `times` (phase p's work and wait in
+    /// `times.work[p]` and `times.wait[p]`).
+    pub fn phases_timed<const N: usize>(
+        &self,
+        chunks: [usize; N],
+        f: &(dyn Fn(usize, usize) + Sync),
+        times: &mut TeamTimes,
+    ) -> [Instant; N] {
+        const { assert!(N <= PHASES) };
+        let s = &*self.shared;
+        if self.workers.is_empty() {
+            let mut at = Instant::now();
+            return std::array::from_fn(|p| {
+                (0..chunks[p]).for_each(|c| f(p, c));
+                let end = Instant::now();
+                times.work[p] += (end - at).as_secs_f64();
+                at = end;
+                end
+            });
+        }
+        let mut all = [0; PHASES];
+        all[..N].copy_from_slice(&chunks);
+        // SAFETY (lifetime): workers dereference the job only inside the round, and this call
+        // does not return before the round is closed with no worker inside it.
+        let job: Job = unsafe { std::mem::transmute::<&(dyn Fn(usize, usize) + Sync), Job>(f) };
+        // SAFETY: the round is closed and no worker is inside (the last call's end), so no worker
+        // reads `round` now.
+        unsafe {
+            *s.round.get() = Some(Round {
+                job,
+                chunks: all,
+                phases: N,
+            })
+        };
+        for (t, share) in s.shares.iter().enumerate() {
+            for (p, &n) in all.iter().enumerate() {
+                share.next[p].store(s.share(t, n).0, Relaxed);
+            }
+        }
+        for d in &s.done {
+            d.0.store(0, Relaxed);
+        }
+        self.rounds.set(self.rounds.get() + 1);
+        s.published.store(s.now(), Relaxed);
+        // SeqCst: after the round's set-up for whoever sees it open; before `sleeping` is read.
+        s.open.store(self.rounds.get(), SeqCst);
+        if s.sleeping.load(SeqCst) > 0 {
+            for w in &self.workers {
+                w.thread().unpark();
+            }
+        }
+        let mut ends = [Instant::now(); N];
+        s.shares[0].clock.late.store(0, Relaxed);
+        s.shares[0].clock.round.store(self.rounds.get(), Relaxed);
+        // SAFETY: only read while the round is open.
+        s.take_part(0, unsafe { &(*s.round.get()).unwrap() }, &mut ends);
+        s.open.store(CLOSED, SeqCst);
+        wait(|| s.inside.load(SeqCst) == 0);
+        s.add_times(self.rounds.get(), N, s.now(), times);
+        if s.panicked.swap(false, SeqCst) {
+            panic!("a CPU engine thread panicked");
+        }
+        ends
+    }
+
+    /// `f(part)` for each of `parts` (at most one per thread), each part on one thread.
     pub fn each<T: Send>(&self, parts: &mut [T], f: impl Fn(&mut T) + Sync) {
         assert!(parts.len() <= self.threads(), "more parts than threads");
         let base = SendPtr(parts.as_mut_ptr());
-        let len = parts.len();
-        self.run(&|t| {
-            if t < len {
-                let base = &base;
-                // SAFETY: thread t alone takes part t, and `run` outlives every use.
-                f(unsafe { &mut *base.0.add(t) })
-            }
+        self.phases([parts.len()], &|_, c| {
+            let base = &base;
+            // SAFETY: chunk c is run once, and `phases` outlives every use.
+            f(unsafe { &mut *base.0.add(c) })
         });
+    }
+}
+
+/// A buffer the chunks of a round share: in a phase, each chunk takes its own part of it, or,
+/// where no chunk writes it, every chunk reads all of it.
+pub struct Shards<'a, T> {
+    ptr: *mut T,
+    len: usize,
+    _buffer: std::marker::PhantomData<&'a mut [T]>,
+}
+
+// SAFETY: the parts handed out are disjoint, or only read (see the methods' contracts).
+unsafe impl<T: Send + Sync> Sync for Shards<'_, T> {}
+
+impl<'a, T> Shards<'a, T> {
+    pub fn new(buffer: &'a mut [T]) -> Self {
+        Shards {
+            ptr: buffer.as_mut_ptr(),
+            len: buffer.len(),
+            _buffer: std::marker::PhantomData,
+        }
+    }
+
+    pub fn len(&self) -> usize {
+        self.len
+    }
+
+    /// Items `range`, to write.
+    ///
+    /// # Safety
+    /// No other chunk of this phase touches them, and no part taken before is still in use.
+    #[allow(clippy::mut_from_ref)]
+    #[inline]
+    pub unsafe fn part(&self, range: std::ops::Range<usize>) -> &mut [T] {
+        assert!(range.start <= range.end && range.end <= self.len);
+        std::slice::from_raw_parts_mut(self.ptr.add(range.start), range.end - range.start)
+    }
+
+    /// Every item, to read.
+    ///
+    /// # Safety
+    /// No chunk of this phase writes the buffer.
+    #[inline]
+    pub unsafe fn all(&self) -> &[T] {
+        std::slice::from_raw_parts(self.ptr, self.len)
     }
 }
 
@@ -111,7 +347,7 @@ unsafe impl<T: Send> Sync for SendPtr<T> {}
 
 impl Drop for Team {
     fn drop(&mut self) {
-        self.shared.stop.store(true, Ordering::SeqCst);
+        self.shared.stop.store(true, SeqCst);
         for w in self.workers.drain(..) {
             w.thread().unpark();
             let _ = w.join();
@@ -138,9 +374,6 @@ struct Spin {
     hot: bool,
 }
 
-/// How long a wait spins before it yields: a few gaps between passes.
-const SPIN_HOT: Duration = Duration::from_micros(50);
-
 impl Spin {
     fn new() -> Self {
         Spin {
@@ -165,49 +398,75 @@ impl Spin {
     }
 }
 
-/// A worker: each round, its part of the job; between rounds it spins, then parks.
+/// A worker: joins each round once, if it is still open when the worker gets to it; between
+/// rounds it spins, then parks.
 fn work(s: &Shared, t: usize) {
-    let mut seen = 0;
+    let mut seen = CLOSED;
     loop {
         let mut spin = Spin::new();
         loop {
-            if s.stop.load(Ordering::SeqCst) {
+            if s.stop.load(Relaxed) {
                 return;
             }
-            if s.round.load(Ordering::Acquire) != seen {
+            let open = s.open.load(Relaxed);
+            if open != CLOSED && open != seen {
                 break;
             }
             if !spin.more() {
-                // `run` unparks every worker after starting a round, so no round is missed.
-                std::thread::park_timeout(Duration::from_millis(50));
+                s.sleeping.fetch_add(1, SeqCst);
+                let open = s.open.load(SeqCst);
+                if !s.stop.load(SeqCst) && (open == CLOSED || open == seen) {
+                    std::thread::park_timeout(Duration::from_millis(50));
+                }
+                s.sleeping.fetch_sub(1, SeqCst);
+                spin = Spin::new();
             }
         }
-        seen = s.round.load(Ordering::Acquire);
-        let job = s.job.lock().unwrap().expect("a round has a job");
-        // SAFETY: see `Team::run`.
-        let f = unsafe { &*job.0 };
-        if std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| f(t))).is_err() {
-            s.panicked.store(true, Ordering::SeqCst);
+        // SeqCst with the caller's close (`open` stored, then `inside` read): either the caller
+        // sees this thread inside and waits for it, or this thread sees the round closed.
+        s.inside.fetch_add(1, SeqCst);
+        let open = s.open.load(SeqCst);
+        if open != CLOSED && open != seen {
+            seen = open;
+            let joined = s.now();
+            let clock = &s.shares[t].clock;
+            clock
+                .late
+                .store(joined.saturating_sub(s.published.load(Relaxed)), Relaxed);
+            clock.round.store(open, Relaxed);
+            // SAFETY: the round is open and this thread inside it: the caller wrote `round`
+            // before opening it and leaves it be until no worker is inside.
+            let round = unsafe { (*s.round.get()).expect("an open round has a job") };
+            s.take_part(t, &round, &mut []);
         }
-        s.running.fetch_sub(1, Ordering::Release);
+        s.inside.fetch_sub(1, SeqCst);
     }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use std::sync::atomic::AtomicUsize;
 
     #[test]
-    fn every_thread_runs_each_round_once() {
-        let team = Team::new(3).unwrap();
-        let counts: Vec<AtomicUsize> = (0..3).map(|_| AtomicUsize::new(0)).collect();
-        for _ in 0..1000 {
-            team.run(&|t| {
-                counts[t].fetch_add(1, Ordering::Relaxed);
-            });
-        }
-        for c in &counts {
-            assert_eq!(c.load(Ordering::Relaxed), 1000);
+    fn every_chunk_runs_once_and_phases_follow_each_other() {
+        for threads in [1, 2, 3, 5] {
+            let team = Team::new(threads).unwrap();
+            let first: Vec<AtomicUsize> = (0..37).map(|_| AtomicUsize::new(0)).collect();
+            let second: Vec<AtomicUsize> = (0..11).map(|_| AtomicUsize::new(0)).collect();
+            for round in 1..=300 {
+                team.phases([37, 11], &|p, c| match p {
+                    0 => {
+                        first[c].fetch_add(1, Relaxed);
+                    }
+                    _ => {
+                        // Every chunk of the first phase has ended for this round.
+                        assert!(first.iter().all(|x| x.load(Relaxed) == round));
+                        second[c].fetch_add(1, Relaxed);
+                    }
+                });
+                assert!(second.iter().all(|x| x.load(Relaxed) == round));
+            }
         }
     }
 
@@ -222,16 +481,16 @@ mod tests {
     }
 
     #[test]
-    fn a_panicking_part_panics_the_caller_and_the_team_goes_on() {
+    fn a_panicking_chunk_panics_the_caller_and_the_team_goes_on() {
         let team = Team::new(2).unwrap();
         let r = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
-            team.run(&|t| assert!(t != 1, "part 1 fails"))
+            team.phases([8], &|_, c| assert!(c != 5, "chunk 5 fails"))
         }));
         assert!(r.is_err());
         let n = AtomicUsize::new(0);
-        team.run(&|_| {
-            n.fetch_add(1, Ordering::Relaxed);
+        team.phases([8], &|_, _| {
+            n.fetch_add(1, Relaxed);
         });
-        assert_eq!(n.load(Ordering::Relaxed), 2);
+        assert_eq!(n.load(Relaxed), 8);
     }
 }
