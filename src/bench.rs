@@ -217,3 +217,103 @@ pub fn run(
         phases,
     })
 }
+
+/// One row of a scaling table: a bench at `threads` against the first of its series.
+#[derive(Debug, PartialEq, serde::Serialize)]
+pub struct Scaling {
+    pub threads: usize,
+    pub particle_steps_per_second: f64,
+    /// Throughput over the first bench's.
+    pub speed_up: f64,
+    /// Speed-up per thread added, against the first bench's threads: speed-up × its threads /
+    /// these threads (1 = as many times faster as there are times the threads).
+    pub efficiency: f64,
+}
+
+/// The scaling of `results` (benches of one system at several thread counts) against the first.
+pub fn scaling(results: &[BenchResult]) -> Vec<Scaling> {
+    let Some(first) = results.first() else {
+        return Vec::new();
+    };
+    results
+        .iter()
+        .map(|r| {
+            let speed_up = r.particle_steps_per_second / first.particle_steps_per_second;
+            Scaling {
+                threads: r.threads,
+                particle_steps_per_second: r.particle_steps_per_second,
+                speed_up,
+                efficiency: speed_up * first.threads as f64 / r.threads as f64,
+            }
+        })
+        .collect()
+}
+
+/// `scaling` as the lines of a table.
+pub fn scaling_table(results: &[BenchResult]) -> Vec<String> {
+    let rows = scaling(results);
+    let mut lines = vec![format!(
+        "scaling against {} thread(s): threads, particle-steps/s, speed-up, parallel efficiency",
+        rows.first().map_or(0, |r| r.threads)
+    )];
+    lines.extend(rows.iter().map(|r| {
+        format!(
+            "{:>4} threads {:>11.3e} {:>7.2}x {:>6.1} %",
+            r.threads,
+            r.particle_steps_per_second,
+            r.speed_up,
+            100.0 * r.efficiency
+        )
+    }));
+    lines
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn bench_at(threads: usize, particle_steps_per_second: f64) -> BenchResult {
+        BenchResult {
+            backend: "cpu".into(),
+            device: String::new(),
+            threads,
+            particles: 8000,
+            systems: 1,
+            systems_in_engine: 1,
+            steps: 100,
+            seconds: 1.0,
+            particle_steps_per_second,
+            steps_per_second: 0.0,
+            engine_bytes_per_particle: 0.0,
+            peak_rss_bytes: 0,
+            contacts_per_particle: 0.0,
+            dispatches_per_step: 0.0,
+            submits_per_step: 0.0,
+            readback_bytes_per_step: 0.0,
+            list_replays: 0,
+            check_every: 1,
+            phases: None,
+        }
+    }
+
+    #[test]
+    fn scaling_is_speed_up_and_efficiency_against_the_first_bench() {
+        let rows = scaling(&[bench_at(2, 8e6), bench_at(4, 12e6), bench_at(1, 5e6)]);
+        let got: Vec<(usize, f64, f64)> = rows
+            .iter()
+            .map(|r| (r.threads, r.speed_up, r.efficiency))
+            .collect();
+        // 4 threads 1.5x as fast as 2: 75 %; 1 thread 0.625x as fast as 2: 125 %.
+        assert_eq!(got, vec![(2, 1.0, 1.0), (4, 1.5, 0.75), (1, 0.625, 1.25)]);
+        let table = scaling_table(&[bench_at(1, 5e6), bench_at(2, 9e6)]);
+        assert_eq!(table.len(), 3);
+        assert!(
+            table[0].starts_with("scaling against 1 thread(s)"),
+            "{table:?}"
+        );
+        assert!(
+            table[2].contains("1.80x") && table[2].contains("90.0 %"),
+            "{table:?}"
+        );
+    }
+}

@@ -24,14 +24,14 @@ struct Cli {
     command: Command,
 }
 
+/// The engine flags of a command; `T` its `--threads` (one count, or `triax bench`'s list).
 #[derive(Args, Clone)]
-struct Common {
+struct Common<T: Args = Threads> {
     /// Engine: cpu (f64 reference), gpu (wgpu), auto (a real GPU if there is one, else cpu).
     #[arg(long, value_enum, default_value = "auto")]
     backend: Backend,
-    /// CPU threads (0 = all cores). Results do not depend on it.
-    #[arg(long, default_value_t = 0)]
-    threads: usize,
+    #[command(flatten)]
+    threads: T,
     /// GPU adapter whose name contains this text (also TRIAX_ADAPTER), e.g. llvmpipe.
     #[arg(long)]
     adapter: Option<String>,
@@ -40,12 +40,41 @@ struct Common {
     sets: Vec<String>,
 }
 
+/// `--threads` of a command that runs its engines at one thread count.
+#[derive(Args, Clone, Copy)]
+struct Threads {
+    /// CPU threads (0 = all cores). Results do not depend on it.
+    #[arg(long = "threads", default_value_t = 0)]
+    count: usize,
+}
+
+/// `triax bench`'s `--threads`: a bench at each count.
+#[derive(Args, Clone)]
+struct ThreadCounts {
+    /// CPU threads, comma-separated (0 = all cores): a bench at each count and, for several, a
+    /// scaling table (speed-up and parallel efficiency against the first count).
+    #[arg(long = "threads", value_delimiter = ',', default_value = "0")]
+    counts: Vec<usize>,
+}
+
+impl Common<ThreadCounts> {
+    /// The flags at one of the thread counts.
+    fn at(&self, count: usize) -> Common {
+        Common {
+            backend: self.backend,
+            threads: Threads { count },
+            adapter: self.adapter.clone(),
+            sets: self.sets.clone(),
+        }
+    }
+}
+
 impl Common {
     /// The engine every phase of the command uses, decided once (`auto` resolved here, and said).
     fn spec(&self) -> EngineSpec {
         let spec = EngineSpec {
             backend: self.backend,
-            threads: self.threads,
+            threads: self.threads.count,
             adapter: self.adapter.clone(),
         };
         let resolved = spec.resolve();
@@ -137,7 +166,7 @@ enum Command {
         #[arg(long, default_value_t = 1)]
         systems: usize,
         #[command(flatten)]
-        common: Common,
+        common: Common<ThreadCounts>,
     },
     /// Speed against accuracy: CTC of a saved sample at several time steps on each engine, against
     /// the CPU at the finest, and the precision of stored positions under the affine increment.
@@ -261,7 +290,7 @@ fn sweep_to(
     // One run at a time, so that the wall times compare (the jobs are given: no GPU check).
     let local = triax::study::Local::new(
         Some(1),
-        common.threads,
+        common.threads.count,
         common.backend,
         false,
         common.adapter.as_deref(),
@@ -348,7 +377,7 @@ fn study(
         StudyRunner::Local => {
             let local = study::Local::new(
                 jobs,
-                common.threads,
+                common.threads.count,
                 common.backend,
                 common.spec().backend == Backend::Gpu,
                 common.adapter.as_deref(),
@@ -622,35 +651,47 @@ impl BenchBase {
     }
 }
 
-/// `triax bench`: throughput of the shear phase.
+/// `triax bench`: throughput of the shear phase, at each of the thread counts.
 fn bench(
-    common: &Common,
+    common: &Common<ThreadCounts>,
     base: BenchBase,
     steps: u32,
     systems: usize,
     json: Option<&Path>,
 ) -> Result<()> {
     let cfg = Config::load(None, &common.sets)?;
-    let spec = common.spec();
     triax::memory::check_here(base.particles as u64 * systems.max(1) as u64)?;
-    let state = base.state(&cfg, common.threads)?;
+    let counts = &common.threads.counts;
+    let state = base.state(&cfg, counts[0])?;
     let phys = protocol::shear_physics(&cfg);
     let strain = cfg.shear.strain_per_step;
-    let r = bench::run(&spec, &state, phys, strain, 200, steps, systems)?;
-    println!(
-        "bench: {} ({}), {} threads, {} systems ({} in one engine) of {} spheres, {} steps in {:.3} s: {:.3e} particle-steps/s, {:.1} steps/s, {:.0} engine bytes/particle, peak RSS {:.0} bytes/particle, {:.2} contacts/particle, {:.2} dispatches/step, {:.3} submits/step, {:.1} readback bytes/step, list checked every {} steps, {} replays",
-        r.backend, r.device, r.threads, r.systems, r.systems_in_engine, r.particles, r.steps, r.seconds, r.particle_steps_per_second, r.steps_per_second,
-        r.engine_bytes_per_particle, r.peak_rss_bytes as f64 / r.particles as f64, r.contacts_per_particle,
-        r.dispatches_per_step, r.submits_per_step, r.readback_bytes_per_step, r.check_every, r.list_replays
-    );
-    if let Some(p) = &r.phases {
-        println!("bench: {}", p.line());
-        if r.threads > 1 {
-            println!("bench: {}", p.team_line());
+    let mut results = Vec::new();
+    for &count in counts {
+        let spec = common.at(count).spec();
+        let r = bench::run(&spec, &state, phys, strain, 200, steps, systems)?;
+        println!(
+            "bench: {} ({}), {} threads, {} systems ({} in one engine) of {} spheres, {} steps in {:.3} s: {:.3e} particle-steps/s, {:.1} steps/s, {:.0} engine bytes/particle, peak RSS {:.0} bytes/particle, {:.2} contacts/particle, {:.2} dispatches/step, {:.3} submits/step, {:.1} readback bytes/step, list checked every {} steps, {} replays",
+            r.backend, r.device, r.threads, r.systems, r.systems_in_engine, r.particles, r.steps, r.seconds, r.particle_steps_per_second, r.steps_per_second,
+            r.engine_bytes_per_particle, r.peak_rss_bytes as f64 / r.particles as f64, r.contacts_per_particle,
+            r.dispatches_per_step, r.submits_per_step, r.readback_bytes_per_step, r.check_every, r.list_replays
+        );
+        if let Some(p) = &r.phases {
+            println!("bench: {}", p.line());
+            if r.threads > 1 {
+                println!("bench: {}", p.team_line());
+            }
+        }
+        results.push(r);
+    }
+    if results.len() > 1 {
+        for line in bench::scaling_table(&results) {
+            println!("bench: {line}");
         }
     }
-    if let Some(j) = json {
-        output::write_json(j, &r)?;
+    match (json, &results[..]) {
+        (Some(j), [one]) => output::write_json(j, one)?,
+        (Some(j), all) => output::write_json(j, &all)?,
+        (None, _) => {}
     }
     Ok(())
 }

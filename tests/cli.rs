@@ -731,3 +731,52 @@ fn paraview_snapshots_hold_every_sphere_and_leave_the_run_unchanged() {
         "time is the axial strain: {last}"
     );
 }
+
+/// `triax bench --threads 1,2` benches at each count and prints the scaling table: one row a
+/// count, its speed-up the ratio of the two benches' throughputs (as the JSON array has them).
+#[test]
+fn bench_at_several_thread_counts_prints_the_scaling_table() {
+    let d = tmp("bench-scaling");
+    let json = d.join("bench.json");
+    let (ok, out, err) = triax(&[
+        "bench",
+        "--backend",
+        "cpu",
+        "--threads",
+        "1,2",
+        "--sample",
+        concat!(env!("CARGO_MANIFEST_DIR"), "/tests/data/sample1000.bin"),
+        "--particles",
+        "1000",
+        "--steps",
+        "20",
+        "--json",
+        json.to_str().unwrap(),
+    ]);
+    assert!(ok, "{err}");
+    let runs: Vec<serde_json::Value> =
+        serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    let threads: Vec<u64> = runs
+        .iter()
+        .map(|r| r["threads"].as_u64().unwrap())
+        .collect();
+    assert_eq!(threads, [1, 2]);
+    let rate = |r: &serde_json::Value| r["particle_steps_per_second"].as_f64().unwrap();
+    let speed_up = rate(&runs[1]) / rate(&runs[0]);
+    let table: Vec<&str> = out
+        .lines()
+        .skip_while(|l| !l.starts_with("bench: scaling against 1 thread(s)"))
+        .collect();
+    assert_eq!(table.len(), 3, "{out}");
+    assert!(
+        table[1].contains("1.00x") && table[1].contains("100.0 %"),
+        "{out}"
+    );
+    let row = table[2];
+    assert!(row.contains("2 threads"), "{out}");
+    assert!(
+        row.contains(&format!("{speed_up:.2}x")),
+        "{row} against {speed_up}"
+    );
+    assert!(row.contains(&format!("{:.1} %", 50.0 * speed_up)), "{row}");
+}
