@@ -7,6 +7,7 @@
 //! outer one costs its four pairs: most rebuilds are filters of the outer list, and the outer
 //! list is binned again only when it could miss a pair of the inner one.
 
+use super::team::Shards;
 use super::{lane, share, CpuEngine, SpringBlock, CHUNK, IN_CONTACT, SECOND};
 use crate::cell::Cell;
 use crate::contact::LANES;
@@ -151,39 +152,81 @@ impl Bins {
     }
 }
 
+/// Pairs in a chunk of a rebuild's parallel passes over the lists (a multiple of `LANES`, so that
+/// a chunk's springs are whole blocks).
+const LIST_CHUNK: usize = 4096;
+
+/// The springs a rebuild carries over, sorted by pair: random access, so that each chunk of the
+/// new list finds its first old pair by bisection.
+trait Carried: Sync {
+    fn len(&self) -> usize;
+    /// Pair `o`'s (i, j) as one integer, in the same order.
+    fn key(&self, o: usize) -> u64;
+    /// Pair `o`'s spring, if it is in contact.
+    fn spring(&self, o: usize) -> Option<[f64; 3]>;
+}
+
+/// (i, j) as one integer, in (i, j) order.
+fn key(p: [u32; 2]) -> u64 {
+    (p[0] as u64) << 32 | p[1] as u64
+}
+
+impl Carried for [ContactHistory] {
+    fn len(&self) -> usize {
+        <[ContactHistory]>::len(self)
+    }
+    fn key(&self, o: usize) -> u64 {
+        key([self[o].i, self[o].j])
+    }
+    fn spring(&self, o: usize) -> Option<[f64; 3]> {
+        Some(self[o].ft)
+    }
+}
+
+/// The list before a rebuild: its pairs and their springs.
+struct OldList {
+    pairs: Vec<[u32; 2]>,
+    springs: Vec<SpringBlock>,
+}
+
+impl Carried for OldList {
+    fn len(&self) -> usize {
+        self.pairs.len()
+    }
+    fn key(&self, o: usize) -> u64 {
+        key(self.pairs[o])
+    }
+    fn spring(&self, o: usize) -> Option<[f64; 3]> {
+        let block = &self.springs[o / LANES];
+        (block.flags[o % LANES] & IN_CONTACT != 0).then(|| lane(&block.ft, o % LANES))
+    }
+}
+
 impl CpuEngine {
     /// Rebuild the neighbour list, carrying the tangential history of `old` (sorted by (i, j))
     /// into the new list.
     pub(super) fn rebuild(&mut self, old: &[ContactHistory]) {
-        let old = old.iter().map(|h| ([h.i, h.j], h.ft));
         self.rebuild_from(old);
     }
 
     /// Rebuild the neighbour list, carrying the current contacts' springs into it.
     pub(super) fn rebuild_carrying(&mut self) {
-        let (pairs, springs) = (
-            std::mem::take(&mut self.pairs),
-            std::mem::take(&mut self.springs),
-        );
-        let old = pairs.iter().enumerate().filter_map(|(k, &pair)| {
-            let block = &springs[k / LANES];
-            (block.flags[k % LANES] & IN_CONTACT != 0).then(|| (pair, lane(&block.ft, k % LANES)))
-        });
-        self.rebuild_from(old);
+        let old = OldList {
+            pairs: std::mem::take(&mut self.pairs),
+            springs: std::mem::take(&mut self.springs),
+        };
+        self.rebuild_from(&old);
     }
 
-    /// Rebuild the neighbour list, carrying the springs `old` ((i, j) and ft, sorted by (i, j)).
-    fn rebuild_from(&mut self, old: impl Iterator<Item = ([u32; 2], [f64; 3])>) {
+    /// Rebuild the neighbour list, carrying the springs of `old`.
+    fn rebuild_from(&mut self, old: &(impl Carried + ?Sized)) {
         self.list_pairs();
-        self.springs = carry_history(&self.pairs, old);
+        self.carry_history(old);
         // Every output is written by the force pass before anything reads it.
         self.outs
             .resize(self.springs.len() * LANES, Default::default());
         self.adjacency();
         self.chunk_blocks();
-        for m in &mut self.motion {
-            m.disp = [0.0; 3];
-        }
         self.max_disp2 = 0.0;
         self.build_length = self.cell.length;
         self.rebuilds += 1;
@@ -192,17 +235,34 @@ impl CpuEngine {
     /// Every pair (i < j) closer than r_i + r_j + skin, sorted by (i, j), and its CSR by i: the
     /// outer list's pairs that are, the outer list binned again first where it could miss one
     /// (its displacements and strain against the skins' difference, as `ListRule` decides the
-    /// inner list), the same list as binning itself would give.
+    /// inner list), the same list as binning itself would give. The displacements since the
+    /// inner build start again from zero.
     fn list_pairs(&mut self) {
-        let outer = &mut self.outer;
-        let mut max_d2: f64 = 0.0;
-        outer.disp.resize(self.motion.len(), [0.0; 3]);
-        for (d, m) in outer.disp.iter_mut().zip(&self.motion) {
-            for k in 0..3 {
-                d[k] += m.disp[k];
-            }
-            max_d2 = max_d2.max(dot(*d, *d));
+        let n = self.motion.len();
+        self.outer.disp.resize(n, [0.0; 3]);
+        let mut maxima = vec![0.0f64; n.div_ceil(CHUNK)];
+        {
+            let (disp, motion) = (
+                Shards::new(&mut self.outer.disp),
+                Shards::new(&mut self.motion),
+            );
+            let max = Shards::new(&mut maxima);
+            // SAFETY: chunk c touches particles and maximum c alone.
+            self.team.phases([max.len()], &|_, c| unsafe {
+                let r = c * CHUNK..((c + 1) * CHUNK).min(n);
+                let mut m: f64 = 0.0;
+                for (d, mo) in disp.part(r.clone()).iter_mut().zip(motion.part(r)) {
+                    for k in 0..3 {
+                        d[k] += mo.disp[k];
+                    }
+                    mo.disp = [0.0; 3];
+                    m = m.max(dot(*d, *d));
+                }
+                max.part(c..c + 1)[0] = m;
+            });
         }
+        let max_d2 = maxima.into_iter().fold(0.0, f64::max);
+        let outer = &self.outer;
         let rule = ListRule {
             skin: outer.skin - self.phys.skin,
             cutoff: 2.0 * self.max_radius + outer.skin,
@@ -215,30 +275,70 @@ impl CpuEngine {
     }
 
     /// The inner list from the outer one: its pairs within r_i + r_j + skin now (the test
-    /// `Bins::candidates` makes), and their CSR by i.
+    /// `Bins::candidates` makes), and their CSR by i. Each chunk of the outer list is filtered
+    /// into its place in a scratch list, then moved to its place in the list.
     fn filter_outer(&mut self) {
         let (skin, cell) = (self.phys.skin, self.cell);
         let (bodies, radius) = (&self.bodies, &self.radius);
-        // Every outer pair written, the next one over it where it is too far apart: a quarter
-        // of them are, in no order a branch could predict.
+        let outer = &self.outer;
+        let m = outer.pairs.len();
+        let chunks = m.div_ceil(LIST_CHUNK);
+        let mut kept = vec![[0u32; 2]; m];
+        let mut counts = vec![0usize; chunks];
+        {
+            let (from, kept) = (&outer.pairs, Shards::new(&mut kept));
+            let count = Shards::new(&mut counts);
+            // SAFETY: chunk c writes its own pairs and count.
+            self.team.phases([chunks], &|_, c| unsafe {
+                let r = c * LIST_CHUNK..((c + 1) * LIST_CHUNK).min(m);
+                let to = kept.part(r.clone());
+                // Every outer pair written, the next one over it where it is too far apart: a
+                // quarter of them are, in no order a branch could predict.
+                let mut len = 0;
+                for &[a, b] in &from[r] {
+                    let (_, dx) = cell.branch(&bodies[a as usize].s, &bodies[b as usize].s);
+                    let r = radius[a as usize] + radius[b as usize] + skin;
+                    to[len] = [a, b];
+                    len += (dot(dx, dx) < r * r) as usize;
+                }
+                count.part(c..c + 1)[0] = len;
+            });
+        }
+        let starts: Vec<usize> = std::iter::once(0)
+            .chain(counts.iter().scan(0, |at, &k| {
+                *at += k;
+                Some(*at)
+            }))
+            .collect();
+        let n = bodies.len();
         let pairs = &mut self.pairs;
-        pairs.resize(self.outer.pairs.len(), [0; 2]);
-        let mut len = 0;
-        for &[a, b] in &self.outer.pairs {
-            let (_, dx) = cell.branch(&bodies[a as usize].s, &bodies[b as usize].s);
-            let r = radius[a as usize] + radius[b as usize] + skin;
-            pairs[len] = [a, b];
-            len += (dot(dx, dx) < r * r) as usize;
-        }
-        pairs.truncate(len);
-        self.own_start.clear();
-        self.own_start.resize(bodies.len() + 1, 0);
-        for p in pairs.iter() {
-            self.own_start[p[0] as usize + 1] += 1;
-        }
-        for i in 0..bodies.len() {
-            self.own_start[i + 1] += self.own_start[i];
-        }
+        pairs.clear();
+        pairs.resize(starts[chunks], [0; 2]);
+        self.own_start.resize(n + 1, 0);
+        let own = Shards::new(&mut self.own_start);
+        let (kept, to) = (&kept, Shards::new(pairs));
+        // SAFETY: phase 0's chunk c writes its own run of the list; phase 1's chunk c the CSR
+        // of its own particles, reading the list.
+        self.team
+            .phases([chunks, n.div_ceil(CHUNK)], &|p, c| unsafe {
+                match p {
+                    0 => to
+                        .part(starts[c]..starts[c + 1])
+                        .copy_from_slice(&kept[c * LIST_CHUNK..][..counts[c]]),
+                    _ => {
+                        let list = to.all();
+                        let (first, end) = (c * CHUNK, ((c + 1) * CHUNK).min(n));
+                        let mut k = list.partition_point(|p| (p[0] as usize) < first);
+                        for (i, at) in (first..end).zip(own.part(first..end)) {
+                            *at = k as u32;
+                            while k < list.len() && list[k][0] as usize == i {
+                                k += 1;
+                            }
+                        }
+                    }
+                }
+            });
+        self.own_start[n] = self.pairs.len() as u32;
     }
 
     /// Bin the particles and list the outer pairs afresh.
@@ -263,19 +363,28 @@ impl CpuEngine {
                 ends.push(js.len() as u32);
             }
         });
+        // Each share's pairs into its place in the outer list.
+        let mut at = vec![0];
+        for (_, js, _) in &lists {
+            at.push(at.last().unwrap() + js.len());
+        }
         let outer = &mut self.outer;
         outer.pairs.clear();
-        outer.pairs.reserve(lists.iter().map(|l| l.1.len()).sum());
-        let mut i = 0u32;
-        for (_, js, ends) in &lists {
+        outer.pairs.resize(*at.last().unwrap(), [0; 2]);
+        let to = Shards::new(&mut outer.pairs);
+        // SAFETY: share t writes its own run of the list.
+        self.team.phases([lists.len()], &|_, t| unsafe {
+            let (first, js, ends) = &lists[t];
+            let to = to.part(at[t]..at[t + 1]);
             let mut from = 0;
-            for &end in ends {
+            for (o, &end) in ends.iter().enumerate() {
                 let end = end as usize;
-                outer.pairs.extend(js[from..end].iter().map(|&j| [i, j]));
+                for (p, &j) in to[from..end].iter_mut().zip(&js[from..end]) {
+                    *p = [(first + o) as u32, j];
+                }
                 from = end;
-                i += 1;
             }
-        }
+        });
         outer.built = true;
         outer.builds += 1;
         outer.disp.iter_mut().for_each(|d| *d = [0.0; 3]);
@@ -293,60 +402,142 @@ impl CpuEngine {
         self.force_chunks = starts;
     }
 
-    /// Each particle's pairs as its gather adds them (see `CpuEngine::adj`).
+    /// The springs of the new list: both lists are sorted by (i, j), so one merge a chunk of
+    /// the new list, from its first pair's place in the old one, finds every old contact.
+    fn carry_history(&mut self, old: &(impl Carried + ?Sized)) {
+        let pairs = &self.pairs;
+        let m = pairs.len();
+        let mut springs = vec![SpringBlock::default(); m.div_ceil(LANES)];
+        let to = Shards::new(&mut springs);
+        // SAFETY: chunk c writes the blocks of its own pairs.
+        self.team.phases([m.div_ceil(LIST_CHUNK)], &|_, c| unsafe {
+            let (from, end) = (c * LIST_CHUNK, ((c + 1) * LIST_CHUNK).min(m));
+            let blocks = to.part(from / LANES..end.div_ceil(LANES));
+            let first = key(pairs[from]);
+            let (mut lo, mut hi) = (0, old.len());
+            while lo < hi {
+                let mid = (lo + hi) / 2;
+                if old.key(mid) < first {
+                    lo = mid + 1;
+                } else {
+                    hi = mid;
+                }
+            }
+            let mut o = lo;
+            for (k, &pair) in pairs[from..end].iter().enumerate() {
+                let pair = key(pair);
+                while o < old.len() && old.key(o) < pair {
+                    o += 1;
+                }
+                if o < old.len() && old.key(o) == pair {
+                    if let Some(ft) = old.spring(o) {
+                        let b = &mut blocks[k / LANES];
+                        for a in 0..3 {
+                            b.ft[a][k % LANES] = ft[a];
+                        }
+                        b.flags[k % LANES] = IN_CONTACT;
+                    }
+                }
+                // An old contact missing from the new list is farther apart than
+                // r_i + r_j + skin, so it has opened and its spring is rightly forgotten.
+            }
+        });
+        self.springs = springs;
+    }
+
+    /// Each particle's pairs as its gather adds them (see `CpuEngine::adj`): its own pairs, then
+    /// those where it is second in pair order, placed through counts of each share of the
+    /// pairs (a counting sort whose shares run side by side).
     fn adjacency(&mut self) {
         let n = self.bodies.len();
-        let mut second = vec![0u32; n];
-        for p in &self.pairs {
-            second[p[1] as usize] += 1;
-        }
-        self.adj_start.clear();
-        self.adj_start.push(0);
-        for i in 0..n {
-            let own = self.own_start[i + 1] - self.own_start[i];
-            self.adj_start.push(self.adj_start[i] + own + second[i]);
-        }
-        // Where the next first-particle and second-particle entry of each particle goes.
-        let mut first_at: Vec<u32> = self.adj_start[..n].to_vec();
-        for (i, at) in second.iter_mut().enumerate() {
-            *at = self.adj_start[i] + self.own_start[i + 1] - self.own_start[i];
-        }
+        let m = self.pairs.len();
+        let shares = self.threads;
+        let per = share(m, shares);
+        // counts[s * n + j]: the pairs of share s where j is second; then where the next of
+        // them goes in `adj`.
+        let mut counts = vec![0u32; shares * n];
+        self.adj_start.resize(n + 1, 0);
         self.adj.clear();
-        self.adj.resize(2 * self.pairs.len(), 0);
-        for (k, p) in self.pairs.iter().enumerate() {
-            let (i, j) = (p[0] as usize, p[1] as usize);
-            self.adj[first_at[i] as usize] = k as u32;
-            first_at[i] += 1;
-            self.adj[second[j] as usize] = k as u32 | SECOND;
-            second[j] += 1;
+        self.adj.resize(2 * m, 0);
+        let (pairs, own) = (&self.pairs, &self.own_start);
+        let chunks = n.div_ceil(CHUNK);
+        let mut sums = vec![0u32; chunks];
+        {
+            let count = Shards::new(&mut counts);
+            let sum = Shards::new(&mut sums);
+            let start = Shards::new(&mut self.adj_start);
+            // SAFETY: phase 0's share s writes its counts alone; phase 1's chunk c the starts
+            // and sum of its own particles, reading the counts.
+            self.team.phases([shares, chunks], &|p, c| unsafe {
+                match p {
+                    0 => {
+                        let mine = count.part(c * n..(c + 1) * n);
+                        for pair in &pairs[(c * per).min(m)..((c + 1) * per).min(m)] {
+                            mine[pair[1] as usize] += 1;
+                        }
+                    }
+                    _ => {
+                        let (first, end) = (c * CHUNK, ((c + 1) * CHUNK).min(n));
+                        let all = count.all();
+                        let mut total = 0;
+                        for (i, deg) in (first..end).zip(start.part(first..end)) {
+                            let second: u32 = (0..shares).map(|s| all[s * n + i]).sum();
+                            *deg = own[i + 1] - own[i] + second;
+                            total += *deg;
+                        }
+                        sum.part(c..c + 1)[0] = total;
+                    }
+                }
+            });
         }
-    }
-}
-
-/// The springs of the new list `pairs`: both lists are sorted by (i, j), so one merge finds every
-/// old contact.
-fn carry_history(
-    pairs: &[[u32; 2]],
-    old: impl Iterator<Item = ([u32; 2], [f64; 3])>,
-) -> Vec<SpringBlock> {
-    let mut springs = vec![SpringBlock::default(); pairs.len().div_ceil(LANES)];
-    // (i, j) as one integer, in the same order.
-    let key = |p: [u32; 2]| (p[0] as u64) << 32 | p[1] as u64;
-    let mut k = 0;
-    for (pair, ft) in old {
-        let pair = key(pair);
-        while k < pairs.len() && key(pairs[k]) < pair {
-            k += 1;
-        }
-        if k < pairs.len() && key(pairs[k]) == pair {
-            let b = &mut springs[k / LANES];
-            for a in 0..3 {
-                b.ft[a][k % LANES] = ft[a];
+        let mut at = 0;
+        let offsets: Vec<u32> = sums
+            .iter()
+            .map(|&s| {
+                at += s;
+                at - s
+            })
+            .collect();
+        self.adj_start[n] = at;
+        let count = Shards::new(&mut counts);
+        let (start, adj) = (Shards::new(&mut self.adj_start), Shards::new(&mut self.adj));
+        // SAFETY: phase 0's chunk c writes its own particles' starts, own entries and places
+        // (in each share's counts); phase 1's share s writes the second entries of its own
+        // pairs, at places no other share's pairs take, advancing its own counts.
+        self.team.phases([chunks, shares], &|p, c| unsafe {
+            match p {
+                0 => {
+                    let (first, end) = (c * CHUNK, ((c + 1) * CHUNK).min(n));
+                    let mut at = offsets[c];
+                    for (i, s) in (first..end).zip(start.part(first..end)) {
+                        let deg = *s;
+                        *s = at;
+                        let (o0, o1) = (own[i], own[i + 1]);
+                        let entries = adj.part(at as usize..(at + o1 - o0) as usize);
+                        for (e, k) in entries.iter_mut().zip(o0..o1) {
+                            *e = k;
+                        }
+                        let mut next = at + o1 - o0;
+                        for s in 0..shares {
+                            let slot = count.raw().add(s * n + i);
+                            let k = *slot;
+                            *slot = next;
+                            next += k;
+                        }
+                        at += deg;
+                    }
+                }
+                _ => {
+                    let places = count.part(c * n..(c + 1) * n);
+                    let adj = adj.raw();
+                    let from = (c * per).min(m);
+                    for (k, pair) in (from..).zip(&pairs[from..((c + 1) * per).min(m)]) {
+                        let place = &mut places[pair[1] as usize];
+                        adj.add(*place as usize).write(k as u32 | SECOND);
+                        *place += 1;
+                    }
+                }
             }
-            b.flags[k % LANES] = IN_CONTACT;
-        }
-        // An old contact missing from the new list is farther apart than r_i + r_j + skin, so
-        // it has opened and its spring is rightly forgotten.
+        });
     }
-    springs
 }

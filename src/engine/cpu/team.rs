@@ -331,6 +331,15 @@ impl<'a, T> Shards<'a, T> {
         std::slice::from_raw_parts_mut(self.ptr.add(range.start), range.end - range.start)
     }
 
+    /// The first item, for writes to single items.
+    ///
+    /// # Safety
+    /// No other chunk of this phase touches an item written through it.
+    #[inline]
+    pub unsafe fn raw(&self) -> *mut T {
+        self.ptr
+    }
+
     /// Every item, to read.
     ///
     /// # Safety

@@ -108,7 +108,10 @@ fn the_skin_changes_no_bit_of_a_run() {
 }
 
 /// A rebuild that filters the outer list lists exactly the pairs that binning the same state
-/// does, and so does one that bins the outer list first.
+/// does, and so does one that bins the outer list first; on five threads (the rebuild's shares
+/// side by side) it carries every listed contact's spring, its gather order and chunks are the
+/// one-thread engine's, and each particle's gather adds its own pairs, then those where it is
+/// second, in pair order.
 #[test]
 fn a_list_taken_from_the_outer_one_is_the_binned_list() {
     let (s, phys) = sample();
@@ -118,17 +121,38 @@ fn a_list_taken_from_the_outer_one_is_the_binned_list() {
         skin: phys.skin / 20.0,
         ..phys
     };
-    let mut e = CpuEngine::new(&shaken(&s), phys, 2).unwrap();
+    let mut e = CpuEngine::new(&shaken(&s), phys, 5).unwrap();
     let mut filtered = 0;
     for _ in 0..30 {
         e.advance(40, rate).unwrap();
         let builds = e.outer.builds;
+        let before = e.history();
         e.rebuild_carrying();
         filtered += (e.outer.builds == builds) as u32;
+        // Every contact still listed keeps its spring, and no other pair is in contact.
+        let listed = |h: &&crate::engine::ContactHistory| e.pairs.contains(&[h.i, h.j]);
+        let kept: Vec<_> = before.iter().filter(listed).collect();
+        assert!(kept.len() > 1000, "springs carried: {}", kept.len());
+        assert!(kept
+            .iter()
+            .map(|h| (h.i, h.j, h.ft))
+            .eq(e.history().iter().map(|h| (h.i, h.j, h.ft))));
         let binned = CpuEngine::new(&e.state().unwrap(), phys, 1).unwrap();
         assert!(e.pairs.len() > 2000, "a dense sample: {}", e.pairs.len());
         assert_eq!(e.pairs, binned.pairs);
         assert_eq!(e.own_start, binned.own_start);
+        assert_eq!(e.adj_start, binned.adj_start);
+        assert_eq!(e.adj, binned.adj);
+        assert_eq!(e.force_chunks, binned.force_chunks);
+    }
+    for i in 0..e.bodies.len() {
+        let own = e.own_start[i]..e.own_start[i + 1];
+        let second = (0..e.pairs.len() as u32).filter(|&k| e.pairs[k as usize][1] as usize == i);
+        let order: Vec<u32> = own.chain(second.map(|k| k | super::SECOND)).collect();
+        assert_eq!(
+            e.adj[e.adj_start[i] as usize..e.adj_start[i + 1] as usize],
+            order
+        );
     }
     assert!(
         filtered >= 10 && e.outer.builds >= 5,
