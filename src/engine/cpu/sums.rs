@@ -1,6 +1,7 @@
 //! The sums over contacts and particles (`engine::Sums`), added one after the other in pair and
 //! particle order, so that they depend on nothing but the state. GPU twin: engine/gpu/reduce.rs.
 
+use super::team::Shards;
 use super::{lane, larger, CpuEngine, SpringBlock, IN_CONTACT, LANES, SLIDING};
 use crate::cell::Cell;
 use crate::engine::{Sums, Want};
@@ -21,7 +22,7 @@ struct ContactView {
 
 /// `ContactView`s of the `LANES` pairs of one block, computed side by side (the same arithmetic
 /// lane by lane as one at a time, so the same bits), for the sums to add in pair order.
-#[derive(Default)]
+#[derive(Clone, Copy, Default)]
 struct ViewLanes {
     branch: [[f64; LANES]; 3],
     n: [[f64; LANES]; 3],
@@ -94,7 +95,7 @@ impl CpuEngine {
         self.springs
             .iter()
             .enumerate()
-            .filter(|(_, block)| block.flags.iter().any(|f| f & IN_CONTACT != 0))
+            .filter(|(_, block)| in_contact(block))
             .map(|(b, _)| (b, self.view_lanes(b)))
     }
 
@@ -104,8 +105,18 @@ impl CpuEngine {
         let (full, stress) = (want == Want::Full, want == Want::Stress);
         // On one thread: the reading split over two (the servo's sums on one, the fabric on the
         // other) shortened the sums by a few per cent, yet the preparation ran 0.96× as long
-        // without it (4 alternating pairs), so it went.
-        let mut s = self.contact_sums(full);
+        // without it (4 alternating pairs), so it went. A stress reading on several threads
+        // is the same sums in the same order, its terms computed side by side (`team_stress`).
+        #[cfg(target_arch = "x86_64")]
+        let team = !full && self.threads > 1 && std::arch::is_x86_feature_detected!("avx2");
+        #[cfg(not(target_arch = "x86_64"))]
+        let team = false;
+        let (mut s, (net, kinetic)) = match team {
+            #[cfg(target_arch = "x86_64")]
+            // SAFETY: the CPU has AVX2, just checked.
+            true => unsafe { self.team_stress(stress) },
+            _ => (self.contact_sums(full), self.particle_sums(stress)),
+        };
         if full {
             self.strong_weak(&mut s);
         } else {
@@ -113,16 +124,21 @@ impl CpuEngine {
             (s.fabric, s.fabric_strong, s.fabric_weak) = (nan, nan, nan);
             s.elastic_energy = f64::NAN;
         }
-        if stress {
-            s.sum_net_force = f64::NAN;
-        }
+        (s.sum_net_force, s.kinetic_energy) = (net, kinetic);
+        s.check_finite()
+    }
+
+    /// The sums over particles: the net force (NaN for a stress reading, which leaves it out)
+    /// and the kinetic energy, each added in particle order.
+    fn particle_sums(&self, stress: bool) -> (f64, f64) {
+        let (mut net, mut kinetic) = (0.0, 0.0);
         for ((b, m), c) in self.bodies.iter().zip(&self.net).zip(&self.consts) {
             if !stress {
-                s.sum_net_force += norm(m.force);
+                net += norm(m.force);
             }
-            s.kinetic_energy += 0.5 * c.mass * dot(b.v, b.v) + 0.5 * c.inertia * dot(b.w, b.w);
+            kinetic += 0.5 * c.mass * dot(b.v, b.v) + 0.5 * c.inertia * dot(b.w, b.w);
         }
-        s.check_finite()
+        (if stress { f64::NAN } else { net }, kinetic)
     }
 
     /// Contact `c`'s share of the shear servo's sums.
@@ -185,42 +201,138 @@ impl CpuEngine {
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2")]
     unsafe fn stress_sums_avx2(&self) -> Sums {
-        use super::lanes::{lanes_of, rows_of};
-        use std::arch::x86_64::*;
-        let zero = _mm256_setzero_pd();
-        let lanes = |v: &[[f64; LANES]; 3]| {
-            let [x, y, z] = v.map(|c| _mm256_loadu_pd(c.as_ptr()));
-            rows_of([x, y, z, zero])
-        };
-        let (mut force_branch, mut stiffness) = ([zero; 3], zero);
-        let mut s = Sums::default();
-        for (b, views) in self.contact_blocks() {
-            let flags = self.springs[b].flags;
-            let stiff: [[f64; LANES]; 3] = std::array::from_fn(|a| {
-                std::array::from_fn(|l| {
-                    self.law
-                        .affine_stiffness(views.branch[a][l] * views.n[a][l])
-                })
-            });
-            let (branch, stiff) = (lanes(&views.branch), lanes(&stiff));
-            for l in (0..LANES).filter(|&l| flags[l] & IN_CONTACT != 0) {
-                for (a, row) in force_branch.iter_mut().enumerate() {
-                    let f = _mm256_set1_pd(views.f[a][l]);
-                    *row = _mm256_add_pd(*row, _mm256_mul_pd(f, branch[l]));
-                }
-                stiffness = _mm256_add_pd(stiffness, stiff[l]);
-                s.sum_normal_force += views.fn_mag[l];
-                s.max_overlap_ratio = larger(s.max_overlap_ratio, views.overlap_ratio[l]);
-                s.n_contacts += 1;
-            }
+        let mut acc = StressAcc::new();
+        for (b, _) in self
+            .springs
+            .iter()
+            .enumerate()
+            .filter(|(_, s)| in_contact(s))
+        {
+            acc.add(&self.stress_terms(b));
         }
-        let three = |v: __m256d| {
-            let [x, y, z, _] = lanes_of(v);
-            [x, y, z]
+        acc.sums()
+    }
+
+    /// Block `b`'s terms of the stress reading.
+    #[inline(always)]
+    fn stress_terms(&self, b: usize) -> StressTerms {
+        let views = self.view_lanes(b);
+        let stiff = std::array::from_fn(|a| {
+            std::array::from_fn(|l| {
+                self.law
+                    .affine_stiffness(views.branch[a][l] * views.n[a][l])
+            })
+        });
+        StressTerms {
+            flags: self.springs[b].flags,
+            branch: views.branch,
+            f: views.f,
+            stiff,
+            fn_mag: views.fn_mag,
+            overlap_ratio: views.overlap_ratio,
+        }
+    }
+
+    /// The terms of `blocks`' blocks in contact into `slot`, in block order; how many.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    unsafe fn stress_terms_of(
+        &self,
+        blocks: std::ops::Range<usize>,
+        slot: &mut [StressTerms],
+    ) -> usize {
+        let mut len = 0;
+        for b in blocks.filter(|&b| in_contact(&self.springs[b])) {
+            slot[len] = self.stress_terms(b);
+            len += 1;
+        }
+        len
+    }
+
+    /// `stress_sums_avx2` and `particle_sums` on the team: chunks of `SUM_CHUNK` blocks have
+    /// their terms computed by any thread into a ring of slots, and one thread adds them in
+    /// block order as they come (so the same sums in the same order: the same bits), computing
+    /// a chunk itself where no other thread has taken it yet; another thread adds the
+    /// particles' sums first.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    unsafe fn team_stress(&self, stress: bool) -> (Sums, (f64, f64)) {
+        use std::sync::atomic::{AtomicU8, AtomicUsize, Ordering::*};
+        const FREE: u8 = 0;
+        const TAKEN: u8 = 1;
+        const READY: u8 = 2;
+        let blocks = self.springs.len();
+        let chunks = blocks.div_ceil(SUM_CHUNK);
+        let slots = (4 * self.threads).clamp(8, 64);
+        let mut ring = vec![StressTerms::default(); slots * SUM_CHUNK];
+        let mut lens = vec![0usize; slots];
+        let (ring, lens) = (Shards::new(&mut ring), Shards::new(&mut lens));
+        let state: Vec<AtomicU8> = (0..chunks).map(|_| AtomicU8::new(FREE)).collect();
+        // The next chunk a helper tries, and the chunks added so far.
+        let (next, added) = (AtomicUsize::new(0), AtomicUsize::new(0));
+        // Chunk c's terms into its slot; the slot is free (chunk c - slots is added).
+        let fill = |c: usize| {
+            let slot = ring.part(c % slots * SUM_CHUNK..(c % slots + 1) * SUM_CHUNK);
+            let from = c * SUM_CHUNK;
+            lens.part(c % slots..c % slots + 1)[0] =
+                self.stress_terms_of(from..(from + SUM_CHUNK).min(blocks), slot);
         };
-        s.force_branch = force_branch.map(three);
-        s.stiffness = three(stiffness);
-        s
+        let help = || loop {
+            let c = next.fetch_add(1, Relaxed);
+            if c >= chunks {
+                return;
+            }
+            super::team::wait(|| added.load(Acquire) + slots > c);
+            if state[c]
+                .compare_exchange(FREE, TAKEN, Acquire, Relaxed)
+                .is_ok()
+            {
+                fill(c);
+                state[c].store(READY, Release);
+            }
+        };
+        let mut sums = Sums::default();
+        let mut particles = [(0.0, 0.0)];
+        let (out, part) = (
+            Shards::new(std::slice::from_mut(&mut sums)),
+            Shards::new(&mut particles),
+        );
+        // SAFETY (the three parts): the adder reads a slot once its chunk is ready and frees it
+        // after; a helper fills a slot only once the chunk that last held it is added, and only
+        // a chunk it has taken from FREE; the particle sums are written once.
+        self.team.phases([self.threads], &|_, p| match p {
+            0 => {
+                let mut acc = StressAcc::new();
+                let take = |c: usize| {
+                    let ok = state[c]
+                        .compare_exchange(FREE, TAKEN, Acquire, Relaxed)
+                        .is_ok();
+                    if ok {
+                        fill(c);
+                        state[c].store(READY, Release);
+                    }
+                    ok
+                };
+                for c in 0..chunks {
+                    // While chunk c is another's, fill the free chunk farthest ahead in the
+                    // ring (the one the others will reach last).
+                    super::team::wait(|| {
+                        let _ = take(c) || (c + 1..(c + slots).min(chunks)).rev().any(take);
+                        state[c].load(Acquire) == READY
+                    });
+                    let len = lens.read(c % slots..c % slots + 1)[0];
+                    acc.add_all(ring.read(c % slots * SUM_CHUNK..c % slots * SUM_CHUNK + len));
+                    added.store(c + 1, Release);
+                }
+                out.part(0..1)[0] = acc.sums();
+            }
+            1 => {
+                part.part(0..1)[0] = self.particle_sums(stress);
+                help();
+            }
+            _ => help(),
+        });
+        (sums, particles[0])
     }
 
     /// Each contact's terms added in pair order.
@@ -261,6 +373,95 @@ impl CpuEngine {
                     }
                 }
             }
+        }
+    }
+}
+
+/// Whether a block has a pair in contact.
+#[inline(always)]
+fn in_contact(block: &SpringBlock) -> bool {
+    block.flags.iter().any(|f| f & IN_CONTACT != 0)
+}
+
+/// Blocks in a chunk of the stress reading on the team (`CpuEngine::team_stress`).
+const SUM_CHUNK: usize = 32;
+
+/// One block's terms of the stress reading: what it adds of its views, and each lane's affine
+/// stiffness.
+#[derive(Clone, Copy, Default)]
+struct StressTerms {
+    flags: [u8; LANES],
+    branch: [[f64; LANES]; 3],
+    f: [[f64; LANES]; 3],
+    stiff: [[f64; LANES]; 3],
+    fn_mag: [f64; LANES],
+    overlap_ratio: [f64; LANES],
+}
+
+/// The stress reading's running sums: the stress and stiffness rows as vectors.
+#[cfg(target_arch = "x86_64")]
+struct StressAcc {
+    force_branch: [std::arch::x86_64::__m256d; 3],
+    stiffness: std::arch::x86_64::__m256d,
+    s: Sums,
+}
+
+#[cfg(target_arch = "x86_64")]
+impl StressAcc {
+    /// # Safety
+    /// The CPU has AVX2 (as for every method).
+    #[target_feature(enable = "avx2")]
+    unsafe fn new() -> Self {
+        use std::arch::x86_64::*;
+        StressAcc {
+            force_branch: [_mm256_setzero_pd(); 3],
+            stiffness: _mm256_setzero_pd(),
+            s: Sums::default(),
+        }
+    }
+
+    /// A block's contacts, lane by lane.
+    #[target_feature(enable = "avx2")]
+    #[inline]
+    unsafe fn add(&mut self, t: &StressTerms) {
+        use super::lanes::rows_of;
+        use std::arch::x86_64::*;
+        let lanes = |v: &[[f64; LANES]; 3]| {
+            let [x, y, z] = v.map(|c| _mm256_loadu_pd(c.as_ptr()));
+            rows_of([x, y, z, _mm256_setzero_pd()])
+        };
+        let (views, s) = (t, &mut self.s);
+        let (branch, stiff) = (lanes(&views.branch), lanes(&t.stiff));
+        for l in (0..LANES).filter(|&l| t.flags[l] & IN_CONTACT != 0) {
+            for (a, row) in self.force_branch.iter_mut().enumerate() {
+                let f = _mm256_set1_pd(views.f[a][l]);
+                *row = _mm256_add_pd(*row, _mm256_mul_pd(f, branch[l]));
+            }
+            self.stiffness = _mm256_add_pd(self.stiffness, stiff[l]);
+            s.sum_normal_force += views.fn_mag[l];
+            s.max_overlap_ratio = larger(s.max_overlap_ratio, views.overlap_ratio[l]);
+            s.n_contacts += 1;
+        }
+    }
+
+    #[target_feature(enable = "avx2")]
+    unsafe fn add_all(&mut self, terms: &[StressTerms]) {
+        for t in terms {
+            self.add(t);
+        }
+    }
+
+    #[target_feature(enable = "avx2")]
+    unsafe fn sums(self) -> Sums {
+        use super::lanes::lanes_of;
+        let three = |v| {
+            let [x, y, z, _] = lanes_of(v);
+            [x, y, z]
+        };
+        Sums {
+            force_branch: self.force_branch.map(three),
+            stiffness: three(self.stiffness),
+            ..self.s
         }
     }
 }

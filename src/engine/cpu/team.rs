@@ -171,7 +171,7 @@ pub struct Team {
     shared: Arc<Shared>,
     workers: Vec<JoinHandle<()>>,
     /// Rounds published so far.
-    rounds: std::cell::Cell<u64>,
+    rounds: AtomicU64,
 }
 
 impl Team {
@@ -261,10 +261,10 @@ impl Team {
         for d in &s.done {
             d.0.store(0, Relaxed);
         }
-        self.rounds.set(self.rounds.get() + 1);
+        let round = self.rounds.fetch_add(1, Relaxed) + 1;
         s.published.store(s.now(), Relaxed);
         // SeqCst: after the round's set-up for whoever sees it open; before `sleeping` is read.
-        s.open.store(self.rounds.get(), SeqCst);
+        s.open.store(round, SeqCst);
         if s.sleeping.load(SeqCst) > 0 {
             for w in &self.workers {
                 w.thread().unpark();
@@ -272,12 +272,12 @@ impl Team {
         }
         let mut ends = [Instant::now(); N];
         s.shares[0].clock.late.store(0, Relaxed);
-        s.shares[0].clock.round.store(self.rounds.get(), Relaxed);
+        s.shares[0].clock.round.store(round, Relaxed);
         // SAFETY: only read while the round is open.
         s.take_part(0, unsafe { &(*s.round.get()).unwrap() }, &mut ends);
         s.open.store(CLOSED, SeqCst);
         wait(|| s.inside.load(SeqCst) == 0);
-        s.add_times(self.rounds.get(), N, s.now(), times);
+        s.add_times(round, N, s.now(), times);
         if s.panicked.swap(false, SeqCst) {
             panic!("a CPU engine thread panicked");
         }
@@ -340,6 +340,16 @@ impl<'a, T> Shards<'a, T> {
         self.ptr
     }
 
+    /// Items `range`, to read.
+    ///
+    /// # Safety
+    /// No chunk writes them while the slice is in use.
+    #[inline]
+    pub unsafe fn read(&self, range: std::ops::Range<usize>) -> &[T] {
+        assert!(range.start <= range.end && range.end <= self.len);
+        std::slice::from_raw_parts(self.ptr.add(range.start), range.end - range.start)
+    }
+
     /// Every item, to read.
     ///
     /// # Safety
@@ -365,7 +375,7 @@ impl Drop for Team {
 }
 
 /// Wait on `done`: spin (see `Spin`), then yield between checks.
-fn wait(done: impl Fn() -> bool) {
+pub(super) fn wait(done: impl Fn() -> bool) {
     let mut spin = Spin::new();
     while !done() {
         if !spin.more() {

@@ -24,14 +24,14 @@ fn shaken(s: &State) -> State {
 /// What a run leaves: the final state, forces, full sums, every reading and the list builds.
 type Outcome = (State, Vec<[f64; 3]>, Sums, Vec<Sums>, u64);
 
-/// 300 steps at `rate` in intervals of 10, each with a servo reading (as a run takes them), on
-/// `threads` threads.
+/// 300 steps at `rate` in intervals of 10, each with a servo or a stress reading in turn (as the
+/// preparation and a shear take them), on `threads` threads.
 fn run(s: &State, phys: Physics, threads: usize, rate: [f64; 3]) -> Outcome {
     let mut e = CpuEngine::new(s, phys, threads).unwrap();
     let mut readings = Vec::new();
-    for _ in 0..30 {
+    for k in 0..30 {
         e.advance(10, rate).unwrap();
-        e.request_sums(Want::Servo).unwrap();
+        e.request_sums([Want::Servo, Want::Stress][k % 2]).unwrap();
         readings.push(e.take_sums().unwrap().0);
     }
     let f = e.forces().unwrap().0;
