@@ -186,6 +186,8 @@ pub struct CpuEngine {
     groups: Vec<PassOut>,
     /// Where the steps and readings spent their time.
     times: PhaseTimes,
+    /// The ring of a stress reading on the team (`sums.rs`), kept from reading to reading.
+    ring: std::sync::Mutex<Vec<sums::StressTerms>>,
 }
 
 impl CpuEngine {
@@ -251,6 +253,7 @@ impl CpuEngine {
             fire_last: FireSums::default(),
             groups: Vec::new(),
             times: PhaseTimes::default(),
+            ring: Default::default(),
         };
         e.check_cell()?;
         e.rebuild(&state.contacts);

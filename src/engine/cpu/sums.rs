@@ -108,7 +108,10 @@ impl CpuEngine {
         // without it (4 alternating pairs), so it went. A stress reading on several threads
         // is the same sums in the same order, its terms computed side by side (`team_stress`).
         #[cfg(target_arch = "x86_64")]
-        let team = !full && self.threads > 1 && std::arch::is_x86_feature_detected!("avx2");
+        let team = !full
+            && self.threads > 1
+            && self.springs.len() >= TEAM_BLOCKS
+            && std::arch::is_x86_feature_detected!("avx2");
         #[cfg(not(target_arch = "x86_64"))]
         let team = false;
         let (mut s, (net, kinetic)) = match team {
@@ -252,7 +255,7 @@ impl CpuEngine {
     /// `stress_sums_avx2` and `particle_sums` on the team: chunks of `SUM_CHUNK` blocks have
     /// their terms computed by any thread into a ring of slots, and one thread adds them in
     /// block order as they come (so the same sums in the same order: the same bits), computing
-    /// a chunk itself where no other thread has taken it yet; another thread adds the
+    /// its next chunk itself where no other thread has taken it; another thread adds the
     /// particles' sums first.
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2")]
@@ -264,31 +267,41 @@ impl CpuEngine {
         let blocks = self.springs.len();
         let chunks = blocks.div_ceil(SUM_CHUNK);
         let slots = (4 * self.threads).clamp(8, 64);
-        let mut ring = vec![StressTerms::default(); slots * SUM_CHUNK];
+        // Kept from reading to reading; a slot's terms are written before they are read.
+        let mut ring = std::mem::take(&mut *self.ring.lock().unwrap());
+        ring.resize(slots * SUM_CHUNK, StressTerms::default());
         let mut lens = vec![0usize; slots];
-        let (ring, lens) = (Shards::new(&mut ring), Shards::new(&mut lens));
+        let (slot, lens) = (Shards::new(&mut ring), Shards::new(&mut lens));
         let state: Vec<AtomicU8> = (0..chunks).map(|_| AtomicU8::new(FREE)).collect();
-        // The next chunk a helper tries, and the chunks added so far.
-        let (next, added) = (AtomicUsize::new(0), AtomicUsize::new(0));
+        // The chunks added so far.
+        let added = AtomicUsize::new(0);
         // Chunk c's terms into its slot; the slot is free (chunk c - slots is added).
         let fill = |c: usize| {
-            let slot = ring.part(c % slots * SUM_CHUNK..(c % slots + 1) * SUM_CHUNK);
             let from = c * SUM_CHUNK;
+            let slot = slot.part(c % slots * SUM_CHUNK..(c % slots + 1) * SUM_CHUNK);
             lens.part(c % slots..c % slots + 1)[0] =
                 self.stress_terms_of(from..(from + SUM_CHUNK).min(blocks), slot);
         };
+        // A helper fills the free chunk farthest ahead in the ring, so that the adder, which
+        // takes its next chunk itself where it is free, meets a helper's chunk late, when it
+        // is most likely done (a helper without a core holds it up only there).
         let help = || loop {
-            let c = next.fetch_add(1, Relaxed);
-            if c >= chunks {
+            let from = added.load(Acquire);
+            if from >= chunks {
                 return;
             }
-            super::team::wait(|| added.load(Acquire) + slots > c);
-            if state[c]
-                .compare_exchange(FREE, TAKEN, Acquire, Relaxed)
-                .is_ok()
-            {
-                fill(c);
-                state[c].store(READY, Release);
+            let window = from..(from + slots).min(chunks);
+            let free = |&c: &usize| {
+                state[c]
+                    .compare_exchange(FREE, TAKEN, Acquire, Relaxed)
+                    .is_ok()
+            };
+            match window.rev().find(free) {
+                Some(c) => {
+                    fill(c);
+                    state[c].store(READY, Release);
+                }
+                None => super::team::wait(|| added.load(Acquire) != from),
             }
         };
         let mut sums = Sums::default();
@@ -303,25 +316,17 @@ impl CpuEngine {
         self.team.phases([self.threads], &|_, p| match p {
             0 => {
                 let mut acc = StressAcc::new();
-                let take = |c: usize| {
-                    let ok = state[c]
-                        .compare_exchange(FREE, TAKEN, Acquire, Relaxed)
-                        .is_ok();
-                    if ok {
-                        fill(c);
-                        state[c].store(READY, Release);
-                    }
-                    ok
-                };
                 for c in 0..chunks {
-                    // While chunk c is another's, fill the free chunk farthest ahead in the
-                    // ring (the one the others will reach last).
-                    super::team::wait(|| {
-                        let _ = take(c) || (c + 1..(c + slots).min(chunks)).rev().any(take);
-                        state[c].load(Acquire) == READY
-                    });
+                    if state[c]
+                        .compare_exchange(FREE, TAKEN, Acquire, Relaxed)
+                        .is_ok()
+                    {
+                        fill(c);
+                    } else {
+                        super::team::wait(|| state[c].load(Acquire) == READY);
+                    }
                     let len = lens.read(c % slots..c % slots + 1)[0];
-                    acc.add_all(ring.read(c % slots * SUM_CHUNK..c % slots * SUM_CHUNK + len));
+                    acc.add_all(slot.read(c % slots * SUM_CHUNK..c % slots * SUM_CHUNK + len));
                     added.store(c + 1, Release);
                 }
                 out.part(0..1)[0] = acc.sums();
@@ -332,6 +337,7 @@ impl CpuEngine {
             }
             _ => help(),
         });
+        *self.ring.lock().unwrap() = ring;
         (sums, particles[0])
     }
 
@@ -386,10 +392,15 @@ fn in_contact(block: &SpringBlock) -> bool {
 /// Blocks in a chunk of the stress reading on the team (`CpuEngine::team_stress`).
 const SUM_CHUNK: usize = 32;
 
+/// Blocks from which a stress reading is taken on the team: on two threads (2026-12-24, the
+/// committed sample tiled), a reading of 7634 blocks took 120 µs against 194 µs on one, while
+/// one of 955 blocks did not gain from the second thread.
+pub(super) const TEAM_BLOCKS: usize = 2048;
+
 /// One block's terms of the stress reading: what it adds of its views, and each lane's affine
 /// stiffness.
 #[derive(Clone, Copy, Default)]
-struct StressTerms {
+pub(super) struct StressTerms {
     flags: [u8; LANES],
     branch: [[f64; LANES]; 3],
     f: [[f64; LANES]; 3],

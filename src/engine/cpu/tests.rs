@@ -318,3 +318,31 @@ fn each_contact_adds_a_unit_normal_and_the_stress_of_a_packing_at_rest_is_symmet
         assert!(sums.stiffness.iter().all(|&k| k > 0.0));
     }
 }
+
+/// A stress or servo reading large enough to be taken on the team (the sample tiled to 8000
+/// spheres) is the one-thread reading to the bit, on two and three threads, reading after
+/// reading (so whichever thread computes a chunk's terms, and whenever).
+#[test]
+fn a_reading_taken_on_the_team_is_the_one_thread_reading() {
+    let (s, phys) = sample();
+    let s = crate::bench::tile(&shaken(&s), 2);
+    let rate = [-0.5 * s.cell.length[0], 0.0, 0.0];
+    let readings = |threads: usize| {
+        let mut e = CpuEngine::new(&s, phys, threads).unwrap();
+        assert!(e.springs.len() >= super::sums::TEAM_BLOCKS);
+        let mut out = Vec::new();
+        for k in 0..12 {
+            e.advance(3, rate).unwrap();
+            out.push(e.all_sums([Want::Stress, Want::Servo][k % 2]).unwrap());
+        }
+        out
+    };
+    let one = readings(1);
+    for threads in [2, 3] {
+        let other = readings(threads);
+        assert!(
+            one.iter().zip(&other).all(|(a, b)| same_bits(a, b)),
+            "{threads} threads"
+        );
+    }
+}
