@@ -8,7 +8,7 @@
 //! list is binned again only when it could miss a pair of the inner one.
 
 use super::team::Shards;
-use super::{lane, share, CpuEngine, SpringBlock, CHUNK, IN_CONTACT, SECOND};
+use super::{lane, share, CpuEngine, SpringBlock, IN_CONTACT, SECOND};
 use crate::cell::Cell;
 use crate::contact::LANES;
 use crate::engine::{strain_since, ContactHistory, ListRule};
@@ -238,9 +238,9 @@ impl CpuEngine {
     /// inner list), the same list as binning itself would give. The displacements since the
     /// inner build start again from zero.
     fn list_pairs(&mut self) {
-        let n = self.motion.len();
+        let (n, chunk) = (self.motion.len(), self.chunk);
         self.outer.disp.resize(n, [0.0; 3]);
-        let mut maxima = vec![0.0f64; n.div_ceil(CHUNK)];
+        let mut maxima = vec![0.0f64; self.chunks()];
         {
             let (disp, motion) = (
                 Shards::new(&mut self.outer.disp),
@@ -249,7 +249,7 @@ impl CpuEngine {
             let max = Shards::new(&mut maxima);
             // SAFETY: chunk c touches particles and maximum c alone.
             self.team.phases([max.len()], &|_, c| unsafe {
-                let r = c * CHUNK..((c + 1) * CHUNK).min(n);
+                let r = c * chunk..((c + 1) * chunk).min(n);
                 let mut m: f64 = 0.0;
                 for (d, mo) in disp.part(r.clone()).iter_mut().zip(motion.part(r)) {
                     for k in 0..3 {
@@ -310,7 +310,7 @@ impl CpuEngine {
                 Some(*at)
             }))
             .collect();
-        let n = bodies.len();
+        let (n, chunk, particle_chunks) = (bodies.len(), self.chunk, self.chunks());
         let pairs = &mut self.pairs;
         pairs.clear();
         pairs.resize(starts[chunks], [0; 2]);
@@ -319,25 +319,24 @@ impl CpuEngine {
         let (kept, to) = (&kept, Shards::new(pairs));
         // SAFETY: phase 0's chunk c writes its own run of the list; phase 1's chunk c the CSR
         // of its own particles, reading the list.
-        self.team
-            .phases([chunks, n.div_ceil(CHUNK)], &|p, c| unsafe {
-                match p {
-                    0 => to
-                        .part(starts[c]..starts[c + 1])
-                        .copy_from_slice(&kept[c * LIST_CHUNK..][..counts[c]]),
-                    _ => {
-                        let list = to.all();
-                        let (first, end) = (c * CHUNK, ((c + 1) * CHUNK).min(n));
-                        let mut k = list.partition_point(|p| (p[0] as usize) < first);
-                        for (i, at) in (first..end).zip(own.part(first..end)) {
-                            *at = k as u32;
-                            while k < list.len() && list[k][0] as usize == i {
-                                k += 1;
-                            }
+        self.team.phases([chunks, particle_chunks], &|p, c| unsafe {
+            match p {
+                0 => to
+                    .part(starts[c]..starts[c + 1])
+                    .copy_from_slice(&kept[c * LIST_CHUNK..][..counts[c]]),
+                _ => {
+                    let list = to.all();
+                    let (first, end) = (c * chunk, ((c + 1) * chunk).min(n));
+                    let mut k = list.partition_point(|p| (p[0] as usize) < first);
+                    for (i, at) in (first..end).zip(own.part(first..end)) {
+                        *at = k as u32;
+                        while k < list.len() && list[k][0] as usize == i {
+                            k += 1;
                         }
                     }
                 }
-            });
+            }
+        });
         self.own_start[n] = self.pairs.len() as u32;
     }
 
@@ -396,7 +395,7 @@ impl CpuEngine {
     fn chunk_blocks(&mut self) {
         let n = self.bodies.len();
         let starts: Vec<u32> = (0..self.chunks())
-            .map(|c| self.own_start[(c * CHUNK).min(n)] / LANES as u32)
+            .map(|c| self.own_start[(c * self.chunk).min(n)] / LANES as u32)
             .chain([self.springs.len() as u32])
             .collect();
         self.force_chunks = starts;
@@ -460,7 +459,7 @@ impl CpuEngine {
         self.adj.clear();
         self.adj.resize(2 * m, 0);
         let (pairs, own) = (&self.pairs, &self.own_start);
-        let chunks = n.div_ceil(CHUNK);
+        let (chunk, chunks) = (self.chunk, self.chunks());
         let mut sums = vec![0u32; chunks];
         {
             let count = Shards::new(&mut counts);
@@ -477,7 +476,7 @@ impl CpuEngine {
                         }
                     }
                     _ => {
-                        let (first, end) = (c * CHUNK, ((c + 1) * CHUNK).min(n));
+                        let (first, end) = (c * chunk, ((c + 1) * chunk).min(n));
                         let all = count.all();
                         let mut total = 0;
                         for (i, deg) in (first..end).zip(start.part(first..end)) {
@@ -507,7 +506,7 @@ impl CpuEngine {
         self.team.phases([chunks, shares], &|p, c| unsafe {
             match p {
                 0 => {
-                    let (first, end) = (c * CHUNK, ((c + 1) * CHUNK).min(n));
+                    let (first, end) = (c * chunk, ((c + 1) * chunk).min(n));
                     let mut at = offsets[c];
                     for (i, s) in (first..end).zip(start.part(first..end)) {
                         let deg = *s;

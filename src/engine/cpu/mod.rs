@@ -86,10 +86,18 @@ struct PairOut {
     n_cross_ft: [f64; 4],
 }
 
-/// Particles in a chunk of the passes (`team::Team::phases`): whole FIRE groups, whose sums the
-/// particle pass adds group by group; a few µs of work, so that a thread that finds its share
-/// done takes over the rest of a late one's in small pieces.
-const CHUNK: usize = 2 * FIRE_GROUP;
+/// Chunks of the passes (`team::Team::phases`) a thread's share holds, about: enough that a
+/// thread that finds its share done takes over the rest of a late one's in small pieces, few
+/// enough that a chunk's fixed cost stays out of sight (on one thread, 128-sphere chunks ran
+/// the particle pass of 8000 spheres about 3 % slower than one chunk, 2026-12-24).
+const CHUNKS_A_SHARE: usize = 16;
+
+/// Particles in a chunk of the passes for `n` particles on `threads` threads: whole FIRE groups
+/// (whose sums the particle pass adds group by group), at least two.
+fn chunk_size(n: usize, threads: usize) -> usize {
+    let groups = n / (FIRE_GROUP * CHUNKS_A_SHARE * threads.max(1));
+    groups.max(2) * FIRE_GROUP
+}
 
 /// Items a thread takes when `items` are shared out in contiguous runs among `threads`.
 fn share(items: usize, threads: usize) -> usize {
@@ -177,6 +185,8 @@ pub struct CpuEngine {
     /// (and their pairs) first, then what is left of the others'.
     team: team::Team,
     threads: usize,
+    /// Particles a chunk of the passes (`chunk_size`).
+    chunk: usize,
     /// Sums asked for by `request_sums`, oldest first.
     requested: std::collections::VecDeque<(Sums, Cell)>,
     /// The minimiser's state and the sums of the last kick (`Physics::fire`).
@@ -248,6 +258,7 @@ impl CpuEngine {
             replays: 0,
             team,
             threads,
+            chunk: chunk_size(n, threads),
             requested: Default::default(),
             fire: phys.fire.as_ref().map(FireState::new),
             fire_last: FireSums::default(),
@@ -361,7 +372,7 @@ impl CpuEngine {
 
     /// Chunks of the passes.
     fn chunks(&self) -> usize {
-        self.bodies.len().div_ceil(CHUNK)
+        self.bodies.len().div_ceil(self.chunk)
     }
 
     /// The step's two passes, in one round of the team: every pair's force (its first phase),
@@ -387,6 +398,7 @@ impl CpuEngine {
                 kicks: &self.kicks,
                 cell: self.cell,
                 dt,
+                chunk: self.chunk,
             },
             length_rate,
             fire,

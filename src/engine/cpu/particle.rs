@@ -2,7 +2,7 @@
 //! mixing in a minimisation) and the drift.
 
 use super::team::Shards;
-use super::{larger, Body, Motion, Net, PairOut, PassOut, CHUNK, SECOND};
+use super::{larger, Body, Motion, Net, PairOut, PassOut, SECOND};
 use crate::cell::Cell;
 use crate::engine::{FireStep, FireSums, Kick, FIRE_GROUP};
 use crate::vec3::*;
@@ -249,9 +249,10 @@ impl Gather<'_> {
     }
 }
 
-/// The particle pass in chunks: chunk c moves particles `c * CHUNK..(c + 1) * CHUNK` (whole
+/// The particle pass in chunks: chunk c moves particles `c * chunk..(c + 1) * chunk` (whole
 /// FIRE groups, each group's output into its slot of `groups`).
 pub(super) struct ParticleChunks<'a> {
+    chunk: usize,
     bodies: Shards<'a, Body>,
     motion: Shards<'a, Motion>,
     net: Shards<'a, Net>,
@@ -273,6 +274,7 @@ impl<'a> ParticleChunks<'a> {
         e.groups
             .resize(e.motion.len().div_ceil(FIRE_GROUP), PassOut::default());
         ParticleChunks {
+            chunk: e.chunk,
             bodies: e.bodies,
             motion: Shards::new(e.motion),
             net: Shards::new(e.net),
@@ -304,7 +306,7 @@ impl<'a> ParticleChunks<'a> {
     /// chunk `c` runs once.
     pub(super) unsafe fn run(&self, outs: &Shards<PairOut>, c: usize) {
         let n = self.motion.len();
-        let (from, to) = (c * CHUNK, ((c + 1) * CHUNK).min(n));
+        let (from, to) = (c * self.chunk, ((c + 1) * self.chunk).min(n));
         let gather = Gather {
             outs: outs.all(),
             ..self.gather
@@ -336,6 +338,8 @@ pub(super) struct Moving<'a> {
     pub(super) kicks: &'a [[Kick; 2]],
     pub(super) cell: Cell,
     pub(super) dt: f64,
+    /// Particles a chunk (`CpuEngine::chunk`).
+    pub(super) chunk: usize,
 }
 
 impl PassOut {
