@@ -19,7 +19,8 @@ pub use team::{capped as capped_threads, cores};
 
 use super::{
     strain_ahead, strain_since, BodyConstants, ContactHistory, Counters, Engine, EngineInfo,
-    FireState, FireSums, Kick, ListRule, ListSchedule, PhaseTimes, Physics, State, Sums, Want,
+    FireState, FireStep, FireSums, Kick, ListRule, ListSchedule, PhaseTimes, Physics, State, Sums,
+    Want, FIRE_GROUP,
 };
 use crate::cell::Cell;
 use crate::contact::{ContactLaw, LANES};
@@ -87,6 +88,19 @@ struct PairOut {
     n_cross_ft: [f64; 4],
 }
 
+/// Chunks of the passes (`team::Team::phases`) a thread's share holds, about: enough that a
+/// thread that finds its share done takes over the rest of a late one's in small pieces, few
+/// enough that a chunk's fixed cost stays out of sight (on one thread, 128-sphere chunks ran
+/// the particle pass of 8000 spheres about 3 % slower than one chunk, 2026-12-24).
+const CHUNKS_A_SHARE: usize = 16;
+
+/// Particles in a chunk of the passes for `n` particles on `threads` threads: whole FIRE groups
+/// (whose sums the particle pass adds group by group), at least two.
+fn chunk_size(n: usize, threads: usize) -> usize {
+    let groups = n / (FIRE_GROUP * CHUNKS_A_SHARE * threads.max(1));
+    groups.max(2) * FIRE_GROUP
+}
+
 /// Items a thread takes when `items` are shared out in contiguous runs among `threads`.
 fn share(items: usize, threads: usize) -> usize {
     items.div_ceil(threads).max(1)
@@ -148,6 +162,11 @@ pub struct CpuEngine {
     /// that the gather is one loop.
     adj_start: Vec<u32>,
     adj: Vec<u32>,
+    /// The blocks of each chunk of the force pass: chunk c evaluates blocks
+    /// `force_chunks[c]..force_chunks[c + 1]`, those of the pairs whose first particle is in
+    /// chunk c of the particle pass (so that one thread's share of both touches the same
+    /// particles).
+    force_chunks: Vec<u32>,
     /// The outer list the rebuilds take their pairs from (list.rs).
     outer: list::Outer,
     /// Cell lengths at the last build, for the affine part of the rebuild criterion.
@@ -164,9 +183,12 @@ pub struct CpuEngine {
     schedule: ListSchedule,
     /// Guards that fired between decisions (see `ListRule`).
     replays: u64,
-    /// The threads of the passes: each takes a contiguous share of the pairs and particles.
+    /// The threads of the passes: each takes the chunks of its contiguous share of the particles
+    /// (and their pairs) first, then what is left of the others'.
     team: team::Team,
     threads: usize,
+    /// Particles a chunk of the passes (`chunk_size`).
+    chunk: usize,
     /// Sums asked for by `request_sums`, oldest first.
     requested: std::collections::VecDeque<(Sums, Cell)>,
     /// The minimiser's state and the sums of the last kick (`Physics::fire`).
@@ -176,6 +198,8 @@ pub struct CpuEngine {
     groups: Vec<PassOut>,
     /// Where the steps and readings spent their time.
     times: PhaseTimes,
+    /// The ring of a stress reading on the team (`sums.rs`), kept from reading to reading.
+    ring: std::sync::Mutex<Vec<sums::StressTerms>>,
 }
 
 impl CpuEngine {
@@ -224,6 +248,7 @@ impl CpuEngine {
             own_start: Vec::new(),
             adj_start: Vec::new(),
             adj: Vec::new(),
+            force_chunks: Vec::new(),
             outer: list::Outer::new(phys.skin, state.max_radius()),
             build_length: state.cell.length,
             max_radius: state.max_radius(),
@@ -235,11 +260,13 @@ impl CpuEngine {
             replays: 0,
             team,
             threads,
+            chunk: chunk_size(n, threads),
             requested: Default::default(),
             fire: phys.fire.as_ref().map(FireState::new),
             fire_last: FireSums::default(),
             groups: Vec::new(),
             times: PhaseTimes::default(),
+            ring: Default::default(),
         };
         e.check_cell()?;
         e.rebuild(&state.contacts);
@@ -328,9 +355,8 @@ impl CpuEngine {
             (Some(state), Some(params)) => Some(state.next(params, self.fire_last)),
             _ => None,
         };
-        self.force_pass(length_rate, self.phys.dt);
-        let t2 = Instant::now();
-        let pass = self.particle_pass(length_rate, fire, last);
+        let [t2, _] = self.passes(length_rate, fire, last);
+        let pass = PassOut::combine(&self.groups);
         self.max_disp2 = pass.max_d2;
         self.max_v2 = self.max_v2.max(pass.max_v2);
         self.max_dv2 = self.max_dv2.max(pass.max_dv2);
@@ -344,6 +370,66 @@ impl CpuEngine {
         self.times.particle += (t3 - t2).as_secs_f64();
         self.times.steps += 1;
         Ok(())
+    }
+
+    /// Chunks of the passes.
+    fn chunks(&self) -> usize {
+        self.bodies.len().div_ceil(self.chunk)
+    }
+
+    /// The step's two passes, in one round of the team: every pair's force (its first phase),
+    /// then every particle's gather, kick and drift (FIRE's mixing in a minimisation). Returns
+    /// when each phase ended on this thread.
+    fn passes(
+        &mut self,
+        length_rate: [f64; 3],
+        fire: Option<FireStep>,
+        keep: bool,
+    ) -> [Instant; 2] {
+        let chunks = self.chunks();
+        let dt = self.phys.dt;
+        let outs = team::Shards::new(&mut self.outs);
+        let particles = particle::ParticleChunks::new(
+            particle::Moving {
+                bodies: team::Shards::new(&mut self.bodies),
+                motion: &mut self.motion,
+                net: &mut self.net,
+                groups: &mut self.groups,
+                adj_start: &self.adj_start,
+                adj: &self.adj,
+                kicks: &self.kicks,
+                cell: self.cell,
+                dt,
+                chunk: self.chunk,
+            },
+            length_rate,
+            fire,
+            keep,
+        );
+        let force = force::ForceChunks::new(
+            &self.pairs,
+            &self.force_chunks,
+            &mut self.springs,
+            force::ForceContext {
+                bodies: &[],
+                cell: self.cell,
+                law: self.law,
+                length_rate,
+                dt,
+            },
+        );
+        let bodies = particles.bodies();
+        // SAFETY: phase 0 writes each chunk's springs and outputs and reads the bodies; phase 1
+        // writes each chunk's particles and reads the outputs (`ForceChunks::run`,
+        // `ParticleChunks::run`); a chunk runs once a phase.
+        let job = |p, c| unsafe {
+            match p {
+                0 => force.run(bodies, &outs, c),
+                _ => particles.run(&outs, c),
+            }
+        };
+        self.team
+            .phases_timed([chunks, chunks], &job, &mut self.times.team)
     }
 
     /// The reading `want` now, its time added to the sums' phase.

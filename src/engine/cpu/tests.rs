@@ -24,14 +24,14 @@ fn shaken(s: &State) -> State {
 /// What a run leaves: the final state, forces, full sums, every reading and the list builds.
 type Outcome = (State, Vec<[f64; 3]>, Sums, Vec<Sums>, u64);
 
-/// 300 steps at `rate` in intervals of 10, each with a servo reading (as a run takes them), on
-/// `threads` threads.
+/// 300 steps at `rate` in intervals of 10, each with a servo or a stress reading in turn (as the
+/// preparation and a shear take them), on `threads` threads.
 fn run(s: &State, phys: Physics, threads: usize, rate: [f64; 3]) -> Outcome {
     let mut e = CpuEngine::new(s, phys, threads).unwrap();
     let mut readings = Vec::new();
-    for _ in 0..30 {
+    for k in 0..30 {
         e.advance(10, rate).unwrap();
-        e.request_sums(Want::Servo).unwrap();
+        e.request_sums([Want::Servo, Want::Stress][k % 2]).unwrap();
         readings.push(e.take_sums().unwrap().0);
     }
     let f = e.forces().unwrap().0;
@@ -108,7 +108,10 @@ fn the_skin_changes_no_bit_of_a_run() {
 }
 
 /// A rebuild that filters the outer list lists exactly the pairs that binning the same state
-/// does, and so does one that bins the outer list first.
+/// does, and so does one that bins the outer list first; on five threads (the rebuild's shares
+/// side by side) it carries every listed contact's spring, its gather order and chunks are the
+/// one-thread engine's, and each particle's gather adds its own pairs, then those where it is
+/// second, in pair order.
 #[test]
 fn a_list_taken_from_the_outer_one_is_the_binned_list() {
     let (s, phys) = sample();
@@ -118,17 +121,38 @@ fn a_list_taken_from_the_outer_one_is_the_binned_list() {
         skin: phys.skin / 20.0,
         ..phys
     };
-    let mut e = CpuEngine::new(&shaken(&s), phys, 2).unwrap();
+    let mut e = CpuEngine::new(&shaken(&s), phys, 5).unwrap();
     let mut filtered = 0;
     for _ in 0..30 {
         e.advance(40, rate).unwrap();
         let builds = e.outer.builds;
+        let before = e.history();
         e.rebuild_carrying();
         filtered += (e.outer.builds == builds) as u32;
+        // Every contact still listed keeps its spring, and no other pair is in contact.
+        let listed = |h: &&crate::engine::ContactHistory| e.pairs.contains(&[h.i, h.j]);
+        let kept: Vec<_> = before.iter().filter(listed).collect();
+        assert!(kept.len() > 1000, "springs carried: {}", kept.len());
+        assert!(kept
+            .iter()
+            .map(|h| (h.i, h.j, h.ft))
+            .eq(e.history().iter().map(|h| (h.i, h.j, h.ft))));
         let binned = CpuEngine::new(&e.state().unwrap(), phys, 1).unwrap();
         assert!(e.pairs.len() > 2000, "a dense sample: {}", e.pairs.len());
         assert_eq!(e.pairs, binned.pairs);
         assert_eq!(e.own_start, binned.own_start);
+        assert_eq!(e.adj_start, binned.adj_start);
+        assert_eq!(e.adj, binned.adj);
+        assert_eq!(e.force_chunks, binned.force_chunks);
+    }
+    for i in 0..e.bodies.len() {
+        let own = e.own_start[i]..e.own_start[i + 1];
+        let second = (0..e.pairs.len() as u32).filter(|&k| e.pairs[k as usize][1] as usize == i);
+        let order: Vec<u32> = own.chain(second.map(|k| k | super::SECOND)).collect();
+        assert_eq!(
+            e.adj[e.adj_start[i] as usize..e.adj_start[i + 1] as usize],
+            order
+        );
     }
     assert!(
         filtered >= 10 && e.outer.builds >= 5,
@@ -292,5 +316,33 @@ fn each_contact_adds_a_unit_normal_and_the_stress_of_a_packing_at_rest_is_symmet
             );
         }
         assert!(sums.stiffness.iter().all(|&k| k > 0.0));
+    }
+}
+
+/// A stress or servo reading large enough to be taken on the team (the sample tiled to 8000
+/// spheres) is the one-thread reading to the bit, on two and three threads, reading after
+/// reading (so whichever thread computes a chunk's terms, and whenever).
+#[test]
+fn a_reading_taken_on_the_team_is_the_one_thread_reading() {
+    let (s, phys) = sample();
+    let s = crate::bench::tile(&shaken(&s), 2);
+    let rate = [-0.5 * s.cell.length[0], 0.0, 0.0];
+    let readings = |threads: usize| {
+        let mut e = CpuEngine::new(&s, phys, threads).unwrap();
+        assert!(e.springs.len() >= super::sums::TEAM_BLOCKS);
+        let mut out = Vec::new();
+        for k in 0..12 {
+            e.advance(3, rate).unwrap();
+            out.push(e.all_sums([Want::Stress, Want::Servo][k % 2]).unwrap());
+        }
+        out
+    };
+    let one = readings(1);
+    for threads in [2, 3] {
+        let other = readings(threads);
+        assert!(
+            one.iter().zip(&other).all(|(a, b)| same_bits(a, b)),
+            "{threads} threads"
+        );
     }
 }
