@@ -262,6 +262,13 @@ pub fn inertial_number(cfg: &crate::config::Config) -> f64 {
     rate * mean_diameter(cfg) * (cfg.material.density / cfg.shear.confining_pressure).sqrt()
 }
 
+/// Stiffness number κ = kn/(p·d) of a config's shear: kn the normal contact stiffness, p the
+/// confining pressure, d the mean diameter. A linear law's contacts overlap by about d/κ, so κ says
+/// how soft the packing is at that pressure (the paper's: about 2700 at 100 kPa, 670 at 400 kPa).
+pub fn stiffness_number(cfg: &crate::config::Config) -> f64 {
+    cfg.material.kn / (cfg.shear.confining_pressure * mean_diameter(cfg))
+}
+
 /// Solid volume of a config's sample taken as N spheres of the mean diameter, N π d³/6 (m³).
 pub fn solid_volume_of_mean(cfg: &crate::config::Config) -> f64 {
     cfg.sample.particles as f64 * std::f64::consts::PI / 6.0 * mean_diameter(cfg).powi(3)
@@ -311,6 +318,16 @@ mod element_test_numbers {
         assert_eq!(friction_angle_deg(1.0), 0.0);
         let s45 = std::f64::consts::FRAC_1_SQRT_2;
         assert!((friction_angle_deg((1.0 + s45) / (1.0 - s45)) - 45.0).abs() < 1e-9);
+    }
+
+    #[test]
+    fn the_stiffness_number_of_the_paper_falls_with_pressure() {
+        let c = Config::default();
+        // kn 1e6 N/m, p 100 kPa, d 3.75 mm: 2667, the README's "about 2700".
+        assert!((stiffness_number(&c) - 1e6 / (1e5 * 3.75e-3)).abs() < 1e-9);
+        let mut deep = c.clone();
+        deep.shear.confining_pressure *= 4.0;
+        assert!((stiffness_number(&deep) * 4.0 - stiffness_number(&c)).abs() < 1e-9);
     }
 
     #[test]

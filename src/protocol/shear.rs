@@ -720,6 +720,7 @@ impl<'a> RunState<'a> {
                 def.holds_mean(),
                 def.holds_volume(),
             ),
+            kappa: crate::measure::stiffness_number(self.cfg),
         };
         self.result = Some(ShearResult { rows, summary });
         Ok(())

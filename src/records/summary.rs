@@ -91,6 +91,14 @@ pub struct Summary {
     /// How closely the path's own constraints were held.
     #[serde(default)]
     pub held: Held,
+    /// The stiffness number κ = kn/(σ3·d) of the run (`measure::stiffness_number`); NaN in a
+    /// summary written before it was recorded.
+    #[serde(default = "nan", deserialize_with = "nan_if_null")]
+    pub kappa: f64,
+}
+
+fn nan() -> f64 {
+    f64::NAN
 }
 
 /// How closely a run held its path's constraints, from |ε1| = 0.5 % on; NaN where the path does
@@ -184,6 +192,7 @@ impl Summary {
             peak: Invariants::default(),
             end: Invariants::default(),
             held: Held::default(),
+            kappa: nan,
         }
     }
 }
