@@ -40,7 +40,9 @@ pub struct Bound {
     pub closed: bool,
 }
 
-/// The physical range of a number: `[lo, hi]`, `(lo, hi]`, ….
+/// The physical range of a number: `[lo, hi]`, `(lo, hi]`, …. A tolerance, rate or interval
+/// has a smallest value too, not 0: at 1e-300 a stage never converges (it runs to
+/// `prepare.max_steps`, hours at 8000 spheres) and a shear needs ~1e299 steps.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Range {
     pub lo: Bound,
@@ -441,7 +443,7 @@ pub static KEYS: &[Key] = &[
         kind: Float,
         quantity: Fraction,
         unit: "–",
-        range: above(0.0, 0.1),
+        range: closed(1e-5, 0.1),
         label: "stress tolerance",
         shown: shown("–", 1.0),
         meaning: "A stage is done when every stress is within this fraction of its target.",
@@ -453,7 +455,7 @@ pub static KEYS: &[Key] = &[
         kind: Float,
         quantity: Fraction,
         unit: "–",
-        range: above(0.0, 1.0),
+        range: closed(1e-7, 1.0),
         label: "unbalanced-force tolerance",
         shown: shown_log("–", 1.0),
         meaning: "A stage at rest has mean |net force| / mean normal force below this; fire polishes to a tenth of it.",
@@ -465,7 +467,7 @@ pub static KEYS: &[Key] = &[
         kind: Float,
         quantity: Fraction,
         unit: "–",
-        range: above(0.0, 1e-3),
+        range: closed(1e-9, 1e-3),
         label: "servo's largest strain per step",
         shown: shown_log("per step", 1.0),
         meaning: "Largest strain per step the isotropic servo applies, either way.",
@@ -525,7 +527,7 @@ pub static KEYS: &[Key] = &[
         kind: Float,
         quantity: Fraction,
         unit: "–",
-        range: above(0.0, 1e-3),
+        range: closed(1e-8, 1e-3),
         label: "compression rate",
         shown: shown_log("per step", 1.0),
         meaning: "Isotropic strain per step of the quench from the sparse grid (fire only); above 1e-3 the grid is crushed, not compressed.",
@@ -537,7 +539,7 @@ pub static KEYS: &[Key] = &[
         kind: Float,
         quantity: Number,
         unit: "–",
-        range: above(0.0, 10.0),
+        range: closed(0.3, 10.0),
         label: "quench void ratio",
         shown: shown("–", 1.0),
         meaning: "Void ratio the quench compresses the grid to (fire only): the knob of the prepared density.",
@@ -585,7 +587,7 @@ pub static KEYS: &[Key] = &[
         kind: Float,
         quantity: Fraction,
         unit: "–",
-        range: above(0.0, 1.0),
+        range: closed(1e-5, 1.0),
         label: "hold tolerance",
         shown: shown("–", 1.0),
         meaning: "Largest relative change of the mean stress over the hold before the preparation fails.",
@@ -621,7 +623,7 @@ pub static KEYS: &[Key] = &[
         kind: Float,
         quantity: Fraction,
         unit: "–",
-        range: above(0.0, 1e-4),
+        range: closed(1e-10, 1e-4),
         label: "strain rate",
         shown: shown_log("per step", 1.0),
         meaning: "Axial strain increment per step; at most what the lateral servo follows (10 /s × run.dt) and at most shear.max_axial_strain.",
@@ -633,7 +635,7 @@ pub static KEYS: &[Key] = &[
         kind: Float,
         quantity: Fraction,
         unit: "–",
-        range: open(0.0, 0.5),
+        range: below(1e-6, 0.5),
         label: "output interval Δε₁",
         shown: shown("%", 100.0),
         meaning: "Axial strain between two rows of series.csv, at most shear.max_axial_strain.",
@@ -645,7 +647,7 @@ pub static KEYS: &[Key] = &[
         kind: Float,
         quantity: Fraction,
         unit: "–",
-        range: open(0.0, 0.5),
+        range: below(1e-6, 0.5),
         label: "DI half window Δε₁",
         shown: shown("%", 100.0),
         meaning: "Half-width in axial strain of the centred difference of the dilatancy index DI = −dεv/dε1.",

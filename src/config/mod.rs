@@ -601,7 +601,12 @@ mod tests {
                 "sample.grid_spacing = NaN is outside",
             ),
             ("shear.strain_per_step=1e300", "shear.strain_per_step"),
-            ("prepare.stress_tolerance=1e300", "(0, 0.1]"),
+            ("prepare.stress_tolerance=1e300", "[1e-5, 0.1]"),
+            // Tolerances, rates and intervals of 1e-300 never converge or never end.
+            ("prepare.stress_tolerance=1e-300", "[1e-5, 0.1]"),
+            ("prepare.compression_rate=1e-300", "[1e-8, 0.001]"),
+            ("shear.strain_per_step=1e-300", "outside [1e-10, "),
+            ("shear.output_interval=1e-300", "[1e-6, 0.5)"),
             ("shear.confining_pressure=1e300", "[1, 1e9] Pa"),
             ("material.kn=1e-300", "[1, 1e12] N/m"),
             ("run.servo_interval=4000000000", "[1, 1000] steps"),
