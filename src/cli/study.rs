@@ -6,6 +6,7 @@ use clap::{Args, Subcommand};
 use std::path::PathBuf;
 use triax::engine::Backend;
 use triax::error::{Class, ResultExt};
+use triax::run::log;
 use triax::study::{self, StudyRunner};
 
 pub const EXAMPLES: &str = "Examples:
@@ -102,7 +103,23 @@ impl StudyArgs {
         let loaded = study::load_study(&file, &self.common.sets)?;
         let only = self.tasks.as_deref();
         match self.runner {
-            StudyRunner::Slurm => loaded.begin(&out, only)?.submit(self.dry_run),
+            StudyRunner::Slurm => {
+                let common = &self.common;
+                let engine = study::SlurmEngine::decide(
+                    &loaded.file.slurm,
+                    common.backend,
+                    common.gpu_precision()?,
+                    common.adapter.clone(),
+                )?;
+                if common.threads.count > 0 {
+                    log(&format!(
+                        "study: warning: --threads {} is not used under --runner slurm: each task \
+                         runs slurm.cpus_per_task = {} threads",
+                        common.threads.count, loaded.file.slurm.cpus_per_task
+                    ));
+                }
+                loaded.begin(&out, only)?.submit(&engine, self.dry_run)
+            }
             StudyRunner::Local => {
                 let common = &self.common;
                 let spec = common.spec()?;

@@ -31,7 +31,7 @@ pub use plan::{
 };
 pub use readings::Reading;
 pub use runner::{collect_here, load_study, Begun, Loaded, StudyRunner};
-pub use slurm::{sbatch_commands, sbatch_scripts, submit, write_sbatch, SlurmConfig};
+pub use slurm::{sbatch_commands, sbatch_scripts, submit, write_sbatch, SlurmConfig, SlurmEngine};
 pub use tasks::{run_prep, run_task, run_task_group, run_tasks};
 pub use units::{unit_of, Unit};
 

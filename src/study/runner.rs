@@ -6,7 +6,7 @@ use super::files::write_plan;
 use super::jobs::{group_tasks, parse_task_list, pending_of, Job};
 use super::local::Local;
 use super::plan::{load, Plan, StudyFile};
-use super::slurm::{submit, write_sbatch};
+use super::slurm::{submit, write_sbatch, SlurmEngine};
 use crate::error::{Class, ResultExt};
 use crate::lock::DirLock;
 use crate::run::{self, log};
@@ -83,12 +83,13 @@ impl Loaded {
 }
 
 impl Begun {
-    /// Write the sbatch files and submit them (`dry_run`: print their commands instead).
-    pub fn submit(self, dry_run: bool) -> Result<()> {
+    /// Write the sbatch files and submit them (`dry_run`: print their commands instead); every
+    /// array task runs on `engine`.
+    pub fn submit(self, engine: &SlurmEngine, dry_run: bool) -> Result<()> {
         let exe = std::env::current_exe()?;
         let dir = std::path::absolute(&self.out)?;
         let slurm = &self.file.slurm;
-        let (prep_cmd, task_cmd) = write_sbatch(&exe, &self.out, &dir, &self.plan, slurm)?;
+        let (prep_cmd, task_cmd) = write_sbatch(&exe, &self.out, &dir, &self.plan, slurm, engine)?;
         if dry_run {
             println!("{}", prep_cmd.join(" "));
             println!("{}", task_cmd.join(" "));

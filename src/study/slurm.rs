@@ -3,8 +3,9 @@
 
 use super::jobs::task_groups;
 use super::plan::Plan;
-use crate::engine::Backend;
-use anyhow::{bail, Context, Result};
+use crate::engine::{Backend, BackendChoice, GpuPrecision};
+use crate::error::{tag, Class};
+use anyhow::{anyhow, bail, Context, Result};
 use std::path::Path;
 
 /// Resources of each Slurm array task: the study file's `[slurm]` section, each key also
@@ -141,6 +142,68 @@ impl SlurmConfig {
     }
 }
 
+/// The engine every array task runs, decided once at submission (the login node has no GPU to
+/// ask) from the study's engine flags and `[slurm]`, and written into the batch scripts: a flag
+/// that Slurm's resources contradict is refused, never dropped.
+#[derive(Clone, Debug, PartialEq)]
+pub struct SlurmEngine {
+    pub backend: Backend,
+    /// Passed on to GPU tasks (`--gpu-precision`).
+    pub gpu_precision: GpuPrecision,
+    /// Passed on to GPU tasks (`--adapter`) where one was named.
+    pub adapter: Option<String>,
+}
+
+impl SlurmEngine {
+    /// `backend` auto follows `slurm.gpus_per_task`; cpu with GPUs asked for, or gpu without,
+    /// is bad input (exit 2) naming the key to change.
+    pub fn decide(
+        slurm: &SlurmConfig,
+        backend: BackendChoice,
+        gpu_precision: GpuPrecision,
+        adapter: Option<String>,
+    ) -> Result<SlurmEngine> {
+        let gpus = slurm.gpus_per_task;
+        let backend = match (backend, gpus > 0) {
+            (BackendChoice::Gpu, false) => return Err(tag(
+                anyhow!(
+                    "--backend gpu under --runner slurm needs GPU nodes: slurm.gpus_per_task is 0 \
+                         (set it in the study's [slurm] or --set slurm.gpus_per_task=1)"
+                ),
+                Class::BadInput,
+            )),
+            (BackendChoice::Cpu, true) => {
+                return Err(tag(
+                    anyhow!(
+                        "--backend cpu under --runner slurm, but slurm.gpus_per_task = {gpus} asks \
+                         for GPU nodes: set slurm.gpus_per_task=0 or drop --backend cpu"
+                    ),
+                    Class::BadInput,
+                ))
+            }
+            (_, true) => Backend::Gpu,
+            (_, false) => Backend::Cpu,
+        };
+        Ok(SlurmEngine {
+            backend,
+            gpu_precision,
+            adapter,
+        })
+    }
+
+    /// The engine flags of a task's command line.
+    fn flags(&self) -> String {
+        let mut f = format!("--backend {}", self.backend);
+        if self.backend == Backend::Gpu {
+            f += &format!(" --gpu-precision {}", self.gpu_precision);
+            if let Some(a) = &self.adapter {
+                f += &format!(" --adapter '{}'", a.replace('\'', "'\\''"));
+            }
+        }
+        f
+    }
+}
+
 /// The Slurm runner's two batch scripts: an array over the pending preparations, and an array
 /// over the tasks that runs after it (`--dependency=afterok`, added at submission). Each array
 /// task runs `triax study prep|task DIR $SLURM_ARRAY_TASK_ID`, which finds its parameters in
@@ -150,6 +213,7 @@ pub fn sbatch_scripts(
     dir: &Path,
     plan: &Plan,
     slurm: &SlurmConfig,
+    engine: &SlurmEngine,
 ) -> (String, String) {
     // With GPUs, one array index per group of tasks that share an engine (`task_groups`).
     let groups = (slurm.gpus_per_task > 0)
@@ -177,16 +241,12 @@ pub fn sbatch_scripts(
             s += line;
             s.push('\n');
         }
-        let backend = if slurm.gpus_per_task > 0 {
-            Backend::Gpu
-        } else {
-            Backend::Cpu
-        };
         s += &format!(
-            "{} study {what} {} \"$SLURM_ARRAY_TASK_ID\" --threads {} --backend {backend} &\n",
+            "{} study {what} {} \"$SLURM_ARRAY_TASK_ID\" --threads {} {} &\n",
             exe.display(),
             dir.display(),
-            slurm.cpus_per_task.max(1)
+            slurm.cpus_per_task.max(1),
+            engine.flags()
         );
         s += REQUEUE_ON_STOP;
         s
@@ -236,8 +296,9 @@ pub fn write_sbatch(
     dir: &Path,
     plan: &Plan,
     slurm: &SlurmConfig,
+    engine: &SlurmEngine,
 ) -> Result<(Vec<String>, Vec<String>)> {
-    let (prep_sh, task_sh) = sbatch_scripts(exe, dir, plan, slurm);
+    let (prep_sh, task_sh) = sbatch_scripts(exe, dir, plan, slurm, engine);
     crate::output::write_atomic(&out.join("prep.sbatch"), prep_sh.as_bytes())?;
     crate::output::write_atomic(&out.join("study.sbatch"), task_sh.as_bytes())?;
     std::fs::create_dir_all(out.join("logs"))?;
@@ -288,8 +349,14 @@ mod tests {
             partition: Some("short".into()),
             ..Default::default()
         };
-        let (prep, task) =
-            sbatch_scripts(Path::new("/opt/triax"), Path::new("out/s"), &plan, &slurm);
+        let cpu = auto(&slurm);
+        let (prep, task) = sbatch_scripts(
+            Path::new("/opt/triax"),
+            Path::new("out/s"),
+            &plan,
+            &slurm,
+            &cpu,
+        );
         assert!(prep.contains("#SBATCH --array=0-2%4\n"), "{prep}");
         assert!(task.contains("#SBATCH --array=0-5%4\n"), "{task}");
         assert!(task.contains("#SBATCH --partition=short\n"));
@@ -318,7 +385,14 @@ mod tests {
             ..slurm
         };
         assert_eq!(task_groups(&plan).unwrap(), vec![vec![0, 1, 2, 3, 4, 5]]);
-        let (_, task) = sbatch_scripts(Path::new("/opt/triax"), Path::new("out/s"), &plan, &gpu);
+        let engine = auto(&gpu);
+        let (_, task) = sbatch_scripts(
+            Path::new("/opt/triax"),
+            Path::new("out/s"),
+            &plan,
+            &gpu,
+            &engine,
+        );
         assert!(task.contains("#SBATCH --array=0-0%4\n"), "{task}");
         assert!(task.contains("#SBATCH --gres=gpu:1\n"), "{task}");
         assert!(
@@ -341,6 +415,7 @@ mod tests {
             Path::new("out/s"),
             &plan,
             &file.slurm,
+            &auto(&file.slurm),
         )) {
             for line in [
                 "#SBATCH --account=geo\n",
@@ -401,5 +476,59 @@ mod tests {
             .with_sets(&sets(&["qos=\"a\\nb\""]))
             .unwrap_err();
         assert!(format!("{e:#}").contains("line break"), "{e:#}");
+    }
+
+    /// The engine the flags' defaults give under `slurm`.
+    fn auto(slurm: &SlurmConfig) -> SlurmEngine {
+        SlurmEngine::decide(slurm, BackendChoice::Auto, GpuPrecision::Df, None).unwrap()
+    }
+
+    #[test]
+    fn the_gpu_precision_and_adapter_reach_gpu_tasks_and_a_contradicted_backend_is_refused() {
+        let plan = study("[grid]\npath = [\"ctc\", \"psc\"]\n");
+        let gpu = SlurmConfig {
+            gpus_per_task: 1,
+            ..Default::default()
+        };
+        let engine = SlurmEngine::decide(
+            &gpu,
+            BackendChoice::Auto,
+            GpuPrecision::F64,
+            Some("H100".into()),
+        )
+        .unwrap();
+        let (prep, task) = sbatch_scripts(
+            Path::new("/opt/triax"),
+            Path::new("out/s"),
+            &plan,
+            &gpu,
+            &engine,
+        );
+        for script in [&prep, &task] {
+            assert!(
+                script.contains("--backend gpu --gpu-precision f64 --adapter 'H100' &"),
+                "{script}"
+            );
+        }
+        // The CPU nodes' tasks get no GPU flags.
+        let cpu = SlurmConfig::default();
+        let engine = SlurmEngine::decide(&cpu, BackendChoice::Cpu, GpuPrecision::F64, None);
+        let (_, task) = sbatch_scripts(
+            Path::new("/opt/triax"),
+            Path::new("out/s"),
+            &plan,
+            &cpu,
+            &engine.unwrap(),
+        );
+        assert!(task.contains("--backend cpu &"), "{task}");
+        // A flag that the resources contradict is refused, not dropped.
+        for (slurm, backend, key) in [
+            (&cpu, BackendChoice::Gpu, "slurm.gpus_per_task is 0"),
+            (&gpu, BackendChoice::Cpu, "slurm.gpus_per_task = 1"),
+        ] {
+            let e = SlurmEngine::decide(slurm, backend, GpuPrecision::Df, None).unwrap_err();
+            assert_eq!(crate::error::class_of(&e), Class::BadInput);
+            assert!(format!("{e:#}").contains(key), "{e}");
+        }
     }
 }
