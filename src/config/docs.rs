@@ -7,18 +7,20 @@ use super::validate::lookup;
 use super::Config;
 use anyhow::{anyhow, Result};
 
-/// The built-in defaults as TOML, also those its TOML leaves out at their default
-/// (`prepare.friction`, the `material.rolling` keys); keys without a default are absent.
+/// The built-in defaults as TOML (`table_of` the default config).
 fn defaults() -> toml::Table {
-    let mut t = toml::Table::try_from(Config::default()).expect("the defaults serialise");
+    table_of(&Config::default())
+}
+
+/// `cfg` as TOML, also the keys its TOML leaves out at their default (`prepare.friction`, the
+/// `material.rolling` keys); keys without a value are absent.
+fn table_of(cfg: &Config) -> toml::Table {
+    let mut t = toml::Table::try_from(cfg).expect("a config serialises");
     if let Some(toml::Value::Table(p)) = t.get_mut("prepare") {
-        p.insert(
-            "friction".into(),
-            toml::Value::Float(Config::default().prepare.friction),
-        );
+        p.insert("friction".into(), toml::Value::Float(cfg.prepare.friction));
     }
     // The contact law's choices, left out of a config's TOML at their defaults.
-    let m = Config::default().material;
+    let m = &cfg.material;
     if let Some(toml::Value::Table(t)) = t.get_mut("material") {
         for (key, name) in [
             ("normal", m.normal.name()),
@@ -147,6 +149,28 @@ pub fn list() -> String {
         out += &format!("\n{}", line(r).trim_end());
     }
     out + "\n\nValues may carry a unit: 100kPa, 10%, 1us, 3mm. `triax config KEY` explains one key.\n"
+}
+
+/// `triax config --check`: `cfg` (already loaded, so valid) as the keys whose values differ from
+/// the built-in defaults, each with its unit and the default beside it.
+pub fn differences(cfg: &Config) -> String {
+    let (d, c) = (defaults(), table_of(cfg));
+    let text = |t: &toml::Table, k: &Key| match lookup(t, k.name) {
+        None => "none".to_string(),
+        Some(_) => default_text(t, k) + &k.unit_suffix(),
+    };
+    let rows: Vec<String> = in_sections()
+        .into_iter()
+        .filter(|k| lookup(&d, k.name) != lookup(&c, k.name))
+        .map(|k| format!("  {} = {}   (default {})", k.name, text(&c, k), text(&d, k)))
+        .collect();
+    match rows.len() {
+        0 => "config valid: every key at the paper's default\n".to_string(),
+        n => format!(
+            "config valid: {n} key(s) differ from the paper's defaults\n{}\n",
+            rows.join("\n")
+        ),
+    }
 }
 
 /// `triax config KEY`: one key explained, or every key of a section; an unknown name is refused
@@ -290,6 +314,35 @@ pub fn markdown() -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn differences_list_exactly_the_changed_keys_with_units_and_defaults() {
+        assert_eq!(
+            differences(&Config::default()),
+            "config valid: every key at the paper's default\n"
+        );
+        let sets = [
+            "shear.confining_pressure=200kPa".to_string(),
+            "material.normal=hertz".to_string(),
+            "material.young_modulus=10GPa".to_string(),
+            "material.poisson_ratio=0.25".to_string(),
+        ];
+        let text = differences(&Config::from_toml("", &sets).unwrap());
+        assert!(text.starts_with("config valid: 4 key(s) differ"), "{text}");
+        assert!(
+            text.contains("shear.confining_pressure = 200000 Pa   (default 100000 Pa)"),
+            "{text}"
+        );
+        assert!(
+            text.contains("material.normal = hertz   (default linear)"),
+            "{text}"
+        );
+        assert!(
+            text.contains("material.young_modulus = 1e10 Pa   (default none)"),
+            "{text}"
+        );
+        assert_eq!(text.lines().count(), 5, "{text}");
+    }
 
     fn file(path: &str) -> String {
         let p = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join(path);

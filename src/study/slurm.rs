@@ -165,13 +165,15 @@ impl SlurmEngine {
     ) -> Result<SlurmEngine> {
         let gpus = slurm.gpus_per_task;
         let backend = match (backend, gpus > 0) {
-            (BackendChoice::Gpu, false) => return Err(tag(
-                anyhow!(
+            (BackendChoice::Gpu, false) => {
+                return Err(tag(
+                    anyhow!(
                     "--backend gpu under --runner slurm needs GPU nodes: slurm.gpus_per_task is 0 \
                          (set it in the study's [slurm] or --set slurm.gpus_per_task=1)"
                 ),
-                Class::BadInput,
-            )),
+                    Class::BadInput,
+                ))
+            }
             (BackendChoice::Cpu, true) => {
                 return Err(tag(
                     anyhow!(
