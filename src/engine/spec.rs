@@ -1,9 +1,7 @@
-//! Which engine a command runs on, decided once, and the factory that builds it: the one file of
-//! the engine boundary that names the implementations.
+//! Which engine a command runs on: the choice asked for (`EngineRequest`) and the decision
+//! (`EngineSpec`). `factory` decides and builds engines from the decision; this file names no
+//! implementation, so the engine's face can hand these names on from below the engines.
 
-use super::physics::Physics;
-use super::state::State;
-use super::{cpu, gpu, Batch, Each, Engine};
 use anyhow::Result;
 
 crate::named! {
@@ -82,43 +80,6 @@ pub struct EngineRequest {
     pub gpu_precision: GpuPrecision,
 }
 
-impl EngineRequest {
-    /// The decision, taken once per process: `auto` is the GPU when an adapter is named
-    /// (`--adapter` or `TRIAX_ADAPTER`) or a hardware one exists (probed here, and the choice
-    /// said to `say`), else the CPU. Every phase of a command gets the result, so preparation and
-    /// shear never end up on different engines.
-    pub fn resolve(&self, say: &dyn Fn(&str)) -> EngineSpec {
-        let adapter = adapter_filter(self.adapter.as_deref());
-        let backend = match self.backend {
-            BackendChoice::Cpu => Backend::Cpu,
-            BackendChoice::Gpu => Backend::Gpu,
-            BackendChoice::Auto if adapter.is_some() || gpu::real_gpu_available() => {
-                say("backend auto: using the GPU engine");
-                Backend::Gpu
-            }
-            BackendChoice::Auto => {
-                say("backend auto: no GPU adapter found or named, using the CPU engine");
-                Backend::Cpu
-            }
-        };
-        EngineSpec {
-            backend,
-            threads: self.threads,
-            adapter,
-            gpu_precision: self.gpu_precision,
-        }
-    }
-}
-
-/// The adapter filter: `given` (`--adapter`) first, then `TRIAX_ADAPTER`.
-fn adapter_filter(given: Option<&str>) -> Option<String> {
-    given.map(str::to_string).or_else(|| {
-        std::env::var("TRIAX_ADAPTER")
-            .ok()
-            .filter(|s| !s.is_empty())
-    })
-}
-
 /// How to build an engine, decided: backend (cpu or gpu), CPU threads (0 = all cores), GPU
 /// adapter name filter (default `TRIAX_ADAPTER`). A command gets one from
 /// `EngineRequest::resolve`; a caller that names its backend (a test, a study task that asks for
@@ -141,94 +102,11 @@ impl EngineSpec {
             gpu_precision: GpuPrecision::Df,
         }
     }
-
-    /// The adapter filter: `adapter` first, then `TRIAX_ADAPTER`.
-    fn adapter(&self) -> Option<String> {
-        adapter_filter(self.adapter.as_deref())
-    }
-
-    fn on_gpu(&self) -> bool {
-        self.backend == Backend::Gpu
-    }
-
-    /// Refuse (exit 3) a GPU run without a usable adapter, before a command changes anything in
-    /// its output directory.
-    pub fn preflight(&self) -> Result<()> {
-        if self.on_gpu() {
-            gpu::check_adapter(self.adapter().as_deref(), self.gpu_precision)?;
-        }
-        Ok(())
-    }
-
-    /// The device this spec runs on, as `EngineInfo` names it, the CPU's without its thread count
-    /// (which changes no result): what a run's identity records.
-    pub fn device(&self) -> Result<String> {
-        if self.on_gpu() {
-            gpu::device_name(self.adapter().as_deref(), self.gpu_precision)
-        } else {
-            Ok(cpu::DEVICE.to_string())
-        }
-    }
-
-    /// One batch of the systems `states`, all with the physics `phys`: on the GPU one engine
-    /// holding them all when it can (`gpu::open_batch`), else one engine per system.
-    pub fn create_batch(&self, states: &[&State], phys: Physics) -> Result<Box<dyn Batch>> {
-        if self.on_gpu() {
-            let each = vec![phys; states.len()];
-            if let Some(b) =
-                gpu::open_batch(states, &each, self.adapter().as_deref(), self.gpu_precision)?
-            {
-                return Ok(b);
-            }
-        }
-        let engines = states
-            .iter()
-            .map(|s| self.create(s, phys))
-            .collect::<Result<_>>()?;
-        Ok(Box::new(Each::new(engines)))
-    }
-
-    pub fn create(&self, state: &State, phys: Physics) -> Result<Box<dyn Engine>> {
-        if self.on_gpu() {
-            gpu::open(state, phys, self.adapter().as_deref(), self.gpu_precision)
-        } else {
-            Ok(Box::new(cpu::CpuEngine::new(state, phys, self.threads)?))
-        }
-    }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
-    use std::cell::RefCell;
-
-    fn resolved(backend: BackendChoice, adapter: Option<&str>) -> (Backend, Vec<String>) {
-        let said = RefCell::new(Vec::new());
-        let request = EngineRequest {
-            backend,
-            threads: 3,
-            adapter: adapter.map(str::to_string),
-            gpu_precision: GpuPrecision::F64,
-        };
-        let spec = request.resolve(&|s| said.borrow_mut().push(s.to_string()));
-        assert_eq!(spec.threads, 3);
-        assert_eq!(
-            spec.gpu_precision,
-            GpuPrecision::F64,
-            "the precision asked for is kept"
-        );
-        (spec.backend, said.into_inner())
-    }
-
-    #[test]
-    fn a_named_backend_is_taken_as_asked_and_only_auto_is_said() {
-        assert_eq!(resolved(BackendChoice::Cpu, None), (Backend::Cpu, vec![]));
-        assert_eq!(resolved(BackendChoice::Gpu, None), (Backend::Gpu, vec![]));
-        // An adapter named decides `auto` without a probe.
-        let (backend, said) = resolved(BackendChoice::Auto, Some("llvmpipe"));
-        assert_eq!(backend, Backend::Gpu);
-        assert_eq!(said, ["backend auto: using the GPU engine"]);
-    }
 
     #[test]
     fn a_decided_backend_has_no_auto_and_reads_as_its_choice() {
