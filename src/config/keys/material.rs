@@ -1,8 +1,104 @@
-//! The `[material]` section's keys: the contact law, its stiffnesses, damping and rolling
-//! resistance.
+//! The `[material]` section: its config struct with the paper's defaults, and its keys (the
+//! contact law, its stiffnesses, damping and rolling resistance) side by side, so that a contact
+//! sub-model's parameter is one field and one key in one file.
 use super::Kind::{Choice, Float};
 use super::{above, below, closed, shown, shown_log, Key, NAMES};
 use crate::config::units::Quantity::{Coefficient, Density, Fraction, Number, Pressure, Stiffness};
+use crate::config::PAPER_DAMPING;
+use crate::contact::damping::DampingModel;
+use crate::contact::normal::NormalModel;
+use crate::contact::rolling::RollingModel;
+use crate::contact::tangential::TangentialModel;
+use serde::{Deserialize, Serialize};
+
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct MaterialConfig {
+    /// Normal contact stiffness kn (N/m). Paper Table 1: 1e6.
+    pub kn: f64,
+    /// Tangential contact stiffness kt (N/m). Paper Table 1: 1e6.
+    pub kt: f64,
+    /// Particle density (kg/m³). Paper Table 1: 2650.
+    pub density: f64,
+    /// Interparticle friction during shear (–). Paper Table 1: 0.5.
+    pub friction: f64,
+    /// Viscous body damping, fraction of critical, translation and rotation (–). Paper Table 1: 0.05.
+    pub damping: f64,
+    /// The contact law's sub-models and the elastic constants some of them need (`contact`):
+    /// each left out of the config's TOML at its default (the paper's linear law, no constants),
+    /// so that a config of the paper's law embeds the text it did before the keys existed.
+    /// Normal model (`contact::normal`). Default: linear (kn).
+    #[serde(skip_serializing_if = "NormalModel::is_default")]
+    pub normal: NormalModel,
+    /// Tangential model (`contact::tangential`). Default: linear (kt).
+    #[serde(skip_serializing_if = "TangentialModel::is_default")]
+    pub tangential: TangentialModel,
+    /// Young's modulus E of the spheres (Pa), for the Hertzian models; no default.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub young_modulus: Option<f64>,
+    /// Poisson's ratio ν of the spheres (–), for the Hertzian models; no default.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub poisson_ratio: Option<f64>,
+    /// Contact damping (`contact::damping`). Default: none (the body damping alone).
+    #[serde(skip_serializing_if = "DampingModel::is_default")]
+    pub contact_damping: DampingModel,
+    /// Coefficient of restitution of a head-on impact (–), for the contact dashpot; no default.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub restitution: Option<f64>,
+    /// Rolling resistance (`contact::rolling`), of every contact law the config makes: the
+    /// shear's (and a frictional preparation's). Default none, the paper's;
+    /// left out of the TOML then, and the three below at their defaults, so that a config without
+    /// rolling resistance writes the text (and a sample or checkpoint the bytes) it did before.
+    #[serde(skip_serializing_if = "RollingModel::is_default")]
+    pub rolling: RollingModel,
+    /// Rolling friction μr (–) of `epsd`: moment cap μr·R*·fn. Default 0.1, in (0, 1].
+    #[serde(skip_serializing_if = "is_default_rolling_friction")]
+    pub rolling_friction: f64,
+    /// β (–) of the rolling spring k_r = β·μr²·kn (N/m) of `epsd`. Default 2.25 (Ai et al. 2011),
+    /// in [0.01, 10].
+    #[serde(skip_serializing_if = "is_default_rolling_spring")]
+    pub rolling_spring: f64,
+    /// Rolling dashpot η_r of `epsd`, fraction of critical (–). Default 0.3 (Ai et al. 2011), in
+    /// [0, 1).
+    #[serde(skip_serializing_if = "is_default_rolling_damping")]
+    pub rolling_damping: f64,
+}
+
+const DEFAULT_ROLLING_FRICTION: f64 = 0.1;
+const DEFAULT_ROLLING_SPRING: f64 = 2.25;
+const DEFAULT_ROLLING_DAMPING: f64 = 0.3;
+
+fn is_default_rolling_friction(v: &f64) -> bool {
+    *v == DEFAULT_ROLLING_FRICTION
+}
+fn is_default_rolling_spring(v: &f64) -> bool {
+    *v == DEFAULT_ROLLING_SPRING
+}
+fn is_default_rolling_damping(v: &f64) -> bool {
+    *v == DEFAULT_ROLLING_DAMPING
+}
+
+impl Default for MaterialConfig {
+    fn default() -> Self {
+        MaterialConfig {
+            kn: 1.0e6,
+            kt: 1.0e6,
+            density: 2650.0,
+            friction: 0.5,
+            damping: PAPER_DAMPING,
+            normal: NormalModel::default(),
+            tangential: TangentialModel::default(),
+            young_modulus: None,
+            poisson_ratio: None,
+            contact_damping: DampingModel::default(),
+            restitution: None,
+            rolling: RollingModel::None,
+            rolling_friction: DEFAULT_ROLLING_FRICTION,
+            rolling_spring: DEFAULT_ROLLING_SPRING,
+            rolling_damping: DEFAULT_ROLLING_DAMPING,
+        }
+    }
+}
 
 fn normal_models() -> Vec<&'static str> {
     crate::contact::normal::NormalModel::ALL

@@ -1,8 +1,9 @@
 //! The key table: every config key once, with its type, unit, physical range, meaning and where
 //! the paper gives it. Validation reads its ranges, `triax config` prints it, `configs/paper.toml`
 //! and docs/config.md are written from it (and tested against it), and figures read their axis
-//! names and units from it. The defaults are the `Default` impls of `config::mod` (the paper's
-//! values), read through the config's own TOML.
+//! names and units from it. The defaults are the `Default` impls of the section structs (the
+//! paper's values), read through the config's own TOML: `config::mod`'s, and `[material]`'s beside
+//! its keys in `material`.
 
 mod material;
 mod prepare;
@@ -11,6 +12,7 @@ mod sample;
 mod shear;
 
 use super::units::{parse, Quantity, UnitError};
+pub use material::MaterialConfig;
 use std::fmt;
 
 /// What a key's value is.
