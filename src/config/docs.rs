@@ -8,8 +8,8 @@ use super::Config;
 use anyhow::{anyhow, Result};
 
 /// The built-in defaults as TOML, also those its TOML leaves out at their default
-/// (`prepare.friction`, the `material.rolling` keys); keys without a default are absent.
-fn defaults() -> toml::Table {
+/// (`prepare.friction`, `MaterialConfig::left_out_defaults`); keys without a default are absent.
+pub(super) fn defaults() -> toml::Table {
     let mut t = toml::Table::try_from(Config::default()).expect("the defaults serialise");
     if let Some(toml::Value::Table(p)) = t.get_mut("prepare") {
         p.insert(
@@ -17,23 +17,9 @@ fn defaults() -> toml::Table {
             toml::Value::Float(Config::default().prepare.friction),
         );
     }
-    // The contact law's choices, left out of a config's TOML at their defaults.
-    let m = Config::default().material;
     if let Some(toml::Value::Table(t)) = t.get_mut("material") {
-        for (key, name) in [
-            ("normal", m.normal.name()),
-            ("tangential", m.tangential.name()),
-            ("contact_damping", m.contact_damping.name()),
-        ] {
-            t.insert(key.into(), name.into());
-        }
-        t.insert("rolling".into(), m.rolling.name().into());
-        for (key, v) in [
-            ("rolling_friction", m.rolling_friction),
-            ("rolling_spring", m.rolling_spring),
-            ("rolling_damping", m.rolling_damping),
-        ] {
-            t.insert(key.into(), toml::Value::Float(v));
+        for (key, value) in super::MaterialConfig::left_out_defaults() {
+            t.insert(key.into(), value);
         }
     }
     t

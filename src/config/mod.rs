@@ -305,38 +305,31 @@ mod tests {
         assert_eq!(Config::from_toml(&c.to_toml(), &[]).unwrap(), c);
     }
 
-    /// Every key's TOML as the config accepts it: the defaults and the keys without one.
+    /// Every key's TOML as the config accepts it: the defaults (also those the TOML leaves out,
+    /// as `triax config` shows them) and each key without a default at its example.
     fn schema() -> toml::Table {
-        let mut t = toml::Table::try_from(Config::default()).unwrap();
-        let section = |t: &mut toml::Table, s: &str| t[s].as_table_mut().unwrap().clone();
-        let mut prepare = section(&mut t, "prepare");
-        prepare.insert("friction".into(), 0.0.into());
-        t.insert("prepare".into(), prepare.into());
-        let mut material = section(&mut t, "material");
-        material.insert("rolling".into(), "none".into());
-        let d = MaterialConfig::default();
-        material.insert("rolling_friction".into(), d.rolling_friction.into());
-        material.insert("rolling_spring".into(), d.rolling_spring.into());
-        material.insert("rolling_damping".into(), d.rolling_damping.into());
-        t.insert("material".into(), material.into());
-        let mut shear = section(&mut t, "shear");
-        shear.insert("b".into(), 0.0.into());
-        let path: toml::Table =
-            toml::from_str("x1 = \"compress\"\nx2 = \"b\"\nx3 = \"confined\"").unwrap();
-        shear.insert("path".into(), path.into());
-        t.insert("shear".into(), shear.into());
-        let mut material = section(&mut t, "material");
-        for (key, value) in [
-            ("normal", "linear".into()),
-            ("tangential", "linear".into()),
-            ("young_modulus", 7e10.into()),
-            ("poisson_ratio", 0.25.into()),
-            ("contact_damping", "none".into()),
-            ("restitution", 0.5.into()),
-        ] {
-            material.insert(key.into(), value);
+        let mut t = docs::defaults();
+        for k in keys::KEYS {
+            if validate::lookup(&t, k.name).is_some() {
+                continue;
+            }
+            let example = k
+                .example
+                .unwrap_or_else(|| panic!("{} has neither a default nor an example", k.name));
+            let value =
+                toml::from_str::<toml::Table>(&format!("v = {example}")).unwrap()["v"].clone();
+            let mut parts: Vec<&str> = k.name.split('.').collect();
+            let leaf = parts.pop().unwrap();
+            let mut table = &mut t;
+            for p in parts {
+                table = table
+                    .entry(p)
+                    .or_insert_with(|| toml::Table::new().into())
+                    .as_table_mut()
+                    .unwrap();
+            }
+            table.insert(leaf.into(), value);
         }
-        t.insert("material".into(), material.into());
         t
     }
 

@@ -78,6 +78,25 @@ fn is_default_rolling_damping(v: &f64) -> bool {
     *v == DEFAULT_ROLLING_DAMPING
 }
 
+impl MaterialConfig {
+    /// The keys a config's TOML leaves out at their defaults (the contact law's sub-models and
+    /// the rolling keys, so that a config of the paper's law reads as it did before they existed),
+    /// with those defaults: what `triax config` shows for them. A key without a default (an
+    /// `Option`) is not here.
+    pub(in crate::config) fn left_out_defaults() -> Vec<(&'static str, toml::Value)> {
+        let m = MaterialConfig::default();
+        vec![
+            ("normal", m.normal.name().into()),
+            ("tangential", m.tangential.name().into()),
+            ("contact_damping", m.contact_damping.name().into()),
+            ("rolling", m.rolling.name().into()),
+            ("rolling_friction", m.rolling_friction.into()),
+            ("rolling_spring", m.rolling_spring.into()),
+            ("rolling_damping", m.rolling_damping.into()),
+        ]
+    }
+}
+
 impl Default for MaterialConfig {
     fn default() -> Self {
         MaterialConfig {
