@@ -11,7 +11,7 @@
 #      skip: limits, pairs and forces against the CPU, the canary (and which `opaque` pins this
 #      compiler needs), the padded grid under FIRE, two runs bit-identical, batched against alone
 #      (with a replay beside a denser system), a resumed shear, in double-float (the default
-#      precision), and tests/gpu_f64.rs (both precisions against the CPU, side by side);
+#      precision), and tests/gpu/precision.rs (both precisions against the CPU, side by side);
 #  (3) `triax shear` CTC alone against `triax paper`'s batched CTC (cmp of the series);
 #  (4) benches under /usr/bin/time (host time against wall: host-bound?) at 1000 spheres (the
 #      1000-sphere sample) and 8000 (the paper's; rebuild_check_every 20 and 1), both also with
@@ -45,7 +45,7 @@ pack() {
     echo '*' >"$DEV/.gitignore"
     strip -o "$DEV/bin/triax" target/release/triax
     # The GPU test binaries, found by cargo's own report of what it built.
-    cargo test --release --no-run --test gpu --test gpu_protocol --test gpu_f64 --message-format=json 2>/dev/null |
+    cargo test --release --no-run --test gpu --test gpu_protocol --message-format=json 2>/dev/null |
         grep -o '"executable":"[^"]*/deps/gpu[a-z0-9_]*-[0-9a-f]*"' | cut -d'"' -f4 |
         while read -r exe; do
             name=$(basename "$exe" | sed 's/-[0-9a-f]*$//')
@@ -396,9 +396,8 @@ run() {
     fi
     G="$DEV/bin/test-gpu"
     P="$DEV/bin/test-gpu_protocol"
-    F="$DEV/bin/test-gpu_f64"
     # 2. Correctness, one test and one timeout each (240 s).
-    # In double-float, the default precision (tests/gpu_f64.rs below runs both explicitly).
+    # In double-float, the default precision (tests/gpu/precision.rs below runs both explicitly).
     PREC=df gputest 8 limits "$G" batch::gpu_the_test_adapter_holds_eight_paper_systems
     PREC=df gputest 8 pairs "$G" parity::gpu_finds_exactly_the_cpu_pairs
     PREC=df gputest 8 forces "$G" parity::gpu_forces_match_cpu "of the f32 budget"
@@ -410,12 +409,12 @@ run() {
     PREC=df gputest 8 replay-beside-denser "$G" batch::gpu_a_replay_in_a_sparse_system_leaves_a_denser_one_exact "pairs at open"
     gputest 15 resume "$P" a_gpu_shear_resumes_from_its_checkpoint
     # Both precisions in one test each, against the CPU (f64 skipped, said, without SHADER_F64).
-    gputest 6 precisions-pairs "$F" both_precisions_list_exactly_the_cpu_pairs_and_contacts
-    gputest 6 precisions-threshold "$F" both_precisions_decide_pairs_on_the_threshold_as_the_cpu
-    gputest 6 precisions-distinct "$F" the_precisions_run_different_arithmetic_each_repeatably
-    gputest 6 precisions-position-step "$F" both_position_steps_follow_the_f64_map "hi-word unit"
-    gputest 15 precisions-ctc "$F" both_precisions_agree_with_the_cpu_on_a_short_ctc "CTC to 0.2 % against the CPU"
-    gputest 8 precision-flag "$F" the_precision_flag_reaches_the_engine_and_bad_values_are_refused
+    gputest 6 precisions-pairs "$G" precision::both_precisions_list_exactly_the_cpu_pairs_and_contacts
+    gputest 6 precisions-threshold "$G" precision::both_precisions_decide_pairs_on_the_threshold_as_the_cpu
+    gputest 6 precisions-distinct "$G" precision::the_precisions_run_different_arithmetic_each_repeatably
+    gputest 6 precisions-position-step "$G" precision::both_position_steps_follow_the_f64_map "hi-word unit"
+    gputest 15 precisions-ctc "$G" precision::both_precisions_agree_with_the_cpu_on_a_short_ctc "CTC to 0.2 % against the CPU"
+    gputest 8 precision-flag "$G" precision::the_precision_flag_reaches_the_engine_and_bad_values_are_refused
     keep
     # 3. CTC alone against the paper's batched CTC, same sample and strain (the paper is step 5).
     step 25 shear-ctc "$T" shear configs/paper.toml --sample "$S" --path ctc --backend gpu --out "$RES/shear-ctc" \

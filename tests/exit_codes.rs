@@ -25,7 +25,7 @@ fn no_result_in(dir: &Path) {
 
 /// A copy of the committed sample with sphere 0 given `vel` (the codec writes a valid file).
 fn sample_with_velocity(dir: &Path, vel: [f64; 3]) -> String {
-    let file = triax::sample::load(Path::new(SAMPLE1000)).unwrap();
+    let file = common::sample1000();
     let mut state = file.state;
     state.vel[0] = vel;
     let p = dir.join("fast.bin");

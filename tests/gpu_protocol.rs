@@ -4,53 +4,23 @@
 //! invariants.
 #![cfg(feature = "gpu")]
 
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::sync::OnceLock;
 use triax::config::Config;
-use triax::engine::{Backend, EngineSpec};
+use triax::engine::EngineSpec;
 use triax::protocol;
 use triax::records::StressPath;
 
 mod common;
 
 use common::cli::{self, TempDir};
+use common::gpu::{response_differences, rms, test_adapter};
+use common::sample1000;
 
-fn adapter() -> Option<String> {
-    let name = std::env::var("TRIAX_ADAPTER")
-        .ok()
-        .filter(|s| !s.is_empty())
-        .unwrap_or_else(|| "llvmpipe".into());
-    let seen = triax::engine::gpu::list_adapters().unwrap_or_default();
-    if seen
-        .iter()
-        .any(|a| a.to_lowercase().contains(&name.to_lowercase()))
-    {
-        return Some(name);
-    }
-    let why = format!("no GPU adapter named like {name:?} (adapters seen: {seen:?})");
-    if std::env::var_os("CI").is_some() {
-        panic!("{why}; CI must provide one (install mesa-vulkan-drivers for lavapipe)");
-    }
-    eprintln!("skipping GPU protocol test: {why}");
-    None
-}
-
-fn sample1000() -> triax::sample::SampleFile {
-    triax::sample::load(Path::new(concat!(
-        env!("CARGO_MANIFEST_DIR"),
-        "/tests/data/sample1000.bin"
-    )))
-    .unwrap()
-}
-
-fn gpu_spec(adapter: String) -> EngineSpec {
-    EngineSpec {
-        backend: Backend::Gpu,
-        threads: 0,
-        adapter: Some(adapter),
-        // Its bars were set on double-float (docs/gpu.md, Precision).
-        gpu_precision: triax::engine::GpuPrecision::Df,
-    }
+/// The GPU engine on `adapter`, in double-float: these tests' bars were set on it (docs/gpu.md,
+/// Precision).
+fn gpu_spec(adapter: &str) -> EngineSpec {
+    common::gpu::gpu_spec(adapter, triax::engine::GpuPrecision::Df)
 }
 
 /// CTC and PSC of the committed sample to 0.5 %, a row every 0.02 %, and with
@@ -78,7 +48,7 @@ fn gpu_ctc(name: &str) -> &'static (protocol::ShearResult, PathBuf) {
         let ckpt = dir.join("shear.checkpoint");
         let whole = common::shear_one(
             &shear_config(),
-            &gpu_spec(name.to_string()),
+            &gpu_spec(&name),
             protocol::ShearStart::Fresh(&sample.state),
             StressPath::Ctc,
             protocol::ShearOutputs {
@@ -92,16 +62,12 @@ fn gpu_ctc(name: &str) -> &'static (protocol::ShearResult, PathBuf) {
     })
 }
 
-fn rms(a: &[f64]) -> f64 {
-    (a.iter().map(|x| x * x).sum::<f64>() / a.len() as f64).sqrt()
-}
-
 #[test]
 fn gpu_and_cpu_agree_on_ctc_and_psc() {
-    let Some(name) = adapter() else { return };
+    let Some(name) = test_adapter() else { return };
     let sample = sample1000();
     let cfg = shear_config();
-    let gpu = gpu_spec(name.clone());
+    let gpu = gpu_spec(&name);
     for path in [StressPath::Ctc, StressPath::Psc] {
         let fresh = || protocol::ShearStart::Fresh(&sample.state);
         let own;
@@ -114,26 +80,11 @@ fn gpu_and_cpu_agree_on_ctc_and_psc() {
         };
         let cpu = EngineSpec::cpu(0);
         let c = common::shear_one(&cfg, &cpu, fresh(), path, common::no_outputs()).unwrap();
-        assert_eq!(g.rows.len(), c.rows.len());
         assert!(g.summary.backend == "gpu");
-        let rel: Vec<f64> = g
-            .rows
-            .iter()
-            .zip(&c.rows)
-            .skip(1)
-            .map(|(g, c)| g.ratio / c.ratio - 1.0)
-            .collect();
-        let ev: Vec<f64> = g
-            .rows
-            .iter()
-            .zip(&c.rows)
-            .map(|(g, c)| g.epsv - c.epsv)
-            .collect();
-        let ev_range = c.rows.iter().map(|r| r.epsv).fold(f64::MIN, f64::max)
-            - c.rows.iter().map(|r| r.epsv).fold(f64::MAX, f64::min);
+        let (ratio, ev) = response_differences(&g.rows, &c.rows);
         eprintln!(
-            "{}: σ1/σ3 RMS rel. difference {:.3e}, εv RMS difference {:.3e} of its range; peak ratio GPU {:.5} CPU {:.5}",
-            path.name(), rms(&rel), rms(&ev) / ev_range, g.summary.peak_ratio, c.summary.peak_ratio
+            "{}: σ1/σ3 RMS rel. difference {ratio:.3e}, εv RMS difference {ev:.3e} of its range; peak ratio GPU {:.5} CPU {:.5}",
+            path.name(), g.summary.peak_ratio, c.summary.peak_ratio
         );
         // Measured on lavapipe (after the fusion guard): CTC σ1/σ3 2.7e-4, εv 2.4e-4 of its range;
         // PSC 1.4e-5 and 8.1e-6. Bars: CTC 1.2e-3 and 1.0e-3, PSC 6e-5 and 3.5e-5 (4.1–4.4×).
@@ -143,16 +94,14 @@ fn gpu_and_cpu_agree_on_ctc_and_psc() {
             other => unreachable!("{other}: CTC and PSC only"),
         };
         assert!(
-            rms(&rel) <= ratio_bar,
-            "{}: σ1/σ3 differs by {:.3e} RMS",
-            path.name(),
-            rms(&rel)
+            ratio <= ratio_bar,
+            "{}: σ1/σ3 differs by {ratio:.3e} RMS",
+            path.name()
         );
         assert!(
-            rms(&ev) <= ev_bar * ev_range,
-            "{}: εv differs by {:.3e} of its range",
-            path.name(),
-            rms(&ev) / ev_range
+            ev <= ev_bar,
+            "{}: εv differs by {ev:.3e} of its range",
+            path.name()
         );
         match path {
             StressPath::Ctc => {
@@ -184,7 +133,7 @@ fn gpu_and_cpu_agree_on_ctc_and_psc() {
 /// A tied path on the GPU: the host servo sets its targets from the GPU's stresses each interval.
 #[test]
 fn true_triaxial_on_the_gpu_holds_b_and_p() {
-    let Some(name) = adapter() else { return };
+    let Some(name) = test_adapter() else { return };
     let sample = sample1000();
     let cfg = Config::from_toml(
         "",
@@ -194,7 +143,7 @@ fn true_triaxial_on_the_gpu_holds_b_and_p() {
     let fresh = protocol::ShearStart::Fresh(&sample.state);
     let g = common::shear_one(
         &cfg,
-        &gpu_spec(name),
+        &gpu_spec(&name),
         fresh,
         StressPath::Tt,
         common::no_outputs(),
@@ -214,7 +163,7 @@ fn true_triaxial_on_the_gpu_holds_b_and_p() {
 
 #[test]
 fn reduced_paper_run_on_the_gpu() {
-    let Some(name) = adapter() else { return };
+    let Some(name) = test_adapter() else { return };
     let d = TempDir::new("gpu-paper");
     let out = d.join("paper");
     // Loose preparation tolerances keep this under a minute on a software adapter.
@@ -299,10 +248,10 @@ fn gpu_and_cpu_prepare_alike() {
     // 0.552–0.572 (standard deviation 0.0075) and CN0 5.98–6.14. So e0 within 0.025 (about three
     // standard deviations; measured 0.0051 on lavapipe) and CN0 within 0.3 (measured 0.22: one
     // contact more or less is 0.016 at 125 spheres, and the two reach different packings).
-    let Some(name) = adapter() else { return };
+    let Some(name) = test_adapter() else { return };
     let cfg = Config::from_toml("", &["sample.particles=125".into()]).unwrap();
     let grid = triax::sample::generate(&cfg);
-    let gpu = gpu_spec(name);
+    let gpu = gpu_spec(&name);
     let (gs, g) = common::prepare_fresh(&cfg, &gpu, &grid).unwrap();
     let (_, c) = common::prepare_fresh(&cfg, &EngineSpec::cpu(1), &grid).unwrap();
     assert_eq!(g.backend, "gpu");
@@ -364,9 +313,9 @@ fn a_gpu_shear_resumes_from_its_checkpoint() {
     // The resumed rows must be the uninterrupted run's bit for bit: the GPU engine's reductions run
     // in a fixed order and the checkpoint holds its full state. The uninterrupted run is the one
     // the CPU comparison reads.
-    let Some(name) = adapter() else { return };
+    let Some(name) = test_adapter() else { return };
     let cfg = shear_config();
-    let gpu = gpu_spec(name.clone());
+    let gpu = gpu_spec(&name);
     let (whole, ckpt) = gpu_ctc(&name);
     let c = triax::checkpoint::load(ckpt, "shear", &cfg).unwrap();
     let progress: triax::records::ShearProgress = serde_json::from_str(&c.progress).unwrap();
@@ -422,7 +371,7 @@ fn a_gpu_shear_resumes_from_its_checkpoint() {
 fn a_gpu_study_shears_its_tasks_in_one_engine_as_each_alone() {
     // Two paths at two pressures from one saved sample: on a GPU the local runner starts the four
     // tasks as one job, one engine holding them; each run is byte for byte the task run alone.
-    let Some(name) = adapter() else { return };
+    let Some(name) = test_adapter() else { return };
     let d = TempDir::new("gpu-study");
     let sample = cli::SAMPLE1000;
     let file = d.join("study.toml");

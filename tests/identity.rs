@@ -366,31 +366,10 @@ fn collect_and_task_refuse_a_hand_edited_task_list() {
     );
 }
 
-/// The GPU test adapter (TRIAX_ADAPTER, default llvmpipe) where there is one; without it the
-/// test is skipped with the reason printed, except under CI (env CI), which installs lavapipe.
-#[cfg(feature = "gpu")]
-fn test_adapter() -> Option<String> {
-    let name = std::env::var("TRIAX_ADAPTER")
-        .ok()
-        .filter(|s| !s.is_empty())
-        .unwrap_or_else(|| "llvmpipe".into());
-    let seen = triax::engine::gpu::list_adapters().unwrap_or_default();
-    if seen
-        .iter()
-        .any(|a| a.to_lowercase().contains(&name.to_lowercase()))
-    {
-        return Some(name);
-    }
-    let why = format!("no GPU adapter named like {name:?} (adapters seen: {seen:?})");
-    assert!(std::env::var_os("CI").is_none(), "{why}");
-    eprintln!("skipping: {why}");
-    None
-}
-
 #[cfg(feature = "gpu")]
 #[test]
 fn auto_that_lands_on_another_engine_after_a_requeue_is_an_engine_change() {
-    let Some(adapter) = test_adapter() else {
+    let Some(adapter) = common::gpu::test_adapter() else {
         return;
     };
     let d = tmp("auto");

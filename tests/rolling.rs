@@ -7,7 +7,6 @@
 
 mod common;
 use common::{cpu, physics, state};
-use std::path::Path;
 use triax::config::Config;
 use triax::contact::rolling::{Epsd, Rolling};
 use triax::engine::{Engine, EngineSpec, Physics, State};
@@ -178,21 +177,13 @@ fn the_rolling_springs_survive_list_rebuilds_and_handovers() {
     );
 }
 
-fn sample1000() -> sample::SampleFile {
-    sample::load(Path::new(concat!(
-        env!("CARGO_MANIFEST_DIR"),
-        "/tests/data/sample1000.bin"
-    )))
-    .unwrap()
-}
-
 /// A CTC with rolling resistance checkpoints at the restart boundary (22 500 steps: one at
 /// 20 000) and, resumed from it, writes the rows of the run done at once, bit for bit: the
 /// checkpoint carries the rolling springs. The same checkpoint without rolling resistance holds
 /// no byte for them.
 #[test]
 fn a_shear_with_rolling_resistance_resumes_from_its_checkpoint_bit_for_bit() {
-    let file = sample1000();
+    let file = common::sample1000();
     let cfg = Config::from_toml(
         &file.config.to_toml(),
         &[
@@ -269,27 +260,11 @@ fn a_shear_with_rolling_resistance_resumes_from_its_checkpoint_bit_for_bit() {
 #[cfg(feature = "gpu")]
 mod on_the_gpu {
     use super::*;
-    use triax::engine::gpu::{list_adapters, GpuEngine};
+    use triax::engine::gpu::GpuEngine;
     use triax::engine::Want;
 
     fn gpu(state: &State, phys: Physics) -> Option<GpuEngine> {
-        let name = std::env::var("TRIAX_ADAPTER")
-            .ok()
-            .filter(|s| !s.is_empty())
-            .unwrap_or_else(|| "llvmpipe".into());
-        let seen = list_adapters().unwrap_or_default();
-        if !seen
-            .iter()
-            .any(|a| a.to_lowercase().contains(&name.to_lowercase()))
-        {
-            let why = format!("no GPU adapter named like {name:?} (adapters seen: {seen:?})");
-            assert!(
-                std::env::var_os("CI").is_none(),
-                "{why}; CI must provide one"
-            );
-            eprintln!("skipping GPU test: {why}");
-            return None;
-        }
+        let name = common::gpu::test_adapter()?;
         Some(GpuEngine::new(state, phys, Some(&name)).expect("opening the GPU engine"))
     }
 
@@ -316,7 +291,7 @@ mod on_the_gpu {
         assert!(rebuilds > 3, "{rebuilds} GPU list rebuilds");
 
         // The sample with a spin each, compressed along x1 with rolling resistance.
-        let file = sample1000();
+        let file = common::sample1000();
         let cfg = Config::from_toml(
             &file.config.to_toml(),
             &["material.rolling=\"epsd\"".into()],

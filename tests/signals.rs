@@ -307,7 +307,7 @@ fn a_stop_whose_next_boundary_is_too_far_ends_the_run_from_its_last_checkpoint()
     // segment make 30 s between restart boundaries, more than a stop waits (stop::GRACE, 20 s).
     let d = tmp("overdue");
     let ckpt = d.join("shear.checkpoint");
-    let sample = triax::sample::load(Path::new(cli::SAMPLE1000)).unwrap();
+    let sample = common::sample1000();
     let sets: Vec<String> = [
         "shear.max_axial_strain=0.02",
         "shear.output_interval=0.0002",

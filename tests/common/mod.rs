@@ -3,6 +3,8 @@
 #![allow(dead_code)]
 
 pub mod cli;
+#[cfg(feature = "gpu")]
+pub mod gpu;
 
 use triax::cell::Cell;
 use triax::contact::ContactLaw;
@@ -76,6 +78,11 @@ pub fn random_gas(n: usize, l: f64, vmax: f64, seed: u64) -> State {
         }
     }
     state(l, &x, &v, &r)
+}
+
+/// The committed 1000-sphere sample (tests/data/README.md says how it was made).
+pub fn sample1000() -> triax::sample::SampleFile {
+    triax::sample::load(std::path::Path::new(cli::SAMPLE1000)).expect("tests/data/sample1000.bin")
 }
 
 pub fn cpu(state: &State, phys: Physics) -> CpuEngine {

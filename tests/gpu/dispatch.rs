@@ -58,11 +58,7 @@ fn gpu_kernel_timestamps_leave_the_run_exact() {
 fn gpu_steady_shear_records_at_most_four_dispatches_a_step() {
     // The dispatch economy (issue bar: ≤ 4 per step over 2000 steps of a CTC-like bench): the
     // rebuild chain only on decision steps, forces and integrate on every step.
-    let sample = triax::sample::load(std::path::Path::new(concat!(
-        env!("CARGO_MANIFEST_DIR"),
-        "/tests/data/sample1000.bin"
-    )))
-    .unwrap();
+    let sample = common::sample1000();
     let cfg = triax::config::Config::default();
     let phys = triax::protocol::physics(&cfg, cfg.material.friction);
     let Some(name) = test_adapter() else { return };

@@ -9,38 +9,18 @@ mod canary;
 mod dispatch;
 mod lists;
 mod parity;
+mod precision;
 
+#[path = "../common/mod.rs"]
+mod common;
+
+use common::gpu::{adapter_name, brute_pairs, lattice, test_adapter};
 use triax::cell::Cell;
 use triax::contact::ContactLaw;
 use triax::engine::cpu::CpuEngine;
-use triax::engine::gpu::{list_adapters, GpuEngine};
+use triax::engine::gpu::GpuEngine;
 use triax::engine::{ContactHistory, Engine, Physics, State, Sums, Want};
 use triax::sample::SplitMix64;
-
-fn adapter_name() -> String {
-    std::env::var("TRIAX_ADAPTER")
-        .ok()
-        .filter(|s| !s.is_empty())
-        .unwrap_or_else(|| "llvmpipe".into())
-}
-
-/// The test adapter's name, or None (with the reason printed) when there is none.
-fn test_adapter() -> Option<String> {
-    let name = adapter_name();
-    let seen = list_adapters().unwrap_or_default();
-    if !seen
-        .iter()
-        .any(|a| a.to_lowercase().contains(&name.to_lowercase()))
-    {
-        let why = format!("no GPU adapter named like {name:?} (adapters seen: {seen:?})");
-        if std::env::var_os("CI").is_some() {
-            panic!("{why}; CI must provide one (install mesa-vulkan-drivers for lavapipe)");
-        }
-        eprintln!("skipping GPU test: {why}");
-        return None;
-    }
-    Some(name)
-}
 
 /// The precision the GPU tests run in: TRIAX_GPU_PRECISION (the device script runs them in each),
 /// else double-float.
@@ -57,58 +37,11 @@ fn gpu(state: &State, phys: Physics) -> Option<GpuEngine> {
     )
 }
 
+/// The tests' physics: the paper's law with friction `friction`, 5 % body damping, dt 1 µs.
 fn physics(friction: f64) -> Physics {
-    Physics {
-        law: ContactLaw::linear(1.0e6, 1.0e6, friction),
-        density: 2650.0,
-        damping: 0.05,
-        dt: 1.0e-6,
-        skin: 1.5e-4,
-        fire: None,
-        check_every: 20,
-    }
-}
-
-/// A jittered simple-cubic packing with polydisperse radii: `side`³ spheres `spacing` apart.
-fn lattice(side: usize, spacing: f64, radii: (f64, f64), jitter: f64, seed: u64) -> State {
-    let mut rng = SplitMix64::new(seed);
-    let n = side * side * side;
-    let length = side as f64 * spacing;
-    let mut pos = Vec::with_capacity(n);
-    for p in 0..n {
-        let g = [p / (side * side), (p / side) % side, p % side];
-        pos.push(
-            g.map(|g| Cell::wrap((g as f64 + 0.5 + jitter * (rng.next_f64() - 0.5)) / side as f64)),
-        );
-    }
-    State {
-        cell: Cell {
-            length: [length; 3],
-        },
-        radius: (0..n)
-            .map(|_| radii.0 + (radii.1 - radii.0) * rng.next_f64())
-            .collect(),
-        pos,
-        vel: vec![[0.0; 3]; n],
-        omega: vec![[0.0; 3]; n],
-        contacts: Vec::new(),
-    }
-}
-
-/// Every pair i < j closer than r_i + r_j + `extra`, by brute force in f64 with the CPU engine's
-/// expression (what its cell list finds).
-fn brute_pairs(s: &State, extra: f64) -> Vec<[u32; 2]> {
-    let mut out = Vec::new();
-    for i in 0..s.len() {
-        for j in i + 1..s.len() {
-            let (_, dx) = s.cell.branch(&s.pos[i], &s.pos[j]);
-            let rc = s.radius[i] + s.radius[j] + extra;
-            if dx[0] * dx[0] + dx[1] * dx[1] + dx[2] * dx[2] < rc * rc {
-                out.push([i as u32, j as u32]);
-            }
-        }
-    }
-    out
+    let mut p = common::physics(friction, 0.05, 1.0e-6);
+    p.skin = 1.5e-4;
+    p
 }
 
 fn randomise_motion(s: &mut State, v: f64, w: f64, seed: u64) {

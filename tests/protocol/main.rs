@@ -2,7 +2,6 @@
 //! invariants, measurements, sample files and determinism. `tests/data/sample1000.bin` is a
 //! 1000-sphere sample made by `triax prepare` with the paper's config (sample.particles = 1000).
 
-use std::path::Path;
 use std::sync::OnceLock;
 use triax::config::Config;
 use triax::engine::{EngineSpec, State, Want};
@@ -18,7 +17,8 @@ mod prepare;
 mod progress;
 mod shear;
 
-use common::cli::{TempDir, SAMPLE1000};
+use common::cli::TempDir;
+use common::sample1000;
 
 fn quiet(_: &str) {}
 
@@ -42,10 +42,6 @@ fn prepared_file(cfg: &Config) -> sample::SampleFile {
         state: prepared().0.clone(),
         config: cfg.clone(),
     }
-}
-
-fn sample1000() -> sample::SampleFile {
-    sample::load(Path::new(SAMPLE1000)).unwrap()
 }
 
 fn shear(state: &State, path: StressPath, strain: f64, threads: usize) -> protocol::ShearResult {

@@ -1,23 +1,16 @@
 //! The GPU engine's two precisions (`GpuPrecision`): native f64 for the position step and the
 //! pair geometry where the adapter has SHADER_F64, double-float everywhere. Each against the f64
-//! CPU engine, the same measurements printed for both. The adapter is TRIAX_ADAPTER (default
-//! "llvmpipe"); without it the tests skip with a printed reason, except under CI (env CI set),
-//! where a missing adapter fails. The f64 tests skip (with the reason) on an adapter without
-//! SHADER_F64, where the double-float ones still run. The tests take one lock: lavapipe is
-//! CPU-heavy, and the CTC test sets TRIAX_GPU_PRECISION, which the protocol reads.
-#![cfg(feature = "gpu")]
+//! CPU engine, the same measurements printed for both. The f64 tests skip (with the reason) on an
+//! adapter without SHADER_F64, where the double-float ones still run. These tests take one lock
+//! among themselves: lavapipe is CPU-heavy, and each opens an engine per precision.
 
+use super::*;
+use common::gpu::{adapter_name, gpu_spec, response_differences};
 use std::sync::Mutex;
-use triax::cell::Cell;
 use triax::config::Config;
-use triax::engine::cpu::CpuEngine;
-use triax::engine::gpu::{list_adapters, GpuEngine};
-use triax::engine::{Backend, Engine, EngineSpec, GpuPrecision, State};
+use triax::engine::{EngineSpec, GpuPrecision};
 use triax::protocol;
 use triax::records::StressPath;
-use triax::sample::SplitMix64;
-
-mod common;
 
 static ONE_AT_A_TIME: Mutex<()> = Mutex::new(());
 
@@ -25,35 +18,9 @@ fn lock() -> std::sync::MutexGuard<'static, ()> {
     ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner())
 }
 
-fn adapter_name() -> String {
-    std::env::var("TRIAX_ADAPTER")
-        .ok()
-        .filter(|s| !s.is_empty())
-        .unwrap_or_else(|| "llvmpipe".into())
-}
-
-/// The test adapter's name, or None (with the reason printed) when there is none; under CI a
-/// missing adapter fails.
-fn test_adapter() -> Option<String> {
-    let name = adapter_name();
-    let seen = list_adapters().unwrap_or_default();
-    if !seen
-        .iter()
-        .any(|a| a.to_lowercase().contains(&name.to_lowercase()))
-    {
-        let why = format!("no GPU adapter named like {name:?} (adapters seen: {seen:?})");
-        if std::env::var_os("CI").is_some() {
-            panic!("{why}; CI must provide one (install mesa-vulkan-drivers for lavapipe)");
-        }
-        eprintln!("skipping GPU test: {why}");
-        return None;
-    }
-    Some(name)
-}
-
 /// The precisions the test adapter runs, f64 first where it has SHADER_F64 (else said, and left
 /// out), then double-float.
-fn precisions(state: &State, phys: triax::engine::Physics) -> Vec<GpuPrecision> {
+fn precisions(state: &State, phys: Physics) -> Vec<GpuPrecision> {
     let Some(name) = test_adapter() else {
         return Vec::new();
     };
@@ -73,57 +40,11 @@ fn precisions(state: &State, phys: triax::engine::Physics) -> Vec<GpuPrecision> 
     out
 }
 
-fn gpu(state: &State, phys: triax::engine::Physics, p: GpuPrecision) -> GpuEngine {
+/// The GPU engine on the test adapter in precision `p`.
+fn gpu_in(state: &State, phys: Physics, p: GpuPrecision) -> GpuEngine {
     let e = GpuEngine::with_precision(state, phys, Some(&adapter_name()), p).unwrap();
     assert_eq!(e.precision(), p);
     e
-}
-
-fn physics(friction: f64) -> triax::engine::Physics {
-    let mut p = common::physics(friction, 0.05, 1.0e-6);
-    p.skin = 1.5e-4;
-    p
-}
-
-/// A jittered simple-cubic packing with polydisperse radii: `side`³ spheres `spacing` apart (as
-/// tests/gpu.rs builds them).
-fn lattice(side: usize, spacing: f64, radii: (f64, f64), jitter: f64, seed: u64) -> State {
-    let mut rng = SplitMix64::new(seed);
-    let n = side * side * side;
-    let length = side as f64 * spacing;
-    let pos = (0..n)
-        .map(|p| {
-            let g = [p / (side * side), (p / side) % side, p % side];
-            g.map(|g| Cell::wrap((g as f64 + 0.5 + jitter * (rng.next_f64() - 0.5)) / side as f64))
-        })
-        .collect::<Vec<_>>();
-    State {
-        cell: Cell {
-            length: [length; 3],
-        },
-        radius: (0..n)
-            .map(|_| radii.0 + (radii.1 - radii.0) * rng.next_f64())
-            .collect(),
-        pos,
-        vel: vec![[0.0; 3]; n],
-        omega: vec![[0.0; 3]; n],
-        contacts: Vec::new(),
-    }
-}
-
-/// Every pair i < j closer than r_i + r_j + `extra`, by brute force in f64.
-fn brute_pairs(s: &State, extra: f64) -> Vec<[u32; 2]> {
-    let mut out = Vec::new();
-    for i in 0..s.len() {
-        for j in i + 1..s.len() {
-            let (_, dx) = s.cell.branch(&s.pos[i], &s.pos[j]);
-            let rc = s.radius[i] + s.radius[j] + extra;
-            if dx[0] * dx[0] + dx[1] * dx[1] + dx[2] * dx[2] < rc * rc {
-                out.push([i as u32, j as u32]);
-            }
-        }
-    }
-    out
 }
 
 #[test]
@@ -147,7 +68,7 @@ fn both_precisions_list_exactly_the_cpu_pairs_and_contacts() {
         let key = |st: State| st.contacts.iter().map(|c| (c.i, c.j)).collect::<Vec<_>>();
         let touching = key(cpu.state().unwrap());
         for p in precisions(s, phys) {
-            let mut g = gpu(s, phys, p);
+            let mut g = gpu_in(s, phys, p);
             assert_eq!(g.pairs().unwrap(), want, "{p}: listed pairs");
             g.advance(1, [0.0; 3]).unwrap();
             assert_eq!(key(g.state().unwrap()), touching, "{p}: contacts");
@@ -206,8 +127,12 @@ fn both_precisions_decide_pairs_on_the_threshold_as_the_cpu() {
     let contacts = key(cpu.state().unwrap());
     assert_eq!(contacts.len(), 24, "half the pairs touching");
     for p in precisions(&listing, phys) {
-        assert_eq!(gpu(&listing, phys, p).pairs().unwrap(), want, "{p}: listed");
-        let mut g = gpu(&touching, phys, p);
+        assert_eq!(
+            gpu_in(&listing, phys, p).pairs().unwrap(),
+            want,
+            "{p}: listed"
+        );
+        let mut g = gpu_in(&touching, phys, p);
         g.advance(1, [0.0; 3]).unwrap();
         assert_eq!(key(g.state().unwrap()), contacts, "{p}: touching");
     }
@@ -227,7 +152,7 @@ fn the_precisions_run_different_arithmetic_each_repeatably() {
     }
     let ps = precisions(&s, phys);
     let run = |p| {
-        let mut g = gpu(&s, phys, p);
+        let mut g = gpu_in(&s, phys, p);
         g.advance(300, [-0.3; 3]).unwrap();
         g.state().unwrap()
     };
@@ -247,7 +172,7 @@ fn the_precisions_run_different_arithmetic_each_repeatably() {
 
 #[test]
 fn both_position_steps_follow_the_f64_map() {
-    // tests/gpu.rs `gpu_affine_deformation_keeps_every_increment` on both paths: 1e5 steps of
+    // parity.rs `gpu_affine_deformation_keeps_every_increment` on both paths: 1e5 steps of
     // the paper's strain increment on free spheres, positions against the f64 map. The
     // double-float step rounds each step's displacement in units of the hi word to f32 before
     // taking its floor and fraction; the f64 step takes the exact product. A step that loses an
@@ -274,7 +199,7 @@ fn both_position_steps_follow_the_f64_map() {
     let resolution = sc.cell.length[0] / 4294967296.0;
     let mut worst = Vec::new();
     for p in precisions(&s, phys) {
-        let mut g = gpu(&s, phys, p);
+        let mut g = gpu_in(&s, phys, p);
         for _ in 0..steps / 1000 {
             g.advance(1000, rate).unwrap();
         }
@@ -297,10 +222,6 @@ fn both_position_steps_follow_the_f64_map() {
     }
 }
 
-fn rms(a: &[f64]) -> f64 {
-    (a.iter().map(|x| x * x).sum::<f64>() / a.len() as f64).sqrt()
-}
-
 #[test]
 fn both_precisions_agree_with_the_cpu_on_a_short_ctc() {
     // The committed 1000-sphere sample sheared in CTC to 0.2 % on the CPU and on each GPU path
@@ -308,11 +229,7 @@ fn both_precisions_agree_with_the_cpu_on_a_short_ctc() {
     // passes it): σ1/σ3 and εv RMS differences from the CPU, printed for both paths.
     let _one = lock();
     let Some(name) = test_adapter() else { return };
-    let sample = triax::sample::load(std::path::Path::new(concat!(
-        env!("CARGO_MANIFEST_DIR"),
-        "/tests/data/sample1000.bin"
-    )))
-    .unwrap();
+    let sample = common::sample1000();
     let cfg = Config::from_toml(
         "",
         &[
@@ -332,41 +249,19 @@ fn both_precisions_agree_with_the_cpu_on_a_short_ctc() {
         .unwrap()
     };
     let c = shear(&EngineSpec::cpu(0));
-    let gpu = |gpu_precision| EngineSpec {
-        backend: Backend::Gpu,
-        threads: 0,
-        adapter: Some(name.clone()),
-        gpu_precision,
-    };
     let ps = precisions(
         &sample.state,
         protocol::physics(&cfg, cfg.material.friction),
     );
     let mut measured = Vec::new();
     for &p in &ps {
-        let g = shear(&gpu(p));
+        let g = shear(&gpu_spec(&name, p));
         let words = match p {
             GpuPrecision::F64 => "pair geometry in f64",
             _ => "pair geometry in double-float",
         };
         assert!(g.summary.device.contains(words), "{}", g.summary.device);
-        assert_eq!(g.rows.len(), c.rows.len());
-        let rel: Vec<f64> = g
-            .rows
-            .iter()
-            .zip(&c.rows)
-            .skip(1)
-            .map(|(g, c)| g.ratio / c.ratio - 1.0)
-            .collect();
-        let ev: Vec<f64> = g
-            .rows
-            .iter()
-            .zip(&c.rows)
-            .map(|(g, c)| g.epsv - c.epsv)
-            .collect();
-        let range = c.rows.iter().map(|r| r.epsv).fold(f64::MIN, f64::max)
-            - c.rows.iter().map(|r| r.epsv).fold(f64::MAX, f64::min);
-        let (r, e) = (rms(&rel), rms(&ev) / range);
+        let (r, e) = response_differences(&g.rows, &c.rows);
         println!(
             "{p}: CTC to 0.2 %: σ1/σ3 RMS rel. difference from the CPU {r:.3e}, εv RMS difference {e:.3e} of its range; peak ratio GPU {:.6} CPU {:.6}",
             g.summary.peak_ratio, c.summary.peak_ratio
@@ -398,10 +293,9 @@ fn the_precision_flag_reaches_the_engine_and_bad_values_are_refused() {
     // an unknown value is exit 2 naming the choices, through the flag or the environment.
     let _one = lock();
     let Some(name) = test_adapter() else { return };
-    let bin = env!("CARGO_BIN_EXE_triax");
     let dir = common::cli::TempDir::new("gpu-precision");
     let json = dir.join("bench.json");
-    let sample = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/data/sample1000.bin");
+    let sample = common::cli::SAMPLE1000;
     let bench = |extra: &[&str]| {
         let mut a: Vec<String> = [
             "bench",
@@ -440,7 +334,7 @@ fn the_precision_flag_reaches_the_engine_and_bad_values_are_refused() {
         "{err}"
     );
     // `triax devices` says which precisions each adapter runs.
-    let o = std::process::Command::new(bin)
+    let o = std::process::Command::new(common::cli::BIN)
         .arg("devices")
         .output()
         .unwrap();
