@@ -3,7 +3,8 @@
 
 mod common;
 
-use common::cli::{run, TempDir, PAPER, SAMPLE1000};
+use common::cli::{prepare_of, run, shear_of, TempDir, PAPER, SAMPLE1000};
+use std::ffi::OsStr;
 use std::path::Path;
 
 fn tmp(name: &str) -> TempDir {
@@ -11,7 +12,7 @@ fn tmp(name: &str) -> TempDir {
 }
 
 /// Run triax with `args`; assert its exit `code` and that stderr says `says`.
-fn expect(args: &[&str], code: i32, says: &str) {
+fn expect<S: AsRef<OsStr>>(args: impl IntoIterator<Item = S>, code: i32, says: &str) {
     run(args).expect_code(code).says(says);
 }
 
@@ -39,10 +40,8 @@ fn bad_input_is_exit_2() {
     let out = d.join("run");
     let out = out.to_str().unwrap();
     let shear = |extra: &[&str], says: &str| {
-        let mut a = vec!["shear", PAPER, "--sample", SAMPLE1000, "--path", "ctc"];
-        a.extend_from_slice(extra);
-        a.extend_from_slice(&["--backend", "cpu", "--out", out]);
-        expect(&a, 2, says);
+        let extra = [extra, &["--backend", "cpu"]].concat();
+        expect(shear_of(SAMPLE1000, "ctc", Path::new(out), &extra), 2, says);
         no_result_in(Path::new(out));
     };
     shear(&["--set", "material.kn=-1"], "material.kn");
@@ -83,15 +82,9 @@ fn bad_input_is_exit_2() {
     .says("stable");
     assert!(!paper.join("sample.bin").exists());
     // An output directory that cannot be made is bad input, found before any work is done.
+    let unmakeable = Path::new("/proc/triax/s.bin");
     expect(
-        &[
-            "prepare",
-            PAPER,
-            "--out",
-            "/proc/triax/s.bin",
-            "--backend",
-            "cpu",
-        ],
+        prepare_of(unmakeable, &["--backend", "cpu"]),
         2,
         "cannot be written",
     );
@@ -104,35 +97,19 @@ fn bad_input_is_exit_2() {
     let bad = d.join("bad.bin");
     std::fs::write(&bad, &flipped).unwrap();
     for (damaged, says) in [(&trunc, "truncated or corrupt"), (&bad, "corrupt")] {
-        let a = [
-            "shear",
-            PAPER,
-            "--sample",
+        let a = shear_of(
             damaged.to_str().unwrap(),
-            "--path",
             "ctc",
-        ];
-        expect(
-            &[&a[..], &["--backend", "cpu", "--out", out]].concat(),
-            2,
-            says,
+            Path::new(out),
+            &["--backend", "cpu"],
         );
+        expect(a, 2, says);
         assert!(!Path::new(out).join("series.csv").exists());
         no_result_in(Path::new(out));
     }
     let small = d.join("s8.bin");
-    expect(
-        &[
-            "prepare",
-            PAPER,
-            "--set",
-            "sample.particles=8",
-            "--out",
-            small.to_str().unwrap(),
-        ],
-        2,
-        "use at least 31 particles",
-    );
+    let few = ["--set", "sample.particles=8"];
+    expect(prepare_of(&small, &few), 2, "use at least 31 particles");
     assert!(!small.exists());
 }
 
@@ -140,18 +117,8 @@ fn bad_input_is_exit_2() {
 fn a_sample_too_large_for_memory_is_refused_before_it_is_allocated() {
     let d = tmp("huge");
     let s = d.join("s.bin");
-    expect(
-        &[
-            "prepare",
-            PAPER,
-            "--set",
-            "sample.particles=2000000000",
-            "--out",
-            s.to_str().unwrap(),
-        ],
-        2,
-        "at most about",
-    );
+    let huge = ["--set", "sample.particles=2000000000"];
+    expect(prepare_of(&s, &huge), 2, "at most about");
     assert_eq!(std::fs::read_dir(&d).unwrap().count(), 0, "nothing written");
 }
 
@@ -159,16 +126,7 @@ fn a_sample_too_large_for_memory_is_refused_before_it_is_allocated() {
 fn an_unknown_path_is_refused_listing_the_choices() {
     let d = tmp("path");
     let out = d.join("run");
-    let r = run([
-        "shear",
-        PAPER,
-        "--sample",
-        SAMPLE1000,
-        "--path",
-        "foo",
-        "--out",
-        out.to_str().unwrap(),
-    ]);
+    let r = run(shear_of(SAMPLE1000, "foo", &out, &[]));
     r.expect_code(2);
     r.says("ctc").says("psc");
     assert!(!out.exists());
@@ -178,42 +136,16 @@ fn an_unknown_path_is_refused_listing_the_choices() {
 fn no_such_gpu_is_exit_3() {
     let d = tmp("gpu");
     let out = d.join("run");
+    let no_card = ["--backend", "gpu", "--adapter", "no-such-card"];
     expect(
-        &[
-            "shear",
-            PAPER,
-            "--sample",
-            SAMPLE1000,
-            "--path",
-            "ctc",
-            "--backend",
-            "gpu",
-            "--adapter",
-            "no-such-card",
-            "--out",
-            out.to_str().unwrap(),
-        ],
+        shear_of(SAMPLE1000, "ctc", &out, &no_card),
         3,
         "no-such-card",
     );
     no_result_in(&out);
     let s = d.join("s.bin");
-    expect(
-        &[
-            "prepare",
-            PAPER,
-            "--out",
-            s.to_str().unwrap(),
-            "--backend",
-            "gpu",
-            "--adapter",
-            "no-such-card",
-            "--set",
-            "sample.particles=125",
-        ],
-        3,
-        "no-such-card",
-    );
+    let small = [&no_card[..], &["--set", "sample.particles=125"]].concat();
+    expect(prepare_of(&s, &small), 3, "no-such-card");
     assert!(!s.exists());
 }
 
@@ -221,20 +153,13 @@ fn no_such_gpu_is_exit_3() {
 fn a_preparation_out_of_steps_is_exit_4() {
     let d = tmp("steps");
     let s = d.join("s.bin");
-    expect(
-        &[
-            "prepare",
-            PAPER,
-            "--set",
-            "sample.particles=300",
-            "--set",
-            "prepare.max_steps=200",
-            "--out",
-            s.to_str().unwrap(),
-        ],
-        4,
-        "prepare.max_steps = 200",
-    );
+    let short = [
+        "--set",
+        "sample.particles=300",
+        "--set",
+        "prepare.max_steps=200",
+    ];
+    expect(prepare_of(&s, &short), 4, "prepare.max_steps = 200");
     assert!(!s.exists());
     // A preparation stopped far too early is not at rest: a physical failure too.
     let early = [
@@ -245,18 +170,11 @@ fn a_preparation_out_of_steps_is_exit_4() {
     ];
     // (Into a file of its own: the run above left its checkpoint, a run of another config.)
     let s = d.join("early.bin");
-    let mut a = vec![
-        "prepare",
-        PAPER,
-        "--backend",
-        "cpu",
-        "--out",
-        s.to_str().unwrap(),
-    ];
+    let mut a = vec!["--backend", "cpu"];
     for set in &early {
         a.extend(["--set", set]);
     }
-    expect(&a, 4, "not at rest");
+    expect(prepare_of(&s, &a), 4, "not at rest");
     assert!(!s.exists());
 }
 
@@ -268,24 +186,16 @@ fn a_shear_that_would_shorten_the_cell_below_two_images_is_refused_up_front() {
     let d = tmp("cell");
     let s = d.join("s31.bin");
     let s = s.to_str().unwrap();
-    let r = run(["prepare", PAPER, "--set", "sample.particles=31", "--out", s]);
-    r.expect_ok();
+    run(prepare_of(Path::new(s), &["--set", "sample.particles=31"])).expect_ok();
     let out = d.join("run");
+    let far = [
+        "--set",
+        "shear.max_axial_strain=0.3",
+        "--set",
+        "shear.strain_per_step=2e-6",
+    ];
     expect(
-        &[
-            "shear",
-            PAPER,
-            "--sample",
-            s,
-            "--path",
-            "ctc",
-            "--set",
-            "shear.max_axial_strain=0.3",
-            "--set",
-            "shear.strain_per_step=2e-6",
-            "--out",
-            out.to_str().unwrap(),
-        ],
+        shear_of(s, "ctc", &out, &far),
         2,
         "use at least 66 particles",
     );
@@ -298,20 +208,8 @@ fn a_run_that_blows_up_is_exit_4() {
     let d = tmp("blow");
     let s = sample_with_velocity(&d, [1e200, 0.0, 0.0]);
     let out = d.join("run");
-    let r = run([
-        "shear",
-        PAPER,
-        "--sample",
-        &s,
-        "--path",
-        "ctc",
-        "--backend",
-        "cpu",
-        "--set",
-        "shear.max_axial_strain=0.001",
-        "--out",
-        out.to_str().unwrap(),
-    ]);
+    let short = ["--backend", "cpu", "--set", "shear.max_axial_strain=0.001"];
+    let r = run(shear_of(&s, "ctc", &out, &short));
     r.expect_code(4);
     r.says("the run failed physically");
     no_result_in(&out);
@@ -342,21 +240,8 @@ fn a_run_that_blows_up_is_exit_4() {
 fn a_report_into_a_directory_that_cannot_be_written_is_exit_2() {
     let d = tmp("report");
     let ctc = d.join("ctc");
-    let r = run([
-        "shear",
-        PAPER,
-        "--sample",
-        SAMPLE1000,
-        "--path",
-        "ctc",
-        "--backend",
-        "cpu",
-        "--set",
-        "shear.max_axial_strain=0.0005",
-        "--out",
-        ctc.to_str().unwrap(),
-    ]);
-    r.expect_ok();
+    let short = ["--set", "shear.max_axial_strain=0.0005"];
+    run(common::cli::ctc_of_sample1000(&ctc, &short)).expect_ok();
     // A file where the directory would go (a read-only mode stops no root), and, where this
     // test is not root, a read-only directory.
     let file = d.join("file");
@@ -416,23 +301,9 @@ fn a_damaged_checkpoint_is_exit_2_and_the_message_says_to_delete_it() {
     let out = d.join("run");
     std::fs::create_dir_all(&out).unwrap();
     std::fs::write(out.join("shear.checkpoint"), b"TRIAX-CKPT but cut short").unwrap();
-    expect(
-        &[
-            "shear",
-            PAPER,
-            "--sample",
-            SAMPLE1000,
-            "--path",
-            "ctc",
-            "--backend",
-            "cpu",
-            "--resume",
-            "--out",
-            out.to_str().unwrap(),
-        ],
-        2,
-        "delete it to start the run afresh",
-    );
+    let resume = ["--backend", "cpu", "--resume"];
+    let a = shear_of(SAMPLE1000, "ctc", &out, &resume);
+    expect(a, 2, "delete it to start the run afresh");
 }
 
 #[test]
@@ -441,18 +312,15 @@ fn a_quench_too_fast_for_a_wide_size_ratio_names_the_compression_rate() {
     // (measured: 0.258 of a radius); at a third of the rate it prepares.
     let d = tmp("ratio");
     let s = d.join("s.bin");
-    let r = run([
-        "prepare",
-        PAPER,
+    let wide = [
         "--set",
         "sample.particles=1000",
         "--set",
         "sample.d_max=30e-3",
         "--backend",
         "cpu",
-        "--out",
-        s.to_str().unwrap(),
-    ]);
+    ];
+    let r = run(prepare_of(&s, &wide));
     r.expect_code(4);
     r.says("blew up").says("lower prepare.compression_rate");
     assert!(!s.exists());

@@ -314,23 +314,33 @@ impl Drop for TempDir {
     }
 }
 
+/// `triax shear --config configs/paper.toml --sample SAMPLE --path PATH EXTRA… --out OUT`.
+pub fn shear_of(sample: &str, path: &str, out: &Path, extra: &[&str]) -> Vec<String> {
+    let mut a = strings(&[
+        "shear", "--config", PAPER, "--sample", sample, "--path", path,
+    ]);
+    a.extend(strings(extra));
+    a.extend(["--out".to_string(), out.to_string_lossy().into_owned()]);
+    a
+}
+
+/// `triax prepare --config configs/paper.toml EXTRA… --out OUT`.
+pub fn prepare_of(out: &Path, extra: &[&str]) -> Vec<String> {
+    let mut a = strings(&["prepare", "--config", PAPER]);
+    a.extend(strings(extra));
+    a.extend(["--out".to_string(), out.to_string_lossy().into_owned()]);
+    a
+}
+
 /// `triax shear --config configs/paper.toml --sample tests/data/sample1000.bin --path ctc
 /// --backend cpu EXTRA… --out OUT`: the tests' short CTC of the committed sample.
 pub fn ctc_of_sample1000(out: &Path, extra: &[&str]) -> Vec<String> {
-    let mut a = strings(&[
-        "shear",
-        "--config",
-        PAPER,
-        "--sample",
+    shear_of(
         SAMPLE1000,
-        "--path",
         "ctc",
-        "--backend",
-        "cpu",
-    ]);
-    a.extend(extra.iter().map(|s| s.to_string()));
-    a.extend(["--out".to_string(), out.to_string_lossy().into_owned()]);
-    a
+        out,
+        &[&["--backend", "cpu"], extra].concat(),
+    )
 }
 
 /// The `status` of the run directory `dir`'s summary.json.
