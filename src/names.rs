@@ -30,6 +30,12 @@ impl fmt::Display for UnknownName {
 
 impl std::error::Error for UnknownName {}
 
+/// Whether `v` is its kind's default: serde's `skip_serializing_if` for a choice left out of a
+/// config's TOML at its default (so that a config without it reads as it did before it existed).
+pub fn is_default<T: Default + PartialEq>(v: &T) -> bool {
+    *v == T::default()
+}
+
 /// Declare an enum by its name table:
 /// `named! { /// doc  pub enum Backend("backend") { /// doc  Cpu = "cpu", Gpu = "gpu" } }`.
 /// Gives `ALL`, `name()`, `Display`, `FromStr` (error [`UnknownName`]), `Serialize`,
@@ -58,6 +64,11 @@ macro_rules! named {
                     $($T::$V => $name),+
                 }
             }
+
+            /// Every value's name, in declaration order: the choices an error or a key lists.
+            pub fn names() -> Vec<&'static str> {
+                Self::ALL.iter().map(|v| v.name()).collect()
+            }
         }
 
         impl ::std::fmt::Display for $T {
@@ -77,7 +88,7 @@ macro_rules! named {
                     .ok_or_else(|| $crate::names::UnknownName {
                         what: $what,
                         got: s.to_string(),
-                        choices: Self::ALL.iter().map(|v| v.name()).collect(),
+                        choices: Self::names(),
                     })
             }
         }

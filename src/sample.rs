@@ -106,7 +106,7 @@ pub fn fnv1a(bytes: &[u8]) -> u64 {
 /// Serialise a state (and the config it came from) into the version-1 format.
 pub fn encode(state: &State, cfg: &Config) -> Vec<u8> {
     let cfg_text = cfg.to_toml();
-    let rolling = !cfg.material.rolling.is_default();
+    let rolling = !crate::names::is_default(&cfg.material.rolling);
     let n = state.len();
     let mut b = Vec::with_capacity(64 + n * 80 + state.contacts.len() * 32 + cfg_text.len());
     b.extend_from_slice(MAGIC);
@@ -232,7 +232,7 @@ pub fn decode(bytes: &[u8]) -> Result<(State, Config)> {
         .collect::<Result<Vec<_>>>()?;
     let cfg_text = std::str::from_utf8(r.take(ncfg)?).context("embedded config is not UTF-8")?;
     let cfg = Config::from_toml(cfg_text, &[]).context("embedded config of the sample file")?;
-    if nc > 0 && rolling == cfg.material.rolling.is_default() {
+    if nc > 0 && rolling == crate::names::is_default(&cfg.material.rolling) {
         bail!(
             "sample file size {} does not match its config (material.rolling = \"{}\"): truncated or corrupt",
             bytes.len(),

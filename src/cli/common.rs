@@ -117,12 +117,25 @@ impl Replace {
     }
 }
 
-/// `--vtk-every N | --vtk-every-strain E [--vtk-contacts]` of a command (whose help says where
-/// the snapshots go); the config, and so its series rows, may be known only later.
-#[derive(Clone, Copy)]
+/// `--vtk-every N | --vtk-every-strain E [--vtk-contacts]` of a command that shears (the
+/// snapshots go into the run's vtk/: OUT/vtk for `shear`, OUT/ctc/vtk and OUT/psc/vtk for
+/// `paper`); the config, and so its series rows, may be known only later.
+#[derive(Clone, Copy, clap::Args)]
 pub struct VtkFlags {
+    /// ParaView snapshots every N series rows into the run's vtk/ (.vtu + .pvd).
+    #[arg(long = "vtk-every", id = "vtk_every", value_name = "N",
+          value_parser = clap::value_parser!(u64).range(1..))]
     pub every: Option<u64>,
+    /// ParaView snapshots every E of axial strain (a fraction: 0.01 is 1 %), instead of
+    /// --vtk-every.
+    #[arg(
+        long = "vtk-every-strain",
+        value_name = "E",
+        conflicts_with = "vtk_every"
+    )]
     pub every_strain: Option<f64>,
+    /// With --vtk-every or --vtk-every-strain: the contact force network too (line cells).
+    #[arg(long = "vtk-contacts")]
     pub contacts: bool,
 }
 

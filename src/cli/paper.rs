@@ -35,16 +35,8 @@ pub struct PaperArgs {
     resume: bool,
     #[command(flatten)]
     replace: Replace,
-    /// ParaView snapshots of each shear every N series rows into OUT/ctc/vtk and OUT/psc/vtk.
-    #[arg(long, value_name = "N", value_parser = clap::value_parser!(u64).range(1..))]
-    vtk_every: Option<u64>,
-    /// ParaView snapshots every E of axial strain (a fraction: 0.01 is 1 %), instead of
-    /// --vtk-every.
-    #[arg(long, value_name = "E", conflicts_with = "vtk_every")]
-    vtk_every_strain: Option<f64>,
-    /// With --vtk-every or --vtk-every-strain: the contact force network too (line cells).
-    #[arg(long)]
-    vtk_contacts: bool,
+    #[command(flatten)]
+    vtk: VtkFlags,
     #[command(flatten)]
     common: Common,
 }
@@ -52,12 +44,7 @@ pub struct PaperArgs {
 impl PaperArgs {
     pub fn run(self) -> Result<()> {
         let cfg = load_config(self.config.as_deref(), &self.common.sets)?;
-        let vtk = VtkFlags {
-            every: self.vtk_every,
-            every_strain: self.vtk_every_strain,
-            contacts: self.vtk_contacts,
-        }
-        .args(&cfg)?;
+        let vtk = self.vtk.args(&cfg)?;
         let resume = if self.resume {
             Resume::IfAny
         } else {

@@ -30,16 +30,8 @@ pub struct ShearArgs {
     path: records::StressPath,
     #[arg(long)]
     out: PathBuf,
-    /// ParaView snapshots every N series rows into OUT/vtk (.vtu + .pvd).
-    #[arg(long, value_name = "N", value_parser = clap::value_parser!(u64).range(1..))]
-    vtk_every: Option<u64>,
-    /// ParaView snapshots every E of axial strain (a fraction: 0.01 is 1 %), instead of
-    /// --vtk-every.
-    #[arg(long, value_name = "E", conflicts_with = "vtk_every")]
-    vtk_every_strain: Option<f64>,
-    /// With --vtk-every or --vtk-every-strain: the contact force network too (line cells).
-    #[arg(long)]
-    vtk_contacts: bool,
+    #[command(flatten)]
+    vtk: VtkFlags,
     /// Continue a killed shear from OUT/shear.checkpoint (a finished one is kept), where it
     /// is this run (the same identity).
     #[arg(long)]
@@ -55,11 +47,6 @@ impl ShearArgs {
     /// [sample] and [prepare].
     pub fn run(self) -> Result<()> {
         let config = config_file(self.config, self.config_arg);
-        let vtk = VtkFlags {
-            every: self.vtk_every,
-            every_strain: self.vtk_every_strain,
-            contacts: self.vtk_contacts,
-        };
         let resume = if self.resume {
             Resume::Required
         } else {
@@ -73,7 +60,7 @@ impl ShearArgs {
             None => ShearConfig::Sample,
         };
         let cfg = shear_config(source, sets, &loaded)?;
-        let vtk = vtk.args(&cfg)?;
+        let vtk = self.vtk.args(&cfg)?;
         let target = RunTarget {
             cfg: &cfg,
             sample: &loaded,

@@ -4,6 +4,7 @@
 
 use super::keys::{number, KEYS};
 use super::Config;
+use crate::names::is_default;
 use anyhow::{bail, Result};
 
 /// Every key of a config (as its TOML) in its range.
@@ -117,7 +118,7 @@ fn run(cfg: &Config) -> Result<()> {
     let dtc = cfg.critical_dt();
     // The paper's law names its stiffness; the others' is theirs at the reference overlap.
     let m = &cfg.material;
-    let (k, which) = match (m.normal.is_default(), m.tangential.is_default()) {
+    let (k, which) = match (is_default(&m.normal), is_default(&m.tangential)) {
         (true, true) => ("kn", "stiffness"),
         _ => ("k", "the contact law's stiffness k between two smallest spheres at an overlap of 1 % of their radius"),
     };

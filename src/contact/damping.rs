@@ -20,13 +20,6 @@ crate::named! {
     }
 }
 
-impl DampingModel {
-    /// Whether it is the default (left out of a config's TOML, which then reads as before).
-    pub fn is_default(&self) -> bool {
-        *self == Self::default()
-    }
-}
-
 /// The contact damping sub-model of a law, with its parameters.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum Damping {

@@ -44,13 +44,6 @@ crate::named! {
     }
 }
 
-impl RollingModel {
-    /// Whether it is the default (left out of a config's TOML, which then reads as before).
-    pub fn is_default(&self) -> bool {
-        *self == Self::default()
-    }
-}
-
 /// A rolling resistance sub-model, with its parameters.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum Rolling {

@@ -18,13 +18,6 @@ crate::named! {
     }
 }
 
-impl TangentialModel {
-    /// Whether it is the default (left out of a config's TOML, which then reads as before).
-    pub fn is_default(&self) -> bool {
-        *self == Self::default()
-    }
-}
-
 /// The tangential sub-model of a contact law, with its parameters.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum Tangential {

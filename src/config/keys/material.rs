@@ -28,10 +28,10 @@ pub struct MaterialConfig {
     /// each left out of the config's TOML at its default (the paper's linear law, no constants),
     /// so that a config of the paper's law embeds the text it did before the keys existed.
     /// Normal model (`contact::normal`). Default: linear (kn).
-    #[serde(skip_serializing_if = "NormalModel::is_default")]
+    #[serde(skip_serializing_if = "crate::names::is_default")]
     pub normal: NormalModel,
     /// Tangential model (`contact::tangential`). Default: linear (kt).
-    #[serde(skip_serializing_if = "TangentialModel::is_default")]
+    #[serde(skip_serializing_if = "crate::names::is_default")]
     pub tangential: TangentialModel,
     /// Young's modulus E of the spheres (Pa), for the Hertzian models; no default.
     #[serde(skip_serializing_if = "Option::is_none")]
@@ -40,7 +40,7 @@ pub struct MaterialConfig {
     #[serde(skip_serializing_if = "Option::is_none")]
     pub poisson_ratio: Option<f64>,
     /// Contact damping (`contact::damping`). Default: none (the body damping alone).
-    #[serde(skip_serializing_if = "DampingModel::is_default")]
+    #[serde(skip_serializing_if = "crate::names::is_default")]
     pub contact_damping: DampingModel,
     /// Coefficient of restitution of a head-on impact (–), for the contact dashpot; no default.
     #[serde(skip_serializing_if = "Option::is_none")]
@@ -49,7 +49,7 @@ pub struct MaterialConfig {
     /// shear's (and a frictional preparation's). Default none, the paper's;
     /// left out of the TOML then, and the three below at their defaults, so that a config without
     /// rolling resistance writes the text (and a sample or checkpoint the bytes) it did before.
-    #[serde(skip_serializing_if = "RollingModel::is_default")]
+    #[serde(skip_serializing_if = "crate::names::is_default")]
     pub rolling: RollingModel,
     /// Rolling friction μr (–) of `epsd`: moment cap μr·R*·fn. Default 0.1, in (0, 1].
     #[serde(skip_serializing_if = "is_default_rolling_friction")]
@@ -117,34 +117,6 @@ impl Default for MaterialConfig {
             rolling_damping: DEFAULT_ROLLING_DAMPING,
         }
     }
-}
-
-fn normal_models() -> Vec<&'static str> {
-    crate::contact::normal::NormalModel::ALL
-        .iter()
-        .map(|m| m.name())
-        .collect()
-}
-
-fn tangential_models() -> Vec<&'static str> {
-    crate::contact::tangential::TangentialModel::ALL
-        .iter()
-        .map(|m| m.name())
-        .collect()
-}
-
-fn damping_models() -> Vec<&'static str> {
-    crate::contact::damping::DampingModel::ALL
-        .iter()
-        .map(|m| m.name())
-        .collect()
-}
-
-fn rolling_models() -> Vec<&'static str> {
-    crate::contact::rolling::RollingModel::ALL
-        .iter()
-        .map(|m| m.name())
-        .collect()
 }
 
 /// The paper's `[material]` keys, in the table's order.
@@ -215,7 +187,7 @@ pub(super) const KEYS: &[Key] = &[
 pub(super) const LAW: &[Key] = &[
     Key {
         name: "material.normal",
-        kind: Choice(normal_models),
+        kind: Choice(NormalModel::names),
         quantity: Number,
         unit: "–",
         range: NAMES,
@@ -227,7 +199,7 @@ pub(super) const LAW: &[Key] = &[
     },
     Key {
         name: "material.tangential",
-        kind: Choice(tangential_models),
+        kind: Choice(TangentialModel::names),
         quantity: Number,
         unit: "–",
         range: NAMES,
@@ -263,7 +235,7 @@ pub(super) const LAW: &[Key] = &[
     },
     Key {
         name: "material.contact_damping",
-        kind: Choice(damping_models),
+        kind: Choice(DampingModel::names),
         quantity: Number,
         unit: "–",
         range: NAMES,
@@ -288,7 +260,7 @@ pub(super) const LAW: &[Key] = &[
     // Rolling resistance (`contact::rolling`): at the end, the docs group keys by section.
     Key {
         name: "material.rolling",
-        kind: Choice(rolling_models),
+        kind: Choice(RollingModel::names),
         quantity: Number,
         unit: "–",
         range: NAMES,

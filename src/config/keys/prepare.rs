@@ -4,10 +4,6 @@ use super::{above, below, closed, shown, shown_log, Key, NAMES};
 use crate::config::units::Quantity::{Coefficient, Fraction, Number, Pressure, Time};
 use crate::config::PrepareMethod;
 
-fn methods() -> Vec<&'static str> {
-    PrepareMethod::ALL.iter().map(|m| m.name()).collect()
-}
-
 /// The `[prepare]` keys, in the table's order.
 pub(super) const KEYS: &[Key] = &[
     Key {
@@ -108,7 +104,7 @@ pub(super) const KEYS: &[Key] = &[
     },
     Key {
         name: "prepare.method",
-        kind: Choice(methods),
+        kind: Choice(PrepareMethod::names),
         quantity: Number,
         unit: "–",
         range: NAMES,

@@ -2,13 +2,7 @@
 use super::Kind::{Choice, Float};
 use super::{below, closed, open, shown, shown_log, Key, NAMES};
 use crate::config::units::Quantity::{Fraction, Number, Pressure};
-
-fn controls() -> Vec<&'static str> {
-    crate::stress_path::Control::ALL
-        .iter()
-        .map(|c| c.name())
-        .collect()
-}
+use crate::stress_path::Control;
 
 /// The `[shear]` keys, in the table's order.
 pub(super) const KEYS: &[Key] = &[
@@ -86,7 +80,7 @@ pub(super) const KEYS: &[Key] = &[
     },
     Key {
         name: "shear.path.x1",
-        kind: Choice(controls),
+        kind: Choice(Control::names),
         quantity: Number,
         unit: "–",
         range: NAMES,
@@ -98,7 +92,7 @@ pub(super) const KEYS: &[Key] = &[
     },
     Key {
         name: "shear.path.x2",
-        kind: Choice(controls),
+        kind: Choice(Control::names),
         quantity: Number,
         unit: "–",
         range: NAMES,
@@ -110,7 +104,7 @@ pub(super) const KEYS: &[Key] = &[
     },
     Key {
         name: "shear.path.x3",
-        kind: Choice(controls),
+        kind: Choice(Control::names),
         quantity: Number,
         unit: "–",
         range: NAMES,
