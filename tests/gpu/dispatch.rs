@@ -3,14 +3,22 @@
 
 use super::*;
 
-#[test]
-fn gpu_runs_are_bit_identical() {
+/// Two GPU engines opened on one moving packing (512 spheres of a jittered lattice at up to
+/// 0.05 m/s and 10 rad/s), for runs that must agree bit for bit; None without a test adapter.
+fn two_engines() -> Option<(GpuEngine, GpuEngine)> {
     let phys = physics(0.5);
     let mut s = lattice(8, 4.0e-3, (1.6e-3, 2.2e-3), 0.2, 41);
     randomise_motion(&mut s, 0.05, 10.0, 42);
+    let a = gpu(&s, phys)?;
+    Some((a, gpu(&s, phys).unwrap()))
+}
+
+#[test]
+fn gpu_runs_are_bit_identical() {
     let rate = [-0.3, -0.3, -0.3];
-    let Some(mut a) = gpu(&s, phys) else { return };
-    let mut b = gpu(&s, phys).unwrap();
+    let Some((mut a, mut b)) = two_engines() else {
+        return;
+    };
     let (ra, rb) = (run_sums(&mut a, 20, rate), run_sums(&mut b, 20, rate));
     assert!(ra.last().unwrap().n_contacts > 0);
     assert_eq!(ra, rb);
@@ -23,12 +31,10 @@ fn gpu_kernel_timestamps_leave_the_run_exact() {
     // Timing every kernel (`time_kernels`, TRIAX_GPU_TIMESTAMPS=1) writes timestamps between the
     // dispatches and nothing else: the run is bit for bit the untimed one, every phase of a step
     // gets time, and the phases' GPU time fits in the wall time the steps took.
-    let phys = physics(0.5);
-    let mut s = lattice(8, 4.0e-3, (1.6e-3, 2.2e-3), 0.2, 41);
-    randomise_motion(&mut s, 0.05, 10.0, 42);
     let rate = [-0.3, -0.3, -0.3];
-    let Some(mut a) = gpu(&s, phys) else { return };
-    let mut b = gpu(&s, phys).unwrap();
+    let Some((mut a, mut b)) = two_engines() else {
+        return;
+    };
     if !b.time_kernels() {
         eprintln!("skipping: the test adapter has no timestamp queries inside passes");
         return;

@@ -3,6 +3,25 @@
 
 use super::*;
 
+/// Soft springs (kn = kt = 1 N/m) on 216 spheres that touch none, so that they follow the
+/// affine compression of [`overflow_compression`]: from no neighbours at all to 9 listed pairs
+/// per sphere, beyond the slots allocated at open.
+fn overflowing() -> (Physics, State) {
+    let mut phys = physics(0.0);
+    phys.law = ContactLaw::linear(1.0, 1.0, phys.law.friction);
+    (phys, lattice(6, 3.0e-3, (1.0e-3, 1.0e-3), 0.0, 61))
+}
+
+/// The steps and the rate that compress `s` to 1.35/3 of its length.
+fn overflow_compression(s: &State, phys: &Physics) -> (u32, [f64; 3]) {
+    let l = s.cell.length[0];
+    let steps = 500;
+    (
+        steps,
+        [-(1.0 - 1.35 / 3.0) * l / (steps as f64 * phys.dt); 3],
+    )
+}
+
 #[test]
 fn gpu_pair_kernels_on_a_2d_grid_give_the_same_run() {
     // The pair, particle and cell kernels (binning, list build, forces, integrate with FIRE's
@@ -12,15 +31,7 @@ fn gpu_pair_kernels_on_a_2d_grid_give_the_same_run() {
     // handled exactly once and every partial land in its place, so the run is bit-identical to the
     // one on a single row, in damped dynamics and under FIRE.
     let phys = physics(0.5);
-    let mut s = lattice(10, 4.0e-3, (1.7e-3, 2.2e-3), 0.2, 11);
-    randomise_motion(&mut s, 0.02, 20.0, 12);
-    with_history(
-        &mut s,
-        phys.law.reference_stiffness(1.0).0,
-        phys.law.friction,
-        1.3,
-        13,
-    );
+    let s = loaded_lattice(&phys, 0.02, 20.0, 11);
     let rate = [-0.3, -0.3, -0.3];
     let Some(mut a) = gpu(&s, phys) else { return };
     let mut b = GpuEngine::with_pair_grid(&s, phys, Some(&adapter_name()), 2).unwrap();
@@ -57,15 +68,7 @@ fn gpu_padded_grid_rows_leave_fire_exact() {
         fire: Some(triax::engine::Fire::default()),
         ..physics(0.5)
     };
-    let mut s = lattice(10, 4.0e-3, (1.7e-3, 2.2e-3), 0.2, 21);
-    randomise_motion(&mut s, 0.02, 20.0, 22);
-    with_history(
-        &mut s,
-        phys.law.reference_stiffness(1.0).0,
-        phys.law.friction,
-        1.3,
-        23,
-    );
+    let s = loaded_lattice(&phys, 0.02, 20.0, 21);
     let groups = s.len().div_ceil(64) as u32;
     assert!(
         groups > 3 && !groups.is_multiple_of(3),
@@ -86,14 +89,10 @@ fn gpu_neighbour_overflow_grows_the_list() {
     // Soft springs, so the spheres follow the affine compression: from no neighbours at all to 9
     // listed pairs per sphere, beyond the slots allocated at open. The GPU halts at the overflowing
     // build, and the engine grows its buffers and replays the steps.
-    let mut phys = physics(0.0);
-    phys.law = ContactLaw::linear(1.0, 1.0, phys.law.friction);
-    let s = lattice(6, 3.0e-3, (1.0e-3, 1.0e-3), 0.0, 61);
+    let (phys, s) = overflowing();
     let Some(mut g) = gpu(&s, phys) else { return };
     let cap0 = g.capacity();
-    let l = s.cell.length[0];
-    let steps = 500;
-    let rate = [-(1.0 - 1.35 / 3.0) * l / (steps as f64 * phys.dt); 3];
+    let (steps, rate) = overflow_compression(&s, &phys);
     for _ in 0..steps / 10 {
         g.advance(10, rate).unwrap();
         g.sums().unwrap();
@@ -120,15 +119,11 @@ fn gpu_pipelined_readbacks_keep_their_order_through_an_overflow() {
     // before the sums of the first are taken: each readback must come back for its own request (the
     // cell it was asked in), also when an overflow halts the GPU with readbacks in flight and the
     // engine replays them; a blocking `sums()` in between must leave the queue as it was.
-    let mut phys = physics(0.0);
-    phys.law = ContactLaw::linear(1.0, 1.0, phys.law.friction);
-    let s = lattice(6, 3.0e-3, (1.0e-3, 1.0e-3), 0.0, 61);
+    let (phys, s) = overflowing();
     let Some(mut g) = gpu(&s, phys) else { return };
     let mut cpu = CpuEngine::new(&s, phys, 1).unwrap();
     let cap0 = g.capacity();
-    let l = s.cell.length[0];
-    let steps = 500;
-    let rate = [-(1.0 - 1.35 / 3.0) * l / (steps as f64 * phys.dt); 3];
+    let (steps, rate) = overflow_compression(&s, &phys);
     let mut asked = std::collections::VecDeque::new();
     for k in 0..steps / 10 {
         g.advance(10, rate).unwrap();

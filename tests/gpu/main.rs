@@ -83,6 +83,39 @@ fn with_history(s: &mut State, kn: f64, mu: f64, frac: f64, seed: u64) {
         .collect();
 }
 
+/// The dense packing the list and force tests load: 1000 spheres (lattice seed `seed`), moving
+/// at up to `v` (m/s) and spinning at up to `w` (rad/s) (seed + 1), with a spring in every contact
+/// of up to 1.3 μ·fn, some past the Coulomb cap (seed + 2).
+fn loaded_lattice(phys: &Physics, v: f64, w: f64, seed: u64) -> State {
+    let mut s = lattice(10, 4.0e-3, (1.7e-3, 2.2e-3), 0.2, seed);
+    randomise_motion(&mut s, v, w, seed + 1);
+    let kn = phys.law.reference_stiffness(1.0).0;
+    with_history(&mut s, kn, phys.law.friction, 1.3, seed + 2);
+    s
+}
+
+/// Eight free spheres with dyadic velocities, undamped, under the paper's strain increment
+/// (2e-7 a step, on three axes): the state, the physics, the rates and 1e5 steps, whose positions
+/// must follow the f64 map to the position resolution although each step's increments are far
+/// below an f32 position's resolution.
+fn free_spheres_under_the_paper_strain() -> (State, Physics, [f64; 3], u32) {
+    let mut phys = physics(0.0);
+    phys.damping = 0.0;
+    let mut s = lattice(2, 0.035, (1.0e-3, 1.0e-3), 0.5, 31);
+    let mut rng = SplitMix64::new(32);
+    for v in s.vel.iter_mut() {
+        // Dyadic speeds are exact in f32 and f64 alike, so both engines move by the same amounts.
+        *v = [0; 3].map(|_| ((rng.below(64) as f64) - 32.0) / 32768.0);
+    }
+    let l = s.cell.length[0];
+    let rate = [
+        -2.0e-7 * l / phys.dt,
+        1.0e-7 * l / phys.dt,
+        0.5e-7 * l / phys.dt,
+    ];
+    (s, phys, rate, 100_000)
+}
+
 fn rel(a: f64, b: f64) -> f64 {
     (a - b).abs() / b.abs().max(1e-300)
 }

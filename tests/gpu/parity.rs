@@ -152,15 +152,7 @@ fn gpu_forces_match_cpu() {
     // a few per cent of one step's spring increment (kt 3 % short) or drops ω × n. The speeds
     // make the increment large enough for that (0.2 m/s, 200 rad/s: ~0.4 N on ~270 N forces).
     let phys = physics(0.5);
-    let mut s = lattice(10, 4.0e-3, (1.7e-3, 2.2e-3), 0.2, 11);
-    randomise_motion(&mut s, 0.2, 200.0, 12);
-    with_history(
-        &mut s,
-        phys.law.reference_stiffness(1.0).0,
-        phys.law.friction,
-        1.3,
-        13,
-    );
+    let s = loaded_lattice(&phys, 0.2, 200.0, 11);
     assert!(s.contacts.len() > 500, "{} contacts", s.contacts.len());
     let Some(mut g) = gpu(&s, phys) else { return };
     let mut cpu = CpuEngine::new(&s, phys, 1).unwrap();
@@ -308,23 +300,9 @@ fn gpu_affine_deformation_keeps_every_increment() {
     // 1e5 steps of a strain increment 2e-7 per step (the paper's rate) on a few free spheres with
     // undamped peculiar velocities: the positions must follow the f64 map exactly, to the position
     // resolution, although each step's increments are far below f32 resolution of a position.
-    let mut phys = physics(0.0);
-    phys.damping = 0.0;
-    let mut s = lattice(2, 0.035, (1.0e-3, 1.0e-3), 0.5, 31);
-    let mut rng = SplitMix64::new(32);
-    for v in s.vel.iter_mut() {
-        // Dyadic speeds are exact in f32 and f64 alike, so both engines move by the same amounts.
-        *v = [0; 3].map(|_| ((rng.below(64) as f64) - 32.0) / 32768.0);
-    }
+    let (s, phys, rate, steps) = free_spheres_under_the_paper_strain();
     let Some(mut g) = gpu(&s, phys) else { return };
     let mut cpu = CpuEngine::new(&s, phys, 1).unwrap();
-    let l = s.cell.length[0];
-    let rate = [
-        -2.0e-7 * l / phys.dt,
-        1.0e-7 * l / phys.dt,
-        0.5e-7 * l / phys.dt,
-    ];
-    let steps = 100_000;
     for _ in 0..steps / 1000 {
         g.advance(1000, rate).unwrap();
     }

@@ -178,21 +178,7 @@ fn both_position_steps_follow_the_f64_map() {
     // taking its floor and fraction; the f64 step takes the exact product. A step that loses an
     // increment, a carry or the floor of a negative displacement is off by a whole unit.
     let _one = lock();
-    let mut phys = physics(0.0);
-    phys.damping = 0.0;
-    let mut s = lattice(2, 0.035, (1.0e-3, 1.0e-3), 0.5, 31);
-    let mut rng = SplitMix64::new(32);
-    for v in s.vel.iter_mut() {
-        // Dyadic speeds are exact in f32 and f64 alike, so both engines move by the same amounts.
-        *v = [0; 3].map(|_| ((rng.below(64) as f64) - 32.0) / 32768.0);
-    }
-    let l = s.cell.length[0];
-    let rate = [
-        -2.0e-7 * l / phys.dt,
-        1.0e-7 * l / phys.dt,
-        0.5e-7 * l / phys.dt,
-    ];
-    let steps = 100_000;
+    let (s, phys, rate, steps) = free_spheres_under_the_paper_strain();
     let mut cpu = CpuEngine::new(&s, phys, 1).unwrap();
     cpu.advance(steps, rate).unwrap();
     let sc = cpu.state().unwrap();
