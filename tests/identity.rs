@@ -3,7 +3,7 @@
 //! overwritten as if it were another; a second writer is kept out even when the lock file is
 //! deleted under the first.
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
 use std::process::{Child, Stdio};
 
 mod common;
@@ -26,23 +26,23 @@ fn triax(args: &[String]) -> (i32, String, String) {
 
 /// `triax shear` of the committed sample along `path` into `out`, to 0.1 % unless `extra` says.
 fn shear(path: &str, out: &Path, extra: &[&str]) -> Vec<String> {
-    let mut a = strings(&[
-        "shear",
-        &format!("{ROOT}/configs/paper.toml"),
-        "--sample",
-        &sample1000(),
-        "--path",
+    let base = ["--backend", "cpu", "--threads", "1"];
+    let short = ["--set", "shear.max_axial_strain=0.001"];
+    cli::shear_of(
+        cli::SAMPLE1000,
         path,
-        "--backend",
-        "cpu",
-        "--threads",
-        "1",
-        "--set",
-        "shear.max_axial_strain=0.001",
-    ]);
-    a.extend(strings(extra));
-    a.extend(["--out".into(), out.to_string_lossy().into_owned()]);
-    a
+        out,
+        &[&base[..], &short, extra].concat(),
+    )
+}
+
+/// A finished CTC (`shear`) into D of a fresh directory: (the directory, D).
+fn finished_ctc(name: &str) -> (TempDir, PathBuf) {
+    let d = tmp(name);
+    let out = d.join("D");
+    let (code, _, err) = triax(&shear("ctc", &out, &[]));
+    assert_eq!(code, 0, "{err}");
+    (d, out)
 }
 
 /// `triax paper` into `out` with `extra`: from the committed sample when `extra` names none.
@@ -62,15 +62,8 @@ fn paper(out: &Path, extra: &[&str]) -> Vec<String> {
     a
 }
 
-/// A quick 125-sphere preparation's settings (as tests/study.rs prepares).
-const QUICK_PREP: [&str; 6] = [
-    "--set",
-    "sample.particles=125",
-    "--set",
-    "prepare.hold_steps=2000",
-    "--set",
-    "prepare.unbalanced_tolerance=0.01",
-];
+/// A quick 125-sphere preparation's settings.
+const QUICK_PREP: &[&str] = cli::QUICK.split_at(6).0;
 
 fn read(path: &Path) -> String {
     std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()))
@@ -113,10 +106,7 @@ fn checkpointed(out: &Path) -> Vec<String> {
 
 #[test]
 fn resume_keeps_only_the_same_run_and_names_what_differs() {
-    let d = tmp("resume");
-    let out = d.join("D");
-    let (code, _, err) = triax(&shear("ctc", &out, &[]));
-    assert_eq!(code, 0, "{err}");
+    let (_d, out) = finished_ctc("resume");
     let before = read(&out.join("summary.json"));
     // The same run again with --resume is kept.
     let (code, _, err) = triax(&shear("ctc", &out, &["--resume"]));
@@ -146,10 +136,7 @@ fn resume_keeps_only_the_same_run_and_names_what_differs() {
 
 #[test]
 fn a_different_finished_run_is_replaced_only_when_asked() {
-    let d = tmp("overwrite");
-    let out = d.join("D");
-    let (code, _, err) = triax(&shear("ctc", &out, &[]));
-    assert_eq!(code, 0, "{err}");
+    let (_d, out) = finished_ctc("overwrite");
     let series = read(&out.join("series.csv"));
     let other = ["--set", "shear.confining_pressure=200e3"];
     let (code, _, err) = triax(&shear("ctc", &out, &other));

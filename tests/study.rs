@@ -6,27 +6,13 @@ use std::process::{Command, Stdio};
 
 mod common;
 
-use common::cli::{self, status_of, Log, TempDir};
+use common::cli::{self, status_of, Log, TempDir, QUICK};
 
 /// `triax ARGS` on the CPU: (success, stdout, stderr).
 fn triax(args: &[&str]) -> (bool, String, String) {
     let r = cli::run(args);
     (r.ok(), r.stdout, r.stderr)
 }
-
-/// A small, quick base: 125 spheres, a loose preparation, 0.1 % of shear.
-const SETS: [&str; 10] = [
-    "--set",
-    "sample.particles=125",
-    "--set",
-    "prepare.hold_steps=2000",
-    "--set",
-    "prepare.unbalanced_tolerance=0.01",
-    "--set",
-    "shear.max_axial_strain=0.001",
-    "--set",
-    "shear.output_interval=0.0002",
-];
 
 /// A fresh directory holding the study file `text`: (directory, study file, output directory).
 fn study_dir(name: &str, text: &str) -> (TempDir, String, String) {
@@ -37,11 +23,11 @@ fn study_dir(name: &str, text: &str) -> (TempDir, String, String) {
     (d, file.to_string_lossy().into_owned(), out)
 }
 
-/// `triax study FILE --out OUT EXTRA… SETS…`.
+/// `triax study FILE --out OUT EXTRA… QUICK…`.
 fn study_args<'a>(file: &'a str, out: &'a str, extra: &[&'a str]) -> Vec<&'a str> {
     let mut a = vec!["study", file, "--out", out];
     a.extend(extra);
-    a.extend(SETS);
+    a.extend(QUICK);
     a
 }
 

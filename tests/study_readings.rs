@@ -2,70 +2,63 @@
 //! and checked against its plan before anything runs.
 
 use std::path::{Path, PathBuf};
-use std::process::Command;
 
-fn tmp(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("triax-readings-{name}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
+mod common;
+
+use common::cli::{run, Run, TempDir, QUICK};
+
+/// A fresh directory holding the study file `text`: (directory, study file, output directory).
+fn study_file(name: &str, text: &str) -> (TempDir, PathBuf, PathBuf) {
+    let d = TempDir::new(&format!("readings-{name}"));
+    let file = d.join("s.toml");
+    std::fs::write(&file, text).unwrap();
+    let out = d.join("out");
+    (d, file, out)
 }
 
-/// `triax study FILE --out OUT --dry-run --backend cpu`: (exit code, stderr).
-fn dry_run(file: &Path, out: &Path) -> (i32, String) {
-    let o = Command::new(env!("CARGO_BIN_EXE_triax"))
-        .args([
-            "study",
-            file.to_str().unwrap(),
-            "--out",
-            out.to_str().unwrap(),
-        ])
-        .args(["--dry-run", "--backend", "cpu"])
-        .output()
-        .unwrap();
-    (
-        o.status.code().unwrap_or(-1),
-        String::from_utf8_lossy(&o.stderr).into_owned(),
-    )
+/// `triax study FILE --out OUT --dry-run --backend cpu`.
+fn dry_run(file: &Path, out: &Path) -> Run {
+    let (file, out) = (file.to_str().unwrap(), out.to_str().unwrap());
+    run(["study", file, "--out", out, "--dry-run", "--backend", "cpu"])
+}
+
+/// The study file `text` refused on its dry run: exit 2, stderr saying each of `says`, and
+/// nothing written for the study.
+fn refused(name: &str, text: &str, says: &[&str]) {
+    let (_d, file, out) = study_file(name, text);
+    let r = dry_run(&file, &out);
+    r.expect_code(2);
+    for s in says {
+        r.says(s);
+    }
+    assert!(!out.exists(), "nothing is written for a study refused");
 }
 
 #[test]
 fn an_unknown_reading_is_bad_input_that_lists_the_choices() {
-    let d = tmp("unknown");
-    let file = d.join("s.toml");
-    std::fs::write(&file, "name = \"s\"\nreadings = [\"mohr\"]\n").unwrap();
-    let out = d.join("out");
-    let (code, err) = dry_run(&file, &out);
-    assert_eq!(code, 2, "{err}");
-    assert!(
-        err.contains("unknown study reading \"mohr\"")
-            && err.contains("choices: envelope, speed_accuracy, pi_plane, critical_state"),
-        "{err}"
+    refused(
+        "unknown",
+        "name = \"s\"\nreadings = [\"mohr\"]\n",
+        &[
+            "unknown study reading \"mohr\"",
+            "choices: envelope, speed_accuracy, pi_plane, critical_state",
+        ],
     );
-    assert!(!out.exists(), "nothing is written for a study refused");
-    std::fs::remove_dir_all(&d).ok();
 }
 
 #[test]
 fn a_reading_the_plan_cannot_give_is_refused_before_anything_runs() {
-    let d = tmp("cannot");
-    let file = d.join("s.toml");
-    std::fs::write(&file, "name = \"s\"\nreadings = [\"critical_state\"]\n").unwrap();
-    let out = d.join("out");
-    let (code, err) = dry_run(&file, &out);
-    assert_eq!(code, 2, "{err}");
-    assert!(
-        err.contains("critical_state needs three ctc tasks"),
-        "{err}"
+    refused(
+        "cannot",
+        "name = \"s\"\nreadings = [\"critical_state\"]\n",
+        &["critical_state needs three ctc tasks"],
     );
-    assert!(!out.exists());
-    std::fs::remove_dir_all(&d).ok();
 }
 
 #[test]
 fn every_shipped_study_declares_readings_its_plan_can_give() {
-    let studies = Path::new(env!("CARGO_MANIFEST_DIR")).join("configs/studies");
-    let d = tmp("shipped");
+    let studies = Path::new(common::cli::ROOT).join("configs/studies");
+    let d = TempDir::new("readings-shipped");
     for entry in std::fs::read_dir(&studies).unwrap() {
         let file = entry.unwrap().path();
         let text = std::fs::read_to_string(&file).unwrap();
@@ -75,50 +68,34 @@ fn every_shipped_study_declares_readings_its_plan_can_give() {
             "{} declares no readings",
             file.display()
         );
-        let out = d.join(file.file_stem().unwrap());
-        let (code, err) = dry_run(&file, &out);
-        assert_eq!(code, 0, "{}: {err}", file.display());
+        dry_run(&file, &d.join(file.file_stem().unwrap())).expect_ok();
     }
-    std::fs::remove_dir_all(&d).ok();
 }
 
 #[test]
 fn a_task_says_the_config_warnings_the_command_line_says_once_in_its_log() {
     // Not a reading, but the study's own test binary: a task sheared far above the pressure its
     // sample was prepared at warns as `triax shear` would, in the task's log.
-    let d = tmp("warnings");
-    let file = d.join("s.toml");
-    std::fs::write(
-        &file,
+    let (_d, file, out) = study_file(
+        "warnings",
         "name = \"w\"\n[[list]]\n\"shear.confining_pressure\" = 2000e3\n",
-    )
-    .unwrap();
-    let out = d.join("out");
-    let o = Command::new(env!("CARGO_BIN_EXE_triax"))
-        .args([
-            "study",
-            file.to_str().unwrap(),
-            "--out",
-            out.to_str().unwrap(),
-        ])
-        .args(["--backend", "cpu", "--threads", "1"])
-        .args([
-            "--set",
-            "sample.particles=125",
-            "--set",
-            "prepare.hold_steps=2000",
-        ])
-        .args(["--set", "prepare.unbalanced_tolerance=0.01"])
-        .args(["--set", "shear.max_axial_strain=0.001"])
-        .args(["--set", "shear.output_interval=0.0002"])
-        .output()
-        .unwrap();
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    );
+    let (file_s, out_s) = (file.to_str().unwrap(), out.to_str().unwrap());
+    let head = [
+        "study",
+        file_s,
+        "--out",
+        out_s,
+        "--backend",
+        "cpu",
+        "--threads",
+        "1",
+    ];
+    run([&head[..], &QUICK].concat()).expect_ok();
     let log = std::fs::read_to_string(out.join("logs/task-0000.log")).unwrap();
     let said: Vec<&str> = log
         .lines()
         .filter(|l| l.contains("task 0: warning: shear.confining_pressure = 2000 kPa"))
         .collect();
     assert_eq!(said.len(), 1, "{log}");
-    std::fs::remove_dir_all(&d).ok();
 }

@@ -19,6 +19,20 @@ pub const ROOT: &str = env!("CARGO_MANIFEST_DIR");
 pub const PAPER: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/configs/paper.toml");
 /// The committed 1000-sphere sample (tests/data/README.md says how it was made).
 pub const SAMPLE1000: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/data/sample1000.bin");
+/// A small, quick run: 125 spheres and a loose preparation (the first six words: `QUICK[..6]`),
+/// then 0.1 % of shear with a row every 0.02 %.
+pub const QUICK: [&str; 10] = [
+    "--set",
+    "sample.particles=125",
+    "--set",
+    "prepare.hold_steps=2000",
+    "--set",
+    "prepare.unbalanced_tolerance=0.01",
+    "--set",
+    "shear.max_axial_strain=0.001",
+    "--set",
+    "shear.output_interval=0.0002",
+];
 /// The binary under test.
 pub const BIN: &str = env!("CARGO_BIN_EXE_triax");
 
