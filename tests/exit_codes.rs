@@ -58,7 +58,7 @@ fn bad_input_is_exit_2() {
     let sample = d.join("s.bin");
     let sample = sample.to_str().unwrap();
     let prepare = |more: &[&str], says: &str| {
-        expect(&[&["prepare", "--out", sample], more].concat(), 2, says);
+        expect([&["prepare", "--out", sample], more].concat(), 2, says);
         assert!(!Path::new(sample).exists());
     };
     prepare(
@@ -222,7 +222,7 @@ fn a_run_that_blows_up_is_exit_4() {
     .unwrap();
     let sample = d.join("s.bin");
     expect(
-        &[
+        [
             "prepare",
             cfg.to_str().unwrap(),
             "--out",
@@ -257,7 +257,7 @@ fn a_report_into_a_directory_that_cannot_be_written_is_exit_2() {
     }
     for out in outs {
         expect(
-            &[
+            [
                 "report",
                 ctc.to_str().unwrap(),
                 "--out",
@@ -274,7 +274,7 @@ fn no_gpu_for_a_paper_run_is_exit_3_before_anything_is_created() {
     let d = tmp("gpu-paper");
     let out = d.join("paper");
     expect(
-        &[
+        [
             "paper",
             "--backend",
             "gpu",

@@ -48,7 +48,7 @@ fn gpu_ctc(name: &str) -> &'static (protocol::ShearResult, PathBuf) {
         let ckpt = dir.join("shear.checkpoint");
         let whole = common::shear_one(
             &shear_config(),
-            &gpu_spec(&name),
+            &gpu_spec(name),
             protocol::ShearStart::Fresh(&sample.state),
             StressPath::Ctc,
             protocol::ShearOutputs {

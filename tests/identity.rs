@@ -159,7 +159,7 @@ fn a_different_finished_run_is_replaced_only_when_asked() {
 fn paper_resume_with_another_seed_or_pressure_is_refused() {
     let d = tmp("paper-resume");
     let out = d.join("P");
-    let (code, _, err) = triax(&paper(&out, &QUICK_PREP));
+    let (code, _, err) = triax(&paper(&out, QUICK_PREP));
     assert_eq!(code, 0, "{err}");
     let ctc = read(&out.join("ctc/summary.json"));
     let mut seed = QUICK_PREP.to_vec();
@@ -213,7 +213,7 @@ fn a_checkpoint_resumes_only_from_its_own_sample() {
         "--out",
         &other.to_string_lossy(),
     ]);
-    prep.extend(strings(&QUICK_PREP));
+    prep.extend(strings(QUICK_PREP));
     let (code, _, err) = triax(&prep);
     assert_eq!(code, 0, "{err}");
     let out = d.join("D");
