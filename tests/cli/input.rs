@@ -25,18 +25,10 @@ fn unknown_keys_are_rejected_by_name() {
 fn preparation_damping_at_or_above_critical_is_rejected() {
     let d = tmp("damp");
     let out = d.join("s.bin");
-    let (ok, _, err) = triax(&[
-        "prepare",
-        PAPER,
-        "--out",
-        out.to_str().unwrap(),
-        "--backend",
-        "cpu",
-        "--set",
-        "prepare.damping=1.5",
-    ]);
-    assert!(!ok);
-    assert!(err.contains("prepare.damping"), "{err}");
+    let over = ["--backend", "cpu", "--set", "prepare.damping=1.5"];
+    let r = cli::run(cli::prepare_of(&out, &over));
+    assert!(!r.ok());
+    assert!(r.stderr.contains("prepare.damping"), "{}", r.stderr);
     assert!(!out.exists());
 }
 
