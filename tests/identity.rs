@@ -3,7 +3,7 @@
 //! overwritten as if it were another; a second writer is kept out even when the lock file is
 //! deleted under the first.
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
 use std::process::{Child, Stdio};
 
 mod common;
@@ -26,23 +26,23 @@ fn triax(args: &[String]) -> (i32, String, String) {
 
 /// `triax shear` of the committed sample along `path` into `out`, to 0.1 % unless `extra` says.
 fn shear(path: &str, out: &Path, extra: &[&str]) -> Vec<String> {
-    let mut a = strings(&[
-        "shear",
-        &format!("{ROOT}/configs/paper.toml"),
-        "--sample",
-        &sample1000(),
-        "--path",
+    let base = ["--backend", "cpu", "--threads", "1"];
+    let short = ["--set", "shear.max_axial_strain=0.001"];
+    cli::shear_of(
+        cli::SAMPLE1000,
         path,
-        "--backend",
-        "cpu",
-        "--threads",
-        "1",
-        "--set",
-        "shear.max_axial_strain=0.001",
-    ]);
-    a.extend(strings(extra));
-    a.extend(["--out".into(), out.to_string_lossy().into_owned()]);
-    a
+        out,
+        &[&base[..], &short, extra].concat(),
+    )
+}
+
+/// A finished CTC (`shear`) into D of a fresh directory: (the directory, D).
+fn finished_ctc(name: &str) -> (TempDir, PathBuf) {
+    let d = tmp(name);
+    let out = d.join("D");
+    let (code, _, err) = triax(&shear("ctc", &out, &[]));
+    assert_eq!(code, 0, "{err}");
+    (d, out)
 }
 
 /// `triax paper` into `out` with `extra`: from the committed sample when `extra` names none.
@@ -62,15 +62,8 @@ fn paper(out: &Path, extra: &[&str]) -> Vec<String> {
     a
 }
 
-/// A quick 125-sphere preparation's settings (as tests/study.rs prepares).
-const QUICK_PREP: [&str; 6] = [
-    "--set",
-    "sample.particles=125",
-    "--set",
-    "prepare.hold_steps=2000",
-    "--set",
-    "prepare.unbalanced_tolerance=0.01",
-];
+/// A quick 125-sphere preparation's settings.
+const QUICK_PREP: &[&str] = cli::QUICK.split_at(6).0;
 
 fn read(path: &Path) -> String {
     std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()))
@@ -113,10 +106,7 @@ fn checkpointed(out: &Path) -> Vec<String> {
 
 #[test]
 fn resume_keeps_only_the_same_run_and_names_what_differs() {
-    let d = tmp("resume");
-    let out = d.join("D");
-    let (code, _, err) = triax(&shear("ctc", &out, &[]));
-    assert_eq!(code, 0, "{err}");
+    let (_d, out) = finished_ctc("resume");
     let before = read(&out.join("summary.json"));
     // The same run again with --resume is kept.
     let (code, _, err) = triax(&shear("ctc", &out, &["--resume"]));
@@ -146,10 +136,7 @@ fn resume_keeps_only_the_same_run_and_names_what_differs() {
 
 #[test]
 fn a_different_finished_run_is_replaced_only_when_asked() {
-    let d = tmp("overwrite");
-    let out = d.join("D");
-    let (code, _, err) = triax(&shear("ctc", &out, &[]));
-    assert_eq!(code, 0, "{err}");
+    let (_d, out) = finished_ctc("overwrite");
     let series = read(&out.join("series.csv"));
     let other = ["--set", "shear.confining_pressure=200e3"];
     let (code, _, err) = triax(&shear("ctc", &out, &other));
@@ -172,7 +159,7 @@ fn a_different_finished_run_is_replaced_only_when_asked() {
 fn paper_resume_with_another_seed_or_pressure_is_refused() {
     let d = tmp("paper-resume");
     let out = d.join("P");
-    let (code, _, err) = triax(&paper(&out, &QUICK_PREP));
+    let (code, _, err) = triax(&paper(&out, QUICK_PREP));
     assert_eq!(code, 0, "{err}");
     let ctc = read(&out.join("ctc/summary.json"));
     let mut seed = QUICK_PREP.to_vec();
@@ -226,7 +213,7 @@ fn a_checkpoint_resumes_only_from_its_own_sample() {
         "--out",
         &other.to_string_lossy(),
     ]);
-    prep.extend(strings(&QUICK_PREP));
+    prep.extend(strings(QUICK_PREP));
     let (code, _, err) = triax(&prep);
     assert_eq!(code, 0, "{err}");
     let out = d.join("D");
@@ -366,31 +353,10 @@ fn collect_and_task_refuse_a_hand_edited_task_list() {
     );
 }
 
-/// The GPU test adapter (TRIAX_ADAPTER, default llvmpipe) where there is one; without it the
-/// test is skipped with the reason printed, except under CI (env CI), which installs lavapipe.
-#[cfg(feature = "gpu")]
-fn test_adapter() -> Option<String> {
-    let name = std::env::var("TRIAX_ADAPTER")
-        .ok()
-        .filter(|s| !s.is_empty())
-        .unwrap_or_else(|| "llvmpipe".into());
-    let seen = triax::engine::gpu::list_adapters().unwrap_or_default();
-    if seen
-        .iter()
-        .any(|a| a.to_lowercase().contains(&name.to_lowercase()))
-    {
-        return Some(name);
-    }
-    let why = format!("no GPU adapter named like {name:?} (adapters seen: {seen:?})");
-    assert!(std::env::var_os("CI").is_none(), "{why}");
-    eprintln!("skipping: {why}");
-    None
-}
-
 #[cfg(feature = "gpu")]
 #[test]
 fn auto_that_lands_on_another_engine_after_a_requeue_is_an_engine_change() {
-    let Some(adapter) = test_adapter() else {
+    let Some(adapter) = common::gpu::test_adapter() else {
         return;
     };
     let d = tmp("auto");

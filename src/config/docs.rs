@@ -8,34 +8,20 @@ use super::Config;
 use anyhow::{anyhow, Result};
 
 /// The built-in defaults as TOML (`table_of` the default config).
-fn defaults() -> toml::Table {
+pub(super) fn defaults() -> toml::Table {
     table_of(&Config::default())
 }
 
-/// `cfg` as TOML, also the keys its TOML leaves out at their default (`prepare.friction`, the
-/// `material.rolling` keys); keys without a value are absent.
+/// `cfg` as TOML, also the keys its TOML leaves out at their default (`prepare.friction`,
+/// `MaterialConfig::left_out`); keys without a value are absent.
 fn table_of(cfg: &Config) -> toml::Table {
     let mut t = toml::Table::try_from(cfg).expect("a config serialises");
     if let Some(toml::Value::Table(p)) = t.get_mut("prepare") {
         p.insert("friction".into(), toml::Value::Float(cfg.prepare.friction));
     }
-    // The contact law's choices, left out of a config's TOML at their defaults.
-    let m = &cfg.material;
     if let Some(toml::Value::Table(t)) = t.get_mut("material") {
-        for (key, name) in [
-            ("normal", m.normal.name()),
-            ("tangential", m.tangential.name()),
-            ("contact_damping", m.contact_damping.name()),
-        ] {
-            t.insert(key.into(), name.into());
-        }
-        t.insert("rolling".into(), m.rolling.name().into());
-        for (key, v) in [
-            ("rolling_friction", m.rolling_friction),
-            ("rolling_spring", m.rolling_spring),
-            ("rolling_damping", m.rolling_damping),
-        ] {
-            t.insert(key.into(), toml::Value::Float(v));
+        for (key, value) in cfg.material.left_out() {
+            t.insert(key.into(), value);
         }
     }
     t

@@ -19,6 +19,20 @@ pub const ROOT: &str = env!("CARGO_MANIFEST_DIR");
 pub const PAPER: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/configs/paper.toml");
 /// The committed 1000-sphere sample (tests/data/README.md says how it was made).
 pub const SAMPLE1000: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/data/sample1000.bin");
+/// A small, quick run: 125 spheres and a loose preparation (the first six words: `QUICK[..6]`),
+/// then 0.1 % of shear with a row every 0.02 %.
+pub const QUICK: [&str; 10] = [
+    "--set",
+    "sample.particles=125",
+    "--set",
+    "prepare.hold_steps=2000",
+    "--set",
+    "prepare.unbalanced_tolerance=0.01",
+    "--set",
+    "shear.max_axial_strain=0.001",
+    "--set",
+    "shear.output_interval=0.0002",
+];
 /// The binary under test.
 pub const BIN: &str = env!("CARGO_BIN_EXE_triax");
 
@@ -314,23 +328,33 @@ impl Drop for TempDir {
     }
 }
 
+/// `triax shear --config configs/paper.toml --sample SAMPLE --path PATH EXTRA… --out OUT`.
+pub fn shear_of(sample: &str, path: &str, out: &Path, extra: &[&str]) -> Vec<String> {
+    let mut a = strings(&[
+        "shear", "--config", PAPER, "--sample", sample, "--path", path,
+    ]);
+    a.extend(strings(extra));
+    a.extend(["--out".to_string(), out.to_string_lossy().into_owned()]);
+    a
+}
+
+/// `triax prepare --config configs/paper.toml EXTRA… --out OUT`.
+pub fn prepare_of(out: &Path, extra: &[&str]) -> Vec<String> {
+    let mut a = strings(&["prepare", "--config", PAPER]);
+    a.extend(strings(extra));
+    a.extend(["--out".to_string(), out.to_string_lossy().into_owned()]);
+    a
+}
+
 /// `triax shear --config configs/paper.toml --sample tests/data/sample1000.bin --path ctc
 /// --backend cpu EXTRA… --out OUT`: the tests' short CTC of the committed sample.
 pub fn ctc_of_sample1000(out: &Path, extra: &[&str]) -> Vec<String> {
-    let mut a = strings(&[
-        "shear",
-        "--config",
-        PAPER,
-        "--sample",
+    shear_of(
         SAMPLE1000,
-        "--path",
         "ctc",
-        "--backend",
-        "cpu",
-    ]);
-    a.extend(extra.iter().map(|s| s.to_string()));
-    a.extend(["--out".to_string(), out.to_string_lossy().into_owned()]);
-    a
+        out,
+        &[&["--backend", "cpu"], extra].concat(),
+    )
 }
 
 /// The `status` of the run directory `dir`'s summary.json.
