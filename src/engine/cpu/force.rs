@@ -39,8 +39,8 @@ impl CpuEngine {
     }
 }
 
-/// The force pass in chunks: chunk c evaluates blocks `blocks[c]..blocks[c + 1]`, those of the
-/// pairs whose first particle is in chunk c of the particle pass (`CpuEngine::force_chunks`).
+/// The force pass in chunks: chunk c evaluates blocks `blocks[c]..blocks[c + 1]`
+/// (`CpuEngine::force_chunks`).
 pub(super) struct ForceChunks<'a> {
     pairs: &'a [[u32; 2]],
     blocks: &'a [u32],

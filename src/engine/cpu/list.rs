@@ -400,15 +400,9 @@ impl CpuEngine {
         outer.length = self.cell.length;
     }
 
-    /// Where each chunk's blocks begin (see `CpuEngine::force_chunks`): at the block of its first
-    /// particle's first pair (a block across two chunks goes to the first).
+    /// Where each chunk's blocks begin (see `CpuEngine::force_chunks`): the blocks split evenly.
     fn chunk_blocks(&mut self) {
-        let n = self.bodies.len();
-        let starts: Vec<u32> = (0..self.chunks())
-            .map(|c| self.own_start[(c * self.chunk).min(n)] / LANES as u32)
-            .chain([self.springs.len() as u32])
-            .collect();
-        self.force_chunks = starts;
+        self.force_chunks = even_split(self.springs.len(), self.chunks());
     }
 
     /// The springs of the new list (and its rolling springs, with rolling resistance): both
@@ -581,5 +575,32 @@ impl CpuEngine {
                 }
             }
         });
+    }
+}
+
+/// The bounds of `parts` contiguous runs of `items`, as even as whole items allow (their sizes
+/// differ by one at most): `parts + 1` bounds from 0 to `items` (`[0]` for no part).
+fn even_split(items: usize, parts: usize) -> Vec<u32> {
+    (0..=parts)
+        .map(|c| (c * items).checked_div(parts).unwrap_or(0) as u32)
+        .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::even_split;
+
+    #[test]
+    fn an_even_split_covers_every_item_once_in_runs_within_one_of_each_other() {
+        assert_eq!(even_split(0, 0), vec![0]);
+        assert_eq!(even_split(5, 0), vec![0]);
+        assert_eq!(even_split(10, 4), vec![0, 2, 5, 7, 10]);
+        for (items, parts) in [(0, 3), (7, 7), (3, 8), (1001, 16), (123_457, 42)] {
+            let b = even_split(items, parts);
+            assert_eq!((b.len(), b[0], b[parts]), (parts + 1, 0, items as u32));
+            let sizes: Vec<u32> = b.windows(2).map(|w| w[1] - w[0]).collect();
+            let (lo, hi) = (sizes.iter().min().unwrap(), sizes.iter().max().unwrap());
+            assert!(hi - lo <= 1, "{items} in {parts}: {sizes:?}");
+        }
     }
 }

@@ -172,9 +172,11 @@ pub struct CpuEngine {
     adj_start: Vec<u32>,
     adj: Vec<u32>,
     /// The blocks of each chunk of the force pass: chunk c evaluates blocks
-    /// `force_chunks[c]..force_chunks[c + 1]`, those of the pairs whose first particle is in
-    /// chunk c of the particle pass (so that one thread's share of both touches the same
-    /// particles).
+    /// `force_chunks[c]..force_chunks[c + 1]`, the blocks split evenly. Not the pairs whose
+    /// first particle is in chunk c of the particle pass: particle i has fewer partners j > i
+    /// the larger i is, so the first of two shares held 56 % of the committed sample's pairs
+    /// (the LAMMPS deck's 52 %; three quarters were its particles in random order), and the other thread took over
+    /// its last chunks every step, their springs moving from core to core.
     force_chunks: Vec<u32>,
     /// The outer list the rebuilds take their pairs from (list.rs).
     outer: list::Outer,

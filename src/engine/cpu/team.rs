@@ -9,10 +9,14 @@
 //! A thread pool that puts its idle threads to sleep pays a wake-up at the start and the end of
 //! every pass: on the 2-core development VM, 17 µs and 44 µs of a 200 µs particle pass (rayon,
 //! measured). The team's threads spin between rounds instead, then yield, for up to `SPIN` (a step
-//! is shorter), and only then park, so an engine that stops stepping costs no CPU.
+//! is shorter), and only then park, so an engine that stops stepping costs no CPU. A thread that
+//! waits for a phase to end spins for `SPIN_HOT` (longer than the last chunks of a phase take),
+//! then sleeps on the team's `Bell` until the last chunk's thread rings it: a chunk's thread that
+//! lost its core (a busy machine) gets it back from the waiter rather than waiting behind a thread
+//! that spins or yields for nothing.
 
 use std::cell::UnsafeCell;
-use std::sync::atomic::{AtomicBool, AtomicU64, AtomicUsize, Ordering::*};
+use std::sync::atomic::{AtomicBool, AtomicU32, AtomicU64, AtomicUsize, Ordering::*};
 use std::sync::Arc;
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
@@ -23,8 +27,17 @@ pub use crate::engine::TeamTimes;
 /// serial work of a step and of a servo reading), short enough that a paused engine goes quiet.
 const SPIN: Duration = Duration::from_millis(2);
 
-/// How long a wait spins before it yields: a few gaps between passes.
+/// How long a wait spins before it yields (between rounds) or sleeps (at a phase's end): a few
+/// gaps between passes, a few chunks.
 const SPIN_HOT: Duration = Duration::from_micros(50);
+
+/// How long a sleep on the `Bell` lasts at most before its condition is checked again: only a
+/// guard, as every change a sleeper waits for rings the bell (in the tests an hour, so that a
+/// ring that is lost hangs them).
+const SLEEP: Duration = match cfg!(test) {
+    true => Duration::from_secs(3600),
+    false => Duration::from_millis(20),
+};
 
 /// Phases a round has at most.
 pub const PHASES: usize = 2;
@@ -87,6 +100,8 @@ struct Shared {
     /// A chunk panicked in the current round.
     panicked: AtomicBool,
     stop: AtomicBool,
+    /// Rung when a phase ends and when the last worker leaves a round.
+    bell: Bell,
 }
 
 // SAFETY: `round` is written only while no worker can read it (see `Team::phases`), and the job it
@@ -132,9 +147,13 @@ impl Shared {
                 }
             }
             let worked = self.now();
-            // Release: this thread's chunks' writes, for whoever sees the phase end.
-            self.done[p].0.fetch_add(ran, AcqRel);
-            wait(|| self.done[p].0.load(Acquire) == r.chunks[p]);
+            // SeqCst (release: this thread's chunks' writes, for whoever sees the phase end;
+            // before the bell is rung, see `Bell`).
+            if ran > 0 && self.done[p].0.fetch_add(ran, SeqCst) + ran == r.chunks[p] {
+                self.bell.ring();
+            }
+            self.bell
+                .wait(|| self.done[p].0.load(SeqCst) == r.chunks[p]);
             let waited = self.now();
             clock.work[p].store(worked - at, Relaxed);
             clock.wait[p].store(waited - worked, Relaxed);
@@ -209,6 +228,7 @@ impl Team {
             sleeping: AtomicUsize::new(0),
             panicked: AtomicBool::new(false),
             stop: AtomicBool::new(false),
+            bell: Bell::default(),
         });
         let workers = (1..threads.max(1))
             .map(|t| {
@@ -297,7 +317,7 @@ impl Team {
         // SAFETY: only read while the round is open.
         s.take_part(0, unsafe { &(*s.round.get()).unwrap() }, &mut ends);
         s.open.store(CLOSED, SeqCst);
-        wait(|| s.inside.load(SeqCst) == 0);
+        s.bell.wait(|| s.inside.load(SeqCst) == 0);
         s.add_times(round, N, s.now(), times);
         if s.panicked.swap(false, SeqCst) {
             panic!("a CPU engine thread panicked");
@@ -405,6 +425,96 @@ pub(super) fn wait(done: impl Fn() -> bool) {
     }
 }
 
+/// What a thread waiting for a change sleeps on (a futex word on Linux), rung by the thread that
+/// made the change: a ring bumps `rung` and wakes the sleepers, if there are any; a sleeper
+/// counts itself in `sleepers`, checks its condition once more, and sleeps only while `rung` is
+/// what it read before. All SeqCst, with the change itself too: either the sleeper sees the
+/// change at its last check, or the ringer sees it counted, and its bump makes the sleep return.
+#[derive(Default)]
+struct Bell {
+    rung: AtomicU32,
+    sleepers: AtomicU32,
+}
+
+impl Bell {
+    /// After a change a sleeper may wait for.
+    fn ring(&self) {
+        self.rung.fetch_add(1, SeqCst);
+        if self.sleepers.load(SeqCst) > 0 {
+            futex::wake_all(&self.rung);
+        }
+    }
+
+    /// Until `done`: a spin of `SPIN_HOT`, then sleeps until a ring (or `SLEEP`).
+    fn wait(&self, done: impl Fn() -> bool) {
+        let start = Instant::now();
+        let mut turns = 0u32;
+        while !done() {
+            turns = turns.wrapping_add(1);
+            if !turns.is_multiple_of(64) || start.elapsed() < SPIN_HOT {
+                std::hint::spin_loop();
+                continue;
+            }
+            let rung = self.rung.load(SeqCst);
+            self.sleepers.fetch_add(1, SeqCst);
+            if !done() {
+                futex::wait(&self.rung, rung, SLEEP);
+            }
+            self.sleepers.fetch_sub(1, SeqCst);
+        }
+    }
+}
+
+/// Sleeping on a 32-bit word: the futex system call on Linux, a short sleep elsewhere.
+mod futex {
+    use std::sync::atomic::AtomicU32;
+    use std::time::Duration;
+
+    /// Sleep while `word` holds `value`, for up to `most` (or until woken; spurious returns are
+    /// the caller's to check).
+    #[cfg(target_os = "linux")]
+    pub fn wait(word: &AtomicU32, value: u32, most: Duration) {
+        let t = libc::timespec {
+            tv_sec: most.as_secs() as libc::time_t,
+            tv_nsec: most.subsec_nanos() as libc::c_long,
+        };
+        // SAFETY: a futex wait on a live, aligned u32 with a valid timeout.
+        unsafe {
+            libc::syscall(
+                libc::SYS_futex,
+                word.as_ptr(),
+                libc::FUTEX_WAIT | libc::FUTEX_PRIVATE_FLAG,
+                value,
+                &t as *const libc::timespec,
+            );
+        }
+    }
+
+    /// Wake every thread asleep on `word`.
+    #[cfg(target_os = "linux")]
+    pub fn wake_all(word: &AtomicU32) {
+        // SAFETY: a futex wake on a live, aligned u32.
+        unsafe {
+            libc::syscall(
+                libc::SYS_futex,
+                word.as_ptr(),
+                libc::FUTEX_WAKE | libc::FUTEX_PRIVATE_FLAG,
+                i32::MAX,
+            );
+        }
+    }
+
+    #[cfg(not(target_os = "linux"))]
+    pub fn wait(word: &AtomicU32, value: u32, _most: Duration) {
+        if word.load(std::sync::atomic::Ordering::SeqCst) == value {
+            std::thread::sleep(Duration::from_micros(50));
+        }
+    }
+
+    #[cfg(not(target_os = "linux"))]
+    pub fn wake_all(_word: &AtomicU32) {}
+}
+
 /// A wait of up to `SPIN`: pure spinning for `SPIN_HOT`, the clock read every 64 turns (a read
 /// costs as much as 20 turns), then a yield a turn, so that a thread of an oversubscribed machine
 /// hands its core to one with work.
@@ -479,7 +589,9 @@ fn work(s: &Shared, t: usize) {
             let round = unsafe { (*s.round.get()).expect("an open round has a job") };
             s.take_part(t, &round, &mut []);
         }
-        s.inside.fetch_sub(1, SeqCst);
+        if s.inside.fetch_sub(1, SeqCst) == 1 {
+            s.bell.ring();
+        }
     }
 }
 
@@ -519,6 +631,32 @@ mod tests {
                 assert!(second.iter().all(|x| x.load(Relaxed) == round));
             }
         }
+    }
+
+    /// Two threads hand a count back and forth through the bell, the one whose turn it is not
+    /// asleep on it at times (the other pauses past `SPIN_HOT` every few turns): a ring lost
+    /// between a sleeper's last check and its sleep would leave it asleep for `SLEEP`, an hour
+    /// in the tests.
+    #[test]
+    fn a_sleeper_on_the_bell_wakes_at_the_ring() {
+        let (bell, count) = (Bell::default(), AtomicUsize::new(0));
+        let turns = 400;
+        std::thread::scope(|s| {
+            for me in 0..2 {
+                let (bell, count) = (&bell, &count);
+                s.spawn(move || {
+                    for k in (me..turns).step_by(2) {
+                        bell.wait(|| count.load(SeqCst) == k);
+                        if k % 16 == me {
+                            std::thread::sleep(2 * SPIN_HOT);
+                        }
+                        count.store(k + 1, SeqCst);
+                        bell.ring();
+                    }
+                });
+            }
+        });
+        assert_eq!(count.load(SeqCst), turns);
     }
 
     #[test]

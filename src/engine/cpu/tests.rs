@@ -348,3 +348,27 @@ fn a_reading_taken_on_the_team_is_the_one_thread_reading() {
         );
     }
 }
+
+/// The force pass's chunks split the blocks into runs as even as whole blocks allow, on any
+/// thread count: in the committed sample the pairs whose first particle is in the first half of
+/// the particles are more than half the pairs, so chunks taken by first particle left the first
+/// thread's share with more of the pass.
+#[test]
+fn the_force_chunks_split_the_blocks_evenly() {
+    let (s, phys) = sample();
+    let e = CpuEngine::new(&s, phys, 1).unwrap();
+    let half = e.own_start[e.bodies.len() / 2] as f64 / e.pairs.len() as f64;
+    assert!(half > 0.52, "the first half's share of the pairs: {half}");
+    for threads in [1, 2, 3] {
+        let e = CpuEngine::new(&s, phys, threads).unwrap();
+        let bounds = &e.force_chunks;
+        assert_eq!(bounds.len(), e.chunks() + 1);
+        assert_eq!((bounds[0], bounds[e.chunks()]), (0, e.springs.len() as u32));
+        let sizes: Vec<u32> = bounds.windows(2).map(|w| w[1] - w[0]).collect();
+        let (lo, hi) = (sizes.iter().min().unwrap(), sizes.iter().max().unwrap());
+        assert!(
+            hi - lo <= 1,
+            "{threads} threads: chunks of {sizes:?} blocks"
+        );
+    }
+}
