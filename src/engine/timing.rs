@@ -32,14 +32,16 @@ pub struct PhaseTimes {
 
 /// Where the threads of the CPU engine's team spent the step's passes (thread-seconds, summed
 /// over its threads): at work in each pass, waiting in each for the others to end its last
-/// chunks, and late to join (from the passes' start to a thread's joining them); and the chunks a
-/// thread took over from another's share, one that was late or slow (`engine::cpu::team`).
+/// chunks, and late to join (from the passes' start to a thread's joining them); the chunks a
+/// thread took over from another's share, one that was late or slow, and the waits that slept
+/// (past the spin, until the last chunk's thread woke them) (`engine::cpu::team`).
 #[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize)]
 pub struct TeamTimes {
     pub work: [f64; 2],
     pub wait: [f64; 2],
     pub late: f64,
     pub taken_over: u64,
+    pub sleeps: u64,
 }
 
 impl TeamTimes {
@@ -49,6 +51,7 @@ impl TeamTimes {
             wait: [self.wait[0] + o.wait[0], self.wait[1] + o.wait[1]],
             late: self.late + o.late,
             taken_over: self.taken_over + o.taken_over,
+            sleeps: self.sleeps + o.sleeps,
         }
     }
 
@@ -58,6 +61,7 @@ impl TeamTimes {
             wait: [self.wait[0] - o.wait[0], self.wait[1] - o.wait[1]],
             late: self.late - o.late,
             taken_over: self.taken_over - o.taken_over,
+            sleeps: self.sleeps - o.sleeps,
         }
     }
 }
@@ -107,6 +111,7 @@ pub struct PhaseSplit {
     pub team_wait_us: [f64; 2],
     pub team_late_us: f64,
     pub taken_over: f64,
+    pub sleeps: f64,
 }
 
 impl PhaseSplit {
@@ -122,6 +127,7 @@ impl PhaseSplit {
             team_wait_us: t.team.wait.map(us),
             team_late_us: us(t.team.late),
             taken_over: t.team.taken_over as f64 / steps as f64,
+            sleeps: t.team.sleeps as f64 / steps as f64,
         }
     }
 
@@ -150,8 +156,8 @@ impl PhaseSplit {
     pub fn team_line(&self) -> String {
         let (w, x) = (self.team_work_us, self.team_wait_us);
         format!(
-            "threads in the passes: force pass work {:.1} µs, wait {:.1} µs; particle pass work {:.1} µs, wait {:.1} µs; late {:.1} µs; {:.1} chunks taken over a step",
-            w[0], x[0], w[1], x[1], self.team_late_us, self.taken_over
+            "threads in the passes: force pass work {:.1} µs, wait {:.1} µs; particle pass work {:.1} µs, wait {:.1} µs; late {:.1} µs; {:.1} chunks taken over, {:.2} waits slept a step",
+            w[0], x[0], w[1], x[1], self.team_late_us, self.taken_over, self.sleeps
         )
     }
 }

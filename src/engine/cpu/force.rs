@@ -181,11 +181,17 @@ impl ForceContext<'_> {
         rolls: Rolls,
     ) {
         let blocks = pairs.chunks(LANES).zip(springs).zip(outs.chunks_mut(LANES));
+        // One set of lanes for the chunk: a full block's gather writes every input lane and the
+        // law every output lane, so only a last block of fewer pairs needs them afresh (set
+        // afresh each block, a memset of 840 bytes a block was 4 % of a preparation's time).
+        let mut p = PairLanes::default();
         for (b, ((pairs, spring), out)) in blocks.enumerate() {
             // Unused lanes of the last block: a quarter cell apart with zero radii, an open pair.
             let mut si = [[0.0; LANES]; 3];
             let mut sj = [[0.25; LANES]; 3];
-            let mut p = PairLanes::default();
+            if pairs.len() < LANES {
+                p = PairLanes::default();
+            }
             let full = <&[[u32; 2]; LANES]>::try_from(pairs).ok().filter(|_| AVX2);
             match full {
                 #[cfg(target_arch = "x86_64")]

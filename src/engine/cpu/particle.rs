@@ -36,9 +36,9 @@ struct Gather<'a> {
 impl Gather<'_> {
     /// Contact force and torque on particle `i` of radius `radius`: its pairs in `adj` order, the
     /// force on the first particle negated for the second (a sign flip, exact: f + (−x) is f − x
-    /// to the bit).
+    /// to the bit); with the rolling moments where `ROLL` (the law has rolling resistance).
     #[inline(always)]
-    fn contacts(&self, i: usize, radius: f64) -> ([f64; 3], [f64; 3]) {
+    fn contacts<const ROLL: bool>(&self, i: usize, radius: f64) -> ([f64; 3], [f64; 3]) {
         let mut f = [0.0; 3];
         let mut t = [0.0; 3];
         for &e in self.entries(i) {
@@ -50,7 +50,7 @@ impl Gather<'_> {
             }
         }
         let mut t = scale(t, radius);
-        if !self.moments.is_empty() {
+        if ROLL {
             // The rolling moments, on the second particle negated, in the same order.
             for &e in self.entries(i) {
                 let m = &self.moments[(e & !SECOND) as usize];
@@ -70,25 +70,35 @@ impl Gather<'_> {
     }
 
     /// One group on the widest vector unit this CPU has (the same arithmetic, so the same bits:
-    /// no fused multiply-adds are formed either way).
+    /// no fused multiply-adds are formed either way). The gather compiled apart with and
+    /// without rolling moments: the test for them in its loop made the pass of a law without
+    /// them a sixth slower (a preparation's samples, against a gather without the test).
     fn group(&self, g: Group) -> PassOut {
+        match self.moments.is_empty() {
+            true => self.group_of::<false>(g),
+            false => self.group_of::<true>(g),
+        }
+    }
+
+    #[inline(always)]
+    fn group_of<const ROLL: bool>(&self, g: Group) -> PassOut {
         #[cfg(target_arch = "x86_64")]
         if std::arch::is_x86_feature_detected!("avx2") {
             // SAFETY: the CPU has AVX2, just checked.
-            return unsafe { self.group_avx2(g) };
+            return unsafe { self.group_avx2::<ROLL>(g) };
         }
-        self.group_any(g, PassOut::default())
+        self.group_any::<ROLL>(g, PassOut::default())
     }
 
     /// Four particles at a time after their gathers (`quads_avx2`), the rest one at a time.
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2")]
-    unsafe fn group_avx2(&self, g: Group) -> PassOut {
+    unsafe fn group_avx2<const ROLL: bool>(&self, g: Group) -> PassOut {
         let quads = g.bodies.len() / 4 * 4;
         let (bodies, bodies_rest) = g.bodies.split_at_mut(quads);
         let (motion, motion_rest) = g.motion.split_at_mut(quads);
         let (net, net_rest) = g.net.split_at_mut(quads);
-        let four = self.quads_avx2(Group {
+        let four = self.quads_avx2::<ROLL>(Group {
             first: g.first,
             bodies,
             motion,
@@ -100,7 +110,7 @@ impl Gather<'_> {
             motion: motion_rest,
             net: net_rest,
         };
-        self.group_any(rest, four)
+        self.group_any::<ROLL>(rest, four)
     }
 
     /// `group_any` for a multiple of four particles: each particle's gather as there, then the
@@ -109,7 +119,7 @@ impl Gather<'_> {
     /// running maxima are order-free).
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2")]
-    unsafe fn quads_avx2(&self, g: Group) -> PassOut {
+    unsafe fn quads_avx2<const ROLL: bool>(&self, g: Group) -> PassOut {
         use super::lanes::{dot3, lanes_of};
         use std::arch::x86_64::*;
         let (dt, zero) = (_mm256_set1_pd(self.dt), _mm256_setzero_pd());
@@ -117,7 +127,8 @@ impl Gather<'_> {
         let mut out = PassOut::default();
         let mut max = [zero; 3];
         for o in (0..g.bodies.len()).step_by(4) {
-            let (f, t) = self.gather_four(g.first + o, &g.bodies[o..o + 4], &mut g.net[o..o + 4]);
+            let (f, t) =
+                self.gather_four::<ROLL>(g.first + o, &g.bodies[o..o + 4], &mut g.net[o..o + 4]);
             let mut q = Quad::load(&g.bodies[o..o + 4], &g.motion[o..o + 4]);
             let kicks = &self.kicks[g.first + o..g.first + o + 4];
             let [kta, ktb, kra, krb] =
@@ -165,7 +176,7 @@ impl Gather<'_> {
     #[cfg(target_arch = "x86_64")]
     #[target_feature(enable = "avx2")]
     #[inline]
-    unsafe fn gather_four(
+    unsafe fn gather_four<const ROLL: bool>(
         &self,
         first: usize,
         bodies: &[Body],
@@ -177,7 +188,7 @@ impl Gather<'_> {
         use std::arch::x86_64::*;
         let (mut f, mut t) = ([[0.0; 4]; 3], [[0.0; 4]; 3]);
         for (l, b) in bodies.iter().enumerate() {
-            let (fl, tl) = self.contacts(first + l, b.r);
+            let (fl, tl) = self.contacts::<ROLL>(first + l, b.r);
             if self.keep {
                 net[l] = Net {
                     force: fl,
@@ -195,7 +206,7 @@ impl Gather<'_> {
     /// Group `g`'s particles one at a time: gather, kick, drift; their maxima and FIRE sums
     /// added to `out`'s (a whole group starts from `PassOut::default()`).
     #[inline(always)]
-    fn group_any(&self, g: Group, mut out: PassOut) -> PassOut {
+    fn group_any<const ROLL: bool>(&self, g: Group, mut out: PassOut) -> PassOut {
         let Group {
             first,
             bodies,
@@ -204,7 +215,7 @@ impl Gather<'_> {
         } = g;
         for (o, (b, m)) in bodies.iter_mut().zip(motion.iter_mut()).enumerate() {
             let i = first + o;
-            let (f, t) = self.contacts(i, b.r);
+            let (f, t) = self.contacts::<ROLL>(i, b.r);
             if self.keep {
                 net[o] = Net {
                     force: f,
@@ -563,7 +574,7 @@ mod tests {
         };
         let out = match vector {
             true => gather.group(g),
-            false => gather.group_any(g, PassOut::default()),
+            false => gather.group_any::<false>(g, PassOut::default()),
         };
         let state = b.iter().flat_map(|b| [b.s, b.v, b.w].concat());
         let rest = m.iter().flat_map(|m| m.disp);

@@ -74,6 +74,8 @@ struct Clock {
     work: [AtomicU64; PHASES],
     wait: [AtomicU64; PHASES],
     taken_over: AtomicU64,
+    /// Sleeps on the bell at the phases' ends.
+    sleeps: AtomicU64,
 }
 
 /// Chunks of a phase that have ended, on a cache line of its own.
@@ -127,7 +129,7 @@ impl Shared {
         let job = unsafe { &*r.job };
         let clock = &self.shares[t].clock;
         let mut at = self.now();
-        let mut taken_over = 0;
+        let (mut taken_over, mut sleeps) = (0, 0);
         for p in 0..r.phases {
             let mut ran = 0;
             let n = self.shares.len();
@@ -152,7 +154,8 @@ impl Shared {
             if ran > 0 && self.done[p].0.fetch_add(ran, SeqCst) + ran == r.chunks[p] {
                 self.bell.ring();
             }
-            self.bell
+            sleeps += self
+                .bell
                 .wait(|| self.done[p].0.load(SeqCst) == r.chunks[p]);
             let waited = self.now();
             clock.work[p].store(worked - at, Relaxed);
@@ -163,6 +166,7 @@ impl Shared {
             at = waited;
         }
         clock.taken_over.store(taken_over, Relaxed);
+        clock.sleeps.store(sleeps, Relaxed);
     }
 
     /// Round `r`'s `TeamTimes` added to `times`, once it is closed with no worker inside; a
@@ -182,6 +186,7 @@ impl Shared {
                 times.wait[p] += secs(c.wait[p].load(Relaxed));
             }
             times.taken_over += c.taken_over.load(Relaxed);
+            times.sleeps += c.sleeps.load(Relaxed);
         }
     }
 }
@@ -445,10 +450,10 @@ impl Bell {
         }
     }
 
-    /// Until `done`: a spin of `SPIN_HOT`, then sleeps until a ring (or `SLEEP`).
-    fn wait(&self, done: impl Fn() -> bool) {
+    /// Until `done`: a spin of `SPIN_HOT`, then sleeps until a ring (or `SLEEP`); how many.
+    fn wait(&self, done: impl Fn() -> bool) -> u64 {
         let start = Instant::now();
-        let mut turns = 0u32;
+        let (mut turns, mut sleeps) = (0u32, 0);
         while !done() {
             turns = turns.wrapping_add(1);
             if !turns.is_multiple_of(64) || start.elapsed() < SPIN_HOT {
@@ -459,9 +464,11 @@ impl Bell {
             self.sleepers.fetch_add(1, SeqCst);
             if !done() {
                 futex::wait(&self.rung, rung, SLEEP);
+                sleeps += 1;
             }
             self.sleepers.fetch_sub(1, SeqCst);
         }
+        sleeps
     }
 }
 
