@@ -123,7 +123,10 @@ impl Shared {
     }
 
     /// Thread `t`'s part of round `r`: in each phase its own chunks, then the others' left
-    /// over, then a wait for the phase to end (its instant in `ends`, as far as it goes).
+    /// over, then a wait for the phase to end (its instant in `ends`, as far as it goes). A
+    /// worker (t > 0) leaves after its last phase's chunks without that wait: the caller waits
+    /// for the round's end and then for every worker to have left it, so a worker that waited
+    /// there (asleep, past the spin) would hold the caller up for its wake-up.
     fn take_part(&self, t: usize, r: &Round, ends: &mut [Instant]) {
         // SAFETY: see `Team::phases`: the job outlives the round.
         let job = unsafe { &*r.job };
@@ -154,9 +157,11 @@ impl Shared {
             if ran > 0 && self.done[p].0.fetch_add(ran, SeqCst) + ran == r.chunks[p] {
                 self.bell.ring();
             }
-            sleeps += self
-                .bell
-                .wait(|| self.done[p].0.load(SeqCst) == r.chunks[p]);
+            if t == 0 || p + 1 < r.phases {
+                sleeps += self
+                    .bell
+                    .wait(|| self.done[p].0.load(SeqCst) == r.chunks[p]);
+            }
             let waited = self.now();
             clock.work[p].store(worked - at, Relaxed);
             clock.wait[p].store(waited - worked, Relaxed);
