@@ -31,9 +31,10 @@ crate::named! {
 crate::named! {
     /// What holds one axis of the cell during shear (`[shear.path]`'s values).
     pub enum Control("axis control") {
-        /// Shortened at `shear.strain_per_step` (x1 only).
+        /// Shortened at `shear.strain_per_step` (a stage's `rate`); on x2 and x3 too, for an
+        /// isotropic or any strain-driven stage.
         Compress = "compress",
-        /// Lengthened at `shear.strain_per_step` (x1 only).
+        /// Lengthened at `shear.strain_per_step` (a stage's `rate`), on any axis.
         Extend = "extend",
         /// Held at zero strain.
         NoStrain = "zero-strain",
@@ -47,6 +48,9 @@ crate::named! {
         /// Strained so that the cell keeps its volume at the start of shear; two `volume` axes
         /// are strained alike.
         Volume = "volume",
+        /// Held by the servo at a stage's `stress` (Pa): x1 held at a stress for a hold or
+        /// creep stage (the confining pressure outside a program).
+        Held = "held",
     }
 }
 
@@ -149,16 +153,12 @@ impl PathDefinition {
     /// Refuse axes that do not determine a path.
     fn check(&self, path: StressPath, b: Option<f64>) -> Result<()> {
         use Control::*;
-        if !matches!(self.x1, Compress | Extend) {
+        if !matches!(self.x1, Compress | Extend | Held) {
             bail!(
-                "{path}: x1 is {}, but x1 is the driven axis (compress or extend): ε1 is the run's strain",
+                "{path}: x1 is {}, but x1 is driven (compress, extend) or held at a stress (held): \
+                 the lateral controls are tied to σ1",
                 self.x1
             );
-        }
-        for (k, c) in [(2, self.x2), (3, self.x3)] {
-            if matches!(c, Compress | Extend) {
-                bail!("{path}: x{k} is {c}, but only x1 is driven");
-            }
         }
         if self.x2 == B && self.x3 == B {
             bail!("{path}: x2 and x3 are both b: b ties one axis to the other two");
@@ -196,7 +196,7 @@ mod tests {
         );
         for (x, says) in [
             ([Confined, Compress, Confined], "x1 is confined"),
-            ([Compress, Extend, Confined], "only x1 is driven"),
+            ([Mean, Confined, Confined], "x1 is mean"),
             ([Compress, B, B], "both b"),
         ] {
             let d = PathDefinition {

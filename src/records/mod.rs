@@ -13,7 +13,7 @@ mod summary;
 
 pub use identity::{read_identity, write_identity, Difference, Engine, Identity, IDENTITY_FILE};
 pub use prepare::{read_prepare_info, sidecar, write_prepare_info, PrepareInfo};
-pub use progress::{HeldSums, PrepareProgress, ShearProgress};
+pub use progress::{HeldSums, PrepareProgress, ShearProgress, StageMark};
 pub use row::{
     dilatancy_at, paper_columns_csv, read_rows, read_series, series_csv, Column, Row, Series,
     SeriesWriter,

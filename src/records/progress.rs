@@ -58,6 +58,43 @@ pub struct ShearProgress {
     /// How closely the path's own constraints are held so far (see `Held`).
     #[serde(default)]
     pub held: HeldSums,
+    /// The program stage under way and what its stop has seen (a run of one path: stage 1).
+    #[serde(default)]
+    pub mark: StageMark,
+}
+
+/// Where the program stage under way began and what its stop condition has seen so far: with
+/// the stage's index this is all a resumed program needs to go on with the stage
+/// (`protocol::program::Until::met`).
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct StageMark {
+    /// The stage, counted from 1 over the expanded program.
+    pub stage: u64,
+    /// The step at which it began.
+    pub start_step: u64,
+    /// The largest value of its `past-peak` quantity so far and ε1 there (NaN: none yet).
+    #[serde(deserialize_with = "super::nan_if_null")]
+    pub peak: f64,
+    #[serde(deserialize_with = "super::nan_if_null")]
+    pub eps1_at_peak: f64,
+}
+
+impl Default for StageMark {
+    fn default() -> Self {
+        StageMark::begin(1, 0)
+    }
+}
+
+impl StageMark {
+    /// Stage `stage` beginning at step `start_step`.
+    pub fn begin(stage: u64, start_step: u64) -> Self {
+        StageMark {
+            stage,
+            start_step,
+            peak: f64::NAN,
+            eps1_at_peak: f64::NAN,
+        }
+    }
 }
 
 /// Running sums of a path's constraint errors from |ε1| = `SERVO_MEASURED_FROM` on: |b − b_target|

@@ -170,6 +170,10 @@ schema! {
     /// Fraction of the contacts with fn ≥ 5 ⟨fn⟩, beyond the pdf's last bin.
     #[serde(default = "nan")]
     fn_tail: f64,
+    /// The program stage the row belongs to, counted from 1 over the expanded stages
+    /// (`protocol::program`); 1 in a run of one path and in a series written before programs.
+    #[serde(default = "first_stage")]
+    stage: u64,
 }
 
 impl Row {
@@ -233,6 +237,7 @@ impl Row {
             cn_mech: nan,
             rattler_fraction: nan,
             fn_tail: nan,
+            stage: first_stage(),
             ..r
         }
     }
@@ -294,6 +299,10 @@ pub fn paper_columns_csv(text: &str) -> String {
 /// A missing micromechanical column reads as NaN (a series written before them).
 fn nan() -> f64 {
     f64::NAN
+}
+
+fn first_stage() -> u64 {
+    1
 }
 
 type PdfColumn = (fn(&Row) -> f64, fn(&mut Row, f64));

@@ -153,6 +153,8 @@ fn shear_progress_keeps_its_rows_bit_for_bit() {
             b_count: 7,
             ..Default::default()
         },
+        // A program's stage under way, its peak not yet seen (NaN, written as null).
+        mark: triax::records::StageMark::begin(3, 20),
     };
     let back: records::ShearProgress =
         serde_json::from_str(&serde_json::to_string(&p).unwrap()).unwrap();
@@ -164,4 +166,6 @@ fn shear_progress_keeps_its_rows_bit_for_bit() {
     assert_eq!(back.rate.map(f64::to_bits), p.rate.map(f64::to_bits));
     assert_eq!(back.path, StressPath::Psc);
     assert_eq!(back.held, p.held);
+    assert_eq!((back.mark.stage, back.mark.start_step), (3, 20));
+    assert!(back.mark.peak.is_nan());
 }

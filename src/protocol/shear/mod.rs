@@ -1,22 +1,51 @@
-//! The shear: CTC or PSC from a prepared sample to `shear.max_axial_strain` (paper §4), several
-//! runs at once as the systems of one batch.
-//! Its rooms: `open` (opening the batch and its runs), `segment` (the batch between two restart
+//! The shear: a stress path (or a program's stages) from a prepared sample, several runs at
+//! once as the systems of one batch. Its rooms: `session` (the shear as an object that is
+//! advanced), `open` (opening the batch and its runs), `segment` (the batch between two restart
 //! boundaries) and `run` (one run's servo, rows, statistics and outputs).
+//!
+//! # The session: the shear in pieces
+//! A [`Session`] is opened from `ShearRun`s (each from a sample, `ShearStart::Fresh`, or a
+//! checkpoint, `ShearStart::Resume`) and then:
+//! - `advance(&until)` runs until the `Until` is met at a series row (that row is the last one
+//!   taken) or the run reaches its end, and returns the rows taken; advancing in pieces gives
+//!   byte for byte the rows, outputs and checkpoints of one advance (tests/programs.rs);
+//! - `set_path(loading, stage)` goes on along another `paths::Loading` (axes, rate, stresses)
+//!   from the next interval, its rows labelled `stage`;
+//! - `state(run)` is a snapshot of a run's particles now; `stage(run)` the stage under way;
+//! - `finish(log)` ends every run at its newest row: its rows and `Summary`.
+//!
+//! Checkpoints are written where the outputs say (`ShearOutputs::checkpoint`), at restart
+//! boundaries only, whose progress block includes the stage under way (`StageMark`), so that a
+//! resumed program goes on bit for bit. `shear` (one path to `shear.max_axial_strain`) is a
+//! session advanced to `Until::End`; `program::run_program` drives one stage by stage.
+//!
+//! Every `RESTART_EVERY` steps the runs pass a restart boundary: every readback in flight is
+//! taken, the states downloaded and the batch reopened from them (and a checkpoint written where
+//! `run.checkpoint_minutes` have passed), so a run resumed from a checkpoint goes on bit for bit
+//! as the run that was never stopped. An interval never crosses any run's output row or end, so
+//! a run is bit for bit the run alone when the other runs' rows and ends fall on its own
+//! intervals (the same `shear.output_interval` and ends on output rows, e.g. CTC and PSC of one
+//! config). A run that has reached its end stops costing work (`Batch::set_active`) and leaves
+//! the batch at the next restart boundary; its result is final (and its rows emitted) as soon as
+//! its last reading is in. Every series row goes to its run's sink as soon as it is final: a
+//! row's dilatancy index needs the rows `shear.di_half_window` ahead, so rows leave that many
+//! rows behind the run (the rest at the end); a resumed run hands on the rows after the
+//! checkpoint's `emitted`.
 
 mod open;
 mod run;
 mod segment;
+mod session;
 
 pub use open::check_resumed_path;
+pub use session::Session;
 
-use open::open_batch;
 use run::RunState;
-use segment::{restart, segment};
 
-use super::{shear_physics, Pipeline};
+use super::program::Until;
 use crate::config::Config;
 use crate::console::Tick;
-use crate::engine::{EngineInfo, EngineSpec, PhaseSplit, PhaseTimes, State};
+use crate::engine::{EngineInfo, EngineSpec, State};
 use crate::records::{Row, ShearProgress, StressPath, Summary};
 use crate::servo::Gains;
 use anyhow::Result;
@@ -125,89 +154,19 @@ pub fn start_step(start: &ShearStart) -> u64 {
     }
 }
 
-/// Shear prepared samples to `shear.max_axial_strain` (paper §4): every run a system of one batch
-/// (`EngineSpec::create_batch`), a single run a batch of one. Every servo interval the rates of
-/// all runs are computed, the batch advances them together and each run takes its own reading;
-/// each run's rows, outputs, checkpoints and result are those of the run alone. The runs share the
-/// step count, so they must start at the same step (fresh, or resumed from checkpoints of the same
-/// step), and they share the physics and the servo interval, so their configs may differ only in
-/// `shear` (`batch_key`).
-///
-/// Every series row goes to its run's sink as soon as it is final: a row's dilatancy index needs
-/// the rows `shear.di_half_window` ahead, so rows leave that many rows behind the run (the rest
-/// at the end). From a fresh start the rows a sink sees are exactly `ShearResult::rows`, in order;
-/// a resumed run hands on the rows after the checkpoint's `emitted`.
-///
-/// Every `RESTART_EVERY` steps the runs pass a restart boundary: every readback in flight is
-/// taken, the states downloaded and the batch reopened from them (and a checkpoint written where
-/// `run.checkpoint_minutes` have passed), so a run resumed from a checkpoint goes on bit for bit
-/// as the run that was never stopped. An interval never crosses any run's output row or end, so
-/// a run is bit for bit the run alone when the other runs' rows and ends fall on its own
-/// intervals (the same `shear.output_interval` and ends on output rows, e.g. CTC and PSC of one
-/// config). A run that has reached its end stops costing work (`Batch::set_active`) and leaves
-/// the batch at the next restart boundary; its result is final (and its rows emitted) as soon as
-/// its last reading is in.
+/// Shear prepared samples to `shear.max_axial_strain` (paper §4): a `Session` of `runs`
+/// advanced to their end. See the module doc for the batch and its restart boundaries.
 pub fn shear(
     spec: &EngineSpec,
     runs: Vec<ShearRun<'_>>,
     log: &dyn Fn(&str),
 ) -> Result<Vec<ShearResult>> {
-    let Some(cfg0) = runs.first().map(|r| r.cfg) else {
+    if runs.is_empty() {
         return Ok(Vec::new());
-    };
-    let step0 = check_batch(&runs)?;
-    let phys = shear_physics(cfg0);
-    let interval = cfg0.run.servo_interval;
-    let (mut batch, mut runs) = open_batch(spec, runs, phys, log)?;
-    let info = batch.info();
-    if step0 == 0 {
-        // A fresh run's first snapshot is of the sample (a resumed run has taken it).
-        for (s, r) in runs.iter_mut().enumerate() {
-            r.snapshot(batch.as_mut(), s, 0)?;
-        }
     }
-    let clock = Clock {
-        info,
-        started: Instant::now(),
-    };
-    // The run of each system of the current batch.
-    let mut live: Vec<usize> = (0..runs.len()).collect();
-    let mut step = step0;
-    // Where the engines' time went, over every batch of this call (engines that time it).
-    let mut times: Option<PhaseTimes> = None;
-    loop {
-        let mut pipe = Pipeline::new(batch, step);
-        for &r in &live {
-            let run = &mut runs[r];
-            run.systems_in_engine = run.systems_in_engine.max(pipe.batch.systems_in_engine());
-        }
-        segment(&mut pipe, &mut runs, &live, interval, &clock)?;
-        step = pipe.submitted();
-        let (going, states) = restart(&mut pipe, &mut runs, &live, &clock)?;
-        times = PhaseTimes::add(times, pipe.batch.phase_times());
-        if going.is_empty() {
-            break;
-        }
-        super::stop_if_asked("shear", step)?;
-        live = going;
-        drop(pipe);
-        batch = spec.create_batch(&states.iter().collect::<Vec<_>>(), phys)?;
-    }
-    if let Some(t) = times.filter(|_| crate::console::verbose()) {
-        let names: Vec<&str> = runs.iter().map(|r| r.path.name()).collect();
-        log(&format!(
-            "shear {}: {} over {} steps",
-            names.join("+"),
-            PhaseSplit::per_step(t, step - step0).line(),
-            step - step0
-        ));
-    }
-    runs.into_iter()
-        .map(|r| {
-            r.result
-                .ok_or_else(|| anyhow::anyhow!("shear {}: the run did not finish", r.path.name()))
-        })
-        .collect()
+    let mut session = Session::open(spec, runs, log)?;
+    session.advance(&Until::End)?;
+    session.finish(log)
 }
 
 /// The runs of one batch share every setting but `[shear]` (`batch_key`) and their start step,

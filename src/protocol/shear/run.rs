@@ -1,16 +1,18 @@
 //! One run of a shear batch: its servo, rows, statistics and outputs, and its fresh start.
 
 use super::{shear_gains, total_steps, ShearOutputs, ShearResult, Snapshots, SERVO_MEASURED_FROM};
+use crate::cell::Cell;
 use crate::config::Config;
 use crate::console::Tick;
-use crate::engine::{Batch, EngineInfo, State};
+use crate::engine::{Batch, EngineInfo, State, Sums};
 use crate::measure::micro::{self, Micro};
 use crate::measure::Invariants;
 use crate::measure::{self, Reference};
+use crate::protocol::paths::Loading;
+use crate::protocol::program::Until;
 use crate::protocol::{Checkpoints, Reading};
-use crate::records::{self, Held, Row, ShearProgress, StressPath, Summary};
+use crate::records::{self, Held, Row, ShearProgress, StageMark, StressPath, Summary};
 use crate::servo::{Axis, Servo};
-use crate::stress_path::PathDefinition;
 use anyhow::Result;
 
 /// One run of `shear_batch`: its servo, rows, statistics and outputs.
@@ -27,9 +29,18 @@ pub(super) struct RunState<'a> {
     /// Steps between two series rows.
     per_output: u64,
     pub(super) reference: Reference,
-    /// The path's axes, and the cell's volume at the start of shear (m³) its `volume` axes hold.
-    def: PathDefinition,
+    /// The leg under way (axes and settings), and the cell's volume at the start of shear (m³)
+    /// its `volume` axes hold.
+    loading: Loading,
     v0: f64,
+    /// Where the current `advance` stops, and whether this run has got there.
+    until: Until,
+    pub(super) paused: bool,
+    /// The newest reading, which the servo steers the next interval by (`steer`): kept until
+    /// the next interval is queued, so that a new leg set in between already steers it.
+    pending: Option<Pending>,
+    /// Rows taken since the current `advance` began (what it returns).
+    pub(super) taken: Vec<Row>,
     servo: Servo,
     /// The run's constants and running statistics (its step, rate, integral, rows and
     /// `emitted` live in the fields below while it runs).
@@ -64,20 +75,20 @@ impl<'a> RunState<'a> {
         s: usize,
     ) -> Result<Self> {
         let sh = &cfg.shear;
-        let def = path.definition(sh.path, sh.b)?;
+        let loading = Loading::of(sh, path.definition(sh.path, sh.b)?);
         let dt = cfg.run.dt;
         let n = state.len();
         let law = crate::protocol::shear_physics(cfg).law;
-        let (st, rows) = match resumed {
+        let (st, rows, pending) = match resumed {
             Some(st) => {
                 let rows = st.rows()?;
-                (st, rows)
+                (st, rows, None)
             }
             None => {
-                let (st, mut rows) = fresh(cfg, path, &def, state, batch, s)?;
+                let (st, mut rows, pending) = fresh(path, state, batch, s)?;
                 let m = micro::micro(&batch.state(s)?, &law);
                 rows[0] = rows[0].clone().with_micro(&m);
-                (st, rows)
+                (st, rows, Some(pending))
             }
         };
         let ShearOutputs {
@@ -100,8 +111,12 @@ impl<'a> RunState<'a> {
                 solid_volume: st.solid_volume,
                 particles: n,
             },
-            def,
+            loading,
             v0: st.length0.iter().product(),
+            until: Until::End,
+            paused: false,
+            pending,
+            taken: Vec::new(),
             servo: Servo::new(shear_gains(dt), st.length0).with_integral(st.integral),
             rows,
             emitted: st.emitted,
@@ -130,7 +145,7 @@ impl<'a> RunState<'a> {
         interval: u32,
     ) -> Option<u64> {
         let end = boundary.min(self.total_steps);
-        (submitted < end).then(|| {
+        (submitted < end && !self.paused).then(|| {
             let next_out = (submitted / self.per_output + 1) * self.per_output;
             (interval as u64)
                 .min(next_out - submitted)
@@ -177,13 +192,11 @@ impl<'a> RunState<'a> {
         Ok(())
     }
 
-    /// Take the reading after an interval: a series row where one is due, the statistics, and
-    /// the servo's rates for the next interval.
+    /// Take the reading after an interval: a series row where one is due (where the run
+    /// pauses if its `until` is met), and the reading kept for `steer`.
     pub(super) fn take(&mut self, reading: Reading) -> Result<()> {
-        let (interval, dt) = (self.cfg.run.servo_interval, self.cfg.run.dt);
-        let sums = reading.sums;
-        let cell = reading.cell;
-        let step = reading.step;
+        let dt = self.cfg.run.dt;
+        let Reading { step, sums, cell } = reading;
         self.step = step;
         if self.is_row(step) {
             let mut row = Row::new(&self.reference, step, step as f64 * dt, &sums, &cell);
@@ -193,22 +206,45 @@ impl<'a> RunState<'a> {
                     break;
                 }
             }
+            row.stage = self.st.mark.stage;
+            if self.until.met(&row, &mut self.st.mark) {
+                self.paused = true;
+            }
+            self.taken.push(row.clone());
             self.rows.push(row);
             let ready = self.rows.len().saturating_sub(self.half);
             self.emit(ready)?;
             self.tick(step);
         }
+        self.pending = Some(Pending {
+            sums,
+            cell,
+            first: false,
+        });
+        Ok(())
+    }
+
+    /// Set the servo's rates for the next interval from the newest reading (once per reading,
+    /// right before the next interval is queued or the run is checkpointed), with the
+    /// statistics of the leg's held stresses.
+    pub(super) fn steer(&mut self) {
+        let Some(Pending { sums, cell, first }) = self.pending.take() else {
+            return;
+        };
+        let (interval, dt) = (self.cfg.run.servo_interval, self.cfg.run.dt);
         let sig_t = measure::stress(&sums, &cell);
         let sig = measure::diag(&sig_t);
-        let targets = self.def.targets(&self.cfg.shear, sig, self.v0);
-        let length0 = self.st.length0;
-        let eps1 = (length0[0] - cell.length[0]) / length0[0];
-        if eps1.abs() >= SERVO_MEASURED_FROM {
-            self.measure_held(sig, targets, cell.volume());
+        let targets = self.loading.targets(sig, self.v0);
+        if !first {
+            let length0 = self.st.length0;
+            let eps1 = (length0[0] - cell.length[0]) / length0[0];
+            if eps1.abs() >= SERVO_MEASURED_FROM {
+                self.measure_held(sig, targets, cell.volume());
+            }
+            let p_mean = measure::mean(sig);
+            let st = &mut self.st;
+            st.offdiag = st.offdiag.max(measure::max_off_diagonal(&sig_t) / p_mean);
         }
-        let p_mean = measure::mean(sig);
-        let st = &mut self.st;
-        st.offdiag = st.offdiag.max(measure::max_off_diagonal(&sig_t) / p_mean);
         self.rate = self.servo.update(
             targets,
             sig,
@@ -217,7 +253,29 @@ impl<'a> RunState<'a> {
             interval,
             dt,
         );
-        Ok(())
+    }
+
+    /// Go on along `loading` from the next interval.
+    pub(super) fn set_loading(&mut self, loading: Loading) {
+        self.loading = loading;
+    }
+
+    /// Run until `until` (`Session::advance`).
+    pub(super) fn set_until(&mut self, until: Until) {
+        self.until = until;
+        self.paused = false;
+    }
+
+    /// Label the rows from here on stage `stage`: a new stage begins at the newest reading.
+    pub(super) fn begin_stage(&mut self, stage: u64) {
+        if self.st.mark.stage != stage {
+            self.st.mark = StageMark::begin(stage, self.step);
+        }
+    }
+
+    /// The program stage under way and where it began.
+    pub(super) fn mark(&self) -> &StageMark {
+        &self.st.mark
     }
 
     /// Tell the progress where the run stands at its newest row, `step`.
@@ -225,7 +283,7 @@ impl<'a> RunState<'a> {
         let row = self.rows.last().expect("a row");
         (self.progress)(&Tick {
             phase: format!("shear {}", self.path.name()),
-            fraction: Some(step as f64 / self.total_steps as f64),
+            fraction: (self.total_steps != NO_END).then(|| step as f64 / self.total_steps as f64),
             step,
             detail: format!(
                 "ε1 {:.2} %, σ1/σ3 (axes) {:.3}",
@@ -247,12 +305,12 @@ impl<'a> RunState<'a> {
                 st.dev_count += 1;
             }
         }
-        let sh = &self.cfg.shear;
-        let def = &self.def;
+        let l = &self.loading;
+        let def = &l.axes;
         st.held.add(
-            def.measured_b(sig).zip(sh.b).map(|(b, target)| b - target),
+            def.measured_b(sig).zip(l.b).map(|(b, target)| b - target),
             def.holds_mean()
-                .then(|| measure::mean(sig) / sh.confining_pressure - 1.0),
+                .then(|| measure::mean(sig) / l.confining - 1.0),
             def.holds_volume().then(|| (self.v0 - volume) / self.v0),
         );
     }
@@ -261,6 +319,7 @@ impl<'a> RunState<'a> {
     /// output lock was deleted or replaced stops here (`lock::check_held`).
     pub(super) fn boundary(&mut self, state: &State, wall: f64) -> Result<()> {
         crate::lock::check_held()?;
+        self.steer();
         if self.ckpt.due() {
             let saved = ShearProgress {
                 step: self.step,
@@ -290,7 +349,7 @@ impl<'a> RunState<'a> {
         let peak = Invariants::peak(rows.iter().map(Invariants::of_row));
         let end = Invariants::of_row(rows.last().unwrap());
         let st = &self.st;
-        let def = &self.def;
+        let (def, b) = (&self.loading.axes, self.loading.b);
         let n = self.reference.particles;
         let summary = Summary {
             path: self.path,
@@ -327,7 +386,7 @@ impl<'a> RunState<'a> {
             end,
             held: Held::of(
                 &st.held,
-                self.cfg.shear.b.filter(|_| def.holds_b()),
+                b.filter(|_| def.holds_b()),
                 def.holds_mean(),
                 def.holds_volume(),
             ),
@@ -340,17 +399,24 @@ impl<'a> RunState<'a> {
     }
 }
 
-/// The progress block and first row of a fresh run on system `s` of `batch`, made from `state`:
-/// its reference state and the servo's first rates.
+/// A reading kept for `steer`; `first` for the sample's own (no statistics taken of it).
+struct Pending {
+    sums: Sums,
+    cell: Cell,
+    first: bool,
+}
+
+/// `total_steps` of a run that has no end of its own (a program's: its stages end it).
+pub(super) const NO_END: u64 = u64::MAX;
+
+/// The progress block, first row and first reading of a fresh run on system `s` of `batch`,
+/// made from `state`: its reference state (the servo steers by the reading once its leg is set).
 fn fresh(
-    cfg: &Config,
     path: StressPath,
-    def: &PathDefinition,
     state: &State,
     batch: &mut dyn Batch,
     s: usize,
-) -> Result<(ShearProgress, Vec<Row>)> {
-    let (interval, dt) = (cfg.run.servo_interval, cfg.run.dt);
+) -> Result<(ShearProgress, Vec<Row>, Pending)> {
     let n = state.len();
     let sums = batch.sums(s)?;
     let cell = batch.cell(s);
@@ -359,17 +425,6 @@ fn fresh(
         solid_volume: state.solid_volume(),
         particles: n,
     };
-    let mut servo = Servo::new(shear_gains(dt), state.cell.length);
-    let sig = measure::diag(&measure::stress(&sums, &cell));
-    let v0 = state.cell.length.iter().product();
-    let rate = servo.update(
-        def.targets(&cfg.shear, sig, v0),
-        sig,
-        measure::stiffness(&sums, &cell),
-        cell.length,
-        interval,
-        dt,
-    );
     let st = ShearProgress {
         path,
         step: 0,
@@ -377,8 +432,8 @@ fn fresh(
         solid_volume: reference.solid_volume,
         e0: measure::void_ratio(&state.cell, reference.solid_volume),
         cn0: measure::coordination(sums.n_contacts, n),
-        rate,
-        integral: servo.integral(),
+        rate: [0.0; 3],
+        integral: [0.0; 3],
         rows_csv: String::new(),
         emitted: 0,
         dev_sum: 0.0,
@@ -387,6 +442,13 @@ fn fresh(
         offdiag: 0.0,
         wall_seconds: 0.0,
         held: Default::default(),
+        mark: Default::default(),
     };
-    Ok((st, vec![Row::new(&reference, 0, 0.0, &sums, &cell)]))
+    let row = Row::new(&reference, 0, 0.0, &sums, &cell);
+    let first = Pending {
+        sums,
+        cell,
+        first: true,
+    };
+    Ok((st, vec![row], first))
 }

@@ -6,29 +6,39 @@ use crate::engine::{State, Want};
 use crate::protocol::{Pipeline, RESTART_EVERY};
 use anyhow::Result;
 
-/// One segment of the batch: intervals up to the next restart boundary (or every run's end),
-/// each run taking its readings as they come and finishing with its last.
+/// How a call of `segment` ended.
+#[derive(Debug, PartialEq, Eq)]
+pub(super) enum Segment {
+    /// Every live run is at its restart `boundary` or its end.
+    Done,
+    /// Every live run not at its end has met its `until` (its intervals may be in flight).
+    Paused,
+}
+
+/// One segment of the batch: intervals up to the restart `boundary` (or every run's end), each
+/// run taking its readings as they come and finishing with its last; or, where every live run
+/// meets its `until` first, that far (called again, it goes on exactly as if never paused).
 pub(super) fn segment(
     pipe: &mut Pipeline,
     runs: &mut [RunState],
     live: &[usize],
-    interval: u32,
+    (interval, boundary): (u32, u64),
     clock: &Clock,
-) -> Result<()> {
+) -> Result<Segment> {
     // The servo sets interval k + 2 from the sums after interval k: interval k + 1 is already
     // queued when those are read, so a GPU never idles while the host runs the servo. The
     // delay, one servo interval (10 steps by default), is small against the servo's time
     // constant (200 µs = 200 steps, see `shear_gains`); both engines run exactly this loop.
-    let boundary = (pipe.submitted() / RESTART_EVERY + 1) * RESTART_EVERY;
     loop {
         let readings = match queue_next(pipe, runs, live, boundary, interval)? {
             Some(Some(v)) => v,
             Some(None) => continue,
             None => match pipe.pop()? {
                 Some(v) => v,
-                None => return Ok(()),
+                None => return Ok(Segment::Done),
             },
         };
+        let mut paused = false;
         for (s, reading) in readings.into_iter().enumerate() {
             if let Some(reading) = reading {
                 let run = &mut runs[live[s]];
@@ -37,9 +47,19 @@ pub(super) fn segment(
                     let wall = clock.wall(run);
                     run.finish(&clock.info, pipe.batch.bytes_per_particle(), wall)?;
                 }
+                paused |= run.paused;
             }
         }
+        let waiting = |r: &RunState| r.result.is_none() && !r.paused;
+        if paused && !live.iter().any(|&r| waiting(&runs[r])) {
+            return Ok(Segment::Paused);
+        }
     }
+}
+
+/// The restart boundary after `step`.
+pub(super) fn next_boundary(step: u64) -> u64 {
+    (step / RESTART_EVERY + 1) * RESTART_EVERY
 }
 
 /// Stop the runs whose last interval is queued, then queue the next interval, never past a
@@ -53,6 +73,9 @@ fn queue_next(
     interval: u32,
 ) -> Result<Option<Option<crate::protocol::Readings>>> {
     let submitted = pipe.submitted();
+    for &r in live {
+        runs[r].steer();
+    }
     for (s, &r) in live.iter().enumerate() {
         if pipe.batch.active(s) && submitted >= runs[r].total_steps {
             pipe.batch.set_active(s, false);
