@@ -12,7 +12,8 @@ pub const EXAMPLES: &str = "Examples:
   triax shear --sample tests/data/sample1000.bin --path ctc --out out/ctc
   triax shear --sample out/paper/sample.bin --path psc --out out/psc --set shear.max_axial_strain=5%
   triax shear --sample tests/data/sample1000.bin --path tt --set shear.b=0.5 --out out/tt
-  triax shear --sample tests/data/sample1000.bin --path ctc --out out/ctc --resume";
+  triax shear --sample tests/data/sample1000.bin --path ctc --out out/ctc --resume
+  triax shear configs/programs/k0.toml --sample tests/data/sample1000.bin --out out/k0";
 
 #[derive(Args)]
 pub struct ShearArgs {
@@ -26,8 +27,9 @@ pub struct ShearArgs {
     /// The sample to shear (written by `triax prepare` or `triax paper`).
     #[arg(long)]
     sample: PathBuf,
+    /// The stress path (left out with a config of a [program]: its stages name their paths).
     #[arg(long, value_enum)]
-    path: records::StressPath,
+    path: Option<records::StressPath>,
     #[arg(long)]
     out: PathBuf,
     /// ParaView snapshots every N series rows into OUT/vtk (.vtu + .pvd).
@@ -74,12 +76,34 @@ impl ShearArgs {
         };
         let cfg = shear_config(source, sets, &loaded)?;
         let vtk = vtk.args(&cfg)?;
+        let path = run_path(&cfg, self.path)?;
         let target = RunTarget {
             cfg: &cfg,
             sample: &loaded,
-            path: self.path,
+            path,
             out: self.out,
         };
         shear_runs_to(&self.common.spec()?, &[target], vtk, earlier).map(|_| ())
+    }
+}
+
+/// The run's path: `--path`, or a program's (its first stage's); one of the two.
+fn run_path(
+    cfg: &triax::config::Config,
+    given: Option<records::StressPath>,
+) -> Result<records::StressPath> {
+    let bad =
+        |msg: &str| triax::error::tag(anyhow::anyhow!("{msg}"), triax::error::Class::BadInput);
+    match (cfg.program.is_some(), given) {
+        (false, Some(p)) => Ok(p),
+        (false, None) => Err(bad(
+            "--path is required (ctc, psc, …), unless the config has a [program]",
+        )),
+        (true, None) => {
+            Ok(triax::protocol::program::first_loading(cfg, records::StressPath::Ctc)?.0)
+        }
+        (true, Some(p)) => Err(bad(&format!(
+            "--path {p} with a config of a [program]: its stages name their paths; leave out --path"
+        ))),
     }
 }

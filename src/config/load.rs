@@ -129,6 +129,10 @@ fn read_keys(doc: &mut toml::Table, prefix: &str, origins: &Origins) -> Result<(
             "" => k.clone(),
             p => format!("{p}.{k}"),
         };
+        if name == "program" {
+            // Its stages are a list: read by serde, checked by `protocol::program`.
+            continue;
+        }
         if let Some(key) = keys::find(&name) {
             *v = key.read(v).map_err(|e| origins.wrap(&name, anyhow!(e)))?;
             continue;

@@ -7,6 +7,7 @@ pub mod docs;
 pub mod keys;
 mod load;
 mod origin;
+pub mod program;
 pub mod units;
 mod validate;
 
@@ -26,6 +27,9 @@ pub struct Config {
     pub run: RunConfig,
     pub prepare: PrepareConfig,
     pub shear: ShearConfig,
+    /// A loading program (`[program]`): none by default, and then left out of the TOML.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub program: Option<program::ProgramConfig>,
 }
 
 #[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]

@@ -37,7 +37,9 @@ pub(super) fn between_keys(cfg: &Config) -> Result<()> {
     run(cfg)?;
     prepare(cfg)?;
     rolling(cfg)?;
-    shear(cfg)
+    shear(cfg)?;
+    // A program's stages, expanded and each checked (`protocol::program::stages`).
+    crate::protocol::program::stages(cfg).map(|_| ())
 }
 
 /// A time step the rolling springs allow (the rolling keys checked themselves in the law).

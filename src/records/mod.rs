@@ -9,6 +9,7 @@ pub mod identity;
 mod prepare;
 mod progress;
 mod row;
+mod stages;
 mod summary;
 
 pub use identity::{read_identity, write_identity, Difference, Engine, Identity, IDENTITY_FILE};
@@ -18,6 +19,7 @@ pub use row::{
     dilatancy_at, paper_columns_csv, read_rows, read_series, series_csv, Column, Row, Series,
     SeriesWriter,
 };
+pub use stages::StageSummary;
 pub(crate) use summary::nan_if_null;
 pub use summary::{
     read_outcome, read_status, write_outcome, Failure, Headline, Held, MicroSummary, Outcome,

@@ -103,6 +103,9 @@ pub struct Summary {
     /// summary written before it.
     #[serde(default)]
     pub stationarity: Stationarity,
+    /// A program run's stages, one section each (`StageSummary`); none for a run of one path.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub stages: Vec<super::StageSummary>,
 }
 
 /// The change of q/p and of the void ratio over the last `measure::stationary::WINDOW` of
@@ -288,6 +291,7 @@ impl Summary {
             kappa: nan,
             micro: MicroSummary::default(),
             stationarity: Stationarity::default(),
+            stages: Vec::new(),
         }
     }
 }

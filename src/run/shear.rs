@@ -99,7 +99,8 @@ pub fn shear_runs_to(
         })
         .collect();
     for t in &targets {
-        t.path.definition(t.cfg.shear.path, t.cfg.shear.b)?;
+        // The path's axes (a program's stages) can be held: refused before any output.
+        crate::protocol::program::first_loading(t.cfg, t.path)?;
     }
     // Every directory is decided before any is changed.
     let decided = targets

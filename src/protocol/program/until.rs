@@ -59,9 +59,9 @@ pub enum Until {
     PastPeak { quantity: Quantity, by: f64 },
 }
 
-/// The config's form of `Until`: a quantity and exactly one of `above`, `below`, `past-peak`.
+/// The config's form of `Until`: a quantity and exactly one of `above`, `below`, `past_peak`.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, rename_all = "kebab-case")]
+#[serde(deny_unknown_fields)]
 pub struct UntilSpec {
     pub quantity: Quantity,
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -90,7 +90,7 @@ impl UntilSpec {
             },
             (None, None, Some(by)) => Until::PastPeak { quantity: q, by },
             _ => anyhow::bail!(
-                "until on {q} states {} of above, below, past-peak: give exactly one",
+                "until on {q} states {} of above, below, past_peak: give exactly one",
                 [self.above, self.below, self.past_peak]
                     .iter()
                     .filter(|v| v.is_some())

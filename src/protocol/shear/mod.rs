@@ -155,7 +155,8 @@ pub fn start_step(start: &ShearStart) -> u64 {
 }
 
 /// Shear prepared samples to `shear.max_axial_strain` (paper §4): a `Session` of `runs`
-/// advanced to their end. See the module doc for the batch and its restart boundaries.
+/// advanced to their end; a run of a program goes through its stages instead
+/// (`program::run_program`). See the module doc for the batch and its restart boundaries.
 pub fn shear(
     spec: &EngineSpec,
     runs: Vec<ShearRun<'_>>,
@@ -163,6 +164,9 @@ pub fn shear(
 ) -> Result<Vec<ShearResult>> {
     if runs.is_empty() {
         return Ok(Vec::new());
+    }
+    if runs[0].cfg.program.is_some() {
+        return super::program::run_program(spec, runs, log);
     }
     let mut session = Session::open(spec, runs, log)?;
     session.advance(&Until::End)?;

@@ -75,7 +75,7 @@ impl<'a> RunState<'a> {
         s: usize,
     ) -> Result<Self> {
         let sh = &cfg.shear;
-        let loading = Loading::of(sh, path.definition(sh.path, sh.b)?);
+        let (_, loading) = crate::protocol::program::first_loading(cfg, path)?;
         let dt = cfg.run.dt;
         let n = state.len();
         let law = crate::protocol::shear_physics(cfg).law;
@@ -393,6 +393,7 @@ impl<'a> RunState<'a> {
             kappa: crate::measure::stiffness_number(self.cfg),
             micro: micro::summary(&rows),
             stationarity: crate::measure::stationary::stationarity(&rows, peak.eps1),
+            stages: Vec::new(),
         };
         self.result = Some(ShearResult { rows, summary });
         Ok(())
@@ -406,8 +407,8 @@ struct Pending {
     first: bool,
 }
 
-/// `total_steps` of a run that has no end of its own (a program's: its stages end it).
-pub(super) const NO_END: u64 = u64::MAX;
+/// `total_steps` of a run that has no end of its own.
+const NO_END: u64 = u64::MAX;
 
 /// The progress block, first row and first reading of a fresh run on system `s` of `batch`,
 /// made from `state`: its reference state (the servo steers by the reading once its leg is set).

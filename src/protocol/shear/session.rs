@@ -1,7 +1,7 @@
 //! The shear as an object that is advanced: `Session`.
 
 use super::open::open_batch;
-use super::run::{RunState, NO_END};
+use super::run::RunState;
 use super::segment::{next_boundary, restart, segment, Segment};
 use super::{check_batch, Clock, ShearResult, ShearRun};
 use crate::engine::{EngineSpec, PhaseSplit, PhaseTimes, Physics, State};
@@ -140,12 +140,17 @@ impl<'a> Session<'a> {
         }
     }
 
-    /// Give the runs no end of their own (`shear.max_axial_strain` is ignored): a program's
-    /// stages end it, through `finish`.
-    pub fn without_end(&mut self) {
+    /// End the runs at step `steps` instead of `shear.max_axial_strain` (`u64::MAX`: no end
+    /// of their own; a program's stages end it, through `finish`).
+    pub fn set_end(&mut self, steps: u64) {
         for r in &mut self.runs {
-            r.total_steps = NO_END;
+            r.total_steps = steps;
         }
+    }
+
+    /// Whether every run has reached its end.
+    pub fn ended(&self) -> bool {
+        self.runs.iter().all(|r| r.result.is_some())
     }
 
     /// The stage under way of run `run` and where it began.

@@ -1,0 +1,110 @@
+//! Running a program: one shear session driven stage by stage, and the summary's stage sections.
+
+use super::stages::{max_steps, stages, Stage};
+use super::until::Until;
+use crate::config::Config;
+use crate::engine::EngineSpec;
+use crate::error::{Class, ResultExt};
+use crate::measure::Invariants;
+use crate::protocol::paths::Loading;
+use crate::protocol::{Session, ShearResult, ShearRun};
+use crate::records::{Row, StageMark, StageSummary, StressPath};
+use anyhow::Result;
+
+/// The path and the loading a run of `cfg` along `path` starts with: a program's first stage
+/// (its path is the run's), else `path` with `[shear]`'s settings.
+pub fn first_loading(cfg: &Config, path: StressPath) -> Result<(StressPath, Loading)> {
+    match stages(cfg).class(Class::BadInput)? {
+        Some(st) => Ok((st[0].path, st[0].loading)),
+        None => {
+            let sh = &cfg.shear;
+            Ok((path, Loading::of(sh, path.definition(sh.path, sh.b)?)))
+        }
+    }
+}
+
+/// Run the program of `cfg` (the config of the one run of `runs`) stage by stage: from its
+/// first stage, or from the stage its checkpoint was written in. Its result's summary has a
+/// section per stage.
+pub fn run_program(
+    spec: &EngineSpec,
+    runs: Vec<ShearRun<'_>>,
+    log: &dyn Fn(&str),
+) -> Result<Vec<ShearResult>> {
+    let cfg = runs[0].cfg;
+    let list = stages(cfg).class(Class::BadInput)?.unwrap_or_default();
+    if runs.len() != 1 || list.is_empty() {
+        return Err(anyhow::anyhow!(
+            "a program runs alone, one run of its stages (got {} runs)",
+            runs.len()
+        ))
+        .class(Class::BadInput);
+    }
+    let limit = max_steps(cfg.program.as_ref().expect("a program"));
+    let mut session = Session::open(spec, runs, log)?;
+    session.set_end(limit);
+    let from = session.stage(0).stage.max(1) as usize;
+    for st in list.iter().skip(from - 1) {
+        session.set_path(st.loading, st.index);
+        session.advance(&st.until)?;
+        if session.ended() {
+            break;
+        }
+    }
+    let mut results = session.finish(log)?;
+    let r = &mut results[0];
+    r.summary.stages = summaries(&list, &r.rows, limit);
+    Ok(results)
+}
+
+/// The stage sections of a program's summary, from its rows (each labelled with its stage):
+/// a stage's first row is the one it began at, the previous stage's last.
+pub fn summaries(list: &[Stage], rows: &[Row], limit: u64) -> Vec<StageSummary> {
+    let mut out = Vec::new();
+    let mut start = 0usize;
+    for st in list {
+        let own: Vec<usize> = (0..rows.len())
+            .filter(|&k| rows[k].stage == st.index)
+            .collect();
+        let Some(&last) = own.last() else {
+            break;
+        };
+        let first = if st.index == 1 { 0 } else { start };
+        let span = &rows[first..=last];
+        let stopped = if met(&st.until, span, st.index) {
+            "until met"
+        } else if rows[last].step >= limit {
+            "program.max_steps reached"
+        } else {
+            "not reached"
+        };
+        let c = st.loading.axes.controls();
+        out.push(StageSummary {
+            stage: st.index,
+            origin: st.origin.clone(),
+            cycle: st.cycle,
+            path: st.path,
+            axes: format!("x1 {}, x2 {}, x3 {}", c[0], c[1], c[2]),
+            until: st.until.to_string(),
+            stopped: stopped.to_string(),
+            rows: span.len(),
+            start_step: rows[first].step,
+            end_step: rows[last].step,
+            end: Invariants::of_row(&rows[last]),
+        });
+        start = last;
+    }
+    out
+}
+
+/// Whether `until` is met at the last of `span`, the rows of stage `stage` after its first (the
+/// one it began at), as the run tested them.
+fn met(until: &Until, span: &[Row], stage: u64) -> bool {
+    let mut mark = StageMark::begin(stage, span[0].step);
+    let tested = if stage == 1 { span } else { &span[1..] };
+    let mut hit = false;
+    for r in tested {
+        hit = until.met(r, &mut mark);
+    }
+    hit
+}

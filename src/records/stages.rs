@@ -1,0 +1,29 @@
+//! The per-stage sections of a program run's summary (`Summary::stages`).
+
+use crate::measure::Invariants;
+use crate::stress_path::StressPath;
+
+/// One stage of a program as run: what it was, where it ended and why.
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct StageSummary {
+    /// Counted from 1 over the expanded program (the series' `stage` column).
+    pub stage: u64,
+    /// Where it comes from in the config (`program.stage.2.stage.1`).
+    pub origin: String,
+    /// The pass of its group (from 1), none outside a group.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub cycle: Option<u32>,
+    pub path: StressPath,
+    /// Its axes, as x1/x2/x3 controls.
+    pub axes: String,
+    /// Its stop condition, as text.
+    pub until: String,
+    /// Why it ended: "until met", "program.max_steps reached" or "not reached".
+    pub stopped: String,
+    /// Its rows (the first the row it began at, the previous stage's last) and steps.
+    pub rows: usize,
+    pub start_step: u64,
+    pub end_step: u64,
+    /// The state at its last row.
+    pub end: Invariants,
+}
