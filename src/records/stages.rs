@@ -18,7 +18,8 @@ pub struct StageSummary {
     pub axes: String,
     /// Its stop condition, as text.
     pub until: String,
-    /// Why it ended: "until met", "program.max_steps reached" or "not reached".
+    /// Why it ended: "until met", "shear.max_axial_strain reached" (|ε1| at the program's
+    /// limit), "program.max_steps reached" or "not reached" (a run stopped in it).
     pub stopped: String,
     /// Its rows (the first the row it began at, the previous stage's last) and steps.
     pub rows: usize,

@@ -43,23 +43,25 @@ pub fn run_program(
     let limit = max_steps(cfg.program.as_ref().expect("a program"));
     let mut session = Session::open(spec, runs, log)?;
     session.set_end(limit);
+    session.set_strain_limit(cfg.shear.max_axial_strain);
     let from = session.stage(0).stage.max(1) as usize;
     for st in list.iter().skip(from - 1) {
         session.set_path(st.loading, st.index);
         session.advance(&st.until)?;
-        if session.ended() {
+        if session.ended() || session.at_strain_limit() {
             break;
         }
     }
     let mut results = session.finish(log)?;
     let r = &mut results[0];
-    r.summary.stages = summaries(&list, &r.rows, limit);
+    r.summary.stages = summaries(&list, &r.rows, (limit, cfg.shear.max_axial_strain));
     Ok(results)
 }
 
 /// The stage sections of a program's summary, from its rows (each labelled with its stage):
-/// a stage's first row is the one it began at, the previous stage's last.
-pub fn summaries(list: &[Stage], rows: &[Row], limit: u64) -> Vec<StageSummary> {
+/// a stage's first row is the one it began at, the previous stage's last. `limits`: the
+/// program's steps and |ε1| at most.
+pub fn summaries(list: &[Stage], rows: &[Row], limits: (u64, f64)) -> Vec<StageSummary> {
     let mut out = Vec::new();
     let mut start = 0usize;
     for st in list {
@@ -73,8 +75,10 @@ pub fn summaries(list: &[Stage], rows: &[Row], limit: u64) -> Vec<StageSummary> 
         let span = &rows[first..=last];
         let stopped = if met(&st.until, span, st.index) {
             "until met"
-        } else if rows[last].step >= limit {
+        } else if rows[last].step >= limits.0 {
             "program.max_steps reached"
+        } else if rows[last].eps1.abs() >= limits.1 {
+            "shear.max_axial_strain reached"
         } else {
             "not reached"
         };

@@ -36,6 +36,9 @@ pub(super) struct RunState<'a> {
     /// Where the current `advance` stops, and whether this run has got there.
     until: Until,
     pub(super) paused: bool,
+    /// |ε1| at which the run pauses whatever its `until` (–), and whether it has so paused.
+    pub(super) strain_limit: f64,
+    pub(super) at_limit: bool,
     /// The newest reading, which the servo steers the next interval by (`steer`): kept until
     /// the next interval is queued, so that a new leg set in between already steers it.
     pending: Option<Pending>,
@@ -115,6 +118,8 @@ impl<'a> RunState<'a> {
             v0: st.length0.iter().product(),
             until: Until::End,
             paused: false,
+            strain_limit: f64::INFINITY,
+            at_limit: false,
             pending,
             taken: Vec::new(),
             servo: Servo::new(shear_gains(dt), st.length0).with_integral(st.integral),
@@ -207,9 +212,10 @@ impl<'a> RunState<'a> {
                 }
             }
             row.stage = self.st.mark.stage;
-            if self.until.met(&row, &mut self.st.mark) {
-                self.paused = true;
-            }
+            let met = self.until.met(&row, &mut self.st.mark);
+            let over = row.eps1.abs() >= self.strain_limit;
+            self.paused |= met || over;
+            self.at_limit |= over && !met;
             self.taken.push(row.clone());
             self.rows.push(row);
             let ready = self.rows.len().saturating_sub(self.half);

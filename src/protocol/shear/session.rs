@@ -148,6 +148,19 @@ impl<'a> Session<'a> {
         }
     }
 
+    /// Pause the runs where |ε1| reaches `eps1` whatever the `until` of an advance (a
+    /// program's guard against a stage that never stops, e.g. a sample that liquefies).
+    pub fn set_strain_limit(&mut self, eps1: f64) {
+        for r in &mut self.runs {
+            r.strain_limit = eps1;
+        }
+    }
+
+    /// Whether a run has paused at its strain limit (`set_strain_limit`), not at its `until`.
+    pub fn at_strain_limit(&self) -> bool {
+        self.runs.iter().any(|r| r.at_limit)
+    }
+
     /// Whether every run has reached its end.
     pub fn ended(&self) -> bool {
         self.runs.iter().all(|r| r.result.is_some())
