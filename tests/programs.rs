@@ -91,3 +91,192 @@ fn a_ctc_advanced_in_ten_pieces_is_the_one_shot_ctc_byte_for_byte() {
     assert_eq!(pieces.summary.steps, one.summary.steps);
     assert_eq!(pieces.summary.peak_ratio, one.summary.peak_ratio);
 }
+
+/// The run of `program` (TOML with `[program]` or `[[program.stage]]`, and `sets`) on `state`.
+fn program_run(
+    state: &triax::engine::State,
+    program: &str,
+    sets: &[&str],
+) -> protocol::ShearResult {
+    let sets: Vec<String> = sets.iter().map(|s| s.to_string()).collect();
+    let cfg = Config::from_toml(program, &sets).unwrap();
+    let start = ShearStart::Fresh(state);
+    common::shear_one(
+        &cfg,
+        &EngineSpec::cpu(2),
+        start,
+        StressPath::Custom,
+        common::no_outputs(),
+    )
+    .unwrap()
+}
+
+/// Signed q along x1 (`program::Quantity::Q`) of a row.
+fn q(r: &Row) -> f64 {
+    Quantity::Q.at(r, &records::StageMark::default())
+}
+
+/// A key scalar of the golden CTC of the committed sample to 2 % (tests/data/golden/ctc.json).
+fn golden_ctc(name: &str) -> f64 {
+    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/data/golden/ctc.json");
+    let v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap();
+    v["scalars"][name]
+        .as_f64()
+        .unwrap_or_else(|| panic!("{name} not in {path}"))
+}
+
+#[test]
+fn k0_compression_holds_both_lateral_strains_exactly_zero_and_gives_its_k0() {
+    let r = program_run(
+        &sample1000().state,
+        "[shear]\noutput_interval = 0.0002\n[program]\nbuiltin = \"k0\"\nstrain = 0.02\n",
+        &[],
+    );
+    assert!(r.rows.iter().all(|r| r.eps2 == 0.0 && r.eps3 == 0.0));
+    let st = &r.summary.stages[0];
+    assert_eq!(st.stopped, "until met");
+    assert!(st.end.eps1 >= 0.02 && st.end.eps1 < 0.02 + 0.0002 + 1e-12);
+    let k0 = st.k0.expect("a K0 stage reports K0");
+    // Measured on three samples (seeds 1–3 of the paper's config at 1000 spheres): 0.3258,
+    // 0.3250, 0.3303 (scatter 0.0028); the committed sample is seed 1. Bound: 5× the scatter.
+    assert!((k0 - 0.3258).abs() < 5.0 * 0.0028, "K0 = {k0}");
+    // Jaky's 1 − sin φ of the same sample's CTC peak (σ1/σ3 = 2.974, φ = 29.8°): 0.503. This
+    // dense sample under K0 loading to 2 % (σ1 ≈ 4 MPa) stays well below it.
+    let ratio = golden_ctc("peak_ratio");
+    let jaky = 1.0 - (ratio - 1.0) / (ratio + 1.0);
+    assert!((jaky - 0.503).abs() < 0.002, "Jaky {jaky}");
+    assert!(k0 < jaky - 0.1, "K0 {k0} vs Jaky {jaky}");
+}
+
+#[test]
+fn unloading_stops_within_one_output_interval_of_q_zero_and_reloading_rejoins_the_ctc() {
+    let sample = sample1000();
+    let sets = [
+        "shear.max_axial_strain=0.01",
+        "shear.output_interval=0.00005",
+    ];
+    let r = program_run(
+        &sample.state,
+        "[program]\nbuiltin = \"unload-reload\"\nq_ratio = 0.8\n",
+        &sets,
+    );
+    let st = &r.summary.stages;
+    assert_eq!(st.len(), 3);
+    assert!(st.iter().all(|s| s.stopped == "until met"), "{st:?}");
+    let unload: Vec<&Row> = r.rows.iter().filter(|r| r.stage == 2).collect();
+    let (last, before) = (unload[unload.len() - 1], unload[unload.len() - 2]);
+    // It stops at the first row at or below q = 0: less than one row's change of q past it.
+    assert!(q(last) <= 0.0 && q(before) > 0.0);
+    assert!(-q(last) < q(before) - q(last));
+    // The reported modulus against a least-squares fit of q(ε1) over the unloading rows.
+    let start = r.rows.iter().rposition(|r| r.stage == 1).unwrap();
+    let branch: Vec<&Row> = std::iter::once(&r.rows[start]).chain(unload).collect();
+    let fit = slope(&branch);
+    let reported = st[1].secant_modulus;
+    assert!(
+        (reported / fit - 1.0).abs() < 0.10,
+        "modulus {reported:.4e} Pa vs fit {fit:.4e} Pa"
+    );
+    // Reloaded to ε1 = 1 %, the ratio is the primary CTC's there (golden: the same sample).
+    let primary = golden_ctc("ratio_at_1pct");
+    let end = r.rows.last().unwrap();
+    assert!(
+        (end.ratio / primary - 1.0).abs() < 0.03,
+        "σ1/σ3 at 1 %: reloaded {} vs primary {primary}",
+        end.ratio
+    );
+}
+
+/// The least-squares slope of q against ε1 over `rows` (Pa).
+fn slope(rows: &[&Row]) -> f64 {
+    let n = rows.len() as f64;
+    let (mx, my) = (
+        rows.iter().map(|r| r.eps1).sum::<f64>() / n,
+        rows.iter().map(|r| q(r)).sum::<f64>() / n,
+    );
+    let sxy: f64 = rows.iter().map(|r| (r.eps1 - mx) * (q(r) - my)).sum();
+    let sxx: f64 = rows.iter().map(|r| (r.eps1 - mx).powi(2)).sum();
+    sxy / sxx
+}
+
+/// A loose 1000-sphere sample: jammed with friction 0.3 (e0 ≈ 0.70).
+fn loose() -> triax::engine::State {
+    let sets: Vec<String> = ["sample.particles=1000", "prepare.friction=0.3"]
+        .iter()
+        .map(|s| s.to_string())
+        .collect();
+    let cfg = Config::from_toml("", &sets).unwrap();
+    let grid = triax::sample::generate(&cfg);
+    common::prepare_fresh(&cfg, &EngineSpec::cpu(2), &grid)
+        .unwrap()
+        .0
+}
+
+/// p at the last row of each stage.
+fn p_at_stage_ends(r: &protocol::ShearResult) -> Vec<f64> {
+    r.summary.stages.iter().map(|s| s.end.p).collect()
+}
+
+#[test]
+fn cyclic_loading_of_a_loose_sample_loses_p_at_constant_volume_and_compacts_drained() {
+    let state = loose();
+    let sets = [
+        "shear.output_interval=0.00002",
+        "shear.max_axial_strain=0.02",
+    ];
+    let cv = program_run(
+        &state,
+        "[program]\nbuiltin = \"cyclic\"\ndrained = false\namplitude = 0.3\ncycles = 4\n",
+        &sets,
+    );
+    let p = p_at_stage_ends(&cv);
+    // Stage 1 loads to +0.3 p0, then each cycle unloads to −0.3 p0 and reloads: the ends of the
+    // compression stages (1, 3, 5, …) one per cycle.
+    let peaks: Vec<f64> = p.iter().step_by(2).copied().collect();
+    assert_eq!(peaks.len(), 5, "{p:?}");
+    let lost: Vec<f64> = peaks.windows(2).map(|w| 1.0 - w[1] / w[0]).collect();
+    eprintln!("p at +q: {peaks:?}; fraction lost per cycle {lost:?}");
+    assert!(
+        lost.iter().all(|&f| f > 0.0),
+        "p falls cycle by cycle: {peaks:?}"
+    );
+    assert!(cv.rows.iter().all(|r| r.epsv.abs() < 1e-8));
+    let drained = program_run(
+        &state,
+        "[program]\nbuiltin = \"cyclic\"\ndrained = true\namplitude = 0.3\ncycles = 4\n",
+        &sets,
+    );
+    let ev: Vec<f64> = drained
+        .summary
+        .stages
+        .iter()
+        .step_by(2)
+        .map(|s| s.end.epsv)
+        .collect();
+    eprintln!("εv at +q: {ev:?}");
+    assert!(ev.windows(2).all(|w| w[1] > w[0]), "εv accumulates: {ev:?}");
+}
+
+#[test]
+fn an_isotropic_loop_turns_at_its_mean_stresses_with_the_three_strains_alike() {
+    let r = program_run(
+        &sample1000().state,
+        "[program]\nbuiltin = \"isotropic-loop\"\np_max = 150e3\np_min = 80e3\n",
+        &[
+            "shear.output_interval=0.00002",
+            "shear.strain_per_step=1e-7",
+        ],
+    );
+    let st = &r.summary.stages;
+    assert_eq!(st.len(), 2);
+    assert!(st[0].end.p >= 150e3 && st[1].end.p <= 80e3, "{st:?}");
+    // Driven alike, each relative to its own length at the start (to the rounding of the cell).
+    let alike = |a: f64, b: f64| (a - b).abs() < 1e-12;
+    assert!(r
+        .rows
+        .iter()
+        .all(|r| alike(r.eps1, r.eps2) && alike(r.eps2, r.eps3)));
+    // Unloaded below its start: it swells (εv of the end below that at the turn).
+    assert!(st[1].end.epsv < st[0].end.epsv);
+}

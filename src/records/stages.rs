@@ -27,4 +27,15 @@ pub struct StageSummary {
     pub end_step: u64,
     /// The state at its last row.
     pub end: Invariants,
+    /// Its secant modulus Δq/Δε1 from its first row to its last (Pa; q signed along x1, see
+    /// `protocol::program::Quantity::Q`): an unloading stage's unload–reload modulus.
+    #[serde(deserialize_with = "super::nan_if_null")]
+    pub secant_modulus: f64,
+    /// Its secant shear modulus Δq/(3Δεq) (Pa).
+    #[serde(deserialize_with = "super::nan_if_null")]
+    pub shear_modulus: f64,
+    /// K0 = (σ2 + σ3)/(2σ1) at its last row, of a stage whose lateral axes are held at zero
+    /// strain (K0 compression); none otherwise.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub k0: Option<f64>,
 }

@@ -1,7 +1,7 @@
 //! Running a program: one shear session driven stage by stage, and the summary's stage sections.
 
 use super::stages::{max_steps, stages, Stage};
-use super::until::Until;
+use super::until::{Quantity, Until};
 use crate::config::Config;
 use crate::engine::EngineSpec;
 use crate::error::{Class, ResultExt};
@@ -9,6 +9,7 @@ use crate::measure::Invariants;
 use crate::protocol::paths::Loading;
 use crate::protocol::{Session, ShearResult, ShearRun};
 use crate::records::{Row, StageMark, StageSummary, StressPath};
+use crate::stress_path::Control;
 use anyhow::Result;
 
 /// The path and the loading a run of `cfg` along `path` starts with: a program's first stage
@@ -83,6 +84,11 @@ pub fn summaries(list: &[Stage], rows: &[Row], limits: (u64, f64)) -> Vec<StageS
             "not reached"
         };
         let c = st.loading.axes.controls();
+        let (a, z) = (&rows[first], &rows[last]);
+        let mark = StageMark::begin(st.index, a.step);
+        let q = |r: &Row| Quantity::Q.at(r, &mark);
+        let eq = |r: &Row| Quantity::Epsq.at(r, &mark);
+        let k0 = c[1..].iter().all(|&x| x == Control::NoStrain);
         out.push(StageSummary {
             stage: st.index,
             origin: st.origin.clone(),
@@ -94,7 +100,10 @@ pub fn summaries(list: &[Stage], rows: &[Row], limits: (u64, f64)) -> Vec<StageS
             rows: span.len(),
             start_step: rows[first].step,
             end_step: rows[last].step,
-            end: Invariants::of_row(&rows[last]),
+            end: Invariants::of_row(z),
+            secant_modulus: (q(z) - q(a)) / (z.eps1 - a.eps1),
+            shear_modulus: (q(z) - q(a)) / (3.0 * (eq(z) - eq(a))),
+            k0: k0.then(|| 0.5 * (z.s2 + z.s3) / z.s1),
         });
         start = last;
     }

@@ -1,0 +1,170 @@
+//! Loading programs through `triax shear`: refusals before any output (exit 2), and a program
+//! killed inside its third stage resumes byte for byte.
+
+use std::path::{Path, PathBuf};
+use std::process::Child;
+
+mod common;
+
+use common::cli::{self, Log, TempDir, SAMPLE1000};
+
+/// `triax shear CONFIG --sample sample1000 --backend cpu --threads 1 EXTRA… --out OUT`.
+fn program_args(config: &Path, out: &Path, extra: &[&str]) -> Vec<String> {
+    let mut a = cli::strings(&["shear", "--config"]);
+    a.push(config.to_string_lossy().into_owned());
+    a.extend(cli::strings(&[
+        "--sample",
+        SAMPLE1000,
+        "--backend",
+        "cpu",
+        "--threads",
+        "1",
+    ]));
+    a.extend(extra.iter().map(|s| s.to_string()));
+    a.extend(["--out".to_string(), out.to_string_lossy().into_owned()]);
+    a
+}
+
+fn write(dir: &Path, name: &str, text: &str) -> PathBuf {
+    let p = dir.join(name);
+    std::fs::write(&p, text).unwrap();
+    p
+}
+
+#[test]
+fn programs_that_cannot_run_are_refused_before_any_output() {
+    let d = TempDir::new("programs-refused");
+    for (name, text, says) in [
+        ("empty", "[program]\n", "the program is empty"),
+        (
+            "nothing",
+            "[[program.stage]]\nrepeat = 3\n",
+            "repeat = 3 of nothing",
+        ),
+        (
+            "quantity",
+            "[[program.stage]]\npath = \"ctc\"\nuntil = { quantity = \"strength\", above = 1 }\n",
+            "unknown quantity \"strength\" (choices: eps1, epsv, epsq, p, q, q/p",
+        ),
+        (
+            "unreachable",
+            "[[program.stage]]\npath = \"ctc\"\nuntil = { quantity = \"q\", below = -1000 }\n",
+            "the stage compresses x1, which takes q the other way",
+        ),
+        (
+            "held",
+            "[[program.stage]]\npath = \"tc-p\"\nuntil = { quantity = \"p\", above = 2e5 }\n",
+            "holds p",
+        ),
+        (
+            "beyond",
+            "[[program.stage]]\npath = \"ctc\"\nuntil = { quantity = \"q/p\", above = 3.5 }\n",
+            "no state of a granular packing gets there",
+        ),
+        (
+            "no-until",
+            "[[program.stage]]\npath = \"ctc\"\n",
+            "program.stage.1: the stage has no until",
+        ),
+        (
+            "two-bounds",
+            "[[program.stage]]\npath = \"ctc\"\nuntil = { quantity = \"q\", above = 1, below = 2 }\n",
+            "give exactly one",
+        ),
+        (
+            "unknown-builtin",
+            "[program]\nbuiltin = \"creep\"\n",
+            "unknown built-in program \"creep\" (choices: k0, unload-reload, cyclic, isotropic-loop",
+        ),
+    ] {
+        let config = write(&d, &format!("{name}.toml"), text);
+        let out = d.join(name);
+        let r = cli::run(program_args(&config, &out, &[]));
+        r.expect_code(2).says(says);
+        assert!(!out.exists(), "{name}: a refused program wrote {}", out.display());
+    }
+}
+
+/// A program of three stages, the third long (150 000 steps, 7 restart boundaries), every
+/// boundary checkpointed.
+const THREE_STAGES: &str = r#"
+[run]
+checkpoint_minutes = 0.0
+
+[shear]
+output_interval = 0.0002
+
+[[program.stage]]
+path = "ctc"
+until = { quantity = "eps1", above = 0.001 }
+
+[[program.stage]]
+path = "cte"
+until = { quantity = "q", below = 0.0 }
+
+[[program.stage]]
+path = "ctc"
+until = { quantity = "eps1", above = 0.03 }
+"#;
+
+/// The stage under way in `out`'s checkpoint (0: none yet).
+fn checkpoint_stage(out: &Path) -> u64 {
+    let (ckpt, config) = (out.join("shear.checkpoint"), out.join("config.toml"));
+    let (Ok(text), true) = (std::fs::read_to_string(&config), ckpt.exists()) else {
+        return 0;
+    };
+    let cfg = triax::config::Config::from_toml(&text, &[]).unwrap();
+    let Ok(c) = triax::checkpoint::load(&ckpt, "shear", &cfg) else {
+        return 0;
+    };
+    let p: triax::records::ShearProgress = serde_json::from_str(&c.progress).unwrap();
+    p.mark.stage
+}
+
+/// Kill `child` (-9) once its checkpoint is of stage 3; false where it ended first.
+fn kill_in_stage_three(mut child: Child, out: &Path) -> bool {
+    let mut log = Log::of(&mut child);
+    log.wait_for_line("spheres on cpu");
+    let mut killed = false;
+    cli::wait_for("a checkpoint in stage 3 or the end", || {
+        if checkpoint_stage(out) >= 3 {
+            killed = child.kill().is_ok();
+            return true;
+        }
+        matches!(child.try_wait(), Ok(Some(_)))
+    });
+    let _ = child.wait();
+    killed
+}
+
+#[test]
+fn a_program_killed_inside_its_third_stage_resumes_byte_for_byte() {
+    let d = TempDir::new("programs-kill");
+    let config = write(&d, "three.toml", THREE_STAGES);
+    let whole = d.join("whole");
+    cli::run(program_args(&config, &whole, &[])).expect_ok();
+    let cut = d.join("cut");
+    let child = cli::spawn(program_args(&config, &cut, &[]));
+    assert!(
+        kill_in_stage_three(child, &cut),
+        "the program ended before a checkpoint of its third stage"
+    );
+    assert!(!cut.join("summary.json").exists() || cli::status_of(&cut) != "ok");
+    cli::run(program_args(&config, &cut, &["--resume"]))
+        .expect_ok()
+        .says("resuming at step");
+    let read = |dir: &Path, f: &str| std::fs::read(dir.join(f)).unwrap();
+    assert!(
+        read(&cut, "series.csv") == read(&whole, "series.csv"),
+        "the resumed series differs from the uninterrupted program's"
+    );
+    let stages = |dir: &Path| {
+        let v: serde_json::Value = serde_json::from_slice(&read(dir, "summary.json")).unwrap();
+        v["stages"].clone()
+    };
+    assert_eq!(stages(&cut), stages(&whole));
+    assert_eq!(stages(&whole).as_array().unwrap().len(), 3);
+    let text = String::from_utf8(read(&whole, "series.csv")).unwrap();
+    let header = text.lines().next().unwrap();
+    assert!(header.ends_with(",stage"), "{header}");
+}
