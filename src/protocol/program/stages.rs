@@ -242,3 +242,85 @@ fn reachable(axes: &PathDefinition, until: &Until) -> Result<()> {
     }
     Ok(())
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn expand(text: &str) -> Result<Vec<Stage>> {
+        let cfg: Config = toml::from_str(text)?;
+        Ok(stages(&cfg)?.expect("a program"))
+    }
+
+    #[test]
+    fn groups_repeat_their_stages_and_number_them_through() {
+        let st = expand(
+            "[program]\nbuiltin = \"cyclic\"\ncycles = 3\ndrained = false\namplitude = 0.2\n",
+        )
+        .unwrap();
+        assert_eq!(st.len(), 1 + 2 * 3);
+        assert!(st.iter().enumerate().all(|(k, s)| s.index == k as u64 + 1));
+        assert_eq!(st[0].cycle, None);
+        assert_eq!(st[1].origin, "program.stage.2.stage.1");
+        assert_eq!((st[5].cycle, st[6].cycle), (Some(3), Some(3)));
+        let q = |s: &Stage| match s.until {
+            Until::Reach { value, .. } => value,
+            _ => panic!(),
+        };
+        assert_eq!((q(&st[1]), q(&st[2])), (-20e3, 20e3));
+        assert!(st[1].loading.axes.holds_volume());
+        // A stage's own settings over `[shear]`'s.
+        let st = expand(
+            "[[program.stage]]\npath = \"ctc\"\nrate = 1e-7\nconfining = 5e4\n\
+             until = { quantity = \"steps\", above = 100 }\n",
+        )
+        .unwrap();
+        assert_eq!((st[0].loading.rate, st[0].loading.confining), (1e-7, 5e4));
+        assert_eq!(st[0].loading.held, 5e4);
+    }
+
+    #[test]
+    fn stops_a_stage_cannot_reach_are_refused_with_the_reason() {
+        let refused = |stage: &str, says: &str| {
+            let text = format!("[[program.stage]]\n{stage}\n");
+            let e = format!("{:#}", expand(&text).unwrap_err());
+            assert!(e.contains(says), "{stage}: {e}");
+        };
+        let u = |path: &str, q: &str, bound: &str, v: f64| {
+            format!("path = \"{path}\"\nuntil = {{ quantity = \"{q}\", {bound} = {v} }}")
+        };
+        refused(
+            &u("ctc", "eps1", "below", -0.01),
+            "takes eps1 the other way",
+        );
+        refused(&u("cte", "q/p", "above", 0.5), "takes q/p the other way");
+        refused(&u("cv", "epsv", "above", 0.01), "holds epsv");
+        refused(&u("ctc", "s3", "above", 2e5), "holds s3");
+        refused(&u("ctc", "b", "above", 1.5), "no state");
+        refused(&u("ctc", "steps", "below", 5.0), "no state");
+        refused(&u("ctc", "q", "past_peak", 0.0), "Δε1 > 0");
+        refused(
+            "path = \"ctc\"\nrate = 1.0\nuntil = { quantity = \"eps1\", above = 0.01 }",
+            "rate",
+        );
+        refused(
+            "until = { quantity = \"eps1\", above = 0.01 }",
+            "names no path",
+        );
+        refused(
+            "repeat = 2\npath = \"ctc\"\n[[program.stage.stage]]\npath = \"ctc\"\nuntil = { quantity = \"eps1\", above = 0.01 }",
+            "takes its stages only",
+        );
+        // Reachable: εv either way on CTC (contraction, then dilation), q falling on CTE.
+        assert!(expand(&format!(
+            "[[program.stage]]\n{}",
+            u("ctc", "epsv", "below", -0.01)
+        ))
+        .is_ok());
+        assert!(expand(&format!(
+            "[[program.stage]]\n{}",
+            u("cte", "q", "below", 0.0)
+        ))
+        .is_ok());
+    }
+}

@@ -104,35 +104,6 @@ impl UntilSpec {
         }
         Ok(u)
     }
-
-    /// The spec of `u` (`Until::End` has none).
-    pub fn of(u: &Until) -> Option<UntilSpec> {
-        let mut s = UntilSpec {
-            quantity: Quantity::Steps,
-            above: None,
-            below: None,
-            past_peak: None,
-        };
-        match *u {
-            Until::End => return None,
-            Until::Reach {
-                quantity,
-                bound,
-                value,
-            } => {
-                s.quantity = quantity;
-                match bound {
-                    Bound::Above => s.above = Some(value),
-                    Bound::Below => s.below = Some(value),
-                }
-            }
-            Until::PastPeak { quantity, by } => {
-                s.quantity = quantity;
-                s.past_peak = Some(by);
-            }
-        }
-        Some(s)
-    }
 }
 
 impl Quantity {
@@ -204,5 +175,66 @@ impl std::fmt::Display for Until {
             } => write!(f, "{quantity} ≤ {value}"),
             Until::PastPeak { quantity, by } => write!(f, "Δε1 {by} past the peak of {quantity}"),
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn row(step: u64, eps1: f64, s: [f64; 3]) -> Row {
+        Row {
+            step,
+            eps1,
+            s1: s[0],
+            s2: s[1],
+            s3: s[2],
+            ratio: s[0] / s[2],
+            ..Row::unmeasured()
+        }
+    }
+
+    #[test]
+    fn q_is_signed_along_x1_and_steps_count_from_the_stage_start() {
+        let mark = StageMark::begin(2, 1000);
+        let ext = row(1500, -0.001, [80e3, 100e3, 100e3]);
+        assert!((Quantity::Q.at(&ext, &mark) + 20e3).abs() < 1e-9);
+        assert!((Quantity::P.at(&ext, &mark) - 280e3 / 3.0).abs() < 1e-9);
+        assert_eq!(Quantity::Steps.at(&ext, &mark), 500.0);
+        let cmp = row(1500, 0.001, [130e3, 100e3, 100e3]);
+        assert!((Quantity::Q.at(&cmp, &mark) - 30e3).abs() < 1e-9);
+    }
+
+    #[test]
+    fn past_the_peak_waits_for_its_strain_beyond_the_largest_value() {
+        let u = UntilSpec {
+            quantity: Quantity::Q,
+            above: None,
+            below: None,
+            past_peak: Some(0.002),
+        }
+        .until()
+        .unwrap();
+        let mut mark = StageMark::default();
+        let q = |q: f64| [100e3 + q, 100e3, 100e3];
+        let seen: Vec<bool> = [
+            (0.000, 0.0),
+            (0.001, 50e3),
+            (0.002, 60e3),
+            (0.003, 55e3),
+            (0.004, 50e3),
+        ]
+        .iter()
+        .map(|&(e, dq)| u.met(&row(0, e, q(dq)), &mut mark))
+        .collect();
+        assert_eq!(seen, [false, false, false, false, true]);
+        assert_eq!(mark.eps1_at_peak, 0.002);
+        let two = UntilSpec {
+            quantity: Quantity::Q,
+            above: Some(1.0),
+            below: Some(0.0),
+            past_peak: None,
+        };
+        assert!(format!("{}", two.until().unwrap_err()).contains("give exactly one"));
     }
 }
