@@ -280,3 +280,31 @@ fn an_isotropic_loop_turns_at_its_mean_stresses_with_the_three_strains_alike() {
     // Unloaded below its start: it swells (εv of the end below that at the turn).
     assert!(st[1].end.epsv < st[0].end.epsv);
 }
+
+#[test]
+fn eight_strain_probes_from_one_state_give_the_response_envelope() {
+    let r = program_run(
+        &sample1000().state,
+        "[program]\nbuiltin = \"probes\"\nq_ratio = 0.5\ndirections = 8\nprobe_strain = 1e-4\n",
+        &["shear.output_interval=0.00001"],
+    );
+    assert!(r.summary.stages[0].end.q / r.summary.stages[0].end.p >= 0.5);
+    let p = &r.summary.probes;
+    assert_eq!(p.len(), 8);
+    for (k, probe) in p.iter().enumerate() {
+        let theta = (45.0 * k as f64).to_radians();
+        // Each probe's strain is the direction asked for (within a row's rounding of 1e-4).
+        let (e1, e3) = (1e-4 * theta.cos(), 1e-4 * theta.sin() / 2f64.sqrt());
+        assert!(
+            (probe.deps1 - e1).abs() < 1e-9 && (probe.deps3 - e3).abs() < 1e-9,
+            "{probe:?}"
+        );
+    }
+    // Axial compression loads σ1, axial extension unloads it; compressing every axis (225° is
+    // extension: ε1 and ε3 < 0) loosens both stresses, 45° tightens both.
+    assert!(p[0].dsig1 > 0.0 && p[4].dsig1 < 0.0);
+    assert!(p[1].dsig1 > 0.0 && p[1].dsig3 > 0.0);
+    assert!(p[5].dsig1 < 0.0 && p[5].dsig3 < 0.0);
+    // Incrementally non-linear: unloading is stiffer than loading along x1.
+    assert!(-p[4].dsig1 > p[0].dsig1, "{p:?}");
+}

@@ -21,6 +21,9 @@ crate::named! {
         /// Isotropic compression to p = `program.p_max` and extension to `program.p_min`,
         /// `program.cycles` times (x1, x2 and x3 driven alike).
         IsotropicLoop = "isotropic-loop",
+        /// CTC to q/p = `program.q_ratio`, then `program.directions` strain probes of
+        /// `program.probe_strain` each from that one state (`protocol::program::probes`).
+        Probes = "probes",
     }
 }
 
@@ -40,7 +43,8 @@ pub struct ProgramConfig {
     /// `k0`: the axial strain ε1 it compresses to (–). Default `shear.max_axial_strain`.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub strain: Option<f64>,
-    /// `unload-reload`: q/p at which it unloads (–). Default 0.8.
+    /// `unload-reload`: q/p at which it unloads (–). Default 0.8. `probes`: q/p of the state
+    /// probed. Default 0.5.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub q_ratio: Option<f64>,
     /// `cyclic`: the deviator bounds ±amplitude·p0, p0 = `shear.confining_pressure` (–).
@@ -58,6 +62,12 @@ pub struct ProgramConfig {
     pub p_max: Option<f64>,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub p_min: Option<f64>,
+    /// `probes`: the number of directions, evenly spread over 360° (–). Default 8.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub directions: Option<u32>,
+    /// `probes`: the strain of each probe, |Δε| in the Rendulic plane (–). Default 1e-4.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub probe_strain: Option<f64>,
 }
 
 /// One `[[program.stage]]`: a leg (a path and where it stops) or a group (`repeat` times its

@@ -12,8 +12,9 @@ use crate::stress_path::{Control, PathDefinition};
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Loading {
     pub axes: PathDefinition,
-    /// Strain per step of the driven (`compress`, `extend`) axes (–, > 0).
-    pub rate: f64,
+    /// Strain per step of each driven (`compress`, `extend`) axis (–, > 0): one rate for all
+    /// in a stage, one per axis in a probe (`program::probes`).
+    pub rate: [f64; 3],
     /// The stress of `confined` axes and the mean stress of `mean` axes (Pa).
     pub confining: f64,
     /// b of a `b` axis (–; there wherever a `b` axis is, checked by `StressPath::definition`).
@@ -28,7 +29,7 @@ impl Loading {
     pub fn of(sh: &Shear, axes: PathDefinition) -> Self {
         Loading {
             axes,
-            rate: sh.strain_per_step,
+            rate: [sh.strain_per_step; 3],
             confining: sh.confining_pressure,
             b: sh.b,
             held: sh.confining_pressure,
@@ -50,8 +51,8 @@ impl Loading {
         let target = |k: usize| -> Axis {
             let other = 3 - k;
             match ctl[k] {
-                Compress => Axis::Strain(self.rate),
-                Extend => Axis::Strain(-self.rate),
+                Compress => Axis::Strain(self.rate[k]),
+                Extend => Axis::Strain(-self.rate[k]),
                 NoStrain => Axis::Strain(0.0),
                 Confined => Axis::Stress(c),
                 Held => Axis::Stress(self.held),

@@ -19,7 +19,7 @@ pub use row::{
     dilatancy_at, paper_columns_csv, read_rows, read_series, series_csv, Column, Row, Series,
     SeriesWriter,
 };
-pub use stages::StageSummary;
+pub use stages::{ProbeSummary, StageSummary};
 pub(crate) use summary::nan_if_null;
 pub use summary::{
     read_outcome, read_status, write_outcome, Failure, Headline, Held, MicroSummary, Outcome,

@@ -39,3 +39,16 @@ pub struct StageSummary {
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub k0: Option<f64>,
 }
+
+/// One strain probe of a `probes` program: its direction in the Rendulic plane and the strain
+/// and stress increments it gave (σ3, ε3: the mean of the two lateral axes).
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct ProbeSummary {
+    /// θ: ε1 along cos θ, √2·ε3 along sin θ (degrees).
+    pub direction_deg: f64,
+    pub deps1: f64,
+    pub deps3: f64,
+    /// Pa.
+    pub dsig1: f64,
+    pub dsig3: f64,
+}

@@ -106,6 +106,9 @@ pub struct Summary {
     /// A program run's stages, one section each (`StageSummary`); none for a run of one path.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub stages: Vec<super::StageSummary>,
+    /// A `probes` program's strain probes from its last stage's end state.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub probes: Vec<super::ProbeSummary>,
 }
 
 /// The change of q/p and of the void ratio over the last `measure::stationary::WINDOW` of
@@ -292,6 +295,7 @@ impl Summary {
             micro: MicroSummary::default(),
             stationarity: Stationarity::default(),
             stages: Vec::new(),
+            probes: Vec::new(),
         }
     }
 }

@@ -31,6 +31,18 @@ pub fn stages(b: Builtin, p: &ProgramConfig, cfg: &Config) -> Result<Vec<StageSp
             ]
         }
         Builtin::Cyclic => cyclic(p, p0)?,
+        Builtin::Probes => {
+            let (m, e) = super::probes::settings(p);
+            if m == 0 || !(e > 0.0 && e < 0.01) {
+                bail!(
+                    "program.directions = {m} (≥ 1) and program.probe_strain = {e} (in (0, 0.01))"
+                );
+            }
+            vec![preset(
+                StressPath::Ctc,
+                until(Quantity::Qp, Some(p.q_ratio.unwrap_or(0.5)), None),
+            )]
+        }
         Builtin::IsotropicLoop => {
             use Control::*;
             let (hi, lo) = (p.p_max.unwrap_or(2.0 * p0), p.p_min.unwrap_or(0.5 * p0));

@@ -2,10 +2,11 @@
 //! that expands to them), each a path, its rate and stresses, and where it stops; run as one
 //! shear session driven stage by stage (`protocol::Session`). Its rooms: `until` (the stop
 //! conditions), `stages` (expanding and checking `[program]`), `builtins` (the built-in
-//! programs) and `run` (the driver and the summary's stage sections). docs/programs.md is the
+//! programs), `probes` (strain probes from one state) and `run` (the driver and the summary's stage sections). docs/programs.md is the
 //! user's page.
 
 mod builtins;
+mod probes;
 mod run;
 mod stages;
 mod until;

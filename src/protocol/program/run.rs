@@ -2,6 +2,7 @@
 
 use super::stages::{max_steps, stages, Stage};
 use super::until::{Quantity, Until};
+use crate::config::program::Builtin;
 use crate::config::Config;
 use crate::engine::EngineSpec;
 use crate::error::{Class, ResultExt};
@@ -53,8 +54,16 @@ pub fn run_program(
             break;
         }
     }
+    let probed = match &cfg.program {
+        Some(p) if p.builtin == Some(Builtin::Probes) && !session.at_strain_limit() => {
+            let state = session.state(0)?;
+            super::probes::probes(spec, cfg, &state, super::probes::settings(p), log)?
+        }
+        _ => Vec::new(),
+    };
     let mut results = session.finish(log)?;
     let r = &mut results[0];
+    r.summary.probes = probed;
     r.summary.stages = summaries(&list, &r.rows, (limit, cfg.shear.max_axial_strain));
     Ok(results)
 }

@@ -126,15 +126,15 @@ fn leg(s: &StageSpec, cfg: &Config, index: u64, cycle: Option<u32>, name: &str) 
     let confining = s.confining.unwrap_or(sh.confining_pressure);
     let loading = Loading {
         axes,
-        rate: s.rate.unwrap_or(sh.strain_per_step),
+        rate: [s.rate.unwrap_or(sh.strain_per_step); 3],
         confining,
         b,
         held: s.stress.unwrap_or(confining),
     };
-    if !(loading.rate > 0.0 && loading.rate <= 1e-4) {
+    if !(loading.rate[0] > 0.0 && loading.rate[0] <= 1e-4) {
         bail!(
             "rate = {} is outside (0, 1e-4] strain per step",
-            loading.rate
+            loading.rate[0]
         );
     }
     for (key, v) in [("confining", confining), ("stress", loading.held)] {
@@ -275,7 +275,10 @@ mod tests {
              until = { quantity = \"steps\", above = 100 }\n",
         )
         .unwrap();
-        assert_eq!((st[0].loading.rate, st[0].loading.confining), (1e-7, 5e4));
+        assert_eq!(
+            (st[0].loading.rate, st[0].loading.confining),
+            ([1e-7; 3], 5e4)
+        );
         assert_eq!(st[0].loading.held, 5e4);
     }
 

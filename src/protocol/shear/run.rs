@@ -400,6 +400,7 @@ impl<'a> RunState<'a> {
             micro: micro::summary(&rows),
             stationarity: crate::measure::stationary::stationarity(&rows, peak.eps1),
             stages: Vec::new(),
+            probes: Vec::new(),
         };
         self.result = Some(ShearResult { rows, summary });
         Ok(())
