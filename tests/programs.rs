@@ -83,7 +83,6 @@ fn a_ctc_advanced_in_ten_pieces_is_the_one_shot_ctc_byte_for_byte() {
     // The run's end (the last piece may stop a rounding short of it).
     taken.extend(session.advance(&Until::End).unwrap().remove(0));
     let pieces = session.finish(&quiet).unwrap().remove(0);
-    drop(sink);
     assert!(csv(&pieces.rows) == csv(&one.rows), "the rows differ");
     assert!(csv(&pieces_sunk) == csv(&one_sunk), "the series differ");
     // What `advance` returned: every row after the first, in order, as taken.

@@ -46,7 +46,7 @@ pub fn stages(b: Builtin, p: &ProgramConfig, cfg: &Config) -> Result<Vec<StageSp
         Builtin::IsotropicLoop => {
             use Control::*;
             let (hi, lo) = (p.p_max.unwrap_or(2.0 * p0), p.p_min.unwrap_or(0.5 * p0));
-            if !(lo < hi) {
+            if lo.partial_cmp(&hi) != Some(std::cmp::Ordering::Less) {
                 bail!("program.p_min = {lo} Pa is not below program.p_max = {hi} Pa");
             }
             let load = leg(

@@ -81,7 +81,7 @@ fn flatten(
             }
             None => {
                 let stage = leg(s, cfg, out.len() as u64 + 1, cycle, &name)
-                    .with_context(|| format!("{name}"))?;
+                    .with_context(|| name.clone())?;
                 out.push(stage);
             }
         }
@@ -165,7 +165,7 @@ fn reachable(axes: &PathDefinition, until: &Until) -> Result<()> {
     let (quantity, bound, value) = match *until {
         Until::End => return Ok(()),
         Until::PastPeak { quantity, by } => {
-            if quantity == Steps || !(by > 0.0) {
+            if quantity == Steps || by.is_nan() || by <= 0.0 {
                 bail!(
                     "until past_peak = {by} of {quantity}: a peak of a measured quantity, Δε1 > 0"
                 );
@@ -220,6 +220,12 @@ fn reachable(axes: &PathDefinition, until: &Until) -> Result<()> {
             }
         );
     }
+    beyond(quantity, bound, value)
+}
+
+/// Refuse a bound no state of a granular packing reaches.
+fn beyond(quantity: Quantity, bound: Bound, value: f64) -> Result<()> {
+    use Quantity::*;
     let beyond = match (quantity, bound) {
         (Qp, Bound::Above) => value >= 3.0,
         (Qp, Bound::Below) => value <= -1.5,

@@ -149,7 +149,8 @@ impl Until {
             }
             Until::PastPeak { quantity, by } => {
                 let x = quantity.at(row, mark);
-                if !(x <= mark.peak) {
+                // The first value seen (peak NaN) or a larger one.
+                if mark.peak.is_nan() || x > mark.peak {
                     mark.peak = x;
                     mark.eps1_at_peak = row.eps1;
                 }
