@@ -168,3 +168,34 @@ fn a_program_killed_inside_its_third_stage_resumes_byte_for_byte() {
     let header = text.lines().next().unwrap();
     assert!(header.ends_with(",stage"), "{header}");
 }
+
+#[test]
+fn the_report_of_a_program_draws_its_stages_and_tables_their_readings() {
+    let d = TempDir::new("programs-report");
+    let config = Path::new(cli::ROOT).join("configs/programs/unload-reload.toml");
+    let run = d.join("ur");
+    cli::run(program_args(
+        &config,
+        &run,
+        &["--set", "shear.max_axial_strain=0.002"],
+    ))
+    .expect_ok();
+    let out = d.join("report");
+    cli::run([
+        "report".as_ref(),
+        run.as_os_str(),
+        "--out".as_ref(),
+        out.as_os_str(),
+    ])
+    .expect_ok();
+    for f in ["program_q.png", "program_volume.svg"] {
+        assert!(out.join(f).exists(), "{f}");
+    }
+    let md = std::fs::read_to_string(out.join("report.md")).unwrap();
+    assert!(md.contains("## Stages of"), "{md}");
+    // Three stages: loading, unloading (its modulus), reloading.
+    assert!(
+        md.contains("| 2 | – | cte (x1 extend, x2 confined, x3 confined) | q ≤ 0 | until met"),
+        "{md}"
+    );
+}

@@ -29,10 +29,10 @@ pub struct StageSummary {
     pub end: Invariants,
     /// Its secant modulus Δq/Δε1 from its first row to its last (Pa; q signed along x1, see
     /// `protocol::program::Quantity::Q`): an unloading stage's unload–reload modulus.
-    #[serde(deserialize_with = "super::nan_if_null")]
+    #[serde(default = "nan", deserialize_with = "super::nan_if_null")]
     pub secant_modulus: f64,
     /// Its secant shear modulus Δq/(3Δεq) (Pa).
-    #[serde(deserialize_with = "super::nan_if_null")]
+    #[serde(default = "nan", deserialize_with = "super::nan_if_null")]
     pub shear_modulus: f64,
     /// K0 = (σ2 + σ3)/(2σ1) at its last row, of a stage whose lateral axes are held at zero
     /// strain (K0 compression); none otherwise.
@@ -51,4 +51,8 @@ pub struct ProbeSummary {
     /// Pa.
     pub dsig1: f64,
     pub dsig3: f64,
+}
+
+fn nan() -> f64 {
+    f64::NAN
 }

@@ -18,6 +18,7 @@ pub use plot::{
 };
 mod markdown;
 mod paths;
+mod program;
 mod series;
 pub(crate) mod stats;
 
@@ -168,17 +169,20 @@ pub fn write_report_with(
         }
         None => {
             let states: Vec<PathState> = runs.iter().map(PathState::of).collect();
+            let mut figures = paths::write_figures(&runs, &decor, out_dir)?;
+            figures.extend(program::write_figures(&runs, &decor, out_dir)?);
             let summary = ReportSummary {
                 runs: runs.iter().map(RunInfo::of).collect(),
                 table: Vec::new(),
                 checks: Vec::new(),
                 differences: Vec::new(),
-                figures: paths::write_figures(&runs, &decor, out_dir)?,
+                figures,
                 states,
                 conditions: decor.caption.clone(),
                 reduced: None,
             };
-            let md = markdown::render_paths(&summary, &paths::markdown(&summary.states));
+            let tables = paths::markdown(&summary.states) + &program::markdown(&runs);
+            let md = markdown::render_paths(&summary, &tables);
             (summary, md)
         }
     };

@@ -13,4 +13,4 @@ mod until;
 
 pub use run::{first_loading, run_program, summaries};
 pub use stages::{max_steps, stages, Stage, MAX_STEPS};
-pub use until::{Bound, Quantity, Until, UntilSpec};
+pub use until::{signed_q, Bound, Quantity, Until, UntilSpec};

@@ -106,14 +106,19 @@ impl UntilSpec {
     }
 }
 
+/// The deviator q of principal stresses `s` (Pa) signed along x1: `Invariants::q` with the sign
+/// of σ1 − (σ2 + σ3)/2 (negative in extension).
+pub fn signed_q(s: [f64; 3]) -> f64 {
+    Invariants::of(s, [0.0; 3], 0.0)
+        .q
+        .copysign(s[0] - 0.5 * (s[1] + s[2]))
+}
+
 impl Quantity {
     /// Its value at `row`, `mark` the stage's start.
     pub fn at(self, row: &Row, mark: &StageMark) -> f64 {
         let inv = || Invariants::of_row(row);
-        let signed_q = || {
-            let along = row.s1 - 0.5 * (row.s2 + row.s3);
-            inv().q.copysign(along)
-        };
+        let signed_q = || signed_q([row.s1, row.s2, row.s3]);
         match self {
             Quantity::Eps1 => row.eps1,
             Quantity::Epsv => row.epsv,
