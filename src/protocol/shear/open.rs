@@ -96,11 +96,14 @@ fn check_resumed(
     log: &dyn Fn(&str),
 ) -> Result<()> {
     check_resumed_path(st, path)?;
+    let of = match cfg.program {
+        Some(_) => format!("in stage {}", st.mark.stage),
+        None => format!("of {}", total_steps(cfg)),
+    };
     log(&format!(
-        "shear {}: resuming at step {} of {}",
+        "shear {}: resuming at step {} {of}",
         path.name(),
-        st.step,
-        total_steps(cfg)
+        st.step
     ));
     Ok(())
 }

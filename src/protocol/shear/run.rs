@@ -287,12 +287,18 @@ impl<'a> RunState<'a> {
     /// Tell the progress where the run stands at its newest row, `step`.
     fn tick(&self, step: u64) {
         let row = self.rows.last().expect("a row");
+        // A program's end is where its stages stop, not a step count: its stage instead.
+        let program = self.cfg.program.is_some();
+        let stage = match program {
+            true => format!("stage {}, ", self.st.mark.stage),
+            false => String::new(),
+        };
         (self.progress)(&Tick {
             phase: format!("shear {}", self.path.name()),
-            fraction: (self.total_steps != NO_END).then(|| step as f64 / self.total_steps as f64),
+            fraction: (!program).then(|| step as f64 / self.total_steps as f64),
             step,
             detail: format!(
-                "ε1 {:.2} %, σ1/σ3 (axes) {:.3}",
+                "{stage}ε1 {:.2} %, σ1/σ3 (axes) {:.3}",
                 100.0 * row.eps1,
                 row.ratio
             ),
@@ -413,9 +419,6 @@ struct Pending {
     cell: Cell,
     first: bool,
 }
-
-/// `total_steps` of a run that has no end of its own.
-const NO_END: u64 = u64::MAX;
 
 /// The progress block, first row and first reading of a fresh run on system `s` of `batch`,
 /// made from `state`: its reference state (the servo steers by the reading once its leg is set).
