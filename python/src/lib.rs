@@ -15,6 +15,7 @@ use triax::error::Class;
 use triax::measure::Invariants;
 use triax::records::{self, StressPath};
 use triax::run::{Earlier, Resume, RunTarget, ShearConfig};
+use triax::study::StudyColumn;
 
 mod signals;
 
@@ -293,6 +294,89 @@ fn outcome_json(o: &records::Outcome) -> serde_json::Value {
     v
 }
 
+/// `triax paper --out out [--config path] [--sample sample] [--set …]` (`triax::run::paper`):
+/// the sample (given or prepared), CTC and PSC from it into out/ctc and out/psc, the report.
+/// Returns the report's summary (report.json's content) as JSON text.
+#[pyfunction]
+#[pyo3(signature = (path, sets, out, sample, backend, threads, adapter, gpu_precision, resume, overwrite))]
+#[allow(clippy::too_many_arguments)]
+fn paper(
+    py: Python<'_>,
+    path: Option<&str>,
+    sets: Vec<String>,
+    out: PathBuf,
+    sample: Option<PathBuf>,
+    backend: &str,
+    threads: usize,
+    adapter: Option<String>,
+    gpu_precision: Option<&str>,
+    resume: bool,
+    overwrite: bool,
+) -> PyResult<String> {
+    let cfg = ours(config(path, &sets))?;
+    triax::run::log_warnings("", &cfg);
+    let spec = ours(spec(backend, threads, adapter, gpu_precision))?;
+    // `triax paper --resume` keeps or continues whatever it finds, and starts what it does not.
+    let earlier = earlier(resume, false, overwrite, false);
+    let done = signals::stoppable(py, || {
+        triax::run::paper(&cfg, &spec, &out, sample.as_deref(), earlier, None)
+    })
+    .map_err(py_err)?;
+    Ok(serde_json::to_string(&done.report).expect("reports serialise"))
+}
+
+/// `triax study FILE --out out [--runner r] [--jobs n] [--threads t] [--tasks ids] [--dry-run]
+/// [--set …]` (`Loaded::run`), the runner's jobs children of `exe`, a triax CLI.
+#[pyfunction]
+#[pyo3(signature = (file, sets, out, runner, exe, jobs, threads, backend, adapter, gpu_precision, only, dry_run))]
+#[allow(clippy::too_many_arguments)]
+fn study(
+    py: Python<'_>,
+    file: PathBuf,
+    sets: Vec<String>,
+    out: PathBuf,
+    runner: &str,
+    exe: PathBuf,
+    jobs: Option<usize>,
+    threads: usize,
+    backend: &str,
+    adapter: Option<String>,
+    gpu_precision: Option<&str>,
+    only: Option<String>,
+    dry_run: bool,
+) -> PyResult<()> {
+    let runner: triax::study::StudyRunner = ours(runner.parse().map_err(anyhow::Error::from))?;
+    let loaded = ours(triax::study::load_study(&file, &sets))?;
+    let how = triax::study::HowToRun {
+        runner,
+        jobs,
+        threads,
+        only: only.as_deref(),
+        dry_run,
+    };
+    let decide = || spec(backend, threads, adapter, gpu_precision);
+    signals::stoppable(py, || loaded.run(&out, &how, &exe, decide)).map_err(py_err)
+}
+
+/// DIR/study.csv through `triax::study::read_study`: each column as (name, unit, values), the
+/// values a numpy array (float64 or int64) or, for text, a list of str.
+#[pyfunction]
+fn read_study(py: Python<'_>, dir: PathBuf) -> PyResult<Vec<(String, String, Py<PyAny>)>> {
+    let table = ours(triax::study::read_study(&dir))?;
+    table
+        .fields
+        .into_iter()
+        .map(|f| {
+            let values = match f.column {
+                StudyColumn::Real(v) => PyArray1::from_vec(py, v).into_any().unbind(),
+                StudyColumn::Int(v) => PyArray1::from_vec(py, v).into_any().unbind(),
+                StudyColumn::Text(v) => v.into_pyobject(py)?.into_any().unbind(),
+            };
+            Ok((f.name, f.unit, values))
+        })
+        .collect()
+}
+
 #[pymodule]
 fn _triax(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(version, m)?)?;
@@ -303,6 +387,9 @@ fn _triax(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(shear, m)?)?;
     m.add_function(wrap_pyfunction!(load_sample, m)?)?;
     m.add_function(wrap_pyfunction!(read_run, m)?)?;
+    m.add_function(wrap_pyfunction!(paper, m)?)?;
+    m.add_function(wrap_pyfunction!(study, m)?)?;
+    m.add_function(wrap_pyfunction!(read_study, m)?)?;
     m.add("COLUMNS", records::Row::COLUMNS.to_vec())?;
     Ok(())
 }

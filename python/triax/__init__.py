@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import json
 import os
+import shutil
 import tomllib
 from pathlib import Path
 from typing import Any, Dict, List, Optional, Union
@@ -31,15 +32,19 @@ __all__ = [
     "ConfigError",
     "DeviceError",
     "Interrupted",
+    "Paper",
     "PhysicsError",
     "Run",
     "Sample",
     "TriaxError",
     "UNITS",
     "explain",
+    "paper",
     "prepare",
     "read_run",
+    "read_study",
     "shear",
+    "study",
 ]
 
 __version__: str = _triax.version()
@@ -381,3 +386,153 @@ def read_run(dir: PathLike) -> Run:
     """The run in directory ``dir`` (written by the CLI or by ``shear``), read through triax's
     records (the one reader of run directories)."""
     return Run(dir)
+
+
+def _sets(cfg: Optional[Config], overrides: Dict[str, Any]) -> List[str]:
+    """``cfg``'s overrides and ``overrides`` (``section__key=value``) as ``--set`` arguments."""
+    return (cfg.sets if cfg is not None else []) + [
+        f"{k.replace('__', '.')}={_value_text(v)}" for k, v in overrides.items()
+    ]
+
+
+class Paper:
+    """What ``triax paper`` made in ``dir``: ``sample`` (the ``Sample`` it sheared), ``ctc`` and
+    ``psc`` (their ``Run``s, in dir/ctc and dir/psc), ``report`` (report.json as a dict: the
+    table, the conclusion checks with their verdicts, the figures' file names in ``dir``)."""
+
+    def __init__(self, dir: PathLike, sample: Sample, report: Dict[str, Any]) -> None:
+        self.dir = Path(dir)
+        self.sample = sample
+        self.ctc = Run(self.dir / "ctc")
+        self.psc = Run(self.dir / "psc")
+        self.report = report
+
+    @property
+    def checks(self) -> List[Dict[str, Any]]:
+        """The paper's conclusion checks, each with ``holds`` (bool) and what it measured."""
+        return list(self.report.get("checks", []))
+
+    def __repr__(self) -> str:
+        holds = sum(1 for c in self.checks if c.get("holds"))
+        return f"Paper({os.fspath(self.dir)!r}, {holds}/{len(self.checks)} checks hold)"
+
+
+def paper(
+    cfg: Optional[Config] = None,
+    *,
+    out: PathLike = "out/paper",
+    sample: Union[Sample, PathLike, None] = None,
+    backend: str = "auto",
+    threads: int = 0,
+    adapter: Optional[str] = None,
+    gpu_precision: Optional[str] = None,
+    resume: bool = False,
+    overwrite: bool = False,
+    **overrides: Any,
+) -> Paper:
+    """``triax paper``, the CLI's main job: prepare the sample (or shear ``sample``, a saved one,
+    whose ``[sample]`` and ``[prepare]`` are then the run's), CTC and PSC from it to
+    ``shear.max_axial_strain`` into out/ctc and out/psc, and the report (report.md, report.json,
+    figures 2–16 as PNG + SVG) in ``out``.
+
+    ``cfg``: the config (None: the built-in paper config); ``overrides``: more ``--set`` keys,
+    ``section__key=value`` (``sample__particles=1000``, ``shear__max_axial_strain="2%"``).
+    ``resume=True`` is ``--resume``: keep what is finished, continue what was checkpointed.
+    The engine arguments are ``prepare``'s. At the paper's size (8000 spheres, 10 %) this takes
+    minutes on a GPU and hours on a CPU; ``sample__particles=1000`` is a quick look.
+    """
+    file = None
+    if sample is not None:
+        file = os.fspath(sample.file if isinstance(sample, Sample) else sample)
+    report = _triax.paper(
+        None if cfg is None else cfg.path,
+        _sets(cfg, overrides),
+        os.fspath(out),
+        file,
+        *_common(backend, threads, adapter, gpu_precision),
+        resume,
+        overwrite,
+    )
+    used = Sample(file) if file is not None else Sample(Path(out) / "sample.bin")
+    return Paper(out, used, json.loads(report))
+
+
+def _cli(exe: Optional[PathLike]) -> str:
+    """The triax CLI a study's runner starts its jobs with: ``exe``, else TRIAX_BIN, else
+    ``triax`` on PATH."""
+    found = exe if exe is not None else os.environ.get("TRIAX_BIN") or shutil.which("triax")
+    if found is None or not Path(found).is_file():
+        raise ConfigError(
+            "a study runs its jobs as `triax study task …` processes, and no triax CLI was found"
+            + ("" if found is None else f" at {os.fspath(found)}")
+            + ": pass exe=, set TRIAX_BIN, or put `triax` on PATH (`cargo install --path .` in the"
+            " repository)"
+        )
+    return os.fspath(found)
+
+
+def study(
+    file: PathLike,
+    *,
+    out: PathLike,
+    runner: str = "local",
+    jobs: Optional[int] = None,
+    threads: int = 0,
+    backend: str = "auto",
+    adapter: Optional[str] = None,
+    gpu_precision: Optional[str] = None,
+    tasks: Optional[str] = None,
+    dry_run: bool = False,
+    exe: Optional[PathLike] = None,
+    **overrides: Any,
+):
+    """``triax study FILE --out OUT``: the study file's element tests, their plan in ``out``,
+    run here (``runner="local"``: ``jobs`` at a time, default one per core, one on a GPU;
+    ``threads`` each, 0 the cores shared out) or submitted to Slurm (``runner="slurm"``), then
+    collected into out/study.csv. Returns ``read_study(out)`` (None for Slurm or ``dry_run``).
+
+    ``tasks``: only these task ids (as in tasks.csv, ``"0-5,9"``); ``overrides``: ``--set`` keys on
+    the study's base (``shear__max_axial_strain="1%"``). The jobs are processes of the triax CLI
+    (``exe``, else TRIAX_BIN, else ``triax`` on PATH), as the CLI's own runner starts them; a
+    study run again keeps finished tasks and resumes checkpointed ones. Ctrl-C stops every job
+    at its checkpoint and raises ``Interrupted``.
+    """
+    _triax.study(
+        os.fspath(file),
+        _sets(None, overrides),
+        os.fspath(out),
+        runner,
+        _cli(exe),
+        jobs,
+        int(threads),
+        backend,
+        adapter,
+        gpu_precision,
+        tasks,
+        dry_run,
+    )
+    if dry_run or runner == "slurm":
+        return None
+    return read_study(out)
+
+
+def read_study(dir: PathLike):
+    """dir/study.csv (``triax study``'s table, one row per task) read through triax's study
+    module: a pandas DataFrame when pandas is importable (units in ``.attrs["units"]``), else a
+    dict of numpy arrays (text columns as lists).
+
+    Columns: ``task``, ``prep`` (ints), ``path``, ``overrides``, then one column per key the tasks
+    vary, typed as the key is (a pressure a float in Pa, a seed an int, a method a str), then
+    ``status`` and each run's headline (``peak_ratio``, ``phi_peak_deg`` …, NaN where a task has
+    no summary yet) and the accuracy columns (docs/studies.md).
+    """
+    fields = _triax.read_study(os.fspath(dir))
+    columns = {name: values for name, _, values in fields}
+    units = {name: unit for name, unit, _ in fields}
+    try:
+        import pandas as pd
+    except ImportError:
+        return columns
+    df = pd.DataFrame(columns)
+    df.attrs["units"] = units
+    return df

@@ -156,8 +156,3 @@ pub fn load_config(path: Option<&Path>, sets: &[String]) -> Result<Config> {
 pub fn log_warnings(cfg: &Config) {
     triax::run::log_warnings("", cfg);
 }
-
-/// Warn where the shear's confining pressure is far from the pressure its sample was prepared at.
-pub fn warn_pressure(cfg: &Config, sample_pressure: f64) {
-    triax::run::log_pressure_warning("", cfg, sample_pressure);
-}

@@ -1,6 +1,6 @@
 //! `triax paper`: prepare the sample (or reuse one), CTC and PSC from it, the report.
 
-use super::common::{load_config, warn_pressure, Common, Replace, VtkFlags};
+use super::common::{load_config, Common, Replace, VtkFlags};
 use anyhow::Result;
 use clap::Args;
 use std::path::{Path, PathBuf};
@@ -8,7 +8,7 @@ use std::time::Instant;
 use triax::config::Config;
 use triax::engine::EngineSpec;
 use triax::records;
-use triax::run::{paper_sample, Earlier, PaperSample, Resume, VtkArgs};
+use triax::run::{Earlier, Resume, VtkArgs};
 
 pub const EXAMPLES: &str = "Examples:
   triax paper --out out/paper                 the paper: 8000 spheres, CTC and PSC to 10 %
@@ -69,7 +69,7 @@ impl PaperArgs {
     }
 }
 
-/// The paper into `out`: its sample (`given`, or prepared), both shears, the report.
+/// The paper into `out` (`run::paper`), and what it gave.
 fn paper(
     cfg: &Config,
     spec: &EngineSpec,
@@ -79,19 +79,9 @@ fn paper(
     vtk: Option<VtkArgs>,
 ) -> Result<()> {
     let start = Instant::now();
-    // No GPU is exit 3 before anything is created (the directory, the sample's lock).
-    spec.preflight()?;
-    if given.is_none() {
-        warn_pressure(cfg, cfg.prepare.pressure);
-    }
-    let PaperSample { sample, info, cfg } = paper_sample(cfg, spec, out, given, earlier)?;
-    let cfg = &cfg;
-    if given.is_some() {
-        warn_pressure(cfg, cfg.prepare.pressure);
-    }
-    let summaries = triax::run::shear_both(cfg, spec, &sample, out, vtk, earlier)?;
-    print_paper(info.as_ref(), &sample.state, &summaries);
-    print_report(out)?;
+    let done = triax::run::paper(cfg, spec, out, given, earlier, vtk)?;
+    print_paper(done.info.as_ref(), &done.sample.state, &done.summaries);
+    print_report(&done.report, out);
     println!(
         "  total wall time {:.1} s; outputs in {}",
         start.elapsed().as_secs_f64(),
@@ -100,9 +90,8 @@ fn paper(
     Ok(())
 }
 
-/// The report of the paper in `out`, and what it says.
-fn print_report(out: &Path) -> Result<()> {
-    let report = triax::report::write_report(&[out.join("ctc"), out.join("psc")], out)?;
+/// What the report of the paper in `out` says.
+fn print_report(report: &triax::report::ReportSummary, out: &Path) {
     let holds = report.checks.iter().filter(|c| c.holds).count();
     let caveat = match &report.reduced {
         Some(why) => format!(" (reduced run: indicative, {why})"),
@@ -115,7 +104,6 @@ fn print_report(out: &Path) -> Result<()> {
         report.checks.len(),
         out.join("report.md").display()
     );
-    Ok(())
 }
 
 fn print_paper(

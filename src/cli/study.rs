@@ -4,7 +4,6 @@ use super::common::Common;
 use anyhow::Result;
 use clap::{Args, Subcommand};
 use std::path::PathBuf;
-use triax::engine::Backend;
 use triax::error::{Class, ResultExt};
 use triax::study::{self, StudyRunner};
 
@@ -100,24 +99,16 @@ impl StudyArgs {
             .ok_or_else(|| usage("triax study needs a study file (or `collect DIR`)"))?;
         let out = (self.out).ok_or_else(|| usage("triax study needs --out DIR"))?;
         let loaded = study::load_study(&file, &self.common.sets)?;
-        let only = self.tasks.as_deref();
-        match self.runner {
-            StudyRunner::Slurm => loaded.begin(&out, only)?.submit(self.dry_run),
-            StudyRunner::Local => {
-                let common = &self.common;
-                let spec = common.spec()?;
-                if !self.dry_run {
-                    spec.preflight()?;
-                }
-                let local = study::Local::new(
-                    self.jobs,
-                    common.threads.count,
-                    &spec,
-                    spec.backend == Backend::Gpu,
-                );
-                loaded.begin(&out, only)?.run_here(&local, self.dry_run)
-            }
-        }
+        let how = study::HowToRun {
+            runner: self.runner,
+            jobs: self.jobs,
+            threads: self.common.threads.count,
+            only: self.tasks.as_deref(),
+            dry_run: self.dry_run,
+        };
+        // The runners' children are this triax.
+        let exe = std::env::current_exe()?;
+        loaded.run(&out, &how, &exe, || self.common.spec())
     }
 }
 

@@ -16,7 +16,7 @@ use anyhow::{Context, Result};
 use std::path::{Path, PathBuf};
 
 pub use crate::console::log;
-pub use paper::{paper_sample, shear_both, PaperSample, PAPER_SAMPLE};
+pub use paper::{paper, paper_sample, shear_both, Paper, PaperSample, PAPER_SAMPLE};
 pub use prepare::prepare_to;
 pub use shear::{shear_checkpoint, shear_config, shear_runs_to, RunTarget, ShearConfig, VtkArgs};
 

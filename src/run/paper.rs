@@ -6,9 +6,50 @@ use crate::config::Config;
 use crate::earlier::{self, Earlier, Found, Resume};
 use crate::engine::{Backend, EngineSpec};
 use crate::records::{self, Identity, PrepareInfo, Summary};
+use crate::report::ReportSummary;
 use crate::sample;
 use anyhow::Result;
 use std::path::Path;
+
+/// What `triax paper` made: its sample and the preparation's record (where known), both shears'
+/// summaries (CTC, PSC) and the report of the pair.
+pub struct Paper {
+    pub sample: sample::SampleFile,
+    pub info: Option<PrepareInfo>,
+    pub summaries: Vec<Summary>,
+    pub report: ReportSummary,
+}
+
+/// `triax paper` into `out`: its sample (`given`, or prepared: `paper_sample`), both shears from
+/// it (`shear_both`), the report of the pair (`report::write_report`). The CLI and the Python
+/// package both run the paper through here.
+pub fn paper(
+    cfg: &Config,
+    spec: &EngineSpec,
+    out: &Path,
+    given: Option<&Path>,
+    earlier: Earlier,
+    vtk: Option<VtkArgs>,
+) -> Result<Paper> {
+    // No GPU is exit 3 before anything is created (the directory, the sample's lock).
+    spec.preflight()?;
+    if given.is_none() {
+        super::log_pressure_warning("", cfg, cfg.prepare.pressure);
+    }
+    let PaperSample { sample, info, cfg } = paper_sample(cfg, spec, out, given, earlier)?;
+    if given.is_some() {
+        super::log_pressure_warning("", &cfg, cfg.prepare.pressure);
+    }
+    let summaries = shear_both(&cfg, spec, &sample, out, vtk, earlier)?;
+    let runs = PAPER_PATHS.map(|p| out.join(p.name()));
+    let report = crate::report::write_report(&runs, out)?;
+    Ok(Paper {
+        sample,
+        info,
+        summaries,
+        report,
+    })
+}
 
 /// CTC and PSC from the same sample into OUT/ctc and OUT/psc. On the GPU the two run as one
 /// batch of the engine (`shear_runs_to`). On the CPU they run side by side, each on half the

@@ -39,7 +39,7 @@ pub struct StudyRow {
 
 /// study.csv's columns before `run`'s and after them: `StudyRow`'s own fields, in order (csv
 /// names no nested struct's columns; `a_study_row_has_a_column_per_cell` holds them together).
-const HEAD_COLUMNS: [&str; 5] = ["task", "prep", "path", "overrides", "status"];
+pub(super) const HEAD_COLUMNS: [&str; 5] = ["task", "prep", "path", "overrides", "status"];
 const TAIL_COLUMNS: [&str; 5] = [
     "inertial_number",
     "peak_error",

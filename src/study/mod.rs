@@ -17,6 +17,7 @@ mod readings;
 mod runner;
 mod slurm;
 pub mod sweep;
+mod table;
 mod tasks;
 mod units;
 
@@ -30,8 +31,9 @@ pub use plan::{
     config_of, expand, load, overrides_text, parse_overrides, Override, Plan, Prep, StudyFile, Task,
 };
 pub use readings::Reading;
-pub use runner::{collect_here, load_study, Begun, Loaded, StudyRunner};
+pub use runner::{collect_here, load_study, Begun, HowToRun, Loaded, StudyRunner};
 pub use slurm::{sbatch_commands, sbatch_scripts, submit, write_sbatch, SlurmConfig};
+pub use table::{read_study, StudyColumn, StudyField, StudyTable};
 pub use tasks::{run_prep, run_task, run_task_group, run_tasks};
 pub use units::{unit_of, Unit};
 

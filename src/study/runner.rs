@@ -7,6 +7,7 @@ use super::jobs::{group_tasks, parse_task_list, pending_of, Job};
 use super::local::Local;
 use super::plan::{load, Plan, StudyFile};
 use super::slurm::{submit, write_sbatch};
+use crate::engine::{Backend, EngineSpec};
 use crate::error::{Class, ResultExt};
 use crate::lock::DirLock;
 use crate::run::{self, log};
@@ -82,13 +83,51 @@ impl Loaded {
     }
 }
 
+/// How a study runs (`triax study FILE --out DIR`'s flags): its runner; the local runner's jobs
+/// at once (None: its default) and threads each (0: the cores shared out); only the tasks `only`
+/// (ids as in tasks.csv, e.g. `0-5,9`); or dry (the plan written, what would run said).
+#[derive(Clone, Copy, Debug)]
+pub struct HowToRun<'a> {
+    pub runner: StudyRunner,
+    pub jobs: Option<usize>,
+    pub threads: usize,
+    pub only: Option<&'a str>,
+    pub dry_run: bool,
+}
+
+impl Loaded {
+    /// Run the study into `out` as `how` says, its jobs children of `exe` (a triax CLI: the CLI
+    /// passes itself). `spec` decides the local runner's engine (Slurm's jobs decide their own).
+    pub fn run(
+        self,
+        out: &Path,
+        how: &HowToRun,
+        exe: &Path,
+        spec: impl FnOnce() -> Result<EngineSpec>,
+    ) -> Result<()> {
+        match how.runner {
+            StudyRunner::Slurm => self.begin(out, how.only)?.submit(exe, how.dry_run),
+            StudyRunner::Local => {
+                let spec = spec()?;
+                if !how.dry_run {
+                    spec.preflight()?;
+                }
+                let on_gpu = spec.backend == Backend::Gpu;
+                let local = Local::new(how.jobs, how.threads, &spec, on_gpu);
+                self.begin(out, how.only)?
+                    .run_here(exe, &local, how.dry_run)
+            }
+        }
+    }
+}
+
 impl Begun {
-    /// Write the sbatch files and submit them (`dry_run`: print their commands instead).
-    pub fn submit(self, dry_run: bool) -> Result<()> {
-        let exe = std::env::current_exe()?;
+    /// Write the sbatch files and submit them (`dry_run`: print their commands instead); the jobs
+    /// run `exe`, a triax CLI (the CLI passes itself).
+    pub fn submit(self, exe: &Path, dry_run: bool) -> Result<()> {
         let dir = std::path::absolute(&self.out)?;
         let slurm = &self.file.slurm;
-        let (prep_cmd, task_cmd) = write_sbatch(&exe, &self.out, &dir, &self.plan, slurm)?;
+        let (prep_cmd, task_cmd) = write_sbatch(exe, &self.out, &dir, &self.plan, slurm)?;
         if dry_run {
             println!("{}", prep_cmd.join(" "));
             println!("{}", task_cmd.join(" "));
@@ -103,9 +142,10 @@ impl Begun {
         Ok(())
     }
 
-    /// Run what is left here, as `local` says, then collect the study (`dry_run`: print the
-    /// children's commands instead, as the runner would start them).
-    pub fn run_here(self, local: &Local, dry_run: bool) -> Result<()> {
+    /// Run what is left here, as `local` says, as children of `exe` (a triax CLI: the CLI passes
+    /// itself), then collect the study (`dry_run`: print the children's commands instead, as the
+    /// runner would start them).
+    pub fn run_here(self, exe: &Path, local: &Local, dry_run: bool) -> Result<()> {
         let (plan, out) = (&self.plan, &self.out);
         if dry_run {
             // Tasks that share a GPU engine run as one job.
@@ -119,8 +159,7 @@ impl Begun {
             }
             return Ok(());
         }
-        let exe = std::env::current_exe()?;
-        let failed = local.run(&exe, out, plan, (self.preps.clone(), self.tasks.clone()))?;
+        let failed = local.run(exe, out, plan, (self.preps.clone(), self.tasks.clone()))?;
         let rows = collect(out)?;
         let done = rows.iter().filter(|r| r.status == "ok").count();
         println!(
