@@ -7,7 +7,7 @@
 use indicatif::{MultiProgress, ProgressBar, ProgressStyle};
 use std::io::IsTerminal;
 use std::sync::atomic::{AtomicBool, Ordering};
-use std::sync::Mutex;
+use std::sync::{Arc, Mutex, RwLock};
 use std::time::{Duration, Instant};
 
 /// All progress bars share one terminal area, so CTC and PSC running side by side do not fight.
@@ -208,10 +208,31 @@ fn duration(s: f64) -> String {
     }
 }
 
+/// Where progress goes instead of the console's bars and lines (the Python package's tqdm bars):
+/// each tick of each run, the run numbered by its `Progress` (`id`), and None when that run is
+/// over (possibly more than once).
+pub type Sink = Box<dyn Fn(usize, Option<&Tick>) + Send + Sync>;
+
+fn sink() -> &'static RwLock<Option<Arc<Sink>>> {
+    static SINK: RwLock<Option<Arc<Sink>>> = RwLock::new(None);
+    &SINK
+}
+
+/// Send every run's progress to `to` from now on (None: back to the console's bars and lines).
+pub fn set_sink(to: Option<Sink>) {
+    *sink().write().unwrap_or_else(|e| e.into_inner()) = to.map(Arc::new);
+}
+
+fn current_sink() -> Option<Arc<Sink>> {
+    sink().read().unwrap_or_else(|e| e.into_inner()).clone()
+}
+
 /// The progress of one run (a preparation, a shear): one bar for each of its phases in turn, a
 /// new one when a tick names a new phase. Shared by reference with the code that ticks it.
 pub struct Progress {
     phase: Mutex<Option<Phase>>,
+    /// This run's number, for a sink (`set_sink`).
+    id: usize,
 }
 
 impl Default for Progress {
@@ -222,12 +243,17 @@ impl Default for Progress {
 
 impl Progress {
     pub fn new() -> Self {
+        static NEXT: std::sync::atomic::AtomicUsize = std::sync::atomic::AtomicUsize::new(0);
         Progress {
             phase: Mutex::new(None),
+            id: NEXT.fetch_add(1, Ordering::Relaxed),
         }
     }
 
     pub fn tick(&self, t: &Tick) {
+        if let Some(to) = current_sink() {
+            return to(self.id, Some(t));
+        }
         let mut phase = self.phase.lock().unwrap_or_else(|e| e.into_inner());
         if phase.as_ref().is_none_or(|p| p.name != t.phase) {
             if let Some(p) = phase.take() {
@@ -240,6 +266,9 @@ impl Progress {
 
     /// The run is over: its bar goes.
     pub fn finish(&self) {
+        if let Some(to) = current_sink() {
+            to(self.id, None);
+        }
         let mut phase = self.phase.lock().unwrap_or_else(|e| e.into_inner());
         if let Some(p) = phase.take() {
             p.finish();
@@ -264,6 +293,33 @@ mod tests {
             step,
             detail: "ε1 0.10 %, σ1/σ3 2.000".into(),
         }
+    }
+
+    #[test]
+    fn a_sink_gets_each_runs_ticks_and_its_end() {
+        type Got = Vec<(usize, Option<Tick>)>;
+        let got: Arc<Mutex<Got>> = Arc::default();
+        let into = got.clone();
+        set_sink(Some(Box::new(move |id, t| {
+            into.lock().unwrap().push((id, t.cloned()))
+        })));
+        let (a, b) = (Progress::new(), Progress::new());
+        a.tick(&tick(Some(0.5), 5));
+        b.tick(&tick(Some(0.1), 1));
+        a.finish();
+        set_sink(None);
+        let got = got.lock().unwrap();
+        let of = |p: &Progress| -> Vec<Option<Tick>> {
+            got.iter()
+                .filter(|(id, _)| *id == p.id)
+                .map(|(_, t)| t.clone())
+                .collect()
+        };
+        assert_ne!(a.id, b.id);
+        assert_eq!(of(&a), vec![Some(tick(Some(0.5), 5)), None]);
+        assert_eq!(of(&b), vec![Some(tick(Some(0.1), 1))]);
+        // With a sink, the console makes no bar of its own.
+        assert!(b.phase.lock().unwrap().is_none());
     }
 
     #[test]

@@ -377,6 +377,33 @@ fn read_study(py: Python<'_>, dir: PathBuf) -> PyResult<Vec<(String, String, Py<
         .collect()
 }
 
+/// Where the runs' progress goes (`triax::console::set_sink`): `callback(run, phase, fraction,
+/// step, detail)` for each tick (`phase` None: that run is over), called with the GIL from the
+/// engine's thread; None: nowhere (silent). Errors of the callback are reported as unraisable
+/// and the run goes on.
+#[pyfunction]
+#[pyo3(signature = (callback))]
+fn progress_to(callback: Option<Py<PyAny>>) {
+    let sink: triax::console::Sink = match callback {
+        None => Box::new(|_, _| {}),
+        Some(cb) => Box::new(move |run, tick| {
+            Python::attach(|py| {
+                let called = match tick {
+                    Some(t) => cb.call1(
+                        py,
+                        (run, t.phase.as_str(), t.fraction, t.step, t.detail.as_str()),
+                    ),
+                    None => cb.call1(py, (run, py.None(), py.None(), 0u64, "")),
+                };
+                if let Err(e) = called {
+                    e.write_unraisable(py, Some(cb.bind(py)));
+                }
+            })
+        }),
+    };
+    triax::console::set_sink(Some(sink));
+}
+
 #[pymodule]
 fn _triax(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(version, m)?)?;
@@ -390,6 +417,7 @@ fn _triax(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(paper, m)?)?;
     m.add_function(wrap_pyfunction!(study, m)?)?;
     m.add_function(wrap_pyfunction!(read_study, m)?)?;
+    m.add_function(wrap_pyfunction!(progress_to, m)?)?;
     m.add("COLUMNS", records::Row::COLUMNS.to_vec())?;
     Ok(())
 }

@@ -25,6 +25,7 @@ from typing import Any, Dict, List, Optional, Union
 import numpy as np
 
 from . import _triax
+from ._progress import set_progress
 from .errors import ConfigError, DeviceError, Interrupted, PhysicsError, TriaxError
 
 __all__ = [
@@ -43,6 +44,7 @@ __all__ = [
     "prepare",
     "read_run",
     "read_study",
+    "set_progress",
     "shear",
     "study",
 ]
