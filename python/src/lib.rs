@@ -261,7 +261,8 @@ fn read_run<'py>(py: Python<'py>, dir: PathBuf) -> PyResult<Bound<'py, PyDict>> 
 }
 
 /// Each row's stress and strain invariants (`measure::Invariants`, the one formula the summary
-/// and the reports use): p, q (Pa), q/p, εq (–), φ and the Lode angle (degrees).
+/// and the reports use): p, q (Pa), q/p, εq (–), φ and the Lode angle (degrees); and Rowe's
+/// dilatancy rate D = 1 − dεv/dε1 (`measure::dilatancy::rate`, the stress–dilatancy figure's).
 fn invariants<'py>(py: Python<'py>, s: &records::Series) -> PyResult<Bound<'py, PyDict>> {
     let rows: Vec<Invariants> = (0..s.len())
         .map(|k| {
@@ -280,6 +281,8 @@ fn invariants<'py>(py: Python<'py>, s: &records::Series) -> PyResult<Bound<'py, 
     d.set_item("eps_q", PyArray1::from_vec(py, column(|v| v.eps_q)))?;
     d.set_item("phi_deg", PyArray1::from_vec(py, column(|v| v.phi_deg)))?;
     d.set_item("lode_deg", PyArray1::from_vec(py, column(|v| v.lode_deg)))?;
+    let rate = s.di.iter().map(|&di| triax::measure::dilatancy::rate(di));
+    d.set_item("dilatancy_rate", PyArray1::from_vec(py, rate.collect()))?;
     Ok(d)
 }
 

@@ -43,6 +43,9 @@ def test_a_ctc_to_1_percent_is_the_clis_byte_for_byte(cli, tmp_path):
     assert peak.phi_deg == pytest.approx(run.summary["peak"]["phi_deg"], rel=1e-12)
     assert np.allclose(df.p, (df.s1 + df.s2 + df.s3) / 3)
     assert np.allclose(df.q_over_p, df.q / df.p)
+    # Rowe's D = 1 − dεv/dε1 = 1 + DI, NaN where DI is (the rows at the ends).
+    assert np.allclose(df.dilatancy_rate, 1 + df.di, equal_nan=True)
+    assert df.dilatancy_rate.notna().sum() > len(df) // 2
     assert df.eps1.iloc[-1] == pytest.approx(0.01, rel=0.02)
     # Compression: q grows from the isotropic start.
     assert df.q.iloc[-1] > df.q.iloc[0]
@@ -154,5 +157,5 @@ def test_prepare_writes_the_clis_sample_and_save_load_keeps_it(cli, tmp_path):
 
 def test_every_series_column_has_a_unit():
     # A column added to the series schema (src/records/row.rs) must get its unit here too.
-    added = {"p", "q", "q_over_p", "eps_q", "phi_deg", "lode_deg"}
+    added = {"p", "q", "q_over_p", "eps_q", "phi_deg", "lode_deg", "dilatancy_rate"}
     assert set(triax._triax.COLUMNS) | added == set(triax.UNITS)

@@ -100,6 +100,7 @@ UNITS: Dict[str, str] = {
     "eps_q": "-",
     "phi_deg": "deg",
     "lode_deg": "deg",
+    "dilatancy_rate": "-",
 }
 
 
@@ -301,7 +302,8 @@ class Run:
     else a dict of numpy arrays; the columns of series.csv (SI, compression positive) plus each
     row's invariants as the summary computes them: ``p`` = (σ1+σ2+σ3)/3 (Pa), ``q`` =
     √(½[(σ1−σ2)² + (σ2−σ3)² + (σ3−σ1)²]) (Pa, σ1 − σ3 in CTC), ``q_over_p`` (–), ``eps_q`` (–),
-    ``phi_deg`` and ``lode_deg`` (degrees). ``summary``: summary.json as a
+    ``phi_deg`` and ``lode_deg`` (degrees), and ``dilatancy_rate``, Rowe's D = 1 − dεv/dε1 = 1 + ``di``
+    (–, NaN where ``di`` is). ``summary``: summary.json as a
     dict; ``outcome``: its status ("ok", "failed", "interrupted"; None while there is none).
     """
 
@@ -323,7 +325,7 @@ class Run:
     @property
     def arrays(self) -> Dict[str, np.ndarray]:
         """The series as numpy arrays, with the invariants (p, q, q_over_p, eps_q, phi_deg,
-        lode_deg) added."""
+        lode_deg) and dilatancy_rate added."""
         a = dict(self._arrays)
         a.update(self._invariants)
         return a
