@@ -83,7 +83,7 @@ def prepare(
 
 class Run:
     """A run directory: series (DataFrame or dict of arrays, + p, q [Pa], q_over_p, eps_q [–],
-    phi_deg, lode_deg [degrees]),
+    phi_deg, lode_deg [degrees], dilatancy_rate D = 1 − dεv/dε1 [–]),
     summary (dict), outcome ("ok" | "failed" | "interrupted" | None)."""
 
     dir: Path
@@ -114,3 +114,59 @@ def shear(
     **overrides: Any,
 ) -> Run: ...
 def read_run(dir: PathLike) -> Run: ...
+
+class Paper:
+    """What ``paper`` made in ``dir``: the ``sample`` it sheared, the ``ctc`` and ``psc`` runs
+    (dir/ctc, dir/psc), ``report`` (report.json as a dict; figures as PNG + SVG in ``dir``)."""
+
+    dir: Path
+    sample: Sample
+    ctc: Run
+    psc: Run
+    report: Dict[str, Any]
+    def __init__(self, dir: PathLike, sample: Sample, report: Dict[str, Any]) -> None: ...
+    @property
+    def checks(self) -> List[Dict[str, Any]]:
+        """The paper's conclusion checks: name, measure, value, threshold, holds (bool)."""
+
+def paper(
+    cfg: Optional[Config] = None,
+    *,
+    out: PathLike = "out/paper",
+    sample: Union[Sample, PathLike, None] = None,
+    backend: Backend = "auto",
+    threads: int = 0,
+    adapter: Optional[str] = None,
+    gpu_precision: Optional[Literal["df", "f64", "auto"]] = None,
+    resume: bool = False,
+    overwrite: bool = False,
+    **overrides: Any,
+) -> Paper:
+    """``triax paper``: the sample (prepared, or ``sample``), CTC and PSC to
+    ``shear.max_axial_strain`` (a fraction; "10%" by default), the report in ``out``."""
+
+def study(
+    file: PathLike,
+    *,
+    out: PathLike,
+    runner: Literal["local", "slurm"] = "local",
+    jobs: Optional[int] = None,
+    threads: int = 0,
+    backend: Backend = "auto",
+    adapter: Optional[str] = None,
+    gpu_precision: Optional[Literal["df", "f64", "auto"]] = None,
+    tasks: Optional[str] = None,
+    dry_run: bool = False,
+    exe: Optional[PathLike] = None,
+    **overrides: Any,
+) -> Any:
+    """``triax study FILE --out OUT``: its jobs as processes of the triax CLI (``exe``, TRIAX_BIN
+    or ``triax`` on PATH); returns ``read_study(out)`` (None for Slurm or ``dry_run``)."""
+
+def read_study(dir: PathLike) -> Any:
+    """dir/study.csv as a DataFrame (dict of arrays without pandas), one typed column per varied
+    key (in the key's SI unit), units in ``.attrs["units"]`` (Pa, deg, s, "–")."""
+
+def set_progress(on: Optional[bool] = None) -> bool:
+    """Progress bars: None, tqdm's when installed (the default); True, tqdm's (ImportError
+    without it); False, none. Returns whether bars are shown."""
