@@ -17,11 +17,12 @@ use triax::records::{self, StressPath};
 use triax::run::{Earlier, Resume, RunTarget, ShearConfig};
 use triax::study::StudyColumn;
 
+mod experiment;
 mod signals;
 
 /// The Python exception of an error: its class's (`triax.errors`), with the CLI's message (the
 /// whole chain, as `triax: error: …` prints it).
-fn py_err(e: anyhow::Error) -> PyErr {
+pub(crate) fn py_err(e: anyhow::Error) -> PyErr {
     let name = match triax::error::class_of(&e) {
         Class::BadInput => "ConfigError",
         Class::NoDevice => "DeviceError",
@@ -42,7 +43,7 @@ fn py_err(e: anyhow::Error) -> PyErr {
     })
 }
 
-fn ours<T>(r: Result<T>) -> PyResult<T> {
+pub(crate) fn ours<T>(r: Result<T>) -> PyResult<T> {
     r.map_err(py_err)
 }
 
@@ -85,7 +86,7 @@ fn explain(key: &str) -> PyResult<String> {
 
 /// The engine of a command, decided once, as the CLI's `--backend/--threads/--adapter` decide it
 /// (src/cli/common.rs: the thread count capped at the cores, `auto` resolved and said).
-fn spec(
+pub(crate) fn spec(
     backend: &str,
     threads: usize,
     adapter: Option<String>,
@@ -110,7 +111,12 @@ fn spec(
     Ok(request.resolve(&triax::run::log))
 }
 
-fn earlier(resume: bool, required: bool, overwrite: bool, engine_change: bool) -> Earlier {
+pub(crate) fn earlier(
+    resume: bool,
+    required: bool,
+    overwrite: bool,
+    engine_change: bool,
+) -> Earlier {
     Earlier {
         resume: match (resume, required) {
             (false, _) => Resume::No,
@@ -199,12 +205,26 @@ fn vec3s<'py>(py: Python<'py>, v: &[[f64; 3]]) -> PyResult<Bound<'py, PyAny>> {
         .into_any())
 }
 
-/// A sample file's state as arrays (SI units), its embedded config as TOML text and its sidecar
-/// (`PrepareInfo`) as JSON text.
+/// A sample file's state as arrays (SI units, `state_dict`), its embedded config as TOML text
+/// and its sidecar (`PrepareInfo`) as JSON text.
 #[pyfunction]
 fn load_sample<'py>(py: Python<'py>, file: PathBuf) -> PyResult<Bound<'py, PyDict>> {
     let loaded = ours(triax::sample::load(&file))?;
-    let s = &loaded.state;
+    let d = state_dict(py, &loaded.state)?;
+    d.set_item("config", loaded.config.to_toml())?;
+    let info = records::read_prepare_info(&file)
+        .ok()
+        .map(|i| serde_json::to_string(&i).expect("PrepareInfo serialises"));
+    d.set_item("sidecar", info)?;
+    Ok(d)
+}
+
+/// The particles of `s` as arrays (SI units): positions (m) and reduced positions, radii,
+/// velocities, angular velocities, contacts (i, j) with their tangential forces (N), the cell.
+pub(crate) fn state_dict<'py>(
+    py: Python<'py>,
+    s: &triax::engine::State,
+) -> PyResult<Bound<'py, PyDict>> {
     let d = PyDict::new(py);
     let length = s.cell.length;
     let real: Vec<[f64; 3]> = s
@@ -227,11 +247,6 @@ fn load_sample<'py>(py: Python<'py>, file: PathBuf) -> PyResult<Bound<'py, PyDic
     let ft: Vec<[f64; 3]> = s.contacts.iter().map(|c| c.ft).collect();
     d.set_item("tangential_forces", vec3s(py, &ft)?)?;
     d.set_item("cell", s.cell.length.to_vec())?;
-    d.set_item("config", loaded.config.to_toml())?;
-    let info = records::read_prepare_info(&file)
-        .ok()
-        .map(|i| serde_json::to_string(&i).expect("PrepareInfo serialises"));
-    d.set_item("sidecar", info)?;
     Ok(d)
 }
 
@@ -239,18 +254,8 @@ fn load_sample<'py>(py: Python<'py>, file: PathBuf) -> PyResult<Bound<'py, PyDic
 /// summary.json as JSON text (None while the run has none) and its config.toml's text.
 #[pyfunction]
 fn read_run<'py>(py: Python<'py>, dir: PathBuf) -> PyResult<Bound<'py, PyDict>> {
-    let d = PyDict::new(py);
-    let columns = PyDict::new(py);
     let series = ours(records::read_series(&dir))?;
-    for (name, column) in series.columns() {
-        match column {
-            records::Column::Real(v) => columns.set_item(name, PyArray1::from_slice(py, v))?,
-            records::Column::Count(v) => columns.set_item(name, PyArray1::from_slice(py, v))?,
-        }
-    }
-    d.set_item("series", columns)?;
-    d.set_item("invariants", invariants(py, &series)?)?;
-    d.set_item("columns", records::Row::COLUMNS.to_vec())?;
+    let d = series_dict(py, &series)?;
     let outcome = records::read_outcome(&dir)
         .ok()
         .flatten()
@@ -258,6 +263,35 @@ fn read_run<'py>(py: Python<'py>, dir: PathBuf) -> PyResult<Bound<'py, PyDict>> 
     d.set_item("summary", outcome)?;
     d.set_item("config", records::read_config(&dir).map(|c| c.to_toml()))?;
     Ok(d)
+}
+
+/// A series as `series` (its columns: name → numpy array), `invariants` (`invariants`) and
+/// `columns` (the names in file order).
+fn series_dict<'py>(py: Python<'py>, series: &records::Series) -> PyResult<Bound<'py, PyDict>> {
+    let d = PyDict::new(py);
+    let columns = PyDict::new(py);
+    for (name, column) in series.columns() {
+        match column {
+            records::Column::Real(v) => columns.set_item(name, PyArray1::from_slice(py, v))?,
+            records::Column::Count(v) => columns.set_item(name, PyArray1::from_slice(py, v))?,
+        }
+    }
+    d.set_item("series", columns)?;
+    d.set_item("invariants", invariants(py, series)?)?;
+    d.set_item("columns", records::Row::COLUMNS.to_vec())?;
+    Ok(d)
+}
+
+/// Rows (an `Experiment`'s) as `series_dict` gives a run's series.
+pub(crate) fn rows_dict<'py>(
+    py: Python<'py>,
+    rows: &[records::Row],
+) -> PyResult<Bound<'py, PyDict>> {
+    let mut series = records::Series::default();
+    for r in rows {
+        series.push(r);
+    }
+    series_dict(py, &series)
 }
 
 /// Each row's stress and strain invariants (`measure::Invariants`, the one formula the summary
@@ -421,6 +455,7 @@ fn _triax(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(study, m)?)?;
     m.add_function(wrap_pyfunction!(read_study, m)?)?;
     m.add_function(wrap_pyfunction!(progress_to, m)?)?;
+    m.add_class::<experiment::Experiment>()?;
     m.add("COLUMNS", records::Row::COLUMNS.to_vec())?;
     Ok(())
 }

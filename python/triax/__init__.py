@@ -19,8 +19,9 @@ import json
 import os
 import shutil
 import tomllib
+from collections import namedtuple
 from pathlib import Path
-from typing import Any, Dict, List, Optional, Union
+from typing import Any, Callable, Dict, List, Optional, Union
 
 import numpy as np
 
@@ -32,9 +33,11 @@ __all__ = [
     "Config",
     "ConfigError",
     "DeviceError",
+    "Experiment",
     "Interrupted",
     "Paper",
     "PhysicsError",
+    "Row",
     "Run",
     "Sample",
     "TriaxError",
@@ -56,6 +59,7 @@ PathLike = Union[str, "os.PathLike[str]"]
 #: Units of the series columns (series.csv, SI) and of the columns added here.
 UNITS: Dict[str, str] = {
     "step": "-",
+    "stage": "-",
     "time": "s",
     "eps1": "-",
     "eps2": "-",
@@ -540,3 +544,146 @@ def read_study(dir: PathLike):
     df = pd.DataFrame(columns)
     df.attrs["units"] = units
     return df
+
+
+#: The columns the invariants add to a series (``Run.series``, ``Row``).
+_INVARIANTS = ["p", "q", "q_over_p", "eps_q", "phi_deg", "lode_deg", "dilatancy_rate"]
+
+#: One series row of an ``Experiment``: the columns of series.csv (SI units, ``UNITS``) and the
+#: invariants ``Run.series`` adds (``row.q_over_p``, ``row.p`` in Pa …).
+Row = namedtuple("Row", list(_triax.COLUMNS) + _INVARIANTS)
+
+
+class Experiment:
+    """A shear advanced step by step from Python (YADE's PyRunner/doneHook without an engine loop),
+    on the crate's shear session: the run directory ``out`` is ``triax shear``'s (identity.json,
+    config.toml, series.csv as the rows come, summary.json at ``finish``), and an experiment
+    advanced in pieces along one path gives the rows of one ``shear`` call.
+
+    ``Experiment(sample, cfg, path="ctc", out="out/e")`` takes ``shear``'s arguments (``cfg``
+    None: the sample's own config; ``overrides`` as ``shear__key=value``). Then:
+
+    - ``advance(strain=Δε1)``: on along the current path by Δε1 (–; ε1 falls where the path
+      extends x1), ``advance()`` to the run's end; returns the rows taken (``Row``s);
+    - ``until(lambda row: row.q_over_p > 0.9)``: row by row until the predicate holds (that row
+      the last taken) or the run ends;
+    - ``set_path("cte")``: another stress path from the next servo interval, a new ``stage``
+      (``rate`` strain per step, ``confining`` Pa, ``b`` –: default the config's ``[shear]``);
+    - ``snapshot()``: the particles now as arrays (``Sample``'s names and units);
+    - ``finish()``: the run ends at its newest row; returns its ``Run`` (summary written).
+
+    The run's steps are bounded as a shear's are: ``shear.max_axial_strain /
+    shear.strain_per_step`` steps in all, whatever the path (raise ``shear.max_axial_strain`` for
+    a long program). A row's dilatancy index ``di`` needs the rows after it: NaN in the rows
+    returned here, there in ``finish()``'s series. Ctrl-C during a call stops the run at its next
+    restart boundary with a checkpoint and raises ``Interrupted``. As a context manager it
+    finishes on leaving.
+    """
+
+    def __init__(
+        self,
+        sample: Union[Sample, PathLike],
+        cfg: Optional[Config] = None,
+        *,
+        path: str,
+        out: PathLike,
+        backend: str = "auto",
+        threads: int = 0,
+        adapter: Optional[str] = None,
+        gpu_precision: Optional[str] = None,
+        overwrite: bool = False,
+        **overrides: Any,
+    ) -> None:
+        file = sample.file if isinstance(sample, Sample) else Path(sample)
+        self.dir = Path(out)
+        self.path = path
+        #: Every row taken so far.
+        self.rows: List[Row] = []
+        self._run: Optional[Run] = None
+        self._core = _triax.Experiment(
+            cfg is not None,
+            None if cfg is None else cfg.path,
+            _sets(cfg, overrides),
+            os.fspath(file),
+            path,
+            os.fspath(out),
+            *_common(backend, threads, adapter, gpu_precision),
+            overwrite,
+        )
+
+    def _take(self, d: Dict[str, Any]) -> List[Row]:
+        arrays = {**d["series"], **d["invariants"]}
+        columns = [arrays[k].tolist() for k in Row._fields]
+        rows = [Row(*values) for values in zip(*columns)]
+        self.rows.extend(rows)
+        return rows
+
+    def advance(self, strain: Optional[float] = None) -> List[Row]:
+        """On by Δε1 = ``strain`` (–) along the current path, to the first row at or past it (the
+        run's end, ``None``); the rows taken."""
+        return self._take(self._core.advance(None if strain is None else float(strain)))
+
+    def until(self, predicate: Callable[[Row], bool]) -> List[Row]:
+        """Row by row until ``predicate(row)`` holds (that row the last taken) or the run ends;
+        the rows taken."""
+        taken: List[Row] = []
+        while True:
+            rows = self._take(self._core.next_row())
+            if not rows:
+                return taken
+            taken.extend(rows)
+            if predicate(rows[-1]):
+                return taken
+
+    def set_path(
+        self,
+        path: str,
+        *,
+        rate: Optional[float] = None,
+        confining: Optional[float] = None,
+        b: Optional[float] = None,
+    ) -> None:
+        """Go on along ``path`` ("ctc", "cte", "psc", "tc-p", "tt", "cv") from the next servo
+        interval, as a new stage (the rows' ``stage``): ``rate`` the driven axes' strain per step
+        (–, > 0: the path says which way), ``confining`` the confined axes' stress (Pa), ``b``
+        (–, for "tt"); each by default the config's ``[shear]``."""
+        self._core.set_path(path, rate, confining, b)
+        self.path = path
+
+    def snapshot(self) -> Dict[str, np.ndarray]:
+        """The particles now: ``positions`` (N×3, m), ``reduced_positions``, ``radii`` (m),
+        ``velocities`` (m/s, relative to the affine field), ``angular_velocities`` (rad/s),
+        ``contacts`` (M×2), ``tangential_forces`` (M×3, N, on i), ``cell`` (3, m)."""
+        d = dict(self._core.snapshot())
+        d["cell"] = np.asarray(d["cell"])
+        return d
+
+    def finish(self) -> Run:
+        """End the run at its newest row (summary.json written); its ``Run``."""
+        if self._run is None:
+            self._core.finish()
+            self._run = Run(self.dir)
+        return self._run
+
+    @property
+    def series(self):
+        """The rows taken so far as a DataFrame (a dict of arrays without pandas)."""
+        arrays = {k: np.array([getattr(r, k) for r in self.rows]) for k in Row._fields}
+        try:
+            import pandas as pd
+        except ImportError:
+            return arrays
+        df = pd.DataFrame(arrays)
+        df.attrs["units"] = {k: UNITS[k] for k in df.columns}
+        return df
+
+    def __enter__(self) -> "Experiment":
+        return self
+
+    def __exit__(self, *exc: Any) -> None:
+        if exc[0] is None:
+            self.finish()
+
+    def __repr__(self) -> str:
+        at = self.rows[-1].eps1 if self.rows else 0.0
+        return f"Experiment({os.fspath(self.dir)!r}, path={self.path!r}, eps1={at:.5f})"

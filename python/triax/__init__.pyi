@@ -2,7 +2,7 @@
 
 import os
 from pathlib import Path
-from typing import Any, Dict, List, Literal, Optional, Union
+from typing import Any, Callable, Dict, List, Literal, NamedTuple, Optional, Union
 
 import numpy as np
 
@@ -170,3 +170,121 @@ def read_study(dir: PathLike) -> Any:
 def set_progress(on: Optional[bool] = None) -> bool:
     """Progress bars: None, tqdm's when installed (the default); True, tqdm's (ImportError
     without it); False, none. Returns whether bars are shown."""
+
+class Row(NamedTuple):
+    """One series row of an ``Experiment``: series.csv's columns (SI: strains –, stresses Pa,
+    time s, energy J; ``UNITS``) and the invariants (p, q Pa; q_over_p, eps_q, dilatancy_rate –;
+    phi_deg, lode_deg degrees). ``di`` is NaN here (it needs the rows after it)."""
+
+    step: int
+    time: float
+    eps1: float
+    eps2: float
+    eps3: float
+    epsv: float
+    s1: float
+    s2: float
+    s3: float
+    ratio: float
+    b: float
+    di: float
+    void_ratio: float
+    cn: float
+    n_contacts: int
+    sliding_fraction: float
+    h11: float
+    h22: float
+    h33: float
+    hs11: float
+    hs22: float
+    hs33: float
+    hw11: float
+    hw22: float
+    hw33: float
+    kinetic_energy: float
+    unbalanced: float
+    a_c: float
+    a_n: float
+    a_t: float
+    sff_qp: float
+    sff_residual: float
+    qp_strong: float
+    qp_weak: float
+    weak_share: float
+    strong_fraction: float
+    cn_mech: float
+    rattler_fraction: float
+    fn_pdf_00: float
+    fn_pdf_01: float
+    fn_pdf_02: float
+    fn_pdf_03: float
+    fn_pdf_04: float
+    fn_pdf_05: float
+    fn_pdf_06: float
+    fn_pdf_07: float
+    fn_pdf_08: float
+    fn_pdf_09: float
+    fn_pdf_10: float
+    fn_pdf_11: float
+    fn_pdf_12: float
+    fn_pdf_13: float
+    fn_pdf_14: float
+    fn_pdf_15: float
+    fn_pdf_16: float
+    fn_pdf_17: float
+    fn_pdf_18: float
+    fn_pdf_19: float
+    fn_tail: float
+    stage: int
+    p: float
+    q: float
+    q_over_p: float
+    eps_q: float
+    phi_deg: float
+    lode_deg: float
+    dilatancy_rate: float
+
+class Experiment:
+    """A shear advanced step by step on the crate's shear session, into the run directory
+    ``out`` (``triax shear``'s); advanced in pieces along one path it is one ``shear`` call."""
+
+    dir: Path
+    path: str
+    rows: List[Row]
+    def __init__(
+        self,
+        sample: Union[Sample, PathLike],
+        cfg: Optional[Config] = None,
+        *,
+        path: StressPath,
+        out: PathLike,
+        backend: Backend = "auto",
+        threads: int = 0,
+        adapter: Optional[str] = None,
+        gpu_precision: Optional[Literal["df", "f64", "auto"]] = None,
+        overwrite: bool = False,
+        **overrides: Any,
+    ) -> None: ...
+    def advance(self, strain: Optional[float] = None) -> List[Row]:
+        """On by Δε1 = ``strain`` (–) along the current path (None: to the run's end)."""
+    def until(self, predicate: Callable[[Row], bool]) -> List[Row]:
+        """Row by row until ``predicate(row)`` holds or the run ends."""
+    def set_path(
+        self,
+        path: StressPath,
+        *,
+        rate: Optional[float] = None,
+        confining: Optional[float] = None,
+        b: Optional[float] = None,
+    ) -> None:
+        """Another path from the next servo interval, a new stage: ``rate`` strain per step (–,
+        > 0), ``confining`` (Pa), ``b`` (–)."""
+    def snapshot(self) -> Dict[str, np.ndarray]:
+        """The particles now (positions m, radii m, velocities m/s, tangential forces N …)."""
+    def finish(self) -> Run:
+        """End the run at its newest row (summary.json written); its ``Run``."""
+    @property
+    def series(self) -> Any:
+        """The rows taken so far (DataFrame, or a dict of arrays without pandas)."""
+    def __enter__(self) -> Experiment: ...
+    def __exit__(self, *exc: Any) -> None: ...

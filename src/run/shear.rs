@@ -163,7 +163,7 @@ fn run_batch(
     summaries: &mut [Option<Summary>],
 ) -> Result<()> {
     let ks: Vec<usize> = group.iter().map(|(k, _)| *k).collect();
-    match run_group(spec, targets, group, vtk) {
+    match run_group(spec, targets, group, vtk, &mut to_the_end) {
         Ok(done) => {
             for (k, s) in done {
                 summaries[k] = Some(s);
@@ -357,15 +357,65 @@ fn open_run(t: &RunTarget, d: Decided, vtk: Option<VtkArgs>, earlier: Earlier) -
     })))
 }
 
-/// The runs of `group` (index into `targets`, directory) in one batch; each run's summary with
-/// its index. When the batch fails, every run of it gets the failure summary.
+/// How the runs of a batch are sheared once their directories are open: `protocol::shear` to
+/// their end, or a session driven step by step (`shear_driven_to`).
+type Drive<'d> = dyn for<'a> FnMut(&EngineSpec, Vec<protocol::ShearRun<'a>>) -> Result<Vec<protocol::ShearResult>>
+    + 'd;
+
+/// A batch sheared to its end.
+fn to_the_end(
+    spec: &EngineSpec,
+    runs: Vec<protocol::ShearRun>,
+) -> Result<Vec<protocol::ShearResult>> {
+    protocol::shear(spec, runs, &log)
+}
+
+/// Shear `target` into its run directory as `shear_runs_to` does (the same identity, config,
+/// series, checkpoints and summary), but with its session (`protocol::Session`) handed to
+/// `drive` between its opening and its end: `drive` advances it as it likes (the Python
+/// package's `Experiment`) and returns; the run then ends at its newest row. A finished run of
+/// the same identity that `earlier` keeps is returned as it is, `drive` not called.
+pub fn shear_driven_to(
+    spec: &EngineSpec,
+    target: &RunTarget,
+    earlier: Earlier,
+    drive: &mut dyn FnMut(&mut protocol::Session) -> Result<()>,
+) -> Result<Summary> {
+    spec.preflight()?;
+    let engine = engine_of(spec)?;
+    let cfg = effective_config(target.cfg, target.sample)?;
+    let target = RunTarget {
+        cfg: &cfg,
+        sample: target.sample,
+        path: target.path,
+        out: target.out.clone(),
+    };
+    target.path.definition(cfg.shear.path, cfg.shear.b)?;
+    let decided = decide_run(&target, &engine, earlier)?;
+    let opened = match open_run(&target, decided, None, earlier)? {
+        RunDir::Finished(s) => return Ok(*s),
+        RunDir::Going(o) => o,
+    };
+    let mut session = |spec: &EngineSpec, runs: Vec<protocol::ShearRun>| {
+        let mut s = protocol::Session::open(spec, runs, &log)?;
+        drive(&mut s)?;
+        s.finish(&log)
+    };
+    let targets = std::slice::from_ref(&target);
+    let mut done = run_group(spec, targets, vec![(0, opened)], None, &mut session)?;
+    Ok(done.remove(0).1)
+}
+
+/// The runs of `group` (index into `targets`, directory) in one batch, sheared by `drive`; each
+/// run's summary with its index. When the batch fails, every run of it gets the failure summary.
 fn run_group(
     spec: &EngineSpec,
     targets: &[RunTarget],
     mut group: Group,
     vtk: Option<VtkArgs>,
+    drive: &mut Drive,
 ) -> Result<Vec<(usize, Summary)>> {
-    let result = shear_group(spec, targets, &mut group, vtk);
+    let result = shear_group(spec, targets, &mut group, vtk, drive);
     for (_, o) in &group {
         o.pb.finish();
     }
@@ -410,6 +460,7 @@ fn shear_group(
     targets: &[RunTarget],
     group: &mut Group,
     vtk: Option<VtkArgs>,
+    drive: &mut Drive,
 ) -> Result<Vec<protocol::ShearResult>> {
     let starts: Vec<ShearStart> = group
         .iter_mut()
@@ -462,7 +513,7 @@ fn shear_group(
             },
         )
         .collect();
-    protocol::shear(spec, runs, &log)
+    drive(spec, runs)
 }
 
 fn log_finished(s: &Summary) {
