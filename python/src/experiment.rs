@@ -14,7 +14,7 @@ use std::sync::Mutex;
 use std::thread::JoinHandle;
 use triax::config::Config;
 use triax::engine::{EngineSpec, State};
-use triax::error::{class_of, tag};
+use triax::error::{class_of, tag, Class};
 use triax::protocol::paths::Loading;
 use triax::protocol::program::{Bound as Crossing, Quantity, Until};
 use triax::protocol::Session;
@@ -32,6 +32,8 @@ enum Ask {
     Path(Loading),
     /// The particles now.
     State,
+    /// Stop at the next restart boundary with a checkpoint (as a stop signal does).
+    Checkpoint,
     /// End the run at its newest row.
     Finish,
 }
@@ -74,6 +76,38 @@ fn serve(
                 Ok(Answer::Done)
             }
             Ask::State => session.state(0).map(|s| Answer::State(Box::new(s))),
+            Ask::Checkpoint if session.stage(0).stage > 1 => {
+                // Refused, and the run goes on: its identity records one path.
+                let _ = tx.send(Err(tag(
+                    anyhow!(
+                        "checkpoint(): this run has changed its path (stage {}); resumed, it would go on along its first path, so a run of several stages cannot be checkpointed yet",
+                        session.stage(0).stage
+                    ),
+                    Class::BadInput,
+                )));
+                continue;
+            }
+            Ask::Checkpoint => {
+                // The stop a signal asks for: the run goes on to its next restart boundary,
+                // writes its checkpoint there and ends interrupted (a run that reaches its end
+                // first ends finished).
+                triax::stop::request(libc::SIGUSR1);
+                let reached = advance(session, &Until::End, &mut at);
+                let ended = reached.is_ok();
+                match reached {
+                    Ok(a) => {
+                        let _ = tx.send(Ok(a));
+                    }
+                    Err(e) => {
+                        let _ = tx.send(Err(twin(&e)));
+                        return Err(e);
+                    }
+                }
+                if ended {
+                    break;
+                }
+                continue;
+            }
             Ask::Strain(by) => advance(session, &until_strain(&at, by), &mut at),
             Ask::Row => {
                 let mark = session.stage(0);
@@ -177,7 +211,7 @@ impl Experiment {
                 Some(Ok(Err(e))) => Err(e),
                 _ => Err(tag(
                     anyhow!("the experiment has ended; make a new one"),
-                    triax::error::Class::BadInput,
+                    Class::BadInput,
                 )),
             }
         });
@@ -250,7 +284,7 @@ impl Experiment {
                     Some(Ok(Err(err))) => Err(err),
                     _ => Err(tag(
                         anyhow!("the run in this directory is finished already: pass overwrite=True to run it again, or read it with triax.read_run"),
-                        triax::error::Class::BadInput,
+                        Class::BadInput,
                     )),
                 },
             }
@@ -294,7 +328,7 @@ impl Experiment {
         if rate.is_some_and(|r| !(r > 0.0 && r.is_finite())) {
             return Err(py_err(tag(
                 anyhow!("rate {rate:?}: a strain per step must be a positive number (the path says which way it drives)"),
-                triax::error::Class::BadInput,
+                Class::BadInput,
             )));
         }
         let l = ours(loading(&self.cfg, path, rate, confining, b))?;
@@ -309,6 +343,34 @@ impl Experiment {
         }
     }
 
+    /// Stop at the next restart boundary with a checkpoint, as Ctrl-C stops a shear: the run
+    /// ends interrupted there (summary.json says so) and `triax shear --resume` (or `shear(…,
+    /// resume=True)`) continues it to the bits of a run never stopped. A run that reaches its
+    /// end first ends finished. A run whose path was changed is refused (it goes on).
+    fn checkpoint(&self, py: Python<'_>) -> PyResult<()> {
+        let mut guard = self.inner.lock().unwrap_or_else(|e| e.into_inner());
+        let ch: &mut Channel = &mut guard;
+        let interrupted = |e: &anyhow::Error| class_of(e) == Class::Interrupted;
+        signals::stoppable(py, move || {
+            if ch.tx.send(Ask::Checkpoint).is_ok() {
+                match ch.rx.recv() {
+                    Ok(Err(e)) if !interrupted(&e) => return Err(e),
+                    _ => {}
+                }
+            }
+            match ch.thread.take().map(|t| t.join()) {
+                Some(Ok(Ok(_))) => Ok(()),
+                Some(Ok(Err(e))) if interrupted(&e) => Ok(()),
+                Some(Ok(Err(e))) => Err(e),
+                _ => Err(tag(
+                    anyhow!("the experiment has ended already"),
+                    Class::BadInput,
+                )),
+            }
+        })
+        .map_err(py_err)
+    }
+
     /// End the run at its newest row: its summary written (summary.json), as JSON text.
     fn finish(&self, py: Python<'_>) -> PyResult<String> {
         let mut ch = self.inner.lock().unwrap_or_else(|e| e.into_inner());
@@ -316,7 +378,7 @@ impl Experiment {
         let Some(thread) = ch.thread.take() else {
             return Err(py_err(tag(
                 anyhow!("the experiment has ended already"),
-                triax::error::Class::BadInput,
+                Class::BadInput,
             )));
         };
         let summary = signals::stoppable(py, || {

@@ -113,3 +113,31 @@ def test_the_row_stub_lists_rows_fields_in_order():
     row = next(n for n in stub.body if isinstance(n, ast.ClassDef) and n.name == "Row")
     fields = [n.target.id for n in row.body if isinstance(n, ast.AnnAssign)]
     assert fields == list(triax.Row._fields)
+
+
+def test_checkpoint_stops_at_a_boundary_and_shear_resume_gives_the_one_shot_bits(tmp_path):
+    strain = 0.0045  # 22 500 steps; the boundary at 20 000
+    cfg = triax.Config(PAPER)
+    sample = triax.Sample.load(SAMPLE1000)
+    kw = dict(path="ctc", backend="cpu", threads=1, shear__max_axial_strain=strain)
+    e = experiment(tmp_path / "cut", strain)
+    e.advance(strain=0.001)
+    run = e.checkpoint()
+    assert run.outcome == "interrupted"
+    assert (tmp_path / "cut" / "shear.checkpoint").exists()
+    assert run.series.step.iloc[-1] <= 20_000
+    done = triax.shear(sample, cfg, out=tmp_path / "cut", resume=True, **kw)
+    one = triax.shear(sample, cfg, out=tmp_path / "one", **kw)
+    assert done.outcome == "ok"
+    assert (tmp_path / "cut" / "series.csv").read_bytes() == (tmp_path / "one" / "series.csv").read_bytes()
+
+
+def test_a_run_of_several_stages_refuses_a_checkpoint_and_goes_on(tmp_path):
+    e = experiment(tmp_path / "stages", 0.004)
+    e.advance(strain=0.0005)
+    e.set_path("cte")
+    with pytest.raises(triax.ConfigError, match="several stages"):
+        e.checkpoint()
+    rows = e.advance(strain=0.0002)
+    assert rows and rows[-1].stage == 2
+    assert e.finish().outcome == "ok"

@@ -570,6 +570,8 @@ class Experiment:
     - ``set_path("cte")``: another stress path from the next servo interval, a new ``stage``
       (``rate`` strain per step, ``confining`` Pa, ``b`` –: default the config's ``[shear]``);
     - ``snapshot()``: the particles now as arrays (``Sample``'s names and units);
+    - ``checkpoint()``: on to the next restart boundary, a checkpoint there, the run ends
+      interrupted (resumable by ``shear(…, resume=True)`` or the CLI's ``--resume``);
     - ``finish()``: the run ends at its newest row; returns its ``Run`` (summary written).
 
     The run's steps are bounded as a shear's are: ``shear.max_axial_strain /
@@ -657,6 +659,17 @@ class Experiment:
         d = dict(self._core.snapshot())
         d["cell"] = np.asarray(d["cell"])
         return d
+
+    def checkpoint(self) -> Run:
+        """Stop at the next restart boundary (every 20 000 steps) with a checkpoint, as Ctrl-C
+        stops a shear: the experiment ends there, its ``Run`` says "interrupted", and
+        ``shear(…, resume=True)`` or ``triax shear … --resume`` continues it to the bits of a run
+        never stopped. A run whose path was changed cannot be checkpointed yet (``ConfigError``;
+        it goes on): resumed, it would go on along its first path."""
+        if self._run is None:
+            self._core.checkpoint()
+            self._run = Run(self.dir)
+        return self._run
 
     def finish(self) -> Run:
         """End the run at its newest row (summary.json written); its ``Run``."""

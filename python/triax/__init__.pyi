@@ -281,6 +281,9 @@ class Experiment:
         > 0), ``confining`` (Pa), ``b`` (–)."""
     def snapshot(self) -> Dict[str, np.ndarray]:
         """The particles now (positions m, radii m, velocities m/s, tangential forces N …)."""
+    def checkpoint(self) -> Run:
+        """On to the next restart boundary, a checkpoint there; the run ends "interrupted",
+        resumable by ``shear(…, resume=True)`` (one-path runs only)."""
     def finish(self) -> Run:
         """End the run at its newest row (summary.json written); its ``Run``."""
     @property
