@@ -201,10 +201,18 @@ impl Experiment {
     fn ask(&self, py: Python<'_>, ask: Ask) -> PyResult<Answer> {
         let mut guard = self.inner.lock().unwrap_or_else(|e| e.into_inner());
         let ch: &mut Channel = &mut guard;
-        let waited = signals::stoppable(py, move || {
+        let (waited, unanswered) = signals::stoppable_noting(py, move || {
             if ch.tx.send(ask).is_ok() {
-                if let Ok(answer) = ch.rx.recv() {
-                    return answer;
+                match ch.rx.recv() {
+                    Ok(Ok(answer)) => return Ok(answer),
+                    Ok(Err(e)) => {
+                        // The run ends with it: its summary is written before Python hears.
+                        if let Some(t) = ch.thread.take() {
+                            let _ = t.join();
+                        }
+                        return Err(e);
+                    }
+                    Err(_) => {}
                 }
             }
             match ch.thread.take().map(|t| t.join()) {
@@ -215,7 +223,13 @@ impl Experiment {
                 )),
             }
         });
-        waited.map_err(py_err)
+        let answer = waited.map_err(py_err)?;
+        if unanswered {
+            return Err(pyo3::exceptions::PyKeyboardInterrupt::new_err(
+                "stopped between restart boundaries: the experiment is still open where it was (checkpoint() saves it, finish() ends it)",
+            ));
+        }
+        Ok(answer)
     }
 }
 

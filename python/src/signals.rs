@@ -13,6 +13,16 @@ pub fn stoppable<T: Send>(
     py: Python<'_>,
     f: impl FnOnce() -> anyhow::Result<T> + Send,
 ) -> anyhow::Result<T> {
+    stoppable_noting(py, f).0
+}
+
+/// `stoppable`, and whether a stop signal came that `f` did not answer (it returned before a
+/// restart boundary could): an `Experiment` call then raises KeyboardInterrupt, the run still
+/// open, instead of forgetting the Ctrl-C.
+pub fn stoppable_noting<T: Send>(
+    py: Python<'_>,
+    f: impl FnOnce() -> anyhow::Result<T> + Send,
+) -> (anyhow::Result<T>, bool) {
     let saved = SIGNALS.map(|sig| {
         // SAFETY: reads the current action into a zeroed struct; installs nothing.
         unsafe {
@@ -28,6 +38,7 @@ pub fn stoppable<T: Send>(
         // SAFETY: puts back the action read above (Python's own handler, or the default).
         unsafe { libc::sigaction(*sig, old, std::ptr::null_mut()) };
     }
+    let unanswered = result.is_ok() && triax::stop::requested().is_some();
     triax::stop::clear();
-    result
+    (result, unanswered)
 }

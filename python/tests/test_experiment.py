@@ -3,12 +3,14 @@ is one `shear` call byte for byte; `until` stops at the row its predicate first 
 change (an unload–reload loop) is a new stage of the same run."""
 
 import json
+import signal
+import subprocess
 
 import numpy as np
 import pytest
 
 import triax
-from conftest import PAPER, SAMPLE1000
+from conftest import PAPER, PYTHON, SAMPLE1000, ctc_args
 
 
 def experiment(out, strain, **kw):
@@ -141,3 +143,43 @@ def test_a_run_of_several_stages_refuses_a_checkpoint_and_goes_on(tmp_path):
     rows = e.advance(strain=0.0002)
     assert rows and rows[-1].stage == 2
     assert e.finish().outcome == "ok"
+
+
+ADVANCE_AND_WAIT = """
+import sys, triax
+ticked = []
+def tick(run, phase, fraction, step, detail):
+    # The first progress tick comes from inside advance(): the stop handler is on.
+    if phase and not ticked:
+        ticked.append(1)
+        print("ticking", file=sys.stderr, flush=True)
+triax._triax.progress_to(tick)
+e = triax.Experiment(triax.Sample.load(sys.argv[1]), triax.Config(sys.argv[2]), path="ctc",
+                     out=sys.argv[3], backend="cpu", threads=1, shear__max_axial_strain=0.0045)
+try:
+    e.advance()
+except triax.Interrupted:
+    print("Interrupted", file=sys.stderr, flush=True)
+    sys.exit(5)
+"""
+
+
+def test_sigint_in_advance_checkpoints_and_cli_resume_gives_the_one_shot_bits(cli, tmp_path):
+    out = tmp_path / "cut"
+    child = subprocess.Popen(
+        [PYTHON, "-c", ADVANCE_AND_WAIT, str(SAMPLE1000), str(PAPER), str(out)],
+        stderr=subprocess.PIPE, text=True,
+    )
+    log = []
+    for line in child.stderr:
+        log.append(line)
+        if line.startswith("ticking"):
+            child.send_signal(signal.SIGINT)
+            break
+    log += child.stderr.readlines()
+    assert child.wait(timeout=120) == 5, "".join(log)
+    assert (out / "shear.checkpoint").exists()
+    assert triax.read_run(out).outcome == "interrupted"
+    cli(*ctc_args(out, 0.0045), "--resume")
+    cli(*ctc_args(tmp_path / "whole", 0.0045))
+    assert (out / "series.csv").read_bytes() == (tmp_path / "whole" / "series.csv").read_bytes()

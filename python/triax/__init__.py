@@ -578,8 +578,9 @@ class Experiment:
     shear.strain_per_step`` steps in all, whatever the path (raise ``shear.max_axial_strain`` for
     a long program). A row's dilatancy index ``di`` needs the rows after it: NaN in the rows
     returned here, there in ``finish()``'s series. Ctrl-C during a call stops the run at its next
-    restart boundary with a checkpoint and raises ``Interrupted``. As a context manager it
-    finishes on leaving.
+    restart boundary with a checkpoint and raises ``Interrupted`` (a call that returns before a
+    boundary raises a plain KeyboardInterrupt, the experiment still open). As a context manager
+    it finishes on leaving.
     """
 
     def __init__(
