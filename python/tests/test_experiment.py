@@ -95,6 +95,9 @@ def test_bad_paths_and_rates_are_config_errors(tmp_path):
         e.set_path("ctx")
     with pytest.raises(triax.ConfigError, match="positive"):
         e.set_path("cte", rate=-1e-7)
+    with pytest.raises(triax.ConfigError, match="positive fraction"):
+        e.advance(strain=-0.001)
+    assert e.rows == []
     e.finish()
     # Another run into its directory is refused as `triax shear` refuses it, nothing changed.
     before = (tmp_path / "bad" / "identity.json").read_bytes()

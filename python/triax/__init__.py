@@ -624,6 +624,11 @@ class Experiment:
     def advance(self, strain: Optional[float] = None) -> List[Row]:
         """On by Δε1 = ``strain`` (–) along the current path, to the first row at or past it (the
         run's end, ``None``); the rows taken."""
+        if strain is not None and not float(strain) > 0:
+            raise ConfigError(
+                f"advance(strain={strain!r}): Δε1 is a positive fraction (0.001 is 0.1 %); the path"
+                " says which way ε1 goes (set_path)"
+            )
         return self._take(self._core.advance(None if strain is None else float(strain)))
 
     def until(self, predicate: Callable[[Row], bool]) -> List[Row]:
