@@ -15,12 +15,14 @@ use triax::error::Class;
 use triax::measure::Invariants;
 use triax::records::{self, StressPath};
 use triax::run::{Earlier, Resume, RunTarget, ShearConfig};
+use triax::study::StudyColumn;
 
+mod experiment;
 mod signals;
 
 /// The Python exception of an error: its class's (`triax.errors`), with the CLI's message (the
 /// whole chain, as `triax: error: …` prints it).
-fn py_err(e: anyhow::Error) -> PyErr {
+pub(crate) fn py_err(e: anyhow::Error) -> PyErr {
     let name = match triax::error::class_of(&e) {
         Class::BadInput => "ConfigError",
         Class::NoDevice => "DeviceError",
@@ -41,7 +43,7 @@ fn py_err(e: anyhow::Error) -> PyErr {
     })
 }
 
-fn ours<T>(r: Result<T>) -> PyResult<T> {
+pub(crate) fn ours<T>(r: Result<T>) -> PyResult<T> {
     r.map_err(py_err)
 }
 
@@ -84,12 +86,23 @@ fn explain(key: &str) -> PyResult<String> {
 
 /// The engine of a command, decided once, as the CLI's `--backend/--threads/--adapter` decide it
 /// (src/cli/common.rs: the thread count capped at the cores, `auto` resolved and said).
-fn spec(
+pub(crate) fn spec(
     backend: &str,
     threads: usize,
     adapter: Option<String>,
     gpu_precision: Option<&str>,
 ) -> Result<EngineSpec> {
+    Ok(request(backend, threads, adapter, gpu_precision)?.resolve(&triax::run::log))
+}
+
+/// What the engine flags ask for, before `auto` is decided (`spec`; a Slurm study decides it
+/// at submission).
+fn request(
+    backend: &str,
+    threads: usize,
+    adapter: Option<String>,
+    gpu_precision: Option<&str>,
+) -> Result<EngineRequest> {
     let backend: BackendChoice = backend.parse().map_err(anyhow::Error::from)?;
     let given = gpu_precision
         .map(|p| p.parse::<GpuPrecision>().map_err(anyhow::Error::from))
@@ -100,16 +113,20 @@ fn spec(
     if let Some(warning) = cut {
         triax::run::log(&format!("warning: {warning}"));
     }
-    let request = EngineRequest {
+    Ok(EngineRequest {
         backend,
         threads,
         adapter,
         gpu_precision,
-    };
-    Ok(request.resolve(&triax::run::log))
+    })
 }
 
-fn earlier(resume: bool, required: bool, overwrite: bool, engine_change: bool) -> Earlier {
+pub(crate) fn earlier(
+    resume: bool,
+    required: bool,
+    overwrite: bool,
+    engine_change: bool,
+) -> Earlier {
     Earlier {
         resume: match (resume, required) {
             (false, _) => Resume::No,
@@ -198,12 +215,26 @@ fn vec3s<'py>(py: Python<'py>, v: &[[f64; 3]]) -> PyResult<Bound<'py, PyAny>> {
         .into_any())
 }
 
-/// A sample file's state as arrays (SI units), its embedded config as TOML text and its sidecar
-/// (`PrepareInfo`) as JSON text.
+/// A sample file's state as arrays (SI units, `state_dict`), its embedded config as TOML text
+/// and its sidecar (`PrepareInfo`) as JSON text.
 #[pyfunction]
 fn load_sample<'py>(py: Python<'py>, file: PathBuf) -> PyResult<Bound<'py, PyDict>> {
     let loaded = ours(triax::sample::load(&file))?;
-    let s = &loaded.state;
+    let d = state_dict(py, &loaded.state)?;
+    d.set_item("config", loaded.config.to_toml())?;
+    let info = records::read_prepare_info(&file)
+        .ok()
+        .map(|i| serde_json::to_string(&i).expect("PrepareInfo serialises"));
+    d.set_item("sidecar", info)?;
+    Ok(d)
+}
+
+/// The particles of `s` as arrays (SI units): positions (m) and reduced positions, radii,
+/// velocities, angular velocities, contacts (i, j) with their tangential forces (N), the cell.
+pub(crate) fn state_dict<'py>(
+    py: Python<'py>,
+    s: &triax::engine::State,
+) -> PyResult<Bound<'py, PyDict>> {
     let d = PyDict::new(py);
     let length = s.cell.length;
     let real: Vec<[f64; 3]> = s
@@ -226,11 +257,6 @@ fn load_sample<'py>(py: Python<'py>, file: PathBuf) -> PyResult<Bound<'py, PyDic
     let ft: Vec<[f64; 3]> = s.contacts.iter().map(|c| c.ft).collect();
     d.set_item("tangential_forces", vec3s(py, &ft)?)?;
     d.set_item("cell", s.cell.length.to_vec())?;
-    d.set_item("config", loaded.config.to_toml())?;
-    let info = records::read_prepare_info(&file)
-        .ok()
-        .map(|i| serde_json::to_string(&i).expect("PrepareInfo serialises"));
-    d.set_item("sidecar", info)?;
     Ok(d)
 }
 
@@ -238,18 +264,8 @@ fn load_sample<'py>(py: Python<'py>, file: PathBuf) -> PyResult<Bound<'py, PyDic
 /// summary.json as JSON text (None while the run has none) and its config.toml's text.
 #[pyfunction]
 fn read_run<'py>(py: Python<'py>, dir: PathBuf) -> PyResult<Bound<'py, PyDict>> {
-    let d = PyDict::new(py);
-    let columns = PyDict::new(py);
     let series = ours(records::read_series(&dir))?;
-    for (name, column) in series.columns() {
-        match column {
-            records::Column::Real(v) => columns.set_item(name, PyArray1::from_slice(py, v))?,
-            records::Column::Count(v) => columns.set_item(name, PyArray1::from_slice(py, v))?,
-        }
-    }
-    d.set_item("series", columns)?;
-    d.set_item("invariants", invariants(py, &series)?)?;
-    d.set_item("columns", records::Row::COLUMNS.to_vec())?;
+    let d = series_dict(py, &series)?;
     let outcome = records::read_outcome(&dir)
         .ok()
         .flatten()
@@ -259,8 +275,38 @@ fn read_run<'py>(py: Python<'py>, dir: PathBuf) -> PyResult<Bound<'py, PyDict>> 
     Ok(d)
 }
 
+/// A series as `series` (its columns: name → numpy array), `invariants` (`invariants`) and
+/// `columns` (the names in file order).
+fn series_dict<'py>(py: Python<'py>, series: &records::Series) -> PyResult<Bound<'py, PyDict>> {
+    let d = PyDict::new(py);
+    let columns = PyDict::new(py);
+    for (name, column) in series.columns() {
+        match column {
+            records::Column::Real(v) => columns.set_item(name, PyArray1::from_slice(py, v))?,
+            records::Column::Count(v) => columns.set_item(name, PyArray1::from_slice(py, v))?,
+        }
+    }
+    d.set_item("series", columns)?;
+    d.set_item("invariants", invariants(py, series)?)?;
+    d.set_item("columns", records::Row::COLUMNS.to_vec())?;
+    Ok(d)
+}
+
+/// Rows (an `Experiment`'s) as `series_dict` gives a run's series.
+pub(crate) fn rows_dict<'py>(
+    py: Python<'py>,
+    rows: &[records::Row],
+) -> PyResult<Bound<'py, PyDict>> {
+    let mut series = records::Series::default();
+    for r in rows {
+        series.push(r);
+    }
+    series_dict(py, &series)
+}
+
 /// Each row's stress and strain invariants (`measure::Invariants`, the one formula the summary
-/// and the reports use): p, q (Pa), q/p, εq (–), φ and the Lode angle (degrees).
+/// and the reports use): p, q (Pa), q/p, εq (–), φ and the Lode angle (degrees); and Rowe's
+/// dilatancy rate D = 1 − dεv/dε1 (`measure::dilatancy::rate`, the stress–dilatancy figure's).
 fn invariants<'py>(py: Python<'py>, s: &records::Series) -> PyResult<Bound<'py, PyDict>> {
     let rows: Vec<Invariants> = (0..s.len())
         .map(|k| {
@@ -279,6 +325,8 @@ fn invariants<'py>(py: Python<'py>, s: &records::Series) -> PyResult<Bound<'py, 
     d.set_item("eps_q", PyArray1::from_vec(py, column(|v| v.eps_q)))?;
     d.set_item("phi_deg", PyArray1::from_vec(py, column(|v| v.phi_deg)))?;
     d.set_item("lode_deg", PyArray1::from_vec(py, column(|v| v.lode_deg)))?;
+    let rate = s.di.iter().map(|&di| triax::measure::dilatancy::rate(di));
+    d.set_item("dilatancy_rate", PyArray1::from_vec(py, rate.collect()))?;
     Ok(d)
 }
 
@@ -293,6 +341,116 @@ fn outcome_json(o: &records::Outcome) -> serde_json::Value {
     v
 }
 
+/// `triax paper --out out [--config path] [--sample sample] [--set …]` (`triax::run::paper`):
+/// the sample (given or prepared), CTC and PSC from it into out/ctc and out/psc, the report.
+/// Returns the report's summary (report.json's content) as JSON text.
+#[pyfunction]
+#[pyo3(signature = (path, sets, out, sample, backend, threads, adapter, gpu_precision, resume, overwrite))]
+#[allow(clippy::too_many_arguments)]
+fn paper(
+    py: Python<'_>,
+    path: Option<&str>,
+    sets: Vec<String>,
+    out: PathBuf,
+    sample: Option<PathBuf>,
+    backend: &str,
+    threads: usize,
+    adapter: Option<String>,
+    gpu_precision: Option<&str>,
+    resume: bool,
+    overwrite: bool,
+) -> PyResult<String> {
+    let cfg = ours(config(path, &sets))?;
+    triax::run::log_warnings("", &cfg);
+    let spec = ours(spec(backend, threads, adapter, gpu_precision))?;
+    // `triax paper --resume` keeps or continues whatever it finds, and starts what it does not.
+    let earlier = earlier(resume, false, overwrite, false);
+    let done = signals::stoppable(py, || {
+        triax::run::paper(&cfg, &spec, &out, sample.as_deref(), earlier, None)
+    })
+    .map_err(py_err)?;
+    Ok(serde_json::to_string(&done.report).expect("reports serialise"))
+}
+
+/// `triax study FILE --out out [--runner r] [--jobs n] [--threads t] [--tasks ids] [--dry-run]
+/// [--set …]` (`Loaded::run`), the runner's jobs children of `exe`, a triax CLI.
+#[pyfunction]
+#[pyo3(signature = (file, sets, out, runner, exe, jobs, threads, backend, adapter, gpu_precision, only, dry_run))]
+#[allow(clippy::too_many_arguments)]
+fn study(
+    py: Python<'_>,
+    file: PathBuf,
+    sets: Vec<String>,
+    out: PathBuf,
+    runner: &str,
+    exe: PathBuf,
+    jobs: Option<usize>,
+    threads: usize,
+    backend: &str,
+    adapter: Option<String>,
+    gpu_precision: Option<&str>,
+    only: Option<String>,
+    dry_run: bool,
+) -> PyResult<()> {
+    let runner: triax::study::StudyRunner = ours(runner.parse().map_err(anyhow::Error::from))?;
+    let loaded = ours(triax::study::load_study(&file, &sets))?;
+    let how = triax::study::HowToRun {
+        runner,
+        jobs,
+        threads,
+        only: only.as_deref(),
+        dry_run,
+    };
+    let request = ours(request(backend, threads, adapter, gpu_precision))?;
+    signals::stoppable(py, || loaded.run(&out, &how, &exe, &request)).map_err(py_err)
+}
+
+/// DIR/study.csv through `triax::study::read_study`: each column as (name, unit, values), the
+/// values a numpy array (float64 or int64) or, for text, a list of str.
+#[pyfunction]
+fn read_study(py: Python<'_>, dir: PathBuf) -> PyResult<Vec<(String, String, Py<PyAny>)>> {
+    let table = ours(triax::study::read_study(&dir))?;
+    table
+        .fields
+        .into_iter()
+        .map(|f| {
+            let values = match f.column {
+                StudyColumn::Real(v) => PyArray1::from_vec(py, v).into_any().unbind(),
+                StudyColumn::Int(v) => PyArray1::from_vec(py, v).into_any().unbind(),
+                StudyColumn::Text(v) => v.into_pyobject(py)?.into_any().unbind(),
+            };
+            Ok((f.name, f.unit, values))
+        })
+        .collect()
+}
+
+/// Where the runs' progress goes (`triax::console::set_sink`): `callback(run, phase, fraction,
+/// step, detail)` for each tick (`phase` None: that run is over), called with the GIL from the
+/// engine's thread; None: nowhere (silent). Errors of the callback are reported as unraisable
+/// and the run goes on.
+#[pyfunction]
+#[pyo3(signature = (callback))]
+fn progress_to(callback: Option<Py<PyAny>>) {
+    let sink: triax::console::Sink = match callback {
+        None => Box::new(|_, _| {}),
+        Some(cb) => Box::new(move |run, tick| {
+            Python::attach(|py| {
+                let called = match tick {
+                    Some(t) => cb.call1(
+                        py,
+                        (run, t.phase.as_str(), t.fraction, t.step, t.detail.as_str()),
+                    ),
+                    None => cb.call1(py, (run, py.None(), py.None(), 0u64, "")),
+                };
+                if let Err(e) = called {
+                    e.write_unraisable(py, Some(cb.bind(py)));
+                }
+            })
+        }),
+    };
+    triax::console::set_sink(Some(sink));
+}
+
 #[pymodule]
 fn _triax(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(version, m)?)?;
@@ -303,6 +461,11 @@ fn _triax(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(shear, m)?)?;
     m.add_function(wrap_pyfunction!(load_sample, m)?)?;
     m.add_function(wrap_pyfunction!(read_run, m)?)?;
+    m.add_function(wrap_pyfunction!(paper, m)?)?;
+    m.add_function(wrap_pyfunction!(study, m)?)?;
+    m.add_function(wrap_pyfunction!(read_study, m)?)?;
+    m.add_function(wrap_pyfunction!(progress_to, m)?)?;
+    m.add_class::<experiment::Experiment>()?;
     m.add("COLUMNS", records::Row::COLUMNS.to_vec())?;
     Ok(())
 }

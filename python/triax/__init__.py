@@ -17,29 +17,39 @@ from __future__ import annotations
 
 import json
 import os
+import shutil
 import tomllib
+from collections import namedtuple
 from pathlib import Path
-from typing import Any, Dict, List, Optional, Union
+from typing import Any, Callable, Dict, List, Optional, Union
 
 import numpy as np
 
 from . import _triax
+from ._progress import set_progress
 from .errors import ConfigError, DeviceError, Interrupted, PhysicsError, TriaxError
 
 __all__ = [
     "Config",
     "ConfigError",
     "DeviceError",
+    "Experiment",
     "Interrupted",
+    "Paper",
     "PhysicsError",
+    "Row",
     "Run",
     "Sample",
     "TriaxError",
     "UNITS",
     "explain",
+    "paper",
     "prepare",
     "read_run",
+    "read_study",
+    "set_progress",
     "shear",
+    "study",
 ]
 
 __version__: str = _triax.version()
@@ -49,6 +59,7 @@ PathLike = Union[str, "os.PathLike[str]"]
 #: Units of the series columns (series.csv, SI) and of the columns added here.
 UNITS: Dict[str, str] = {
     "step": "-",
+    "stage": "-",
     "time": "s",
     "eps1": "-",
     "eps2": "-",
@@ -93,6 +104,7 @@ UNITS: Dict[str, str] = {
     "eps_q": "-",
     "phi_deg": "deg",
     "lode_deg": "deg",
+    "dilatancy_rate": "-",
 }
 
 
@@ -294,7 +306,8 @@ class Run:
     else a dict of numpy arrays; the columns of series.csv (SI, compression positive) plus each
     row's invariants as the summary computes them: ``p`` = (σ1+σ2+σ3)/3 (Pa), ``q`` =
     √(½[(σ1−σ2)² + (σ2−σ3)² + (σ3−σ1)²]) (Pa, σ1 − σ3 in CTC), ``q_over_p`` (–), ``eps_q`` (–),
-    ``phi_deg`` and ``lode_deg`` (degrees). ``summary``: summary.json as a
+    ``phi_deg`` and ``lode_deg`` (degrees), and ``dilatancy_rate``, Rowe's D = 1 − dεv/dε1 = 1 + ``di``
+    (–, NaN where ``di`` is). ``summary``: summary.json as a
     dict; ``outcome``: its status ("ok", "failed", "interrupted"; None while there is none).
     """
 
@@ -316,7 +329,7 @@ class Run:
     @property
     def arrays(self) -> Dict[str, np.ndarray]:
         """The series as numpy arrays, with the invariants (p, q, q_over_p, eps_q, phi_deg,
-        lode_deg) added."""
+        lode_deg) and dilatancy_rate added."""
         a = dict(self._arrays)
         a.update(self._invariants)
         return a
@@ -381,3 +394,315 @@ def read_run(dir: PathLike) -> Run:
     """The run in directory ``dir`` (written by the CLI or by ``shear``), read through triax's
     records (the one reader of run directories)."""
     return Run(dir)
+
+
+def _sets(cfg: Optional[Config], overrides: Dict[str, Any]) -> List[str]:
+    """``cfg``'s overrides and ``overrides`` (``section__key=value``) as ``--set`` arguments."""
+    return (cfg.sets if cfg is not None else []) + [
+        f"{k.replace('__', '.')}={_value_text(v)}" for k, v in overrides.items()
+    ]
+
+
+class Paper:
+    """What ``triax paper`` made in ``dir``: ``sample`` (the ``Sample`` it sheared), ``ctc`` and
+    ``psc`` (their ``Run``s, in dir/ctc and dir/psc), ``report`` (report.json as a dict: the
+    table, the conclusion checks with their verdicts, the figures' file names in ``dir``)."""
+
+    def __init__(self, dir: PathLike, sample: Sample, report: Dict[str, Any]) -> None:
+        self.dir = Path(dir)
+        self.sample = sample
+        self.ctc = Run(self.dir / "ctc")
+        self.psc = Run(self.dir / "psc")
+        self.report = report
+
+    @property
+    def checks(self) -> List[Dict[str, Any]]:
+        """The paper's conclusion checks, each with ``holds`` (bool) and what it measured."""
+        return list(self.report.get("checks", []))
+
+    def __repr__(self) -> str:
+        holds = sum(1 for c in self.checks if c.get("holds"))
+        return f"Paper({os.fspath(self.dir)!r}, {holds}/{len(self.checks)} checks hold)"
+
+
+def paper(
+    cfg: Optional[Config] = None,
+    *,
+    out: PathLike = "out/paper",
+    sample: Union[Sample, PathLike, None] = None,
+    backend: str = "auto",
+    threads: int = 0,
+    adapter: Optional[str] = None,
+    gpu_precision: Optional[str] = None,
+    resume: bool = False,
+    overwrite: bool = False,
+    **overrides: Any,
+) -> Paper:
+    """``triax paper``, the CLI's main job: prepare the sample (or shear ``sample``, a saved one,
+    whose ``[sample]`` and ``[prepare]`` are then the run's), CTC and PSC from it to
+    ``shear.max_axial_strain`` into out/ctc and out/psc, and the report (report.md, report.json,
+    figures 2–16 as PNG + SVG) in ``out``.
+
+    ``cfg``: the config (None: the built-in paper config); ``overrides``: more ``--set`` keys,
+    ``section__key=value`` (``sample__particles=1000``, ``shear__max_axial_strain="2%"``).
+    ``resume=True`` is ``--resume``: keep what is finished, continue what was checkpointed.
+    The engine arguments are ``prepare``'s. At the paper's size (8000 spheres, 10 %) this takes
+    minutes on a GPU and hours on a CPU; ``sample__particles=1000`` is a quick look.
+    """
+    file = None
+    if sample is not None:
+        file = os.fspath(sample.file if isinstance(sample, Sample) else sample)
+    report = _triax.paper(
+        None if cfg is None else cfg.path,
+        _sets(cfg, overrides),
+        os.fspath(out),
+        file,
+        *_common(backend, threads, adapter, gpu_precision),
+        resume,
+        overwrite,
+    )
+    used = Sample(file) if file is not None else Sample(Path(out) / "sample.bin")
+    return Paper(out, used, json.loads(report))
+
+
+def _cli(exe: Optional[PathLike]) -> str:
+    """The triax CLI a study's runner starts its jobs with: ``exe``, else TRIAX_BIN, else
+    ``triax`` on PATH."""
+    found = exe if exe is not None else os.environ.get("TRIAX_BIN") or shutil.which("triax")
+    if found is None or not Path(found).is_file():
+        raise ConfigError(
+            "a study runs its jobs as `triax study task …` processes, and no triax CLI was found"
+            + ("" if found is None else f" at {os.fspath(found)}")
+            + ": pass exe=, set TRIAX_BIN, or put `triax` on PATH (`cargo install --path .` in the"
+            " repository)"
+        )
+    return os.fspath(found)
+
+
+def study(
+    file: PathLike,
+    *,
+    out: PathLike,
+    runner: str = "local",
+    jobs: Optional[int] = None,
+    threads: int = 0,
+    backend: str = "auto",
+    adapter: Optional[str] = None,
+    gpu_precision: Optional[str] = None,
+    tasks: Optional[str] = None,
+    dry_run: bool = False,
+    exe: Optional[PathLike] = None,
+    **overrides: Any,
+):
+    """``triax study FILE --out OUT``: the study file's element tests, their plan in ``out``,
+    run here (``runner="local"``: ``jobs`` at a time, default one per core, one on a GPU;
+    ``threads`` each, 0 the cores shared out) or submitted to Slurm (``runner="slurm"``), then
+    collected into out/study.csv. Returns ``read_study(out)`` (None for Slurm or ``dry_run``).
+
+    ``tasks``: only these task ids (as in tasks.csv, ``"0-5,9"``); ``overrides``: ``--set`` keys on
+    the study's base (``shear__max_axial_strain="1%"``). The jobs are processes of the triax CLI
+    (``exe``, else TRIAX_BIN, else ``triax`` on PATH), as the CLI's own runner starts them; a
+    study run again keeps finished tasks and resumes checkpointed ones. Ctrl-C stops every job
+    at its checkpoint and raises ``Interrupted``.
+    """
+    _triax.study(
+        os.fspath(file),
+        _sets(None, overrides),
+        os.fspath(out),
+        runner,
+        _cli(exe),
+        jobs,
+        int(threads),
+        backend,
+        adapter,
+        gpu_precision,
+        tasks,
+        dry_run,
+    )
+    if dry_run or runner == "slurm":
+        return None
+    return read_study(out)
+
+
+def read_study(dir: PathLike):
+    """dir/study.csv (``triax study``'s table, one row per task) read through triax's study
+    module: a pandas DataFrame when pandas is importable (units in ``.attrs["units"]``), else a
+    dict of numpy arrays (text columns as lists).
+
+    Columns: ``task``, ``prep`` (ints), ``path``, ``overrides``, then one column per key the tasks
+    vary, typed as the key is (a pressure a float in Pa, a seed an int, a method a str), then
+    ``status`` and each run's headline (``peak_ratio``, ``phi_peak_deg`` …, NaN where a task has
+    no summary yet) and the accuracy columns (docs/studies.md).
+    """
+    fields = _triax.read_study(os.fspath(dir))
+    columns = {name: values for name, _, values in fields}
+    units = {name: unit for name, unit, _ in fields}
+    try:
+        import pandas as pd
+    except ImportError:
+        return columns
+    df = pd.DataFrame(columns)
+    df.attrs["units"] = units
+    return df
+
+
+#: The columns the invariants add to a series (``Run.series``, ``Row``).
+_INVARIANTS = ["p", "q", "q_over_p", "eps_q", "phi_deg", "lode_deg", "dilatancy_rate"]
+
+#: One series row of an ``Experiment``: the columns of series.csv (SI units, ``UNITS``) and the
+#: invariants ``Run.series`` adds (``row.q_over_p``, ``row.p`` in Pa …).
+Row = namedtuple("Row", list(_triax.COLUMNS) + _INVARIANTS)
+
+
+class Experiment:
+    """A shear advanced step by step from Python (YADE's PyRunner/doneHook without an engine loop),
+    on the crate's shear session: the run directory ``out`` is ``triax shear``'s (identity.json,
+    config.toml, series.csv as the rows come, summary.json at ``finish``), and an experiment
+    advanced in pieces along one path gives the rows of one ``shear`` call.
+
+    ``Experiment(sample, cfg, path="ctc", out="out/e")`` takes ``shear``'s arguments (``cfg``
+    None: the sample's own config; ``overrides`` as ``shear__key=value``). Then:
+
+    - ``advance(strain=Δε1)``: on along the current path by Δε1 (–; ε1 falls where the path
+      extends x1), ``advance()`` to the run's end; returns the rows taken (``Row``s);
+    - ``until(lambda row: row.q_over_p > 0.9)``: row by row until the predicate holds (that row
+      the last taken) or the run ends;
+    - ``set_path("cte")``: another stress path from the next servo interval, a new ``stage``
+      (``rate`` strain per step, ``confining`` Pa, ``b`` –: default the config's ``[shear]``);
+    - ``snapshot()``: the particles now as arrays (``Sample``'s names and units);
+    - ``checkpoint()``: on to the next restart boundary, a checkpoint there, the run ends
+      interrupted (resumable by ``shear(…, resume=True)`` or the CLI's ``--resume``);
+    - ``finish()``: the run ends at its newest row; returns its ``Run`` (summary written).
+
+    The run's steps are bounded as a shear's are: ``shear.max_axial_strain /
+    shear.strain_per_step`` steps in all, whatever the path (raise ``shear.max_axial_strain`` for
+    a long program). A row's dilatancy index ``di`` needs the rows after it: NaN in the rows
+    returned here, there in ``finish()``'s series. Ctrl-C during a call stops the run at its next
+    restart boundary with a checkpoint and raises ``Interrupted`` (a call that returns before a
+    boundary raises a plain KeyboardInterrupt, the experiment still open). As a context manager
+    it finishes on leaving.
+    """
+
+    def __init__(
+        self,
+        sample: Union[Sample, PathLike],
+        cfg: Optional[Config] = None,
+        *,
+        path: str,
+        out: PathLike,
+        backend: str = "auto",
+        threads: int = 0,
+        adapter: Optional[str] = None,
+        gpu_precision: Optional[str] = None,
+        overwrite: bool = False,
+        **overrides: Any,
+    ) -> None:
+        file = sample.file if isinstance(sample, Sample) else Path(sample)
+        self.dir = Path(out)
+        self.path = path
+        #: Every row taken so far.
+        self.rows: List[Row] = []
+        self._run: Optional[Run] = None
+        self._core = _triax.Experiment(
+            cfg is not None,
+            None if cfg is None else cfg.path,
+            _sets(cfg, overrides),
+            os.fspath(file),
+            path,
+            os.fspath(out),
+            *_common(backend, threads, adapter, gpu_precision),
+            overwrite,
+        )
+
+    def _take(self, d: Dict[str, Any]) -> List[Row]:
+        arrays = {**d["series"], **d["invariants"]}
+        columns = [arrays[k].tolist() for k in Row._fields]
+        rows = [Row(*values) for values in zip(*columns)]
+        self.rows.extend(rows)
+        return rows
+
+    def advance(self, strain: Optional[float] = None) -> List[Row]:
+        """On by Δε1 = ``strain`` (–) along the current path, to the first row at or past it (the
+        run's end, ``None``); the rows taken."""
+        if strain is not None and not float(strain) > 0:
+            raise ConfigError(
+                f"advance(strain={strain!r}): Δε1 is a positive fraction (0.001 is 0.1 %); the path"
+                " says which way ε1 goes (set_path)"
+            )
+        return self._take(self._core.advance(None if strain is None else float(strain)))
+
+    def until(self, predicate: Callable[[Row], bool]) -> List[Row]:
+        """Row by row until ``predicate(row)`` holds (that row the last taken) or the run ends;
+        the rows taken."""
+        taken: List[Row] = []
+        while True:
+            rows = self._take(self._core.next_row())
+            if not rows:
+                return taken
+            taken.extend(rows)
+            if predicate(rows[-1]):
+                return taken
+
+    def set_path(
+        self,
+        path: str,
+        *,
+        rate: Optional[float] = None,
+        confining: Optional[float] = None,
+        b: Optional[float] = None,
+    ) -> None:
+        """Go on along ``path`` ("ctc", "cte", "psc", "tc-p", "tt", "cv") from the next servo
+        interval, as a new stage (the rows' ``stage``): ``rate`` the driven axes' strain per step
+        (–, > 0: the path says which way), ``confining`` the confined axes' stress (Pa), ``b``
+        (–, for "tt"); each by default the config's ``[shear]``."""
+        self._core.set_path(path, rate, confining, b)
+        self.path = path
+
+    def snapshot(self) -> Dict[str, np.ndarray]:
+        """The particles now: ``positions`` (N×3, m), ``reduced_positions``, ``radii`` (m),
+        ``velocities`` (m/s, relative to the affine field), ``angular_velocities`` (rad/s),
+        ``contacts`` (M×2), ``tangential_forces`` (M×3, N, on i), ``cell`` (3, m)."""
+        d = dict(self._core.snapshot())
+        d["cell"] = np.asarray(d["cell"])
+        return d
+
+    def checkpoint(self) -> Run:
+        """Stop at the next restart boundary (every 20 000 steps) with a checkpoint, as Ctrl-C
+        stops a shear: the experiment ends there, its ``Run`` says "interrupted", and
+        ``shear(…, resume=True)`` or ``triax shear … --resume`` continues it to the bits of a run
+        never stopped. A run whose path was changed cannot be checkpointed yet (``ConfigError``;
+        it goes on): resumed, it would go on along its first path."""
+        if self._run is None:
+            self._core.checkpoint()
+            self._run = Run(self.dir)
+        return self._run
+
+    def finish(self) -> Run:
+        """End the run at its newest row (summary.json written); its ``Run``."""
+        if self._run is None:
+            self._core.finish()
+            self._run = Run(self.dir)
+        return self._run
+
+    @property
+    def series(self):
+        """The rows taken so far as a DataFrame (a dict of arrays without pandas)."""
+        arrays = {k: np.array([getattr(r, k) for r in self.rows]) for k in Row._fields}
+        try:
+            import pandas as pd
+        except ImportError:
+            return arrays
+        df = pd.DataFrame(arrays)
+        df.attrs["units"] = {k: UNITS[k] for k in df.columns}
+        return df
+
+    def __enter__(self) -> "Experiment":
+        return self
+
+    def __exit__(self, *exc: Any) -> None:
+        if exc[0] is None:
+            self.finish()
+
+    def __repr__(self) -> str:
+        at = self.rows[-1].eps1 if self.rows else 0.0
+        return f"Experiment({os.fspath(self.dir)!r}, path={self.path!r}, eps1={at:.5f})"

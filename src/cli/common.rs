@@ -90,7 +90,13 @@ impl Common {
     /// The engine every phase of the command uses: `auto` decided here, and said. A command
     /// calls it once and passes the result on (its study's children get `--backend cpu|gpu`).
     pub fn spec(&self) -> Result<EngineSpec> {
-        Ok(self.request(capped(self.threads.count))?.resolve(&log))
+        Ok(self.engine_request()?.resolve(&log))
+    }
+
+    /// What the flags ask for, not yet decided (a Slurm study decides at submission, for nodes
+    /// that are not this machine).
+    pub fn engine_request(&self) -> Result<EngineRequest> {
+        self.request(capped(self.threads.count))
     }
 }
 
@@ -168,9 +174,4 @@ pub fn load_config(path: Option<&Path>, sets: &[String]) -> Result<Config> {
 
 pub fn log_warnings(cfg: &Config) {
     triax::run::log_warnings("", cfg);
-}
-
-/// Warn where the shear's confining pressure is far from the pressure its sample was prepared at.
-pub fn warn_pressure(cfg: &Config, sample_pressure: f64) {
-    triax::run::log_pressure_warning("", cfg, sample_pressure);
 }

@@ -4,9 +4,7 @@ use super::common::Common;
 use anyhow::Result;
 use clap::{Args, Subcommand};
 use std::path::PathBuf;
-use triax::engine::Backend;
 use triax::error::{Class, ResultExt};
-use triax::run::log;
 use triax::study::{self, StudyRunner};
 
 pub const EXAMPLES: &str = "Examples:
@@ -101,40 +99,16 @@ impl StudyArgs {
             .ok_or_else(|| usage("triax study needs a study file (or `collect DIR`)"))?;
         let out = (self.out).ok_or_else(|| usage("triax study needs --out DIR"))?;
         let loaded = study::load_study(&file, &self.common.sets)?;
-        let only = self.tasks.as_deref();
-        match self.runner {
-            StudyRunner::Slurm => {
-                let common = &self.common;
-                let engine = study::SlurmEngine::decide(
-                    &loaded.file.slurm,
-                    common.backend,
-                    common.gpu_precision()?,
-                    common.adapter.clone(),
-                )?;
-                if common.threads.count > 0 {
-                    log(&format!(
-                        "study: warning: --threads {} is not used under --runner slurm: each task \
-                         runs slurm.cpus_per_task = {} threads",
-                        common.threads.count, loaded.file.slurm.cpus_per_task
-                    ));
-                }
-                loaded.begin(&out, only)?.submit(&engine, self.dry_run)
-            }
-            StudyRunner::Local => {
-                let common = &self.common;
-                let spec = common.spec()?;
-                if !self.dry_run {
-                    spec.preflight()?;
-                }
-                let local = study::Local::new(
-                    self.jobs,
-                    common.threads.count,
-                    &spec,
-                    spec.backend == Backend::Gpu,
-                );
-                loaded.begin(&out, only)?.run_here(&local, self.dry_run)
-            }
-        }
+        let how = study::HowToRun {
+            runner: self.runner,
+            jobs: self.jobs,
+            threads: self.common.threads.count,
+            only: self.tasks.as_deref(),
+            dry_run: self.dry_run,
+        };
+        // The runners' children are this triax.
+        let exe = std::env::current_exe()?;
+        loaded.run(&out, &how, &exe, &self.common.engine_request()?)
     }
 }
 
