@@ -13,7 +13,7 @@ pub const EXAMPLES: &str = "Examples:
   triax shear --sample out/paper/sample.bin --path psc --out out/psc --set shear.max_axial_strain=5%
   triax shear --sample tests/data/sample1000.bin --path tt --set shear.b=0.5 --out out/tt
   triax shear --sample tests/data/sample1000.bin --path ctc --out out/ctc --resume
-  triax shear configs/programs/k0.toml --sample tests/data/sample1000.bin --out out/k0";
+  triax shear --config configs/programs/k0.toml --sample tests/data/sample1000.bin --out out/k0";
 
 #[derive(Args)]
 pub struct ShearArgs {
