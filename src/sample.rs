@@ -56,14 +56,35 @@ impl SplitMix64 {
     }
 }
 
-/// The initial sparse sample: grid points of a cubic frame, random diameter class per sphere, at rest.
+/// The grid's points along each axis for `n` spheres in a cell of length ratios `aspect`: in
+/// proportion to them, at least `n` in all (a cube: the same count as before the key).
+fn grid_counts(n: usize, aspect: [f64; 3]) -> [usize; 3] {
+    let scale = (n as f64 / (aspect[0] * aspect[1] * aspect[2])).cbrt();
+    let counts = aspect.map(|a| ((scale * a).ceil() as usize).max(1));
+    // Only rounding leaves fewer points than spheres: one more along every axis.
+    match counts.iter().product::<usize>() < n {
+        true => counts.map(|c| c + 1),
+        false => counts,
+    }
+}
+
+/// The cell lengths of a grid of `counts` points at least `spacing` apart with length ratios
+/// exactly `aspect`.
+fn grid_lengths(counts: [usize; 3], aspect: [f64; 3], spacing: f64) -> [f64; 3] {
+    let unit = (0..3)
+        .map(|k| counts[k] as f64 * spacing / aspect[k])
+        .fold(0.0, f64::max);
+    aspect.map(|a| a * unit)
+}
+
+/// The initial sparse sample: grid points of a frame of length ratios `sample.aspect` (a cube by
+/// default), random diameter class per sphere, at rest.
 pub fn generate(cfg: &Config) -> State {
     let s = &cfg.sample;
     let n = s.particles;
-    let side = (n as f64).cbrt().ceil() as usize;
-    let side = if side.pow(3) < n { side + 1 } else { side };
-    let spacing = s.grid_spacing * s.d_max;
-    let length = side as f64 * spacing;
+    let aspect = [s.aspect[0], s.aspect[1], s.aspect[2]];
+    let counts = grid_counts(n, aspect);
+    let length = grid_lengths(counts, aspect, s.grid_spacing * s.d_max);
     let mut rng = SplitMix64::new(s.seed);
     let diameter = |class: u64| {
         if s.classes == 1 {
@@ -75,16 +96,15 @@ pub fn generate(cfg: &Config) -> State {
     let radius: Vec<f64> = (0..n)
         .map(|_| 0.5 * diameter(rng.below(s.classes as u64)))
         .collect();
+    let [_, n2, n3] = counts;
     let pos = (0..n)
         .map(|p| {
-            let (a, b, c) = (p / (side * side), (p / side) % side, p % side);
-            [a, b, c].map(|g| (g as f64 + 0.5) / side as f64)
+            let g = [p / (n2 * n3), (p / n3) % n2, p % n3];
+            [0, 1, 2].map(|k| (g[k] as f64 + 0.5) / counts[k] as f64)
         })
         .collect();
     State {
-        cell: Cell {
-            length: [length; 3],
-        },
+        cell: Cell { length },
         radius,
         pos,
         vel: vec![[0.0; 3]; n],
@@ -378,6 +398,63 @@ mod tests {
         assert_eq!(back.vel[3][0].to_bits(), (1.0f64 / 3.0).to_bits());
         assert_eq!(back.contacts.len(), 1);
         assert_eq!(back_cfg.to_toml(), cfg.to_toml());
+    }
+
+    /// A cell of aspect [2, 1, 1] is twice as long along x1 as along x2 and x3 to the bit, holds
+    /// every sphere on its own grid point and keeps the points the cube's spacing apart; the cube
+    /// is the grid it was before the key (20³ points for 8000 spheres, one more for 8001).
+    #[test]
+    fn an_aspect_stretches_the_grid_and_keeps_its_spacing() {
+        assert_eq!(grid_counts(8000, [1.0; 3]), [20; 3]);
+        assert_eq!(grid_counts(8001, [1.0; 3]), [21; 3]);
+        assert_eq!(grid_counts(1000, [2.0, 1.0, 1.0]), [16, 8, 8]);
+        let set =
+            |a: &str| Config::from_toml("", &["sample.particles=1000".into(), a.into()]).unwrap();
+        let cfg = set("sample.aspect=[2, 1, 1]");
+        let s = generate(&cfg);
+        let [l1, l2, l3] = s.cell.length;
+        assert_eq!((l1, l2), (2.0 * l3, l3));
+        let cube = generate(&set("sample.aspect=[1, 1, 1]"));
+        assert_eq!(
+            cube,
+            generate(&Config::from_toml("", &["sample.particles=1000".into()]).unwrap())
+        );
+        // The same spheres (one draw of sizes), on 16 × 8 × 8 points of the cube's spacing.
+        assert_eq!(s.radius, cube.radius);
+        let spacing = cfg.sample.grid_spacing * cfg.sample.d_max;
+        assert_eq!(l3, 8.0 * spacing);
+        let mut seen: Vec<[u64; 3]> = s
+            .pos
+            .iter()
+            .map(|p| {
+                assert!(p.iter().all(|x| (0.0..1.0).contains(x)), "{p:?}");
+                [0, 1, 2].map(|k| (p[k] * s.cell.length[k] / spacing - 0.5).round() as u64)
+            })
+            .collect();
+        seen.sort_unstable();
+        seen.dedup();
+        assert_eq!(seen.len(), 1000, "one sphere a grid point");
+        // Nothing touches: neighbours are a spacing (> d_max) apart along every axis.
+        assert!(spacing > cfg.sample.d_max);
+    }
+
+    #[test]
+    fn an_aspect_is_three_ratios_in_range_and_left_out_of_the_toml_at_the_cube() {
+        let err = |a: &str| Config::from_toml("", &[a.into()]).unwrap_err().to_string();
+        let e = err("sample.aspect=[2, 1]");
+        assert!(e.contains("sample.aspect") && e.contains("three"), "{e}");
+        let e = err("sample.aspect=[2, 1, 0]");
+        assert!(
+            e.contains("sample.aspect") && e.contains("[0.1, 10]"),
+            "{e}"
+        );
+        let e = err("sample.aspect=2");
+        assert!(e.contains("sample.aspect"), "{e}");
+        // A cube's config is the text it was before the key; another aspect reads back.
+        assert!(!Config::default().to_toml().contains("aspect"));
+        let c = Config::from_toml("", &["sample.aspect=[2, 1, 1]".into()]).unwrap();
+        assert_eq!(c.sample.aspect, [2.0, 1.0, 1.0]);
+        assert_eq!(Config::from_toml(&c.to_toml(), &[]).unwrap(), c);
     }
 
     #[test]

@@ -70,6 +70,15 @@ fn bad_input_is_exit_2() {
         &["--config", PAPER, "--set", "prepare.overshot=2"],
         "prepare.overshot",
     );
+    // A cell aspect is three ratios, each in its range.
+    prepare(
+        &["--config", PAPER, "--set", "sample.aspect=[2, 1]"],
+        "sample.aspect = [2.0, 1.0] must be three length ratios",
+    );
+    prepare(
+        &["--config", PAPER, "--set", "sample.aspect=[2, 1, 20]"],
+        "[0.1, 10]",
+    );
     let paper = d.join("paper");
     run([
         "paper",

@@ -8,9 +8,13 @@ use super::Config;
 use anyhow::{anyhow, Result};
 
 /// The built-in defaults as TOML, also those its TOML leaves out at their default
-/// (`prepare.friction`, the `material.rolling` keys); keys without a default are absent.
+/// (`sample.aspect`, `prepare.friction`, the `material.rolling` keys); keys without a default are
+/// absent.
 fn defaults() -> toml::Table {
     let mut t = toml::Table::try_from(Config::default()).expect("the defaults serialise");
+    if let Some(toml::Value::Table(s)) = t.get_mut("sample") {
+        s.insert("aspect".into(), super::CUBE.to_vec().into());
+    }
     if let Some(toml::Value::Table(p)) = t.get_mut("prepare") {
         p.insert(
             "friction".into(),

@@ -42,6 +42,18 @@ pub struct SampleConfig {
     pub classes: usize,
     /// Grid spacing of the initial sparse sample, in units of d_max (–): > 1 so nothing touches.
     pub grid_spacing: f64,
+    /// Initial cell length ratios L1 : L2 : L3 (–, three numbers in [0.1, 10]): [2, 1, 1] makes x1
+    /// twice x2 and x3, so that a sample compressed along x1 to 50 % is still within 1 : 2.
+    /// Default [1, 1, 1] (a cube, the paper's), left out of the TOML there, so that a cubic sample
+    /// embeds the text (and has the identity) it had before the key.
+    #[serde(skip_serializing_if = "is_cube")]
+    pub aspect: Vec<f64>,
+}
+
+/// The default `sample.aspect`: a cube.
+pub const CUBE: [f64; 3] = [1.0; 3];
+fn is_cube(v: &[f64]) -> bool {
+    v == CUBE
 }
 
 #[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
@@ -230,6 +242,7 @@ impl Default for SampleConfig {
             d_max: 4.5e-3,
             classes: 16,
             grid_spacing: 1.05,
+            aspect: CUBE.to_vec(),
         }
     }
 }
@@ -400,6 +413,9 @@ mod tests {
     fn schema() -> toml::Table {
         let mut t = toml::Table::try_from(Config::default()).unwrap();
         let section = |t: &mut toml::Table, s: &str| t[s].as_table_mut().unwrap().clone();
+        let mut sample = section(&mut t, "sample");
+        sample.insert("aspect".into(), CUBE.to_vec().into());
+        t.insert("sample".into(), sample.into());
         let mut prepare = section(&mut t, "prepare");
         prepare.insert("friction".into(), 0.0.into());
         t.insert("prepare".into(), prepare.into());
@@ -576,7 +592,7 @@ mod tests {
             ("run.servo_interval=4000000000", "[1, 1000] steps"),
             ("material.friction=30", "μ = tan 30° = 0.577"),
             ("shear.max_axial_strain=10", "did you mean 10 % = 0.1?"),
-            ("shear.max_axial_strain=0.5", "(0, 0.5)"),
+            ("shear.max_axial_strain=0.6", "(0, 0.6)"),
             (
                 "shear.max_axial_strian=0.1",
                 "did you mean shear.max_axial_strain?",

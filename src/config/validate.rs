@@ -84,21 +84,37 @@ fn sample(cfg: &Config) -> Result<()> {
         _ => (s.d_max.powi(4) - s.d_min.powi(4)) / (4.0 * (s.d_max - s.d_min)),
     };
     let per_sphere = std::f64::consts::PI / 6.0 * mean_d3 * 1.5;
-    let dense_cell = (s.particles as f64 * per_sphere).cbrt();
+    // The shortest side of the dense cell, the cube's times the smallest aspect over the mean.
+    let narrow = aspect(s)?;
+    let dense_cell = (s.particles as f64 * per_sphere).cbrt() * narrow;
     let shortest = 1.0 - cfg.shear.max_axial_strain.clamp(0.0, 0.99);
     let needed = crate::cell::MIN_CELL_OVER_DMAX * s.d_max / shortest;
     if dense_cell < needed {
         bail!(
-            "sample.particles = {} makes a cell about {:.2e} m wide once dense and sheared by shear.max_axial_strain = {}, less than {} largest diameters ({:.2e} m): periodic images would interact; use at least {} particles",
+            "sample.particles = {} makes a cell about {:.2e} m wide at its narrowest (sample.aspect = {:?}) once dense and sheared by shear.max_axial_strain = {}, less than {} largest diameters ({:.2e} m): periodic images would interact; use at least {} particles",
             s.particles,
             dense_cell * shortest,
+            s.aspect,
             cfg.shear.max_axial_strain,
             crate::cell::MIN_CELL_OVER_DMAX,
             crate::cell::MIN_CELL_OVER_DMAX * s.d_max,
-            (needed.powi(3) / per_sphere).ceil()
+            ((needed / narrow).powi(3) / per_sphere).ceil()
         );
     }
     Ok(())
+}
+
+/// Three cell length ratios (each in its range already): the shortest side over the side of the
+/// cube of the same volume.
+fn aspect(s: &crate::config::SampleConfig) -> Result<f64> {
+    let a = &s.aspect;
+    if a.len() != 3 {
+        bail!(
+            "sample.aspect = {a:?} must be three length ratios L1 : L2 : L3, e.g. [2, 1, 1] (each in [0.1, 10]; default [1, 1, 1], a cube)"
+        );
+    }
+    let mean = (a[0] * a[1] * a[2]).cbrt();
+    Ok(a.iter().copied().fold(f64::INFINITY, f64::min) / mean)
 }
 
 /// The skins (for the minimum image) and the time steps (against the stable limit).

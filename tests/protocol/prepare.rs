@@ -42,6 +42,47 @@ fn isotropic_compression_reaches_its_target_in_equilibrium() {
     assert_eq!(state.len(), 300);
 }
 
+/// A cell of aspect [2, 1, 1] is prepared to an isotropic stress with its ratios: the quench
+/// shrinks every side alike and the servo drives each side to the target on its own, by the
+/// fraction of a per cent it takes from jamming to 100 kPa.
+#[test]
+fn a_long_cell_is_prepared_isotropic_with_its_aspect() {
+    let sets = [
+        "sample.particles=1000".into(),
+        "sample.aspect=[2, 1, 1]".into(),
+    ];
+    let cfg = Config::from_toml("", &sets).unwrap();
+    let grid = sample::generate(&cfg);
+    let (state, info) = common::prepare_fresh(&cfg, &EngineSpec::cpu(2), &grid).unwrap();
+    let [l1, l2, l3] = state.cell.length;
+    eprintln!(
+        "L1/L2 {:.5} L1/L3 {:.5} L2/L3 {:.5}; stresses {:?}; e0 {:.4}",
+        l1 / l2,
+        l1 / l3,
+        l2 / l3,
+        info.stress,
+        info.e0
+    );
+    // Bar: each ratio within 1 % of the aspect's (the servo's strains after jamming are a
+    // fraction of a per cent: measured below).
+    for (ratio, want) in [(l1 / l2, 2.0), (l1 / l3, 2.0), (l2 / l3, 1.0)] {
+        assert!(
+            (ratio / want - 1.0).abs() < 0.01,
+            "ratio {ratio}, want {want}"
+        );
+    }
+    // Isotropic: every principal stress within the stop criterion of the cube's test (2× the
+    // tolerance after the hold), whichever side is the long one.
+    for s in info.stress {
+        assert!(
+            (s - 100e3).abs() / 100e3 <= 2.0 * cfg.prepare.stress_tolerance,
+            "stress {s}"
+        );
+    }
+    // The same dense random packing as in a cube (e0 0.557–0.562 at 1000 spheres, seeds 1–3).
+    assert!((info.e0 - 0.56).abs() < 0.015, "e0 = {}", info.e0);
+}
+
 #[test]
 fn same_seed_same_sample_and_other_seed_another() {
     let cfg = small_config(500);

@@ -1,5 +1,5 @@
 //! The `[sample]` section's keys: the particles, their sizes and where they start.
-use super::Kind::{Float, Int};
+use super::Kind::{Float, Floats, Int};
 use super::{above, closed, shown, shown_log, Key, I64_MAX};
 use crate::config::units::Quantity::{Length, Number};
 
@@ -75,6 +75,18 @@ pub(super) const KEYS: &[Key] = &[
         shown: shown("× d_max", 1.0),
         meaning: "Spacing of the initial sparse grid in largest diameters: above 1, so that no spheres touch.",
         source: "§3: \"equally spaced grid points\", \"very sparse\"",
+        example: None,
+    },
+    Key {
+        name: "sample.aspect",
+        kind: Floats,
+        quantity: Number,
+        unit: "–",
+        range: closed(0.1, 10.0),
+        label: "cell aspect",
+        shown: shown("–", 1.0),
+        meaning: "Initial cell length ratios L1 : L2 : L3, three numbers: [2, 1, 1] makes x1 twice x2 and x3, so that a sample compressed along x1 to 50 % stays within 1 : 2. The preparation keeps the ratios (its servo makes the stress isotropic, each length on its own).",
+        source: "not in the paper: a cube",
         example: None,
     },
 ];
