@@ -12,10 +12,13 @@ pub(super) fn defaults() -> toml::Table {
     table_of(&Config::default())
 }
 
-/// `cfg` as TOML, also the keys its TOML leaves out at their default (`prepare.friction`,
-/// `MaterialConfig::left_out`); keys without a value are absent.
+/// `cfg` as TOML, also the keys its TOML leaves out at their default (`sample.aspect`,
+/// `prepare.friction`, `MaterialConfig::left_out`); keys without a value are absent.
 fn table_of(cfg: &Config) -> toml::Table {
     let mut t = toml::Table::try_from(cfg).expect("a config serialises");
+    if let Some(toml::Value::Table(s)) = t.get_mut("sample") {
+        s.insert("aspect".into(), cfg.sample.aspect.clone().into());
+    }
     if let Some(toml::Value::Table(p)) = t.get_mut("prepare") {
         p.insert("friction".into(), toml::Value::Float(cfg.prepare.friction));
     }
