@@ -85,21 +85,35 @@ impl Command {
 }
 
 fn main() {
-    // Mesa's Vulkan drivers complain on stderr when probed without a runtime directory, although
-    // nothing is wrong; give them a private one.
-    if std::env::var_os("XDG_RUNTIME_DIR").is_none() {
-        let dir = std::env::temp_dir().join(format!("triax-runtime-{}", std::process::id()));
-        if std::fs::create_dir_all(&dir).is_ok() {
-            std::env::set_var("XDG_RUNTIME_DIR", &dir);
-        }
-    }
+    let runtime = private_runtime_dir();
     let cli = Cli::parse();
     triax::console::set_verbose(cli.verbose);
     if cli.command.checkpoints() {
         triax::stop::install();
     }
-    if let Err(e) = cli.command.run() {
-        eprintln!("triax: error: {e:#}");
-        std::process::exit(triax::error::class_of(&e).exit_code());
+    let code = match cli.command.run() {
+        Ok(()) => 0,
+        Err(e) => {
+            eprintln!("triax: error: {e:#}");
+            triax::error::class_of(&e).exit_code()
+        }
+    };
+    // Not left behind in /tmp: a study or a Slurm array runs triax thousands of times.
+    if let Some(dir) = runtime {
+        let _ = std::fs::remove_dir_all(dir);
     }
+    std::process::exit(code);
+}
+
+/// Mesa's Vulkan drivers complain on stderr when probed without a runtime directory, although
+/// nothing is wrong: without XDG_RUNTIME_DIR, a private one for this process (and its study
+/// children, which inherit it), removed at its end.
+fn private_runtime_dir() -> Option<std::path::PathBuf> {
+    if std::env::var_os("XDG_RUNTIME_DIR").is_some() {
+        return None;
+    }
+    let dir = std::env::temp_dir().join(format!("triax-runtime-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).ok()?;
+    std::env::set_var("XDG_RUNTIME_DIR", &dir);
+    Some(dir)
 }
