@@ -94,8 +94,15 @@ fn parse_set(set: &str) -> Result<(&str, toml::Value)> {
     Ok((key.trim(), value))
 }
 
-/// Set dotted `key` of `doc` to `value`, making its tables.
+/// Set dotted `key` of `doc` to `value`, making its tables. A program's stage lists are indexed
+/// by the stage's number as docs/programs.md counts them, from 1 (`program.stage.2.until.above`,
+/// `program.stage.3.stage.1.rate`).
 fn insert(doc: &mut toml::Table, key: &str, value: toml::Value) -> Result<()> {
+    insert_under(doc, "", key, value)
+}
+
+/// `insert` into the table `doc` at dotted `prefix`.
+fn insert_under(doc: &mut toml::Table, prefix: &str, key: &str, value: toml::Value) -> Result<()> {
     let (head, rest) = match key.split_once('.') {
         Some((h, r)) => (h, Some(r)),
         None => (key, None),
@@ -103,21 +110,73 @@ fn insert(doc: &mut toml::Table, key: &str, value: toml::Value) -> Result<()> {
     if head.is_empty() {
         bail!("'{key}' is no config key (`triax config` lists them)");
     }
-    match rest {
-        None => {
-            doc.insert(head.to_string(), value);
-        }
-        Some(rest) => {
-            let entry = doc
-                .entry(head.to_string())
-                .or_insert_with(|| toml::Value::Table(toml::Table::new()));
-            let toml::Value::Table(t) = entry else {
-                bail!("config key '{head}' is not a table");
-            };
-            insert(t, rest, value)?;
-        }
+    let name = match prefix {
+        "" => head.to_string(),
+        p => format!("{p}.{head}"),
+    };
+    let Some(rest) = rest else {
+        doc.insert(head.to_string(), value);
+        return Ok(());
+    };
+    if is_stage_list(&name) {
+        let stages = match doc.get_mut(head) {
+            Some(toml::Value::Array(stages)) => stages.as_mut_slice(),
+            None => &mut [],
+            Some(_) => bail!("config key '{name}' is not a list of stages"),
+        };
+        return insert_stage(stages, &name, rest, value);
     }
-    Ok(())
+    let entry = doc
+        .entry(head.to_string())
+        .or_insert_with(|| toml::Value::Table(toml::Table::new()));
+    let toml::Value::Table(t) = entry else {
+        bail!("config key '{head}' is not a table");
+    };
+    insert_under(t, &name, rest, value)
+}
+
+/// Whether dotted `name` is a program's list of stages (`program.stage`, or a group's
+/// `program.stage.3.stage`).
+fn is_stage_list(name: &str) -> bool {
+    name.starts_with("program.") && name.ends_with(".stage")
+}
+
+/// Set `rest` (`N` or `N.key…`, N counted from 1) of the stage list `stages` at dotted `name`.
+fn insert_stage(
+    stages: &mut [toml::Value],
+    name: &str,
+    rest: &str,
+    value: toml::Value,
+) -> Result<()> {
+    let (index, key) = match rest.split_once('.') {
+        Some((i, k)) => (i, Some(k)),
+        None => (rest, None),
+    };
+    let count = stages.len();
+    let n = index
+        .parse::<usize>()
+        .ok()
+        .filter(|n| (1..=count).contains(n));
+    let Some(n) = n else {
+        bail!(
+            "'{name}.{index}' names no stage: {name} has {count} stage{} (numbered from 1{})",
+            if count == 1 { "" } else { "s" },
+            if count == 0 {
+                "; the config has none to set"
+            } else {
+                ""
+            }
+        );
+    };
+    let stage = &mut stages[n - 1];
+    let Some(key) = key else {
+        *stage = value;
+        return Ok(());
+    };
+    let toml::Value::Table(t) = stage else {
+        bail!("'{name}.{n}' is not a stage table");
+    };
+    insert_under(t, &format!("{name}.{n}"), key, value)
 }
 
 /// Read every entry of `doc` (under dotted `prefix`) through its key in the key table: units to
@@ -256,6 +315,74 @@ mod tests {
         assert!(!err.contains("built-in"), "{err}");
         assert_eq!(err.matches("bad input").count(), 1, "{err}");
         std::fs::remove_dir_all(dir).unwrap();
+    }
+
+    /// A program of two stages and a group of one, as docs/programs.md writes it.
+    const PROGRAM: &str = r#"
+[[program.stage]]
+path = "ctc"
+until = { quantity = "q/p", above = 0.8 }
+[[program.stage]]
+path = "cte"
+until = { quantity = "q", below = 0.0 }
+[[program.stage]]
+repeat = 2
+[[program.stage.stage]]
+path = "ctc"
+until = { quantity = "q", above = 30e3 }
+"#;
+
+    #[test]
+    fn a_set_names_a_program_stage_by_its_number_from_one() {
+        let sets = |s: &[&str]| s.iter().map(|s| s.to_string()).collect::<Vec<_>>();
+        let cfg = Config::from_toml(
+            PROGRAM,
+            &sets(&[
+                "program.stage.2.until.below=-5e3",
+                "program.stage.1.rate=2e-6",
+                "program.stage.3.stage.1.until.above=40e3",
+                "program.stage.3.repeat=4",
+            ]),
+        )
+        .unwrap();
+        let stages = cfg.program.unwrap().stage;
+        assert_eq!(stages.len(), 3);
+        assert_eq!(stages[0].rate, Some(2e-6));
+        assert_eq!(stages[1].rate, None, "stage 2 is the second, not the first");
+        assert_eq!(stages[1].until.as_ref().unwrap().below, Some(-5e3));
+        assert_eq!(stages[0].until.as_ref().unwrap().above, Some(0.8));
+        assert_eq!(stages[2].repeat, Some(4));
+        assert_eq!(stages[2].stage[0].until.as_ref().unwrap().above, Some(40e3));
+        // 0, past the end, no number, and stages where the config has none: refused, naming the
+        // count.
+        let refused = |set: &str, text: &str| {
+            format!("{:#}", Config::from_toml(text, &sets(&[set])).unwrap_err())
+        };
+        for (set, says) in [
+            ("program.stage.0.rate=1e-6", "program.stage has 3 stages"),
+            ("program.stage.4.rate=1e-6", "program.stage has 3 stages"),
+            (
+                "program.stage.two.rate=1e-6",
+                "'program.stage.two' names no stage",
+            ),
+            (
+                "program.stage.3.stage.2.rate=1e-6",
+                "program.stage.3.stage has 1 stage ",
+            ),
+        ] {
+            let err = refused(set, PROGRAM);
+            assert!(err.contains(says), "{set}: {err}");
+        }
+        // A config without stages (here the built-in one): the command line's set is named.
+        let err = format!(
+            "{:#}",
+            Config::load(None, &sets(&["program.stage.1.rate=1e-6"])).unwrap_err()
+        );
+        assert!(
+            err.contains("--set program.stage.1.rate=1e-6")
+                && err.contains("program.stage has 0 stages"),
+            "{err}"
+        );
     }
 
     #[test]
