@@ -478,3 +478,45 @@ fn slurm_options_come_from_the_study_file_and_the_command_line() {
         "{err}"
     );
 }
+
+#[test]
+fn a_study_varies_a_program_stage_by_its_number_and_shares_one_sample() {
+    let d = TempDir::new("study-program-stage");
+    let program =
+        "[[program.stage]]\npath = \"ctc\"\nuntil = { quantity = \"q/p\", above = 0.3 }\n\
+        [[program.stage]]\npath = \"ctc\"\nuntil = { quantity = \"q/p\", above = 0.8 }\n";
+    std::fs::write(d.join("program.toml"), program).unwrap();
+    let study = |name: &str, values: &str| {
+        let file = d.join(format!("{name}.toml"));
+        let text = format!(
+            "base = \"program.toml\"\n[grid]\n\"program.stage.2.until.above\" = {values}\n"
+        );
+        std::fs::write(&file, text).unwrap();
+        let out = d.join(name);
+        (file.to_string_lossy().into_owned(), out)
+    };
+    let (file, out) = study("two", "[0.6, 0.9]");
+    let out_s = out.to_string_lossy().into_owned();
+    let (code, err) = triax_code(&study_args(&file, &out_s, &["--dry-run"]));
+    assert_eq!(code, 0, "{err}");
+    let plan = triax::study::read_plan(&out).unwrap();
+    let above = |t: &triax::study::Task| {
+        let cfg = triax::study::config_of(&plan.base, &t.overrides).unwrap();
+        let stages = cfg.program.unwrap().stage;
+        assert_eq!(stages.len(), 2, "the set replaces no stage");
+        let first = stages[0].until.as_ref().unwrap().above;
+        (first, stages[1].until.as_ref().unwrap().above)
+    };
+    let got: Vec<_> = plan.tasks.iter().map(above).collect();
+    assert_eq!(got, [(Some(0.3), Some(0.6)), (Some(0.3), Some(0.9))]);
+    // A program's stages change the shear, not the sample: one preparation for both.
+    assert_eq!(plan.preps.len(), 1, "{:?}", plan.preps);
+    assert!(plan.tasks.iter().all(|t| t.prep == 0));
+    // A stage the program does not have: exit 2 naming the count, before any plan is written.
+    let (file, out) = study("three", "[0.6]\n\"program.stage.3.rate\" = [1e-6]");
+    let out_s = out.to_string_lossy().into_owned();
+    let (code, err) = triax_code(&study_args(&file, &out_s, &["--dry-run"]));
+    assert_eq!(code, 2, "{err}");
+    assert!(err.contains("program.stage has 2 stages"), "{err}");
+    assert!(!out.join("tasks.csv").exists());
+}

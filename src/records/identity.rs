@@ -149,11 +149,11 @@ pub fn describe(differences: &[Difference]) -> String {
         .join("; ")
 }
 
-/// Keys that change a shear and not the sample it shears: `shear.*` and the shear's friction
-/// (the preparation's is `prepare.friction`). Two preparations that differ only in these make one
-/// sample.
+/// Keys that change a shear and not the sample it shears: `shear.*`, a loading program
+/// (`program.*`) and the shear's friction (the preparation's is `prepare.friction`). Two
+/// preparations that differ only in these make one sample.
 pub fn shear_only(key: &str) -> bool {
-    key.starts_with("shear.") || key == "material.friction"
+    key.starts_with("shear.") || key.starts_with("program.") || key == "material.friction"
 }
 
 /// The keys whose values differ between the configs `there` and `here`.
