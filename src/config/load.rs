@@ -353,6 +353,13 @@ until = { quantity = "q", above = 30e3 }
         assert_eq!(stages[0].until.as_ref().unwrap().above, Some(0.8));
         assert_eq!(stages[2].repeat, Some(4));
         assert_eq!(stages[2].stage[0].until.as_ref().unwrap().above, Some(40e3));
+        // A whole stage, as the docs write it.
+        let whole =
+            "program.stage.2={ path = \"cte\", until = { quantity = \"q\", below = -1e3 } }";
+        let cfg = Config::from_toml(PROGRAM, &sets(&[whole])).unwrap();
+        let stages = cfg.program.unwrap().stage;
+        assert_eq!(stages[1].until.as_ref().unwrap().below, Some(-1e3));
+        assert_eq!(stages.len(), 3);
         // 0, past the end, no number, and stages where the config has none: refused, naming the
         // count.
         let refused = |set: &str, text: &str| {
