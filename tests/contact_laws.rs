@@ -4,7 +4,7 @@
 //! feature) the GPU engine against the CPU's with Hertz–Mindlin and the dashpot.
 
 mod common;
-use common::{cpu, physics, ring, state};
+use common::{assert_ring_sticks_and_keeps_energy, cpu, energy_readings, physics, ring, state};
 use triax::config::MaterialConfig;
 use triax::contact::damping::DampingModel;
 use triax::contact::normal::NormalModel;
@@ -89,11 +89,19 @@ fn hertz_contact_time(v: f64) -> f64 {
     2.87 * (m_star * m_star / (r_star * e_star * e_star * v)).powf(0.2)
 }
 
+/// A head-on Hertzian impact at `v` (m/s), its dashpot calibrated to `restitution` (None: none),
+/// at a step of 1/2000 of the analytic contact time: (contact time, analytic contact time (s),
+/// restitution).
+fn hertz_impact(v: f64, restitution: Option<f64>) -> (f64, f64, f64) {
+    let t = hertz_contact_time(v);
+    let (time, e) = impact(hertz_mindlin(0.5, restitution), v, t / 2000.0);
+    (time, t, e)
+}
+
 #[test]
 fn a_hertzian_head_on_impact_lasts_the_analytic_contact_time_and_is_elastic() {
     for v in [0.1, 1.0] {
-        let t = hertz_contact_time(v);
-        let (time, e) = impact(hertz_mindlin(0.5, None), v, t / 2000.0);
+        let (time, t, e) = hertz_impact(v, None);
         eprintln!(
             "v {v} m/s: contact {time:.4e} s, analytic {t:.4e} s ({:+.2e}); restitution {e:.6}",
             time / t - 1.0
@@ -113,8 +121,7 @@ fn a_hertzian_head_on_impact_lasts_the_analytic_contact_time_and_is_elastic() {
 fn the_restitution_dashpot_gives_its_restitution_at_any_speed() {
     for want in [0.3, 0.7] {
         for v in [0.1, 1.0] {
-            let t = hertz_contact_time(v);
-            let (_, e) = impact(hertz_mindlin(0.5, Some(want)), v, t / 2000.0);
+            let (_, _, e) = hertz_impact(v, Some(want));
             eprintln!(
                 "e {want}, v {v} m/s: restitution {e:.5} ({:+.2e})",
                 e / want - 1.0
@@ -143,20 +150,8 @@ fn a_sticking_spinning_ring_with_mindlin_springs_keeps_its_energy() {
         &ring(R, 2.0e-7, 2.0e-3, 2.0),
         with_law(hertz_mindlin(0.5, None), 2.0e-8),
     );
-    let r: Vec<(f64, f64, u64, u64)> = (0..400)
-        .map(|_| {
-            e.advance(50, [0.0; 3]).unwrap();
-            let s = e.sums().unwrap();
-            let total = s.kinetic_energy + s.elastic_energy;
-            (total, s.kinetic_energy, s.n_contacts, s.n_sliding)
-        })
-        .collect();
-    assert!(
-        r.iter().all(|&(_, _, c, sl)| c == 4 && sl == 0),
-        "the ring must stay closed and stick"
-    );
-    let (e0, kinetic0) = (r[0].0, r[0].1);
-    let drift = r.iter().map(|&(e, ..)| (e - e0).abs()).fold(0.0, f64::max);
+    let r = energy_readings(&mut e, 400);
+    let (drift, kinetic0) = assert_ring_sticks_and_keeps_energy(&r);
     let spring = e
         .state()
         .unwrap()
@@ -165,15 +160,10 @@ fn a_sticking_spinning_ring_with_mindlin_springs_keeps_its_energy() {
         .map(|c| norm(c.ft))
         .fold(0.0, f64::max);
     eprintln!(
-        "energy {e0:e} J, kinetic {kinetic0:e} J, largest change {drift:e} J ({:.2e} of the kinetic); a spring at the end {spring:e} N",
+        "{:.2e} of the kinetic energy; a spring at the end {spring:e} N",
         drift / kinetic0
     );
     assert!(spring > 0.0, "the springs must be loaded");
-    assert!(
-        drift < 1e-2 * kinetic0,
-        "energy drift {:e} of the kinetic energy",
-        drift / kinetic0
-    );
 }
 
 #[test]

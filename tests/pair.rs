@@ -5,42 +5,18 @@
 //! tangential springs) must hold to the integrator's accuracy.
 
 mod common;
-use common::{cpu, physics, ring, state};
+use common::{assert_ring_sticks_and_keeps_energy, cpu, energy_readings, physics, ring, state};
 use triax::engine::Engine;
 
 const R: f64 = 2.0e-3;
 
-/// Per reading (every 50 steps): total energy, kinetic energy, contacts, sliding contacts.
-fn readings(friction: f64, count: usize) -> Vec<(f64, f64, u64, u64)> {
-    let s = ring(R, 2.0e-7, 2.0e-3, 2.0);
-    let mut e = cpu(&s, physics(friction, 0.0, 2.0e-8));
-    (0..count)
-        .map(|_| {
-            e.advance(50, [0.0; 3]).unwrap();
-            let s = e.sums().unwrap();
-            let total = s.kinetic_energy + s.elastic_energy;
-            (total, s.kinetic_energy, s.n_contacts, s.n_sliding)
-        })
-        .collect()
-}
-
 #[test]
 fn a_sticking_spinning_ring_conserves_energy_through_its_tangential_springs() {
-    let r = readings(0.5, 400);
-    assert!(
-        r.iter().all(|&(_, _, c, sl)| c == 4 && sl == 0),
-        "the ring must stay closed and stick"
-    );
-    let (e0, kinetic0) = (r[0].0, r[0].1);
-    let drift = r.iter().map(|&(e, ..)| (e - e0).abs()).fold(0.0, f64::max);
-    // The kinetic energy (translation and spin) is what the tangential springs exchange. Measured:
-    // the largest change is 4.9e-3 of it (leapfrog at 2e-8 s); the bar is twice that.
-    eprintln!("energy {e0:e} J, kinetic {kinetic0:e} J, largest change {drift:e} J");
-    assert!(
-        drift < 1e-2 * kinetic0,
-        "energy drift {:e} of the kinetic energy",
-        drift / kinetic0
-    );
+    let s = ring(R, 2.0e-7, 2.0e-3, 2.0);
+    let r = energy_readings(&mut cpu(&s, physics(0.5, 0.0, 2.0e-8)), 400);
+    // Measured: the largest change is 4.9e-3 of the kinetic energy (leapfrog at 2e-8 s); the bar
+    // is twice that.
+    assert_ring_sticks_and_keeps_energy(&r);
 }
 
 #[test]

@@ -23,6 +23,14 @@ fn ctc_args(out: &Path, extra: &[&str]) -> Vec<String> {
     cli::ctc_of_sample1000(out, &threads)
 }
 
+/// `triax ARGS` spawned, once its log has said `line`: the child and the rest of its log.
+fn spawn_until(args: Vec<String>, line: &str) -> (Child, Log) {
+    let mut child = cli::spawn(args);
+    let mut log = Log::of(&mut child);
+    log.wait_for_line(line);
+    (child, log)
+}
+
 /// The digest of a series.csv's paper columns (`records::paper_columns_csv`), as the golden
 /// data holds it.
 fn paper_digest(path: &Path) -> String {
@@ -62,9 +70,10 @@ fn a_locked_shear_refuses_a_second_run_at_once() {
     // naming the holder.
     let d = tmp("lock");
     let out = d.join("ctc");
-    let mut child = cli::spawn(ctc_args(&out, &["--set", "shear.max_axial_strain=0.4"]));
-    let mut started = Log::of(&mut child);
-    started.wait_for_line("spheres on cpu");
+    let (child, started) = spawn_until(
+        ctc_args(&out, &["--set", "shear.max_axial_strain=0.4"]),
+        "spheres on cpu",
+    );
     let t = Instant::now();
     let mut psc = ctc_args(&out, &[]);
     let at = psc.iter().position(|a| a == "ctc").unwrap();
@@ -93,9 +102,7 @@ fn sigterm_checkpoints_a_shear_and_resume_continues_it_byte_identically() {
     // run byte for byte, and the rows it wrote before the stop are the golden's first.
     let d = tmp("term");
     let out = d.join("ctc");
-    let mut child = cli::spawn(ctc_args(&out, &[]));
-    let mut started = Log::of(&mut child);
-    started.wait_for_line("spheres on cpu");
+    let (child, started) = spawn_until(ctc_args(&out, &[]), "spheres on cpu");
     let (code, err, took) = answer(child, started, libc::SIGTERM);
     assert_eq!(code, 5, "an interrupted run exits 5: {err}");
     assert!(took < ANSWER, "answered after {took:?}");
@@ -120,12 +127,10 @@ fn sigterm_checkpoints_a_shear_and_resume_continues_it_byte_identically() {
 fn a_second_signal_ends_the_run_at_once() {
     let d = tmp("twice");
     let out = d.join("ctc");
-    let mut child = cli::spawn(ctc_args(&out, &[]));
     // Both signals once the shear is under way and long before its first restart boundary (step
     // 20 000, 1.6 s of this run on the development machine), where the first signal alone would
     // end the run (exit 5): the shear logs its engine as it starts stepping.
-    let mut started = Log::of(&mut child);
-    started.wait_for_line("spheres on cpu");
+    let (child, started) = spawn_until(ctc_args(&out, &[]), "spheres on cpu");
     signal(&child, libc::SIGINT);
     // The second only once the first is delivered: two sent while one is pending are one.
     cli::wait_for("the first SIGINT delivered", || {
@@ -166,32 +171,15 @@ fn golden_digest_of(path: &str) -> String {
 #[test]
 fn sigterm_into_a_preparation_checkpoints_and_resumes_to_the_same_sample() {
     let d = tmp("prep");
-    let args = |out: &Path, extra: &[&str]| -> Vec<String> {
-        let mut a: Vec<String> = ["prepare", &format!("{ROOT}/configs/paper.toml")]
-            .iter()
-            .map(|s| s.to_string())
-            .collect();
-        a.extend(
-            [
-                "--set",
-                "sample.particles=1000",
-                "--backend",
-                "cpu",
-                "--out",
-            ]
-            .map(String::from),
-        );
-        a.push(out.to_string_lossy().into_owned());
-        a.extend(extra.iter().map(|s| s.to_string()));
-        a
+    let args = |out: &Path, extra: &[&str]| {
+        let sets = ["--set", "sample.particles=1000", "--backend", "cpu"];
+        cli::prepare_of(out, &[&sets[..], extra].concat())
     };
     let (whole, cut) = (d.join("whole.bin"), d.join("cut.bin"));
     cli::run(args(&whole, &[])).expect_ok();
     // Signalled once its stages are under way (at least 20 000 steps before it would finish: the
     // rest of the stages and the hold), not after a fixed time, which a faster build outruns.
-    let mut child = cli::spawn(args(&cut, &[]));
-    let mut stages = Log::of(&mut child);
-    stages.wait_for_line("relaxed at the quench's cell");
+    let (child, stages) = spawn_until(args(&cut, &[]), "relaxed at the quench's cell");
     signal(&child, libc::SIGTERM);
     let cli::Run {
         code, stderr: err, ..
@@ -228,9 +216,7 @@ fn sigterm_into_the_paper_stops_both_shears_and_resume_finishes_them_identically
         a
     };
     // Signalled once both shears are stepping (each five restart boundaries before its end).
-    let mut child = cli::spawn(args(&[]));
-    let mut started = Log::of(&mut child);
-    started.wait_for_line("spheres on cpu");
+    let (child, mut started) = spawn_until(args(&[]), "spheres on cpu");
     started.wait_for_line("spheres on cpu");
     let (code, err, took) = answer(child, started, libc::SIGTERM);
     assert_eq!(code, 5, "{err}");
@@ -253,12 +239,8 @@ fn sigterm_into_a_slow_quench_is_answered_at_its_boundary_and_resumes_to_the_sam
     // At prepare.compression_rate = 2e-6 the quench alone is 1.5e5 steps (7 restart boundaries);
     // before the quench had boundaries, a stop waited for its end.
     let d = tmp("quench");
-    let args = |out: &Path, extra: &[&str]| -> Vec<String> {
-        let mut a: Vec<String> = ["prepare", &format!("{ROOT}/configs/paper.toml")]
-            .iter()
-            .map(|s| s.to_string())
-            .collect();
-        for s in [
+    let args = |out: &Path, extra: &[&str]| {
+        let sets = [
             "--set",
             "sample.particles=1000",
             "--set",
@@ -267,20 +249,13 @@ fn sigterm_into_a_slow_quench_is_answered_at_its_boundary_and_resumes_to_the_sam
             "cpu",
             "--threads",
             "1",
-            "--out",
-        ] {
-            a.push(s.into());
-        }
-        a.push(out.to_string_lossy().into_owned());
-        a.extend(extra.iter().map(|s| s.to_string()));
-        a
+        ];
+        cli::prepare_of(out, &[&sets[..], extra].concat())
     };
     let (whole, cut) = (d.join("whole.bin"), d.join("cut.bin"));
     cli::run(args(&whole, &[])).expect_ok();
     // The quench logs its engine as it starts.
-    let mut child = cli::spawn(args(&cut, &[]));
-    let mut started = Log::of(&mut child);
-    started.wait_for_line("spheres on cpu");
+    let (child, started) = spawn_until(args(&cut, &[]), "spheres on cpu");
     let (code, err, took) = answer(child, started, libc::SIGTERM);
     assert_eq!(code, 5, "{err}");
     assert!(took < ANSWER, "answered after {took:?}");

@@ -31,6 +31,22 @@ fn study_args<'a>(file: &'a str, out: &'a str, extra: &[&'a str]) -> Vec<&'a str
     a
 }
 
+/// `triax study FILE --out OUT EXTRA… QUICK…`, asserted to succeed: (its arguments, stdout,
+/// stderr).
+fn run_study<'a>(file: &'a str, out: &'a str, extra: &[&'a str]) -> (Vec<&'a str>, String, String) {
+    let args = study_args(file, out, extra);
+    let (ok, stdout, err) = triax(&args);
+    assert!(ok, "{err}");
+    (args, stdout, err)
+}
+
+/// `triax study collect OUT`, asserted to succeed: its stdout.
+fn collect(out: &std::path::Path) -> String {
+    let (ok, stdout, err) = triax(&["study", "collect", out.to_str().unwrap()]);
+    assert!(ok, "{stdout}{err}");
+    stdout
+}
+
 #[test]
 fn a_local_study_runs_skips_what_is_done_and_collects() {
     let (d, file, out_s) = study_dir(
@@ -38,9 +54,7 @@ fn a_local_study_runs_skips_what_is_done_and_collects() {
         "name = \"tiny\"\n[grid]\npath = [\"ctc\", \"psc\"]\n\"shear.strain_per_step\" = [2e-7, 4e-7]\n",
     );
     let out = PathBuf::from(&out_s);
-    let args = study_args(&file, &out_s, &["--backend", "cpu"]);
-    let (ok, stdout, err) = triax(&args);
-    assert!(ok, "{err}");
+    let (args, stdout, err) = run_study(&file, &out_s, &["--backend", "cpu"]);
     assert!(stdout.contains("4 of 4 tasks finished"), "{stdout}");
     // One preparation shared by the four shears (the strain rate is a shear key).
     assert!(err.contains("4 tasks from 1 preparations"), "{err}");
@@ -97,8 +111,8 @@ fn a_local_study_runs_skips_what_is_done_and_collects() {
     let mut other = args.clone();
     other.extend(["--set", "sample.seed=9"]);
     cli::run(&other).expect_code(2);
-    let (ok, stdout, _) = triax(&["study", "collect", out.to_str().unwrap()]);
-    assert!(ok && stdout.contains("4 of 4"), "{stdout}");
+    let stdout = collect(&out);
+    assert!(stdout.contains("4 of 4"), "{stdout}");
 
     // A summary cut in half is named, marked corrupt, and collect exits 1; the study redoes it.
     let summary = out.join("runs/t0002/summary.json");
@@ -116,9 +130,7 @@ fn a_local_study_runs_skips_what_is_done_and_collects() {
     // The Slurm runner's dry run writes the scripts and prints the two submissions.
     let slurm = d.join("slurm");
     let slurm_s = slurm.to_string_lossy().into_owned();
-    let a = study_args(&file, &slurm_s, &["--runner", "slurm", "--dry-run"]);
-    let (ok, stdout, err) = triax(&a);
-    assert!(ok, "{err}");
+    let (_, stdout, _) = run_study(&file, &slurm_s, &["--runner", "slurm", "--dry-run"]);
     assert!(stdout.contains("sbatch --parsable") && stdout.contains("--dependency=afterok:"));
     let script = std::fs::read_to_string(slurm.join("study.sbatch")).unwrap();
     assert!(script.contains("#SBATCH --array=0-3%16"), "{script}");
@@ -195,9 +207,7 @@ fn a_slurm_study_runs_as_two_dependent_job_arrays() {
         "name = \"ci\"\n[grid]\npath = [\"ctc\", \"psc\"]\n\"sample.seed\" = [1, 2]\n[slurm]\ncpus_per_task = 1\n",
     );
     let out = PathBuf::from(&out_s);
-    let args = study_args(&file, &out_s, &["--runner", "slurm"]);
-    let (ok, stdout, err) = triax(&args);
-    assert!(ok, "{err}");
+    let (_, stdout, _) = run_study(&file, &out_s, &["--runner", "slurm"]);
     // "... as job 9 and tasks as job 10; ..."
     let words: Vec<&str> = stdout.split_whitespace().collect();
     let jobs: Vec<String> = words
@@ -213,8 +223,8 @@ fn a_slurm_study_runs_as_two_dependent_job_arrays() {
             .unwrap();
         String::from_utf8_lossy(&q.stdout).trim().is_empty()
     });
-    let (ok, stdout, _) = triax(&["study", "collect", out.to_str().unwrap()]);
-    assert!(ok && stdout.contains("4 of 4 tasks finished"), "{stdout}");
+    let stdout = collect(&out);
+    assert!(stdout.contains("4 of 4 tasks finished"), "{stdout}");
     assert_eq!(
         std::fs::read_to_string(out.join("study.csv"))
             .unwrap()
@@ -430,21 +440,26 @@ fn slurm_options_come_from_the_study_file_and_the_command_line() {
         "study-slurm-keys",
         "[grid]\npath = [\"ctc\"]\n[slurm]\nmem = \"4G\"\nsetup = [\"module load cuda/12\"]\n",
     );
-    let (ok, stdout, err) = triax(&[
-        "study",
-        &file,
-        "--out",
-        &out,
-        "--runner",
-        "slurm",
-        "--dry-run",
-        "--set",
+    // `triax study FILE --out OUT --runner slurm --dry-run --set SET…`.
+    let dry_run = |sets: &[&str]| {
+        let mut a = vec![
+            "study",
+            &file,
+            "--out",
+            &out,
+            "--runner",
+            "slurm",
+            "--dry-run",
+        ];
+        for set in sets {
+            a.extend(["--set", set]);
+        }
+        triax(&a)
+    };
+    let (ok, stdout, err) = dry_run(&[
         "slurm.account=geo",
-        "--set",
         "slurm.qos=long",
-        "--set",
         "slurm.time=08:00:00",
-        "--set",
         "sample.particles=125",
     ]);
     assert!(ok, "{err}");
@@ -461,17 +476,7 @@ fn slurm_options_come_from_the_study_file_and_the_command_line() {
             assert!(text.contains(line), "{script}: {line} in\n{text}");
         }
     }
-    let (ok, _, err) = triax(&[
-        "study",
-        &file,
-        "--out",
-        &out,
-        "--runner",
-        "slurm",
-        "--dry-run",
-        "--set",
-        "slurm.acount=geo",
-    ]);
+    let (ok, _, err) = dry_run(&["slurm.acount=geo"]);
     assert!(!ok);
     assert!(
         err.contains("slurm.acount=geo") && err.contains("the [slurm] keys: cpus_per_task"),

@@ -5,10 +5,8 @@ use anyhow::Result;
 use clap::Args;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
-use triax::config::Config;
-use triax::engine::EngineSpec;
 use triax::records;
-use triax::run::{Earlier, Resume, VtkArgs};
+use triax::run::Resume;
 
 pub const EXAMPLES: &str = "Examples:
   triax paper --out out/paper                 the paper: 8000 spheres, CTC and PSC to 10 %
@@ -52,29 +50,18 @@ impl PaperArgs {
         };
         let earlier = self.replace.earlier(resume);
         let spec = self.common.spec()?;
-        paper(&cfg, &spec, &self.out, self.sample.as_deref(), earlier, vtk)
+        let start = Instant::now();
+        let out = &self.out;
+        let done = triax::run::paper(&cfg, &spec, out, self.sample.as_deref(), earlier, vtk)?;
+        print_paper(done.info.as_ref(), &done.sample.state, &done.summaries);
+        print_report(&done.report, out);
+        println!(
+            "  total wall time {:.1} s; outputs in {}",
+            start.elapsed().as_secs_f64(),
+            out.display()
+        );
+        Ok(())
     }
-}
-
-/// The paper into `out` (`run::paper`), and what it gave.
-fn paper(
-    cfg: &Config,
-    spec: &EngineSpec,
-    out: &Path,
-    given: Option<&Path>,
-    earlier: Earlier,
-    vtk: Option<VtkArgs>,
-) -> Result<()> {
-    let start = Instant::now();
-    let done = triax::run::paper(cfg, spec, out, given, earlier, vtk)?;
-    print_paper(done.info.as_ref(), &done.sample.state, &done.summaries);
-    print_report(&done.report, out);
-    println!(
-        "  total wall time {:.1} s; outputs in {}",
-        start.elapsed().as_secs_f64(),
-        out.display()
-    );
-    Ok(())
 }
 
 /// What the report of the paper in `out` says.

@@ -9,7 +9,7 @@ pub mod gpu;
 use triax::cell::Cell;
 use triax::contact::ContactLaw;
 use triax::engine::cpu::CpuEngine;
-use triax::engine::{Physics, State};
+use triax::engine::{Engine, Physics, State};
 use triax::sample::SplitMix64;
 
 pub fn physics(friction: f64, damping: f64, dt: f64) -> Physics {
@@ -87,6 +87,38 @@ pub fn sample1000() -> triax::sample::SampleFile {
 
 pub fn cpu(state: &State, phys: Physics) -> CpuEngine {
     CpuEngine::new(state, phys, 1).expect("engine")
+}
+
+/// `count` readings of `e`, one every 50 steps: (total energy, kinetic energy, contacts, sliding
+/// contacts).
+pub fn energy_readings(e: &mut CpuEngine, count: usize) -> Vec<(f64, f64, u64, u64)> {
+    (0..count)
+        .map(|_| {
+            e.advance(50, [0.0; 3]).unwrap();
+            let s = e.sums().unwrap();
+            let total = s.kinetic_energy + s.elastic_energy;
+            (total, s.kinetic_energy, s.n_contacts, s.n_sliding)
+        })
+        .collect()
+}
+
+/// The spinning ring of [`ring`] read by [`energy_readings`] stayed closed and stuck, and its
+/// total energy within 1 % of its first kinetic energy (translation and spin: what the tangential
+/// springs exchange): (largest change of the total, first kinetic energy) (J).
+pub fn assert_ring_sticks_and_keeps_energy(r: &[(f64, f64, u64, u64)]) -> (f64, f64) {
+    assert!(
+        r.iter().all(|&(_, _, c, sl)| c == 4 && sl == 0),
+        "the ring must stay closed and stick"
+    );
+    let (e0, kinetic0) = (r[0].0, r[0].1);
+    let drift = r.iter().map(|&(e, ..)| (e - e0).abs()).fold(0.0, f64::max);
+    eprintln!("energy {e0:e} J, kinetic {kinetic0:e} J, largest change {drift:e} J");
+    assert!(
+        drift < 1e-2 * kinetic0,
+        "energy drift {:e} of the kinetic energy",
+        drift / kinetic0
+    );
+    (drift, kinetic0)
 }
 
 pub fn mass(phys: &Physics, r: f64) -> f64 {

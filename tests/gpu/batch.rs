@@ -38,6 +38,18 @@ fn alone_run(state: &State, phys: Physics, rates: &[[f64; 3]]) -> (Vec<String>, 
     (out, e.state().unwrap(), e.counters().replays)
 }
 
+/// Ten steps of the batch `g` at `rates` (one per system): each system's full reading as `bits`,
+/// None for a stopped one.
+fn batch_interval(g: &mut GpuEngine, rates: &[[f64; 3]]) -> Vec<Option<String>> {
+    use triax::engine::Batch;
+    Batch::advance(g, 10, rates).unwrap();
+    Batch::request_sums(g, Want::Full).unwrap();
+    let got = Batch::take_sums(g).unwrap();
+    got.iter()
+        .map(|r| r.as_ref().map(|(s, _)| bits(s)))
+        .collect()
+}
+
 #[test]
 fn gpu_batched_systems_run_bit_for_bit_as_alone() {
     use triax::engine::Batch;
@@ -81,20 +93,10 @@ fn gpu_batched_systems_run_bit_for_bit_as_alone() {
         if k == stop_b {
             g.set_active(1, false);
         }
-        Batch::advance(&mut g, 10, &[ra[k], rb[k]]).unwrap();
-        Batch::request_sums(&mut g, Want::Full).unwrap();
-        let got = Batch::take_sums(&mut g).unwrap();
-        assert_eq!(
-            bits(&got[0].as_ref().unwrap().0),
-            want_a[k],
-            "system 0, interval {k}"
-        );
+        let got = batch_interval(&mut g, &[ra[k], rb[k]]);
+        assert_eq!(got[0].as_ref(), Some(&want_a[k]), "system 0, interval {k}");
         if k < stop_b {
-            assert_eq!(
-                bits(&got[1].as_ref().unwrap().0),
-                want_b[k],
-                "system 1, interval {k}"
-            );
+            assert_eq!(got[1].as_ref(), Some(&want_b[k]), "system 1, interval {k}");
         } else {
             assert!(got[1].is_none(), "a stopped system reads None");
         }
@@ -149,19 +151,9 @@ fn gpu_an_overflow_in_one_system_leaves_the_other_exact() {
     .unwrap();
     let cap0 = g.capacity();
     for k in 0..steps / 10 {
-        Batch::advance(&mut g, 10, &[r0[k], rs[k]]).unwrap();
-        Batch::request_sums(&mut g, Want::Full).unwrap();
-        let got = Batch::take_sums(&mut g).unwrap();
-        assert_eq!(
-            bits(&got[0].as_ref().unwrap().0),
-            want_still[k],
-            "still, interval {k}"
-        );
-        assert_eq!(
-            bits(&got[1].as_ref().unwrap().0),
-            want_sq[k],
-            "squeezed, interval {k}"
-        );
+        let got = batch_interval(&mut g, &[r0[k], rs[k]]);
+        assert_eq!(got[0].as_ref(), Some(&want_still[k]), "still, interval {k}");
+        assert_eq!(got[1].as_ref(), Some(&want_sq[k]), "squeezed, interval {k}");
     }
     assert!(g.capacity() > cap0, "the scenario must overflow the list");
     assert_eq!(Batch::state(&mut g, 1).unwrap().pos, end_sq.pos);
@@ -203,17 +195,15 @@ fn gpu_a_replay_in_a_sparse_system_leaves_a_denser_one_exact() {
         GpuEngine::new_batch_in(&[&sparse, &dense], &[phys; 2], Some(&name), 2, precision())
             .unwrap();
     for k in 0..intervals {
-        Batch::advance(&mut g, 10, &[r0[k], r0[k]]).unwrap();
-        Batch::request_sums(&mut g, Want::Full).unwrap();
-        let got = Batch::take_sums(&mut g).unwrap();
+        let got = batch_interval(&mut g, &[r0[k], r0[k]]);
         assert_eq!(
-            bits(&got[0].as_ref().unwrap().0),
-            want_s[k],
+            got[0].as_ref(),
+            Some(&want_s[k]),
             "sparse system, interval {k}"
         );
         assert_eq!(
-            bits(&got[1].as_ref().unwrap().0),
-            want_d[k],
+            got[1].as_ref(),
+            Some(&want_d[k]),
             "dense system, interval {k}"
         );
     }

@@ -43,6 +43,15 @@ fn alone(path: StressPath, strain: f64) -> (Vec<u8>, records::Summary) {
     out
 }
 
+/// The series.csv that run directory `out` holds is the run alone of `path` to `strain`.
+fn assert_dir_as_alone(out: &std::path::Path, path: StressPath, strain: f64) {
+    assert!(
+        std::fs::read(out.join("series.csv")).unwrap() == alone(path, strain).0,
+        "{}: series.csv differs from the run alone",
+        out.display()
+    );
+}
+
 /// One series sink per run, each collecting its rows into its own vector.
 fn row_sinks(rows: &mut [Vec<Row>]) -> Vec<impl FnMut(&Row) -> anyhow::Result<()> + '_> {
     rows.iter_mut()
@@ -53,6 +62,16 @@ fn row_sinks(rows: &mut [Vec<Row>]) -> Vec<impl FnMut(&Row) -> anyhow::Result<()
             }
         })
         .collect()
+}
+
+/// The run directories of `targets` in one batch on one CPU thread (`run::shear_runs_to`), what
+/// is already there taken as `resume` says.
+fn shear_to_dirs(
+    targets: &[triax::run::RunTarget],
+    resume: triax::run::Resume,
+) -> anyhow::Result<Vec<records::Summary>> {
+    use triax::run::{self, Earlier};
+    run::shear_runs_to(&EngineSpec::cpu(1), targets, None, Earlier::new(resume))
 }
 
 /// Shear the 300-sphere sample along each (path, strain) in one batch on the CPU (one engine per
@@ -204,7 +223,7 @@ fn a_batch_refuses_runs_that_cannot_share_it() {
 
 #[test]
 fn a_batch_writes_each_run_directory_as_the_run_alone() {
-    use triax::run::{self, Earlier, Resume};
+    use triax::run::{self, Resume};
     let strain = 0.0045;
     let cfg = strain_config(strain);
     let sample = prepared_file(&cfg);
@@ -213,7 +232,6 @@ fn a_batch_writes_each_run_directory_as_the_run_alone() {
         .iter()
         .map(|&p| (p, dir.join(p.name())))
         .collect();
-    let spec = EngineSpec::cpu(1);
     let targets: Vec<run::RunTarget> = runs
         .iter()
         .map(|(path, out)| run::RunTarget {
@@ -223,14 +241,10 @@ fn a_batch_writes_each_run_directory_as_the_run_alone() {
             out: out.clone(),
         })
         .collect();
-    let summaries = run::shear_runs_to(&spec, &targets, None, Earlier::new(Resume::No)).unwrap();
+    let summaries = shear_to_dirs(&targets, Resume::No).unwrap();
     for ((path, out), s) in runs.iter().zip(&summaries) {
         assert_eq!(s.path, *path);
-        assert!(
-            std::fs::read(out.join("series.csv")).unwrap() == alone(*path, strain).0,
-            "{}: series.csv differs from the run alone",
-            path.name()
-        );
+        assert_dir_as_alone(out, *path, strain);
         let Some(records::Outcome::Ok(written)) = records::read_outcome(out).unwrap() else {
             panic!("{}: no finished summary.json", path.name());
         };
@@ -239,7 +253,7 @@ fn a_batch_writes_each_run_directory_as_the_run_alone() {
         assert!(!run::shear_checkpoint(out).exists());
     }
     // Finished runs are kept.
-    let kept = run::shear_runs_to(&spec, &targets, None, Earlier::new(Resume::IfAny)).unwrap();
+    let kept = shear_to_dirs(&targets, Resume::IfAny).unwrap();
     assert_eq!(
         kept.iter().map(|s| s.wall_seconds).collect::<Vec<_>>(),
         summaries.iter().map(|s| s.wall_seconds).collect::<Vec<_>>()
@@ -347,7 +361,7 @@ fn a_run_that_blows_up_fails_alone_and_its_batch_mates_finish() {
     // One of two runs in a batch is driven so hard (0.1 % strain a step) that it blows up: the
     // batch stops, its runs are run again one by one, so the good one finishes (bit for bit as
     // alone) and only the bad one is failed, with the cause named.
-    use triax::run::{self, Earlier, Resume, RunTarget};
+    use triax::run::{Resume, RunTarget};
     let good = strain_config(0.0045);
     let sample = prepared_file(&good);
     // Past the rate the config accepts (the lateral servo follows at most 1e-5 a step), so set
@@ -369,13 +383,7 @@ fn a_run_that_blows_up_fails_alone_and_its_batch_mates_finish() {
             out: dir.join("bad"),
         },
     ];
-    let err = run::shear_runs_to(
-        &EngineSpec::cpu(1),
-        &targets,
-        None,
-        Earlier::new(Resume::No),
-    )
-    .unwrap_err();
+    let err = shear_to_dirs(&targets, Resume::No).unwrap_err();
     assert!(format!("{err:#}").contains("blew up"), "{err:#}");
     assert_eq!(
         triax::error::class_of(&err).exit_code(),
@@ -383,10 +391,7 @@ fn a_run_that_blows_up_fails_alone_and_its_batch_mates_finish() {
     );
     let status = |run: &str| records::read_status(&dir.join(run)).unwrap();
     assert_eq!(status("good"), Some(records::Status::Ok));
-    assert!(
-        std::fs::read(dir.join("good/series.csv")).unwrap() == alone(StressPath::Ctc, 0.0045).0,
-        "the good run differs from the run alone"
-    );
+    assert_dir_as_alone(&dir.join("good"), StressPath::Ctc, 0.0045);
     assert_eq!(status("bad"), Some(records::Status::Failed));
 }
 
@@ -394,7 +399,7 @@ fn a_run_that_blows_up_fails_alone_and_its_batch_mates_finish() {
 fn runs_whose_configs_differ_in_seed_and_preparation_share_a_batch() {
     // The seed and the [prepare] section made the sample; the shear does not read them, so runs
     // of a seed study share one batch (`protocol::batch_key`), each still the run alone.
-    use triax::run::{self, Earlier, Resume, RunTarget};
+    use triax::run::{Resume, RunTarget};
     let a = strain_config(0.0045);
     let mut b = a.clone();
     b.sample.seed += 1;
@@ -411,19 +416,9 @@ fn runs_whose_configs_differ_in_seed_and_preparation_share_a_batch() {
         path: StressPath::Psc,
         out: dir.join(format!("seed{}", cfg.sample.seed)),
     });
-    let summaries = run::shear_runs_to(
-        &EngineSpec::cpu(1),
-        &targets,
-        None,
-        Earlier::new(Resume::No),
-    )
-    .unwrap();
+    let summaries = shear_to_dirs(&targets, Resume::No).unwrap();
     assert_eq!(summaries.len(), 2);
     for t in &targets {
-        assert!(
-            std::fs::read(t.out.join("series.csv")).unwrap() == alone(StressPath::Psc, 0.0045).0,
-            "{}: differs from the run alone",
-            t.out.display()
-        );
+        assert_dir_as_alone(&t.out, StressPath::Psc, 0.0045);
     }
 }

@@ -28,16 +28,10 @@ fn isotropic_compression_reaches_its_target_in_equilibrium() {
         "mean stress {mean}"
     );
     // Measured 5.1e-3 on the worst axis after the hold (1.02× the tolerance): bar 2× the tolerance.
-    for s in info.stress {
-        assert!(
-            (s - 100e3).abs() / 100e3 <= 2.0 * cfg.prepare.stress_tolerance,
-            "stress {s}"
-        );
-    }
     // A frictionless random packing at rest is dense and isostatic. Measured at 300 spheres: e0
     // 0.5617, CN0 6.033; the bands are ±0.015 and ±0.12, about 4× the seed scatter at 1000
     // spheres (README: e0 0.557–0.562) scaled to 300 by 1/√N.
-    assert!((info.e0 - 0.5617).abs() < 0.015, "e0 = {}", info.e0);
+    assert_isotropic_at_e0(&info, &cfg, 0.5617);
     assert!((info.cn0 - 6.033).abs() < 0.12, "cn0 = {}", info.cn0);
     assert_eq!(state.len(), 300);
 }
@@ -72,15 +66,21 @@ fn a_long_cell_is_prepared_isotropic_with_its_aspect() {
         );
     }
     // Isotropic: every principal stress within the stop criterion of the cube's test (2× the
-    // tolerance after the hold), whichever side is the long one.
+    // tolerance after the hold), whichever side is the long one; the same dense random packing as
+    // in a cube (e0 0.557–0.562 at 1000 spheres, seeds 1–3).
+    assert_isotropic_at_e0(&info, &cfg, 0.56);
+}
+
+/// Every principal stress of a preparation to 100 kPa within 2× `prepare.stress_tolerance` of it
+/// (after the hold), and its void ratio within ±0.015 of `e0`.
+fn assert_isotropic_at_e0(info: &PrepareInfo, cfg: &Config, e0: f64) {
     for s in info.stress {
         assert!(
             (s - 100e3).abs() / 100e3 <= 2.0 * cfg.prepare.stress_tolerance,
             "stress {s}"
         );
     }
-    // The same dense random packing as in a cube (e0 0.557–0.562 at 1000 spheres, seeds 1–3).
-    assert!((info.e0 - 0.56).abs() < 0.015, "e0 = {}", info.e0);
+    assert!((info.e0 - e0).abs() < 0.015, "e0 = {}", info.e0);
 }
 
 #[test]
