@@ -352,13 +352,7 @@ mod tests {
             ..Default::default()
         };
         let cpu = auto(&slurm);
-        let (prep, task) = sbatch_scripts(
-            Path::new("/opt/triax"),
-            Path::new("out/s"),
-            &plan,
-            &slurm,
-            &cpu,
-        );
+        let (prep, task) = scripts(&plan, &slurm, &cpu);
         assert!(prep.contains("#SBATCH --array=0-2%4\n"), "{prep}");
         assert!(task.contains("#SBATCH --array=0-5%4\n"), "{task}");
         assert!(task.contains("#SBATCH --partition=short\n"));
@@ -388,13 +382,7 @@ mod tests {
         };
         assert_eq!(task_groups(&plan).unwrap(), vec![vec![0, 1, 2, 3, 4, 5]]);
         let engine = auto(&gpu);
-        let (_, task) = sbatch_scripts(
-            Path::new("/opt/triax"),
-            Path::new("out/s"),
-            &plan,
-            &gpu,
-            &engine,
-        );
+        let (_, task) = scripts(&plan, &gpu, &engine);
         assert!(task.contains("#SBATCH --array=0-0%4\n"), "{task}");
         assert!(task.contains("#SBATCH --gres=gpu:1\n"), "{task}");
         assert!(
@@ -412,13 +400,7 @@ mod tests {
              setup = [\"module load cuda/12\", \"source env/bin/activate\"]\n",
         )
         .unwrap();
-        for script in <[String; 2]>::from(sbatch_scripts(
-            Path::new("/opt/triax"),
-            Path::new("out/s"),
-            &plan,
-            &file.slurm,
-            &auto(&file.slurm),
-        )) {
+        for script in <[String; 2]>::from(scripts(&plan, &file.slurm, &auto(&file.slurm))) {
             for line in [
                 "#SBATCH --account=geo\n",
                 "#SBATCH --qos=long\n",
@@ -480,6 +462,17 @@ mod tests {
         assert!(format!("{e:#}").contains("line break"), "{e:#}");
     }
 
+    /// The two batch scripts of `plan` for the study in out/s, triax at /opt/triax.
+    fn scripts(plan: &Plan, slurm: &SlurmConfig, engine: &SlurmEngine) -> (String, String) {
+        sbatch_scripts(
+            Path::new("/opt/triax"),
+            Path::new("out/s"),
+            plan,
+            slurm,
+            engine,
+        )
+    }
+
     /// The engine the flags' defaults give under `slurm`.
     fn auto(slurm: &SlurmConfig) -> SlurmEngine {
         SlurmEngine::decide(slurm, BackendChoice::Auto, GpuPrecision::Df, None).unwrap()
@@ -499,13 +492,7 @@ mod tests {
             Some("H100".into()),
         )
         .unwrap();
-        let (prep, task) = sbatch_scripts(
-            Path::new("/opt/triax"),
-            Path::new("out/s"),
-            &plan,
-            &gpu,
-            &engine,
-        );
+        let (prep, task) = scripts(&plan, &gpu, &engine);
         for script in [&prep, &task] {
             assert!(
                 script.contains("--backend gpu --gpu-precision f64 --adapter 'H100' &"),
@@ -515,13 +502,7 @@ mod tests {
         // The CPU nodes' tasks get no GPU flags.
         let cpu = SlurmConfig::default();
         let engine = SlurmEngine::decide(&cpu, BackendChoice::Cpu, GpuPrecision::F64, None);
-        let (_, task) = sbatch_scripts(
-            Path::new("/opt/triax"),
-            Path::new("out/s"),
-            &plan,
-            &cpu,
-            &engine.unwrap(),
-        );
+        let (_, task) = scripts(&plan, &cpu, &engine.unwrap());
         assert!(task.contains("--backend cpu &"), "{task}");
         // A flag that the resources contradict is refused, not dropped.
         for (slurm, backend, key) in [
