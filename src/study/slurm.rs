@@ -442,24 +442,14 @@ mod tests {
                 .as_deref(),
             Some("1234")
         );
-        let e = SlurmConfig::default()
-            .with_sets(&sets(&["acount=geo"]))
-            .unwrap_err();
-        assert!(
-            format!("{e:#}").contains("the [slurm] keys: cpus_per_task"),
-            "{e:#}"
-        );
-        let e = SlurmConfig::default()
-            .with_sets(&sets(&["cpus_per_task=many"]))
-            .unwrap_err();
-        assert!(
-            format!("{e:#}").contains("slurm.cpus_per_task=many"),
-            "{e:#}"
-        );
-        let e = SlurmConfig::default()
-            .with_sets(&sets(&["qos=\"a\\nb\""]))
-            .unwrap_err();
-        assert!(format!("{e:#}").contains("line break"), "{e:#}");
+        for (set, says) in [
+            ("acount=geo", "the [slurm] keys: cpus_per_task"),
+            ("cpus_per_task=many", "slurm.cpus_per_task=many"),
+            ("qos=\"a\\nb\"", "line break"),
+        ] {
+            let e = SlurmConfig::default().with_sets(&sets(&[set])).unwrap_err();
+            assert!(format!("{e:#}").contains(says), "{set}: {e:#}");
+        }
     }
 
     /// The two batch scripts of `plan` for the study in out/s, triax at /opt/triax.

@@ -31,7 +31,7 @@ fn isotropic_compression_reaches_its_target_in_equilibrium() {
     // A frictionless random packing at rest is dense and isostatic. Measured at 300 spheres: e0
     // 0.5617, CN0 6.033; the bands are ±0.015 and ±0.12, about 4× the seed scatter at 1000
     // spheres (README: e0 0.557–0.562) scaled to 300 by 1/√N.
-    assert_isotropic_at_e0(&info, &cfg, 0.5617);
+    assert_isotropic_at_e0(info, &cfg, 0.5617);
     assert!((info.cn0 - 6.033).abs() < 0.12, "cn0 = {}", info.cn0);
     assert_eq!(state.len(), 300);
 }
