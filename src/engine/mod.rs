@@ -28,7 +28,7 @@ pub use physics::{BodyConstants, Kick, Physics};
 pub use spec::{
     Backend, BackendChoice, EngineRequest, EngineSpec, GpuPrecision, GPU_PRECISION_ENV,
 };
-pub use state::{ContactHistory, State};
+pub use state::{ContactHistory, Network, State};
 pub use sums::{Sums, Want};
 pub use timing::{Counters, PhaseSplit, PhaseTimes, TeamTimes};
 pub use traits::{Batch, Each, Engine, EngineInfo, ForcesAndTorques, MAX_SYSTEMS_PER_ENGINE};

@@ -45,3 +45,41 @@ impl State {
         self.radius.iter().cloned().fold(0.0, f64::max)
     }
 }
+
+/// What the micromechanical readings read of a state (`measure::micro`): the cell, the radii, the
+/// positions and the contacts with their tangential springs. It leaves out the velocities, the
+/// spins and the rolling springs (every contact's `fr` is zero), so that a GPU engine downloads
+/// less at each series row (`Batch::network`).
+#[derive(Clone, Debug, PartialEq)]
+pub struct Network {
+    pub cell: Cell,
+    pub radius: Vec<f64>,
+    /// Reduced coordinates in [0,1)³.
+    pub pos: Vec<[f64; 3]>,
+    /// Open contacts sorted by (i, j), i < j, `fr` zero.
+    pub contacts: Vec<ContactHistory>,
+}
+
+impl Network {
+    pub fn len(&self) -> usize {
+        self.radius.len()
+    }
+    pub fn is_empty(&self) -> bool {
+        self.radius.is_empty()
+    }
+}
+
+impl From<State> for Network {
+    fn from(s: State) -> Self {
+        Network {
+            cell: s.cell,
+            radius: s.radius,
+            pos: s.pos,
+            contacts: s
+                .contacts
+                .into_iter()
+                .map(|c| ContactHistory { fr: [0.0; 3], ..c })
+                .collect(),
+        }
+    }
+}

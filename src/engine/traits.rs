@@ -2,7 +2,7 @@
 //! (`Batch`), and the plain batch of one engine per system (`Each`). No implementation is named
 //! here: the engines implement these, and `spec` alone builds them.
 
-use super::state::State;
+use super::state::{Network, State};
 use super::sums::{Sums, Want};
 use super::timing::{Counters, PhaseTimes};
 use crate::cell::Cell;
@@ -38,6 +38,10 @@ pub trait Engine {
     fn take_sums(&mut self) -> Result<(Sums, Cell)>;
     /// Download the full state.
     fn state(&mut self) -> Result<State>;
+    /// `Batch::network` of the engine as one system.
+    fn network(&mut self) -> Result<Network> {
+        self.state().map(Network::from)
+    }
     /// Per-particle contact force and torque of the last step (for parity tests).
     fn forces(&mut self) -> Result<ForcesAndTorques>;
     /// Bytes of engine memory per particle (host RAM for the CPU engine, GPU buffers for the GPU one).
@@ -82,6 +86,12 @@ pub trait Batch {
     /// The sums of system `s` at its current state (waits; requests stay queued).
     fn sums(&mut self, s: usize) -> Result<Sums>;
     fn state(&mut self, s: usize) -> Result<State>;
+    /// What the micromechanical readings of system `s` read of its current state (`Network`):
+    /// its state without the velocities, spins and rolling springs, which an engine may leave
+    /// undownloaded.
+    fn network(&mut self, s: usize) -> Result<Network> {
+        self.state(s).map(Network::from)
+    }
     fn forces(&mut self, s: usize) -> Result<ForcesAndTorques>;
     fn bytes_per_particle(&self) -> f64;
     /// Work issued so far for the whole batch.
@@ -174,6 +184,10 @@ impl Batch for Each {
 
     fn state(&mut self, s: usize) -> Result<State> {
         self.engines[s].state()
+    }
+
+    fn network(&mut self, s: usize) -> Result<Network> {
+        self.engines[s].network()
     }
 
     fn forces(&mut self, s: usize) -> Result<ForcesAndTorques> {

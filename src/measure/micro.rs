@@ -1,5 +1,5 @@
 //! Micromechanical readings of one contact network, computed on the host from a downloaded
-//! `State` (the same data for both engines): the anisotropies of the stress–force–fabric
+//! `Network` (the same data for both engines): the anisotropies of the stress–force–fabric
 //! relation, the strong and weak partial stresses, the mechanical coordination number and the
 //! distribution of the normal forces. None of them is in the paper; they explain its Fig. 12.
 //!
@@ -8,7 +8,7 @@
 //! engine's sums, so the host stress differs from the row's by a step's change (≲ 0.1 %).
 
 use crate::contact::ContactLaw;
-use crate::engine::{ContactHistory, State};
+use crate::engine::{ContactHistory, Network};
 use crate::records::{MicroSummary, Row};
 use glam::{DMat3, DVec3};
 
@@ -81,7 +81,7 @@ fn p_q(s: DMat3) -> (f64, f64) {
 }
 
 /// The contacts of `state` that carry a normal force at its positions.
-fn loaded(state: &State, law: &ContactLaw) -> (Vec<Loaded>, Vec<ContactHistory>) {
+fn loaded(state: &Network, law: &ContactLaw) -> (Vec<Loaded>, Vec<ContactHistory>) {
     let mut out = Vec::with_capacity(state.contacts.len());
     let mut kept = Vec::with_capacity(state.contacts.len());
     for c in &state.contacts {
@@ -153,7 +153,7 @@ pub fn sff_qp(a_c: f64, a_n: f64, a_t: f64) -> f64 {
 }
 
 /// The reading of `state` under contact law `law` (its friction decides what a rattler is).
-pub fn micro(state: &State, law: &ContactLaw) -> Micro {
+pub fn micro(state: &Network, law: &ContactLaw) -> Micro {
     let (cs, kept) = loaded(state, law);
     let volume = state.cell.volume();
     let nc = cs.len().max(1) as f64;
@@ -246,6 +246,7 @@ pub fn summary(rows: &[Row]) -> MicroSummary {
 mod tests {
     use super::*;
     use crate::cell::Cell;
+    use crate::engine::State;
 
     const LAW: ContactLaw = ContactLaw::linear(1e6, 1e6, 0.5);
 
@@ -378,7 +379,7 @@ mod tests {
 
     #[test]
     fn a_squeezed_lattice_has_strong_x_chains_no_rattlers_and_its_pdf() {
-        let m = micro(&lattice(), &LAW);
+        let m = micro(&lattice().into(), &LAW);
         // fn: 12 N along x, 1.5 N along y and z: ⟨fn⟩ = 5 N, the x third strong.
         assert!((m.strong_fraction - 1.0 / 3.0).abs() < 1e-12, "{m:?}");
         assert_eq!((m.cn_mech, m.rattler_fraction), (6.0, 0.0));
@@ -411,7 +412,7 @@ mod tests {
         // Sphere 0 loses its contacts but one: a rattler, and so its last neighbour's count drops.
         s.contacts
             .retain(|c| !(c.i == 0 || c.j == 0) || (c.i, c.j) == (0, 1));
-        let m = micro(&s, &LAW);
+        let m = micro(&s.into(), &LAW);
         assert!((m.rattler_fraction - 1.0 / 27.0).abs() < 1e-12, "{m:?}");
         // 81 − 5 contacts left, less sphere 0's last one: 2 × 75 / 26.
         assert!((m.cn_mech - 150.0 / 26.0).abs() < 1e-12, "{m:?}");

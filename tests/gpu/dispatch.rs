@@ -2,6 +2,7 @@
 //! dispatches a step, readbacks that skip only what is not wanted, and the (ignored) benchmark.
 
 use super::*;
+use triax::engine::Network;
 
 /// Two GPU engines opened on one moving packing (512 spheres of a jittered lattice at up to
 /// 0.05 m/s and 10 rad/s), for runs that must agree bit for bit; None without a test adapter.
@@ -117,6 +118,48 @@ fn gpu_servo_readbacks_skip_only_the_split_fabric() {
     same.fabric_strong = full.fabric_strong;
     same.fabric_weak = full.fabric_weak;
     assert_eq!(same, full);
+}
+
+#[test]
+fn gpu_row_network_is_one_copy_behind_the_rows_own_readback() {
+    // A series row's micromechanics (`Engine::network`), taken right behind the row's full
+    // readback: no reduction of its own (that readback's status blocks are current), one submit,
+    // and only the 80-B bodies, the list's n + 1 offsets and its 16-B pair records; the same
+    // network as the full state's. After more steps it reads a fresh status first.
+    let phys = physics(0.5);
+    let mut s = lattice(8, 3.0e-3, (1.45e-3, 1.55e-3), 0.2, 7);
+    randomise_motion(&mut s, 1e-3, 1.0, 3);
+    let Some(mut g) = gpu(&s, phys) else { return };
+    // Past the start's guards: the row's steps replay nothing.
+    g.advance(30, [0.0; 3]).unwrap();
+    g.sums().unwrap();
+    g.advance(10, [0.0; 3]).unwrap();
+    g.request_sums(Want::Full).unwrap();
+    let c0 = g.counters();
+    let net = g.network().unwrap();
+    let c1 = g.counters();
+    assert_eq!(c1.replays, c0.replays);
+    let listed = g.pairs().unwrap().len() as u64;
+    let n = s.len() as u64;
+    assert_eq!(c1.dispatches, c0.dispatches, "no reduction of its own");
+    assert_eq!(c1.submits - c0.submits, 1, "one copy");
+    assert_eq!(
+        c1.readback_bytes - c0.readback_bytes,
+        80 * n + 4 * (n + 1) + 16 * listed
+    );
+    assert!(!net.contacts.is_empty());
+    assert_eq!(net, Network::from(g.state().unwrap()));
+    let (row, _) = g.take_sums().unwrap();
+    assert!(row.n_contacts > 0, "the row's reading stays queued");
+    g.advance(5, [0.0; 3]).unwrap();
+    let d0 = g.counters().dispatches;
+    let later = g.network().unwrap();
+    assert!(
+        g.counters().dispatches > d0,
+        "a fresh status after the steps"
+    );
+    assert_ne!(later.pos, net.pos);
+    assert_eq!(later, Network::from(g.state().unwrap()));
 }
 
 /// Throughput on a dense 8000-sphere packing, next to the CPU engine on the same state:

@@ -619,17 +619,38 @@ pub fn readback_buffer(ctx: &Context, nsys: u32) -> wgpu::Buffer {
 
 /// Copy `size` bytes at `offset` of `src` to the host (blocking). For downloads outside the hot loop.
 pub fn download(ctx: &Context, src: &wgpu::Buffer, offset: u64, size: u64) -> Result<Vec<u8>> {
-    let size = size.max(4).div_ceil(4) * 4;
+    Ok(download_parts(ctx, &[(src, offset, size)])?.remove(0))
+}
+
+/// Copy the byte ranges `parts` (buffer, offset, size; each a multiple of 4) to the host in one
+/// submit and one wait (blocking), each range's bytes apart. For downloads outside the hot loop.
+pub fn download_parts(ctx: &Context, parts: &[(&wgpu::Buffer, u64, u64)]) -> Result<Vec<Vec<u8>>> {
+    let total: u64 = parts.iter().map(|p| p.2).sum();
+    if total == 0 {
+        return Ok(vec![Vec::new(); parts.len()]);
+    }
     let staging = ctx.device.create_buffer(&wgpu::BufferDescriptor {
         label: Some("download"),
-        size,
+        size: total,
         usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
         mapped_at_creation: false,
     });
     let mut enc = ctx.device.create_command_encoder(&Default::default());
-    enc.copy_buffer_to_buffer(src, offset, &staging, 0, size);
+    let mut at = 0;
+    for &(src, offset, size) in parts.iter().filter(|p| p.2 > 0) {
+        enc.copy_buffer_to_buffer(src, offset, &staging, at, size);
+        at += size;
+    }
     ctx.queue.submit([enc.finish()]);
-    map_read(ctx, &staging, size)
+    let bytes = map_read(ctx, &staging, total)?;
+    let mut at = 0;
+    Ok(parts
+        .iter()
+        .map(|p| {
+            at += p.2 as usize;
+            bytes[at - p.2 as usize..at].to_vec()
+        })
+        .collect())
 }
 
 /// Map a MAP_READ buffer after the queued work and return its first `size` bytes.

@@ -212,6 +212,11 @@ pub struct GpuEngine {
     dispatches: std::sync::atomic::AtomicU64,
     submits: std::sync::atomic::AtomicU64,
     readback_bytes: std::sync::atomic::AtomicU64,
+    /// Submits that change the state (steps, builds, evaluations, a grow), so far: a readback
+    /// issued when it stood where it stands now holds the current status.
+    state_submits: std::sync::atomic::AtomicU64,
+    /// The newest readback taken: `state_submits` at its issue, and its status blocks.
+    newest: Option<(u64, Vec<layout::Status>)>,
     ctx: Arc<Context>,
     b: Buffers,
     /// The physics every system shares (system 0's; see `compatible`).
@@ -337,6 +342,8 @@ impl GpuEngine {
             dispatches: Default::default(),
             submits: Default::default(),
             readback_bytes: Default::default(),
+            state_submits: Default::default(),
+            newest: None,
         };
         let all = vec![true; e.sys.len()];
         e.build_now(&all);

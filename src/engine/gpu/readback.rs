@@ -20,6 +20,8 @@ pub(super) struct InFlight {
     cells: Vec<Cell>,
     active: Vec<bool>,
     full: bool,
+    /// `state_submits` at its issue.
+    state_at: u64,
 }
 
 /// A readback that arrived: every system's status block and reduced totals, the cells they
@@ -75,6 +77,7 @@ impl GpuEngine {
             cells: self.sys.iter().map(|s| s.cell).collect(),
             active: self.sys.iter().map(|s| s.active).collect(),
             full,
+            state_at: self.state_submits.load(Relaxed),
         });
     }
 
@@ -149,6 +152,7 @@ impl GpuEngine {
                 sy.sync_cell = *cell;
             }
             self.sync_steps = status[0].steps_done;
+            self.newest = Some((f.state_at, status.clone()));
             return Ok(Readback {
                 status,
                 totals,
@@ -177,6 +181,20 @@ impl GpuEngine {
         self.request(true);
         let r = self.take_one()?;
         Ok((r.status, r.totals))
+    }
+
+    /// Every system's status block at the current state, after all submitted work: the newest
+    /// readback's where nothing changed the state after it (a series row's, right behind its
+    /// interval), else a fresh readback's (`sync`). The readbacks requested before stay queued.
+    pub(super) fn status_now(&mut self) -> Result<Vec<Status>> {
+        while !self.inflight.is_empty() {
+            let r = self.take_one()?;
+            self.done.push_back(r);
+        }
+        match &self.newest {
+            Some((at, st)) if *at == self.state_submits.load(Relaxed) => Ok(st.clone()),
+            _ => Ok(self.sync()?.0),
+        }
     }
 
     /// Sums of a readback for system s (None if it was stopped).

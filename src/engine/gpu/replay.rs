@@ -168,6 +168,7 @@ impl GpuEngine {
         }
         self.ctx.queue.submit([enc.finish()]);
         self.submits.fetch_add(1, Relaxed);
+        self.state_submits.fetch_add(1, Relaxed);
         self.b = nb;
         // Readback buffers of the old size still fit: the readback does not depend on the cap.
         Ok(())

@@ -71,6 +71,7 @@ impl GpuEngine {
         self.record_pass(&mut enc, record);
         self.ctx.queue.submit([enc.finish()]);
         self.submits.fetch_add(1, Relaxed);
+        self.state_submits.fetch_add(1, Relaxed);
     }
 
     /// The parameter block of a step at the current cells: every system not stopped runs

@@ -5,7 +5,7 @@ use super::layout::{PartOut, PART_OUT_BYTES};
 use super::replay::Op;
 use super::{decode_sane, GpuEngine};
 use crate::cell::Cell;
-use crate::engine::{Batch, Engine, EngineInfo, State, Sums, Want};
+use crate::engine::{Batch, Engine, EngineInfo, Network, State, Sums, Want};
 use anyhow::Result;
 use std::sync::atomic::Ordering::Relaxed;
 
@@ -41,6 +41,10 @@ impl Engine for GpuEngine {
 
     fn state(&mut self) -> Result<State> {
         Batch::state(self, 0)
+    }
+
+    fn network(&mut self) -> Result<Network> {
+        Batch::network(self, 0)
     }
 
     fn forces(&mut self) -> Result<crate::engine::ForcesAndTorques> {
@@ -111,8 +115,15 @@ impl Batch for GpuEngine {
     }
 
     fn state(&mut self, s: usize) -> Result<State> {
-        let st = self.sync()?.0;
+        let st = self.status_now()?;
         self.download_state(s, &st[s], self.sys[s].cell)
+    }
+
+    /// Only what the readings read (`download_network`), behind the status of the row's own
+    /// readback where nothing ran after it.
+    fn network(&mut self, s: usize) -> Result<Network> {
+        let st = self.status_now()?;
+        self.download_network(s, &st[s], self.sys[s].cell)
     }
 
     fn forces(&mut self, s: usize) -> Result<crate::engine::ForcesAndTorques> {

@@ -89,7 +89,7 @@ impl<'a> RunState<'a> {
             }
             None => {
                 let (st, mut rows, pending) = fresh(path, state, batch, s)?;
-                let m = micro::micro(&batch.state(s)?, &law);
+                let m = micro::micro(&batch.network(s)?, &law);
                 rows[0] = rows[0].clone().with_micro(&m);
                 (st, rows, Some(pending))
             }
@@ -188,10 +188,10 @@ impl<'a> RunState<'a> {
 
     /// The micromechanical reading of the row at `at` (system `s`, right after the interval
     /// that ends there, like `snapshot`), kept until its row is taken. Every row gets one: the
-    /// state is downloaded there (on a GPU one wait and one copy per row, 0.01 % of strain).
+    /// network is downloaded there (on a GPU one wait and one copy per row, 0.01 % of strain).
     pub(super) fn read_micro(&mut self, batch: &mut dyn Batch, s: usize, at: u64) -> Result<()> {
         if self.is_row(at) {
-            let m = micro::micro(&batch.state(s)?, &self.law);
+            let m = micro::micro(&batch.network(s)?, &self.law);
             self.micro.push_back((at, m));
         }
         Ok(())
