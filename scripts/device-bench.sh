@@ -10,7 +10,7 @@
 #  (2) correctness on the adapter chosen by name (TRIAX_ADAPTER=nvidia), CI=1 so that a test cannot
 #      skip: limits, pairs and forces against the CPU, the canary (and which `opaque` pins this
 #      compiler needs), the padded grid under FIRE, two runs bit-identical, batched against alone
-#      (with a replay beside a denser system), a resumed shear, in double-float (the default
+#      (with a replay beside a denser system), a series row's network download, a resumed shear, in double-float (the default
 #      precision), and tests/gpu/precision.rs (both precisions against the CPU, side by side);
 #  (3) `triax shear` CTC alone against `triax paper`'s batched CTC (cmp of the series);
 #  (4) benches under /usr/bin/time (host time against wall: host-bound?) at 1000 spheres (the
@@ -20,7 +20,7 @@
 #      largest tiling under the NVIDIA adapter's limit, and the CPU engine at every thread of the
 #      machine on the same 8000;
 #  (5) the paper to 2 % axial strain.
-# Limits add up to 340 s (under 6 minutes; the brief's bound for one device run is 360 s). Everything it needs travels in one ignored folder, dev/ (stripped
+# Limits add up to 343 s (under 6 minutes; the brief's bound for one device run is 360 s). Everything it needs travels in one ignored folder, dev/ (stripped
 # binaries, the samples, the Vulkan loader packages, what was packed). It returns summary.json (the
 # answers, rewritten after every step so that a cut run leaves a valid one; docs/gpu-device.md says
 # how to read it), device.log and, once a phase is done, results.tar.gz (every step's log, the bench
@@ -355,6 +355,8 @@ run() {
         # the runs compute on lavapipe, batched against alone included, `cargo test` has asserted.
         scale=4
         small=1000 mid=8000 big=""
+        # Eight systems of 8000 take lavapipe minutes on a loaded machine: the wiring at 1000.
+        batched=1000
         steps_small=200 steps_mid=20 steps_big=0 steps_cpu=20
         STRAIN=0.0002
         find_icd
@@ -366,7 +368,7 @@ run() {
         [ -n "$ICD" ] && export VK_DRIVER_FILES=$ICD VK_ICD_FILENAMES=$ICD
         export TRIAX_ADAPTER=nvidia
         scale=1
-        small=1000 mid=8000 big=512000
+        small=1000 mid=8000 big=512000 batched=8000
         steps_small=20000 steps_mid=10000 steps_big=300 steps_cpu=2000
         STRAIN=0.02
     fi
@@ -396,7 +398,7 @@ run() {
     fi
     G="$DEV/bin/test-gpu"
     P="$DEV/bin/test-gpu_protocol"
-    # 2. Correctness, one test and one timeout each (240 s).
+    # 2. Correctness, one test and one timeout each (147 s).
     # In double-float, the default precision (tests/gpu/precision.rs below runs both explicitly).
     PREC=df gputest 8 limits "$G" batch::gpu_the_test_adapter_holds_eight_paper_systems
     PREC=df gputest 8 pairs "$G" parity::gpu_finds_exactly_the_cpu_pairs
@@ -407,6 +409,7 @@ run() {
     PREC=df gputest 8 bit-identical "$G" dispatch::gpu_runs_are_bit_identical
     PREC=df gputest 15 batched-vs-alone "$G" batch::gpu_batched_systems_run_bit_for_bit_as_alone
     PREC=df gputest 8 replay-beside-denser "$G" batch::gpu_a_replay_in_a_sparse_system_leaves_a_denser_one_exact "pairs at open"
+    PREC=df gputest 6 row-network "$G" dispatch::gpu_row_network_is_one_copy_behind_the_rows_own_readback
     gputest 15 resume "$P" a_gpu_shear_resumes_from_its_checkpoint
     # Both precisions in one test each, against the CPU (f64 skipped, said, without SHADER_F64).
     gputest 6 precisions-pairs "$G" precision::both_precisions_list_exactly_the_cpu_pairs_and_contacts
@@ -419,7 +422,7 @@ run() {
     # 3. CTC alone against the paper's batched CTC, same sample and strain (the paper is step 5).
     step 25 shear-ctc "$T" shear configs/paper.toml --sample "$S" --path ctc --backend gpu --out "$RES/shear-ctc" \
         --set shear.max_axial_strain=$STRAIN
-    # 4. Benches (147 s).
+    # 4. Benches (109 s).
     bench() { # [STAMPS=1] bench NAME LIMIT SAMPLE N STEPS [ARGS...]
         local name=$1 limit=$2 sample=$3 n=$4 k=$5 pre=(env)
         shift 5
@@ -436,7 +439,7 @@ run() {
     gpubench bench-$mid 10 "$S" $mid $steps_mid
     gpubench bench-$mid-df 10 "$S" $mid $steps_mid --gpu-precision df
     gpubench bench-$mid-check1 8 "$S" $mid $steps_mid --set run.rebuild_check_every=1
-    gpubench bench-$mid-x8 12 "$S" $mid $steps_mid --systems 8
+    gpubench bench-$batched-x8 12 "$S" $batched $steps_mid --systems 8
     # The same 8000 with a timestamp after every dispatch: the GPU time of each phase of a step
     # (its steps/s is not the clean one: the stamps cost copies).
     STAMPS=1 gpubench bench-$mid-kernels 10 "$S" $mid $steps_mid

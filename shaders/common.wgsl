@@ -195,6 +195,28 @@ fn enter(z: u32) {
     ncell = P.sys[s].nc;
 }
 
+// ---- fixed-point positions, in integers (both geometry files build on these) ----
+
+// The minimum-image difference of coordinate k from i to j in units of `hi`: its signed whole
+// units and the 32 bits of its fraction.
+struct FixedDiff {
+    hi: i32,
+    lo: u32,
+}
+
+fn fixed_diff(bi: Body, bj: Body, k: u32) -> FixedDiff {
+    let borrow = select(0u, 1u, bj.lo[k] < bi.lo[k]);
+    return FixedDiff(bitcast<i32>(bj.hi[k] - bi.hi[k] - borrow), bj.lo[k] - bi.lo[k]);
+}
+
+// hi:lo moved by `whole` units of `hi` and `frac` 2^-32 units, with the carry out of lo
+// (`fixed_step`'s end in either precision).
+fn fixed_add(hi: u32, lo: u32, whole: i32, frac: u32) -> vec2<u32> {
+    let l = lo + frac;
+    let carry = select(0u, 1u, l < frac);
+    return vec2<u32>(hi + bitcast<u32>(whole) + carry, l);
+}
+
 // ---- double-float arithmetic (value = x + y, |y| ≤ ulp(x)/2) ----
 // The split masks mantissa bits instead of Dekker's 4097·a trick, so that a driver contracting a·b+c
 // into an fma cannot change it; every product of split halves is exact.

@@ -11,10 +11,7 @@ fn fixed_step(hi: u32, lo: u32, dx: f32, scale: f32) -> vec2<u32> {
     let u = opaque(dx * scale);
     let fl = floor(u);
     let frac = opaque(u - fl);
-    let inc = u32(min(frac * 4294967296.0, 4294967040.0));
-    let l = lo + inc;
-    let carry = select(0u, 1u, l < inc);
-    return vec2<u32>(hi + bitcast<u32>(i32(fl)) + carry, l);
+    return fixed_add(hi, lo, i32(fl), u32(min(frac * 4294967296.0, 4294967040.0)));
 }
 
 // Geometry of the pair (i, j) at the current positions: the minimum-image branch from i to j, its
@@ -32,14 +29,12 @@ fn geom(i: u32, j: u32) -> Geom {
     var g: Geom;
     g.d2 = vec2<f32>(0.0, 0.0);
     for (var k = 0u; k < 3u; k++) {
-        let lo = bj.lo[k] - bi.lo[k];
-        let borrow = select(0u, 1u, bj.lo[k] < bi.lo[k]);
-        let hi = bitcast<i32>(bj.hi[k] - bi.hi[k] - borrow);
+        let f = fixed_diff(bi, bj, k);
         // hi = a·2^16 + b with both halves exact in f32, so the sum is exact as a double-float.
-        let a = hi >> 16u;
-        let b = bitcast<u32>(hi) & 0xffffu;
+        let a = f.hi >> 16u;
+        let b = bitcast<u32>(f.hi) & 0xffffu;
         var d = two_sum(f32(a) * 65536.0, f32(b));
-        d = df_add(d, vec2<f32>(f32(lo) * 2.3283064365386963e-10, 0.0));
+        d = df_add(d, vec2<f32>(f32(f.lo) * 2.3283064365386963e-10, 0.0));
         let lk = vec2<f32>(cell_hi[k], cell_lo[k]) * 2.3283064365386963e-10;
         let x = df_mul(d, lk);
         g.d2 = df_add(g.d2, df_mul(x, x));

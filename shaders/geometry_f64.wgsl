@@ -12,10 +12,7 @@ const TWO_M32: f64 = 2.3283064365386963e-10lf;
 fn fixed_step(hi: u32, lo: u32, dx: f32, scale: f32) -> vec2<u32> {
     let u = f64(dx) * f64(scale);
     let fl = floor(u);
-    let inc = u32(min((u - fl) * 4294967296.0lf, 4294967295.0lf));
-    let l = lo + inc;
-    let carry = select(0u, 1u, l < inc);
-    return vec2<u32>(hi + bitcast<u32>(i32(fl)) + carry, l);
+    return fixed_add(hi, lo, i32(fl), u32(min((u - fl) * 4294967296.0lf, 4294967295.0lf)));
 }
 
 // The pair (i, j) as shaders/geometry_df.wgsl's `Geom`, with |branch|² also kept whole (`d2w`)
@@ -33,11 +30,9 @@ fn geom(i: u32, j: u32) -> Geom {
     var g: Geom;
     var d2 = 0.0lf;
     for (var k = 0u; k < 3u; k++) {
-        let lo = bj.lo[k] - bi.lo[k];
-        let borrow = select(0u, 1u, bj.lo[k] < bi.lo[k]);
-        let hi = bitcast<i32>(bj.hi[k] - bi.hi[k] - borrow);
+        let f = fixed_diff(bi, bj, k);
         // The minimum-image difference in units of `hi`, rounded once (53 of its 64 bits).
-        let d = f64(hi) + f64(lo) * TWO_M32;
+        let d = f64(f.hi) + f64(f.lo) * TWO_M32;
         let x = d * ((f64(cell_hi[k]) + f64(cell_lo[k])) * TWO_M32);
         d2 += x * x;
         g.x[k] = f32(x);

@@ -179,6 +179,15 @@ fn pair_groups() -> u32 {
     return (ST[sy].npairs + WG - 1u) / WG;
 }
 
+// `pair_groups`, read once by the workgroup as a uniform value (the final sums loop over it);
+// every invocation must call it.
+fn uniform_pair_groups(lid: u32) -> u32 {
+    if lid == 0u {
+        wg_npairs = ST[sy].npairs;
+    }
+    return (workgroupUniformLoad(&wg_npairs) + WG - 1u) / WG;
+}
+
 // One workgroup per total (FINAL_GROUPS of them, in parallel): the NQ contact quantities, then
 // the kinetic energy and Σ|F| from the particle partials. Each total is the same fixed-order sum
 // whichever workgroup computes it.
@@ -188,10 +197,7 @@ fn reduce_final(@builtin(local_invocation_id) lid: vec3<u32>, @builtin(workgroup
         return;
     }
     enter(wid.z);
-    if lid.x == 0u {
-        wg_npairs = ST[sy].npairs;
-    }
-    let nc = (workgroupUniformLoad(&wg_npairs) + WG - 1u) / WG;
+    let nc = uniform_pair_groups(lid.x);
     let q = wid.x;
     var r = 0.0;
     if q < NQ {
@@ -241,10 +247,7 @@ fn reduce_final_strong(@builtin(local_invocation_id) lid: vec3<u32>, @builtin(wo
         return;
     }
     enter(wid.z);
-    if lid.x == 0u {
-        wg_npairs = ST[sy].npairs;
-    }
-    let nc = (workgroupUniformLoad(&wg_npairs) + WG - 1u) / WG;
+    let nc = uniform_pair_groups(lid.x);
     let q = wid.x;
     let r = final_sum(lid.x, P.red_strong + q, N_SPLIT, nc, 0u);
     if lid.x == 0u {
