@@ -156,3 +156,29 @@ fn scan_add(@builtin(local_invocation_id) lid: vec3<u32>, @builtin(workgroup_id)
         idx[scan_out() + g] += idx[bx + P.off_blocks + wid.x];
     }
 }
+
+// scan_blocks and scan_add in one pass, where the blocks' totals fit one workgroup (the host
+// picks it by the scan's length, `bin::record_scan`): each workgroup adds up the totals of the
+// blocks before its own itself. Integer sums, so the same offsets as the two passes.
+@compute @workgroup_size(WG_SCAN)
+fn scan_add_fused(@builtin(local_invocation_id) lid: vec3<u32>, @builtin(workgroup_id) wid: vec3<u32>) {
+    // Every invocation enters (the private bases are per invocation); one reads the flag.
+    let on = building(wid.z);
+    if lid.x == 0u {
+        wg_flag = select(0u, 1u, on);
+    }
+    if workgroupUniformLoad(&wg_flag) == 0u {
+        return;
+    }
+    var v = 0u;
+    if lid.x < wid.x {
+        v = idx[bx + P.off_blocks + lid.x];
+    }
+    sh[lid.x] = v;
+    workgroupBarrier();
+    scan_shared(lid.x);
+    let g = wid.x * WG_SCAN + lid.x;
+    if g < SC.len {
+        idx[scan_out() + g] += sh[WG_SCAN - 1u];
+    }
+}

@@ -186,3 +186,29 @@ fn gpu_rebuild_interval_changes_nothing_but_the_work() {
         "the interval changed the run"
     );
 }
+
+#[test]
+fn gpu_lists_a_cluster_in_a_box_of_more_cells_than_one_scan_block_sums() {
+    // 512 spheres packed in one corner of a box 36 cutoffs wide: 46 656 cells, whose count scan
+    // has more block totals than one workgroup holds, so it takes the three-pass scan
+    // (scan_blocks, scan_add) where the samples take the fused one. The same pairs as the f64
+    // brute force, and the same contacts as the CPU engine after a step.
+    let phys = physics(0.5);
+    let mut s = lattice(8, 3.0e-3, (1.45e-3, 1.55e-3), 0.2, 9);
+    let wide = 0.12;
+    for p in s.pos.iter_mut() {
+        for k in 0..3 {
+            p[k] *= s.cell.length[k] / wide;
+        }
+    }
+    s.cell = Cell { length: [wide; 3] };
+    let Some(mut g) = gpu(&s, phys) else { return };
+    let want = brute_pairs(&s, phys.skin);
+    assert!(!want.is_empty());
+    assert_eq!(g.pairs().unwrap(), want);
+    let mut cpu = CpuEngine::new(&s, phys, 1).unwrap();
+    cpu.advance(1, [0.0; 3]).unwrap();
+    g.advance(1, [0.0; 3]).unwrap();
+    let key = |st: State| st.contacts.iter().map(|c| (c.i, c.j)).collect::<Vec<_>>();
+    assert_eq!(key(g.state().unwrap()), key(cpu.state().unwrap()));
+}

@@ -3,7 +3,7 @@
 
 use super::buffers::SCAN_CELLS;
 use super::record::Recorder;
-use super::shared::{ARGS_CELLS, ARGS_N};
+use super::shared::{ARGS_CELLS, ARGS_N, WG_SCAN};
 
 pub const SOURCE: &str = include_str!("../../../shaders/bin.wgsl");
 pub const ENTRIES: &[&str] = &[
@@ -13,15 +13,21 @@ pub const ENTRIES: &[&str] = &[
     "scan_local",
     "scan_blocks",
     "scan_add",
+    "scan_add_fused",
 ];
 
 /// Exclusive scan selected by `sel`, dispatched over argument class `class` (0 workgroups when the
-/// step does not rebuild; the block pass checks the same flag itself).
+/// step does not rebuild; the block pass checks the same flag itself): two dispatches where its
+/// blocks' totals fit one workgroup (`scan_add_fused` adds them up), else three.
 pub fn record_scan(r: &mut Recorder, sel: usize, class: u32) {
     r.scan_sel(sel);
     r.indirect("scan_local", class);
-    r.direct("scan_blocks", 1);
-    r.indirect("scan_add", class);
+    if r.b.lay.scan_len(sel).div_ceil(WG_SCAN) <= WG_SCAN {
+        r.indirect("scan_add_fused", class);
+    } else {
+        r.direct("scan_blocks", 1);
+        r.indirect("scan_add", class);
+    }
     r.scan_sel(0);
 }
 

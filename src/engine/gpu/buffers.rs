@@ -88,6 +88,15 @@ fn groups(n: u32, size: u32) -> u32 {
 pub const PAIR_GROUPS_X: u32 = 32768;
 
 impl Layout {
+    /// Elements of the prefix scan `sel` (`SCAN_*`): every cell's count and one more, or
+    /// every sphere's and one more.
+    pub fn scan_len(&self, sel: usize) -> u32 {
+        match sel {
+            SCAN_CELLS => self.ncell_cap + 1,
+            _ => self.n + 1,
+        }
+    }
+
     pub fn new(n: u32, cap: u32, ncell_cap: u32, pair_x: u32, rolling: bool) -> Self {
         let n1 = n + 1;
         let nblocks = groups(n1.max(ncell_cap + 1), WG_SCAN);
@@ -419,19 +428,19 @@ fn scan_selectors(lay: &Layout, stride: u64) -> Vec<u8> {
         ScanSel {
             in_off: lay.c_cell_count,
             out_off: lay.off_cell_start,
-            len: lay.ncell_cap + 1,
+            len: lay.scan_len(SCAN_CELLS),
             parity_stride: 0,
         },
         ScanSel {
             in_off: lay.c_ncount,
             out_off: lay.off_own,
-            len: lay.n + 1,
+            len: lay.scan_len(SCAN_OWN),
             parity_stride: lay.n + 1,
         },
         ScanSel {
             in_off: lay.c_rev_count,
             out_off: lay.off_rev_start,
-            len: lay.n + 1,
+            len: lay.scan_len(SCAN_REV),
             parity_stride: 0,
         },
     ];
