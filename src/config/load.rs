@@ -189,7 +189,9 @@ fn read_keys(doc: &mut toml::Table, prefix: &str, origins: &Origins) -> Result<(
             p => format!("{p}.{k}"),
         };
         if name == "program" {
-            // Its stages are a list: read by serde, checked by `protocol::program`.
+            // Its stages are a list: their numbers read through the unit rules here, the
+            // rest by serde, checked by `protocol::program`.
+            super::program::read_units(v).map_err(|e| origins.wrap(&name, anyhow!(e)))?;
             continue;
         }
         if let Some(key) = keys::find(&name) {

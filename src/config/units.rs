@@ -101,6 +101,14 @@ impl Quantity {
         }
     }
 
+    /// The canonical unit values are stored in ("–" for a strain, a fraction or a number).
+    pub fn canonical(self) -> &'static str {
+        match self {
+            Quantity::Fraction | Quantity::Coefficient | Quantity::Number => "–",
+            q => q.units()[0].0,
+        }
+    }
+
     /// The units a value may carry, as a list for messages and docs ("" where none).
     pub fn accepted(self) -> String {
         let names: Vec<&str> = self.units().iter().map(|(u, _)| *u).collect();

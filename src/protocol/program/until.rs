@@ -35,6 +35,19 @@ crate::named! {
     }
 }
 
+impl Quantity {
+    /// What its values measure, and so which units a bound on it may be written in
+    /// (`until = { quantity = "q", above = "50 kPa" }`).
+    pub fn unit_quantity(self) -> crate::config::units::Quantity {
+        use crate::config::units::Quantity as U;
+        match self {
+            Quantity::Eps1 | Quantity::Epsv | Quantity::Epsq => U::Fraction,
+            Quantity::P | Quantity::Q | Quantity::S1 | Quantity::S2 | Quantity::S3 => U::Pressure,
+            Quantity::Qp | Quantity::Ratio | Quantity::B | Quantity::Steps => U::Number,
+        }
+    }
+}
+
 /// Which way a bound is crossed.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub enum Bound {
