@@ -72,6 +72,11 @@ fn programs_that_cannot_run_are_refused_before_any_output() {
             "give exactly one",
         ),
         (
+            "wrong-unit",
+            "[[program.stage]]\npath = \"ctc\"\nuntil = { quantity = \"q\", above = \"50 mm\" }\n",
+            "program.stage.1.until.above = \"50 mm\" has the wrong unit: mm is a unit of length; program.stage.1.until.above is a pressure in Pa",
+        ),
+        (
             "unknown-builtin",
             "[program]\nbuiltin = \"creep\"\n",
             "unknown built-in program \"creep\" (choices: k0, unload-reload, cyclic, isotropic-loop",
@@ -198,4 +203,82 @@ fn the_report_of_a_program_draws_its_stages_and_tables_their_readings() {
         md.contains("| 2 | – | cte (x1 extend, x2 confined, x3 confined) | q ≤ 0 | until met"),
         "{md}"
     );
+}
+
+/// A `probes` program of four probes, each 30 000 steps long: a checkpoint at its restart
+/// boundary (step 20 000), 10 000 steps before its end.
+const FOUR_PROBES: &str = r#"
+[run]
+checkpoint_minutes = 0.0
+
+[shear]
+output_interval = 0.0002
+
+[program]
+builtin = "probes"
+q_ratio = 0.3
+directions = 4
+probe_strain = 6e-3
+"#;
+
+/// What says a file was not written again: its bytes, inode and modification time.
+fn stamp(f: &Path) -> (Vec<u8>, u64, std::time::SystemTime) {
+    use std::os::unix::fs::MetadataExt;
+    let m = std::fs::metadata(f).unwrap();
+    (std::fs::read(f).unwrap(), m.ino(), m.modified().unwrap())
+}
+
+#[test]
+fn a_probes_program_killed_inside_its_third_probe_resumes_to_the_same_probes() {
+    let d = TempDir::new("programs-probes-kill");
+    let config = write(&d, "probes.toml", FOUR_PROBES);
+    let whole = d.join("whole");
+    cli::run(program_args(&config, &whole, &[])).expect_ok();
+    let cut = d.join("cut");
+    let mut child = cli::spawn(program_args(&config, &cut, &[]));
+    let third = cut.join("probes/p3");
+    assert!(
+        cli::wait_for_file(&third.join("shear.checkpoint"), &mut child),
+        "the program ended before a checkpoint of its third probe"
+    );
+    child.kill().unwrap();
+    let _ = child.wait();
+    assert!(
+        !third.join("summary.json").exists(),
+        "the third probe finished before the kill landed"
+    );
+    assert!(!cut.join("probes/p4").exists(), "the fourth probe began");
+    let kept: Vec<_> = ["p1", "p2"]
+        .iter()
+        .flat_map(|p| ["series.csv", "summary.json"].map(|f| cut.join("probes").join(p).join(f)))
+        .map(|f| (stamp(&f), f))
+        .collect();
+    cli::run(program_args(&config, &cut, &["--resume"]))
+        .expect_ok()
+        .says("finished already, kept")
+        .says("p3: continuing from its checkpoint at step 20000");
+    for (was, f) in &kept {
+        assert!(stamp(f) == *was, "{} was written again", f.display());
+    }
+    let read = |dir: &Path, f: &str| std::fs::read(dir.join(f)).unwrap();
+    assert!(read(&cut, "series.csv") == read(&whole, "series.csv"));
+    for p in 1..=4 {
+        for f in ["series.csv", "summary.json"] {
+            let at = format!("probes/p{p}/{f}");
+            assert!(read(&cut, &at) == read(&whole, &at), "{at} differs");
+        }
+        assert!(!cut.join(format!("probes/p{p}/shear.checkpoint")).exists());
+    }
+    let probes = |dir: &Path| {
+        let v: serde_json::Value = serde_json::from_slice(&read(dir, "summary.json")).unwrap();
+        v["probes"].clone()
+    };
+    assert_eq!(probes(&cut), probes(&whole));
+    let list = probes(&whole);
+    assert_eq!(list.as_array().unwrap().len(), 4);
+    // The probes' own summaries are the run's probes section.
+    let third: serde_json::Value =
+        serde_json::from_slice(&read(&whole, "probes/p3/summary.json")).unwrap();
+    assert_eq!(third, list[2]);
+    assert!(!cut.join("shear.checkpoint").exists());
 }

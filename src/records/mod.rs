@@ -2,7 +2,8 @@
 //! type, its writer and its reader. A run directory holds `identity.json` (`Identity`: what the
 //! run is, written first), `config.toml`, `series.csv` (`Row`), `summary.json` (`Outcome`: a
 //! `Summary` or a `Failure`) and, while a shear is under way, `shear.checkpoint` (whose progress
-//! block is `ShearProgress`); a sample file has its `PrepareInfo` and its `Identity` beside it.
+//! block is `ShearProgress`), and for a `probes` program `probes/pK/` per probe (`probe_dir`);
+//! a sample file has its `PrepareInfo` and its `Identity` beside it.
 //! report/, the studies and `triax paper` read runs only through here.
 
 pub mod identity;
@@ -19,7 +20,7 @@ pub use row::{
     dilatancy_at, paper_columns_csv, read_rows, read_series, series_csv, Column, Row, Series,
     SeriesWriter,
 };
-pub use stages::{ProbeSummary, StageSummary};
+pub use stages::{probe_dir, read_probe, write_probe, ProbeSummary, StageSummary, PROBES_DIR};
 pub(crate) use summary::nan_if_null;
 pub use summary::{
     read_outcome, read_status, write_outcome, Failure, Headline, Held, MicroSummary, Outcome,
@@ -62,10 +63,12 @@ pub fn clear_run(dir: &std::path::Path) -> anyhow::Result<()> {
     for f in [SUMMARY_FILE, CHECKPOINT_FILE, SERIES_FILE, CONFIG_FILE] {
         gone(dir.join(f))?;
     }
-    let vtk = dir.join(VTK_DIR);
-    if vtk.exists() {
-        std::fs::remove_dir_all(&vtk)
-            .with_context(|| format!("cannot remove {}", vtk.display()))?;
+    for sub in [VTK_DIR, PROBES_DIR] {
+        let sub = dir.join(sub);
+        if sub.exists() {
+            std::fs::remove_dir_all(&sub)
+                .with_context(|| format!("cannot remove {}", sub.display()))?;
+        }
     }
     gone(dir.join(IDENTITY_FILE))
 }

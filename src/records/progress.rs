@@ -77,6 +77,10 @@ pub struct StageMark {
     pub peak: f64,
     #[serde(deserialize_with = "super::nan_if_null")]
     pub eps1_at_peak: f64,
+    /// Every stage is done: the checkpoint is a `probes` program's shared state, which its
+    /// probes branch from (absent from the checkpoints of a program under way).
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub done: bool,
 }
 
 impl Default for StageMark {
@@ -93,6 +97,7 @@ impl StageMark {
             start_step,
             peak: f64::NAN,
             eps1_at_peak: f64::NAN,
+            done: false,
         }
     }
 }

@@ -56,3 +56,31 @@ pub struct ProbeSummary {
 fn nan() -> f64 {
     f64::NAN
 }
+
+/// The directory a program's probes run in, under its run directory `run`.
+pub const PROBES_DIR: &str = "probes";
+
+/// The run directory of probe `k` (from 1) of the run in `run`: `run/probes/pK`, holding its
+/// series.csv, its summary.json (a `ProbeSummary`, written last: the probe is finished) and,
+/// while it is under way, its shear.checkpoint.
+pub fn probe_dir(run: &std::path::Path, k: usize) -> std::path::PathBuf {
+    run.join(PROBES_DIR).join(format!("p{k}"))
+}
+
+/// The summary of the finished probe in `dir`; None where it has not finished.
+pub fn read_probe(dir: &std::path::Path) -> anyhow::Result<Option<ProbeSummary>> {
+    use anyhow::Context;
+    let path = dir.join(super::SUMMARY_FILE);
+    match std::fs::read(&path) {
+        Ok(bytes) => serde_json::from_slice(&bytes)
+            .map(Some)
+            .with_context(|| format!("{} is no probe summary", path.display())),
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(None),
+        Err(e) => Err(e).with_context(|| format!("cannot read {}", path.display())),
+    }
+}
+
+/// Write the summary of the finished probe in `dir` (atomically: it marks the probe done).
+pub fn write_probe(dir: &std::path::Path, probe: &ProbeSummary) -> anyhow::Result<()> {
+    crate::output::write_json(&dir.join(super::SUMMARY_FILE), probe)
+}

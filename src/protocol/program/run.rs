@@ -8,7 +8,7 @@ use crate::engine::EngineSpec;
 use crate::error::{Class, ResultExt};
 use crate::measure::Invariants;
 use crate::protocol::paths::Loading;
-use crate::protocol::{Session, ShearResult, ShearRun};
+use crate::protocol::{Session, ShearResult, ShearRun, ShearStart};
 use crate::records::{Row, StageMark, StageSummary, StressPath};
 use crate::stress_path::Control;
 use anyhow::Result;
@@ -43,21 +43,39 @@ pub fn run_program(
         .class(Class::BadInput);
     }
     let limit = max_steps(cfg.program.as_ref().expect("a program"));
+    let probing = cfg.program.as_ref().and_then(|p| p.builtin) == Some(Builtin::Probes);
+    // A run with a checkpoint runs its probes as branches in its directory.
+    let run_dir = runs[0].outputs.checkpoint.and_then(std::path::Path::parent);
+    // Resumed from its shared state: its stages are done, its probes branch from it.
+    let shared = match &runs[0].start {
+        ShearStart::Resume(r) if r.1.mark.done => Some(r.0.clone()),
+        _ => None,
+    };
     let mut session = Session::open(spec, runs, log)?;
     session.set_end(limit);
     session.set_strain_limit(cfg.shear.max_axial_strain);
-    let from = session.stage(0).stage.max(1) as usize;
-    for st in list.iter().skip(from - 1) {
-        session.set_path(st.loading, st.index);
-        session.advance(&st.until)?;
-        if session.ended() || session.at_strain_limit() {
-            break;
+    if shared.is_none() {
+        let from = session.stage(0).stage.max(1) as usize;
+        for st in list.iter().skip(from - 1) {
+            session.set_path(st.loading, st.index);
+            session.advance(&st.until)?;
+            if session.ended() || session.at_strain_limit() {
+                break;
+            }
         }
     }
     let probed = match &cfg.program {
-        Some(p) if p.builtin == Some(Builtin::Probes) && !session.at_strain_limit() => {
-            let state = session.state(0)?;
-            super::probes::probes(spec, cfg, &state, super::probes::settings(p), log)?
+        Some(p) if probing && !session.at_strain_limit() => {
+            let state = match shared {
+                Some(s) => s,
+                None => {
+                    let s = session.state(0)?;
+                    session.checkpoint_done(0, &s)?;
+                    s
+                }
+            };
+            let settings = super::probes::settings(p);
+            super::probes::probes(spec, cfg, &state, settings, run_dir, log)?
         }
         _ => Vec::new(),
     };

@@ -347,6 +347,24 @@ impl<'a> RunState<'a> {
         Ok(())
     }
 
+    /// A checkpoint of the run at `state` now, its stages marked done (`StageMark::done`): the
+    /// shared state a `probes` program's probes branch from, which `--resume` goes on from.
+    pub(super) fn save_done(&mut self, state: &State, wall: f64) -> Result<()> {
+        let mut mark = self.st.mark.clone();
+        mark.done = true;
+        let saved = ShearProgress {
+            step: self.step,
+            rate: self.rate,
+            integral: self.servo.integral(),
+            rows_csv: String::from_utf8(records::series_csv(&self.rows)?)?,
+            emitted: self.emitted,
+            wall_seconds: wall,
+            mark,
+            ..self.st.clone()
+        };
+        self.ckpt.save(self.cfg, "shear", &saved, state)
+    }
+
     /// The run is done: the rest of its rows are handed on and its result made.
     pub(super) fn finish(
         &mut self,

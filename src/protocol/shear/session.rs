@@ -181,6 +181,13 @@ impl<'a> Session<'a> {
         }
     }
 
+    /// Checkpoint run `run` at `state` (its `state(run)` now) where its outputs say, its stages
+    /// marked done: a `probes` program's shared state (`program::run_program`).
+    pub fn checkpoint_done(&mut self, run: usize, state: &State) -> Result<()> {
+        let wall = self.clock.wall(&self.runs[run]);
+        self.runs[run].save_done(state, wall)
+    }
+
     /// End the session: each run that has not reached its end ends at its newest row (the
     /// intervals in flight past it are dropped). Every run's rows and summary; with
     /// `--verbose`, where the engines' time went goes to `log`.
