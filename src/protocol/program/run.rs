@@ -27,7 +27,9 @@ pub fn first_loading(cfg: &Config, path: StressPath) -> Result<(StressPath, Load
 
 /// Run the program of `cfg` (the config of the one run of `runs`) stage by stage: from its
 /// first stage, or from the stage its checkpoint was written in. Its result's summary has a
-/// section per stage.
+/// section per stage. A `probes` program checkpoints its stages' end (the shared state) and runs
+/// its probes as branches in the run's directory, that of its checkpoint (`probes::probes`);
+/// resumed from that state, it runs no stage again.
 pub fn run_program(
     spec: &EngineSpec,
     runs: Vec<ShearRun<'_>>,
