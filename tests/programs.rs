@@ -307,3 +307,63 @@ fn eight_strain_probes_from_one_state_give_the_response_envelope() {
     // Incrementally non-linear: unloading is stiffer than loading along x1.
     assert!(-p[4].dsig1 > p[0].dsig1, "{p:?}");
 }
+
+/// The rows of a session of `cfg` from `start`, checkpointing to `ckpt`: from a fresh start
+/// CTC for 1 000 steps then CTE (its driver's `set_path`, as the Python `Experiment`'s); to
+/// step 24 000 in all.
+fn ctc_then_cte(cfg: &Config, start: ShearStart, ckpt: &Path) -> Vec<Row> {
+    let spec = EngineSpec::cpu(1);
+    let fresh = matches!(start, ShearStart::Fresh(_));
+    let mut sink = |_: &Row| Ok(());
+    let run = ShearRun {
+        cfg,
+        start,
+        path: StressPath::Ctc,
+        progress: &|_| {},
+        outputs: ShearOutputs {
+            sink: &mut sink,
+            snapshots: None,
+            checkpoint: Some(ckpt),
+        },
+    };
+    let mut s = Session::open(&spec, vec![run], &quiet).unwrap();
+    s.set_end(u64::MAX);
+    let steps = |value| Until::Reach {
+        quantity: Quantity::Steps,
+        bound: Bound::Above,
+        value,
+    };
+    if fresh {
+        s.advance(&steps(1000.0)).unwrap();
+        let sh = &cfg.shear;
+        let cte = StressPath::Cte.definition(sh.path, sh.b).unwrap();
+        s.set_path(protocol::paths::Loading::of(sh, cte), 2);
+    }
+    assert_eq!(s.stage(0).start_step, 1000);
+    s.advance(&steps(23_000.0)).unwrap();
+    s.finish(&quiet).unwrap().remove(0).rows
+}
+
+#[test]
+fn a_session_whose_path_changed_resumes_along_its_new_path() {
+    let cfg = Config::from_toml(
+        "[run]\ncheckpoint_minutes = 0.0\n[shear]\noutput_interval = 0.0002\n",
+        &[],
+    )
+    .unwrap();
+    let sample = sample1000();
+    let dir = common::cli::TempDir::new("programs-set-path");
+    let ckpt = dir.join("shear.checkpoint");
+    let whole = ctc_then_cte(&cfg, ShearStart::Fresh(&sample.state), &ckpt);
+    // Its checkpoint at the restart boundary, step 20 000, in the CTE leg.
+    let c = triax::checkpoint::load(&ckpt, "shear", &cfg).unwrap();
+    let p: records::ShearProgress = serde_json::from_str(&c.progress).unwrap();
+    assert_eq!((p.step, p.mark.stage), (20_000, 2));
+    assert!(p.loading.is_some(), "the checkpoint names no leg");
+    let resumed = ctc_then_cte(&cfg, ShearStart::Resume(Box::new((c.state, p))), &ckpt);
+    assert_eq!(csv(&resumed), csv(&whole));
+    // x1 extended after step 1 000: ε1 falls.
+    let last = whole.last().unwrap();
+    let at = whole.iter().find(|r| r.step == 1000).unwrap();
+    assert!(last.eps1 < at.eps1, "{} !< {}", last.eps1, at.eps1);
+}

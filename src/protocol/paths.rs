@@ -9,7 +9,7 @@ use crate::stress_path::{Control, PathDefinition};
 
 /// One leg of a shear: the path's axes and the settings its controls read. A one-path shear has
 /// one (`Loading::of` its `[shear]`); a program has one per stage (`protocol::program`).
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Loading {
     pub axes: PathDefinition,
     /// Strain per step of each driven (`compress`, `extend`) axis (–, > 0): one rate for all

@@ -61,6 +61,11 @@ pub struct ShearProgress {
     /// The program stage under way and what its stop has seen (a run of one path: stage 1).
     #[serde(default)]
     pub mark: StageMark,
+    /// The leg under way where a session's driver changed it (`Session::set_path` outside a
+    /// program: the Python `Experiment`), which the resumed run goes on along; absent while the
+    /// run is on its first path and in a program, whose stages say their legs.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub loading: Option<crate::protocol::paths::Loading>,
 }
 
 /// Where the program stage under way began and what its stop condition has seen so far: with

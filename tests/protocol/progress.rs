@@ -155,6 +155,7 @@ fn shear_progress_keeps_its_rows_bit_for_bit() {
         },
         // A program's stage under way, its peak not yet seen (NaN, written as null).
         mark: triax::records::StageMark::begin(3, 20),
+        loading: None,
     };
     let back: records::ShearProgress =
         serde_json::from_str(&serde_json::to_string(&p).unwrap()).unwrap();

@@ -78,7 +78,9 @@ impl<'a> RunState<'a> {
         s: usize,
     ) -> Result<Self> {
         let sh = &cfg.shear;
-        let (_, loading) = crate::protocol::program::first_loading(cfg, path)?;
+        let (_, first) = crate::protocol::program::first_loading(cfg, path)?;
+        // A resumed run goes on along the leg its checkpoint names, where its driver changed it.
+        let loading = resumed.as_ref().and_then(|st| st.loading).unwrap_or(first);
         let dt = cfg.run.dt;
         let n = state.len();
         let law = crate::protocol::shear_physics(cfg).law;
@@ -340,11 +342,17 @@ impl<'a> RunState<'a> {
                 rows_csv: String::from_utf8(records::series_csv(&self.rows)?)?,
                 emitted: self.emitted,
                 wall_seconds: wall,
+                loading: self.driven_leg(),
                 ..self.st.clone()
             };
             self.ckpt.save(self.cfg, "shear", &saved, state)?;
         }
         Ok(())
+    }
+
+    /// The leg under way where a driver changed it from the first (`ShearProgress::loading`).
+    fn driven_leg(&self) -> Option<Loading> {
+        (self.cfg.program.is_none() && self.st.mark.stage > 1).then_some(self.loading)
     }
 
     /// A checkpoint of the run at `state` now, its stages marked done (`StageMark::done`): the
@@ -472,6 +480,7 @@ fn fresh(
         wall_seconds: 0.0,
         held: Default::default(),
         mark: Default::default(),
+        loading: None,
     };
     let row = Row::new(&reference, 0, 0.0, &sums, &cell);
     let first = Pending {
