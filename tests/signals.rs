@@ -109,8 +109,30 @@ fn sigterm_checkpoints_a_shear_and_resume_continues_it_byte_identically() {
     assert_eq!(status_of(&out), "interrupted");
     assert!(out.join("shear.checkpoint").exists(), "{err}");
     let cut = std::fs::read(out.join("series.csv")).unwrap();
+    // A report of it would take its last row for its end: refused (exit 5) until it is resumed.
+    let rep = d.join("rep");
+    cli::run([
+        "report".as_ref(),
+        out.as_os_str(),
+        "--out".as_ref(),
+        rep.as_os_str(),
+    ])
+    .expect_code(5)
+    .says("interrupted")
+    .says("--partial");
+    assert!(
+        !rep.join("report.md").exists(),
+        "a refused report writes nothing"
+    );
     cli::run(ctc_args(&out, &["--resume"])).expect_ok();
     assert_eq!(status_of(&out), "ok");
+    cli::run([
+        "report".as_ref(),
+        out.as_os_str(),
+        "--out".as_ref(),
+        rep.as_os_str(),
+    ])
+    .expect_ok();
     let whole = std::fs::read(out.join("series.csv")).unwrap();
     assert_eq!(
         paper_digest(&out.join("series.csv")),

@@ -94,6 +94,10 @@ fn a_local_study_runs_skips_what_is_done_and_collects() {
     let series = out.join("runs/t0000/series.csv");
     let before = std::fs::metadata(&series).unwrap().modified().unwrap();
     std::fs::remove_dir_all(out.join("runs/t0003")).unwrap();
+    // Collected now, the study lacks a task: named, and exit 5 (running it again finishes it).
+    cli::run(["study", "collect", &out_s])
+        .expect_code(5)
+        .says("task(s) 3 (pending) are not finished");
     let (ok, stdout, err) = triax(&args);
     assert!(ok, "{err}");
     assert!(err.contains("to do: 0 preparations, 1 tasks"), "{err}");

@@ -3,6 +3,8 @@
 use anyhow::Result;
 use clap::Args;
 use std::path::{Path, PathBuf};
+use triax::error::{Class, ResultExt};
+use triax::records;
 
 pub const EXAMPLES: &str = "Examples:
   triax report out/paper/ctc out/paper/psc
@@ -23,11 +25,50 @@ pub struct ReportArgs {
     /// The PNGs' resolution in dots per inch of an 8 × 6 in figure (SVGs are vector).
     #[arg(long, default_value_t = triax::report::DEFAULT_DPI)]
     dpi: u32,
+    /// Also report runs that have not ended (interrupted, killed or still running), as far as
+    /// they got, instead of refusing them.
+    #[arg(long)]
+    partial: bool,
+}
+
+/// The runs of `dirs` that have not ended, each as `DIR (why, and how far it got)`: an
+/// interrupted one (summary.json says so) or one with rows and no summary (killed, or still
+/// running). What cannot be read is left to the report to name.
+fn unfinished(dirs: &[PathBuf]) -> Vec<String> {
+    let mut out = Vec::new();
+    for dir in dirs {
+        let why = match records::read_outcome(dir) {
+            Ok(Some(records::Outcome::Interrupted(_))) => "interrupted",
+            Ok(None) if dir.join(records::SERIES_FILE).exists() => {
+                "no summary.json: killed, or still running"
+            }
+            _ => continue,
+        };
+        let reached = records::read_series(dir)
+            .ok()
+            .and_then(|s| s.eps1.last().copied())
+            .map_or(String::new(), |e| format!(", at ε1 = {:.2} %", 100.0 * e));
+        out.push(format!("{} ({why}{reached})", dir.display()));
+    }
+    out
 }
 
 impl ReportArgs {
     pub fn run(self) -> Result<()> {
         let runs = &self.runs;
+        let unfinished = unfinished(runs);
+        if !unfinished.is_empty() && !self.partial {
+            return Err(anyhow::anyhow!(
+                "{}: not finished, so its end, peak and figures would be those of a shorter run; \
+                 finish it (its command again with --resume), or pass --partial to report it as \
+                 far as it got",
+                unfinished.join(", ")
+            ))
+            .class(Class::Interrupted);
+        }
+        for u in &unfinished {
+            println!("partial: {u}: reported as far as it got");
+        }
         let options = triax::report::ReportOptions {
             labels: self.labels,
             dpi: Some(self.dpi),

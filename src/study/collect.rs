@@ -79,8 +79,9 @@ impl StudyRow {
     }
 }
 
-/// Merge every task's summary into DIR/study.csv (unfinished tasks as rows with their status) and
-/// write the readings the study declares (`readings::Reading`), each once its runs give it.
+/// Merge every task's summary into DIR/study.csv (unfinished tasks as rows with their status) and,
+/// once every task has ended (`unfinished`), write the readings the study declares
+/// (`readings::Reading`), each once its runs give it.
 pub fn collect(dir: &Path) -> Result<Vec<StudyRow>> {
     let plan = read_plan(dir)?;
     super::files::Runs::new(dir, &plan).check_all()?;
@@ -103,6 +104,20 @@ pub fn collect(dir: &Path) -> Result<Vec<StudyRow>> {
     }
     accuracy(dir, &plan, &mut rows)?;
     crate::output::write_atomic(&dir.join("study.csv"), &study_csv(&plan, &rows)?)?;
+    // A reading is a mean or a fit over the tasks: over fewer of them it would be another
+    // study's, written as if it were this one's.
+    let unfinished = unfinished(&rows);
+    if !unfinished.is_empty() {
+        let moot = |r: Reading| r == Reading::Envelope && varied_key(&plan).is_none();
+        for &reading in plan.readings.iter().filter(|r| !moot(**r)) {
+            crate::run::log(&format!(
+                "study collect: {reading}: not written: it is read over every task, and task(s) {} \
+                 are not finished",
+                unfinished_text(&unfinished)
+            ));
+        }
+        return Ok(rows);
+    }
     for &reading in &plan.readings {
         let read = match reading {
             Reading::Envelope => envelope_chart(dir, &plan, &rows)?,
@@ -120,6 +135,30 @@ pub fn collect(dir: &Path) -> Result<Vec<StudyRow>> {
         }
     }
     Ok(rows)
+}
+
+/// The tasks of `rows` that have not ended (`pending`, `interrupted` or `corrupt`: running the
+/// study again finishes them), with their status; a failed task has ended.
+pub fn unfinished(rows: &[StudyRow]) -> Vec<(usize, &str)> {
+    let ended = [Status::Ok.name(), Status::Failed.name()];
+    rows.iter()
+        .filter(|r| !ended.contains(&r.status.as_str()))
+        .map(|r| (r.task, r.status.as_str()))
+        .collect()
+}
+
+/// `unfinished`'s tasks for a message: `1 (pending), 3 (interrupted)`, at most ten named.
+pub fn unfinished_text(unfinished: &[(usize, &str)]) -> String {
+    const NAMED: usize = 10;
+    let mut parts: Vec<String> = unfinished
+        .iter()
+        .take(NAMED)
+        .map(|(t, s)| format!("{t} ({s})"))
+        .collect();
+    if unfinished.len() > NAMED {
+        parts.push(format!("and {} more", unfinished.len() - NAMED));
+    }
+    parts.join(", ")
 }
 
 /// study.csv: one row per task, its columns `StudyRow`'s with, after `overrides`, one column per
@@ -515,6 +554,18 @@ mod tests {
         assert!(r0.run.b_at_peak.is_nan());
         let text = std::fs::read_to_string(w.dir.join("study.csv")).unwrap();
         assert_eq!(text.lines().count(), w.plan.tasks.len() + 1);
+        // The envelope's means wait for the last task: over three of four it would be another
+        // study's.
+        let last = w.plan.tasks.len() - 1;
+        assert_eq!(unfinished(&rows), [(last, "pending")]);
+        assert!(!w.dir.join("study_friction_angle.png").exists());
+        let t = &w.plan.tasks[last];
+        let s = records::Summary {
+            peak_ratio: 3.5,
+            ..records::Summary::unknown(t.path)
+        };
+        leave(&w.dir, t.id, records::Outcome::Ok(Box::new(s)));
+        assert!(unfinished(&collect(&w.dir).unwrap()).is_empty());
         assert!(w.dir.join("study_friction_angle.png").exists());
         assert_eq!(
             varied_key(&w.plan).as_deref(),

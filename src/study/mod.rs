@@ -21,7 +21,7 @@ mod table;
 mod tasks;
 mod units;
 
-pub use collect::{collect, StudyRow, CORRUPT};
+pub use collect::{collect, unfinished, unfinished_text, StudyRow, CORRUPT};
 pub use files::{
     prep_done, read_plan, sample_path, task_dir, task_done, task_outcome, write_plan, Runs,
 };

@@ -1,7 +1,7 @@
 //! `triax study FILE --out DIR`: a study file's plan written into its directory, then run here
 //! (`local`) or submitted to Slurm (`slurm`); and `triax study collect DIR`.
 
-use super::collect::{collect, CORRUPT};
+use super::collect::{collect, unfinished, unfinished_text, StudyRow, CORRUPT};
 use super::files::write_plan;
 use super::jobs::{group_tasks, parse_task_list, pending_of, Job};
 use super::local::Local;
@@ -178,13 +178,7 @@ impl Begun {
         }
         let failed = local.run(exe, out, plan, (self.preps.clone(), self.tasks.clone()))?;
         let rows = collect(out)?;
-        let done = rows.iter().filter(|r| r.status == "ok").count();
-        println!(
-            "study {}: {done} of {} tasks finished -> {}",
-            plan.name,
-            rows.len(),
-            out.join("study.csv").display()
-        );
+        println!("study {}: {}", plan.name, finished_line(out, &rows));
         if !failed.is_empty() {
             return Err(failed.error());
         }
@@ -196,12 +190,7 @@ impl Begun {
 /// error naming the tasks whose summary cannot be read.
 pub fn collect_here(dir: &Path) -> Result<()> {
     let rows = collect(dir)?;
-    let done = rows.iter().filter(|r| r.status == "ok").count();
-    println!(
-        "study: {done} of {} tasks finished -> {}",
-        rows.len(),
-        dir.join("study.csv").display()
-    );
+    println!("study: {}", finished_line(dir, &rows));
     let corrupt: Vec<String> = rows
         .iter()
         .filter(|r| r.status == CORRUPT)
@@ -213,5 +202,33 @@ pub fn collect_here(dir: &Path) -> Result<()> {
             corrupt.join(", ")
         );
     }
+    let unfinished = unfinished(&rows);
+    if !unfinished.is_empty() {
+        return Err(anyhow::anyhow!(
+            "study collect: in {}, task(s) {} are not finished: study.csv marks them, and the \
+             study's readings wait for every task; run the study again (`triax study FILE --out \
+             {}`) to finish them",
+            dir.display(),
+            unfinished_text(&unfinished),
+            dir.display()
+        ))
+        .class(Class::Interrupted);
+    }
     Ok(())
+}
+
+/// `N of M tasks finished -> DIR/study.csv`, naming the tasks not finished.
+fn finished_line(dir: &Path, rows: &[StudyRow]) -> String {
+    let done = rows.iter().filter(|r| r.status == "ok").count();
+    let unfinished = unfinished(rows);
+    let missing = if unfinished.is_empty() {
+        String::new()
+    } else {
+        format!(" (not finished: {})", unfinished_text(&unfinished))
+    };
+    format!(
+        "{done} of {} tasks finished{missing} -> {}",
+        rows.len(),
+        dir.join("study.csv").display()
+    )
 }

@@ -81,8 +81,9 @@ fn sweep_charts_time_step_against_accuracy_and_refuses_an_unstable_step() {
     // Three time steps on the committed sample: the finest is the reference, 2 µs is close to it,
     // and 8 µs is past the stable limit √(m_min/kn) ≈ 6.1 µs, so it is refused, by name.
     let d = tmp("sweep");
-    // The sample alone, without its sidecar (as a user may copy it): the sweep's study copies it in.
-    let copy = d.with_extension("bin");
+    // The sample alone, without its sidecar (as a user may copy it): the sweep's study copies it
+    // in. Inside the test's directory, so that it goes with it.
+    let copy = d.join("alone.bin");
     std::fs::copy(SAMPLE1000, &copy).unwrap();
     let sample = copy.to_str().unwrap();
     let out = d.to_str().unwrap();

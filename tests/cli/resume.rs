@@ -150,6 +150,18 @@ fn a_killed_shear_leaves_complete_rows_and_resumes_bit_for_bit() {
         n += 1;
     }
     assert!(n >= 30, "{n} rows before the kill");
+    // Its report would read the kill's last row as its end: refused (exit 5), unless asked for
+    // as it stands.
+    let rep = d.arg("rep");
+    let killed = out.to_str().unwrap();
+    cli::run(["report", killed, "--out", &rep])
+        .expect_code(5)
+        .says("no summary.json")
+        .says("--partial");
+    assert!(!d.join("rep").exists(), "a refused report writes nothing");
+    let partial = cli::run(["report", killed, "--out", &rep, "--partial"]);
+    partial.expect_ok();
+    assert!(partial.stdout.contains("partial: "), "{}", partial.stdout);
 
     let mut resumed = args(&out);
     resumed.push("--resume".into());
