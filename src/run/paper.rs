@@ -122,6 +122,7 @@ pub fn paper_sample(
     earlier: Earlier,
 ) -> Result<PaperSample> {
     let engine = engine_of(spec)?;
+    crate::study::refuse_study_dir(out, "the paper")?;
     make_out_dir(out)?;
     let given_path = given;
     let given = given

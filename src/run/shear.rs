@@ -232,6 +232,7 @@ struct Decided {
 /// Lock the run directory of `t` and decide what becomes of what it holds (`earlier::decide`),
 /// changing nothing there.
 fn decide_run(t: &RunTarget, engine: &records::Engine, earlier: Earlier) -> Result<Decided> {
+    crate::study::refuse_study_dir(&t.out, "a shear")?;
     make_out_dir(&t.out)?;
     let lock = DirLock::acquire(&t.out, "shear")?;
     let new = Identity::shear(t.cfg, t.path, Some(&t.sample.state), engine.clone());

@@ -86,6 +86,29 @@ fn plan_tables(plan: &Plan) -> Result<(Vec<u8>, Vec<u8>)> {
     Ok((preps, tasks))
 }
 
+/// The study directory's plan files, any one of which marks a directory as a study's.
+const PLAN_FILES: [&str; 3] = ["base.toml", "preps.csv", "tasks.csv"];
+
+/// Whether `dir` holds (some of) a study's plan: a run or a paper written there would mix
+/// with the study's files, and a study there with the run's.
+pub fn holds_study(dir: &Path) -> bool {
+    PLAN_FILES.iter().any(|f| dir.join(f).exists())
+}
+
+/// Refuse `dir` as the output of `what` (a shear, the paper) where it holds a study (bad input).
+pub fn refuse_study_dir(dir: &Path, what: &str) -> Result<()> {
+    if holds_study(dir) {
+        return Err(anyhow!(
+            "{} holds a study (its plan files {}): {what} writes a directory of its own; use \
+             another --out (a study's own runs are DIR/runs/tNNNN)",
+            dir.display(),
+            PLAN_FILES.join(", ")
+        ))
+        .class(Class::BadInput);
+    }
+    Ok(())
+}
+
 /// Write the plan into `dir` (study.toml, base.toml, preps.csv, tasks.csv). A directory that
 /// holds another study's plan is refused, so a re-run never mixes two studies' tasks; a plan that
 /// extends the one there (the same base, its preparations and tasks followed by new ones: entries
@@ -93,6 +116,16 @@ fn plan_tables(plan: &Plan) -> Result<(Vec<u8>, Vec<u8>)> {
 /// and runs there that are not this plan's are refused (`Runs::check`), so a plan file that was
 /// removed or edited relabels nothing.
 pub fn write_plan(dir: &Path, study_text: &str, plan: &Plan) -> Result<()> {
+    if crate::records::holds_run(dir) {
+        return Err(anyhow!(
+            "{} holds a run (its {} or {}): a study writes a directory of its own; use another \
+             --out",
+            dir.display(),
+            crate::records::IDENTITY_FILE,
+            crate::records::SERIES_FILE
+        ))
+        .class(Class::BadInput);
+    }
     run::make_out_dir(dir)?;
     // The samples and runs there must be this plan's, whatever plan files are left.
     Runs::new(dir, plan).check_all()?;

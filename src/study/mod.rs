@@ -23,7 +23,8 @@ mod units;
 
 pub use collect::{collect, unfinished, unfinished_text, StudyRow, CORRUPT};
 pub use files::{
-    prep_done, read_plan, sample_path, task_dir, task_done, task_outcome, write_plan, Runs,
+    holds_study, prep_done, read_plan, refuse_study_dir, sample_path, task_dir, task_done,
+    task_outcome, write_plan, Runs,
 };
 pub use jobs::{group_tasks, parse_task_list, pending, pending_of, task_groups, Job};
 pub use local::{Local, Unfinished};

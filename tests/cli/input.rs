@@ -249,3 +249,46 @@ fn a_positional_config_still_works_and_is_said_to_be_deprecated() {
     );
     assert!(err.contains("did you mean prepare.overshoot"), "{err}");
 }
+
+#[test]
+fn a_run_and_a_study_never_share_a_directory() {
+    // A study's plan (a dry run writes it and runs nothing), then a shear and the paper into it:
+    // refused (exit 2) naming the study, with nothing of theirs written there.
+    let d = tmp("mixed");
+    let study = d.join("study.toml");
+    std::fs::write(
+        &study,
+        "name = \"two\"\n[grid]\npath = [\"ctc\", \"psc\"]\n",
+    )
+    .unwrap();
+    let s = d.arg("s");
+    let study_of = |out: &str| {
+        let f = study.to_str().unwrap().to_string();
+        ["study", &f, "--out", out, "--backend", "cpu", "--dry-run"].map(String::from)
+    };
+    cli::run(study_of(&s)).expect_ok();
+    let quick = ["--set", "shear.max_axial_strain=0.0004"];
+    cli::run(cli::ctc_of_sample1000(&d.join("s"), &quick))
+        .expect_code(2)
+        .says("holds a study");
+    assert!(!d.join("s/identity.json").exists() && !d.join("s/series.csv").exists());
+    cli::run([
+        "paper",
+        "--out",
+        &s,
+        "--sample",
+        SAMPLE1000,
+        "--backend",
+        "cpu",
+    ])
+    .expect_code(2)
+    .says("holds a study");
+    assert!(!d.join("s/ctc").exists());
+    // A study into a run's directory: refused, its plan files not written there.
+    let run = d.join("run");
+    cli::run(cli::ctc_of_sample1000(&run, &quick)).expect_ok();
+    cli::run(study_of(run.to_str().unwrap()))
+        .expect_code(2)
+        .says("holds a run");
+    assert!(!run.join("tasks.csv").exists());
+}
