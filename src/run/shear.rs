@@ -531,7 +531,7 @@ fn log_finished(s: &Summary) {
         }
     }
     log(&format!(
-        "{}: peak σI/σIII = {:.3} (φ {:.1}°) at ε1 = {:.2} %, b(peak) = {:.3}, end σI/σIII = {:.3}, b(end) = {:.3}, servo mean/max dev {:.0}/{:.0} Pa{held}, {:.1} s ({:.2e} particle-steps/s)",
+        "{}: peak σI/σIII = {:.3} (φ {:.1}°) at ε1 = {:.2} %, b(peak) = {:.3}, end σI/σIII = {:.3}, b(end) = {:.3}, {}{held}, {:.1} s ({:.2e} particle-steps/s)",
         s.path.name(),
         pk.ratio,
         pk.phi_deg,
@@ -539,9 +539,31 @@ fn log_finished(s: &Summary) {
         pk.b,
         s.end.ratio,
         s.end.b,
-        s.servo_mean_dev_pa,
-        s.servo_max_dev_pa,
+        servo_text(s.servo_mean_dev_pa, s.servo_max_dev_pa),
         s.wall_seconds,
         s.particle_steps_per_second
     ));
+}
+
+/// The servo's mean and largest deviation for the finished line; a shear that ends before the
+/// servo is measured (from ε1 = `SERVO_MEASURED_FROM`) says so instead of printing NaN.
+fn servo_text(mean: f64, max: f64) -> String {
+    if mean.is_finite() && max.is_finite() {
+        format!("servo mean/max dev {mean:.0}/{max:.0} Pa")
+    } else {
+        format!(
+            "servo dev not measured (it is from ε1 = {} %)",
+            100.0 * protocol::SERVO_MEASURED_FROM
+        )
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn a_shear_too_short_for_the_servo_reading_says_so_not_nan() {
+        let text = super::servo_text(f64::NAN, f64::NAN);
+        assert!(!text.contains("NaN") && text.contains("0.5 %"), "{text}");
+        assert_eq!(super::servo_text(12.4, 80.0), "servo mean/max dev 12/80 Pa");
+    }
 }

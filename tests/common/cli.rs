@@ -49,7 +49,29 @@ pub fn triax<S: AsRef<OsStr>>(args: impl IntoIterator<Item = S>) -> Command {
     c.args(args)
         .env_remove("TRIAX_ADAPTER")
         .stdin(Stdio::null());
+    if let Some(dir) = runtime_dir() {
+        c.env("XDG_RUNTIME_DIR", dir);
+    }
     c
+}
+
+/// Without XDG_RUNTIME_DIR a triax makes a private one, triax-runtime-PID, removed at its end;
+/// the tests kill many of theirs, which would leave hundreds: one shared runtime directory for
+/// every run the tests start instead (private to this user, as the drivers want it).
+fn runtime_dir() -> Option<&'static Path> {
+    use std::os::unix::fs::PermissionsExt;
+    static DIR: std::sync::OnceLock<Option<PathBuf>> = std::sync::OnceLock::new();
+    DIR.get_or_init(|| {
+        if std::env::var_os("XDG_RUNTIME_DIR").is_some() {
+            return None;
+        }
+        let user = unsafe { libc::getuid() };
+        let d = std::env::temp_dir().join(format!("triax-tests-runtime-{user}"));
+        std::fs::create_dir_all(&d).ok()?;
+        std::fs::set_permissions(&d, std::fs::Permissions::from_mode(0o700)).ok()?;
+        Some(d)
+    })
+    .as_deref()
 }
 
 /// `triax ARGS` to spawn and watch: stdout dropped, stderr piped for a [`Log`].
