@@ -582,4 +582,35 @@ mod tests {
         std::fs::remove_dir_all(&d).ok();
         assert_eq!(read_status(&d).unwrap(), None);
     }
+
+    /// Every key of summary.json, nested ones by their own name, where `docs/method.md` names it
+    /// (as a whole word): a field added without its line there fails here.
+    #[test]
+    fn every_summary_key_is_documented_in_method_md() {
+        fn keys(v: &serde_json::Value, out: &mut Vec<String>) {
+            if let serde_json::Value::Object(m) = v {
+                for (k, v) in m {
+                    out.push(k.clone());
+                    keys(v, out);
+                }
+            }
+        }
+        let doc = include_str!("../../docs/method.md");
+        let named = |k: &str| {
+            doc.match_indices(k).any(|(i, _)| {
+                let word = |c: Option<char>| c.is_some_and(|c| c.is_alphanumeric() || c == '_');
+                !word(doc[..i].chars().next_back()) && !word(doc[i + k.len()..].chars().next())
+            })
+        };
+        let mut all = vec!["status".to_string()];
+        keys(
+            &serde_json::to_value(Summary::unknown(StressPath::Ctc)).unwrap(),
+            &mut all,
+        );
+        let missing: Vec<&String> = all.iter().filter(|k| !named(k)).collect();
+        assert!(
+            missing.is_empty(),
+            "summary.json keys not in docs/method.md: {missing:?}"
+        );
+    }
 }
