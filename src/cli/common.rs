@@ -123,6 +123,13 @@ impl Replace {
     }
 }
 
+/// A flag's strain or fraction as `--set` reads one: a bare number (0.01) or a percentage (1%).
+pub fn fraction(text: &str) -> Result<f64, String> {
+    use triax::config::units::{parse, Quantity};
+    parse(Quantity::Fraction, text)
+        .map_err(|e| format!("{e}: a strain is a fraction (0.01) or a percentage (1%)"))
+}
+
 /// `--vtk-every N | --vtk-every-strain E [--vtk-contacts]` of a command that shears (the
 /// snapshots go into the run's vtk/: OUT/vtk for `shear`, OUT/ctc/vtk and OUT/psc/vtk for
 /// `paper`); the config, and so its series rows, may be known only later.
@@ -137,7 +144,8 @@ pub struct VtkFlags {
     #[arg(
         long = "vtk-every-strain",
         value_name = "E",
-        conflicts_with = "vtk_every"
+        conflicts_with = "vtk_every",
+        value_parser = fraction
     )]
     pub every_strain: Option<f64>,
     /// With --vtk-every or --vtk-every-strain: the contact force network too (line cells).

@@ -24,8 +24,8 @@ pub struct SweepArgs {
     /// Engines, comma-separated (the `--adapter` flag picks the GPU).
     #[arg(long, value_delimiter = ',', value_enum, default_value = "cpu")]
     backends: Vec<BackendChoice>,
-    /// Axial strain of each run.
-    #[arg(long, default_value_t = 0.003)]
+    /// Axial strain of each run (a fraction, or a percentage: 0.3%).
+    #[arg(long, default_value_t = 0.003, value_parser = super::common::fraction)]
     strain: f64,
     #[arg(long, default_value = "out/sweep")]
     out: PathBuf,

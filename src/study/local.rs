@@ -259,10 +259,16 @@ impl Local {
             }
         }
         if let Some(sig) = crate::stop::requested() {
+            // Said in full: a stop that found every job finished still leaves the collect undone.
             return Err(anyhow::anyhow!(
-                "study stopped by {}: {} running job(s) stopped with their checkpoints; run the study again to go on",
+                "study stopped by {}: of its {} job(s) here, {} ended, {} stopped with their \
+                 checkpoints and {} not started; run the study again to go on (it skips what is \
+                 finished, then collects)",
                 crate::stop::signal_name(sig),
-                progress.interrupted
+                progress.total,
+                progress.finished - progress.interrupted,
+                progress.interrupted,
+                waiting.len()
             ))
             .class(Class::Interrupted);
         }

@@ -32,18 +32,32 @@ fn xml_elements(path: &std::path::Path) -> Vec<(String, Vec<(String, String)>)> 
 #[test]
 fn paraview_snapshots_hold_every_sphere_and_leave_the_run_unchanged() {
     let d = tmp("vtk");
-    let run = |out: &std::path::Path, vtk: bool| {
+    let run = |out: &std::path::Path, vtk: &[&str]| {
         let mut extra = vec!["--set", "shear.max_axial_strain=0.002"];
-        if vtk {
-            extra.extend(["--vtk-every", "5", "--vtk-contacts"]);
-        }
+        extra.extend(vtk);
         let a = cli::ctc_of_sample1000(out, &extra);
         let a: Vec<&str> = a.iter().map(String::as_str).collect();
         let (ok, _, err) = triax(&a);
         assert!(ok, "{err}");
     };
-    run(&d.join("a"), true);
-    run(&d.join("b"), false);
+    run(&d.join("a"), &["--vtk-every", "5", "--vtk-contacts"]);
+    run(&d.join("b"), &[]);
+    // A strain flag reads a percentage as --set does: 0.05 % is every 5 rows of 0.01 %.
+    run(&d.join("c"), &["--vtk-every-strain", "0.05%"]);
+    let snapshots = |dir: &str| -> Vec<String> {
+        let mut names: Vec<String> = std::fs::read_dir(d.join(dir))
+            .unwrap()
+            .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+            .filter(|n| n.ends_with(".vtu") && !n.contains("contacts"))
+            .collect();
+        names.sort();
+        names
+    };
+    assert_eq!(snapshots("c/vtk"), snapshots("a/vtk"));
+    let wrong = cli::ctc_of_sample1000(&d.join("w"), &["--vtk-every-strain", "10kPa"]);
+    cli::run(wrong)
+        .expect_code(2)
+        .says("kPa is a unit of pressure");
     assert_eq!(
         std::fs::read(d.join("a/series.csv")).unwrap(),
         std::fs::read(d.join("b/series.csv")).unwrap(),
