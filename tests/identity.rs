@@ -380,3 +380,37 @@ fn auto_that_lands_on_another_engine_after_a_requeue_is_an_engine_change() {
     assert_eq!(code, 0, "{err}");
     assert!(err.contains("finished already"), "{err}");
 }
+
+#[test]
+fn a_study_of_a_saved_sample_refuses_another_sample_under_the_same_config() {
+    // The study copies its sample in; a sample file replaced by another of the same config (one
+    // sphere moved 1 nm: as another engine's would differ) must not go on as the same study.
+    let d = tmp("study-swap");
+    let sample = d.join("s.bin");
+    std::fs::copy(cli::SAMPLE1000, &sample).unwrap();
+    std::fs::write(
+        d.join("study.toml"),
+        "name = \"swap\"\nsample = \"s.bin\"\n[grid]\npath = [\"ctc\", \"psc\"]\n",
+    )
+    .unwrap();
+    let args = strings(&[
+        "study",
+        d.join("study.toml").to_str().unwrap(),
+        "--out",
+        d.join("out").to_str().unwrap(),
+        "--backend",
+        "cpu",
+        "--dry-run",
+    ]);
+    let (code, _, err) = triax(&args);
+    assert_eq!(code, 0, "{err}");
+    let mut other = triax::sample::load(&sample).unwrap();
+    other.state.pos[0][0] += 1e-9;
+    triax::sample::save(&sample, &other.state, &other.config).unwrap();
+    let (code, _, err) = triax(&args);
+    assert_eq!(
+        code, 2,
+        "the copy of the old sample went on as the new one's: {err}"
+    );
+    assert!(err.contains("is not the one this study copied in"), "{err}");
+}

@@ -161,11 +161,25 @@ pub fn write_plan(dir: &Path, study_text: &str, plan: &Plan) -> Result<()> {
 
 /// The study's own sample, copied in as preparation 0.
 fn copy_source(dir: &Path, src: &Path) -> Result<()> {
+    let to = sample_path(dir, 0);
+    let bytes = std::fs::read(src).with_context(|| format!("cannot read {}", src.display()))?;
     if prep_done(dir, 0) {
+        // The finished tasks sheared the copy: a sample replaced under the same config (another
+        // engine's, a hand-made one) is another study, not this one going on.
+        if std::fs::read(&to).is_ok_and(|copied| copied != bytes) {
+            return Err(anyhow!(
+                "the study's sample {} is not the one this study copied in as {} (their bytes \
+                 differ): its tasks were sheared from the copy; use another --out for the new \
+                 sample, or remove {} to redo the study with it",
+                src.display(),
+                to.display(),
+                dir.display()
+            ))
+            .class(Class::BadInput);
+        }
         return Ok(());
     }
-    let to = sample_path(dir, 0);
-    crate::output::write_atomic(&to, &std::fs::read(src)?)?;
+    crate::output::write_atomic(&to, &bytes)?;
     // The sidecar last: it is what marks the preparation done. A sample saved without one (a
     // copied .bin) gets an empty one: nothing here reads it.
     let info = std::fs::read(records::sidecar(src)).unwrap_or_else(|_| b"{}".to_vec());
