@@ -2,7 +2,7 @@
 
 use anyhow::Result;
 use clap::Args;
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use triax::error::{Class, ResultExt};
 use triax::records;
 
@@ -73,9 +73,11 @@ impl ReportArgs {
             labels: self.labels,
             dpi: Some(self.dpi),
         };
-        let out = self
-            .out
-            .unwrap_or_else(|| runs[0].parent().map(Path::to_path_buf).unwrap_or_default());
+        let out = self.out.unwrap_or_else(|| match runs[0].parent() {
+            // `triax report ctc`: its parent is the working directory, said as ".".
+            Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
+            _ => PathBuf::from("."),
+        });
         let report = triax::report::write_report_with(runs, &out, &options)?;
         if let Some(why) = &report.reduced {
             println!(

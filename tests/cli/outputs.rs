@@ -233,3 +233,19 @@ fn copy_dir(from: &std::path::Path, to: &std::path::Path) {
         }
     }
 }
+
+#[test]
+fn a_report_of_a_run_named_relatively_says_where_it_wrote() {
+    // `triax report ctc` from the run's parent: written there, and said as ".", not as nothing.
+    let d = tmp("relreport");
+    let ctc = cli::ctc_of_sample1000(&d.join("ctc"), &["--set", "shear.max_axial_strain=0.0004"]);
+    cli::run(ctc).expect_ok();
+    let out = cli::output({
+        let mut c = cli::triax(["report", "ctc"]);
+        c.current_dir(d.path());
+        c
+    });
+    out.expect_ok();
+    assert!(out.stdout.contains("report.md to .\n"), "{}", out.stdout);
+    assert!(d.join("report.md").exists());
+}
