@@ -222,6 +222,17 @@ fn a_run_that_blows_up_is_exit_4() {
     r.expect_code(4);
     r.says("the run failed physically");
     no_result_in(&out);
+    // Its report is refused as the failure it is (exit 4), naming it.
+    let rep = d.join("rep");
+    run([
+        "report".as_ref(),
+        out.as_os_str(),
+        "--out".as_ref(),
+        rep.as_os_str(),
+    ])
+    .expect_code(4)
+    .says("failed: ")
+    .says("--partial");
     // Springs far too soft for 100 kPa: overlaps run away during the compression.
     let cfg = d.join("soft.toml");
     std::fs::write(

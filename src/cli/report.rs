@@ -25,22 +25,26 @@ pub struct ReportArgs {
     /// The PNGs' resolution in dots per inch of an 8 × 6 in figure (SVGs are vector).
     #[arg(long, default_value_t = triax::report::DEFAULT_DPI)]
     dpi: u32,
-    /// Also report runs that have not ended (interrupted, killed or still running), as far as
-    /// they got, instead of refusing them.
+    /// Also report runs that did not finish (interrupted, killed, still running or failed), as
+    /// far as they got, instead of refusing them.
     #[arg(long)]
     partial: bool,
 }
 
-/// The runs of `dirs` that have not ended, each as `DIR (why, and how far it got)`: an
-/// interrupted one (summary.json says so) or one with rows and no summary (killed, or still
-/// running). What cannot be read is left to the report to name.
-fn unfinished(dirs: &[PathBuf]) -> Vec<String> {
-    let mut out = Vec::new();
+/// The runs of `dirs` that did not finish, each as `DIR (why, and how far it got)`, and whether
+/// one of them failed (else each is resumable): an interrupted one, one with rows and no summary
+/// (killed, or still running), a failed one. What cannot be read is left to the report to name.
+fn unfinished(dirs: &[PathBuf]) -> (Vec<String>, bool) {
+    let (mut out, mut failed) = (Vec::new(), false);
     for dir in dirs {
         let why = match records::read_outcome(dir) {
-            Ok(Some(records::Outcome::Interrupted(_))) => "interrupted",
+            Ok(Some(records::Outcome::Interrupted(_))) => "interrupted".to_string(),
+            Ok(Some(records::Outcome::Failed(f))) => {
+                failed = true;
+                format!("failed: {}", f.error)
+            }
             Ok(None) if dir.join(records::SERIES_FILE).exists() => {
-                "no summary.json: killed, or still running"
+                "no summary.json: killed, or still running".to_string()
             }
             _ => continue,
         };
@@ -50,21 +54,27 @@ fn unfinished(dirs: &[PathBuf]) -> Vec<String> {
             .map_or(String::new(), |e| format!(", at ε1 = {:.2} %", 100.0 * e));
         out.push(format!("{} ({why}{reached})", dir.display()));
     }
-    out
+    (out, failed)
 }
 
 impl ReportArgs {
     pub fn run(self) -> Result<()> {
         let runs = &self.runs;
-        let unfinished = unfinished(runs);
+        let (unfinished, failed) = unfinished(runs);
         if !unfinished.is_empty() && !self.partial {
+            // A failed run is the physical failure's to report (exit 4); the others resume (5).
+            let class = if failed {
+                Class::Physical
+            } else {
+                Class::Interrupted
+            };
             return Err(anyhow::anyhow!(
                 "{}: not finished, so its end, peak and figures would be those of a shorter run; \
-                 finish it (its command again with --resume), or pass --partial to report it as \
-                 far as it got",
+                 finish it (an interrupted or killed run: its command again with --resume), or \
+                 pass --partial to report it as far as it got",
                 unfinished.join(", ")
             ))
-            .class(Class::Interrupted);
+            .class(class);
         }
         for u in &unfinished {
             println!("partial: {u}: reported as far as it got");
