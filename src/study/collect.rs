@@ -118,6 +118,17 @@ pub fn collect(dir: &Path) -> Result<Vec<StudyRow>> {
         }
         return Ok(rows);
     }
+    let failed: Vec<String> = rows
+        .iter()
+        .filter(|r| r.status == Status::Failed.name())
+        .map(|r| r.task.to_string())
+        .collect();
+    if !failed.is_empty() && !plan.readings.is_empty() {
+        crate::run::log(&format!(
+            "study collect: the readings leave out the failed task(s) {} (study.csv marks them)",
+            failed.join(", ")
+        ));
+    }
     for &reading in &plan.readings {
         let read = match reading {
             Reading::Envelope => envelope_chart(dir, &plan, &rows)?,
