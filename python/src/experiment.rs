@@ -5,7 +5,7 @@
 //! command sent to that thread and waited for with the GIL released (and the CLI's stop handler
 //! installed: Ctrl-C stops the run at its next restart boundary with a checkpoint).
 
-use crate::{ours, py_err, signals};
+use crate::{ours, py_err, signals, EngineArgs, ShearArgs};
 use anyhow::{anyhow, Result};
 use pyo3::prelude::*;
 use std::path::PathBuf;
@@ -92,21 +92,8 @@ fn serve(
                 // writes its checkpoint there and ends interrupted (a run that reaches its end
                 // first ends finished).
                 triax::stop::request(libc::SIGUSR1);
-                let reached = advance(session, &Until::End, &mut at);
-                let ended = reached.is_ok();
-                match reached {
-                    Ok(a) => {
-                        let _ = tx.send(Ok(a));
-                    }
-                    Err(e) => {
-                        let _ = tx.send(Err(twin(&e)));
-                        return Err(e);
-                    }
-                }
-                if ended {
-                    break;
-                }
-                continue;
+                reply(tx, advance(session, &Until::End, &mut at))?;
+                break;
             }
             Ask::Strain(by) => advance(session, &until_strain(&at, by), &mut at),
             Ask::Row => {
@@ -120,17 +107,23 @@ fn serve(
                 advance(session, &until, &mut at)
             }
         };
-        match answer {
-            Ok(a) => {
-                let _ = tx.send(Ok(a));
-            }
-            Err(e) => {
-                let _ = tx.send(Err(twin(&e)));
-                return Err(e);
-            }
-        }
+        reply(tx, answer)?;
     }
     Ok(())
+}
+
+/// Send `answer` to Python; an error ends the run too (returned: its summary says why).
+fn reply(tx: &Sender<Result<Answer>>, answer: Result<Answer>) -> Result<()> {
+    match answer {
+        Ok(a) => {
+            let _ = tx.send(Ok(a));
+            Ok(())
+        }
+        Err(e) => {
+            let _ = tx.send(Err(twin(&e)));
+            Err(e)
+        }
+    }
 }
 
 /// `Δε1 = by` past the newest row in the direction the path drives x1 (down when it extends),
@@ -245,31 +238,17 @@ impl Experiment {
     /// Open the run directory `out` (identity.json, config.toml, series.csv: `triax shear`'s) and
     /// the session of `sample` along `path`, with the config as `shear` takes it.
     #[new]
-    #[pyo3(signature = (use_config, config_path, sets, sample, path, out, backend, threads, adapter, gpu_precision, overwrite))]
-    #[allow(clippy::too_many_arguments)]
+    #[pyo3(signature = (inputs, out, engine, overwrite))]
     fn new(
         py: Python<'_>,
-        use_config: bool,
-        config_path: Option<String>,
-        sets: Vec<String>,
-        sample: PathBuf,
-        path: &str,
+        inputs: ShearArgs,
         out: PathBuf,
-        backend: &str,
-        threads: usize,
-        adapter: Option<String>,
-        gpu_precision: Option<&str>,
+        engine: EngineArgs,
         overwrite: bool,
     ) -> PyResult<Self> {
-        let loaded = ours(triax::sample::load(&sample))?;
-        let path: StressPath = ours(path.parse().map_err(anyhow::Error::from))?;
-        let source = match use_config {
-            true => triax::run::ShearConfig::File(config_path.as_deref().map(std::path::Path::new)),
-            false => triax::run::ShearConfig::Sample,
-        };
-        let cfg = ours(triax::run::shear_config(source, &sets, &loaded))?;
+        let (loaded, path, cfg) = ours(crate::shear_inputs(inputs))?;
         let first = ours(loading(&cfg, path, None, None, None))?;
-        let spec = ours(crate::spec(backend, threads, adapter, gpu_precision))?;
+        let spec = ours(crate::spec(engine))?;
         let earlier = crate::earlier(false, true, overwrite, false);
         let (ask_tx, ask_rx) = channel::<Ask>();
         let (answer_tx, answer_rx) = channel::<Result<Answer>>();

@@ -84,41 +84,68 @@ fn explain(key: &str) -> PyResult<String> {
     ours(triax::config::docs::explain(key).map_err(|e| triax::error::tag(e, Class::BadInput)))
 }
 
-/// The engine of a command, decided once, as the CLI's `--backend/--threads/--adapter` decide it
-/// (src/cli/common.rs: the thread count capped at the cores, `auto` resolved and said).
-pub(crate) fn spec(
-    backend: &str,
+/// The engine flags of a call: a `triax.Engine`'s attributes (python/triax/__init__.py), the
+/// CLI's `--backend/--threads/--adapter/--gpu-precision`, decided by `spec` or `request`.
+#[derive(FromPyObject)]
+pub(crate) struct EngineArgs {
+    #[pyo3(attribute)]
+    backend: String,
+    #[pyo3(attribute)]
     threads: usize,
+    #[pyo3(attribute)]
     adapter: Option<String>,
-    gpu_precision: Option<&str>,
-) -> Result<EngineSpec> {
-    Ok(request(backend, threads, adapter, gpu_precision)?.resolve(&triax::run::log))
+    #[pyo3(attribute)]
+    gpu_precision: Option<String>,
+}
+
+/// The engine of a command, decided once, as the CLI's engine flags decide it
+/// (src/cli/common.rs: the thread count capped at the cores, `auto` resolved and said).
+pub(crate) fn spec(engine: EngineArgs) -> Result<EngineSpec> {
+    Ok(request(engine)?.resolve(&triax::run::log))
 }
 
 /// What the engine flags ask for, before `auto` is decided (`spec`; a Slurm study decides it
 /// at submission).
-fn request(
-    backend: &str,
-    threads: usize,
-    adapter: Option<String>,
-    gpu_precision: Option<&str>,
-) -> Result<EngineRequest> {
-    let backend: BackendChoice = backend.parse().map_err(anyhow::Error::from)?;
-    let given = gpu_precision
+fn request(engine: EngineArgs) -> Result<EngineRequest> {
+    let backend: BackendChoice = engine.backend.parse().map_err(anyhow::Error::from)?;
+    let given = engine
+        .gpu_precision
         .map(|p| p.parse::<GpuPrecision>().map_err(anyhow::Error::from))
         .transpose()?;
     let gpu_precision = GpuPrecision::given_or_env(given)?;
     let cores = triax::engine::cpu::cores();
-    let (threads, cut) = triax::engine::cpu::capped_threads(threads, cores);
+    let (threads, cut) = triax::engine::cpu::capped_threads(engine.threads, cores);
     if let Some(warning) = cut {
         triax::run::log(&format!("warning: {warning}"));
     }
     Ok(EngineRequest {
         backend,
         threads,
-        adapter,
+        adapter: engine.adapter,
         gpu_precision,
     })
+}
+
+/// What a shear starts from, as `_shear_inputs` (python/triax/__init__.py) packs it: whether a
+/// config is given, its file, the `--set` arguments, the sample file and the stress path.
+#[derive(FromPyObject)]
+pub(crate) struct ShearArgs(bool, Option<String>, Vec<String>, PathBuf, String);
+
+/// The sample, stress path and config of a shear: without a config given, the sample's own with
+/// the sets, as the CLI's without `--config`; with one, its file (None: the built-in paper
+/// config, as `--config configs/paper.toml`).
+pub(crate) fn shear_inputs(
+    args: ShearArgs,
+) -> Result<(triax::sample::SampleFile, StressPath, Config)> {
+    let ShearArgs(use_config, config_path, sets, sample, path) = args;
+    let loaded = triax::sample::load(&sample)?;
+    let path: StressPath = path.parse()?;
+    let source = match use_config {
+        true => ShearConfig::File(config_path.as_deref().map(Path::new)),
+        false => ShearConfig::Sample,
+    };
+    let cfg = triax::run::shear_config(source, &sets, &loaded)?;
+    Ok((loaded, path, cfg))
 }
 
 pub(crate) fn earlier(
@@ -142,23 +169,19 @@ pub(crate) fn earlier(
 /// .bin file). The GIL is released while the engine runs; a stop signal checkpoints it
 /// (`triax.Interrupted`).
 #[pyfunction]
-#[pyo3(signature = (path, sets, out, backend, threads, adapter, gpu_precision, resume, overwrite))]
-#[allow(clippy::too_many_arguments)]
+#[pyo3(signature = (path, sets, out, engine, resume, overwrite))]
 fn prepare(
     py: Python<'_>,
     path: Option<&str>,
     sets: Vec<String>,
     out: PathBuf,
-    backend: &str,
-    threads: usize,
-    adapter: Option<String>,
-    gpu_precision: Option<&str>,
+    engine: EngineArgs,
     resume: bool,
     overwrite: bool,
 ) -> PyResult<()> {
     let cfg = ours(config(path, &sets))?;
     triax::run::log_warnings("", &cfg);
-    let spec = ours(spec(backend, threads, adapter, gpu_precision))?;
+    let spec = ours(spec(engine))?;
     let earlier = earlier(resume, true, overwrite, false);
     signals::stoppable(py, || {
         triax::run::prepare_to(&cfg, &spec, &out, earlier).map(|_| ())
@@ -166,35 +189,20 @@ fn prepare(
     .map_err(py_err)
 }
 
-/// `triax shear --sample sample --path path --out out [--config path] [--set …]`: without
-/// `use_config`, the sample's own config with `sets`, as the CLI's without `--config`; with it,
-/// the file at `config_path` (None: the built-in paper config, as `--config configs/paper.toml`).
+/// `triax shear --sample sample --path path --out out [--config path] [--set …]`, the config as
+/// `shear_inputs` takes it.
 #[pyfunction]
-#[pyo3(signature = (use_config, config_path, sets, sample, path, out, backend, threads, adapter, gpu_precision, resume, overwrite))]
-#[allow(clippy::too_many_arguments)]
+#[pyo3(signature = (inputs, out, engine, resume, overwrite))]
 fn shear(
     py: Python<'_>,
-    use_config: bool,
-    config_path: Option<&str>,
-    sets: Vec<String>,
-    sample: PathBuf,
-    path: &str,
+    inputs: ShearArgs,
     out: PathBuf,
-    backend: &str,
-    threads: usize,
-    adapter: Option<String>,
-    gpu_precision: Option<&str>,
+    engine: EngineArgs,
     resume: bool,
     overwrite: bool,
 ) -> PyResult<()> {
-    let loaded = ours(triax::sample::load(&sample))?;
-    let path: StressPath = ours(path.parse().map_err(anyhow::Error::from))?;
-    let source = match use_config {
-        true => ShearConfig::File(config_path.map(Path::new)),
-        false => ShearConfig::Sample,
-    };
-    let cfg = ours(triax::run::shear_config(source, &sets, &loaded))?;
-    let spec = ours(spec(backend, threads, adapter, gpu_precision))?;
+    let (loaded, path, cfg) = ours(shear_inputs(inputs))?;
+    let spec = ours(spec(engine))?;
     let earlier = earlier(resume, true, overwrite, false);
     let target = RunTarget {
         cfg: &cfg,
@@ -345,7 +353,7 @@ fn outcome_json(o: &records::Outcome) -> serde_json::Value {
 /// the sample (given or prepared), CTC and PSC from it into out/ctc and out/psc, the report.
 /// Returns the report's summary (report.json's content) as JSON text.
 #[pyfunction]
-#[pyo3(signature = (path, sets, out, sample, backend, threads, adapter, gpu_precision, resume, overwrite))]
+#[pyo3(signature = (path, sets, out, sample, engine, resume, overwrite))]
 #[allow(clippy::too_many_arguments)]
 fn paper(
     py: Python<'_>,
@@ -353,16 +361,13 @@ fn paper(
     sets: Vec<String>,
     out: PathBuf,
     sample: Option<PathBuf>,
-    backend: &str,
-    threads: usize,
-    adapter: Option<String>,
-    gpu_precision: Option<&str>,
+    engine: EngineArgs,
     resume: bool,
     overwrite: bool,
 ) -> PyResult<String> {
     let cfg = ours(config(path, &sets))?;
     triax::run::log_warnings("", &cfg);
-    let spec = ours(spec(backend, threads, adapter, gpu_precision))?;
+    let spec = ours(spec(engine))?;
     // `triax paper --resume` keeps or continues whatever it finds, and starts what it does not.
     let earlier = earlier(resume, false, overwrite, false);
     let done = signals::stoppable(py, || {
@@ -373,9 +378,10 @@ fn paper(
 }
 
 /// `triax study FILE --out out [--runner r] [--jobs n] [--threads t] [--tasks ids] [--dry-run]
-/// [--set …]` (`Loaded::run`), the runner's jobs children of `exe`, a triax CLI.
+/// [--set …]` (`Loaded::run`), the runner's jobs children of `exe`, a triax CLI, each on
+/// `engine.threads` threads.
 #[pyfunction]
-#[pyo3(signature = (file, sets, out, runner, exe, jobs, threads, backend, adapter, gpu_precision, only, dry_run))]
+#[pyo3(signature = (file, sets, out, runner, exe, jobs, engine, only, dry_run))]
 #[allow(clippy::too_many_arguments)]
 fn study(
     py: Python<'_>,
@@ -385,10 +391,7 @@ fn study(
     runner: &str,
     exe: PathBuf,
     jobs: Option<usize>,
-    threads: usize,
-    backend: &str,
-    adapter: Option<String>,
-    gpu_precision: Option<&str>,
+    engine: EngineArgs,
     only: Option<String>,
     dry_run: bool,
 ) -> PyResult<()> {
@@ -397,11 +400,11 @@ fn study(
     let how = triax::study::HowToRun {
         runner,
         jobs,
-        threads,
+        threads: engine.threads,
         only: only.as_deref(),
         dry_run,
     };
-    let request = ours(request(backend, threads, adapter, gpu_precision))?;
+    let request = ours(request(engine))?;
     signals::stoppable(py, || loaded.run(&out, &how, &exe, &request)).map_err(py_err)
 }
 

@@ -1,11 +1,14 @@
 """Shared paths: the repository, its committed 1000-sphere sample, the paper config and the CLI."""
 
 import os
+import signal
 import subprocess
 import sys
 from pathlib import Path
 
 import pytest
+
+import triax
 
 ROOT = Path(__file__).resolve().parents[2]
 SAMPLE1000 = ROOT / "tests" / "data" / "sample1000.bin"
@@ -43,3 +46,23 @@ def ctc_args(out, strain):
 
 
 PYTHON = sys.executable
+
+#: The engine of the tests' runs: the CPU on one thread, as `ctc_args` runs the CLI.
+CPU1 = triax.Engine("cpu", threads=1)
+
+
+def interrupted_child(script, out, stop_on):
+    """`python -c script SAMPLE1000 PAPER out`, sent SIGINT on its first stderr line for which
+    `stop_on(line)` holds (a log line, never a fixed time); its exit code and whole stderr."""
+    child = subprocess.Popen(
+        [PYTHON, "-c", script, str(SAMPLE1000), str(PAPER), str(out)],
+        stderr=subprocess.PIPE, text=True,
+    )
+    log = []
+    for line in child.stderr:
+        log.append(line)
+        if stop_on(line):
+            child.send_signal(signal.SIGINT)
+            break
+    log += child.stderr.readlines()
+    return child.wait(timeout=120), "".join(log)

@@ -3,20 +3,18 @@ is one `shear` call byte for byte; `until` stops at the row its predicate first 
 change (an unload–reload loop) is a new stage of the same run."""
 
 import json
-import signal
-import subprocess
 
 import numpy as np
 import pytest
 
 import triax
-from conftest import PAPER, PYTHON, SAMPLE1000, ctc_args
+from conftest import CPU1, PAPER, SAMPLE1000, ctc_args, interrupted_child
 
 
 def experiment(out, strain, **kw):
     return triax.Experiment(
         triax.Sample.load(SAMPLE1000), triax.Config(PAPER), path="ctc", out=out,
-        backend="cpu", threads=1, shear__max_axial_strain=strain, **kw,
+        engine=CPU1, shear__max_axial_strain=strain, **kw,
     )
 
 
@@ -25,7 +23,7 @@ def test_an_experiment_in_ten_pieces_is_one_shear_byte_for_byte(tmp_path):
     strain = 0.0045
     one = triax.shear(
         triax.Sample.load(SAMPLE1000), triax.Config(PAPER), path="ctc", out=tmp_path / "one",
-        backend="cpu", threads=1, shear__max_axial_strain=strain,
+        engine=CPU1, shear__max_axial_strain=strain,
     )
     e = experiment(tmp_path / "pieces", strain)
     for k in range(9):
@@ -124,7 +122,7 @@ def test_checkpoint_stops_at_a_boundary_and_shear_resume_gives_the_one_shot_bits
     strain = 0.0045  # 22 500 steps; the boundary at 20 000
     cfg = triax.Config(PAPER)
     sample = triax.Sample.load(SAMPLE1000)
-    kw = dict(path="ctc", backend="cpu", threads=1, shear__max_axial_strain=strain)
+    kw = dict(path="ctc", engine=CPU1, shear__max_axial_strain=strain)
     e = experiment(tmp_path / "cut", strain)
     e.advance(strain=0.001)
     run = e.checkpoint()
@@ -169,18 +167,8 @@ except triax.Interrupted:
 
 def test_sigint_in_advance_checkpoints_and_cli_resume_gives_the_one_shot_bits(cli, tmp_path):
     out = tmp_path / "cut"
-    child = subprocess.Popen(
-        [PYTHON, "-c", ADVANCE_AND_WAIT, str(SAMPLE1000), str(PAPER), str(out)],
-        stderr=subprocess.PIPE, text=True,
-    )
-    log = []
-    for line in child.stderr:
-        log.append(line)
-        if line.startswith("ticking"):
-            child.send_signal(signal.SIGINT)
-            break
-    log += child.stderr.readlines()
-    assert child.wait(timeout=120) == 5, "".join(log)
+    code, log = interrupted_child(ADVANCE_AND_WAIT, out, lambda line: line.startswith("ticking"))
+    assert code == 5, log
     assert (out / "shear.checkpoint").exists()
     assert triax.read_run(out).outcome == "interrupted"
     cli(*ctc_args(out, 0.0045), "--resume")

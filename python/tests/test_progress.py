@@ -7,7 +7,7 @@ import types
 import pytest
 
 import triax
-from conftest import PAPER, SAMPLE1000
+from conftest import CPU1, PAPER, SAMPLE1000
 
 
 class FakeBar:
@@ -43,7 +43,7 @@ def test_the_cli_writes_progress_lines_to_a_pipe(cli, tmp_path):
 def shear(out):
     return triax.shear(
         triax.Sample.load(SAMPLE1000), triax.Config(PAPER), path="ctc", out=out,
-        backend="cpu", threads=1, shear__max_axial_strain=0.001,
+        engine=CPU1, shear__max_axial_strain=0.001,
     )
 
 

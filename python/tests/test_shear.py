@@ -3,8 +3,6 @@ while the engine runs; Ctrl-C checkpoints and the CLI's --resume continues to th
 
 import json
 import os
-import signal
-import subprocess
 import sys
 import threading
 import time
@@ -13,13 +11,13 @@ import numpy as np
 import pytest
 
 import triax
-from conftest import PAPER, PYTHON, SAMPLE1000, ctc_args
+from conftest import CPU1, PAPER, SAMPLE1000, ctc_args, interrupted_child
 
 
 def python_ctc(out, strain, **kw):
     return triax.shear(
         triax.Sample.load(SAMPLE1000), triax.Config(PAPER), path="ctc", out=out,
-        backend="cpu", threads=1, shear__max_axial_strain=strain, **kw,
+        engine=CPU1, shear__max_axial_strain=strain, **kw,
     )
 
 
@@ -103,20 +101,10 @@ except KeyboardInterrupt as e:
 
 def test_sigint_checkpoints_and_cli_resume_gives_the_uninterrupted_bits(cli, tmp_path):
     out = tmp_path / "cut"
-    child = subprocess.Popen(
-        [PYTHON, "-c", RUN_AND_WAIT, str(SAMPLE1000), str(PAPER), str(out)],
-        stderr=subprocess.PIPE, text=True,
-    )
-    # Sent on the run's log line that it is stepping, never after a fixed time.
-    log = []
-    for line in child.stderr:
-        log.append(line)
-        if "spheres on cpu" in line:
-            child.send_signal(signal.SIGINT)
-            break
-    log += child.stderr.readlines()
-    assert child.wait(timeout=60) == 5, "".join(log)
-    assert "KeyboardInterrupt Interrupted" in "".join(log)
+    # Sent on the run's log line that it is stepping.
+    code, log = interrupted_child(RUN_AND_WAIT, out, lambda line: "spheres on cpu" in line)
+    assert code == 5, log
+    assert "KeyboardInterrupt Interrupted" in log
     assert (out / "shear.checkpoint").exists()
     assert triax.read_run(out).outcome == "interrupted"
     cli(*ctc_args(out, 0.02), "--resume")
@@ -136,12 +124,23 @@ def test_an_unknown_path_is_a_config_error(tmp_path):
         triax.shear(SAMPLE1000, path="ctx", out=tmp_path / "x", backend="cpu")
 
 
+def test_the_engine_is_one_argument_or_its_old_keywords_not_both(tmp_path):
+    # Each call took backend/threads/adapter/gpu_precision before Engine; both at once is
+    # ambiguous, and a keyword neither a config key nor an engine field is prepare's TypeError.
+    with pytest.raises(TypeError, match="not both"):
+        python_ctc(tmp_path / "both", 0.001, backend="gpu")
+    with pytest.raises(TypeError, match="unexpected keyword arguments: bakend"):
+        triax.prepare(out=tmp_path / "p", bakend="cpu")
+    assert not (tmp_path / "both").exists() and not (tmp_path / "p").exists()
+    assert triax.Engine("cpu", threads="2").threads == 2
+
+
 def test_prepare_writes_the_clis_sample_and_save_load_keeps_it(cli, tmp_path):
     small = ["--set", "sample.particles=200"]
     cli("prepare", "--out", tmp_path / "cli.bin", "--backend", "cpu", "--threads", "1", *small)
     cfg = triax.Config()
     cfg["sample.particles"] = 200
-    s = triax.prepare(cfg, out=tmp_path / "py", backend="cpu", threads=1)
+    s = triax.prepare(cfg, out=tmp_path / "py", engine=CPU1)
     assert s.file == tmp_path / "py" / "sample.bin"
     assert s.file.read_bytes() == (tmp_path / "cli.bin").read_bytes()
     assert s.N == 200

@@ -8,7 +8,7 @@ import pandas as pd
 import pytest
 
 import triax
-from conftest import SAMPLE1000, cli_binary
+from conftest import CPU1, SAMPLE1000, cli_binary
 
 STUDY = """
 name = "tiny"
@@ -24,7 +24,7 @@ def test_a_study_of_two_runs_gives_one_typed_column_per_varied_key(tmp_path):
     file.write_text(STUDY.format(sample=SAMPLE1000))
     out = tmp_path / "study"
     df = triax.study(
-        file, out=out, exe=cli_binary(), jobs=2, threads=1, backend="cpu",
+        file, out=out, exe=cli_binary(), jobs=2, engine=CPU1,
         shear__max_axial_strain=0.002,
     )
     assert list(df.status) == ["ok", "ok"]

@@ -20,6 +20,7 @@ import os
 import shutil
 import tomllib
 from collections import namedtuple
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable, Dict, List, Optional, Union
 
@@ -33,6 +34,7 @@ __all__ = [
     "Config",
     "ConfigError",
     "DeviceError",
+    "Engine",
     "Experiment",
     "Interrupted",
     "Paper",
@@ -266,36 +268,64 @@ def _sidecar(file: Path) -> Path:
     return file.with_name(file.name + ".json")
 
 
-def _common(backend: str, threads: int, adapter: Optional[str], gpu_precision: Optional[str]):
-    return backend, int(threads), adapter, gpu_precision
+@dataclass(frozen=True)
+class Engine:
+    """The engine a call runs on, the CLI's ``--backend``, ``--threads``, ``--adapter`` and
+    ``--gpu-precision``, decided at each call as the CLI decides them (``auto`` resolved and said,
+    the threads capped at the cores): ``shear(sample, engine=triax.Engine("cpu", threads=1), …)``.
+
+    ``backend``: "cpu" (f64 reference), "gpu" or "auto" (default); ``threads``: CPU threads (0, the
+    default: all cores; results do not depend on it; a study's jobs each get this many);
+    ``adapter``: a GPU adapter name filter (default None: TRIAX_ADAPTER); ``gpu_precision``: "df",
+    "f64" or "auto" (default None: TRIAX_GPU_PRECISION, else "df").
+    """
+
+    backend: str = "auto"
+    threads: int = 0
+    adapter: Optional[str] = None
+    gpu_precision: Optional[str] = None
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "threads", int(self.threads))
+
+
+#: The keywords each call took before ``Engine`` (still accepted: ``backend="cpu", threads=1``).
+_ENGINE_KEYWORDS = ("backend", "threads", "adapter", "gpu_precision")
+
+
+def _engine(engine: Optional[Engine], keywords: Dict[str, Any]) -> Engine:
+    """The engine of a call: ``engine``, or one of ``Engine``'s fields given as a keyword of the
+    call (taken out of ``keywords``); both is a ``TypeError``."""
+    given = {k: keywords.pop(k) for k in _ENGINE_KEYWORDS if k in keywords}
+    if engine is None:
+        return Engine(**given)
+    if given:
+        raise TypeError(f"pass the engine as engine= or as {', '.join(given)}=, not both")
+    return engine
 
 
 def prepare(
     cfg: Optional[Config] = None,
     *,
     out: PathLike,
-    backend: str = "auto",
-    threads: int = 0,
-    adapter: Optional[str] = None,
-    gpu_precision: Optional[str] = None,
+    engine: Optional[Engine] = None,
     resume: bool = False,
     overwrite: bool = False,
+    **engine_keywords: Any,
 ) -> Sample:
     """``triax prepare``: build and isotropically compress a sample to ``prepare.pressure`` (Pa) and
     save it to ``out`` (a directory gets ``out/sample.bin``; a path ending in ``.bin`` is the file).
 
-    ``backend``: "cpu" (f64 reference), "gpu" or "auto"; ``threads``: CPU threads (0 = all cores;
-    results do not depend on it); ``adapter``: a GPU adapter name filter (default
-    TRIAX_ADAPTER); ``gpu_precision``: "df", "f64" or "auto" (default TRIAX_GPU_PRECISION, else
-    "df"). Ctrl-C checkpoints it and raises ``Interrupted``; ``resume=True``
-    continues it.
+    ``engine``: an ``Engine`` (default ``Engine()``; its fields are accepted as keywords too).
+    Ctrl-C checkpoints it and raises ``Interrupted``; ``resume=True`` continues it.
     """
+    engine = _engine(engine, engine_keywords)
+    if engine_keywords:
+        raise TypeError(f"prepare() got unexpected keyword arguments: {', '.join(engine_keywords)}")
     cfg = cfg if cfg is not None else Config()
     out = Path(out)
     file = out if out.suffix == ".bin" else out / "sample.bin"
-    _triax.prepare(
-        cfg.path, cfg.sets, os.fspath(file), *_common(backend, threads, adapter, gpu_precision), resume, overwrite
-    )
+    _triax.prepare(cfg.path, cfg.sets, os.fspath(file), engine, resume, overwrite)
     return Sample(file)
 
 
@@ -355,10 +385,7 @@ def shear(
     *,
     path: str,
     out: PathLike,
-    backend: str = "auto",
-    threads: int = 0,
-    adapter: Optional[str] = None,
-    gpu_precision: Optional[str] = None,
+    engine: Optional[Engine] = None,
     resume: bool = False,
     overwrite: bool = False,
     **overrides: Any,
@@ -369,24 +396,13 @@ def shear(
     ``cfg``: the config of the material, run and shear (None: the sample's own, as the CLI without
     ``--config``); the ``[sample]`` and ``[prepare]`` sections are always the sample's.
     ``overrides``: more ``--set`` keys, ``section__key=value`` (``shear__max_axial_strain="1%"``).
-    The run directory is the CLI's for the same inputs. Ctrl-C checkpoints the run and raises
-    ``Interrupted`` (a KeyboardInterrupt); ``resume=True`` or the CLI's ``--resume`` continues it.
+    ``engine``: ``prepare``'s. The run directory is the CLI's for the same inputs. Ctrl-C
+    checkpoints the run and raises ``Interrupted`` (a KeyboardInterrupt); ``resume=True`` or the
+    CLI's ``--resume`` continues it.
     """
-    file = sample.file if isinstance(sample, Sample) else Path(sample)
-    sets = (cfg.sets if cfg is not None else []) + [
-        f"{k.replace('__', '.')}={_value_text(v)}" for k, v in overrides.items()
-    ]
-    _triax.shear(
-        cfg is not None,
-        None if cfg is None else cfg.path,
-        sets,
-        os.fspath(file),
-        path,
-        os.fspath(out),
-        *_common(backend, threads, adapter, gpu_precision),
-        resume,
-        overwrite,
-    )
+    engine = _engine(engine, overrides)
+    inputs = _shear_inputs(sample, cfg, overrides, path)
+    _triax.shear(inputs, os.fspath(out), engine, resume, overwrite)
     return Run(out)
 
 
@@ -401,6 +417,16 @@ def _sets(cfg: Optional[Config], overrides: Dict[str, Any]) -> List[str]:
     return (cfg.sets if cfg is not None else []) + [
         f"{k.replace('__', '.')}={_value_text(v)}" for k, v in overrides.items()
     ]
+
+
+def _shear_inputs(
+    sample: Union[Sample, PathLike], cfg: Optional[Config], overrides: Dict[str, Any], path: str
+):
+    """What a shear starts from, as the native calls take it (``ShearArgs``): whether a config is
+    given (else the sample's own), its file (None: the built-in paper config), the ``--set``
+    arguments, the sample file and the stress path."""
+    file = os.fspath(sample.file if isinstance(sample, Sample) else sample)
+    return cfg is not None, None if cfg is None else cfg.path, _sets(cfg, overrides), file, path
 
 
 class Paper:
@@ -430,10 +456,7 @@ def paper(
     *,
     out: PathLike = "out/paper",
     sample: Union[Sample, PathLike, None] = None,
-    backend: str = "auto",
-    threads: int = 0,
-    adapter: Optional[str] = None,
-    gpu_precision: Optional[str] = None,
+    engine: Optional[Engine] = None,
     resume: bool = False,
     overwrite: bool = False,
     **overrides: Any,
@@ -446,20 +469,16 @@ def paper(
     ``cfg``: the config (None: the built-in paper config); ``overrides``: more ``--set`` keys,
     ``section__key=value`` (``sample__particles=1000``, ``shear__max_axial_strain="2%"``).
     ``resume=True`` is ``--resume``: keep what is finished, continue what was checkpointed.
-    The engine arguments are ``prepare``'s. At the paper's size (8000 spheres, 10 %) this takes
+    ``engine``: ``prepare``'s. At the paper's size (8000 spheres, 10 %) this takes
     minutes on a GPU and hours on a CPU; ``sample__particles=1000`` is a quick look.
     """
     file = None
     if sample is not None:
         file = os.fspath(sample.file if isinstance(sample, Sample) else sample)
+    engine = _engine(engine, overrides)
+    sets = _sets(cfg, overrides)
     report = _triax.paper(
-        None if cfg is None else cfg.path,
-        _sets(cfg, overrides),
-        os.fspath(out),
-        file,
-        *_common(backend, threads, adapter, gpu_precision),
-        resume,
-        overwrite,
+        None if cfg is None else cfg.path, sets, os.fspath(out), file, engine, resume, overwrite
     )
     used = Sample(file) if file is not None else Sample(Path(out) / "sample.bin")
     return Paper(out, used, json.loads(report))
@@ -485,10 +504,7 @@ def study(
     out: PathLike,
     runner: str = "local",
     jobs: Optional[int] = None,
-    threads: int = 0,
-    backend: str = "auto",
-    adapter: Optional[str] = None,
-    gpu_precision: Optional[str] = None,
+    engine: Optional[Engine] = None,
     tasks: Optional[str] = None,
     dry_run: bool = False,
     exe: Optional[PathLike] = None,
@@ -496,8 +512,8 @@ def study(
 ):
     """``triax study FILE --out OUT``: the study file's element tests, their plan in ``out``,
     run here (``runner="local"``: ``jobs`` at a time, default one per core, one on a GPU;
-    ``threads`` each, 0 the cores shared out) or submitted to Slurm (``runner="slurm"``), then
-    collected into out/study.csv. Returns ``read_study(out)`` (None for Slurm or ``dry_run``).
+    ``engine.threads`` each, 0 the cores shared out) or submitted to Slurm
+    (``runner="slurm"``), then collected into out/study.csv. Returns ``read_study(out)`` (None for Slurm or ``dry_run``).
 
     ``tasks``: only these task ids (as in tasks.csv, ``"0-5,9"``); ``overrides``: ``--set`` keys on
     the study's base (``shear__max_axial_strain="1%"``). The jobs are processes of the triax CLI
@@ -505,19 +521,10 @@ def study(
     study run again keeps finished tasks and resumes checkpointed ones. Ctrl-C stops every job
     at its checkpoint and raises ``Interrupted``.
     """
+    engine = _engine(engine, overrides)
+    sets = _sets(None, overrides)
     _triax.study(
-        os.fspath(file),
-        _sets(None, overrides),
-        os.fspath(out),
-        runner,
-        _cli(exe),
-        jobs,
-        int(threads),
-        backend,
-        adapter,
-        gpu_precision,
-        tasks,
-        dry_run,
+        os.fspath(file), sets, os.fspath(out), runner, _cli(exe), jobs, engine, tasks, dry_run
     )
     if dry_run or runner == "slurm":
         return None
@@ -561,7 +568,8 @@ class Experiment:
     advanced in pieces along one path gives the rows of one ``shear`` call.
 
     ``Experiment(sample, cfg, path="ctc", out="out/e")`` takes ``shear``'s arguments (``cfg``
-    None: the sample's own config; ``overrides`` as ``shear__key=value``). Then:
+    None: the sample's own config; ``engine`` an ``Engine``; ``overrides`` as
+    ``shear__key=value``). Then:
 
     - ``advance(strain=Δε1)``: on along the current path by Δε1 (–; ε1 falls where the path
       extends x1), ``advance()`` to the run's end; returns the rows taken (``Row``s);
@@ -590,29 +598,18 @@ class Experiment:
         *,
         path: str,
         out: PathLike,
-        backend: str = "auto",
-        threads: int = 0,
-        adapter: Optional[str] = None,
-        gpu_precision: Optional[str] = None,
+        engine: Optional[Engine] = None,
         overwrite: bool = False,
         **overrides: Any,
     ) -> None:
-        file = sample.file if isinstance(sample, Sample) else Path(sample)
         self.dir = Path(out)
         self.path = path
         #: Every row taken so far.
         self.rows: List[Row] = []
         self._run: Optional[Run] = None
-        self._core = _triax.Experiment(
-            cfg is not None,
-            None if cfg is None else cfg.path,
-            _sets(cfg, overrides),
-            os.fspath(file),
-            path,
-            os.fspath(out),
-            *_common(backend, threads, adapter, gpu_precision),
-            overwrite,
-        )
+        engine = _engine(engine, overrides)
+        inputs = _shear_inputs(sample, cfg, overrides, path)
+        self._core = _triax.Experiment(inputs, os.fspath(out), engine, overwrite)
 
     def _take(self, d: Dict[str, Any]) -> List[Row]:
         arrays = {**d["series"], **d["invariants"]}

@@ -69,16 +69,31 @@ class Sample:
     def CN0(self) -> float:
         """Coordination number after preparation (–)."""
 
+class Engine:
+    """The engine of a call (the CLI's engine flags): ``backend``, ``threads`` (0: all cores),
+    ``adapter`` (None: TRIAX_ADAPTER), ``gpu_precision`` (None: TRIAX_GPU_PRECISION, else "df").
+    Each call also takes these four as keywords of its own (``backend="cpu"``)."""
+
+    backend: Backend
+    threads: int
+    adapter: Optional[str]
+    gpu_precision: Optional[Literal["df", "f64", "auto"]]
+    def __init__(
+        self,
+        backend: Backend = "auto",
+        threads: int = 0,
+        adapter: Optional[str] = None,
+        gpu_precision: Optional[Literal["df", "f64", "auto"]] = None,
+    ) -> None: ...
+
 def prepare(
     cfg: Optional[Config] = None,
     *,
     out: PathLike,
-    backend: Backend = "auto",
-    threads: int = 0,
-    adapter: Optional[str] = None,
-    gpu_precision: Optional[Literal["df", "f64", "auto"]] = None,
+    engine: Optional[Engine] = None,
     resume: bool = False,
     overwrite: bool = False,
+    **engine_keywords: Any,
 ) -> Sample: ...
 
 class Run:
@@ -105,10 +120,7 @@ def shear(
     *,
     path: StressPath,
     out: PathLike,
-    backend: Backend = "auto",
-    threads: int = 0,
-    adapter: Optional[str] = None,
-    gpu_precision: Optional[Literal["df", "f64", "auto"]] = None,
+    engine: Optional[Engine] = None,
     resume: bool = False,
     overwrite: bool = False,
     **overrides: Any,
@@ -134,10 +146,7 @@ def paper(
     *,
     out: PathLike = "out/paper",
     sample: Union[Sample, PathLike, None] = None,
-    backend: Backend = "auto",
-    threads: int = 0,
-    adapter: Optional[str] = None,
-    gpu_precision: Optional[Literal["df", "f64", "auto"]] = None,
+    engine: Optional[Engine] = None,
     resume: bool = False,
     overwrite: bool = False,
     **overrides: Any,
@@ -151,10 +160,7 @@ def study(
     out: PathLike,
     runner: Literal["local", "slurm"] = "local",
     jobs: Optional[int] = None,
-    threads: int = 0,
-    backend: Backend = "auto",
-    adapter: Optional[str] = None,
-    gpu_precision: Optional[Literal["df", "f64", "auto"]] = None,
+    engine: Optional[Engine] = None,
     tasks: Optional[str] = None,
     dry_run: bool = False,
     exe: Optional[PathLike] = None,
@@ -258,10 +264,7 @@ class Experiment:
         *,
         path: StressPath,
         out: PathLike,
-        backend: Backend = "auto",
-        threads: int = 0,
-        adapter: Optional[str] = None,
-        gpu_precision: Optional[Literal["df", "f64", "auto"]] = None,
+        engine: Optional[Engine] = None,
         overwrite: bool = False,
         **overrides: Any,
     ) -> None: ...
