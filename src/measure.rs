@@ -195,21 +195,9 @@ pub struct Invariants {
     pub eps_q: f64,
 }
 
-impl Default for Invariants {
-    /// Nothing known: every value NaN.
-    fn default() -> Self {
-        let nan = f64::NAN;
-        Invariants {
-            p: nan,
-            q: nan,
-            b: nan,
-            lode_deg: nan,
-            ratio: nan,
-            phi_deg: nan,
-            eps1: nan,
-            epsv: nan,
-            eps_q: nan,
-        }
+crate::unmeasured_default! {
+    Invariants {
+        p, q, b, lode_deg, ratio, phi_deg, eps1, epsv, eps_q
     }
 }
 

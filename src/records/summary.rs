@@ -25,6 +25,24 @@ pub(crate) fn nan_if_null<'de, D: serde::Deserializer<'de>>(
     Ok(Option::<f64>::deserialize(d)?.unwrap_or(f64::NAN))
 }
 
+/// `Default` for a record of readings that nothing has measured yet: the f64 fields named first
+/// NaN (a zero would read as a measurement, and NaN is written `null` and read back by
+/// `nan_if_null`), those after the `;` their own default.
+/// `unmeasured_default!(Held { b_target, p_max_error });`
+#[macro_export]
+macro_rules! unmeasured_default {
+    ($T:ident { $($nan:ident),+ $(; $($other:ident),+)? }) => {
+        impl Default for $T {
+            fn default() -> Self {
+                $T {
+                    $($nan: f64::NAN,)+
+                    $($($other: Default::default(),)+)?
+                }
+            }
+        }
+    };
+}
+
 fn one() -> usize {
     1
 }
@@ -133,18 +151,10 @@ pub struct Stationarity {
     pub stationary: Option<bool>,
 }
 
-impl Default for Stationarity {
-    /// Nothing judged.
-    fn default() -> Self {
-        let nan = f64::NAN;
-        Stationarity {
-            from_eps1: nan,
-            qp_change: nan,
-            e_change: nan,
-            qp_change_max: nan,
-            e_change_max: nan,
-            stationary: None,
-        }
+// Nothing judged.
+crate::unmeasured_default! {
+    Stationarity {
+        from_eps1, qp_change, e_change, qp_change_max, e_change_max; stationary
     }
 }
 
@@ -182,21 +192,10 @@ pub struct MicroSummary {
     pub rowe: crate::measure::dilatancy::RoweFit,
 }
 
-impl Default for MicroSummary {
-    /// Nothing measured.
-    fn default() -> Self {
-        let nan = f64::NAN;
-        MicroSummary {
-            sff_relative_residual_mean: nan,
-            sff_relative_residual_max: nan,
-            weak_share_mean: nan,
-            weak_share_max: nan,
-            from_eps1: nan,
-            cn_mech_end: nan,
-            rattler_fraction_end: nan,
-            strong_fraction_end: nan,
-            rowe: Default::default(),
-        }
+crate::unmeasured_default! {
+    MicroSummary {
+        sff_relative_residual_mean, sff_relative_residual_max, weak_share_mean, weak_share_max,
+        from_eps1, cn_mech_end, rattler_fraction_end, strong_fraction_end; rowe
     }
 }
 
@@ -219,16 +218,9 @@ pub struct Held {
     pub epsv_max: f64,
 }
 
-impl Default for Held {
-    fn default() -> Self {
-        let nan = f64::NAN;
-        Held {
-            b_target: nan,
-            b_mean_error: nan,
-            p_mean_error: nan,
-            p_max_error: nan,
-            epsv_max: nan,
-        }
+crate::unmeasured_default! {
+    Held {
+        b_target, b_mean_error, p_mean_error, p_max_error, epsv_max
     }
 }
 
