@@ -4,7 +4,7 @@
 //! deleted under the first.
 
 use std::path::{Path, PathBuf};
-use std::process::{Child, Stdio};
+use std::process::Child;
 
 mod common;
 
@@ -85,21 +85,7 @@ fn checkpointed(out: &Path) -> Vec<String> {
             "run.checkpoint_minutes=0",
         ],
     );
-    let mut child = cli::triax(&args)
-        .stdout(Stdio::null())
-        .stderr(Stdio::null())
-        .spawn()
-        .unwrap();
-    let ckpt = out.join("shear.checkpoint");
-    cli::wait_for("the run's first checkpoint", || {
-        assert!(
-            child.try_wait().unwrap().is_none(),
-            "the run ended before its first checkpoint"
-        );
-        std::fs::read(&ckpt).is_ok_and(|b| triax::checkpoint::decode(&b).is_ok())
-    });
-    child.kill().unwrap();
-    child.wait().unwrap();
+    cli::killed_after_first_checkpoint(&args, &out.join("shear.checkpoint"));
     assert!(!out.join("summary.json").exists());
     args
 }

@@ -5,17 +5,8 @@ use super::*;
 #[test]
 fn reduced_paper_run_writes_every_output() {
     let d = tmp("paper");
-    let (ok, stdout, err) = triax(&[
-        "paper",
-        "--out",
-        d.to_str().unwrap(),
-        "--backend",
-        "cpu",
-        "--set",
-        "sample.particles=300",
-        "--set",
-        "shear.max_axial_strain=0.003",
-    ]);
+    let small = ["sample.particles=300", "shear.max_axial_strain=0.003"];
+    let (ok, stdout, err) = triax(Args::new("paper").out(&d).cpu().sets(&small));
     assert!(ok, "{err}");
     assert!(stdout.contains("e0 ="), "{stdout}");
     for f in [
@@ -159,30 +150,16 @@ fn paper_of_a_sample_without_its_sidecar_takes_the_samples_size() {
     let sample = d.join("s.bin");
     std::fs::copy(SAMPLE1000, &sample).unwrap();
     let out = d.join("p");
-    let (ok, stdout, err) = triax(&[
-        "paper",
-        "--sample",
-        sample.to_str().unwrap(),
-        "--backend",
-        "cpu",
-        "--set",
-        "shear.max_axial_strain=0.0005",
-        "--out",
-        out.to_str().unwrap(),
-    ]);
+    let paper = Args::new("paper").opt("--sample", &sample);
+    let short = ["shear.max_axial_strain=0.0005"];
+    let (ok, stdout, err) = triax(paper.clone().cpu().sets(&short).out(&out));
     assert!(ok, "{err}");
     assert!(stdout.contains("1000 spheres"), "{stdout}");
     let cfg = std::fs::read_to_string(out.join("ctc/config.toml")).unwrap();
     assert!(cfg.contains("particles = 1000"), "{cfg}");
     // A sample file that is no sample is bad input.
     std::fs::write(&sample, b"not a sample").unwrap();
-    let (code, err) = triax_code(&[
-        "paper",
-        "--sample",
-        sample.to_str().unwrap(),
-        "--out",
-        d.join("q").to_str().unwrap(),
-    ]);
+    let (code, err) = triax_code(paper.out(d.join("q")));
     assert_eq!(code, 2, "{err}");
 }
 
@@ -190,17 +167,8 @@ fn paper_of_a_sample_without_its_sidecar_takes_the_samples_size() {
 fn prepare_out_a_directory_writes_its_sample_bin() {
     let d = tmp("prepdir");
     let out = d.join("s300");
-    let (ok, _, err) = triax(&[
-        "prepare",
-        "--out",
-        out.to_str().unwrap(),
-        "--backend",
-        "cpu",
-        "--set",
-        "sample.particles=300",
-        "--set",
-        "prepare.hold_steps=2000",
-    ]);
+    let small = ["sample.particles=300", "prepare.hold_steps=2000"];
+    let (ok, _, err) = triax(Args::new("prepare").out(&out).cpu().sets(&small));
     assert!(ok, "{err}");
     assert!(out.join("sample.bin").exists() && out.join("sample.bin.json").exists());
     let loaded = triax::sample::load(&out.join("sample.bin")).unwrap();

@@ -10,13 +10,7 @@ fn unknown_keys_are_rejected_by_name() {
     let (ok, _, err) = triax(&["prepare", &cfg, "--out", d.join("s.bin").to_str().unwrap()]);
     assert!(!ok);
     assert!(err.contains("stiffness"), "{err}");
-    let (ok, _, err) = triax(&[
-        "paper",
-        "--out",
-        d.to_str().unwrap(),
-        "--set",
-        "shear.max_strain=0.1",
-    ]);
+    let (ok, _, err) = triax(Args::new("paper").out(&d).sets(&["shear.max_strain=0.1"]));
     assert!(!ok);
     assert!(err.contains("shear.max_strain"), "{err}");
 }
@@ -195,21 +189,11 @@ fn a_pressure_with_a_unit_runs_the_same_bits_as_the_number() {
     let run = |name: &str, value: &str| {
         let out = d.join(name);
         let set = format!("shear.confining_pressure={value}");
-        let (ok, _, err) = triax(&[
-            "shear",
-            "--sample",
-            SAMPLE1000,
-            "--path",
-            "ctc",
-            "--backend",
-            "cpu",
-            "--set",
-            "shear.max_axial_strain=0.0002",
-            "--set",
-            &set,
-            "--out",
-            out.to_str().unwrap(),
-        ]);
+        let ctc = Args::new("shear")
+            .opt("--sample", SAMPLE1000)
+            .opt("--path", "ctc")
+            .cpu();
+        let (ok, _, err) = triax(ctc.sets(&["shear.max_axial_strain=0.0002", &set]).out(&out));
         assert!(ok, "{err}");
         (
             std::fs::read(out.join("series.csv")).unwrap(),

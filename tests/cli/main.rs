@@ -10,16 +10,16 @@ mod input;
 mod outputs;
 mod resume;
 
-use common::cli::{self, TempDir, PAPER, SAMPLE1000};
+use common::cli::{self, Args, TempDir, PAPER, SAMPLE1000};
 
 /// `triax ARGS` on the CPU: (success, stdout, stderr).
-fn triax(args: &[&str]) -> (bool, String, String) {
+fn triax<S: AsRef<std::ffi::OsStr>>(args: impl IntoIterator<Item = S>) -> (bool, String, String) {
     let r = cli::run(args);
     (r.ok(), r.stdout, r.stderr)
 }
 
 /// `triax ARGS` on the CPU: (exit code, stderr).
-fn triax_code(args: &[&str]) -> (i32, String) {
+fn triax_code<S: AsRef<std::ffi::OsStr>>(args: impl IntoIterator<Item = S>) -> (i32, String) {
     let r = cli::run(args);
     (r.code, r.stderr)
 }

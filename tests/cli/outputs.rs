@@ -98,17 +98,8 @@ fn paraview_snapshots_hold_every_sphere_and_leave_the_run_unchanged() {
 #[test]
 fn one_peak_on_the_console_in_summary_json_and_in_the_report() {
     let d = tmp("one-peak");
-    let out = cli::run([
-        "paper",
-        "--sample",
-        SAMPLE1000,
-        "--backend",
-        "cpu",
-        "--set",
-        "shear.max_axial_strain=0.002",
-        "--out",
-        d.to_str().unwrap(),
-    ]);
+    let paper = Args::new("paper").opt("--sample", SAMPLE1000).cpu();
+    let out = cli::run(paper.sets(&["shear.max_axial_strain=0.002"]).out(&d));
     out.expect_ok();
     let (stdout, stderr) = (&out.stdout, &out.stderr);
     let report = std::fs::read_to_string(d.join("report.md")).unwrap();

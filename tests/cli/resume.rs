@@ -120,20 +120,7 @@ fn a_killed_shear_leaves_complete_rows_and_resumes_bit_for_bit() {
     };
     let out = d.join("ctc");
     let ckpt = triax::run::shear_checkpoint(&out);
-    let mut child = cli::triax(args(&out))
-        .stdout(Stdio::null())
-        .stderr(Stdio::null())
-        .spawn()
-        .unwrap();
-    cli::wait_for("the shear's first checkpoint", || {
-        assert!(
-            child.try_wait().unwrap().is_none(),
-            "the shear ended before its checkpoint"
-        );
-        std::fs::read(&ckpt).is_ok_and(|b| triax::checkpoint::decode(&b).is_ok())
-    });
-    child.kill().unwrap();
-    child.wait().unwrap();
+    cli::killed_after_first_checkpoint(args(&out), &ckpt);
     assert!(
         !out.join("summary.json").exists(),
         "a killed run has no summary"

@@ -328,6 +328,48 @@ impl Drop for TempDir {
     }
 }
 
+/// A command line by its parts, so that a test names what it varies on one line:
+/// `Args::new("paper").cpu().sets(&["sample.particles=300"]).out(&d)`.
+#[derive(Clone, Debug)]
+pub struct Args(Vec<String>);
+
+impl Args {
+    /// `triax COMMAND`.
+    pub fn new(command: &str) -> Args {
+        Args(vec![command.to_string()])
+    }
+
+    /// `NAME VALUE` (`--sample`, a path).
+    pub fn opt(mut self, name: &str, value: impl AsRef<OsStr>) -> Args {
+        let value = value.as_ref().to_string_lossy().into_owned();
+        self.0.extend([name.to_string(), value]);
+        self
+    }
+
+    /// `--backend cpu`.
+    pub fn cpu(self) -> Args {
+        self.opt("--backend", "cpu")
+    }
+
+    /// `--set KEY=VALUE` for each of `kvs`.
+    pub fn sets(self, kvs: &[&str]) -> Args {
+        kvs.iter().fold(self, |a, kv| a.opt("--set", kv))
+    }
+
+    /// `--out OUT`.
+    pub fn out(self, out: impl AsRef<OsStr>) -> Args {
+        self.opt("--out", out)
+    }
+}
+
+impl IntoIterator for Args {
+    type Item = String;
+    type IntoIter = std::vec::IntoIter<String>;
+    fn into_iter(self) -> Self::IntoIter {
+        self.0.into_iter()
+    }
+}
+
 /// `triax shear --config configs/paper.toml --sample SAMPLE --path PATH EXTRA… --out OUT`.
 pub fn shear_of(sample: &str, path: &str, out: &Path, extra: &[&str]) -> Vec<String> {
     let mut a = strings(&[
@@ -355,6 +397,26 @@ pub fn ctc_of_sample1000(out: &Path, extra: &[&str]) -> Vec<String> {
         out,
         &[&["--backend", "cpu"], extra].concat(),
     )
+}
+
+/// `args` started silent and killed once `ckpt` holds a whole checkpoint (a run that ends before
+/// it fails the test): a run cut after its first checkpoint.
+pub fn killed_after_first_checkpoint<S: AsRef<OsStr>>(
+    args: impl IntoIterator<Item = S>,
+    ckpt: &Path,
+) {
+    let mut child = triax(args)
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    wait_for("the run's first checkpoint", || {
+        let ended = child.try_wait().unwrap();
+        assert!(ended.is_none(), "the run ended before its first checkpoint");
+        std::fs::read(ckpt).is_ok_and(|b| triax::checkpoint::decode(&b).is_ok())
+    });
+    child.kill().unwrap();
+    child.wait().unwrap();
 }
 
 /// The `status` of the run directory `dir`'s summary.json.

@@ -46,16 +46,22 @@ fn streamed_rows_are_the_series_and_the_file_is_the_same_csv() {
     );
 }
 
+/// The prepared 300-sphere state on one CPU thread, body damping `damping` (–), moved `steps`
+/// steps at the length rates `rate` (–/step): a run's engine in mid-run, and its config.
+fn moved(damping: f64, steps: u32, rate: [f64; 3]) -> (Config, Box<dyn triax::engine::Engine>) {
+    let cfg = small_config(300);
+    let mut engine = EngineSpec::cpu(1)
+        .create(&prepared().0, protocol::physics(&cfg, damping))
+        .unwrap();
+    engine.advance(steps, rate).unwrap();
+    (cfg, engine)
+}
+
 #[test]
 fn checkpoint_progress_round_trips_bit_for_bit_and_stages_follow_the_method() {
     use triax::protocol::stage_list;
     use triax::records::PrepareProgress;
-    let (state, _) = prepared();
-    let cfg = small_config(300);
-    let mut engine = EngineSpec::cpu(1)
-        .create(state, protocol::physics(&cfg, 0.0))
-        .unwrap();
-    engine.advance(50, [1e-3, -2e-3, 0.0]).unwrap();
+    let (cfg, mut engine) = moved(0.0, 50, [1e-3, -2e-3, 0.0]);
     let p = PrepareProgress {
         steps: 123_456,
         quench_steps: 2_900,
@@ -110,12 +116,8 @@ fn checkpoint_progress_round_trips_bit_for_bit_and_stages_follow_the_method() {
 fn shear_progress_keeps_its_rows_bit_for_bit() {
     // A resumed shear rebuilds series.csv and its dilatancy windows from these rows: NaN (the
     // dilatancy index of the first and last rows) and every last bit must survive.
+    let (_, mut engine) = moved(0.5, 30, [-1e-3, 2e-4, 3e-4]);
     let (state, _) = prepared();
-    let cfg = small_config(300);
-    let mut engine = EngineSpec::cpu(1)
-        .create(state, protocol::physics(&cfg, 0.5))
-        .unwrap();
-    engine.advance(30, [-1e-3, 2e-4, 3e-4]).unwrap();
     let reference = triax::measure::Reference {
         length0: state.cell.length,
         solid_volume: state.solid_volume(),
