@@ -194,8 +194,7 @@ mod tests {
     #[test]
     fn a_foreign_checkpoint_is_refused_as_bad_input() {
         let (state, cfg) = tiny();
-        let dir = std::env::temp_dir().join(format!("triax-ckpt-{}", std::process::id()));
-        std::fs::create_dir_all(&dir).unwrap();
+        let dir = crate::output::scratch_dir("ckpt");
         let p = dir.join("c.checkpoint");
         save(&p, "prepare", "{}", &state, &cfg).unwrap();
         let mut other = cfg.clone();

@@ -273,8 +273,7 @@ mod tests {
 
     #[test]
     fn an_error_names_where_the_value_came_from() {
-        let dir = std::env::temp_dir().join(format!("triax-config-origin-{}", std::process::id()));
-        std::fs::create_dir_all(&dir).unwrap();
+        let dir = crate::output::scratch_dir("config-origin");
         let file = dir.join("run.toml");
         std::fs::write(
             &file,

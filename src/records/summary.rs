@@ -493,9 +493,7 @@ mod tests {
     use super::*;
 
     fn dir(name: &str) -> std::path::PathBuf {
-        let d = std::env::temp_dir().join(format!("triax-summary-{name}-{}", std::process::id()));
-        std::fs::create_dir_all(&d).unwrap();
-        d
+        crate::output::scratch_dir(&format!("summary-{name}"))
     }
 
     fn finished() -> Summary {

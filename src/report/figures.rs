@@ -457,8 +457,7 @@ mod tests {
 
     #[test]
     fn noisy_long_runs_stay_within_the_file_budget() {
-        let dir = std::env::temp_dir().join(format!("triax-report-noisy-{}", std::process::id()));
-        std::fs::create_dir_all(&dir).unwrap();
+        let dir = crate::output::scratch_dir("report-noisy");
         // Deterministic pseudo-random noise of 20 % of the signal on every column.
         let mut state = 12345u64;
         let mut noise = move || {
@@ -530,8 +529,7 @@ mod tests {
 
     #[test]
     fn labels_caption_and_ticks_read_as_they_should() {
-        let dir = std::env::temp_dir().join(format!("triax-report-decor-{}", std::process::id()));
-        std::fs::create_dir_all(&dir).unwrap();
+        let dir = crate::output::scratch_dir("report-decor");
         // A short run: strains either side of zero, where a tick a hair below 0 read "-0.0".
         let (ctc, psc) = (synthetic(21, 0.002, false), synthetic(21, 0.002, true));
         let decor = Decor {
@@ -570,8 +568,7 @@ mod tests {
 
     #[test]
     fn figures_survive_all_nan_columns() {
-        let dir = std::env::temp_dir().join(format!("triax-report-nan-{}", std::process::id()));
-        std::fs::create_dir_all(&dir).unwrap();
+        let dir = crate::output::scratch_dir("report-nan");
         let mut ctc = synthetic(5, 0.004, false);
         ctc.b = vec![f64::NAN; 5];
         ctc.hs33 = vec![0.0; 5];

@@ -92,9 +92,7 @@ mod tests {
 
     #[test]
     fn a_run_without_a_summary_takes_its_path_from_its_identity_not_its_name() {
-        let dir = std::env::temp_dir().join(format!("triax-series-psc-{}", std::process::id()));
-        let _ = std::fs::remove_dir_all(&dir);
-        std::fs::create_dir_all(&dir).unwrap();
+        let dir = crate::output::scratch_dir("series-psc");
         let cfg = crate::config::Config::default();
         let engine = records::Engine {
             backend: "cpu".into(),

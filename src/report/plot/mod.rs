@@ -324,8 +324,7 @@ pub(super) mod tests {
 
     #[test]
     fn a_png_has_the_pixels_of_its_dpi() {
-        let dir = std::env::temp_dir().join(format!("triax-report-dpi-{}", std::process::id()));
-        std::fs::create_dir_all(&dir).unwrap();
+        let dir = crate::output::scratch_dir("report-dpi");
         let curves = || {
             vec![XyCurve::new(
                 "a",
@@ -354,8 +353,7 @@ pub(super) mod tests {
 
     #[test]
     fn marked_curves_on_log_axes_render_with_non_positive_points() {
-        let dir = std::env::temp_dir().join(format!("triax-report-log-{}", std::process::id()));
-        std::fs::create_dir_all(&dir).unwrap();
+        let dir = crate::output::scratch_dir("report-log");
         let curve = |style, points: Vec<(f64, f64)>| XyCurve {
             label: format!("{style:?}"),
             style,
