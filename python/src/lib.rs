@@ -454,21 +454,22 @@ fn progress_to(callback: Option<Py<PyAny>>) {
     triax::console::set_sink(Some(sink));
 }
 
+/// The native half of the triax package (python/triax/__init__.py wraps it): the library's
+/// calls, `Experiment`, and `COLUMNS` (series.csv's column names, in file order).
 #[pymodule]
-fn _triax(m: &Bound<'_, PyModule>) -> PyResult<()> {
-    m.add_function(wrap_pyfunction!(version, m)?)?;
-    m.add_function(wrap_pyfunction!(config_values, m)?)?;
-    m.add_function(wrap_pyfunction!(config_toml, m)?)?;
-    m.add_function(wrap_pyfunction!(explain, m)?)?;
-    m.add_function(wrap_pyfunction!(prepare, m)?)?;
-    m.add_function(wrap_pyfunction!(shear, m)?)?;
-    m.add_function(wrap_pyfunction!(load_sample, m)?)?;
-    m.add_function(wrap_pyfunction!(read_run, m)?)?;
-    m.add_function(wrap_pyfunction!(paper, m)?)?;
-    m.add_function(wrap_pyfunction!(study, m)?)?;
-    m.add_function(wrap_pyfunction!(read_study, m)?)?;
-    m.add_function(wrap_pyfunction!(progress_to, m)?)?;
-    m.add_class::<experiment::Experiment>()?;
-    m.add("COLUMNS", records::Row::COLUMNS.to_vec())?;
-    Ok(())
+mod _triax {
+    use pyo3::prelude::*;
+
+    #[pymodule_export]
+    use super::experiment::Experiment;
+    #[pymodule_export]
+    use super::{
+        config_toml, config_values, explain, load_sample, paper, prepare, progress_to, read_run,
+        read_study, shear, study, version,
+    };
+
+    #[pymodule_init]
+    fn init(m: &Bound<'_, PyModule>) -> PyResult<()> {
+        m.add("COLUMNS", triax::records::Row::COLUMNS.to_vec())
+    }
 }

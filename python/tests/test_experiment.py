@@ -107,15 +107,10 @@ def test_bad_paths_and_rates_are_config_errors(tmp_path):
     assert (tmp_path / "bad" / "identity.json").read_bytes() != before
 
 
-def test_the_row_stub_lists_rows_fields_in_order():
-    # Editors complete a Row from python/triax/__init__.pyi: its fields must be Row's.
-    import ast
-    from conftest import ROOT
-
-    stub = ast.parse((ROOT / "python" / "triax" / "__init__.pyi").read_text())
-    row = next(n for n in stub.body if isinstance(n, ast.ClassDef) and n.name == "Row")
-    fields = [n.target.id for n in row.body if isinstance(n, ast.AnnAssign)]
-    assert fields == list(triax.Row._fields)
+def test_rows_fields_are_the_series_columns_then_the_invariants():
+    # Row's fields are written out for editors: a column added to the series schema
+    # (src/records/row.rs) must be added there too, in its place.
+    assert list(triax.Row._fields) == list(triax._triax.COLUMNS) + triax._INVARIANTS
 
 
 def test_checkpoint_stops_at_a_boundary_and_shear_resume_gives_the_one_shot_bits(tmp_path):

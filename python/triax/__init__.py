@@ -19,10 +19,9 @@ import json
 import os
 import shutil
 import tomllib
-from collections import namedtuple
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Callable, Dict, List, Optional, Union
+from typing import Any, Callable, Dict, List, Literal, NamedTuple, Optional, Union
 
 import numpy as np
 
@@ -57,6 +56,9 @@ __all__ = [
 __version__: str = _triax.version()
 
 PathLike = Union[str, "os.PathLike[str]"]
+Backend = Literal["cpu", "gpu", "auto"]
+GpuPrecision = Literal["df", "f64", "auto"]
+StressPath = Literal["ctc", "psc", "cte", "tc-p", "tt", "cv"]
 
 #: Units of the series columns (series.csv, SI) and of the columns added here.
 UNITS: Dict[str, str] = {
@@ -280,10 +282,10 @@ class Engine:
     "f64" or "auto" (default None: TRIAX_GPU_PRECISION, else "df").
     """
 
-    backend: str = "auto"
+    backend: Backend = "auto"
     threads: int = 0
     adapter: Optional[str] = None
-    gpu_precision: Optional[str] = None
+    gpu_precision: Optional[GpuPrecision] = None
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "threads", int(self.threads))
@@ -365,7 +367,7 @@ class Run:
         return a
 
     @property
-    def series(self):
+    def series(self) -> Any:
         a = self.arrays
         try:
             import pandas as pd
@@ -383,7 +385,7 @@ def shear(
     sample: Union[Sample, PathLike],
     cfg: Optional[Config] = None,
     *,
-    path: str,
+    path: StressPath,
     out: PathLike,
     engine: Optional[Engine] = None,
     resume: bool = False,
@@ -502,18 +504,19 @@ def study(
     file: PathLike,
     *,
     out: PathLike,
-    runner: str = "local",
+    runner: Literal["local", "slurm"] = "local",
     jobs: Optional[int] = None,
     engine: Optional[Engine] = None,
     tasks: Optional[str] = None,
     dry_run: bool = False,
     exe: Optional[PathLike] = None,
     **overrides: Any,
-):
+) -> Any:
     """``triax study FILE --out OUT``: the study file's element tests, their plan in ``out``,
     run here (``runner="local"``: ``jobs`` at a time, default one per core, one on a GPU;
     ``engine.threads`` each, 0 the cores shared out) or submitted to Slurm
-    (``runner="slurm"``), then collected into out/study.csv. Returns ``read_study(out)`` (None for Slurm or ``dry_run``).
+    (``runner="slurm"``), then collected into out/study.csv. Returns ``read_study(out)`` (None
+    for Slurm or ``dry_run``).
 
     ``tasks``: only these task ids (as in tasks.csv, ``"0-5,9"``); ``overrides``: ``--set`` keys on
     the study's base (``shear__max_axial_strain="1%"``). The jobs are processes of the triax CLI
@@ -531,7 +534,7 @@ def study(
     return read_study(out)
 
 
-def read_study(dir: PathLike):
+def read_study(dir: PathLike) -> Any:
     """dir/study.csv (``triax study``'s table, one row per task) read through triax's study
     module: a pandas DataFrame when pandas is importable (units in ``.attrs["units"]``), else a
     dict of numpy arrays (text columns as lists).
@@ -556,9 +559,80 @@ def read_study(dir: PathLike):
 #: The columns the invariants add to a series (``Run.series``, ``Row``).
 _INVARIANTS = ["p", "q", "q_over_p", "eps_q", "phi_deg", "lode_deg", "dilatancy_rate"]
 
-#: One series row of an ``Experiment``: the columns of series.csv (SI units, ``UNITS``) and the
-#: invariants ``Run.series`` adds (``row.q_over_p``, ``row.p`` in Pa …).
-Row = namedtuple("Row", list(_triax.COLUMNS) + _INVARIANTS)
+class Row(NamedTuple):
+    """One series row of an ``Experiment``: series.csv's columns (SI: strains –, stresses Pa,
+    time s, energy J; ``UNITS``) and the invariants ``Run.series`` adds (p, q Pa; q_over_p,
+    eps_q, dilatancy_rate –; phi_deg, lode_deg degrees). ``di`` is NaN here (it needs the rows
+    after it). Its fields are the native ``COLUMNS`` and then ``_INVARIANTS``, in order (a
+    test holds them to it), written out so that editors and type checkers know them."""
+
+    step: int
+    time: float
+    eps1: float
+    eps2: float
+    eps3: float
+    epsv: float
+    s1: float
+    s2: float
+    s3: float
+    ratio: float
+    b: float
+    di: float
+    void_ratio: float
+    cn: float
+    n_contacts: int
+    sliding_fraction: float
+    h11: float
+    h22: float
+    h33: float
+    hs11: float
+    hs22: float
+    hs33: float
+    hw11: float
+    hw22: float
+    hw33: float
+    kinetic_energy: float
+    unbalanced: float
+    a_c: float
+    a_n: float
+    a_t: float
+    sff_qp: float
+    sff_residual: float
+    qp_strong: float
+    qp_weak: float
+    weak_share: float
+    strong_fraction: float
+    cn_mech: float
+    rattler_fraction: float
+    fn_pdf_00: float
+    fn_pdf_01: float
+    fn_pdf_02: float
+    fn_pdf_03: float
+    fn_pdf_04: float
+    fn_pdf_05: float
+    fn_pdf_06: float
+    fn_pdf_07: float
+    fn_pdf_08: float
+    fn_pdf_09: float
+    fn_pdf_10: float
+    fn_pdf_11: float
+    fn_pdf_12: float
+    fn_pdf_13: float
+    fn_pdf_14: float
+    fn_pdf_15: float
+    fn_pdf_16: float
+    fn_pdf_17: float
+    fn_pdf_18: float
+    fn_pdf_19: float
+    fn_tail: float
+    stage: int
+    p: float
+    q: float
+    q_over_p: float
+    eps_q: float
+    phi_deg: float
+    lode_deg: float
+    dilatancy_rate: float
 
 
 class Experiment:
@@ -596,7 +670,7 @@ class Experiment:
         sample: Union[Sample, PathLike],
         cfg: Optional[Config] = None,
         *,
-        path: str,
+        path: StressPath,
         out: PathLike,
         engine: Optional[Engine] = None,
         overwrite: bool = False,
@@ -642,7 +716,7 @@ class Experiment:
 
     def set_path(
         self,
-        path: str,
+        path: StressPath,
         *,
         rate: Optional[float] = None,
         confining: Optional[float] = None,
@@ -682,7 +756,7 @@ class Experiment:
         return self._run
 
     @property
-    def series(self):
+    def series(self) -> Any:
         """The rows taken so far as a DataFrame (a dict of arrays without pandas)."""
         arrays = {k: np.array([getattr(r, k) for r in self.rows]) for k in Row._fields}
         try:
