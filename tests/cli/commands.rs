@@ -78,7 +78,7 @@ fn sweep_charts_time_step_against_accuracy_and_refuses_an_unstable_step() {
     let sample = copy.to_str().unwrap();
     let out = d.to_str().unwrap();
     let sweep = || {
-        triax(&[
+        triax([
             "sweep",
             "--sample",
             sample,
@@ -181,7 +181,7 @@ fn prepare_out_a_directory_writes_its_sample_bin() {
 fn bench_at_several_thread_counts_prints_the_scaling_table() {
     let d = tmp("bench-scaling");
     let json = d.join("bench.json");
-    let (ok, out, err) = triax(&[
+    let (ok, out, err) = triax([
         "bench",
         "--backend",
         "cpu",

@@ -7,7 +7,7 @@ use super::*;
 fn unknown_keys_are_rejected_by_name() {
     let d = tmp("key");
     let cfg = config(&d, "[material]\nstiffness = 1.0\n");
-    let (ok, _, err) = triax(&["prepare", &cfg, "--out", d.join("s.bin").to_str().unwrap()]);
+    let (ok, _, err) = triax(["prepare", &cfg, "--out", d.join("s.bin").to_str().unwrap()]);
     assert!(!ok);
     assert!(err.contains("stiffness"), "{err}");
     let (ok, _, err) = triax(Args::new("paper").out(&d).sets(&["shear.max_strain=0.1"]));
@@ -124,28 +124,28 @@ fn arbitrary_bytes_and_values_give_errors_never_panics() {
 
 #[test]
 fn triax_config_lists_explains_and_writes_every_key() {
-    let (ok, list, err) = triax(&["config"]);
+    let (ok, list, err) = triax(["config"]);
     assert!(ok, "{err}");
     for k in triax::config::keys::KEYS {
         let row = list.lines().find(|l| l.starts_with(k.name));
         let row = row.unwrap_or_else(|| panic!("{} not listed", k.name));
         assert!(row.contains(k.unit), "{row}");
     }
-    let (ok, one, _) = triax(&["config", "shear.confining_pressure"]);
+    let (ok, one, _) = triax(["config", "shear.confining_pressure"]);
     assert!(
         ok && one.contains("[1, 1e9] Pa") && one.contains("100kPa"),
         "{one}"
     );
-    let (code, err) = triax_code(&["config", "shear.max_axial_strian"]);
+    let (code, err) = triax_code(["config", "shear.max_axial_strian"]);
     assert_eq!(code, 2, "{err}");
     assert!(err.contains("did you mean shear.max_axial_strain"), "{err}");
-    let (ok, toml, _) = triax(&["config", "--toml"]);
+    let (ok, toml, _) = triax(["config", "--toml"]);
     let paper = std::fs::read_to_string(PAPER);
     assert!(
         ok && toml == paper.unwrap(),
         "`triax config --toml` is configs/paper.toml"
     );
-    let (ok, md, _) = triax(&["config", "--markdown"]);
+    let (ok, md, _) = triax(["config", "--markdown"]);
     let docs = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/docs/config.md"));
     assert!(
         ok && md == docs.unwrap(),
@@ -157,7 +157,7 @@ fn triax_config_lists_explains_and_writes_every_key() {
 fn a_mistyped_set_key_is_refused_with_the_key_meant_and_nothing_is_written() {
     let d = tmp("typo");
     let out = d.join("p");
-    let (code, err) = triax_code(&[
+    let (code, err) = triax_code([
         "paper",
         "--out",
         out.to_str().unwrap(),
@@ -177,7 +177,7 @@ fn a_mistyped_set_key_is_refused_with_the_key_meant_and_nothing_is_written() {
         ("shear.confining_pressure=100mm", "mm is a unit of length"),
         ("sample.grid_spacing=inf", "outside (1, 10]"),
     ] {
-        let (code, err) = triax_code(&["paper", "--out", out.to_str().unwrap(), "--set", set]);
+        let (code, err) = triax_code(["paper", "--out", out.to_str().unwrap(), "--set", set]);
         assert_eq!(code, 2, "{set}: {err}");
         assert!(err.contains(says), "{set}: {err}");
     }
@@ -218,7 +218,7 @@ fn a_pressure_with_a_unit_runs_the_same_bits_as_the_number() {
 #[test]
 fn a_positional_config_still_works_and_is_said_to_be_deprecated() {
     let d = tmp("positional");
-    let (code, err) = triax_code(&[
+    let (code, err) = triax_code([
         "prepare",
         PAPER,
         "--out",

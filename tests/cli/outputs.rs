@@ -188,7 +188,7 @@ fn report_labels_two_runs_of_one_path_and_draws_at_the_dpi_asked() {
         &[0, 0, 3, 32, 0, 0, 2, 88],
         "800 × 600 at 100 dpi"
     );
-    let (code, err) = triax_code(&[
+    let (code, err) = triax_code([
         "report",
         dense.to_str().unwrap(),
         "--label",
