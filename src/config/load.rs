@@ -224,12 +224,21 @@ mod tests {
     use super::*;
     use crate::config::tests::refusal;
 
+    /// `--set` arguments as `Config` takes them.
+    fn sets(s: &[&str]) -> Vec<String> {
+        s.iter().map(|s| s.to_string()).collect()
+    }
+
+    /// The whole message of `Config::load`'s refusal of `file` with `set` (`{:#}`, as the CLI
+    /// prints it).
+    fn load_refusal(file: Option<&Path>, set: &[&str]) -> String {
+        format!("{:#}", Config::load(file, &sets(set)).unwrap_err())
+    }
+
     #[test]
     fn a_value_with_a_unit_is_the_same_config_as_the_number() {
         let same = |a: &[&str], b: &[&str]| {
-            let c = |s: &[&str]| {
-                Config::from_toml("", &s.iter().map(|s| s.to_string()).collect::<Vec<_>>()).unwrap()
-            };
+            let c = |s: &[&str]| Config::from_toml("", &sets(s)).unwrap();
             assert_eq!(c(a).to_toml(), c(b).to_toml(), "{a:?} vs {b:?}");
         };
         same(
@@ -280,33 +289,23 @@ mod tests {
             "[sample]\nparticles = 1000\n\n[shear]\nmax_axial_strain = 10\n",
         )
         .unwrap();
-        let err = format!("{:#}", Config::load(Some(&file), &[]).unwrap_err());
+        let err = load_refusal(Some(&file), &[]);
         assert!(
             err.contains("run.toml line 5: shear.max_axial_strain = 10 is outside"),
             "{err}"
         );
-        let err = format!(
-            "{:#}",
-            Config::load(
-                Some(&file),
-                &["shear.max_axial_strain=0.1".into(), "shear.x=1".into()]
-            )
-            .unwrap_err()
-        );
+        let err = load_refusal(Some(&file), &["shear.max_axial_strain=0.1", "shear.x=1"]);
         assert!(
             err.contains("--set shear.x=1: unknown config key 'shear.x'"),
             "{err}"
         );
         std::fs::write(&file, "[material]\nstiffness = 1.0\n").unwrap();
-        let err = format!("{:#}", Config::load(Some(&file), &[]).unwrap_err());
+        let err = load_refusal(Some(&file), &[]);
         assert!(
             err.contains("run.toml line 2: unknown config key 'material.stiffness'"),
             "{err}"
         );
-        let err = format!(
-            "{:#}",
-            Config::load(None, &["shear.max_axial_strian=0.1".into()]).unwrap_err()
-        );
+        let err = load_refusal(None, &["shear.max_axial_strian=0.1"]);
         assert!(
             err.contains("--set shear.max_axial_strian=0.1: unknown config key 'shear.max_axial_strian': did you mean shear.max_axial_strain?"),
             "{err}"
@@ -333,7 +332,6 @@ until = { quantity = "q", above = 30e3 }
 
     #[test]
     fn a_set_names_a_program_stage_by_its_number_from_one() {
-        let sets = |s: &[&str]| s.iter().map(|s| s.to_string()).collect::<Vec<_>>();
         let cfg = Config::from_toml(
             PROGRAM,
             &sets(&[
@@ -380,10 +378,7 @@ until = { quantity = "q", above = 30e3 }
             assert!(err.contains(says), "{set}: {err}");
         }
         // A config without stages (here the built-in one): the command line's set is named.
-        let err = format!(
-            "{:#}",
-            Config::load(None, &sets(&["program.stage.1.rate=1e-6"])).unwrap_err()
-        );
+        let err = load_refusal(None, &["program.stage.1.rate=1e-6"]);
         assert!(
             err.contains("--set program.stage.1.rate=1e-6")
                 && err.contains("program.stage has 0 stages"),
