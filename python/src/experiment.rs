@@ -76,17 +76,6 @@ fn serve(
                 Ok(Answer::Done)
             }
             Ask::State => session.state(0).map(|s| Answer::State(Box::new(s))),
-            Ask::Checkpoint if session.stage(0).stage > 1 => {
-                // Refused, and the run goes on: its identity records one path.
-                let _ = tx.send(Err(tag(
-                    anyhow!(
-                        "checkpoint(): this run has changed its path (stage {}); resumed, it would go on along its first path, so a run of several stages cannot be checkpointed yet",
-                        session.stage(0).stage
-                    ),
-                    Class::BadInput,
-                )));
-                continue;
-            }
             Ask::Checkpoint => {
                 // The stop a signal asks for: the run goes on to its next restart boundary,
                 // writes its checkpoint there and ends interrupted (a run that reaches its end

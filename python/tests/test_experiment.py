@@ -130,15 +130,27 @@ def test_checkpoint_stops_at_a_boundary_and_shear_resume_gives_the_one_shot_bits
     assert (tmp_path / "cut" / "series.csv").read_bytes() == (tmp_path / "one" / "series.csv").read_bytes()
 
 
-def test_a_run_of_several_stages_refuses_a_checkpoint_and_goes_on(tmp_path):
-    e = experiment(tmp_path / "stages", 0.004)
-    e.advance(strain=0.0005)
-    e.set_path("cte")
-    with pytest.raises(triax.ConfigError, match="several stages"):
-        e.checkpoint()
-    rows = e.advance(strain=0.0002)
-    assert rows and rows[-1].stage == 2
-    assert e.finish().outcome == "ok"
+def test_a_run_whose_path_changed_checkpoints_and_resumes_along_its_new_path(tmp_path):
+    strain = 0.0045  # 22 500 steps; the boundary at 20 000, in the second leg
+
+    def staged(out):
+        e = experiment(out, strain)
+        e.advance(strain=0.0005)
+        e.set_path("tc-p")
+        return e
+
+    run = staged(tmp_path / "cut").checkpoint()
+    assert run.outcome == "interrupted"
+    assert run.series.stage.iloc[-1] == 2
+    kw = dict(path="ctc", engine=CPU1, shear__max_axial_strain=strain)
+    done = triax.shear(triax.Sample.load(SAMPLE1000), triax.Config(PAPER), out=tmp_path / "cut", resume=True, **kw)
+    whole = staged(tmp_path / "whole")
+    whole.advance()
+    assert whole.finish().outcome == "ok"
+    assert done.outcome == "ok"
+    assert done.series.stage.iloc[-1] == 2
+    # Resumed along tc-p, not its first path: the same rows as the run never stopped.
+    assert (tmp_path / "cut" / "series.csv").read_bytes() == (tmp_path / "whole" / "series.csv").read_bytes()
 
 
 ADVANCE_AND_WAIT = """
