@@ -94,10 +94,25 @@ fn a_local_study_runs_skips_what_is_done_and_collects() {
     let series = out.join("runs/t0000/series.csv");
     let before = std::fs::metadata(&series).unwrap().modified().unwrap();
     std::fs::remove_dir_all(out.join("runs/t0003")).unwrap();
-    // Collected now, the study lacks a task: named, and exit 5 (running it again finishes it).
+    // Collected now, the study lacks a task: named, and exit 5 (running it again finishes it),
+    // its envelope not written over three tasks of four.
+    let envelope = out.join("study_friction_angle.svg");
+    std::fs::remove_file(&envelope).unwrap();
     cli::run(["study", "collect", &out_s])
         .expect_code(5)
         .says("task(s) 3 (pending) are not finished");
+    assert!(!envelope.exists(), "an envelope over 3 of 4 tasks");
+    // With --partial, it is written over the finished tasks, and it and stdout say so.
+    let partial = "partial: 3 of 4 tasks finished (unfinished: 3 (pending))";
+    let r = cli::run(["study", "collect", &out_s, "--partial"]);
+    r.expect_ok();
+    assert!(
+        r.stdout.contains(&format!("envelope: {partial}")),
+        "{}",
+        r.stdout
+    );
+    let svg = std::fs::read_to_string(&envelope).unwrap();
+    assert!(svg.contains(partial), "the envelope's title: {svg:.2000}");
     let (ok, stdout, err) = triax(&args);
     assert!(ok, "{err}");
     assert!(err.contains("to do: 0 preparations, 1 tasks"), "{err}");

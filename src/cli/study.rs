@@ -42,7 +42,13 @@ pub struct StudyArgs {
 pub enum StudyAction {
     /// Merge every task's summary.json into DIR/study.csv and draw the study's figure.
     #[command(after_help = "Example:\n  triax study collect out/envelope")]
-    Collect { dir: PathBuf },
+    Collect {
+        dir: PathBuf,
+        /// Write the readings over the tasks finished so far (each says it is partial) instead
+        /// of waiting for every task (exit 5).
+        #[arg(long)]
+        partial: bool,
+    },
     /// Run one preparation of a study directory (what the runners start).
     #[command(hide = true)]
     Prep {
@@ -116,7 +122,7 @@ impl StudyAction {
     /// `triax study collect|prep|task|group|tasks`.
     fn run(self) -> Result<()> {
         match self {
-            StudyAction::Collect { dir } => study::collect_here(&dir),
+            StudyAction::Collect { dir, partial } => study::collect_here(&dir, partial),
             StudyAction::Prep { dir, index, common } => {
                 study::run_prep(&dir, index, &common.spec()?)
             }

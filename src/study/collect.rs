@@ -83,6 +83,18 @@ impl StudyRow {
 /// once every task has ended (`unfinished`), write the readings the study declares
 /// (`readings::Reading`), each once its runs give it.
 pub fn collect(dir: &Path) -> Result<Vec<StudyRow>> {
+    Ok(collect_as(dir, false)?.rows)
+}
+
+/// What `collect_as` did: the study's rows, and the readings it wrote.
+pub struct Collected {
+    pub rows: Vec<StudyRow>,
+    pub written: Vec<Reading>,
+}
+
+/// `collect`; with `partial`, the readings are also written while tasks are unfinished, over the
+/// tasks that ended only, each of their tables saying so (`partial_note`).
+pub fn collect_as(dir: &Path, partial: bool) -> Result<Collected> {
     let plan = read_plan(dir)?;
     super::files::Runs::new(dir, &plan).check_all()?;
     let mut rows = Vec::new();
@@ -107,7 +119,7 @@ pub fn collect(dir: &Path) -> Result<Vec<StudyRow>> {
     // A reading is a mean or a fit over the tasks: over fewer of them it would be another
     // study's, written as if it were this one's.
     let unfinished = unfinished(&rows);
-    if !unfinished.is_empty() {
+    if !unfinished.is_empty() && !partial {
         let moot = |r: Reading| r == Reading::Envelope && varied_key(&plan).is_none();
         for &reading in plan.readings.iter().filter(|r| !moot(**r)) {
             crate::run::log(&format!(
@@ -116,8 +128,19 @@ pub fn collect(dir: &Path) -> Result<Vec<StudyRow>> {
                 unfinished_text(&unfinished)
             ));
         }
-        return Ok(rows);
+        return Ok(Collected {
+            rows,
+            written: Vec::new(),
+        });
     }
+    let note = partial_note(&rows);
+    // An interrupted task's summary holds a shorter run's numbers: the readings see none of it.
+    let ended: Vec<StudyRow> = (plan.tasks.iter().zip(&rows))
+        .map(|(t, r)| match unfinished.iter().any(|u| u.0 == r.task) {
+            true => StudyRow::of(t, r.status.clone(), None),
+            false => r.clone(),
+        })
+        .collect();
     let failed: Vec<String> = rows
         .iter()
         .filter(|r| r.status == Status::Failed.name())
@@ -129,13 +152,20 @@ pub fn collect(dir: &Path) -> Result<Vec<StudyRow>> {
             failed.join(", ")
         ));
     }
+    let mut written = Vec::new();
+    let note = note.as_deref();
     for &reading in &plan.readings {
         let read = match reading {
-            Reading::Envelope => envelope_chart(dir, &plan, &rows)?,
-            Reading::SpeedAccuracy => speed_accuracy_charts(dir, &plan, &rows).map(|_| true)?,
-            Reading::PiPlane => super::pi_plane::write(dir, &plan, &rows)?,
-            Reading::CriticalState => super::critical_state::write(dir, &plan, &rows)?,
+            Reading::Envelope => envelope_chart(dir, &plan, &ended, note)?,
+            Reading::SpeedAccuracy => {
+                speed_accuracy_charts(dir, &plan, &ended, note).map(|_| true)?
+            }
+            Reading::PiPlane => super::pi_plane::write(dir, &plan, &ended, note)?,
+            Reading::CriticalState => super::critical_state::write(dir, &plan, &ended, note)?,
         };
+        if read {
+            written.push(reading);
+        }
         // A study that varies no numeric key has no envelope to wait for.
         let moot = reading == Reading::Envelope && varied_key(&plan).is_none();
         if !read && !moot {
@@ -145,7 +175,34 @@ pub fn collect(dir: &Path) -> Result<Vec<StudyRow>> {
             ));
         }
     }
-    Ok(rows)
+    Ok(Collected { rows, written })
+}
+
+/// `partial: N of M tasks finished (unfinished: …)` where tasks of `rows` have not ended (a
+/// failed task has), for every reading written over the others only.
+pub fn partial_note(rows: &[StudyRow]) -> Option<String> {
+    let unfinished = unfinished(rows);
+    (!unfinished.is_empty()).then(|| {
+        format!(
+            "partial: {} of {} tasks finished (unfinished: {})",
+            rows.len() - unfinished.len(),
+            rows.len(),
+            unfinished_text(&unfinished)
+        )
+    })
+}
+
+/// A reading's table's first line where it is over some tasks only (`partial_note`).
+pub(super) fn partial_head(note: Option<&str>) -> String {
+    note.map_or(String::new(), |n| format!("**{n}**\n\n"))
+}
+
+/// `title`, followed by `note` where there is one.
+pub(super) fn titled(title: &str, note: Option<&str>) -> String {
+    match note {
+        Some(n) => format!("{title} ({n})"),
+        None => title.to_string(),
+    }
 }
 
 /// The tasks of `rows` that have not ended (`pending`, `interrupted` or `corrupt`: running the
@@ -361,7 +418,12 @@ type Measured = (f64, f64, f64, String);
 
 /// speed_accuracy.png (peak error against wall time) and error_vs_inertial_number.png, on log
 /// axes: one curve per lever, a marker on every task, each tagged with its lever's value.
-fn speed_accuracy_charts(dir: &Path, plan: &Plan, rows: &[StudyRow]) -> Result<()> {
+fn speed_accuracy_charts(
+    dir: &Path,
+    plan: &Plan,
+    rows: &[StudyRow],
+    note: Option<&str>,
+) -> Result<()> {
     let mut by_lever: BTreeMap<String, Vec<Measured>> = BTreeMap::new();
     for (t, r) in plan.tasks.iter().zip(rows) {
         // A perfect match (the reference itself) has no place on a log axis: left out, not drawn
@@ -399,7 +461,7 @@ fn speed_accuracy_charts(dir: &Path, plan: &Plan, rows: &[StudyRow]) -> Result<(
     crate::report::write_xy(
         dir,
         "speed_accuracy",
-        "Peak σ1/σ3 error against wall time, per lever",
+        &titled("Peak σ1/σ3 error against wall time, per lever", note),
         &Axis::log("wall time (s)"),
         &error,
         pareto,
@@ -407,7 +469,7 @@ fn speed_accuracy_charts(dir: &Path, plan: &Plan, rows: &[StudyRow]) -> Result<(
     crate::report::write_xy(
         dir,
         "error_vs_inertial_number",
-        "Peak σ1/σ3 error against the inertial number",
+        &titled("Peak σ1/σ3 error against the inertial number", note),
         &Axis::log("inertial number I (–)"),
         &error,
         vs_i,
@@ -416,7 +478,7 @@ fn speed_accuracy_charts(dir: &Path, plan: &Plan, rows: &[StudyRow]) -> Result<(
 
 /// study_friction_angle.png: the peak friction angle against the key the study varies
 /// (`varied_key`) in its unit, one line per path, mean ± standard deviation over the rest.
-fn envelope_chart(dir: &Path, plan: &Plan, rows: &[StudyRow]) -> Result<bool> {
+fn envelope_chart(dir: &Path, plan: &Plan, rows: &[StudyRow], note: Option<&str>) -> Result<bool> {
     let Some(key) = varied_key(plan) else {
         return Ok(false);
     };
@@ -428,7 +490,10 @@ fn envelope_chart(dir: &Path, plan: &Plan, rows: &[StudyRow]) -> Result<bool> {
     crate::report::write_errorbars(
         dir,
         "study_friction_angle",
-        &format!("{}: peak friction angle, mean ± sd", plan.name),
+        &titled(
+            &format!("{}: peak friction angle, mean ± sd", plan.name),
+            note,
+        ),
         &unit.axis(),
         &Axis::linear("peak φ (degrees)"),
         curves,

@@ -6,6 +6,7 @@
 //! q–p with the constant-volume paths heading to the line: critical_state.md/.json,
 //! critical_state_e_logp.png and critical_state_q_p.png.
 
+use super::collect::partial_head;
 use super::collect::StudyRow;
 use super::files::task_dir;
 use super::plan::{config_of, Plan};
@@ -235,7 +236,8 @@ fn pooled_sd(runs: &[CriticalRun]) -> f64 {
 }
 
 /// Write the reading's table and figures into `dir`; false (nothing written) until it can be read.
-pub fn write(dir: &Path, plan: &Plan, rows: &[StudyRow]) -> Result<bool> {
+/// `note` (`collect::partial_note`) heads the table where the reading is over some tasks only.
+pub fn write(dir: &Path, plan: &Plan, rows: &[StudyRow], note: Option<&str>) -> Result<bool> {
     let Some(cs) = reading(dir, plan, rows)? else {
         return Ok(false);
     };
@@ -243,7 +245,10 @@ pub fn write(dir: &Path, plan: &Plan, rows: &[StudyRow]) -> Result<bool> {
         &dir.join("critical_state.json"),
         serde_json::to_string_pretty(&cs)?.as_bytes(),
     )?;
-    crate::output::write_atomic(&dir.join("critical_state.md"), markdown(&cs).as_bytes())?;
+    crate::output::write_atomic(
+        &dir.join("critical_state.md"),
+        (partial_head(note) + &markdown(&cs)).as_bytes(),
+    )?;
     figures(dir, plan, rows, &cs)?;
     Ok(true)
 }

@@ -21,7 +21,9 @@ mod table;
 mod tasks;
 mod units;
 
-pub use collect::{collect, unfinished, unfinished_text, StudyRow, CORRUPT};
+pub use collect::{
+    collect, collect_as, partial_note, unfinished, unfinished_text, Collected, StudyRow, CORRUPT,
+};
 pub use files::{
     holds_study, prep_done, read_plan, refuse_study_dir, sample_path, task_dir, task_done,
     task_outcome, write_plan, Runs,

@@ -4,6 +4,7 @@
 //! b = 0 point, and where PSC (and CTC) fall against that surface: pi_plane.md, pi_plane.json,
 //! pi_plane_phi_b.png and pi_plane.png.
 
+use super::collect::partial_head;
 use super::collect::StudyRow;
 use super::plan::Plan;
 use crate::failure::{self, Criterion};
@@ -183,7 +184,8 @@ fn fits(levels: &[Level], through_deg: f64, psc_b: f64) -> Vec<Fit> {
 }
 
 /// Write the reading's table and figures into `dir`; false (nothing written) until it can be read.
-pub fn write(dir: &Path, plan: &Plan, rows: &[StudyRow]) -> Result<bool> {
+/// `note` (`collect::partial_note`) heads the table where the reading is over some tasks only.
+pub fn write(dir: &Path, plan: &Plan, rows: &[StudyRow], note: Option<&str>) -> Result<bool> {
     let Some(pi) = reading(plan, rows) else {
         return Ok(false);
     };
@@ -191,7 +193,10 @@ pub fn write(dir: &Path, plan: &Plan, rows: &[StudyRow]) -> Result<bool> {
         &dir.join("pi_plane.json"),
         serde_json::to_string_pretty(&pi)?.as_bytes(),
     )?;
-    crate::output::write_atomic(&dir.join("pi_plane.md"), markdown(&pi).as_bytes())?;
+    crate::output::write_atomic(
+        &dir.join("pi_plane.md"),
+        (partial_head(note) + &markdown(&pi)).as_bytes(),
+    )?;
     phi_against_b(dir, &pi)?;
     pi_plane_figure(dir, &pi)?;
     Ok(true)

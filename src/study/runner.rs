@@ -1,7 +1,9 @@
 //! `triax study FILE --out DIR`: a study file's plan written into its directory, then run here
 //! (`local`) or submitted to Slurm (`slurm`); and `triax study collect DIR`.
 
-use super::collect::{collect, unfinished, unfinished_text, StudyRow, CORRUPT};
+use super::collect::{
+    collect, collect_as, partial_note, unfinished, unfinished_text, StudyRow, CORRUPT,
+};
 use super::files::write_plan;
 use super::jobs::{group_tasks, parse_task_list, pending_of, Job};
 use super::local::Local;
@@ -186,11 +188,18 @@ impl Begun {
     }
 }
 
-/// `triax study collect DIR`: study.csv and the study's figure from what its tasks left; an
-/// error naming the tasks whose summary cannot be read.
-pub fn collect_here(dir: &Path) -> Result<()> {
-    let rows = collect(dir)?;
+/// `triax study collect DIR [--partial]`: study.csv and the study's figure from what its tasks
+/// left; an error naming the tasks whose summary cannot be read; with `partial`, the readings over
+/// the tasks that ended, each named on stdout as partial.
+pub fn collect_here(dir: &Path, partial: bool) -> Result<()> {
+    let collected = collect_as(dir, partial)?;
+    let rows = collected.rows;
     println!("study: {}", finished_line(dir, &rows));
+    if let Some(note) = partial_note(&rows) {
+        for reading in &collected.written {
+            println!("study collect: {reading}: {note}");
+        }
+    }
     let corrupt: Vec<String> = rows
         .iter()
         .filter(|r| r.status == CORRUPT)
@@ -203,11 +212,11 @@ pub fn collect_here(dir: &Path) -> Result<()> {
         );
     }
     let unfinished = unfinished(&rows);
-    if !unfinished.is_empty() {
+    if !unfinished.is_empty() && !partial {
         return Err(anyhow::anyhow!(
             "study collect: in {}, task(s) {} are not finished: study.csv marks them, and the \
              study's readings wait for every task; run the study again (`triax study FILE --out \
-             {}`) to finish them",
+             {}`) to finish them, or pass --partial to read them over the finished tasks",
             dir.display(),
             unfinished_text(&unfinished),
             dir.display()
