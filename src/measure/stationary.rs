@@ -29,9 +29,18 @@ fn slope(x: &[f64], y: &[f64]) -> Option<f64> {
 
 /// The stationarity of a run's rows: judged only where the window starts after the peak of
 /// σI/σIII at `eps1_at_peak` (a window over the peak measures the softening, not a steady state).
+/// A run shorter than the window has no last `WINDOW` of strain: unmeasured (every number NaN,
+/// nothing judged), not a window reaching below ε1 = 0.
 pub fn stationarity(rows: &[Row], eps1_at_peak: f64) -> Stationarity {
     let end = rows.last().map_or(f64::NAN, |r| r.eps1.abs());
     let from = end - WINDOW;
+    if !(from >= 0.0) {
+        return Stationarity {
+            qp_change_max: QP_CHANGE_MAX,
+            e_change_max: E_CHANGE_MAX,
+            ..Stationarity::default()
+        };
+    }
     let window: Vec<&Row> = rows.iter().filter(|r| r.eps1.abs() >= from).collect();
     let x: Vec<f64> = window.iter().map(|r| r.eps1.abs()).collect();
     let qp: Vec<f64> = window
@@ -96,5 +105,21 @@ mod tests {
         assert!((dilating.e_change - 0.01).abs() < 1e-9, "{dilating:?}");
         // A 10 % run's window reaches back to its peak: nothing judged.
         assert_eq!(stationarity(&rows(0.1, 0.0, 0.0), 0.02).stationary, None);
+    }
+
+    #[test]
+    fn a_run_shorter_than_the_window_is_unmeasured_not_a_window_below_zero() {
+        let short = stationarity(&rows(0.05, 0.0, 0.0), 0.0);
+        assert!(short.from_eps1.is_nan(), "{short:?}");
+        assert!(
+            short.qp_change.is_nan() && short.e_change.is_nan(),
+            "{short:?}"
+        );
+        assert_eq!(short.stationary, None);
+        assert_eq!(stationarity(&[], 0.0).stationary, None);
+        // Exactly the window long: measured from ε1 = 0.
+        let full = stationarity(&rows(0.1, 0.0, 0.0), -1.0);
+        assert!(full.from_eps1.abs() < 1e-12, "{full:?}");
+        assert!(full.qp_change.is_finite(), "{full:?}");
     }
 }
