@@ -32,6 +32,8 @@ pub struct DirLock {
     path: PathBuf,
     /// Its entry in `HELD`.
     token: u64,
+    /// The device and inode locked.
+    id: (u64, u64),
 }
 
 /// A lock this process holds: what it is taken on, the device and inode locked (which the path
@@ -72,18 +74,32 @@ impl DirLock {
     }
 
     /// Lock through the lock file `path` (created if need be), for an output that is a file (a
-    /// preparation's sample) rather than a directory.
+    /// preparation's sample) rather than a directory. A lock taken on a file that `path` no
+    /// longer names (its holder removed it on `release` between our open and our flock) locks
+    /// nothing anyone else sees: it is let go and the path opened again.
     pub fn file(path: &Path, what: &str) -> Result<DirLock> {
+        const TRIES: usize = 100;
         let mut file = open_lock_file(path)?;
-        match flock(&file) {
-            Ok(()) => {}
-            Err(e) if e.raw_os_error() == Some(libc::EWOULDBLOCK) => {
-                let holder = read_holder(&mut file).or_else(|| holder_by_lock(&file));
-                return Err(refusal(path, holder));
+        for _ in 0..TRIES {
+            match flock(&file) {
+                Ok(()) if names(path, &file) => break,
+                Ok(()) => file = open_lock_file(path)?,
+                Err(e) if e.raw_os_error() == Some(libc::EWOULDBLOCK) => {
+                    let holder = read_holder(&mut file).or_else(|| holder_by_lock(&file));
+                    return Err(refusal(path, holder));
+                }
+                Err(e) => {
+                    return Err(anyhow!("cannot lock {}: {e}", path.display()))
+                        .class(Class::BadInput)
+                }
             }
-            Err(e) => {
-                return Err(anyhow!("cannot lock {}: {e}", path.display())).class(Class::BadInput)
-            }
+        }
+        if !names(path, &file) {
+            bail!(
+                "cannot lock {}: it was removed and made again {TRIES} times while this run \
+                 took it",
+                path.display()
+            );
         }
         write_holder(&mut file, what)
             .with_context(|| format!("cannot write {}", path.display()))?;
@@ -95,17 +111,30 @@ impl DirLock {
         static TOKENS: AtomicU64 = AtomicU64::new(0);
         let m = file.metadata()?;
         let token = TOKENS.fetch_add(1, Ordering::Relaxed);
+        let id = (m.dev(), m.ino());
         held().push(Held {
             token,
             path: path.to_path_buf(),
-            id: (m.dev(), m.ino()),
+            id,
             thread: std::thread::current().id(),
         });
         Ok(DirLock {
             _file: file,
             path: path.to_path_buf(),
             token,
+            id,
         })
+    }
+
+    /// Let go of a lock taken by `file`, removing its lock file where the path still names the
+    /// file locked (one made again by another run stays its own). Safe while held: a run that
+    /// opened the old file before it goes locks nothing the path names, and `file` opens again.
+    pub fn release(self) {
+        let still = std::fs::metadata(&self.path).is_ok_and(|m| (m.dev(), m.ino()) == self.id);
+        if still {
+            // A lock file that cannot be removed is only left behind, as after a kill.
+            let _ = std::fs::remove_file(&self.path);
+        }
     }
 
     /// What the lock is taken on (the directory, or the lock file).
@@ -137,6 +166,15 @@ pub fn check_held() -> Result<()> {
         }
     }
     Ok(())
+}
+
+/// Whether `path` names the open `file` (the same device and inode).
+fn names(path: &Path, file: &File) -> bool {
+    let id = |m: std::fs::Metadata| (m.dev(), m.ino());
+    match (std::fs::metadata(path), file.metadata()) {
+        (Ok(p), Ok(f)) => id(p) == id(f),
+        _ => false,
+    }
 }
 
 fn flock(file: &File) -> std::io::Result<()> {
@@ -255,6 +293,32 @@ mod tests {
         drop(first);
         check_held().expect("the second holds what the path names");
         drop(second);
+        std::fs::remove_dir_all(&d).unwrap();
+    }
+
+    #[test]
+    fn a_released_lock_file_is_removed_and_a_late_taker_of_it_opens_the_new_one() {
+        let d = scratch("release");
+        let path = d.join("sample.bin.lock");
+        let first = DirLock::file(&path, "prepare").unwrap();
+        // A second run that opened the lock file before the first let go of it.
+        let late = File::open(&path).unwrap();
+        first.release();
+        assert!(!path.exists(), "the lock file outlives its holder");
+        // The file it opened is gone: locking it would lock nothing the path names.
+        flock(&late).unwrap();
+        assert!(!names(&path, &late));
+        let second = DirLock::file(&path, "prepare").unwrap();
+        assert!(names(&path, &second._file));
+        // A holder whose lock file was replaced under it leaves the new one alone.
+        let third = File::open(&path).unwrap();
+        std::fs::remove_file(&path).unwrap();
+        let fourth = DirLock::file(&path, "prepare").unwrap();
+        second.release();
+        assert!(path.exists(), "another run's lock file removed");
+        drop((late, third));
+        fourth.release();
+        assert!(!path.exists());
         std::fs::remove_dir_all(&d).unwrap();
     }
 

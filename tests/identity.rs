@@ -216,6 +216,11 @@ fn a_checkpoint_resumes_only_from_its_own_sample() {
     prep.extend(strings(QUICK_PREP));
     let (code, _, err) = triax(&prep);
     assert_eq!(code, 0, "{err}");
+    // Its lock lives as long as the preparation, its lock file no longer.
+    assert!(
+        !d.join("other.bin.lock").exists(),
+        "a finished preparation left its lock file"
+    );
     let out = d.join("D");
     let mut args = checkpointed(&out);
     let at = args.iter().position(|a| a == "--sample").unwrap();

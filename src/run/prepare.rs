@@ -35,9 +35,11 @@ pub fn prepare_to(
         make_out_dir(dir)?;
     }
     crate::memory::check_here(cfg.sample.particles as u64)?;
-    let _lock = DirLock::file(&lock_path_for(out), "prepare")?;
+    let lock = DirLock::file(&lock_path_for(out), "prepare")?;
     let Some(identity) = decide_sample(out, new, earlier)? else {
-        return Ok((sample::load(out)?, records::read_prepare_info(out)?));
+        let kept = (sample::load(out)?, records::read_prepare_info(out)?);
+        lock.release();
+        return Ok(kept);
     };
     let ckpt = checkpoint::path_for(out);
     let initial;
@@ -58,6 +60,8 @@ pub fn prepare_to(
         (info.backend, info.device) = identity.engines_text();
     }
     save_prepared(out, &state, &info, cfg)?;
+    // Ended normally: the lock file beside the sample would only puzzle its reader.
+    lock.release();
     let config = cfg.clone();
     Ok((sample::SampleFile { state, config }, info))
 }

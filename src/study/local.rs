@@ -375,10 +375,14 @@ fn locked(dir: &Path, job: &Job) -> Option<String> {
             .flatten()
     };
     match job {
-        Job::Prep(k) => held(DirLock::file(
-            &run::lock_path_for(&sample_path(dir, *k)),
-            "study",
-        )),
+        // Free: its lock file goes with it, as a finished preparation's does.
+        Job::Prep(k) => match DirLock::file(&run::lock_path_for(&sample_path(dir, *k)), "study") {
+            Ok(lock) => {
+                lock.release();
+                None
+            }
+            Err(e) => Some(e.root_cause().to_string()),
+        },
         Job::Task(k) => task(*k),
         Job::Tasks(ks) => ks.iter().find_map(|&k| task(k)),
     }
