@@ -34,7 +34,7 @@ fn slope(x: &[f64], y: &[f64]) -> Option<f64> {
 pub fn stationarity(rows: &[Row], eps1_at_peak: f64) -> Stationarity {
     let end = rows.last().map_or(f64::NAN, |r| r.eps1.abs());
     let from = end - WINDOW;
-    if !(from >= 0.0) {
+    if from.is_nan() || from < 0.0 {
         return Stationarity {
             qp_change_max: QP_CHANGE_MAX,
             e_change_max: E_CHANGE_MAX,
