@@ -635,6 +635,20 @@ mod tests {
         let last = w.plan.tasks.len() - 1;
         assert_eq!(unfinished(&rows), [(last, "pending")]);
         assert!(!w.dir.join("study_friction_angle.png").exists());
+        // Asked for over the ended tasks, it is drawn, and every table heads with the note.
+        let partial = collect_as(&w.dir, true).unwrap();
+        assert_eq!(partial.written, [Reading::Envelope]);
+        assert!(w.dir.join("study_friction_angle.png").exists());
+        let note = partial_note(&partial.rows).unwrap();
+        assert_eq!(
+            note,
+            format!(
+                "partial: {last} of {} tasks finished (unfinished: {last} (pending))",
+                last + 1
+            )
+        );
+        assert!(partial_head(Some(&note)).starts_with(&format!("**{note}**")));
+        assert_eq!(partial_head(None), "");
         let t = &w.plan.tasks[last];
         let s = records::Summary {
             peak_ratio: 3.5,
