@@ -7,6 +7,15 @@
 // displacement of 1e-9 m in a 0.07 m cell (≈ 60 units of `hi`) keeps ~32 further bits in `lo`, so
 // neither the affine field (which lives in the cell length only) nor the fluctuations are rounded away.
 
+// The contact law's sub-model codes and whether rolling resistance acts, fixed when the pipelines
+// are made (twin: `device::Specialisation::of`, from the same `ContactLaw` that fills the
+// uniform's codes): a branch on a constant folds away, a branch on the uniform cost lavapipe
+// about 15 % of a step (docs/gpu.md).
+override NORMAL_MODEL: u32 = 0u;
+override TANGENTIAL_MODEL: u32 = 0u;
+override DAMPING_MODEL: u32 = 0u;
+override ROLLING: bool = false;
+
 // What differs between the systems of one engine at a step (`engine::Batch`): the cell and its
 // rates, the friction, the rebuild decision and whether the system runs at all.
 struct SysStep {

@@ -23,7 +23,7 @@ fn forces(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: v
         // A contact that opens forgets its tangential spring (and its rolling spring).
         pairs[rec] = vec4<u32>(0u, 0u, 0u, j);
         pforce[bf + k] = slot;
-        if P.roll.x > 0.0 {
+        if ROLLING {
             pairs[rec + 2u * P.cap] = vec4<u32>(0u);
             var none: PairForce;
             pforce[bf + P.cap + k] = none;
@@ -67,7 +67,7 @@ fn forces(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: v
     slot.f = n * -fn_mag + f;
     slot.t = cross(n, f);
     pforce[bf + k] = slot;
-    if P.roll.x > 0.0 {
+    if ROLLING {
         let rr = rec + 2u * P.cap;
         let pi = props[bn + i];
         let pj = props[bn + j];

@@ -99,7 +99,7 @@ fn gather(i: u32) -> Gathered {
     var f = vec3<f32>(0.0);
     var t = vec3<f32>(0.0);
     var m = vec3<f32>(0.0);
-    let rolling = P.roll.x > 0.0;
+    let rolling = ROLLING;
     let s = idx[bx + P.off_own + ob + i];
     let e = idx[bx + P.off_own + ob + i + 1u];
     for (var k = s; k < e; k++) {
@@ -145,7 +145,7 @@ fn move_particle(i: u32, fs: FireStep) -> Moved {
     let f = g.f;
     let pr = props[bn + i];
     var t = g.t * pr.r_hi;
-    if P.roll.x > 0.0 {
+    if ROLLING {
         t += g.m;
     }
     pout[bn + i] = PartOut(vec4<f32>(f, 0.0), vec4<f32>(t, 0.0));

@@ -266,7 +266,7 @@ fn nb_fill(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: 
         if carried {
             pairs[bp + base + a] = vec4<u32>(pairs[ob + o].xyz, j | CONTACT);
         }
-        if P.roll.x > 0.0 {
+        if ROLLING {
             // The rolling springs, after both lists' records (`Step::roll`).
             let old = select(vec4<u32>(0u), pairs[ob + 2u * P.cap + o], carried);
             pairs[bp + 2u * P.cap + base + a] = old;

@@ -81,7 +81,7 @@ fn contact_view(k: u32) -> ContactView {
     c.ratio = c.overlap / min(ri, rj);
     c.ft = bitcast<vec3<f32>>(rec.xyz);
     c.fr = vec3<f32>(0.0);
-    if P.roll.x > 0.0 {
+    if ROLLING {
         c.fr = bitcast<vec3<f32>>(pairs[bp + (2u + ST[sy].parity) * P.cap + k].xyz);
     }
     return c;
@@ -109,7 +109,7 @@ fn reduce_contacts(@builtin(local_invocation_id) lid: vec3<u32>, @builtin(workgr
         }
         acc[T_FN * WG + l] = c.fn_mag;
         var energy = contact_elastic_energy(c.overlap, c.r_star, c.ft);
-        if P.roll.x > 0.0 {
+        if ROLLING {
             energy += rolling_elastic_energy(c.fr, normal_stiffness(c.overlap, c.r_star));
         }
         acc[T_ENERGY * WG + l] = energy;

@@ -24,9 +24,10 @@ pub struct Context {
     pub bgl_main: wgpu::BindGroupLayout,
     pub bgl_scan: wgpu::BindGroupLayout,
     pub bgl_args: wgpu::BindGroupLayout,
-    /// Every kernel, compiled once: an engine of one system runs the same code as one of several
-    /// (so that a system's bits cannot depend on two compilations agreeing).
-    pipelines: HashMap<&'static str, wgpu::ComputePipeline>,
+    /// Every kernel, compiled once for each law's `Specialisation`: an engine of one system runs
+    /// the same code as one of several (so that a system's bits cannot depend on two compilations
+    /// agreeing). The paper's law is compiled at open, so that a driver's refusal shows there.
+    kernels: Mutex<Vec<(Specialisation, Arc<Kernels>)>>,
     /// The pipeline layouts: groups 0 and 1, and groups 0 to 2 (`neighbours::USES_ARGS`).
     pub layouts: [wgpu::PipelineLayout; 2],
     /// The device has timestamp queries inside passes (`timing`).
@@ -35,10 +36,67 @@ pub struct Context {
     pub precision: GpuPrecision,
 }
 
+/// Every kernel of one specialisation, by entry point.
+pub type Kernels = HashMap<&'static str, wgpu::ComputePipeline>;
+
+/// What the kernels are compiled for: the contact law's sub-model codes and whether rolling
+/// resistance acts, the WGSL `override`s of shaders/common.wgsl (its twin). Constants fold the
+/// law's branches that a uniform would leave in every pair's path.
+#[derive(Clone, Copy, PartialEq, Eq, Debug)]
+pub struct Specialisation {
+    normal: u32,
+    tangential: u32,
+    damping: u32,
+    rolling: bool,
+}
+
+impl Specialisation {
+    /// The paper's linear law without rolling resistance (the overrides' defaults).
+    pub const PAPER: Self = Self {
+        normal: 0,
+        tangential: 0,
+        damping: 0,
+        rolling: false,
+    };
+
+    /// The codes `law` writes into the uniform (`Normal::gpu`, …); rolling where its friction
+    /// (the uniform's `roll.x`) is above zero, as the kernels read it before.
+    pub fn of(law: &crate::contact::ContactLaw) -> Self {
+        Self {
+            normal: law.normal.gpu().0,
+            tangential: law.tangential.gpu().0,
+            damping: law.damping.gpu().0,
+            rolling: law.rolling.as_ref().is_some_and(|r| r.gpu()[0] > 0.0),
+        }
+    }
+
+    fn constants(&self) -> [(&'static str, f64); 4] {
+        [
+            ("NORMAL_MODEL", self.normal as f64),
+            ("TANGENTIAL_MODEL", self.tangential as f64),
+            ("DAMPING_MODEL", self.damping as f64),
+            ("ROLLING", self.rolling as u32 as f64),
+        ]
+    }
+}
+
 impl Context {
-    /// The kernel `name`.
-    pub fn pipeline(&self, name: &str) -> &wgpu::ComputePipeline {
-        &self.pipelines[name]
+    /// The kernels for `spec`, compiled on first use.
+    pub fn kernels(&self, spec: Specialisation) -> Result<Arc<Kernels>> {
+        let mut have = self.kernels.lock().unwrap_or_else(|e| e.into_inner());
+        if let Some((_, k)) = have.iter().find(|(s, _)| *s == spec) {
+            return Ok(k.clone());
+        }
+        let scope = self.device.push_error_scope(wgpu::ErrorFilter::Validation);
+        let k = Arc::new(pipelines(&self.device, &self.layouts, self.precision, spec));
+        if let Some(e) = pollster::block_on(scope.pop()) {
+            bail!(
+                "building the GPU kernels for {spec:?} failed on {}: {e}",
+                self.info.name
+            );
+        }
+        have.push((spec, k.clone()));
+        Ok(k)
     }
 
     /// Byte stride between per-step parameter blocks bound with dynamic offsets.
@@ -263,7 +321,7 @@ fn build(adapter: wgpu::Adapter, want: GpuPrecision) -> Result<Context> {
     let layout_args = layout(&[Some(&bgl_main), Some(&bgl_scan), Some(&bgl_args)]);
 
     let layouts = [layout_main, layout_args];
-    let pipelines = pipelines(&device, &layouts, precision);
+    let paper = pipelines(&device, &layouts, precision, Specialisation::PAPER);
     if let Some(e) = pollster::block_on(scope.pop()) {
         bail!("building the GPU kernels failed on {}: {e}", info.name);
     }
@@ -275,19 +333,21 @@ fn build(adapter: wgpu::Adapter, want: GpuPrecision) -> Result<Context> {
         bgl_main,
         bgl_scan,
         bgl_args,
-        pipelines,
+        kernels: Mutex::new(vec![(Specialisation::PAPER, Arc::new(paper))]),
         layouts,
         timestamps,
         precision,
     })
 }
 
-/// Every kernel, by entry point.
+/// Every kernel, by entry point, compiled for `spec`.
 fn pipelines(
     device: &wgpu::Device,
     [layout_main, layout_args]: &[wgpu::PipelineLayout; 2],
     precision: GpuPrecision,
-) -> HashMap<&'static str, wgpu::ComputePipeline> {
+    spec: Specialisation,
+) -> Kernels {
+    let constants = spec.constants();
     let mut pipelines = HashMap::new();
     for (name, src, entries) in module_sources(precision) {
         let module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
@@ -305,7 +365,10 @@ fn pipelines(
                 layout: Some(layout),
                 module: &module,
                 entry_point: Some(entry),
-                compilation_options: Default::default(),
+                compilation_options: wgpu::PipelineCompilationOptions {
+                    constants: &constants,
+                    ..Default::default()
+                },
                 cache: None,
             });
             pipelines.insert(entry, p);
@@ -398,7 +461,53 @@ pub(super) fn kernel_files() -> [(&'static str, &'static str); 10] {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::config::MaterialConfig;
+    use crate::contact::{normal::NormalModel, rolling::RollingModel, ContactLaw};
     use GpuPrecision::{Auto, Df, F64};
+
+    #[test]
+    fn the_kernels_overrides_are_the_specialisations_constants_with_the_papers_defaults() {
+        let module = naga::front::wgsl::parse_str(&common_source()).expect("common.wgsl parses");
+        let mut declared: Vec<String> = module
+            .overrides
+            .iter()
+            .filter_map(|(_, o)| o.name.clone())
+            .collect();
+        declared.sort();
+        let paper = Specialisation::PAPER.constants();
+        let mut ours: Vec<String> = paper.iter().map(|(n, _)| n.to_string()).collect();
+        ours.sort();
+        assert_eq!(declared, ours);
+        assert!(paper.iter().all(|&(_, v)| v == 0.0));
+        for d in [
+            "NORMAL_MODEL: u32 = 0u",
+            "TANGENTIAL_MODEL: u32 = 0u",
+            "DAMPING_MODEL: u32 = 0u",
+            "ROLLING: bool = false",
+        ] {
+            assert!(COMMON.contains(d), "common.wgsl lacks `{d}`");
+        }
+    }
+
+    #[test]
+    fn a_law_is_specialised_by_its_sub_model_codes_and_its_rolling() {
+        let law = |m: &MaterialConfig| Specialisation::of(&ContactLaw::new(m, 0.5).unwrap());
+        let paper = MaterialConfig::default();
+        assert_eq!(law(&paper), Specialisation::PAPER);
+        let hertz = MaterialConfig {
+            normal: NormalModel::Hertz,
+            young_modulus: Some(10e9),
+            poisson_ratio: Some(0.25),
+            ..paper.clone()
+        };
+        assert_eq!(law(&hertz).constants()[0], ("NORMAL_MODEL", 1.0));
+        let rolling = |mu| MaterialConfig {
+            rolling: RollingModel::Epsd,
+            rolling_friction: mu,
+            ..paper.clone()
+        };
+        assert_eq!(law(&rolling(0.1)).constants()[3], ("ROLLING", 1.0));
+    }
 
     #[test]
     fn auto_is_f64_where_the_adapter_has_it_and_f64_elsewhere_is_refused() {

@@ -218,6 +218,8 @@ pub struct GpuEngine {
     /// The newest readback taken: `state_submits` at its issue, and its status blocks.
     newest: Option<(u64, Vec<layout::Status>)>,
     ctx: Arc<Context>,
+    /// The kernels compiled for this engine's law (`device::Specialisation`).
+    kernels: Arc<device::Kernels>,
     b: Buffers,
     /// The physics every system shares (system 0's; see `compatible`).
     phys: Physics,
@@ -327,8 +329,10 @@ impl GpuEngine {
         let timing = timing::Timing::asked()
             .then(|| timing::Timing::open(&ctx))
             .flatten();
+        let kernels = ctx.kernels(device::Specialisation::of(&phys[0].law))?;
         let mut e = GpuEngine {
             timing,
+            kernels,
             ctx,
             b,
             phys: phys[0],

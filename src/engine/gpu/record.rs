@@ -3,12 +3,14 @@
 //! GPU decides.
 
 use super::buffers::Buffers;
-use super::device::Context;
+use super::device::{Context, Kernels};
 use super::timing::Stamps;
 
 pub struct Recorder<'a, 'p, 't> {
     pub pass: &'a mut wgpu::ComputePass<'p>,
     pub ctx: &'a Context,
+    /// The engine's kernels (its law's `Specialisation`).
+    pub kernels: &'a Kernels,
     pub b: &'a Buffers,
     /// Dispatches recorded (direct and indirect), for `Engine::counters`.
     pub dispatches: u64,
@@ -41,14 +43,14 @@ impl Recorder<'_, '_, '_> {
 
     /// One of the control kernels that loop over the systems themselves (nb_decide, nb_finish).
     pub fn control(&mut self, name: &str) {
-        self.pass.set_pipeline(self.ctx.pipeline(name));
+        self.pass.set_pipeline(&self.kernels[name]);
         self.pass.dispatch_workgroups(1, 1, 1);
         self.done(name);
     }
 
     /// `groups` workgroups for every system (the system is the z index).
     pub fn direct(&mut self, name: &str, groups: u32) {
-        self.pass.set_pipeline(self.ctx.pipeline(name));
+        self.pass.set_pipeline(&self.kernels[name]);
         self.pass.dispatch_workgroups(groups, 1, self.b.nsys);
         self.done(name);
     }
@@ -57,7 +59,7 @@ impl Recorder<'_, '_, '_> {
     /// (`pair_x` across; see `pair_index` in shaders/common.wgsl).
     pub fn direct_grid(&mut self, name: &str, groups: u32) {
         let x = self.b.lay.pair_x;
-        self.pass.set_pipeline(self.ctx.pipeline(name));
+        self.pass.set_pipeline(&self.kernels[name]);
         self.pass
             .dispatch_workgroups(groups.min(x), groups.div_ceil(x), self.b.nsys);
         self.done(name);
@@ -65,7 +67,7 @@ impl Recorder<'_, '_, '_> {
 
     /// Dispatch with the workgroup count in argument class `class` (see `shared::ARGS_*`).
     pub fn indirect(&mut self, name: &str, class: u32) {
-        self.pass.set_pipeline(self.ctx.pipeline(name));
+        self.pass.set_pipeline(&self.kernels[name]);
         self.pass
             .dispatch_workgroups_indirect(&self.b.args, class as u64 * 12);
         self.done(name);

@@ -50,6 +50,7 @@ impl GpuEngine {
         let mut r = Recorder {
             pass: &mut pass,
             ctx: &self.ctx,
+            kernels: &self.kernels,
             b: &self.b,
             dispatches: 0,
             fire: self.phys.fire.is_some(),
