@@ -9,7 +9,7 @@ use crate::measure;
 use crate::records::{self, Headline, Row, Status, StressPath};
 use crate::report::stats;
 use crate::report::{Axis, Style, XyCurve};
-use anyhow::Result;
+use anyhow::{Context as _, Result};
 use std::collections::BTreeMap;
 use std::path::Path;
 
@@ -128,6 +128,7 @@ pub fn collect_as(dir: &Path, partial: bool) -> Result<Collected> {
                 unfinished_text(&unfinished)
             ));
         }
+        remove_earlier_readings(dir, &plan.readings)?;
         return Ok(Collected {
             rows,
             written: Vec::new(),
@@ -176,6 +177,27 @@ pub fn collect_as(dir: &Path, partial: bool) -> Result<Collected> {
         }
     }
     Ok(Collected { rows, written })
+}
+
+/// A reading written by an earlier collect over another set of finished tasks (before a task was
+/// run again, or tasks were added) would stand beside this study.csv as if it were its reading.
+fn remove_earlier_readings(dir: &Path, readings: &[Reading]) -> Result<()> {
+    for &reading in readings {
+        let earlier: Vec<&str> = (reading.outputs().iter().copied())
+            .filter(|f| dir.join(f).exists())
+            .collect();
+        for f in &earlier {
+            std::fs::remove_file(dir.join(f))
+                .with_context(|| format!("removing {}", dir.join(f).display()))?;
+        }
+        if !earlier.is_empty() {
+            crate::run::log(&format!(
+                "study collect: {reading}: removed the earlier {} (read over tasks that are not all finished now)",
+                earlier.join(", ")
+            ));
+        }
+    }
+    Ok(())
 }
 
 /// `partial: N of M tasks finished (unfinished: …)` where tasks of `rows` have not ended (a
@@ -656,7 +678,14 @@ mod tests {
         };
         leave(&w.dir, t.id, records::Outcome::Ok(Box::new(s)));
         assert!(unfinished(&collect(&w.dir).unwrap()).is_empty());
-        assert!(w.dir.join("study_friction_angle.png").exists());
+        for f in Reading::Envelope.outputs() {
+            assert!(w.dir.join(f).exists(), "{f}");
+        }
+        // The last task run again: the complete collect's envelope is not left beside it.
+        std::fs::remove_file(task_dir(&w.dir, t.id).join(records::SUMMARY_FILE)).unwrap();
+        assert_eq!(unfinished(&collect(&w.dir).unwrap()), [(last, "pending")]);
+        assert!(!w.dir.join("study_friction_angle.png").exists());
+        assert!(!w.dir.join("study_friction_angle.svg").exists());
         assert_eq!(
             varied_key(&w.plan).as_deref(),
             Some("shear.confining_pressure")
@@ -753,10 +782,8 @@ mod tests {
         assert_eq!(lever(&w.plan.tasks[7]).0, "sample.seed");
         assert_eq!(lever(&w.plan.tasks[13]), ("backend".into(), "gpu".into()));
         assert_eq!(lever(&w.plan.tasks[0]).0, "reference");
-        for f in ["speed_accuracy", "error_vs_inertial_number"] {
-            for ext in ["png", "svg"] {
-                assert!(w.dir.join(format!("{f}.{ext}")).exists(), "{f}.{ext}");
-            }
+        for f in Reading::SpeedAccuracy.outputs() {
+            assert!(w.dir.join(f).exists(), "{f}");
         }
     }
 

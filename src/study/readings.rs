@@ -25,6 +25,35 @@ crate::named! {
 }
 
 impl Reading {
+    /// The files it writes in the study's directory (a figure as PNG and SVG).
+    pub fn outputs(self) -> &'static [&'static str] {
+        match self {
+            Reading::Envelope => &["study_friction_angle.png", "study_friction_angle.svg"],
+            Reading::SpeedAccuracy => &[
+                "speed_accuracy.png",
+                "speed_accuracy.svg",
+                "error_vs_inertial_number.png",
+                "error_vs_inertial_number.svg",
+            ],
+            Reading::PiPlane => &[
+                "pi_plane.md",
+                "pi_plane.json",
+                "pi_plane.png",
+                "pi_plane.svg",
+                "pi_plane_phi_b.png",
+                "pi_plane_phi_b.svg",
+            ],
+            Reading::CriticalState => &[
+                "critical_state.md",
+                "critical_state.json",
+                "critical_state_e_logp.png",
+                "critical_state_e_logp.svg",
+                "critical_state_q_p.png",
+                "critical_state_q_p.svg",
+            ],
+        }
+    }
+
     /// What its runs must give before it is written (`collect` says so until they do).
     pub fn needs(self) -> &'static str {
         match self {
