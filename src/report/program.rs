@@ -123,7 +123,7 @@ fn envelope(runs: &[&Run], decor: &Decor, out_dir: &Path) -> Result<Option<Strin
     }
     let stem = "program_probes";
     let axes = (&Axis::linear("√2 Δσ3 (kPa)"), &Axis::linear("Δσ1 (kPa)"));
-    let title = "Response envelope: stress increments of the strain probes (Rendulic plane)";
+    let title = "Strain probes: stress response (Rendulic plane)";
     write_xy_decorated(out_dir, (stem, title), axes, curves, decor)?;
     Ok(Some(format!("{stem}.png")))
 }
