@@ -192,21 +192,9 @@ fn read_unit(t: &mut toml::Table, at: &str, key: &str, q: Quantity) -> Result<()
     Ok(())
 }
 
-/// Why `text` is no value of `name`, a `q`: as the key table says it (`keys::Key::read`).
+/// Why `text` is no value of `name`, a `q`: as the key table says it (`keys::unit_refusal`).
 fn unit_error(name: &str, text: &str, q: Quantity, e: UnitError) -> String {
-    let units = match q.accepted().as_str() {
-        "" => "no unit".to_string(),
-        list => format!("units {list}"),
-    };
-    let why = match e {
-        UnitError::NotANumber => "is not a number".to_string(),
-        e => format!("has the wrong unit: {e}"),
-    };
-    format!(
-        "{name} = \"{text}\" {why}; {name} is {} in {} ({units})",
-        q.what(),
-        q.canonical()
-    )
+    super::keys::unit_refusal(name, &format!("\"{text}\""), q, q.canonical(), e)
 }
 
 #[cfg(test)]

@@ -120,15 +120,7 @@ pub fn collect_as(dir: &Path, partial: bool) -> Result<Collected> {
     // study's, written as if it were this one's.
     let unfinished = unfinished(&rows);
     if !unfinished.is_empty() && !partial {
-        let moot = |r: Reading| r == Reading::Envelope && varied_key(&plan).is_none();
-        for &reading in plan.readings.iter().filter(|r| !moot(**r)) {
-            crate::run::log(&format!(
-                "study collect: {reading}: not written: it is read over every task, and task(s) {} \
-                 are not finished",
-                unfinished_text(&unfinished)
-            ));
-        }
-        remove_earlier_readings(dir, &plan.readings)?;
+        withhold_readings(dir, &plan, &unfinished)?;
         return Ok(Collected {
             rows,
             written: Vec::new(),
@@ -177,6 +169,20 @@ pub fn collect_as(dir: &Path, partial: bool) -> Result<Collected> {
         }
     }
     Ok(Collected { rows, written })
+}
+
+/// The readings of a study whose tasks `unfinished` have not ended: none written, each said why,
+/// and an earlier collect's removed.
+fn withhold_readings(dir: &Path, plan: &Plan, unfinished: &[(usize, &str)]) -> Result<()> {
+    let moot = |r: Reading| r == Reading::Envelope && varied_key(plan).is_none();
+    for &reading in plan.readings.iter().filter(|r| !moot(**r)) {
+        crate::run::log(&format!(
+            "study collect: {reading}: not written: it is read over every task, and task(s) {} \
+             are not finished",
+            unfinished_text(unfinished)
+        ));
+    }
+    remove_earlier_readings(dir, &plan.readings)
 }
 
 /// A reading written by an earlier collect over another set of finished tasks (before a task was

@@ -393,22 +393,7 @@ impl Key {
     }
 
     fn unit_error(&self, v: &toml::Value, e: UnitError) -> String {
-        let units = match self.quantity.accepted().as_str() {
-            "" => "no unit".to_string(),
-            list => format!("units {list}"),
-        };
-        let why = match e {
-            UnitError::NotANumber => "is not a number".to_string(),
-            e => format!("has the wrong unit: {e}"),
-        };
-        format!(
-            "{} = {} {why}; {} is {} in {} ({units})",
-            self.name,
-            show(v),
-            self.name,
-            self.quantity.what(),
-            self.unit
-        )
+        unit_refusal(self.name, &show(v), self.quantity, self.unit, e)
     }
 
     /// What a value outside the range may have meant: a percentage for a fraction, an angle for a
@@ -440,6 +425,29 @@ fn show(v: &toml::Value) -> String {
         toml::Value::String(s) => format!("\"{s}\""),
         other => other.to_string(),
     }
+}
+
+/// Why `shown` (a value as written) is no value of the key `name`, a `q` stored in `unit`: the
+/// one wording of a unit's refusal, for the key table and a program's stage values.
+pub(crate) fn unit_refusal(
+    name: &str,
+    shown: &str,
+    q: Quantity,
+    unit: &str,
+    e: UnitError,
+) -> String {
+    let units = match q.accepted().as_str() {
+        "" => "no unit".to_string(),
+        list => format!("units {list}"),
+    };
+    let why = match e {
+        UnitError::NotANumber => "is not a number".to_string(),
+        e => format!("has the wrong unit: {e}"),
+    };
+    format!(
+        "{name} = {shown} {why}; {name} is {} in {unit} ({units})",
+        q.what()
+    )
 }
 
 #[cfg(test)]

@@ -336,18 +336,25 @@ impl<'a> RunState<'a> {
         self.steer();
         if self.ckpt.due() {
             let saved = ShearProgress {
-                step: self.step,
-                rate: self.rate,
-                integral: self.servo.integral(),
-                rows_csv: String::from_utf8(records::series_csv(&self.rows)?)?,
-                emitted: self.emitted,
-                wall_seconds: wall,
                 loading: self.driven_leg(),
-                ..self.st.clone()
+                ..self.progress(wall)?
             };
             self.ckpt.save(self.cfg, "shear", &saved, state)?;
         }
         Ok(())
+    }
+
+    /// The run's progress now, for a checkpoint (its stage mark and leg as they stand).
+    fn progress(&self, wall: f64) -> Result<ShearProgress> {
+        Ok(ShearProgress {
+            step: self.step,
+            rate: self.rate,
+            integral: self.servo.integral(),
+            rows_csv: String::from_utf8(records::series_csv(&self.rows)?)?,
+            emitted: self.emitted,
+            wall_seconds: wall,
+            ..self.st.clone()
+        })
     }
 
     /// The leg under way where a driver changed it from the first (`ShearProgress::loading`).
@@ -361,14 +368,8 @@ impl<'a> RunState<'a> {
         let mut mark = self.st.mark.clone();
         mark.done = true;
         let saved = ShearProgress {
-            step: self.step,
-            rate: self.rate,
-            integral: self.servo.integral(),
-            rows_csv: String::from_utf8(records::series_csv(&self.rows)?)?,
-            emitted: self.emitted,
-            wall_seconds: wall,
             mark,
-            ..self.st.clone()
+            ..self.progress(wall)?
         };
         self.ckpt.save(self.cfg, "shear", &saved, state)
     }
