@@ -1,17 +1,18 @@
 //! The critical-state reading of a study (`configs/studies/critical_state.toml`): where a study
 //! shears drained CTC runs to a large strain (|ε1| ≥ `LARGE_STRAIN`), `collect` takes each run's
-//! critical state (the mean of e, p and q over its last `WINDOW` of ε1, with how much e and q/p
-//! still drift there), fits the critical state line — e = Γ − λ ln(p/1 kPa) and q = M p, each with
-//! its standard error — compares dense and loose samples at each pressure, and draws e–log p and
-//! q–p with the constant-volume paths heading to the line: critical_state.md/.json,
-//! critical_state_e_logp.png and critical_state_q_p.png.
+//! critical state (the mean of e, p and q over its last `WINDOW` of ε1) with the run's own
+//! stationarity verdict (its summary's, `measure::stationary`: one criterion for runs and
+//! readings), fits the critical state line — e = Γ − λ ln(p/1 kPa) and q = M p, each with its
+//! standard error —, compares dense and loose samples at each pressure, says where each
+//! constant-volume run ends against that line, and draws e–log p and q–p:
+//! critical_state.md/.json, critical_state_e_logp.png and critical_state_q_p.png.
 
 use super::collect::partial_head;
 use super::collect::StudyRow;
 use super::files::task_dir;
 use super::plan::{config_of, Plan};
 use crate::measure::Invariants;
-use crate::records::{self, Row, Status, StressPath};
+use crate::records::{self, Row, Stationarity, Status, StressPath};
 use crate::report::stats::{fit_line, mean_sd, through_origin};
 use crate::report::{Axis, Style, XyCurve};
 use anyhow::Result;
@@ -22,23 +23,50 @@ pub const LARGE_STRAIN: f64 = 0.25;
 /// The last stretch of ε1 whose mean state is the run's critical state.
 pub const WINDOW: f64 = 0.05;
 
-/// One drained run's critical state.
-#[derive(Clone, Debug, serde::Serialize)]
-pub struct CriticalRun {
+/// What a run is: its sample's preparation friction (its density label), seed and pressure.
+#[derive(Clone, Debug, PartialEq, serde::Serialize)]
+pub struct RunLabel {
     pub task: usize,
-    /// The sample's preparation friction (its density label) and seed.
     pub prepare_friction: f64,
     pub seed: u64,
     pub confining_pressure_kpa: f64,
+}
+
+/// One drained run's critical state.
+#[derive(Clone, Debug, serde::Serialize)]
+pub struct CriticalRun {
+    #[serde(flatten)]
+    pub label: RunLabel,
     pub e0: f64,
     /// Means over the window (kPa for p and q).
     pub e: f64,
     pub p_kpa: f64,
     pub q_kpa: f64,
-    /// Change over the window of the linear fits of e and of q/p against ε1: a run at its
-    /// critical state has both near zero.
-    pub e_drift: f64,
-    pub ratio_drift: f64,
+    /// The run's own verdict (its summary.json): the change of q/p and e over its last
+    /// `measure::stationary::WINDOW` of ε1 and whether both are within their bounds.
+    pub stationarity: Stationarity,
+}
+
+/// Where a constant-volume run ends against the critical state line (its mean over the last
+/// `WINDOW`): on the line, q/p − M and e − (Γ − λ ln p) are both near zero.
+#[derive(Clone, Debug, serde::Serialize)]
+pub struct CvEnd {
+    #[serde(flatten)]
+    pub label: RunLabel,
+    pub eps1: f64,
+    pub e: f64,
+    pub p_kpa: f64,
+    pub q_kpa: f64,
+    pub ratio_minus_m: f64,
+    pub e_minus_line: f64,
+}
+
+/// Dense against loose at one pressure (each the mean over its seeds): loose minus dense.
+#[derive(Clone, Debug, PartialEq, serde::Serialize)]
+pub struct Gap {
+    pub confining_pressure_kpa: f64,
+    pub e: f64,
+    pub ratio: f64,
 }
 
 /// What critical_state.json holds.
@@ -54,30 +82,30 @@ pub struct CriticalState {
     pub m: f64,
     pub m_se: f64,
     pub phi_cs_deg: f64,
-    /// Per pressure with both densities: the pressure (kPa) and e_loose − e_dense at the end
-    /// (each the mean over its seeds).
-    pub dense_loose_gap: Vec<(f64, f64)>,
-    /// The largest |e| difference between two seeds of one density and pressure (NaN without
-    /// such pairs): the seed scatter the gap is compared with.
+    /// Per pressure with both densities: loose minus dense at the critical state.
+    pub dense_loose_gap: Vec<Gap>,
+    /// The largest |e| and |q/p| difference between two seeds of one density and pressure (NaN
+    /// without such pairs): the seed scatter the gaps are compared with.
     pub seed_scatter_e: f64,
+    pub seed_scatter_ratio: f64,
     /// The pooled standard deviation of e over the seeds of one density and pressure (NaN
     /// without repeats): each run's own scatter about its group's mean.
     pub seed_sd_e: f64,
-    /// Mean and standard deviation over the drained runs of the drifts over the window (Δe and
-    /// Δ(q/p)): at a critical state both means are near zero against their spread.
-    pub e_drift_mean_sd: (f64, f64),
-    pub ratio_drift_mean_sd: (f64, f64),
+    /// The drained runs judged stationary, and those judged at all (a run whose last
+    /// `measure::stationary::WINDOW` reaches back to its peak is not).
+    pub stationary_runs: usize,
+    pub judged_runs: usize,
+    /// The constant-volume runs' ends against the line.
+    pub cv_ends: Vec<CvEnd>,
 }
 
-/// A run's mean state over its last `WINDOW` of ε1 (Pa for p and q), and the drifts of e and q/p
-/// there (the change of their linear fits against ε1 over the window).
-#[derive(Clone, Copy, Debug)]
+/// A run's mean state over its last `WINDOW` of ε1 (Pa for p and q).
+#[derive(Clone, Copy, Debug, PartialEq)]
 pub struct WindowState {
+    pub eps1: f64,
     pub e: f64,
     pub p: f64,
     pub q: f64,
-    pub e_drift: f64,
-    pub ratio_drift: f64,
 }
 
 /// The critical state of a run's rows; None if it does not reach `LARGE_STRAIN`.
@@ -93,16 +121,11 @@ pub fn critical_of(rows: &[Row]) -> Option<WindowState> {
         .collect();
     let n = tail.len() as f64;
     let mean = |f: &dyn Fn(&(&Row, Invariants)) -> f64| tail.iter().map(f).sum::<f64>() / n;
-    let drift = |f: &dyn Fn(&(&Row, Invariants)) -> f64| {
-        let pts: Vec<(f64, f64)> = tail.iter().map(|t| (t.0.eps1.abs(), f(t))).collect();
-        fit_line(&pts).slope * WINDOW
-    };
     Some(WindowState {
+        eps1: end,
         e: mean(&|t| t.0.void_ratio),
         p: mean(&|t| t.1.p),
         q: mean(&|t| t.1.q),
-        e_drift: drift(&|t| t.0.void_ratio),
-        ratio_drift: drift(&|t| t.1.q / t.1.p),
     })
 }
 
@@ -124,6 +147,26 @@ fn finished_rows(
         .collect()
 }
 
+/// A task's label (its density, seed and pressure, from its config).
+fn label_of(plan: &Plan, id: usize) -> Result<RunLabel> {
+    let cfg = config_of(&plan.base, &plan.tasks[id].overrides)?;
+    Ok(RunLabel {
+        task: id,
+        prepare_friction: cfg.prepare.friction,
+        seed: cfg.sample.seed,
+        confining_pressure_kpa: cfg.shear.confining_pressure / 1e3,
+    })
+}
+
+/// The stationarity a finished task's summary states (unjudged if it cannot be read).
+fn stationarity_of(dir: &Path, id: usize) -> Stationarity {
+    records::read_outcome(&task_dir(dir, id))
+        .ok()
+        .flatten()
+        .and_then(|o| o.summary().map(|s| s.stationarity.clone()))
+        .unwrap_or_default()
+}
+
 /// Read the study's critical state (a study that declares `critical_state`); None until three
 /// CTC runs or more have reached `LARGE_STRAIN`.
 pub fn reading(dir: &Path, plan: &Plan, rows: &[StudyRow]) -> Result<Option<CriticalState>> {
@@ -132,18 +175,13 @@ pub fn reading(dir: &Path, plan: &Plan, rows: &[StudyRow]) -> Result<Option<Crit
         let Some(w) = critical_of(&series) else {
             continue;
         };
-        let cfg = config_of(&plan.base, &plan.tasks[id].overrides)?;
         runs.push(CriticalRun {
-            task: id,
-            prepare_friction: cfg.prepare.friction,
-            seed: cfg.sample.seed,
-            confining_pressure_kpa: cfg.shear.confining_pressure / 1e3,
+            label: label_of(plan, id)?,
             e0: series[0].void_ratio,
             e: w.e,
             p_kpa: w.p / 1e3,
             q_kpa: w.q / 1e3,
-            e_drift: w.e_drift,
-            ratio_drift: w.ratio_drift,
+            stationarity: stationarity_of(dir, id),
         });
     }
     if runs.len() < 3 {
@@ -151,58 +189,88 @@ pub fn reading(dir: &Path, plan: &Plan, rows: &[StudyRow]) -> Result<Option<Crit
     }
     let csl = fit_line(&runs.iter().map(|r| (r.p_kpa.ln(), r.e)).collect::<Vec<_>>());
     let (m, m_se) = through_origin(&runs.iter().map(|r| (r.p_kpa, r.q_kpa)).collect::<Vec<_>>());
+    let (gamma, lambda) = (csl.intercept, -csl.slope);
+    let mut cv_ends = Vec::new();
+    for (id, series) in finished_rows(dir, plan, rows, StressPath::Cv) {
+        if let Some(w) = critical_of(&series) {
+            let p_kpa = w.p / 1e3;
+            cv_ends.push(CvEnd {
+                label: label_of(plan, id)?,
+                eps1: w.eps1,
+                e: w.e,
+                p_kpa,
+                q_kpa: w.q / 1e3,
+                ratio_minus_m: w.q / w.p - m,
+                e_minus_line: w.e - (gamma - lambda * p_kpa.ln()),
+            });
+        }
+    }
+    let judged = runs.iter().filter_map(|r| r.stationarity.stationary);
     Ok(Some(CriticalState {
-        gamma: csl.intercept,
+        gamma,
         gamma_se: csl.intercept_se,
-        lambda: -csl.slope,
+        lambda,
         lambda_se: csl.slope_se,
         m,
         m_se,
         phi_cs_deg: (3.0 * m / (6.0 + m)).asin().to_degrees(),
         dense_loose_gap: gaps(&runs),
-        seed_scatter_e: seed_scatter(&runs),
+        seed_scatter_e: seed_scatter(&runs, |r| r.e),
+        seed_scatter_ratio: seed_scatter(&runs, |r| r.q_kpa / r.p_kpa),
         seed_sd_e: pooled_sd(&runs),
-        e_drift_mean_sd: mean_sd(&runs.iter().map(|r| r.e_drift).collect::<Vec<_>>()),
-        ratio_drift_mean_sd: mean_sd(&runs.iter().map(|r| r.ratio_drift).collect::<Vec<_>>()),
+        stationary_runs: judged.clone().filter(|s| *s).count(),
+        judged_runs: judged.count(),
+        cv_ends,
         runs,
     }))
 }
 
-/// The e of the loosest minus the densest sample at each pressure that has both, each the mean
-/// over its seeds.
-fn gaps(runs: &[CriticalRun]) -> Vec<(f64, f64)> {
-    let mut pressures: Vec<f64> = runs.iter().map(|r| r.confining_pressure_kpa).collect();
+/// Loose minus dense at each pressure that has both, each the mean over its seeds.
+fn gaps(runs: &[CriticalRun]) -> Vec<Gap> {
+    let mut pressures: Vec<f64> = runs
+        .iter()
+        .map(|r| r.label.confining_pressure_kpa)
+        .collect();
     pressures.sort_by(f64::total_cmp);
     pressures.dedup();
-    let mean_e = |p: f64, friction: f64| {
-        let e: Vec<f64> = runs
+    let mean = |p: f64, friction: f64, f: fn(&CriticalRun) -> f64| {
+        let v: Vec<f64> = runs
             .iter()
-            .filter(|r| r.confining_pressure_kpa == p && r.prepare_friction == friction)
-            .map(|r| r.e)
+            .filter(|r| r.label.confining_pressure_kpa == p && r.label.prepare_friction == friction)
+            .map(f)
             .collect();
-        e.iter().sum::<f64>() / e.len() as f64
+        v.iter().sum::<f64>() / v.len() as f64
     };
     pressures
         .into_iter()
         .filter_map(|p| {
-            let at = runs.iter().filter(|r| r.confining_pressure_kpa == p);
-            let dense = at.clone().map(|r| r.prepare_friction).reduce(f64::min)?;
-            let loose = at.map(|r| r.prepare_friction).reduce(f64::max)?;
-            (loose > dense).then(|| (p, mean_e(p, loose) - mean_e(p, dense)))
+            let at = runs.iter().filter(|r| r.label.confining_pressure_kpa == p);
+            let dense = at
+                .clone()
+                .map(|r| r.label.prepare_friction)
+                .reduce(f64::min)?;
+            let loose = at.map(|r| r.label.prepare_friction).reduce(f64::max)?;
+            let gap = |f: fn(&CriticalRun) -> f64| mean(p, loose, f) - mean(p, dense, f);
+            (loose > dense).then(|| Gap {
+                confining_pressure_kpa: p,
+                e: gap(|r| r.e),
+                ratio: gap(|r| r.q_kpa / r.p_kpa),
+            })
         })
         .collect()
 }
 
-/// The largest e difference between two seeds of one density and pressure.
-fn seed_scatter(runs: &[CriticalRun]) -> f64 {
+/// The largest difference of `f` between two seeds of one density and pressure (NaN without).
+fn seed_scatter(runs: &[CriticalRun], f: fn(&CriticalRun) -> f64) -> f64 {
     let mut worst = f64::NAN;
     for (i, a) in runs.iter().enumerate() {
         for b in &runs[i + 1..] {
-            let same = a.prepare_friction == b.prepare_friction
-                && a.confining_pressure_kpa == b.confining_pressure_kpa
-                && a.seed != b.seed;
+            let (la, lb) = (&a.label, &b.label);
+            let same = la.prepare_friction == lb.prepare_friction
+                && la.confining_pressure_kpa == lb.confining_pressure_kpa
+                && la.seed != lb.seed;
             if same {
-                worst = (a.e - b.e)
+                worst = (f(a) - f(b))
                     .abs()
                     .max(if worst.is_nan() { 0.0 } else { worst });
             }
@@ -217,7 +285,7 @@ fn pooled_sd(runs: &[CriticalRun]) -> f64 {
     let mut groups: Vec<Vec<f64>> = Vec::new();
     let mut keys: Vec<(f64, f64)> = Vec::new();
     for r in runs {
-        let key = (r.prepare_friction, r.confining_pressure_kpa);
+        let key = (r.label.prepare_friction, r.label.confining_pressure_kpa);
         match keys.iter().position(|k| *k == key) {
             Some(g) => groups[g].push(r.e),
             None => {
@@ -254,24 +322,27 @@ pub fn write(dir: &Path, plan: &Plan, rows: &[StudyRow], note: Option<&str>) -> 
 }
 
 fn markdown(cs: &CriticalState) -> String {
-    let mut s = String::from(
-        "| task | μ_prep | seed | σ3 (kPa) | e0 | e_cs | p_cs (kPa) | q_cs (kPa) | q/p | Δe over the window | Δ(q/p) over the window |\n\
+    let mut s = format!(
+        "| task | μ_prep | seed | σ3 (kPa) | e0 | e_cs | p_cs (kPa) | q_cs (kPa) | q/p | Δ(q/p), Δe over the last {:.0} % | stationary |\n\
          |---|---|---|---|---|---|---|---|---|---|---|\n",
+        100.0 * crate::measure::stationary::WINDOW
     );
     for r in &cs.runs {
+        let (l, st) = (&r.label, &r.stationarity);
         s += &format!(
-            "| {} | {} | {} | {} | {:.4} | {:.4} | {:.1} | {:.1} | {:.3} | {:+.4} | {:+.3} |\n",
-            r.task,
-            r.prepare_friction,
-            r.seed,
-            r.confining_pressure_kpa,
+            "| {} | {} | {} | {} | {:.4} | {:.4} | {:.1} | {:.1} | {:.3} | {:+.3}, {:+.4} | {} |\n",
+            l.task,
+            l.prepare_friction,
+            l.seed,
+            l.confining_pressure_kpa,
             r.e0,
             r.e,
             r.p_kpa,
             r.q_kpa,
             r.q_kpa / r.p_kpa,
-            r.e_drift,
-            r.ratio_drift
+            st.qp_change,
+            st.e_change,
+            verdict(st.stationary)
         );
     }
     s += &format!(
@@ -279,27 +350,80 @@ fn markdown(cs: &CriticalState) -> String {
          q = M p, M = {:.3} ± {:.3} (φ_cs = {:.1}°).\n",
         cs.gamma, cs.gamma_se, cs.lambda, cs.lambda_se, cs.m, cs.m_se, cs.phi_cs_deg
     );
-    for (p, gap) in &cs.dense_loose_gap {
-        let verdict = match gap.abs() < cs.seed_scatter_e {
-            true => "within",
-            false => "outside",
-        };
+    s += &format!(
+        "\nStationary (|Δ(q/p)| ≤ {}, |Δe| ≤ {} over the last {:.0} % of ε1, each run's summary): {} of {} judged runs ({} runs).\n",
+        crate::measure::stationary::QP_CHANGE_MAX,
+        crate::measure::stationary::E_CHANGE_MAX,
+        100.0 * crate::measure::stationary::WINDOW,
+        cs.stationary_runs,
+        cs.judged_runs,
+        cs.runs.len()
+    );
+    for g in &cs.dense_loose_gap {
         s += &format!(
-            "\nAt σ3 = {p} kPa: e_loose − e_dense at the critical state = {gap:+.4} \
-             (means over the seeds; {verdict} the seed scatter)"
+            "\nAt σ3 = {} kPa, loose − dense at the critical state (means over the seeds): e {:+.4} ({}), q/p {:+.3} ({})",
+            g.confining_pressure_kpa,
+            g.e,
+            against_scatter(g.e, cs.seed_scatter_e),
+            g.ratio,
+            against_scatter(g.ratio, cs.seed_scatter_ratio)
         );
     }
     s += &format!(
-        "\n\nSeed scatter of e_cs (largest difference of two seeds): {:.4}; pooled standard \
+        "\n\nSeed scatter at the critical state (largest difference of two seeds): e {:.4}, q/p {:.3}; pooled standard \
          deviation of one run's e_cs about its group's mean: {:.4}\n",
-        cs.seed_scatter_e, cs.seed_sd_e
+        cs.seed_scatter_e, cs.seed_scatter_ratio, cs.seed_sd_e
     );
-    let ((em, es), (rm, rs)) = (cs.e_drift_mean_sd, cs.ratio_drift_mean_sd);
-    s += &format!(
-        "\nDrift over the last {:.0} % of ε1, mean ± sd over the drained runs: Δe {em:+.4} ± \
-         {es:.4}, Δ(q/p) {rm:+.3} ± {rs:.3}\n",
+    s + &cv_markdown(&cs.cv_ends)
+}
+
+/// A run's stationarity in a table cell.
+fn verdict(stationary: Option<bool>) -> &'static str {
+    match stationary {
+        Some(true) => "yes",
+        Some(false) => "no",
+        None => "not judged",
+    }
+}
+
+/// How a dense–loose gap compares with the seed scatter (NaN: one seed, nothing to compare).
+fn against_scatter(gap: f64, scatter: f64) -> &'static str {
+    if scatter.is_nan() {
+        "one seed: no seed scatter to compare with"
+    } else if gap.abs() <= scatter {
+        "within the seed scatter"
+    } else {
+        "outside the seed scatter"
+    }
+}
+
+/// The constant-volume runs' ends against the critical state line.
+fn cv_markdown(ends: &[CvEnd]) -> String {
+    if ends.is_empty() {
+        return String::new();
+    }
+    let mut s = format!(
+        "\nConstant-volume runs at their end (means over the last {:.0} % of ε1) against the line:\n\n\
+         | task | μ_prep | seed | σ3 (kPa) | ε1 | e | p (kPa) | q (kPa) | q/p − M | e − (Γ − λ ln p) |\n\
+         |---|---|---|---|---|---|---|---|---|---|\n",
         100.0 * WINDOW
     );
+    for c in ends {
+        let l = &c.label;
+        s += &format!(
+            "| {} | {} | {} | {} | {:.3} | {:.4} | {:.1} | {:.1} | {:+.3} | {:+.4} |\n",
+            l.task,
+            l.prepare_friction,
+            l.seed,
+            l.confining_pressure_kpa,
+            c.eps1,
+            c.e,
+            c.p_kpa,
+            c.q_kpa,
+            c.ratio_minus_m,
+            c.e_minus_line
+        );
+    }
     s
 }
 
@@ -316,7 +440,7 @@ fn figures(dir: &Path, plan: &Plan, rows: &[StudyRow], cs: &CriticalState) -> Re
     let (mut e_p, mut q_p) = fitted(cs);
     let line = |label: String, points| XyCurve::new(label, Style::Line, points);
     for (id, series) in finished_rows(dir, plan, rows, StressPath::Ctc) {
-        if cs.runs.iter().any(|r| r.task == id) {
+        if cs.runs.iter().any(|r| r.label.task == id) {
             let label = run_label(plan, id, "CTC")?;
             e_p.push(line(
                 label.clone(),
@@ -417,9 +541,9 @@ mod tests {
     use super::*;
 
     #[test]
-    fn the_critical_state_is_the_mean_of_the_last_window_and_its_drift() {
+    fn the_critical_state_is_the_mean_of_the_last_window() {
         // e falling linearly by 0.01 per unit ε1, q/p steady at 1.2 (σ1 = 2.2, σ3 = 1 … p = 1.4,
-        // q = 1.2: ratio 6/7): the window's mean and drift are exact.
+        // q = 1.2: ratio 6/7): the window's mean is exact.
         let rows: Vec<Row> = (0..=300)
             .map(|k| {
                 let eps1 = k as f64 * 1e-3;
@@ -433,48 +557,66 @@ mod tests {
                 }
             })
             .collect();
-        let WindowState {
-            e,
-            p,
-            q,
-            e_drift,
-            ratio_drift,
-        } = critical_of(&rows).unwrap();
+        let WindowState { eps1, e, p, q } = critical_of(&rows).unwrap();
+        assert!((eps1 - 0.3).abs() < 1e-12);
         assert!((e - (0.6 - 0.01 * 0.275)).abs() < 1e-12, "{e}");
         assert!((p - 1.4e5).abs() < 1e-6 && (q - 1.2e5).abs() < 1e-6);
-        assert!((e_drift + 0.01 * WINDOW).abs() < 1e-12 && ratio_drift.abs() < 1e-12);
         assert!(
             critical_of(&rows[..200]).is_none(),
             "20 % is not large enough"
         );
     }
 
-    #[test]
-    fn seeds_pool_their_scatter_and_densities_compare_by_their_means() {
-        let run = |friction: f64, seed: u64, p: f64, e: f64| CriticalRun {
-            task: 0,
-            prepare_friction: friction,
-            seed,
-            confining_pressure_kpa: p,
+    fn run(friction: f64, seed: u64, p: f64, e: f64, ratio: f64) -> CriticalRun {
+        CriticalRun {
+            label: RunLabel {
+                task: 0,
+                prepare_friction: friction,
+                seed,
+                confining_pressure_kpa: p,
+            },
             e0: f64::NAN,
             e,
             p_kpa: p,
-            q_kpa: p,
-            e_drift: 0.0,
-            ratio_drift: 0.0,
-        };
+            q_kpa: ratio * p,
+            stationarity: Stationarity::default(),
+        }
+    }
+
+    #[test]
+    fn seeds_pool_their_scatter_and_densities_compare_by_their_means() {
         let runs = [
-            run(0.0, 1, 100.0, 1.0),
-            run(0.0, 2, 100.0, 3.0),
-            run(0.5, 1, 100.0, 2.0),
-            run(0.5, 2, 100.0, 4.0),
-            run(0.5, 3, 100.0, 6.0),
-            run(0.0, 1, 400.0, 9.0),
+            run(0.0, 1, 100.0, 1.0, 0.70),
+            run(0.0, 2, 100.0, 3.0, 0.74),
+            run(0.5, 1, 100.0, 2.0, 0.75),
+            run(0.5, 2, 100.0, 4.0, 0.75),
+            run(0.5, 3, 100.0, 6.0, 0.78),
+            run(0.0, 1, 400.0, 9.0, 0.70),
         ];
         // Groups {1, 3} and {2, 4, 6}: squares 2 + 8 over 1 + 2 degrees of freedom.
         assert!((pooled_sd(&runs) - (10.0f64 / 3.0).sqrt()).abs() < 1e-12);
-        // 100 kPa: loose mean 4 − dense mean 2; 400 kPa has one density only.
-        assert_eq!(gaps(&runs), vec![(100.0, 2.0)]);
-        assert_eq!(seed_scatter(&runs), 4.0);
+        // 100 kPa: loose mean 4 − dense mean 2 (q/p 0.76 − 0.72); 400 kPa has one density only.
+        let g = gaps(&runs);
+        assert_eq!(g.len(), 1);
+        assert_eq!((g[0].confining_pressure_kpa, g[0].e), (100.0, 2.0));
+        assert!((g[0].ratio - 0.04).abs() < 1e-12, "{g:?}");
+        assert_eq!(seed_scatter(&runs, |r| r.e), 4.0);
+        assert!((seed_scatter(&runs, |r| r.q_kpa / r.p_kpa) - 0.04).abs() < 1e-12);
+    }
+
+    #[test]
+    fn one_seed_has_no_scatter_to_be_within_or_outside_of() {
+        let runs = [
+            run(0.0, 1, 100.0, 0.70, 0.74),
+            run(0.5, 1, 100.0, 0.71, 0.75),
+        ];
+        let scatter = seed_scatter(&runs, |r| r.e);
+        assert!(scatter.is_nan());
+        assert_eq!(
+            against_scatter(0.01, scatter),
+            "one seed: no seed scatter to compare with"
+        );
+        assert_eq!(against_scatter(0.01, 0.02), "within the seed scatter");
+        assert_eq!(against_scatter(-0.03, 0.02), "outside the seed scatter");
     }
 }
