@@ -354,3 +354,71 @@ fn a_stop_whose_next_boundary_is_too_far_ends_the_run_from_its_last_checkpoint()
         "the checkpoint of the slow segment's boundary"
     );
 }
+
+/// A stop that lands while `triax study` runs its own collect (every task done) is not lost: the
+/// collect, a handful of atomic writes, is finished, and the study says so and exits 5.
+#[cfg(target_os = "linux")]
+#[test]
+fn a_stop_during_a_studys_own_collect_finishes_it_and_exits_5() {
+    use std::io::Write;
+    use std::process::Stdio;
+    let d = tmp("collect");
+    let file = d.join("study.toml");
+    let text = format!(
+        "name = \"stop-in-collect\"\nsample = \"{}\"\n[grid]\npath = [\"ctc\"]\n",
+        cli::SAMPLE1000
+    );
+    std::fs::write(&file, text).unwrap();
+    let out = d.join("s");
+    let (file_s, out_s) = (file.to_string_lossy(), out.to_string_lossy());
+    let args = cli::strings(&[
+        "study",
+        &file_s,
+        "--out",
+        &out_s,
+        "--backend",
+        "cpu",
+        "--threads",
+        "1",
+        "--set",
+        "shear.max_axial_strain=0.001",
+    ]);
+    cli::run(&args).expect_ok();
+    // Its one task done, the re-run goes straight to the collect, which reads the task's
+    // series.csv: a FIFO here, whose writing end opens once the collect opens its reading end.
+    // The signal so lands inside the collect however fast the machine is.
+    let series = out.join("runs/t0000/series.csv");
+    let rows = std::fs::read(&series).unwrap();
+    std::fs::remove_file(&series).unwrap();
+    let c_path = std::ffi::CString::new(series.to_str().unwrap()).unwrap();
+    // SAFETY: mkfifo(3) on a NUL-terminated path.
+    assert_eq!(unsafe { libc::mkfifo(c_path.as_ptr(), 0o600) }, 0);
+    let mut child = cli::triax(&args)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let log = Log::of(&mut child);
+    let mut fifo = std::fs::OpenOptions::new()
+        .write(true)
+        .open(&series)
+        .unwrap();
+    signal(&child, libc::SIGINT);
+    cli::wait_for("the SIGINT delivered", || !pending(&child, libc::SIGINT));
+    fifo.write_all(&rows).unwrap();
+    drop(fifo);
+    let r = finish_logged(child, log);
+    assert_eq!(
+        r.code, 5,
+        "a stopped study exits 5: {}{}",
+        r.stdout, r.stderr
+    );
+    assert!(
+        r.stderr.contains("stopped by SIGINT during its collect"),
+        "{}",
+        r.stderr
+    );
+    assert!(r.stdout.contains("1 of 1 tasks finished"), "{}", r.stdout);
+    let csv = std::fs::read_to_string(out.join("study.csv")).unwrap();
+    assert_eq!(csv.lines().count(), 2, "{csv}");
+}

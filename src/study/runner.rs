@@ -184,7 +184,23 @@ impl Begun {
         if !failed.is_empty() {
             return Err(failed.error());
         }
-        Ok(())
+        stopped_in_collect(&plan.name)
+    }
+}
+
+/// A stop that came while the study collected, once the collect has finished (its every file is
+/// written whole, and stopping between them would leave study.csv beside another set's readings):
+/// said, and exit 5, so that a Ctrl-C is never answered by a success.
+fn stopped_in_collect(name: &str) -> Result<()> {
+    match crate::stop::requested() {
+        None => Ok(()),
+        Some(sig) => Err(anyhow::anyhow!(
+            "study {name}: stopped by {} during its collect, which was finished first: \
+             study.csv and the readings are complete and every task has ended; running the study \
+             again only collects again",
+            crate::stop::signal_name(sig)
+        ))
+        .class(Class::Interrupted),
     }
 }
 
