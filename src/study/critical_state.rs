@@ -6,8 +6,8 @@
 //! q–p with the constant-volume paths heading to the line: critical_state.md/.json,
 //! critical_state_e_logp.png and critical_state_q_p.png.
 
-use super::collect::partial_head;
 use super::collect::StudyRow;
+use super::collect::{partial_head, titled};
 use super::files::task_dir;
 use super::plan::{config_of, Plan};
 use crate::measure::Invariants;
@@ -249,7 +249,7 @@ pub fn write(dir: &Path, plan: &Plan, rows: &[StudyRow], note: Option<&str>) -> 
         &dir.join("critical_state.md"),
         (partial_head(note) + &markdown(&cs)).as_bytes(),
     )?;
-    figures(dir, plan, rows, &cs)?;
+    figures(dir, plan, rows, &cs, note)?;
     Ok(true)
 }
 
@@ -280,20 +280,20 @@ fn markdown(cs: &CriticalState) -> String {
         cs.gamma, cs.gamma_se, cs.lambda, cs.lambda_se, cs.m, cs.m_se, cs.phi_cs_deg
     );
     for (p, gap) in &cs.dense_loose_gap {
-        let verdict = match gap.abs() < cs.seed_scatter_e {
-            true => "within",
-            false => "outside",
-        };
         s += &format!(
             "\nAt σ3 = {p} kPa: e_loose − e_dense at the critical state = {gap:+.4} \
-             (means over the seeds; {verdict} the seed scatter)"
+             (means over the seeds; {})",
+            against_scatter(*gap, cs.seed_scatter_e)
         );
     }
-    s += &format!(
-        "\n\nSeed scatter of e_cs (largest difference of two seeds): {:.4}; pooled standard \
-         deviation of one run's e_cs about its group's mean: {:.4}\n",
-        cs.seed_scatter_e, cs.seed_sd_e
-    );
+    s += &match cs.seed_scatter_e.is_nan() {
+        true => format!("\n\nSeed scatter of e_cs: {NO_SCATTER}\n"),
+        false => format!(
+            "\n\nSeed scatter of e_cs (largest difference of two seeds): {:.4}; pooled standard \
+             deviation of one run's e_cs about its group's mean: {:.4}\n",
+            cs.seed_scatter_e, cs.seed_sd_e
+        ),
+    };
     let ((em, es), (rm, rs)) = (cs.e_drift_mean_sd, cs.ratio_drift_mean_sd);
     s += &format!(
         "\nDrift over the last {:.0} % of ε1, mean ± sd over the drained runs: Δe {em:+.4} ± \
@@ -303,10 +303,31 @@ fn markdown(cs: &CriticalState) -> String {
     s
 }
 
+/// What the table says where no density and pressure has two seeds (the scatter is NaN).
+const NO_SCATTER: &str = "one seed: no scatter";
+
+/// How a dense–loose gap of e compares with the seed scatter `scatter` (NaN: `NO_SCATTER`, as a
+/// NaN compares with nothing).
+fn against_scatter(gap: f64, scatter: f64) -> &'static str {
+    if scatter.is_nan() {
+        NO_SCATTER
+    } else if gap.abs() < scatter {
+        "within the seed scatter"
+    } else {
+        "outside the seed scatter"
+    }
+}
+
 /// critical_state_e_logp.png (e against p on a log axis: each drained run's path, its critical
 /// state, the line) and critical_state_q_p.png (q against p: the drained and constant-volume
-/// paths, the critical states, q = M p).
-fn figures(dir: &Path, plan: &Plan, rows: &[StudyRow], cs: &CriticalState) -> Result<()> {
+/// paths, the critical states, q = M p); titled with `note` where there is one.
+fn figures(
+    dir: &Path,
+    plan: &Plan,
+    rows: &[StudyRow],
+    cs: &CriticalState,
+    note: Option<&str>,
+) -> Result<()> {
     let path_of = |rows: &[Row], f: fn(&Invariants, &Row) -> (f64, f64)| -> Vec<(f64, f64)> {
         rows.iter()
             .filter(|r| r.eps1 > 0.0)
@@ -332,7 +353,7 @@ fn figures(dir: &Path, plan: &Plan, rows: &[StudyRow], cs: &CriticalState) -> Re
     crate::report::write_xy(
         dir,
         "critical_state_e_logp",
-        "e against p: drained CTC and the critical state line",
+        &titled("e against p: drained CTC and the critical state line", note),
         &Axis::log("mean stress p (kPa)"),
         &Axis::linear("void ratio e (–)"),
         e_p,
@@ -340,7 +361,10 @@ fn figures(dir: &Path, plan: &Plan, rows: &[StudyRow], cs: &CriticalState) -> Re
     crate::report::write_xy(
         dir,
         "critical_state_q_p",
-        "q against p: drained CTC, constant volume (CV), q = M p",
+        &titled(
+            "q against p: drained CTC, constant volume (CV), q = M p",
+            note,
+        ),
         // Constant-volume paths span decades: dense ones dilate to MPa, loose ones towards zero.
         &Axis::log("mean stress p (kPa)"),
         &Axis::log("deviator stress q (kPa)"),
@@ -476,5 +500,65 @@ mod tests {
         // 100 kPa: loose mean 4 − dense mean 2; 400 kPa has one density only.
         assert_eq!(gaps(&runs), vec![(100.0, 2.0)]);
         assert_eq!(seed_scatter(&runs), 4.0);
+    }
+
+    /// Two runs of one seed at 100 kPa, dense and loose.
+    fn one_seed_state() -> CriticalState {
+        let run = |task: usize, friction: f64, e: f64| CriticalRun {
+            task,
+            prepare_friction: friction,
+            seed: 1,
+            confining_pressure_kpa: 100.0,
+            e0: 0.7,
+            e,
+            p_kpa: 100.0 + task as f64,
+            q_kpa: 75.0,
+            e_drift: 0.0,
+            ratio_drift: 0.0,
+        };
+        let runs = vec![run(0, 0.0, 0.69), run(1, 0.5, 0.70)];
+        CriticalState {
+            gamma: 0.7,
+            gamma_se: 0.0,
+            lambda: 0.0,
+            lambda_se: 0.0,
+            m: 0.75,
+            m_se: 0.0,
+            phi_cs_deg: 19.4,
+            dense_loose_gap: gaps(&runs),
+            seed_scatter_e: seed_scatter(&runs),
+            seed_sd_e: pooled_sd(&runs),
+            e_drift_mean_sd: (0.0, 0.0),
+            ratio_drift_mean_sd: (0.0, 0.0),
+            runs,
+        }
+    }
+
+    #[test]
+    fn a_gap_over_one_seed_says_there_is_no_scatter_to_compare_it_with() {
+        let cs = one_seed_state();
+        assert!(cs.seed_scatter_e.is_nan());
+        let md = markdown(&cs);
+        assert!(
+            md.contains("(means over the seeds; one seed: no scatter)"),
+            "{md}"
+        );
+        assert!(!md.contains("outside") && !md.contains("NaN"), "{md}");
+        assert_eq!(against_scatter(0.01, 0.02), "within the seed scatter");
+        assert_eq!(against_scatter(-0.03, 0.02), "outside the seed scatter");
+    }
+
+    #[test]
+    fn a_partial_readings_figures_say_so_in_their_titles() {
+        let plan = super::super::testing::plan("[grid]\npath = [\"ctc\"]\n");
+        let dir = std::env::temp_dir().join(format!("triax-cs-note-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let note = "partial: 3 of 4 tasks finished (unfinished: 3 (interrupted))";
+        figures(&dir, &plan, &[], &one_seed_state(), Some(note)).unwrap();
+        for stem in ["critical_state_e_logp", "critical_state_q_p"] {
+            let svg = std::fs::read_to_string(dir.join(format!("{stem}.svg"))).unwrap();
+            assert!(svg.contains(note), "{stem}: {svg:.2000}");
+        }
+        std::fs::remove_dir_all(&dir).unwrap();
     }
 }

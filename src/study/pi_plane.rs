@@ -4,8 +4,8 @@
 //! b = 0 point, and where PSC (and CTC) fall against that surface: pi_plane.md, pi_plane.json,
 //! pi_plane_phi_b.png and pi_plane.png.
 
-use super::collect::partial_head;
 use super::collect::StudyRow;
+use super::collect::{partial_head, titled};
 use super::plan::Plan;
 use crate::failure::{self, Criterion};
 use crate::records::{Status, StressPath};
@@ -197,8 +197,8 @@ pub fn write(dir: &Path, plan: &Plan, rows: &[StudyRow], note: Option<&str>) -> 
         &dir.join("pi_plane.md"),
         (partial_head(note) + &markdown(&pi)).as_bytes(),
     )?;
-    phi_against_b(dir, &pi)?;
-    pi_plane_figure(dir, &pi)?;
+    phi_against_b(dir, &pi, note)?;
+    pi_plane_figure(dir, &pi, note)?;
     Ok(true)
 }
 
@@ -248,8 +248,8 @@ fn markdown(pi: &PiPlane) -> String {
 }
 
 /// pi_plane_phi_b.png: peak and end φ against b (seed mean ± sd), CTC and PSC at their b, and
-/// each criterion's curve.
-fn phi_against_b(dir: &Path, pi: &PiPlane) -> Result<()> {
+/// each criterion's curve; titled with `note` where there is one.
+fn phi_against_b(dir: &Path, pi: &PiPlane, note: Option<&str>) -> Result<()> {
     let pts = |f: fn(&Level) -> (f64, f64, f64)| pi.levels.iter().map(f).collect::<Vec<_>>();
     let mut series = vec![
         (
@@ -285,7 +285,10 @@ fn phi_against_b(dir: &Path, pi: &PiPlane) -> Result<()> {
     crate::report::write_errorbars(
         dir,
         "pi_plane_phi_b",
-        "Friction angle against b at constant p, mean ± sd over seeds",
+        &titled(
+            "Friction angle against b at constant p, mean ± sd over seeds",
+            note,
+        ),
         &Axis::linear("b = (σ2 − σ3)/(σ1 − σ3) (–)"),
         &Axis::linear("mobilised friction angle φ (°)"),
         series,
@@ -294,8 +297,8 @@ fn phi_against_b(dir: &Path, pi: &PiPlane) -> Result<()> {
 }
 
 /// pi_plane.png: the peak states in the π-plane (radius q/p at the Lode angle from the σ1 axis),
-/// CTC and PSC, and each criterion's whole surface.
-fn pi_plane_figure(dir: &Path, pi: &PiPlane) -> Result<()> {
+/// CTC and PSC, and each criterion's whole surface; titled with `note` where there is one.
+fn pi_plane_figure(dir: &Path, pi: &PiPlane, note: Option<&str>) -> Result<()> {
     let point = |l: &Level| failure::pi_point(l.q_over_p_at_peak, l.lode_at_peak_deg);
     let marked = XyCurve::new;
     let mut curves = vec![marked(
@@ -321,7 +324,10 @@ fn pi_plane_figure(dir: &Path, pi: &PiPlane) -> Result<()> {
     crate::report::write_xy(
         dir,
         "pi_plane",
-        "Peak states in the π-plane (q/p at the Lode angle θ from σ1)",
+        &titled(
+            "Peak states in the π-plane (q/p at the Lode angle θ from σ1)",
+            note,
+        ),
         &Axis::linear("(q/p) sin θ"),
         &Axis::linear("(q/p) cos θ"),
         curves,
@@ -346,6 +352,43 @@ fn surface(c: Criterion, phi_c_deg: f64) -> Vec<(f64, f64)> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_partial_readings_figures_say_so_in_their_titles() {
+        let level = |b: f64, phi: f64| Level {
+            label: format!("TT b = {b}"),
+            runs: 1,
+            b,
+            b_sd: 0.0,
+            phi_peak_deg: phi,
+            phi_peak_sd: 0.0,
+            phi_end_deg: phi - 5.0,
+            phi_end_sd: 0.0,
+            lode_at_peak_deg: 30.0 * b,
+            q_over_p_at_peak: 1.2,
+        };
+        let levels = vec![level(0.0, 35.0), level(0.5, 38.0)];
+        let pi = PiPlane {
+            fits: fits(&levels, 35.0, f64::NAN),
+            levels,
+            ctc: None,
+            psc: None,
+            fit_through_deg: 35.0,
+            surface_phi_at_psc_b_deg: f64::NAN,
+            psc_minus_surface_deg: f64::NAN,
+            psc_vs_surface_sd_deg: f64::NAN,
+        };
+        let dir = std::env::temp_dir().join(format!("triax-pi-note-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let note = "partial: 2 of 3 tasks finished (unfinished: 2 (pending))";
+        phi_against_b(&dir, &pi, Some(note)).unwrap();
+        pi_plane_figure(&dir, &pi, Some(note)).unwrap();
+        for stem in ["pi_plane_phi_b", "pi_plane"] {
+            let svg = std::fs::read_to_string(dir.join(format!("{stem}.svg"))).unwrap();
+            assert!(svg.contains(note), "{stem}: {svg:.2000}");
+        }
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
 
     #[test]
     fn a_surface_closes_and_meets_the_compression_point() {
