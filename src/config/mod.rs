@@ -495,6 +495,11 @@ mod tests {
             ("run.servo_interval=4000000000", "[1, 1000] steps"),
             ("material.friction=30", "μ = tan 30° = 0.577"),
             ("shear.max_axial_strain=10", "did you mean 10 % = 0.1?"),
+            (
+                "run.dt=1",
+                "run.dt = 1 is outside [1e-10, 0.001] s: did you mean 1 µs? (a bare number is in s: write 1us or 1e-6)",
+            ),
+            ("prepare.fire_time_step=2.5", "write 2.5us or 2.5e-6"),
             ("shear.max_axial_strain=0.6", "(0, 0.6)"),
             (
                 "shear.max_axial_strian=0.1",
@@ -506,6 +511,8 @@ mod tests {
             let err = refusal(set);
             assert!(err.contains(says), "{set}: {err}");
         }
+        // 5000 µs is above the range too: no hint where the other reading is no better.
+        assert!(!refusal("run.dt=5000").contains("did you mean"));
     }
 
     #[test]

@@ -197,7 +197,7 @@ pub struct Key {
 }
 
 use Kind::{Choice, Float, Floats, Int};
-use Quantity::{Coefficient, Fraction};
+use Quantity::{Coefficient, Fraction, Time};
 
 /// The largest i64, the largest integer a TOML file holds.
 const I64_MAX: f64 = i64::MAX as f64;
@@ -397,9 +397,18 @@ impl Key {
     }
 
     /// What a value outside the range may have meant: a percentage for a fraction, an angle for a
-    /// friction coefficient.
+    /// friction coefficient, microseconds for a time of a second or more.
     fn hint(&self, x: f64) -> String {
+        let micro = || parse(Time, &format!("{}us", number(x))).unwrap_or(f64::NAN);
         match self.quantity {
+            Time if x >= 1.0 && x > self.range.hi.value && self.range.contains(micro()) => {
+                format!(
+                    ": did you mean {} µs? (a bare number is in s: write {}us or {})",
+                    number(x),
+                    number(x),
+                    number(micro())
+                )
+            }
             Fraction if x >= 1.0 && self.range.contains(x / 100.0) => format!(
                 ": did you mean {} % = {}? (a fraction: write {} or {}%)",
                 number(x),
