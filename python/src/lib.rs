@@ -127,24 +127,27 @@ fn request(engine: EngineArgs) -> Result<EngineRequest> {
 }
 
 /// What a shear starts from, as `_shear_inputs` (python/triax/__init__.py) packs it: whether a
-/// config is given, its file, the `--set` arguments, the sample file and the stress path.
+/// config is given, its file, the `--set` arguments, the sample file and the stress path (None:
+/// a `[program]`'s).
 #[derive(FromPyObject)]
-pub(crate) struct ShearArgs(bool, Option<String>, Vec<String>, PathBuf, String);
+pub(crate) struct ShearArgs(bool, Option<String>, Vec<String>, PathBuf, Option<String>);
 
 /// The sample, stress path and config of a shear: without a config given, the sample's own with
 /// the sets, as the CLI's without `--config`; with one, its file (None: the built-in paper
-/// config, as `--config configs/paper.toml`).
+/// config, as `--config configs/paper.toml`); the path given or the `[program]`'s, as the CLI
+/// decides it (`run::shear_path`).
 pub(crate) fn shear_inputs(
     args: ShearArgs,
 ) -> Result<(triax::sample::SampleFile, StressPath, Config)> {
     let ShearArgs(use_config, config_path, sets, sample, path) = args;
     let loaded = triax::sample::load(&sample)?;
-    let path: StressPath = path.parse()?;
+    let path: Option<StressPath> = path.map(|p| p.parse()).transpose()?;
     let source = match use_config {
         true => ShearConfig::File(config_path.as_deref().map(Path::new)),
         false => ShearConfig::Sample,
     };
     let cfg = triax::run::shear_config(source, &sets, &loaded)?;
+    let path = triax::run::shear_path(&cfg, path, "path")?;
     Ok((loaded, path, cfg))
 }
 

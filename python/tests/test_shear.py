@@ -124,6 +124,27 @@ def test_an_unknown_path_is_a_config_error(tmp_path):
         triax.shear(SAMPLE1000, path="ctx", out=tmp_path / "x", backend="cpu")
 
 
+#: A K0 compression to 0.1 %: a program, whose one stage names its path.
+K0_PROGRAM = '[shear]\noutput_interval = 0.0002\n\n[program]\nbuiltin = "k0"\nstrain = 0.001\n'
+
+
+def test_a_program_shears_without_a_path_as_the_cli_does(cli, tmp_path):
+    cfg = tmp_path / "k0.toml"
+    cfg.write_text(K0_PROGRAM)
+    run = triax.shear(SAMPLE1000, triax.Config(cfg), out=tmp_path / "py", engine=CPU1)
+    assert run.outcome == "ok"
+    cli("shear", "--config", cfg, "--sample", SAMPLE1000, "--out", tmp_path / "cli",
+        "--backend", "cpu", "--threads", "1")
+    for f in ("series.csv", "identity.json"):
+        assert (tmp_path / "py" / f).read_bytes() == (tmp_path / "cli" / f).read_bytes(), f
+    # Both, or neither: the CLI's refusals, naming the argument.
+    with pytest.raises(triax.ConfigError, match="its stages name their paths; leave out path"):
+        triax.shear(SAMPLE1000, triax.Config(cfg), path="ctc", out=tmp_path / "both", engine=CPU1)
+    with pytest.raises(triax.ConfigError, match="path is required .* unless the config has a"):
+        triax.shear(SAMPLE1000, triax.Config(PAPER), out=tmp_path / "neither", engine=CPU1)
+    assert not (tmp_path / "both").exists() and not (tmp_path / "neither").exists()
+
+
 def test_the_engine_is_one_argument_or_its_old_keywords_not_both(tmp_path):
     # Each call took backend/threads/adapter/gpu_precision before Engine; both at once is
     # ambiguous, and a keyword neither a config key nor an engine field is prepare's TypeError.

@@ -385,7 +385,7 @@ def shear(
     sample: Union[Sample, PathLike],
     cfg: Optional[Config] = None,
     *,
-    path: StressPath,
+    path: Optional[StressPath] = None,
     out: PathLike,
     engine: Optional[Engine] = None,
     resume: bool = False,
@@ -393,7 +393,8 @@ def shear(
     **overrides: Any,
 ) -> Run:
     """``triax shear``: shear ``sample`` along the stress ``path`` ("ctc", "psc", "cte", "tc-p",
-    "tt", "cv") into the run directory ``out``.
+    "tt", "cv") into the run directory ``out``; with a config of a ``[program]``, leave ``path``
+    out (its stages name their paths; ``ConfigError`` where neither or both are given).
 
     ``cfg``: the config of the material, run and shear (None: the sample's own, as the CLI without
     ``--config``); the ``[sample]`` and ``[prepare]`` sections are always the sample's.
@@ -422,11 +423,14 @@ def _sets(cfg: Optional[Config], overrides: Dict[str, Any]) -> List[str]:
 
 
 def _shear_inputs(
-    sample: Union[Sample, PathLike], cfg: Optional[Config], overrides: Dict[str, Any], path: str
+    sample: Union[Sample, PathLike],
+    cfg: Optional[Config],
+    overrides: Dict[str, Any],
+    path: Optional[str],
 ):
     """What a shear starts from, as the native calls take it (``ShearArgs``): whether a config is
     given (else the sample's own), its file (None: the built-in paper config), the ``--set``
-    arguments, the sample file and the stress path."""
+    arguments, the sample file and the stress path (None: a ``[program]``'s)."""
     file = os.fspath(sample.file if isinstance(sample, Sample) else sample)
     return cfg is not None, None if cfg is None else cfg.path, _sets(cfg, overrides), file, path
 

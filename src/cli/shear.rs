@@ -5,7 +5,7 @@ use anyhow::Result;
 use clap::Args;
 use std::path::PathBuf;
 use triax::records;
-use triax::run::{shear_config, shear_runs_to, Resume, RunTarget, ShearConfig};
+use triax::run::{shear_config, shear_path, shear_runs_to, Resume, RunTarget, ShearConfig};
 use triax::sample;
 
 pub const EXAMPLES: &str = "Examples:
@@ -63,7 +63,7 @@ impl ShearArgs {
         };
         let cfg = shear_config(source, sets, &loaded)?;
         let vtk = self.vtk.args(&cfg)?;
-        let path = run_path(&cfg, self.path)?;
+        let path = shear_path(&cfg, self.path, "--path")?;
         let target = RunTarget {
             cfg: &cfg,
             sample: &loaded,
@@ -71,26 +71,5 @@ impl ShearArgs {
             out: self.out,
         };
         shear_runs_to(&self.common.spec()?, &[target], vtk, earlier).map(|_| ())
-    }
-}
-
-/// The run's path: `--path`, or a program's (its first stage's); one of the two.
-fn run_path(
-    cfg: &triax::config::Config,
-    given: Option<records::StressPath>,
-) -> Result<records::StressPath> {
-    let bad =
-        |msg: &str| triax::error::tag(anyhow::anyhow!("{msg}"), triax::error::Class::BadInput);
-    match (cfg.program.is_some(), given) {
-        (false, Some(p)) => Ok(p),
-        (false, None) => Err(bad(
-            "--path is required (ctc, psc, …), unless the config has a [program]",
-        )),
-        (true, None) => {
-            Ok(triax::protocol::program::first_loading(cfg, records::StressPath::Ctc)?.0)
-        }
-        (true, Some(p)) => Err(bad(&format!(
-            "--path {p} with a config of a [program]: its stages name their paths; leave out --path"
-        ))),
     }
 }

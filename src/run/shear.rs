@@ -58,6 +58,27 @@ pub fn shear_config(
     Ok(cfg)
 }
 
+/// The stress path of a shear of `cfg` (the CLI's and the Python package's): the one given, or
+/// with a `[program]` its first loading stage's; exactly one of the two (bad input naming the
+/// argument `arg`, `--path` or `path`, otherwise).
+pub fn shear_path(
+    cfg: &Config,
+    given: Option<records::StressPath>,
+    arg: &str,
+) -> Result<records::StressPath> {
+    let bad = |msg: String| crate::error::tag(anyhow::anyhow!("{msg}"), Class::BadInput);
+    match (cfg.program.is_some(), given) {
+        (false, Some(p)) => Ok(p),
+        (false, None) => Err(bad(format!(
+            "{arg} is required (ctc, psc, …), unless the config has a [program]"
+        ))),
+        (true, None) => Ok(protocol::program::first_loading(cfg, records::StressPath::Ctc)?.0),
+        (true, Some(p)) => Err(bad(format!(
+            "{arg} {p} with a config of a [program]: its stages name their paths; leave out {arg}"
+        ))),
+    }
+}
+
 /// One shear run for `shear_runs_to`: its config, sample, path and run directory.
 pub struct RunTarget<'a> {
     pub cfg: &'a Config,
