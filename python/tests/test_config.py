@@ -75,7 +75,7 @@ def test_a_bad_gpu_precision_is_the_clis_config_error(cli, tmp_path, monkeypatch
 
     monkeypatch.setenv("TRIAX_GPU_PRECISION", "bogus")
     with pytest.raises(triax.ConfigError) as e:
-        triax.shear(SAMPLE1000, path="ctc", out=tmp_path / "py", backend="cpu")
+        triax.shear(SAMPLE1000, path="ctc", out=tmp_path / "py", engine=triax.Engine("cpu"))
     r = cli("shear", "--sample", SAMPLE1000, "--path", "ctc", "--out", tmp_path / "cli",
             "--backend", "cpu", check=False)
     assert r.returncode == 2

@@ -163,7 +163,8 @@ def tick(run, phase, fraction, step, detail):
         print("ticking", file=sys.stderr, flush=True)
 triax._triax.progress_to(tick)
 e = triax.Experiment(triax.Sample.load(sys.argv[1]), triax.Config(sys.argv[2]), path="ctc",
-                     out=sys.argv[3], backend="cpu", threads=1, shear__max_axial_strain=0.0045)
+                     out=sys.argv[3], engine=triax.Engine("cpu", threads=1),
+                     shear__max_axial_strain=0.0045)
 try:
     e.advance()
 except triax.Interrupted:

@@ -92,7 +92,8 @@ RUN_AND_WAIT = """
 import sys, triax
 try:
     triax.shear(triax.Sample.load(sys.argv[1]), triax.Config(sys.argv[2]), path="ctc",
-                out=sys.argv[3], backend="cpu", threads=1, shear__max_axial_strain=0.02)
+                out=sys.argv[3], engine=triax.Engine("cpu", threads=1),
+                shear__max_axial_strain=0.02)
 except KeyboardInterrupt as e:
     print("KeyboardInterrupt", type(e).__name__, file=sys.stderr, flush=True)
     sys.exit(5 if isinstance(e, triax.Interrupted) else 1)
@@ -121,7 +122,7 @@ def test_an_unknown_override_is_a_config_error_before_any_output(tmp_path):
 
 def test_an_unknown_path_is_a_config_error(tmp_path):
     with pytest.raises(triax.ConfigError, match="stress path"):
-        triax.shear(SAMPLE1000, path="ctx", out=tmp_path / "x", backend="cpu")
+        triax.shear(SAMPLE1000, path="ctx", out=tmp_path / "x", engine=CPU1)
 
 
 #: A K0 compression to 0.1 %: a program, whose one stage names its path.
@@ -154,6 +155,8 @@ def test_the_engine_is_one_argument_or_its_old_keywords_not_both(tmp_path):
         triax.prepare(out=tmp_path / "p", bakend="cpu")
     assert not (tmp_path / "both").exists() and not (tmp_path / "p").exists()
     assert triax.Engine("cpu", threads="2").threads == 2
+    # The old keywords alone are still that engine (the examples pass engine= now).
+    assert triax._engine(None, {"backend": "cpu", "threads": 1}) == CPU1
 
 
 def test_prepare_writes_the_clis_sample_and_save_load_keeps_it(cli, tmp_path):

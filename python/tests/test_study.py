@@ -77,7 +77,8 @@ def test_read_study_of_a_directory_without_one_says_collect(tmp_path):
 def test_paper_runs_ctc_and_psc_from_a_sample_and_writes_the_report(tmp_path):
     out = tmp_path / "paper"
     p = triax.paper(
-        out=out, sample=SAMPLE1000, backend="cpu", threads=2, shear__max_axial_strain=0.003
+        out=out, sample=SAMPLE1000, engine=triax.Engine("cpu", threads=2),
+        shear__max_axial_strain=0.003
     )
     assert p.ctc.outcome == "ok" and p.psc.outcome == "ok"
     assert p.sample.N == 1000
@@ -96,4 +97,4 @@ def test_paper_runs_ctc_and_psc_from_a_sample_and_writes_the_report(tmp_path):
 
 def test_paper_with_a_missing_sample_is_a_config_error(tmp_path):
     with pytest.raises(triax.ConfigError, match="nowhere.bin"):
-        triax.paper(out=tmp_path / "p", sample=tmp_path / "nowhere.bin", backend="cpu")
+        triax.paper(out=tmp_path / "p", sample=tmp_path / "nowhere.bin", engine=CPU1)
