@@ -72,16 +72,45 @@ pub fn effective_config(cfg: &Config, sample: &sample::SampleFile) -> Result<Con
     } else {
         let (c, differ) = cfg.with_sample_of(&sample.config)?;
         if !differ.is_empty() {
-            log(&format!(
-                "note: the [{}] section of the config differs from the sample's; the run takes the sample's own (it made the sample)",
-                differ.join("] and [")
-            ));
+            log(&sections_note(cfg, &sample.config, &differ));
         }
         c
     };
     // A tiled or hand-made sample's count is its state's, whatever its embedded config says.
     c.sample.particles = sample.state.len();
     Ok(c)
+}
+
+/// The note of a shear whose config's `differ` sections (`sample`, `prepare`) are not its
+/// sample's: which keys, both values (a config file without a `[sample]` has the defaults: 8000
+/// spheres), and that the sample's own are taken.
+fn sections_note(cfg: &Config, sample: &Config, differ: &[&str]) -> String {
+    const NAMED: usize = 3;
+    let keys: Vec<String> = records::identity::differences_of(cfg, sample)
+        .into_iter()
+        .filter(|d| differ.iter().any(|s| d.key.starts_with(&format!("{s}."))))
+        .map(|d| {
+            // A key the TOML leaves out (a default of 0, none) reads as unset.
+            let v = |v: String| {
+                if v.starts_with('(') {
+                    "unset".into()
+                } else {
+                    v
+                }
+            };
+            format!("{} {} (the sample's {})", d.key, v(d.there), v(d.here))
+        })
+        .collect();
+    let more = match keys.len().saturating_sub(NAMED) {
+        0 => String::new(),
+        n => format!(" and {n} more"),
+    };
+    format!(
+        "note: the config's {}{more} differ from the sample's; the run takes the sample's own [{}] \
+         (they made the sample)",
+        keys.iter().take(NAMED).cloned().collect::<Vec<_>>().join(", "),
+        differ.join("] and [")
+    )
 }
 
 /// Say `cfg`'s warnings (`Config::warnings`), each line beginning with `who` ("" or "task 3: ").
@@ -102,6 +131,20 @@ pub fn log_pressure_warning(who: &str, cfg: &Config, sample_pressure: f64) {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_shears_note_names_the_keys_its_config_has_apart_from_the_samples() {
+        let mut sample = Config::default();
+        sample.sample.particles = 1000;
+        sample.prepare.friction = 0.01;
+        let note = sections_note(&Config::default(), &sample, &["sample", "prepare"]);
+        assert!(
+            note.contains("sample.particles 8000 (the sample's 1000)")
+                && note.contains("prepare.friction unset (the sample's 0.01)")
+                && note.contains("takes the sample's own [sample] and [prepare]"),
+            "{note}"
+        );
+    }
 
     #[test]
     fn neighbours_check_one_output_directory_at_once() {

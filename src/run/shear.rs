@@ -560,22 +560,23 @@ fn log_finished(s: &Summary) {
         pk.b,
         s.end.ratio,
         s.end.b,
-        servo_text(s.servo_mean_dev_pa, s.servo_max_dev_pa),
+        servo_text(s.servo_mean_dev_pa, s.servo_max_dev_pa, s.end.eps1),
         s.wall_seconds,
         s.particle_steps_per_second
     ));
 }
 
-/// The servo's mean and largest deviation for the finished line; a shear that ends before the
-/// servo is measured (from ε1 = `SERVO_MEASURED_FROM`) says so instead of printing NaN.
-fn servo_text(mean: f64, max: f64) -> String {
+/// The servo's mean and largest deviation for the finished line; where there is none it says why
+/// instead of printing NaN: the shear ended (at ε1 `eps1_end`) before the servo is measured (from
+/// ε1 = `SERVO_MEASURED_FROM`), or no axis held a stress (a K0 or constant-volume path).
+fn servo_text(mean: f64, max: f64, eps1_end: f64) -> String {
+    let from = 100.0 * protocol::SERVO_MEASURED_FROM;
     if mean.is_finite() && max.is_finite() {
         format!("servo mean/max dev {mean:.0}/{max:.0} Pa")
+    } else if eps1_end.abs() < protocol::SERVO_MEASURED_FROM {
+        format!("servo dev not measured (it is from ε1 = {from} %)")
     } else {
-        format!(
-            "servo dev not measured (it is from ε1 = {} %)",
-            100.0 * protocol::SERVO_MEASURED_FROM
-        )
+        format!("no servo dev (no axis held a stress from ε1 = {from} % on)")
     }
 }
 
@@ -583,8 +584,16 @@ fn servo_text(mean: f64, max: f64) -> String {
 mod tests {
     #[test]
     fn a_shear_too_short_for_the_servo_reading_says_so_not_nan() {
-        let text = super::servo_text(f64::NAN, f64::NAN);
+        let text = super::servo_text(f64::NAN, f64::NAN, 0.002);
         assert!(!text.contains("NaN") && text.contains("0.5 %"), "{text}");
-        assert_eq!(super::servo_text(12.4, 80.0), "servo mean/max dev 12/80 Pa");
+        assert_eq!(
+            super::servo_text(12.4, 80.0, 0.02),
+            "servo mean/max dev 12/80 Pa"
+        );
+        // A K0 compression to 2 % holds strains only: measured, and there was nothing to measure.
+        assert_eq!(
+            super::servo_text(f64::NAN, f64::NAN, 0.02),
+            "no servo dev (no axis held a stress from ε1 = 0.5 % on)"
+        );
     }
 }
