@@ -130,10 +130,15 @@ fn a_different_finished_run_is_replaced_only_when_asked() {
     assert!(err.contains("shear.confining_pressure"), "{err}");
     assert!(err.contains("--overwrite"), "{err}");
     assert_eq!(read(&out.join("series.csv")), series, "nothing overwritten");
-    // The same run again (no --resume) is that run redone, not another one.
+    // The same run again (no --resume) is that run redone, not another one, and says so.
     let (code, _, err) = triax(&shear("ctc", &out, &[]));
     assert_eq!(code, 0, "{err}");
     assert_eq!(read(&out.join("series.csv")), series);
+    assert!(
+        err.contains("holds this same run, finished: running it again")
+            && err.contains("--resume keeps it"),
+        "{err}"
+    );
     // Asked to, the new run replaces the old one.
     let (code, _, err) = triax(&shear("ctc", &out, &[other[0], other[1], "--overwrite"]));
     assert_eq!(code, 0, "{err}");

@@ -82,9 +82,13 @@ fn decide_sample(out: &Path, new: Identity, earlier: Earlier) -> Result<Option<I
             Decision::Continue(id) => Some(id),
             Decision::Fresh { replace } => {
                 if replace {
-                    if earlier.overwrite {
-                        log(&format!("prepare: replacing the sample {}", out.display()));
-                    }
+                    log(&match earlier.overwrite {
+                        true => format!("prepare: replacing the sample {}", out.display()),
+                        false => format!(
+                            "prepare: {} is this same sample: preparing it again (--resume keeps it)",
+                            out.display()
+                        ),
+                    });
                     let files = [
                         records::sidecar(out),
                         checkpoint::path_for(out),

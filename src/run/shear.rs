@@ -293,13 +293,19 @@ fn settle(t: &RunTarget, d: Decision, new: Identity, earlier: Earlier) -> Result
         },
         Decision::Fresh { replace } => {
             if replace {
-                if earlier.overwrite {
-                    log(&format!(
-                        "{}: replacing the run in {}",
-                        path.name(),
-                        out.display()
-                    ));
-                }
+                let name = path.name();
+                log(&match earlier.overwrite {
+                    true => format!("{name}: replacing the run in {}", out.display()),
+                    // Minutes to hours of work redone to the same bytes, said.
+                    false => format!(
+                        "{name}: {} holds this same run{}: running it again (--resume keeps it)",
+                        out.display(),
+                        match records::read_outcome(out) {
+                            Ok(Some(records::Outcome::Ok(_))) => ", finished",
+                            _ => "",
+                        }
+                    ),
+                });
                 records::clear_run(out)?;
             } else if earlier.resume == Resume::Required {
                 log(&format!(
