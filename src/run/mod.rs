@@ -90,15 +90,15 @@ fn sections_note(cfg: &Config, sample: &Config, differ: &[&str]) -> String {
         .into_iter()
         .filter(|d| differ.iter().any(|s| d.key.starts_with(&format!("{s}."))))
         .map(|d| {
-            // A key the TOML leaves out (a default of 0, none) reads as unset.
+            // A key the TOML leaves out (its default: 0, none) reads as the default.
             let v = |v: String| {
                 if v.starts_with('(') {
-                    "unset".into()
+                    "default".into()
                 } else {
                     v
                 }
             };
-            format!("{} {} (the sample's {})", d.key, v(d.there), v(d.here))
+            format!("{} {} (the config's {})", d.key, v(d.here), v(d.there))
         })
         .collect();
     let more = match keys.len().saturating_sub(NAMED) {
@@ -106,10 +106,9 @@ fn sections_note(cfg: &Config, sample: &Config, differ: &[&str]) -> String {
         n => format!(" and {n} more"),
     };
     format!(
-        "note: the config's {}{more} differ from the sample's; the run takes the sample's own [{}] \
-         (they made the sample)",
-        keys.iter().take(NAMED).cloned().collect::<Vec<_>>().join(", "),
-        differ.join("] and [")
+        "note: the run takes its sample's own [{}] (they made the sample), not the config's: {}{more}",
+        differ.join("] and ["),
+        keys.iter().take(NAMED).cloned().collect::<Vec<_>>().join(", ")
     )
 }
 
@@ -139,9 +138,11 @@ mod tests {
         sample.prepare.friction = 0.01;
         let note = sections_note(&Config::default(), &sample, &["sample", "prepare"]);
         assert!(
-            note.contains("sample.particles 8000 (the sample's 1000)")
-                && note.contains("prepare.friction unset (the sample's 0.01)")
-                && note.contains("takes the sample's own [sample] and [prepare]"),
+            note.starts_with(
+                "note: the run takes its sample's own [sample] and [prepare] (they made the \
+                 sample), not the config's: "
+            ) && note.contains("sample.particles 1000 (the config's 8000)")
+                && note.contains("prepare.friction 0.01 (the config's default)"),
             "{note}"
         );
     }
