@@ -92,7 +92,8 @@ RUN_AND_WAIT = """
 import sys, triax
 try:
     triax.shear(triax.Sample.load(sys.argv[1]), triax.Config(sys.argv[2]), path="ctc",
-                out=sys.argv[3], backend="cpu", threads=1, shear__max_axial_strain=0.02)
+                out=sys.argv[3], engine=triax.Engine("cpu", threads=1),
+                shear__max_axial_strain=0.02)
 except KeyboardInterrupt as e:
     print("KeyboardInterrupt", type(e).__name__, file=sys.stderr, flush=True)
     sys.exit(5 if isinstance(e, triax.Interrupted) else 1)
@@ -121,7 +122,28 @@ def test_an_unknown_override_is_a_config_error_before_any_output(tmp_path):
 
 def test_an_unknown_path_is_a_config_error(tmp_path):
     with pytest.raises(triax.ConfigError, match="stress path"):
-        triax.shear(SAMPLE1000, path="ctx", out=tmp_path / "x", backend="cpu")
+        triax.shear(SAMPLE1000, path="ctx", out=tmp_path / "x", engine=CPU1)
+
+
+#: A K0 compression to 0.1 %: a program, whose one stage names its path.
+K0_PROGRAM = '[shear]\noutput_interval = 0.0002\n\n[program]\nbuiltin = "k0"\nstrain = 0.001\n'
+
+
+def test_a_program_shears_without_a_path_as_the_cli_does(cli, tmp_path):
+    cfg = tmp_path / "k0.toml"
+    cfg.write_text(K0_PROGRAM)
+    run = triax.shear(SAMPLE1000, triax.Config(cfg), out=tmp_path / "py", engine=CPU1)
+    assert run.outcome == "ok"
+    cli("shear", "--config", cfg, "--sample", SAMPLE1000, "--out", tmp_path / "cli",
+        "--backend", "cpu", "--threads", "1")
+    for f in ("series.csv", "identity.json"):
+        assert (tmp_path / "py" / f).read_bytes() == (tmp_path / "cli" / f).read_bytes(), f
+    # Both, or neither: the CLI's refusals, naming the argument.
+    with pytest.raises(triax.ConfigError, match="its stages name their paths; leave out path"):
+        triax.shear(SAMPLE1000, triax.Config(cfg), path="ctc", out=tmp_path / "both", engine=CPU1)
+    with pytest.raises(triax.ConfigError, match="path is required .* unless the config has a"):
+        triax.shear(SAMPLE1000, triax.Config(PAPER), out=tmp_path / "neither", engine=CPU1)
+    assert not (tmp_path / "both").exists() and not (tmp_path / "neither").exists()
 
 
 def test_the_engine_is_one_argument_or_its_old_keywords_not_both(tmp_path):
@@ -133,6 +155,8 @@ def test_the_engine_is_one_argument_or_its_old_keywords_not_both(tmp_path):
         triax.prepare(out=tmp_path / "p", bakend="cpu")
     assert not (tmp_path / "both").exists() and not (tmp_path / "p").exists()
     assert triax.Engine("cpu", threads="2").threads == 2
+    # The old keywords alone are still that engine (the examples pass engine= now).
+    assert triax._engine(None, {"backend": "cpu", "threads": 1}) == CPU1
 
 
 def test_prepare_writes_the_clis_sample_and_save_load_keeps_it(cli, tmp_path):

@@ -19,7 +19,8 @@ pub use crate::console::log;
 pub use paper::{paper, paper_sample, shear_both, Paper, PaperSample, PAPER_SAMPLE};
 pub use prepare::prepare_to;
 pub use shear::{
-    shear_checkpoint, shear_config, shear_driven_to, shear_runs_to, RunTarget, ShearConfig, VtkArgs,
+    shear_checkpoint, shear_config, shear_driven_to, shear_path, shear_runs_to, RunTarget,
+    ShearConfig, VtkArgs,
 };
 
 /// Create an output directory and check it can be written, before any work is done: an unwritable
@@ -71,16 +72,44 @@ pub fn effective_config(cfg: &Config, sample: &sample::SampleFile) -> Result<Con
     } else {
         let (c, differ) = cfg.with_sample_of(&sample.config)?;
         if !differ.is_empty() {
-            log(&format!(
-                "note: the [{}] section of the config differs from the sample's; the run takes the sample's own (it made the sample)",
-                differ.join("] and [")
-            ));
+            log(&sections_note(cfg, &sample.config, &differ));
         }
         c
     };
     // A tiled or hand-made sample's count is its state's, whatever its embedded config says.
     c.sample.particles = sample.state.len();
     Ok(c)
+}
+
+/// The note of a shear whose config's `differ` sections (`sample`, `prepare`) are not its
+/// sample's: which keys, both values (a config file without a `[sample]` has the defaults: 8000
+/// spheres), and that the sample's own are taken.
+fn sections_note(cfg: &Config, sample: &Config, differ: &[&str]) -> String {
+    const NAMED: usize = 3;
+    let keys: Vec<String> = records::identity::differences_of(cfg, sample)
+        .into_iter()
+        .filter(|d| differ.iter().any(|s| d.key.starts_with(&format!("{s}."))))
+        .map(|d| {
+            // A key the TOML leaves out (its default: 0, none) reads as the default.
+            let v = |v: String| {
+                if v.starts_with('(') {
+                    "default".into()
+                } else {
+                    v
+                }
+            };
+            format!("{} {} (the config's {})", d.key, v(d.here), v(d.there))
+        })
+        .collect();
+    let more = match keys.len().saturating_sub(NAMED) {
+        0 => String::new(),
+        n => format!(" and {n} more"),
+    };
+    format!(
+        "note: the run takes its sample's own [{}] (they made the sample), not the config's: {}{more}",
+        differ.join("] and ["),
+        keys.iter().take(NAMED).cloned().collect::<Vec<_>>().join(", ")
+    )
 }
 
 /// Say `cfg`'s warnings (`Config::warnings`), each line beginning with `who` ("" or "task 3: ").
@@ -101,6 +130,22 @@ pub fn log_pressure_warning(who: &str, cfg: &Config, sample_pressure: f64) {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_shears_note_names_the_keys_its_config_has_apart_from_the_samples() {
+        let mut sample = Config::default();
+        sample.sample.particles = 1000;
+        sample.prepare.friction = 0.01;
+        let note = sections_note(&Config::default(), &sample, &["sample", "prepare"]);
+        assert!(
+            note.starts_with(
+                "note: the run takes its sample's own [sample] and [prepare] (they made the \
+                 sample), not the config's: "
+            ) && note.contains("sample.particles 1000 (the config's 8000)")
+                && note.contains("prepare.friction 0.01 (the config's default)"),
+            "{note}"
+        );
+    }
 
     #[test]
     fn neighbours_check_one_output_directory_at_once() {

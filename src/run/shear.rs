@@ -58,6 +58,27 @@ pub fn shear_config(
     Ok(cfg)
 }
 
+/// The stress path of a shear of `cfg` (the CLI's and the Python package's): the one given, or
+/// with a `[program]` its first loading stage's; exactly one of the two (bad input naming the
+/// argument `arg`, `--path` or `path`, otherwise).
+pub fn shear_path(
+    cfg: &Config,
+    given: Option<records::StressPath>,
+    arg: &str,
+) -> Result<records::StressPath> {
+    let bad = |msg: String| crate::error::tag(anyhow::anyhow!("{msg}"), Class::BadInput);
+    match (cfg.program.is_some(), given) {
+        (false, Some(p)) => Ok(p),
+        (false, None) => Err(bad(format!(
+            "{arg} is required (ctc, psc, …), unless the config has a [program]"
+        ))),
+        (true, None) => Ok(protocol::program::first_loading(cfg, records::StressPath::Ctc)?.0),
+        (true, Some(p)) => Err(bad(format!(
+            "{arg} {p} with a config of a [program]: its stages name their paths; leave out {arg}"
+        ))),
+    }
+}
+
 /// One shear run for `shear_runs_to`: its config, sample, path and run directory.
 pub struct RunTarget<'a> {
     pub cfg: &'a Config,
@@ -272,13 +293,19 @@ fn settle(t: &RunTarget, d: Decision, new: Identity, earlier: Earlier) -> Result
         },
         Decision::Fresh { replace } => {
             if replace {
-                if earlier.overwrite {
-                    log(&format!(
-                        "{}: replacing the run in {}",
-                        path.name(),
-                        out.display()
-                    ));
-                }
+                let name = path.name();
+                log(&match earlier.overwrite {
+                    true => format!("{name}: replacing the run in {}", out.display()),
+                    // Minutes to hours of work redone to the same bytes, said.
+                    false => format!(
+                        "{name}: {} holds this same run{}: running it again (--resume keeps it)",
+                        out.display(),
+                        match records::read_outcome(out) {
+                            Ok(Some(records::Outcome::Ok(_))) => ", finished",
+                            _ => "",
+                        }
+                    ),
+                });
                 records::clear_run(out)?;
             } else if earlier.resume == Resume::Required {
                 log(&format!(
@@ -539,22 +566,23 @@ fn log_finished(s: &Summary) {
         pk.b,
         s.end.ratio,
         s.end.b,
-        servo_text(s.servo_mean_dev_pa, s.servo_max_dev_pa),
+        servo_text(s.servo_mean_dev_pa, s.servo_max_dev_pa, s.end.eps1),
         s.wall_seconds,
         s.particle_steps_per_second
     ));
 }
 
-/// The servo's mean and largest deviation for the finished line; a shear that ends before the
-/// servo is measured (from ε1 = `SERVO_MEASURED_FROM`) says so instead of printing NaN.
-fn servo_text(mean: f64, max: f64) -> String {
+/// The servo's mean and largest deviation for the finished line; where there is none it says why
+/// instead of printing NaN: the shear ended (at ε1 `eps1_end`) before the servo is measured (from
+/// ε1 = `SERVO_MEASURED_FROM`), or no axis held a stress (a K0 or constant-volume path).
+fn servo_text(mean: f64, max: f64, eps1_end: f64) -> String {
+    let from = 100.0 * protocol::SERVO_MEASURED_FROM;
     if mean.is_finite() && max.is_finite() {
         format!("servo mean/max dev {mean:.0}/{max:.0} Pa")
+    } else if eps1_end.abs() < protocol::SERVO_MEASURED_FROM {
+        format!("servo dev not measured (it is from ε1 = {from} %)")
     } else {
-        format!(
-            "servo dev not measured (it is from ε1 = {} %)",
-            100.0 * protocol::SERVO_MEASURED_FROM
-        )
+        format!("no servo dev (no axis held a stress from ε1 = {from} % on)")
     }
 }
 
@@ -562,8 +590,16 @@ fn servo_text(mean: f64, max: f64) -> String {
 mod tests {
     #[test]
     fn a_shear_too_short_for_the_servo_reading_says_so_not_nan() {
-        let text = super::servo_text(f64::NAN, f64::NAN);
+        let text = super::servo_text(f64::NAN, f64::NAN, 0.002);
         assert!(!text.contains("NaN") && text.contains("0.5 %"), "{text}");
-        assert_eq!(super::servo_text(12.4, 80.0), "servo mean/max dev 12/80 Pa");
+        assert_eq!(
+            super::servo_text(12.4, 80.0, 0.02),
+            "servo mean/max dev 12/80 Pa"
+        );
+        // A K0 compression to 2 % holds strains only: measured, and there was nothing to measure.
+        assert_eq!(
+            super::servo_text(f64::NAN, f64::NAN, 0.02),
+            "no servo dev (no axis held a stress from ε1 = 0.5 % on)"
+        );
     }
 }

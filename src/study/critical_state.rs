@@ -7,8 +7,8 @@
 //! constant-volume run ends against that line, and draws e–log p and q–p:
 //! critical_state.md/.json, critical_state_e_logp.png and critical_state_q_p.png.
 
-use super::collect::partial_head;
 use super::collect::StudyRow;
+use super::collect::{partial_head, titled};
 use super::files::task_dir;
 use super::plan::{config_of, Plan};
 use crate::measure::Invariants;
@@ -317,7 +317,7 @@ pub fn write(dir: &Path, plan: &Plan, rows: &[StudyRow], note: Option<&str>) -> 
         &dir.join("critical_state.md"),
         (partial_head(note) + &markdown(&cs)).as_bytes(),
     )?;
-    figures(dir, plan, rows, &cs)?;
+    figures(dir, plan, rows, &cs, note)?;
     Ok(true)
 }
 
@@ -429,8 +429,14 @@ fn cv_markdown(ends: &[CvEnd]) -> String {
 
 /// critical_state_e_logp.png (e against p on a log axis: each drained run's path, its critical
 /// state, the line) and critical_state_q_p.png (q against p: the drained and constant-volume
-/// paths, the critical states, q = M p).
-fn figures(dir: &Path, plan: &Plan, rows: &[StudyRow], cs: &CriticalState) -> Result<()> {
+/// paths, the critical states, q = M p); titled with `note` where there is one.
+fn figures(
+    dir: &Path,
+    plan: &Plan,
+    rows: &[StudyRow],
+    cs: &CriticalState,
+    note: Option<&str>,
+) -> Result<()> {
     let path_of = |rows: &[Row], f: fn(&Invariants, &Row) -> (f64, f64)| -> Vec<(f64, f64)> {
         rows.iter()
             .filter(|r| r.eps1 > 0.0)
@@ -456,7 +462,7 @@ fn figures(dir: &Path, plan: &Plan, rows: &[StudyRow], cs: &CriticalState) -> Re
     crate::report::write_xy(
         dir,
         "critical_state_e_logp",
-        "e against p: drained CTC and the critical state line",
+        &titled("e against p: drained CTC and the critical state line", note),
         &Axis::log("mean stress p (kPa)"),
         &Axis::linear("void ratio e (–)"),
         e_p,
@@ -464,7 +470,10 @@ fn figures(dir: &Path, plan: &Plan, rows: &[StudyRow], cs: &CriticalState) -> Re
     crate::report::write_xy(
         dir,
         "critical_state_q_p",
-        "q against p: drained CTC, constant volume (CV), q = M p",
+        &titled(
+            "q against p: drained CTC, constant volume (CV), q = M p",
+            note,
+        ),
         // Constant-volume paths span decades: dense ones dilate to MPa, loose ones towards zero.
         &Axis::log("mean stress p (kPa)"),
         &Axis::log("deviator stress q (kPa)"),
