@@ -10,9 +10,12 @@ fn kick(v: vec3<f32>, f: vec3<f32>, a: f32, b: f32) -> vec3<f32> {
 }
 
 var<workgroup> fsum: array<vec3<f32>, WG>;
-// Per-thread |displacement since the build|², |v|², |Δv|² for the list rule, maxed over the
-// workgroup so that one invocation per workgroup does the global atomics.
-var<workgroup> wmax: array<vec3<f32>, WG>;
+// |displacement since the build|², |v|², |Δv|² for the list rule as f32 bits, maxed over the
+// workgroup so that one invocation per workgroup does the global atomics. A max of
+// non-negative floats is their bits' integer max in any order, so each invocation adds its own
+// with an atomic and one barrier ends it (a tree took six: on a CPU driver each barrier switches
+// every invocation of the workgroup).
+var<workgroup> wmax: array<atomic<u32>, 3>;
 
 // Tree sum of `fsum` over the workgroup (fixed order); every invocation gets the total.
 fn workgroup_total(lid: u32) -> vec3<f32> {
@@ -204,20 +207,17 @@ fn integrate(
     if i < P.n {
         moved = move_particle(i, fs);
     }
-    wmax[lid] = moved.mx;
+    // (Workgroup memory starts zeroed: 0 is the bits of +0.)
+    atomicMax(&wmax[0], bitcast<u32>(moved.mx.x));
+    atomicMax(&wmax[1], bitcast<u32>(moved.mx.y));
+    atomicMax(&wmax[2], bitcast<u32>(moved.mx.z));
     workgroupBarrier();
-    for (var s = WG / 2u; s > 0u; s >>= 1u) {
-        if lid < s {
-            wmax[lid] = max(wmax[lid], wmax[lid + s]);
-        }
-        workgroupBarrier();
-    }
     // The padding of the grid's last row (group ≥ wg_n) owns no particle and writes nothing.
     let real = group < P.wg_n;
     if lid == 0u && real {
-        atomicMax(&ST[sy].maxd2, bitcast<u32>(wmax[0].x));
-        atomicMax(&ST[sy].vmax2, bitcast<u32>(wmax[0].y));
-        atomicMax(&ST[sy].dvmax2, bitcast<u32>(wmax[0].z));
+        atomicMax(&ST[sy].maxd2, atomicLoad(&wmax[0]));
+        atomicMax(&ST[sy].vmax2, atomicLoad(&wmax[1]));
+        atomicMax(&ST[sy].dvmax2, atomicLoad(&wmax[2]));
     }
     if P.fire != 0u {
         fsum[lid] = moved.part;
