@@ -27,25 +27,17 @@ fn geom(i: u32, j: u32) -> Geom {
     let bi = body[bn + i];
     let bj = body[bn + j];
     var g: Geom;
+    g.d2 = vec2<f32>(0.0, 0.0);
     for (var k = 0u; k < 3u; k++) {
         let f = fixed_diff(bi, bj, k);
         // hi = a·2^16 + b with both halves exact in f32, so the sum is exact as a double-float.
         let a = f.hi >> 16u;
         let b = bitcast<u32>(f.hi) & 0xffffu;
-        // |a·2^16| ≥ b unless a = 0, where the sum is b: Dekker's quick_two_sum is exact here
-        // and gives two_sum's bits (zero errors included: +0 from both), in half the operations.
-        var d = quick_two_sum(f32(a) * 65536.0, f32(b));
+        var d = two_sum(f32(a) * 65536.0, f32(b));
         d = df_add(d, vec2<f32>(f32(f.lo) * 2.3283064365386963e-10, 0.0));
         let lk = vec2<f32>(cell_hi[k], cell_lo[k]) * 2.3283064365386963e-10;
         let x = df_mul(d, lk);
-        let sq = df_mul(x, x);
-        // The first square is the sum so far: df_add((0, 0), sq) would return sq bit for bit (a
-        // df_mul result is normalised, its parts never −0), so it is skipped.
-        if k == 0u {
-            g.d2 = sq;
-        } else {
-            g.d2 = df_add(g.d2, sq);
-        }
+        g.d2 = df_add(g.d2, df_mul(x, x));
         g.x[k] = x.x + x.y;
         g.ds[k] = (d.x + d.y) * 2.3283064365386963e-10;
     }
