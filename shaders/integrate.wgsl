@@ -13,7 +13,7 @@ var<workgroup> fsum: array<vec3<f32>, WG>;
 // |displacement since the build|², |v|², |Δv|² for the list rule as f32 bits, maxed over the
 // workgroup so that one invocation per workgroup does the global atomics. A max of
 // non-negative floats is their bits' integer max in any order, so each invocation adds its own
-// with an atomic and one barrier ends it (a tree took six: on a CPU driver each barrier switches
+// with an atomic and one barrier ends it (a tree took seven: on a CPU driver each barrier switches
 // every invocation of the workgroup).
 var<workgroup> wmax: array<atomic<u32>, 3>;
 
