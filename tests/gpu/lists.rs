@@ -212,3 +212,48 @@ fn gpu_lists_a_cluster_in_a_box_of_more_cells_than_one_scan_block_sums() {
     let key = |st: State| st.contacts.iter().map(|c| (c.i, c.j)).collect::<Vec<_>>();
     assert_eq!(key(g.state().unwrap()), key(cpu.state().unwrap()));
 }
+
+#[test]
+fn gpu_list_rule_sees_the_fastest_sphere_wherever_it_sits_in_its_workgroup() {
+    // 216 spheres at rest, 0.2 mm apart (more than the skin: their pairs are not listed), but one,
+    // in the middle of the third integrate workgroup (lid 22), shot at its neighbour at 5 m/s: the
+    // list rule must see its speed and displacement (integrate's per-workgroup maxima), rebuild
+    // in time and catch the collision, as the CPU engine does. A maximum that missed any
+    // invocation but the workgroup's first would leave the list stale and let the sphere through.
+    let mut s = lattice(6, 4.0e-3, (1.9e-3, 1.9e-3), 0.0, 1);
+    let (shot, hit) = (150, 186);
+    assert_eq!(s.pos[hit][1], s.pos[shot][1]);
+    s.vel[shot] = [5.0, 0.0, 0.0];
+    let phys = physics(0.5);
+    let Some(mut g) = gpu(&s, phys) else { return };
+    let mut cpu = CpuEngine::new(&s, phys, 1).unwrap();
+    g.advance(200, [0.0; 3]).unwrap();
+    cpu.advance(200, [0.0; 3]).unwrap();
+    let (gs, cs) = (g.state().unwrap(), cpu.state().unwrap());
+    println!(
+        "vx of the two: CPU {:?}, GPU {:?}",
+        [cs.vel[shot][0], cs.vel[hit][0]],
+        [gs.vel[shot][0], gs.vel[hit][0]]
+    );
+    assert!(
+        cs.vel[hit][0] > 0.3,
+        "the scenario must collide on the CPU: {:?}",
+        cs.vel[hit]
+    );
+    let l = s.cell.length[0];
+    for i in [shot, hit] {
+        for k in 0..3 {
+            let d = (gs.pos[i][k] - cs.pos[i][k]).abs() * l;
+            let d = d.min(l - d);
+            // f32 velocities over 200 steps of 5 µm: far under the 0.2 mm a missed collision makes.
+            assert!(d < 1.0e-7, "sphere {i} axis {k}: {d:e} m from the CPU's");
+        }
+        let dv = (gs.vel[i][0] - cs.vel[i][0]).abs();
+        assert!(
+            dv < 1.0e-3 * 5.0,
+            "sphere {i}: vx {} against the CPU's {}",
+            gs.vel[i][0],
+            cs.vel[i][0]
+        );
+    }
+}
