@@ -167,6 +167,16 @@ fn triax_code(args: &[&str]) -> (i32, String) {
 }
 
 #[test]
+fn a_dry_run_prints_each_job_as_the_runner_starts_it() {
+    // Copied from the dry run, a job runs on the runner's engine and threads, not its own.
+    let (_d, file, out) = study_dir("dry", "name = \"dry\"\n[grid]\npath = [\"ctc\"]\n");
+    let flags = ["--backend", "cpu", "--threads", "1", "--dry-run"];
+    let (_, stdout, _) = run_study(&file, &out, &flags);
+    let task = format!("triax study task {out} 0 --threads 1 --backend cpu --gpu-precision ");
+    assert!(stdout.lines().any(|l| l.starts_with(&task)), "{stdout}");
+}
+
+#[test]
 fn an_unknown_path_or_backend_is_refused_with_the_choices() {
     let choices = [
         ("path", "choices: ctc, psc"),

@@ -330,6 +330,15 @@ impl Local {
         Ok((started, stuck))
     }
 
+    /// The arguments a child running `job` of the study in `dir` gets: the job's, the threads
+    /// and the engine this runner decided (`extra`).
+    pub fn args(&self, dir: &Path, job: &Job) -> Vec<String> {
+        let mut a = job.args(dir);
+        a.extend(["--threads".to_string(), self.threads.to_string()]);
+        a.extend(self.extra.iter().cloned());
+        a
+    }
+
     /// Start `job` as a child of `exe` in a process group of its own (a Ctrl-C to the runner's
     /// group reaches the job once, through the runner), its output to its log in `logs`.
     fn start(&self, exe: &Path, dir: &Path, job: &Job, logs: &Path) -> Result<Running> {
@@ -341,9 +350,7 @@ impl Local {
             .open(logs.join(job.log_name()))?;
         let log_from = log.metadata()?.len();
         let mut cmd = Command::new(exe);
-        cmd.args(job.args(dir))
-            .args(["--threads", &self.threads.to_string()])
-            .args(&self.extra)
+        cmd.args(self.args(dir, job))
             .env(crate::stop::RUNNER_ENV, std::process::id().to_string())
             .process_group(0)
             .stdin(Stdio::null())

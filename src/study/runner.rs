@@ -174,7 +174,7 @@ impl Begun {
                 self.tasks.clone()
             };
             for j in self.preps.iter().chain(&tasks) {
-                println!("triax {}", j.args(out).join(" "));
+                println!("triax {}", local.args(out, j).join(" "));
             }
             return Ok(());
         }
