@@ -109,6 +109,19 @@ pub fn refuse_study_dir(dir: &Path, what: &str) -> Result<()> {
     Ok(())
 }
 
+/// `: KEY = A there, B here; …`, the keys in which the base config `old` (a study directory's
+/// base.toml) is not `new` (nothing where either does not read as a config).
+fn base_differences(old: &[u8], new: &str) -> String {
+    let read = |text: &str| crate::config::Config::from_toml(text, &[]).ok();
+    let (Some(there), Some(here)) = (read(&String::from_utf8_lossy(old)), read(new)) else {
+        return String::new();
+    };
+    match records::identity::differences_of(&there, &here) {
+        d if d.is_empty() => String::new(),
+        d => format!(": {}", records::identity::describe(&d)),
+    }
+}
+
 /// Write the plan into `dir` (study.toml, base.toml, preps.csv, tasks.csv). A directory that
 /// holds another study's plan is refused, so a re-run never mixes two studies' tasks; a plan that
 /// extends the one there (the same base, its preparations and tasks followed by new ones: entries
@@ -139,8 +152,12 @@ pub fn write_plan(dir: &Path, study_text: &str, plan: &Plan) -> Result<()> {
         if let Ok(old) = std::fs::read(dir.join(name)) {
             let extends = *name != "base.toml" && old.ends_with(b"\n") && bytes.starts_with(&old);
             if old != *bytes && !extends {
+                let keys = match *name {
+                    "base.toml" => base_differences(&old, &plan.base),
+                    _ => String::new(),
+                };
                 return Err(anyhow!(
-                    "{} holds another study (its {name} differs); use another --out or remove it",
+                    "{} holds another study (its {name} differs{keys}); use another --out or remove it",
                     dir.display()
                 ))
                 .class(Class::BadInput);
@@ -427,6 +444,17 @@ mod tests {
         let other = study("[grid]\n\"sample.seed\" = [7]\n");
         let e = write_plan(&w.dir, "", &other).unwrap_err();
         assert_eq!(crate::error::class_of(&e), Class::BadInput);
+        // Another base config (another --set) is named by its keys.
+        let mut strained = w.plan.clone();
+        strained.base =
+            crate::config::Config::from_toml(&w.plan.base, &["shear.max_axial_strain=0.05".into()])
+                .unwrap()
+                .to_toml();
+        let e = format!("{:#}", write_plan(&w.dir, "", &strained).unwrap_err());
+        assert!(
+            e.contains("its base.toml differs: shear.max_axial_strain = 0.1 there, 0.05 here"),
+            "{e}"
+        );
     }
 
     #[test]
