@@ -135,8 +135,7 @@ fn a_different_finished_run_is_replaced_only_when_asked() {
     assert_eq!(code, 0, "{err}");
     assert_eq!(read(&out.join("series.csv")), series);
     assert!(
-        err.contains("holds this same run, finished: running it again")
-            && err.contains("--resume keeps it"),
+        err.contains("holds this same run, finished (--resume keeps it): running it again"),
         "{err}"
     );
     // Asked to, the new run replaces the old one.

@@ -298,10 +298,11 @@ fn settle(t: &RunTarget, d: Decision, new: Identity, earlier: Earlier) -> Result
                     true => format!("{name}: replacing the run in {}", out.display()),
                     // Minutes to hours of work redone to the same bytes, said.
                     false => format!(
-                        "{name}: {} holds this same run{}: running it again (--resume keeps it)",
+                        "{name}: {} holds this same run{}: running it again",
                         out.display(),
                         match records::read_outcome(out) {
-                            Ok(Some(records::Outcome::Ok(_))) => ", finished",
+                            Ok(Some(records::Outcome::Ok(_))) => ", finished (--resume keeps it)",
+                            _ if shear_checkpoint(out).exists() => " (--resume continues it)",
                             _ => "",
                         }
                     ),
