@@ -40,7 +40,8 @@ pub struct StudyArgs {
 
 #[derive(Subcommand)]
 pub enum StudyAction {
-    /// Merge every task's summary.json into DIR/study.csv and draw the study's figure.
+    /// Merge every task's summary.json into DIR/study.csv and, once every task has ended, write the
+    /// study's readings (their tables and figures).
     #[command(after_help = "Example:\n  triax study collect out/envelope")]
     Collect {
         dir: PathBuf,
