@@ -40,10 +40,13 @@ impl CpuEngine {
 }
 
 /// The force pass in chunks: chunk c evaluates blocks `blocks[c]..blocks[c + 1]`
-/// (`CpuEngine::force_chunks`).
+/// (`CpuEngine::force_chunks`), or in runs of blocks (`run_blocks`).
 pub(super) struct ForceChunks<'a> {
     pairs: &'a [[u32; 2]],
     blocks: &'a [u32],
+    /// Where block 0's outputs go in `outs` (and `moments`), in blocks: 0 for the list's pairs,
+    /// past them for a segment's copies (`segments.rs`).
+    out_block: usize,
     springs: Shards<'a, SpringBlock>,
     /// Rolling springs, as `springs`; empty without rolling resistance.
     rolls: Shards<'a, RollBlock>,
@@ -62,6 +65,7 @@ impl<'a> ForceChunks<'a> {
         ForceChunks {
             pairs,
             blocks,
+            out_block: 0,
             springs: Shards::new(springs),
             rolls: Shards::new(rolls),
             ctx,
@@ -82,22 +86,40 @@ impl<'a> ForceChunks<'a> {
         c: usize,
     ) {
         let (from, to) = (self.blocks[c] as usize, self.blocks[c + 1] as usize);
+        self.run_blocks(bodies.all(), outs, moments, from..to);
+    }
+
+    /// The pairs with the outputs at `out_block` (`segments.rs`).
+    pub(super) fn with_outputs_at(self, out_block: usize) -> Self {
+        ForceChunks { out_block, ..self }
+    }
+
+    /// Blocks `blocks`: their springs and outputs (as `run`), reading `bodies`.
+    ///
+    /// # Safety
+    /// No other run touches these blocks' springs, outputs or moments while this one runs.
+    pub(super) unsafe fn run_blocks(
+        &self,
+        bodies: &[Body],
+        outs: &Shards<PairOut>,
+        moments: &Shards<[f64; 4]>,
+        blocks: std::ops::Range<usize>,
+    ) {
+        let (from, to) = (blocks.start, blocks.end);
         let pair = |block: usize| (block * LANES).min(self.pairs.len());
-        let ctx = ForceContext {
-            bodies: bodies.all(),
-            ..self.ctx
-        };
+        let ctx = ForceContext { bodies, ..self.ctx };
+        let at = |block: usize| (self.out_block + block) * LANES;
         let rolls = match ctx.law.rolling {
             Some(_) => Rolls {
                 springs: self.rolls.part(from..to),
-                moments: moments.part(from * LANES..to * LANES),
+                moments: moments.part(at(from)..at(to)),
             },
             None => Rolls::default(),
         };
         ctx.run(
             &self.pairs[pair(from)..pair(to)],
             self.springs.part(from..to),
-            outs.part(from * LANES..to * LANES),
+            outs.part(at(from)..at(to)),
             rolls,
         );
     }

@@ -229,13 +229,24 @@ impl CpuEngine {
     fn rebuild_from(&mut self, old: &(impl Carried + ?Sized)) {
         self.list_pairs();
         self.carry_history(old);
+        self.adjacency();
+        let rolling = self.law.rolling.is_some();
+        let (segments, out_blocks) = super::segments::Segments::build(
+            self.threads,
+            &self.own_start,
+            self.springs.len(),
+            &self.adj_start,
+            &mut self.adj,
+            &self.pairs,
+            rolling,
+        );
+        self.segments = segments;
+        self.segments.seed(&self.springs, &self.rolls);
         // Every output is written by the force pass before anything reads it.
-        self.outs
-            .resize(self.springs.len() * LANES, Default::default());
-        if self.law.rolling.is_some() {
+        self.outs.resize(out_blocks * LANES, Default::default());
+        if rolling {
             self.moments.resize(self.outs.len(), [0.0; 4]);
         }
-        self.adjacency();
         self.chunk_blocks();
         self.max_disp2 = 0.0;
         self.build_length = self.cell.length;

@@ -12,6 +12,7 @@ mod force;
 mod lanes;
 mod list;
 mod particle;
+mod segments;
 mod sums;
 mod team;
 
@@ -151,6 +152,9 @@ pub struct CpuEngine {
     /// Translational and rotational kick coefficients per particle.
     kicks: Vec<[Kick; 2]>,
     bodies: Vec<Body>,
+    /// The buffer a step writes the bodies' next state into (`segments.rs`), swapped with
+    /// `bodies` after it.
+    next: Vec<Body>,
     motion: Vec<Motion>,
     net: Vec<Net>,
     /// Neighbour pairs (i < j), sorted by (i, j).
@@ -178,6 +182,9 @@ pub struct CpuEngine {
     /// (the LAMMPS deck's 52 %; three quarters were its particles in random order), and the other thread took over
     /// its last chunks every step, their springs moving from core to core.
     force_chunks: Vec<u32>,
+    /// Each thread's particles and pair blocks for the step's pass, with its copies of the pairs
+    /// it shares with another segment (`segments.rs`).
+    segments: segments::Segments,
     /// The outer list the rebuilds take their pairs from (list.rs).
     outer: list::Outer,
     /// Cell lengths at the last build, for the affine part of the rebuild criterion.
@@ -224,7 +231,7 @@ impl CpuEngine {
         };
         let team = team::Team::new(threads)?;
         let n = state.len();
-        let bodies = (0..n)
+        let bodies: Vec<Body> = (0..n)
             .map(|i| Body {
                 s: state.pos[i],
                 v: state.vel[i],
@@ -250,6 +257,7 @@ impl CpuEngine {
                     ]
                 })
                 .collect(),
+            next: bodies.clone(),
             bodies,
             motion: vec![Motion::default(); n],
             net: vec![Net::default(); n],
@@ -262,6 +270,7 @@ impl CpuEngine {
             adj_start: Vec::new(),
             adj: Vec::new(),
             force_chunks: Vec::new(),
+            segments: Default::default(),
             outer: list::Outer::new(phys.skin, state.max_radius()),
             build_length: state.cell.length,
             max_radius: state.max_radius(),
@@ -287,6 +296,7 @@ impl CpuEngine {
         // as they are: the sums of a fresh engine then describe its state (the first series row and
         // the first servo update need the real stresses).
         e.force_pass([0.0; 3], 0.0);
+        e.segments.seed(&e.springs, &e.rolls);
         Ok(e)
     }
 
@@ -398,22 +408,22 @@ impl CpuEngine {
         self.bodies.len().div_ceil(self.chunk)
     }
 
-    /// The step's two passes, in one round of the team: every pair's force (its first phase),
-    /// then every particle's gather, kick and drift (FIRE's mixing in a minimisation). Returns
-    /// when each phase ended on this thread.
+    /// The step's passes: every pair's force, then every particle's gather, kick and drift
+    /// (FIRE's mixing in a minimisation) into `next`, which then becomes `bodies`. Where the
+    /// segments are fused (`segments.rs`), one team phase of a segment a chunk; else two, the
+    /// force chunks, then the particle chunks. Returns when the forces and the particles ended
+    /// on this thread (both the pass's end where fused).
     fn passes(
         &mut self,
         length_rate: [f64; 3],
         fire: Option<FireStep>,
         keep: bool,
     ) -> [Instant; 2] {
-        let chunks = self.chunks();
         let dt = self.phys.dt;
-        let outs = team::Shards::new(&mut self.outs);
-        let moments = team::Shards::new(&mut self.moments);
         let particles = particle::ParticleChunks::new(
             particle::Moving {
-                bodies: team::Shards::new(&mut self.bodies),
+                old: &self.bodies,
+                next: &mut self.next,
                 motion: &mut self.motion,
                 net: &mut self.net,
                 groups: &mut self.groups,
@@ -422,37 +432,73 @@ impl CpuEngine {
                 kicks: &self.kicks,
                 cell: self.cell,
                 dt,
-                chunk: self.chunk,
             },
             length_rate,
             fire,
             keep,
         );
+        let ctx = force::ForceContext {
+            bodies: &[],
+            cell: self.cell,
+            law: self.law,
+            length_rate,
+            dt,
+        };
         let force = force::ForceChunks::new(
             &self.pairs,
             &self.force_chunks,
             &mut self.springs,
             &mut self.rolls,
-            force::ForceContext {
-                bodies: &[],
-                cell: self.cell,
-                law: self.law,
-                length_rate,
-                dt,
-            },
+            ctx,
         );
-        let bodies = particles.bodies();
-        // SAFETY: phase 0 writes each chunk's springs and outputs and reads the bodies; phase 1
-        // writes each chunk's particles and reads the outputs (`ForceChunks::run`,
-        // `ParticleChunks::run`); a chunk runs once a phase.
-        let job = |p, c| unsafe {
-            match p {
-                0 => force.run(bodies, &outs, &moments, c),
-                _ => particles.run(&outs, &moments, c),
-            }
+        let (outs, moments) = (
+            team::Shards::new(&mut self.outs),
+            team::Shards::new(&mut self.moments),
+        );
+        let (old, times) = (&self.bodies[..], &mut self.times.team);
+        let ends = if self.segments.fused {
+            let segments = self.segments.len();
+            let (bounds, owned, cross) = self.segments.parts();
+            let pass = segments::Pass {
+                bounds,
+                owned,
+                cross,
+                own_start: &self.own_start,
+                chunk: self.chunk,
+                old,
+                force,
+                ctx,
+                particles,
+                outs,
+                moments,
+            };
+            // SAFETY: each segment runs once; it writes its own blocks, copies, outputs and
+            // particles alone, and reads the bodies at the step's start, which no chunk writes.
+            let [end] = self
+                .team
+                .phases_timed([segments], &|_, s| unsafe { pass.run(s) }, times);
+            [end; 2]
+        } else {
+            let (n, chunk) = (old.len(), self.chunk);
+            let chunks = n.div_ceil(chunk);
+            // SAFETY: phase 0 writes each chunk's springs and outputs and reads the bodies at
+            // the step's start; phase 1 writes each chunk's particles and reads the outputs; a
+            // chunk runs once a phase.
+            let job = |p, c: usize| unsafe {
+                match p {
+                    0 => force.run_blocks(
+                        old,
+                        &outs,
+                        &moments,
+                        self.force_chunks[c] as usize..self.force_chunks[c + 1] as usize,
+                    ),
+                    _ => particles.run(&outs, &moments, c * chunk, ((c + 1) * chunk).min(n)),
+                }
+            };
+            self.team.phases_timed([chunks, chunks], &job, times)
         };
-        self.team
-            .phases_timed([chunks, chunks], &job, &mut self.times.team)
+        std::mem::swap(&mut self.bodies, &mut self.next);
+        ends
     }
 
     /// The reading `want` now, its time added to the sums' phase.
@@ -540,13 +586,13 @@ impl Engine for CpuEngine {
     fn bytes_per_particle(&self) -> f64 {
         use std::mem::size_of;
         let n = self.bodies.len().max(1) as f64;
-        let bytes = self.bodies.len() * size_of::<Body>()
+        let bytes = 2 * self.bodies.len() * size_of::<Body>()
             + self.motion.len() * size_of::<Motion>()
             + self.net.len() * size_of::<Net>()
             + self.radius.len() * 8
             + self.consts.len() * size_of::<BodyConstants>()
             + self.kicks.len() * size_of::<[Kick; 2]>()
-            + self.pairs.len() * 8
+            + (self.pairs.len() + self.segments.copies()) * 8
             + self.springs.len() * size_of::<SpringBlock>()
             + self.outs.len() * size_of::<PairOut>()
             + self.rolls.len() * size_of::<RollBlock>()

@@ -7,9 +7,11 @@ use crate::cell::Cell;
 use crate::engine::{FireStep, FireSums, Kick, FIRE_GROUP};
 use crate::vec3::*;
 
-/// One group's particles, from particle `first`: what the particle pass writes.
+/// One group's particles, from particle `first`: their state at the step's start (`old`), and
+/// what the particle pass writes (their next state in `bodies`).
 struct Group<'g> {
     first: usize,
+    old: &'g [Body],
     bodies: &'g mut [Body],
     motion: &'g mut [Motion],
     net: &'g mut [Net],
@@ -95,17 +97,20 @@ impl Gather<'_> {
     #[target_feature(enable = "avx2")]
     unsafe fn group_avx2<const ROLL: bool>(&self, g: Group) -> PassOut {
         let quads = g.bodies.len() / 4 * 4;
+        let (old, old_rest) = g.old.split_at(quads);
         let (bodies, bodies_rest) = g.bodies.split_at_mut(quads);
         let (motion, motion_rest) = g.motion.split_at_mut(quads);
         let (net, net_rest) = g.net.split_at_mut(quads);
         let four = self.quads_avx2::<ROLL>(Group {
             first: g.first,
+            old,
             bodies,
             motion,
             net,
         });
         let rest = Group {
             first: g.first + quads,
+            old: old_rest,
             bodies: bodies_rest,
             motion: motion_rest,
             net: net_rest,
@@ -128,8 +133,8 @@ impl Gather<'_> {
         let mut max = [zero; 3];
         for o in (0..g.bodies.len()).step_by(4) {
             let (f, t) =
-                self.gather_four::<ROLL>(g.first + o, &g.bodies[o..o + 4], &mut g.net[o..o + 4]);
-            let mut q = Quad::load(&g.bodies[o..o + 4], &g.motion[o..o + 4]);
+                self.gather_four::<ROLL>(g.first + o, &g.old[o..o + 4], &mut g.net[o..o + 4]);
+            let mut q = Quad::load(&g.old[o..o + 4], &g.motion[o..o + 4]);
             let kicks = &self.kicks[g.first + o..g.first + o + 4];
             let [kta, ktb, kra, krb] =
                 super::lanes::load_transposed(Quad::rows(kicks.as_ptr(), 4), 0);
@@ -209,12 +214,19 @@ impl Gather<'_> {
     fn group_any<const ROLL: bool>(&self, g: Group, mut out: PassOut) -> PassOut {
         let Group {
             first,
+            old,
             bodies,
             motion,
             net,
         } = g;
-        for (o, (b, m)) in bodies.iter_mut().zip(motion.iter_mut()).enumerate() {
-            let i = first + o;
+        for (o, ((next, m), b)) in bodies
+            .iter_mut()
+            .zip(motion.iter_mut())
+            .zip(old)
+            .enumerate()
+        {
+            let (i, mut moved) = (first + o, *b);
+            let b = &mut moved;
             let (f, t) = self.contacts::<ROLL>(i, b.r);
             if self.keep {
                 net[o] = Net {
@@ -232,6 +244,7 @@ impl Gather<'_> {
             out.max_d2 = larger(out.max_d2, dot(m.disp, m.disp));
             out.max_v2 = larger(out.max_v2, dot(b.v, b.v));
             out.max_dv2 = larger(out.max_dv2, dot(dv, dv));
+            *next = *b;
         }
         out
     }
@@ -273,15 +286,16 @@ impl Gather<'_> {
     }
 }
 
-/// The particle pass in chunks: chunk c moves particles `c * chunk..(c + 1) * chunk` (whole
-/// FIRE groups, each group's output into its slot of `groups`).
+/// The particle pass in runs of particles: each run's particles gathered, kicked and moved from
+/// their state at the step's start (`old`) into `next` (whole FIRE groups, each group's output
+/// into its slot of `groups`).
 pub(super) struct ParticleChunks<'a> {
-    chunk: usize,
-    bodies: Shards<'a, Body>,
+    old: &'a [Body],
+    next: Shards<'a, Body>,
     motion: Shards<'a, Motion>,
     net: Shards<'a, Net>,
     groups: Shards<'a, PassOut>,
-    /// All but the pair outputs, which each chunk reads as it runs.
+    /// All but the pair outputs, which each run reads as it goes.
     gather: Gather<'a>,
 }
 
@@ -298,8 +312,8 @@ impl<'a> ParticleChunks<'a> {
         e.groups
             .resize(e.motion.len().div_ceil(FIRE_GROUP), PassOut::default());
         ParticleChunks {
-            chunk: e.chunk,
-            bodies: e.bodies,
+            old: e.old,
+            next: Shards::new(e.next),
             motion: Shards::new(e.motion),
             net: Shards::new(e.net),
             groups: Shards::new(e.groups),
@@ -319,32 +333,33 @@ impl<'a> ParticleChunks<'a> {
         }
     }
 
-    /// The bodies, for the force chunks of the same round to read in their phase.
-    pub(super) fn bodies(&self) -> &Shards<'a, Body> {
-        &self.bodies
-    }
-
-    /// Chunk `c`: its particles gathered, kicked and moved.
+    /// Particles `from..to` (whole FIRE groups from `from`) gathered, kicked and moved.
     ///
     /// # Safety
-    /// In this phase no chunk writes `outs` or `moments`, no other chunk touches chunk `c`'s
-    /// particles, and chunk `c` runs once.
-    pub(super) unsafe fn run(&self, outs: &Shards<PairOut>, moments: &Shards<[f64; 4]>, c: usize) {
-        let n = self.motion.len();
-        let (from, to) = (c * self.chunk, ((c + 1) * self.chunk).min(n));
+    /// Every output these particles gather has been written, and none is written while this
+    /// runs; no other run touches these particles, and they are moved once.
+    pub(super) unsafe fn run(
+        &self,
+        outs: &Shards<PairOut>,
+        moments: &Shards<[f64; 4]>,
+        from: usize,
+        to: usize,
+    ) {
         let gather = Gather {
             outs: outs.all(),
             moments: moments.all(),
             ..self.gather
         };
-        let groups = self.bodies.part(from..to).chunks_mut(FIRE_GROUP);
+        let groups = self.next.part(from..to).chunks_mut(FIRE_GROUP);
         let groups = groups
+            .zip(self.old[from..to].chunks(FIRE_GROUP))
             .zip(self.motion.part(from..to).chunks_mut(FIRE_GROUP))
             .zip(self.net.part(from..to).chunks_mut(FIRE_GROUP))
             .zip(self.groups.part(from / FIRE_GROUP..to.div_ceil(FIRE_GROUP)));
-        for (g, (((bodies, motion), net), out)) in groups.enumerate() {
+        for (g, ((((bodies, old), motion), net), out)) in groups.enumerate() {
             *out = gather.group(Group {
                 first: from + g * FIRE_GROUP,
+                old,
                 bodies,
                 motion,
                 net,
@@ -355,7 +370,9 @@ impl<'a> ParticleChunks<'a> {
 
 /// The engine's buffers the particle pass moves, and what it reads besides the pair outputs.
 pub(super) struct Moving<'a> {
-    pub(super) bodies: Shards<'a, Body>,
+    /// The bodies at the step's start, and the buffer their next state goes to.
+    pub(super) old: &'a [Body],
+    pub(super) next: &'a mut [Body],
     pub(super) motion: &'a mut [Motion],
     pub(super) net: &'a mut [Net],
     pub(super) groups: &'a mut Vec<PassOut>,
@@ -364,8 +381,6 @@ pub(super) struct Moving<'a> {
     pub(super) kicks: &'a [[Kick; 2]],
     pub(super) cell: Cell,
     pub(super) dt: f64,
-    /// Particles a chunk (`CpuEngine::chunk`).
-    pub(super) chunk: usize,
 }
 
 impl PassOut {
@@ -568,6 +583,7 @@ mod tests {
         let mut net = vec![Net::default(); n];
         let g = Group {
             first: 0,
+            old: &scene.bodies,
             bodies: &mut b,
             motion: &mut m,
             net: &mut net,

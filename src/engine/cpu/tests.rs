@@ -21,6 +21,54 @@ fn shaken(s: &State) -> State {
     s
 }
 
+/// The sample's particles renumbered in order of x (contacts too), so that the threads'
+/// segments are slabs that share few pairs and the step runs fused (`segments.rs`).
+fn sorted_along_x(s: &State) -> State {
+    let mut order: Vec<usize> = (0..s.len()).collect();
+    order.sort_by(|&a, &b| s.pos[a][0].total_cmp(&s.pos[b][0]));
+    renumbered(s, &order)
+}
+
+/// The sample's particles in an order with no locality (617 is prime to the 1000 particles):
+/// the threads' segments share so many pairs that the step runs as two phases.
+fn shuffled(s: &State) -> State {
+    let order: Vec<usize> = (0..s.len()).map(|i| i * 617 % s.len()).collect();
+    renumbered(s, &order)
+}
+
+/// Particle `order[k]` of `s` as particle k, contacts too.
+fn renumbered(s: &State, order: &[usize]) -> State {
+    let mut new = vec![0u32; s.len()];
+    for (to, &from) in order.iter().enumerate() {
+        new[from] = to as u32;
+    }
+    let pick = |v: &[[f64; 3]]| order.iter().map(|&i| v[i]).collect();
+    let mut contacts: Vec<_> = s
+        .contacts
+        .iter()
+        .map(|c| {
+            let (i, j) = (new[c.i as usize], new[c.j as usize]);
+            // The spring is the force on the pair's first particle.
+            let ft = if i < j { c.ft } else { c.ft.map(|x| -x) };
+            crate::engine::ContactHistory {
+                i: i.min(j),
+                j: i.max(j),
+                ft,
+                ..*c
+            }
+        })
+        .collect();
+    contacts.sort_by_key(|c| (c.i, c.j));
+    State {
+        cell: s.cell,
+        radius: order.iter().map(|&i| s.radius[i]).collect(),
+        pos: pick(&s.pos),
+        vel: pick(&s.vel),
+        omega: pick(&s.omega),
+        contacts,
+    }
+}
+
 /// What a run leaves: the final state, forces, full sums, every reading and the list builds.
 type Outcome = (State, Vec<[f64; 3]>, Sums, Vec<Sums>, u64);
 
@@ -73,13 +121,28 @@ fn one_two_and_three_threads_give_the_same_bits() {
         fire: Some(Fire::default()),
         ..shear
     };
-    let shaken = shaken(&s);
-    for (what, phys, rate) in [("shear", shear, shear_rate), ("fire", fire, quench)] {
-        let one = run(&shaken, phys, 1, rate);
-        assert!(one.4 > 1, "{what}: the lists are rebuilt on the way");
+    // A shuffled order runs the step as two phases on two and three threads; the sample tiled
+    // to 8000 spheres in order of x, fused, with copies of the pairs the segments share (a
+    // thousand spheres' slabs on three threads share too many).
+    let scattered = shuffled(&shaken(&s));
+    let slabs = sorted_along_x(&crate::bench::tile(&shaken(&s), 2));
+    for (order, start, fused) in [("shuffled", &scattered, false), ("by x", &slabs, true)] {
         for threads in [2, 3] {
-            let other = run(&shaken, phys, threads, rate);
-            assert_same_run(&one, &other, &format!("{what}, {threads} threads"));
+            let e = CpuEngine::new(start, shear, threads).unwrap();
+            let copies = e.segments.copies();
+            assert_eq!(e.segments.fused, fused, "{order}, {threads} threads");
+            assert!(
+                !fused || copies > 0,
+                "{order}, {threads} threads: no copies"
+            );
+        }
+        for (what, phys, rate) in [("shear", shear, shear_rate), ("fire", fire, quench)] {
+            let one = run(start, phys, 1, rate);
+            assert!(one.4 > 1, "{what}: the lists are rebuilt on the way");
+            for threads in [2, 3] {
+                let other = run(start, phys, threads, rate);
+                assert_same_run(&one, &other, &format!("{what}, {order}, {threads} threads"));
+            }
         }
     }
 }

@@ -1,0 +1,216 @@
+//! The step in one pass a thread: each thread's segment of the particles has its pairs' forces
+//! computed and its particles gathered, kicked and moved, with no wait between the two.
+//!
+//! Every pair block (`SpringBlock`) is owned by one segment, which alone writes its springs and
+//! outputs. A segment's particle may have a pair in another segment's block: the segment keeps a
+//! copy of that pair (its "cross" copies) with a spring of its own, seeded from the owner's at
+//! every list build and evolved by the same function from the same inputs, so that it holds the
+//! same bits as the owner's at every step; the particle's gather entry points at the copy's
+//! output. So no thread reads an output another thread writes, and the gather adds the same
+//! values in the same order for any thread count. The pass reads the bodies at the step's start
+//! and writes their next state into a second buffer (`CpuEngine::next`), so that a segment may
+//! read the bodies of another while that one moves its own.
+
+use super::force::{ForceChunks, ForceContext};
+use super::particle::ParticleChunks;
+use super::team::Shards;
+use super::{Body, PairOut, RollBlock, SpringBlock, FIRE_GROUP, SECOND};
+use crate::contact::LANES;
+use std::collections::HashMap;
+
+/// One segment's copies of pairs in other segments' blocks, in the order its gathers first use
+/// them.
+#[derive(Default)]
+pub(super) struct Cross {
+    pairs: Vec<[u32; 2]>,
+    /// Each copy's pair in the list.
+    of: Vec<u32>,
+    springs: Vec<SpringBlock>,
+    /// Empty without rolling resistance.
+    rolls: Vec<RollBlock>,
+    /// Where the copies' outputs begin in `CpuEngine::outs`, in blocks.
+    out_block: usize,
+}
+
+/// The share of the list's pairs the copies may reach for the pass to be fused: past it, a
+/// particle order with little locality (a generated sample's random one: half the pairs of two
+/// segments join both), the pass runs as two phases (`CpuEngine::passes`) rather than evaluate
+/// so many pairs twice.
+const MOST_COPIES: f64 = 0.15;
+
+/// The particles and pair blocks of each thread's segment.
+#[derive(Default)]
+pub(super) struct Segments {
+    /// Whether the step runs as one pass over the segments (`Pass`): the copies are few enough.
+    pub(super) fused: bool,
+    /// Segment s moves particles `bounds[s]..bounds[s + 1]` (whole FIRE groups).
+    bounds: Vec<usize>,
+    /// Segment s owns blocks `owned[s]..owned[s + 1]`: the block of its first particle's first
+    /// pair on (the blocks of the list split where the segments' pairs do, to the block).
+    owned: Vec<usize>,
+    cross: Vec<Cross>,
+}
+
+impl Segments {
+    /// The segments of `n` particles on `threads` threads for the list whose pairs by first
+    /// particle are `own_start` (CSR) in `blocks` blocks; where they are `fused`, rewrites
+    /// `adj`'s entries of pairs outside a particle's segment to their copies'. Returns the
+    /// output blocks needed in all (the list's, then the copies').
+    pub(super) fn build(
+        threads: usize,
+        own_start: &[u32],
+        blocks: usize,
+        adj_start: &[u32],
+        adj: &mut [u32],
+        pairs: &[[u32; 2]],
+        rolling: bool,
+    ) -> (Segments, usize) {
+        let n = own_start.len() - 1;
+        let groups = n.div_ceil(FIRE_GROUP);
+        let bounds: Vec<usize> = (0..=threads)
+            .map(|s| (s * groups / threads * FIRE_GROUP).min(n))
+            .collect();
+        let mut owned: Vec<usize> = bounds
+            .iter()
+            .map(|&b| own_start[b] as usize / LANES)
+            .collect();
+        (owned[0], owned[threads]) = (0, blocks);
+        let mut out_block = blocks;
+        let mut cross = Vec::with_capacity(threads);
+        let mut rewrites = Vec::new();
+        for s in 0..threads {
+            let (mut copies, mut slot) = (Cross::default(), HashMap::new());
+            copies.out_block = out_block;
+            let mine = owned[s]..owned[s + 1];
+            let entries = adj_start[bounds[s]] as usize..adj_start[bounds[s + 1]] as usize;
+            for (at, &e) in entries.clone().zip(&adj[entries]) {
+                let k = e & !SECOND;
+                if mine.contains(&(k as usize / LANES)) {
+                    continue;
+                }
+                let c = *slot.entry(k).or_insert_with(|| {
+                    copies.pairs.push(pairs[k as usize]);
+                    copies.of.push(k);
+                    copies.of.len() - 1
+                });
+                rewrites.push((at, (out_block * LANES + c) as u32 | (e & SECOND)));
+            }
+            let copy_blocks = copies.pairs.len().div_ceil(LANES);
+            copies.springs = vec![SpringBlock::default(); copy_blocks];
+            if rolling {
+                copies.rolls = vec![RollBlock::default(); copy_blocks];
+            }
+            out_block += copy_blocks;
+            cross.push(copies);
+        }
+        let copies: usize = cross.iter().map(|c| c.pairs.len()).sum();
+        let fused = copies as f64 <= MOST_COPIES * pairs.len() as f64;
+        if std::env::var_os("TRIAX_H42F_DEBUG").is_some() {
+            eprintln!(
+                "segments: {copies} copies of {} pairs, fused {fused}",
+                pairs.len()
+            );
+        }
+        if !fused {
+            return (Segments::default(), blocks);
+        }
+        for (at, e) in rewrites {
+            adj[at] = e;
+        }
+        let segments = Segments {
+            fused,
+            bounds,
+            owned,
+            cross,
+        };
+        (segments, out_block)
+    }
+
+    /// Every copy's springs set to its pair's (`springs`, `rolls`: the list's): after a build,
+    /// and after any pass that changed the list's springs but not the copies'.
+    pub(super) fn seed(&mut self, springs: &[SpringBlock], rolls: &[RollBlock]) {
+        for copies in &mut self.cross {
+            for (c, &k) in copies.of.iter().enumerate() {
+                let (from, l) = (k as usize / LANES, k as usize % LANES);
+                let (to, m) = (c / LANES, c % LANES);
+                let block = &mut copies.springs[to];
+                for a in 0..3 {
+                    block.ft[a][m] = springs[from].ft[a][l];
+                }
+                block.flags[m] = springs[from].flags[l];
+                if let (Some(r), Some(f)) = (copies.rolls.get_mut(to), rolls.get(from)) {
+                    for a in 0..3 {
+                        r[a][m] = f[a][l];
+                    }
+                }
+            }
+        }
+    }
+
+    /// Copies all segments keep (for the memory count).
+    pub(super) fn copies(&self) -> usize {
+        self.cross.iter().map(|c| c.pairs.len()).sum()
+    }
+
+    pub(super) fn len(&self) -> usize {
+        self.cross.len()
+    }
+
+    /// The bounds, the blocks owned and the copies, for a `Pass`.
+    pub(super) fn parts(&mut self) -> (&[usize], &[usize], Shards<'_, Cross>) {
+        (&self.bounds, &self.owned, Shards::new(&mut self.cross))
+    }
+}
+
+/// One step's pass over the segments: segment s's job (`run`) is one chunk of a team phase.
+pub(super) struct Pass<'a> {
+    pub(super) bounds: &'a [usize],
+    pub(super) owned: &'a [usize],
+    pub(super) cross: Shards<'a, Cross>,
+    pub(super) own_start: &'a [u32],
+    /// Particles a run of the gathers (`CpuEngine::chunk`): each run's own blocks are evaluated
+    /// just before it, so that its outputs are gathered while they are in the cache.
+    pub(super) chunk: usize,
+    pub(super) old: &'a [Body],
+    pub(super) force: ForceChunks<'a>,
+    pub(super) ctx: ForceContext<'a>,
+    pub(super) particles: ParticleChunks<'a>,
+    pub(super) outs: Shards<'a, PairOut>,
+    pub(super) moments: Shards<'a, [f64; 4]>,
+}
+
+impl Pass<'_> {
+    /// Segment `s`: its copies' forces, then run by run, its own blocks' forces up to the
+    /// run's last pair and the run's particles.
+    ///
+    /// # Safety
+    /// Segment `s` runs once in the phase, and no other chunk of it runs a segment's pass.
+    pub(super) unsafe fn run(&self, s: usize) {
+        let copies = &mut self.cross.part(s..s + 1)[0];
+        let blocks = copies.springs.len();
+        let force = ForceChunks::new(
+            &copies.pairs,
+            &[],
+            &mut copies.springs,
+            &mut copies.rolls,
+            self.ctx,
+        )
+        .with_outputs_at(copies.out_block);
+        force.run_blocks(self.old, &self.outs, &self.moments, 0..blocks);
+        let (first, end, last) = (self.bounds[s], self.bounds[s + 1], self.owned[s + 1]);
+        let mut block = self.owned[s];
+        for from in (first..end).step_by(self.chunk) {
+            let to = (from + self.chunk).min(end);
+            let upto = (self.own_start[to] as usize)
+                .div_ceil(LANES)
+                .clamp(block, last);
+            self.force
+                .run_blocks(self.old, &self.outs, &self.moments, block..upto);
+            block = upto;
+            self.particles.run(&self.outs, &self.moments, from, to);
+        }
+        // A segment without particles may still own the list's last block.
+        self.force
+            .run_blocks(self.old, &self.outs, &self.moments, block..last);
+    }
+}
