@@ -229,10 +229,22 @@ impl CpuEngine {
     fn rebuild_from(&mut self, old: &(impl Carried + ?Sized)) {
         self.list_pairs();
         self.carry_history(old);
+        self.segment();
+        self.chunk_blocks();
+        self.max_disp2 = 0.0;
+        self.build_length = self.cell.length;
+        self.rebuilds += 1;
+    }
+
+    /// The list's adjacency and its segments for the step's pass (`segments.rs`), with their
+    /// copies' springs set to the list's: at a build, and again where the segments' times ask
+    /// for other bounds (`CpuEngine::step`).
+    pub(super) fn segment(&mut self) {
         self.adjacency();
         let rolling = self.law.rolling.is_some();
         let (segments, out_blocks) = super::segments::Segments::build(
             self.threads,
+            &self.segments,
             &self.own_start,
             self.springs.len(),
             &self.adj_start,
@@ -247,10 +259,7 @@ impl CpuEngine {
         if rolling {
             self.moments.resize(self.outs.len(), [0.0; 4]);
         }
-        self.chunk_blocks();
-        self.max_disp2 = 0.0;
-        self.build_length = self.cell.length;
-        self.rebuilds += 1;
+        self.since_segmented = 0;
     }
 
     /// Every pair (i < j) closer than r_i + r_j + skin, sorted by (i, j), and its CSR by i: the

@@ -152,8 +152,9 @@ pub struct CpuEngine {
     /// Translational and rotational kick coefficients per particle.
     kicks: Vec<[Kick; 2]>,
     bodies: Vec<Body>,
-    /// The buffer a step writes the bodies' next state into (`segments.rs`), swapped with
-    /// `bodies` after it.
+    /// The buffer a fused step on several segments writes the bodies' next state into
+    /// (`segments.rs`), swapped with `bodies` after it; empty until then (the other steps move
+    /// the bodies in place).
     next: Vec<Body>,
     motion: Vec<Motion>,
     net: Vec<Net>,
@@ -185,6 +186,8 @@ pub struct CpuEngine {
     /// Each thread's particles and pair blocks for the step's pass, with its copies of the pairs
     /// it shares with another segment (`segments.rs`).
     segments: segments::Segments,
+    /// Steps since the segments were made (`list::segment`).
+    since_segmented: u64,
     /// The outer list the rebuilds take their pairs from (list.rs).
     outer: list::Outer,
     /// Cell lengths at the last build, for the affine part of the rebuild criterion.
@@ -257,7 +260,7 @@ impl CpuEngine {
                     ]
                 })
                 .collect(),
-            next: bodies.clone(),
+            next: Vec::new(),
             bodies,
             motion: vec![Motion::default(); n],
             net: vec![Net::default(); n],
@@ -271,6 +274,7 @@ impl CpuEngine {
             adj: Vec::new(),
             force_chunks: Vec::new(),
             segments: Default::default(),
+            since_segmented: 0,
             outer: list::Outer::new(phys.skin, state.max_radius()),
             build_length: state.cell.length,
             max_radius: state.max_radius(),
@@ -387,6 +391,10 @@ impl CpuEngine {
             _ => None,
         };
         let [t2, _] = self.passes(length_rate, fire, last);
+        self.since_segmented += 1;
+        if self.since_segmented == segments::TIMED_STEPS && self.segments.uneven() {
+            self.segment();
+        }
         let pass = PassOut::combine(&self.groups);
         self.max_disp2 = pass.max_d2;
         self.max_v2 = self.max_v2.max(pass.max_v2);
@@ -409,21 +417,30 @@ impl CpuEngine {
     }
 
     /// The step's passes: every pair's force, then every particle's gather, kick and drift
-    /// (FIRE's mixing in a minimisation) into `next`, which then becomes `bodies`. Where the
-    /// segments are fused (`segments.rs`), one team phase of a segment a chunk; else two, the
-    /// force chunks, then the particle chunks. Returns when the forces and the particles ended
-    /// on this thread (both the pass's end where fused).
+    /// (FIRE's mixing in a minimisation). Where the segments are fused (`segments.rs`), one
+    /// team phase of a segment a chunk, into `next` (which then becomes `bodies`) where there
+    /// are several, in place for one (whose runs read no body a run before has moved); else two
+    /// phases, the force chunks, then the particle chunks, in place. Returns when the forces
+    /// and the particles ended on this thread (both the pass's end where fused).
     fn passes(
         &mut self,
         length_rate: [f64; 3],
         fire: Option<FireStep>,
         keep: bool,
     ) -> [Instant; 2] {
-        let dt = self.phys.dt;
+        let (dt, n, chunk) = (self.phys.dt, self.bodies.len(), self.chunk);
+        let in_place = !self.segments.fused || self.segments.len() == 1;
+        if !in_place && self.next.len() != self.bodies.len() {
+            self.next = self.bodies.clone();
+        }
+        let (old, next) = match in_place {
+            true => (None, &mut self.bodies[..]),
+            false => (Some(&self.bodies[..]), &mut self.next[..]),
+        };
         let particles = particle::ParticleChunks::new(
             particle::Moving {
-                old: &self.bodies,
-                next: &mut self.next,
+                old,
+                next,
                 motion: &mut self.motion,
                 net: &mut self.net,
                 groups: &mut self.groups,
@@ -455,7 +472,7 @@ impl CpuEngine {
             team::Shards::new(&mut self.outs),
             team::Shards::new(&mut self.moments),
         );
-        let (old, times) = (&self.bodies[..], &mut self.times.team);
+        let times = &mut self.times.team;
         let ends = if self.segments.fused {
             let segments = self.segments.len();
             let (bounds, owned, cross) = self.segments.parts();
@@ -465,7 +482,6 @@ impl CpuEngine {
                 cross,
                 own_start: &self.own_start,
                 chunk: self.chunk,
-                old,
                 force,
                 ctx,
                 particles,
@@ -479,7 +495,6 @@ impl CpuEngine {
                 .phases_timed([segments], &|_, s| unsafe { pass.run(s) }, times);
             [end; 2]
         } else {
-            let (n, chunk) = (old.len(), self.chunk);
             let chunks = n.div_ceil(chunk);
             // SAFETY: phase 0 writes each chunk's springs and outputs and reads the bodies at
             // the step's start; phase 1 writes each chunk's particles and reads the outputs; a
@@ -487,7 +502,7 @@ impl CpuEngine {
             let job = |p, c: usize| unsafe {
                 match p {
                     0 => force.run_blocks(
-                        old,
+                        particles.bodies(),
                         &outs,
                         &moments,
                         self.force_chunks[c] as usize..self.force_chunks[c + 1] as usize,
@@ -497,7 +512,9 @@ impl CpuEngine {
             };
             self.team.phases_timed([chunks, chunks], &job, times)
         };
-        std::mem::swap(&mut self.bodies, &mut self.next);
+        if !in_place {
+            std::mem::swap(&mut self.bodies, &mut self.next);
+        }
         ends
     }
 
@@ -586,7 +603,7 @@ impl Engine for CpuEngine {
     fn bytes_per_particle(&self) -> f64 {
         use std::mem::size_of;
         let n = self.bodies.len().max(1) as f64;
-        let bytes = 2 * self.bodies.len() * size_of::<Body>()
+        let bytes = (self.bodies.len() + self.next.len()) * size_of::<Body>()
             + self.motion.len() * size_of::<Motion>()
             + self.net.len() * size_of::<Net>()
             + self.radius.len() * 8

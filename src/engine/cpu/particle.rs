@@ -7,11 +7,11 @@ use crate::cell::Cell;
 use crate::engine::{FireStep, FireSums, Kick, FIRE_GROUP};
 use crate::vec3::*;
 
-/// One group's particles, from particle `first`: their state at the step's start (`old`), and
-/// what the particle pass writes (their next state in `bodies`).
+/// One group's particles, from particle `first`: what the particle pass writes (their next state
+/// in `bodies`), from their state at the step's start: `old`, or `bodies` itself (in place).
 struct Group<'g> {
     first: usize,
-    old: &'g [Body],
+    old: Option<&'g [Body]>,
     bodies: &'g mut [Body],
     motion: &'g mut [Motion],
     net: &'g mut [Net],
@@ -97,7 +97,10 @@ impl Gather<'_> {
     #[target_feature(enable = "avx2")]
     unsafe fn group_avx2<const ROLL: bool>(&self, g: Group) -> PassOut {
         let quads = g.bodies.len() / 4 * 4;
-        let (old, old_rest) = g.old.split_at(quads);
+        let (old, old_rest) = match g.old {
+            Some(o) => (Some(&o[..quads]), Some(&o[quads..])),
+            None => (None, None),
+        };
         let (bodies, bodies_rest) = g.bodies.split_at_mut(quads);
         let (motion, motion_rest) = g.motion.split_at_mut(quads);
         let (net, net_rest) = g.net.split_at_mut(quads);
@@ -133,8 +136,8 @@ impl Gather<'_> {
         let mut max = [zero; 3];
         for o in (0..g.bodies.len()).step_by(4) {
             let (f, t) =
-                self.gather_four::<ROLL>(g.first + o, &g.old[o..o + 4], &mut g.net[o..o + 4]);
-            let mut q = Quad::load(&g.old[o..o + 4], &g.motion[o..o + 4]);
+                self.gather_four::<ROLL>(g.first + o, at(g.old, g.bodies, o), &mut g.net[o..o + 4]);
+            let mut q = Quad::load(at(g.old, g.bodies, o), &g.motion[o..o + 4]);
             let kicks = &self.kicks[g.first + o..g.first + o + 4];
             let [kta, ktb, kra, krb] =
                 super::lanes::load_transposed(Quad::rows(kicks.as_ptr(), 4), 0);
@@ -219,13 +222,8 @@ impl Gather<'_> {
             motion,
             net,
         } = g;
-        for (o, ((next, m), b)) in bodies
-            .iter_mut()
-            .zip(motion.iter_mut())
-            .zip(old)
-            .enumerate()
-        {
-            let (i, mut moved) = (first + o, *b);
+        for (o, (next, m)) in bodies.iter_mut().zip(motion.iter_mut()).enumerate() {
+            let (i, mut moved) = (first + o, old.map_or(*next, |old| old[o]));
             let b = &mut moved;
             let (f, t) = self.contacts::<ROLL>(i, b.r);
             if self.keep {
@@ -290,7 +288,8 @@ impl Gather<'_> {
 /// their state at the step's start (`old`) into `next` (whole FIRE groups, each group's output
 /// into its slot of `groups`).
 pub(super) struct ParticleChunks<'a> {
-    old: &'a [Body],
+    /// The bodies at the step's start where they are not `next` itself (in place).
+    old: Option<&'a [Body]>,
     next: Shards<'a, Body>,
     motion: Shards<'a, Motion>,
     net: Shards<'a, Net>,
@@ -333,6 +332,14 @@ impl<'a> ParticleChunks<'a> {
         }
     }
 
+    /// The bodies at the step's start, for the force pass.
+    ///
+    /// # Safety
+    /// In place, no run of the particles is under way while the slice is in use.
+    pub(super) unsafe fn bodies(&self) -> &[Body] {
+        self.old.unwrap_or_else(|| self.next.all())
+    }
+
     /// Particles `from..to` (whole FIRE groups from `from`) gathered, kicked and moved.
     ///
     /// # Safety
@@ -352,14 +359,14 @@ impl<'a> ParticleChunks<'a> {
         };
         let groups = self.next.part(from..to).chunks_mut(FIRE_GROUP);
         let groups = groups
-            .zip(self.old[from..to].chunks(FIRE_GROUP))
             .zip(self.motion.part(from..to).chunks_mut(FIRE_GROUP))
             .zip(self.net.part(from..to).chunks_mut(FIRE_GROUP))
             .zip(self.groups.part(from / FIRE_GROUP..to.div_ceil(FIRE_GROUP)));
-        for (g, ((((bodies, old), motion), net), out)) in groups.enumerate() {
+        for (g, (((bodies, motion), net), out)) in groups.enumerate() {
+            let first = from + g * FIRE_GROUP;
             *out = gather.group(Group {
-                first: from + g * FIRE_GROUP,
-                old,
+                first,
+                old: self.old.map(|o| &o[first..first + bodies.len()]),
                 bodies,
                 motion,
                 net,
@@ -370,8 +377,9 @@ impl<'a> ParticleChunks<'a> {
 
 /// The engine's buffers the particle pass moves, and what it reads besides the pair outputs.
 pub(super) struct Moving<'a> {
-    /// The bodies at the step's start, and the buffer their next state goes to.
-    pub(super) old: &'a [Body],
+    /// The bodies at the step's start and the buffer their next state goes to, or (`None`)
+    /// the bodies moved in place.
+    pub(super) old: Option<&'a [Body]>,
     pub(super) next: &'a mut [Body],
     pub(super) motion: &'a mut [Motion],
     pub(super) net: &'a mut [Net],
@@ -393,6 +401,12 @@ impl PassOut {
             fire: a.fire.plus(g.fire),
         })
     }
+}
+
+/// Particles `o..o + 4` of a group at the step's start: of `old`, or of `bodies` in place.
+#[inline(always)]
+fn at<'b>(old: Option<&'b [Body]>, bodies: &'b [Body], o: usize) -> &'b [Body] {
+    &old.unwrap_or(bodies)[o..o + 4]
 }
 
 /// Four particles' state in lanes: positions, velocities, spins and displacements since the
@@ -583,7 +597,7 @@ mod tests {
         let mut net = vec![Net::default(); n];
         let g = Group {
             first: 0,
-            old: &scene.bodies,
+            old: Some(&scene.bodies),
             bodies: &mut b,
             motion: &mut m,
             net: &mut net,

@@ -9,12 +9,14 @@
 //! output. So no thread reads an output another thread writes, and the gather adds the same
 //! values in the same order for any thread count. The pass reads the bodies at the step's start
 //! and writes their next state into a second buffer (`CpuEngine::next`), so that a segment may
-//! read the bodies of another while that one moves its own.
+//! read the bodies of another while that one moves its own. On one segment the pass moves the
+//! bodies in place: a run's pairs read only particles of that run and later ones (a pair's
+//! first particle is the lower), which no run before has moved.
 
 use super::force::{ForceChunks, ForceContext};
 use super::particle::ParticleChunks;
 use super::team::Shards;
-use super::{Body, PairOut, RollBlock, SpringBlock, FIRE_GROUP, SECOND};
+use super::{PairOut, RollBlock, SpringBlock, FIRE_GROUP, SECOND};
 use crate::contact::LANES;
 use std::collections::HashMap;
 
@@ -30,6 +32,8 @@ pub(super) struct Cross {
     rolls: Vec<RollBlock>,
     /// Where the copies' outputs begin in `CpuEngine::outs`, in blocks.
     out_block: usize,
+    /// The time the segment's passes took since the build (ns), for the next build's bounds.
+    ns: u64,
 }
 
 /// The share of the list's pairs the copies may reach for the pass to be fused: past it, a
@@ -37,6 +41,14 @@ pub(super) struct Cross {
 /// segments join both), the pass runs as two phases (`CpuEngine::passes`) rather than evaluate
 /// so many pairs twice.
 const MOST_COPIES: f64 = 0.15;
+
+/// Steps of a list after which the segments' times are read (`Segments::uneven`): a list
+/// lasts hundreds of steps, and a bench of a large system may see no build at all.
+pub(super) const TIMED_STEPS: u64 = 64;
+
+/// How much longer than the mean the slowest segment's passes may take before the segments
+/// are made again with bounds from their times, as a fraction.
+const UNEVEN: f64 = 0.03;
 
 /// The particles and pair blocks of each thread's segment.
 #[derive(Default)]
@@ -58,6 +70,7 @@ impl Segments {
     /// output blocks needed in all (the list's, then the copies').
     pub(super) fn build(
         threads: usize,
+        before: &Segments,
         own_start: &[u32],
         blocks: usize,
         adj_start: &[u32],
@@ -66,10 +79,7 @@ impl Segments {
         rolling: bool,
     ) -> (Segments, usize) {
         let n = own_start.len() - 1;
-        let groups = n.div_ceil(FIRE_GROUP);
-        let bounds: Vec<usize> = (0..=threads)
-            .map(|s| (s * groups / threads * FIRE_GROUP).min(n))
-            .collect();
+        let bounds = before.balanced(n, threads);
         let mut owned: Vec<usize> = bounds
             .iter()
             .map(|&b| own_start[b] as usize / LANES)
@@ -126,6 +136,42 @@ impl Segments {
         (segments, out_block)
     }
 
+    /// Bounds of `threads` segments of `n` particles (whole FIRE groups) that would have taken
+    /// the same time in the passes since the last build, as far as these segments' times tell
+    /// (each segment's time spread evenly over its particles), halfway from these bounds
+    /// (a thread that lost its core for a while moves them less); even bounds without times.
+    fn balanced(&self, n: usize, threads: usize) -> Vec<usize> {
+        let groups = n.div_ceil(FIRE_GROUP);
+        let even = (0..=threads).map(|s| (s * groups / threads * FIRE_GROUP).min(n));
+        let ns: Vec<f64> = self.cross.iter().map(|c| c.ns as f64).collect();
+        let total: f64 = ns.iter().sum();
+        if self.bounds.len() != threads + 1 || self.bounds[threads] != n || total <= 0.0 {
+            return even.collect();
+        }
+        let mut bounds = vec![0];
+        let (mut q, mut before) = (0, 0.0);
+        for s in 1..threads {
+            let target = total * s as f64 / threads as f64;
+            while q + 1 < threads && before + ns[q] < target {
+                before += ns[q];
+                q += 1;
+            }
+            let (a, b) = (self.bounds[q] as f64, self.bounds[q + 1] as f64);
+            let at = a + (b - a) * ((target - before) / ns[q].max(1.0)).min(1.0);
+            let at = 0.5 * (at + self.bounds[s] as f64);
+            let at = (at / FIRE_GROUP as f64).round() as usize * FIRE_GROUP;
+            bounds.push(at.clamp(bounds[s - 1], n));
+        }
+        bounds.push(n);
+        if std::env::var_os("TRIAX_H42F_DEBUG").is_some() {
+            eprintln!(
+                "segments: times {ns:?}, bounds {:?} -> {bounds:?}",
+                self.bounds
+            );
+        }
+        bounds
+    }
+
     /// Every copy's springs set to its pair's (`springs`, `rolls`: the list's): after a build,
     /// and after any pass that changed the list's springs but not the copies'.
     pub(super) fn seed(&mut self, springs: &[SpringBlock], rolls: &[RollBlock]) {
@@ -145,6 +191,14 @@ impl Segments {
                 }
             }
         }
+    }
+
+    /// Whether the slowest segment's passes took `UNEVEN` longer than the mean since the
+    /// segments were made (fused, on several segments).
+    pub(super) fn uneven(&self) -> bool {
+        let ns = self.cross.iter().map(|c| c.ns as f64);
+        let (most, total) = ns.fold((0.0, 0.0), |(m, t), x| (x.max(m), t + x));
+        self.fused && self.len() > 1 && most * self.len() as f64 > (1.0 + UNEVEN) * total
     }
 
     /// Copies all segments keep (for the memory count).
@@ -171,7 +225,6 @@ pub(super) struct Pass<'a> {
     /// Particles a run of the gathers (`CpuEngine::chunk`): each run's own blocks are evaluated
     /// just before it, so that its outputs are gathered while they are in the cache.
     pub(super) chunk: usize,
-    pub(super) old: &'a [Body],
     pub(super) force: ForceChunks<'a>,
     pub(super) ctx: ForceContext<'a>,
     pub(super) particles: ParticleChunks<'a>,
@@ -186,6 +239,7 @@ impl Pass<'_> {
     /// # Safety
     /// Segment `s` runs once in the phase, and no other chunk of it runs a segment's pass.
     pub(super) unsafe fn run(&self, s: usize) {
+        let start = std::time::Instant::now();
         let copies = &mut self.cross.part(s..s + 1)[0];
         let blocks = copies.springs.len();
         let force = ForceChunks::new(
@@ -196,7 +250,12 @@ impl Pass<'_> {
             self.ctx,
         )
         .with_outputs_at(copies.out_block);
-        force.run_blocks(self.old, &self.outs, &self.moments, 0..blocks);
+        force.run_blocks(
+            self.particles.bodies(),
+            &self.outs,
+            &self.moments,
+            0..blocks,
+        );
         let (first, end, last) = (self.bounds[s], self.bounds[s + 1], self.owned[s + 1]);
         let mut block = self.owned[s];
         for from in (first..end).step_by(self.chunk) {
@@ -204,13 +263,16 @@ impl Pass<'_> {
             let upto = (self.own_start[to] as usize)
                 .div_ceil(LANES)
                 .clamp(block, last);
+            let bodies = self.particles.bodies();
             self.force
-                .run_blocks(self.old, &self.outs, &self.moments, block..upto);
+                .run_blocks(bodies, &self.outs, &self.moments, block..upto);
             block = upto;
             self.particles.run(&self.outs, &self.moments, from, to);
         }
         // A segment without particles may still own the list's last block.
+        let bodies = self.particles.bodies();
         self.force
-            .run_blocks(self.old, &self.outs, &self.moments, block..last);
+            .run_blocks(bodies, &self.outs, &self.moments, block..last);
+        copies.ns += start.elapsed().as_nanos() as u64;
     }
 }

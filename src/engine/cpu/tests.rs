@@ -73,11 +73,15 @@ fn renumbered(s: &State, order: &[usize]) -> State {
 type Outcome = (State, Vec<[f64; 3]>, Sums, Vec<Sums>, u64);
 
 /// 300 steps at `rate` in intervals of 10, each with a servo or a stress reading in turn (as the
-/// preparation and a shear take them), on `threads` threads.
+/// preparation and a shear take them), on `threads` threads; the segments made again in the
+/// middle of a list (as where their times are uneven) after 50.
 fn run(s: &State, phys: Physics, threads: usize, rate: [f64; 3]) -> Outcome {
     let mut e = CpuEngine::new(s, phys, threads).unwrap();
     let mut readings = Vec::new();
     for k in 0..30 {
+        if k == 5 {
+            e.segment();
+        }
         e.advance(10, rate).unwrap();
         e.request_sums([Want::Servo, Want::Stress][k % 2]).unwrap();
         readings.push(e.take_sums().unwrap().0);
