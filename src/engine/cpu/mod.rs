@@ -152,7 +152,7 @@ pub struct CpuEngine {
     /// Translational and rotational kick coefficients per particle.
     kicks: Vec<[Kick; 2]>,
     bodies: Vec<Body>,
-    /// The buffer a fused step on several segments writes the bodies' next state into
+    /// The buffer a fused step writes the bodies' next state into
     /// (`segments.rs`), swapped with `bodies` after it; empty until then (the other steps move
     /// the bodies in place).
     next: Vec<Body>,
@@ -418,8 +418,7 @@ impl CpuEngine {
 
     /// The step's passes: every pair's force, then every particle's gather, kick and drift
     /// (FIRE's mixing in a minimisation). Where the segments are fused (`segments.rs`), one
-    /// team phase of a segment a chunk, into `next` (which then becomes `bodies`) where there
-    /// are several, in place for one (whose runs read no body a run before has moved); else two
+    /// team phase of a segment a chunk, into `next` (which then becomes `bodies`); else two
     /// phases, the force chunks, then the particle chunks, in place. Returns when the forces
     /// and the particles ended on this thread (both the pass's end where fused).
     fn passes(
@@ -429,7 +428,7 @@ impl CpuEngine {
         keep: bool,
     ) -> [Instant; 2] {
         let (dt, n, chunk) = (self.phys.dt, self.bodies.len(), self.chunk);
-        let in_place = !self.segments.fused || self.segments.len() == 1;
+        let in_place = !self.segments.fused;
         if !in_place && self.next.len() != self.bodies.len() {
             self.next = self.bodies.clone();
         }

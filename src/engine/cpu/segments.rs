@@ -9,9 +9,8 @@
 //! output. So no thread reads an output another thread writes, and the gather adds the same
 //! values in the same order for any thread count. The pass reads the bodies at the step's start
 //! and writes their next state into a second buffer (`CpuEngine::next`), so that a segment may
-//! read the bodies of another while that one moves its own. On one segment the pass moves the
-//! bodies in place: a run's pairs read only particles of that run and later ones (a pair's
-//! first particle is the lower), which no run before has moved.
+//! read the bodies of another while that one moves its own. One thread runs the two phases
+//! (`CpuEngine::passes`): fused, it ran 64 000 spheres about 5 % slower (2026-12-24).
 
 use super::force::{ForceChunks, ForceContext};
 use super::particle::ParticleChunks;
@@ -114,7 +113,7 @@ impl Segments {
             cross.push(copies);
         }
         let copies: usize = cross.iter().map(|c| c.pairs.len()).sum();
-        let fused = copies as f64 <= MOST_COPIES * pairs.len() as f64;
+        let fused = threads > 1 && copies as f64 <= MOST_COPIES * pairs.len() as f64;
         if std::env::var_os("TRIAX_H42F_DEBUG").is_some() {
             eprintln!(
                 "segments: {copies} copies of {} pairs, fused {fused}",

@@ -31,6 +31,13 @@ const SPIN: Duration = Duration::from_millis(2);
 /// gaps between passes, a few chunks.
 const SPIN_HOT: Duration = Duration::from_micros(50);
 
+/// How long a worker waiting for the next round spins before it yields: longer than one
+/// thread's lead at a round's end (a fused pass's segments end up to a tenth of a step apart,
+/// 250 µs at 64 000 spheres), since a worker that yields there on a busy machine gives its core
+/// away for a time slice and joins the next round late, and a fused round cannot share a late
+/// thread's segment out.
+const SPIN_ROUNDS: Duration = Duration::from_micros(500);
+
 /// How long a sleep on the `Bell` lasts at most before its condition is checked again: only a
 /// guard, as every change a sleeper waits for rings the bell (in the tests an hour, so that a
 /// ring that is lost hangs them).
@@ -427,7 +434,7 @@ impl Drop for Team {
 
 /// Wait on `done`: spin (see `Spin`), then yield between checks.
 pub(super) fn wait(done: impl Fn() -> bool) {
-    let mut spin = Spin::new();
+    let mut spin = Spin::new(SPIN_HOT);
     while !done() {
         if !spin.more() {
             std::thread::yield_now();
@@ -527,21 +534,23 @@ mod futex {
     pub fn wake_all(_word: &AtomicU32) {}
 }
 
-/// A wait of up to `SPIN`: pure spinning for `SPIN_HOT`, the clock read every 64 turns (a read
+/// A wait of up to `SPIN`: pure spinning for `hot_for`, the clock read every 64 turns (a read
 /// costs as much as 20 turns), then a yield a turn, so that a thread of an oversubscribed machine
 /// hands its core to one with work.
 struct Spin {
     start: Instant,
     turns: u32,
     hot: bool,
+    hot_for: Duration,
 }
 
 impl Spin {
-    fn new() -> Self {
+    fn new(hot_for: Duration) -> Self {
         Spin {
             start: Instant::now(),
             turns: 0,
             hot: true,
+            hot_for,
         }
     }
 
@@ -550,7 +559,7 @@ impl Spin {
         if self.hot {
             self.turns = self.turns.wrapping_add(1);
             if self.turns.is_multiple_of(64) {
-                self.hot = self.start.elapsed() < SPIN_HOT;
+                self.hot = self.start.elapsed() < self.hot_for;
             }
             std::hint::spin_loop();
             return true;
@@ -565,7 +574,7 @@ impl Spin {
 fn work(s: &Shared, t: usize) {
     let mut seen = CLOSED;
     loop {
-        let mut spin = Spin::new();
+        let mut spin = Spin::new(SPIN_ROUNDS);
         loop {
             if s.stop.load(Relaxed) {
                 return;
@@ -581,7 +590,7 @@ fn work(s: &Shared, t: usize) {
                     std::thread::park_timeout(Duration::from_millis(50));
                 }
                 s.sleeping.fetch_sub(1, SeqCst);
-                spin = Spin::new();
+                spin = Spin::new(SPIN_ROUNDS);
             }
         }
         // SeqCst with the caller's close (`open` stored, then `inside` read): either the caller
