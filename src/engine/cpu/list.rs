@@ -242,14 +242,17 @@ impl CpuEngine {
     pub(super) fn segment(&mut self) {
         self.adjacency();
         let rolling = self.law.rolling.is_some();
+        let list = super::segments::List {
+            pairs: &self.pairs,
+            own_start: &self.own_start,
+            adj_start: &self.adj_start,
+            blocks: self.springs.len(),
+        };
         let (segments, out_blocks) = super::segments::Segments::build(
             self.threads,
             &self.segments,
-            &self.own_start,
-            self.springs.len(),
-            &self.adj_start,
+            list,
             &mut self.adj,
-            &self.pairs,
             rolling,
         );
         self.segments = segments;

@@ -31,14 +31,16 @@ pub(super) struct Cross {
     rolls: Vec<RollBlock>,
     /// Where the copies' outputs begin in `CpuEngine::outs`, in blocks.
     out_block: usize,
-    /// The time the segment's passes took since the build (ns), for the next build's bounds.
+    /// The time the segment's passes took since the segments were made (ns), for the next
+    /// bounds (`Segments::balanced`).
     ns: u64,
 }
 
 /// The share of the list's pairs the copies may reach for the pass to be fused: past it, a
-/// particle order with little locality (a generated sample's random one: half the pairs of two
-/// segments join both), the pass runs as two phases (`CpuEngine::passes`) rather than evaluate
-/// so many pairs twice.
+/// particle order with little locality (a shuffled one: half the pairs of two segments join
+/// both), the pass runs as two phases (`CpuEngine::passes`) rather than evaluate so many pairs
+/// twice. The LAMMPS deck's copies on two threads are 5 % of its pairs, a generated
+/// 1000-sphere sample's 11 %.
 const MOST_COPIES: f64 = 0.15;
 
 /// Steps of a list after which the segments' times are read (`Segments::uneven`): a list
@@ -62,21 +64,33 @@ pub(super) struct Segments {
     cross: Vec<Cross>,
 }
 
+/// The list segments are made for: its pairs, their CSR by first particle, its blocks of
+/// `LANES` pairs, and where each particle's gather entries begin.
+pub(super) struct List<'a> {
+    pub(super) pairs: &'a [[u32; 2]],
+    pub(super) own_start: &'a [u32],
+    pub(super) adj_start: &'a [u32],
+    pub(super) blocks: usize,
+}
+
 impl Segments {
-    /// The segments of `n` particles on `threads` threads for the list whose pairs by first
-    /// particle are `own_start` (CSR) in `blocks` blocks; where they are `fused`, rewrites
+    /// The segments of `list`'s particles on `threads` threads (their bounds from `before`'s
+    /// times, `balanced`); where they are `fused`, rewrites
     /// `adj`'s entries of pairs outside a particle's segment to their copies'. Returns the
     /// output blocks needed in all (the list's, then the copies').
     pub(super) fn build(
         threads: usize,
         before: &Segments,
-        own_start: &[u32],
-        blocks: usize,
-        adj_start: &[u32],
+        list: List,
         adj: &mut [u32],
-        pairs: &[[u32; 2]],
         rolling: bool,
     ) -> (Segments, usize) {
+        let List {
+            pairs,
+            own_start,
+            adj_start,
+            blocks,
+        } = list;
         let n = own_start.len() - 1;
         let bounds = before.balanced(n, threads);
         let mut owned: Vec<usize> = bounds
@@ -114,12 +128,6 @@ impl Segments {
         }
         let copies: usize = cross.iter().map(|c| c.pairs.len()).sum();
         let fused = threads > 1 && copies as f64 <= MOST_COPIES * pairs.len() as f64;
-        if std::env::var_os("TRIAX_H42F_DEBUG").is_some() {
-            eprintln!(
-                "segments: {copies} copies of {} pairs, fused {fused}",
-                pairs.len()
-            );
-        }
         if !fused {
             return (Segments::default(), blocks);
         }
@@ -162,12 +170,6 @@ impl Segments {
             bounds.push(at.clamp(bounds[s - 1], n));
         }
         bounds.push(n);
-        if std::env::var_os("TRIAX_H42F_DEBUG").is_some() {
-            eprintln!(
-                "segments: times {ns:?}, bounds {:?} -> {bounds:?}",
-                self.bounds
-            );
-        }
         bounds
     }
 
