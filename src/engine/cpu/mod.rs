@@ -2,7 +2,8 @@
 //! tangential history, per-contact forces, a per-particle gather in a fixed order, and leapfrog
 //! (velocity-Verlet with half-step velocities) integration with viscous body damping.
 //!
-//! Determinism: every contact's force is computed once into its own slot, and every particle sums its
+//! Determinism: every contact's force is computed into its own slot (a pair two threads'
+//! segments share, by each from the same inputs: segments.rs), and every particle sums its
 //! contacts in list order (own pairs, then the pairs where it is the second particle, by pair index).
 //! The list itself is taken from a wider outer list (list.rs), and is exactly the binned one.
 //! No result depends on how work is split between threads, so `--threads 1` and `--threads N` are
