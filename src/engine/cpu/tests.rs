@@ -130,6 +130,21 @@ fn one_two_and_three_threads_give_the_same_bits() {
     // thousand spheres' slabs on three threads share too many).
     let scattered = shuffled(&shaken(&s));
     let slabs = sorted_along_x(&crate::bench::tile(&shaken(&s), 2));
+    // Rolling resistance: the copies' rolling springs and moments too.
+    let rolling = Physics {
+        law: crate::contact::ContactLaw {
+            rolling: Some(crate::contact::rolling::Rolling::Epsd(
+                crate::contact::rolling::Epsd {
+                    friction: 0.1,
+                    spring: 2.25,
+                    damping: 0.3,
+                    density: 2650.0,
+                },
+            )),
+            ..shear.law
+        },
+        ..shear
+    };
     for (order, start, fused) in [("shuffled", &scattered, false), ("by x", &slabs, true)] {
         for threads in [2, 3] {
             let e = CpuEngine::new(start, shear, threads).unwrap();
@@ -140,7 +155,12 @@ fn one_two_and_three_threads_give_the_same_bits() {
                 "{order}, {threads} threads: no copies"
             );
         }
-        for (what, phys, rate) in [("shear", shear, shear_rate), ("fire", fire, quench)] {
+        let runs = [
+            ("shear", shear, shear_rate),
+            ("fire", fire, quench),
+            ("rolling", rolling, shear_rate),
+        ];
+        for (what, phys, rate) in runs {
             let one = run(start, phys, 1, rate);
             assert!(one.4 > 1, "{what}: the lists are rebuilt on the way");
             for threads in [2, 3] {
