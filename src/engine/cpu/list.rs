@@ -229,17 +229,40 @@ impl CpuEngine {
     fn rebuild_from(&mut self, old: &(impl Carried + ?Sized)) {
         self.list_pairs();
         self.carry_history(old);
-        // Every output is written by the force pass before anything reads it.
-        self.outs
-            .resize(self.springs.len() * LANES, Default::default());
-        if self.law.rolling.is_some() {
-            self.moments.resize(self.outs.len(), [0.0; 4]);
-        }
-        self.adjacency();
+        self.segment();
         self.chunk_blocks();
         self.max_disp2 = 0.0;
         self.build_length = self.cell.length;
         self.rebuilds += 1;
+    }
+
+    /// The list's adjacency and its segments for the step's pass (`segments.rs`), with their
+    /// copies' springs set to the list's: at a build, and again where the segments' times ask
+    /// for other bounds (`CpuEngine::step`).
+    pub(super) fn segment(&mut self) {
+        self.adjacency();
+        let rolling = self.law.rolling.is_some();
+        let list = super::segments::List {
+            pairs: &self.pairs,
+            own_start: &self.own_start,
+            adj_start: &self.adj_start,
+            blocks: self.springs.len(),
+        };
+        let (segments, out_blocks) = super::segments::Segments::build(
+            self.threads,
+            &self.segments,
+            list,
+            &mut self.adj,
+            rolling,
+        );
+        self.segments = segments;
+        self.segments.seed(&self.springs, &self.rolls);
+        // Every output is written by the force pass before anything reads it.
+        self.outs.resize(out_blocks * LANES, Default::default());
+        if rolling {
+            self.moments.resize(self.outs.len(), [0.0; 4]);
+        }
+        self.since_segmented = 0;
     }
 
     /// Every pair (i < j) closer than r_i + r_j + skin, sorted by (i, j), and its CSR by i: the
