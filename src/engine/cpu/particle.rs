@@ -1,7 +1,7 @@
 //! The particle pass: each particle's contacts gathered in a fixed order, then the kick (FIRE's
 //! mixing in a minimisation) and the drift.
 
-use super::team::Shards;
+use super::team::{Reads, Shards};
 use super::{larger, Body, Motion, Net, PairOut, PassOut, SECOND};
 use crate::cell::Cell;
 use crate::engine::{FireStep, FireSums, Kick, FIRE_GROUP};
@@ -20,9 +20,10 @@ struct Group<'g> {
 /// What the gather reads, shared by all its groups.
 #[derive(Clone, Copy)]
 struct Gather<'a> {
-    outs: &'a [PairOut],
+    /// Read item by item: in a fused pass other segments write their own outputs meanwhile.
+    outs: Reads<'a, PairOut>,
     /// Each pair's rolling moment on its first particle (N·m); empty without rolling resistance.
-    moments: &'a [[f64; 4]],
+    moments: Reads<'a, [f64; 4]>,
     adj_start: &'a [u32],
     adj: &'a [u32],
     kicks: &'a [[Kick; 2]],
@@ -44,7 +45,9 @@ impl Gather<'_> {
         let mut f = [0.0; 3];
         let mut t = [0.0; 3];
         for &e in self.entries(i) {
-            let o = &self.outs[(e & !SECOND) as usize];
+            // SAFETY: the pass's contract (`ParticleChunks::run`): every output a particle
+            // gathers is written before, and not written during, its gather.
+            let o = unsafe { self.outs.get((e & !SECOND) as usize) };
             let sign = ((e & SECOND) as u64) << 32;
             for a in 0..3 {
                 f[a] += f64::from_bits(o.force[a].to_bits() ^ sign);
@@ -55,7 +58,8 @@ impl Gather<'_> {
         if ROLL {
             // The rolling moments, on the second particle negated, in the same order.
             for &e in self.entries(i) {
-                let m = &self.moments[(e & !SECOND) as usize];
+                // SAFETY: as the outputs above.
+                let m = unsafe { self.moments.get((e & !SECOND) as usize) };
                 let sign = ((e & SECOND) as u64) << 32;
                 for a in 0..3 {
                     t[a] += f64::from_bits(m[a].to_bits() ^ sign);
@@ -317,8 +321,8 @@ impl<'a> ParticleChunks<'a> {
             net: Shards::new(e.net),
             groups: Shards::new(e.groups),
             gather: Gather {
-                outs: &[],
-                moments: &[],
+                outs: Reads::of(&[]),
+                moments: Reads::of(&[]),
                 adj_start: e.adj_start,
                 adj: e.adj,
                 kicks: e.kicks,
@@ -353,8 +357,8 @@ impl<'a> ParticleChunks<'a> {
         to: usize,
     ) {
         let gather = Gather {
-            outs: outs.all(),
-            moments: moments.all(),
+            outs: outs.reads(),
+            moments: moments.reads(),
             ..self.gather
         };
         let groups = self.next.part(from..to).chunks_mut(FIRE_GROUP);
@@ -582,8 +586,8 @@ mod tests {
     /// bit of the particles and of the pass's output.
     fn moved(scene: &Scene, fire: Option<FireStep>, vector: bool) -> (Vec<u64>, Vec<u64>) {
         let gather = Gather {
-            outs: &scene.outs,
-            moments: &[],
+            outs: Reads::of(&scene.outs),
+            moments: Reads::of(&[]),
             adj_start: &scene.adj_start,
             adj: &scene.adj,
             kicks: &scene.kicks,

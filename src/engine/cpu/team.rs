@@ -416,6 +416,54 @@ impl<'a, T> Shards<'a, T> {
     pub unsafe fn all(&self) -> &[T] {
         std::slice::from_raw_parts(self.ptr, self.len)
     }
+
+    /// Every item, to read one at a time (`Reads::get`) while other chunks may write others:
+    /// no reference to the whole buffer is made (the fused pass gathers outputs of its own
+    /// segment while another segment writes its own).
+    pub fn reads(&self) -> Reads<'_, T> {
+        Reads {
+            ptr: self.ptr,
+            len: self.len,
+            _buffer: std::marker::PhantomData,
+        }
+    }
+}
+
+/// A buffer read item by item (`Shards::reads`, or a plain slice): a reference is made to one
+/// item at a time, so other items may be written meanwhile by other threads.
+#[derive(Clone, Copy)]
+pub struct Reads<'a, T> {
+    ptr: *const T,
+    len: usize,
+    _buffer: std::marker::PhantomData<&'a [T]>,
+}
+
+// SAFETY: only shared references to items are handed out (see `get`).
+unsafe impl<T: Sync> Sync for Reads<'_, T> {}
+unsafe impl<T: Sync> Send for Reads<'_, T> {}
+
+impl<'a, T> Reads<'a, T> {
+    pub fn of(items: &'a [T]) -> Self {
+        Reads {
+            ptr: items.as_ptr(),
+            len: items.len(),
+            _buffer: std::marker::PhantomData,
+        }
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.len == 0
+    }
+
+    /// Item `i` (bounds-checked).
+    ///
+    /// # Safety
+    /// No thread writes item `i` while the reference is in use.
+    #[inline(always)]
+    pub unsafe fn get(&self, i: usize) -> &'a T {
+        assert!(i < self.len, "index {i} out of {} items", self.len);
+        &*self.ptr.add(i)
+    }
 }
 
 struct SendPtr<T>(*mut T);
