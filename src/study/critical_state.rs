@@ -6,7 +6,7 @@
 //! q–p with the constant-volume paths heading to the line: critical_state.md/.json,
 //! critical_state_e_logp.png and critical_state_q_p.png.
 
-use super::collect::partial_head;
+use super::collect::write_tables;
 use super::collect::StudyRow;
 use super::files::task_dir;
 use super::plan::{config_of, Plan};
@@ -241,14 +241,7 @@ pub fn write(dir: &Path, plan: &Plan, rows: &[StudyRow], note: Option<&str>) -> 
     let Some(cs) = reading(dir, plan, rows)? else {
         return Ok(false);
     };
-    crate::output::write_atomic(
-        &dir.join("critical_state.json"),
-        serde_json::to_string_pretty(&cs)?.as_bytes(),
-    )?;
-    crate::output::write_atomic(
-        &dir.join("critical_state.md"),
-        (partial_head(note) + &markdown(&cs)).as_bytes(),
-    )?;
+    write_tables(dir, "critical_state", &cs, &markdown(&cs), note)?;
     figures(dir, plan, rows, &cs)?;
     Ok(true)
 }

@@ -14,7 +14,9 @@
 //! DIR/study.csv       one row per task (`collect`), and the study's figures
 //! ```
 
-use super::plan::{config_of, overrides_text, parse_overrides, Plan, Prep, StudyFile, Task};
+use super::plan::{
+    config_of, overrides_text, parse_overrides, Override, Plan, Prep, StudyFile, Task,
+};
 use super::readings::default_readings;
 use crate::engine::BackendChoice;
 use crate::error::{Class, ResultExt};
@@ -195,6 +197,18 @@ fn read_csv<T: serde::de::DeserializeOwned>(path: &Path) -> Result<Vec<T>> {
         .with_context(|| name.into_owned())
 }
 
+/// A row's overrides, parsed and tried on `base`: a hand-edited value is refused here, naming its
+/// file and row (`row`).
+fn checked_overrides(
+    base: &str,
+    text: &str,
+    row: impl FnOnce() -> String,
+) -> Result<Vec<Override>> {
+    let overrides = parse_overrides(text)?;
+    config_of(base, &overrides).with_context(row)?;
+    Ok(overrides)
+}
+
 /// Read the plan back from a study directory (what a Slurm array task or `collect` sees).
 pub fn read_plan(dir: &Path) -> Result<Plan> {
     (|| -> Result<Plan> {
@@ -202,28 +216,23 @@ pub fn read_plan(dir: &Path) -> Result<Plan> {
         let preps = read_csv::<PrepRecord>(&dir.join("preps.csv"))?
             .into_iter()
             .map(|p| {
-                let overrides = parse_overrides(&p.overrides)?;
-                // A hand-edited value is refused here, naming its file and row.
-                config_of(&base, &overrides)
-                    .with_context(|| format!("preps.csv: preparation {}", p.prep))?;
+                let row = || format!("preps.csv: preparation {}", p.prep);
                 Ok(Prep {
                     id: p.prep,
-                    overrides,
+                    overrides: checked_overrides(&base, &p.overrides, row)?,
                 })
             })
             .collect::<Result<_>>()?;
         let tasks = read_csv::<TaskRecord>(&dir.join("tasks.csv"))?
             .into_iter()
             .map(|t| {
-                let overrides = parse_overrides(&t.overrides)?;
-                config_of(&base, &overrides)
-                    .with_context(|| format!("tasks.csv: task {}", t.task))?;
+                let row = || format!("tasks.csv: task {}", t.task);
                 Ok(Task {
                     id: t.task,
                     prep: t.prep,
                     path: t.path,
                     backend: t.backend,
-                    overrides,
+                    overrides: checked_overrides(&base, &t.overrides, row)?,
                 })
             })
             .collect::<Result<_>>()?;

@@ -4,7 +4,7 @@
 //! b = 0 point, and where PSC (and CTC) fall against that surface: pi_plane.md, pi_plane.json,
 //! pi_plane_phi_b.png and pi_plane.png.
 
-use super::collect::partial_head;
+use super::collect::write_tables;
 use super::collect::StudyRow;
 use super::plan::Plan;
 use crate::failure::{self, Criterion};
@@ -189,14 +189,7 @@ pub fn write(dir: &Path, plan: &Plan, rows: &[StudyRow], note: Option<&str>) -> 
     let Some(pi) = reading(plan, rows) else {
         return Ok(false);
     };
-    crate::output::write_atomic(
-        &dir.join("pi_plane.json"),
-        serde_json::to_string_pretty(&pi)?.as_bytes(),
-    )?;
-    crate::output::write_atomic(
-        &dir.join("pi_plane.md"),
-        (partial_head(note) + &markdown(&pi)).as_bytes(),
-    )?;
+    write_tables(dir, "pi_plane", &pi, &markdown(&pi), note)?;
     phi_against_b(dir, &pi)?;
     pi_plane_figure(dir, &pi)?;
     Ok(true)
