@@ -33,11 +33,8 @@ fn bin_clear(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg
 
 @compute @workgroup_size(WG)
 fn bin_count(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>, @builtin(local_invocation_id) lid: vec3<u32>) {
-    if !building(wid.z) {
-        return;
-    }
-    let i = pair_index(wid, nwg, lid);
-    if i >= P.n {
+    let i = rebuild_body(wid, nwg, lid);
+    if i == P.n {
         return;
     }
     let c = flat_cell(cell_of(body[bn + i].hi));
@@ -49,11 +46,8 @@ fn bin_count(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg
 // the resulting list does not.
 @compute @workgroup_size(WG)
 fn bin_scatter(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>, @builtin(local_invocation_id) lid: vec3<u32>) {
-    if !building(wid.z) {
-        return;
-    }
-    let i = pair_index(wid, nwg, lid);
-    if i >= P.n {
+    let i = rebuild_body(wid, nwg, lid);
+    if i == P.n {
         return;
     }
     let c = body[bn + i].hi.w;
@@ -66,6 +60,15 @@ fn bin_scatter(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) n
 fn building(s: u32) -> bool {
     enter(s);
     return P.sys[s].running != 0u && ST[s].building != 0u;
+}
+
+// Enter system wid.z's workgroup: the body this invocation handles where the system rebuilds its
+// list at this step, else P.n (none).
+fn rebuild_body(wid: vec3<u32>, nwg: vec3<u32>, lid: vec3<u32>) -> u32 {
+    if !building(wid.z) {
+        return P.n;
+    }
+    return min(pair_index(wid, nwg, lid), P.n);
 }
 
 // ---- exclusive scan of cnt[in_off ..][..len] into idx[out ..], in blocks of 256 ----

@@ -87,17 +87,40 @@ fn contact_view(k: u32) -> ContactView {
     return c;
 }
 
+// Enter system z's workgroup: whether it runs (the reductions do nothing for the others).
+fn entered(z: u32) -> bool {
+    enter(z);
+    return P.sys[z].running != 0u;
+}
+
+// A pass over the contacts: this invocation's contact, its slots of quantities 0..nq cleared.
+fn contact_pass(wid: vec3<u32>, nwg: vec3<u32>, lid: vec3<u32>, nq: u32) -> ContactView {
+    for (var q = 0u; q < nq; q++) {
+        acc[q * WG + lid.x] = 0.0;
+    }
+    return contact_view(pair_index(wid, nwg, lid));
+}
+
+// The end of a pass over the contacts: the tree of its nq quantities (`counted` as in `tree64`),
+// written as the workgroup's partial at red[br + at + group · stride ..]. Only the workgroups the
+// final sums read write one (not the padding of the last row).
+fn store_contact_partial(wid: vec3<u32>, nwg: vec3<u32>, l: u32, nq: u32, counted: bool, at: u32, stride: u32) {
+    tree64(l, nq, counted);
+    let g = pair_group(wid, nwg);
+    if l == 0u && g < pair_groups() {
+        for (var q = 0u; q < nq; q++) {
+            red[br + at + g * stride + q] = acc[q * WG];
+        }
+    }
+}
+
 @compute @workgroup_size(WG)
 fn reduce_contacts(@builtin(local_invocation_id) lid: vec3<u32>, @builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>) {
-    if P.sys[wid.z].running == 0u {
+    if !entered(wid.z) {
         return;
     }
-    enter(wid.z);
-    let c = contact_view(pair_index(wid, nwg, lid));
+    let c = contact_pass(wid, nwg, lid, NQ);
     let l = lid.x;
-    for (var q = 0u; q < NQ; q++) {
-        acc[q * WG + l] = 0.0;
-    }
     if c.on {
         for (var a = 0u; a < 3u; a++) {
             for (var b = 0u; b < 3u; b++) {
@@ -120,21 +143,14 @@ fn reduce_contacts(@builtin(local_invocation_id) lid: vec3<u32>, @builtin(workgr
         acc[T_CONTACTS * WG + l] = bitcast<f32>(0u);
         acc[T_SLIDING * WG + l] = bitcast<f32>(0u);
     }
-    tree64(l, NQ, true);
-    // Only the workgroups reduce_final reads write a partial (not the padding of the last row).
-    if l == 0u && pair_group(wid, nwg) < pair_groups() {
-        for (var q = 0u; q < NQ; q++) {
-            red[br + pair_group(wid, nwg) * PARTIAL_STRIDE + q] = acc[q * WG];
-        }
-    }
+    store_contact_partial(wid, nwg, l, NQ, true, 0u, PARTIAL_STRIDE);
 }
 
 @compute @workgroup_size(WG)
 fn reduce_particles(@builtin(local_invocation_id) lid: vec3<u32>, @builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>) {
-    if P.sys[wid.z].running == 0u {
+    if !entered(wid.z) {
         return;
     }
-    enter(wid.z);
     let i = pair_index(wid, nwg, lid);
     let l = lid.x;
     acc[l] = 0.0;
@@ -193,10 +209,9 @@ fn uniform_pair_groups(lid: u32) -> u32 {
 // whichever workgroup computes it.
 @compute @workgroup_size(WG_SCAN)
 fn reduce_final(@builtin(local_invocation_id) lid: vec3<u32>, @builtin(workgroup_id) wid: vec3<u32>) {
-    if P.sys[wid.z].running == 0u {
+    if !entered(wid.z) {
         return;
     }
-    enter(wid.z);
     let nc = uniform_pair_groups(lid.x);
     let q = wid.x;
     var r = 0.0;
@@ -213,17 +228,13 @@ fn reduce_final(@builtin(local_invocation_id) lid: vec3<u32>, @builtin(workgroup
 
 @compute @workgroup_size(WG)
 fn reduce_strong(@builtin(local_invocation_id) lid: vec3<u32>, @builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>) {
-    if P.sys[wid.z].running == 0u {
+    if !entered(wid.z) {
         return;
     }
-    enter(wid.z);
-    let c = contact_view(pair_index(wid, nwg, lid));
+    let c = contact_pass(wid, nwg, lid, N_SPLIT);
     let l = lid.x;
     let count = bitcast<u32>(red[br + P.red_tot + T_CONTACTS]);
     let mean = red[br + P.red_tot + T_FN] / f32(max(count, 1u));
-    for (var q = 0u; q < N_SPLIT; q++) {
-        acc[q * WG + l] = 0.0;
-    }
     if c.on {
         let o = select(9u, 0u, c.fn_mag > mean);
         for (var a = 0u; a < 3u; a++) {
@@ -232,21 +243,15 @@ fn reduce_strong(@builtin(local_invocation_id) lid: vec3<u32>, @builtin(workgrou
             }
         }
     }
-    tree64(l, N_SPLIT, false);
-    if l == 0u && pair_group(wid, nwg) < pair_groups() {
-        for (var q = 0u; q < N_SPLIT; q++) {
-            red[br + P.red_strong + pair_group(wid, nwg) * N_SPLIT + q] = acc[q * WG];
-        }
-    }
+    store_contact_partial(wid, nwg, l, N_SPLIT, false, P.red_strong, N_SPLIT);
 }
 
 // One workgroup per component of the strong and weak fabric (N_SPLIT).
 @compute @workgroup_size(WG_SCAN)
 fn reduce_final_strong(@builtin(local_invocation_id) lid: vec3<u32>, @builtin(workgroup_id) wid: vec3<u32>) {
-    if P.sys[wid.z].running == 0u {
+    if !entered(wid.z) {
         return;
     }
-    enter(wid.z);
     let nc = uniform_pair_groups(lid.x);
     let q = wid.x;
     let r = final_sum(lid.x, P.red_strong + q, N_SPLIT, nc, 0u);
