@@ -252,7 +252,7 @@ impl Buffers {
         ncell_cap: u32,
         pair_x: u32,
     ) -> Result<Self> {
-        // `GpuEngine::new_batch` has checked that the systems fit one engine (`shareable`).
+        // `GpuEngine::new_batch_in` has checked that the systems fit one engine (`shareable`).
         let n = states[0].len() as u32;
         let nsys = states.len() as u32;
         let lay = Layout::new(n, cap, ncell_cap, pair_x, phys[0].law.rolling.is_some());

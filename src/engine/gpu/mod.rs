@@ -253,19 +253,7 @@ impl GpuEngine {
         adapter: Option<&str>,
         pair_x: u32,
     ) -> Result<Self> {
-        Self::new_batch(&[state], &[phys], adapter, pair_x)
-    }
-
-    /// One engine for the systems `states` (1 to `MAX_SYSTEMS`, all of one size), system s with
-    /// the physics `phys[s]` (all `compatible`), in double-float (`new_batch_in` for another
-    /// precision).
-    pub fn new_batch(
-        states: &[&State],
-        phys: &[Physics],
-        adapter: Option<&str>,
-        pair_x: u32,
-    ) -> Result<Self> {
-        Self::new_batch_in(states, phys, adapter, pair_x, GpuPrecision::Df)
+        Self::new_batch_in(&[state], &[phys], adapter, pair_x, GpuPrecision::Df)
     }
 
     /// As `new`, in the precision `want` (tests run both on one adapter).
@@ -278,7 +266,9 @@ impl GpuEngine {
         Self::new_batch_in(&[state], &[phys], adapter, buffers::PAIR_GROUPS_X, want)
     }
 
-    /// As `new_batch`, in the precision `want`.
+    /// One engine for the systems `states` (1 to `MAX_SYSTEMS`, all of one size), system s with
+    /// the physics `phys[s]` (all `compatible`), in the precision `want`, its pair grid `pair_x`
+    /// workgroups wide.
     pub fn new_batch_in(
         states: &[&State],
         phys: &[Physics],
