@@ -72,22 +72,24 @@ pub(super) fn speed_accuracy_charts(
         });
     }
     let error = Axis::log("|peak/peak_ref − 1| (–)");
-    crate::report::write_xy(
-        dir,
-        "speed_accuracy",
-        &titled("Peak σ1/σ3 error against wall time, per lever", note),
-        &Axis::log("wall time (s)"),
-        &error,
-        pareto,
-    )?;
-    crate::report::write_xy(
-        dir,
-        "error_vs_inertial_number",
-        &titled("Peak σ1/σ3 error against the inertial number", note),
-        &Axis::log("inertial number I (–)"),
-        &error,
-        vs_i,
-    )
+    let charts = [
+        (
+            "speed_accuracy",
+            "Peak σ1/σ3 error against wall time, per lever",
+            Axis::log("wall time (s)"),
+            pareto,
+        ),
+        (
+            "error_vs_inertial_number",
+            "Peak σ1/σ3 error against the inertial number",
+            Axis::log("inertial number I (–)"),
+            vs_i,
+        ),
+    ];
+    for (stem, title, x, curves) in charts {
+        crate::report::write_xy(dir, stem, &titled(title, note), &x, &error, curves)?;
+    }
+    Ok(())
 }
 
 /// study_friction_angle.png: the peak friction angle against the key the study varies
