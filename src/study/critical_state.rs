@@ -323,7 +323,7 @@ fn markdown(cs: &CriticalState) -> String {
     for r in &cs.runs {
         let (l, st) = (&r.label, &r.stationarity);
         s += &format!(
-            "| {} | {} | {} | {} | {:.4} | {:.4} | {:.1} | {:.1} | {:.3} | {:+.3}, {:+.4} | {} |\n",
+            "| {} | {} | {} | {} | {:.4} | {:.4} | {:.1} | {:.1} | {:.3} | {}, {} | {} |\n",
             l.task,
             l.prepare_friction,
             l.seed,
@@ -333,8 +333,8 @@ fn markdown(cs: &CriticalState) -> String {
             r.p_kpa,
             r.q_kpa,
             r.q_kpa / r.p_kpa,
-            st.qp_change,
-            st.e_change,
+            change(st.qp_change, 3),
+            change(st.e_change, 4),
             verdict(st.stationary)
         );
     }
@@ -362,12 +362,23 @@ fn markdown(cs: &CriticalState) -> String {
             against_scatter(g.ratio, cs.seed_scatter_ratio)
         );
     }
-    s += &format!(
-        "\n\nSeed scatter at the critical state (largest difference of two seeds): e {:.4}, q/p {:.3}; pooled standard \
-         deviation of one run's e_cs about its group's mean: {:.4}\n",
-        cs.seed_scatter_e, cs.seed_scatter_ratio, cs.seed_sd_e
-    );
+    s += &match cs.seed_scatter_e.is_nan() {
+        true => "\n\nSeed scatter at the critical state: one seed per density and pressure, none to read\n".to_string(),
+        false => format!(
+            "\n\nSeed scatter at the critical state (largest difference of two seeds): e {:.4}, q/p {:.3}; \
+             pooled standard deviation of one run's e_cs about its group's mean: {:.4}\n",
+            cs.seed_scatter_e, cs.seed_scatter_ratio, cs.seed_sd_e
+        ),
+    };
     s + &cv_markdown(&cs.cv_ends)
+}
+
+/// A drift in a table cell, signed to `digits` ("–" where the run's window was not read).
+fn change(x: f64, digits: usize) -> String {
+    match x.is_finite() {
+        true => format!("{x:+.digits$}"),
+        false => "–".into(),
+    }
 }
 
 /// A run's stationarity in a table cell.
@@ -577,7 +588,7 @@ mod tests {
                 seed,
                 confining_pressure_kpa: p,
             },
-            e0: f64::NAN,
+            e0: 0.7,
             e,
             p_kpa: p,
             q_kpa: ratio * p,
@@ -620,5 +631,25 @@ mod tests {
         );
         assert_eq!(against_scatter(0.01, 0.02), "within the seed scatter");
         assert_eq!(against_scatter(-0.03, 0.02), "outside the seed scatter");
+        let cs = CriticalState {
+            gamma: 0.7,
+            gamma_se: 0.0,
+            lambda: 0.0,
+            lambda_se: 0.0,
+            m: 0.75,
+            m_se: 0.0,
+            phi_cs_deg: 19.4,
+            dense_loose_gap: gaps(&runs),
+            seed_scatter_e: scatter,
+            seed_scatter_ratio: seed_scatter(&runs, |r| r.q_kpa / r.p_kpa),
+            seed_sd_e: pooled_sd(&runs),
+            stationary_runs: 0,
+            judged_runs: 0,
+            cv_ends: Vec::new(),
+            runs: runs.to_vec(),
+        };
+        let md = markdown(&cs);
+        assert!(!md.contains("NaN"), "{md}");
+        assert!(md.contains("one seed per density and pressure"), "{md}");
     }
 }
