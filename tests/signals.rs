@@ -370,19 +370,14 @@ fn a_stop_during_a_studys_own_collect_finishes_it_and_exits_5() {
     );
     std::fs::write(&file, text).unwrap();
     let out = d.join("s");
-    let (file_s, out_s) = (file.to_string_lossy(), out.to_string_lossy());
-    let args = cli::strings(&[
-        "study",
-        &file_s,
-        "--out",
-        &out_s,
-        "--backend",
-        "cpu",
-        "--threads",
-        "1",
-        "--set",
-        "shear.max_axial_strain=0.001",
-    ]);
+    let args: Vec<String> = cli::Args::new("study")
+        .arg(&file)
+        .out(&out)
+        .cpu()
+        .opt("--threads", "1")
+        .sets(&["shear.max_axial_strain=0.001"])
+        .into_iter()
+        .collect();
     cli::run(&args).expect_ok();
     // Its one task done, the re-run goes straight to the collect, which reads the task's
     // series.csv: a FIFO here, whose writing end opens once the collect opens its reading end.

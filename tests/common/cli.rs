@@ -361,6 +361,12 @@ impl Args {
         Args(vec![command.to_string()])
     }
 
+    /// A positional argument (a study file).
+    pub fn arg(mut self, value: impl AsRef<OsStr>) -> Args {
+        self.0.push(value.as_ref().to_string_lossy().into_owned());
+        self
+    }
+
     /// `NAME VALUE` (`--sample`, a path).
     pub fn opt(mut self, name: &str, value: impl AsRef<OsStr>) -> Args {
         let value = value.as_ref().to_string_lossy().into_owned();
