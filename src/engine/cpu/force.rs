@@ -3,7 +3,7 @@
 
 #[cfg(target_arch = "x86_64")]
 use super::lanes::{load_transposed, rows_of};
-use super::team::Shards;
+use super::shards::Shards;
 use super::{lane, Body, CpuEngine, PairOut, RollBlock, SpringBlock, IN_CONTACT, SLIDING};
 use crate::cell::Cell;
 use crate::contact::effective_radius;

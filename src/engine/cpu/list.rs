@@ -7,7 +7,7 @@
 //! outer one costs its four pairs: most rebuilds are filters of the outer list, and the outer
 //! list is binned again only when it could miss a pair of the inner one.
 
-use super::team::Shards;
+use super::shards::Shards;
 use super::{lane, share, CpuEngine, RollBlock, SpringBlock, IN_CONTACT, SECOND};
 use crate::cell::Cell;
 use crate::contact::LANES;

@@ -14,6 +14,7 @@ mod lanes;
 mod list;
 mod particle;
 mod segments;
+mod shards;
 mod sums;
 mod team;
 
@@ -469,8 +470,8 @@ impl CpuEngine {
             ctx,
         );
         let (outs, moments) = (
-            team::Shards::new(&mut self.outs),
-            team::Shards::new(&mut self.moments),
+            shards::Shards::new(&mut self.outs),
+            shards::Shards::new(&mut self.moments),
         );
         let times = &mut self.times.team;
         let ends = if self.segments.fused {

@@ -14,7 +14,7 @@
 
 use super::force::{ForceChunks, ForceContext};
 use super::particle::ParticleChunks;
-use super::team::Shards;
+use super::shards::Shards;
 use super::{PairOut, RollBlock, SpringBlock, FIRE_GROUP, SECOND};
 use crate::contact::LANES;
 use std::collections::HashMap;

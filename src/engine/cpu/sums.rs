@@ -1,7 +1,7 @@
 //! The sums over contacts and particles (`engine::Sums`), added one after the other in pair and
 //! particle order, so that they depend on nothing but the state. GPU twin: engine/gpu/reduce.rs.
 
-use super::team::Shards;
+use super::shards::Shards;
 use super::{lane, larger, CpuEngine, SpringBlock, IN_CONTACT, LANES, SLIDING};
 use crate::cell::Cell;
 use crate::engine::{Sums, Want};
