@@ -62,7 +62,8 @@ fn a_piped_shear_writes_a_line_every_five_percent_with_strain_and_ratio() {
 fn verbose_adds_the_step_split() {
     let d = common::cli::TempDir::new("console-verbose");
     let err = stderr_of(&short_ctc(&d.join("run"), &["--verbose"]));
-    assert!(err.contains("step split: force pass"), "{err}");
+    // "force pass", or "force and particle pass (one, fused)" on several threads.
+    assert!(err.contains("step split: force "), "{err}");
     std::fs::remove_dir_all(&d).unwrap();
 }
 

@@ -16,9 +16,10 @@ pub struct Counters {
 /// Kept by the CPU engine, whose passes run one after the other on the host.
 #[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize)]
 pub struct PhaseTimes {
-    /// Pair forces (`cpu` force pass).
+    /// Pair forces (`cpu` force pass); on a fused step (`engine::cpu::segments`) the particles'
+    /// gather, kick and drift too, as one pass.
     pub force: f64,
-    /// The per-particle gather, kick and drift.
+    /// The per-particle gather, kick and drift (on a fused step only the step's end).
     pub particle: f64,
     /// The readings (`Engine::sums` and the requests).
     pub sums: f64,
@@ -26,6 +27,8 @@ pub struct PhaseTimes {
     pub rebuild: f64,
     /// Steps taken.
     pub steps: u64,
+    /// Of those, the steps that ran the force and the particle pass as one (`force` holds both).
+    pub fused_steps: u64,
     /// Where the CPU engine's threads spent the two passes.
     pub team: TeamTimes,
 }
@@ -74,6 +77,7 @@ impl PhaseTimes {
             sums: self.sums + o.sums,
             rebuild: self.rebuild + o.rebuild,
             steps: self.steps + o.steps,
+            fused_steps: self.fused_steps + o.fused_steps,
             team: self.team.plus(o.team),
         }
     }
@@ -94,6 +98,7 @@ impl PhaseTimes {
             sums: self.sums - before.sums,
             rebuild: self.rebuild - before.rebuild,
             steps: self.steps - before.steps,
+            fused_steps: self.fused_steps - before.fused_steps,
             team: self.team.minus(before.team),
         }
     }
@@ -106,6 +111,8 @@ pub struct PhaseSplit {
     pub particle_us: f64,
     pub sums_us: f64,
     pub rebuild_us: f64,
+    /// The share of the steps whose force pass was fused with the particle pass (0 to 1).
+    pub fused_share: f64,
     /// `TeamTimes` a step (µs, summed over threads; chunks).
     pub team_work_us: [f64; 2],
     pub team_wait_us: [f64; 2],
@@ -123,6 +130,10 @@ impl PhaseSplit {
             particle_us: us(t.particle),
             sums_us: us(t.sums),
             rebuild_us: us(t.rebuild),
+            fused_share: match t.steps {
+                0 => 0.0,
+                n => t.fused_steps as f64 / n as f64,
+            },
             team_work_us: t.team.work.map(us),
             team_wait_us: t.team.wait.map(us),
             team_late_us: us(t.team.late),
@@ -131,11 +142,29 @@ impl PhaseSplit {
         }
     }
 
+    /// The name of the first pass: the force pass, or the force and particle pass where they ran
+    /// as one (a fused step times both together, so the line must not call it a force pass).
+    fn first_pass(&self) -> String {
+        match self.fused_share {
+            s if s <= 0.0 => "force pass".into(),
+            s if s >= 1.0 => "force and particle pass (one, fused)".into(),
+            s => format!(
+                "force pass (with the particle pass, fused, on {:.0} % of steps)",
+                100.0 * s
+            ),
+        }
+    }
+
     /// One line for a report: µs a step and share of the timed phases.
     pub fn line(&self) -> String {
+        let rest = match self.fused_share >= 1.0 {
+            true => "step's end",
+            false => "particle pass",
+        };
+        let first = self.first_pass();
         let parts = [
-            ("force pass", self.force_us),
-            ("particle pass", self.particle_us),
+            (first.as_str(), self.force_us),
+            (rest, self.particle_us),
             ("sums", self.sums_us),
             ("rebuilds", self.rebuild_us),
         ];
@@ -156,8 +185,42 @@ impl PhaseSplit {
     pub fn team_line(&self) -> String {
         let (w, x) = (self.team_work_us, self.team_wait_us);
         format!(
-            "threads in the passes: force pass work {:.1} µs, wait {:.1} µs; particle pass work {:.1} µs, wait {:.1} µs; late {:.1} µs; {:.1} chunks taken over, {:.2} waits slept a step",
-            w[0], x[0], w[1], x[1], self.team_late_us, self.taken_over, self.sleeps
+            "threads in the passes: {} work {:.1} µs, wait {:.1} µs; particle pass work {:.1} µs, wait {:.1} µs; late {:.1} µs; {:.1} chunks taken over, {:.2} waits slept a step",
+            self.first_pass(), w[0], x[0], w[1], x[1], self.team_late_us, self.taken_over, self.sleeps
         )
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn split(steps: u64, fused_steps: u64) -> PhaseSplit {
+        let t = PhaseTimes {
+            force: 1e-3,
+            particle: 1e-4,
+            steps,
+            fused_steps,
+            ..Default::default()
+        };
+        PhaseSplit::per_step(t, steps)
+    }
+
+    #[test]
+    fn a_fused_step_is_not_called_a_force_pass() {
+        let all = split(10, 10).line();
+        assert!(
+            all.starts_with("step split: force and particle pass (one, fused) 100.0 µs"),
+            "{all}"
+        );
+        assert!(all.contains("step's end 10.0 µs"), "{all}");
+        let none = split(10, 0).line();
+        assert!(
+            none.starts_with("step split: force pass 100.0 µs"),
+            "{none}"
+        );
+        assert!(none.contains("particle pass 10.0 µs"), "{none}");
+        let some = split(10, 4).team_line();
+        assert!(some.contains("fused, on 40 % of steps"), "{some}");
     }
 }

@@ -392,6 +392,7 @@ impl CpuEngine {
             (Some(state), Some(params)) => Some(state.next(params, self.fire_last)),
             _ => None,
         };
+        self.times.fused_steps += self.segments.fused as u64;
         let [t2, _] = self.passes(length_rate, fire, last);
         self.since_segmented += 1;
         if self.since_segmented == segments::TIMED_STEPS && self.segments.uneven() {
