@@ -270,9 +270,8 @@ fn seed_scatter(runs: &[CriticalRun], f: fn(&CriticalRun) -> f64) -> f64 {
                 && la.confining_pressure_kpa == lb.confining_pressure_kpa
                 && la.seed != lb.seed;
             if same {
-                worst = (f(a) - f(b))
-                    .abs()
-                    .max(if worst.is_nan() { 0.0 } else { worst });
+                // `f64::max` ignores the NaN `worst` starts as.
+                worst = (f(a) - f(b)).abs().max(worst);
             }
         }
     }
