@@ -208,6 +208,7 @@ mod tests {
     use super::*;
     use crate::config::Config;
     use crate::records::StressPath;
+    use crate::testing::assert_holds;
 
     fn engine(backend: &str) -> Engine {
         Engine {
@@ -312,10 +313,7 @@ mod tests {
         let ckpt = found(Some(gpu.clone()), false, true);
         let m = msg(decide(&ckpt, &cpu, resume, ALL));
         assert!(m.contains("--allow-engine-change"), "{m}");
-        assert!(
-            m.contains("gpu (the gpu)") && m.contains("cpu (the cpu)"),
-            "{m}"
-        );
+        assert_holds(&m, &["gpu (the gpu)", "cpu (the cpu)"]);
         let allowed = Earlier {
             engine_change: true,
             ..resume

@@ -28,5 +28,7 @@ pub mod servo;
 pub mod stop;
 pub mod stress_path;
 pub mod study;
+#[cfg(test)]
+mod testing;
 pub mod vec3;
 pub mod vtk;

@@ -276,11 +276,18 @@ mod tests {
         std::fs::remove_dir_all(&d).unwrap();
     }
 
-    #[test]
-    fn a_lock_file_deleted_under_its_holder_is_found_at_the_next_check() {
-        let d = scratch("file");
+    /// A scratch directory `name`, the path of its sample's lock file, and a preparation's lock
+    /// on it.
+    fn sample_locked(name: &str) -> (PathBuf, PathBuf, DirLock) {
+        let d = scratch(name);
         let path = d.join("sample.bin.lock");
         let first = DirLock::file(&path, "prepare").unwrap();
+        (d, path, first)
+    }
+
+    #[test]
+    fn a_lock_file_deleted_under_its_holder_is_found_at_the_next_check() {
+        let (d, path, first) = sample_locked("file");
         check_held().unwrap();
         std::fs::remove_file(&path).unwrap();
         // A second preparer gets the new file; the first one learns it has lost its output.
@@ -295,9 +302,7 @@ mod tests {
 
     #[test]
     fn a_released_lock_file_is_removed_and_a_late_taker_of_it_opens_the_new_one() {
-        let d = scratch("release");
-        let path = d.join("sample.bin.lock");
-        let first = DirLock::file(&path, "prepare").unwrap();
+        let (d, path, first) = sample_locked("release");
         // A second run that opened the lock file before the first let go of it.
         let late = File::open(&path).unwrap();
         first.release();

@@ -347,6 +347,7 @@ pub fn load(path: &Path) -> Result<SampleFile> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::testing::assert_holds;
 
     fn small() -> (State, Config) {
         let cfg = Config::from_toml("", &["sample.particles=64".into()]).unwrap();
@@ -444,10 +445,7 @@ mod tests {
         let e = err("sample.aspect=[2, 1]");
         assert!(e.contains("sample.aspect") && e.contains("three"), "{e}");
         let e = err("sample.aspect=[2, 1, 0]");
-        assert!(
-            e.contains("sample.aspect") && e.contains("[0.1, 10]"),
-            "{e}"
-        );
+        assert_holds(&e, &["sample.aspect", "[0.1, 10]"]);
         let e = err("sample.aspect=2");
         assert!(e.contains("sample.aspect"), "{e}");
         // A cube's config is the text it was before the key; another aspect reads back.

@@ -150,18 +150,25 @@ mod tests {
         assert_eq!(s.integral(), [0.0; 3]);
     }
 
-    #[test]
-    fn a_stress_axis_closes_on_its_target_and_integrates() {
+    /// One update, over 10 steps of 1 s in a unit cube, of a fresh servo that holds every axis
+    /// at the stress `target` (Pa): the rates (m/s) and the servo.
+    fn held_at(target: f64, stress: [f64; 3], stiffness: [f64; 3]) -> ([f64; 3], Servo) {
         let mut s = Servo::new(GAINS, [1.0; 3]);
-        // 10 Pa short at 1e6 Pa per unit strain: 1e-5 strain in tau = 10 steps, compressing.
         let r = s.update(
-            [Axis::Stress(100.0); 3],
-            [90.0, 100.0, 110.0],
-            [1e6; 3],
+            [Axis::Stress(target); 3],
+            stress,
+            stiffness,
             [1.0; 3],
             10,
             1.0,
         );
+        (r, s)
+    }
+
+    #[test]
+    fn a_stress_axis_closes_on_its_target_and_integrates() {
+        // 10 Pa short at 1e6 Pa per unit strain: 1e-5 strain in tau = 10 steps, compressing.
+        let (r, s) = held_at(100.0, [90.0, 100.0, 110.0], [1e6; 3]);
         assert!((r[0] + 1e-6).abs() < 1e-18, "{r:?}");
         assert_eq!(r[1], 0.0);
         assert!((r[2] - 1e-6).abs() < 1e-18);
@@ -171,15 +178,7 @@ mod tests {
 
     #[test]
     fn saturation_stops_the_integral_and_no_contacts_close_at_the_largest_rate() {
-        let mut s = Servo::new(GAINS, [1.0; 3]);
-        let r = s.update(
-            [Axis::Stress(1e5); 3],
-            [0.0, 0.0, 2e5],
-            [1e6, 0.0, 1e6],
-            [1.0; 3],
-            10,
-            1.0,
-        );
+        let (r, s) = held_at(1e5, [0.0, 0.0, 2e5], [1e6, 0.0, 1e6]);
         assert_eq!(r, [-1e-4, -1e-4, 1e-4]);
         assert_eq!(
             s.integral(),

@@ -3,6 +3,8 @@
 
 mod common;
 
+use common::assert_holds;
+
 /// stderr of `triax ARGS` on the CPU (piped, so not a terminal); the run must succeed.
 fn stderr_of(args: &[String]) -> String {
     common::cli::run(args).expect_ok().stderr.clone()
@@ -107,10 +109,7 @@ fn a_piped_preparation_tells_each_stage_with_its_pressure_and_unbalance() {
         "{err}"
     );
     for l in &stages {
-        assert!(
-            l.contains(": step ") && l.contains("p ") && l.contains("unbalanced "),
-            "{l}"
-        );
+        assert_holds(&l, &[": step ", "p ", "unbalanced "]);
     }
     assert!(!err.contains("step split"), "{err}");
     std::fs::remove_dir_all(&d).unwrap();

@@ -4,7 +4,9 @@
 //! feature) the GPU engine against the CPU's with Hertz–Mindlin and the dashpot.
 
 mod common;
-use common::{assert_ring_sticks_and_keeps_energy, cpu, energy_readings, physics, ring, state};
+use common::{
+    assert_holds, assert_ring_sticks_and_keeps_energy, cpu, energy_readings, physics, ring, state,
+};
 use triax::config::MaterialConfig;
 use triax::contact::damping::DampingModel;
 use triax::contact::normal::NormalModel;
@@ -98,22 +100,23 @@ fn hertz_impact(v: f64, restitution: Option<f64>) -> (f64, f64, f64) {
     (time, t, e)
 }
 
+/// Assert `got` within the fraction `bar` of `want`, printing both and the relative error.
+fn assert_relative(what: &str, got: f64, want: f64, bar: f64) {
+    let off = got / want - 1.0;
+    eprintln!("{what}: {got:.6e}, expected {want:.6e} ({off:+.2e})");
+    assert!(
+        off.abs() < bar,
+        "{what}: {got:e}, expected {want:e} within {bar:e}"
+    );
+}
+
 #[test]
 fn a_hertzian_head_on_impact_lasts_the_analytic_contact_time_and_is_elastic() {
     for v in [0.1, 1.0] {
         let (time, t, e) = hertz_impact(v, None);
-        eprintln!(
-            "v {v} m/s: contact {time:.4e} s, analytic {t:.4e} s ({:+.2e}); restitution {e:.6}",
-            time / t - 1.0
-        );
-        assert!(
-            (time / t - 1.0).abs() < 1e-2,
-            "contact time {time:e} s, analytic {t:e} s"
-        );
-        assert!(
-            (e - 1.0).abs() < 1e-3,
-            "an elastic impact gives all its speed back: {e}"
-        );
+        assert_relative(&format!("v {v} m/s: contact time (s)"), time, t, 1e-2);
+        // An elastic impact gives all its speed back.
+        assert_relative(&format!("v {v} m/s: restitution"), e, 1.0, 1e-3);
     }
 }
 
@@ -122,14 +125,7 @@ fn the_restitution_dashpot_gives_its_restitution_at_any_speed() {
     for want in [0.3, 0.7] {
         for v in [0.1, 1.0] {
             let (_, _, e) = hertz_impact(v, Some(want));
-            eprintln!(
-                "e {want}, v {v} m/s: restitution {e:.5} ({:+.2e})",
-                e / want - 1.0
-            );
-            assert!(
-                (e / want - 1.0).abs() < 1e-2,
-                "restitution {e}, calibrated to {want}"
-            );
+            assert_relative(&format!("v {v} m/s: restitution"), e, want, 1e-2);
         }
     }
     // And on the paper's linear spring: the damped oscillator's closed form.
@@ -140,8 +136,7 @@ fn the_restitution_dashpot_gives_its_restitution_at_any_speed() {
     };
     let law = ContactLaw::new(&m, 0.5).unwrap();
     let (_, e) = impact(law, 0.1, 1e-7);
-    eprintln!("linear, e 0.5: restitution {e:.5}");
-    assert!((e / 0.5 - 1.0).abs() < 1e-2, "restitution {e}");
+    assert_relative("linear: restitution", e, 0.5, 1e-2);
 }
 
 #[test]
@@ -174,19 +169,17 @@ fn a_hertz_config_without_its_elastic_constants_is_refused_by_name() {
         ..MaterialConfig::default()
     };
     let e = format!("{:#}", ContactLaw::new(&m, 0.5).unwrap_err());
-    assert!(
-        e.contains("material.normal") && e.contains("material.poisson_ratio"),
-        "{e}"
-    );
+    assert_holds(&e, &["material.normal", "material.poisson_ratio"]);
 }
 
 /// The GPU engine against the CPU's with Hertz–Mindlin and the restitution dashpot.
 #[cfg(feature = "gpu")]
 mod gpu {
     use super::*;
+    use common::one_step_of_each;
     use triax::engine::cpu::CpuEngine;
     use triax::engine::gpu::GpuEngine;
-    use triax::engine::{ContactHistory, Sums};
+    use triax::engine::Sums;
     use triax::sample::SplitMix64;
 
     /// Hertz–Mindlin of a soft solid (E = 1 GPa: stiffnesses near the paper's kn at these
@@ -266,13 +259,7 @@ mod gpu {
         assert!(s.contacts.len() > 300, "{} contacts", s.contacts.len());
         let Some(mut g) = open(&s, phys) else { return };
         let mut c = CpuEngine::new(&s, phys, 1).unwrap();
-        let rate = [-0.01, 0.004, 0.0];
-        g.advance(1, rate).unwrap();
-        c.advance(1, rate).unwrap();
-        let ((fg, tg), (fc, tc)) = (g.forces().unwrap(), c.forces().unwrap());
-        let (hg, hc) = (g.state().unwrap().contacts, c.state().unwrap().contacts);
-        let key = |h: &[ContactHistory]| h.iter().map(|c| (c.i, c.j)).collect::<Vec<_>>();
-        assert_eq!(key(&hg), key(&hc));
+        let (on_g, on_c) = one_step_of_each(&mut g, &mut c, [-0.01, 0.004, 0.0]);
         // Each sphere's error relative to the largest force (torque) of the sample.
         let worst = |a: &[[f64; 3]], b: &[[f64; 3]]| {
             let scale = b.iter().map(|v| norm(*v)).fold(0.0, f64::max);
@@ -283,11 +270,10 @@ mod gpu {
                 .fold(0.0, f64::max);
             err / scale
         };
-        let springs = |h: &[ContactHistory]| h.iter().map(|c| c.ft).collect::<Vec<_>>();
         let (ef, et, es) = (
-            worst(&fg, &fc),
-            worst(&tg, &tc),
-            worst(&springs(&hg), &springs(&hc)),
+            worst(&on_g.force, &on_c.force),
+            worst(&on_g.torque, &on_c.torque),
+            worst(&on_g.springs(), &on_c.springs()),
         );
         let (sg, sc) = (g.sums().unwrap(), c.sums().unwrap());
         let (estiff, eenergy) = (

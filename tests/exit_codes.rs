@@ -3,7 +3,7 @@
 
 mod common;
 
-use common::cli::{prepare_of, run, shear_of, TempDir, PAPER, SAMPLE1000};
+use common::cli::{prepare_of, run, sets, shear_of, Args, Run, TempDir, PAPER, SAMPLE1000};
 use std::ffi::OsStr;
 use std::path::Path;
 
@@ -12,8 +12,18 @@ fn tmp(name: &str) -> TempDir {
 }
 
 /// Run triax with `args`; assert its exit `code` and that stderr says `says`.
-fn expect<S: AsRef<OsStr>>(args: impl IntoIterator<Item = S>, code: i32, says: &str) {
-    run(args).expect_code(code).says(says);
+fn expect<S: AsRef<OsStr>>(args: impl IntoIterator<Item = S>, code: i32, says: &str) -> Run {
+    let r = run(args);
+    r.expect_code(code).says(says);
+    r
+}
+
+/// A preparation into `sample` with `args`: assert it exits `code` saying `says` and leaves no
+/// sample behind.
+fn refused_preparation(sample: &Path, args: &[&str], code: i32, says: &str) -> Run {
+    let r = expect(prepare_of(sample, args), code, says);
+    assert!(!sample.exists(), "{} was written", sample.display());
+    r
 }
 
 fn no_result_in(dir: &Path) {
@@ -118,8 +128,7 @@ fn bad_input_is_exit_2() {
     }
     let small = d.join("s8.bin");
     let few = ["--set", "sample.particles=8"];
-    expect(prepare_of(&small, &few), 2, "use at least 31 particles");
-    assert!(!small.exists());
+    refused_preparation(&small, &few, 2, "use at least 31 particles");
 }
 
 #[test]
@@ -154,37 +163,26 @@ fn no_such_gpu_is_exit_3() {
     no_result_in(&out);
     let s = d.join("s.bin");
     let small = [&no_card[..], &["--set", "sample.particles=125"]].concat();
-    expect(prepare_of(&s, &small), 3, "no-such-card");
-    assert!(!s.exists());
+    refused_preparation(&s, &small, 3, "no-such-card");
 }
 
 #[test]
 fn a_preparation_out_of_steps_is_exit_4() {
     let d = tmp("steps");
     let s = d.join("s.bin");
-    let short = [
-        "--set",
-        "sample.particles=300",
-        "--set",
-        "prepare.max_steps=200",
-    ];
-    expect(prepare_of(&s, &short), 4, "prepare.max_steps = 200");
-    assert!(!s.exists());
+    let short = sets(&["sample.particles=300", "prepare.max_steps=200"]);
+    refused_preparation(&s, &short, 4, "prepare.max_steps = 200");
     // A preparation stopped far too early is not at rest: a physical failure too.
-    let early = [
+    let early = sets(&[
         "sample.particles=300",
         "prepare.unbalanced_tolerance=0.5",
         "prepare.stress_tolerance=0.05",
         "prepare.hold_tolerance=0.001",
-    ];
+    ]);
     // (Into a file of its own: the run above left its checkpoint, a run of another config.)
     let s = d.join("early.bin");
-    let mut a = vec!["--backend", "cpu"];
-    for set in &early {
-        a.extend(["--set", set]);
-    }
-    expect(prepare_of(&s, &a), 4, "not at rest");
-    assert!(!s.exists());
+    let a = [&["--backend", "cpu"], &early[..]].concat();
+    refused_preparation(&s, &a, 4, "not at rest");
 }
 
 #[test]
@@ -197,12 +195,7 @@ fn a_shear_that_would_shorten_the_cell_below_two_images_is_refused_up_front() {
     let s = s.to_str().unwrap();
     run(prepare_of(Path::new(s), &["--set", "sample.particles=31"])).expect_ok();
     let out = d.join("run");
-    let far = [
-        "--set",
-        "shear.max_axial_strain=0.3",
-        "--set",
-        "shear.strain_per_step=2e-6",
-    ];
+    let far = sets(&["shear.max_axial_strain=0.3", "shear.strain_per_step=2e-6"]);
     expect(
         shear_of(s, "ctc", &out, &far),
         2,
@@ -224,32 +217,16 @@ fn a_run_that_blows_up_is_exit_4() {
     no_result_in(&out);
     // Its report is refused as the failure it is (exit 4), naming it.
     let rep = d.join("rep");
-    run([
-        "report".as_ref(),
-        out.as_os_str(),
-        "--out".as_ref(),
-        rep.as_os_str(),
-    ])
-    .expect_code(4)
-    .says("failed: ")
-    .says("--partial");
+    run(Args::new("report").arg(&out).out(&rep))
+        .expect_code(4)
+        .says("failed: ")
+        .says("--partial");
     // Springs far too soft for 100 kPa: overlaps run away during the compression.
-    let cfg = d.join("soft.toml");
-    std::fs::write(
-        &cfg,
-        "[sample]\nparticles = 300\n[material]\nkn = 1.0e3\nkt = 1.0e3\n",
-    )
-    .unwrap();
+    let soft = "[sample]\nparticles = 300\n[material]\nkn = 1.0e3\nkt = 1.0e3\n";
+    let cfg = d.write("soft.toml", soft);
     let sample = d.join("s.bin");
     expect(
-        [
-            "prepare",
-            cfg.to_str().unwrap(),
-            "--out",
-            sample.to_str().unwrap(),
-            "--backend",
-            "cpu",
-        ],
+        Args::new("prepare").arg(&cfg).out(&sample).cpu(),
         4,
         "blew up",
     );
@@ -267,8 +244,7 @@ fn a_report_into_a_directory_that_cannot_be_written_is_exit_2() {
     let file = d.join("file");
     std::fs::write(&file, "").unwrap();
     let mut outs = vec![file.join("report")];
-    let ro = d.join("ro");
-    std::fs::create_dir_all(&ro).unwrap();
+    let ro = d.dir("ro");
     // SAFETY: geteuid has no preconditions.
     if unsafe { libc::geteuid() } != 0 {
         use std::os::unix::fs::PermissionsExt;
@@ -277,12 +253,7 @@ fn a_report_into_a_directory_that_cannot_be_written_is_exit_2() {
     }
     for out in outs {
         expect(
-            [
-                "report",
-                ctc.to_str().unwrap(),
-                "--out",
-                out.to_str().unwrap(),
-            ],
+            Args::new("report").arg(&ctc).out(&out),
             2,
             "cannot be written",
         );
@@ -293,21 +264,12 @@ fn a_report_into_a_directory_that_cannot_be_written_is_exit_2() {
 fn no_gpu_for_a_paper_run_is_exit_3_before_anything_is_created() {
     let d = tmp("gpu-paper");
     let out = d.join("paper");
-    expect(
-        [
-            "paper",
-            "--backend",
-            "gpu",
-            "--adapter",
-            "no-such-card",
-            "--set",
-            "sample.particles=1000",
-            "--out",
-            out.to_str().unwrap(),
-        ],
-        3,
-        "no-such-card",
-    );
+    let no_card = Args::new("paper")
+        .opt("--backend", "gpu")
+        .opt("--adapter", "no-such-card")
+        .sets(&["sample.particles=1000"])
+        .out(&out);
+    expect(no_card, 3, "no-such-card");
     assert!(
         !out.exists(),
         "the directory (and its sample's lock) was created"
@@ -318,8 +280,7 @@ fn no_gpu_for_a_paper_run_is_exit_3_before_anything_is_created() {
 fn a_damaged_checkpoint_is_exit_2_and_the_message_says_to_delete_it() {
     // A requeued job passes --resume every time: the message must say what ends the loop.
     let d = tmp("ckpt");
-    let out = d.join("run");
-    std::fs::create_dir_all(&out).unwrap();
+    let out = d.dir("run");
     std::fs::write(out.join("shear.checkpoint"), b"TRIAX-CKPT but cut short").unwrap();
     let resume = ["--backend", "cpu", "--resume"];
     let a = shear_of(SAMPLE1000, "ctc", &out, &resume);
@@ -333,15 +294,9 @@ fn a_quench_too_fast_for_a_wide_size_ratio_names_the_compression_rate() {
     let d = tmp("ratio");
     let s = d.join("s.bin");
     let wide = [
-        "--set",
-        "sample.particles=1000",
-        "--set",
-        "sample.d_max=30e-3",
-        "--backend",
-        "cpu",
-    ];
-    let r = run(prepare_of(&s, &wide));
-    r.expect_code(4);
-    r.says("blew up").says("lower prepare.compression_rate");
-    assert!(!s.exists());
+        &sets(&["sample.particles=1000", "sample.d_max=30e-3"])[..],
+        &["--backend", "cpu"],
+    ]
+    .concat();
+    refused_preparation(&s, &wide, 4, "blew up").says("lower prepare.compression_rate");
 }

@@ -8,6 +8,7 @@ use std::time::Duration;
 
 mod common;
 
+use common::assert_holds;
 use common::cli::{self, strings, TempDir, ROOT};
 
 fn tmp(name: &str) -> TempDir {
@@ -115,8 +116,7 @@ fn a_shear_killed_at_twenty_random_moments_resumes_to_the_same_series() {
 #[test]
 fn a_full_disk_is_reported_by_its_first_failed_write_and_leaves_nothing_torn() {
     let d = tmp("disk");
-    let mount = d.join("small");
-    std::fs::create_dir_all(&mount).unwrap();
+    let mount = d.dir("small");
     let mounted = Command::new("mount")
         .args(["-t", "tmpfs", "-o", "size=300k", "tmpfs"])
         .arg(&mount)
@@ -147,10 +147,7 @@ fn a_full_disk_is_reported_by_its_first_failed_write_and_leaves_nothing_torn() {
     // Every line of series.csv is a whole row, and the summary says why the run stopped.
     let fields = series.lines().next().unwrap().split(',').count();
     assert!(series.ends_with('\n') && series.lines().all(|l| l.split(',').count() == fields));
-    assert!(
-        summary.contains("\"failed\"") && summary.contains("No space left"),
-        "{summary}"
-    );
+    assert_holds(&summary, &["\"failed\"", "No space left"]);
 }
 
 #[test]

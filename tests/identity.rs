@@ -8,6 +8,7 @@ use std::process::Child;
 
 mod common;
 
+use common::assert_holds;
 use common::cli::{self, strings, Log, TempDir, ROOT};
 
 fn tmp(name: &str) -> TempDir {
@@ -101,10 +102,7 @@ fn resume_keeps_only_the_same_run_and_names_what_differs() {
     // Another path is not the run there: refused, naming the key, both values and the remedy.
     let (code, _, err) = triax(&shear("psc", &out, &["--resume"]));
     assert_eq!(code, 2, "a PSC --resume over a finished CTC: {err}");
-    assert!(
-        err.contains("path") && err.contains("ctc") && err.contains("psc"),
-        "{err}"
-    );
+    assert_holds(&err, &["path", "ctc", "psc"]);
     assert!(err.contains("--overwrite"), "{err}");
     assert!(!err.contains("finished already"), "{err}");
     // So is another value of a key.
@@ -242,10 +240,7 @@ fn a_checkpoint_of_another_engine_resumes_only_when_allowed_and_the_summary_says
     args.push("--resume".into());
     let (code, _, err) = triax(&args);
     assert_eq!(code, 2, "resumed on another engine unasked: {err}");
-    assert!(
-        err.contains("gpu") && err.contains("cpu") && err.contains("--allow-engine-change"),
-        "{err}"
-    );
+    assert_holds(&err, &["gpu", "cpu", "--allow-engine-change"]);
     args.push("--allow-engine-change".into());
     let (code, _, err) = triax(&args);
     assert_eq!(code, 0, "{err}");
@@ -310,10 +305,7 @@ fn a_study_whose_plan_files_were_replaced_does_not_relabel_its_runs() {
     }
     let (code, _, err) = triax(&pressure_study(&d, &["300e3", "400e3"]));
     assert_eq!(code, 2, "the old runs were taken for the new tasks: {err}");
-    assert!(
-        err.contains("shear.confining_pressure") && err.contains("task 0"),
-        "{err}"
-    );
+    assert_holds(&err, &["shear.confining_pressure", "task 0"]);
     let study_csv = read(&s.join("study.csv"));
     assert!(!study_csv.contains("300000"), "{study_csv}");
 }
@@ -336,16 +328,10 @@ fn collect_and_task_refuse_a_hand_edited_task_list() {
     let dir = s.to_string_lossy().into_owned();
     let (code, _, err) = triax(&strings(&["study", "collect", &dir]));
     assert_eq!(code, 2, "collect took the edited task: {err}");
-    assert!(
-        err.contains("task 0") && err.contains("shear.confining_pressure"),
-        "{err}"
-    );
+    assert_holds(&err, &["task 0", "shear.confining_pressure"]);
     let (code, _, err) = triax(&strings(&["study", "task", &dir, "0", "--backend", "cpu"]));
     assert_eq!(code, 2, "the edited task was counted done: {err}");
-    assert!(
-        err.contains("task 0") && err.contains("shear.confining_pressure"),
-        "{err}"
-    );
+    assert_holds(&err, &["task 0", "shear.confining_pressure"]);
 }
 
 #[cfg(feature = "gpu")]

@@ -25,12 +25,6 @@ fn program_args(config: &Path, out: &Path, extra: &[&str]) -> Vec<String> {
     a
 }
 
-fn write(dir: &Path, name: &str, text: &str) -> PathBuf {
-    let p = dir.join(name);
-    std::fs::write(&p, text).unwrap();
-    p
-}
-
 #[test]
 fn programs_that_cannot_run_are_refused_before_any_output() {
     let d = TempDir::new("programs-refused");
@@ -82,7 +76,7 @@ fn programs_that_cannot_run_are_refused_before_any_output() {
             "unknown built-in program \"creep\" (choices: k0, unload-reload, cyclic, isotropic-loop",
         ),
     ] {
-        let config = write(&d, &format!("{name}.toml"), text);
+        let config = d.write(&format!("{name}.toml"), text);
         let out = d.join(name);
         let r = cli::run(program_args(&config, &out, &[]));
         r.expect_code(2).says(says);
@@ -142,14 +136,20 @@ fn kill_in_stage_three(mut child: Child, out: &Path) -> bool {
     killed
 }
 
+/// The program `text` written to `d/name`, run to its end into `d/whole` and started into `d/cut`:
+/// the config, the two directories and the started run.
+fn whole_and_started(d: &TempDir, name: &str, text: &str) -> (PathBuf, PathBuf, PathBuf, Child) {
+    let config = d.write(name, text);
+    let (whole, cut) = (d.join("whole"), d.join("cut"));
+    cli::run(program_args(&config, &whole, &[])).expect_ok();
+    let child = cli::spawn(program_args(&config, &cut, &[]));
+    (config, whole, cut, child)
+}
+
 #[test]
 fn a_program_killed_inside_its_third_stage_resumes_byte_for_byte() {
     let d = TempDir::new("programs-kill");
-    let config = write(&d, "three.toml", THREE_STAGES);
-    let whole = d.join("whole");
-    cli::run(program_args(&config, &whole, &[])).expect_ok();
-    let cut = d.join("cut");
-    let child = cli::spawn(program_args(&config, &cut, &[]));
+    let (config, whole, cut, child) = whole_and_started(&d, "three.toml", THREE_STAGES);
     assert!(
         kill_in_stage_three(child, &cut),
         "the program ended before a checkpoint of its third stage"
@@ -231,11 +231,7 @@ fn stamp(f: &Path) -> (Vec<u8>, u64, std::time::SystemTime) {
 #[test]
 fn a_probes_program_killed_inside_its_third_probe_resumes_to_the_same_probes() {
     let d = TempDir::new("programs-probes-kill");
-    let config = write(&d, "probes.toml", FOUR_PROBES);
-    let whole = d.join("whole");
-    cli::run(program_args(&config, &whole, &[])).expect_ok();
-    let cut = d.join("cut");
-    let mut child = cli::spawn(program_args(&config, &cut, &[]));
+    let (config, whole, cut, mut child) = whole_and_started(&d, "probes.toml", FOUR_PROBES);
     let third = cut.join("probes/p3");
     assert!(
         cli::wait_for_file(&third.join("shear.checkpoint"), &mut child),

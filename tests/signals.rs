@@ -163,14 +163,11 @@ fn a_second_signal_ends_the_run_at_once() {
     let cli::Run {
         code, stderr: log, ..
     } = finish_logged(child, started);
-    eprintln!("ended {:?} after the second signal", t.elapsed());
+    let took = t.elapsed();
+    eprintln!("ended {took:?} after the second signal");
     assert_eq!(code, 128 + libc::SIGINT, "{log}");
     // Issue 18's bar ("at once": < 1 s), not a measurement: measured 0.8 ms.
-    assert!(
-        t.elapsed() < Duration::from_secs(1),
-        "took {:?}",
-        t.elapsed()
-    );
+    assert!(took < Duration::from_secs(1), "took {took:?}");
 }
 
 #[test]
@@ -190,12 +187,28 @@ fn golden_digest_of(path: &str) -> String {
     v["series_fnv1a64"].as_str().unwrap().to_string()
 }
 
+/// Resume the preparation cut short into `cut` (`args`: its command line by output and extra
+/// arguments): the same sample as the uninterrupted one in `whole`. Its stderr.
+fn resume_to_the_same_sample(
+    args: impl Fn(&Path, &[&str]) -> Vec<String>,
+    cut: &Path,
+    whole: &Path,
+) -> String {
+    let err = cli::run(args(cut, &["--resume"]))
+        .expect_ok()
+        .stderr
+        .clone();
+    let same = std::fs::read(cut).unwrap() == std::fs::read(whole).unwrap();
+    assert!(same, "the samples differ");
+    err
+}
+
 #[test]
 fn sigterm_into_a_preparation_checkpoints_and_resumes_to_the_same_sample() {
     let d = tmp("prep");
     let args = |out: &Path, extra: &[&str]| {
-        let sets = ["--set", "sample.particles=1000", "--backend", "cpu"];
-        cli::prepare_of(out, &[&sets[..], extra].concat())
+        let sets = cli::sets(&["sample.particles=1000"]);
+        cli::prepare_of(out, &[&sets[..], &["--backend", "cpu"], extra].concat())
     };
     let (whole, cut) = (d.join("whole.bin"), d.join("cut.bin"));
     cli::run(args(&whole, &[])).expect_ok();
@@ -211,11 +224,7 @@ fn sigterm_into_a_preparation_checkpoints_and_resumes_to_the_same_sample() {
         !cut.exists() && d.join("cut.bin.checkpoint").exists(),
         "{err}"
     );
-    cli::run(args(&cut, &["--resume"])).expect_ok();
-    assert!(
-        std::fs::read(&cut).unwrap() == std::fs::read(&whole).unwrap(),
-        "the samples differ"
-    );
+    resume_to_the_same_sample(args, &cut, &whole);
 }
 
 #[test]
@@ -262,17 +271,9 @@ fn sigterm_into_a_slow_quench_is_answered_at_its_boundary_and_resumes_to_the_sam
     // before the quench had boundaries, a stop waited for its end.
     let d = tmp("quench");
     let args = |out: &Path, extra: &[&str]| {
-        let sets = [
-            "--set",
-            "sample.particles=1000",
-            "--set",
-            "prepare.compression_rate=2e-6",
-            "--backend",
-            "cpu",
-            "--threads",
-            "1",
-        ];
-        cli::prepare_of(out, &[&sets[..], extra].concat())
+        let sets = cli::sets(&["sample.particles=1000", "prepare.compression_rate=2e-6"]);
+        let one_cpu = ["--backend", "cpu", "--threads", "1"];
+        cli::prepare_of(out, &[&sets[..], &one_cpu, extra].concat())
     };
     let (whole, cut) = (d.join("whole.bin"), d.join("cut.bin"));
     cli::run(args(&whole, &[])).expect_ok();
@@ -283,15 +284,8 @@ fn sigterm_into_a_slow_quench_is_answered_at_its_boundary_and_resumes_to_the_sam
     assert!(took < ANSWER, "answered after {took:?}");
     assert!(err.contains("prepare (quench) stopped by SIGTERM"), "{err}");
     assert!(!cut.exists() && d.join("cut.bin.checkpoint").exists());
-    let err = cli::run(args(&cut, &["--resume"]))
-        .expect_ok()
-        .stderr
-        .clone();
+    let err = resume_to_the_same_sample(args, &cut, &whole);
     assert!(err.contains("in the quench"), "{err}");
-    assert!(
-        std::fs::read(&cut).unwrap() == std::fs::read(&whole).unwrap(),
-        "the samples differ"
-    );
 }
 
 /// In this process: the stop flag is the process's, and no other test of this file steps an

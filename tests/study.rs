@@ -6,6 +6,7 @@ use std::process::{Command, Stdio};
 
 mod common;
 
+use common::assert_holds;
 use common::cli::{self, status_of, Log, TempDir, QUICK};
 
 /// `triax ARGS` on the CPU: (success, stdout, stderr).
@@ -328,10 +329,7 @@ fn a_killed_local_study_takes_its_tasks_with_it_and_the_rerun_finishes_the_rest(
     // It stopped as a signalled run does: at a boundary, with its checkpoint (the re-run
     // resumed it), its last words in its log above the re-run's.
     let log = std::fs::read_to_string(out.join("logs/task-0001.log")).unwrap();
-    assert!(
-        log.contains("shear stopped by SIGTERM") && log.contains("resuming at step"),
-        "{log}"
-    );
+    assert_holds(&log, &["shear stopped by SIGTERM", "resuming at step"]);
 }
 
 #[cfg(target_os = "linux")]
@@ -507,9 +505,9 @@ fn slurm_options_come_from_the_study_file_and_the_command_line() {
     }
     let (ok, _, err) = dry_run(&["slurm.acount=geo"]);
     assert!(!ok);
-    assert!(
-        err.contains("slurm.acount=geo") && err.contains("the [slurm] keys: cpus_per_task"),
-        "{err}"
+    assert_holds(
+        &err,
+        &["slurm.acount=geo", "the [slurm] keys: cpus_per_task"],
     );
 }
 

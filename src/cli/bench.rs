@@ -102,7 +102,7 @@ impl BenchArgs {
         ));
         let grid = sample::generate(&cfg);
         let start = protocol::Start::Fresh(&grid);
-        Ok(protocol::prepare(&cfg, &EngineSpec::cpu(threads), start, None, &log)?.0)
+        Ok(protocol::prepare(&cfg, &EngineSpec::cpu(threads), start, None, &log, &|_| {})?.0)
     }
 }
 

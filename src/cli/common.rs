@@ -113,6 +113,31 @@ pub struct Replace {
     pub allow_engine_change: bool,
 }
 
+/// `--resume` and [`Replace`] of a command that makes one thing (`prepare`, `shear`).
+#[derive(Args, Clone, Copy)]
+pub struct Rerun {
+    /// Continue a killed run from its checkpoint (OUT.checkpoint of a preparation,
+    /// OUT/shear.checkpoint of a shear); a finished one is kept, where it is this run (the same
+    /// identity).
+    #[arg(long)]
+    resume: bool,
+    #[command(flatten)]
+    replace: Replace,
+}
+
+impl Rerun {
+    /// What is done with an earlier run in the output: resumed (one must be there) with
+    /// --resume, else none resumed.
+    pub fn earlier(self) -> Earlier {
+        let resume = if self.resume {
+            Resume::Required
+        } else {
+            Resume::No
+        };
+        self.replace.earlier(resume)
+    }
+}
+
 impl Replace {
     pub fn earlier(self, resume: Resume) -> Earlier {
         Earlier {

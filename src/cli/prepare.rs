@@ -1,10 +1,10 @@
 //! `triax prepare`: build and isotropically compress a sample, and save it.
 
-use super::common::{config_file, load_config, Common, Replace};
+use super::common::{config_file, load_config, Common, Rerun};
 use anyhow::Result;
 use clap::Args;
 use std::path::{Path, PathBuf};
-use triax::run::{prepare_to, Resume};
+use triax::run::prepare_to;
 
 pub const EXAMPLES: &str = "Examples:
   triax prepare --out out/s1000 --set sample.particles=1000      writes out/s1000/sample.bin
@@ -23,12 +23,8 @@ pub struct PrepareArgs {
     /// sample.bin.json); or, ending in .bin, the sample file itself.
     #[arg(long)]
     out: PathBuf,
-    /// Continue a killed preparation from OUT.checkpoint (a finished one of the same identity
-    /// is kept).
-    #[arg(long)]
-    resume: bool,
     #[command(flatten)]
-    replace: Replace,
+    rerun: Rerun,
     #[command(flatten)]
     common: Common,
 }
@@ -37,12 +33,7 @@ impl PrepareArgs {
     pub fn run(self) -> Result<()> {
         let config = config_file(self.config, self.config_arg);
         let cfg = load_config(config.as_deref(), &self.common.sets)?;
-        let resume = if self.resume {
-            Resume::Required
-        } else {
-            Resume::No
-        };
-        let earlier = self.replace.earlier(resume);
+        let earlier = self.rerun.earlier();
         prepare_to(&cfg, &self.common.spec()?, &sample_file(&self.out), earlier).map(|_| ())
     }
 }

@@ -1,11 +1,11 @@
 //! `triax shear`: one run of a saved sample along a stress path.
 
-use super::common::{config_file, Common, Replace, VtkFlags};
+use super::common::{config_file, Common, Rerun, VtkFlags};
 use anyhow::Result;
 use clap::Args;
 use std::path::PathBuf;
 use triax::records;
-use triax::run::{shear_config, shear_path, shear_runs_to, Resume, RunTarget, ShearConfig};
+use triax::run::{shear_config, shear_path, shear_runs_to, RunTarget, ShearConfig};
 use triax::sample;
 
 pub const EXAMPLES: &str = "Examples:
@@ -34,12 +34,8 @@ pub struct ShearArgs {
     out: PathBuf,
     #[command(flatten)]
     vtk: VtkFlags,
-    /// Continue a killed shear from OUT/shear.checkpoint (a finished one is kept), where it
-    /// is this run (the same identity).
-    #[arg(long)]
-    resume: bool,
     #[command(flatten)]
-    replace: Replace,
+    rerun: Rerun,
     #[command(flatten)]
     common: Common,
 }
@@ -49,12 +45,7 @@ impl ShearArgs {
     /// [sample] and [prepare].
     pub fn run(self) -> Result<()> {
         let config = config_file(self.config, self.config_arg);
-        let resume = if self.resume {
-            Resume::Required
-        } else {
-            Resume::No
-        };
-        let earlier = self.replace.earlier(resume);
+        let earlier = self.rerun.earlier();
         let sets = &self.common.sets;
         let loaded = sample::load(&self.sample)?;
         let source = match &config {

@@ -303,6 +303,7 @@ pub fn markdown() -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::testing::assert_holds;
 
     #[test]
     fn differences_list_exactly_the_changed_keys_with_units_and_defaults() {
@@ -379,9 +380,7 @@ mod tests {
             assert!(row.contains(k.unit), "{row}");
         }
         let e = explain("shear.confining_pressure").unwrap();
-        for part in ["100000 Pa", "[1, 1e9] Pa", "kPa", "§4"] {
-            assert!(e.contains(part), "{e}");
-        }
+        assert_holds(&e, &["100000 Pa", "[1, 1e9] Pa", "kPa", "§4"]);
         assert!(explain("shear").unwrap().contains("shear.path.x3"));
         let err = explain("shear.max_axial_strian").unwrap_err().to_string();
         assert!(err.contains("did you mean shear.max_axial_strain"), "{err}");

@@ -225,6 +225,7 @@ fn unknown_key(name: &str, is_section: bool) -> anyhow::Error {
 mod tests {
     use super::*;
     use crate::config::tests::refusal;
+    use crate::testing::assert_holds;
 
     /// `--set` arguments as `Config` takes them.
     fn sets(s: &[&str]) -> Vec<String> {
@@ -274,10 +275,7 @@ mod tests {
         let file = Config::from_toml("[shear]\nconfining_pressure = \"50kPa\"\n", &[]).unwrap();
         assert_eq!(file.shear.confining_pressure.to_bits(), 50e3f64.to_bits());
         let err = refusal("shear.confining_pressure=100mm");
-        assert!(
-            err.contains("mm is a unit of length") && err.contains("a pressure in Pa"),
-            "{err}"
-        );
+        assert_holds(&err, &["mm is a unit of length", "a pressure in Pa"]);
         let err = refusal("sample.particles=10%");
         assert!(err.contains("sample.particles"), "{err}");
     }
@@ -381,10 +379,12 @@ until = { quantity = "q", above = 30e3 }
         }
         // A config without stages (here the built-in one): the command line's set is named.
         let err = load_refusal(None, &["program.stage.1.rate=1e-6"]);
-        assert!(
-            err.contains("--set program.stage.1.rate=1e-6")
-                && err.contains("program.stage has 0 stages"),
-            "{err}"
+        assert_holds(
+            &err,
+            &[
+                "--set program.stage.1.rate=1e-6",
+                "program.stage has 0 stages",
+            ],
         );
     }
 

@@ -256,6 +256,7 @@ impl Config {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::testing::assert_holds;
     use std::path::Path;
 
     #[test]
@@ -356,10 +357,7 @@ mod tests {
             "{:#}",
             Config::from_toml("", &["material.normal=hertz".into()]).unwrap_err()
         );
-        assert!(
-            e.contains("material.young_modulus") && e.contains("material.poisson_ratio"),
-            "{e}"
-        );
+        assert_holds(&e, &["material.young_modulus", "material.poisson_ratio"]);
         let e = format!(
             "{:#}",
             Config::from_toml("", &["material.tangential=coulomb".into()]).unwrap_err()
@@ -378,10 +376,7 @@ mod tests {
             Config::from_toml("", &sets)
         };
         let e = format!("{:#}", glass("70GPa").unwrap_err());
-        assert!(
-            e.contains("prepare.fire_time_step") && e.contains("1 %"),
-            "{e}"
-        );
+        assert_holds(&e, &["prepare.fire_time_step", "1 %"]);
         let c = glass("10GPa").unwrap();
         assert!(c.to_toml().contains("normal = \"hertz\""));
         assert_eq!(Config::from_toml(&c.to_toml(), &[]).unwrap(), c);

@@ -191,6 +191,7 @@ impl Normal {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::testing::assert_holds;
 
     fn material(sets: &[&str]) -> MaterialConfig {
         let sets: Vec<String> = sets.iter().map(|s| s.to_string()).collect();
@@ -247,10 +248,7 @@ mod tests {
         let e = Normal::from_config(&material(&["normal=hertz"]))
             .unwrap_err()
             .to_string();
-        assert!(
-            e.contains("material.young_modulus") && e.contains("material.poisson_ratio"),
-            "{e}"
-        );
+        assert_holds(&e, &["material.young_modulus", "material.poisson_ratio"]);
         let e = Normal::from_config(&material(&[
             "normal=hertz",
             "young_modulus=-1",

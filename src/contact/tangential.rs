@@ -134,6 +134,7 @@ impl Tangential {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::testing::assert_holds;
 
     #[test]
     fn mindlin_stiffness_grows_with_the_contact_radius() {
@@ -164,10 +165,7 @@ mod tests {
             ..MaterialConfig::default()
         };
         let e = Tangential::from_config(&m).unwrap_err().to_string();
-        assert!(
-            e.contains("mindlin") && e.contains("material.poisson_ratio"),
-            "{e}"
-        );
+        assert_holds(&e, &["mindlin", "material.poisson_ratio"]);
         let m = MaterialConfig {
             kt: f64::NAN,
             ..MaterialConfig::default()

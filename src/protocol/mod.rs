@@ -25,7 +25,7 @@ pub mod program;
 mod shear;
 
 pub use pipeline::{one, Pipeline, Reading, Readings};
-pub use prepare::{prepare, prepare_with_progress, stage_list, Stage, Start, HOLDS_AT_MOST};
+pub use prepare::{prepare, stage_list, Stage, Start, HOLDS_AT_MOST};
 pub use shear::{
     batch_key, check_resumed_path, shear, shear_gains, start_step, Session, ShareKey, ShearOutputs,
     ShearResult, ShearRun, ShearStart, SnapshotFn, Snapshots, SERVO_MEASURED_FROM,

@@ -145,8 +145,13 @@ pub fn write_figures(runs: &[Run], decor: &Decor, out_dir: &Path) -> Result<Vec<
         } else {
             eq.clone()
         };
-        write_xy_decorated(out_dir, (stem, title), (&x, &y), c, decor)?;
-        names.push(format!("{stem}.png"));
+        names.push(write_xy_decorated(
+            out_dir,
+            (stem, title),
+            (&x, &y),
+            c,
+            decor,
+        )?);
     }
     names.push(stress_dilatancy(runs, decor, out_dir)?);
     Ok(names)
@@ -177,6 +182,5 @@ fn stress_dilatancy(runs: &[Run], decor: &Decor, out_dir: &Path) -> Result<Strin
         &Axis::linear("σI/σIII (–)"),
     );
     let title = "Stress–dilatancy: σI/σIII against D (K over the post-peak dilating rows)";
-    write_xy_decorated(out_dir, (stem, title), axes, curves, decor)?;
-    Ok(format!("{stem}.png"))
+    write_xy_decorated(out_dir, (stem, title), axes, curves, decor)
 }

@@ -64,14 +64,14 @@ pub fn write_figures(runs: &[Run], decor: &Decor, out_dir: &Path) -> Result<Vec<
             by_stage(&programs, &ev),
         ),
     ] {
-        write_xy_decorated(
+        let axes = (&e1, &Axis::linear(y));
+        names.push(write_xy_decorated(
             out_dir,
             (stem, title),
-            (&e1, &Axis::linear(y)),
+            axes,
             curves,
             decor,
-        )?;
-        names.push(format!("{stem}.png"));
+        )?);
     }
     let cycles: Vec<XyCurve> = programs.iter().filter_map(|r| p_by_cycle(r)).collect();
     if !cycles.is_empty() {
@@ -81,8 +81,13 @@ pub fn write_figures(runs: &[Run], decor: &Decor, out_dir: &Path) -> Result<Vec<
             &Axis::linear("p at the stage's end (kPa)"),
         );
         let title = "Mean stress at the end of each stage against the cycle";
-        write_xy_decorated(out_dir, (stem, title), axes, cycles, decor)?;
-        names.push(format!("{stem}.png"));
+        names.push(write_xy_decorated(
+            out_dir,
+            (stem, title),
+            axes,
+            cycles,
+            decor,
+        )?);
     }
     if let Some(name) = envelope(&programs, decor, out_dir)? {
         names.push(name);
@@ -124,8 +129,7 @@ fn envelope(runs: &[&Run], decor: &Decor, out_dir: &Path) -> Result<Option<Strin
     let stem = "program_probes";
     let axes = (&Axis::linear("√2 Δσ3 (kPa)"), &Axis::linear("Δσ1 (kPa)"));
     let title = "Strain probes: stress response (Rendulic plane)";
-    write_xy_decorated(out_dir, (stem, title), axes, curves, decor)?;
-    Ok(Some(format!("{stem}.png")))
+    write_xy_decorated(out_dir, (stem, title), axes, curves, decor).map(Some)
 }
 
 /// The stage tables of the program runs (markdown; empty without one). K0 stages name Jaky's

@@ -53,7 +53,7 @@ pub fn prepare_to(
     records::write_identity(&earlier::sample_identity_file(out), &identity)?;
     let bar = console::Progress::new();
     let tick = |t: &console::Tick| bar.tick(t);
-    let prepared = protocol::prepare_with_progress(cfg, spec, start, Some(&ckpt), &log, &tick);
+    let prepared = protocol::prepare(cfg, spec, start, Some(&ckpt), &log, &tick);
     bar.finish();
     let (state, mut info) = prepared?;
     if identity.engines.len() > 1 {

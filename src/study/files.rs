@@ -206,12 +206,18 @@ fn copy_source(dir: &Path, src: &Path) -> Result<()> {
     Ok(())
 }
 
-fn read_csv<T: serde::de::DeserializeOwned>(path: &Path) -> Result<Vec<T>> {
+/// Each row of the CSV file `path`, read as an `R` and made a `T` by `each`.
+fn read_rows<R: serde::de::DeserializeOwned, T>(
+    path: &Path,
+    each: impl FnMut(R) -> Result<T>,
+) -> Result<Vec<T>> {
     let name = path.file_name().unwrap_or_default().to_string_lossy();
     let mut r = csv::Reader::from_path(path).with_context(|| format!("no {name}"))?;
-    r.deserialize()
+    let rows: Vec<R> = r
+        .deserialize()
         .collect::<std::result::Result<_, _>>()
-        .with_context(|| name.into_owned())
+        .with_context(|| name.into_owned())?;
+    rows.into_iter().map(each).collect()
 }
 
 /// A row's overrides, parsed and tried on `base`: a hand-edited value is refused here, naming its
@@ -230,29 +236,23 @@ fn checked_overrides(
 pub fn read_plan(dir: &Path) -> Result<Plan> {
     (|| -> Result<Plan> {
         let base = std::fs::read_to_string(dir.join("base.toml")).context("no base.toml")?;
-        let preps = read_csv::<PrepRecord>(&dir.join("preps.csv"))?
-            .into_iter()
-            .map(|p| {
-                let row = || format!("preps.csv: preparation {}", p.prep);
-                Ok(Prep {
-                    id: p.prep,
-                    overrides: checked_overrides(&base, &p.overrides, row)?,
-                })
+        let preps = read_rows(&dir.join("preps.csv"), |p: PrepRecord| {
+            let row = || format!("preps.csv: preparation {}", p.prep);
+            Ok(Prep {
+                id: p.prep,
+                overrides: checked_overrides(&base, &p.overrides, row)?,
             })
-            .collect::<Result<_>>()?;
-        let tasks = read_csv::<TaskRecord>(&dir.join("tasks.csv"))?
-            .into_iter()
-            .map(|t| {
-                let row = || format!("tasks.csv: task {}", t.task);
-                Ok(Task {
-                    id: t.task,
-                    prep: t.prep,
-                    path: t.path,
-                    backend: t.backend,
-                    overrides: checked_overrides(&base, &t.overrides, row)?,
-                })
+        })?;
+        let tasks = read_rows(&dir.join("tasks.csv"), |t: TaskRecord| {
+            let row = || format!("tasks.csv: task {}", t.task);
+            Ok(Task {
+                id: t.task,
+                prep: t.prep,
+                path: t.path,
+                backend: t.backend,
+                overrides: checked_overrides(&base, &t.overrides, row)?,
             })
-            .collect::<Result<_>>()?;
+        })?;
         // The study file's name (else the directory's) and reference task.
         let file = std::fs::read_to_string(dir.join("study.toml"))
             .ok()
@@ -438,6 +438,7 @@ impl<'a> Runs<'a> {
 mod tests {
     use super::super::testing::{plan as study, written};
     use super::*;
+    use crate::testing::assert_holds;
 
     #[test]
     fn plan_files_round_trip_and_refuse_another_study() {
@@ -515,10 +516,7 @@ mod tests {
         std::fs::write(&tasks, good.replace("sample.seed=1", "sample.seed=abc")).unwrap();
         let e = read_plan(&w.dir).unwrap_err();
         let msg = format!("{e:#}");
-        assert!(
-            msg.contains("tasks.csv: task 0") && msg.contains("sample.seed"),
-            "{msg}"
-        );
+        assert_holds(&msg, &["tasks.csv: task 0", "sample.seed"]);
         assert_eq!(crate::error::class_of(&e), Class::BadInput);
     }
 }

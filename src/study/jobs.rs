@@ -175,6 +175,7 @@ mod tests {
     use super::super::testing::{leave, written};
     use super::*;
     use crate::records::{Outcome, Summary};
+    use crate::testing::assert_holds;
 
     #[test]
     fn pending_skips_finished_tasks_and_prepared_samples() {
@@ -207,10 +208,7 @@ mod tests {
         runs.check(&[0]).unwrap();
         let e = runs.check(&[2]).unwrap_err();
         let m = format!("{e:#}");
-        assert!(
-            m.contains("task 2") && m.contains("path = ctc there, psc here"),
-            "{m}"
-        );
+        assert_holds(&m, &["task 2", "path = ctc there, psc here"]);
         assert_eq!(crate::error::class_of(&e), crate::error::Class::BadInput);
     }
 

@@ -342,6 +342,7 @@ pub fn submit(prep_cmd: &[String], task_cmd: &[String]) -> Result<(String, Strin
 mod tests {
     use super::super::testing::plan as study;
     use super::*;
+    use crate::testing::assert_holds;
 
     #[test]
     fn sbatch_scripts_hold_the_array_and_the_dependency() {
@@ -385,10 +386,12 @@ mod tests {
         let (_, task) = scripts(&plan, &gpu, &engine);
         assert!(task.contains("#SBATCH --array=0-0%4\n"), "{task}");
         assert!(task.contains("#SBATCH --gres=gpu:1\n"), "{task}");
-        assert!(
-            task.contains("study group out/s \"$SLURM_ARRAY_TASK_ID\"")
-                && task.contains("--backend gpu"),
-            "{task}"
+        assert_holds(
+            &task,
+            &[
+                "study group out/s \"$SLURM_ARRAY_TASK_ID\"",
+                "--backend gpu",
+            ],
         );
     }
 
@@ -401,14 +404,13 @@ mod tests {
         )
         .unwrap();
         for script in <[String; 2]>::from(scripts(&plan, &file.slurm, &auto(&file.slurm))) {
-            for line in [
+            let options = [
                 "#SBATCH --account=geo\n",
                 "#SBATCH --qos=long\n",
                 "#SBATCH --mem=16G\n",
                 "#SBATCH --time=12:00:00\n",
-            ] {
-                assert!(script.contains(line), "{line} in\n{script}");
-            }
+            ];
+            assert_holds(&script, &options);
             // The setup, in order, after the options and before triax.
             let at = |t: &str| script.find(t).unwrap_or_else(|| panic!("{t} in\n{script}"));
             assert!(at("#SBATCH --requeue") < at("module load cuda/12\n"));

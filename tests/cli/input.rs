@@ -165,10 +165,12 @@ fn a_mistyped_set_key_is_refused_with_the_key_meant_and_nothing_is_written() {
         "shear.max_axial_strian=0.1",
     ]);
     assert_eq!(code, 2, "{err}");
-    assert!(
-        err.contains("--set shear.max_axial_strian=0.1")
-            && err.contains("did you mean shear.max_axial_strain"),
-        "{err}"
+    assert_holds(
+        &err,
+        &[
+            "--set shear.max_axial_strian=0.1",
+            "did you mean shear.max_axial_strain",
+        ],
     );
     assert!(!out.join("sample.bin").exists());
     // A strain written as a percentage, and a pressure with a length's unit.
@@ -209,10 +211,7 @@ fn a_pressure_with_a_unit_runs_the_same_bits_as_the_number() {
     // The sample's own config is the default, its N the run's; 100 (meant as kPa) warns.
     assert!(cfg_a.contains("particles = 1000"), "{cfg_a}");
     let (_, _, err) = run("low", "100");
-    assert!(
-        err.contains("warning") && err.contains("did you mean"),
-        "{err}"
-    );
+    assert_holds(&err, &["warning", "did you mean"]);
 }
 
 #[test]
@@ -227,10 +226,7 @@ fn a_positional_config_still_works_and_is_said_to_be_deprecated() {
         "prepare.overshot=2",
     ]);
     assert_eq!(code, 2, "{err}");
-    assert!(
-        err.contains("deprecated") && err.contains("--config"),
-        "{err}"
-    );
+    assert_holds(&err, &["deprecated", "--config"]);
     assert!(err.contains("did you mean prepare.overshoot"), "{err}");
 }
 
@@ -239,12 +235,10 @@ fn a_run_and_a_study_never_share_a_directory() {
     // A study's plan (a dry run writes it and runs nothing), then a shear and the paper into it:
     // refused (exit 2) naming the study, with nothing of theirs written there.
     let d = tmp("mixed");
-    let study = d.join("study.toml");
-    std::fs::write(
-        &study,
+    let study = d.write(
+        "study.toml",
         "name = \"two\"\n[grid]\npath = [\"ctc\", \"psc\"]\n",
-    )
-    .unwrap();
+    );
     let s = d.arg("s");
     let study_of = |out: &str| {
         let f = study.to_str().unwrap().to_string();

@@ -10,6 +10,7 @@ mod input;
 mod outputs;
 mod resume;
 
+use common::assert_holds;
 use common::cli::{self, Args, TempDir, PAPER, SAMPLE1000};
 
 /// `triax ARGS` on the CPU: (success, stdout, stderr).

@@ -174,10 +174,7 @@ fn report_labels_two_runs_of_one_path_and_draws_at_the_dpi_asked() {
         std::fs::read_to_string(out.join("report.md")).unwrap()
     };
     let md = report(&[]);
-    assert!(
-        md.contains("| CTC (dense) | CTC |") && md.contains("| CTC (loose) | CTC |"),
-        "{md}"
-    );
+    assert_holds(&md, &["| CTC (dense) | CTC |", "| CTC (loose) | CTC |"]);
     assert!(
         md.contains("*What was run:* N = 1000 · σ3 = 100 kPa"),
         "{md}"
@@ -190,10 +187,7 @@ fn report_labels_two_runs_of_one_path_and_draws_at_the_dpi_asked() {
         "1200 × 900 at 150 dpi"
     );
     let md = report(&["--label", "μ 0.5", "--label", "μ 0.3", "--dpi", "100"]);
-    assert!(
-        md.contains("| μ 0.5 | CTC |") && md.contains("| μ 0.3 | CTC |"),
-        "{md}"
-    );
+    assert_holds(&md, &["| μ 0.5 | CTC |", "| μ 0.3 | CTC |"]);
     let svg = std::fs::read_to_string(out.join("paths_ratio.svg")).unwrap();
     assert!(svg.contains("μ 0.5") && svg.contains("μ 0.3"), "the legend");
     let png = std::fs::read(out.join("paths_ratio.png")).unwrap();

@@ -72,14 +72,8 @@ fn a_killed_preparation_resumes_bit_for_bit() {
     let sets: Vec<String> = sets.iter().map(|s| s.to_string()).collect();
     let cfg = triax::config::Config::load(Some(Path::new(paper)), &sets).unwrap();
     let grid = triax::sample::generate(&cfg);
-    let (state, _) = triax::protocol::prepare(
-        &cfg,
-        &triax::engine::EngineSpec::cpu(1),
-        triax::protocol::Start::Fresh(&grid),
-        None,
-        &|_| {},
-    )
-    .unwrap();
+    let (state, _) =
+        common::prepare_fresh(&cfg, &triax::engine::EngineSpec::cpu(1), &grid).unwrap();
     assert!(
         std::fs::read(&out).unwrap() == triax::sample::encode(&state, &cfg),
         "the resumed sample differs from the uninterrupted one"

@@ -315,6 +315,20 @@ impl TempDir {
         &self.0
     }
 
+    /// `self/name`, made: a directory for a run to find.
+    pub fn dir(&self, name: &str) -> PathBuf {
+        let p = self.0.join(name);
+        std::fs::create_dir_all(&p).unwrap();
+        p
+    }
+
+    /// `self/name` written with `text` (a config, a study file).
+    pub fn write(&self, name: &str, text: impl AsRef<[u8]>) -> PathBuf {
+        let p = self.0.join(name);
+        std::fs::write(&p, text).unwrap();
+        p
+    }
+
     /// `self/name` as a string, for argument lists.
     pub fn arg(&self, name: &str) -> String {
         self.0.join(name).to_string_lossy().into_owned()
@@ -396,6 +410,11 @@ impl IntoIterator for Args {
     fn into_iter(self) -> Self::IntoIter {
         self.0.into_iter()
     }
+}
+
+/// `--set KEY=VALUE` for each of `kvs`, as arguments.
+pub fn sets<'a>(kvs: &[&'a str]) -> Vec<&'a str> {
+    kvs.iter().flat_map(|kv| ["--set", kv]).collect()
 }
 
 /// `triax shear --config configs/paper.toml --sample SAMPLE --path PATH EXTRA… --out OUT`.

@@ -9,8 +9,49 @@ pub mod gpu;
 use triax::cell::Cell;
 use triax::contact::ContactLaw;
 use triax::engine::cpu::CpuEngine;
-use triax::engine::{Engine, Physics, State};
+use triax::engine::{ContactHistory, Engine, Physics, State};
 use triax::sample::SplitMix64;
+
+/// What an engine holds after a step: each sphere's force and torque, and the open contacts.
+pub struct Step {
+    pub force: Vec<[f64; 3]>,
+    pub torque: Vec<[f64; 3]>,
+    pub contacts: Vec<ContactHistory>,
+}
+
+impl Step {
+    /// Each contact's tangential spring (N).
+    pub fn springs(&self) -> Vec<[f64; 3]> {
+        self.contacts.iter().map(|c| c.ft).collect()
+    }
+}
+
+/// One step of `a` and of `b` (two engines on one state) at the cell rate `rate` (m/s): what
+/// each then holds, the contacts asserted to be the same pairs.
+pub fn one_step_of_each(a: &mut dyn Engine, b: &mut dyn Engine, rate: [f64; 3]) -> (Step, Step) {
+    let step = |e: &mut dyn Engine| {
+        e.advance(1, rate).unwrap();
+        let (force, torque) = e.forces().unwrap();
+        let contacts = e.state().unwrap().contacts;
+        Step {
+            force,
+            torque,
+            contacts,
+        }
+    };
+    let (a, b) = (step(a), step(b));
+    let pairs = |s: &Step| s.contacts.iter().map(|c| (c.i, c.j)).collect::<Vec<_>>();
+    assert_eq!(pairs(&a), pairs(&b), "the engines hold other contacts");
+    (a, b)
+}
+
+/// Assert that `text` holds every one of `parts`, naming the first it lacks.
+#[track_caller]
+pub fn assert_holds(text: &str, parts: &[&str]) {
+    for part in parts {
+        assert!(text.contains(part), "expected {part:?} in:\n{text}");
+    }
+}
 
 pub fn physics(friction: f64, damping: f64, dt: f64) -> Physics {
     Physics {
@@ -159,7 +200,7 @@ pub fn prepare_fresh(
     grid: &State,
 ) -> anyhow::Result<(State, triax::records::PrepareInfo)> {
     let start = triax::protocol::Start::Fresh(grid);
-    triax::protocol::prepare(cfg, spec, start, None, &|_| {})
+    triax::protocol::prepare(cfg, spec, start, None, &|_| {}, &|_| {})
 }
 
 /// Four spheres of `radius` on a ring along x (each touches its two neighbours, the last the

@@ -89,16 +89,24 @@ fn gpu_steady_shear_records_at_most_four_dispatches_a_step() {
     assert_eq!(two.submits_per_step, r.submits_per_step);
 }
 
+/// 512 spheres of a jittered lattice, in motion, on the test adapter (None without one), 30 steps
+/// in: past the start's guards.
+fn moving_lattice_past_its_guards() -> Option<GpuEngine> {
+    let mut s = lattice(8, 3.0e-3, (1.45e-3, 1.55e-3), 0.2, 7);
+    randomise_motion(&mut s, 1e-3, 1.0, 3);
+    let mut g = gpu(&s, physics(0.5))?;
+    g.advance(30, [0.0; 3]).unwrap();
+    Some(g)
+}
+
 #[test]
 fn gpu_servo_readbacks_skip_only_the_split_fabric() {
     // A servo reading (`Want::Servo`) reduces everything the servo and the stop criteria
     // use, bit for bit as a full reading of the same state does, leaves the strong/weak fabric
     // NaN (the buffer still holds an older full one), and costs two dispatches fewer.
-    let phys = physics(0.5);
-    let mut s = lattice(8, 3.0e-3, (1.45e-3, 1.55e-3), 0.2, 7);
-    randomise_motion(&mut s, 1e-3, 1.0, 3);
-    let Some(mut g) = gpu(&s, phys) else { return };
-    g.advance(30, [0.0; 3]).unwrap();
+    let Some(mut g) = moving_lattice_past_its_guards() else {
+        return;
+    };
     let d0 = g.counters().dispatches;
     g.request_sums(Want::Full).unwrap();
     let d1 = g.counters().dispatches;
@@ -125,13 +133,11 @@ fn gpu_row_network_is_one_copy_behind_the_rows_own_readback() {
     // A series row's micromechanics (`Engine::network`), taken right behind the row's full
     // readback: no reduction of its own (that readback's status blocks are current), one submit,
     // and only the 80-B bodies, the list's n + 1 offsets and its 16-B pair records; the same
-    // network as the full state's. After more steps it reads a fresh status first.
-    let phys = physics(0.5);
-    let mut s = lattice(8, 3.0e-3, (1.45e-3, 1.55e-3), 0.2, 7);
-    randomise_motion(&mut s, 1e-3, 1.0, 3);
-    let Some(mut g) = gpu(&s, phys) else { return };
-    // Past the start's guards: the row's steps replay nothing.
-    g.advance(30, [0.0; 3]).unwrap();
+    // network as the full state's. After more steps it reads a fresh status first. Past the
+    // start's guards: the row's steps replay nothing.
+    let Some(mut g) = moving_lattice_past_its_guards() else {
+        return;
+    };
     g.sums().unwrap();
     g.advance(10, [0.0; 3]).unwrap();
     g.request_sums(Want::Full).unwrap();
@@ -140,8 +146,8 @@ fn gpu_row_network_is_one_copy_behind_the_rows_own_readback() {
     let c1 = g.counters();
     assert_eq!(c1.replays, c0.replays);
     let listed = g.pairs().unwrap().len() as u64;
-    let n = s.len() as u64;
     assert_eq!(c1.dispatches, c0.dispatches, "no reduction of its own");
+    let n = g.state().unwrap().len() as u64;
     assert_eq!(c1.submits - c0.submits, 1, "one copy");
     assert_eq!(
         c1.readback_bytes - c0.readback_bytes,

@@ -15,6 +15,7 @@ mod precision;
 mod common;
 
 use common::gpu::{adapter_name, brute_pairs, lattice, test_adapter};
+use common::one_step_of_each;
 use triax::cell::Cell;
 use triax::contact::ContactLaw;
 use triax::engine::cpu::CpuEngine;
@@ -51,6 +52,17 @@ fn randomise_motion(s: &mut State, v: f64, w: f64, seed: u64) {
         s.vel[p] = [r(v), r(v), r(v)];
         s.omega[p] = [r(w), r(w), r(w)];
     }
+}
+
+/// A random gas: 512 spheres at arbitrary positions, many pairs near the cutoff in every direction
+/// and across the periodic boundary.
+fn scattered_gas() -> State {
+    let mut gas = lattice(8, 5.0e-3, (1.5e-3, 2.25e-3), 0.0, 3);
+    let mut rng = SplitMix64::new(4);
+    for p in gas.pos.iter_mut() {
+        *p = [rng.next_f64(), rng.next_f64(), rng.next_f64()];
+    }
+    gas
 }
 
 /// Open contacts for every overlapping pair, with tangential springs of random direction and up to

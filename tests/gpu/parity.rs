@@ -11,13 +11,7 @@ fn gpu_finds_exactly_the_cpu_pairs() {
         // Three cells per axis at most, two along some: neighbouring cells must not be visited twice.
         lattice(3, 4.4e-3, (1.5e-3, 2.25e-3), 0.4, 2),
     ];
-    // A random gas: arbitrary positions, many pairs near the cutoff in every direction.
-    let mut gas = lattice(8, 5.0e-3, (1.5e-3, 2.25e-3), 0.0, 3);
-    let mut rng = SplitMix64::new(4);
-    for p in gas.pos.iter_mut() {
-        *p = [rng.next_f64(), rng.next_f64(), rng.next_f64()];
-    }
-    cases.push(gas);
+    cases.push(scattered_gas());
     for (c, s) in cases.iter().enumerate() {
         let Some(mut g) = gpu(s, phys) else { return };
         let want = brute_pairs(s, phys.skin);
@@ -157,19 +151,12 @@ fn gpu_forces_match_cpu() {
     let Some(mut g) = gpu(&s, phys) else { return };
     let mut cpu = CpuEngine::new(&s, phys, 1).unwrap();
     let rate = [-0.01, 0.004, 0.0];
-    g.advance(1, rate).unwrap();
-    cpu.advance(1, rate).unwrap();
-    let (fg, tg) = g.forces().unwrap();
-    let (fc, tc) = cpu.forces().unwrap();
-    let (hg, hc) = (g.state().unwrap().contacts, cpu.state().unwrap().contacts);
-    let key = |h: &[ContactHistory]| h.iter().map(|c| (c.i, c.j)).collect::<Vec<_>>();
-    assert_eq!(key(&hg), key(&hc));
-    let b = force_budget(&s, &hc, &phys, rate);
-    let (rf, pf) = worst_ratio(&fg, &fc, &b.force);
-    let (rt, pt) = worst_ratio(&tg, &tc, &b.torque);
-    let ft = |h: &[ContactHistory]| h.iter().map(|c| c.ft).collect::<Vec<_>>();
-    let (rs, ps) = worst_ratio(&ft(&hg), &ft(&hc), &b.spring);
-    let net: [f64; 3] = std::array::from_fn(|k| fg.iter().map(|f| f[k]).sum::<f64>());
+    let (on_g, on_c) = one_step_of_each(&mut g, &mut cpu, rate);
+    let b = force_budget(&s, &on_c.contacts, &phys, rate);
+    let (rf, pf) = worst_ratio(&on_g.force, &on_c.force, &b.force);
+    let (rt, pt) = worst_ratio(&on_g.torque, &on_c.torque, &b.torque);
+    let (rs, ps) = worst_ratio(&on_g.springs(), &on_c.springs(), &b.spring);
+    let net: [f64; 3] = std::array::from_fn(|k| on_g.force.iter().map(|f| f[k]).sum::<f64>());
     let rn = net.iter().map(|x| x.abs()).fold(0.0, f64::max) / b.net;
     println!(
         "of the f32 budget: force {rf:.3} (sphere {pf}), torque {rt:.3} (sphere {pt}), spring \

@@ -5,6 +5,7 @@
 //! among themselves: lavapipe is CPU-heavy, and each opens an engine per precision.
 
 use super::*;
+use common::assert_holds;
 use common::gpu::{adapter_name, gpu_spec, response_differences};
 use std::sync::Mutex;
 use triax::config::Config;
@@ -50,15 +51,10 @@ fn gpu_in(state: &State, phys: Physics, p: GpuPrecision) -> GpuEngine {
 #[test]
 fn both_precisions_list_exactly_the_cpu_pairs_and_contacts() {
     // The listing gap and the touching gap decide on an exact threshold: a geometry off by a
-    // sign, a scale or a lost low word lists other pairs. A random gas puts pairs at the cutoff
-    // in every direction and across the periodic boundary.
+    // sign, a scale or a lost low word lists other pairs: a random gas has pairs at the cutoff.
     let _one = lock();
     let phys = physics(0.5);
-    let mut gas = lattice(8, 5.0e-3, (1.5e-3, 2.25e-3), 0.0, 3);
-    let mut rng = SplitMix64::new(4);
-    for p in gas.pos.iter_mut() {
-        *p = [rng.next_f64(), rng.next_f64(), rng.next_f64()];
-    }
+    let gas = scattered_gas();
     let dense = lattice(10, 4.0e-3, (1.5e-3, 2.25e-3), 0.3, 1);
     for s in [&gas, &dense] {
         let want = brute_pairs(s, phys.skin);
@@ -315,10 +311,7 @@ fn the_precision_flag_reaches_the_engine_and_bad_values_are_refused() {
         .unwrap();
     assert_eq!(o.status.code(), Some(2));
     let err = String::from_utf8_lossy(&o.stderr);
-    assert!(
-        err.contains("TRIAX_GPU_PRECISION") && err.contains("auto, f64, df"),
-        "{err}"
-    );
+    assert_holds(&err, &["TRIAX_GPU_PRECISION", "auto, f64, df"]);
     // `triax devices` says which precisions each adapter runs.
     let o = std::process::Command::new(common::cli::BIN)
         .arg("devices")

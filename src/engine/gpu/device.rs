@@ -463,6 +463,7 @@ mod tests {
     use super::*;
     use crate::config::MaterialConfig;
     use crate::contact::{normal::NormalModel, rolling::RollingModel, ContactLaw};
+    use crate::testing::assert_holds;
     use GpuPrecision::{Auto, Df, F64};
 
     #[test]
@@ -479,14 +480,13 @@ mod tests {
         ours.sort();
         assert_eq!(declared, ours);
         assert!(paper.iter().all(|&(_, v)| v == 0.0));
-        for d in [
+        let paper_models = [
             "NORMAL_MODEL: u32 = 0u",
             "TANGENTIAL_MODEL: u32 = 0u",
             "DAMPING_MODEL: u32 = 0u",
             "ROLLING: bool = false",
-        ] {
-            assert!(COMMON.contains(d), "common.wgsl lacks `{d}`");
-        }
+        ];
+        assert_holds(COMMON, &paper_models);
     }
 
     #[test]
@@ -518,9 +518,6 @@ mod tests {
         assert_eq!(got(false, Df), Some(Df));
         assert_eq!(got(true, F64), Some(F64));
         let e = resolve("card", false, F64).unwrap_err().to_string();
-        assert!(
-            e.contains("card") && e.contains("SHADER_F64") && e.contains("--gpu-precision df"),
-            "{e}"
-        );
+        assert_holds(&e, &["card", "SHADER_F64", "--gpu-precision df"]);
     }
 }

@@ -19,6 +19,7 @@ pub fn record(r: &mut Recorder) {
 mod tests {
     use super::SOURCE;
     use crate::engine::FIRE_GROUP;
+    use crate::testing::assert_holds;
 
     #[test]
     fn fire_partial_sums_group_as_many_particles_as_the_cpu_twin() {
@@ -27,14 +28,13 @@ mod tests {
         // sizes its workgroup, its partial-sum array, its stride and its tree by WG (the sum of
         // the partials in fire_decide too).
         assert_eq!(super::super::shared::WG as usize, FIRE_GROUP);
-        for needle in [
+        let sized_by_wg = [
             "@workgroup_size(WG)\nfn integrate",
             "@workgroup_size(WG)\nfn fire_decide",
             "var<workgroup> fsum: array<vec3<f32>, WG>",
             "g += WG",
             "s = WG / 2u",
-        ] {
-            assert!(SOURCE.contains(needle), "integrate.wgsl lacks {needle:?}");
-        }
+        ];
+        assert_holds(SOURCE, &sized_by_wg);
     }
 }

@@ -38,19 +38,9 @@ type Say<'a> = (&'a dyn Fn(&str), &'a dyn Fn(&Tick));
 
 /// Isotropic compression to `prepare.pressure` in stages at `prepare.friction`, from the sparse
 /// grid or a checkpoint (writing checkpoints to `checkpoint` if given), then the proof that the
-/// packing is at rest (a hold at a fixed cell).
+/// packing is at rest (a hold at a fixed cell); telling `progress` where each phase (the quench,
+/// each stage, the hold) stands.
 pub fn prepare(
-    cfg: &Config,
-    spec: &EngineSpec,
-    start: Start,
-    checkpoint: Option<&std::path::Path>,
-    log: &dyn Fn(&str),
-) -> Result<(State, PrepareInfo)> {
-    prepare_with_progress(cfg, spec, start, checkpoint, log, &|_| {})
-}
-
-/// `prepare`, telling `progress` where each phase (the quench, each stage, the hold) stands.
-pub fn prepare_with_progress(
     cfg: &Config,
     spec: &EngineSpec,
     start: Start,

@@ -189,14 +189,15 @@ fn upx(v: f64, s: f64) -> u32 {
     px(v, s).max(1) as u32
 }
 
-/// `write_xy` with a caption and a resolution.
+/// `write_xy` with a caption and a resolution; the PNG's file name (`STEM.png`), for a report's
+/// list of figures.
 pub fn write_xy_decorated(
     out_dir: &Path,
     (stem, title): (&str, &str),
     (x, y): (&Axis, &Axis),
     curves: Vec<XyCurve>,
     decor: &Decor,
-) -> Result<()> {
+) -> Result<String> {
     let curves = curves
         .into_iter()
         .enumerate()
@@ -212,7 +213,8 @@ pub fn write_xy_decorated(
             curves,
             decor: decor.clone(),
         },
-    )
+    )?;
+    Ok(format!("{stem}.png"))
 }
 
 /// One figure of labelled (x, y) curves, PNG + SVG in `out_dir` (for `triax sweep` and studies):
@@ -225,7 +227,7 @@ pub fn write_xy(
     y: &Axis,
     curves: Vec<XyCurve>,
 ) -> Result<()> {
-    write_xy_decorated(out_dir, (stem, title), (x, y), curves, &Decor::default())
+    write_xy_decorated(out_dir, (stem, title), (x, y), curves, &Decor::default()).map(|_| ())
 }
 
 impl Curve {
@@ -338,7 +340,8 @@ pub(super) mod tests {
                 caption: vec!["what was run".into()],
                 dpi,
             };
-            write_xy_decorated(&dir, ("dpi", "dpi"), (&x, &y), curves(), &decor).unwrap();
+            let name = write_xy_decorated(&dir, ("dpi", "dpi"), (&x, &y), curves(), &decor);
+            assert_eq!(name.unwrap(), "dpi.png");
             let png = std::fs::read(dir.join("dpi.png")).unwrap();
             assert_eq!(png_size(&png), Some(size), "{dpi} dpi");
             // The SVG is vector, at the figure's 800 × 600.
