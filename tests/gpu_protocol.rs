@@ -51,11 +51,7 @@ fn gpu_ctc(name: &str) -> &'static (protocol::ShearResult, PathBuf) {
             &gpu_spec(name),
             protocol::ShearStart::Fresh(&sample.state),
             StressPath::Ctc,
-            protocol::ShearOutputs {
-                sink: &mut |_| Ok(()),
-                snapshots: None,
-                checkpoint: Some(&ckpt),
-            },
+            protocol::ShearOutputs::rows(&mut |_| Ok(()), Some(&ckpt)),
         )
         .unwrap();
         (whole, ckpt)

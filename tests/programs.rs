@@ -39,16 +39,13 @@ fn a_ctc_advanced_in_ten_pieces_is_the_one_shot_ctc_byte_for_byte() {
     let cfg = Config::from_toml("", &[format!("shear.max_axial_strain={strain}")]).unwrap();
     let sample = sample1000();
     let spec = EngineSpec::cpu(1);
-    let run = |sink| ShearRun {
-        cfg: &cfg,
-        start: ShearStart::Fresh(&sample.state),
-        path: StressPath::Ctc,
-        progress: &|_| {},
-        outputs: ShearOutputs {
-            sink,
-            snapshots: None,
-            checkpoint: None,
-        },
+    let run = |sink| {
+        ShearRun::new(
+            &cfg,
+            ShearStart::Fresh(&sample.state),
+            StressPath::Ctc,
+            ShearOutputs::rows(sink, None),
+        )
     };
     let (mut one_sunk, mut pieces_sunk) = (Vec::new(), Vec::new());
     let mut sink = |r: &Row| {
@@ -315,17 +312,12 @@ fn ctc_then_cte(cfg: &Config, start: ShearStart, ckpt: &Path) -> Vec<Row> {
     let spec = EngineSpec::cpu(1);
     let fresh = matches!(start, ShearStart::Fresh(_));
     let mut sink = |_: &Row| Ok(());
-    let run = ShearRun {
+    let run = ShearRun::new(
         cfg,
         start,
-        path: StressPath::Ctc,
-        progress: &|_| {},
-        outputs: ShearOutputs {
-            sink: &mut sink,
-            snapshots: None,
-            checkpoint: Some(ckpt),
-        },
-    };
+        StressPath::Ctc,
+        ShearOutputs::rows(&mut sink, Some(ckpt)),
+    );
     let mut s = Session::open(&spec, vec![run], &quiet).unwrap();
     s.set_end(u64::MAX);
     let steps = |value| Until::Reach {

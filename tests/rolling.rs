@@ -196,16 +196,13 @@ fn a_shear_with_rolling_resistance_resumes_from_its_checkpoint_bit_for_bit() {
     let dir = common::cli::TempDir::new("rolling-resume");
     let ckpt = dir.join("shear.checkpoint");
     let quiet = |_: &str| {};
-    let run = |start, ckpt, sink| protocol::ShearRun {
-        cfg: &cfg,
-        start,
-        path: StressPath::Ctc,
-        progress: &|_| {},
-        outputs: protocol::ShearOutputs {
-            sink,
-            snapshots: None,
-            checkpoint: ckpt,
-        },
+    let run = |start, ckpt, sink| {
+        protocol::ShearRun::new(
+            &cfg,
+            start,
+            StressPath::Ctc,
+            protocol::ShearOutputs::rows(sink, ckpt),
+        )
     };
     let mut whole_rows = |_: &Row| Ok(());
     let spec = EngineSpec::cpu(1);

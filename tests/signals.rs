@@ -318,11 +318,7 @@ fn a_stop_whose_next_boundary_is_too_far_ends_the_run_from_its_last_checkpoint()
         std::thread::sleep(Duration::from_millis(1500));
         Ok(())
     };
-    let outputs = ShearOutputs {
-        sink: &mut sink,
-        snapshots: None,
-        checkpoint: Some(&ckpt),
-    };
+    let outputs = ShearOutputs::rows(&mut sink, Some(&ckpt));
     let spec = triax::engine::EngineSpec::cpu(1);
     let start = ShearStart::Fresh(&sample.state);
     let Err(e) = common::shear_one(&cfg, &spec, start, triax::records::StressPath::Ctc, outputs)

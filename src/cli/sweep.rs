@@ -81,7 +81,6 @@ impl SweepArgs {
 #[cfg(test)]
 mod tests {
     use super::time_step;
-    use crate::testing::assert_holds;
 
     #[test]
     fn a_time_step_is_bare_microseconds_or_a_time_with_its_unit() {
@@ -91,6 +90,9 @@ mod tests {
             assert!((dt - 2e-6).abs() < 1e-18, "{t}: {dt}");
         }
         let e = time_step("2mm").unwrap_err();
-        assert_holds(&e, &["mm is a unit of length", "µs"]);
+        assert!(
+            e.contains("mm is a unit of length") && e.contains("µs"),
+            "{e}"
+        );
     }
 }

@@ -495,12 +495,12 @@ fn fitted(cs: &CriticalState) -> (Vec<XyCurve>, Vec<XyCurve>) {
     let ps: Vec<f64> = (0..=20)
         .map(|k| p_lo * 0.7 * (p_hi * 1.4 / (p_lo * 0.7)).powf(k as f64 / 20.0))
         .collect();
+    let states = |y: fn(&CriticalRun) -> f64| {
+        let points = cs.runs.iter().map(|r| (r.p_kpa, y(r))).collect();
+        line("critical states".into(), Style::Markers, points)
+    };
     let e_p = vec![
-        line(
-            "critical states".into(),
-            Style::Markers,
-            cs.runs.iter().map(|r| (r.p_kpa, r.e)).collect(),
-        ),
+        states(|r| r.e),
         line(
             format!(
                 "e = {:.3} {} {:.4} ln p",
@@ -515,11 +515,7 @@ fn fitted(cs: &CriticalState) -> (Vec<XyCurve>, Vec<XyCurve>) {
         ),
     ];
     let q_p = vec![
-        line(
-            "critical states".into(),
-            Style::Markers,
-            cs.runs.iter().map(|r| (r.p_kpa, r.q_kpa)).collect(),
-        ),
+        states(|r| r.q_kpa),
         line(
             format!("q = {:.3} p", cs.m),
             Style::Line,

@@ -174,23 +174,13 @@ pub fn shear_one<'a>(
     path: triax::records::StressPath,
     outputs: triax::protocol::ShearOutputs<'a>,
 ) -> anyhow::Result<triax::protocol::ShearResult> {
-    let run = triax::protocol::ShearRun {
-        cfg,
-        start,
-        path,
-        progress: &|_| {},
-        outputs,
-    };
+    let run = triax::protocol::ShearRun::new(cfg, start, path, outputs);
     Ok(triax::protocol::shear(spec, vec![run], &|_| {})?.remove(0))
 }
 
 /// Outputs that go nowhere.
 pub fn no_outputs<'a>() -> triax::protocol::ShearOutputs<'a> {
-    triax::protocol::ShearOutputs {
-        sink: Box::leak(Box::new(|_: &triax::records::Row| Ok(()))),
-        snapshots: None,
-        checkpoint: None,
-    }
+    triax::protocol::ShearOutputs::rows(Box::leak(Box::new(|_: &triax::records::Row| Ok(()))), None)
 }
 
 /// A preparation from the sparse grid, without checkpoints.

@@ -10,17 +10,12 @@ fn batch_run<'a>(
     path: StressPath,
     sink: &'a mut dyn FnMut(&Row) -> anyhow::Result<()>,
 ) -> protocol::ShearRun<'a> {
-    protocol::ShearRun {
+    protocol::ShearRun::new(
         cfg,
-        start: protocol::ShearStart::Fresh(state),
+        protocol::ShearStart::Fresh(state),
         path,
-        progress: &|_| {},
-        outputs: protocol::ShearOutputs {
-            sink,
-            snapshots: None,
-            checkpoint: None,
-        },
-    }
+        protocol::ShearOutputs::rows(sink, None),
+    )
 }
 
 fn strain_config(strain: f64) -> Config {
@@ -287,16 +282,8 @@ fn a_batch_resumes_from_its_runs_checkpoints_bit_for_bit() {
         .iter()
         .map(|p| dir.join(format!("{}.checkpoint", p.name())))
         .collect();
-    let run = |path, start, ckpt, sink| protocol::ShearRun {
-        cfg: &cfg,
-        start,
-        path,
-        progress: &|_| {},
-        outputs: protocol::ShearOutputs {
-            sink,
-            snapshots: None,
-            checkpoint: ckpt,
-        },
+    let run = |path, start, ckpt, sink| {
+        protocol::ShearRun::new(&cfg, start, path, protocol::ShearOutputs::rows(sink, ckpt))
     };
     let (mut s1, mut s2) = (|_: &Row| Ok(()), |_: &Row| Ok(()));
     let whole = protocol::shear(

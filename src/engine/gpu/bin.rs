@@ -2,19 +2,14 @@
 //! sort in `Bins::new` (src/engine/cpu/list.rs); tests/gpu.rs compares the pair lists built on top of it.
 
 use super::buffers::SCAN_CELLS;
+use super::device::entry_points;
 use super::record::Recorder;
 use super::shared::{ARGS_CELLS, ARGS_N, WG_SCAN};
+use std::sync::LazyLock;
 
 pub const SOURCE: &str = include_str!("../../../shaders/bin.wgsl");
-pub const ENTRIES: &[&str] = &[
-    "bin_clear",
-    "bin_count",
-    "bin_scatter",
-    "scan_local",
-    "scan_blocks",
-    "scan_add",
-    "scan_add_fused",
-];
+/// Its kernels: the `@compute` functions of the file.
+pub static ENTRIES: LazyLock<Vec<&str>> = LazyLock::new(|| entry_points(SOURCE));
 
 /// Exclusive scan selected by `sel`, dispatched over argument class `class` (0 workgroups when the
 /// step does not rebuild; the block pass checks the same flag itself): two dispatches where its

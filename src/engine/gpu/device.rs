@@ -409,6 +409,20 @@ pub(super) fn common_source_with(common: &str) -> String {
     )
 }
 
+/// The kernels of a WGSL file: the functions declared on the line after each `@compute`, in
+/// the order of the file (so that no list beside the file can miss or misname one).
+pub(super) fn entry_points(source: &'static str) -> Vec<&'static str> {
+    let mut lines = source.lines();
+    let mut out = Vec::new();
+    while let Some(line) = lines.next() {
+        if line.starts_with("@compute") {
+            let head = lines.next().and_then(|l| l.strip_prefix("fn "));
+            out.extend(head.and_then(|h| h.split('(').next()));
+        }
+    }
+    out
+}
+
 /// Each kernel module's name, full WGSL source (the generated constants and bindings,
 /// shaders/common.wgsl, its own files) and entry points.
 pub(super) fn module_sources(
@@ -416,27 +430,27 @@ pub(super) fn module_sources(
 ) -> [(&'static str, String, &'static [&'static str]); 5] {
     let head = common_source_for(p);
     [
-        ("bin", format!("{head}\n{}", bin::SOURCE), bin::ENTRIES),
+        ("bin", format!("{head}\n{}", bin::SOURCE), &bin::ENTRIES),
         (
             "neighbours",
             format!("{head}\n{}\n{}", bin::SOURCE, neighbours::SOURCE),
-            neighbours::ENTRIES,
+            &neighbours::ENTRIES,
         ),
         (
             "forces",
             format!("{head}\n{}\n{}", forces::LAW, forces::SOURCE),
-            forces::ENTRIES,
+            &forces::ENTRIES,
         ),
         (
             "integrate",
             format!("{head}\n{}", integrate::SOURCE),
-            integrate::ENTRIES,
+            &integrate::ENTRIES,
         ),
         // The reductions call the law's energy and stiffness (shaders/contact.wgsl).
         (
             "reduce",
             format!("{head}\n{}\n{}", forces::LAW, reduce::SOURCE),
-            reduce::ENTRIES,
+            &reduce::ENTRIES,
         ),
     ]
 }
@@ -465,6 +479,19 @@ mod tests {
     use crate::contact::{normal::NormalModel, rolling::RollingModel, ContactLaw};
     use crate::testing::assert_holds;
     use GpuPrecision::{Auto, Df, F64};
+
+    #[test]
+    fn every_compute_function_of_a_kernel_file_is_an_entry_point() {
+        let text =
+            "@compute @workgroup_size(WG)\nfn first(@builtin(workgroup_id) w: vec3<u32>) {\n}\n\
+                    fn helper() {\n}\n@compute @workgroup_size(1)\nfn second() {\n}\n";
+        assert_eq!(entry_points(text), ["first", "second"]);
+        for (file, src) in kernel_files() {
+            let kernels = src.matches("@compute").count();
+            assert_eq!(entry_points(src).len(), kernels, "{file}");
+        }
+        assert!(neighbours::ENTRIES.contains(&"nb_rev_sort"));
+    }
 
     #[test]
     fn the_kernels_overrides_are_the_specialisations_constants_with_the_papers_defaults() {

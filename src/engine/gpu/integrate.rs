@@ -1,11 +1,14 @@
 //! shaders/integrate.wgsl: fixed-order gather, damped leapfrog kick and fixed-point drift. CPU twin:
 //! `CpuEngine::particle_pass` with `engine::Kick`.
 
+use super::device::entry_points;
 use super::record::Recorder;
 use super::shared::{ARGS_FIRE, ARGS_INTEGRATE};
+use std::sync::LazyLock;
 
 pub const SOURCE: &str = include_str!("../../../shaders/integrate.wgsl");
-pub const ENTRIES: &[&str] = &["fire_decide", "integrate"];
+/// Its kernels: the `@compute` functions of the file.
+pub static ENTRIES: LazyLock<Vec<&str>> = LazyLock::new(|| entry_points(SOURCE));
 
 /// A step's gather, kick and drift; under FIRE after its decision, taken once.
 pub fn record(r: &mut Recorder) {

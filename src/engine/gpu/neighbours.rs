@@ -3,19 +3,14 @@
 
 use super::bin::{record_binning, record_scan};
 use super::buffers::{SCAN_OWN, SCAN_REV};
+use super::device::entry_points;
 use super::record::Recorder;
 use super::shared::{ARGS_N, ARGS_SCAN_N};
+use std::sync::LazyLock;
 
 pub const SOURCE: &str = include_str!("../../../shaders/neighbours.wgsl");
-pub const ENTRIES: &[&str] = &[
-    "nb_decide",
-    "nb_count",
-    "nb_finish",
-    "nb_fill",
-    "nb_rev_fill",
-    "nb_rev_sort",
-    "nb_flip",
-];
+/// Its kernels: the `@compute` functions of the file.
+pub static ENTRIES: LazyLock<Vec<&str>> = LazyLock::new(|| entry_points(SOURCE));
 /// Kernels that write the indirect arguments (and so bind them as storage, in group 2).
 pub const USES_ARGS: &[&str] = &["nb_decide", "nb_finish"];
 

@@ -1,19 +1,16 @@
 //! shaders/reduce.wgsl: the Sums in a fixed order. CPU twin: `CpuEngine::all_sums` (src/engine/cpu/sums.rs).
 
 use super::buffers::N_TOTALS;
+use super::device::entry_points;
 use super::record::Recorder;
 use super::shared::ARGS_PAIRS;
 use super::shared::{FINAL_GROUPS, N_SPLIT};
 use crate::engine::Sums;
+use std::sync::LazyLock;
 
 pub const SOURCE: &str = include_str!("../../../shaders/reduce.wgsl");
-pub const ENTRIES: &[&str] = &[
-    "reduce_contacts",
-    "reduce_particles",
-    "reduce_final",
-    "reduce_strong",
-    "reduce_final_strong",
-];
+/// Its kernels: the `@compute` functions of the file.
+pub static ENTRIES: LazyLock<Vec<&str>> = LazyLock::new(|| entry_points(SOURCE));
 
 /// The reduction of the sums; without `full`, for the servo only: the strong and weak fabric's
 /// second pass over the contacts is left out.

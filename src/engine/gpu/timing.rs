@@ -178,10 +178,10 @@ mod tests {
         assert_eq!(phase_of("integrate"), Phase::Particle);
         assert_eq!(phase_of("fire_decide"), Phase::Particle);
         assert_eq!(phase_of("nb_decide"), Phase::Rebuild);
-        for name in reduce::ENTRIES {
+        for name in reduce::ENTRIES.iter() {
             assert_eq!(phase_of(name), Phase::Sums, "{name}");
         }
-        for name in bin::ENTRIES.iter().chain(neighbours::ENTRIES) {
+        for name in bin::ENTRIES.iter().chain(neighbours::ENTRIES.iter()) {
             assert_eq!(phase_of(name), Phase::Rebuild, "{name}");
         }
     }

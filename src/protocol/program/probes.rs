@@ -186,17 +186,12 @@ fn probe(
     (sink, checkpoint): ProbeOutputs,
 ) -> Result<Vec<Row>> {
     let mut none = |_: &Row| Ok(());
-    let run = ShearRun {
+    let run = ShearRun::new(
         cfg,
         start,
-        path: StressPath::Custom,
-        progress: &|_| {},
-        outputs: ShearOutputs {
-            sink: sink.unwrap_or(&mut none),
-            snapshots: None,
-            checkpoint,
-        },
-    };
+        StressPath::Custom,
+        ShearOutputs::rows(sink.unwrap_or(&mut none), checkpoint),
+    );
     let mut s = Session::open(spec, vec![run], &|_| {})?;
     s.set_end(u64::MAX);
     s.set_path(loading, 1);

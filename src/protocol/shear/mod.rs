@@ -89,6 +89,20 @@ pub struct ShearOutputs<'a> {
     pub checkpoint: Option<&'a std::path::Path>,
 }
 
+impl<'a> ShearOutputs<'a> {
+    /// The rows to `sink` and the checkpoints to `checkpoint`, without snapshots.
+    pub fn rows(
+        sink: &'a mut dyn FnMut(&Row) -> Result<()>,
+        checkpoint: Option<&'a std::path::Path>,
+    ) -> Self {
+        ShearOutputs {
+            sink,
+            snapshots: None,
+            checkpoint,
+        }
+    }
+}
+
 /// Snapshots of a shear run: every `every_rows` output rows (and at the start), the state, the
 /// per-sphere contact forces and the axial strain are handed to `take` (e.g. `vtk::Collection`).
 pub struct Snapshots<'a> {
@@ -144,6 +158,24 @@ pub struct ShearRun<'a> {
     /// σI/σIII of the summary's peak) at every series row.
     pub progress: &'a dyn Fn(&Tick),
     pub outputs: ShearOutputs<'a>,
+}
+
+impl<'a> ShearRun<'a> {
+    /// A run of `cfg` from `start` along `path` into `outputs`, telling no one its progress.
+    pub fn new(
+        cfg: &'a Config,
+        start: ShearStart<'a>,
+        path: StressPath,
+        outputs: ShearOutputs<'a>,
+    ) -> Self {
+        ShearRun {
+            cfg,
+            start,
+            path,
+            progress: &|_| {},
+            outputs,
+        }
+    }
 }
 
 /// The step a shear starts from (0 for a fresh one): the runs of one batch must share it.
