@@ -116,9 +116,9 @@ pub struct Replace {
 /// `--resume` and [`Replace`] of a command that makes one thing (`prepare`, `shear`).
 #[derive(Args, Clone, Copy)]
 pub struct Rerun {
-    /// Continue a killed run from its checkpoint (OUT.checkpoint of a preparation,
-    /// OUT/shear.checkpoint of a shear); a finished one is kept, where it is this run (the same
-    /// identity).
+    /// Continue a killed run from its checkpoint (a preparation's: its sample file's name and
+    /// .checkpoint; a shear's: OUT/shear.checkpoint); a finished one is kept where it is this run
+    /// (the same identity).
     #[arg(long)]
     resume: bool,
     #[command(flatten)]
