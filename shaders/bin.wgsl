@@ -80,6 +80,17 @@ fn scan_out() -> u32 {
     return bx + SC.out_off + (1u - ST[sy].parity) * SC.parity_stride;
 }
 
+// `building(s)` as a value uniform across the workgroup, for a kernel with barriers: every
+// invocation enters (the private bases are per invocation), invocation `lid` 0 writes the flag
+// and all read it.
+fn building_uniformly(s: u32, lid: u32) -> bool {
+    let on = building(s);
+    if lid == 0u {
+        wg_flag = select(0u, 1u, on);
+    }
+    return workgroupUniformLoad(&wg_flag) != 0u;
+}
+
 // Inclusive Hillis–Steele scan of sh; every invocation of the workgroup must call it.
 fn scan_shared(lid: u32) {
     for (var o = 1u; o < WG_SCAN; o <<= 1u) {
@@ -95,12 +106,7 @@ fn scan_shared(lid: u32) {
 
 @compute @workgroup_size(WG_SCAN)
 fn scan_local(@builtin(local_invocation_id) lid: vec3<u32>, @builtin(workgroup_id) wid: vec3<u32>) {
-    // Every invocation enters (the private bases are per invocation); one reads the flag.
-    let on = building(wid.z);
-    if lid.x == 0u {
-        wg_flag = select(0u, 1u, on);
-    }
-    if workgroupUniformLoad(&wg_flag) == 0u {
+    if !building_uniformly(wid.z, lid.x) {
         return;
     }
     let g = wid.x * WG_SCAN + lid.x;
@@ -122,12 +128,7 @@ fn scan_local(@builtin(local_invocation_id) lid: vec3<u32>, @builtin(workgroup_i
 // One workgroup scans the block totals with a running carry, so any length works.
 @compute @workgroup_size(WG_SCAN)
 fn scan_blocks(@builtin(local_invocation_id) lid: vec3<u32>, @builtin(workgroup_id) wid: vec3<u32>) {
-    // Every invocation enters (the private bases are per invocation); one reads the flag.
-    let on = building(wid.z);
-    if lid.x == 0u {
-        wg_flag = select(0u, 1u, on);
-    }
-    if workgroupUniformLoad(&wg_flag) == 0u {
+    if !building_uniformly(wid.z, lid.x) {
         return;
     }
     let nb = (SC.len + WG_SCAN - 1u) / WG_SCAN;
@@ -165,12 +166,7 @@ fn scan_add(@builtin(local_invocation_id) lid: vec3<u32>, @builtin(workgroup_id)
 // blocks before its own itself. Integer sums, so the same offsets as the two passes.
 @compute @workgroup_size(WG_SCAN)
 fn scan_add_fused(@builtin(local_invocation_id) lid: vec3<u32>, @builtin(workgroup_id) wid: vec3<u32>) {
-    // Every invocation enters (the private bases are per invocation); one reads the flag.
-    let on = building(wid.z);
-    if lid.x == 0u {
-        wg_flag = select(0u, 1u, on);
-    }
-    if workgroupUniformLoad(&wg_flag) == 0u {
+    if !building_uniformly(wid.z, lid.x) {
         return;
     }
     var v = 0u;

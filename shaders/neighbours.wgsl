@@ -157,11 +157,8 @@ fn visit(i: u32, out: u32, room: u32) -> u32 {
 
 @compute @workgroup_size(WG)
 fn nb_count(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>, @builtin(local_invocation_id) lid: vec3<u32>) {
-    if !building(wid.z) {
-        return;
-    }
-    let i = pair_index(wid, nwg, lid);
-    if i >= P.n {
+    let i = rebuild_body(wid, nwg, lid);
+    if i == P.n {
         return;
     }
     atomicStore(&cnt[bc + P.c_ncount + i], visit(i, 0u, 0u));
@@ -224,11 +221,8 @@ fn nb_finish() {
 
 @compute @workgroup_size(WG)
 fn nb_fill(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>, @builtin(local_invocation_id) lid: vec3<u32>) {
-    if !building(wid.z) {
-        return;
-    }
-    let i = pair_index(wid, nwg, lid);
-    if i >= P.n {
+    let i = rebuild_body(wid, nwg, lid);
+    if i == P.n {
         return;
     }
     let p = ST[sy].parity;
@@ -280,11 +274,8 @@ fn nb_fill(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: 
 
 @compute @workgroup_size(WG)
 fn nb_rev_fill(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>, @builtin(local_invocation_id) lid: vec3<u32>) {
-    if !building(wid.z) {
-        return;
-    }
-    let i = pair_index(wid, nwg, lid);
-    if i >= P.n {
+    let i = rebuild_body(wid, nwg, lid);
+    if i == P.n {
         return;
     }
     let q = 1u - ST[sy].parity;
@@ -301,11 +292,8 @@ fn nb_rev_fill(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) n
 // the displacement since the last build.
 @compute @workgroup_size(WG)
 fn nb_rev_sort(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: vec3<u32>, @builtin(local_invocation_id) lid: vec3<u32>) {
-    if !building(wid.z) {
-        return;
-    }
-    let j = pair_index(wid, nwg, lid);
-    if j >= P.n {
+    let j = rebuild_body(wid, nwg, lid);
+    if j == P.n {
         return;
     }
     let s = idx[bx + P.off_rev_start + j];
