@@ -109,7 +109,7 @@ fn a_piped_preparation_tells_each_stage_with_its_pressure_and_unbalance() {
         "{err}"
     );
     for l in &stages {
-        assert_holds(&l, &[": step ", "p ", "unbalanced "]);
+        assert_holds(l, &[": step ", "p ", "unbalanced "]);
     }
     assert!(!err.contains("step split"), "{err}");
     std::fs::remove_dir_all(&d).unwrap();
