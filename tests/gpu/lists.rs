@@ -2,6 +2,14 @@
 //! list, readbacks kept in order through it, and the rebuild interval that changes only the work.
 
 use super::*;
+use triax::engine::GpuPrecision;
+
+/// The GPU engine on the test adapter with its 2-D pair grid `pair_x` workgroups wide (narrowed so
+/// that a small sample runs on several rows).
+fn narrow_grid(s: &State, phys: Physics, pair_x: u32) -> GpuEngine {
+    let adapter = adapter_name();
+    GpuEngine::new_batch_in(&[s], &[phys], Some(&adapter), pair_x, GpuPrecision::Df).unwrap()
+}
 
 /// Soft springs (kn = kt = 1 N/m) on 216 spheres that touch none, so that they follow the
 /// affine compression of [`overflow_compression`]: from no neighbours at all to 9 listed pairs
@@ -34,7 +42,7 @@ fn gpu_pair_kernels_on_a_2d_grid_give_the_same_run() {
     let s = loaded_lattice(&phys, 0.02, 20.0, 11);
     let rate = [-0.3, -0.3, -0.3];
     let Some(mut a) = gpu(&s, phys) else { return };
-    let mut b = GpuEngine::with_pair_grid(&s, phys, Some(&adapter_name()), 2).unwrap();
+    let mut b = narrow_grid(&s, phys, 2);
     let rows = b.pairs().unwrap().len().div_ceil(64 * 2);
     assert!(rows >= 4, "{rows} rows of pair workgroups: too few to test");
     assert!(
@@ -51,7 +59,7 @@ fn gpu_pair_kernels_on_a_2d_grid_give_the_same_run() {
         ..phys
     };
     let mut a = gpu(&s, fire).unwrap();
-    let mut b = GpuEngine::with_pair_grid(&s, fire, Some(&adapter_name()), 2).unwrap();
+    let mut b = narrow_grid(&s, fire, 2);
     assert_eq!(run_sums(&mut a, 20, rate), run_sums(&mut b, 20, rate));
     assert_eq!(a.state().unwrap().vel, b.state().unwrap().vel);
 }
@@ -76,7 +84,7 @@ fn gpu_padded_grid_rows_leave_fire_exact() {
     );
     let rate = [-0.3, -0.3, -0.3];
     let Some(mut a) = gpu(&s, phys) else { return };
-    let mut b = GpuEngine::with_pair_grid(&s, phys, Some(&adapter_name()), 3).unwrap();
+    let mut b = narrow_grid(&s, phys, 3);
     let (ra, rb) = (run_sums(&mut a, 20, rate), run_sums(&mut b, 20, rate));
     assert!(ra.last().unwrap().n_contacts > 100);
     assert!(ra.last().unwrap().kinetic_energy > 0.0);

@@ -242,18 +242,7 @@ pub struct GpuEngine {
 
 impl GpuEngine {
     pub fn new(state: &State, phys: Physics, adapter: Option<&str>) -> Result<Self> {
-        Self::with_pair_grid(state, phys, adapter, buffers::PAIR_GROUPS_X)
-    }
-
-    /// As `new`, with the 2-D pair grid `pair_x` workgroups wide (tests narrow it so that a small
-    /// sample runs on several rows).
-    pub fn with_pair_grid(
-        state: &State,
-        phys: Physics,
-        adapter: Option<&str>,
-        pair_x: u32,
-    ) -> Result<Self> {
-        Self::new_batch_in(&[state], &[phys], adapter, pair_x, GpuPrecision::Df)
+        Self::with_precision(state, phys, adapter, GpuPrecision::Df)
     }
 
     /// As `new`, in the precision `want` (tests run both on one adapter).
