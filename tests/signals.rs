@@ -219,6 +219,38 @@ fn sigterm_into_a_preparation_checkpoints_and_resumes_to_the_same_sample() {
 }
 
 #[test]
+fn sigterm_into_the_preparations_hold_stops_it_within_a_block_and_resumes_to_the_same_sample() {
+    // The hold (prepare.hold_steps = 20 000) looks at the stop flag between blocks sized in
+    // sphere-steps (5000 steps at 1000 spheres); it took 10 000-step blocks, so a stop seen
+    // after the first block's progress line waited for the hold's end.
+    let d = tmp("hold");
+    let args = |out: &Path, extra: &[&str]| {
+        let sets = ["--set", "sample.particles=1000", "--backend", "cpu"];
+        cli::prepare_of(out, &[&sets[..], extra].concat())
+    };
+    let (whole, cut) = (d.join("whole.bin"), d.join("cut.bin"));
+    cli::run(args(&whole, &[])).expect_ok();
+    // The hold's first progress line comes after its first block.
+    let (child, held) = spawn_until(args(&cut, &[]), "prepare hold:");
+    let (code, err, took) = answer(child, held, libc::SIGTERM);
+    assert_eq!(code, 5, "{err}");
+    assert!(took < ANSWER, "answered after {took:?}");
+    let at: u64 = err
+        .split("prepare (hold) stopped by SIGTERM at step ")
+        .nth(1)
+        .and_then(|rest| rest.split(',').next()?.parse().ok())
+        .unwrap_or_else(|| panic!("no stop in the hold: {err}"));
+    assert!(at < 20_000, "the hold stopped only at its end: {err}");
+    assert!(!cut.exists() && d.join("cut.bin.checkpoint").exists());
+    let run = cli::run(args(&cut, &["--resume"]));
+    run.expect_ok().says("at the hold");
+    assert!(
+        std::fs::read(&cut).unwrap() == std::fs::read(&whole).unwrap(),
+        "the samples differ"
+    );
+}
+
+#[test]
 fn sigterm_into_the_paper_stops_both_shears_and_resume_finishes_them_identically() {
     let d = tmp("paper");
     let out = d.join("paper");
