@@ -63,7 +63,8 @@ impl Command {
         match self {
             Command::Paper(_) | Command::Prepare(_) | Command::Shear(_) => true,
             Command::Sweep(_) => true,
-            Command::Study(s) => s.checkpoints(),
+            // `study collect` too: it finishes its files, then exits 5 (`study::collect_here`).
+            Command::Study(_) => true,
             Command::Bench(_) | Command::Report(_) | Command::Devices => false,
             Command::Config(_) => false,
         }

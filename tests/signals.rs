@@ -387,14 +387,14 @@ fn a_stop_whose_next_boundary_is_too_far_ends_the_run_from_its_last_checkpoint()
     );
 }
 
-/// A stop that lands while `triax study` runs its own collect (every task done) is not lost: the
-/// collect, a handful of atomic writes, is finished, and the study says so and exits 5.
+/// A finished one-task study in `d/s` whose task's series.csv is now a FIFO: whoever collects it
+/// opens its reading end, which opens the writing end, so a signal sent then lands inside the
+/// collect however fast the machine is. The study's command line, its directory, every top-level
+/// file the finished study holds (name and bytes: its collect's among them) and the series' rows.
 #[cfg(target_os = "linux")]
-#[test]
-fn a_stop_during_a_studys_own_collect_finishes_it_and_exits_5() {
-    use std::io::Write;
-    use std::process::Stdio;
-    let d = tmp("collect");
+fn a_finished_study_collecting_from_a_fifo(
+    d: &Path,
+) -> (Vec<String>, std::path::PathBuf, Files, Vec<u8>) {
     let file = d.join("study.toml");
     let text = format!(
         "name = \"stop-in-collect\"\nsample = \"{}\"\n[grid]\npath = [\"ctc\"]\n",
@@ -411,30 +411,97 @@ fn a_stop_during_a_studys_own_collect_finishes_it_and_exits_5() {
         .into_iter()
         .collect();
     cli::run(&args).expect_ok();
-    // Its one task done, the re-run goes straight to the collect, which reads the task's
-    // series.csv: a FIFO here, whose writing end opens once the collect opens its reading end.
-    // The signal so lands inside the collect however fast the machine is.
+    let top = top_files(&out);
     let series = out.join("runs/t0000/series.csv");
     let rows = std::fs::read(&series).unwrap();
     std::fs::remove_file(&series).unwrap();
     let c_path = std::ffi::CString::new(series.to_str().unwrap()).unwrap();
     // SAFETY: mkfifo(3) on a NUL-terminated path.
     assert_eq!(unsafe { libc::mkfifo(c_path.as_ptr(), 0o600) }, 0);
-    let mut child = cli::triax(&args)
+    (args, out, top, rows)
+}
+
+/// Files by name and bytes.
+#[cfg(target_os = "linux")]
+type Files = Vec<(String, Vec<u8>)>;
+
+/// The top-level files of a study directory `out` (its plan, study.csv, the readings, the
+/// figures), by name and bytes.
+#[cfg(target_os = "linux")]
+fn top_files(out: &Path) -> Files {
+    let mut files: Files = std::fs::read_dir(out)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .filter(|p| p.is_file())
+        .map(|p| {
+            let name = p.file_name().unwrap().to_string_lossy().into_owned();
+            (name, std::fs::read(&p).unwrap())
+        })
+        .collect();
+    files.sort();
+    files
+}
+
+/// The writing end of the FIFO `path`, once `child` has opened its reading end (a child that ends
+/// first fails the test instead of leaving it blocked in open(2)).
+#[cfg(target_os = "linux")]
+fn fifo_writer(path: &Path, child: &mut Child) -> std::fs::File {
+    use std::os::unix::fs::OpenOptionsExt;
+    use std::os::unix::io::AsRawFd;
+    let mut opened = None;
+    cli::wait_for("the collect opening its series FIFO", || {
+        assert!(
+            child.try_wait().unwrap().is_none(),
+            "triax ended before it read {}",
+            path.display()
+        );
+        // Without a reader a non-blocking open for writing fails (ENXIO).
+        opened = std::fs::OpenOptions::new()
+            .write(true)
+            .custom_flags(libc::O_NONBLOCK)
+            .open(path)
+            .ok();
+        opened.is_some()
+    });
+    let fifo = opened.unwrap();
+    // SAFETY: fcntl(2) on the open descriptor: back to blocking writes.
+    assert_eq!(
+        unsafe { libc::fcntl(fifo.as_raw_fd(), libc::F_SETFL, 0) },
+        0
+    );
+    fifo
+}
+
+/// `triax ARGS` run on the study `out` prepared by `a_finished_study_collecting_from_a_fifo`,
+/// SIGINT sent once its collect opens the FIFO (then fed `rows`): its exit and logs.
+#[cfg(target_os = "linux")]
+fn collect_under_a_sigint(args: &[String], out: &Path, rows: &[u8]) -> cli::Run {
+    use std::io::Write;
+    use std::process::Stdio;
+    let mut child = cli::triax(args)
         .stdout(Stdio::piped())
         .stderr(Stdio::piped())
         .spawn()
         .unwrap();
     let log = Log::of(&mut child);
-    let mut fifo = std::fs::OpenOptions::new()
-        .write(true)
-        .open(&series)
-        .unwrap();
+    let mut fifo = fifo_writer(&out.join("runs/t0000/series.csv"), &mut child);
     signal(&child, libc::SIGINT);
     cli::wait_for("the SIGINT delivered", || !pending(&child, libc::SIGINT));
-    fifo.write_all(&rows).unwrap();
+    // Killed by the signal, it reads no more (a broken pipe here).
+    (fifo.write_all(rows)).expect("triax stopped reading its series: ended by the SIGINT?");
     drop(fifo);
-    let r = finish_logged(child, log);
+    finish_logged(child, log)
+}
+
+/// A stop that lands while `triax study` runs its own collect (every task done) is not lost: the
+/// collect, a handful of atomic writes, is finished, and the study says so and exits 5.
+#[cfg(target_os = "linux")]
+#[test]
+fn a_stop_during_a_studys_own_collect_finishes_it_and_exits_5() {
+    let d = tmp("collect");
+    // Its one task done, the re-run goes straight to the collect.
+    let (args, out, _, rows) = a_finished_study_collecting_from_a_fifo(&d);
+    let r = collect_under_a_sigint(&args, &out, &rows);
     assert_eq!(
         r.code, 5,
         "a stopped study exits 5: {}{}",
@@ -448,4 +515,43 @@ fn a_stop_during_a_studys_own_collect_finishes_it_and_exits_5() {
     assert!(r.stdout.contains("1 of 1 tasks finished"), "{}", r.stdout);
     let csv = std::fs::read_to_string(out.join("study.csv")).unwrap();
     assert_eq!(csv.lines().count(), 2, "{csv}");
+}
+
+/// `triax study collect DIR` alone, stopped inside its collect, finishes it as the study's own
+/// collect does: study.csv written anew and every file the same as the unstopped collect's, exit
+/// 5, said so. It died of the SIGINT (exit 130), which could leave study.csv newer than the
+/// readings.
+#[cfg(target_os = "linux")]
+#[test]
+fn a_stop_during_a_standalone_collect_finishes_it_and_exits_5() {
+    use std::os::unix::fs::MetadataExt;
+    let d = tmp("collect-alone");
+    let (_, out, whole, rows) = a_finished_study_collecting_from_a_fifo(&d);
+    let inode = || std::fs::metadata(out.join("study.csv")).unwrap().ino();
+    let before = inode();
+    let collect: Vec<String> = cli::Args::new("study")
+        .arg("collect")
+        .arg(&out)
+        .into_iter()
+        .collect();
+    let r = collect_under_a_sigint(&collect, &out, &rows);
+    assert_eq!(
+        r.code, 5,
+        "a stopped collect exits 5: {}{}",
+        r.stdout, r.stderr
+    );
+    assert!(
+        r.stderr
+            .contains("stopped by SIGINT during its collect, which was finished first"),
+        "{}",
+        r.stderr
+    );
+    // Written atomically (a new file renamed over the old), after the stop.
+    assert_ne!(inode(), before, "study.csv was not written");
+    let now = top_files(&out);
+    let names = |f: &Files| f.iter().map(|(n, _)| n.clone()).collect::<Vec<_>>();
+    assert_eq!(names(&now), names(&whole));
+    for ((name, a), (_, b)) in now.iter().zip(&whole) {
+        assert!(a == b, "{name} differs from the unstopped collect's");
+    }
 }

@@ -93,11 +93,6 @@ fn usage(msg: &str) -> anyhow::Error {
 }
 
 impl StudyArgs {
-    /// Whether it runs work that a signal should stop at a checkpoint (all but `collect`).
-    pub fn checkpoints(&self) -> bool {
-        !matches!(self.action, Some(StudyAction::Collect { .. }))
-    }
-
     pub fn run(self) -> Result<()> {
         if let Some(action) = self.action {
             return action.run();

@@ -184,20 +184,24 @@ impl Begun {
         if !failed.is_empty() {
             return Err(failed.error());
         }
-        stopped_in_collect(&plan.name)
+        let who = format!("study {}", plan.name);
+        stopped_in_collect(
+            &who,
+            "every task has ended; running the study again only collects again",
+        )
     }
 }
 
-/// A stop that came while the study collected, once the collect has finished (its every file is
-/// written whole, and stopping between them would leave study.csv beside another set's readings):
-/// said, and exit 5, so that a Ctrl-C is never answered by a success.
-fn stopped_in_collect(name: &str) -> Result<()> {
+/// A stop that came while `who` (a study, or `triax study collect`) collected, once the collect has
+/// finished (its every file is written whole, and stopping between them would leave study.csv
+/// beside another set's readings): said, with what comes `then`, and exit 5, so that a Ctrl-C is
+/// never answered by a success.
+fn stopped_in_collect(who: &str, then: &str) -> Result<()> {
     match crate::stop::requested() {
         None => Ok(()),
         Some(sig) => Err(anyhow::anyhow!(
-            "study {name}: stopped by {} during its collect, which was finished first: \
-             study.csv and the readings are complete and every task has ended; running the study \
-             again only collects again",
+            "{who}: stopped by {} during its collect, which was finished first: study.csv and \
+             the readings are complete and of the same summaries; {then}",
             crate::stop::signal_name(sig)
         ))
         .class(Class::Interrupted),
@@ -239,7 +243,8 @@ pub fn collect_here(dir: &Path, partial: bool) -> Result<()> {
         ))
         .class(Class::Interrupted);
     }
-    Ok(())
+    let who = format!("study collect {}", dir.display());
+    stopped_in_collect(&who, "collecting again writes the same files")
 }
 
 /// `N of M tasks finished -> DIR/study.csv`, naming the tasks not finished.
