@@ -478,7 +478,7 @@ fn run_group(
         records::write_outcome(&o.out, &records::Outcome::Ok(Box::new(s.clone())))?;
         // The finished run supersedes its checkpoint.
         std::fs::remove_file(&o.ckpt).ok();
-        log_finished(&s);
+        log(&finished_line(&s, targets[k].cfg));
         done.push((k, s));
     }
     Ok(done)
@@ -546,7 +546,35 @@ fn shear_group(
     drive(spec, runs)
 }
 
-fn log_finished(s: &Summary) {
+/// What the finished line calls the run: a program by its name (a built-in's, `program k0`),
+/// else its path's (`custom` for a program would hide what ran).
+fn run_name(s: &Summary, cfg: &Config) -> String {
+    match cfg.program.as_ref() {
+        Some(p) => match p.builtin {
+            Some(b) => format!("program {b}"),
+            None => match s.stages.len() {
+                1 => "program (1 stage)".to_string(),
+                n => format!("program ({n} stages)"),
+            },
+        },
+        None => s.path.name().to_string(),
+    }
+}
+
+/// K0 = (σ2 + σ3)/2σ1 where the run ended it, for a run with a stage at zero lateral strain
+/// (`StageSummary::k0`: the last such stage's).
+fn k0_text(s: &Summary) -> Option<String> {
+    let (stage, k0) = s.stages.iter().rev().find_map(|st| Some((st, st.k0?)))?;
+    Some(format!(
+        "K0 = (σ2 + σ3)/2σ1 = {k0:.3} at ε1 = {:.2} % (stage {}), ",
+        100.0 * stage.end.eps1,
+        stage.stage
+    ))
+}
+
+/// The line that says a shear finished: its name, K0 where it has one, the peak and end of
+/// σI/σIII, how its path was held and its speed.
+fn finished_line(s: &Summary, cfg: &Config) -> String {
     let (pk, h) = (&s.peak, &s.held);
     let mut held = String::new();
     for (name, v) in [
@@ -558,9 +586,10 @@ fn log_finished(s: &Summary) {
             held += &format!(", {name} {v:.2e}");
         }
     }
-    log(&format!(
-        "{}: peak σI/σIII = {:.3} (φ {:.1}°) at ε1 = {:.2} %, b(peak) = {:.3}, end σI/σIII = {:.3}, b(end) = {:.3}, {}{held}, {:.1} s ({:.2e} particle-steps/s)",
-        s.path.name(),
+    format!(
+        "{}: {}peak σI/σIII = {:.3} (φ {:.1}°) at ε1 = {:.2} %, b(peak) = {:.3}, end σI/σIII = {:.3}, b(end) = {:.3}, {}{held}, {:.1} s ({:.2e} particle-steps/s)",
+        run_name(s, cfg),
+        k0_text(s).unwrap_or_default(),
         pk.ratio,
         pk.phi_deg,
         100.0 * pk.eps1,
@@ -570,7 +599,7 @@ fn log_finished(s: &Summary) {
         servo_text(s.servo_mean_dev_pa, s.servo_max_dev_pa, s.end.eps1),
         s.wall_seconds,
         s.particle_steps_per_second
-    ));
+    )
 }
 
 /// The servo's mean and largest deviation for the finished line; where there is none it says why
@@ -589,6 +618,58 @@ fn servo_text(mean: f64, max: f64, eps1_end: f64) -> String {
 
 #[cfg(test)]
 mod tests {
+    use super::*;
+    use crate::records::{StageSummary, StressPath};
+
+    /// A finished run's summary with one stage of K0 `k0` to ε1 = 2 % (none: not zero strain).
+    fn program_run(k0: Option<f64>) -> Summary {
+        let end = crate::measure::Invariants {
+            eps1: 0.02,
+            ..Default::default()
+        };
+        let stage = StageSummary {
+            stage: 1,
+            origin: "program.builtin".into(),
+            cycle: None,
+            path: StressPath::Custom,
+            axes: "x1 compress, x2 zero-strain, x3 zero-strain".into(),
+            until: "eps1 ≥ 0.02".into(),
+            stopped: "until met".into(),
+            rows: 100,
+            start_step: 0,
+            end_step: 100_000,
+            end,
+            secant_modulus: f64::NAN,
+            shear_modulus: f64::NAN,
+            k0,
+        };
+        Summary {
+            stages: vec![stage],
+            ..Summary::unknown(StressPath::Custom)
+        }
+    }
+
+    #[test]
+    fn a_k0_run_says_its_program_and_the_k0_it_ended_at() {
+        let cfg = |toml: &str| Config::from_toml(toml, &[]).unwrap();
+        let k0 = cfg("[program]\nbuiltin = \"k0\"\nstrain = 0.02\n");
+        let line = finished_line(&program_run(Some(0.3258)), &k0);
+        assert!(
+            line.starts_with(
+                "program k0: K0 = (σ2 + σ3)/2σ1 = 0.326 at ε1 = 2.00 % (stage 1), peak"
+            ),
+            "{line}"
+        );
+        // A program of stages without a zero-strain stage: its stages counted, no K0.
+        let staged =
+            cfg("[[program.stage]]\npath = \"ctc\"\nuntil = { quantity = \"q/p\", above = 0.8 }\n");
+        let line = finished_line(&program_run(None), &staged);
+        assert!(line.starts_with("program (1 stage): peak"), "{line}");
+        // A run of one path is named by its path.
+        let line = finished_line(&Summary::unknown(StressPath::Psc), &Config::default());
+        assert!(line.starts_with("psc: peak"), "{line}");
+    }
+
     #[test]
     fn a_shear_too_short_for_the_servo_reading_says_so_not_nan() {
         let text = super::servo_text(f64::NAN, f64::NAN, 0.002);
