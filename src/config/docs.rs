@@ -5,7 +5,7 @@
 use super::keys::{self, in_sections, number, Key, Kind, KEYS};
 use super::validate::lookup;
 use super::Config;
-use anyhow::{anyhow, Result};
+use anyhow::Result;
 
 /// The built-in defaults as TOML (`table_of` the default config).
 pub(super) fn defaults() -> toml::Table {
@@ -177,10 +177,7 @@ pub fn explain(name: &str) -> Result<String> {
             .collect::<Vec<_>>()
             .join("\n"));
     }
-    Err(match keys::did_you_mean(name) {
-        Some(k) => anyhow!("unknown config key '{name}': did you mean {k}?"),
-        None => anyhow!("unknown config key '{name}' (`triax config` lists every key)"),
-    })
+    Err(keys::unknown(name))
 }
 
 fn explain_key(d: &toml::Table, k: &Key) -> String {

@@ -215,10 +215,7 @@ fn unknown_key(name: &str, is_section: bool) -> anyhow::Error {
             "'{name}' is a section of the config, not a key (`triax config {name}` lists its keys)"
         );
     }
-    match keys::did_you_mean(name) {
-        Some(k) => anyhow!("unknown config key '{name}': did you mean {k}?"),
-        None => anyhow!("unknown config key '{name}' (`triax config` lists every key)"),
-    }
+    keys::unknown(name)
 }
 
 #[cfg(test)]
@@ -309,7 +306,7 @@ mod tests {
         );
         let err = load_refusal(None, &["shear.max_axial_strian=0.1"]);
         assert!(
-            err.contains("--set shear.max_axial_strian=0.1: unknown config key 'shear.max_axial_strian': did you mean shear.max_axial_strain?"),
+            err.contains("--set shear.max_axial_strian=0.1: unknown config key 'shear.max_axial_strian': did you mean shear.max_axial_strain? (`triax config` lists every key)"),
             "{err}"
         );
         assert!(!err.contains("built-in"), "{err}");

@@ -1,5 +1,6 @@
 //! Loading one run directory (`series.csv` + `summary.json`, through `records`) for the report.
 
+use crate::error::{Class, ResultExt};
 use crate::records::{self, Outcome, Series, Summary};
 use anyhow::{Context, Result};
 use std::path::{Path, PathBuf};
@@ -57,15 +58,25 @@ impl Run {
 /// name (`records::read_path`: its summary's, else its identity's). A missing summary is
 /// tolerated: every value taken from it has a fallback computed from the series.
 pub fn load_run(dir: &Path) -> Result<Run> {
+    if !dir.is_dir() {
+        return Err(anyhow::anyhow!(
+            "{} is not a run directory: it does not exist (give the --out of a triax shear or a \
+             run of triax paper)",
+            dir.display()
+        ))
+        .class(Class::BadInput);
+    }
     let outcome = records::read_outcome(dir)?;
-    let path = records::read_path(dir, outcome.as_ref())?.with_context(|| {
-        format!(
-            "cannot tell the stress path of {}: neither its {} nor its {} names one (is it a run directory?)",
-            dir.display(),
-            records::SUMMARY_FILE,
-            records::IDENTITY_FILE
-        )
-    })?;
+    let path = records::read_path(dir, outcome.as_ref())?
+        .with_context(|| {
+            format!(
+                "cannot tell the stress path of {}: neither its {} nor its {} names one (is it a run directory?)",
+                dir.display(),
+                records::SUMMARY_FILE,
+                records::IDENTITY_FILE
+            )
+        })
+        .class(Class::BadInput)?;
     Ok(Run {
         path,
         label: path.label().to_string(),
@@ -108,6 +119,23 @@ mod tests {
         std::fs::remove_file(dir.join(records::IDENTITY_FILE)).unwrap();
         assert_eq!(records::read_path(&dir, None).unwrap(), None);
         std::fs::remove_dir_all(&dir).ok();
+    }
+
+    #[test]
+    fn a_directory_that_is_no_run_is_bad_input_naming_it() {
+        use crate::error::class_of;
+        let dir = crate::output::scratch_dir("series-none");
+        // Exit 1 ("other") before: the user's argument is what is wrong.
+        let err = load_run(&dir).err().expect("an empty directory is no run");
+        assert_eq!(class_of(&err), Class::BadInput, "{err:#}");
+        assert!(
+            format!("{err:#}").contains("is it a run directory?"),
+            "{err:#}"
+        );
+        std::fs::remove_dir_all(&dir).ok();
+        let err = load_run(&dir).err().expect("a missing directory is no run");
+        assert_eq!(class_of(&err), Class::BadInput, "{err:#}");
+        assert!(format!("{err:#}").contains("it does not exist"), "{err:#}");
     }
 
     #[test]

@@ -260,6 +260,12 @@ pub fn find(name: &str) -> Option<&'static Key> {
     KEYS.iter().find(|k| k.name == name)
 }
 
+/// Why `name` is no key: the key it most likely meant, and where every key is listed.
+pub fn unknown(name: &str) -> anyhow::Error {
+    let meant = did_you_mean(name).map_or(String::new(), |k| format!(": did you mean {k}?"));
+    anyhow::anyhow!("unknown config key '{name}'{meant} (`triax config` lists every key)")
+}
+
 /// The key a mistyped `name` most likely meant: the same last part in another section, else the
 /// nearest by edit distance (within a third of the name's length).
 pub fn did_you_mean(name: &str) -> Option<&'static str> {
