@@ -126,14 +126,18 @@ mod tests {
         use crate::error::class_of;
         let dir = crate::output::scratch_dir("series-none");
         // Exit 1 ("other") before: the user's argument is what is wrong.
-        let err = load_run(&dir).err().expect("an empty directory is no run");
+        let Err(err) = load_run(&dir) else {
+            panic!("an empty directory is no run")
+        };
         assert_eq!(class_of(&err), Class::BadInput, "{err:#}");
         assert!(
             format!("{err:#}").contains("is it a run directory?"),
             "{err:#}"
         );
         std::fs::remove_dir_all(&dir).ok();
-        let err = load_run(&dir).err().expect("a missing directory is no run");
+        let Err(err) = load_run(&dir) else {
+            panic!("a missing directory is no run")
+        };
         assert_eq!(class_of(&err), Class::BadInput, "{err:#}");
         assert!(format!("{err:#}").contains("it does not exist"), "{err:#}");
     }
