@@ -249,7 +249,6 @@ pub fn collect_here(dir: &Path, partial: bool) -> Result<()> {
 
 /// `N of M tasks finished -> DIR/study.csv`, naming the tasks not finished.
 fn finished_line(dir: &Path, rows: &[StudyRow]) -> String {
-    let done = rows.iter().filter(|r| r.status == "ok").count();
     let unfinished = unfinished(rows);
     let missing = if unfinished.is_empty() {
         String::new()
@@ -257,8 +256,8 @@ fn finished_line(dir: &Path, rows: &[StudyRow]) -> String {
         format!(" (not finished: {})", unfinished_text(&unfinished))
     };
     format!(
-        "{done} of {} tasks finished{missing} -> {}",
-        rows.len(),
+        "{}{missing} -> {}",
+        super::collect::ended_count(rows),
         dir.join("study.csv").display()
     )
 }

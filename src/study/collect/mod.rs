@@ -209,18 +209,33 @@ fn remove_earlier_readings(dir: &Path, readings: &[Reading]) -> Result<()> {
     Ok(())
 }
 
-/// `partial: N of M tasks finished (unfinished: …)` where tasks of `rows` have not ended (a
-/// failed task has), for every reading written over the others only.
+/// `partial: N of M tasks finished[, K failed] (unfinished: …)` where tasks of `rows` have not
+/// ended (a failed task has, and is counted apart), for every reading written over the others
+/// only.
 pub fn partial_note(rows: &[StudyRow]) -> Option<String> {
     let unfinished = unfinished(rows);
     (!unfinished.is_empty()).then(|| {
         format!(
-            "partial: {} of {} tasks finished (unfinished: {})",
-            rows.len() - unfinished.len(),
-            rows.len(),
+            "partial: {} (unfinished: {})",
+            ended_count(rows),
             unfinished_text(&unfinished)
         )
     })
+}
+
+/// `N of M tasks finished`, with `, K failed` where tasks failed: the count the study's last
+/// line and a partial reading both give (a failed task has ended, but is no finished run).
+pub fn ended_count(rows: &[StudyRow]) -> String {
+    let count = |s: Status| rows.iter().filter(|r| r.status == s.name()).count();
+    let failed = match count(Status::Failed) {
+        0 => String::new(),
+        k => format!(", {k} failed"),
+    };
+    format!(
+        "{} of {} tasks finished{failed}",
+        count(Status::Ok),
+        rows.len()
+    )
 }
 
 /// A reading's table's first line where it is over some tasks only (`partial_note`).
@@ -300,6 +315,24 @@ mod tests {
         // The summary's columns between the task's and collect's own.
         assert_eq!(at("status") + 1, at("particles"));
         assert_eq!(at("particle_steps_per_second") + 1, at("inertial_number"));
+    }
+
+    #[test]
+    fn a_failed_task_is_counted_as_failed_not_as_finished() {
+        let plan = super::super::testing::plan("[grid]\n\"sample.seed\" = [1, 2, 3, 4]\n");
+        let statuses = ["ok", "failed", "pending", "ok"];
+        let rows: Vec<StudyRow> = plan
+            .tasks
+            .iter()
+            .zip(statuses)
+            .map(|(t, s)| StudyRow::of(t, s.into(), None))
+            .collect();
+        assert_eq!(ended_count(&rows), "2 of 4 tasks finished, 1 failed");
+        assert_eq!(
+            partial_note(&rows).unwrap(),
+            "partial: 2 of 4 tasks finished, 1 failed (unfinished: 2 (pending))"
+        );
+        assert_eq!(ended_count(&rows[..1]), "1 of 1 tasks finished");
     }
 
     #[test]
