@@ -203,6 +203,28 @@ fn resume_to_the_same_sample(
     err
 }
 
+/// A preparation (`args`, into `dir`) run whole, then again stopped by SIGTERM at its first
+/// stderr line holding `line`: it must answer within `ANSWER` with exit 5, its checkpoint and no
+/// sample, and resume to the whole run's sample. The stop's and the resume's stderr.
+fn stop_and_resume_a_preparation(
+    dir: &Path,
+    args: impl Fn(&Path, &[&str]) -> Vec<String>,
+    line: &str,
+) -> (String, String) {
+    let (whole, cut) = (dir.join("whole.bin"), dir.join("cut.bin"));
+    cli::run(args(&whole, &[])).expect_ok();
+    let (child, log) = spawn_until(args(&cut, &[]), line);
+    let (code, err, took) = answer(child, log, libc::SIGTERM);
+    assert_eq!(code, 5, "{err}");
+    assert!(took < ANSWER, "answered after {took:?}");
+    assert!(
+        !cut.exists() && dir.join("cut.bin.checkpoint").exists(),
+        "{err}"
+    );
+    let resumed = resume_to_the_same_sample(args, &cut, &whole);
+    (err, resumed)
+}
+
 #[test]
 fn sigterm_into_a_preparation_checkpoints_and_resumes_to_the_same_sample() {
     let d = tmp("prep");
@@ -237,26 +259,15 @@ fn sigterm_into_the_preparations_hold_stops_it_within_a_block_and_resumes_to_the
         let sets = ["--set", "sample.particles=1000", "--backend", "cpu"];
         cli::prepare_of(out, &[&sets[..], extra].concat())
     };
-    let (whole, cut) = (d.join("whole.bin"), d.join("cut.bin"));
-    cli::run(args(&whole, &[])).expect_ok();
     // The hold's first progress line comes after its first block.
-    let (child, held) = spawn_until(args(&cut, &[]), "prepare hold:");
-    let (code, err, took) = answer(child, held, libc::SIGTERM);
-    assert_eq!(code, 5, "{err}");
-    assert!(took < ANSWER, "answered after {took:?}");
+    let (err, resumed) = stop_and_resume_a_preparation(&d, args, "prepare hold:");
     let at: u64 = err
         .split("prepare (hold) stopped by SIGTERM at step ")
         .nth(1)
         .and_then(|rest| rest.split(',').next()?.parse().ok())
         .unwrap_or_else(|| panic!("no stop in the hold: {err}"));
     assert!(at < 20_000, "the hold stopped only at its end: {err}");
-    assert!(!cut.exists() && d.join("cut.bin.checkpoint").exists());
-    let run = cli::run(args(&cut, &["--resume"]));
-    run.expect_ok().says("at the hold");
-    assert!(
-        std::fs::read(&cut).unwrap() == std::fs::read(&whole).unwrap(),
-        "the samples differ"
-    );
+    assert!(resumed.contains("at the hold"), "{resumed}");
 }
 
 #[test]
@@ -307,17 +318,10 @@ fn sigterm_into_a_slow_quench_is_answered_at_its_boundary_and_resumes_to_the_sam
         let one_cpu = ["--backend", "cpu", "--threads", "1"];
         cli::prepare_of(out, &[&sets[..], &one_cpu, extra].concat())
     };
-    let (whole, cut) = (d.join("whole.bin"), d.join("cut.bin"));
-    cli::run(args(&whole, &[])).expect_ok();
     // The quench logs its engine as it starts.
-    let (child, started) = spawn_until(args(&cut, &[]), "spheres on cpu");
-    let (code, err, took) = answer(child, started, libc::SIGTERM);
-    assert_eq!(code, 5, "{err}");
-    assert!(took < ANSWER, "answered after {took:?}");
+    let (err, resumed) = stop_and_resume_a_preparation(&d, args, "spheres on cpu");
     assert!(err.contains("prepare (quench) stopped by SIGTERM"), "{err}");
-    assert!(!cut.exists() && d.join("cut.bin.checkpoint").exists());
-    let err = resume_to_the_same_sample(args, &cut, &whole);
-    assert!(err.contains("in the quench"), "{err}");
+    assert!(resumed.contains("in the quench"), "{resumed}");
 }
 
 /// In this process: the stop flag is the process's, and no other test of this file steps an
