@@ -141,6 +141,12 @@ pub struct Stationarity {
     pub qp_change: f64,
     #[serde(deserialize_with = "nan_if_null")]
     pub e_change: f64,
+    /// Their standard errors (–; `measure::stationary`: counted over the window's independent
+    /// stretches); NaN in a summary written before they were.
+    #[serde(default = "nan", deserialize_with = "nan_if_null")]
+    pub qp_change_se: f64,
+    #[serde(default = "nan", deserialize_with = "nan_if_null")]
+    pub e_change_se: f64,
     /// The bounds they are held to (–).
     #[serde(deserialize_with = "nan_if_null")]
     pub qp_change_max: f64,
@@ -154,7 +160,8 @@ pub struct Stationarity {
 // Nothing judged.
 crate::unmeasured_default! {
     Stationarity {
-        from_eps1, qp_change, e_change, qp_change_max, e_change_max; stationary
+        from_eps1, qp_change, e_change, qp_change_se, e_change_se, qp_change_max, e_change_max;
+        stationary
     }
 }
 

@@ -1,8 +1,8 @@
 //! The critical-state reading of a study (`configs/studies/critical_state.toml`): where a study
 //! shears drained CTC runs to a large strain (|ε1| ≥ `LARGE_STRAIN`), `collect` takes each run's
-//! critical state (the mean of e, p and q over its last `WINDOW` of ε1) with the run's own
-//! stationarity verdict (its summary's, `measure::stationary`: one criterion for runs and
-//! readings), fits the critical state line — e = Γ − λ ln(p/1 kPa) and q = M p, each with its
+//! critical state (the mean of e, p and q over its last `WINDOW` of ε1) with its stationarity
+//! (`measure::stationary`, the criterion of the run's own summary, judged again from the series
+//! so that runs of several builds are judged alike, with the drifts' standard errors), fits the critical state line — e = Γ − λ ln(p/1 kPa) and q = M p, each with its
 //! standard error —, compares dense and loose samples at each pressure, says where each
 //! constant-volume run ends against that line, and draws e–log p and q–p:
 //! critical_state.md/.json, critical_state_e_logp.png and critical_state_q_p.png.
@@ -42,8 +42,8 @@ pub struct CriticalRun {
     pub e: f64,
     pub p_kpa: f64,
     pub q_kpa: f64,
-    /// The run's own verdict (its summary.json): the change of q/p and e over its last
-    /// `measure::stationary::WINDOW` of ε1 and whether both are within their bounds.
+    /// The change of q/p and e over its last `measure::stationary::WINDOW` of ε1, their
+    /// standard errors and whether both are within their bounds (`measure::stationary::of_rows`).
     pub stationarity: Stationarity,
 }
 
@@ -95,6 +95,9 @@ pub struct CriticalState {
     /// `measure::stationary::WINDOW` reaches back to its peak is not).
     pub stationary_runs: usize,
     pub judged_runs: usize,
+    /// Of the runs judged not stationary, those whose drift over its bound is beyond
+    /// `measure::stationary::RESOLVED_SE` standard errors (`measure::stationary::drift_resolved`).
+    pub resolved_drifts: usize,
     /// The constant-volume runs' ends against the line.
     pub cv_ends: Vec<CvEnd>,
 }
@@ -158,15 +161,6 @@ fn label_of(plan: &Plan, id: usize) -> Result<RunLabel> {
     })
 }
 
-/// The stationarity a finished task's summary states (unjudged if it cannot be read).
-fn stationarity_of(dir: &Path, id: usize) -> Stationarity {
-    records::read_outcome(&task_dir(dir, id))
-        .ok()
-        .flatten()
-        .and_then(|o| o.summary().map(|s| s.stationarity.clone()))
-        .unwrap_or_default()
-}
-
 /// Read the study's critical state (a study that declares `critical_state`); None until three
 /// CTC runs or more have reached `LARGE_STRAIN`.
 pub fn reading(dir: &Path, plan: &Plan, rows: &[StudyRow]) -> Result<Option<CriticalState>> {
@@ -181,7 +175,7 @@ pub fn reading(dir: &Path, plan: &Plan, rows: &[StudyRow]) -> Result<Option<Crit
             e: w.e,
             p_kpa: w.p / 1e3,
             q_kpa: w.q / 1e3,
-            stationarity: stationarity_of(dir, id),
+            stationarity: crate::measure::stationary::of_rows(&series),
         });
     }
     if runs.len() < 3 {
@@ -220,6 +214,10 @@ pub fn reading(dir: &Path, plan: &Plan, rows: &[StudyRow]) -> Result<Option<Crit
         seed_sd_e: pooled_sd(&runs),
         stationary_runs: judged.clone().filter(|s| *s).count(),
         judged_runs: judged.count(),
+        resolved_drifts: runs
+            .iter()
+            .filter(|r| crate::measure::stationary::drift_resolved(&r.stationarity))
+            .count(),
         cv_ends,
         runs,
     }))
@@ -315,7 +313,7 @@ pub fn write(dir: &Path, plan: &Plan, rows: &[StudyRow], note: Option<&str>) -> 
 
 fn markdown(cs: &CriticalState) -> String {
     let mut s = format!(
-        "| task | μ_prep | seed | σ3 (kPa) | e0 | e_cs | p_cs (kPa) | q_cs (kPa) | q/p | Δ(q/p), Δe over the last {:.0} % | stationary |\n\
+        "| task | μ_prep | seed | σ3 (kPa) | e0 | e_cs | p_cs (kPa) | q_cs (kPa) | q/p | Δ(q/p) ± se, Δe ± se over the last {:.0} % | stationary |\n\
          |---|---|---|---|---|---|---|---|---|---|---|\n",
         100.0 * crate::measure::stationary::WINDOW
     );
@@ -332,9 +330,9 @@ fn markdown(cs: &CriticalState) -> String {
             r.p_kpa,
             r.q_kpa,
             r.q_kpa / r.p_kpa,
-            change(st.qp_change, 3),
-            change(st.e_change, 4),
-            verdict(st.stationary)
+            change(st.qp_change, st.qp_change_se, 3),
+            change(st.e_change, st.e_change_se, 4),
+            verdict(st)
         );
     }
     s += &format!(
@@ -343,13 +341,18 @@ fn markdown(cs: &CriticalState) -> String {
         cs.gamma, cs.gamma_se, cs.lambda, cs.lambda_se, cs.m, cs.m_se, cs.phi_cs_deg
     );
     s += &format!(
-        "\nStationary (|Δ(q/p)| ≤ {}, |Δe| ≤ {} over the last {:.0} % of ε1, each run's summary): {} of {} judged runs ({} runs).\n",
+        "\nStationary (|Δ(q/p)| ≤ {}, |Δe| ≤ {} over the last {:.0} % of ε1, each drift the least-squares slope \
+         times the window, its standard error counted over the window's independent stretches): {} of {} judged runs ({} runs); \
+         of the {} not stationary, {} drift by more than {} standard errors, the others within their own fluctuation.\n",
         crate::measure::stationary::QP_CHANGE_MAX,
         crate::measure::stationary::E_CHANGE_MAX,
         100.0 * crate::measure::stationary::WINDOW,
         cs.stationary_runs,
         cs.judged_runs,
-        cs.runs.len()
+        cs.runs.len(),
+        cs.judged_runs - cs.stationary_runs,
+        cs.resolved_drifts,
+        crate::measure::stationary::RESOLVED_SE,
     );
     for g in &cs.dense_loose_gap {
         s += &format!(
@@ -372,20 +375,25 @@ fn markdown(cs: &CriticalState) -> String {
     s + &cv_markdown(&cs.cv_ends)
 }
 
-/// A drift in a table cell, signed to `digits` ("–" where the run's window was not read).
-fn change(x: f64, digits: usize) -> String {
-    match x.is_finite() {
-        true => format!("{x:+.digits$}"),
-        false => "–".into(),
+/// A drift and its standard error in a table cell, signed to `digits` ("–" where the run's
+/// window was not read).
+fn change(x: f64, se: f64, digits: usize) -> String {
+    match (x.is_finite(), se.is_finite()) {
+        (true, true) => format!("{x:+.digits$} ± {se:.digits$}"),
+        (true, false) => format!("{x:+.digits$}"),
+        _ => "–".into(),
     }
 }
 
-/// A run's stationarity in a table cell.
-fn verdict(stationary: Option<bool>) -> &'static str {
-    match stationary {
-        Some(true) => "yes",
-        Some(false) => "no",
-        None => "not judged",
+/// A run's stationarity in a table cell: a "no" says whether its drift is resolved from its
+/// fluctuation (`measure::stationary::drift_resolved`).
+fn verdict(st: &Stationarity) -> String {
+    use crate::measure::stationary::{drift_resolved, RESOLVED_SE};
+    match st.stationary {
+        Some(true) => "yes".into(),
+        Some(false) if drift_resolved(st) => "no".into(),
+        Some(false) => format!("no (drift within {RESOLVED_SE} se)"),
+        None => "not judged".into(),
     }
 }
 
@@ -639,6 +647,7 @@ mod tests {
             seed_scatter_ratio: seed_scatter(&runs, |r| r.q_kpa / r.p_kpa),
             seed_sd_e: pooled_sd(&runs),
             stationary_runs: 0,
+            resolved_drifts: 0,
             judged_runs: 0,
             cv_ends: Vec::new(),
             runs: runs.to_vec(),
