@@ -496,16 +496,8 @@ fn a_stop_during_a_studys_own_collect_finishes_it_and_exits_5() {
     // Its one task done, the re-run goes straight to the collect.
     let (args, out, _, rows) = a_finished_study_collecting_from_a_fifo(&d);
     let r = collect_under_a_sigint(&args, &out, &rows);
-    assert_eq!(
-        r.code, 5,
-        "a stopped study exits 5: {}{}",
-        r.stdout, r.stderr
-    );
-    assert!(
-        r.stderr.contains("stopped by SIGINT during its collect"),
-        "{}",
-        r.stderr
-    );
+    r.expect_code(5)
+        .says("stopped by SIGINT during its collect");
     assert!(r.stdout.contains("1 of 1 tasks finished"), "{}", r.stdout);
     let csv = std::fs::read_to_string(out.join("study.csv")).unwrap();
     assert_eq!(csv.lines().count(), 2, "{csv}");
@@ -528,18 +520,9 @@ fn a_stop_during_a_standalone_collect_finishes_it_and_exits_5() {
         .arg(&out)
         .into_iter()
         .collect();
-    let r = collect_under_a_sigint(&collect, &out, &rows);
-    assert_eq!(
-        r.code, 5,
-        "a stopped collect exits 5: {}{}",
-        r.stdout, r.stderr
-    );
-    assert!(
-        r.stderr
-            .contains("stopped by SIGINT during its collect, which was finished first"),
-        "{}",
-        r.stderr
-    );
+    collect_under_a_sigint(&collect, &out, &rows)
+        .expect_code(5)
+        .says("stopped by SIGINT during its collect, which was finished first");
     // Written atomically (a new file renamed over the old), after the stop.
     assert_ne!(inode(), before, "study.csv was not written");
     let now = top_files(&out);
