@@ -60,15 +60,6 @@ pub struct Network {
     pub contacts: Vec<ContactHistory>,
 }
 
-impl Network {
-    pub fn len(&self) -> usize {
-        self.radius.len()
-    }
-    pub fn is_empty(&self) -> bool {
-        self.radius.is_empty()
-    }
-}
-
 impl From<State> for Network {
     fn from(s: State) -> Self {
         Network {

@@ -170,7 +170,8 @@ pub fn micro(state: &Network, law: &ContactLaw) -> Micro {
         let (p, q) = p_q(s);
         q / p
     };
-    let rattler = super::rattlers(state.len(), &kept, law.friction);
+    let n = state.radius.len();
+    let rattler = super::rattlers(n, &kept, law.friction);
     let n_mech = rattler.iter().filter(|r| !**r).count();
     let c_mech = kept
         .iter()
@@ -196,7 +197,7 @@ pub fn micro(state: &Network, law: &ContactLaw) -> Micro {
         weak_share: contract(deviator(weak), dev) / (norm * norm),
         strong_fraction: cs.iter().filter(|c| c.f_n > mean_fn).count() as f64 / nc,
         cn_mech: 2.0 * c_mech as f64 / n_mech.max(1) as f64,
-        rattler_fraction: (state.len() - n_mech) as f64 / state.len().max(1) as f64,
+        rattler_fraction: (n - n_mech) as f64 / n.max(1) as f64,
         fn_pdf,
         fn_tail: tail as f64 / nc,
     }
