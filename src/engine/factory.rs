@@ -3,7 +3,7 @@
 //! (`cpu`, `gpu`); nothing imports it, since its methods belong to the types of `spec`.
 
 use super::physics::Physics;
-use super::spec::{Backend, BackendChoice, EngineRequest, EngineSpec};
+use super::spec::{adapter_filter, Backend, BackendChoice, EngineRequest, EngineSpec, GpuTarget};
 use super::state::State;
 use super::traits::{Batch, Each, Engine};
 use super::{cpu, gpu};
@@ -37,19 +37,13 @@ impl EngineRequest {
     }
 }
 
-/// The adapter filter: `given` (`--adapter`) first, then `TRIAX_ADAPTER`.
-fn adapter_filter(given: Option<&str>) -> Option<String> {
-    given.map(str::to_string).or_else(|| {
-        std::env::var("TRIAX_ADAPTER")
-            .ok()
-            .filter(|s| !s.is_empty())
-    })
-}
-
 impl EngineSpec {
-    /// The adapter filter: `adapter` first, then `TRIAX_ADAPTER`.
-    fn adapter(&self) -> Option<String> {
-        adapter_filter(self.adapter.as_deref())
+    /// The GPU this spec opens engines on.
+    fn gpu(&self) -> GpuTarget<'_> {
+        GpuTarget {
+            adapter: self.adapter.as_deref(),
+            precision: self.gpu_precision,
+        }
     }
 
     fn on_gpu(&self) -> bool {
@@ -60,7 +54,7 @@ impl EngineSpec {
     /// its output directory.
     pub fn preflight(&self) -> Result<()> {
         if self.on_gpu() {
-            gpu::check_adapter(self.adapter().as_deref(), self.gpu_precision)?;
+            gpu::check_adapter(self.gpu())?;
         }
         Ok(())
     }
@@ -69,7 +63,7 @@ impl EngineSpec {
     /// (which changes no result): what a run's identity records.
     pub fn device(&self) -> Result<String> {
         if self.on_gpu() {
-            gpu::device_name(self.adapter().as_deref(), self.gpu_precision)
+            gpu::device_name(self.gpu())
         } else {
             Ok(cpu::DEVICE.to_string())
         }
@@ -80,9 +74,7 @@ impl EngineSpec {
     pub fn create_batch(&self, states: &[&State], phys: Physics) -> Result<Box<dyn Batch>> {
         if self.on_gpu() {
             let each = vec![phys; states.len()];
-            if let Some(b) =
-                gpu::open_batch(states, &each, self.adapter().as_deref(), self.gpu_precision)?
-            {
+            if let Some(b) = gpu::open_batch(states, &each, self.gpu())? {
                 return Ok(b);
             }
         }
@@ -95,7 +87,7 @@ impl EngineSpec {
 
     pub fn create(&self, state: &State, phys: Physics) -> Result<Box<dyn Engine>> {
         if self.on_gpu() {
-            gpu::open(state, phys, self.adapter().as_deref(), self.gpu_precision)
+            gpu::open(state, phys, self.gpu())
         } else {
             Ok(Box::new(cpu::CpuEngine::new(state, phys, self.threads)?))
         }

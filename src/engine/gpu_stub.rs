@@ -1,6 +1,6 @@
 //! Stand-in for the GPU engine when triax is built without the `gpu` feature.
 
-use super::{Batch, Engine, GpuPrecision, Physics, State};
+use super::{Batch, Engine, GpuTarget, Physics, State};
 use anyhow::{anyhow, Result};
 
 // Test support (see `gpu::list_adapters`): no adapter without the `gpu` feature.
@@ -9,12 +9,7 @@ pub fn list_adapters() -> Result<Vec<String>> {
     Ok(Vec::new())
 }
 
-pub fn open(
-    _state: &State,
-    _phys: Physics,
-    _adapter: Option<&str>,
-    _want: GpuPrecision,
-) -> Result<Box<dyn Engine>> {
+pub fn open(_state: &State, _phys: Physics, _on: GpuTarget) -> Result<Box<dyn Engine>> {
     open_error()
 }
 
@@ -27,11 +22,11 @@ fn open_error<T>() -> Result<T> {
     ))
 }
 
-pub fn check_adapter(_filter: Option<&str>, _want: GpuPrecision) -> Result<()> {
+pub fn check_adapter(_on: GpuTarget) -> Result<()> {
     open_error()
 }
 
-pub fn device_name(_filter: Option<&str>, _want: GpuPrecision) -> Result<String> {
+pub fn device_name(_on: GpuTarget) -> Result<String> {
     open_error()
 }
 
@@ -46,8 +41,7 @@ pub fn real_gpu_available() -> bool {
 pub fn open_batch(
     states: &[&State],
     phys: &[Physics],
-    adapter: Option<&str>,
-    want: GpuPrecision,
+    on: GpuTarget,
 ) -> Result<Option<Box<dyn Batch>>> {
-    open(states[0], phys[0], adapter, want).map(|_| None)
+    open(states[0], phys[0], on).map(|_| None)
 }

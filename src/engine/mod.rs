@@ -26,7 +26,7 @@ pub use fire::{Fire, FireState, FireStep, FireSums, FIRE_GROUP};
 pub use list::{strain_ahead, strain_since, ListRule, ListSchedule};
 pub use physics::{BodyConstants, Kick, Physics};
 pub use spec::{
-    Backend, BackendChoice, EngineRequest, EngineSpec, GpuPrecision, GPU_PRECISION_ENV,
+    Backend, BackendChoice, EngineRequest, EngineSpec, GpuPrecision, GpuTarget, GPU_PRECISION_ENV,
 };
 pub use state::{ContactHistory, Network, State};
 pub use sums::{Sums, Want};

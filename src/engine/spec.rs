@@ -69,6 +69,24 @@ impl From<Backend> for BackendChoice {
     }
 }
 
+/// The GPU an engine opens on, as the command decided it: the adapter whose name contains
+/// `adapter` (case-insensitive; None: the one `TRIAX_ADAPTER` names, else the first hardware GPU)
+/// and the precision of its kernels.
+#[derive(Clone, Copy, Debug)]
+pub struct GpuTarget<'a> {
+    pub adapter: Option<&'a str>,
+    pub precision: GpuPrecision,
+}
+
+/// The adapter filter: `given` (`--adapter`) first, then `TRIAX_ADAPTER`.
+pub fn adapter_filter(given: Option<&str>) -> Option<String> {
+    given.map(str::to_string).or_else(|| {
+        std::env::var("TRIAX_ADAPTER")
+            .ok()
+            .filter(|s| !s.is_empty())
+    })
+}
+
 /// The engine a command asks for: backend (`auto` not yet decided), CPU threads (0 = all
 /// cores), GPU adapter name filter (`--adapter`; default `TRIAX_ADAPTER`).
 #[derive(Clone, Debug)]

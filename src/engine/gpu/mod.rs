@@ -43,7 +43,8 @@ mod traits;
 
 pub use canary::{opaque_pins, CanaryOut};
 
-use super::{Batch, Engine, GpuPrecision, ListSchedule, Physics, State, Sums};
+use super::spec::adapter_filter;
+use super::{Batch, Engine, GpuPrecision, GpuTarget, ListSchedule, Physics, State, Sums};
 use crate::cell::Cell;
 use anyhow::{bail, Result};
 use buffers::{Buffers, N_TOTALS};
@@ -79,25 +80,20 @@ struct Sys {
     sync_cell: Cell,
 }
 
-/// Whether the adapter `filter` names (or the first hardware GPU) can be opened in the precision
-/// `want`: exit 3 if not. The context is cached, so the engine opened later reuses it.
-pub fn check_adapter(filter: Option<&str>, want: GpuPrecision) -> Result<()> {
-    device::context(filter, want).map(|_| ())
+/// Whether the GPU `on` names can be opened in its precision: exit 3 if not. The context is
+/// cached, so the engine opened later reuses it.
+pub fn check_adapter(on: GpuTarget) -> Result<()> {
+    context(on).map(|_| ())
 }
 
-/// The description of the adapter `filter` picks, as the engine's `EngineInfo` gives it (with
-/// the precision its kernels run in).
-pub fn device_name(filter: Option<&str>, want: GpuPrecision) -> Result<String> {
-    Ok(device::context(filter, want)?.describe())
+/// The description of the adapter `on` picks, as the engine's `EngineInfo` gives it (with the
+/// precision its kernels run in).
+pub fn device_name(on: GpuTarget) -> Result<String> {
+    Ok(context(on)?.describe())
 }
 
-/// The adapter asked for: `adapter`, else env TRIAX_ADAPTER.
-fn adapter_filter(adapter: Option<&str>) -> Option<String> {
-    adapter.map(String::from).or_else(|| {
-        std::env::var("TRIAX_ADAPTER")
-            .ok()
-            .filter(|s| !s.is_empty())
-    })
+fn context(on: GpuTarget) -> Result<Arc<Context>> {
+    device::context(adapter_filter(on.adapter).as_deref(), on.precision)
 }
 
 /// Names of the adapters wgpu sees.
@@ -111,16 +107,13 @@ pub fn list_adapters() -> Result<Vec<String>> {
         .collect())
 }
 
-/// Open the GPU engine on the adapter whose name contains `adapter` (case-insensitive), else the one
-/// named by env TRIAX_ADAPTER, else the first hardware GPU.
-pub fn open(
-    state: &State,
-    phys: Physics,
-    adapter: Option<&str>,
-    want: GpuPrecision,
-) -> Result<Box<dyn Engine>> {
+/// Open the GPU engine on the GPU `on`.
+pub fn open(state: &State, phys: Physics, on: GpuTarget) -> Result<Box<dyn Engine>> {
     Ok(Box::new(GpuEngine::with_precision(
-        state, phys, adapter, want,
+        state,
+        phys,
+        on.adapter,
+        on.precision,
     )?))
 }
 
@@ -152,8 +145,7 @@ fn shareable(states: &[&State], phys: &[Physics]) -> bool {
 pub fn open_batch(
     states: &[&State],
     phys: &[Physics],
-    adapter: Option<&str>,
-    want: GpuPrecision,
+    on: GpuTarget,
 ) -> Result<Option<Box<dyn Batch>>> {
     if !shareable(states, phys) {
         return Ok(None);
@@ -161,9 +153,9 @@ pub fn open_batch(
     Ok(Some(Box::new(GpuEngine::new_batch_in(
         states,
         phys,
-        adapter,
+        on.adapter,
         buffers::PAIR_GROUPS_X,
-        want,
+        on.precision,
     )?)))
 }
 
