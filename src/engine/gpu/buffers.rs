@@ -3,7 +3,7 @@
 
 use super::bindings::{bind_group, Slot};
 use super::device::Context;
-use super::layout::{Body, Props, ScanSel, Status, StepParams, PAIR_BYTES};
+use super::layout::{Body, Offsets, Props, ScanSel, Status, StepParams, PAIR_BYTES};
 use super::layout::{PAIR_FORCE_BYTES, PART_OUT_BYTES};
 use super::shared::{
     ARGS_SLOTS, CONTACT, FIRE_WORDS, N_PARTICLE_SUMS, N_SPLIT, PARTIAL_STRIDE, WG, WG_SCAN,
@@ -55,22 +55,10 @@ pub struct Layout {
     /// after the force slots (shaders/common.wgsl, `Step::roll`).
     pub rolling: bool,
     pub ncell_cap: u32,
-    pub off_own: u32,
-    pub off_rev_start: u32,
-    pub off_sorted: u32,
-    pub off_cell_start: u32,
-    pub off_blocks: u32,
-    pub off_rev: u32,
+    pub at: Offsets,
+    /// Words of one system's share of the index buffer, the counters and the reductions.
     pub idx_len: u32,
-    pub c_cell_count: u32,
-    pub c_cell_fill: u32,
-    pub c_ncount: u32,
-    pub c_rev_count: u32,
-    pub c_rev_fill: u32,
     pub cnt_len: u32,
-    pub red_strong: u32,
-    pub red_part: u32,
-    pub red_tot: u32,
     /// FIRE: two parities of one (P, F², v², –) partial per integrate workgroup, then two states.
     pub red_fire: u32,
     pub red_len: u32,
@@ -123,22 +111,24 @@ impl Layout {
             cap,
             rolling,
             ncell_cap,
-            off_own,
-            off_rev_start,
-            off_sorted,
-            off_cell_start,
-            off_blocks,
-            off_rev,
+            at: Offsets {
+                off_own,
+                off_rev_start,
+                off_sorted,
+                off_cell_start,
+                off_blocks,
+                off_rev,
+                c_cell_count,
+                c_cell_fill,
+                c_ncount,
+                c_rev_count,
+                c_rev_fill,
+                red_strong,
+                red_part,
+                red_tot,
+            },
             idx_len: off_rev + cap,
-            c_cell_count,
-            c_cell_fill,
-            c_ncount,
-            c_rev_count,
-            c_rev_fill,
             cnt_len: c_rev_fill + n,
-            red_strong,
-            red_part,
-            red_tot,
             red_fire,
             red_len: red_fire + 2 * FIRE_WORDS * (groups(n, WG) + 1),
             pair_x,
@@ -189,21 +179,8 @@ impl Layout {
         p.wg_cells = groups(self.ncell_cap + 1, WG);
         p.wg_scan_cells = groups(self.ncell_cap + 1, WG_SCAN);
         p.wg_scan_n = groups(self.n + 1, WG_SCAN);
-        p.off_own = self.off_own;
-        p.off_rev_start = self.off_rev_start;
-        p.off_sorted = self.off_sorted;
-        p.off_cell_start = self.off_cell_start;
-        p.off_blocks = self.off_blocks;
-        p.off_rev = self.off_rev;
-        p.c_cell_count = self.c_cell_count;
-        p.c_cell_fill = self.c_cell_fill;
-        p.c_ncount = self.c_ncount;
-        p.c_rev_count = self.c_rev_count;
-        p.c_rev_fill = self.c_rev_fill;
+        p.at = self.at;
         p.pair_x = self.pair_x;
-        p.red_strong = self.red_strong;
-        p.red_part = self.red_part;
-        p.red_tot = self.red_tot;
         p.red_fire = self.red_fire;
         p.s_pairs = self.pair_stride();
         p.s_pforce = self.force_stride();
@@ -426,20 +403,20 @@ fn scan_selectors(lay: &Layout, stride: u64) -> Vec<u8> {
     let mut scan_bytes = vec![0u8; 3 * stride as usize];
     let sels = [
         ScanSel {
-            in_off: lay.c_cell_count,
-            out_off: lay.off_cell_start,
+            in_off: lay.at.c_cell_count,
+            out_off: lay.at.off_cell_start,
             len: lay.scan_len(SCAN_CELLS),
             parity_stride: 0,
         },
         ScanSel {
-            in_off: lay.c_ncount,
-            out_off: lay.off_own,
+            in_off: lay.at.c_ncount,
+            out_off: lay.at.off_own,
             len: lay.scan_len(SCAN_OWN),
             parity_stride: lay.n + 1,
         },
         ScanSel {
-            in_off: lay.c_rev_count,
-            out_off: lay.off_rev_start,
+            in_off: lay.at.c_rev_count,
+            out_off: lay.at.off_rev_start,
             len: lay.scan_len(SCAN_REV),
             parity_stride: 0,
         },
@@ -586,7 +563,7 @@ impl Host {
                 cap
             );
         }
-        let own = s * lay.idx_len as usize + lay.off_own as usize;
+        let own = s * lay.idx_len as usize + lay.at.off_own as usize;
         let recs = s * lay.pair_stride() as usize;
         for (k, c) in contacts.iter().enumerate() {
             if c.i >= c.j || c.j >= n {

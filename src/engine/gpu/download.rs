@@ -40,7 +40,8 @@ impl GpuEngine {
     fn own_range(&self, s: usize, st: &Status) -> Range<'_> {
         let lay = &self.b.lay;
         let n1 = lay.n as u64 + 1;
-        let off = (s as u64 * lay.idx_len as u64 + lay.off_own as u64 + st.parity as u64 * n1) * 4;
+        let off =
+            (s as u64 * lay.idx_len as u64 + lay.at.off_own as u64 + st.parity as u64 * n1) * 4;
         (&self.b.idx, off, n1 * 4)
     }
 

@@ -32,6 +32,31 @@ pub struct SysStep {
     pub _pad_a: u32,
 }
 
+/// Where each system's share of the index words, the counters and the reduction words starts
+/// (u32 words): the `own` CSR of the pairs (two parities), the reverse CSR's starts, the spheres
+/// sorted by cell, the cells' starts, the scan's block sums, the reverse list; the counters of
+/// the cells (count, fill), of the pairs and of the reverse list (count, fill); the partials of
+/// the strong-force split, of the particle sums and the totals. `buffers::Layout` computes it,
+/// and `StepParams` carries it as the run of flat members `off_own` … `red_tot` of `Step`.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, Pod, Zeroable)]
+pub struct Offsets {
+    pub off_own: u32,
+    pub off_rev_start: u32,
+    pub off_sorted: u32,
+    pub off_cell_start: u32,
+    pub off_blocks: u32,
+    pub off_rev: u32,
+    pub c_cell_count: u32,
+    pub c_cell_fill: u32,
+    pub c_ncount: u32,
+    pub c_rev_count: u32,
+    pub c_rev_fill: u32,
+    pub red_strong: u32,
+    pub red_part: u32,
+    pub red_tot: u32,
+}
+
 /// One step's parameter block (`Step`): what all systems share, then one `SysStep` each.
 #[repr(C)]
 #[derive(Clone, Copy, Debug, Default, Pod, Zeroable)]
@@ -55,20 +80,7 @@ pub struct StepParams {
     pub wg_cells: u32,
     pub wg_scan_cells: u32,
     pub wg_scan_n: u32,
-    pub off_own: u32,
-    pub off_rev_start: u32,
-    pub off_sorted: u32,
-    pub off_cell_start: u32,
-    pub off_blocks: u32,
-    pub off_rev: u32,
-    pub c_cell_count: u32,
-    pub c_cell_fill: u32,
-    pub c_ncount: u32,
-    pub c_rev_count: u32,
-    pub c_rev_fill: u32,
-    pub red_strong: u32,
-    pub red_part: u32,
-    pub red_tot: u32,
+    pub at: Offsets,
     pub pair_x: u32,
     pub red_fire: u32,
     pub fire: u32,
@@ -175,10 +187,20 @@ mod tests {
     use super::*;
     use std::mem::{offset_of, size_of};
 
-    /// (name, offset, size) of each field of a Rust struct, in declaration order.
+    /// (name, offset, size) of each field of a Rust struct, in declaration order; a field of an
+    /// embedded struct (`at.off_own`) is named by its last part, as WGSL's flat member is.
     macro_rules! fields {
-        ($t:ty; $($f:ident: $ft:ty),* $(,)?) => {
-            vec![$((stringify!($f), offset_of!($t, $f), size_of::<$ft>())),*]
+        ($t:ty; $($($f:ident).+: $ft:ty),* $(,)?) => {
+            vec![$((last!($($f).+), offset_of!($t, $($f).+), size_of::<$ft>())),*]
+        };
+    }
+
+    macro_rules! last {
+        ($f:ident) => {
+            stringify!($f)
+        };
+        ($f:ident . $($rest:ident).+) => {
+            last!($($rest).+)
         };
     }
 
@@ -230,11 +252,11 @@ mod tests {
                 tangential_k: f32, normal_model: u32, tangential_model: u32,
                 damping_model: u32, damping_k: f32,
                 skin_hi: f32, skin_lo: f32, skin: f32, wg_n: u32,
-                wg_cells: u32, wg_scan_cells: u32, wg_scan_n: u32, off_own: u32,
-                off_rev_start: u32, off_sorted: u32, off_cell_start: u32, off_blocks: u32,
-                off_rev: u32, c_cell_count: u32, c_cell_fill: u32, c_ncount: u32,
-                c_rev_count: u32, c_rev_fill: u32, red_strong: u32, red_part: u32,
-                red_tot: u32, pair_x: u32, red_fire: u32, fire: u32, fire_alpha0: f32,
+                wg_cells: u32, wg_scan_cells: u32, wg_scan_n: u32, at.off_own: u32,
+                at.off_rev_start: u32, at.off_sorted: u32, at.off_cell_start: u32,
+                at.off_blocks: u32, at.off_rev: u32, at.c_cell_count: u32, at.c_cell_fill: u32,
+                at.c_ncount: u32, at.c_rev_count: u32, at.c_rev_fill: u32, at.red_strong: u32,
+                at.red_part: u32, at.red_tot: u32, pair_x: u32, red_fire: u32, fire: u32, fire_alpha0: f32,
                 fire_falpha: f32, fire_nmin: u32, zero: u32, nsys: u32, s_pairs: u32, s_pforce: u32,
                 s_idx: u32, s_cnt: u32, s_red: u32, roll: [f32; 4],
                 sys: [SysStep; MAX_SYSTEMS as usize]),

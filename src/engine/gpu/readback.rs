@@ -56,7 +56,7 @@ impl GpuEngine {
         for s in 0..ns as u64 {
             enc.copy_buffer_to_buffer(
                 &self.b.red,
-                (s * self.b.lay.red_len as u64 + self.b.lay.red_tot as u64) * 4,
+                (s * self.b.lay.red_len as u64 + self.b.lay.at.red_tot as u64) * 4,
                 &buf,
                 status_bytes + s * totals,
                 totals,

@@ -229,7 +229,7 @@ fn copy_system(enc: &mut wgpu::CommandEncoder, from: &Buffers, to: &Buffers, s: 
         oi * w,
         &to.idx,
         ni * w,
-        (old.off_rev as u64 + np) * w,
+        (old.at.off_rev as u64 + np) * w,
     );
     let rec = PAIR_BYTES;
     let (op, npr) = (
