@@ -1,7 +1,7 @@
 //! `triax study` end to end on a tiny study: the local runner, skip on re-run, collect, and the
 //! Slurm runner's dry run.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 
 mod common;
@@ -16,17 +16,17 @@ fn triax(args: &[&str]) -> (bool, String, String) {
 }
 
 /// A fresh directory holding the study file `text`: (directory, study file, output directory).
-fn study_dir(name: &str, text: &str) -> (TempDir, String, String) {
+fn study_dir(name: &str, text: &str) -> (TempDir, String, PathBuf) {
     let d = TempDir::new(&format!("study-{name}"));
     let file = d.join("study.toml");
     std::fs::write(&file, text).unwrap();
-    let out = d.join("s").to_string_lossy().into_owned();
+    let out = d.join("s");
     (d, file.to_string_lossy().into_owned(), out)
 }
 
 /// `triax study FILE --out OUT EXTRA… QUICK…`.
-fn study_args<'a>(file: &'a str, out: &'a str, extra: &[&'a str]) -> Vec<&'a str> {
-    let mut a = vec!["study", file, "--out", out];
+fn study_args<'a>(file: &'a str, out: &'a Path, extra: &[&'a str]) -> Vec<&'a str> {
+    let mut a = vec!["study", file, "--out", out.to_str().expect("a UTF-8 path")];
     a.extend(extra);
     a.extend(QUICK);
     a
@@ -34,7 +34,11 @@ fn study_args<'a>(file: &'a str, out: &'a str, extra: &[&'a str]) -> Vec<&'a str
 
 /// `triax study FILE --out OUT EXTRA… QUICK…`, asserted to succeed: (its arguments, stdout,
 /// stderr).
-fn run_study<'a>(file: &'a str, out: &'a str, extra: &[&'a str]) -> (Vec<&'a str>, String, String) {
+fn run_study<'a>(
+    file: &'a str,
+    out: &'a Path,
+    extra: &[&'a str],
+) -> (Vec<&'a str>, String, String) {
     let args = study_args(file, out, extra);
     let (ok, stdout, err) = triax(&args);
     assert!(ok, "{err}");
@@ -50,12 +54,11 @@ fn collect(out: &std::path::Path) -> String {
 
 #[test]
 fn a_local_study_runs_skips_what_is_done_and_collects() {
-    let (d, file, out_s) = study_dir(
+    let (d, file, out) = study_dir(
         "study",
         "name = \"tiny\"\n[grid]\npath = [\"ctc\", \"psc\"]\n\"shear.strain_per_step\" = [2e-7, 4e-7]\n",
     );
-    let out = PathBuf::from(&out_s);
-    let (args, stdout, err) = run_study(&file, &out_s, &["--backend", "cpu"]);
+    let (args, stdout, err) = run_study(&file, &out, &["--backend", "cpu"]);
     assert!(stdout.contains("4 of 4 tasks finished"), "{stdout}");
     // One preparation shared by the four shears (the strain rate is a shear key).
     assert!(err.contains("4 tasks from 1 preparations"), "{err}");
@@ -99,13 +102,13 @@ fn a_local_study_runs_skips_what_is_done_and_collects() {
     // its envelope not written over three tasks of four.
     let envelope = out.join("study_friction_angle.svg");
     std::fs::remove_file(&envelope).unwrap();
-    cli::run(["study", "collect", &out_s])
+    cli::run(["study", "collect", out.to_str().unwrap()])
         .expect_code(5)
         .says("task(s) 3 (pending) are not finished");
     assert!(!envelope.exists(), "an envelope over 3 of 4 tasks");
     // With --partial, it is written over the finished tasks, and it and stdout say so.
     let partial = "partial: 3 of 4 tasks finished (unfinished: 3 (pending))";
-    let r = cli::run(["study", "collect", &out_s, "--partial"]);
+    let r = cli::run(["study", "collect", out.to_str().unwrap(), "--partial"]);
     r.expect_ok();
     assert!(
         r.stdout.contains(&format!("envelope: {partial}")),
@@ -149,8 +152,7 @@ fn a_local_study_runs_skips_what_is_done_and_collects() {
 
     // The Slurm runner's dry run writes the scripts and prints the two submissions.
     let slurm = d.join("slurm");
-    let slurm_s = slurm.to_string_lossy().into_owned();
-    let (_, stdout, _) = run_study(&file, &slurm_s, &["--runner", "slurm", "--dry-run"]);
+    let (_, stdout, _) = run_study(&file, &slurm, &["--runner", "slurm", "--dry-run"]);
     assert!(stdout.contains("sbatch --parsable") && stdout.contains("--dependency=afterok:"));
     let script = std::fs::read_to_string(slurm.join("study.sbatch")).unwrap();
     assert!(script.contains("#SBATCH --array=0-3%16"), "{script}");
@@ -173,7 +175,10 @@ fn a_dry_run_prints_each_job_as_the_runner_starts_it() {
     let (_d, file, out) = study_dir("dry", "name = \"dry\"\n[grid]\npath = [\"ctc\"]\n");
     let flags = ["--backend", "cpu", "--threads", "1", "--dry-run"];
     let (_, stdout, _) = run_study(&file, &out, &flags);
-    let task = format!("triax study task {out} 0 --threads 1 --backend cpu --gpu-precision ");
+    let task = format!(
+        "triax study task {} 0 --threads 1 --backend cpu --gpu-precision ",
+        out.display()
+    );
     assert!(stdout.lines().any(|l| l.starts_with(&task)), "{stdout}");
 }
 
@@ -197,14 +202,14 @@ fn an_unknown_path_or_backend_is_refused_with_the_choices() {
     let (_d, file, out) = study_dir("names-csv", "[grid]\n\"sample.seed\" = [1]\n");
     let (code, err) = triax_code(&study_args(&file, &out, &["--dry-run"]));
     assert_eq!(code, 0, "{err}");
-    let tasks = PathBuf::from(&out).join("tasks.csv");
+    let tasks = out.join("tasks.csv");
     let good = std::fs::read_to_string(&tasks).unwrap();
     for ((from, to), (_, listed)) in [(",ctc,,", ",foo,,"), (",ctc,,", ",ctc,tpu,")]
         .iter()
         .zip(choices)
     {
         std::fs::write(&tasks, good.replace(from, to)).unwrap();
-        let (code, err) = triax_code(&["study", "task", &out, "0"]);
+        let (code, err) = triax_code(&["study", "task", out.to_str().unwrap(), "0"]);
         assert_eq!(code, 2, "{err}");
         assert!(err.contains(listed), "{err}");
     }
@@ -232,12 +237,11 @@ fn a_slurm_study_runs_as_two_dependent_job_arrays() {
         eprintln!("skipping the Slurm study: no cluster answers sinfo");
         return;
     }
-    let (_d, file, out_s) = study_dir(
+    let (_d, file, out) = study_dir(
         "slurm",
         "name = \"ci\"\n[grid]\npath = [\"ctc\", \"psc\"]\n\"sample.seed\" = [1, 2]\n[slurm]\ncpus_per_task = 1\n",
     );
-    let out = PathBuf::from(&out_s);
-    let (_, stdout, _) = run_study(&file, &out_s, &["--runner", "slurm"]);
+    let (_, stdout, _) = run_study(&file, &out, &["--runner", "slurm"]);
     // "... as job 9 and tasks as job 10; ..."
     let words: Vec<&str> = stdout.split_whitespace().collect();
     let jobs: Vec<String> = words
@@ -294,14 +298,13 @@ fn under_way(out: &std::path::Path, k: usize) -> bool {
 #[cfg(target_os = "linux")]
 #[test]
 fn a_killed_local_study_takes_its_tasks_with_it_and_the_rerun_finishes_the_rest() {
-    let (_d, file, out_s) = study_dir(
+    let (_d, file, out) = study_dir(
         "kill",
         "name = \"kill\"\n[[list]]\n\"shear.max_axial_strain\" = 0.002\n[[list]]\n\"shear.max_axial_strain\" = 0.2\n",
     );
-    let out = PathBuf::from(&out_s);
     // The first task is short, the second 1e6 steps with a checkpoint at every restart boundary
     // (20 000 steps), so that it is under way, checkpointed, when the runner is killed.
-    let mut args = study_args(&file, &out_s, &["--backend", "cpu", "--jobs", "1"]);
+    let mut args = study_args(&file, &out, &["--backend", "cpu", "--jobs", "1"]);
     args.extend(["--set", "run.checkpoint_minutes=0"]);
     let mut runner = cli::triax(&args)
         .stdout(Stdio::null())
@@ -335,9 +338,8 @@ fn a_killed_local_study_takes_its_tasks_with_it_and_the_rerun_finishes_the_rest(
 #[cfg(target_os = "linux")]
 #[test]
 fn a_task_whose_run_is_locked_waits_for_it_instead_of_failing() {
-    let (_d, file, out_s) = study_dir("locked", "name = \"locked\"\n[grid]\npath = [\"ctc\"]\n");
-    let out = PathBuf::from(&out_s);
-    let args = study_args(&file, &out_s, &["--backend", "cpu"]);
+    let (_d, file, out) = study_dir("locked", "name = \"locked\"\n[grid]\npath = [\"ctc\"]\n");
+    let args = study_args(&file, &out, &["--backend", "cpu"]);
     let (ok, _, err) = triax(&[&args[..], &["--dry-run"]].concat());
     assert!(ok, "{err}");
     // Another process's hold on the task's run (as a killed runner's stopping task has it).
@@ -369,7 +371,8 @@ fn ctrl_c_stops_every_running_task_at_a_checkpoint_and_the_rerun_matches_an_unin
     let text = format!(
         "name = \"ctrl-c\"\nsample = \"{root}/tests/data/sample1000.bin\"\n[grid]\npath = [\"ctc\", \"psc\"]\n"
     );
-    let (d, file, cut_s) = study_dir("ctrl-c", &text);
+    let (d, file, cut) = study_dir("ctrl-c", &text);
+    let cut_s = cut.to_string_lossy().into_owned();
     let whole_s = d.join("whole").to_string_lossy().into_owned();
     // 1e5 steps of 1000 spheres each, a checkpoint at every restart boundary (20 000 steps).
     let args = |out: &str| -> Vec<String> {
@@ -394,7 +397,6 @@ fn ctrl_c_stops_every_running_task_at_a_checkpoint_and_the_rerun_matches_an_unin
     };
     let (ok, _, err) = triax(&refs(&args(&whole_s)));
     assert!(ok, "{err}");
-    let cut = PathBuf::from(&cut_s);
     let mut runner = cli::triax(args(&cut_s))
         .process_group(0)
         .stdout(Stdio::null())
@@ -473,7 +475,7 @@ fn slurm_options_come_from_the_study_file_and_the_command_line() {
             "study",
             &file,
             "--out",
-            &out,
+            out.to_str().unwrap(),
             "--runner",
             "slurm",
             "--dry-run",
@@ -492,7 +494,7 @@ fn slurm_options_come_from_the_study_file_and_the_command_line() {
     assert!(ok, "{err}");
     assert!(stdout.contains("sbatch"), "{stdout}");
     for script in ["prep.sbatch", "study.sbatch"] {
-        let text = std::fs::read_to_string(PathBuf::from(&out).join(script)).unwrap();
+        let text = std::fs::read_to_string(out.join(script)).unwrap();
         for line in [
             "#SBATCH --account=geo\n",
             "#SBATCH --qos=long\n",
@@ -528,8 +530,7 @@ fn a_study_varies_a_program_stage_by_its_number_and_shares_one_sample() {
         (file.to_string_lossy().into_owned(), out)
     };
     let (file, out) = study("two", "[0.6, 0.9]");
-    let out_s = out.to_string_lossy().into_owned();
-    let (code, err) = triax_code(&study_args(&file, &out_s, &["--dry-run"]));
+    let (code, err) = triax_code(&study_args(&file, &out, &["--dry-run"]));
     assert_eq!(code, 0, "{err}");
     let plan = triax::study::read_plan(&out).unwrap();
     let above = |t: &triax::study::Task| {
@@ -546,8 +547,7 @@ fn a_study_varies_a_program_stage_by_its_number_and_shares_one_sample() {
     assert!(plan.tasks.iter().all(|t| t.prep == 0));
     // A stage the program does not have: exit 2 naming the count, before any plan is written.
     let (file, out) = study("three", "[0.6]\n\"program.stage.3.rate\" = [1e-6]");
-    let out_s = out.to_string_lossy().into_owned();
-    let (code, err) = triax_code(&study_args(&file, &out_s, &["--dry-run"]));
+    let (code, err) = triax_code(&study_args(&file, &out, &["--dry-run"]));
     assert_eq!(code, 2, "{err}");
     assert!(err.contains("program.stage has 2 stages"), "{err}");
     assert!(!out.join("tasks.csv").exists());
