@@ -179,17 +179,17 @@ fn draw_curve<'a, DB: DrawingBackend + 'a>(
     if segments.is_empty() {
         segments.push(Vec::new());
     }
+    let look = Look {
+        style: curve.style,
+        dashed: curve.dashed,
+        marker: curve.marker,
+        color: curve.color,
+        s,
+    };
     for (i, segment) in segments.into_iter().enumerate() {
-        let anno = draw_segment(chart, curve, segment, s)?;
+        let anno = draw_segment(chart, look, segment)?;
         // A curve without a label (error bars beside their curve) has no legend entry.
         if i == 0 && !curve.label.is_empty() {
-            let look = Look {
-                style: curve.style,
-                dashed: curve.dashed,
-                marker: curve.marker,
-                color: curve.color,
-                s,
-            };
             anno.label(curve.label.clone())
                 .legend(move |p| legend_mark(p, look));
         }
@@ -216,36 +216,34 @@ fn line_width(style: Style, s: f64) -> u32 {
     }
 }
 
-/// One finite run of a curve, as its style says; returns the last series drawn, for the legend.
+/// One finite run of a curve, as its look says; returns the last series drawn, for the legend.
 fn draw_segment<'a, 'b, DB: DrawingBackend + 'a>(
     chart: &'b mut Chart<'a, DB>,
-    curve: &Curve,
+    l: Look,
     segment: Vec<(f64, f64)>,
-    s: f64,
 ) -> DrawResult<&'b mut SeriesAnno<'a, DB>, DB> {
-    match curve.style {
-        Style::Line => return draw_line(chart, curve, segment, s),
+    match l.style {
+        Style::Line => return draw_line(chart, l, segment),
         Style::MarkedLine => {
-            draw_line(chart, curve, segment.clone(), s)?;
+            draw_line(chart, l, segment.clone())?;
         }
         Style::Markers => {}
     }
-    let (marker, color) = (curve.marker, curve.color);
     chart.draw_series(
         segment
             .into_iter()
-            .map(move |p| marker_at(p, marker, color, s)),
+            .map(move |p| marker_at(p, l.marker, l.color, l.s)),
     )
 }
 
 fn draw_line<'a, 'b, DB: DrawingBackend + 'a>(
     chart: &'b mut Chart<'a, DB>,
-    curve: &Curve,
+    l: Look,
     points: Vec<(f64, f64)>,
-    s: f64,
 ) -> DrawResult<&'b mut SeriesAnno<'a, DB>, DB> {
-    let line = curve.color.stroke_width(line_width(curve.style, s));
-    if curve.dashed {
+    let s = l.s;
+    let line = l.color.stroke_width(line_width(l.style, s));
+    if l.dashed {
         let (dash, gap) = (upx(9.0, s), upx(5.0, s));
         chart.draw_series(DashedLineSeries::new(points, dash, gap, line))
     } else {
