@@ -2,6 +2,7 @@
 //! sentences.
 
 use super::checks::Check;
+use super::plot::format_number;
 use super::series::Run;
 use super::stats;
 use crate::measure::Invariants;
@@ -256,9 +257,13 @@ fn b_cause_sentence(psc: &Run, density_differs: bool) -> String {
             "the ε2 = 0 servo let |ε2| reach {:.3} %, which lowers σ2 and b",
             l * 100.0
         ),
+        // Three significant digits: a servo that holds ε2 to 1e-9 read "≤ 0.0000 %" at a fixed
+        // four decimals, as if it were exactly zero.
         Some(l) => format!(
-            "the servo held |ε2| ≤ {:.4} %, so it is an unlikely cause",
-            l * 100.0
+            "the servo held |ε2| ≤ {} %, below the {} % at which a leak would lower σ2 and b, \
+             so it is an unlikely cause",
+            format_number(l * 100.0),
+            format_number(EPS2_LEAK * 100.0)
         ),
         None => "ε2 is not available to judge the servo".to_string(),
     };
@@ -355,6 +360,17 @@ mod tests {
         );
         // Falls back to the first void ratio of the series (0.57 in the synthetic run).
         assert!(rows[0].difference.unwrap().abs() < 1e-12);
+    }
+
+    #[test]
+    fn a_tight_servo_is_quoted_with_its_digits_and_the_leak_bound() {
+        let mut psc = run(records::StressPath::Psc, 200, 0.1, |_| {});
+        psc.series.eps2.iter_mut().for_each(|e| *e = 2.5e-9);
+        let text = b_cause_sentence(&psc, false);
+        assert!(
+            text.contains("|ε2| ≤ 2.5×10⁻⁷ %") && text.contains("below the 0.01 %"),
+            "{text}"
+        );
     }
 
     #[test]
