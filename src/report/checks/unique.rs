@@ -62,7 +62,7 @@ pub fn unique_macro_micro(ctc: &Series, psc: &Series) -> Check {
     .evaluate(
         worst,
         format!(
-            "CTC {} , PSC {} ; σ1/σ3 range {}",
+            "RMS residual over the σ1/σ3 range: CTC {}, PSC {} (range {})",
             fmt_opt(rc, 3),
             fmt_opt(rp, 3),
             fmt_opt(span, 3)
@@ -82,6 +82,13 @@ mod tests {
         // Both follow σ1/σ3 = 1 + 6 (Hs ratio − 1) exactly, so one fit serves both.
         let c = unique_macro_micro(&ctc, &psc);
         assert!(c.holds && c.value < 1e-6, "{c:?}");
+        // The detail names what each path's number is, and the range it is relative to.
+        assert!(
+            c.detail
+                .starts_with("RMS residual over the σ1/σ3 range: CTC 0.000, PSC 0.000 (range "),
+            "{}",
+            c.detail
+        );
         let mut shifted = psc.clone();
         shifted.ratio.iter_mut().for_each(|r| *r += 2.0);
         let c = unique_macro_micro(&ctc, &shifted);
