@@ -264,7 +264,7 @@ fn pdf_rows(s: &Series) -> Vec<(String, usize)> {
         .filter_map(|(name, k)| k.filter(defined).map(|k| (name, k)))
         .map(|(name, k)| {
             (
-                format!("{name} (ε₁ {} %)", format_number(100.0 * s.eps1[k])),
+                format!("{name} (ε₁ = {} %)", format_number(100.0 * s.eps1[k])),
                 k,
             )
         })
@@ -525,6 +525,23 @@ mod tests {
         );
         let tiny = of(0.002);
         assert!(title(&tiny, "fig12_ratio_vs_strong_fabric").ends_with("(ε₁ ≤ 0.2 %)"));
+    }
+
+    #[test]
+    fn the_pdf_legend_says_at_which_strain_each_curve_is() {
+        let labels: Vec<String> = pdf_rows(&synthetic(101, 0.12, false))
+            .into_iter()
+            .map(|(label, _)| label)
+            .collect();
+        // The synthetic σ1/σ3 peaks at ε1 = 2 %; the paper's end is the last row at 10 %.
+        assert_eq!(
+            labels,
+            [
+                "start (ε₁ = 0 %)",
+                "peak (ε₁ = 2.04 %)",
+                "end (ε₁ = 9.96 %)"
+            ]
+        );
     }
 
     #[test]
