@@ -110,6 +110,19 @@ pub fn b_resembles_ratio(psc: &Series) -> Vec<Check> {
         at(peak.map(|p| p.eps1_b)),
         at(peak.map(|p| p.eps1_ratio))
     );
+    // The post-peak correlation's window, so its r can be read against Fig. 6 and Fig. 2.
+    let window = match peak {
+        Some(p) => format!(
+            "r over ε1 ≥ {} % (from {}'s peak, the later of the two); {whole}",
+            at(Some(p.eps1_b.max(p.eps1_ratio))),
+            if p.eps1_b >= p.eps1_ratio {
+                "b"
+            } else {
+                "σ1/σ3"
+            }
+        ),
+        None => whole,
+    };
     let shape = match peak {
         None => "fewer than 3 rows with b defined".to_string(),
         Some(p) if !p.interior => {
@@ -146,7 +159,7 @@ pub fn b_resembles_ratio(psc: &Series) -> Vec<Check> {
             threshold: CORRELATION_MIN,
             why_threshold: why,
         }
-        .evaluate(peak.and_then(|p| p.post_peak_r), whole),
+        .evaluate(peak.and_then(|p| p.post_peak_r), window),
         CheckSpec {
             name: "i-b-peak-offset",
             conclusion: CONCLUSION_I,
@@ -182,9 +195,15 @@ mod tests {
         assert!(checks.iter().all(|c| c.holds), "{checks:#?}");
         let offset = find(&checks, "i-b-peak-offset");
         assert!((offset.value - 0.3).abs() < 0.1, "{offset:?}");
-        assert!(find(&checks, "i-b-post-peak")
-            .detail
-            .contains("former check"));
+        let post = &find(&checks, "i-b-post-peak").detail;
+        assert!(post.contains("former check"), "{post}");
+        // It says where its window starts: at b's peak, the later one.
+        let b_peak_at = b_peak(&psc).unwrap().eps1_b;
+        let from = format!(
+            "r over ε1 ≥ {:.2} % (from b's peak, the later of the two)",
+            100.0 * b_peak_at
+        );
+        assert!(post.starts_with(&from), "{post}");
     }
 
     #[test]
