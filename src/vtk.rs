@@ -3,8 +3,9 @@
 //! `AppendedData` section, as VTK itself writes them; positions and radii Float64, the fields
 //! (velocities, forces) Float32, ids and counts Int64. Three parts a snapshot:
 //! - the spheres: one vertex cell per sphere at its centre (m, x = L ⊙ s), point data `id` (the
-//!   sphere's index in the sample, as YADE's VTKRecorder `ids`), `radius` (m), `velocity` (m/s),
-//!   `angular_velocity` (rad/s), `contacts` (count) and `contact_force` (net contact force, N);
+//!   sphere's index in the sample, as YADE's VTKRecorder `ids`), `radius` (m), `velocity` (m/s,
+//!   peculiar: relative to the cell's affine motion, see `cell`), `angular_velocity` (rad/s),
+//!   `contacts` (count) and `contact_force` (net contact force, N);
 //! - the periodic cell: one hexahedron, so the box is visible;
 //! - with `--vtk-contacts`, the contact network: one line cell per contact from the centre of
 //!   sphere `id1` to the centre of `id2`'s nearest image (a contact across the periodic boundary
