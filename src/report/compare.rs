@@ -1,7 +1,7 @@
 //! The paper's stated numbers beside ours, and the generated "where we differ"
 //! sentences.
 
-use super::checks::Check;
+use super::checks::{self, Check};
 use super::plot::format_number;
 use super::series::Run;
 use super::stats;
@@ -187,8 +187,14 @@ fn peak_order_row(ctc: Option<f64>, psc: Option<f64>) -> TableRow {
 }
 
 /// Sentences naming each notable difference and its likeliest cause, built
-/// only from the numbers measured here.
-pub fn differences(ctc: &Run, psc: &Run, rows: &[TableRow], checks: &[Check]) -> Vec<String> {
+/// only from the numbers measured here; `reduced` is why the runs are smaller or shorter than
+/// the paper's (`conditions::reduced`), if they are.
+pub fn differences(
+    (ctc, psc): (&Run, &Run),
+    rows: &[TableRow],
+    checks: &[Check],
+    reduced: Option<&str>,
+) -> Vec<String> {
     let mut out = Vec::new();
     let row = |i: usize| rows.get(i).and_then(|r| r.difference.zip(r.ours));
     let e0 = row(ROW_E0);
@@ -238,7 +244,7 @@ pub fn differences(ctc: &Run, psc: &Run, rows: &[TableRow], checks: &[Check]) ->
         ));
     }
     for c in checks.iter().filter(|c| !c.holds) {
-        out.push(failed_check_sentence(c, ctc, psc));
+        out.push(failed_check_sentence(c, (ctc, psc), reduced));
     }
     if out.is_empty() {
         out.push(
@@ -278,7 +284,7 @@ fn b_cause_sentence(psc: &Run, density_differs: bool) -> String {
     )
 }
 
-fn failed_check_sentence(c: &Check, ctc: &Run, psc: &Run) -> String {
+fn failed_check_sentence(c: &Check, (ctc, psc): (&Run, &Run), reduced: Option<&str>) -> String {
     let value = if c.value.is_finite() {
         format!("{:.3}", c.value)
     } else {
@@ -291,6 +297,17 @@ fn failed_check_sentence(c: &Check, ctc: &Run, psc: &Run) -> String {
             reach(ctc),
             reach(psc)
         )
+    } else if let Some(why) = reduced.filter(|_| !checks::reliable_below_paper_size(&c.name)) {
+        // The generic cause below blamed anisotropy or noise for what is the sample's size.
+        format!(
+            "this check is not converged in runs smaller or shorter than the paper's ({why}; \
+             see the note above the checks)"
+        )
+    } else if c.name == checks::ROWE_CHECK {
+        // Its threshold's rationale expects the failure; a cause here contradicted it.
+        "none needed: PSC's K is about 10 % above CTC's at 8000 spheres too, so this reading of \
+         the abstract is expected to fail (see the check's threshold)"
+            .to_string()
     } else if c.name.starts_with("ii") {
         "path-dependent dilation changes the density and with it the contact network; compare Fig. 4"
             .to_string()
@@ -373,6 +390,59 @@ mod tests {
         );
     }
 
+    fn failed(name: &str) -> Check {
+        Check {
+            name: name.to_string(),
+            conclusion: "c".to_string(),
+            measure: "m".to_string(),
+            value: 2.0,
+            comparison: crate::report::checks::Comparison::AtMost,
+            threshold: 1.0,
+            holds: false,
+            detail: "d".to_string(),
+            why_threshold: "w".to_string(),
+        }
+    }
+
+    #[test]
+    fn failed_checks_are_blamed_on_the_run_size_or_expected_where_that_is_the_cause() {
+        let ctc = run(records::StressPath::Ctc, 200, 0.1, |_| {});
+        let psc = run(records::StressPath::Psc, 200, 0.1, |_| {});
+        let failing = [
+            failed("i-b-peak"),
+            failed(checks::ROWE_CHECK),
+            failed("iv-ctc"),
+        ];
+        let rows = table(&ctc, &psc);
+        let said = |reduced| differences((&ctc, &psc), &rows, &failing, reduced);
+        let reduced = said(Some("N = 1000 < 8000"));
+        let cause = |text: &[String], name: &str| {
+            text.iter()
+                .find(|t| t.starts_with(&format!("Check {name} ")))
+                .cloned()
+                .unwrap()
+        };
+        assert!(
+            cause(&reduced, "i-b-peak").contains(
+                "not converged in runs smaller or shorter than \
+                 the paper's (N = 1000 < 8000;"
+            ),
+            "{reduced:?}"
+        );
+        assert!(
+            cause(&reduced, checks::ROWE_CHECK).contains("expected to fail"),
+            "{reduced:?}"
+        );
+        // At the paper's size b's checks get the physical causes again; the others keep theirs.
+        let full = said(None);
+        assert!(
+            cause(&full, "i-b-peak").contains("smaller induced anisotropy"),
+            "{full:?}"
+        );
+        assert_eq!(cause(&full, "iv-ctc"), cause(&reduced, "iv-ctc"));
+        assert!(cause(&full, checks::ROWE_CHECK).contains("expected to fail"));
+    }
+
     #[test]
     fn differences_name_density_and_peak_order() {
         let ctc = run(records::StressPath::Ctc, 200, 0.1, |s| {
@@ -384,7 +454,7 @@ mod tests {
             s.peak.ratio = 4.0;
         });
         let rows = table(&ctc, &psc);
-        let text = differences(&ctc, &psc, &rows, &[]).join(" ");
+        let text = differences((&ctc, &psc), &rows, &[], None).join(" ");
         assert!(text.contains("looser"), "{text}");
         assert!(
             text.contains("consistent with the void-ratio difference"),

@@ -199,7 +199,8 @@ fn paper_report(ctc: &Run, psc: &Run, decor: &Decor, out_dir: &Path) -> Result<R
     let figures = figures::write_figures((&ctc.series, &psc.series), labels, decor, out_dir)?;
     let table = compare::table(ctc, psc);
     let checks = checks::conclusion_checks(&ctc.series, &psc.series);
-    let differences = compare::differences(ctc, psc, &table, &checks);
+    let reduced = conditions::reduced(&[ctc, psc]);
+    let differences = compare::differences((ctc, psc), &table, &checks, reduced.as_deref());
     Ok(ReportSummary {
         runs: vec![RunInfo::of(ctc), RunInfo::of(psc)],
         table,
@@ -208,7 +209,7 @@ fn paper_report(ctc: &Run, psc: &Run, decor: &Decor, out_dir: &Path) -> Result<R
         figures,
         states: Vec::new(),
         conditions: decor.caption.clone(),
-        reduced: conditions::reduced(&[ctc, psc]),
+        reduced,
     })
 }
 

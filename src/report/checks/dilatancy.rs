@@ -7,6 +7,8 @@ const CONCLUSION_DILATANCY: &str =
      stress–dilatancy: one K in σ1/σ3 = K (1 − dεv/dε1) for CTC and PSC.";
 /// Largest relative difference of Rowe's K between the paths that counts as "independent".
 pub const ROWE_K_DIFFERENCE_MAX: f64 = 0.05;
+/// The check's name; it fails by design at the paper's size (see its threshold's rationale).
+pub const ROWE_CHECK: &str = "abstract-rowe-k";
 
 /// Rowe's K of a series (`measure::dilatancy::rowe_fit`: post-peak, dilating rows).
 pub fn rowe_fit(s: &Series) -> Option<crate::measure::dilatancy::RoweFit> {
@@ -33,7 +35,7 @@ pub fn dilatancy_path_independent(ctc: &Series, psc: &Series) -> Check {
         )
     };
     CheckSpec {
-        name: "abstract-rowe-k",
+        name: ROWE_CHECK,
         conclusion: CONCLUSION_DILATANCY,
         measure: "|K_PSC − K_CTC| / mean K, K of σ1/σ3 = K D fitted through the origin over the \
                   dilating rows after the peak"
