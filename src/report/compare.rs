@@ -305,7 +305,7 @@ fn failed_check_sentence(c: &Check, (ctc, psc): (&Run, &Run), reduced: Option<&s
         )
     } else if c.name == checks::ROWE_CHECK {
         // Its threshold's rationale expects the failure; a cause here contradicted it.
-        "none needed: PSC's K is about 10 % above CTC's at 8000 spheres too, so this reading of \
+        "the path itself: PSC's K is about 10 % above CTC's at 8000 spheres too, so this reading of \
          the abstract is expected to fail (see the check's threshold)"
             .to_string()
     } else if c.name.starts_with("ii") {

@@ -62,7 +62,7 @@ pub fn unique_macro_micro(ctc: &Series, psc: &Series) -> Check {
     .evaluate(
         worst,
         format!(
-            "RMS residual over the σ1/σ3 range: CTC {}, PSC {} (range {})",
+            "RMS residual over the σ1/σ3 range: CTC {}, PSC {}; range {}",
             fmt_opt(rc, 3),
             fmt_opt(rp, 3),
             fmt_opt(span, 3)
@@ -85,7 +85,7 @@ mod tests {
         // The detail names what each path's number is, and the range it is relative to.
         assert!(
             c.detail
-                .starts_with("RMS residual over the σ1/σ3 range: CTC 0.000, PSC 0.000 (range "),
+                .starts_with("RMS residual over the σ1/σ3 range: CTC 0.000, PSC 0.000; range "),
             "{}",
             c.detail
         );
