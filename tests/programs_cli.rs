@@ -184,7 +184,10 @@ fn the_report_of_a_program_draws_its_stages_and_tables_their_readings() {
         &run,
         &["--set", "shear.max_axial_strain=0.002"],
     ))
-    .expect_ok();
+    .expect_ok()
+    // Named by its program wherever it is named, not by its first stage's path.
+    .says("shear program unload-reload: 1000 spheres on cpu")
+    .says("program unload-reload: peak");
     let out = d.join("report");
     cli::run([
         "report".as_ref(),
@@ -197,7 +200,7 @@ fn the_report_of_a_program_draws_its_stages_and_tables_their_readings() {
         assert!(out.join(f).exists(), "{f}");
     }
     let md = std::fs::read_to_string(out.join("report.md")).unwrap();
-    assert!(md.contains("## Stages of"), "{md}");
+    assert!(md.contains("## Stages of program unload-reload"), "{md}");
     // Three stages: loading, unloading (its modulus), reloading.
     assert!(
         md.contains("| 2 | – | cte (x1 extend, x2 confined, x3 confined) | q ≤ 0 | until met"),

@@ -86,8 +86,8 @@ impl RunInfo {
 /// How `triax report` draws its runs.
 #[derive(Clone, Debug, Default)]
 pub struct ReportOptions {
-    /// The runs' curve labels in their order (`--label`); none: each run's path, with its
-    /// directory's name where two runs share a path.
+    /// The runs' curve labels in their order (`--label`); none: each run's path (or program),
+    /// with its directory's name where two runs share it.
     pub labels: Vec<String>,
     /// The PNGs' resolution (`--dpi`, within `DPI_RANGE`); None: `DEFAULT_DPI`.
     pub dpi: Option<u32>,
@@ -98,8 +98,8 @@ fn bad(msg: String) -> anyhow::Error {
     crate::error::tag(anyhow::anyhow!(msg), crate::error::Class::BadInput)
 }
 
-/// Each run's label: `labels` in order where given (one per run), else its path's label, with
-/// its directory's name where another run has the same path.
+/// Each run's label: `labels` in order where given (one per run), else its own (`load_run`:
+/// its path's or its program's), with its directory's name where another run has the same.
 fn label_runs(runs: &mut [Run], labels: &[String]) -> Result<()> {
     if !labels.is_empty() {
         if labels.len() != runs.len() {
@@ -114,11 +114,11 @@ fn label_runs(runs: &mut [Run], labels: &[String]) -> Result<()> {
         }
         return Ok(());
     }
-    let paths: Vec<_> = runs.iter().map(|r| r.path).collect();
+    let own: Vec<String> = runs.iter().map(|r| r.label.clone()).collect();
     for r in runs.iter_mut() {
-        if paths.iter().filter(|&&p| p == r.path).count() > 1 {
+        if own.iter().filter(|&l| *l == r.label).count() > 1 {
             let name = r.dir.file_name().map(|n| n.to_string_lossy().into_owned());
-            r.label = format!("{} ({})", r.path.label(), name.unwrap_or_default());
+            r.label = format!("{} ({})", r.label, name.unwrap_or_default());
         }
     }
     Ok(())

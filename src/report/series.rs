@@ -37,7 +37,8 @@ pub fn elementwise_ratio(a: &[f64], b: &[f64]) -> Vec<f64> {
 #[derive(Clone, Debug)]
 pub struct Run {
     pub path: records::StressPath,
-    /// Its curves' name in the figures: the path's label unless told (`triax report --label`).
+    /// Its curves' name in the figures: the path's label, a program's name
+    /// (`program::run_name`), unless told (`triax report --label`).
     pub label: String,
     pub dir: PathBuf,
     pub series: Series,
@@ -77,13 +78,19 @@ pub fn load_run(dir: &Path) -> Result<Run> {
             )
         })
         .class(Class::BadInput)?;
+    let config = records::read_config(dir);
+    // A program's run is named as its run was (`program k0`), not by its first stage's path.
+    let label = match config.as_ref().filter(|c| c.program.is_some()) {
+        Some(c) => crate::protocol::program::run_name(c, path),
+        None => path.label().to_string(),
+    };
     Ok(Run {
         path,
-        label: path.label().to_string(),
+        label,
         dir: dir.to_path_buf(),
         series: records::read_series(dir)?,
         summary: outcome.as_ref().and_then(Outcome::summary).cloned(),
-        config: records::read_config(dir),
+        config,
     })
 }
 

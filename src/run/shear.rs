@@ -274,12 +274,11 @@ enum Settled {
 
 /// Settle what the run directory of `t` holds as `d` decided: keep it, continue it, or clear it.
 fn settle(t: &RunTarget, d: Decision, new: Identity, earlier: Earlier) -> Result<Settled> {
-    let (path, out) = (t.path, t.out.as_path());
+    let (name, out) = (protocol::program::run_name(t.cfg, t.path), t.out.as_path());
     Ok(match d {
         Decision::Keep => {
             log(&format!(
-                "{}: finished already, keeping {}",
-                path.name(),
+                "{name}: finished already, keeping {}",
                 out.display()
             ));
             let Ok(Some(records::Outcome::Ok(s))) = records::read_outcome(out) else {
@@ -293,7 +292,6 @@ fn settle(t: &RunTarget, d: Decision, new: Identity, earlier: Earlier) -> Result
         },
         Decision::Fresh { replace } => {
             if replace {
-                let name = path.name();
                 log(&match earlier.overwrite {
                     true => format!("{name}: replacing the run in {}", out.display()),
                     // Minutes to hours of work redone to the same bytes, said.
@@ -310,8 +308,7 @@ fn settle(t: &RunTarget, d: Decision, new: Identity, earlier: Earlier) -> Result
                 records::clear_run(out)?;
             } else if earlier.resume == Resume::Required {
                 log(&format!(
-                    "{}: --resume: neither a finished run nor a checkpoint in {}; starting afresh",
-                    path.name(),
+                    "{name}: --resume: neither a finished run nor a checkpoint in {}; starting afresh",
                     out.display()
                 ));
             }
@@ -458,10 +455,11 @@ fn run_group(
             if crate::lock::check_held().is_err() {
                 return Err(e);
             }
-            for (_, o) in &group {
+            for (k, o) in &group {
                 let outcome = records::Outcome::of_error(&e, o.path, o.series.rows);
                 if let Err(w) = records::write_outcome(&o.out, &outcome) {
-                    log(&format!("{}: no summary written: {w:#}", o.path.name()));
+                    let name = protocol::program::run_name(targets[*k].cfg, o.path);
+                    log(&format!("{name}: no summary written: {w:#}"));
                 }
             }
             return Err(e);
@@ -546,21 +544,6 @@ fn shear_group(
     drive(spec, runs)
 }
 
-/// What the finished line calls the run: a program by its name (a built-in's, `program k0`),
-/// else its path's (`custom` for a program would hide what ran).
-fn run_name(s: &Summary, cfg: &Config) -> String {
-    match cfg.program.as_ref() {
-        Some(p) => match p.builtin {
-            Some(b) => format!("program {b}"),
-            None => match s.stages.len() {
-                1 => "program (1 stage)".to_string(),
-                n => format!("program ({n} stages)"),
-            },
-        },
-        None => s.path.name().to_string(),
-    }
-}
-
 /// K0 = (σ2 + σ3)/2σ1 where the run ended it, for a run with a stage at zero lateral strain
 /// (`StageSummary::k0`: the last such stage's).
 fn k0_text(s: &Summary) -> Option<String> {
@@ -588,7 +571,7 @@ fn finished_line(s: &Summary, cfg: &Config) -> String {
     }
     format!(
         "{}: {}peak σI/σIII = {:.3} (φ {:.1}°) at ε1 = {:.2} %, b(peak) = {:.3}, end σI/σIII = {:.3}, b(end) = {:.3}, {}{held}, {:.1} s ({:.2e} particle-steps/s)",
-        run_name(s, cfg),
+        protocol::program::run_name(cfg, s.path),
         k0_text(s).unwrap_or_default(),
         pk.ratio,
         pk.phi_deg,

@@ -25,6 +25,27 @@ pub fn first_loading(cfg: &Config, path: StressPath) -> Result<(StressPath, Load
     }
 }
 
+/// What a run of `cfg` along `path` is called wherever it is named for a user (its progress,
+/// notes, finished line): a built-in program by its name (`program k0`), a program of stages by
+/// their number (groups repeated), else its path (`custom` for a `[shear.path]` table). A program
+/// named by its first stage's path would hide what ran.
+pub fn run_name(cfg: &Config, path: StressPath) -> String {
+    let Some(p) = &cfg.program else {
+        return path.name().to_string();
+    };
+    if let Some(b) = p.builtin {
+        return format!("program {b}");
+    }
+    let n = stages(cfg)
+        .ok()
+        .flatten()
+        .map_or(p.stage.len(), |s| s.len());
+    match n {
+        1 => "program (1 stage)".to_string(),
+        n => format!("program ({n} stages)"),
+    }
+}
+
 /// Run the program of `cfg` (the config of the one run of `runs`) stage by stage: from its
 /// first stage, or from the stage its checkpoint was written in. Its result's summary has a
 /// section per stage. A `probes` program checkpoints its stages' end (the shared state) and runs
@@ -149,4 +170,43 @@ fn met(until: &Until, span: &[Row], stage: u64) -> bool {
         hit = until.met(r, &mut mark);
     }
     hit
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_run_is_named_by_its_program_else_its_path() {
+        let cfg = |toml: &str| Config::from_toml(toml, &[]).unwrap();
+        for (toml, path, name) in [
+            ("[program]\nbuiltin = \"k0\"\n", StressPath::Custom, "program k0"),
+            (
+                "[program]\nbuiltin = \"unload-reload\"\n",
+                StressPath::Ctc,
+                "program unload-reload",
+            ),
+            // Stages counted as they run: a group of two, twice.
+            (
+                "[[program.stage]]\nrepeat = 2\n[[program.stage.stage]]\npath = \"ctc\"\n\
+                 until = { quantity = \"q/p\", above = 0.5 }\n[[program.stage.stage]]\n\
+                 path = \"cte\"\nuntil = { quantity = \"q\", below = 0.0 }\n",
+                StressPath::Ctc,
+                "program (4 stages)",
+            ),
+            (
+                "[[program.stage]]\npath = \"ctc\"\nuntil = { quantity = \"eps1\", above = 0.01 }\n",
+                StressPath::Ctc,
+                "program (1 stage)",
+            ),
+            (
+                "[shear.path]\nx1 = \"compress\"\nx2 = \"zero-strain\"\nx3 = \"zero-strain\"\n",
+                StressPath::Custom,
+                "custom",
+            ),
+            ("", StressPath::Psc, "psc"),
+        ] {
+            assert_eq!(run_name(&cfg(toml), path), name, "{toml}");
+        }
+    }
 }

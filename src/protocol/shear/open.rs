@@ -64,10 +64,7 @@ pub(super) fn open_batch<'a>(
         };
         log(&format!(
             "shear {}: {} spheres on {} ({}){shared}",
-            path.name(),
-            run.reference.particles,
-            info.backend,
-            info.device
+            run.name, run.reference.particles, info.backend, info.device
         ));
         out.push(run);
     }
@@ -102,7 +99,7 @@ fn check_resumed(
     };
     log(&format!(
         "shear {}: resuming at step {} {of}",
-        path.name(),
+        crate::protocol::program::run_name(cfg, path),
         st.step
     ));
     Ok(())

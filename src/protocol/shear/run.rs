@@ -19,6 +19,8 @@ use anyhow::Result;
 pub(super) struct RunState<'a> {
     cfg: &'a Config,
     pub(super) path: StressPath,
+    /// What the user is told the run is (`program::run_name`).
+    pub(super) name: String,
     progress: &'a dyn Fn(&Tick),
     sink: &'a mut dyn FnMut(&Row) -> Result<()>,
     snapshots: Option<Snapshots<'a>>,
@@ -104,6 +106,7 @@ impl<'a> RunState<'a> {
         Ok(RunState {
             cfg,
             path,
+            name: crate::protocol::program::run_name(cfg, path),
             progress,
             sink,
             snapshots,
@@ -296,7 +299,7 @@ impl<'a> RunState<'a> {
             false => String::new(),
         };
         (self.progress)(&Tick {
-            phase: format!("shear {}", self.path.name()),
+            phase: format!("shear {}", self.name),
             fraction: (!program).then(|| step as f64 / self.total_steps as f64),
             step,
             detail: format!(

@@ -205,7 +205,7 @@ impl<'a> Session<'a> {
         }
         let step = self.runs.iter().map(|r| r.step).max().unwrap_or(self.step0);
         if let Some(t) = self.times.filter(|_| crate::console::verbose()) {
-            let names: Vec<&str> = self.runs.iter().map(|r| r.path.name()).collect();
+            let names: Vec<&str> = self.runs.iter().map(|r| r.name.as_str()).collect();
             log(&format!(
                 "shear {}: {} over {} steps",
                 names.join("+"),
@@ -216,9 +216,8 @@ impl<'a> Session<'a> {
         self.runs
             .into_iter()
             .map(|r| {
-                r.result.ok_or_else(|| {
-                    anyhow::anyhow!("shear {}: the run did not finish", r.path.name())
-                })
+                r.result
+                    .ok_or_else(|| anyhow::anyhow!("shear {}: the run did not finish", r.name))
             })
             .collect()
     }
