@@ -48,6 +48,7 @@ pub fn shear_config(
     sets: &[String],
     sample: &sample::SampleFile,
 ) -> Result<Config> {
+    let sets = &shear_sets(sets, sample);
     let base = match source {
         ShearConfig::File(path) => Config::load(path, sets)?,
         ShearConfig::Sample => sample.config.with_sets(sets)?,
@@ -56,6 +57,33 @@ pub fn shear_config(
     super::log_warnings("", &cfg);
     super::log_pressure_warning("", &cfg, sample.config.prepare.pressure);
     Ok(cfg)
+}
+
+/// `sets` less those of `[sample]` and `[prepare]` keys, which a shear takes from its saved
+/// sample (they made it: `effective_config`): each that would change them is said in a note with
+/// the sample's value, so that none is refused on a value the run never uses (too few particles)
+/// or dropped unsaid. An unknown key stays, to be refused as one.
+fn shear_sets(sets: &[String], sample: &sample::SampleFile) -> Vec<String> {
+    let mut own = sample.config.clone();
+    own.sample.particles = sample.state.len();
+    let keys = records::identity::config_keys(&own);
+    let mut kept = Vec::new();
+    for set in sets {
+        let key = set.split_once('=').map_or(set.as_str(), |(k, _)| k).trim();
+        let sample_decides = key.starts_with("sample.") || key.starts_with("prepare.");
+        if !(sample_decides && crate::config::keys::find(key).is_some()) {
+            kept.push(set.clone());
+            continue;
+        }
+        if own.with_sets(std::slice::from_ref(set)).ok().as_ref() != Some(&own) {
+            let has = keys.get(key).map_or("its default", String::as_str);
+            log(&format!(
+                "note: --set {set} left out: {key} is the sample's: {has} (a shear takes the \
+                 [sample] and [prepare] that made its sample; prepare another to change them)"
+            ));
+        }
+    }
+    kept
 }
 
 /// The stress path of a shear of `cfg` (the CLI's and the Python package's): the one given, or

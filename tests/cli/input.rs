@@ -215,6 +215,35 @@ fn a_pressure_with_a_unit_runs_the_same_bits_as_the_number() {
 }
 
 #[test]
+fn a_shear_takes_its_samples_own_size_and_says_so_where_a_set_would_change_it() {
+    let d = tmp("sample-keys");
+    let run = |name: &str, set: &str| {
+        let out = d.join(name);
+        let ctc = Args::new("shear")
+            .opt("--sample", SAMPLE1000)
+            .opt("--path", "ctc")
+            .cpu();
+        let (ok, _, err) = triax(ctc.sets(&["shear.max_axial_strain=0.0002", set]).out(&out));
+        assert!(ok, "{set}: {err}");
+        (std::fs::read(out.join("series.csv")).unwrap(), err)
+    };
+    // 5 spheres would be refused as too few for the cell: the run is of the sample's 1000.
+    let (five, err) = run("five", "sample.particles=5");
+    assert!(
+        err.contains(
+            "note: --set sample.particles=5 left out: sample.particles is the sample's: 1000"
+        ),
+        "{err}"
+    );
+    let (own, err) = run("own", "sample.particles=1000");
+    assert!(
+        !err.contains("left out"),
+        "the sample's own value noted: {err}"
+    );
+    assert!(five == own, "a left-out sample.particles changed the run");
+}
+
+#[test]
 fn a_positional_config_still_works_and_is_said_to_be_deprecated() {
     let d = tmp("positional");
     let (code, err) = triax_code([
