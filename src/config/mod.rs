@@ -501,6 +501,10 @@ mod tests {
                 "did you mean shear.max_axial_strain?",
             ),
             ("shear=1", "is a section"),
+            (
+                "shear.max_axial_strain=5kPa",
+                "shear.max_axial_strain is a fraction without a unit: write 0.1 or \"10%\"",
+            ),
             ("sample.particles=1000.5", "whole number"),
         ] {
             let err = refusal(set);

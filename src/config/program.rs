@@ -269,11 +269,11 @@ until = { quantity = "steps", above = 400 }
             ),
             (
                 &["program.stage.2.until.below=5kPa"][..],
-                "program.stage.2.until.below = \"5kPa\" has the wrong unit: kPa is a unit of pressure; program.stage.2.until.below is a fraction in – (units %)",
+                "program.stage.2.until.below = \"5kPa\" has the wrong unit: kPa is a unit of pressure; program.stage.2.until.below is a fraction without a unit: write 0.1 or \"10%\"",
             ),
             (
                 &["program.stage.3.stage.1.until.above=4%"][..],
-                "program.stage.3.stage.1.until.above = \"4%\" has the wrong unit: % is a unit of fraction; program.stage.3.stage.1.until.above is a plain number in – (no unit)",
+                "program.stage.3.stage.1.until.above = \"4%\" has the wrong unit: % is a unit of fraction; program.stage.3.stage.1.until.above is a plain number without a unit",
             ),
             (
                 &["program.stage.1.confining=1%"][..],

@@ -267,7 +267,7 @@ pub fn unknown(name: &str) -> anyhow::Error {
 }
 
 /// The key a mistyped `name` most likely meant: the same last part in another section, else the
-/// nearest by edit distance (within a third of the name's length).
+/// nearest by edit distance (within a third of the longer last part, whose first letters agree).
 pub fn did_you_mean(name: &str) -> Option<&'static str> {
     let leaf = |n: &str| n.rsplit('.').next().unwrap_or(n).to_string();
     if let Some(k) = KEYS.iter().find(|k| leaf(k.name) == leaf(name)) {
@@ -290,7 +290,11 @@ pub fn did_you_mean(name: &str) -> Option<&'static str> {
         .iter()
         .map(|k| (k.name, edit_distance(k.name, name)))
         .min_by_key(|&(_, d)| d)?;
-    (d <= (name.chars().count() / 3).max(2)).then_some(best)
+    // Near only relative to the key's own part and sharing its first letter: `shear.foo` is three
+    // edits from `shear.b`, which no one meant.
+    let (typed, key) = (leaf(name), leaf(best));
+    let long = typed.chars().count().max(key.chars().count());
+    (d <= long / 3 && typed.chars().next() == key.chars().next()).then_some(best)
 }
 
 /// Levenshtein distance, by characters.
@@ -451,18 +455,19 @@ pub(crate) fn unit_refusal(
     unit: &str,
     e: UnitError,
 ) -> String {
-    let units = match q.accepted().as_str() {
-        "" => "no unit".to_string(),
-        list => format!("units {list}"),
+    let what = q.what();
+    // "a fraction in – (units %)" says nothing to a reader: a dimensionless key says how to write it.
+    let kind = match (q, q.accepted().as_str()) {
+        (Quantity::Fraction, _) => format!("{what} without a unit: write 0.1 or \"10%\""),
+        (_, "") if matches!(unit, "–" | "") => format!("{what} without a unit"),
+        (_, "") => format!("{what} in {unit}, written without a unit"),
+        (_, list) => format!("{what} in {unit} (units {list})"),
     };
     let why = match e {
         UnitError::NotANumber => "is not a number".to_string(),
         e => format!("has the wrong unit: {e}"),
     };
-    format!(
-        "{name} = {shown} {why}; {name} is {} in {unit} ({units})",
-        q.what()
-    )
+    format!("{name} = {shown} {why}; {name} is {kind}")
 }
 
 #[cfg(test)]
@@ -499,8 +504,26 @@ mod tests {
         ] {
             assert_eq!(did_you_mean(typo), Some(meant), "{typo}");
         }
-        assert_eq!(did_you_mean("material.stiffness"), None);
-        assert_eq!(did_you_mean("x"), None);
+        assert_eq!(
+            did_you_mean("sheer.max_axial_strian"),
+            Some("shear.max_axial_strain")
+        );
+        // Nonsense is matched to nothing, however short the keys near it.
+        for nonsense in [
+            "material.stiffness",
+            "x",
+            "shear.foo",
+            "shear.bxyz",
+            "run.ab",
+            "shear.c",
+        ] {
+            assert_eq!(did_you_mean(nonsense), None, "{nonsense}");
+        }
+        let e = unknown("shear.foo").to_string();
+        assert!(
+            !e.contains("did you mean") && e.contains("`triax config` lists every key"),
+            "{e}"
+        );
         assert_eq!(edit_distance("kitten", "sitting"), 3);
     }
 
