@@ -113,7 +113,15 @@ fn a_local_study_runs_skips_what_is_done_and_collects() {
         r.stdout
     );
     let svg = std::fs::read_to_string(&envelope).unwrap();
-    assert!(svg.contains(partial), "the envelope's title: {svg:.2000}");
+    // The title's lines, one text each (a long title is wrapped), read as one.
+    let texts: Vec<&str> = svg
+        .split("</text>")
+        .filter_map(|t| t.rsplit_once('>').map(|(_, text)| text.trim()))
+        .collect();
+    assert!(
+        texts.join(" ").contains(partial),
+        "the envelope's title: {svg:.2000}"
+    );
     let (ok, stdout, err) = triax(&args);
     assert!(ok, "{err}");
     assert!(err.contains("to do: 0 preparations, 1 tasks"), "{err}");

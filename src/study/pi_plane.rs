@@ -378,7 +378,12 @@ mod tests {
         pi_plane_figure(&dir, &pi, Some(note)).unwrap();
         for stem in ["pi_plane_phi_b", "pi_plane"] {
             let svg = std::fs::read_to_string(dir.join(format!("{stem}.svg"))).unwrap();
-            assert!(svg.contains(note), "{stem}: {svg:.2000}");
+            // The title's lines, one text each (a long title is wrapped), read as one.
+            let texts: Vec<&str> = svg
+                .split("</text>")
+                .filter_map(|t| t.rsplit_once('>').map(|(_, text)| text.trim()))
+                .collect();
+            assert!(texts.join(" ").contains(note), "{stem}: {svg:.2000}");
         }
         std::fs::remove_dir_all(&dir).unwrap();
     }

@@ -1,12 +1,13 @@
-//! The drawing: a figure's caption, mesh, curves, markers, tags and legend on one backend.
+//! The drawing: a figure's title, caption, mesh, curves, markers, tags and legend on one backend.
 use super::axes::{drawable, AxisCoord};
 use super::file::finite_segments;
-use super::{px, upx, Curve, Figure, Marker, Style, FONT, MARKER_SIZE};
+use super::{px, upx, Curve, Dash, Figure, Marker, Style, FONT, MARKER_SIZE};
 use anyhow::{anyhow, Result};
 use plotters::chart::SeriesAnno;
 use plotters::coord::Shift;
 use plotters::element::DashedPathElement;
 use plotters::prelude::*;
+use plotters::style::text_anchor::{HPos, Pos, VPos};
 use std::ops::Range;
 
 /// The legend goes into the plot corner farthest from any curve, so it hides
@@ -76,8 +77,9 @@ where
     let root = backend.into_drawing_area();
     root.fill(&WHITE)
         .map_err(|e| anyhow!("drawing {}: {e}", fig.stem))?;
-    let plot =
-        caption(&root, &fig.decor.caption, s).map_err(|e| anyhow!("drawing {}: {e}", fig.stem))?;
+    let plot = caption(&root, &fig.decor.caption, s)
+        .and_then(|plot| title(&plot, &fig.title, s))
+        .map_err(|e| anyhow!("drawing {}: {e}", fig.stem))?;
     draw(&plot, fig, max_points, s).map_err(|e| anyhow!("drawing {}: {e}", fig.stem))?;
     root.present()
         .map_err(|e| anyhow!("writing {}: {e}", fig.stem))
@@ -108,6 +110,66 @@ fn caption<DB: DrawingBackend>(
     Ok(plot)
 }
 
+/// Title lines (px at 100 dpi), their font size and the space beside them.
+const TITLE_LINE: f64 = 31.0;
+const TITLE_FONT: f64 = 26.0;
+const TITLE_SIDE: f64 = 18.0;
+
+/// The title's font, each line centred on its point.
+fn title_font(s: f64) -> TextStyle<'static> {
+    TextStyle::from((FONT, TITLE_FONT * s).into_font()).pos(Pos::new(HPos::Center, VPos::Top))
+}
+
+/// `title` in the lines it takes on `root`: broken at spaces where it is wider than the figure
+/// (a study's partial reading notes a long why), so that no line runs off the image.
+fn title_lines<DB: DrawingBackend>(
+    root: &DrawingArea<DB, Shift>,
+    title: &str,
+    s: f64,
+) -> Vec<String> {
+    let (font, width) = (
+        title_font(s),
+        root.dim_in_pixel().0 as i32 - 2 * px(TITLE_SIDE, s),
+    );
+    let fits = |line: &str| {
+        root.estimate_text_size(line, &font)
+            .map_or(true, |(w, _)| w as i32 <= width)
+    };
+    wrap(title, fits)
+}
+
+/// `text` in lines that each `fits`, broken at spaces; a word wider than a line has its own.
+fn wrap(text: &str, fits: impl Fn(&str) -> bool) -> Vec<String> {
+    let mut lines: Vec<String> = Vec::new();
+    for word in text.split_whitespace() {
+        match lines.last_mut() {
+            Some(line) if fits(&format!("{line} {word}")) => {
+                line.push(' ');
+                line.push_str(word);
+            }
+            _ => lines.push(word.to_string()),
+        }
+    }
+    lines
+}
+
+/// The title at the head of `root`, centred, in as many lines as it takes; the area below it,
+/// for the plot.
+fn title<DB: DrawingBackend>(
+    root: &DrawingArea<DB, Shift>,
+    title: &str,
+    s: f64,
+) -> Result<DrawingArea<DB, Shift>, DrawingAreaErrorKind<DB::ErrorType>> {
+    let lines = title_lines(root, title, s);
+    let (top, plot) = root.split_vertically(px(TITLE_LINE * lines.len() as f64 + 12.0, s));
+    let centre = top.dim_in_pixel().0 as i32 / 2;
+    for (k, line) in lines.into_iter().enumerate() {
+        let y = px(12.0 + TITLE_LINE * k as f64, s);
+        top.draw(&Text::new(line, (centre, y), title_font(s)))?;
+    }
+    Ok(plot)
+}
+
 fn draw<DB: DrawingBackend>(
     root: &DrawingArea<DB, Shift>,
     fig: &Figure,
@@ -126,7 +188,6 @@ fn draw<DB: DrawingBackend>(
     let x_range = sx.range(all().map(|p| p.0));
     let y_range = sy.range(all().filter(|p| p.0.is_finite()).map(|p| p.1));
     let mut chart = ChartBuilder::on(root)
-        .caption(&fig.title, (FONT, 26.0 * s))
         .margin(px(18.0, s))
         .x_label_area_size(px(55.0, s))
         .y_label_area_size(px(80.0, s))
@@ -185,7 +246,7 @@ fn draw_curve<'a, DB: DrawingBackend + 'a>(
         if i == 0 && !curve.label.is_empty() {
             let look = Look {
                 style: curve.style,
-                dashed: curve.dashed,
+                dash: curve.dash,
                 marker: curve.marker,
                 color: curve.color,
                 s,
@@ -201,7 +262,7 @@ fn draw_curve<'a, DB: DrawingBackend + 'a>(
 #[derive(Clone, Copy)]
 struct Look {
     style: Style,
-    dashed: bool,
+    dash: Dash,
     marker: Marker,
     color: RGBColor,
     s: f64,
@@ -245,11 +306,18 @@ fn draw_line<'a, 'b, DB: DrawingBackend + 'a>(
     s: f64,
 ) -> DrawResult<&'b mut SeriesAnno<'a, DB>, DB> {
     let line = curve.color.stroke_width(line_width(curve.style, s));
-    if curve.dashed {
-        let (dash, gap) = (upx(9.0, s), upx(5.0, s));
-        chart.draw_series(DashedLineSeries::new(points, dash, gap, line))
-    } else {
-        chart.draw_series(LineSeries::new(points, line))
+    match dash_gap(curve.dash, s) {
+        Some((dash, gap)) => chart.draw_series(DashedLineSeries::new(points, dash, gap, line)),
+        None => chart.draw_series(LineSeries::new(points, line)),
+    }
+}
+
+/// The lengths of a pattern's dashes and gaps at scale `s` (None: solid).
+fn dash_gap(dash: Dash, s: f64) -> Option<(u32, u32)> {
+    match dash {
+        Dash::Solid => None,
+        Dash::Dashed => Some((upx(9.0, s), upx(5.0, s))),
+        Dash::Dotted => Some((upx(2.0, s), upx(4.0, s))),
     }
 }
 
@@ -279,12 +347,12 @@ fn legend_mark<DB: DrawingBackend>(
     let s = l.s;
     let line = l.color.stroke_width(line_width(l.style, s));
     let ends = vec![(x, y), (x + px(24.0, s), y)];
-    match l.style {
-        Style::Line if l.dashed => {
-            DashedPathElement::new(ends, upx(7.0, s), upx(4.0, s), line).into_dyn()
+    match (l.style, dash_gap(l.dash, s)) {
+        (Style::Line, Some((dash, gap))) => {
+            DashedPathElement::new(ends, dash, gap, line).into_dyn()
         }
-        Style::Line => PathElement::new(ends, line).into_dyn(),
-        Style::MarkedLine | Style::Markers => marker_at((x + px(12.0, s), y), l.marker, l.color, s),
+        (Style::Line, None) => PathElement::new(ends, line).into_dyn(),
+        _ => marker_at((x + px(12.0, s), y), l.marker, l.color, s),
     }
 }
 
@@ -313,6 +381,35 @@ fn draw_tags<'a, DB: DrawingBackend + 'a>(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_title_wider_than_the_figure_is_wrapped_to_it() {
+        assert_eq!(
+            wrap("ab cd ef g", |l: &str| l.len() <= 5),
+            ["ab cd", "ef g"]
+        );
+        assert_eq!(
+            wrap("abcdefgh ij", |l: &str| l.len() <= 5),
+            ["abcdefgh", "ij"]
+        );
+        super::super::file::register_font().unwrap();
+        let long = "q against p: drained CTC, constant volume (CV), q = M p (partial: 10 of 24 \
+                    tasks finished, 1 failed; pending 3, 7, 9 and 11 more)";
+        for s in [1.0, 1.5, 3.0] {
+            let size = (super::upx(800.0, s), super::upx(600.0, s));
+            let mut buf = vec![0u8; (size.0 * size.1 * 3) as usize];
+            let root = BitMapBackend::with_buffer(&mut buf, size).into_drawing_area();
+            let lines = title_lines(&root, long, s);
+            assert!(lines.len() >= 2, "{lines:?}");
+            assert_eq!(lines.join(" "), long);
+            for l in &lines {
+                let (w, _) = root.estimate_text_size(l, &title_font(s)).unwrap();
+                assert!(w < size.0, "{l}: {w} px of {}", size.0);
+            }
+            // A short title stays one line.
+            assert_eq!(title_lines(&root, "e against p", s), ["e against p"]);
+        }
+    }
 
     #[test]
     fn legend_avoids_the_crowded_corner() {

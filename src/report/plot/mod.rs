@@ -28,17 +28,42 @@ pub(super) const CTC_COLOR: RGBColor = RGBColor(31, 90, 180);
 pub(super) const PSC_COLOR: RGBColor = RGBColor(200, 40, 30);
 pub(super) const FIT_COLOR: RGBColor = RGBColor(40, 40, 40);
 /// The colours of `write_xy`'s and `write_errorbars`' curves in order: the paper's first, then
-/// three more for charts with one curve per lever.
-const PALETTE: [RGBColor; 6] = [
+/// more for charts with one curve per lever or per run.
+const PALETTE: [RGBColor; 8] = [
     CTC_COLOR,
     PSC_COLOR,
     FIT_COLOR,
     RGBColor(20, 140, 60),
     RGBColor(170, 60, 170),
     RGBColor(230, 130, 20),
+    RGBColor(0, 150, 160),
+    RGBColor(140, 90, 40),
 ];
 /// The markers' shapes in order, so curves of one colour still differ in print.
 const MARKERS: [Marker; 3] = [Marker::Circle, Marker::Cross, Marker::Triangle];
+/// The lines' patterns in order, as the markers' shapes.
+const DASHES: [Dash; 3] = [Dash::Solid, Dash::Dashed, Dash::Dotted];
+
+/// How the k-th curve of a chart looks: its colour, line pattern and marker shape. The colours
+/// cycle fastest; each round of them moves the patterns and shapes on by one, so that no two of
+/// the first `PALETTE.len()` × 3 curves look alike (a study draws a curve per run).
+fn look(k: usize) -> (RGBColor, Dash, Marker) {
+    let (colour, round) = (k % PALETTE.len(), k / PALETTE.len());
+    let turn = colour + round;
+    (
+        PALETTE[colour],
+        DASHES[turn % DASHES.len()],
+        MARKERS[turn % MARKERS.len()],
+    )
+}
+
+/// A line's pattern.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Dash {
+    Solid,
+    Dashed,
+    Dotted,
+}
 /// Marker size (px).
 const MARKER_SIZE: i32 = 5;
 
@@ -119,7 +144,7 @@ enum Marker {
 pub(super) struct Curve {
     label: String,
     color: RGBColor,
-    dashed: bool,
+    dash: Dash,
     style: Style,
     marker: Marker,
     pub(super) points: Vec<(f64, f64)>,
@@ -137,7 +162,7 @@ impl Curve {
         Curve {
             label,
             color,
-            dashed,
+            dash: if dashed { Dash::Dashed } else { Dash::Solid },
             style: Style::Line,
             marker: Marker::Circle,
             points,
@@ -218,7 +243,7 @@ pub fn write_xy_decorated(
 }
 
 /// One figure of labelled (x, y) curves, PNG + SVG in `out_dir` (for `triax sweep` and studies):
-/// curve k in the k-th colour and marker shape; a `Style::Line` curve is dashed at odd k.
+/// curve k in the k-th colour, line pattern and marker shape (`look`).
 pub fn write_xy(
     out_dir: &Path,
     stem: &str,
@@ -231,14 +256,20 @@ pub fn write_xy(
 }
 
 impl Curve {
-    /// `c` drawn as the k-th curve of a figure: the k-th colour and marker, a line dashed at odd k.
+    /// `c` drawn as the k-th curve of a figure (`look`): a line in its pattern, marks in its
+    /// shape.
     fn nth(k: usize, c: XyCurve) -> Curve {
+        let (color, dash, marker) = look(k);
         Curve {
             label: c.label,
-            color: PALETTE[k % PALETTE.len()],
-            dashed: c.style == Style::Line && k % 2 == 1,
+            color,
+            dash: if c.style == Style::Line {
+                dash
+            } else {
+                Dash::Solid
+            },
             style: c.style,
-            marker: MARKERS[k % MARKERS.len()],
+            marker,
             points: c.points,
             tags: c.tags,
         }
@@ -263,7 +294,7 @@ pub fn write_errorbars(
     let mut curves = Vec::new();
     let n = series.len();
     for (k, (label, pts)) in series.into_iter().enumerate() {
-        let color = PALETTE[k % PALETTE.len()];
+        let (color, _, marker) = look(k);
         let mut bars = Vec::new();
         for &(x, m, sd) in &pts {
             // Each bar is its own segment: NaN separates them.
@@ -272,7 +303,7 @@ pub fn write_errorbars(
         let means = pts.iter().map(|&(x, m, _)| (x, m)).collect();
         curves.push(Curve {
             style: Style::MarkedLine,
-            marker: MARKERS[k % MARKERS.len()],
+            marker,
             ..Curve::line(label, color, false, means)
         });
         curves.push(Curve::line(String::new(), color, false, bars));
@@ -322,6 +353,25 @@ pub(super) mod tests {
         }
         let be = |b: &[u8]| u32::from_be_bytes([b[0], b[1], b[2], b[3]]);
         Some((be(&bytes[16..20]), be(&bytes[20..24])))
+    }
+
+    #[test]
+    fn more_curves_than_colours_still_look_apart() {
+        let n = PALETTE.len() * 3;
+        for k in 0..n {
+            for j in 0..k {
+                let (a, b) = (look(j), look(k));
+                let same_colour = a.0 == b.0;
+                assert!(!(same_colour && a.1 == b.1), "lines {j} and {k} look alike");
+                assert!(
+                    !(same_colour && a.2 == b.2),
+                    "markers {j} and {k} look alike"
+                );
+            }
+        }
+        // The paper's pair first: CTC solid, PSC dashed.
+        assert_eq!((look(0).0, look(0).1), (CTC_COLOR, Dash::Solid));
+        assert_eq!((look(1).0, look(1).1), (PSC_COLOR, Dash::Dashed));
     }
 
     #[test]
