@@ -123,6 +123,8 @@ pub enum UnitError {
     NotANumber,
     /// A unit of another quantity (`100mm` for a pressure): the unit and what it measures.
     WrongUnit(&'static str, Quantity),
+    /// One of the quantity's units in another case (`100 kpa`): as written, and the unit.
+    Case(String, &'static str),
 }
 
 impl fmt::Display for UnitError {
@@ -130,6 +132,9 @@ impl fmt::Display for UnitError {
         match self {
             UnitError::NotANumber => f.write_str("not a number"),
             UnitError::WrongUnit(u, q) => write!(f, "{u} is a unit of {}", &q.what()[2..]),
+            UnitError::Case(written, u) => {
+                write!(f, "{written} is written {u} (units are case-sensitive)")
+            }
         }
     }
 }
@@ -161,7 +166,10 @@ pub fn parse(q: Quantity, text: &str) -> Result<f64, UnitError> {
         return Ok(v);
     }
     let Some((unit, scale)) = suffix_in(text, q.units()) else {
-        return Err(wrong_unit(text));
+        return Err(match wrong_unit(text) {
+            UnitError::NotANumber => miscased(q, text).unwrap_or(UnitError::NotANumber),
+            e => e,
+        });
     };
     let number = text[..text.len() - unit.len()].trim();
     let v: f64 = number.parse().map_err(|_| UnitError::NotANumber)?;
@@ -180,6 +188,20 @@ fn wrong_unit(text: &str) -> UnitError {
         .filter(|(u, _)| text[..text.len() - u.len()].trim().parse::<f64>().is_ok())
         .max_by_key(|(u, _)| u.len())
         .map_or(UnitError::NotANumber, |(u, q)| UnitError::WrongUnit(u, q))
+}
+
+/// `text` as a number and one of `q`'s units in another case (`100 kpa`, `3MM`), the longest.
+fn miscased(q: Quantity, text: &str) -> Option<UnitError> {
+    q.units()
+        .iter()
+        .filter_map(|&(u, _)| {
+            let at = text.len().checked_sub(u.len())?;
+            let written = text.get(at..)?;
+            let number_before = text[..at].trim().parse::<f64>().is_ok();
+            (written.eq_ignore_ascii_case(u) && number_before).then(|| (written, u))
+        })
+        .max_by_key(|(_, u)| u.len())
+        .map(|(written, u)| UnitError::Case(written.to_string(), u))
 }
 
 /// The decimal number `number` × 10^k, rounded once: its exponent moved by k.
@@ -251,7 +273,20 @@ mod tests {
             parse(Time, "5min"),
             Err(UnitError::WrongUnit("min", Minutes))
         );
-        for text in ["", "abc", "kPa", "1..2kPa", "1 2", "1e"] {
+        // A unit of its own in another case is named as it is written.
+        assert_eq!(
+            parse(Pressure, "100 kpa").unwrap_err().to_string(),
+            "kpa is written kPa (units are case-sensitive)"
+        );
+        assert_eq!(
+            parse(Pressure, "0.1mpa"),
+            Err(UnitError::Case("mpa".into(), "MPa"))
+        );
+        assert_eq!(
+            parse(Length, "3MM"),
+            Err(UnitError::Case("MM".into(), "mm"))
+        );
+        for text in ["", "abc", "kPa", "1..2kPa", "1 2", "1e", "kpa"] {
             assert_eq!(parse(Pressure, text), Err(UnitError::NotANumber), "{text}");
         }
         assert_eq!(Pressure.accepted(), "Pa, kPa, MPa, GPa");
