@@ -69,14 +69,7 @@ pub fn load_run(dir: &Path) -> Result<Run> {
     }
     let outcome = records::read_outcome(dir)?;
     let path = records::read_path(dir, outcome.as_ref())?
-        .with_context(|| {
-            format!(
-                "cannot tell the stress path of {}: neither its {} nor its {} names one (is it a run directory?)",
-                dir.display(),
-                records::SUMMARY_FILE,
-                records::IDENTITY_FILE
-            )
-        })
+        .with_context(|| not_a_run(dir))
         .class(Class::BadInput)?;
     let config = records::read_config(dir);
     // A program's run is named as its run was (`program k0`), not by its first stage's path.
@@ -94,9 +87,81 @@ pub fn load_run(dir: &Path) -> Result<Run> {
     })
 }
 
+/// Why `dir` is no run directory: none of its records names a stress path; where its
+/// subdirectories are runs (the --out of `triax paper`, a study's runs/), they are named.
+fn not_a_run(dir: &Path) -> String {
+    let is_run = |d: &Path| {
+        let outcome = records::read_outcome(d).ok().flatten();
+        matches!(records::read_path(d, outcome.as_ref()), Ok(Some(_)))
+    };
+    let mut runs: Vec<PathBuf> = std::fs::read_dir(dir)
+        .into_iter()
+        .flatten()
+        .filter_map(|e| Some(e.ok()?.path()))
+        .filter(|d| d.is_dir() && is_run(d))
+        .collect();
+    runs.sort();
+    let (summary, identity) = (records::SUMMARY_FILE, records::IDENTITY_FILE);
+    match runs.len() {
+        0 => format!(
+            "{} is not a run directory: neither a {summary} nor an {identity} there names a \
+             stress path (give the --out of a triax shear, or a run of triax paper: OUT/ctc)",
+            dir.display()
+        ),
+        n => {
+            let named: Vec<String> = runs
+                .iter()
+                .take(4)
+                .map(|r| r.display().to_string())
+                .collect();
+            let more = if n > 4 {
+                format!(" and {} more", n - 4)
+            } else {
+                String::new()
+            };
+            format!(
+                "{} is not a run directory but holds runs: give them, e.g. triax report {}{more}",
+                dir.display(),
+                named.join(" ")
+            )
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_directory_of_runs_is_refused_naming_its_runs() {
+        let dir = crate::output::scratch_dir("report-not-a-run");
+        let bad = |d: &Path| format!("{:#}", load_run(d).unwrap_err());
+        let engine = records::Engine {
+            backend: "cpu".into(),
+            device: "cpu".into(),
+        };
+        for (name, path) in [
+            ("psc", records::StressPath::Psc),
+            ("ctc", records::StressPath::Ctc),
+        ] {
+            let run = dir.join(name);
+            std::fs::create_dir_all(&run).unwrap();
+            let cfg = crate::config::Config::default();
+            let id = records::Identity::shear(&cfg, path, None, engine.clone());
+            records::write_identity(&run.join(records::IDENTITY_FILE), &id).unwrap();
+        }
+        let e = bad(&dir);
+        let (ctc, psc) = (dir.join("ctc"), dir.join("psc"));
+        assert!(
+            e.contains(&format!(
+                "holds runs: give them, e.g. triax report {} {}",
+                ctc.display(),
+                psc.display()
+            )),
+            "{e}"
+        );
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
 
     #[test]
     fn fabric_ratios_per_row() {
@@ -138,7 +203,7 @@ mod tests {
         };
         assert_eq!(class_of(&err), Class::BadInput, "{err:#}");
         assert!(
-            format!("{err:#}").contains("is it a run directory?"),
+            format!("{err:#}").contains("is not a run directory: neither a summary.json"),
             "{err:#}"
         );
         std::fs::remove_dir_all(&dir).ok();
