@@ -198,7 +198,7 @@ fn miscased(q: Quantity, text: &str) -> Option<UnitError> {
             let at = text.len().checked_sub(u.len())?;
             let written = text.get(at..)?;
             let number_before = text[..at].trim().parse::<f64>().is_ok();
-            (written.eq_ignore_ascii_case(u) && number_before).then(|| (written, u))
+            (written.eq_ignore_ascii_case(u) && number_before).then_some((written, u))
         })
         .max_by_key(|(_, u)| u.len())
         .map(|(written, u)| UnitError::Case(written.to_string(), u))
