@@ -94,8 +94,10 @@ fn not_a_run(dir: &Path) -> String {
         let outcome = records::read_outcome(d).ok().flatten();
         matches!(records::read_path(d, outcome.as_ref()), Ok(Some(_)))
     };
-    let mut runs: Vec<PathBuf> = std::fs::read_dir(dir)
-        .into_iter()
+    // A study's runs are a level down, in runs/.
+    let mut runs: Vec<PathBuf> = [dir.to_path_buf(), dir.join("runs")]
+        .iter()
+        .filter_map(|d| std::fs::read_dir(d).ok())
         .flatten()
         .filter_map(|e| Some(e.ok()?.path()))
         .filter(|d| d.is_dir() && is_run(d))
@@ -140,9 +142,11 @@ mod tests {
             backend: "cpu".into(),
             device: "cpu".into(),
         };
+        // A paper's --out (its ctc/ and psc/), and a study's (its runs/tNNNN/).
         for (name, path) in [
             ("psc", records::StressPath::Psc),
             ("ctc", records::StressPath::Ctc),
+            ("study/runs/t0000", records::StressPath::Cv),
         ] {
             let run = dir.join(name);
             std::fs::create_dir_all(&run).unwrap();
@@ -158,6 +162,13 @@ mod tests {
                 ctc.display(),
                 psc.display()
             )),
+            "{e}"
+        );
+        let study = dir.join("study");
+        let e = bad(&study);
+        let task = study.join("runs/t0000");
+        assert!(
+            e.contains(&format!("triax report {}", task.display())),
             "{e}"
         );
         std::fs::remove_dir_all(&dir).unwrap();
