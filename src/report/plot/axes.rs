@@ -142,7 +142,7 @@ impl Ranged for AxisCoord {
             AxisCoord::Linear(c) => c.key_points(hint),
             // Light grid lines at 2…9 × each decade, the log paper a reader knows.
             AxisCoord::Log10(c) if hint.weight().allow_light_points() => log_grid(c.range()),
-            AxisCoord::Log10(c) => c.key_points(hint),
+            AxisCoord::Log10(c) => log_labels(c.key_points(hint)),
         }
     }
 
@@ -152,6 +152,28 @@ impl Ranged for AxisCoord {
             AxisCoord::Log10(c) => c.range(),
         }
     }
+}
+
+/// The labelled ticks of a log axis: plotters' own, but where it labels every 1…9 × a decade
+/// (an axis of about one decade), 1, 2 and 5 × only: 900 and 1000 ran into each other.
+fn log_labels(points: Vec<f64>) -> Vec<f64> {
+    let mantissa = |v: f64| {
+        let m = v / 10f64.powf(v.log10().floor());
+        if m >= 9.999 {
+            m / 10.0
+        } else {
+            m
+        }
+    };
+    let near = |m: f64, k: f64| (m - k).abs() < 1e-6;
+    let whole = |v: &f64| near(mantissa(*v), mantissa(*v).round());
+    if points.len() <= 6 || !points.iter().all(whole) {
+        return points;
+    }
+    points
+        .into_iter()
+        .filter(|&v| [1.0, 2.0, 5.0].iter().any(|&k| near(mantissa(v), k)))
+        .collect()
 }
 
 /// 1…9 × every decade within `range`; the decades alone past 8 of them, where the lines would
@@ -261,6 +283,18 @@ mod tests {
         assert_eq!(clean_zero("-0.05".into()), "-0.05");
         assert_eq!(clean_zero("-10".into()), "-10");
         assert_eq!(clean_zero("0.0".into()), "0.0");
+    }
+
+    #[test]
+    fn a_log_axis_of_one_decade_labels_1_2_and_5_times_it() {
+        let decade: Vec<f64> = (1..=10).map(|k| 100.0 * k as f64).collect();
+        assert_eq!(log_labels(decade), [100.0, 200.0, 500.0, 1000.0]);
+        // Decades, a few ticks, and ticks between whole multiples stay as plotters puts them.
+        let decades: Vec<f64> = (0..9).map(|k| 10f64.powi(k)).collect();
+        assert_eq!(log_labels(decades.clone()), decades);
+        assert_eq!(log_labels(vec![100.0, 200.0, 300.0]), [100.0, 200.0, 300.0]);
+        let fine: Vec<f64> = (0..8).map(|k| 150.0 + 5.0 * k as f64).collect();
+        assert_eq!(log_labels(fine.clone()), fine);
     }
 
     #[test]
