@@ -37,7 +37,8 @@ pub fn elementwise_ratio(a: &[f64], b: &[f64]) -> Vec<f64> {
 #[derive(Clone, Debug)]
 pub struct Run {
     pub path: records::StressPath,
-    /// Its curves' name in the figures: the path's label unless told (`triax report --label`).
+    /// Its curves' name in the figures: the path's label, a program's name
+    /// (`program::run_name`), unless told (`triax report --label`).
     pub label: String,
     pub dir: PathBuf,
     pub series: Series,
@@ -68,28 +69,110 @@ pub fn load_run(dir: &Path) -> Result<Run> {
     }
     let outcome = records::read_outcome(dir)?;
     let path = records::read_path(dir, outcome.as_ref())?
-        .with_context(|| {
-            format!(
-                "cannot tell the stress path of {}: neither its {} nor its {} names one (is it a run directory?)",
-                dir.display(),
-                records::SUMMARY_FILE,
-                records::IDENTITY_FILE
-            )
-        })
+        .with_context(|| not_a_run(dir))
         .class(Class::BadInput)?;
+    let config = records::read_config(dir);
+    // A program's run is named as its run was (`program k0`), not by its first stage's path.
+    let label = match config.as_ref().filter(|c| c.program.is_some()) {
+        Some(c) => crate::protocol::program::run_name(c, path),
+        None => path.label().to_string(),
+    };
     Ok(Run {
         path,
-        label: path.label().to_string(),
+        label,
         dir: dir.to_path_buf(),
         series: records::read_series(dir)?,
         summary: outcome.as_ref().and_then(Outcome::summary).cloned(),
-        config: records::read_config(dir),
+        config,
     })
+}
+
+/// Why `dir` is no run directory: none of its records names a stress path; where its
+/// subdirectories are runs (the --out of `triax paper`, a study's runs/), they are named.
+fn not_a_run(dir: &Path) -> String {
+    let is_run = |d: &Path| {
+        let outcome = records::read_outcome(d).ok().flatten();
+        matches!(records::read_path(d, outcome.as_ref()), Ok(Some(_)))
+    };
+    // A study's runs are a level down, in runs/.
+    let mut runs: Vec<PathBuf> = [dir.to_path_buf(), dir.join("runs")]
+        .iter()
+        .filter_map(|d| std::fs::read_dir(d).ok())
+        .flatten()
+        .filter_map(|e| Some(e.ok()?.path()))
+        .filter(|d| d.is_dir() && is_run(d))
+        .collect();
+    runs.sort();
+    let (summary, identity) = (records::SUMMARY_FILE, records::IDENTITY_FILE);
+    match runs.len() {
+        0 => format!(
+            "{} is not a run directory: neither a {summary} nor an {identity} there names a \
+             stress path (give the --out of a triax shear, or a run of triax paper: OUT/ctc)",
+            dir.display()
+        ),
+        n => {
+            let named: Vec<String> = runs
+                .iter()
+                .take(4)
+                .map(|r| r.display().to_string())
+                .collect();
+            let more = if n > 4 {
+                format!(" and {} more", n - 4)
+            } else {
+                String::new()
+            };
+            format!(
+                "{} is not a run directory but holds runs: give them, e.g. triax report {}{more}",
+                dir.display(),
+                named.join(" ")
+            )
+        }
+    }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_directory_of_runs_is_refused_naming_its_runs() {
+        let dir = crate::output::scratch_dir("report-not-a-run");
+        let bad = |d: &Path| format!("{:#}", load_run(d).unwrap_err());
+        let engine = records::Engine {
+            backend: "cpu".into(),
+            device: "cpu".into(),
+        };
+        // A paper's --out (its ctc/ and psc/), and a study's (its runs/tNNNN/).
+        for (name, path) in [
+            ("psc", records::StressPath::Psc),
+            ("ctc", records::StressPath::Ctc),
+            ("study/runs/t0000", records::StressPath::Cv),
+        ] {
+            let run = dir.join(name);
+            std::fs::create_dir_all(&run).unwrap();
+            let cfg = crate::config::Config::default();
+            let id = records::Identity::shear(&cfg, path, None, engine.clone());
+            records::write_identity(&run.join(records::IDENTITY_FILE), &id).unwrap();
+        }
+        let e = bad(&dir);
+        let (ctc, psc) = (dir.join("ctc"), dir.join("psc"));
+        assert!(
+            e.contains(&format!(
+                "holds runs: give them, e.g. triax report {} {}",
+                ctc.display(),
+                psc.display()
+            )),
+            "{e}"
+        );
+        let study = dir.join("study");
+        let e = bad(&study);
+        let task = study.join("runs/t0000");
+        assert!(
+            e.contains(&format!("triax report {}", task.display())),
+            "{e}"
+        );
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
 
     #[test]
     fn fabric_ratios_per_row() {
@@ -131,7 +214,7 @@ mod tests {
         };
         assert_eq!(class_of(&err), Class::BadInput, "{err:#}");
         assert!(
-            format!("{err:#}").contains("is it a run directory?"),
+            format!("{err:#}").contains("is not a run directory: neither a summary.json"),
             "{err:#}"
         );
         std::fs::remove_dir_all(&dir).ok();

@@ -48,6 +48,7 @@ pub fn shear_config(
     sets: &[String],
     sample: &sample::SampleFile,
 ) -> Result<Config> {
+    let sets = &shear_sets(sets, sample);
     let base = match source {
         ShearConfig::File(path) => Config::load(path, sets)?,
         ShearConfig::Sample => sample.config.with_sets(sets)?,
@@ -56,6 +57,33 @@ pub fn shear_config(
     super::log_warnings("", &cfg);
     super::log_pressure_warning("", &cfg, sample.config.prepare.pressure);
     Ok(cfg)
+}
+
+/// `sets` less those of `[sample]` and `[prepare]` keys, which a shear takes from its saved
+/// sample (they made it: `effective_config`): each that would change them is said in a note with
+/// the sample's value, so that none is refused on a value the run never uses (too few particles)
+/// or dropped unsaid. An unknown key stays, to be refused as one.
+fn shear_sets(sets: &[String], sample: &sample::SampleFile) -> Vec<String> {
+    let mut own = sample.config.clone();
+    own.sample.particles = sample.state.len();
+    let keys = records::identity::config_keys(&own);
+    let mut kept = Vec::new();
+    for set in sets {
+        let key = set.split_once('=').map_or(set.as_str(), |(k, _)| k).trim();
+        let sample_decides = key.starts_with("sample.") || key.starts_with("prepare.");
+        if !(sample_decides && crate::config::keys::find(key).is_some()) {
+            kept.push(set.clone());
+            continue;
+        }
+        if own.with_sets(std::slice::from_ref(set)).ok().as_ref() != Some(&own) {
+            let has = keys.get(key).map_or("its default", String::as_str);
+            log(&format!(
+                "note: --set {set} left out: {key} is the sample's: {has} (a shear takes the \
+                 [sample] and [prepare] that made its sample; prepare another to change them)"
+            ));
+        }
+    }
+    kept
 }
 
 /// The stress path of a shear of `cfg` (the CLI's and the Python package's): the one given, or
@@ -274,12 +302,11 @@ enum Settled {
 
 /// Settle what the run directory of `t` holds as `d` decided: keep it, continue it, or clear it.
 fn settle(t: &RunTarget, d: Decision, new: Identity, earlier: Earlier) -> Result<Settled> {
-    let (path, out) = (t.path, t.out.as_path());
+    let (name, out) = (protocol::program::run_name(t.cfg, t.path), t.out.as_path());
     Ok(match d {
         Decision::Keep => {
             log(&format!(
-                "{}: finished already, keeping {}",
-                path.name(),
+                "{name}: finished already, keeping {}",
                 out.display()
             ));
             let Ok(Some(records::Outcome::Ok(s))) = records::read_outcome(out) else {
@@ -293,7 +320,6 @@ fn settle(t: &RunTarget, d: Decision, new: Identity, earlier: Earlier) -> Result
         },
         Decision::Fresh { replace } => {
             if replace {
-                let name = path.name();
                 log(&match earlier.overwrite {
                     true => format!("{name}: replacing the run in {}", out.display()),
                     // Minutes to hours of work redone to the same bytes, said.
@@ -310,8 +336,7 @@ fn settle(t: &RunTarget, d: Decision, new: Identity, earlier: Earlier) -> Result
                 records::clear_run(out)?;
             } else if earlier.resume == Resume::Required {
                 log(&format!(
-                    "{}: --resume: neither a finished run nor a checkpoint in {}; starting afresh",
-                    path.name(),
+                    "{name}: --resume: neither a finished run nor a checkpoint in {}; starting afresh",
                     out.display()
                 ));
             }
@@ -458,10 +483,11 @@ fn run_group(
             if crate::lock::check_held().is_err() {
                 return Err(e);
             }
-            for (_, o) in &group {
+            for (k, o) in &group {
                 let outcome = records::Outcome::of_error(&e, o.path, o.series.rows);
                 if let Err(w) = records::write_outcome(&o.out, &outcome) {
-                    log(&format!("{}: no summary written: {w:#}", o.path.name()));
+                    let name = protocol::program::run_name(targets[*k].cfg, o.path);
+                    log(&format!("{name}: no summary written: {w:#}"));
                 }
             }
             return Err(e);
@@ -546,21 +572,6 @@ fn shear_group(
     drive(spec, runs)
 }
 
-/// What the finished line calls the run: a program by its name (a built-in's, `program k0`),
-/// else its path's (`custom` for a program would hide what ran).
-fn run_name(s: &Summary, cfg: &Config) -> String {
-    match cfg.program.as_ref() {
-        Some(p) => match p.builtin {
-            Some(b) => format!("program {b}"),
-            None => match s.stages.len() {
-                1 => "program (1 stage)".to_string(),
-                n => format!("program ({n} stages)"),
-            },
-        },
-        None => s.path.name().to_string(),
-    }
-}
-
 /// K0 = (σ2 + σ3)/2σ1 where the run ended it, for a run with a stage at zero lateral strain
 /// (`StageSummary::k0`: the last such stage's).
 fn k0_text(s: &Summary) -> Option<String> {
@@ -588,7 +599,7 @@ fn finished_line(s: &Summary, cfg: &Config) -> String {
     }
     format!(
         "{}: {}peak σI/σIII = {:.3} (φ {:.1}°) at ε1 = {:.2} %, b(peak) = {:.3}, end σI/σIII = {:.3}, b(end) = {:.3}, {}{held}, {:.1} s ({:.2e} particle-steps/s)",
-        run_name(s, cfg),
+        protocol::program::run_name(cfg, s.path),
         k0_text(s).unwrap_or_default(),
         pk.ratio,
         pk.phi_deg,
