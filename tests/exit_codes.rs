@@ -56,10 +56,6 @@ fn bad_input_is_exit_2() {
     };
     shear(&["--set", "material.kn=-1"], "material.kn");
     shear(&["--set", "run.dt=1e-5"], "stable limit");
-    shear(
-        &["--set", "prepare.friction=0.6"],
-        "prepare.friction = 0.6 is above",
-    );
     shear(&["--set", "no.such_key=1"], "unknown config key 'no'");
     shear(&["--backend", "tpu"], "tpu");
     // The same checks from a config file, and before a preparation or a paper run writes anything.
@@ -78,6 +74,12 @@ fn bad_input_is_exit_2() {
     prepare(
         &["--config", PAPER, "--set", "prepare.overshot=2"],
         "prepare.overshot",
+    );
+    // A preparation with more friction than the shear's (a shear leaves `prepare.*` sets out:
+    // its sample's own apply, tests/cli.rs).
+    prepare(
+        &["--config", PAPER, "--set", "prepare.friction=0.6"],
+        "prepare.friction = 0.6 is above",
     );
     // A cell aspect is three ratios, each in its range.
     prepare(
