@@ -19,7 +19,21 @@ impl EngineRequest {
         let backend = match self.backend {
             BackendChoice::Cpu => Backend::Cpu,
             BackendChoice::Gpu => Backend::Gpu,
-            BackendChoice::Auto if adapter.is_some() || gpu::real_gpu_available() => {
+            BackendChoice::Auto if adapter.is_some() => {
+                let from = match self.adapter {
+                    Some(_) => "--adapter",
+                    None => "TRIAX_ADAPTER",
+                };
+                // A shell that exports TRIAX_ADAPTER=llvmpipe for the tests would otherwise put a
+                // user's runs on a software adapter, far slower than the CPU engine, unsaid.
+                say(&format!(
+                    "backend auto: using the GPU engine on the adapter {from} names ({}); \
+                     --backend cpu runs the CPU engine",
+                    adapter.as_deref().unwrap_or_default()
+                ));
+                Backend::Gpu
+            }
+            BackendChoice::Auto if gpu::real_gpu_available() => {
                 say("backend auto: using the GPU engine");
                 Backend::Gpu
             }
@@ -125,6 +139,12 @@ mod tests {
         // An adapter named decides `auto` without a probe.
         let (backend, said) = resolved(BackendChoice::Auto, Some("llvmpipe"));
         assert_eq!(backend, Backend::Gpu);
-        assert_eq!(said, ["backend auto: using the GPU engine"]);
+        assert_eq!(
+            said,
+            [
+                "backend auto: using the GPU engine on the adapter --adapter names (llvmpipe); \
+              --backend cpu runs the CPU engine"
+            ]
+        );
     }
 }
