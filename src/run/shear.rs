@@ -48,7 +48,7 @@ pub fn shear_config(
     sets: &[String],
     sample: &sample::SampleFile,
 ) -> Result<Config> {
-    let sets = &shear_sets(sets, sample);
+    let sets = &shear_sets(sets, sample)?;
     let base = match source {
         ShearConfig::File(path) => Config::load(path, sets)?,
         ShearConfig::Sample => sample.config.with_sets(sets)?,
@@ -63,9 +63,9 @@ pub fn shear_config(
 /// sample (they made it: `effective_config`): each that would change them is said in a note with
 /// the sample's value, so that none is refused on a value the run never uses (too few particles)
 /// or dropped unsaid. An unknown key stays, to be refused as one.
-fn shear_sets(sets: &[String], sample: &sample::SampleFile) -> Vec<String> {
-    let mut own = sample.config.clone();
-    own.sample.particles = sample.state.len();
+fn shear_sets(sets: &[String], sample: &sample::SampleFile) -> Result<Vec<String>> {
+    // The sample's own sections as a shear takes them (its sphere count its state's).
+    let own = effective_config(&sample.config, sample)?;
     let keys = records::identity::config_keys(&own);
     let mut kept = Vec::new();
     for set in sets {
@@ -83,7 +83,7 @@ fn shear_sets(sets: &[String], sample: &sample::SampleFile) -> Vec<String> {
             ));
         }
     }
-    kept
+    Ok(kept)
 }
 
 /// The stress path of a shear of `cfg` (the CLI's and the Python package's): the one given, or
