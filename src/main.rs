@@ -24,35 +24,28 @@ struct Cli {
 #[derive(Subcommand)]
 enum Command {
     /// The paper: prepare the sample, then CTC and PSC from that same sample, with all outputs.
-    #[command(after_help = paper::EXAMPLES)]
     Paper(paper::PaperArgs),
     /// Build and isotropically compress a sample, and save it (checkpoints to OUT.checkpoint).
-    #[command(after_help = prepare::EXAMPLES)]
     Prepare(prepare::PrepareArgs),
     /// Shear a saved sample along a stress path.
-    #[command(after_help = shear::EXAMPLES)]
     Shear(shear::ShearArgs),
     /// Throughput of the shear phase on a dense frictional packing.
-    #[command(after_help = bench::EXAMPLES)]
     Bench(bench::BenchArgs),
     /// Speed against accuracy: CTC of a saved sample at several time steps on each engine, against
     /// the CPU at the finest, and the precision of stored positions under the affine increment.
-    #[command(after_help = sweep::EXAMPLES)]
     Sweep(sweep::SweepArgs),
     /// report.md and figures from run directories: figures 2–12 and the paper's checks for one
     /// CTC and one PSC run; the states along each path and four figures for any other set.
-    #[command(after_help = report::EXAMPLES)]
     Report(report::ReportArgs),
     /// List the GPU adapters wgpu sees.
     #[command(after_help = "Example:\n  triax devices")]
     Devices,
     /// The config keys: every key with its default, unit, range and meaning; one key (or a
     /// section) explained; or a commented default config file.
-    #[command(after_help = config::EXAMPLES)]
     Config(config::ConfigArgs),
     /// A study: the element tests of a study file (configs/studies/), run here or on Slurm.
     /// Re-running it skips finished tasks and resumes unfinished ones.
-    #[command(args_conflicts_with_subcommands = true, after_help = study::EXAMPLES)]
+    #[command(args_conflicts_with_subcommands = true)]
     Study(study::StudyArgs),
 }
 

@@ -9,11 +9,12 @@ use triax::engine::EngineSpec;
 use triax::run::log;
 use triax::{bench, output, protocol, sample};
 
-pub const EXAMPLES: &str = "Examples:
+const EXAMPLES: &str = "Examples:
   triax bench --backend cpu --particles 8000 --steps 2000
   triax bench --backend gpu --sample out/paper/sample.bin --json out/bench.json";
 
 #[derive(Args)]
+#[command(after_help = EXAMPLES)]
 pub struct BenchArgs {
     /// Spheres; a multiple k³ of the base sample is used (tiling), the nearest at or above N.
     #[arg(long, default_value_t = 8000)]

@@ -3,7 +3,7 @@
 use anyhow::Result;
 use clap::Args;
 
-pub const EXAMPLES: &str = "Examples:
+const EXAMPLES: &str = "Examples:
   triax config                                every key: default, unit, range, meaning
   triax config shear.confining_pressure       one key explained
   triax config shear                          the keys of a section
@@ -13,6 +13,7 @@ Values may carry a unit wherever a number is due: --set shear.confining_pressure
 --set shear.max_axial_strain=10%, --set run.dt=1us, --set sample.d_min=3mm.";
 
 #[derive(Args)]
+#[command(after_help = EXAMPLES)]
 pub struct ConfigArgs {
     /// A key (shear.confining_pressure) or a section (shear) to explain.
     key: Option<String>,

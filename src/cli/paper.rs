@@ -8,7 +8,7 @@ use std::time::Instant;
 use triax::records;
 use triax::run::Resume;
 
-pub const EXAMPLES: &str = "Examples:
+const EXAMPLES: &str = "Examples:
   triax paper --out out/paper                 the paper: 8000 spheres, CTC and PSC to 10 %
   triax paper --out out/quick --set sample.particles=1000 --set shear.max_axial_strain=2%
   triax paper --sample out/paper/sample.bin --out out/p200 --set shear.confining_pressure=200kPa
@@ -16,6 +16,7 @@ pub const EXAMPLES: &str = "Examples:
 Config keys, units and ranges: triax config";
 
 #[derive(Args)]
+#[command(after_help = EXAMPLES)]
 pub struct PaperArgs {
     /// Config file (default: the built-in paper config, equal to configs/paper.toml).
     #[arg(long)]

@@ -6,12 +6,13 @@ use clap::Args;
 use std::path::{Path, PathBuf};
 use triax::run::prepare_to;
 
-pub const EXAMPLES: &str = "Examples:
+const EXAMPLES: &str = "Examples:
   triax prepare --out out/s1000 --set sample.particles=1000      writes out/s1000/sample.bin
   triax prepare --config my.toml --out out/mine.bin
   triax prepare --out out/s1000 --set sample.particles=1000 --resume";
 
 #[derive(Args)]
+#[command(after_help = EXAMPLES)]
 pub struct PrepareArgs {
     /// Config file (default: the built-in paper config).
     #[arg(long)]

@@ -6,11 +6,12 @@ use std::path::PathBuf;
 use triax::error::{Class, ResultExt};
 use triax::records;
 
-pub const EXAMPLES: &str = "Examples:
+const EXAMPLES: &str = "Examples:
   triax report out/paper/ctc out/paper/psc
   triax report out/runs/a out/runs/b --out out/compare";
 
 #[derive(Args)]
+#[command(after_help = EXAMPLES)]
 pub struct ReportArgs {
     /// Run directories (one CTC and one PSC for the paper's report; any runs otherwise).
     #[arg(required = true)]

@@ -8,7 +8,7 @@ use triax::records;
 use triax::run::{shear_config, shear_path, shear_runs_to, RunTarget, ShearConfig};
 use triax::sample;
 
-pub const EXAMPLES: &str = "Examples:
+const EXAMPLES: &str = "Examples:
   triax shear --sample tests/data/sample1000.bin --path ctc --out out/ctc
   triax shear --sample out/paper/sample.bin --path psc --out out/psc --set shear.max_axial_strain=5%
   triax shear --sample tests/data/sample1000.bin --path tt --set shear.b=0.5 --out out/tt
@@ -16,6 +16,7 @@ pub const EXAMPLES: &str = "Examples:
   triax shear --config configs/programs/k0.toml --sample tests/data/sample1000.bin --out out/k0";
 
 #[derive(Args)]
+#[command(after_help = EXAMPLES)]
 pub struct ShearArgs {
     /// Config file for the material, run and shear (default: the config embedded in the
     /// sample); the [sample] and [prepare] sections are always the sample's own.

@@ -7,13 +7,14 @@ use std::path::PathBuf;
 use triax::error::{Class, ResultExt};
 use triax::study::{self, StudyRunner};
 
-pub const EXAMPLES: &str = "Examples:
+const EXAMPLES: &str = "Examples:
   triax study configs/studies/envelope.toml --out out/envelope --dry-run
   triax study configs/studies/envelope.toml --out out/envelope --jobs 2
   triax study configs/studies/envelope.toml --out out/envelope --runner slurm
   triax study collect out/envelope";
 
 #[derive(Args)]
+#[command(after_help = EXAMPLES)]
 pub struct StudyArgs {
     #[command(subcommand)]
     pub action: Option<StudyAction>,

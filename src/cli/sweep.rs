@@ -8,11 +8,12 @@ use triax::engine::BackendChoice;
 use triax::run::log;
 use triax::study::{self, sweep};
 
-pub const EXAMPLES: &str = "Examples:
+const EXAMPLES: &str = "Examples:
   triax sweep --out out/sweep
   triax sweep --sample out/paper/sample.bin --dts 0.5,1,2 --backends cpu,gpu --out out/sweep";
 
 #[derive(Args)]
+#[command(after_help = EXAMPLES)]
 pub struct SweepArgs {
     /// Sample to shear (default: the committed 1000-sphere sample).
     #[arg(long, default_value = "tests/data/sample1000.bin")]
