@@ -71,25 +71,19 @@ fn bad_input_is_exit_2() {
         &["--config", cfg.to_str().unwrap(), "--backend", "cpu"],
         "material.kn",
     );
-    prepare(
-        &["--config", PAPER, "--set", "prepare.overshot=2"],
-        "prepare.overshot",
-    );
     // A preparation with more friction than the shear's (a shear leaves `prepare.*` sets out:
-    // its sample's own apply, tests/cli.rs).
-    prepare(
-        &["--config", PAPER, "--set", "prepare.friction=0.6"],
-        "prepare.friction = 0.6 is above",
-    );
-    // A cell aspect is three ratios, each in its range.
-    prepare(
-        &["--config", PAPER, "--set", "sample.aspect=[2, 1]"],
-        "sample.aspect = [2.0, 1.0] must be three length ratios",
-    );
-    prepare(
-        &["--config", PAPER, "--set", "sample.aspect=[2, 1, 20]"],
-        "[0.1, 10]",
-    );
+    // its sample's own apply, tests/cli.rs); a cell aspect is three ratios, each in its range.
+    for (set, says) in [
+        ("prepare.overshot=2", "prepare.overshot"),
+        ("prepare.friction=0.6", "prepare.friction = 0.6 is above"),
+        (
+            "sample.aspect=[2, 1]",
+            "sample.aspect = [2.0, 1.0] must be three length ratios",
+        ),
+        ("sample.aspect=[2, 1, 20]", "[0.1, 10]"),
+    ] {
+        prepare(&["--config", PAPER, "--set", set], says);
+    }
     let paper = d.join("paper");
     run([
         "paper",
