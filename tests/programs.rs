@@ -88,14 +88,13 @@ fn a_ctc_advanced_in_ten_pieces_is_the_one_shot_ctc_byte_for_byte() {
     assert_eq!(pieces.summary.peak_ratio, one.summary.peak_ratio);
 }
 
-/// The run of `program` (TOML with `[program]` or `[[program.stage]]`, and `sets`) on `state`.
-fn program_run(
-    state: &triax::engine::State,
-    program: &str,
-    sets: &[&str],
-) -> protocol::ShearResult {
+/// The run of the committed program `configs/programs/NAME.toml` (as the docs run it), with
+/// `sets`, on `state`.
+fn program_run(state: &triax::engine::State, name: &str, sets: &[&str]) -> protocol::ShearResult {
+    let file = Path::new(common::cli::ROOT).join(format!("configs/programs/{name}.toml"));
+    let program = std::fs::read_to_string(&file).unwrap();
     let sets: Vec<String> = sets.iter().map(|s| s.to_string()).collect();
-    let cfg = Config::from_toml(program, &sets).unwrap();
+    let cfg = Config::from_toml(&program, &sets).unwrap();
     let start = ShearStart::Fresh(state);
     common::shear_one(
         &cfg,
@@ -124,11 +123,7 @@ fn golden_ctc(name: &str) -> f64 {
 
 #[test]
 fn k0_compression_holds_both_lateral_strains_exactly_zero_and_gives_its_k0() {
-    let r = program_run(
-        &sample1000().state,
-        "[shear]\noutput_interval = 0.0002\n[program]\nbuiltin = \"k0\"\nstrain = 0.02\n",
-        &[],
-    );
+    let r = program_run(&sample1000().state, "k0", &[]);
     assert!(r.rows.iter().all(|r| r.eps2 == 0.0 && r.eps3 == 0.0));
     let st = &r.summary.stages[0];
     assert_eq!(st.stopped, "until met");
@@ -147,16 +142,7 @@ fn k0_compression_holds_both_lateral_strains_exactly_zero_and_gives_its_k0() {
 
 #[test]
 fn unloading_stops_within_one_output_interval_of_q_zero_and_reloading_rejoins_the_ctc() {
-    let sample = sample1000();
-    let sets = [
-        "shear.max_axial_strain=0.01",
-        "shear.output_interval=0.00005",
-    ];
-    let r = program_run(
-        &sample.state,
-        "[program]\nbuiltin = \"unload-reload\"\nq_ratio = 0.8\n",
-        &sets,
-    );
+    let r = program_run(&sample1000().state, "unload-reload", &[]);
     let st = &r.summary.stages;
     assert_eq!(st.len(), 3);
     assert!(st.iter().all(|s| s.stopped == "until met"), "{st:?}");
@@ -217,15 +203,7 @@ fn p_at_stage_ends(r: &protocol::ShearResult) -> Vec<f64> {
 #[test]
 fn cyclic_loading_of_a_loose_sample_loses_p_at_constant_volume_and_compacts_drained() {
     let state = loose();
-    let sets = [
-        "shear.output_interval=0.00002",
-        "shear.max_axial_strain=0.02",
-    ];
-    let cv = program_run(
-        &state,
-        "[program]\nbuiltin = \"cyclic\"\ndrained = false\namplitude = 0.3\ncycles = 4\n",
-        &sets,
-    );
+    let cv = program_run(&state, "cyclic", &["program.cycles=4"]);
     let p = p_at_stage_ends(&cv);
     // Stage 1 loads to +0.3 p0, then each cycle unloads to −0.3 p0 and reloads: the ends of the
     // compression stages (1, 3, 5, …) one per cycle.
@@ -240,8 +218,8 @@ fn cyclic_loading_of_a_loose_sample_loses_p_at_constant_volume_and_compacts_drai
     assert!(cv.rows.iter().all(|r| r.epsv.abs() < 1e-8));
     let drained = program_run(
         &state,
-        "[program]\nbuiltin = \"cyclic\"\ndrained = true\namplitude = 0.3\ncycles = 4\n",
-        &sets,
+        "cyclic",
+        &["program.cycles=4", "program.drained=true"],
     );
     let ev: Vec<f64> = drained
         .summary
@@ -256,14 +234,9 @@ fn cyclic_loading_of_a_loose_sample_loses_p_at_constant_volume_and_compacts_drai
 
 #[test]
 fn an_isotropic_loop_turns_at_its_mean_stresses_with_the_three_strains_alike() {
-    let r = program_run(
-        &sample1000().state,
-        "[program]\nbuiltin = \"isotropic-loop\"\np_max = 150e3\np_min = 80e3\n",
-        &[
-            "shear.output_interval=0.00002",
-            "shear.strain_per_step=1e-7",
-        ],
-    );
+    // Between 150 and 80 kPa, each side of the sample's 100 kPa.
+    let sets = ["program.p_max=150e3", "program.p_min=80e3"];
+    let r = program_run(&sample1000().state, "isotropic-loop", &sets);
     let st = &r.summary.stages;
     assert_eq!(st.len(), 2);
     assert!(st[0].end.p >= 150e3 && st[1].end.p <= 80e3, "{st:?}");
@@ -279,11 +252,7 @@ fn an_isotropic_loop_turns_at_its_mean_stresses_with_the_three_strains_alike() {
 
 #[test]
 fn eight_strain_probes_from_one_state_give_the_response_envelope() {
-    let r = program_run(
-        &sample1000().state,
-        "[program]\nbuiltin = \"probes\"\nq_ratio = 0.5\ndirections = 8\nprobe_strain = 1e-4\n",
-        &["shear.output_interval=0.00001"],
-    );
+    let r = program_run(&sample1000().state, "probes", &[]);
     assert!(r.summary.stages[0].end.q / r.summary.stages[0].end.p >= 0.5);
     let p = &r.summary.probes;
     assert_eq!(p.len(), 8);
