@@ -106,53 +106,43 @@ pub fn write_figures(runs: &[Run], decor: &Decor, out_dir: &Path) -> Result<Vec<
         .iter()
         .map(|r| (r.label.clone(), invariants(r)))
         .collect();
-    let curves = |f: fn(&Invariants) -> (f64, f64)| -> Vec<XyCurve> {
+    let curves = |f: &dyn Fn(&Invariants) -> (f64, f64)| -> Vec<XyCurve> {
         all.iter()
             .map(|(label, v)| XyCurve::new(label.clone(), Style::Line, v.iter().map(f).collect()))
             .collect()
     };
     let eq = Axis::linear("deviatoric strain εq (%)");
-    let figures: [(&str, &str, Axis, Vec<XyCurve>); 4] = [
+    let against_eq: [(&str, &str, &str, fn(&Invariants) -> f64); 3] = [
         (
             "paths_ratio",
             "Principal stress ratio against deviatoric strain",
-            Axis::linear("σI/σIII (–)"),
-            curves(|v| (100.0 * v.eps_q, v.ratio)),
+            "σI/σIII (–)",
+            |v| v.ratio,
         ),
         (
             "paths_volume",
             "Volumetric strain against deviatoric strain (compression positive)",
-            Axis::linear("εv (%)"),
-            curves(|v| (100.0 * v.eps_q, 100.0 * v.epsv)),
+            "εv (%)",
+            |v| 100.0 * v.epsv,
         ),
         (
             "paths_b",
             "Intermediate stress ratio b of the principal stresses",
-            Axis::linear("b (–)"),
-            curves(|v| (100.0 * v.eps_q, v.b)),
-        ),
-        (
-            "paths_pq",
-            "Stress paths in the q–p plane",
-            Axis::linear("deviator stress q (kPa)"),
-            curves(|v| (v.p / 1e3, v.q / 1e3)),
+            "b (–)",
+            |v| v.b,
         ),
     ];
     let mut names = Vec::new();
-    for (stem, title, y, c) in figures {
-        let x = if stem == "paths_pq" {
-            Axis::linear("mean stress p (kPa)")
-        } else {
-            eq.clone()
-        };
-        names.push(write_xy_decorated(
-            out_dir,
-            (stem, title),
-            (&x, &y),
-            c,
-            decor,
-        )?);
+    for (stem, title, y, f) in against_eq {
+        let c = curves(&|v| (100.0 * v.eps_q, f(v)));
+        let axes = (&eq, &Axis::linear(y));
+        names.push(write_xy_decorated(out_dir, (stem, title), axes, c, decor)?);
     }
+    let p = Axis::linear("mean stress p (kPa)");
+    let q = Axis::linear("deviator stress q (kPa)");
+    let pq = ("paths_pq", "Stress paths in the q–p plane");
+    let c = curves(&|v| (v.p / 1e3, v.q / 1e3));
+    names.push(write_xy_decorated(out_dir, pq, (&p, &q), c, decor)?);
     names.push(stress_dilatancy(runs, decor, out_dir)?);
     Ok(names)
 }
