@@ -470,26 +470,18 @@ fn figures(
         let label = run_label(plan, id, "CV")?;
         q_p.push(line(label, path_of(&series, |v, _| (v.p / 1e3, v.q / 1e3))));
     }
-    crate::report::write_xy(
-        dir,
-        "critical_state_e_logp",
-        &titled("e against p: drained CTC and the critical state line", note),
-        &Axis::log("mean stress p (kPa)"),
-        &Axis::linear("void ratio e (–)"),
-        e_p,
-    )?;
-    crate::report::write_xy(
-        dir,
-        "critical_state_q_p",
-        &titled(
-            "q against p: drained CTC, constant volume (CV), q = M p",
-            note,
-        ),
-        // Constant-volume paths span decades: dense ones dilate to MPa, loose ones towards zero.
-        &Axis::log("mean stress p (kPa)"),
-        &Axis::log("deviator stress q (kPa)"),
-        q_p,
-    )
+    // Both against p on a log axis: constant-volume paths span decades (dense ones dilate to
+    // MPa, loose ones towards zero).
+    let p = Axis::log("mean stress p (kPa)");
+    let title = titled("e against p: drained CTC and the critical state line", note);
+    let e = Axis::linear("void ratio e (–)");
+    crate::report::write_xy(dir, ("critical_state_e_logp", &title), (&p, &e), e_p)?;
+    let title = titled(
+        "q against p: drained CTC, constant volume (CV), q = M p",
+        note,
+    );
+    let q = Axis::log("deviator stress q (kPa)");
+    crate::report::write_xy(dir, ("critical_state_q_p", &title), (&p, &q), q_p)
 }
 
 /// The critical states and the fitted lines: of e against p (the critical state line) and of q

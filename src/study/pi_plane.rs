@@ -275,18 +275,13 @@ fn phi_against_b(dir: &Path, pi: &PiPlane, note: Option<&str>) -> Result<()> {
             tags: Vec::new(),
         })
         .collect();
-    crate::report::write_errorbars(
-        dir,
-        "pi_plane_phi_b",
-        &titled(
-            "Friction angle against b at constant p, mean ± sd over seeds",
-            note,
-        ),
-        &Axis::linear("b = (σ2 − σ3)/(σ1 − σ3) (–)"),
-        &Axis::linear("mobilised friction angle φ (°)"),
-        series,
-        lines,
-    )
+    let title = titled(
+        "Friction angle against b at constant p, mean ± sd over seeds",
+        note,
+    );
+    let b = Axis::linear("b = (σ2 − σ3)/(σ1 − σ3) (–)");
+    let phi = Axis::linear("mobilised friction angle φ (°)");
+    crate::report::write_errorbars(dir, ("pi_plane_phi_b", &title), (&b, &phi), series, lines)
 }
 
 /// pi_plane.png: the peak states in the π-plane (radius q/p at the Lode angle from the σ1 axis),
@@ -314,17 +309,12 @@ fn pi_plane_figure(dir: &Path, pi: &PiPlane, note: Option<&str>) -> Result<()> {
             surface(f.criterion, pi.fit_through_deg),
         ));
     }
-    crate::report::write_xy(
-        dir,
-        "pi_plane",
-        &titled(
-            "Peak states in the π-plane (q/p at the Lode angle θ from σ1)",
-            note,
-        ),
-        &Axis::linear("(q/p) sin θ"),
-        &Axis::linear("(q/p) cos θ"),
-        curves,
-    )
+    let title = titled(
+        "Peak states in the π-plane (q/p at the Lode angle θ from σ1)",
+        note,
+    );
+    let axes = (&Axis::linear("(q/p) sin θ"), &Axis::linear("(q/p) cos θ"));
+    crate::report::write_xy(dir, ("pi_plane", &title), axes, curves)
 }
 
 /// A criterion's whole failure surface in the π-plane through `phi_c_deg` in compression: the

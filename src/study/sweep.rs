@@ -252,14 +252,13 @@ pub fn write_outputs(
     md += &table;
     crate::output::write_atomic(&out.join("sweep.md"), md.as_bytes())?;
     speed_accuracy_chart(out, &sweep.runs)?;
-    crate::report::write_xy(
-        out,
+    let title = (
         "precision",
         "Affine displacement error of a stored position",
-        &Axis::log("steps of 2×10⁻⁷ strain (count)"),
-        &Axis::log("error / displacement (–)"),
-        curves,
-    )?;
+    );
+    let steps = Axis::log("steps of 2×10⁻⁷ strain (count)");
+    let error = Axis::log("error / displacement (–)");
+    crate::report::write_xy(out, title, (&steps, &error), curves)?;
     Ok(md)
 }
 
@@ -367,14 +366,15 @@ fn speed_accuracy_chart(out: &std::path::Path, runs: &[SweepRun]) -> Result<()> 
                 .collect(),
         });
     }
-    crate::report::write_xy(
-        out,
+    let title = (
         "speed_accuracy",
         "CTC: error of σ1/σ3 against wall time, one point per time step",
-        &Axis::log("wall time (s)"),
-        &Axis::log("RMS error of σ1/σ3 / range (–)"),
-        curves,
-    )
+    );
+    let (wall, error) = (
+        Axis::log("wall time (s)"),
+        Axis::log("RMS error of σ1/σ3 / range (–)"),
+    );
+    crate::report::write_xy(out, title, (&wall, &error), curves)
 }
 
 /// What becomes of a particle's share of the affine motion after `steps` steps of the paper's

@@ -246,10 +246,8 @@ pub fn write_xy_decorated(
 /// curve k in the k-th colour, line pattern and marker shape (`look`).
 pub fn write_xy(
     out_dir: &Path,
-    stem: &str,
-    title: &str,
-    x: &Axis,
-    y: &Axis,
+    (stem, title): (&str, &str),
+    (x, y): (&Axis, &Axis),
     curves: Vec<XyCurve>,
 ) -> Result<()> {
     write_xy_decorated(out_dir, (stem, title), (x, y), curves, &Decor::default()).map(|_| ())
@@ -284,10 +282,8 @@ pub type ErrorSeries = (String, Vec<(f64, f64, f64)>);
 /// drawn as `write_xy` draws them; PNG + SVG in `out_dir` (for studies).
 pub fn write_errorbars(
     out_dir: &Path,
-    stem: &str,
-    title: &str,
-    x: &Axis,
-    y: &Axis,
+    (stem, title): (&str, &str),
+    (x, y): (&Axis, &Axis),
     series: Vec<ErrorSeries>,
     lines: Vec<XyCurve>,
 ) -> Result<()> {
@@ -422,7 +418,7 @@ pub(super) mod tests {
             curve(Style::Line, vec![(2.0, 0.05), (20.0, 0.005)]),
         ];
         let (x, y) = (Axis::log("wall time (s)"), Axis::log("error (–)"));
-        write_xy(&dir, "log_axes", "log axes", &x, &y, curves).unwrap();
+        write_xy(&dir, ("log_axes", "log axes"), (&x, &y), curves).unwrap();
         let png = std::fs::read(dir.join("log_axes.png")).unwrap();
         assert_eq!(png_size(&png), Some((1200, 900)), "at the default 150 dpi");
         assert!(dir.join("log_axes.svg").exists());

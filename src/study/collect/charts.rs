@@ -87,7 +87,7 @@ pub(super) fn speed_accuracy_charts(
         ),
     ];
     for (stem, title, x, curves) in charts {
-        crate::report::write_xy(dir, stem, &titled(title, note), &x, &error, curves)?;
+        crate::report::write_xy(dir, (stem, &titled(title, note)), (&x, &error), curves)?;
     }
     Ok(())
 }
@@ -108,18 +108,12 @@ pub(super) fn envelope_chart(
     if curves.iter().all(|c| c.1.is_empty()) {
         return Ok(false);
     }
-    crate::report::write_errorbars(
-        dir,
-        "study_friction_angle",
-        &titled(
-            &format!("{}: peak friction angle, mean ± sd", plan.name),
-            note,
-        ),
-        &unit.axis(),
-        &Axis::linear("peak φ (degrees)"),
-        curves,
-        Vec::new(),
-    )?;
+    let title = titled(
+        &format!("{}: peak friction angle, mean ± sd", plan.name),
+        note,
+    );
+    let axes = (&unit.axis(), &Axis::linear("peak φ (degrees)"));
+    crate::report::write_errorbars(dir, ("study_friction_angle", &title), axes, curves, vec![])?;
     Ok(true)
 }
 
