@@ -99,6 +99,14 @@ pub fn markdown(states: &[PathState]) -> String {
     md
 }
 
+/// A figure against εq: its stem, its title, its y axis and the y of a state.
+type AgainstEq = (
+    &'static str,
+    &'static str,
+    &'static str,
+    fn(&Invariants) -> f64,
+);
+
 /// The five any-path figures of `runs` (the four in invariants and the stress–dilatancy) into `out_dir`, with `decor`'s caption and resolution;
 /// their PNG names.
 pub fn write_figures(runs: &[Run], decor: &Decor, out_dir: &Path) -> Result<Vec<String>> {
@@ -112,7 +120,7 @@ pub fn write_figures(runs: &[Run], decor: &Decor, out_dir: &Path) -> Result<Vec<
             .collect()
     };
     let eq = Axis::linear("deviatoric strain εq (%)");
-    let against_eq: [(&str, &str, &str, fn(&Invariants) -> f64); 3] = [
+    let against_eq: [AgainstEq; 3] = [
         (
             "paths_ratio",
             "Principal stress ratio against deviatoric strain",
