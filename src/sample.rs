@@ -23,7 +23,7 @@
 use crate::cell::Cell;
 use crate::config::Config;
 use crate::engine::{ContactHistory, State};
-use anyhow::{bail, Context, Result};
+use anyhow::{anyhow, bail, Context, Result};
 use std::path::Path;
 
 const MAGIC: &[u8; 8] = b"TRIAXSMP";
@@ -336,12 +336,33 @@ pub struct SampleFile {
 pub fn load(path: &Path) -> Result<SampleFile> {
     use crate::error::{Class, ResultExt};
     let bytes = std::fs::read(path)
-        .with_context(|| format!("cannot read sample {}", path.display()))
+        .map_err(|e| unreadable(path, e))
         .class(Class::BadInput)?;
     let (state, config) = decode(&bytes)
         .with_context(|| format!("cannot load sample {}", path.display()))
         .class(Class::BadInput)?;
     Ok(SampleFile { state, config })
+}
+
+/// Why the sample at `path` cannot be read, with the remedy where it is the usual one: a
+/// missing file is made by `triax prepare` (or `triax paper`, which saves OUT/sample.bin), and a
+/// run directory holds its sample as DIR/sample.bin.
+fn unreadable(path: &Path, e: std::io::Error) -> anyhow::Error {
+    let shown = path.display();
+    let inner = path.join("sample.bin");
+    if path.is_dir() && inner.is_file() {
+        anyhow!(
+            "sample {shown} is a directory: give its sample file, --sample {}",
+            inner.display()
+        )
+    } else if e.kind() == std::io::ErrorKind::NotFound {
+        anyhow!(
+            "sample {shown} does not exist: make one with `triax prepare --out {shown}` \
+             (or `triax paper --out DIR`, which saves DIR/sample.bin)"
+        )
+    } else {
+        anyhow::Error::new(e).context(format!("cannot read sample {shown}"))
+    }
 }
 
 #[cfg(test)]

@@ -143,6 +143,40 @@ fn a_sample_too_large_for_memory_is_refused_before_it_is_allocated() {
 }
 
 #[test]
+fn a_missing_input_file_is_exit_2_and_says_how_one_is_made() {
+    let d = tmp("missing");
+    let nosuch = d.join("nosuch.bin");
+    let out = d.join("run");
+    for cmd in ["shear", "paper"] {
+        let mut args = vec![cmd, "--sample", nosuch.to_str().unwrap()];
+        args.extend(["--out", out.to_str().unwrap(), "--backend", "cpu"]);
+        expect(&args, 2, "does not exist").says("triax prepare --out");
+        assert!(!out.exists(), "{cmd}: {} was created", out.display());
+    }
+    // A run directory given as the sample names the sample file inside it.
+    let run_dir = d.join("prepared");
+    std::fs::create_dir_all(&run_dir).unwrap();
+    std::fs::copy(SAMPLE1000, run_dir.join("sample.bin")).unwrap();
+    let args = shear_of(
+        run_dir.to_str().unwrap(),
+        "ctc",
+        &out,
+        &["--backend", "cpu"],
+    );
+    expect(args, 2, "is a directory").says("sample.bin");
+    let report = d.join("nosuch");
+    expect(["report", report.to_str().unwrap()], 2, "does not exist");
+    let study = d.join("nosuch.toml");
+    // The missing file is named even before the missing --out.
+    expect(["study", study.to_str().unwrap()], 2, "does not exist").says("configs/studies/");
+    assert_eq!(
+        std::fs::read_dir(&d).unwrap().count(),
+        1,
+        "only the copied run"
+    );
+}
+
+#[test]
 fn an_unknown_path_is_refused_listing_the_choices() {
     let d = tmp("path");
     let out = d.join("run");

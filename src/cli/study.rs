@@ -99,8 +99,9 @@ impl StudyArgs {
         }
         let file = (self.file)
             .ok_or_else(|| usage("triax study needs a study file (or `collect DIR`)"))?;
-        let out = (self.out).ok_or_else(|| usage("triax study needs --out DIR"))?;
+        // The file first: a study file that is not there is the first thing to put right.
         let loaded = study::load_study(&file, &self.common.sets)?;
+        let out = (self.out).ok_or_else(|| usage("triax study needs --out DIR"))?;
         let how = study::HowToRun {
             runner: self.runner,
             jobs: self.jobs,

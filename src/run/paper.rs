@@ -123,11 +123,12 @@ pub fn paper_sample(
 ) -> Result<PaperSample> {
     let engine = engine_of(spec)?;
     crate::study::refuse_study_dir(out, "the paper")?;
-    make_out_dir(out)?;
+    // A sample that cannot be read is refused before the output directory is made.
     let given_path = given;
     let given = given
         .map(|p| Ok::<_, anyhow::Error>((sample::load(p)?, prepare_info_if_any(p)?)))
         .transpose()?;
+    make_out_dir(out)?;
     let shear_cfg = match &given {
         Some((s, _)) => effective_config(cfg, s)?,
         None => cfg.clone(),

@@ -258,7 +258,12 @@ pub fn expand(file: &StudyFile, name: &str, base: &str) -> Result<Plan> {
 /// Read a study file and expand it with the command line's `--set` values applied to its base.
 pub fn load(path: &Path, cli_sets: &[String]) -> Result<(StudyFile, Plan)> {
     (|| -> Result<(StudyFile, Plan)> {
-        let text = std::fs::read_to_string(path).context("cannot read it")?;
+        let text = std::fs::read_to_string(path).map_err(|e| match e.kind() {
+            std::io::ErrorKind::NotFound => {
+                anyhow!("it does not exist (the shipped study files are in configs/studies/)")
+            }
+            _ => anyhow::Error::new(e).context("cannot read it"),
+        })?;
         let mut file: StudyFile = toml::from_str(&text).map_err(|e| anyhow!("{}", e.message()))?;
         // `--set slurm.KEY=VALUE` sets the study file's [slurm]; the others, its configs.
         let (slurm_sets, cli_sets): (Vec<&String>, Vec<&String>) = cli_sets
