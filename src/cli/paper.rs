@@ -100,9 +100,15 @@ fn print_paper(
         ),
     }
     for s in summaries {
+        let (mean, max) = (s.servo_mean_dev_pa, s.servo_max_dev_pa);
+        let servo = match mean.is_finite() && max.is_finite() {
+            true => format!("servo dev mean {mean:.0} Pa max {max:.0} Pa"),
+            // The paper's paths (CTC, PSC) hold σ3 at the confining pressure.
+            false => triax::run::servo_text(mean, max, s.end.eps1, true),
+        };
         println!(
-            "  {}: peak σI/σIII {:.3} at ε1 {:.2} %, b at peak {:.3}, at end σI/σIII {:.3} b {:.3}; servo dev mean {:.0} Pa max {:.0} Pa",
-            s.path.name(), s.peak.ratio, 100.0 * s.peak.eps1, s.peak.b, s.end.ratio, s.end.b, s.servo_mean_dev_pa, s.servo_max_dev_pa
+            "  {}: peak σI/σIII {:.3} at ε1 {:.2} %, b at peak {:.3}, at end σI/σIII {:.3} b {:.3}; {}",
+            s.path.name(), s.peak.ratio, 100.0 * s.peak.eps1, s.peak.b, s.end.ratio, s.end.b, servo
         );
     }
     println!("  paper: PSC b 0.396 at peak, 0.314 at 10 %; PSC peak above CTC");

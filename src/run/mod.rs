@@ -19,8 +19,8 @@ pub use crate::console::log;
 pub use paper::{paper, paper_sample, shear_both, Paper, PaperSample, PAPER_SAMPLE};
 pub use prepare::prepare_to;
 pub use shear::{
-    shear_checkpoint, shear_config, shear_driven_to, shear_path, shear_runs_to, RunTarget,
-    ShearConfig, VtkArgs,
+    servo_text, shear_checkpoint, shear_config, shear_driven_to, shear_path, shear_runs_to,
+    RunTarget, ShearConfig, VtkArgs,
 };
 
 /// Create an output directory and check it can be written, before any work is done: an unwritable

@@ -607,23 +607,33 @@ fn finished_line(s: &Summary, cfg: &Config) -> String {
         pk.b,
         s.end.ratio,
         s.end.b,
-        servo_text(s.servo_mean_dev_pa, s.servo_max_dev_pa, s.end.eps1),
+        servo_text(
+            s.servo_mean_dev_pa,
+            s.servo_max_dev_pa,
+            s.end.eps1,
+            protocol::program::holds_a_stress(cfg, s.path)
+        ),
         s.wall_seconds,
         s.particle_steps_per_second
     )
 }
 
 /// The servo's mean and largest deviation for the finished line; where there is none it says why
-/// instead of printing NaN: the shear ended (at ε1 `eps1_end`) before the servo is measured (from
-/// ε1 = `SERVO_MEASURED_FROM`), or no axis held a stress (a K0 or constant-volume path).
-fn servo_text(mean: f64, max: f64, eps1_end: f64) -> String {
+/// instead of printing NaN: no axis of the run held a stress (`holds_stress` false: a K0 or
+/// constant-volume path), or none was read from ε1 = `SERVO_MEASURED_FROM` on, the run having
+/// ended (at ε1 `eps1_end`) before its first reading there (at that strain or within one servo
+/// interval past it: the last reading only closes the run).
+pub fn servo_text(mean: f64, max: f64, eps1_end: f64, holds_stress: bool) -> String {
     let from = 100.0 * protocol::SERVO_MEASURED_FROM;
     if mean.is_finite() && max.is_finite() {
         format!("servo mean/max dev {mean:.0}/{max:.0} Pa")
-    } else if eps1_end.abs() < protocol::SERVO_MEASURED_FROM {
-        format!("servo dev not measured (it is from ε1 = {from} %)")
+    } else if !holds_stress {
+        "no servo dev (no axis held a stress)".to_string()
     } else {
-        format!("no servo dev (no axis held a stress from ε1 = {from} % on)")
+        format!(
+            "servo dev not measured (it is read from ε1 = {from} % on; the run ended at ε1 = {:.2} %)",
+            100.0 * eps1_end.abs()
+        )
     }
 }
 
@@ -683,16 +693,36 @@ mod tests {
 
     #[test]
     fn a_shear_too_short_for_the_servo_reading_says_so_not_nan() {
-        let text = super::servo_text(f64::NAN, f64::NAN, 0.002);
+        let text = super::servo_text(f64::NAN, f64::NAN, 0.002, true);
         assert!(!text.contains("NaN") && text.contains("0.5 %"), "{text}");
         assert_eq!(
-            super::servo_text(12.4, 80.0, 0.02),
+            super::servo_text(12.4, 80.0, 0.02, true),
             "servo mean/max dev 12/80 Pa"
         );
-        // A K0 compression to 2 % holds strains only: measured, and there was nothing to measure.
+        // A TT run to exactly ε1 = 0.5 % holds stresses and ended before its first reading there.
         assert_eq!(
-            super::servo_text(f64::NAN, f64::NAN, 0.02),
-            "no servo dev (no axis held a stress from ε1 = 0.5 % on)"
+            super::servo_text(f64::NAN, f64::NAN, 0.005, true),
+            "servo dev not measured (it is read from ε1 = 0.5 % on; the run ended at ε1 = 0.50 %)"
         );
+        // A K0 compression to 2 % holds strains only: there was nothing to measure.
+        assert_eq!(
+            super::servo_text(f64::NAN, f64::NAN, 0.02, false),
+            "no servo dev (no axis held a stress)"
+        );
+    }
+
+    #[test]
+    fn whether_a_run_holds_a_stress_is_read_from_its_paths() {
+        use crate::protocol::program::holds_a_stress;
+        let cfg = |toml: &str| Config::from_toml(toml, &[]).unwrap();
+        let plain = Config::default();
+        for path in [StressPath::Ctc, StressPath::Psc, StressPath::Tt] {
+            let mut c = plain.clone();
+            c.shear.b = Some(0.5);
+            assert!(holds_a_stress(&c, path), "{path}");
+        }
+        assert!(!holds_a_stress(&plain, StressPath::Cv));
+        let k0 = cfg("[program]\nbuiltin = \"k0\"\nstrain = 0.02\n");
+        assert!(!holds_a_stress(&k0, StressPath::Custom));
     }
 }

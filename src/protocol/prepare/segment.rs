@@ -241,7 +241,7 @@ impl StageControl<'_> {
             fraction: None,
             step: steps,
             detail: format!(
-                "p {:.1} kPa (target {:.1}), unbalanced {:.2e} (tolerance {:.1e})",
+                "p {:.1} kPa (target {:.1} kPa), unbalanced {:.2e} (tolerance {:.1e})",
                 measure::mean(v.sig) / 1e3,
                 self.target / 1e3,
                 v.unbalanced,
@@ -272,7 +272,7 @@ impl StageControl<'_> {
         }
         if total % PREPARE_LOG_EVERY < interval as u64 && total >= PREPARE_LOG_EVERY {
             log(&format!(
-                "prepare: step {total}: σ = {:.2?} kPa (target {:.0}), unbalanced {:.2e}, e = {:.4}, cn = {:.3}",
+                "prepare: step {total}: σ = {:.2?} kPa (target {:.0} kPa), unbalanced {:.2e}, e = {:.4}, cn = {:.3}",
                 v.sig.map(|s| s / 1e3),
                 target / 1e3,
                 v.unbalanced,

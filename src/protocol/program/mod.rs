@@ -11,6 +11,6 @@ mod run;
 mod stages;
 mod until;
 
-pub use run::{first_loading, run_name, run_program, summaries};
+pub use run::{first_loading, holds_a_stress, run_name, run_program, summaries};
 pub use stages::{max_steps, stages, Stage, MAX_STEPS};
 pub use until::{signed_q, Bound, Quantity, Until, UntilSpec};

@@ -25,6 +25,27 @@ pub fn first_loading(cfg: &Config, path: StressPath) -> Result<(StressPath, Load
     }
 }
 
+/// Whether a run of `cfg` along `path` has an axis the servo holds at a stress (`confined`,
+/// `mean`, `b`, `held`) in any of its stages: where none has, there is no servo deviation to
+/// measure.
+pub fn holds_a_stress(cfg: &Config, path: StressPath) -> bool {
+    let stressed = |axes: crate::stress_path::PathDefinition| {
+        axes.controls().into_iter().any(|c| {
+            matches!(
+                c,
+                Control::Confined | Control::Mean | Control::B | Control::Held
+            )
+        })
+    };
+    match stages(cfg) {
+        Ok(Some(st)) => st.iter().any(|s| stressed(s.loading.axes)),
+        _ => {
+            let sh = &cfg.shear;
+            path.definition(sh.path, sh.b).is_ok_and(stressed)
+        }
+    }
+}
+
 /// What a run of `cfg` along `path` is called wherever it is named for a user (its progress,
 /// notes, finished line): a built-in program by its name (`program k0`), a program of stages by
 /// their number (groups repeated), else its path (`custom` for a `[shear.path]` table). A program
