@@ -33,28 +33,34 @@ impl Default for RoweFit {
 /// Fewest rows a fit of K rests on.
 pub const FIT_ROWS_MIN: usize = 3;
 
-/// K over the post-peak dilating range: the rows from the peak of σ1/σ3 on whose sample still
-/// dilates (DI > 0), where Rowe's minimum-energy argument applies (at the peak and on the way
-/// to critical state; before the peak the sample is mostly compacting or elastic). None with
-/// fewer than `FIT_ROWS_MIN` such rows.
+/// K over the post-peak dilating range (`fit_rows`), where Rowe's minimum-energy argument
+/// applies (at the peak and on the way to critical state; before the peak the sample is mostly
+/// compacting or elastic). None with fewer than `FIT_ROWS_MIN` such rows.
 pub fn rowe_fit(eps1: &[f64], ratio: &[f64], di: &[f64]) -> Option<RoweFit> {
+    let (peak, rows) = fit_rows(ratio, di)?;
+    let (mut rd, mut dd) = (0.0, 0.0);
+    for &k in &rows {
+        let d = rate(di[k]);
+        rd += ratio[k] * d;
+        dd += d * d;
+    }
+    (rows.len() >= FIT_ROWS_MIN).then(|| RoweFit {
+        k: rd / dd,
+        rows: rows.len(),
+        from_eps1: eps1[peak],
+    })
+}
+
+/// The row of the peak of σ1/σ3 and the rows K is fitted over: from that peak on, those whose
+/// sample still dilates (DI > 0); None without a finite σ1/σ3.
+pub fn fit_rows(ratio: &[f64], di: &[f64]) -> Option<(usize, Vec<usize>)> {
     let peak = (0..ratio.len())
         .filter(|&k| ratio[k].is_finite())
         .max_by(|&a, &b| ratio[a].total_cmp(&ratio[b]))?;
-    let (mut rd, mut dd, mut rows) = (0.0, 0.0, 0);
-    for k in peak..ratio.len() {
-        if di[k] > 0.0 && ratio[k].is_finite() {
-            let d = rate(di[k]);
-            rd += ratio[k] * d;
-            dd += d * d;
-            rows += 1;
-        }
-    }
-    (rows >= FIT_ROWS_MIN).then(|| RoweFit {
-        k: rd / dd,
-        rows,
-        from_eps1: eps1[peak],
-    })
+    let rows = (peak..ratio.len())
+        .filter(|&k| di[k] > 0.0 && ratio[k].is_finite())
+        .collect();
+    Some((peak, rows))
 }
 
 #[cfg(test)]
@@ -74,6 +80,7 @@ mod tests {
         let fit = rowe_fit(&eps1, &ratio, &di).unwrap();
         assert!((fit.k - 1.7).abs() < 1e-12, "{fit:?}");
         assert_eq!((fit.rows, fit.from_eps1), (5, 0.03));
+        assert_eq!(fit_rows(&ratio, &di), Some((3, vec![3, 4, 5, 6, 7])));
         // Nothing dilates after the peak: no fit.
         assert_eq!(rowe_fit(&eps1, &ratio, &[-0.1; 10]), None);
     }

@@ -1,4 +1,5 @@
-//! The paper's figures 2–12 as PNG + SVG, both stress paths on each (drawn by `plot`).
+//! The paper's figures 2–12 and the micromechanical ones, 13–16, as PNG + SVG, both stress
+//! paths on each (Fig. 13: one figure per path), drawn by `plot`.
 
 use super::checks;
 use super::plot::*;
@@ -196,12 +197,12 @@ fn figures(ctc: &Series, psc: &Series, sides: &[Side; 2]) -> Vec<Figure<'static>
         per_path_figure(
             (
                 "fig14_weak_share",
-                "Weak contacts' share of the deviator, σ'ʷ : σ' / σ' : σ'",
-                "Weak share of the deviator (%)",
+                "Fig. 14  Weak contacts' share of the deviator (from ε₁ = 0.1 %)",
+                "Weak share σ'ʷ : σ' / σ' : σ' (%)",
             ),
             runs,
             sides,
-            |s| percent(&s.weak_share),
+            weak_share_shown,
         ),
         pdf_figure(ctc, psc, sides),
         stress_dilatancy_figure(ctc, psc, sides),
@@ -216,6 +217,22 @@ const QUANTITY_COLORS: [RGBColor; 5] = [
     RGBColor(170, 60, 170),
     RGBColor(30, 30, 30),
 ];
+
+/// Fig. 14 shows the weak share from ε1 = 0.1 % on: before, the deviator it divides by is
+/// still near zero and the share of it noise (tens of % either way in the first rows).
+const WEAK_SHARE_FROM_EPS1: f64 = 0.001;
+
+/// The weak share of each row (%), NaN (not drawn) before `WEAK_SHARE_FROM_EPS1`.
+fn weak_share_shown(s: &Series) -> Vec<f64> {
+    s.eps1
+        .iter()
+        .zip(&s.weak_share)
+        .map(|(e, w)| match e.abs() >= WEAK_SHARE_FROM_EPS1 {
+            true => 100.0 * w,
+            false => f64::NAN,
+        })
+        .collect()
+}
 
 /// The stress–force–fabric decomposition of one run (the explanation of Fig. 12): a_c, a_n,
 /// a_t, the relation's q/p = (2/5)(a_c + a_n + (3/2) a_t) (dashed) and the measured q/p.
@@ -243,7 +260,7 @@ fn sff_figure(stem: &'static str, s: &Series, side: &Side) -> Figure<'static> {
         .collect();
     Figure {
         stem,
-        title: format!("{}: stress–force–fabric decomposition", side.label),
+        title: format!("Fig. 13  Stress–force–fabric decomposition, {}", side.label),
         x: Axis::linear("Axial strain ε₁ (%)"),
         y: Axis::linear("Anisotropy, q/p (–)"),
         curves,
@@ -295,7 +312,7 @@ fn pdf_figure(ctc: &Series, psc: &Series, sides: &[Side; 2]) -> Figure<'static> 
     }
     Figure {
         stem: "fig15_normal_force_pdf",
-        title: "Normal-force distribution".to_string(),
+        title: "Fig. 15  Normal-force distribution".to_string(),
         x: Axis::linear("fn/⟨fn⟩ (–)"),
         y: Axis::log("Probability density (–)"),
         curves,
@@ -303,8 +320,9 @@ fn pdf_figure(ctc: &Series, psc: &Series, sides: &[Side; 2]) -> Figure<'static> 
     }
 }
 
-/// Rowe's stress–dilatancy: σ1/σ3 against D = 1 − dεv/dε1 for every row of each path, with
-/// the line R = K D of each path's fit (check abstract-rowe-k).
+/// Rowe's stress–dilatancy: σ1/σ3 against D = 1 − dεv/dε1 for every row of each path, the
+/// rows of each path's fit filled and the others open, with the line R = K D of the fit
+/// (check abstract-rowe-k).
 fn stress_dilatancy_figure(ctc: &Series, psc: &Series, sides: &[Side; 2]) -> Figure<'static> {
     let mut curves = Vec::new();
     for (side, s) in sides.iter().zip([ctc, psc]) {
@@ -312,10 +330,21 @@ fn stress_dilatancy_figure(ctc: &Series, psc: &Series, sides: &[Side; 2]) -> Fig
             s.di.iter()
                 .map(|&di| crate::measure::dilatancy::rate(di))
                 .collect();
-        curves.push(Curve::markers(
-            side.label.clone(),
+        let points = zip_points(&d, &s.ratio);
+        let fitted = checks::rowe_fit_rows(s);
+        let (inside, outside): (Vec<_>, Vec<_>) = (0..points.len())
+            .map(|k| (fitted.contains(&k), points[k]))
+            .partition(|(used, _)| *used);
+        let label = |what: &str| format!("{} {what}", side.label);
+        curves.push(Curve::rings(
+            label("rows"),
             side.color,
-            zip_points(&d, &s.ratio),
+            outside.into_iter().map(|p| p.1).collect(),
+        ));
+        curves.push(Curve::markers(
+            label("rows of the fit (post-peak, dilating)"),
+            side.color,
+            inside.into_iter().map(|p| p.1).collect(),
         ));
         if let (Some(fit), Some((lo, hi))) = (checks::rowe_fit(s), stats::finite_range(&d)) {
             let line = vec![(lo, fit.k * lo), (hi, fit.k * hi)];
@@ -325,7 +354,7 @@ fn stress_dilatancy_figure(ctc: &Series, psc: &Series, sides: &[Side; 2]) -> Fig
     }
     Figure {
         stem: "fig16_stress_dilatancy",
-        title: "Stress–dilatancy: σ₁/σ₃ = K D (fit over the post-peak dilating rows)".to_string(),
+        title: "Fig. 16  Stress–dilatancy: σ₁/σ₃ = K D, fitted over the filled rows".to_string(),
         x: Axis::linear("D = 1 − dεᵥ/dε₁ (–)"),
         y: Axis::linear("Stress ratio σ₁/σ₃ (–)"),
         curves,
@@ -528,6 +557,56 @@ mod tests {
     }
 
     #[test]
+    fn every_figure_is_titled_by_its_number() {
+        let sides = [CTC.labelled("CTC"), PSC.labelled("PSC")];
+        let (ctc, psc) = (synthetic(50, 0.02, false), synthetic(50, 0.02, true));
+        for f in figures(&ctc, &psc, &sides) {
+            let n: u32 = f.stem[3..5].parse().unwrap();
+            let head = format!("Fig. {n}  ");
+            assert!(f.title.starts_with(&head), "{}: {}", f.stem, f.title);
+        }
+    }
+
+    #[test]
+    fn fig14_leaves_out_the_first_rows_and_fig16_marks_the_rows_of_the_fit() {
+        let sides = [CTC.labelled("CTC"), PSC.labelled("PSC")];
+        // σ1/σ3 = K (1 + DI) on the synthetic DI's hump, as Rowe's fit takes it.
+        let with_k = |k: f64, psc_like: bool| {
+            let mut s = synthetic(101, 0.1, psc_like);
+            s.ratio = s.di.iter().map(|d| k * (1.0 + d)).collect();
+            s.ratio[0] = 1.0;
+            s
+        };
+        let (ctc, psc) = (with_k(1.6, false), with_k(1.8, true));
+        let shown = weak_share_shown(&ctc);
+        for (k, e) in ctc.eps1.iter().enumerate() {
+            assert_eq!(
+                shown[k].is_nan(),
+                *e < WEAK_SHARE_FROM_EPS1,
+                "row {k} at ε1 {e}"
+            );
+        }
+        assert!(shown.iter().filter(|v| v.is_finite()).count() > 90);
+        let figs = figures(&ctc, &psc, &sides);
+        let fig16 = figs.iter().find(|f| f.stem == "fig16_stress_dilatancy");
+        // Per path: the open rows, the fit's filled rows, the fit's line.
+        let curves = &fig16.unwrap().curves;
+        for (k, s) in [&ctc, &psc].into_iter().enumerate() {
+            let (open, filled) = (&curves[3 * k].points, &curves[3 * k + 1].points);
+            let fit = checks::rowe_fit(s).unwrap();
+            assert!(fit.rows > 3 && fit.rows < s.len(), "{fit:?}");
+            assert_eq!((filled.len(), open.len()), (fit.rows, s.len() - fit.rows));
+            // The fit starts at the peak: its row is a filled one.
+            let from = s.eps1.iter().position(|e| *e == fit.from_eps1).unwrap();
+            let d = crate::measure::dilatancy::rate(s.di[from]);
+            assert!(
+                filled.contains(&(d, s.ratio[from])),
+                "the peak row is fitted"
+            );
+        }
+    }
+
+    #[test]
     fn the_pdf_legend_says_at_which_strain_each_curve_is() {
         let labels: Vec<String> = pdf_rows(&synthetic(101, 0.12, false))
             .into_iter()
@@ -563,15 +642,15 @@ mod tests {
                 texts.iter().any(|t| t == "N = 1000 · σ3 = 100 kPa"),
                 "{name}: {texts:?}"
             );
-            // Every figure names its runs by their labels (fig13's one each).
+            // Every figure names its runs by their labels (fig13's one each, in its title).
             assert!(
                 texts
                     .iter()
-                    .any(|t| t.starts_with("dense") || t.starts_with("loose")),
+                    .any(|t| t.contains("dense") || t.contains("loose")),
                 "{name}: {texts:?}"
             );
             assert!(
-                !texts.iter().any(|t| t.starts_with("CTC")),
+                !texts.iter().any(|t| t.contains("CTC")),
                 "{name}: {texts:?}"
             );
             let minus_zero = |t: &str| {

@@ -15,6 +15,11 @@ pub fn rowe_fit(s: &Series) -> Option<crate::measure::dilatancy::RoweFit> {
     crate::measure::dilatancy::rowe_fit(&s.eps1, &s.ratio, &s.di)
 }
 
+/// The rows `rowe_fit` fits K over (`measure::dilatancy::fit_rows`), for Fig. 16 to mark.
+pub fn rowe_fit_rows(s: &Series) -> Vec<usize> {
+    crate::measure::dilatancy::fit_rows(&s.ratio, &s.di).map_or_else(Vec::new, |f| f.1)
+}
+
 /// The abstract's claim: Rowe's K of PSC and CTC within `ROWE_K_DIFFERENCE_MAX` of each other.
 pub fn dilatancy_path_independent(ctc: &Series, psc: &Series) -> Check {
     let (c, p) = (rowe_fit(ctc), rowe_fit(psc));

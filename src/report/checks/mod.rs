@@ -6,7 +6,7 @@ mod dilatancy;
 mod micro;
 mod unique;
 
-pub use dilatancy::{rowe_fit, ROWE_CHECK};
+pub use dilatancy::{rowe_fit, rowe_fit_rows, ROWE_CHECK};
 pub use unique::{macro_micro_points, pooled_macro_micro_fit};
 
 use crate::records::Series;

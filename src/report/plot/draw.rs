@@ -330,6 +330,7 @@ fn marker_at<DB: DrawingBackend, C: Clone + 'static>(
     match marker {
         Marker::Circle => Circle::new(p, size, color.filled()).into_dyn(),
         Marker::Cross => Cross::new(p, size, color.stroke_width(upx(2.0, s))).into_dyn(),
+        Marker::Ring => Circle::new(p, size, color.stroke_width(upx(1.5, s))).into_dyn(),
         Marker::Triangle => {
             TriangleMarker::new(p, px(MARKER_SIZE as f64 + 1.0, s), color.filled()).into_dyn()
         }

@@ -1,6 +1,7 @@
 //! The files: the bundled font, and each figure as PNG + SVG within the file budget, its
 //! curves thinned until it fits.
 use super::draw::render;
+use super::joins::RoundJoins;
 use super::{upx, Figure, FILE_BUDGET_BYTES, FONT, HEIGHT, WIDTH};
 use anyhow::{anyhow, Context, Result};
 use plotters::prelude::*;
@@ -34,7 +35,7 @@ pub(in crate::report) fn write_png_svg(out_dir: &Path, fig: &Figure) -> Result<(
     let s = fig.decor.dpi as f64 / 100.0;
     let size = (upx(WIDTH as f64, s), upx(HEIGHT as f64, s));
     write_within_budget(fig, &png, |p, n| {
-        render(BitMapBackend::new(p, size), fig, n, s)
+        render(RoundJoins(BitMapBackend::new(p, size)), fig, n, s)
     })?;
     write_within_budget(fig, &svg, |p, n| {
         render(SVGBackend::new(p, (WIDTH, HEIGHT)), fig, n, 1.0)

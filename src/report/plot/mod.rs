@@ -4,6 +4,7 @@
 mod axes;
 mod draw;
 mod file;
+mod joins;
 
 pub use axes::format_number;
 pub(super) use file::write_png_svg;
@@ -138,6 +139,9 @@ enum Marker {
     Circle,
     Cross,
     Triangle,
+    /// An open circle: the rows beside those a figure's filled circles single out (Fig. 16's
+    /// rows outside the fit); not in `MARKERS`' round.
+    Ring,
 }
 
 /// One curve on a figure; NaN points break it into separate segments.
@@ -175,6 +179,14 @@ impl Curve {
         Curve {
             style: Style::Markers,
             ..Curve::line(label, color, false, points)
+        }
+    }
+
+    /// `markers` as open circles (rows set apart from a scatter's filled ones).
+    pub(super) fn rings(label: String, color: RGBColor, points: Vec<(f64, f64)>) -> Self {
+        Curve {
+            marker: Marker::Ring,
+            ..Curve::markers(label, color, points)
         }
     }
 }
