@@ -104,10 +104,10 @@ fn a_local_study_runs_skips_what_is_done_and_collects() {
     std::fs::remove_file(&envelope).unwrap();
     cli::run(["study", "collect", out.to_str().unwrap()])
         .expect_code(5)
-        .says("task(s) 3 (pending) are not finished");
+        .says("task(s) 3 pending are not finished");
     assert!(!envelope.exists(), "an envelope over 3 of 4 tasks");
     // With --partial, it is written over the finished tasks, and it and stdout say so.
-    let partial = "partial: 3 of 4 tasks finished (unfinished: 3 (pending))";
+    let partial = "partial: 3 of 4 tasks finished; unfinished: 3 pending";
     let r = cli::run(["study", "collect", out.to_str().unwrap(), "--partial"]);
     r.expect_ok();
     assert!(

@@ -340,20 +340,7 @@ fn markdown(cs: &CriticalState) -> String {
          q = M p, M = {:.3} ± {:.3} (φ_cs = {:.1}°).\n",
         cs.gamma, cs.gamma_se, cs.lambda, cs.lambda_se, cs.m, cs.m_se, cs.phi_cs_deg
     );
-    s += &format!(
-        "\nStationary (|Δ(q/p)| ≤ {}, |Δe| ≤ {} over the last {:.0} % of ε1, each drift the least-squares slope \
-         times the window, its standard error counted over the window's independent stretches): {} of {} judged runs ({} runs); \
-         of the {} not stationary, {} drift by more than {} standard errors, the others within their own fluctuation.\n",
-        crate::measure::stationary::QP_CHANGE_MAX,
-        crate::measure::stationary::E_CHANGE_MAX,
-        100.0 * crate::measure::stationary::WINDOW,
-        cs.stationary_runs,
-        cs.judged_runs,
-        cs.runs.len(),
-        cs.judged_runs - cs.stationary_runs,
-        cs.resolved_drifts,
-        crate::measure::stationary::RESOLVED_SE,
-    );
+    s += &stationary_text(cs);
     for g in &cs.dense_loose_gap {
         s += &format!(
             "\nAt σ3 = {} kPa, loose − dense at the critical state (means over the seeds): e {:+.4} ({}), q/p {:+.3} ({})",
@@ -373,6 +360,30 @@ fn markdown(cs: &CriticalState) -> String {
         ),
     };
     s + &cv_markdown(&cs.cv_ends)
+}
+
+/// How many drained runs are stationary, by which criterion, and how the others drift: one
+/// sentence each, none inside another's parentheses.
+fn stationary_text(cs: &CriticalState) -> String {
+    use crate::measure::stationary::{E_CHANGE_MAX, QP_CHANGE_MAX, RESOLVED_SE, WINDOW};
+    let window = 100.0 * WINDOW;
+    let unjudged = match cs.runs.len() - cs.judged_runs {
+        0 => String::new(),
+        n => format!(
+            "; {n} more are not judged, their last {window:.0} % of ε1 reaching back to the peak"
+        ),
+    };
+    format!(
+        "\nStationary: {} of the {} runs judged{unjudged}. A run is stationary where, over the last \
+         {window:.0} % of ε1, |Δ(q/p)| ≤ {QP_CHANGE_MAX} and |Δe| ≤ {E_CHANGE_MAX}, each drift being \
+         the least-squares slope times the window and its standard error counted over the window's \
+         independent stretches. Of the {} not stationary, {} drift by more than {RESOLVED_SE} \
+         standard errors; the others drift within their own fluctuation.\n",
+        cs.stationary_runs,
+        cs.judged_runs,
+        cs.judged_runs - cs.stationary_runs,
+        cs.resolved_drifts,
+    )
 }
 
 /// A drift and its standard error in a table cell, signed to `digits` ("–" where the run's
@@ -655,5 +666,24 @@ mod tests {
         let md = markdown(&cs);
         assert!(!md.contains("NaN"), "{md}");
         assert!(md.contains("one seed per density and pressure"), "{md}");
+        // Each sentence reads once: no parentheses inside parentheses, no count said twice.
+        let cs = CriticalState {
+            stationary_runs: 1,
+            judged_runs: 1,
+            ..cs
+        };
+        let md = markdown(&cs);
+        for line in md.lines() {
+            let depth = line.chars().fold((0i32, 0i32), |(d, max), c| match c {
+                '(' => (d + 1, max.max(d + 1)),
+                ')' => (d - 1, max),
+                _ => (d, max),
+            });
+            assert!(depth.1 <= 1, "nested parentheses: {line}");
+        }
+        assert!(
+            md.contains("Stationary: 1 of the 1 runs judged; 1 more are not judged"),
+            "{md}"
+        );
     }
 }

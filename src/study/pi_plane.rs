@@ -373,7 +373,7 @@ mod tests {
         };
         let dir = std::env::temp_dir().join(format!("triax-pi-note-{}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();
-        let note = "partial: 2 of 3 tasks finished (unfinished: 2 (pending))";
+        let note = "partial: 2 of 3 tasks finished; unfinished: 2 pending";
         phi_against_b(&dir, &pi, Some(note)).unwrap();
         pi_plane_figure(&dir, &pi, Some(note)).unwrap();
         for stem in ["pi_plane_phi_b", "pi_plane"] {

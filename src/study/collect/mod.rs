@@ -209,14 +209,14 @@ fn remove_earlier_readings(dir: &Path, readings: &[Reading]) -> Result<()> {
     Ok(())
 }
 
-/// `partial: N of M tasks finished[, K failed] (unfinished: …)` where tasks of `rows` have not
+/// `partial: N of M tasks finished[, K failed]; unfinished: …` where tasks of `rows` have not
 /// ended (a failed task has, and is counted apart), for every reading written over the others
-/// only.
+/// only. No parentheses inside: the figures' titles put the note in a pair of their own.
 pub fn partial_note(rows: &[StudyRow]) -> Option<String> {
     let unfinished = unfinished(rows);
     (!unfinished.is_empty()).then(|| {
         format!(
-            "partial: {} (unfinished: {})",
+            "partial: {}; unfinished: {}",
             ended_count(rows),
             unfinished_text(&unfinished)
         )
@@ -278,13 +278,13 @@ pub fn unfinished(rows: &[StudyRow]) -> Vec<(usize, &str)> {
         .collect()
 }
 
-/// `unfinished`'s tasks for a message: `1 (pending), 3 (interrupted)`, at most ten named.
+/// `unfinished`'s tasks for a message: `1 pending, 3 interrupted`, at most ten named.
 pub fn unfinished_text(unfinished: &[(usize, &str)]) -> String {
     const NAMED: usize = 10;
     let mut parts: Vec<String> = unfinished
         .iter()
         .take(NAMED)
-        .map(|(t, s)| format!("{t} ({s})"))
+        .map(|(t, s)| format!("{t} {s}"))
         .collect();
     if unfinished.len() > NAMED {
         parts.push(format!("and {} more", unfinished.len() - NAMED));
@@ -330,7 +330,7 @@ mod tests {
         assert_eq!(ended_count(&rows), "2 of 4 tasks finished, 1 failed");
         assert_eq!(
             partial_note(&rows).unwrap(),
-            "partial: 2 of 4 tasks finished, 1 failed (unfinished: 2 (pending))"
+            "partial: 2 of 4 tasks finished, 1 failed; unfinished: 2 pending"
         );
         assert_eq!(ended_count(&rows[..1]), "1 of 1 tasks finished");
     }
@@ -382,7 +382,7 @@ mod tests {
         assert_eq!(
             note,
             format!(
-                "partial: {last} of {} tasks finished (unfinished: {last} (pending))",
+                "partial: {last} of {} tasks finished; unfinished: {last} pending",
                 last + 1
             )
         );
