@@ -13,6 +13,10 @@
 //!   magnitude, N), `tangential_force` and `force` (the tangential and the total contact force on
 //!   `id1`, N vectors; `id2` takes the opposite) and `sliding` (1 on the Coulomb cap).
 //!
+//! Each part's field data say when it was taken: `TimeValue`, the axial strain ε1 (a fraction;
+//! the name ParaView reads a lone file's time from), and `step`, so that a .vtu opened without
+//! its .pvd still says where in the run it is.
+//!
 //! A `.pvd` collection lists every snapshot with the axial strain as its time. In ParaView:
 //! open the .pvd, apply a Glyph filter (sphere, scale by `radius`, scale factor 2) to the
 //! particles part.
@@ -99,6 +103,23 @@ impl Grid {
         self.array("Float32", name, comps, &bytes);
     }
 
+    /// The grid's field data: one value each of `TimeValue` (ε1) and `step`.
+    fn when(&mut self, when: When) {
+        self.xml.push_str("    <FieldData>\n");
+        for (kind, name, bytes) in [
+            ("Float64", "TimeValue", when.eps1.to_le_bytes()),
+            ("Int64", "step", (when.step as i64).to_le_bytes()),
+        ] {
+            let _ = writeln!(
+                self.xml,
+                "      <DataArray type=\"{kind}\" Name=\"{name}\" NumberOfComponents=\"1\" NumberOfTuples=\"1\" format=\"appended\" offset=\"{}\"/>",
+                self.appended.len()
+            );
+            self.appended.extend_from_slice(&compressed(&bytes));
+        }
+        self.xml.push_str("    </FieldData>\n");
+    }
+
     fn ints(&mut self, name: &str, values: impl Iterator<Item = i64>) {
         let bytes: Vec<u8> = values.flat_map(|v| v.to_le_bytes()).collect();
         self.array("Int64", name, 1, &bytes);
@@ -120,12 +141,19 @@ enum Data {
     Cells,
 }
 
-/// An UnstructuredGrid of `points` (x, y, z in metres, flat) in cells of `per_cell` consecutive
-/// points of VTK type `cell_type`, with the data arrays `data` writes (on points or cells).
+/// When a snapshot was taken: its step, and its axial strain ε1 (–, a fraction).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct When {
+    pub step: u64,
+    pub eps1: f64,
+}
+
+/// An UnstructuredGrid taken `when`, of `points` (x, y, z in metres, flat) in cells of
+/// `per_cell` consecutive points of VTK type `cell_type`, with the data arrays `data` writes (on
+/// points or cells).
 fn grid(
-    points: &[f64],
-    per_cell: usize,
-    cell_type: u8,
+    when: When,
+    (points, per_cell, cell_type): (&[f64], usize, u8),
     on: Data,
     data: impl FnOnce(&mut Grid),
 ) -> Vec<u8> {
@@ -135,6 +163,7 @@ fn grid(
         xml: String::from("<?xml version=\"1.0\"?>\n<VTKFile type=\"UnstructuredGrid\" version=\"1.0\" byte_order=\"LittleEndian\" header_type=\"UInt64\" compressor=\"vtkZLibDataCompressor\">\n  <UnstructuredGrid>\n"),
         ..Grid::default()
     };
+    g.when(when);
     let _ = writeln!(
         g.xml,
         "    <Piece NumberOfPoints=\"{np}\" NumberOfCells=\"{nc}\">"
@@ -162,7 +191,7 @@ const VTK_LINE: u8 = 3;
 const VTK_HEXAHEDRON: u8 = 12;
 
 /// The spheres of `state` with their net contact forces `force` (N), one per sphere.
-pub fn particles_vtu(state: &State, force: &[[f64; 3]]) -> Vec<u8> {
+pub fn particles_vtu(state: &State, force: &[[f64; 3]], when: When) -> Vec<u8> {
     let l = state.cell.length;
     let mut contacts = vec![0i64; state.len()];
     for c in &state.contacts {
@@ -175,7 +204,7 @@ pub fn particles_vtu(state: &State, force: &[[f64; 3]]) -> Vec<u8> {
         .iter()
         .flat_map(|s| (0..3).map(move |k| s[k] * l[k]))
         .collect();
-    grid(&points, 1, VTK_VERTEX, Data::Points, |g| {
+    grid(when, (&points, 1, VTK_VERTEX), Data::Points, |g| {
         g.ints("id", 0..state.len() as i64);
         g.floats("radius", 1, &state.radius);
         g.fields("velocity", 3, &flat(&state.vel));
@@ -195,7 +224,7 @@ const SLIDING_SLACK: f64 = 1e-3;
 /// normal force is `ContactLaw::normal_force` at the snapshot's positions, along the unit branch
 /// n from id1 to id2: the force on id1 is −fn n + ft, as the contact law gives it; `sliding` is
 /// `ContactLaw::on_cap` with `SLIDING_SLACK`.
-pub fn contacts_vtu(state: &State, law: &ContactLaw) -> Vec<u8> {
+pub fn contacts_vtu(state: &State, law: &ContactLaw, when: When) -> Vec<u8> {
     let l = state.cell.length;
     let nc = state.contacts.len();
     let mut points = Vec::with_capacity(6 * nc);
@@ -217,7 +246,7 @@ pub fn contacts_vtu(state: &State, law: &ContactLaw) -> Vec<u8> {
         total.extend_from_slice(&(ft - f_n * branch.normalize_or_zero()).to_array());
         sliding.push(law.on_cap(ft.length(), f_n, SLIDING_SLACK) as i64);
     }
-    grid(&points, 2, VTK_LINE, Data::Cells, |g| {
+    grid(when, (&points, 2, VTK_LINE), Data::Cells, |g| {
         g.ints("id1", state.contacts.iter().map(|c| c.i as i64));
         g.ints("id2", state.contacts.iter().map(|c| c.j as i64));
         g.fields("normal_force", 1, &normal);
@@ -228,7 +257,7 @@ pub fn contacts_vtu(state: &State, law: &ContactLaw) -> Vec<u8> {
 }
 
 /// The periodic cell [0, L1] × [0, L2] × [0, L3] as one hexahedron.
-pub fn cell_vtu(cell: &Cell) -> Vec<u8> {
+pub fn cell_vtu(cell: &Cell, when: When) -> Vec<u8> {
     let [a, b, c] = cell.length;
     let corners = [
         [0.0, 0.0, 0.0],
@@ -240,7 +269,8 @@ pub fn cell_vtu(cell: &Cell) -> Vec<u8> {
         [a, b, c],
         [0.0, b, c],
     ];
-    grid(&corners.concat(), 8, VTK_HEXAHEDRON, Data::Cells, |_| {})
+    let corners = corners.concat();
+    grid(when, (&corners, 8, VTK_HEXAHEDRON), Data::Cells, |_| {})
 }
 
 /// Series rows between two snapshots: `rows` (`--vtk-every N`) or the rows in `strain` of axial
@@ -341,12 +371,13 @@ impl Collection {
     /// Write the snapshot of `state` at `step`, with `time` (the axial strain) in the collection.
     pub fn add(&mut self, step: u64, time: f64, state: &State, force: &[[f64; 3]]) -> Result<()> {
         let file = |part: &str| format!("{}_{part}_{step:09}.vtu", self.name);
+        let when = When { step, eps1: time };
         let mut parts = vec![
-            (file("particles"), particles_vtu(state, force)),
-            (file("cell"), cell_vtu(&state.cell)),
+            (file("particles"), particles_vtu(state, force, when)),
+            (file("cell"), cell_vtu(&state.cell, when)),
         ];
         if let Some(law) = &self.network {
-            parts.push((file("contacts"), contacts_vtu(state, law)));
+            parts.push((file("contacts"), contacts_vtu(state, law, when)));
         }
         for (name, bytes) in &parts {
             write_atomic(&self.dir.join(name), bytes)?;
@@ -491,7 +522,16 @@ mod tests {
     fn spheres_carry_their_id_place_and_fields() {
         let s = two_spheres();
         let force = [[0.5, 0.0, 0.0], [-0.5, 0.0, 0.0]];
-        let a = arrays(&particles_vtu(&s, &force));
+        let when = When {
+            step: 1234,
+            eps1: 0.015,
+        };
+        let a = arrays(&particles_vtu(&s, &force, when));
+        // Each part says when it was taken.
+        assert_eq!(f64s(&get(&a, "TimeValue").3), [0.015]);
+        assert_eq!(i64s(&get(&a, "step").3), [1234]);
+        let cell = arrays(&cell_vtu(&s.cell, when));
+        assert_eq!(f64s(&get(&cell, "TimeValue").3), [0.015]);
         assert_eq!(i64s(&get(&a, "id").3), [0, 1]);
         let p = get(&a, "position");
         assert_eq!((p.1.as_str(), p.2), ("Float64", 3));
@@ -511,7 +551,9 @@ mod tests {
     fn a_contact_carries_its_normal_tangential_and_total_force_on_its_first_sphere() {
         let s = two_spheres();
         let law = ContactLaw::linear(1e6, 1e6, 0.5);
-        let a = arrays(&contacts_vtu(&s, &law));
+        let when = When { step: 0, eps1: 0.0 };
+        let a = arrays(&contacts_vtu(&s, &law, when));
+        assert_eq!(i64s(&get(&a, "step").3), [0]);
         assert_eq!(
             (i64s(&get(&a, "id1").3), i64s(&get(&a, "id2").3)),
             (vec![0], vec![1])

@@ -87,6 +87,11 @@ for f in sorted(glob.glob(sys.argv[1] + "/*.vtu")):
     assert r.GetErrorCode() == 0, f
     g = r.GetOutput()
     assert g.GetNumberOfPoints() > 0, f
+    # Each file says when it was taken: its step (as its name) and ε1 (the .pvd's time).
+    fd = g.GetFieldData()
+    step = int(f.rsplit("_", 1)[1][:-4])
+    assert fd.GetArray("step").GetValue(0) == step, f
+    assert abs(fd.GetArray("TimeValue").GetValue(0) - 2e-7 * step) < 1e-9, f
     if "_particles_" in f:
         ids = g.GetPointData().GetArray("id")
         assert g.GetNumberOfPoints() == 1000 and ids.GetValue(999) == 999, f
