@@ -519,6 +519,34 @@ mod tests {
     }
 
     #[test]
+    fn a_resumed_collection_lists_every_snapshot_once() {
+        let dir = crate::output::scratch_dir("vtk-resume");
+        let s = two_spheres();
+        let force = [[0.0; 3]; 2];
+        let mut first = Collection::new(&dir, "ctc", None).unwrap();
+        for step in [0, 10, 20] {
+            first.add(step, step as f64 * 1e-4, &s, &force).unwrap();
+        }
+        // Killed after step 20, resumed from its checkpoint at 10: 20 is taken again.
+        let mut resumed = Collection::resume(&dir, "ctc", None, 10).unwrap();
+        for step in [20, 30] {
+            resumed.add(step, step as f64 * 1e-4, &s, &force).unwrap();
+        }
+        let pvd = std::fs::read_to_string(resumed.pvd_path()).unwrap();
+        let files: Vec<&str> = pvd
+            .lines()
+            .filter_map(|l| l.split("file=\"").nth(1)?.split('"').next())
+            .collect();
+        let want: Vec<String> = [0, 10, 20, 30]
+            .iter()
+            .flat_map(|k| ["particles", "cell"].map(|p| format!("ctc_{p}_{k:09}.vtu")))
+            .collect();
+        assert_eq!(files, want, "{pvd}");
+        assert!(pvd.contains("timestep=\"2e-3\""), "{pvd}");
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
     fn spheres_carry_their_id_place_and_fields() {
         let s = two_spheres();
         let force = [[0.5, 0.0, 0.0], [-0.5, 0.0, 0.0]];
