@@ -278,18 +278,25 @@ pub fn unfinished(rows: &[StudyRow]) -> Vec<(usize, &str)> {
         .collect()
 }
 
-/// `unfinished`'s tasks for a message: `1 pending, 3 interrupted`, at most ten named.
+/// `unfinished`'s tasks for a message, grouped by status in the order the statuses first come:
+/// `1, 2 pending; 3 interrupted`, at most ten named.
 pub fn unfinished_text(unfinished: &[(usize, &str)]) -> String {
     const NAMED: usize = 10;
-    let mut parts: Vec<String> = unfinished
-        .iter()
-        .take(NAMED)
-        .map(|(t, s)| format!("{t} {s}"))
-        .collect();
-    if unfinished.len() > NAMED {
-        parts.push(format!("and {} more", unfinished.len() - NAMED));
+    let mut groups: Vec<(&str, Vec<String>)> = Vec::new();
+    for &(task, status) in unfinished.iter().take(NAMED) {
+        match groups.iter_mut().find(|g| g.0 == status) {
+            Some(g) => g.1.push(task.to_string()),
+            None => groups.push((status, vec![task.to_string()])),
+        }
     }
-    parts.join(", ")
+    let text: Vec<String> = groups
+        .into_iter()
+        .map(|(status, tasks)| format!("{} {status}", tasks.join(", ")))
+        .collect();
+    match unfinished.len().checked_sub(NAMED) {
+        Some(more) if more > 0 => format!("{} and {more} more", text.join("; ")),
+        _ => text.join("; "),
+    }
 }
 
 /// study.csv's status of a task whose summary.json cannot be read.
@@ -333,6 +340,13 @@ mod tests {
             "partial: 2 of 4 tasks finished, 1 failed; unfinished: 2 pending"
         );
         assert_eq!(ended_count(&rows[..1]), "1 of 1 tasks finished");
+        let mixed = [(1, "pending"), (3, "interrupted"), (4, "pending")];
+        assert_eq!(unfinished_text(&mixed), "1, 4 pending; 3 interrupted");
+        let many: Vec<(usize, &str)> = (0..12).map(|t| (t, "pending")).collect();
+        assert_eq!(
+            unfinished_text(&many),
+            "0, 1, 2, 3, 4, 5, 6, 7, 8, 9 pending and 2 more"
+        );
     }
 
     #[test]
