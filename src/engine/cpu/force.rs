@@ -4,6 +4,7 @@
 #[cfg(target_arch = "x86_64")]
 use super::lanes::{load_transposed, rows_of};
 use super::shards::Shards;
+use super::unit::VectorUnit;
 use super::{lane, Body, CpuEngine, PairOut, RollBlock, SpringBlock, IN_CONTACT, SLIDING};
 use crate::cell::Cell;
 use crate::contact::effective_radius;
@@ -30,6 +31,7 @@ impl CpuEngine {
                 law: self.law,
                 length_rate,
                 dt,
+                unit: self.unit,
             },
         );
         // SAFETY: a phase of force chunks alone (see `ForceChunks::run`).
@@ -141,6 +143,7 @@ pub(super) struct ForceContext<'a> {
     pub(super) law: ContactLaw,
     pub(super) length_rate: [f64; 3],
     pub(super) dt: f64,
+    pub(super) unit: VectorUnit,
 }
 
 impl ForceContext<'_> {
@@ -168,8 +171,8 @@ impl ForceContext<'_> {
             return self.run_any::<false>(law, pairs, springs, outs, rolls);
         };
         #[cfg(target_arch = "x86_64")]
-        if std::arch::is_x86_feature_detected!("avx2") {
-            // SAFETY: the CPU has AVX2, just checked.
+        if self.unit.avx2() {
+            // SAFETY: the unit is AVX2 only where the CPU has it (`VectorUnit::here`).
             return unsafe { self.run_avx2(paper, pairs, springs, outs, rolls) };
         }
         self.run_any::<false>(|p| paper.evaluate_lanes(p, dt), pairs, springs, outs, rolls)

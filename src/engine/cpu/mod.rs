@@ -17,6 +17,7 @@ mod segments;
 mod shards;
 mod sums;
 mod team;
+mod unit;
 
 pub use team::{capped as capped_threads, cores};
 
@@ -223,10 +224,17 @@ pub struct CpuEngine {
     times: PhaseTimes,
     /// The ring of a stress reading on the team (`sums.rs`), kept from reading to reading.
     ring: std::sync::Mutex<Vec<sums::StressTerms>>,
+    /// The vector unit every pass runs on (the widest this CPU has; any gives the same bits).
+    unit: unit::VectorUnit,
 }
 
 impl CpuEngine {
     pub fn new(state: &State, phys: Physics, threads: usize) -> Result<Self> {
+        Self::on(state, phys, threads, unit::VectorUnit::widest())
+    }
+
+    /// `new` with every pass on `unit` (one this CPU has: `VectorUnit::here`).
+    fn on(state: &State, phys: Physics, threads: usize, unit: unit::VectorUnit) -> Result<Self> {
         let threads = if threads == 0 {
             std::thread::available_parallelism()
                 .map(|n| n.get())
@@ -295,6 +303,7 @@ impl CpuEngine {
             groups: Vec::new(),
             times: PhaseTimes::default(),
             ring: Default::default(),
+            unit,
         };
         e.check_cell()?;
         e.rebuild(&state.contacts);
@@ -451,6 +460,7 @@ impl CpuEngine {
                 kicks: &self.kicks,
                 cell: self.cell,
                 dt,
+                unit: self.unit,
             },
             length_rate,
             fire,
@@ -462,6 +472,7 @@ impl CpuEngine {
             law: self.law,
             length_rate,
             dt,
+            unit: self.unit,
         };
         let force = force::ForceChunks::new(
             &self.pairs,

@@ -2,6 +2,7 @@
 //! mixing in a minimisation) and the drift.
 
 use super::shards::{Reads, Shards};
+use super::unit::VectorUnit;
 use super::{larger, Body, Motion, Net, PairOut, PassOut, SECOND};
 use crate::cell::Cell;
 use crate::engine::{FireStep, FireSums, Kick, FIRE_GROUP};
@@ -34,6 +35,7 @@ struct Gather<'a> {
     /// 1 / L at mid-step: positions advance with the cell length at mid-step, so ṡ = v / L is
     /// centred in time.
     inv_lmid: [f64; 3],
+    unit: VectorUnit,
 }
 
 impl Gather<'_> {
@@ -89,8 +91,8 @@ impl Gather<'_> {
     #[inline(always)]
     fn group_of<const ROLL: bool>(&self, g: Group) -> PassOut {
         #[cfg(target_arch = "x86_64")]
-        if std::arch::is_x86_feature_detected!("avx2") {
-            // SAFETY: the CPU has AVX2, just checked.
+        if self.unit.avx2() {
+            // SAFETY: the unit is AVX2 only where the CPU has it (`VectorUnit::here`).
             return unsafe { self.group_avx2::<ROLL>(g) };
         }
         self.group_any::<ROLL>(g, PassOut::default())
@@ -332,6 +334,7 @@ impl<'a> ParticleChunks<'a> {
                 inv_lmid: std::array::from_fn(|k| {
                     1.0 / (e.cell.length[k] + 0.5 * dt * length_rate[k])
                 }),
+                unit: e.unit,
             },
         }
     }
@@ -393,6 +396,7 @@ pub(super) struct Moving<'a> {
     pub(super) kicks: &'a [[Kick; 2]],
     pub(super) cell: Cell,
     pub(super) dt: f64,
+    pub(super) unit: VectorUnit,
 }
 
 impl PassOut {
@@ -595,6 +599,7 @@ mod tests {
             keep: true,
             dt: 1e-6,
             inv_lmid: [1.0 / 0.07, 1.0 / 0.069, 1.0 / 0.071],
+            unit: VectorUnit::widest(),
         };
         let n = scene.bodies.len();
         let (mut b, mut m) = (scene.bodies.clone(), vec![Motion::default(); n]);

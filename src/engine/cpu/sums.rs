@@ -115,10 +115,8 @@ impl CpuEngine {
         // without it (4 alternating pairs), so it went. A stress reading on several threads
         // is the same sums in the same order, its terms computed side by side (`team_stress`).
         #[cfg(target_arch = "x86_64")]
-        let team = !full
-            && self.threads > 1
-            && self.springs.len() >= TEAM_BLOCKS
-            && std::arch::is_x86_feature_detected!("avx2");
+        let team =
+            !full && self.threads > 1 && self.springs.len() >= TEAM_BLOCKS && self.unit.avx2();
         #[cfg(not(target_arch = "x86_64"))]
         let team = false;
         let (mut s, (net, kinetic)) = match team {
@@ -189,8 +187,8 @@ impl CpuEngine {
     /// (the same arithmetic, so the same bits).
     fn contact_sums(&self, all: bool) -> Sums {
         #[cfg(target_arch = "x86_64")]
-        if std::arch::is_x86_feature_detected!("avx2") {
-            // SAFETY: the CPU has AVX2, just checked.
+        if self.unit.avx2() {
+            // SAFETY: the unit is AVX2 only where the CPU has it (`VectorUnit::here`).
             return unsafe {
                 match all {
                     true => self.contact_sums_avx2::<true>(),

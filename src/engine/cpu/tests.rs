@@ -1,6 +1,7 @@
-//! The engine's contracts: no result depends on the thread count, and the servo's reading is the
+//! The engine's contracts: no result depends on the thread count or the vector unit, and the servo's reading is the
 //! full reading's bits but for the fabric split by force.
 
+use super::unit::VectorUnit;
 use super::CpuEngine;
 use crate::engine::{Engine, Fire, Physics, State, Sums, Want};
 
@@ -76,7 +77,12 @@ type Outcome = (State, Vec<[f64; 3]>, Sums, Vec<Sums>, u64);
 /// preparation and a shear take them), on `threads` threads; the segments made again in the
 /// middle of a list (as where their times are uneven) after 50.
 fn run(s: &State, phys: Physics, threads: usize, rate: [f64; 3]) -> Outcome {
-    let mut e = CpuEngine::new(s, phys, threads).unwrap();
+    run_on(s, phys, threads, rate, VectorUnit::widest())
+}
+
+/// `run` with every pass on `unit`.
+fn run_on(s: &State, phys: Physics, threads: usize, rate: [f64; 3], unit: VectorUnit) -> Outcome {
+    let mut e = CpuEngine::on(s, phys, threads, unit).unwrap();
     let mut readings = Vec::new();
     for k in 0..30 {
         if k == 5 {
@@ -109,11 +115,10 @@ fn assert_same_run(a: &Outcome, b: &Outcome, what: &str) {
     );
 }
 
-#[test]
-fn one_two_and_three_threads_give_the_same_bits() {
-    let (s, shear) = sample();
-    // The shear's spheres move enough to go past the skin; FIRE's are stopped at its first
-    // restart, so its cell is quenched (0.015 % a step) past it.
+/// The shear's law, FIRE's frictionless one and the shear's with rolling resistance, each at
+/// its rate: the shear's spheres move enough to go past the skin; FIRE's are stopped at its
+/// first restart, so its cell is quenched (0.015 % a step) past it.
+fn three_laws(s: &State, shear: Physics) -> [(&'static str, Physics, [f64; 3]); 3] {
     let shear_rate = [-0.5 * s.cell.length[0], 0.0, 0.0];
     let quench = s.cell.length.map(|l| -150.0 * l);
     let fire = Physics {
@@ -125,11 +130,6 @@ fn one_two_and_three_threads_give_the_same_bits() {
         fire: Some(Fire::default()),
         ..shear
     };
-    // A shuffled order runs the step as two phases on two and three threads; the sample tiled
-    // to 8000 spheres in order of x, fused, with copies of the pairs the segments share (a
-    // thousand spheres' slabs on three threads share too many).
-    let scattered = shuffled(&shaken(&s));
-    let slabs = sorted_along_x(&crate::bench::tile(&shaken(&s), 2));
     // Rolling resistance: the copies' rolling springs and moments too.
     let rolling = Physics {
         law: crate::contact::ContactLaw {
@@ -145,6 +145,21 @@ fn one_two_and_three_threads_give_the_same_bits() {
         },
         ..shear
     };
+    [
+        ("shear", shear, shear_rate),
+        ("fire", fire, quench),
+        ("rolling", rolling, shear_rate),
+    ]
+}
+
+#[test]
+fn one_two_and_three_threads_give_the_same_bits() {
+    let (s, shear) = sample();
+    // A shuffled order runs the step as two phases on two and three threads; the sample tiled
+    // to 8000 spheres in order of x, fused, with copies of the pairs the segments share (a
+    // thousand spheres' slabs on three threads share too many).
+    let scattered = shuffled(&shaken(&s));
+    let slabs = sorted_along_x(&crate::bench::tile(&shaken(&s), 2));
     for (order, start, fused) in [("shuffled", &scattered, false), ("by x", &slabs, true)] {
         for threads in [2, 3] {
             let e = CpuEngine::new(start, shear, threads).unwrap();
@@ -155,17 +170,34 @@ fn one_two_and_three_threads_give_the_same_bits() {
                 "{order}, {threads} threads: no copies"
             );
         }
-        let runs = [
-            ("shear", shear, shear_rate),
-            ("fire", fire, quench),
-            ("rolling", rolling, shear_rate),
-        ];
-        for (what, phys, rate) in runs {
+        for (what, phys, rate) in three_laws(&s, shear) {
             let one = run(start, phys, 1, rate);
             assert!(one.4 > 1, "{what}: the lists are rebuilt on the way");
             for threads in [2, 3] {
                 let other = run(start, phys, threads, rate);
                 assert_same_run(&one, &other, &format!("{what}, {order}, {threads} threads"));
+            }
+        }
+    }
+}
+
+/// Every vector unit this CPU has gives the same bits (the portable passes are what a CPU
+/// without AVX2 runs, and the golden data must hold there too): each law on the committed
+/// sample on one thread, and on the sample tiled to 8000 spheres on two threads, where the
+/// stress reading runs on the team.
+#[test]
+fn every_vector_unit_gives_the_same_bits() {
+    let (s, shear) = sample();
+    let small = shaken(&s);
+    let slabs = sorted_along_x(&crate::bench::tile(&small, 2));
+    let units = VectorUnit::here();
+    for (start, threads) in [(&small, 1), (&slabs, 2)] {
+        for (what, phys, rate) in three_laws(&s, shear) {
+            let portable = run_on(start, phys, threads, rate, units[0]);
+            for &unit in &units[1..] {
+                let other = run_on(start, phys, threads, rate, unit);
+                let what = format!("{what}, {} spheres on {unit:?}", start.len());
+                assert_same_run(&portable, &other, &what);
             }
         }
     }
