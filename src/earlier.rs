@@ -19,6 +19,10 @@ pub enum Resume {
     /// As `IfAny`, and say so where there is neither (`triax shear --resume`: a requeued job can
     /// always pass it).
     Required,
+    /// As `Required`, and a finished shear that differs from this one only in a smaller
+    /// `shear.max_axial_strain` goes on from its end state (`triax shear --extend`: decided in
+    /// `run::extend`, never by a changed key alone).
+    Extend,
 }
 
 /// What a command asks of an earlier run in its output.

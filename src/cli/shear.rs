@@ -5,7 +5,7 @@ use anyhow::Result;
 use clap::Args;
 use std::path::PathBuf;
 use triax::records;
-use triax::run::{shear_config, shear_path, shear_runs_to, RunTarget, ShearConfig};
+use triax::run::{shear_config, shear_path, shear_runs_to, Resume, RunTarget, ShearConfig};
 use triax::sample;
 
 pub const EXAMPLES: &str = "Examples:
@@ -13,6 +13,7 @@ pub const EXAMPLES: &str = "Examples:
   triax shear --sample out/paper/sample.bin --path psc --out out/psc --set shear.max_axial_strain=5%
   triax shear --sample tests/data/sample1000.bin --path tt --set shear.b=0.5 --out out/tt
   triax shear --sample tests/data/sample1000.bin --path ctc --out out/ctc --resume
+  triax shear --sample tests/data/sample1000.bin --path ctc --out out/ctc --extend --set shear.max_axial_strain=20%
   triax shear --config configs/programs/k0.toml --sample tests/data/sample1000.bin --out out/k0";
 
 #[derive(Args)]
@@ -36,6 +37,12 @@ pub struct ShearArgs {
     vtk: VtkFlags,
     #[command(flatten)]
     rerun: Rerun,
+    /// Continue the finished run in --out to a larger shear.max_axial_strain (given with --set)
+    /// from the state it kept at its end (OUT/end.checkpoint), its series appended, as if it had
+    /// been run there straight; every other setting, the sample and the engine must be the
+    /// run's own. A run of this same identity is kept or resumed as with --resume.
+    #[arg(long, conflicts_with = "overwrite")]
+    extend: bool,
     #[command(flatten)]
     common: Common,
 }
@@ -45,7 +52,10 @@ impl ShearArgs {
     /// [sample] and [prepare].
     pub fn run(self) -> Result<()> {
         let config = config_file(self.config, self.config_arg);
-        let earlier = self.rerun.earlier();
+        let mut earlier = self.rerun.earlier();
+        if self.extend {
+            earlier.resume = Resume::Extend;
+        }
         let sets = &self.common.sets;
         let loaded = sample::load(&self.sample)?;
         let source = match &config {

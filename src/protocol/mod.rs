@@ -26,6 +26,7 @@ mod shear;
 
 pub use pipeline::{one, Pipeline, Reading, Readings};
 pub use prepare::{prepare, stage_list, Stage, Start, HOLDS_AT_MOST};
+pub use shear::total_steps as shear_steps;
 pub use shear::{
     batch_key, check_resumed_path, shear, shear_gains, start_step, Session, ShareKey, ShearOutputs,
     ShearResult, ShearRun, ShearStart, SnapshotFn, Snapshots, SERVO_MEASURED_FROM,
@@ -104,6 +105,11 @@ impl<'a> Checkpoints<'a> {
         let slow = self.boundary.elapsed() >= crate::stop::GRACE;
         self.boundary = Instant::now();
         self.path.is_some() && (interval_passed || slow || crate::stop::requested().is_some())
+    }
+
+    /// Whether checkpoints are written at all (a path was given).
+    fn writes(&self) -> bool {
+        self.path.is_some()
     }
 
     fn save<T: serde::Serialize>(

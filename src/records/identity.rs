@@ -39,6 +39,20 @@ pub struct Identity {
     pub engines: Vec<Engine>,
     /// Every key of the effective config (dotted) with its value as TOML writes it.
     pub config: BTreeMap<String, String>,
+    /// Where the run was continued past an earlier end (`triax shear --extend`), oldest first;
+    /// none for a run made in one go. Not compared: an extended run is the run made straight.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub extended: Vec<Extension>,
+}
+
+/// One extension of a finished shear: from which end it went on, by which triax.
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct Extension {
+    /// The `shear.max_axial_strain` (–) the run had finished at, and its step there.
+    pub from_max_axial_strain: f64,
+    pub from_step: u64,
+    /// The triax that went on (`triax VERSION`).
+    pub by: String,
 }
 
 /// A key whose value differs between two identities: its value there (recorded) and here (now).
@@ -66,6 +80,7 @@ impl Identity {
             sample_digest: sample.map(digest),
             engines: vec![engine],
             config: config_keys(cfg),
+            extended: Vec::new(),
         }
     }
 
@@ -76,6 +91,7 @@ impl Identity {
             sample_digest: None,
             engines: vec![engine],
             config: config_keys(cfg),
+            extended: Vec::new(),
         }
     }
 
@@ -163,6 +179,7 @@ pub fn differences_of(there: &Config, here: &Config) -> Vec<Difference> {
         sample_digest: None,
         engines: Vec::new(),
         config: config_keys(c),
+        extended: Vec::new(),
     };
     id(there).differences(&id(here))
 }

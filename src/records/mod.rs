@@ -2,7 +2,8 @@
 //! type, its writer and its reader. A run directory holds `identity.json` (`Identity`: what the
 //! run is, written first), `config.toml`, `series.csv` (`Row`), `summary.json` (`Outcome`: a
 //! `Summary` or a `Failure`) and, while a shear is under way, `shear.checkpoint` (whose progress
-//! block is `ShearProgress`), and for a `probes` program `probes/pK/` per probe (`probe_dir`);
+//! block is `ShearProgress`); a finished one-path shear keeps `end.checkpoint`, its state at its
+//! last row (the same framing and progress block), which `triax shear --extend` goes on from; and for a `probes` program `probes/pK/` per probe (`probe_dir`);
 //! a sample file has its `PrepareInfo` and its `Identity` beside it.
 //! report/, the studies and `triax paper` read runs only through here.
 
@@ -13,7 +14,9 @@ mod row;
 mod stages;
 mod summary;
 
-pub use identity::{read_identity, write_identity, Difference, Engine, Identity, IDENTITY_FILE};
+pub use identity::{
+    read_identity, write_identity, Difference, Engine, Extension, Identity, IDENTITY_FILE,
+};
 pub use prepare::{read_prepare_info, sidecar, write_prepare_info, PrepareInfo};
 pub use progress::{HeldSums, PrepareProgress, ShearProgress, StageMark};
 pub use row::{
@@ -35,6 +38,8 @@ pub const CONFIG_FILE: &str = "config.toml";
 pub const SERIES_FILE: &str = "series.csv";
 pub const SUMMARY_FILE: &str = "summary.json";
 pub const CHECKPOINT_FILE: &str = "shear.checkpoint";
+/// A finished shear's state at its last row, as the checkpoint a run going on would write there.
+pub const END_CHECKPOINT_FILE: &str = "end.checkpoint";
 pub const VTK_DIR: &str = "vtk";
 
 /// Whether `dir` holds (some of) a shear run's files.
@@ -45,6 +50,7 @@ pub fn holds_run(dir: &std::path::Path) -> bool {
         SERIES_FILE,
         SUMMARY_FILE,
         CHECKPOINT_FILE,
+        END_CHECKPOINT_FILE,
     ]
     .iter()
     .any(|f| dir.join(f).exists())
@@ -60,7 +66,13 @@ pub fn clear_run(dir: &std::path::Path) -> anyhow::Result<()> {
         }
         _ => Ok(()),
     };
-    for f in [SUMMARY_FILE, CHECKPOINT_FILE, SERIES_FILE, CONFIG_FILE] {
+    for f in [
+        SUMMARY_FILE,
+        CHECKPOINT_FILE,
+        END_CHECKPOINT_FILE,
+        SERIES_FILE,
+        CONFIG_FILE,
+    ] {
         gone(dir.join(f))?;
     }
     for sub in [VTK_DIR, PROBES_DIR] {

@@ -3,6 +3,7 @@
 //! write to is `console`). The commands (`cli/` of the binary) and the study runner call these:
 //! `prepare` (a sample file), `shear` (run directories), `paper` (the paper's sample and shears).
 
+mod extend;
 mod paper;
 mod prepare;
 mod shear;

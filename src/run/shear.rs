@@ -1,7 +1,7 @@
 //! Shears into run directories: each directory decided, opened (identity, config, series) and
 //! run in batches that share an engine, with checkpoints and `--resume`.
 
-use super::{effective_config, engine_of, log, make_out_dir};
+use super::{effective_config, engine_of, extend, log, make_out_dir};
 use crate::config::Config;
 use crate::earlier::{self, Decision, Earlier, Found, Resume};
 use crate::engine::{EngineSpec, State};
@@ -276,6 +276,8 @@ struct Decided {
     lock: DirLock,
     new: Identity,
     decision: Decision,
+    /// A finished run going on from its end (`--extend`; `decision` continues it).
+    extend: Option<extend::Extended>,
 }
 
 /// Lock the run directory of `t` and decide what becomes of what it holds (`earlier::decide`),
@@ -285,11 +287,21 @@ fn decide_run(t: &RunTarget, engine: &records::Engine, earlier: Earlier) -> Resu
     make_out_dir(&t.out)?;
     let lock = DirLock::acquire(&t.out, "shear")?;
     let new = Identity::shear(t.cfg, t.path, Some(&t.sample.state), engine.clone());
-    let decision = earlier::decide(&Found::run(&t.out)?, &new, earlier, &|_| true)?;
+    let found = Found::run(&t.out)?;
+    if let Some(ext) = extend::plan(&t.out, &found, &new, t.cfg, earlier)? {
+        return Ok(Decided {
+            lock,
+            decision: Decision::Continue(ext.identity.clone()),
+            new,
+            extend: Some(ext),
+        });
+    }
+    let decision = earlier::decide(&found, &new, earlier, &|_| true)?;
     Ok(Decided {
         lock,
         new,
         decision,
+        extend: None,
     })
 }
 
@@ -367,6 +379,17 @@ fn resumed_shear(
 fn open_run(t: &RunTarget, d: Decided, vtk: Option<VtkArgs>, earlier: Earlier) -> Result<RunDir> {
     let (cfg, path, out) = (t.cfg, t.path, t.out.as_path());
     let ckpt = shear_checkpoint(out);
+    if let Some(ext) = d.extend {
+        log(&format!(
+            "{}: extending {} from its end, step {}, to {} = {}",
+            protocol::program::run_name(cfg, path),
+            out.display(),
+            ext.identity.extended.last().map_or(0, |e| e.from_step),
+            "shear.max_axial_strain",
+            cfg.shear.max_axial_strain
+        ));
+        extend::begin(out, cfg, ext)?;
+    }
     let (identity, continues) = match settle(t, d.decision, d.new, earlier)? {
         Settled::Kept(s) => return Ok(RunDir::Finished(s)),
         Settled::Open {
@@ -496,6 +519,10 @@ fn run_group(
     crate::lock::check_held()?;
     let mut done = Vec::with_capacity(group.len());
     for ((k, o), result) in group.into_iter().zip(results) {
+        if let Some(end) = &result.end {
+            // Before the run is marked finished, so that no summary goes without the end state kept.
+            extend::keep_end(&o.out, targets[k].cfg, end)?;
+        }
         let mut s = result.summary;
         if o.identity.engines.len() > 1 {
             // Its rows are those of every engine it ran on.

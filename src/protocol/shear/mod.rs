@@ -72,6 +72,11 @@ pub fn shear_gains(dt: f64) -> Gains {
 pub struct ShearResult {
     pub rows: Vec<Row>,
     pub summary: Summary,
+    /// Where a one-path run that checkpoints reached its end (`shear.max_axial_strain`): its
+    /// state there and the progress block a run going on would checkpoint there, from which
+    /// a longer run of the same identity goes on bit for bit (`run::extend`) when the end is a
+    /// restart boundary. None for a program and for a run ended by its session's driver.
+    pub end: Option<Box<(State, ShearProgress)>>,
 }
 
 /// Axial strain from which the servo deviation is measured: the start-up transient is excluded.
@@ -240,6 +245,6 @@ impl Clock {
 }
 
 /// Steps of a shear to `shear.max_axial_strain`.
-fn total_steps(cfg: &Config) -> u64 {
+pub fn total_steps(cfg: &Config) -> u64 {
     (cfg.shear.max_axial_strain / cfg.shear.strain_per_step).round() as u64
 }

@@ -63,6 +63,9 @@ pub(super) struct RunState<'a> {
     law: crate::contact::ContactLaw,
     /// Micromechanical readings of rows queued but not yet taken, oldest first, by step.
     micro: std::collections::VecDeque<(u64, Micro)>,
+    /// The progress block at the run's end, kept by `finish` until its state is downloaded
+    /// (`keep_end_state`).
+    end: Option<ShearProgress>,
 }
 
 impl<'a> RunState<'a> {
@@ -137,6 +140,7 @@ impl<'a> RunState<'a> {
             result: None,
             law,
             micro: Default::default(),
+            end: None,
             st,
         })
     }
@@ -377,6 +381,40 @@ impl<'a> RunState<'a> {
         self.ckpt.save(self.cfg, "shear", &saved, state)
     }
 
+    /// The progress block a run going on past this one's end would checkpoint at the restart
+    /// boundary there: its newest reading steered (`boundary`), its rows not yet final left
+    /// unemitted. Its statistics are put back: the summary is that of a run that ends here (the
+    /// servo and rates it steered are no one's once the run is done).
+    fn end_progress(&mut self, wall: f64) -> Result<ShearProgress> {
+        let st = self.st.clone();
+        self.steer();
+        let end = ShearProgress {
+            loading: self.driven_leg(),
+            ..self.progress(wall)?
+        };
+        self.st = st;
+        Ok(end)
+    }
+
+    /// Whether the run keeps its end state: a one-path run that checkpoints, at its end.
+    fn keeps_end(&self) -> bool {
+        self.cfg.program.is_none() && self.ckpt.writes() && self.step >= self.total_steps
+    }
+
+    /// The run has finished at its end (`keeps_end`): its end state `state` (system's state at
+    /// its last row) joins its result. Once; a run that keeps none is left as it is.
+    pub(super) fn keep_end_state(&mut self, state: impl FnOnce() -> Result<State>) -> Result<()> {
+        if let (Some(progress), Some(result)) = (self.end.take(), self.result.as_mut()) {
+            result.end = Some(Box::new((state()?, progress)));
+        }
+        Ok(())
+    }
+
+    /// Whether the run's end state waits to be downloaded (`keep_end_state`).
+    pub(super) fn wants_end_state(&self) -> bool {
+        self.end.is_some()
+    }
+
     /// The run is done: the rest of its rows are handed on and its result made.
     pub(super) fn finish(
         &mut self,
@@ -384,6 +422,9 @@ impl<'a> RunState<'a> {
         bytes_per_particle: f64,
         wall: f64,
     ) -> Result<()> {
+        if self.keeps_end() {
+            self.end = Some(self.end_progress(wall)?);
+        }
         let all = self.rows.len();
         self.emit(all)?;
         let rows = std::mem::take(&mut self.rows);
@@ -438,7 +479,11 @@ impl<'a> RunState<'a> {
             stages: Vec::new(),
             probes: Vec::new(),
         };
-        self.result = Some(ShearResult { rows, summary });
+        self.result = Some(ShearResult {
+            rows,
+            summary,
+            end: None,
+        });
         Ok(())
     }
 }

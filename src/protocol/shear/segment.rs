@@ -126,6 +126,10 @@ pub(super) fn restart(
     let mut going = Vec::new();
     let mut states = Vec::new();
     for (s, &r) in live.iter().enumerate() {
+        // A run ended in this segment is still in the batch, stopped at its end.
+        if runs[r].wants_end_state() {
+            runs[r].keep_end_state(|| pipe.batch.state(s))?;
+        }
         if runs[r].result.is_none() {
             let state = pipe.batch.state(s)?;
             let wall = clock.wall(&runs[r]);
