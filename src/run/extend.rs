@@ -210,3 +210,77 @@ pub fn keep_end(out: &Path, cfg: &Config, end: &(State, ShearProgress)) -> Resul
 fn bad(msg: String) -> anyhow::Error {
     crate::error::tag(anyhow!("{msg}"), Class::BadInput)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::records::{Engine, StressPath};
+
+    fn cfg(sets: &[&str]) -> Config {
+        let mut all = vec!["sample.particles=64".to_string()];
+        all.extend(sets.iter().map(|s| s.to_string()));
+        Config::from_toml("", &all).unwrap()
+    }
+
+    fn id(c: &Config) -> Identity {
+        let engine = Engine {
+            backend: "cpu".into(),
+            device: "the cpu".into(),
+        };
+        Identity::shear(c, StressPath::Ctc, None, engine)
+    }
+
+    fn found(c: &Config) -> Found {
+        Found {
+            what: "D".into(),
+            identity: Some(id(c)),
+            holds: true,
+            finished: true,
+            checkpoint: false,
+        }
+    }
+
+    #[test]
+    fn only_a_larger_max_strain_alone_is_an_extension_and_a_smaller_one_is_refused() {
+        let (short, long) = (cfg(&[]), cfg(&["shear.max_axial_strain=0.2"]));
+        let there = longer_than(&found(&short), &id(&long), &long).unwrap();
+        assert_eq!(there, Some(short.shear.max_axial_strain));
+        // The same run, or another key changed as well: for `earlier::decide`.
+        assert_eq!(longer_than(&found(&long), &id(&long), &long).unwrap(), None);
+        let other = cfg(&["shear.max_axial_strain=0.2", "shear.confining_pressure=2e5"]);
+        assert_eq!(
+            longer_than(&found(&short), &id(&other), &other).unwrap(),
+            None
+        );
+        // Shorter: never a truncation.
+        let e = longer_than(&found(&long), &id(&short), &short).unwrap_err();
+        assert_eq!(crate::error::class_of(&e), Class::BadInput);
+        assert!(format!("{e:#}").contains("never cut short"), "{e:#}");
+    }
+
+    #[test]
+    fn a_longer_run_without_extend_is_refused_naming_extend_and_with_overwrite_is_not_planned() {
+        let (short, long) = (cfg(&[]), cfg(&["shear.max_axial_strain=0.2"]));
+        let out = Path::new("D");
+        let no = Earlier::new(Resume::Required);
+        let e = plan(out, &found(&short), &id(&long), &long, no)
+            .err()
+            .unwrap();
+        assert!(format!("{e:#}").contains("--extend continues it"), "{e:#}");
+        let overwrite = Earlier {
+            overwrite: true,
+            ..Earlier::new(Resume::No)
+        };
+        let p = plan(out, &found(&short), &id(&long), &long, overwrite).unwrap();
+        assert!(p.is_none());
+        // Nothing there to extend.
+        let empty = Found {
+            what: "D".into(),
+            ..Found::default()
+        };
+        let e = plan(out, &empty, &id(&long), &long, Earlier::new(Resume::Extend))
+            .err()
+            .unwrap();
+        assert!(format!("{e:#}").contains("holds no run to extend"), "{e:#}");
+    }
+}

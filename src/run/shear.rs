@@ -520,8 +520,15 @@ fn run_group(
     let mut done = Vec::with_capacity(group.len());
     for ((k, o), result) in group.into_iter().zip(results) {
         if let Some(end) = &result.end {
-            // Before the run is marked finished, so that no summary goes without the end state kept.
-            extend::keep_end(&o.out, targets[k].cfg, end)?;
+            // Before the run is marked finished, so that its summary never goes with an older
+            // end state. Without one (a full disk) the run is still finished, only not extended.
+            if let Err(e) = extend::keep_end(&o.out, targets[k].cfg, end) {
+                log(&format!(
+                    "{}: its end state not kept: {e:#}",
+                    o.out.display()
+                ));
+                std::fs::remove_file(o.out.join(records::END_CHECKPOINT_FILE)).ok();
+            }
         }
         let mut s = result.summary;
         if o.identity.engines.len() > 1 {
