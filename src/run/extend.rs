@@ -161,7 +161,7 @@ fn end_state(out: &Path, found: &Found, from: &Config, ends: &str) -> Result<Che
             progress.step
         )));
     }
-    if steps % crate::protocol::RESTART_EVERY != 0 {
+    if !steps.is_multiple_of(crate::protocol::RESTART_EVERY) {
         log(&format!(
             "note: the run ended at step {steps}, between restart boundaries (every {} steps): \
              the extension goes on from there as a resumed run would, so its rows from there on \
