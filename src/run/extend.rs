@@ -72,11 +72,18 @@ pub fn plan(
     let was = found.identity.as_ref().expect("longer_than found one");
     let (was_engine, now) = (was.engine(), new.engine());
     if was_engine != now && !earlier.engine_change {
+        let named = |e: Option<&records::Engine>| {
+            e.map_or("an unknown engine".into(), |e| {
+                format!("{} ({})", e.backend, e.device)
+            })
+        };
         return Err(bad(format!(
-            "--extend: the run in {} ran on another engine ({:?}): extend it on its own \
-             (--backend, --adapter), or pass --allow-engine-change",
+            "--extend: the run in {} ran on {}, this one would go on on {}: extend it on the \
+             engine it ran on (--backend, --adapter), or pass --allow-engine-change (its summary \
+             then names both)",
             out.display(),
-            was_engine.map(|e| &e.backend)
+            named(was_engine),
+            named(now)
         )));
     }
     let mut from = cfg.clone();
