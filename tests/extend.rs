@@ -210,3 +210,46 @@ fn a_program_is_not_extended() {
         .expect_code(2)
         .says("a program is not extended");
 }
+
+#[test]
+fn a_study_to_a_larger_strain_extends_its_finished_tasks_to_the_straight_study() {
+    let d = TempDir::new("extend-study");
+    let text = format!(
+        "name = \"extend\"\nsample = \"{SAMPLE1000}\"\n[grid]\npath = [\"ctc\", \"psc\"]\n"
+    );
+    let file = d.join("study.toml");
+    std::fs::write(&file, text).unwrap();
+    let study = |out: &Path, to: &str| {
+        cli::run(cli::strings(&[
+            "study",
+            file.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+            "--backend",
+            "cpu",
+            "--set",
+            STEP,
+            "--set",
+            to,
+        ]))
+    };
+    let (grown, straight) = (d.join("grown"), d.join("straight"));
+    study(&grown, TO_02).expect_ok();
+    study(&straight, TO_04).expect_ok();
+    let r = study(&grown, TO_04);
+    r.expect_ok();
+    assert!(r.stdout.contains("2 of 2 tasks finished"), "{}", r.stdout);
+    for k in 0..2 {
+        let (g, s) = (
+            grown.join(format!("runs/t{k:04}")),
+            straight.join(format!("runs/t{k:04}")),
+        );
+        let id: serde_json::Value = serde_json::from_slice(&read(g.join("identity.json"))).unwrap();
+        assert_eq!(id["extended"][0]["from_step"], 20000, "t{k}: {id}");
+        assert_same_run(&g, &s);
+    }
+    // A smaller strain is still another study's: refused, naming the key.
+    study(&grown, TO_02)
+        .expect_code(2)
+        .says("shear.max_axial_strain = 0.004 there, 0.002 here");
+}

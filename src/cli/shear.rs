@@ -54,6 +54,16 @@ impl ShearArgs {
         let config = config_file(self.config, self.config_arg);
         let mut earlier = self.rerun.earlier();
         if self.extend {
+            if !records::holds_run(&self.out) {
+                return Err(triax::error::tag(
+                    anyhow::anyhow!(
+                        "--extend: {} holds no run to extend (leave out --extend to run this one \
+                         afresh)",
+                        self.out.display()
+                    ),
+                    triax::error::Class::BadInput,
+                ));
+            }
             earlier.resume = Resume::Extend;
         }
         let sets = &self.common.sets;

@@ -43,12 +43,6 @@ pub fn plan(
     earlier: Earlier,
 ) -> Result<Option<Extended>> {
     let asked = earlier.resume == Resume::Extend;
-    if asked && !found.holds {
-        return Err(bad(format!(
-            "--extend: {} holds no run to extend (leave out --extend to run this one afresh)",
-            out.display()
-        )));
-    }
     let Some(there) = longer_than(found, new, cfg)? else {
         return Ok(None);
     };
@@ -110,18 +104,9 @@ fn longer_than(found: &Found, new: &Identity, cfg: &Config) -> Result<Option<f64
     let Some(was) = &found.identity else {
         return Ok(None);
     };
-    let d = was.differences(new);
-    let [d] = d.as_slice() else { return Ok(None) };
-    if d.key != KEY {
+    let Some(there) = max_strain_only(&was.differences(new)) else {
         return Ok(None);
-    }
-    let there: f64 = d.there.parse().map_err(|_| {
-        bad(format!(
-            "{}: {KEY} = {} there",
-            found.what.display(),
-            d.there
-        ))
-    })?;
+    };
     if there > cfg.shear.max_axial_strain {
         return Err(bad(format!(
             "{} holds this run to {KEY} = {there}, beyond {} here: a run is never cut short \
@@ -132,6 +117,16 @@ fn longer_than(found: &Found, new: &Identity, cfg: &Config) -> Result<Option<f64
         )));
     }
     Ok(Some(there))
+}
+
+/// The max strain there where `differences` (`Identity::differences`) are in
+/// `shear.max_axial_strain` alone: the one rule of what may be an extension (larger here) or a
+/// cut (smaller), for a run directory and for a study's task (`study::files`).
+pub fn max_strain_only(differences: &[records::Difference]) -> Option<f64> {
+    match differences {
+        [d] if d.key == KEY => d.there.parse().ok(),
+        _ => None,
+    }
 }
 
 /// The end state the run in `out` kept at its end (config `from`), checked to be that end.
@@ -280,14 +275,12 @@ mod tests {
         };
         let p = plan(out, &found(&short), &id(&long), &long, overwrite).unwrap();
         assert!(p.is_none());
-        // Nothing there to extend.
+        // Nothing there: a run afresh (a study's new task), for `earlier::decide`.
         let empty = Found {
             what: "D".into(),
             ..Found::default()
         };
-        let e = plan(out, &empty, &id(&long), &long, Earlier::new(Resume::Extend))
-            .err()
-            .unwrap();
-        assert!(format!("{e:#}").contains("holds no run to extend"), "{e:#}");
+        let p = plan(out, &empty, &id(&long), &long, Earlier::new(Resume::Extend)).unwrap();
+        assert!(p.is_none());
     }
 }

@@ -17,6 +17,7 @@ use anyhow::{Context, Result};
 use std::path::{Path, PathBuf};
 
 pub use crate::console::log;
+pub use extend::max_strain_only;
 pub use paper::{paper, paper_sample, shear_both, Paper, PaperSample, PAPER_SAMPLE};
 pub use prepare::prepare_to;
 pub use shear::{

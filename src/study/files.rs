@@ -124,6 +124,17 @@ fn base_differences(old: &[u8], new: &str) -> String {
     }
 }
 
+/// Whether the base config `new` is `old` to a larger `shear.max_axial_strain` alone: the same
+/// study gone on, whose finished tasks are extended (`run::extend`), not redone.
+fn longer(old: &[u8], new: &str) -> bool {
+    let read = |text: &str| crate::config::Config::from_toml(text, &[]).ok();
+    let (Some(there), Some(here)) = (read(&String::from_utf8_lossy(old)), read(new)) else {
+        return false;
+    };
+    let d = records::identity::differences_of(&there, &here);
+    run::max_strain_only(&d).is_some_and(|was| was < here.shear.max_axial_strain)
+}
+
 /// Write the plan into `dir` (study.toml, base.toml, preps.csv, tasks.csv). A directory that
 /// holds another study's plan is refused, so a re-run never mixes two studies' tasks; a plan that
 /// extends the one there (the same base, its preparations and tasks followed by new ones: entries
@@ -153,7 +164,7 @@ pub fn write_plan(dir: &Path, study_text: &str, plan: &Plan) -> Result<()> {
     for (name, bytes) in &files {
         if let Ok(old) = std::fs::read(dir.join(name)) {
             let extends = *name != "base.toml" && old.ends_with(b"\n") && bytes.starts_with(&old);
-            if old != *bytes && !extends {
+            if old != *bytes && !extends && !(*name == "base.toml" && longer(&old, &plan.base)) {
                 let keys = match *name {
                     "base.toml" => base_differences(&old, &plan.base),
                     _ => String::new(),
@@ -404,10 +415,20 @@ impl<'a> Runs<'a> {
         for &k in tasks {
             let t = &self.plan.tasks[k];
             if let Some(d) = self.differences(t)?.filter(|d| !d.is_empty()) {
-                return Err(another(format!("task {} ({})", t.id, task_name(t.id)), &d));
+                if !self.to_extend(t, &d)? {
+                    return Err(another(format!("task {} ({})", t.id, task_name(t.id)), &d));
+                }
             }
         }
         Ok(())
+    }
+
+    /// Whether task `t`'s run, which differs from it by `d`, is the task finished at a smaller
+    /// `shear.max_axial_strain`: the task goes on from its end (`run::extend`; not done).
+    fn to_extend(&self, t: &Task, d: &[records::Difference]) -> Result<bool> {
+        let cfg = super::plan::config_of(&self.plan.base, &t.overrides)?;
+        let finished = matches!(task_outcome(self.dir, t.id), Some(Outcome::Ok(_)));
+        Ok(finished && run::max_strain_only(d).is_some_and(|was| was < cfg.shear.max_axial_strain))
     }
 
     /// Refuse (exit 2) the sample of `p` where it is not that preparation's (`check`).

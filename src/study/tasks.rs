@@ -104,7 +104,8 @@ pub fn run_tasks(dir: &Path, tasks: &[usize], spec: &EngineSpec) -> Result<Vec<S
             }
         })
         .collect();
-    run::shear_runs_to(&spec, &targets, None, Earlier::new(Resume::IfAny))
+    // A task finished at a smaller shear.max_axial_strain than the plan's goes on from its end.
+    run::shear_runs_to(&spec, &targets, None, Earlier::new(Resume::Extend))
 }
 
 /// The engine of tasks that ask for `asked`: the backend they name, else (`auto`, or none named)
