@@ -3,6 +3,7 @@
 //! write to is `console`). The commands (`cli/` of the binary) and the study runner call these:
 //! `prepare` (a sample file), `shear` (run directories), `paper` (the paper's sample and shears).
 
+mod extend;
 mod paper;
 mod prepare;
 mod shear;
@@ -16,6 +17,7 @@ use anyhow::{Context, Result};
 use std::path::{Path, PathBuf};
 
 pub use crate::console::log;
+pub use extend::max_strain_only;
 pub use paper::{paper, paper_sample, shear_both, Paper, PaperSample, PAPER_SAMPLE};
 pub use prepare::prepare_to;
 pub use shear::{
