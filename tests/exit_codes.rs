@@ -302,3 +302,72 @@ fn a_quench_too_fast_for_a_wide_size_ratio_names_the_compression_rate() {
     .concat();
     refused_preparation(&s, &wide, 4, "blew up").says("lower prepare.compression_rate");
 }
+
+/// A finished 0.2 % CTC of the committed sample in `d/NAME`.
+fn finished_short_ctc(d: &TempDir, name: &str) -> std::path::PathBuf {
+    let out = d.join(name);
+    let extra = sets(&["shear.max_axial_strain=0.002"]);
+    run(common::cli::ctc_of_sample1000(&out, &extra)).expect_ok();
+    out
+}
+
+fn report_of(run_dir: &Path, out: &Path) -> Vec<String> {
+    common::cli::strings(&[
+        "report",
+        &run_dir.to_string_lossy(),
+        "--out",
+        &out.to_string_lossy(),
+    ])
+}
+
+#[test]
+fn a_summary_edited_or_a_series_replaced_after_the_run_is_bad_input_to_a_report() {
+    // A report takes its peak, φ, e0 and N from summary.json: one edited by hand, or one left
+    // over a series.csv of another run, would be printed as the run's with exit 0.
+    let d = tmp("sealed");
+    let a = finished_short_ctc(&d, "a");
+    run(report_of(&a, &d.join("ra"))).expect_ok();
+    let edited = d.join("edited");
+    std::fs::create_dir_all(&edited).unwrap();
+    for f in ["identity.json", "config.toml", "series.csv", "summary.json"] {
+        std::fs::copy(a.join(f), edited.join(f)).unwrap();
+    }
+    let summary = edited.join("summary.json");
+    let text = std::fs::read_to_string(&summary).unwrap();
+    let v: serde_json::Value = serde_json::from_str(&text).unwrap();
+    let peak = v["peak_ratio"].as_f64().unwrap().to_string();
+    assert!(text.contains(&peak), "{text}");
+    std::fs::write(&summary, text.replacen(&peak, "9.9", 1)).unwrap();
+    expect(report_of(&edited, &d.join("re")), 2, "summary.json").says("changed");
+    assert!(!d.join("re").join("report.md").exists());
+    // The series of a longer run under the summary of the short one.
+    let swapped = d.join("swapped");
+    std::fs::create_dir_all(&swapped).unwrap();
+    for f in ["identity.json", "config.toml", "summary.json"] {
+        std::fs::copy(a.join(f), swapped.join(f)).unwrap();
+    }
+    let series = std::fs::read_to_string(a.join("series.csv")).unwrap();
+    let cut: Vec<&str> = series.lines().collect();
+    let shorter = cut[..cut.len() - 3].join("\n") + "\n";
+    std::fs::write(swapped.join("series.csv"), shorter).unwrap();
+    expect(report_of(&swapped, &d.join("rs")), 2, "series.csv").says("--overwrite");
+    assert!(!d.join("rs").join("report.md").exists());
+}
+
+#[test]
+fn a_run_config_edited_after_the_run_is_bad_input_to_a_report() {
+    // The report's caption (σ3, dt, the keys set) comes from config.toml; its identity.json
+    // records what the run was made with.
+    let d = tmp("config-edit");
+    let a = finished_short_ctc(&d, "a");
+    let cfg = a.join("config.toml");
+    let text = std::fs::read_to_string(&cfg).unwrap();
+    let edited = text.replace(
+        "confining_pressure = 100000.0",
+        "confining_pressure = 200000.0",
+    );
+    assert_ne!(edited, text, "{text}");
+    std::fs::write(&cfg, edited).unwrap();
+    expect(report_of(&a, &d.join("r")), 2, "shear.confining_pressure").says("200000");
+    assert!(!d.join("r").join("report.md").exists());
+}

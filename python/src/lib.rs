@@ -277,12 +277,12 @@ pub(crate) fn state_dict<'py>(
 fn read_run<'py>(py: Python<'py>, dir: PathBuf) -> PyResult<Bound<'py, PyDict>> {
     let series = ours(records::read_series(&dir))?;
     let d = series_dict(py, &series)?;
-    let outcome = records::read_outcome(&dir)
-        .ok()
-        .flatten()
-        .map(|o| outcome_json(&o).to_string());
+    let outcome = ours(records::read_outcome(&dir))?.map(|o| outcome_json(&o).to_string());
     d.set_item("summary", outcome)?;
-    d.set_item("config", records::read_config(&dir).map(|c| c.to_toml()))?;
+    d.set_item(
+        "config",
+        ours(records::read_config(&dir))?.map(|c| c.to_toml()),
+    )?;
     Ok(d)
 }
 

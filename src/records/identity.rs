@@ -99,20 +99,12 @@ impl Identity {
             a.remove("sample.digest");
             b.remove("sample.digest");
         }
-        let mut keys: Vec<&String> = a.keys().chain(b.keys()).collect();
-        keys.sort();
-        keys.dedup();
-        let value = |m: &BTreeMap<String, String>, k: &str| {
-            m.get(k).cloned().unwrap_or_else(|| ABSENT.into())
-        };
-        keys.into_iter()
-            .filter(|k| a.get(*k) != b.get(*k))
-            .map(|k| Difference {
-                key: k.clone(),
-                there: value(&a, k),
-                here: value(&b, k),
-            })
-            .collect()
+        differing(&a, &b)
+    }
+
+    /// The config keys whose values differ between this identity (there) and `cfg` (here).
+    pub fn config_differences(&self, cfg: &Config) -> Vec<Difference> {
+        differing(&self.config, &config_keys(cfg))
     }
 
     /// The engine the run is on now (its last).
@@ -138,6 +130,23 @@ impl Identity {
         };
         (chain(|e| &e.backend), chain(|e| &e.device))
     }
+}
+
+/// The keys whose values differ between `a` (there) and `b` (here), in key order.
+fn differing(a: &BTreeMap<String, String>, b: &BTreeMap<String, String>) -> Vec<Difference> {
+    let mut keys: Vec<&String> = a.keys().chain(b.keys()).collect();
+    keys.sort();
+    keys.dedup();
+    let value =
+        |m: &BTreeMap<String, String>, k: &str| m.get(k).cloned().unwrap_or_else(|| ABSENT.into());
+    keys.into_iter()
+        .filter(|k| a.get(*k) != b.get(*k))
+        .map(|k| Difference {
+            key: k.clone(),
+            there: value(a, k),
+            here: value(b, k),
+        })
+        .collect()
 }
 
 /// `key = A there, B here; …`, for a refusal.

@@ -88,9 +88,40 @@ pub fn read_path(
 
 /// The config a run was made with (its config.toml); None where the directory has none (a run
 /// written by hand) or where it no longer reads (a run of an older triax whose keys have moved).
-pub fn read_config(dir: &std::path::Path) -> Option<crate::config::Config> {
+/// A config.toml that says other values than the run's identity.json records (edited after the
+/// run) is bad input: the identity is what the run was made with.
+pub fn read_config(dir: &std::path::Path) -> anyhow::Result<Option<crate::config::Config>> {
+    use crate::error::{Class, ResultExt};
     let file = dir.join(CONFIG_FILE);
-    file.exists()
+    let Some(cfg) = file
+        .exists()
         .then(|| crate::config::Config::load(Some(&file), &[]).ok())
         .flatten()
+    else {
+        return Ok(None);
+    };
+    let Some(id) = read_identity(&dir.join(IDENTITY_FILE))? else {
+        return Ok(Some(cfg));
+    };
+    let differences = id.config_differences(&cfg);
+    if differences.is_empty() {
+        return Ok(Some(cfg));
+    }
+    let said: Vec<String> = differences
+        .iter()
+        .map(|d| {
+            format!(
+                "{} = {} in config.toml, {} in {IDENTITY_FILE}",
+                d.key, d.here, d.there
+            )
+        })
+        .collect();
+    Err(anyhow::anyhow!(
+        "{} was changed after its run: {} ({IDENTITY_FILE}, written as the run started, records \
+         what it was made with); restore config.toml, or run the run's command again with \
+         --overwrite to make the run with the new values",
+        file.display(),
+        said.join("; ")
+    ))
+    .class(Class::BadInput)
 }

@@ -4,6 +4,7 @@
 
 use super::progress::HeldSums;
 use super::StressPath;
+use crate::error::{Class, ResultExt};
 use crate::measure::Invariants;
 use anyhow::{Context, Result};
 
@@ -445,16 +446,105 @@ struct Tagged<T> {
     body: T,
 }
 
-/// Write the summary.json of the run directory `dir`.
+/// summary.json's seals: `series_digest`, FNV-1a 64 (hex) of the series.csv beside it as it was
+/// when the summary was written, and `digest`, of the rest of the file (its JSON with sorted keys,
+/// compact). A series replaced or edited since, or a summary edited or copied over another run,
+/// is then told rather than reported as the run's. A summary without them (an older triax, one
+/// written by hand) is read unchecked.
+const SERIES_DIGEST: &str = "series_digest";
+const DIGEST: &str = "digest";
+
+fn hex_digest(bytes: &[u8]) -> String {
+    format!("{:016x}", crate::sample::fnv1a(bytes))
+}
+
+/// The digest of series.csv in `dir` (None without one).
+fn series_digest(dir: &std::path::Path) -> Result<Option<String>> {
+    let path = dir.join(super::SERIES_FILE);
+    match std::fs::read(&path) {
+        Ok(bytes) => Ok(Some(hex_digest(&bytes))),
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(None),
+        Err(e) => Err(e).with_context(|| format!("reading {}", path.display())),
+    }
+}
+
+/// The digest of a summary's JSON `value` (without its own `digest`).
+fn value_digest(value: &serde_json::Value) -> String {
+    hex_digest(value.to_string().as_bytes())
+}
+
+/// A summary's file: its tag and body, then its seals.
+#[derive(serde::Serialize)]
+struct Sealed<'a, T> {
+    #[serde(flatten)]
+    tagged: &'a Tagged<T>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    series_digest: Option<String>,
+    digest: String,
+}
+
+fn write_sealed<T: serde::Serialize>(dir: &std::path::Path, tagged: &Tagged<T>) -> Result<()> {
+    let mut sealed = Sealed {
+        tagged,
+        series_digest: series_digest(dir)?,
+        digest: String::new(),
+    };
+    let mut value = serde_json::to_value(&sealed)?;
+    if let Some(map) = value.as_object_mut() {
+        map.remove(DIGEST);
+    }
+    sealed.digest = value_digest(&value);
+    crate::output::write_json(&dir.join(super::SUMMARY_FILE), &sealed)
+}
+
+/// Write the summary.json of the run directory `dir`, sealed over its series.csv as it is now.
 pub fn write_outcome(dir: &std::path::Path, outcome: &Outcome) -> Result<()> {
-    let path = dir.join(super::SUMMARY_FILE);
     let status = outcome.status();
     match outcome {
-        Outcome::Ok(s) => crate::output::write_json(&path, &Tagged { status, body: s }),
+        Outcome::Ok(s) => write_sealed(dir, &Tagged { status, body: s }),
         Outcome::Failed(f) | Outcome::Interrupted(f) => {
-            crate::output::write_json(&path, &Tagged { status, body: f })
+            write_sealed(dir, &Tagged { status, body: f })
         }
     }
+}
+
+/// Check the seals of the summary `text` of the run in `dir` (bad input where one is broken).
+fn check_seals(dir: &std::path::Path, text: &str) -> Result<()> {
+    let file = dir.join(super::SUMMARY_FILE);
+    let mut value: serde_json::Value =
+        serde_json::from_str(text).with_context(|| format!("parsing {}", file.display()))?;
+    let Some(map) = value.as_object_mut() else {
+        return Ok(());
+    };
+    let Some(digest) = map.remove(DIGEST) else {
+        return Ok(());
+    };
+    let remedy = "run its command again with --overwrite to make the run afresh, or restore \
+                  the run's own files";
+    if digest.as_str() != Some(value_digest(&value).as_str()) {
+        return Err(anyhow::anyhow!(
+            "{} was changed after its run wrote it (its digest {} no longer matches its \
+             content), so its numbers are not known to be the run's; {remedy}",
+            file.display(),
+            digest.as_str().unwrap_or_default()
+        ))
+        .class(Class::BadInput);
+    }
+    let sealed_series = value.get(SERIES_DIGEST).and_then(|v| v.as_str());
+    let series = series_digest(dir)?;
+    if sealed_series.is_some() && series.as_deref() != sealed_series {
+        return Err(anyhow::anyhow!(
+            "{} is not the series {} was written over (digest {} now, {} then): it was \
+             replaced, cut or edited after the run, so the summary and the series would \
+             disagree; {remedy}",
+            dir.join(super::SERIES_FILE).display(),
+            file.display(),
+            series.as_deref().unwrap_or("(no file)"),
+            sealed_series.unwrap_or_default()
+        ))
+        .class(Class::BadInput);
+    }
+    Ok(())
 }
 
 fn summary_text(dir: &std::path::Path) -> Result<Option<String>> {
@@ -481,6 +571,7 @@ pub fn read_outcome(dir: &std::path::Path) -> Result<Option<Outcome>> {
     let Some(text) = summary_text(dir)? else {
         return Ok(None);
     };
+    check_seals(dir, &text)?;
     let file = dir.join(super::SUMMARY_FILE);
     let parse = || -> Result<Outcome> {
         let tag: Tagged<serde::de::IgnoredAny> = serde_json::from_str(&text)?;
@@ -578,6 +669,42 @@ mod tests {
         assert!(e.contains("ok, failed, interrupted"), "{e}");
         std::fs::remove_dir_all(&d).ok();
         assert_eq!(read_status(&d).unwrap(), None);
+    }
+
+    #[test]
+    fn an_edited_summary_or_a_replaced_series_is_bad_input_and_an_unsealed_one_reads() {
+        let d = dir("sealed");
+        let series = d.join(super::super::SERIES_FILE);
+        std::fs::write(&series, "step,eps1\n0,0\n1,0.001\n").unwrap();
+        let o = Outcome::Ok(Box::new(finished()));
+        write_outcome(&d, &o).unwrap();
+        assert_eq!(text(&read_outcome(&d).unwrap().unwrap()), text(&o));
+        let file = d.join(super::super::SUMMARY_FILE);
+        let sealed = std::fs::read_to_string(&file).unwrap();
+        let bad = |what: &str| {
+            let e = read_outcome(&d).unwrap_err();
+            assert_eq!(crate::error::class_of(&e), Class::BadInput, "{e:#}");
+            assert!(format!("{e:#}").contains(what), "{e:#}");
+            assert!(format!("{e:#}").contains("--overwrite"), "{e:#}");
+        };
+        // One digit of the peak.
+        std::fs::write(&file, sealed.replace("3.85", "3.86")).unwrap();
+        bad("summary.json was changed after its run");
+        // Reformatted but the same values: still the run's.
+        let v: serde_json::Value = serde_json::from_str(&sealed).unwrap();
+        std::fs::write(&file, serde_json::to_string(&v).unwrap()).unwrap();
+        assert_eq!(text(&read_outcome(&d).unwrap().unwrap()), text(&o));
+        // The series cut by a row, or gone.
+        std::fs::write(&series, "step,eps1\n0,0\n").unwrap();
+        bad("series.csv is not the series");
+        std::fs::remove_file(&series).unwrap();
+        bad("(no file)");
+        // A summary without seals (an older triax's) reads as it is.
+        let mut old = v.clone();
+        old.as_object_mut().unwrap().remove(DIGEST);
+        std::fs::write(&file, old.to_string()).unwrap();
+        assert_eq!(text(&read_outcome(&d).unwrap().unwrap()), text(&o));
+        std::fs::remove_dir_all(&d).ok();
     }
 
     /// Every key of summary.json, nested ones by their own name, where `docs/method.md` names it

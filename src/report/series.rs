@@ -71,7 +71,7 @@ pub fn load_run(dir: &Path) -> Result<Run> {
     let path = records::read_path(dir, outcome.as_ref())?
         .with_context(|| not_a_run(dir))
         .class(Class::BadInput)?;
-    let config = records::read_config(dir);
+    let config = records::read_config(dir)?;
     // A program's run is named as its run was (`program k0`), not by its first stage's path.
     let label = match config.as_ref().filter(|c| c.program.is_some()) {
         Some(c) => crate::protocol::program::run_name(c, path),
