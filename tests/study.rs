@@ -560,3 +560,18 @@ fn a_study_varies_a_program_stage_by_its_number_and_shares_one_sample() {
     assert!(err.contains("program.stage has 2 stages"), "{err}");
     assert!(!out.join("tasks.csv").exists());
 }
+
+#[test]
+fn a_study_says_on_its_own_console_what_each_task_would_warn_of() {
+    // A bare 100 meant as kPa is 100 Pa: one `triax shear` warns on its stderr, but a study's
+    // tasks warned only into logs/, under "2 of 2 tasks finished", exit 0.
+    let text = "name = \"w\"\n[[list]]\n\"shear.confining_pressure\" = 100\n\
+                [[list]]\n\"shear.confining_pressure\" = \"100kPa\"\n";
+    let (_d, file, out) = study_dir("warn", text);
+    let (_, _, err) = run_study(&file, &out, &["--backend", "cpu", "--dry-run"]);
+    assert_holds(
+        &err,
+        &["task 0: warning: shear.confining_pressure = 100 Pa is below 1 kPa"],
+    );
+    assert!(!err.contains("task 1: warning"), "{err}");
+}

@@ -7,7 +7,7 @@ use super::collect::{
 use super::files::write_plan;
 use super::jobs::{group_tasks, parse_task_list, pending_of, Job};
 use super::local::Local;
-use super::plan::{load, Plan, StudyFile};
+use super::plan::{config_of, load, Plan, StudyFile};
 use super::slurm::{submit, write_sbatch, SlurmEngine};
 use crate::engine::{Backend, EngineRequest};
 use crate::error::{Class, ResultExt};
@@ -74,6 +74,7 @@ impl Loaded {
             preps.len(),
             tasks.len()
         ));
+        say_warnings(&plan)?;
         Ok(Begun {
             file,
             plan,
@@ -83,6 +84,33 @@ impl Loaded {
             _lock: lock,
         })
     }
+}
+
+/// Say on the runner's console what each preparation and task will warn of in its log (a
+/// pressure in Pa that looks meant in kPa, say), so that a study's values are not taken unseen:
+/// a task's warnings its preparation says already are not repeated.
+fn say_warnings(plan: &Plan) -> Result<()> {
+    let mut of_prep = Vec::with_capacity(plan.preps.len());
+    for p in &plan.preps {
+        let cfg = config_of(&plan.base, &p.overrides)?;
+        let said = cfg.warnings();
+        for w in &said {
+            log(&format!("preparation {}: warning: {w}", p.id));
+        }
+        of_prep.push((cfg.prepare.pressure, said));
+    }
+    for t in &plan.tasks {
+        let cfg = config_of(&plan.base, &t.overrides)?;
+        let Some((pressure, said)) = of_prep.get(t.prep) else {
+            continue;
+        };
+        let mut warnings = cfg.warnings();
+        warnings.extend(crate::config::pressure_warning(&cfg, *pressure));
+        for w in warnings.iter().filter(|w| !said.contains(w)) {
+            log(&format!("task {}: warning: {w}", t.id));
+        }
+    }
+    Ok(())
 }
 
 /// How a study runs (`triax study FILE --out DIR`'s flags): its runner; the local runner's jobs
