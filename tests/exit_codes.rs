@@ -371,3 +371,27 @@ fn a_run_config_edited_after_the_run_is_bad_input_to_a_report() {
     expect(report_of(&a, &d.join("r")), 2, "shear.confining_pressure").says("200000");
     assert!(!d.join("r").join("report.md").exists());
 }
+
+#[test]
+fn a_sample_replaced_without_its_sidecar_is_bad_input_to_a_paper_run() {
+    // `triax paper --sample` prints and reports e0, cn0 and the stresses of the preparation
+    // from SAMPLE.json: a .bin copied over another would be reported with the other's.
+    let d = tmp("sidecar");
+    let (a, b) = (d.join("a.bin"), d.join("b.bin"));
+    let quick = &common::cli::QUICK[..6];
+    run(prepare_of(&a, &[quick, &["--backend", "cpu"]].concat())).expect_ok();
+    let seed2 = [quick, &sets(&["sample.seed=2"]), &["--backend", "cpu"]].concat();
+    run(prepare_of(&b, &seed2)).expect_ok();
+    std::fs::copy(&b, &a).unwrap();
+    let out = d.join("paper");
+    let paper = Args::new("paper")
+        .opt("--sample", &a)
+        .cpu()
+        .sets(&[
+            "shear.max_axial_strain=0.001",
+            "shear.output_interval=0.0002",
+        ])
+        .out(&out);
+    expect(paper, 2, "a.bin.json").says("another sample");
+    assert!(!out.join("report.md").exists());
+}

@@ -55,15 +55,61 @@ pub fn sidecar(sample: &Path) -> PathBuf {
     PathBuf::from(s)
 }
 
-pub fn write_prepare_info(sample: &Path, info: &PrepareInfo) -> Result<()> {
-    crate::output::write_json(&sidecar(sample), info)
+/// The sidecar's seal: FNV-1a 64 (hex) of the sample file it was written beside. A sample
+/// replaced without its sidecar (a .bin copied over another) is then told, not reported with the
+/// other's e0, cn0 and stresses. A sidecar without it (an older triax's) is read unchecked.
+const SAMPLE_DIGEST: &str = "sample_digest";
+
+#[derive(serde::Serialize)]
+struct Sealed<'a> {
+    #[serde(flatten)]
+    info: &'a PrepareInfo,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    sample_digest: Option<String>,
 }
 
+/// The digest of the file `sample` (None where there is none).
+fn file_digest(sample: &Path) -> Result<Option<String>> {
+    match std::fs::read(sample) {
+        Ok(b) => Ok(Some(format!("{:016x}", crate::sample::fnv1a(&b)))),
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(None),
+        Err(e) => Err(e).with_context(|| format!("cannot read {}", sample.display())),
+    }
+}
+
+/// Write the sidecar of `sample`, sealed over the sample file as it is now (written first).
+pub fn write_prepare_info(sample: &Path, info: &PrepareInfo) -> Result<()> {
+    let sealed = Sealed {
+        info,
+        sample_digest: file_digest(sample)?,
+    };
+    crate::output::write_json(&sidecar(sample), &sealed)
+}
+
+/// The sidecar of `sample`; bad input where it was sealed over another sample file.
 pub fn read_prepare_info(sample: &Path) -> Result<PrepareInfo> {
+    use crate::error::{Class, ResultExt};
     let path = sidecar(sample);
     let text = std::fs::read_to_string(&path)
         .with_context(|| format!("cannot read {}", path.display()))?;
-    serde_json::from_str(&text).with_context(|| format!("parsing {}", path.display()))
+    let value: serde_json::Value =
+        serde_json::from_str(&text).with_context(|| format!("parsing {}", path.display()))?;
+    if let Some(sealed) = value.get(SAMPLE_DIGEST).and_then(|v| v.as_str()) {
+        let now = file_digest(sample)?;
+        if now.as_deref() != Some(sealed) {
+            return Err(anyhow::anyhow!(
+                "{} is the record of another sample than {} (written beside a file of digest \
+                 {sealed}, the file's is {}): the sample was replaced without its record, whose \
+                 e0, cn0 and stresses are not this sample's; copy a sample with its .json (and \
+                 its .identity.json), or delete the .json to use the sample without its record",
+                path.display(),
+                sample.display(),
+                now.as_deref().unwrap_or("(no file)")
+            ))
+            .class(Class::BadInput);
+        }
+    }
+    serde_json::from_value(value).with_context(|| format!("parsing {}", path.display()))
 }
 
 #[cfg(test)]
@@ -96,6 +142,14 @@ mod tests {
         let sample = dir.join("s.bin");
         write_prepare_info(&sample, &info).unwrap();
         assert_eq!(read_prepare_info(&sample).unwrap(), info);
+        // Sealed over the sample written first; another file in its place is told.
+        std::fs::write(&sample, b"one sample").unwrap();
+        write_prepare_info(&sample, &info).unwrap();
+        assert_eq!(read_prepare_info(&sample).unwrap(), info);
+        std::fs::write(&sample, b"another sample").unwrap();
+        let e = read_prepare_info(&sample).unwrap_err();
+        assert_eq!(crate::error::class_of(&e), crate::error::Class::BadInput);
+        assert!(format!("{e:#}").contains("another sample than"), "{e:#}");
         std::fs::remove_dir_all(&dir).ok();
     }
 }
