@@ -274,7 +274,15 @@ pub fn markdown() -> String {
          times `s ms us µs ns`, stiffnesses `N/m kN/m MN/m`, densities `kg/m3 g/cm3`, strains and \
          fractions `%` (so `--set shear.confining_pressure=100kPa`, `--set shear.max_axial_strain=10%`, \
          `--set run.dt=1us`). A unit of another quantity is refused, as is any value outside its \
-         range, NaN or infinity. Ranges: `[a, b]` includes both ends, `(a, b]` excludes a.\n",
+         range, NaN or infinity. Ranges: `[a, b]` includes both ends, `(a, b]` excludes a.\n\n\
+         A bare number is in the table's unit: `shear.confining_pressure = 100` is 100 Pa. As in \
+         other DEM codes (YADE, LIGGGHTS take SI numbers as given) a value within its range runs, \
+         but one that looks like a slip of unit warns, on the command's stderr and, for a study, \
+         on the runner's console before any task starts: a pressure below 1 kPa (did you mean \
+         100kPa?), a confining pressure more than 10× from the pressure its sample was prepared \
+         at, a friction coefficient above 1.5 (an angle written for μ = tan φμ). Outside the \
+         range the likely meaning is named in the refusal: `shear.max_axial_strain = 10` (did you \
+         mean 10 % = 0.1?), `run.dt = 1` (1 µs?), `material.friction = 30` (tan 30° = 0.577).\n",
     );
     let mut section = "";
     for k in in_sections() {
