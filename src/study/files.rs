@@ -297,8 +297,9 @@ pub fn prep_done(dir: &Path, prep: usize) -> bool {
 /// A study directory's sample or run `what` that is not the plan's (exit 2).
 fn another(what: String, d: &[records::Difference]) -> anyhow::Error {
     let msg = format!(
-        "{what} holds another run than the plan's: {} (were the study directory's plan files \
-         removed or edited?); use another --out, or remove it to run it again",
+        "{what} holds another run than the plan's: {} (the study file, its base or a --set \
+         changed since the run was made, or the study directory's plan files were removed or \
+         edited); use another --out, or remove it to run it again",
         records::identity::describe(d)
     );
     crate::error::tag(anyhow!(msg), Class::BadInput)
