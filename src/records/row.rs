@@ -360,11 +360,13 @@ pub fn read_rows<R: std::io::Read>(reader: R) -> Result<Vec<Row>> {
     Ok(rows)
 }
 
-/// The series of the run directory `dir` as columns.
+/// The series of the run directory `dir` as columns; bad input where its summary was written over
+/// another series.csv (`summary::check_series`).
 pub fn read_series(dir: &Path) -> Result<Series> {
     let path = dir.join(super::SERIES_FILE);
-    let file = std::fs::File::open(&path).with_context(|| format!("opening {}", path.display()))?;
-    let rows = read_rows(file).with_context(|| format!("reading {}", path.display()))?;
+    let bytes = std::fs::read(&path).with_context(|| format!("opening {}", path.display()))?;
+    super::summary::check_series(dir, &bytes)?;
+    let rows = read_rows(&bytes[..]).with_context(|| format!("reading {}", path.display()))?;
     Ok(Series::from_rows(&rows))
 }
 

@@ -453,6 +453,8 @@ struct Tagged<T> {
 /// written by hand) is read unchecked.
 const SERIES_DIGEST: &str = "series_digest";
 const DIGEST: &str = "digest";
+const SEALS_REMEDY: &str =
+    "run its command again with --overwrite to make the run afresh, or restore the run's own files";
 
 fn hex_digest(bytes: &[u8]) -> String {
     format!("{:016x}", crate::sample::fnv1a(bytes))
@@ -519,32 +521,43 @@ fn check_seals(dir: &std::path::Path, text: &str) -> Result<()> {
     let Some(digest) = map.remove(DIGEST) else {
         return Ok(());
     };
-    let remedy = "run its command again with --overwrite to make the run afresh, or restore \
-                  the run's own files";
     if digest.as_str() != Some(value_digest(&value).as_str()) {
         return Err(anyhow::anyhow!(
             "{} was changed after its run wrote it (its digest {} no longer matches its \
-             content), so its numbers are not known to be the run's; {remedy}",
+             content), so its numbers are not known to be the run's; {SEALS_REMEDY}",
             file.display(),
             digest.as_str().unwrap_or_default()
         ))
         .class(Class::BadInput);
     }
-    let sealed_series = value.get(SERIES_DIGEST).and_then(|v| v.as_str());
-    let series = series_digest(dir)?;
-    if sealed_series.is_some() && series.as_deref() != sealed_series {
-        return Err(anyhow::anyhow!(
-            "{} is not the series {} was written over (digest {} now, {} then): it was \
-             replaced, cut or edited after the run, so the summary and the series would \
-             disagree; {remedy}",
-            dir.join(super::SERIES_FILE).display(),
-            file.display(),
-            series.as_deref().unwrap_or("(no file)"),
-            sealed_series.unwrap_or_default()
-        ))
-        .class(Class::BadInput);
-    }
     Ok(())
+}
+
+/// Check that `bytes`, the series.csv of the run in `dir` as its reader read it, are those its
+/// summary was written over (bad input where they are not; nothing to check without a sealed
+/// summary). Its readers check it, not `read_outcome`, so that the series is read once.
+pub fn check_series(dir: &std::path::Path, bytes: &[u8]) -> Result<()> {
+    let Some(text) = summary_text(dir)? else {
+        return Ok(());
+    };
+    let file = dir.join(super::SUMMARY_FILE);
+    let value: serde_json::Value =
+        serde_json::from_str(&text).with_context(|| format!("parsing {}", file.display()))?;
+    let Some(sealed) = value.get(SERIES_DIGEST).and_then(|v| v.as_str()) else {
+        return Ok(());
+    };
+    let now = hex_digest(bytes);
+    if now == sealed {
+        return Ok(());
+    }
+    Err(anyhow::anyhow!(
+        "{} is not the series {} was written over (digest {now} now, {sealed} then): it was \
+         replaced, cut or edited after the run, so the summary and the series would disagree; \
+         {SEALS_REMEDY}",
+        dir.join(super::SERIES_FILE).display(),
+        file.display(),
+    ))
+    .class(Class::BadInput)
 }
 
 fn summary_text(dir: &std::path::Path) -> Result<Option<String>> {
@@ -694,11 +707,15 @@ mod tests {
         let v: serde_json::Value = serde_json::from_str(&sealed).unwrap();
         std::fs::write(&file, serde_json::to_string(&v).unwrap()).unwrap();
         assert_eq!(text(&read_outcome(&d).unwrap().unwrap()), text(&o));
-        // The series cut by a row, or gone.
-        std::fs::write(&series, "step,eps1\n0,0\n").unwrap();
-        bad("series.csv is not the series");
-        std::fs::remove_file(&series).unwrap();
-        bad("(no file)");
+        // The series as written, then cut by a row.
+        check_series(&d, b"step,eps1\n0,0\n1,0.001\n").unwrap();
+        let e = check_series(&d, b"step,eps1\n0,0\n").unwrap_err();
+        assert_eq!(crate::error::class_of(&e), Class::BadInput, "{e:#}");
+        assert!(
+            format!("{e:#}").contains("series.csv is not the series"),
+            "{e:#}"
+        );
+        assert!(format!("{e:#}").contains("--overwrite"), "{e:#}");
         // A summary without seals (an older triax's) reads as it is.
         let mut old = v.clone();
         old.as_object_mut().unwrap().remove(DIGEST);
