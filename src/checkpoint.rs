@@ -110,9 +110,9 @@ pub fn load(path: &Path, kind: &str, cfg: &Config) -> Result<Checkpoint> {
         if c.kind != kind {
             bail!("it is a checkpoint of a {} run, not of a {kind} run; {DELETE}", c.kind);
         }
-        if &c.config != cfg {
-            let (key, was, now) = first_difference(&c.config, cfg);
-            bail!("it was made with another config: {key} = {was} there, {now} now (resume with the config and --set values the run started with)");
+        // What counts as another config is the run's identity's rule (`records::identity`).
+        if let Some(d) = crate::records::identity::differences_of(&c.config, cfg).first() {
+            bail!("it was made with another config: {} = {} there, {} now (resume with the config and --set values the run started with)", d.key, d.there, d.here);
         }
         Ok(c)
     })()
@@ -125,42 +125,9 @@ pub fn load(path: &Path, kind: &str, cfg: &Config) -> Result<Checkpoint> {
     .class(Class::BadInput)
 }
 
-/// The first key (dotted) whose value differs between `a` and `b`, with both values as TOML
-/// writes them.
-fn first_difference(a: &Config, b: &Config) -> (String, String, String) {
-    let (a, b) = (
-        crate::records::identity::config_keys(a),
-        crate::records::identity::config_keys(b),
-    );
-    let value = |m: &std::collections::BTreeMap<String, String>, k: &str| {
-        m.get(k).cloned().unwrap_or_else(|| "(absent)".into())
-    };
-    a.keys()
-        .chain(b.keys())
-        .find(|k| a.get(*k) != b.get(*k))
-        .map(|k| (k.clone(), value(&a, k), value(&b, k)))
-        .unwrap_or_else(|| ("(a key)".into(), "(one value)".into(), "(another)".into()))
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    #[test]
-    fn the_first_differing_key_is_named_with_both_values() {
-        let a = Config::from_toml("", &["sample.particles=64".into()]).unwrap();
-        let b = Config::from_toml(
-            "",
-            &[
-                "sample.particles=64".into(),
-                "shear.strain_per_step=4e-7".into(),
-            ],
-        )
-        .unwrap();
-        let (k, was, now) = first_difference(&a, &b);
-        assert_eq!(k, "shear.strain_per_step");
-        assert_eq!((was.as_str(), now.as_str()), ("0.0000002", "0.0000004"));
-    }
 
     fn tiny() -> (State, Config) {
         let cfg = Config::from_toml("", &["sample.particles=64".into()]).unwrap();
@@ -201,7 +168,14 @@ mod tests {
         other.sample.seed = 9;
         let e = load(&p, "prepare", &other).err().unwrap();
         assert_eq!(crate::error::class_of(&e), Class::BadInput);
-        assert!(format!("{e:#}").contains("another config"));
+        assert!(
+            format!("{e:#}").contains("another config: sample.seed = 1 there, 9 now"),
+            "{e:#}"
+        );
+        // The wall-time interval of checkpoints changes no result: a requeue may change it.
+        let mut later = cfg.clone();
+        later.run.checkpoint_minutes = 30.0;
+        assert!(load(&p, "prepare", &later).is_ok());
         let e = load(&p, "shear", &cfg).err().unwrap();
         assert!(format!("{e:#}").contains("not of a shear run"));
         assert!(load(&p, "prepare", &cfg).is_ok());

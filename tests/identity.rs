@@ -395,3 +395,38 @@ fn a_study_of_a_saved_sample_refuses_another_sample_under_the_same_config() {
     );
     assert!(err.contains("is not the one this study copied in"), "{err}");
 }
+
+/// The checkpoints' wall-time interval changes no result: a requeued job may resume with another
+/// one (another cluster's setting), and goes on to the run's own bytes; its report reads it.
+#[test]
+fn a_resume_with_another_checkpoint_interval_is_the_same_run() {
+    let d = tmp("interval");
+    let straight = d.join("straight");
+    let (code, _, err) = triax(&shear(
+        "ctc",
+        &straight,
+        &["--set", "shear.max_axial_strain=0.008"],
+    ));
+    assert_eq!(code, 0, "{err}");
+    let out = d.join("D");
+    let args = checkpointed(&out);
+    let mut again: Vec<String> = args
+        .iter()
+        .map(|a| a.replace("run.checkpoint_minutes=0", "run.checkpoint_minutes=30"))
+        .collect();
+    again.push("--resume".into());
+    let (code, _, err) = triax(&again);
+    assert_eq!(code, 0, "{err}");
+    assert!(
+        read(&out.join("series.csv")) == read(&straight.join("series.csv")),
+        "the resumed run is the straight one"
+    );
+    let report = d.join("report");
+    let (code, _, err) = triax(&strings(&[
+        "report",
+        &out.to_string_lossy(),
+        "--out",
+        &report.to_string_lossy(),
+    ]));
+    assert_eq!(code, 0, "{err}");
+}

@@ -63,6 +63,18 @@ pub struct Difference {
     pub here: String,
 }
 
+/// Config keys that change no result and so do not tell two runs apart: the wall-time interval
+/// of checkpoints (they are written at restart boundaries fixed in steps, `protocol`), which a
+/// requeued job on another cluster may well set otherwise.
+const NO_RESULT_KEYS: &[&str] = &["run.checkpoint_minutes"];
+
+/// The config's keys that tell runs apart (all but `NO_RESULT_KEYS`).
+fn compared(config: &BTreeMap<String, String>) -> BTreeMap<String, String> {
+    let mut k = config.clone();
+    k.retain(|key, _| !NO_RESULT_KEYS.contains(&key.as_str()));
+    k
+}
+
 /// What a difference's missing side reads as.
 const ABSENT: &str = "(absent)";
 
@@ -95,9 +107,10 @@ impl Identity {
         }
     }
 
-    /// Everything but the engine, as (key, value): `path`, `sample.digest`, the config's keys.
+    /// Everything but the engine, as (key, value): `path`, `sample.digest`, the config's keys
+    /// but those that change no result (`NO_RESULT_KEYS`).
     fn keys(&self) -> BTreeMap<String, String> {
-        let mut k = self.config.clone();
+        let mut k = compared(&self.config);
         if let Some(p) = self.path {
             k.insert("path".into(), p.name().into());
         }
@@ -120,7 +133,7 @@ impl Identity {
 
     /// The config keys whose values differ between this identity (there) and `cfg` (here).
     pub fn config_differences(&self, cfg: &Config) -> Vec<Difference> {
-        differing(&self.config, &config_keys(cfg))
+        differing(&compared(&self.config), &compared(&config_keys(cfg)))
     }
 
     /// The engine the run is on now (its last).
@@ -289,6 +302,11 @@ mod tests {
         let s = crate::sample::generate(&c);
         let a = Identity::shear(&c, StressPath::Ctc, Some(&s), cpu());
         assert!(a.differences(&a.clone()).is_empty());
+        // The checkpoints' wall-time interval changes no result, so no run either.
+        let requeued = cfg(&["sample.particles=32", "run.checkpoint_minutes=30"]);
+        let r = Identity::shear(&requeued, StressPath::Ctc, Some(&s), cpu());
+        assert!(a.differences(&r).is_empty());
+        assert!(a.config_differences(&requeued).is_empty());
         let other = cfg(&["sample.particles=32", "shear.confining_pressure=2e5"]);
         let b = Identity::shear(&other, StressPath::Psc, Some(&s), gpu());
         let d = a.differences(&b);
