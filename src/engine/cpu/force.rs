@@ -17,6 +17,7 @@ impl CpuEngine {
     /// first evaluation).
     pub(super) fn force_pass(&mut self, length_rate: [f64; 3], dt: f64) {
         let chunks = self.chunks();
+        let ctx = self.force_context(length_rate, dt);
         let bodies = Shards::new(&mut self.bodies);
         let outs = Shards::new(&mut self.outs);
         let moments = Shards::new(&mut self.moments);
@@ -25,19 +26,25 @@ impl CpuEngine {
             &self.force_chunks,
             &mut self.springs,
             &mut self.rolls,
-            ForceContext {
-                bodies: &[],
-                cell: self.cell,
-                law: self.law,
-                length_rate,
-                dt,
-                unit: self.unit,
-            },
+            ctx,
         );
         // SAFETY: a phase of force chunks alone (see `ForceChunks::run`).
         self.team.phases([chunks], &|_, c| unsafe {
             force.run(&bodies, &outs, &moments, c)
         });
+    }
+
+    /// What every force chunk of a step at `length_rate` and `dt` reads but the bodies (which
+    /// each pass gives its chunks: `ForceChunks::run`).
+    pub(super) fn force_context(&self, length_rate: [f64; 3], dt: f64) -> ForceContext<'static> {
+        ForceContext {
+            bodies: &[],
+            cell: self.cell,
+            law: self.law,
+            length_rate,
+            dt,
+            unit: self.unit,
+        }
     }
 }
 

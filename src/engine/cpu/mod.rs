@@ -441,6 +441,7 @@ impl CpuEngine {
     ) -> [Instant; 2] {
         let (dt, n, chunk) = (self.phys.dt, self.bodies.len(), self.chunk);
         let in_place = !self.segments.fused;
+        let ctx = self.force_context(length_rate, dt);
         if !in_place && self.next.len() != self.bodies.len() {
             self.next = self.bodies.clone();
         }
@@ -466,14 +467,6 @@ impl CpuEngine {
             fire,
             keep,
         );
-        let ctx = force::ForceContext {
-            bodies: &[],
-            cell: self.cell,
-            law: self.law,
-            length_rate,
-            dt,
-            unit: self.unit,
-        };
         let force = force::ForceChunks::new(
             &self.pairs,
             &self.force_chunks,
