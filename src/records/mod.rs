@@ -20,8 +20,8 @@ pub use identity::{
 pub use prepare::{read_prepare_info, sidecar, write_prepare_info, PrepareInfo};
 pub use progress::{HeldSums, PrepareProgress, ShearProgress, StageMark};
 pub use row::{
-    dilatancy_at, paper_columns_csv, read_rows, read_series, series_csv, Column, Row, Series,
-    SeriesWriter,
+    dilatancy_at, paper_columns_csv, read_rows, read_series, read_series_rows, series_csv, Column,
+    Row, Series, SeriesWriter,
 };
 pub use stages::{probe_dir, read_probe, write_probe, ProbeSummary, StageSummary, PROBES_DIR};
 pub(crate) use summary::nan_if_null;

@@ -15,7 +15,7 @@ use crate::measure::Invariants;
 use crate::records::{self, Row, Stationarity, Status, StressPath};
 use crate::report::stats::{fit_line, mean_sd, through_origin};
 use crate::report::{Axis, Style, XyCurve};
-use anyhow::Result;
+use anyhow::{Context, Result};
 use std::path::Path;
 
 /// Runs that reach this |ε1| are read for their critical state.
@@ -132,20 +132,22 @@ pub fn critical_of(rows: &[Row]) -> Option<WindowState> {
     })
 }
 
-/// The rows of every finished task of `path`, with its task id.
+/// The rows of every finished task of `path`, with its task id; a finished task whose series
+/// cannot be read (or is not its summary's) is an error naming it, not a run left out.
 fn finished_rows(
     dir: &Path,
     plan: &Plan,
     rows: &[StudyRow],
     path: StressPath,
-) -> Vec<(usize, Vec<Row>)> {
+) -> Result<Vec<(usize, Vec<Row>)>> {
     plan.tasks
         .iter()
         .zip(rows)
         .filter(|(t, r)| t.path == path && r.status == Status::Ok.name())
-        .filter_map(|(t, _)| {
-            let f = std::fs::File::open(task_dir(dir, t.id).join(records::SERIES_FILE)).ok()?;
-            Some((t.id, records::read_rows(f).ok()?))
+        .map(|(t, _)| {
+            let series = records::read_series_rows(&task_dir(dir, t.id))
+                .with_context(|| format!("task {} is finished, but its series", t.id))?;
+            Ok((t.id, series))
         })
         .collect()
 }
@@ -165,7 +167,7 @@ fn label_of(plan: &Plan, id: usize) -> Result<RunLabel> {
 /// CTC runs or more have reached `LARGE_STRAIN`.
 pub fn reading(dir: &Path, plan: &Plan, rows: &[StudyRow]) -> Result<Option<CriticalState>> {
     let mut runs = Vec::new();
-    for (id, series) in finished_rows(dir, plan, rows, StressPath::Ctc) {
+    for (id, series) in finished_rows(dir, plan, rows, StressPath::Ctc)? {
         let Some(w) = critical_of(&series) else {
             continue;
         };
@@ -185,7 +187,7 @@ pub fn reading(dir: &Path, plan: &Plan, rows: &[StudyRow]) -> Result<Option<Crit
     let (m, m_se) = through_origin(&runs.iter().map(|r| (r.p_kpa, r.q_kpa)).collect::<Vec<_>>());
     let (gamma, lambda) = (csl.intercept, -csl.slope);
     let mut cv_ends = Vec::new();
-    for (id, series) in finished_rows(dir, plan, rows, StressPath::Cv) {
+    for (id, series) in finished_rows(dir, plan, rows, StressPath::Cv)? {
         if let Some(w) = critical_of(&series) {
             let p_kpa = w.p / 1e3;
             cv_ends.push(CvEnd {
@@ -467,7 +469,7 @@ fn figures(
     };
     let (mut e_p, mut q_p) = fitted(cs);
     let line = |label: String, points| XyCurve::new(label, Style::Line, points);
-    for (id, series) in finished_rows(dir, plan, rows, StressPath::Ctc) {
+    for (id, series) in finished_rows(dir, plan, rows, StressPath::Ctc)? {
         if cs.runs.iter().any(|r| r.label.task == id) {
             let label = run_label(plan, id, "CTC")?;
             e_p.push(line(
@@ -477,7 +479,7 @@ fn figures(
             q_p.push(line(label, path_of(&series, |v, _| (v.p / 1e3, v.q / 1e3))));
         }
     }
-    for (id, series) in finished_rows(dir, plan, rows, StressPath::Cv) {
+    for (id, series) in finished_rows(dir, plan, rows, StressPath::Cv)? {
         let label = run_label(plan, id, "CV")?;
         q_p.push(line(label, path_of(&series, |v, _| (v.p / 1e3, v.q / 1e3))));
     }

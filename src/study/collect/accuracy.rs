@@ -7,17 +7,11 @@ use crate::records::{self, Row, Status};
 use crate::report::stats;
 use crate::study::files::task_dir;
 use crate::study::plan::{config_of, Plan};
-use anyhow::Result;
+use anyhow::{Context, Result};
 use std::path::Path;
 
 /// ε1 up to which the series are compared with the reference.
 const COMPARE_TO: f64 = 0.03;
-
-/// The rows of the run in `dir`; None if its series cannot be read (the task has no errors then).
-fn read_rows(dir: &Path) -> Option<Vec<Row>> {
-    let file = std::fs::File::open(dir.join(records::SERIES_FILE)).ok()?;
-    records::read_rows(file).ok()
-}
 
 /// RMS of (a − b) over the finite pairs, relative to the range of b.
 fn rms_rel(a: &[f64], b: &[f64]) -> f64 {
@@ -41,16 +35,21 @@ fn rms_rel(a: &[f64], b: &[f64]) -> f64 {
 
 /// The inertial number, the kinetic energy, and with a reference the errors of every task.
 pub(super) fn accuracy(dir: &Path, plan: &Plan, rows: &mut [StudyRow]) -> Result<()> {
+    // A finished task's series must read (and be its summary's): an error naming the task,
+    // never a task left without its errors.
     let series: Vec<Option<Vec<Row>>> = plan
         .tasks
         .iter()
         .zip(rows.iter())
         .map(|(t, r)| {
             (r.status == Status::Ok.name())
-                .then(|| read_rows(&task_dir(dir, t.id)))
-                .flatten()
+                .then(|| {
+                    records::read_series_rows(&task_dir(dir, t.id))
+                        .with_context(|| format!("task {} is finished, but its series", t.id))
+                })
+                .transpose()
         })
-        .collect();
+        .collect::<Result<_>>()?;
     for (k, t) in plan.tasks.iter().enumerate() {
         let cfg = config_of(&plan.base, &t.overrides)?;
         rows[k].inertial_number = measure::inertial_number(&cfg);

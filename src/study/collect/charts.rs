@@ -291,4 +291,33 @@ mod tests {
             assert!(w.dir.join(f).exists(), "{f}");
         }
     }
+
+    /// A finished task whose series cannot be read is an error naming the task, never a task
+    /// left without its errors.
+    #[test]
+    fn a_finished_task_without_its_series_is_an_error_naming_it() {
+        let text = "name = \"speed_accuracy\"\nreference_task = 0\n[[list]]\n\n\
+                    [[list]]\n\"shear.strain_per_step\" = 4e-7\n";
+        let w = written("study-unread", text);
+        std::fs::write(w.dir.join("study.toml"), text).unwrap();
+        for t in &w.plan.tasks {
+            let s = records::Summary {
+                particles: 1000,
+                wall_seconds: 1.0,
+                peak_ratio: 3.0,
+                ..records::Summary::unknown(t.path)
+            };
+            leave(&w.dir, t.id, records::Outcome::Ok(Box::new(s)));
+        }
+        leave_series(&w.dir, 0, 3.0);
+        let bad = "eps1,ratio\nnot,a number\n";
+        std::fs::write(task_dir(&w.dir, 1).join(records::SERIES_FILE), bad).unwrap();
+        let e = collect(&w.dir)
+            .err()
+            .expect("an unreadable series is an error");
+        assert!(
+            format!("{e:#}").contains("task 1 is finished, but its series"),
+            "{e:#}"
+        );
+    }
 }
