@@ -97,9 +97,10 @@ def test_bad_paths_and_rates_are_config_errors(tmp_path):
         e.advance(strain=-0.001)
     assert e.rows == []
     e.finish()
-    # Another run into its directory is refused as `triax shear` refuses it, nothing changed.
+    # Another run into its directory (here: the run to a larger strain, which only the CLI's
+    # --extend continues) is refused as `triax shear` refuses it, with the remedy, nothing changed.
     before = (tmp_path / "bad" / "identity.json").read_bytes()
-    with pytest.raises(triax.ConfigError, match="another run"):
+    with pytest.raises(triax.ConfigError, match="shear.max_axial_strain.*--overwrite"):
         experiment(tmp_path / "bad", 0.003)
     assert (tmp_path / "bad" / "identity.json").read_bytes() == before
     assert json.loads((tmp_path / "bad" / "summary.json").read_text())["status"] == "ok"
