@@ -11,6 +11,7 @@ pub mod identity;
 mod prepare;
 mod progress;
 mod row;
+mod seal;
 mod stages;
 mod summary;
 

@@ -361,7 +361,7 @@ pub fn read_rows<R: std::io::Read>(reader: R) -> Result<Vec<Row>> {
 }
 
 /// The series of the run directory `dir` as columns; bad input where its summary was written over
-/// another series.csv (`summary::check_series`).
+/// another series.csv (`seal::check_series`).
 pub fn read_series(dir: &Path) -> Result<Series> {
     Ok(Series::from_rows(&read_series_rows(dir)?))
 }
@@ -370,7 +370,7 @@ pub fn read_series(dir: &Path) -> Result<Series> {
 pub fn read_series_rows(dir: &Path) -> Result<Vec<Row>> {
     let path = dir.join(super::SERIES_FILE);
     let bytes = std::fs::read(&path).with_context(|| format!("opening {}", path.display()))?;
-    super::summary::check_series(dir, &bytes)?;
+    super::seal::check_series(dir, &bytes)?;
     read_rows(&bytes[..]).with_context(|| format!("reading {}", path.display()))
 }
 

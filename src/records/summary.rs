@@ -3,8 +3,8 @@
 //! type of the file, `Status` its tag.
 
 use super::progress::HeldSums;
+use super::seal;
 use super::StressPath;
-use crate::error::{Class, ResultExt};
 use crate::measure::Invariants;
 use anyhow::{Context, Result};
 
@@ -446,121 +446,18 @@ struct Tagged<T> {
     body: T,
 }
 
-/// summary.json's seals: `series_digest`, FNV-1a 64 (hex) of the series.csv beside it as it was
-/// when the summary was written, and `digest`, of the rest of the file (its JSON with sorted keys,
-/// compact). A series replaced or edited since, or a summary edited or copied over another run,
-/// is then told rather than reported as the run's. A summary without them (an older triax, one
-/// written by hand) is read unchecked.
-const SERIES_DIGEST: &str = "series_digest";
-const DIGEST: &str = "digest";
-const SEALS_REMEDY: &str =
-    "run its command again with --overwrite to make the run afresh, or restore the run's own files";
-
-fn hex_digest(bytes: &[u8]) -> String {
-    format!("{:016x}", crate::sample::fnv1a(bytes))
-}
-
-/// The digest of series.csv in `dir` (None without one).
-fn series_digest(dir: &std::path::Path) -> Result<Option<String>> {
-    let path = dir.join(super::SERIES_FILE);
-    match std::fs::read(&path) {
-        Ok(bytes) => Ok(Some(hex_digest(&bytes))),
-        Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(None),
-        Err(e) => Err(e).with_context(|| format!("reading {}", path.display())),
-    }
-}
-
-/// The digest of a summary's JSON `value` (without its own `digest`).
-fn value_digest(value: &serde_json::Value) -> String {
-    hex_digest(value.to_string().as_bytes())
-}
-
-/// A summary's file: its tag and body, then its seals.
-#[derive(serde::Serialize)]
-struct Sealed<'a, T> {
-    #[serde(flatten)]
-    tagged: &'a Tagged<T>,
-    #[serde(skip_serializing_if = "Option::is_none")]
-    series_digest: Option<String>,
-    digest: String,
-}
-
-fn write_sealed<T: serde::Serialize>(dir: &std::path::Path, tagged: &Tagged<T>) -> Result<()> {
-    let mut sealed = Sealed {
-        tagged,
-        series_digest: series_digest(dir)?,
-        digest: String::new(),
-    };
-    let mut value = serde_json::to_value(&sealed)?;
-    if let Some(map) = value.as_object_mut() {
-        map.remove(DIGEST);
-    }
-    sealed.digest = value_digest(&value);
-    crate::output::write_json(&dir.join(super::SUMMARY_FILE), &sealed)
-}
-
 /// Write the summary.json of the run directory `dir`, sealed over its series.csv as it is now.
 pub fn write_outcome(dir: &std::path::Path, outcome: &Outcome) -> Result<()> {
     let status = outcome.status();
     match outcome {
-        Outcome::Ok(s) => write_sealed(dir, &Tagged { status, body: s }),
+        Outcome::Ok(s) => seal::write_sealed(dir, &Tagged { status, body: s }),
         Outcome::Failed(f) | Outcome::Interrupted(f) => {
-            write_sealed(dir, &Tagged { status, body: f })
+            seal::write_sealed(dir, &Tagged { status, body: f })
         }
     }
 }
 
-/// Check the seals of the summary `text` of the run in `dir` (bad input where one is broken).
-fn check_seals(dir: &std::path::Path, text: &str) -> Result<()> {
-    let file = dir.join(super::SUMMARY_FILE);
-    let mut value: serde_json::Value =
-        serde_json::from_str(text).with_context(|| format!("parsing {}", file.display()))?;
-    let Some(map) = value.as_object_mut() else {
-        return Ok(());
-    };
-    let Some(digest) = map.remove(DIGEST) else {
-        return Ok(());
-    };
-    if digest.as_str() != Some(value_digest(&value).as_str()) {
-        return Err(anyhow::anyhow!(
-            "{} was changed after its run wrote it (its digest {} no longer matches its \
-             content), so its numbers are not known to be the run's; {SEALS_REMEDY}",
-            file.display(),
-            digest.as_str().unwrap_or_default()
-        ))
-        .class(Class::BadInput);
-    }
-    Ok(())
-}
-
-/// Check that `bytes`, the series.csv of the run in `dir` as its reader read it, are those its
-/// summary was written over (bad input where they are not; nothing to check without a sealed
-/// summary). Its readers check it, not `read_outcome`, so that the series is read once.
-pub fn check_series(dir: &std::path::Path, bytes: &[u8]) -> Result<()> {
-    let Some(text) = summary_text(dir)? else {
-        return Ok(());
-    };
-    let file = dir.join(super::SUMMARY_FILE);
-    let value: serde_json::Value =
-        serde_json::from_str(&text).with_context(|| format!("parsing {}", file.display()))?;
-    let Some(sealed) = value.get(SERIES_DIGEST).and_then(|v| v.as_str()) else {
-        return Ok(());
-    };
-    let now = hex_digest(bytes);
-    if now == sealed {
-        return Ok(());
-    }
-    Err(anyhow::anyhow!(
-        "{} is not the series {} was written over (digest {now} now, {sealed} then): it was \
-         replaced, cut or edited after the run, so the summary and the series would disagree; \
-         {SEALS_REMEDY}",
-        dir.join(super::SERIES_FILE).display(),
-        file.display(),
-    ))
-    .class(Class::BadInput)
-}
-
-fn summary_text(dir: &std::path::Path) -> Result<Option<String>> {
+pub(super) fn summary_text(dir: &std::path::Path) -> Result<Option<String>> {
     let path = dir.join(super::SUMMARY_FILE);
     match std::fs::read_to_string(&path) {
         Ok(text) => Ok(Some(text)),
@@ -584,7 +481,7 @@ pub fn read_outcome(dir: &std::path::Path) -> Result<Option<Outcome>> {
     let Some(text) = summary_text(dir)? else {
         return Ok(None);
     };
-    check_seals(dir, &text)?;
+    seal::check_seals(dir, &text)?;
     let file = dir.join(super::SUMMARY_FILE);
     let parse = || -> Result<Outcome> {
         let tag: Tagged<serde::de::IgnoredAny> = serde_json::from_str(&text)?;
@@ -602,6 +499,7 @@ pub fn read_outcome(dir: &std::path::Path) -> Result<Option<Outcome>> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::error::Class;
 
     fn dir(name: &str) -> std::path::PathBuf {
         crate::output::scratch_dir(&format!("summary-{name}"))
@@ -708,8 +606,8 @@ mod tests {
         std::fs::write(&file, serde_json::to_string(&v).unwrap()).unwrap();
         assert_eq!(text(&read_outcome(&d).unwrap().unwrap()), text(&o));
         // The series as written, then cut by a row.
-        check_series(&d, b"step,eps1\n0,0\n1,0.001\n").unwrap();
-        let e = check_series(&d, b"step,eps1\n0,0\n").unwrap_err();
+        seal::check_series(&d, b"step,eps1\n0,0\n1,0.001\n").unwrap();
+        let e = seal::check_series(&d, b"step,eps1\n0,0\n").unwrap_err();
         assert_eq!(crate::error::class_of(&e), Class::BadInput, "{e:#}");
         assert!(
             format!("{e:#}").contains("series.csv is not the series"),
@@ -718,7 +616,7 @@ mod tests {
         assert!(format!("{e:#}").contains("--overwrite"), "{e:#}");
         // A summary without seals (an older triax's) reads as it is.
         let mut old = v.clone();
-        old.as_object_mut().unwrap().remove(DIGEST);
+        old.as_object_mut().unwrap().remove(seal::DIGEST);
         std::fs::write(&file, old.to_string()).unwrap();
         assert_eq!(text(&read_outcome(&d).unwrap().unwrap()), text(&o));
         std::fs::remove_dir_all(&d).ok();

@@ -4,6 +4,7 @@
 //! `prepare` (a sample file), `shear` (run directories), `paper` (the paper's sample and shears).
 
 mod extend;
+mod finished;
 mod paper;
 mod prepare;
 mod shear;
@@ -18,11 +19,12 @@ use std::path::{Path, PathBuf};
 
 pub use crate::console::log;
 pub use extend::max_strain_only;
+pub use finished::servo_text;
 pub use paper::{paper, paper_sample, shear_both, Paper, PaperSample, PAPER_SAMPLE};
 pub use prepare::prepare_to;
 pub use shear::{
-    servo_text, shear_checkpoint, shear_config, shear_driven_to, shear_path, shear_runs_to,
-    RunTarget, ShearConfig, VtkArgs,
+    shear_checkpoint, shear_config, shear_driven_to, shear_path, shear_runs_to, RunTarget,
+    ShearConfig, VtkArgs,
 };
 
 /// Create an output directory and check it can be written, before any work is done: an unwritable

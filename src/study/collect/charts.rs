@@ -312,9 +312,7 @@ mod tests {
         leave_series(&w.dir, 0, 3.0);
         let bad = "eps1,ratio\nnot,a number\n";
         std::fs::write(task_dir(&w.dir, 1).join(records::SERIES_FILE), bad).unwrap();
-        let e = collect(&w.dir)
-            .err()
-            .expect("an unreadable series is an error");
+        let e = collect(&w.dir).expect_err("an unreadable series is an error");
         assert!(
             format!("{e:#}").contains("task 1 is finished, but its series"),
             "{e:#}"
