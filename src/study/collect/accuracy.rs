@@ -13,6 +13,18 @@ use std::path::Path;
 /// ε1 up to which the series are compared with the reference.
 const COMPARE_TO: f64 = 0.03;
 
+/// The series of the finished task `id` in `dir`: None where it has none (a summary alone: no
+/// errors to compute), an error naming the task where one is there but cannot be read or is not
+/// its summary's, never a task quietly left without its errors.
+fn finished_series(dir: &Path, id: usize) -> Result<Option<Vec<Row>>> {
+    if !dir.join(records::SERIES_FILE).exists() {
+        return Ok(None);
+    }
+    records::read_series_rows(dir)
+        .map(Some)
+        .with_context(|| format!("task {id} is finished, but its series"))
+}
+
 /// RMS of (a − b) over the finite pairs, relative to the range of b.
 fn rms_rel(a: &[f64], b: &[f64]) -> f64 {
     let pairs: Vec<(f64, f64)> = a
@@ -35,19 +47,13 @@ fn rms_rel(a: &[f64], b: &[f64]) -> f64 {
 
 /// The inertial number, the kinetic energy, and with a reference the errors of every task.
 pub(super) fn accuracy(dir: &Path, plan: &Plan, rows: &mut [StudyRow]) -> Result<()> {
-    // A finished task's series must read (and be its summary's): an error naming the task,
-    // never a task left without its errors.
     let series: Vec<Option<Vec<Row>>> = plan
         .tasks
         .iter()
         .zip(rows.iter())
-        .map(|(t, r)| {
-            (r.status == Status::Ok.name())
-                .then(|| {
-                    records::read_series_rows(&task_dir(dir, t.id))
-                        .with_context(|| format!("task {} is finished, but its series", t.id))
-                })
-                .transpose()
+        .map(|(t, r)| match r.status == Status::Ok.name() {
+            true => finished_series(&task_dir(dir, t.id), t.id),
+            false => Ok(None),
         })
         .collect::<Result<_>>()?;
     for (k, t) in plan.tasks.iter().enumerate() {
