@@ -68,20 +68,11 @@ struct Sealed<'a> {
     sample_digest: Option<String>,
 }
 
-/// The digest of the file `sample` (None where there is none).
-fn file_digest(sample: &Path) -> Result<Option<String>> {
-    match std::fs::read(sample) {
-        Ok(b) => Ok(Some(format!("{:016x}", crate::sample::fnv1a(&b)))),
-        Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(None),
-        Err(e) => Err(e).with_context(|| format!("cannot read {}", sample.display())),
-    }
-}
-
 /// Write the sidecar of `sample`, sealed over the sample file as it is now (written first).
 pub fn write_prepare_info(sample: &Path, info: &PrepareInfo) -> Result<()> {
     let sealed = Sealed {
         info,
-        sample_digest: file_digest(sample)?,
+        sample_digest: super::seal::file_digest(sample)?,
     };
     crate::output::write_json(&sidecar(sample), &sealed)
 }
@@ -95,7 +86,7 @@ pub fn read_prepare_info(sample: &Path) -> Result<PrepareInfo> {
     let value: serde_json::Value =
         serde_json::from_str(&text).with_context(|| format!("parsing {}", path.display()))?;
     if let Some(sealed) = value.get(SAMPLE_DIGEST).and_then(|v| v.as_str()) {
-        let now = file_digest(sample)?;
+        let now = super::seal::file_digest(sample)?;
         if now.as_deref() != Some(sealed) {
             return Err(anyhow::anyhow!(
                 "{} is the record of another sample than {} (written beside a file of digest \

@@ -19,10 +19,10 @@ fn hex_digest(bytes: &[u8]) -> String {
     format!("{:016x}", crate::sample::fnv1a(bytes))
 }
 
-/// The digest of series.csv in `dir` (None without one).
-fn series_digest(dir: &std::path::Path) -> Result<Option<String>> {
-    let path = dir.join(super::SERIES_FILE);
-    match std::fs::read(&path) {
+/// The digest of the file `path` (None where there is none): the seal of a summary over its
+/// series.csv, and of a sample's sidecar over its sample file.
+pub(super) fn file_digest(path: &std::path::Path) -> Result<Option<String>> {
+    match std::fs::read(path) {
         Ok(bytes) => Ok(Some(hex_digest(&bytes))),
         Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(None),
         Err(e) => Err(e).with_context(|| format!("reading {}", path.display())),
@@ -48,7 +48,7 @@ struct Sealed<'a, T> {
 pub(super) fn write_sealed<T: serde::Serialize>(dir: &std::path::Path, tagged: &T) -> Result<()> {
     let mut sealed = Sealed {
         tagged,
-        series_digest: series_digest(dir)?,
+        series_digest: file_digest(&dir.join(super::SERIES_FILE))?,
         digest: String::new(),
     };
     let mut value = serde_json::to_value(&sealed)?;
