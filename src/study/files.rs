@@ -124,15 +124,17 @@ fn base_differences(old: &[u8], new: &str) -> String {
     }
 }
 
-/// Whether the base config `new` is `old` to a larger `shear.max_axial_strain` alone: the same
-/// study gone on, whose finished tasks are extended (`run::extend`), not redone.
-fn longer(old: &[u8], new: &str) -> bool {
+/// Whether the base config `new` goes on from `old`: the same results (they differ at most in a
+/// key that changes none, as a requeue's checkpoint interval), or a larger
+/// `shear.max_axial_strain` alone: the same study gone on, whose finished tasks are extended
+/// (`run::extend`), not redone.
+fn goes_on(old: &[u8], new: &str) -> bool {
     let read = |text: &str| crate::config::Config::from_toml(text, &[]).ok();
     let (Some(there), Some(here)) = (read(&String::from_utf8_lossy(old)), read(new)) else {
         return false;
     };
     let d = records::identity::differences_of(&there, &here);
-    run::max_strain_only(&d).is_some_and(|was| was < here.shear.max_axial_strain)
+    d.is_empty() || run::max_strain_only(&d).is_some_and(|was| was < here.shear.max_axial_strain)
 }
 
 /// Write the plan into `dir` (study.toml, base.toml, preps.csv, tasks.csv). A directory that
@@ -164,7 +166,7 @@ pub fn write_plan(dir: &Path, study_text: &str, plan: &Plan) -> Result<()> {
     for (name, bytes) in &files {
         if let Ok(old) = std::fs::read(dir.join(name)) {
             let extends = *name != "base.toml" && old.ends_with(b"\n") && bytes.starts_with(&old);
-            if old != *bytes && !extends && !(*name == "base.toml" && longer(&old, &plan.base)) {
+            if old != *bytes && !extends && !(*name == "base.toml" && goes_on(&old, &plan.base)) {
                 let keys = match *name {
                     "base.toml" => base_differences(&old, &plan.base),
                     _ => String::new(),
@@ -487,6 +489,19 @@ mod tests {
             e.contains("its base.toml differs: shear.max_axial_strain = 0.1 there, 0.05 here"),
             "{e}"
         );
+        // A key that changes no result (a requeue's checkpoint interval) is the same study.
+        let requeued = base_with(&w.plan, "run.checkpoint_minutes=30");
+        write_plan(&w.dir, "", &requeued).unwrap();
+        assert_eq!(read_plan(&w.dir).unwrap().base, requeued.base);
+    }
+
+    /// `plan` with its base config changed by one `--set`.
+    fn base_with(plan: &Plan, set: &str) -> Plan {
+        let mut p = plan.clone();
+        p.base = crate::config::Config::from_toml(&plan.base, &[set.into()])
+            .unwrap()
+            .to_toml();
+        p
     }
 
     #[test]
