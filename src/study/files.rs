@@ -479,11 +479,7 @@ mod tests {
         let e = write_plan(&w.dir, "", &other).unwrap_err();
         assert_eq!(crate::error::class_of(&e), Class::BadInput);
         // Another base config (another --set) is named by its keys.
-        let mut strained = w.plan.clone();
-        strained.base =
-            crate::config::Config::from_toml(&w.plan.base, &["shear.max_axial_strain=0.05".into()])
-                .unwrap()
-                .to_toml();
+        let strained = base_with(&w.plan, "shear.max_axial_strain=0.05");
         let e = format!("{:#}", write_plan(&w.dir, "", &strained).unwrap_err());
         assert!(
             e.contains("its base.toml differs: shear.max_axial_strain = 0.1 there, 0.05 here"),
