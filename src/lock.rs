@@ -168,6 +168,18 @@ pub fn check_held() -> Result<()> {
     Ok(())
 }
 
+/// Who holds the output `dir` now ("PID what"), without taking its lock (so no run starting at
+/// the same moment is refused): read from /proc/locks (Linux). `None` where nobody does, or where
+/// it cannot be told (another OS).
+pub fn holder_of(dir: &Path) -> Option<String> {
+    let names = dir.join(LOCK_FILE);
+    let pid = File::open(dir)
+        .ok()
+        .and_then(|f| holder_by_lock(&f))
+        .or_else(|| holder_by_lock(&File::open(&names).ok()?))?;
+    Some(holder_in(&names).unwrap_or(pid))
+}
+
 /// Whether `path` names the open `file` (the same device and inode).
 fn names(path: &Path, file: &File) -> bool {
     let id = |m: std::fs::Metadata| (m.dev(), m.ino());
@@ -258,6 +270,21 @@ mod tests {
         );
         drop(first);
         DirLock::acquire(&d, "shear").expect("free again once dropped");
+        std::fs::remove_dir_all(&d).unwrap();
+    }
+
+    #[test]
+    fn the_holder_of_an_output_is_told_without_taking_its_lock() {
+        let d = scratch("holder");
+        assert_eq!(holder_of(&d), None, "nobody holds a fresh directory");
+        let first = DirLock::acquire(&d, "shear").unwrap();
+        let me = format!("{} shear", std::process::id());
+        assert_eq!(holder_of(&d), Some(me.clone()));
+        // Asking took nothing: the holder still holds it, and a second run is still refused.
+        assert!(DirLock::acquire(&d, "shear").is_err());
+        assert_eq!(holder_of(&d), Some(me));
+        drop(first);
+        assert_eq!(holder_of(&d), None, "let go when dropped");
         std::fs::remove_dir_all(&d).unwrap();
     }
 

@@ -4,6 +4,7 @@ use anyhow::Result;
 use clap::Args;
 use std::path::PathBuf;
 use triax::error::{Class, ResultExt};
+use triax::lock;
 use triax::records;
 
 const EXAMPLES: &str = "Examples:
@@ -34,7 +35,7 @@ pub struct ReportArgs {
 
 /// The runs of `dirs` that did not finish, each as `DIR (why, and how far it got)`, and whether
 /// one of them failed (else each is resumable): an interrupted one, one with rows and no summary
-/// (killed, or still running), a failed one. What cannot be read is left to the report to name.
+/// (still running, said with its PID, or killed), a failed one. What cannot be read is left to the report to name.
 fn unfinished(dirs: &[PathBuf]) -> (Vec<String>, bool) {
     let (mut out, mut failed) = (Vec::new(), false);
     for dir in dirs {
@@ -44,9 +45,10 @@ fn unfinished(dirs: &[PathBuf]) -> (Vec<String>, bool) {
                 failed = true;
                 format!("failed: {}", f.error)
             }
-            Ok(None) if dir.join(records::SERIES_FILE).exists() => {
-                "no summary.json: killed, or still running".to_string()
-            }
+            Ok(None) if dir.join(records::SERIES_FILE).exists() => match lock::holder_of(dir) {
+                Some(holder) => format!("still running: pid {holder}"),
+                None => "no summary.json and no process writing it: killed".to_string(),
+            },
             _ => continue,
         };
         let reached = records::read_series(dir)

@@ -137,7 +137,7 @@ fn a_killed_shear_leaves_complete_rows_and_resumes_bit_for_bit() {
     let killed = out.to_str().unwrap();
     cli::run(["report", killed, "--out", &rep])
         .expect_code(5)
-        .says("no summary.json")
+        .says("no summary.json and no process writing it: killed")
         .says("--partial");
     assert!(!d.join("rep").exists(), "a refused report writes nothing");
     let partial = cli::run(["report", killed, "--out", &rep, "--partial"]);
