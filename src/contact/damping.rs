@@ -8,25 +8,17 @@ use crate::config::MaterialConfig;
 
 use super::normal::Normal;
 
-crate::named! {
-    /// The contact damping a config names (`material.contact_damping`).
-    #[derive(Default)]
-    pub enum DampingModel("contact damping model") {
-        /// The paper's: no dashpot in the contacts, the body damping alone.
-        #[default]
-        None = "none",
-        /// A viscoelastic dashpot in each contact, of a head-on restitution e.
-        Restitution = "restitution",
+sub_model! {
+    /// The contact damping sub-model of a law, with its parameters.
+    pub enum Damping {
+        /// The paper's: no dashpot in the contacts, the body damping alone (on the spheres).
+        None(NoDashpot) = "none",
+        /// A viscoelastic dashpot in each contact, that gives a head-on impact the restitution
+        /// e = `material.restitution`.
+        Restitution(Restitution) = "restitution",
     }
-}
-
-/// The contact damping sub-model of a law, with its parameters.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub enum Damping {
-    /// No dashpot in the contact (the paper's body damping acts on the spheres instead).
-    None(NoDashpot),
-    /// A dashpot that gives a head-on impact the restitution `material.restitution`.
-    Restitution(Restitution),
+    /// The contact damping a config names (`material.contact_damping`).
+    names DampingModel("contact damping model");
 }
 
 /// No dashpot: the normal force is the elastic one.

@@ -1,11 +1,45 @@
-//! The contact law, composed of sub-models as LAMMPS GRANULAR's (`gran_sub_mod_*`): a normal
-//! model (`normal`), a tangential one (`tangential`), a contact damping (`damping`) and a rolling
-//! resistance slot (`rolling`, none yet), with a Coulomb slider of friction μ on the tangential
-//! spring (Cundall & Strack 1979). Each sub-model owns its parameters and their check, its
-//! energy and its stiffnesses (the servo's affine one, the stable time step's and the body
+//! The contact law, composed of sub-models as LAMMPS GRANULAR's (`gran_sub_mod_*`): a normal model
+//! (`normal`), a tangential one (`tangential`), a contact damping (`damping`) and a rolling
+//! resistance (`rolling`: none, the paper's, or EPSD), with a Coulomb slider of friction μ on the
+//! tangential spring (Cundall & Strack 1979). Each sub-model owns its parameters and their check,
+//! its energy and its stiffnesses (the servo's affine one, the stable time step's and the body
 //! damping's); the pair law below composes them, written once for both the paper's linear law
 //! (Table 1) and the others. `shaders/contact.wgsl` holds the WGSL twin of each sub-model and
 //! shaders/forces.wgsl the pair law's; the GPU parity tests hold the two engines together.
+
+/// Declare a sub-model once: the enum of its variants with their parameters and, from the same
+/// table, the names a config picks them by (`crate::named!`), the first of them the default (the
+/// paper's): `sub_model! { /// doc  pub enum Normal { /// doc  Linear(Linear) = "linear", … }
+/// /// doc  names NormalModel("normal contact model"); }`.
+macro_rules! sub_model {
+    (
+        $(#[$meta:meta])*
+        pub enum $T:ident {
+            $( $(#[$vmeta:meta])* $V:ident($P:ty) = $name:literal ),+ $(,)?
+        }
+        $(#[$nmeta:meta])*
+        names $N:ident($what:literal);
+    ) => {
+        $(#[$meta])*
+        #[derive(Clone, Copy, Debug, PartialEq)]
+        pub enum $T {
+            $( $(#[$vmeta])* $V($P) ),+
+        }
+
+        crate::named! {
+            $(#[$nmeta])*
+            pub enum $N($what) {
+                $( $(#[$vmeta])* $V = $name ),+
+            }
+        }
+
+        impl Default for $N {
+            fn default() -> Self {
+                $N::ALL[0]
+            }
+        }
+    };
+}
 
 pub mod damping;
 pub mod normal;
@@ -441,6 +475,15 @@ impl ContactLaw {
             },
             touching,
         )
+    }
+}
+
+/// `v`, the value of `material.KEY`, where it is positive and finite, else the error naming the
+/// key and what it is (`what`: "stiffness (N/m)", "coefficient").
+fn positive(key: &str, v: f64, what: &str) -> Result<f64> {
+    match v > 0.0 && v.is_finite() {
+        true => Ok(v),
+        false => anyhow::bail!("material.{key} = {v} must be a positive {what}"),
     }
 }
 

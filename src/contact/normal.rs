@@ -7,23 +7,16 @@ use anyhow::{bail, Result};
 
 use crate::config::MaterialConfig;
 
-crate::named! {
-    /// The normal model a config names (`material.normal`).
-    #[derive(Default)]
-    pub enum NormalModel("normal contact model") {
+sub_model! {
+    /// The normal sub-model of a contact law, with its parameters.
+    pub enum Normal {
         /// The paper's linear spring.
-        #[default]
-        Linear = "linear",
+        Linear(Linear) = "linear",
         /// Hertz's elastic spheres.
-        Hertz = "hertz",
+        Hertz(Hertz) = "hertz",
     }
-}
-
-/// The normal sub-model of a contact law, with its parameters.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub enum Normal {
-    Linear(Linear),
-    Hertz(Hertz),
+    /// The normal model a config names (`material.normal`).
+    names NormalModel("normal contact model");
 }
 
 /// The paper's linear spring: fn = kn δ.
@@ -117,12 +110,9 @@ impl Normal {
     /// cannot say: the keys a model needs).
     pub fn from_config(m: &MaterialConfig) -> Result<Normal> {
         Ok(match m.normal {
-            NormalModel::Linear => {
-                if !(m.kn > 0.0 && m.kn.is_finite()) {
-                    bail!("material.kn = {} must be a positive stiffness (N/m)", m.kn);
-                }
-                Normal::Linear(Linear { kn: m.kn })
-            }
+            NormalModel::Linear => Normal::Linear(Linear {
+                kn: super::positive("kn", m.kn, "stiffness (N/m)")?,
+            }),
             NormalModel::Hertz => {
                 let (e, nu) = elastic_constants(m, "material.normal = \"hertz\"")?;
                 Normal::Hertz(Hertz::new(e, nu))

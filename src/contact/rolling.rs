@@ -68,20 +68,12 @@ impl Rolling {
                 }
                 None
             }
-            RollingModel::Epsd => {
-                if !(m.rolling_friction > 0.0 && m.rolling_friction.is_finite()) {
-                    bail!(
-                        "material.rolling_friction = {} must be a positive coefficient",
-                        m.rolling_friction
-                    );
-                }
-                Some(Rolling::Epsd(Epsd {
-                    friction: m.rolling_friction,
-                    spring: m.rolling_spring,
-                    damping: m.rolling_damping,
-                    density: m.density,
-                }))
-            }
+            RollingModel::Epsd => Some(Rolling::Epsd(Epsd {
+                friction: super::positive("rolling_friction", m.rolling_friction, "coefficient")?,
+                spring: m.rolling_spring,
+                damping: m.rolling_damping,
+                density: m.density,
+            })),
         })
     }
 

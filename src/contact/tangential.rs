@@ -2,27 +2,20 @@
 //! force, carried and rotated by the pair law and capped by Coulomb friction there), with its
 //! energy. Twin: the `tangential_*` functions of shaders/contact.wgsl.
 
-use anyhow::{bail, Result};
+use anyhow::Result;
 
 use crate::config::MaterialConfig;
 
-crate::named! {
-    /// The tangential model a config names (`material.tangential`).
-    #[derive(Default)]
-    pub enum TangentialModel("tangential contact model") {
+sub_model! {
+    /// The tangential sub-model of a contact law, with its parameters.
+    pub enum Tangential {
         /// The paper's linear incremental spring.
-        #[default]
-        Linear = "linear",
+        Linear(Linear) = "linear",
         /// Mindlin's no-slip stiffness, from the contact radius.
-        Mindlin = "mindlin",
+        Mindlin(Mindlin) = "mindlin",
     }
-}
-
-/// The tangential sub-model of a contact law, with its parameters.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub enum Tangential {
-    Linear(Linear),
-    Mindlin(Mindlin),
+    /// The tangential model a config names (`material.tangential`).
+    names TangentialModel("tangential contact model");
 }
 
 /// The paper's linear incremental spring: dft = kt vt dt.
@@ -87,12 +80,9 @@ impl Tangential {
     /// The config's tangential model with its parameters, each checked.
     pub fn from_config(m: &MaterialConfig) -> Result<Tangential> {
         Ok(match m.tangential {
-            TangentialModel::Linear => {
-                if !(m.kt > 0.0 && m.kt.is_finite()) {
-                    bail!("material.kt = {} must be a positive stiffness (N/m)", m.kt);
-                }
-                Tangential::Linear(Linear { kt: m.kt })
-            }
+            TangentialModel::Linear => Tangential::Linear(Linear {
+                kt: super::positive("kt", m.kt, "stiffness (N/m)")?,
+            }),
             TangentialModel::Mindlin => {
                 let (e, nu) =
                     super::normal::elastic_constants(m, "material.tangential = \"mindlin\"")?;
