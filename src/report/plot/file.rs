@@ -1,7 +1,7 @@
 //! The files: the bundled font, and each figure as PNG + SVG within the file budget, its
 //! curves thinned until it fits.
 use super::draw::render;
-use super::joins::RoundJoins;
+use super::joins::{round_svg_joins, RoundJoins};
 use super::{upx, Figure, FILE_BUDGET_BYTES, FONT, HEIGHT, WIDTH};
 use anyhow::{anyhow, Context, Result};
 use plotters::prelude::*;
@@ -38,7 +38,15 @@ pub(in crate::report) fn write_png_svg(out_dir: &Path, fig: &Figure) -> Result<(
         render(RoundJoins(BitMapBackend::new(p, size)), fig, n, s)
     })?;
     write_within_budget(fig, &svg, |p, n| {
-        render(SVGBackend::new(p, (WIDTH, HEIGHT)), fig, n, 1.0)
+        let mut text = String::new();
+        render(
+            SVGBackend::with_string(&mut text, (WIDTH, HEIGHT)),
+            fig,
+            n,
+            1.0,
+        )?;
+        std::fs::write(p, round_svg_joins(&text))
+            .with_context(|| format!("cannot write {}", p.display()))
     })
 }
 

@@ -1,7 +1,9 @@
-//! Thick lines with round joins on a bitmap. plotters fills a thick polyline as one polygon
-//! whose corners are the offset lines' intersections; at a sharp turn (a noisy curve doubling
-//! back) the inner corner lies far off the line and the PNG shows a false spike. Here each
-//! segment is its own rectangle and each joint a disc of the line's width.
+//! Thick lines with round joins, in both formats. On a bitmap plotters fills a thick polyline as
+//! one polygon whose corners are the offset lines' intersections; at a sharp turn (a noisy curve
+//! doubling back) the inner corner lies far off the line and the PNG shows a false spike. Here
+//! each segment is its own rectangle and each joint a disc of the line's width. An SVG polyline
+//! is joined by the viewer, with SVG's default miter joins (spikes up to 4 widths long at such a
+//! turn): each gets `stroke-linejoin="round"`, so that the SVG twin draws what the PNG does.
 use plotters_backend::{
     BackendColor, BackendCoord, BackendStyle, BackendTextStyle, DrawingBackend, DrawingErrorKind,
 };
@@ -110,6 +112,11 @@ impl<DB: DrawingBackend> DrawingBackend for RoundJoins<DB> {
     }
 }
 
+/// `svg` (as plotters writes it) with every polyline's joins round.
+pub(super) fn round_svg_joins(svg: &str) -> String {
+    svg.replace("<polyline ", "<polyline stroke-linejoin=\"round\" ")
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -178,5 +185,28 @@ mod tests {
         );
         // plotters' own polygon reaches far off it at the sharp turns.
         assert!(off_line(&miter) > 10.0, "{} px off", off_line(&miter));
+    }
+
+    #[test]
+    fn every_svg_polyline_is_joined_round() {
+        let mut svg = String::new();
+        {
+            let backend = SVGBackend::with_string(&mut svg, (240, 160));
+            let path = PathElement::new(zigzag(), Color::stroke_width(&BLACK, 5));
+            backend.into_drawing_area().draw(&path).unwrap();
+        }
+        let lines = svg.matches("<polyline").count();
+        assert!(lines > 0, "{svg}");
+        assert!(
+            !svg.contains("stroke-linejoin"),
+            "plotters' own: the viewer's miter joins"
+        );
+        let round = round_svg_joins(&svg);
+        assert_eq!(
+            round
+                .matches("<polyline stroke-linejoin=\"round\" ")
+                .count(),
+            lines
+        );
     }
 }
