@@ -214,6 +214,10 @@ fn die_with_parent(cmd: &mut Command) {
 /// as failed.
 const LOCK_WAIT: Duration = Duration::from_secs(90);
 
+/// How often the runner says where each running job stands (its log's last line): a long
+/// study's console otherwise says nothing between a task's start and its end, hours apart.
+const HEARTBEAT: Duration = Duration::from_secs(300);
+
 impl Local {
     /// `queue`, `jobs` at a time; the jobs that failed, with their exit codes.
     fn batch(&self, exe: &Path, dir: &Path, queue: &[Job], logs: &Path) -> Result<Vec<(Job, i32)>> {
@@ -232,8 +236,12 @@ impl Local {
             .collect();
         let mut running: Vec<Running> = Vec::new();
         let mut failed = Vec::new();
-        let mut stopping = false;
+        let (mut stopping, mut said) = (false, Instant::now());
         while (!waiting.is_empty() && !stopping) || !running.is_empty() {
+            if !stopping && said.elapsed() >= HEARTBEAT {
+                say_where(&running, logs);
+                said = Instant::now();
+            }
             if !stopping && crate::stop::requested().is_some() {
                 stopping = true;
                 self.stop_all(&running);
@@ -461,6 +469,37 @@ impl Progress {
 }
 
 /// The last error line a job wrote to its log from byte `from` on, without triax's prefix.
+/// One line for each running job: where its log says it is now.
+fn say_where(running: &[Running], logs: &Path) {
+    for r in running {
+        if let Some(line) = last_word(&logs.join(r.job.log_name()), r.log_from) {
+            run::log(&format!("study: {} at {line}", r.job.label()));
+        }
+    }
+}
+
+/// The last `[triax]` line (a warning apart) this attempt wrote to `log` from byte `from`: a
+/// running shear's or preparation's progress. Only the log's tail is read.
+fn last_word(log: &Path, from: u64) -> Option<String> {
+    use std::io::{Read, Seek, SeekFrom};
+    const TAIL: u64 = 8192;
+    let mut f = std::fs::File::open(log).ok()?;
+    let start = from.max(f.metadata().ok()?.len().saturating_sub(TAIL));
+    f.seek(SeekFrom::Start(start)).ok()?;
+    let mut bytes = Vec::new();
+    f.read_to_end(&mut bytes).ok()?;
+    last_word_of(&String::from_utf8_lossy(&bytes))
+}
+
+fn last_word_of(text: &str) -> Option<String> {
+    // A bar on a terminal redraws with \r; in a log each update is its own line.
+    text.split(['\n', '\r'])
+        .rev()
+        .filter_map(|l| l.trim_end().strip_prefix("[triax] "))
+        .find(|l| !l.is_empty() && !l.starts_with("warning") && !l.contains(": warning:"))
+        .map(str::to_string)
+}
+
 fn last_error(log: &Path, from: u64) -> Option<String> {
     let bytes = std::fs::read(log).ok()?;
     let text = String::from_utf8_lossy(bytes.get(from as usize..)?);
@@ -468,4 +507,44 @@ fn last_error(log: &Path, from: u64) -> Option<String> {
         .rev()
         .find_map(|l| l.strip_prefix("triax: error: "))
         .map(str::to_string)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_jobs_last_word_is_its_newest_progress_line() {
+        let log = "[triax] prepare: relaxed (100 kPa)\n\
+                   [triax] shear ctc: 34 % (ε1 16.97 %, eta 1h 10m)\n\
+                   [triax] shear ctc: 35 % (ε1 17.46 %, eta 1h 09m)\n\
+                   [triax] warning: a pressure below 1 kPa\n\
+                   [triax] shear: warning: something else\n\
+                   not ours\n";
+        assert_eq!(
+            last_word_of(log).as_deref(),
+            Some("shear ctc: 35 % (ε1 17.46 %, eta 1h 09m)")
+        );
+        assert_eq!(last_word_of("nothing of ours\n"), None);
+        // A bar redrawn in place (\r) gives its newest state.
+        assert_eq!(
+            last_word_of("[triax] shear ctc: 1 %\r[triax] shear ctc: 2 %\r").as_deref(),
+            Some("shear ctc: 2 %")
+        );
+    }
+
+    #[test]
+    fn only_the_attempts_own_lines_are_read() {
+        let dir = crate::output::scratch_dir("study-last-word");
+        let log = dir.join("task.log");
+        let old = "[triax] shear ctc: 90 % (the attempt before)\n";
+        std::fs::write(&log, format!("{old}[triax] shear ctc: 3 %\n")).unwrap();
+        assert_eq!(
+            last_word(&log, old.len() as u64).as_deref(),
+            Some("shear ctc: 3 %")
+        );
+        let only_old = std::fs::metadata(&log).unwrap().len();
+        assert_eq!(last_word(&log, only_old), None);
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
 }
