@@ -12,17 +12,22 @@ fn forces(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: v
         return;
     }
     let rec = bp + ST[sy].parity * P.cap + k;
+    // The slot's `.i` is nb_fill's and stays: the pass writes only the force and torque words.
+    // Each body and its properties are read once (on lavapipe every load is a per-lane loop).
     let i = pforce[bf + k].i;
     let j = pairs[rec].w & JMASK;
-    let g = geom(i, j);
-    let rs = df_add(radius_df(i), radius_df(j));
+    let bi = body[bn + i];
+    let bj = body[bn + j];
+    let g = geom_of(bi, bj);
+    let pi = props[bn + i];
+    let pj = props[bn + j];
+    let rs = df_add(vec2<f32>(pi.r_hi, pi.r_lo), vec2<f32>(pj.r_hi, pj.r_lo));
     let e = gap2(rs, g);
-    var slot: PairForce;
-    slot.i = i;
     if e <= 0.0 {
         // A contact that opens forgets its tangential spring (and its rolling spring).
         pairs[rec] = vec4<u32>(0u, 0u, 0u, j);
-        pforce[bf + k] = slot;
+        pforce[bf + k].f = vec3<f32>(0.0);
+        pforce[bf + k].t = vec3<f32>(0.0);
         if ROLLING {
             pairs[rec + 2u * P.cap] = vec4<u32>(0u);
             var none: PairForce;
@@ -35,10 +40,8 @@ fn forces(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: v
     let rsum = rs.x + rs.y;
     let overlap = e / (rsum + d);
 
-    let bi = body[bn + i];
-    let bj = body[bn + j];
-    let ri = props[bn + i].r_hi;
-    let rj = props[bn + j].r_hi;
+    let ri = pi.r_hi;
+    let rj = pj.r_hi;
     let dv = bj.v.xyz - bi.v.xyz + P.sys[sy].rate.xyz * g.ds;
     let r_star = ri * rj / (ri + rj);
     let fn_mag = damping_normal_force(normal_force(overlap, r_star), overlap, -dot(dv, g.x) / d, ri, rj);
@@ -64,13 +67,10 @@ fn forces(@builtin(workgroup_id) wid: vec3<u32>, @builtin(num_workgroups) nwg: v
     // A frictionless contact never slides (its cap of zero only clears the spring).
     let sliding = over && P.sys[sy].mu > 0.0;
     pairs[rec] = vec4<u32>(bitcast<vec3<u32>>(f), j | CONTACT | select(0u, SLIDING, sliding));
-    slot.f = n * -fn_mag + f;
-    slot.t = cross(n, f);
-    pforce[bf + k] = slot;
+    pforce[bf + k].f = n * -fn_mag + f;
+    pforce[bf + k].t = cross(n, f);
     if ROLLING {
         let rr = rec + 2u * P.cap;
-        let pi = props[bn + i];
-        let pj = props[bn + j];
         let kn = normal_stiffness(overlap, r_star);
         let r = rolling_moment(bitcast<vec3<f32>>(pairs[rr].xyz), n, bi.w.xyz, bj.w.xyz, pi, pj, fn_mag, kn, P.sys[sy].dt);
         pairs[rr] = vec4<u32>(bitcast<vec3<u32>>(r.fr), 0u);

@@ -25,8 +25,11 @@ struct Geom {
 }
 
 fn geom(i: u32, j: u32) -> Geom {
-    let bi = body[bn + i];
-    let bj = body[bn + j];
+    return geom_of(body[bn + i], body[bn + j]);
+}
+
+// `geom` of the bodies a kernel has already read (the force pass reads their velocities too).
+fn geom_of(bi: Body, bj: Body) -> Geom {
     var g: Geom;
     var d2 = 0.0lf;
     for (var k = 0u; k < 3u; k++) {
