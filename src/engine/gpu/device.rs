@@ -350,10 +350,22 @@ fn pipelines(
     let constants = spec.constants();
     let mut pipelines = HashMap::new();
     for (name, src, entries) in module_sources(precision) {
-        let module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
+        let desc = wgpu::ShaderModuleDescriptor {
             label: Some(name),
             source: wgpu::ShaderSource::Wgsl(src.into()),
-        });
+        };
+        // SAFETY: the kernels are this crate's, not a user's, and the host proves what naga's
+        // runtime checks would guard (docs/gpu.md, "Trusted kernels"): every buffer is sized
+        // from the layout its indices are computed from (`buffers::Layout`, refused at open
+        // beyond the adapter's limits); a list that would exceed the capacity halts the engine
+        // (HALT_OVERFLOW) before it is filled, and nb_fill writes no more than its first pass
+        // sized; the system index is the dispatch's z < MAX_SYSTEMS; every loop runs to a count
+        // read from a buffer or to a constant; every integer divisor is a constant, the grid's
+        // width or a cell count (each ≥ 1). Storage accesses stay bounds-checked by the driver
+        // where it has Vulkan's robust buffer access, which wgpu turns on.
+        let module = unsafe {
+            device.create_shader_module_trusted(desc, wgpu::ShaderRuntimeChecks::unchecked())
+        };
         for &entry in entries {
             let layout = if neighbours::USES_ARGS.contains(&entry) {
                 layout_args
