@@ -256,3 +256,51 @@ fn a_study_to_a_larger_strain_extends_its_finished_tasks_to_the_straight_study()
         .expect_code(2)
         .says("shear.max_axial_strain = 0.004 there, 0.002 here");
 }
+
+#[test]
+fn a_study_whose_entries_set_the_strain_is_extended_by_a_set_of_a_larger_one() {
+    // Its [[list]] entry sets shear.max_axial_strain: a --set of a larger one reached no task
+    // (the entry's value won), and once it did, the rewritten tasks.csv was "another study".
+    let d = TempDir::new("extend-study-entry");
+    let text = format!(
+        "name = \"entry\"\nsample = \"{SAMPLE1000}\"\n[[list]]\n\"{}\" = {}\n",
+        "shear.max_axial_strain", "0.002"
+    );
+    let file = d.join("study.toml");
+    std::fs::write(&file, text).unwrap();
+    let out = d.join("s");
+    let study = |sets: &[&str]| {
+        let mut a = vec![
+            "study",
+            file.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+            "--backend",
+            "cpu",
+            "--set",
+            STEP,
+        ];
+        for s in sets {
+            a.extend(["--set", s]);
+        }
+        cli::run(cli::strings(&a))
+    };
+    study(&[]).expect_ok();
+    let r = study(&[TO_04]);
+    r.expect_ok();
+    assert!(
+        r.stderr
+            .contains("replaces the study file's own shear.max_axial_strain: 0.002 in task 0"),
+        "{}",
+        r.stderr
+    );
+    let run = out.join("runs/t0000");
+    let id: serde_json::Value = serde_json::from_slice(&read(run.join("identity.json"))).unwrap();
+    assert_eq!(id["extended"][0]["from_step"], 20000, "{id}");
+    let summary: serde_json::Value =
+        serde_json::from_slice(&read(run.join("summary.json"))).unwrap();
+    assert!(
+        (summary["end"]["eps1"].as_f64().unwrap() - 0.004).abs() < 1e-6,
+        "{summary}"
+    );
+}

@@ -313,6 +313,12 @@ fn a_killed_local_study_takes_its_tasks_with_it_and_the_rerun_finishes_the_rest(
     // The first task is short, the second 1e6 steps with a checkpoint at every restart boundary
     // (20 000 steps), so that it is under way, checkpointed, when the runner is killed.
     let mut args = study_args(&file, &out, &["--backend", "cpu", "--jobs", "1"]);
+    // The tasks' own strains are the point: QUICK's `--set` of it would win over both.
+    let at = args
+        .iter()
+        .position(|a| a.starts_with("shear.max_axial_strain="))
+        .unwrap();
+    args.drain(at - 1..=at);
     args.extend(["--set", "run.checkpoint_minutes=0"]);
     let mut runner = cli::triax(&args)
         .stdout(Stdio::null())
@@ -574,4 +580,45 @@ fn a_study_says_on_its_own_console_what_each_task_would_warn_of() {
         &["task 0: warning: shear.confining_pressure = 100 Pa is below 1 kPa"],
     );
     assert!(!err.contains("task 1: warning"), "{err}");
+}
+
+#[test]
+fn a_command_line_set_wins_over_the_study_files_own_value_and_says_so() {
+    // critical_state.toml's every [[list]] entry sets shear.max_axial_strain: `--set
+    // shear.max_axial_strain=0.58` went into base.toml only and every task ran to 0.5, exit 0
+    // (here 0.3 % against the entries' 2 % and 1 %).
+    let text = "name = \"cs\"\n[grid]\n\"sample.seed\" = [1]\n\
+                [[list]]\n\"shear.max_axial_strain\" = 0.02\n\
+                [[list]]\npath = \"cv\"\n\"shear.max_axial_strain\" = 0.01\n\
+                [[list]]\n\"sample.seed\" = 2\n";
+    let (_d, file, out) = study_dir("set-wins", text);
+    let flags = ["--backend", "cpu", "--dry-run"];
+    let mut args = study_args(&file, &out, &flags);
+    args.extend(["--set", "shear.max_axial_strain=0.3%"]);
+    let (ok, _, err) = triax(&args);
+    assert!(ok, "{err}");
+    // Every task's config is the --set's: tasks.csv leaves the key to base.toml.
+    let tasks = std::fs::read_to_string(out.join("tasks.csv")).unwrap();
+    assert!(!tasks.contains("max_axial_strain"), "{tasks}");
+    let base = std::fs::read_to_string(out.join("base.toml")).unwrap();
+    assert!(base.contains("max_axial_strain = 0.003"), "{base}");
+    assert_holds(
+        &err,
+        &["--set shear.max_axial_strain=0.3% replaces the study file's own shear.max_axial_strain: 0.02 in task 0, 0.01 in task 1"],
+    );
+    // A grid key the --set replaces is one value for every task: the grid's tasks are one.
+    let (_d, file, out) = study_dir(
+        "set-grid",
+        "[grid]\n\"sample.seed\" = [1, 2, 3]\npath = [\"ctc\", \"psc\"]\n",
+    );
+    let mut args = study_args(&file, &out, &flags);
+    args.extend(["--set", "sample.seed=7"]);
+    let (ok, _, err) = triax(&args);
+    assert!(ok, "{err}");
+    let tasks = std::fs::read_to_string(out.join("tasks.csv")).unwrap();
+    assert_eq!(tasks.lines().count(), 3, "{tasks}");
+    assert_holds(
+        &err,
+        &["--set sample.seed=7 replaces the study file's grid of sample.seed (1, 2, 3): 6 tasks are 2"],
+    );
 }

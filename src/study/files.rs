@@ -124,6 +124,12 @@ fn base_differences(old: &[u8], new: &str) -> String {
     }
 }
 
+/// Whether the config `here` is `there` to a larger `shear.max_axial_strain` alone.
+fn longer_config(there: &crate::config::Config, here: &crate::config::Config) -> bool {
+    let d = records::identity::differences_of(there, here);
+    run::max_strain_only(&d).is_some_and(|was| was < here.shear.max_axial_strain)
+}
+
 /// Whether the base config `new` is `old` to a larger `shear.max_axial_strain` alone: the same
 /// study gone on, whose finished tasks are extended (`run::extend`), not redone.
 fn longer(old: &[u8], new: &str) -> bool {
@@ -131,8 +137,25 @@ fn longer(old: &[u8], new: &str) -> bool {
     let (Some(there), Some(here)) = (read(&String::from_utf8_lossy(old)), read(new)) else {
         return false;
     };
-    let d = records::identity::differences_of(&there, &here);
-    run::max_strain_only(&d).is_some_and(|was| was < here.shear.max_axial_strain)
+    longer_config(&there, &here)
+}
+
+/// Whether the plan `old` in the directory holds `plan`'s tasks, each the same or the same to a
+/// larger `shear.max_axial_strain` alone (a `--set` of it that replaced the study file's own
+/// values: `sets`), followed by new ones: the same study gone on.
+fn tasks_longer(old: &Plan, plan: &Plan) -> bool {
+    let config = |p: &Plan, t: &Task| config_of(&p.base, &t.overrides).ok();
+    old.tasks.len() <= plan.tasks.len()
+        && old.tasks.iter().zip(&plan.tasks).all(|(was, t)| {
+            let same =
+                (was.id, was.prep, was.path, was.backend) == (t.id, t.prep, t.path, t.backend);
+            match (config(old, was), config(plan, t)) {
+                (Some(there), Some(here)) => {
+                    same && (there.to_toml() == here.to_toml() || longer_config(&there, &here))
+                }
+                _ => false,
+            }
+        })
 }
 
 /// Write the plan into `dir` (study.toml, base.toml, preps.csv, tasks.csv). A directory that
@@ -156,6 +179,11 @@ pub fn write_plan(dir: &Path, study_text: &str, plan: &Plan) -> Result<()> {
     // The samples and runs there must be this plan's, whatever plan files are left.
     Runs::new(dir, plan).check_all()?;
     let (preps, tasks) = plan_tables(plan)?;
+    let old_plan = PLAN_FILES
+        .iter()
+        .all(|f| dir.join(f).exists())
+        .then(|| read_plan(dir).ok())
+        .flatten();
     let files = [
         ("base.toml", plan.base.clone().into_bytes()),
         ("preps.csv", preps),
@@ -164,7 +192,15 @@ pub fn write_plan(dir: &Path, study_text: &str, plan: &Plan) -> Result<()> {
     for (name, bytes) in &files {
         if let Ok(old) = std::fs::read(dir.join(name)) {
             let extends = *name != "base.toml" && old.ends_with(b"\n") && bytes.starts_with(&old);
-            if old != *bytes && !extends && !(*name == "base.toml" && longer(&old, &plan.base)) {
+            // Each task the same or longer (whatever the base's own max strain, which a
+            // study whose entries set theirs never used) is the same study gone on.
+            let tasks_longer = old_plan.as_ref().is_some_and(|o| tasks_longer(o, plan));
+            let longer = match *name {
+                "base.toml" => tasks_longer || longer(&old, &plan.base),
+                "tasks.csv" => tasks_longer,
+                _ => false,
+            };
+            if old != *bytes && !extends && !longer {
                 let keys = match *name {
                     "base.toml" => base_differences(&old, &plan.base),
                     _ => String::new(),

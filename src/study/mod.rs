@@ -15,6 +15,7 @@ mod pi_plane;
 mod plan;
 mod readings;
 mod runner;
+mod sets;
 mod slurm;
 pub mod sweep;
 mod table;

@@ -255,7 +255,8 @@ pub fn expand(file: &StudyFile, name: &str, base: &str) -> Result<Plan> {
     Ok(plan)
 }
 
-/// Read a study file and expand it with the command line's `--set` values applied to its base.
+/// Read a study file and expand it with the command line's `--set` values applied to its base;
+/// a key the study sets itself is the `--set`'s in every task, said on the console (`sets`).
 pub fn load(path: &Path, cli_sets: &[String]) -> Result<(StudyFile, Plan)> {
     (|| -> Result<(StudyFile, Plan)> {
         let text = std::fs::read_to_string(path).map_err(|e| match e.kind() {
@@ -276,6 +277,7 @@ pub fn load(path: &Path, cli_sets: &[String]) -> Result<(StudyFile, Plan)> {
         file.slurm = file.slurm.with_sets(&slurm_sets)?;
         let cli_sets: Vec<String> = cli_sets.into_iter().cloned().collect();
         let cli_sets = cli_sets.as_slice();
+        let replaced = super::sets::yield_to_sets(&mut file, cli_sets);
         let dir = path.parent().unwrap_or(Path::new("."));
         let (base, source) = match &file.sample {
             Some(sample) => {
@@ -299,6 +301,10 @@ pub fn load(path: &Path, cli_sets: &[String]) -> Result<(StudyFile, Plan)> {
                 .unwrap_or_else(|| "study".into())
         });
         let mut plan = expand(&file, &name, &base.to_toml())?;
+        super::sets::check_sets_reach(&plan, cli_sets)?;
+        for line in &replaced {
+            crate::run::log(&format!("study {name}: {line}"));
+        }
         plan.source = source;
         Ok((file, plan))
     })()
