@@ -34,6 +34,9 @@ pub struct Earlier {
     /// `--allow-engine-change`: keep or continue a run of the same identity made on another
     /// engine (its summary then names both).
     pub engine_change: bool,
+    /// Whether the caller can ask for `Resume::Extend` (`triax shear`'s `--extend`): a refusal
+    /// offers it as the remedy only there (not to the paper, a study's task or Python).
+    pub can_extend: bool,
 }
 
 impl Earlier {
@@ -42,6 +45,7 @@ impl Earlier {
             resume,
             overwrite: false,
             engine_change: false,
+            can_extend: false,
         }
     }
 

@@ -165,6 +165,8 @@ pub(crate) fn earlier(
         },
         overwrite,
         engine_change,
+        // Python has no extension of a finished run: its refusals name another out or overwrite.
+        can_extend: false,
     }
 }
 

@@ -98,10 +98,12 @@ def test_bad_paths_and_rates_are_config_errors(tmp_path):
     assert e.rows == []
     e.finish()
     # Another run into its directory (here: the run to a larger strain, which only the CLI's
-    # --extend continues) is refused as `triax shear` refuses it, with the remedy, nothing changed.
+    # --extend continues) is refused as `triax shear` refuses it, with the remedies Python has
+    # (not --extend, which it cannot pass), nothing changed.
     before = (tmp_path / "bad" / "identity.json").read_bytes()
-    with pytest.raises(triax.ConfigError, match="shear.max_axial_strain.*--overwrite"):
+    with pytest.raises(triax.ConfigError, match="shear.max_axial_strain.*--overwrite") as refused:
         experiment(tmp_path / "bad", 0.003)
+    assert "--extend continues it" not in str(refused.value)
     assert (tmp_path / "bad" / "identity.json").read_bytes() == before
     assert json.loads((tmp_path / "bad" / "summary.json").read_text())["status"] == "ok"
     experiment(tmp_path / "bad", 0.003, overwrite=True).finish()

@@ -144,6 +144,7 @@ impl Replace {
             resume,
             overwrite: self.overwrite,
             engine_change: self.allow_engine_change,
+            can_extend: false,
         }
     }
 }

@@ -54,6 +54,7 @@ impl ShearArgs {
     pub fn run(self) -> Result<()> {
         let config = config_file(self.config, self.config_arg);
         let mut earlier = self.rerun.earlier();
+        earlier.can_extend = true;
         if self.extend {
             if !records::holds_run(&self.out) {
                 return Err(triax::error::tag(

@@ -50,10 +50,19 @@ pub fn plan(
     if earlier.overwrite {
         return Ok(None);
     }
-    if !asked {
+    if !asked && earlier.can_extend {
         return Err(bad(format!(
             "{ends}: --extend continues it from its end to {} (every other setting as there); \
              use another --out, or --overwrite to run it again from the start",
+            cfg.shear.max_axial_strain
+        )));
+    }
+    if !asked {
+        // The caller cannot extend (the paper, Python): the remedies it has.
+        return Err(bad(format!(
+            "{ends}, this one to {}: use another --out, or --overwrite to run it again from the \
+             start (`triax shear --extend` on that directory continues a finished shear from its \
+             end)",
             cfg.shear.max_axial_strain
         )));
     }
@@ -264,11 +273,31 @@ mod tests {
     fn a_longer_run_without_extend_is_refused_naming_extend_and_with_overwrite_is_not_planned() {
         let (short, long) = (cfg(&[]), cfg(&["shear.max_axial_strain=0.2"]));
         let out = Path::new("D");
-        let no = Earlier::new(Resume::Required);
+        let no = Earlier {
+            can_extend: true,
+            ..Earlier::new(Resume::Required)
+        };
         let e = plan(out, &found(&short), &id(&long), &long, no)
             .err()
             .unwrap();
         assert!(format!("{e:#}").contains("--extend continues it"), "{e:#}");
+        // A caller without --extend (the paper, Python's Experiment) is not offered it as its
+        // remedy: the CLI's `triax shear --extend` is named as what would.
+        let no = Earlier::new(Resume::Required);
+        let e = format!(
+            "{:#}",
+            plan(out, &found(&short), &id(&long), &long, no)
+                .err()
+                .unwrap()
+        );
+        assert!(
+            !e.contains(": --extend") && e.contains("--overwrite"),
+            "{e}"
+        );
+        assert!(
+            e.contains("`triax shear --extend` on that directory"),
+            "{e}"
+        );
         let overwrite = Earlier {
             overwrite: true,
             ..Earlier::new(Resume::No)
