@@ -67,20 +67,55 @@ pub fn probe_dir(run: &std::path::Path, k: usize) -> std::path::PathBuf {
     run.join(PROBES_DIR).join(format!("p{k}"))
 }
 
-/// The summary of the finished probe in `dir`; None where it has not finished.
+/// The summary of the finished probe in `dir`, its seals checked as a run's summary's are; None
+/// where it has not finished.
 pub fn read_probe(dir: &std::path::Path) -> anyhow::Result<Option<ProbeSummary>> {
     use anyhow::Context;
+    let Some(text) = super::summary::summary_text(dir)? else {
+        return Ok(None);
+    };
+    super::seal::check_seals(dir, &text)?;
     let path = dir.join(super::SUMMARY_FILE);
-    match std::fs::read(&path) {
-        Ok(bytes) => serde_json::from_slice(&bytes)
-            .map(Some)
-            .with_context(|| format!("{} is no probe summary", path.display())),
-        Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(None),
-        Err(e) => Err(e).with_context(|| format!("cannot read {}", path.display())),
-    }
+    serde_json::from_str(&text)
+        .map(Some)
+        .with_context(|| format!("{} is no probe summary", path.display()))
 }
 
-/// Write the summary of the finished probe in `dir` (atomically: it marks the probe done).
+/// Write the summary of the finished probe in `dir` (atomically: it marks the probe done),
+/// sealed over its series.csv as a run's summary is (`seal::write_sealed`, the one writer).
 pub fn write_probe(dir: &std::path::Path, probe: &ProbeSummary) -> anyhow::Result<()> {
-    crate::output::write_json(&dir.join(super::SUMMARY_FILE), probe)
+    super::seal::write_sealed(dir, probe)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_probes_summary_is_sealed_as_a_runs_is() {
+        // A probe's summary.json went out unsealed: an edited dsig1 read back as the probe's.
+        let d = crate::output::scratch_dir("probe-seal");
+        std::fs::write(d.join(super::super::SERIES_FILE), "step,eps1\n0,0\n").unwrap();
+        let probe = ProbeSummary {
+            direction_deg: 45.0,
+            deps1: 1e-4,
+            deps3: -2e-5,
+            dsig1: 2.5e3,
+            dsig3: 1.0e2,
+        };
+        write_probe(&d, &probe).unwrap();
+        assert_eq!(read_probe(&d).unwrap(), Some(probe));
+        let file = d.join(super::super::SUMMARY_FILE);
+        let text = std::fs::read_to_string(&file).unwrap();
+        assert!(text.contains("\"series_digest\""), "{text}");
+        std::fs::write(&file, text.replace("2500.0", "9500.0")).unwrap();
+        let e = format!("{:#}", read_probe(&d).unwrap_err());
+        assert!(e.contains("was changed after its run"), "{e}");
+        // Its series is checked against it where it is read, as a run's.
+        std::fs::write(&file, &text).unwrap();
+        std::fs::write(d.join(super::super::SERIES_FILE), "step,eps1\n0,1\n").unwrap();
+        let e = format!("{:#}", super::super::read_series(&d).unwrap_err());
+        assert!(e.contains("is not the series"), "{e}");
+        std::fs::remove_dir_all(&d).ok();
+    }
 }
