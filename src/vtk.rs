@@ -135,10 +135,12 @@ impl Grid {
     }
 }
 
-/// Where a grid's data arrays belong.
+/// Where a grid's data arrays belong; `Nothing`: it has none (the cell), and no empty
+/// `<CellData>` element either.
 enum Data {
     Points,
     Cells,
+    Nothing,
 }
 
 /// When a snapshot was taken: its step, and its axial strain ε1 (–, a fraction).
@@ -169,12 +171,16 @@ fn grid(
         "    <Piece NumberOfPoints=\"{np}\" NumberOfCells=\"{nc}\">"
     );
     let tag = match on {
-        Data::Points => "PointData",
-        Data::Cells => "CellData",
+        Data::Points => Some("PointData"),
+        Data::Cells => Some("CellData"),
+        Data::Nothing => None,
     };
-    let _ = writeln!(g.xml, "      <{tag}>");
-    data(&mut g);
-    let _ = writeln!(g.xml, "      </{tag}>\n      <Points>");
+    if let Some(tag) = tag {
+        let _ = writeln!(g.xml, "      <{tag}>");
+        data(&mut g);
+        let _ = writeln!(g.xml, "      </{tag}>");
+    }
+    g.xml.push_str("      <Points>\n");
     g.floats("position", 3, points);
     g.xml.push_str("      </Points>\n      <Cells>\n");
     g.ints("connectivity", 0..np as i64);
@@ -270,7 +276,7 @@ pub fn cell_vtu(cell: &Cell, when: When) -> Vec<u8> {
         [0.0, b, c],
     ];
     let corners = corners.concat();
-    grid(when, (&corners, 8, VTK_HEXAHEDRON), Data::Cells, |_| {})
+    grid(when, (&corners, 8, VTK_HEXAHEDRON), Data::Nothing, |_| {})
 }
 
 /// Series rows between two snapshots: `rows` (`--vtk-every N`) or the rows in `strain` of axial
@@ -558,8 +564,15 @@ mod tests {
         // Each part says when it was taken.
         assert_eq!(f64s(&get(&a, "TimeValue").3), [0.015]);
         assert_eq!(i64s(&get(&a, "step").3), [1234]);
-        let cell = arrays(&cell_vtu(&s.cell, when));
+        let cell_file = cell_vtu(&s.cell, when);
+        let cell = arrays(&cell_file);
         assert_eq!(f64s(&get(&cell, "TimeValue").3), [0.015]);
+        // The cell has no data arrays, so no empty <CellData> element (valid, but noise).
+        let head = String::from_utf8_lossy(&cell_file[..cell_file.len().min(2000)]).into_owned();
+        assert!(
+            !head.contains("CellData") && !head.contains("PointData"),
+            "{head}"
+        );
         assert_eq!(i64s(&get(&a, "id").3), [0, 1]);
         let p = get(&a, "position");
         assert_eq!((p.1.as_str(), p.2), ("Float64", 3));
