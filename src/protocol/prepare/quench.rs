@@ -20,7 +20,7 @@ fn quench_tick(steps: u64, e: (f64, f64, f64), p: f64, stop_stress: Option<f64>)
         phase: "prepare quench".into(),
         fraction: Some(by_volume.max(by_stress)),
         step: steps,
-        detail: format!("e {now:.4} (to {target}), p {:.1} kPa", p / 1e3),
+        detail: format!("e {now:.4} → {target}, p {:.1} kPa", p / 1e3),
     }
 }
 

@@ -241,7 +241,8 @@ impl StageControl<'_> {
             fraction: None,
             step: steps,
             detail: format!(
-                "p {:.1} kPa (target {:.1} kPa), unbalanced {:.2e} (tolerance {:.1e})",
+                // Inside the progress line's own parentheses: none of its own.
+                "p {:.1} kPa → {:.1} kPa, unbalanced {:.2e}, tolerance {:.1e}",
                 measure::mean(v.sig) / 1e3,
                 self.target / 1e3,
                 v.unbalanced,
