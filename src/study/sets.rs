@@ -60,18 +60,21 @@ fn combinations(file: &StudyFile) -> usize {
 /// the tasks it made (ids as the plan numbers them, after the grid's keys went).
 pub fn yield_to_sets(file: &mut StudyFile, cli_sets: &[String]) -> Vec<String> {
     let mut notes = Vec::new();
-    let before = combinations(file) * file.list.len().max(1);
     let cli_sets = last_sets(cli_sets);
     for set in &cli_sets {
         let Some(key) = key_of(set) else { continue };
+        let before = combinations(file) * file.list.len().max(1);
         if let Some(values) = file.grid.remove(key) {
             let shown: Vec<String> = (values.as_array().into_iter().flatten())
                 .map(ToString::to_string)
                 .collect();
             let after = combinations(file) * file.list.len().max(1);
+            let merged = match after < before {
+                true => format!(": {before} tasks are {after}"),
+                false => String::new(),
+            };
             notes.push(format!(
-                "--set {set} replaces the study file's grid of {key} ({}): {before} tasks are \
-                 {after}",
+                "--set {set} replaces the study file's grid of {key} ({}){merged}",
                 shown.join(", ")
             ));
         }
@@ -167,6 +170,23 @@ mod tests {
             assert_eq!(cfg.shear.max_axial_strain, 0.58);
         }
         check_sets_reach(&plan, &sets).unwrap();
+    }
+
+    #[test]
+    fn a_grid_key_set_says_how_many_tasks_it_merged_where_it_merged_any() {
+        let mut file: StudyFile =
+            toml::from_str("[grid]\n\"sample.particles\" = [1000]\npath = [\"ctc\", \"psc\"]\n")
+                .unwrap();
+        let notes = yield_to_sets(&mut file, &["sample.particles=8000".to_string()]);
+        assert_eq!(
+            notes,
+            ["--set sample.particles=8000 replaces the study file's grid of sample.particles (1000)"]
+        );
+        let mut file: StudyFile =
+            toml::from_str("[grid]\n\"sample.seed\" = [1, 2]\npath = [\"ctc\", \"psc\"]\n")
+                .unwrap();
+        let notes = yield_to_sets(&mut file, &["sample.seed=3".to_string()]);
+        assert!(notes[0].ends_with("(1, 2): 4 tasks are 2"), "{notes:?}");
     }
 
     #[test]
