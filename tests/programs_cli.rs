@@ -275,9 +275,11 @@ fn a_probes_program_killed_inside_its_third_probe_resumes_to_the_same_probes() {
     assert_eq!(probes(&cut), probes(&whole));
     let list = probes(&whole);
     assert_eq!(list.as_array().unwrap().len(), 4);
-    // The probes' own summaries are the run's probes section.
-    let third: serde_json::Value =
+    // The probes' own summaries are the run's probes section, but for the seals of their files.
+    let mut third: serde_json::Value =
         serde_json::from_slice(&read(&whole, "probes/p3/summary.json")).unwrap();
+    let seals = third.as_object_mut().unwrap();
+    assert!(seals.remove("digest").is_some() && seals.remove("series_digest").is_some());
     assert_eq!(third, list[2]);
     assert!(!cut.join("shear.checkpoint").exists());
 }
