@@ -124,17 +124,37 @@ fn base_differences(old: &[u8], new: &str) -> String {
     }
 }
 
-/// Whether the base config `new` goes on from `old`: the same results (they differ at most in a
+/// Whether the config `here` goes on from `there`: the same results (they differ at most in a
 /// key that changes none, as a requeue's checkpoint interval), or a larger
-/// `shear.max_axial_strain` alone: the same study gone on, whose finished tasks are extended
-/// (`run::extend`), not redone.
-fn goes_on(old: &[u8], new: &str) -> bool {
+/// `shear.max_axial_strain` alone, whose finished runs are extended (`run::extend`), not redone.
+fn goes_on(there: &crate::config::Config, here: &crate::config::Config) -> bool {
+    let d = records::identity::differences_of(there, here);
+    d.is_empty() || run::max_strain_only(&d).is_some_and(|was| was < here.shear.max_axial_strain)
+}
+
+/// Whether the base config `new` goes on from `old` (`goes_on`): the same study gone on.
+fn base_goes_on(old: &[u8], new: &str) -> bool {
     let read = |text: &str| crate::config::Config::from_toml(text, &[]).ok();
     let (Some(there), Some(here)) = (read(&String::from_utf8_lossy(old)), read(new)) else {
         return false;
     };
-    let d = records::identity::differences_of(&there, &here);
-    d.is_empty() || run::max_strain_only(&d).is_some_and(|was| was < here.shear.max_axial_strain)
+    goes_on(&there, &here)
+}
+
+/// Whether the plan `old` in the directory holds `plan`'s tasks, each the same or going on from
+/// it (`goes_on`: a `--set` of a larger max strain that replaced the study file's own values,
+/// `sets`), followed by new ones: the same study gone on.
+fn tasks_go_on(old: &Plan, plan: &Plan) -> bool {
+    let config = |p: &Plan, t: &Task| config_of(&p.base, &t.overrides).ok();
+    old.tasks.len() <= plan.tasks.len()
+        && old.tasks.iter().zip(&plan.tasks).all(|(was, t)| {
+            let same =
+                (was.id, was.prep, was.path, was.backend) == (t.id, t.prep, t.path, t.backend);
+            match (config(old, was), config(plan, t)) {
+                (Some(there), Some(here)) => same && goes_on(&there, &here),
+                _ => false,
+            }
+        })
 }
 
 /// Write the plan into `dir` (study.toml, base.toml, preps.csv, tasks.csv). A directory that
@@ -158,6 +178,11 @@ pub fn write_plan(dir: &Path, study_text: &str, plan: &Plan) -> Result<()> {
     // The samples and runs there must be this plan's, whatever plan files are left.
     Runs::new(dir, plan).check_all()?;
     let (preps, tasks) = plan_tables(plan)?;
+    let old_plan = PLAN_FILES
+        .iter()
+        .all(|f| dir.join(f).exists())
+        .then(|| read_plan(dir).ok())
+        .flatten();
     let files = [
         ("base.toml", plan.base.clone().into_bytes()),
         ("preps.csv", preps),
@@ -166,7 +191,15 @@ pub fn write_plan(dir: &Path, study_text: &str, plan: &Plan) -> Result<()> {
     for (name, bytes) in &files {
         if let Ok(old) = std::fs::read(dir.join(name)) {
             let extends = *name != "base.toml" && old.ends_with(b"\n") && bytes.starts_with(&old);
-            if old != *bytes && !extends && !(*name == "base.toml" && goes_on(&old, &plan.base)) {
+            // Each task the same or going on (whatever the base's own max strain, which a
+            // study whose entries set theirs never used) is the same study gone on.
+            let tasks_go_on = old_plan.as_ref().is_some_and(|o| tasks_go_on(o, plan));
+            let goes_on = match *name {
+                "base.toml" => tasks_go_on || base_goes_on(&old, &plan.base),
+                "tasks.csv" => tasks_go_on,
+                _ => false,
+            };
+            if old != *bytes && !extends && !goes_on {
                 let keys = match *name {
                     "base.toml" => base_differences(&old, &plan.base),
                     _ => String::new(),
