@@ -214,6 +214,24 @@ fn a_program_is_not_extended() {
         .says("a program is not extended");
 }
 
+/// `triax study FILE --out OUT` on the CPU at `STEP`, with the further `sets`.
+fn study_at_step(file: &Path, out: &Path, sets: &[&str]) -> cli::Run {
+    let mut a = vec![
+        "study",
+        file.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+        "--backend",
+        "cpu",
+        "--set",
+        STEP,
+    ];
+    for s in sets {
+        a.extend(["--set", s]);
+    }
+    cli::run(cli::strings(&a))
+}
+
 #[test]
 fn a_study_to_a_larger_strain_extends_its_finished_tasks_to_the_straight_study() {
     let d = TempDir::new("extend-study");
@@ -222,20 +240,7 @@ fn a_study_to_a_larger_strain_extends_its_finished_tasks_to_the_straight_study()
     );
     let file = d.join("study.toml");
     std::fs::write(&file, text).unwrap();
-    let study = |out: &Path, to: &str| {
-        cli::run(cli::strings(&[
-            "study",
-            file.to_str().unwrap(),
-            "--out",
-            out.to_str().unwrap(),
-            "--backend",
-            "cpu",
-            "--set",
-            STEP,
-            "--set",
-            to,
-        ]))
-    };
+    let study = |out: &Path, to: &str| study_at_step(&file, out, &[to]);
     let (grown, straight) = (d.join("grown"), d.join("straight"));
     study(&grown, TO_02).expect_ok();
     study(&straight, TO_04).expect_ok();
@@ -269,22 +274,7 @@ fn a_study_whose_entries_set_the_strain_is_extended_by_a_set_of_a_larger_one() {
     let file = d.join("study.toml");
     std::fs::write(&file, text).unwrap();
     let out = d.join("s");
-    let study = |sets: &[&str]| {
-        let mut a = vec![
-            "study",
-            file.to_str().unwrap(),
-            "--out",
-            out.to_str().unwrap(),
-            "--backend",
-            "cpu",
-            "--set",
-            STEP,
-        ];
-        for s in sets {
-            a.extend(["--set", s]);
-        }
-        cli::run(cli::strings(&a))
-    };
+    let study = |sets: &[&str]| study_at_step(&file, &out, sets);
     study(&[]).expect_ok();
     let r = study(&[TO_04]);
     r.expect_ok();
