@@ -86,8 +86,10 @@ fn print_paper(
     state: &triax::engine::State,
     summaries: &[records::Summary],
 ) {
+    // The device line is a shear's: the shears may run side by side on a share of the cores
+    // each, while the preparation had them all.
     println!(
-        "triax paper: {} spheres, {} backend ({})",
+        "triax paper: {} spheres, {} backend (each shear: {})",
         summaries[0].particles, summaries[0].backend, summaries[0].device
     );
     match info {
