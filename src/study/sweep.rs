@@ -9,6 +9,7 @@
 
 use crate::config::Config;
 use crate::engine::{BackendChoice, State};
+use crate::error::ResultExt;
 use crate::records::Outcome;
 use crate::report::{Axis, Style, XyCurve};
 use crate::study::{self, Plan, StudyFile};
@@ -188,6 +189,35 @@ fn task_run(
     Ok(r)
 }
 
+/// The keys a sweep sets in each of its runs, and what a user sets them by instead: a `--set` of
+/// one would go into the base and be overwritten by every run.
+const OWN_KEYS: [(&str, &str); 4] = [
+    ("run.dt", "--dts"),
+    ("shear.max_axial_strain", "--strain"),
+    (
+        "shear.strain_per_step",
+        "nothing: the sweep scales it with each time step (the same strain rate)",
+    ),
+    (
+        "run.servo_interval",
+        "nothing: the sweep scales it with each time step (the same servo period)",
+    ),
+];
+
+/// Refuse (bad input) a `--set` of a key the sweep sets in each run itself (`OWN_KEYS`).
+fn check_sets(sets: &[String]) -> Result<()> {
+    for set in sets {
+        let key = set.split_once('=').map_or(set.as_str(), |(k, _)| k).trim();
+        if let Some((_, instead)) = OWN_KEYS.iter().find(|(k, _)| *k == key) {
+            return Err(anyhow::anyhow!(
+                "sweep: --set {set}: the sweep sets {key} in each of its runs itself; use {instead}"
+            ))
+            .class(crate::error::Class::BadInput);
+        }
+    }
+    Ok(())
+}
+
 /// CTC from the sample at `sample_path` to `max_axial_strain` at each of `dts` (s) on each of
 /// `backends`, against the CPU run at the smallest time step, run as a study in `out/study` by
 /// `local` (`exe` is the triax binary). A time step past the stable limit is refused here, with
@@ -203,6 +233,7 @@ pub fn run(
     local: &study::Local,
     exe: &std::path::Path,
 ) -> Result<Sweep> {
+    check_sets(sets)?;
     let loaded = crate::sample::load(sample_path)?;
     let cfg = Config::from_toml(&loaded.config.to_toml(), sets)?;
     // The reference is the CPU's, whatever else is asked for.

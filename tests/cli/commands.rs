@@ -123,6 +123,25 @@ fn sweep_charts_time_step_against_accuracy_and_refuses_an_unstable_step() {
 }
 
 #[test]
+fn a_sweep_refuses_a_set_of_what_it_sets_in_each_run() {
+    // Each run's time step, strain rate, servo interval and strain are the sweep's own: a --set
+    // of one was taken into the base, then overwritten by every run without a word.
+    let d = tmp("sweep-sets");
+    for (set, instead) in [
+        ("shear.max_axial_strain=0.01", "--strain"),
+        ("run.dt=2us", "--dts"),
+        ("run.servo_interval=5", "each time step"),
+    ] {
+        let out = d.join("out");
+        cli::run(["sweep", "--set", set, "--out", out.to_str().unwrap()])
+            .expect_code(2)
+            .says(set.split('=').next().unwrap())
+            .says(instead);
+        assert!(!out.exists(), "a refused sweep writes nothing");
+    }
+}
+
+#[test]
 fn a_normal_paper_run_without_a_gpu_says_no_error() {
     // Mesa's drivers print "error: XDG_RUNTIME_DIR is invalid…" when probed without a runtime
     // directory; the probe of `--backend auto` must not let that through.
