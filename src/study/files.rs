@@ -114,8 +114,7 @@ pub fn refuse_study_dir(dir: &Path, what: &str) -> Result<()> {
 /// `: KEY = A there, B here; …`, the keys in which the base config `old` (a study directory's
 /// base.toml) is not `new` (nothing where either does not read as a config).
 fn base_differences(old: &[u8], new: &str) -> String {
-    let read = |text: &str| crate::config::Config::from_toml(text, &[]).ok();
-    let (Some(there), Some(here)) = (read(&String::from_utf8_lossy(old)), read(new)) else {
+    let Some((there, here)) = read_bases(old, new) else {
         return String::new();
     };
     match records::identity::differences_of(&there, &here) {
@@ -134,11 +133,14 @@ fn goes_on(there: &crate::config::Config, here: &crate::config::Config) -> bool 
 
 /// Whether the base config `new` goes on from `old` (`goes_on`): the same study gone on.
 fn base_goes_on(old: &[u8], new: &str) -> bool {
+    read_bases(old, new).is_some_and(|(there, here)| goes_on(&there, &here))
+}
+
+/// The base configs `old` (a study directory's base.toml) and `new`; None where either does not
+/// read as a config.
+fn read_bases(old: &[u8], new: &str) -> Option<(crate::config::Config, crate::config::Config)> {
     let read = |text: &str| crate::config::Config::from_toml(text, &[]).ok();
-    let (Some(there), Some(here)) = (read(&String::from_utf8_lossy(old)), read(new)) else {
-        return false;
-    };
-    goes_on(&there, &here)
+    Some((read(&String::from_utf8_lossy(old))?, read(new)?))
 }
 
 /// Whether the plan `old` in the directory holds `plan`'s tasks, each the same or going on from
@@ -188,12 +190,12 @@ pub fn write_plan(dir: &Path, study_text: &str, plan: &Plan) -> Result<()> {
         ("preps.csv", preps),
         ("tasks.csv", tasks),
     ];
+    // Each task the same or going on (whatever the base's own max strain, which a study whose
+    // entries set theirs never used) is the same study gone on.
+    let tasks_go_on = old_plan.as_ref().is_some_and(|o| tasks_go_on(o, plan));
     for (name, bytes) in &files {
         if let Ok(old) = std::fs::read(dir.join(name)) {
             let extends = *name != "base.toml" && old.ends_with(b"\n") && bytes.starts_with(&old);
-            // Each task the same or going on (whatever the base's own max strain, which a
-            // study whose entries set theirs never used) is the same study gone on.
-            let tasks_go_on = old_plan.as_ref().is_some_and(|o| tasks_go_on(o, plan));
             let goes_on = match *name {
                 "base.toml" => tasks_go_on || base_goes_on(&old, &plan.base),
                 "tasks.csv" => tasks_go_on,

@@ -481,6 +481,12 @@ fn say_where(running: &[Running], logs: &Path) {
 /// The last `[triax]` line (a warning apart) this attempt wrote to `log` from byte `from`: a
 /// running shear's or preparation's progress. Only the log's tail is read.
 fn last_word(log: &Path, from: u64) -> Option<String> {
+    last_word_of(&tail(log, from)?)
+}
+
+/// The last 8 KB of `log` from byte `from` on (this attempt's lines): what its last line, or its
+/// error, is read from.
+fn tail(log: &Path, from: u64) -> Option<String> {
     use std::io::{Read, Seek, SeekFrom};
     const TAIL: u64 = 8192;
     let mut f = std::fs::File::open(log).ok()?;
@@ -488,7 +494,7 @@ fn last_word(log: &Path, from: u64) -> Option<String> {
     f.seek(SeekFrom::Start(start)).ok()?;
     let mut bytes = Vec::new();
     f.read_to_end(&mut bytes).ok()?;
-    last_word_of(&String::from_utf8_lossy(&bytes))
+    Some(String::from_utf8_lossy(&bytes).into_owned())
 }
 
 fn last_word_of(text: &str) -> Option<String> {
@@ -501,9 +507,8 @@ fn last_word_of(text: &str) -> Option<String> {
 }
 
 fn last_error(log: &Path, from: u64) -> Option<String> {
-    let bytes = std::fs::read(log).ok()?;
-    let text = String::from_utf8_lossy(bytes.get(from as usize..)?);
-    text.lines()
+    tail(log, from)?
+        .lines()
         .rev()
         .find_map(|l| l.strip_prefix("triax: error: "))
         .map(str::to_string)
