@@ -24,6 +24,14 @@ pub enum Class {
 }
 
 impl Class {
+    const ALL: [Class; 5] = [
+        Class::BadInput,
+        Class::NoDevice,
+        Class::Physical,
+        Class::Interrupted,
+        Class::Other,
+    ];
+
     pub fn exit_code(self) -> i32 {
         match self {
             Class::BadInput => 2,
@@ -32,6 +40,14 @@ impl Class {
             Class::Interrupted => 5,
             Class::Other => 1,
         }
+    }
+
+    /// The class whose exit code is `code` (`Other` for any code no class gives).
+    pub fn of_exit_code(code: i32) -> Class {
+        Class::ALL
+            .into_iter()
+            .find(|c| c.exit_code() == code)
+            .unwrap_or(Class::Other)
     }
 }
 
@@ -122,5 +138,9 @@ mod tests {
             "study s.toml: bad input: shear ctc: the run failed physically: overlap 0.3"
         );
         assert_eq!(Class::Interrupted.exit_code(), 5);
+        for c in Class::ALL {
+            assert_eq!(Class::of_exit_code(c.exit_code()), c);
+        }
+        assert_eq!(Class::of_exit_code(137), Class::Other);
     }
 }

@@ -161,7 +161,7 @@ fn a_local_study_runs_skips_what_is_done_and_collects() {
     // The Slurm runner's dry run writes the scripts and prints the two submissions.
     let slurm = d.join("slurm");
     let (_, stdout, _) = run_study(&file, &slurm, &["--runner", "slurm", "--dry-run"]);
-    assert!(stdout.contains("sbatch --parsable") && stdout.contains("--dependency=afterok:"));
+    assert!(stdout.contains("sbatch --parsable") && stdout.contains("--dependency=afterany:"));
     let script = std::fs::read_to_string(slurm.join("study.sbatch")).unwrap();
     assert!(script.contains("#SBATCH --array=0-3%16"), "{script}");
     assert!(slurm.join("prep.sbatch").exists() && slurm.join("tasks.csv").exists());
@@ -236,6 +236,32 @@ fn slurm_up() -> bool {
         })
 }
 
+/// Wait until the two job arrays a Slurm study's submission line names ("… as job 9 and tasks as
+/// job 10; …") have left the queue; fail at once if a job waits on a dependency that can never be
+/// met (it would wait for ever).
+fn drain_submitted(stdout: &str) {
+    let words: Vec<&str> = stdout.split_whitespace().collect();
+    let jobs: Vec<String> = words
+        .windows(2)
+        .filter(|w| w[0] == "job")
+        .map(|w| w[1].trim_end_matches(';').to_string())
+        .collect();
+    assert_eq!(jobs.len(), 2, "{stdout}");
+    cli::wait_for("both job arrays to leave the queue", || {
+        let q = Command::new("squeue")
+            .args(["-h", "-o", "%i %r", "-j", &jobs.join(",")])
+            .output()
+            .unwrap();
+        let queue = String::from_utf8_lossy(&q.stdout).into_owned();
+        if queue.contains("DependencyNeverSatisfied") {
+            // Cancelled, so that no later test finds them queued.
+            let _ = Command::new("scancel").args(&jobs).status();
+            panic!("a job waits on a dependency that can never be met: {queue}");
+        }
+        queue.trim().is_empty()
+    });
+}
+
 #[test]
 fn a_slurm_study_runs_as_two_dependent_job_arrays() {
     if !slurm_up() {
@@ -250,21 +276,7 @@ fn a_slurm_study_runs_as_two_dependent_job_arrays() {
         "name = \"ci\"\n[grid]\npath = [\"ctc\", \"psc\"]\n\"sample.seed\" = [1, 2]\n[slurm]\ncpus_per_task = 1\n",
     );
     let (_, stdout, _) = run_study(&file, &out, &["--runner", "slurm"]);
-    // "... as job 9 and tasks as job 10; ..."
-    let words: Vec<&str> = stdout.split_whitespace().collect();
-    let jobs: Vec<String> = words
-        .windows(2)
-        .filter(|w| w[0] == "job")
-        .map(|w| w[1].trim_end_matches(';').to_string())
-        .collect();
-    assert_eq!(jobs.len(), 2, "{stdout}");
-    cli::wait_for("both job arrays to leave the queue", || {
-        let q = Command::new("squeue")
-            .args(["-h", "-j", &jobs.join(",")])
-            .output()
-            .unwrap();
-        String::from_utf8_lossy(&q.stdout).trim().is_empty()
-    });
+    drain_submitted(&stdout);
     let stdout = collect(&out);
     assert!(stdout.contains("4 of 4 tasks finished"), "{stdout}");
     assert_eq!(
@@ -275,6 +287,39 @@ fn a_slurm_study_runs_as_two_dependent_job_arrays() {
             .count(),
         4
     );
+}
+
+/// A preparation that fails under Slurm fails its own tasks, naming it, and holds up no other's:
+/// the task array runs after every preparation has ended (with `afterok` one failed preparation
+/// left every task pending for ever).
+#[test]
+fn a_failed_slurm_preparation_fails_its_tasks_only() {
+    if !slurm_up() {
+        if std::env::var_os("CI").is_some() {
+            panic!("no Slurm: CI must start one (scripts/slurm-single-node.sh)");
+        }
+        eprintln!("skipping the Slurm study: no cluster answers sinfo");
+        return;
+    }
+    let (_d, file, out) = study_dir(
+        "slurm-prep-failed",
+        "name = \"pf\"\n[grid]\npath = [\"ctc\"]\n\"prepare.max_steps\" = [100, 5000000]\n[slurm]\ncpus_per_task = 1\n",
+    );
+    let (_, stdout, _) = run_study(&file, &out, &["--runner", "slurm"]);
+    drain_submitted(&stdout);
+    cli::run(["study", "collect", out.to_str().unwrap()])
+        .expect_code(4)
+        .says("preparation 0 (exit 4)")
+        .says("prepare.max_steps = 100");
+    let csv_text = std::fs::read_to_string(out.join("study.csv")).unwrap();
+    let status: Vec<&str> = csv_text
+        .lines()
+        .skip(1)
+        .map(|l| l.split(',').nth(5).unwrap())
+        .collect();
+    assert_eq!(status, ["prep-failed", "ok"], "{csv_text}");
+    let log = std::fs::read_to_string(out.join("logs/task-0.log")).unwrap();
+    assert!(log.contains("its preparation 0 failed (exit 4)"), "{log}");
 }
 
 /// A live (not zombie) process's parent pid, from /proc; None once it is gone.

@@ -342,6 +342,46 @@ pub fn prep_done(dir: &Path, prep: usize) -> bool {
     records::sidecar(&sample_path(dir, prep)).exists()
 }
 
+/// Why preparation `prep` failed, as its study child recorded it: the task array of a Slurm study
+/// starts after every preparation has ended, failed or not (so one failed preparation holds up no
+/// other's tasks), and a task of a failed one, and `collect`, say why from this record; no runner
+/// ever sees a Slurm job's exit code.
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct PrepFailure {
+    /// The preparation's exit code (`error::Class`).
+    pub exit_code: i32,
+    /// Its error, as `triax: error:` printed it.
+    pub error: String,
+}
+
+fn prep_failure_path(dir: &Path, prep: usize) -> PathBuf {
+    dir.join(format!("samples/p{prep}.failed.json"))
+}
+
+/// Record that preparation `prep` failed with `e` (an interrupted one has not failed: it resumes).
+pub fn record_prep_failure(dir: &Path, prep: usize, e: &anyhow::Error) -> Result<()> {
+    let failure = PrepFailure {
+        exit_code: crate::error::class_of(e).exit_code(),
+        error: format!("{e:#}"),
+    };
+    let text = serde_json::to_string_pretty(&failure)?;
+    crate::output::write_atomic(&prep_failure_path(dir, prep), text.as_bytes())
+}
+
+/// Preparation `prep`'s failure, if its last attempt failed.
+pub fn prep_failure(dir: &Path, prep: usize) -> Option<PrepFailure> {
+    let text = std::fs::read_to_string(prep_failure_path(dir, prep)).ok()?;
+    serde_json::from_str(&text).ok()
+}
+
+/// Forget preparation `prep`'s failure: it is being run again.
+pub fn clear_prep_failure(dir: &Path, prep: usize) -> Result<()> {
+    match std::fs::remove_file(prep_failure_path(dir, prep)) {
+        Err(e) if e.kind() != std::io::ErrorKind::NotFound => Err(e.into()),
+        _ => Ok(()),
+    }
+}
+
 /// A study directory's sample or run `what` that is not the plan's (exit 2).
 fn another(what: String, d: &[records::Difference]) -> anyhow::Error {
     let msg = format!(

@@ -24,6 +24,7 @@ mod units;
 
 pub use collect::{
     collect, collect_as, partial_note, unfinished, unfinished_text, Collected, StudyRow, CORRUPT,
+    PREP_FAILED,
 };
 pub use files::{
     holds_study, prep_done, read_plan, refuse_study_dir, sample_path, task_dir, task_done,

@@ -2,15 +2,15 @@
 //! (`local`) or submitted to Slurm (`slurm`); and `triax study collect DIR`.
 
 use super::collect::{
-    collect, collect_as, partial_note, unfinished, unfinished_text, StudyRow, CORRUPT,
+    collect, collect_as, partial_note, unfinished, unfinished_text, StudyRow, CORRUPT, PREP_FAILED,
 };
-use super::files::write_plan;
+use super::files::{prep_failure, write_plan, PrepFailure};
 use super::jobs::{group_tasks, parse_task_list, pending_of, Job};
 use super::local::Local;
 use super::plan::{config_of, load, Plan, StudyFile};
 use super::slurm::{submit, write_sbatch, SlurmEngine};
 use crate::engine::{Backend, EngineRequest};
-use crate::error::{Class, ResultExt};
+use crate::error::{tag, Class, ResultExt};
 use crate::lock::DirLock;
 use crate::run::{self, log};
 use anyhow::Result;
@@ -259,6 +259,9 @@ pub fn collect_here(dir: &Path, partial: bool) -> Result<()> {
             corrupt.join(", ")
         );
     }
+    if let Some(e) = failed_preps(dir, &rows) {
+        return Err(e);
+    }
     let unfinished = unfinished(&rows);
     if !unfinished.is_empty() && !partial {
         return Err(anyhow::anyhow!(
@@ -273,6 +276,38 @@ pub fn collect_here(dir: &Path, partial: bool) -> Result<()> {
     }
     let who = format!("study collect {}", dir.display());
     stopped_in_collect(&who, "collecting again writes the same files")
+}
+
+/// The preparations whose failure left tasks of `rows` unrun: an error naming each with its
+/// cause (what the Slurm runner's jobs recorded; the local runner says it as it runs), of the
+/// first one's exit class.
+fn failed_preps(dir: &Path, rows: &[StudyRow]) -> Option<anyhow::Error> {
+    let mut preps: Vec<usize> = rows
+        .iter()
+        .filter(|r| r.status == PREP_FAILED)
+        .map(|r| r.prep)
+        .collect();
+    preps.sort_unstable();
+    preps.dedup();
+    let failed: Vec<(usize, PrepFailure)> = preps
+        .into_iter()
+        .filter_map(|p| prep_failure(dir, p).map(|f| (p, f)))
+        .collect();
+    let class = Class::of_exit_code(failed.first()?.1.exit_code);
+    let causes: Vec<String> = failed
+        .iter()
+        .map(|(p, f)| format!("preparation {p} (exit {}): {}", f.exit_code, f.error))
+        .collect();
+    let tasks = rows.iter().filter(|r| r.status == PREP_FAILED).count();
+    Some(tag(
+        anyhow::anyhow!(
+            "study collect: in {}, {tasks} task(s) did not run because their preparation failed \
+             (study.csv marks them {PREP_FAILED}): {}; mend it and run the study again",
+            dir.display(),
+            causes.join("; ")
+        ),
+        class,
+    ))
 }
 
 /// `N of M tasks finished -> DIR/study.csv`, naming the tasks not finished.

@@ -1,4 +1,4 @@
-//! The Slurm runner: two job arrays, the preparations and then the tasks (`--dependency=afterok`),
+//! The Slurm runner: two job arrays, the preparations and then the tasks (`--dependency=afterany`),
 //! each array task a `triax study prep|task|group DIR K` that finds its job in the plan files.
 
 use super::jobs::task_groups;
@@ -207,7 +207,10 @@ impl SlurmEngine {
 }
 
 /// The Slurm runner's two batch scripts: an array over the pending preparations, and an array
-/// over the tasks that runs after it (`--dependency=afterok`, added at submission). Each array
+/// over the tasks that runs after it (`--dependency=afterany`, added at submission: `afterok` held
+/// every task, pending for ever, once one preparation failed, where now only that preparation's
+/// tasks fail, naming it (`files::prep_failure`); a preparation that requeues itself still holds
+/// the tasks until it ends, as measured on the one-node cluster). Each array
 /// task runs `triax study prep|task DIR $SLURM_ARRAY_TASK_ID`, which finds its parameters in
 /// DIR/preps.csv or DIR/tasks.csv (finished ones return at once).
 pub fn sbatch_scripts(
@@ -284,7 +287,7 @@ pub fn sbatch_commands(dir: &Path) -> (Vec<String>, Vec<String>) {
     let task = vec![
         "sbatch".into(),
         "--parsable".into(),
-        "--dependency=afterok:PREP_JOB_ID".into(),
+        "--dependency=afterany:PREP_JOB_ID".into(),
         dir.join("study.sbatch").to_string_lossy().into_owned(),
     ];
     (prep, task)
@@ -374,7 +377,7 @@ mod tests {
         );
         assert!(!task.contains("--account") && !task.contains("--qos") && !task.contains("--mem"));
         let (_, sub) = sbatch_commands(Path::new("out/s"));
-        assert!(sub.iter().any(|a| a == "--dependency=afterok:PREP_JOB_ID"));
+        assert!(sub.iter().any(|a| a == "--dependency=afterany:PREP_JOB_ID"));
         // On GPU nodes an array index runs a group of tasks that share one engine: here the six
         // tasks (two paths, three seeds of one size) are one group.
         let gpu = SlurmConfig {

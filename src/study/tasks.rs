@@ -1,11 +1,14 @@
 //! A runner's child at work: one preparation, one task, or tasks sheared together as the systems
 //! of one engine, run in this process from the plan files (`triax study prep|task|tasks|group`).
 
-use super::files::{prep_done, read_plan, sample_path, task_dir, Runs};
+use super::files::{
+    clear_prep_failure, prep_done, prep_failure, read_plan, record_prep_failure, sample_path,
+    task_dir, Runs,
+};
 use super::jobs::task_groups;
 use super::plan::config_of;
 use crate::engine::{Backend, BackendChoice, EngineSpec};
-use crate::error::{Class, ResultExt};
+use crate::error::{class_of, Class, ResultExt};
 use crate::records::Summary;
 use crate::run::{self, Earlier, Resume};
 use anyhow::{anyhow, Result};
@@ -25,12 +28,24 @@ pub fn run_prep(dir: &Path, prep: usize, spec: &EngineSpec) -> Result<()> {
         run::log(&format!("study: preparation {prep} is done"));
         return Ok(());
     }
-    let cfg = config_of(&plan.base, &p.overrides)?;
-    // What the command line would say of this config, once, in the preparation's log.
-    run::log_warnings(&format!("preparation {prep}: "), &cfg);
-    let out = sample_path(dir, prep);
-    run::prepare_to(&cfg, spec, &out, Earlier::new(Resume::IfAny))?;
-    Ok(())
+    clear_prep_failure(dir, prep)?;
+    let made = (|| {
+        let cfg = config_of(&plan.base, &p.overrides)?;
+        // What the command line would say of this config, once, in the preparation's log.
+        run::log_warnings(&format!("preparation {prep}: "), &cfg);
+        run::prepare_to(
+            &cfg,
+            spec,
+            &sample_path(dir, prep),
+            Earlier::new(Resume::IfAny),
+        )
+    })();
+    if let Err(e) = &made {
+        if class_of(e) != Class::Interrupted {
+            record_prep_failure(dir, prep, e)?;
+        }
+    }
+    made.map(|_| ())
 }
 
 /// Run task `task` of the study in `dir`: its shear from its preparation's sample (keeping a
@@ -66,6 +81,16 @@ pub fn run_tasks(dir: &Path, tasks: &[usize], spec: &EngineSpec) -> Result<Vec<S
         backend = Some(t.backend);
         cfgs.push(config_of(&plan.base, &t.overrides)?);
         if !samples.iter().any(|(p, _)| *p == t.prep) {
+            if let Some(failed) = prep_failure(dir, t.prep) {
+                return Err(anyhow!(
+                    "task {task}: its preparation {} failed (exit {}): {}; run the study again \
+                     once that is mended",
+                    t.prep,
+                    failed.exit_code,
+                    failed.error
+                ))
+                .class(Class::of_exit_code(failed.exit_code));
+            }
             if !prep_done(dir, t.prep) {
                 return Err(anyhow!(
                     "task {task}: its sample {} is not prepared yet (run preparation {} first)",
@@ -152,5 +177,40 @@ mod tests {
         let cpu = on(Some(BackendChoice::Cpu));
         assert_eq!((cpu.backend, cpu.threads), (Backend::Cpu, 2));
         assert_eq!(cpu.gpu_precision, crate::engine::GpuPrecision::F64);
+    }
+
+    /// A preparation that fails leaves a record its tasks and `collect` name it by: under Slurm
+    /// the task array runs after every preparation has ended, and no runner sees the exit code.
+    #[test]
+    fn a_failed_preparation_is_recorded_and_its_tasks_say_so() {
+        let w = super::super::testing::written(
+            "prep-failed",
+            "[grid]\npath = [\"ctc\"]\n\"sample.particles\" = [125]\n\"prepare.max_steps\" = [100]\n",
+        );
+        let spec = EngineSpec {
+            backend: Backend::Cpu,
+            threads: 1,
+            adapter: None,
+            gpu_precision: crate::engine::GpuPrecision::Df,
+        };
+        let e = run_prep(&w.dir, 0, &spec).unwrap_err();
+        assert_eq!(class_of(&e), Class::Physical, "{e:#}");
+        let failed = prep_failure(&w.dir, 0).expect("a failure record");
+        assert_eq!(failed.exit_code, 4);
+        assert!(
+            failed.error.contains("prepare.max_steps = 100"),
+            "{failed:?}"
+        );
+        let e = run_task(&w.dir, 0, &spec).unwrap_err();
+        let text = format!("{e:#}");
+        assert!(text.contains("its preparation 0 failed (exit 4)"), "{text}");
+        assert!(text.contains("prepare.max_steps = 100"), "{text}");
+        assert_eq!(class_of(&e), Class::Physical);
+        let rows = super::super::collect(&w.dir).unwrap();
+        assert_eq!(rows[0].status, super::super::PREP_FAILED);
+        // Run again, the preparation starts without the old record.
+        clear_prep_failure(&w.dir, 0).unwrap();
+        assert!(prep_failure(&w.dir, 0).is_none());
+        assert_eq!(super::super::collect(&w.dir).unwrap()[0].status, "pending");
     }
 }

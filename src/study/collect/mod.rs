@@ -108,6 +108,9 @@ pub fn collect_as(dir: &Path, partial: bool) -> Result<Collected> {
                 let status = o.status().to_string();
                 (Some(o), status)
             }
+            Ok(None) if super::files::prep_failure(dir, t.prep).is_some() => {
+                (None, PREP_FAILED.to_string())
+            }
             Ok(None) => (None, "pending".to_string()),
             Err(e) => {
                 crate::run::log(&format!("study collect: task {}: {e:#}", t.id));
@@ -301,6 +304,9 @@ pub fn unfinished_text(unfinished: &[(usize, &str)]) -> String {
 
 /// study.csv's status of a task whose summary.json cannot be read.
 pub const CORRUPT: &str = "corrupt";
+
+/// study.csv's status of a task whose preparation failed (`files::prep_failure` says why).
+pub const PREP_FAILED: &str = "prep-failed";
 
 #[cfg(test)]
 mod tests {
