@@ -62,18 +62,10 @@ pub fn study_file(
         .iter()
         .map(|&dt| {
             let c = config_at(cfg, dt, strain);
-            let mut t = toml::Table::new();
-            t.insert("run.dt".into(), c.run.dt.into());
-            t.insert(
-                "shear.strain_per_step".into(),
-                c.shear.strain_per_step.into(),
-            );
-            t.insert(
-                "run.servo_interval".into(),
-                i64::from(c.run.servo_interval).into(),
-            );
-            t.insert("shear.max_axial_strain".into(), strain.into());
-            t
+            OWN_KEYS
+                .iter()
+                .map(|own| (own.key.to_string(), (own.value)(&c)))
+                .collect::<toml::Table>()
         })
         .collect();
     Ok(StudyFile {
@@ -189,26 +181,43 @@ fn task_run(
     Ok(r)
 }
 
-/// The keys a sweep sets in each of its runs, and what a user sets them by instead: a `--set` of
-/// one would go into the base and be overwritten by every run.
-const OWN_KEYS: [(&str, &str); 4] = [
-    ("run.dt", "--dts"),
-    ("shear.max_axial_strain", "--strain"),
-    (
-        "shear.strain_per_step",
-        "nothing: the sweep scales it with each time step (the same strain rate)",
-    ),
-    (
-        "run.servo_interval",
-        "nothing: the sweep scales it with each time step (the same servo period)",
-    ),
+/// A key the sweep sets in each of its runs (a `[[list]]` entry of its study): its value in a
+/// run's config (`config_at`), and what a user sets it by instead, since a `--set` of it would
+/// go into the base and be overwritten by every run.
+struct OwnKey {
+    key: &'static str,
+    value: fn(&Config) -> toml::Value,
+    instead: &'static str,
+}
+
+const OWN_KEYS: [OwnKey; 4] = [
+    OwnKey {
+        key: "run.dt",
+        value: |c| c.run.dt.into(),
+        instead: "--dts",
+    },
+    OwnKey {
+        key: "shear.strain_per_step",
+        value: |c| c.shear.strain_per_step.into(),
+        instead: "nothing: the sweep scales it with each time step (the same strain rate)",
+    },
+    OwnKey {
+        key: "run.servo_interval",
+        value: |c| i64::from(c.run.servo_interval).into(),
+        instead: "nothing: the sweep scales it with each time step (the same servo period)",
+    },
+    OwnKey {
+        key: "shear.max_axial_strain",
+        value: |c| c.shear.max_axial_strain.into(),
+        instead: "--strain",
+    },
 ];
 
 /// Refuse (bad input) a `--set` of a key the sweep sets in each run itself (`OWN_KEYS`).
 fn check_sets(sets: &[String]) -> Result<()> {
     for set in sets {
         let key = set.split_once('=').map_or(set.as_str(), |(k, _)| k).trim();
-        if let Some((_, instead)) = OWN_KEYS.iter().find(|(k, _)| *k == key) {
+        if let Some(OwnKey { instead, .. }) = OWN_KEYS.iter().find(|own| own.key == key) {
             return Err(anyhow::anyhow!(
                 "sweep: --set {set}: the sweep sets {key} in each of its runs itself; use {instead}"
             ))
@@ -448,6 +457,22 @@ mod tests {
         assert!(e32 > 1e-3, "f32 error {e32:.3e}");
         assert!(e64 < 1e-8, "f64 error {e64:.3e}");
         assert!(ered < 1e-8, "reduced error {ered:.3e}");
+    }
+
+    #[test]
+    fn every_key_a_sweep_writes_into_its_runs_is_refused_as_a_set() {
+        let c = Config::default();
+        let file = study_file(std::path::Path::new("s.bin"), &c, &[1e-6], &[], 0.003).unwrap();
+        for key in file.list[0].keys() {
+            let e = check_sets(&[format!("{key}=1")]).unwrap_err();
+            assert!(format!("{e:#}").contains("itself; use"), "{key}: {e:#}");
+        }
+        assert_eq!(file.list[0]["run.servo_interval"].as_integer(), Some(10));
+        assert_eq!(
+            file.list[0]["shear.max_axial_strain"].as_float(),
+            Some(0.003)
+        );
+        assert!(check_sets(&["material.friction=0.4".into()]).is_ok());
     }
 
     #[test]
