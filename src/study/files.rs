@@ -374,6 +374,12 @@ pub fn prep_failure(dir: &Path, prep: usize) -> Option<PrepFailure> {
     serde_json::from_str(&text).ok()
 }
 
+/// Whether preparation `prep` failed and has no sample: a sample made since (by another attempt)
+/// wins over the failure.
+pub fn prep_failed(dir: &Path, prep: usize) -> bool {
+    !prep_done(dir, prep) && prep_failure(dir, prep).is_some()
+}
+
 /// Forget preparation `prep`'s failure: it is being run again.
 pub fn clear_prep_failure(dir: &Path, prep: usize) -> Result<()> {
     match std::fs::remove_file(prep_failure_path(dir, prep)) {

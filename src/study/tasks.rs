@@ -81,7 +81,8 @@ pub fn run_tasks(dir: &Path, tasks: &[usize], spec: &EngineSpec) -> Result<Vec<S
         backend = Some(t.backend);
         cfgs.push(config_of(&plan.base, &t.overrides)?);
         if !samples.iter().any(|(p, _)| *p == t.prep) {
-            if let Some(failed) = prep_failure(dir, t.prep) {
+            // A sample made since wins over a failure recorded by another attempt.
+            if let Some(failed) = prep_failure(dir, t.prep).filter(|_| !prep_done(dir, t.prep)) {
                 return Err(anyhow!(
                     "task {task}: its preparation {} failed (exit {}): {}; run the study again \
                      once that is mended",
@@ -208,6 +209,13 @@ mod tests {
         assert_eq!(class_of(&e), Class::Physical);
         let rows = super::super::collect(&w.dir).unwrap();
         assert_eq!(rows[0].status, super::super::PREP_FAILED);
+        // A sample made since by another attempt wins over the record.
+        let sidecar = crate::records::sidecar(&sample_path(&w.dir, 0));
+        std::fs::write(&sidecar, "{}").unwrap();
+        assert!(!super::super::files::prep_failed(&w.dir, 0));
+        let e = format!("{:#}", run_task(&w.dir, 0, &spec).unwrap_err());
+        assert!(!e.contains("failed (exit"), "{e}");
+        std::fs::remove_file(&sidecar).unwrap();
         // Run again, the preparation starts without the old record.
         clear_prep_failure(&w.dir, 0).unwrap();
         assert!(prep_failure(&w.dir, 0).is_none());
