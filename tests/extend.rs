@@ -25,13 +25,14 @@ fn ctc(out: &Path, extra: &[&str]) -> Vec<String> {
 fn summary_less_timings(dir: &Path) -> serde_json::Value {
     let text = std::fs::read_to_string(dir.join("summary.json")).unwrap();
     let mut v: serde_json::Value = serde_json::from_str(&text).unwrap();
-    // `digest` seals the summary's own content, timings included; `series_digest` (the
-    // series') stays compared.
+    // `digest` seals the summary's own content, timings included; `identity_digest` the
+    // identity, which records an extension; `series_digest` (the series') stays compared.
     for key in [
         "wall_seconds",
         "particle_steps_per_second",
         "bytes_per_particle",
         "digest",
+        "identity_digest",
     ] {
         assert!(v.get(key).is_some(), "summary.json lacks {key}");
         v.as_object_mut().unwrap().remove(key);

@@ -1,6 +1,7 @@
-//! The seals of a run directory's summary.json: the digest of the series.csv it was written over
-//! and of its own content, written with it and checked by its readers (`summary`'s reads and
-//! `read_series`), so that a record edited, cut or copied over another run is told, not reported.
+//! The seals of a run directory's summary.json: the digest of the series.csv it was written over,
+//! of the identity.json beside it and of its own content, written with it and checked by its
+//! readers (`summary`'s reads and `read_series`), so that a record edited, cut, relabelled or
+//! copied over another run is told, not reported.
 
 use crate::error::{Class, ResultExt};
 use anyhow::{Context, Result};
@@ -12,6 +13,11 @@ use anyhow::{Context, Result};
 /// written by hand) is read unchecked.
 pub(super) const SERIES_DIGEST: &str = "series_digest";
 pub(super) const DIGEST: &str = "digest";
+/// `identity_digest`: FNV-1a 64 (hex) of the identity.json beside the summary when it was written.
+/// identity.json and config.toml are checked against each other (`report`), so without this seal
+/// both edited alike relabel a finished run: a report, `--resume` and a study would take a run
+/// made at one friction for a run at another.
+pub(super) const IDENTITY_DIGEST: &str = "identity_digest";
 const SEALS_REMEDY: &str =
     "run its command again with --overwrite to make the run afresh, or restore the run's own files";
 
@@ -41,6 +47,8 @@ struct Sealed<'a, T> {
     tagged: &'a T,
     #[serde(skip_serializing_if = "Option::is_none")]
     series_digest: Option<String>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    identity_digest: Option<String>,
     digest: String,
 }
 
@@ -49,6 +57,7 @@ pub(super) fn write_sealed<T: serde::Serialize>(dir: &std::path::Path, tagged: &
     let mut sealed = Sealed {
         tagged,
         series_digest: file_digest(&dir.join(super::SERIES_FILE))?,
+        identity_digest: file_digest(&dir.join(super::IDENTITY_FILE))?,
         digest: String::new(),
     };
     let mut value = serde_json::to_value(&sealed)?;
@@ -79,7 +88,31 @@ pub(super) fn check_seals(dir: &std::path::Path, text: &str) -> Result<()> {
         ))
         .class(Class::BadInput);
     }
-    Ok(())
+    check_identity(dir, &value)
+}
+
+/// Check that the identity.json of the run in `dir` is the one its summary `value` was written
+/// beside (nothing to check where the summary records none).
+fn check_identity(dir: &std::path::Path, value: &serde_json::Value) -> Result<()> {
+    let Some(sealed) = value.get(IDENTITY_DIGEST).and_then(|v| v.as_str()) else {
+        return Ok(());
+    };
+    let file = dir.join(super::IDENTITY_FILE);
+    let now = file_digest(&file)?;
+    if now.as_deref() == Some(sealed) {
+        return Ok(());
+    }
+    let what = match now {
+        Some(now) => format!("was changed after its run (digest {now} now, {sealed} then)"),
+        None => "is gone".to_string(),
+    };
+    Err(anyhow::anyhow!(
+        "{} {what}: it no longer says what the run in {} was made with, so the run cannot be \
+         told from another; {SEALS_REMEDY}",
+        file.display(),
+        dir.display()
+    ))
+    .class(Class::BadInput)
 }
 
 /// Check that `bytes`, the series.csv of the run in `dir` as its reader read it, are those its

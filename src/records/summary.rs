@@ -622,6 +622,31 @@ mod tests {
         std::fs::remove_dir_all(&d).ok();
     }
 
+    #[test]
+    fn a_finished_run_relabelled_in_its_identity_is_bad_input() {
+        // identity.json and config.toml edited alike (friction 0.5 to 0.4) passed every check:
+        // the report, `--resume` and a study took the run made at 0.5 for one at 0.4.
+        let d = dir("relabelled");
+        let id = d.join(super::super::IDENTITY_FILE);
+        std::fs::write(&id, "{\"material.friction\": \"0.5\"}\n").unwrap();
+        let o = Outcome::Ok(Box::new(finished()));
+        write_outcome(&d, &o).unwrap();
+        assert_eq!(text(&read_outcome(&d).unwrap().unwrap()), text(&o));
+        let bad = |what: &str| {
+            let e = read_outcome(&d).unwrap_err();
+            assert_eq!(crate::error::class_of(&e), Class::BadInput, "{e:#}");
+            assert!(format!("{e:#}").contains(what), "{e:#}");
+            assert!(format!("{e:#}").contains("--overwrite"), "{e:#}");
+        };
+        std::fs::write(&id, "{\"material.friction\": \"0.4\"}\n").unwrap();
+        bad("identity.json was changed after its run");
+        std::fs::remove_file(&id).unwrap();
+        bad("identity.json is gone");
+        std::fs::write(&id, "{\"material.friction\": \"0.5\"}\n").unwrap();
+        assert_eq!(text(&read_outcome(&d).unwrap().unwrap()), text(&o));
+        std::fs::remove_dir_all(&d).ok();
+    }
+
     /// Every key of summary.json, nested ones by their own name, where `docs/method.md` names it
     /// (as a whole word): a field added without its line there fails here.
     #[test]
