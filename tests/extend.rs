@@ -295,3 +295,49 @@ fn a_study_whose_entries_set_the_strain_is_extended_by_a_set_of_a_larger_one() {
         "{summary}"
     );
 }
+
+/// `triax paper --sample SAMPLE1000 --out OUT` on the CPU at `STEP`, with `extra`.
+fn paper_of_sample1000(out: &Path, extra: &[&str]) -> Vec<String> {
+    let mut a = vec![
+        "paper",
+        "--sample",
+        SAMPLE1000,
+        "--out",
+        out.to_str().unwrap(),
+        "--backend",
+        "cpu",
+        "--set",
+        STEP,
+    ];
+    a.extend(extra);
+    cli::strings(&a)
+}
+
+#[test]
+fn a_paper_to_a_larger_strain_is_refused_naming_extend_and_extends_to_the_straight_paper() {
+    // A finished paper re-run to a larger strain got the generic "holds another run", with
+    // --overwrite its only remedy: minutes of both shears redone, no word of --extend.
+    let d = TempDir::new("extend-paper");
+    let (short, straight) = (d.join("short"), d.join("straight"));
+    cli::run(paper_of_sample1000(&short, &["--set", TO_02])).expect_ok();
+    let before = files(&short.join("ctc"));
+    for extra in [&["--set", TO_04][..], &["--resume", "--set", TO_04]] {
+        cli::run(paper_of_sample1000(&short, extra))
+            .expect_code(2)
+            .says("--extend continues it");
+        assert!(files(&short.join("ctc")) == before, "{extra:?}: changed");
+    }
+    cli::run(paper_of_sample1000(&short, &["--extend", "--set", TO_04]))
+        .expect_ok()
+        .says("extending");
+    cli::run(paper_of_sample1000(&straight, &["--set", TO_04])).expect_ok();
+    for path in ["ctc", "psc"] {
+        assert_same_run(&short.join(path), &straight.join(path));
+    }
+    let report = String::from_utf8(read(short.join("report.md"))).unwrap();
+    assert!(report.contains("to ε1 = 0.4 %"), "the report is not redone");
+    let empty = d.join("empty");
+    cli::run(paper_of_sample1000(&empty, &["--extend", "--set", TO_04]))
+        .expect_code(2)
+        .says("holds no paper's shears to extend");
+}

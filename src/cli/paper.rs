@@ -13,6 +13,7 @@ const EXAMPLES: &str = "Examples:
   triax paper --out out/quick --set sample.particles=1000 --set shear.max_axial_strain=2%
   triax paper --sample out/paper/sample.bin --out out/p200 --set shear.confining_pressure=200kPa
   triax paper --out out/paper --resume        continue a killed run
+  triax paper --out out/paper --extend --set shear.max_axial_strain=20%   go on past its end
 Config keys, units and ranges: triax config";
 
 #[derive(Args)]
@@ -32,6 +33,11 @@ pub struct PaperArgs {
     /// (each only where it is this run: the same identity).
     #[arg(long)]
     resume: bool,
+    /// Continue the finished paper in --out to a larger shear.max_axial_strain (given with
+    /// --set): its sample kept, each shear extended from the state it kept at its end, as
+    /// `triax shear --extend` does, and the report made again.
+    #[arg(long, conflicts_with = "overwrite")]
+    extend: bool,
     #[command(flatten)]
     replace: Replace,
     #[command(flatten)]
@@ -44,15 +50,30 @@ impl PaperArgs {
     pub fn run(self) -> Result<()> {
         let cfg = load_config(self.config.as_deref(), &self.common.sets)?;
         let vtk = self.vtk.args(&cfg)?;
-        let resume = if self.resume {
-            Resume::IfAny
-        } else {
-            Resume::No
+        let resume = match (self.extend, self.resume) {
+            (true, _) => Resume::Extend,
+            (false, true) => Resume::IfAny,
+            (false, false) => Resume::No,
         };
-        let earlier = self.replace.earlier(resume);
+        let mut earlier = self.replace.earlier(resume);
+        earlier.can_extend = true;
+        let out = &self.out;
+        if self.extend
+            && !triax::run::PAPER_PATHS
+                .iter()
+                .any(|p| records::holds_run(&out.join(p.name())))
+        {
+            return Err(triax::error::tag(
+                anyhow::anyhow!(
+                    "--extend: {} holds no paper's shears to extend (leave out --extend to run \
+                     the paper afresh)",
+                    out.display()
+                ),
+                triax::error::Class::BadInput,
+            ));
+        }
         let spec = self.common.spec()?;
         let start = Instant::now();
-        let out = &self.out;
         let done = triax::run::paper(&cfg, &spec, out, self.sample.as_deref(), earlier, vtk)?;
         print_paper(done.info.as_ref(), &done.sample.state, &done.summaries);
         print_report(&done.report, out);

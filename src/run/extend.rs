@@ -172,14 +172,6 @@ fn end_state(out: &Path, found: &Found, from: &Config, ends: &str) -> Result<Che
             progress.step
         )));
     }
-    if !steps.is_multiple_of(crate::protocol::RESTART_EVERY) {
-        log(&format!(
-            "note: the run ended at step {steps}, between restart boundaries (every {} steps): \
-             the extension goes on from there as a resumed run would, so its rows from there on \
-             differ in their last digits from those of a run made straight to this {KEY}",
-            crate::protocol::RESTART_EVERY
-        ));
-    }
     Ok(end)
 }
 
@@ -194,6 +186,17 @@ fn progress_of(c: &Checkpoint, file: &Path) -> Result<ShearProgress> {
 /// its summary goes. In this order, so that a run stopped in between is extended again, or
 /// resumed.
 pub fn begin(out: &Path, cfg: &Config, ext: Extended) -> Result<()> {
+    // Said here, once a run: `plan` also runs before a paper prepares.
+    let steps = ext.identity.extended.last().map_or(0, |e| e.from_step);
+    if !steps.is_multiple_of(crate::protocol::RESTART_EVERY) {
+        log(&format!(
+            "note: {} ended at step {steps}, between restart boundaries (every {} steps): the \
+             extension goes on from there as a resumed run would, so its rows from there on \
+             differ in their last digits from those of a run made straight to this {KEY}",
+            out.display(),
+            crate::protocol::RESTART_EVERY
+        ));
+    }
     let state = &ext.end.state;
     let ckpt = out.join(records::CHECKPOINT_FILE);
     checkpoint::save(&ckpt, "shear", &ext.end.progress, state, cfg)?;

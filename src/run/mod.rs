@@ -20,7 +20,7 @@ use std::path::{Path, PathBuf};
 pub use crate::console::log;
 pub use extend::max_strain_only;
 pub use finished::servo_text;
-pub use paper::{paper, paper_sample, shear_both, Paper, PaperSample, PAPER_SAMPLE};
+pub use paper::{paper, paper_sample, shear_both, Paper, PaperSample, PAPER_PATHS, PAPER_SAMPLE};
 pub use prepare::prepare_to;
 pub use shear::{
     shear_checkpoint, shear_config, shear_driven_to, shear_path, shear_runs_to, RunTarget,

@@ -99,7 +99,8 @@ pub fn shear_both(
 }
 
 /// The paper's shears, into OUT/ctc and OUT/psc.
-const PAPER_PATHS: [records::StressPath; 2] = [records::StressPath::Ctc, records::StressPath::Psc];
+pub const PAPER_PATHS: [records::StressPath; 2] =
+    [records::StressPath::Ctc, records::StressPath::Psc];
 
 /// The sample of `triax paper`, its preparation's record (where known) and the config its shears
 /// run with (`effective_config`).
@@ -137,7 +138,12 @@ pub fn paper_sample(
         let dir = out.join(path.name());
         if dir.is_dir() {
             let new = Identity::shear(&shear_cfg, path, None, engine.clone());
-            earlier::decide(&Found::run(&dir)?, &new, earlier, &|_| true)?;
+            let found = Found::run(&dir)?;
+            // A larger max strain alone is an extension (`--extend`) or refused naming it, as
+            // the shear itself decides it.
+            if super::extend::plan(&dir, &found, &new, &shear_cfg, earlier)?.is_none() {
+                earlier::decide(&found, &new, earlier, &|_| true)?;
+            }
         }
     }
     if let Some((sample, info)) = given {
