@@ -280,7 +280,10 @@ pub fn markdown() -> String {
          but one that looks like a slip of unit warns, on the command's stderr and, for a study, \
          on the runner's console before any task starts: a pressure below 1 kPa (did you mean \
          100kPa?), a confining pressure more than 10× from the pressure its sample was prepared \
-         at, a friction coefficient above 1.5 (an angle written for μ = tan φμ). Outside the \
+         at, a contact law other than the one its sample was prepared under (`material.kn`, the \
+         normal law and its constants; the tangential where the preparation had friction: the \
+         sample is then not at rest under it), a friction coefficient above 1.5 (an angle \
+         written for μ = tan φμ). Outside the \
          range the likely meaning is named in the refusal: `shear.max_axial_strain = 10` (did you \
          mean 10 % = 0.1?), `run.dt = 1` (1 µs?), `material.friction = 30` (tan 30° = 0.577).\n",
     );

@@ -14,7 +14,7 @@ mod validate;
 use anyhow::{anyhow, Result};
 pub use keys::MaterialConfig;
 use serde::{Deserialize, Serialize};
-pub use validate::{pressure_warning, warnings};
+pub use validate::{law_warning, pressure_warning, warnings};
 
 #[derive(Clone, Debug, Default, Serialize, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields, default)]
@@ -568,5 +568,52 @@ mod tests {
             None
         );
         assert_eq!(pressure_warning(&Config::default(), 100e3), None);
+    }
+
+    #[test]
+    fn a_shear_under_another_law_than_its_samples_warns_naming_the_keys() {
+        // A sample prepared at kn = 1e6 sheared under kn = 2e5 (a --config of another study)
+        // started at a fifth of its stress without a word.
+        let c = |s: &[&str]| {
+            let sets: Vec<String> = s.iter().map(|s| s.to_string()).collect();
+            Config::from_toml("", &sets).unwrap()
+        };
+        let paper = Config::default();
+        let w = law_warning(&c(&["material.kn=2e5"]), &paper).unwrap();
+        assert!(
+            w.contains("material.kn = 200000.0 here, 1000000.0 there"),
+            "{w}"
+        );
+        // The shear's own keys, and a tangential stiffness a frictionless preparation never
+        // loaded, are no other law for the sample.
+        let own = c(&[
+            "material.friction=0.3",
+            "material.damping=0.1",
+            "material.kt=5e5",
+        ]);
+        assert_eq!(law_warning(&own, &paper), None);
+        let rough = c(&["prepare.friction=0.01"]);
+        let w = law_warning(&c(&["material.kt=5e5"]), &rough).unwrap();
+        assert!(w.contains("material.kt"), "{w}");
+        let hertz = c(&[
+            "material.normal=hertz",
+            "material.young_modulus=10GPa",
+            "material.poisson_ratio=0.25",
+        ]);
+        let w = law_warning(&hertz, &paper).unwrap();
+        assert!(
+            w.contains("material.normal = \"hertz\" here, its default there")
+                && w.contains("material.young_modulus"),
+            "{w}"
+        );
+        // Under Hertz, kn is no part of the normal law.
+        let hertz_kn = Config {
+            material: MaterialConfig {
+                kn: 2e5,
+                ..hertz.material.clone()
+            },
+            ..hertz.clone()
+        };
+        assert_eq!(law_warning(&hertz_kn, &hertz), None);
     }
 }

@@ -271,6 +271,44 @@ pub fn pressure_warning(cfg: &Config, sample_pressure: f64) -> Option<String> {
     ))
 }
 
+/// A warning where a shear's contact law (`cfg`) is not the one its sample was prepared under
+/// (`sample`, the sample's own config) in what sets the forces of the contacts it was saved with:
+/// the normal law, and the tangential one where the preparation had friction (its springs are in
+/// the sample). The sample is then not at rest at its pressure under this law (a kn five times
+/// smaller: a fifth of the stress), and the shear starts from a state its preparation never made.
+/// Friction and damping are the shear's own and never warned of. The differing keys are named
+/// with both values.
+pub fn law_warning(cfg: &Config, sample: &Config) -> Option<String> {
+    let (here, there) = (cfg.contact_law(0.0), sample.contact_law(0.0));
+    let springs = sample.prepare.friction > 0.0;
+    let mut keys = Vec::new();
+    if here.normal != there.normal {
+        keys.extend(["normal", "kn", "young_modulus", "poisson_ratio"]);
+    }
+    if springs && here.tangential != there.tangential {
+        keys.extend(["tangential", "kt", "young_modulus", "poisson_ratio"]);
+    }
+    let table = |c: &Config| toml::Table::try_from(&c.material).unwrap_or_default();
+    let (a, b) = (table(cfg), table(sample));
+    let text = |t: &toml::Table, k: &str| t.get(k).map_or("its default".into(), |v| v.to_string());
+    let mut named: Vec<String> = Vec::new();
+    for k in keys {
+        let line = format!("material.{k} = {} here, {} there", text(&a, k), text(&b, k));
+        if a.get(k) != b.get(k) && !named.contains(&line) {
+            named.push(line);
+        }
+    }
+    (!named.is_empty()).then(|| {
+        format!(
+            "the shear's contact law is not the one its sample was prepared under ({}): the \
+             sample's contacts carry other forces under it, so the shear starts from a state \
+             not at rest at the pressure it was prepared at; prepare a sample under this law, \
+             or shear this one under its own",
+            named.join(", ")
+        )
+    })
+}
+
 /// Every key of the table is a key of the config's TOML, and the other way round (a test's).
 #[cfg(test)]
 pub(super) fn table_keys_are_config_keys(schema: &toml::Table) -> Vec<String> {

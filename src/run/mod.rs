@@ -131,6 +131,16 @@ pub fn log_pressure_warning(who: &str, cfg: &Config, sample_pressure: f64) {
     }
 }
 
+/// Warn where the shear of `cfg` is far from what made its sample (`sample`, its own config):
+/// another confining pressure (`log_pressure_warning`), another contact law
+/// (`config::law_warning`).
+pub fn log_sample_warnings(who: &str, cfg: &Config, sample: &Config) {
+    log_pressure_warning(who, cfg, sample.prepare.pressure);
+    if let Some(w) = crate::config::law_warning(cfg, sample) {
+        log(&format!("{who}warning: {w}"));
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

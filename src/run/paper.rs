@@ -38,7 +38,7 @@ pub fn paper(
     }
     let PaperSample { sample, info, cfg } = paper_sample(cfg, spec, out, given, earlier)?;
     if given.is_some() {
-        super::log_pressure_warning("", &cfg, cfg.prepare.pressure);
+        super::log_sample_warnings("", &cfg, &sample.config);
     }
     let summaries = shear_both(&cfg, spec, &sample, out, vtk, earlier)?;
     let runs = PAPER_PATHS.map(|p| out.join(p.name()));

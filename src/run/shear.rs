@@ -56,7 +56,7 @@ pub fn shear_config(
     };
     let cfg = effective_config(&base, sample)?;
     super::log_warnings("", &cfg);
-    super::log_pressure_warning("", &cfg, sample.config.prepare.pressure);
+    super::log_sample_warnings("", &cfg, &sample.config);
     Ok(cfg)
 }
 

@@ -97,15 +97,16 @@ fn say_warnings(plan: &Plan) -> Result<()> {
         for w in &said {
             log(&format!("preparation {}: warning: {w}", p.id));
         }
-        of_prep.push((cfg.prepare.pressure, said));
+        of_prep.push((cfg, said));
     }
     for t in &plan.tasks {
         let cfg = config_of(&plan.base, &t.overrides)?;
-        let Some((pressure, said)) = of_prep.get(t.prep) else {
+        let Some((prep, said)) = of_prep.get(t.prep) else {
             continue;
         };
         let mut warnings = cfg.warnings();
-        warnings.extend(crate::config::pressure_warning(&cfg, *pressure));
+        warnings.extend(crate::config::pressure_warning(&cfg, prep.prepare.pressure));
+        warnings.extend(crate::config::law_warning(&cfg, prep));
         for w in warnings.iter().filter(|w| !said.contains(w)) {
             log(&format!("task {}: warning: {w}", t.id));
         }

@@ -89,7 +89,7 @@ pub fn run_tasks(dir: &Path, tasks: &[usize], spec: &EngineSpec) -> Result<Vec<S
     for (&task, cfg) in tasks.iter().zip(&cfgs) {
         let who = format!("task {task}: ");
         run::log_warnings(&who, cfg);
-        run::log_pressure_warning(&who, cfg, sample_of(task).config.prepare.pressure);
+        run::log_sample_warnings(&who, cfg, &sample_of(task).config);
     }
     let targets: Vec<run::RunTarget> = tasks
         .iter()
