@@ -75,6 +75,9 @@ fn build(
         insert(&mut doc, key, value).map_err(|e| origins.wrap(key, e))?;
     }
     read_keys(&mut doc, "", &origins)?;
+    for note in origins.repeated() {
+        crate::console::log(&note);
+    }
     let cfg: Config = toml::Value::Table(doc)
         .try_into()
         .map_err(|e: toml::de::Error| anyhow!("{}", e.message()))?;

@@ -28,6 +28,31 @@ impl<'a> Origins<'a> {
         self.sets.push((key.to_string(), set));
     }
 
+    /// A note for each key given more than once with other values (the last is in effect), on
+    /// the command line ("--set "): a second `--set` of a key is taken, said, never unsaid.
+    pub fn repeated(&self) -> Vec<String> {
+        if self.set_label.is_empty() {
+            return Vec::new();
+        }
+        let mut notes = Vec::new();
+        for (i, (key, last)) in self.sets.iter().enumerate() {
+            let earlier: Vec<&str> = self.sets[..i]
+                .iter()
+                .filter(|(k, s)| k == key && s != last)
+                .map(|(_, s)| *s)
+                .collect();
+            let later = self.sets[i + 1..].iter().any(|(k, _)| k == key);
+            if !earlier.is_empty() && !later {
+                notes.push(format!(
+                    "note: {key} is given more than once: the last, {}{last}, is taken (not {})",
+                    self.set_label,
+                    earlier.join(", ")
+                ));
+            }
+        }
+        notes
+    }
+
     /// Where the value of `key` came from ("--set shear.x=1", "run.toml line 4"); None where the
     /// caller's own context says it.
     pub fn of(&self, key: &str) -> Option<String> {
@@ -98,5 +123,32 @@ mod tests {
         let mut plain = Origins::new("", None, "");
         plain.add_set("shear.b", "shear.b=2");
         assert_eq!((plain.of("shear.b"), plain.of("run.dt")), (None, None));
+    }
+
+    #[test]
+    fn a_key_set_twice_is_said_with_the_value_taken() {
+        // Two --set of one key: the last was taken without a word.
+        let mut o = Origins::new("", None, "--set ");
+        for set in [
+            "shear.b=0.2",
+            "run.dt=1us",
+            "shear.b=0.3",
+            "run.dt=1us",
+            "shear.b=0.4",
+        ] {
+            o.add_set(set.split_once('=').unwrap().0, set);
+        }
+        assert_eq!(
+            o.repeated(),
+            ["note: shear.b is given more than once: the last, --set shear.b=0.4, is taken (not \
+              shear.b=0.2, shear.b=0.3)"]
+        );
+        let mut plain = Origins::new("", None, "");
+        plain.add_set("shear.b", "shear.b=2");
+        plain.add_set("shear.b", "shear.b=3");
+        assert!(
+            plain.repeated().is_empty(),
+            "a caller's overrides say their own"
+        );
     }
 }
