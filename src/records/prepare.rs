@@ -66,14 +66,24 @@ struct Sealed<'a> {
     info: &'a PrepareInfo,
     #[serde(skip_serializing_if = "Option::is_none")]
     sample_digest: Option<String>,
+    /// Of the rest of the sidecar, as a summary's `digest`: an e0 or cn0 edited by hand (to the
+    /// paper's 0.57 and 5.94, say) was printed by `triax paper` as the preparation's.
+    digest: String,
 }
 
-/// Write the sidecar of `sample`, sealed over the sample file as it is now (written first).
+/// Write the sidecar of `sample`, sealed over the sample file as it is now (written first) and
+/// over its own content.
 pub fn write_prepare_info(sample: &Path, info: &PrepareInfo) -> Result<()> {
-    let sealed = Sealed {
+    let mut sealed = Sealed {
         info,
         sample_digest: super::seal::file_digest(sample)?,
+        digest: String::new(),
     };
+    let mut value = serde_json::to_value(&sealed)?;
+    if let Some(map) = value.as_object_mut() {
+        map.remove(super::seal::DIGEST);
+    }
+    sealed.digest = super::seal::value_digest(&value);
     crate::output::write_json(&sidecar(sample), &sealed)
 }
 
@@ -83,8 +93,23 @@ pub fn read_prepare_info(sample: &Path) -> Result<PrepareInfo> {
     let path = sidecar(sample);
     let text = std::fs::read_to_string(&path)
         .with_context(|| format!("cannot read {}", path.display()))?;
-    let value: serde_json::Value =
+    let mut value: serde_json::Value =
         serde_json::from_str(&text).with_context(|| format!("parsing {}", path.display()))?;
+    let digest = value
+        .as_object_mut()
+        .and_then(|m| m.remove(super::seal::DIGEST));
+    if let Some(digest) = digest {
+        if digest.as_str() != Some(super::seal::value_digest(&value).as_str()) {
+            return Err(anyhow::anyhow!(
+                "{} was changed after its preparation wrote it (its digest {} no longer matches \
+                 its content), so its e0, cn0 and stresses are not known to be the sample's; \
+                 restore it, or delete it to use the sample without its record",
+                path.display(),
+                digest.as_str().unwrap_or_default()
+            ))
+            .class(Class::BadInput);
+        }
+    }
     if let Some(sealed) = value.get(SAMPLE_DIGEST).and_then(|v| v.as_str()) {
         let now = super::seal::file_digest(sample)?;
         if now.as_deref() != Some(sealed) {
@@ -141,6 +166,18 @@ mod tests {
         let e = read_prepare_info(&sample).unwrap_err();
         assert_eq!(crate::error::class_of(&e), crate::error::Class::BadInput);
         assert!(format!("{e:#}").contains("another sample than"), "{e:#}");
+        // Its own numbers edited by hand (e0 to the paper's): told, named.
+        std::fs::write(&sample, b"one sample").unwrap();
+        let file = sidecar(&sample);
+        let text = std::fs::read_to_string(&file).unwrap();
+        std::fs::write(&file, text.replace("6.07", "5.94")).unwrap();
+        let e = read_prepare_info(&sample).unwrap_err();
+        assert_eq!(crate::error::class_of(&e), crate::error::Class::BadInput);
+        assert!(format!("{e:#}").contains("s.bin.json was changed"), "{e:#}");
+        // Reformatted, the same numbers: still the preparation's.
+        let v: serde_json::Value = serde_json::from_str(&text).unwrap();
+        std::fs::write(&file, v.to_string()).unwrap();
+        assert_eq!(read_prepare_info(&sample).unwrap(), info);
         std::fs::remove_dir_all(&dir).ok();
     }
 }

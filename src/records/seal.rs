@@ -35,8 +35,8 @@ pub(super) fn file_digest(path: &std::path::Path) -> Result<Option<String>> {
     }
 }
 
-/// The digest of a summary's JSON `value` (without its own `digest`).
-fn value_digest(value: &serde_json::Value) -> String {
+/// The digest of a summary's (or a sample's sidecar's) JSON `value`, without its own `digest`.
+pub(super) fn value_digest(value: &serde_json::Value) -> String {
     hex_digest(value.to_string().as_bytes())
 }
 
