@@ -112,16 +112,12 @@ pub fn load(path: &Path, kind: &str, cfg: &Config) -> Result<Checkpoint> {
         }
         // What counts as another config is the run's identity's rule (`records::identity`).
         if let Some(d) = crate::records::identity::differences_of(&c.config, cfg).first() {
-            bail!("it was made with another config: {} = {} there, {} now (resume with the config and --set values the run started with)", d.key, d.there, d.here);
+            bail!("it was made with another config: {} = {} there, {} now (resume with the config and --set values the run started with, or {DELETE})", d.key, d.there, d.here);
         }
         Ok(c)
     })()
-    .with_context(|| {
-        format!(
-            "cannot resume from checkpoint {} (delete it to start the run afresh)",
-            path.display()
-        )
-    })
+    // Each reason above says its own remedy: said here too, it was said twice.
+    .with_context(|| format!("cannot resume from checkpoint {}", path.display()))
     .class(Class::BadInput)
 }
 
@@ -179,6 +175,21 @@ mod tests {
         let e = load(&p, "shear", &cfg).err().unwrap();
         assert!(format!("{e:#}").contains("not of a shear run"));
         assert!(load(&p, "prepare", &cfg).is_ok());
+        let (seed, kind) = (
+            load(&p, "prepare", &other).err().unwrap(),
+            load(&p, "shear", &cfg).err().unwrap(),
+        );
+        // Each refusal says its remedy once.
+        std::fs::write(&p, b"TRIAXCKP cut short").unwrap();
+        for e in [
+            load(&p, "prepare", &cfg).err().unwrap(),
+            load(&dir.join("none"), "prepare", &cfg).err().unwrap(),
+            seed,
+            kind,
+        ] {
+            let m = format!("{e:#}");
+            assert_eq!(m.matches("delete it").count(), 1, "{m}");
+        }
         std::fs::remove_dir_all(&dir).ok();
     }
 }
