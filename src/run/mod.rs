@@ -20,7 +20,7 @@ use std::path::{Path, PathBuf};
 pub use crate::console::log;
 pub use extend::max_strain_only;
 pub use finished::servo_text;
-pub use paper::{paper, paper_sample, shear_both, Paper, PaperSample, PAPER_SAMPLE};
+pub use paper::{paper, paper_sample, shear_both, Paper, PaperSample, PAPER_PATHS, PAPER_SAMPLE};
 pub use prepare::prepare_to;
 pub use shear::{
     shear_checkpoint, shear_config, shear_driven_to, shear_path, shear_runs_to, RunTarget,
@@ -127,6 +127,16 @@ pub fn log_warnings(who: &str, cfg: &Config) {
 /// sample was prepared at.
 pub fn log_pressure_warning(who: &str, cfg: &Config, sample_pressure: f64) {
     if let Some(w) = crate::config::pressure_warning(cfg, sample_pressure) {
+        log(&format!("{who}warning: {w}"));
+    }
+}
+
+/// Warn where the shear of `cfg` is far from what made its sample (`sample`, its own config):
+/// another confining pressure (`log_pressure_warning`), another contact law
+/// (`config::law_warning`).
+pub fn log_sample_warnings(who: &str, cfg: &Config, sample: &Config) {
+    log_pressure_warning(who, cfg, sample.prepare.pressure);
+    if let Some(w) = crate::config::law_warning(cfg, sample) {
         log(&format!("{who}warning: {w}"));
     }
 }
