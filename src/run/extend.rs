@@ -58,11 +58,11 @@ pub fn plan(
         )));
     }
     if !asked {
-        // The caller cannot extend (the paper, Python): the remedies it has.
+        // The caller cannot extend (Python): the remedies it has, and the CLI's.
         return Err(bad(format!(
             "{ends}, this one to {}: use another --out, or --overwrite to run it again from the \
-             start (`triax shear --extend` on that directory continues a finished shear from its \
-             end)",
+             start (`triax shear --extend` on that directory, or `triax paper --extend` on a \
+             paper's, continues it from its end)",
             cfg.shear.max_axial_strain
         )));
     }
