@@ -111,3 +111,31 @@ fn private_runtime_dir() -> Option<std::path::PathBuf> {
     std::env::set_var("XDG_RUNTIME_DIR", &dir);
     Some(dir)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::Cli;
+    use clap::CommandFactory;
+
+    /// `path` and the help-less arguments of `cmd` and its visible subcommands.
+    fn undocumented(cmd: &clap::Command, path: &str, found: &mut Vec<String>) {
+        for arg in cmd.get_arguments() {
+            let generated = matches!(arg.get_id().as_str(), "help" | "version");
+            if !arg.is_hide_set() && !generated && arg.get_help().is_none() {
+                found.push(format!("triax{path} {}", arg.get_id()));
+            }
+        }
+        for sub in cmd.get_subcommands().filter(|s| !s.is_hide_set()) {
+            undocumented(sub, &format!("{path} {}", sub.get_name()), found);
+        }
+    }
+
+    /// Every flag and argument a user sees in `--help` says what it is: a bare
+    /// `--out <OUT> [default: out/paper]` leaves a newcomer to guess it is a directory.
+    #[test]
+    fn every_visible_argument_has_a_help_line() {
+        let mut found = Vec::new();
+        undocumented(&Cli::command(), "", &mut found);
+        assert!(found.is_empty(), "arguments without a help line: {found:?}");
+    }
+}

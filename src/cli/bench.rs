@@ -19,6 +19,7 @@ pub struct BenchArgs {
     /// Spheres; a multiple k³ of the base sample is used (tiling), the nearest at or above N.
     #[arg(long, default_value_t = 8000)]
     particles: usize,
+    /// Steps timed, after 200 steps of warm-up.
     #[arg(long, default_value_t = 2000)]
     steps: u32,
     /// Dense sample file to start from (default: prepare one, quickly).

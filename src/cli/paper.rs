@@ -21,6 +21,8 @@ pub struct PaperArgs {
     /// Config file (default: the built-in paper config, equal to configs/paper.toml).
     #[arg(long)]
     config: Option<PathBuf>,
+    /// Output directory: the sample (sample.bin), the runs (ctc/, psc/), the figures and
+    /// report.md.
     #[arg(long, default_value = "out/paper")]
     out: PathBuf,
     /// Reuse a sample saved by `triax prepare` (or an earlier `paper`) instead of preparing

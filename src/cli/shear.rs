@@ -32,6 +32,7 @@ pub struct ShearArgs {
     /// The stress path (left out with a config of a [program]: its stages name their paths).
     #[arg(long, value_enum)]
     path: Option<records::StressPath>,
+    /// The run directory: series.csv, summary.json, identity.json, config.toml (and vtk/).
     #[arg(long)]
     out: PathBuf,
     #[command(flatten)]

@@ -23,6 +23,8 @@ pub struct StudyArgs {
     /// Study directory (plan, samples, runs, study.csv).
     #[arg(long)]
     out: Option<PathBuf>,
+    /// Where the tasks run: local (child processes here, --jobs at once) or slurm (job arrays
+    /// written and submitted with sbatch).
     #[arg(long, value_enum, default_value = "local")]
     runner: StudyRunner,
     /// Jobs at once (local runner; default: one per core on the CPU, one on a GPU).
@@ -45,6 +47,7 @@ pub enum StudyAction {
     /// study's readings (their tables and figures).
     #[command(after_help = "Example:\n  triax study collect out/envelope")]
     Collect {
+        /// The study directory (the study's --out).
         dir: PathBuf,
         /// Write the readings over the tasks finished so far (each says it is partial) instead
         /// of waiting for every task (exit 5).

@@ -28,6 +28,8 @@ pub struct SweepArgs {
     /// Axial strain of each run (a fraction, or a percentage: 0.3%).
     #[arg(long, default_value_t = 0.003, value_parser = super::common::fraction)]
     strain: f64,
+    /// Output directory: sweep.csv, sweep.md, the two charts, and the study underneath
+    /// (sweep.toml, study/).
     #[arg(long, default_value = "out/sweep")]
     out: PathBuf,
     #[command(flatten)]
