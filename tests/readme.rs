@@ -1,6 +1,7 @@
-//! The README is a user's document held to the code: short, without a work log; every command in
-//! its shell blocks names a real subcommand and real flags; its quick start runs as written in a
-//! clean directory and leaves the files it lists; every relative link in it and in docs/ resolves.
+//! The README is a user's document held to the code: short, without a work log; its quick start
+//! runs as written in a clean directory and leaves the files it lists. Every triax command in it
+//! and in docs/ (code blocks and inline) names a real subcommand, real flags, values among the
+//! flags' choices and known `--set` keys, and every relative link in them resolves.
 
 use std::path::{Path, PathBuf};
 
@@ -152,23 +153,12 @@ fn readme_is_short_and_carries_no_work_log() {
 /// The shell command lines of `md` that run triax, as argument lists (`triax ARGS` or
 /// `cargo run --release -- ARGS`), with continuations joined and comments dropped.
 fn triax_commands(md: &str) -> Vec<Vec<String>> {
-    let mut out = Vec::new();
-    for b in blocks(md).iter().filter(|b| b.lang == "sh") {
+    let sh = blocks(md).into_iter().filter(|b| b.lang == "sh");
+    sh.flat_map(|b| {
         let joined = b.body.replace("\\\n", " ");
-        for line in joined.lines() {
-            let line = line.split(" #").next().unwrap().trim();
-            let words: Vec<String> = line.split_whitespace().map(str::to_string).collect();
-            let args = if words.first().map(String::as_str) == Some("triax") {
-                words[1..].to_vec()
-            } else if words.starts_with(&["cargo", "run", "--release", "--"].map(String::from)) {
-                words[4..].to_vec()
-            } else {
-                continue;
-            };
-            out.push(args);
-        }
-    }
-    out
+        joined.lines().filter_map(triax_args).collect::<Vec<_>>()
+    })
+    .collect()
 }
 
 fn help(path: &[String]) -> String {
@@ -197,6 +187,184 @@ fn documents(help: &str, flag: &str) -> bool {
     })
 }
 
+/// The words of a command line that runs triax (`triax ARGS` or `cargo run --release -- ARGS`),
+/// with a usage line's brackets and escaped bars dropped (`[--sample F \\| --lammps-data F]`).
+fn triax_args(line: &str) -> Option<Vec<String>> {
+    let line = line.split(" #").next().unwrap().replace("\\|", "|");
+    let words: Vec<String> = line
+        .split_whitespace()
+        .map(|w| w.trim_matches(|c| c == '[' || c == ']').to_string())
+        .filter(|w| !w.is_empty() && w != "|")
+        .collect();
+    if words.first().map(String::as_str) == Some("triax") {
+        Some(words[1..].to_vec())
+    } else if words.starts_with(&["cargo", "run", "--release", "--"].map(String::from)) {
+        Some(words[4..].to_vec())
+    } else {
+        None
+    }
+}
+
+/// The triax command lines of a page: those of its code blocks (shell and indented), meant to
+/// run as written, and those of its inline code spans (which may run over a line break), often
+/// a command's name and the flag at hand alone.
+struct PageCommands {
+    blocks: Vec<Vec<String>>,
+    spans: Vec<Vec<String>>,
+}
+
+fn page_commands(md: &str) -> PageCommands {
+    let mut blocks = triax_commands(md);
+    let (mut prose, mut fenced, mut after_break) = (String::new(), false, true);
+    for line in md.lines() {
+        let fence = line.trim_start().starts_with("```");
+        fenced ^= fence;
+        // An indented code block starts after a blank line (else it continues a paragraph).
+        let code = !fenced && !fence && after_break && line.starts_with("    ");
+        if code {
+            blocks.extend(triax_args(line));
+        }
+        after_break = line.trim().is_empty() || code;
+        // A code line is a paragraph break to the spans, whose backticks it must not pair.
+        prose.push_str(if fence || fenced || code { "" } else { line });
+        prose.push('\n');
+    }
+    let spans = prose.split('`').skip(1).step_by(2);
+    let spans = spans
+        .filter_map(|s| triax_args(&s.replace('\n', " ")))
+        .collect();
+    PageCommands { blocks, spans }
+}
+
+/// The flags a help page's usage line requires (`Usage: triax shear [OPTIONS] --sample <S>`).
+fn required_flags(help: &str) -> Vec<String> {
+    let usage = help
+        .lines()
+        .find(|l| l.starts_with("Usage: "))
+        .unwrap_or("");
+    usage
+        .split_whitespace()
+        .filter(|w| w.starts_with("--"))
+        .map(str::to_string)
+        .collect()
+}
+
+/// A placeholder where a name or value is due (`COMMAND`, `F`, `…`): not checked.
+fn placeholder(word: &str) -> bool {
+    word.contains('…') || word.contains('$') || !word.chars().any(|c| c.is_ascii_lowercase())
+}
+
+/// The choices `help` lists for `flag` (`[possible values: cpu, gpu, auto]`), if any.
+fn choices(help: &str, flag: &str) -> Option<Vec<String>> {
+    let line = help
+        .lines()
+        .find(|l| l.trim_start().starts_with(&format!("{flag} ")))?;
+    let list = line.split("[possible values: ").nth(1)?.split(']').next()?;
+    Some(list.split(", ").map(str::to_string).collect())
+}
+
+/// What is wrong with the triax commands of a page: a subcommand the CLI does not have, the
+/// deprecated positional config, a code block's line without a required flag, and
+/// [`flag_problems`].
+fn command_problems(page: &str, commands: &PageCommands) -> Vec<String> {
+    let mut pages = std::collections::HashMap::new();
+    let mut page_of = |path: &[String]| -> String {
+        pages
+            .entry(path.to_vec())
+            .or_insert_with(|| help(path))
+            .clone()
+    };
+    let top = subcommands(&page_of(&[]));
+    let mut problems = Vec::new();
+    let blocks = commands.blocks.iter().map(|c| (true, c));
+    for (whole, args) in blocks.chain(commands.spans.iter().map(|c| (false, c))) {
+        let Some(first) = args.first() else {
+            continue;
+        };
+        if !first.starts_with('-') && placeholder(first) {
+            continue;
+        }
+        let shown = format!("{page}: `triax {}`", args.join(" "));
+        let mut path = Vec::new();
+        if !first.starts_with('-') {
+            if !top.contains(first) {
+                problems.push(format!("{shown}: no subcommand {first} in {top:?}"));
+                continue;
+            }
+            path.push(first.clone());
+        }
+        let mut help_page = page_of(&path);
+        while let Some(next) = args.get(path.len()) {
+            if path.is_empty() || !subcommands(&help_page).contains(next) {
+                break;
+            }
+            path.push(next.clone());
+            help_page = page_of(&path);
+        }
+        // `triax shear F.toml` still runs, said deprecated: a page teaches the lasting form.
+        if matches!(first.as_str(), "prepare" | "shear")
+            && args[1..].first().is_some_and(|a| a.ends_with(".toml"))
+        {
+            problems.push(format!(
+                "{shown}: the config as the first argument is deprecated: --config"
+            ));
+        }
+        // A code block's line runs as written; a `…` stands for what it leaves out.
+        if whole && !args.iter().any(|a| a.contains('…')) {
+            for flag in required_flags(&help_page) {
+                if !args
+                    .iter()
+                    .any(|a| a.split('=').next() == Some(flag.as_str()))
+                {
+                    problems.push(format!("{shown}: runs only with {flag}"));
+                }
+            }
+        }
+        problems.extend(flag_problems(&shown, &path, &help_page, args));
+    }
+    problems
+}
+
+/// What is wrong with the flags of `args` on the help page of `triax PATH`: one the page lacks, a
+/// value none of its choices, a `--set` of a key `triax config` does not know.
+fn flag_problems(shown: &str, path: &[String], help_page: &str, args: &[String]) -> Vec<String> {
+    let mut problems = Vec::new();
+    for (k, arg) in args.iter().enumerate().filter(|(_, a)| a.starts_with("--")) {
+        let (name, inline) = match arg.split_once('=') {
+            Some((n, v)) => (n, Some(v.to_string())),
+            None => (arg.as_str(), None),
+        };
+        if !documents(help_page, name) {
+            problems.push(format!(
+                "{shown}: `triax {} --help` has no {name}",
+                path.join(" ")
+            ));
+            continue;
+        }
+        let value = inline.or_else(|| args.get(k + 1).cloned());
+        let value = value.filter(|v| !v.starts_with("--") && !placeholder(v));
+        if let (Some(v), Some(allowed)) = (&value, choices(help_page, name)) {
+            for one in v.split(['|', ',']).filter(|w| !w.is_empty()) {
+                if !allowed.iter().any(|a| a == one) {
+                    problems.push(format!("{shown}: {name} {one} is none of {allowed:?}"));
+                }
+            }
+        }
+        // Program stages are keys of the config's own [program] (docs/programs.md).
+        let key = value
+            .as_deref()
+            .and_then(|v| v.split_once('='))
+            .map(|(k, _)| k);
+        if let Some(key) = key.filter(|k| name == "--set" && !k.starts_with("program.")) {
+            let known = common::cli::output(common::cli::triax(["config", key])).ok();
+            if !known {
+                problems.push(format!("{shown}: `triax config {key}` knows no such key"));
+            }
+        }
+    }
+    problems
+}
+
 #[test]
 fn every_readme_command_names_a_real_subcommand_and_real_flags() {
     let md = readme();
@@ -211,45 +379,54 @@ fn every_readme_command_names_a_real_subcommand_and_real_flags() {
         "README: only {} commands found",
         commands.len()
     );
-    let top = subcommands(&help(&[]));
-    let mut problems = Vec::new();
-    for args in &commands {
-        let Some(first) = args.first() else {
-            problems.push("a bare `triax` line".to_string());
-            continue;
-        };
-        if !top.contains(first) {
-            problems.push(format!(
-                "`triax {}`: no subcommand {first} in {top:?}",
-                args.join(" ")
-            ));
-            continue;
-        }
-        let mut path = vec![first.clone()];
-        let mut page = help(&path);
-        while let Some(next) = args.get(path.len()) {
-            if !subcommands(&page).contains(next) {
-                break;
-            }
-            path.push(next.clone());
-            page = help(&path);
-        }
-        for flag in args.iter().filter(|a| a.starts_with("--")) {
-            let name = flag.split('=').next().unwrap();
-            if !documents(&page, name) {
-                problems.push(format!(
-                    "`triax {}`: `triax {} --help` has no {name}",
-                    args.join(" "),
-                    path.join(" ")
-                ));
-            }
-        }
-    }
+    let problems = command_problems("README.md", &page_commands(&md));
     assert!(
         problems.is_empty(),
         "README commands out of step with the CLI:\n{}",
         problems.join("\n")
     );
+}
+
+/// The docs' command lines, in code blocks and inline, held to the CLI as the README's are: a
+/// renamed flag, a dropped subcommand or a stale path name in docs/ is a defect a reader trips on.
+#[test]
+fn every_docs_command_names_a_real_subcommand_flags_and_choices() {
+    let (mut checked, mut problems) = (0, Vec::new());
+    for page in doc_pages().iter().filter(|p| !p.ends_with("README.md")) {
+        let md = std::fs::read_to_string(page).unwrap();
+        let commands = page_commands(&md);
+        checked += commands.blocks.len() + commands.spans.len();
+        let name = page.strip_prefix(root()).unwrap().display().to_string();
+        problems.extend(command_problems(&name, &commands));
+    }
+    assert!(
+        checked >= 100,
+        "only {checked} commands found in docs/: is the reader broken?"
+    );
+    assert!(
+        problems.is_empty(),
+        "docs commands out of step with the CLI:\n{}",
+        problems.join("\n")
+    );
+}
+
+#[test]
+fn the_page_reader_finds_commands_in_blocks_and_spans_and_the_checks_read_choices() {
+    let md = "Run `triax shear --path\nctc|psc` or\n\n    triax paper --out D\n\n\
+              ```sh\ntriax report A # note\n```\n\n```text\ntriax not-a-command\n```\n\
+              and `triax bench [--sample F \\| --json F]`.\n";
+    let found = page_commands(md);
+    let joined = |c: &[Vec<String>]| c.iter().map(|c| c.join(" ")).collect::<Vec<_>>();
+    assert_eq!(joined(&found.blocks), ["report A", "paper --out D"]);
+    assert_eq!(
+        joined(&found.spans),
+        ["shear --path ctc|psc", "bench --sample F --json F"]
+    );
+    let usage = "Usage: triax shear [OPTIONS] --sample <SAMPLE> --out <OUT>\n";
+    assert_eq!(required_flags(usage), ["--sample", "--out"]);
+    let page = "      --backend <B>  Engine [default: auto] [possible values: cpu, gpu, auto]\n";
+    assert_eq!(choices(page, "--backend").unwrap(), ["cpu", "gpu", "auto"]);
+    assert!(placeholder("DIR") && placeholder("…") && !placeholder("ctc"));
 }
 
 #[test]
@@ -406,8 +583,8 @@ fn relative_links(md: &str) -> Vec<String> {
     out
 }
 
-#[test]
-fn every_relative_link_in_the_readme_and_docs_resolves() {
+/// README.md and the pages of docs/.
+fn doc_pages() -> Vec<PathBuf> {
     let mut pages = vec![root().join("README.md")];
     for e in std::fs::read_dir(root().join("docs")).unwrap() {
         let p = e.unwrap().path();
@@ -415,6 +592,13 @@ fn every_relative_link_in_the_readme_and_docs_resolves() {
             pages.push(p);
         }
     }
+    pages.sort();
+    pages
+}
+
+#[test]
+fn every_relative_link_in_the_readme_and_docs_resolves() {
+    let pages = doc_pages();
     let mut checked = 0;
     let mut broken = Vec::new();
     for page in &pages {
