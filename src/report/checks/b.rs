@@ -105,8 +105,10 @@ pub fn b_resembles_ratio(psc: &Series) -> Vec<Check> {
         fmt_opt(peak.and_then(|p| p.whole_run_r), 3)
     );
     let at = |e: Option<f64>| fmt_opt(e.map(|e| 100.0 * e), 2);
+    // Said smoothed: the report's table gives the raw σI/σIII peak, which may lie rows apart.
     let peaks = format!(
-        "b peaks at ε1 = {} %, σ1/σ3 at {} %",
+        "smoothed over ±{} %, b peaks at ε1 = {} %, σ1/σ3 at {} %",
+        PEAK_SMOOTHING_HALF * 100.0,
         at(peak.map(|p| p.eps1_b)),
         at(peak.map(|p| p.eps1_ratio))
     );
@@ -163,7 +165,10 @@ pub fn b_resembles_ratio(psc: &Series) -> Vec<Check> {
         CheckSpec {
             name: "i-b-peak-offset",
             conclusion: CONCLUSION_I,
-            measure: "|ε1 at b's peak − ε1 at σ1/σ3's peak| (PSC, % strain)".to_string(),
+            measure: format!(
+                "|ε1 at b's peak − ε1 at σ1/σ3's peak| (PSC, ±{} % smoothing, % strain)",
+                PEAK_SMOOTHING_HALF * 100.0
+            ),
             comparison: Comparison::AtMost,
             threshold: PEAK_OFFSET_MAX_PERCENT,
             why_threshold: why,
@@ -204,6 +209,26 @@ mod tests {
             100.0 * b_peak_at
         );
         assert!(post.starts_with(&from), "{post}");
+    }
+
+    /// A one-row spike of σ1/σ3 at 4 % is the raw peak (the one summary.json and the report's
+    /// table give); (i) reads the smoothed one, at 2 %, and must say so, or a reader sees two
+    /// peaks of one curve disagree.
+    #[test]
+    fn the_peaks_of_i_are_said_to_be_smoothed() {
+        let mut psc = psc_with_b_lagging(0.003);
+        let spike = psc.eps1.iter().position(|e| *e >= 0.04).unwrap();
+        psc.ratio[spike] = 10.0;
+        let checks = b_resembles_ratio(&psc);
+        let offset = find(&checks, "i-b-peak-offset");
+        assert!(offset.detail.contains("σ1/σ3 at 2.00 %"), "{offset:?}");
+        assert!(
+            offset.detail.starts_with("smoothed over ±0.1 %"),
+            "{offset:?}"
+        );
+        assert!(offset.measure.contains("±0.1 % smoothing"), "{offset:?}");
+        let peak = find(&checks, "i-b-peak");
+        assert!(peak.detail.starts_with("smoothed over ±0.1 %"), "{peak:?}");
     }
 
     #[test]
