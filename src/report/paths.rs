@@ -6,7 +6,7 @@
 use super::plot::{write_xy_decorated, Axis, Decor, Style, XyCurve};
 use super::series::Run;
 use crate::measure::Invariants;
-use crate::records::Held;
+use crate::records::{Held, Series};
 use anyhow::Result;
 use std::fmt::Write as _;
 use std::path::Path;
@@ -47,7 +47,11 @@ impl PathState {
 
 /// The invariants of every row of a run.
 pub(super) fn invariants(run: &Run) -> Vec<Invariants> {
-    let s = &run.series;
+    series_invariants(&run.series)
+}
+
+/// The invariants of every row of a series.
+pub(super) fn series_invariants(s: &Series) -> Vec<Invariants> {
     (0..s.eps1.len())
         .map(|k| {
             Invariants::of(
