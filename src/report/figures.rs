@@ -268,13 +268,11 @@ fn sff_figure(stem: &'static str, s: &Series, side: &Side) -> Figure<'static> {
     }
 }
 
-/// The rows of `s` the pdf figure shows: the start, the peak of σI/σIII (the run's peak, by the
-/// rule of its summary and the report's table) and the last row at or before ε1 = 10 % (the
-/// paper's end), each with its label.
+/// The rows of `s` the pdf figure shows: the start, the peak of σI/σIII (the summary's rule) and
+/// the last row at or before ε1 = 10 % (the paper's end), each with its label.
 fn pdf_rows(s: &Series) -> Vec<(String, usize)> {
     let defined = |k: &usize| s.fn_pdf_00.get(*k).is_some_and(|v| v.is_finite());
-    let states = super::paths::series_invariants(s);
-    let at = crate::measure::Invariants::peak(states.iter().copied()).eps1;
+    let at = crate::measure::Invariants::peak(super::paths::series_invariants(s)).eps1;
     let peak = s.eps1.iter().position(|e| *e == at);
     let end = (0..s.len()).rev().find(|&k| s.eps1[k] <= 0.1 + 1e-9);
     [("start", Some(0)), ("peak", peak), ("end", end)]
@@ -624,18 +622,15 @@ mod tests {
         );
     }
 
-    /// Where σ2 dips below σ3 the principal σI/σIII peaks at another row than the axes' σ1/σ3:
-    /// the pdf's "peak" is the principal one, the ε1 the summary and the report's table give.
+    /// Where σ2 dips below σ3 the principal σI/σIII peaks away from the axes' σ1/σ3: the pdf's
+    /// "peak" is the principal one, at the ε1 of the summary and the report's table.
     #[test]
     fn the_pdf_peak_is_the_runs_principal_peak() {
         let mut s = synthetic(101, 0.12, false);
         let k = s.eps1.iter().position(|e| *e >= 0.05).unwrap();
         s.s2[k] = 0.5 * s.s3[k];
-        let labels: Vec<String> = pdf_rows(&s).into_iter().map(|(l, _)| l).collect();
-        let peak = crate::measure::Invariants::peak(super::super::paths::series_invariants(&s));
-        assert!((peak.eps1 - s.eps1[k]).abs() < 1e-12, "{peak:?}");
         let want = format!("peak (ε₁ = {} %)", format_number(100.0 * s.eps1[k]));
-        assert_eq!(labels[1], want, "{labels:?}");
+        assert_eq!(pdf_rows(&s)[1].0, want);
     }
 
     #[test]
