@@ -177,7 +177,31 @@ pub fn explain(name: &str) -> Result<String> {
             .collect::<Vec<_>>()
             .join("\n"));
     }
-    Err(keys::unknown(name))
+    Err(unknown_name(name))
+}
+
+/// Why `name` is neither key nor section: a loading program's keys are its file's own (README
+/// sends a reader from `[program]` here), a section name one or two letters off is meant.
+fn unknown_name(name: &str) -> anyhow::Error {
+    if name == "program" || name.starts_with("program.") {
+        return anyhow::anyhow!(
+            "'{name}': a [program] section's keys are its stages' (path, until, repeat, the \
+             built-in programs' own), written in docs/programs.md; `triax config` lists the keys \
+             of every other section"
+        );
+    }
+    let mut sections: Vec<&str> = KEYS.iter().map(|k| k.split().0).collect();
+    sections.dedup();
+    let near = sections.into_iter().find(|s| {
+        let long = s.chars().count().max(name.chars().count());
+        keys::edit_distance(s, name) <= (long / 3).max(2) && s.chars().next() == name.chars().next()
+    });
+    match near.filter(|_| !name.contains('.')) {
+        Some(s) => anyhow::anyhow!(
+            "unknown config section '{name}': did you mean {s}? (`triax config {s}` lists its keys)"
+        ),
+        None => keys::unknown(name),
+    }
 }
 
 fn explain_key(d: &toml::Table, k: &Key) -> String {
@@ -389,5 +413,23 @@ mod tests {
         assert!(explain("shear").unwrap().contains("shear.path.x3"));
         let err = explain("shear.max_axial_strian").unwrap_err().to_string();
         assert!(err.contains("did you mean shear.max_axial_strain"), "{err}");
+    }
+
+    /// `triax config shera` and `triax config program` were "unknown config key" alone: a
+    /// section typo gets its section, a program's keys their page.
+    #[test]
+    fn a_mistyped_section_is_meant_and_program_points_at_its_page() {
+        let err = explain("shera").unwrap_err().to_string();
+        assert!(err.contains("did you mean shear?"), "{err}");
+        assert!(explain("materail")
+            .unwrap_err()
+            .to_string()
+            .contains("material?"));
+        let err = explain("program.stage.2.until.above")
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("docs/programs.md"), "{err}");
+        let err = explain("xyz").unwrap_err().to_string();
+        assert!(err.contains("unknown config key 'xyz'"), "{err}");
     }
 }
