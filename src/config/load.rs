@@ -64,10 +64,26 @@ fn build(
     let mut doc: toml::Table = toml::from_str(text).map_err(|e| {
         let e = anyhow!("{e}");
         match file {
-            Some(f) => e.context(format!("config file {}", f.display())),
+            Some(f) => e.context(format!(
+                "config file {} (a config is TOML, as configs/paper.toml)",
+                f.display()
+            )),
             None => e,
         }
     })?;
+    // A study file's own keys: it is run by `triax study`, not read as one run's config.
+    if let Some(f) = file.filter(|_| {
+        ["base", "grid", "list"]
+            .iter()
+            .any(|k| doc.contains_key(*k))
+    }) {
+        bail!(
+            "{} is a study file (base, [grid], [[list]]), not a run's config: run it with \
+             `triax study {} --out DIR`",
+            f.display(),
+            f.display()
+        );
+    }
     let mut origins = Origins::new(text, file, set_label);
     for set in sets {
         let (key, value) = parse_set(set)?;
@@ -275,6 +291,29 @@ mod tests {
         assert_holds(&err, &["mm is a unit of length", "a pressure in Pa"]);
         let err = refusal("sample.particles=10%");
         assert!(err.contains("sample.particles"), "{err}");
+    }
+
+    /// A study file or a JSON file given as `--config` was "unknown config key 'base'" or a bare
+    /// TOML parse error: each now says what the file is and what to do.
+    #[test]
+    fn a_study_file_or_a_json_file_as_a_config_says_what_it_is() {
+        let dir = crate::output::scratch_dir("config-kind");
+        let study = dir.join("study.toml");
+        std::fs::write(
+            &study,
+            "base = \"paper.toml\"\n[grid]\n\"shear.b\" = [0.2]\n",
+        )
+        .unwrap();
+        let err = format!("{:#}", Config::load(Some(&study), &[]).unwrap_err());
+        assert!(
+            err.contains("is a study file") && err.contains("triax study"),
+            "{err}"
+        );
+        let json = dir.join("run.json");
+        std::fs::write(&json, "{\"sample\": {\"particles\": 1000}}\n").unwrap();
+        let err = format!("{:#}", Config::load(Some(&json), &[]).unwrap_err());
+        assert!(err.contains("a config is TOML"), "{err}");
+        let _ = std::fs::remove_dir_all(&dir);
     }
 
     #[test]
