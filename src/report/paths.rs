@@ -67,8 +67,9 @@ pub(super) fn series_invariants(s: &Series) -> Vec<Invariants> {
 pub fn markdown(states: &[PathState]) -> String {
     let mut md = String::from(
         "## States along each path\n\n\
-         | run | peak σI/σIII | peak φ (°) | ε1 at peak (%) | b | Lode θ (°) | p (kPa) | q (kPa) \
-         | end φ (°) | end εv (%) | end εq (%) | held: \\|b − b_t\\| | \\|p/p_t − 1\\| | max \\|εv\\| |\n\
+         | run | peak σI/σIII | peak φ (°) | ε1 at peak (%) | b at peak | Lode θ at peak (°) \
+         | p at peak (kPa) | q at peak (kPa) | end φ (°) | end εv (%) | end εq (%) \
+         | held: mean \\|b − b_t\\| | mean \\|p/p_t − 1\\| | max \\|εv\\| |\n\
          |---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n",
     );
     let g = |v: f64| {
@@ -185,4 +186,28 @@ fn stress_dilatancy(runs: &[Run], decor: &Decor, out_dir: &Path) -> Result<Strin
     );
     let title = "Stress–dilatancy: σI/σIII against D (K over the post-peak dilating rows)";
     write_xy_decorated(out_dir, (stem, title), axes, curves, decor)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Every column says where along the path it is read: "b", "p (kPa)" alone beside "end φ"
+    /// left a referee to guess that they are the peak's.
+    #[test]
+    fn the_states_table_says_where_each_column_is_read() {
+        let md = markdown(&[]);
+        let header = md.lines().find(|l| l.starts_with("| run")).unwrap();
+        let cells: Vec<&str> = header.split(" | ").map(str::trim).collect();
+        for cell in &cells[1..11] {
+            assert!(
+                cell.contains("peak") || cell.contains("end"),
+                "{cell}: {header}"
+            );
+        }
+        assert_eq!(
+            md.lines().nth(3).unwrap().matches("---").count(),
+            cells.len()
+        );
+    }
 }
