@@ -151,16 +151,8 @@ pub fn caption(runs: &[(&Run, &str)]) -> Vec<String> {
             lines.push(format!("{label}: {}", c.line()));
         }
     }
-    let mut set: Vec<String> = Vec::new();
-    for c in &all {
-        for o in &c.overrides {
-            if !set.contains(o) {
-                set.push(o.clone());
-            }
-        }
-    }
-    if !set.is_empty() {
-        lines.push(format!("set: {}", set.join(", ")));
+    if let Some(set) = sets_line(runs, &all) {
+        lines.push(set);
     }
     if let Some(last) = lines.last_mut() {
         *last = format!("{last} · {}", version());
@@ -168,6 +160,33 @@ pub fn caption(runs: &[(&Run, &str)]) -> Vec<String> {
         lines.push(version());
     }
     lines.into_iter().map(|l| clip(l, WIDTH)).collect()
+}
+
+/// The keys set: those every run set once, then each run's others under its label, so that a key
+/// two runs set apart (`shear.max_axial_strain` 0.01 and 0.02) is never read as set in both.
+fn sets_line(runs: &[(&Run, &str)], all: &[Conditions]) -> Option<String> {
+    let common: Vec<&String> = all.first().map_or(vec![], |c| {
+        let in_all = |o: &&String| all.iter().all(|c| c.overrides.contains(o));
+        c.overrides.iter().filter(in_all).collect()
+    });
+    let mut parts = vec![common
+        .iter()
+        .map(|o| o.as_str())
+        .collect::<Vec<_>>()
+        .join(", ")];
+    for ((_, label), c) in runs.iter().zip(all) {
+        let own: Vec<&str> = c
+            .overrides
+            .iter()
+            .filter(|o| !common.contains(o))
+            .map(|o| o.as_str())
+            .collect();
+        if !own.is_empty() {
+            parts.push(format!("{label}: {}", own.join(", ")));
+        }
+    }
+    parts.retain(|p| !p.is_empty());
+    (!parts.is_empty()).then(|| format!("set: {}", parts.join("; ")))
 }
 
 /// `text` cut to `width` characters, an ellipsis marking the cut.
@@ -247,8 +266,24 @@ mod tests {
         );
         assert_eq!(
             lines[2],
-            format!("set: shear.confining_pressure=200000.0 · {}", version())
+            format!(
+                "set: high: shear.confining_pressure=200000.0 · {}",
+                version()
+            )
         );
+    }
+
+    /// Runs that set one key apart: the caption said "set: …=0.01, …=0.02", as if both were set
+    /// in each run; now what all set, then each run's own.
+    #[test]
+    fn a_key_set_apart_is_said_per_run() {
+        let common = "sample.particles=1000";
+        let a = run(&[common, "shear.max_axial_strain=0.01"], 0.01, 1000);
+        let b = run(&[common, "shear.max_axial_strain=0.02"], 0.02, 1000);
+        let lines = caption(&[(&a, "TT"), (&b, "CTC")]);
+        let want = "set: sample.particles=1000; TT: shear.max_axial_strain=0.01; \
+                    CTC: shear.max_axial_strain=0.02 · ";
+        assert!(lines.last().unwrap().starts_with(want), "{lines:?}");
     }
 
     #[test]
