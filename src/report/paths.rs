@@ -6,7 +6,7 @@
 use super::plot::{write_xy_decorated, Axis, Decor, Style, XyCurve};
 use super::series::Run;
 use crate::measure::Invariants;
-use crate::records::Held;
+use crate::records::{Held, Series};
 use anyhow::Result;
 use std::fmt::Write as _;
 use std::path::Path;
@@ -47,7 +47,11 @@ impl PathState {
 
 /// The invariants of every row of a run.
 pub(super) fn invariants(run: &Run) -> Vec<Invariants> {
-    let s = &run.series;
+    series_invariants(&run.series)
+}
+
+/// The invariants of every row of a series.
+pub(super) fn series_invariants(s: &Series) -> Vec<Invariants> {
     (0..s.eps1.len())
         .map(|k| {
             Invariants::of(
@@ -63,8 +67,9 @@ pub(super) fn invariants(run: &Run) -> Vec<Invariants> {
 pub fn markdown(states: &[PathState]) -> String {
     let mut md = String::from(
         "## States along each path\n\n\
-         | run | peak σI/σIII | peak φ (°) | ε1 at peak (%) | b | Lode θ (°) | p (kPa) | q (kPa) \
-         | end φ (°) | end εv (%) | end εq (%) | held: \\|b − b_t\\| | \\|p/p_t − 1\\| | max \\|εv\\| |\n\
+         | run | peak σI/σIII | peak φ (°) | ε1 at peak (%) | b at peak | Lode θ at peak (°) \
+         | p at peak (kPa) | q at peak (kPa) | end φ (°) | end εv (%) | end εq (%) \
+         | held: mean \\|b − b_t\\| | mean \\|p/p_t − 1\\| | max \\|εv\\| |\n\
          |---|---|---|---|---|---|---|---|---|---|---|---|---|---|\n",
     );
     let g = |v: f64| {
@@ -181,4 +186,28 @@ fn stress_dilatancy(runs: &[Run], decor: &Decor, out_dir: &Path) -> Result<Strin
     );
     let title = "Stress–dilatancy: σI/σIII against D (K over the post-peak dilating rows)";
     write_xy_decorated(out_dir, (stem, title), axes, curves, decor)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Every column says where along the path it is read: "b", "p (kPa)" alone beside "end φ"
+    /// left a referee to guess that they are the peak's.
+    #[test]
+    fn the_states_table_says_where_each_column_is_read() {
+        let md = markdown(&[]);
+        let header = md.lines().find(|l| l.starts_with("| run")).unwrap();
+        let cells: Vec<&str> = header.split(" | ").map(str::trim).collect();
+        for cell in &cells[1..11] {
+            assert!(
+                cell.contains("peak") || cell.contains("end"),
+                "{cell}: {header}"
+            );
+        }
+        assert_eq!(
+            md.lines().nth(3).unwrap().matches("---").count(),
+            cells.len()
+        );
+    }
 }
