@@ -265,7 +265,18 @@ pub fn load(path: &Path, cli_sets: &[String]) -> Result<(StudyFile, Plan)> {
             }
             _ => anyhow::Error::new(e).context("cannot read it"),
         })?;
-        let mut file: StudyFile = toml::from_str(&text).map_err(|e| anyhow!("{}", e.message()))?;
+        let mut file: StudyFile = toml::from_str(&text).map_err(|e| {
+            let sections = ["sample", "prepare", "material", "shear", "run", "program"];
+            match toml::from_str::<toml::Table>(&text) {
+                // A run's config: what a study varies, not a study.
+                Ok(t) if sections.iter().any(|k| t.contains_key(*k)) => anyhow!(
+                    "it is a run's config ([sample], [shear], …), not a study file: run it with \
+                     `triax paper --config` or `triax shear --config`, or name it as a study's \
+                     `base = \"…\"` (configs/studies/ has study files)"
+                ),
+                _ => anyhow!("{}", e.message()),
+            }
+        })?;
         // `--set slurm.KEY=VALUE` sets the study file's [slurm]; the others, its configs.
         let (slurm_sets, cli_sets): (Vec<&String>, Vec<&String>) = cli_sets
             .iter()
@@ -348,6 +359,22 @@ mod tests {
             .all(|p| p.overrides.iter().all(|(k, _)| !k.starts_with("shear."))));
         // Ids are positions.
         assert!(plan.tasks.iter().enumerate().all(|(k, t)| t.id == k));
+    }
+
+    /// A run's config given as the study file was "unknown field `material`": it says what it is.
+    #[test]
+    fn a_runs_config_as_a_study_file_says_what_it_is() {
+        let dir = crate::output::scratch_dir("study-of-a-config");
+        let file = dir.join("paper.toml");
+        std::fs::write(&file, "[material]\nfriction = 0.5\n").unwrap();
+        let err = format!("{:#}", load(&file, &[]).unwrap_err());
+        assert!(
+            err.contains("a run's config") && err.contains("base = "),
+            "{err}"
+        );
+        std::fs::write(&file, "bogus = 1\n[grid]\npath = [\"ctc\"]\n").unwrap();
+        let err = format!("{:#}", load(&file, &[]).unwrap_err());
+        assert!(err.contains("unknown field `bogus`"), "{err}");
     }
 
     #[test]
