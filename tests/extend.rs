@@ -215,22 +215,29 @@ fn a_program_is_not_extended() {
         .says("a program is not extended");
 }
 
-/// `triax study FILE --out OUT` on the CPU at `STEP`, with the further `sets`.
-fn study_at_step(file: &Path, out: &Path, sets: &[&str]) -> cli::Run {
-    let mut a = vec![
-        "study",
-        file.to_str().unwrap(),
+/// `triax HEAD… --out OUT --backend cpu --set STEP EXTRA…`.
+fn on_cpu_at_step(head: &[&str], out: &Path, extra: &[&str]) -> Vec<String> {
+    let mut a = head.to_vec();
+    a.extend([
         "--out",
         out.to_str().unwrap(),
         "--backend",
         "cpu",
         "--set",
         STEP,
-    ];
-    for s in sets {
-        a.extend(["--set", s]);
-    }
-    cli::run(cli::strings(&a))
+    ]);
+    a.extend(extra);
+    cli::strings(&a)
+}
+
+/// `triax study FILE --out OUT` on the CPU at `STEP`, with the further `sets`.
+fn study_at_step(file: &Path, out: &Path, sets: &[&str]) -> cli::Run {
+    let sets: Vec<&str> = sets.iter().flat_map(|s| ["--set", s]).collect();
+    cli::run(on_cpu_at_step(
+        &["study", file.to_str().unwrap()],
+        out,
+        &sets,
+    ))
 }
 
 #[test]
@@ -298,19 +305,7 @@ fn a_study_whose_entries_set_the_strain_is_extended_by_a_set_of_a_larger_one() {
 
 /// `triax paper --sample SAMPLE1000 --out OUT` on the CPU at `STEP`, with `extra`.
 fn paper_of_sample1000(out: &Path, extra: &[&str]) -> Vec<String> {
-    let mut a = vec![
-        "paper",
-        "--sample",
-        SAMPLE1000,
-        "--out",
-        out.to_str().unwrap(),
-        "--backend",
-        "cpu",
-        "--set",
-        STEP,
-    ];
-    a.extend(extra);
-    cli::strings(&a)
+    on_cpu_at_step(&["paper", "--sample", SAMPLE1000], out, extra)
 }
 
 #[test]

@@ -236,6 +236,19 @@ fn slurm_up() -> bool {
         })
 }
 
+/// Whether a Slurm cluster answers; without one a test is skipped, said on stderr, except in CI
+/// (which starts one), where it fails.
+fn slurm_or_skip() -> bool {
+    if slurm_up() {
+        return true;
+    }
+    if std::env::var_os("CI").is_some() {
+        panic!("no Slurm: CI must start one (scripts/slurm-single-node.sh)");
+    }
+    eprintln!("skipping the Slurm study: no cluster answers sinfo");
+    false
+}
+
 /// Wait until the two job arrays a Slurm study's submission line names ("… as job 9 and tasks as
 /// job 10; …") have left the queue; fail at once if a job waits on a dependency that can never be
 /// met (it would wait for ever).
@@ -264,11 +277,7 @@ fn drain_submitted(stdout: &str) {
 
 #[test]
 fn a_slurm_study_runs_as_two_dependent_job_arrays() {
-    if !slurm_up() {
-        if std::env::var_os("CI").is_some() {
-            panic!("no Slurm: CI must start one (scripts/slurm-single-node.sh)");
-        }
-        eprintln!("skipping the Slurm study: no cluster answers sinfo");
+    if !slurm_or_skip() {
         return;
     }
     let (_d, file, out) = study_dir(
@@ -294,11 +303,7 @@ fn a_slurm_study_runs_as_two_dependent_job_arrays() {
 /// left every task pending for ever).
 #[test]
 fn a_failed_slurm_preparation_fails_its_tasks_only() {
-    if !slurm_up() {
-        if std::env::var_os("CI").is_some() {
-            panic!("no Slurm: CI must start one (scripts/slurm-single-node.sh)");
-        }
-        eprintln!("skipping the Slurm study: no cluster answers sinfo");
+    if !slurm_or_skip() {
         return;
     }
     let (_d, file, out) = study_dir(
