@@ -249,6 +249,18 @@ fn slurm_or_skip() -> bool {
     false
 }
 
+/// The study file `text` submitted with `--runner slurm` and its job arrays waited for: its
+/// directory and output; None where the test is skipped (`slurm_or_skip`).
+fn slurm_study(name: &str, text: &str) -> Option<(TempDir, PathBuf)> {
+    if !slurm_or_skip() {
+        return None;
+    }
+    let (d, file, out) = study_dir(name, text);
+    let (_, stdout, _) = run_study(&file, &out, &["--runner", "slurm"]);
+    drain_submitted(&stdout);
+    Some((d, out))
+}
+
 /// Wait until the two job arrays a Slurm study's submission line names ("… as job 9 and tasks as
 /// job 10; …") have left the queue; fail at once if a job waits on a dependency that can never be
 /// met (it would wait for ever).
@@ -277,15 +289,12 @@ fn drain_submitted(stdout: &str) {
 
 #[test]
 fn a_slurm_study_runs_as_two_dependent_job_arrays() {
-    if !slurm_or_skip() {
-        return;
-    }
-    let (_d, file, out) = study_dir(
+    let Some((_d, out)) = slurm_study(
         "slurm",
         "name = \"ci\"\n[grid]\npath = [\"ctc\", \"psc\"]\n\"sample.seed\" = [1, 2]\n[slurm]\ncpus_per_task = 1\n",
-    );
-    let (_, stdout, _) = run_study(&file, &out, &["--runner", "slurm"]);
-    drain_submitted(&stdout);
+    ) else {
+        return;
+    };
     let stdout = collect(&out);
     assert!(stdout.contains("4 of 4 tasks finished"), "{stdout}");
     assert_eq!(
@@ -303,15 +312,12 @@ fn a_slurm_study_runs_as_two_dependent_job_arrays() {
 /// left every task pending for ever).
 #[test]
 fn a_failed_slurm_preparation_fails_its_tasks_only() {
-    if !slurm_or_skip() {
-        return;
-    }
-    let (_d, file, out) = study_dir(
+    let Some((_d, out)) = slurm_study(
         "slurm-prep-failed",
         "name = \"pf\"\n[grid]\npath = [\"ctc\"]\n\"prepare.max_steps\" = [100, 5000000]\n[slurm]\ncpus_per_task = 1\n",
-    );
-    let (_, stdout, _) = run_study(&file, &out, &["--runner", "slurm"]);
-    drain_submitted(&stdout);
+    ) else {
+        return;
+    };
     cli::run(["study", "collect", out.to_str().unwrap()])
         .expect_code(4)
         .says("preparation 0 (exit 4)")
