@@ -368,16 +368,14 @@ pub fn record_prep_failure(dir: &Path, prep: usize, e: &anyhow::Error) -> Result
     crate::output::write_atomic(&prep_failure_path(dir, prep), text.as_bytes())
 }
 
-/// Preparation `prep`'s failure, if its last attempt failed.
+/// Preparation `prep`'s failure, if its last attempt failed and it has no sample: a sample made
+/// since (by another attempt) wins over the record.
 pub fn prep_failure(dir: &Path, prep: usize) -> Option<PrepFailure> {
+    if prep_done(dir, prep) {
+        return None;
+    }
     let text = std::fs::read_to_string(prep_failure_path(dir, prep)).ok()?;
     serde_json::from_str(&text).ok()
-}
-
-/// Whether preparation `prep` failed and has no sample: a sample made since (by another attempt)
-/// wins over the failure.
-pub fn prep_failed(dir: &Path, prep: usize) -> bool {
-    !prep_done(dir, prep) && prep_failure(dir, prep).is_some()
 }
 
 /// Forget preparation `prep`'s failure: it is being run again.

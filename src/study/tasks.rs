@@ -81,8 +81,7 @@ pub fn run_tasks(dir: &Path, tasks: &[usize], spec: &EngineSpec) -> Result<Vec<S
         backend = Some(t.backend);
         cfgs.push(config_of(&plan.base, &t.overrides)?);
         if !samples.iter().any(|(p, _)| *p == t.prep) {
-            // A sample made since wins over a failure recorded by another attempt.
-            if let Some(failed) = prep_failure(dir, t.prep).filter(|_| !prep_done(dir, t.prep)) {
+            if let Some(failed) = prep_failure(dir, t.prep) {
                 return Err(anyhow!(
                     "task {task}: its preparation {} failed (exit {}): {}; run the study again \
                      once that is mended",
@@ -212,7 +211,7 @@ mod tests {
         // A sample made since by another attempt wins over the record.
         let sidecar = crate::records::sidecar(&sample_path(&w.dir, 0));
         std::fs::write(&sidecar, "{}").unwrap();
-        assert!(!super::super::files::prep_failed(&w.dir, 0));
+        assert!(prep_failure(&w.dir, 0).is_none());
         let e = format!("{:#}", run_task(&w.dir, 0, &spec).unwrap_err());
         assert!(!e.contains("failed (exit"), "{e}");
         std::fs::remove_file(&sidecar).unwrap();

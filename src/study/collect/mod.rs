@@ -108,7 +108,9 @@ pub fn collect_as(dir: &Path, partial: bool) -> Result<Collected> {
                 let status = o.status().to_string();
                 (Some(o), status)
             }
-            Ok(None) if super::files::prep_failed(dir, t.prep) => (None, PREP_FAILED.to_string()),
+            Ok(None) if super::files::prep_failure(dir, t.prep).is_some() => {
+                (None, PREP_FAILED.to_string())
+            }
             Ok(None) => (None, "pending".to_string()),
             Err(e) => {
                 crate::run::log(&format!("study collect: task {}: {e:#}", t.id));
